@@ -1,0 +1,34 @@
+"""armctl: analysis and control of a five-degree-of-freedom human arm model.
+
+The model and method follow the master's thesis "Optimal Design and Control
+of an Upper-Limb Exoskeleton" (chapters 3-5).
+"""
+
+__version__ = "0.1.0"
+
+# -- parameters --------------------------------------------------------------
+from .params import DESIGN_PARAMETERS, PARAMETER_UNITS, ArmParameters
+
+# -- the model: eq. (3.50) matrices, equilibria, linear and nonlinear systems -
+from . import model
+from .model import (
+    DOFS,
+    damping_matrix,
+    equilibrium,
+    input_matrix,
+    load_vector,
+    mass_matrix,
+    stiffness_matrix,
+)
+from .linear import linear_matrices, linear_system
+from .nonlinear import EquilibriumError, nonlinear_equilibrium, nonlinear_system
+
+__all__ = [
+    "__version__",
+    # parameters
+    "ArmParameters", "DESIGN_PARAMETERS", "PARAMETER_UNITS",
+    # model
+    "model", "DOFS", "mass_matrix", "damping_matrix", "stiffness_matrix", "load_vector",
+    "input_matrix", "equilibrium", "linear_matrices", "linear_system", "nonlinear_system",
+    "nonlinear_equilibrium", "EquilibriumError",
+]

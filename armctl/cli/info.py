@@ -1,0 +1,67 @@
+"""``armctl info``: parameters, poles, modes and equilibria."""
+
+from __future__ import annotations
+
+import json
+
+import control as ct
+import numpy as np
+
+from ..linear import linear_system
+from ..model import DOF_UNITS, DOFS, equilibrium
+from ..nonlinear import nonlinear_equilibrium
+from . import add_params_option, load_params
+
+__all__ = ["register", "run", "info_dict"]
+
+
+def register(sub) -> None:
+    parser = sub.add_parser("info", help="parameters, poles, modes and equilibria",
+                            description=__doc__)
+    add_params_option(parser)
+    parser.add_argument("--z0", type=float, nargs="+", default=[0.0, 0.15], metavar="M",
+                        help="base excitations for the equilibria [m] (default 0 0.15)")
+    parser.add_argument("--json", action="store_true", help="print JSON instead of text")
+    parser.set_defaults(func=run)
+
+
+def info_dict(p, z0s=(0.0, 0.15)) -> dict:
+    """Poles, modes [Hz] and equilibria of ``p`` as plain Python data."""
+    sys = linear_system(p)
+    wn, zeta, poles = ct.damp(sys, doprint=False)
+    eq = []
+    for z0 in z0s:
+        eq.append({"z0": z0,
+                   "linear": dict(zip(DOFS, equilibrium(p, z0=z0).tolist(), strict=True)),
+                   "nonlinear": dict(zip(DOFS, nonlinear_equilibrium(p, z0=z0).tolist(),
+                                         strict=True))})
+    return {
+        "parameters": p.to_dict(),
+        "poles": [[float(pole.real), float(pole.imag)] for pole in poles],
+        "natural_frequency_hz": (np.asarray(wn) / (2 * np.pi)).tolist(),
+        "damping_ratio": np.asarray(zeta).tolist(),
+        "equilibria": eq,
+    }
+
+
+def run(args) -> int:
+    p = load_params(args)
+    data = info_dict(p, args.z0)
+    if args.json:
+        print(json.dumps(data, indent=2))
+        return 0
+    print("Parameters")
+    print(p.describe())
+    print("\nLinear model poles [1/s], natural frequency [Hz], damping ratio [-]")
+    for (re, im), f, z in zip(data["poles"], data["natural_frequency_hz"],
+                              data["damping_ratio"], strict=True):
+        print(f"  {re:12.4f} {im:+12.4f}j   {f:9.3f} Hz   zeta = {z:.4f}")
+    print("\nStatic equilibria (theta measured from theta_nom)")
+    header = "  ".join(f"{d + ' [' + DOF_UNITS[d] + ']':>14}" for d in DOFS)
+    for e in data["equilibria"]:
+        print(f"  z0 = {e['z0']:.4g} m")
+        print(f"    {'model':>9}  {header}   theta [deg]")
+        for model in ("linear", "nonlinear"):
+            vals = "  ".join(f"{e[model][d]:14.6e}" for d in DOFS)
+            print(f"    {model:>9}  {vals}   {np.degrees(e[model]['theta']):10.4f}")
+    return 0

@@ -1,0 +1,201 @@
+"""The thesis's linearized arm: matrices M, C, K and load F of eq. (3.50).
+
+Coordinates ``q = [z1, z2, z3, y1, theta]``: hand, forearm and elbow
+horizontal displacement [m], elbow vertical displacement [m] and elbow angle
+measured from the nominal angle θ̃ [rad]. The linear model is the Taylor
+expansion of eq. (3.43) about ``q = 0``, ``q̇ = 0`` (not an equilibrium), so it
+is affine: ``M q̈ + C q̇ + K q = F(z0, ż0, T)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .params import ArmParameters
+
+__all__ = [
+    "DOFS",
+    "DOF_UNITS",
+    "INPUTS",
+    "mass_matrix",
+    "damping_matrix",
+    "stiffness_matrix",
+    "load_vector",
+    "input_matrix",
+    "equilibrium",
+]
+
+#: Names of the five degrees of freedom, in state order.
+DOFS: tuple[str, ...] = ("z1", "z2", "z3", "y1", "theta")
+#: Unit of each degree of freedom.
+DOF_UNITS: dict[str, str] = {"z1": "m", "z2": "m", "z3": "m", "y1": "m", "theta": "rad"}
+#: Names of the inputs: elbow torque [N·m], base excitation [m] and its rate [m/s].
+INPUTS: tuple[str, ...] = ("T", "z0", "dz0")
+
+
+def _check(p):
+    if not isinstance(p, ArmParameters):
+        raise TypeError(f"expected ArmParameters, got {type(p).__name__}")
+    return p
+
+
+def mass_matrix(p: ArmParameters) -> np.ndarray:
+    """Mass matrix M of the linear model [kg, kg·m, kg·m²].
+
+    Parameters
+    ----------
+    p : ArmParameters
+        Arm parameters.
+
+    Returns
+    -------
+    numpy.ndarray, shape (5, 5)
+        Symmetric positive definite mass matrix.
+
+    Notes
+    -----
+    Eq. (3.50): the configuration-dependent mass matrix of eq. (3.43)
+    evaluated at θ = 0 (upper arm at θ̃).
+    """
+    p = _check(p)
+    s, c = np.sin(p.theta_nom), np.cos(p.theta_nom)
+    a = p.Lg * p.m3
+    return np.array([
+        [p.m1, 0.0, 0.0, 0.0, 0.0],
+        [0.0, p.m2, 0.0, 0.0, 0.0],
+        [0.0, 0.0, p.m3, 0.0, -a * s],
+        [0.0, 0.0, 0.0, p.m3, a * c],
+        [0.0, 0.0, -a * s, a * c, p.J + p.Lg**2 * p.m3],
+    ])
+
+
+def damping_matrix(p: ArmParameters) -> np.ndarray:
+    """Damping matrix C of the linear model [N·s/m, N·s, N·m·s/rad].
+
+    Notes
+    -----
+    Eq. (3.50).
+    """
+    p = _check(p)
+    s, c = np.sin(p.theta_nom), np.cos(p.theta_nom)
+    L = p.L
+    return np.array([
+        [p.c1 + p.c2, -p.c2, 0.0, 0.0, 0.0],
+        [-p.c2, p.c2 + p.c3, -p.c3, 0.0, 0.0],
+        [0.0, -p.c3, p.c3 + p.c4, 0.0, -p.c4 * L * s],
+        [0.0, 0.0, 0.0, p.c5, p.c5 * L * c],
+        [0.0, 0.0, -p.c4 * L * s, p.c5 * L * c,
+         p.ct + p.c4 * L**2 * s**2 + p.c5 * L**2 * c**2],
+    ])
+
+
+def stiffness_matrix(p: ArmParameters) -> np.ndarray:
+    """Stiffness matrix K of the linear model [N/m, N, N·m/rad].
+
+    Notes
+    -----
+    Eq. (3.50). The (5, 5) entry is
+    ``kt − k4 L² (cos²θ̃ − sin²θ̃) + k5 L² (cos²θ̃ − sin²θ̃) − m3 g Lg sin θ̃``.
+    """
+    p = _check(p)
+    s, c = np.sin(p.theta_nom), np.cos(p.theta_nom)
+    L = p.L
+    k55 = (p.kt - p.k4 * L**2 * (c**2 - s**2) + p.k5 * L**2 * (c**2 - s**2)
+           - p.m3 * p.g * p.Lg * s)
+    return np.array([
+        [p.k1 + p.k2, -p.k2, 0.0, 0.0, 0.0],
+        [-p.k2, p.k2 + p.k3, -p.k3, 0.0, 0.0],
+        [0.0, -p.k3, p.k3 + p.k4, 0.0, -p.k4 * L * s],
+        [0.0, 0.0, 0.0, p.k5, p.k5 * L * c],
+        [0.0, 0.0, -p.k4 * L * s, p.k5 * L * c, k55],
+    ])
+
+
+def input_matrix(p: ArmParameters) -> np.ndarray:
+    """Matrix mapping the inputs ``[T, z0, dz0]`` into the load vector [-, N/m, N·s/m].
+
+    ``load_vector(p, z0, dz0, T) = load_vector(p) + input_matrix(p) @ [T, z0, dz0]``.
+
+    Notes
+    -----
+    Eq. (3.50), first row ``c1 ż0 + k1 z0``; eq. (4.2), ``+ T`` in row 5.
+    """
+    p = _check(p)
+    B = np.zeros((5, 3))
+    B[4, 0] = 1.0
+    B[0, 1] = p.k1
+    B[0, 2] = p.c1
+    return B
+
+
+def load_vector(p: ArmParameters, z0=0.0, dz0=0.0, torque=0.0) -> np.ndarray:
+    """Load vector F of the linear model [N, N, N, N, N·m].
+
+    Parameters
+    ----------
+    p : ArmParameters
+        Arm parameters.
+    z0 : float, default 0
+        Base excitation at the hand [m].
+    dz0 : float, default 0
+        Rate of the base excitation [m/s].
+    torque : float, default 0
+        Elbow torque T [N·m], added to row 5 as in eq. (4.2).
+
+    Returns
+    -------
+    numpy.ndarray, shape (5,)
+
+    Notes
+    -----
+    Eq. (3.50). The third entry is ``−k4 L cos θ̃`` (the constant term of the
+    expansion of eq. 3.43(3)); eqs. (3.51), (3.52) and (4.2) print
+    ``−k4 L sin θ̃``, an erratum (``docs/model.md``).
+    """
+    p = _check(p)
+    s, c = np.sin(p.theta_nom), np.cos(p.theta_nom)
+    L = p.L
+    F = np.array([
+        0.0,
+        0.0,
+        -p.k4 * L * c,
+        -p.m3 * p.g - p.k5 * L * s,
+        -p.kt * p.theta_nom + p.k4 * L**2 * s * c - p.k5 * L**2 * s * c
+        - p.m3 * p.g * p.Lg * c,
+    ])
+    u = np.array([torque, z0, dz0], dtype=float)
+    if not np.all(np.isfinite(u)):
+        raise ValueError(f"inputs must be finite, got T={torque!r}, z0={z0!r}, dz0={dz0!r}")
+    return F + input_matrix(p) @ u
+
+
+def equilibrium(p: ArmParameters, z0=0.0, torque=0.0) -> np.ndarray:
+    """Static equilibrium of the linear model, ``q = K⁻¹ F``.
+
+    Parameters
+    ----------
+    p : ArmParameters
+        Arm parameters.
+    z0 : float, default 0
+        Constant base excitation [m] (ż0 = 0).
+    torque : float, default 0
+        Constant elbow torque [N·m].
+
+    Returns
+    -------
+    numpy.ndarray, shape (5,)
+        ``[z1, z2, z3, y1, theta]`` in [m] and [rad] (θ measured from θ̃).
+
+    Notes
+    -----
+    Eq. (3.51) for ``z0 ≠ 0`` (initial state), eq. (3.52) for ``z0 = 0``
+    (final state), with the ``cos θ̃`` load entry of eq. (3.50).
+
+    Examples
+    --------
+    >>> q = equilibrium(ArmParameters.thesis())
+    >>> round(float(np.degrees(q[4])), 2)  # elbow angle near -θ̃
+    -10.52
+    """
+    K = stiffness_matrix(p)
+    return np.linalg.solve(K, load_vector(p, z0=z0, dz0=0.0, torque=torque))

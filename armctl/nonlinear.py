@@ -1,0 +1,294 @@
+"""The nonlinear arm of eq. (3.43) as a python-control ``NonlinearIOSystem``.
+
+Every function here broadcasts: positions ``q`` and rates ``qd`` carry the
+five degrees of freedom on axis 0 (shape ``(5, ...)``) and the parameter
+mapping ``prm`` may hold arrays that broadcast against ``q[0]``, so one call
+evaluates a whole batch of patients.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import control as ct
+import numpy as np
+import scipy.optimize
+
+from .linear import STATES
+from .model import DOFS, INPUTS, equilibrium
+from .params import ArmParameters
+
+__all__ = [
+    "generalized_forces",
+    "mass_matrix_nl",
+    "accelerations",
+    "row5_torque",
+    "nonlinear_system",
+    "nonlinear_equilibrium",
+    "EquilibriumError",
+]
+
+
+class EquilibriumError(RuntimeError):
+    """The static equations could not be solved."""
+
+
+def _prm(prm):
+    if isinstance(prm, ArmParameters):
+        return prm.to_dict()
+    if not isinstance(prm, Mapping):
+        raise TypeError(f"prm must be a mapping or ArmParameters, got {type(prm).__name__}")
+    return prm
+
+
+def generalized_forces(q, qd, prm, z0=0.0, dz0=0.0):
+    """Right-hand side of eq. (3.43) without the inertial terms and without T.
+
+    ``M(q) q̈ = Q(q, q̇, z0, ż0) + T e5``.
+
+    Parameters
+    ----------
+    q : array_like, shape (5, ...)
+        Positions ``[z1, z2, z3, y1, theta]`` [m, rad] (θ from θ̃).
+    qd : array_like, shape (5, ...)
+        Rates [m/s, rad/s].
+    prm : mapping or ArmParameters
+        Parameter values by field name (arrays broadcast against ``q[0]``).
+    z0, dz0 : float or array_like
+        Base excitation [m] and its rate [m/s].
+
+    Returns
+    -------
+    numpy.ndarray, shape (5, ...)
+        Generalized forces [N, N, N, N, N·m]: spring, damper, gravity and
+        centripetal terms.
+
+    Notes
+    -----
+    Eq. (3.43), rows (1)–(5), every term except those multiplying an
+    acceleration moved to the right-hand side. The centripetal terms
+    ``m3 Lg θ̇² cos(θ+θ̃)`` (row 3) and ``m3 Lg θ̇² sin(θ+θ̃)`` (row 4) follow
+    from the kinetic energy (3.8); row 5 has none (they cancel).
+    """
+    P = _prm(prm)
+    z1, z2, z3, y1, th = np.asarray(q, dtype=float)
+    v1, v2, v3, w1, om = np.asarray(qd, dtype=float)
+    m3, L, Lg, g = P["m3"], P["L"], P["Lg"], P["g"]
+    k1, k2, k3, k4, k5, kt = P["k1"], P["k2"], P["k3"], P["k4"], P["k5"], P["kt"]
+    c1, c2, c3, c4, c5, cT = P["c1"], P["c2"], P["c3"], P["c4"], P["c5"], P["ct"]
+    phi = th + P["theta_nom"]
+    s, c = np.sin(phi), np.cos(phi)
+    z4 = z3 + L * c           # eq. (3.14)
+    y2 = y1 + L * s           # eq. (3.17)
+    z4d = v3 - L * om * s     # eq. (3.26)
+    y2d = w1 + L * om * c     # eq. (3.29)
+    Q1 = -(c1 * (v1 - dz0) - c2 * (v2 - v1) + k1 * (z1 - z0) - k2 * (z2 - z1))
+    Q2 = -(c2 * (v2 - v1) - c3 * (v3 - v2) + k2 * (z2 - z1) - k3 * (z3 - z2))
+    Q3 = -(c3 * (v3 - v2) + c4 * z4d + k3 * (z3 - z2) + k4 * z4) + m3 * Lg * c * om**2
+    Q4 = -(c5 * y2d + k5 * y2 + m3 * g) + m3 * Lg * s * om**2
+    Q5 = -(cT * om - c4 * L * s * z4d + c5 * L * c * y2d
+           + kt * phi - k4 * L * s * z4 + k5 * L * c * y2 + m3 * g * Lg * c)
+    return np.stack(np.broadcast_arrays(Q1, Q2, Q3, Q4, Q5))
+
+
+def mass_matrix_nl(q, prm):
+    """Configuration-dependent mass matrix M(q) of eq. (3.43).
+
+    Parameters
+    ----------
+    q : array_like, shape (5, ...)
+        Positions [m, rad].
+    prm : mapping or ArmParameters
+        Parameter values.
+
+    Returns
+    -------
+    numpy.ndarray, shape (5, 5, ...)
+        ``M[2, 4] = −m3 Lg sin(θ+θ̃)``, ``M[3, 4] = m3 Lg cos(θ+θ̃)``, diagonal
+        ``m1, m2, m3, m3, J + m3 Lg²``.
+    """
+    P = _prm(prm)
+    th = np.asarray(q, dtype=float)[4]
+    phi = th + P["theta_nom"]
+    shape = np.broadcast(th, P["m1"], P["m3"], P["J"], P["Lg"]).shape
+    M = np.zeros((5, 5) + shape)
+    a = P["m3"] * P["Lg"]
+    M[0, 0] = P["m1"]
+    M[1, 1] = P["m2"]
+    M[2, 2] = P["m3"]
+    M[3, 3] = P["m3"]
+    M[4, 4] = P["J"] + P["m3"] * P["Lg"] ** 2
+    M[2, 4] = M[4, 2] = -a * np.sin(phi)
+    M[3, 4] = M[4, 3] = a * np.cos(phi)
+    return M
+
+
+def accelerations(q, qd, prm, z0=0.0, dz0=0.0, torque=0.0):
+    """Accelerations q̈ of the nonlinear arm, eq. (3.43) solved for q̈.
+
+    Parameters
+    ----------
+    q, qd : array_like, shape (5, ...)
+        Positions [m, rad] and rates [m/s, rad/s].
+    prm : mapping or ArmParameters
+        Parameter values (arrays broadcast against ``q[0]``).
+    z0, dz0 : float or array_like
+        Base excitation [m] and rate [m/s].
+    torque : float or array_like
+        Elbow torque T [N·m] (right-hand side of row 5, chapter 4).
+
+    Returns
+    -------
+    numpy.ndarray, shape (5, ...)
+        [m/s², rad/s²].
+
+    Notes
+    -----
+    The mass matrix has a closed-form inverse: with ``a = m3 Lg`` the Schur
+    complement of the (z3, y1) block is ``J + m3 Lg² − a²/m3 = J``, so
+    ``θ̈ = (Q5 + T + Lg sin(θ+θ̃) Q3 − Lg cos(θ+θ̃) Q4) / J``, then
+    ``z̈3 = Q3/m3 + Lg sin(θ+θ̃) θ̈`` and ``ÿ1 = Q4/m3 − Lg cos(θ+θ̃) θ̈``.
+    """
+    P = _prm(prm)
+    Q = generalized_forces(q, qd, P, z0=z0, dz0=dz0)
+    phi = np.asarray(q, dtype=float)[4] + P["theta_nom"]
+    s, c = np.sin(phi), np.cos(phi)
+    Lg = P["Lg"]
+    thdd = (Q[4] + torque + Lg * s * Q[2] - Lg * c * Q[3]) / P["J"]
+    z3dd = Q[2] / P["m3"] + Lg * s * thdd
+    y1dd = Q[3] / P["m3"] - Lg * c * thdd
+    return np.stack(np.broadcast_arrays(Q[0] / P["m1"], Q[1] / P["m2"], z3dd, y1dd, thdd))
+
+
+def row5_torque(q, qd, qdd, prm, z0=0.0, dz0=0.0):
+    """Elbow torque that makes row 5 of eq. (3.43) hold (inverse dynamics).
+
+    Parameters
+    ----------
+    q, qd, qdd : array_like, shape (5, ...)
+        Positions [m, rad], rates [m/s, rad/s], accelerations [m/s², rad/s²].
+    prm : mapping or ArmParameters
+        Parameter values.
+    z0, dz0 : float or array_like
+        Base excitation [m] and rate [m/s].
+
+    Returns
+    -------
+    numpy.ndarray, shape (...)
+        T [N·m] = ``(M(q) q̈)[4] − Q[4]``.
+    """
+    P = _prm(prm)
+    q = np.asarray(q, dtype=float)
+    qdd = np.asarray(qdd, dtype=float)
+    phi = q[4] + P["theta_nom"]
+    a = P["m3"] * P["Lg"]
+    inertial = (-a * np.sin(phi) * qdd[2] + a * np.cos(phi) * qdd[3]
+                + (P["J"] + P["m3"] * P["Lg"] ** 2) * qdd[4])
+    return inertial - generalized_forces(q, qd, P, z0=z0, dz0=dz0)[4]
+
+
+def _updfcn(t, x, u, params):
+    return np.concatenate([x[5:], accelerations(x[:5], x[5:], params, z0=u[1], dz0=u[2],
+                                                torque=u[0])])
+
+
+def _outfcn(t, x, u, params):
+    return x[:5]
+
+
+def nonlinear_system(p: ArmParameters, name: str = "arm_nonlinear") -> ct.NonlinearIOSystem:
+    """The nonlinear arm of eq. (3.43) as a ``control.NonlinearIOSystem``.
+
+    Parameters
+    ----------
+    p : ArmParameters
+        Parameters stored as the system's default ``params``.
+    name : str, default "arm_nonlinear"
+        System name.
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+        States ``z1, ..., theta, z1_dot, ..., theta_dot`` in **absolute**
+        coordinates [m, rad, m/s, rad/s]; inputs ``T`` [N·m], ``z0`` [m],
+        ``dz0`` [m/s]; outputs ``z1, z2, z3, y1, theta``.
+
+    Notes
+    -----
+    Eq. (3.43) with T on the right of row 5 (eq. 4.1); the configuration-
+    dependent mass matrix is inverted in closed form at every evaluation
+    (:func:`accelerations`). Simulate another patient without rebuilding:
+    ``control.input_output_response(sys, T, U, X0, params=q.to_dict())``.
+
+    Examples
+    --------
+    >>> p = ArmParameters.thesis()
+    >>> sys = nonlinear_system(p)
+    >>> x0 = np.concatenate([nonlinear_equilibrium(p), np.zeros(5)])
+    >>> bool(np.allclose(sys.dynamics(0.0, x0, np.zeros(3)), 0.0, atol=1e-9))
+    True
+    """
+    if not isinstance(p, ArmParameters):
+        raise TypeError(f"expected ArmParameters, got {type(p).__name__}")
+    return ct.nlsys(_updfcn, _outfcn, name=name, states=list(STATES), inputs=list(INPUTS),
+                    outputs=list(DOFS), params=p.to_dict())
+
+
+def nonlinear_equilibrium(p: ArmParameters, z0=0.0, torque=0.0, xtol=1e-13) -> np.ndarray:
+    """Static equilibrium of the nonlinear arm, eq. (3.43) with q̇ = q̈ = 0.
+
+    Parameters
+    ----------
+    p : ArmParameters
+        Arm parameters.
+    z0 : float, default 0
+        Constant base excitation [m].
+    torque : float, default 0
+        Constant elbow torque [N·m].
+    xtol : float, default 1e-13
+        Relative tolerance of the root finder.
+
+    Returns
+    -------
+    numpy.ndarray, shape (5,)
+        ``[z1, z2, z3, y1, theta]`` [m, rad].
+
+    Raises
+    ------
+    EquilibriumError
+        If the root finder does not converge or the residual is not small.
+
+    Notes
+    -----
+    Newton-type solve (``scipy.optimize.root``, hybrid method with the
+    analytic Jacobian of the static forces) started from the linear
+    equilibrium of eq. (3.51)/(3.52).
+    """
+    if not (np.isfinite(z0) and np.isfinite(torque)):
+        raise ValueError(f"z0 and torque must be finite, got z0={z0!r}, torque={torque!r}")
+    P = p.to_dict()
+    zeros = np.zeros(5)
+
+    def residual(q):
+        Q = generalized_forces(q, zeros, P, z0=z0)
+        Q[4] += torque
+        return Q
+
+    def jac(q, h=1e-7):
+        # Central differences of the smooth static forces (cheap: 5 columns).
+        J = np.empty((5, 5))
+        for j in range(5):
+            dq = np.zeros(5)
+            dq[j] = h
+            J[:, j] = (residual(q + dq) - residual(q - dq)) / (2 * h)
+        return J
+
+    q0 = equilibrium(p, z0=z0, torque=torque)
+    sol = scipy.optimize.root(residual, q0, jac=jac, method="hybr", options={"xtol": xtol})
+    scale = max(p.k1, p.k2, p.k3, p.k4, p.k5) * 1e-12 + p.kt * 1e-12
+    if not sol.success or not np.all(np.isfinite(sol.x)) or \
+            np.max(np.abs(residual(sol.x))) > max(1e-6, scale):
+        raise EquilibriumError(
+            f"nonlinear equilibrium did not converge for z0={z0!r} m, torque={torque!r} N·m: "
+            f"{sol.message} (max residual {np.max(np.abs(residual(sol.x))):.3g})")
+    return sol.x

@@ -1,0 +1,274 @@
+"""Parameters of the five-degree-of-freedom arm model.
+
+The fifteen design parameters (masses, springs, dampers) are those optimised in
+the thesis (Table 5.2); the constants L, Lg, J, the nominal upper-arm angle and
+gravity come from its list of symbols.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+__all__ = ["ArmParameters", "DESIGN_PARAMETERS", "PARAMETER_UNITS"]
+
+#: The fifteen design parameters, in the order of Table 5.2.
+DESIGN_PARAMETERS: tuple[str, ...] = (
+    "k1", "k2", "k3", "k4", "k5", "kt",
+    "c1", "c2", "c3", "c4", "c5", "ct",
+    "m1", "m2", "m3",
+)
+
+#: Unit of every field of :class:`ArmParameters` (SI; angles in radians).
+PARAMETER_UNITS: dict[str, str] = {
+    "m1": "kg", "m2": "kg", "m3": "kg",
+    "k1": "N/m", "k2": "N/m", "k3": "N/m", "k4": "N/m", "k5": "N/m",
+    "kt": "N·m/rad",
+    "c1": "N·s/m", "c2": "N·s/m", "c3": "N·s/m", "c4": "N·s/m", "c5": "N·s/m",
+    "ct": "N·m·s/rad",
+    "L": "m", "Lg": "m", "J": "kg·m²", "theta_nom": "rad", "g": "m/s²",
+}
+
+_DESCRIPTIONS: dict[str, str] = {
+    "m1": "hand mass", "m2": "forearm mass", "m3": "upper-arm (elbow) mass",
+    "k1": "hand spring", "k2": "hand-forearm spring", "k3": "forearm-elbow spring",
+    "k4": "horizontal shoulder spring", "k5": "vertical shoulder spring",
+    "kt": "torsional elbow spring",
+    "c1": "hand damper", "c2": "hand-forearm damper", "c3": "forearm-elbow damper",
+    "c4": "horizontal shoulder damper", "c5": "vertical shoulder damper",
+    "ct": "torsional elbow damper",
+    "L": "upper-arm length", "Lg": "elbow to upper-arm centre of gravity",
+    "J": "rotational inertia of the elbow joint system",
+    "theta_nom": "nominal upper-arm angle", "g": "gravitational acceleration",
+}
+
+# Table 5.2 of the thesis: optimal parameter values.
+_TABLE_5_2: dict[str, float] = {
+    "k1": 27516.8906775296,
+    "k2": 49795.0379601206,
+    "k3": 266021.573689695,
+    "k4": 7975.69428129992,
+    "k5": 23469.7046188023,
+    "kt": 5273.95576943902,
+    "c1": 7.83758878839669,
+    "c2": 117.817750777104,
+    "c3": 775.950122973788,
+    "c4": 418.050550772001,
+    "c5": 663.039914042647,
+    "ct": 80.4027185256979,
+    "m1": 0.422425504229020,
+    "m2": 1.19591727632143,
+    "m3": 1.80742406776379,
+}
+
+_L_THESIS = 0.29
+
+
+@dataclass(frozen=True)
+class ArmParameters:
+    """Physical parameters of the arm model (SI units, radians).
+
+    Parameters
+    ----------
+    m1, m2, m3 : float
+        Hand, forearm and upper-arm masses [kg].
+    k1, k2, k3, k4, k5 : float
+        Translational spring stiffnesses [N/m].
+    kt : float
+        Torsional elbow stiffness [N·m/rad].
+    c1, c2, c3, c4, c5 : float
+        Translational damping coefficients [N·s/m].
+    ct : float
+        Torsional elbow damping [N·m·s/rad].
+    L : float, default 0.29
+        Upper-arm length [m] (list of symbols).
+    Lg : float, default 0.44·0.29
+        Distance from the elbow to the upper-arm centre of gravity [m]
+        (list of symbols: 0.44 L).
+    J : float, default 0.0149
+        Rotational inertia of the elbow joint system [kg·m²] (list of symbols).
+    theta_nom : float, default 10°
+        Nominal upper-arm angle θ̃, the linearization point [rad].
+    g : float, default 9.81
+        Gravitational acceleration [m/s²].
+
+    Raises
+    ------
+    ValueError
+        If a mass, stiffness, damping, length, J or g is not finite and
+        positive, or ``theta_nom`` is outside (−π/2, π/2). The message names
+        the parameter and its value.
+
+    Notes
+    -----
+    The instance is immutable; derive variants with :meth:`replace`.
+    :meth:`to_dict` gives the ``params`` mapping that python-control passes
+    to the update function of :func:`armctl.nonlinear_system`.
+
+    Examples
+    --------
+    >>> p = ArmParameters.thesis()
+    >>> round(p.k1, 2), round(p.Lg, 4)
+    (27516.89, 0.1276)
+    >>> p.replace(m1=-1.0)
+    Traceback (most recent call last):
+    ...
+    ValueError: m1 must be finite and > 0 [kg], got -1.0
+    """
+
+    m1: float
+    m2: float
+    m3: float
+    k1: float
+    k2: float
+    k3: float
+    k4: float
+    k5: float
+    kt: float
+    c1: float
+    c2: float
+    c3: float
+    c4: float
+    c5: float
+    ct: float
+    L: float = _L_THESIS
+    Lg: float = 0.44 * _L_THESIS
+    J: float = 0.0149
+    theta_nom: float = field(default=math.radians(10.0))
+    g: float = 9.81
+
+    #: Names of the fifteen design parameters in Table 5.2's order.
+    DESIGN: ClassVar[tuple[str, ...]] = DESIGN_PARAMETERS
+    #: Units of every field.
+    UNITS: ClassVar[dict[str, str]] = PARAMETER_UNITS
+
+    def __post_init__(self):
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating,
+                                                                   np.integer)):
+                raise ValueError(
+                    f"{f.name} must be a real number [{PARAMETER_UNITS[f.name]}], "
+                    f"got {value!r}")
+            value = float(value)
+            object.__setattr__(self, f.name, value)
+            if f.name == "theta_nom":
+                if not (math.isfinite(value) and -math.pi / 2 < value < math.pi / 2):
+                    raise ValueError(
+                        f"theta_nom must be finite and in (-pi/2, pi/2) [rad], got {value!r}")
+            elif not (math.isfinite(value) and value > 0.0):
+                raise ValueError(
+                    f"{f.name} must be finite and > 0 [{PARAMETER_UNITS[f.name]}], "
+                    f"got {value!r}")
+
+    # -- constructors -----------------------------------------------------
+    @classmethod
+    def thesis(cls) -> ArmParameters:
+        """Table 5.2's optimal parameters with the list-of-symbols constants."""
+        return cls(**_TABLE_5_2)
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, float]) -> ArmParameters:
+        """Build from a mapping of field names to values.
+
+        Missing constants take their defaults; an unknown key raises
+        ``ValueError`` naming it; a missing design parameter raises
+        ``ValueError`` naming it.
+        """
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"unknown parameter(s) {unknown}; known: {sorted(known)}")
+        missing = [name for name in DESIGN_PARAMETERS if name not in d]
+        if missing:
+            raise ValueError(f"missing design parameter(s) {missing}")
+        return cls(**{k: d[k] for k in d})
+
+    @classmethod
+    def from_design_vector(cls, x, base: ArmParameters | None = None) -> ArmParameters:
+        """Build from the 15 design values in :attr:`DESIGN` order.
+
+        The constants (L, Lg, J, θ̃, g) come from ``base`` (Table 5.2's
+        defaults when ``base`` is None).
+        """
+        x = np.asarray(x, dtype=float).reshape(-1)
+        if x.size != len(DESIGN_PARAMETERS):
+            raise ValueError(f"expected {len(DESIGN_PARAMETERS)} design values, got {x.size}")
+        base = cls.thesis() if base is None else base
+        return base.replace(**dict(zip(DESIGN_PARAMETERS, x.tolist(), strict=True)))
+
+    @classmethod
+    def load(cls, path) -> ArmParameters:
+        """Read parameters from a TOML file written by :meth:`save`.
+
+        The file holds ``name = value`` pairs in SI units (radians), either at
+        the top level or under a ``[parameters]`` table.
+        """
+        path = Path(path)
+        with path.open("rb") as fh:
+            try:
+                data = tomllib.load(fh)
+            except tomllib.TOMLDecodeError as exc:
+                raise ValueError(f"{path}: not valid TOML: {exc}") from exc
+        if "parameters" in data and isinstance(data["parameters"], dict):
+            data = data["parameters"]
+        try:
+            return cls.from_dict(data)
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from exc
+
+    # -- views ------------------------------------------------------------
+    def replace(self, **changes) -> ArmParameters:
+        """Return a copy with some fields changed (validated again)."""
+        known = {f.name for f in fields(self)}
+        unknown = sorted(set(changes) - known)
+        if unknown:
+            raise TypeError(f"unknown parameter(s) {unknown}")
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, float]:
+        """All fields as a ``{name: value}`` dict (SI units, radians)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    def design_vector(self) -> np.ndarray:
+        """The 15 design values in :attr:`DESIGN` (Table 5.2) order."""
+        return np.array([getattr(self, name) for name in DESIGN_PARAMETERS])
+
+    def save(self, path) -> None:
+        """Write the parameters as TOML (exact round trip with :meth:`load`).
+
+        Floats are written with ``repr``, which round-trips exactly.
+        """
+        path = Path(path)
+        lines = ["# armctl arm parameters, SI units (angles in rad)", "[parameters]"]
+        for f in fields(self):
+            value = getattr(self, f.name)
+            lines.append(f"{f.name} = {value!r}  # [{PARAMETER_UNITS[f.name]}] "
+                         f"{_DESCRIPTIONS[f.name]}")
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
+        tmp.replace(path)
+
+    def describe(self) -> str:
+        """A table of the parameters with units and descriptions."""
+        rows = []
+        for f in fields(self):
+            value = getattr(self, f.name)
+            shown = f"{value:.10g}"
+            if f.name == "theta_nom":
+                shown += f" ({math.degrees(value):.4g}°)"
+            rows.append(f"{f.name:>9} = {shown:<24} [{PARAMETER_UNITS[f.name]}]  "
+                        f"{_DESCRIPTIONS[f.name]}")
+        return "\n".join(rows)
