@@ -1,0 +1,784 @@
+"""Eight-term exponential reference trajectories (thesis eqs. 4.3–4.17).
+
+Each displacement follows ``x(t) = Σ_{n=1..N} a_n exp(−r n t)`` between an
+initial state and a final state, with the N coefficients fitted to N
+displacement and velocity conditions at a few knots (the thesis uses
+N = 8 and the knots 0, 0.35, 0.65 and 1 s). :func:`reference_trajectories`
+builds the five references of the arm, from the equilibrium under the
+excitation z0 (eq. 3.51) to the unforced equilibrium (eq. 3.52).
+
+Solving for the coefficients
+----------------------------
+With ``u = exp(−r t)`` the sum is a polynomial ``Σ a_n uⁿ`` without constant
+term, and the conditions become a confluent (Hermite) Vandermonde system in
+the nodes ``u_k = exp(−r t_k)``, notoriously ill-conditioned (condition
+numbers 1e7 for r = 1.5 s⁻¹ and 1e8–1e9 for r = 0.5 s⁻¹ at the thesis's
+knots). The system is row- and column-equilibrated, solved by LU in double
+precision and polished by iterative refinement with residuals accumulated in
+extended precision (``numpy.longdouble``); the fitted conditions are then
+re-evaluated with the public evaluation functions and must hold to 1e-9
+relative (:data:`FIT_RTOL`), otherwise :class:`FitError` is raised.
+
+Outside the knots
+-----------------
+A sum of decaying exponentials without constant term drifts back to 0 after
+the last knot. References here are **held**: for ``t`` beyond the last knot
+the position is the final value ``x(t_f)`` and the rate and acceleration are
+0; before the first knot the position is held at ``x(t_0)`` (the arm rests
+in its initial equilibrium). Pass ``hold=False`` to the evaluation functions
+to get the bare exponential sum.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from .model import DOF_UNITS, DOFS, equilibrium
+from .params import ArmParameters
+
+__all__ = [
+    "ExponentialReference",
+    "ReferenceTrajectories",
+    "ReferenceBatch",
+    "FitError",
+    "reference_trajectories",
+    "reference_batch",
+    "THESIS_KNOTS",
+    "THESIS_RATES",
+    "FIT_RTOL",
+]
+
+#: Knot times of the thesis's references [s] (section 4.2).
+THESIS_KNOTS: tuple[float, ...] = (0.0, 0.35, 0.65, 1.0)
+#: Decay rates r [1/s] of the references of z1, z2, z3, y1 and θ (eqs. 4.3–4.7).
+THESIS_RATES: tuple[float, ...] = (1.5, 1.5, 1.5, 1.5, 0.5)
+#: Relative tolerance the fitted conditions must meet after the solve.
+FIT_RTOL: float = 1e-9
+# Largest condition number (after equilibration) accepted as non-singular.
+_COND_MAX = 1e13
+
+
+class FitError(ValueError):
+    """The conditions of an exponential reference cannot be met reliably."""
+
+
+# ---------------------------------------------------------------------------
+# Basis functions and the linear system
+# ---------------------------------------------------------------------------
+
+def _basis(rate, t, n_terms, order):
+    """``d^order/dt^order exp(−r n t)`` for n = 1..N, shape ``t.shape + (N,)``."""
+    n = np.arange(1, n_terms + 1, dtype=float)
+    t = np.asarray(t, dtype=float)
+    return (-rate * n) ** order * np.exp(-rate * np.multiply.outer(t, n))
+
+
+def _check_rate(rate):
+    try:
+        r = float(rate)
+    except (TypeError, ValueError):
+        raise ValueError(f"rate must be a positive number [1/s], got {rate!r}") from None
+    if not np.isfinite(r) or r <= 0.0:
+        raise ValueError(f"rate must be a positive finite number [1/s], got {rate!r}")
+    return r
+
+
+def _check_n_terms(n_terms):
+    if isinstance(n_terms, bool) or not isinstance(n_terms, (int, np.integer)) or n_terms < 1:
+        raise ValueError(f"n_terms must be a positive integer, got {n_terms!r}")
+    return int(n_terms)
+
+
+def _check_conditions(conditions, n_terms, t_final):
+    """Validate ``(time, order, value)`` triples; return arrays."""
+    try:
+        rows = [tuple(c) for c in conditions]
+    except TypeError:
+        raise ValueError("conditions must be a sequence of (time, order, value) triples, "
+                         f"got {conditions!r}") from None
+    if any(len(c) != 3 for c in rows):
+        raise ValueError(f"each condition must be a (time, order, value) triple, got {rows!r}")
+    if len(rows) != n_terms:
+        raise ValueError(f"an {n_terms}-term exponential needs exactly {n_terms} conditions, "
+                         f"got {len(rows)}")
+    times = np.array([c[0] for c in rows], dtype=float)
+    orders = np.array([c[1] for c in rows])
+    values = np.array([c[2] for c in rows], dtype=float)
+    if not np.all(np.isfinite(times)):
+        raise ValueError(f"condition times must be finite [s], got {times.tolist()}")
+    if not np.all(np.isfinite(values)):
+        raise ValueError(f"condition values must be finite, got {values.tolist()}")
+    if not np.all(np.isin(orders, (0, 1, 2))):
+        raise ValueError(f"condition orders must be 0 (position), 1 (rate) or 2 "
+                         f"(acceleration), got {orders.tolist()}")
+    orders = orders.astype(int)
+    tf = float(np.max(times)) if t_final is None else float(t_final)
+    if not np.isfinite(tf) or tf <= 0.0:
+        raise ValueError(f"t_final must be a positive finite time [s], got {t_final!r}")
+    bad = (times < 0.0) | (times > tf)
+    if np.any(bad):
+        raise ValueError(f"condition times must lie in [0, t_final] = [0, {tf:g}] s, "
+                         f"got {times[bad].tolist()}")
+    seen = set()
+    for t, k in zip(times.tolist(), orders.tolist(), strict=True):
+        if (t, k) in seen:
+            raise ValueError(f"duplicate condition: order {k} imposed twice at t = {t:g} s")
+        seen.add((t, k))
+    return times, orders, values, tf
+
+
+def _design_matrix(rate, times, orders, n_terms):
+    A = np.empty((len(times), n_terms))
+    for i, (t, k) in enumerate(zip(times, orders, strict=True)):
+        A[i] = _basis(rate, t, n_terms, k)
+    return A
+
+
+def _solve_refined(A, B, what):
+    """Solve ``A X = B`` (B may be 2-D) by equilibrated LU + extended-precision refinement."""
+    # Row scaling (each condition to unit max-norm), then column scaling.
+    rs = 1.0 / np.max(np.abs(A), axis=1)
+    As = A * rs[:, None]
+    cs = 1.0 / np.max(np.abs(As), axis=0)
+    As = As * cs[None, :]
+    cond = np.linalg.cond(As)
+    if not np.isfinite(cond) or cond > _COND_MAX:
+        raise FitError(f"{what}: the exponential system is numerically singular "
+                       f"(condition number {cond:.3g} after equilibration); move the knots "
+                       "apart, raise the rate or use fewer terms")
+    Bs = np.asarray(B, dtype=float) * (rs[:, None] if np.ndim(B) == 2 else rs)
+    A_ld = As.astype(np.longdouble)
+    B_ld = Bs.astype(np.longdouble)
+    X = np.linalg.solve(As, Bs).astype(np.longdouble)
+    for _ in range(4):
+        R = B_ld - A_ld @ X
+        dX = np.linalg.solve(As, R.astype(float))
+        X = X + dX.astype(np.longdouble)
+        if np.max(np.abs(dX)) <= 1e-18 * max(float(np.max(np.abs(X))), 1e-300):
+            break
+    X = X * (cs[:, None] if np.ndim(B) == 2 else cs)
+    return np.asarray(X, dtype=float), cond
+
+
+@functools.lru_cache(maxsize=64)
+def _unit_gain(rate, knots, n_terms):
+    """Coefficients per unit ``[x0, xf, v0, vf]``: ``a = G @ data``, G shape (N, 4)."""
+    times, orders = _knot_conditions(knots)
+    A = _design_matrix(rate, times, orders, n_terms)
+    # Columns: x0 (row 0), xf (positions at knots 1..), v0 (row 1), vf (rates at knots 1..).
+    E = np.zeros((len(times), 4))
+    E[0, 0] = 1.0
+    E[2::2, 1] = 1.0
+    E[1, 2] = 1.0
+    E[3::2, 3] = 1.0
+    G, cond = _solve_refined(A, E, f"rate={rate:g} 1/s, knots={list(knots)}")
+    G.setflags(write=False)
+    return G, cond
+
+
+def _knot_conditions(knots):
+    times = np.repeat(np.asarray(knots, dtype=float), 2)
+    orders = np.tile([0, 1], len(knots))
+    return times, orders
+
+
+def _check_knots(knots, n_terms, t_final):
+    try:
+        k = np.asarray(knots, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"knots must be a sequence of times [s], got {knots!r}") from None
+    if k.ndim != 1 or k.size < 2:
+        raise ValueError(f"knots must be a 1-D sequence of at least two times [s], got {knots!r}")
+    if not np.all(np.isfinite(k)):
+        raise ValueError(f"knots must be finite [s], got {k.tolist()}")
+    if 2 * k.size != n_terms:
+        raise ValueError(f"{k.size} knots give {2 * k.size} conditions (position and rate at "
+                         f"each); an {n_terms}-term exponential needs exactly {n_terms}")
+    if np.any(np.diff(k) == 0.0):
+        raise ValueError(f"duplicate knots: {k.tolist()}")
+    if np.any(np.diff(k) < 0.0):
+        raise ValueError(f"knots must be increasing, got {k.tolist()}")
+    tf = float(k[-1]) if t_final is None else float(t_final)
+    if not np.isfinite(tf) or k[0] < 0.0 or k[-1] > tf:
+        raise ValueError(f"knots must lie in [0, t_final] = [0, {tf:g}] s, got {k.tolist()}")
+    return tuple(k.tolist())
+
+
+def _fit_tolerance(values, orders, rate):
+    """Scale of the conditions in position units, for the relative residual check."""
+    scale = np.abs(values) / rate ** orders
+    return FIT_RTOL * max(float(np.max(scale)), 1e-300)
+
+
+# ---------------------------------------------------------------------------
+# One reference
+# ---------------------------------------------------------------------------
+
+class ExponentialReference:
+    """A reference ``x(t) = Σ_{n=1..N} a_n exp(−r n t)``, held outside its knots.
+
+    Build it with :meth:`fit` (the thesis's position/rate conditions at
+    knots) or :meth:`from_conditions` (any N conditions); the constructor
+    takes coefficients directly.
+
+    Parameters
+    ----------
+    coefficients : array_like, shape (N,)
+        ``a_1 … a_N`` [unit of x].
+    rate : float
+        Decay rate r [1/s].
+    t_start, t_end : float
+        Interval [s] on which the exponential sum is used; outside it the
+        position is held at ``x(t_start)`` / ``x(t_end)`` with zero rate and
+        acceleration.
+
+    Notes
+    -----
+    Eqs. (4.3)–(4.7) for the positions and (4.8)–(4.17) for the derivatives,
+    ``ẋ = −r Σ n a_n e^(−rnt)``, ``ẍ = r² Σ n² a_n e^(−rnt)`` (with
+    r = 0.5 s⁻¹ for θ, erratum 2 of eqs. 4.16/4.17).
+
+    Examples
+    --------
+    >>> ref = ExponentialReference.fit(x0=0.1, xf=0.0, rate=1.5)
+    >>> bool(abs(ref.position(0.0) - 0.1) < 1e-12), bool(abs(ref.position(0.35)) < 1e-12)
+    (True, True)
+    >>> float(ref.velocity(2.0))  # held beyond the last knot
+    0.0
+    """
+
+    __slots__ = ("_a", "_rate", "_t_start", "_t_end", "_x_start", "_x_end", "cond")
+
+    def __init__(self, coefficients, rate, t_start=0.0, t_end=1.0):
+        a = np.asarray(coefficients, dtype=float)
+        if a.ndim != 1 or a.size < 1:
+            raise ValueError(f"coefficients must be a non-empty 1-D array, got shape {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"coefficients must be finite, got {a.tolist()}")
+        self._rate = _check_rate(rate)
+        t_start, t_end = float(t_start), float(t_end)
+        if not (np.isfinite(t_start) and np.isfinite(t_end)) or not 0.0 <= t_start < t_end:
+            raise ValueError(f"need 0 <= t_start < t_end [s], got t_start={t_start!r}, "
+                             f"t_end={t_end!r}")
+        self._a = a.copy()
+        self._a.setflags(write=False)
+        self._t_start, self._t_end = t_start, t_end
+        self._x_start = float(self._sum(t_start, 0))
+        self._x_end = float(self._sum(t_end, 0))
+        #: Condition number of the equilibrated system (None if not fitted).
+        self.cond = None
+
+    # -- construction -------------------------------------------------------
+    @classmethod
+    def fit(cls, x0, xf, rate, v0=0.0, vf=0.0, knots=THESIS_KNOTS, n_terms=8, t_final=None):
+        """Fit to ``x(t0) = x0, ẋ(t0) = v0`` and ``x = xf, ẋ = vf`` at the other knots.
+
+        Parameters
+        ----------
+        x0, xf : float
+            Initial and final position [unit of x, e.g. m or rad].
+        rate : float
+            Decay rate r [1/s] (thesis: 1.5 for z1, z2, z3, y1 and 0.5 for θ).
+        v0, vf : float, default 0
+            Initial and final rate [unit/s].
+        knots : sequence of float, default (0, 0.35, 0.65, 1)
+            Increasing knot times [s]; the first carries the initial state,
+            the others the final one. Two conditions per knot, so
+            ``2 len(knots)`` must equal ``n_terms``.
+        n_terms : int, default 8
+            Number of exponential terms N.
+        t_final : float, optional
+            Horizon [s]; knots must lie in ``[0, t_final]`` (default: the last
+            knot).
+
+        Returns
+        -------
+        ExponentialReference
+
+        Raises
+        ------
+        ValueError
+            Duplicate, unsorted, negative or non-finite knots, knots beyond
+            ``t_final``, a number of conditions different from ``n_terms``,
+            non-finite data.
+        FitError
+            The system is numerically singular or the conditions do not hold
+            to :data:`FIT_RTOL` after the solve.
+
+        Notes
+        -----
+        Section 4.2: for each displacement the pairs ``(0, x0), (0.35, xf),
+        (0.65, xf), (1, xf)`` and the corresponding zero rates.
+        """
+        n_terms = _check_n_terms(n_terms)
+        r = _check_rate(rate)
+        knots = _check_knots(knots, n_terms, t_final)
+        data = np.array([x0, xf, v0, vf], dtype=float)
+        if not np.all(np.isfinite(data)):
+            raise ValueError(f"x0, xf, v0, vf must be finite, got x0={x0!r}, xf={xf!r}, "
+                             f"v0={v0!r}, vf={vf!r}")
+        times, orders = _knot_conditions(knots)
+        values = np.where(orders == 0, data[1], data[3])
+        values[0], values[1] = data[0], data[2]
+        G, cond = _unit_gain(r, knots, n_terms)
+        ref = cls(G @ data, r, t_start=knots[0], t_end=knots[-1])
+        ref.cond = cond
+        if not ref._holds(times, orders, values):
+            # Direct refined solve on this right-hand side before giving up.
+            A = _design_matrix(r, times, orders, n_terms)
+            a, cond = _solve_refined(A, values, "ExponentialReference.fit")
+            ref = cls(a, r, t_start=knots[0], t_end=knots[-1])
+            ref.cond = cond
+            ref._verify(times, orders, values)
+        return ref
+
+    @classmethod
+    def from_conditions(cls, rate, conditions, n_terms=8, t_final=None):
+        """Fit to N arbitrary conditions ``(time [s], order, value)``.
+
+        Parameters
+        ----------
+        rate : float
+            Decay rate r [1/s].
+        conditions : sequence of (float, int, float)
+            ``order`` 0 imposes the position, 1 the rate, 2 the acceleration
+            at ``time``.
+        n_terms : int, default 8
+            Number of terms N; exactly N conditions are required.
+        t_final : float, optional
+            Horizon [s]; condition times must lie in ``[0, t_final]``
+            (default: the latest condition time).
+
+        Returns
+        -------
+        ExponentialReference
+            Held outside ``[min time, max time]``.
+
+        Examples
+        --------
+        >>> ref = ExponentialReference.from_conditions(
+        ...     2.0, [(0.0, 0, 1.0), (0.5, 0, 0.2)], n_terms=2)
+        >>> round(float(ref.position(0.5)), 12)
+        0.2
+        """
+        n_terms = _check_n_terms(n_terms)
+        r = _check_rate(rate)
+        times, orders, values, _ = _check_conditions(conditions, n_terms, t_final)
+        if np.ptp(times) == 0.0:
+            raise ValueError("conditions must span more than one time instant, got all at "
+                             f"t = {times[0]:g} s")
+        A = _design_matrix(r, times, orders, n_terms)
+        a, cond = _solve_refined(A, values, "ExponentialReference.from_conditions")
+        ref = cls(a, r, t_start=float(times.min()), t_end=float(times.max()))
+        ref.cond = cond
+        ref._verify(times, orders, values)
+        return ref
+
+    def _holds(self, times, orders, values):
+        got = np.array([self.evaluate(t, k, hold=False) for t, k in
+                        zip(times, orders, strict=True)])
+        err = np.abs(got - values) / self._rate ** orders
+        return bool(np.max(err) <= _fit_tolerance(values, orders, self._rate))
+
+    def _verify(self, times, orders, values):
+        if not self._holds(times, orders, values):
+            got = np.array([self.evaluate(t, k, hold=False) for t, k in
+                            zip(times, orders, strict=True)])
+            raise FitError(
+                "exponential reference does not meet its conditions to "
+                f"{FIT_RTOL:g} relative after the solve (rate={self._rate:g} 1/s, "
+                f"condition number {self.cond:.3g}); residuals {(got - values).tolist()}")
+
+    # -- properties ---------------------------------------------------------
+    @property
+    def coefficients(self) -> np.ndarray:
+        """Coefficients ``a_1 … a_N`` [unit of x] (read-only copy)."""
+        return self._a.copy()
+
+    @property
+    def rate(self) -> float:
+        """Decay rate r [1/s]."""
+        return self._rate
+
+    @property
+    def n_terms(self) -> int:
+        """Number of terms N."""
+        return self._a.size
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        """``(t_start, t_end)`` [s]: where the exponential sum is used."""
+        return (self._t_start, self._t_end)
+
+    @property
+    def initial(self) -> float:
+        """Position at ``t_start``."""
+        return self._x_start
+
+    @property
+    def final(self) -> float:
+        """Position at ``t_end``, held afterwards."""
+        return self._x_end
+
+    # -- evaluation ---------------------------------------------------------
+    def _sum(self, t, order):
+        return _basis(self._rate, t, self._a.size, order) @ self._a
+
+    def evaluate(self, t, order=0, hold=True):
+        """Position (order 0), rate (1) or acceleration (2) at times ``t``.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Times [s].
+        order : {0, 1, 2}
+            Derivative order.
+        hold : bool, default True
+            Hold the end values outside ``[t_start, t_end]`` (zero
+            derivatives there); False returns the bare exponential sum.
+
+        Returns
+        -------
+        float or numpy.ndarray
+            Same shape as ``t``.
+        """
+        if order not in (0, 1, 2):
+            raise ValueError(f"order must be 0, 1 or 2, got {order!r}")
+        t = np.asarray(t, dtype=float)
+        if not np.all(np.isfinite(t)):
+            raise ValueError("times t must be finite [s]")
+        out = self._sum(t, order)
+        if hold:
+            before, after = t < self._t_start, t > self._t_end
+            if order == 0:
+                out = np.where(before, self._x_start, np.where(after, self._x_end, out))
+            else:
+                out = np.where(before | after, 0.0, out)
+        return out[()] if out.ndim == 0 else out
+
+    def position(self, t, hold=True):
+        """Position x(t) [unit of x], eqs. (4.3)–(4.7)."""
+        return self.evaluate(t, 0, hold)
+
+    def velocity(self, t, hold=True):
+        """Rate ẋ(t) [unit/s], eqs. (4.8), (4.10), (4.12), (4.14), (4.16)."""
+        return self.evaluate(t, 1, hold)
+
+    def acceleration(self, t, hold=True):
+        """Acceleration ẍ(t) [unit/s²], eqs. (4.9), (4.11), (4.13), (4.15), (4.17)."""
+        return self.evaluate(t, 2, hold)
+
+    __call__ = position
+
+    def __repr__(self):
+        return (f"ExponentialReference(rate={self._rate:g} 1/s, n_terms={self.n_terms}, "
+                f"interval=[{self._t_start:g}, {self._t_end:g}] s, "
+                f"x: {self._x_start:.6g} -> {self._x_end:.6g})")
+
+
+# ---------------------------------------------------------------------------
+# The five references of the arm
+# ---------------------------------------------------------------------------
+
+def _as_state(name, value):
+    v = np.asarray(value, dtype=float)
+    if v.shape != (5,):
+        raise ValueError(f"{name} must have shape (5,) [m, m, m, m, rad], got shape {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f"{name} must be finite, got {v.tolist()}")
+    return v
+
+
+def _as_rates(rates):
+    if rates is None:
+        return THESIS_RATES
+    r = np.broadcast_to(np.asarray(rates, dtype=float), (5,))
+    return tuple(_check_rate(x) for x in r)
+
+
+def _endpoints(p, z0, model, initial, final):
+    if model not in ("linear", "nonlinear"):
+        raise ValueError(f"model must be 'linear' or 'nonlinear', got {model!r}")
+    if not np.isfinite(z0):
+        raise ValueError(f"z0 must be finite [m], got {z0!r}")
+    if initial is None or final is None:
+        if not isinstance(p, ArmParameters):
+            raise TypeError(f"p must be ArmParameters, got {type(p).__name__}")
+        if model == "linear":
+            eq = equilibrium
+        else:
+            from .nonlinear import nonlinear_equilibrium as eq
+    q0 = eq(p, z0=z0) if initial is None else _as_state("initial", initial)
+    qf = eq(p) if final is None else _as_state("final", final)
+    return q0, qf
+
+
+@dataclass(frozen=True)
+class ReferenceTrajectories:
+    """The five references ``z1, z2, z3, y1, θ`` of the arm.
+
+    Attributes
+    ----------
+    references : tuple of ExponentialReference
+        One per degree of freedom, in :data:`armctl.model.DOFS` order.
+    initial, final : numpy.ndarray, shape (5,)
+        Start and target displacements [m, m, m, m, rad] (absolute, θ from θ̃).
+    z0 : float
+        Excitation [m] that defined the initial equilibrium (informative
+        when ``initial`` was given explicitly).
+    model : str
+        "linear" (eqs. 3.51/3.52) or "nonlinear" (equilibria of eq. 3.43).
+    knots : tuple of float
+        Knot times [s].
+    """
+
+    references: tuple
+    initial: np.ndarray
+    final: np.ndarray
+    z0: float
+    model: str
+    knots: tuple
+
+    @property
+    def rates(self) -> np.ndarray:
+        """Decay rates r [1/s], shape (5,)."""
+        return np.array([r.rate for r in self.references])
+
+    @property
+    def coefficients(self) -> np.ndarray:
+        """Coefficients, shape (5, N) (rows A, B, C, D, E of eqs. 4.3–4.7)."""
+        return np.stack([r.coefficients for r in self.references])
+
+    @property
+    def t_end(self) -> float:
+        """Last knot [s]; the references are held afterwards."""
+        return float(self.knots[-1])
+
+    def position(self, t, hold=True) -> np.ndarray:
+        """Reference displacements q(t), shape ``(5,) + shape(t)`` [m, rad]."""
+        return np.stack([r.position(t, hold) for r in self.references])
+
+    def velocity(self, t, hold=True) -> np.ndarray:
+        """Reference rates q̇(t), shape ``(5,) + shape(t)`` [m/s, rad/s]."""
+        return np.stack([r.velocity(t, hold) for r in self.references])
+
+    def acceleration(self, t, hold=True) -> np.ndarray:
+        """Reference accelerations q̈(t), shape ``(5,) + shape(t)`` [m/s², rad/s²]."""
+        return np.stack([r.acceleration(t, hold) for r in self.references])
+
+    def states(self, t, hold=True):
+        """``(q, q̇, q̈)`` at times ``t``, each shape ``(5,) + shape(t)``."""
+        return self.position(t, hold), self.velocity(t, hold), self.acceleration(t, hold)
+
+    def __getitem__(self, name) -> ExponentialReference:
+        """Reference of one degree of freedom by name ("z1" … "theta") or index."""
+        if isinstance(name, str):
+            if name not in DOFS:
+                raise KeyError(f"unknown degree of freedom {name!r}; expected one of {DOFS}")
+            name = DOFS.index(name)
+        return self.references[name]
+
+    def __len__(self):
+        return len(self.references)
+
+    def __str__(self):
+        lines = [f"Reference trajectories ({self.model} equilibria, z0 = {self.z0:g} m, "
+                 f"knots {list(self.knots)} s)"]
+        for d, r, a, b in zip(DOFS, self.references, self.initial, self.final, strict=True):
+            u = DOF_UNITS[d]
+            lines.append(f"  {d:>5}: {a:+.6f} -> {b:+.6f} [{u}], r = {r.rate:g} 1/s")
+        return "\n".join(lines)
+
+
+def reference_trajectories(p, z0=0.15, model="linear", initial=None, final=None, rates=None,
+                           knots=THESIS_KNOTS, n_terms=8) -> ReferenceTrajectories:
+    """The five exponential references from the z0 equilibrium to the unforced one.
+
+    Parameters
+    ----------
+    p : ArmParameters
+        Arm parameters defining the equilibria (ignored for an endpoint given
+        explicitly).
+    z0 : float, default 0.15
+        Excitation [m] under which the arm rests before t = 0.
+    model : {"linear", "nonlinear"}
+        Which equilibria: ``K⁻¹F`` of the linear model (eqs. 3.51, 3.52) or
+        the static solutions of the nonlinear eq. (3.43).
+    initial, final : array_like, shape (5,), optional
+        Override the start / target displacements [m, m, m, m, rad]
+        (absolute, θ from θ̃), e.g. a patient's measured initial state.
+    rates : float or array_like, shape (5,), optional
+        Decay rates r [1/s]; default (1.5, 1.5, 1.5, 1.5, 0.5) (eqs. 4.3–4.7).
+    knots : sequence of float, default (0, 0.35, 0.65, 1)
+        Knot times [s] (section 4.2).
+    n_terms : int, default 8
+        Terms per exponential.
+
+    Returns
+    -------
+    ReferenceTrajectories
+
+    Notes
+    -----
+    Section 4.2: zero initial and final rates, the final displacement imposed
+    at 0.35, 0.65 and 1 s.
+
+    Examples
+    --------
+    >>> refs = reference_trajectories(ArmParameters.thesis(), z0=0.15)
+    >>> q = refs.position([0.0, 0.35, 2.0])
+    >>> q.shape
+    (5, 3)
+    >>> bool(np.allclose(q[:, 1], refs.final, atol=1e-9))
+    True
+    """
+    q0, qf = _endpoints(p, z0, model, initial, final)
+    rates = _as_rates(rates)
+    refs = tuple(ExponentialReference.fit(a, b, r, knots=knots, n_terms=n_terms)
+                 for a, b, r in zip(q0, qf, rates, strict=True))
+    return ReferenceTrajectories(references=refs, initial=q0, final=qf, z0=float(z0),
+                                 model=model, knots=tuple(float(k) for k in knots))
+
+
+# ---------------------------------------------------------------------------
+# Many references at once (Monte Carlo)
+# ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ReferenceBatch:
+    """References of many arms at once: coefficients shape (n, 5, N).
+
+    Built by :func:`reference_batch`. Evaluation returns arrays of shape
+    ``(n, 5) + shape(t)``; the references are held beyond the last knot and
+    before the first, like :class:`ExponentialReference`.
+    """
+
+    coefficients: np.ndarray
+    rates: np.ndarray
+    initial: np.ndarray
+    final: np.ndarray
+    knots: tuple
+
+    def __len__(self):
+        return self.coefficients.shape[0]
+
+    def _eval(self, t, order, hold):
+        if order not in (0, 1, 2):
+            raise ValueError(f"order must be 0, 1 or 2, got {order!r}")
+        t = np.asarray(t, dtype=float)
+        if not np.all(np.isfinite(t)):
+            raise ValueError("times t must be finite [s]")
+        N = self.coefficients.shape[-1]
+        out = np.empty((len(self), 5) + t.shape)
+        for r in np.unique(self.rates):
+            idx = np.flatnonzero(self.rates == r)
+            basis = _basis(r, t, N, order)                     # t.shape + (N,)
+            out[:, idx] = np.einsum("...n,idn->id...", basis, self.coefficients[:, idx])
+        if hold:
+            t0, tf = self.knots[0], self.knots[-1]
+            before = np.broadcast_to(t < t0, out.shape)
+            after = np.broadcast_to(t > tf, out.shape)
+            if order == 0:
+                ext = (slice(None), slice(None)) + (None,) * t.ndim
+                out = np.where(before, self.initial[ext], np.where(after, self.final[ext], out))
+            else:
+                out = np.where(before | after, 0.0, out)
+        return out
+
+    def position(self, t, hold=True) -> np.ndarray:
+        """Reference displacements, shape ``(n, 5) + shape(t)`` [m, rad]."""
+        return self._eval(t, 0, hold)
+
+    def velocity(self, t, hold=True) -> np.ndarray:
+        """Reference rates, shape ``(n, 5) + shape(t)`` [m/s, rad/s]."""
+        return self._eval(t, 1, hold)
+
+    def acceleration(self, t, hold=True) -> np.ndarray:
+        """Reference accelerations, shape ``(n, 5) + shape(t)`` [m/s², rad/s²]."""
+        return self._eval(t, 2, hold)
+
+    def states(self, t, hold=True):
+        """``(q, q̇, q̈)``, each shape ``(n, 5) + shape(t)``."""
+        return self.position(t, hold), self.velocity(t, hold), self.acceleration(t, hold)
+
+    def __getitem__(self, i) -> ReferenceTrajectories:
+        """The references of arm ``i`` as :class:`ReferenceTrajectories`."""
+        refs = tuple(ExponentialReference(self.coefficients[i, d], self.rates[d],
+                                          t_start=self.knots[0], t_end=self.knots[-1])
+                     for d in range(5))
+        return ReferenceTrajectories(references=refs, initial=self.initial[i].copy(),
+                                     final=self.final[i].copy(), z0=float("nan"),
+                                     model="batch", knots=self.knots)
+
+
+def reference_batch(initial, final, rates=None, knots=THESIS_KNOTS,
+                    n_terms=8) -> ReferenceBatch:
+    """Fit the references of many arms in one vectorised step.
+
+    Parameters
+    ----------
+    initial, final : array_like, shape (n, 5) or (5,)
+        Start and target displacements [m, m, m, m, rad] of each arm (a
+        single row broadcasts against the other).
+    rates : float or array_like, shape (5,), optional
+        Decay rates r [1/s]; default (1.5, 1.5, 1.5, 1.5, 0.5).
+    knots : sequence of float, default (0, 0.35, 0.65, 1)
+        Knot times [s].
+    n_terms : int, default 8
+        Terms per exponential.
+
+    Returns
+    -------
+    ReferenceBatch
+
+    Notes
+    -----
+    The fit is linear in the data: with zero end rates the coefficients are
+    ``x0 g0 + xf gf`` with two unit solutions per rate, solved once (and
+    cached) with the same refined solver as :meth:`ExponentialReference.fit`;
+    every fit's conditions are then checked to :data:`FIT_RTOL`.
+
+    Examples
+    --------
+    >>> from armctl.model import equilibrium
+    >>> p = ArmParameters.thesis()
+    >>> q0 = np.stack([equilibrium(p, z0=z) for z in (0.05, 0.15, 0.25)])
+    >>> batch = reference_batch(q0, equilibrium(p))
+    >>> batch.position(np.linspace(0, 1, 11)).shape
+    (3, 5, 11)
+    """
+    n_terms = _check_n_terms(n_terms)
+    knots = _check_knots(knots, n_terms, None)
+    rates = np.array(_as_rates(rates))
+    q0 = np.atleast_2d(np.asarray(initial, dtype=float))
+    qf = np.atleast_2d(np.asarray(final, dtype=float))
+    try:
+        q0, qf = np.broadcast_arrays(q0, qf)
+    except ValueError:
+        raise ValueError(f"initial and final must broadcast to (n, 5), got shapes "
+                         f"{q0.shape} and {qf.shape}") from None
+    if q0.ndim != 2 or q0.shape[1] != 5:
+        raise ValueError(f"initial and final must have shape (n, 5), got {q0.shape}")
+    if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(qf))):
+        raise ValueError("initial and final must be finite")
+    coef = np.empty(q0.shape + (n_terms,))
+    times, orders = _knot_conditions(knots)
+    for d in range(5):
+        G, _ = _unit_gain(float(rates[d]), knots, n_terms)
+        coef[:, d] = q0[:, d, None] * G[:, 0] + qf[:, d, None] * G[:, 1]
+        # Verify every fit at the knots (positions and rates).
+        A = _design_matrix(float(rates[d]), times, orders, n_terms)
+        got = coef[:, d] @ A.T                                    # (n, 2K)
+        want = np.where(orders == 0, qf[:, d, None], 0.0)
+        want[:, 0] = q0[:, d]
+        err = np.abs(got - want) / rates[d] ** orders
+        tol = FIT_RTOL * np.maximum(np.max(np.abs(want), axis=1), 1e-300)
+        bad = np.flatnonzero(np.max(err, axis=1) > tol)
+        for i in bad:   # rare: refit individually (raises FitError if impossible)
+            coef[i, d] = ExponentialReference.fit(q0[i, d], qf[i, d], rates[d], knots=knots,
+                                                  n_terms=n_terms).coefficients
+    return ReferenceBatch(coefficients=coef, rates=rates, initial=q0.copy(), final=qf.copy(),
+                          knots=knots)
