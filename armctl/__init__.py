@@ -23,6 +23,9 @@ from .model import (
 from .linear import linear_matrices, linear_system
 from .nonlinear import EquilibriumError, nonlinear_equilibrium, nonlinear_system
 
+# -- frequency response and modes (issue 6) ------------------------------------
+from .frequency import ModalTable, Mode, Transmissibility, modal_table, transmissibility
+
 __all__ = [
     "__version__",
     # parameters
@@ -31,4 +34,6 @@ __all__ = [
     "model", "DOFS", "mass_matrix", "damping_matrix", "stiffness_matrix", "load_vector",
     "input_matrix", "equilibrium", "linear_matrices", "linear_system", "nonlinear_system",
     "nonlinear_equilibrium", "EquilibriumError",
+    # frequency response
+    "transmissibility", "Transmissibility", "modal_table", "ModalTable", "Mode",
 ]

@@ -1,0 +1,511 @@
+"""Frequency response of the linear arm: transmissibility and modes.
+
+The base excitation enters eq. (3.50) as ``k1 z0 + c1 ż0`` in the hand row.
+For a frequency response ż0 is not a second, independent input: it is
+``s·z0``. :func:`transmissibility` folds the two columns of
+:func:`armctl.linear.linear_system` into one proper SISO system per degree of
+freedom, ``G(s) = G_z0(s) + s·G_dz0(s)``; the elbow torque T enters row 5 of
+eq. (4.2). :func:`modal_table` lists the natural frequencies, damping ratios
+and the degree of freedom that dominates each mode.
+
+Computing code never plots; :meth:`Transmissibility.plot` and
+:meth:`ModalTable.plot` draw with python-control's ``bode_plot`` and
+matplotlib.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import control
+import numpy as np
+
+from .linear import linear_system
+from .model import DOF_UNITS, DOFS, mass_matrix
+from .params import ArmParameters
+
+__all__ = [
+    "Transmissibility",
+    "Mode",
+    "ModalTable",
+    "transmissibility",
+    "modal_table",
+    "fold_rate_input",
+]
+
+#: Default frequency band of the Bode plots and peak search [Hz].
+DEFAULT_BAND_HZ = (0.1, 1000.0)
+
+
+def _check_params(p):
+    if not isinstance(p, ArmParameters):
+        raise TypeError(f"p must be ArmParameters, got {type(p).__name__}")
+    return p
+
+
+def fold_rate_input(sys: control.StateSpace, signal: str, rate: str,
+                    name: str | None = None) -> control.StateSpace:
+    """Merge an input and the input carrying its time derivative into one.
+
+    For ``y = G_u(s) u + G_du(s) du`` with ``du = s·u`` this returns the state
+    space of ``G(s) = G_u(s) + s·G_du(s)``, with the single input ``signal``.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        Continuous-time system with named inputs ``signal`` and ``rate``.
+    signal, rate : str
+        Names of the input ``u`` and of the input carrying ``du/dt``.
+    name : str, optional
+        Name of the returned system.
+
+    Returns
+    -------
+    control.StateSpace
+        Same states and outputs, one input ``signal``.
+
+    Raises
+    ------
+    ValueError
+        If an input name is unknown, the system is discrete-time, or the rate
+        input has a direct feedthrough (``s·D`` would be improper).
+
+    Notes
+    -----
+    With ``s (sI − A)⁻¹ = I + A (sI − A)⁻¹``,
+    ``s C (sI − A)⁻¹ b = C b + C (sI − A)⁻¹ A b``, so the folded system is
+    ``(A, b_u + A b_du, C, d_u + C b_du)`` -- exact and proper whenever
+    ``d_du = 0``. For the arm the rate input ``dz0`` enters the velocity
+    equation of the hand, ``C b_du = 0`` (positions are the outputs), so the
+    folded system is strictly proper.
+
+    Examples
+    --------
+    >>> import control
+    >>> sys = control.ss([[0, 1], [-4, -1]], [[0, 0], [4, 1]], [[1, 0]], [[0, 0]],
+    ...                  inputs=["u", "du"], outputs=["y"])
+    >>> g = fold_rate_input(sys, "u", "du")
+    >>> complex(g(2j))  # (4 + s) / (s² + s + 4) at s = 2j
+    (1-2j)
+    """
+    if not isinstance(sys, control.StateSpace):
+        raise TypeError(f"sys must be control.StateSpace, got {type(sys).__name__}")
+    if not sys.isctime():
+        raise ValueError("fold_rate_input needs a continuous-time system, got dt="
+                         f"{sys.dt!r}")
+    names = list(sys.input_labels)
+    for label, value in (("signal", signal), ("rate", rate)):
+        if value not in names:
+            raise ValueError(f"{label}={value!r} is not an input of the system; inputs: {names}")
+    iu, idu = names.index(signal), names.index(rate)
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    if np.any(D[:, idu] != 0.0):
+        raise ValueError(f"input {rate!r} has a direct feedthrough D={D[:, idu]!r}; "
+                         "s·D is improper")
+    b = B[:, [iu]] + A @ B[:, [idu]]
+    d = D[:, [iu]] + C @ B[:, [idu]]
+    return control.ss(A, b, C, d, inputs=[signal], outputs=list(sys.output_labels),
+                      states=list(sys.state_labels), name=name)
+
+
+def _relative_degree(sys: control.StateSpace, tol: float = 1e-10) -> int:
+    """Relative degree of a SISO state space from its Markov parameters.
+
+    The state matrix is balanced first (``scipy.linalg.matrix_balance``, a
+    diagonal similarity, which leaves the Markov parameters unchanged) so that
+    ``||A||`` is close to the spectral radius; ``C A^(r-1) B`` then counts as
+    zero below ``tol·||C|| ||B|| ||A||^(r-1)``.
+    """
+    from scipy.linalg import matrix_balance
+
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    if abs(D[0, 0]) > 0.0:
+        return 0
+    A, T = matrix_balance(A, permute=False)
+    scale = np.diag(T)
+    B = B / scale[:, None]
+    C = C * scale[None, :]
+    nA = max(np.linalg.norm(A, 2), 1e-300)
+    nB, nC = np.linalg.norm(B), np.linalg.norm(C)
+    v = B.copy()
+    for r in range(1, A.shape[0] + 1):
+        markov = float((C @ v)[0, 0])
+        if abs(markov) > tol * nC * nB * nA ** (r - 1):
+            return r
+        v = A @ v
+    return A.shape[0] + 1  # numerically zero transfer function
+
+
+def _markov(sys: control.StateSpace, r: int) -> float:
+    """The Markov parameter ``C A^(r-1) B`` (the 1/s^r coefficient at high frequency)."""
+    A, B, C = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C))
+    return float((C @ np.linalg.matrix_power(A, r - 1) @ B)[0, 0])
+
+
+def _evaluate(sys: control.StateSpace, frequency_hz) -> np.ndarray:
+    """Complex gain of a SISO state space at ``frequency_hz`` [Hz] (batched solve)."""
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
+    s = 2j * np.pi * f
+    lhs = s[:, None, None] * np.eye(A.shape[0]) - A
+    x = np.linalg.solve(lhs, np.broadcast_to(B.astype(complex), (f.size,) + B.shape))
+    return (C @ x)[:, 0, 0] + D[0, 0]
+
+
+def _peak(sys: control.StateSpace, band_hz=DEFAULT_BAND_HZ, num: int = 2000):
+    """Largest gain of a SISO system over a band and its frequency [Hz]."""
+    from scipy.optimize import minimize_scalar
+
+    f = np.geomspace(band_hz[0], band_hz[1], num)
+    mag = np.abs(_evaluate(sys, f))
+    i = int(np.argmax(mag))
+    lo, hi = f[max(i - 1, 0)], f[min(i + 1, num - 1)]
+    if 0 < i < num - 1:
+        res = minimize_scalar(lambda x: -abs(_evaluate(sys, x)[0]),
+                              bounds=(lo, hi), method="bounded",
+                              options={"xatol": 1e-9 * hi})
+        if -res.fun >= mag[i]:
+            return float(-res.fun), float(res.x)
+    return float(mag[i]), float(f[i])
+
+
+@dataclass(frozen=True, eq=False)
+class Transmissibility:
+    """Transfer functions of the linear arm, one SISO system per DOF.
+
+    Attributes
+    ----------
+    params : ArmParameters
+        The arm the systems were built for.
+    base : dict of str to control.StateSpace
+        ``base[dof]`` is the transmissibility from the base excitation z0
+        to ``dof`` with ż0 = s·z0 folded in [m/m] (θ: [rad/m]).
+    torque : dict of str to control.StateSpace
+        ``torque[dof]`` is the response of ``dof`` to the elbow torque T
+        [m/(N·m)] (θ: [rad/(N·m)]).
+
+    Notes
+    -----
+    All systems share the ten states of :func:`armctl.linear_system`; the
+    outputs are deviations from the equilibrium (eq. 3.52), so the DC gains
+    are the static sensitivities ∂q/∂z0 and ∂q/∂T of eq. (3.51).
+    """
+
+    params: ArmParameters
+    base: dict = field(repr=False)
+    torque: dict = field(repr=False)
+
+    @property
+    def torque_to_theta(self) -> control.StateSpace:
+        """Elbow-angle response to the elbow torque, θ/T [rad/(N·m)]."""
+        return self.torque["theta"]
+
+    @staticmethod
+    def units(dof: str, source: str = "z0") -> str:
+        """Unit of the gain from ``source`` (``"z0"`` or ``"T"``) to ``dof``."""
+        if source not in ("z0", "T"):
+            raise ValueError(f"source must be 'z0' or 'T', got {source!r}")
+        denominator = "m" if source == "z0" else "(N·m)"
+        return f"{DOF_UNITS[dof]}/{denominator}"
+
+    def _systems(self, source):
+        if source == "z0":
+            return self.base
+        if source == "T":
+            return self.torque
+        raise ValueError(f"source must be 'z0' or 'T', got {source!r}")
+
+    def dc_gain(self, source: str = "z0") -> dict[str, float]:
+        """Static gains from ``source`` to every DOF (eq. 3.51 sensitivities)."""
+        return {dof: float(np.real(control.dcgain(sys)))
+                for dof, sys in self._systems(source).items()}
+
+    def relative_degree(self, source: str = "z0") -> dict[str, int]:
+        """Relative degree of each transfer function (high-frequency roll-off
+        is ``20·r`` dB per decade)."""
+        return {dof: _relative_degree(sys) for dof, sys in self._systems(source).items()}
+
+    def high_frequency_gain(self, source: str = "z0") -> dict[str, float]:
+        """Leading coefficient ``g`` of the asymptote ``G(s) ≈ g / s^r`` as s → ∞."""
+        out = {}
+        for dof, sys in self._systems(source).items():
+            out[dof] = _markov(sys, _relative_degree(sys))
+        return out
+
+    def peaks(self, source: str = "z0", band_hz=DEFAULT_BAND_HZ) -> dict[str, dict]:
+        """Resonant peak of each gain over ``band_hz`` [Hz].
+
+        Returns
+        -------
+        dict
+            ``{dof: {"gain": |G|max, "frequency_hz": f [Hz]}}``; a gain that
+            only falls with frequency peaks at the lower band edge.
+        """
+        out = {}
+        for dof, sys in self._systems(source).items():
+            gain, f = _peak(sys, band_hz)
+            out[dof] = {"gain": gain, "frequency_hz": f}
+        return out
+
+    def frequency_response(self, frequency_hz, source: str = "z0") -> dict[str, np.ndarray]:
+        """Complex gains at the frequencies ``frequency_hz`` [Hz]."""
+        f = np.asarray(frequency_hz, dtype=float)
+        return {dof: _evaluate(sys, f).reshape(f.shape)
+                for dof, sys in self._systems(source).items()}
+
+    def to_dict(self, band_hz=DEFAULT_BAND_HZ) -> dict:
+        """JSON-ready summary: DC gains, peaks, relative degrees, units."""
+        out = {}
+        for source in ("z0", "T"):
+            dc = self.dc_gain(source)
+            pk = self.peaks(source, band_hz)
+            rd = self.relative_degree(source)
+            hf = self.high_frequency_gain(source)
+            out[source] = {dof: {"dc_gain": dc[dof], "peak_gain": pk[dof]["gain"],
+                                 "peak_frequency_hz": pk[dof]["frequency_hz"],
+                                 "relative_degree": rd[dof],
+                                 "high_frequency_coefficient": hf[dof],
+                                 "unit": self.units(dof, source)}
+                           for dof in DOFS}
+        return {"band_hz": list(band_hz), "from_z0": out["z0"], "from_T": out["T"]}
+
+    def __str__(self):
+        lines = ["Transmissibility z0 -> DOF (ż0 = s·z0 folded in)",
+                 f"{'dof':>6} {'DC gain':>12} {'peak gain':>12} {'peak [Hz]':>10} "
+                 f"{'rel.deg':>7}  unit"]
+        pk = self.peaks("z0")
+        dc = self.dc_gain("z0")
+        rd = self.relative_degree("z0")
+        for dof in DOFS:
+            lines.append(f"{dof:>6} {dc[dof]:12.5g} {pk[dof]['gain']:12.5g} "
+                         f"{pk[dof]['frequency_hz']:10.4g} {rd[dof]:7d}  "
+                         f"[{self.units(dof, 'z0')}]")
+        t = self.torque_to_theta
+        lines.append(f"T -> theta: DC gain {float(np.real(control.dcgain(t))):.5g} "
+                     f"[rad/(N·m)], relative degree {_relative_degree(t)}")
+        return "\n".join(lines)
+
+    def plot(self, source: str = "z0", dofs=None, band_hz=DEFAULT_BAND_HZ, **kwargs):
+        """Bode plot of the gains from ``source`` with ``control.bode_plot``.
+
+        Parameters
+        ----------
+        source : {"z0", "T"}
+            Excitation: base displacement or elbow torque.
+        dofs : sequence of str, optional
+            DOFs to draw; all five by default (``["theta"]`` is a good
+            choice for ``source="T"``).
+        band_hz : (float, float)
+            Frequency band [Hz].
+        **kwargs
+            Passed to ``control.bode_plot``.
+
+        Returns
+        -------
+        control.ControlPlot
+        """
+        systems = self._systems(source)
+        dofs = list(DOFS) if dofs is None else list(dofs)
+        for dof in dofs:
+            if dof not in systems:
+                raise ValueError(f"unknown dof {dof!r}; choose from {list(DOFS)}")
+        omega_limits = (2 * np.pi * band_hz[0], 2 * np.pi * band_hz[1])
+        responses = [control.frequency_response(systems[dof], omega_limits=omega_limits,
+                                                omega_num=kwargs.pop("omega_num", 800))
+                     for dof in dofs]
+        kwargs.setdefault("Hz", True)
+        kwargs.setdefault("dB", True)
+        labels = [f"{source} → {dof} [{self.units(dof, source)}]" for dof in dofs]
+        return control.bode_plot(responses, label=labels, **kwargs)
+
+
+def transmissibility(p: ArmParameters) -> Transmissibility:
+    """Transfer functions from the base excitation and the elbow torque.
+
+    Parameters
+    ----------
+    p : ArmParameters
+        Arm parameters.
+
+    Returns
+    -------
+    Transmissibility
+        ``.base[dof]``: z0 → dof with ż0 = s·z0 folded in;
+        ``.torque[dof]``: T → dof; ``.torque_to_theta``: T → θ.
+
+    Notes
+    -----
+    Built from :func:`armctl.linear_system` (eq. 3.50, with T in row 5 as
+    in eq. 4.2): the excitation appears as ``k1 z0 + c1 ż0`` in the hand
+    row, so ``G(s) = (M s² + C s + K)⁻¹ e1 (k1 + c1 s)``, folded exactly by
+    :func:`fold_rate_input`. The hand's transmissibility has relative
+    degree 1 (the damper c1 passes ż0 straight to the hand's acceleration),
+    the forearm's 2, and the elbow's three DOFs 3.
+
+    Examples
+    --------
+    >>> tr = transmissibility(ArmParameters.thesis())
+    >>> tr.relative_degree()
+    {'z1': 1, 'z2': 2, 'z3': 3, 'y1': 3, 'theta': 3}
+    """
+    p = _check_params(p)
+    sys = linear_system(p)
+    folded = fold_rate_input(sys, "z0", "dz0", name="z0_to_q")
+    base = {dof: folded[i, 0] for i, dof in enumerate(DOFS)}
+    torque = {dof: sys[i, list(sys.input_labels).index("T")] for i, dof in enumerate(DOFS)}
+    for dof in DOFS:
+        base[dof].name = f"z0_to_{dof}"
+        torque[dof].name = f"T_to_{dof}"
+    return Transmissibility(params=p, base=base, torque=torque)
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One vibration mode of the linear arm.
+
+    Attributes
+    ----------
+    pole : complex
+        Eigenvalue of the state matrix [1/s] (the one with Im ≥ 0 of a pair).
+    natural_frequency : float
+        Undamped natural frequency ``|pole| / 2π`` [Hz].
+    damping_ratio : float
+        ``−Re(pole) / |pole|`` [-] (1 for a real pole).
+    damped_frequency : float
+        ``Im(pole) / 2π`` [Hz] (0 for a real pole).
+    oscillatory : bool
+        True for a complex pair.
+    dominant_dof : str
+        DOF with the largest share of the mode's kinetic energy.
+    participation : dict of str to float
+        Share of each DOF in ``Σ M_ii |v_i|²`` of the position part of the
+        eigenvector [-], summing to 1.
+    shape : dict of str to float
+        Mass-weighted mode shape ``sqrt(M_ii)·v_i`` of the position part of
+        the eigenvector, rotated so the dominant entry is real and positive
+        and scaled so it is 1 [-] (the real part after the rotation).
+    """
+
+    pole: complex
+    natural_frequency: float
+    damping_ratio: float
+    damped_frequency: float
+    oscillatory: bool
+    dominant_dof: str
+    participation: dict
+    shape: dict
+
+    def to_dict(self) -> dict:
+        """JSON-ready mode."""
+        return {"pole_real": self.pole.real, "pole_imag": self.pole.imag,
+                "natural_frequency_hz": self.natural_frequency,
+                "damping_ratio": self.damping_ratio,
+                "damped_frequency_hz": self.damped_frequency,
+                "oscillatory": self.oscillatory, "dominant_dof": self.dominant_dof,
+                "participation": dict(self.participation), "shape": dict(self.shape)}
+
+
+class ModalTable(tuple):
+    """The modes of the linear arm sorted by natural frequency (a tuple of
+    :class:`Mode`); prints as a table, converts to JSON with :meth:`to_dict`."""
+
+    __slots__ = ()
+
+    def to_dict(self) -> list[dict]:
+        """One JSON-ready dict per mode."""
+        return [m.to_dict() for m in self]
+
+    def __str__(self):
+        lines = [f"{'mode':>4} {'f_n [Hz]':>10} {'zeta [-]':>9} {'f_d [Hz]':>10} "
+                 f"{'dominant':>9} {'share':>6}"]
+        for i, m in enumerate(self, 1):
+            lines.append(f"{i:>4} {m.natural_frequency:10.4f} {m.damping_ratio:9.4f} "
+                         f"{m.damped_frequency:10.4f} {m.dominant_dof:>9} "
+                         f"{m.participation[m.dominant_dof]:6.3f}")
+        return "\n".join(lines)
+
+    def plot(self, ax=None):
+        """Stacked bars of each mode's participation per DOF."""
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _, ax = plt.subplots(figsize=(7, 3.5))
+        x = np.arange(1, len(self) + 1)
+        bottom = np.zeros(len(self))
+        for dof in DOFS:
+            share = np.array([m.participation[dof] for m in self])
+            ax.bar(x, share, bottom=bottom, label=dof)
+            bottom += share
+        ax.set_xticks(x, [f"{m.natural_frequency:.1f} Hz\nζ={m.damping_ratio:.2f}"
+                          for m in self], fontsize=7)
+        ax.set_ylabel("kinetic-energy share [-]")
+        ax.set_title("Modal participation (linear model)")
+        ax.legend(fontsize=7, ncol=5, loc="upper center", bbox_to_anchor=(0.5, -0.25))
+        ax.figure.tight_layout()
+        return ax
+
+
+def modal_table(p: ArmParameters) -> ModalTable:
+    """Natural frequencies, damping ratios and dominant DOFs of the linear arm.
+
+    Parameters
+    ----------
+    p : ArmParameters
+        Arm parameters.
+
+    Returns
+    -------
+    ModalTable
+        One :class:`Mode` per complex-conjugate pair or real pole, sorted by
+        natural frequency [Hz].
+
+    Notes
+    -----
+    Frequencies and damping ratios come from ``control.damp`` of
+    :func:`armctl.linear_system` (eq. 3.50). The dominant DOF is the one with
+    the largest share of ``M_ii |v_i|²``, ``v`` the position part of the
+    eigenvector and ``M_ii`` the diagonal of the mass matrix of eq. (3.50):
+    weighting by mass makes metres and radians comparable (both shares are
+    in [kg·m²]) and equals the mode's kinetic-energy distribution when the
+    mass coupling of the elbow is ignored.
+
+    Examples
+    --------
+    >>> modes = modal_table(ArmParameters.thesis())
+    >>> len(modes) >= 5
+    True
+    """
+    p = _check_params(p)
+    sys = linear_system(p)
+    wn, zeta, poles = control.damp(sys, doprint=False)
+    A = np.asarray(sys.A, dtype=float)
+    eigval, eigvec = np.linalg.eig(A)
+    labels = list(sys.state_labels)
+    try:
+        pos = [labels.index(dof) for dof in DOFS]
+    except ValueError:  # unnamed states: positions first, as documented
+        pos = list(range(len(DOFS)))
+    mdiag = np.diag(mass_matrix(p))
+    modes = []
+    for w, z, lam in zip(wn, zeta, poles, strict=True):
+        if lam.imag < 0:
+            continue
+        k = int(np.argmin(np.abs(eigval - lam)))
+        v = eigvec[pos, k]
+        energy = mdiag * np.abs(v) ** 2
+        share = energy / energy.sum()
+        # signed shape: rotate so the dominant entry is real and positive
+        j = int(np.argmax(share))
+        phase = v[j] / abs(v[j])
+        vs = np.real(v / phase)
+        scaled = vs * np.sqrt(mdiag)
+        scaled = scaled / np.max(np.abs(scaled))
+        modes.append(Mode(
+            pole=complex(lam), natural_frequency=float(w) / (2 * math.pi),
+            damping_ratio=float(z), damped_frequency=float(abs(lam.imag)) / (2 * math.pi),
+            oscillatory=bool(lam.imag > 0), dominant_dof=DOFS[j],
+            participation={d: float(s) for d, s in zip(DOFS, share, strict=True)},
+            shape={d: float(s) for d, s in zip(DOFS, scaled, strict=True)}))
+    modes.sort(key=lambda m: (m.natural_frequency, m.damping_ratio))
+    return ModalTable(modes)
