@@ -269,6 +269,6 @@ class ArmParameters:
             shown = f"{value:.10g}"
             if f.name == "theta_nom":
                 shown += f" ({math.degrees(value):.4g}°)"
-            rows.append(f"{f.name:>9} = {shown:<24} [{PARAMETER_UNITS[f.name]}]  "
-                        f"{_DESCRIPTIONS[f.name]}")
+            unit = f"[{PARAMETER_UNITS[f.name]}]"
+            rows.append(f"{f.name:>9} = {shown:<22} {unit:<12} {_DESCRIPTIONS[f.name]}")
         return "\n".join(rows)
