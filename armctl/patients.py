@@ -1,0 +1,238 @@
+"""Random patients for the Monte Carlo study of section 4.3.
+
+Every patient is the nominal arm with each of the fifteen design parameters
+(Table 5.2) and the constants L, Lg and J scaled by its own random factor,
+plus a random excitation z0 at the hand (the thesis's "wide range of initial
+conditions"). Patient ``i`` draws its numbers from its own child of
+``numpy.random.SeedSequence(seed)``, so it is the same patient whatever the
+chunking or the number of workers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .params import DESIGN_PARAMETERS, ArmParameters
+
+__all__ = ["SCALED_PARAMETERS", "DISTRIBUTIONS", "PatientSample", "sample_patients",
+           "patient_factors", "stack_parameters"]
+
+#: Parameters scaled per patient, in the order their factors are drawn:
+#: the fifteen design parameters of Table 5.2, then L, Lg and J.
+SCALED_PARAMETERS: tuple[str, ...] = DESIGN_PARAMETERS + ("L", "Lg", "J")
+
+#: Names accepted by ``distribution``.
+DISTRIBUTIONS: tuple[str, ...] = ("uniform", "normal")
+
+#: A normal factor is redrawn when it falls more than this many standard
+#: deviations from 1 (truncated normal).
+_NORMAL_TRUNCATION = 3.0
+
+
+def _check_int(name, value, minimum):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def _check_options(dispersion, z0_range, distribution):
+    if distribution not in DISTRIBUTIONS:
+        raise ValueError(f"distribution must be one of {DISTRIBUTIONS}, got {distribution!r}")
+    d = float(dispersion)
+    upper = 1.0 if distribution == "uniform" else 1.0 / _NORMAL_TRUNCATION
+    if not (math.isfinite(d) and 0.0 <= d < upper):
+        raise ValueError(
+            f"dispersion must be in [0, {upper:.4g}) for a {distribution} distribution "
+            f"(factors must stay positive), got {dispersion!r}")
+    try:
+        lo, hi = (float(v) for v in z0_range)
+    except (TypeError, ValueError):
+        raise ValueError(f"z0_range must be a pair (low, high) [m], got {z0_range!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+        raise ValueError(f"z0_range must be finite with low <= high [m], got {z0_range!r}")
+    return d, (lo, hi)
+
+
+def patient_factors(seed: int, indices, dispersion: float = 0.06,
+                    z0_range=(0.05, 0.25), distribution: str = "uniform"):
+    """Scale factors and excitations of the patients with the given indices.
+
+    Parameters
+    ----------
+    seed : int
+        Root seed (>= 0) of ``numpy.random.SeedSequence``.
+    indices : array_like of int
+        Global patient indices (>= 0).
+    dispersion : float, default 0.06
+        Relative dispersion d [-] (thesis: ±6 %).
+    z0_range : (float, float), default (0.05, 0.25)
+        Range of the hand excitation [m].
+    distribution : {"uniform", "normal"}, default "uniform"
+        Distribution of the factors (see :func:`sample_patients`).
+
+    Returns
+    -------
+    factors : numpy.ndarray, shape (n, 18)
+        Factors of :data:`SCALED_PARAMETERS` [-].
+    z0 : numpy.ndarray, shape (n,)
+        Excitations [m].
+
+    Notes
+    -----
+    Patient ``i`` uses ``numpy.random.default_rng(SeedSequence(seed,
+    spawn_key=(i,)))``, which is the ``i``-th child of
+    ``SeedSequence(seed).spawn(n)``; it first draws its 18 factors (in
+    :data:`SCALED_PARAMETERS` order), then its z0.
+    """
+    seed = _check_int("seed", seed, 0)
+    d, (lo, hi) = _check_options(dispersion, z0_range, distribution)
+    idx = np.asarray(indices).reshape(-1)
+    if idx.size and (not np.issubdtype(idx.dtype, np.integer) or idx.min() < 0):
+        raise ValueError(f"indices must be non-negative integers, got {indices!r}")
+    nf = len(SCALED_PARAMETERS)
+    factors = np.empty((idx.size, nf))
+    z0 = np.empty(idx.size)
+    for row, i in enumerate(idx.tolist()):
+        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(i,)))
+        if distribution == "uniform":
+            factors[row] = rng.uniform(1.0 - d, 1.0 + d, nf)
+        else:
+            x = rng.standard_normal(nf)
+            bad = np.abs(x) > _NORMAL_TRUNCATION
+            while bad.any():
+                x[bad] = rng.standard_normal(int(bad.sum()))
+                bad = np.abs(x) > _NORMAL_TRUNCATION
+            factors[row] = 1.0 + d * x
+        z0[row] = rng.uniform(lo, hi)
+    return factors, z0
+
+
+@dataclass(frozen=True)
+class PatientSample:
+    """A batch of random patients.
+
+    Attributes
+    ----------
+    patients : list of ArmParameters
+        The patients' parameters.
+    z0 : numpy.ndarray, shape (n,)
+        Hand excitation of each patient before t = 0 [m].
+    factors : numpy.ndarray, shape (n, 18)
+        Scale factors of :data:`SCALED_PARAMETERS` [-].
+    indices : numpy.ndarray, shape (n,)
+        Global patient indices (the ``spawn_key`` of each patient's seed).
+    seed : int
+        Root seed.
+    """
+
+    patients: list
+    z0: np.ndarray
+    factors: np.ndarray
+    indices: np.ndarray
+    seed: int
+
+    def __len__(self) -> int:
+        return len(self.patients)
+
+    @property
+    def prm(self) -> dict:
+        """Parameters as ``{name: array (n,)}`` for the batched model functions."""
+        return stack_parameters(self.patients)
+
+
+def stack_parameters(patients) -> dict:
+    """Stack patients' parameters into ``{name: numpy array (n,)}``.
+
+    Parameters
+    ----------
+    patients : sequence of ArmParameters
+
+    Returns
+    -------
+    dict
+        Every :class:`ArmParameters` field as an array of shape (n,), the
+        ``prm`` mapping that :func:`armctl.nonlinear.accelerations` broadcasts
+        over a batch (patients on the last axis).
+    """
+    patients = list(patients)
+    if not patients:
+        raise ValueError("patients must not be empty")
+    for q in patients:
+        if not isinstance(q, ArmParameters):
+            raise TypeError(f"expected ArmParameters, got {type(q).__name__}")
+    names = list(patients[0].to_dict())
+    return {k: np.array([getattr(q, k) for q in patients]) for k in names}
+
+
+def sample_patients(p: ArmParameters, n: int = 1000, dispersion: float = 0.06, seed: int = 0,
+                    z0_range=(0.05, 0.25), distribution: str = "uniform",
+                    start: int = 0) -> PatientSample:
+    """Draw random patients around the nominal parameters (section 4.3).
+
+    Parameters
+    ----------
+    p : ArmParameters
+        Nominal parameters (Table 5.2 for the thesis's study).
+    n : int, default 1000
+        Number of patients (thesis: 1000).
+    dispersion : float, default 0.06
+        Relative dispersion d [-]; thesis: ±6 %.
+    seed : int, default 0
+        Root seed (>= 0).
+    z0_range : (float, float), default (0.05, 0.25)
+        Range of the hand excitation z0 [m] (thesis, section 5.4: 5 to 25 cm).
+    distribution : {"uniform", "normal"}, default "uniform"
+        ``"uniform"``: every factor is drawn from U(1 − d, 1 + d) (d < 1).
+        ``"normal"``: every factor is ``1 + d·x`` with x a standard normal
+        truncated at ±3 (redrawn beyond), so d is the standard deviation and
+        factors stay in [1 − 3d, 1 + 3d] (d < 1/3). z0 is uniform on
+        ``z0_range`` in both cases.
+    start : int, default 0
+        Global index of the first patient: ``sample_patients(p, n, start=k)``
+        returns patients ``k .. k+n−1`` of the same seeded population.
+
+    Returns
+    -------
+    PatientSample
+        Patients, excitations, factors and indices.
+
+    Raises
+    ------
+    ValueError
+        For a negative n, seed or start, an unknown distribution, a
+        dispersion that could make a factor non-positive, or a bad z0_range.
+
+    Notes
+    -----
+    Section 4.3: 1000 patients with "variations in hand, forearm, and
+    upper-arm masses, segment lengths, arm stiffness, and damping
+    coefficients" of ±6 %. All of k1..k5, kt, c1..c5, ct, m1..m3 and L, Lg
+    and J get independent factors (so Lg/L varies too); θ̃ and g are kept.
+    Reproducibility: see :func:`patient_factors`.
+
+    Examples
+    --------
+    >>> p = ArmParameters.thesis()
+    >>> s = sample_patients(p, n=4, seed=1)
+    >>> t = sample_patients(p, n=2, seed=1, start=2)
+    >>> s.patients[2] == t.patients[0]
+    True
+    >>> bool(np.all(np.abs(s.factors - 1) <= 0.06))
+    True
+    """
+    if not isinstance(p, ArmParameters):
+        raise TypeError(f"expected ArmParameters, got {type(p).__name__}")
+    n = _check_int("n", n, 0)
+    start = _check_int("start", start, 0)
+    indices = np.arange(start, start + n)
+    factors, z0 = patient_factors(seed, indices, dispersion, z0_range, distribution)
+    base = p.to_dict()
+    patients = [
+        p.replace(**{k: base[k] * f for k, f in zip(SCALED_PARAMETERS, row, strict=True)})
+        for row in factors
+    ]
+    return PatientSample(patients=patients, z0=z0, factors=factors, indices=indices,
+                         seed=int(seed))
