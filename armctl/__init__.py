@@ -26,6 +26,18 @@ from .nonlinear import EquilibriumError, nonlinear_equilibrium, nonlinear_system
 # -- frequency response and modes (issue 6) ------------------------------------
 from .frequency import ModalTable, Mode, Transmissibility, modal_table, transmissibility
 
+# -- reference trajectories, feedforward torque and tracking (issue 4) ---------
+from .trajectory import (
+    ExponentialReference,
+    FitError,
+    ReferenceBatch,
+    ReferenceTrajectories,
+    reference_batch,
+    reference_trajectories,
+)
+from .feedforward import FeedforwardTorque, TorqueLimitError, feedforward_torque
+from .tracking import SimulationError, TrackingResult, track
+
 __all__ = [
     "__version__",
     # parameters
@@ -36,4 +48,8 @@ __all__ = [
     "nonlinear_equilibrium", "EquilibriumError",
     # frequency response
     "transmissibility", "Transmissibility", "modal_table", "ModalTable", "Mode",
+    # reference trajectories, feedforward and tracking
+    "ExponentialReference", "ReferenceTrajectories", "ReferenceBatch", "FitError",
+    "reference_trajectories", "reference_batch", "FeedforwardTorque", "TorqueLimitError",
+    "feedforward_torque", "TrackingResult", "SimulationError", "track",
 ]
