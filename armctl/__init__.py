@@ -25,6 +25,7 @@ from .nonlinear import EquilibriumError, nonlinear_equilibrium, nonlinear_system
 
 # -- frequency response and modes (issue 6) ------------------------------------
 from .frequency import ModalTable, Mode, Transmissibility, modal_table, transmissibility
+from .compare import ModelComparison, compare_models
 
 # -- reference trajectories, feedforward torque and tracking (issue 4) ---------
 from .trajectory import (
@@ -48,6 +49,8 @@ __all__ = [
     "nonlinear_equilibrium", "EquilibriumError",
     # frequency response
     "transmissibility", "Transmissibility", "modal_table", "ModalTable", "Mode",
+    # linear versus nonlinear
+    "compare_models", "ModelComparison",
     # reference trajectories, feedforward and tracking
     "ExponentialReference", "ReferenceTrajectories", "ReferenceBatch", "FitError",
     "reference_trajectories", "reference_batch", "FeedforwardTorque", "TorqueLimitError",

@@ -1,0 +1,284 @@
+"""Linear versus nonlinear arm: the free response of Table 5.3 in three models.
+
+Section 5.2 of the thesis (Figs. 5.1–5.5) compares its linear model with the
+nonlinear one. The thesis's linear model (eq. 3.50) is the Taylor expansion
+of eq. (3.43) about ``q = 0`` (upper arm at θ̃), which is not an
+equilibrium: the arm rests near θ ≈ −θ̃. :func:`compare_models` therefore
+simulates three models of the same scenario,
+
+(a) ``"linear"`` -- the thesis's linear model, :func:`armctl.linear_system`,
+    from its equilibrium under z0 (eq. 3.51) to its unforced one (eq. 3.52);
+(b) ``"jacobian"`` -- the Jacobian linearization of the nonlinear arm
+    (``control.linearize``) about its true unforced equilibrium
+    (:func:`armctl.nonlinear_equilibrium`), from the nonlinear equilibrium
+    under z0;
+(c) ``"nonlinear"`` -- eq. (3.43), :func:`armctl.nonlinear_system`, the
+    reference,
+
+and measures how far (a) and (b) are from (c).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import control
+import numpy as np
+
+from .linear import linear_system
+from .model import DOF_UNITS, DOFS, equilibrium
+from .nonlinear import nonlinear_equilibrium, nonlinear_system
+from .params import ArmParameters
+
+__all__ = ["MODELS", "ModelComparison", "compare_models"]
+
+#: The three models, in the order (a), (b), (c).
+MODELS: tuple[str, ...] = ("linear", "jacobian", "nonlinear")
+
+_LABELS = {"linear": "(a) thesis linear model, eq. (3.50)",
+           "jacobian": "(b) Jacobian linearization at the true equilibrium",
+           "nonlinear": "(c) nonlinear model, eq. (3.43)"}
+
+
+@dataclass(frozen=True, eq=False)
+class ModelComparison:
+    """Free responses of the three models and their deviations.
+
+    Attributes
+    ----------
+    params : ArmParameters
+        Arm parameters.
+    z0 : float
+        Base excitation removed at t = 0 [m].
+    timepts : numpy.ndarray, shape (nt,)
+        Time [s].
+    responses : dict of str to numpy.ndarray, shape (5, nt)
+        Absolute displacements ``[z1, z2, z3, y1, theta]`` [m, rad] of each
+        model in :data:`MODELS` (θ measured from θ̃).
+    initial, final : dict of str to numpy.ndarray, shape (5,)
+        Each model's equilibrium under z0 (the initial state) and without
+        excitation (the state it settles to) [m, rad].
+    deviations : dict
+        ``deviations[model][dof]`` for ``model`` in ``("linear",
+        "jacobian")``: ``max_abs`` = max |q_model − q_nonlinear| and ``rms``
+        (root mean square over the samples) [m or rad], ``final`` = the
+        deviation at ``t_final`` [m or rad], ``amplitude`` = max − min of the
+        nonlinear response [m or rad], and ``max_rel``, ``rms_rel`` = the
+        first two divided by ``amplitude`` [-].
+    solver : dict
+        How the nonlinear model was integrated.
+
+    Notes
+    -----
+    All three responses are sampled on the same grid; the linear ones are
+    exact (matrix exponential, ``control.initial_response``), the nonlinear
+    one is integrated with ``control.input_output_response``.
+    """
+
+    params: ArmParameters
+    z0: float
+    timepts: np.ndarray = field(repr=False)
+    responses: dict = field(repr=False)
+    initial: dict = field(repr=False)
+    final: dict = field(repr=False)
+    deviations: dict = field(repr=False)
+    solver: dict = field(repr=False)
+
+    def to_dict(self, timeseries: bool = False) -> dict:
+        """JSON-ready result; the time histories only if ``timeseries``."""
+        out = {
+            "z0": self.z0,
+            "t_final": float(self.timepts[-1]),
+            "n_samples": int(self.timepts.size),
+            "models": {m: _LABELS[m] for m in MODELS},
+            "units": dict(DOF_UNITS),
+            "initial": {m: dict(zip(DOFS, self.initial[m].tolist(), strict=True))
+                        for m in MODELS},
+            "final": {m: dict(zip(DOFS, self.final[m].tolist(), strict=True)) for m in MODELS},
+            "deviations": {m: {d: dict(v) for d, v in self.deviations[m].items()}
+                           for m in self.deviations},
+            "solver": dict(self.solver),
+        }
+        if timeseries:
+            out["timepts"] = self.timepts.tolist()
+            out["responses"] = {m: self.responses[m].tolist() for m in MODELS}
+        return out
+
+    def better_model(self) -> dict[str, str]:
+        """Per DOF, which linearization has the smaller RMS deviation."""
+        return {d: min(("linear", "jacobian"), key=lambda m: self.deviations[m][d]["rms"])
+                for d in DOFS}
+
+    def __str__(self):
+        lines = [f"Free response after removing z0 = {self.z0:g} m, "
+                 f"deviation from the nonlinear model over [0, {self.timepts[-1]:g}] s",
+                 f"{'dof':>6} {'amplitude':>11} | {'(a) max':>10} {'rms':>10} {'max/amp':>8}"
+                 f" | {'(b) max':>10} {'rms':>10} {'max/amp':>8}  unit"]
+        for d in DOFS:
+            a, b = self.deviations["linear"][d], self.deviations["jacobian"][d]
+            lines.append(f"{d:>6} {a['amplitude']:11.4e} | {a['max_abs']:10.3e} "
+                         f"{a['rms']:10.3e} {a['max_rel']:8.3f} | {b['max_abs']:10.3e} "
+                         f"{b['rms']:10.3e} {b['max_rel']:8.3f}  [{DOF_UNITS[d]}]")
+        lines.append("(a) = thesis linear model about q = 0; (b) = Jacobian linearization "
+                     "about the nonlinear equilibrium")
+        return "\n".join(lines)
+
+    def plot(self, dofs=None, axes=None, t_max=None):
+        """The three responses of each DOF (Figs. 5.1–5.5 of the thesis).
+
+        Displacements are drawn in [mm] and the elbow angle in [deg]
+        (absolute, from θ̃).
+
+        Parameters
+        ----------
+        dofs : sequence of str, optional
+            DOFs to draw (default all five), one axis each.
+        axes : sequence of matplotlib Axes, optional
+            Axes to draw into (as many as ``dofs``).
+        t_max : float, optional
+            Right end of the time axis [s].
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        import matplotlib.pyplot as plt
+
+        dofs = list(DOFS) if dofs is None else [dofs] if isinstance(dofs, str) else list(dofs)
+        for d in dofs:
+            if d not in DOFS:
+                raise ValueError(f"unknown dof {d!r}; choose from {list(DOFS)}")
+        if axes is None:
+            fig, axes = plt.subplots(len(dofs), 1, figsize=(7, 2.3 * len(dofs)),
+                                     sharex=True, squeeze=False)
+            axes = axes[:, 0]
+        else:
+            axes = np.atleast_1d(axes)
+            if len(axes) != len(dofs):
+                raise ValueError(f"need {len(dofs)} axes, got {len(axes)}")
+            fig = axes[0].figure
+        styles = {"linear": dict(ls="--", color="C0"), "jacobian": dict(ls=":", color="C2", lw=2),
+                  "nonlinear": dict(ls="-", color="C3", lw=1)}
+        for ax, d in zip(axes, dofs, strict=True):
+            i = DOFS.index(d)
+            scale, unit = (180 / math.pi, "deg") if d == "theta" else (1e3, "mm")
+            for m in MODELS:
+                ax.plot(self.timepts, scale * self.responses[m][i], label=_LABELS[m],
+                        **styles[m])
+            ax.set_ylabel(f"{d} [{unit}]")
+            ax.grid(True, alpha=0.3)
+            if t_max is not None:
+                ax.set_xlim(0, t_max)
+        axes[-1].set_xlabel("time [s]")
+        axes[0].set_title(f"Free response after removing z0 = {self.z0:g} m")
+        axes[0].legend(fontsize=7)
+        fig.tight_layout()
+        return fig
+
+
+def _deviation(model, ref):
+    err = model - ref
+    amplitude = float(np.max(ref) - np.min(ref))
+    max_abs = float(np.max(np.abs(err)))
+    rms = float(np.sqrt(np.mean(err**2)))
+    rel = (lambda x: x / amplitude) if amplitude > 0 else (lambda x: math.inf if x else 0.0)
+    return {"max_abs": max_abs, "rms": rms, "final": float(err[-1]), "amplitude": amplitude,
+            "max_rel": rel(max_abs), "rms_rel": rel(rms)}
+
+
+def compare_models(p: ArmParameters, z0: float = 0.15, t_final: float = 1.0,
+                   dt: float = 1e-4, rtol: float = 1e-9, atol: float = 1e-12,
+                   solve_ivp_method: str = "RK45") -> ModelComparison:
+    """Table 5.3 free response of the linear, Jacobian and nonlinear models.
+
+    Parameters
+    ----------
+    p : ArmParameters
+        Arm parameters.
+    z0 : float, default 0.15
+        Base excitation the arm rests under before t = 0 [m] (section 5.2,
+        the nominal 15 cm of Table 5.3).
+    t_final : float, default 1.0
+        Simulated time [s].
+    dt : float, default 1e-4
+        Output sampling interval [s].
+    rtol, atol : float
+        Tolerances of the nonlinear integration (``scipy.integrate.solve_ivp``
+        through ``control.input_output_response``) [-, m or rad].
+    solve_ivp_method : str, default "RK45"
+        ``solve_ivp`` method for the nonlinear model.
+
+    Returns
+    -------
+    ModelComparison
+
+    Raises
+    ------
+    ValueError
+        For a non-finite z0, or t_final/dt not finite and positive.
+
+    Notes
+    -----
+    Each model starts at rest in its own equilibrium under the constant
+    excitation z0 and, with z0 = ż0 = T = 0 from t = 0 on, settles to its
+    own unforced equilibrium -- the Table 5.3 scenario (eqs. 3.51, 3.52).
+    (a) is eq. (3.50) in :func:`armctl.linear_system`'s deviation
+    coordinates (absolute = ``equilibrium(p) + y``); (b) is
+    ``control.linearize(nonlinear_system(p), x_e, 0)`` with ``x_e`` the
+    nonlinear unforced equilibrium at rest (absolute = ``x_e + y``), started
+    from the nonlinear equilibrium under z0; (c) is eq. (3.43).
+
+    Examples
+    --------
+    >>> cmp = compare_models(ArmParameters.thesis(), z0=0.05, t_final=0.2, dt=1e-3)
+    >>> sorted(cmp.responses)
+    ['jacobian', 'linear', 'nonlinear']
+    """
+    if not isinstance(p, ArmParameters):
+        raise TypeError(f"p must be ArmParameters, got {type(p).__name__}")
+    z0 = float(z0)
+    if not math.isfinite(z0):
+        raise ValueError(f"z0 must be finite [m], got {z0!r}")
+    for name, value in (("t_final", t_final), ("dt", dt)):
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be finite and > 0 [s], got {value!r}")
+    if dt > t_final:
+        raise ValueError(f"dt must not exceed t_final, got dt={dt!r}, t_final={t_final!r}")
+    n = int(round(t_final / dt)) + 1
+    timepts = np.linspace(0.0, t_final, n)
+    zeros5 = np.zeros(5)
+
+    # (a) the thesis's linear model
+    lin = linear_system(p)
+    qa_f = equilibrium(p)
+    qa_i = equilibrium(p, z0=z0)
+    ra = control.initial_response(lin, timepts, np.concatenate([qa_i - qa_f, zeros5]))
+    ya = qa_f[:, None] + np.asarray(ra.outputs)
+
+    # (b) Jacobian linearization of eq. (3.43) about its unforced equilibrium
+    nl = nonlinear_system(p)
+    qc_f = nonlinear_equilibrium(p)
+    qc_i = nonlinear_equilibrium(p, z0=z0)
+    xe = np.concatenate([qc_f, zeros5])
+    jac = control.linearize(nl, xe, np.zeros(3), copy_names=True)
+    rb = control.initial_response(jac, timepts, np.concatenate([qc_i - qc_f, zeros5]))
+    yb = qc_f[:, None] + np.asarray(rb.outputs)
+
+    # (c) the nonlinear model
+    rc = control.input_output_response(
+        nl, timepts, 0.0, np.concatenate([qc_i, zeros5]),
+        solve_ivp_method=solve_ivp_method, solve_ivp_kwargs={"rtol": rtol, "atol": atol})
+    yc = np.asarray(rc.outputs)
+    if not np.all(np.isfinite(yc)):
+        raise RuntimeError(f"nonlinear simulation diverged for z0={z0!r} m")
+
+    responses = {"linear": ya, "jacobian": yb, "nonlinear": yc}
+    deviations = {m: {d: _deviation(responses[m][i], yc[i]) for i, d in enumerate(DOFS)}
+                  for m in ("linear", "jacobian")}
+    return ModelComparison(
+        params=p, z0=z0, timepts=timepts, responses=responses,
+        initial={"linear": qa_i, "jacobian": qc_i, "nonlinear": qc_i},
+        final={"linear": qa_f, "jacobian": qc_f, "nonlinear": qc_f},
+        deviations=deviations,
+        solver={"method": solve_ivp_method, "rtol": rtol, "atol": atol, "dt": dt})
