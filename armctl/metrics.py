@@ -26,7 +26,9 @@ levels, the edge of the settling band) are interpolated linearly between
 samples, so the metrics vary continuously with the data (and with the
 parameters of a simulated system: the optimizer of :mod:`armctl.optimize`
 relies on this) and their grid error is second order in the sample spacing.
-Overshoot, undershoot and peak are taken at the samples (also continuous).
+Overshoot and undershoot refine the extreme sample by the parabola through it
+and its two neighbours (grid error third order instead of second); peak and
+peak time are the extreme sample, as MATLAB reports them.
 """
 
 from __future__ import annotations
@@ -204,23 +206,62 @@ def _first_crossing(t, Y, level, s):
 
 def _settling(t, Y, yf, tol):
     """Interpolated time after which ``|y − yf| ≤ tol`` for good (NaN if never)."""
+    n = t.size
     r = Y - yf[:, None]
     outside = np.abs(r) > tol[:, None]
-    any_out = outside.any(axis=1)
-    n = t.size
-    last = n - 1 - outside[:, ::-1].argmax(axis=1)  # last sample outside the band
+    last = (n - 1) - outside[:, ::-1].argmax(axis=1)  # last sample outside the band
     rows = np.arange(Y.shape[0])
-    k = np.clip(last, 0, n - 2)
-    r_a, r_b = r[rows, k], r[rows, k + 1]
-    edge = np.sign(r_a) * tol
-    dr = r_a - r_b
-    with np.errstate(divide="ignore", invalid="ignore"):
-        frac = np.where(dr != 0.0, (r_a - edge) / dr, 1.0)
-    frac = np.clip(frac, 0.0, 1.0)
+    any_out = outside[rows, last]
+    k = np.minimum(last, n - 2)
+    r_a = r[rows, k]
+    dr = r_a - r[rows, k + 1]
+    # |r_a| > tol >= |r_b| makes 0 < frac <= 1; other rows are overwritten below
+    frac = (r_a - np.copysign(tol, r_a)) / np.where(dr == 0.0, 1.0, dr)
     ts = t[k] + frac * (t[k + 1] - t[k])
     ts = np.where(any_out, ts, t[0])
-    ts = np.where(any_out & (last == n - 1), np.nan, ts)
-    return ts
+    return np.where(any_out & (last == n - 1), np.nan, ts)
+
+
+def _refined_max(t, Z):
+    """Row maxima of ``Z`` refined by the parabola through the top sample and its neighbours.
+
+    Returns the refined maxima (the sampled maximum where the top sample is
+    at either end or the three points are not concave).
+    """
+    n = t.size
+    rows = np.arange(Z.shape[0])
+    k = Z.argmax(axis=1)
+    kb = np.minimum(np.maximum(k, 1), n - 2)
+    ta, tb, tc = t[kb - 1], t[kb], t[kb + 1]
+    za, zb, zc = Z[rows, kb - 1], Z[rows, kb], Z[rows, kb + 1]
+    fab = (zb - za) / (tb - ta)
+    fabc = ((zc - zb) / (tc - tb) - fab) / (tc - ta)
+    interior = (k == kb) & (fabc < 0.0)
+    # vertex of the parabola (within [ta, tc] for a concave top sample)
+    tv = 0.5 * (ta + tb) - fab / (2.0 * np.where(interior, fabc, -1.0))
+    tv = np.minimum(np.maximum(tv, ta), tc)
+    peak = za + fab * (tv - ta) + fabc * (tv - ta) * (tv - tb)
+    return np.where(interior, np.maximum(peak, zb), Z[rows, k])
+
+
+def _settling_overshoot(t, Y, yf, y0, st, definition):
+    """Settling time [s] and overshoot [%] of every row (the optimizer's pair).
+
+    Same definitions as :func:`step_metrics` (``"matlab-r2021a"`` or
+    ``"matlab"``), without input checks; ``Y`` (m, n), ``yf``/``y0`` (m,).
+    """
+    r = Y - yf[:, None]
+    d = yf - y0
+    ad = np.abs(d)
+    if definition == "matlab-r2021a":
+        tol = st * np.abs(r).max(axis=1)
+    else:
+        tol = st * ad
+    settling = _settling(t, Y, yf, tol)
+    over = _refined_max(t, np.sign(d)[:, None] * r)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        os_pct = np.where(over > 0.0, 100.0 * over / ad, 0.0)
+    return settling, os_pct
 
 
 def _matlab_arrays(t, Y, yf, y0, st, limits, definition):
@@ -233,12 +274,7 @@ def _matlab_arrays(t, Y, yf, y0, st, limits, definition):
     t_hi, k_hi = _first_crossing(t, Y, y0 + hi * d, s)
     rise = t_hi - t_lo
 
-    err = np.abs(Y - yf[:, None])
-    if definition == "matlab-r2021a":
-        tol = st * err.max(axis=1)
-    else:
-        tol = st * ad
-    settling = _settling(t, Y, yf, tol)
+    settling, os_pct = _settling_overshoot(t, Y, yf, y0, st, definition)
 
     # values once the response has risen (samples from the upper crossing on)
     idx = np.arange(t.size)[None, :]
@@ -247,18 +283,9 @@ def _matlab_arrays(t, Y, yf, y0, st, limits, definition):
     smin = np.where(has, np.where(risen, Y, np.inf).min(axis=1), np.nan)
     smax = np.where(has, np.where(risen, Y, -np.inf).max(axis=1), np.nan)
 
-    over = np.max(s[:, None] * (Y - yf[:, None]), axis=1)
-    under = np.max(-s[:, None] * (Y - y0[:, None]), axis=1)
-    flat = err.max(axis=1) == 0.0
+    under = _refined_max(t, -s[:, None] * (Y - y0[:, None]))
     with np.errstate(divide="ignore", invalid="ignore"):
-        os_pct = np.where(over > 0.0, 100.0 * over / ad, 0.0)
         us_pct = np.where(under > 0.0, 100.0 * under / ad, 0.0)
-    # yfinal == yinit: the percentages are undefined; a flat signal has none,
-    # any excursion is infinitely large relative to a zero step.
-    zero = ad == 0.0
-    excursion = np.max(np.abs(Y - y0[:, None]), axis=1) > 0.0
-    os_pct = np.where(zero, np.where(excursion & ~flat, np.inf, 0.0), os_pct)
-    us_pct = np.where(zero, 0.0, us_pct)
 
     ipk = np.abs(Y).argmax(axis=1)
     rows = np.arange(Y.shape[0])
@@ -348,8 +375,8 @@ def step_metrics(timepts, y, yfinal=None, yinit=None, definition="matlab-r2021a"
       interpolated on the signed error; ``tol = threshold·max|y − yfinal|``
       for ``"matlab-r2021a"`` and ``threshold·|d|`` for ``"matlab"``.
 
-    If ``d = 0`` the percentages are undefined: they are 0 for a flat
-    signal and the overshoot is ``inf`` if the signal moves. NaN appears only
+    If ``d = 0`` the percentages are undefined and reported as 0 (``s = 0``
+    in the formulas above); the rise time is then 0. NaN appears only
     where the quantity does not exist in the data (never risen, not settled
     by the last sample), as in MATLAB and python-control.
 

@@ -77,10 +77,17 @@ def modal_free_response(A, x0, timepts, outputs=5):
     x0 = np.asarray(x0, dtype=float)
     t = np.asarray(timepts, dtype=float)
     w, V = np.linalg.eig(A)
-    cond = np.linalg.cond(V)
-    if np.any(~np.isfinite(cond) | (cond > 1e10)):
+    with np.errstate(all="ignore"):
+        try:
+            Vinv = np.linalg.inv(V)
+        except np.linalg.LinAlgError:
+            Vinv = None
+    # 1-norm condition number of the eigenvector matrix (cheap, no SVD)
+    if Vinv is None or not np.all(np.isfinite(Vinv)) or np.any(
+            np.abs(V).sum(axis=-2).max(axis=-1) * np.abs(Vinv).sum(axis=-2).max(axis=-1)
+            > 1e10):
         return _expm_free_response(A, x0, t, outputs)
-    c = np.linalg.solve(V, x0[..., None].astype(complex))[..., 0]
+    c = (Vinv @ x0[..., None])[..., 0]
     W = V[..., :outputs, :] * c[..., None, :]                 # (..., k, N)
     dt = _uniform_step(t)
     n = t.size
