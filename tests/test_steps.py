@@ -1,0 +1,195 @@
+"""Tests of armctl.steps: the Table 5.3 scenario and its reproduction."""
+
+import json
+
+import control as ct
+import numpy as np
+import pytest
+import scipy.integrate
+
+from armctl import ArmParameters, equilibrium, linear_system
+from armctl.metrics import step_metrics
+from armctl.model import DOFS
+from armctl.nonlinear import nonlinear_equilibrium
+from armctl.steps import free_response, modal_free_response, step_table
+
+Z0 = (0.05, 0.15, 0.25)
+
+
+@pytest.fixture(scope="module")
+def thesis_table_5_3():
+    """Table 5.3 of the thesis: (settling time [s], overshoot [%]) per DOF and z0.
+
+    Source: "Optimal Design and Control of an Upper-Limb Exoskeleton", Table 5.3
+    (Table 5.2's parameters, MATLAB stepinfo up to R2021a on the absolute
+    displacements). Tolerance 5 % relative: the thesis's settling times vary
+    with z0 by up to 5 % although for the linear model they are exactly
+    z0-independent, i.e. its numbers carry the sampling error of its own ODE
+    output grid. The vertical elbow displacement y1 does not reproduce (see
+    test_y1_does_not_reproduce and docs/reproduction.md).
+    """
+    return {
+        "z1": [(0.0335, 0.6721), (0.0342, 2.0143), (0.0352, 3.3450)],
+        "z2": [(0.0373, 0.6224), (0.0372, 1.8666), (0.0375, 3.1428)],
+        "z3": [(0.0382, 0.5885), (0.0383, 1.7713), (0.0385, 2.9628)],
+        "y1": [(0.0563, 3.4939), (0.0581, 9.4824), (0.0563, 14.4696)],
+        "theta": [(0.0904, 1.0778), (0.0899, 3.2331), (0.0897, 5.3905)],
+    }
+
+
+@pytest.fixture(scope="module")
+def linear_table():
+    return step_table(ArmParameters.thesis(), z0=Z0)
+
+
+@pytest.mark.parametrize("dof", ["z1", "z2", "z3", "theta"])
+def test_table_5_3_reproduces(thesis_table_5_3, linear_table, dof):
+    for z0, (ts, os_) in zip(Z0, thesis_table_5_3[dof], strict=True):
+        m = linear_table.get(z0, dof)
+        assert m.settling_time == pytest.approx(ts, rel=0.05), (dof, z0)
+        assert m.overshoot == pytest.approx(os_, rel=0.05), (dof, z0)
+
+
+def test_y1_does_not_reproduce(thesis_table_5_3, linear_table):
+    # REGRESSION VALUES (armctl's own output, not the thesis): y1 settles in
+    # 0.0887 s at every z0 and overshoots its tiny unforced equilibrium
+    # (1.31 mm) by 47.6 / 142.9 / 238.2 %; the thesis reports 0.056-0.058 s and
+    # 3.5 / 9.5 / 14.5 %.
+    regression = [(0.08866, 47.639), (0.08866, 142.917), (0.08866, 238.196)]
+    for z0, (ts, os_), (ts_thesis, os_thesis) in zip(
+            Z0, regression, thesis_table_5_3["y1"], strict=True):
+        m = linear_table.get(z0, "y1")
+        assert m.settling_time == pytest.approx(ts, rel=1e-3)
+        assert m.overshoot == pytest.approx(os_, rel=1e-3)
+        assert abs(m.overshoot - os_thesis) > 0.5 * os_thesis
+        assert abs(m.settling_time - ts_thesis) > 0.2 * ts_thesis
+
+
+def test_linear_settling_independent_of_z0_overshoot_proportional(linear_table):
+    # Exact property of the linear model under the R2021a definition: the
+    # deviation scales with z0 and the band is relative to its peak.
+    for dof in DOFS:
+        ms = [linear_table.get(z, dof) for z in Z0]
+        assert ms[1].settling_time == pytest.approx(ms[0].settling_time, rel=1e-9)
+        assert ms[2].settling_time == pytest.approx(ms[0].settling_time, rel=1e-9)
+        assert ms[1].overshoot == pytest.approx(3 * ms[0].overshoot, rel=1e-6)
+        assert ms[2].overshoot == pytest.approx(5 * ms[0].overshoot, rel=1e-6)
+
+
+def test_linear_response_matches_python_control():
+    # independent: python-control's own (matrix-exponential) initial response
+    p = ArmParameters.thesis()
+    t = np.linspace(0, 0.5, 2001)
+    r = free_response(p, z0=0.15, timepts=t)
+    x0 = np.concatenate([equilibrium(p, z0=0.15) - equilibrium(p), np.zeros(5)])
+    ref = ct.initial_response(linear_system(p), t, x0)
+    expected = ref.outputs + equilibrium(p)[:, None]
+    np.testing.assert_allclose(r.outputs, expected, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(r.outputs[:, 0], equilibrium(p, z0=0.15), atol=1e-14)
+    assert r.outputs.shape == (5, t.size) and r.states.shape == (10, t.size)
+
+
+def test_modal_paths_agree_and_batch():
+    p = ArmParameters.thesis()
+    from armctl import linear_matrices
+
+    A, _ = linear_matrices(p)
+    rng = np.random.default_rng(0)
+    x0 = rng.normal(size=(3, 10))
+    t_uniform = np.linspace(0, 0.2, 1001)           # factored exponentials
+    t_irregular = np.sort(rng.uniform(0, 0.2, 50))  # direct exponentials
+    batch = modal_free_response(np.stack([A] * 3), x0, t_uniform, outputs=10)
+    for b in range(3):
+        one = modal_free_response(A, x0[b], t_uniform, outputs=10)
+        np.testing.assert_allclose(batch[b], one, atol=1e-12)
+        irr = modal_free_response(A, x0[b], t_irregular, outputs=10)
+        direct = np.array([scipy.linalg.expm(A * tk) @ x0[b] for tk in t_irregular]).T
+        np.testing.assert_allclose(irr, direct, rtol=1e-8, atol=1e-10)
+
+
+def test_defective_matrix_falls_back_to_expm():
+    A = np.array([[-1.0, 1.0], [0.0, -1.0]])  # Jordan block: no eigenvector basis
+    t = np.linspace(0, 3, 7)
+    y = modal_free_response(A, np.array([1.0, 2.0]), t, outputs=2)
+    np.testing.assert_allclose(y[0], np.exp(-t) * (1 + 2 * t), rtol=1e-12)
+    np.testing.assert_allclose(y[1], 2 * np.exp(-t), rtol=1e-12)
+
+
+@pytest.mark.parametrize("definition", ["matlab", "python-control"])
+def test_other_definitions_use_the_same_data(definition, linear_table):
+    tab = step_table(ArmParameters.thesis(), z0=0.15, definition=definition)
+    resp = linear_table.responses[0.15]
+    ms = step_metrics(resp.time, resp.outputs, definition=definition)
+    for dof, m in zip(DOFS, ms, strict=True):
+        assert tab.get(0.15, dof) == m
+    if definition == "python-control":
+        info = ct.step_info(resp.outputs[0], resp.time)
+        assert tab.get(0.15, "z1").as_dict() == info
+
+
+def test_nonlinear_scenario():
+    p = ArmParameters.thesis()
+    t = np.linspace(0, 0.4, 2001)
+    tab = step_table(p, z0=0.15, model="nonlinear", timepts=t)
+    r = tab.responses[0.15]
+    np.testing.assert_allclose(r.states[:5, 0], nonlinear_equilibrium(p, z0=0.15), atol=1e-12)
+    np.testing.assert_allclose(r.outputs[:, -1], nonlinear_equilibrium(p), atol=1e-7)
+    # independent tight solve of the same ODE with scipy
+    from armctl.nonlinear import accelerations
+
+    prm = p.to_dict()
+
+    def rhs(_t, x):
+        return np.concatenate([x[5:], accelerations(x[:5], x[5:], prm)])
+
+    sol = scipy.integrate.solve_ivp(rhs, (0, 0.4), r.states[:, 0], method="DOP853",
+                                    t_eval=t[::100], rtol=1e-10, atol=1e-13)
+    np.testing.assert_allclose(r.outputs[:, ::100], sol.y[:5], atol=1e-8)
+    # hand, forearm and elbow behave like the linear model (within 3 %)
+    lin = step_table(p, z0=0.15)
+    for dof in ("z1", "z2", "z3"):
+        assert tab.get(0.15, dof).settling_time == pytest.approx(
+            lin.get(0.15, dof).settling_time, rel=0.03)
+        assert tab.get(0.15, dof).overshoot == pytest.approx(
+            lin.get(0.15, dof).overshoot, rel=0.03)
+
+
+def test_json_document(linear_table):
+    doc = json.loads(linear_table.to_json())
+    assert doc["definition"] == "matlab-r2021a" and doc["model"] == "linear"
+    assert len(doc["rows"]) == 15
+    row = doc["rows"][0]
+    assert row["z0"] == 0.05 and row["dof"] == "z1" and row["unit"] == "m"
+    assert row["settling_time"] == linear_table.get(0.05, "z1").settling_time
+    assert {"overshoot", "rise_time", "peak", "steady_state_value"} <= set(row)
+    text = str(linear_table)
+    assert "hand z1" in text and "15 cm" in text
+
+
+def test_plot_returns_axes(linear_table):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    axes = linear_table.plot()
+    assert len(axes) == 5 and len(axes[0].lines) == 3
+    plt.close("all")
+
+
+def test_bad_arguments():
+    p = ArmParameters.thesis()
+    with pytest.raises(ValueError, match="model"):
+        step_table(p, model="hybrid")
+    with pytest.raises(ValueError, match="definition"):
+        step_table(p, definition="octave")
+    with pytest.raises(ValueError, match="z0"):
+        step_table(p, z0=[0.1, np.nan])
+    with pytest.raises(ValueError, match="timepts"):
+        free_response(p, timepts=[0.0, 0.2, 0.1])
+    with pytest.raises(ValueError, match="t_final"):
+        free_response(p, t_final=-1.0)
+    with pytest.raises(TypeError, match="unrecognized"):
+        free_response(p, method="RK45")
+    with pytest.raises(TypeError):
+        free_response({"k1": 1.0})
