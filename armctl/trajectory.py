@@ -69,11 +69,12 @@ class FitError(ValueError):
 # Basis functions and the linear system
 # ---------------------------------------------------------------------------
 
-def _basis(rate, t, n_terms, order):
+def _basis(rate, t, n_terms, order, dtype=float):
     """``d^order/dt^order exp(−r n t)`` for n = 1..N, shape ``t.shape + (N,)``."""
-    n = np.arange(1, n_terms + 1, dtype=float)
-    t = np.asarray(t, dtype=float)
-    return (-rate * n) ** order * np.exp(-rate * np.multiply.outer(t, n))
+    n = np.arange(1, n_terms + 1).astype(dtype)
+    r = np.asarray(rate, dtype=dtype)
+    t = np.asarray(t, dtype=float).astype(dtype)
+    return (-r * n) ** order * np.exp(-r * np.multiply.outer(t, n))
 
 
 def _check_rate(rate):
@@ -130,27 +131,36 @@ def _check_conditions(conditions, n_terms, t_final):
     return times, orders, values, tf
 
 
-def _design_matrix(rate, times, orders, n_terms):
-    A = np.empty((len(times), n_terms))
+def _design_matrix(rate, times, orders, n_terms, dtype=np.longdouble):
+    A = np.empty((len(times), n_terms), dtype=dtype)
     for i, (t, k) in enumerate(zip(times, orders, strict=True)):
-        A[i] = _basis(rate, t, n_terms, k)
+        A[i] = _basis(rate, t, n_terms, k, dtype)
     return A
 
 
 def _solve_refined(A, B, what):
-    """Solve ``A X = B`` (B may be 2-D) by equilibrated LU + extended-precision refinement."""
-    # Row scaling (each condition to unit max-norm), then column scaling.
-    rs = 1.0 / np.max(np.abs(A), axis=1)
-    As = A * rs[:, None]
-    cs = 1.0 / np.max(np.abs(As), axis=0)
-    As = As * cs[None, :]
+    """Solve ``A X = B`` (B may be 2-D) by equilibrated LU + extended-precision refinement.
+
+    ``A`` is given in extended precision (``numpy.longdouble``): the LU
+    factors are computed in double, the residuals of the refinement with the
+    extended-precision matrix, so that the solution is that of the exact
+    exponentials, not of their double roundings (a 1e-16 perturbation of A
+    would move the coefficients by cond·1e-16 ≈ 1e-8 relative). Returns X as
+    ``numpy.longdouble`` and the condition number of the equilibrated matrix.
+    """
+    A_ld = np.asarray(A, dtype=np.longdouble)
+    # Row scaling (each condition to unit max-norm), then column scaling (powers of 2: exact).
+    rs = 2.0 ** -np.round(np.log2(np.max(np.abs(A_ld.astype(float)), axis=1)))
+    A_ld = A_ld * rs[:, None].astype(np.longdouble)
+    cs = 2.0 ** -np.round(np.log2(np.max(np.abs(A_ld.astype(float)), axis=0)))
+    A_ld = A_ld * cs[None, :].astype(np.longdouble)
+    As = A_ld.astype(float)
     cond = np.linalg.cond(As)
     if not np.isfinite(cond) or cond > _COND_MAX:
         raise FitError(f"{what}: the exponential system is numerically singular "
                        f"(condition number {cond:.3g} after equilibration); move the knots "
                        "apart, raise the rate or use fewer terms")
     Bs = np.asarray(B, dtype=float) * (rs[:, None] if np.ndim(B) == 2 else rs)
-    A_ld = As.astype(np.longdouble)
     B_ld = Bs.astype(np.longdouble)
     X = np.linalg.solve(As, Bs).astype(np.longdouble)
     for _ in range(4):
@@ -159,19 +169,25 @@ def _solve_refined(A, B, what):
         X = X + dX.astype(np.longdouble)
         if np.max(np.abs(dX)) <= 1e-18 * max(float(np.max(np.abs(X))), 1e-300):
             break
-    X = X * (cs[:, None] if np.ndim(B) == 2 else cs)
-    return np.asarray(X, dtype=float), cond
+    X = X * (cs[:, None] if np.ndim(B) == 2 else cs).astype(np.longdouble)
+    return X, cond
 
 
 @functools.lru_cache(maxsize=64)
 def _unit_gain(rate, knots, n_terms):
-    """Coefficients per unit ``[x0, xf, v0, vf]``: ``a = G @ data``, G shape (N, 4)."""
+    """Unit solutions, shape (N, 4), extended precision.
+
+    Columns: the "constant" fit (x = 1 at every knot, zero rates), the
+    "step" (x0 = 1, xf = 0), unit v0 and unit vf, so that
+    ``a = xf g_c + (x0 − xf) g_s + v0 g_v0 + vf g_vf``. Splitting off the
+    constant keeps the large step coefficients multiplied by the (often
+    small) difference ``x0 − xf``.
+    """
     times, orders = _knot_conditions(knots)
     A = _design_matrix(rate, times, orders, n_terms)
-    # Columns: x0 (row 0), xf (positions at knots 1..), v0 (row 1), vf (rates at knots 1..).
     E = np.zeros((len(times), 4))
-    E[0, 0] = 1.0
-    E[2::2, 1] = 1.0
+    E[0::2, 0] = 1.0
+    E[0, 1] = 1.0
     E[1, 2] = 1.0
     E[3::2, 3] = 1.0
     G, cond = _solve_refined(A, E, f"rate={rate:g} 1/s, knots={list(knots)}")
@@ -253,7 +269,8 @@ class ExponentialReference:
     __slots__ = ("_a", "_rate", "_t_start", "_t_end", "_x_start", "_x_end", "cond")
 
     def __init__(self, coefficients, rate, t_start=0.0, t_end=1.0):
-        a = np.asarray(coefficients, dtype=float)
+        a = np.asarray(coefficients)
+        a = a.astype(np.longdouble if a.dtype == np.longdouble else float)
         if a.ndim != 1 or a.size < 1:
             raise ValueError(f"coefficients must be a non-empty 1-D array, got shape {a.shape}")
         if not np.all(np.isfinite(a)):
@@ -263,7 +280,7 @@ class ExponentialReference:
         if not (np.isfinite(t_start) and np.isfinite(t_end)) or not 0.0 <= t_start < t_end:
             raise ValueError(f"need 0 <= t_start < t_end [s], got t_start={t_start!r}, "
                              f"t_end={t_end!r}")
-        self._a = a.copy()
+        self._a = a.astype(np.longdouble)
         self._a.setflags(write=False)
         self._t_start, self._t_end = t_start, t_end
         self._x_start = float(self._sum(t_start, 0))
@@ -323,16 +340,11 @@ class ExponentialReference:
         times, orders = _knot_conditions(knots)
         values = np.where(orders == 0, data[1], data[3])
         values[0], values[1] = data[0], data[2]
-        G, cond = _unit_gain(r, knots, n_terms)
-        ref = cls(G @ data, r, t_start=knots[0], t_end=knots[-1])
+        A = _design_matrix(r, times, orders, n_terms)
+        a, cond = _solve_refined(A, values, "ExponentialReference.fit")
+        ref = cls(a, r, t_start=knots[0], t_end=knots[-1])
         ref.cond = cond
-        if not ref._holds(times, orders, values):
-            # Direct refined solve on this right-hand side before giving up.
-            A = _design_matrix(r, times, orders, n_terms)
-            a, cond = _solve_refined(A, values, "ExponentialReference.fit")
-            ref = cls(a, r, t_start=knots[0], t_end=knots[-1])
-            ref.cond = cond
-            ref._verify(times, orders, values)
+        ref._verify(times, orders, values)
         return ref
 
     @classmethod
@@ -395,7 +407,18 @@ class ExponentialReference:
     # -- properties ---------------------------------------------------------
     @property
     def coefficients(self) -> np.ndarray:
-        """Coefficients ``a_1 … a_N`` [unit of x] (read-only copy)."""
+        """Coefficients ``a_1 … a_N`` [unit of x], rounded to double precision.
+
+        The evaluation functions use the extended-precision coefficients
+        (:attr:`coefficients_extended`): with condition numbers up to 1e9 the
+        rounded coefficients alone reproduce the conditions only to about
+        1e-9 relative.
+        """
+        return self._a.astype(float)
+
+    @property
+    def coefficients_extended(self) -> np.ndarray:
+        """Coefficients in ``numpy.longdouble`` (what the evaluation uses)."""
         return self._a.copy()
 
     @property
@@ -425,7 +448,7 @@ class ExponentialReference:
 
     # -- evaluation ---------------------------------------------------------
     def _sum(self, t, order):
-        return _basis(self._rate, t, self._a.size, order) @ self._a
+        return (_basis(self._rate, t, self._a.size, order, np.longdouble) @ self._a).astype(float)
 
     def evaluate(self, t, order=0, hold=True):
         """Position (order 0), rate (1) or acceleration (2) at times ``t``.
@@ -654,16 +677,32 @@ class ReferenceBatch:
     Built by :func:`reference_batch`. Evaluation returns arrays of shape
     ``(n, 5) + shape(t)``; the references are held beyond the last knot and
     before the first, like :class:`ExponentialReference`.
+
+    Attributes
+    ----------
+    coefficients_extended : numpy.ndarray of longdouble, shape (n, 5, N)
+        Coefficients used by the evaluation.
+    rates : numpy.ndarray, shape (5,)
+        Decay rates r [1/s].
+    initial, final : numpy.ndarray, shape (n, 5)
+        Start and target displacements [m, rad].
+    knots : tuple of float
+        Knot times [s].
     """
 
-    coefficients: np.ndarray
+    coefficients_extended: np.ndarray
     rates: np.ndarray
     initial: np.ndarray
     final: np.ndarray
     knots: tuple
 
+    @property
+    def coefficients(self) -> np.ndarray:
+        """Coefficients rounded to double precision, shape (n, 5, N)."""
+        return self.coefficients_extended.astype(float)
+
     def __len__(self):
-        return self.coefficients.shape[0]
+        return self.coefficients_extended.shape[0]
 
     def _eval(self, t, order, hold):
         if order not in (0, 1, 2):
@@ -671,12 +710,13 @@ class ReferenceBatch:
         t = np.asarray(t, dtype=float)
         if not np.all(np.isfinite(t)):
             raise ValueError("times t must be finite [s]")
-        N = self.coefficients.shape[-1]
+        C = self.coefficients_extended
+        N = C.shape[-1]
         out = np.empty((len(self), 5) + t.shape)
         for r in np.unique(self.rates):
             idx = np.flatnonzero(self.rates == r)
-            basis = _basis(r, t, N, order)                     # t.shape + (N,)
-            out[:, idx] = np.einsum("...n,idn->id...", basis, self.coefficients[:, idx])
+            basis = _basis(r, t, N, order, np.longdouble)      # t.shape + (N,)
+            out[:, idx] = np.einsum("...n,idn->id...", basis, C[:, idx])
         if hold:
             t0, tf = self.knots[0], self.knots[-1]
             before = np.broadcast_to(t < t0, out.shape)
@@ -706,7 +746,7 @@ class ReferenceBatch:
 
     def __getitem__(self, i) -> ReferenceTrajectories:
         """The references of arm ``i`` as :class:`ReferenceTrajectories`."""
-        refs = tuple(ExponentialReference(self.coefficients[i, d], self.rates[d],
+        refs = tuple(ExponentialReference(self.coefficients_extended[i, d], self.rates[d],
                                           t_start=self.knots[0], t_end=self.knots[-1])
                      for d in range(5))
         return ReferenceTrajectories(references=refs, initial=self.initial[i].copy(),
@@ -737,9 +777,10 @@ def reference_batch(initial, final, rates=None, knots=THESIS_KNOTS,
     Notes
     -----
     The fit is linear in the data: with zero end rates the coefficients are
-    ``x0 g0 + xf gf`` with two unit solutions per rate, solved once (and
-    cached) with the same refined solver as :meth:`ExponentialReference.fit`;
-    every fit's conditions are then checked to :data:`FIT_RTOL`.
+    ``xf g_c + (x0 − xf) g_s`` with two unit solutions per rate (constant and
+    step), solved once (and cached) in extended precision with the same
+    refined solver as :meth:`ExponentialReference.fit`; every fit's
+    conditions are then checked to :data:`FIT_RTOL`.
 
     Examples
     --------
@@ -764,21 +805,25 @@ def reference_batch(initial, final, rates=None, knots=THESIS_KNOTS,
         raise ValueError(f"initial and final must have shape (n, 5), got {q0.shape}")
     if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(qf))):
         raise ValueError("initial and final must be finite")
-    coef = np.empty(q0.shape + (n_terms,))
+    coef = np.empty(q0.shape + (n_terms,), dtype=np.longdouble)
     times, orders = _knot_conditions(knots)
     for d in range(5):
-        G, _ = _unit_gain(float(rates[d]), knots, n_terms)
-        coef[:, d] = q0[:, d, None] * G[:, 0] + qf[:, d, None] * G[:, 1]
+        r = float(rates[d])
+        G, _ = _unit_gain(r, knots, n_terms)
+        x0 = q0[:, d, None].astype(np.longdouble)
+        xf = qf[:, d, None].astype(np.longdouble)
+        coef[:, d] = xf * G[:, 0] + (x0 - xf) * G[:, 1]
         # Verify every fit at the knots (positions and rates).
-        A = _design_matrix(float(rates[d]), times, orders, n_terms)
-        got = coef[:, d] @ A.T                                    # (n, 2K)
+        A = np.stack([_basis(r, t, n_terms, k, np.longdouble)
+                      for t, k in zip(times, orders, strict=True)])
+        got = (coef[:, d] @ A.T).astype(float)                    # (n, 2K)
         want = np.where(orders == 0, qf[:, d, None], 0.0)
         want[:, 0] = q0[:, d]
-        err = np.abs(got - want) / rates[d] ** orders
+        err = np.abs(got - want) / r ** orders
         tol = FIT_RTOL * np.maximum(np.max(np.abs(want), axis=1), 1e-300)
-        bad = np.flatnonzero(np.max(err, axis=1) > tol)
-        for i in bad:   # rare: refit individually (raises FitError if impossible)
-            coef[i, d] = ExponentialReference.fit(q0[i, d], qf[i, d], rates[d], knots=knots,
-                                                  n_terms=n_terms).coefficients
-    return ReferenceBatch(coefficients=coef, rates=rates, initial=q0.copy(), final=qf.copy(),
-                          knots=knots)
+        for i in np.flatnonzero(np.max(err, axis=1) > tol):
+            # Rare: refit individually (raises FitError if impossible).
+            coef[i, d] = ExponentialReference.fit(q0[i, d], qf[i, d], r, knots=knots,
+                                                  n_terms=n_terms).coefficients_extended
+    return ReferenceBatch(coefficients_extended=coef, rates=rates, initial=q0.copy(),
+                          final=qf.copy(), knots=knots)
