@@ -576,6 +576,11 @@ class ReferenceTrajectories:
         return np.stack([r.coefficients for r in self.references])
 
     @property
+    def coefficients_extended(self) -> np.ndarray:
+        """Coefficients in ``numpy.longdouble``, shape (5, N) (what the evaluation uses)."""
+        return np.stack([r.coefficients_extended for r in self.references])
+
+    @property
     def t_end(self) -> float:
         """Last knot [s]; the references are held afterwards."""
         return float(self.knots[-1])
