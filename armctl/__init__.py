@@ -39,6 +39,11 @@ from .trajectory import (
 from .feedforward import FeedforwardTorque, TorqueLimitError, feedforward_torque
 from .tracking import SimulationError, TrackingResult, track
 
+# -- Monte Carlo over random patients (issue 5) ----------------------------------
+from .patients import PatientSample, sample_patients
+from .batch import BatchResult, simulate_linear_batch, simulate_nonlinear_batch
+from .montecarlo import MonteCarloResult, MonteCarloSummary, monte_carlo
+
 __all__ = [
     "__version__",
     # parameters
@@ -55,4 +60,7 @@ __all__ = [
     "ExponentialReference", "ReferenceTrajectories", "ReferenceBatch", "FitError",
     "reference_trajectories", "reference_batch", "FeedforwardTorque", "TorqueLimitError",
     "feedforward_torque", "TrackingResult", "SimulationError", "track",
+    # Monte Carlo
+    "sample_patients", "PatientSample", "simulate_nonlinear_batch", "simulate_linear_batch",
+    "BatchResult", "monte_carlo", "MonteCarloResult", "MonteCarloSummary",
 ]

@@ -1,0 +1,61 @@
+"""``armctl montecarlo``: Monte Carlo over random patients (thesis section 5.5)."""
+
+from __future__ import annotations
+
+from ..montecarlo import MODELS, monte_carlo
+from . import add_params_option, load_params
+
+__all__ = ["register", "run"]
+
+
+def register(sub) -> None:
+    parser = sub.add_parser(
+        "montecarlo", help="Monte Carlo over random patients under the feedforward torque",
+        description=__doc__ + " Patients are the nominal arm with every design parameter, "
+        "L, Lg and J scaled by U(1-d, 1+d), each excited by z0 ~ U(0.05, 0.25) m.")
+    add_params_option(parser)
+    parser.add_argument("--patients", type=int, default=1000, metavar="N",
+                        help="number of patients (default 1000)")
+    parser.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
+    parser.add_argument("--model", choices=MODELS, default="nonlinear",
+                        help="patient model (default nonlinear)")
+    parser.add_argument("--feedforward", choices=MODELS, default=None,
+                        help="model the nominal feedforward is designed with "
+                             "(default: same as --model)")
+    parser.add_argument("--dispersion", type=float, default=0.06, metavar="D",
+                        help="relative parameter dispersion (default 0.06 = ±6%%)")
+    parser.add_argument("--distribution", choices=("uniform", "normal"), default="uniform",
+                        help="distribution of the parameter factors (default uniform)")
+    parser.add_argument("--t-final", type=float, default=1.0, metavar="S",
+                        help="horizon [s] (default 1)")
+    parser.add_argument("--dt", type=float, default=1e-3, metavar="S",
+                        help="output interval [s] (default 0.001)")
+    parser.add_argument("--workers", type=int, default=None, metavar="N",
+                        help="local processes (default: CPU count; 1 = in-process)")
+    parser.add_argument("--chunk-size", type=int, default=None, metavar="N",
+                        help="patients per chunk")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="Dask scheduler address, e.g. tcp://host:8786 "
+                             "(needs armctl[dask])")
+    parser.add_argument("--out", default=None, metavar="FILE",
+                        help="save the full run to FILE (.npz)")
+    parser.add_argument("--json", action="store_true", help="print the summary as JSON")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.set_defaults(func=run)
+
+
+def run(args) -> int:
+    p = load_params(args)
+    result = monte_carlo(p, n=args.patients, model=args.model, dispersion=args.dispersion,
+                         seed=args.seed, t_final=args.t_final, dt=args.dt,
+                         distribution=args.distribution, feedforward=args.feedforward,
+                         chunk_size=args.chunk_size, workers=args.workers,
+                         client=args.scheduler, quiet=args.quiet,
+                         histories=args.out is not None)
+    summary = result.summary()
+    print(summary.to_json() if args.json else summary)
+    if args.out is not None:
+        path = result.save(args.out)
+        if not args.json:
+            print(f"\nsaved {result.n} patients to {path} ({result.elapsed:.2f} s run)")
+    return 0
