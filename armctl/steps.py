@@ -45,7 +45,7 @@ def _uniform_step(t):
     return dt if np.all(np.abs(d - dt) <= 1e-9 * max(dt, abs(t[-1]))) else None
 
 
-def modal_free_response(A, x0, timepts, outputs=5):
+def modal_free_response(A, x0, timepts, outputs=5, return_eigenvalues=False):
     """Exact free response ``x(t) = e^{A t} x0`` of one or a batch of systems.
 
     Parameters
@@ -58,10 +58,13 @@ def modal_free_response(A, x0, timepts, outputs=5):
         Times [s] at which to evaluate, ``t ≥ 0``.
     outputs : int, default 5
         Return the first ``outputs`` states (the positions).
+    return_eigenvalues : bool, default False
+        Also return the eigenvalues of ``A``, shape (..., N).
 
     Returns
     -------
     numpy.ndarray, shape (..., outputs, n)
+        (and the eigenvalues if requested)
 
     Notes
     -----
@@ -86,21 +89,24 @@ def modal_free_response(A, x0, timepts, outputs=5):
     if Vinv is None or not np.all(np.isfinite(Vinv)) or np.any(
             np.abs(V).sum(axis=-2).max(axis=-1) * np.abs(Vinv).sum(axis=-2).max(axis=-1)
             > 1e10):
-        return _expm_free_response(A, x0, t, outputs)
+        out = _expm_free_response(A, x0, t, outputs)
+        return (out, w) if return_eigenvalues else out
     c = (Vinv @ x0[..., None])[..., 0]
     W = V[..., :outputs, :] * c[..., None, :]                 # (..., k, N)
     dt = _uniform_step(t)
     n = t.size
     if dt is None or n < 64:
         E = np.exp(w[..., :, None] * t)                        # (..., N, n)
-        return (W @ E).real
+        out = (W @ E).real
+        return (out, w) if return_eigenvalues else out
     n1 = int(np.ceil(np.sqrt(n)))
     n2 = int(np.ceil(n / n1))
     P1 = np.exp(w[..., :, None] * (dt * np.arange(n1)))       # (..., N, n1)
     P2 = np.exp(w[..., :, None] * (t[0] + dt * n1 * np.arange(n2)))  # (..., N, n2)
     H = W[..., :, None, :] * np.swapaxes(P2, -1, -2)[..., None, :, :]  # (..., k, n2, N)
     Y = (H @ P1[..., None, :, :]).real                         # (..., k, n2, n1)
-    return Y.reshape(Y.shape[:-2] + (n2 * n1,))[..., :n]
+    out = Y.reshape(Y.shape[:-2] + (n2 * n1,))[..., :n]
+    return (out, w) if return_eigenvalues else out
 
 
 def _expm_free_response(A, x0, t, outputs):
