@@ -23,6 +23,18 @@ from .model import (
 from .linear import linear_matrices, linear_system
 from .nonlinear import EquilibriumError, nonlinear_equilibrium, nonlinear_system
 
+# -- step metrics, Table 5.3 and the design optimisation (issue 3) ---------------
+from .metrics import StepMetrics, step_metrics
+from .steps import StepRow, StepTable, free_response, step_table
+from .optimize import (
+    OptimizationHistory,
+    OptimizationResult,
+    design_bounds,
+    evaluate_design,
+    optimize_parameters,
+    random_start,
+)
+
 # -- frequency response and modes (issue 6) ------------------------------------
 from .frequency import ModalTable, Mode, Transmissibility, modal_table, transmissibility
 from .compare import ModelComparison, compare_models
@@ -52,6 +64,10 @@ __all__ = [
     "model", "DOFS", "mass_matrix", "damping_matrix", "stiffness_matrix", "load_vector",
     "input_matrix", "equilibrium", "linear_matrices", "linear_system", "nonlinear_system",
     "nonlinear_equilibrium", "EquilibriumError",
+    # step metrics and optimisation
+    "StepMetrics", "step_metrics", "StepRow", "StepTable", "free_response", "step_table",
+    "OptimizationHistory", "OptimizationResult", "design_bounds", "evaluate_design",
+    "optimize_parameters", "random_start",
     # frequency response
     "transmissibility", "Transmissibility", "modal_table", "ModalTable", "Mode",
     # linear versus nonlinear

@@ -279,14 +279,14 @@ class StepTable:
     def __str__(self) -> str:
         z0s = sorted({r.z0 for r in self.rows})
         head = f"{'DOF':<20}" + "".join(
-            f"| z0 = {100 * z:g} cm: ts [s]  OS [%]  " for z in z0s)
+            f"| {f'z0 = {100 * z:g} cm':<12}{'ts [s]':>8}  {'OS [%]':>9}  " for z in z0s)
         lines = [f"step metrics, {self.model} model, definition {self.definition!r}",
                  head, "-" * len(head)]
         for dof in DOFS:
             line = f"{_DOF_LABELS[dof]:<20}"
             for z in z0s:
                 m = self.get(z, dof)
-                line += f"| {m.settling_time:>19.4f}  {m.overshoot:>7.4f}  "
+                line += f"| {'':<12}{m.settling_time:>8.4f}  {m.overshoot:>9.4f}  "
             lines.append(line)
         return "\n".join(lines)
 

@@ -16,7 +16,7 @@ from ..params import ArmParameters
 __all__ = ["COMMANDS", "main", "add_params_option", "load_params"]
 
 #: Subcommand modules, in the order ``armctl --help`` shows them.
-COMMANDS: tuple[str, ...] = ("info", "track", "montecarlo")
+COMMANDS: tuple[str, ...] = ("info", "track", "montecarlo", "step", "optimize", "report")
 
 
 def add_params_option(parser: argparse.ArgumentParser) -> None:
