@@ -1,0 +1,201 @@
+"""Tests of armctl.batch: the batched integrators against independent solves."""
+
+import control as ct
+import numpy as np
+import pytest
+import scipy.integrate
+import scipy.linalg
+
+from armctl import ArmParameters, linear_system, nonlinear_equilibrium, sample_patients
+from armctl.batch import (
+    _Eig,
+    _phi_blocks_expm,
+    batch_equilibrium,
+    batch_jacobian,
+    simulate_linear_batch,
+    simulate_nonlinear_batch,
+)
+from armctl.linear import linear_matrices
+from armctl.model import equilibrium
+from armctl.nonlinear import accelerations
+
+T_GRID = np.linspace(0.0, 1.0, 1001)
+
+
+@pytest.fixture(scope="module")
+def sample():
+    return sample_patients(ArmParameters.thesis(), n=6, seed=11)
+
+
+def amplitude(n):
+    return np.linspace(2.0, 8.0, n)
+
+
+def torque_fn(n):
+    amp = amplitude(n)
+
+    def f(t):
+        t = np.asarray(t)
+        return amp[:, None] * np.sin(20 * t) * np.exp(-3 * t) + 1.5 * (1 - np.exp(-5 * t))
+    return f
+
+
+def tight_solve(prm, x0, amp, t=T_GRID):
+    """Reference: one scipy LSODA solve at rtol 1e-10 of several patients stacked.
+
+    ``prm`` values and ``amp`` have shape (k,), ``x0`` shape (k, 10). (LSODA
+    at this tolerance agrees with Radau to ~1e-11 m here, and is 4x faster.)
+    """
+    k = len(amp)
+
+    def rhs(tt, x):
+        X = x.reshape(10, k)
+        T = amp * np.sin(20 * tt) * np.exp(-3 * tt) + 1.5 * (1 - np.exp(-5 * tt))
+        return np.concatenate([X[5:], accelerations(X[:5], X[5:], prm, torque=T)]).ravel()
+    sol = scipy.integrate.solve_ivp(rhs, (t[0], t[-1]), np.asarray(x0).T.ravel(),
+                                    method="LSODA", rtol=1e-10, atol=1e-12, t_eval=t)
+    assert sol.success
+    return sol.y.reshape(10, k, -1).transpose(1, 0, 2)
+
+
+TIGHT = (0, 3, 5)
+
+
+@pytest.fixture(scope="module")
+def tight(sample):
+    idx = list(TIGHT)
+    y = tight_solve({k: v[idx] for k, v in sample.prm.items()}, initial_states(sample)[idx],
+                    amplitude(len(sample))[idx])
+    return dict(zip(TIGHT, y, strict=True))
+
+
+def initial_states(sample):
+    q0 = batch_equilibrium(sample.prm, z0=sample.z0)
+    return np.hstack([q0, np.zeros((len(sample), 5))])
+
+
+def test_batch_equilibrium_matches_nonlinear_equilibrium(sample):
+    q = batch_equilibrium(sample.prm, z0=sample.z0, torque=2.0)
+    for i, pat in enumerate(sample.patients):
+        ref = nonlinear_equilibrium(pat, z0=sample.z0[i], torque=2.0)
+        assert np.allclose(q[i], ref, rtol=0, atol=1e-12)
+
+
+def test_rest_stays_at_rest(sample):
+    x0 = initial_states(sample)
+    r = simulate_nonlinear_batch(sample.prm, x0, T_GRID[:201], 0.0, z0=sample.z0)
+    assert np.max(np.abs(r.states - x0[:, :, None])) < 1e-11
+    assert r.status.tolist() == ["ok"] * len(sample)
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(stride=1), dict(stride=3), dict(substeps=2,
+                                                                              stride=1)])
+def test_accuracy_against_tight_lsoda_solve(sample, tight, kw):
+    # The excitation is removed at t = 0: the arm leaves its z0 equilibrium.
+    x0 = initial_states(sample)
+    n = len(sample)
+    r = simulate_nonlinear_batch(sample.prm, x0, T_GRID, torque_fn(n), **kw)
+    for i, y in tight.items():
+        err = np.abs(r.states[i] - y)
+        assert err[:5].max() < 1e-6          # displacements [m, rad]
+        assert err[5:].max() < 1e-4          # rates [m/s, rad/s]
+
+
+def test_default_step_is_well_inside_the_bound(sample, tight):
+    # Margin: the default stride-8 ETDRK4 is ~1e-8 accurate here (bound 1e-6).
+    x0 = initial_states(sample)
+    n = len(sample)
+    r = simulate_nonlinear_batch(sample.prm, x0, T_GRID, torque_fn(n), velocities=False)
+    assert np.abs(r.states[3] - tight[3][:5]).max() < 1e-7
+    assert r.states.shape == (n, 5, T_GRID.size)
+
+
+def test_patients_are_independent_of_the_batch(sample):
+    x0 = initial_states(sample)
+    n = len(sample)
+    r = simulate_nonlinear_batch(sample.prm, x0, T_GRID[:301], torque_fn(n))
+    sub = {k: v[2:4] for k, v in sample.prm.items()}
+    amp = amplitude(n)[2:4]
+    r2 = simulate_nonlinear_batch(
+        sub, x0[2:4], T_GRID[:301],
+        lambda t: amp[:, None] * np.sin(20 * t) * np.exp(-3 * t) + 1.5 * (1 - np.exp(-5 * t)))
+    assert np.allclose(r.states[2:4], r2.states, rtol=0, atol=1e-13)
+
+
+def test_eig_and_expm_phi_functions_agree_with_definition(sample):
+    x0 = initial_states(sample)
+    A = batch_jacobian(sample.prm, x0.T)
+    Ab = np.moveaxis(A, 2, 0)
+    h = 4e-3
+    eig = _Eig(Ab).blocks(h)
+    exp = _phi_blocks_expm(Ab, h)
+    # Independent: e^X from scipy, φ1(X)B = X⁻¹(e^X − I)B, φ2 = X⁻¹(φ1 − I), φ3 = X⁻¹(φ2 − I/2).
+    B = np.vstack([np.zeros((5, 5)), np.eye(5)])
+    for i in range(len(sample)):
+        X = h * Ab[i]
+        E = scipy.linalg.expm(X)
+        p1 = np.linalg.solve(X, (E - np.eye(10)) @ B)
+        p2 = np.linalg.solve(X, p1 - B)
+        p3 = np.linalg.solve(X, p2 - B / 2)
+        for got in (eig, exp):
+            assert np.allclose(got[0][i], E, rtol=1e-9, atol=1e-12)
+            for k, ref in enumerate((p1, p2, p3), start=1):
+                assert np.allclose(got[k][i], ref, rtol=1e-6, atol=1e-12 * np.abs(ref).max())
+
+
+def test_expm_path_gives_the_same_trajectories(sample):
+    x0 = initial_states(sample)
+    n = len(sample)
+    a = simulate_nonlinear_batch(sample.prm, x0, T_GRID[:401], torque_fn(n), method="eig")
+    b = simulate_nonlinear_batch(sample.prm, x0, T_GRID[:401], torque_fn(n), method="expm")
+    assert np.abs(a.positions - b.positions).max() < 1e-10
+
+
+def test_divergent_patient_is_flagged_and_others_unaffected(sample):
+    x0 = initial_states(sample)[:3]
+    prm = {k: v[:3] for k, v in sample.prm.items()}
+    # 1e4 N·m on patient 1: θ heads for 1e4 / kt ≈ 1.9 rad, beyond the ±π/2 bound.
+    T = np.array([0.0, 1e4, 0.0])
+    r = simulate_nonlinear_batch(prm, x0, T_GRID[:301], T, z0=sample.z0[:3])
+    assert r.status.tolist() == ["ok", "diverged", "ok"]
+    k = np.searchsorted(r.time, r.diverged_at[1])
+    assert 0 < k < r.time.size
+    assert np.all(np.isnan(r.states[1, :, k:]))
+    assert np.all(np.isfinite(r.states[1, :, :k]))
+    assert np.all(np.abs(r.states[1, 4, :k]) <= np.pi / 2)
+    # The others stay at rest in their equilibria.
+    assert np.max(np.abs(r.states[[0, 2]] - x0[[0, 2], :, None])) < 1e-11
+    assert np.isnan(r.diverged_at[0]) and np.isnan(r.diverged_at[2])
+
+
+def test_linear_batch_matches_forced_response(sample):
+    n = len(sample)
+    pats = sample.patients
+    A = np.stack([linear_matrices(q)[0] for q in pats])
+    B = np.stack([linear_matrices(q)[1][:, 0] for q in pats])
+    off = np.stack([equilibrium(q) for q in pats])
+    q0 = np.stack([equilibrium(q, z0=z) for q, z in zip(pats, sample.z0, strict=True)])
+    y0 = np.hstack([q0 - off, np.zeros((n, 5))])
+    U = torque_fn(n)(T_GRID)
+    r = simulate_linear_batch(A, B, y0, T_GRID, U, offset=off)
+    for i in (0, 4):
+        resp = ct.forced_response(linear_system(pats[i]), T_GRID,
+                                  np.vstack([U[i], np.zeros((2, T_GRID.size))]), X0=y0[i])
+        assert np.allclose(r.positions[i], resp.outputs + off[i][:, None], rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(timepts=[0.0, 0.1, 0.3]), "uniformly"),
+    (dict(stride=2, substeps=2), "stride"),
+    (dict(initial_state=np.zeros((3, 10))), "initial_state"),
+    (dict(torque=lambda t: np.full(t.shape, np.nan)), "non-finite"),
+    (dict(torque=np.ones((2, 2))), "torque"),
+    (dict(method="rk4"), "method"),
+    (dict(bounds=(1, 1, 1)), "bounds"),
+])
+def test_bad_input(sample, kw, match):
+    args = dict(prm=sample.prm, initial_state=initial_states(sample), timepts=T_GRID[:11],
+                torque=0.0)
+    args.update(kw)
+    with pytest.raises(ValueError, match=match):
+        simulate_nonlinear_batch(**args)
