@@ -151,8 +151,6 @@ class _AffineArm:
     (to rounding); the model module stays the single source of the formulas.
     """
 
-    _SHAPES = ((5, 5), (5, 5), (5, 5), (5,), (5,))
-
     def __init__(self, base: ArmParameters):
         self.base = base
         x0 = base.design_vector()
@@ -170,16 +168,16 @@ class _AffineArm:
             slope[j] = (flat(ArmParameters.from_design_vector(x, base=base)) - ref) / x0[j]
         self.slope = slope
         self.const = ref - x0 @ slope
-        sizes = [int(np.prod(s)) for s in self._SHAPES]
-        self._splits = np.cumsum(sizes)[:-1]
 
     def assemble(self, X):
         """(M, C, K, F0, bz) for a batch of design vectors ``X`` (nb, 15)."""
         flat = self.const + X @ self.slope
-        parts = np.split(flat, self._splits, axis=-1)
-        return [part.reshape(X.shape[:-1] + shape)
-                for part, shape in zip(parts, self._SHAPES, strict=True)]
+        lead = X.shape[:-1]
+        return [flat[..., 0:25].reshape(lead + (5, 5)), flat[..., 25:50].reshape(lead + (5, 5)),
+                flat[..., 50:75].reshape(lead + (5, 5)), flat[..., 75:80], flat[..., 80:85]]
 
+
+_EYE5 = np.eye(5)
 
 #: Settling time [s] assigned to diverging or undamped designs.
 _UNSTABLE_TS = 100.0
@@ -195,6 +193,8 @@ class _Evaluator:
         self.definition = definition
         self.st = settling_threshold
         self.count = 0
+        d = np.diff(self.t)
+        self.dt = d[0] if np.allclose(d, d[0], rtol=1e-9, atol=0) else None
 
     def __call__(self, X):
         """``(ts, OS)`` arrays of shape (nb, n_z0, 5) [s], [%] for designs ``X`` (nb, 15)."""
@@ -203,14 +203,14 @@ class _Evaluator:
         self.count += nb
         M, C, K, F0, bz = self.arm.assemble(X)
         A = np.zeros((nb, 10, 10))
-        A[:, :5, 5:] = np.eye(5)
+        A[:, :5, 5:] = _EYE5
         A[:, 5:, :] = -np.linalg.solve(M, np.concatenate([K, C], axis=-1))
         # eq. (3.52) equilibrium and the eq. (3.51) offset per metre of z0
         Q = np.linalg.solve(K, np.stack([F0, bz], axis=-1))
         qf, dq = Q[..., 0], Q[..., 1]
         x0 = np.concatenate([dq, np.zeros_like(dq)], axis=1)
         with np.errstate(all="ignore"):
-            G, w = modal_free_response(A, x0, self.t, return_eigenvalues=True)
+            G, w = modal_free_response(A, x0, self.t, return_eigenvalues=True, dt=self.dt)
         nz = self.z0s.size
         if nz == 1:
             Y = qf[:, :, None] + self.z0s[0] * G

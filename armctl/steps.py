@@ -45,7 +45,7 @@ def _uniform_step(t):
     return dt if np.all(np.abs(d - dt) <= 1e-9 * max(dt, abs(t[-1]))) else None
 
 
-def modal_free_response(A, x0, timepts, outputs=5, return_eigenvalues=False):
+def modal_free_response(A, x0, timepts, outputs=5, return_eigenvalues=False, dt=None):
     """Exact free response ``x(t) = e^{A t} x0`` of one or a batch of systems.
 
     Parameters
@@ -60,6 +60,9 @@ def modal_free_response(A, x0, timepts, outputs=5, return_eigenvalues=False):
         Return the first ``outputs`` states (the positions).
     return_eigenvalues : bool, default False
         Also return the eigenvalues of ``A``, shape (..., N).
+    dt : float, optional
+        Step [s] of ``timepts`` if the caller knows it is uniform (skips the
+        check; the optimizer's repeated evaluations use this).
 
     Returns
     -------
@@ -93,7 +96,8 @@ def modal_free_response(A, x0, timepts, outputs=5, return_eigenvalues=False):
         return (out, w) if return_eigenvalues else out
     c = (Vinv @ x0[..., None])[..., 0]
     W = V[..., :outputs, :] * c[..., None, :]                 # (..., k, N)
-    dt = _uniform_step(t)
+    if dt is None:
+        dt = _uniform_step(t)
     n = t.size
     if dt is None or n < 64:
         E = np.exp(w[..., :, None] * t)                        # (..., N, n)

@@ -1,0 +1,61 @@
+"""Reproduces Figs. 5.9-5.13: displacements of the optimised arm against time at z0 = 5, 15, 25 cm.
+
+The Table 5.3 scenario for the optimised design (optimize_parameters from
+Table 5.2) and, for comparison, for Table 5.2 itself; one figure per DOF
+(hand, forearm, horizontal elbow, vertical elbow, elbow angle), metrics with
+the "matlab-r2021a" definition printed alongside.
+
+Usage: python analyses/fig_5_9_step_responses.py [OUTDIR]
+"""
+
+import argparse
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+import armctl  # noqa: E402
+
+FIGURES = {"z1": "fig_5_9_hand", "z2": "fig_5_10_forearm", "z3": "fig_5_11_elbow",
+           "y1": "fig_5_12_vertical_elbow", "theta": "fig_5_13_elbow_angle"}
+Z0 = (0.05, 0.15, 0.25)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("outdir", nargs="?", default="analyses/output")
+    parser.add_argument("--t-max", type=float, default=0.15, help="plotted time span [s]")
+    args = parser.parse_args(argv)
+    out = Path(args.outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    thesis = armctl.ArmParameters.thesis()
+    res = armctl.optimize_parameters(thesis, z0=0.15)
+    tables = {"Table 5.2": armctl.step_table(thesis, z0=Z0),
+              "optimised": armctl.step_table(res.params, z0=Z0)}
+    for label, tab in tables.items():
+        print(f"\n{label}:\n{tab}")
+    for i, (dof, name) in enumerate(FIGURES.items()):
+        fig, axes = plt.subplots(1, 2, figsize=(10, 3.4), sharey=False)
+        for ax, (label, tab) in zip(axes, tables.items(), strict=True):
+            for z0, resp in tab.responses.items():
+                keep = resp.time <= args.t_max
+                m = tab.get(z0, dof)
+                ax.plot(resp.time[keep], resp.outputs[i][keep],
+                        label=f"z0 = {100 * z0:g} cm (ts {m.settling_time:.4f} s, "
+                              f"OS {m.overshoot:.2f} %)")
+            ax.set_title(f"{label}: {dof}")
+            ax.set_xlabel("time [s]")
+            ax.set_ylabel(f"{dof} [{armctl.model.DOF_UNITS[dof]}]")
+            ax.grid(True, alpha=0.3)
+            ax.legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(out / f"{name}.png", dpi=110)
+        plt.close(fig)
+        print(f"wrote {out / (name + '.png')}")
+    return tables
+
+
+if __name__ == "__main__":
+    main()
