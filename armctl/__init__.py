@@ -38,6 +38,7 @@ from .optimize import (
 # -- frequency response and modes (issue 6) ------------------------------------
 from .frequency import ModalTable, Mode, Transmissibility, modal_table, transmissibility
 from .compare import ModelComparison, compare_models
+from .report import Report, build_report
 
 # -- reference trajectories, feedforward torque and tracking (issue 4) ---------
 from .trajectory import (
@@ -72,6 +73,8 @@ __all__ = [
     "transmissibility", "Transmissibility", "modal_table", "ModalTable", "Mode",
     # linear versus nonlinear
     "compare_models", "ModelComparison",
+    # the report
+    "build_report", "Report",
     # reference trajectories, feedforward and tracking
     "ExponentialReference", "ReferenceTrajectories", "ReferenceBatch", "FitError",
     "reference_trajectories", "reference_batch", "FeedforwardTorque", "TorqueLimitError",

@@ -311,11 +311,16 @@ class Transmissibility:
             if dof not in systems:
                 raise ValueError(f"unknown dof {dof!r}; choose from {list(DOFS)}")
         omega_limits = (2 * np.pi * band_hz[0], 2 * np.pi * band_hz[1])
+        omega_num = kwargs.pop("omega_num", 800)
         responses = [control.frequency_response(systems[dof], omega_limits=omega_limits,
-                                                omega_num=kwargs.pop("omega_num", 800))
+                                                omega_num=omega_num)
                      for dof in dofs]
         kwargs.setdefault("Hz", True)
         kwargs.setdefault("dB", True)
+        if kwargs.get("ax") is None:
+            import matplotlib.pyplot as plt
+
+            plt.figure()  # bode_plot would otherwise draw into a matching current figure
         labels = [f"{source} → {dof} [{self.units(dof, source)}]" for dof in dofs]
         return control.bode_plot(responses, label=labels, **kwargs)
 

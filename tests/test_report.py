@@ -1,0 +1,297 @@
+"""Tests of armctl.report and ``armctl report``: files, HTML, images, tables, numbers."""
+
+import base64
+import hashlib
+import io
+import json
+import math
+from decimal import Decimal
+from html.parser import HTMLParser
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+
+from armctl import ArmParameters, equilibrium, nonlinear_equilibrium
+from armctl import report as report_mod
+from armctl.cli import main
+from armctl.frequency import modal_table, transmissibility
+from armctl.model import DOFS
+from armctl.report import SECTIONS, THESIS_TABLE_5_3, build_report
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+N_PATIENTS = 12
+
+
+class _Page(HTMLParser):
+    """Collects tables (rows of cells), images and numeric cells of the page."""
+
+    def __init__(self):
+        super().__init__()
+        self.tables, self.images, self.cells, self.sections = {}, [], [], []
+        self._table = self._row = self._cell = None
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "section":
+            self.sections.append(a.get("id"))
+        elif tag == "table":
+            self._table = a["id"]
+            self.tables[self._table] = []
+        elif tag == "tr" and self._table is not None:
+            self._row = []
+        elif tag == "td" and self._row is not None:
+            self._cell = {"attrs": a, "text": ""}
+        elif tag == "img":
+            self.images.append(a)
+
+    def handle_data(self, data):
+        if self._cell is not None:
+            self._cell["text"] += data
+
+    def handle_endtag(self, tag):
+        if tag == "td" and self._cell is not None:
+            self._row.append(self._cell)
+            if "data-key" in self._cell["attrs"]:
+                self.cells.append(self._cell)
+            self._cell = None
+        elif tag == "tr" and self._row is not None:
+            if self._row:  # header rows hold <th> only
+                self.tables[self._table].append(self._row)
+            self._row = None
+        elif tag == "table":
+            self._table = None
+
+
+@pytest.fixture(scope="module")
+def p():
+    return ArmParameters.thesis()
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rep") / "report"
+    messages = []
+    rep = build_report(out=out, patients=N_PATIENTS, seed=3, progress=messages.append)
+    html = (out / "report.html").read_text(encoding="utf-8")
+    page = _Page()
+    page.feed(html)
+    page.close()
+    results = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    return {"rep": rep, "out": out, "html": html, "page": page, "results": results,
+            "messages": messages}
+
+
+def _lookup(results, key):
+    node = results
+    for part in key.split("."):
+        node = node[int(part)] if isinstance(node, list) else node[part]
+    return node
+
+
+def test_files_and_sections(built):
+    out, rep = built["out"], built["rep"]
+    assert (out / "report.html").is_file() and (out / "results.json").is_file()
+    assert rep.unavailable() == []
+    assert built["page"].sections == list(SECTIONS)
+    # no temporary or backup directories are left next to the report
+    assert sorted(x.name for x in out.parent.iterdir()) == ["report"]
+    assert any("Monte Carlo" in m for m in built["messages"])
+
+
+def test_every_image_is_embedded_png_equal_to_its_file(built):
+    images = built["page"].images
+    files = sorted((built["out"] / "figures").glob("*.png"))
+    assert len(images) == len(files) >= 8
+    for img in images:
+        src = img["src"]
+        assert src.startswith("data:image/png;base64,"), src[:40]
+        data = base64.b64decode(src.split(",", 1)[1], validate=True)
+        assert data.startswith(PNG_SIGNATURE)
+        pixels = plt.imread(io.BytesIO(data), format="png")  # decodes
+        assert pixels.ndim == 3 and pixels.shape[0] > 100 and pixels.shape[1] > 100
+        assert (built["out"] / "figures" / f"{img['alt']}.png").read_bytes() == data
+    # the page references nothing outside itself (opens offline)
+    assert "http://" not in built["html"] and "https://" not in built["html"]
+    assert "<script" not in built["html"] and "<link" not in built["html"]
+
+
+def test_tables_have_the_expected_rows(built, p):
+    t = built["page"].tables
+    expected = {
+        "table-parameters": len(p.to_dict()),            # 15 design + 5 constants
+        "table-modal": len(modal_table(p)),
+        "table-step-linear": 15, "table-step-nonlinear": 15,   # 3 z0 × 5 DOFs
+        "table-frequency-z0": 5, "table-frequency-T": 5,
+        "table-feedforward": 3,
+        "table-tracking": 15,                             # 3 configurations × 5 DOFs
+        "table-comparison": 5,
+        "table-montecarlo-final": 6,                      # 5 DOFs + torque error
+        "table-montecarlo-settling": 6,
+    }
+    for tid, n in expected.items():
+        assert len(t[tid]) == n, tid
+    assert len(t["table-montecarlo-run"]) >= 6
+    assert len(t["table-provenance"]) >= 10
+    first_cols = [row[0]["text"] for row in t["table-parameters"]]
+    assert first_cols[:3] == ["m1", "m2", "m3"]
+
+
+def test_numbers_in_html_equal_results_json(built):
+    cells = built["page"].cells
+    assert len(cells) > 300
+    for c in cells:
+        value = _lookup(built["results"], c["attrs"]["data-key"])
+        if value is None:
+            assert "data-value" not in c["attrs"] and c["text"] == "–"
+            continue
+        if isinstance(value, bool):
+            assert c["text"] == ("yes" if value else "no")
+            continue
+        assert float(c["attrs"]["data-value"]) == value, c["attrs"]["data-key"]
+        # the text is the value correctly rounded to its last shown digit
+        shown = Decimal(c["text"])
+        half_ulp = 0.5 * 10.0 ** shown.as_tuple().exponent
+        assert abs(float(shown) - value) <= half_ulp * (1 + 1e-9) + 1e-300, (
+            c["attrs"]["data-key"], c["text"], value)
+
+
+def test_results_equal_the_api(built, p):
+    R = built["results"]
+    # parameters
+    for name, v in p.to_dict().items():
+        assert R["parameters"]["values"][name]["value"] == v
+    # modal table
+    assert R["modal"]["modes"] == modal_table(p).to_dict()
+    # transmissibility DC gains: eq. (3.51) sensitivities
+    dc = transmissibility(p).dc_gain("z0")
+    for d in DOFS:
+        assert R["frequency"]["from_z0"][d]["dc_gain"] == pytest.approx(dc[d], rel=1e-12)
+    # Table 5.3 beside the thesis
+    from armctl.steps import step_table
+
+    api_rows = step_table(p, z0=(0.05, 0.15, 0.25)).to_dict()["rows"]
+    for ours, api in zip(R["step_table"]["linear"]["rows"], api_rows, strict=True):
+        assert ours["dof"] == api["dof"] and ours["z0"] == api["z0"]
+        assert ours["settling_time"] == pytest.approx(api["settling_time"], rel=1e-12)
+        assert ours["overshoot"] == pytest.approx(api["overshoot"], rel=1e-12)
+        th = THESIS_TABLE_5_3[round(ours["z0"], 6)][ours["dof"]]
+        assert ours["thesis_settling_time"] == th[0] and ours["thesis_overshoot"] == th[1]
+        assert ours["settling_time_rel_dev"] == pytest.approx(
+            (ours["settling_time"] - th[0]) / th[0], rel=1e-12)
+    # linear versus nonlinear: the equilibria and the final offsets
+    cmp = R["comparison"]
+    np.testing.assert_allclose([cmp["final"]["linear"][d] for d in DOFS], equilibrium(p),
+                               rtol=1e-12)
+    np.testing.assert_allclose([cmp["initial"]["nonlinear"][d] for d in DOFS],
+                               nonlinear_equilibrium(p, z0=0.15), rtol=1e-10)
+    offset = equilibrium(p) - nonlinear_equilibrium(p)
+    for i, d in enumerate(DOFS):
+        assert cmp["deviations"]["linear"][d]["final"] == pytest.approx(offset[i], abs=1e-9)
+    # feedforward peak torque
+    from armctl.feedforward import feedforward_torque
+    from armctl.trajectory import reference_trajectories
+
+    t = np.linspace(0.0, 1.0, 1001)
+    ff = feedforward_torque(p, reference_trajectories(p, z0=0.15), t)
+    assert R["feedforward"]["rows"][1]["peak_torque"] == pytest.approx(ff.peak, rel=1e-12)
+    # tracking, the thesis's configuration (linear design on the linear arm)
+    from armctl.tracking import track
+
+    res = track(p, z0=0.15)
+    run = R["tracking"]["runs"][0]
+    assert (run["design"], run["model"]) == ("linear", "linear")
+    e = res.error_at(0.35)
+    for i, d in enumerate(DOFS):
+        assert run["errors"][d]["at_0_35s"] == pytest.approx(e[i], rel=1e-9, abs=1e-15)
+    # Monte Carlo summary (same seed, same n)
+    from armctl.montecarlo import monte_carlo
+
+    mc = monte_carlo(p, n=N_PATIENTS, seed=3, quiet=True).summary().to_dict()
+    assert R["montecarlo"]["n"] == N_PATIENTS and R["montecarlo"]["seed"] == 3
+    for d in DOFS:
+        for k in ("mean", "max", "p99"):
+            assert R["montecarlo"]["summary"]["final_errors"][d][k] == pytest.approx(
+                mc["final_errors"][d][k], rel=1e-9, abs=1e-15)
+    assert R["montecarlo"]["run_time_s"] > 0
+
+
+def test_provenance(built):
+    prov = built["results"]["provenance"]
+    for k in ("armctl", "python-control", "numpy", "scipy"):
+        assert prov["versions"][k]
+    assert prov["seed"] == 3 and prov["patients"] == N_PATIENTS
+    assert prov["parameter_file_sha256"] is None
+    assert len(prov["parameters_sha256"]) == 64
+    assert prov["date"].endswith("+00:00")
+    assert built["results"]["units"]["dofs"]["theta"] == "rad"
+
+
+def test_cli_with_parameter_file_and_overwrite(tmp_path, capsys):
+    prm = tmp_path / "arm.toml"
+    ArmParameters.thesis().replace(k1=30000.0).save(prm)
+    out = tmp_path / "rep"
+    argv = ["report", "--params", str(prm), "--out", str(out), "--patients", "3",
+            "--sections", "parameters", "modal", "frequency"]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    assert captured.out.strip() == str(out / "report.html")
+    assert "[1/9] parameters" in captured.err           # progress goes to stderr
+    R = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    assert R["provenance"]["parameter_file_sha256"] == hashlib.sha256(
+        prm.read_bytes()).hexdigest()
+    assert R["parameters"]["values"]["k1"]["value"] == 30000.0
+    assert R["parameters"]["differs_from_table_5_2"] == ["k1"]
+    assert R["step_table"]["computed"] is False
+    html = (out / "report.html").read_text(encoding="utf-8")
+    assert "not among the selected sections" in html
+    # a second run replaces the first report as a whole
+    assert main(argv[:-3] + ["parameters"]) == 0
+    R2 = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    assert R2["modal"]["computed"] is False
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["arm.toml", "rep"]
+
+
+def test_refuses_a_foreign_directory(tmp_path):
+    foreign = tmp_path / "mine"
+    foreign.mkdir()
+    (foreign / "thesis.tex").write_text("keep me")
+    with pytest.raises(ValueError, match="not an armctl report"):
+        build_report(out=foreign, sections=["parameters"])
+    assert (foreign / "thesis.tex").read_text() == "keep me"
+    assert main(["report", "--out", str(foreign), "--sections", "parameters"]) == 1
+
+
+def test_missing_module_is_reported_not_available(tmp_path, monkeypatch):
+    def broken(p, ctx):
+        raise ImportError("No module named 'armctl.montecarlo'")
+
+    monkeypatch.setitem(report_mod._SECTION_FUNCS, "montecarlo", (broken, "Monte Carlo"))
+    rep = build_report(out=tmp_path / "r", sections=["parameters", "montecarlo"],
+                       parallel=False)
+    assert rep.unavailable() == ["montecarlo"]
+    R = json.loads(rep.json.read_text(encoding="utf-8"))
+    assert R["montecarlo"]["available"] is False
+    assert "armctl.montecarlo" in R["montecarlo"]["reason"]
+    page = _Page()
+    page.feed(rep.html.read_text(encoding="utf-8"))
+    assert "table-montecarlo-final" not in page.tables
+    assert "This section is not available" in rep.html.read_text(encoding="utf-8")
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"patients": 0}, "patients"),
+    ({"seed": -1}, "seed"),
+    ({"sections": ["bode"]}, "section"),
+    ({"z0": [math.nan]}, "z0"),
+])
+def test_bad_arguments(tmp_path, kw, match):
+    with pytest.raises(ValueError, match=match):
+        build_report(out=tmp_path / "x", **kw)
+    assert not (tmp_path / "x").exists()
+
+
+def test_results_json_is_strict_json(built):
+    text = (Path(built["out"]) / "results.json").read_text(encoding="utf-8")
+    json.loads(text, parse_constant=lambda c: pytest.fail(f"non-standard JSON constant {c}"))
