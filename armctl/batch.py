@@ -509,7 +509,7 @@ def simulate_nonlinear_batch(prm, initial_state, timepts, torque=0.0, *, z0=0.0,
     out = np.empty((n, nout, t.size))
     out[:, :, 0] = x[:nout].T
     watch = _Watch(n, b, None)
-    watch.check(x, t[0])
+    out[watch.check(x, t[0]), :, 0] = np.nan
 
     def N(xs, k):
         acc = accelerations(xs[:5], xs[5:], P, z0=z0, torque=T_all[:, k])
@@ -616,7 +616,7 @@ def simulate_linear_batch(A, B, initial_state, timepts, torque, *, offset=None,
     out[:, :, 0] = x.T
     b = _check_bounds(bounds)
     watch = _Watch(n, b, off)
-    watch.check(x, t[0])
+    out[watch.check(x, t[0]), :, 0] = np.nan
     dU = np.diff(U, axis=1) / h
     with np.errstate(over="ignore", invalid="ignore"):
         for k in range(t.size - 1):

@@ -1,0 +1,263 @@
+"""Tests of armctl.montecarlo against independent per-patient computations."""
+
+import io
+import json
+import sys
+
+import control as ct
+import numpy as np
+import pytest
+import scipy.integrate
+
+import armctl
+from armctl import (
+    ArmParameters,
+    MonteCarloResult,
+    equilibrium,
+    feedforward_torque,
+    linear_system,
+    monte_carlo,
+    nonlinear_equilibrium,
+    reference_batch,
+    reference_trajectories,
+)
+from armctl.cli import main
+from armctl.nonlinear import accelerations, row5_torque
+
+P = ArmParameters.thesis()
+
+
+@pytest.fixture(scope="module")
+def run():
+    return monte_carlo(P, n=8, seed=5, workers=1, quiet=True)
+
+
+@pytest.fixture(scope="module")
+def run_linear():
+    return monte_carlo(P, n=4, seed=5, model="linear", workers=1, quiet=True)
+
+
+def exact_torque(coef, rates, prm):
+    """Row-5 nonlinear torque of the nominal arm on the exponential references.
+
+    Re-implements eqs. (4.3)-(4.17) directly from the coefficients (t <= 1 s).
+    """
+    rn = np.multiply.outer(rates, np.arange(1, coef.shape[-1] + 1))      # (5, N)
+    c0, c1, c2 = coef, -coef * rn, coef * rn**2
+
+    def T(t):
+        e = np.exp(-rn * t)
+        q, qd, qdd = ((c * e).sum(axis=-1).T for c in (c0, c1, c2))       # (5, k) each
+        return row5_torque(q, qd, qdd, prm)
+    return T
+
+
+@pytest.mark.slow
+def test_nonlinear_monte_carlo_matches_tight_solves(run):
+    # The accuracy requirement of issue 5: every displacement within 1e-6 m
+    # (theta within 1e-6 rad) of an rtol=1e-10 solve of the same patient.
+    idx = [0, 4, 7]
+    pats = [run.patients[i] for i in idx]
+    q0 = np.stack([nonlinear_equilibrium(q, z0=run.z0[i]) for q, i in zip(pats, idx,
+                                                                           strict=True)])
+    assert np.allclose(run.reference[idx, :, 0], q0, rtol=0, atol=1e-12)
+    refs = reference_batch(q0, nonlinear_equilibrium(P))
+    T = exact_torque(refs.coefficients, refs.rates, P.to_dict())
+    t = run.timepts
+    assert np.allclose(np.stack([T(tt) for tt in t[::50]], axis=1), run.torque[idx, ::50],
+                       rtol=0, atol=1e-9)
+    prm = {k: np.array([getattr(q, k) for q in pats]) for k in P.to_dict()}
+
+    def rhs(tt, x):
+        X = x.reshape(10, 3)
+        return np.concatenate([X[5:], accelerations(X[:5], X[5:], prm,
+                                                    torque=T(tt))]).ravel()
+    x0 = np.hstack([q0, np.zeros((3, 5))]).T.ravel()
+    sol = scipy.integrate.solve_ivp(rhs, (0.0, t[-1]), x0, method="LSODA", rtol=1e-10,
+                                    atol=1e-12, t_eval=t)
+    assert sol.success
+    y = sol.y.reshape(10, 3, -1).transpose(1, 0, 2)[:, :5]
+    assert np.abs(run.simulated[idx] - y).max() < 1e-6
+
+
+def test_linear_monte_carlo_matches_forced_response(run_linear):
+    r = run_linear
+    for i in (0, 3):
+        q = r.patients[i]
+        qe = equilibrium(q)
+        y0 = np.concatenate([equilibrium(q, z0=r.z0[i]) - qe, np.zeros(5)])
+        U = np.vstack([r.torque[i], np.zeros((2, r.timepts.size))])
+        resp = ct.forced_response(linear_system(q), r.timepts, U, X0=y0)
+        assert np.allclose(r.simulated[i], resp.outputs + qe[:, None], rtol=0, atol=1e-10)
+
+
+def test_linear_torque_and_torque_error_definitions(run_linear):
+    r = run_linear
+    for i in (1, 2):
+        q = r.patients[i]
+        refs = reference_trajectories(P, model="linear", initial=equilibrium(q, z0=r.z0[i]),
+                                      final=equilibrium(P))
+        applied = feedforward_torque(P, refs, r.timepts, model="linear").torque
+        needed = feedforward_torque(q, refs, r.timepts, model="linear").torque
+        assert np.allclose(r.torque[i], applied, rtol=0, atol=1e-7)
+        assert np.allclose(r.torque_error[i], needed - applied, rtol=0, atol=1e-7)
+        assert np.allclose(r.reference[i], refs.position(r.timepts), rtol=0, atol=1e-10)
+
+
+def test_nominal_patient_needs_no_torque_correction():
+    r = monte_carlo(P, n=2, dispersion=0.0, workers=1, quiet=True)
+    assert np.max(np.abs(r.torque_error)) < 1e-9
+    assert all(q == P for q in r.patients)
+
+
+def test_errors_are_simulated_minus_reference(run):
+    assert np.array_equal(run.errors, run.simulated - run.reference)
+    assert np.array_equal(run.final_errors, run.errors[:, :, -1])
+    assert np.array_equal(run.peak_torque, np.max(np.abs(run.torque), axis=1))
+
+
+def test_same_seed_same_results_across_chunks_and_workers(run):
+    a = monte_carlo(P, n=8, seed=5, chunk_size=3, workers=2, quiet=True)
+    assert a.patients == run.patients
+    assert np.array_equal(a.z0, run.z0)
+    assert np.allclose(a.simulated, run.simulated, rtol=0, atol=1e-12)
+    assert np.allclose(a.torque_error, run.torque_error, rtol=0, atol=1e-12)
+
+
+def test_dask_local_cluster_gives_identical_results():
+    distributed = pytest.importorskip("distributed")
+    local = monte_carlo(P, n=6, seed=2, chunk_size=2, workers=1, quiet=True)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        remote = monte_carlo(P, n=6, seed=2, chunk_size=2, client=client, quiet=True)
+    assert remote.patients == local.patients
+    for name in ("simulated", "reference", "torque", "torque_error"):
+        assert np.array_equal(getattr(remote, name), getattr(local, name))
+
+
+def test_missing_dask_gives_a_clear_error(monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    with pytest.raises(ImportError, match=r"armctl\[dask\]"):
+        monte_carlo(P, n=2, client="tcp://127.0.0.1:1", quiet=True)
+
+
+def test_diverged_patients_are_flagged_kept_and_left_out_of_statistics():
+    # The initial hand displacement grows with z0 (about 0.14 m at 25 cm): with
+    # a 0.1 m bound on |z1| the strongly excited patients are out of bounds.
+    r = monte_carlo(P, n=12, seed=3, workers=1, quiet=True, bounds=(0.1, 1, 1, 1, np.pi / 2))
+    start = np.array([nonlinear_equilibrium(q, z0=z)[0] for q, z in zip(r.patients, r.z0,
+                                                                        strict=True)])
+    expected = np.where(np.abs(start) > 0.1, "diverged", "ok")
+    assert r.status.tolist() == expected.tolist()
+    bad, ok = r.status == "diverged", r.status == "ok"
+    assert bad.any() and ok.any() and r.n == 12
+    assert np.all(np.isnan(r.simulated[bad]))
+    assert np.all(r.diverged_at[bad] == 0.0)
+    s = r.summary()
+    assert s.counts == {"ok": int(ok.sum()), "diverged": int(bad.sum())}
+    assert s.final_errors["z1"]["max"] == pytest.approx(np.max(r.errors[ok, 0, -1]))
+    assert np.isfinite(s.final_errors["z1"]["mean"])
+
+
+def test_summary_statistics_and_json(run):
+    s = run.summary()
+    d = json.loads(s.to_json())
+    for k, dof in enumerate(armctl.DOFS):
+        x = run.errors[:, k, -1]
+        assert d["final_errors"][dof]["max"] == pytest.approx(x.max(), rel=1e-12)
+        assert d["final_errors"][dof]["min"] == pytest.approx(x.min(), rel=1e-12)
+        assert d["final_errors"][dof]["std"] == pytest.approx(x.std(), rel=1e-12)
+        assert d["final_errors"][dof]["p99"] == pytest.approx(np.percentile(x, 99), rel=1e-12)
+    assert d["peak_torque"]["max"] == pytest.approx(np.abs(run.torque).max())
+    assert d["counts"] == {"ok": 8, "diverged": 0}
+    assert d["settings"]["seed"] == 5
+    text = str(s)
+    assert "theta [deg]" in text and "Settling time" in text
+
+
+def test_settling_time_by_brute_force(run):
+    t = run.timepts
+    for i, k in ((0, 0), (3, 4), (5, 2)):
+        e = run.errors[i, k]
+        dev = np.abs(e - e[-1])
+        outside = np.flatnonzero(dev > 0.02 * dev.max())
+        expected = t[outside[-1] + 1] if outside.size else 0.0
+        assert run.settling_time[i, k] == expected
+    e = run.torque_error[2]
+    dev = np.abs(e - e[-1])
+    assert run.settling_time[2, 5] == t[np.flatnonzero(dev > 0.02 * dev.max())[-1] + 1]
+
+
+def test_without_histories_the_statistics_are_the_same(run):
+    r = monte_carlo(P, n=8, seed=5, workers=1, quiet=True, histories=False)
+    assert r.simulated is None and r.errors is None
+    assert r.summary().to_dict() == run.summary().to_dict()
+
+
+def test_save_load_round_trip(run, tmp_path):
+    path = run.save(tmp_path / "mc.npz")
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["mc.npz"]  # no temp file left
+    back = MonteCarloResult.load(path)
+    assert back.patients == run.patients and back.nominal == run.nominal
+    assert back.seed == 5 and back.version == armctl.__version__
+    assert back.settings == run.settings
+    for name in ("z0", "factors", "timepts", "reference", "simulated", "torque",
+                 "torque_error", "status", "final_errors", "settling_time", "peak_torque"):
+        assert np.array_equal(getattr(back, name), getattr(run, name)), name
+    assert back.summary().to_dict() == run.summary().to_dict()
+
+
+def test_load_rejects_foreign_files(tmp_path):
+    np.savez(tmp_path / "other.npz", x=np.zeros(3))
+    with pytest.raises(ValueError, match="not an armctl Monte Carlo file"):
+        MonteCarloResult.load(tmp_path / "other.npz")
+
+
+class _Tty(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_progress_bar_only_on_a_terminal(monkeypatch, capsys):
+    fake = _Tty()
+    monkeypatch.setattr(sys, "stderr", fake)
+    monte_carlo(P, n=4, chunk_size=2, workers=1)
+    assert "Monte Carlo" in fake.getvalue() and "2/2" in fake.getvalue()
+    fake2 = _Tty()
+    monkeypatch.setattr(sys, "stderr", fake2)
+    monte_carlo(P, n=4, chunk_size=2, workers=1, quiet=True)
+    assert fake2.getvalue() == ""
+    monkeypatch.undo()
+    monte_carlo(P, n=2, workers=1)  # stderr captured by pytest: not a terminal
+    assert capsys.readouterr().err == ""
+
+
+def test_cli_json_and_out(tmp_path, capsys):
+    out = tmp_path / "run.npz"
+    assert main(["montecarlo", "--patients", "3", "--seed", "4", "--workers", "1", "--json",
+                 "--quiet", "--out", str(out)]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["counts"]["ok"] == 3 and d["settings"]["seed"] == 4
+    assert MonteCarloResult.load(out).n == 3
+    assert main(["montecarlo", "--patients", "2", "--model", "linear", "--workers", "1",
+                 "--quiet"]) == 0
+    assert "Final errors" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(model="hybrid"), "model"),
+    (dict(feedforward="pid"), "feedforward"),
+    (dict(n=0), "n must be"),
+    (dict(t_final=1.0005), "t_final / dt"),
+    (dict(dt=-1e-3), "dt"),
+    (dict(workers=0), "workers"),
+    (dict(chunk_size=0), "chunk_size"),
+    (dict(settle_band=1.5), "settle_band"),
+    (dict(dispersion=2.0), "dispersion"),
+])
+def test_bad_input(kw, match):
+    args = dict(n=2, workers=1, quiet=True)
+    args.update(kw)
+    with pytest.raises(ValueError, match=match):
+        monte_carlo(P, **args)
