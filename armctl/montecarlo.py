@@ -640,10 +640,11 @@ def monte_carlo(p: ArmParameters, n: int = 1000, model: str = "nonlinear",
     settle_band : float, default 0.02
         Settling band as a fraction of each error's peak deviation.
     chunk_size : int, optional
-        Patients per chunk (default: n split evenly over the workers, at
-        most 1000).
+        Patients per chunk (default ``min(n, 1000)``: one batched integration
+        per chunk; larger chunks amortise the per-step overhead better).
     workers : int, optional
-        Local processes (default: the number of CPUs); 1 runs in-process.
+        Local processes over the chunks (default: the number of CPUs, at
+        most the number of chunks); 1, or a single chunk, runs in-process.
     client : dask.distributed.Client or str, optional
         Run the chunks on this Dask cluster (or scheduler address) instead.
     quiet : bool, default False
@@ -696,15 +697,15 @@ def monte_carlo(p: ArmParameters, n: int = 1000, model: str = "nonlinear",
     settle_band = float(settle_band)
     if not 0.0 < settle_band < 1.0:
         raise ValueError(f"settle_band must be in (0, 1), got {settle_band!r}")
-    if workers is None:
-        workers = os.cpu_count() or 1
-    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
-        raise ValueError(f"workers must be a positive integer, got {workers!r}")
     if chunk_size is None:
-        chunk_size = min(1000, math.ceil(n / (1 if client is not None else workers)))
+        chunk_size = min(n, 1000)
     if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) \
             or chunk_size < 1:
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+    if workers is None:
+        workers = min(os.cpu_count() or 1, math.ceil(n / chunk_size))
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
     # Validate the sampling options once, up front (the chunks redo it).
     sample_patients(p, n=0, dispersion=dispersion, seed=seed, z0_range=z0_range,
                     distribution=distribution)
