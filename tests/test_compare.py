@@ -141,3 +141,16 @@ def test_bad_arguments(p, kw, match):
         compare_models(p, **kw)
     with pytest.raises(TypeError, match="ArmParameters"):
         compare_models(p.to_dict())
+
+
+def test_analysis_script_writes_figs_5_1_to_5_5(tmp_path):
+    import runpy
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "analyses" / "fig_5_1_linear_vs_nonlinear.py"
+    main = runpy.run_path(str(script), run_name="analysis")["main"]
+    cmp = main([str(tmp_path)])
+    names = sorted(f.name for f in tmp_path.glob("*.png"))
+    assert names == ["fig_5_1_hand.png", "fig_5_2_forearm.png", "fig_5_3_elbow.png",
+                     "fig_5_4_vertical_elbow.png", "fig_5_5_elbow_angle.png"]
+    assert cmp.z0 == 0.15

@@ -174,3 +174,15 @@ def test_summary_and_plots(p, tr):
         tr.plot("z0", dofs=["q"])
     ax = modal_table(p).plot()
     assert len(ax.patches) == 5 * len(modal_table(p))
+
+
+def test_analysis_script_writes_bode_plots(tmp_path):
+    import runpy
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "analyses" / "bode_transmissibility.py"
+    main = runpy.run_path(str(script), run_name="analysis")["main"]
+    tr, modes = main([str(tmp_path)])
+    assert sorted(f.name for f in tmp_path.glob("*.png")) == [
+        "bode_torque_theta.png", "bode_transmissibility_z0.png", "modal_participation.png"]
+    assert len(modes) == len(modal_table(tr.params))

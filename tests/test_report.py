@@ -295,3 +295,21 @@ def test_bad_arguments(tmp_path, kw, match):
 def test_results_json_is_strict_json(built):
     text = (Path(built["out"]) / "results.json").read_text(encoding="utf-8")
     json.loads(text, parse_constant=lambda c: pytest.fail(f"non-standard JSON constant {c}"))
+
+
+def test_api_reference_is_up_to_date():
+    # docs/api.md is generated from armctl.__all__ and the docstrings; after
+    # changing either, run `python docs/gen_api.py`.
+    import runpy
+
+    gen = runpy.run_path(str(Path(__file__).resolve().parents[1] / "docs" / "gen_api.py"),
+                         run_name="gen_api")
+    expected = gen["generate"]()
+    current = (Path(__file__).resolve().parents[1] / "docs" / "api.md").read_text(
+        encoding="utf-8")
+    assert current == expected, "docs/api.md is out of date: run python docs/gen_api.py"
+    import armctl
+
+    for name in armctl.__all__:
+        if not name.startswith("__"):
+            assert f"`armctl.{name}" in current, name
