@@ -261,3 +261,22 @@ def test_bad_input(kw, match):
     args.update(kw)
     with pytest.raises(ValueError, match=match):
         monte_carlo(P, **args)
+
+
+def test_analysis_scripts_run_headless(tmp_path, run):
+    import runpy
+    saved = tmp_path / "run.npz"
+    run.save(saved)
+    for script in ("fig_5_25_monte_carlo.py", "fig_5_31_final_errors.py"):
+        mod = runpy.run_path(str(armctl_root() / "analyses" / script))
+        r = mod["main"]([str(tmp_path), "--load", str(saved)])
+        assert r.n == run.n
+    assert (tmp_path / "fig_5_25_monte_carlo_nonlinear.png").stat().st_size > 10_000
+    assert (tmp_path / "fig_5_31_final_errors_nonlinear.png").stat().st_size > 10_000
+    mod["main"]([str(tmp_path / "quick"), "--patients", "3"])
+    assert (tmp_path / "quick" / "fig_5_31_final_errors_nonlinear.png").exists()
+
+
+def armctl_root():
+    from pathlib import Path
+    return Path(__file__).resolve().parents[1]
