@@ -108,8 +108,10 @@ def modal_free_response(A, x0, timepts, outputs=5, return_eigenvalues=False, dt=
     P1 = np.exp(w[..., :, None] * (dt * np.arange(n1)))       # (..., N, n1)
     P2 = np.exp(w[..., :, None] * (t[0] + dt * n1 * np.arange(n2)))  # (..., N, n2)
     H = W[..., :, None, :] * np.swapaxes(P2, -1, -2)[..., None, :, :]  # (..., k, n2, N)
-    Y = (H @ P1[..., None, :, :]).real                         # (..., k, n2, n1)
-    out = Y.reshape(Y.shape[:-2] + (n2 * n1,))[..., :n]
+    lead = H.shape[:-3]
+    # one (k·n2, N) @ (N, n1) product per system (a plain BLAS call, no broadcasting)
+    Y = (H.reshape(lead + (outputs * n2, H.shape[-1])) @ P1).real   # (..., k·n2, n1)
+    out = Y.reshape(lead + (outputs, n2 * n1))[..., :n]
     return (out, w) if return_eigenvalues else out
 
 

@@ -20,8 +20,8 @@ import armctl
 from armctl.optimize import _Problem
 
 
-def per_call(fn, number, repeat=7):
-    times = [t / number for t in timeit.repeat(fn, number=number, repeat=repeat)]
+def per_call(fn, number, repeat=7, timer=time.perf_counter):
+    times = [t / number for t in timeit.repeat(fn, number=number, repeat=repeat, timer=timer)]
     return min(times), statistics.median(times)
 
 
@@ -33,13 +33,14 @@ def main(argv=None):
     p = armctl.ArmParameters.thesis()
     prob = _Problem(p, 0.15, 0.1, 15.0, None, "matlab-r2021a", None)
     x = p.design_vector()[None, :]
-    best, med = per_call(lambda: prob.evaluator(x), 200)
-    print(f"objective evaluation, one design:        min {1e6 * best:7.1f} us, "
-          f"median {1e6 * med:7.1f} us")
     X16 = np.repeat(x, 16, axis=0)
-    best, med = per_call(lambda: prob.evaluator(X16), 50)
-    print(f"objective evaluation, batch of 16 (value + forward-difference gradient): "
-          f"min {1e6 * best / 16:7.1f} us/design, median {1e6 * med / 16:7.1f} us/design")
+    for timer, label in ((time.perf_counter, "wall"), (time.process_time, "CPU ")):
+        best, med = per_call(lambda: prob.evaluator(x), 200, timer=timer)
+        print(f"objective evaluation, one design ({label}):  min {1e6 * best:7.1f} us, "
+              f"median {1e6 * med:7.1f} us")
+        best, med = per_call(lambda: prob.evaluator(X16), 50, timer=timer)
+        print(f"  per design in a batch of 16, value + gradient ({label}): "
+              f"min {1e6 * best / 16:7.1f} us, median {1e6 * med / 16:7.1f} us")
     best, med = per_call(lambda: armctl.step_table(p, z0=(0.05, 0.15, 0.25)), 3, repeat=3)
     print(f"step_table (3 z0, 10001 samples, linear): min {1e3 * best:7.1f} ms")
 
