@@ -39,7 +39,6 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from .nonlinear import accelerations, generalized_forces
 
@@ -608,7 +607,7 @@ def simulate_linear_batch(A, B, initial_state, timepts, torque, *, offset=None,
     W[:, :10, :10] = A * h
     W[:, :10, 10] = B * h
     W[:, 10, 11] = h
-    E = scipy.linalg.expm(W)
+    E = _expm_taylor(W)
     Phi = np.ascontiguousarray(np.moveaxis(E[:, :10, :10], 0, 2))
     G1 = E[:, :10, 10].T.copy()
     G2 = E[:, :10, 11].T.copy()

@@ -149,6 +149,22 @@ def _fast_batch(refs: ReferenceBatch) -> _DoubleReferenceBatch:
                                     for f in dataclasses.fields(refs)})
 
 
+def _overshoots(signal):
+    """Crossing past the final value after the largest excursion [%] of that excursion.
+
+    With ``d = x − x[-1]`` and ``k`` the index of ``max |d|``: ``100 · max(0,
+    max_{j ≥ k} −sign(d_k) d_j) / |d_k|``; 0 for a monotone return.
+    """
+    d = signal - signal[..., -1:]
+    k = np.argmax(np.abs(d), axis=-1)
+    dk = np.take_along_axis(d, k[..., None], axis=-1)
+    after = np.arange(d.shape[-1]) >= k[..., None]
+    cross = np.where(after, -np.sign(dk) * d, 0.0).max(axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = 100.0 * np.maximum(cross, 0.0) / np.abs(dk[..., 0])
+    return np.where(np.abs(dk[..., 0]) > 0, out, 0.0)
+
+
 def _patient_row5_linear(patients):
     rows = [(mass_matrix(q)[4], damping_matrix(q)[4], stiffness_matrix(q)[4],
              float(load_vector(q)[4])) for q in patients]
@@ -215,16 +231,19 @@ def _run_chunk(spec: dict) -> dict:
     ok = res.status == "ok"
     with np.errstate(invalid="ignore"):
         settle = np.full((n, len(_CHANNELS)), np.nan)
+        over = np.full((n, len(_CHANNELS)), np.nan)
         if ok.any():
             settle[ok, :5] = _settling_times(errors[ok], t, spec["settle_band"])
             settle[ok, 5] = _settling_times(torque_error[ok], t, spec["settle_band"])
+            over[ok, :5] = _overshoots(errors[ok])
+            over[ok, 5] = _overshoots(torque_error[ok])
     out = {
         "start": start, "stop": stop,
         "patients": pats, "z0": sample.z0, "factors": sample.factors,
         "status": res.status.astype("U8"), "diverged_at": res.diverged_at,
         "final_errors": errors[:, :, -1], "final_torque_error": torque_error[:, -1],
         "peak_torque": np.max(np.abs(applied), axis=1),
-        "settling_time": settle, "method": method,
+        "settling_time": settle, "overshoot": over, "method": method,
     }
     if spec["histories"]:
         out.update(reference=reference, simulated=simulated, torque=applied,
@@ -262,6 +281,8 @@ class MonteCarloSummary:
     settling_time : dict
         Per channel (DOFs and torque_error): max and 99th percentile over
         patients of the settling time [s] and the band used.
+    overshoot : dict
+        Per channel: max and 99th percentile of the error overshoot [%].
     counts : dict
         Patients per status.
     settings : dict
@@ -272,6 +293,7 @@ class MonteCarloSummary:
     final_torque_error: dict
     peak_torque: dict
     settling_time: dict
+    overshoot: dict
     counts: dict
     settings: dict = field(default_factory=dict)
 
@@ -280,7 +302,7 @@ class MonteCarloSummary:
         return {"final_errors": self.final_errors,
                 "final_torque_error": self.final_torque_error,
                 "peak_torque": self.peak_torque, "settling_time": self.settling_time,
-                "counts": self.counts, "settings": self.settings}
+                "overshoot": self.overshoot, "counts": self.counts, "settings": self.settings}
 
     def to_json(self, indent: int | None = 2) -> str:
         """The summary as JSON (NaN written as null)."""
@@ -320,10 +342,14 @@ class MonteCarloSummary:
                   "",
                   f"Settling time [s] (error within {self.settling_time['band'] * 100:g} % of "
                   "its peak deviation from the final value):",
-                  f"{'channel':<14}{'max':>10}{'p99':>10}"]
+                  f"{'':<14}{'settling [s]':>20}{'overshoot [%]':>20}",
+                  f"{'channel':<14}{'max':>10}{'p99':>10}{'max':>10}{'p99':>10}"]
         for ch in _CHANNELS:
-            d = self.settling_time[ch]
-            lines.append(f"{ch:<14}{d['max']:>10.4f}{d['p99']:>10.4f}")
+            d, o = self.settling_time[ch], self.overshoot[ch]
+            lines.append(f"{ch:<14}{d['max']:>10.4f}{d['p99']:>10.4f}{o['max']:>10.3g}"
+                         f"{o['p99']:>10.3g}")
+        lines.append("(overshoot: how far an error crosses its final value after its largest "
+                     "excursion, in % of that excursion)")
         return "\n".join(lines)
 
 
@@ -363,6 +389,9 @@ class MonteCarloResult:
         Peak ``|torque|`` of each patient [N·m].
     settling_time : numpy.ndarray, shape (n, 6)
         Settling time of each error (five DOFs, then torque error) [s].
+    overshoot : numpy.ndarray, shape (n, 6)
+        Overshoot of each error past its final value after its largest
+        excursion, in % of that excursion [%].
     settings : dict
         Seed, model, feedforward model, dispersion, distribution, z0 range,
         t_final, dt, torque limit, settle band, chunk size, method.
@@ -387,6 +416,7 @@ class MonteCarloResult:
     final_torque_error: np.ndarray
     peak_torque: np.ndarray
     settling_time: np.ndarray
+    overshoot: np.ndarray
     settings: dict
     version: str
     elapsed: float = float("nan")
@@ -420,16 +450,19 @@ class MonteCarloResult:
         pk["above_limit"] = int(np.sum(self.peak_torque[ok] > limit))
         pk["limit"] = limit
         st = {"band": float(self.settings.get("settle_band", 0.02))}
+        ov = {}
         for i, ch in enumerate(_CHANNELS):
-            x = self.settling_time[ok, i]
-            st[ch] = {"max": float(np.max(x)) if x.size else float("nan"),
-                      "p99": float(np.percentile(x, 99)) if x.size else float("nan")}
+            for dest, arr in ((st, self.settling_time), (ov, self.overshoot)):
+                x = arr[ok, i]
+                dest[ch] = {"max": float(np.max(x)) if x.size else float("nan"),
+                            "p99": float(np.percentile(x, 99)) if x.size else float("nan")}
         counts = {s: int(np.sum(self.status == s)) for s in STATUSES}
         settings = {k: (list(v) if isinstance(v, tuple) else v)
                     for k, v in self.settings.items()}
         return MonteCarloSummary(final_errors=fe,
                                  final_torque_error=_stats(self.final_torque_error[ok]),
-                                 peak_torque=pk, settling_time=st, counts=counts,
+                                 peak_torque=pk, settling_time=st, overshoot=ov,
+                                 counts=counts,
                                  settings=settings)
 
     def __str__(self) -> str:
@@ -466,6 +499,7 @@ class MonteCarloResult:
             "status": self.status.astype("U8"), "diverged_at": self.diverged_at,
             "final_errors": self.final_errors, "final_torque_error": self.final_torque_error,
             "peak_torque": self.peak_torque, "settling_time": self.settling_time,
+            "overshoot": self.overshoot,
         }
         for name in ("reference", "simulated", "torque", "torque_error"):
             value = getattr(self, name)
@@ -515,6 +549,7 @@ class MonteCarloResult:
                        final_errors=data["final_errors"],
                        final_torque_error=data["final_torque_error"],
                        peak_torque=data["peak_torque"], settling_time=data["settling_time"],
+                       overshoot=data["overshoot"],
                        settings=settings, version=header["armctl_version"],
                        elapsed=float(header.get("elapsed", float("nan"))), **get)
 
@@ -733,5 +768,6 @@ def monte_carlo(p: ArmParameters, n: int = 1000, model: str = "nonlinear",
         torque_error=cat("torque_error"), status=cat("status"),
         diverged_at=cat("diverged_at"), final_errors=cat("final_errors"),
         final_torque_error=cat("final_torque_error"), peak_torque=cat("peak_torque"),
-        settling_time=cat("settling_time"), settings=settings, version=_version(),
+        settling_time=cat("settling_time"), overshoot=cat("overshoot"), settings=settings,
+        version=_version(),
         elapsed=elapsed)

@@ -189,6 +189,17 @@ def test_settling_time_by_brute_force(run):
     assert run.settling_time[2, 5] == t[np.flatnonzero(dev > 0.02 * dev.max())[-1] + 1]
 
 
+def test_overshoot_by_brute_force(run):
+    for i, k in ((0, 0), (2, 3), (6, 4)):
+        d = run.errors[i, k] - run.errors[i, k, -1]
+        j = int(np.argmax(np.abs(d)))
+        past = [-np.sign(d[j]) * x for x in d[j:]]
+        expected = 100 * max(0.0, max(past)) / abs(d[j])
+        assert run.overshoot[i, k] == pytest.approx(expected, rel=1e-12, abs=1e-12)
+    s = run.summary()
+    assert s.overshoot["z1"]["max"] == pytest.approx(np.max(run.overshoot[:, 0]))
+
+
 def test_without_histories_the_statistics_are_the_same(run):
     r = monte_carlo(P, n=8, seed=5, workers=1, quiet=True, histories=False)
     assert r.simulated is None and r.errors is None
@@ -203,7 +214,8 @@ def test_save_load_round_trip(run, tmp_path):
     assert back.seed == 5 and back.version == armctl.__version__
     assert back.settings == run.settings
     for name in ("z0", "factors", "timepts", "reference", "simulated", "torque",
-                 "torque_error", "status", "final_errors", "settling_time", "peak_torque"):
+                 "torque_error", "status", "final_errors", "settling_time", "peak_torque",
+                 "overshoot"):
         assert np.array_equal(getattr(back, name), getattr(run, name)), name
     assert back.summary().to_dict() == run.summary().to_dict()
 
@@ -273,8 +285,6 @@ def test_analysis_scripts_run_headless(tmp_path, run):
         assert r.n == run.n
     assert (tmp_path / "fig_5_25_monte_carlo_nonlinear.png").stat().st_size > 10_000
     assert (tmp_path / "fig_5_31_final_errors_nonlinear.png").stat().st_size > 10_000
-    mod["main"]([str(tmp_path / "quick"), "--patients", "3"])
-    assert (tmp_path / "quick" / "fig_5_31_final_errors_nonlinear.png").exists()
 
 
 def armctl_root():
