@@ -51,8 +51,9 @@ def main(argv=None):
     p = armctl.ArmParameters.thesis()
     results = {}
     for model in ("linear", "nonlinear"):
+        base = armctl.step_table(p, z0=Z0, model=model)   # simulate once per model
         for definition in DEFINITIONS:
-            tab = armctl.step_table(p, z0=Z0, model=model, definition=definition)
+            tab = base.with_definition(definition)
             results[(model, definition)] = tab
             print(f"\n### {model} model, definition {definition!r}\n")
             print(markdown(tab))

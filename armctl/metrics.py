@@ -371,6 +371,8 @@ def step_metrics(timepts, y, yfinal=None, yinit=None, definition="matlab-r2021a"
       ``a`` = each rise limit (linearly interpolated crossings);
     - overshoot ``= 100·max(0, max s·(y − yfinal)) / |d|`` [%];
     - undershoot ``= 100·max(0, max −s·(y − yinit)) / |d|`` [%];
+      (both maxima refined by the parabola through the extreme sample and its
+      neighbours);
     - settling time: the last exit from the band ``|y − yfinal| ≤ tol``,
       interpolated on the signed error; ``tol = threshold·max|y − yfinal|``
       for ``"matlab-r2021a"`` and ``threshold·|d|`` for ``"matlab"``.

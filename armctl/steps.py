@@ -266,6 +266,16 @@ class StepTable:
     model: str
     responses: dict = field(repr=False, compare=False)
 
+    def with_definition(self, definition) -> StepTable:
+        """The same responses measured with another step-metric definition."""
+        if definition not in DEFINITIONS:
+            raise ValueError(f"definition must be one of {DEFINITIONS}, got {definition!r}")
+        rows = []
+        for z, resp in self.responses.items():
+            ms = step_metrics(resp.time, resp.outputs, definition=definition)
+            rows.extend(StepRow(z, dof, m) for dof, m in zip(DOFS, ms, strict=True))
+        return StepTable(tuple(rows), definition, self.model, self.responses)
+
     def get(self, z0, dof) -> StepMetrics:
         """Metrics of ``dof`` at excitation ``z0`` [m]."""
         for row in self.rows:

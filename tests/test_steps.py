@@ -193,3 +193,28 @@ def test_bad_arguments():
         free_response(p, method="RK45")
     with pytest.raises(TypeError):
         free_response({"k1": 1.0})
+
+
+def test_with_definition_reuses_responses(linear_table):
+    other = linear_table.with_definition("matlab")
+    direct = step_table(ArmParameters.thesis(), z0=Z0, definition="matlab")
+    assert other.rows == direct.rows and other.definition == "matlab"
+    with pytest.raises(ValueError, match="definition"):
+        linear_table.with_definition("octave")
+
+
+@pytest.mark.slow
+def test_table_5_3_analysis_script(tmp_path, capsys):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).parents[1] / "analyses" / "table_5_3.py"
+    spec = importlib.util.spec_from_file_location("table_5_3", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    results = mod.main([str(tmp_path), "--json"])
+    assert len(results) == 6
+    doc = json.loads((tmp_path / "table_5_3.json").read_text())
+    assert len(doc["armctl"]) == 6 and doc["thesis"]["z1"][1] == [0.0342, 2.0143]
+    out = capsys.readouterr().out
+    assert "| z1 | 15 | 0.0342 | 0.0338 |" in out
