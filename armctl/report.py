@@ -376,15 +376,20 @@ _SECTION_FUNCS = {
 }
 
 
-#: Sections run in a background process when ``parallel`` (the slowest ones).
-_BACKGROUND: tuple[str, ...] = ("tracking",)
+#: Sections run (one after the other) in a background process when ``parallel``:
+#: the nonlinear simulations through python-control, about half of the work.
+_BACKGROUND: tuple[str, ...] = ("tracking", "comparison")
 #: Failures that mark a section "not available" instead of stopping the build.
 _UNAVAILABLE = (ImportError, AttributeError, NotImplementedError)
 
 
-def _run_section(name, p, ctx, dpi):
+def _run_section(name, p, ctx, dpi, worker=False):
     """Compute one section: (JSON-ready data, {figure: PNG bytes}, elapsed [s])."""
     t0 = time.perf_counter()
+    if worker:  # a background process draws off-screen
+        import matplotlib
+
+        matplotlib.use("Agg")
     func = _SECTION_FUNCS[name][0]
     data, figs = func(p, ctx)
     pngs = {fname: _png(fig, dpi) for fname, fig in figs.items()}
@@ -492,11 +497,20 @@ def _view_comparison(R, T):
         rows.append([T.text(d), T.num(f"{a}.amplitude"), T.num(f"{a}.max_abs"),
                      T.num(f"{a}.rms"), T.num(f"{a}.max_rel"), T.num(f"{b}.max_abs"),
                      T.num(f"{b}.rms"), T.num(f"{b}.max_rel"), T.text(DOF_UNITS[d])])
+    eq_rows = []
+    for model in R["comparison"]["models"]:
+        for which in ("initial", "final"):
+            eq_rows.append([T.text(model), T.text(which)]
+                           + [T.num(f"comparison.{which}.{model}.{d}", 6) for d in DOFS])
     return [_table("table-comparison",
                    f"Deviation from the nonlinear model, z0 = {R['comparison']['z0']} m: "
                    "(a) thesis linear model, (b) Jacobian at the true equilibrium",
                    ["DOF", "amplitude", "(a) max", "(a) RMS", "(a) max/amp.", "(b) max",
-                    "(b) RMS", "(b) max/amp.", "unit"], rows)]
+                    "(b) RMS", "(b) max/amp.", "unit"], rows),
+            _table("table-comparison-equilibria",
+                   "Initial (under z0) and final (unforced) equilibrium of each model "
+                   "[m, rad; θ from θ̃]",
+                   ["model", "state"] + list(DOFS), eq_rows)]
 
 
 def _view_montecarlo(R, T):
@@ -516,6 +530,11 @@ def _view_montecarlo(R, T):
     rows2 = [[T.text("patients"), T.num("montecarlo.n")],
              [T.text("seed"), T.num("montecarlo.seed")],
              [T.text("run time [s]"), T.num("montecarlo.run_time_s")]]
+    for k in ("model", "feedforward", "dispersion", "distribution", "z0_range", "t_final"):
+        if k in s.get("settings", {}):
+            v = s["settings"][k]
+            rows2.append([T.text(k), T.text(v) if not isinstance(v, (int, float))
+                          or isinstance(v, bool) else T.num(f"montecarlo.summary.settings.{k}")])
     rows2 += [[T.text(f"status {k}"), T.num(f"montecarlo.summary.counts.{k}")]
               for k in s["counts"]]
     rows2 += [[T.text("peak |T| max [N·m]"), T.num("montecarlo.summary.peak_torque.max")],
@@ -568,8 +587,9 @@ _TEXT = {
     "comparison": "Section 5.2, Figs. 5.1–5.5: free response at z0 = 15 cm of (a) the "
                   "thesis's linear model, (b) the Jacobian linearization about the nonlinear "
                   "equilibrium, (c) the nonlinear model (docs/linear-vs-nonlinear.md).",
-    "montecarlo": "Random patients (parameters ±6 %, z0 from 5 to 25 cm) under the nominal "
-                  "feedforward torque, nonlinear model (section 5.5).",
+    "montecarlo": "Random patients (section 5.5: parameters ±6 %, z0 from 5 to 25 cm) under "
+                  "the feedforward torque designed for the nominal arm, applied open loop "
+                  "(armctl.monte_carlo defaults; settings in the table).",
     "provenance": "",
 }
 
@@ -596,6 +616,9 @@ def report_context(results: dict, figures: dict) -> dict:
         data = results.get(name)
         sec = {"id": name, "title": _SECTION_FUNCS.get(name, (None, "provenance"))[1],
                "text": _TEXT[name], "tables": [], "figures": [], "available": True}
+        if name == "step_table" and isinstance(data, dict) and "definition_text" in data:
+            sec["text"] += f" Step-metric definition '{data['definition']}': " \
+                           f"{data['definition_text']}."
         if isinstance(data, dict) and data.get("available") is False:
             sec["available"] = False
             sec["reason"] = data.get("reason", "")
@@ -670,7 +693,7 @@ def build_report(p: ArmParameters | None = None, out="armctl-report", *, patient
     dpi : int, default 90
         Resolution of the PNG figures.
     parallel : bool, default True
-        Run the slowest section (nonlinear tracking) in a second process
+        Run the nonlinear tracking and comparison in a second process
         while the others are computed (falls back to one process if that
         is not possible). The results do not depend on it.
     progress : callable, optional
@@ -743,10 +766,10 @@ def build_report(p: ArmParameters | None = None, out="armctl-report", *, patient
             import concurrent.futures as cf
             import multiprocessing as mp
 
-            method = "fork" if "fork" in mp.get_all_start_methods() else None
-            pool = cf.ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context(method))
+            # spawn, not fork: a fresh interpreter inherits no threads or locks
+            pool = cf.ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"))
             for name in background:
-                futures[name] = pool.submit(_run_section, name, p, ctx, dpi)
+                futures[name] = pool.submit(_run_section, name, p, ctx, dpi, True)
                 say(f"[{order.index(name) + 1}/{n_steps}] {titles[name]}: started in a "
                     "background process")
         except (OSError, ImportError, ValueError, NotImplementedError) as exc:

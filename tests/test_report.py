@@ -90,6 +90,7 @@ def _lookup(results, key):
     return node
 
 
+@pytest.mark.slow  # shares one full report build (~15 s on 2 idle cores)
 def test_files_and_sections(built):
     out, rep = built["out"], built["rep"]
     assert (out / "report.html").is_file() and (out / "results.json").is_file()
@@ -100,6 +101,7 @@ def test_files_and_sections(built):
     assert any("Monte Carlo" in m for m in built["messages"])
 
 
+@pytest.mark.slow  # shares one full report build (~15 s on 2 idle cores)
 def test_every_image_is_embedded_png_equal_to_its_file(built):
     images = built["page"].images
     files = sorted((built["out"] / "figures").glob("*.png"))
@@ -117,6 +119,7 @@ def test_every_image_is_embedded_png_equal_to_its_file(built):
     assert "<script" not in built["html"] and "<link" not in built["html"]
 
 
+@pytest.mark.slow  # shares one full report build (~15 s on 2 idle cores)
 def test_tables_have_the_expected_rows(built, p):
     t = built["page"].tables
     expected = {
@@ -127,6 +130,7 @@ def test_tables_have_the_expected_rows(built, p):
         "table-feedforward": 3,
         "table-tracking": 15,                             # 3 configurations × 5 DOFs
         "table-comparison": 5,
+        "table-comparison-equilibria": 6,                 # 3 models × initial, final
         "table-montecarlo-final": 6,                      # 5 DOFs + torque error
         "table-montecarlo-settling": 6,
     }
@@ -138,6 +142,7 @@ def test_tables_have_the_expected_rows(built, p):
     assert first_cols[:3] == ["m1", "m2", "m3"]
 
 
+@pytest.mark.slow  # shares one full report build (~15 s on 2 idle cores)
 def test_numbers_in_html_equal_results_json(built):
     cells = built["page"].cells
     assert len(cells) > 300
@@ -157,6 +162,7 @@ def test_numbers_in_html_equal_results_json(built):
             c["attrs"]["data-key"], c["text"], value)
 
 
+@pytest.mark.slow  # shares one full report build (~15 s on 2 idle cores)
 def test_results_equal_the_api(built, p):
     R = built["results"]
     # parameters
@@ -217,6 +223,7 @@ def test_results_equal_the_api(built, p):
     assert R["montecarlo"]["run_time_s"] > 0
 
 
+@pytest.mark.slow  # shares one full report build (~15 s on 2 idle cores)
 def test_provenance(built):
     prov = built["results"]["provenance"]
     for k in ("armctl", "python-control", "numpy", "scipy"):
@@ -292,6 +299,7 @@ def test_bad_arguments(tmp_path, kw, match):
     assert not (tmp_path / "x").exists()
 
 
+@pytest.mark.slow  # shares one full report build (~15 s on 2 idle cores)
 def test_results_json_is_strict_json(built):
     text = (Path(built["out"]) / "results.json").read_text(encoding="utf-8")
     json.loads(text, parse_constant=lambda c: pytest.fail(f"non-standard JSON constant {c}"))
