@@ -156,9 +156,10 @@ class _AffineArm:
         x0 = base.design_vector()
 
         def flat(p):
-            return np.concatenate([mass_matrix(p).ravel(), damping_matrix(p).ravel(),
-                                   stiffness_matrix(p).ravel(), load_vector(p),
-                                   input_matrix(p)[:, 1]])
+            # layout: M (5x5), -[K C] (5x10), -[F(0) b_z0] (5x2), all row-major
+            KC = np.hstack([stiffness_matrix(p), damping_matrix(p)])
+            FB = np.column_stack([load_vector(p), input_matrix(p)[:, 1]])
+            return np.concatenate([mass_matrix(p).ravel(), -KC.ravel(), -FB.ravel()])
 
         ref = flat(base)
         slope = np.empty((x0.size, ref.size))
@@ -169,15 +170,20 @@ class _AffineArm:
         self.slope = slope
         self.const = ref - x0 @ slope
 
-    def assemble(self, X):
-        """(M, C, K, F0, bz) for a batch of design vectors ``X`` (nb, 15)."""
+    def assemble_fast(self, X):
+        """``(M, −[K C], −[F(0) b_z0])`` of shapes (nb, 5, 5), (nb, 5, 10), (nb, 5, 2)."""
         flat = self.const + X @ self.slope
         lead = X.shape[:-1]
-        return [flat[..., 0:25].reshape(lead + (5, 5)), flat[..., 25:50].reshape(lead + (5, 5)),
-                flat[..., 50:75].reshape(lead + (5, 5)), flat[..., 75:80], flat[..., 80:85]]
+        return (flat[..., 0:25].reshape(lead + (5, 5)), flat[..., 25:75].reshape(lead + (5, 10)),
+                flat[..., 75:85].reshape(lead + (5, 2)))
+
+    def assemble(self, X):
+        """(M, C, K, F0, bz) for a batch of design vectors ``X`` (nb, 15)."""
+        M, NKC, NFB = self.assemble_fast(X)
+        return [M, -NKC[..., 5:], -NKC[..., :5], -NFB[..., 0], -NFB[..., 1]]
 
 
-_EYE5 = np.eye(5)
+_TOP = np.hstack([np.zeros((5, 5)), np.eye(5)])
 
 #: Settling time [s] assigned to diverging or undamped designs.
 _UNSTABLE_TS = 100.0
@@ -201,14 +207,15 @@ class _Evaluator:
         X = np.atleast_2d(X)
         nb = X.shape[0]
         self.count += nb
-        M, C, K, F0, bz = self.arm.assemble(X)
-        A = np.zeros((nb, 10, 10))
-        A[:, :5, 5:] = _EYE5
-        A[:, 5:, :] = -np.linalg.solve(M, np.concatenate([K, C], axis=-1))
+        M, NKC, NFB = self.arm.assemble_fast(X)
+        A = np.empty((nb, 10, 10))
+        A[:, :5, :] = _TOP
+        A[:, 5:, :] = np.linalg.solve(M, NKC)                   # [−M⁻¹K, −M⁻¹C]
         # eq. (3.52) equilibrium and the eq. (3.51) offset per metre of z0
-        Q = np.linalg.solve(K, np.stack([F0, bz], axis=-1))
+        Q = np.linalg.solve(NKC[..., :5], NFB)
         qf, dq = Q[..., 0], Q[..., 1]
-        x0 = np.concatenate([dq, np.zeros_like(dq)], axis=1)
+        x0 = np.zeros((nb, 10))
+        x0[:, :5] = dq
         with np.errstate(all="ignore"):
             G, w = modal_free_response(A, x0, self.t, return_eigenvalues=True, dt=self.dt)
         nz = self.z0s.size
