@@ -206,3 +206,21 @@ def test_cli_step_text_and_json(capsys):
     doc = json.loads(capsys.readouterr().out)
     assert doc["definition"] == "matlab" and doc["model"] == "linear"
     assert [r["dof"] for r in doc["rows"]] == ["z1", "z2", "z3", "y1", "theta"]
+
+
+def test_cli_progress_silent_without_tty(monkeypatch):
+    from armctl.cli import optimize as cli_optimize
+
+    class NotATty:
+        def isatty(self):
+            return False
+
+    monkeypatch.setattr(cli_optimize.sys, "stderr", NotATty())
+    assert cli_optimize._progress(10) is None
+
+
+def test_cli_optimize_rejects_bad_start(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[parameters]\nk1 = -1.0\n")
+    assert main(["optimize", "--start", str(bad)]) == 1
+    assert "error" in capsys.readouterr().err
