@@ -377,8 +377,8 @@ _SECTION_FUNCS = {
 
 
 #: Sections run (one after the other) in a background process when ``parallel``:
-#: the nonlinear simulations through python-control, about half of the work.
-_BACKGROUND: tuple[str, ...] = ("tracking", "comparison")
+#: the nonlinear tracking runs, about half of the CPU time of a default build.
+_BACKGROUND: tuple[str, ...] = ("tracking",)
 #: Failures that mark a section "not available" instead of stopping the build.
 _UNAVAILABLE = (ImportError, AttributeError, NotImplementedError)
 
@@ -693,7 +693,7 @@ def build_report(p: ArmParameters | None = None, out="armctl-report", *, patient
     dpi : int, default 90
         Resolution of the PNG figures.
     parallel : bool, default True
-        Run the nonlinear tracking and comparison in a second process
+        Run the nonlinear tracking runs in a second process
         while the others are computed (falls back to one process if that
         is not possible). The results do not depend on it.
     progress : callable, optional
