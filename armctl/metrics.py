@@ -19,7 +19,9 @@ different numbers on the same data; :func:`step_metrics` computes any of them:
 ``"python-control"``
     Exactly what :func:`control.step_info` returns on the same data (it is
     called): the response is assumed to start at 0, the settling band is
-    ``settling_threshold · |yfinal|``, crossings are taken at samples.
+    ``settling_threshold · |yfinal|``, crossings are taken at samples (and,
+    as in python-control 0.10, a ``yfinal`` of exactly 0 is ignored in favour
+    of the last sample).
 
 In the two MATLAB definitions computed here, threshold crossings (rise-time
 levels, the edge of the settling band) are interpolated linearly between
@@ -66,9 +68,9 @@ class StepMetrics:
         Time from the first crossing of the lower to the first crossing of the
         upper rise limit [s]; NaN if the upper limit is never reached.
     settling_time : float
-        Time, measured from ``timepts[0]``'s origin (absolute time), after
-        which the response stays in the settling band [s]; NaN if it has not
-        settled by the last sample.
+        Time after which the response stays in the settling band [s], on the
+        time axis of ``timepts`` (``timepts[0]`` if it never leaves it); NaN
+        if it has not settled by the last sample.
     settling_min, settling_max : float
         Smallest and largest value once the response has risen (signal
         units).
