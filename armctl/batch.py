@@ -416,7 +416,7 @@ class _Watch:
 
 
 def simulate_nonlinear_batch(prm, initial_state, timepts, torque=0.0, *, z0=0.0,
-                             stride: int = 8, substeps: int = 1, bounds=DEFAULT_BOUNDS,
+                             stride: int = 4, substeps: int = 1, bounds=DEFAULT_BOUNDS,
                              method: str = "auto", velocities: bool = True) -> BatchResult:
     """Simulate the nonlinear arm, eq. (3.43), for a batch of patients at once.
 
@@ -436,7 +436,7 @@ def simulate_nonlinear_batch(prm, initial_state, timepts, torque=0.0, *, z0=0.0,
         run up to one step past ``timepts[-1]``).
     z0 : float or array_like (n,), default 0
         Constant hand excitation for t >= timepts[0] [m] (ż0 = 0).
-    stride : int, default 2
+    stride : int, default 4
         Output intervals per integrator step; the points in between come
         from the method's exact-in-A continuous extension (h = stride·dt).
     substeps : int, default 1

@@ -641,7 +641,7 @@ def monte_carlo(p: ArmParameters, n: int = 1000, model: str = "nonlinear",
                 settle_band: float = 0.02, chunk_size: int | None = None,
                 workers: int | None = None, client=None, quiet: bool = False,
                 histories: bool = True, bounds=DEFAULT_BOUNDS,
-                stride: int = 8) -> MonteCarloResult:
+                stride: int = 4) -> MonteCarloResult:
     """Simulate n random patients under the nominal feedforward torque (section 5.5).
 
     Parameters
@@ -689,8 +689,9 @@ def monte_carlo(p: ArmParameters, n: int = 1000, model: str = "nonlinear",
         statistics only (for 1e5–1e6 patients).
     bounds : sequence of 5 floats
         Physical bounds for the "diverged" status [m, m, m, m, rad].
-    stride : int, default 8
-        Output intervals per ETDRK4 step (nonlinear model).
+    stride : int, default 4
+        Output intervals per ETDRK4 step (nonlinear model): h = stride·dt =
+        4 ms by default, ~1e-8 m from rtol=1e-10 solves (docs/performance.md).
 
     Returns
     -------

@@ -114,6 +114,12 @@ def main(argv=None):
     k = args.tight
     y = tight_solve(p, sample.patients[:k], sample.z0[:k], t)
     err_batched = float(np.abs(run.simulated[:k] - y).max())
+    strides = {}
+    for stride in (1, 2, 4, 8, 16):
+        t0 = time.perf_counter()
+        rs = monte_carlo(p, n=n, seed=args.seed, workers=1, quiet=True, stride=stride)
+        strides[stride] = {"s": time.perf_counter() - t0,
+                           "max_error": float(np.abs(rs.simulated[:k] - y).max())}
     m = min(k, args.naive)
     err_naive = float(np.abs(np.stack(naive_out[:m]) - y[:m]).max()) if m else float("nan")
 
@@ -126,7 +132,7 @@ def main(argv=None):
         "naive_per_patient_s": naive_each, "naive_scaled_s": naive_total,
         "speedup": naive_total / batched, "speedup_2_processes": naive_total / batched_2,
         "max_error_batched": err_batched, "max_error_naive": err_naive,
-        "tight_patients": k, "naive_patients": args.naive,
+        "tight_patients": k, "naive_patients": args.naive, "strides": strides,
     }
     if args.json:
         print(json.dumps(out, indent=2))
@@ -140,6 +146,9 @@ def main(argv=None):
               "processes)")
         print(f"max |displacement error| vs rtol=1e-10 on {k} patients: batched "
               f"{err_batched:.2e}, naive {err_naive:.2e} [m or rad]")
+        for stride, d in strides.items():
+            print(f"  stride {stride:>2} (h = {stride} ms): {d['s']:.2f} s, max error "
+                  f"{d['max_error']:.2e}")
     return out
 
 

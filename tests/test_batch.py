@@ -102,7 +102,7 @@ def test_accuracy_against_tight_lsoda_solve(sample, tight, kw):
 
 
 def test_default_step_is_well_inside_the_bound(sample, tight):
-    # Margin: the default stride-8 ETDRK4 is ~1e-8 accurate here (bound 1e-6).
+    # Margin: the default stride-4 ETDRK4 is ~1e-8 accurate here (bound 1e-6).
     x0 = initial_states(sample)
     n = len(sample)
     r = simulate_nonlinear_batch(sample.prm, x0, T_GRID, torque_fn(n), velocities=False)
