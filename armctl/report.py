@@ -55,8 +55,8 @@ THESIS_TABLE_5_3: dict[float, dict[str, tuple[float, float]]] = {
 }
 
 #: Report sections, in page order.
-SECTIONS: tuple[str, ...] = ("parameters", "modal", "step_table", "frequency", "feedforward",
-                             "tracking", "comparison", "montecarlo", "provenance")
+SECTIONS: tuple[str, ...] = ("summary", "parameters", "modal", "step_table", "frequency",
+                             "feedforward", "tracking", "comparison", "montecarlo", "provenance")
 
 _DOF_LABELS = {"z1": "hand z1", "z2": "forearm z2", "z3": "elbow z3",
                "y1": "vertical elbow y1", "theta": "elbow angle θ"}
@@ -404,6 +404,83 @@ def _table(tid, caption, header, rows):
     return {"id": tid, "caption": caption, "header": header, "rows": rows}
 
 
+def _ok(section):
+    return isinstance(section, dict) and section.get("available", True) is not False
+
+
+def _summary(results) -> dict:
+    """Headline numbers derived from the sections (None where a section is missing)."""
+    out = {}
+    st = results.get("step_table")
+    if _ok(st):
+        rows = st["linear"]["rows"]
+
+        def worst(key, dofs):
+            vals = [abs(r[key]) for r in rows if r["dof"] in dofs and r[key] is not None]
+            return max(vals) if vals else None
+
+        main = ("z1", "z2", "z3", "theta")
+        out["table_5_3_max_rel_dev_settling"] = worst("settling_time_rel_dev", main)
+        out["table_5_3_max_rel_dev_overshoot"] = worst("overshoot_rel_dev", main)
+        out["table_5_3_y1_max_rel_dev_settling"] = worst("settling_time_rel_dev", ("y1",))
+        out["table_5_3_y1_max_rel_dev_overshoot"] = worst("overshoot_rel_dev", ("y1",))
+    fr = results.get("modal")
+    if _ok(fr):
+        osc = [m for m in fr["modes"] if m["oscillatory"]]
+        out["lowest_oscillatory_mode_hz"] = min(m["natural_frequency_hz"] for m in osc) \
+            if osc else None
+    ff = results.get("feedforward")
+    if _ok(ff):
+        out["feedforward_peak_torque"] = max(r["peak_torque"] for r in ff["rows"])
+        out["feedforward_within_limit"] = all(r["within_limit"] for r in ff["rows"])
+    cmp = results.get("comparison")
+    if _ok(cmp):
+        dev = cmp["deviations"]
+        out["theta_max_dev_thesis_linear"] = dev["linear"]["theta"]["max_abs"]
+        out["theta_max_dev_jacobian"] = dev["jacobian"]["theta"]["max_abs"]
+    mc = results.get("montecarlo")
+    if _ok(mc):
+        fe = mc["summary"]["final_errors"]["theta"]
+        vals = [abs(v) for v in (fe["min"], fe["max"]) if v is not None]
+        out["montecarlo_patients"] = mc["n"]
+        out["montecarlo_run_time_s"] = mc["run_time_s"]
+        out["montecarlo_max_final_theta_error"] = max(vals) if vals else None
+        out["montecarlo_peak_torque"] = mc["summary"]["peak_torque"]["max"]
+        out["montecarlo_diverged"] = mc["summary"]["counts"].get("diverged", 0)
+    return out
+
+
+_SUMMARY_ROWS = (
+    ("table_5_3_max_rel_dev_settling", "Table 5.3 (linear, z1, z2, z3, θ): largest |relative "
+     "deviation| of the settling time from the thesis", "-"),
+    ("table_5_3_max_rel_dev_overshoot", "… of the overshoot", "-"),
+    ("table_5_3_y1_max_rel_dev_settling", "Table 5.3, y1 (does not reproduce): settling time", "-"),
+    ("table_5_3_y1_max_rel_dev_overshoot", "Table 5.3, y1: overshoot", "-"),
+    ("lowest_oscillatory_mode_hz", "lowest oscillatory mode", "Hz"),
+    ("feedforward_peak_torque", "largest feedforward peak torque, z0 = 5–25 cm", "N·m"),
+    ("feedforward_within_limit", "within the 60 N·m limit", ""),
+    ("theta_max_dev_thesis_linear", "elbow angle: max deviation of the thesis's linear model "
+     "from the nonlinear one (z0 = 15 cm)", "rad"),
+    ("theta_max_dev_jacobian", "… of the Jacobian linearization at the true equilibrium", "rad"),
+    ("montecarlo_patients", "Monte Carlo patients", ""),
+    ("montecarlo_run_time_s", "Monte Carlo run time", "s"),
+    ("montecarlo_max_final_theta_error", "largest final elbow-angle error", "rad"),
+    ("montecarlo_peak_torque", "largest applied peak torque", "N·m"),
+    ("montecarlo_diverged", "diverged patients", ""),
+    ("elapsed_s", "report computation time", "s"),
+)
+
+
+def _view_summary(R, T):
+    rows = []
+    for key, label, unit in _SUMMARY_ROWS:
+        if key == "elapsed_s":
+            rows.append([T.text(label), T.num("elapsed_s", 3), T.text(unit)])
+        elif key in R["summary"]:
+            rows.append([T.text(label), T.num(f"summary.{key}", 3), T.text(unit)])
+    return [_table("table-summary", "Headline numbers", ["quantity", "value", "unit"], rows)]
+
+
 def _view_parameters(R, T):
     rows = []
     for name, v in R["parameters"]["values"].items():
@@ -560,7 +637,7 @@ def _view_provenance(R, T):
     return [_table("table-provenance", "Provenance", ["item", "value"], rows)]
 
 
-_VIEWS = {"parameters": _view_parameters, "modal": _view_modal,
+_VIEWS = {"summary": _view_summary, "parameters": _view_parameters, "modal": _view_modal,
           "step_table": _view_step_table, "frequency": _view_frequency,
           "feedforward": _view_feedforward, "tracking": _view_tracking,
           "comparison": _view_comparison, "montecarlo": _view_montecarlo,
@@ -591,6 +668,7 @@ _TEXT = {
                   "the feedforward torque designed for the nominal arm, applied open loop "
                   "(armctl.monte_carlo defaults; settings in the table).",
     "provenance": "",
+    "summary": "The main results at a glance; each links to its section below.",
 }
 
 
@@ -614,7 +692,9 @@ def report_context(results: dict, figures: dict) -> dict:
     sections = []
     for name in SECTIONS:
         data = results.get(name)
-        sec = {"id": name, "title": _SECTION_FUNCS.get(name, (None, "provenance"))[1],
+        title = {"summary": "summary", "provenance": "provenance"}.get(name) or \
+            _SECTION_FUNCS[name][1]
+        sec = {"id": name, "title": title,
                "text": _TEXT[name], "tables": [], "figures": [], "available": True}
         if name == "step_table" and isinstance(data, dict) and "definition_text" in data:
             sec["text"] += f" Step-metric definition '{data['definition']}': " \
@@ -688,7 +768,8 @@ def build_report(p: ArmParameters | None = None, out="armctl-report", *, patient
     z0 : sequence of float, default (0.05, 0.15, 0.25)
         Excitations of Table 5.3 and of the feedforward section [m].
     sections : sequence of str, optional
-        Compute only these of :data:`SECTIONS` (the rest are marked "not
+        Compute only these of :data:`SECTIONS` (not "summary" and
+        "provenance", which are always written; the rest are marked "not
         computed"); all by default.
     dpi : int, default 90
         Resolution of the PNG figures.
@@ -722,7 +803,7 @@ def build_report(p: ArmParameters | None = None, out="armctl-report", *, patient
         raise ValueError(f"patients must be an integer >= 1, got {patients!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
-    wanted = list(SECTIONS[:-1]) if sections is None else list(sections)
+    wanted = list(_SECTION_FUNCS) if sections is None else list(sections)
     for s in wanted:
         if s not in _SECTION_FUNCS:
             raise ValueError(f"unknown section {s!r}; choose from {list(_SECTION_FUNCS)}")
@@ -814,6 +895,7 @@ def build_report(p: ArmParameters | None = None, out="armctl-report", *, patient
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
     results = {k: results[k] for k in ["armctl_report"] + [s for s in order if s in results]}
+    results["summary"] = _clean(_summary(results))
 
     params_canonical = json.dumps(p.to_dict(), sort_keys=True).encode()
     results["provenance"] = {

@@ -123,6 +123,7 @@ def test_every_image_is_embedded_png_equal_to_its_file(built):
 def test_tables_have_the_expected_rows(built, p):
     t = built["page"].tables
     expected = {
+        "table-summary": len(report_mod._SUMMARY_ROWS),
         "table-parameters": len(p.to_dict()),            # 15 design + 5 constants
         "table-modal": len(modal_table(p)),
         "table-step-linear": 15, "table-step-nonlinear": 15,   # 3 z0 × 5 DOFs
@@ -221,6 +222,19 @@ def test_results_equal_the_api(built, p):
             assert R["montecarlo"]["summary"]["final_errors"][d][k] == pytest.approx(
                 mc["final_errors"][d][k], rel=1e-9, abs=1e-15)
     assert R["montecarlo"]["run_time_s"] > 0
+
+
+@pytest.mark.slow  # shares one full report build (~15 s on 2 idle cores)
+def test_summary_is_derived_from_the_sections(built):
+    R = built["results"]
+    S = R["summary"]
+    main_rows = [r for r in R["step_table"]["linear"]["rows"] if r["dof"] != "y1"]
+    assert S["table_5_3_max_rel_dev_settling"] == max(
+        abs(r["settling_time_rel_dev"]) for r in main_rows)
+    fe = R["montecarlo"]["summary"]["final_errors"]["theta"]
+    assert S["montecarlo_max_final_theta_error"] == max(abs(fe["min"]), abs(fe["max"]))
+    assert S["feedforward_peak_torque"] == max(r["peak_torque"] for r in R["feedforward"]["rows"])
+    assert S["theta_max_dev_jacobian"] < S["theta_max_dev_thesis_linear"]
 
 
 @pytest.mark.slow  # shares one full report build (~15 s on 2 idle cores)
