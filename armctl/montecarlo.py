@@ -123,6 +123,16 @@ class _DoubleReferenceBatch(ReferenceBatch):
         t = np.asarray(t, dtype=float)
         if t.ndim != 1 or not np.all(np.isfinite(t)):
             return super()._eval(t, order, hold)
+        cache = self.__dict__.setdefault("_cache", {})
+        key = (order, bool(hold), t.tobytes())
+        if key not in cache:
+            if len(cache) > 6:
+                cache.clear()
+            cache[key] = self._sum(t, order, hold)
+            cache[key].setflags(write=False)
+        return cache[key]
+
+    def _sum(self, t, order, hold):
         C = self.coefficients
         N = C.shape[-1]
         k = np.arange(1, N + 1, dtype=float)
@@ -194,9 +204,25 @@ def _run_chunk(spec: dict) -> dict:
     qf = nonlinear_equilibrium(p) if ff == "nonlinear" else equilibrium(p)
     refs = _fast_batch(reference_batch(q0, qf))
 
-    def torque_fn(times):
+    def feedforward(times):
         return feedforward_torque(p, refs, np.asarray(times), model=ff,
                                   limit=spec["torque_limit"]).torque
+
+    applied = feedforward(t)
+
+    def torque_fn(times):
+        # The integrator's stage times are output times (h/2 = 2 ms on a 1 ms grid):
+        # reuse the exact values computed there, evaluate any others.
+        times = np.asarray(times, dtype=float)
+        k = np.rint((times - t[0]) / (t[1] - t[0])).astype(int)
+        on = (k >= 0) & (k < t.size)
+        on[on] &= np.abs(t[k[on]] - times[on]) <= 1e-9 * (t[1] - t[0])
+        if on.all():
+            return applied[:, k]
+        out = np.empty((n, times.size))
+        out[:, on] = applied[:, k[on]]
+        out[:, ~on] = feedforward(times[~on])
+        return out
 
     if model == "nonlinear":
         x0 = np.hstack([q0, np.zeros((n, 5))])
@@ -210,14 +236,13 @@ def _run_chunk(spec: dict) -> dict:
         B = np.stack([b[:, 0] for _, b in AB])
         off = np.stack([equilibrium(q) for q in pats])
         y0 = np.hstack([q0 - off, np.zeros((n, 5))])
-        res = simulate_linear_batch(A, B, y0, t, torque_fn(t), offset=off,
+        res = simulate_linear_batch(A, B, y0, t, applied, offset=off,
                                     bounds=spec["bounds"])
         simulated = res.states[:, :5]
         method = res.method
 
     qr, qdr, qddr = refs.states(t)
     reference = qr
-    applied = torque_fn(t)
     if ff == "linear":
         m5, c5, k5, f5 = _patient_row5_linear(pats)
         needed = (np.einsum("nj,njt->nt", m5, qddr) + np.einsum("nj,njt->nt", c5, qdr)
