@@ -17,7 +17,9 @@ def register(sub) -> None:
         description="Run every analysis (parameters, modes, Table 5.3, Bode plots, feedforward, "
                     "tracking, linear versus nonlinear, Monte Carlo) and write DIR/report.html "
                     "(self-contained), DIR/figures/*.png and DIR/results.json. Progress goes "
-                    "to stderr.")
+                    "to stderr, the path of report.html to stdout. Exit status 0 when every "
+                    "section was computed, 3 when some section is not available (the report "
+                    "says why), 1 on an error.")
     add_params_option(parser)
     parser.add_argument("--out", metavar="DIR", default="armctl-report",
                         help="report directory (default armctl-report; an earlier report "
