@@ -5,7 +5,10 @@ Table 5.2) and, for comparison, for Table 5.2 itself; one figure per DOF
 (hand, forearm, horizontal elbow, vertical elbow, elbow angle), metrics with
 the "matlab-r2021a" definition printed alongside.
 
-Usage: python analyses/fig_5_9_step_responses.py [OUTDIR]
+Usage: python analyses/fig_5_9_step_responses.py [OUTDIR] [--params FILE]
+
+(--params: an optimised design written by ``armctl optimize --out`` instead
+of optimising here.)
 """
 
 import argparse
@@ -27,13 +30,17 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("outdir", nargs="?", default="analyses/output")
     parser.add_argument("--t-max", type=float, default=0.15, help="plotted time span [s]")
+    parser.add_argument("--params", default=None, help="optimised design (TOML) to plot")
     args = parser.parse_args(argv)
     out = Path(args.outdir)
     out.mkdir(parents=True, exist_ok=True)
     thesis = armctl.ArmParameters.thesis()
-    res = armctl.optimize_parameters(thesis, z0=0.15)
+    if args.params is None:
+        optimised = armctl.optimize_parameters(thesis, z0=0.15).params
+    else:
+        optimised = armctl.ArmParameters.load(args.params)
     tables = {"Table 5.2": armctl.step_table(thesis, z0=Z0),
-              "optimised": armctl.step_table(res.params, z0=Z0)}
+              "optimised": armctl.step_table(optimised, z0=Z0)}
     for label, tab in tables.items():
         print(f"\n{label}:\n{tab}")
     for i, (dof, name) in enumerate(FIGURES.items()):

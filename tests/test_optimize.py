@@ -224,3 +224,28 @@ def test_cli_optimize_rejects_bad_start(tmp_path, capsys):
     bad.write_text("[parameters]\nk1 = -1.0\n")
     assert main(["optimize", "--start", str(bad)]) == 1
     assert "error" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_figure_scripts_run_headless(tmp_path):
+    import runpy
+    from pathlib import Path
+
+    import matplotlib.pyplot as plt
+
+    root = Path(__file__).resolve().parents[1] / "analyses"
+    main6 = runpy.run_path(str(root / "fig_5_6_optimization_history.py"), run_name="a")["main"]
+    res = main6([str(tmp_path), "--seed", "8"])
+    assert res.feasible
+    assert (tmp_path / "fig_5_6_optimization_history.png").stat().st_size > 10_000
+    assert ArmParameters.load(tmp_path / "optimal_parameters.toml") == res.params
+    # Figs. 5.9-5.13 from that design (no second optimisation)
+    main9 = runpy.run_path(str(root / "fig_5_9_step_responses.py"), run_name="a")["main"]
+    tables = main9([str(tmp_path), "--params", str(tmp_path / "optimal_parameters.toml"),
+                    "--t-max", "0.05"])
+    names = sorted(f.name for f in tmp_path.glob("fig_5_*_*.png"))
+    assert names == ["fig_5_10_forearm.png", "fig_5_11_elbow.png", "fig_5_12_vertical_elbow.png",
+                     "fig_5_13_elbow_angle.png", "fig_5_6_optimization_history.png",
+                     "fig_5_9_hand.png"]
+    assert all(r.metrics.settling_time < 0.1 for r in tables["optimised"].rows)
+    plt.close("all")
