@@ -91,7 +91,8 @@ def main(argv=None):
     p = ArmParameters.thesis()
     n = args.patients
 
-    # Batched, end to end.
+    # Batched, end to end (after a small warm-up run: imports, caches).
+    monte_carlo(p, n=4, seed=args.seed, quiet=True)
     t0 = time.perf_counter()
     run = monte_carlo(p, n=n, seed=args.seed, workers=args.workers, quiet=True)
     batched = time.perf_counter() - t0
