@@ -327,11 +327,13 @@ class OptimizationResult:
         Final ``settling_time`` [s] and ``overshoot`` [%] arrays (n_z0, 5) and
         the scaled constraint values ``g`` (≥ 0 when met).
     multipliers : dict or None
-        Lagrange multipliers of the (scaled) constraints, ``{"settling_time",
-        "overshoot"}`` arrays (n_z0, 5), as SciPy reports them (SLSQP's
+        Lagrange multipliers of the (scaled) constraints at the method's final
+        point, ``{"settling_time", "overshoot"}`` arrays (n_z0, 5), as SciPy
+        reports them (SLSQP's
         ``multipliers``: ≥ 0, zero for inactive constraints; trust-constr's
-        ``v``); None if the method gives none. Multipliers of the bounds are
-        not included.
+        ``v``); None if the method gives none or a better feasible earlier
+        iterate is returned instead. Multipliers of the bounds are not
+        included.
     nfev : int
         Objective evaluations: simulated designs, including those of the
         finite-difference gradients.
@@ -623,6 +625,7 @@ def optimize_parameters(start: ArmParameters | None = None, z0=0.15, settling_ma
 
     u0 = np.zeros(n)
     record(u0)
+
     def fun(u):
         return evaluate(u)[0]
 
@@ -679,12 +682,24 @@ def optimize_parameters(start: ArmParameters | None = None, z0=0.15, settling_ma
     f, g, _, _, ts, os_ = evaluate(u)
     if not np.array_equal(hist["params"][-1], x_start * np.exp(u)):
         record(u)
+    message = str(res.message) + (" (after a feasibility phase)" if restored else "")
+    # the method's last point may be worse than a feasible iterate it passed:
+    # return the best feasible iterate (the method's multipliers then do not apply)
+    viol, objs = np.array(hist["viol"]), np.array(hist["objective"])
+    feasible_its = np.nonzero(viol == 0.0)[0]
+    chosen_final = True
+    if feasible_its.size and (np.min(g) < 0.0 or objs[feasible_its].min() < f):
+        best = feasible_its[np.argmin(objs[feasible_its])]
+        u = np.log(hist["params"][best] / x_start)
+        f, g, _, _, ts, os_ = evaluate(u)
+        chosen_final = False
+        message += f"; returning the best feasible iterate ({best})"
     nz = len(prob.z0s)
     mult = None
     raw = getattr(res, "multipliers", None) if method == "SLSQP" else None
     if method == "trust-constr" and getattr(res, "v", None) is not None:
         raw = np.asarray(res.v[0], dtype=float)  # as SciPy reports them
-    if raw is not None:
+    if raw is not None and chosen_final:
         raw = np.asarray(raw, dtype=float).reshape(-1)[: 2 * nz * 5]
         if raw.size == 2 * nz * 5:
             mult = {"settling_time": raw[: nz * 5].reshape(nz, 5),
@@ -699,6 +714,6 @@ def optimize_parameters(start: ArmParameters | None = None, z0=0.15, settling_ma
         constraints={"settling_time": ts, "overshoot": os_, "g": g},
         multipliers=mult, nfev=prob.evaluator.count, nit=int(getattr(res, "nit", 0)),
         wall_time=wall, success=bool(res.success), feasible=bool(np.all(g >= 0.0)),
-        message=str(res.message) + (" (after a feasibility phase)" if restored else ""),
+        message=message,
         method=method, z0=prob.z0s, targets=prob.targets,
         bounds=full_bounds, objective=f)
