@@ -774,9 +774,9 @@ def build_report(p: ArmParameters | None = None, out="armctl-report", *, patient
     dpi : int, default 90
         Resolution of the PNG figures.
     parallel : bool, default True
-        Run the nonlinear tracking runs in a second process
-        while the others are computed (falls back to one process if that
-        is not possible). The results do not depend on it.
+        Run the nonlinear tracking runs in a second (forked) process while
+        the others are computed; one process where fork is unavailable or the
+        caller runs other threads. The results do not depend on it.
     progress : callable, optional
         Called with one line of text per step (the CLI prints it on stderr).
 
@@ -810,6 +810,10 @@ def build_report(p: ArmParameters | None = None, out="armctl-report", *, patient
     z0 = tuple(float(z) for z in z0)
     if not z0 or not all(math.isfinite(z) for z in z0):
         raise ValueError(f"z0 must be finite values [m], got {z0!r}")
+    try:
+        import jinja2  # noqa: F401 - fail before the computations, not after
+    except ImportError as exc:
+        raise RuntimeError("armctl report needs Jinja2: pip install 'armctl[report]'") from exc
     out = Path(out)
     if not _is_report_dir(out):
         raise ValueError(f"out={str(out)!r} exists and is not an armctl report directory; "
@@ -843,12 +847,20 @@ def build_report(p: ArmParameters | None = None, out="armctl-report", *, patient
     pool, futures = None, {}
     background = [s for s in _BACKGROUND if s in wanted] if parallel else []
     if background:
+        import multiprocessing as mp
+        import threading
+
+        # fork, and only from a single-threaded process: a forked child inherits
+        # no lock held by another thread, and unlike spawn it does not re-run
+        # the caller's unguarded script. Elsewhere everything runs here.
+        if "fork" not in mp.get_all_start_methods() or threading.active_count() > 1:
+            say("      (one process: fork unavailable or other threads running)")
+            background = []
+    if background:
         try:
             import concurrent.futures as cf
-            import multiprocessing as mp
 
-            # spawn, not fork: a fresh interpreter inherits no threads or locks
-            pool = cf.ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"))
+            pool = cf.ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("fork"))
             for name in background:
                 futures[name] = pool.submit(_run_section, name, p, ctx, dpi, True)
                 say(f"[{order.index(name) + 1}/{n_steps}] {titles[name]}: started in a "
