@@ -88,6 +88,14 @@ class Report:
     results: dict = field(default_factory=dict, repr=False)
     elapsed: float = float("nan")
 
+    def __str__(self):
+        missing = self.unavailable()
+        lines = [f"armctl report in {self.out} ({self.elapsed:.1f} s): {self.html.name}, "
+                 f"{self.json.name}, {len(self.figures)} figures"]
+        if missing:
+            lines.append("not available: " + ", ".join(missing))
+        return "\n".join(lines)
+
     def unavailable(self) -> list[str]:
         """Sections whose computation failed (their reason is in results.json);
         sections left out with ``sections=`` are not listed."""

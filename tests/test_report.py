@@ -99,6 +99,7 @@ def test_files_and_sections(built):
     # no temporary or backup directories are left next to the report
     assert sorted(x.name for x in out.parent.iterdir()) == ["report"]
     assert any("Monte Carlo" in m for m in built["messages"])
+    assert str(out) in str(rep) and "figures" in str(rep)
 
 
 @pytest.mark.slow  # shares one full report build (~15 s on 2 idle cores)
