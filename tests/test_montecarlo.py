@@ -110,6 +110,16 @@ def test_nominal_patient_needs_no_torque_correction():
     assert all(q == P for q in r.patients)
 
 
+def test_double_precision_reference_batch_matches_the_library():
+    from armctl.montecarlo import _fast_batch
+    q0 = np.stack([nonlinear_equilibrium(P, z0=z) for z in (0.05, 0.15, 0.25)])
+    lib = reference_batch(q0, nonlinear_equilibrium(P))
+    fast = _fast_batch(lib)
+    t = np.linspace(-0.1, 1.2, 1301)   # includes the held ends
+    for a, b in zip(lib.states(t), fast.states(t), strict=True):
+        assert np.allclose(a, b, rtol=0, atol=1e-10)
+
+
 def test_errors_are_simulated_minus_reference(run):
     assert np.array_equal(run.errors, run.simulated - run.reference)
     assert np.array_equal(run.final_errors, run.errors[:, :, -1])
