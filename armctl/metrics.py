@@ -206,13 +206,15 @@ def _first_crossing(t, Y, level, s):
     return tc, k
 
 
-def _settling(t, Y, yf, tol):
-    """Interpolated time after which ``|y − yf| ≤ tol`` for good (NaN if never)."""
+def _settling(t, r, tol):
+    """Interpolated time after which the error ``|r| ≤ tol`` for good (NaN if never).
+
+    ``r = y − yfinal`` (m, n), ``tol`` (m,).
+    """
     n = t.size
-    r = Y - yf[:, None]
     outside = np.abs(r) > tol[:, None]
     last = (n - 1) - outside[:, ::-1].argmax(axis=1)  # last sample outside the band
-    rows = np.arange(Y.shape[0])
+    rows = np.arange(r.shape[0])
     any_out = outside[rows, last]
     k = np.minimum(last, n - 2)
     r_a = r[rows, k]
@@ -252,14 +254,17 @@ def _settling_overshoot(t, Y, yf, y0, st, definition):
     Same definitions as :func:`step_metrics` (``"matlab-r2021a"`` or
     ``"matlab"``), without input checks; ``Y`` (m, n), ``yf``/``y0`` (m,).
     """
-    r = Y - yf[:, None]
-    d = yf - y0
+    return _settling_overshoot_error(t, Y - yf[:, None], yf - y0, st, definition)
+
+
+def _settling_overshoot_error(t, r, d, st, definition):
+    """:func:`_settling_overshoot` from the error ``r = y − yfinal`` and ``d = yfinal − yinit``."""
     ad = np.abs(d)
     if definition == "matlab-r2021a":
         tol = st * np.abs(r).max(axis=1)
     else:
         tol = st * ad
-    settling = _settling(t, Y, yf, tol)
+    settling = _settling(t, r, tol)
     over = _refined_max(t, np.sign(d)[:, None] * r)
     with np.errstate(divide="ignore", invalid="ignore"):
         os_pct = np.where(over > 0.0, 100.0 * over / ad, 0.0)

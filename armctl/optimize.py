@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.optimize
 
-from .metrics import _settling_overshoot
+from .metrics import _settling_overshoot_error
 from .model import (
     DOFS,
     damping_matrix,
@@ -219,24 +219,24 @@ class _Evaluator:
         with np.errstate(all="ignore"):
             G, w = modal_free_response(A, x0, self.t, return_eigenvalues=True, dt=self.dt)
         nz = self.z0s.size
+        # error about the exact final value (eq. 3.52): y − yfinal = z0 · G
         if nz == 1:
-            Y = qf[:, :, None] + self.z0s[0] * G
+            R = self.z0s[0] * G
         else:
-            Y = qf[:, None, :, None] + self.z0s[None, :, None, None] * G[:, None, :, :]
-        Y = Y.reshape(nb * nz * 5, self.t.size)
-        yf = np.repeat(qf[:, None, :], nz, axis=1).reshape(-1)
-        bad = ~np.isfinite(Y).all(axis=1)
+            R = self.z0s[None, :, None, None] * G[:, None, :, :]
+        R = R.reshape(nb * nz * 5, self.t.size)
+        yf = np.repeat(qf[:, None, :], nz, axis=1).reshape(-1) if nz > 1 else qf.reshape(-1)
+        bad = ~np.isfinite(R).all(axis=1)
         if bad.any():
-            Y[bad] = 0.0
-        ts, os_ = _settling_overshoot(self.t, Y, yf, np.zeros_like(yf), self.st,
-                                      self.definition)
+            R[bad] = 0.0
+        ts, os_ = _settling_overshoot_error(self.t, R, yf, self.st, self.definition)
         late = np.isnan(ts)
         if late.any():
             # not settled within the window: extrapolate with the slowest mode's
             # decay rate sigma, ts = t_end + ln(|e(t_end)| / tol) / sigma, which is
             # continuous with the in-window value and keeps a gradient
             sigma = np.repeat(-np.max(w.real, axis=-1), nz * 5)[late]
-            r = Y[late] - yf[late, None]
+            r = R[late]
             if self.definition == "matlab-r2021a":
                 tol = self.st * np.abs(r).max(axis=1)
             else:

@@ -88,10 +88,9 @@ def modal_free_response(A, x0, timepts, outputs=5, return_eigenvalues=False, dt=
             Vinv = np.linalg.inv(V)
         except np.linalg.LinAlgError:
             Vinv = None
-    # 1-norm condition number of the eigenvector matrix (cheap, no SVD)
-    if Vinv is None or not np.all(np.isfinite(Vinv)) or np.any(
-            np.abs(V).sum(axis=-2).max(axis=-1) * np.abs(Vinv).sum(axis=-2).max(axis=-1)
-            > 1e10):
+    # conditioning of the eigenvector matrix, cheaply: LAPACK's eigenvectors have
+    # unit 2-norm, so cond₁(V) ≤ N²·max|V⁻¹|; fall back beyond about 1e10
+    if Vinv is None or not np.all(np.abs(Vinv) * (A.shape[-1] ** 2) < 1e10):
         out = _expm_free_response(A, x0, t, outputs)
         return (out, w) if return_eigenvalues else out
     c = (Vinv @ x0[..., None])[..., 0]
