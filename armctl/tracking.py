@@ -212,10 +212,14 @@ def _timegrid(timepts, t_final):
                          f"got shape {t.shape}")
     if t[0] != 0.0 or np.any(np.diff(t) <= 0.0):
         raise ValueError("timepts must be strictly increasing and start at 0 s")
-    # Simulation grid: the requested points plus a uniform grid no coarser than _MAX_DT.
-    n = int(np.ceil(t[-1] / _MAX_DT)) + 1
-    grid = np.union1d(t, np.linspace(0.0, t[-1], n))
-    return t, grid, np.searchsorted(grid, t)
+    dt = np.diff(t)
+    if not np.allclose(dt, dt[0], rtol=1e-9, atol=0.0):
+        raise ValueError("timepts must be equally spaced (control.forced_response requires "
+                         "it); pick a uniform grid and interpolate afterwards")
+    # Simulation grid: the requested points refined by an integer factor to <= _MAX_DT.
+    k = max(1, int(np.ceil(dt[0] / _MAX_DT - 1e-9)))
+    grid = np.linspace(0.0, t[-1], (t.size - 1) * k + 1)
+    return t, grid, np.arange(t.size) * k
 
 
 def track(p, z0=0.15, model="linear", t_final=1.0, patient=None, *, design=None, timepts=None,
@@ -243,9 +247,9 @@ def track(p, z0=0.15, model="linear", t_final=1.0, patient=None, *, design=None,
         ``design="linear", model="nonlinear"`` is the thesis's controller on
         the nonlinear arm.
     timepts : array_like, optional
-        Output times [s], strictly increasing from 0 (default 1 ms spacing on
-        ``[0, t_final]``). The simulation itself runs on a grid no coarser
-        than 0.5 ms that contains them.
+        Output times [s], equally spaced from 0 (default 1 ms spacing on
+        ``[0, t_final]``). The simulation itself runs on a uniform grid no
+        coarser than 0.5 ms that contains them.
     initial : array_like, shape (5,), or "patient", optional
         Start of the references [m, rad]: default the z0 equilibrium of ``p``
         (design model); "patient" uses the simulated arm's own z0

@@ -1,0 +1,263 @@
+"""Tests of armctl.tracking: the feedforward torque applied to the linear and nonlinear arm."""
+
+import json
+
+import matplotlib
+import numpy as np
+import pytest
+import scipy.integrate
+import scipy.linalg
+
+from armctl import (
+    ArmParameters,
+    damping_matrix,
+    equilibrium,
+    feedforward_torque,
+    load_vector,
+    mass_matrix,
+    nonlinear_equilibrium,
+    reference_trajectories,
+    stiffness_matrix,
+    track,
+)
+from armctl.cli import main
+from armctl.nonlinear import accelerations
+
+matplotlib.use("Agg")
+
+P = ArmParameters.thesis()
+
+
+def ref_states(refs):
+    """q, q̇, q̈ of the references at a scalar t in [0, 1], from their coefficients."""
+    a = refs.coefficients                       # (5, 8), double precision
+    r = refs.rates[:, None] * np.arange(1, 9)   # (5, 8): r_d n
+
+    def states(t):
+        e = a * np.exp(-r * t)
+        return e.sum(axis=1), (-r * e).sum(axis=1), (r**2 * e).sum(axis=1)
+    return states
+
+
+def row5_linear(p):
+    m5, c5, k5 = mass_matrix(p)[4], damping_matrix(p)[4], stiffness_matrix(p)[4]
+    f5 = load_vector(p)[4]
+    return lambda q, qd, qdd: m5 @ qdd + c5 @ qd + k5 @ q - f5
+
+
+def row5_nonlinear(p):
+    """Left-hand side of eq. (3.43)(5), as printed (with the dots of erratum 5)."""
+    def T(q, qd, qdd):
+        ph = q[4] + p.theta_nom
+        s, c, L = np.sin(ph), np.cos(ph), p.L
+        return ((p.J + p.m3 * p.Lg**2) * qdd[4] + p.m3 * p.Lg * (-qdd[2] * s + qdd[3] * c)
+                + p.ct * qd[4] - p.c4 * L * s * (qd[2] - L * qd[4] * s)
+                + p.c5 * L * c * (qd[3] + L * qd[4] * c) + p.kt * ph
+                - p.k4 * L * s * (q[2] + L * c) + p.k5 * L * c * (q[3] + L * s)
+                + p.m3 * p.g * p.Lg * c)
+    return T
+
+
+def torque_fn(p, refs, model):
+    """The feedforward torque as an exact function of time, computed independently."""
+    states = ref_states(refs)
+    row5 = row5_linear(p) if model == "linear" else row5_nonlinear(p)
+    return lambda t: row5(*states(t))
+
+
+@pytest.fixture(scope="module")
+def linear_run():
+    return track(P, z0=0.15)
+
+
+def test_linear_against_analytic_response(linear_run):
+    # On [0, 1] s the torque is exactly a constant plus a sum of exponentials e^(λt),
+    # λ ∈ {−1.5n} ∪ {−0.5n}, so the response of ẋ = A x + b T(t) (eq. 3.50 about K⁻¹F) is
+    # analytic: x(t) = e^(At) (x(0) − x_c − Σ x_λ) + x_c + Σ x_λ e^(λt), with
+    # x_c = −A⁻¹ b T_c and x_λ = (λI − A)⁻¹ b w_λ.
+    res = linear_run
+    refs = res.references
+    M, C, K, F = mass_matrix(P), damping_matrix(P), stiffness_matrix(P), load_vector(P)
+    Minv = np.linalg.inv(M)
+    A = np.block([[np.zeros((5, 5)), np.eye(5)], [-Minv @ K, -Minv @ C]])
+    b = np.concatenate([np.zeros(5), Minv[:, 4]])
+    T_c = -F[4]
+    lams, weights, weights_ld = [], [], []
+    for d in range(5):
+        for n, a in enumerate(refs.coefficients_extended[d], start=1):
+            lam = -refs.rates[d] * n
+            lams.append(lam)
+            m, c, k = (np.longdouble(X[4, d]) for X in (M, C, K))
+            weights_ld.append((m * lam**2 + c * lam + k) * a)
+            weights.append(float(weights_ld[-1]))
+    x_c = -np.linalg.solve(A, b * T_c)
+    x_l = [np.linalg.solve(lam * np.eye(10) - A, b * w)
+           for lam, w in zip(lams, weights, strict=True)]
+    q_e = equilibrium(P)
+    x0 = np.concatenate([equilibrium(P, z0=0.15) - q_e, np.zeros(5)])
+    free0 = x0 - x_c - np.sum(x_l, axis=0)
+    idx = np.arange(0, 1001, 25)
+    for k in idx:
+        t = res.timepts[k]
+        x = (scipy.linalg.expm(A * t) @ free0 + x_c
+             + sum(xl * np.exp(lam * t) for xl, lam in zip(x_l, lams, strict=True)))
+        # forced_response holds the torque piecewise linear on a 0.5 ms grid: ~3e-8 error.
+        assert np.allclose(res.simulated[:, k], q_e + x[:5], rtol=0, atol=1e-7), t
+    # The analytic torque is the feedforward torque.
+    tt = res.timepts[idx].astype(np.longdouble)
+    T_an = T_c + sum(w * np.exp(lam * tt) for lam, w in zip(lams, weights_ld, strict=True))
+    assert np.allclose(res.torque[idx], T_an.astype(float), rtol=0, atol=1e-9)
+
+
+def test_linear_result_shapes_and_start(linear_run):
+    res = linear_run
+    assert res.timepts.shape == (1001,) and res.timepts[-1] == 1.0
+    assert res.reference.shape == res.simulated.shape == res.errors.shape == (5, 1001)
+    assert res.torque.shape == (1001,)
+    # Starts at rest in the z0 equilibrium, where the reference starts too.
+    assert np.allclose(res.simulated[:, 0], equilibrium(P, z0=0.15), atol=1e-14)
+    assert np.allclose(res.errors[:, 0], 0.0, atol=1e-12)
+    assert np.allclose(res.errors, res.simulated - res.reference)
+
+
+def test_linear_reaches_the_target_by_0_35_s(linear_run):
+    # Thesis section 5.4: "within 0.35 sec". Measured: |error| < 2e-5 m / 2e-4 rad at 0.35 s.
+    e = np.abs(linear_run.error_at(0.35))
+    assert np.all(e[:4] < 2e-5) and e[4] < 2e-4
+    # ... but the unactuated hand does not follow its reference on the way (it drops at once
+    # when the excitation is removed): tracking errors of centimetres around t = 0.05 s.
+    assert np.max(np.abs(linear_run.errors[0])) > 0.01
+
+
+def test_linear_settles_to_the_unforced_equilibrium():
+    res = track(P, z0=0.15, t_final=3.0)
+    assert np.allclose(res.simulated[:, -1], equilibrium(P), rtol=0, atol=1e-9)
+    assert np.allclose(res.torque[res.timepts > 1.0], 0.0, atol=1e-9)
+
+
+def test_patient_differs_from_design():
+    patient = P.replace(kt=1.06 * P.kt, m3=0.94 * P.m3)
+    res = track(P, z0=0.15, patient=patient)
+    # The patient starts in its own equilibrium; the nominal reference does not.
+    assert np.allclose(res.simulated[:, 0], equilibrium(patient, z0=0.15), atol=1e-14)
+    assert np.allclose(res.errors[:, 0], equilibrium(patient, z0=0.15)
+                       - equilibrium(P, z0=0.15), atol=1e-14)
+    # initial="patient": references start from the patient's measured displacements.
+    res2 = track(P, z0=0.15, patient=patient, initial="patient")
+    assert np.allclose(res2.errors[:, 0], 0.0, atol=1e-12)
+    # and end at the nominal target: the patient's own equilibrium differs from it.
+    assert np.allclose(res2.errors[:, -1], equilibrium(patient) - equilibrium(P), atol=2e-5)
+
+
+@pytest.mark.slow
+def test_nonlinear_against_independent_solve():
+    # Nonlinear design on the nonlinear arm, compared with Radau at tight tolerance using
+    # eq. (3.43)'s closed-form accelerations and the torque of eq. (3.43)(5) evaluated
+    # exactly (input_output_response sees it sampled every 0.5 ms, linearly interpolated).
+    res = track(P, z0=0.25, model="nonlinear", t_final=0.2)
+    Tf = torque_fn(P, res.references, "nonlinear")
+    prm = P.to_dict()
+
+    def rhs(t, x):
+        return np.concatenate([x[5:], accelerations(x[:5], x[5:], prm, torque=Tf(t))])
+
+    x0 = np.concatenate([nonlinear_equilibrium(P, z0=0.25), np.zeros(5)])
+    t_eval = res.timepts[::20]
+    sol = scipy.integrate.solve_ivp(rhs, (0.0, 0.2), x0, method="DOP853", t_eval=t_eval,
+                                    rtol=1e-10, atol=1e-13)
+    assert sol.success
+    got = res.simulated[:, ::20]
+    assert np.allclose(got, sol.y[:5], rtol=0, atol=1e-7)
+    assert np.allclose(res.simulated[:, 0], nonlinear_equilibrium(P, z0=0.25), atol=1e-14)
+
+
+@pytest.mark.slow
+def test_linear_design_leaves_a_steady_state_error_on_the_nonlinear_arm():
+    # The linear design drives towards K⁻¹F (eq. 3.52), the nonlinear arm settles at its own
+    # equilibrium: the elbow-angle error is the difference of the two, about 0.55°.
+    res = track(P, z0=0.15, model="nonlinear", design="linear")
+    gap = nonlinear_equilibrium(P) - equilibrium(P)
+    assert np.degrees(abs(gap[4])) == pytest.approx(0.55, abs=0.01)
+    assert np.allclose(res.error_at(1.0), gap, rtol=0, atol=2e-5)
+    assert res.design == "linear" and res.model == "nonlinear"
+
+
+def test_save_csv_and_npz(linear_run, tmp_path):
+    res = linear_run
+    csv = res.save(tmp_path / "run.csv")
+    data = np.loadtxt(csv, delimiter=",")
+    assert data.shape == (1001, 12)
+    assert np.allclose(data[:, 0], res.timepts)
+    assert np.allclose(data[:, 1:6].T, res.reference, rtol=1e-11, atol=1e-14)
+    assert np.allclose(data[:, 6:11].T, res.simulated, rtol=1e-11, atol=1e-14)
+    assert np.allclose(data[:, 11], res.torque, rtol=1e-11, atol=1e-12)
+    npz = res.save(tmp_path / "run.npz")
+    with np.load(npz) as z:
+        assert np.array_equal(z["simulated"], res.simulated)
+        assert str(z["model"]) == "linear"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.csv", "run.npz"]  # no temp left
+    with pytest.raises(ValueError, match=r"\.csv or \.npz"):
+        res.save(tmp_path / "run.txt")
+
+
+def test_to_dict_and_plot(linear_run):
+    d = json.loads(json.dumps(linear_run.to_dict()))
+    assert set(d["errors_at"]) == {"0.35", "1"}
+    assert len(d["reference"]["theta"]) == 1001
+    fig = linear_run.plot()
+    assert len(fig.axes) == 6
+    import matplotlib.pyplot as plt
+    plt.close(fig)
+    assert "error at 0.35 s" in str(linear_run)
+
+
+@pytest.mark.parametrize("kw, exc, match", [
+    ({"model": "hybrid"}, ValueError, "model"),
+    ({"design": "hybrid"}, ValueError, "design"),
+    ({"z0": np.nan}, ValueError, "z0"),
+    ({"t_final": -1.0}, ValueError, "t_final"),
+    ({"timepts": np.array([0.1, 0.5])}, ValueError, "start at 0"),
+    ({"timepts": np.array([0.0, 0.5, 0.4])}, ValueError, "increasing"),
+    ({"timepts": np.array([0.0, 0.1, 0.3])}, ValueError, "equally spaced"),
+    ({"initial": "measured"}, ValueError, "initial"),
+    ({"patient": {"kt": 1.0}}, TypeError, "patient"),
+    ({"tolerance": 1e-3}, TypeError, "tolerance"),
+])
+def test_bad_input(kw, exc, match):
+    with pytest.raises(exc, match=match):
+        track(P, **kw)
+
+
+def test_torque_limit_raise():
+    from armctl import TorqueLimitError
+    with pytest.raises(TorqueLimitError):
+        track(P, z0=0.25, limit=5.0, on_limit="raise")
+    assert not track(P, z0=0.25, limit=5.0, t_final=0.5).feedforward.within_limit
+
+
+def test_custom_timepts_and_refs_consistency():
+    t = np.linspace(0.0, 1.2, 13)
+    res = track(P, z0=0.05, timepts=t)
+    assert np.array_equal(res.timepts, t)
+    refs = reference_trajectories(P, z0=0.05)
+    assert np.allclose(res.reference, refs.position(t))
+    assert np.allclose(res.torque, feedforward_torque(P, refs, t).torque)
+
+
+def test_cli_track_json(capsys):
+    assert main(["track", "--z0", "0.05", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["model"] == "linear" and out["z0_m"] == 0.05
+    assert out["peak_torque_Nm"] == pytest.approx(
+        feedforward_torque(P, reference_trajectories(P, z0=0.05),
+                           np.linspace(0, 1, 2001)).peak, rel=1e-3)
+    assert set(out["errors"]) == {"0.35", "1"}
+
+
+def test_cli_track_text_plot_save_and_limit(tmp_path, capsys):
+    png, csv = tmp_path / "t.png", tmp_path / "t.csv"
+    assert main(["track", "--plot", str(png), "--save", str(csv)]) == 0
+    assert png.stat().st_size > 1000 and csv.exists()
+    assert "Tracking: linear design on the linear arm" in capsys.readouterr().out
+    assert main(["track", "--z0", "0.25", "--limit", "5"]) == 3       # over the limit
+    assert "EXCEEDS" in capsys.readouterr().out
