@@ -255,7 +255,11 @@ class Transmissibility:
                 for dof, sys in self._systems(source).items()}
 
     def to_dict(self, band_hz=DEFAULT_BAND_HZ) -> dict:
-        """JSON-ready summary: DC gains, peaks, relative degrees, units."""
+        """JSON-ready summary: DC gains, peaks, relative degrees, units.
+
+        ``resonant`` is True when the gain peaks inside the band above its DC
+        value (otherwise the "peak" is the band's lower edge).
+        """
         out = {}
         for source in ("z0", "T"):
             dc = self.dc_gain(source)
@@ -264,6 +268,8 @@ class Transmissibility:
             hf = self.high_frequency_gain(source)
             out[source] = {dof: {"dc_gain": dc[dof], "peak_gain": pk[dof]["gain"],
                                  "peak_frequency_hz": pk[dof]["frequency_hz"],
+                                 "resonant": bool(pk[dof]["frequency_hz"] > band_hz[0]
+                                                  and pk[dof]["gain"] > abs(dc[dof])),
                                  "relative_degree": rd[dof],
                                  "high_frequency_coefficient": hf[dof],
                                  "unit": self.units(dof, source)}

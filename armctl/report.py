@@ -538,8 +538,11 @@ def _view_frequency(R, T):
         rows = []
         for d in DOFS:
             k = f"frequency.{src}.{d}"
-            rows.append([T.text(d), T.num(f"{k}.dc_gain"), T.num(f"{k}.peak_gain"),
-                         T.num(f"{k}.peak_frequency_hz"), T.num(f"{k}.relative_degree"),
+            res = R["frequency"][src][d]["resonant"]
+            rows.append([T.text(d), T.num(f"{k}.dc_gain"),
+                         T.num(f"{k}.peak_gain") if res else T.text("= DC (no resonance)"),
+                         T.num(f"{k}.peak_frequency_hz") if res else T.text("–"),
+                         T.num(f"{k}.relative_degree"),
                          T.text(R["frequency"][src][d]["unit"])])
         cap = ("Transmissibility z0 → DOF (ż0 = s·z0 folded in)" if label == "z0"
                else "Response to the elbow torque T → DOF")

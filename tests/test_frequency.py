@@ -163,7 +163,10 @@ def test_summary_and_plots(p, tr):
     assert d["from_T"]["theta"]["unit"] == "rad/(N·m)"
     # the elbow-angle transmissibility has a resonance inside the band
     pk = d["from_z0"]["theta"]
-    assert pk["peak_gain"] > pk["dc_gain"]
+    assert pk["peak_gain"] > pk["dc_gain"] and pk["resonant"]
+    # the hand's transmissibility only falls with frequency: no resonance
+    assert not d["from_z0"]["z1"]["resonant"]
+    assert d["from_z0"]["z1"]["peak_gain"] <= d["from_z0"]["z1"]["dc_gain"] * (1 + 1e-9)
     f = pk["peak_frequency_hz"]
     around = np.abs(tr.frequency_response([f * 0.99, f, f * 1.01])["theta"])
     assert around[1] >= around[0] and around[1] >= around[2]
