@@ -101,7 +101,7 @@ def test_linear_against_analytic_response(linear_run):
         t = res.timepts[k]
         x = (scipy.linalg.expm(A * t) @ free0 + x_c
              + sum(xl * np.exp(lam * t) for xl, lam in zip(x_l, lams, strict=True)))
-        # forced_response holds the torque piecewise linear on a 0.5 ms grid: ~3e-8 error.
+        # forced_response holds the torque piecewise linear on a 0.5 ms grid: measured 3.2e-8.
         assert np.allclose(res.simulated[:, k], q_e + x[:5], rtol=0, atol=1e-7), t
     # The analytic torque is the feedforward torque.
     tt = res.timepts[idx].astype(np.longdouble)
@@ -167,7 +167,7 @@ def test_nonlinear_against_independent_solve():
                                     rtol=1e-10, atol=1e-13)
     assert sol.success
     got = res.simulated[:, ::20]
-    assert np.allclose(got, sol.y[:5], rtol=0, atol=1e-7)
+    assert np.allclose(got, sol.y[:5], rtol=0, atol=1e-8)    # measured 1e-9 (θ)
     assert np.allclose(res.simulated[:, 0], nonlinear_equilibrium(P, z0=0.25), atol=1e-14)
 
 
