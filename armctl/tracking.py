@@ -185,8 +185,8 @@ class TrackingResult:
         marks = [t for t in (0.35, 1.0) if self.timepts[0] <= t <= self.timepts[-1]]
         for t in marks:
             e = self.error_at(t)
-            parts = [f"{d} {1e3 * v:+.3f} mm" if DOF_UNITS[d] == "m"
-                     else f"{d} {np.degrees(v):+.4f} deg" for d, v in zip(DOFS, e, strict=True)]
+            parts = [f"{d} {1e3 * v:+.3g} mm" if DOF_UNITS[d] == "m"
+                     else f"{d} {np.degrees(v):+.3g} deg" for d, v in zip(DOFS, e, strict=True)]
             lines.append(f"  error at {t:g} s: " + ", ".join(parts))
         return "\n".join(lines)
 

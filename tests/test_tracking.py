@@ -261,3 +261,24 @@ def test_cli_track_text_plot_save_and_limit(tmp_path, capsys):
     assert "Tracking: linear design on the linear arm" in capsys.readouterr().out
     assert main(["track", "--z0", "0.25", "--limit", "5"]) == 3       # over the limit
     assert "EXCEEDS" in capsys.readouterr().out
+
+
+def _load_script(name):
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[1] / "analyses" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.slow
+def test_analysis_scripts_run_headless(tmp_path, capsys):
+    _load_script("fig_5_14_references").main([str(tmp_path)])
+    out = capsys.readouterr().out
+    assert "Peak feedforward torque" in out
+    _load_script("fig_5_20_tracking").main([str(tmp_path), "--linear-only"])
+    names = sorted(p.name for p in tmp_path.glob("*.png"))
+    assert len(names) == 11          # Figs. 5.14-5.24
+    assert names[0] == "fig_5_14_reference_z1.png" and names[-1] == "fig_5_24_tracking_theta.png"
