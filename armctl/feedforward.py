@@ -33,7 +33,7 @@ class TorqueLimitError(ValueError):
     """The feedforward torque exceeds the permissible limit."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class FeedforwardTorque:
     """Feedforward elbow torque along a set of references.
 

@@ -34,7 +34,7 @@ class SimulationError(RuntimeError):
     """The ODE solver failed."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class TrackingResult:
     """Reference and simulated displacements of one tracking run.
 

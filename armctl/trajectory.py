@@ -518,7 +518,10 @@ def _as_state(name, value):
 def _as_rates(rates):
     if rates is None:
         return THESIS_RATES
-    r = np.broadcast_to(np.asarray(rates, dtype=float), (5,))
+    try:
+        r = np.broadcast_to(np.asarray(rates, dtype=float), (5,))
+    except (TypeError, ValueError):
+        raise ValueError(f"rates must be a number or 5 numbers [1/s], got {rates!r}") from None
     return tuple(_check_rate(x) for x in r)
 
 
@@ -539,7 +542,7 @@ def _endpoints(p, z0, model, initial, final):
     return q0, qf
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ReferenceTrajectories:
     """The five references ``z1, z2, z3, y1, θ`` of the arm.
 
@@ -675,7 +678,7 @@ def reference_trajectories(p, z0=0.15, model="linear", initial=None, final=None,
 # Many references at once (Monte Carlo)
 # ---------------------------------------------------------------------------
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ReferenceBatch:
     """References of many arms at once: coefficients shape (n, 5, N).
 

@@ -230,6 +230,10 @@ def test_reference_trajectories_overrides_and_shapes():
         reference_trajectories(P, initial=np.zeros(4))
     with pytest.raises(ValueError, match="model"):
         reference_trajectories(P, model="quadratic")
+    with pytest.raises(ValueError, match="rates"):
+        reference_trajectories(P, rates=(1.5, 0.5))
+    with pytest.raises(ValueError, match="rate"):
+        reference_trajectories(P, rates=(1.5, 1.5, 1.5, 1.5, -0.5))
     with pytest.raises(KeyError):
         refs["elbow"]
 
