@@ -493,6 +493,65 @@ class MonteCarloResult:
     def __str__(self) -> str:
         return str(self.summary())
 
+    def plot(self, kind: str = "errors"):
+        """Figure of the run: ``"errors"`` histories or ``"final"`` histograms.
+
+        Parameters
+        ----------
+        kind : {"errors", "final"}, default "errors"
+            ``"errors"``: every patient's error history per DOF [m, deg] and
+            the applied torque [N·m] (Figs. 5.25–5.30); ``"final"``:
+            histograms of the final errors and torque error (Figs. 5.31–5.36).
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        import matplotlib.pyplot as plt
+        from matplotlib.collections import LineCollection
+
+        if kind not in ("errors", "final"):
+            raise ValueError(f"kind must be 'errors' or 'final', got {kind!r}")
+        fig, axes = plt.subplots(3, 2, figsize=(10, 9))
+        axes = axes.ravel()
+        ok = self.status == "ok"
+        if kind == "errors":
+            if self.simulated is None:
+                raise ValueError("this run kept no histories (histories=False); "
+                                 "use kind='final'")
+            t = self.timepts
+            E = self.errors
+            series = [E[:, k] * (180 / math.pi if d == "theta" else 1.0)
+                      for k, d in enumerate(DOFS)] + [self.torque]
+            units = ["m", "m", "m", "m", "deg", "N·m"]
+            for ax, Y, name, unit in zip(axes, series, DOFS + ("applied torque",), units,
+                                         strict=True):
+                segs = np.stack([np.broadcast_to(t, Y.shape), Y], axis=-1)
+                ax.add_collection(LineCollection(segs, linewidths=0.3, alpha=0.35))
+                ax.set_xlim(t[0], t[-1])
+                lo, hi = np.nanmin(Y), np.nanmax(Y)
+                pad = 0.05 * (hi - lo or 1.0)
+                ax.set_ylim(lo - pad, hi + pad)
+                ax.set_title(name if name == "applied torque" else f"{name} error")
+                ax.set_ylabel(f"[{unit}]")
+                ax.set_xlabel("t [s]")
+                ax.grid(True, alpha=0.3)
+        else:
+            finals = [self.final_errors[ok, k] * (180 / math.pi if d == "theta" else 1.0)
+                      for k, d in enumerate(DOFS)] + [self.final_torque_error[ok]]
+            units = ["m", "m", "m", "m", "deg", "N·m"]
+            for ax, x, name, unit in zip(axes, finals, DOFS + ("torque",), units, strict=True):
+                ax.hist(x, bins=40)
+                ax.set_title(f"final {name} error")
+                ax.set_xlabel(f"[{unit}]")
+                ax.set_ylabel("patients")
+                ax.grid(True, alpha=0.3)
+        fig.suptitle(f"Monte Carlo, {int(ok.sum())} of {self.n} patients ok "
+                     f"({self.settings['model']} patients, {self.settings['feedforward']} "
+                     "feedforward)")
+        fig.tight_layout()
+        return fig
+
     # -- persistence ------------------------------------------------------
     def save(self, path) -> Path:
         """Write the run to a ``.npz`` file, atomically.

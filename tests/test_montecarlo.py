@@ -141,7 +141,10 @@ def test_dask_local_cluster_gives_identical_results():
                                   dashboard_address=None) as cluster, \
             distributed.Client(cluster) as client:
         remote = monte_carlo(P, n=6, seed=2, chunk_size=2, client=client, quiet=True)
+        by_address = monte_carlo(P, n=6, seed=2, chunk_size=2,
+                                 client=cluster.scheduler_address, quiet=True)
     assert remote.patients == local.patients
+    assert np.array_equal(by_address.simulated, local.simulated)
     for name in ("simulated", "reference", "torque", "torque_error"):
         assert np.array_equal(getattr(remote, name), getattr(local, name))
 
@@ -228,6 +231,20 @@ def test_save_load_round_trip(run, tmp_path):
                  "overshoot"):
         assert np.array_equal(getattr(back, name), getattr(run, name)), name
     assert back.summary().to_dict() == run.summary().to_dict()
+
+
+def test_plot(run):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig = run.plot("errors")
+    assert len(fig.axes) == 6 and fig.axes[0].collections
+    plt.close(fig)
+    fig = run.plot("final")
+    assert sum(len(ax.patches) for ax in fig.axes) == 6 * 40
+    plt.close(fig)
+    with pytest.raises(ValueError, match="kind"):
+        run.plot("bode")
 
 
 def test_load_rejects_foreign_files(tmp_path):
