@@ -88,8 +88,7 @@ def test_rest_stays_at_rest(sample):
     assert r.status.tolist() == ["ok"] * len(sample)
 
 
-@pytest.mark.parametrize("kw", [dict(), dict(stride=3), dict(substeps=2,
-                                                                              stride=1)])
+@pytest.mark.parametrize("kw", [dict(), dict(stride=3), dict(stride=1, substeps=2)])
 def test_accuracy_against_tight_lsoda_solve(sample, tight, kw):
     # The excitation is removed at t = 0: the arm leaves its z0 equilibrium.
     x0 = initial_states(sample)
