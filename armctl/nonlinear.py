@@ -8,6 +8,7 @@ evaluates a whole batch of patients.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 import control as ct
@@ -188,8 +189,33 @@ def row5_torque(q, qd, qdd, prm, z0=0.0, dz0=0.0):
 
 
 def _updfcn(t, x, u, params):
-    return np.concatenate([x[5:], accelerations(x[:5], x[5:], params, z0=u[1], dz0=u[2],
-                                                torque=u[0])])
+    """State derivative for one arm: :func:`accelerations` unrolled in scalar math.
+
+    The solvers call this thousands of times per simulation; plain floats are
+    about ten times faster than the broadcasting version for a single arm
+    (``tests/test_nonlinear.py`` checks that both agree).
+    """
+    P = params
+    z1, z2, z3, y1, th, v1, v2, v3, w1, om = (float(v) for v in x)
+    T, z0, dz0 = float(u[0]), float(u[1]), float(u[2])
+    m3, L, Lg = P["m3"], P["L"], P["Lg"]
+    c2, c3, c4, c5, k2, k3, k4, k5 = (P["c2"], P["c3"], P["c4"], P["c5"], P["k2"], P["k3"],
+                                      P["k4"], P["k5"])
+    phi = th + P["theta_nom"]
+    s, c = math.sin(phi), math.cos(phi)
+    z4, y2 = z3 + L * c, y1 + L * s
+    z4d, y2d = v3 - L * om * s, w1 + L * om * c
+    f12 = c2 * (v2 - v1) + k2 * (z2 - z1)
+    f23 = c3 * (v3 - v2) + k3 * (z3 - z2)
+    Q1 = f12 - P["c1"] * (v1 - dz0) - P["k1"] * (z1 - z0)
+    Q2 = f23 - f12
+    Q3 = -f23 - c4 * z4d - k4 * z4 + m3 * Lg * c * om * om
+    Q4 = -(c5 * y2d + k5 * y2 + m3 * P["g"]) + m3 * Lg * s * om * om
+    Q5 = -(P["ct"] * om - c4 * L * s * z4d + c5 * L * c * y2d + P["kt"] * phi
+           - k4 * L * s * z4 + k5 * L * c * y2 + m3 * P["g"] * Lg * c)
+    thdd = (Q5 + T + Lg * s * Q3 - Lg * c * Q4) / P["J"]
+    return np.array([v1, v2, v3, w1, om, Q1 / P["m1"], Q2 / P["m2"],
+                     Q3 / m3 + Lg * s * thdd, Q4 / m3 - Lg * c * thdd, thdd])
 
 
 def _outfcn(t, x, u, params):

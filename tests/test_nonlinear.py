@@ -179,3 +179,16 @@ def test_signature_names(p_thesis):
     assert sys.state_labels[5] == "z1_dot"
     with pytest.raises(TypeError):
         nonlinear_system({"m1": 1.0})
+
+
+def test_scalar_update_function_equals_broadcasting_version():
+    from armctl.nonlinear import _updfcn
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        p = random_params(rng)
+        x = rng.normal(0, 0.3, 10)
+        u = rng.normal(0, [10.0, 0.1, 0.5])
+        expected = np.concatenate([x[5:], accelerations(x[:5], x[5:], p, z0=u[1], dz0=u[2],
+                                                        torque=u[0])])
+        np.testing.assert_allclose(_updfcn(0.0, x, u, p.to_dict()), expected, rtol=1e-12,
+                                   atol=1e-12 * np.abs(expected).max())
