@@ -72,24 +72,40 @@ def generalized_forces(q, qd, prm, z0=0.0, dz0=0.0):
     from the kinetic energy (3.8); row 5 has none (they cancel).
     """
     P = _prm(prm)
-    z1, z2, z3, y1, th = np.asarray(q, dtype=float)
-    v1, v2, v3, w1, om = np.asarray(qd, dtype=float)
-    m3, L, Lg, g = P["m3"], P["L"], P["Lg"], P["g"]
-    k1, k2, k3, k4, k5, kt = P["k1"], P["k2"], P["k3"], P["k4"], P["k5"], P["kt"]
-    c1, c2, c3, c4, c5, cT = P["c1"], P["c2"], P["c3"], P["c4"], P["c5"], P["ct"]
+    q = np.asarray(q, dtype=float)
+    qd = np.asarray(qd, dtype=float)
+    z1, z2, z3, y1, th = q
+    v1, v2, v3, w1, om = qd
+    m3, Lg = P["m3"], P["Lg"]
+    s, c, z4, y2, z4d, y2d = _elbow_kinematics(z3, y1, th, v3, w1, om, P)
+    f12 = P["c2"] * (v2 - v1) + P["k2"] * (z2 - z1)     # hand-forearm link force
+    f23 = P["c3"] * (v3 - v2) + P["k3"] * (z3 - z2)     # forearm-elbow link force
+    shape = np.broadcast_shapes(q.shape[1:], qd.shape[1:], np.shape(z0), np.shape(dz0),
+                                *(np.shape(v) for v in P.values()))
+    Q = np.empty((5,) + shape)
+    Q[0] = f12 - P["c1"] * (v1 - dz0) - P["k1"] * (z1 - z0)
+    Q[1] = f23 - f12
+    mLom2 = m3 * Lg * om * om
+    Q[2] = mLom2 * c - f23 - P["c4"] * z4d - P["k4"] * z4
+    Q[3] = mLom2 * s - P["c5"] * y2d - P["k5"] * y2 - m3 * P["g"]
+    Q[4] = _row5_force(th, om, s, c, z4, y2, z4d, y2d, P)
+    return Q
+
+
+def _elbow_kinematics(z3, y1, th, v3, w1, om, P):
+    """sin, cos of θ+θ̃; shoulder-spring ends z4, y2 (eqs. 3.14, 3.17) and rates (3.26, 3.29)."""
     phi = th + P["theta_nom"]
     s, c = np.sin(phi), np.cos(phi)
-    z4 = z3 + L * c           # eq. (3.14)
-    y2 = y1 + L * s           # eq. (3.17)
-    z4d = v3 - L * om * s     # eq. (3.26)
-    y2d = w1 + L * om * c     # eq. (3.29)
-    Q1 = -(c1 * (v1 - dz0) - c2 * (v2 - v1) + k1 * (z1 - z0) - k2 * (z2 - z1))
-    Q2 = -(c2 * (v2 - v1) - c3 * (v3 - v2) + k2 * (z2 - z1) - k3 * (z3 - z2))
-    Q3 = -(c3 * (v3 - v2) + c4 * z4d + k3 * (z3 - z2) + k4 * z4) + m3 * Lg * c * om**2
-    Q4 = -(c5 * y2d + k5 * y2 + m3 * g) + m3 * Lg * s * om**2
-    Q5 = -(cT * om - c4 * L * s * z4d + c5 * L * c * y2d
-           + kt * phi - k4 * L * s * z4 + k5 * L * c * y2 + m3 * g * Lg * c)
-    return np.stack(np.broadcast_arrays(Q1, Q2, Q3, Q4, Q5))
+    L = P["L"]
+    return s, c, z3 + L * c, y1 + L * s, v3 - L * om * s, w1 + L * om * c
+
+
+def _row5_force(th, om, s, c, z4, y2, z4d, y2d, P):
+    """Row 5 of the generalized forces (torques about the elbow) [N·m]."""
+    L = P["L"]
+    return -(P["ct"] * om - L * s * (P["c4"] * z4d + P["k4"] * z4)
+             + L * c * (P["c5"] * y2d + P["k5"] * y2)
+             + P["kt"] * (th + P["theta_nom"]) + P["m3"] * P["g"] * P["Lg"] * c)
 
 
 def mass_matrix_nl(q, prm):
@@ -153,12 +169,16 @@ def accelerations(q, qd, prm, z0=0.0, dz0=0.0, torque=0.0):
     P = _prm(prm)
     Q = generalized_forces(q, qd, P, z0=z0, dz0=dz0)
     phi = np.asarray(q, dtype=float)[4] + P["theta_nom"]
-    s, c = np.sin(phi), np.cos(phi)
-    Lg = P["Lg"]
-    thdd = (Q[4] + torque + Lg * s * Q[2] - Lg * c * Q[3]) / P["J"]
-    z3dd = Q[2] / P["m3"] + Lg * s * thdd
-    y1dd = Q[3] / P["m3"] - Lg * c * thdd
-    return np.stack(np.broadcast_arrays(Q[0] / P["m1"], Q[1] / P["m2"], z3dd, y1dd, thdd))
+    Lgs, Lgc = P["Lg"] * np.sin(phi), P["Lg"] * np.cos(phi)
+    thdd = (Q[4] + torque + Lgs * Q[2] - Lgc * Q[3]) / P["J"]
+    shape = np.broadcast_shapes(Q.shape[1:], np.shape(thdd))
+    acc = np.empty((5,) + shape)
+    acc[0] = Q[0] / P["m1"]
+    acc[1] = Q[1] / P["m2"]
+    acc[2] = Q[2] / P["m3"] + Lgs * thdd
+    acc[3] = Q[3] / P["m3"] - Lgc * thdd
+    acc[4] = thdd
+    return acc
 
 
 def row5_torque(q, qd, qdd, prm, z0=0.0, dz0=0.0):
@@ -180,12 +200,12 @@ def row5_torque(q, qd, qdd, prm, z0=0.0, dz0=0.0):
     """
     P = _prm(prm)
     q = np.asarray(q, dtype=float)
+    qd = np.asarray(qd, dtype=float)
     qdd = np.asarray(qdd, dtype=float)
-    phi = q[4] + P["theta_nom"]
+    s, c, z4, y2, z4d, y2d = _elbow_kinematics(q[2], q[3], q[4], qd[2], qd[3], qd[4], P)
     a = P["m3"] * P["Lg"]
-    inertial = (-a * np.sin(phi) * qdd[2] + a * np.cos(phi) * qdd[3]
-                + (P["J"] + P["m3"] * P["Lg"] ** 2) * qdd[4])
-    return inertial - generalized_forces(q, qd, P, z0=z0, dz0=dz0)[4]
+    inertial = a * (c * qdd[3] - s * qdd[2]) + (P["J"] + a * P["Lg"]) * qdd[4]
+    return inertial - _row5_force(q[4], qd[4], s, c, z4, y2, z4d, y2d, P)
 
 
 def _updfcn(t, x, u, params):
