@@ -337,8 +337,6 @@ def _section_comparison(p, ctx):
 
 
 def _section_montecarlo(p, ctx):
-    import matplotlib.pyplot as plt
-
     from .montecarlo import monte_carlo
 
     t0 = time.perf_counter()
@@ -347,28 +345,9 @@ def _section_montecarlo(p, ctx):
     summ = res.summary().to_dict()
     out = {"n": res.n, "seed": ctx["seed"], "run_time_s": run_time,
            "reported_elapsed_s": float(res.elapsed), "summary": summ}
-    figs = {}
+    figs = {"montecarlo_final": res.plot("final")}
     if res.simulated is not None:
-        err = res.errors
-        tt = res.timepts
-        fig, axes = plt.subplots(3, 2, figsize=(8.5, 8), sharex=True)
-        axes = axes.ravel()
-        show = slice(None, None, max(1, res.n // 200))
-        for i, d in enumerate(DOFS):
-            k, unit = (180 / math.pi, "deg") if d == "theta" else (1e3, "mm")
-            axes[i].plot(tt, k * err[show, i, :].T, lw=0.4, alpha=0.5)
-            axes[i].set_ylabel(f"{d} error [{unit}]")
-            axes[i].grid(True, alpha=0.3)
-        if res.torque is not None:
-            axes[5].plot(tt, res.torque[show].T, lw=0.4, alpha=0.5)
-            axes[5].set_ylabel("applied T [N·m]")
-            axes[5].grid(True, alpha=0.3)
-        for ax in axes[4:]:
-            ax.set_xlabel("time [s]")
-        fig.suptitle(f"Monte Carlo: tracking errors of {len(range(res.n)[show])} of {res.n} "
-                     "patients")
-        fig.tight_layout()
-        figs["montecarlo_errors"] = fig
+        figs["montecarlo_errors"] = res.plot("errors")
     return out, figs
 
 
