@@ -86,16 +86,22 @@ def main(argv=None):
     ap.add_argument("--workers", type=int, default=None,
                     help="workers of the default run (default: the library's choice)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--repeat", type=int, default=3, help="batched runs timed (median, best)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     p = ArmParameters.thesis()
     n = args.patients
 
-    # Batched, end to end (after a small warm-up run: imports, caches).
+    # Batched, end to end (after a small warm-up run: imports, caches), repeated: the
+    # first full-size run also pays first-touch page faults on ~200 MB of new arrays.
     monte_carlo(p, n=4, seed=args.seed, quiet=True)
-    t0 = time.perf_counter()
-    run = monte_carlo(p, n=n, seed=args.seed, workers=args.workers, quiet=True)
-    batched = time.perf_counter() - t0
+    times = []
+    for _ in range(args.repeat):
+        t0 = time.perf_counter()
+        run = monte_carlo(p, n=n, seed=args.seed, workers=args.workers, quiet=True)
+        times.append(time.perf_counter() - t0)
+    batched = float(np.median(times))
+    batched_best = min(times)
     # Two local processes over two chunks, for comparison.
     t0 = time.perf_counter()
     monte_carlo(p, n=n, seed=args.seed, workers=2, chunk_size=-(-n // 2), quiet=True)
@@ -129,9 +135,11 @@ def main(argv=None):
                     platform.machine(), "python": platform.python_version(),
                     "load_average": list(os.getloadavg())},
         "patients": n, "workers": args.workers, "method": run.settings["method"],
-        "batched_s": batched, "batched_2_processes_s": batched_2,
+        "batched_s": batched, "batched_best_s": batched_best, "batched_runs_s": times,
+        "batched_2_processes_s": batched_2,
         "naive_per_patient_s": naive_each, "naive_scaled_s": naive_total,
-        "speedup": naive_total / batched, "speedup_2_processes": naive_total / batched_2,
+        "speedup": naive_total / batched, "speedup_best": naive_total / batched_best,
+        "speedup_2_processes": naive_total / batched_2,
         "max_error_batched": err_batched, "max_error_naive": err_naive,
         "tight_patients": k, "naive_patients": args.naive, "strides": strides,
     }
@@ -140,11 +148,12 @@ def main(argv=None):
     else:
         print(f"machine: {out['machine']}")
         print(f"batched ({run.settings['method']}), {n} patients, default execution: "
-              f"{batched:.2f} s end to end ({batched_2:.2f} s on 2 processes x 2 chunks)")
+              f"{batched:.2f} s end to end, median of {len(times)} (best {batched_best:.2f} s, "
+              f"first {times[0]:.2f} s); {batched_2:.2f} s on 2 processes x 2 chunks")
         print(f"naive LSODA loop: {naive_each * 1e3:.0f} ms/patient on {args.naive} patients "
               f"-> {naive_total:.1f} s for {n}")
-        print(f"speed-up: {out['speedup']:.0f}x ({out['speedup_2_processes']:.0f}x on 2 "
-              "processes)")
+        print(f"speed-up: {out['speedup']:.0f}x on the median ({out['speedup_best']:.0f}x on the "
+              f"best; {out['speedup_2_processes']:.0f}x on 2 processes)")
         print(f"max |displacement error| vs rtol=1e-10 on {k} patients: batched "
               f"{err_batched:.2e}, naive {err_naive:.2e} [m or rad]")
         for stride, d in strides.items():
