@@ -7,7 +7,7 @@ of an Upper-Limb Exoskeleton" (chapters 3-5).
 __version__ = "0.1.0"
 
 # -- parameters --------------------------------------------------------------
-from .params import DESIGN_PARAMETERS, PARAMETER_UNITS, ArmParameters
+from .params import DESIGN_PARAMETERS, PARAMETER_DESCRIPTIONS, PARAMETER_UNITS, ArmParameters
 
 # -- the model: eq. (3.50) matrices, equilibria, linear and nonlinear systems -
 from . import model
@@ -23,7 +23,7 @@ from .model import (
 from .linear import linear_matrices, linear_system
 from .nonlinear import EquilibriumError, nonlinear_equilibrium, nonlinear_system
 
-# -- step metrics, Table 5.3 and the design optimisation (issue 3) ---------------
+# -- step metrics, Table 5.3 and the design optimisation ------------------------
 from .metrics import StepMetrics, step_metrics
 from .steps import StepRow, StepTable, free_response, step_table
 from .optimize import (
@@ -35,12 +35,12 @@ from .optimize import (
     random_start,
 )
 
-# -- frequency response and modes (issue 6) ------------------------------------
+# -- frequency response, modes, linear versus nonlinear, the report -------------
 from .frequency import ModalTable, Mode, Transmissibility, modal_table, transmissibility
 from .compare import ModelComparison, compare_models
 from .report import Report, build_report
 
-# -- reference trajectories, feedforward torque and tracking (issue 4) ---------
+# -- reference trajectories, feedforward torque and tracking -------------------
 from .trajectory import (
     ExponentialReference,
     FitError,
@@ -52,7 +52,7 @@ from .trajectory import (
 from .feedforward import FeedforwardTorque, TorqueLimitError, feedforward_torque
 from .tracking import SimulationError, TrackingResult, track
 
-# -- Monte Carlo over random patients (issue 5) ----------------------------------
+# -- Monte Carlo over random patients -------------------------------------------
 from .patients import PatientSample, sample_patients
 from .batch import BatchResult, simulate_linear_batch, simulate_nonlinear_batch
 from .montecarlo import MonteCarloResult, MonteCarloSummary, monte_carlo
@@ -60,7 +60,7 @@ from .montecarlo import MonteCarloResult, MonteCarloSummary, monte_carlo
 __all__ = [
     "__version__",
     # parameters
-    "ArmParameters", "DESIGN_PARAMETERS", "PARAMETER_UNITS",
+    "ArmParameters", "DESIGN_PARAMETERS", "PARAMETER_UNITS", "PARAMETER_DESCRIPTIONS",
     # model
     "model", "DOFS", "mass_matrix", "damping_matrix", "stiffness_matrix", "load_vector",
     "input_matrix", "equilibrium", "linear_matrices", "linear_system", "nonlinear_system",

@@ -22,7 +22,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-__all__ = ["ArmParameters", "DESIGN_PARAMETERS", "PARAMETER_UNITS"]
+__all__ = ["ArmParameters", "DESIGN_PARAMETERS", "PARAMETER_UNITS", "PARAMETER_DESCRIPTIONS"]
 
 #: The fifteen design parameters, in the order of Table 5.2.
 DESIGN_PARAMETERS: tuple[str, ...] = (
@@ -41,7 +41,8 @@ PARAMETER_UNITS: dict[str, str] = {
     "L": "m", "Lg": "m", "J": "kg·m²", "theta_nom": "rad", "g": "m/s²",
 }
 
-_DESCRIPTIONS: dict[str, str] = {
+#: One-line description of every field of :class:`ArmParameters`.
+PARAMETER_DESCRIPTIONS: dict[str, str] = {
     "m1": "hand mass", "m2": "forearm mass", "m3": "upper-arm (elbow) mass",
     "k1": "hand spring", "k2": "hand-forearm spring", "k3": "forearm-elbow spring",
     "k4": "horizontal shoulder spring", "k5": "vertical shoulder spring",
@@ -256,7 +257,7 @@ class ArmParameters:
         for f in fields(self):
             value = getattr(self, f.name)
             lines.append(f"{f.name} = {value!r}  # [{PARAMETER_UNITS[f.name]}] "
-                         f"{_DESCRIPTIONS[f.name]}")
+                         f"{PARAMETER_DESCRIPTIONS[f.name]}")
         tmp = path.with_name(path.name + ".tmp")
         tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
         tmp.replace(path)
@@ -270,5 +271,5 @@ class ArmParameters:
             if f.name == "theta_nom":
                 shown += f" ({math.degrees(value):.4g}°)"
             unit = f"[{PARAMETER_UNITS[f.name]}]"
-            rows.append(f"{f.name:>9} = {shown:<22} {unit:<12} {_DESCRIPTIONS[f.name]}")
+            rows.append(f"{f.name:>9} = {shown:<22} {unit:<12} {PARAMETER_DESCRIPTIONS[f.name]}")
         return "\n".join(rows)

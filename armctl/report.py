@@ -203,9 +203,8 @@ def _versions() -> dict:
 # ---------------------------------------------------------------------------
 
 def _section_parameters(p, ctx):
-    from . import params as _params
+    from .params import PARAMETER_DESCRIPTIONS as descriptions
 
-    descriptions = getattr(_params, "_DESCRIPTIONS", {})
     thesis = ArmParameters.thesis().to_dict()
     values = {}
     for name, value in p.to_dict().items():
