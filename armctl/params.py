@@ -17,6 +17,8 @@ from typing import ClassVar
 
 import numpy as np
 
+from ._io import atomic_open
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - Python 3.10
@@ -258,9 +260,8 @@ class ArmParameters:
             value = getattr(self, f.name)
             lines.append(f"{f.name} = {value!r}  # [{PARAMETER_UNITS[f.name]}] "
                          f"{PARAMETER_DESCRIPTIONS[f.name]}")
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
-        tmp.replace(path)
+        with atomic_open(path, "w", encoding="utf-8") as fh:
+            fh.write("\n".join(lines) + "\n")
 
     def describe(self) -> str:
         """A table of the parameters with units and descriptions."""

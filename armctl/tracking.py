@@ -10,14 +10,13 @@ actually does (thesis section 5.4, Figs. 5.20–5.24).
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import control as ct
 import numpy as np
 
+from ._io import atomic_open
 from .feedforward import TORQUE_LIMIT, FeedforwardTorque, feedforward_torque
 from .model import DOF_UNITS, DOFS, equilibrium
 from .params import ArmParameters
@@ -129,24 +128,17 @@ class TrackingResult:
         if suffix not in (".csv", ".npz"):
             raise ValueError(f"path must end in .csv or .npz, got {str(path)!r}")
         names, data = self._columns()
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or ".")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                if suffix == ".csv":
-                    header = (f"armctl track: model={self.model}, design={self.design}, "
-                              f"z0={self.z0:g} m; units s, m, rad, N·m\n" + ",".join(names))
-                    np.savetxt(fh, data, delimiter=",", header=header, fmt="%.12g",
-                               encoding="utf-8")
-                else:
-                    np.savez(fh, timepts=self.timepts, reference=self.reference,
-                             simulated=self.simulated, torque=self.torque,
-                             model=self.model, design=self.design, z0=self.z0,
-                             dofs=np.array(DOFS))
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        with atomic_open(path, "wb") as fh:
+            if suffix == ".csv":
+                header = (f"armctl track: model={self.model}, design={self.design}, "
+                          f"z0={self.z0:g} m; units s, m, rad, N·m\n" + ",".join(names))
+                np.savetxt(fh, data, delimiter=",", header=header, fmt="%.12g",
+                           encoding="utf-8")
+            else:
+                np.savez(fh, timepts=self.timepts, reference=self.reference,
+                         simulated=self.simulated, torque=self.torque,
+                         model=self.model, design=self.design, z0=self.z0,
+                         dofs=np.array(DOFS))
         return path
 
     def plot(self, fig=None):
