@@ -440,8 +440,9 @@ _SUMMARY_ROWS = (
     ("table_5_3_max_rel_dev_settling", "Table 5.3 (linear, z1, z2, z3, θ): largest |relative "
      "deviation| of the settling time from the thesis", "-"),
     ("table_5_3_max_rel_dev_overshoot", "… of the overshoot", "-"),
-    ("table_5_3_y1_max_rel_dev_settling", "Table 5.3, y1 (does not reproduce): settling time", "-"),
-    ("table_5_3_y1_max_rel_dev_overshoot", "Table 5.3, y1: overshoot", "-"),
+    ("table_5_3_y1_max_rel_dev_settling", "Table 5.3, y1 (does not reproduce): largest |relative "
+     "deviation| of the settling time", "-"),
+    ("table_5_3_y1_max_rel_dev_overshoot", "… of the y1 overshoot", "-"),
     ("lowest_oscillatory_mode_hz", "lowest oscillatory mode", "Hz"),
     ("feedforward_peak_torque", "largest feedforward peak torque, z0 = 5–25 cm", "N·m"),
     ("feedforward_within_limit", "within the 60 N·m limit", ""),
