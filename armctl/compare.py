@@ -26,10 +26,10 @@ from dataclasses import dataclass, field
 import control
 import numpy as np
 
-from .linear import linear_system
 from .model import DOF_UNITS, DOFS, equilibrium
 from .nonlinear import nonlinear_equilibrium, nonlinear_system
 from .params import ArmParameters
+from .steps import free_response
 
 __all__ = ["MODELS", "ModelComparison", "compare_models"]
 
@@ -71,9 +71,10 @@ class ModelComparison:
 
     Notes
     -----
-    All three responses are sampled on the same grid; the linear ones are
-    exact (matrix exponential, ``control.initial_response``), the nonlinear
-    one is integrated with ``control.input_output_response``.
+    All three responses are sampled on the same grid. The thesis's linear
+    model and the nonlinear one come from :func:`armctl.free_response`
+    (exact modal solution; ``control.input_output_response``), the Jacobian
+    model from ``control.initial_response``.
     """
 
     params: ArmParameters
@@ -250,11 +251,9 @@ def compare_models(p: ArmParameters, z0: float = 0.15, t_final: float = 1.0,
     zeros5 = np.zeros(5)
 
     # (a) the thesis's linear model
-    lin = linear_system(p)
     qa_f = equilibrium(p)
     qa_i = equilibrium(p, z0=z0)
-    ra = control.initial_response(lin, timepts, np.concatenate([qa_i - qa_f, zeros5]))
-    ya = qa_f[:, None] + np.asarray(ra.outputs)
+    ya = np.asarray(free_response(p, z0=z0, timepts=timepts, model="linear").outputs)
 
     # (b) Jacobian linearization of eq. (3.43) about its unforced equilibrium
     nl = nonlinear_system(p)
@@ -265,13 +264,10 @@ def compare_models(p: ArmParameters, z0: float = 0.15, t_final: float = 1.0,
     rb = control.initial_response(jac, timepts, np.concatenate([qc_i - qc_f, zeros5]))
     yb = qc_f[:, None] + np.asarray(rb.outputs)
 
-    # (c) the nonlinear model
-    rc = control.input_output_response(
-        nl, timepts, 0.0, np.concatenate([qc_i, zeros5]),
-        solve_ivp_method=solve_ivp_method, solve_ivp_kwargs={"rtol": rtol, "atol": atol})
-    yc = np.asarray(rc.outputs)
-    if not np.all(np.isfinite(yc)):
-        raise RuntimeError(f"nonlinear simulation diverged for z0={z0!r} m")
+    # (c) the nonlinear model (raises if the simulation diverges)
+    yc = np.asarray(free_response(p, z0=z0, timepts=timepts, model="nonlinear",
+                                  solve_ivp_method=solve_ivp_method, rtol=rtol,
+                                  atol=atol).outputs)
 
     responses = {"linear": ya, "jacobian": yb, "nonlinear": yc}
     deviations = {m: {d: _deviation(responses[m][i], yc[i]) for i, d in enumerate(DOFS)}

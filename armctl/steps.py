@@ -214,6 +214,9 @@ def free_response(p: ArmParameters, z0=0.15, timepts=None, model="linear", t_fin
     resp = ct.input_output_response(
         sys, t, np.zeros((3, t.size)), x0, solve_ivp_method=method,
         solve_ivp_kwargs={"rtol": rtol, "atol": atol})
+    if not np.all(np.isfinite(resp.outputs)):
+        raise RuntimeError(f"nonlinear free response diverged for z0={z0!r} m "
+                           f"(solve_ivp_method={method!r}, rtol={rtol!r})")
     return resp
 
 
