@@ -57,6 +57,17 @@ from .patients import PatientSample, sample_patients
 from .batch import BatchResult, simulate_linear_batch, simulate_nonlinear_batch
 from .montecarlo import MonteCarloResult, MonteCarloSummary, monte_carlo
 
+# -- feedback control (thesis section 6.2, future work) ---------------------------
+from .controllers import (
+    Controller,
+    lqg_controller,
+    lqr_controller,
+    make_controller,
+    pid_controller,
+    sliding_mode_controller,
+)
+from .closedloop import SensorNoise, closed_loop, simulate_closed_loop_batch
+
 __all__ = [
     "__version__",
     # parameters
@@ -82,4 +93,8 @@ __all__ = [
     # Monte Carlo
     "sample_patients", "PatientSample", "simulate_nonlinear_batch", "simulate_linear_batch",
     "BatchResult", "monte_carlo", "MonteCarloResult", "MonteCarloSummary",
+    # feedback control
+    "Controller", "lqr_controller", "lqg_controller", "pid_controller",
+    "sliding_mode_controller", "make_controller", "closed_loop", "SensorNoise",
+    "simulate_closed_loop_batch",
 ]

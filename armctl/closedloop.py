@@ -1,0 +1,727 @@
+"""Closed loops of the nonlinear arm and a feedback controller, single and batched.
+
+Scenario (the Monte Carlo's, thesis section 5.5): the patient rests in its
+equilibrium under the excitation z0, which is removed at t = 0; the
+references run from the patient's measured initial displacements to the
+nominal arm's unforced equilibrium, the feedforward torque is the nominal
+arm's along them, and the controller of :mod:`armctl.controllers` adds
+feedback on the measured deviation from the references (saturated).
+
+:func:`closed_loop`
+    The loop as a ``control.InterconnectedSystem`` (``control.interconnect``
+    of the patient's nonlinear arm, the controller and, for the LQG, the
+    Kalman estimator of ``control.create_estimator_iosystem``), simulated
+    with ``control.input_output_response`` like any python-control system.
+:func:`simulate_closed_loop_batch`
+    The same law for a whole batch of patients at once (the closed-loop
+    Monte Carlo): exponential Runge–Kutta (ETDRK4, Cox & Matthews) on the
+    stacked patients, with each patient's **closed-loop** Jacobian at its
+    initial state as the exactly integrated linear part, so the stiff
+    feedback (closed-loop poles down to about −7400 1/s) does not limit the
+    step; the remainder (the arm's nonlinearity, the saturation, the
+    references, the feedforward and the noise) is integrated explicitly with
+    the fixed step ``h = stride·dt`` (4 ms by default). Its accuracy is
+    tested against tight-tolerance solves (``tests/test_closedloop.py``).
+:class:`SensorNoise`
+    Seeded sensor noise: patient ``i``'s noise comes from its own
+    ``SeedSequence(seed, spawn_key=(i, 1))`` stream (the patients' own
+    numbers use ``spawn_key=(i,)``), so results do not depend on chunking or
+    workers. Samples every ``sample_time`` are linearly interpolated between
+    samples (as ``control.input_output_response`` interpolates its inputs).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import control as ct
+import numpy as np
+import scipy.linalg
+
+from .batch import DEFAULT_BOUNDS
+from .controllers import Controller
+from .feedforward import TORQUE_LIMIT
+from .linear import STATES
+from .model import DOFS, INPUTS, damping_matrix, load_vector, mass_matrix, stiffness_matrix
+from .nonlinear import accelerations, nonlinear_equilibrium, nonlinear_system, row5_torque
+from .params import ArmParameters
+from .patients import stack_parameters
+from .trajectory import ReferenceBatch, reference_batch
+
+__all__ = [
+    "FEEDFORWARDS",
+    "SensorNoise",
+    "ClosedLoopBatch",
+    "closed_loop",
+    "closed_loop_references",
+    "simulate_closed_loop_batch",
+]
+
+#: Feedforward designs accepted by :func:`closed_loop` (the model of the
+#: nominal torque and of the target equilibrium; "none": no feedforward,
+#: target the nonlinear equilibrium).
+FEEDFORWARDS: tuple[str, ...] = ("nonlinear", "linear", "none")
+
+# spawn_key suffix of the noise streams (the patients' factors use (i,)).
+_NOISE_STREAM = 1
+
+
+# ---------------------------------------------------------------------------
+# Sensor noise
+# ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SensorNoise:
+    """Seeded, band-limited white sensor noise.
+
+    Attributes
+    ----------
+    std : dict
+        Standard deviation per measured signal (names of
+        :data:`armctl.linear.STATES`) [m, rad, m/s, rad/s]; signals not named
+        are noise-free.
+    sample_time : float, default 0.004
+        Interval of the independent samples [s]; the noise is linear between
+        them (a bandwidth of about ``1/(2·sample_time)``). For the batched
+        simulation it must be a multiple of the integrator step.
+    seed : int, default 0
+        Root seed; patient ``i`` draws from ``SeedSequence(seed,
+        spawn_key=(i, 1))``, all ten signals in state order, so a signal's
+        noise is the same whichever controller measures it.
+    """
+
+    std: dict = field(default_factory=dict)
+    sample_time: float = 4e-3
+    seed: int = 0
+
+    def __post_init__(self):
+        if not isinstance(self.std, dict):
+            raise ValueError(f"noise std must be a dict of standard deviations by signal, got "
+                             f"{self.std!r}")
+        for k, v in self.std.items():
+            if k not in STATES:
+                raise ValueError(f"noise: unknown signal {k!r}; expected one of {STATES}")
+            try:
+                v = float(v)
+            except (TypeError, ValueError):
+                raise ValueError(f"noise[{k!r}] must be a number, got {v!r}") from None
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"noise[{k!r}] must be a non-negative standard deviation, "
+                                 f"got {v!r}")
+        ts = self.sample_time
+        if isinstance(ts, bool) or not isinstance(ts, (int, float)) or \
+                not (math.isfinite(ts) and ts > 0):
+            raise ValueError(f"noise sample_time must be a positive time [s], got {ts!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) \
+                or self.seed < 0:
+            raise ValueError(f"noise seed must be an integer >= 0, got {self.seed!r}")
+
+    def samples(self, indices, n_samples: int) -> np.ndarray:
+        """Noise samples of the patients ``indices``, shape (n, 10, n_samples)."""
+        sig = np.array([float(self.std.get(s, 0.0)) for s in STATES])
+        idx = np.asarray(indices).reshape(-1)
+        out = np.empty((idx.size, 10, n_samples))
+        for row, i in enumerate(idx.tolist()):
+            rng = np.random.default_rng(
+                np.random.SeedSequence(self.seed, spawn_key=(int(i), _NOISE_STREAM)))
+            # Time-major draws: sample k is the same whatever n_samples.
+            out[row] = rng.standard_normal((n_samples, 10)).T
+        return out * sig[None, :, None]
+
+    def signal(self, timepts, indices=(0,)) -> np.ndarray:
+        """Noise at ``timepts`` (linear between samples), shape (n, 10, nt).
+
+        Parameters
+        ----------
+        timepts : array_like, shape (nt,)
+            Times ≥ 0 [s].
+        indices : sequence of int, default (0,)
+            Patient indices.
+        """
+        t = np.asarray(timepts, dtype=float)
+        if t.ndim != 1 or not np.all(np.isfinite(t)) or (t.size and t.min() < 0.0):
+            raise ValueError("timepts must be a 1-D array of finite times >= 0 [s]")
+        ns = int(math.floor(t.max() / self.sample_time + 1e-9)) + 2 if t.size else 2
+        S = self.samples(indices, ns)
+        pos = t / self.sample_time
+        k = np.minimum(np.floor(pos + 1e-9).astype(int), ns - 2)
+        w = np.clip(pos - k, 0.0, 1.0)
+        return S[:, :, k] * (1.0 - w) + S[:, :, k + 1] * w
+
+
+def _check_noise(noise):
+    if noise is None or isinstance(noise, SensorNoise):
+        return noise
+    if isinstance(noise, dict):
+        return SensorNoise(std=dict(noise))
+    raise ValueError(f"noise must be None, a SensorNoise or a dict of standard deviations, "
+                     f"got {type(noise).__name__}")
+
+
+# ---------------------------------------------------------------------------
+# References and feedforward (double precision, any batch)
+# ---------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class _Signals:
+    """References ``x_ref(t)`` (n, 10) and feedforward ``T_ff(t)`` (n,) of a batch."""
+
+    coef: np.ndarray        # (n, 5, N) double
+    rates: np.ndarray       # (5,)
+    initial: np.ndarray     # (n, 5)
+    final: np.ndarray       # (n, 5)
+    knots: tuple
+    nominal: ArmParameters
+    feedforward: str
+
+    def states(self, t):
+        """``(q, q̇, q̈)`` at times t (m,), each (n, 5, m); held outside the knots."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        N = self.coef.shape[-1]
+        k = np.arange(1, N + 1, dtype=float)
+        lam = self.rates[:, None] * k[None, :]                       # (5, N)
+        E = np.exp(-lam[:, :, None] * t[None, None, :])               # (5, N, m)
+        q = np.einsum("idn,dnm->idm", self.coef, E)
+        qd = np.einsum("idn,dnm->idm", self.coef, -lam[:, :, None] * E)
+        qdd = np.einsum("idn,dnm->idm", self.coef, (lam**2)[:, :, None] * E)
+        before, after = t < self.knots[0], t > self.knots[-1]
+        if before.any() or after.any():
+            q[:, :, before] = self.initial[:, :, None]
+            q[:, :, after] = self.final[:, :, None]
+            qd[:, :, before | after] = 0.0
+            qdd[:, :, before | after] = 0.0
+        return q, qd, qdd
+
+    def evaluate(self, t):
+        """``x_ref`` (n, 10, m) [m, rad, m/s, rad/s] and ``T_ff`` (n, m) [N·m] at times t."""
+        q, qd, qdd = self.states(t)
+        p = self.nominal
+        if self.feedforward == "nonlinear":
+            T = row5_torque(np.moveaxis(q, 1, 0), np.moveaxis(qd, 1, 0),
+                            np.moveaxis(qdd, 1, 0), p.to_dict())
+        elif self.feedforward == "linear":
+            m5, c5, k5 = mass_matrix(p)[4], damping_matrix(p)[4], stiffness_matrix(p)[4]
+            T = (np.einsum("j,njt->nt", m5, qdd) + np.einsum("j,njt->nt", c5, qd)
+                 + np.einsum("j,njt->nt", k5, q) - float(load_vector(p)[4]))
+        else:
+            T = np.zeros(q.shape[::2])
+        return np.concatenate([q, qd], axis=1), np.asarray(T, dtype=float)
+
+
+def _check_feedforward(feedforward):
+    if feedforward not in FEEDFORWARDS:
+        raise ValueError(f"feedforward must be one of {FEEDFORWARDS}, got {feedforward!r}")
+    return feedforward
+
+
+def closed_loop_references(p: ArmParameters, initial, feedforward: str = "nonlinear"):
+    """References and feedforward torque from ``initial`` to the nominal target.
+
+    Parameters
+    ----------
+    p : ArmParameters
+        Nominal arm (design of the feedforward and the target).
+    initial : array_like, shape (n, 5) or (5,)
+        Measured initial displacements [m, rad].
+    feedforward : {"nonlinear", "linear", "none"}
+        Model of the feedforward torque and the target (the nonlinear or the
+        linear unforced equilibrium; "none" targets the nonlinear one).
+
+    Returns
+    -------
+    ReferenceBatch
+        The fitted references (eqs. 4.3–4.17, thesis knots and rates).
+    """
+    from .model import equilibrium
+    feedforward = _check_feedforward(feedforward)
+    qf = equilibrium(p) if feedforward == "linear" else nonlinear_equilibrium(p)
+    return reference_batch(np.atleast_2d(initial), qf)
+
+
+def _signals(p, refs: ReferenceBatch, feedforward) -> _Signals:
+    return _Signals(coef=refs.coefficients, rates=np.asarray(refs.rates, dtype=float),
+                    initial=refs.initial, final=refs.final, knots=tuple(refs.knots),
+                    nominal=p, feedforward=feedforward)
+
+
+# ---------------------------------------------------------------------------
+# The closed loop as a python-control system
+# ---------------------------------------------------------------------------
+def _check_controller(controller):
+    if not isinstance(controller, Controller):
+        raise ValueError(f"controller must be a Controller (armctl.lqr_controller, ...), got "
+                         f"{type(controller).__name__}")
+    return controller
+
+
+def _positive(name, value, unit):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a positive number [{unit}], got {value!r}") from None
+    if not (math.isfinite(v) and v > 0.0):
+        raise ValueError(f"{name} must be a positive finite number [{unit}], got {value!r}")
+    return v
+
+
+def closed_loop(p: ArmParameters, controller: Controller, *, patient=None, z0: float = 0.15,
+                feedforward: str = "nonlinear", noise=None,
+                torque_limit: float = TORQUE_LIMIT) -> ct.InterconnectedSystem:
+    """The patient's nonlinear arm under a two-degree-of-freedom feedback controller.
+
+    Parameters
+    ----------
+    p : ArmParameters
+        Nominal arm (references, feedforward torque, controller design).
+    controller : Controller
+        From :func:`armctl.lqr_controller`, :func:`armctl.lqg_controller`,
+        :func:`armctl.pid_controller` or :func:`armctl.sliding_mode_controller`.
+    patient : ArmParameters, optional
+        The simulated arm (default ``p``).
+    z0 : float, default 0.15
+        Excitation the patient rests under before t = 0 [m]: the references
+        start at the patient's equilibrium under it (its measured initial
+        displacements), as in the Monte Carlo.
+    feedforward : {"nonlinear", "linear", "none"}, default "nonlinear"
+        Model of the feedforward torque and the target equilibrium.
+    noise : SensorNoise or dict, optional
+        Only used for its signal names here: the loop has one noise input
+        ``n_<signal>`` per measured signal regardless (feed them with
+        :meth:`SensorNoise.signal` or zeros).
+    torque_limit : float, default 60
+        Saturation of the applied torque [N·m].
+
+    Returns
+    -------
+    control.InterconnectedSystem
+        Inputs ``z0`` [m], ``dz0`` [m/s] (an excitation on top of the
+        scenario, normally 0) and ``n_<signal>`` (sensor noise, one per
+        measured signal); outputs ``z1, z2, z3, y1`` [m], ``theta`` [rad]
+        (absolute, θ from θ̃) and ``T`` [N·m]. The attribute
+        ``initial_state`` holds the state at t = 0 (the patient at rest in
+        its z0 equilibrium, controller states zero, and for the LQG the
+        steady-state covariance).
+
+    Notes
+    -----
+    Built with ``control.interconnect`` by signal name from: ``arm`` (the
+    patient's eq. 3.43, :func:`armctl.nonlinear_system`'s update function,
+    full-state outputs), ``ctrl`` (the law of :mod:`armctl.controllers` with
+    the references and the feedforward as functions of time) and, for the
+    LQG, ``est``: ``control.create_estimator_iosystem`` on the design
+    linearization (inputs the measured deviations ``e_<signal>`` and the
+    applied feedback torque ``dT``). It is stiff (closed-loop poles to about
+    −7400 1/s): simulate with ``solve_ivp_method="LSODA"`` or "Radau", or
+    "DOP853" at tight tolerances.
+
+    Examples
+    --------
+    >>> from armctl.controllers import lqr_controller
+    >>> p = ArmParameters.thesis()
+    >>> sys = closed_loop(p, lqr_controller(p))
+    >>> sys.input_labels[:2], sys.output_labels
+    (['z0', 'dz0'], ['z1', 'z2', 'z3', 'y1', 'theta', 'T'])
+    """
+    if not isinstance(p, ArmParameters):
+        raise TypeError(f"p must be ArmParameters, got {type(p).__name__}")
+    patient = p if patient is None else patient
+    if not isinstance(patient, ArmParameters):
+        raise TypeError(f"patient must be ArmParameters, got {type(patient).__name__}")
+    c = _check_controller(controller)
+    feedforward = _check_feedforward(feedforward)
+    _check_noise(noise)
+    lim = _positive("torque_limit", torque_limit, "N·m")
+    try:
+        z0 = float(z0)
+    except (TypeError, ValueError):
+        raise ValueError(f"z0 must be a number [m], got {z0!r}") from None
+    if not math.isfinite(z0):
+        raise ValueError(f"z0 must be finite [m], got {z0!r}")
+    q0 = nonlinear_equilibrium(patient, z0=z0)
+    sig = _signals(p, closed_loop_references(p, q0, feedforward), feedforward)
+    idx = c.measured_index
+    m = idx.size
+    meas = list(c.measured)
+    noise_in = [f"n_{s}" for s in meas]
+    plant = nonlinear_system(patient)
+    arm = ct.nlsys(plant.updfcn, None, inputs=list(INPUTS), states=list(STATES),
+                   outputs=list(STATES), name="arm", params=patient.to_dict())
+
+    memo = {}
+
+    def refs_at(t):
+        # The update and output functions ask for the same time in turn.
+        if memo.get("t") != t:
+            xr, tff = sig.evaluate(np.array([t]))
+            memo.update(t=t, value=(xr[0, :, 0], float(tff[0, 0])))
+        return memo["value"]
+
+    if c.kind != "lqg":
+        def law(t, xi, u):
+            key = (t, xi.tobytes(), u.tobytes())
+            if memo.get("key") != key:
+                memo.update(key=key, law=_law(t, xi, u))
+            return memo["law"]
+
+        def _law(t, xi, u):
+            xr, tff = refs_at(t)
+            y = u[:m] + u[m:2 * m]
+            yr = xr[idx]
+            ufb, xid = c.feedback(y - yr, xi, y, yr)
+            tu = tff + float(ufb)
+            tt = min(max(tu, -lim), lim)
+            return tt, np.asarray(xid, dtype=float) + c.Baw * (tt - tu)
+
+        ctrl = ct.nlsys(lambda t, x, u, params: law(t, x, u)[1],
+                        lambda t, x, u, params: np.array([law(t, x, u)[0]]),
+                        inputs=meas + noise_in, outputs=["T"], states=list(c.states),
+                        name="ctrl")
+        systems = [arm, ctrl]
+        x0 = np.concatenate([q0, np.zeros(5), np.zeros(c.nstates)])
+    else:
+        d = c.design
+        K = c.gain
+        Kx, ki = K[0, :10], float(K[0, 10])
+        e_names = [f"e_{s}" for s in meas]
+        xhat = [f"xhat[{i}]" for i in range(10)]
+        Ts = d["noise_sample_time_s"]
+        QN = np.array([[d["disturbance_std_Nm"] ** 2 * Ts]])
+        RN = np.diag(np.asarray(d["sensor_noise_std"]) ** 2 * Ts)
+        lin = ct.ss(c.A, c.B, np.eye(10)[idx], np.zeros((m, 1)), inputs=["dT"],
+                    outputs=e_names)
+        P0 = np.asarray(d["kalman_covariance"])
+        est = ct.create_estimator_iosystem(lin, QN, RN, P0=P0, name="est",
+                                           measurement_labels=e_names, control_labels=["dT"])
+        aw = float(c.Baw[-1])
+
+        def law(t, xi, u):
+            key = (t, xi.tobytes(), u.tobytes())
+            if memo.get("key") != key:
+                memo.update(key=key, law=_law(t, xi, u))
+            return memo["law"]
+
+        def _law(t, xi, u):
+            xr, tff = refs_at(t)
+            y = u[:m] + u[m:2 * m]
+            e = y - xr[idx]
+            xh = u[2 * m:2 * m + 10]
+            tu = tff - float(Kx @ xh) - ki * float(xi[0])
+            tt = min(max(tu, -lim), lim)
+            return tt, tff, e, np.array([e[meas.index("theta")] + aw * (tt - tu)])
+
+        def out(t, x, u, params):
+            tt, tff, e, _ = law(t, x, u)
+            return np.concatenate([[tt, tt - tff], e])
+
+        ctrl = ct.nlsys(lambda t, x, u, params: law(t, x, u)[3], out,
+                        inputs=meas + noise_in + xhat, outputs=["T", "dT"] + e_names,
+                        states=["theta_integral"], name="ctrl")
+        systems = [arm, ctrl, est]
+        x0 = np.concatenate([q0, np.zeros(5), [0.0], np.zeros(10), P0.reshape(-1)])
+    sys = ct.interconnect(systems, inputs=["z0", "dz0"] + noise_in,
+                          outputs=list(DOFS) + ["T"], name=f"closed_loop_{c.kind}")
+    # Order the initial state as the interconnection orders the states.
+    offsets, pos = {}, 0
+    for s in systems:
+        offsets[s.name] = (pos, s.nstates)
+        pos += s.nstates
+    sizes = {"arm": np.concatenate([q0, np.zeros(5)])}
+    if c.kind != "lqg":
+        sizes["ctrl"] = np.zeros(c.nstates)
+    else:
+        sizes["ctrl"] = np.zeros(1)
+        sizes["est"] = np.concatenate([np.zeros(10), P0.reshape(-1)])
+    sys.initial_state = np.concatenate([sizes[s.name] for s in systems])
+    del x0
+    return sys
+
+
+# ---------------------------------------------------------------------------
+# Batched closed-loop simulation
+# ---------------------------------------------------------------------------
+@dataclass(eq=False)
+class ClosedLoopBatch:
+    """A batch of closed-loop simulations on the output grid.
+
+    Attributes
+    ----------
+    timepts : numpy.ndarray, shape (nt,)
+        Output times [s].
+    positions : numpy.ndarray, shape (n, 5, nt)
+        Absolute displacements [m, rad] (NaN after a patient diverged).
+    reference : numpy.ndarray, shape (n, 5, nt)
+        Reference displacements [m, rad].
+    torque : numpy.ndarray, shape (n, nt)
+        Applied (saturated) torque [N·m].
+    feedforward_torque : numpy.ndarray, shape (n, nt)
+        The feedforward part [N·m].
+    final_state : numpy.ndarray, shape (n, 10 + nc)
+        Arm and controller states at ``timepts[-1]``.
+    status : numpy.ndarray of str, shape (n,)
+        "ok" or "diverged".
+    diverged_at : numpy.ndarray, shape (n,)
+        First time out of bounds [s] (NaN if ok).
+    method : str
+        Integrator.
+    """
+
+    timepts: np.ndarray
+    positions: np.ndarray
+    reference: np.ndarray
+    torque: np.ndarray
+    feedforward_torque: np.ndarray
+    final_state: np.ndarray
+    status: np.ndarray
+    diverged_at: np.ndarray
+    method: str
+
+    @property
+    def errors(self) -> np.ndarray:
+        """``positions − reference`` (n, 5, nt) [m, rad]."""
+        return self.positions - self.reference
+
+
+def _phi(z):
+    """``φ0..φ3`` of a complex array (Taylor series for small |z|)."""
+    small = np.abs(z) < 0.1
+    zs = np.where(small, 1.0, z)
+    e = np.exp(z)
+    p1 = np.where(small, 0, (e - 1.0) / zs)
+    p2 = np.where(small, 0, (p1 - 1.0) / zs)
+    p3 = np.where(small, 0, (p2 - 0.5) / zs)
+    out = [e]
+    for kk, big in ((1, p1), (2, p2), (3, p3)):
+        ser = np.zeros_like(z)
+        term = np.full_like(z, 1.0 / math.factorial(kk))
+        for j in range(16):
+            ser = ser + term
+            term = term * z / (j + kk + 1)
+        out.append(np.where(small, ser, big))
+    return out
+
+
+def _phi_matrices(Ab, scales):
+    """``{c: (e^{cA}, φ1(cA), φ2(cA), φ3(cA))}`` for a batch (n, d, d) of c·A matrices.
+
+    Eigendecomposition, with ``scipy.linalg.expm`` of the augmented matrix
+    for patients whose eigenvector matrix is ill-conditioned.
+    """
+    n, d, _ = Ab.shape
+    lam, V = np.linalg.eig(Ab)
+    with np.errstate(all="ignore"):
+        Vi = np.linalg.inv(V)
+        cond = np.linalg.norm(V, axis=(1, 2)) * np.linalg.norm(Vi, axis=(1, 2))
+    bad = ~np.isfinite(cond) | (cond > 1e8)
+    out = {}
+    for c in scales:
+        mats = [((V * f[:, None, :]) @ Vi).real for f in _phi(c * lam)]
+        if bad.any():
+            W = np.zeros((int(bad.sum()), 4 * d, 4 * d))
+            W[:, :d, :d] = c * Ab[bad]
+            for k in range(3):
+                W[:, k * d:(k + 1) * d, (k + 1) * d:(k + 2) * d] = np.eye(d)
+            E = scipy.linalg.expm(W)
+            for k in range(4):
+                mats[k][bad] = E[:, :d, k * d:(k + 1) * d] if k else E[:, :d, :d]
+        out[c] = mats
+    return out
+
+
+def _mv(M, v):
+    return np.einsum("ijn,jn->in", M, v)
+
+
+def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, prm, initial,
+                               timepts, *, feedforward: str = "nonlinear", noise=None,
+                               indices=None, torque_limit: float = TORQUE_LIMIT,
+                               stride: int = 4, bounds=DEFAULT_BOUNDS) -> ClosedLoopBatch:
+    """Simulate many patients under the same closed-loop law at once.
+
+    Parameters
+    ----------
+    p : ArmParameters
+        Nominal arm (references, feedforward, design).
+    controller : Controller
+        The feedback law.
+    prm : mapping or sequence of ArmParameters
+        The patients: ``{name: array (n,)}`` or a list of ArmParameters.
+    initial : array_like, shape (n, 5)
+        Each patient's initial displacements (at rest) [m, rad]; the
+        references start there.
+    timepts : array_like, shape (nt,)
+        Uniform output times from 0 [s].
+    feedforward : {"nonlinear", "linear", "none"}
+        As in :func:`closed_loop`.
+    noise : SensorNoise or dict, optional
+        Sensor noise; ``sample_time`` must be a multiple of the step.
+    indices : array_like of int, shape (n,), optional
+        Global patient indices for the noise streams (default 0..n−1).
+    torque_limit : float, default 60
+        Saturation [N·m].
+    stride : int, default 4
+        Output intervals per ETDRK4 step (h = stride·dt).
+    bounds : sequence of 5 floats
+        Divergence bounds of ``|q|`` [m, m, m, m, rad].
+
+    Returns
+    -------
+    ClosedLoopBatch
+
+    Notes
+    -----
+    ETDRK4 on ``Ẋ = A_i X + N_i(X, t)`` for ``X = [x; ξ]`` (arm and
+    controller states), ``A_i`` the closed-loop Jacobian of patient i at its
+    initial state (central differences of the closed-loop right-hand side),
+    with the dense output of :mod:`armctl.batch` between steps. The torque
+    of the output samples is the law evaluated on the dense states.
+    """
+    if not isinstance(p, ArmParameters):
+        raise TypeError(f"p must be ArmParameters, got {type(p).__name__}")
+    c = _check_controller(controller)
+    feedforward = _check_feedforward(feedforward)
+    noise = _check_noise(noise)
+    lim = _positive("torque_limit", torque_limit, "N·m")
+    if not isinstance(prm, dict):
+        prm = stack_parameters(prm)
+    P = {k: np.asarray(v, dtype=float) for k, v in prm.items()}
+    q0 = np.atleast_2d(np.asarray(initial, dtype=float))
+    n = q0.shape[0]
+    if q0.shape != (n, 5) or not np.all(np.isfinite(q0)):
+        raise ValueError(f"initial must be finite with shape (n, 5), got {q0.shape}")
+    t = np.asarray(timepts, dtype=float)
+    if t.ndim != 1 or t.size < 2 or t[0] != 0.0 or not np.all(np.isfinite(t)):
+        raise ValueError("timepts must be a finite 1-D array from 0 with >= 2 times [s]")
+    dt = (t[-1] - t[0]) / (t.size - 1)
+    if np.max(np.abs(np.diff(t) - dt)) > 1e-9 * max(1.0, t[-1]):
+        raise ValueError("timepts must be uniformly spaced")
+    if isinstance(stride, bool) or not isinstance(stride, (int, np.integer)) or stride < 1:
+        raise ValueError(f"stride must be a positive integer, got {stride!r}")
+    h = stride * dt
+    idx = c.measured_index
+    nc = c.nstates
+    d = 10 + nc
+    nint = t.size - 1
+    nsteps = -(-nint // stride)
+    stage_t = 0.5 * h * np.arange(2 * nsteps + 1)
+    sig = _signals(p, closed_loop_references(p, q0, feedforward), feedforward)
+    xr_s, tff_s = sig.evaluate(stage_t)            # (n, 10, S), (n, S)
+    xr_o, tff_o = sig.evaluate(t)
+    if indices is None:
+        indices = np.arange(n)
+    if noise is not None:
+        ratio = noise.sample_time / h
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError(f"noise sample_time ({noise.sample_time:g} s) must be a multiple "
+                             f"of the integrator step {h:g} s (stride·dt)")
+        n_s = noise.signal(stage_t, indices)[:, idx]
+        n_o = noise.signal(t, indices)[:, idx]
+    else:
+        n_s = np.zeros((n, idx.size, stage_t.size))
+        n_o = np.zeros((n, idx.size, t.size))
+    # Patients on the last axis, time first, for cheap slicing in the loop.
+    yr_s = np.ascontiguousarray(np.transpose(xr_s[:, idx], (2, 1, 0)))
+    ns_s = np.ascontiguousarray(np.transpose(n_s, (2, 1, 0)))
+    tf_s = np.ascontiguousarray(tff_s.T)                                               # (S, n)
+
+    def law(X, yr, nz, tff):
+        y = X[idx] + nz
+        ufb, xid = c.feedback(y - yr, X[10:], y, yr)
+        tu = tff + ufb
+        tt = np.clip(tu, -lim, lim)
+        if not nc:
+            return tt, xid
+        return tt, xid + c.Baw.reshape((-1,) + (1,) * np.ndim(tt)) * (tt - tu)
+
+    def F(X, k):
+        tt, xid = law(X, yr_s[k], ns_s[k], tf_s[k])
+        acc = accelerations(X[:5], X[5:10], P, torque=tt)
+        return np.concatenate([X[5:10], acc, xid])
+
+    X = np.zeros((d, n))
+    X[:5] = q0.T
+    # Closed-loop Jacobian at the initial state (central differences).
+    A = np.empty((d, d, n))
+    hj = 1e-7
+    for j in range(d):
+        dX = np.zeros((d, 1))
+        dX[j] = hj
+        A[:, j] = (F(X + dX, 0) - F(X - dX, 0)) / (2 * hj)
+    Ab = np.moveaxis(A, 2, 0)
+    scales = sorted({0.5} | {j / stride for j in range(1, stride + 1)})
+    mats = _phi_matrices(Ab * h, scales)
+
+    def last(M):
+        return np.ascontiguousarray(np.moveaxis(M, 0, 2))
+
+    eX2 = last(mats[0.5][0])
+    p1h = last(0.5 * h * mats[0.5][1])
+    G = []
+    for j in range(1, stride + 1):
+        th = j / stride
+        e, f1, f2, f3 = mats[th]
+        w1 = h * (th * f1 - 3 * th**2 * f2 + 4 * th**3 * f3)
+        w2 = h * (2 * th**2 * f2 - 4 * th**3 * f3)
+        w3 = h * (4 * th**3 * f3 - th**2 * f2)
+        G.append(last(np.concatenate([e, w1, w2, w3], axis=2)))
+    Gd = np.ascontiguousarray(np.stack(G))                # (stride, d, 4d, n)
+    Gend = G[-1]
+
+    def N(Xs, k):
+        return F(Xs, k) - _mv(A, Xs)
+
+    b = np.asarray(bounds, dtype=float).reshape(-1)
+    if b.size != 5 or not np.all(b > 0):
+        raise ValueError(f"bounds must be 5 positive numbers [m, m, m, m, rad], got {bounds!r}")
+    pos = np.empty((n, 5, t.size))
+    pos[:, :, 0] = q0
+    torque = np.empty((n, t.size))
+    yr_o = np.transpose(xr_o[:, idx], (1, 0, 2))                   # (m, n, nt)
+    nz_o = np.transpose(n_o, (1, 0, 2))
+
+    def torque_at(Xb, sl):
+        return law(Xb, yr_o[:, :, sl], nz_o[:, :, sl], tff_o[:, sl])[0]
+
+    torque[:, 0] = torque_at(X[:, :, None], slice(0, 1))[:, 0]
+    bad = np.zeros(n, dtype=bool)
+    when = np.full(n, np.nan)
+    last_state = X.T.copy()
+    j = 0
+    with np.errstate(over="ignore", invalid="ignore"):
+        for step in range(nsteps):
+            k = 2 * step
+            Nu = N(X, k)
+            Eu = _mv(eX2, X)
+            a = Eu + _mv(p1h, Nu)
+            Na = N(a, k + 1)
+            bb = Eu + _mv(p1h, Na)
+            Nb = N(bb, k + 1)
+            cc = _mv(eX2, a) + _mv(p1h, 2.0 * Nb - Nu)
+            Nc = N(cc, k + 2)
+            v = np.concatenate([X, Nu, Na + Nb, Nc])
+            X = _mv(Gend, v)
+            mm = min(stride, nint - j)
+            dense = np.einsum("sijn,jn->ins", Gd[:mm], v)          # (d, n, mm)
+            if mm == stride:
+                dense[:, :, -1] = X
+            sl = slice(j + 1, j + mm + 1)
+            pos[:, :, sl] = np.transpose(dense[:5], (1, 0, 2))
+            torque[:, sl] = torque_at(dense, sl)
+            last_state = dense[:, :, -1].T
+            out = (~np.isfinite(dense).all(axis=(0, 2))
+                   | (np.abs(dense[:5]) > b[:, None, None]).any(axis=(0, 2))
+                   | ~np.isfinite(X).all(axis=0))
+            new = out & ~bad
+            if new.any():
+                when[new] = t[j + 1]
+                bad |= new
+                X[:, bad] = 0.0
+            j += mm
+    if bad.any():
+        late = t[None, :] >= when[:, None]
+        pos[np.broadcast_to(late[:, None, :], pos.shape)] = np.nan
+        torque[late] = np.nan
+    status = np.where(bad, "diverged", "ok")
+    return ClosedLoopBatch(timepts=t, positions=pos, reference=xr_o[:, :5],
+                           torque=np.asarray(torque), feedforward_torque=tff_o,
+                           final_state=np.array(last_state), status=status,
+                           diverged_at=when, method=f"closed-loop ETDRK4, fixed step {h:.3g} s")
+

@@ -1,0 +1,792 @@
+"""Feedback controllers for the elbow torque (the thesis's future work, section 6.2 item 2).
+
+Every controller here is a **two-degree-of-freedom** law: the analytic
+feedforward torque along the exponential references (eqs. 4.18/4.19, or row 5
+of eq. 3.43) plus feedback on the deviation of the measured signals from the
+references, saturated at the torque limit::
+
+    e   = y_meas − y_ref(t)                  (measured signals minus references)
+    T_u = T_ff(t) + u_fb(e, ξ)                (unsaturated torque) [N·m]
+    T   = clip(T_u, −T_max, +T_max)           (applied torque) [N·m]
+    ξ̇   = Ac ξ + Bc e + Baw (T − T_u)          (controller states, anti-windup)
+
+The linear laws (LQR, LQI, LQG, PID) are one record each: the matrices
+``Ac, Bc, Cc, Dc`` with ``u_fb = −(Cc ξ + Dc e)`` and the anti-windup column
+``Baw`` (back-calculation: the unsaturated torque relaxes towards the applied
+one with the tracking time ``Tt``, so an integrator cannot wind up while the
+torque is at the limit). The sliding-mode law is a computed-torque law on row
+5 of eq. (3.43) with a boundary layer (:class:`SlidingModeController`).
+
+Linearization
+    All designs use the Jacobian linearization of the nonlinear arm,
+    eq. (3.43), at its unforced static equilibrium
+    :func:`armctl.nonlinear_equilibrium` (not the thesis's eq. 3.50, which is
+    a Taylor expansion about q = 0, not an equilibrium), states in the order
+    of :func:`armctl.linear_system` (``z1 … theta, z1_dot … theta_dot``),
+    deviations from that equilibrium; input T [N·m].
+
+Underactuation
+    One elbow torque cannot hold five degrees of freedom at five references:
+    at rest, the hand, forearm and elbow positions are set by the patient's
+    springs once θ is fixed. The designs weight θ tightly and the other
+    degrees of freedom loosely (``docs/control.md`` has the measured
+    consequences).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import control as ct
+import numpy as np
+
+from .feedforward import TORQUE_LIMIT
+from .linear import STATES
+from .nonlinear import accelerations, generalized_forces, nonlinear_equilibrium
+from .params import ArmParameters
+
+__all__ = [
+    "CONTROLLERS",
+    "DEFAULT_ALLOWED_DEVIATIONS",
+    "DEFAULT_SENSOR_NOISE",
+    "Controller",
+    "SlidingModeController",
+    "arm_linearization",
+    "bryson_weights",
+    "lqr_controller",
+    "lqg_controller",
+    "pid_controller",
+    "sliding_mode_controller",
+    "make_controller",
+]
+
+#: Controller names accepted by :func:`make_controller` and the CLI.
+CONTROLLERS: tuple[str, ...] = ("lqr", "lqi", "lqg", "pid", "smc")
+
+#: Allowed deviations for Bryson's rule (``Q = diag(1/x_max²)``, ``R = 1/T_max²``):
+#: the elbow angle is the controlled output (0.01° = 1.75e-4 rad, the size of the
+#: open-loop Monte Carlo's worst final error); the passive DOFs get 1 cm
+#: (z1–z3) and 1 mm (y1), the size of their open-loop errors, so the torque is
+#: not spent on errors it cannot remove; rates 0.1 m/s and 0.1 rad/s; the
+#: θ-error integral 1e-5 rad·s; the feedback torque 5 N·m [m, rad, m/s, rad/s,
+#: rad·s, N·m].
+DEFAULT_ALLOWED_DEVIATIONS: dict[str, float] = {
+    "z1": 1e-2, "z2": 1e-2, "z3": 1e-2, "y1": 1e-3, "theta": math.radians(0.01),
+    "z1_dot": 0.1, "z2_dot": 0.1, "z3_dot": 0.1, "y1_dot": 0.1, "theta_dot": 0.1,
+    "theta_integral": 1e-5, "T": 5.0,
+}
+
+#: Standard deviation of each sensor's noise [m, rad, m/s, rad/s]: a 17-bit
+#: absolute encoder on the elbow (quantization step 2π/2¹⁷ = 4.8e-5 rad, σ ≈ 1.4e-5
+#: rad, rounded to 1e-5 rad), 10 µm on the displacements, and 1e-3 on the rates
+#: (differentiated positions). Used for the LQG's Kalman filter and the noise
+#: study of :func:`armctl.compare_controllers`.
+DEFAULT_SENSOR_NOISE: dict[str, float] = {
+    "z1": 1e-5, "z2": 1e-5, "z3": 1e-5, "y1": 1e-5, "theta": 1e-5,
+    "z1_dot": 1e-3, "z2_dot": 1e-3, "z3_dot": 1e-3, "y1_dot": 1e-3, "theta_dot": 1e-3,
+}
+
+# Sample time the sensor noise densities refer to [s] (SensorNoise's default).
+_NOISE_SAMPLE_TIME = 4e-3
+
+
+# ---------------------------------------------------------------------------
+# The controller record
+# ---------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class Controller:
+    """A two-degree-of-freedom elbow-torque controller (module docstring).
+
+    Attributes
+    ----------
+    name : str
+        Display name ("LQR", "LQI", "LQG", "PID", "SMC").
+    kind : str
+        One of :data:`CONTROLLERS`.
+    params : ArmParameters
+        Nominal parameters the controller was designed for.
+    measured : tuple of str
+        Measured signals (names of :data:`armctl.linear.STATES`).
+    Ac, Bc, Cc, Dc : numpy.ndarray
+        Controller state space on the measured deviation ``e``:
+        ``ξ̇ = Ac ξ + Bc e + Baw (T − T_u)``, ``u_fb = −(Cc ξ + Dc e)``
+        [N·m per unit of e].
+    Baw : numpy.ndarray, shape (nc,)
+        Anti-windup column (back-calculation).
+    states : tuple of str
+        Names of the controller states ξ.
+    A, B : numpy.ndarray
+        The design linearization (10×10, 10×1) at ``equilibrium``.
+    equilibrium : numpy.ndarray, shape (10,)
+        Absolute state of the linearization [m, rad, m/s, rad/s].
+    gain : numpy.ndarray or None
+        State-feedback gain (1×10, or 1×11 with the θ-error integrator last)
+        for the LQR family; None for PID and SMC.
+    torque_limit : float
+        Saturation of the applied torque [N·m].
+    design : dict
+        The weights, tuning rule and margins of the design (JSON-ready).
+    """
+
+    name: str
+    kind: str
+    params: ArmParameters = field(repr=False)
+    measured: tuple
+    Ac: np.ndarray = field(repr=False)
+    Bc: np.ndarray = field(repr=False)
+    Cc: np.ndarray = field(repr=False)
+    Dc: np.ndarray = field(repr=False)
+    Baw: np.ndarray = field(repr=False)
+    states: tuple = ()
+    A: np.ndarray = field(default=None, repr=False)
+    B: np.ndarray = field(default=None, repr=False)
+    equilibrium: np.ndarray = field(default=None, repr=False)
+    gain: np.ndarray | None = field(default=None, repr=False)
+    torque_limit: float = TORQUE_LIMIT
+    design: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def nstates(self) -> int:
+        """Number of controller states."""
+        return len(self.states)
+
+    @property
+    def measured_index(self) -> np.ndarray:
+        """Indices of the measured signals in the arm's state vector."""
+        return np.array([STATES.index(s) for s in self.measured])
+
+    def feedback(self, e, xi, y_meas=None, y_ref=None):
+        """Feedback torque and controller-state rates, batched.
+
+        Parameters
+        ----------
+        e : numpy.ndarray, shape (m, ...)
+            Measured deviation ``y_meas − y_ref`` [m, rad, m/s, rad/s].
+        xi : numpy.ndarray, shape (nc, ...)
+            Controller states.
+        y_meas, y_ref : numpy.ndarray, shape (m, ...), optional
+            Measured signals and references (used by nonlinear laws).
+
+        Returns
+        -------
+        u_fb : numpy.ndarray, shape (...)
+            Feedback torque [N·m] (before saturation).
+        xi_dot : numpy.ndarray, shape (nc, ...)
+            ``Ac ξ + Bc e`` (the anti-windup term is added by the caller).
+        """
+        e = np.asarray(e, dtype=float)
+        xi = np.asarray(xi, dtype=float)
+        tail = e.shape[1:]
+        E = e.reshape(e.shape[0], -1)
+        u = -(self.Dc[0] @ E)
+        if self.nstates:
+            Xi = xi.reshape(xi.shape[0], -1)
+            u = u - self.Cc[0] @ Xi
+            xid = (self.Ac @ Xi + self.Bc @ E).reshape((self.nstates,) + tail)
+        else:
+            xid = np.zeros((0,) + tail)
+        return u.reshape(tail), xid
+
+    def linearized(self) -> tuple:
+        """``(Ac, Bc, Cc, Dc)`` of the feedback about zero deviation (unsaturated)."""
+        return self.Ac, self.Bc, self.Cc, self.Dc
+
+    def loop_transfer(self) -> ct.StateSpace:
+        """Loop transfer function broken at the torque input, ``L(s) = C(s) P(s)``.
+
+        With the plant ``P`` (T → measured signals, the design linearization)
+        and the controller ``C`` (measured deviation → −u_fb), the loop gain
+        seen at T; ``control.stability_margins(L)`` gives the gain and phase
+        margins of the loop broken there.
+        """
+        Ac, Bc, Cc, Dc = self.linearized()
+        idx = self.measured_index
+        plant = ct.ss(self.A, self.B, np.eye(10)[idx], np.zeros((idx.size, 1)))
+        if self.nstates:
+            ctrl = ct.ss(Ac, Bc, Cc, Dc)
+        else:
+            ctrl = ct.ss(np.zeros((0, 0)), np.zeros((0, idx.size)), np.zeros((1, 0)), Dc)
+        return ct.series(plant, ctrl)
+
+    def closed_loop_matrix(self, A=None, B=None) -> np.ndarray:
+        """State matrix of the linear closed loop ``[x; ξ]`` (unsaturated).
+
+        Parameters
+        ----------
+        A, B : array_like, optional
+            A patient's linearization (default: the design's).
+        """
+        A = self.A if A is None else np.asarray(A, dtype=float)
+        B = (self.B if B is None else np.asarray(B, dtype=float)).reshape(10, 1)
+        Ac, Bc, Cc, Dc = self.linearized()
+        Cm = np.eye(10)[self.measured_index]
+        top = np.hstack([A - B @ Dc @ Cm, -B @ Cc])
+        bot = np.hstack([Bc @ Cm, Ac])
+        return np.vstack([top, bot])
+
+    def margins(self) -> dict:
+        """Gain margin [-], phase margin [deg] and their crossover frequencies [rad/s].
+
+        ``control.stability_margins`` of :meth:`loop_transfer`, evaluated on
+        its frequency response (20001 log-spaced points, 0.01–1e6 rad/s; the
+        polynomial form of a tenth-order loop overflows). An infinite margin
+        (no crossover) is reported as ``inf``.
+        """
+        omega = np.geomspace(1e-2, 1e6, 20001)
+        L = self.loop_transfer()
+        resp = ct.frd(L(1j * omega)[None, None] if L.ninputs == 1 else L(1j * omega), omega)
+        gm, pm, _, wpc, wgc, _ = ct.stability_margins(resp, returnall=False)
+        return {"gain_margin": float(gm), "phase_margin_deg": float(pm),
+                "phase_crossover_rad_s": float(wpc), "gain_crossover_rad_s": float(wgc)}
+
+    def __str__(self) -> str:
+        lines = [f"{self.name} controller ({self.kind}): measures {', '.join(self.measured)}; "
+                 f"{self.nstates} state(s); torque limit ±{self.torque_limit:g} N·m"]
+        for k, v in self.design.items():
+            if isinstance(v, (int, float, str)):
+                lines.append(f"  {k}: {v}")
+        return "\n".join(lines)
+
+
+@dataclass(frozen=True, eq=False)
+class SlidingModeController(Controller):
+    """Computed-torque sliding-mode law on row 5 of eq. (3.43).
+
+    With ``e = θ − θ_ref``, ``ė = θ̇ − θ̇_ref`` and the sliding variable
+    ``s = ė + λ e``, the law asks for the elbow acceleration
+    ``θ̈_des = θ̈_ref − λ ė − η tanh(s/φ)`` and inverts the θ̈ row of the
+    nominal model, ``J θ̈ = Φ(q, q̇) + T`` with ``Φ = Q5 + Lg sin(θ+θ̃) Q3 −
+    Lg cos(θ+θ̃) Q4`` (the closed-form inverse of the mass matrix,
+    :func:`armctl.nonlinear.accelerations`). As a two-degree-of-freedom law
+    the feedback is the difference from the same law on the references:
+
+    ``u_fb = J (−λ ė − η tanh(s/φ)) − (Φ(x_meas) − Φ(x_ref))``.
+
+    ``tanh(s/φ)`` is the boundary layer (width φ [rad/s]) that keeps the
+    torque continuous (no chattering).
+    """
+
+    lam: float = 100.0
+    eta: float = 4000.0
+    phi: float = 0.1
+
+    def _Phi(self, x):
+        P = self.params.to_dict()
+        q, qd = x[:5], x[5:]
+        Q = generalized_forces(q, qd, P)
+        ph = q[4] + P["theta_nom"]
+        return Q[4] + P["Lg"] * np.sin(ph) * Q[2] - P["Lg"] * np.cos(ph) * Q[3]
+
+    def feedback(self, e, xi, y_meas=None, y_ref=None):
+        e = np.asarray(e, dtype=float)
+        s = e[9] + self.lam * e[4]
+        J = self.params.J
+        u = J * (-self.lam * e[9] - self.eta * np.tanh(s / self.phi))
+        u = u - (self._Phi(np.asarray(y_meas, dtype=float)) - self._Phi(np.asarray(y_ref)))
+        return u, np.zeros((0,) + e.shape[1:])
+
+    def linearized(self) -> tuple:
+        # Central differences of the law about the design equilibrium (linear region).
+        x0 = self.equilibrium
+        h = 1e-7
+        Dc = np.empty((1, 10))
+        for j in range(10):
+            d = np.zeros(10)
+            d[j] = h
+            up, _ = self.feedback(d, np.zeros(0), x0 + d, x0)
+            um, _ = self.feedback(-d, np.zeros(0), x0 - d, x0)
+            Dc[0, j] = -(up - um) / (2 * h)
+        return self.Ac, self.Bc, self.Cc, Dc
+
+
+# ---------------------------------------------------------------------------
+# Linearization and weights
+# ---------------------------------------------------------------------------
+def _check_params(p, name="p"):
+    if not isinstance(p, ArmParameters):
+        raise TypeError(f"{name} must be ArmParameters, got {type(p).__name__}")
+    return p
+
+
+def _positive(name, value, unit):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a positive number [{unit}], got {value!r}") from None
+    if not (math.isfinite(v) and v > 0.0):
+        raise ValueError(f"{name} must be a positive finite number [{unit}], got {value!r}")
+    return v
+
+
+def arm_linearization(p: ArmParameters, x=None, torque: float = 0.0, h: float = 1e-7):
+    """Jacobian linearization of the nonlinear arm, eq. (3.43), for the input T.
+
+    Parameters
+    ----------
+    p : ArmParameters
+        Arm parameters.
+    x : array_like, shape (10,), optional
+        Absolute state [m, rad, m/s, rad/s]; default the unforced equilibrium
+        ``[nonlinear_equilibrium(p), 0]``.
+    torque : float, default 0
+        Elbow torque held at the linearization point [N·m].
+    h : float, default 1e-7
+        Central-difference step [m, rad, m/s, rad/s].
+
+    Returns
+    -------
+    A : numpy.ndarray, shape (10, 10)
+        ``∂ẋ/∂x`` [1/s, 1/s²].
+    B : numpy.ndarray, shape (10, 1)
+        ``∂ẋ/∂T`` (exact: the accelerations are affine in T) [1/(kg·m²)].
+    x : numpy.ndarray, shape (10,)
+        The linearization point.
+
+    Notes
+    -----
+    States in the order of :func:`armctl.linear_system`; central differences
+    of :func:`armctl.nonlinear.accelerations` (truncation error ~h²·|f'''|,
+    about 1e-9 relative here).
+    """
+    p = _check_params(p)
+    P = p.to_dict()
+    if x is None:
+        x = np.concatenate([nonlinear_equilibrium(p), np.zeros(5)])
+    x = np.asarray(x, dtype=float).reshape(10)
+    A = np.zeros((10, 10))
+    A[:5, 5:] = np.eye(5)
+    for j in range(10):
+        d = np.zeros(10)
+        d[j] = h
+        fp = accelerations((x + d)[:5], (x + d)[5:], P, torque=torque)
+        fm = accelerations((x - d)[:5], (x - d)[5:], P, torque=torque)
+        A[5:, j] = (fp - fm) / (2 * h)
+    B = np.zeros((10, 1))
+    B[5:, 0] = (accelerations(x[:5], x[5:], P, torque=torque + 1.0)
+                - accelerations(x[:5], x[5:], P, torque=torque))
+    return A, B, x
+
+
+def bryson_weights(allowed=None, integral: bool = False):
+    """State and input weights by Bryson's rule, ``Q = diag(1/x_max²)``, ``R = 1/T_max²``.
+
+    Parameters
+    ----------
+    allowed : dict, optional
+        Allowed deviation per state name (and ``"theta_integral"`` [rad·s],
+        ``"T"`` [N·m]); missing names take :data:`DEFAULT_ALLOWED_DEVIATIONS`.
+    integral : bool, default False
+        Append the θ-error integrator's weight (Q becomes 11×11).
+
+    Returns
+    -------
+    Q : numpy.ndarray, shape (10, 10) or (11, 11)
+    R : numpy.ndarray, shape (1, 1)
+    """
+    allowed = dict(DEFAULT_ALLOWED_DEVIATIONS, **(allowed or {}))
+    unknown = sorted(set(allowed) - set(DEFAULT_ALLOWED_DEVIATIONS))
+    if unknown:
+        raise ValueError(f"allowed: unknown names {unknown}; expected "
+                         f"{sorted(DEFAULT_ALLOWED_DEVIATIONS)}")
+    names = list(STATES) + (["theta_integral"] if integral else [])
+    xmax = np.array([_positive(f"allowed[{k!r}]", allowed[k], "state unit") for k in names])
+    Q = np.diag(1.0 / xmax**2)
+    R = np.array([[1.0 / _positive("allowed['T']", allowed["T"], "N·m") ** 2]])
+    return Q, R
+
+
+def _check_weight(name, W, n):
+    try:
+        W = np.array(W, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a numeric {n}×{n} matrix, got {W!r}") from None
+    if W.ndim == 0 and n == 1:
+        W = W.reshape(1, 1)
+    if W.shape != (n, n):
+        raise ValueError(f"{name} must be a square {n}×{n} matrix, got shape {W.shape}")
+    if not np.all(np.isfinite(W)):
+        raise ValueError(f"{name} must be finite")
+    if not np.allclose(W, W.T, rtol=1e-12, atol=0.0):
+        raise ValueError(f"{name} must be symmetric")
+    eig = np.linalg.eigvalsh(W)
+    if name == "R" and not eig.min() > 0.0:
+        raise ValueError(f"R must be positive definite, got eigenvalues {eig.tolist()}")
+    if name != "R" and eig.min() < -1e-12 * max(1.0, eig.max()):
+        raise ValueError(f"{name} must be positive semidefinite, got smallest eigenvalue "
+                         f"{eig.min():.3g}")
+    return W
+
+
+def _check_stable(name, M, what):
+    eig = np.linalg.eigvals(M)
+    if not np.all(eig.real < 0.0):
+        raise ValueError(f"{name}: the {what} is unstable (largest real part of the closed-loop "
+                         f"poles {eig.real.max():.3g} 1/s)")
+    return eig
+
+
+def _tracking_time(name, value):
+    return _positive(name, value, "s")
+
+
+# ---------------------------------------------------------------------------
+# Designs
+# ---------------------------------------------------------------------------
+def lqr_controller(p: ArmParameters, Q=None, R=None, *, integral: bool = True,
+                   allowed=None, tracking_time: float = 0.02,
+                   torque_limit: float = TORQUE_LIMIT) -> Controller:
+    """LQR (or LQI) state feedback on the Jacobian linearization at the equilibrium.
+
+    Parameters
+    ----------
+    p : ArmParameters
+        Nominal parameters (Table 5.2).
+    Q : array_like, shape (10, 10) or (11, 11), optional
+        State weight on ``[δx]`` (or ``[δx; ∫(θ − θ_ref) dt]`` with
+        ``integral=True``); default Bryson's rule (:func:`bryson_weights`).
+    R : array_like, shape (1, 1), optional
+        Torque weight [1/(N·m)²]; default Bryson's rule.
+    integral : bool, default True
+        LQI: integrate the elbow-angle error, so a perturbed patient's θ has
+        no static error.
+    allowed : dict, optional
+        Allowed deviations for Bryson's rule (only when Q or R is None).
+    tracking_time : float, default 0.02
+        Anti-windup tracking time Tt of the integrator [s].
+    torque_limit : float, default 60
+        Saturation [N·m] (section 5.5).
+
+    Returns
+    -------
+    Controller
+        ``.gain`` is ``control.lqr`` of the linearization (augmented with
+        the integrator when ``integral``) with these weights.
+
+    Raises
+    ------
+    ValueError
+        For a weight of the wrong shape, a non-symmetric or indefinite Q, a
+        non-positive R, or an unstable closed loop.
+
+    Notes
+    -----
+    Full-state feedback ``u_fb = −K δx − k_i ξ`` with ``ξ̇ = θ − θ_ref``;
+    ``K`` minimises ``∫ δxᵀ Q δx + R δu² dt`` on the linearization (the
+    algebraic Riccati equation ``AᵀS + SA − SBR⁻¹BᵀS + Q = 0``).
+
+    Examples
+    --------
+    >>> c = lqr_controller(ArmParameters.thesis(), integral=False)
+    >>> c.gain.shape, c.kind
+    ((1, 10), 'lqr')
+    """
+    p = _check_params(p)
+    torque_limit = _positive("torque_limit", torque_limit, "N·m")
+    A, B, x_e = arm_linearization(p)
+    n = 11 if integral else 10
+    Qd, Rd = bryson_weights(allowed, integral=integral)
+    Q = Qd if Q is None else _check_weight("Q", Q, n)
+    R = Rd if R is None else _check_weight("R", R, 1)
+    if integral:
+        Aa = np.zeros((11, 11))
+        Aa[:10, :10] = A
+        Aa[10, 4] = 1.0
+        Ba = np.vstack([B, [[0.0]]])
+    else:
+        Aa, Ba = A, B
+    try:
+        K, S, E = ct.lqr(Aa, Ba, Q, R)
+    except Exception as exc:  # noqa: BLE001 - slycot/scipy raise various types
+        raise ValueError(f"Q, R: the LQR design failed ({exc})") from None
+    K = np.asarray(K, dtype=float)
+    _check_stable("Q, R", Aa - Ba @ K, "LQR design")
+    if integral:
+        ki = float(K[0, 10])
+        Tt = _tracking_time("tracking_time", tracking_time)
+        Ac, Bc = np.zeros((1, 1)), np.eye(10)[[4]]
+        Cc, Dc = np.array([[ki]]), K[:, :10]
+        Baw = np.array([-1.0 / (ki * Tt)])
+        states, name, kind = ("theta_integral",), "LQI", "lqi"
+    else:
+        Ac, Bc = np.zeros((0, 0)), np.zeros((0, 10))
+        Cc, Dc, Baw = np.zeros((1, 0)), K, np.zeros(0)
+        states, name, kind = (), "LQR", "lqr"
+    design = {"rule": "Bryson" if Q is Qd and R is Rd else "user weights",
+              "Q_diagonal": np.diag(Q).tolist(), "R": float(R[0, 0]),
+              "gain": K[0].tolist(), "closed_loop_poles": _poles(E),
+              "tracking_time_s": tracking_time if integral else None}
+    return Controller(name=name, kind=kind, params=p, measured=tuple(STATES), Ac=Ac, Bc=Bc,
+                      Cc=Cc, Dc=Dc, Baw=Baw, states=states, A=A, B=B, equilibrium=x_e,
+                      gain=K, torque_limit=torque_limit, design=design)
+
+
+def _poles(E):
+    E = np.sort_complex(np.asarray(E, dtype=complex))
+    return [[float(z.real), float(z.imag)] for z in E]
+
+
+def lqg_controller(p: ArmParameters, Q=None, R=None, *, noise=None,
+                   disturbance: float = 1.0, sample_time: float = _NOISE_SAMPLE_TIME,
+                   measured=("theta", "y1"), tracking_time: float = 0.02,
+                   torque_limit: float = TORQUE_LIMIT) -> Controller:
+    """LQG: the LQI gain on a steady-state Kalman estimate from θ and y1 only.
+
+    Parameters
+    ----------
+    p : ArmParameters
+        Nominal parameters.
+    Q, R : array_like, optional
+        LQI weights (11×11 and 1×1), as in :func:`lqr_controller`.
+    noise : dict, optional
+        Sensor noise standard deviations by signal [m, rad]; default
+        :data:`DEFAULT_SENSOR_NOISE`.
+    disturbance : float, default 1.0
+        Standard deviation of the torque-equivalent process noise [N·m]
+        (the Monte Carlo's patients need up to ±0.9 N·m more or less than the
+        nominal torque).
+    sample_time : float, default 0.004
+        Sample time the noise samples refer to [s]; the white-noise densities
+        are ``σ²·Ts``.
+    measured : tuple of str, default ("theta", "y1")
+        Measured signals.
+    tracking_time : float, default 0.02
+        Anti-windup tracking time [s].
+    torque_limit : float, default 60
+        Saturation [N·m].
+
+    Returns
+    -------
+    Controller
+        ``design["kalman_gain"]`` holds L; the estimator state is the
+        deviation ``x̂ ≈ x − x_ref``.
+
+    Notes
+    -----
+    Kalman filter ``x̂̇ = A x̂ + B δu + L (e − C x̂)`` with ``δu = T − T_ff``
+    the applied feedback torque, ``L`` from ``control.lqe(A, B, C, QN, RN)``
+    with ``QN = disturbance²·Ts``, ``RN = diag(σ²·Ts)``: the steady state of
+    the Riccati equation that ``control.create_estimator_iosystem`` integrates
+    (:func:`armctl.closed_loop` uses that estimator, started at the steady-state
+    covariance). The feedback is ``u_fb = −K x̂ − k_i ξ`` with ξ the integral of
+    the measured θ error.
+    """
+    base = lqr_controller(p, Q, R, integral=True, tracking_time=tracking_time,
+                          torque_limit=torque_limit)
+    measured = _check_measured(measured)
+    if "theta" not in measured:
+        raise ValueError(f"measured must include 'theta' (the integrator needs it), got "
+                         f"{measured!r}")
+    sigma = _noise_std(noise, measured)
+    Ts = _positive("sample_time", sample_time, "s")
+    w = _positive("disturbance", disturbance, "N·m")
+    A, B = base.A, base.B
+    idx = [STATES.index(s) for s in measured]
+    C = np.eye(10)[idx]
+    QN = np.array([[w * w * Ts]])
+    if np.any(sigma <= 0.0):
+        raise ValueError(f"noise: the Kalman filter needs a positive standard deviation for "
+                         f"every measured signal {measured}, got {sigma.tolist()}")
+    RN = np.diag(sigma**2 * Ts)
+    L, P, E = ct.lqe(A, B, C, QN, RN)
+    L = np.asarray(L, dtype=float)
+    _check_stable("noise, disturbance", A - L @ C, "Kalman estimator")
+    K = base.gain
+    Kx, ki = K[:, :10], float(K[0, 10])
+    m = len(idx)
+    Ac = np.zeros((11, 11))
+    Ac[:10, :10] = A - B @ Kx - L @ C
+    Ac[:10, 10] = -B[:, 0] * ki
+    Bc = np.zeros((11, m))
+    Bc[:10] = L
+    Bc[10, measured.index("theta")] = 1.0
+    Cc = np.hstack([Kx, [[ki]]])
+    Dc = np.zeros((1, m))
+    Tt = _tracking_time("tracking_time", tracking_time)
+    Baw = np.concatenate([B[:, 0], [-1.0 / (ki * Tt)]])
+    states = tuple(f"xhat_{s}" for s in STATES) + ("theta_integral",)
+    design = dict(base.design, measured=list(measured), sensor_noise_std=sigma.tolist(),
+                  disturbance_std_Nm=w, noise_sample_time_s=Ts, kalman_gain=L.tolist(),
+                  estimator_poles=_poles(E), kalman_covariance=np.asarray(P).tolist())
+    ctrl = Controller(name="LQG", kind="lqg", params=p, measured=measured, Ac=Ac, Bc=Bc,
+                      Cc=Cc, Dc=Dc, Baw=Baw, states=states, A=A, B=B,
+                      equilibrium=base.equilibrium, gain=K, torque_limit=base.torque_limit,
+                      design=design)
+    _check_stable("Q, R, noise", ctrl.closed_loop_matrix(), "LQG closed loop")
+    return ctrl
+
+
+def _check_measured(measured):
+    if isinstance(measured, str):
+        measured = (measured,)
+    measured = tuple(measured)
+    bad = [s for s in measured if s not in STATES]
+    if bad or not measured or len(set(measured)) != len(measured):
+        raise ValueError(f"measured must be distinct names of {STATES}, got {measured!r}")
+    return measured
+
+
+def _noise_std(noise, names):
+    std = dict(DEFAULT_SENSOR_NOISE, **(noise or {}))
+    out = []
+    for s in names:
+        v = std.get(s, 0.0)
+        try:
+            v = float(v)
+        except (TypeError, ValueError):
+            raise ValueError(f"noise[{s!r}] must be a standard deviation, got {v!r}") from None
+        if not (math.isfinite(v) and v >= 0.0):
+            raise ValueError(f"noise[{s!r}] must be a non-negative finite standard deviation, "
+                             f"got {v!r}")
+        out.append(v)
+    return np.array(out)
+
+
+def pid_controller(p: ArmParameters, kp=None, ki=None, kd=None, *, crossover_hz: float = 10.0,
+                   filter_ratio: float = 10.0, tracking_time=None,
+                   torque_limit: float = TORQUE_LIMIT) -> Controller:
+    """PID on the measured elbow angle only, with a derivative filter and anti-windup.
+
+    Parameters
+    ----------
+    p : ArmParameters
+        Nominal parameters.
+    kp, ki, kd : float, optional
+        Gains [N·m/rad, N·m/(rad·s), N·m·s/rad]; default from the tuning rule.
+    crossover_hz : float, default 10
+        Gain-crossover frequency fc of the tuning rule [Hz].
+    filter_ratio : float, default 10
+        Derivative filter ``kd s / (τ s + 1)`` with ``τ = Td / filter_ratio``.
+    tracking_time : float, optional
+        Anti-windup (back-calculation) tracking time Tt [s]; default
+        ``√(Ti·Td)`` (Åström and Hägglund).
+    torque_limit : float, default 60
+        Saturation [N·m].
+
+    Returns
+    -------
+    Controller
+        ``design`` holds the gains, the rule and the gain and phase margins.
+
+    Notes
+    -----
+    Tuning rule (interacting-free PID with fixed zeros, gain set at
+    crossover): with ``ωc = 2π fc``, ``Ti = 4/ωc`` and ``Td = 1/(4ωc)``, the
+    proportional gain makes ``|C(jωc) G(jωc)| = 1``, where ``G`` is the
+    T → θ transfer function of the design linearization (the elbow-torque
+    transmissibility of :func:`armctl.transmissibility`, here about the
+    nonlinear equilibrium). The zeros at ~ωc/4 and ~4ωc give ~60° of phase
+    lead around crossover on this well-damped, spring-dominated loop.
+    """
+    p = _check_params(p)
+    torque_limit = _positive("torque_limit", torque_limit, "N·m")
+    A, B, x_e = arm_linearization(p)
+    N = _positive("filter_ratio", filter_ratio, "-")
+    G = ct.ss(A, B, np.eye(10)[[4]], [[0.0]])
+    rule = None
+    if kp is None or ki is None or kd is None:
+        wc = 2 * math.pi * _positive("crossover_hz", crossover_hz, "Hz")
+        Ti, Td = 4.0 / wc, 0.25 / wc
+        tau = Td / N
+        s = 1j * wc
+        shape = 1 + 1 / (Ti * s) + Td * s / (tau * s + 1)
+        Gw = complex(G(s)[0, 0]) if np.ndim(G(s)) else complex(G(s))
+        k = 1.0 / abs(shape * Gw)
+        kp_d, ki_d, kd_d = k, k / Ti, k * Td
+        rule = (f"Ti = 4/wc, Td = 1/(4 wc), |C G|(j wc) = 1 at fc = {crossover_hz:g} Hz, "
+                f"tau = Td/{N:g}")
+        kp = kp_d if kp is None else kp
+        ki = ki_d if ki is None else ki
+        kd = kd_d if kd is None else kd
+    kp = _positive("kp", kp, "N·m/rad")
+    ki = _positive("ki", ki, "N·m/(rad·s)")
+    kd = _positive("kd", kd, "N·m·s/rad")
+    Ti, Td = kp / ki, kd / kp
+    tau = Td / N
+    Tt = math.sqrt(Ti * Td) if tracking_time is None else _tracking_time("tracking_time",
+                                                                          tracking_time)
+    Ac = np.array([[0.0, 0.0], [0.0, -1.0 / tau]])
+    Bc = np.array([[1.0], [1.0 / tau]])
+    Cc = np.array([[ki, -kd / tau]])
+    Dc = np.array([[kp + kd / tau]])
+    Baw = np.array([-1.0 / (ki * Tt), 0.0])
+    ctrl = Controller(name="PID", kind="pid", params=p, measured=("theta",), Ac=Ac, Bc=Bc,
+                      Cc=Cc, Dc=Dc, Baw=Baw, states=("theta_integral", "derivative_filter"),
+                      A=A, B=B, equilibrium=x_e, torque_limit=torque_limit,
+                      design={"rule": rule or "user gains", "kp": kp, "ki": ki, "kd": kd,
+                              "Ti_s": Ti, "Td_s": Td, "filter_tau_s": tau,
+                              "tracking_time_s": Tt})
+    _check_stable("kp, ki, kd", ctrl.closed_loop_matrix(), "PID closed loop")
+    ctrl.design.update(ctrl.margins())
+    return ctrl
+
+
+def sliding_mode_controller(p: ArmParameters, *, lam: float = 100.0, eta: float = 4000.0,
+                            boundary_layer: float = 0.1,
+                            torque_limit: float = TORQUE_LIMIT) -> SlidingModeController:
+    """Sliding-mode computed-torque law on row 5 of eq. (3.43), with a boundary layer.
+
+    Parameters
+    ----------
+    p : ArmParameters
+        Nominal parameters (the model inverted by the law).
+    lam : float, default 100
+        Slope λ of the sliding surface ``s = ė + λ e`` [1/s].
+    eta : float, default 4000
+        Reaching gain η [rad/s²]: ``J·η`` ≈ 60 N·m of switching authority
+        (the torque limit).
+    boundary_layer : float, default 0.1
+        Width φ of the ``tanh(s/φ)`` boundary layer [rad/s]; inside it the
+        law is linear with slope ``η/φ`` (4e4 1/s). A patient's model
+        mismatch δT leaves the static error ``δT/(J·λ·η/φ)`` inside the
+        layer (the law cancels the arm's own springs, so only the layer's
+        slope holds θ): with 0.9 N·m, about 1.5e-5 rad.
+    torque_limit : float, default 60
+        Saturation [N·m].
+
+    Returns
+    -------
+    SlidingModeController
+        Measures the full state (the computed torque needs q, q̇).
+
+    Notes
+    -----
+    See :class:`SlidingModeController`. On the sliding surface ``e`` decays
+    as ``e^{−λt}``; outside, ``ṡ = −η tanh(s/φ)`` + model mismatch, so the
+    boundary layer is reached when ``η`` exceeds the mismatch in θ̈ (a torque
+    error of 0.9 N·m is 60 rad/s² over J).
+    """
+    p = _check_params(p)
+    torque_limit = _positive("torque_limit", torque_limit, "N·m")
+    lam = _positive("lam", lam, "1/s")
+    eta = _positive("eta", eta, "rad/s²")
+    phi = _positive("boundary_layer", boundary_layer, "rad/s")
+    A, B, x_e = arm_linearization(p)
+    ctrl = SlidingModeController(
+        name="SMC", kind="smc", params=p, measured=tuple(STATES), Ac=np.zeros((0, 0)),
+        Bc=np.zeros((0, 10)), Cc=np.zeros((1, 0)), Dc=np.zeros((1, 10)), Baw=np.zeros(0),
+        states=(), A=A, B=B, equilibrium=x_e, torque_limit=torque_limit,
+        design={"rule": "computed torque on row 5 with a tanh boundary layer",
+                "lambda_1_s": lam, "eta_rad_s2": eta, "boundary_layer_rad_s": phi},
+        lam=lam, eta=eta, phi=phi)
+    _check_stable("lam, eta, boundary_layer", ctrl.closed_loop_matrix(), "SMC closed loop")
+    return ctrl
+
+
+def make_controller(p: ArmParameters, name: str, **kwargs) -> Controller:
+    """Controller by name: one of :data:`CONTROLLERS` ("lqi" = ``lqr_controller``'s default).
+
+    Raises
+    ------
+    ValueError
+        For an unknown name.
+    """
+    if not isinstance(name, str) or name.lower() not in CONTROLLERS:
+        raise ValueError(f"controller must be one of {CONTROLLERS}, got {name!r}")
+    name = name.lower()
+    if name == "lqr":
+        return lqr_controller(p, integral=False, **kwargs)
+    if name == "lqi":
+        return lqr_controller(p, integral=True, **kwargs)
+    return {"lqg": lqg_controller, "pid": pid_controller,
+            "smc": sliding_mode_controller}[name](p, **kwargs)

@@ -1,0 +1,66 @@
+"""Bad inputs of the controller designs and the closed loops (armctl.controllers, closedloop)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from armctl import ArmParameters
+from armctl.closedloop import SensorNoise, closed_loop, simulate_closed_loop_batch
+from armctl.controllers import (
+    lqg_controller,
+    lqr_controller,
+    make_controller,
+    pid_controller,
+    sliding_mode_controller,
+)
+
+from . import Bad
+
+P = ArmParameters.thesis()
+
+
+def _lqr():
+    return lqr_controller(P, integral=False)
+
+
+CASES = [
+    Bad("controllers-unknown-name", lambda: make_controller(P, "mpc"), ValueError,
+        r"controller.*'mpc'"),
+    Bad("controllers-Q-not-square", lambda: lqr_controller(P, np.ones((10, 9)), integral=False),
+        ValueError, r"Q must be a square 10×10"),
+    Bad("controllers-Q-wrong-size-lqi", lambda: lqr_controller(P, np.eye(10), integral=True),
+        ValueError, r"Q must be a square 11×11"),
+    Bad("controllers-R-negative", lambda: lqr_controller(P, R=[[-1.0]], integral=False),
+        ValueError, r"R must be positive definite"),
+    Bad("controllers-Q-indefinite", lambda: lqr_controller(P, -np.eye(10), integral=False),
+        ValueError, r"Q must be positive semidefinite"),
+    Bad("controllers-noise-negative-std", lambda: lqg_controller(P, noise={"theta": -1e-5}),
+        ValueError, r"noise\['theta'\]"),
+    Bad("controllers-sensornoise-negative-std", lambda: SensorNoise(std={"theta": -1.0}),
+        ValueError, r"noise\['theta'\]"),
+    Bad("controllers-sensornoise-unknown-signal", lambda: SensorNoise(std={"elbow": 1.0}),
+        ValueError, r"noise: unknown signal 'elbow'"),
+    Bad("controllers-pid-unstable", lambda: pid_controller(P, kp=1.0, ki=1e9, kd=1e-3),
+        ValueError, r"kp, ki, kd: the PID closed loop is unstable"),
+    Bad("controllers-pid-negative-gain", lambda: pid_controller(P, kp=-1.0, ki=1.0, kd=1.0),
+        ValueError, r"kp must be a positive"),
+    Bad("controllers-smc-zero-layer", lambda: sliding_mode_controller(P, boundary_layer=0.0),
+        ValueError, r"boundary_layer"),
+    Bad("controllers-torque-limit", lambda: lqr_controller(P, torque_limit=-5.0),
+        ValueError, r"torque_limit"),
+    Bad("controllers-lqg-no-theta", lambda: lqg_controller(P, measured=("y1",)),
+        ValueError, r"measured must include 'theta'"),
+    Bad("controllers-bryson-unknown", lambda: lqr_controller(P, allowed={"elbow": 1.0}),
+        ValueError, r"allowed: unknown names \['elbow'\]"),
+    Bad("closedloop-not-a-controller", lambda: closed_loop(P, "lqr"), ValueError,
+        r"controller must be a Controller"),
+    Bad("closedloop-feedforward", lambda: closed_loop(P, _lqr(), feedforward="optimal"),
+        ValueError, r"feedforward must be one of"),
+    Bad("closedloop-noise-type", lambda: closed_loop(P, _lqr(), noise=0.1), ValueError,
+        r"noise must be None, a SensorNoise or a dict"),
+    Bad("closedloop-batch-noise-sample-time",
+        lambda: simulate_closed_loop_batch(P, _lqr(), [P], np.zeros((1, 5)),
+                                           np.linspace(0, 0.01, 11),
+                                           noise=SensorNoise({"theta": 1e-5}, sample_time=3e-3)),
+        ValueError, r"noise sample_time"),
+]

@@ -1,0 +1,184 @@
+"""Closed loops: python-control interconnection vs an independent solve, batched vs single."""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+
+import control as ct
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from armctl import (
+    ArmParameters,
+    feedforward_torque,
+    monte_carlo,
+    nonlinear_equilibrium,
+    reference_trajectories,
+    sample_patients,
+)
+from armctl.batch import batch_equilibrium
+from armctl.closedloop import SensorNoise, closed_loop, simulate_closed_loop_batch
+from armctl.controllers import lqg_controller, lqr_controller, pid_controller
+from armctl.nonlinear import accelerations
+
+
+@pytest.fixture(scope="module")
+def p():
+    return ArmParameters.thesis()
+
+
+@pytest.fixture(scope="module")
+def patients(p):
+    s = sample_patients(p, n=6, seed=3)
+    return s
+
+
+def _iosim(sys, t, U):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)   # unused rate outputs of the arm
+        return ct.input_output_response(sys, t, U, sys.initial_state,
+                                        solve_ivp_method="DOP853",
+                                        solve_ivp_kwargs={"rtol": 1e-10, "atol": 1e-12})
+
+
+def test_interconnection_signals(p):
+    sys = closed_loop(p, pid_controller(p))
+    assert isinstance(sys, ct.InterconnectedSystem)
+    assert sys.input_labels == ["z0", "dz0", "n_theta"]
+    assert sys.output_labels == ["z1", "z2", "z3", "y1", "theta", "T"]
+
+
+def test_closed_loop_matches_an_independent_solve(p, patients):
+    """LQI on a ±6 % patient: closed_loop + input_output_response against the law
+    written out here and solved by DOP853 at rtol 1e-10."""
+    pat, z0 = patients.patients[1], float(patients.z0[1])
+    c = lqr_controller(p)
+    t = np.linspace(0.0, 0.05, 51)
+    sys = closed_loop(p, c, patient=pat, z0=z0)
+    res = _iosim(sys, t, np.zeros((sys.ninputs, t.size)))
+
+    q0 = nonlinear_equilibrium(pat, z0=z0)
+    refs = reference_trajectories(p, model="nonlinear", initial=q0,
+                                  final=nonlinear_equilibrium(p))
+    K, ki = c.gain[0, :10], c.gain[0, 10]
+    Tt = 0.02
+    P = pat.to_dict()
+
+    def torque(tt, x):
+        q, qd, qdd = refs.states(np.array([tt]))
+        tff = feedforward_torque(p, refs, np.array([tt]), model="nonlinear").torque[0]
+        xr = np.concatenate([q[:, 0], qd[:, 0]])
+        tu = tff - K @ (x[:10] - xr) - ki * x[10]
+        return min(max(tu, -60.0), 60.0), tu, x[4] - xr[4]
+
+    def rhs(tt, x):
+        T, tu, e = torque(tt, x)
+        acc = accelerations(x[:5], x[5:10], P, torque=T)
+        return np.concatenate([x[5:10], acc, [e - (T - tu) / (ki * Tt)]])
+
+    x0 = np.concatenate([q0, np.zeros(6)])
+    sol = solve_ivp(rhs, (0.0, t[-1]), x0, method="DOP853", t_eval=t, rtol=1e-10, atol=1e-12)
+    assert sol.success
+    assert np.max(np.abs(res.outputs[:5] - sol.y[:5])) < 1e-9
+    T_ref = np.array([torque(tt, x)[0] for tt, x in zip(t, sol.y.T, strict=True)])
+    assert np.max(np.abs(res.outputs[5] - T_ref)) < 1e-5
+
+
+@pytest.mark.parametrize("make", [pid_controller, lqg_controller], ids=["pid", "lqg"])
+def test_batch_equals_single_closed_loop(p, patients, make):
+    """The batched closed-loop integrator against closed_loop + input_output_response,
+    with sensor noise, for one patient each (PID measures θ; the LQG θ and y1 through
+    control.create_estimator_iosystem)."""
+    c = make(p)
+    noise = SensorNoise({"theta": 1e-5, "y1": 1e-5}, seed=4)
+    t = np.linspace(0.0, 0.05, 51)
+    sel = [4]
+    pats = [patients.patients[i] for i in sel]
+    q0 = batch_equilibrium({k: np.array([getattr(q, k) for q in pats])
+                            for k in pats[0].to_dict()}, z0=patients.z0[sel])
+    batch = simulate_closed_loop_batch(p, c, pats, q0, t, noise=noise, indices=sel)
+    for row, i in enumerate(sel):
+        sys = closed_loop(p, c, patient=pats[row], z0=float(patients.z0[i]))
+        nz = noise.signal(t, [i])[0][c.measured_index]
+        res = _iosim(sys, t, np.vstack([np.zeros((2, t.size)), nz]))
+        assert np.max(np.abs(res.outputs[:5] - batch.positions[row])) < 1e-6
+        # Torque: the state difference (~1e-9) times the feedback gains.
+        assert np.max(np.abs(res.outputs[5] - batch.torque[row])) < 1e-3
+
+
+def test_chunking_does_not_change_noise_or_results(p, patients):
+    c = lqr_controller(p)
+    noise = SensorNoise({"theta": 1e-5, "theta_dot": 1e-3}, seed=7)
+    t = np.linspace(0.0, 0.2, 201)
+    pats = patients.patients
+    q0 = batch_equilibrium({k: np.array([getattr(q, k) for q in pats])
+                            for k in pats[0].to_dict()}, z0=patients.z0)
+    whole = simulate_closed_loop_batch(p, c, pats, q0, t, noise=noise)
+    parts = [simulate_closed_loop_batch(p, c, pats[a:b], q0[a:b], t, noise=noise,
+                                        indices=np.arange(a, b)) for a, b in ((0, 2), (2, 6))]
+    pos = np.concatenate([r.positions for r in parts])
+    tq = np.concatenate([r.torque for r in parts])
+    np.testing.assert_allclose(pos, whole.positions, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(tq, whole.torque, rtol=0, atol=1e-8)
+    # The noise of patient i is its own stream, whatever the chunk.
+    np.testing.assert_array_equal(noise.signal(t, [3]), noise.signal(t, [0, 1, 2, 3])[3:])
+    assert not np.allclose(noise.signal(t, [3]), noise.signal(t, [2]))
+
+
+def test_step_refinement_converges(p, patients):
+    """Stride 4 (h = 4 ms) against stride 1 (h = 1 ms): the fixed step is converged."""
+    c = lqr_controller(p)
+    t = np.linspace(0.0, 1.0, 1001)
+    pats = patients.patients[:3]
+    q0 = batch_equilibrium({k: np.array([getattr(q, k) for q in pats])
+                            for k in pats[0].to_dict()}, z0=patients.z0[:3])
+    a = simulate_closed_loop_batch(p, c, pats, q0, t, stride=4)
+    b = simulate_closed_loop_batch(p, c, pats, q0, t, stride=1)
+    assert np.max(np.abs(a.positions - b.positions)) < 1e-8
+
+
+def test_pid_anti_windup_keeps_the_integrator_bounded(p, patients):
+    """A 0.02 N·m limit saturates the torque (the feedforward alone needs ~0.5 N·m):
+    with back-calculation the integrator stays near its equilibrium value; without it
+    it winds up by orders of magnitude."""
+    c = pid_controller(p)
+    off = dataclasses.replace(c, Baw=np.zeros(2))
+    t = np.linspace(0.0, 0.6, 601)
+    pats = patients.patients[:2]
+    q0 = batch_equilibrium({k: np.array([getattr(q, k) for q in pats])
+                            for k in pats[0].to_dict()}, z0=patients.z0[:2])
+    lim = 0.02
+    on = simulate_closed_loop_batch(p, c, pats, q0, t, torque_limit=lim)
+    wind = simulate_closed_loop_batch(p, off, pats, q0, t, torque_limit=lim)
+    assert np.max(np.abs(on.torque)) <= lim + 1e-12
+    assert np.mean(np.abs(on.torque) > lim - 1e-9) > 0.3      # saturated much of the time
+    ki = c.design["ki"]
+    # Back-calculation bound: |ki ξ| cannot exceed what saturates the torque plus
+    # ki·Tt·|e| (ξ's equilibrium in saturation); e stays below 0.02 rad here.
+    integ_on = ki * np.abs(on.final_state[:, 10])
+    integ_off = ki * np.abs(wind.final_state[:, 10])
+    e_max = np.nanmax(np.abs(on.errors[:, 4]))
+    bound = lim + np.max(np.abs(on.feedforward_torque)) + (c.design["kp"] + ki * c.design[
+        "tracking_time_s"] + c.design["kd"] / c.design["filter_tau_s"]) * e_max
+    assert np.all(integ_on <= bound)
+    assert np.max(integ_off) > 10 * np.max(integ_on)
+
+
+def test_lqi_monte_carlo_meets_the_done_criterion(p):
+    """200 patients of the default study (same seed as the open loop): all stable,
+    p99 |final θ error| at least 10x below open loop, torque within 60 N·m."""
+    n = 200
+    ol = monte_carlo(p, n=n, seed=0, quiet=True, workers=1, histories=False)
+    s = sample_patients(p, n=n, seed=0)
+    prm = s.prm
+    q0 = batch_equilibrium(prm, z0=s.z0)
+    c = lqr_controller(p)
+    t = np.linspace(0.0, 1.0, 1001)
+    cl = simulate_closed_loop_batch(p, c, prm, q0, t)
+    assert np.all(cl.status == "ok")
+    p99_ol = np.percentile(np.abs(ol.final_errors[:, 4]), 99)
+    p99_cl = np.percentile(np.abs(cl.errors[:, 4, -1]), 99)
+    assert p99_cl * 10 <= p99_ol
+    assert np.max(np.abs(cl.torque)) <= 60.0
