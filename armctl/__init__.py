@@ -54,7 +54,7 @@ from .tracking import SimulationError, TrackingResult, track
 
 # -- Monte Carlo over random patients -------------------------------------------
 from .patients import PatientSample, sample_patients
-from .batch import BatchResult, simulate_linear_batch, simulate_nonlinear_batch
+from .integrators import BatchResult, simulate_linear_batch, simulate_nonlinear_batch
 from .montecarlo import MonteCarloResult, MonteCarloSummary, monte_carlo
 
 __all__ = [

@@ -1,4 +1,6 @@
-"""Tests of armctl.batch: the batched integrators against independent solves."""
+"""Tests of armctl.integrators: the batched integrators against independent solves."""
+
+import re
 
 import control as ct
 import numpy as np
@@ -7,14 +9,15 @@ import scipy.integrate
 import scipy.linalg
 
 from armctl import ArmParameters, linear_system, nonlinear_equilibrium, sample_patients
-from armctl.batch import (
-    _Eig,
-    _phi_blocks_expm,
+from armctl.integrators import (
+    DIVERGENCE_LIMITS,
     batch_equilibrium,
     batch_jacobian,
+    etd_phi_functions,
     simulate_linear_batch,
     simulate_nonlinear_batch,
 )
+from armctl.kernels import numba_available
 from armctl.linear import linear_matrices
 from armctl.model import equilibrium
 from armctl.nonlinear import accelerations
@@ -88,12 +91,17 @@ def test_rest_stays_at_rest(sample):
     assert r.status.tolist() == ["ok"] * len(sample)
 
 
+BACKENDS = ["numpy", pytest.param("numba", marks=pytest.mark.skipif(
+    not numba_available(), reason="numba not installed (optional extra armctl[fast])"))]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("kw", [dict(), dict(stride=3), dict(stride=1, substeps=2)])
-def test_accuracy_against_tight_lsoda_solve(sample, tight, kw):
+def test_accuracy_against_tight_lsoda_solve(sample, tight, kw, backend):
     # The excitation is removed at t = 0: the arm leaves its z0 equilibrium.
     x0 = initial_states(sample)
     n = len(sample)
-    r = simulate_nonlinear_batch(sample.prm, x0, T_GRID, torque_fn(n), **kw)
+    r = simulate_nonlinear_batch(sample.prm, x0, T_GRID, torque_fn(n), backend=backend, **kw)
     for i, y in tight.items():
         err = np.abs(r.states[i] - y)
         assert err[:5].max() < 1e-6          # displacements [m, rad]
@@ -126,8 +134,8 @@ def test_eig_and_expm_phi_functions_agree_with_definition(sample):
     A = batch_jacobian(sample.prm, x0.T)
     Ab = np.moveaxis(A, 2, 0)
     h = 4e-3
-    eig = _Eig(Ab).blocks(h)
-    exp = _phi_blocks_expm(Ab, h)
+    eig = etd_phi_functions(Ab, h, method="eig")
+    exp = etd_phi_functions(Ab, h, method="expm")
     # Independent: e^X from scipy, φ1(X)B = X⁻¹(e^X − I)B, φ2 = X⁻¹(φ1 − I), φ3 = X⁻¹(φ2 − I/2).
     B = np.vstack([np.zeros((5, 5)), np.eye(5)])
     for i in range(len(sample)):
@@ -190,11 +198,66 @@ def test_linear_batch_matches_forced_response(sample):
     (dict(torque=lambda t: np.full(t.shape, np.nan)), "non-finite"),
     (dict(torque=np.ones((2, 2))), "torque"),
     (dict(method="rk4"), "method"),
+    (dict(backend="fortran"), "backend"),
     (dict(bounds=(1, 1, 1)), "bounds"),
 ])
 def test_bad_input(sample, kw, match):
-    args = dict(prm=sample.prm, initial_state=initial_states(sample), timepts=T_GRID[:11],
+    args = dict(params=sample.prm, initial_state=initial_states(sample), timepts=T_GRID[:11],
                 torque=0.0)
     args.update(kw)
     with pytest.raises(ValueError, match=match):
         simulate_nonlinear_batch(**args)
+
+
+@pytest.mark.parametrize("shape", [(1000,), (5, 11), (11, 6), (6, 1)])
+def test_linear_batch_rejects_a_torque_of_the_wrong_length(sample, shape):
+    # Issue 10: the message names the argument and both shapes.
+    n = len(sample)
+    A = np.stack([linear_matrices(q)[0] for q in sample.patients])
+    B = np.stack([linear_matrices(q)[1][:, 0] for q in sample.patients])
+    with pytest.raises(ValueError, match=r"torque must have shape \(6, 11\) or \(11,\).*got "
+                       + re.escape(f"shape {shape}")):
+        simulate_linear_batch(A, B, np.zeros((n, 10)), T_GRID[:11], np.zeros(shape))
+
+
+def test_phi_functions_across_the_series_cut_off():
+    # φk(z) for real and complex z on both sides of the series/closed-form split,
+    # against 40-digit mpmath sums of the defining series φk(z) = Σ z^j / (j + k)!.
+    mpmath = pytest.importorskip("mpmath")
+    mpmath.mp.dps = 40
+    zs = np.array([1e-6, -0.05, 0.3 - 0.2j, -0.999, -1.001, 0.7 + 0.72j, -3.0 + 4.0j, -30.0,
+                   2.5, -0.999j])
+    # Diagonal test matrices: A = diag(λ) with hλ = z gives φk(hA)B = diag(φk(z)) on the
+    # lower rows, so the public function returns the scalar φ-values. Complex pairs use
+    # the real 2x2 block [[a, b], [-b, a]], whose φ-functions are known from φk(a ± ib).
+    h = 1.0
+    for z in zs:
+        A = np.zeros((10, 10))
+        A[5:, 5:] = np.diag([z.real] * 5)
+        if z.imag != 0:
+            A[5, 6], A[6, 5] = z.imag, -z.imag
+        _, *phis = etd_phi_functions(A[None], h)
+        for k, got in enumerate(phis, start=1):
+            zm = mpmath.mpc(z.real, z.imag)
+            ref = complex(mpmath.nsum(lambda j, k=k, zm=zm: zm**j / mpmath.factorial(j + k),
+                                      [0, mpmath.inf]))
+            # Real part on the diagonal; for the 2x2 block [[a, b], [-b, a]] the
+            # off-diagonal entry is Im φk(a + ib).
+            assert abs(got[0][5, 0] - ref.real) <= 2e-15 * abs(ref), (z, k)
+            if z.imag != 0:
+                assert abs(got[0][5, 1] - ref.imag) <= 2e-15 * abs(ref), (z, k)
+
+
+def test_deprecated_names_still_work(sample):
+    import armctl.batch
+    import armctl.integrators
+
+    with pytest.warns(DeprecationWarning, match="DIVERGENCE_LIMITS"):
+        assert armctl.integrators.DEFAULT_BOUNDS == DIVERGENCE_LIMITS
+    assert armctl.batch.DEFAULT_BOUNDS == DIVERGENCE_LIMITS
+    assert armctl.batch.simulate_nonlinear_batch is simulate_nonlinear_batch
+    with pytest.warns(DeprecationWarning, match="params="):
+        q = batch_equilibrium(prm=sample.prm, z0=sample.z0)
+    assert np.array_equal(q, batch_equilibrium(sample.prm, z0=sample.z0))
+    with pytest.raises(TypeError, match="both"):
+        batch_equilibrium(sample.prm, prm=sample.prm)

@@ -1,0 +1,352 @@
+"""numba versions of the kernels of :mod:`armctl.kernels` (imported only when numba is).
+
+Not public: call the wrappers in :mod:`armctl.kernels`. Every inner function
+is compiled with ``cache=True``; each outer loop exists twice, serial and
+parallel over patients (``prange``), with the same per-patient code, so the
+two give bit-identical results.
+"""
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = ["KERNELS"]
+
+_jit = numba.njit(cache=True, error_model="numpy")
+_pjit = numba.njit(cache=True, error_model="numpy", parallel=True)
+
+@_jit
+def _acc_minus_linear(x, P, z0, T, Alow, out):
+    """``out = accelerations(x) − Alow @ x`` for one patient (eq. 3.43, ż0 = 0).
+
+    The operations follow :func:`armctl.nonlinear.generalized_forces` and
+    :func:`armctl.nonlinear.accelerations` term by term.
+    """
+    m1, m2, m3 = P[0], P[1], P[2]
+    k1, k2, k3, k4, k5, kt = P[3], P[4], P[5], P[6], P[7], P[8]
+    c1, c2, c3, c4, c5, ct = P[9], P[10], P[11], P[12], P[13], P[14]
+    L, Lg, J, thn, g = P[15], P[16], P[17], P[18], P[19]
+    z1, z2, z3, y1, th = x[0], x[1], x[2], x[3], x[4]
+    v1, v2, v3, w1, om = x[5], x[6], x[7], x[8], x[9]
+    phi = th + thn
+    s = math.sin(phi)
+    c = math.cos(phi)
+    z4 = z3 + L * c
+    y2 = y1 + L * s
+    z4d = v3 - L * om * s
+    y2d = w1 + L * om * c
+    f12 = c2 * (v2 - v1) + k2 * (z2 - z1)
+    f23 = c3 * (v3 - v2) + k3 * (z3 - z2)
+    Q0 = f12 - c1 * v1 - k1 * (z1 - z0)
+    Q1 = f23 - f12
+    mLom2 = m3 * Lg * om * om
+    Q2 = mLom2 * c - f23 - c4 * z4d - k4 * z4
+    Q3 = mLom2 * s - c5 * y2d - k5 * y2 - m3 * g
+    Q4 = -(ct * om - L * s * (c4 * z4d + k4 * z4) + L * c * (c5 * y2d + k5 * y2)
+           + kt * (th + thn) + m3 * g * Lg * c)
+    Lgs = Lg * s
+    Lgc = Lg * c
+    thdd = (Q4 + T + Lgs * Q2 - Lgc * Q3) / J
+    out[0] = Q0 / m1
+    out[1] = Q1 / m2
+    out[2] = Q2 / m3 + Lgs * thdd
+    out[3] = Q3 / m3 - Lgc * thdd
+    out[4] = thdd
+    for r in range(5):
+        acc = 0.0
+        for j in range(10):
+            acc += Alow[r, j] * x[j]
+        out[r] -= acc
+
+
+@_jit
+def _patient_etdrk4(i, P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride, substeps,
+                    nsteps, out, when):
+    """Integrate patient i; write ``out[i]`` (nout, nt) and ``when[i]``; True if diverged."""
+    nt = out.shape[2]
+    nout = out.shape[1]
+    nint = nt - 1
+    x = np.empty(10)
+    for r in range(10):
+        x[r] = x0[i, r]
+    Nu = np.empty(5)
+    Na = np.empty(5)
+    Nb = np.empty(5)
+    Nc = np.empty(5)
+    Eu = np.empty(10)
+    a = np.empty(10)
+    b = np.empty(10)
+    cc = np.empty(10)
+    v = np.empty(25)
+    xn = np.empty(10)
+    Pi = P[i]
+    zi = z0[i]
+    Ai = Alow[i]
+    E = eX2[i]
+    Ph = p1h[i]
+    G = Gend[i]
+    # Initial sample: the same check as every other.
+    first = -1
+    finite = True
+    for r in range(10):
+        if not math.isfinite(x[r]):
+            finite = False
+    if not finite:
+        first = 0
+    else:
+        for r in range(5):
+            if abs(x[r]) > bounds[r]:
+                first = 0
+    if first < 0:
+        for r in range(nout):
+            out[i, r, 0] = x[r]
+    j = 0
+    step = 0
+    while first < 0 and step < nsteps:
+        k = 2 * step
+        _acc_minus_linear(x, Pi, zi, T[i, k], Ai, Nu)
+        for r in range(10):
+            s1 = 0.0
+            for q in range(10):
+                s1 += E[r, q] * x[q]
+            Eu[r] = s1
+            s2 = 0.0
+            for q in range(5):
+                s2 += Ph[r, q] * Nu[q]
+            a[r] = s1 + s2
+        _acc_minus_linear(a, Pi, zi, T[i, k + 1], Ai, Na)
+        for r in range(10):
+            s2 = 0.0
+            for q in range(5):
+                s2 += Ph[r, q] * Na[q]
+            b[r] = Eu[r] + s2
+        _acc_minus_linear(b, Pi, zi, T[i, k + 1], Ai, Nb)
+        for r in range(10):
+            s1 = 0.0
+            for q in range(10):
+                s1 += E[r, q] * a[q]
+            s2 = 0.0
+            for q in range(5):
+                s2 += Ph[r, q] * (2.0 * Nb[q] - Nu[q])
+            cc[r] = s1 + s2
+        _acc_minus_linear(cc, Pi, zi, T[i, k + 2], Ai, Nc)
+        for r in range(10):
+            v[r] = x[r]
+        for r in range(5):
+            v[10 + r] = Nu[r]
+            v[15 + r] = Na[r] + Nb[r]
+            v[20 + r] = Nc[r]
+        for r in range(10):
+            s1 = 0.0
+            for q in range(25):
+                s1 += G[r, q] * v[q]
+            xn[r] = s1
+        end_finite = True
+        for r in range(10):
+            if not math.isfinite(xn[r]):
+                end_finite = False
+        if substeps > 1:
+            if (step + 1) % substeps == 0:
+                j += 1
+                bad = not end_finite
+                if not bad:
+                    for r in range(5):
+                        if abs(xn[r]) > bounds[r]:
+                            bad = True
+                if bad:
+                    first = j
+                else:
+                    for r in range(nout):
+                        out[i, r, j] = xn[r]
+        else:
+            m = min(stride, nint - j)
+            for sidx in range(m):
+                jj = j + 1 + sidx
+                if sidx == stride - 1:
+                    for r in range(nout):
+                        out[i, r, jj] = xn[r]
+                else:
+                    Gs = Gd[i, sidx]
+                    for r in range(nout):
+                        s1 = 0.0
+                        for q in range(25):
+                            s1 += Gs[r, q] * v[q]
+                        out[i, r, jj] = s1
+                bad = sidx == m - 1 and not end_finite
+                for r in range(5):
+                    y = out[i, r, jj]
+                    if not math.isfinite(y) or abs(y) > bounds[r]:
+                        bad = True
+                if bad:
+                    first = jj
+                    break
+            j += m
+        for r in range(10):
+            x[r] = xn[r]
+        step += 1
+    if first >= 0:
+        when[i] = t[first]
+        for jj in range(first, nt):
+            for r in range(nout):
+                out[i, r, jj] = np.nan
+        return True
+    return False
+
+
+
+
+
+@_jit
+def _row5_pair(Pn, P, q, qd, qdd, applied, needed):
+    """Row-5 torques of eq. (3.43) along (q, q̇, q̈) for the nominal and the patient params."""
+    nt = q.shape[1]
+    for k in range(nt):
+        z3, y1, th = q[2, k], q[3, k], q[4, k]
+        v3, w1, om = qd[2, k], qd[3, k], qd[4, k]
+        a3, a4, a5 = qdd[2, k], qdd[3, k], qdd[4, k]
+        for which in range(2):
+            R = Pn if which == 0 else P
+            m3, k4, k5, kt = R[2], R[6], R[7], R[8]
+            c4, c5, ct = R[12], R[13], R[14]
+            L, Lg, J, thn, g = R[15], R[16], R[17], R[18], R[19]
+            phi = th + thn
+            s = math.sin(phi)
+            c = math.cos(phi)
+            z4 = z3 + L * c
+            y2 = y1 + L * s
+            z4d = v3 - L * om * s
+            y2d = w1 + L * om * c
+            am = m3 * Lg
+            inertial = am * (c * a4 - s * a3) + (J + am * Lg) * a5
+            f5 = -(ct * om - L * s * (c4 * z4d + k4 * z4) + L * c * (c5 * y2d + k5 * y2)
+                   + kt * (th + thn) + m3 * g * Lg * c)
+            if which == 0:
+                applied[k] = inertial - f5
+            else:
+                needed[k] = inertial - f5
+
+
+
+
+
+@_jit
+def _settle_over(e, t, band):
+    """Settling time [s] and overshoot [%] of one signal (see error_statistics)."""
+    nt = e.shape[0]
+    ef = e[nt - 1]
+    peak = 0.0
+    kpk = 0
+    dk = 0.0
+    for k in range(nt):
+        d = e[k] - ef
+        ad = abs(d)
+        if ad > peak:
+            peak = ad
+            kpk = k
+            dk = d
+    # settling: last index outside band*peak (the final sample never is)
+    lim = band * peak
+    last = -1
+    for k in range(nt - 2, -1, -1):
+        if abs(e[k] - ef) > lim:
+            last = k
+            break
+    if last < 0:
+        ts = t[0]
+    else:
+        ts = t[min(last + 1, nt - 1)]
+    if peak > 0:
+        sg = 1.0 if dk > 0 else -1.0
+        cross = 0.0
+        for k in range(kpk, nt):
+            y = -sg * (e[k] - ef)
+            if y > cross:
+                cross = y
+        ov = 100.0 * cross / peak
+    else:
+        ov = 0.0
+    return ts, ov
+
+
+@_jit
+def _stats_patient(sim, ref, terr, t, band, final, settle, over, peak_err):
+    nt = sim.shape[1]
+    e = np.empty(nt)
+    for r in range(5):
+        mx = 0.0
+        for k in range(nt):
+            e[k] = sim[r, k] - ref[r, k]
+            if abs(e[k]) > mx:
+                mx = abs(e[k])
+        final[r] = e[nt - 1]
+        peak_err[r] = mx
+        settle[r], over[r] = _settle_over(e, t, band)
+    mx = 0.0
+    for k in range(nt):
+        if abs(terr[k]) > mx:
+            mx = abs(terr[k])
+    final[5] = terr[nt - 1]
+    peak_err[5] = mx
+    settle[5], over[5] = _settle_over(terr, t, band)
+
+
+@_jit
+def _etdrk4_all_serial(P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride,
+                       substeps, nsteps, out, when, bad):
+    n = x0.shape[0]
+    for i in range(n):
+        bad[i] = _patient_etdrk4(i, P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride,
+                                 substeps, nsteps, out, when)
+
+
+@_pjit
+def _etdrk4_all_parallel(P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride,
+                         substeps, nsteps, out, when, bad):
+    n = x0.shape[0]
+    for i in numba.prange(n):
+        bad[i] = _patient_etdrk4(i, P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride,
+                                 substeps, nsteps, out, when)
+
+
+@_jit
+def _row5_all_serial(Pn, P, q, qd, qdd, applied, needed):
+    n = q.shape[0]
+    for i in range(n):
+        _row5_pair(Pn, P[i], q[i], qd[i], qdd[i], applied[i], needed[i])
+
+
+@_pjit
+def _row5_all_parallel(Pn, P, q, qd, qdd, applied, needed):
+    n = q.shape[0]
+    for i in numba.prange(n):
+        _row5_pair(Pn, P[i], q[i], qd[i], qdd[i], applied[i], needed[i])
+
+
+@_jit
+def _stats_all_serial(sim, ref, terr, t, band, ok, final, settle, over, peak_err):
+    n = sim.shape[0]
+    for i in range(n):
+        if ok[i]:
+            _stats_patient(sim[i], ref[i], terr[i], t, band, final[i], settle[i], over[i],
+                           peak_err[i])
+
+
+@_pjit
+def _stats_all_parallel(sim, ref, terr, t, band, ok, final, settle, over, peak_err):
+    n = sim.shape[0]
+    for i in numba.prange(n):
+        if ok[i]:
+            _stats_patient(sim[i], ref[i], terr[i], t, band, final[i], settle[i], over[i],
+                           peak_err[i])
+
+
+#: ``{(name, parallel): dispatcher}``
+KERNELS = {
+    ("etdrk4", False): _etdrk4_all_serial,
+    ("etdrk4", True): _etdrk4_all_parallel,
+    ("row5", False): _row5_all_serial,
+    ("row5", True): _row5_all_parallel,
+    ("stats", False): _stats_all_serial,
+    ("stats", True): _stats_all_parallel,
+}

@@ -1,0 +1,829 @@
+"""Batched simulation of many patients at once (the Monte Carlo engine).
+
+The patient axis is a batch dimension: one vectorised right-hand side,
+:func:`armctl.nonlinear.accelerations` with parameter arrays of shape (n,),
+advances a whole chunk of patients together. There is no Python loop over
+patients anywhere in a time step.
+
+Nonlinear model — exponential Runge–Kutta (ETDRK4)
+    The arm is stiff: at Table 5.2's parameters the fastest eigenvalue of the
+    linearisation is real, about −6600 1/s (the elbow-rate mode, damping
+    ``ct + c5 L² cos²θ̃ + …`` over the small Schur inertia J), and the
+    oscillatory modes reach ~100 Hz. An explicit Runge–Kutta method is held
+    by stability to h ≲ 5·10⁻⁴ s. Instead each patient's equations are split
+    as ``ẋ = A_i x + N_i(x, t)`` with ``A_i`` the Jacobian of that patient's
+    nonlinear model at its initial state; the stiff linear part is
+    integrated exactly through matrix exponentials (computed once per chunk,
+    batched), the small remainder ``N_i = f_i − A_i x`` (which carries the
+    nonlinearity and the torque) by the fourth-order exponential Runge–Kutta
+    method of Cox & Matthews [1]_. The torque is a callable evaluated at the
+    exact stage times, not interpolated. The step is fixed and lands on the
+    output grid (``h = dt / substeps``); its accuracy is verified against
+    tight-tolerance solves in ``tests/test_batch.py``.
+
+Backends
+    ``backend="numpy"`` runs the steps as batched numpy expressions (patients
+    on the last axis); ``backend="numba"`` runs the same method, patient by
+    patient and in parallel threads, in the compiled kernel of
+    :mod:`armctl.kernels` (optional extra ``armctl[fast]``), which evaluates
+    the accelerations inline. ``"auto"`` (the default) is numba when it is
+    importable. The coefficients (Jacobians, φ-functions) are the same numpy
+    code for both, and the two agree to 1e-12 (``tests/test_kernels.py``).
+
+Linear model — exact discretization
+    ``x_{k+1} = Φ x_k + Γ₁ u_k + Γ₂ (u_{k+1} − u_k)/h`` (first-order hold),
+    exact for a torque that is linear between samples, the same convention
+    as :func:`control.forced_response`.
+
+References
+----------
+.. [1] S. M. Cox and P. C. Matthews, "Exponential time differencing for
+   stiff systems", J. Comput. Phys. 176 (2002) 430–455.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import warnings
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import kernels
+from .nonlinear import accelerations, generalized_forces
+
+__all__ = [
+    "BatchResult",
+    "DIVERGENCE_LIMITS",
+    "batch_equilibrium",
+    "batch_jacobian",
+    "etd_phi_functions",
+    "simulate_nonlinear_batch",
+    "simulate_linear_batch",
+]
+
+#: Divergence limits of the absolute displacements ``[z1, z2, z3, y1, theta]``
+#: [m, m, m, m, rad]; a patient whose state leaves them (or becomes NaN) is
+#: flagged ``"diverged"``. One metre is more than three arm lengths; the
+#: elbow angle must stay within ±π/2 of θ̃.
+DIVERGENCE_LIMITS: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, math.pi / 2)
+
+_DEPRECATED = {"DEFAULT_BOUNDS": "DIVERGENCE_LIMITS"}
+
+
+def __getattr__(name):
+    if name in _DEPRECATED:
+        new = _DEPRECATED[name]
+        warnings.warn(f"armctl.integrators.{name} is deprecated; use {new}",
+                      DeprecationWarning, stacklevel=2)
+        return globals()[new]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _renamed_prm(func):
+    """Accept the old keyword ``prm=`` for ``params=`` with a DeprecationWarning."""
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        if "prm" in kwargs:
+            if "params" in kwargs or args:
+                raise TypeError(f"{func.__name__}() got both 'params' and the deprecated "
+                                "'prm'")
+            warnings.warn(f"{func.__name__}(prm=...) is deprecated; use params=",
+                          DeprecationWarning, stacklevel=2)
+            kwargs["params"] = kwargs.pop("prm")
+        return func(*args, **kwargs)
+    return wrapper
+
+
+@dataclass
+class BatchResult:
+    """States of a batch of patients on the output grid.
+
+    Attributes
+    ----------
+    time : numpy.ndarray, shape (nt,)
+        Output times [s].
+    states : numpy.ndarray, shape (n, 10, nt)
+        Absolute ``[z1, z2, z3, y1, theta, z1_dot, ..., theta_dot]``
+        [m, rad, m/s, rad/s]; NaN after a patient diverged.
+    status : numpy.ndarray of str, shape (n,)
+        ``"ok"`` or ``"diverged"``.
+    diverged_at : numpy.ndarray, shape (n,)
+        Time of the first output sample out of bounds [s] (NaN if ok).
+    method : str
+        Integration method.
+    step : float
+        Internal step [s].
+    """
+
+    time: np.ndarray
+    states: np.ndarray
+    status: np.ndarray
+    diverged_at: np.ndarray
+    method: str
+    step: float
+
+    @property
+    def positions(self) -> np.ndarray:
+        """Displacements ``(n, 5, nt)`` [m, rad]."""
+        return self.states[:, :5]
+
+
+# -- helpers -------------------------------------------------------------------
+def _as_params(params) -> dict:
+    if hasattr(params, "to_dict") and not isinstance(params, Mapping):
+        params = params.to_dict()
+    if not isinstance(params, Mapping):
+        raise TypeError(f"params must be a mapping of parameter arrays, got "
+                        f"{type(params).__name__}")
+    return {k: np.asarray(v, dtype=float) for k, v in params.items()}
+
+
+def _batch_size(params, *arrays) -> int:
+    shapes = [np.shape(v) for v in params.values()] + [np.shape(a) for a in arrays]
+    try:
+        shape = np.broadcast_shapes(*shapes)
+    except ValueError:
+        raise ValueError(f"parameter and input shapes do not broadcast: {shapes}") from None
+    if len(shape) > 1:
+        raise ValueError(f"batch arrays must be 0-d or 1-d (n,), got shape {shape}")
+    return shape[0] if shape else 1
+
+
+def _uniform_grid(timepts) -> tuple[np.ndarray, float]:
+    t = np.asarray(timepts, dtype=float)
+    if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)):
+        raise ValueError(f"timepts must be a finite 1-D array of >= 2 times [s], got shape "
+                         f"{t.shape}")
+    dt = (t[-1] - t[0]) / (t.size - 1)
+    if dt <= 0 or np.max(np.abs(np.diff(t) - dt)) > 1e-9 * max(1.0, abs(t[-1])):
+        raise ValueError("timepts must be increasing and uniformly spaced")
+    return t, dt
+
+
+def _torque_function(torque, n) -> Callable:
+    """Normalise ``torque`` to ``f(times (m,)) -> (n, m)`` [N·m]."""
+    if callable(torque):
+        def f(times):
+            out = np.asarray(torque(times), dtype=float)
+            try:
+                return np.broadcast_to(out, (n, times.size))
+            except ValueError:
+                raise ValueError(f"torque(t) must return shape ({n}, {times.size}) or "
+                                 f"({times.size},), got {out.shape}") from None
+        return f
+    T = np.asarray(torque, dtype=float)
+    if T.ndim > 1 or (T.ndim == 1 and T.size not in (1, n)):
+        raise ValueError(f"a constant torque must be a scalar or shape ({n},) [N·m], got "
+                         f"shape {T.shape}; pass a callable for a time-varying torque")
+    if not np.all(np.isfinite(T)):
+        raise ValueError(f"torque must be finite, got {torque!r}")
+    Tn = np.broadcast_to(T.reshape(-1) if T.ndim else T, (n,))
+    return lambda times: np.broadcast_to(Tn[:, None], (n, times.size))
+
+
+def _matvec(M, v):
+    """Batched ``M_n @ v_n`` with patients on the last axis: (i, j, n), (j, n) -> (i, n)."""
+    return np.einsum("ijn,jn->in", M, v)
+
+
+# -- statics and linearisation --------------------------------------------------
+@_renamed_prm
+def batch_equilibrium(params, z0=0.0, torque=0.0, *, tol: float = 1e-12,
+                      maxiter: int = 30) -> np.ndarray:
+    """Static equilibria of the nonlinear model for a batch of patients.
+
+    Parameters
+    ----------
+    params : mapping
+        Parameters ``{name: array (n,) or scalar}``.
+    z0 : float or array_like (n,), default 0
+        Constant hand excitation [m].
+    torque : float or array_like (n,), default 0
+        Constant elbow torque [N·m].
+    tol : float, default 1e-12
+        Convergence tolerance on the Newton step [m, rad].
+    maxiter : int, default 30
+        Maximum Newton iterations.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, 5)
+        ``[z1, z2, z3, y1, theta]`` [m, rad] solving eq. (3.43) with
+        q̇ = q̈ = 0.
+
+    Raises
+    ------
+    RuntimeError
+        If Newton's method does not converge for every patient.
+
+    Notes
+    -----
+    Batched Newton iteration from q = 0 with a central-difference Jacobian
+    of :func:`armctl.nonlinear.generalized_forces` (the residual is linear in
+    z1..y1, so it converges in a few steps). Agrees with
+    :func:`armctl.nonlinear_equilibrium` (tested).
+    """
+    P = _as_params(params)
+    z0 = np.asarray(z0, dtype=float)
+    torque = np.asarray(torque, dtype=float)
+    if not (np.all(np.isfinite(z0)) and np.all(np.isfinite(torque))):
+        raise ValueError("z0 and torque must be finite")
+    n = _batch_size(P, z0, torque)
+    zeros = np.zeros((5, n))
+
+    def residual(q):
+        Q = generalized_forces(q, zeros, P, z0=z0)
+        Q[4] = Q[4] + torque
+        return Q
+
+    q = np.zeros((5, n))
+    h = 1e-7
+    for _ in range(maxiter):
+        R = residual(q)
+        J = np.empty((n, 5, 5))
+        for j in range(5):
+            dq = np.zeros((5, 1))
+            dq[j] = h
+            J[:, :, j] = ((residual(q + dq) - residual(q - dq)) / (2 * h)).T
+        step = np.linalg.solve(J, -R.T[:, :, None])[:, :, 0].T
+        q = q + step
+        if np.max(np.abs(step)) < tol:
+            break
+    else:
+        raise RuntimeError(f"batched equilibrium did not converge in {maxiter} iterations "
+                           f"(last step {np.max(np.abs(step)):.3g})")
+    return q.T
+
+
+@_renamed_prm
+def batch_jacobian(params, x, torque=0.0, z0=0.0, h: float = 1e-7) -> np.ndarray:
+    """Jacobian of the nonlinear state equations for a batch of patients.
+
+    Parameters
+    ----------
+    params : mapping
+        Parameters ``{name: array (n,)}``.
+    x : array_like, shape (10, n)
+        States [m, rad, m/s, rad/s] (patients on the last axis).
+    torque, z0 : float or array_like (n,)
+        Elbow torque [N·m] and hand excitation [m] held fixed.
+    h : float, default 1e-7
+        Central-difference step [m, rad, m/s, rad/s].
+
+    Returns
+    -------
+    numpy.ndarray, shape (10, 10, n)
+        ``∂ẋ/∂x``; the upper half is exactly ``[0, I]``.
+    """
+    P = _as_params(params)
+    x = np.asarray(x, dtype=float)
+    n = x.shape[1]
+    A = np.zeros((10, 10, n))
+    A[np.arange(5), np.arange(5, 10)] = 1.0
+    for j in range(10):
+        dx = np.zeros((10, 1))
+        dx[j] = h
+        xp, xm = x + dx, x - dx
+        fp = accelerations(xp[:5], xp[5:], P, z0=z0, torque=torque)
+        fm = accelerations(xm[:5], xm[5:], P, z0=z0, torque=torque)
+        A[5:, j] = (fp - fm) / (2 * h)
+    return A
+
+
+#: φ-functions of |z| below this are summed as a Taylor series, above it by the
+#: closed form ``φ1 = (e^z − 1)/z``, ``φ2 = (φ1 − 1)/z``, ``φ3 = (φ2 − ½)/z``.
+#: The closed form loses about ``6 ε / |z|²`` relative in φ3 to cancellation
+#: (≤ 1.4e-15 for |z| ≥ 1); the series, cut after :data:`_PHI_TERMS` terms, has
+#: a truncation error below ``|z|^K / (K + 3)! ≈ 2e-20`` for |z| < 1.
+_PHI_SERIES_RADIUS = 1.0
+_PHI_TERMS = 20
+
+
+def _phi_scalar(z):
+    """``φ1, φ2, φ3`` of a complex array, accurate to ~1e-15 relative for every z.
+
+    ``φk(z) = Σ_j z^j / (j + k)!``; see :data:`_PHI_SERIES_RADIUS` for the split
+    between the series and the closed form.
+    """
+    small = np.abs(z) < _PHI_SERIES_RADIUS
+    zs = np.where(small, 1.0, z)
+    p1 = np.expm1(zs) / zs
+    p2 = (p1 - 1.0) / zs
+    p3 = (p2 - 0.5) / zs
+    if small.any():
+        zz = z[small]
+        for k, big in ((1, p1), (2, p2), (3, p3)):
+            ser = np.zeros_like(zz)
+            term = np.full_like(zz, 1.0 / math.factorial(k))
+            for j in range(_PHI_TERMS):
+                ser = ser + term
+                term = term * zz / (j + k + 1)
+            big[small] = ser
+    return p1, p2, p3
+
+
+def _expm_taylor(W, theta=0.25, degree=12):
+    """Batched matrix exponential by scaling and squaring of a Taylor polynomial.
+
+    Parameters
+    ----------
+    W : numpy.ndarray, shape (..., m, m)
+        Stack of matrices.
+    theta : float, default 0.25
+        Scaling target: ``W / 2^s`` has ∞-norm ≤ θ (one ``s`` for the whole
+        stack, from its largest norm).
+    degree : int, default 12
+        Degree of the Taylor polynomial (Horner form).
+
+    Returns
+    -------
+    numpy.ndarray, shape (..., m, m)
+
+    Notes
+    -----
+    With ``‖X‖ ≤ 0.25`` the Taylor remainder after degree 12 is below
+    ``0.25¹³ / 13! ≈ 2.4e-18``, under double-precision rounding; the ``s``
+    squarings then amplify rounding by ~2ˢ as in any scaling-and-squaring
+    method (Higham 2005). Why not ``scipy.linalg.expm``: its Padé method
+    picks a degree and scaling per matrix and works matrix by matrix, while
+    here the whole (n, m, m) stack goes through ~12 + s batched ``matmul``
+    calls. On 1000 batched 25 × 25 augmented ETDRK4 matrices (h = 4 ms) this
+    takes 0.04 s against 1.07 s for ``scipy.linalg.expm`` on the same stack,
+    agreeing to 1.6e-12 relative (measured by the benchmark,
+    docs/performance.md).
+    """
+    norm = float(np.max(np.sum(np.abs(W), axis=-1)))
+    s = max(0, math.ceil(math.log2(norm / theta))) if norm > 0 else 0
+    X = W / 2.0**s
+    eye = np.eye(W.shape[-1])
+    R = eye + X / degree
+    for k in range(degree - 1, 0, -1):
+        R = eye + (X @ R) / k
+    for _ in range(s):
+        R = R @ R
+    return R
+
+
+def _phi_blocks_expm(Ab, X_scale):
+    """``[e^Y, φ1(Y)B, φ2(Y)B, φ3(Y)B]`` for ``Y = X_scale·A`` by ``expm``.
+
+    First block row of ``expm([[Y, B, 0, 0], [0, 0, I, 0], [0, 0, 0, I], [0]])``
+    with ``B = [0; I5]`` (Saad's augmented-matrix identity).
+    """
+    n = Ab.shape[0]
+    W = np.zeros((n, 25, 25))
+    W[:, :10, :10] = X_scale * Ab
+    W[:, 5:10, 10:15] = np.eye(5)
+    W[:, 10:15, 15:20] = np.eye(5)
+    W[:, 15:20, 20:25] = np.eye(5)
+    E = _expm_taylor(W)
+    return E[:, :10, :10], E[:, :10, 10:15], E[:, :10, 15:20], E[:, :10, 20:25]
+
+
+def _etd_weights(th, p1, p2, p3, h):
+    """ETDRK4 weights at the fraction θ of the step, from φ-values (any shape).
+
+    Exact integral of ``e^{(θh−s)A}`` against the quadratic through N_u (s = 0),
+    (N_a + N_b)/2 (s = h/2) and N_c (s = h): Cox & Matthews at θ = 1.
+    """
+    w1 = h * (th * p1 - 3 * th**2 * p2 + 4 * th**3 * p3)
+    w2 = h * (2 * th**2 * p2 - 4 * th**3 * p3)
+    w3 = h * (4 * th**3 * p3 - th**2 * p2)
+    return w1, w2, w3
+
+
+def etd_phi_functions(A, h, method: str = "eig"):
+    """Matrix exponential and φ-functions of ``hA`` for a batch of matrices.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, 10, 10)
+        State matrices of the arm (:func:`batch_jacobian`, patients first)
+        [1/s, 1/s²].
+    h : float
+        Step [s].
+    method : {"eig", "expm"}, default "eig"
+        Eigendecomposition of each A, or scaling and squaring of the augmented
+        matrix (the two paths of :func:`simulate_nonlinear_batch`).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``e^{hA}`` (n, 10, 10) and ``φk(hA) B`` (n, 10, 5) for k = 1, 2, 3 with
+        ``B = [0; I5]`` (the torque and the nonlinear remainder act on the
+        acceleration rows only); ``φ1(X) = X⁻¹(e^X − I)``,
+        ``φ2(X) = X⁻¹(φ1(X) − I)``, ``φ3(X) = X⁻¹(φ2(X) − I/2)``.
+    """
+    Ab = np.asarray(A, dtype=float)
+    if Ab.ndim != 3 or Ab.shape[1:] != (10, 10):
+        raise ValueError(f"A must have shape (n, 10, 10), got {Ab.shape}")
+    if method == "expm":
+        return _phi_blocks_expm(Ab, h)
+    if method != "eig":
+        raise ValueError(f"method must be 'eig' or 'expm', got {method!r}")
+    lam, V = np.linalg.eig(Ab)
+    Vi = np.linalg.inv(V)
+    z = h * lam
+    e = ((V * np.exp(z)[:, None, :]) @ Vi).real
+    return (e,) + tuple(((V * p[:, None, :]) @ Vi[:, :, 5:]).real for p in _phi_scalar(z))
+
+
+def _etd_coefficients(Ab, h, stride=1, nout=10, method="auto"):
+    """Propagators of ETDRK4 for the step h, batched, patients first.
+
+    Parameters
+    ----------
+    Ab : numpy.ndarray, shape (n, 10, 10)
+        Linear parts A_i [1/s, 1/s²].
+    h : float
+        Step [s].
+    stride : int
+        Dense-output fractions θ = j/stride, j = 1..stride.
+    nout : int
+        Rows of the dense output that are stored (5: displacements only).
+    method : {"auto", "eig", "expm"}
+        ``"eig"`` diagonalises each A (fast); ``"expm"`` uses scaling and
+        squaring of the augmented matrix; ``"auto"`` uses eig and falls back
+        to expm for patients whose eigenvector matrix has a condition number
+        above 1e8 (rounding in ``V⁻¹`` would then exceed ~1e-8).
+
+    Returns
+    -------
+    eX2 : (n, 10, 10)
+        ``e^{hA/2}``.
+    p1h : (n, 10, 5)
+        ``(h/2) φ1(hA/2) B`` (the stages).
+    Gend : (n, 10, 25)
+        ``u(t + h) = Gend @ [u; N_u; N_a + N_b; N_c]``.
+    Gd : (n, stride, nout, 25)
+        The same for ``u(t + θh)``, θ = j/stride, stored rows only.
+
+    Notes
+    -----
+    Only what the stepping uses is formed: for θ < 1 the ``nout`` stored rows;
+    the weights ``w1, w2, w3`` (:func:`_etd_weights`) are combined on the
+    eigenvalues first, so each costs one product ``V diag(w) V⁻¹B``; at
+    θ = ½ only e and φ1 are needed.
+    """
+    n = Ab.shape[0]
+    thetas = [j / stride for j in range(1, stride + 1)]
+    eX2 = np.empty((n, 10, 10))
+    p1h = np.empty((n, 10, 5))
+    Gend = np.empty((n, 10, 25))
+    Gd = np.empty((n, stride, nout, 25))
+    if method == "expm":
+        bad = np.ones(n, dtype=bool)
+    else:
+        lam, V = np.linalg.eig(Ab)
+        Vi = np.linalg.inv(V)
+        cond = np.linalg.norm(V, axis=(1, 2)) * np.linalg.norm(Vi, axis=(1, 2))
+        bad = (~np.isfinite(cond) | (cond > 1e8)) if method == "auto" else np.zeros(n, bool)
+        ViB = Vi[:, :, 5:]
+
+        def right(diag_e, *diags):
+            # [diag(e) V⁻¹, diag(w1) V⁻¹B, ...] (n, 10, 10 + 5k): one product with V after.
+            return np.concatenate([diag_e[:, :, None] * Vi]
+                                  + [d[:, :, None] * ViB for d in diags], axis=2)
+
+        z = 0.5 * h * lam
+        M = (V @ right(np.exp(z), 0.5 * h * _phi_scalar(z)[0])).real
+        eX2[:], p1h[:] = M[:, :, :10], M[:, :, 10:]
+        for j, th in enumerate(thetas):
+            z = th * h * lam
+            rows = 10 if j == stride - 1 else nout
+            M = (V[:, :rows] @ right(np.exp(z), *_etd_weights(th, *_phi_scalar(z), h))).real
+            if j == stride - 1:
+                Gend[:] = M
+                Gd[:, j] = M[:, :nout]
+            else:
+                Gd[:, j] = M
+    if bad.any():
+        Ah = Ab[bad]
+        e, p1 = _phi_blocks_expm(Ah, 0.5 * h)[:2]
+        eX2[bad], p1h[bad] = e, 0.5 * h * p1
+        for j, th in enumerate(thetas):
+            e, p1, p2, p3 = _phi_blocks_expm(Ah, th * h)
+            M = np.concatenate([e, *_etd_weights(th, p1, p2, p3, h)], axis=2)
+            if j == stride - 1:
+                Gend[bad] = M
+            Gd[bad, j] = M[:, :nout]
+    return eX2, p1h, Gend, Gd
+
+
+def _check_initial(x0, n):
+    x0 = np.asarray(x0, dtype=float)
+    if x0.shape == (10,):
+        x0 = np.broadcast_to(x0, (n, 10))
+    if x0.shape != (n, 10):
+        raise ValueError(f"initial_state must have shape ({n}, 10) or (10,), got {x0.shape}")
+    if not np.all(np.isfinite(x0)):
+        raise ValueError("initial_state must be finite")
+    return np.array(x0.T)
+
+
+def _check_bounds(bounds):
+    b = np.asarray(bounds, dtype=float).reshape(-1)
+    if b.size != 5 or not np.all(b > 0):
+        raise ValueError(f"bounds must be 5 positive numbers [m, m, m, m, rad], got {bounds!r}")
+    return b[:, None]
+
+
+class _Watch:
+    """Tracks which patients left the physical bounds."""
+
+    def check_block(self, qblock, x, times):
+        """Check stored samples ``qblock`` (n, >=5, m) at ``times`` and end state x."""
+        q = qblock[:, :5]
+        with np.errstate(invalid="ignore"):
+            off = self.offset.T[:, :, None] if np.ndim(self.offset) else 0.0
+            badk = (~np.isfinite(q) | (np.abs(q + off) > self.bounds[None])).any(axis=1)
+        badk[:, -1] |= ~np.all(np.isfinite(x), axis=0)
+        new = badk.any(axis=1) & ~self.bad
+        if new.any():
+            first = np.argmax(badk[new], axis=1)
+            self.when[new] = np.asarray(times)[first]
+            self.bad |= new
+        return new
+
+    def __init__(self, n, bounds, offset):
+        self.bounds = bounds
+        self.offset = 0.0 if offset is None else np.asarray(offset, dtype=float).T
+        self.bad = np.zeros(n, dtype=bool)
+        self.when = np.full(n, np.nan)
+
+    def check(self, x, t):
+        q = x[:5]
+        new = ~np.all(np.isfinite(x), axis=0)
+        with np.errstate(invalid="ignore"):
+            new |= np.any(np.abs(q + self.offset) > self.bounds, axis=0)
+        new &= ~self.bad
+        if new.any():
+            self.bad |= new
+            self.when[new] = t
+            x[:, new] = 0.0  # freeze: keep the arithmetic finite for the others
+        return self.bad
+
+
+@_renamed_prm
+def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0.0,
+                             stride: int = 4, substeps: int = 1, bounds=DIVERGENCE_LIMITS,
+                             method: str = "auto", velocities: bool = True,
+                             backend: str = "auto") -> BatchResult:
+    """Simulate the nonlinear arm, eq. (3.43), for a batch of patients at once.
+
+    Parameters
+    ----------
+    params : mapping
+        Parameters ``{name: array (n,) or scalar}`` (see
+        :func:`armctl.patients.stack_parameters`).
+    initial_state : array_like, shape (n, 10) or (10,)
+        Absolute initial states [m, rad, m/s, rad/s] at ``timepts[0]``.
+    timepts : array_like, shape (nt,)
+        Uniformly spaced output times [s].
+    torque : float, array_like (n,) or callable, default 0
+        Elbow torque [N·m]: a constant, or ``torque(t)`` taking an array of
+        times (m,) and returning (n, m) (or (m,) shared by all patients). It
+        is evaluated once, at all the exact stage times of the integrator
+        (which may run up to one step past ``timepts[-1]``).
+    z0 : float or array_like (n,), default 0
+        Constant hand excitation for t >= timepts[0] [m] (ż0 = 0).
+    stride : int, default 4
+        Output intervals per integrator step; the points in between come
+        from the method's exact-in-A continuous extension (h = stride·dt).
+    substeps : int, default 1
+        Integrator steps per output interval (h = dt / substeps); only one of
+        ``stride`` and ``substeps`` may exceed 1.
+    bounds : sequence of 5 floats, default :data:`DIVERGENCE_LIMITS`
+        Limits of ``|z1|, |z2|, |z3|, |y1|`` [m] and ``|theta|`` [rad]; a
+        patient outside them, or with a non-finite state, is flagged
+        ``"diverged"``, and its states are NaN from then on.
+    method : {"auto", "eig", "expm"}, default "auto"
+        How the matrix φ-functions are computed (see
+        :func:`etd_phi_functions`; "auto" is eig with expm for patients whose
+        eigenvectors are ill-conditioned).
+    velocities : bool, default True
+        Store the rates too; with False ``states`` holds the five
+        displacements only (half the memory and dense-output work).
+    backend : {"auto", "numpy", "numba"}, default "auto"
+        Batched numpy steps, or the compiled kernel of :mod:`armctl.kernels`
+        (optional extra ``armctl[fast]``); "auto" is numba when it is
+        importable. Both give the same states to 1e-12.
+
+    Returns
+    -------
+    BatchResult
+
+    Raises
+    ------
+    ValueError
+        For a non-uniform grid, bad shapes, a non-finite torque or state, or
+        an unknown ``method``/``backend``.
+    ImportError
+        For ``backend="numba"`` without numba.
+
+    Notes
+    -----
+    ETDRK4 (Cox & Matthews) on ``ẋ = A_i x + N_i(x, t)``; see the module
+    docstring. Cost per step: four evaluations of the accelerations of
+    eq. (3.43) (:func:`armctl.nonlinear.accelerations`, batched, or inline
+    in the compiled kernel) and a few 10×10 products per patient.
+
+    Examples
+    --------
+    A patient at rest in its equilibrium stays there:
+
+    >>> from armctl import ArmParameters
+    >>> P = ArmParameters.thesis().to_dict()
+    >>> q = batch_equilibrium(P)
+    >>> x0 = np.concatenate([q[0], np.zeros(5)])
+    >>> r = simulate_nonlinear_batch(P, x0, np.linspace(0, 0.1, 101))
+    >>> float(np.max(np.abs(r.positions[0] - q[0][:, None]))) < 1e-12
+    True
+    """
+    P = _as_params(params)
+    t, dt = _uniform_grid(timepts)
+    stride, substeps = int(stride), int(substeps)
+    if stride < 1 or substeps < 1 or (stride > 1 and substeps > 1):
+        raise ValueError(f"stride and substeps must be >= 1 and not both > 1, got "
+                         f"stride={stride!r}, substeps={substeps!r}")
+    if method not in ("auto", "eig", "expm"):
+        raise ValueError(f"method must be 'auto', 'eig' or 'expm', got {method!r}")
+    backend = kernels.resolve_backend(backend)
+    z0 = np.asarray(z0, dtype=float)
+    n = _batch_size(P, z0)
+    x = _check_initial(initial_state, n)
+    n = x.shape[1]
+    b = _check_bounds(bounds)
+    Tf = _torque_function(torque, n)
+    h = dt * stride / substeps
+    nint = t.size - 1                      # output intervals
+    nsteps = -(-nint * substeps // stride)  # ceil: may run past t[-1]
+    stage_t = t[0] + 0.5 * h * np.arange(2 * nsteps + 1)
+    T_all = np.ascontiguousarray(Tf(stage_t), dtype=float)
+    if not np.all(np.isfinite(T_all)):
+        raise ValueError("torque(t) returned non-finite values")
+
+    A = batch_jacobian(P, x, torque=T_all[:, 0], z0=z0)
+    Ab = np.ascontiguousarray(np.moveaxis(A, 2, 0))
+    nout = 10 if velocities else 5
+    eX2, p1h, Gend, Gd = _etd_coefficients(Ab, h, stride=stride, nout=nout,
+                                           method=method)
+    method_text = f"ETDRK4, fixed step {h:.3g} s"
+    if backend == "numba":
+        out, bad, when = kernels.etdrk4_kernel(
+            kernels.pack_parameters(P, n), np.ascontiguousarray(np.broadcast_to(z0, (n,))),
+            np.ascontiguousarray(x.T), T_all, eX2, p1h, Gend, Gd,
+            np.ascontiguousarray(Ab[:, 5:]), np.ascontiguousarray(b[:, 0]), t, stride,
+            substeps, nsteps, nout)
+        status = np.where(bad, "diverged", "ok")
+        return BatchResult(time=t, states=out, status=status, diverged_at=when,
+                           method=method_text, step=h)
+    return _steps_numpy(P, z0, x, t, T_all, Ab, eX2, p1h, Gend, Gd, b, stride, substeps,
+                        nsteps, nout, method_text, h)
+
+
+def _steps_numpy(P, z0, x, t, T_all, Ab, eX2, p1h, Gend, Gd, b, stride, substeps, nsteps,
+                 nout, method_text, h):
+    """The ETDRK4 steps as batched numpy expressions (patients on the last axis)."""
+    def last(M):
+        return np.ascontiguousarray(np.moveaxis(M, 0, -1))
+
+    n = x.shape[1]
+    nint = t.size - 1
+    eX2, p1h, Gend, Alow = last(eX2), last(p1h), last(Gend), last(Ab[:, 5:])
+    Gd = np.ascontiguousarray(np.moveaxis(Gd, 0, -1))      # (stride, nout, 25, n)
+    out = np.empty((n, nout, t.size))
+    out[:, :, 0] = x[:nout].T
+    watch = _Watch(n, b, None)
+    out[watch.check(x, t[0]), :, 0] = np.nan
+
+    def N(xs, k):
+        acc = accelerations(xs[:5], xs[5:], P, z0=z0, torque=T_all[:, k])
+        return acc - _matvec(Alow, xs)
+
+    j = 0  # index of the last output written
+    with np.errstate(over="ignore", invalid="ignore"):
+        for step in range(nsteps):
+            k = 2 * step
+            Nu = N(x, k)
+            Eu = _matvec(eX2, x)
+            a = Eu + _matvec(p1h, Nu)
+            Na = N(a, k + 1)
+            bb = Eu + _matvec(p1h, Na)
+            Nb = N(bb, k + 1)
+            c = _matvec(eX2, a) + _matvec(p1h, 2.0 * Nb - Nu)
+            Nc = N(c, k + 2)
+            v = np.concatenate([x, Nu, Na + Nb, Nc])
+            x = _matvec(Gend, v)
+            if substeps > 1:
+                if (step + 1) % substeps == 0:
+                    j += 1
+                    bad = watch.check(x, t[j])
+                    out[:, :, j] = x[:nout].T
+                    if bad.any():
+                        out[bad, :, j] = np.nan
+                continue
+            m = min(stride, nint - j)
+            dense = np.einsum("sijn,jn->nis", Gd[:m], v)  # (n, nout, m)
+            if m == stride:
+                dense[:, :, -1] = x[:nout].T
+            watch.check_block(dense, x, t[j + 1:j + m + 1])
+            out[:, :, j + 1:j + m + 1] = dense
+            if watch.bad.any():
+                out[watch.bad, :, j + 1:j + m + 1] = np.where(
+                    t[j + 1:j + m + 1] >= watch.when[watch.bad, None, None], np.nan,
+                    out[watch.bad, :, j + 1:j + m + 1])
+            j += m
+            x[:, watch.bad] = 0.0
+    status = np.where(watch.bad, "diverged", "ok")
+    return BatchResult(time=t, states=out, status=status, diverged_at=watch.when,
+                       method=method_text, step=h)
+
+
+def simulate_linear_batch(A, B, initial_state, timepts, torque, *, offset=None,
+                          bounds=DIVERGENCE_LIMITS) -> BatchResult:
+    """Simulate linear patients ``ẋ = A_i x + B_i T`` exactly (first-order hold).
+
+    Parameters
+    ----------
+    A : array_like, shape (n, 10, 10)
+        State matrices [1/s, 1/s²].
+    B : array_like, shape (n, 10)
+        Torque input columns.
+    initial_state : array_like, shape (n, 10)
+        Initial states (in the coordinates of A, e.g. deviations).
+    timepts : array_like, shape (nt,)
+        Uniformly spaced times [s].
+    torque : array_like, shape (n, nt) or (nt,)
+        Torque samples [N·m], linear between samples.
+    offset : array_like, shape (n, 5), optional
+        Added to the positions for the bounds check and the output (e.g. the
+        equilibrium about which A was formed), so ``states`` are absolute.
+    bounds : sequence of 5 floats, default :data:`DIVERGENCE_LIMITS`
+        As in :func:`simulate_nonlinear_batch`.
+
+    Returns
+    -------
+    BatchResult
+
+    Notes
+    -----
+    ``x_{k+1} = Φ x_k + Γ₁ u_k + Γ₂ (u_{k+1} − u_k)/h`` with
+    ``expm(h [[A, B, 0], [0, 0, 1], [0, 0, 0]]) = [[Φ, Γ₁, Γ₂], …]``: exact
+    for the piecewise-linear torque (as :func:`control.forced_response`).
+    """
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+    if A.ndim != 3 or A.shape[1:] != (10, 10):
+        raise ValueError(f"A must have shape (n, 10, 10), got {A.shape}")
+    n = A.shape[0]
+    if B.shape != (n, 10):
+        raise ValueError(f"B must have shape ({n}, 10), got {B.shape}")
+    t, h = _uniform_grid(timepts)
+    x = _check_initial(initial_state, n)
+    try:
+        U = np.asarray(torque, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"torque must be an array of torques [N·m] with shape ({n}, {t.size}) "
+                         f"or ({t.size},), got {type(torque).__name__}") from None
+    if U.shape not in ((n, t.size), (t.size,)):
+        raise ValueError(f"torque must have shape ({n}, {t.size}) or ({t.size},) [N·m] "
+                         f"(patients × timepts), got shape {U.shape}")
+    U = np.broadcast_to(U, (n, t.size))
+    if not np.all(np.isfinite(U)):
+        raise ValueError("torque must be finite [N·m]")
+    off = None
+    if offset is not None:
+        off = np.asarray(offset, dtype=float)
+        if off.shape != (n, 5):
+            raise ValueError(f"offset must have shape ({n}, 5), got {off.shape}")
+    W = np.zeros((n, 12, 12))
+    W[:, :10, :10] = A * h
+    W[:, :10, 10] = B * h
+    W[:, 10, 11] = h
+    E = _expm_taylor(W)
+    Phi = np.ascontiguousarray(np.moveaxis(E[:, :10, :10], 0, 2))
+    G1 = E[:, :10, 10].T.copy()
+    G2 = E[:, :10, 11].T.copy()
+    out = np.empty((n, 10, t.size))
+    out[:, :, 0] = x.T
+    b = _check_bounds(bounds)
+    watch = _Watch(n, b, off)
+    out[watch.check(x, t[0]), :, 0] = np.nan
+    dU = np.diff(U, axis=1) / h
+    with np.errstate(over="ignore", invalid="ignore"):
+        for k in range(t.size - 1):
+            x = _matvec(Phi, x) + G1 * U[:, k] + G2 * dU[:, k]
+            bad = watch.check(x, t[k + 1])
+            out[:, :, k + 1] = x.T
+            if bad.any():
+                out[bad, :, k + 1] = np.nan
+    states = out
+    if off is not None:
+        states[:, :5] += off[:, :, None]
+    status = np.where(watch.bad, "diverged", "ok")
+    return BatchResult(time=t, states=states, status=status, diverged_at=watch.when,
+                       method="exact discretization (first-order hold)", step=h)

@@ -1,0 +1,317 @@
+"""Compiled kernels of the batched integrator (optional extra ``armctl[fast]``, numba).
+
+One algorithm, two backends (the pattern of pvlib's ``spa_python(how=...)``):
+every kernel here has a pure-numpy twin in :mod:`armctl.integrators` or in
+this module, gives the same numbers to rounding (``tests/test_kernels.py``
+asserts 1e-12), and is only used when numba is importable and the caller
+asks for it (``backend="numba"``, or ``"auto"``).
+
+What is compiled
+    * :func:`etdrk4_kernel` — the ETDRK4 stepping loop of
+      :func:`armctl.integrators.simulate_nonlinear_batch`, one patient at a
+      time with the accelerations of eq. (3.43) computed inline (the numpy
+      path pays ~40 µs of fixed overhead per batched ``accelerations`` call,
+      four per step), the dense output and the divergence check fused into
+      the same loop. Patients run in parallel threads (``prange``).
+    * :func:`row5_torques` — the nominal and the patients' row-5 torques of
+      eq. (3.43) along the same reference states in one pass (inverse
+      dynamics; the Monte Carlo's applied and needed torques).
+    * :func:`error_statistics` — errors ``simulated − reference`` and the
+      torque error reduced to final values, peaks, settling times and
+      overshoots in one pass per patient, without full-size temporaries.
+
+Compilation
+    ``cache=True``: the first call in a fresh environment compiles (a few
+    seconds, stated in docs/performance.md); later processes load the cached
+    machine code from ``__pycache__`` (~0.1–0.3 s, once per process).
+
+Threads and processes
+    The parallel kernel uses numba's threads. A process forked after those
+    threads started (``monte_carlo(workers=...)`` on Linux) runs the serial
+    kernel instead: OpenMP is not fork-safe, and the processes already use
+    the cores.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+__all__ = [
+    "KERNEL_PARAMETERS",
+    "BACKENDS",
+    "numba_available",
+    "resolve_backend",
+    "pack_parameters",
+    "etdrk4_kernel",
+    "row5_torques",
+    "row5_torques_numpy",
+    "error_statistics",
+    "error_statistics_numpy",
+]
+
+#: Backend names accepted by ``backend=``.
+BACKENDS: tuple[str, ...] = ("auto", "numpy", "numba")
+
+#: Columns of the packed parameter array the kernels read, in this order.
+KERNEL_PARAMETERS: tuple[str, ...] = (
+    "m1", "m2", "m3", "k1", "k2", "k3", "k4", "k5", "kt",
+    "c1", "c2", "c3", "c4", "c5", "ct", "L", "Lg", "J", "theta_nom", "g",
+)
+
+_NUMBA = None          # the numba module once imported, False if it is not installed
+_PARALLEL_PID = None   # the process that started numba's threads
+
+
+def numba_available() -> bool:
+    """Whether numba can be imported (the optional extra ``armctl[fast]``)."""
+    global _NUMBA
+    if _NUMBA is None:
+        try:
+            import numba
+        except ImportError:
+            _NUMBA = False
+        else:
+            _NUMBA = numba
+    return _NUMBA is not False
+
+
+def resolve_backend(backend: str) -> str:
+    """``"numpy"`` or ``"numba"`` for a ``backend=`` argument.
+
+    Parameters
+    ----------
+    backend : {"auto", "numpy", "numba"}
+        ``"auto"`` is numba when it is importable, else numpy.
+
+    Raises
+    ------
+    ValueError
+        For another value.
+    ImportError
+        For ``"numba"`` without numba installed.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend == "numpy":
+        return "numpy"
+    if numba_available():
+        return "numba"
+    if backend == "numba":
+        raise ImportError("backend='numba' needs numba: pip install 'armctl[fast]'")
+    return "numpy"
+
+
+def pack_parameters(params, n: int) -> np.ndarray:
+    """Parameters as a C-contiguous ``(n, 20)`` array in :data:`KERNEL_PARAMETERS` order.
+
+    Parameters
+    ----------
+    params : mapping
+        ``{name: array (n,) or scalar}`` (SI units, radians).
+    n : int
+        Batch size.
+    """
+    out = np.empty((n, len(KERNEL_PARAMETERS)))
+    for j, name in enumerate(KERNEL_PARAMETERS):
+        out[:, j] = params[name]
+    return out
+
+
+def _kernel(name: str):
+    """The compiled kernel ``name``: parallel over patients, or serial in a forked child.
+
+    OpenMP (numba's default threading layer here) aborts a process forked
+    after its threads started; a child of such a process runs the serial
+    version of the same per-patient code (bit-identical results).
+    """
+    global _PARALLEL_PID
+    if not numba_available():
+        raise ImportError("the compiled kernels need numba: pip install 'armctl[fast]'")
+    from . import _kernels_numba
+    pid = os.getpid()
+    parallel = _PARALLEL_PID in (None, pid)
+    if parallel:
+        _PARALLEL_PID = pid
+    return _kernels_numba.KERNELS[(name, parallel)]
+
+
+# ---------------------------------------------------------------------------
+# Public entry points
+# ---------------------------------------------------------------------------
+def etdrk4_kernel(P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride, substeps,
+                  nsteps, nout):
+    """Run the compiled ETDRK4 stepping loop (see ``simulate_nonlinear_batch``).
+
+    Parameters
+    ----------
+    P : numpy.ndarray, shape (n, 20)
+        Packed parameters (:func:`pack_parameters`).
+    z0 : numpy.ndarray, shape (n,)
+        Hand excitation [m].
+    x0 : numpy.ndarray, shape (n, 10)
+        Initial states [m, rad, m/s, rad/s].
+    T : numpy.ndarray, shape (n, 2·nsteps + 1)
+        Torque at the stage times ``t0 + k·h/2`` [N·m].
+    eX2, p1h, Gend, Gd, Alow : numpy.ndarray
+        ETDRK4 coefficients, patient-first: ``e^{hA/2}`` (n, 10, 10),
+        ``(h/2) φ1(hA/2) B`` (n, 10, 5), the step matrix (n, 10, 25), the
+        dense-output matrices (n, stride, nout, 25) and the lower rows of A
+        (n, 5, 10).
+    bounds : numpy.ndarray, shape (5,)
+        Divergence limits [m, m, m, m, rad].
+    t : numpy.ndarray, shape (nt,)
+        Output times [s].
+    stride, substeps, nsteps, nout : int
+        Output intervals per step, steps per output interval, number of
+        steps, stored rows (5 or 10).
+
+    Returns
+    -------
+    out : numpy.ndarray, shape (n, nout, nt)
+        States on the grid, NaN from the first sample out of bounds.
+    diverged : numpy.ndarray of bool, shape (n,)
+    when : numpy.ndarray, shape (n,)
+        Time of the first sample out of bounds [s], NaN if none.
+    """
+    fn = _kernel("etdrk4")
+    n = x0.shape[0]
+    out = np.empty((n, nout, t.size))
+    when = np.full(n, np.nan)
+    bad = np.zeros(n, dtype=np.bool_)
+    fn(P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, int(stride), int(substeps),
+       int(nsteps), out, when, bad)
+    return out, bad, when
+
+
+def row5_torques(nominal, params, q, qd, qdd, *, backend: str = "auto"):
+    """Nominal and patient row-5 torques of eq. (3.43) along the same states, in one pass.
+
+    Parameters
+    ----------
+    nominal : mapping
+        Nominal parameters (scalars) [SI].
+    params : mapping
+        Patient parameters ``{name: array (n,) or scalar}`` [SI].
+    q, qd, qdd : numpy.ndarray, shape (n, 5, nt)
+        Positions [m, rad], rates [m/s, rad/s], accelerations [m/s², rad/s²].
+    backend : {"auto", "numpy", "numba"}, default "auto"
+
+    Returns
+    -------
+    applied, needed : numpy.ndarray, shape (n, nt)
+        ``(M(q) q̈)[4] − Q[4]`` [N·m] with the nominal and with each
+        patient's parameters (:func:`armctl.nonlinear.row5_torque`).
+    """
+    q = np.ascontiguousarray(q, dtype=float)
+    qd = np.ascontiguousarray(qd, dtype=float)
+    qdd = np.ascontiguousarray(qdd, dtype=float)
+    if resolve_backend(backend) == "numpy":
+        return row5_torques_numpy(nominal, params, q, qd, qdd)
+    n, _, nt = q.shape
+    Pn = pack_parameters(nominal, 1)[0]
+    P = pack_parameters(params, n)
+    applied = np.empty((n, nt))
+    needed = np.empty((n, nt))
+    _kernel("row5")(Pn, P, q, qd, qdd, applied, needed)
+    return applied, needed
+
+
+def row5_torques_numpy(nominal, params, q, qd, qdd):
+    """Numpy twin of :func:`row5_torques` (two :func:`~armctl.nonlinear.row5_torque` calls)."""
+    from .nonlinear import row5_torque
+    qs, qds, qdds = (np.moveaxis(np.asarray(a, dtype=float), 1, 0) for a in (q, qd, qdd))
+    col = {k: (np.asarray(v, dtype=float)[:, None] if np.ndim(v) else v)
+           for k, v in params.items()}
+    return row5_torque(qs, qds, qdds, dict(nominal)), row5_torque(qs, qds, qdds, col)
+
+
+def error_statistics(simulated, reference, torque_error, timepts, band, ok=None, *,
+                     backend: str = "auto"):
+    """Final values, peaks, settling times and overshoots of the errors, in one pass.
+
+    Parameters
+    ----------
+    simulated, reference : numpy.ndarray, shape (n, 5, nt)
+        Simulated and reference displacements [m, rad].
+    torque_error : numpy.ndarray, shape (n, nt)
+        Needed minus applied torque [N·m].
+    timepts : numpy.ndarray, shape (nt,)
+        Times [s].
+    band : float
+        Settling band as a fraction of each signal's peak deviation from its
+        final value [-].
+    ok : numpy.ndarray of bool, shape (n,), optional
+        Patients to evaluate (the others get NaN); default all.
+    backend : {"auto", "numpy", "numba"}, default "auto"
+
+    Returns
+    -------
+    dict
+        ``final`` (n, 6): errors of the five DOFs and the torque error at
+        ``timepts[-1]`` [m, rad, N·m]; ``peak`` (n, 6): max ``|e|``;
+        ``settling_time`` (n, 6) [s]; ``overshoot`` (n, 6) [%].
+
+    Notes
+    -----
+    Per signal ``e``: with ``d = e − e[-1]``, the settling time is the time
+    after which ``|d|`` stays within ``band · max|d|`` (MATLAB ``stepinfo``'s
+    definition applied to the error); the overshoot is
+    ``100 · max(0, max_{j ≥ k} −sign(d_k) d_j) / |d_k|`` with ``k`` the index
+    of ``max |d|`` (0 for a monotone return).
+    """
+    simulated = np.ascontiguousarray(simulated, dtype=float)
+    reference = np.ascontiguousarray(reference, dtype=float)
+    torque_error = np.ascontiguousarray(torque_error, dtype=float)
+    t = np.ascontiguousarray(timepts, dtype=float)
+    n = simulated.shape[0]
+    ok = np.ones(n, dtype=bool) if ok is None else np.asarray(ok, dtype=bool)
+    if resolve_backend(backend) == "numpy":
+        return error_statistics_numpy(simulated, reference, torque_error, t, band, ok)
+    out = {k: np.full((n, 6), np.nan) for k in ("final", "peak", "settling_time", "overshoot")}
+    _kernel("stats")(simulated, reference, torque_error, t, float(band), ok, out["final"],
+                      out["settling_time"], out["overshoot"], out["peak"])
+    return out
+
+
+def _settling_times_numpy(signal, t, band):
+    dev = np.abs(signal - signal[..., -1:])
+    peak = np.max(dev, axis=-1, keepdims=True)
+    outside = dev > band * peak
+    outside[..., -1] = False
+    any_out = outside.any(axis=-1)
+    last = t.size - 1 - np.argmax(outside[..., ::-1], axis=-1)
+    idx = np.minimum(last + 1, t.size - 1)
+    return np.where(any_out, t[idx], t[0])
+
+
+def _overshoots_numpy(signal):
+    d = signal - signal[..., -1:]
+    k = np.argmax(np.abs(d), axis=-1)
+    dk = np.take_along_axis(d, k[..., None], axis=-1)
+    after = np.arange(d.shape[-1]) >= k[..., None]
+    cross = np.where(after, -np.sign(dk) * d, 0.0).max(axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = 100.0 * np.maximum(cross, 0.0) / np.abs(dk[..., 0])
+    return np.where(np.abs(dk[..., 0]) > 0, out, 0.0)
+
+
+def error_statistics_numpy(simulated, reference, torque_error, timepts, band, ok=None):
+    """Numpy twin of :func:`error_statistics` (full-size temporaries)."""
+    n = simulated.shape[0]
+    ok = np.ones(n, dtype=bool) if ok is None else np.asarray(ok, dtype=bool)
+    out = {k: np.full((n, 6), np.nan) for k in ("final", "peak", "settling_time", "overshoot")}
+    if not ok.any():
+        return out
+    e = simulated[ok] - reference[ok]
+    te = torque_error[ok]
+    out["final"][ok, :5] = e[:, :, -1]
+    out["final"][ok, 5] = te[:, -1]
+    out["peak"][ok, :5] = np.max(np.abs(e), axis=-1)
+    out["peak"][ok, 5] = np.max(np.abs(te), axis=-1)
+    out["settling_time"][ok, :5] = _settling_times_numpy(e, timepts, band)
+    out["settling_time"][ok, 5] = _settling_times_numpy(te, timepts, band)
+    out["overshoot"][ok, :5] = _overshoots_numpy(e)
+    out["overshoot"][ok, 5] = _overshoots_numpy(te)
+    return out
