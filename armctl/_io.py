@@ -1,21 +1,285 @@
-"""Atomic file writing shared by every ``save`` in armctl."""
+"""Safe output files: atomic writes, output-path checks, signals, the JSON cleaner.
+
+Every file armctl writes goes through this module:
+
+* :func:`check_output_path` -- called by the commands *before* any computation,
+  so that a long run never ends in "directory does not exist";
+* :func:`atomic_open` -- a file is written to a hidden temporary sibling and
+  renamed over the target, so a reader sees the old file or the complete new
+  one, never a half-written one; the new file follows the user's umask (an
+  existing file keeps its mode);
+* :func:`atomic_dir` -- the same for a whole directory (the report): the new
+  directory is swapped in with one ``renameat2(RENAME_EXCHANGE)`` where the
+  kernel offers it, so at every instant the target holds the complete old or the
+  complete new directory;
+* :func:`sigterm_as_interrupt` -- while a write is in progress, SIGTERM raises
+  :class:`Terminated` (a ``KeyboardInterrupt``) instead of killing the process
+  on the spot, so the temporary file is removed;
+* stale temporaries of our own naming (left by a SIGKILL or a power cut) are
+  removed on the next write to the same target, once their writer is dead.
+
+Temporary names: ``.<name>.<pid>.<random>.tmp`` for files,
+``.<name>.tmp-<pid>-<random>`` and ``.<name>.old-<pid>-<random>`` for
+directories (``pid`` is the writer's process id, so a live writer's files are
+never touched).
+"""
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import errno
 import os
+import re
+import shutil
+import signal
+import stat
+import sys
 import tempfile
+import threading
+import time
 from pathlib import Path
 
-__all__ = ["atomic_open", "jsonable"]
+__all__ = ["Terminated", "atomic_dir", "atomic_open", "check_output_path", "current_umask",
+           "jsonable", "sigterm_as_interrupt"]
+
+#: Temporaries in the old naming (no pid) older than this are removed [s].
+_LEGACY_STALE_AFTER = 3600.0
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, delivered as an exception so that ``finally`` blocks run.
+
+    A subclass of ``KeyboardInterrupt``: code that cleans up on Ctrl-C cleans up
+    on SIGTERM too. The CLI exits 143 (128 + 15) on it.
+    """
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated(f"terminated by signal {signum}")
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt():
+    """While inside, SIGTERM raises :class:`Terminated` in the main thread.
+
+    Only when SIGTERM has its default action (a caller's own handler is left
+    alone) and only in the main thread (Python delivers signals there); elsewhere
+    this does nothing.
+    """
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL):
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@contextlib.contextmanager
+def _signals_deferred():
+    """Block SIGINT/SIGTERM for a short cleanup; a pending one is delivered after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    sigs = {signal.SIGINT, signal.SIGTERM}
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def current_umask() -> int:
+    """The process's umask, read without changing it where ``/proc`` allows."""
+    with contextlib.suppress(OSError, ValueError):
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    mask = os.umask(0o022)  # racy with other threads, hence the /proc path first
+    os.umask(mask)
+    return mask
+
+
+def _raw_path(path, what) -> str:
+    if isinstance(path, (str, bytes, os.PathLike)):
+        raw = os.fsdecode(os.fspath(path))
+    else:
+        raise TypeError(f"{what} must be a path (str or os.PathLike), got "
+                        f"{type(path).__name__} {path!r}")
+    if not raw.strip():
+        raise ValueError(f"{what}: empty path {raw!r}; give a file name")
+    if "\x00" in raw:
+        raise ValueError(f"{what}: path {raw!r} contains a NUL character")
+    return raw
+
+
+def check_output_path(path, what: str = "path", *, directory: bool = False) -> Path:
+    """Check, before computing anything, that ``path`` can be written.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file (or, with ``directory=True``, the directory) to be written.
+    what : str, default "path"
+        How the caller names the argument in messages (``"--out"``, ``"path"``).
+    directory : bool, default False
+        ``path`` is a directory that will be replaced as a whole (the report).
+
+    Returns
+    -------
+    pathlib.Path
+
+    Raises
+    ------
+    ValueError
+        The path is empty or names no file (``''``, ``'.'``, ``'dir/'``).
+    TypeError
+        ``path`` is not a path.
+    FileNotFoundError, NotADirectoryError
+        Its parent directory does not exist, or is not a directory.
+    IsADirectoryError
+        A file is expected and ``path`` is an existing directory.
+    NotADirectoryError
+        A directory is expected and ``path`` is an existing file.
+    PermissionError
+        The parent directory is not writable.
+
+    Every message names ``what`` and the path.
+
+    Examples
+    --------
+    >>> check_output_path("no-such-dir/o.toml", "--out")
+    Traceback (most recent call last):
+    ...
+    FileNotFoundError: --out 'no-such-dir/o.toml': directory 'no-such-dir' does not exist
+    """
+    raw = _raw_path(path, what)
+    p = Path(raw)
+    if not directory and (raw.endswith(("/", os.sep)) or p.name in ("", ".", "..")):
+        also = " (an empty path means '.')" if raw == "." else ""
+        raise ValueError(f"{what}: {raw!r}{also} names a directory, not a file")
+    if directory and p.name in ("", ".", ".."):
+        raise ValueError(f"{what}: {raw!r} must name a directory of its own (e.g. 'report')")
+    parent = p.parent
+    if not parent.exists():
+        raise FileNotFoundError(f"{what} {raw!r}: directory {str(parent)!r} does not exist")
+    if not parent.is_dir():
+        raise NotADirectoryError(f"{what} {raw!r}: {str(parent)!r} is not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise PermissionError(f"{what} {raw!r}: directory {str(parent)!r} is not writable")
+    if not directory and p.is_dir():
+        raise IsADirectoryError(f"{what} {raw!r} is a directory; give a file name")
+    if directory and p.exists() and not p.is_dir():
+        raise NotADirectoryError(f"{what} {raw!r} exists and is not a directory")
+    return p
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True
+    return True
+
+
+def _stale_entries(parent: Path, name: str, kinds: tuple[str, ...]):
+    """(path, kind) of temporaries of our naming for target ``name`` whose writer is dead."""
+    esc = re.escape(name)
+    patterns = {
+        "file": re.compile(rf"^\.{esc}\.(?P<pid>\d+)\.[a-z0-9_]+\.tmp$"),
+        "legacy-file": re.compile(rf"^\.{esc}\.[a-z0-9_]{{8}}\.tmp$"),
+        "tmp": re.compile(rf"^\.{esc}\.tmp-(?P<pid>\d+)-[A-Za-z0-9_]+$"),
+        "old": re.compile(rf"^\.{esc}\.old-(?P<pid>\d+)-[A-Za-z0-9_]+$"),
+        "legacy-tmp": re.compile(rf"^\.{esc}\.tmp-[a-z0-9_]{{8}}$"),
+    }
+    try:
+        entries = list(os.scandir(parent))
+    except OSError:
+        return
+    now = time.time()
+    for entry in entries:
+        for kind in kinds:
+            m = patterns[kind].match(entry.name)
+            if not m:
+                continue
+            if "pid" in m.groupdict():
+                if _pid_alive(int(m["pid"])):
+                    break
+            else:
+                with contextlib.suppress(OSError):
+                    if now - entry.stat(follow_symlinks=False).st_mtime < _LEGACY_STALE_AFTER:
+                        break
+            yield Path(entry.path), kind
+            break
+
+
+def _remove(path: Path) -> None:
+    with contextlib.suppress(OSError):
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            path.unlink()
+
+
+def _clean_stale_files(path: Path) -> None:
+    for stale, _ in _stale_entries(path.parent, path.name, ("file", "legacy-file")):
+        _remove(stale)
+
+
+def _clean_stale_dirs(path: Path) -> None:
+    """Remove dead writers' temporaries of directory ``path``; restore a lost ``path``.
+
+    Where the swap had to be two renames (no ``RENAME_EXCHANGE``) and the writer
+    died between them, ``path`` is missing and the complete old directory is in
+    ``.<name>.old-<pid>-*``: it is put back.
+    """
+    stale = list(_stale_entries(path.parent, path.name, ("tmp", "old", "legacy-tmp")))
+    for entry, kind in stale:
+        if kind == "old" and not os.path.lexists(path):
+            with contextlib.suppress(OSError):
+                os.rename(entry, path)
+                continue
+        _remove(entry)
+
+
+def _rewrite_error(exc: OSError, tmp: str, target: Path) -> OSError:
+    """The same error naming ``target`` instead of our temporary name."""
+    if exc.filename in (tmp, os.fsencode(tmp)) or exc.filename2 in (tmp, os.fsencode(tmp)):
+        new = type(exc)(exc.errno, exc.strerror, str(target))
+        return new
+    return exc
+
+
+def _target_mode(path: Path, default: int) -> int:
+    try:
+        return stat.S_IMODE(os.stat(path).st_mode)
+    except OSError:
+        return default & ~current_umask()
 
 
 @contextlib.contextmanager
 def atomic_open(path, mode: str = "wb", **kwargs):
     """Open a temporary file beside ``path``; rename it over ``path`` on success.
 
-    A reader never sees a half-written file: on any exception the temporary
-    file is removed and ``path`` is left as it was.
+    A reader never sees a half-written file: on any exception (SIGTERM
+    included, see :func:`sigterm_as_interrupt`) the temporary file is removed
+    and ``path`` is left as it was. The new file gets mode ``0o666 & ~umask``
+    (an existing file keeps its mode). Errors name ``path``, not the
+    temporary; temporaries of dead writers to the same ``path`` are removed.
+
+    Raises
+    ------
+    ValueError, OSError
+        As :func:`check_output_path` (empty path, missing directory, ...), or
+        the write's own error naming ``path``.
 
     Examples
     --------
@@ -26,18 +290,123 @@ def atomic_open(path, mode: str = "wb", **kwargs):
     >>> target.read_text()
     'done'
     """
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp",
-                               dir=path.parent if str(path.parent) else ".")
-    try:
-        with os.fdopen(fd, mode, **kwargs) as fh:
-            yield fh
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
+    path = check_output_path(path, "path")
+    parent = path.parent
+    _clean_stale_files(path)
+    file_mode = _target_mode(path, 0o666)
+    with sigterm_as_interrupt():
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp",
+                                       dir=parent)
+        except OSError as exc:
+            raise type(exc)(exc.errno, exc.strerror, str(path)) from None
+        try:
+            os.fchmod(fd, file_mode)
+            with os.fdopen(fd, mode, **kwargs) as fh:
+                yield fh
+            os.replace(tmp, path)
+        except OSError as exc:
+            with _signals_deferred(), contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+            new = _rewrite_error(exc, tmp, path)
+            if new is exc:
+                raise
+            raise new from None
+        except BaseException:
+            with _signals_deferred(), contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+            raise
 
+
+# ---------------------------------------------------------------------------
+# directories
+# ---------------------------------------------------------------------------
+
+_AT_FDCWD = -100
+_RENAME_EXCHANGE = 2
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap ``a`` and ``b`` in one ``renameat2(RENAME_EXCHANGE)``; False if unsupported."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
+                   ctypes.c_uint]
+    fn.restype = ctypes.c_int
+    if fn(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP, errno.EOPNOTSUPP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
+
+
+def _swap_in(tmp: Path, path: Path) -> None:
+    """Make the directory ``tmp`` appear at ``path``; remove the old ``path``."""
+    if not os.path.lexists(path):
+        os.rename(tmp, path)
+        return
+    if _exchange(tmp, path):
+        # tmp now holds the old directory
+        shutil.rmtree(tmp, ignore_errors=True)
+        return
+    # Fallback (no RENAME_EXCHANGE): two renames. A crash between them leaves the
+    # complete old directory in .<name>.old-<pid>-*, which the next write restores.
+    old = path.parent / f".{path.name}.old-{os.getpid()}-{os.urandom(4).hex()}"
+    os.rename(path, old)
+    try:
+        os.rename(tmp, path)
+    except BaseException:
+        os.rename(old, path)
+        raise
+    shutil.rmtree(old, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def atomic_dir(path, what: str = "out"):
+    """Yield an empty temporary directory; swap it in at ``path`` on success.
+
+    At every instant ``path`` holds the complete old directory or the complete
+    new one: the swap is one ``renameat2(RENAME_EXCHANGE)`` on Linux (two
+    renames elsewhere, where a crash between them is repaired by the next
+    write). On an exception (SIGTERM included) the temporary directory is
+    removed and ``path`` is untouched. The new directory gets mode
+    ``0o777 & ~umask`` (an existing one keeps its mode); temporaries of dead
+    writers of ``path`` are removed first.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> target = pathlib.Path(tempfile.mkdtemp()) / "rep"
+    >>> with atomic_dir(target) as d:
+    ...     _ = (d / "a.txt").write_text("new")
+    >>> sorted(x.name for x in target.iterdir())
+    ['a.txt']
+    """
+    path = check_output_path(path, what, directory=True)
+    _clean_stale_dirs(path)
+    dir_mode = _target_mode(path, 0o777)
+    with sigterm_as_interrupt():
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.tmp-{os.getpid()}-",
+                                    dir=path.parent))
+        try:
+            os.chmod(tmp, dir_mode)  # mkdtemp makes it private
+            yield tmp
+            _swap_in(tmp, path)
+        except BaseException:
+            with _signals_deferred():
+                shutil.rmtree(tmp, ignore_errors=True)
+            raise
+
+
+# ---------------------------------------------------------------------------
+# JSON
+# ---------------------------------------------------------------------------
 
 def jsonable(x):
     """JSON-ready copy of ``x``: numpy scalars and arrays to Python, non-finite floats to None.

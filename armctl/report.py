@@ -27,9 +27,7 @@ import json
 import math
 import os
 import platform
-import shutil
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -38,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from ._io import atomic_dir, check_output_path
 from .model import DOF_UNITS, DOFS
 from .params import DESIGN_PARAMETERS, PARAMETER_UNITS, ArmParameters
 
@@ -804,7 +803,7 @@ def build_report(p: ArmParameters | None = None, out="armctl-report", *, patient
         import jinja2  # noqa: F401 - fail before the computations, not after
     except ImportError as exc:
         raise RuntimeError("armctl report needs Jinja2: pip install 'armctl[report]'") from exc
-    out = Path(out)
+    out = check_output_path(out, "out", directory=True)
     if not _is_report_dir(out):
         raise ValueError(f"out={str(out)!r} exists and is not an armctl report directory; "
                          "choose another --out")
@@ -918,28 +917,12 @@ def build_report(p: ArmParameters | None = None, out="armctl-report", *, patient
     html = _render(report_context(results, figures))
     doc = json.dumps(results, indent=1, allow_nan=False, ensure_ascii=False)
 
-    out_parent = out.resolve().parent
-    out_parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out_parent))
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private
+    with atomic_dir(out, "out") as tmp:
         (tmp / "figures").mkdir()
         for fname, (_, png) in figures.items():
             (tmp / "figures" / f"{fname}.png").write_bytes(png)
         (tmp / "results.json").write_text(doc + "\n", encoding="utf-8")
         (tmp / "report.html").write_text(html, encoding="utf-8")
-        old = None
-        if out.exists():
-            old = out_parent / f".{out.name}.old-{os.getpid()}-{time.time_ns()}"
-            os.replace(out, old)
-        os.replace(tmp, out)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     elapsed = time.perf_counter() - t_start
     say(f"wrote {out / 'report.html'} in {elapsed:.1f} s")
     return Report(out=out, html=out / "report.html", json=out / "results.json",

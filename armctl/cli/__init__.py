@@ -2,21 +2,71 @@
 
 Each subcommand lives in its own module of this package, exposing
 ``register(subparsers)``; :data:`COMMANDS` lists them in display order.
+
+Exit status (the same for every subcommand; docs/reliability.md):
+
+==========================  ====  ==============================================
+constant                    code  meaning
+==========================  ====  ==============================================
+:data:`EXIT_OK`             0     done, every result as asked
+:data:`EXIT_ERROR`          1     an error (bad value, unreadable file, ...): one
+                                  line on stderr naming the argument/value/file
+:data:`EXIT_USAGE`          2     bad command line (argparse)
+:data:`EXIT_NOT_MET`        3     computed, but a requirement is not met (e.g. an
+                                  infeasible optimisation)
+:data:`EXIT_UNSTABLE`       4     computed, but a response is unstable or did not
+                                  settle within the horizon
+:data:`EXIT_INCOMPLETE`     5     computed in part: some report section is not
+                                  available (the report says why)
+:data:`EXIT_SIGINT`         130   interrupted by Ctrl-C (SIGINT)
+:data:`EXIT_SIGTERM`        143   terminated by SIGTERM
+==========================  ====  ==============================================
+
+On SIGINT and SIGTERM one line goes to stderr (no traceback), files being
+written are left as they were (no temporary remains) and worker processes are
+stopped.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import signal
 import sys
+import threading
 
 from .. import __version__
+from .._io import Terminated, check_output_path
 from ..params import ArmParameters
 
-__all__ = ["COMMANDS", "main", "add_params_option", "load_params"]
+__all__ = ["COMMANDS", "EXIT_CODES", "EXIT_ERROR", "EXIT_INCOMPLETE", "EXIT_NOT_MET",
+           "EXIT_OK", "EXIT_SIGINT", "EXIT_SIGTERM", "EXIT_UNSTABLE", "EXIT_USAGE",
+           "add_params_option", "build_parser", "check_out", "load_params", "main"]
 
 #: Subcommand modules, in the order ``armctl --help`` shows them.
 COMMANDS: tuple[str, ...] = ("info", "track", "montecarlo", "step", "optimize", "report")
+
+EXIT_OK = 0
+EXIT_ERROR = 1
+EXIT_USAGE = 2
+EXIT_NOT_MET = 3
+EXIT_UNSTABLE = 4
+EXIT_INCOMPLETE = 5
+EXIT_SIGINT = 130
+EXIT_SIGTERM = 143
+
+#: Every exit status of ``armctl`` and what it means.
+EXIT_CODES: dict[int, str] = {
+    EXIT_OK: "done",
+    EXIT_ERROR: "error (the message names the argument, value or file)",
+    EXIT_USAGE: "bad command line",
+    EXIT_NOT_MET: "a requirement is not met (e.g. infeasible optimisation)",
+    EXIT_UNSTABLE: "a response is unstable or did not settle within the horizon",
+    EXIT_INCOMPLETE: "some report section is not available",
+    EXIT_SIGINT: "interrupted (SIGINT, Ctrl-C)",
+    EXIT_SIGTERM: "terminated (SIGTERM)",
+}
 
 
 def add_params_option(parser: argparse.ArgumentParser) -> None:
@@ -26,16 +76,48 @@ def add_params_option(parser: argparse.ArgumentParser) -> None:
 
 
 def load_params(args: argparse.Namespace) -> ArmParameters:
-    """The parameters named by ``--params``, or Table 5.2's."""
+    """The parameters named by ``--params``, or Table 5.2's.
+
+    Raises
+    ------
+    ValueError
+        Naming ``--params`` and the file: an empty path, a file that is not
+        UTF-8 TOML (binary, UTF-16, ...), or bad values.
+    """
     path = getattr(args, "params", None)
-    return ArmParameters.thesis() if path is None else ArmParameters.load(path)
+    if path is None:
+        return ArmParameters.thesis()
+    if not str(path).strip():
+        raise ValueError(f"--params: empty path {path!r}; give a TOML parameter file")
+    try:
+        return ArmParameters.load(path)
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"--params {path}: not a UTF-8 TOML file "
+                         f"(byte {exc.start}: {exc.reason})") from None
+    except IsADirectoryError:
+        raise IsADirectoryError(f"--params {path}: is a directory, not a TOML file") from None
+    except FileNotFoundError:
+        raise FileNotFoundError(f"--params {path}: no such file") from None
+
+
+def check_out(args: argparse.Namespace, attr: str = "out", *, directory: bool = False):
+    """Check ``args.<attr>`` (``--out``) before computing; None when not given.
+
+    A thin wrapper of :func:`armctl._io.check_output_path` naming the option
+    (``--out``, ``--save``, ...) in its messages.
+    """
+    value = getattr(args, attr, None)
+    if value is None:
+        return None
+    return check_output_path(value, "--" + attr.replace("_", "-"), directory=directory)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
     parser = argparse.ArgumentParser(
         prog="armctl",
-        description="Analysis and control of a 5-DOF human arm / upper-limb exoskeleton model.")
+        description="Analysis and control of a 5-DOF human arm / upper-limb exoskeleton model.",
+        epilog="exit status: " + "; ".join(f"{k} {v}" for k, v in EXIT_CODES.items()))
     parser.add_argument("--version", action="version", version=f"armctl {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
@@ -43,18 +125,45 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv=None) -> int:
-    """Entry point of the ``armctl`` console script."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 2
+@contextlib.contextmanager
+def _sigterm_raises():
+    """SIGTERM raises :class:`Terminated` (like Ctrl-C's KeyboardInterrupt) while inside."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise Terminated("terminated by SIGTERM")
+
+    previous = signal.signal(signal.SIGTERM, handler)
     try:
-        return int(args.func(args) or 0)
-    except (ValueError, OSError, RuntimeError) as exc:
-        print(f"armctl {args.command}: error: {exc}", file=sys.stderr)
-        return 1
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``armctl`` console script; returns the exit status."""
+    command = "armctl"
+    try:
+        with _sigterm_raises():
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            if not getattr(args, "func", None):
+                parser.print_help()
+                return EXIT_USAGE
+            command = f"armctl {args.command}"
+            try:
+                return int(args.func(args) or 0)
+            except (ValueError, OSError, RuntimeError) as exc:
+                print(f"{command}: error: {exc}", file=sys.stderr)
+                return EXIT_ERROR
+    except Terminated:
+        print(f"{command}: terminated (SIGTERM)", file=sys.stderr)
+        return EXIT_SIGTERM
+    except KeyboardInterrupt:
+        print(f"{command}: interrupted", file=sys.stderr)
+        return EXIT_SIGINT
 
 
 if __name__ == "__main__":  # pragma: no cover

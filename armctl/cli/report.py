@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from . import add_params_option
+from . import EXIT_INCOMPLETE, EXIT_OK, add_params_option, check_out
 
 __all__ = ["register", "run"]
 
@@ -18,7 +18,7 @@ def register(sub) -> None:
                     "tracking, linear versus nonlinear, Monte Carlo) and write DIR/report.html "
                     "(self-contained), DIR/figures/*.png and DIR/results.json. Progress goes "
                     "to stderr, the path of report.html to stdout. Exit status 0 when every "
-                    "section was computed, 3 when some section is not available (the report "
+                    "section was computed, 5 when some section is not available (the report "
                     "says why), 1 on an error.")
     add_params_option(parser)
     parser.add_argument("--out", metavar="DIR", default="armctl-report",
@@ -46,6 +46,7 @@ def run(args) -> int:
             print(f"armctl report [{time.perf_counter() - t0:5.1f} s] {msg}", file=sys.stderr,
                   flush=True)
 
+    check_out(args, directory=True)  # fail before computing, not after
     p = None if args.params is None else ArmParameters.load(args.params)
     rep = build_report(p, args.out, patients=args.patients, seed=args.seed,
                        params_file=args.params, sections=args.sections, progress=progress)
@@ -53,5 +54,5 @@ def run(args) -> int:
     missing = rep.unavailable()
     if missing:
         print(f"armctl report: sections not available: {', '.join(missing)}", file=sys.stderr)
-        return 3
-    return 0
+        return EXIT_INCOMPLETE
+    return EXIT_OK
