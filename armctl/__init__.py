@@ -6,6 +6,9 @@ of an Upper-Limb Exoskeleton" (chapters 3-5).
 
 __version__ = "0.1.0"
 
+# -- the thesis's published data (Tables 5.2, 5.3, knots, limits, errata) -----
+from . import thesis
+
 # -- parameters --------------------------------------------------------------
 from .params import DESIGN_PARAMETERS, PARAMETER_DESCRIPTIONS, PARAMETER_UNITS, ArmParameters
 
@@ -59,6 +62,8 @@ from .montecarlo import MonteCarloResult, MonteCarloSummary, monte_carlo
 
 __all__ = [
     "__version__",
+    # thesis data
+    "thesis",
     # parameters
     "ArmParameters", "DESIGN_PARAMETERS", "PARAMETER_UNITS", "PARAMETER_DESCRIPTIONS",
     # model

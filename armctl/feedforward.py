@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import thesis
 from .model import damping_matrix, load_vector, mass_matrix, stiffness_matrix
 from .params import ArmParameters
 from .trajectory import ReferenceBatch, ReferenceTrajectories
@@ -26,7 +27,7 @@ from .trajectory import ReferenceBatch, ReferenceTrajectories
 __all__ = ["FeedforwardTorque", "TorqueLimitError", "feedforward_torque", "TORQUE_LIMIT"]
 
 #: Maximum permissible elbow torque [N·m] (section 5.5, Fig. 5.30).
-TORQUE_LIMIT: float = 60.0
+TORQUE_LIMIT: float = thesis.TORQUE_LIMIT
 
 
 class TorqueLimitError(ValueError):

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._validate import check_params
 from .params import ArmParameters
 
 __all__ = [
@@ -34,9 +35,7 @@ INPUTS: tuple[str, ...] = ("T", "z0", "dz0")
 
 
 def _check(p):
-    if not isinstance(p, ArmParameters):
-        raise TypeError(f"expected ArmParameters, got {type(p).__name__}")
-    return p
+    return check_params(p, "p")
 
 
 def mass_matrix(p: ArmParameters) -> np.ndarray:

@@ -18,6 +18,7 @@ from typing import ClassVar
 import numpy as np
 
 from ._io import atomic_open
+from .thesis import SYMBOL_CONSTANTS, TABLE_5_2
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -57,26 +58,10 @@ PARAMETER_DESCRIPTIONS: dict[str, str] = {
     "theta_nom": "nominal upper-arm angle", "g": "gravitational acceleration",
 }
 
-# Table 5.2 of the thesis: optimal parameter values.
-_TABLE_5_2: dict[str, float] = {
-    "k1": 27516.8906775296,
-    "k2": 49795.0379601206,
-    "k3": 266021.573689695,
-    "k4": 7975.69428129992,
-    "k5": 23469.7046188023,
-    "kt": 5273.95576943902,
-    "c1": 7.83758878839669,
-    "c2": 117.817750777104,
-    "c3": 775.950122973788,
-    "c4": 418.050550772001,
-    "c5": 663.039914042647,
-    "ct": 80.4027185256979,
-    "m1": 0.422425504229020,
-    "m2": 1.19591727632143,
-    "m3": 1.80742406776379,
-}
+# Table 5.2 of the thesis: optimal parameter values (armctl.thesis.TABLE_5_2).
+_TABLE_5_2: dict[str, float] = dict(TABLE_5_2)
 
-_L_THESIS = 0.29
+_L_THESIS = SYMBOL_CONSTANTS["L"]
 
 
 @dataclass(frozen=True)
@@ -147,10 +132,10 @@ class ArmParameters:
     c5: float
     ct: float
     L: float = _L_THESIS
-    Lg: float = 0.44 * _L_THESIS
-    J: float = 0.0149
-    theta_nom: float = field(default=math.radians(10.0))
-    g: float = 9.81
+    Lg: float = SYMBOL_CONSTANTS["Lg"]
+    J: float = SYMBOL_CONSTANTS["J"]
+    theta_nom: float = field(default=SYMBOL_CONSTANTS["theta_nom"])
+    g: float = SYMBOL_CONSTANTS["g"]
 
     #: Names of the fifteen design parameters in Table 5.2's order.
     DESIGN: ClassVar[tuple[str, ...]] = DESIGN_PARAMETERS

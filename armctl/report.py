@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from . import __version__, thesis
 from .model import DOF_UNITS, DOFS
 from .params import DESIGN_PARAMETERS, PARAMETER_UNITS, ArmParameters
 
@@ -45,14 +45,7 @@ __all__ = ["THESIS_TABLE_5_3", "SECTIONS", "Report", "build_report", "report_con
 
 #: Table 5.3 of the thesis: ``{z0 [m]: {dof: (settling time [s], overshoot [%])}}``
 #: (MATLAB ``stepinfo``, definitions up to R2021a).
-THESIS_TABLE_5_3: dict[float, dict[str, tuple[float, float]]] = {
-    0.05: {"z1": (0.0335, 0.6721), "z2": (0.0373, 0.6224), "z3": (0.0382, 0.5885),
-           "y1": (0.0563, 3.4939), "theta": (0.0904, 1.0778)},
-    0.15: {"z1": (0.0342, 2.0143), "z2": (0.0372, 1.8666), "z3": (0.0383, 1.7713),
-           "y1": (0.0581, 9.4824), "theta": (0.0899, 3.2331)},
-    0.25: {"z1": (0.0352, 3.3450), "z2": (0.0375, 3.1428), "z3": (0.0385, 2.9628),
-           "y1": (0.0563, 14.4696), "theta": (0.0897, 5.3905)},
-}
+THESIS_TABLE_5_3: dict[float, dict[str, tuple[float, float]]] = thesis.TABLE_5_3
 
 #: Report sections, in page order.
 SECTIONS: tuple[str, ...] = ("summary", "parameters", "modal", "step_table", "frequency",

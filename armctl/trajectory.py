@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import thesis
 from .model import DOF_UNITS, DOFS, equilibrium
 from .params import ArmParameters
 
@@ -52,9 +53,9 @@ __all__ = [
 ]
 
 #: Knot times of the thesis's references [s] (section 4.2).
-THESIS_KNOTS: tuple[float, ...] = (0.0, 0.35, 0.65, 1.0)
+THESIS_KNOTS: tuple[float, ...] = thesis.THESIS_KNOTS
 #: Decay rates r [1/s] of the references of z1, z2, z3, y1 and θ (eqs. 4.3–4.7).
-THESIS_RATES: tuple[float, ...] = (1.5, 1.5, 1.5, 1.5, 0.5)
+THESIS_RATES: tuple[float, ...] = thesis.THESIS_RATES
 #: Relative tolerance the fitted conditions must meet after the solve.
 FIT_RTOL: float = 1e-9
 # Largest condition number (after equilibration) accepted as non-singular.
