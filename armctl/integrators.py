@@ -52,6 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import kernels
+from ._validate import check_choice, uniform_grid
 from .nonlinear import accelerations, generalized_forces
 
 __all__ = [
@@ -150,17 +151,6 @@ def _batch_size(params, *arrays) -> int:
     if len(shape) > 1:
         raise ValueError(f"batch arrays must be 0-d or 1-d (n,), got shape {shape}")
     return shape[0] if shape else 1
-
-
-def _uniform_grid(timepts) -> tuple[np.ndarray, float]:
-    t = np.asarray(timepts, dtype=float)
-    if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)):
-        raise ValueError(f"timepts must be a finite 1-D array of >= 2 times [s], got shape "
-                         f"{t.shape}")
-    dt = (t[-1] - t[0]) / (t.size - 1)
-    if dt <= 0 or np.max(np.abs(np.diff(t) - dt)) > 1e-9 * max(1.0, abs(t[-1])):
-        raise ValueError("timepts must be increasing and uniformly spaced")
-    return t, dt
 
 
 def _torque_function(torque, n) -> Callable:
@@ -644,13 +634,12 @@ def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0
     True
     """
     P = _as_params(params)
-    t, dt = _uniform_grid(timepts)
+    t, dt = uniform_grid(timepts)
     stride, substeps = int(stride), int(substeps)
     if stride < 1 or substeps < 1 or (stride > 1 and substeps > 1):
         raise ValueError(f"stride and substeps must be >= 1 and not both > 1, got "
                          f"stride={stride!r}, substeps={substeps!r}")
-    if method not in ("auto", "eig", "expm"):
-        raise ValueError(f"method must be 'auto', 'eig' or 'expm', got {method!r}")
+    check_choice("method", method, ("auto", "eig", "expm"))
     backend = kernels.resolve_backend(backend)
     z0 = np.asarray(z0, dtype=float)
     n = _batch_size(P, z0)
@@ -782,7 +771,7 @@ def simulate_linear_batch(A, B, initial_state, timepts, torque, *, offset=None,
     n = A.shape[0]
     if B.shape != (n, 10):
         raise ValueError(f"B must have shape ({n}, 10), got {B.shape}")
-    t, h = _uniform_grid(timepts)
+    t, h = uniform_grid(timepts)
     x = _check_initial(initial_state, n)
     try:
         U = np.asarray(torque, dtype=float)
