@@ -13,8 +13,8 @@ import numpy as np
 
 __all__ = ["KERNELS"]
 
-_jit = numba.njit(cache=True, error_model="numpy")
-_pjit = numba.njit(cache=True, error_model="numpy", parallel=True)
+_jit = numba.njit(cache=True, error_model="numpy", nogil=True)
+_pjit = numba.njit(cache=True, error_model="numpy", nogil=True, parallel=True)
 
 @_jit
 def _acc_minus_linear(x, P, z0, T, Alow, out):

@@ -10,6 +10,7 @@ from .integrators import (
     batch_equilibrium,
     batch_jacobian,
     etd_phi_functions,
+    etdrk4_coefficients,
     simulate_linear_batch,
     simulate_nonlinear_batch,
 )
@@ -21,6 +22,7 @@ __all__ = [
     "batch_equilibrium",
     "batch_jacobian",
     "etd_phi_functions",
+    "etdrk4_coefficients",
     "simulate_linear_batch",
     "simulate_nonlinear_batch",
 ]

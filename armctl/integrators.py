@@ -61,6 +61,7 @@ __all__ = [
     "batch_equilibrium",
     "batch_jacobian",
     "etd_phi_functions",
+    "etdrk4_coefficients",
     "simulate_nonlinear_batch",
     "simulate_linear_batch",
 ]
@@ -421,13 +422,17 @@ def etd_phi_functions(A, h, method: str = "eig"):
     return (e,) + tuple(((V * p[:, None, :]) @ Vi[:, :, 5:]).real for p in _phi_scalar(z))
 
 
-def _etd_coefficients(Ab, h, stride=1, nout=10, method="auto"):
+def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto"):
     """Propagators of ETDRK4 for the step h, batched, patients first.
+
+    What :func:`simulate_nonlinear_batch` computes once per call before it
+    steps (public so that the stepping alone can be timed, see
+    ``benchmarks/bench_montecarlo.py``).
 
     Parameters
     ----------
-    Ab : numpy.ndarray, shape (n, 10, 10)
-        Linear parts A_i [1/s, 1/s²].
+    A : numpy.ndarray, shape (n, 10, 10)
+        Linear parts A_i [1/s, 1/s²] (:func:`batch_jacobian`, patients first).
     h : float
         Step [s].
     stride : int
@@ -458,6 +463,7 @@ def _etd_coefficients(Ab, h, stride=1, nout=10, method="auto"):
     eigenvalues first, so each costs one product ``V diag(w) V⁻¹B``; at
     θ = ½ only e and φ1 are needed.
     """
+    Ab = np.asarray(A, dtype=float)
     n = Ab.shape[0]
     thetas = [j / stride for j in range(1, stride + 1)]
     eX2 = np.empty((n, 10, 10))
@@ -472,24 +478,29 @@ def _etd_coefficients(Ab, h, stride=1, nout=10, method="auto"):
         cond = np.linalg.norm(V, axis=(1, 2)) * np.linalg.norm(Vi, axis=(1, 2))
         bad = (~np.isfinite(cond) | (cond > 1e8)) if method == "auto" else np.zeros(n, bool)
         ViB = Vi[:, :, 5:]
+        # φ-values of every scale in one call: the stage (θ = ½) and each θ.
+        scales = np.array([0.5] + thetas)
+        zs = (scales * h)[:, None, None] * lam[None]
+        ez = np.exp(zs)
+        p1s, p2s, p3s = _phi_scalar(zs)
+        R = np.empty((n, 10, 25), dtype=complex)
 
-        def right(diag_e, *diags):
-            # [diag(e) V⁻¹, diag(w1) V⁻¹B, ...] (n, 10, 10 + 5k): one product with V after.
-            return np.concatenate([diag_e[:, :, None] * Vi]
-                                  + [d[:, :, None] * ViB for d in diags], axis=2)
+        def product(rows, e, *diags):
+            # V[:rows] @ [diag(e) V⁻¹, diag(d1) V⁻¹B, ...]: one complex product per θ.
+            np.multiply(e[:, :, None], Vi, out=R[:, :, :10])
+            for k, d in enumerate(diags):
+                np.multiply(d[:, :, None], ViB, out=R[:, :, 10 + 5 * k:15 + 5 * k])
+            return (V[:, :rows] @ R[:, :, :10 + 5 * len(diags)]).real
 
-        z = 0.5 * h * lam
-        M = (V @ right(np.exp(z), 0.5 * h * _phi_scalar(z)[0])).real
+        M = product(10, ez[0], 0.5 * h * p1s[0])
         eX2[:], p1h[:] = M[:, :, :10], M[:, :, 10:]
-        for j, th in enumerate(thetas):
-            z = th * h * lam
-            rows = 10 if j == stride - 1 else nout
-            M = (V[:, :rows] @ right(np.exp(z), *_etd_weights(th, *_phi_scalar(z), h))).real
-            if j == stride - 1:
-                Gend[:] = M
-                Gd[:, j] = M[:, :nout]
+        for j, th in enumerate(thetas, start=1):
+            weights = _etd_weights(th, p1s[j], p2s[j], p3s[j], h)
+            if j == stride:
+                Gend[:] = product(10, ez[j], *weights)
+                Gd[:, j - 1] = Gend[:, :nout]
             else:
-                Gd[:, j] = M
+                Gd[:, j - 1] = product(nout, ez[j], *weights)
     if bad.any():
         Ah = Ab[bad]
         e, p1 = _phi_blocks_expm(Ah, 0.5 * h)[:2]
@@ -658,7 +669,7 @@ def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0
     A = batch_jacobian(P, x, torque=T_all[:, 0], z0=z0)
     Ab = np.ascontiguousarray(np.moveaxis(A, 2, 0))
     nout = 10 if velocities else 5
-    eX2, p1h, Gend, Gd = _etd_coefficients(Ab, h, stride=stride, nout=nout,
+    eX2, p1h, Gend, Gd = etdrk4_coefficients(Ab, h, stride=stride, nout=nout,
                                            method=method)
     method_text = f"ETDRK4, fixed step {h:.3g} s"
     if backend == "numba":

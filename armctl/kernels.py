@@ -26,14 +26,17 @@ Compilation
     machine code from ``__pycache__`` (~0.1–0.3 s, once per process).
 
 Threads and processes
-    The parallel kernel uses numba's threads. A process forked after those
-    threads started (``monte_carlo(workers=...)`` on Linux) runs the serial
-    kernel instead: OpenMP is not fork-safe, and the processes already use
-    the cores.
+    In the main process the kernels run patients in parallel on numba's
+    threads (``NUMBA_NUM_THREADS``, default: all cores). Worker processes
+    (``monte_carlo(workers=...)``, Dask) run the serial version of the same
+    per-patient code, which releases the GIL (``nogil``): the processes
+    already use the cores, and OpenMP aborts a child forked after its
+    threads started. Results do not depend on the thread count.
 """
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 
 import numpy as np
@@ -120,18 +123,21 @@ def pack_parameters(params, n: int) -> np.ndarray:
 
 
 def _kernel(name: str):
-    """The compiled kernel ``name``: parallel over patients, or serial in a forked child.
+    """The compiled kernel ``name``: parallel over patients in the main process, else serial.
 
-    OpenMP (numba's default threading layer here) aborts a process forked
-    after its threads started; a child of such a process runs the serial
-    version of the same per-patient code (bit-identical results).
+    Worker processes (``monte_carlo(workers=...)``, Dask) already share the
+    cores, so they run the serial version of the same per-patient code
+    (bit-identical results). A process forked after numba's threads started
+    must not use them at all: OpenMP, numba's threading layer here, aborts
+    such a child.
     """
     global _PARALLEL_PID
     if not numba_available():
         raise ImportError("the compiled kernels need numba: pip install 'armctl[fast]'")
     from . import _kernels_numba
     pid = os.getpid()
-    parallel = _PARALLEL_PID in (None, pid)
+    parallel = (_PARALLEL_PID in (None, pid)
+                and multiprocessing.parent_process() is None)
     if parallel:
         _PARALLEL_PID = pid
     return _kernels_numba.KERNELS[(name, parallel)]
