@@ -16,6 +16,7 @@ from .params import DESIGN_PARAMETERS, PARAMETER_DESCRIPTIONS, PARAMETER_UNITS, 
 from . import model
 from .model import (
     DOFS,
+    STATES,
     damping_matrix,
     equilibrium,
     input_matrix,
@@ -53,7 +54,13 @@ from .trajectory import (
     reference_trajectories,
 )
 from .feedforward import FeedforwardTorque, TorqueLimitError, feedforward_torque
-from .tracking import SimulationError, TrackingResult, track
+from .tracking import (
+    SimulationError,
+    TrackingResult,
+    UnstableSystemError,
+    UnstableSystemWarning,
+    track,
+)
 
 # -- Monte Carlo over random patients -------------------------------------------
 from .patients import PatientSample, sample_patients
@@ -67,7 +74,7 @@ __all__ = [
     # parameters
     "ArmParameters", "DESIGN_PARAMETERS", "PARAMETER_UNITS", "PARAMETER_DESCRIPTIONS",
     # model
-    "model", "DOFS", "mass_matrix", "damping_matrix", "stiffness_matrix", "load_vector",
+    "model", "DOFS", "STATES", "mass_matrix", "damping_matrix", "stiffness_matrix", "load_vector",
     "input_matrix", "equilibrium", "linear_matrices", "linear_system", "nonlinear_system",
     "nonlinear_equilibrium", "EquilibriumError",
     # step metrics and optimisation
@@ -83,7 +90,8 @@ __all__ = [
     # reference trajectories, feedforward and tracking
     "ExponentialReference", "ReferenceTrajectories", "ReferenceBatch", "FitError",
     "reference_trajectories", "reference_batch", "FeedforwardTorque", "TorqueLimitError",
-    "feedforward_torque", "TrackingResult", "SimulationError", "track",
+    "feedforward_torque", "TrackingResult", "SimulationError", "UnstableSystemError",
+    "UnstableSystemWarning", "track",
     # Monte Carlo
     "sample_patients", "PatientSample", "simulate_nonlinear_batch", "simulate_linear_batch",
     "BatchResult", "monte_carlo", "MonteCarloResult", "MonteCarloSummary",

@@ -21,20 +21,43 @@ and measures how far (a) and (b) are from (c).
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import control
 import numpy as np
 
+from . import thesis
+from ._display import html_table
+from ._io import jsonable
+from ._validate import (
+    check_params,
+    check_solve_ivp_method,
+    check_tolerances,
+    check_z0,
+    positive_float,
+    samples_per_interval,
+)
 from .model import DOF_UNITS, DOFS, equilibrium
 from .nonlinear import nonlinear_equilibrium, nonlinear_system
 from .params import ArmParameters
 from .steps import free_response
+from .tracking import UnstableSystemWarning
 
-__all__ = ["MODELS", "ModelComparison", "compare_models"]
+__all__ = ["COMPARED_MODELS", "ModelComparison", "compare_models"]
 
-#: The three models, in the order (a), (b), (c).
-MODELS: tuple[str, ...] = ("linear", "jacobian", "nonlinear")
+#: The three compared models, in the order (a), (b), (c). (Called ``MODELS``
+#: before 0.2; that name still works and warns: ``armctl._validate.MODELS``
+#: is the package's list of simulation models.)
+COMPARED_MODELS: tuple[str, ...] = ("linear", "jacobian", "nonlinear")
+
+
+def __getattr__(name):
+    if name == "MODELS":
+        warnings.warn("armctl.compare.MODELS is deprecated; use COMPARED_MODELS",
+                      DeprecationWarning, stacklevel=2)
+        return COMPARED_MODELS
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 _LABELS = {"linear": "(a) thesis linear model, eq. (3.50)",
            "jacobian": "(b) Jacobian linearization at the true equilibrium",
@@ -55,7 +78,7 @@ class ModelComparison:
         Time [s].
     responses : dict of str to numpy.ndarray, shape (5, nt)
         Absolute displacements ``[z1, z2, z3, y1, theta]`` [m, rad] of each
-        model in :data:`MODELS` (θ measured from θ̃).
+        model in :data:`COMPARED_MODELS` (θ measured from θ̃).
     initial, final : dict of str to numpy.ndarray, shape (5,)
         Each model's equilibrium under z0 (the initial state) and without
         excitation (the state it settles to) [m, rad].
@@ -68,6 +91,12 @@ class ModelComparison:
         first two divided by ``amplitude`` [-].
     solver : dict
         How the nonlinear model was integrated.
+    status : str
+        "ok", or "unstable" when model (a) or (b) has a pole with a positive
+        real part (:attr:`max_pole_real`): the responses then grow without
+        bound and the deviations mean nothing.
+    max_pole_real : dict of str to float
+        Largest real part of the poles of (a) and (b) [1/s].
 
     Notes
     -----
@@ -85,42 +114,71 @@ class ModelComparison:
     final: dict = field(repr=False)
     deviations: dict = field(repr=False)
     solver: dict = field(repr=False)
+    status: str = "ok"
+    max_pole_real: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """True when :attr:`status` is "ok"."""
+        return self.status == "ok"
 
     def to_dict(self, timeseries: bool = False) -> dict:
         """JSON-ready result; the time histories only if ``timeseries``."""
         out = {
+            "status": self.status,
+            "max_pole_real": dict(self.max_pole_real),
             "z0": self.z0,
             "t_final": float(self.timepts[-1]),
             "n_samples": int(self.timepts.size),
-            "models": {m: _LABELS[m] for m in MODELS},
+            "models": {m: _LABELS[m] for m in COMPARED_MODELS},
             "units": dict(DOF_UNITS),
             "initial": {m: dict(zip(DOFS, self.initial[m].tolist(), strict=True))
-                        for m in MODELS},
-            "final": {m: dict(zip(DOFS, self.final[m].tolist(), strict=True)) for m in MODELS},
+                        for m in COMPARED_MODELS},
+            "final": {m: dict(zip(DOFS, self.final[m].tolist(), strict=True))
+                      for m in COMPARED_MODELS},
             "deviations": {m: {d: dict(v) for d, v in self.deviations[m].items()}
                            for m in self.deviations},
             "solver": dict(self.solver),
         }
         if timeseries:
             out["timepts"] = self.timepts.tolist()
-            out["responses"] = {m: self.responses[m].tolist() for m in MODELS}
-        return out
+            out["responses"] = {m: self.responses[m].tolist() for m in COMPARED_MODELS}
+        return jsonable(out)
 
     def better_model(self) -> dict[str, str]:
         """Per DOF, which linearization has the smaller RMS deviation."""
         return {d: min(("linear", "jacobian"), key=lambda m: self.deviations[m][d]["rms"])
                 for d in DOFS}
 
-    def __str__(self):
-        lines = [f"Free response after removing z0 = {self.z0:g} m, "
-                 f"deviation from the nonlinear model over [0, {self.timepts[-1]:g}] s",
-                 f"{'dof':>6} {'amplitude':>11} | {'(a) max':>10} {'rms':>10} {'max/amp':>8}"
-                 f" | {'(b) max':>10} {'rms':>10} {'max/amp':>8}  unit"]
+    def _title(self) -> str:
+        flag = ""
+        if not self.ok:
+            bad = ", ".join(f"{m} {v:+.4g} 1/s" for m, v in self.max_pole_real.items() if v > 0)
+            flag = f"  ** UNSTABLE ({bad}): the deviations mean nothing **"
+        return (f"Free response after removing z0 = {self.z0:g} m, deviation from the "
+                f"nonlinear model over [0, {self.timepts[-1]:g}] s{flag}")
+
+    _HEADER = ("dof", "amplitude", "(a) max", "(a) rms", "(a) max/amp", "(b) max",
+               "(b) rms", "(b) max/amp", "unit")
+
+    def _rows(self):
+        rows = []
         for d in DOFS:
             a, b = self.deviations["linear"][d], self.deviations["jacobian"][d]
-            lines.append(f"{d:>6} {a['amplitude']:11.4e} | {a['max_abs']:10.3e} "
-                         f"{a['rms']:10.3e} {a['max_rel']:8.3f} | {b['max_abs']:10.3e} "
-                         f"{b['rms']:10.3e} {b['max_rel']:8.3f}  [{DOF_UNITS[d]}]")
+            rows.append([d, a["amplitude"], a["max_abs"], a["rms"], a["max_rel"],
+                         b["max_abs"], b["rms"], b["max_rel"], DOF_UNITS[d]])
+        return rows
+
+    def _repr_html_(self):
+        return html_table(self._HEADER, self._rows(), caption=self._title())
+
+    def __str__(self):
+        lines = [self._title(),
+                 f"{'dof':>6} {'amplitude':>11} | {'(a) max':>10} {'rms':>10} {'max/amp':>8}"
+                 f" | {'(b) max':>10} {'rms':>10} {'max/amp':>8}  unit"]
+        for d, amp, a_max, a_rms, a_rel, b_max, b_rms, b_rel, unit in self._rows():
+            lines.append(f"{d:>6} {amp:11.4e} | {a_max:10.3e} {a_rms:10.3e} {a_rel:8.3g} | "
+                         f"{b_max:10.3e} {b_rms:10.3e} {b_rel:8.3g}  [{unit}]")
         lines.append("(a) = thesis linear model about q = 0; (b) = Jacobian linearization "
                      "about the nonlinear equilibrium")
         return "\n".join(lines)
@@ -164,7 +222,7 @@ class ModelComparison:
         for ax, d in zip(axes, dofs, strict=True):
             i = DOFS.index(d)
             scale, unit = (180 / math.pi, "deg") if d == "theta" else (1e3, "mm")
-            for m in MODELS:
+            for m in COMPARED_MODELS:
                 ax.plot(self.timepts, scale * self.responses[m][i], label=_LABELS[m],
                         **styles[m])
             ax.set_ylabel(f"{d} [{unit}]")
@@ -188,7 +246,7 @@ def _deviation(model, ref):
             "max_rel": rel(max_abs), "rms_rel": rel(rms)}
 
 
-def compare_models(p: ArmParameters, z0: float = 0.15, t_final: float = 1.0,
+def compare_models(p: ArmParameters, z0: float = thesis.NOMINAL_Z0, t_final: float = 1.0,
                    dt: float = 1e-4, rtol: float = 1e-9, atol: float = 1e-12,
                    solve_ivp_method: str = "RK45") -> ModelComparison:
     """Table 5.3 free response of the linear, Jacobian and nonlinear models.
@@ -203,7 +261,8 @@ def compare_models(p: ArmParameters, z0: float = 0.15, t_final: float = 1.0,
     t_final : float, default 1.0
         Simulated time [s].
     dt : float, default 1e-4
-        Output sampling interval [s].
+        Output sampling interval [s]; ``t_final / dt`` must be an integer
+        (as in :func:`armctl.monte_carlo`).
     rtol, atol : float
         Tolerances of the nonlinear integration (``scipy.integrate.solve_ivp``
         through ``control.input_output_response``) [-, m or rad].
@@ -216,8 +275,18 @@ def compare_models(p: ArmParameters, z0: float = 0.15, t_final: float = 1.0,
 
     Raises
     ------
+    TypeError
+        If ``p`` is not ArmParameters.
     ValueError
-        For a non-finite z0, or t_final/dt not finite and positive.
+        Naming the argument: z0 not one finite number, t_final or dt not
+        positive and finite, ``t_final / dt`` not an integer, rtol/atol not
+        positive, an unknown solve_ivp_method.
+
+    Warns
+    -----
+    UnstableSystemWarning
+        When model (a) or (b) is unstable; the result's ``status`` is then
+        "unstable".
 
     Notes
     -----
@@ -236,17 +305,13 @@ def compare_models(p: ArmParameters, z0: float = 0.15, t_final: float = 1.0,
     >>> sorted(cmp.responses)
     ['jacobian', 'linear', 'nonlinear']
     """
-    if not isinstance(p, ArmParameters):
-        raise TypeError(f"p must be ArmParameters, got {type(p).__name__}")
-    z0 = float(z0)
-    if not math.isfinite(z0):
-        raise ValueError(f"z0 must be finite [m], got {z0!r}")
-    for name, value in (("t_final", t_final), ("dt", dt)):
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            raise ValueError(f"{name} must be finite and > 0 [s], got {value!r}")
-    if dt > t_final:
-        raise ValueError(f"dt must not exceed t_final, got dt={dt!r}, t_final={t_final!r}")
-    n = int(round(t_final / dt)) + 1
+    check_params(p, "p")
+    z0 = check_z0(z0)
+    t_final = positive_float("t_final", t_final, "s")
+    dt = positive_float("dt", dt, "s")
+    n = samples_per_interval(t_final, dt) + 1
+    rtol, atol = check_tolerances(rtol, atol, "m, rad")
+    solve_ivp_method = check_solve_ivp_method(solve_ivp_method)
     timepts = np.linspace(0.0, t_final, n)
     zeros5 = np.zeros(5)
 
@@ -261,6 +326,15 @@ def compare_models(p: ArmParameters, z0: float = 0.15, t_final: float = 1.0,
     qc_i = nonlinear_equilibrium(p, z0=z0)
     xe = np.concatenate([qc_f, zeros5])
     jac = control.linearize(nl, xe, np.zeros(3), copy_names=True)
+    from .linear import is_unstable, linear_matrices
+    poles = {"linear": np.linalg.eigvals(linear_matrices(p)[0]),
+             "jacobian": np.linalg.eigvals(np.asarray(jac.A))}
+    max_real = {m: float(np.max(v.real)) for m, v in poles.items()}
+    status = "unstable" if any(is_unstable(v) for v in poles.values()) else "ok"
+    if status == "unstable":
+        warnings.warn(f"compare_models: unstable model(s), largest pole real parts "
+                      f"{max_real} 1/s; the responses grow without bound",
+                      UnstableSystemWarning, stacklevel=2)
     rb = control.initial_response(jac, timepts, np.concatenate([qc_i - qc_f, zeros5]))
     yb = qc_f[:, None] + np.asarray(rb.outputs)
 
@@ -277,4 +351,6 @@ def compare_models(p: ArmParameters, z0: float = 0.15, t_final: float = 1.0,
         initial={"linear": qa_i, "jacobian": qc_i, "nonlinear": qc_i},
         final={"linear": qa_f, "jacobian": qc_f, "nonlinear": qc_f},
         deviations=deviations,
-        solver={"method": solve_ivp_method, "rtol": rtol, "atol": atol, "dt": dt})
+        solver={"method": str(getattr(solve_ivp_method, "__name__", solve_ivp_method)),
+                "rtol": rtol, "atol": atol, "dt": dt},
+        status=status, max_pole_real=max_real)

@@ -21,11 +21,15 @@ from dataclasses import dataclass, field
 import control
 import numpy as np
 
+from ._display import html_table
+from ._io import jsonable
+from ._validate import check_choice, check_params
 from .linear import linear_system
 from .model import DOF_UNITS, DOFS, mass_matrix
 from .params import ArmParameters
 
 __all__ = [
+    "DEFAULT_BAND_HZ",
     "Transmissibility",
     "Mode",
     "ModalTable",
@@ -34,14 +38,39 @@ __all__ = [
     "fold_rate_input",
 ]
 
-#: Default frequency band of the Bode plots and peak search [Hz].
-DEFAULT_BAND_HZ = (0.1, 1000.0)
+#: Default frequency band of the Bode plots and of the peak search [Hz]:
+#: 0.1 Hz, well below the slowest mode of Table 5.2's arm (6.3 Hz), where the
+#: gains have reached their DC values, to 1 kHz, just below the fast elbow
+#: pole (1050 Hz, docs/model.md) and far above the frequencies of human arm
+#: motion and of the thesis's excitations.
+DEFAULT_BAND_HZ: tuple[float, float] = (0.1, 1000.0)
 
 
 def _check_params(p):
-    if not isinstance(p, ArmParameters):
-        raise TypeError(f"p must be ArmParameters, got {type(p).__name__}")
-    return p
+    return check_params(p, "p")
+
+
+def _check_band(band_hz):
+    try:
+        lo, hi = (float(v) for v in band_hz)
+    except (TypeError, ValueError):
+        raise ValueError(f"band_hz must be a pair (low, high) [Hz], got {band_hz!r}") from None
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 < lo < hi):
+        raise ValueError(f"band_hz must satisfy 0 < low < high, finite [Hz], got {band_hz!r}")
+    return lo, hi
+
+
+def _check_plot_kwargs(kwargs):
+    """TypeError naming any keyword neither ``control.bode_plot`` nor a Line2D accepts."""
+    import inspect
+
+    from matplotlib.lines import Line2D
+
+    named = set(inspect.signature(control.bode_plot).parameters) - {"data", "kwargs"}
+    bad = sorted(k for k in kwargs if k not in named and not hasattr(Line2D, f"set_{k}"))
+    if bad:
+        raise TypeError(f"Transmissibility.plot() got unexpected keyword argument(s) {bad} "
+                        "(neither control.bode_plot nor a matplotlib line accepts them)")
 
 
 def fold_rate_input(sys: control.StateSpace, signal: str, rate: str,
@@ -210,11 +239,8 @@ class Transmissibility:
         return f"{DOF_UNITS[dof]}/{denominator}"
 
     def _systems(self, source):
-        if source == "z0":
-            return self.base
-        if source == "T":
-            return self.torque
-        raise ValueError(f"source must be 'z0' or 'T', got {source!r}")
+        check_choice("source", source, ("z0", "T"))
+        return self.base if source == "z0" else self.torque
 
     def dc_gain(self, source: str = "z0") -> dict[str, float]:
         """Static gains from ``source`` to every DOF (eq. 3.51 sensitivities)."""
@@ -243,6 +269,7 @@ class Transmissibility:
             only falls with frequency peaks at the lower band edge.
         """
         out = {}
+        band_hz = _check_band(band_hz)
         for dof, sys in self._systems(source).items():
             gain, f = _peak(sys, band_hz)
             out[dof] = {"gain": gain, "frequency_hz": f}
@@ -274,22 +301,34 @@ class Transmissibility:
                                  "high_frequency_coefficient": hf[dof],
                                  "unit": self.units(dof, source)}
                            for dof in DOFS}
-        return {"band_hz": list(band_hz), "from_z0": out["z0"], "from_T": out["T"]}
+        return jsonable({"band_hz": list(band_hz), "from_z0": out["z0"], "from_T": out["T"]})
+
+    _HEADER = ("dof", "DC gain", "peak gain", "peak [Hz]", "rel. degree", "unit")
+
+    def _rows(self):
+        pk = self.peaks("z0")
+        dc = self.dc_gain("z0")
+        rd = self.relative_degree("z0")
+        return [[dof, dc[dof], pk[dof]["gain"], pk[dof]["frequency_hz"], rd[dof],
+                 self.units(dof, "z0")] for dof in DOFS]
+
+    def _footer(self) -> str:
+        t = self.torque_to_theta
+        return (f"T -> theta: DC gain {float(np.real(control.dcgain(t))):.5g} "
+                f"[rad/(N·m)], relative degree {_relative_degree(t)}")
+
+    def _repr_html_(self):
+        return html_table(self._HEADER, self._rows(),
+                          caption="Transmissibility z0 -> DOF (ż0 = s·z0 folded in); "
+                                  + self._footer())
 
     def __str__(self):
         lines = ["Transmissibility z0 -> DOF (ż0 = s·z0 folded in)",
                  f"{'dof':>6} {'DC gain':>12} {'peak gain':>12} {'peak [Hz]':>10} "
                  f"{'rel.deg':>7}  unit"]
-        pk = self.peaks("z0")
-        dc = self.dc_gain("z0")
-        rd = self.relative_degree("z0")
-        for dof in DOFS:
-            lines.append(f"{dof:>6} {dc[dof]:12.5g} {pk[dof]['gain']:12.5g} "
-                         f"{pk[dof]['frequency_hz']:10.4g} {rd[dof]:7d}  "
-                         f"[{self.units(dof, 'z0')}]")
-        t = self.torque_to_theta
-        lines.append(f"T -> theta: DC gain {float(np.real(control.dcgain(t))):.5g} "
-                     f"[rad/(N·m)], relative degree {_relative_degree(t)}")
+        for dof, dc, gain, f, rd, unit in self._rows():
+            lines.append(f"{dof:>6} {dc:12.5g} {gain:12.5g} {f:10.4g} {rd:7d}  [{unit}]")
+        lines.append(self._footer())
         return "\n".join(lines)
 
     def plot(self, source: str = "z0", dofs=None, band_hz=DEFAULT_BAND_HZ, **kwargs):
@@ -305,12 +344,23 @@ class Transmissibility:
         band_hz : (float, float)
             Frequency band [Hz].
         **kwargs
-            Passed to ``control.bode_plot``.
+            Passed to ``control.bode_plot`` (its own keywords and matplotlib
+            line properties).
 
         Returns
         -------
         control.ControlPlot
+
+        Raises
+        ------
+        TypeError
+            Naming a keyword that neither ``control.bode_plot`` nor a
+            matplotlib line accepts.
+        ValueError
+            For an unknown ``source``, dof or a bad ``band_hz``.
         """
+        _check_plot_kwargs(kwargs)
+        band_hz = _check_band(band_hz)
         systems = self._systems(source)
         dofs = list(DOFS) if dofs is None else list(dofs)
         for dof in dofs:
@@ -425,15 +475,23 @@ class ModalTable(tuple):
 
     def to_dict(self) -> list[dict]:
         """One JSON-ready dict per mode."""
-        return [m.to_dict() for m in self]
+        return jsonable([m.to_dict() for m in self])
+
+    _HEADER = ("mode", "f_n [Hz]", "zeta [-]", "f_d [Hz]", "dominant", "share [-]")
+
+    def _rows(self):
+        return [[i, m.natural_frequency, m.damping_ratio, m.damped_frequency, m.dominant_dof,
+                 m.participation[m.dominant_dof]] for i, m in enumerate(self, 1)]
+
+    def _repr_html_(self):
+        return html_table(self._HEADER, self._rows(),
+                          caption="Modes of the linear arm (eq. 3.50)")
 
     def __str__(self):
         lines = [f"{'mode':>4} {'f_n [Hz]':>10} {'zeta [-]':>9} {'f_d [Hz]':>10} "
                  f"{'dominant':>9} {'share':>6}"]
-        for i, m in enumerate(self, 1):
-            lines.append(f"{i:>4} {m.natural_frequency:10.4f} {m.damping_ratio:9.4f} "
-                         f"{m.damped_frequency:10.4f} {m.dominant_dof:>9} "
-                         f"{m.participation[m.dominant_dof]:6.3f}")
+        for i, fn, zeta, fd, dom, share in self._rows():
+            lines.append(f"{i:>4} {fn:10.4f} {zeta:9.4f} {fd:10.4f} {dom:>9} {share:6.3f}")
         return "\n".join(lines)
 
     def plot(self, ax=None):
@@ -484,8 +542,8 @@ def modal_table(p: ArmParameters) -> ModalTable:
     Examples
     --------
     >>> modes = modal_table(ArmParameters.thesis())
-    >>> len(modes) >= 5
-    True
+    >>> [round(m.natural_frequency, 1) for m in modes]  # [Hz], the table of docs/model.md
+    [6.3, 9.5, 15.0, 40.4, 66.9, 98.1, 1050.0]
     """
     p = _check_params(p)
     sys = linear_system(p)

@@ -8,17 +8,32 @@ import numpy as np
 from .model import (
     DOFS,
     INPUTS,
+    STATES,
+    check_mass_matrix,
     damping_matrix,
     input_matrix,
-    mass_matrix,
     stiffness_matrix,
 )
 from .params import ArmParameters
 
-__all__ = ["STATES", "linear_matrices", "linear_system"]
+__all__ = ["STATES", "POLE_RTOL", "linear_matrices", "linear_system", "is_unstable"]
 
-#: State names: positions then rates.
-STATES: tuple[str, ...] = DOFS + tuple(f"{d}_dot" for d in DOFS)
+#: A pole counts as unstable when its real part exceeds ``POLE_RTOL`` times
+#: the largest pole magnitude. The eigenvalue solver's rounding is about 1e-16
+#: relative to that magnitude, so a marginal pole at 0 (e.g. an infinite mass)
+#: can come out as +1e-15; 1e-10 leaves margin above it.
+POLE_RTOL: float = 1e-10
+
+
+def is_unstable(poles) -> bool:
+    """True if a pole [1/s] has a real part above ``POLE_RTOL·max|pole|``.
+
+    >>> is_unstable([-1.0, 48.0]), is_unstable([-6597.0, 1.3e-15])
+    (True, False)
+    """
+    poles = np.asarray(poles, dtype=complex)
+    return bool(np.max(poles.real) > POLE_RTOL * np.max(np.abs(poles)))
+
 
 
 def linear_matrices(p: ArmParameters) -> tuple[np.ndarray, np.ndarray]:
@@ -37,11 +52,17 @@ def linear_matrices(p: ArmParameters) -> tuple[np.ndarray, np.ndarray]:
         ``[[0], [M⁻¹ B_F]]`` for the inputs ``[T, z0, dz0]`` (see
         :func:`armctl.model.input_matrix`).
 
+    Raises
+    ------
+    ValueError
+        If the mass matrix cannot be inverted accurately
+        (:func:`armctl.model.check_mass_matrix`).
+
     Notes
     -----
     Eq. (3.50) written as ten first-order equations (section 3.3).
     """
-    M = mass_matrix(p)
+    M = check_mass_matrix(p)
     Minv_K = np.linalg.solve(M, stiffness_matrix(p))
     Minv_C = np.linalg.solve(M, damping_matrix(p))
     Minv_B = np.linalg.solve(M, input_matrix(p))

@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._validate import check_params
+from ._validate import check_params, check_z0, finite_float
 from .params import ArmParameters
 
 __all__ = [
     "DOFS",
+    "STATES",
     "DOF_UNITS",
     "INPUTS",
     "mass_matrix",
@@ -23,11 +24,15 @@ __all__ = [
     "stiffness_matrix",
     "load_vector",
     "input_matrix",
+    "check_mass_matrix",
+    "MASS_MATRIX_COND_MAX",
     "equilibrium",
 ]
 
 #: Names of the five degrees of freedom, in state order.
 DOFS: tuple[str, ...] = ("z1", "z2", "z3", "y1", "theta")
+#: State names of the first-order systems: positions then rates.
+STATES: tuple[str, ...] = DOFS + tuple(f"{d}_dot" for d in DOFS)
 #: Unit of each degree of freedom.
 DOF_UNITS: dict[str, str] = {"z1": "m", "z2": "m", "z3": "m", "y1": "m", "theta": "rad"}
 #: Names of the inputs: elbow torque [N·m], base excitation [m] and its rate [m/s].
@@ -110,6 +115,46 @@ def stiffness_matrix(p: ArmParameters) -> np.ndarray:
     ])
 
 
+#: Largest condition number of the diagonally scaled mass matrix
+#: ``D^-1/2 M D^-1/2`` (D = diag M) accepted: beyond it the inverse (and every
+#: acceleration) loses all but a few significant digits. The scaling makes the
+#: test blind to masses of very different sizes (harmless for a solve) and
+#: sensitive to the one real near-singularity, a J negligible next to m3·Lg².
+#: At Table 5.2 it is about 10.
+MASS_MATRIX_COND_MAX: float = 1e10
+
+
+def check_mass_matrix(p: ArmParameters) -> np.ndarray:
+    """The mass matrix M of eq. (3.50), after checking it can be inverted accurately.
+
+    Raises
+    ------
+    ValueError
+        If the condition number of the diagonally scaled M exceeds
+        :data:`MASS_MATRIX_COND_MAX` (1e10). The Schur complement of the
+        (z3, y1) block of M is ``J``, so a J negligible next to ``m3·Lg²``
+        makes M numerically singular; the message names J, m3·Lg² and the
+        masses.
+
+    Examples
+    --------
+    >>> check_mass_matrix(ArmParameters.thesis().replace(J=1e-300))  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    ValueError: the mass matrix M of eq. (3.50) is numerically singular (...): J=1e-300 kg·m² ...
+    """
+    M = mass_matrix(p)
+    d = 1.0 / np.sqrt(np.diag(M))
+    cond = np.linalg.cond(M * d[:, None] * d[None, :])
+    if not cond <= MASS_MATRIX_COND_MAX:
+        raise ValueError(
+            f"the mass matrix M of eq. (3.50) is numerically singular (scaled condition number "
+            f"{cond:.2g} > {MASS_MATRIX_COND_MAX:g}): J={p.J:.4g} kg·m² next to "
+            f"m3·Lg²={p.m3 * p.Lg**2:.4g} kg·m², masses m1={p.m1:.4g}, m2={p.m2:.4g}, "
+            f"m3={p.m3:.4g} kg")
+    return M
+
+
 def input_matrix(p: ArmParameters) -> np.ndarray:
     """Matrix mapping the inputs ``[T, z0, dz0]`` into the load vector [-, N/m, N·s/m].
 
@@ -162,9 +207,8 @@ def load_vector(p: ArmParameters, z0=0.0, dz0=0.0, torque=0.0) -> np.ndarray:
         -p.kt * p.theta_nom + p.k4 * L**2 * s * c - p.k5 * L**2 * s * c
         - p.m3 * p.g * p.Lg * c,
     ])
-    u = np.array([torque, z0, dz0], dtype=float)
-    if not np.all(np.isfinite(u)):
-        raise ValueError(f"inputs must be finite, got T={torque!r}, z0={z0!r}, dz0={dz0!r}")
+    u = np.array([finite_float("torque", torque, "N·m"), check_z0(z0),
+                  finite_float("dz0", dz0, "m/s")])
     return F + input_matrix(p) @ u
 
 
@@ -185,6 +229,11 @@ def equilibrium(p: ArmParameters, z0=0.0, torque=0.0) -> np.ndarray:
     numpy.ndarray, shape (5,)
         ``[z1, z2, z3, y1, theta]`` in [m] and [rad] (θ measured from θ̃).
 
+    Raises
+    ------
+    ValueError
+        If ``z0`` or ``torque`` is not one finite number (naming it).
+
     Notes
     -----
     Eq. (3.51) for ``z0 ≠ 0`` (initial state), eq. (3.52) for ``z0 = 0``
@@ -196,5 +245,14 @@ def equilibrium(p: ArmParameters, z0=0.0, torque=0.0) -> np.ndarray:
     >>> round(float(np.degrees(q[4])), 2)  # elbow angle near -θ̃
     -10.52
     """
+    F = load_vector(p, z0=z0, dz0=0.0, torque=torque)
     K = stiffness_matrix(p)
-    return np.linalg.solve(K, load_vector(p, z0=z0, dz0=0.0, torque=torque))
+    try:
+        q = np.linalg.solve(K, F)
+    except np.linalg.LinAlgError:
+        q = np.full(5, np.nan)
+    if not np.all(np.isfinite(q)):
+        raise ValueError(f"the stiffness matrix K of eq. (3.50) is singular for these "
+                         f"parameters (kt={p.kt!r} N·m/rad, k4={p.k4!r}, k5={p.k5!r} N/m): "
+                         "the linear model has no equilibrium")
+    return q

@@ -2,21 +2,23 @@
 
 Every function here broadcasts: positions ``q`` and rates ``qd`` carry the
 five degrees of freedom on axis 0 (shape ``(5, ...)``) and the parameter
-mapping ``prm`` may hold arrays that broadcast against ``q[0]``, so one call
-evaluates a whole batch of patients.
+mapping ``params`` may hold arrays that broadcast against ``q[0]``, so one call
+evaluates a whole batch of patients. (``params`` was called ``prm`` before
+0.2; ``prm=`` still works and warns.)
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 
 import control as ct
 import numpy as np
 import scipy.optimize
 
-from .linear import STATES
-from .model import DOFS, INPUTS, equilibrium
+from ._validate import check_params, check_z0, finite_float, positive_float
+from .model import DOFS, INPUTS, STATES, check_mass_matrix, equilibrium
 from .params import ArmParameters
 
 __all__ = [
@@ -26,6 +28,7 @@ __all__ = [
     "row5_torque",
     "nonlinear_system",
     "nonlinear_equilibrium",
+    "numerical_jacobian",
     "EquilibriumError",
 ]
 
@@ -34,15 +37,61 @@ class EquilibriumError(RuntimeError):
     """The static equations could not be solved."""
 
 
-def _prm(prm):
-    if isinstance(prm, ArmParameters):
-        return prm.to_dict()
-    if not isinstance(prm, Mapping):
-        raise TypeError(f"prm must be a mapping or ArmParameters, got {type(prm).__name__}")
-    return prm
+def _prm(params, prm=None, function="this function"):
+    """The parameter mapping, from ``params`` (or the deprecated ``prm=``)."""
+    if prm is not None:
+        if params is not None:
+            raise TypeError(f"{function}() got both params and its deprecated alias prm")
+        warnings.warn(f"{function}(prm=...) is deprecated; use params=...",
+                      DeprecationWarning, stacklevel=3)
+        params = prm
+    if isinstance(params, ArmParameters):
+        return params.to_dict()
+    if not isinstance(params, Mapping):
+        raise TypeError(f"params must be a mapping or ArmParameters, "
+                        f"got {type(params).__name__}")
+    return params
 
 
-def generalized_forces(q, qd, prm, z0=0.0, dz0=0.0):
+def numerical_jacobian(fun, x, h: float = 1e-7) -> np.ndarray:
+    """Central-difference Jacobian ``∂fun/∂x`` of a smooth, broadcasting function.
+
+    The one finite-difference Jacobian of armctl (the nonlinear equilibrium
+    and the batched linearization both use it).
+
+    Parameters
+    ----------
+    fun : callable
+        ``fun(x)`` for ``x`` of shape ``(m, ...)`` returns shape ``(k, ...)``
+        (trailing axes are a batch, e.g. patients).
+    x : array_like, shape (m, ...)
+        Point of the derivative.
+    h : float, default 1e-7
+        Step of every coordinate [units of x]. For the arm's states
+        (~0.1 m or rad) 1e-7 balances the O(h²) truncation error against
+        the O(ε/h) rounding error: about 1e-9 relative.
+
+    Returns
+    -------
+    numpy.ndarray, shape (k, m, ...)
+        ``J[i, j] = (fun(x + h e_j)[i] − fun(x − h e_j)[i]) / 2h``.
+
+    Examples
+    --------
+    >>> J = numerical_jacobian(lambda x: np.stack([x[0] * x[1], np.sin(x[0])]), [1.0, 2.0])
+    >>> np.round(J, 6).tolist()
+    [[2.0, 1.0], [0.540302, 0.0]]
+    """
+    x = np.asarray(x, dtype=float)
+    cols = []
+    for j in range(x.shape[0]):
+        dx = np.zeros_like(x)
+        dx[j] = h
+        cols.append((np.asarray(fun(x + dx)) - np.asarray(fun(x - dx))) / (2.0 * h))
+    return np.stack(cols, axis=1)
+
+
+def generalized_forces(q, qd, params=None, z0=0.0, dz0=0.0, *, prm=None):
     """Right-hand side of eq. (3.43) without the inertial terms and without T.
 
     ``M(q) q̈ = Q(q, q̇, z0, ż0) + T e5``.
@@ -53,7 +102,7 @@ def generalized_forces(q, qd, prm, z0=0.0, dz0=0.0):
         Positions ``[z1, z2, z3, y1, theta]`` [m, rad] (θ from θ̃).
     qd : array_like, shape (5, ...)
         Rates [m/s, rad/s].
-    prm : mapping or ArmParameters
+    params : mapping or ArmParameters
         Parameter values by field name (arrays broadcast against ``q[0]``).
     z0, dz0 : float or array_like
         Base excitation [m] and its rate [m/s].
@@ -71,7 +120,7 @@ def generalized_forces(q, qd, prm, z0=0.0, dz0=0.0):
     ``m3 Lg θ̇² cos(θ+θ̃)`` (row 3) and ``m3 Lg θ̇² sin(θ+θ̃)`` (row 4) follow
     from the kinetic energy (3.8); row 5 has none (they cancel).
     """
-    P = _prm(prm)
+    P = _prm(params, prm, "generalized_forces")
     q = np.asarray(q, dtype=float)
     qd = np.asarray(qd, dtype=float)
     z1, z2, z3, y1, th = q
@@ -108,14 +157,14 @@ def _row5_force(th, om, s, c, z4, y2, z4d, y2d, P):
              + P["kt"] * (th + P["theta_nom"]) + P["m3"] * P["g"] * P["Lg"] * c)
 
 
-def mass_matrix_nl(q, prm):
+def mass_matrix_nl(q, params=None, *, prm=None):
     """Configuration-dependent mass matrix M(q) of eq. (3.43).
 
     Parameters
     ----------
     q : array_like, shape (5, ...)
         Positions [m, rad].
-    prm : mapping or ArmParameters
+    params : mapping or ArmParameters
         Parameter values.
 
     Returns
@@ -124,7 +173,7 @@ def mass_matrix_nl(q, prm):
         ``M[2, 4] = −m3 Lg sin(θ+θ̃)``, ``M[3, 4] = m3 Lg cos(θ+θ̃)``, diagonal
         ``m1, m2, m3, m3, J + m3 Lg²``.
     """
-    P = _prm(prm)
+    P = _prm(params, prm, "mass_matrix_nl")
     th = np.asarray(q, dtype=float)[4]
     phi = th + P["theta_nom"]
     shape = np.broadcast(th, P["m1"], P["m3"], P["J"], P["Lg"]).shape
@@ -140,14 +189,14 @@ def mass_matrix_nl(q, prm):
     return M
 
 
-def accelerations(q, qd, prm, z0=0.0, dz0=0.0, torque=0.0):
+def accelerations(q, qd, params=None, z0=0.0, dz0=0.0, torque=0.0, *, prm=None):
     """Accelerations q̈ of the nonlinear arm, eq. (3.43) solved for q̈.
 
     Parameters
     ----------
     q, qd : array_like, shape (5, ...)
         Positions [m, rad] and rates [m/s, rad/s].
-    prm : mapping or ArmParameters
+    params : mapping or ArmParameters
         Parameter values (arrays broadcast against ``q[0]``).
     z0, dz0 : float or array_like
         Base excitation [m] and rate [m/s].
@@ -166,7 +215,7 @@ def accelerations(q, qd, prm, z0=0.0, dz0=0.0, torque=0.0):
     ``θ̈ = (Q5 + T + Lg sin(θ+θ̃) Q3 − Lg cos(θ+θ̃) Q4) / J``, then
     ``z̈3 = Q3/m3 + Lg sin(θ+θ̃) θ̈`` and ``ÿ1 = Q4/m3 − Lg cos(θ+θ̃) θ̈``.
     """
-    P = _prm(prm)
+    P = _prm(params, prm, "accelerations")
     Q = generalized_forces(q, qd, P, z0=z0, dz0=dz0)
     phi = np.asarray(q, dtype=float)[4] + P["theta_nom"]
     Lgs, Lgc = P["Lg"] * np.sin(phi), P["Lg"] * np.cos(phi)
@@ -181,14 +230,14 @@ def accelerations(q, qd, prm, z0=0.0, dz0=0.0, torque=0.0):
     return acc
 
 
-def row5_torque(q, qd, qdd, prm, z0=0.0, dz0=0.0):
+def row5_torque(q, qd, qdd, params=None, z0=0.0, dz0=0.0, *, prm=None):
     """Elbow torque that makes row 5 of eq. (3.43) hold (inverse dynamics).
 
     Parameters
     ----------
     q, qd, qdd : array_like, shape (5, ...)
         Positions [m, rad], rates [m/s, rad/s], accelerations [m/s², rad/s²].
-    prm : mapping or ArmParameters
+    params : mapping or ArmParameters
         Parameter values.
     z0, dz0 : float or array_like
         Base excitation [m] and rate [m/s].
@@ -198,7 +247,7 @@ def row5_torque(q, qd, qdd, prm, z0=0.0, dz0=0.0):
     numpy.ndarray, shape (...)
         T [N·m] = ``(M(q) q̈)[4] − Q[4]``.
     """
-    P = _prm(prm)
+    P = _prm(params, prm, "row5_torque")
     q = np.asarray(q, dtype=float)
     qd = np.asarray(qd, dtype=float)
     qdd = np.asarray(qdd, dtype=float)
@@ -252,6 +301,14 @@ def nonlinear_system(p: ArmParameters, name: str = "arm_nonlinear") -> ct.Nonlin
     name : str, default "arm_nonlinear"
         System name.
 
+    Raises
+    ------
+    TypeError
+        If ``p`` is not ArmParameters.
+    ValueError
+        If the mass matrix cannot be inverted accurately
+        (:func:`armctl.model.check_mass_matrix`, e.g. a negligible J).
+
     Returns
     -------
     control.NonlinearIOSystem
@@ -274,8 +331,8 @@ def nonlinear_system(p: ArmParameters, name: str = "arm_nonlinear") -> ct.Nonlin
     >>> bool(np.allclose(sys.dynamics(0.0, x0, np.zeros(3)), 0.0, atol=1e-9))
     True
     """
-    if not isinstance(p, ArmParameters):
-        raise TypeError(f"expected ArmParameters, got {type(p).__name__}")
+    check_params(p, "p")
+    check_mass_matrix(p)
     return ct.nlsys(_updfcn, _outfcn, name=name, states=list(STATES), inputs=list(INPUTS),
                     outputs=list(DOFS), params=p.to_dict())
 
@@ -301,17 +358,32 @@ def nonlinear_equilibrium(p: ArmParameters, z0=0.0, torque=0.0, xtol=1e-13) -> n
 
     Raises
     ------
+    TypeError
+        If ``p`` is not ArmParameters.
+    ValueError
+        If ``z0``, ``torque`` or ``xtol`` is not a (positive) finite number,
+        or the linear starting point does not exist (singular K).
     EquilibriumError
-        If the root finder does not converge or the residual is not small.
+        If the root finder does not converge or the residual is not small
+        (the message gives z0, the torque and the largest residual).
 
     Notes
     -----
-    Newton-type solve (``scipy.optimize.root``, hybrid method with the
-    analytic Jacobian of the static forces) started from the linear
-    equilibrium of eq. (3.51)/(3.52).
+    Powell's hybrid method (``scipy.optimize.root(method="hybr")``) on the
+    static forces of eq. (3.43) with q̇ = q̈ = 0, started from the linear
+    equilibrium of eq. (3.51)/(3.52). The Jacobian is not analytic: it is
+    the central-difference :func:`numerical_jacobian` of the static forces
+    (five columns, cheap, accurate to about 1e-9 relative).
+
+    The solution is accepted when the largest residual force is at most
+    ``max(1e-6, 1e-12·(max(k1..k5) + kt))`` [N, N·m]: 1e-6 N is far below
+    any force of the problem (gravity on m3 is ~18 N), the relative term
+    keeps the test meaningful for much stiffer patients.
     """
-    if not (np.isfinite(z0) and np.isfinite(torque)):
-        raise ValueError(f"z0 and torque must be finite, got z0={z0!r}, torque={torque!r}")
+    check_params(p, "p")
+    z0 = check_z0(z0)
+    torque = finite_float("torque", torque, "N·m")
+    xtol = positive_float("xtol", xtol)
     P = p.to_dict()
     zeros = np.zeros(5)
 
@@ -320,21 +392,17 @@ def nonlinear_equilibrium(p: ArmParameters, z0=0.0, torque=0.0, xtol=1e-13) -> n
         Q[4] += torque
         return Q
 
-    def jac(q, h=1e-7):
-        # Central differences of the smooth static forces (cheap: 5 columns).
-        J = np.empty((5, 5))
-        for j in range(5):
-            dq = np.zeros(5)
-            dq[j] = h
-            J[:, j] = (residual(q + dq) - residual(q - dq)) / (2 * h)
-        return J
+    def jac(q):
+        return numerical_jacobian(residual, q)
 
     q0 = equilibrium(p, z0=z0, torque=torque)
-    sol = scipy.optimize.root(residual, q0, jac=jac, method="hybr", options={"xtol": xtol})
+    with np.errstate(all="ignore"):
+        sol = scipy.optimize.root(residual, q0, jac=jac, method="hybr",
+                                  options={"xtol": xtol})
+        res = np.max(np.abs(residual(sol.x)))
     scale = max(p.k1, p.k2, p.k3, p.k4, p.k5) * 1e-12 + p.kt * 1e-12
-    if not sol.success or not np.all(np.isfinite(sol.x)) or \
-            np.max(np.abs(residual(sol.x))) > max(1e-6, scale):
+    if not sol.success or not np.all(np.isfinite(sol.x)) or not res <= max(1e-6, scale):
         raise EquilibriumError(
             f"nonlinear equilibrium did not converge for z0={z0!r} m, torque={torque!r} N·m: "
-            f"{sol.message} (max residual {np.max(np.abs(residual(sol.x))):.3g})")
+            f"{sol.message} (max residual {res:.3g})")
     return sol.x

@@ -18,6 +18,7 @@ from typing import ClassVar
 import numpy as np
 
 from ._io import atomic_open
+from ._validate import real_float
 from .thesis import SYMBOL_CONSTANTS, TABLE_5_2
 
 if sys.version_info >= (3, 11):
@@ -62,6 +63,11 @@ PARAMETER_DESCRIPTIONS: dict[str, str] = {
 _TABLE_5_2: dict[str, float] = dict(TABLE_5_2)
 
 _L_THESIS = SYMBOL_CONSTANTS["L"]
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 @dataclass(frozen=True)
@@ -144,13 +150,7 @@ class ArmParameters:
 
     def __post_init__(self):
         for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating,
-                                                                   np.integer)):
-                raise ValueError(
-                    f"{f.name} must be a real number [{PARAMETER_UNITS[f.name]}], "
-                    f"got {value!r}")
-            value = float(value)
+            value = real_float(f.name, getattr(self, f.name), PARAMETER_UNITS[f.name])
             object.__setattr__(self, f.name, value)
             if f.name == "theta_nom":
                 if not (math.isfinite(value) and -math.pi / 2 < value < math.pi / 2):
@@ -171,12 +171,21 @@ class ArmParameters:
     def from_dict(cls, d: Mapping[str, float]) -> ArmParameters:
         """Build from a mapping of field names to values.
 
-        Missing constants take their defaults; an unknown key raises
-        ``ValueError`` naming it; a missing design parameter raises
-        ``ValueError`` naming it.
+        Missing constants take their defaults.
+
+        Raises
+        ------
+        TypeError
+            If ``d`` is not a mapping (naming its type).
+        ValueError
+            Naming the key: an unknown key, a missing design parameter, a
+            value that is not a finite positive number.
         """
+        if not isinstance(d, Mapping):
+            raise TypeError(f"parameters must be a mapping of names to values, "
+                            f"got {type(d).__name__}")
         known = {f.name for f in fields(cls)}
-        unknown = sorted(set(d) - known)
+        unknown = sorted(str(k) for k in set(d) - known)
         if unknown:
             raise ValueError(f"unknown parameter(s) {unknown}; known: {sorted(known)}")
         missing = [name for name in DESIGN_PARAMETERS if name not in d]
@@ -190,10 +199,25 @@ class ArmParameters:
 
         The constants (L, Lg, J, θ̃, g) come from ``base`` (Table 5.2's
         defaults when ``base`` is None).
+
+        Raises
+        ------
+        TypeError
+            If ``base`` is not None or ArmParameters.
+        ValueError
+            If ``x`` is not 15 real numbers, or a value is not finite and
+            positive (naming the parameter).
         """
-        x = np.asarray(x, dtype=float).reshape(-1)
+        if base is not None and not isinstance(base, ArmParameters):
+            raise TypeError(f"base must be ArmParameters or None, got {type(base).__name__}")
+        try:
+            x = np.asarray(x, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise ValueError(f"x must be {len(DESIGN_PARAMETERS)} real numbers in the order "
+                             f"{DESIGN_PARAMETERS}, got {_short(x)}") from None
         if x.size != len(DESIGN_PARAMETERS):
-            raise ValueError(f"expected {len(DESIGN_PARAMETERS)} design values, got {x.size}")
+            raise ValueError(f"x: expected {len(DESIGN_PARAMETERS)} design values, "
+                             f"got {x.size}")
         base = cls.thesis() if base is None else base
         return base.replace(**dict(zip(DESIGN_PARAMETERS, x.tolist(), strict=True)))
 
@@ -202,20 +226,47 @@ class ArmParameters:
         """Read parameters from a TOML file written by :meth:`save`.
 
         The file holds ``name = value`` pairs in SI units (radians), either at
-        the top level or under a ``[parameters]`` table.
+        the top level or under a ``[parameters]`` table (then nothing else may
+        stand at the top level).
+
+        Raises
+        ------
+        ValueError
+            Naming the file: an empty path, a file that is not UTF-8 TOML,
+            keys outside ``[parameters]`` or unknown ones, a missing design
+            parameter, a bad value.
+        OSError
+            If the file cannot be read (the message names it).
         """
+        if isinstance(path, str) and not path.strip():
+            raise ValueError("parameter file path is empty")
         path = Path(path)
-        with path.open("rb") as fh:
-            try:
-                data = tomllib.load(fh)
-            except tomllib.TOMLDecodeError as exc:
-                raise ValueError(f"{path}: not valid TOML: {exc}") from exc
-        if "parameters" in data and isinstance(data["parameters"], dict):
+        if path.is_dir():
+            raise ValueError(f"{path}: is a directory, not a TOML parameter file")
+        raw = path.read_bytes()
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise ValueError(f"{path}: not a UTF-8 text file (byte {exc.start}: "
+                             f"{exc.reason}); expected TOML written by ArmParameters.save"
+                             ) from None
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"{path}: not valid TOML: {exc}") from None
+        if "parameters" in data:
+            if not isinstance(data["parameters"], dict):
+                raise ValueError(f"{path}: 'parameters' must be a table [parameters], "
+                                 f"got {type(data['parameters']).__name__}")
+            extra = sorted(k for k in data if k != "parameters")
+            if extra:
+                raise ValueError(f"{path}: unknown top-level key(s) {extra} outside "
+                                 "[parameters]; put parameters inside the table")
             data = data["parameters"]
         try:
             return cls.from_dict(data)
-        except ValueError as exc:
-            raise ValueError(f"{path}: {exc}") from exc
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{path}: {exc}") from None
 
     # -- views ------------------------------------------------------------
     def replace(self, **changes) -> ArmParameters:

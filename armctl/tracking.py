@@ -10,27 +10,106 @@ actually does (thesis section 5.4, Figs. 5.20–5.24).
 
 from __future__ import annotations
 
+import dataclasses
+import math
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import control as ct
 import numpy as np
 
-from ._io import atomic_open
-from .feedforward import TORQUE_LIMIT, FeedforwardTorque, feedforward_torque
+from . import thesis
+from ._display import html_table
+from ._io import atomic_open, jsonable
+from ._validate import (
+    check_choice,
+    check_model,
+    check_params,
+    check_solve_ivp_method,
+    check_tolerances,
+    check_z0,
+    positive_float,
+    uniform_grid,
+)
+from .feedforward import FeedforwardTorque, feedforward_torque
 from .model import DOF_UNITS, DOFS, equilibrium
 from .params import ArmParameters
-from .trajectory import THESIS_KNOTS, ReferenceTrajectories, reference_trajectories
+from .trajectory import ReferenceTrajectories, reference_trajectories
 
-__all__ = ["TrackingResult", "track", "SimulationError"]
+__all__ = ["TrackingResult", "track", "SimulationError", "UnstableSystemError",
+           "UnstableSystemWarning", "STATUSES", "MAX_DT", "arm_poles"]
 
-# Finest spacing [s] of the grid the simulation runs on (the torque is
-# sampled on it and interpolated linearly between samples).
-_MAX_DT = 5e-4
+#: Finest spacing [s] of the grid the simulation runs on. The feedforward
+#: torque is sampled on this grid and held piecewise linear between samples
+#: (``control.forced_response`` / ``input_output_response`` interpolate
+#: linearly); at 0.5 ms that interpolation changes the linear design's
+#: response by about 3e-8 rad (measured in tests/test_tracking.py against the
+#: closed-form response), far below the tracking errors (>= 1e-6 rad).
+MAX_DT: float = 5e-4
+_MAX_DT = MAX_DT  # the old private name
+
+#: Status of a tracking run: "ok", or "unstable" when the simulated arm
+#: (its linear model, or the Jacobian of eq. 3.43 about its equilibrium for
+#: the nonlinear model) has a pole in the right half-plane, so the errors grow
+#: without bound and the numbers at t_final mean nothing.
+STATUSES: tuple[str, ...] = ("ok", "unstable")
+
+# Explicit solve_ivp methods need about |λ|max·t_final/3 steps; beyond this
+# many the nonlinear simulation would run for minutes: fail at once instead.
+_EXPLICIT = ("RK45", "RK23", "DOP853")
+_MAX_EXPLICIT_STEPS = 1e6
 
 
 class SimulationError(RuntimeError):
     """The ODE solver failed."""
+
+
+class UnstableSystemError(SimulationError):
+    """The simulated arm is unstable (``track(..., on_unstable="raise")``)."""
+
+
+class UnstableSystemWarning(UserWarning):
+    """The simulated arm is unstable; the result carries ``status="unstable"``."""
+
+
+def arm_poles(patient: ArmParameters, model: str = "linear") -> np.ndarray:
+    """Poles [1/s] of the arm a tracking run simulates, sorted by real part.
+
+    Parameters
+    ----------
+    patient : ArmParameters
+        The simulated arm.
+    model : {"linear", "nonlinear"}
+        "linear": the eigenvalues of :func:`armctl.linear_system` (eq. 3.50);
+        "nonlinear": those of the Jacobian of eq. (3.43) about its unforced
+        equilibrium (:func:`armctl.nonlinear_equilibrium`), by central
+        differences (:func:`armctl.nonlinear.numerical_jacobian`).
+
+    Returns
+    -------
+    numpy.ndarray of complex, shape (10,)
+
+    Examples
+    --------
+    >>> p = ArmParameters.thesis().replace(k4=50000.0, kt=100.0)
+    >>> round(float(arm_poles(p)[-1].real), 1)  # one pole in the right half-plane
+    48.1
+    """
+    check_params(patient, "patient")
+    model = check_model(model)
+    if model == "linear":
+        from .linear import linear_matrices
+        A = linear_matrices(patient)[0]
+    else:
+        from .nonlinear import accelerations, nonlinear_equilibrium, numerical_jacobian
+        P = patient.to_dict()
+        x_e = np.concatenate([nonlinear_equilibrium(patient), np.zeros(5)])
+        A = np.zeros((10, 10))
+        A[:5, 5:] = np.eye(5)
+        A[5:] = numerical_jacobian(lambda x: accelerations(x[:5], x[5:], P), x_e)
+    lam = np.linalg.eigvals(A)
+    return lam[np.argsort(lam.real)]
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,6 +141,12 @@ class TrackingResult:
         The raw python-control response (outputs in the simulator's
         coordinates: deviations from ``equilibrium(patient)`` for the linear
         arm, absolute for the nonlinear arm) on the simulation grid.
+    status : str
+        "ok", or "unstable" (see :data:`STATUSES`): the errors of an
+        unstable arm grow without bound and mean nothing.
+    max_pole_real : float
+        Largest real part of the simulated arm's poles [1/s]
+        (:func:`arm_poles`); > 0 means unstable.
     """
 
     timepts: np.ndarray
@@ -74,6 +159,13 @@ class TrackingResult:
     feedforward: FeedforwardTorque = field(repr=False)
     references: ReferenceTrajectories = field(repr=False)
     response: object = field(repr=False, default=None)
+    status: str = "ok"
+    max_pole_real: float = math.nan
+
+    @property
+    def ok(self) -> bool:
+        """True when :attr:`status` is "ok"."""
+        return self.status == "ok"
 
     @property
     def errors(self) -> np.ndarray:
@@ -99,6 +191,7 @@ class TrackingResult:
     def to_dict(self) -> dict:
         """Plain-Python dictionary (JSON-serialisable): settings, summary and signals."""
         out = {
+            "status": self.status, "max_pole_real": self.max_pole_real,
             "model": self.model, "design": self.design, "z0": self.z0,
             "peak_torque": self.feedforward.peak, "torque_limit": self.feedforward.limit,
             "within_limit": self.feedforward.within_limit,
@@ -109,7 +202,7 @@ class TrackingResult:
         marks = [t for t in (0.35, 1.0) if self.timepts[0] <= t <= self.timepts[-1]]
         out["errors_at"] = {f"{t:g}": dict(zip(DOFS, self.error_at(t).tolist(), strict=True))
                             for t in marks}
-        return out
+        return jsonable(out)
 
     def _columns(self):
         names = (["t"] + [f"{d}_ref" for d in DOFS] + [f"{d}_sim" for d in DOFS] + ["T"])
@@ -170,53 +263,65 @@ class TrackingResult:
                      f"({self.design} design on the {self.model} arm)")
         return fig
 
+    def _title(self) -> str:
+        flag = ("" if self.ok else
+                f"  ** UNSTABLE: pole at {self.max_pole_real:+.4g} 1/s, errors grow without "
+                "bound **")
+        return (f"Tracking: {self.design} design on the {self.model} arm, z0 = {self.z0:g} m, "
+                f"t = [{self.timepts[0]:g}, {self.timepts[-1]:g}] s{flag}")
+
+    def _rows(self):
+        header = ["error at"] + [f"{d} [{'mm' if DOF_UNITS[d] == 'm' else 'deg'}]"
+                                 for d in DOFS]
+        rows = []
+        for t in (0.35, 1.0):
+            if self.timepts[0] <= t <= self.timepts[-1]:
+                e = self.error_at(t)
+                rows.append([f"{t:g} s"] + [1e3 * v if DOF_UNITS[d] == "m" else np.degrees(v)
+                                            for d, v in zip(DOFS, e, strict=True)])
+        return header, rows
+
+    def _repr_html_(self):
+        header, rows = self._rows()
+        return html_table(header, rows, caption=f"{self._title()}; {self.feedforward}")
+
     def __str__(self):
-        lines = [f"Tracking: {self.design} design on the {self.model} arm, z0 = {self.z0:g} m, "
-                 f"t = [{self.timepts[0]:g}, {self.timepts[-1]:g}] s",
-                 f"  {self.feedforward}"]
-        marks = [t for t in (0.35, 1.0) if self.timepts[0] <= t <= self.timepts[-1]]
-        for t in marks:
-            e = self.error_at(t)
-            parts = [f"{d} {1e3 * v:+.3g} mm" if DOF_UNITS[d] == "m"
-                     else f"{d} {np.degrees(v):+.3g} deg" for d, v in zip(DOFS, e, strict=True)]
-            lines.append(f"  error at {t:g} s: " + ", ".join(parts))
+        lines = [self._title(), f"  {self.feedforward}"]
+        _, rows = self._rows()
+        for row in rows:
+            parts = [f"{d} {v:+.3g} {'mm' if DOF_UNITS[d] == 'm' else 'deg'}"
+                     for d, v in zip(DOFS, row[1:], strict=True)]
+            lines.append(f"  error at {row[0]}: " + ", ".join(parts))
         return "\n".join(lines)
-
-
-def _check_model(name, value):
-    if value not in ("linear", "nonlinear"):
-        raise ValueError(f"{name} must be 'linear' or 'nonlinear', got {value!r}")
-    return value
 
 
 def _timegrid(timepts, t_final):
     if timepts is None:
-        try:
-            tf = float(t_final)
-        except (TypeError, ValueError):
-            raise ValueError(f"t_final must be a positive time [s], got {t_final!r}") from None
-        if not np.isfinite(tf) or tf <= 0.0:
-            raise ValueError(f"t_final must be a positive finite time [s], got {t_final!r}")
-        timepts = np.linspace(0.0, tf, int(round(1000 * tf)) + 1)
-    t = np.asarray(timepts, dtype=float)
-    if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)):
-        raise ValueError(f"timepts must be a finite 1-D array of at least 2 times [s], "
-                         f"got shape {t.shape}")
-    if t[0] != 0.0 or np.any(np.diff(t) <= 0.0):
-        raise ValueError("timepts must be strictly increasing and start at 0 s")
-    dt = np.diff(t)
-    if not np.allclose(dt, dt[0], rtol=1e-9, atol=0.0):
-        raise ValueError("timepts must be equally spaced (control.forced_response requires "
-                         "it); pick a uniform grid and interpolate afterwards")
-    # Simulation grid: the requested points refined by an integer factor to <= _MAX_DT.
-    k = max(1, int(np.ceil(dt[0] / _MAX_DT - 1e-9)))
+        tf = positive_float("t_final", t_final, "s")
+        # 1 ms output spacing; at least one interval, so a short horizon still works.
+        timepts = np.linspace(0.0, tf, max(1, int(round(1000 * tf))) + 1)
+    t, dt = uniform_grid(timepts, "timepts", start=0.0)
+    # Simulation grid: the requested points refined by an integer factor to <= MAX_DT.
+    k = max(1, int(np.ceil(dt / MAX_DT - 1e-9)))
     grid = np.linspace(0.0, t[-1], (t.size - 1) * k + 1)
     return t, grid, np.arange(t.size) * k
 
 
-def track(p, z0=0.15, model="linear", t_final=1.0, patient=None, *, design=None, timepts=None,
-          initial=None, rates=None, knots=THESIS_KNOTS, n_terms=8, limit=TORQUE_LIMIT,
-          on_limit="flag", rtol=1e-8, atol=1e-10, method="RK45") -> TrackingResult:
+def _deprecated(new, old, value_new, value_old, default):
+    if value_old is None:
+        return value_new
+    if value_new is not default:
+        raise TypeError(f"track() got both {new}= and its deprecated alias {old}=")
+    warnings.warn(f"track({old}=...) is deprecated; use {new}=...", DeprecationWarning,
+                  stacklevel=3)
+    return value_old
+
+
+def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
+          feedforward=None, timepts=None, initial=None, rates=None, knots=thesis.THESIS_KNOTS,
+          n_terms=thesis.N_TERMS, torque_limit=thesis.TORQUE_LIMIT, on_limit="flag",
+          on_unstable="flag", rtol=1e-8, atol=1e-10, solve_ivp_method="RK45",
+          design=None, limit=None, method=None) -> TrackingResult:
     """Apply the feedforward torque designed for ``p`` to the (patient's) arm.
 
     Parameters
@@ -234,10 +339,10 @@ def track(p, z0=0.15, model="linear", t_final=1.0, patient=None, *, design=None,
         Simulated horizon [s] (ignored when ``timepts`` is given).
     patient : ArmParameters, optional
         The simulated arm, if it differs from ``p`` (Monte Carlo).
-    design : {"linear", "nonlinear"}, optional
+    feedforward : {"linear", "nonlinear"}, optional
         Model of the reference endpoints and the torque (default: ``model``);
-        ``design="linear", model="nonlinear"`` is the thesis's controller on
-        the nonlinear arm.
+        ``feedforward="linear", model="nonlinear"`` is the thesis's controller
+        on the nonlinear arm. (``design=`` is its deprecated alias.)
     timepts : array_like, optional
         Output times [s], equally spaced from 0 (default 1 ms spacing on
         ``[0, t_final]``). The simulation itself runs on a uniform grid no
@@ -248,16 +353,23 @@ def track(p, z0=0.15, model="linear", t_final=1.0, patient=None, *, design=None,
         equilibrium (its measured initial displacements).
     rates, knots, n_terms :
         Passed to :func:`armctl.reference_trajectories`.
-    limit : float, default 60
-        Torque limit [N·m]; ``on_limit`` "flag" or "raise" as in
-        :func:`armctl.feedforward_torque`.
+    torque_limit : float, default 60
+        Torque limit [N·m] (section 5.5); ``on_limit`` "flag" or "raise" as in
+        :func:`armctl.feedforward_torque`. (``limit=`` is its deprecated alias.)
+    on_unstable : {"flag", "raise"}, default "flag"
+        What to do when the simulated arm is unstable (a pole with a
+        positive real part, :func:`arm_poles`): "flag" simulates, sets the
+        result's ``status`` to "unstable" and warns
+        (:class:`UnstableSystemWarning`); "raise" raises
+        :class:`UnstableSystemError` before simulating.
     rtol, atol : float, default 1e-8, 1e-10
         Tolerances of the nonlinear ODE solve (against Radau at the same
         tolerances the outputs agree to about 1e-10 m / rad; the 0.5 ms
         linear interpolation of the sampled torque contributes about 3e-8 rad
         for the linear design).
-    method : str, default "RK45"
-        ``scipy.integrate.solve_ivp`` method for the nonlinear arm. The arm
+    solve_ivp_method : str, default "RK45"
+        ``scipy.integrate.solve_ivp`` method for the nonlinear arm
+        (``method=`` is its deprecated alias). The arm
         is mildly stiff (fastest linear mode about −6600 s⁻¹), but the torque
         is piecewise linear in time, and in practice RK45 is faster than
         LSODA, BDF or Radau here.
@@ -265,6 +377,21 @@ def track(p, z0=0.15, model="linear", t_final=1.0, patient=None, *, design=None,
     Returns
     -------
     TrackingResult
+
+    Raises
+    ------
+    TypeError
+        If ``p`` or ``patient`` is not ArmParameters, or a keyword and its
+        deprecated alias are both given.
+    ValueError
+        Naming the argument: a model name, z0, t_final, timepts, rtol, atol,
+        solve_ivp_method or on_unstable that is not valid; parameters too
+        stiff for an explicit ``solve_ivp_method`` (more than 1e6 steps
+        needed: use "Radau", "BDF" or "LSODA").
+    UnstableSystemError
+        With ``on_unstable="raise"``, if the simulated arm is unstable.
+    SimulationError
+        If the ODE solver fails or the response is not finite.
 
     Notes
     -----
@@ -281,20 +408,41 @@ def track(p, z0=0.15, model="linear", t_final=1.0, patient=None, *, design=None,
     >>> res.simulated.shape, res.errors.shape
     ((5, 1001), (5, 1001))
     """
-    if not isinstance(p, ArmParameters):
-        raise TypeError(f"p must be ArmParameters, got {type(p).__name__}")
-    patient = p if patient is None else patient
-    if not isinstance(patient, ArmParameters):
-        raise TypeError(f"patient must be ArmParameters, got {type(patient).__name__}")
-    model = _check_model("model", model)
-    design = _check_model("design", model if design is None else design)
-    try:
-        z0 = float(z0)
-    except (TypeError, ValueError):
-        raise ValueError(f"z0 must be a number [m], got {z0!r}") from None
-    if not np.isfinite(z0):
-        raise ValueError(f"z0 must be finite [m], got {z0!r}")
+    feedforward = _deprecated("feedforward", "design", feedforward, design, None)
+    torque_limit = _deprecated("torque_limit", "limit", torque_limit, limit,
+                               thesis.TORQUE_LIMIT)
+    solve_ivp_method = _deprecated("solve_ivp_method", "method", solve_ivp_method, method,
+                                   "RK45")
+    check_params(p, "p")
+    patient = p if patient is None else check_params(patient, "patient")
+    model = check_model(model, "model")
+    design = check_model(model if feedforward is None else feedforward, "feedforward")
+    z0 = check_z0(z0)
+    solve_ivp_method = check_solve_ivp_method(solve_ivp_method)
+    rtol, atol = check_tolerances(rtol, atol, "m, rad")
+    check_choice("on_unstable", on_unstable, ("flag", "raise"))
     t, grid, idx = _timegrid(timepts, t_final)
+
+    poles = arm_poles(patient, model)
+    max_real = float(np.max(poles.real))
+    from .linear import is_unstable
+    status = "unstable" if is_unstable(poles) else "ok"
+    if status == "unstable":
+        message = (f"the simulated {model} arm is unstable: pole at {max_real:+.4g} 1/s "
+                   f"(time constant {1 / max_real:.3g} s); its tracking errors grow without "
+                   "bound")
+        if on_unstable == "raise":
+            raise UnstableSystemError(message)
+        warnings.warn(message, UnstableSystemWarning, stacklevel=2)
+    if model == "nonlinear" and solve_ivp_method in _EXPLICIT:
+        fastest = float(np.max(np.abs(poles)))
+        steps = fastest * t[-1] / 3.0
+        if steps > _MAX_EXPLICIT_STEPS:
+            raise ValueError(
+                f"the nonlinear arm is too stiff for solve_ivp_method={solve_ivp_method!r}: "
+                f"fastest pole {fastest:.3g} 1/s needs about {steps:.2g} explicit steps over "
+                f"{t[-1]:g} s; use solve_ivp_method='Radau', 'BDF' or 'LSODA' (or check the "
+                "parameters)")
 
     # Initial state of the simulated arm: its own equilibrium under z0.
     if model == "linear":
@@ -310,7 +458,7 @@ def track(p, z0=0.15, model="linear", t_final=1.0, patient=None, *, design=None,
         initial = q_start
     refs = reference_trajectories(p, z0=z0, model=design, initial=initial, rates=rates,
                                   knots=knots, n_terms=n_terms)
-    ff = feedforward_torque(p, refs, grid, model=design, limit=limit, on_limit=on_limit)
+    ff = feedforward_torque(p, refs, grid, design, torque_limit, on_limit)
     U = np.vstack([ff.torque, np.zeros_like(grid), np.zeros_like(grid)])
 
     if model == "linear":
@@ -323,16 +471,18 @@ def track(p, z0=0.15, model="linear", t_final=1.0, patient=None, *, design=None,
         from .nonlinear import nonlinear_system
         x0 = np.concatenate([q_start, np.zeros(5)])
         resp = ct.input_output_response(
-            nonlinear_system(patient), grid, U, x0, solve_ivp_method=method,
+            nonlinear_system(patient), grid, U, x0, solve_ivp_method=solve_ivp_method,
             solve_ivp_kwargs={"rtol": rtol, "atol": atol})
         if not getattr(resp, "success", True):
-            raise SimulationError(f"nonlinear simulation failed: {resp.message}")
+            raise SimulationError(f"nonlinear simulation failed ({status} arm, largest pole "
+                                  f"real part {max_real:+.4g} 1/s): {resp.message}")
         sim = np.asarray(resp.outputs)
     if not np.all(np.isfinite(sim)):
-        raise SimulationError("simulated displacements are not finite")
+        raise SimulationError(f"simulated displacements are not finite ({status} arm, largest "
+                              f"pole real part {max_real:+.4g} 1/s)")
 
-    ff_out = FeedforwardTorque(timepts=t, torque=ff.torque[idx], peak=ff.peak, limit=ff.limit,
-                               within_limit=ff.within_limit, model=ff.model)
+    ff_out = dataclasses.replace(ff, timepts=t, torque=ff.torque[idx])
     return TrackingResult(timepts=t, reference=refs.position(t), simulated=sim[:, idx],
                           torque=ff.torque[idx], model=model, design=design, z0=z0,
-                          feedforward=ff_out, references=refs, response=resp)
+                          feedforward=ff_out, references=refs, response=resp, status=status,
+                          max_pole_real=max_real)

@@ -9,7 +9,7 @@ import scipy.linalg
 from scipy.integrate import solve_ivp
 
 from armctl import ArmParameters, equilibrium, nonlinear_equilibrium
-from armctl.compare import MODELS, compare_models
+from armctl.compare import COMPARED_MODELS, compare_models
 from armctl.linear import linear_matrices
 from armctl.model import DOFS
 from armctl.nonlinear import accelerations
@@ -112,7 +112,7 @@ def test_to_dict_and_str(cmp15):
     d = cmp15.to_dict()
     json.dumps(d)
     assert set(d["deviations"]) == {"linear", "jacobian"}
-    assert set(d["models"]) == set(MODELS)
+    assert set(d["models"]) == set(COMPARED_MODELS)
     assert "timepts" not in d
     full = cmp15.to_dict(timeseries=True)
     assert len(full["responses"]["nonlinear"][4]) == cmp15.timepts.size

@@ -7,6 +7,8 @@ import json
 import control as ct
 import numpy as np
 
+from .._io import jsonable
+from .._validate import MODELS
 from ..linear import linear_system
 from ..model import DOF_UNITS, DOFS, equilibrium
 from ..nonlinear import nonlinear_equilibrium
@@ -25,43 +27,71 @@ def register(sub) -> None:
     parser.set_defaults(func=run)
 
 
+def _nonfinite_paths(x, path="") -> list[str]:
+    """Where ``x`` (nested dicts/lists of floats) holds NaN or ±inf, as "a.b[2]" paths."""
+    if isinstance(x, dict):
+        return [q for k, v in x.items() for q in _nonfinite_paths(v, f"{path}.{k}" if path
+                                                                     else str(k))]
+    if isinstance(x, (list, tuple)):
+        return [q for i, v in enumerate(x) for q in _nonfinite_paths(v, f"{path}[{i}]")]
+    if isinstance(x, float) and not np.isfinite(x):
+        return [path]
+    return []
+
+
 def info_dict(p, z0s=(0.0, 0.15)) -> dict:
-    """Poles, modes [Hz] and equilibria of ``p`` as plain Python data."""
+    """Poles, modes [Hz] and equilibria of ``p`` as strict-JSON Python data.
+
+    Non-finite numbers (e.g. the damping ratio of a pole at 0, which is
+    undefined) become ``None`` and are listed under ``"nonfinite"``; a pole
+    with a positive real part sets ``"stable": false``.
+    """
+    from ..linear import is_unstable
+
     sys = linear_system(p)
-    wn, zeta, poles = ct.damp(sys, doprint=False)
+    with np.errstate(invalid="ignore", divide="ignore"):  # zeta of a pole at 0: NaN
+        wn, zeta, poles = ct.damp(sys, doprint=False)
     eq = []
     for z0 in z0s:
         eq.append({"z0": z0,
                    "linear": dict(zip(DOFS, equilibrium(p, z0=z0).tolist(), strict=True)),
                    "nonlinear": dict(zip(DOFS, nonlinear_equilibrium(p, z0=z0).tolist(),
                                          strict=True))})
-    return {
+    max_real = float(np.max(np.real(poles)))
+    data = {
         "parameters": p.to_dict(),
+        "stable": not is_unstable(poles),
+        "max_pole_real": max_real,
         "poles": [[float(pole.real), float(pole.imag)] for pole in poles],
         "natural_frequency_hz": (np.asarray(wn) / (2 * np.pi)).tolist(),
         "damping_ratio": np.asarray(zeta).tolist(),
         "equilibria": eq,
     }
+    data["nonfinite"] = _nonfinite_paths(data)
+    return jsonable(data)
 
 
 def run(args) -> int:
     p = load_params(args)
     data = info_dict(p, args.z0)
     if args.json:
-        print(json.dumps(data, indent=2))
+        print(json.dumps(data, indent=2, allow_nan=False))
         return 0
     print("Parameters")
     print(p.describe())
     print("\nLinear model poles [1/s], natural frequency [Hz], damping ratio [-]")
     for (re, im), f, z in zip(data["poles"], data["natural_frequency_hz"],
                               data["damping_ratio"], strict=True):
-        print(f"  {re:12.4f} {im:+12.4f}j   {f:9.3f} Hz   zeta = {z:.4f}")
+        zeta = "undefined" if z is None else f"{z:.4f}"
+        print(f"  {re:12.4f} {im:+12.4f}j   {f:9.3f} Hz   zeta = {zeta}")
+    if not data["stable"]:
+        print(f"  ** UNSTABLE: pole with real part {data['max_pole_real']:+.4g} 1/s **")
     print("\nStatic equilibria (theta measured from theta_nom)")
     header = "  ".join(f"{d + ' [' + DOF_UNITS[d] + ']':>14}" for d in DOFS)
     for e in data["equilibria"]:
         print(f"  z0 = {e['z0']:.4g} m")
         print(f"    {'model':>9}  {header}   theta [deg]")
-        for model in ("linear", "nonlinear"):
+        for model in MODELS:
             vals = "  ".join(f"{e[model][d]:14.6e}" for d in DOFS)
             print(f"    {model:>9}  {vals}   {np.degrees(e[model]['theta']):10.4f}")
     return 0

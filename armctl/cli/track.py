@@ -5,11 +5,20 @@ from __future__ import annotations
 import json
 import sys
 
+from .. import thesis
+from .._io import jsonable
+from .._validate import MODELS
 from ..model import DOF_UNITS, DOFS
-from ..tracking import track
+from ..tracking import UnstableSystemWarning, track
 from . import add_params_option, load_params
 
-__all__ = ["register", "run", "track_summary"]
+__all__ = ["register", "run", "track_summary", "EXIT_TORQUE_LIMIT", "EXIT_UNSTABLE"]
+
+#: Exit status when the torque exceeds the limit (a result, printed in full).
+EXIT_TORQUE_LIMIT = 3
+#: Exit status when the simulated arm is unstable (the result is printed,
+#: flagged "UNSTABLE"; its numbers mean nothing).
+EXIT_UNSTABLE = 4
 
 
 def register(sub) -> None:
@@ -19,14 +28,18 @@ def register(sub) -> None:
     add_params_option(parser)
     parser.add_argument("--z0", type=float, default=0.15, metavar="M",
                         help="excitation removed at t = 0 [m] (default 0.15)")
-    parser.add_argument("--model", choices=("linear", "nonlinear"), default="linear",
+    parser.add_argument("--model", choices=MODELS, default="linear",
                         help="simulated arm (default linear)")
-    parser.add_argument("--design", choices=("linear", "nonlinear"), default=None,
-                        help="model of the references and torque (default: --model)")
+    parser.add_argument("--feedforward", "--design", dest="feedforward", choices=MODELS,
+                        default=None,
+                        help="model of the references and torque (default: --model); "
+                             "--design is the old name")
     parser.add_argument("--t-final", type=float, default=1.0, metavar="S",
                         help="simulated horizon [s] (default 1)")
-    parser.add_argument("--limit", type=float, default=60.0, metavar="NM",
-                        help="torque limit [N·m] (default 60); exceeding it is reported")
+    parser.add_argument("--torque-limit", "--limit", dest="torque_limit", type=float,
+                        default=thesis.TORQUE_LIMIT, metavar="NM",
+                        help="torque limit [N·m] (default 60, section 5.5); exceeding it is "
+                             f"reported with exit status {EXIT_TORQUE_LIMIT}")
     parser.add_argument("--json", action="store_true", help="print a JSON summary")
     parser.add_argument("--plot", metavar="FILE", default=None,
                         help="save the reference-versus-simulated figure (PNG, PDF, SVG)")
@@ -39,7 +52,8 @@ def track_summary(res) -> dict:
     """Settings, peak torque and errors at 0.35 s and t_final, as plain Python data."""
     marks = sorted({t for t in (0.35, 1.0, float(res.timepts[-1]))
                     if res.timepts[0] <= t <= res.timepts[-1]})
-    return {
+    return jsonable({
+        "status": res.status, "max_pole_real_per_s": res.max_pole_real,
         "model": res.model, "design": res.design, "z0_m": res.z0,
         "t_final_s": float(res.timepts[-1]),
         "peak_torque_Nm": res.feedforward.peak,
@@ -51,15 +65,20 @@ def track_summary(res) -> dict:
         "max_abs_error_after_0.35s": dict(zip(DOFS, res.max_error(0.35).tolist(), strict=True))
         if res.timepts[-1] >= 0.35 else None,
         "units": dict(DOF_UNITS),
-    }
+    })
 
 
 def run(args) -> int:
+    import warnings
+
     p = load_params(args)
-    res = track(p, z0=args.z0, model=args.model, design=args.design, t_final=args.t_final,
-                limit=args.limit)
+    with warnings.catch_warnings():
+        # The status is printed with the result; no Python warning on stderr.
+        warnings.simplefilter("ignore", UnstableSystemWarning)
+        res = track(p, z0=args.z0, model=args.model, feedforward=args.feedforward,
+                    t_final=args.t_final, torque_limit=args.torque_limit)
     if args.json:
-        print(json.dumps(track_summary(res), indent=2))
+        print(json.dumps(track_summary(res), indent=2, allow_nan=False))
     else:
         print(res)
     if args.save:
@@ -72,6 +91,11 @@ def run(args) -> int:
         print(f"figure written to {args.plot}", file=sys.stderr)
         import matplotlib.pyplot as plt
         plt.close(fig)
+    if not res.ok:
+        print(f"armctl track: error: the simulated {res.model} arm is unstable (pole at "
+              f"{res.max_pole_real:+.4g} 1/s); the errors above grow without bound",
+              file=sys.stderr)
+        return EXIT_UNSTABLE
     # A torque above the limit is a result, not an error: report it, exit 0
     # unless it matters to a script (exit status 3).
-    return 0 if res.feedforward.within_limit else 3
+    return 0 if res.feedforward.within_limit else EXIT_TORQUE_LIMIT
