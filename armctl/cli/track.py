@@ -10,15 +10,14 @@ from .._io import jsonable
 from .._validate import MODELS
 from ..model import DOF_UNITS, DOFS
 from ..tracking import UnstableSystemWarning, track
-from . import add_params_option, load_params
+from . import EXIT_NOT_MET, EXIT_UNSTABLE, add_params_option, load_params
 
-__all__ = ["register", "run", "track_summary", "EXIT_TORQUE_LIMIT", "EXIT_UNSTABLE"]
+__all__ = ["register", "run", "track_summary"]
 
-#: Exit status when the torque exceeds the limit (a result, printed in full).
-EXIT_TORQUE_LIMIT = 3
-#: Exit status when the simulated arm is unstable (the result is printed,
-#: flagged "UNSTABLE"; its numbers mean nothing).
-EXIT_UNSTABLE = 4
+# Exit statuses (armctl.cli): the torque exceeds the limit -> EXIT_NOT_MET (3,
+# the result is printed in full); the simulated arm is unstable ->
+# EXIT_UNSTABLE (4, the result is printed flagged "UNSTABLE").
+EXIT_TORQUE_LIMIT = EXIT_NOT_MET
 
 
 def register(sub) -> None:
