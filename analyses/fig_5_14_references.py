@@ -20,11 +20,9 @@ import numpy as np  # noqa: E402
 
 import armctl  # noqa: E402
 
-Z0S = (0.05, 0.15, 0.25)
-FIGS = (("5.14", "z1", "hand", 100.0, "cm"), ("5.15", "z2", "forearm", 100.0, "cm"),
-        ("5.16", "z3", "horizontal elbow", 100.0, "cm"),
-        ("5.17", "y1", "vertical elbow", 100.0, "cm"),
-        ("5.18", "theta", "elbow angle", np.degrees(1.0), "deg"))
+Z0S = armctl.thesis.TABLE_5_3_Z0
+FIGS = (("5.14", "z1", "hand"), ("5.15", "z2", "forearm"), ("5.16", "z3", "horizontal elbow"),
+        ("5.17", "y1", "vertical elbow"), ("5.18", "theta", "elbow angle"))
 
 
 def main(argv=None):
@@ -35,25 +33,21 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
 
     p = armctl.ArmParameters.thesis()
-    t = np.linspace(0.0, 1.0, 2001)
+    t = np.linspace(0.0, armctl.thesis.THESIS_KNOTS[-1], 2001)
     refs = {(m, z): armctl.reference_trajectories(p, z0=z, model=m)
             for m in ("linear", "nonlinear") for z in Z0S}
     torques = {(m, z): armctl.feedforward_torque(p, refs[m, z], t, model=m)
                for m in ("linear", "nonlinear") for z in Z0S}
 
-    for i, (fig_no, dof, label, k, unit) in enumerate(FIGS):
+    for fig_no, dof, label in FIGS:
         fig, ax = plt.subplots(figsize=(6.4, 4.0), layout="constrained")
         for j, z in enumerate(Z0S):
-            color = f"C{j}"
-            ax.plot(t, k * refs["linear", z].position(t)[i], color=color,
-                    label=f"z0 = {100 * z:g} cm")
-            ax.plot(t, k * refs["nonlinear", z].position(t)[i], "--", color=color, lw=1)
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel(f"{dof} reference [{unit}]")
+            refs["linear", z].plot(t, axes=[ax], dofs=[dof], color=f"C{j}",
+                                   label=f"z0 = {100 * z:g} cm")
+            refs["nonlinear", z].plot(t, axes=[ax], dofs=[dof], color=f"C{j}", ls="--", lw=1)
         ax.set_title(f"Fig. {fig_no}: reference {label} displacement\n"
                      "(solid: eq. 3.51/3.52 equilibria; dashed: nonlinear equilibria)",
                      fontsize="medium")
-        ax.grid(True, alpha=0.3)
         ax.legend(fontsize="small")
         name = f"fig_{fig_no.replace('.', '_')}_reference_{dof}.png"
         fig.savefig(out / name, dpi=110)
@@ -62,21 +56,17 @@ def main(argv=None):
 
     fig, ax = plt.subplots(figsize=(6.4, 4.0), layout="constrained")
     for j, z in enumerate(Z0S):
-        ax.plot(t, torques["linear", z].torque, color=f"C{j}", label=f"z0 = {100 * z:g} cm")
-        ax.plot(t, torques["nonlinear", z].torque, "--", color=f"C{j}", lw=1)
-    ax.axhline(60.0, color="r", lw=0.8, ls=":", label="60 N·m limit")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("T [N·m]")
+        torques["linear", z].plot(ax=ax, color=f"C{j}", label=f"z0 = {100 * z:g} cm")
+        torques["nonlinear", z].plot(ax=ax, color=f"C{j}", ls="--", lw=1)
     ax.set_title("Fig. 5.19: feedforward elbow torque\n"
                  "(solid: eq. 4.18 linear; dashed: eq. 3.43 row 5 on nonlinear references)",
                  fontsize="medium")
-    ax.grid(True, alpha=0.3)
     ax.legend(fontsize="small")
     fig.savefig(out / "fig_5_19_torque.png", dpi=110)
     plt.close(fig)
     print(f"wrote {out / 'fig_5_19_torque.png'}")
 
-    print("\nPeak feedforward torque |T| on [0, 1] s (limit 60 N·m)")
+    print(f"\nPeak feedforward torque |T| on [0, 1] s (limit {armctl.thesis.TORQUE_LIMIT:g} N·m)")
     print(f"{'z0 [cm]':>8} {'design':>10} {'peak [N·m]':>11} {'at t [s]':>9} "
           f"{'T(0) [N·m]':>11} {'within':>7}")
     for m in ("linear", "nonlinear"):

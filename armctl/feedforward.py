@@ -75,6 +75,51 @@ class FeedforwardTorque:
                 "peak_time": conv(self.peak_time), "within_limit": conv(self.within_limit),
                 "timepts": self.timepts.tolist(), "torque": self.torque.tolist()}
 
+    def plot(self, ax=None, *, label=None, show_limit=True, **line_kw):
+        """Draw the torque T(t) [N·m] (one line per arm of a batch) and the ±limit.
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Axes to draw into (several torques can share one); default a new figure.
+        label : str, optional
+            Legend label of the line (of the first line of a batch).
+        show_limit : bool, default True
+            Draw ``±limit`` as dotted red lines (once per axes).
+        **line_kw
+            Passed to ``Axes.plot`` (``color``, ``ls``, ``lw``, ...).
+
+        Returns
+        -------
+        matplotlib.axes.Axes
+
+        Raises
+        ------
+        TypeError
+            For a keyword ``Axes.plot`` does not know.
+        """
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _, ax = plt.subplots(figsize=(6.4, 4.0), layout="constrained")
+        rows = np.atleast_2d(self.torque)
+        if rows.shape[0] > 1:
+            line_kw.setdefault("lw", 0.6)
+            line_kw.setdefault("alpha", 0.5)
+        try:
+            for i, row in enumerate(rows):
+                ax.plot(self.timepts, row, label=label if i == 0 else None, **line_kw)
+        except AttributeError as exc:
+            raise TypeError(f"FeedforwardTorque.plot() got an unknown keyword: {exc}") from None
+        if show_limit and not any(a.get_gid() == "torque-limit" for a in ax.lines):
+            for sign in (1.0, -1.0):
+                ax.axhline(sign * self.limit, color="r", lw=0.8, ls=":", gid="torque-limit",
+                           label=f"±{self.limit:g} N·m limit" if sign > 0 else None)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("T [N·m]")
+        ax.grid(True, alpha=0.3)
+        return ax
+
     def __str__(self):
         if np.ndim(self.peak) == 0:
             ok = "within" if self.within_limit else "EXCEEDS"

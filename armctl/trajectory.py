@@ -605,6 +605,61 @@ class ReferenceTrajectories:
         """``(q, q̇, q̈)`` at times ``t``, each shape ``(5,) + shape(t)``."""
         return self.position(t, hold), self.velocity(t, hold), self.acceleration(t, hold)
 
+    def plot(self, timepts=None, *, axes=None, dofs=None, label=None, **line_kw):
+        """Draw the reference displacements, one axes per DOF ([cm] and [deg]).
+
+        Parameters
+        ----------
+        timepts : array_like, optional
+            Times [s]; default 1001 points on ``[0, t_end]``.
+        axes : sequence of matplotlib.axes.Axes, optional
+            One per DOF of ``dofs``, to overlay several references; default a
+            new figure with one row per DOF.
+        dofs : sequence of str, optional
+            Which of :data:`armctl.model.DOFS` (default all five).
+        label : str, optional
+            Legend label (shown on the first axes).
+        **line_kw
+            Passed to ``Axes.plot`` (``color``, ``ls``, ...).
+
+        Returns
+        -------
+        numpy.ndarray of matplotlib.axes.Axes
+
+        Raises
+        ------
+        TypeError
+            For a keyword ``Axes.plot`` does not know.
+        ValueError
+            For an unknown DOF or a number of axes that does not match ``dofs``.
+        """
+        import matplotlib.pyplot as plt
+
+        dofs = list(DOFS) if dofs is None else list(dofs)
+        for d in dofs:
+            if d not in DOFS:
+                raise ValueError(f"dofs: unknown degree of freedom {d!r}; expected {DOFS}")
+        t = np.linspace(0.0, self.t_end, 1001) if timepts is None else np.asarray(timepts,
+                                                                                  float)
+        if axes is None:
+            _, axes = plt.subplots(len(dofs), 1, figsize=(6.4, 1.8 * len(dofs)), sharex=True,
+                                   layout="constrained", squeeze=False)
+        axes = np.asarray(axes, dtype=object).ravel()
+        if axes.size != len(dofs):
+            raise ValueError(f"axes: {axes.size} axes for {len(dofs)} dofs {dofs}")
+        q = self.position(t)
+        for ax, d in zip(axes, dofs, strict=True):
+            k, unit = (np.degrees(1.0), "deg") if DOF_UNITS[d] == "rad" else (100.0, "cm")
+            try:
+                ax.plot(t, k * q[DOFS.index(d)], label=label, **line_kw)
+            except AttributeError as exc:
+                raise TypeError("ReferenceTrajectories.plot() got an unknown keyword: "
+                                f"{exc}") from None
+            ax.set_ylabel(f"{d} ref [{unit}]")
+            ax.grid(True, alpha=0.3)
+        axes[-1].set_xlabel("t [s]")
+        return axes
+
     def __getitem__(self, name) -> ExponentialReference:
         """Reference of one degree of freedom by name ("z1" … "theta") or index."""
         if isinstance(name, str):

@@ -13,12 +13,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from armctl import ArmParameters, equilibrium, nonlinear_equilibrium
-from armctl import report as report_mod
-from armctl.cli import main
+from armctl import ArmParameters, equilibrium, nonlinear_equilibrium, thesis
+from armctl.cli import EXIT_OK, EXIT_UNSTABLE, main
 from armctl.frequency import modal_table, transmissibility
-from armctl.model import DOFS
-from armctl.report import SECTIONS, THESIS_TABLE_5_3, build_report
+from armctl.model import DOFS, damping_matrix, mass_matrix, stiffness_matrix
+from armctl.report import REGISTRY, SECTIONS, Headline, Section, build_report
+from armctl.report import sections as report_sections
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 N_PATIENTS = 12
@@ -124,7 +124,8 @@ def test_every_image_is_embedded_png_equal_to_its_file(built):
 def test_tables_have_the_expected_rows(built, p):
     t = built["page"].tables
     expected = {
-        "table-summary": len(report_mod._SUMMARY_ROWS),
+        # one row per headline of the registry, the stability row, the build time
+        "table-summary": sum(len(sec.headlines) for sec in REGISTRY) + 2,
         "table-parameters": len(p.to_dict()),            # 15 design + 5 constants
         "table-modal": len(modal_table(p)),
         "table-step-linear": 15, "table-step-nonlinear": 15,   # 3 z0 × 5 DOFs
@@ -184,7 +185,8 @@ def test_results_equal_the_api(built, p):
         assert ours["dof"] == api["dof"] and ours["z0"] == api["z0"]
         assert ours["settling_time"] == pytest.approx(api["settling_time"], rel=1e-12)
         assert ours["overshoot"] == pytest.approx(api["overshoot"], rel=1e-12)
-        th = THESIS_TABLE_5_3[round(ours["z0"], 6)][ours["dof"]]
+        # the thesis column is armctl.thesis's Table 5.3 (its one home)
+        th = thesis.TABLE_5_3[ours["z0"]][ours["dof"]]
         assert ours["thesis_settling_time"] == th[0] and ours["thesis_overshoot"] == th[1]
         assert ours["settling_time_rel_dev"] == pytest.approx(
             (ours["settling_time"] - th[0]) / th[0], rel=1e-12)
@@ -286,13 +288,15 @@ def test_refuses_a_foreign_directory(tmp_path):
 
 
 def test_missing_module_is_reported_not_available(tmp_path, monkeypatch):
-    def broken(p, ctx):
+    import armctl.montecarlo
+
+    def broken(*args, **kwargs):
         raise ImportError("No module named 'armctl.montecarlo'")
 
-    monkeypatch.setitem(report_mod._SECTION_FUNCS, "montecarlo", (broken, "Monte Carlo"))
+    monkeypatch.setattr(armctl.montecarlo, "monte_carlo", broken)
     rep = build_report(out=tmp_path / "r", sections=["parameters", "montecarlo"],
                        parallel=False)
-    assert rep.unavailable() == ["montecarlo"]
+    assert rep.unavailable() == ["montecarlo"] and rep.status == "incomplete"
     R = json.loads(rep.json.read_text(encoding="utf-8"))
     assert R["montecarlo"]["available"] is False
     assert "armctl.montecarlo" in R["montecarlo"]["reason"]
@@ -300,6 +304,23 @@ def test_missing_module_is_reported_not_available(tmp_path, monkeypatch):
     page.feed(rep.html.read_text(encoding="utf-8"))
     assert "table-montecarlo-final" not in page.tables
     assert "This section is not available" in rep.html.read_text(encoding="utf-8")
+
+
+def test_a_failing_computation_is_flagged_and_the_build_goes_on(tmp_path, monkeypatch):
+    import armctl.frequency
+    from armctl.nonlinear import EquilibriumError
+
+    def no_equilibrium(p):
+        raise EquilibriumError("no equilibrium for these parameters")
+
+    monkeypatch.setattr(armctl.frequency, "transmissibility", no_equilibrium)
+    rep = build_report(out=tmp_path / "r", sections=["parameters", "frequency"],
+                       parallel=False)
+    assert rep.unavailable() == ["frequency"]
+    assert rep.flags() == [("frequency", {"status": "failed", "message":
+                                          "EquilibriumError: no equilibrium for these "
+                                          "parameters"})]
+    assert "no equilibrium for these parameters" in rep.html.read_text(encoding="utf-8")
 
 
 @pytest.mark.parametrize("kw, match", [
@@ -314,10 +335,133 @@ def test_bad_arguments(tmp_path, kw, match):
     assert not (tmp_path / "x").exists()
 
 
-@pytest.mark.slow  # shares one full report build (~15 s on 2 idle cores)
-def test_results_json_is_strict_json(built):
-    text = (Path(built["out"]) / "results.json").read_text(encoding="utf-8")
-    json.loads(text, parse_constant=lambda c: pytest.fail(f"non-standard JSON constant {c}"))
+def test_non_finite_numbers_become_null_and_a_dash(tmp_path, monkeypatch):
+    # results.json is strict JSON although a section produced a NaN and an inf
+    import armctl.frequency
+
+    real = armctl.frequency.modal_table
+
+    class WithNaN:
+        def __init__(self, p):
+            self.table = real(p)
+
+        def plot(self):
+            return self.table.plot()
+
+        def to_dict(self):
+            modes = self.table.to_dict()
+            modes[0]["damping_ratio"] = math.nan
+            modes[0]["natural_frequency_hz"] = np.float64(np.inf)
+            return modes
+
+    monkeypatch.setattr(armctl.frequency, "modal_table", WithNaN)
+    rep = build_report(out=tmp_path / "r", sections=["modal"], parallel=False)
+    text = rep.json.read_text(encoding="utf-8")
+    R = json.loads(text, parse_constant=lambda c: pytest.fail(f"non-standard JSON {c}"))
+    assert R["modal"]["modes"][0]["damping_ratio"] is None
+    assert R["modal"]["modes"][0]["natural_frequency_hz"] is None
+    assert R["modal"]["modes"][1]["damping_ratio"] == real(ArmParameters.thesis()).to_dict()[
+        1]["damping_ratio"]
+    page = _Page()
+    page.feed(rep.html.read_text(encoding="utf-8"))
+    cell = next(c for c in page.cells if c["attrs"]["data-key"] == "modal.modes.0.damping_ratio")
+    assert cell["text"] == "–" and "data-value" not in cell["attrs"]
+
+
+def _poles(p):
+    """Eigenvalues of [[0, I], [−M⁻¹K, −M⁻¹C]] written out here (eq. 3.50)."""
+    M, C, K = mass_matrix(p), damping_matrix(p), stiffness_matrix(p)
+    n = M.shape[0]
+    A = np.block([[np.zeros((n, n)), np.eye(n)],
+                  [-np.linalg.solve(M, K), -np.linalg.solve(M, C)]])
+    return np.linalg.eigvals(A)
+
+
+UNSTABLE = {"k4": 50000.0, "kt": 100.0}   # issue 10 item 1: largest pole +48 1/s
+
+
+def test_an_unstable_design_is_flagged_in_the_page_and_the_exit_status(tmp_path, capsys):
+    p = ArmParameters.thesis().replace(**UNSTABLE)
+    worst = float(np.max(_poles(p).real))
+    assert worst == pytest.approx(48.05, abs=0.01)      # the issue's "+48 1/s"
+    prm = tmp_path / "u.toml"
+    p.save(prm)
+    out = tmp_path / "rep"
+    code = main(["report", "--params", str(prm), "--out", str(out), "--quiet",
+                 "--sections", "parameters", "frequency"])
+    assert code == EXIT_UNSTABLE == 4
+    err = capsys.readouterr().err
+    assert "FLAG summary: unstable" in err and "FLAG frequency: unstable" in err
+    R = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    assert R["summary"]["stability"]["max_real_pole"] == pytest.approx(worst, rel=1e-9)
+    assert R["summary"]["status"] == "unstable"
+    assert set(R["summary"]["flags"]) == {"summary", "frequency"}   # parameters: no flag
+    html = (out / "report.html").read_text(encoding="utf-8")
+    assert 'class="banner" role="alert"' in html and "WARNING" in html
+    assert html.count('<p class="flag">') == 2      # the summary and the frequency section
+    # the same command on Table 5.2 (stable) writes no banner and exits 0
+    assert main(["report", "--out", str(out), "--quiet", "--sections", "parameters",
+                 "frequency"]) == EXIT_OK
+    html = (out / "report.html").read_text(encoding="utf-8")
+    assert 'class="banner"' not in html and '<p class="flag">' not in html
+    R = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    assert R["summary"]["stability"]["max_real_pole"] == pytest.approx(
+        float(np.max(_poles(ArmParameters.thesis()).real)), rel=1e-9)
+    assert R["summary"]["stability"]["max_real_pole"] < 0 and R["summary"]["flags"] == {}
+
+
+def test_adding_a_section_is_one_record(tmp_path, monkeypatch):
+    def compute(p, ctx):
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots()
+        ax.plot([0, 1], [0, p.k1])
+        return {"k1_twice": 2 * p.k1, "z0": ctx.z0_nominal}, {"extra_figure": fig}
+
+    def view(R, T):
+        return [report_sections.table("table-extra", "Extra", ["quantity", "value"],
+                                      [[T.text("2 k1"), T.num("extra.k1_twice")]])]
+
+    record = Section("extra", "an extra section", "Added by a test.", compute, view,
+                     headlines=(Headline("extra_k1", "twice k1", "N/m",
+                                         lambda d: d["k1_twice"]),))
+    registry = REGISTRY[:-1] + (record, REGISTRY[-1])   # before "provenance"
+    monkeypatch.setattr(report_sections, "REGISTRY", registry)
+    rep = build_report(out=tmp_path / "r", sections=["extra"], z0_nominal=0.1, parallel=False)
+    k1 = ArmParameters.thesis().k1
+    assert rep.results["extra"] == {"k1_twice": 2 * k1, "z0": 0.1}
+    assert rep.results["summary"]["extra_k1"] == 2 * k1
+    page = _Page()
+    page.feed(rep.html.read_text(encoding="utf-8"))
+    assert page.sections[-2:] == ["extra", "provenance"]
+    assert page.tables["table-extra"][0][1]["attrs"]["data-value"] == repr(2 * k1)
+    assert (rep.out / "figures" / "extra_figure.png").read_bytes().startswith(PNG_SIGNATURE)
+
+
+def test_sections_take_the_excitation_from_the_context(tmp_path):
+    rep = build_report(out=tmp_path / "r", sections=["comparison"], z0_nominal=0.1,
+                       parallel=False)
+    cmp = rep.results["comparison"]
+    assert cmp["z0"] == 0.1
+    p = ArmParameters.thesis()
+    np.testing.assert_allclose([cmp["initial"]["nonlinear"][d] for d in DOFS],
+                               nonlinear_equilibrium(p, z0=0.1), rtol=1e-10)
+
+
+def test_report_renders_in_a_notebook_and_prints_its_status(tmp_path):
+    rep = build_report(out=tmp_path / "r", sections=["parameters"], parallel=False)
+    html = rep._repr_html_()
+    assert html.startswith("<table>") and "<td>parameters</td><td>ok</td>" in html
+    assert "<td>modal</td><td>not computed</td>" in html
+    assert "status ok" in str(rep) and rep.status == "ok"
+
+
+def test_thesis_table_alias_is_deprecated():
+    import armctl.report
+
+    with pytest.warns(DeprecationWarning, match="armctl.thesis.TABLE_5_3"):
+        table = armctl.report.THESIS_TABLE_5_3
+    assert table is thesis.TABLE_5_3
 
 
 def test_api_reference_is_up_to_date():

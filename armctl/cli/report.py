@@ -6,9 +6,15 @@ import sys
 import time
 from pathlib import Path
 
-from . import EXIT_INCOMPLETE, EXIT_OK, add_params_option, check_out
+from . import EXIT_INCOMPLETE, EXIT_OK, EXIT_UNSTABLE, add_params_option, check_out, load_params
 
 __all__ = ["register", "run"]
+
+
+def _computable():
+    from ..report import REGISTRY
+
+    return [s.name for s in REGISTRY if s.compute is not None]
 
 
 def register(sub) -> None:
@@ -18,25 +24,26 @@ def register(sub) -> None:
                     "tracking, linear versus nonlinear, Monte Carlo) and write DIR/report.html "
                     "(self-contained), DIR/figures/*.png and DIR/results.json. Progress goes "
                     "to stderr, the path of report.html to stdout. Exit status 0 when every "
-                    "section was computed, 5 when some section is not available (the report "
-                    "says why), 1 on an error.")
+                    "section was computed and nothing is flagged, 4 when a section is flagged "
+                    "(an unstable arm, an unsettled response, diverged patients; the page "
+                    "shows a banner), 5 when some section is not available (the report says "
+                    "why), 1 on an error.")
     add_params_option(parser)
     parser.add_argument("--out", metavar="DIR", default="armctl-report",
                         help="report directory (default armctl-report; an earlier report "
-                             "there is replaced)")
+                             "there is replaced; its parent directory must exist)")
     parser.add_argument("--patients", type=int, default=1000, metavar="N",
                         help="Monte Carlo patients (default 1000, as in the thesis)")
     parser.add_argument("--seed", type=int, default=0, metavar="S",
                         help="Monte Carlo seed (default 0)")
     parser.add_argument("--sections", nargs="+", metavar="NAME", default=None,
-                        help="compute only these sections (default all): parameters modal "
-                             "step_table frequency feedforward tracking comparison montecarlo")
+                        help="compute only these sections (default all): "
+                             + " ".join(_computable()))
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
-    from ..params import ArmParameters
     from ..report import build_report
 
     t0 = time.perf_counter()
@@ -46,13 +53,16 @@ def run(args) -> int:
             print(f"armctl report [{time.perf_counter() - t0:5.1f} s] {msg}", file=sys.stderr,
                   flush=True)
 
-    check_out(args, directory=True)  # fail before computing, not after
-    p = None if args.params is None else ArmParameters.load(args.params)
-    rep = build_report(p, args.out, patients=args.patients, seed=args.seed,
+    out = check_out(args, directory=True)  # fail before computing, not after
+    p = load_params(args) if args.params is not None else None
+    rep = build_report(p, out, patients=args.patients, seed=args.seed,
                        params_file=args.params, sections=args.sections, progress=progress)
     print(Path(rep.html))
+    for name, f in rep.flags():
+        print(f"armctl report: FLAG {name}: {f['status']}: {f['message']}", file=sys.stderr)
     missing = rep.unavailable()
     if missing:
         print(f"armctl report: sections not available: {', '.join(missing)}", file=sys.stderr)
-        return EXIT_INCOMPLETE
-    return EXIT_OK
+    if rep.status == "unstable":
+        return EXIT_UNSTABLE
+    return EXIT_INCOMPLETE if missing else EXIT_OK

@@ -1,0 +1,571 @@
+"""Building the report: validation, scheduling, provenance, rendering, the directory swap.
+
+:func:`build_report` is a short sequence of the steps below; the sections
+themselves are records in :mod:`armctl.report.sections`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import hashlib
+import io
+import json
+import math
+import os
+import platform
+import signal
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__, thesis
+from .._io import atomic_dir, check_output_path, jsonable
+from ..model import DOF_UNITS
+from ..params import PARAMETER_UNITS, ArmParameters
+from . import sections as _sections
+from .html import render, report_context
+from .sections import ReportContext, flag
+
+__all__ = ["Report", "build_report"]
+
+_REPORT_FORMAT = 1
+#: Failures that mark a section "not available" (an older install, a missing extra).
+_UNAVAILABLE = (ImportError, AttributeError, NotImplementedError)
+#: Numerical failures (a simulation that diverged, no equilibrium, a singular
+#: matrix): the section is written as failed with its reason and flagged; the
+#: build goes on.
+_FAILED = (RuntimeError, ArithmeticError, np.linalg.LinAlgError)
+
+
+@dataclass
+class Report:
+    """What :func:`build_report` wrote.
+
+    Attributes
+    ----------
+    out : pathlib.Path
+        The report directory.
+    html, json : pathlib.Path
+        ``report.html`` and ``results.json``.
+    figures : dict of str to pathlib.Path
+        PNG files by figure name.
+    results : dict
+        The content of ``results.json``.
+    elapsed : float
+        Wall-clock time of the build [s].
+    """
+
+    out: Path
+    html: Path
+    json: Path
+    figures: dict = field(default_factory=dict)
+    results: dict = field(default_factory=dict, repr=False)
+    elapsed: float = float("nan")
+
+    def unavailable(self) -> list[str]:
+        """Sections whose computation failed (their reason is in results.json);
+        sections left out with ``sections=`` are not listed."""
+        return [s.name for s in _sections.REGISTRY
+                if isinstance(self.results.get(s.name), dict)
+                and self.results[s.name].get("available") is False
+                and self.results[s.name].get("computed", True)]
+
+    def flags(self) -> list[tuple[str, dict]]:
+        """``(section, {"status", "message"})`` of every flag, in page order."""
+        return [(name, f) for name, fl in self.results.get("summary", {}).get("flags", {})
+                .items() for f in fl]
+
+    @property
+    def status(self) -> str:
+        """"unstable" when a flag says the responses are not those of a stable, settled
+        arm; "incomplete" when a section is not available; else "ok"."""
+        if any(f["status"] != "failed" for _, f in self.flags()):
+            return "unstable"
+        return "incomplete" if self.unavailable() else "ok"
+
+    def _rows(self):
+        rows = []
+        flagged = {}
+        for name, f in self.flags():
+            flagged.setdefault(name, []).append(f"{f['status']}: {f['message']}")
+        for name in (s.name for s in _sections.REGISTRY):
+            data = self.results.get(name)
+            if not isinstance(data, dict):
+                continue
+            if data.get("available") is False:
+                state = "not computed" if data.get("computed") is False else "NOT AVAILABLE"
+            else:
+                state = "ok"
+            if name in flagged:
+                state = "FLAGGED: " + "; ".join(flagged[name])
+            rows.append([name, state])
+        return rows
+
+    def __str__(self):
+        lines = [f"armctl report in {self.out} ({self.elapsed:.1f} s): {self.html.name}, "
+                 f"{self.json.name}, {len(self.figures)} figures, status {self.status}"]
+        missing = self.unavailable()
+        if missing:
+            lines.append("not available: " + ", ".join(missing))
+        for name, f in self.flags():
+            lines.append(f"FLAG {name}: {f['status']}: {f['message']}")
+        return "\n".join(lines)
+
+    def _repr_html_(self):
+        from .._display import html_table
+
+        return html_table(["section", "state"], self._rows(),
+                          caption=f"armctl report in {self.out} ({self.elapsed:.1f} s), "
+                                  f"status {self.status}")
+
+
+# ---------------------------------------------------------------------------
+# 1. validation
+# ---------------------------------------------------------------------------
+
+def _is_report_dir(path: Path) -> bool:
+    if not path.exists():
+        return True
+    if not path.is_dir():
+        return False
+    entries = list(path.iterdir())
+    if not entries:
+        return True
+    try:
+        data = json.loads((path / "results.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(data, dict) and "armctl_report" in data
+
+
+def _check_int(name, value, low):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    return int(value)
+
+
+def _validate(p, out, patients, seed, params_file, z0, z0_nominal, knots, sections):
+    """Check every argument before computing; returns (p, out, ctx, wanted, file hash)."""
+    patients = _check_int("patients", patients, 1)
+    seed = _check_int("seed", seed, 0)
+    computable = [s.name for s in _sections.REGISTRY if s.compute is not None]
+    wanted = computable if sections is None else list(sections)
+    for s in wanted:
+        if s not in computable:
+            raise ValueError(f"unknown section {s!r}; choose from {computable}")
+    try:
+        z0 = tuple(float(z) for z in z0)
+        z0_nominal = float(z0_nominal)
+        knots = tuple(float(k) for k in knots)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"z0, z0_nominal and knots must be numbers: {exc}") from None
+    if not z0 or not all(math.isfinite(z) for z in z0):
+        raise ValueError(f"z0 must be finite values [m], got {z0!r}")
+    if not math.isfinite(z0_nominal):
+        raise ValueError(f"z0_nominal must be finite [m], got {z0_nominal!r}")
+    if len(knots) < 2 or not all(math.isfinite(k) for k in knots) or \
+            any(b <= a for a, b in zip(knots, knots[1:], strict=False)):
+        raise ValueError(f"knots must be at least two increasing finite times [s], "
+                         f"got {knots!r}")
+    try:
+        import jinja2  # noqa: F401 - fail before the computations, not after
+    except ImportError as exc:
+        raise RuntimeError("armctl report needs Jinja2: pip install 'armctl[report]'") from exc
+    out = check_output_path(out, "out", directory=True)
+    if not _is_report_dir(out):
+        raise ValueError(f"out={str(out)!r} exists and is not an armctl report directory; "
+                         "choose another --out")
+    file_hash = None
+    if params_file is not None:
+        file_hash = hashlib.sha256(Path(params_file).read_bytes()).hexdigest()
+        if p is None:
+            p = ArmParameters.load(params_file)
+        source = f"{params_file}"
+    else:
+        source = "Table 5.2 (built-in)" if p is None or p == ArmParameters.thesis() \
+            else "ArmParameters given to build_report"
+    p = ArmParameters.thesis() if p is None else p
+    if not isinstance(p, ArmParameters):
+        raise TypeError(f"p must be ArmParameters, got {type(p).__name__}")
+    ctx = ReportContext(z0=z0, z0_nominal=z0_nominal, knots=knots, patients=patients,
+                        seed=seed, parameter_source=source)
+    return p, out, ctx, wanted, file_hash
+
+
+# ---------------------------------------------------------------------------
+# 2. scheduling: the sections, here and in a background process
+# ---------------------------------------------------------------------------
+
+def _png(fig, dpi) -> bytes:
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def _run_section(name, p, ctx, dpi):
+    """Compute one section: (JSON-ready data, {figure: PNG bytes}, elapsed [s])."""
+    t0 = time.perf_counter()
+    data, figs = _sections.section(name).compute(p, ctx)
+    pngs = {fname: _png(fig, dpi) for fname, fig in figs.items()}
+    return jsonable(data), pngs, time.perf_counter() - t0
+
+
+def _outcome(name, p, ctx, dpi):
+    """``("ok", (data, pngs, elapsed))`` or ``(kind, "Type: message")`` of one section."""
+    try:
+        return "ok", _run_section(name, p, ctx, dpi)
+    except _UNAVAILABLE as exc:
+        return "unavailable", f"{type(exc).__name__}: {exc}"
+    except _FAILED as exc:
+        return "failed", f"{type(exc).__name__}: {exc}"
+
+
+def _die_with_parent(parent: int) -> None:
+    """Make this (child) process exit when ``parent`` dies, even by SIGKILL.
+
+    Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)``; elsewhere a thread that polls
+    the parent id twice a second.
+    """
+    done = False
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            done = libc.prctl(1, int(signal.SIGKILL), 0, 0, 0) == 0  # PR_SET_PDEATHSIG
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(1)
+    if not done:  # pragma: no cover - non-Linux
+        import threading
+
+        def watch():
+            while True:
+                if os.getppid() != parent:
+                    os._exit(1)
+                time.sleep(0.5)
+
+        threading.Thread(target=watch, daemon=True).start()
+
+
+def _child_main(conn, names, p, ctx, dpi, parent):
+    """Body of the background process: compute ``names``, send each outcome."""
+    _die_with_parent(parent)
+    # Ctrl-C reaches the whole process group: the parent handles it and stops us.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    try:
+        for name in names:
+            conn.send((name, _outcome(name, p, ctx, dpi)))
+    except BaseException as exc:  # noqa: BLE001 - report any failure to the parent
+        with contextlib.suppress(Exception):
+            conn.send((None, ("failed", f"{type(exc).__name__}: {exc}")))
+    finally:
+        conn.close()
+        os._exit(0)
+
+
+class _Background:
+    """The background sections in one forked child that dies with its parent.
+
+    Stopped (SIGKILL) when the parent leaves the ``with`` block by an
+    exception, Ctrl-C or SIGTERM included.
+    """
+
+    def __init__(self, names, p, ctx, dpi, say):
+        self.names, self.proc, self.conn = list(names), None, None
+        if not self.names:
+            return
+        import multiprocessing as mp
+        import threading
+
+        # fork, and only from a single-threaded process: a forked child inherits
+        # no lock held by another thread, and unlike spawn it does not re-run
+        # the caller's unguarded script. Elsewhere everything runs here.
+        if "fork" not in mp.get_all_start_methods() or threading.active_count() > 1:
+            say("      (one process: fork unavailable or other threads running)")
+            self.names = []
+            return
+        try:
+            ctx_mp = mp.get_context("fork")
+            self.conn, child = ctx_mp.Pipe(duplex=False)
+            self.proc = ctx_mp.Process(target=_child_main, daemon=True, name="armctl-report",
+                                       args=(child, self.names, p, ctx, dpi, os.getpid()))
+            self.proc.start()
+            child.close()
+        except (OSError, ValueError) as exc:
+            say(f"      no background process ({exc}); running everything here")
+            self.names, self.proc = [], None
+
+    def results(self):
+        """Yield ``(name, outcome)`` as the child sends them."""
+        pending = list(self.names)
+        while pending:
+            try:
+                name, outcome = self.conn.recv()
+            except (EOFError, OSError):
+                code = self.proc.exitcode if self.proc is not None else None
+                for name in pending:
+                    yield name, ("failed", f"the background process ended (exit {code}) "
+                                           "before sending this section")
+                return
+            if name is None:
+                for name in pending:
+                    yield name, outcome
+                return
+            pending.remove(name)
+            yield name, outcome
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.proc is not None:
+            if exc[0] is not None and self.proc.is_alive():
+                self.proc.kill()
+            self.proc.join(timeout=10)
+            if self.proc.is_alive():  # pragma: no cover - a child that hangs
+                self.proc.kill()
+                self.proc.join()
+            self.conn.close()
+        return False
+
+
+def _schedule(p, ctx, wanted, dpi, parallel, say):
+    """Compute the wanted sections; returns (results, figures, timings)."""
+    computable = [s for s in _sections.REGISTRY if s.compute is not None]
+    order = [s.name for s in computable]
+    n_steps = len(order) + 1
+    titles = {s.name: s.title for s in computable}
+    results, figures, timings = {}, {}, {}
+
+    def record(name, outcome):
+        kind, payload = outcome
+        if kind != "ok":
+            results[name] = {"available": False, "reason": f"not available: {payload}"}
+            if kind == "failed":
+                results[name]["flags"] = [flag("failed", payload)]
+            say(f"      {titles[name]}: NOT AVAILABLE ({payload})")
+            return
+        data, pngs, elapsed = payload
+        results[name] = data
+        for fname, png in pngs.items():
+            figures[fname] = (name, png)
+        timings[name] = elapsed
+        say(f"      {titles[name]}: done in {elapsed:.1f} s")
+
+    background = [s.name for s in computable if s.background and s.name in wanted] \
+        if parallel else []
+    with _Background(background, p, ctx, dpi, say) as bg:
+        for name in bg.names:
+            say(f"[{order.index(name) + 1}/{n_steps}] {titles[name]}: started in a "
+                "background process")
+        for i, name in enumerate(order, 1):
+            if name not in wanted:
+                results[name] = {"available": False, "computed": False,
+                                 "reason": "not computed (not among the selected sections)"}
+            elif name not in bg.names:
+                say(f"[{i}/{n_steps}] {titles[name]} ...")
+                record(name, _outcome(name, p, ctx, dpi))
+        if bg.names:
+            say("      waiting for " + ", ".join(titles[n] for n in bg.names) + " ...")
+        for name, outcome in bg.results():
+            record(name, outcome)
+    return {k: results[k] for k in order}, figures, timings
+
+
+# ---------------------------------------------------------------------------
+# 3. the summary: stability, flags, headline numbers
+# ---------------------------------------------------------------------------
+
+def _stability(p) -> dict:
+    """Poles of the thesis's linear model (eq. 3.50): the largest real part [1/s]."""
+    from ..linear import linear_matrices
+
+    poles = np.linalg.eigvals(linear_matrices(p)[0])
+    worst = float(np.max(poles.real))
+    return {"model": "thesis linear model, eq. (3.50)", "max_real_pole": worst,
+            "stable": bool(worst < 0.0)}
+
+
+def _ok(data) -> bool:
+    return isinstance(data, dict) and data.get("available", True) is not False
+
+
+def _summary(p, results) -> dict:
+    """Headline numbers, the stability of the arm and every section's flags."""
+    out = {}
+    stab = _stability(p)
+    out["stability"] = stab
+    flags = {}
+    if not stab["stable"]:
+        flags["summary"] = [flag("unstable", "the linear model has a pole with real part "
+                                             f"{stab['max_real_pole']:+.4g} 1/s: the arm is "
+                                             "unstable, responses grow without bound")]
+    for sec in _sections.REGISTRY:
+        data = results.get(sec.name)
+        if sec.compute is None or not isinstance(data, dict):
+            continue
+        fl = list(data.get("flags", []))
+        if sec.needs_stable and not stab["stable"] and _ok(data):
+            fl.insert(0, flag("unstable", "computed for an unstable arm (largest pole real "
+                                          f"part {stab['max_real_pole']:+.4g} 1/s): these "
+                                          "numbers describe growing responses"))
+            data["flags"] = fl
+        if fl:
+            flags[sec.name] = fl
+        if _ok(data):
+            for h in sec.headlines:
+                out[h.key] = h.value(data)
+    out["flags"] = flags
+    out["status"] = ("unstable" if any(f["status"] != "failed" for fl in flags.values()
+                                       for f in fl) else "ok")
+    return jsonable(out)
+
+
+# ---------------------------------------------------------------------------
+# 4. provenance
+# ---------------------------------------------------------------------------
+
+def _versions() -> dict:
+    import control
+    import matplotlib
+    import scipy
+
+    out = {"armctl": __version__, "python-control": control.__version__,
+           "numpy": np.__version__, "scipy": scipy.__version__,
+           "matplotlib": matplotlib.__version__, "python": platform.python_version()}
+    with contextlib.suppress(ImportError):
+        import jinja2
+
+        out["jinja2"] = jinja2.__version__
+    return out
+
+
+def _provenance(p, ctx, file_hash) -> dict:
+    params_canonical = json.dumps(p.to_dict(), sort_keys=True).encode()
+    return {
+        "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "parameter_source": ctx.parameter_source,
+        "parameter_file_sha256": file_hash,
+        "parameters_sha256": hashlib.sha256(params_canonical).hexdigest(),
+        "seed": ctx.seed, "patients": ctx.patients,
+        "platform": platform.platform(), "cpu_count": os.cpu_count(),
+        "command": " ".join(sys.argv) if sys.argv else "",
+        "versions": _versions(),
+    }
+
+
+# ---------------------------------------------------------------------------
+# 5. writing: render, then swap the directory in
+# ---------------------------------------------------------------------------
+
+def _write(out: Path, results: dict, figures: dict) -> None:
+    html = render(report_context(results, figures))
+    doc = json.dumps(results, indent=1, allow_nan=False, ensure_ascii=False)
+    with atomic_dir(out, "out") as tmp:
+        (tmp / "figures").mkdir()
+        for fname, (_, png) in figures.items():
+            (tmp / "figures" / f"{fname}.png").write_bytes(png)
+        (tmp / "results.json").write_text(doc + "\n", encoding="utf-8")
+        (tmp / "report.html").write_text(html, encoding="utf-8")
+
+
+def build_report(p: ArmParameters | None = None, out="armctl-report", *, patients: int = 1000,
+                 seed: int = 0, params_file=None, z0: Sequence[float] = thesis.TABLE_5_3_Z0,
+                 z0_nominal: float = thesis.NOMINAL_Z0,
+                 knots: Sequence[float] = thesis.THESIS_KNOTS,
+                 sections: Sequence[str] | None = None, dpi: int = 90, parallel: bool = True,
+                 progress: Callable[[str], None] | None = None) -> Report:
+    """Run every analysis on ``p`` and write the report to ``out``.
+
+    Parameters
+    ----------
+    p : ArmParameters, optional
+        Arm parameters; default: ``params_file`` if given, else Table 5.2.
+    out : path-like, default "armctl-report"
+        Report directory; its parent must exist. Replaced as a whole (a
+        previous armctl report there is overwritten; any other non-empty
+        directory is refused).
+    patients : int, default 1000
+        Monte Carlo patients (thesis: 1000).
+    seed : int, default 0
+        Monte Carlo root seed.
+    params_file : path-like, optional
+        TOML parameter file (:meth:`ArmParameters.load`); its SHA-256 goes
+        into the provenance.
+    z0 : sequence of float, default ``thesis.TABLE_5_3_Z0`` (0.05, 0.15, 0.25)
+        Excitations of Table 5.3 and of the feedforward section [m].
+    z0_nominal : float, default ``thesis.NOMINAL_Z0`` (0.15)
+        Excitation of the tracking and linear-versus-nonlinear sections [m].
+    knots : sequence of float, default ``thesis.THESIS_KNOTS``
+        Knot times of the references [s]; the last is the simulation horizon.
+    sections : sequence of str, optional
+        Compute only these of :data:`armctl.report.SECTIONS` (not "summary" and
+        "provenance", which are always written; the rest are marked "not
+        computed"); all by default.
+    dpi : int, default 90
+        Resolution of the PNG figures.
+    parallel : bool, default True
+        Run the background sections (the nonlinear tracking runs) in a second
+        (forked) process, which exits when this one dies; one process where
+        fork is unavailable or the caller runs other threads. The results do
+        not depend on it.
+    progress : callable, optional
+        Called with one line of text per step (the CLI prints it on stderr).
+
+    Returns
+    -------
+    Report
+        ``Report.status`` is "unstable" when a section is flagged (an unstable
+        arm, an unsettled response, diverged patients), "incomplete" when a
+        section is not available.
+
+    Raises
+    ------
+    ValueError
+        For ``patients < 1``, a bad seed, an unknown section, bad ``z0`` or
+        ``knots``, or an ``out`` that exists and is not an armctl report
+        directory.
+    OSError
+        For an ``out`` whose parent directory does not exist or is not
+        writable (checked before computing).
+
+    Notes
+    -----
+    A section whose module fails to import is written as ``{"available":
+    false, "reason": ...}``; one whose computation fails numerically (a
+    diverging simulation, no equilibrium) also gets a "failed" flag; the
+    build goes on. At every instant ``out`` holds the complete previous report
+    or the complete new one (:func:`armctl._io.atomic_dir`).
+    """
+    t_start = time.perf_counter()
+    say = progress or (lambda msg: None)
+    p, out, ctx, wanted, file_hash = _validate(p, out, patients, seed, params_file, z0,
+                                               z0_nominal, knots, sections)
+    results = {"armctl_report": _REPORT_FORMAT}
+    sec_results, figures, timings = _schedule(p, ctx, wanted, dpi, parallel, say)
+    results.update(sec_results)
+    results["summary"] = _summary(p, results)
+    results["provenance"] = _provenance(p, ctx, file_hash)
+    results["units"] = {"dofs": dict(DOF_UNITS), "parameters": dict(PARAMETER_UNITS)}
+    results["timings_s"] = timings
+    n_steps = len(sec_results) + 1
+    say(f"[{n_steps}/{n_steps}] writing {out} ...")
+    results["elapsed_s"] = time.perf_counter() - t_start
+    _write(out, results, figures)
+    elapsed = time.perf_counter() - t_start
+    say(f"wrote {out / 'report.html'} in {elapsed:.1f} s")
+    return Report(out=out, html=out / "report.html", json=out / "results.json",
+                  figures={f: out / "figures" / f"{f}.png" for f in figures},
+                  results=results, elapsed=elapsed)

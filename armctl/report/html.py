@@ -1,0 +1,117 @@
+"""The report page: the view model of ``results.json`` and its Jinja2 rendering."""
+
+from __future__ import annotations
+
+import base64
+
+from . import sections as _sections
+
+__all__ = ["Cells", "report_context", "render"]
+
+
+def _lookup(results, key):
+    node = results
+    for part in key.split("."):
+        node = node[int(part)] if isinstance(node, list) else node[part]
+    return node
+
+
+def _fmt(value, digits=4):
+    if value is None:
+        return "–"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if value == 0.0:
+            return "0"
+        if 1e-3 <= abs(value) < 1e6:
+            return f"{value:.{digits}g}"
+        return f"{value:.{digits - 1}e}"
+    return str(value)
+
+
+class Cells:
+    """Builds table cells whose numbers are looked up in the results dict.
+
+    ``num(key)`` is a numeric cell showing ``results[key]`` (dotted JSON path)
+    and carrying the path (``data-key``) and the exact value (``data-value``);
+    ``text(s)`` is a text cell; ``fmt(value)`` formats a number like a cell.
+    """
+
+    def __init__(self, results):
+        self.results = results
+
+    def num(self, key, digits=4):
+        value = _lookup(self.results, key)
+        cell = {"text": _fmt(value, digits), "key": key, "numeric": True}
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            cell["value"] = repr(value)
+        return cell
+
+    @staticmethod
+    def text(s):
+        return {"text": str(s), "numeric": False}
+
+    @staticmethod
+    def fmt(value, digits=4):
+        return _fmt(value, digits)
+
+
+def report_context(results: dict, figures: dict) -> dict:
+    """The template's view of ``results``: sections with tables, figures and flags.
+
+    Parameters
+    ----------
+    results : dict
+        The content of ``results.json``.
+    figures : dict of str to (section, bytes)
+        PNG data per figure name.
+
+    Returns
+    -------
+    dict
+        ``{"title", "generated", "sections", "flags", ...}`` for
+        ``templates/report.html.j2``.
+    """
+    T = Cells(results)
+    sections = []
+    titles = {s.name: s.title for s in _sections.REGISTRY}
+    for sec in _sections.REGISTRY:
+        data = results.get(sec.name)
+        own = data.get("flags") if isinstance(data, dict) else None
+        if sec.name == "summary":  # the summary's "flags" collects every section's
+            own = (own or {}).get("summary", [])
+        view = {"id": sec.name, "title": sec.title, "text": sec.describe(data),
+                "tables": [], "figures": [], "available": True,
+                "flags": list(own) if isinstance(own, list) else []}
+        if isinstance(data, dict) and data.get("available") is False:
+            view["available"] = False
+            view["reason"] = data.get("reason", "")
+        elif data is not None:
+            view["tables"] = sec.view(results, T)
+            for fname, (fsec, png) in figures.items():
+                if fsec == sec.name:
+                    view["figures"].append({"name": fname, "file": f"figures/{fname}.png",
+                                            "data": base64.b64encode(png).decode("ascii")})
+        sections.append(view)
+    banner = [{"section": name, "title": titles.get(name, name), **f}
+              for name, fl in results.get("summary", {}).get("flags", {}).items() for f in fl]
+    prov = results["provenance"]
+    return {"title": "armctl report", "generated": prov["date"], "sections": sections,
+            "flags": banner, "params_label": prov["parameter_source"],
+            "version": prov["versions"]["armctl"]}
+
+
+def render(context: dict) -> str:
+    """``templates/report.html.j2`` rendered with ``context``."""
+    try:
+        import jinja2
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise RuntimeError("armctl report needs Jinja2: pip install 'armctl[report]'") from exc
+    env = jinja2.Environment(
+        loader=jinja2.PackageLoader("armctl", "templates"),
+        autoescape=jinja2.select_autoescape(["html", "j2"]),
+        undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True)
+    return env.get_template("report.html.j2").render(**context)

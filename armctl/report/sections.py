@@ -1,0 +1,710 @@
+"""The report's sections: one :class:`Section` record each, in :data:`REGISTRY`.
+
+A section is one record: its name (the key in ``results.json`` and the page
+anchor), title, explanatory text, a ``compute(p, ctx)`` that runs the analysis
+and returns ``(data, {figure name: matplotlib figure})``, a ``view(results, T)``
+that lays ``data`` out as tables, and optionally headline numbers for the
+summary. Adding a section means adding one record to :data:`REGISTRY` (before
+"provenance"); nothing else in the report changes. For example::
+
+    def _compute_controllers(p, ctx):
+        res = armctl.some_analysis(p, z0=ctx.z0_nominal)   # excitations from ctx
+        return res.to_dict(), {"controllers": res.plot().figure}
+
+    def _view_controllers(R, T):
+        rows = [[T.text(name), T.num(f"controllers.gains.{name}")]
+                for name in R["controllers"]["gains"]]
+        return [table("table-controllers", "Controller gains", ["name", "gain"], rows)]
+
+    Section("controllers", "feedback controllers", "What the section shows.",
+            _compute_controllers, _view_controllers,
+            headlines=(Headline("controllers_best", "best controller", "",
+                                lambda d: d["best"]),),
+            needs_stable=True)
+
+Rules for ``compute``:
+
+* take the excitations, knots and horizons from ``ctx`` (:class:`ReportContext`),
+  never literals, and draw figures with the result objects' own ``.plot()``;
+* return plain data (numpy is cleaned by :func:`armctl._io.jsonable`);
+* put a flag list under ``data["flags"]`` (made with :func:`flag`) for anything a
+  reader must not miss (an unstable or unsettled response, diverged patients):
+  the page shows it beside the section and in the banner at the top, and the
+  CLI exits non-zero.
+
+``view`` builds cells with ``T.num("dotted.json.path")`` (the cell then carries
+the path and exact value, so the page's numbers are checked against
+``results.json``) and ``T.text(...)``, and tables with :func:`table`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import thesis
+from ..model import DOF_UNITS, DOFS
+from ..params import DESIGN_PARAMETERS, PARAMETER_UNITS, ArmParameters
+
+__all__ = ["FLAG_STATUSES", "Headline", "REGISTRY", "ReportContext", "SECTIONS", "Section",
+           "flag", "section", "table"]
+
+#: Statuses a section flag can carry. All but "failed" make ``armctl report``
+#: exit :data:`armctl.cli.EXIT_UNSTABLE` (4); "failed" (a section whose
+#: computation raised) exits :data:`armctl.cli.EXIT_INCOMPLETE` (5).
+FLAG_STATUSES: tuple[str, ...] = ("unstable", "not-settled", "diverged", "no-equilibrium",
+                                  "failed")
+
+_DOF_LABELS = {"z1": "hand z1", "z2": "forearm z2", "z3": "elbow z3",
+               "y1": "vertical elbow y1", "theta": "elbow angle θ"}
+
+
+@dataclass(frozen=True)
+class ReportContext:
+    """What every section may read besides the parameters.
+
+    Attributes
+    ----------
+    z0 : tuple of float
+        Excitations of Table 5.3 and of the feedforward section [m]
+        (default :data:`armctl.thesis.TABLE_5_3_Z0`).
+    z0_nominal : float
+        The excitation of the single-scenario sections (tracking, linear versus
+        nonlinear) [m] (default :data:`armctl.thesis.NOMINAL_Z0`).
+    knots : tuple of float
+        Knot times of the references [s] (default
+        :data:`armctl.thesis.THESIS_KNOTS`); the last one is the horizon.
+    patients : int
+        Monte Carlo patients.
+    seed : int
+        Monte Carlo root seed.
+    parameter_source : str
+        Where the parameters came from (shown in the page).
+    """
+
+    z0: tuple
+    z0_nominal: float
+    knots: tuple
+    patients: int
+    seed: int
+    parameter_source: str
+
+    @property
+    def t_final(self) -> float:
+        """Horizon of the simulations: the last knot [s]."""
+        return float(self.knots[-1])
+
+
+@dataclass(frozen=True)
+class Headline:
+    """One number of the summary table, derived from a section's data.
+
+    ``value(data)`` returns the number (None where it does not exist).
+    """
+
+    key: str
+    label: str
+    unit: str
+    value: Callable[[dict], object]
+
+
+@dataclass(frozen=True)
+class Section:
+    """One section of the report (see the module docstring).
+
+    Attributes
+    ----------
+    name : str
+        Key in ``results.json``, page anchor, ``--sections`` name.
+    title : str
+        Heading (and progress line).
+    text : str or callable
+        Paragraph under the heading; a callable gets the section's data.
+    compute : callable or None
+        ``compute(p, ctx) -> (data, figures)``; None for the two sections the
+        build writes itself ("summary", "provenance").
+    view : callable
+        ``view(results, T) -> list of tables``.
+    headlines : tuple of Headline
+        Numbers this section contributes to the summary.
+    needs_stable : bool
+        The section's numbers describe a stable arm: when the linear model
+        has a pole in the right half-plane, the section is flagged "unstable".
+    background : bool
+        May run in the second process (the slow nonlinear simulations).
+    """
+
+    name: str
+    title: str
+    text: str | Callable[[dict], str]
+    compute: Callable | None
+    view: Callable
+    headlines: tuple = ()
+    needs_stable: bool = False
+    background: bool = False
+
+    def describe(self, data) -> str:
+        """The paragraph under the heading."""
+        return self.text(data) if callable(self.text) else self.text
+
+
+def flag(status: str, message: str) -> dict:
+    """A flag for ``data["flags"]``: ``{"status", "message"}``.
+
+    >>> flag("unstable", "largest pole +48 1/s")
+    {'status': 'unstable', 'message': 'largest pole +48 1/s'}
+    """
+    if status not in FLAG_STATUSES:
+        raise ValueError(f"status must be one of {FLAG_STATUSES}, got {status!r}")
+    return {"status": status, "message": str(message)}
+
+
+def table(tid, caption, header, rows) -> dict:
+    """A table of the view model: id, caption, header and rows of cells."""
+    return {"id": tid, "caption": caption, "header": header, "rows": rows}
+
+
+def _finite(x) -> bool:
+    return x is not None and isinstance(x, (int, float)) and math.isfinite(x)
+
+
+# ---------------------------------------------------------------------------
+# parameters
+# ---------------------------------------------------------------------------
+
+def _compute_parameters(p, ctx):
+    from ..params import PARAMETER_DESCRIPTIONS as descriptions
+
+    table_5_2 = ArmParameters.thesis().to_dict()
+    values = {}
+    for name, value in p.to_dict().items():
+        values[name] = {"value": value, "unit": PARAMETER_UNITS[name],
+                        "description": descriptions.get(name, ""),
+                        "design": name in DESIGN_PARAMETERS, "table_5_2": table_5_2[name]}
+    return {"source": ctx.parameter_source, "values": values,
+            "differs_from_table_5_2": [n for n in values
+                                       if values[n]["value"] != table_5_2[n]]}, {}
+
+
+def _view_parameters(R, T):
+    rows = []
+    for name, v in R["parameters"]["values"].items():
+        k = f"parameters.values.{name}"
+        rows.append([T.text(name), T.num(f"{k}.value", 10), T.text(v["unit"]),
+                     T.num(f"{k}.table_5_2", 10), T.text(v["description"])])
+    return [table("table-parameters", "Parameters (Table 5.2 and the list of symbols)",
+                  ["name", "value", "unit", "Table 5.2", "description"], rows)]
+
+
+# ---------------------------------------------------------------------------
+# modes
+# ---------------------------------------------------------------------------
+
+def _compute_modal(p, ctx):
+    from ..frequency import modal_table
+
+    modes = modal_table(p)
+    ax = modes.plot()
+    return {"model": "thesis linear model, eq. (3.50)", "modes": modes.to_dict()}, \
+        {"modal_participation": ax.figure}
+
+
+def _view_modal(R, T):
+    rows = []
+    for i, m in enumerate(R["modal"]["modes"]):
+        k = f"modal.modes.{i}"
+        rows.append([T.text(i + 1), T.num(f"{k}.natural_frequency_hz"),
+                     T.num(f"{k}.damping_ratio"), T.num(f"{k}.damped_frequency_hz"),
+                     T.text("pair" if m["oscillatory"] else "real"),
+                     T.text(m["dominant_dof"]),
+                     T.num(f"{k}.participation.{m['dominant_dof']}", 3)])
+    return [table("table-modal", "Modes of the linear model (control.damp)",
+                  ["mode", "f_n [Hz]", "ζ [-]", "f_d [Hz]", "pole", "dominant DOF",
+                   "energy share [-]"], rows)]
+
+
+def _lowest_oscillatory(d):
+    osc = [m["natural_frequency_hz"] for m in d["modes"] if m["oscillatory"]]
+    return min(osc) if osc else None
+
+
+# ---------------------------------------------------------------------------
+# Table 5.3
+# ---------------------------------------------------------------------------
+
+def _thesis_row(z0, dof):
+    """Table 5.3's (settling time, overshoot) from armctl.thesis, None off the table."""
+    try:
+        return thesis.table_5_3(z0, dof)
+    except ValueError:
+        return None
+
+
+def _compute_step_table(p, ctx):
+    from ..steps import step_table
+
+    definition = thesis.TABLE_5_3_CONVENTION
+    out = {"definition": definition,
+           "definition_text": ("MATLAB stepinfo(y, t) as documented up to R2021a: "
+                               "yinit = 0, yfinal = last sample; settling when "
+                               "|y − yfinal| stays below 2 % of its peak; overshoot "
+                               "relative to |yfinal| (the thesis's convention, "
+                               "docs/reproduction.md)"),
+           "z0": list(ctx.z0)}
+    figs, flags = {}, []
+    for model in ("linear", "nonlinear"):
+        tab = step_table(p, z0=ctx.z0, model=model, definition=definition)
+        rows = []
+        for row in tab.rows:
+            d = row.to_dict()
+            th = _thesis_row(row.z0, row.dof)
+            d["thesis_settling_time"] = th[0] if th else None
+            d["thesis_overshoot"] = th[1] if th else None
+            for k, t in (("settling_time", "thesis_settling_time"),
+                         ("overshoot", "thesis_overshoot")):
+                ours, ref = d.get(k), d[t]
+                d[f"{k}_rel_dev"] = (ours - ref) / ref if _finite(ours) and ref else None
+            status = d.get("status")
+            if status not in (None, "ok", "settled"):
+                flags.append(flag("not-settled" if "settl" in str(status) else "unstable",
+                                  f"{model} model, z0 = {row.z0:g} m, {row.dof}: {status}"))
+            elif not _finite(d.get("settling_time")):
+                flags.append(flag("not-settled", f"{model} model, z0 = {row.z0:g} m, "
+                                                 f"{row.dof}: not settled within the horizon"))
+            rows.append(d)
+        out[model] = {"rows": rows}
+        if model == "linear":
+            axes = tab.plot()
+            figs["step_responses"] = np.asarray(axes).ravel()[0].figure
+    out["flags"] = flags
+    return out, figs
+
+
+def _step_table_text(data):
+    text = ("The Table 5.3 scenario: the arm rests in its equilibrium under z0 (eq. 3.51), "
+            "the excitation is removed at t = 0 and the arm settles to its unforced "
+            "equilibrium (eq. 3.52); metrics of the absolute displacements. Relative "
+            "deviation = (armctl − thesis) / thesis; the thesis column is "
+            "armctl.thesis.TABLE_5_3.")
+    if isinstance(data, dict) and "definition_text" in data:
+        text += f" Step-metric definition '{data['definition']}': {data['definition_text']}."
+    return text
+
+
+def _view_step_table(R, T):
+    out = []
+    for model in ("linear", "nonlinear"):
+        rows = []
+        for i, r in enumerate(R["step_table"][model]["rows"]):
+            k = f"step_table.{model}.rows.{i}"
+            rows.append([T.num(f"{k}.z0"), T.text(_DOF_LABELS[r["dof"]]),
+                         T.num(f"{k}.settling_time"), T.num(f"{k}.thesis_settling_time"),
+                         T.num(f"{k}.settling_time_rel_dev", 3),
+                         T.num(f"{k}.overshoot"), T.num(f"{k}.thesis_overshoot"),
+                         T.num(f"{k}.overshoot_rel_dev", 3)])
+        out.append(table(f"table-step-{model}",
+                         f"Table 5.3, {model} model, definition "
+                         f"'{R['step_table']['definition']}', beside the thesis",
+                         ["z0 [m]", "DOF", "settling [s]", "thesis [s]", "rel. dev. [-]",
+                          "overshoot [%]", "thesis [%]", "rel. dev. [-]"], rows))
+    return out
+
+
+def _worst(key, dofs):
+    def value(d):
+        vals = [abs(r[key]) for r in d["linear"]["rows"]
+                if r["dof"] in dofs and r.get(key) is not None]
+        return max(vals) if vals else None
+    return value
+
+
+_MAIN_DOFS = ("z1", "z2", "z3", "theta")
+
+# ---------------------------------------------------------------------------
+# transmissibility
+# ---------------------------------------------------------------------------
+
+
+def _compute_frequency(p, ctx):
+    from ..frequency import transmissibility
+
+    tr = transmissibility(p)
+    figs = {}
+    cplt = tr.plot("z0", omega_num=400)
+    cplt.figure.set_size_inches(7.5, 6)
+    figs["bode_transmissibility"] = cplt.figure
+    cplt = tr.plot("T", dofs=["theta"], omega_num=400)
+    cplt.figure.set_size_inches(7.5, 5)
+    figs["bode_torque_theta"] = cplt.figure
+    return tr.to_dict(), figs
+
+
+def _view_frequency(R, T):
+    out = []
+    for src, label in (("from_z0", "z0"), ("from_T", "T")):
+        rows = []
+        for d in DOFS:
+            k = f"frequency.{src}.{d}"
+            res = R["frequency"][src][d]["resonant"]
+            rows.append([T.text(d), T.num(f"{k}.dc_gain"),
+                         T.num(f"{k}.peak_gain") if res else T.text("= DC (no resonance)"),
+                         T.num(f"{k}.peak_frequency_hz") if res else T.text("–"),
+                         T.num(f"{k}.relative_degree"),
+                         T.text(R["frequency"][src][d]["unit"])])
+        cap = ("Transmissibility z0 → DOF (ż0 = s·z0 folded in)" if label == "z0"
+               else "Response to the elbow torque T → DOF")
+        out.append(table(f"table-frequency-{label}", cap,
+                         ["DOF", "DC gain", "peak gain", "peak at [Hz]", "relative degree",
+                          "unit"], rows))
+    return out
+
+
+# ---------------------------------------------------------------------------
+# references and feedforward torque
+# ---------------------------------------------------------------------------
+
+def _compute_feedforward(p, ctx):
+    import matplotlib.pyplot as plt
+
+    from ..feedforward import feedforward_torque
+    from ..trajectory import reference_trajectories
+
+    t = np.linspace(ctx.knots[0], ctx.t_final, 1001)
+    rows = []
+    fig, grid = plt.subplots(3, 2, figsize=(8.5, 8), sharex=True)
+    grid = grid.ravel()
+    for j, z0 in enumerate(ctx.z0):
+        refs = reference_trajectories(p, z0=z0, knots=ctx.knots)
+        ff = feedforward_torque(p, refs, t)
+        rows.append({"z0": z0, "peak_torque": ff.peak, "peak_time": ff.peak_time,
+                     "initial_torque": float(ff.torque[0]), "final_torque": float(ff.torque[-1]),
+                     "limit": ff.limit, "within_limit": bool(ff.within_limit),
+                     "initial": dict(zip(DOFS, refs.initial.tolist(), strict=True)),
+                     "final": dict(zip(DOFS, refs.final.tolist(), strict=True))})
+        label = f"z0 = {100 * z0:g} cm"
+        refs.plot(t, axes=grid[:5], label=label, color=f"C{j}")
+        ff.plot(ax=grid[5], label=label, color=f"C{j}", show_limit=False)
+    grid[0].legend(fontsize=7)
+    grid[4].set_xlabel("t [s]")
+    fig.suptitle("Reference trajectories (eqs. 4.3–4.7) and feedforward torque (eq. 4.19), "
+                 "linear design")
+    fig.tight_layout()
+    return {"design": "linear (eqs. 4.18/4.19)", "knots_s": list(ctx.knots),
+            "rows": rows}, {"references_torque": fig}
+
+
+def _view_feedforward(R, T):
+    rows = []
+    for i, _ in enumerate(R["feedforward"]["rows"]):
+        k = f"feedforward.rows.{i}"
+        rows.append([T.num(f"{k}.z0"), T.num(f"{k}.peak_torque"), T.num(f"{k}.peak_time"),
+                     T.num(f"{k}.initial_torque"), T.num(f"{k}.final_torque"),
+                     T.num(f"{k}.limit"), T.num(f"{k}.within_limit")])
+    return [table("table-feedforward", "Feedforward elbow torque, linear design (eq. 4.19)",
+                  ["z0 [m]", "peak |T| [N·m]", "at [s]", "T(0) [N·m]", "T(1 s) [N·m]",
+                   "limit [N·m]", "within limit"], rows)]
+
+
+# ---------------------------------------------------------------------------
+# tracking
+# ---------------------------------------------------------------------------
+
+def _track_design_keyword() -> str:
+    """``feedforward=`` where ``track`` has it (issue 9 item 5), else the old ``design=``."""
+    import inspect
+
+    from ..tracking import track
+
+    return "feedforward" if "feedforward" in inspect.signature(track).parameters else "design"
+
+
+_TRACKING_CONFIGS = (("linear", "linear"), ("linear", "nonlinear"), ("nonlinear", "nonlinear"))
+
+
+def _compute_tracking(p, ctx):
+    from ..tracking import track
+
+    z0 = ctx.z0_nominal
+    runs, figs, flags = [], {}, []
+    for design, model in _TRACKING_CONFIGS:
+        res = track(p, z0=z0, model=model, t_final=ctx.t_final, knots=ctx.knots,
+                    **{_track_design_keyword(): design})
+        e_knot, e_end = res.error_at(ctx.knots[1]), res.error_at(ctx.t_final)
+        emax = res.max_error(ctx.knots[1])
+        status = getattr(res, "status", None)
+        runs.append({"design": design, "model": model, "z0": z0, "status": status,
+                     "peak_torque": float(res.feedforward.peak),
+                     "within_limit": bool(res.feedforward.within_limit),
+                     "errors": {d: {"at_0_35s": float(e_knot[i]), "at_1s": float(e_end[i]),
+                                    "max_after_0_35s": float(emax[i])}
+                                for i, d in enumerate(DOFS)}})
+        if status not in (None, "ok"):
+            flags.append(flag("diverged" if "diverg" in str(status) else "unstable",
+                              f"{design} design on the {model} arm: {status}"))
+        elif not np.all(np.isfinite(res.simulated)):
+            flags.append(flag("diverged", f"{design} design on the {model} arm: the "
+                                          "simulation is not finite"))
+        if (design, model) == ("linear", "nonlinear"):
+            figs["tracking_linear_design_nonlinear_arm"] = res.plot()
+    return {"z0": z0, "runs": runs, "flags": flags}, figs
+
+
+def _view_tracking(R, T):
+    rows = []
+    for i, run in enumerate(R["tracking"]["runs"]):
+        for d in DOFS:
+            k = f"tracking.runs.{i}.errors.{d}"
+            rows.append([T.text(run["design"]), T.text(run["model"]), T.text(d),
+                         T.num(f"{k}.at_0_35s"), T.num(f"{k}.at_1s"),
+                         T.num(f"{k}.max_after_0_35s"), T.text(DOF_UNITS[d])])
+    return [table("table-tracking",
+                  f"Tracking errors (simulated − reference), z0 = {R['tracking']['z0']} m",
+                  ["design", "arm", "DOF", "at 0.35 s", "at 1 s", "max after 0.35 s",
+                   "unit"], rows)]
+
+
+# ---------------------------------------------------------------------------
+# linear versus nonlinear
+# ---------------------------------------------------------------------------
+
+def _compute_comparison(p, ctx):
+    from ..compare import compare_models
+
+    cmp = compare_models(p, z0=ctx.z0_nominal, t_final=ctx.t_final)
+    fig = cmp.plot(t_max=0.3 * ctx.t_final)
+    data = cmp.to_dict()
+    flags = []
+    status = getattr(cmp, "status", None)
+    if isinstance(status, dict):
+        flags += [flag("unstable", f"{m}: {s}") for m, s in status.items() if s != "ok"]
+    elif status not in (None, "ok"):
+        flags.append(flag("unstable", str(status)))
+    data["flags"] = flags
+    return data, {"linear_vs_nonlinear": fig}
+
+
+def _view_comparison(R, T):
+    rows = []
+    for d in DOFS:
+        a, b = f"comparison.deviations.linear.{d}", f"comparison.deviations.jacobian.{d}"
+        rows.append([T.text(d), T.num(f"{a}.amplitude"), T.num(f"{a}.max_abs"),
+                     T.num(f"{a}.rms"), T.num(f"{a}.max_rel"), T.num(f"{b}.max_abs"),
+                     T.num(f"{b}.rms"), T.num(f"{b}.max_rel"), T.text(DOF_UNITS[d])])
+    eq_rows = []
+    for model in R["comparison"]["models"]:
+        for which in ("initial", "final"):
+            eq_rows.append([T.text(model), T.text(which)]
+                           + [T.num(f"comparison.{which}.{model}.{d}", 6) for d in DOFS])
+    return [table("table-comparison",
+                  f"Deviation from the nonlinear model, z0 = {R['comparison']['z0']} m: "
+                  "(a) thesis linear model, (b) Jacobian at the true equilibrium",
+                  ["DOF", "amplitude", "(a) max", "(a) RMS", "(a) max/amp.", "(b) max",
+                   "(b) RMS", "(b) max/amp.", "unit"], rows),
+            table("table-comparison-equilibria",
+                  "Initial (under z0) and final (unforced) equilibrium of each model "
+                  "[m, rad; θ from θ̃]",
+                  ["model", "state"] + list(DOFS), eq_rows)]
+
+
+# ---------------------------------------------------------------------------
+# Monte Carlo
+# ---------------------------------------------------------------------------
+
+def _compute_montecarlo(p, ctx):
+    import time
+
+    from ..montecarlo import monte_carlo
+
+    t0 = time.perf_counter()
+    res = monte_carlo(p, n=ctx.patients, seed=ctx.seed, quiet=True)
+    run_time = time.perf_counter() - t0
+    summ = res.summary().to_dict()
+    out = {"n": res.n, "seed": ctx.seed, "run_time_s": run_time,
+           "reported_elapsed_s": float(res.elapsed), "summary": summ}
+    flags = []
+    for status, count in summ.get("counts", {}).items():
+        if status != "ok" and count:
+            kind = status if status in FLAG_STATUSES else "diverged"
+            flags.append(flag(kind, f"{count} of {res.n} patients: {status}"))
+    out["flags"] = flags
+    figs = {"montecarlo_final": res.plot("final")}
+    if res.simulated is not None:
+        figs["montecarlo_errors"] = res.plot("errors")
+    return out, figs
+
+
+def _view_montecarlo(R, T):
+    s = R["montecarlo"]["summary"]
+    rows = []
+    for d in DOFS:
+        k = f"montecarlo.summary.final_errors.{d}"
+        rows.append([T.text(d)] + [T.num(f"{k}.{c}") for c in
+                                   ("mean", "std", "min", "max", "p1", "p99")]
+                    + [T.text(DOF_UNITS[d])])
+    k = "montecarlo.summary.final_torque_error"
+    rows.append([T.text("torque error")] + [T.num(f"{k}.{c}") for c in
+                                            ("mean", "std", "min", "max", "p1", "p99")]
+                + [T.text("N·m")])
+    t1 = table("table-montecarlo-final", "Final errors at t_final over the ok patients",
+               ["channel", "mean", "std", "min", "max", "p1", "p99", "unit"], rows)
+    rows2 = [[T.text("patients"), T.num("montecarlo.n")],
+             [T.text("seed"), T.num("montecarlo.seed")],
+             [T.text("run time [s]"), T.num("montecarlo.run_time_s")]]
+    for k in ("model", "feedforward", "dispersion", "distribution", "z0_range", "t_final"):
+        if k in s.get("settings", {}):
+            v = s["settings"][k]
+            rows2.append([T.text(k), T.text(v) if not isinstance(v, (int, float))
+                          or isinstance(v, bool) else T.num(f"montecarlo.summary.settings.{k}")])
+    rows2 += [[T.text(f"status {k}"), T.num(f"montecarlo.summary.counts.{k}")]
+              for k in s["counts"]]
+    rows2 += [[T.text("peak |T| max [N·m]"), T.num("montecarlo.summary.peak_torque.max")],
+              [T.text("peak |T| p99 [N·m]"), T.num("montecarlo.summary.peak_torque.p99")],
+              [T.text("patients above the torque limit"),
+               T.num("montecarlo.summary.peak_torque.above_limit")]]
+    t2 = table("table-montecarlo-run", "Monte Carlo run", ["quantity", "value"], rows2)
+    rows3 = [[T.text(ch), T.num(f"montecarlo.summary.settling_time.{ch}.max"),
+              T.num(f"montecarlo.summary.settling_time.{ch}.p99")]
+             for ch in s["settling_time"] if ch != "band"]
+    band = s["settling_time"].get("band")
+    t3 = table("table-montecarlo-settling",
+               f"Settling time of the errors (band {T.fmt(band)} of the peak deviation)",
+               ["channel", "max [s]", "p99 [s]"], rows3)
+    return [t1, t2, t3]
+
+
+def _mc_max_final_theta(d):
+    fe = d["summary"]["final_errors"]["theta"]
+    vals = [abs(v) for v in (fe["min"], fe["max"]) if v is not None]
+    return max(vals) if vals else None
+
+
+# ---------------------------------------------------------------------------
+# summary and provenance (written by the build)
+# ---------------------------------------------------------------------------
+
+def _view_summary(R, T):
+    rows = []
+    stab = R["summary"].get("stability")
+    if stab:
+        rows.append([T.text("largest real part of the linear model's poles"),
+                     T.num("summary.stability.max_real_pole", 4), T.text("1/s")])
+    for sec in REGISTRY:  # noqa: F821 - defined below, read at call time
+        for h in sec.headlines:
+            if h.key in R["summary"]:
+                rows.append([T.text(h.label), T.num(f"summary.{h.key}", 3), T.text(h.unit)])
+    rows.append([T.text("report computation time"), T.num("elapsed_s", 3), T.text("s")])
+    return [table("table-summary", "Headline numbers", ["quantity", "value", "unit"], rows)]
+
+
+def _view_provenance(R, T):
+    rows = [[T.text(k), T.text(v)] for k, v in R["provenance"].items()
+            if not isinstance(v, dict)]
+    rows += [[T.text(f"version of {k}"), T.text(v)]
+             for k, v in R["provenance"]["versions"].items()]
+    return [table("table-provenance", "Provenance", ["item", "value"], rows)]
+
+
+# ---------------------------------------------------------------------------
+# the registry
+# ---------------------------------------------------------------------------
+
+#: Every section of the report, in page order. Add a section here (one record).
+REGISTRY: tuple[Section, ...] = (
+    Section("summary", "summary",
+            "The main results at a glance; each links to its section below.",
+            None, _view_summary),
+    Section("parameters", "parameters (Table 5.2)",
+            "The fifteen design parameters of Table 5.2 and the constants of the list of "
+            "symbols, SI units (angles in rad).",
+            _compute_parameters, _view_parameters),
+    Section("modal", "modal table",
+            "Natural frequencies and damping ratios of the thesis's linear model "
+            "(eq. 3.50); the dominant DOF carries the largest share of M_ii·|v_i|² of the "
+            "mode's eigenvector (armctl.modal_table).",
+            _compute_modal, _view_modal,
+            headlines=(Headline("lowest_oscillatory_mode_hz", "lowest oscillatory mode", "Hz",
+                                _lowest_oscillatory),)),
+    Section("step_table", "step metrics (Table 5.3)", _step_table_text,
+            _compute_step_table, _view_step_table,
+            headlines=(
+                Headline("table_5_3_max_rel_dev_settling",
+                         "Table 5.3 (linear, z1, z2, z3, θ): largest |relative deviation| of "
+                         "the settling time from the thesis", "-",
+                         _worst("settling_time_rel_dev", _MAIN_DOFS)),
+                Headline("table_5_3_max_rel_dev_overshoot", "… of the overshoot", "-",
+                         _worst("overshoot_rel_dev", _MAIN_DOFS)),
+                Headline("table_5_3_y1_max_rel_dev_settling",
+                         "Table 5.3, y1 (does not reproduce): largest |relative deviation| of "
+                         "the settling time", "-", _worst("settling_time_rel_dev", ("y1",))),
+                Headline("table_5_3_y1_max_rel_dev_overshoot", "… of the y1 overshoot", "-",
+                         _worst("overshoot_rel_dev", ("y1",)))),
+            needs_stable=True),
+    Section("frequency", "transmissibility and Bode plots",
+            "Transfer functions of the linear model: base excitation z0 (with ż0 = s·z0) and "
+            "elbow torque T to each DOF. DC gains are the static sensitivities of eq. (3.51).",
+            _compute_frequency, _view_frequency, needs_stable=True),
+    Section("feedforward", "references and feedforward torque",
+            "Eight-term exponential references from the z0 equilibrium to the unforced one "
+            "and the analytic feedforward elbow torque (linear design).",
+            _compute_feedforward, _view_feedforward,
+            headlines=(
+                Headline("feedforward_peak_torque",
+                         "largest feedforward peak torque over the excitations", "N·m",
+                         lambda d: max(r["peak_torque"] for r in d["rows"])),
+                Headline("feedforward_within_limit", "within the 60 N·m limit", "",
+                         lambda d: all(r["within_limit"] for r in d["rows"])))),
+    Section("tracking", "tracking",
+            "The feedforward torque applied open loop at the nominal excitation: linear "
+            "design on the linear arm (the thesis), the same torque on the nonlinear arm, and "
+            "the nonlinear design on the nonlinear arm.",
+            _compute_tracking, _view_tracking, needs_stable=True, background=True),
+    Section("comparison", "linear versus nonlinear",
+            "Section 5.2, Figs. 5.1–5.5: free response at the nominal excitation of (a) the "
+            "thesis's linear model, (b) the Jacobian linearization about the nonlinear "
+            "equilibrium, (c) the nonlinear model (docs/linear-vs-nonlinear.md).",
+            _compute_comparison, _view_comparison,
+            headlines=(
+                Headline("theta_max_dev_thesis_linear",
+                         "elbow angle: max deviation of the thesis's linear model from the "
+                         "nonlinear one", "rad",
+                         lambda d: d["deviations"]["linear"]["theta"]["max_abs"]),
+                Headline("theta_max_dev_jacobian",
+                         "… of the Jacobian linearization at the true equilibrium", "rad",
+                         lambda d: d["deviations"]["jacobian"]["theta"]["max_abs"])),
+            needs_stable=True),
+    Section("montecarlo", "Monte Carlo",
+            "Random patients (section 5.5: parameters ±6 %, z0 from 5 to 25 cm) under the "
+            "feedforward torque designed for the nominal arm, applied open loop "
+            "(armctl.monte_carlo defaults; settings in the table).",
+            _compute_montecarlo, _view_montecarlo,
+            headlines=(
+                Headline("montecarlo_patients", "Monte Carlo patients", "", lambda d: d["n"]),
+                Headline("montecarlo_run_time_s", "Monte Carlo run time", "s",
+                         lambda d: d["run_time_s"]),
+                Headline("montecarlo_max_final_theta_error", "largest final elbow-angle error",
+                         "rad", _mc_max_final_theta),
+                Headline("montecarlo_peak_torque", "largest applied peak torque", "N·m",
+                         lambda d: d["summary"]["peak_torque"]["max"]),
+                Headline("montecarlo_diverged", "diverged patients", "",
+                         lambda d: d["summary"]["counts"].get("diverged", 0))),
+            needs_stable=True),
+    Section("provenance", "provenance", "", None, _view_provenance),
+)
+
+#: Section names, in page order (``--sections`` takes those with a compute).
+SECTIONS: tuple[str, ...] = tuple(s.name for s in REGISTRY)
+
+
+def section(name: str) -> Section:
+    """The record of section ``name``.
+
+    >>> section("modal").title
+    'modal table'
+    """
+    for s in REGISTRY:
+        if s.name == name:
+            return s
+    raise ValueError(f"unknown section {name!r}; choose from {list(SECTIONS)}")
