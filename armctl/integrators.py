@@ -53,7 +53,7 @@ import numpy as np
 
 from . import kernels
 from ._validate import check_choice, uniform_grid
-from .nonlinear import accelerations, generalized_forces
+from .nonlinear import accelerations, generalized_forces, numerical_jacobian
 
 __all__ = [
     "BatchResult",
@@ -212,8 +212,9 @@ def batch_equilibrium(params, z0=0.0, torque=0.0, *, tol: float = 1e-12,
 
     Notes
     -----
-    Batched Newton iteration from q = 0 with a central-difference Jacobian
-    of :func:`armctl.nonlinear.generalized_forces` (the residual is linear in
+    Batched Newton iteration from q = 0 with the central-difference Jacobian
+    (:func:`armctl.nonlinear.numerical_jacobian`) of
+    :func:`armctl.nonlinear.generalized_forces` (the residual is linear in
     z1..y1, so it converges in a few steps). Agrees with
     :func:`armctl.nonlinear_equilibrium` (tested).
     """
@@ -231,14 +232,9 @@ def batch_equilibrium(params, z0=0.0, torque=0.0, *, tol: float = 1e-12,
         return Q
 
     q = np.zeros((5, n))
-    h = 1e-7
     for _ in range(maxiter):
         R = residual(q)
-        J = np.empty((n, 5, 5))
-        for j in range(5):
-            dq = np.zeros((5, 1))
-            dq[j] = h
-            J[:, :, j] = ((residual(q + dq) - residual(q - dq)) / (2 * h)).T
+        J = np.moveaxis(numerical_jacobian(residual, q), 2, 0)   # (n, 5, 5)
         step = np.linalg.solve(J, -R.T[:, :, None])[:, :, 0].T
         q = q + step
         if np.max(np.abs(step)) < tol:
@@ -274,13 +270,8 @@ def batch_jacobian(params, x, torque=0.0, z0=0.0, h: float = 1e-7) -> np.ndarray
     n = x.shape[1]
     A = np.zeros((10, 10, n))
     A[np.arange(5), np.arange(5, 10)] = 1.0
-    for j in range(10):
-        dx = np.zeros((10, 1))
-        dx[j] = h
-        xp, xm = x + dx, x - dx
-        fp = accelerations(xp[:5], xp[5:], P, z0=z0, torque=torque)
-        fm = accelerations(xm[:5], xm[5:], P, z0=z0, torque=torque)
-        A[5:, j] = (fp - fm) / (2 * h)
+    A[5:] = numerical_jacobian(
+        lambda xx: accelerations(xx[:5], xx[5:], P, z0=z0, torque=torque), x, h=h)
     return A
 
 
