@@ -27,8 +27,8 @@ from .linear import linear_matrices, linear_system
 from .nonlinear import EquilibriumError, nonlinear_equilibrium, nonlinear_system
 
 # -- step metrics, Table 5.3 and the design optimisation ------------------------
-from .metrics import StepMetrics, step_metrics
-from .steps import StepRow, StepTable, free_response, step_table
+from .metrics import NotSettledWarning, StepMetrics, step_metrics, system_step_metrics
+from .response import StepRow, StepTable, free_response, step_table
 from .optimize import (
     OptimizationHistory,
     OptimizationResult,
@@ -72,6 +72,7 @@ __all__ = [
     "nonlinear_equilibrium", "EquilibriumError",
     # step metrics and optimisation
     "StepMetrics", "step_metrics", "StepRow", "StepTable", "free_response", "step_table",
+    "NotSettledWarning", "system_step_metrics",
     "OptimizationHistory", "OptimizationResult", "design_bounds", "evaluate_design",
     "optimize_parameters", "random_start",
     # frequency response

@@ -91,3 +91,112 @@ def linear_system(p: ArmParameters, name: str = "arm_linear") -> ct.StateSpace:
     D = np.zeros((5, 3))
     return ct.ss(A, B, C, D, name=name, states=list(STATES), inputs=list(INPUTS),
                  outputs=list(DOFS))
+
+
+# -- exact free response (steps developer's section; the optimizer's linear solver) -------------
+
+__all__.append("modal_free_response")
+
+#: Largest ``N²·max|V⁻¹|`` (a cheap upper bound of cond₁ of the eigenvector
+#: matrix ``V``, whose columns have unit 2-norm) for which the modal solution
+#: is used. Beyond it ``A`` is close to defective, the modal coefficients
+#: ``V⁻¹x0`` lose about log10(cond) of the 16 digits, and the response falls
+#: back to matrix exponentials. 1e10 keeps at least ~6 correct digits on the
+#: modal path; the thesis arm's ``V`` has cond ≈ 1e2.
+MODAL_CONDITION_LIMIT: float = 1e10
+
+#: Shortest grid on which the exponentials are factored (below it the direct
+#: ``exp(λ·t)`` for every sample is as cheap).
+_FACTOR_MIN_SAMPLES = 64
+
+
+def modal_free_response(A, x0, timepts, outputs=5, return_eigenvalues=False, dt=None):
+    """Exact free response ``x(t) = e^{A t} x0`` of one or a batch of systems.
+
+    Parameters
+    ----------
+    A : array_like, shape (..., N, N)
+        State matrices (a batch along the leading axes) [1/s].
+    x0 : array_like, shape (..., N)
+        Initial states at ``t = 0``.
+    timepts : array_like, shape (n,)
+        Times [s] at which to evaluate, ``t ≥ 0``.
+    outputs : int, default 5
+        Return the first ``outputs`` states (the positions).
+    return_eigenvalues : bool, default False
+        Also return the eigenvalues of ``A`` [1/s], shape (..., N).
+    dt : float, optional
+        Step [s] of ``timepts`` if the caller knows it is uniform (skips the
+        check; the optimizer's repeated evaluations use this).
+
+    Returns
+    -------
+    numpy.ndarray, shape (..., outputs, n)
+        (and the eigenvalues if requested)
+
+    Notes
+    -----
+    Modal solution ``x(t) = V e^{Λt} V⁻¹ x0`` from ``A = V Λ V⁻¹`` (the
+    solution of eq. (3.50) with zero inputs). On a uniform grid
+    ``t_k = t_0 + k·Δt`` the exponentials are factored as
+    ``e^{λ(t_0 + (i + n₁j)Δt)} = e^{λ(t_0 + n₁jΔt)}·e^{λiΔt}`` (about 2√n
+    exponentials instead of n per mode) and the sum over modes is a matrix
+    product. If the eigenvector matrix is ill conditioned (near-defective
+    ``A``, :data:`MODAL_CONDITION_LIMIT`) the response falls back to matrix
+    exponentials (:func:`scipy.linalg.expm`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> y = modal_free_response(np.array([[-2.0]]), np.array([1.0]), [0.0, 0.5], outputs=1)
+    >>> bool(np.allclose(y, [[1.0, np.exp(-1.0)]]))
+    True
+    """
+    from ._validate import uniform_step
+
+    A = np.asarray(A, dtype=float)
+    x0 = np.asarray(x0, dtype=float)
+    t = np.asarray(timepts, dtype=float)
+    w, V = np.linalg.eig(A)
+    with np.errstate(all="ignore"):
+        try:
+            Vinv = np.linalg.inv(V)
+        except np.linalg.LinAlgError:
+            Vinv = None
+    # conditioning of the eigenvector matrix, cheaply: LAPACK's eigenvectors have
+    # unit 2-norm, so cond₁(V) ≤ N²·max|V⁻¹|
+    if Vinv is None or not np.all(np.abs(Vinv) * (A.shape[-1] ** 2) < MODAL_CONDITION_LIMIT):
+        out = _expm_free_response(A, x0, t, outputs)
+        return (out, w) if return_eigenvalues else out
+    c = (Vinv @ x0[..., None])[..., 0]
+    W = V[..., :outputs, :] * c[..., None, :]                 # (..., k, N)
+    if dt is None:
+        dt = uniform_step(t) if t.size >= 3 else None
+    n = t.size
+    if dt is None or n < _FACTOR_MIN_SAMPLES:
+        E = np.exp(w[..., :, None] * t)                        # (..., N, n)
+        out = (W @ E).real
+        return (out, w) if return_eigenvalues else out
+    n1 = int(np.ceil(np.sqrt(n)))
+    n2 = int(np.ceil(n / n1))
+    P1 = np.exp(w[..., :, None] * (dt * np.arange(n1)))       # (..., N, n1)
+    P2 = np.exp(w[..., :, None] * (t[0] + dt * n1 * np.arange(n2)))  # (..., N, n2)
+    H = W[..., :, None, :] * np.swapaxes(P2, -1, -2)[..., None, :, :]  # (..., k, n2, N)
+    lead = H.shape[:-3]
+    # one (k·n2, N) @ (N, n1) product per system (a plain BLAS call, no broadcasting)
+    Y = (H.reshape(lead + (outputs * n2, H.shape[-1])) @ P1).real   # (..., k·n2, n1)
+    out = Y.reshape(lead + (outputs, n2 * n1))[..., :n]
+    return (out, w) if return_eigenvalues else out
+
+
+def _expm_free_response(A, x0, t, outputs):
+    import scipy.linalg
+
+    batch = A.shape[:-2]
+    A2 = A.reshape((-1,) + A.shape[-2:])
+    x2 = x0.reshape((-1, A.shape[-1]))
+    out = np.empty((A2.shape[0], outputs, t.size))
+    for b in range(A2.shape[0]):
+        for k, tk in enumerate(t):
+            out[b, :, k] = (scipy.linalg.expm(A2[b] * tk) @ x2[b])[:outputs]
+    return out.reshape(batch + (outputs, t.size))

@@ -105,7 +105,7 @@ _LABELS = {"rise_time": "rise time", "settling_time": "settling time",
            "peak_time": "peak time", "steady_state_value": "steady-state value"}
 
 
-class NotSettledWarning(RuntimeWarning):
+class NotSettledWarning(UserWarning):
     """A response has not settled by the end of its data, or is unstable."""
 
 
@@ -283,16 +283,21 @@ def _per_signal(value, name, n, default):
     return np.array(np.broadcast_to(v, (n,)), dtype=float)
 
 
+def _check_settling_threshold(value) -> float:
+    """The settling band as a float in (0, 1); ``ValueError`` naming ``settling_threshold``."""
+    try:
+        st = float(value)
+    except (TypeError, ValueError):
+        st = np.nan
+    if isinstance(value, bool) or not (0.0 < st < 1.0):
+        raise ValueError(f"settling_threshold must be in (0, 1), got {_short(value)}")
+    return st
+
+
 def _check_options(definition, settling_threshold, rise_limits, dt, t):
     if not isinstance(definition, str) or definition not in DEFINITIONS:
         raise ValueError(f"definition must be one of {DEFINITIONS}, got {_short(definition)}")
-    try:
-        st = float(settling_threshold)
-    except (TypeError, ValueError):
-        st = np.nan
-    if isinstance(settling_threshold, bool) or not (0.0 < st < 1.0):
-        raise ValueError(f"settling_threshold must be in (0, 1), got "
-                         f"{_short(settling_threshold)}")
+    st = _check_settling_threshold(settling_threshold)
     try:
         lo, hi = (float(v) for v in rise_limits)
     except (TypeError, ValueError):
@@ -694,9 +699,9 @@ def system_step_metrics(sys, timepts=None, definition="matlab-r2021a", **kwargs)
     Examples
     --------
     >>> import control as ct
-    >>> m = system_step_metrics(ct.tf([0.5], [1.0, -0.5], 0.1))   # y: 0.5, 0.75, ...
-    >>> m.rise_time, round(m.steady_state_value, 12)
-    (0.2, 1.0)
+    >>> m = system_step_metrics(ct.tf([0.5], [1.0, -0.5], 0.1))  # y = 0, .5, .75, .875, .9375
+    >>> round(m.rise_time, 12), round(m.steady_state_value, 12)  # 10 % at 0.1 s, 90 % at 0.4 s
+    (0.3, 1.0)
     """
     import control
 

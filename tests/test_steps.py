@@ -11,7 +11,8 @@ from armctl import ArmParameters, equilibrium, linear_system
 from armctl.metrics import step_metrics
 from armctl.model import DOFS
 from armctl.nonlinear import nonlinear_equilibrium
-from armctl.steps import free_response, modal_free_response, step_table
+from armctl.linear import modal_free_response
+from armctl.response import free_response, step_table
 
 Z0 = (0.05, 0.15, 0.25)
 

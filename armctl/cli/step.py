@@ -1,10 +1,20 @@
-"""``armctl step``: settling time and overshoot of every DOF (Table 5.3)."""
+"""``armctl step``: settling time and overshoot of every DOF (Table 5.3).
+
+Exits with EXIT_UNSTABLE (4) when a response is unstable or has not settled
+by --t-final (the table still prints, flagged, with ts = inf), after one
+warning line on stderr.
+"""
 
 from __future__ import annotations
 
-from ..metrics import DEFINITIONS
-from ..steps import MODELS, step_table
-from . import add_params_option, load_params
+import sys
+import warnings
+
+from .._validate import MODELS
+from ..metrics import DEFINITIONS, SETTLING_THRESHOLD, NotSettledWarning
+from ..response import DEFAULT_T_FINAL, step_table
+from ..thesis import TABLE_5_3_CONVENTION, TABLE_5_3_Z0
+from . import EXIT_OK, EXIT_UNSTABLE, add_params_option, load_params
 
 __all__ = ["register", "run"]
 
@@ -14,24 +24,35 @@ def register(sub) -> None:
         "step", help="settling time and overshoot after the excitation is removed (Table 5.3)",
         description=__doc__)
     add_params_option(parser)
-    parser.add_argument("--z0", type=float, nargs="+", default=[0.05, 0.15, 0.25], metavar="M",
+    parser.add_argument("--z0", type=float, nargs="+", default=list(TABLE_5_3_Z0), metavar="M",
                         help="excitations removed at t = 0 [m] (default 0.05 0.15 0.25)")
     parser.add_argument("--model", choices=MODELS, default="linear",
                         help="linear (eq. 3.50) or nonlinear (eq. 3.43) model")
-    parser.add_argument("--definition", choices=DEFINITIONS, default="matlab-r2021a",
+    parser.add_argument("--definition", choices=DEFINITIONS, default=TABLE_5_3_CONVENTION,
                         help="step-metric definition (default matlab-r2021a, the thesis's)")
-    parser.add_argument("--t-final", type=float, default=1.0, metavar="S",
+    parser.add_argument("--t-final", type=float, default=DEFAULT_T_FINAL, metavar="S",
                         help="simulated time [s] (default 1)")
+    parser.add_argument("--settling-threshold", type=float, default=SETTLING_THRESHOLD,
+                        metavar="F", help="settling band as a fraction (default 0.02 = 2 %%)")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
     p = load_params(args)
-    table = step_table(p, z0=args.z0, model=args.model, definition=args.definition,
-                       t_final=args.t_final)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", NotSettledWarning)
+        table = step_table(p, z0=args.z0, model=args.model, definition=args.definition,
+                           t_final=args.t_final, settling_threshold=args.settling_threshold)
+    for w in caught:
+        if not issubclass(w.category, NotSettledWarning):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     if args.json:
         print(table.to_json(indent=2))
     else:
         print(table)
-    return 0
+    if not table.settled:
+        print(f"armctl step: warning: {table.status}: " + "; ".join(table.flags()),
+              file=sys.stderr)
+        return EXIT_UNSTABLE
+    return EXIT_OK
