@@ -15,16 +15,9 @@ from pathlib import Path
 
 import armctl
 from armctl.metrics import DEFINITIONS
+from armctl.thesis import TABLE_5_3, TABLE_5_3_Z0
 
-#: Table 5.3 of the thesis: (settling time [s], overshoot [%]) at z0 = 5, 15, 25 cm.
-THESIS = {
-    "z1": [(0.0335, 0.6721), (0.0342, 2.0143), (0.0352, 3.3450)],
-    "z2": [(0.0373, 0.6224), (0.0372, 1.8666), (0.0375, 3.1428)],
-    "z3": [(0.0382, 0.5885), (0.0383, 1.7713), (0.0385, 2.9628)],
-    "y1": [(0.0563, 3.4939), (0.0581, 9.4824), (0.0563, 14.4696)],
-    "theta": [(0.0904, 1.0778), (0.0899, 3.2331), (0.0897, 5.3905)],
-}
-Z0 = (0.05, 0.15, 0.25)
+Z0 = TABLE_5_3_Z0
 
 
 def markdown(table) -> str:
@@ -33,8 +26,8 @@ def markdown(table) -> str:
             "OS thesis [%] | OS armctl [%] | dev. |")
     lines = [head, "|" + "---|" * 8]
     for dof in armctl.DOFS:
-        for k, z0 in enumerate(Z0):
-            ts_t, os_t = THESIS[dof][k]
+        for z0 in Z0:
+            ts_t, os_t = TABLE_5_3[z0][dof]
             m = table.get(z0, dof)
             lines.append(
                 f"| {dof} | {100 * z0:g} | {ts_t:.4f} | {m.settling_time:.4f} | "
@@ -60,7 +53,8 @@ def main(argv=None):
     if args.json:
         out = Path(args.outdir)
         out.mkdir(parents=True, exist_ok=True)
-        doc = {"thesis": THESIS,
+        thesis = {dof: [list(TABLE_5_3[z][dof]) for z in Z0] for dof in armctl.DOFS}
+        doc = {"thesis": thesis,
                "armctl": [tab.to_dict() for tab in results.values()]}
         (out / "table_5_3.json").write_text(json.dumps(doc, indent=2))
         print(f"wrote {out / 'table_5_3.json'}")

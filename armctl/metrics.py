@@ -234,7 +234,7 @@ def _finite_or_none(v):
 def _signals(timepts, y):
     """``(t, Y, shape)``: the time axis, the signals as rows, their original leading shape."""
     if y is None and hasattr(timepts, "time") and hasattr(timepts, "outputs"):
-        t, y = timepts.time, timepts.outputs      # a control.TimeResponseData
+        timepts, y = timepts.time, timepts.outputs      # a control.TimeResponseData
     elif y is None:
         raise TypeError("step_metrics() needs y (or a control.TimeResponseData as timepts)")
     try:
@@ -267,7 +267,7 @@ def _short(value) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def _per_signal(value, name, n, default):
+def _per_signal(value, name, n, default, shape=()):
     if value is None:
         return default
     try:
@@ -275,6 +275,8 @@ def _per_signal(value, name, n, default):
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be a number or one number per signal, "
                          f"got {_short(value)}") from None
+    if v.ndim > 1 and v.shape == tuple(shape):
+        v = v.reshape(-1)
     if v.ndim > 1 or (v.ndim == 1 and v.size != n):
         raise ValueError(f"{name} must be a scalar or have one value per signal ({n}), "
                          f"got shape {v.shape}")
@@ -470,7 +472,8 @@ def _matlab_arrays(t, Y, yf, y0, st, limits, definition, discrete):
     settling = _settling(t, r, _band(r, d, st, definition), discrete)
     over, _ = _refined_max(t, s[:, None] * r, discrete)
     under, _ = _refined_max(t, -s[:, None] * (Y - y0[:, None]), discrete)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    # (a step tiny against the excursion overflows to an unbounded inf %)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         os_pct = np.where(over > 0.0, 100.0 * over / ad, 0.0)
         us_pct = np.where(under > 0.0, 100.0 * under / ad, 0.0)
 
@@ -633,17 +636,19 @@ def step_metrics(timepts, y=None, yfinal=None, yinit=None, definition="matlab-r2
     t, Y, shape = _signals(timepts, y)
     st, limits, discrete = _check_options(definition, settling_threshold, rise_limits, dt, t)
     n = Y.shape[0]
-    yf = _per_signal(yfinal, "yfinal", n, Y[:, -1].copy())
-    y0 = _per_signal(yinit, "yinit", n, np.zeros(n))
-    ss = _per_signal(steady_state, "steady_state", n, None)
+    yf = _per_signal(yfinal, "yfinal", n, Y[:, -1].copy(), shape)
+    y0 = _per_signal(yinit, "yinit", n, np.zeros(n), shape)
+    ss = _per_signal(steady_state, "steady_state", n, None, shape)
     if definition == "python-control" and np.any(y0 != 0.0):
         raise ValueError("definition 'python-control' assumes yinit = 0 "
                          f"(control.step_info has no yinit), got yinit={yinit!r}")
     if definition == "python-control" and discrete:
         raise ValueError("definition 'python-control' takes crossings at samples already; "
                          "dt applies to the MATLAB definitions")
-    arrays = _metrics_arrays(t, Y, yf, y0, definition, st, limits,
-                             yfinal_given=yfinal is not None, discrete=discrete)
+    # data near the float range may overflow to inf in differences (flagged below)
+    with np.errstate(over="ignore"):
+        arrays = _metrics_arrays(t, Y, yf, y0, definition, st, limits,
+                                 yfinal_given=yfinal is not None, discrete=discrete)
     settled = np.isfinite(arrays["settling_time"])
     if ss is not None:
         r = Y - yf[:, None]

@@ -1,4 +1,4 @@
-"""Tests of armctl.steps: the Table 5.3 scenario and its reproduction."""
+"""Tests of armctl.response: the Table 5.3 scenario, its reproduction and its flags."""
 
 import json
 
@@ -7,35 +7,31 @@ import numpy as np
 import pytest
 import scipy.integrate
 
-from armctl import ArmParameters, equilibrium, linear_system
-from armctl.metrics import step_metrics
+from armctl import ArmParameters, equilibrium, linear_system, thesis
+from armctl.linear import linear_matrices, modal_free_response
+from armctl.metrics import NotSettledWarning, step_metrics
 from armctl.model import DOFS
 from armctl.nonlinear import nonlinear_equilibrium
-from armctl.linear import modal_free_response
 from armctl.response import free_response, step_table
 
-Z0 = (0.05, 0.15, 0.25)
+Z0 = thesis.TABLE_5_3_Z0
 
 
 @pytest.fixture(scope="module")
 def thesis_table_5_3():
-    """Table 5.3 of the thesis: (settling time [s], overshoot [%]) per DOF and z0.
+    """Table 5.3 of the thesis, from its one home ``armctl.thesis.TABLE_5_3``.
 
+    ``{dof: [(settling time [s], overshoot [%]) at z0 = 5, 15, 25 cm]}``.
     Source: "Optimal Design and Control of an Upper-Limb Exoskeleton", Table 5.3
     (Table 5.2's parameters, MATLAB stepinfo up to R2021a on the absolute
-    displacements). Tolerance 5 % relative: the thesis's settling times vary
+    displacements). Tolerance 4.1 % relative: the thesis's settling times vary
     with z0 by up to 5 % although for the linear model they are exactly
     z0-independent, i.e. its numbers carry the sampling error of its own ODE
-    output grid. The vertical elbow displacement y1 does not reproduce (see
-    test_y1_does_not_reproduce and docs/reproduction.md).
+    output grid (largest deviation: z1 at 25 cm, -4.04 %). The vertical elbow
+    displacement y1 does not reproduce (see test_y1_does_not_reproduce and
+    docs/reproduction.md).
     """
-    return {
-        "z1": [(0.0335, 0.6721), (0.0342, 2.0143), (0.0352, 3.3450)],
-        "z2": [(0.0373, 0.6224), (0.0372, 1.8666), (0.0375, 3.1428)],
-        "z3": [(0.0382, 0.5885), (0.0383, 1.7713), (0.0385, 2.9628)],
-        "y1": [(0.0563, 3.4939), (0.0581, 9.4824), (0.0563, 14.4696)],
-        "theta": [(0.0904, 1.0778), (0.0899, 3.2331), (0.0897, 5.3905)],
-    }
+    return {dof: [thesis.TABLE_5_3[z][dof] for z in thesis.TABLE_5_3_Z0] for dof in DOFS}
 
 
 @pytest.fixture(scope="module")
@@ -47,8 +43,9 @@ def linear_table():
 def test_table_5_3_reproduces(thesis_table_5_3, linear_table, dof):
     for z0, (ts, os_) in zip(Z0, thesis_table_5_3[dof], strict=True):
         m = linear_table.get(z0, dof)
-        assert m.settling_time == pytest.approx(ts, rel=0.05), (dof, z0)
-        assert m.overshoot == pytest.approx(os_, rel=0.05), (dof, z0)
+        assert m.settling_time == pytest.approx(ts, rel=0.041), (dof, z0)
+        assert m.overshoot == pytest.approx(os_, rel=0.041), (dof, z0)
+        assert m.settled
 
 
 def test_y1_does_not_reproduce(thesis_table_5_3, linear_table):
@@ -92,8 +89,6 @@ def test_linear_response_matches_python_control():
 
 def test_modal_paths_agree_and_batch():
     p = ArmParameters.thesis()
-    from armctl import linear_matrices
-
     A, _ = linear_matrices(p)
     rng = np.random.default_rng(0)
     x0 = rng.normal(size=(3, 10))
@@ -179,21 +174,74 @@ def test_plot_returns_axes(linear_table):
 
 
 def test_bad_arguments():
+    # (the full table of bad inputs is tests/bad_inputs/steps.py)
     p = ArmParameters.thesis()
     with pytest.raises(ValueError, match="model"):
         step_table(p, model="hybrid")
-    with pytest.raises(ValueError, match="definition"):
-        step_table(p, definition="octave")
-    with pytest.raises(ValueError, match="z0"):
-        step_table(p, z0=[0.1, np.nan])
-    with pytest.raises(ValueError, match="timepts"):
-        free_response(p, timepts=[0.0, 0.2, 0.1])
-    with pytest.raises(ValueError, match="t_final"):
-        free_response(p, t_final=-1.0)
-    with pytest.raises(TypeError, match="unrecognized"):
+    with pytest.raises(TypeError, match="unexpected keyword"):
         free_response(p, method="RK45")
-    with pytest.raises(TypeError):
+    with pytest.raises(TypeError, match="ArmParameters"):
         free_response({"k1": 1.0})
+
+
+UNSTABLE = {"k4": 50000.0, "kt": 100.0}   # issue 10: largest pole +48 s⁻¹
+
+
+def test_unstable_design_is_flagged_not_settled():
+    # Issue 10 item 1: this design was reported as settled in 0.9996 s with
+    # 0 % overshoot while theta reached 1.7e19 rad.
+    p = ArmParameters.thesis().replace(**UNSTABLE)
+    A, _ = linear_matrices(p)
+    poles = np.linalg.eigvals(A)            # independent of the table's own check
+    assert poles.real.max() == pytest.approx(48.05, abs=0.01)
+    with pytest.warns(NotSettledWarning, match="UNSTABLE"):
+        tab = step_table(p, z0=0.15)
+    assert tab.status == "unstable" and not tab.settled
+    assert tab.max_pole_real_part == pytest.approx(poles.real.max())
+    for row in tab.rows:
+        assert row.status == "unstable" and not row.settled
+        assert row.metrics.settling_time == np.inf and row.metrics.overshoot == np.inf
+    assert abs(tab.responses[0.15].outputs[4, -1]) > 1e18     # it really diverges
+    doc = json.loads(tab.to_json())
+    assert doc["status"] == "unstable" and doc["rows"][0]["settling_time"] is None
+    assert "UNSTABLE" in str(tab) and "inf" in str(tab)
+    assert "unstable" in tab._repr_html_()
+    # another definition keeps the flag
+    with pytest.warns(NotSettledWarning):
+        assert tab.with_definition("matlab").status == "unstable"
+
+
+def test_nonlinear_unstable_design_not_settled():
+    # the nonlinear arm falls to another rest position (theta ~ 1.25 rad), not
+    # its unforced equilibrium: not settled
+    p = ArmParameters.thesis().replace(**UNSTABLE)
+    t = np.linspace(0, 1, 2001)
+    with pytest.warns(NotSettledWarning, match="NOT SETTLED"):
+        tab = step_table(p, z0=0.15, model="nonlinear", timepts=t)
+    theta_end = tab.responses[0.15].outputs[4, -1]
+    assert abs(theta_end - nonlinear_equilibrium(p)[4]) > 1.0
+    assert tab.get(0.15, "theta").status == "not settled"
+    assert tab.get(0.15, "theta").settling_time == np.inf
+
+
+def test_too_short_horizon_not_settled():
+    # Table 5.2 is stable (largest pole real part < 0), but theta settles in
+    # 0.09 s: 50 ms of simulation is not enough, 1 s is
+    p = ArmParameters.thesis()
+    with pytest.warns(NotSettledWarning, match="NOT SETTLED by t = 0.05 s"):
+        short = step_table(p, z0=0.15, t_final=0.05)
+    assert short.max_pole_real_part < 0 and short.status == "not settled"
+    assert not short.get(0.15, "theta").settled
+    unsettled = {r.dof for r in short.unsettled()}
+    assert "theta" in unsettled
+    assert step_table(p, z0=0.15).settled
+
+
+def test_html_and_metrics_html(linear_table):
+    html = linear_table._repr_html_()
+    assert html.startswith("<table>") and "ts [s]" in html and "hand z1" in html
+    assert html.count("<tr>") == 1 + len(linear_table.rows)
+    assert "<table>" in linear_table.get(0.15, "z1")._repr_html_()
 
 
 def test_with_definition_reuses_responses(linear_table):
@@ -216,6 +264,8 @@ def test_table_5_3_analysis_script(tmp_path, capsys):
     results = mod.main([str(tmp_path), "--json"])
     assert len(results) == 6
     doc = json.loads((tmp_path / "table_5_3.json").read_text())
-    assert len(doc["armctl"]) == 6 and doc["thesis"]["z1"][1] == [0.0342, 2.0143]
+    assert len(doc["armctl"]) == 6 and doc["thesis"]["z1"][1] == list(thesis.TABLE_5_3[0.15]["z1"])
     out = capsys.readouterr().out
-    assert "| z1 | 15 | 0.0342 | 0.0338 |" in out
+    # 0.0342: Table 5.3 (armctl.thesis); 0.0338: REGRESSION VALUE, armctl's own
+    # settling time of z1 (independently tested above against the thesis within 4.1 %)
+    assert f"| z1 | 15 | {thesis.TABLE_5_3[0.15]['z1'][0]:.4f} | 0.0338 |" in out
