@@ -6,6 +6,9 @@ of an Upper-Limb Exoskeleton" (chapters 3-5).
 
 __version__ = "0.1.0"
 
+# -- the thesis's published data (Tables 5.2, 5.3, knots, limits, errata) -----
+from . import thesis
+
 # -- parameters --------------------------------------------------------------
 from .params import DESIGN_PARAMETERS, PARAMETER_DESCRIPTIONS, PARAMETER_UNITS, ArmParameters
 
@@ -13,6 +16,7 @@ from .params import DESIGN_PARAMETERS, PARAMETER_DESCRIPTIONS, PARAMETER_UNITS, 
 from . import model
 from .model import (
     DOFS,
+    STATES,
     damping_matrix,
     equilibrium,
     input_matrix,
@@ -24,8 +28,8 @@ from .linear import linear_matrices, linear_system
 from .nonlinear import EquilibriumError, nonlinear_equilibrium, nonlinear_system
 
 # -- step metrics, Table 5.3 and the design optimisation ------------------------
-from .metrics import StepMetrics, step_metrics
-from .steps import StepRow, StepTable, free_response, step_table
+from .metrics import NotSettledWarning, StepMetrics, step_metrics, system_step_metrics
+from .response import StepRow, StepTable, free_response, step_table
 from .optimize import (
     OptimizationHistory,
     OptimizationResult,
@@ -50,11 +54,17 @@ from .trajectory import (
     reference_trajectories,
 )
 from .feedforward import FeedforwardTorque, TorqueLimitError, feedforward_torque
-from .tracking import SimulationError, TrackingResult, track
+from .tracking import (
+    SimulationError,
+    TrackingResult,
+    UnstableSystemError,
+    UnstableSystemWarning,
+    track,
+)
 
 # -- Monte Carlo over random patients -------------------------------------------
 from .patients import PatientSample, sample_patients
-from .batch import BatchResult, simulate_linear_batch, simulate_nonlinear_batch
+from .integrators import BatchResult, simulate_linear_batch, simulate_nonlinear_batch
 from .montecarlo import MonteCarloResult, MonteCarloSummary, monte_carlo
 
 # -- feedback control (thesis section 6.2, future work) ---------------------------
@@ -70,14 +80,17 @@ from .closedloop import SensorNoise, closed_loop, simulate_closed_loop_batch
 
 __all__ = [
     "__version__",
+    # thesis data
+    "thesis",
     # parameters
     "ArmParameters", "DESIGN_PARAMETERS", "PARAMETER_UNITS", "PARAMETER_DESCRIPTIONS",
     # model
-    "model", "DOFS", "mass_matrix", "damping_matrix", "stiffness_matrix", "load_vector",
+    "model", "DOFS", "STATES", "mass_matrix", "damping_matrix", "stiffness_matrix", "load_vector",
     "input_matrix", "equilibrium", "linear_matrices", "linear_system", "nonlinear_system",
     "nonlinear_equilibrium", "EquilibriumError",
     # step metrics and optimisation
     "StepMetrics", "step_metrics", "StepRow", "StepTable", "free_response", "step_table",
+    "NotSettledWarning", "system_step_metrics",
     "OptimizationHistory", "OptimizationResult", "design_bounds", "evaluate_design",
     "optimize_parameters", "random_start",
     # frequency response
@@ -89,7 +102,8 @@ __all__ = [
     # reference trajectories, feedforward and tracking
     "ExponentialReference", "ReferenceTrajectories", "ReferenceBatch", "FitError",
     "reference_trajectories", "reference_batch", "FeedforwardTorque", "TorqueLimitError",
-    "feedforward_torque", "TrackingResult", "SimulationError", "track",
+    "feedforward_torque", "TrackingResult", "SimulationError", "UnstableSystemError",
+    "UnstableSystemWarning", "track",
     # Monte Carlo
     "sample_patients", "PatientSample", "simulate_nonlinear_batch", "simulate_linear_batch",
     "BatchResult", "monte_carlo", "MonteCarloResult", "MonteCarloSummary",
