@@ -39,14 +39,15 @@ import control as ct
 import numpy as np
 import scipy.linalg
 
-from .batch import DEFAULT_BOUNDS
+from ._validate import check_choice, positive_float
 from .controllers import Controller
-from .feedforward import TORQUE_LIMIT
+from .integrators import DIVERGENCE_LIMITS
 from .linear import STATES
 from .model import DOFS, INPUTS, damping_matrix, load_vector, mass_matrix, stiffness_matrix
 from .nonlinear import accelerations, nonlinear_equilibrium, nonlinear_system, row5_torque
 from .params import ArmParameters
 from .patients import stack_parameters
+from .thesis import TORQUE_LIMIT
 from .trajectory import ReferenceBatch, reference_batch
 
 __all__ = [
@@ -208,9 +209,7 @@ class _Signals:
 
 
 def _check_feedforward(feedforward):
-    if feedforward not in FEEDFORWARDS:
-        raise ValueError(f"feedforward must be one of {FEEDFORWARDS}, got {feedforward!r}")
-    return feedforward
+    return check_choice("feedforward", feedforward, FEEDFORWARDS)
 
 
 def closed_loop_references(p: ArmParameters, initial, feedforward: str = "nonlinear"):
@@ -253,14 +252,6 @@ def _check_controller(controller):
     return controller
 
 
-def _positive(name, value, unit):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a positive number [{unit}], got {value!r}") from None
-    if not (math.isfinite(v) and v > 0.0):
-        raise ValueError(f"{name} must be a positive finite number [{unit}], got {value!r}")
-    return v
 
 
 def closed_loop(p: ArmParameters, controller: Controller, *, patient=None, z0: float = 0.15,
@@ -329,7 +320,7 @@ def closed_loop(p: ArmParameters, controller: Controller, *, patient=None, z0: f
     c = _check_controller(controller)
     feedforward = _check_feedforward(feedforward)
     _check_noise(noise)
-    lim = _positive("torque_limit", torque_limit, "N·m")
+    lim = positive_float("torque_limit", torque_limit, "N·m")
     try:
         z0 = float(z0)
     except (TypeError, ValueError):
@@ -533,7 +524,7 @@ def _mv(M, v):
 def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, prm, initial,
                                timepts, *, feedforward: str = "nonlinear", noise=None,
                                indices=None, torque_limit: float = TORQUE_LIMIT,
-                               stride: int = 4, bounds=DEFAULT_BOUNDS) -> ClosedLoopBatch:
+                               stride: int = 4, bounds=DIVERGENCE_LIMITS) -> ClosedLoopBatch:
     """Simulate many patients under the same closed-loop law at once.
 
     Parameters
@@ -579,7 +570,7 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, prm, in
     c = _check_controller(controller)
     feedforward = _check_feedforward(feedforward)
     noise = _check_noise(noise)
-    lim = _positive("torque_limit", torque_limit, "N·m")
+    lim = positive_float("torque_limit", torque_limit, "N·m")
     if not isinstance(prm, dict):
         prm = stack_parameters(prm)
     P = {k: np.asarray(v, dtype=float) for k, v in prm.items()}

@@ -41,10 +41,11 @@ from dataclasses import dataclass, field
 import control as ct
 import numpy as np
 
-from .feedforward import TORQUE_LIMIT
+from ._validate import check_choice, check_params, positive_float
 from .linear import STATES
 from .nonlinear import accelerations, generalized_forces, nonlinear_equilibrium
 from .params import ArmParameters
+from .thesis import TORQUE_LIMIT
 
 __all__ = [
     "CONTROLLERS",
@@ -304,19 +305,9 @@ class SlidingModeController(Controller):
 # Linearization and weights
 # ---------------------------------------------------------------------------
 def _check_params(p, name="p"):
-    if not isinstance(p, ArmParameters):
-        raise TypeError(f"{name} must be ArmParameters, got {type(p).__name__}")
-    return p
+    return check_params(p, name)
 
 
-def _positive(name, value, unit):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a positive number [{unit}], got {value!r}") from None
-    if not (math.isfinite(v) and v > 0.0):
-        raise ValueError(f"{name} must be a positive finite number [{unit}], got {value!r}")
-    return v
 
 
 def arm_linearization(p: ArmParameters, x=None, torque: float = 0.0, h: float = 1e-7):
@@ -390,9 +381,9 @@ def bryson_weights(allowed=None, integral: bool = False):
         raise ValueError(f"allowed: unknown names {unknown}; expected "
                          f"{sorted(DEFAULT_ALLOWED_DEVIATIONS)}")
     names = list(STATES) + (["theta_integral"] if integral else [])
-    xmax = np.array([_positive(f"allowed[{k!r}]", allowed[k], "state unit") for k in names])
+    xmax = np.array([positive_float(f"allowed[{k!r}]", allowed[k], "state unit") for k in names])
     Q = np.diag(1.0 / xmax**2)
-    R = np.array([[1.0 / _positive("allowed['T']", allowed["T"], "N·m") ** 2]])
+    R = np.array([[1.0 / positive_float("allowed['T']", allowed["T"], "N·m") ** 2]])
     return Q, R
 
 
@@ -427,7 +418,7 @@ def _check_stable(name, M, what):
 
 
 def _tracking_time(name, value):
-    return _positive(name, value, "s")
+    return positive_float(name, value, "s")
 
 
 # ---------------------------------------------------------------------------
@@ -482,7 +473,7 @@ def lqr_controller(p: ArmParameters, Q=None, R=None, *, integral: bool = True,
     ((1, 10), 'lqr')
     """
     p = _check_params(p)
-    torque_limit = _positive("torque_limit", torque_limit, "N·m")
+    torque_limit = positive_float("torque_limit", torque_limit, "N·m")
     A, B, x_e = arm_linearization(p)
     n = 11 if integral else 10
     Qd, Rd = bryson_weights(allowed, integral=integral)
@@ -578,8 +569,8 @@ def lqg_controller(p: ArmParameters, Q=None, R=None, *, noise=None,
         raise ValueError(f"measured must include 'theta' (the integrator needs it), got "
                          f"{measured!r}")
     sigma = _noise_std(noise, measured)
-    Ts = _positive("sample_time", sample_time, "s")
-    w = _positive("disturbance", disturbance, "N·m")
+    Ts = positive_float("sample_time", sample_time, "s")
+    w = positive_float("disturbance", disturbance, "N·m")
     A, B = base.A, base.B
     idx = [STATES.index(s) for s in measured]
     C = np.eye(10)[idx]
@@ -679,13 +670,13 @@ def pid_controller(p: ArmParameters, kp=None, ki=None, kd=None, *, crossover_hz:
     lead around crossover on this well-damped, spring-dominated loop.
     """
     p = _check_params(p)
-    torque_limit = _positive("torque_limit", torque_limit, "N·m")
+    torque_limit = positive_float("torque_limit", torque_limit, "N·m")
     A, B, x_e = arm_linearization(p)
-    N = _positive("filter_ratio", filter_ratio, "-")
+    N = positive_float("filter_ratio", filter_ratio, "-")
     G = ct.ss(A, B, np.eye(10)[[4]], [[0.0]])
     rule = None
     if kp is None or ki is None or kd is None:
-        wc = 2 * math.pi * _positive("crossover_hz", crossover_hz, "Hz")
+        wc = 2 * math.pi * positive_float("crossover_hz", crossover_hz, "Hz")
         Ti, Td = 4.0 / wc, 0.25 / wc
         tau = Td / N
         s = 1j * wc
@@ -698,9 +689,9 @@ def pid_controller(p: ArmParameters, kp=None, ki=None, kd=None, *, crossover_hz:
         kp = kp_d if kp is None else kp
         ki = ki_d if ki is None else ki
         kd = kd_d if kd is None else kd
-    kp = _positive("kp", kp, "N·m/rad")
-    ki = _positive("ki", ki, "N·m/(rad·s)")
-    kd = _positive("kd", kd, "N·m·s/rad")
+    kp = positive_float("kp", kp, "N·m/rad")
+    ki = positive_float("ki", ki, "N·m/(rad·s)")
+    kd = positive_float("kd", kd, "N·m·s/rad")
     Ti, Td = kp / ki, kd / kp
     tau = Td / N
     Tt = math.sqrt(Ti * Td) if tracking_time is None else _tracking_time("tracking_time",
@@ -757,10 +748,10 @@ def sliding_mode_controller(p: ArmParameters, *, lam: float = 100.0, eta: float 
     error of 0.9 N·m is 60 rad/s² over J).
     """
     p = _check_params(p)
-    torque_limit = _positive("torque_limit", torque_limit, "N·m")
-    lam = _positive("lam", lam, "1/s")
-    eta = _positive("eta", eta, "rad/s²")
-    phi = _positive("boundary_layer", boundary_layer, "rad/s")
+    torque_limit = positive_float("torque_limit", torque_limit, "N·m")
+    lam = positive_float("lam", lam, "1/s")
+    eta = positive_float("eta", eta, "rad/s²")
+    phi = positive_float("boundary_layer", boundary_layer, "rad/s")
     A, B, x_e = arm_linearization(p)
     ctrl = SlidingModeController(
         name="SMC", kind="smc", params=p, measured=tuple(STATES), Ac=np.zeros((0, 0)),
@@ -781,9 +772,8 @@ def make_controller(p: ArmParameters, name: str, **kwargs) -> Controller:
     ValueError
         For an unknown name.
     """
-    if not isinstance(name, str) or name.lower() not in CONTROLLERS:
-        raise ValueError(f"controller must be one of {CONTROLLERS}, got {name!r}")
-    name = name.lower()
+    name = check_choice("controller", name.lower() if isinstance(name, str) else name,
+                        CONTROLLERS)
     if name == "lqr":
         return lqr_controller(p, integral=False, **kwargs)
     if name == "lqi":
