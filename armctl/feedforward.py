@@ -15,13 +15,16 @@ no ODE is solved here.
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
+from ._display import html_table
 from .model import damping_matrix, load_vector, mass_matrix, stiffness_matrix
 from .params import ArmParameters
-from .trajectory import ReferenceBatch, ReferenceTrajectories
+from .trajectory import ReferenceBatch, ReferenceStates, ReferenceTrajectories
 
 __all__ = ["FeedforwardTorque", "TorqueLimitError", "feedforward_torque", "TORQUE_LIMIT"]
 
@@ -61,6 +64,11 @@ class FeedforwardTorque:
     model: str
 
     @property
+    def torque_limit(self) -> float:
+        """Permissible torque [N·m] (the same as :attr:`limit`)."""
+        return self.limit
+
+    @property
     def peak_time(self):
         """Time [s] of the peak ``|T|`` (array for a batch)."""
         i = np.argmax(np.abs(self.torque), axis=-1)
@@ -74,6 +82,19 @@ class FeedforwardTorque:
                 "peak_time": conv(self.peak_time), "within_limit": conv(self.within_limit),
                 "timepts": self.timepts.tolist(), "torque": self.torque.tolist()}
 
+    def _rows(self):
+        peaks = np.atleast_1d(self.peak)
+        within = np.atleast_1d(self.within_limit)
+        times = np.atleast_1d(self.peak_time)
+        return [[i, float(pk), float(tt), bool(w)]
+                for i, (pk, tt, w) in enumerate(zip(peaks, times, within, strict=True))]
+
+    def _repr_html_(self) -> str:
+        rows = self._rows()
+        shown = rows if len(rows) <= 20 else rows[:10] + [["…", None, None, None]] + rows[-10:]
+        return html_table(["arm", "peak |T| [N·m]", "at t [s]", "within limit"], shown,
+                          caption=str(self).splitlines()[0])
+
     def __str__(self):
         if np.ndim(self.peak) == 0:
             ok = "within" if self.within_limit else "EXCEEDS"
@@ -85,31 +106,76 @@ class FeedforwardTorque:
 
 
 def _linear_row5(p):
-    return (mass_matrix(p)[4], damping_matrix(p)[4], stiffness_matrix(p)[4],
-            float(load_vector(p)[4]))
+    """Row 5 of M, C, K (each shape (5,) or (n, 5)) and F[4] (scalar or (n,))."""
+    if isinstance(p, ArmParameters):
+        return (mass_matrix(p)[4], damping_matrix(p)[4], stiffness_matrix(p)[4],
+                float(load_vector(p)[4]))
+    from .patients import unstack_parameters
+    rows = [_linear_row5(q) for q in unstack_parameters(p)]
+    return tuple(np.array(x) for x in zip(*rows, strict=True))
 
 
-def feedforward_torque(p, refs, timepts, model="linear", limit=TORQUE_LIMIT,
-                       on_limit="flag") -> FeedforwardTorque:
+def _as_design(p):
+    """ArmParameters, or a mapping of stacked parameter arrays (n,) (validated)."""
+    if isinstance(p, ArmParameters):
+        return p, None
+    if not isinstance(p, Mapping):
+        raise TypeError("p must be ArmParameters or a mapping of stacked parameter arrays "
+                        f"(armctl.patients.patient_parameters), got {type(p).__name__}")
+    names = set(ArmParameters.thesis().to_dict())
+    unknown = sorted(set(p) - names)
+    missing = sorted(names - set(p))
+    if unknown or missing:
+        raise ValueError(f"stacked parameters p: unknown {unknown}, missing {missing}")
+    arrays = {}
+    for k, v in p.items():
+        try:
+            a = np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"stacked parameter {k} must be numbers, got {v!r}") from None
+        if a.ndim > 1 or not np.all(np.isfinite(a)):
+            raise ValueError(f"stacked parameter {k} must be a finite scalar or 1-D array, "
+                             f"got shape {a.shape}")
+        arrays[k] = a
+    try:
+        shape = np.broadcast_shapes(*(a.shape for a in arrays.values()))
+    except ValueError:
+        raise ValueError("stacked parameters p have different lengths: "
+                         f"{sorted({a.size for a in arrays.values()})}") from None
+    return arrays, (shape[0] if shape else 1)
+
+
+def feedforward_torque(p, refs, timepts=None, model="linear", torque_limit=TORQUE_LIMIT,
+                       on_limit="flag", *, precision="extended",
+                       limit=None) -> FeedforwardTorque:
     """Elbow torque that makes row 5 of the arm's equations hold along ``refs``.
 
     Parameters
     ----------
-    p : ArmParameters
-        Arm parameters the torque is designed for (nominal arm).
-    refs : ReferenceTrajectories or ReferenceBatch
-        References from :func:`armctl.reference_trajectories` (or many arms
-        from :func:`armctl.reference_batch`).
+    p : ArmParameters or mapping
+        Arm parameters the torque is designed for (the nominal arm), or
+        stacked parameters ``{name: array (n,)}`` of n arms (one per
+        reference of a :class:`ReferenceBatch`, e.g. the patients of a Monte
+        Carlo, :func:`armctl.patients.patient_parameters`).
+    refs : ReferenceTrajectories, ReferenceBatch or ReferenceStates
+        References from :func:`armctl.reference_trajectories`, many arms
+        from :func:`armctl.reference_batch`, or a batch already sampled on
+        its times (:meth:`ReferenceBatch.sample`).
     timepts : array_like, shape (nt,)
         Times [s] (beyond the last knot the references are held, so the
         linear torque there is the holding torque of the final state).
+        Optional for :class:`ReferenceStates` (their own times).
     model : {"linear", "nonlinear"}
         "linear": eq. (4.18), row 5 of ``M q̈ + C q̇ + K q − F`` (eq. 3.50,
         absolute coordinates); "nonlinear": row 5 of eq. (3.43).
-    limit : float, default 60
-        Permissible peak torque [N·m].
+    torque_limit : float, default 60
+        Permissible peak torque [N·m] (section 5.5).
     on_limit : {"flag", "raise"}
         Flag an excess in ``within_limit`` or raise :class:`TorqueLimitError`.
+    precision : {"extended", "double"}, default "extended"
+        Summation precision of a :class:`ReferenceBatch` (see there).
+    limit : float, optional
+        Deprecated alias of ``torque_limit``.
 
     Returns
     -------
@@ -119,57 +185,95 @@ def feedforward_torque(p, refs, timepts, model="linear", limit=TORQUE_LIMIT,
     -----
     Eqs. (4.18)/(4.19) with errata 2 (θ's derivatives use its own rate) and 3
     (``z̈3``, ``ÿ1`` multiply the mass-matrix row). The excitation is removed
-    at t = 0, so ``z0 = ż0 = 0`` (it does not enter row 5 anyway).
+    at t = 0, so ``z0 = ż0 = 0`` (it does not enter row 5 anyway). Each arm's
+    torque is computed elementwise (no reduction across arms), so it does not
+    depend on how many arms are evaluated together.
 
     Examples
     --------
+    The 15.5 N·m is a regression value of this implementation (z0 = 15 cm,
+    Table 5.2; the thesis's Fig. 5.19 shows the same curve without a number),
+    checked independently in tests/test_feedforward.py against eq. (4.19)
+    written out term by term:
+
     >>> from armctl.trajectory import reference_trajectories
     >>> p = ArmParameters.thesis()
     >>> refs = reference_trajectories(p, z0=0.15)
     >>> ff = feedforward_torque(p, refs, np.linspace(0.0, 1.0, 1001))
-    >>> bool(ff.within_limit), round(ff.peak, 1)
+    >>> bool(ff.within_limit), round(ff.peak, 1)   # regression value
     (True, 15.5)
     """
-    if not isinstance(p, ArmParameters):
-        raise TypeError(f"p must be ArmParameters, got {type(p).__name__}")
-    if not isinstance(refs, (ReferenceTrajectories, ReferenceBatch)):
-        raise TypeError("refs must be ReferenceTrajectories or ReferenceBatch, got "
-                        f"{type(refs).__name__}")
+    if limit is not None:
+        warnings.warn("feedforward_torque(limit=) is deprecated; use torque_limit=",
+                      DeprecationWarning, stacklevel=2)
+        torque_limit = limit
+    design, n_design = _as_design(p)
+    if not isinstance(refs, (ReferenceTrajectories, ReferenceBatch, ReferenceStates)):
+        raise TypeError("refs must be ReferenceTrajectories, ReferenceBatch or ReferenceStates, "
+                        f"got {type(refs).__name__}")
     if model not in ("linear", "nonlinear"):
         raise ValueError(f"model must be 'linear' or 'nonlinear', got {model!r}")
     if on_limit not in ("flag", "raise"):
         raise ValueError(f"on_limit must be 'flag' or 'raise', got {on_limit!r}")
     try:
-        limit = float(limit)
+        torque_limit = float(torque_limit)
     except (TypeError, ValueError):
-        raise ValueError(f"limit must be a positive number [N·m], got {limit!r}") from None
-    if not limit > 0.0:
-        raise ValueError(f"limit must be a positive number [N·m], got {limit!r}")
-    t = np.asarray(timepts, dtype=float)
+        raise ValueError(f"torque_limit must be a positive number [N·m], "
+                         f"got {torque_limit!r}") from None
+    if not torque_limit > 0.0:
+        raise ValueError(f"torque_limit must be a positive number [N·m], got {torque_limit!r}")
+    if timepts is None:
+        if not isinstance(refs, ReferenceStates):
+            raise ValueError("timepts [s] is required unless refs is ReferenceStates")
+        timepts = refs.timepts
+    try:
+        t = np.asarray(timepts, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"timepts must be numbers [s], got {timepts!r}") from None
     if t.ndim != 1 or t.size == 0:
         raise ValueError(f"timepts must be a non-empty 1-D array [s], got shape {t.shape}")
     if not np.all(np.isfinite(t)):
         raise ValueError("timepts must be finite [s]")
+    if n_design is not None:
+        if isinstance(refs, ReferenceTrajectories):
+            raise TypeError("stacked parameters p go with a ReferenceBatch or ReferenceStates "
+                            "(one arm per row); pass ArmParameters for ReferenceTrajectories")
+        if n_design not in (1, len(refs)):
+            raise ValueError(f"stacked parameters p describe {n_design} arms but refs hold "
+                             f"{len(refs)}")
 
-    q, qd, qdd = refs.states(t)              # (5, nt) or (n, 5, nt)
+    if isinstance(refs, ReferenceBatch):
+        q, qd, qdd = refs.states(t, precision=precision)     # (n, 5, nt)
+    else:
+        q, qd, qdd = refs.states(t)                          # (5, nt) or (n, 5, nt)
+    shape = q.shape[:-2] + t.shape
     if model == "linear":
-        m5, c5, k5, f5 = _linear_row5(p)
-        torque = (np.einsum("j,...jt->...t", m5, qdd) + np.einsum("j,...jt->...t", c5, qd)
-                  + np.einsum("j,...jt->...t", k5, q) - f5)
+        m5, c5, k5, f5 = _linear_row5(design)
+        ext = (Ellipsis, None)   # coefficient (…, 5) against signal (…, 5, nt)
+        m5, c5, k5 = (np.asarray(x)[ext] for x in (m5, c5, k5))
+        f5 = np.asarray(f5)[..., None]
+        torque = -f5
+        for j in range(5):
+            torque = (torque + m5[..., j, :] * qdd[..., j, :] + c5[..., j, :] * qd[..., j, :]
+                      + k5[..., j, :] * q[..., j, :])
     else:
         from .nonlinear import row5_torque
-        if q.ndim == 3:   # DOF on axis 0 for the nonlinear functions
+        params = design.to_dict() if n_design is None else design
+        if q.ndim == 3:   # DOF on axis 0 for the nonlinear functions, arms against (n, 1)
             q, qd, qdd = (np.moveaxis(x, 1, 0) for x in (q, qd, qdd))
-        torque = row5_torque(q, qd, qdd, p.to_dict(), z0=0.0, dz0=0.0)
-    torque = np.asarray(torque, dtype=float)
+            if n_design is not None:
+                params = {k: (v[:, None] if v.ndim else v) for k, v in params.items()}
+        torque = row5_torque(q, qd, qdd, params, z0=0.0, dz0=0.0)
+    torque = np.array(np.broadcast_to(torque, shape), dtype=float)
     if not np.all(np.isfinite(torque)):
         raise ValueError("feedforward torque is not finite; check the references")
     peak = np.max(np.abs(torque), axis=-1)
-    within = peak <= limit
+    within = peak <= torque_limit
     if torque.ndim == 1:
         peak, within = float(peak), bool(within)
-    result = FeedforwardTorque(timepts=t, torque=torque, peak=peak, limit=limit,
+    result = FeedforwardTorque(timepts=t, torque=torque, peak=peak, limit=torque_limit,
                                within_limit=within, model=model)
     if on_limit == "raise" and not np.all(within):
-        raise TorqueLimitError(f"{result}; peak {np.max(peak):.4g} N·m > limit {limit:g} N·m")
+        raise TorqueLimitError(f"{result}; peak {np.max(peak):.4g} N·m > torque_limit "
+                               f"{torque_limit:g} N·m")
     return result

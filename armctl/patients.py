@@ -11,6 +11,8 @@ chunking or the number of workers.
 from __future__ import annotations
 
 import math
+import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,7 +20,7 @@ import numpy as np
 from .params import DESIGN_PARAMETERS, ArmParameters
 
 __all__ = ["SCALED_PARAMETERS", "DISTRIBUTIONS", "PatientSample", "sample_patients",
-           "patient_factors", "stack_parameters"]
+           "patient_factors", "patient_parameters", "stack_parameters", "unstack_parameters"]
 
 #: Parameters scaled per patient, in the order their factors are drawn:
 #: the fifteen design parameters of Table 5.2, then L, Lg and J.
@@ -41,7 +43,10 @@ def _check_int(name, value, minimum):
 def _check_options(dispersion, z0_range, distribution):
     if distribution not in DISTRIBUTIONS:
         raise ValueError(f"distribution must be one of {DISTRIBUTIONS}, got {distribution!r}")
-    d = float(dispersion)
+    try:
+        d = float(dispersion)
+    except (TypeError, ValueError):
+        raise ValueError(f"dispersion must be a number in [0, 1) [-], got {dispersion!r}") from None
     upper = 1.0 if distribution == "uniform" else 1.0 / _NORMAL_TRUNCATION
     if not (math.isfinite(d) and 0.0 <= d < upper):
         raise ValueError(
@@ -110,14 +115,87 @@ def patient_factors(seed: int, indices, dispersion: float = 0.06,
     return factors, z0
 
 
+def patient_parameters(p: ArmParameters, factors) -> dict:
+    """Stacked parameters of patients straight from their scale factors.
+
+    Parameters
+    ----------
+    p : ArmParameters
+        Nominal parameters.
+    factors : array_like, shape (n, 18)
+        Factors of :data:`SCALED_PARAMETERS` [-] (from :func:`patient_factors`).
+
+    Returns
+    -------
+    dict
+        Every :class:`ArmParameters` field as a float array of shape (n,):
+        ``nominal × factor`` for the scaled ones, the nominal value for θ̃
+        and g. The same numbers as ``p.replace(name=nominal × factor, ...)``
+        field by field, without building n objects.
+
+    Raises
+    ------
+    ValueError
+        For factors of the wrong shape, or a parameter that is not finite
+        and positive (naming the parameter and the first patient row).
+    """
+    if not isinstance(p, ArmParameters):
+        raise TypeError(f"p must be ArmParameters, got {type(p).__name__}")
+    try:
+        f = np.asarray(factors, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"factors must be an (n, {len(SCALED_PARAMETERS)}) array of numbers, "
+                         f"got {type(factors).__name__}") from None
+    if f.ndim != 2 or f.shape[1] != len(SCALED_PARAMETERS):
+        raise ValueError(f"factors must have shape (n, {len(SCALED_PARAMETERS)}), "
+                         f"got {f.shape}")
+    base = p.to_dict()
+    n = f.shape[0]
+    params = {k: np.full(n, v) for k, v in base.items()}
+    for j, name in enumerate(SCALED_PARAMETERS):
+        col = base[name] * f[:, j]
+        bad = ~(np.isfinite(col) & (col > 0.0))
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(f"patient row {i}: {name} = {col[i]!r} must be finite and > 0 "
+                             f"(factor {f[i, j]!r})")
+        params[name] = col
+    return params
+
+
+def unstack_parameters(params) -> list:
+    """One :class:`ArmParameters` per patient from stacked parameters.
+
+    Parameters
+    ----------
+    params : mapping
+        ``{name: array (n,) or scalar}`` (the output of
+        :func:`patient_parameters` or :func:`stack_parameters`).
+
+    Returns
+    -------
+    list of ArmParameters
+    """
+    if not isinstance(params, Mapping):
+        raise TypeError(f"params must be a mapping of parameter arrays, got "
+                        f"{type(params).__name__}")
+    arrays = {k: np.asarray(v, dtype=float) for k, v in params.items()}
+    n = max((a.size for a in arrays.values() if a.ndim), default=1)
+    cols = {k: np.broadcast_to(a, (n,)).tolist() for k, a in arrays.items()}
+    return [ArmParameters(**{k: cols[k][i] for k in cols}) for i in range(n)]
+
+
 @dataclass(frozen=True)
 class PatientSample:
     """A batch of random patients.
 
     Attributes
     ----------
-    patients : list of ArmParameters
-        The patients' parameters.
+    nominal : ArmParameters
+        The nominal parameters the factors scale.
+    params : dict
+        Stacked parameters ``{name: numpy array (n,)}`` (python-control's
+        ``params`` mapping; what the batched model functions take).
     z0 : numpy.ndarray, shape (n,)
         Hand excitation of each patient before t = 0 [m].
     factors : numpy.ndarray, shape (n, 18)
@@ -128,19 +206,31 @@ class PatientSample:
         Root seed.
     """
 
-    patients: list
+    nominal: ArmParameters
+    params: dict
     z0: np.ndarray
     factors: np.ndarray
     indices: np.ndarray
     seed: int
 
     def __len__(self) -> int:
-        return len(self.patients)
+        return self.z0.shape[0]
+
+    @property
+    def patients(self) -> list:
+        """The patients as :class:`ArmParameters` (built on each access)."""
+        return unstack_parameters(self.params)
+
+    def patient(self, i: int) -> ArmParameters:
+        """Patient ``i`` of this sample (0-based within the sample)."""
+        return ArmParameters(**{k: float(v[i]) for k, v in self.params.items()})
 
     @property
     def prm(self) -> dict:
-        """Parameters as ``{name: array (n,)}`` for the batched model functions."""
-        return stack_parameters(self.patients)
+        """Deprecated alias of :attr:`params`."""
+        warnings.warn("PatientSample.prm is deprecated; use PatientSample.params",
+                      DeprecationWarning, stacklevel=2)
+        return self.params
 
 
 def stack_parameters(patients) -> dict:
@@ -154,8 +244,8 @@ def stack_parameters(patients) -> dict:
     -------
     dict
         Every :class:`ArmParameters` field as an array of shape (n,), the
-        ``prm`` mapping that :func:`armctl.nonlinear.accelerations` broadcasts
-        over a batch (patients on the last axis).
+        ``params`` mapping that :func:`armctl.nonlinear.accelerations`
+        broadcasts over a batch (patients on the last axis).
     """
     patients = list(patients)
     if not patients:
@@ -197,7 +287,9 @@ def sample_patients(p: ArmParameters, n: int = 1000, dispersion: float = 0.06, s
     Returns
     -------
     PatientSample
-        Patients, excitations, factors and indices.
+        Stacked parameters, excitations, factors and indices (the
+        :class:`ArmParameters` objects are built only on request,
+        :attr:`PatientSample.patients`).
 
     Raises
     ------
@@ -229,10 +321,5 @@ def sample_patients(p: ArmParameters, n: int = 1000, dispersion: float = 0.06, s
     start = _check_int("start", start, 0)
     indices = np.arange(start, start + n)
     factors, z0 = patient_factors(seed, indices, dispersion, z0_range, distribution)
-    base = p.to_dict()
-    patients = [
-        p.replace(**{k: base[k] * f for k, f in zip(SCALED_PARAMETERS, row, strict=True)})
-        for row in factors
-    ]
-    return PatientSample(patients=patients, z0=z0, factors=factors, indices=indices,
-                         seed=int(seed))
+    return PatientSample(nominal=p, params=patient_parameters(p, factors), z0=z0,
+                         factors=factors, indices=indices, seed=int(seed))

@@ -43,6 +43,8 @@ __all__ = [
     "ExponentialReference",
     "ReferenceTrajectories",
     "ReferenceBatch",
+    "ReferenceStates",
+    "PRECISIONS",
     "FitError",
     "reference_trajectories",
     "reference_batch",
@@ -57,7 +59,27 @@ THESIS_KNOTS: tuple[float, ...] = (0.0, 0.35, 0.65, 1.0)
 THESIS_RATES: tuple[float, ...] = (1.5, 1.5, 1.5, 1.5, 0.5)
 #: Relative tolerance the fitted conditions must meet after the solve.
 FIT_RTOL: float = 1e-9
-# Largest condition number (after equilibration) accepted as non-singular.
+#: Evaluation precisions of :class:`ReferenceBatch` (see its ``precision`` argument).
+PRECISIONS: tuple[str, ...] = ("extended", "double")
+
+# Largest condition number (after row/column equilibration) accepted as non-singular.
+#
+# Where the conditioning numbers of this module come from:
+#
+# * ~1e7 / ~1e8 (1.1e7 and 2.6e8 unscaled, 7.8e5 and 1.6e8 equilibrated): the
+#   confluent Vandermonde systems of the thesis's knots for r = 1.5 and
+#   r = 0.5 s⁻¹. A plain double-precision solve loses cond·ε ≈ 1e8 · 1.1e-16 ≈
+#   1e-8 relative in the coefficients, more than FIT_RTOL allows: hence the
+#   refinement with extended-precision residuals in :func:`_solve_refined`.
+# * 1e13 (this constant): each refinement sweep with the double-precision LU
+#   factors contracts the error by about cond·ε_double; at 1e13 that is ~1e-3
+#   per sweep, so the four sweeps still reach the extended-precision floor,
+#   while close to 1/ε_double ≈ 1e16 the sweeps stop converging at all. Systems
+#   above 1e13 (e.g. knots 1e-7 s apart, or 20 terms at r = 0.5 s⁻¹) are
+#   rejected with :class:`FitError` rather than fitted to a few digits.
+# * The threshold 1e8 of ``armctl.batch`` (eigenvector conditioning of the
+#   ETDRK4 propagators) and 1e10 of ``armctl.steps`` (modal solver) are
+#   documented in those modules.
 _COND_MAX = 1e13
 
 
@@ -75,6 +97,92 @@ def _basis(rate, t, n_terms, order, dtype=float):
     r = np.asarray(rate, dtype=dtype)
     t = np.asarray(t, dtype=float).astype(dtype)
     return (-r * n) ** order * np.exp(-r * np.multiply.outer(t, n))
+
+
+def _check_order(order):
+    if isinstance(order, bool) or order not in (0, 1, 2):
+        raise ValueError(f"order must be 0, 1 or 2, got {order!r}")
+    return int(order)
+
+
+def _check_times(t):
+    try:
+        t = np.asarray(t, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"times t must be numbers [s], got {t!r}") from None
+    if not np.all(np.isfinite(t)):
+        raise ValueError("times t must be finite [s]")
+    return t
+
+
+def _check_precision(precision):
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+    return precision
+
+
+def _exp_sum(coef, rates, t, order, precision="extended"):
+    """``Σ_n a_n (−r n)^order exp(−r n t)`` for rows of coefficients.
+
+    The one evaluation of the exponential references (eqs. 4.3–4.17): used by
+    :class:`ExponentialReference`, :class:`ReferenceTrajectories` and
+    :class:`ReferenceBatch`.
+
+    Parameters
+    ----------
+    coef : numpy.ndarray of longdouble, shape (m, d, N)
+        Coefficients of m arms' d references.
+    rates : array_like, shape (d,)
+        Decay rate of each reference [1/s].
+    t : numpy.ndarray
+        Finite times [s], any shape.
+    order : {0, 1, 2}
+        Derivative order.
+    precision : {"extended", "double"}
+        "extended": the basis and the sums in ``numpy.longdouble``.
+        "double": the coefficients rounded to double and summed by one
+        matrix product per arm and rate (BLAS); the rounding of the
+        coefficients and the cancellation in the sum cost about
+        ``1e-16 · max|a_n|`` (≤ 1e-9 relative to the travel at the thesis's
+        knots, far below the simulation tolerance). Every arm is summed by its
+        own product of the same shape, so its values do not depend on how
+        many arms are evaluated together.
+
+    Returns
+    -------
+    numpy.ndarray of float, shape ``(m, d) + t.shape``
+    """
+    m, d, N = coef.shape
+    rates = np.asarray(rates, dtype=float)
+    tf = t.reshape(-1)
+    out = np.empty((m, d, tf.size))
+    for r in np.unique(rates):
+        idx = np.flatnonzero(rates == r)
+        if precision == "extended":
+            basis = _basis(r, tf, N, order, np.longdouble)            # (T, N)
+            out[:, idx] = np.einsum("tn,idn->idt", basis, coef[:, idx])
+        else:
+            basis = np.ascontiguousarray(_basis(r, tf, N, order, float).T)   # (N, T)
+            out[:, idx] = np.matmul(coef[:, idx].astype(float), basis)
+    return out.reshape((m, d) + t.shape)
+
+
+def _held(values, t, order, t_start, t_end, x_start, x_end):
+    """Hold the ends outside ``[t_start, t_end]`` (the one hold rule of this module).
+
+    ``values`` has shape ``lead + t.shape``; ``x_start``/``x_end`` have shape
+    ``lead``. Before ``t_start`` the position is ``x_start``, after ``t_end``
+    it is ``x_end``; rates and accelerations are zero outside.
+    """
+    before, after = t < t_start, t > t_end
+    if not (np.any(before) or np.any(after)):
+        return values
+    if order == 0:
+        ext = (Ellipsis,) + (None,) * t.ndim
+        x0 = np.asarray(x_start, dtype=float)[ext]
+        xf = np.asarray(x_end, dtype=float)[ext]
+        return np.where(before, x0, np.where(after, xf, values))
+    return np.where(before | after, 0.0, values)
 
 
 def _check_rate(rate):
@@ -149,6 +257,11 @@ def _solve_refined(A, B, what):
     ``numpy.longdouble`` and the condition number of the equilibrated matrix.
     """
     A_ld = np.asarray(A, dtype=np.longdouble)
+    row_max = np.max(np.abs(A_ld.astype(float)), axis=1)
+    if not np.all(np.isfinite(row_max)) or np.any(row_max == 0.0):
+        raise FitError(f"{what}: exp(−r n t) underflows to 0 (or overflows) in double "
+                       "precision at some condition times, so the conditions cannot be "
+                       "imposed; lower the rate or move the knots closer to 0")
     # Row scaling (each condition to unit max-norm), then column scaling (powers of 2: exact).
     rs = 2.0 ** -np.round(np.log2(np.max(np.abs(A_ld.astype(float)), axis=1)))
     A_ld = A_ld * rs[:, None].astype(np.longdouble)
@@ -341,7 +454,7 @@ class ExponentialReference:
         values = np.where(orders == 0, data[1], data[3])
         values[0], values[1] = data[0], data[2]
         A = _design_matrix(r, times, orders, n_terms)
-        a, cond = _solve_refined(A, values, "ExponentialReference.fit")
+        a, cond = _solve_refined(A, values, f"ExponentialReference.fit(rate={r!r} 1/s)")
         ref = cls(a, r, t_start=knots[0], t_end=knots[-1])
         ref.cond = cond
         ref._verify(times, orders, values)
@@ -383,7 +496,8 @@ class ExponentialReference:
             raise ValueError("conditions must span more than one time instant, got all at "
                              f"t = {times[0]:g} s")
         A = _design_matrix(r, times, orders, n_terms)
-        a, cond = _solve_refined(A, values, "ExponentialReference.from_conditions")
+        a, cond = _solve_refined(A, values,
+                                 f"ExponentialReference.from_conditions(rate={r!r} 1/s)")
         ref = cls(a, r, t_start=float(times.min()), t_end=float(times.max()))
         ref.cond = cond
         ref._verify(times, orders, values)
@@ -448,7 +562,8 @@ class ExponentialReference:
 
     # -- evaluation ---------------------------------------------------------
     def _sum(self, t, order):
-        return (_basis(self._rate, t, self._a.size, order, np.longdouble) @ self._a).astype(float)
+        t = np.asarray(t, dtype=float)
+        return _exp_sum(self._a[None, None], [self._rate], t, order)[0, 0]
 
     def evaluate(self, t, order=0, hold=True):
         """Position (order 0), rate (1) or acceleration (2) at times ``t``.
@@ -468,18 +583,12 @@ class ExponentialReference:
         float or numpy.ndarray
             Same shape as ``t``.
         """
-        if order not in (0, 1, 2):
-            raise ValueError(f"order must be 0, 1 or 2, got {order!r}")
-        t = np.asarray(t, dtype=float)
-        if not np.all(np.isfinite(t)):
-            raise ValueError("times t must be finite [s]")
+        order = _check_order(order)
+        t = _check_times(t)
         out = self._sum(t, order)
         if hold:
-            before, after = t < self._t_start, t > self._t_end
-            if order == 0:
-                out = np.where(before, self._x_start, np.where(after, self._x_end, out))
-            else:
-                out = np.where(before | after, 0.0, out)
+            out = _held(out, t, order, self._t_start, self._t_end, self._x_start, self._x_end)
+        out = np.asarray(out)
         return out[()] if out.ndim == 0 else out
 
     def position(self, t, hold=True):
@@ -679,6 +788,47 @@ def reference_trajectories(p, z0=0.15, model="linear", initial=None, final=None,
 # ---------------------------------------------------------------------------
 
 @dataclass(frozen=True, eq=False)
+class ReferenceStates:
+    """References sampled on a time grid: positions, rates and accelerations.
+
+    Returned by :meth:`ReferenceBatch.sample` (and accepted by
+    :func:`armctl.feedforward_torque` in place of the references, so that a
+    Monte Carlo chunk evaluates its references once).
+
+    Attributes
+    ----------
+    timepts : numpy.ndarray, shape (nt,)
+        Times [s].
+    position : numpy.ndarray, shape (n, 5, nt)
+        Reference displacements q [m, rad].
+    velocity : numpy.ndarray, shape (n, 5, nt)
+        Rates q̇ [m/s, rad/s].
+    acceleration : numpy.ndarray, shape (n, 5, nt)
+        Accelerations q̈ [m/s², rad/s²].
+    """
+
+    timepts: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+
+    def __len__(self):
+        return self.position.shape[0]
+
+    def states(self, t=None, hold=True):
+        """``(q, q̇, q̈)`` on :attr:`timepts` (``t``, if given, must be those times)."""
+        if t is not None:
+            t = np.asarray(t, dtype=float)
+            if t.shape != self.timepts.shape or not np.array_equal(t, self.timepts):
+                raise ValueError("ReferenceStates hold the references on their own timepts "
+                                 f"only ({self.timepts.size} times from {self.timepts[0]:g} s);"
+                                 " evaluate the ReferenceBatch for other times")
+        if not hold:
+            raise ValueError("ReferenceStates are sampled with the ends held (hold=True)")
+        return self.position, self.velocity, self.acceleration
+
+
+@dataclass(frozen=True, eq=False)
 class ReferenceBatch:
     """References of many arms at once: coefficients shape (n, 5, N).
 
@@ -696,6 +846,16 @@ class ReferenceBatch:
         Start and target displacements [m, rad].
     knots : tuple of float
         Knot times [s].
+
+    Notes
+    -----
+    Every evaluation method takes ``precision``: ``"extended"`` (default)
+    sums in ``numpy.longdouble`` like :class:`ExponentialReference`;
+    ``"double"`` is the fast path for large batches (one BLAS product per arm
+    and rate, ~10× faster), accurate to about ``1e-16 · max|a_n|``
+    (≤ 1e-9 relative to the travel at the thesis's knots; tested against the
+    extended evaluation to 1e-10 m). Each arm's values are the same whatever
+    the batch size.
     """
 
     coefficients_extended: np.ndarray
@@ -712,45 +872,64 @@ class ReferenceBatch:
     def __len__(self):
         return self.coefficients_extended.shape[0]
 
-    def _eval(self, t, order, hold):
-        if order not in (0, 1, 2):
-            raise ValueError(f"order must be 0, 1 or 2, got {order!r}")
-        t = np.asarray(t, dtype=float)
-        if not np.all(np.isfinite(t)):
-            raise ValueError("times t must be finite [s]")
-        C = self.coefficients_extended
-        N = C.shape[-1]
-        out = np.empty((len(self), 5) + t.shape)
-        for r in np.unique(self.rates):
-            idx = np.flatnonzero(self.rates == r)
-            basis = _basis(r, t, N, order, np.longdouble)      # t.shape + (N,)
-            out[:, idx] = np.einsum("...n,idn->id...", basis, C[:, idx])
+    def evaluate(self, t, order=0, hold=True, precision="extended") -> np.ndarray:
+        """Positions (order 0), rates (1) or accelerations (2), shape ``(n, 5) + shape(t)``.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Times [s].
+        order : {0, 1, 2}
+            Derivative order.
+        hold : bool, default True
+            Hold the ends outside the knots (see the module docstring).
+        precision : {"extended", "double"}, default "extended"
+            Summation precision (see the class Notes).
+        """
+        order = _check_order(order)
+        t = _check_times(t)
+        _check_precision(precision)
+        out = _exp_sum(self.coefficients_extended, self.rates, t, order, precision)
         if hold:
-            t0, tf = self.knots[0], self.knots[-1]
-            before = np.broadcast_to(t < t0, out.shape)
-            after = np.broadcast_to(t > tf, out.shape)
-            if order == 0:
-                ext = (slice(None), slice(None)) + (None,) * t.ndim
-                out = np.where(before, self.initial[ext], np.where(after, self.final[ext], out))
-            else:
-                out = np.where(before | after, 0.0, out)
+            out = _held(out, t, order, self.knots[0], self.knots[-1], self.initial,
+                        self.final)
         return out
 
-    def position(self, t, hold=True) -> np.ndarray:
+    def position(self, t, hold=True, precision="extended") -> np.ndarray:
         """Reference displacements, shape ``(n, 5) + shape(t)`` [m, rad]."""
-        return self._eval(t, 0, hold)
+        return self.evaluate(t, 0, hold, precision)
 
-    def velocity(self, t, hold=True) -> np.ndarray:
+    def velocity(self, t, hold=True, precision="extended") -> np.ndarray:
         """Reference rates, shape ``(n, 5) + shape(t)`` [m/s, rad/s]."""
-        return self._eval(t, 1, hold)
+        return self.evaluate(t, 1, hold, precision)
 
-    def acceleration(self, t, hold=True) -> np.ndarray:
+    def acceleration(self, t, hold=True, precision="extended") -> np.ndarray:
         """Reference accelerations, shape ``(n, 5) + shape(t)`` [m/s², rad/s²]."""
-        return self._eval(t, 2, hold)
+        return self.evaluate(t, 2, hold, precision)
 
-    def states(self, t, hold=True):
+    def states(self, t, hold=True, precision="extended"):
         """``(q, q̇, q̈)``, each shape ``(n, 5) + shape(t)``."""
-        return self.position(t, hold), self.velocity(t, hold), self.acceleration(t, hold)
+        return tuple(self.evaluate(t, k, hold, precision) for k in (0, 1, 2))
+
+    def sample(self, timepts, precision="double") -> ReferenceStates:
+        """The held references on a 1-D time grid, evaluated once.
+
+        Parameters
+        ----------
+        timepts : array_like, shape (nt,)
+            Times [s].
+        precision : {"extended", "double"}, default "double"
+            Summation precision (the Monte Carlo uses "double").
+
+        Returns
+        -------
+        ReferenceStates
+        """
+        t = _check_times(timepts)
+        if t.ndim != 1 or t.size == 0:
+            raise ValueError(f"timepts must be a non-empty 1-D array [s], got shape {t.shape}")
+        q, qd, qdd = self.states(t, True, precision)
+        return ReferenceStates(timepts=t, position=q, velocity=qd, acceleration=qdd)
 
     def __getitem__(self, i) -> ReferenceTrajectories:
         """The references of arm ``i`` as :class:`ReferenceTrajectories`."""
