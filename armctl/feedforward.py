@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import thesis
 from ._display import html_table
 from .model import damping_matrix, load_vector, mass_matrix, stiffness_matrix
 from .params import ArmParameters
@@ -29,7 +30,7 @@ from .trajectory import ReferenceBatch, ReferenceStates, ReferenceTrajectories
 __all__ = ["FeedforwardTorque", "TorqueLimitError", "feedforward_torque", "TORQUE_LIMIT"]
 
 #: Maximum permissible elbow torque [N·m] (section 5.5, Fig. 5.30).
-TORQUE_LIMIT: float = 60.0
+TORQUE_LIMIT: float = thesis.TORQUE_LIMIT
 
 
 class TorqueLimitError(ValueError):
