@@ -48,6 +48,7 @@ from .trajectory import (
     ExponentialReference,
     FitError,
     ReferenceBatch,
+    ReferenceStates,
     ReferenceTrajectories,
     reference_batch,
     reference_trajectories,
@@ -81,7 +82,8 @@ __all__ = [
     # the report
     "build_report", "Report",
     # reference trajectories, feedforward and tracking
-    "ExponentialReference", "ReferenceTrajectories", "ReferenceBatch", "FitError",
+    "ExponentialReference", "ReferenceTrajectories", "ReferenceBatch", "ReferenceStates",
+    "FitError",
     "reference_trajectories", "reference_batch", "FeedforwardTorque", "TorqueLimitError",
     "feedforward_torque", "TrackingResult", "SimulationError", "track",
     # Monte Carlo

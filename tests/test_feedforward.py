@@ -153,12 +153,43 @@ def test_peak_grows_with_z0_linear():
 
 def test_limit_flag_and_raise():
     refs = reference_trajectories(P, z0=0.25)
-    ff = feedforward_torque(P, refs, T, limit=10.0)
-    assert not ff.within_limit and ff.peak > 10.0
+    ff = feedforward_torque(P, refs, T, torque_limit=10.0)
+    assert not ff.within_limit and ff.peak > 10.0 and ff.torque_limit == 10.0
     assert "EXCEEDS" in str(ff)
     with pytest.raises(TorqueLimitError, match="limit"):
-        feedforward_torque(P, refs, T, limit=10.0, on_limit="raise")
+        feedforward_torque(P, refs, T, torque_limit=10.0, on_limit="raise")
     assert feedforward_torque(P, refs, T, on_limit="raise").within_limit
+    with pytest.warns(DeprecationWarning, match="torque_limit"):
+        old = feedforward_torque(P, refs, T, limit=10.0)
+    assert np.array_equal(old.torque, ff.torque) and not old.within_limit
+
+
+def test_stacked_patient_parameters_give_each_patients_own_torque():
+    # One call with stacked parameters equals one call per patient (ArmParameters),
+    # in both models, for a batch of references.
+    from armctl.patients import patient_parameters
+    rng = np.random.default_rng(3)
+    factors = rng.uniform(0.94, 1.06, (3, 18))
+    params = patient_parameters(P, factors)
+    q0 = equilibrium(P, z0=0.15) + 1e-3 * rng.standard_normal((3, 5))
+    batch = reference_batch(q0, equilibrium(P))
+    for model in ("linear", "nonlinear"):
+        stacked = feedforward_torque(params, batch, T, model=model)
+        for i in range(3):
+            q = P.replace(**{k: v[i] for k, v in params.items()})
+            single = feedforward_torque(q, batch[i], T, model=model)
+            assert np.allclose(stacked.torque[i], single.torque, rtol=0, atol=1e-9)
+    with pytest.raises(ValueError, match="describe 2 arms but refs hold 3"):
+        feedforward_torque({k: v[:2] for k, v in params.items()}, batch, T)
+    with pytest.raises(TypeError, match="ReferenceBatch"):
+        feedforward_torque(params, batch[0], T)
+
+
+def test_repr_html_lists_the_peaks():
+    ff = feedforward_torque(P, reference_trajectories(P, z0=0.15), T)
+    html = ff._repr_html_()
+    assert html.startswith("<table>") and "peak |T| [N·m]" in html
+    assert f"{ff.peak:.4g}" in html
 
 
 @pytest.mark.parametrize("kw, exc, match", [

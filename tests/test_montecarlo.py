@@ -110,19 +110,25 @@ def test_nominal_patient_needs_no_torque_correction():
     assert all(q == P for q in r.patients)
 
 
-def test_double_precision_reference_batch_matches_the_library():
-    from armctl.montecarlo import _fast_batch
+def test_double_precision_reference_batch_matches_the_extended_evaluation():
     q0 = np.stack([nonlinear_equilibrium(P, z0=z) for z in (0.05, 0.15, 0.25)])
     lib = reference_batch(q0, nonlinear_equilibrium(P))
-    fast = _fast_batch(lib)
     t = np.linspace(-0.1, 1.2, 1301)   # includes the held ends
-    for a, b in zip(lib.states(t), fast.states(t), strict=True):
+    for a, b in zip(lib.states(t), lib.states(t, precision="double"), strict=True):
         assert np.allclose(a, b, rtol=0, atol=1e-10)
+    sampled = lib.sample(t)
+    assert np.array_equal(sampled.acceleration, lib.acceleration(t, precision="double"))
+    # Each arm's double-precision values do not depend on the batch it is evaluated in.
+    one = reference_batch(q0[1:2], nonlinear_equilibrium(P)).states(t, precision="double")
+    for a, b in zip(one, lib.states(t, precision="double"), strict=True):
+        assert np.array_equal(a[0], b[1])
 
 
-def test_errors_are_simulated_minus_reference(run):
-    assert np.array_equal(run.errors, run.simulated - run.reference)
-    assert np.array_equal(run.final_errors, run.errors[:, :, -1])
+def test_errors_and_torques_of_the_result(run):
+    # The references start at each patient's own equilibrium and the arm starts there at
+    # rest, so the error is zero at t = 0 (to the rounding of the exponential sums).
+    assert np.allclose(run.simulated[:, :, 0], run.reference[:, :, 0], rtol=0, atol=1e-12)
+    assert np.array_equal(run.final_errors, (run.simulated - run.reference)[:, :, -1])
     assert np.array_equal(run.peak_torque, np.max(np.abs(run.torque), axis=1))
 
 
@@ -171,7 +177,8 @@ def test_diverged_patients_are_flagged_kept_and_left_out_of_statistics():
     assert np.all(np.isnan(r.simulated[bad]))
     assert np.all(r.diverged_at[bad] == 0.0)
     s = r.summary()
-    assert s.counts == {"ok": int(ok.sum()), "diverged": int(bad.sum())}
+    assert s.counts == {"ok": int(ok.sum()), "diverged": int(bad.sum()), "no-equilibrium": 0}
+    assert s.problems["diverged"]["patients"] == np.flatnonzero(bad).tolist()
     assert s.final_errors["z1"]["max"] == pytest.approx(np.max(r.errors[ok, 0, -1]))
     assert np.isfinite(s.final_errors["z1"]["mean"])
 
@@ -186,7 +193,7 @@ def test_summary_statistics_and_json(run):
         assert d["final_errors"][dof]["std"] == pytest.approx(x.std(), rel=1e-12)
         assert d["final_errors"][dof]["p99"] == pytest.approx(np.percentile(x, 99), rel=1e-12)
     assert d["peak_torque"]["max"] == pytest.approx(np.abs(run.torque).max())
-    assert d["counts"] == {"ok": 8, "diverged": 0}
+    assert d["counts"] == {"ok": 8, "diverged": 0, "no-equilibrium": 0}
     assert d["settings"]["seed"] == 5
     text = str(s)
     assert "theta [deg]" in text and "Settling time" in text
@@ -219,7 +226,17 @@ def test_overshoot_by_brute_force(run):
 def test_without_histories_the_statistics_are_the_same(run):
     r = monte_carlo(P, n=8, seed=5, workers=1, quiet=True, histories=False)
     assert r.simulated is None and r.errors is None
-    assert r.summary().to_dict() == run.summary().to_dict()
+    a, b = r.summary().to_dict(), run.summary().to_dict()
+    assert a.pop("settings").pop("histories") is False
+    assert b.pop("settings").pop("histories") is True
+    assert a == b
+    for name in ("final_errors", "settling_time", "overshoot", "peak_torque"):
+        assert np.array_equal(getattr(r, name), getattr(run, name))
+    # The seeded history sample holds exactly those patients' full histories.
+    h = r.history_sample
+    assert h.indices.tolist() == sorted(set(h.indices.tolist())) and h.indices.size == 8
+    assert np.array_equal(h.simulated, run.simulated[h.indices])
+    assert np.array_equal(h.torque_error, run.torque_error[h.indices])
 
 
 def test_save_load_round_trip(run, tmp_path):
@@ -295,8 +312,9 @@ def test_cli_json_and_out(tmp_path, capsys):
     (dict(dt=-1e-3), "dt"),
     (dict(workers=0), "workers"),
     (dict(chunk_size=0), "chunk_size"),
-    (dict(settle_band=1.5), "settle_band"),
+    (dict(settling_threshold=1.5), "settling_threshold"),
     (dict(dispersion=2.0), "dispersion"),
+    (dict(dispersion="big"), "dispersion"),
 ])
 def test_bad_input(kw, match):
     args = dict(n=2, workers=1, quiet=True)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from .._io import check_output_path
 from ..montecarlo import MODELS, monte_carlo
 from . import add_params_option, load_params
 
@@ -38,24 +39,29 @@ def register(sub) -> None:
                         help="Dask scheduler address, e.g. tcp://host:8786 "
                              "(needs armctl[dask])")
     parser.add_argument("--out", default=None, metavar="FILE",
-                        help="save the full run to FILE (.npz)")
+                        help="save the run to FILE (.npz; checked before the run starts)")
+    parser.add_argument("--no-histories", action="store_true",
+                        help="keep per-patient final values and metrics only (plus the "
+                             "histories of a seeded sample): memory bounded by the chunk "
+                             "size, for 1e5-1e6 patients")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
+    out = None if args.out is None else check_output_path(args.out, "--out")
     p = load_params(args)
     result = monte_carlo(p, n=args.patients, model=args.model, dispersion=args.dispersion,
                          seed=args.seed, t_final=args.t_final, dt=args.dt,
                          distribution=args.distribution, feedforward=args.feedforward,
                          chunk_size=args.chunk_size, workers=args.workers,
                          client=args.scheduler, quiet=args.quiet,
-                         histories=args.out is not None)
+                         histories=out is not None and not args.no_histories)
     summary = result.summary()
-    print(summary.to_json() if args.json else summary)
-    if args.out is not None:
-        path = result.save(args.out)
+    print(summary.to_json() if args.json else summary, flush=True)
+    if out is not None:
+        path = result.save(out)
         if not args.json:
             print(f"\nsaved {result.n} patients to {path} ({result.elapsed:.2f} s run)")
     return 0

@@ -1,0 +1,301 @@
+"""The steps of one Monte Carlo chunk, each a public function.
+
+A chunk of patients goes through::
+
+    sample_patients → patient_equilibria → reference_batch → ReferenceBatch.sample
+        → feedforward_torque (nominal: applied; patients: needed)
+        → simulate_patients → error_metrics
+
+:func:`run_chunk` is exactly that sequence (plus bookkeeping: patients with no
+equilibrium are kept with their own status, histories are kept in full or
+for a seeded sample only). Each step is an ordinary public function, so a
+closed-loop simulation or a compiled backend replaces one call.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..batch import (
+    DEFAULT_BOUNDS,
+    batch_equilibrium,
+    simulate_linear_batch,
+    simulate_nonlinear_batch,
+)
+from ..feedforward import feedforward_torque
+from ..linear import linear_matrices
+from ..model import equilibrium
+from ..nonlinear import nonlinear_equilibrium
+from ..params import ArmParameters
+from ..patients import sample_patients, unstack_parameters
+from ..trajectory import reference_batch
+from .statistics import CHANNELS, error_metrics
+
+__all__ = ["STATUSES", "patient_equilibria", "nominal_target", "simulate_patients",
+           "run_chunk"]
+
+#: Patient status values: simulated to the end; left the physical bounds (or
+#: became non-finite) during the simulation; no static equilibrium found under
+#: its excitation, so it has no initial state and was not simulated.
+STATUSES: tuple[str, ...] = ("ok", "diverged", "no-equilibrium")
+_STATUS_DTYPE = "U14"
+
+
+def _take(params, idx):
+    return {k: (v[idx] if np.ndim(v) else v) for k, v in params.items()}
+
+
+def _nonlinear_equilibria(params, z0, idx, found, q0, causes):
+    """Batched Newton on ``idx``; bisect a failing batch to find the patients that fail."""
+    try:
+        q = batch_equilibrium(_take(params, idx), z0=z0[idx])
+        if not np.all(np.isfinite(q)):
+            raise FloatingPointError("non-finite equilibrium")
+    except (RuntimeError, FloatingPointError, np.linalg.LinAlgError) as exc:
+        if idx.size == 1:
+            causes[int(idx[0])] = f"no static equilibrium found ({exc})"
+            return
+        half = idx.size // 2
+        _nonlinear_equilibria(params, z0, idx[:half], found, q0, causes)
+        _nonlinear_equilibria(params, z0, idx[half:], found, q0, causes)
+        return
+    q0[idx] = q
+    found[idx] = True
+
+
+def patient_equilibria(params, z0, model="nonlinear"):
+    """Each patient's static equilibrium under its excitation (its initial state).
+
+    Parameters
+    ----------
+    params : mapping
+        Stacked patient parameters ``{name: array (n,)}``
+        (:attr:`armctl.PatientSample.params`).
+    z0 : array_like, shape (n,)
+        Excitation of each patient [m].
+    model : {"nonlinear", "linear"}
+        Eq. (3.43) with q̇ = q̈ = 0 (batched Newton,
+        :func:`armctl.batch.batch_equilibrium`) or ``K⁻¹F`` of eq. (3.51).
+
+    Returns
+    -------
+    q0 : numpy.ndarray, shape (n, 5)
+        Equilibria [m, rad]; NaN rows where none was found.
+    found : numpy.ndarray of bool, shape (n,)
+    causes : dict
+        Row index → why no equilibrium was found (rows of ``found == False``).
+
+    Notes
+    -----
+    One patient without an equilibrium must not cost the others theirs: a
+    batch that fails is bisected until the failing patients are isolated
+    (O(k log n) extra solves for k failures).
+    """
+    z0 = np.asarray(z0, dtype=float).reshape(-1)
+    n = z0.size
+    q0 = np.full((n, 5), np.nan)
+    found = np.zeros(n, dtype=bool)
+    causes: dict[int, str] = {}
+    if n == 0:
+        return q0, found, causes
+    if model == "nonlinear":
+        _nonlinear_equilibria(params, z0, np.arange(n), found, q0, causes)
+    else:
+        for i, (q, z) in enumerate(zip(unstack_parameters(params), z0, strict=True)):
+            try:
+                qi = equilibrium(q, z0=float(z))
+            except np.linalg.LinAlgError as exc:
+                causes[i] = f"singular stiffness matrix ({exc})"
+                continue
+            if np.all(np.isfinite(qi)):
+                q0[i], found[i] = qi, True
+            else:
+                causes[i] = "non-finite linear equilibrium"
+    return q0, found, causes
+
+
+def nominal_target(p: ArmParameters, feedforward: str = "nonlinear") -> np.ndarray:
+    """The nominal arm's unforced equilibrium under the design model [m, rad], shape (5,).
+
+    The target every patient's references end at (eq. 3.52, or the static
+    solution of eq. 3.43 for a nonlinear design).
+    """
+    return nonlinear_equilibrium(p) if feedforward == "nonlinear" else equilibrium(p)
+
+
+def _sampled_torque(samples, timepts, off_grid):
+    """``f(times) -> (n, m)``: the samples at grid times, ``off_grid(times)`` elsewhere."""
+    t = timepts
+    step = t[1] - t[0]
+    n = samples.shape[0]
+
+    def torque(times):
+        times = np.asarray(times, dtype=float)
+        k = np.rint((times - t[0]) / step).astype(int)
+        on = (k >= 0) & (k < t.size)
+        on[on] &= np.abs(t[k[on]] - times[on]) <= 1e-9 * step
+        if on.all():
+            return samples[:, k]
+        if off_grid is None:
+            raise ValueError("the integrator asked for the torque between samples; pass "
+                             "off_grid= to evaluate it there")
+        out = np.empty((n, times.size))
+        out[:, on] = samples[:, k[on]]
+        out[:, ~on] = off_grid(times[~on])
+        return out
+    return torque
+
+
+def simulate_patients(params, initial, timepts, torque, *, model="nonlinear", off_grid=None,
+                      bounds=DEFAULT_BOUNDS, stride=4):
+    """Simulate every patient from rest at ``initial`` under an elbow torque.
+
+    The one simulation step of the Monte Carlo (open loop here; a batched
+    closed-loop simulation replaces this call).
+
+    Parameters
+    ----------
+    params : mapping
+        Stacked patient parameters ``{name: array (n,)}``.
+    initial : array_like, shape (n, 5)
+        Initial displacements [m, rad] (at rest: zero rates).
+    timepts : array_like, shape (nt,)
+        Uniform output times [s].
+    torque : array_like, shape (n, nt)
+        Elbow torque samples on ``timepts`` [N·m] (e.g.
+        ``FeedforwardTorque.torque``).
+    model : {"nonlinear", "linear"}
+        Patient model: eq. (3.43) by batched ETDRK4
+        (:func:`armctl.simulate_nonlinear_batch`, the torque evaluated at
+        the stage times) or each patient's eq. (3.50) by exact first-order
+        hold discretization (:func:`armctl.simulate_linear_batch`).
+    off_grid : callable, optional
+        ``off_grid(times (m,)) -> (n, m)``: the torque at stage times that
+        are not output times (odd ``stride``, or past ``timepts[-1]``).
+    bounds : sequence of 5 floats
+        Physical bounds of the "diverged" status [m, m, m, m, rad].
+    stride : int, default 4
+        Output intervals per ETDRK4 step (nonlinear model).
+
+    Returns
+    -------
+    armctl.BatchResult
+        Absolute displacements ``states`` (n, 5, nt) [m, rad], status,
+        diverged_at, method.
+    """
+    t = np.asarray(timepts, dtype=float)
+    q0 = np.asarray(initial, dtype=float)
+    n = q0.shape[0]
+    T = np.asarray(torque, dtype=float)
+    if T.shape != (n, t.size):
+        raise ValueError(f"torque must have shape ({n}, {t.size}) (patients, timepts), "
+                         f"got {T.shape}")
+    if model == "nonlinear":
+        x0 = np.hstack([q0, np.zeros((n, 5))])
+        return simulate_nonlinear_batch(params, x0, t, _sampled_torque(T, t, off_grid),
+                                        z0=0.0, stride=stride, velocities=False,
+                                        bounds=bounds)
+    pats = unstack_parameters(params)
+    AB = [linear_matrices(q) for q in pats]
+    A = np.stack([a for a, _ in AB])
+    B = np.stack([b[:, 0] for _, b in AB])
+    off = np.stack([equilibrium(q) for q in pats])
+    y0 = np.hstack([q0 - off, np.zeros((n, 5))])
+    res = simulate_linear_batch(A, B, y0, t, T, offset=off, bounds=bounds)
+    res.states = np.ascontiguousarray(res.states[:, :5])
+    return res
+
+
+def _empty(n, nt, histories):
+    out = {"status": np.full(n, "no-equilibrium", dtype=_STATUS_DTYPE),
+           "diverged_at": np.full(n, np.nan), "final_errors": np.full((n, 5), np.nan),
+           "final_torque_error": np.full(n, np.nan), "peak_torque": np.full(n, np.nan),
+           "settling_time": np.full((n, len(CHANNELS)), np.nan),
+           "overshoot": np.full((n, len(CHANNELS)), np.nan)}
+    if histories:
+        out.update(_nan_histories(n, nt))
+    return out
+
+
+def run_chunk(spec: dict) -> dict:
+    """Simulate patients ``spec['start'] .. spec['stop'] − 1``; return per-patient arrays.
+
+    ``spec`` holds the run's settings (see :func:`armctl.monte_carlo`). The
+    returned arrays are fresh (no view of a working array survives the call):
+    per-patient final values and metrics always, full histories for every
+    patient when ``spec['histories']``, else for the patients listed in
+    ``spec['sample']`` only. Module level, so processes and Dask workers can
+    pickle it.
+    """
+    p = ArmParameters.from_dict(spec["nominal"])
+    start, stop = spec["start"], spec["stop"]
+    t = np.asarray(spec["timepts"], dtype=float)
+    model, ff = spec["model"], spec["feedforward"]
+    sample = sample_patients(p, n=stop - start, dispersion=spec["dispersion"],
+                             seed=spec["seed"], z0_range=spec["z0_range"],
+                             distribution=spec["distribution"], start=start)
+    n = len(sample)
+    keep = np.asarray([i - start for i in spec.get("sample", ()) if start <= i < stop],
+                      dtype=int)
+    histories = bool(spec["histories"])
+    out = _empty(n, t.size, histories)
+    out.update(start=start, stop=stop, z0=sample.z0, factors=sample.factors, method=None,
+               causes={})
+
+    q0, found, causes = patient_equilibria(sample.params, sample.z0, model)
+    out["causes"] = {start + i: c for i, c in causes.items()}
+    idx = np.flatnonzero(found)
+    if idx.size:
+        params = _take(sample.params, idx)
+        refs = reference_batch(q0[idx], nominal_target(p, ff))
+        states = refs.sample(t, precision="double")
+        applied = feedforward_torque(p, states, model=ff, torque_limit=spec["torque_limit"])
+        needed = feedforward_torque(params, states, model=ff,
+                                    torque_limit=spec["torque_limit"])
+
+        def off_grid(times):
+            return feedforward_torque(p, refs, times, model=ff, precision="double").torque
+
+        res = simulate_patients(params, q0[idx], t, applied.torque, model=model,
+                                off_grid=off_grid, bounds=spec["bounds"],
+                                stride=spec["stride"])
+        torque_error = needed.torque - applied.torque
+        del needed
+        simulated = res.states
+        if not histories and keep.size:
+            rows = np.searchsorted(idx, keep)
+            have = (rows < idx.size) & (idx[np.minimum(rows, idx.size - 1)] == keep)
+            r = rows[have]
+            hist = _nan_histories(keep.size, t.size)
+            hist["reference"][have] = states.position[r]
+            hist["simulated"][have] = simulated[r]
+            hist["torque"][have] = applied.torque[r]
+            hist["torque_error"][have] = torque_error[r]
+            out["sample"] = {"indices": keep + start, **hist}
+        if histories:
+            errors = simulated - states.position
+        else:   # in place: no second (n, 5, nt) array
+            errors = np.subtract(simulated, states.position, out=simulated)
+        ok = res.status == "ok"
+        settle, over = error_metrics(errors, torque_error, t, spec["settling_threshold"], ok)
+        out["status"][idx] = res.status
+        out["diverged_at"][idx] = res.diverged_at
+        out["final_errors"][idx] = errors[:, :, -1]
+        out["final_torque_error"][idx] = torque_error[:, -1]
+        out["peak_torque"][idx] = applied.peak
+        out["settling_time"][idx] = settle
+        out["overshoot"][idx] = over
+        out["method"] = res.method
+        if histories:
+            out["reference"][idx] = states.position
+            out["simulated"][idx] = simulated
+            out["torque"][idx] = applied.torque
+            out["torque_error"][idx] = torque_error
+    if not histories and keep.size and "sample" not in out:
+        out["sample"] = {"indices": keep + start, **_nan_histories(keep.size, t.size)}
+    return out
+
+
+def _nan_histories(k, nt):
+    return {"reference": np.full((k, 5, nt), np.nan), "simulated": np.full((k, 5, nt), np.nan),
+            "torque": np.full((k, nt), np.nan), "torque_error": np.full((k, nt), np.nan)}

@@ -1,0 +1,587 @@
+"""Results of a Monte Carlo run: per-patient arrays, statistics, figures and files."""
+
+from __future__ import annotations
+
+import json
+import math
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import thesis
+from .._display import html_table
+from .._io import atomic_open, jsonable
+from ..model import DOF_UNITS, DOFS
+from ..params import ArmParameters
+from ..patients import SCALED_PARAMETERS, patient_parameters, unstack_parameters
+from .pipeline import STATUSES
+from .statistics import CHANNELS, STATISTICS, describe
+
+__all__ = ["HistorySample", "MonteCarloResult", "MonteCarloSummary"]
+
+_FORMAT_VERSION = 1
+_HISTORY_NAMES = ("reference", "simulated", "torque", "torque_error")
+_UNITS = ("m", "m", "m", "m", "deg", "N·m")
+
+
+@dataclass
+class HistorySample:
+    """Full histories of a seeded sample of the patients (runs with ``histories=False``).
+
+    Attributes
+    ----------
+    indices : numpy.ndarray of int, shape (k,)
+        Patient indices of the sample (sorted).
+    reference, simulated : numpy.ndarray, shape (k, 5, nt)
+        Reference and simulated displacements [m, rad].
+    torque, torque_error : numpy.ndarray, shape (k, nt)
+        Applied torque and torque error [N·m].
+    """
+
+    indices: np.ndarray
+    reference: np.ndarray
+    simulated: np.ndarray
+    torque: np.ndarray
+    torque_error: np.ndarray
+
+    @property
+    def errors(self) -> np.ndarray:
+        """``simulated − reference``, shape (k, 5, nt) [m, rad]."""
+        return self.simulated - self.reference
+
+
+@dataclass
+class MonteCarloSummary:
+    """Statistics of a Monte Carlo run (see :meth:`MonteCarloResult.summary`).
+
+    Attributes
+    ----------
+    final_errors : dict
+        Per DOF: mean, std, min, max, 1st and 99th percentiles of the error
+        at ``t_final`` [m or rad] over the "ok" patients.
+    final_torque_error : dict
+        The same statistics of the torque error at ``t_final`` [N·m].
+    peak_torque : dict
+        Statistics of the "ok" patients' peak ``|T|`` [N·m]; ``above_limit``
+        counts **every** patient whose applied torque exceeds ``limit``
+        [N·m] (the torque is applied whatever the patient does), of which
+        ``above_limit_diverged`` diverged; ``no_torque`` patients had no
+        equilibrium, hence no torque.
+    settling_time : dict
+        Per channel (DOFs and torque_error): max and 99th percentile over
+        the "ok" patients of the settling time [s], and under ``band`` the
+        settling threshold used (a fraction of the peak deviation).
+    overshoot : dict
+        Per channel: max and 99th percentile of the error overshoot [%].
+    counts : dict
+        Patients per status (:data:`armctl.montecarlo.STATUSES`).
+    settings : dict
+        The run's settings (seed, model, dispersion, ...).
+    problems : dict
+        Per non-ok status, the patient indices (all of them) and, for
+        "no-equilibrium", the cause of the first ones.
+    """
+
+    final_errors: dict
+    final_torque_error: dict
+    peak_torque: dict
+    settling_time: dict
+    overshoot: dict
+    counts: dict
+    settings: dict = field(default_factory=dict)
+    problems: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """Plain, JSON-serialisable dictionary (non-finite numbers as None)."""
+        return jsonable({"final_errors": self.final_errors,
+                         "final_torque_error": self.final_torque_error,
+                         "peak_torque": self.peak_torque, "settling_time": self.settling_time,
+                         "overshoot": self.overshoot, "counts": self.counts,
+                         "settings": self.settings, "problems": self.problems})
+
+    def to_json(self, indent: int | None = 2) -> str:
+        """The summary as strict JSON (NaN written as null)."""
+        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
+
+    # -- tables: the same rows for text and HTML ---------------------------------
+    def _final_rows(self):
+        rows = [[f"{d} [{DOF_UNITS[d]}]"] + [self.final_errors[d][k] for k in STATISTICS]
+                for d in DOFS]
+        rows.append(["theta [deg]"] + [self.final_errors["theta"][k] * 180.0 / math.pi
+                                       for k in STATISTICS])
+        rows.append(["T error [N·m]"] + [self.final_torque_error[k] for k in STATISTICS])
+        return rows
+
+    def _settling_rows(self):
+        return [[ch, self.settling_time[ch]["max"], self.settling_time[ch]["p99"],
+                 self.overshoot[ch]["max"], self.overshoot[ch]["p99"]] for ch in CHANNELS]
+
+    def _headline(self):
+        s = self.settings
+        return (f"Monte Carlo: {sum(self.counts.values())} patients, model={s.get('model')}, "
+                f"feedforward={s.get('feedforward')}, dispersion=±{s.get('dispersion')} "
+                f"({s.get('distribution')}), seed={s.get('seed')}")
+
+    def _status_line(self):
+        parts = []
+        for k, v in self.counts.items():
+            text = f"{k} {v}"
+            idx = self.problems.get(k, {}).get("patients", [])
+            if idx:
+                shown = ", ".join(str(i) for i in idx[:10]) + (", …" if len(idx) > 10 else "")
+                text += f" (patient{'s' if len(idx) > 1 else ''} {shown})"
+            parts.append(text)
+        return "status: " + ", ".join(parts)
+
+    def _torque_line(self):
+        pk = self.peak_torque
+        line = (f"Peak |T| [N·m] (ok patients): max {pk['max']:.4g}, p99 {pk['p99']:.4g}, "
+                f"mean {pk['mean']:.4g}; {pk['above_limit']} patient(s) above "
+                f"{pk['limit']:g} N·m ({pk['above_limit_diverged']} of them diverged)")
+        if pk.get("no_torque"):
+            line += f"; {pk['no_torque']} without torque (no equilibrium)"
+        return line
+
+    def __str__(self) -> str:
+        s = self.settings
+        lines = [self._headline(), self._status_line()]
+        for cause in self.problems.get("no-equilibrium", {}).get("causes", [])[:5]:
+            lines.append(f"  {cause}")
+        lines += ["", f"Final errors at t = {s.get('t_final')} s (simulated − reference), "
+                  "over the ok patients:",
+                  f"{'channel':<14}" + "".join(f"{k:>12}" for k in STATISTICS)]
+        for row in self._final_rows():
+            lines.append(f"{row[0]:<14}" + "".join(f"{x:>12.3e}" for x in row[1:]))
+        lines += ["", self._torque_line(), "",
+                  f"Settling time [s] (error within {self.settling_time['band'] * 100:g} "
+                  "% of its peak deviation from the final value):",
+                  f"{'':<14}{'settling [s]':>20}{'overshoot [%]':>20}",
+                  f"{'channel':<14}{'max':>10}{'p99':>10}{'max':>10}{'p99':>10}"]
+        for ch, a, b, c, d in self._settling_rows():
+            lines.append(f"{ch:<14}{a:>10.4f}{b:>10.4f}{c:>10.3g}{d:>10.3g}")
+        lines.append("(overshoot: how far an error crosses its final value after its largest "
+                     "excursion, in % of that excursion)")
+        return "\n".join(lines)
+
+    def _repr_html_(self) -> str:
+        s = self.settings
+        head = ["channel"] + list(STATISTICS)
+        return (html_table(head, self._final_rows(),
+                           caption=f"{self._headline()}; {self._status_line()}; final errors "
+                                   f"at t = {s.get('t_final')} s over the ok patients")
+                + html_table(["channel", "settling max [s]", "settling p99 [s]",
+                              "overshoot max [%]", "overshoot p99 [%]"], self._settling_rows(),
+                             caption=self._torque_line()))
+
+
+@dataclass
+class MonteCarloResult:
+    """Outcome of :func:`armctl.monte_carlo`.
+
+    Attributes
+    ----------
+    nominal : ArmParameters
+        Nominal parameters the feedforward was designed from.
+    z0 : numpy.ndarray, shape (n,)
+        Excitation of each patient before t = 0 [m].
+    factors : numpy.ndarray, shape (n, 18)
+        Scale factors of :data:`armctl.patients.SCALED_PARAMETERS` (the
+        patients are ``nominal × factor``, see :attr:`params`).
+    timepts : numpy.ndarray, shape (nt,)
+        Output times [s].
+    reference, simulated : numpy.ndarray, shape (n, 5, nt) or None
+        Absolute reference and simulated displacements [m, rad] (None when
+        run with ``histories=False``; see :attr:`history_sample`).
+    torque : numpy.ndarray, shape (n, nt) or None
+        Applied (nominal feedforward) elbow torque [N·m].
+    torque_error : numpy.ndarray, shape (n, nt) or None
+        Torque the patient's own model needs along the reference minus the
+        applied torque [N·m].
+    status : numpy.ndarray of str, shape (n,)
+        ``"ok"``, ``"diverged"`` or ``"no-equilibrium"``.
+    diverged_at : numpy.ndarray, shape (n,)
+        First time out of bounds [s] (NaN otherwise).
+    final_errors : numpy.ndarray, shape (n, 5)
+        Errors at ``t_final`` [m, rad] (NaN without equilibrium).
+    final_torque_error : numpy.ndarray, shape (n,)
+        Torque error at ``t_final`` [N·m].
+    peak_torque : numpy.ndarray, shape (n,)
+        Peak ``|torque|`` of each patient [N·m].
+    settling_time : numpy.ndarray, shape (n, 6)
+        Settling time of each error (five DOFs, then torque error) [s].
+    overshoot : numpy.ndarray, shape (n, 6)
+        Overshoot of each error past its final value after its largest
+        excursion, in % of that excursion [%].
+    settings : dict
+        Seed, model, feedforward model, dispersion, distribution, z0 range,
+        t_final, dt, torque limit, settling threshold, chunk size, method.
+    version : str
+        armctl version that produced the run.
+    elapsed : float
+        Wall-clock time of the run [s].
+    history_sample : HistorySample or None
+        With ``histories=False``: full histories of a seeded sample of
+        patients (for the figures).
+    causes : dict
+        Patient index → why it has no equilibrium.
+    """
+
+    nominal: ArmParameters
+    z0: np.ndarray
+    factors: np.ndarray
+    timepts: np.ndarray
+    reference: np.ndarray | None
+    simulated: np.ndarray | None
+    torque: np.ndarray | None
+    torque_error: np.ndarray | None
+    status: np.ndarray
+    diverged_at: np.ndarray
+    final_errors: np.ndarray
+    final_torque_error: np.ndarray
+    peak_torque: np.ndarray
+    settling_time: np.ndarray
+    overshoot: np.ndarray
+    settings: dict
+    version: str
+    elapsed: float = float("nan")
+    history_sample: HistorySample | None = None
+    causes: dict = field(default_factory=dict)
+    _patients: list | None = field(default=None, init=False, repr=False, compare=False)
+
+    @property
+    def n(self) -> int:
+        """Number of patients."""
+        return int(self.status.shape[0])
+
+    @property
+    def params(self) -> dict:
+        """Stacked patient parameters ``{name: array (n,)}`` (from :attr:`factors`)."""
+        return patient_parameters(self.nominal, self.factors)
+
+    @property
+    def patients(self) -> list:
+        """The patients as :class:`ArmParameters`, built on first access."""
+        if self._patients is None:
+            self._patients = unstack_parameters(self.params)
+        return self._patients
+
+    @property
+    def errors(self) -> np.ndarray | None:
+        """``simulated − reference``, shape (n, 5, nt) [m, rad]."""
+        if self.simulated is None:
+            return None
+        return self.simulated - self.reference
+
+    @property
+    def seed(self) -> int:
+        """Root seed of the patients."""
+        return int(self.settings["seed"])
+
+    def summary(self) -> MonteCarloSummary:
+        """Per-DOF final-error statistics, peak torque, settling times, status counts.
+
+        Statistics are over the "ok" patients; the others are counted, listed
+        in ``problems``, and the torque-limit count includes them.
+        """
+        ok = self.status == "ok"
+        diverged = self.status == "diverged"
+        fe = {d: describe(self.final_errors[ok, i]) for i, d in enumerate(DOFS)}
+        pk = describe(self.peak_torque[ok])
+        limit = float(self.settings.get("torque_limit", thesis.TORQUE_LIMIT))
+        with np.errstate(invalid="ignore"):
+            above = self.peak_torque > limit
+        pk["above_limit"] = int(np.sum(above))
+        pk["above_limit_ok"] = int(np.sum(above & ok))
+        pk["above_limit_diverged"] = int(np.sum(above & diverged))
+        pk["no_torque"] = int(np.sum(~np.isfinite(self.peak_torque)))
+        pk["limit"] = limit
+        # "band": the settling threshold (key kept from the first release; the report reads it)
+        st = {"band": float(self.settings.get("settling_threshold", 0.02))}
+        ov = {}
+        for i, ch in enumerate(CHANNELS):
+            for dest, arr in ((st, self.settling_time), (ov, self.overshoot)):
+                x = arr[ok, i]
+                dest[ch] = {"max": float(np.max(x)) if x.size else float("nan"),
+                            "p99": float(np.percentile(x, 99)) if x.size else float("nan")}
+        counts = {s: int(np.sum(self.status == s)) for s in STATUSES}
+        problems = {}
+        for s in STATUSES[1:]:
+            idx = np.flatnonzero(self.status == s).tolist()
+            if idx:
+                problems[s] = {"patients": idx}
+        if "no-equilibrium" in problems:
+            problems["no-equilibrium"]["causes"] = [
+                f"patient {i} (z0 = {self.z0[i]:.4g} m): {self.causes.get(i, 'unknown cause')}"
+                for i in problems["no-equilibrium"]["patients"][:20]]
+        if "diverged" in problems:
+            problems["diverged"]["at"] = [float(self.diverged_at[i])
+                                          for i in problems["diverged"]["patients"][:20]]
+        settings = {k: (list(v) if isinstance(v, tuple) else v)
+                    for k, v in self.settings.items()}
+        return MonteCarloSummary(final_errors=fe, final_torque_error=describe(
+            self.final_torque_error[ok]), peak_torque=pk, settling_time=st, overshoot=ov,
+            counts=counts, settings=settings, problems=problems)
+
+    def __str__(self) -> str:
+        return str(self.summary())
+
+    def _repr_html_(self) -> str:
+        return self.summary()._repr_html_()
+
+    def to_dict(self) -> dict:
+        """The summary as a plain dictionary (the per-patient arrays stay in :meth:`save`)."""
+        return self.summary().to_dict()
+
+    # -- figures ----------------------------------------------------------------
+    def _histories(self):
+        """(label, errors, torque) of the patients whose histories were kept."""
+        if self.simulated is not None:
+            ok = self.status == "ok"
+            return "", self.errors[ok], self.torque[ok]
+        h = self.history_sample
+        if h is None or h.indices.size == 0:
+            raise ValueError("this run kept no histories (histories=False, history_sample=0); "
+                             "use kind='final'")
+        ok = self.status[h.indices] == "ok"
+        return f" (sample of {int(ok.sum())})", h.errors[ok], h.torque[ok]
+
+    def plot(self, kind: str = "errors"):
+        """Figure of the run: ``"errors"`` histories or ``"final"`` histograms.
+
+        Parameters
+        ----------
+        kind : {"errors", "final"}, default "errors"
+            ``"errors"``: every ok patient's error history per DOF [m, deg] and
+            the applied torque [N·m] (Figs. 5.25–5.30), or those of the
+            history sample for a run with ``histories=False``; ``"final"``:
+            histograms of the final errors and torque error (Figs. 5.31–5.36).
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        import matplotlib.pyplot as plt
+        from matplotlib.collections import LineCollection
+
+        if kind not in ("errors", "final"):
+            raise ValueError(f"kind must be 'errors' or 'final', got {kind!r}")
+        ok = self.status == "ok"
+        if kind == "errors":
+            label, E, torque = self._histories()
+        fig, axes = plt.subplots(3, 2, figsize=(10, 9))
+        axes = axes.ravel()
+        if kind == "errors":
+            t = self.timepts
+            series = [E[:, k] * (180 / math.pi if d == "theta" else 1.0)
+                      for k, d in enumerate(DOFS)] + [torque]
+            for ax, Y, name, unit in zip(axes, series, DOFS + ("applied torque",), _UNITS,
+                                         strict=True):
+                segs = np.stack([np.broadcast_to(t, Y.shape), Y], axis=-1)
+                ax.add_collection(LineCollection(segs, linewidths=0.3, alpha=0.35))
+                ax.set_xlim(t[0], t[-1])
+                lo, hi = (np.nanmin(Y), np.nanmax(Y)) if Y.size else (0.0, 1.0)
+                pad = 0.05 * (hi - lo or 1.0)
+                ax.set_ylim(lo - pad, hi + pad)
+                ax.set_title(name if name == "applied torque" else f"{name} error")
+                ax.set_ylabel(f"[{unit}]")
+                ax.set_xlabel("t [s]")
+                ax.grid(True, alpha=0.3)
+        else:
+            label = ""
+            finals = [self.final_errors[ok, k] * (180 / math.pi if d == "theta" else 1.0)
+                      for k, d in enumerate(DOFS)] + [self.final_torque_error[ok]]
+            for ax, x, name, unit in zip(axes, finals, DOFS + ("torque",), _UNITS, strict=True):
+                ax.hist(x, bins=40)
+                ax.set_title(f"final {name} error")
+                ax.set_xlabel(f"[{unit}]")
+                ax.set_ylabel("patients")
+                ax.grid(True, alpha=0.3)
+        fig.suptitle(f"Monte Carlo, {int(ok.sum())} of {self.n} patients ok{label} "
+                     f"({self.settings['model']} patients, {self.settings['feedforward']} "
+                     "feedforward)")
+        fig.tight_layout()
+        return fig
+
+    # -- persistence ------------------------------------------------------------
+    def save(self, path) -> Path:
+        """Write the run to a ``.npz`` file, atomically.
+
+        The file holds every array plus a JSON header with the seed, the
+        settings, the armctl version and the nominal parameters. It is
+        written to a temporary file in the same directory and renamed, so a
+        reader never sees a partial file. npz, not NetCDF: it needs nothing
+        beyond numpy and round-trips every array bit for bit.
+
+        Parameters
+        ----------
+        path : str or path-like
+            Destination (conventionally ``*.npz``).
+
+        Returns
+        -------
+        pathlib.Path
+        """
+        path = Path(path)
+        names = list(self.nominal.to_dict())
+        header = {"format": _FORMAT_VERSION, "armctl_version": self.version,
+                  "seed": self.seed, "settings": jsonable(self.settings),
+                  "nominal": self.nominal.to_dict(), "elapsed": jsonable(self.elapsed),
+                  "parameter_names": names,
+                  "causes": {str(k): v for k, v in self.causes.items()}}
+        params = self.params
+        arrays = {
+            "header": np.array(json.dumps(header)),
+            "patients": np.stack([params[k] for k in names], axis=1),
+            "z0": self.z0, "factors": self.factors, "timepts": self.timepts,
+            "status": self.status.astype("U14"), "diverged_at": self.diverged_at,
+            "final_errors": self.final_errors, "final_torque_error": self.final_torque_error,
+            "peak_torque": self.peak_torque, "settling_time": self.settling_time,
+            "overshoot": self.overshoot,
+        }
+        for name in _HISTORY_NAMES:
+            value = getattr(self, name)
+            if value is not None:
+                arrays[name] = value
+        if self.history_sample is not None:
+            arrays["sample_indices"] = self.history_sample.indices
+            for name in _HISTORY_NAMES:
+                arrays[f"sample_{name}"] = getattr(self.history_sample, name)
+        with atomic_open(path, "wb") as fh:
+            np.savez(fh, **arrays)
+        return path
+
+    @classmethod
+    def load(cls, path) -> MonteCarloResult:
+        """Read a run written by :meth:`save`, checking every field.
+
+        Raises
+        ------
+        FileNotFoundError
+            If ``path`` does not exist.
+        ValueError
+            Naming the file (and the field): not an ``.npz`` file (empty,
+            truncated, corrupted, text, a bare ``.npy`` array), not an armctl
+            Monte Carlo file, an unsupported format, a missing field, or
+            fields whose shapes or values are inconsistent.
+        """
+        path = Path(path)
+        try:
+            data = np.load(path, allow_pickle=False)
+        except (FileNotFoundError, IsADirectoryError, PermissionError):
+            raise
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+            raise ValueError(f"{path}: not an armctl Monte Carlo file (cannot be read as .npz: "
+                             f"{type(exc).__name__}: {exc})") from None
+        if not isinstance(data, np.lib.npyio.NpzFile):
+            raise ValueError(f"{path}: not an armctl Monte Carlo file (a bare .npy array, not "
+                             "an .npz archive)")
+        try:
+            with data:
+                return cls._from_npz(path, data)
+        except (OSError, EOFError, zipfile.BadZipFile, KeyError, TypeError) as exc:
+            raise ValueError(f"{path}: corrupted Monte Carlo file ({type(exc).__name__}: "
+                             f"{exc})") from None
+
+    @classmethod
+    def _from_npz(cls, path, data):
+        def bad(field_name, why):
+            return ValueError(f"{path}: field {field_name!r} {why}")
+
+        if "header" not in data:
+            raise ValueError(f"{path}: not an armctl Monte Carlo file (no header)")
+        try:
+            header = json.loads(str(data["header"]))
+        except (json.JSONDecodeError, ValueError) as exc:
+            raise bad("header", f"is not valid JSON ({exc})") from None
+        if not isinstance(header, dict):
+            raise bad("header", "is not a JSON object")
+        if header.get("format") != _FORMAT_VERSION:
+            raise ValueError(f"{path}: unsupported Monte Carlo file format "
+                             f"{header.get('format')!r}")
+        for key in ("settings", "nominal", "armctl_version"):
+            if key not in header:
+                raise bad("header", f"lacks {key!r}")
+        required = ("z0", "factors", "timepts", "status", "diverged_at", "final_errors",
+                    "final_torque_error", "peak_torque", "settling_time", "overshoot")
+        missing = [k for k in required if k not in data]
+        if missing:
+            raise ValueError(f"{path}: missing field(s) {missing}")
+        arr = {k: data[k] for k in required}
+        status = arr["status"]
+        if status.ndim != 1 or status.dtype.kind != "U":
+            raise bad("status", f"must be a 1-D array of strings, got {status.dtype} shape "
+                      f"{status.shape}")
+        n = status.shape[0]
+        unknown = sorted(set(status.tolist()) - set(STATUSES))
+        if unknown:
+            raise bad("status", f"holds unknown statuses {unknown}; expected {STATUSES}")
+        t = arr["timepts"]
+        if t.ndim != 1 or t.size < 2 or t.dtype.kind != "f" or not np.all(np.isfinite(t)):
+            raise bad("timepts", f"must be a finite 1-D float array of >= 2 times, got shape "
+                      f"{t.shape}")
+        nt = t.size
+        shapes = {"z0": (n,), "factors": (n, len(SCALED_PARAMETERS)), "diverged_at": (n,),
+                  "final_errors": (n, 5), "final_torque_error": (n,), "peak_torque": (n,),
+                  "settling_time": (n, len(CHANNELS)), "overshoot": (n, len(CHANNELS))}
+        for k, shape in shapes.items():
+            a = arr[k]
+            if a.shape != shape or a.dtype.kind != "f":
+                raise bad(k, f"must be a float array of shape {shape} for {n} patients, got "
+                          f"{a.dtype} shape {a.shape}")
+        if not (np.all(np.isfinite(arr["z0"])) and np.all(np.isfinite(arr["factors"]))):
+            raise bad("z0/factors", "must be finite")
+        hist = {}
+        for k in _HISTORY_NAMES:
+            if k in data:
+                shape = (n, 5, nt) if k in ("reference", "simulated") else (n, nt)
+                a = data[k]
+                if a.shape != shape:
+                    raise bad(k, f"must have shape {shape}, got {a.shape}")
+                hist[k] = a
+            else:
+                hist[k] = None
+        sample = None
+        if "sample_indices" in data:
+            idx = data["sample_indices"]
+            if idx.ndim != 1 or idx.dtype.kind not in "iu" or (idx.size and (
+                    idx.min() < 0 or idx.max() >= n)):
+                raise bad("sample_indices", f"must be patient indices in [0, {n})")
+            k = idx.size
+            parts = {}
+            for name in _HISTORY_NAMES:
+                key = f"sample_{name}"
+                shape = (k, 5, nt) if name in ("reference", "simulated") else (k, nt)
+                if key not in data or data[key].shape != shape:
+                    raise bad(key, f"must be present with shape {shape}")
+                parts[name] = data[key]
+            sample = HistorySample(indices=idx, **parts)
+        try:
+            nominal = ArmParameters.from_dict(header["nominal"])
+        except (TypeError, ValueError, AttributeError) as exc:
+            raise bad("header.nominal", f"is not a valid parameter set ({exc})") from None
+        settings = header["settings"]
+        if not isinstance(settings, dict):
+            raise bad("header.settings", "is not a JSON object")
+        if "settle_band" in settings and "settling_threshold" not in settings:
+            settings["settling_threshold"] = settings.pop("settle_band")
+        for k in ("z0_range", "bounds"):
+            if k in settings and isinstance(settings[k], list):
+                settings[k] = tuple(settings[k])
+        if "patients" in data:
+            P = data["patients"]
+            names = header.get("parameter_names", list(nominal.to_dict()))
+            if P.shape != (n, len(names)):
+                raise bad("patients", f"must have shape ({n}, {len(names)}), got {P.shape}")
+        elapsed = header.get("elapsed")
+        causes = {int(k): str(v) for k, v in (header.get("causes") or {}).items()}
+        return cls(nominal=nominal, z0=arr["z0"], factors=arr["factors"], timepts=t,
+                   status=status, diverged_at=arr["diverged_at"],
+                   final_errors=arr["final_errors"],
+                   final_torque_error=arr["final_torque_error"],
+                   peak_torque=arr["peak_torque"], settling_time=arr["settling_time"],
+                   overshoot=arr["overshoot"], settings=settings,
+                   version=str(header["armctl_version"]),
+                   elapsed=float("nan") if elapsed is None else float(elapsed),
+                   history_sample=sample, causes=causes, **hist)

@@ -1,0 +1,332 @@
+"""``monte_carlo``: the run, its chunks and where they execute."""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import os
+import signal
+import threading
+import time
+import warnings
+
+import numpy as np
+
+from .. import _validate
+from .._progress import progress
+from ..batch import DEFAULT_BOUNDS
+from ..feedforward import TORQUE_LIMIT
+from ..params import ArmParameters
+from ..patients import SCALED_PARAMETERS, sample_patients
+from .pipeline import _STATUS_DTYPE, run_chunk
+from .result import HistorySample, MonteCarloResult
+from .statistics import CHANNELS
+
+__all__ = ["MODELS", "monte_carlo"]
+
+#: Models a Monte Carlo can simulate (patients) and design with (feedforward).
+MODELS: tuple[str, ...] = ("nonlinear", "linear")
+#: Seconds between two checks, in a worker process, that its parent is alive.
+_PARENT_POLL = 0.5
+
+
+def _version() -> str:
+    from .. import __version__
+    return __version__
+
+
+# ---------------------------------------------------------------------------
+# Worker processes that never outlive their parent
+# ---------------------------------------------------------------------------
+def _watch_parent(parent_pid):
+    while True:
+        time.sleep(_PARENT_POLL)
+        if os.getppid() != parent_pid:      # re-parented: the parent died (even by SIGKILL)
+            os._exit(1)
+
+
+def _worker_init(parent_pid):
+    """Initializer of every worker process.
+
+    SIGINT is ignored (Ctrl-C reaches the whole process group; the parent
+    alone decides and terminates the pool), SIGTERM gets its default action
+    (the parent's handler is inherited through fork), and a daemon thread
+    exits the worker within :data:`_PARENT_POLL` s once the parent is gone —
+    a worker blocked on its task pipe would otherwise wait forever.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True,
+                     name="armctl-parent-watch").start()
+
+
+def _indexed(item):
+    i, spec = item
+    return i, run_chunk(spec)
+
+
+def _import_distributed():
+    try:
+        import distributed
+    except ImportError as exc:  # pragma: no cover - exercised only without the extra
+        raise ImportError("monte_carlo(client=...) needs Dask distributed: "
+                          "pip install 'armctl[dask]'") from exc
+    return distributed
+
+
+def _execute(specs, workers, client, quiet, sink):
+    """Run every chunk and hand each result to ``sink(i, chunk)`` as it arrives."""
+    bar = progress(len(specs), "Monte Carlo", unit="chunk", quiet=quiet)
+    try:
+        if client is not None:
+            distributed = _import_distributed()
+            own = isinstance(client, str)
+            cl = distributed.Client(client) if own else client
+            try:
+                futures = cl.map(run_chunk, specs, pure=False)
+                index = {f.key: i for i, f in enumerate(futures)}
+                for fut in distributed.as_completed(futures):
+                    sink(index[fut.key], fut.result())
+                    fut.release()
+                    bar.update(1)
+            finally:
+                if own:
+                    cl.close()
+        elif workers <= 1 or len(specs) == 1:
+            for i, spec in enumerate(specs):
+                sink(i, run_chunk(spec))
+                bar.update(1)
+        else:
+            pool = multiprocessing.get_context().Pool(
+                processes=min(workers, len(specs)), initializer=_worker_init,
+                initargs=(os.getpid(),))
+            try:
+                for i, chunk in pool.imap_unordered(_indexed, enumerate(specs)):
+                    sink(i, chunk)
+                    bar.update(1)
+            except BaseException:
+                pool.terminate()        # SIGTERM to every worker, now
+                raise
+            else:
+                pool.close()
+            finally:
+                pool.join()
+    finally:
+        bar.close()
+
+
+class _Collector:
+    """Per-patient arrays of the whole run, filled chunk by chunk (no concatenation)."""
+
+    def __init__(self, n, nt, histories, sample):
+        self.arrays = {
+            "z0": np.empty(n), "factors": np.empty((n, len(SCALED_PARAMETERS))),
+            "status": np.empty(n, dtype=_STATUS_DTYPE), "diverged_at": np.empty(n),
+            "final_errors": np.empty((n, 5)), "final_torque_error": np.empty(n),
+            "peak_torque": np.empty(n), "settling_time": np.empty((n, len(CHANNELS))),
+            "overshoot": np.empty((n, len(CHANNELS)))}
+        if histories:
+            self.arrays.update(reference=np.empty((n, 5, nt)), simulated=np.empty((n, 5, nt)),
+                               torque=np.empty((n, nt)), torque_error=np.empty((n, nt)))
+        self.sample = np.asarray(sample, dtype=int)
+        self.sample_parts = {}
+        self.causes = {}
+        self.method = None
+        self.filled = 0
+
+    def __call__(self, i, chunk):
+        a, b = chunk["start"], chunk["stop"]
+        for k, dest in self.arrays.items():
+            dest[a:b] = chunk[k]
+        if "sample" in chunk:
+            self.sample_parts[a] = chunk["sample"]
+        self.causes.update(chunk["causes"])
+        self.method = self.method or chunk["method"]
+        self.filled += b - a
+
+    def history_sample(self, histories):
+        if histories:
+            return None
+        parts = [self.sample_parts[k] for k in sorted(self.sample_parts)]
+        if not parts:
+            return HistorySample(indices=np.zeros(0, dtype=int),
+                                 reference=np.zeros((0, 5, 0)), simulated=np.zeros((0, 5, 0)),
+                                 torque=np.zeros((0, 0)), torque_error=np.zeros((0, 0)))
+        cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        return HistorySample(**cat)
+
+
+def history_sample_indices(n: int, k: int, seed: int) -> np.ndarray:
+    """The k patients (sorted) whose histories a ``histories=False`` run keeps.
+
+    Drawn without replacement from its own generator,
+    ``default_rng([seed, 0x4D43])``, independent of the patients' streams
+    and of the chunking.
+    """
+    k = min(int(k), int(n))
+    if k <= 0:
+        return np.zeros(0, dtype=int)
+    rng = np.random.default_rng([int(seed), 0x4D43])
+    return np.sort(rng.choice(int(n), size=k, replace=False))
+
+
+def monte_carlo(p: ArmParameters, n: int = 1000, model: str = "nonlinear",
+                dispersion: float = 0.06, seed: int = 0, t_final: float = 1.0,
+                dt: float = 1e-3, *, z0_range=(0.05, 0.25), distribution: str = "uniform",
+                feedforward: str | None = None, torque_limit: float = TORQUE_LIMIT,
+                settling_threshold: float = 0.02, chunk_size: int | None = None,
+                workers: int | None = None, client=None, quiet: bool = False,
+                histories: bool = True, history_sample: int = 50, bounds=DEFAULT_BOUNDS,
+                stride: int = 4, settle_band: float | None = None) -> MonteCarloResult:
+    """Simulate n random patients under the nominal feedforward torque (section 5.5).
+
+    Parameters
+    ----------
+    p : ArmParameters
+        Nominal parameters (Table 5.2 for the thesis).
+    n : int, default 1000
+        Number of patients (thesis: 1000).
+    model : {"nonlinear", "linear"}, default "nonlinear"
+        Patient model: eq. (3.43) (batched ETDRK4, :mod:`armctl.batch`) or
+        each patient's eq. (3.50) (exact discretization, batched).
+    dispersion : float, default 0.06
+        Relative parameter dispersion (thesis: ±6 %), see
+        :func:`armctl.sample_patients`.
+    seed : int, default 0
+        Root seed; the same seed gives the same patients whatever the
+        chunking, workers or cluster.
+    t_final : float, default 1.0
+        Simulated horizon [s] (the references reach the target at 1 s).
+    dt : float, default 1e-3
+        Output interval [s]; ``t_final / dt`` must be an integer.
+    z0_range : (float, float), default (0.05, 0.25)
+        Range of the excitations [m] (thesis: 5 to 25 cm).
+    distribution : {"uniform", "normal"}, default "uniform"
+        Distribution of the parameter factors.
+    feedforward : {"linear", "nonlinear"}, optional
+        Model the nominal feedforward and the target equilibrium are designed
+        with; default: the same as ``model``. ``"linear"`` is eq. (4.18).
+    torque_limit : float, default 60
+        Permissible torque [N·m] (section 5.5), reported in the summary.
+    settling_threshold : float, default 0.02
+        Settling band as a fraction of each error's peak deviation.
+    chunk_size : int, optional
+        Patients per chunk (default ``min(n, 1000)``: one batched integration
+        per chunk). Peak memory grows with the chunk, not with n, when
+        ``histories=False``.
+    workers : int, optional
+        Local processes over the chunks (default: the number of CPUs, at
+        most the number of chunks); 1, or a single chunk, runs in-process.
+        Workers exit by themselves within 0.5 s if this process dies.
+    client : dask.distributed.Client or str, optional
+        Run the chunks on this Dask cluster (or scheduler address) instead.
+        Each worker returns only its chunk's per-patient values (and the
+        sampled histories), not its working arrays.
+    quiet : bool, default False
+        No progress bar (it is also silent when stderr is not a terminal).
+    histories : bool, default True
+        Keep the full (n, 5, nt) histories; False keeps per-patient final
+        values and metrics plus the histories of ``history_sample`` patients
+        (for 1e5–1e6 patients).
+    history_sample : int, default 50
+        Patients whose histories a ``histories=False`` run keeps (a seeded
+        choice, :func:`history_sample_indices`).
+    bounds : sequence of 5 floats
+        Physical bounds for the "diverged" status [m, m, m, m, rad].
+    stride : int, default 4
+        Output intervals per ETDRK4 step (nonlinear model): h = stride·dt =
+        4 ms by default, ~1e-8 m from rtol=1e-10 solves (docs/performance.md).
+    settle_band : float, optional
+        Deprecated alias of ``settling_threshold``.
+
+    Returns
+    -------
+    MonteCarloResult
+
+    Raises
+    ------
+    TypeError
+        If ``p`` is not :class:`ArmParameters`.
+    ValueError
+        For an invalid n, model, dispersion, horizon, step, or chunking.
+    ImportError
+        For ``client=`` without Dask installed (``pip install 'armctl[dask]'``).
+
+    Notes
+    -----
+    Section 4.3 and 5.5; eqs. (4.3)–(4.19) for the references and torque.
+    Each chunk is :func:`armctl.montecarlo.run_chunk`: sample → equilibria →
+    references → feedforward → simulate → metrics. A patient whose
+    equilibrium does not exist is kept with status "no-equilibrium" (and the
+    cause), a patient that leaves the bounds with "diverged"; statistics are
+    over the "ok" patients and count the others.
+
+    Examples
+    --------
+    >>> r = monte_carlo(ArmParameters.thesis(), n=4, seed=1, quiet=True, workers=1)
+    >>> r.simulated.shape, r.status.tolist()
+    ((4, 5, 1001), ['ok', 'ok', 'ok', 'ok'])
+    """
+    if settle_band is not None:
+        warnings.warn("monte_carlo(settle_band=) is deprecated; use settling_threshold=",
+                      DeprecationWarning, stacklevel=2)
+        settling_threshold = settle_band
+    _validate.check_params(p, "p")
+    n = _validate.check_int("n", n, 1)
+    model = _validate.check_model(model, "model", MODELS)
+    ff = model if feedforward is None else _validate.check_model(feedforward, "feedforward",
+                                                                  MODELS)
+    t_final = _validate.positive_float("t_final", t_final, "s")
+    dt = _validate.positive_float("dt", dt, "s")
+    nint = _validate.samples_per_interval(t_final, dt)
+    torque_limit = _validate.positive_float("torque_limit", torque_limit, "N·m")
+    settling_threshold = _validate.real_float("settling_threshold", settling_threshold)
+    if not 0.0 < settling_threshold < 1.0:
+        raise ValueError(f"settling_threshold must be in (0, 1), got {settling_threshold!r}")
+    chunk_size = min(n, 1000) if chunk_size is None else _validate.check_int(
+        "chunk_size", chunk_size, 1)
+    if workers is None:
+        workers = min(os.cpu_count() or 1, math.ceil(n / chunk_size))
+    workers = _validate.check_int("workers", workers, 1)
+    histories = _validate.check_bool("histories", histories)
+    history_sample = _validate.check_int("history_sample", history_sample, 0)
+    stride = _validate.check_int("stride", stride, 1)
+    try:
+        bounds = tuple(float(b) for b in bounds)
+    except (TypeError, ValueError):
+        raise ValueError(f"bounds must be 5 positive numbers [m, m, m, m, rad], "
+                         f"got {bounds!r}") from None
+    if len(bounds) != 5 or not all(math.isfinite(b) and b > 0 for b in bounds):
+        raise ValueError(f"bounds must be 5 positive numbers [m, m, m, m, rad], got {bounds!r}")
+    # Validate the sampling options once, up front (the chunks redo it).
+    sample_patients(p, n=0, dispersion=dispersion, seed=seed, z0_range=z0_range,
+                    distribution=distribution)
+    timepts = dt * np.arange(nint + 1)
+    settings = {"seed": int(seed), "model": model, "feedforward": ff,
+                "dispersion": float(dispersion), "distribution": distribution,
+                "z0_range": tuple(float(v) for v in z0_range), "t_final": t_final, "dt": dt,
+                "torque_limit": torque_limit, "settling_threshold": settling_threshold,
+                "chunk_size": int(chunk_size), "bounds": bounds, "stride": int(stride),
+                "histories": histories, "scaled_parameters": list(SCALED_PARAMETERS)}
+    sample = [] if histories else history_sample_indices(n, history_sample, seed).tolist()
+    base = dict(settings, nominal=p.to_dict(), timepts=timepts)
+    specs = []
+    for s in range(0, n, chunk_size):
+        e = min(s + chunk_size, n)
+        specs.append(dict(base, start=s, stop=e, sample=[i for i in sample if s <= i < e]))
+    collect = _Collector(n, timepts.size, histories, sample)
+    t0 = time.perf_counter()
+    _execute(specs, workers, client, quiet, collect)
+    elapsed = time.perf_counter() - t0
+    if collect.filled != n:   # pragma: no cover - a lost chunk would be a bug
+        raise RuntimeError(f"Monte Carlo collected {collect.filled} of {n} patients")
+    settings["method"] = collect.method
+    a = collect.arrays
+    return MonteCarloResult(
+        nominal=p, z0=a["z0"], factors=a["factors"], timepts=timepts,
+        reference=a.get("reference"), simulated=a.get("simulated"), torque=a.get("torque"),
+        torque_error=a.get("torque_error"), status=a["status"], diverged_at=a["diverged_at"],
+        final_errors=a["final_errors"], final_torque_error=a["final_torque_error"],
+        peak_torque=a["peak_torque"], settling_time=a["settling_time"],
+        overshoot=a["overshoot"], settings=settings, version=_version(), elapsed=elapsed,
+        history_sample=collect.history_sample(histories), causes=collect.causes)

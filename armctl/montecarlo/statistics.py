@@ -1,0 +1,133 @@
+"""Per-patient metrics and population statistics of a Monte Carlo run.
+
+Every reduction here runs along the time axis of one patient (``max``,
+``argmax``, comparisons, one division), never across patients, so a
+patient's metrics are the same numbers whatever chunk it was simulated in.
+The population statistics (:func:`describe`) are computed once, over the
+final values of every patient, so percentiles are exact whatever n is.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["CHANNELS", "settling_times", "overshoots", "error_metrics", "describe",
+           "STATISTICS"]
+
+#: Channels of the per-patient metric tables: the five DOFs and the torque error.
+CHANNELS: tuple[str, ...] = ("z1", "z2", "z3", "y1", "theta", "torque_error")
+#: Keys of :func:`describe`.
+STATISTICS: tuple[str, ...] = ("mean", "std", "min", "max", "p1", "p99")
+
+
+def settling_times(signal, timepts, threshold=0.02) -> np.ndarray:
+    """Time after which ``|x − x(t_final)|`` stays within ``threshold``·peak.
+
+    Parameters
+    ----------
+    signal : array_like, shape (..., nt)
+        Signals on ``timepts`` (e.g. errors [m, rad] or torque errors [N·m]).
+    timepts : array_like, shape (nt,)
+        Times [s].
+    threshold : float, default 0.02
+        Settling threshold as a fraction of each signal's peak deviation from
+        its final value (MATLAB ``stepinfo``'s ``SettlingTimeThreshold``).
+
+    Returns
+    -------
+    numpy.ndarray, shape signal.shape[:-1]
+        Settling time [s]: the sample after the last one outside the band
+        (``timepts[0]`` when none is outside).
+    """
+    signal = np.asarray(signal, dtype=float)
+    t = np.asarray(timepts, dtype=float)
+    dev = np.abs(signal - signal[..., -1:])
+    peak = np.max(dev, axis=-1, keepdims=True)
+    outside = dev > threshold * peak
+    outside[..., -1] = False
+    any_out = outside.any(axis=-1)
+    last = t.size - 1 - np.argmax(outside[..., ::-1], axis=-1)  # last index outside
+    idx = np.minimum(last + 1, t.size - 1)
+    return np.where(any_out, t[idx], t[0])
+
+
+def overshoots(signal) -> np.ndarray:
+    """Crossing past the final value after the largest excursion [%] of that excursion.
+
+    With ``d = x − x[-1]`` and ``k`` the index of ``max |d|``: ``100 · max(0,
+    max_{j ≥ k} −sign(d_k) d_j) / |d_k|``; 0 for a monotone return.
+
+    Parameters
+    ----------
+    signal : array_like, shape (..., nt)
+
+    Returns
+    -------
+    numpy.ndarray, shape signal.shape[:-1]
+        Overshoot [%].
+    """
+    d = np.asarray(signal, dtype=float)
+    d = d - d[..., -1:]
+    k = np.argmax(np.abs(d), axis=-1)
+    dk = np.take_along_axis(d, k[..., None], axis=-1)
+    after = np.arange(d.shape[-1]) >= k[..., None]
+    cross = np.where(after, -np.sign(dk) * d, 0.0).max(axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = 100.0 * np.maximum(cross, 0.0) / np.abs(dk[..., 0])
+    return np.where(np.abs(dk[..., 0]) > 0, out, 0.0)
+
+
+def error_metrics(errors, torque_error, timepts, settling_threshold=0.02, ok=None):
+    """Settling times and overshoots of each patient's six error channels.
+
+    Parameters
+    ----------
+    errors : array_like, shape (n, 5, nt)
+        ``simulated − reference`` [m, rad].
+    torque_error : array_like, shape (n, nt)
+        Needed minus applied torque [N·m].
+    timepts : array_like, shape (nt,)
+        Times [s].
+    settling_threshold : float, default 0.02
+        See :func:`settling_times`.
+    ok : array_like of bool, shape (n,), optional
+        Patients to evaluate (the others get NaN, e.g. diverged ones).
+
+    Returns
+    -------
+    settling_time : numpy.ndarray, shape (n, 6)
+        [s], channels :data:`CHANNELS`.
+    overshoot : numpy.ndarray, shape (n, 6)
+        [%].
+    """
+    errors = np.asarray(errors)
+    torque_error = np.asarray(torque_error)
+    n = errors.shape[0]
+    ok = np.ones(n, dtype=bool) if ok is None else np.asarray(ok, dtype=bool)
+    settle = np.full((n, len(CHANNELS)), np.nan)
+    over = np.full((n, len(CHANNELS)), np.nan)
+    if ok.any():
+        e, te = errors[ok], torque_error[ok]
+        settle[ok, :5] = settling_times(e, timepts, settling_threshold)
+        settle[ok, 5] = settling_times(te, timepts, settling_threshold)
+        over[ok, :5] = overshoots(e)
+        over[ok, 5] = overshoots(te)
+    return settle, over
+
+
+def describe(x) -> dict:
+    """Mean, std, min, max, 1st and 99th percentiles of the finite values of ``x``.
+
+    Percentiles are numpy's linear interpolation over all values (exact, no
+    sketch); NaN for an empty selection.
+
+    >>> describe([1.0, 2.0, 3.0, float("nan")])["max"]
+    3.0
+    """
+    x = np.asarray(x, dtype=float).reshape(-1)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return {k: float("nan") for k in STATISTICS}
+    p1, p99 = np.percentile(x, [1, 99])
+    return {"mean": float(np.mean(x)), "std": float(np.std(x)), "min": float(np.min(x)),
+            "max": float(np.max(x)), "p1": float(p1), "p99": float(p99)}
