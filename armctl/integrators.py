@@ -53,7 +53,7 @@ import numpy as np
 
 from . import kernels
 from ._validate import check_choice, uniform_grid
-from .nonlinear import accelerations, generalized_forces
+from .nonlinear import accelerations, generalized_forces, numerical_jacobian
 
 __all__ = [
     "BatchResult",
@@ -61,6 +61,7 @@ __all__ = [
     "batch_equilibrium",
     "batch_jacobian",
     "etd_phi_functions",
+    "etdrk4_coefficients",
     "simulate_nonlinear_batch",
     "simulate_linear_batch",
 ]
@@ -211,8 +212,9 @@ def batch_equilibrium(params, z0=0.0, torque=0.0, *, tol: float = 1e-12,
 
     Notes
     -----
-    Batched Newton iteration from q = 0 with a central-difference Jacobian
-    of :func:`armctl.nonlinear.generalized_forces` (the residual is linear in
+    Batched Newton iteration from q = 0 with the central-difference Jacobian
+    (:func:`armctl.nonlinear.numerical_jacobian`) of
+    :func:`armctl.nonlinear.generalized_forces` (the residual is linear in
     z1..y1, so it converges in a few steps). Agrees with
     :func:`armctl.nonlinear_equilibrium` (tested).
     """
@@ -230,14 +232,9 @@ def batch_equilibrium(params, z0=0.0, torque=0.0, *, tol: float = 1e-12,
         return Q
 
     q = np.zeros((5, n))
-    h = 1e-7
     for _ in range(maxiter):
         R = residual(q)
-        J = np.empty((n, 5, 5))
-        for j in range(5):
-            dq = np.zeros((5, 1))
-            dq[j] = h
-            J[:, :, j] = ((residual(q + dq) - residual(q - dq)) / (2 * h)).T
+        J = np.moveaxis(numerical_jacobian(residual, q), 2, 0)   # (n, 5, 5)
         step = np.linalg.solve(J, -R.T[:, :, None])[:, :, 0].T
         q = q + step
         if np.max(np.abs(step)) < tol:
@@ -273,13 +270,8 @@ def batch_jacobian(params, x, torque=0.0, z0=0.0, h: float = 1e-7) -> np.ndarray
     n = x.shape[1]
     A = np.zeros((10, 10, n))
     A[np.arange(5), np.arange(5, 10)] = 1.0
-    for j in range(10):
-        dx = np.zeros((10, 1))
-        dx[j] = h
-        xp, xm = x + dx, x - dx
-        fp = accelerations(xp[:5], xp[5:], P, z0=z0, torque=torque)
-        fm = accelerations(xm[:5], xm[5:], P, z0=z0, torque=torque)
-        A[5:, j] = (fp - fm) / (2 * h)
+    A[5:] = numerical_jacobian(
+        lambda xx: accelerations(xx[:5], xx[5:], P, z0=z0, torque=torque), x, h=h)
     return A
 
 
@@ -421,13 +413,17 @@ def etd_phi_functions(A, h, method: str = "eig"):
     return (e,) + tuple(((V * p[:, None, :]) @ Vi[:, :, 5:]).real for p in _phi_scalar(z))
 
 
-def _etd_coefficients(Ab, h, stride=1, nout=10, method="auto"):
+def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto"):
     """Propagators of ETDRK4 for the step h, batched, patients first.
+
+    What :func:`simulate_nonlinear_batch` computes once per call before it
+    steps (public so that the stepping alone can be timed, see
+    ``benchmarks/bench_montecarlo.py``).
 
     Parameters
     ----------
-    Ab : numpy.ndarray, shape (n, 10, 10)
-        Linear parts A_i [1/s, 1/s²].
+    A : numpy.ndarray, shape (n, 10, 10)
+        Linear parts A_i [1/s, 1/s²] (:func:`batch_jacobian`, patients first).
     h : float
         Step [s].
     stride : int
@@ -458,6 +454,7 @@ def _etd_coefficients(Ab, h, stride=1, nout=10, method="auto"):
     eigenvalues first, so each costs one product ``V diag(w) V⁻¹B``; at
     θ = ½ only e and φ1 are needed.
     """
+    Ab = np.asarray(A, dtype=float)
     n = Ab.shape[0]
     thetas = [j / stride for j in range(1, stride + 1)]
     eX2 = np.empty((n, 10, 10))
@@ -472,24 +469,29 @@ def _etd_coefficients(Ab, h, stride=1, nout=10, method="auto"):
         cond = np.linalg.norm(V, axis=(1, 2)) * np.linalg.norm(Vi, axis=(1, 2))
         bad = (~np.isfinite(cond) | (cond > 1e8)) if method == "auto" else np.zeros(n, bool)
         ViB = Vi[:, :, 5:]
+        # φ-values of every scale in one call: the stage (θ = ½) and each θ.
+        scales = np.array([0.5] + thetas)
+        zs = (scales * h)[:, None, None] * lam[None]
+        ez = np.exp(zs)
+        p1s, p2s, p3s = _phi_scalar(zs)
+        R = np.empty((n, 10, 25), dtype=complex)
 
-        def right(diag_e, *diags):
-            # [diag(e) V⁻¹, diag(w1) V⁻¹B, ...] (n, 10, 10 + 5k): one product with V after.
-            return np.concatenate([diag_e[:, :, None] * Vi]
-                                  + [d[:, :, None] * ViB for d in diags], axis=2)
+        def product(rows, e, *diags):
+            # V[:rows] @ [diag(e) V⁻¹, diag(d1) V⁻¹B, ...]: one complex product per θ.
+            np.multiply(e[:, :, None], Vi, out=R[:, :, :10])
+            for k, d in enumerate(diags):
+                np.multiply(d[:, :, None], ViB, out=R[:, :, 10 + 5 * k:15 + 5 * k])
+            return (V[:, :rows] @ R[:, :, :10 + 5 * len(diags)]).real
 
-        z = 0.5 * h * lam
-        M = (V @ right(np.exp(z), 0.5 * h * _phi_scalar(z)[0])).real
+        M = product(10, ez[0], 0.5 * h * p1s[0])
         eX2[:], p1h[:] = M[:, :, :10], M[:, :, 10:]
-        for j, th in enumerate(thetas):
-            z = th * h * lam
-            rows = 10 if j == stride - 1 else nout
-            M = (V[:, :rows] @ right(np.exp(z), *_etd_weights(th, *_phi_scalar(z), h))).real
-            if j == stride - 1:
-                Gend[:] = M
-                Gd[:, j] = M[:, :nout]
+        for j, th in enumerate(thetas, start=1):
+            weights = _etd_weights(th, p1s[j], p2s[j], p3s[j], h)
+            if j == stride:
+                Gend[:] = product(10, ez[j], *weights)
+                Gd[:, j - 1] = Gend[:, :nout]
             else:
-                Gd[:, j] = M
+                Gd[:, j - 1] = product(nout, ez[j], *weights)
     if bad.any():
         Ah = Ab[bad]
         e, p1 = _phi_blocks_expm(Ah, 0.5 * h)[:2]
@@ -658,7 +660,7 @@ def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0
     A = batch_jacobian(P, x, torque=T_all[:, 0], z0=z0)
     Ab = np.ascontiguousarray(np.moveaxis(A, 2, 0))
     nout = 10 if velocities else 5
-    eX2, p1h, Gend, Gd = _etd_coefficients(Ab, h, stride=stride, nout=nout,
+    eX2, p1h, Gend, Gd = etdrk4_coefficients(Ab, h, stride=stride, nout=nout,
                                            method=method)
     method_text = f"ETDRK4, fixed step {h:.3g} s"
     if backend == "numba":
