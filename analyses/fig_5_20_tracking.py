@@ -49,20 +49,20 @@ def main(argv=None):
     res = {}
     for design, model, _, _ in runs:
         for z in Z0S:
-            res[design, model, z] = armctl.track(p, z0=z, model=model, design=design)
+            res[design, model, z] = armctl.track(p, z0=z, model=model, feedforward=design)
 
-    for i, (fig_no, dof, label, k, unit) in enumerate(FIGS):
+    for fig_no, dof, label, _, unit in FIGS:
         fig, ax = plt.subplots(figsize=(7.0, 4.4), layout="constrained")
         for j, z in enumerate(Z0S):
             color = f"C{j}"
-            r0 = res["linear", "linear", z]
-            ax.plot(r0.timepts, k * r0.reference[i], "--", color="k", lw=0.8,
-                    label="reference (linear design)" if j == 0 else None)
+            res["linear", "linear", z].plot(
+                dofs=[dof], axes=[ax], simulated=False,
+                reference_label="reference (linear design)" if j == 0 else None,
+                reference_style=dict(ls="--", color="k", lw=0.8))
             for design, model, ls, name in runs:
-                r = res[design, model, z]
-                ax.plot(r.timepts, k * r.simulated[i], ls, color=color, lw=1.2,
-                        label=f"z0 = {100 * z:g} cm, {name}")
-        ax.set_xlabel("t [s]")
+                res[design, model, z].plot(dofs=[dof], axes=[ax], reference=False,
+                                           label=f"z0 = {100 * z:g} cm, {name}", ls=ls,
+                                           color=color, lw=1.2)
         ax.set_ylabel(f"{dof} [{unit}]")
         ax.set_title(f"Fig. {fig_no}: reference and simulated {label} displacement",
                      fontsize="medium")

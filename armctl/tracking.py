@@ -234,33 +234,85 @@ class TrackingResult:
                          dofs=np.array(DOFS))
         return path
 
-    def plot(self, fig=None):
-        """Reference (dashed) against simulated (solid) for the five DOFs, plus the torque.
+    def plot(self, fig=None, *, dofs=None, axes=None, reference=True, simulated=True,
+             label=None, reference_label="reference", reference_style=None, **line_kwargs):
+        """Reference (dashed) against simulated (solid) displacements, and the torque.
+
+        Parameters
+        ----------
+        fig : matplotlib.figure.Figure, optional
+            Figure to draw the default 3×2 grid (five DOFs and the torque) into.
+        dofs : sequence of str, optional
+            Draw only these DOFs, one axis each (no torque axis); with ``axes``
+            several runs can be overlaid on the same axes (Figs. 5.20-5.24).
+        axes : sequence of matplotlib Axes, optional
+            Axes for ``dofs`` (as many as ``dofs``).
+        reference, simulated : bool, default True
+            Draw the reference, the simulated response.
+        label : str, optional
+            Legend label of the simulated curve (default "simulated (model)").
+        reference_label : str or None, default "reference"
+            Legend label of the reference.
+        reference_style : dict, optional
+            Line properties of the reference (default dashed).
+        **line_kwargs
+            Line properties of the simulated curve (``color``, ``ls``, ...).
+
+        Displacements are drawn in [cm], the elbow angle in [deg].
 
         Returns
         -------
         matplotlib.figure.Figure
         """
         import matplotlib.pyplot as plt
-        if fig is None:
-            fig = plt.figure(figsize=(9, 9), layout="constrained")
-        axes = fig.subplots(3, 2, sharex=True).ravel()
+        from matplotlib.lines import Line2D
+
+        bad = sorted(k for k in line_kwargs if not hasattr(Line2D, f"set_{k}"))
+        if bad:
+            raise TypeError(f"TrackingResult.plot() got unexpected keyword argument(s) {bad}")
         scale = {"m": (100.0, "cm"), "rad": (np.degrees(1.0), "deg")}
-        for i, d in enumerate(DOFS):
+        ref_style = {"ls": "--"} if reference_style is None else dict(reference_style)
+        label = f"simulated ({self.model})" if label is None else label
+        if dofs is None and axes is None:
+            if fig is None:
+                fig = plt.figure(figsize=(9, 9), layout="constrained")
+            all_axes = fig.subplots(3, 2, sharex=True).ravel()
+            dofs, axes, torque_ax = list(DOFS), all_axes[:5], all_axes[5]
+        else:
+            dofs = list(DOFS) if dofs is None else [dofs] if isinstance(dofs, str) else list(dofs)
+            for d in dofs:
+                if d not in DOFS:
+                    raise ValueError(f"unknown dof {d!r}; choose from {list(DOFS)}")
+            if axes is None:
+                fig, axes = plt.subplots(len(dofs), 1, figsize=(7, 2.6 * len(dofs)),
+                                         sharex=True, squeeze=False, layout="constrained")
+                axes = axes[:, 0]
+            axes = list(np.atleast_1d(axes))
+            if len(axes) != len(dofs):
+                raise ValueError(f"need {len(dofs)} axes for dofs={dofs}, got {len(axes)}")
+            fig, torque_ax = axes[0].figure, None
+        for ax, d in zip(axes, dofs, strict=True):
+            i = DOFS.index(d)
             k, unit = scale[DOF_UNITS[d]]
-            ax = axes[i]
-            ax.plot(self.timepts, k * self.reference[i], "--", label="reference")
-            ax.plot(self.timepts, k * self.simulated[i], "-", label=f"simulated ({self.model})")
+            if reference:
+                ax.plot(self.timepts, k * self.reference[i], label=reference_label,
+                        **ref_style)
+            if simulated:
+                ax.plot(self.timepts, k * self.simulated[i], label=label, **line_kwargs)
             ax.set_ylabel(f"{d} [{unit}]")
             ax.grid(True, alpha=0.3)
-        axes[0].legend(fontsize="small")
-        axes[5].plot(self.timepts, self.torque, color="k")
-        axes[5].set_ylabel("T [N·m]")
-        axes[5].grid(True, alpha=0.3)
-        for ax in axes[4:]:
-            ax.set_xlabel("t [s]")
-        fig.suptitle(f"Feedforward tracking, z0 = {100 * self.z0:g} cm "
-                     f"({self.design} design on the {self.model} arm)")
+        if torque_ax is not None:
+            axes[0].legend(fontsize="small")
+            torque_ax.plot(self.timepts, self.torque, color="k")
+            torque_ax.set_ylabel("T [N·m]")
+            torque_ax.grid(True, alpha=0.3)
+            for ax in (axes[4], torque_ax):
+                ax.set_xlabel("t [s]")
+            fig.suptitle(f"Feedforward tracking, z0 = {100 * self.z0:g} cm "
+                         f"({self.design} design on the {self.model} arm)"
+                         + ("" if self.ok else " -- UNSTABLE"))
+        else:
+            axes[-1].set_xlabel("t [s]")
         return fig
 
     def _title(self) -> str:

@@ -7,11 +7,26 @@ from armctl import ArmParameters, equilibrium, nonlinear_equilibrium
 from armctl.cli import main
 
 
+def _fastest_frequency_hz(p):
+    """|λ|max / 2π of det(M λ² + C λ + K) = 0, from the eq. (3.50) matrices directly."""
+    import scipy.linalg
+
+    from armctl import damping_matrix, mass_matrix, stiffness_matrix
+    M, C, K = mass_matrix(p), damping_matrix(p), stiffness_matrix(p)
+    Z, I5 = np.zeros((5, 5)), np.eye(5)
+    lam = scipy.linalg.eigvals(np.block([[Z, I5], [-K, -C]]), np.block([[I5, Z], [Z, M]]))
+    return np.max(np.abs(lam)) / (2 * np.pi)
+
+
 def test_info_text(capsys):
     assert main(["info"]) == 0
     out = capsys.readouterr().out
     assert "k1 = 27516.89068" in out and "[N/m]" in out
-    assert "1050.008 Hz" in out  # the fast elbow pole, see docs/model.md
+    # The fast elbow pole (docs/model.md), against an independent eigen-solve; it is
+    # 1050.008 Hz at Table 5.2 (regression value, for the reader).
+    f = _fastest_frequency_hz(ArmParameters.thesis())
+    assert f == pytest.approx(1050.008, abs=5e-4)
+    assert f"{f:9.3f} Hz" in out
     assert "nonlinear" in out and "z0 = 0.15 m" in out
 
 
@@ -47,3 +62,23 @@ def test_version(capsys):
     with pytest.raises(SystemExit):
         main(["--version"])
     assert "armctl 0.1.0" in capsys.readouterr().out
+
+
+def test_info_json_is_strict_with_a_flag_for_undefined_values(capsys, tmp_path):
+    # Issue 10 item 8: m1 = 1e300 gave a pole at 0 whose damping ratio is NaN, printed bare.
+    path = tmp_path / "heavy.toml"
+    ArmParameters.thesis().replace(m1=1e300).save(path)
+    assert main(["info", "--params", str(path), "--json"]) == 0
+    captured = capsys.readouterr()
+    data = json.loads(captured.out, parse_constant=lambda c: pytest.fail(f"bare {c}"))
+    assert data["nonfinite"] == ["damping_ratio[0]"]
+    assert data["damping_ratio"][0] is None
+    assert data["stable"] is True       # the rounding-level +1e-15 pole is not "unstable"
+    assert "RuntimeWarning" not in captured.err
+
+
+def test_info_flags_an_unstable_arm(capsys, tmp_path):
+    path = tmp_path / "u.toml"
+    ArmParameters.thesis().replace(k4=50000.0, kt=100.0).save(path)
+    assert main(["info", "--params", str(path)]) == 0
+    assert "UNSTABLE: pole with real part +48.05 1/s" in capsys.readouterr().out

@@ -154,3 +154,40 @@ def test_analysis_script_writes_figs_5_1_to_5_5(tmp_path):
     assert names == ["fig_5_1_hand.png", "fig_5_2_forearm.png", "fig_5_3_elbow.png",
                      "fig_5_4_vertical_elbow.png", "fig_5_5_elbow_angle.png"]
     assert cmp.z0 == 0.15
+
+
+def test_dt_that_does_not_divide_t_final_is_rejected(p):
+    # Issue 10 item 7: dt=0.3 used to sample silently at 1/3 s.
+    with pytest.raises(ValueError, match=r"t_final / dt must be a positive integer, got "
+                                         r"t_final=1\.0 s, dt=0\.3 s"):
+        compare_models(p, dt=0.3)
+    assert compare_models(p, z0=0.05, t_final=0.2, dt=0.05).timepts.tolist() == pytest.approx(
+        [0.0, 0.05, 0.1, 0.15, 0.2])
+
+
+def test_unstable_arm_is_flagged(p):
+    from armctl import UnstableSystemWarning
+
+    q = p.replace(k4=50000.0, kt=100.0)
+    with pytest.warns(UnstableSystemWarning, match="unstable"):
+        res = compare_models(q, z0=0.05, t_final=0.2, dt=1e-3)
+    assert res.status == "unstable" and not res.ok
+    # (a) about q = 0: +48.05 1/s (eq. 3.50); (b) about the true equilibrium: +11.70 1/s.
+    assert res.max_pole_real["linear"] == pytest.approx(48.05, abs=0.01)
+    assert res.max_pole_real["jacobian"] == pytest.approx(11.70, abs=0.01)
+    assert "UNSTABLE" in str(res) and "UNSTABLE" in res._repr_html_()
+    assert json.loads(json.dumps(res.to_dict(), allow_nan=False))["status"] == "unstable"
+
+
+def test_html_table_has_the_rows_of_str(cmp15):
+    html = cmp15._repr_html_()
+    assert html.count("<tr>") == 1 + 5                     # header + five DOFs
+    a = cmp15.deviations["linear"]["theta"]["max_abs"]
+    assert f"{a:.4g}" in html and "(b) rms" in html
+    assert cmp15.status == "ok" and max(cmp15.max_pole_real.values()) < 0
+
+
+def test_models_name_is_a_deprecated_alias():
+    import armctl.compare as c
+    with pytest.warns(DeprecationWarning, match="COMPARED_MODELS"):
+        assert c.MODELS == c.COMPARED_MODELS

@@ -189,3 +189,28 @@ def test_analysis_script_writes_bode_plots(tmp_path):
     assert sorted(f.name for f in tmp_path.glob("*.png")) == [
         "bode_torque_theta.png", "bode_transmissibility_z0.png", "modal_participation.png"]
     assert len(modes) == len(modal_table(tr.params))
+
+
+def test_plot_rejects_unknown_keywords_by_name(tr):
+    # Issue 10: plot(foo=1) raised matplotlib's "Line2D.set() got an unexpected keyword".
+    with pytest.raises(TypeError, match=r"unexpected keyword argument\(s\) \['foo'\]"):
+        tr.plot(foo=1)
+    import matplotlib.pyplot as plt
+    cplt = tr.plot("T", dofs=["theta"], color="k", omega_num=50)   # a line property passes
+    plt.close(cplt.figure)
+
+
+def test_html_tables_have_the_rows_of_str(p, tr):
+    html = tr._repr_html_()
+    assert html.count("<tr>") == 1 + 5 and "rel. degree" in html
+    dc = tr.dc_gain("z0")["z1"]
+    assert f"{dc:.4g}" in html
+    modes = modal_table(p)
+    mh = modes._repr_html_()
+    assert mh.count("<tr>") == 1 + len(modes)
+    assert f"{modes[0].natural_frequency:.4g}" in mh and "f_n [Hz]" in mh
+
+
+def test_to_dict_is_strict_json(tr, p):
+    json.loads(json.dumps(tr.to_dict(), allow_nan=False))
+    json.loads(json.dumps(modal_table(p).to_dict(), allow_nan=False))

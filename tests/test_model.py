@@ -83,3 +83,33 @@ def test_bad_inputs(p_thesis):
         load_vector(p_thesis, z0=np.inf)
     with pytest.raises(TypeError, match="ArmParameters"):
         mass_matrix({"m1": 1})
+
+
+def test_states_beside_dofs():
+    from armctl import STATES
+    from armctl.linear import STATES as LINEAR_STATES
+    from armctl.model import DOFS
+    assert STATES[:5] == DOFS and STATES[5:] == tuple(d + "_dot" for d in DOFS)
+    assert LINEAR_STATES is STATES
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"z0": [0.1, 0.2]}, r"z0 must be a single finite number \[m\]"),
+    ({"z0": None}, r"z0 must be a single finite number"),
+    ({"torque": "x"}, r"torque must be a finite number \[N·m\], got 'x'"),
+    ({"torque": float("inf")}, r"torque must be a finite number"),
+])
+def test_equilibrium_bad_inputs_name_the_argument(kw, match):
+    from armctl import ArmParameters, equilibrium
+    with pytest.raises(ValueError, match=match):
+        equilibrium(ArmParameters.thesis(), **kw)
+
+
+def test_mass_matrix_conditioning_check():
+    from armctl import ArmParameters
+    from armctl.model import check_mass_matrix, mass_matrix
+    p = ArmParameters.thesis()
+    np.testing.assert_array_equal(check_mass_matrix(p), mass_matrix(p))
+    check_mass_matrix(p.replace(m1=1e300))          # huge but harmless for a solve
+    with pytest.raises(ValueError, match=r"J=1e-300 kg·m² next to m3·Lg²=0\.02943"):
+        check_mass_matrix(p.replace(J=1e-300))

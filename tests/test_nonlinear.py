@@ -182,7 +182,8 @@ def test_signature_names(p_thesis):
 
 
 def test_scalar_update_function_equals_broadcasting_version():
-    from armctl.nonlinear import _updfcn
+    # The system's dynamics (the scalar update function python-control calls) against the
+    # broadcasting accelerations(), through the public NonlinearIOSystem.dynamics.
     rng = np.random.default_rng(11)
     for _ in range(20):
         p = random_params(rng)
@@ -190,5 +191,39 @@ def test_scalar_update_function_equals_broadcasting_version():
         u = rng.normal(0, [10.0, 0.1, 0.5])
         expected = np.concatenate([x[5:], accelerations(x[:5], x[5:], p, z0=u[1], dz0=u[2],
                                                         torque=u[0])])
-        np.testing.assert_allclose(_updfcn(0.0, x, u, p.to_dict()), expected, rtol=1e-12,
+        got = nonlinear_system(p).dynamics(0.0, x, u)
+        np.testing.assert_allclose(got, expected, rtol=1e-12,
                                    atol=1e-12 * np.abs(expected).max())
+
+
+def test_prm_keyword_is_a_deprecated_alias_of_params(p_thesis):
+    q, qd = np.full(5, 0.01), np.zeros(5)
+    with pytest.warns(DeprecationWarning, match="prm="):
+        old = accelerations(q, qd, prm=p_thesis)
+    assert np.array_equal(old, accelerations(q, qd, params=p_thesis))
+    with pytest.raises(TypeError, match="both params and"):
+        accelerations(q, qd, p_thesis, prm=p_thesis)
+
+
+def test_numerical_jacobian_against_analytic_derivative():
+    from armctl.nonlinear import numerical_jacobian
+
+    # f(x) = [x0² x1, exp(x1)] batched over a trailing axis: J = [[2 x0 x1, x0²], [0, e^x1]].
+    x = np.array([[0.3, -1.0], [0.7, 0.2]])
+    J = numerical_jacobian(lambda v: np.stack([v[0] ** 2 * v[1], np.exp(v[1])]), x)
+    expected = np.array([[2 * x[0] * x[1], x[0] ** 2], [0 * x[0], np.exp(x[1])]])
+    np.testing.assert_allclose(J, expected, rtol=1e-8, atol=1e-12)
+
+
+def test_tiny_inertia_is_a_clear_error_not_a_singular_matrix(p_thesis):
+    # Issue 10: J = 1e-300 gave "Singular matrix" (or silently wrong poles).
+    with pytest.raises(ValueError, match=r"mass matrix M .*singular.*J=1e-300"):
+        nonlinear_system(p_thesis.replace(J=1e-300))
+    nonlinear_system(p_thesis.replace(J=1e-6))  # small but well conditioned: accepted
+
+
+def test_equilibrium_bad_inputs_name_the_argument(p_thesis):
+    with pytest.raises(ValueError, match=r"z0 must be a single finite number"):
+        nonlinear_equilibrium(p_thesis, z0=[0.1, 0.2])
+    with pytest.raises(ValueError, match=r"torque must be a finite number"):
+        nonlinear_equilibrium(p_thesis, torque="x")

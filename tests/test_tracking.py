@@ -16,12 +16,14 @@ from armctl import (
     load_vector,
     mass_matrix,
     nonlinear_equilibrium,
+    nonlinear_system,
     reference_trajectories,
     stiffness_matrix,
     track,
 )
 from armctl.cli import main
 from armctl.nonlinear import accelerations
+from armctl.tracking import UnstableSystemError, UnstableSystemWarning, arm_poles
 
 matplotlib.use("Agg")
 
@@ -281,3 +283,80 @@ def test_analysis_scripts_run_headless(tmp_path, capsys):
     names = sorted(p.name for p in tmp_path.glob("*.png"))
     assert len(names) == 11          # Figs. 5.14-5.24
     assert names[0] == "fig_5_14_reference_z1.png" and names[-1] == "fig_5_24_tracking_theta.png"
+
+
+# -- issue 10: an unstable arm is never reported as a normal result -----------------------
+
+UNSTABLE = P.replace(k4=50000.0, kt=100.0)
+
+
+def _quadratic_eigenvalues(p):
+    """Roots of det(M λ² + C λ + K) = 0 from the eq. (3.50) matrices (companion form)."""
+    M, C, K = mass_matrix(p), damping_matrix(p), stiffness_matrix(p)
+    Z, I5 = np.zeros((5, 5)), np.eye(5)
+    A = np.block([[Z, I5], [-K, -C]])
+    B = np.block([[I5, Z], [Z, M]])
+    return scipy.linalg.eigvals(A, B)
+
+
+def test_unstable_design_is_flagged_not_reported_as_settled():
+    lam = _quadratic_eigenvalues(UNSTABLE)
+    assert np.max(lam.real) == pytest.approx(48.05, abs=0.01)     # the pole of issue 10
+    with pytest.warns(UnstableSystemWarning, match=r"pole at \+48\.05 1/s"):
+        res = track(UNSTABLE, z0=0.15)
+    assert res.status == "unstable" and not res.ok
+    assert res.max_pole_real == pytest.approx(np.max(lam.real), rel=1e-9)
+    assert "UNSTABLE" in str(res) and "UNSTABLE" in res._repr_html_()
+    d = json.loads(json.dumps(res.to_dict(), allow_nan=False))
+    assert d["status"] == "unstable"
+    with pytest.raises(UnstableSystemError, match="unstable"):
+        track(UNSTABLE, on_unstable="raise")
+    # The nominal arm is stable and says so.
+    assert track(P, t_final=0.05).status == "ok"
+
+
+def test_unstable_nonlinear_arm_is_flagged_too():
+    # The arm falls over (θ error +82° at 1 s) but stays finite: the flag is what tells.
+    with pytest.warns(UnstableSystemWarning):
+        res = track(UNSTABLE, z0=0.15, model="nonlinear", t_final=0.3)
+    assert res.status == "unstable"
+    # Jacobian linearization about the true equilibrium (a pole at +11.7 1/s, where
+    # eq. 3.50 about q = 0 has +48.05), against python-control's own linearize.
+    import control
+    x_e = np.concatenate([nonlinear_equilibrium(UNSTABLE), np.zeros(5)])
+    ref = control.linearize(nonlinear_system(UNSTABLE), x_e, np.zeros(3)).poles()
+    assert res.max_pole_real == pytest.approx(np.max(ref.real), rel=1e-5)
+    assert np.max(arm_poles(UNSTABLE, "nonlinear").real) == pytest.approx(11.70, abs=0.01)
+
+
+def test_cli_track_unstable_exits_4(tmp_path, capsys):
+    path = tmp_path / "u.toml"
+    UNSTABLE.save(path)
+    assert main(["track", "--params", str(path), "--json"]) == 4
+    out, err = capsys.readouterr()
+    assert json.loads(out)["status"] == "unstable"
+    assert "unstable (pole at +48.05 1/s)" in err
+
+
+def test_short_horizon_works():
+    # Issue 10: --t-final 0.0001 complained about timepts the user never passed.
+    res = track(P, t_final=1e-4)
+    assert res.timepts.tolist() == [0.0, 1e-4]
+    assert main(["track", "--t-final", "0.0001", "--json"]) == 0
+
+
+def test_deprecated_aliases_still_work():
+    with pytest.warns(DeprecationWarning, match="design="):
+        a = track(P, z0=0.05, design="linear", t_final=0.1)
+    with pytest.warns(DeprecationWarning, match="limit="):
+        b = track(P, z0=0.05, limit=5.0, t_final=0.1)
+    assert a.design == "linear" and b.feedforward.limit == 5.0
+    assert np.array_equal(a.simulated, track(P, z0=0.05, feedforward="linear",
+                                             t_final=0.1).simulated)
+
+
+def test_html_has_the_rows_of_str(linear_run):
+    html = linear_run._repr_html_()
+    assert html.startswith("<table>") and "0.35 s" in html and "theta [deg]" in html
+    e = linear_run.error_at(0.35)
+    assert f"{1e3 * e[0]:.4g}" in html
