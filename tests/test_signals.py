@@ -1,5 +1,6 @@
 """Signals and exit statuses of the ``armctl`` command line."""
 
+import contextlib
 import signal
 
 import pytest
@@ -56,3 +57,141 @@ def test_exit_codes_are_distinct_and_documented():
     doc = cli.__doc__
     for code in EXIT_CODES:
         assert f" {code} " in doc
+
+
+# ---------------------------------------------------------------------------
+# SIGTERM and SIGKILL of real runs (issue 10 items 12-14)
+# ---------------------------------------------------------------------------
+
+import os  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+from armctl._io import atomic_dir, atomic_open  # noqa: E402
+
+OLD = b"old content, must survive"
+
+
+def _group(pgid):
+    """Live (non-zombie) processes of process group ``pgid``, from /proc."""
+    pids = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat", encoding="ascii", errors="replace") as fh:
+                stat = fh.read()
+        except OSError:
+            continue
+        fields = stat[stat.rindex(")") + 2:].split()   # after "pid (comm) "
+        state, pgrp = fields[0], int(fields[2])
+        if pgrp == pgid and state != "Z":
+            pids.append(int(entry))
+    return pids
+
+
+def _start(argv, cwd):
+    env = dict(os.environ, PYTHONUNBUFFERED="1", MPLBACKEND="Agg")
+    return subprocess.Popen([sys.executable, "-m", "armctl", *argv], cwd=cwd, env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            start_new_session=True)
+
+
+def _wait_for(proc, moment, timeout=60.0):
+    """Block until ``moment`` of the run: a line on stderr, or worker processes."""
+    deadline = time.monotonic() + timeout
+    if moment.startswith("workers"):
+        while len(_group(proc.pid)) < 3:           # the parent and its two workers
+            assert proc.poll() is None, "the run ended before its workers started"
+            assert time.monotonic() < deadline
+            time.sleep(0.02)
+        return
+    for line in proc.stderr:
+        if moment in line.decode(errors="replace"):
+            return
+        assert time.monotonic() < deadline
+    raise AssertionError(f"the run ended before {moment!r}")
+
+
+def _kill_and_check_group(proc, sig, grace=5.0):
+    """Send ``sig`` to the armctl process; no process of its group may outlive it long."""
+    pgid = proc.pid
+    try:
+        proc.send_signal(sig)
+        proc.wait(timeout=30)
+        deadline = time.monotonic() + grace
+        while _group(pgid) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        left = _group(pgid)
+        assert not left, f"processes of ours still alive {grace} s after {sig!r}: {left}"
+        return proc.returncode
+    finally:
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(pgid, signal.SIGKILL)    # never leave anything behind
+        proc.stderr.close()
+
+
+MC_ARGV = ["montecarlo", "--patients", "100", "--workers", "2", "--chunk-size", "25",
+           "--quiet", "--out", "t.npz"]
+
+
+_MC_WORKERS_PENDING = pytest.mark.xfail(
+    reason="Monte Carlo workers outlive a SIGKILLed parent until the mc developer's "
+           "parent-death fix (issue 10 item 13) is on main", strict=False)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM,
+                                 pytest.param(signal.SIGKILL, marks=_MC_WORKERS_PENDING)],
+                         ids=["SIGTERM", "SIGKILL"])
+@pytest.mark.parametrize("moment", ["workers running"])
+def test_montecarlo_killed_leaves_no_process_and_an_intact_target(tmp_path, sig, moment):
+    target = tmp_path / "t.npz"
+    target.write_bytes(OLD)
+    proc = _start(MC_ARGV, tmp_path)
+    _wait_for(proc, moment)
+    time.sleep(0.3)
+    code = _kill_and_check_group(proc, sig)
+    assert code == (EXIT_SIGTERM if sig == signal.SIGTERM else -signal.SIGKILL)
+    data = target.read_bytes()
+    assert data == OLD or data.startswith(b"PK")      # old content, or a complete new npz
+    # the next write to the same target removes any temporary the killed run left
+    with atomic_open(target) as fh:
+        fh.write(b"next")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.npz"]
+
+
+def _old_report(path):
+    with atomic_dir(path) as d:
+        (d / "results.json").write_text('{"armctl_report": 1, "old": true}')
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
+@pytest.mark.parametrize("moment, sections", [
+    ("started in a background process", ["parameters", "tracking"]),  # the forked child runs
+    ("writing", ["parameters"]),                                       # rendering, the swap
+], ids=["child-running", "writing"])
+def test_report_killed_leaves_no_process_and_an_intact_directory(tmp_path, sig, moment,
+                                                                 sections):
+    target = tmp_path / "rep"
+    _old_report(target)
+    proc = _start(["report", "--out", "rep", "--sections", *sections], tmp_path)
+    _wait_for(proc, moment)
+    code = _kill_and_check_group(proc, sig)
+    assert code in ((EXIT_SIGTERM, 0) if sig == signal.SIGTERM else (-signal.SIGKILL, 0))
+    # DIR holds the complete old report or the complete new one
+    names = sorted(p.name for p in target.iterdir())
+    assert names in (["results.json"], ["figures", "report.html", "results.json"])
+    if names == ["results.json"]:
+        assert '"old": true' in (target / "results.json").read_text()
+    if (moment, sig) == ("writing", signal.SIGKILL):
+        # the next real run removes whatever temporary the killed one left
+        proc = _start(["report", "--out", "rep", "--sections", "parameters", "--quiet"],
+                      tmp_path)
+        assert proc.wait(timeout=60) == 0
+        proc.stderr.close()
+        assert sorted(p.name for p in target.iterdir()) == ["figures", "report.html",
+                                                            "results.json"]
+    else:  # the next write to the same target (in-process, cheaper) does the same
+        _old_report(target)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
