@@ -91,13 +91,10 @@ def load_params(args: argparse.Namespace) -> ArmParameters:
         raise ValueError(f"--params: empty path {path!r}; give a TOML parameter file")
     try:
         return ArmParameters.load(path)
-    except UnicodeDecodeError as exc:
-        raise ValueError(f"--params {path}: not a UTF-8 TOML file "
-                         f"(byte {exc.start}: {exc.reason})") from None
-    except IsADirectoryError:
-        raise IsADirectoryError(f"--params {path}: is a directory, not a TOML file") from None
-    except FileNotFoundError:
-        raise FileNotFoundError(f"--params {path}: no such file") from None
+    except ValueError as exc:  # the loader names the file; say which option gave it
+        raise ValueError(f"--params {exc}") from None
+    except OSError as exc:
+        raise type(exc)(f"--params {path}: {exc.strerror or exc}") from None
 
 
 def check_out(args: argparse.Namespace, attr: str = "out", *, directory: bool = False):

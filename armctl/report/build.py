@@ -17,6 +17,7 @@ import platform
 import signal
 import sys
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -211,10 +212,23 @@ def _png(fig, dpi) -> bytes:
 
 
 def _run_section(name, p, ctx, dpi):
-    """Compute one section: (JSON-ready data, {figure: PNG bytes}, elapsed [s])."""
+    """Compute one section: (JSON-ready data, {figure: PNG bytes}, elapsed [s]).
+
+    Warnings the analyses raise (e.g. ``UnstableSystemWarning``) are kept in
+    the section's ``data["warnings"]`` instead of going to stderr.
+    """
     t0 = time.perf_counter()
-    data, figs = _sections.section(name).compute(p, ctx)
-    pngs = {fname: _png(fig, dpi) for fname, fig in figs.items()}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        data, figs = _sections.section(name).compute(p, ctx)
+        pngs = {fname: _png(fig, dpi) for fname, fig in figs.items()}
+    for w in caught:  # re-issue what is not ours to keep (deprecations, ...)
+        if not issubclass(w.category, UserWarning):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    seen = list(dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught
+                              if issubclass(w.category, UserWarning)))
+    if seen and isinstance(data, dict):
+        data["warnings"] = seen
     return jsonable(data), pngs, time.perf_counter() - t0
 
 
@@ -389,13 +403,45 @@ def _schedule(p, ctx, wanted, dpi, parallel, say):
 # ---------------------------------------------------------------------------
 
 def _stability(p) -> dict:
-    """Poles of the thesis's linear model (eq. 3.50): the largest real part [1/s]."""
-    from ..linear import linear_matrices
+    """Poles of the thesis's linear model (eq. 3.50) and of the nonlinear one's Jacobian.
 
-    poles = np.linalg.eigvals(linear_matrices(p)[0])
-    worst = float(np.max(poles.real))
-    return {"model": "thesis linear model, eq. (3.50)", "max_real_pole": worst,
-            "stable": bool(worst < 0.0)}
+    ``max_real_pole`` is the linear model's largest real part [1/s]; "stable"
+    is False when either model has a pole in the right half-plane
+    (:func:`armctl.linear.is_unstable`), None when the nonlinear model has no
+    equilibrium.
+    """
+    from ..linear import is_unstable
+    from ..tracking import arm_poles
+
+    models = {}
+    for model in ("linear", "nonlinear"):
+        try:
+            poles = arm_poles(p, model)
+        except _FAILED as exc:
+            models[model] = {"max_real_pole": None, "stable": None,
+                             "reason": f"{type(exc).__name__}: {exc}"}
+        else:
+            models[model] = {"max_real_pole": float(np.max(poles.real)),
+                             "stable": not is_unstable(poles)}
+    stable = [m["stable"] for m in models.values()]
+    return {"model": "thesis linear model, eq. (3.50)",
+            "max_real_pole": models["linear"]["max_real_pole"],
+            "stable": False if False in stable else (None if None in stable else True),
+            "models": models}
+
+
+def _stability_flags(stab) -> list:
+    out = []
+    for model, m in stab["models"].items():
+        what = ("the linear model (eq. 3.50)" if model == "linear" else
+                "the nonlinear model (eq. 3.43) linearized at its equilibrium")
+        if m["stable"] is False:
+            out.append(flag("unstable", f"{what} has a pole with real part "
+                                        f"{m['max_real_pole']:+.4g} 1/s: the arm is "
+                                        "unstable, responses grow without bound"))
+        elif m["stable"] is None:
+            out.append(flag("no-equilibrium", f"{what}: {m['reason']}"))
+    return out
 
 
 def _ok(data) -> bool:
@@ -408,19 +454,19 @@ def _summary(p, results) -> dict:
     stab = _stability(p)
     out["stability"] = stab
     flags = {}
-    if not stab["stable"]:
-        flags["summary"] = [flag("unstable", "the linear model has a pole with real part "
-                                             f"{stab['max_real_pole']:+.4g} 1/s: the arm is "
-                                             "unstable, responses grow without bound")]
+    if _stability_flags(stab):
+        flags["summary"] = _stability_flags(stab)
+    worst = max((m["max_real_pole"] for m in stab["models"].values()
+                 if m["max_real_pole"] is not None), default=math.nan)
     for sec in _sections.REGISTRY:
         data = results.get(sec.name)
         if sec.compute is None or not isinstance(data, dict):
             continue
         fl = list(data.get("flags", []))
-        if sec.needs_stable and not stab["stable"] and _ok(data):
+        if sec.needs_stable and stab["stable"] is False and _ok(data):
             fl.insert(0, flag("unstable", "computed for an unstable arm (largest pole real "
-                                          f"part {stab['max_real_pole']:+.4g} 1/s): these "
-                                          "numbers describe growing responses"))
+                                          f"part {worst:+.4g} 1/s): these numbers describe "
+                                          "growing responses"))
             data["flags"] = fl
         if fl:
             flags[sec.name] = fl

@@ -443,7 +443,8 @@ def _compute_tracking(p, ctx):
                                 for i, d in enumerate(DOFS)}})
         if status not in (None, "ok"):
             flags.append(flag("diverged" if "diverg" in str(status) else "unstable",
-                              f"{design} design on the {model} arm: {status}"))
+                              f"{design} design on the {model} arm: track() status "
+                              f"{status!r}"))
         elif not np.all(np.isfinite(res.simulated)):
             flags.append(flag("diverged", f"{design} design on the {model} arm: the "
                                           "simulation is not finite"))
@@ -479,9 +480,10 @@ def _compute_comparison(p, ctx):
     flags = []
     status = getattr(cmp, "status", None)
     if isinstance(status, dict):
-        flags += [flag("unstable", f"{m}: {s}") for m, s in status.items() if s != "ok"]
+        flags += [flag("unstable", f"model {m}: compare_models() status {s!r}")
+                  for m, s in status.items() if s != "ok"]
     elif status not in (None, "ok"):
-        flags.append(flag("unstable", str(status)))
+        flags.append(flag("unstable", f"compare_models() status {status!r}"))
     data["flags"] = flags
     return data, {"linear_vs_nonlinear": fig}
 
@@ -590,7 +592,10 @@ def _view_summary(R, T):
     stab = R["summary"].get("stability")
     if stab:
         rows.append([T.text("largest real part of the linear model's poles"),
-                     T.num("summary.stability.max_real_pole", 4), T.text("1/s")])
+                     T.num("summary.stability.models.linear.max_real_pole", 4), T.text("1/s")])
+        rows.append([T.text("… of the nonlinear model's Jacobian at its equilibrium"),
+                     T.num("summary.stability.models.nonlinear.max_real_pole", 4),
+                     T.text("1/s")])
     for sec in REGISTRY:  # noqa: F821 - defined below, read at call time
         for h in sec.headlines:
             if h.key in R["summary"]:
