@@ -136,14 +136,7 @@ MC_ARGV = ["montecarlo", "--patients", "100", "--workers", "2", "--chunk-size", 
            "--quiet", "--out", "t.npz"]
 
 
-_MC_WORKERS_PENDING = pytest.mark.xfail(
-    reason="Monte Carlo workers outlive a SIGKILLed parent until the mc developer's "
-           "parent-death fix (issue 10 item 13) is on main", strict=False)
-
-
-@pytest.mark.parametrize("sig", [signal.SIGTERM,
-                                 pytest.param(signal.SIGKILL, marks=_MC_WORKERS_PENDING)],
-                         ids=["SIGTERM", "SIGKILL"])
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
 @pytest.mark.parametrize("moment", ["workers running"])
 def test_montecarlo_killed_leaves_no_process_and_an_intact_target(tmp_path, sig, moment):
     target = tmp_path / "t.npz"
