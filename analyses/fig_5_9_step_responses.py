@@ -3,7 +3,8 @@
 The Table 5.3 scenario for the optimised design (optimize_parameters from
 Table 5.2) and, for comparison, for Table 5.2 itself; one figure per DOF
 (hand, forearm, horizontal elbow, vertical elbow, elbow angle), metrics with
-the "matlab-r2021a" definition printed alongside.
+the "matlab-r2021a" definition printed alongside. The curves are drawn by
+``StepTable.plot``.
 
 Usage: python analyses/fig_5_9_step_responses.py [OUTDIR] [--params FILE]
 
@@ -20,10 +21,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 import armctl  # noqa: E402
+from armctl.thesis import NOMINAL_Z0, TABLE_5_3_Z0  # noqa: E402
 
 FIGURES = {"z1": "fig_5_9_hand", "z2": "fig_5_10_forearm", "z3": "fig_5_11_elbow",
            "y1": "fig_5_12_vertical_elbow", "theta": "fig_5_13_elbow_angle"}
-Z0 = (0.05, 0.15, 0.25)
 
 
 def main(argv=None):
@@ -36,27 +37,17 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     thesis = armctl.ArmParameters.thesis()
     if args.params is None:
-        optimised = armctl.optimize_parameters(thesis, z0=0.15).params
+        optimised = armctl.optimize_parameters(thesis, z0=NOMINAL_Z0).params
     else:
         optimised = armctl.ArmParameters.load(args.params)
-    tables = {"Table 5.2": armctl.step_table(thesis, z0=Z0),
-              "optimised": armctl.step_table(optimised, z0=Z0)}
+    tables = {"Table 5.2": armctl.step_table(thesis, z0=TABLE_5_3_Z0),
+              "optimised": armctl.step_table(optimised, z0=TABLE_5_3_Z0)}
     for label, tab in tables.items():
         print(f"\n{label}:\n{tab}")
-    for i, (dof, name) in enumerate(FIGURES.items()):
+    for dof, name in FIGURES.items():
         fig, axes = plt.subplots(1, 2, figsize=(10, 3.4), sharey=False)
         for ax, (label, tab) in zip(axes, tables.items(), strict=True):
-            for z0, resp in tab.responses.items():
-                keep = resp.time <= args.t_max
-                m = tab.get(z0, dof)
-                ax.plot(resp.time[keep], resp.outputs[i][keep],
-                        label=f"z0 = {100 * z0:g} cm (ts {m.settling_time:.4f} s, "
-                              f"OS {m.overshoot:.2f} %)")
-            ax.set_title(f"{label}: {dof}")
-            ax.set_xlabel("time [s]")
-            ax.set_ylabel(f"{dof} [{armctl.model.DOF_UNITS[dof]}]")
-            ax.grid(True, alpha=0.3)
-            ax.legend(fontsize=7)
+            tab.plot(axes=[ax], dofs=[dof], t_max=args.t_max, title=f"{label}: {dof}")
         fig.tight_layout()
         fig.savefig(out / f"{name}.png", dpi=110)
         plt.close(fig)

@@ -123,7 +123,8 @@ __all__.append("modal_free_response")
 #: is used. Beyond it ``A`` is close to defective, the modal coefficients
 #: ``V⁻¹x0`` lose about log10(cond) of the 16 digits, and the response falls
 #: back to matrix exponentials. 1e10 keeps at least ~6 correct digits on the
-#: modal path; the thesis arm's ``V`` has cond ≈ 1e2.
+#: modal path (relative error ≲ cond·1e-16); for Table 5.2's arm the bound
+#: is 2.0e5 (cond₁(V) = 8.6e3).
 MODAL_CONDITION_LIMIT: float = 1e10
 
 #: Shortest grid on which the exponentials are factored (below it the direct

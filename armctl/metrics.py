@@ -209,6 +209,31 @@ class StepMetrics:
                  risen=self.risen)
         return d
 
+    def plot(self, ax=None, color="0.3"):
+        """Mark the metrics on a response plot; returns the axes.
+
+        Draws the steady-state value (dashed), the peak (a dot at
+        ``(peak_time, ±peak)``) and the settling time (a vertical line; the
+        status in red instead if not settled) on ``ax`` (default: the
+        current axes), over the response the caller has drawn.
+        """
+        import matplotlib.pyplot as plt
+
+        ax = plt.gca() if ax is None else ax
+        ax.axhline(self.steady_state_value, color=color, ls="--", lw=0.8,
+                   label=f"steady state {self.steady_state_value:.4g}")
+        sign = 1.0 if self.steady_state_value >= 0 else -1.0
+        if np.isfinite(self.peak):
+            ax.plot([self.peak_time], [sign * self.peak], "o", color=color, ms=4,
+                    label=f"peak {self.peak:.4g} (OS {self.overshoot:.3g} %)")
+        if self.settled:
+            ax.axvline(self.settling_time, color=color, ls=":", lw=0.8,
+                       label=f"settled at {self.settling_time:.4g} s")
+        else:
+            ax.text(0.98, 0.02, self.status, transform=ax.transAxes, ha="right",
+                    va="bottom", color="red")
+        return ax
+
     def _rows(self):
         return [(_LABELS[n], getattr(self, n), _UNITS.get(n, "")) for n in _KEYS]
 

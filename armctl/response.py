@@ -328,18 +328,24 @@ class StepTable:
         return html_table(["DOF", "z0 [cm]", "ts [s]", "OS [%]", "status"], rows,
                           caption=caption)
 
-    def plot(self, axes=None, t_max=None):
+    def plot(self, axes=None, t_max=None, dofs=DOFS, title=None, marks=False):
         """Absolute displacement against time, one panel per DOF, one line per z0.
 
         The analog of Figs. 5.9-5.13; the legend gives each line's settling
-        time and overshoot (and flags an unsettled one).
+        time and overshoot (or its status if it did not settle).
 
         Parameters
         ----------
-        axes : sequence of 5 matplotlib axes, optional
-            Where to draw (default: a new figure with five panels).
+        axes : sequence of matplotlib axes, optional
+            One per DOF of ``dofs`` (default: a new figure, one panel each).
         t_max : float, optional
             Plot only ``t <= t_max`` [s].
+        dofs : sequence of str, default all five
+            Which DOFs to draw (``armctl.DOFS`` names).
+        title : str, optional
+            Title of the first panel (default: model and status).
+        marks : bool, default False
+            Also mark each line's metrics (:meth:`StepMetrics.plot`).
 
         Returns
         -------
@@ -347,22 +353,30 @@ class StepTable:
         """
         import matplotlib.pyplot as plt
 
+        dofs = tuple(dofs)
+        for dof in dofs:
+            check_choice("dofs", dof, DOFS)
         if axes is None:
-            _, axes = plt.subplots(len(DOFS), 1, figsize=(7, 11), sharex=True)
+            _, axes = plt.subplots(len(dofs), 1, figsize=(7, 2.2 * len(dofs) + 0.4),
+                                   sharex=True, squeeze=False)
         axes = np.asarray(axes).ravel()
+        if axes.size != len(dofs):
+            raise ValueError(f"axes must hold one axes per DOF ({len(dofs)}), got {axes.size}")
         for z0, resp in self.responses.items():
             keep = slice(None) if t_max is None else resp.time <= t_max
-            for i, dof in enumerate(DOFS):
+            for ax, dof in zip(axes, dofs, strict=True):
                 m = self.get(z0, dof)
                 note = (f"ts {m.settling_time:.4f} s, OS {m.overshoot:.2f} %" if m.settled
                         else m.status)
-                axes[i].plot(resp.time[keep], resp.outputs[i][keep],
-                             label=f"z0 = {100 * z0:g} cm ({note})")
-        for i, dof in enumerate(DOFS):
-            axes[i].set_ylabel(f"{_DOF_LABELS[dof]} [{DOF_UNITS[dof]}]")
-            axes[i].grid(True, alpha=0.3)
-            axes[i].legend(loc="best", fontsize=7)
-        axes[0].set_title(f"free response, {self.model} model ({self.status})")
+                (line,) = ax.plot(resp.time[keep], resp.outputs[DOFS.index(dof)][keep],
+                                  label=f"z0 = {100 * z0:g} cm ({note})")
+                if marks:
+                    m.plot(ax, color=line.get_color())
+        for ax, dof in zip(axes, dofs, strict=True):
+            ax.set_ylabel(f"{_DOF_LABELS[dof]} [{DOF_UNITS[dof]}]")
+            ax.grid(True, alpha=0.3)
+            ax.legend(loc="best", fontsize=7)
+        axes[0].set_title(title or f"free response, {self.model} model ({self.status})")
         axes[-1].set_xlabel("time [s]")
         return axes
 

@@ -170,6 +170,17 @@ def test_plot_returns_axes(linear_table):
 
     axes = linear_table.plot()
     assert len(axes) == 5 and len(axes[0].lines) == 3
+    np.testing.assert_array_equal(axes[4].lines[1].get_ydata(),
+                                  linear_table.responses[0.15].outputs[4])
+    one = linear_table.plot(dofs=["theta"], t_max=0.1, marks=True)
+    assert len(one) == 1 and one[0].get_ylabel() == "elbow angle θ [rad]"
+    assert one[0].lines[0].get_xdata().max() <= 0.1
+    # marks: steady-state line, peak dot and settling line per z0
+    m = linear_table.get(0.05, "theta")
+    xs = [ln.get_xdata()[0] for ln in one[0].lines if len(ln.get_xdata()) == 1]
+    assert m.peak_time in xs
+    with pytest.raises(ValueError, match="dofs"):
+        linear_table.plot(dofs=["elbow"])
     plt.close("all")
 
 
