@@ -11,11 +11,12 @@ of the deviation system of :func:`armctl.linear_matrices`
 (:func:`armctl.linear.modal_free_response`), no ODE solver.
 
 A design whose response does not settle is flagged, never reported as
-settled: :func:`step_table` marks a row ``"unstable"`` when the linear model
-has a pole with non-negative real part, and ``"not settled"`` when the last
+settled: :func:`step_table` marks a row ``"unstable"`` when the simulated
+model has a pole with non-negative real part (:func:`armctl.tracking.arm_poles`;
+:class:`armctl.UnstableSystemWarning`), and ``"not settled"`` when the last
 sample is outside the settling band around the exact final equilibrium
-(eq. 3.52, or the nonlinear model's); such rows have ``settling_time = inf``
-and a :class:`armctl.metrics.NotSettledWarning` is issued.
+(eq. 3.52, or the nonlinear model's; :class:`armctl.metrics.NotSettledWarning`);
+such rows have ``settling_time = inf``.
 """
 
 from __future__ import annotations
@@ -233,8 +234,10 @@ class StepTable:
         The exact final equilibrium each response must reach [m, rad]
         (eq. 3.52 for the linear model, the nonlinear model's own).
     max_pole_real_part : float or None
-        Largest real part of the linear model's poles [1/s] (None for the
-        nonlinear model); ``>= 0`` makes every row ``"unstable"``.
+        Largest real part of the poles [1/s] of the simulated model
+        (:func:`armctl.tracking.arm_poles`: the linear model's, or the
+        nonlinear model's Jacobian about its unforced equilibrium); ``>= 0``
+        makes every row ``"unstable"``.
     """
 
     rows: tuple
@@ -292,7 +295,9 @@ class StepTable:
         """One line per problem (unstable model, DOFs not settled); empty if all settled."""
         lines = []
         if self.status == "unstable":
-            lines.append(f"UNSTABLE: the linear model has a pole with real part "
+            about = ("the linear model" if self.model == "linear"
+                     else "the nonlinear model's Jacobian at its equilibrium")
+            lines.append(f"UNSTABLE: {about} has a pole with real part "
                          f"{self.max_pole_real_part:+.4g} 1/s >= 0; the response diverges "
                          "(ts = inf, OS = inf)")
         bad = [r for r in self.rows if r.status == "not settled"]
@@ -398,7 +403,10 @@ def _tabulate(responses, definition, model, settling_threshold, steady_state, ma
                       tuple(float(v) for v in steady_state), max_re)
     flags = table.flags()
     if flags:
-        warnings.warn("step_table: " + "; ".join(flags), NotSettledWarning, stacklevel=3)
+        from .tracking import UnstableSystemWarning
+
+        category = UnstableSystemWarning if unstable else NotSettledWarning
+        warnings.warn("step_table: " + "; ".join(flags), category, stacklevel=3)
     return table
 
 
@@ -453,11 +461,13 @@ def step_table(p: ArmParameters, z0=(0.05, 0.15, 0.25), model="linear",
 
     Warns
     -----
+    armctl.UnstableSystemWarning
+        If the model is unstable (a pole of :func:`armctl.tracking.arm_poles`
+        with real part ≥ 0): every row ``"unstable"``, ts and OS inf.
     armctl.metrics.NotSettledWarning
-        If the linear model is unstable (a pole with real part ≥ 0: every
-        row ``"unstable"``, ts and OS inf) or a DOF has not settled by the
-        last sample (its last sample is outside the settling band around
-        the exact final equilibrium: ``"not settled"``, ts inf).
+        If a DOF of a stable model has not settled by the last sample (its
+        last sample is outside the settling band around the exact final
+        equilibrium): ``"not settled"``, ts inf.
 
     Notes
     -----
@@ -480,13 +490,13 @@ def step_table(p: ArmParameters, z0=(0.05, 0.15, 0.25), model="linear",
     for z in z0s:
         responses[z] = free_response(p, z0=z, timepts=timepts, model=model, t_final=t_final,
                                      **kwargs)
+    from .tracking import arm_poles
+
+    max_re = float(np.max(arm_poles(p, model).real))
     if model == "linear":
-        A, _ = linear_matrices(p)
-        max_re = float(np.max(np.linalg.eigvals(A).real))
         final = equilibrium(p)
     else:
         from .nonlinear import nonlinear_equilibrium
 
-        max_re = None
         final = nonlinear_equilibrium(p)
     return _tabulate(responses, definition, model, settling_threshold, final, max_re)

@@ -13,6 +13,7 @@ from armctl.metrics import NotSettledWarning, step_metrics
 from armctl.model import DOFS
 from armctl.nonlinear import nonlinear_equilibrium
 from armctl.response import free_response, step_table
+from armctl.tracking import UnstableSystemWarning
 
 Z0 = thesis.TABLE_5_3_Z0
 
@@ -205,7 +206,7 @@ def test_unstable_design_is_flagged_not_settled():
     A, _ = linear_matrices(p)
     poles = np.linalg.eigvals(A)            # independent of the table's own check
     assert poles.real.max() == pytest.approx(48.05, abs=0.01)
-    with pytest.warns(NotSettledWarning, match="UNSTABLE"):
+    with pytest.warns(UnstableSystemWarning, match="UNSTABLE"):
         tab = step_table(p, z0=0.15)
     assert tab.status == "unstable" and not tab.settled
     assert tab.max_pole_real_part == pytest.approx(poles.real.max())
@@ -218,21 +219,26 @@ def test_unstable_design_is_flagged_not_settled():
     assert "UNSTABLE" in str(tab) and "inf" in str(tab)
     assert "unstable" in tab._repr_html_()
     # another definition keeps the flag
-    with pytest.warns(NotSettledWarning):
+    with pytest.warns(UnstableSystemWarning):
         assert tab.with_definition("matlab").status == "unstable"
 
 
-def test_nonlinear_unstable_design_not_settled():
+def test_nonlinear_unstable_design_flagged():
     # the nonlinear arm falls to another rest position (theta ~ 1.25 rad), not
-    # its unforced equilibrium: not settled
+    # its unforced equilibrium; its Jacobian there has a right-half-plane pole
     p = ArmParameters.thesis().replace(**UNSTABLE)
     t = np.linspace(0, 1, 2001)
-    with pytest.warns(NotSettledWarning, match="NOT SETTLED"):
+    with pytest.warns(UnstableSystemWarning, match="UNSTABLE: the nonlinear model"):
         tab = step_table(p, z0=0.15, model="nonlinear", timepts=t)
     theta_end = tab.responses[0.15].outputs[4, -1]
     assert abs(theta_end - nonlinear_equilibrium(p)[4]) > 1.0
-    assert tab.get(0.15, "theta").status == "not settled"
+    assert tab.get(0.15, "theta").status == "unstable"
     assert tab.get(0.15, "theta").settling_time == np.inf
+    # the end-of-window check alone also catches it
+    with pytest.warns(NotSettledWarning):
+        m = step_metrics(t, tab.responses[0.15].outputs[4],
+                         steady_state=nonlinear_equilibrium(p)[4])
+    assert m.status == "not settled"
 
 
 def test_too_short_horizon_not_settled():

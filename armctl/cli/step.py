@@ -14,6 +14,7 @@ from .._validate import MODELS
 from ..metrics import DEFINITIONS, SETTLING_THRESHOLD, NotSettledWarning
 from ..response import DEFAULT_T_FINAL, step_table
 from ..thesis import TABLE_5_3_CONVENTION, TABLE_5_3_Z0
+from ..tracking import UnstableSystemWarning
 from . import EXIT_OK, EXIT_UNSTABLE, add_params_option, load_params
 
 __all__ = ["register", "run"]
@@ -40,13 +41,12 @@ def register(sub) -> None:
 
 def run(args) -> int:
     p = load_params(args)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", NotSettledWarning)
+    with warnings.catch_warnings():
+        # the flags are printed below, once, as one line
+        warnings.simplefilter("ignore", NotSettledWarning)
+        warnings.simplefilter("ignore", UnstableSystemWarning)
         table = step_table(p, z0=args.z0, model=args.model, definition=args.definition,
                            t_final=args.t_final, settling_threshold=args.settling_threshold)
-    for w in caught:
-        if not issubclass(w.category, NotSettledWarning):
-            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     if args.json:
         print(table.to_json(indent=2))
     else:
