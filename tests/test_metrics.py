@@ -188,6 +188,28 @@ def test_str_and_dicts():
     assert isinstance(m, StepMetrics) and m.to_dict()["definition"] == "matlab-r2021a"
 
 
+def test_html_and_plot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.linspace(0, 20, 2001)
+    y = second_order(t, 0.5)
+    m = step_metrics(t, y)
+    html = m._repr_html_()
+    assert html.startswith("<table>") and "settling time [s]" in html
+    assert f"{m.overshoot:.4g}" in html and "settled" in html
+    _, ax = plt.subplots()
+    ax.plot(t, y)
+    assert m.plot(ax) is ax
+    dots = [ln for ln in ax.lines if len(ln.get_xdata()) == 1 and ln.get_marker() == "o"]
+    assert dots[0].get_xdata()[0] == m.peak_time and dots[0].get_ydata()[0] == m.peak
+    vertical = [ln for ln in ax.lines if ln.get_linestyle() == ":"]
+    assert vertical[0].get_xdata()[0] == m.settling_time
+    plt.close("all")
+
+
 def test_not_settled_is_inf_flagged_and_warned():
     t = np.linspace(0, 1, 101)
     with pytest.warns(NotSettledWarning, match="not settled"):
