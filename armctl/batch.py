@@ -17,7 +17,6 @@ from .integrators import (
 
 __all__ = [
     "BatchResult",
-    "DEFAULT_BOUNDS",
     "DIVERGENCE_LIMITS",
     "batch_equilibrium",
     "batch_jacobian",
@@ -27,5 +26,12 @@ __all__ = [
     "simulate_nonlinear_batch",
 ]
 
-#: Deprecated name of :data:`armctl.integrators.DIVERGENCE_LIMITS`.
-DEFAULT_BOUNDS = DIVERGENCE_LIMITS
+
+
+def __getattr__(name):
+    if name == "DEFAULT_BOUNDS":   # deprecated name of DIVERGENCE_LIMITS (one release)
+        import warnings
+        warnings.warn("armctl.batch.DEFAULT_BOUNDS is deprecated; use "
+                      "armctl.integrators.DIVERGENCE_LIMITS", DeprecationWarning, stacklevel=2)
+        return DIVERGENCE_LIMITS
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -281,43 +281,23 @@ def error_statistics(simulated, reference, torque_error, timepts, band, ok=None,
     return out
 
 
-def _settling_times_numpy(signal, t, band):
-    dev = np.abs(signal - signal[..., -1:])
-    peak = np.max(dev, axis=-1, keepdims=True)
-    outside = dev > band * peak
-    outside[..., -1] = False
-    any_out = outside.any(axis=-1)
-    last = t.size - 1 - np.argmax(outside[..., ::-1], axis=-1)
-    idx = np.minimum(last + 1, t.size - 1)
-    return np.where(any_out, t[idx], t[0])
-
-
-def _overshoots_numpy(signal):
-    d = signal - signal[..., -1:]
-    k = np.argmax(np.abs(d), axis=-1)
-    dk = np.take_along_axis(d, k[..., None], axis=-1)
-    after = np.arange(d.shape[-1]) >= k[..., None]
-    cross = np.where(after, -np.sign(dk) * d, 0.0).max(axis=-1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out = 100.0 * np.maximum(cross, 0.0) / np.abs(dk[..., 0])
-    return np.where(np.abs(dk[..., 0]) > 0, out, 0.0)
-
-
 def error_statistics_numpy(simulated, reference, torque_error, timepts, band, ok=None):
-    """Numpy twin of :func:`error_statistics` (full-size temporaries)."""
+    """Numpy twin of :func:`error_statistics`: :func:`armctl.montecarlo.error_metrics`.
+
+    Forms the (n, 5, nt) errors, then the Monte Carlo's own settling-time
+    and overshoot functions (full-size temporaries).
+    """
+    from .montecarlo.statistics import error_metrics
+
     n = simulated.shape[0]
     ok = np.ones(n, dtype=bool) if ok is None else np.asarray(ok, dtype=bool)
-    out = {k: np.full((n, 6), np.nan) for k in ("final", "peak", "settling_time", "overshoot")}
-    if not ok.any():
-        return out
-    e = simulated[ok] - reference[ok]
-    te = torque_error[ok]
-    out["final"][ok, :5] = e[:, :, -1]
-    out["final"][ok, 5] = te[:, -1]
-    out["peak"][ok, :5] = np.max(np.abs(e), axis=-1)
-    out["peak"][ok, 5] = np.max(np.abs(te), axis=-1)
-    out["settling_time"][ok, :5] = _settling_times_numpy(e, timepts, band)
-    out["settling_time"][ok, 5] = _settling_times_numpy(te, timepts, band)
-    out["overshoot"][ok, :5] = _overshoots_numpy(e)
-    out["overshoot"][ok, 5] = _overshoots_numpy(te)
+    out = {k: np.full((n, 6), np.nan) for k in ("final", "peak")}
+    errors = np.subtract(simulated, reference)
+    out["settling_time"], out["overshoot"] = error_metrics(errors, torque_error, timepts,
+                                                           band, ok)
+    if ok.any():
+        out["final"][ok, :5] = errors[ok, :, -1]
+        out["final"][ok, 5] = torque_error[ok, -1]
+        out["peak"][ok, :5] = np.max(np.abs(errors[ok]), axis=-1)
+        out["peak"][ok, 5] = np.max(np.abs(torque_error[ok]), axis=-1)
     return out

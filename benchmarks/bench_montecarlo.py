@@ -1,35 +1,55 @@
-"""Benchmark: 1000 nonlinear patients, batched ETDRK4 vs the naive per-patient LSODA loop.
+"""Benchmark: the nonlinear Monte Carlo against naive loops, both backends, in one run.
 
-Measures, in one run on this machine:
+Reports, in ONE run on this machine (docs/performance.md shows and explains it):
 
-* ``armctl.monte_carlo`` end to end (sampling, equilibria, references,
-  feedforward, simulation, torque errors, statistics) for ``--patients``
-  nonlinear patients, with ``--workers`` local processes and in-process;
-* the naive approach on ``--naive`` of the same patients, end to end per
-  patient: ``nonlinear_equilibrium``, ``reference_trajectories``,
-  ``feedforward_torque`` and ``control.input_output_response(nonlinear_system(
-  patient), ..., solve_ivp_method="LSODA")``, scaled to ``--patients``;
-* the accuracy of both against an rtol=1e-10 LSODA solve of ``--tight``
-  patients with the exact (not interpolated) feedforward torque.
+(a) the naive **core** loop: ``control.input_output_response(nonlinear_system(patient),
+    t, U, X0, solve_ivp_method="LSODA")`` per patient, with the torque samples and the
+    initial states of armctl's own run, no reference fitting (timed on ``--core``
+    patients, scaled to ``--patients``);
+(b) the naive **end-to-end** loop: per patient ``nonlinear_equilibrium``,
+    ``reference_trajectories``, ``feedforward_torque`` and the same LSODA solve (timed on
+    ``--naive`` patients, scaled);
+(c) ``armctl.monte_carlo`` end to end with ``backend="numba"`` and ``"numpy"``, and
+    their integration alone (one ``simulate_nonlinear_batch`` call on the run's patients,
+    initial states and torque), plus the compiled ETDRK4 stepping floor (the kernel's
+    steps alone, coefficients precomputed);
+(d) the max displacement error of each against an rtol = 1e-10 LSODA solve of
+    ``--tight`` patients with the exact feedforward torque;
+(e) the n-scaling with ``histories=False`` (``--scaling``), each n in a fresh
+    subprocess, with time and peak RSS (``getrusage``);
+(f) ``workers=2`` (two processes over two chunks);
+plus the compile cost of the numba kernels (cold cache, then cached) and the batched
+Taylor ``expm`` against ``scipy.linalg.expm`` on 1000 augmented ETDRK4 matrices.
 
-Run: ``python benchmarks/bench_montecarlo.py [--patients 1000] [--naive 5]``.
+Run: ``python benchmarks/bench_montecarlo.py`` (~3–6 min on two idle cores; writes
+``benchmarks/results/bench_montecarlo.{json,md}``). ``--smoke`` runs everything on a
+few patients in seconds (no meaningful timings).
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import json
 import os
 import platform
+import resource
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import control as ct
 import numpy as np
+import scipy
 import scipy.integrate
+import scipy.linalg
 
 from armctl import (
     ArmParameters,
     feedforward_torque,
+    kernels,
     monte_carlo,
     nonlinear_equilibrium,
     nonlinear_system,
@@ -37,19 +57,34 @@ from armctl import (
     reference_trajectories,
     sample_patients,
 )
+from armctl.integrators import (
+    batch_jacobian,
+    etd_phi_functions,
+    etdrk4_coefficients,
+    simulate_nonlinear_batch,
+)
 from armctl.nonlinear import accelerations, row5_torque
 
+HERE = Path(__file__).resolve().parent
 
-def naive_patient(p, q, z0, t):
-    """The naive end-to-end pipeline for one patient; returns displacements (5, nt)."""
+
+# ---------------------------------------------------------------------------
+# The naive loops and the tight reference
+# ---------------------------------------------------------------------------
+def naive_core(patient, torque, x0, t):
+    """(a): one LSODA solve of the patient's nonlinear system under given torque samples."""
+    U = np.vstack([torque, np.zeros((2, t.size))])
+    resp = ct.input_output_response(nonlinear_system(patient), t, U, x0,
+                                    solve_ivp_method="LSODA")
+    return resp.outputs
+
+
+def naive_end_to_end(p, q, z0, t):
+    """(b): the naive pipeline for one patient, references and feedforward included."""
     q0 = nonlinear_equilibrium(q, z0=z0)
     refs = reference_trajectories(p, z0=z0, model="nonlinear", initial=q0)
     T = feedforward_torque(p, refs, t, model="nonlinear").torque
-    U = np.vstack([T, np.zeros((2, t.size))])
-    resp = ct.input_output_response(nonlinear_system(q), t, U,
-                                    np.concatenate([q0, np.zeros(5)]),
-                                    solve_ivp_method="LSODA")
-    return resp.outputs
+    return naive_core(q, T, np.concatenate([q0, np.zeros(5)]), t)
 
 
 def tight_solve(p, patients, z0s, t):
@@ -78,87 +113,320 @@ def tight_solve(p, patients, z0s, t):
     return sol.y.reshape(10, k, -1).transpose(1, 0, 2)[:, :5]
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--patients", type=int, default=1000)
-    ap.add_argument("--naive", type=int, default=5, help="patients timed the naive way")
-    ap.add_argument("--tight", type=int, default=4, help="patients checked against rtol=1e-10")
-    ap.add_argument("--workers", type=int, default=None,
-                    help="workers of the default run (default: the library's choice)")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--repeat", type=int, default=3, help="batched runs timed (median, best)")
-    ap.add_argument("--json", action="store_true")
-    args = ap.parse_args(argv)
+# ---------------------------------------------------------------------------
+# Helpers
+# ---------------------------------------------------------------------------
+def timed(fn, repeat):
+    """(median, best, all) wall-clock seconds of ``repeat`` calls, and the last result."""
+    times, out = [], None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return {"median_s": float(np.median(times)), "best_s": min(times), "runs_s": times}, out
+
+
+def grid_torque(samples, t):
+    """The run's torque samples as ``f(stage times)`` (stage times are grid times)."""
+    dt = t[1] - t[0]
+
+    def f(times):
+        return samples[:, np.rint((np.asarray(times) - t[0]) / dt).astype(int)]
+    return f
+
+
+def child(argv):
+    """``--child-scaling N BACKEND``: one histories=False run; print JSON (time, RSS)."""
+    n, backend = int(argv[0]), argv[1]
+    p = ArmParameters.thesis()
+    monte_carlo(p, n=8, quiet=True, workers=1, backend=backend, histories=False)  # warm-up
+    t0 = time.perf_counter()
+    r = monte_carlo(p, n=n, quiet=True, backend=backend, histories=False)
+    elapsed = time.perf_counter() - t0
+    me = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
+    chunk = r.settings["chunk_size"]
+    workers = min(os.cpu_count() or 1, -(-n // chunk))   # monte_carlo's default
+    print(json.dumps({"n": n, "backend": backend, "s": elapsed, "rss_parent_mb": me,
+                      "rss_worker_max_mb": kids, "workers": workers, "chunk_size": chunk,
+                      "counts": {k: int(v) for k, v in r.summary().counts.items()}}))
+
+
+def scaling_point(n, backend):
+    out = subprocess.run([sys.executable, __file__, "--child-scaling", str(n), backend],
+                         capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def compile_cost():
+    """Seconds of the first numba call in a fresh process: cold cache, then cached."""
+    code = ("import time; t0 = time.perf_counter(); import numpy as np;"
+            "from armctl import ArmParameters, sample_patients;"
+            "from armctl.integrators import batch_equilibrium, simulate_nonlinear_batch;"
+            "from armctl.kernels import error_statistics, row5_torques;"
+            "s = sample_patients(ArmParameters.thesis(), n=4); P = s.prm;"
+            "q = batch_equilibrium(P); x0 = np.hstack([q, np.zeros((4, 5))]);"
+            "t = np.linspace(0, 0.02, 21); t1 = time.perf_counter();"
+            "r = simulate_nonlinear_batch(P, x0, t, 1.0, backend='numba', velocities=False);"
+            "z = np.zeros((4, 5, 21));"
+            "row5_torques(ArmParameters.thesis().to_dict(), P, z, z, z, backend='numba');"
+            "error_statistics(r.states, z, z[:, 0], t, 0.02, backend='numba');"
+            "print(time.perf_counter() - t1)")
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        cold = float(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                                    text=True, check=True).stdout)
+        warm = float(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                                    text=True, check=True).stdout)
+    return {"cold_s": cold, "cached_s": warm}
+
+
+def expm_comparison(run, n=1000, h=4e-3):
+    """Batched Taylor expm (armctl) vs scipy.linalg.expm on n augmented 25x25 matrices."""
+    m = min(n, run.n)
+    params = {k: (v[:m] if np.ndim(v) else v) for k, v in run.params.items()}
+    x0 = np.hstack([run.simulated[:m, :, 0], np.zeros((m, 5))])
+    A = np.moveaxis(batch_jacobian(params, x0.T), 2, 0)
+    # The same augmented matrices etd_phi_functions(method="expm") exponentiates.
+    W = np.zeros((m, 25, 25))
+    W[:, :10, :10] = h * A
+    W[:, 5:10, 10:15] = np.eye(5)
+    W[:, 10:15, 15:20] = np.eye(5)
+    W[:, 15:20, 20:25] = np.eye(5)
+    ours, got = timed(lambda: etd_phi_functions(A, h, method="expm"), 3)
+    theirs, E = timed(lambda: scipy.linalg.expm(W), 1)
+    ref = (E[:, :10, :10], E[:, :10, 10:15], E[:, :10, 15:20], E[:, :10, 20:25])
+    rel = max(float(np.max(np.abs(g - r)) / np.max(np.abs(r))) for g, r in zip(got, ref,
+                                                                                strict=True))
+    return {"matrices": m, "size": 25, "armctl_taylor_s": ours["best_s"],
+            "scipy_expm_s": theirs["best_s"], "max_rel_difference": rel}
+
+
+# ---------------------------------------------------------------------------
+# Main
+# ---------------------------------------------------------------------------
+def run_benchmark(args) -> dict:
     p = ArmParameters.thesis()
     n = args.patients
+    load_before = list(os.getloadavg())
+    backends = ["numba", "numpy"] if kernels.numba_available() else ["numpy"]
+    out = {"machine": {"cpus": os.cpu_count(), "processor": platform.processor()
+                       or platform.machine(), "python": platform.python_version(),
+                       "numpy": np.__version__, "scipy": scipy.__version__,
+                       "control": ct.__version__,
+                       "numba": (importlib.metadata.version("numba")
+                                 if kernels.numba_available() else None)},
+           "patients": n, "seed": args.seed, "repeat": args.repeat}
+    if "numba" in backends and not args.smoke:
+        out["numba_compile"] = compile_cost()
 
-    # Batched, end to end (after a small warm-up run: imports, caches), repeated: the
-    # first full-size run also pays first-touch page faults on ~200 MB of new arrays.
-    monte_carlo(p, n=4, seed=args.seed, quiet=True)
-    times = []
-    for _ in range(args.repeat):
-        t0 = time.perf_counter()
-        run = monte_carlo(p, n=n, seed=args.seed, workers=args.workers, quiet=True)
-        times.append(time.perf_counter() - t0)
-    batched = float(np.median(times))
-    batched_best = min(times)
-    # Two local processes over two chunks, for comparison.
-    t0 = time.perf_counter()
-    monte_carlo(p, n=n, seed=args.seed, workers=2, chunk_size=-(-n // 2), quiet=True)
-    batched_2 = time.perf_counter() - t0
-
-    # Naive, end to end, on the first patients of the same population.
-    sample = sample_patients(p, n=max(args.naive, args.tight), seed=args.seed)
+    # (c) end to end, both backends (after a warm-up: imports, kernel cache load).
+    runs = {}
+    out["end_to_end"] = {}
+    for b in backends:
+        monte_carlo(p, n=4, seed=args.seed, quiet=True, workers=1, backend=b)
+        stats, runs[b] = timed(lambda b=b: monte_carlo(p, n=n, seed=args.seed, workers=1,
+                                                       quiet=True, backend=b), args.repeat)
+        out["end_to_end"][b] = stats
+        stats, _ = timed(lambda b=b: monte_carlo(p, n=n, seed=args.seed, workers=1, quiet=True,
+                                                 backend=b, histories=False), args.repeat)
+        out["end_to_end"][b + "_no_histories"] = stats
+    run = runs[backends[0]]
     t = run.timepts
-    naive_out = []
+    out["method"] = run.settings["method"]
+    if len(backends) == 2:
+        out["backends_max_difference"] = {
+            k: float(np.nanmax(np.abs(getattr(runs["numba"], k) - getattr(runs["numpy"], k))))
+            for k in ("simulated", "torque", "torque_error", "final_errors", "settling_time",
+                      "overshoot")}
+
+    # (c) integration alone and the stepping floor, on the run's own inputs.
+    params = run.params
+    x0 = np.hstack([run.simulated[:, :, 0], np.zeros((n, 5))])
+    torque = grid_torque(np.ascontiguousarray(run.torque), t)
+    out["integration"] = {}
+    for b in backends:
+        stats, _ = timed(lambda b=b: simulate_nonlinear_batch(
+            params, x0, t, torque, stride=4, velocities=False, backend=b), args.repeat)
+        out["integration"][b] = stats
+    if "numba" in backends:
+        h = 4 * (t[1] - t[0])
+        nsteps = (t.size - 1) // 4
+        T_all = np.ascontiguousarray(torque(t[0] + 0.5 * h * np.arange(2 * nsteps + 1)))
+        A = np.ascontiguousarray(np.moveaxis(batch_jacobian(params, x0.T, torque=T_all[:, 0]),
+                                             2, 0))
+        coef = etdrk4_coefficients(A, h, stride=4, nout=5)
+        stats, _ = timed(lambda: etdrk4_coefficients(A, h, stride=4, nout=5), args.repeat)
+        out["integration"]["coefficients"] = stats
+        kargs = (kernels.pack_parameters(params, n), np.zeros(n), np.ascontiguousarray(x0),
+                 T_all, *coef, np.ascontiguousarray(A[:, 5:]),
+                 np.array([1.0, 1.0, 1.0, 1.0, np.pi / 2]), t, 4, 1, nsteps, 5)
+        stats, _ = timed(lambda: kernels.etdrk4_kernel(*kargs), args.repeat)
+        out["integration"]["numba_stepping_floor"] = stats
+
+    # (a) the naive core loop, same torque samples and initial states as the run.
+    patients = run.patients
+    core = []
+    t0 = time.perf_counter()
+    for i in range(args.core):
+        core.append(naive_core(patients[i], run.torque[i], x0[i], t))
+    out["naive_core"] = {"patients_timed": args.core,
+                         "per_patient_s": (time.perf_counter() - t0) / args.core}
+    out["naive_core"]["scaled_s"] = out["naive_core"]["per_patient_s"] * n
+
+    # (b) the naive end-to-end loop.
+    sample = sample_patients(p, n=max(args.naive, args.tight), seed=args.seed)
+    naive = []
     t0 = time.perf_counter()
     for i in range(args.naive):
-        naive_out.append(naive_patient(p, sample.patients[i], sample.z0[i], t))
-    naive_each = (time.perf_counter() - t0) / args.naive
-    naive_total = naive_each * n
+        naive.append(naive_end_to_end(p, sample.patients[i], sample.z0[i], t))
+    out["naive_end_to_end"] = {"patients_timed": args.naive,
+                               "per_patient_s": (time.perf_counter() - t0) / args.naive}
+    out["naive_end_to_end"]["scaled_s"] = out["naive_end_to_end"]["per_patient_s"] * n
 
-    # Accuracy against tight solves.
+    # (d) accuracy against the tight solve.
     k = args.tight
     y = tight_solve(p, sample.patients[:k], sample.z0[:k], t)
-    err_batched = float(np.abs(run.simulated[:k] - y).max())
-    strides = {}
-    for stride in (1, 2, 4, 8, 16):
-        t0 = time.perf_counter()
-        rs = monte_carlo(p, n=n, seed=args.seed, workers=1, quiet=True, stride=stride)
-        strides[stride] = {"s": time.perf_counter() - t0,
-                           "max_error": float(np.abs(rs.simulated[:k] - y).max())}
+    acc = {f"armctl_{b}": float(np.abs(runs[b].simulated[:k] - y).max()) for b in backends}
+    m = min(k, args.core)
+    acc["naive_core"] = float(np.abs(np.stack(core[:m]) - y[:m]).max())
     m = min(k, args.naive)
-    err_naive = float(np.abs(np.stack(naive_out[:m]) - y[:m]).max()) if m else float("nan")
+    acc["naive_end_to_end"] = float(np.abs(np.stack(naive[:m]) - y[:m]).max())
+    out["max_error_vs_tight"] = acc
+    out["tight_patients"] = k
 
-    out = {
-        "machine": {"cpus": os.cpu_count(), "processor": platform.processor() or
-                    platform.machine(), "python": platform.python_version(),
-                    "load_average": list(os.getloadavg())},
-        "patients": n, "workers": args.workers, "method": run.settings["method"],
-        "batched_s": batched, "batched_best_s": batched_best, "batched_runs_s": times,
-        "batched_2_processes_s": batched_2,
-        "naive_per_patient_s": naive_each, "naive_scaled_s": naive_total,
-        "speedup": naive_total / batched, "speedup_best": naive_total / batched_best,
-        "speedup_2_processes": naive_total / batched_2,
-        "max_error_batched": err_batched, "max_error_naive": err_naive,
-        "tight_patients": k, "naive_patients": args.naive, "strides": strides,
-    }
-    if args.json:
-        print(json.dumps(out, indent=2))
-    else:
-        print(f"machine: {out['machine']}")
-        print(f"batched ({run.settings['method']}), {n} patients, default execution: "
-              f"{batched:.2f} s end to end, median of {len(times)} (best {batched_best:.2f} s, "
-              f"first {times[0]:.2f} s); {batched_2:.2f} s on 2 processes x 2 chunks")
-        print(f"naive LSODA loop: {naive_each * 1e3:.0f} ms/patient on {args.naive} patients "
-              f"-> {naive_total:.1f} s for {n}")
-        print(f"speed-up: {out['speedup']:.0f}x on the median ({out['speedup_best']:.0f}x on the "
-              f"best; {out['speedup_2_processes']:.0f}x on 2 processes)")
-        print(f"max |displacement error| vs rtol=1e-10 on {k} patients: batched "
-              f"{err_batched:.2e}, naive {err_naive:.2e} [m or rad]")
-        for stride, d in strides.items():
-            print(f"  stride {stride:>2} (h = {stride} ms): {d['s']:.2f} s, max error "
-                  f"{d['max_error']:.2e}")
+    # (f) two processes over two chunks.
+    stats, _ = timed(lambda: monte_carlo(p, n=n, seed=args.seed, workers=2,
+                                         chunk_size=-(-n // 2), quiet=True), 1)
+    out["workers_2"] = stats
+
+    # (e) n-scaling, histories=False, fresh processes.
+    out["scaling"] = [scaling_point(s, b) for s in args.scaling for b in backends
+                      if b == backends[0] or s <= args.scaling_numpy_max]
+
+    out["expm"] = expm_comparison(run, n=min(n, 1000))
+
+    base = out["naive_core"]["scaled_s"]
+    ratios = {f"end_to_end_{b}": base / out["end_to_end"][b]["median_s"] for b in backends}
+    ratios.update({f"end_to_end_{b}_no_histories":
+                   base / out["end_to_end"][b + "_no_histories"]["median_s"] for b in backends})
+    ratios.update({f"integration_{b}": base / out["integration"][b]["median_s"]
+                   for b in backends})
+    ratios["workers_2"] = base / out["workers_2"]["median_s"]
+    ratios["naive_end_to_end"] = base / out["naive_end_to_end"]["scaled_s"]
+    out["speedup_vs_naive_core"] = ratios
+    if "numba" in backends:
+        out["integration_over_floor"] = (out["integration"]["numba"]["median_s"]
+                                         / out["integration"]["numba_stepping_floor"]["median_s"])
+    out["machine"]["load_average_before"] = load_before
+    out["machine"]["load_average_after"] = list(os.getloadavg())
+    return out
+
+
+def markdown(o) -> str:
+    """The results as the Markdown tables docs/performance.md shows."""
+    n = o["patients"]
+    m = o["machine"]
+    base = o["naive_core"]["scaled_s"]
+    L = [f"Machine: {m['cpus']} CPUs ({m['processor']}), Python {m['python']}, numpy "
+         f"{m['numpy']}, scipy {m['scipy']}, python-control {m['control']}, numba {m['numba']}. "
+         f"Load average (1, 5, 15 min) before: "
+         + ", ".join(f"{x:.2f}" for x in m["load_average_before"]) + "; after: "
+         + ", ".join(f"{x:.2f}" for x in m["load_average_after"]) + ".", "",
+         f"{n} nonlinear patients, seed {o['seed']}, {o['method']}; times are medians of "
+         f"{o['repeat']} runs unless stated; ratios against (a) from the same run.", "",
+         "| run | time [s] | × vs (a) | max error vs rtol 1e-10 [m, rad] |",
+         "|---|---|---|---|"]
+    acc = o["max_error_vs_tight"]
+    nc = o["naive_core"]
+    L.append(f"| (a) naive core loop: `input_output_response` LSODA, same torque and initial "
+             f"states, no reference fitting ({nc['patients_timed']} timed, "
+             f"{nc['per_patient_s'] * 1e3:.1f} ms each, scaled) | {base:.2f} | 1 | "
+             f"{acc['naive_core']:.1e} |")
+    ne = o["naive_end_to_end"]
+    L.append(f"| (b) naive end to end: equilibrium, reference fit, feedforward, LSODA "
+             f"({ne['patients_timed']} timed, {ne['per_patient_s'] * 1e3:.1f} ms each, scaled) "
+             f"| {ne['scaled_s']:.2f} | {base / ne['scaled_s']:.2f} | "
+             f"{acc['naive_end_to_end']:.1e} |")
+    for b in ("numba", "numpy"):
+        if b not in o["end_to_end"]:
+            continue
+        e = o["end_to_end"][b]
+        L.append(f"| (c) `monte_carlo(backend=\"{b}\")` end to end, 1 process, histories "
+                 f"(best {e['best_s']:.3f}) | {e['median_s']:.3f} | "
+                 f"**{base / e['median_s']:.0f}** | {acc['armctl_' + b]:.1e} |")
+        e = o["end_to_end"][b + "_no_histories"]
+        L.append(f"| (c) the same, `histories=False` | {e['median_s']:.3f} | "
+                 f"{base / e['median_s']:.0f} | |")
+    for b in ("numba", "numpy"):
+        if b in o["integration"]:
+            e = o["integration"][b]
+            L.append(f"| (c) integration alone, `simulate_nonlinear_batch(backend=\"{b}\")` "
+                     f"(Jacobians, φ-functions, steps) | {e['median_s']:.3f} | "
+                     f"{base / e['median_s']:.0f} | |")
+    if "numba_stepping_floor" in o["integration"]:
+        e = o["integration"]["numba_stepping_floor"]
+        c = o["integration"]["coefficients"]
+        L.append(f"| compiled ETDRK4 stepping floor (kernel steps only) | {e['median_s']:.3f} | "
+                 f"{base / e['median_s']:.0f} | |")
+        L.append(f"| of which not stepping: coefficients (`etdrk4_coefficients`) | "
+                 f"{c['median_s']:.3f} | | |")
+    w = o["workers_2"]
+    L.append(f"| (f) `workers=2`, 2 chunks of {-(-n // 2)}, default backend | "
+             f"{w['median_s']:.3f} | {base / w['median_s']:.0f} | |")
+    L.append("")
+    if "integration_over_floor" in o:
+        L.append(f"Integration (numba) / stepping floor: {o['integration_over_floor']:.2f}.")
+    if "backends_max_difference" in o:
+        d = o["backends_max_difference"]
+        L.append("Largest difference numba − numpy over the whole run: "
+                 + ", ".join(f"{k} {v:.1e}" for k, v in d.items()) + ".")
+    if "numba_compile" in o:
+        c = o["numba_compile"]
+        L.append(f"numba compile cost, first call in a fresh process: {c['cold_s']:.1f} s "
+                 f"with an empty cache, {c['cached_s']:.2f} s with the cache (`cache=True`).")
+    x = o["expm"]
+    L.append(f"Batched Taylor expm vs `scipy.linalg.expm` on {x['matrices']} augmented "
+             f"{x['size']}×{x['size']} ETDRK4 matrices: {x['armctl_taylor_s']:.3f} s vs "
+             f"{x['scipy_expm_s']:.3f} s, max relative difference {x['max_rel_difference']:.1e}.")
+    L += ["", "(e) n-scaling, `histories=False`, each in a fresh process (default workers and "
+          "chunking):", "", "| patients | backend | workers | chunk | time [s] | "
+          "peak RSS parent [MB] | peak RSS largest worker [MB] |", "|---|---|---|---|---|---|---|"]
+    for s in o["scaling"]:
+        L.append(f"| {s['n']:,} | {s['backend']} | {s['workers']} | {s['chunk_size']} | "
+                 f"{s['s']:.2f} | {s['rss_parent_mb']:.0f} | {s['rss_worker_max_mb']:.0f} |")
+    return "\n".join(L) + "\n"
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["--child-scaling"]:
+        return child(argv[1:])
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--patients", type=int, default=1000)
+    ap.add_argument("--core", type=int, default=20, help="patients timed in the core loop (a)")
+    ap.add_argument("--naive", type=int, default=5, help="patients timed end to end (b)")
+    ap.add_argument("--tight", type=int, default=4, help="patients checked against rtol=1e-10")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--repeat", type=int, default=3, help="timed runs per measurement (median)")
+    ap.add_argument("--scaling", type=lambda s: [int(x) for x in s.split(",")],
+                    default=[1000, 10000, 100000])
+    ap.add_argument("--scaling-numpy-max", type=int, default=10000,
+                    help="largest n of the scaling also run with the numpy backend")
+    ap.add_argument("--out", type=Path, default=HERE / "results",
+                    help="directory for bench_montecarlo.json and .md")
+    ap.add_argument("--smoke", action="store_true",
+                    help="a few patients, one repeat: checks that the script runs")
+    args = ap.parse_args(argv)
+    if args.smoke:
+        args.patients, args.core, args.naive, args.tight, args.repeat = 12, 2, 1, 2, 1
+        args.scaling, args.scaling_numpy_max = [16], 16
+    out = run_benchmark(args)
+    md = markdown(out)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "bench_montecarlo.json").write_text(json.dumps(out, indent=2) + "\n")
+    (args.out / "bench_montecarlo.md").write_text(md)
+    print(md)
     return out
 
 

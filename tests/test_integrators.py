@@ -67,18 +67,18 @@ TIGHT = (0, 3, 5)
 @pytest.fixture(scope="module")
 def tight(sample):
     idx = list(TIGHT)
-    y = tight_solve({k: v[idx] for k, v in sample.prm.items()}, initial_states(sample)[idx],
+    y = tight_solve({k: v[idx] for k, v in sample.params.items()}, initial_states(sample)[idx],
                     amplitude(len(sample))[idx])
     return dict(zip(TIGHT, y, strict=True))
 
 
 def initial_states(sample):
-    q0 = batch_equilibrium(sample.prm, z0=sample.z0)
+    q0 = batch_equilibrium(sample.params, z0=sample.z0)
     return np.hstack([q0, np.zeros((len(sample), 5))])
 
 
 def test_batch_equilibrium_matches_nonlinear_equilibrium(sample):
-    q = batch_equilibrium(sample.prm, z0=sample.z0, torque=2.0)
+    q = batch_equilibrium(sample.params, z0=sample.z0, torque=2.0)
     for i, pat in enumerate(sample.patients):
         ref = nonlinear_equilibrium(pat, z0=sample.z0[i], torque=2.0)
         assert np.allclose(q[i], ref, rtol=0, atol=1e-12)
@@ -86,7 +86,7 @@ def test_batch_equilibrium_matches_nonlinear_equilibrium(sample):
 
 def test_rest_stays_at_rest(sample):
     x0 = initial_states(sample)
-    r = simulate_nonlinear_batch(sample.prm, x0, T_GRID[:201], 0.0, z0=sample.z0)
+    r = simulate_nonlinear_batch(sample.params, x0, T_GRID[:201], 0.0, z0=sample.z0)
     assert np.max(np.abs(r.states - x0[:, :, None])) < 1e-11
     assert r.status.tolist() == ["ok"] * len(sample)
 
@@ -101,7 +101,7 @@ def test_accuracy_against_tight_lsoda_solve(sample, tight, kw, backend):
     # The excitation is removed at t = 0: the arm leaves its z0 equilibrium.
     x0 = initial_states(sample)
     n = len(sample)
-    r = simulate_nonlinear_batch(sample.prm, x0, T_GRID, torque_fn(n), backend=backend, **kw)
+    r = simulate_nonlinear_batch(sample.params, x0, T_GRID, torque_fn(n), backend=backend, **kw)
     for i, y in tight.items():
         err = np.abs(r.states[i] - y)
         assert err[:5].max() < 1e-6          # displacements [m, rad]
@@ -112,7 +112,7 @@ def test_default_step_is_well_inside_the_bound(sample, tight):
     # Margin: the default stride-4 ETDRK4 is ~1e-8 accurate here (bound 1e-6).
     x0 = initial_states(sample)
     n = len(sample)
-    r = simulate_nonlinear_batch(sample.prm, x0, T_GRID, torque_fn(n), velocities=False)
+    r = simulate_nonlinear_batch(sample.params, x0, T_GRID, torque_fn(n), velocities=False)
     assert np.abs(r.states[3] - tight[3][:5]).max() < 1e-7
     assert r.states.shape == (n, 5, T_GRID.size)
 
@@ -120,8 +120,8 @@ def test_default_step_is_well_inside_the_bound(sample, tight):
 def test_patients_are_independent_of_the_batch(sample):
     x0 = initial_states(sample)
     n = len(sample)
-    r = simulate_nonlinear_batch(sample.prm, x0, T_GRID[:301], torque_fn(n))
-    sub = {k: v[2:4] for k, v in sample.prm.items()}
+    r = simulate_nonlinear_batch(sample.params, x0, T_GRID[:301], torque_fn(n))
+    sub = {k: v[2:4] for k, v in sample.params.items()}
     amp = amplitude(n)[2:4]
     r2 = simulate_nonlinear_batch(
         sub, x0[2:4], T_GRID[:301],
@@ -131,7 +131,7 @@ def test_patients_are_independent_of_the_batch(sample):
 
 def test_eig_and_expm_phi_functions_agree_with_definition(sample):
     x0 = initial_states(sample)
-    A = batch_jacobian(sample.prm, x0.T)
+    A = batch_jacobian(sample.params, x0.T)
     Ab = np.moveaxis(A, 2, 0)
     h = 4e-3
     eig = etd_phi_functions(Ab, h, method="eig")
@@ -153,14 +153,14 @@ def test_eig_and_expm_phi_functions_agree_with_definition(sample):
 def test_expm_path_gives_the_same_trajectories(sample):
     x0 = initial_states(sample)
     n = len(sample)
-    a = simulate_nonlinear_batch(sample.prm, x0, T_GRID[:401], torque_fn(n), method="eig")
-    b = simulate_nonlinear_batch(sample.prm, x0, T_GRID[:401], torque_fn(n), method="expm")
+    a = simulate_nonlinear_batch(sample.params, x0, T_GRID[:401], torque_fn(n), method="eig")
+    b = simulate_nonlinear_batch(sample.params, x0, T_GRID[:401], torque_fn(n), method="expm")
     assert np.abs(a.positions - b.positions).max() < 1e-10
 
 
 def test_divergent_patient_is_flagged_and_others_unaffected(sample):
     x0 = initial_states(sample)[:3]
-    prm = {k: v[:3] for k, v in sample.prm.items()}
+    prm = {k: v[:3] for k, v in sample.params.items()}
     # 1e4 N·m on patient 1: θ heads for 1e4 / kt ≈ 1.9 rad, beyond the ±π/2 bound.
     T = np.array([0.0, 1e4, 0.0])
     r = simulate_nonlinear_batch(prm, x0, T_GRID[:301], T, z0=sample.z0[:3])
@@ -202,7 +202,7 @@ def test_linear_batch_matches_forced_response(sample):
     (dict(bounds=(1, 1, 1)), "bounds"),
 ])
 def test_bad_input(sample, kw, match):
-    args = dict(params=sample.prm, initial_state=initial_states(sample), timepts=T_GRID[:11],
+    args = dict(params=sample.params, initial_state=initial_states(sample), timepts=T_GRID[:11],
                 torque=0.0)
     args.update(kw)
     with pytest.raises(ValueError, match=match):
@@ -254,10 +254,11 @@ def test_deprecated_names_still_work(sample):
 
     with pytest.warns(DeprecationWarning, match="DIVERGENCE_LIMITS"):
         assert armctl.integrators.DEFAULT_BOUNDS == DIVERGENCE_LIMITS
-    assert armctl.batch.DEFAULT_BOUNDS == DIVERGENCE_LIMITS
+    with pytest.warns(DeprecationWarning, match="DIVERGENCE_LIMITS"):
+        assert armctl.batch.DEFAULT_BOUNDS == DIVERGENCE_LIMITS
     assert armctl.batch.simulate_nonlinear_batch is simulate_nonlinear_batch
     with pytest.warns(DeprecationWarning, match="params="):
-        q = batch_equilibrium(prm=sample.prm, z0=sample.z0)
-    assert np.array_equal(q, batch_equilibrium(sample.prm, z0=sample.z0))
+        q = batch_equilibrium(prm=sample.params, z0=sample.z0)
+    assert np.array_equal(q, batch_equilibrium(sample.params, z0=sample.z0))
     with pytest.raises(TypeError, match="both"):
-        batch_equilibrium(sample.prm, prm=sample.prm)
+        batch_equilibrium(sample.params, prm=sample.params)

@@ -38,7 +38,7 @@ def torque_fn(n):
 
 
 def initial_states(sample):
-    q0 = batch_equilibrium(sample.prm, z0=sample.z0)
+    q0 = batch_equilibrium(sample.params, z0=sample.z0)
     return np.hstack([q0, np.zeros((len(sample), 5))])
 
 
@@ -65,8 +65,8 @@ def test_numba_and_numpy_steps_agree(sample, kw):
     # Patient 2 starts 0.1 rad off its equilibrium: a large, nonlinear swing.
     x0[2, 4] += 0.1
     n = len(sample)
-    a = simulate_nonlinear_batch(sample.prm, x0, T_GRID, torque_fn(n), backend="numpy", **kw)
-    b = simulate_nonlinear_batch(sample.prm, x0, T_GRID, torque_fn(n), backend="numba", **kw)
+    a = simulate_nonlinear_batch(sample.params, x0, T_GRID, torque_fn(n), backend="numpy", **kw)
+    b = simulate_nonlinear_batch(sample.params, x0, T_GRID, torque_fn(n), backend="numba", **kw)
     assert b.states.shape == a.states.shape
     assert np.max(np.abs(a.states - b.states)) <= 1e-12
     assert a.status.tolist() == b.status.tolist() == ["ok"] * n
@@ -82,8 +82,8 @@ def test_numba_and_numpy_flag_the_same_divergence(sample, kw):
     x0[4, 0] = 2.0
     T = np.zeros(len(sample))
     T[1], T[5] = 1e4, -3e4
-    a = simulate_nonlinear_batch(sample.prm, x0, T_GRID[:301], T, backend="numpy", **kw)
-    b = simulate_nonlinear_batch(sample.prm, x0, T_GRID[:301], T, backend="numba", **kw)
+    a = simulate_nonlinear_batch(sample.params, x0, T_GRID[:301], T, backend="numpy", **kw)
+    b = simulate_nonlinear_batch(sample.params, x0, T_GRID[:301], T, backend="numba", **kw)
     assert a.status.tolist() == b.status.tolist()
     assert [a.status[i] for i in (1, 4, 5)] == ["diverged"] * 3
     np.testing.assert_array_equal(a.diverged_at, b.diverged_at)
@@ -105,7 +105,7 @@ def test_row5_torques_numpy_twin_is_row5_torque(sample):
     n = len(sample)
     _, q, qd, qdd = reference_states(n)
     nominal = ArmParameters.thesis().to_dict()
-    applied, needed = row5_torques_numpy(nominal, sample.prm, q, qd, qdd)
+    applied, needed = row5_torques_numpy(nominal, sample.params, q, qd, qdd)
     for i in (0, 6):
         pat = sample.patients[i]
         assert np.allclose(needed[i], row5_torque(q[i], qd[i], qdd[i], pat), rtol=0,
@@ -121,8 +121,8 @@ def test_row5_torques_backends_agree(sample):
     n = len(sample)
     _, q, qd, qdd = reference_states(n)
     nominal = ArmParameters.thesis().to_dict()
-    a = row5_torques(nominal, sample.prm, q, qd, qdd, backend="numpy")
-    b = row5_torques(nominal, sample.prm, q, qd, qdd, backend="numba")
+    a = row5_torques(nominal, sample.params, q, qd, qdd, backend="numpy")
+    b = row5_torques(nominal, sample.params, q, qd, qdd, backend="numba")
     for x, y in zip(a, b, strict=True):
         assert np.max(np.abs(x - y)) <= 1e-12 * max(1.0, np.max(np.abs(x)))
 
@@ -171,7 +171,7 @@ def test_error_statistics_backends_agree_on_a_simulation(sample):
     pytest.importorskip("numba")
     x0 = initial_states(sample)
     n = len(sample)
-    r = simulate_nonlinear_batch(sample.prm, x0, T_GRID, torque_fn(n), velocities=False)
+    r = simulate_nonlinear_batch(sample.params, x0, T_GRID, torque_fn(n), velocities=False)
     ref = x0[:, :5, None] + 0.01 * np.sin(7 * T_GRID)
     terr = torque_fn(n)(T_GRID) - 2.0
     ok = np.ones(n, dtype=bool)
@@ -182,3 +182,21 @@ def test_error_statistics_backends_agree_on_a_simulation(sample):
         np.testing.assert_array_equal(np.isnan(a[key]), np.isnan(b[key]))
         assert np.all(np.isnan(a[key][3]))
         assert np.nanmax(np.abs(a[key] - b[key])) <= 1e-12 * max(1.0, np.nanmax(np.abs(a[key])))
+
+
+def test_monte_carlo_backends_agree():
+    pytest.importorskip("numba")
+    from armctl import monte_carlo
+
+    p = ArmParameters.thesis()
+    kw = dict(n=10, seed=5, workers=1, quiet=True, dispersion=0.2)
+    a = monte_carlo(p, backend="numpy", **kw)
+    b = monte_carlo(p, backend="numba", **kw)
+    assert a.settings["backend"] == "numpy" and b.settings["backend"] == "numba"
+    assert a.status.tolist() == b.status.tolist()
+    for key in ("simulated", "reference", "torque", "torque_error", "final_errors",
+                "final_torque_error", "peak_torque", "settling_time", "overshoot"):
+        x, y = getattr(a, key), getattr(b, key)
+        np.testing.assert_array_equal(np.isnan(x), np.isnan(y))
+        scale = max(1.0, float(np.nanmax(np.abs(x))))
+        assert np.nanmax(np.abs(x - y)) <= 1e-12 * scale, key

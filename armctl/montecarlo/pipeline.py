@@ -16,20 +16,21 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..batch import (
-    DEFAULT_BOUNDS,
+from ..feedforward import feedforward_torque
+from ..integrators import (
+    DIVERGENCE_LIMITS,
     batch_equilibrium,
     simulate_linear_batch,
     simulate_nonlinear_batch,
 )
-from ..feedforward import feedforward_torque
+from ..kernels import error_statistics, row5_torques
 from ..linear import linear_matrices
 from ..model import equilibrium
 from ..nonlinear import nonlinear_equilibrium
 from ..params import ArmParameters
 from ..patients import sample_patients, unstack_parameters
 from ..trajectory import reference_batch
-from .statistics import CHANNELS, error_metrics
+from .statistics import CHANNELS
 
 __all__ = ["STATUSES", "patient_equilibria", "nominal_target", "simulate_patients",
            "run_chunk"]
@@ -75,7 +76,7 @@ def patient_equilibria(params, z0, model="nonlinear"):
         Excitation of each patient [m].
     model : {"nonlinear", "linear"}
         Eq. (3.43) with q̇ = q̈ = 0 (batched Newton,
-        :func:`armctl.batch.batch_equilibrium`) or ``K⁻¹F`` of eq. (3.51).
+        :func:`armctl.integrators.batch_equilibrium`) or ``K⁻¹F`` of eq. (3.51).
 
     Returns
     -------
@@ -147,7 +148,7 @@ def _sampled_torque(samples, timepts, off_grid):
 
 
 def simulate_patients(params, initial, timepts, torque, *, model="nonlinear", off_grid=None,
-                      bounds=DEFAULT_BOUNDS, stride=4):
+                      bounds=DIVERGENCE_LIMITS, stride=4, backend="auto"):
     """Simulate every patient from rest at ``initial`` under an elbow torque.
 
     The one simulation step of the Monte Carlo (open loop here; a batched
@@ -176,6 +177,8 @@ def simulate_patients(params, initial, timepts, torque, *, model="nonlinear", of
         Physical bounds of the "diverged" status [m, m, m, m, rad].
     stride : int, default 4
         Output intervals per ETDRK4 step (nonlinear model).
+    backend : {"auto", "numpy", "numba"}, default "auto"
+        Of the nonlinear integrator (:func:`armctl.simulate_nonlinear_batch`).
 
     Returns
     -------
@@ -194,7 +197,7 @@ def simulate_patients(params, initial, timepts, torque, *, model="nonlinear", of
         x0 = np.hstack([q0, np.zeros((n, 5))])
         return simulate_nonlinear_batch(params, x0, t, _sampled_torque(T, t, off_grid),
                                         z0=0.0, stride=stride, velocities=False,
-                                        bounds=bounds)
+                                        bounds=bounds, backend=backend)
     pats = unstack_parameters(params)
     AB = [linear_matrices(q) for q in pats]
     A = np.stack([a for a, _ in AB])
@@ -249,17 +252,23 @@ def run_chunk(spec: dict) -> dict:
         params = _take(sample.params, idx)
         refs = reference_batch(q0[idx], nominal_target(p, ff))
         states = refs.sample(t, precision="double")
-        applied = feedforward_torque(p, states, model=ff, torque_limit=spec["torque_limit"])
-        needed = feedforward_torque(params, states, model=ff,
-                                    torque_limit=spec["torque_limit"])
+        backend = spec.get("backend", "auto")
+        if ff == "nonlinear":
+            # Nominal (applied) and patient (needed) row-5 torques in one pass.
+            applied, needed = _nonlinear_torques(p, params, states, backend)
+        else:
+            applied = feedforward_torque(p, states, model=ff,
+                                         torque_limit=spec["torque_limit"]).torque
+            needed = feedforward_torque(params, states, model=ff,
+                                        torque_limit=spec["torque_limit"]).torque
 
         def off_grid(times):
             return feedforward_torque(p, refs, times, model=ff, precision="double").torque
 
-        res = simulate_patients(params, q0[idx], t, applied.torque, model=model,
+        res = simulate_patients(params, q0[idx], t, applied, model=model,
                                 off_grid=off_grid, bounds=spec["bounds"],
-                                stride=spec["stride"])
-        torque_error = needed.torque - applied.torque
+                                stride=spec["stride"], backend=backend)
+        torque_error = np.subtract(needed, applied, out=needed)
         del needed
         simulated = res.states
         if not histories and keep.size:
@@ -269,31 +278,44 @@ def run_chunk(spec: dict) -> dict:
             hist = _nan_histories(keep.size, t.size)
             hist["reference"][have] = states.position[r]
             hist["simulated"][have] = simulated[r]
-            hist["torque"][have] = applied.torque[r]
+            hist["torque"][have] = applied[r]
             hist["torque_error"][have] = torque_error[r]
             out["sample"] = {"indices": keep + start, **hist}
-        if histories:
-            errors = simulated - states.position
-        else:   # in place: no second (n, 5, nt) array
-            errors = np.subtract(simulated, states.position, out=simulated)
         ok = res.status == "ok"
-        settle, over = error_metrics(errors, torque_error, t, spec["settling_threshold"], ok)
+        # Errors (simulated − reference) reduced to settling times and overshoots;
+        # the compiled backend does it in one pass without an (n, 5, nt) temporary.
+        metrics = error_statistics(simulated, states.position, torque_error, t,
+                                   spec["settling_threshold"], ok, backend=backend)
         out["status"][idx] = res.status
         out["diverged_at"][idx] = res.diverged_at
-        out["final_errors"][idx] = errors[:, :, -1]
+        out["final_errors"][idx] = simulated[:, :, -1] - states.position[:, :, -1]
         out["final_torque_error"][idx] = torque_error[:, -1]
-        out["peak_torque"][idx] = applied.peak
-        out["settling_time"][idx] = settle
-        out["overshoot"][idx] = over
+        out["peak_torque"][idx] = np.max(np.abs(applied), axis=1)
+        out["settling_time"][idx] = metrics["settling_time"]
+        out["overshoot"][idx] = metrics["overshoot"]
         out["method"] = res.method
         if histories:
             out["reference"][idx] = states.position
             out["simulated"][idx] = simulated
-            out["torque"][idx] = applied.torque
+            out["torque"][idx] = applied
             out["torque_error"][idx] = torque_error
     if not histories and keep.size and "sample" not in out:
         out["sample"] = {"indices": keep + start, **_nan_histories(keep.size, t.size)}
     return out
+
+
+def _nonlinear_torques(p, params, states, backend):
+    """Applied (nominal) and needed (patient) torques of row 5 of eq. (3.43) [N·m], (n, nt).
+
+    The same numbers as two :func:`armctl.feedforward_torque` calls with
+    ``model="nonlinear"`` (the numpy backend is exactly those row-5
+    evaluations; the compiled one computes both in one pass).
+    """
+    applied, needed = row5_torques(p.to_dict(), params, states.position, states.velocity,
+                                   states.acceleration, backend=backend)
+    if not (np.all(np.isfinite(applied)) and np.all(np.isfinite(needed))):
+        raise ValueError("feedforward torque is not finite; check the references")
+    return applied, needed
 
 
 def _nan_histories(k, nt):

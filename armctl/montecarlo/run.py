@@ -12,10 +12,10 @@ import warnings
 
 import numpy as np
 
-from .. import _validate
+from .. import _validate, kernels
 from .._progress import progress
-from ..batch import DEFAULT_BOUNDS
 from ..feedforward import TORQUE_LIMIT
+from ..integrators import DIVERGENCE_LIMITS
 from ..params import ArmParameters
 from ..patients import SCALED_PARAMETERS, sample_patients
 from .pipeline import _STATUS_DTYPE, run_chunk
@@ -176,8 +176,9 @@ def monte_carlo(p: ArmParameters, n: int = 1000, model: str = "nonlinear",
                 feedforward: str | None = None, torque_limit: float = TORQUE_LIMIT,
                 settling_threshold: float = 0.02, chunk_size: int | None = None,
                 workers: int | None = None, client=None, quiet: bool = False,
-                histories: bool = True, history_sample: int = 50, bounds=DEFAULT_BOUNDS,
-                stride: int = 4, settle_band: float | None = None) -> MonteCarloResult:
+                histories: bool = True, history_sample: int = 50, bounds=DIVERGENCE_LIMITS,
+                stride: int = 4, backend: str = "auto",
+                settle_band: float | None = None) -> MonteCarloResult:
     """Simulate n random patients under the nominal feedforward torque (section 5.5).
 
     Parameters
@@ -187,7 +188,7 @@ def monte_carlo(p: ArmParameters, n: int = 1000, model: str = "nonlinear",
     n : int, default 1000
         Number of patients (thesis: 1000).
     model : {"nonlinear", "linear"}, default "nonlinear"
-        Patient model: eq. (3.43) (batched ETDRK4, :mod:`armctl.batch`) or
+        Patient model: eq. (3.43) (batched ETDRK4, :mod:`armctl.integrators`) or
         each patient's eq. (3.50) (exact discretization, batched).
     dispersion : float, default 0.06
         Relative parameter dispersion (thesis: ±6 %), see
@@ -236,6 +237,12 @@ def monte_carlo(p: ArmParameters, n: int = 1000, model: str = "nonlinear",
     stride : int, default 4
         Output intervals per ETDRK4 step (nonlinear model): h = stride·dt =
         4 ms by default, ~1e-8 m from rtol=1e-10 solves (docs/performance.md).
+    backend : {"auto", "numpy", "numba"}, default "auto"
+        Batched numpy, or the compiled kernels of :mod:`armctl.kernels`
+        (optional extra ``armctl[fast]``) for the ETDRK4 steps, the nominal
+        and patient row-5 torques and the error metrics; "auto" is numba
+        when it is importable. The results agree to 1e-12; the backend used
+        is recorded in ``settings["backend"]``.
     settle_band : float, optional
         Deprecated alias of ``settling_threshold``.
 
@@ -250,7 +257,8 @@ def monte_carlo(p: ArmParameters, n: int = 1000, model: str = "nonlinear",
     ValueError
         For an invalid n, model, dispersion, horizon, step, or chunking.
     ImportError
-        For ``client=`` without Dask installed (``pip install 'armctl[dask]'``).
+        For ``client=`` without Dask installed (``pip install 'armctl[dask]'``),
+        or ``backend="numba"`` without numba (``pip install 'armctl[fast]'``).
 
     Notes
     -----
@@ -291,6 +299,7 @@ def monte_carlo(p: ArmParameters, n: int = 1000, model: str = "nonlinear",
     histories = _validate.check_bool("histories", histories)
     history_sample = _validate.check_int("history_sample", history_sample, 0)
     stride = _validate.check_int("stride", stride, 1)
+    backend = kernels.resolve_backend(backend)
     try:
         bounds = tuple(float(b) for b in bounds)
     except (TypeError, ValueError):
@@ -307,7 +316,8 @@ def monte_carlo(p: ArmParameters, n: int = 1000, model: str = "nonlinear",
                 "z0_range": tuple(float(v) for v in z0_range), "t_final": t_final, "dt": dt,
                 "torque_limit": torque_limit, "settling_threshold": settling_threshold,
                 "chunk_size": int(chunk_size), "bounds": bounds, "stride": int(stride),
-                "histories": histories, "scaled_parameters": list(SCALED_PARAMETERS)}
+                "histories": histories, "backend": backend,
+                "scaled_parameters": list(SCALED_PARAMETERS)}
     sample = [] if histories else history_sample_indices(n, history_sample, seed).tolist()
     base = dict(settings, nominal=p.to_dict(), timepts=timepts)
     specs = []
