@@ -56,6 +56,7 @@ __all__ = [
     "ClosedLoopBatch",
     "closed_loop",
     "closed_loop_references",
+    "check_closed_loop_options",
     "simulate_closed_loop_batch",
 ]
 
@@ -117,6 +118,11 @@ class SensorNoise:
                 or self.seed < 0:
             raise ValueError(f"noise seed must be an integer >= 0, got {self.seed!r}")
 
+    def to_dict(self) -> dict:
+        """``{"std": ..., "sample_time": ..., "seed": ...}`` (JSON-ready)."""
+        return {"std": {k: float(v) for k, v in self.std.items()},
+                "sample_time": float(self.sample_time), "seed": int(self.seed)}
+
     def samples(self, indices, n_samples: int) -> np.ndarray:
         """Noise samples of the patients ``indices``, shape (n, 10, n_samples)."""
         sig = np.array([float(self.std.get(s, 0.0)) for s in STATES])
@@ -148,6 +154,23 @@ class SensorNoise:
         k = np.minimum(np.floor(pos + 1e-9).astype(int), ns - 2)
         w = np.clip(pos - k, 0.0, 1.0)
         return S[:, :, k] * (1.0 - w) + S[:, :, k + 1] * w
+
+
+def check_closed_loop_options(p, controller, noise, model="nonlinear"):
+    """Validate ``controller=`` and ``noise=`` of a closed-loop run.
+
+    Returns the :class:`~armctl.controllers.Controller` (a name is designed
+    for ``p`` by :func:`armctl.make_controller`) and the
+    :class:`SensorNoise` or None. Raises ValueError naming the argument.
+    """
+    from .controllers import make_controller
+    if isinstance(controller, str):
+        controller = make_controller(p, controller)
+    controller = _check_controller(controller)
+    if model != "nonlinear":
+        raise ValueError(f"controller= needs model='nonlinear' (the closed loop is simulated "
+                         f"on eq. 3.43), got model={model!r}")
+    return controller, _check_noise(noise)
 
 
 def _check_noise(noise):
@@ -466,6 +489,11 @@ class ClosedLoopBatch:
     method: str
 
     @property
+    def states(self) -> np.ndarray:
+        """The displacements (n, 5, nt) [m, rad] (the name of :class:`armctl.BatchResult`)."""
+        return self.positions
+
+    @property
     def errors(self) -> np.ndarray:
         """``positions − reference`` (n, 5, nt) [m, rad]."""
         return self.positions - self.reference
@@ -594,8 +622,12 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, prm, in
     nsteps = -(-nint // stride)
     stage_t = 0.5 * h * np.arange(2 * nsteps + 1)
     sig = _signals(p, closed_loop_references(p, q0, feedforward), feedforward)
-    xr_s, tff_s = sig.evaluate(stage_t)            # (n, 10, S), (n, S)
-    xr_o, tff_o = sig.evaluate(t)
+    xr_o, tff_o = sig.evaluate(t)                  # (n, 10, nt), (n, nt)
+    if stride % 2 == 0 and nint % stride == 0:
+        # Every stage time (a multiple of h/2) is an output time: reuse those values.
+        xr_s, tff_s = xr_o[:, :, ::stride // 2], tff_o[:, ::stride // 2]
+    else:
+        xr_s, tff_s = sig.evaluate(stage_t)        # (n, 10, S), (n, S)
     if indices is None:
         indices = np.arange(n)
     if noise is not None:
@@ -622,10 +654,11 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, prm, in
             return tt, xid
         return tt, xid + c.Baw.reshape((-1,) + (1,) * np.ndim(tt)) * (tt - tu)
 
-    def F(X, k):
+    def F_low(X, k):
+        # Rows 5: of F (the kinematic rows ẋ_q = ẋ_rates are linear, exact in A).
         tt, xid = law(X, yr_s[k], ns_s[k], tf_s[k])
         acc = accelerations(X[:5], X[5:10], P, torque=tt)
-        return np.concatenate([X[5:10], acc, xid])
+        return np.concatenate([acc, xid]) if nc else acc
 
     X = np.zeros((d, n))
     X[:5] = q0.T
@@ -635,7 +668,9 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, prm, in
     for j in range(d):
         dX = np.zeros((d, 1))
         dX[j] = hj
-        A[:, j] = (F(X + dX, 0) - F(X - dX, 0)) / (2 * hj)
+        A[5:, j] = (F_low(X + dX, 0) - F_low(X - dX, 0)) / (2 * hj)
+    A[:5] = 0.0
+    A[np.arange(5), np.arange(5, 10)] = 1.0          # exact kinematic rows
     Ab = np.moveaxis(A, 2, 0)
     scales = sorted({0.5} | {j / stride for j in range(1, stride + 1)})
     mats = _phi_matrices(Ab * h, scales)
@@ -644,20 +679,23 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, prm, in
         return np.ascontiguousarray(np.moveaxis(M, 0, 2))
 
     eX2 = last(mats[0.5][0])
-    p1h = last(0.5 * h * mats[0.5][1])
+    # The remainder N is zero in the kinematic rows: only the columns 5: of the
+    # φ-functions act on it (φ_k(X) B with B = [0; I]).
+    p1h = last(0.5 * h * mats[0.5][1][:, :, 5:])
     G = []
     for j in range(1, stride + 1):
         th = j / stride
-        e, f1, f2, f3 = mats[th]
+        e, f1, f2, f3 = (m if k == 0 else m[:, :, 5:] for k, m in enumerate(mats[th]))
         w1 = h * (th * f1 - 3 * th**2 * f2 + 4 * th**3 * f3)
         w2 = h * (2 * th**2 * f2 - 4 * th**3 * f3)
         w3 = h * (4 * th**3 * f3 - th**2 * f2)
         G.append(last(np.concatenate([e, w1, w2, w3], axis=2)))
-    Gd = np.ascontiguousarray(np.stack(G))                # (stride, d, 4d, n)
+    Gd = np.ascontiguousarray(np.stack(G))                # (stride, d, 4d − 15, n)
     Gend = G[-1]
+    Alow = np.ascontiguousarray(A[5:])
 
     def N(Xs, k):
-        return F(Xs, k) - _mv(A, Xs)
+        return F_low(Xs, k) - _mv(Alow, Xs)
 
     b = np.asarray(bounds, dtype=float).reshape(-1)
     if b.size != 5 or not np.all(b > 0):

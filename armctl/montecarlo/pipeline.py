@@ -265,9 +265,19 @@ def run_chunk(spec: dict) -> dict:
         def off_grid(times):
             return feedforward_torque(p, refs, times, model=ff, precision="double").torque
 
-        res = simulate_patients(params, q0[idx], t, applied, model=model,
-                                off_grid=off_grid, bounds=spec["bounds"],
-                                stride=spec["stride"], backend=backend)
+        if spec.get("controller") is not None:
+            # Closed loop: the same references and feedforward plus feedback.
+            from ..closedloop import simulate_closed_loop_batch
+            res = simulate_closed_loop_batch(
+                p, spec["controller"], params, q0[idx], t, feedforward=ff,
+                noise=spec.get("noise"), indices=start + idx,
+                torque_limit=spec["torque_limit"], stride=spec["stride"],
+                bounds=spec["bounds"])
+            applied = res.torque
+        else:
+            res = simulate_patients(params, q0[idx], t, applied, model=model,
+                                    off_grid=off_grid, bounds=spec["bounds"],
+                                    stride=spec["stride"], backend=backend)
         torque_error = np.subtract(needed, applied, out=needed)
         del needed
         simulated = res.states

@@ -178,7 +178,8 @@ def monte_carlo(p: ArmParameters, n: int = 1000, model: str = "nonlinear",
                 workers: int | None = None, client=None, quiet: bool = False,
                 histories: bool = True, history_sample: int = 50, bounds=DIVERGENCE_LIMITS,
                 stride: int = 4, backend: str = "auto",
-                settle_band: float | None = None) -> MonteCarloResult:
+                settle_band: float | None = None, controller=None,
+                noise=None) -> MonteCarloResult:
     """Simulate n random patients under the nominal feedforward torque (section 5.5).
 
     Parameters
@@ -243,6 +244,15 @@ def monte_carlo(p: ArmParameters, n: int = 1000, model: str = "nonlinear",
         and patient row-5 torques and the error metrics; "auto" is numba
         when it is importable. The results agree to 1e-12; the backend used
         is recorded in ``settings["backend"]``.
+    controller : armctl.Controller or str, optional
+        Close the loop: the feedforward plus this feedback law
+        (:mod:`armctl.controllers`; a name of :data:`armctl.controllers.CONTROLLERS`
+        is designed for ``p``), simulated batched by
+        :func:`armctl.simulate_closed_loop_batch` (nonlinear patients only).
+        ``torque`` is then the applied, saturated torque.
+    noise : armctl.SensorNoise or dict, optional
+        Sensor noise of the closed loop, seeded per patient (the same noise
+        whatever the chunking or workers).
     settle_band : float, optional
         Deprecated alias of ``settling_threshold``.
 
@@ -307,6 +317,11 @@ def monte_carlo(p: ArmParameters, n: int = 1000, model: str = "nonlinear",
                          f"got {bounds!r}") from None
     if len(bounds) != 5 or not all(math.isfinite(b) and b > 0 for b in bounds):
         raise ValueError(f"bounds must be 5 positive numbers [m, m, m, m, rad], got {bounds!r}")
+    if controller is not None:
+        from ..closedloop import check_closed_loop_options
+        controller, noise = check_closed_loop_options(p, controller, noise, model)
+    elif noise is not None:
+        raise ValueError("noise is sensor noise of a closed loop: pass controller= too")
     # Validate the sampling options once, up front (the chunks redo it).
     sample_patients(p, n=0, dispersion=dispersion, seed=seed, z0_range=z0_range,
                     distribution=distribution)
@@ -317,9 +332,12 @@ def monte_carlo(p: ArmParameters, n: int = 1000, model: str = "nonlinear",
                 "torque_limit": torque_limit, "settling_threshold": settling_threshold,
                 "chunk_size": int(chunk_size), "bounds": bounds, "stride": int(stride),
                 "histories": histories, "backend": backend,
-                "scaled_parameters": list(SCALED_PARAMETERS)}
+                "scaled_parameters": list(SCALED_PARAMETERS),
+                "controller": None if controller is None else controller.name,
+                "noise": None if noise is None else noise.to_dict()}
     sample = [] if histories else history_sample_indices(n, history_sample, seed).tolist()
-    base = dict(settings, nominal=p.to_dict(), timepts=timepts)
+    base = dict(settings, nominal=p.to_dict(), timepts=timepts, controller=controller,
+                noise=noise)
     specs = []
     for s in range(0, n, chunk_size):
         e = min(s + chunk_size, n)
