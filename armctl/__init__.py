@@ -78,6 +78,7 @@ from .controllers import (
     sliding_mode_controller,
 )
 from .closedloop import SensorNoise, closed_loop, simulate_closed_loop_batch
+from .comparison import ControllerComparison, compare_controllers
 
 __all__ = [
     "__version__",
@@ -112,5 +113,5 @@ __all__ = [
     # feedback control
     "Controller", "lqr_controller", "lqg_controller", "pid_controller",
     "sliding_mode_controller", "make_controller", "closed_loop", "SensorNoise",
-    "simulate_closed_loop_batch",
+    "simulate_closed_loop_batch", "compare_controllers", "ControllerComparison",
 ]

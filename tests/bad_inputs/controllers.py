@@ -64,3 +64,26 @@ CASES = [
                                            noise=SensorNoise({"theta": 1e-5}, sample_time=3e-3)),
         ValueError, r"noise sample_time"),
 ]
+
+from armctl.comparison import compare_controllers  # noqa: E402
+from armctl.montecarlo import monte_carlo  # noqa: E402
+
+from . import BadCli  # noqa: E402
+
+CASES += [
+    Bad("comparison-unknown-controller", lambda: compare_controllers(P, ["mpc"], n=2),
+        ValueError, r"controllers: unknown controller 'mpc'"),
+    Bad("comparison-bad-n", lambda: compare_controllers(P, ["lqr"], n=0), ValueError, r"\bn\b"),
+    Bad("montecarlo-noise-without-controller",
+        lambda: monte_carlo(P, n=2, noise={"theta": 1e-5}), ValueError,
+        r"noise is sensor noise of a closed loop: pass controller="),
+    Bad("montecarlo-controller-linear-model",
+        lambda: monte_carlo(P, n=2, model="linear", controller="lqr"), ValueError,
+        r"controller= needs model='nonlinear'"),
+    Bad("montecarlo-unknown-controller", lambda: monte_carlo(P, n=2, controller="mpc"),
+        ValueError, r"controller must be one of"),
+    BadCli("cli-controllers-unknown", ["controllers", "--controllers", "lqr,mpc"], 1,
+           r"--controllers must be a comma-separated list"),
+    BadCli("cli-controllers-bad-save", ["controllers", "--patients", "2", "--save",
+                                        "/nonexistent-dir/x.json"], 1, r"--save"),
+]

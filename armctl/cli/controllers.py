@@ -1,0 +1,74 @@
+"""``armctl controllers``: the thesis's open-loop feedforward against feedback controllers.
+
+Designs LQR, LQI, LQG, PID and sliding-mode controllers for the arm (thesis
+section 6.2, future work) and compares them with the open loop on the nominal
+response, the Monte Carlo patients, stability, margins, transmissibility and
+sensor noise (:func:`armctl.compare_controllers`).
+"""
+
+from __future__ import annotations
+
+import sys
+
+from .._io import check_output_path
+from ..comparison import compare_controllers
+from ..controllers import CONTROLLERS
+from . import EXIT_OK, EXIT_UNSTABLE, add_params_option, load_params
+
+__all__ = ["register", "run"]
+
+
+def _names(text):
+    names = [s.strip().lower() for s in text.split(",") if s.strip()]
+    bad = [s for s in names if s not in CONTROLLERS]
+    if bad or not names:
+        raise ValueError(f"--controllers must be a comma-separated list of {CONTROLLERS}, "
+                         f"got {text!r}")
+    return names
+
+
+def register(sub) -> None:
+    parser = sub.add_parser(
+        "controllers", help="compare feedback controllers with the open-loop feedforward",
+        description=__doc__)
+    add_params_option(parser)
+    parser.add_argument("--patients", type=int, default=1000, metavar="N",
+                        help="Monte Carlo patients per controller (default 1000)")
+    parser.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
+    parser.add_argument("--controllers", default=",".join(CONTROLLERS), metavar="LIST",
+                        help=f"comma-separated subset of {','.join(CONTROLLERS)} "
+                             "(default: all)")
+    parser.add_argument("--workers", type=int, default=1, metavar="N",
+                        help="processes per Monte Carlo (default 1)")
+    parser.add_argument("--json", action="store_true", help="print the comparison as JSON")
+    parser.add_argument("--save", default=None, metavar="FILE",
+                        help="write the comparison as JSON (checked before the run)")
+    parser.add_argument("--plot", default=None, metavar="FILE",
+                        help="save the error histories side by side (PNG, PDF, SVG)")
+    parser.set_defaults(func=run)
+
+
+def run(args) -> int:
+    save = None if args.save is None else check_output_path(args.save, "--save")
+    plot = None if args.plot is None else check_output_path(args.plot, "--plot")
+    names = _names(args.controllers)
+    p = load_params(args)
+    cmp = compare_controllers(p, names, n=args.patients, seed=args.seed,
+                              workers=args.workers)
+    print(cmp.to_json() if args.json else cmp)
+    if save is not None:
+        print(f"comparison written to {cmp.save(save)}", file=sys.stderr)
+    if plot is not None:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        fig = cmp.plot()
+        fig.savefig(plot, dpi=120)
+        plt.close(fig)
+        print(f"figure written to {plot}", file=sys.stderr)
+    unstable = [r.name for r in cmp.rows if r.stable < r.n]
+    if unstable:
+        print(f"armctl controllers: unstable patients under {', '.join(unstable)}",
+              file=sys.stderr)
+        return EXIT_UNSTABLE
+    return EXIT_OK

@@ -1,0 +1,439 @@
+"""The thesis's open-loop feedforward against feedback controllers, on the uncertain arm.
+
+:func:`compare_controllers` runs, for the open-loop feedforward (the thesis,
+chapter 4) and each controller of :mod:`armctl.controllers`:
+
+nominal response
+    The nominal arm released from its equilibrium under z0 = 0.15 m:
+    settling time and overshoot of each absolute displacement with the
+    MATLAB R2021a ``stepinfo`` definitions of Table 5.3
+    (:func:`armctl.step_metrics`, ``definition="matlab-r2021a"``).
+Monte Carlo
+    The same patients (same seed) as :func:`armctl.monte_carlo`: final-error
+    statistics per DOF (mean, std, p99 and max of |e|), peak torque and the
+    fraction of patients whose torque reaches the limit.
+stability
+    Patients whose linearized closed loop (their own Jacobian at their final
+    state, with the controller's linearized law) has every pole in the left
+    half-plane.
+margins
+    Gain and phase margins of the loop broken at the torque input
+    (``control.stability_margins``; none for the open loop).
+transmissibility
+    Peak over 0.1–1000 Hz of the z0 → θ gain of the linearized closed loop
+    against the open loop's (ż0 = s·z0 folded in, as
+    :func:`armctl.transmissibility` does).
+sensor noise
+    RMS torque over 1 s of the nominal arm at rest under the sensor noise of
+    :data:`armctl.controllers.DEFAULT_SENSOR_NOISE` (8 seeded noise
+    realisations), i.e. what the sensors alone make the actuator do.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import _validate
+from ._display import html_table
+from ._io import atomic_open, jsonable
+from .closedloop import SensorNoise, simulate_closed_loop_batch
+from .controllers import (
+    CONTROLLERS,
+    DEFAULT_SENSOR_NOISE,
+    Controller,
+    arm_linearization,
+    make_controller,
+)
+from .integrators import batch_jacobian
+from .metrics import step_metrics
+from .model import DOF_UNITS, DOFS
+from .nonlinear import accelerations, nonlinear_equilibrium
+from .params import ArmParameters
+from .thesis import TORQUE_LIMIT
+
+__all__ = ["ControllerComparison", "ControllerRow", "compare_controllers", "OPEN_LOOP"]
+
+#: Name of the open-loop (feedforward only, the thesis's) entry.
+OPEN_LOOP = "open loop"
+_DEFAULT = ("lqr", "lqi", "lqg", "pid", "smc")
+_BAND_HZ = (0.1, 1000.0)
+_NOISE_SEEDS = 8
+
+
+@dataclass(frozen=True, eq=False)
+class ControllerRow:
+    """Every metric of one controller (or the open loop).
+
+    Attributes
+    ----------
+    name : str
+        "open loop", "LQR", "LQI", "LQG", "PID" or "SMC".
+    settling_time, overshoot : dict
+        Nominal response per DOF [s], [%] (MATLAB R2021a definitions).
+    final_errors : dict
+        Per DOF: ``mean``, ``std`` of the final error and ``p99``, ``max``
+        of its magnitude over the "ok" patients [m or rad].
+    peak_torque : float
+        Largest |T| over all patients and times [N·m].
+    at_limit : float
+        Fraction of the patients whose |T| reaches the limit [-].
+    stable : int
+        Patients whose linearized closed loop is stable.
+    n : int
+        Patients simulated.
+    gain_margin : float
+        At the torque input [-] (inf: no phase crossover; NaN: open loop).
+    phase_margin : float
+        [deg] (NaN for the open loop).
+    transmissibility_peak : float
+        Peak |z0 → θ| gain [rad/m] of the linearized loop.
+    transmissibility_peak_hz : float
+        Its frequency [Hz].
+    noise_rms_torque : float
+        RMS torque caused by the sensor noise alone [N·m].
+    errors_sample : numpy.ndarray, shape (k, 5, nt)
+        Error histories of a seeded sample of patients (for :meth:`plot`).
+    """
+
+    name: str
+    settling_time: dict
+    overshoot: dict
+    final_errors: dict
+    peak_torque: float
+    at_limit: float
+    stable: int
+    n: int
+    gain_margin: float
+    phase_margin: float
+    transmissibility_peak: float
+    transmissibility_peak_hz: float
+    noise_rms_torque: float
+    errors_sample: np.ndarray = field(repr=False, default=None)
+
+    def to_dict(self) -> dict:
+        """JSON-ready dictionary (without the history sample)."""
+        return jsonable({k: getattr(self, k) for k in (
+            "name", "settling_time", "overshoot", "final_errors", "peak_torque", "at_limit",
+            "stable", "n", "gain_margin", "phase_margin", "transmissibility_peak",
+            "transmissibility_peak_hz", "noise_rms_torque")})
+
+
+def _scale(dof):
+    return (1e3, "mm") if DOF_UNITS[dof] == "m" else (180.0 / math.pi, "deg")
+
+
+@dataclass(frozen=True, eq=False)
+class ControllerComparison:
+    """Result of :func:`compare_controllers`: one :class:`ControllerRow` per entry.
+
+    Attributes
+    ----------
+    rows : tuple of ControllerRow
+        The open loop first, then the controllers.
+    settings : dict
+        n, seed, z0 of the nominal response, torque limit, noise.
+    timepts : numpy.ndarray
+        Times of the error histories [s].
+    """
+
+    rows: tuple
+    settings: dict
+    timepts: np.ndarray = field(repr=False, default=None)
+
+    def __getitem__(self, name) -> ControllerRow:
+        for r in self.rows:
+            if r.name.lower() == str(name).lower():
+                return r
+        raise KeyError(f"no controller {name!r} in the comparison; have "
+                       f"{[r.name for r in self.rows]}")
+
+    # -- tables -----------------------------------------------------------------
+    def tables(self) -> list:
+        """``[(caption, header, rows)]``: the nominal, Monte Carlo and robustness tables."""
+        s = self.settings
+        h1 = ["controller"] + [f"ts {d} [s]" for d in DOFS] + [f"OS {d} [%]" for d in DOFS]
+        r1 = [[r.name] + [r.settling_time[d] for d in DOFS] + [r.overshoot[d] for d in DOFS]
+              for r in self.rows]
+        h2 = ["controller", "DOF", "mean", "std", "p99 |e|", "max |e|", "unit"]
+        r2 = []
+        for r in self.rows:
+            for d in DOFS:
+                k, unit = _scale(d)
+                f = r.final_errors[d]
+                r2.append([r.name, d, k * f["mean"], k * f["std"], k * f["p99"], k * f["max"],
+                           unit])
+        h3 = ["controller", "stable", "peak |T| [N·m]", "at limit [%]", "GM [-]", "PM [deg]",
+              "|z0→θ| peak [rad/m]", "at [Hz]", "noise RMS T [N·m]"]
+        r3 = [[r.name, f"{r.stable}/{r.n}", r.peak_torque, 100.0 * r.at_limit, r.gain_margin,
+               r.phase_margin, r.transmissibility_peak, r.transmissibility_peak_hz,
+               r.noise_rms_torque] for r in self.rows]
+        return [
+            (f"Nominal arm released from z0 = {s['z0']:g} m: settling time and overshoot "
+             "(MATLAB R2021a stepinfo, Table 5.3's definitions)", h1, r1),
+            (f"Final errors at t = {s['t_final']:g} s over {s['n']} patients (seed "
+             f"{s['seed']}), simulated − reference", h2, r2),
+            (f"Stability (closed-loop poles of each patient's linearization), torque "
+             f"(limit ±{s['torque_limit']:g} N·m), margins at the torque input, z0 → θ "
+             "transmissibility, RMS torque from sensor noise", h3, r3),
+        ]
+
+    def __str__(self) -> str:
+        from ._display import format_cell
+        out = []
+        for caption, header, rows in self.tables():
+            cells = [[format_cell(c, 4) for c in row] for row in rows]
+            widths = [max(len(h), *(len(r[i]) for r in cells)) for i, h in enumerate(header)]
+            out.append(caption)
+            out.append("  ".join(h.rjust(w) for h, w in zip(header, widths, strict=True)))
+            out += ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in cells]
+            out.append("")
+        return "\n".join(out).rstrip()
+
+    def _repr_html_(self) -> str:
+        return "".join(html_table(h, r, caption=c) for c, h, r in self.tables())
+
+    def to_dict(self) -> dict:
+        """Settings and every row's metrics (JSON-ready)."""
+        return jsonable({"settings": self.settings, "rows": [r.to_dict() for r in self.rows]})
+
+    def to_json(self, indent: int | None = 2) -> str:
+        """The comparison as strict JSON (non-finite values as null)."""
+        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
+
+    def save(self, path) -> Path:
+        """Write :meth:`to_json` to ``path`` atomically; return the path."""
+        path = Path(path)
+        with atomic_open(path, "w", encoding="utf-8") as fh:
+            fh.write(self.to_json())
+        return path
+
+    def plot(self, fig=None):
+        """Error histories (θ and y1) of the sampled patients, one column per controller.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        import matplotlib.pyplot as plt
+        rows = [r for r in self.rows if r.errors_sample is not None]
+        if fig is None:
+            fig = plt.figure(figsize=(2.6 * max(len(rows), 1) + 1, 5.5), layout="constrained")
+        axes = fig.subplots(2, max(len(rows), 1), sharex=True, sharey="row", squeeze=False)
+        t = self.timepts
+        for j, r in enumerate(rows):
+            for i, (dof, k, unit) in enumerate((("theta", 180 / math.pi, "deg"),
+                                                 ("y1", 1e3, "mm"))):
+                ax = axes[i, j]
+                e = r.errors_sample[:, DOFS.index(dof)]
+                ax.plot(t, k * e.T, lw=0.6, alpha=0.6)
+                ax.grid(True, alpha=0.3)
+                if j == 0:
+                    ax.set_ylabel(f"{dof} error [{unit}]")
+                if i == 0:
+                    ax.set_title(r.name)
+                else:
+                    ax.set_xlabel("t [s]")
+        fig.suptitle(f"Tracking errors of {rows[0].errors_sample.shape[0] if rows else 0} "
+                     f"sampled patients (of {self.settings['n']})")
+        return fig
+
+
+# ---------------------------------------------------------------------------
+# The metrics
+# ---------------------------------------------------------------------------
+def _null_controller(p) -> Controller:
+    """The open loop as a controller record (zero feedback), for the shared simulations."""
+    A, B, x_e = arm_linearization(p)
+    return Controller(name=OPEN_LOOP, kind="none", params=p, measured=("theta",),
+                      Ac=np.zeros((0, 0)), Bc=np.zeros((0, 1)), Cc=np.zeros((1, 0)),
+                      Dc=np.zeros((1, 1)), Baw=np.zeros(0), states=(), A=A, B=B,
+                      equilibrium=x_e)
+
+
+def _nominal(p, c, z0, t):
+    q0 = nonlinear_equilibrium(p, z0=z0)[None]
+    r = simulate_closed_loop_batch(p, c, [p], q0, t)
+    m = step_metrics(t, r.positions[0], definition="matlab-r2021a")
+    return ({d: mm.settling_time for d, mm in zip(DOFS, m, strict=True)},
+            {d: mm.overshoot for d, mm in zip(DOFS, m, strict=True)})
+
+
+def _noise_rms(p, c, t, noise):
+    q = np.repeat(nonlinear_equilibrium(p)[None], _NOISE_SEEDS, axis=0)
+    r = simulate_closed_loop_batch(p, c, [p] * _NOISE_SEEDS, q, t, noise=noise,
+                                   indices=np.arange(_NOISE_SEEDS))
+    return float(np.sqrt(np.mean((r.torque - r.feedforward_torque) ** 2)))
+
+
+def _input_columns(p):
+    """∂ẋ/∂z0 and ∂ẋ/∂ż0 at the equilibrium (exact: the model is affine in them)."""
+    q = nonlinear_equilibrium(p)
+    P = p.to_dict()
+    a0 = accelerations(q, np.zeros(5), P)
+    bz = np.concatenate([np.zeros(5), accelerations(q, np.zeros(5), P, z0=1.0) - a0])
+    bd = np.concatenate([np.zeros(5), accelerations(q, np.zeros(5), P, dz0=1.0) - a0])
+    return bz, bd
+
+
+def _transmissibility_peak(Acl, bz, bd):
+    nx = Acl.shape[0]
+    Bz = np.concatenate([bz, np.zeros(nx - 10)])
+    Bd = np.concatenate([bd, np.zeros(nx - 10)])
+    f = np.geomspace(*_BAND_HZ, 4000)
+    s = 2j * np.pi * f
+    lhs = s[:, None, None] * np.eye(nx) - Acl
+    rhs = Bz[None, :, None] + s[:, None, None] * Bd[None, :, None]
+    g = np.abs(np.linalg.solve(lhs, rhs)[:, 4, 0])
+    i = int(np.argmax(g))
+    return float(g[i]), float(f[i])
+
+
+def _stable_patients(c, params, q_final):
+    """Count patients whose closed-loop linearization at their final state is stable."""
+    ok = np.all(np.isfinite(q_final), axis=1)
+    n_ok = int(ok.sum())
+    if not n_ok:
+        return 0
+    P = {k: (np.asarray(v)[ok] if np.ndim(v) else v) for k, v in params.items()}
+    x = np.vstack([q_final[ok].T, np.zeros((5, n_ok))])
+    A = np.moveaxis(batch_jacobian(P, x), 2, 0)                  # (n, 10, 10)
+    # B is the torque column of each patient (exact difference: affine in T).
+    qd = np.zeros((5, n_ok))
+    Bl = accelerations(x[:5], qd, P, torque=1.0) - accelerations(x[:5], qd, P)
+    B = np.concatenate([np.zeros((n_ok, 5)), Bl.T], axis=1)[:, :, None]
+    Ac, Bc, Cc, Dc = c.linearized()
+    Cm = np.eye(10)[c.measured_index]
+    nc = c.nstates
+    top = np.concatenate([A - B @ (Dc @ Cm)[None], np.broadcast_to(-B @ Cc[None],
+                                                                   (n_ok, 10, nc))], axis=2)
+    bot = np.broadcast_to(np.hstack([Bc @ Cm, Ac])[None], (n_ok, nc, 10 + nc))
+    M = np.concatenate([top, bot], axis=1)
+    return int(np.sum(np.max(np.linalg.eigvals(M).real, axis=1) < 0.0))
+
+
+def _mc_stats(final_errors, status):
+    ok = status == "ok"
+    out = {}
+    for i, d in enumerate(DOFS):
+        e = final_errors[ok, i]
+        e = e[np.isfinite(e)]
+        if e.size == 0:
+            out[d] = {k: float("nan") for k in ("mean", "std", "p99", "max")}
+            continue
+        out[d] = {"mean": float(np.mean(e)), "std": float(np.std(e)),
+                  "p99": float(np.percentile(np.abs(e), 99)), "max": float(np.max(np.abs(e)))}
+    return out
+
+
+def compare_controllers(p: ArmParameters, controllers=None, n: int = 1000, seed: int = 0, *,
+                        z0: float = 0.15, noise=None, torque_limit: float = TORQUE_LIMIT,
+                        workers: int | None = 1, history_sample: int = 20,
+                        quiet: bool = True) -> ControllerComparison:
+    """Compare the open-loop feedforward (the thesis) with feedback controllers.
+
+    Parameters
+    ----------
+    p : ArmParameters
+        Nominal parameters (Table 5.2).
+    controllers : sequence of str or Controller, optional
+        Default ``("lqr", "lqi", "lqg", "pid", "smc")`` with their default
+        designs (:func:`armctl.make_controller`).
+    n : int, default 1000
+        Monte Carlo patients (the thesis's study; same patients as
+        :func:`armctl.monte_carlo` with the same seed).
+    seed : int, default 0
+        Root seed of the patients.
+    z0 : float, default 0.15
+        Excitation of the nominal response [m].
+    noise : SensorNoise or dict, optional
+        Sensor noise of the noise study; default
+        :data:`armctl.controllers.DEFAULT_SENSOR_NOISE` every 4 ms, seed 0.
+        (The Monte Carlo itself is noise-free, so that its final errors
+        measure the patients' model mismatch.)
+    torque_limit : float, default 60
+        Saturation [N·m] (section 5.5).
+    workers : int, optional, default 1
+        Processes of each Monte Carlo (see :func:`armctl.monte_carlo`).
+    history_sample : int, default 20
+        Patients whose error histories are kept for :meth:`ControllerComparison.plot`.
+    quiet : bool, default True
+        No progress bar.
+
+    Returns
+    -------
+    ControllerComparison
+
+    Examples
+    --------
+    >>> cmp = compare_controllers(ArmParameters.thesis(), ["lqi"], n=4)
+    >>> [r.name for r in cmp.rows], cmp["LQI"].stable
+    (['open loop', 'LQI'], 4)
+    """
+    from .montecarlo import monte_carlo
+    _validate.check_params(p, "p")
+    n = _validate.check_int("n", n, 1)
+    seed = _validate.check_int("seed", seed, 0)
+    z0 = _validate.finite_float("z0", z0, "m")
+    torque_limit = _validate.positive_float("torque_limit", torque_limit, "N·m")
+    names = _DEFAULT if controllers is None else controllers
+    if isinstance(names, (str, Controller)):
+        names = [names]
+    ctrls = []
+    for c in names:
+        if isinstance(c, str):
+            if c.lower() not in CONTROLLERS:
+                raise ValueError(f"controllers: unknown controller {c!r}; expected names of "
+                                 f"{CONTROLLERS} or Controller objects")
+            c = make_controller(p, c, torque_limit=torque_limit)
+        elif not isinstance(c, Controller):
+            raise ValueError(f"controllers must hold names of {CONTROLLERS} or Controller "
+                             f"objects, got {type(c).__name__}")
+        ctrls.append(c)
+    if noise is None:
+        noise = SensorNoise(dict(DEFAULT_SENSOR_NOISE))
+    elif isinstance(noise, dict):
+        noise = SensorNoise(dict(noise))
+    elif not isinstance(noise, SensorNoise):
+        raise ValueError(f"noise must be None, a SensorNoise or a dict, got "
+                         f"{type(noise).__name__}")
+    t = np.linspace(0.0, 1.0, 1001)
+    bz, bd = _input_columns(p)
+    rows = []
+    entries = [(None, _null_controller(p))] + [(c, c) for c in ctrls]
+    for ctrl, sim in entries:
+        ts, os_ = _nominal(p, sim, z0, t)
+        mc = monte_carlo(p, n=n, seed=seed, quiet=quiet, workers=workers, histories=False,
+                         history_sample=history_sample, torque_limit=torque_limit,
+                         controller=ctrl)
+        q_final = mc.final_errors + _final_reference(p)[None]
+        stable = _stable_patients(sim, mc.params, q_final)
+        peak = float(np.nanmax(mc.peak_torque)) if np.any(np.isfinite(mc.peak_torque)) \
+            else float("nan")
+        at_limit = float(np.mean(mc.peak_torque >= torque_limit * (1 - 1e-9)))
+        if ctrl is None:
+            gm = pm = float("nan")
+        else:
+            mg = ctrl.margins()
+            gm, pm = mg["gain_margin"], mg["phase_margin_deg"]
+        tp, tf = _transmissibility_peak(sim.closed_loop_matrix(), bz, bd)
+        rms = 0.0 if ctrl is None else _noise_rms(p, sim, t, noise)
+        hs = mc.history_sample
+        rows.append(ControllerRow(
+            name=sim.name, settling_time=ts, overshoot=os_,
+            final_errors=_mc_stats(mc.final_errors, mc.status), peak_torque=peak,
+            at_limit=at_limit, stable=stable, n=n, gain_margin=gm, phase_margin=pm,
+            transmissibility_peak=tp, transmissibility_peak_hz=tf, noise_rms_torque=rms,
+            errors_sample=None if hs is None else hs.errors))
+    settings = {"n": n, "seed": seed, "z0": z0, "t_final": 1.0, "torque_limit": torque_limit,
+                "noise": noise.to_dict(), "metric_definition": "matlab-r2021a",
+                "monte_carlo_noise": None}
+    return ControllerComparison(rows=tuple(rows), settings=settings, timepts=t)
+
+
+def _final_reference(p):
+    return nonlinear_equilibrium(p)
