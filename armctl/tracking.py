@@ -146,7 +146,11 @@ class TrackingResult:
         unstable arm grow without bound and mean nothing.
     max_pole_real : float
         Largest real part of the simulated arm's poles [1/s]
-        (:func:`arm_poles`); > 0 means unstable.
+        (:func:`arm_poles`); > 0 means unstable (the closed loop's with a
+        controller).
+    controller : str or None
+        Name of the feedback controller in the loop (None: open loop);
+        ``torque`` is then the applied, saturated torque.
     """
 
     timepts: np.ndarray
@@ -161,6 +165,7 @@ class TrackingResult:
     response: object = field(repr=False, default=None)
     status: str = "ok"
     max_pole_real: float = math.nan
+    controller: str | None = None
 
     @property
     def ok(self) -> bool:
@@ -192,7 +197,8 @@ class TrackingResult:
         """Plain-Python dictionary (JSON-serialisable): settings, summary and signals."""
         out = {
             "status": self.status, "max_pole_real": self.max_pole_real,
-            "model": self.model, "design": self.design, "z0": self.z0,
+            "controller": self.controller, "model": self.model, "design": self.design,
+            "z0": self.z0,
             "peak_torque": self.feedforward.peak, "torque_limit": self.feedforward.limit,
             "within_limit": self.feedforward.within_limit,
             "timepts": self.timepts.tolist(), "torque": self.torque.tolist(),
@@ -319,7 +325,9 @@ class TrackingResult:
         flag = ("" if self.ok else
                 f"  ** UNSTABLE: pole at {self.max_pole_real:+.4g} 1/s, errors grow without "
                 "bound **")
-        return (f"Tracking: {self.design} design on the {self.model} arm, z0 = {self.z0:g} m, "
+        loop = "" if self.controller is None else f" + {self.controller} feedback"
+        return (f"Tracking: {self.design} design{loop} on the {self.model} arm, "
+                f"z0 = {self.z0:g} m, "
                 f"t = [{self.timepts[0]:g}, {self.timepts[-1]:g}] s{flag}")
 
     def _rows(self):
@@ -373,7 +381,7 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
           feedforward=None, timepts=None, initial=None, rates=None, knots=thesis.THESIS_KNOTS,
           n_terms=thesis.N_TERMS, torque_limit=thesis.TORQUE_LIMIT, on_limit="flag",
           on_unstable="flag", rtol=1e-8, atol=1e-10, solve_ivp_method="RK45",
-          design=None, limit=None, method=None) -> TrackingResult:
+          design=None, limit=None, method=None, controller=None) -> TrackingResult:
     """Apply the feedforward torque designed for ``p`` to the (patient's) arm.
 
     Parameters
@@ -419,6 +427,14 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
         tolerances the outputs agree to about 1e-10 m / rad; the 0.5 ms
         linear interpolation of the sampled torque contributes about 3e-8 rad
         for the linear design).
+    controller : armctl.Controller or str, optional
+        Close the loop (nonlinear arm only): the feedforward plus this
+        feedback law of :mod:`armctl.controllers` (a name of
+        :data:`armctl.controllers.CONTROLLERS` is designed for ``p``; "none"
+        is the open loop), simulated as :func:`armctl.closed_loop` through
+        ``control.input_output_response``. The references then start at the
+        patient's own z0 equilibrium (``initial`` must be None or "patient")
+        and ``torque`` is the applied, saturated torque.
     solve_ivp_method : str, default "RK45"
         ``scipy.integrate.solve_ivp`` method for the nonlinear arm
         (``method=`` is its deprecated alias). The arm
@@ -475,7 +491,21 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
     check_choice("on_unstable", on_unstable, ("flag", "raise"))
     t, grid, idx = _timegrid(timepts, t_final)
 
+    if isinstance(controller, str) and controller.lower() == "none":
+        controller = None
+    if controller is not None:
+        from .closedloop import check_closed_loop_options
+        controller, _ = check_closed_loop_options(p, controller, None, model)
+        if initial is not None and not (isinstance(initial, str) and initial == "patient"):
+            raise ValueError("initial: with a controller the references start at the "
+                             f"patient's own z0 equilibrium; pass None or 'patient', got "
+                             f"{initial!r}")
+        initial = "patient"
     poles = arm_poles(patient, model)
+    if controller is not None:
+        from .controllers import arm_linearization
+        A_p, B_p, _ = arm_linearization(patient)
+        poles = np.linalg.eigvals(controller.closed_loop_matrix(A_p, B_p))
     max_real = float(np.max(poles.real))
     from .linear import is_unstable
     status = "unstable" if is_unstable(poles) else "ok"
@@ -513,6 +543,28 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
     ff = feedforward_torque(p, refs, grid, design, torque_limit, on_limit)
     U = np.vstack([ff.torque, np.zeros_like(grid), np.zeros_like(grid)])
 
+    if controller is not None:
+        from .closedloop import closed_loop
+        sys = closed_loop(p, controller, patient=patient, z0=z0, feedforward=design,
+                          torque_limit=torque_limit)
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", "Unused output", UserWarning)
+            resp = ct.input_output_response(
+                sys, grid, np.zeros((sys.ninputs, grid.size)), sys.initial_state,
+                solve_ivp_method=solve_ivp_method,
+                solve_ivp_kwargs={"rtol": rtol, "atol": atol})
+        if not getattr(resp, "success", True):
+            raise SimulationError(f"closed-loop simulation failed: {resp.message}")
+        out = np.asarray(resp.outputs)
+        sim, applied = out[:5], out[5]
+        if not np.all(np.isfinite(out)):
+            raise SimulationError("closed-loop response is not finite")
+        ff_out = dataclasses.replace(ff, timepts=t, torque=ff.torque[idx])
+        return TrackingResult(timepts=t, reference=refs.position(t), simulated=sim[:, idx],
+                              torque=applied[idx], model=model, design=design, z0=z0,
+                              feedforward=ff_out, references=refs, response=resp,
+                              status=status, max_pole_real=max_real,
+                              controller=controller.name)
     if model == "linear":
         from .linear import linear_system
         q_eq = equilibrium(patient)

@@ -182,3 +182,18 @@ def test_lqi_monte_carlo_meets_the_done_criterion(p):
     p99_cl = np.percentile(np.abs(cl.errors[:, 4, -1]), 99)
     assert p99_cl * 10 <= p99_ol
     assert np.max(np.abs(cl.torque)) <= 60.0
+
+
+def test_track_with_a_controller_is_the_closed_loop(p, patients):
+    """armctl.track(controller=...) against the batched closed loop of the same patient."""
+    from armctl import track
+    pat, z0 = patients.patients[2], float(patients.z0[2])
+    t = np.linspace(0.0, 0.1, 101)
+    res = track(p, z0=z0, model="nonlinear", patient=pat, timepts=t, controller="lqi",
+                solve_ivp_method="LSODA", rtol=1e-10, atol=1e-12)
+    assert res.controller == "LQI" and res.ok and "LQI feedback" in str(res)
+    b = simulate_closed_loop_batch(p, lqr_controller(p), [pat],
+                                   nonlinear_equilibrium(pat, z0=z0)[None], t)
+    assert np.max(np.abs(res.simulated - b.positions[0])) < 1e-6
+    assert np.max(np.abs(res.reference - b.reference[0])) < 1e-9
+    assert np.max(np.abs(res.torque - b.torque[0])) < 1e-2

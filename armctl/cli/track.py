@@ -8,6 +8,7 @@ import sys
 from .. import thesis
 from .._io import jsonable
 from .._validate import MODELS
+from ..controllers import CONTROLLERS
 from ..model import DOF_UNITS, DOFS
 from ..tracking import UnstableSystemWarning, track
 from . import EXIT_NOT_MET, EXIT_UNSTABLE, add_params_option, load_params
@@ -39,6 +40,9 @@ def register(sub) -> None:
                         default=thesis.TORQUE_LIMIT, metavar="NM",
                         help="torque limit [N·m] (default 60, section 5.5); exceeding it is "
                              f"reported with exit status {EXIT_TORQUE_LIMIT}")
+    parser.add_argument("--controller", choices=CONTROLLERS + ("none",), default="none",
+                        help="feedback controller added to the feedforward (nonlinear arm, "
+                             "default none = the thesis's open loop; LQI is 'lqi')")
     parser.add_argument("--json", action="store_true", help="print a JSON summary")
     parser.add_argument("--plot", metavar="FILE", default=None,
                         help="save the reference-versus-simulated figure (PNG, PDF, SVG)")
@@ -53,6 +57,7 @@ def track_summary(res) -> dict:
                     if res.timepts[0] <= t <= res.timepts[-1]})
     return jsonable({
         "status": res.status, "max_pole_real_per_s": res.max_pole_real,
+        "controller": res.controller,
         "model": res.model, "design": res.design, "z0_m": res.z0,
         "t_final_s": float(res.timepts[-1]),
         "peak_torque_Nm": res.feedforward.peak,
@@ -74,8 +79,13 @@ def run(args) -> int:
     with warnings.catch_warnings():
         # The status is printed with the result; no Python warning on stderr.
         warnings.simplefilter("ignore", UnstableSystemWarning)
+        if args.controller != "none" and args.model != "nonlinear":
+            raise ValueError(f"--controller {args.controller} needs --model nonlinear (the "
+                             "closed loop is simulated on eq. 3.43)")
         res = track(p, z0=args.z0, model=args.model, feedforward=args.feedforward,
-                    t_final=args.t_final, torque_limit=args.torque_limit)
+                    t_final=args.t_final, torque_limit=args.torque_limit,
+                    controller=args.controller,
+                    solve_ivp_method="LSODA" if args.controller != "none" else "RK45")
     if args.json:
         print(json.dumps(track_summary(res), indent=2, allow_nan=False))
     else:

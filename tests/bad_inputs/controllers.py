@@ -87,3 +87,17 @@ CASES += [
     BadCli("cli-controllers-bad-save", ["controllers", "--patients", "2", "--save",
                                         "/nonexistent-dir/x.json"], 1, r"--save"),
 ]
+
+from armctl.tracking import track  # noqa: E402
+
+CASES += [
+    Bad("track-controller-linear-model", lambda: track(P, model="linear", controller="lqr"),
+        ValueError, r"controller= needs model='nonlinear'"),
+    Bad("track-controller-initial", lambda: track(P, model="nonlinear", controller="pid",
+                                                  initial=[0.0] * 5),
+        ValueError, r"initial: with a controller"),
+    BadCli("cli-track-controller-linear", ["track", "--controller", "lqr"], 1,
+           r"--controller lqr needs --model nonlinear"),
+    BadCli("cli-track-controller-unknown", ["track", "--controller", "mpc"], 2,
+           r"--controller"),
+]
