@@ -230,11 +230,11 @@ class Controller:
         """Gain margin [-], phase margin [deg] and their crossover frequencies [rad/s].
 
         ``control.stability_margins`` of :meth:`loop_transfer`, evaluated on
-        its frequency response (20001 log-spaced points, 0.01–1e6 rad/s; the
+        its frequency response (1601 log-spaced points, 0.01–1e6 rad/s; the
         polynomial form of a tenth-order loop overflows). An infinite margin
         (no crossover) is reported as ``inf``.
         """
-        omega = np.geomspace(1e-2, 1e6, 20001)
+        omega = np.geomspace(1e-2, 1e6, 1601)
         L = self.loop_transfer()
         resp = ct.frd(L(1j * omega)[None, None] if L.ninputs == 1 else L(1j * omega), omega)
         gm, pm, _, wpc, wgc, _ = ct.stability_margins(resp, returnall=False)
