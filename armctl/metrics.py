@@ -64,6 +64,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from ._display import html_table
+from ._validate import UNIFORM_RTOL, check_choice, uniform_step
 
 __all__ = ["DEFINITIONS", "STATUSES", "SETTLING_THRESHOLD", "RISE_LIMITS",
            "NotSettledWarning", "StepMetrics", "step_metrics", "system_step_metrics"]
@@ -322,8 +323,7 @@ def _check_settling_threshold(value) -> float:
 
 
 def _check_options(definition, settling_threshold, rise_limits, dt, t):
-    if not isinstance(definition, str) or definition not in DEFINITIONS:
-        raise ValueError(f"definition must be one of {DEFINITIONS}, got {_short(definition)}")
+    check_choice("definition", definition, DEFINITIONS)
     st = _check_settling_threshold(settling_threshold)
     try:
         lo, hi = (float(v) for v in rise_limits)
@@ -346,13 +346,11 @@ def _check_dt(dt, t) -> bool:
     if not isinstance(dt, numbers.Real) or not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be None/0 (continuous), True or a positive sampling "
                          f"period [s], got {_short(dt)}")
-    from ._validate import uniform_step
-
-    step = uniform_step(t)
-    # the data of a system sampled every dt: samples at multiples of dt
+    # the data of a system sampled every dt: samples at multiples of dt (to the
+    # tolerance of the package's one uniform-grid test)
     k = np.round((t - t[0]) / dt)
-    if step is None or not np.allclose(k * dt, t - t[0], rtol=0.0,
-                                       atol=1e-9 * max(abs(t[-1]), dt)):
+    if uniform_step(t) is None or not np.allclose(
+            k * dt, t - t[0], rtol=0.0, atol=UNIFORM_RTOL * max(abs(t[-1]), dt)):
         raise ValueError(f"dt={dt!r} s does not match timepts (samples must lie on "
                          "multiples of dt)")
     return True

@@ -202,6 +202,17 @@ class StepRow:
         """True if this DOF settled within the simulated time."""
         return self.metrics.settled
 
+    def __str__(self) -> str:
+        m = self.metrics
+        return (f"{_DOF_LABELS[self.dof]} at z0 = {100 * self.z0:g} cm: ts {m.settling_time:.4f} "
+                f"[s], OS {m.overshoot:.4f} [%] ({m.status})")
+
+    def _repr_html_(self) -> str:
+        m = self.metrics
+        return html_table(["DOF", "z0 [cm]", "ts [s]", "OS [%]", "status"],
+                          [(_DOF_LABELS[self.dof], 100 * self.z0, m.settling_time, m.overshoot,
+                            m.status)])
+
     def to_dict(self) -> dict:
         """``{"z0", "dof", "unit", <metric fields>, "status", "settled", "risen"}`` (strict JSON).
 

@@ -188,6 +188,16 @@ def test_str_and_dicts():
     assert isinstance(m, StepMetrics) and m.to_dict()["definition"] == "matlab-r2021a"
 
 
+def test_two_samples_no_warning():
+    # issue 10: step_metrics([0, 1], [0, 1]) raised RuntimeWarnings from inside armctl
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        m = step_metrics([0, 1], [0, 1])
+    assert m.rise_time == pytest.approx(0.8) and m.settled and m.overshoot == 0.0
+
+
 def test_html_and_plot():
     import matplotlib
 

@@ -259,6 +259,9 @@ def test_html_and_metrics_html(linear_table):
     assert html.startswith("<table>") and "ts [s]" in html and "hand z1" in html
     assert html.count("<tr>") == 1 + len(linear_table.rows)
     assert "<table>" in linear_table.get(0.15, "z1")._repr_html_()
+    row = linear_table.rows[0]
+    assert "hand z1 at z0 = 5 cm" in str(row) and "[s]" in str(row)
+    assert row._repr_html_().count("<tr>") == 2
 
 
 def test_with_definition_reuses_responses(linear_table):
