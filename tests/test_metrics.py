@@ -333,6 +333,13 @@ def test_discrete_mimo_matches_matlab():
     assert m.overshoot == pytest.approx(100 * (m.peak + m.steady_state_value)
                                         / -m.steady_state_value, rel=1e-12)
     assert round(m.overshoot, 3) == 132.017
+    # (*) MATLAB's RiseTime 0.4 of [1][1] is the rise measured from the initial
+    # value y(0) = -0.37 (its D term): with yinit = y(0) it is reproduced exactly
+    # (MATLAB's SettlingMin -0.1034 of that channel is not, by any definition here)
+    resp = ct.step_response(sys, 4.6)
+    y = resp.outputs[1, 1]
+    from_y0 = step_metrics(resp.time, y, yfinal=ct.dcgain(sys)[1, 1], yinit=y[0], dt=sys.dt)
+    assert from_y0.rise_time == pytest.approx(0.4, abs=1e-9)
 
 
 def test_discrete_from_response_data():
