@@ -67,7 +67,8 @@ from ._display import html_table
 from ._validate import UNIFORM_RTOL, check_choice, uniform_step
 
 __all__ = ["DEFINITIONS", "STATUSES", "SETTLING_THRESHOLD", "RISE_LIMITS",
-           "NotSettledWarning", "StepMetrics", "step_metrics", "system_step_metrics"]
+           "NotSettledWarning", "StepMetrics", "step_metrics", "system_step_metrics",
+           "settling_overshoot"]
 
 #: The supported metric definitions (see the module docstring).
 DEFINITIONS: tuple[str, ...] = ("matlab-r2021a", "matlab", "python-control")
@@ -467,17 +468,56 @@ def _settling_overshoot(t, Y, yf, y0, st, definition):
     return _settling_overshoot_error(t, Y - yf[:, None], yf - y0, st, definition)
 
 
-def _settling_overshoot_error(t, r, d, st, definition):
-    """:func:`_settling_overshoot` from the error ``r = y − yfinal`` and ``d = yfinal − yinit``.
+def settling_overshoot(timepts, error, step, settling_threshold=SETTLING_THRESHOLD,
+                       definition="matlab-r2021a"):
+    """Settling times and overshoots of many responses at once, from their errors (fast path).
 
-    The optimizer's fast path (continuous data, no checks). Its contract is
-    kept as it was: settling time NaN (not ``inf``) where the error is still
-    outside the band at the last sample.
+    The two metrics of :func:`step_metrics` that the design optimizer needs,
+    for continuous-time data, without input checks (the caller guarantees
+    the shapes and finite values).
+
+    Parameters
+    ----------
+    timepts : numpy.ndarray, shape (n,)
+        Strictly increasing times [s].
+    error : numpy.ndarray, shape (m, n)
+        ``y − yfinal`` of each response (signal units).
+    step : numpy.ndarray, shape (m,)
+        ``yfinal − yinit`` of each response (signal units).
+    settling_threshold : float, default 0.02
+        Width of the settling band (fraction).
+    definition : {"matlab-r2021a", "matlab"}
+        As :func:`step_metrics`.
+
+    Returns
+    -------
+    settling_time : numpy.ndarray, shape (m,)
+        [s]; ``inf`` where the error is still outside the band at the last
+        sample (not settled).
+    overshoot : numpy.ndarray, shape (m,)
+        [%].
+
+    Examples
+    --------
+    >>> t = np.linspace(0.0, 1.0, 1001)
+    >>> ts, os_ = settling_overshoot(t, -np.exp(-t / 0.1)[None, :], np.ones(1))
+    >>> round(float(ts[0]), 4), float(os_[0])   # 0.1·ln 50 = 0.3912
+    (0.3912, 0.0)
     """
-    settling = _settling(t, r, _band(r, d, st, definition))
-    over, _ = _refined_max(t, np.sign(d)[:, None] * r)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        os_pct = np.where(over > 0.0, 100.0 * over / np.abs(d), 0.0)
+    settling = _settling(timepts, error, _band(error, step, settling_threshold, definition))
+    over, _ = _refined_max(timepts, np.sign(step)[:, None] * error)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        os_pct = np.where(over > 0.0, 100.0 * over / np.abs(step), 0.0)
+    return settling, os_pct
+
+
+def _settling_overshoot_error(t, r, d, st, definition):
+    """:func:`settling_overshoot` with NaN (not ``inf``) where not settled.
+
+    Kept with its old contract for :mod:`armctl.optimize` until it uses the
+    public function.
+    """
+    settling, os_pct = settling_overshoot(t, r, d, st, definition)
     return np.where(np.isinf(settling), np.nan, settling), os_pct
 
 

@@ -12,6 +12,7 @@ from armctl.metrics import (
     DEFINITIONS,
     NotSettledWarning,
     StepMetrics,
+    settling_overshoot,
     step_metrics,
     system_step_metrics,
 )
@@ -452,3 +453,17 @@ def test_fuzz_step_metrics(data):
     if m.settled:
         assert t[0] <= m.settling_time <= t[-1]
     json.dumps(m.to_dict(), allow_nan=False)
+
+
+def test_batch_settling_overshoot_matches_step_metrics():
+    # the optimizer's fast path gives what step_metrics gives, row by row
+    t = np.linspace(0, 20, 801)
+    Y = np.vstack([second_order(t, z) for z in (0.2, 0.5, 0.9)] + [np.sin(3 * t) + 1])
+    yf = np.ones(4)
+    for definition in MATLAB_DEFS:
+        ts, os_ = settling_overshoot(t, Y - yf[:, None], yf, 0.02, definition)
+        with pytest.warns(NotSettledWarning):
+            ms = step_metrics(t, Y, yfinal=yf, definition=definition)
+        assert list(ts) == [m.settling_time for m in ms]
+        assert list(os_) == [m.overshoot for m in ms]
+        assert ts[-1] == math.inf
