@@ -280,8 +280,9 @@ class StepTable:
     def with_definition(self, definition) -> StepTable:
         """The same responses measured with another step-metric definition."""
         check_choice("definition", definition, DEFINITIONS)
+        steady = np.asarray(self.steady_state) if len(self.steady_state) else None
         return _tabulate(self.responses, definition, self.model, self.settling_threshold,
-                         np.asarray(self.steady_state), self.max_pole_real_part)
+                         steady, self.max_pole_real_part)
 
     def get(self, z0, dof) -> StepMetrics:
         """Metrics of ``dof`` at excitation ``z0`` [m]."""
@@ -410,8 +411,9 @@ def _tabulate(responses, definition, model, settling_threshold, steady_state, ma
             if unstable:
                 ms = tuple(m.with_status("unstable") for m in ms)
             rows.extend(StepRow(z, dof, m) for dof, m in zip(DOFS, ms, strict=True))
-    table = StepTable(tuple(rows), definition, model, responses, settling_threshold,
-                      tuple(float(v) for v in steady_state), max_re)
+    steady = () if steady_state is None else tuple(float(v) for v in steady_state)
+    table = StepTable(tuple(rows), definition, model, responses, settling_threshold, steady,
+                      max_re)
     flags = table.flags()
     if flags:
         from .tracking import UnstableSystemWarning
