@@ -38,6 +38,22 @@ from .optimize import (
     random_start,
 )
 
+# -- requirements as objects, their checks and the Monte Carlo yield -----------
+from .requirements import (
+    THESIS_MC_REQUIREMENTS,
+    THESIS_REQUIREMENTS,
+    FinalError,
+    Overshoot,
+    PassRate,
+    PeakTorque,
+    RequirementCheck,
+    RequirementSet,
+    SettlingTime,
+    check,
+    pass_rate,
+)
+from . import testing
+
 # -- frequency response, modes, linear versus nonlinear, the report -------------
 from .frequency import ModalTable, Mode, Transmissibility, modal_table, transmissibility
 from .compare import ModelComparison, compare_models
@@ -74,6 +90,10 @@ __all__ = [
     "StepMetrics", "step_metrics", "StepRow", "StepTable", "free_response", "step_table",
     "OptimizationHistory", "OptimizationResult", "design_bounds", "evaluate_design",
     "optimize_parameters", "random_start",
+    # requirements
+    "SettlingTime", "Overshoot", "PeakTorque", "FinalError", "RequirementSet",
+    "RequirementCheck", "PassRate", "THESIS_REQUIREMENTS", "THESIS_MC_REQUIREMENTS", "check",
+    "pass_rate", "testing",
     # frequency response
     "transmissibility", "Transmissibility", "modal_table", "ModalTable", "Mode",
     # linear versus nonlinear

@@ -27,11 +27,14 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.optimize
 
+from ._display import html_table
+from ._io import jsonable
 from .metrics import _settling_overshoot_error
 from .model import (
     DOFS,
@@ -42,13 +45,20 @@ from .model import (
     stiffness_matrix,
 )
 from .params import DESIGN_PARAMETERS, PARAMETER_UNITS, ArmParameters
+from .requirements import Overshoot, RequirementSet, SettlingTime, as_requirement_set
 from .steps import modal_free_response
 
 __all__ = [
-    "DEFAULT_BOUNDS",
+    "DEFAULT_DESIGN_BOUNDS",
     "DEFAULT_TARGETS",
+    "DEFAULT_TIMEPTS",
+    "UNSTABLE_OVERSHOOT",
+    "UNSTABLE_SETTLING_TIME",
+    "BatchStepMetrics",
+    "DesignProblem",
     "OptimizationHistory",
     "OptimizationResult",
+    "batch_step_metrics",
     "design_bounds",
     "evaluate_design",
     "optimize_parameters",
@@ -112,8 +122,19 @@ def design_bounds(reference: ArmParameters | None = None) -> dict[str, tuple[flo
     return out
 
 
-#: :func:`design_bounds` of Table 5.2.
-DEFAULT_BOUNDS: dict[str, tuple[float, float]] = design_bounds()
+#: :func:`design_bounds` of Table 5.2: ``{name: (lower, upper)}`` of the fifteen design
+#: parameters [SI units] (not to be confused with the divergence limits of the batched
+#: integrators).
+DEFAULT_DESIGN_BOUNDS: dict[str, tuple[float, float]] = design_bounds()
+
+
+def __getattr__(name):
+    # deprecated alias, kept for one release (issue 9 item 5: one name per concept)
+    if name == "DEFAULT_BOUNDS":
+        warnings.warn("armctl.optimize.DEFAULT_BOUNDS is deprecated; use DEFAULT_DESIGN_BOUNDS",
+                      DeprecationWarning, stacklevel=2)
+        return DEFAULT_DESIGN_BOUNDS
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def random_start(seed=None, spread=0.3, base: ArmParameters | None = None) -> ArmParameters:
@@ -134,9 +155,20 @@ def random_start(seed=None, spread=0.3, base: ArmParameters | None = None) -> Ar
     >>> bool(0.7 <= p.k1 / ArmParameters.thesis().k1 <= 1.3)
     True
     """
+    if not (isinstance(seed, np.random.Generator) or seed is None
+            or (isinstance(seed, int | np.integer) and not isinstance(seed, bool)
+                and seed >= 0)):
+        raise ValueError(f"seed must be None, a non-negative integer or a "
+                         f"numpy.random.Generator, got {seed!r}")
+    try:
+        spread = float(spread)
+    except (TypeError, ValueError):
+        raise ValueError(f"spread must be a number in [0, 1), got {spread!r}") from None
     if not (0.0 <= spread < 1.0):
         raise ValueError(f"spread must be in [0, 1), got {spread!r}")
     base = ArmParameters.thesis() if base is None else base
+    if not isinstance(base, ArmParameters):
+        raise TypeError(f"base must be ArmParameters, got {type(base).__name__}")
     rng = np.random.default_rng(seed)
     factors = rng.uniform(1.0 - spread, 1.0 + spread, size=len(DESIGN_PARAMETERS))
     return ArmParameters.from_design_vector(base.design_vector() * factors, base=base)
@@ -154,60 +186,71 @@ class _AffineArm:
     def __init__(self, base: ArmParameters):
         self.base = base
         x0 = base.design_vector()
-
-        def flat(p):
-            # layout: M (5x5), -[K C] (5x10), -[F(0) b_z0] (5x2), all row-major
-            KC = np.hstack([stiffness_matrix(p), damping_matrix(p)])
-            FB = np.column_stack([load_vector(p), input_matrix(p)[:, 1]])
-            return np.concatenate([mass_matrix(p).ravel(), -KC.ravel(), -FB.ravel()])
-
-        ref = flat(base)
+        ref = _flat_matrices(base)
         slope = np.empty((x0.size, ref.size))
         for j in range(x0.size):
             x = x0.copy()
             x[j] *= 2.0
-            slope[j] = (flat(ArmParameters.from_design_vector(x, base=base)) - ref) / x0[j]
+            slope[j] = (_flat_matrices(ArmParameters.from_design_vector(x, base=base)) - ref) \
+                / x0[j]
         self.slope = slope
         self.const = ref - x0 @ slope
 
-    def assemble_fast(self, X):
+    def __call__(self, X):
         """``(M, −[K C], −[F(0) b_z0])`` of shapes (nb, 5, 5), (nb, 5, 10), (nb, 5, 2)."""
-        flat = self.const + X @ self.slope
-        lead = X.shape[:-1]
-        return (flat[..., 0:25].reshape(lead + (5, 5)), flat[..., 25:75].reshape(lead + (5, 10)),
-                flat[..., 75:85].reshape(lead + (5, 2)))
+        return _unflatten(self.const + X @ self.slope)
 
-    def assemble(self, X):
-        """(M, C, K, F0, bz) for a batch of design vectors ``X`` (nb, 15)."""
-        M, NKC, NFB = self.assemble_fast(X)
-        return [M, -NKC[..., 5:], -NKC[..., :5], -NFB[..., 0], -NFB[..., 1]]
+
+def _flat_matrices(p):
+    # layout: M (5x5), -[K C] (5x10), -[F(0) b_z0] (5x2), all row-major
+    KC = np.hstack([stiffness_matrix(p), damping_matrix(p)])
+    FB = np.column_stack([load_vector(p), input_matrix(p)[:, 1]])
+    return np.concatenate([mass_matrix(p).ravel(), -KC.ravel(), -FB.ravel()])
+
+
+def _unflatten(flat):
+    lead = flat.shape[:-1]
+    return (flat[..., 0:25].reshape(lead + (5, 5)), flat[..., 25:75].reshape(lead + (5, 10)),
+            flat[..., 75:85].reshape(lead + (5, 2)))
 
 
 _TOP = np.hstack([np.zeros((5, 5)), np.eye(5)])
 
-#: Settling time [s] assigned to diverging or undamped designs.
-_UNSTABLE_TS = 100.0
+#: Settling time [s] given to a design whose linear response diverges or does
+#: not decay (largest eigenvalue real part ≥ 0): a finite stand-in for "never
+#: settles", 1000 times the 0.1 s requirement, so that the optimizer sees a
+#: large, finite constraint violation. :func:`batch_step_metrics` flags such
+#: designs as unstable.
+UNSTABLE_SETTLING_TIME = 100.0
+#: Overshoot [%] given to a diverging design (and to non-finite overshoots):
+#: the finite stand-in for an unbounded overshoot, about 67 times the 15 %
+#: requirement (the scaled, log₂-transformed overshoot constraint is then
+#: 1 − log₂(1 + 1000/15) ≈ −5.1, a violation the QP can act on without the
+#: overflow an infinite value would cause).
+UNSTABLE_OVERSHOOT = 1e3
+
+#: Default optimizer time grid: uniform 0.5 ms steps on [0, 0.3] s.
+DEFAULT_TIMEPTS = np.linspace(0.0, 0.3, 601)
 
 
-class _Evaluator:
-    """Settling times and overshoots of a batch of designs (linear model)."""
+class _LinearSteps:
+    """Settling times and overshoots of the Table 5.3 free response for batches of matrices.
 
-    def __init__(self, base, z0s, timepts, definition, settling_threshold):
-        self.arm = _AffineArm(base)
+    ``__call__(M, NKC, NFB)`` (the layout of :class:`_AffineArm`) returns
+    ``ts, os, unstable, settled``: (nb, n_z0, 5) [s], (nb, n_z0, 5) [%],
+    (nb,) and (nb, n_z0, 5) booleans.
+    """
+
+    def __init__(self, z0s, timepts, definition, settling_threshold):
         self.z0s = np.asarray(z0s, dtype=float)
         self.t = np.asarray(timepts, dtype=float)
         self.definition = definition
-        self.st = settling_threshold
-        self.count = 0
+        self.st = float(settling_threshold)
         d = np.diff(self.t)
         self.dt = d[0] if np.allclose(d, d[0], rtol=1e-9, atol=0) else None
 
-    def __call__(self, X):
-        """``(ts, OS)`` arrays of shape (nb, n_z0, 5) [s], [%] for designs ``X`` (nb, 15)."""
-        X = np.atleast_2d(X)
-        nb = X.shape[0]
-        self.count += nb
-        M, NKC, NFB = self.arm.assemble_fast(X)
+    def __call__(self, M, NKC, NFB):
+        nb = M.shape[0]
         A = np.empty((nb, 10, 10))
         A[:, :5, :] = _TOP
         A[:, 5:, :] = np.linalg.solve(M, NKC)                   # [−M⁻¹K, −M⁻¹C]
@@ -218,6 +261,7 @@ class _Evaluator:
         x0[:, :5] = dq
         with np.errstate(all="ignore"):
             G, w = modal_free_response(A, x0, self.t, return_eigenvalues=True, dt=self.dt)
+        unstable = ~(np.max(w.real, axis=-1) < 0.0)
         nz = self.z0s.size
         # error about the exact final value (eq. 3.52): y − yfinal = z0 · G
         if nz == 1:
@@ -226,11 +270,11 @@ class _Evaluator:
             R = self.z0s[None, :, None, None] * G[:, None, :, :]
         R = R.reshape(nb * nz * 5, self.t.size)
         yf = np.repeat(qf[:, None, :], nz, axis=1).reshape(-1) if nz > 1 else qf.reshape(-1)
-        bad = ~np.isfinite(R).all(axis=1)
+        bad = ~np.isfinite(R).all(axis=1) | np.repeat(unstable, nz * 5)
         if bad.any():
             R[bad] = 0.0
         ts, os_ = _settling_overshoot_error(self.t, R, yf, self.st, self.definition)
-        late = np.isnan(ts)
+        late = np.isnan(ts) & ~bad
         if late.any():
             # not settled within the window: extrapolate with the slowest mode's
             # decay rate sigma, ts = t_end + ln(|e(t_end)| / tol) / sigma, which is
@@ -244,10 +288,394 @@ class _Evaluator:
             with np.errstate(all="ignore"):
                 extra = np.log(np.abs(r[:, -1]) / tol) / sigma
             ts[late] = np.where((sigma > 0) & np.isfinite(extra),
-                                self.t[-1] + np.maximum(extra, 0.0), _UNSTABLE_TS)
-        ts = np.where(bad, _UNSTABLE_TS, ts)
-        os_ = np.where(np.isfinite(os_) & ~bad, os_, 1e3)
-        return ts.reshape(nb, nz, 5), os_.reshape(nb, nz, 5)
+                                self.t[-1] + np.maximum(extra, 0.0), UNSTABLE_SETTLING_TIME)
+        ts = np.where(bad, UNSTABLE_SETTLING_TIME, ts)
+        os_ = np.where(np.isfinite(os_) & ~bad, os_, UNSTABLE_OVERSHOOT)
+        settled = ~(late | bad)
+        return (ts.reshape(nb, nz, 5), os_.reshape(nb, nz, 5), unstable,
+                settled.reshape(nb, nz, 5))
+
+
+@dataclass(frozen=True)
+class BatchStepMetrics:
+    """Settling time and overshoot of the Table 5.3 scenario for a batch of arms.
+
+    Attributes
+    ----------
+    settling_time : numpy.ndarray, shape (n, n_z0, 5)
+        Settling time of each DOF [s]; ``inf`` for an unstable arm; past the
+        grid's end, the extrapolation described in :func:`batch_step_metrics`.
+    overshoot : numpy.ndarray, shape (n, n_z0, 5)
+        Overshoot of each DOF [%] (``inf`` for an unstable arm).
+    unstable : numpy.ndarray of bool, shape (n,)
+        The linear model has an eigenvalue with real part ≥ 0.
+    settled : numpy.ndarray of bool, shape (n, n_z0, 5)
+        The response settled within the grid.
+    z0 : tuple of float
+        Excitations [m].
+    """
+
+    settling_time: np.ndarray
+    overshoot: np.ndarray
+    unstable: np.ndarray
+    settled: np.ndarray
+    z0: tuple
+
+
+def _check_z0s(z0):
+    try:
+        z0s = tuple(float(z) for z in np.atleast_1d(np.asarray(z0, dtype=float)))
+    except (TypeError, ValueError):
+        raise ValueError(f"z0 must be a number or a sequence of numbers [m], got {z0!r}") \
+            from None
+    if not z0s or not all(np.isfinite(z) and z != 0.0 for z in z0s):
+        raise ValueError(f"z0 must be finite and non-zero [m], got {z0!r}")
+    return z0s
+
+
+def _check_timepts(timepts, after=0.0):
+    t = DEFAULT_TIMEPTS if timepts is None else np.asarray(timepts, dtype=float)
+    if t.ndim != 1 or t.size < 3 or t[0] != 0.0 or not np.all(np.diff(t) > 0):
+        raise ValueError("timepts must be an increasing 1-D grid starting at 0 [s]")
+    if t[-1] <= after:
+        raise ValueError(f"timepts must extend beyond the settling-time requirement "
+                         f"{after} s, got a grid ending at {t[-1]} s")
+    return t
+
+
+def _check_definition(definition):
+    if definition not in ("matlab-r2021a", "matlab"):
+        raise ValueError("definition must be 'matlab-r2021a' or 'matlab' (the "
+                         "python-control definition takes crossings at samples and is "
+                         f"not continuous), got {definition!r}")
+    return definition
+
+
+def batch_step_metrics(params, z0=0.15, timepts=None, definition="matlab-r2021a",
+                       settling_threshold=0.02, chunk_size=2048) -> BatchStepMetrics:
+    """Settling time and overshoot of every DOF for many arms at once (linear model).
+
+    The optimizer's evaluation (exact modal solution of eq. 3.50's free
+    response, the Table 5.3 scenario) for any sequence of arms, e.g. Monte
+    Carlo patients or the samples of a sensitivity analysis.
+
+    Parameters
+    ----------
+    params : sequence of ArmParameters
+        The arms (any L, Lg, J).
+    z0 : float or sequence of float, default 0.15
+        Excitation(s) removed at t = 0 [m].
+    timepts : array_like, optional
+        Uniform grid [s] starting at 0 (default :data:`DEFAULT_TIMEPTS`,
+        0.5 ms on [0, 0.3] s); ``yfinal`` is the exact equilibrium (eq. 3.52).
+    definition : {"matlab-r2021a", "matlab"}
+        Step-metric definition (:func:`armctl.step_metrics`).
+    settling_threshold : float, default 0.02
+        Settling band (fraction, MATLAB ``stepinfo``'s default 2 %).
+    chunk_size : int, default 2048
+        Arms per vectorised block (memory ~ chunk_size · n_z0 · 5 · n_t).
+
+    Returns
+    -------
+    BatchStepMetrics
+
+    Notes
+    -----
+    A response still outside the band at the end of the grid gets the
+    extrapolation ``ts = t_end + ln(|e(t_end)| / band) / σ`` (σ the decay
+    rate of the slowest mode) and ``settled = False``; an unstable arm gets
+    ``inf`` for both metrics and ``unstable = True``. Within the grid the
+    numbers agree with :func:`armctl.step_table` (1 s, 0.1 ms, yfinal = last
+    sample) to about 0.2 %.
+
+    Examples
+    --------
+    >>> b = batch_step_metrics([ArmParameters.thesis()], z0=0.15)
+    >>> round(float(b.settling_time[0, 0, 0]), 4), bool(b.unstable[0])
+    (0.0338, False)
+    """
+    params = list(params)
+    for i, p in enumerate(params):
+        if not isinstance(p, ArmParameters):
+            raise TypeError(f"params[{i}] must be ArmParameters, got {type(p).__name__}")
+    z0s = _check_z0s(z0)
+    t = _check_timepts(timepts)
+    _check_definition(definition)
+    if not (np.isfinite(settling_threshold) and 0 < settling_threshold < 1):
+        raise ValueError(f"settling_threshold must be in (0, 1), got {settling_threshold!r}")
+    steps = _LinearSteps(z0s, t, definition, settling_threshold)
+    n = len(params)
+    ts = np.empty((n, len(z0s), 5))
+    os_ = np.empty_like(ts)
+    unstable = np.zeros(n, dtype=bool)
+    settled = np.zeros(ts.shape, dtype=bool)
+    for a in range(0, n, int(chunk_size)):
+        block = params[a:a + int(chunk_size)]
+        flat = np.array([_flat_matrices(p) for p in block])
+        r = steps(*_unflatten(flat))
+        sl = slice(a, a + len(block))
+        ts[sl], os_[sl], unstable[sl], settled[sl] = r
+    ts[unstable] = np.inf
+    os_[unstable] = np.inf
+    return BatchStepMetrics(ts, os_, unstable, settled, z0s)
+
+
+def _robust_spec(robust):
+    """``robust`` as ``{"n", "dispersion", "seed"}`` (None stays None)."""
+    if robust is None or robust is False:
+        return None
+    spec = {"n": 20, "dispersion": 0.06, "seed": 0}
+    if isinstance(robust, dict):
+        unknown = sorted(set(robust) - set(spec))
+        if unknown:
+            raise ValueError(f"robust: unknown key(s) {unknown}; known: {sorted(spec)}")
+        spec.update(robust)
+    elif isinstance(robust, int | np.integer) and not isinstance(robust, bool):
+        spec["n"] = int(robust)
+    else:
+        raise ValueError(f"robust must be None, a number of patients or a dict "
+                         f"{{'n', 'dispersion', 'seed'}}, got {robust!r}")
+    if not (isinstance(spec["n"], int | np.integer) and spec["n"] >= 1):
+        raise ValueError(f"robust['n'] must be a positive integer, got {spec['n']!r}")
+    d = spec["dispersion"]
+    if not (isinstance(d, int | float) and 0.0 < d < 1.0):
+        raise ValueError(f"robust['dispersion'] must be in (0, 1), got {d!r}")
+    if not (isinstance(spec["seed"], int | np.integer) and spec["seed"] >= 0):
+        raise ValueError(f"robust['seed'] must be a non-negative integer, got {spec['seed']!r}")
+    return {"n": int(spec["n"]), "dispersion": float(d), "seed": int(spec["seed"])}
+
+
+def _step_constraints(reqs: RequirementSet, z0):
+    """Bounds (n_z0, 5) of settling time [s] and overshoot [%] from the step requirements.
+
+    Returns ``z0s, ts_max, os_max, definition, threshold, others``; an entry
+    without a requirement is ``inf``; ``others`` are the requirements the
+    optimizer does not impose (checked on the result).
+    """
+    steps = [r for r in reqs if isinstance(r, SettlingTime | Overshoot)
+             and getattr(r, "scenario", "step") == "step"]
+    others = tuple(r for r in reqs if r not in steps)
+    if not steps:
+        raise ValueError("requirements: the optimizer needs at least one SettlingTime or "
+                         "Overshoot requirement of the step scenario")
+    definitions = {r.definition for r in steps}
+    if len(definitions) > 1:
+        raise ValueError(f"requirements: the step requirements use different definitions "
+                         f"{sorted(definitions)}; the optimizer needs one")
+    definition = _check_definition(definitions.pop())
+    thresholds = {r.threshold for r in steps if isinstance(r, SettlingTime)}
+    if len(thresholds) > 1:
+        raise ValueError(f"requirements: settling thresholds differ {sorted(thresholds)}")
+    threshold = thresholds.pop() if thresholds else 0.02
+    default_z0 = _check_z0s(z0)
+    z0s = sorted({z for r in steps for z in (r.z0 if r.z0 is not None else default_z0)})
+    ts_max = np.full((len(z0s), 5), np.inf)
+    os_max = np.full((len(z0s), 5), np.inf)
+    for r in steps:
+        target = ts_max if isinstance(r, SettlingTime) else os_max
+        for z in (r.z0 if r.z0 is not None else default_z0):
+            k = z0s.index(z)
+            for dof in r.dofs:
+                i = DOFS.index(dof)
+                target[k, i] = min(target[k, i], r.max)
+    return tuple(z0s), ts_max, os_max, definition, threshold, others
+
+
+class DesignProblem:
+    """Objective and constraints of eqs. (3.53)/(3.54) in log-scaled design variables.
+
+    The optimizer's view of the design problem, one object: the batched
+    evaluation of a design and its forward-difference neighbours, the scaled
+    objective and constraints with their gradients (cached per point, so
+    SciPy's separate calls for value, gradient, constraints and their
+    Jacobian cost one batched evaluation), and the squared violation of the
+    feasibility phase.
+
+    Parameters
+    ----------
+    start : ArmParameters
+        Starting design and reference of the variables ``u = ln(x / x_start)``.
+    requirements : RequirementSet
+        Step-scenario :class:`~armctl.requirements.SettlingTime` and
+        :class:`~armctl.requirements.Overshoot` requirements become the
+        constraints; the others are checked on the result only.
+    z0 : float or sequence of float, default 0.15
+        Excitation(s) [m] of requirements that do not name their own.
+    targets : dict, optional
+        ``ts_des`` [s] and ``OS_des`` [%] of eq. (3.53).
+    timepts : array_like, optional
+        Evaluation grid (default :data:`DEFAULT_TIMEPTS`).
+    fd_step : float, default 1e-6
+        Forward-difference step in ``u``.
+    upper : array_like, optional
+        Upper bounds of ``u`` (a step that would cross one goes backwards).
+    robust : dict, optional
+        ``{"n", "dispersion", "seed"}``: also impose the constraints on ``n``
+        seeded patients whose parameters (the fifteen, L, Lg and J) are the
+        design's times U[1 − d, 1 + d] factors (:func:`armctl.patients.patient_factors`).
+
+    Examples
+    --------
+    >>> from armctl.requirements import THESIS_REQUIREMENTS
+    >>> prob = DesignProblem(ArmParameters.thesis(), THESIS_REQUIREMENTS)
+    >>> f, g = prob.scores(*prob.metrics(prob.x_start[None, :])[:2])
+    >>> bool(g.min() < 0)   # Table 5.2 violates y1's overshoot requirement
+    True
+    """
+
+    def __init__(self, start, requirements, z0=0.15, targets=None, timepts=None,
+                 fd_step=1e-6, upper=None, robust=None):
+        if not isinstance(start, ArmParameters):
+            raise TypeError(f"start must be ArmParameters, got {type(start).__name__}")
+        reqs = as_requirement_set(requirements)
+        (self.z0s, self.ts_max, self.os_max, self.definition, self.threshold,
+         self.unconstrained) = _step_constraints(reqs, z0)
+        self.requirements = reqs
+        tg = dict(DEFAULT_TARGETS)
+        if targets is not None:
+            unknown = sorted(set(targets) - set(tg))
+            if unknown:
+                raise ValueError(f"targets: unknown key(s) {unknown}; known: {sorted(tg)}")
+            tg.update({k: float(v) for k, v in targets.items()})
+        self.targets = tg
+        finite_ts = self.ts_max[np.isfinite(self.ts_max)]
+        self.t = _check_timepts(timepts, after=float(finite_ts.max()) if finite_ts.size else 0.0)
+        if not (np.isfinite(fd_step) and fd_step > 0):
+            raise ValueError(f"fd_step must be finite and > 0, got {fd_step!r}")
+        self.fd_step = float(fd_step)
+        self.start = start
+        self.x_start = start.design_vector()
+        self.upper = np.full(self.x_start.size, np.inf) if upper is None else np.asarray(upper)
+        # objective scales: each term divided by its requirement (the default one where a
+        # DOF has none), so seconds and percent become fractions of their limits
+        self._ts_scale = np.where(np.isfinite(self.ts_max), self.ts_max,
+                                  finite_ts.max() if finite_ts.size else 0.1)
+        finite_os = self.os_max[np.isfinite(self.os_max)]
+        self._os_scale = np.where(np.isfinite(self.os_max), self.os_max,
+                                  finite_os.max() if finite_os.size else 15.0)
+        self._ts_on = np.isfinite(self.ts_max)
+        self._os_on = np.isfinite(self.os_max)
+        self.n_terms = len(self.z0s) * len(DOFS)
+        self.steps = _LinearSteps(self.z0s, self.t, self.definition, self.threshold)
+        self.robust = _robust_spec(robust)
+        self._arms = [(_AffineArm(start), np.ones(15))]
+        if self.robust is not None:
+            from .patients import patient_factors
+            f, _ = patient_factors(self.robust["seed"], np.arange(self.robust["n"]),
+                                   self.robust["dispersion"])
+            for row in f:
+                base = start.replace(L=start.L * row[15], Lg=start.Lg * row[16],
+                                     J=start.J * row[17])
+                self._arms.append((_AffineArm(base), row[:15]))
+        self.count = 0
+        self._cache: dict = {}
+
+    @property
+    def n_scenarios(self) -> int:
+        """Arms the constraints are imposed on: the nominal one plus the robust patients."""
+        return len(self._arms)
+
+    def matrices(self, X):
+        """``(M, C, K, F0, b_z0)`` of eq. (3.50) for design vectors ``X`` (nb, 15), nominal arm.
+
+        Shapes (nb, 5, 5) ×3, (nb, 5), (nb, 5): mass, damping, stiffness
+        matrices, the load at z0 = 0 and the z0 column of the input matrix.
+        """
+        M, NKC, NFB = self._arms[0][0](np.atleast_2d(X))
+        return M, -NKC[..., 5:], -NKC[..., :5], -NFB[..., 0], -NFB[..., 1]
+
+    def metrics(self, X):
+        """``(ts, OS, unstable)`` for design vectors ``X`` (nb, 15).
+
+        ``ts`` [s] and ``OS`` [%] have shape (nb, n_scenarios, n_z0, 5)
+        (scenario 0 is the nominal arm), ``unstable`` (nb, n_scenarios).
+        """
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        nb = X.shape[0]
+        self.count += nb
+        flat = np.concatenate([arm.const + (X * f) @ arm.slope for arm, f in self._arms])
+        ts, os_, unstable, _ = self.steps(*_unflatten(flat))
+        S = self.n_scenarios
+        shape = (S, nb) + ts.shape[1:]
+        return (np.swapaxes(ts.reshape(shape), 0, 1), np.swapaxes(os_.reshape(shape), 0, 1),
+                unstable.reshape(S, nb).T)
+
+    def scores(self, ts, os_):
+        """Scaled objective and constraints from metric arrays (..., n_scenarios, n_z0, 5).
+
+        Objective ``f = (1/N) Σ ((OS_i − OS_des)/OS_max)² + ((ts_i − ts_des)/ts_max)²``
+        on the nominal arm; constraints ``1 − ts_i/ts_max ≥ 0`` and
+        ``1 − log₂(1 + OS_i/OS_max) ≥ 0`` on every arm, settling entries first.
+        """
+        ets = (ts[..., 0, :, :] - self.targets["settling_time"]) / self._ts_scale
+        eos = (os_[..., 0, :, :] - self.targets["overshoot"]) / self._os_scale
+        axes = (-2, -1)
+        f = (np.sum(ets**2, axis=axes) + np.sum(eos**2, axis=axes)) / self.n_terms
+        # overshoot: a monotone transform with the same feasible set that keeps
+        # the huge overshoots of a near-zero yfinal (y1) from swamping the QP
+        g_ts = (1.0 - ts / self.ts_max)[..., self._ts_on]
+        g_os = (1.0 - np.log2(1.0 + np.maximum(os_, 0.0) / self.os_max))[..., self._os_on]
+        lead = ts.shape[:-3]
+        g = np.concatenate([g_ts.reshape(lead + (-1,)), g_os.reshape(lead + (-1,))], axis=-1)
+        return f, g
+
+    def evaluate(self, u):
+        """``(f, g, ∇f, ∂g/∂u, ts, OS)`` at ``u`` (one batched evaluation, cached)."""
+        u = np.asarray(u, dtype=float)
+        key = u.tobytes()
+        if key in self._cache:
+            return self._cache[key]
+        h = self.fd_step
+        # forward differences, stepping backwards at an upper bound
+        sign = np.where(u + h > self.upper, -1.0, 1.0)
+        U = np.vstack([u, u + h * np.diag(sign)])
+        ts, os_, _ = self.metrics(self.x_start * np.exp(U))
+        f, g = self.scores(ts, os_)
+        df = (f[1:] - f[0]) / (h * sign)
+        dg = ((g[1:] - g[0]) / (h * sign)[:, None]).T
+        out = (float(f[0]), g[0], df, dg, ts[0], os_[0])
+        if len(self._cache) > 64:
+            self._cache.clear()
+        self._cache[key] = out
+        return out
+
+    def objective(self, u):
+        """Scaled objective at ``u``."""
+        return self.evaluate(u)[0]
+
+    def objective_gradient(self, u):
+        """Forward-difference gradient of the objective."""
+        return self.evaluate(u)[2]
+
+    def constraints(self, u):
+        """Scaled constraints (≥ 0 when met)."""
+        return self.evaluate(u)[1]
+
+    def constraints_jacobian(self, u):
+        """Forward-difference Jacobian of the constraints."""
+        return self.evaluate(u)[3]
+
+    def violation(self, u):
+        """Summed squared constraint violation and its gradient (the feasibility phase)."""
+        _, g, _, dg, _, _ = self.evaluate(u)
+        v = np.minimum(g, 0.0)
+        return float(v @ v), 2.0 * (v @ dg)
+
+    def unflatten_constraints(self, values):
+        """``{"settling_time", "overshoot"}`` arrays (n_scenarios, n_z0, 5) from a flat vector.
+
+        Entries without a constraint are NaN.
+        """
+        values = np.asarray(values, dtype=float).reshape(-1)
+        S = self.n_scenarios
+        n_ts = S * int(self._ts_on.sum())
+        out = {}
+        for name, on, part in (("settling_time", self._ts_on, values[:n_ts]),
+                               ("overshoot", self._os_on, values[n_ts:])):
+            a = np.full((S,) + on.shape, np.nan)
+            a[:, on] = part.reshape(S, -1)
+            out[name] = a
+        return out
 
 
 @dataclass
@@ -261,9 +689,9 @@ class OptimizationHistory:
     params : numpy.ndarray, shape (n_iter + 1, 15)
         Design values in ``ArmParameters.DESIGN`` order [SI units].
     settling_time : numpy.ndarray, shape (n_iter + 1, n_z0, 5)
-        Settling time of each DOF [s].
+        Settling time of each DOF of the nominal arm [s].
     overshoot : numpy.ndarray, shape (n_iter + 1, n_z0, 5)
-        Overshoot of each DOF [%].
+        Overshoot of each DOF of the nominal arm [%].
     max_violation : numpy.ndarray, shape (n_iter + 1,)
         Largest scaled constraint violation (0 when feasible).
     """
@@ -279,11 +707,10 @@ class OptimizationHistory:
         return len(self.objective)
 
     def to_dict(self) -> dict:
-        """JSON-ready lists."""
-        return {"objective": self.objective.tolist(), "params": self.params.tolist(),
-                "settling_time": self.settling_time.tolist(),
-                "overshoot": self.overshoot.tolist(),
-                "max_violation": self.max_violation.tolist(), "names": list(self.names)}
+        """JSON-ready lists (non-finite values as None)."""
+        return jsonable({"objective": self.objective, "params": self.params,
+                         "settling_time": self.settling_time, "overshoot": self.overshoot,
+                         "max_violation": self.max_violation, "names": list(self.names)})
 
     def plot(self, axes=None):
         """Objective and each of the fifteen parameters against iteration.
@@ -324,19 +751,19 @@ class OptimizationResult:
     history : OptimizationHistory
         Per-iteration record.
     constraints : dict
-        Final ``settling_time`` [s] and ``overshoot`` [%] arrays (n_z0, 5) and
-        the scaled constraint values ``g`` (≥ 0 when met).
+        Final ``settling_time`` [s] and ``overshoot`` [%] arrays (n_z0, 5) of
+        the nominal arm and the scaled constraint values ``g`` (≥ 0 when met).
     multipliers : dict or None
         Lagrange multipliers of the (scaled) constraints at the method's final
-        point, ``{"settling_time", "overshoot"}`` arrays (n_z0, 5), as SciPy
-        reports them (SLSQP's
-        ``multipliers``: ≥ 0, zero for inactive constraints; trust-constr's
-        ``v``); None if the method gives none or a better feasible earlier
-        iterate is returned instead. Multipliers of the bounds are not
-        included.
+        point, ``{"settling_time", "overshoot"}`` arrays (n_z0, 5) (with a
+        leading scenario axis for a robust design; NaN where a DOF has no
+        constraint), as SciPy reports them (SLSQP's ``multipliers``: ≥ 0,
+        zero for inactive constraints; trust-constr's ``v``); None if the
+        method gives none or a better feasible earlier iterate is returned
+        instead. Multipliers of the bounds are not included.
     nfev : int
-        Objective evaluations: simulated designs, including those of the
-        finite-difference gradients.
+        Simulated designs, including those of the finite-difference gradients
+        (each with all its robust scenarios).
     nit : int
         Iterations.
     wall_time : float
@@ -344,7 +771,8 @@ class OptimizationResult:
     success : bool
         The optimizer's own convergence flag.
     feasible : bool
-        Every constraint met by ``params``.
+        Every imposed constraint met by ``params`` on the optimizer's grid
+        (and its linear model stable).
     message : str
         The optimizer's message.
     method : str
@@ -355,6 +783,15 @@ class OptimizationResult:
         ``ts_des`` [s] and ``OS_des`` [%] used.
     bounds : dict
         ``{name: (lower, upper)}`` used.
+    objective : float
+        Scaled objective of ``params``.
+    requirements : RequirementSet
+        The requirements (the imposed ones and those only checked).
+    check : RequirementCheck or None
+        ``params`` checked against ``requirements`` on the full Table 5.3
+        simulation (:func:`armctl.check`); None if ``recheck=False``.
+    robust : dict or None
+        The scenario set of a robust design (``n``, ``dispersion``, ``seed``).
     """
 
     params: ArmParameters
@@ -373,52 +810,94 @@ class OptimizationResult:
     targets: dict
     bounds: dict = field(repr=False)
     objective: float = math.nan
+    requirements: RequirementSet | None = field(default=None, repr=False)
+    check: object = field(default=None, repr=False)
+    robust: dict | None = None
 
     def plot(self, axes=None):
         """Objective and parameters against iteration (:meth:`OptimizationHistory.plot`)."""
         return self.history.plot(axes=axes)
 
     def to_dict(self) -> dict:
-        """JSON-ready summary (parameters, final constraints, counters)."""
-        return {
+        """JSON-ready summary (parameters, final constraints, counters, requirement check)."""
+        return jsonable({
             "params": self.params.to_dict(), "start": self.start.to_dict(),
             "objective": self.objective, "success": self.success,
             "feasible": self.feasible, "message": self.message, "method": self.method,
             "nfev": self.nfev, "nit": self.nit, "wall_time": self.wall_time,
             "z0": list(self.z0), "targets": dict(self.targets),
-            "settling_time": np.asarray(self.constraints["settling_time"]).tolist(),
-            "overshoot": np.asarray(self.constraints["overshoot"]).tolist(),
+            "settling_time": np.asarray(self.constraints["settling_time"]),
+            "overshoot": np.asarray(self.constraints["overshoot"]),
             "multipliers": None if self.multipliers is None else
-            {k: np.asarray(v).tolist() for k, v in self.multipliers.items()},
-        }
+            {k: np.asarray(v) for k, v in self.multipliers.items()},
+            "robust": self.robust,
+            "requirements": None if self.requirements is None else self.requirements.to_dict(),
+            "check": None if self.check is None else self.check.to_dict(),
+        })
+
+    def _metric_rows(self):
+        rows = []
+        for k, z in enumerate(self.z0):
+            for i, dof in enumerate(DOFS):
+                rows.append([z, dof, self.constraints["settling_time"][k, i],
+                             self.constraints["overshoot"][k, i]])
+        return rows
+
+    def _parameter_rows(self):
+        return [[name, PARAMETER_UNITS[name], getattr(self.params, name),
+                 getattr(self.start, name)] for name in DESIGN_PARAMETERS]
+
+    def _summary_line(self):
+        return (f"success={self.success} feasible={self.feasible} nit={self.nit} "
+                f"nfev={self.nfev} wall_time={self.wall_time:.3f} s "
+                f"objective={self.objective:.6g}")
 
     def __str__(self) -> str:
         lines = [f"optimize_parameters ({self.method}): {self.message}",
-                 f"  success={self.success} feasible={self.feasible} nit={self.nit} "
-                 f"nfev={self.nfev} wall_time={self.wall_time:.3f} s "
-                 f"objective={self.objective:.6g}"]
-        for k, z in enumerate(self.z0):
-            lines.append(f"  z0 = {z:g} m:")
-            for i, dof in enumerate(DOFS):
-                lines.append(f"    {dof:>5}: settling {self.constraints['settling_time'][k, i]:.4f}"
-                             f" [s]  overshoot {self.constraints['overshoot'][k, i]:.4f} [%]")
+                 "  " + self._summary_line()]
+        if self.robust is not None:
+            lines.append(f"  robust: constraints on the nominal arm and {self.robust['n']} "
+                         f"patients at ±{100 * self.robust['dispersion']:g} % "
+                         f"(seed {self.robust['seed']})")
+        for z, dof, ts, os_ in self._metric_rows():
+            if dof == DOFS[0]:
+                lines.append(f"  z0 = {z:g} m:")
+            lines.append(f"    {dof:>5}: settling {ts:.4f} [s]  overshoot {os_:.4f} [%]")
         lines.append("  parameters:")
-        for name in DESIGN_PARAMETERS:
-            lines.append(f"    {name:>3} = {getattr(self.params, name):.6g} "
-                         f"[{PARAMETER_UNITS[name]}]  (start {getattr(self.start, name):.6g})")
+        for name, unit, v, v0 in self._parameter_rows():
+            lines.append(f"    {name:>3} = {v:.6g} [{unit}]  (start {v0:.6g})")
+        if self.check is not None:
+            lines.append("  requirements on the full Table 5.3 simulation:")
+            lines.extend("    " + line for line in str(self.check).splitlines())
         return "\n".join(lines)
+
+    def _repr_html_(self) -> str:
+        caption = f"optimize_parameters ({self.method}): {self.message}; {self._summary_line()}"
+        parts = [html_table(["z0 [m]", "DOF", "settling time [s]", "overshoot [%]"],
+                            self._metric_rows(), caption=caption),
+                 html_table(["parameter", "unit", "optimum", "start"], self._parameter_rows(),
+                            digits=6)]
+        if self.check is not None:
+            parts.append(self.check._repr_html_())
+        return "".join(parts)
 
 
 def _check_bounds(bounds, start):
     if bounds is None:
         bounds = design_bounds()
+    if not isinstance(bounds, dict):
+        raise ValueError(f"bounds must be a dict {{name: (lower, upper)}}, got {bounds!r}")
     unknown = sorted(set(bounds) - set(DESIGN_PARAMETERS))
     if unknown:
         raise ValueError(f"bounds: unknown parameter(s) {unknown}")
     full = dict(design_bounds())
     full.update(bounds)
-    lo = np.array([full[n][0] for n in DESIGN_PARAMETERS], dtype=float)
-    hi = np.array([full[n][1] for n in DESIGN_PARAMETERS], dtype=float)
+    try:
+        lo = np.array([full[n][0] for n in DESIGN_PARAMETERS], dtype=float)
+        hi = np.array([full[n][1] for n in DESIGN_PARAMETERS], dtype=float)
+    except (TypeError, ValueError, IndexError):
+        raise ValueError(f"bounds entries must be (lower, upper) pairs of numbers, "
+                         f"got {bounds!r}") from None
     for n, a, b in zip(DESIGN_PARAMETERS, lo, hi, strict=True):
         if not (np.isfinite(a) and np.isfinite(b) and 0 < a < b):
             raise ValueError(f"bounds[{n!r}] must satisfy 0 < lower < upper, got ({a!r}, {b!r})")
@@ -430,15 +909,30 @@ def _check_bounds(bounds, start):
     return full, lo, hi
 
 
+def _requirements(requirements, settling_max, overshoot_max, definition):
+    """The requirement set: ``requirements`` or the one the two floats build."""
+    if requirements is not None:
+        return as_requirement_set(requirements)
+    if not (np.isfinite(settling_max) and settling_max > 0):
+        raise ValueError(f"settling_max must be finite and > 0 [s], got {settling_max!r}")
+    if not (np.isfinite(overshoot_max) and overshoot_max > 0):
+        raise ValueError(f"overshoot_max must be finite and > 0 [%], got {overshoot_max!r}")
+    _check_definition(definition)
+    return RequirementSet([SettlingTime(float(settling_max), definition=definition),
+                           Overshoot(float(overshoot_max), definition=definition)],
+                          name="eq. (3.54)")
+
+
 def evaluate_design(p: ArmParameters, z0=0.15, settling_max=0.1, overshoot_max=15.0,
-                    targets=None, definition="matlab-r2021a", timepts=None):
+                    targets=None, definition="matlab-r2021a", timepts=None,
+                    requirements=None):
     """The optimizer's view of one design: metrics, scaled objective and constraints.
 
     Parameters
     ----------
     p : ArmParameters
         Design to evaluate.
-    z0, settling_max, overshoot_max, targets, definition, timepts
+    z0, settling_max, overshoot_max, targets, definition, timepts, requirements
         As in :func:`optimize_parameters`.
 
     Returns
@@ -446,78 +940,116 @@ def evaluate_design(p: ArmParameters, z0=0.15, settling_max=0.1, overshoot_max=1
     dict
         ``settling_time`` [s] and ``overshoot`` [%] arrays (n_z0, 5),
         ``objective`` (scaled eq. 3.53), ``g`` (scaled constraints, ≥ 0 when
-        met) and ``feasible``.
+        met), ``unstable`` (the linear model has an eigenvalue with real part
+        ≥ 0; its metrics are then :data:`UNSTABLE_SETTLING_TIME` and
+        :data:`UNSTABLE_OVERSHOOT`) and ``feasible`` (constraints met and
+        stable).
 
     Examples
     --------
     >>> e = evaluate_design(ArmParameters.thesis())
-    >>> round(float(e["settling_time"][0, 0]), 4)
-    0.0338
+    >>> round(float(e["settling_time"][0, 0]), 4), e["feasible"]
+    (0.0338, False)
     """
-    prob = _Problem(p, z0, settling_max, overshoot_max, targets, definition, timepts)
-    ts, os_ = prob.evaluator(p.design_vector()[None, :])
+    reqs = _requirements(requirements, settling_max, overshoot_max, definition)
+    prob = DesignProblem(p, reqs, z0=z0, targets=targets, timepts=timepts)
+    ts, os_, unstable = prob.metrics(p.design_vector()[None, :])
     f, g = prob.scores(ts[0], os_[0])
-    return {"settling_time": ts[0], "overshoot": os_[0], "objective": float(f), "g": g,
-            "feasible": bool(np.all(g >= 0.0))}
+    return {"settling_time": ts[0, 0], "overshoot": os_[0, 0], "objective": float(f), "g": g,
+            "unstable": bool(unstable[0].any()),
+            "feasible": bool(np.all(g >= 0.0) and not unstable[0].any())}
 
 
-#: Default optimizer time grid: uniform 0.5 ms steps on [0, 0.3] s.
-DEFAULT_TIMEPTS = np.linspace(0.0, 0.3, 601)
+class _History:
+    """Per-iteration record of the optimisation (and the user's callback)."""
+
+    def __init__(self, problem: DesignProblem, callback):
+        self.problem = problem
+        self.callback = callback
+        self.objective, self.params, self.ts, self.os, self.viol = [], [], [], [], []
+
+    def record(self, u):
+        f, g, _, _, ts, os_ = self.problem.evaluate(u)
+        self.objective.append(f)
+        self.params.append(self.problem.x_start * np.exp(u))
+        self.ts.append(ts[0])
+        self.os.append(os_[0])
+        self.viol.append(float(max(0.0, -np.min(g))))
+        if self.callback is not None:
+            self.callback(len(self.objective) - 1, f, self.viol[-1])
+
+    def scipy_callback(self, intermediate_result):
+        self.record(intermediate_result.x)
+
+    def best_feasible(self):
+        """Index of the feasible iterate with the smallest objective (None if none)."""
+        viol, objs = np.array(self.viol), np.array(self.objective)
+        feasible = np.nonzero(viol == 0.0)[0]
+        if not feasible.size:
+            return None
+        return int(feasible[np.argmin(objs[feasible])])
+
+    def result(self) -> OptimizationHistory:
+        return OptimizationHistory(
+            objective=np.array(self.objective), params=np.array(self.params),
+            settling_time=np.array(self.ts), overshoot=np.array(self.os),
+            max_violation=np.array(self.viol))
 
 
-class _Problem:
-    def __init__(self, start, z0, settling_max, overshoot_max, targets, definition, timepts):
-        if not isinstance(start, ArmParameters):
-            raise TypeError(f"start must be ArmParameters, got {type(start).__name__}")
-        z0s = tuple(float(z) for z in np.atleast_1d(np.asarray(z0, dtype=float)))
-        if not z0s or not all(np.isfinite(z) and z != 0.0 for z in z0s):
-            raise ValueError(f"z0 must be finite and non-zero [m], got {z0!r}")
-        if not (np.isfinite(settling_max) and settling_max > 0):
-            raise ValueError(f"settling_max must be finite and > 0 [s], got {settling_max!r}")
-        if not (np.isfinite(overshoot_max) and overshoot_max > 0):
-            raise ValueError(f"overshoot_max must be finite and > 0 [%], got {overshoot_max!r}")
-        if definition not in ("matlab-r2021a", "matlab"):
-            raise ValueError("definition must be 'matlab-r2021a' or 'matlab' (the "
-                             "python-control definition takes crossings at samples and is "
-                             f"not continuous), got {definition!r}")
-        tg = dict(DEFAULT_TARGETS)
-        if targets is not None:
-            unknown = sorted(set(targets) - set(tg))
-            if unknown:
-                raise ValueError(f"targets: unknown key(s) {unknown}; known: {sorted(tg)}")
-            tg.update({k: float(v) for k, v in targets.items()})
-        t = DEFAULT_TIMEPTS if timepts is None else np.asarray(timepts, dtype=float)
-        if t.ndim != 1 or t.size < 3 or t[0] != 0.0 or not np.all(np.diff(t) > 0):
-            raise ValueError("timepts must be an increasing 1-D grid starting at 0 [s]")
-        if t[-1] <= settling_max:
-            raise ValueError(f"timepts must extend beyond settling_max={settling_max} s")
-        self.start = start
-        self.z0s = z0s
-        self.ts_max = float(settling_max)
-        self.os_max = float(overshoot_max)
-        self.targets = tg
-        self.definition = definition
-        self.evaluator = _Evaluator(start, z0s, t, definition, 0.02)
-        self.n_terms = len(z0s) * len(DOFS)
+def _solve(problem: DesignProblem, u_init, iters, method, tol, ubounds, history):
+    """One run of the constrained method from ``u_init``."""
+    if method == "SLSQP":
+        return scipy.optimize.minimize(
+            problem.objective, u_init, jac=problem.objective_gradient, method="SLSQP",
+            bounds=ubounds, constraints=[{"type": "ineq", "fun": problem.constraints,
+                                          "jac": problem.constraints_jacobian}],
+            options={"maxiter": iters, "ftol": tol}, callback=history.scipy_callback)
+    con = scipy.optimize.NonlinearConstraint(problem.constraints, 0.0, np.inf,
+                                             jac=problem.constraints_jacobian)
+    return scipy.optimize.minimize(
+        problem.objective, u_init, jac=problem.objective_gradient, hess=scipy.optimize.BFGS(),
+        method="trust-constr", bounds=ubounds, constraints=[con],
+        options={"maxiter": iters, "gtol": tol, "xtol": tol}, callback=history.scipy_callback)
 
-    def scores(self, ts, os_):
-        """Scaled objective and constraints from (n_z0, 5) metric arrays (any leading axes)."""
-        ets = (ts - self.targets["settling_time"]) / self.ts_max
-        eos = (os_ - self.targets["overshoot"]) / self.os_max
-        axes = (-2, -1)
-        f = (np.sum(ets**2, axis=axes) + np.sum(eos**2, axis=axes)) / self.n_terms
-        # overshoot: a monotone transform with the same feasible set that keeps
-        # the huge overshoots of a near-zero yfinal (y1) from swamping the QP
-        g_os = 1.0 - np.log2(1.0 + np.maximum(os_, 0.0) / self.os_max)
-        g = np.concatenate([(1.0 - ts / self.ts_max).reshape(ts.shape[:-2] + (-1,)),
-                            g_os.reshape(os_.shape[:-2] + (-1,))], axis=-1)
-        return f, g
+
+def _restoration(problem: DesignProblem, res, maxiter, method, tol, ubounds, history):
+    """Feasibility phase after an infeasible stop; returns ``(res, restored)``.
+
+    L-BFGS-B minimises the summed squared constraint violations within the
+    bounds, then the constrained method restarts once from there.
+    """
+    nit = int(getattr(res, "nit", 0))
+    u = np.clip(res.x, ubounds.lb, ubounds.ub)
+    if np.min(problem.constraints(u)) >= 0.0 or nit >= maxiter:
+        return res, False
+    phase1 = scipy.optimize.minimize(
+        problem.violation, u, jac=True, method="L-BFGS-B", bounds=ubounds,
+        options={"maxiter": maxiter - nit}, callback=history.scipy_callback)
+    nit += int(phase1.nit)
+    res = _solve(problem, phase1.x, max(maxiter - nit, 1), method, tol, ubounds, history)
+    res.nit = nit + int(getattr(res, "nit", 0))
+    return res, True
+
+
+def _multipliers(res, method, problem: DesignProblem, n: int):
+    """Lagrange multipliers of the constraints as SciPy reports them (None if it gives none)."""
+    raw = getattr(res, "multipliers", None) if method == "SLSQP" else None
+    if method == "trust-constr" and getattr(res, "v", None) is not None:
+        raw = np.asarray(res.v[0], dtype=float)
+    if raw is None:
+        return None
+    raw = np.asarray(raw, dtype=float).reshape(-1)[:n]
+    if raw.size != n:
+        return None
+    out = problem.unflatten_constraints(raw)
+    return {k: v[0] for k, v in out.items()} if problem.n_scenarios == 1 else out
 
 
 def optimize_parameters(start: ArmParameters | None = None, z0=0.15, settling_max=0.1,
                         overshoot_max=15.0, targets=None, bounds=None, method="SLSQP",
                         definition="matlab-r2021a", maxiter=200, tol=1e-8, fd_step=1e-6,
-                        timepts=None, callback=None, restoration=True) -> OptimizationResult:
+                        timepts=None, callback=None, restoration=True, *, requirements=None,
+                        robust=None, recheck=True) -> OptimizationResult:
     """Optimise the fifteen design parameters (eqs. 3.53, 3.54, Table 3.1).
 
     Parameters
@@ -527,11 +1059,14 @@ def optimize_parameters(start: ArmParameters | None = None, z0=0.15, settling_ma
         log-scaled variables.
     z0 : float or sequence of float, default 0.15
         Excitation(s) [m] of the Table 5.3 scenario at which objective and
-        constraints are evaluated (the thesis's nominal 15 cm).
+        constraints are evaluated (the thesis's nominal 15 cm), for the
+        requirements that do not name their own.
     settling_max : float, default 0.1
-        Settling-time requirement per DOF [s] (Table 3.1).
+        Settling-time requirement per DOF [s] (Table 3.1); ignored when
+        ``requirements`` is given.
     overshoot_max : float, default 15.0
-        Overshoot requirement per DOF [%] (Table 3.1).
+        Overshoot requirement per DOF [%] (Table 3.1); ignored when
+        ``requirements`` is given.
     targets : dict, optional
         ``{"settling_time": ts_des [s], "overshoot": OS_des [%]}`` of eq.
         (3.53); missing keys take :data:`DEFAULT_TARGETS` (both 0).
@@ -540,7 +1075,7 @@ def optimize_parameters(start: ArmParameters | None = None, z0=0.15, settling_ma
     method : {"SLSQP", "trust-constr"}
         SciPy method (both Lagrange-multiplier methods).
     definition : {"matlab-r2021a", "matlab"}
-        Step-metric definition (the thesis's by default).
+        Step-metric definition of the two-float shortcut (the thesis's by default).
     maxiter : int, default 200
         Iteration limit.
     tol : float, default 1e-8
@@ -558,6 +1093,21 @@ def optimize_parameters(start: ArmParameters | None = None, z0=0.15, settling_ma
         If the method stops at an infeasible design, run a feasibility phase
         (L-BFGS-B on the summed squared constraint violations, within the
         bounds) and restart the method once from its end.
+    requirements : RequirementSet or sequence of requirements, optional
+        The constraints (:mod:`armctl.requirements`): every step-scenario
+        ``SettlingTime`` and ``Overshoot`` requirement, per DOF and z0. The
+        others (e.g. ``PeakTorque``) are checked on the result. Default: the
+        set the two floats build, ``SettlingTime(settling_max)`` and
+        ``Overshoot(overshoot_max)`` on every DOF.
+    robust : int or dict, optional
+        Scenario approach: impose the constraints also on ``n`` seeded
+        patients (``{"n": 20, "dispersion": 0.06, "seed": 0}``; an int is
+        ``n``), each the design with its fifteen parameters, L, Lg and J
+        times U[1 − d, 1 + d] factors drawn once (the design changes, the
+        factors do not). The objective stays the nominal arm's.
+    recheck : bool, default True
+        Check the result against ``requirements`` on the full Table 5.3
+        simulation (``result.check``).
 
     Returns
     -------
@@ -568,9 +1118,13 @@ def optimize_parameters(start: ArmParameters | None = None, z0=0.15, settling_ma
     Variables ``u = ln(x / x_start)`` bounded by the logarithms of the
     bounds. Objective ``f = (1/N) Σ ((OS_i − OS_des)/OS_max)² + ((ts_i −
     ts_des)/ts_max)²`` over the N = 5·n_z0 responses; constraints ``1 −
-    ts_i/ts_max ≥ 0`` and ``1 − OS_i/OS_max ≥ 0``. Both metrics are those of
-    the absolute displacements, ``yinit = 0``, like Table 5.3. A response not
-    settled within the grid counts as settling at its end.
+    ts_i/ts_max ≥ 0`` and ``1 − log₂(1 + OS_i/OS_max) ≥ 0``. Both metrics
+    are those of the absolute displacements, ``yinit = 0``, like Table 5.3.
+    A response not settled within the grid gets an extrapolated settling
+    time; an unstable design gets :data:`UNSTABLE_SETTLING_TIME` and
+    :data:`UNSTABLE_OVERSHOOT` (infeasible). The pieces: :class:`DesignProblem`
+    (objective and constraints), the method run, the feasibility phase, the
+    choice of the best feasible iterate and the multipliers.
 
     Examples
     --------
@@ -581,139 +1135,61 @@ def optimize_parameters(start: ArmParameters | None = None, z0=0.15, settling_ma
     start = ArmParameters.thesis() if start is None else start
     if method not in ("SLSQP", "trust-constr"):
         raise ValueError(f"method must be 'SLSQP' or 'trust-constr', got {method!r}")
-    if not (isinstance(maxiter, int | np.integer) and maxiter >= 0):
+    if not (isinstance(maxiter, int | np.integer) and not isinstance(maxiter, bool)
+            and maxiter >= 0):
         raise ValueError(f"maxiter must be a non-negative integer, got {maxiter!r}")
-    if not (np.isfinite(fd_step) and fd_step > 0):
-        raise ValueError(f"fd_step must be finite and > 0, got {fd_step!r}")
-    prob = _Problem(start, z0, settling_max, overshoot_max, targets, definition, timepts)
+    if callback is not None and not callable(callback):
+        raise TypeError(f"callback must be callable (iteration, objective, max_violation), "
+                        f"got {callback!r}")
+    if not isinstance(start, ArmParameters):
+        raise TypeError(f"start must be ArmParameters, got {type(start).__name__}")
+    reqs = _requirements(requirements, settling_max, overshoot_max, definition)
     full_bounds, lo, hi = _check_bounds(bounds, start)
     x_start = start.design_vector()
     ulo, uhi = np.log(lo / x_start), np.log(hi / x_start)
-    n = x_start.size
-    t0 = time.perf_counter()
-
-    cache = {}
-
-    def evaluate(u):
-        key = u.tobytes()
-        if key in cache:
-            return cache[key]
-        # forward differences, stepping backwards at an upper bound
-        sign = np.where(u + fd_step > uhi, -1.0, 1.0)
-        U = np.vstack([u, u + fd_step * np.diag(sign)])
-        ts, os_ = prob.evaluator(x_start * np.exp(U))
-        f, g = prob.scores(ts, os_)
-        df = (f[1:] - f[0]) / (fd_step * sign)
-        dg = ((g[1:] - g[0]) / (fd_step * sign)[:, None]).T
-        out = (float(f[0]), g[0], df, dg, ts[0], os_[0])
-        if len(cache) > 64:
-            cache.clear()
-        cache[key] = out
-        return out
-
-    hist = {"objective": [], "params": [], "ts": [], "os": [], "viol": []}
-
-    def record(u):
-        f, g, _, _, ts, os_ = evaluate(u)
-        hist["objective"].append(f)
-        hist["params"].append(x_start * np.exp(u))
-        hist["ts"].append(ts)
-        hist["os"].append(os_)
-        hist["viol"].append(float(max(0.0, -np.min(g))))
-        if callback is not None:
-            callback(len(hist["objective"]) - 1, f, hist["viol"][-1])
-
-    u0 = np.zeros(n)
-    record(u0)
-
-    def fun(u):
-        return evaluate(u)[0]
-
-    def jac(u):
-        return evaluate(u)[2]
-
-    def gfun(u):
-        return evaluate(u)[1]
-
-    def gjac(u):
-        return evaluate(u)[3]
-
+    problem = DesignProblem(start, reqs, z0=z0, targets=targets, timepts=timepts,
+                            fd_step=fd_step, upper=uhi, robust=robust)
     ubounds = scipy.optimize.Bounds(ulo, uhi)
-
-    def record_cb(intermediate_result):
-        record(intermediate_result.x)
-
-    def solve(u_init, iters):
-        if method == "SLSQP":
-            return scipy.optimize.minimize(
-                fun, u_init, jac=jac, method="SLSQP", bounds=ubounds,
-                constraints=[{"type": "ineq", "fun": gfun, "jac": gjac}],
-                options={"maxiter": iters, "ftol": tol}, callback=record_cb)
-        con = scipy.optimize.NonlinearConstraint(gfun, 0.0, np.inf, jac=gjac)
-        return scipy.optimize.minimize(
-            fun, u_init, jac=jac, hess=scipy.optimize.BFGS(), method="trust-constr",
-            bounds=ubounds, constraints=[con],
-            options={"maxiter": iters, "gtol": tol, "xtol": tol}, callback=record_cb)
-
-    def violation(u):
-        _, g, _, dg, _, _ = evaluate(u)
-        v = np.minimum(g, 0.0)
-        return float(v @ v), 2.0 * (v @ dg)
+    t0 = time.perf_counter()
+    history = _History(problem, callback)
+    u0 = np.zeros(x_start.size)
+    history.record(u0)
 
     restored = False
     if maxiter == 0:
         res = scipy.optimize.OptimizeResult(x=u0, success=False, message="maxiter = 0", nit=0)
     else:
-        res = solve(u0, maxiter)
-        nit = int(getattr(res, "nit", 0))
-        if restoration and np.min(evaluate(np.clip(res.x, ulo, uhi))[1]) < 0.0 \
-                and nit < maxiter:
-            # feasibility phase: minimise the summed squared violations within the
-            # bounds, then restart the constrained method once from there
-            phase1 = scipy.optimize.minimize(
-                violation, np.clip(res.x, ulo, uhi), jac=True, method="L-BFGS-B",
-                bounds=ubounds, options={"maxiter": maxiter - nit}, callback=record_cb)
-            nit += int(phase1.nit)
-            res = solve(phase1.x, max(maxiter - nit, 1))
-            res.nit = nit + int(getattr(res, "nit", 0))
-            restored = True
-    wall = time.perf_counter() - t0
+        res = _solve(problem, u0, maxiter, method, tol, ubounds, history)
+        if restoration:
+            res, restored = _restoration(problem, res, maxiter, method, tol, ubounds, history)
     u = np.clip(np.asarray(res.x, dtype=float), ulo, uhi)
-    f, g, _, _, ts, os_ = evaluate(u)
-    if not np.array_equal(hist["params"][-1], x_start * np.exp(u)):
-        record(u)
+    f, g, _, _, ts, os_ = problem.evaluate(u)
+    if not np.array_equal(history.params[-1], x_start * np.exp(u)):
+        history.record(u)
     message = str(res.message) + (" (after a feasibility phase)" if restored else "")
     # the method's last point may be worse than a feasible iterate it passed:
     # return the best feasible iterate (the method's multipliers then do not apply)
-    viol, objs = np.array(hist["viol"]), np.array(hist["objective"])
-    feasible_its = np.nonzero(viol == 0.0)[0]
-    chosen_final = True
-    if feasible_its.size and (np.min(g) < 0.0 or objs[feasible_its].min() < f):
-        best = feasible_its[np.argmin(objs[feasible_its])]
-        u = np.log(hist["params"][best] / x_start)
-        f, g, _, _, ts, os_ = evaluate(u)
-        chosen_final = False
+    best = history.best_feasible()
+    mult = _multipliers(res, method, problem, g.size)
+    if best is not None and (np.min(g) < 0.0 or history.objective[best] < f):
+        u = np.log(history.params[best] / x_start)
+        f, g, _, _, ts, os_ = problem.evaluate(u)
+        mult = None
         message += f"; returning the best feasible iterate ({best})"
-    nz = len(prob.z0s)
-    mult = None
-    raw = getattr(res, "multipliers", None) if method == "SLSQP" else None
-    if method == "trust-constr" and getattr(res, "v", None) is not None:
-        raw = np.asarray(res.v[0], dtype=float)  # as SciPy reports them
-    if raw is not None and chosen_final:
-        raw = np.asarray(raw, dtype=float).reshape(-1)[: 2 * nz * 5]
-        if raw.size == 2 * nz * 5:
-            mult = {"settling_time": raw[: nz * 5].reshape(nz, 5),
-                    "overshoot": raw[nz * 5:].reshape(nz, 5)}
-    history = OptimizationHistory(
-        objective=np.array(hist["objective"]), params=np.array(hist["params"]),
-        settling_time=np.array(hist["ts"]), overshoot=np.array(hist["os"]),
-        max_violation=np.array(hist["viol"]))
+    wall = time.perf_counter() - t0
     params = ArmParameters.from_design_vector(x_start * np.exp(u), base=start)
+    _, _, unstable = problem.metrics(params.design_vector()[None, :])
+    problem.count -= 1
+    check = None
+    if recheck:
+        from .requirements import check as _check
+        check = _check(params, reqs)
     return OptimizationResult(
-        params=params, start=start, history=history,
-        constraints={"settling_time": ts, "overshoot": os_, "g": g},
-        multipliers=mult, nfev=prob.evaluator.count, nit=int(getattr(res, "nit", 0)),
-        wall_time=wall, success=bool(res.success), feasible=bool(np.all(g >= 0.0)),
-        message=message,
-        method=method, z0=prob.z0s, targets=prob.targets,
-        bounds=full_bounds, objective=f)
+        params=params, start=start, history=history.result(),
+        constraints={"settling_time": ts[0], "overshoot": os_[0], "g": g},
+        multipliers=mult, nfev=problem.count, nit=int(getattr(res, "nit", 0)),
+        wall_time=wall, success=bool(res.success),
+        feasible=bool(np.all(g >= 0.0) and not unstable.any()), message=message,
+        method=method, z0=problem.z0s, targets=problem.targets,
+        bounds=full_bounds, objective=f, requirements=reqs, check=check,
+        robust=problem.robust)

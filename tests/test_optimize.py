@@ -1,27 +1,30 @@
 """Tests of armctl.optimize: the fifteen-parameter constrained design optimisation."""
 
 import json
-import timeit
 
 import numpy as np
 import pytest
 
-from armctl import ArmParameters
+from armctl import THESIS_REQUIREMENTS, ArmParameters
 from armctl.cli import main
 from armctl.model import damping_matrix, load_vector, mass_matrix, stiffness_matrix
 from armctl.optimize import (
-    DEFAULT_BOUNDS,
-    _AffineArm,
-    _Problem,
+    DEFAULT_DESIGN_BOUNDS,
+    UNSTABLE_OVERSHOOT,
+    UNSTABLE_SETTLING_TIME,
+    DesignProblem,
+    batch_step_metrics,
     design_bounds,
     evaluate_design,
     optimize_parameters,
     random_start,
 )
 from armctl.params import DESIGN_PARAMETERS
+from armctl.requirements import Overshoot, RequirementSet, SettlingTime
 from armctl.steps import step_table
+from armctl.thesis import TABLE_5_3_Z0
 
-Z0 = (0.05, 0.15, 0.25)
+Z0 = TABLE_5_3_Z0
 
 
 def meets_requirements(p, ts_max=0.1, os_max=15.0):
@@ -33,10 +36,10 @@ def meets_requirements(p, ts_max=0.1, os_max=15.0):
 
 def test_affine_assembly_matches_model():
     # the optimizer's batched matrices against armctl.model at random designs
-    arm = _AffineArm(ArmParameters.thesis())
+    prob = DesignProblem(ArmParameters.thesis(), THESIS_REQUIREMENTS)
     rng = np.random.default_rng(1)
     X = ArmParameters.thesis().design_vector() * rng.uniform(0.1, 10, size=(4, 15))
-    M, C, K, F0, bz = arm.assemble(X)
+    M, C, K, F0, bz = prob.matrices(X)
     for b in range(4):
         p = ArmParameters.from_design_vector(X[b])
         np.testing.assert_allclose(M[b], mass_matrix(p), rtol=1e-12, atol=1e-12)
@@ -75,23 +78,50 @@ def test_objective_and_constraints_formula():
 
 
 def test_batch_equals_single_evaluation():
-    prob = _Problem(ArmParameters.thesis(), (0.1, 0.2), 0.1, 15.0, None, "matlab", None)
+    reqs = [SettlingTime(0.1, definition="matlab"), Overshoot(15.0, definition="matlab")]
+    prob = DesignProblem(ArmParameters.thesis(), reqs, z0=(0.1, 0.2))
     rng = np.random.default_rng(2)
     X = ArmParameters.thesis().design_vector() * rng.uniform(0.7, 1.3, size=(5, 15))
-    ts, os_ = prob.evaluator(X)
+    ts, os_, _ = prob.metrics(X)
     for b in range(5):
-        ts1, os1 = prob.evaluator(X[b])
+        ts1, os1, _ = prob.metrics(X[b])
         np.testing.assert_allclose(ts[b], ts1[0], rtol=1e-10)
         np.testing.assert_allclose(os_[b], os1[0], rtol=1e-10)
+    # the public batched evaluation of arbitrary arms gives the same numbers
+    arms = [ArmParameters.from_design_vector(x) for x in X]
+    b = batch_step_metrics(arms, z0=(0.1, 0.2), definition="matlab")
+    np.testing.assert_allclose(b.settling_time, ts[:, 0], rtol=1e-10)
+    np.testing.assert_allclose(b.overshoot, os_[:, 0], rtol=1e-10)
 
 
-def test_objective_evaluation_is_fast():
-    # Smoke guard only (the machine is shared); benchmarks/bench_optimize.py
-    # reports the numbers. One design, five DOFs: well under 1 ms unloaded.
-    prob = _Problem(ArmParameters.thesis(), 0.15, 0.1, 15.0, None, "matlab-r2021a", None)
-    x = ArmParameters.thesis().design_vector()[None, :]
-    per_call = min(timeit.repeat(lambda: prob.evaluator(x), number=20, repeat=5)) / 20
-    assert per_call < 3e-3
+def test_batch_step_metrics_against_step_table_with_other_lengths():
+    # arms with their own L, Lg, J (Monte Carlo patients, sensitivity samples):
+    # the batched exact solution against the full Table 5.3 simulation (1 s,
+    # 0.1 ms grid, yfinal = last sample) within the 0.2 % grid difference
+    base = ArmParameters.thesis()
+    arms = [base.replace(L=0.29 * f, Lg=0.1276 * g, J=0.0149 * h)
+            for f, g, h in ((1.05, 0.95, 1.04), (0.95, 1.05, 0.96))]
+    b = batch_step_metrics(arms, z0=(0.05, 0.25))
+    for a, arm in enumerate(arms):
+        tab = step_table(arm, z0=(0.05, 0.25))
+        for k, z in enumerate((0.05, 0.25)):
+            for i, dof in enumerate(("z1", "z2", "z3", "y1", "theta")):
+                m = tab.get(z, dof)
+                assert b.settling_time[a, k, i] == pytest.approx(m.settling_time, rel=2e-3)
+                assert b.overshoot[a, k, i] == pytest.approx(m.overshoot, rel=2e-3)
+    assert not b.unstable.any() and b.settled.all()
+
+
+def test_unstable_design_is_infeasible_and_flagged():
+    # issue 10 item 1: largest pole +48 1/s; never reported as settled
+    u = ArmParameters.thesis().replace(k4=50000.0, kt=100.0)
+    e = evaluate_design(u)
+    assert e["unstable"] and not e["feasible"]
+    assert np.all(e["settling_time"] == UNSTABLE_SETTLING_TIME)
+    assert np.all(e["overshoot"] == UNSTABLE_OVERSHOOT)
+    b = batch_step_metrics([u, ArmParameters.thesis()])
+    assert b.unstable.tolist() == [True, False]
+    assert np.all(np.isinf(b.settling_time[0])) and np.all(np.isfinite(b.settling_time[1]))
 
 
 def test_default_start_optimises_and_is_recorded():
@@ -104,8 +134,8 @@ def test_default_start_optimises_and_is_recorded():
     np.testing.assert_allclose(h.params[-1], res.params.design_vector())
     assert h.max_violation[0] > 0 and h.max_violation[-1] == 0
     x = res.params.design_vector()
-    lo = np.array([DEFAULT_BOUNDS[n][0] for n in DESIGN_PARAMETERS])
-    hi = np.array([DEFAULT_BOUNDS[n][1] for n in DESIGN_PARAMETERS])
+    lo = np.array([DEFAULT_DESIGN_BOUNDS[n][0] for n in DESIGN_PARAMETERS])
+    hi = np.array([DEFAULT_DESIGN_BOUNDS[n][1] for n in DESIGN_PARAMETERS])
     assert np.all(x >= lo * (1 - 1e-9)) and np.all(x <= hi * (1 + 1e-9))
     assert res.nfev >= 16 * res.nit and res.wall_time > 0
     assert res.multipliers["settling_time"].shape == (1, 5)
@@ -115,23 +145,66 @@ def test_default_start_optimises_and_is_recorded():
     assert "[s]" in text and "[%]" in text and "[kg]" in text
     ok, _ = meets_requirements(res.params)
     assert ok
+    # the result re-checks itself on the full Table 5.3 simulation
+    assert res.check is not None and res.check.passed
+    assert len(res.check.rows) == 2 * 5 * 3
+    html = res._repr_html_()
+    assert html.startswith("<table>") and "settling time [s]" in html and "k1" in html
 
 
 @pytest.mark.slow
 def test_robust_from_random_starts():
-    # 10 seeded starts, each Table 5.2 parameter times U[0.7, 1.3]: at least 8
-    # must end meeting every requirement, and every such design must still meet
-    # them when re-simulated (full Table 5.3 scenario) at z0 = 5, 15, 25 cm.
-    feasible = 0
+    # 10 seeded starts, each Table 5.2 parameter times U[0.7, 1.3]: all 10 end
+    # meeting every requirement (as README.md and docs/optimization.md say), and
+    # every design still meets them re-simulated on the full Table 5.3 scenario
+    # at z0 = 5, 15, 25 cm.
     for seed in range(10):
-        start = random_start(seed)
-        res = optimize_parameters(start)
-        if not res.feasible:
-            continue
-        feasible += 1
+        res = optimize_parameters(random_start(seed), recheck=False)
+        assert res.feasible, (seed, res.message)
         ok, tab = meets_requirements(res.params)
         assert ok, (seed, str(tab))
-    assert feasible >= 8
+
+
+def test_requirements_argument_equals_the_two_float_shortcut():
+    a = optimize_parameters(maxiter=8, settling_max=0.1, overshoot_max=15.0)
+    b = optimize_parameters(maxiter=8, requirements=RequirementSet(
+        [SettlingTime(0.1), Overshoot(15.0)]))
+    np.testing.assert_array_equal(a.params.design_vector(), b.params.design_vector())
+    assert a.nit == b.nit and a.objective == b.objective
+
+
+def test_requirements_per_dof_and_z0():
+    # a requirement on one DOF only constrains that DOF; z0 from the requirement
+    reqs = [SettlingTime(0.1, z0=(0.05, 0.25)), Overshoot(5.0, dofs=("y1",), z0=0.25)]
+    prob = DesignProblem(ArmParameters.thesis(), reqs, z0=0.15)
+    assert prob.z0s == (0.05, 0.25)
+    e = evaluate_design(ArmParameters.thesis(), requirements=reqs)
+    # 10 settling constraints plus one overshoot constraint (y1 at 25 cm)
+    assert e["g"].shape == (11,)
+    os_y1 = e["overshoot"][1, 3]
+    assert e["g"][-1] == pytest.approx(1.0 - np.log2(1.0 + os_y1 / 5.0), rel=1e-12)
+    with pytest.raises(ValueError, match="at least one SettlingTime or Overshoot"):
+        optimize_parameters(requirements=[armctl_peak()])
+
+
+def armctl_peak():
+    from armctl.requirements import PeakTorque
+    return PeakTorque(60.0)
+
+
+def test_thesis_requirements_optimum_passes_every_requirement():
+    # eq. (3.54) + 60 N·m: the peak torque is not imposed but checked on the result
+    res = optimize_parameters(requirements=THESIS_REQUIREMENTS)
+    assert res.feasible and res.check.passed
+    assert {r.requirement for r in res.check.rows} == {"settling time", "overshoot",
+                                                       "peak torque"}
+
+
+def test_deprecated_default_bounds_alias():
+    import armctl.optimize as opt
+
+    with pytest.warns(DeprecationWarning, match="DEFAULT_DESIGN_BOUNDS"):
+        assert opt.DEFAULT_BOUNDS is DEFAULT_DESIGN_BOUNDS
 
 
 def test_trust_constr_reaches_a_feasible_design():
@@ -180,6 +253,7 @@ def test_history_plot():
     ({"bounds": {"mass": (0.5, 0.6)}}, ValueError, "unknown"),
     ({"maxiter": -1}, ValueError, "maxiter"),
     ({"start": {"k1": 1.0}}, TypeError, "ArmParameters"),
+    ({"callback": 5}, TypeError, "callback"),
 ])
 def test_bad_arguments(kwargs, error, match):
     with pytest.raises(error, match=match):
@@ -217,6 +291,13 @@ def test_cli_progress_silent_without_tty(monkeypatch):
 
     monkeypatch.setattr(cli_optimize.sys, "stderr", NotATty())
     assert cli_optimize._progress(10) is None
+
+
+def test_callback_is_called_per_iteration():
+    calls = []
+    res = optimize_parameters(maxiter=4, callback=lambda *a: calls.append(a))
+    assert len(calls) == len(res.history)
+    assert calls[0][0] == 0 and calls[0][1] == res.history.objective[0]
 
 
 def test_cli_optimize_rejects_bad_start(tmp_path, capsys):

@@ -1,0 +1,1114 @@
+"""Design requirements as objects: evaluate them on a design or a result, and the yield.
+
+The requirements of eq. (3.54) (Table 3.1: settling time < 0.1 s and
+overshoot < 15 % on every DOF of the Table 5.3 scenario), the 60 N·m torque
+limit (section 5.5) and the Monte Carlo claims of the thesis are records of
+this module; :func:`check` evaluates a :class:`RequirementSet` on
+
+- a design (:class:`~armctl.ArmParameters`): the step requirements on the
+  Table 5.3 simulation (:func:`armctl.step_table`), the tracking ones on
+  :func:`armctl.track`, the torque limit on the feedforward torque;
+- a step table, a tracking result or a Monte Carlo result;
+
+and returns a :class:`RequirementCheck`: per requirement, DOF and excitation
+the value, the bound, the signed margin (``bound − value`` in the bound's
+unit, ≥ 0 when met) and pass/fail. :func:`pass_rate` gives the yield of a
+Monte Carlo run: the fraction of patients that meet every requirement with its
+Clopper–Pearson interval.
+
+A requirement is one small frozen dataclass; a new kind of requirement is one
+more class with ``_rows`` (one subject) and ``_patients`` (a Monte Carlo run).
+Requirement sets load from and save to TOML (:meth:`RequirementSet.load`,
+:meth:`RequirementSet.save`)::
+
+    name = "tight"
+    [[requirements]]
+    type = "SettlingTime"
+    max = 0.05
+    [[requirements]]
+    type = "Overshoot"
+    max = 5.0
+    dofs = ["z1", "z2", "z3", "theta"]
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+
+from ._display import html_table
+from ._io import atomic_open, jsonable
+from .model import DOF_UNITS, DOFS
+from .params import ArmParameters
+from .thesis import MONTE_CARLO, REQUIREMENTS, TABLE_5_3_CONVENTION, TABLE_5_3_Z0, TORQUE_LIMIT
+
+__all__ = [
+    "Requirement",
+    "SettlingTime",
+    "Overshoot",
+    "PeakTorque",
+    "FinalError",
+    "RequirementSet",
+    "CheckRow",
+    "RequirementCheck",
+    "PassRate",
+    "THESIS_REQUIREMENTS",
+    "THESIS_MC_REQUIREMENTS",
+    "SCENARIOS",
+    "as_requirement_set",
+    "check",
+    "clopper_pearson",
+    "pass_rate",
+]
+
+#: Scenarios a time-response requirement can refer to: ``"step"`` is the Table 5.3 free
+#: response (the arm released from its z0 equilibrium, eq. 3.51 → 3.52); ``"tracking"`` is
+#: the tracking error under the feedforward torque (sections 4.3, 5.5).
+SCENARIOS: tuple[str, ...] = ("step", "tracking")
+_STEP_DEFINITIONS = ("matlab-r2021a", "matlab", "python-control")
+_MODELS = ("linear", "nonlinear")
+#: MATLAB ``stepinfo``'s default settling band (``SettlingTimeThreshold`` = 2 %), which the
+#: thesis's Table 5.3 used.
+DEFAULT_SETTLING_THRESHOLD = 0.02
+
+
+def _bound(cls, name, value, unit, positive):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{cls}: {name} must be a number [{unit}], got {value!r}") from None
+    if isinstance(value, bool) or not math.isfinite(v) or v < 0 or (positive and v == 0):
+        need = "> 0" if positive else ">= 0"
+        raise ValueError(f"{cls}: {name} must be finite and {need} [{unit}], got {value!r}")
+    return v
+
+
+def _dofs(cls, dofs):
+    if isinstance(dofs, str):
+        dofs = (dofs,)
+    try:
+        dofs = tuple(dofs)
+    except TypeError:
+        raise ValueError(f"{cls}: dofs must be a sequence of {DOFS}, got {dofs!r}") from None
+    if not dofs:
+        raise ValueError(f"{cls}: dofs must name at least one DOF of {DOFS}")
+    unknown = [d for d in dofs if d not in DOFS]
+    if unknown:
+        raise ValueError(f"{cls}: unknown DOF(s) {unknown}; known: {DOFS}")
+    return tuple(dict.fromkeys(dofs))
+
+
+def _z0s(cls, z0):
+    if z0 is None:
+        return None
+    try:
+        z = tuple(float(v) for v in np.atleast_1d(np.asarray(z0, dtype=float)))
+    except (TypeError, ValueError):
+        raise ValueError(f"{cls}: z0 must be None or numbers [m], got {z0!r}") from None
+    if not z or not all(math.isfinite(v) and v != 0.0 for v in z):
+        raise ValueError(f"{cls}: z0 must be finite, non-zero excitations [m], got {z0!r}")
+    return z
+
+
+def _choice(cls, name, value, choices):
+    if value not in choices:
+        raise ValueError(f"{cls}: {name} must be one of {choices}, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class CheckRow:
+    """One line of a :class:`RequirementCheck`.
+
+    Attributes
+    ----------
+    requirement : str
+        Requirement label (e.g. ``"settling time"``).
+    dof : str
+        DOF (``armctl.DOFS``) or ``"T"`` for the elbow torque.
+    z0 : float or None
+        Excitation [m] of the scenario (None: all patients of a Monte Carlo).
+    value : float
+        Measured value (``inf`` if unstable or not settled) [unit].
+    bound : float
+        The requirement's bound [unit].
+    unit : str
+        Unit of value, bound and margin.
+    margin : float
+        ``bound − value`` [unit]: ≥ 0 when met, negative by how much it fails.
+    passed : bool
+        ``value <= bound``.
+    note : str
+        ``""``, ``"unstable"``, ``"not settled"``, or a count of failing patients.
+    """
+
+    requirement: str
+    dof: str
+    z0: float | None
+    value: float
+    bound: float
+    unit: str
+    margin: float
+    passed: bool
+    note: str = ""
+
+    def cells(self) -> list:
+        return [self.requirement, self.dof, self.z0, self.value, self.bound, self.margin,
+                self.unit, "pass" if self.passed else "FAIL", self.note]
+
+
+def _row(label, dof, z0, value, bound, unit, note=""):
+    value = float(value)
+    if math.isnan(value):
+        value = math.inf
+    passed = bool(value <= bound)
+    return CheckRow(label, dof, None if z0 is None else float(z0), value, float(bound), unit,
+                    float(bound - value), passed, note)
+
+
+_HEADER = ["requirement", "DOF", "z0 [m]", "value", "bound", "margin", "unit", "result", "note"]
+
+
+def _table_text(rows, title):
+    cells = [[_fmt(c) for c in r.cells()] for r in rows]
+    widths = [max(len(h), *(len(c[i]) for c in cells)) if cells else len(h)
+              for i, h in enumerate(_HEADER)]
+    line = "  ".join(h.ljust(w) for h, w in zip(_HEADER, widths, strict=True)).rstrip()
+    out = [title, line, "-" * len(line)]
+    out += ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip()
+            for r in cells]
+    return "\n".join(out)
+
+
+def _fmt(c):
+    if c is None:
+        return "—"
+    if isinstance(c, float):
+        return f"{c:.4g}"
+    return str(c)
+
+
+@dataclass(frozen=True)
+class RequirementCheck:
+    """Requirements evaluated on one design or result (:func:`check`).
+
+    Attributes
+    ----------
+    rows : tuple of CheckRow
+        One per requirement, DOF and excitation.
+    subject : str
+        What was checked (``"design"``, ``"step table"``, ...).
+    requirements : RequirementSet
+        The requirements.
+    """
+
+    rows: tuple
+    subject: str
+    requirements: RequirementSet = field(repr=False)
+
+    @property
+    def passed(self) -> bool:
+        """Every row met."""
+        return all(r.passed for r in self.rows)
+
+    @property
+    def failures(self) -> tuple:
+        """The rows that are not met."""
+        return tuple(r for r in self.rows if not r.passed)
+
+    def __bool__(self) -> bool:
+        return self.passed
+
+    def __str__(self) -> str:
+        n_fail = len(self.failures)
+        verdict = "all met" if not n_fail else f"{n_fail} of {len(self.rows)} rows FAIL"
+        return _table_text(self.rows, f"requirements {self.requirements.name!r} on "
+                                      f"{self.subject}: {verdict}")
+
+    def failure_text(self) -> str:
+        """The failing rows as a table (empty string when everything passes)."""
+        if not self.failures:
+            return ""
+        return _table_text(self.failures, f"{self.subject} fails {len(self.failures)} of "
+                                          f"{len(self.rows)} requirement rows "
+                                          f"({self.requirements.name!r}):")
+
+    def _repr_html_(self) -> str:
+        verdict = "all met" if self.passed else f"{len(self.failures)} rows fail"
+        return html_table(_HEADER, [r.cells() for r in self.rows],
+                          caption=f"requirements {self.requirements.name!r} on "
+                                  f"{self.subject}: {verdict}")
+
+    def to_dict(self) -> dict:
+        """JSON-ready: subject, passed, the requirement set and the rows (inf as None)."""
+        rows = []
+        for r in self.rows:
+            d = asdict(r)
+            d["value_finite"] = math.isfinite(r.value)
+            rows.append(d)
+        return jsonable({"subject": self.subject, "passed": self.passed,
+                         "requirements": self.requirements.to_dict(), "rows": rows})
+
+    def to_json(self, indent: int | None = 2) -> str:
+        """:meth:`to_dict` as strict JSON."""
+        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
+
+    def plot(self, ax=None):
+        """Horizontal bars of the relative margin ``margin / bound`` of every row."""
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _, ax = plt.subplots(figsize=(7, 0.25 * len(self.rows) + 1.5))
+        labels = [f"{r.requirement} {r.dof}" + ("" if r.z0 is None else f" z0={r.z0:g}")
+                  for r in self.rows]
+        rel = [max(-1.0, r.margin / r.bound) if r.bound > 0 else
+               (0.0 if r.passed else -1.0) for r in self.rows]
+        colors = ["tab:green" if r.passed else "tab:red" for r in self.rows]
+        ax.barh(range(len(rel)), rel, color=colors)
+        ax.set_yticks(range(len(rel)), labels, fontsize=7)
+        ax.axvline(0.0, color="k", lw=0.8)
+        ax.set_xlabel("margin / bound [-] (clipped at -1)")
+        ax.set_title(f"requirements {self.requirements.name!r} on {self.subject}")
+        ax.invert_yaxis()
+        return ax
+
+
+# ----------------------------------------------------------------- requirements
+
+
+class Requirement:
+    """Base of the requirement records (frozen dataclasses).
+
+    A subclass sets ``label`` and ``unit`` and implements ``_rows(source)``
+    (rows for one design or result) and ``_patients(result)`` (per-patient
+    values of a Monte Carlo run).
+    """
+
+    label = "requirement"
+
+    def to_dict(self) -> dict:
+        """``{"type": class name, field: value, ...}`` (TOML/JSON-ready; None fields left out)."""
+        d = {"type": type(self).__name__}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if v is None:
+                continue
+            d[f.name] = list(v) if isinstance(v, tuple) else v
+        return d
+
+    def _z0s(self, source):
+        return self.z0 if self.z0 is not None else source.default_z0
+
+
+@dataclass(frozen=True)
+class SettlingTime(Requirement):
+    """Settling time ≤ ``max`` [s] on each of ``dofs``.
+
+    Parameters
+    ----------
+    max : float
+        Bound [s] (eq. 3.54 / Table 3.1: 0.1 s).
+    dofs : sequence of str, default all five
+        DOFs it applies to.
+    definition : {"matlab-r2021a", "matlab", "python-control"}
+        Step-metric definition (:func:`armctl.step_metrics`; Table 5.3's by default).
+    z0 : float or sequence of float, optional
+        Excitations [m] of the scenario (default: the context's, i.e. Table
+        5.3's 5, 15, 25 cm for :func:`check`, the optimizer's ``z0``).
+    threshold : float, default 0.02
+        Settling band (MATLAB ``stepinfo``'s 2 %).
+    scenario : {"step", "tracking"}
+        ``"step"``: the Table 5.3 free response; ``"tracking"``: the tracking
+        errors under the feedforward (the Monte Carlo claim "settled within
+        0.25 s").
+    model : {"linear", "nonlinear"}
+        Simulated arm of the scenario on a design.
+    """
+
+    max: float
+    dofs: tuple = DOFS
+    definition: str = TABLE_5_3_CONVENTION
+    z0: tuple | None = None
+    threshold: float = DEFAULT_SETTLING_THRESHOLD
+    scenario: str = "step"
+    model: str = "linear"
+
+    label = "settling time"
+    unit = "s"
+
+    def __post_init__(self):
+        cls = type(self).__name__
+        object.__setattr__(self, "max", _bound(cls, "max", self.max, "s", positive=True))
+        object.__setattr__(self, "dofs", _dofs(cls, self.dofs))
+        _choice(cls, "definition", self.definition, _STEP_DEFINITIONS)
+        object.__setattr__(self, "z0", _z0s(cls, self.z0))
+        th = _bound(cls, "threshold", self.threshold, "-", positive=True)
+        if th >= 1:
+            raise ValueError(f"{cls}: threshold must be in (0, 1), got {self.threshold!r}")
+        object.__setattr__(self, "threshold", th)
+        _choice(cls, "scenario", self.scenario, SCENARIOS)
+        _choice(cls, "model", self.model, _MODELS)
+
+    def _unit(self, dof):
+        return "s"
+
+    def _rows(self, source):
+        if self.scenario == "step":
+            out = []
+            for z in self._z0s(source):
+                for dof in self.dofs:
+                    value, note = source.step_value(self, z, dof, "settling_time")
+                    out.append(_row(self.label, dof, z, value, self.max, "s", note))
+            return out
+        out = []
+        for z in self._z0s(source):
+            tr = source.tracking(self, z)
+            for dof in self.dofs:
+                value, note = _error_settling(tr, dof, self)
+                out.append(_row(self.label + " (tracking error)", dof, z, value, self.max,
+                                "s", note))
+        return out
+
+    def _patients(self, mc):
+        if self.scenario == "step":
+            return _patient_step_values(self, mc, "settling_time")
+        band = float(mc.settings.get("settle_band", DEFAULT_SETTLING_THRESHOLD))
+        if not math.isclose(band, self.threshold):
+            raise ValueError(f"SettlingTime: threshold {self.threshold} differs from the "
+                             f"Monte Carlo run's settle band {band}")
+        return [((self.label + " (tracking error)", dof, None), "s",
+                 np.asarray(mc.settling_time[:, DOFS.index(dof)], dtype=float))
+                for dof in self.dofs]
+
+
+@dataclass(frozen=True)
+class Overshoot(Requirement):
+    """Overshoot ≤ ``max`` [%] on each of ``dofs`` (the Table 5.3 step scenario).
+
+    Parameters as :class:`SettlingTime` (``max`` in [%]; eq. 3.54: 15 %).
+    """
+
+    max: float
+    dofs: tuple = DOFS
+    definition: str = TABLE_5_3_CONVENTION
+    z0: tuple | None = None
+    model: str = "linear"
+
+    label = "overshoot"
+    unit = "%"
+    scenario = "step"
+
+    def __post_init__(self):
+        cls = type(self).__name__
+        object.__setattr__(self, "max", _bound(cls, "max", self.max, "%", positive=False))
+        object.__setattr__(self, "dofs", _dofs(cls, self.dofs))
+        _choice(cls, "definition", self.definition, _STEP_DEFINITIONS)
+        object.__setattr__(self, "z0", _z0s(cls, self.z0))
+        _choice(cls, "model", self.model, _MODELS)
+
+    def _rows(self, source):
+        out = []
+        for z in self._z0s(source):
+            for dof in self.dofs:
+                value, note = source.step_value(self, z, dof, "overshoot")
+                out.append(_row(self.label, dof, z, value, self.max, "%", note))
+        return out
+
+    def _patients(self, mc):
+        return _patient_step_values(self, mc, "overshoot")
+
+
+@dataclass(frozen=True)
+class PeakTorque(Requirement):
+    """Peak ``|T|`` of the feedforward elbow torque ≤ ``max`` [N·m] (section 5.5: 60 N·m).
+
+    Parameters
+    ----------
+    max : float, default 60
+        Bound [N·m] (:data:`armctl.thesis.TORQUE_LIMIT`).
+    z0 : float or sequence of float, optional
+        Excitations [m] of the tracking scenario on a design (default the
+        context's: Table 5.3's).
+    model : {"linear", "nonlinear"}
+        Model the feedforward is designed with (the thesis's: linear).
+    """
+
+    max: float = TORQUE_LIMIT
+    z0: tuple | None = None
+    model: str = "linear"
+
+    label = "peak torque"
+    unit = "N·m"
+
+    def __post_init__(self):
+        cls = type(self).__name__
+        object.__setattr__(self, "max", _bound(cls, "max", self.max, "N·m", positive=True))
+        object.__setattr__(self, "z0", _z0s(cls, self.z0))
+        _choice(cls, "model", self.model, _MODELS)
+
+    def _rows(self, source):
+        return [_row(self.label, "T", z, source.peak_torque(self, z), self.max, "N·m")
+                for z in self._z0s(source)]
+
+    def _patients(self, mc):
+        return [((self.label, "T", None), "N·m", np.asarray(mc.peak_torque, dtype=float))]
+
+
+@dataclass(frozen=True)
+class FinalError(Requirement):
+    """``|error at t_final|`` of one DOF ≤ ``max`` [m or rad] under the feedforward.
+
+    Parameters
+    ----------
+    dof : str
+        DOF (``armctl.DOFS``).
+    max : float
+        Bound [m] (z1, z2, z3, y1) or [rad] (θ); the thesis's Monte Carlo
+        claim for θ is 4×10⁻³° (``np.deg2rad(4e-3)``).
+    z0 : float or sequence of float, optional
+        Excitations [m] of the tracking scenario on a design.
+    model : {"linear", "nonlinear"}, default "nonlinear"
+        Simulated arm on a design (:func:`armctl.track`).
+    """
+
+    dof: str
+    max: float
+    z0: tuple | None = None
+    model: str = "nonlinear"
+
+    label = "final error"
+
+    def __post_init__(self):
+        cls = type(self).__name__
+        _choice(cls, "dof", self.dof, DOFS)
+        unit = DOF_UNITS[self.dof]
+        object.__setattr__(self, "max", _bound(cls, "max", self.max, unit, positive=False))
+        object.__setattr__(self, "z0", _z0s(cls, self.z0))
+        _choice(cls, "model", self.model, _MODELS)
+
+    def _rows(self, source):
+        out = []
+        i = DOFS.index(self.dof)
+        for z in self._z0s(source):
+            tr = source.tracking(self, z)
+            out.append(_row(self.label, self.dof, z, abs(float(tr.errors[i, -1])), self.max,
+                            DOF_UNITS[self.dof]))
+        return out
+
+    def _patients(self, mc):
+        return [((self.label, self.dof, None), DOF_UNITS[self.dof],
+                 np.abs(np.asarray(mc.final_errors[:, DOFS.index(self.dof)], dtype=float)))]
+
+
+_TYPES = {cls.__name__: cls for cls in (SettlingTime, Overshoot, PeakTorque, FinalError)}
+
+
+def _error_settling(tr, dof, req):
+    from .metrics import step_metrics
+
+    e = np.asarray(tr.errors[DOFS.index(dof)], dtype=float)
+    if not np.all(np.isfinite(e)):
+        return math.inf, "not finite"
+    m = step_metrics(tr.timepts, e, definition=req.definition,
+                     settling_threshold=req.threshold)
+    ts = float(m.settling_time)
+    return (ts, "") if math.isfinite(ts) else (math.inf, "not settled")
+
+
+def _patient_step_values(req, mc, what):
+    from .optimize import batch_step_metrics
+
+    z0s = req.z0 if req.z0 is not None else TABLE_5_3_Z0
+    if req.definition == "python-control":
+        raise ValueError(f"{type(req).__name__}: the batched Monte Carlo evaluation needs "
+                         f"definition 'matlab-r2021a' or 'matlab', got 'python-control'")
+    t_end = max(0.3, 3.0 * req.max) if what == "settling_time" else 0.3
+    timepts = np.linspace(0.0, t_end, int(round(t_end / 5e-4)) + 1)
+    b = batch_step_metrics(mc.patients, z0=z0s, timepts=timepts, definition=req.definition,
+                           settling_threshold=getattr(req, "threshold",
+                                                      DEFAULT_SETTLING_THRESHOLD))
+    arr = b.settling_time if what == "settling_time" else b.overshoot
+    out = []
+    for k, z in enumerate(z0s):
+        for dof in req.dofs:
+            out.append(((req.label, dof, z), req.unit, arr[:, k, DOFS.index(dof)]))
+    return out
+
+
+# ----------------------------------------------------------------- sets
+
+
+class RequirementSet:
+    """An ordered group of requirements (all must be met).
+
+    Parameters
+    ----------
+    requirements : sequence of Requirement
+        At least one.
+    name : str, default "requirements"
+        Label printed with checks and yields.
+
+    Examples
+    --------
+    >>> s = RequirementSet([SettlingTime(0.1), Overshoot(15.0)], name="eq. (3.54)")
+    >>> len(s), s.name
+    (2, 'eq. (3.54)')
+    """
+
+    def __init__(self, requirements, name: str = "requirements"):
+        if isinstance(requirements, Requirement):
+            requirements = [requirements]
+        reqs = tuple(requirements)
+        if not reqs:
+            raise ValueError("requirements: a RequirementSet needs at least one requirement "
+                             "(got an empty set)")
+        for i, r in enumerate(reqs):
+            if not isinstance(r, Requirement):
+                raise TypeError(f"requirements[{i}] must be a Requirement (SettlingTime, "
+                                f"Overshoot, PeakTorque, FinalError), got {type(r).__name__}")
+        self.requirements = reqs
+        self.name = str(name)
+
+    def __iter__(self):
+        return iter(self.requirements)
+
+    def __len__(self) -> int:
+        return len(self.requirements)
+
+    def __getitem__(self, i):
+        return self.requirements[i]
+
+    def __eq__(self, other) -> bool:
+        return (isinstance(other, RequirementSet) and self.requirements == other.requirements
+                and self.name == other.name)
+
+    def __repr__(self) -> str:
+        return f"RequirementSet({list(self.requirements)!r}, name={self.name!r})"
+
+    def __str__(self) -> str:
+        lines = [f"requirement set {self.name!r}:"]
+        for r in self.requirements:
+            d = r.to_dict()
+            kind = d.pop("type")
+            lines.append(f"  {kind}(" + ", ".join(f"{k}={v!r}" for k, v in d.items()) + ")")
+        return "\n".join(lines)
+
+    def __add__(self, other) -> RequirementSet:
+        other = as_requirement_set(other)
+        return RequirementSet(self.requirements + other.requirements,
+                              name=f"{self.name} + {other.name}")
+
+    def to_dict(self) -> dict:
+        """``{"name", "requirements": [...]}`` (the TOML layout)."""
+        return {"name": self.name, "requirements": [r.to_dict() for r in self.requirements]}
+
+    @classmethod
+    def from_dict(cls, d, source: str = "requirements") -> RequirementSet:
+        """Inverse of :meth:`to_dict`; unknown keys are a ValueError naming ``source``."""
+        if not isinstance(d, dict):
+            raise ValueError(f"{source}: expected a table, got {type(d).__name__}")
+        unknown = sorted(set(d) - {"name", "requirements"})
+        if unknown:
+            raise ValueError(f"{source}: unknown top-level key(s) {unknown}; "
+                             f"known: ['name', 'requirements']")
+        items = d.get("requirements")
+        if not isinstance(items, list) or not items:
+            raise ValueError(f"{source}: needs at least one [[requirements]] table")
+        reqs = []
+        for k, item in enumerate(items):
+            where = f"{source}: requirements[{k}]"
+            if not isinstance(item, dict) or "type" not in item:
+                raise ValueError(f"{where}: needs a 'type' key, one of {sorted(_TYPES)}")
+            item = dict(item)
+            kind = item.pop("type")
+            if kind not in _TYPES:
+                raise ValueError(f"{where}: unknown type {kind!r}; known: {sorted(_TYPES)}")
+            cls_ = _TYPES[kind]
+            allowed = {f.name for f in fields(cls_)}
+            bad = sorted(set(item) - allowed)
+            if bad:
+                raise ValueError(f"{where}: unknown key(s) {bad} for {kind}; "
+                                 f"known: {sorted(allowed)}")
+            try:
+                reqs.append(cls_(**item))
+            except TypeError as exc:
+                raise ValueError(f"{where}: {exc}") from None
+            except ValueError as exc:
+                raise ValueError(f"{where}: {exc}") from None
+        return cls(reqs, name=d.get("name", "requirements"))
+
+    def to_toml(self) -> str:
+        """The set as TOML text (readable by :meth:`load`)."""
+        lines = [f"name = {_toml_value(self.name)}"]
+        for r in self.requirements:
+            lines += ["", "[[requirements]]"]
+            lines += [f"{k} = {_toml_value(v)}" for k, v in r.to_dict().items()]
+        return "\n".join(lines) + "\n"
+
+    def save(self, path) -> Path:
+        """Write the set to a TOML file (atomically)."""
+        path = Path(path)
+        with atomic_open(path, "w", encoding="utf-8") as fh:
+            fh.write(self.to_toml())
+        return path
+
+    @classmethod
+    def load(cls, path) -> RequirementSet:
+        """Read a TOML requirement file; errors name the file."""
+        try:
+            import tomllib
+        except ImportError:  # Python < 3.11
+            import tomli as tomllib
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ValueError(f"cannot read requirement file {str(path)!r}: {exc}") from None
+        try:
+            doc = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"requirement file {str(path)!r} is not valid TOML: {exc}") \
+                from None
+        return cls.from_dict(doc, source=f"requirement file {str(path)!r}")
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return repr(float(v)) if isinstance(v, float) else str(v)
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {v!r} to TOML")
+
+
+#: Eq. (3.54) / Table 3.1 (settling time < 0.1 s and overshoot < 15 % on every DOF of the
+#: Table 5.3 scenario) plus the 60 N·m torque limit of section 5.5.
+THESIS_REQUIREMENTS = RequirementSet(
+    [SettlingTime(REQUIREMENTS["settling_time"]), Overshoot(REQUIREMENTS["overshoot"]),
+     PeakTorque(TORQUE_LIMIT)],
+    name="thesis: eq. (3.54) + 60 N·m")
+
+#: The thesis's Monte Carlo claims (sections 4.3, 5.5): every tracking error settled within
+#: 0.25 s, |final θ error| ≤ 4×10⁻³°, peak torque ≤ 60 N·m.
+THESIS_MC_REQUIREMENTS = RequirementSet(
+    [SettlingTime(MONTE_CARLO.settling_time, scenario="tracking", model="nonlinear"),
+     FinalError("theta", math.radians(MONTE_CARLO.max_theta_error_deg)),
+     PeakTorque(MONTE_CARLO.peak_torque)],
+    name="thesis Monte Carlo claims")
+
+
+def as_requirement_set(requirements) -> RequirementSet:
+    """A :class:`RequirementSet` from a set, one requirement, a sequence, ``"thesis"``,
+    ``"thesis-mc"`` or a TOML file path."""
+    if isinstance(requirements, RequirementSet):
+        return requirements
+    if isinstance(requirements, Requirement):
+        return RequirementSet([requirements])
+    if isinstance(requirements, str | Path):
+        if requirements == "thesis":
+            return THESIS_REQUIREMENTS
+        if requirements == "thesis-mc":
+            return THESIS_MC_REQUIREMENTS
+        return RequirementSet.load(requirements)
+    if requirements is None:
+        raise ValueError("requirements must be given (a RequirementSet, 'thesis' or a "
+                         "TOML file)")
+    try:
+        items = list(requirements)
+    except TypeError:
+        raise TypeError(f"requirements must be a RequirementSet, a Requirement or a "
+                        f"sequence of them, got {type(requirements).__name__}") from None
+    return RequirementSet(items)
+
+
+# ----------------------------------------------------------------- sources
+
+
+class _DesignSource:
+    """A design: simulations computed on demand and cached."""
+
+    def __init__(self, p, z0):
+        self.p = p
+        self.default_z0 = TABLE_5_3_Z0 if z0 is None else _z0s("check", z0)
+        self._tables = {}
+        self._tracks = {}
+        self._unstable = None
+        self.subject = "design"
+
+    def unstable(self):
+        if self._unstable is None:
+            from .linear import linear_matrices
+
+            A = linear_matrices(self.p)[0]
+            self._unstable = bool(np.max(np.linalg.eigvals(A).real) >= 0.0)
+        return self._unstable
+
+    def step_value(self, req, z, dof, what):
+        if req.model == "linear" and self.unstable():
+            return math.inf, "unstable"
+        key = (req.definition, req.model)
+        if key not in self._tables:
+            from .steps import step_table
+
+            z0s = sorted({zz for r in self._pending for zz in
+                          (r.z0 if r.z0 is not None else self.default_z0)
+                          if getattr(r, "scenario", "") == "step" and
+                          (r.definition, r.model) == key})
+            self._tables[key] = step_table(self.p, z0=z0s, definition=req.definition,
+                                           model=req.model)
+        return _metric_value(self._tables[key].get(z, dof), what)
+
+    def tracking(self, req, z):
+        key = (req.model, z)
+        if key not in self._tracks:
+            from .tracking import track
+
+            self._tracks[key] = track(self.p, z0=z, model=req.model)
+        return self._tracks[key]
+
+    def peak_torque(self, req, z):
+        from .feedforward import feedforward_torque
+        from .trajectory import reference_trajectories
+
+        refs = reference_trajectories(self.p, z0=z, model=req.model)
+        t = np.linspace(0.0, 1.0, 2001)
+        ff = feedforward_torque(self.p, refs, t, model=req.model, limit=np.inf)
+        return float(ff.peak)
+
+
+def _metric_value(m, what):
+    v = float(getattr(m, what))
+    flag = getattr(m, "unstable", False)
+    if flag:
+        return math.inf, "unstable"
+    if what == "settling_time" and not math.isfinite(v):
+        return math.inf, "not settled"
+    settled = getattr(m, "settled", True)
+    if what == "settling_time" and settled is False:
+        return math.inf, "not settled"
+    return v, ""
+
+
+class _StepTableSource:
+    def __init__(self, tab, z0):
+        self.tab = tab
+        self.default_z0 = tuple(sorted({r.z0 for r in tab.rows})) if z0 is None else \
+            _z0s("check", z0)
+        self.subject = f"step table ({tab.model} model)"
+
+    def step_value(self, req, z, dof, what):
+        if req.model != self.tab.model:
+            raise ValueError(f"{type(req).__name__} asks for the {req.model} model; the step "
+                             f"table is of the {self.tab.model} model")
+        tab = self.tab if req.definition == self.tab.definition else \
+            self.tab.with_definition(req.definition)
+        try:
+            m = tab.get(z, dof)
+        except KeyError:
+            raise ValueError(f"{type(req).__name__}: the step table has no row for z0 = {z} m "
+                             f"(it has {self.default_z0})") from None
+        return _metric_value(m, what)
+
+    def tracking(self, req, z):
+        raise ValueError(f"{type(req).__name__} needs a tracking result or a design, not a "
+                         f"step table")
+
+    def peak_torque(self, req, z):
+        raise ValueError("PeakTorque needs a tracking result, a Monte Carlo result or a "
+                         "design, not a step table")
+
+
+class _TrackingSource:
+    def __init__(self, tr):
+        self.tr = tr
+        self.default_z0 = (float(tr.z0),)
+        self.subject = f"tracking result ({tr.model} arm, z0 = {tr.z0:g} m)"
+
+    def _z(self, z):
+        if not math.isclose(z, self.tr.z0):
+            raise ValueError(f"the tracking result is at z0 = {self.tr.z0} m, the "
+                             f"requirement asks for z0 = {z} m")
+
+    def step_value(self, req, z, dof, what):
+        raise ValueError(f"{type(req).__name__} of the step scenario needs a design or a step "
+                         f"table, not a tracking result")
+
+    def tracking(self, req, z):
+        self._z(z)
+        return self.tr
+
+    def peak_torque(self, req, z):
+        self._z(z)
+        return float(np.max(np.abs(self.tr.torque)))
+
+
+def _source(obj, z0):
+    from .steps import StepTable
+    from .tracking import TrackingResult
+
+    if isinstance(obj, ArmParameters):
+        return _DesignSource(obj, z0)
+    if isinstance(obj, StepTable):
+        return _StepTableSource(obj, z0)
+    if isinstance(obj, TrackingResult):
+        return _TrackingSource(obj)
+    params = getattr(obj, "params", None)
+    if isinstance(params, ArmParameters) and hasattr(obj, "history"):  # OptimizationResult
+        return _DesignSource(params, z0)
+    raise TypeError(f"check: cannot evaluate requirements on {type(obj).__name__}; expected "
+                    f"ArmParameters, StepTable, TrackingResult, MonteCarloResult or "
+                    f"OptimizationResult")
+
+
+def _is_monte_carlo(obj) -> bool:
+    return all(hasattr(obj, a) for a in ("patients", "status", "final_errors", "peak_torque"))
+
+
+def check(obj, requirements=None, z0=None) -> RequirementCheck:
+    """Evaluate requirements on a design or a result.
+
+    Parameters
+    ----------
+    obj : ArmParameters, StepTable, TrackingResult, MonteCarloResult or OptimizationResult
+        What to check. A design is simulated as each requirement asks (the
+        Table 5.3 step scenario, :func:`armctl.track`, the feedforward torque).
+    requirements : RequirementSet, sequence of requirements, "thesis" or a TOML path
+        Default :data:`THESIS_REQUIREMENTS` (:data:`THESIS_MC_REQUIREMENTS`
+        for a Monte Carlo result).
+    z0 : float or sequence of float, optional
+        Excitations [m] for requirements that do not name their own
+        (default: Table 5.3's 5, 15, 25 cm for a design; the table's for a
+        step table; the run's for a tracking result).
+
+    Returns
+    -------
+    RequirementCheck
+        For a Monte Carlo result, each row holds the worst value over the
+        patients and the number that fail (diverged ones fail every row);
+        :func:`pass_rate` gives the yield.
+
+    Examples
+    --------
+    >>> c = check(ArmParameters.thesis(), [Overshoot(15.0, dofs="y1", z0=0.15)])
+    >>> c.passed, round(c.rows[0].value, 1), round(c.rows[0].margin, 1)
+    (False, 142.9, -127.9)
+    """
+    if _is_monte_carlo(obj):
+        reqs = as_requirement_set(THESIS_MC_REQUIREMENTS if requirements is None
+                                  else requirements)
+        return pass_rate(obj, reqs).check()
+    reqs = as_requirement_set(THESIS_REQUIREMENTS if requirements is None else requirements)
+    source = _source(obj, z0)
+    source._pending = reqs
+    rows = []
+    for r in reqs:
+        rows.extend(r._rows(source))
+    return RequirementCheck(tuple(rows), source.subject, reqs)
+
+
+# ----------------------------------------------------------------- yield
+
+
+def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Exact (Clopper–Pearson) confidence interval of a binomial proportion ``k / n``.
+
+    Examples
+    --------
+    >>> lo, hi = clopper_pearson(990, 1000)
+    >>> round(lo, 4), round(hi, 4)
+    (0.9817, 0.9952)
+    """
+    from scipy.stats import beta
+
+    if not (0 <= k <= n and n > 0):
+        raise ValueError(f"clopper_pearson needs 0 <= k <= n and n > 0, got k={k}, n={n}")
+    if not (0.0 < confidence < 1.0):
+        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    a = 1.0 - confidence
+    lo = 0.0 if k == 0 else float(beta.ppf(a / 2, k, n - k + 1))
+    hi = 1.0 if k == n else float(beta.ppf(1 - a / 2, k + 1, n - k))
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class PassRate:
+    """Yield of a Monte Carlo run: the fraction of patients meeting every requirement.
+
+    Attributes
+    ----------
+    n : int
+        Patients.
+    n_pass : int
+        Patients that meet every requirement (diverged ones never do).
+    rate : float
+        ``n_pass / n`` [-].
+    interval : (float, float)
+        Clopper–Pearson interval of ``rate`` at ``confidence`` [-].
+    confidence : float
+        Confidence level (0.95).
+    rows : tuple of (CheckRow, int)
+        Per requirement, DOF and z0: the row over all patients (worst value
+        among the non-diverged) and its number of failing patients.
+    failing : numpy.ndarray of int
+        Indices of the failing patients (diverged included).
+    diverged : numpy.ndarray of int
+        Indices of the patients whose simulation did not finish ("diverged"
+        or another non-"ok" status), counted as failures.
+    requirements : RequirementSet
+        The requirements.
+    """
+
+    n: int
+    n_pass: int
+    rate: float
+    interval: tuple
+    confidence: float
+    rows: tuple
+    failing: np.ndarray
+    diverged: np.ndarray
+    requirements: RequirementSet = field(repr=False)
+
+    @property
+    def counts(self) -> dict:
+        """``{"requirement dof [z0]": failing patients}``."""
+        return {_label(r): k for r, k in self.rows}
+
+    def check(self) -> RequirementCheck:
+        """The rows as a :class:`RequirementCheck` (a row passes only if every patient does)."""
+        return RequirementCheck(tuple(r for r, _ in self.rows),
+                                f"Monte Carlo ({self.n} patients)", self.requirements)
+
+    def _head(self):
+        lo, hi = self.interval
+        return (f"yield {100 * self.rate:.2f} % ({self.n_pass} of {self.n} patients meet "
+                f"{self.requirements.name!r}), {100 * self.confidence:g} % Clopper-Pearson "
+                f"interval [{100 * lo:.2f}, {100 * hi:.2f}] %; {len(self.diverged)} diverged")
+
+    def __str__(self) -> str:
+        lines = [self._head(), f"{'requirement':<34}{'failing':>9}  {'worst':>10}  "
+                               f"{'bound':>10}  unit"]
+        for r, k in self.rows:
+            lines.append(f"{_label(r):<34}{k:>9d}  {_fmt(r.value):>10}  {_fmt(r.bound):>10}  "
+                         f"{r.unit}")
+        if len(self.failing):
+            shown = ", ".join(str(i) for i in self.failing[:20])
+            more = " ..." if len(self.failing) > 20 else ""
+            lines.append(f"failing patients: {shown}{more}")
+        return "\n".join(lines)
+
+    def _repr_html_(self) -> str:
+        return html_table(["requirement", "failing patients", "worst", "bound", "unit"],
+                          [[_label(r), k, r.value, r.bound, r.unit] for r, k in self.rows],
+                          caption=self._head())
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (strict JSON: non-finite values as None)."""
+        return jsonable({
+            "n": self.n, "n_pass": self.n_pass, "rate": self.rate,
+            "interval": list(self.interval), "confidence": self.confidence,
+            "counts": self.counts, "failing": self.failing, "diverged": self.diverged,
+            "rows": [dict(asdict(r), failing=k) for r, k in self.rows],
+            "requirements": self.requirements.to_dict()})
+
+    def to_json(self, indent: int | None = 2) -> str:
+        """:meth:`to_dict` as strict JSON."""
+        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
+
+    def plot(self, ax=None):
+        """Bar chart of the failing patients per requirement row."""
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _, ax = plt.subplots(figsize=(7, 0.25 * len(self.rows) + 1.5))
+        ax.barh(range(len(self.rows)), [k for _, k in self.rows], color="tab:red")
+        ax.set_yticks(range(len(self.rows)), [_label(r) for r, _ in self.rows], fontsize=7)
+        ax.set_xlabel("failing patients")
+        ax.set_title(self._head(), fontsize=8)
+        ax.invert_yaxis()
+        return ax
+
+
+class _SampleOnly:
+    """A :class:`~armctl.patients.PatientSample` seen as a run in which nothing diverged.
+
+    Only the step requirements (evaluated on each patient's own Table 5.3
+    scenario) apply; the tracking ones need a Monte Carlo result.
+    """
+
+    def __init__(self, sample):
+        self.patients = sample.patients
+        self.status = np.full(len(sample.patients), "ok")
+        self.settings = {}
+
+    def __getattr__(self, name):
+        if name in ("final_errors", "peak_torque", "settling_time"):
+            raise ValueError("this requirement needs a Monte Carlo result (tracking under the "
+                             "feedforward), not a PatientSample; only the step requirements "
+                             "evaluate on patients alone")
+        raise AttributeError(name)
+
+
+def _label(r):
+    z = "" if r.z0 is None else f" z0={r.z0:g}"
+    return f"{r.requirement} {r.dof}{z}"
+
+
+def pass_rate(result, requirements=None, confidence: float = 0.95) -> PassRate:
+    """Yield of a Monte Carlo run (``MonteCarloResult.pass_rate`` delegates here).
+
+    Parameters
+    ----------
+    result : MonteCarloResult
+        The run.
+    requirements : RequirementSet, "thesis", "thesis-mc" or a TOML path
+        Default :data:`THESIS_MC_REQUIREMENTS` (the thesis's Monte Carlo
+        claims, evaluated on the run's arrays). Step requirements (eq. 3.54)
+        are evaluated on each patient's own Table 5.3 scenario (linear model,
+        batched exact solution, :func:`armctl.optimize.batch_step_metrics`).
+    confidence : float, default 0.95
+        Level of the Clopper–Pearson interval.
+
+    Returns
+    -------
+    PassRate
+    """
+    from .patients import PatientSample
+
+    if isinstance(result, PatientSample):
+        result = _SampleOnly(result)
+    elif not _is_monte_carlo(result):
+        raise TypeError(f"pass_rate needs a MonteCarloResult or a PatientSample, got "
+                        f"{type(result).__name__}")
+    reqs = as_requirement_set(THESIS_MC_REQUIREMENTS if requirements is None else requirements)
+    n = len(result.patients)
+    if n == 0:
+        raise ValueError("pass_rate: the Monte Carlo result has no patients")
+    ok = np.asarray(result.status) == "ok"
+    passed_all = ok.copy()
+    rows = []
+    for r in reqs:
+        for (label, dof, z), unit, values in r._patients(result):
+            values = np.asarray(values, dtype=float)
+            good = ok & np.isfinite(values) & (values <= r.max)
+            passed_all &= good
+            n_fail = int(np.sum(~good))
+            worst = float(np.max(np.where(np.isfinite(values[ok]), values[ok], np.inf))) \
+                if ok.any() else math.inf
+            note = f"{n_fail} of {n} patients fail" if n_fail else ""
+            row = _row(label, dof, z, worst, r.max, unit, note)
+            if n_fail and row.passed:   # only diverged patients fail it
+                row = CheckRow(row.requirement, row.dof, row.z0, row.value, row.bound,
+                               row.unit, row.margin, False, note + " (diverged)")
+            rows.append((row, n_fail))
+    k = int(passed_all.sum())
+    return PassRate(n=n, n_pass=k, rate=k / n, interval=clopper_pearson(k, n, confidence),
+                    confidence=float(confidence), rows=tuple(rows),
+                    failing=np.nonzero(~passed_all)[0], diverged=np.nonzero(~ok)[0],
+                    requirements=reqs)
