@@ -352,7 +352,7 @@ def _check_definition(definition):
 
 
 def batch_step_metrics(params, z0=0.15, timepts=None, definition="matlab-r2021a",
-                       settling_threshold=0.02, chunk_size=2048) -> BatchStepMetrics:
+                       settling_threshold=0.02, chunk_size=256) -> BatchStepMetrics:
     """Settling time and overshoot of every DOF for many arms at once (linear model).
 
     The optimizer's evaluation (exact modal solution of eq. 3.50's free
@@ -372,8 +372,9 @@ def batch_step_metrics(params, z0=0.15, timepts=None, definition="matlab-r2021a"
         Step-metric definition (:func:`armctl.step_metrics`).
     settling_threshold : float, default 0.02
         Settling band (fraction, MATLAB ``stepinfo``'s default 2 %).
-    chunk_size : int, default 2048
-        Arms per vectorised block (memory ~ chunk_size · n_z0 · 5 · n_t).
+    chunk_size : int, default 256
+        Arms per vectorised block (256 keeps a block in cache; memory ~
+        chunk_size · n_z0 · 5 · n_t).
 
     Returns
     -------

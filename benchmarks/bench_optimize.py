@@ -17,7 +17,7 @@ import timeit
 import numpy as np
 
 import armctl
-from armctl.optimize import _Problem
+from armctl.optimize import DesignProblem, batch_step_metrics
 
 
 def per_call(fn, number, repeat=7, timer=time.perf_counter):
@@ -31,24 +31,30 @@ def main(argv=None):
     args = parser.parse_args(argv)
     print(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
     p = armctl.ArmParameters.thesis()
-    prob = _Problem(p, 0.15, 0.1, 15.0, None, "matlab-r2021a", None)
+    prob = DesignProblem(p, armctl.THESIS_REQUIREMENTS, z0=0.15)
     x = p.design_vector()[None, :]
     X16 = np.repeat(x, 16, axis=0)
     for timer, label in ((time.perf_counter, "wall"), (time.process_time, "CPU ")):
-        best, med = per_call(lambda: prob.evaluator(x), 200, timer=timer)
+        best, med = per_call(lambda: prob.metrics(x), 200, timer=timer)
         print(f"objective evaluation, one design ({label}):  min {1e6 * best:7.1f} us, "
               f"median {1e6 * med:7.1f} us")
-        best, med = per_call(lambda: prob.evaluator(X16), 50, timer=timer)
+        best, med = per_call(lambda: prob.metrics(X16), 50, timer=timer)
         print(f"  per design in a batch of 16, value + gradient ({label}): "
               f"min {1e6 * best / 16:7.1f} us, median {1e6 * med / 16:7.1f} us")
     best, med = per_call(lambda: armctl.step_table(p, z0=(0.05, 0.15, 0.25)), 3, repeat=3)
     print(f"step_table (3 z0, 10001 samples, linear): min {1e3 * best:7.1f} ms")
+    patients = armctl.sample_patients(p, n=10000, seed=1).patients
+    t0 = time.perf_counter()
+    batch_step_metrics(patients, z0=0.15)
+    wall = time.perf_counter() - t0
+    print(f"batch_step_metrics, 10000 patients at z0 = 15 cm: {wall:.2f} s "
+          f"({1e6 * wall / 10000:.0f} us/arm, incl. assembling each arm's matrices)")
 
     runs = []
     for label, start in [("Table 5.2", p)] + [
             (f"seed {s}", armctl.random_start(s)) for s in range(args.starts)]:
         t0 = time.perf_counter()
-        res = armctl.optimize_parameters(start)
+        res = armctl.optimize_parameters(start, recheck=False)
         wall = time.perf_counter() - t0
         runs.append(wall)
         print(f"optimize_parameters from {label:>9}: {wall:6.2f} s, nit {res.nit:4d}, "

@@ -1,12 +1,20 @@
-"""``armctl optimize``: the fifteen-parameter design optimisation (section 3.4)."""
+"""``armctl optimize``: the fifteen-parameter design optimisation (section 3.4).
+
+Exit status: 0 when the optimum meets every requirement, 3 (``EXIT_NOT_MET``)
+when the optimisation ends infeasible or the optimum fails a requirement on the
+full Table 5.3 re-check, 1 for an error (bad option, unreadable file, a save
+that fails; the result is printed before the save is attempted).
+"""
 
 from __future__ import annotations
 
 import json
 import sys
 
+from .._io import jsonable
 from ..optimize import optimize_parameters, random_start
 from ..params import ArmParameters
+from . import EXIT_ERROR, EXIT_NOT_MET, EXIT_OK, check_out
 
 __all__ = ["register", "run"]
 
@@ -22,6 +30,11 @@ def register(sub) -> None:
     parser.add_argument("--z0", type=float, nargs="+", default=[0.15], metavar="M",
                         help="excitation(s) at which the requirements are imposed [m] "
                              "(default 0.15)")
+    parser.add_argument("--requirements", default=None, metavar="thesis|FILE.toml",
+                        help="requirement set: 'thesis' (eq. 3.54 + 60 N·m) or a TOML file "
+                             "(default: settling time < 0.1 s, overshoot < 15 %%)")
+    parser.add_argument("--robust", type=int, default=None, metavar="N",
+                        help="also impose the requirements on N seeded patients at ±6 %%")
     parser.add_argument("--method", choices=("SLSQP", "trust-constr"), default="SLSQP")
     parser.add_argument("--maxiter", type=int, default=200, metavar="N")
     parser.add_argument("--out", metavar="FILE.toml", default=None,
@@ -42,12 +55,23 @@ def _progress(maxiter):
 
 
 def run(args) -> int:
+    out = check_out(args)                      # fail before optimising, not after
+    if args.maxiter < 0:
+        raise ValueError(f"--maxiter must be >= 0, got {args.maxiter}")
     if args.start == "thesis":
         start = ArmParameters.thesis()
     else:
         start = ArmParameters.load(args.start)
     if args.seed is not None:
+        if args.seed < 0:
+            raise ValueError(f"--seed must be >= 0, got {args.seed}")
         start = random_start(args.seed, base=start)
+    requirements = None
+    if args.requirements is not None:
+        from ..requirements import as_requirement_set
+        requirements = as_requirement_set(args.requirements)
+    if args.robust is not None and args.robust < 1:
+        raise ValueError(f"--robust must be a number of patients >= 1, got {args.robust}")
     bar = _progress(args.maxiter)
 
     def callback(iteration, objective, violation):
@@ -57,16 +81,29 @@ def run(args) -> int:
 
     try:
         res = optimize_parameters(start, z0=args.z0, method=args.method,
-                                  maxiter=args.maxiter, callback=callback)
+                                  maxiter=args.maxiter, callback=callback,
+                                  requirements=requirements, robust=args.robust)
     finally:
         if bar is not None:
             bar.close()
-    if args.out:
-        res.params.save(args.out)
+    ok = res.feasible and (res.check is None or res.check.passed)
     if args.json:
-        print(json.dumps(res.to_dict(), indent=2))
+        print(json.dumps(jsonable(res.to_dict()), indent=2, allow_nan=False))
     else:
         print(res)
-        if args.out:
-            print(f"optimal parameters written to {args.out}")
-    return 0 if res.feasible else 1
+    if out is not None:
+        try:
+            res.params.save(out)
+        except OSError as exc:
+            print(f"armctl optimize: error: the result above was not saved: {exc}",
+                  file=sys.stderr)
+            return EXIT_ERROR
+        if not args.json:
+            print(f"optimal parameters written to {out}")
+    if not ok:
+        why = ("ended infeasible" if not res.feasible
+               else "fails a requirement on the Table 5.3 re-check")
+        print(f"armctl optimize: the optimisation {why} (exit {EXIT_NOT_MET})",
+              file=sys.stderr)
+        return EXIT_NOT_MET
+    return EXIT_OK

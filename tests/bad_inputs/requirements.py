@@ -1,0 +1,68 @@
+"""Bad inputs of armctl.requirements and armctl.testing."""
+
+from armctl import ArmParameters, check
+from armctl.requirements import (
+    FinalError,
+    Overshoot,
+    PeakTorque,
+    RequirementSet,
+    SettlingTime,
+    clopper_pearson,
+    pass_rate,
+)
+from armctl.testing import assert_yield
+from tests.bad_inputs import Bad
+
+
+def _toml(tmp, text):
+    path = tmp / "req.toml"
+    path.write_text(text)
+    return RequirementSet.load(path)
+
+
+CASES = [
+    Bad("req-unknown-dof", lambda: SettlingTime(0.1, dofs=("z1", "elbow")), ValueError,
+        r"unknown DOF.*elbow"),
+    Bad("req-final-error-unknown-dof", lambda: FinalError("phi", 1e-3), ValueError,
+        r"dof.*phi"),
+    Bad("req-negative-settling", lambda: SettlingTime(-0.1), ValueError, r"max.*-0\.1"),
+    Bad("req-negative-overshoot", lambda: Overshoot(-5.0), ValueError, r"Overshoot: max.*-5"),
+    Bad("req-negative-torque", lambda: PeakTorque(-60.0), ValueError, r"PeakTorque: max"),
+    Bad("req-nan-bound", lambda: Overshoot(float("nan")), ValueError, r"max.*nan"),
+    Bad("req-empty-dofs", lambda: Overshoot(15.0, dofs=()), ValueError, r"dofs"),
+    Bad("req-bad-definition", lambda: SettlingTime(0.1, definition="simulink"), ValueError,
+        r"definition.*simulink"),
+    Bad("req-bad-scenario", lambda: SettlingTime(0.1, scenario="walk"), ValueError,
+        r"scenario.*walk"),
+    Bad("req-bad-threshold", lambda: SettlingTime(0.1, threshold=2.0), ValueError,
+        r"threshold"),
+    Bad("req-zero-z0", lambda: Overshoot(15.0, z0=0.0), ValueError, r"z0"),
+    Bad("req-empty-set", lambda: RequirementSet([]), ValueError, r"empty"),
+    Bad("req-set-of-floats", lambda: RequirementSet([0.1, 15.0]), TypeError,
+        r"requirements\[0\]"),
+    Bad("req-toml-unknown-key", lambda tmp: _toml(tmp, '[[requirements]]\ntype = "Overshoot"\n'
+                                                  'max = 5.0\nmaximum = 3.0\n'),
+        ValueError, r"req\.toml.*maximum", needs_tmp=True),
+    Bad("req-toml-unknown-top-key", lambda tmp: _toml(tmp, 'limit = 1\n[[requirements]]\n'
+                                                      'type = "Overshoot"\nmax = 5.0\n'),
+        ValueError, r"req\.toml.*limit", needs_tmp=True),
+    Bad("req-toml-unknown-type", lambda tmp: _toml(tmp, '[[requirements]]\ntype = "RiseTime"\n'
+                                                   'max = 5.0\n'),
+        ValueError, r"req\.toml.*RiseTime", needs_tmp=True),
+    Bad("req-toml-negative", lambda tmp: _toml(tmp, '[[requirements]]\ntype = "SettlingTime"\n'
+                                               'max = -1.0\n'),
+        ValueError, r"req\.toml.*max", needs_tmp=True),
+    Bad("req-toml-empty", lambda tmp: _toml(tmp, 'name = "x"\n'), ValueError,
+        r"req\.toml.*at least one", needs_tmp=True),
+    Bad("req-toml-not-toml", lambda tmp: _toml(tmp, '[[requirements\n'), ValueError,
+        r"req\.toml.*not valid TOML", needs_tmp=True),
+    Bad("req-toml-missing-file", lambda tmp: RequirementSet.load(tmp / "none.toml"),
+        ValueError, r"none\.toml", needs_tmp=True),
+    Bad("req-check-wrong-object", lambda: check({"k1": 1.0}), TypeError, r"dict"),
+    Bad("req-pass-rate-not-mc", lambda: pass_rate(ArmParameters.thesis()), TypeError,
+        r"pass_rate.*ArmParameters"),
+    Bad("req-clopper-pearson-k-above-n", lambda: clopper_pearson(5, 3), ValueError,
+        r"k=5, n=3"),
+    Bad("req-assert-yield-at-least", lambda: assert_yield(None, at_least=1.5), ValueError,
+        r"at_least.*1\.5"),
+]
