@@ -46,7 +46,7 @@ from .model import (
 )
 from .params import DESIGN_PARAMETERS, PARAMETER_UNITS, ArmParameters
 from .requirements import Overshoot, RequirementSet, SettlingTime, as_requirement_set
-from .steps import modal_free_response
+from .linear import modal_free_response
 
 __all__ = [
     "DEFAULT_DESIGN_BOUNDS",

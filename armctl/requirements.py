@@ -755,7 +755,7 @@ class _DesignSource:
             return math.inf, "unstable"
         key = (req.definition, req.model)
         if key not in self._tables:
-            from .steps import step_table
+            from .response import step_table
 
             z0s = sorted({zz for r in self._pending for zz in
                           (r.z0 if r.z0 is not None else self.default_z0)
@@ -784,16 +784,14 @@ class _DesignSource:
 
 
 def _metric_value(m, what):
+    """Value and note of one metric of a :class:`~armctl.StepMetrics` (its ``status`` flag)."""
     v = float(getattr(m, what))
-    flag = getattr(m, "unstable", False)
-    if flag:
+    status = getattr(m, "status", "settled")
+    if status == "unstable":
         return math.inf, "unstable"
-    if what == "settling_time" and not math.isfinite(v):
+    if what == "settling_time" and (status != "settled" or not math.isfinite(v)):
         return math.inf, "not settled"
-    settled = getattr(m, "settled", True)
-    if what == "settling_time" and settled is False:
-        return math.inf, "not settled"
-    return v, ""
+    return (v, "") if math.isfinite(v) else (math.inf, status)
 
 
 class _StepTableSource:
@@ -850,7 +848,7 @@ class _TrackingSource:
 
 
 def _source(obj, z0):
-    from .steps import StepTable
+    from .response import StepTable
     from .tracking import TrackingResult
 
     if isinstance(obj, ArmParameters):

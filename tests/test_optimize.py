@@ -21,7 +21,7 @@ from armctl.optimize import (
 )
 from armctl.params import DESIGN_PARAMETERS
 from armctl.requirements import Overshoot, RequirementSet, SettlingTime
-from armctl.steps import step_table
+from armctl.response import step_table
 from armctl.thesis import TABLE_5_3_Z0
 
 Z0 = TABLE_5_3_Z0
