@@ -35,6 +35,7 @@ import scipy.optimize
 
 from ._display import html_table
 from ._io import jsonable
+from .linear import modal_free_response
 from .metrics import _settling_overshoot_error
 from .model import (
     DOFS,
@@ -46,7 +47,6 @@ from .model import (
 )
 from .params import DESIGN_PARAMETERS, PARAMETER_UNITS, ArmParameters
 from .requirements import Overshoot, RequirementSet, SettlingTime, as_requirement_set
-from .linear import modal_free_response
 
 __all__ = [
     "DEFAULT_DESIGN_BOUNDS",
