@@ -280,7 +280,9 @@ def compare_models(p: ArmParameters, z0: float = thesis.NOMINAL_Z0, t_final: flo
     ValueError
         Naming the argument: z0 not one finite number, t_final or dt not
         positive and finite, ``t_final / dt`` not an integer, rtol/atol not
-        positive, an unknown solve_ivp_method.
+        positive, an unknown solve_ivp_method; parameters too stiff for an
+        explicit solve_ivp_method
+        (:func:`armctl.nonlinear.check_explicit_stiffness`).
 
     Warns
     -----
@@ -338,7 +340,10 @@ def compare_models(p: ArmParameters, z0: float = thesis.NOMINAL_Z0, t_final: flo
     rb = control.initial_response(jac, timepts, np.concatenate([qc_i - qc_f, zeros5]))
     yb = qc_f[:, None] + np.asarray(rb.outputs)
 
-    # (c) the nonlinear model (raises if the simulation diverges)
+    # (c) the nonlinear model (raises if the simulation diverges); refuse at once a
+    # simulation an explicit method would take minutes on.
+    from .nonlinear import check_explicit_stiffness
+    check_explicit_stiffness(poles["jacobian"], t_final, solve_ivp_method)
     yc = np.asarray(free_response(p, z0=z0, timepts=timepts, model="nonlinear",
                                   solve_ivp_method=solve_ivp_method, rtol=rtol,
                                   atol=atol).outputs)

@@ -29,8 +29,50 @@ __all__ = [
     "nonlinear_system",
     "nonlinear_equilibrium",
     "numerical_jacobian",
+    "check_explicit_stiffness",
+    "EXPLICIT_METHODS",
+    "MAX_EXPLICIT_STEPS",
     "EquilibriumError",
 ]
+
+#: The explicit ``solve_ivp`` methods: their step is bounded by stability,
+#: about 3/|λ|max for the fastest pole λ of the arm.
+EXPLICIT_METHODS: tuple[str, ...] = ("RK45", "RK23", "DOP853")
+#: Most explicit steps a nonlinear simulation may need before armctl refuses
+#: it (about a minute of solver time in Python; an implicit method is then
+#: faster by orders of magnitude).
+MAX_EXPLICIT_STEPS: float = 1e6
+
+
+def check_explicit_stiffness(poles, t_final: float, solve_ivp_method) -> None:
+    """Refuse at once a simulation an explicit method would take minutes on.
+
+    Parameters
+    ----------
+    poles : array_like of complex
+        Poles of the arm's linearization [1/s].
+    t_final : float
+        Simulated horizon [s].
+    solve_ivp_method : str or OdeSolver subclass
+        The method that will be used; implicit methods always pass.
+
+    Raises
+    ------
+    ValueError
+        If the method is explicit and ``|λ|max·t_final/3`` exceeds
+        :data:`MAX_EXPLICIT_STEPS`; the message gives the fastest pole and
+        suggests an implicit method.
+    """
+    if solve_ivp_method not in EXPLICIT_METHODS:
+        return
+    fastest = float(np.max(np.abs(np.asarray(poles, dtype=complex))))
+    steps = fastest * float(t_final) / 3.0
+    if not steps <= MAX_EXPLICIT_STEPS:
+        raise ValueError(
+            f"the nonlinear arm is too stiff for solve_ivp_method={solve_ivp_method!r}: "
+            f"fastest pole {fastest:.3g} 1/s needs about {steps:.2g} explicit steps over "
+            f"{float(t_final):g} s; use solve_ivp_method='Radau', 'BDF' or 'LSODA' (or check "
+            "the parameters)")
 
 
 class EquilibriumError(RuntimeError):

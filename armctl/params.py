@@ -299,14 +299,26 @@ class ArmParameters:
         with atomic_open(path, "w", encoding="utf-8") as fh:
             fh.write("\n".join(lines) + "\n")
 
-    def describe(self) -> str:
-        """A table of the parameters with units and descriptions."""
+    def _rows(self):
         rows = []
         for f in fields(self):
             value = getattr(self, f.name)
             shown = f"{value:.10g}"
             if f.name == "theta_nom":
                 shown += f" ({math.degrees(value):.4g}°)"
-            unit = f"[{PARAMETER_UNITS[f.name]}]"
-            rows.append(f"{f.name:>9} = {shown:<22} {unit:<12} {PARAMETER_DESCRIPTIONS[f.name]}")
-        return "\n".join(rows)
+            rows.append([f.name, shown, PARAMETER_UNITS[f.name], PARAMETER_DESCRIPTIONS[f.name]])
+        return rows
+
+    def describe(self) -> str:
+        """A table of the parameters with units and descriptions."""
+        return "\n".join(f"{name:>9} = {shown:<22} {'[' + unit + ']':<12} {text}"
+                         for name, shown, unit, text in self._rows())
+
+    def _repr_html_(self) -> str:
+        """The :meth:`describe` table as HTML (Jupyter)."""
+        from ._display import html_table
+
+        rows = [[f.name, getattr(self, f.name), PARAMETER_UNITS[f.name],
+                 PARAMETER_DESCRIPTIONS[f.name]] for f in fields(self)]
+        return html_table(("parameter", "value", "unit", "description"), rows,
+                          caption="Arm parameters (SI units, angles in rad)", digits=10)

@@ -55,10 +55,6 @@ _MAX_DT = MAX_DT  # the old private name
 #: without bound and the numbers at t_final mean nothing.
 STATUSES: tuple[str, ...] = ("ok", "unstable")
 
-# Explicit solve_ivp methods need about |λ|max·t_final/3 steps; beyond this
-# many the nonlinear simulation would run for minutes: fail at once instead.
-_EXPLICIT = ("RK45", "RK23", "DOP853")
-_MAX_EXPLICIT_STEPS = 1e6
 
 
 class SimulationError(RuntimeError):
@@ -486,15 +482,9 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
         if on_unstable == "raise":
             raise UnstableSystemError(message)
         warnings.warn(message, UnstableSystemWarning, stacklevel=2)
-    if model == "nonlinear" and solve_ivp_method in _EXPLICIT:
-        fastest = float(np.max(np.abs(poles)))
-        steps = fastest * t[-1] / 3.0
-        if steps > _MAX_EXPLICIT_STEPS:
-            raise ValueError(
-                f"the nonlinear arm is too stiff for solve_ivp_method={solve_ivp_method!r}: "
-                f"fastest pole {fastest:.3g} 1/s needs about {steps:.2g} explicit steps over "
-                f"{t[-1]:g} s; use solve_ivp_method='Radau', 'BDF' or 'LSODA' (or check the "
-                "parameters)")
+    if model == "nonlinear":
+        from .nonlinear import check_explicit_stiffness
+        check_explicit_stiffness(poles, t[-1], solve_ivp_method)
 
     # Initial state of the simulated arm: its own equilibrium under z0.
     if model == "linear":

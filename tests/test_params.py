@@ -205,3 +205,9 @@ def test_fuzz_toml_loader(tmp_path_factory, lines, table_first, valid_tail):
         assert str(exc).startswith(str(path)), str(exc)
         return
     assert all(math.isfinite(v) for v in q.to_dict().values())
+
+
+def test_html_has_the_rows_of_describe(p_thesis):
+    html = p_thesis._repr_html_()
+    assert html.count("<tr>") == 1 + len(p_thesis.to_dict())
+    assert "27516.89068" in html and "27516.89068" in p_thesis.describe()

@@ -156,6 +156,8 @@ CASES = [
     Bad("compare-method", lambda: compare_models(P, solve_ivp_method="euler"), ValueError,
         r"solve_ivp_method must be one of"),
     Bad("compare-rtol", lambda: compare_models(P, rtol=0.0), ValueError, r"rtol must be"),
+    Bad("compare-too-stiff-explicit", lambda: compare_models(P.replace(ct=1e6)), ValueError,
+        r"too stiff for solve_ivp_method='RK45'"),
     Bad("compare-not-params", lambda: compare_models(None), TypeError,
         r"p must be ArmParameters, got NoneType"),
     # -- frequency response ---------------------------------------------------------------
