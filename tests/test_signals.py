@@ -114,18 +114,26 @@ def _wait_for(proc, moment, timeout=60.0):
     raise AssertionError(f"the run ended before {moment!r}")
 
 
-def _kill_and_check_group(proc, sig, grace=5.0):
-    """Send ``sig`` to the armctl process; no process of its group may outlive it long."""
+def _kill_and_check_group(proc, sig, grace=5.0, group=False):
+    """Send ``sig`` to the armctl process (``group``: to its whole process group, as a
+    terminal's Ctrl-C does); no process of the group may outlive it long.
+
+    Returns the exit status and the rest of stderr.
+    """
     pgid = proc.pid
     try:
-        proc.send_signal(sig)
+        if group:
+            os.killpg(pgid, sig)
+        else:
+            proc.send_signal(sig)
         proc.wait(timeout=30)
+        err = proc.stderr.read().decode(errors="replace")
         deadline = time.monotonic() + grace
         while _group(pgid) and time.monotonic() < deadline:
             time.sleep(0.05)
         left = _group(pgid)
         assert not left, f"processes of ours still alive {grace} s after {sig!r}: {left}"
-        return proc.returncode
+        return proc.returncode, err
     finally:
         with contextlib.suppress(ProcessLookupError, PermissionError):
             os.killpg(pgid, signal.SIGKILL)    # never leave anything behind
@@ -144,7 +152,8 @@ def test_montecarlo_killed_leaves_no_process_and_an_intact_target(tmp_path, sig,
     proc = _start(MC_ARGV, tmp_path)
     _wait_for(proc, moment)
     time.sleep(0.3)
-    code = _kill_and_check_group(proc, sig)
+    code, err = _kill_and_check_group(proc, sig)
+    assert "Traceback" not in err
     assert code == (EXIT_SIGTERM if sig == signal.SIGTERM else -signal.SIGKILL)
     data = target.read_bytes()
     assert data == OLD or data.startswith(b"PK")      # old content, or a complete new npz
@@ -170,7 +179,8 @@ def test_report_killed_leaves_no_process_and_an_intact_directory(tmp_path, sig, 
     _old_report(target)
     proc = _start(["report", "--out", "rep", "--sections", *sections], tmp_path)
     _wait_for(proc, moment)
-    code = _kill_and_check_group(proc, sig)
+    code, err = _kill_and_check_group(proc, sig)
+    assert "Traceback" not in err
     assert code in ((EXIT_SIGTERM, 0) if sig == signal.SIGTERM else (-signal.SIGKILL, 0))
     # DIR holds the complete old report or the complete new one
     names = sorted(p.name for p in target.iterdir())
@@ -187,4 +197,17 @@ def test_report_killed_leaves_no_process_and_an_intact_directory(tmp_path, sig, 
                                                             "results.json"]
     else:  # the next write to the same target (in-process, cheaper) does the same
         _old_report(target)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
+
+
+def test_ctrl_c_of_a_report_stops_its_child_and_prints_one_line(tmp_path):
+    target = tmp_path / "rep"
+    _old_report(target)
+    proc = _start(["report", "--out", "rep", "--sections", "parameters", "tracking"], tmp_path)
+    _wait_for(proc, "started in a background process")
+    code, err = _kill_and_check_group(proc, signal.SIGINT, group=True)  # the terminal's way
+    assert code == EXIT_SIGINT == 130
+    assert err.strip().splitlines()[-1] == "armctl report: interrupted"
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err
+    assert '"old": true' in (target / "results.json").read_text()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
