@@ -39,6 +39,22 @@ from .optimize import (
     random_start,
 )
 
+# -- requirements as objects, their checks and the Monte Carlo yield -----------
+from .requirements import (
+    THESIS_MC_REQUIREMENTS,
+    THESIS_REQUIREMENTS,
+    FinalError,
+    Overshoot,
+    PassRate,
+    PeakTorque,
+    RequirementCheck,
+    RequirementSet,
+    SettlingTime,
+    check,
+    pass_rate,
+)
+from . import testing
+
 # -- frequency response, modes, linear versus nonlinear, the report -------------
 from .frequency import ModalTable, Mode, Transmissibility, modal_table, transmissibility
 from .compare import ModelComparison, compare_models
@@ -94,6 +110,10 @@ __all__ = [
     "NotSettledWarning", "system_step_metrics",
     "OptimizationHistory", "OptimizationResult", "design_bounds", "evaluate_design",
     "optimize_parameters", "random_start",
+    # requirements
+    "SettlingTime", "Overshoot", "PeakTorque", "FinalError", "RequirementSet",
+    "RequirementCheck", "PassRate", "THESIS_REQUIREMENTS", "THESIS_MC_REQUIREMENTS", "check",
+    "pass_rate", "testing",
     # frequency response
     "transmissibility", "Transmissibility", "modal_table", "ModalTable", "Mode",
     # linear versus nonlinear
