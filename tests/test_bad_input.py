@@ -29,7 +29,6 @@ def _collect():
 CASES = _collect()
 
 
-@pytest.mark.xfail(reason="cases are being added area by area this round", strict=False)
 def test_case_ids_are_unique_and_there_are_at_least_100():
     ids = [c.id for c in CASES]
     duplicated = sorted({i for i in ids if ids.count(i) > 1})
