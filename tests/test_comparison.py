@@ -88,3 +88,13 @@ def test_cli_controllers_json(capsys):
     assert code == 0
     data = json.loads(out)
     assert [r["name"] for r in data["rows"]] == [OPEN_LOOP, "LQI"]
+
+
+def test_report_section(p, tmp_path):
+    from armctl import build_report
+    rep = build_report(p, tmp_path / "rep", patients=3, seed=0, sections=["controllers"])
+    data = json.loads((tmp_path / "rep" / "results.json").read_text())
+    rows = data["controllers"]["rows"]
+    assert list(rows)[:2] == ["open_loop", "lqr"] and rows["lqi"]["stable"] == 3
+    assert "table-controllers-final" in (tmp_path / "rep" / "report.html").read_text()
+    del rep

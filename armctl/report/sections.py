@@ -577,6 +577,48 @@ def _view_montecarlo(R, T):
     return [t1, t2, t3]
 
 
+def _controller_key(name):
+    return name.lower().replace(" ", "_")
+
+
+def _compute_controllers(p, ctx):
+    from ..comparison import compare_controllers
+
+    cmp = compare_controllers(p, n=ctx.patients, seed=ctx.seed)
+    rows = {_controller_key(r.name): r.to_dict() for r in cmp.rows}
+    out = {"n": ctx.patients, "seed": ctx.seed, "order": list(rows), "rows": rows,
+           "settings": cmp.to_dict()["settings"]}
+    out["flags"] = [flag("unstable", f"{r.n - r.stable} of {r.n} patients unstable under "
+                                     f"{r.name}") for r in cmp.rows if r.stable < r.n]
+    return out, {"controllers_errors": cmp.plot()}
+
+
+def _view_controllers(R, T):
+    d = R["controllers"]
+    t1_rows, t2_rows = [], []
+    for key in d["order"]:
+        b = f"controllers.rows.{key}"
+        name = T.text(d["rows"][key]["name"])
+        t1_rows.append([name] + [T.num(f"{b}.final_errors.{dof}.p99") for dof in DOFS]
+                       + [T.num(f"{b}.final_errors.theta.max")])
+        t2_rows.append([name, T.num(f"{b}.stable"), T.num(f"{b}.peak_torque"),
+                        T.num(f"{b}.at_limit"), T.num(f"{b}.gain_margin"),
+                        T.num(f"{b}.phase_margin"), T.num(f"{b}.transmissibility_peak"),
+                        T.num(f"{b}.noise_rms_torque"), T.num(f"{b}.settling_time.theta"),
+                        T.num(f"{b}.overshoot.theta")])
+    t1 = table("table-controllers-final",
+               f"Final errors over {d['n']} patients: p99 of |e| per DOF [m, rad] and max "
+               "|θ error| [rad]", ["controller"] + [f"p99 {dof}" for dof in DOFS]
+               + ["max theta"], t1_rows)
+    t2 = table("table-controllers-robustness",
+               "Stable patients, peak torque [N·m], fraction at the limit, margins at the "
+               "torque input (GM [-], PM [deg]), z0 → θ peak [rad/m], RMS torque from sensor "
+               "noise [N·m], nominal θ settling time [s] and overshoot [%]",
+               ["controller", "stable", "peak |T|", "at limit", "GM", "PM", "z0→θ peak",
+                "noise RMS T", "ts θ", "OS θ"], t2_rows)
+    return [t1, t2]
+
+
 def _mc_max_final_theta(d):
     fe = d["summary"]["final_errors"]["theta"]
     vals = [abs(v) for v in (fe["min"], fe["max"]) if v is not None]
@@ -696,6 +738,20 @@ REGISTRY: tuple[Section, ...] = (
                 Headline("montecarlo_diverged", "diverged patients", "",
                          lambda d: d["summary"]["counts"].get("diverged", 0))),
             needs_stable=True),
+    Section("controllers", "feedback controllers (future work, section 6.2)",
+            "The open-loop feedforward (the thesis) against LQR, LQI, LQG, PID and "
+            "sliding-mode feedback on the same Monte Carlo patients "
+            "(armctl.compare_controllers; docs/control.md): one elbow torque removes the "
+            "elbow-angle error, not the hand and elbow displacements set by each patient's "
+            "springs.",
+            _compute_controllers, _view_controllers,
+            headlines=(
+                Headline("controllers_lqi_p99_theta", "LQI: p99 |final θ error|", "rad",
+                         lambda d: d["rows"]["lqi"]["final_errors"]["theta"]["p99"]
+                         if "lqi" in d["rows"] else None),
+                Headline("controllers_open_loop_p99_theta", "open loop: p99 |final θ error|",
+                         "rad", lambda d: d["rows"]["open_loop"]["final_errors"]["theta"]["p99"])),
+            needs_stable=True, background=True),
     Section("provenance", "provenance", "", None, _view_provenance),
 )
 
