@@ -54,6 +54,7 @@ from .requirements import (
     pass_rate,
 )
 from . import testing
+from .sensitivity import SensitivityResult, sensitivity
 
 # -- frequency response, modes, linear versus nonlinear, the report -------------
 from .frequency import ModalTable, Mode, Transmissibility, modal_table, transmissibility
@@ -113,7 +114,7 @@ __all__ = [
     # requirements
     "SettlingTime", "Overshoot", "PeakTorque", "FinalError", "RequirementSet",
     "RequirementCheck", "PassRate", "THESIS_REQUIREMENTS", "THESIS_MC_REQUIREMENTS", "check",
-    "pass_rate", "testing",
+    "pass_rate", "testing", "sensitivity", "SensitivityResult",
     # frequency response
     "transmissibility", "Transmissibility", "modal_table", "ModalTable", "Mode",
     # linear versus nonlinear

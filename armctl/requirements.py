@@ -376,7 +376,8 @@ class SettlingTime(Requirement):
     def _patients(self, mc):
         if self.scenario == "step":
             return _patient_step_values(self, mc, "settling_time")
-        band = float(mc.settings.get("settle_band", DEFAULT_SETTLING_THRESHOLD))
+        band = float(mc.settings.get("settling_threshold",
+                                     mc.settings.get("settle_band", DEFAULT_SETTLING_THRESHOLD)))
         if not math.isclose(band, self.threshold):
             raise ValueError(f"SettlingTime: threshold {self.threshold} differs from the "
                              f"Monte Carlo run's settle band {band}")
@@ -779,7 +780,7 @@ class _DesignSource:
 
         refs = reference_trajectories(self.p, z0=z, model=req.model)
         t = np.linspace(0.0, 1.0, 2001)
-        ff = feedforward_torque(self.p, refs, t, model=req.model, limit=np.inf)
+        ff = feedforward_torque(self.p, refs, t, model=req.model)   # on_limit="flag"
         return float(ff.peak)
 
 
@@ -990,10 +991,11 @@ class PassRate:
                 f"interval [{100 * lo:.2f}, {100 * hi:.2f}] %; {len(self.diverged)} diverged")
 
     def __str__(self) -> str:
-        lines = [self._head(), f"{'requirement':<34}{'failing':>9}  {'worst':>10}  "
+        w = max([len("requirement")] + [len(_label(r)) for r, _ in self.rows]) + 2
+        lines = [self._head(), f"{'requirement':<{w}}{'failing':>9}  {'worst':>10}  "
                                f"{'bound':>10}  unit"]
         for r, k in self.rows:
-            lines.append(f"{_label(r):<34}{k:>9d}  {_fmt(r.value):>10}  {_fmt(r.bound):>10}  "
+            lines.append(f"{_label(r):<{w}}{k:>9d}  {_fmt(r.value):>10}  {_fmt(r.bound):>10}  "
                          f"{r.unit}")
         if len(self.failing):
             shown = ", ".join(str(i) for i in self.failing[:20])

@@ -235,3 +235,22 @@ def test_assert_yield(mc):
         assert_yield(mc, loose, at_least=0.99)
     with pytest.raises(AssertionError, match="final error theta: 48 patients fail"):
         assert_yield(mc, [FinalError("theta", 1e-12)], at_least=0.5)
+
+
+def test_monte_carlo_result_pass_rate_and_cli(mc, capsys, tmp_path):
+    y = mc.pass_rate(THESIS_REQUIREMENTS)
+    ref = pass_rate(mc, THESIS_REQUIREMENTS)
+    assert y.n_pass == ref.n_pass and y.failing.tolist() == ref.failing.tolist()
+    from armctl.cli import main
+
+    assert main(["montecarlo", "--patients", "16", "--model", "linear", "--workers", "1",
+                 "--quiet", "--requirements", "thesis"]) == 0
+    out = capsys.readouterr().out
+    assert "Clopper-Pearson interval" in out and "thesis Monte Carlo claims" in out
+    tight = RequirementSet([PeakTorque(60.0)], name="torque only")
+    path = tight.save(tmp_path / "t.toml")
+    assert main(["montecarlo", "--patients", "16", "--model", "linear", "--workers", "1",
+                 "--quiet", "--json", "--requirements", str(path)]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["pass_rate"]["n"] == 16 and doc["pass_rate"]["rate"] == 1.0
+    assert doc["pass_rate"]["interval"][0] == pytest.approx(clopper_pearson(16, 16)[0])

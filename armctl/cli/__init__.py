@@ -45,7 +45,8 @@ __all__ = ["COMMANDS", "EXIT_CODES", "EXIT_ERROR", "EXIT_INCOMPLETE", "EXIT_NOT_
            "add_params_option", "build_parser", "check_out", "load_params", "main"]
 
 #: Subcommand modules, in the order ``armctl --help`` shows them.
-COMMANDS: tuple[str, ...] = ("info", "track", "montecarlo", "step", "optimize", "report")
+COMMANDS: tuple[str, ...] = ("info", "track", "montecarlo", "step", "optimize", "sensitivity",
+                              "report")
 
 EXIT_OK = 0
 EXIT_ERROR = 1

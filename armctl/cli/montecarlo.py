@@ -46,11 +46,18 @@ def register(sub) -> None:
                              "size, for 1e5-1e6 patients")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--requirements", default=None, metavar="thesis|FILE.toml",
+                        help="also print the yield: the fraction of patients meeting the "
+                             "requirements ('thesis': the thesis's Monte Carlo claims; "
+                             "'thesis-design': eq. (3.54) + 60 N·m on each patient's Table "
+                             "5.3 scenario; or a TOML requirement file), with its 95 %% "
+                             "Clopper-Pearson interval")
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
     out = None if args.out is None else check_output_path(args.out, "--out")
+    requirements = _requirements(args.requirements)
     p = load_params(args)
     result = monte_carlo(p, n=args.patients, model=args.model, dispersion=args.dispersion,
                          seed=args.seed, t_final=args.t_final, dt=args.dt,
@@ -59,9 +66,38 @@ def run(args) -> int:
                          client=args.scheduler, quiet=args.quiet,
                          histories=out is not None and not args.no_histories)
     summary = result.summary()
-    print(summary.to_json() if args.json else summary, flush=True)
+    if requirements is None:
+        print(summary.to_json() if args.json else summary, flush=True)
+    else:
+        yield_ = result.pass_rate(requirements)
+        if args.json:
+            import json
+
+            print(json.dumps({"summary": json.loads(summary.to_json()),
+                              "pass_rate": yield_.to_dict()}, indent=2, allow_nan=False),
+                  flush=True)
+        else:
+            print(summary, "", yield_, sep="\n", flush=True)
     if out is not None:
         path = result.save(out)
         if not args.json:
             print(f"\nsaved {result.n} patients to {path} ({result.elapsed:.2f} s run)")
     return 0
+
+
+def _requirements(value):
+    """The requirement set named by ``--requirements`` (None when not given); read first."""
+    if value is None:
+        return None
+    from ..requirements import THESIS_MC_REQUIREMENTS, THESIS_REQUIREMENTS, RequirementSet
+
+    if value == "thesis":
+        return THESIS_MC_REQUIREMENTS
+    if value == "thesis-design":
+        return THESIS_REQUIREMENTS
+    if not str(value).strip():
+        raise ValueError("--requirements: empty path; give 'thesis' or a TOML file")
+    try:
+        return RequirementSet.load(value)
+    except ValueError as exc:
+        raise ValueError(f"--requirements: {exc}") from None

@@ -279,6 +279,28 @@ class MonteCarloResult:
         """Root seed of the patients."""
         return int(self.settings["seed"])
 
+    def pass_rate(self, requirements=None, confidence: float = 0.95):
+        """Yield: the fraction of patients meeting every requirement (:func:`armctl.pass_rate`).
+
+        Parameters
+        ----------
+        requirements : RequirementSet, "thesis", "thesis-mc" or a TOML path, optional
+            Default :data:`armctl.THESIS_MC_REQUIREMENTS` (the thesis's Monte
+            Carlo claims); eq. (3.54)'s step requirements evaluate on each
+            patient's own Table 5.3 scenario.
+        confidence : float, default 0.95
+            Level of the Clopper–Pearson interval.
+
+        Returns
+        -------
+        armctl.requirements.PassRate
+            Yield, interval, failing patients per requirement, the failing and
+            the diverged (or equilibrium-less) patients' indices.
+        """
+        from ..requirements import pass_rate
+
+        return pass_rate(self, requirements, confidence=confidence)
+
     def summary(self) -> MonteCarloSummary:
         """Per-DOF final-error statistics, peak torque, settling times, status counts.
 

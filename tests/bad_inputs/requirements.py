@@ -10,8 +10,9 @@ from armctl.requirements import (
     clopper_pearson,
     pass_rate,
 )
+from armctl.sensitivity import sensitivity
 from armctl.testing import assert_yield
-from tests.bad_inputs import Bad
+from tests.bad_inputs import Bad, BadCli
 
 
 def _toml(tmp, text):
@@ -65,4 +66,28 @@ CASES = [
         r"k=5, n=3"),
     Bad("req-assert-yield-at-least", lambda: assert_yield(None, at_least=1.5), ValueError,
         r"at_least.*1\.5"),
+    Bad("sens-n-too-small", lambda: sensitivity(n=8), ValueError, r"n must be >= 16.*sobol"),
+    Bad("sens-n-not-power-of-two", lambda: sensitivity(n=100), ValueError,
+        r"n must be a power of 2.*100"),
+    Bad("sens-morris-n-too-small", lambda: sensitivity(method="morris", n=2), ValueError,
+        r"n must be >= 4.*morris"),
+    Bad("sens-unknown-output", lambda: sensitivity(outputs=("torque",)), ValueError,
+        r"unknown output.*torque"),
+    Bad("sens-unknown-method", lambda: sensitivity(method="fast"), ValueError,
+        r"method.*fast"),
+    Bad("sens-bad-dispersion", lambda: sensitivity(dispersion=1.5), ValueError,
+        r"dispersion.*1\.5"),
+    Bad("sens-params-not-params", lambda: sensitivity({"k1": 1.0}), TypeError,
+        r"p must be ArmParameters"),
+    BadCli("cli-sensitivity-n-too-small", ["sensitivity", "--n", "4"], 1, r"n must be >= 16"),
+    BadCli("cli-sensitivity-out-missing-dir", ["sensitivity", "--out", "nodir/s.json"], 1,
+           r"--out.*nodir"),
+    BadCli("cli-montecarlo-requirements-missing", ["montecarlo", "--patients", "4",
+                                                   "--requirements", "nofile.toml"], 1,
+           r"--requirements.*nofile\.toml"),
+    BadCli("cli-montecarlo-requirements-unknown-key",
+           lambda tmp: (tmp.joinpath("r.toml").write_text(
+               '[[requirements]]\ntype = "PeakTorque"\nlimit = 60.0\n'),
+               ["montecarlo", "--patients", "4", "--requirements", str(tmp / "r.toml")])[1],
+           1, r"r\.toml.*limit"),
 ]
