@@ -261,7 +261,7 @@ def test_cli_with_parameter_file_and_overwrite(tmp_path, capsys):
     assert main(argv) == 0
     captured = capsys.readouterr()
     assert captured.out.strip() == str(out / "report.html")
-    assert "[1/9] parameters" in captured.err           # progress goes to stderr
+    assert f"[1/{len(SECTIONS) - 1}] parameters" in captured.err   # progress goes to stderr
     R = json.loads((out / "results.json").read_text(encoding="utf-8"))
     assert R["provenance"]["parameter_file_sha256"] == hashlib.sha256(
         prm.read_bytes()).hexdigest()

@@ -584,6 +584,95 @@ def _mc_max_final_theta(d):
 
 
 # ---------------------------------------------------------------------------
+# requirements and sensitivity (armctl.requirements, armctl.sensitivity)
+# ---------------------------------------------------------------------------
+
+def _compute_requirements(p, ctx):
+    from ..montecarlo import monte_carlo
+    from ..requirements import THESIS_MC_REQUIREMENTS, THESIS_REQUIREMENTS, check
+
+    c = check(p, THESIS_REQUIREMENTS, z0=ctx.z0)
+    mc = monte_carlo(p, n=ctx.patients, seed=ctx.seed, quiet=True, histories=False)
+    yields = {"design": mc.pass_rate(THESIS_REQUIREMENTS).to_dict(),
+              "claims": mc.pass_rate(THESIS_MC_REQUIREMENTS).to_dict()}
+    out = {"check": c.to_dict(), "passed": c.passed, "yield": yields}
+    flags = []
+    for r in c.rows:
+        if r.note in ("unstable", "not settled"):
+            flags.append(flag("unstable" if r.note == "unstable" else "not-settled",
+                              f"{r.requirement} {r.dof} at z0 = {r.z0} m: {r.note}"))
+    out["flags"] = flags
+    return out, {"requirements": c.plot().figure}
+
+
+def _view_requirements(R, T):
+    rows = []
+    for i, r in enumerate(R["requirements"]["check"]["rows"]):
+        k = f"requirements.check.rows.{i}"
+        rows.append([T.text(r["requirement"]), T.text(r["dof"]), T.num(f"{k}.z0"),
+                     T.num(f"{k}.value"), T.num(f"{k}.bound"), T.num(f"{k}.margin"),
+                     T.text(r["unit"]), T.text("pass" if r["passed"] else "FAIL"),
+                     T.text(r["note"])])
+    t1 = table("table-requirements", "Requirements on the design (eq. 3.54 on the Table 5.3 "
+               "scenario, 60 N·m): margin = bound − value",
+               ["requirement", "DOF", "z0 [m]", "value", "bound", "margin", "unit", "result",
+                "note"], rows)
+    rows2 = []
+    for key, label in (("design", "eq. (3.54) + 60 N·m on each patient"),
+                       ("claims", "the thesis's Monte Carlo claims")):
+        k = f"requirements.yield.{key}"
+        rows2.append([T.text(label), T.num(f"{k}.n_pass"), T.num(f"{k}.n"), T.num(f"{k}.rate"),
+                      T.num(f"{k}.interval.0"), T.num(f"{k}.interval.1"),
+                      T.text(len(R["requirements"]["yield"][key]["diverged"]))])
+    t2 = table("table-requirements-yield", "Monte Carlo yield (95 % Clopper–Pearson interval)",
+               ["requirements", "patients passing", "patients", "yield", "lower", "upper",
+                "diverged"], rows2)
+    rows3 = []
+    for key in ("design", "claims"):
+        for j, r in enumerate(R["requirements"]["yield"][key]["rows"]):
+            if r["failing"]:
+                k = f"requirements.yield.{key}.rows.{j}"
+                z = "" if r["z0"] is None else f" z0={r['z0']:g}"
+                rows3.append([T.text(key), T.text(f"{r['requirement']} {r['dof']}{z}"),
+                              T.num(f"{k}.failing"), T.num(f"{k}.value"), T.num(f"{k}.bound"),
+                              T.text(r["unit"])])
+    t3 = table("table-requirements-failing", "Requirement rows with failing patients",
+               ["set", "requirement", "failing patients", "worst", "bound", "unit"], rows3)
+    return [t1, t2, t3]
+
+
+def _compute_sensitivity(p, ctx):
+    from ..sensitivity import sensitivity
+
+    r = sensitivity(p, outputs=("equilibrium", "step"), n=128, z0=ctx.z0_nominal,
+                    seed=ctx.seed)
+    data = r.to_dict()
+    data["top"] = r.top(3)
+    return data, {"sensitivity": r.plot(outputs=[f"settling time {d}" for d in DOFS],
+                                        k=6)[0].figure}
+
+
+def _view_sensitivity(R, T):
+    S = R["sensitivity"]
+    rows = []
+    for o, names in S["top"].items():
+        for name in names:
+            j = S["parameters"].index(name)
+            k = f"sensitivity.indices.{o}"
+            rows.append([T.text(o), T.text(name), T.num(f"{k}.S1.{j}", 3),
+                         T.num(f"{k}.S1_conf.{j}", 2), T.num(f"{k}.ST.{j}", 3),
+                         T.num(f"{k}.ST_conf.{j}", 2)])
+    conv = "converged" if S["converged"] else "NOT converged (N vs N/2)"
+    return [table("table-sensitivity", f"Top three parameters per output (Sobol, N = "
+                  f"{S['n']}, {S['evaluations']} evaluations, {conv})",
+                  ["output", "parameter", "S1", "± S1", "ST", "± ST"], rows)]
+
+
+def _yield(key):
+    return lambda d: d["yield"][key]["rate"]
+
+
+# ---------------------------------------------------------------------------
 # summary and provenance (written by the build)
 # ---------------------------------------------------------------------------
 
@@ -696,6 +785,30 @@ REGISTRY: tuple[Section, ...] = (
                 Headline("montecarlo_diverged", "diverged patients", "",
                          lambda d: d["summary"]["counts"].get("diverged", 0))),
             needs_stable=True),
+    Section("requirements", "requirements and yield",
+            "The design requirements of eq. (3.54) (settling time < 0.1 s and overshoot < 15 % "
+            "on every DOF of the Table 5.3 scenario) and the 60 N·m limit checked on the design "
+            "(armctl.check), and the yield of a Monte Carlo run: the fraction of patients "
+            "meeting eq. (3.54) + 60 N·m on their own Table 5.3 scenario, and the thesis's "
+            "Monte Carlo claims (errors settled within 0.25 s, |final θ error| ≤ 4×10⁻³°, "
+            "peak torque ≤ 60 N·m), with 95 % Clopper–Pearson intervals "
+            "(docs/requirements.md).",
+            _compute_requirements, _view_requirements,
+            headlines=(
+                Headline("requirements_met", "design meets eq. (3.54) + 60 N·m", "",
+                         lambda d: d["passed"]),
+                Headline("requirements_yield_design",
+                         "yield of eq. (3.54) + 60 N·m over the patients", "-",
+                         _yield("design")),
+                Headline("requirements_yield_claims",
+                         "yield of the thesis's Monte Carlo claims", "-", _yield("claims"))),
+            needs_stable=True, background=True),
+    Section("sensitivity", "global sensitivity",
+            "Sobol indices (first-order S1, total ST, 95 % intervals) of the static "
+            "equilibrium and of the Table 5.3 settling times and overshoots at the nominal "
+            "excitation to the fifteen design parameters and L, Lg, J, each varied ±6 % "
+            "(armctl.sensitivity, docs/requirements.md).",
+            _compute_sensitivity, _view_sensitivity, needs_stable=True),
     Section("provenance", "provenance", "", None, _view_provenance),
 )
 
