@@ -258,6 +258,13 @@ def _rewrite_error(exc: OSError, tmp: str, target: Path) -> OSError:
     return exc
 
 
+def _through_symlink(path: Path) -> Path:
+    """The file a symlink points to (written in place of the link, which stays a link)."""
+    if path.is_symlink():
+        return Path(os.path.realpath(path))
+    return path
+
+
 def _target_mode(path: Path, default: int) -> int:
     try:
         return stat.S_IMODE(os.stat(path).st_mode)
@@ -272,8 +279,9 @@ def atomic_open(path, mode: str = "wb", **kwargs):
     A reader never sees a half-written file: on any exception (SIGTERM
     included, see :func:`sigterm_as_interrupt`) the temporary file is removed
     and ``path`` is left as it was. The new file gets mode ``0o666 & ~umask``
-    (an existing file keeps its mode). Errors name ``path``, not the
-    temporary; temporaries of dead writers to the same ``path`` are removed.
+    (an existing file keeps its mode); a symlink is followed (its target is
+    replaced, the link stays). Errors name ``path``, not the temporary;
+    temporaries of dead writers to the same ``path`` are removed.
 
     Raises
     ------
@@ -290,7 +298,7 @@ def atomic_open(path, mode: str = "wb", **kwargs):
     >>> target.read_text()
     'done'
     """
-    path = check_output_path(path, "path")
+    path = _through_symlink(check_output_path(path, "path"))
     parent = path.parent
     _clean_stale_files(path)
     file_mode = _target_mode(path, 0o666)
@@ -376,8 +384,8 @@ def atomic_dir(path, what: str = "out"):
     renames elsewhere, where a crash between them is repaired by the next
     write). On an exception (SIGTERM included) the temporary directory is
     removed and ``path`` is untouched. The new directory gets mode
-    ``0o777 & ~umask`` (an existing one keeps its mode); temporaries of dead
-    writers of ``path`` are removed first.
+    ``0o777 & ~umask`` (an existing one keeps its mode); a symlink is followed;
+    temporaries of dead writers of ``path`` are removed first.
 
     Examples
     --------
@@ -388,7 +396,7 @@ def atomic_dir(path, what: str = "out"):
     >>> sorted(x.name for x in target.iterdir())
     ['a.txt']
     """
-    path = check_output_path(path, what, directory=True)
+    path = _through_symlink(check_output_path(path, what, directory=True))
     _clean_stale_dirs(path)
     dir_mode = _target_mode(path, 0o777)
     with sigterm_as_interrupt():

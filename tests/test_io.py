@@ -218,3 +218,19 @@ def test_sigterm_during_a_write_leaves_no_temporary(tmp_path):
 
 def test_terminated_is_a_keyboard_interrupt():
     assert issubclass(Terminated, KeyboardInterrupt)
+
+
+def test_a_symlinked_target_stays_a_link(tmp_path):
+    real_file, real_dir = tmp_path / "real.toml", tmp_path / "real-rep"
+    real_file.write_text("old")
+    real_dir.mkdir()
+    (tmp_path / "link.toml").symlink_to(real_file)
+    (tmp_path / "link-rep").symlink_to(real_dir)
+    ArmParameters.thesis().save(tmp_path / "link.toml")
+    with atomic_dir(tmp_path / "link-rep") as d:
+        (d / "x").write_text("new")
+    assert (tmp_path / "link.toml").is_symlink() and (tmp_path / "link-rep").is_symlink()
+    assert ArmParameters.load(real_file) == ArmParameters.thesis()
+    assert (real_dir / "x").read_text() == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link-rep", "link.toml", "real-rep",
+                                                         "real.toml"]

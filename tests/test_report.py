@@ -95,6 +95,8 @@ def test_files_and_sections(built):
     out, rep = built["out"], built["rep"]
     assert (out / "report.html").is_file() and (out / "results.json").is_file()
     assert rep.unavailable() == []
+    # Table 5.2 is a stable design: nothing is flagged (no false alarm)
+    assert rep.flags() == [] and rep.status == "ok" and 'class="banner"' not in built["html"]
     assert built["page"].sections == list(SECTIONS)
     # no temporary or backup directories are left next to the report
     assert sorted(x.name for x in out.parent.iterdir()) == ["report"]

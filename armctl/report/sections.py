@@ -257,7 +257,7 @@ def _compute_step_table(p, ctx):
     figs, flags = {}, []
     for model in ("linear", "nonlinear"):
         tab = step_table(p, z0=ctx.z0, model=model, definition=definition)
-        rows = []
+        rows, bad = [], {}
         for row in tab.rows:
             d = row.to_dict()
             th = _thesis_row(row.z0, row.dof)
@@ -268,13 +268,15 @@ def _compute_step_table(p, ctx):
                 ours, ref = d.get(k), d[t]
                 d[f"{k}_rel_dev"] = (ours - ref) / ref if _finite(ours) and ref else None
             status = d.get("status")
+            if status in (None, "ok", "settled") and not _finite(d.get("settling_time")):
+                status = "not settled"
             if status not in (None, "ok", "settled"):
-                flags.append(flag("not-settled" if "settl" in str(status) else "unstable",
-                                  f"{model} model, z0 = {row.z0:g} m, {row.dof}: {status}"))
-            elif not _finite(d.get("settling_time")):
-                flags.append(flag("not-settled", f"{model} model, z0 = {row.z0:g} m, "
-                                                 f"{row.dof}: not settled within the horizon"))
+                bad.setdefault(str(status), []).append(f"{row.dof} at {row.z0:g} m")
             rows.append(d)
+        for status, which in bad.items():  # one flag per model and status
+            flags.append(flag("not-settled" if "settl" in status else "unstable",
+                              f"{model} model: {len(which)} of {len(rows)} responses "
+                              f"{status} ({', '.join(which)})"))
         out[model] = {"rows": rows}
         if model == "linear":
             axes = tab.plot()
