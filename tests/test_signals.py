@@ -211,3 +211,14 @@ def test_ctrl_c_of_a_report_stops_its_child_and_prints_one_line(tmp_path):
     assert "Traceback" not in err and "KeyboardInterrupt" not in err
     assert '"old": true' in (target / "results.json").read_text()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
+
+
+def test_a_closed_pipe_stops_quietly(tmp_path):
+    # `armctl info | head -1`: the reader leaves; no "Broken pipe" error, no traceback
+    r, w = os.pipe()
+    proc = subprocess.Popen([sys.executable, "-m", "armctl", "info"], stdout=w,
+                            stderr=subprocess.PIPE, cwd=tmp_path)
+    os.close(w)
+    os.close(r)                            # the reader leaves before armctl writes
+    _, err = proc.communicate(timeout=60)
+    assert err == b"" and proc.returncode == cli.EXIT_ERROR

@@ -24,7 +24,8 @@ constant                    code  meaning
 
 On SIGINT and SIGTERM one line goes to stderr (no traceback), files being
 written are left as they were (no temporary remains) and worker processes are
-stopped.
+stopped. When the reader of stdout goes away (``armctl info | head -1``) the
+command stops quietly with status 1.
 """
 
 from __future__ import annotations
@@ -139,6 +140,16 @@ def _sigterm_raises():
         signal.signal(signal.SIGTERM, previous)
 
 
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so that the interpreter's final flush does not fail."""
+    import os
+
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+
+
 def main(argv=None) -> int:
     """Entry point of the ``armctl`` console script; returns the exit status."""
     command = "armctl"
@@ -151,7 +162,12 @@ def main(argv=None) -> int:
                 return EXIT_USAGE
             command = f"armctl {args.command}"
             try:
-                return int(args.func(args) or 0)
+                code = int(args.func(args) or 0)
+                sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
+                return code
+            except BrokenPipeError:  # `armctl info | head -1`: the reader left; say nothing
+                _silence_stdout()
+                return EXIT_ERROR
             except (ValueError, OSError, RuntimeError) as exc:
                 print(f"{command}: error: {exc}", file=sys.stderr)
                 return EXIT_ERROR
