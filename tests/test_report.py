@@ -482,3 +482,46 @@ def test_api_reference_is_up_to_date():
     for name in armctl.__all__:
         if not name.startswith("__"):
             assert f"`armctl.{name}" in current, name
+
+
+def test_result_objects_draw_the_report_figures(p):
+    # the report and analyses/fig_5_14 draw with these methods: the lines hold the data
+    from armctl.feedforward import feedforward_torque
+    from armctl.trajectory import reference_trajectories
+
+    t = np.linspace(0.0, 1.0, 201)
+    refs = reference_trajectories(p, z0=0.15)
+    axes = refs.plot(t, label="15 cm")
+    assert len(axes) == 5
+    q = refs.position(t)
+    for i, (ax, d) in enumerate(zip(axes, DOFS, strict=True)):
+        x, y = ax.lines[0].get_data()
+        scale = 180.0 / math.pi if d == "theta" else 100.0     # [deg] and [cm] at the edge
+        np.testing.assert_allclose(x, t)
+        np.testing.assert_allclose(y, scale * q[i], rtol=1e-12)
+        assert ax.get_ylabel() == f"{d} ref [{'deg' if d == 'theta' else 'cm'}]"
+    ff = feedforward_torque(p, refs, t)
+    ax = ff.plot(label="T")
+    ff.plot(ax=ax)                                   # a second torque: one limit pair only
+    torque_lines = [ln for ln in ax.lines if ln.get_gid() != "torque-limit"]
+    limits = sorted(ln.get_ydata()[0] for ln in ax.lines if ln.get_gid() == "torque-limit")
+    assert len(torque_lines) == 2 and limits == [-thesis.TORQUE_LIMIT, thesis.TORQUE_LIMIT]
+    np.testing.assert_array_equal(torque_lines[0].get_ydata(), ff.torque)
+    plt.close("all")
+    with pytest.raises(TypeError, match="unknown keyword"):
+        ff.plot(colour="r")
+
+
+def test_fig_5_14_script_writes_its_figures(tmp_path, capsys):
+    import runpy
+
+    script = Path(__file__).resolve().parents[1] / "analyses" / "fig_5_14_references.py"
+    runpy.run_path(str(script), run_name="fig_5_14")["main"]([str(tmp_path)])
+    names = sorted(x.name for x in tmp_path.iterdir())
+    assert names == sorted([f"fig_5_{n}_reference_{d}.png" for n, d in
+                            zip((14, 15, 16, 17, 18), DOFS, strict=True)]
+                           + ["fig_5_19_torque.png"])
+    for name in names:
+        assert (tmp_path / name).read_bytes().startswith(PNG_SIGNATURE)
+    # regression value: the 15 cm peak torque quoted in docs/feedforward.md
+    assert "15.495" in capsys.readouterr().out
