@@ -293,7 +293,8 @@ class _Background:
     """The background sections in one forked child that dies with its parent.
 
     Stopped (SIGKILL) when the parent leaves the ``with`` block by an
-    exception, Ctrl-C or SIGTERM included.
+    exception, Ctrl-C or SIGTERM included. Not a multiprocessing "daemon":
+    a section may start worker processes of its own (a large Monte Carlo).
     """
 
     def __init__(self, names, p, ctx, dpi, say):
@@ -313,7 +314,7 @@ class _Background:
         try:
             ctx_mp = mp.get_context("fork")
             self.conn, child = ctx_mp.Pipe(duplex=False)
-            self.proc = ctx_mp.Process(target=_child_main, daemon=True, name="armctl-report",
+            self.proc = ctx_mp.Process(target=_child_main, name="armctl-report",
                                        args=(child, self.names, p, ctx, dpi, os.getpid()))
             self.proc.start()
             child.close()
