@@ -338,3 +338,106 @@ def test_analysis_scripts_run_headless(tmp_path, run):
 def armctl_root():
     from pathlib import Path
     return Path(__file__).resolve().parents[1]
+
+
+# -- issue 10 items 2 and 3: a patient without equilibrium, diverged patients above the limit --
+@pytest.fixture(scope="module")
+def wild():
+    # ±95 %: patient 199 (seed 0) has no static equilibrium under its z0, patient 10 diverges.
+    return monte_carlo(P, n=200, dispersion=0.95, seed=0, workers=1, quiet=True,
+                       histories=False, torque_limit=20.0)
+
+
+def test_patient_without_equilibrium_is_kept_counted_and_named(wild):
+    from armctl import EquilibriumError
+    r = wild
+    assert r.n == 200 and r.status[199] == "no-equilibrium"
+    # Independently: scipy's root finder finds no equilibrium for that patient either.
+    with pytest.raises(EquilibriumError):
+        nonlinear_equilibrium(r.patients[199], z0=r.z0[199])
+    assert np.all(np.isnan(r.final_errors[199])) and np.isnan(r.peak_torque[199])
+    s = r.summary()
+    assert s.counts["no-equilibrium"] == int(np.sum(r.status == "no-equilibrium")) >= 1
+    assert sum(s.counts.values()) == 200
+    assert 199 in s.problems["no-equilibrium"]["patients"]
+    text = str(s)
+    assert "no-equilibrium" in text and "patient 199" in text and "equilibrium" in text
+    ok = r.status == "ok"
+    assert s.final_errors["z1"]["max"] == pytest.approx(np.max(r.final_errors[ok, 0]))
+
+
+def test_torque_limit_count_includes_diverged_patients(wild):
+    r = wild
+    s = r.summary().peak_torque
+    finite = np.isfinite(r.peak_torque)
+    above = finite & (np.nan_to_num(r.peak_torque) > 20.0)
+    assert s["above_limit"] == int(above.sum())
+    assert s["above_limit_diverged"] == int((above & (r.status == "diverged")).sum()) >= 1
+    assert s["above_limit_ok"] + s["above_limit_diverged"] == s["above_limit"]
+    assert s["no_torque"] == int((~finite).sum())
+    assert f"({s['above_limit_diverged']} of them diverged)" in str(r.summary())
+
+
+def test_cli_goes_on_past_a_patient_without_equilibrium(capsys):
+    # Same population as the issue's `armctl montecarlo --patients 200 --dispersion 0.95`,
+    # cut to the last 8 patients' chunk: patient 199 is among them.
+    assert main(["montecarlo", "--patients", "200", "--dispersion", "0.95", "--workers", "1",
+                 "--chunk-size", "200", "--quiet", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["counts"]["no-equilibrium"] >= 1 and sum(d["counts"].values()) == 200
+    assert any("patient 199" in c for c in d["problems"]["no-equilibrium"]["causes"])
+
+
+# -- issue 11 item 3 and issue 10 item 15: bounded memory, determinism ------------------------
+def test_memory_of_a_run_without_histories_scales_with_the_chunk_not_n():
+    import tracemalloc
+
+    def peak(n):
+        tracemalloc.start()
+        try:
+            monte_carlo(P, n=n, chunk_size=4, t_final=0.2, seed=1, workers=1, quiet=True,
+                        histories=False, history_sample=0)
+            return tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+
+    small, large = peak(8), peak(48)
+    # One chunk of 4 patients × 201 samples holds ~0.3 MB of working arrays; keeping every
+    # chunk's (the view leak of issue 11) would add ~2.5 MB for 48 patients. What grows
+    # with n is only the per-patient results (~500 bytes each).
+    assert large < small + 48 * 2_000, (small, large)
+
+
+@pytest.fixture(scope="module")
+def seeded_runs():
+    kw = dict(n=12, seed=9, t_final=0.5, quiet=True)
+    return {"in-process": monte_carlo(P, chunk_size=4, workers=1, **kw),
+            "two processes": monte_carlo(P, chunk_size=4, workers=2, **kw),
+            "one chunk": monte_carlo(P, chunk_size=12, workers=1, **kw),
+            "chunks of 1": monte_carlo(P, chunk_size=1, workers=1, **kw)}
+
+
+def test_same_chunks_give_bit_identical_results_in_process_and_on_workers(seeded_runs):
+    a, b = seeded_runs["in-process"], seeded_runs["two processes"]
+    for name in ("final_errors", "final_torque_error", "peak_torque", "settling_time",
+                 "overshoot", "simulated", "torque_error"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
+def test_chunk_size_changes_results_only_within_the_stated_bound(seeded_runs):
+    # docs/monte-carlo.md, "Determinism": different chunk sizes agree to these bounds (measured
+    # 5e-15 m, 4e-12 m, 4e-12 N·m, 2e-9 %); patients' own sums (references, torques, metrics)
+    # are batch-independent, the remainder comes from the batched Newton equilibria, which
+    # stop on the batch's slowest patient, and the integrator's batched products.
+    ref = seeded_runs["one chunk"]
+    for other in ("in-process", "chunks of 1"):
+        r = seeded_runs[other]
+        assert r.patients == ref.patients and np.array_equal(r.z0, ref.z0)
+        assert np.abs(r.final_errors - ref.final_errors).max() <= 1e-13
+        assert np.abs(r.simulated - ref.simulated).max() <= 1e-10
+        assert np.abs(r.torque - ref.torque).max() <= 1e-10
+        assert np.abs(r.torque_error - ref.torque_error).max() <= 1e-10
+        assert np.abs(r.overshoot - ref.overshoot).max() <= 1e-7
+        assert np.array_equal(r.settling_time, ref.settling_time)
+        scale = np.abs(ref.final_errors).max(axis=0)   # per DOF
+        assert np.all(np.abs(r.final_errors - ref.final_errors).max(axis=0) <= 1e-10 * scale)
