@@ -13,6 +13,7 @@ from armctl.metrics import NotSettledWarning, step_metrics
 from armctl.model import DOFS
 from armctl.nonlinear import nonlinear_equilibrium
 from armctl.response import free_response, step_table
+from armctl.tracking import UnstableSystemWarning
 
 Z0 = thesis.TABLE_5_3_Z0
 
@@ -170,6 +171,17 @@ def test_plot_returns_axes(linear_table):
 
     axes = linear_table.plot()
     assert len(axes) == 5 and len(axes[0].lines) == 3
+    np.testing.assert_array_equal(axes[4].lines[1].get_ydata(),
+                                  linear_table.responses[0.15].outputs[4])
+    one = linear_table.plot(dofs=["theta"], t_max=0.1, marks=True)
+    assert len(one) == 1 and one[0].get_ylabel() == "elbow angle θ [rad]"
+    assert one[0].lines[0].get_xdata().max() <= 0.1
+    # marks: steady-state line, peak dot and settling line per z0
+    m = linear_table.get(0.05, "theta")
+    xs = [ln.get_xdata()[0] for ln in one[0].lines if len(ln.get_xdata()) == 1]
+    assert m.peak_time in xs
+    with pytest.raises(ValueError, match="dofs"):
+        linear_table.plot(dofs=["elbow"])
     plt.close("all")
 
 
@@ -194,7 +206,7 @@ def test_unstable_design_is_flagged_not_settled():
     A, _ = linear_matrices(p)
     poles = np.linalg.eigvals(A)            # independent of the table's own check
     assert poles.real.max() == pytest.approx(48.05, abs=0.01)
-    with pytest.warns(NotSettledWarning, match="UNSTABLE"):
+    with pytest.warns(UnstableSystemWarning, match="UNSTABLE"):
         tab = step_table(p, z0=0.15)
     assert tab.status == "unstable" and not tab.settled
     assert tab.max_pole_real_part == pytest.approx(poles.real.max())
@@ -207,21 +219,26 @@ def test_unstable_design_is_flagged_not_settled():
     assert "UNSTABLE" in str(tab) and "inf" in str(tab)
     assert "unstable" in tab._repr_html_()
     # another definition keeps the flag
-    with pytest.warns(NotSettledWarning):
+    with pytest.warns(UnstableSystemWarning):
         assert tab.with_definition("matlab").status == "unstable"
 
 
-def test_nonlinear_unstable_design_not_settled():
+def test_nonlinear_unstable_design_flagged():
     # the nonlinear arm falls to another rest position (theta ~ 1.25 rad), not
-    # its unforced equilibrium: not settled
+    # its unforced equilibrium; its Jacobian there has a right-half-plane pole
     p = ArmParameters.thesis().replace(**UNSTABLE)
     t = np.linspace(0, 1, 2001)
-    with pytest.warns(NotSettledWarning, match="NOT SETTLED"):
+    with pytest.warns(UnstableSystemWarning, match="UNSTABLE: the nonlinear model"):
         tab = step_table(p, z0=0.15, model="nonlinear", timepts=t)
     theta_end = tab.responses[0.15].outputs[4, -1]
     assert abs(theta_end - nonlinear_equilibrium(p)[4]) > 1.0
-    assert tab.get(0.15, "theta").status == "not settled"
+    assert tab.get(0.15, "theta").status == "unstable"
     assert tab.get(0.15, "theta").settling_time == np.inf
+    # the end-of-window check alone also catches it
+    with pytest.warns(NotSettledWarning):
+        m = step_metrics(t, tab.responses[0.15].outputs[4],
+                         steady_state=nonlinear_equilibrium(p)[4])
+    assert m.status == "not settled"
 
 
 def test_too_short_horizon_not_settled():
