@@ -252,6 +252,8 @@ def run_chunk(spec: dict) -> dict:
         applied = feedforward_torque(p, states, model=ff, torque_limit=spec["torque_limit"])
         needed = feedforward_torque(params, states, model=ff,
                                     torque_limit=spec["torque_limit"])
+        reference = states.position
+        del states                      # the rates and accelerations are no longer needed
 
         def off_grid(times):
             return feedforward_torque(p, refs, times, model=ff, precision="double").torque
@@ -267,15 +269,15 @@ def run_chunk(spec: dict) -> dict:
             have = (rows < idx.size) & (idx[np.minimum(rows, idx.size - 1)] == keep)
             r = rows[have]
             hist = _nan_histories(keep.size, t.size)
-            hist["reference"][have] = states.position[r]
+            hist["reference"][have] = reference[r]
             hist["simulated"][have] = simulated[r]
             hist["torque"][have] = applied.torque[r]
             hist["torque_error"][have] = torque_error[r]
             out["sample"] = {"indices": keep + start, **hist}
         if histories:
-            errors = simulated - states.position
+            errors = simulated - reference
         else:   # in place: no second (n, 5, nt) array
-            errors = np.subtract(simulated, states.position, out=simulated)
+            errors = np.subtract(simulated, reference, out=simulated)
         ok = res.status == "ok"
         settle, over = error_metrics(errors, torque_error, t, spec["settling_threshold"], ok)
         out["status"][idx] = res.status
@@ -287,7 +289,7 @@ def run_chunk(spec: dict) -> dict:
         out["overshoot"][idx] = over
         out["method"] = res.method
         if histories:
-            out["reference"][idx] = states.position
+            out["reference"][idx] = reference
             out["simulated"][idx] = simulated
             out["torque"][idx] = applied.torque
             out["torque_error"][idx] = torque_error

@@ -20,6 +20,30 @@ CHANNELS: tuple[str, ...] = ("z1", "z2", "z3", "y1", "theta", "torque_error")
 STATISTICS: tuple[str, ...] = ("mean", "std", "min", "max", "p1", "p99")
 
 
+def _settling_from_deviation(dev, t, threshold):
+    """Settling times from ``dev = |x − x_final|`` (modifies nothing)."""
+    peak = np.max(dev, axis=-1, keepdims=True)
+    outside = dev > threshold * peak
+    outside[..., -1] = False
+    any_out = outside.any(axis=-1)
+    last = t.size - 1 - np.argmax(outside[..., ::-1], axis=-1)  # last index outside
+    idx = np.minimum(last + 1, t.size - 1)
+    return np.where(any_out, t[idx], t[0])
+
+
+def _overshoot_in_place(d):
+    """Overshoots [%] from ``d = x − x_final``; ``d`` is overwritten (no full-size copy)."""
+    k = np.argmax(np.abs(d), axis=-1)
+    dk = np.take_along_axis(d, k[..., None], axis=-1)
+    d *= -np.sign(dk)                                   # crossings past the final value > 0
+    d[np.arange(d.shape[-1]) < k[..., None]] = 0.0      # only after the largest excursion
+    cross = d.max(axis=-1)
+    mag = np.abs(dk[..., 0])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = 100.0 * np.maximum(cross, 0.0) / mag
+    return np.where(mag > 0, out, 0.0)
+
+
 def settling_times(signal, timepts, threshold=0.02) -> np.ndarray:
     """Time after which ``|x − x(t_final)|`` stays within ``threshold``·peak.
 
@@ -40,15 +64,8 @@ def settling_times(signal, timepts, threshold=0.02) -> np.ndarray:
         (``timepts[0]`` when none is outside).
     """
     signal = np.asarray(signal, dtype=float)
-    t = np.asarray(timepts, dtype=float)
-    dev = np.abs(signal - signal[..., -1:])
-    peak = np.max(dev, axis=-1, keepdims=True)
-    outside = dev > threshold * peak
-    outside[..., -1] = False
-    any_out = outside.any(axis=-1)
-    last = t.size - 1 - np.argmax(outside[..., ::-1], axis=-1)  # last index outside
-    idx = np.minimum(last + 1, t.size - 1)
-    return np.where(any_out, t[idx], t[0])
+    return _settling_from_deviation(np.abs(signal - signal[..., -1:]),
+                                    np.asarray(timepts, dtype=float), threshold)
 
 
 def overshoots(signal) -> np.ndarray:
@@ -66,15 +83,14 @@ def overshoots(signal) -> np.ndarray:
     numpy.ndarray, shape signal.shape[:-1]
         Overshoot [%].
     """
-    d = np.asarray(signal, dtype=float)
-    d = d - d[..., -1:]
-    k = np.argmax(np.abs(d), axis=-1)
-    dk = np.take_along_axis(d, k[..., None], axis=-1)
-    after = np.arange(d.shape[-1]) >= k[..., None]
-    cross = np.where(after, -np.sign(dk) * d, 0.0).max(axis=-1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out = 100.0 * np.maximum(cross, 0.0) / np.abs(dk[..., 0])
-    return np.where(np.abs(dk[..., 0]) > 0, out, 0.0)
+    signal = np.asarray(signal, dtype=float)
+    return _overshoot_in_place(signal - signal[..., -1:])
+
+
+def _metrics(x, t, threshold):
+    d = x - x[..., -1:]
+    settle = _settling_from_deviation(np.abs(d), t, threshold)
+    return settle, _overshoot_in_place(d)
 
 
 def error_metrics(errors, torque_error, timepts, settling_threshold=0.02, ok=None):
@@ -99,19 +115,26 @@ def error_metrics(errors, torque_error, timepts, settling_threshold=0.02, ok=Non
         [s], channels :data:`CHANNELS`.
     overshoot : numpy.ndarray, shape (n, 6)
         [%].
+
+    Notes
+    -----
+    One temporary of the size of ``errors`` at a time (the deviation from
+    the final value, reused for the overshoot).
     """
     errors = np.asarray(errors)
     torque_error = np.asarray(torque_error)
+    t = np.asarray(timepts, dtype=float)
     n = errors.shape[0]
     ok = np.ones(n, dtype=bool) if ok is None else np.asarray(ok, dtype=bool)
     settle = np.full((n, len(CHANNELS)), np.nan)
     over = np.full((n, len(CHANNELS)), np.nan)
     if ok.any():
-        e, te = errors[ok], torque_error[ok]
-        settle[ok, :5] = settling_times(e, timepts, settling_threshold)
-        settle[ok, 5] = settling_times(te, timepts, settling_threshold)
-        over[ok, :5] = overshoots(e)
-        over[ok, 5] = overshoots(te)
+        every = bool(ok.all())
+        e = errors if every else errors[ok]
+        te = torque_error if every else torque_error[ok]
+        settle[ok, :5], over[ok, :5] = _metrics(e, t, settling_threshold)
+        del e
+        settle[ok, 5], over[ok, 5] = _metrics(te, t, settling_threshold)
     return settle, over
 
 
