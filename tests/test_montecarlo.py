@@ -258,10 +258,13 @@ def test_plot(run):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig = run.plot("errors")
-    assert len(fig.axes) == 6 and fig.axes[0].collections
+    assert len(fig.axes) == 8 and len(fig.axes[0].collections[0].get_segments()) == run.n
+    assert fig.axes[5].get_title().startswith("Fig. 5.30")
     plt.close(fig)
     fig = run.plot("final")
     assert sum(len(ax.patches) for ax in fig.axes) == 6 * 40
+    # The thesis's quoted extremes are drawn where it gives one (Figs. 5.34-5.36).
+    assert "thesis -1e-05" in [t.get_text() for t in fig.axes[3].get_legend().get_texts()]
     plt.close(fig)
     with pytest.raises(ValueError, match="kind"):
         run.plot("bode")
@@ -441,3 +444,28 @@ def test_chunk_size_changes_results_only_within_the_stated_bound(seeded_runs):
         assert np.array_equal(r.settling_time, ref.settling_time)
         scale = np.abs(ref.final_errors).max(axis=0)   # per DOF
         assert np.all(np.abs(r.final_errors - ref.final_errors).max(axis=0) <= 1e-10 * scale)
+
+
+def test_html_table_and_plots_of_a_run_without_histories(run):
+    import matplotlib.pyplot as plt
+    html = run._repr_html_()
+    assert html.count("<table>") == 2 and "theta [deg]" in html and "settling max [s]" in html
+    r = monte_carlo(P, n=6, seed=5, t_final=0.2, workers=1, quiet=True, histories=False,
+                    history_sample=3)
+    fig = r.plot("errors")        # drawn from the seeded history sample
+    assert "sample of 3" in fig._suptitle.get_text()
+    assert len(fig.axes[0].collections[0].get_segments()) == 3
+    plt.close(fig)
+    with pytest.raises(ValueError, match="kept no histories"):
+        monte_carlo(P, n=2, t_final=0.2, workers=1, quiet=True, histories=False,
+                    history_sample=0).plot("errors")
+
+
+def test_patients_are_built_lazily_from_the_factors(run):
+    from armctl.patients import SCALED_PARAMETERS
+    base = P.to_dict()
+    assert run._patients is None or len(run._patients) == run.n
+    q = run.patients[3]
+    for j, name in enumerate(SCALED_PARAMETERS):
+        assert getattr(q, name) == base[name] * run.factors[3, j]
+    assert run.params["k1"][3] == q.k1 and run.params["g"][3] == P.g

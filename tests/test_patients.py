@@ -108,3 +108,27 @@ def test_bad_input(p, kw, match):
 def test_patient_factors_rejects_negative_indices():
     with pytest.raises(ValueError, match="indices"):
         patient_factors(0, [-1])
+
+
+def test_parameter_arrays_equal_the_objects_bit_for_bit(p):
+    from armctl.patients import patient_parameters, unstack_parameters
+    s = sample_patients(p, n=6, seed=4)
+    base = p.to_dict()
+    objects = [p.replace(**{k: base[k] * f for k, f in zip(SCALED_PARAMETERS, row,
+                                                             strict=True)})
+               for row in s.factors]
+    assert s.patients == objects
+    assert unstack_parameters(patient_parameters(p, s.factors)) == objects
+    assert s.patient(2) == objects[2]
+    with pytest.warns(DeprecationWarning, match="params"):
+        assert s.prm is s.params
+
+
+def test_parameter_arrays_are_validated(p):
+    from armctl.patients import patient_parameters
+    bad = np.ones((3, len(SCALED_PARAMETERS)))
+    bad[1, 4] = -1.0
+    with pytest.raises(ValueError, match=rf"patient row 1: {SCALED_PARAMETERS[4]} = "):
+        patient_parameters(p, bad)
+    with pytest.raises(ValueError, match=r"factors must have shape \(n, 18\)"):
+        patient_parameters(p, np.ones((3, 4)))

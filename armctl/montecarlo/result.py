@@ -24,6 +24,17 @@ __all__ = ["HistorySample", "MonteCarloResult", "MonteCarloSummary"]
 _FORMAT_VERSION = 1
 _HISTORY_NAMES = ("reference", "simulated", "torque", "torque_error")
 _UNITS = ("m", "m", "m", "m", "deg", "N·m")
+#: Thesis figure of each error history (section 5.5).
+_FIGURES = {"z1": ("Fig. 5.25", "hand displacement error"),
+            "z2": ("Fig. 5.26", "forearm displacement error"),
+            "z3": ("Fig. 5.27", "horizontal elbow displacement error"),
+            "y1": ("Fig. 5.28", "vertical elbow displacement error"),
+            "theta": ("Fig. 5.29", "elbow angle error")}
+#: Thesis figure of each final-error histogram (section 5.5).
+_FINAL_FIGURES = {"z1": ("Fig. 5.31", "hand z1"), "z2": ("Fig. 5.32", "forearm z2"),
+                  "z3": ("Fig. 5.33", "horizontal elbow z3"),
+                  "y1": ("Fig. 5.34", "vertical elbow y1"),
+                  "theta": ("Fig. 5.35", "elbow angle θ"), "torque": ("Fig. 5.36", "elbow torque")}
 
 
 @dataclass
@@ -336,16 +347,17 @@ class MonteCarloResult:
 
     # -- figures ----------------------------------------------------------------
     def _histories(self):
-        """(label, errors, torque) of the patients whose histories were kept."""
+        """(label, errors, torque, torque_error) of the ok patients whose histories were kept."""
         if self.simulated is not None:
             ok = self.status == "ok"
-            return "", self.errors[ok], self.torque[ok]
+            return "", self.errors[ok], self.torque[ok], self.torque_error[ok]
         h = self.history_sample
         if h is None or h.indices.size == 0:
             raise ValueError("this run kept no histories (histories=False, history_sample=0); "
                              "use kind='final'")
         ok = self.status[h.indices] == "ok"
-        return f" (sample of {int(ok.sum())})", h.errors[ok], h.torque[ok]
+        return (f" (sample of {int(ok.sum())})", h.errors[ok], h.torque[ok],
+                h.torque_error[ok])
 
     def plot(self, kind: str = "errors"):
         """Figure of the run: ``"errors"`` histories or ``"final"`` histograms.
@@ -353,55 +365,102 @@ class MonteCarloResult:
         Parameters
         ----------
         kind : {"errors", "final"}, default "errors"
-            ``"errors"``: every ok patient's error history per DOF [m, deg] and
-            the applied torque [N·m] (Figs. 5.25–5.30), or those of the
-            history sample for a run with ``histories=False``; ``"final"``:
-            histograms of the final errors and torque error (Figs. 5.31–5.36).
+            ``"errors"``: every ok patient's error history per DOF [m, deg],
+            the applied torque with the limit [N·m] and the torque error
+            (Figs. 5.25–5.30), from the history sample for a run with
+            ``histories=False``; ``"final"``: histograms of the final errors
+            and torque error with the thesis's quoted extremes (Figs.
+            5.31–5.36, :data:`armctl.thesis.MONTE_CARLO`).
 
         Returns
         -------
         matplotlib.figure.Figure
         """
         import matplotlib.pyplot as plt
-        from matplotlib.collections import LineCollection
 
         if kind not in ("errors", "final"):
             raise ValueError(f"kind must be 'errors' or 'final', got {kind!r}")
-        ok = self.status == "ok"
+        tag = (f"{self.settings['model']} patients, {self.settings['feedforward']} "
+               "feedforward")
         if kind == "errors":
-            label, E, torque = self._histories()
-        fig, axes = plt.subplots(3, 2, figsize=(10, 9))
-        axes = axes.ravel()
-        if kind == "errors":
-            t = self.timepts
-            series = [E[:, k] * (180 / math.pi if d == "theta" else 1.0)
-                      for k, d in enumerate(DOFS)] + [torque]
-            for ax, Y, name, unit in zip(axes, series, DOFS + ("applied torque",), _UNITS,
-                                         strict=True):
-                segs = np.stack([np.broadcast_to(t, Y.shape), Y], axis=-1)
-                ax.add_collection(LineCollection(segs, linewidths=0.3, alpha=0.35))
-                ax.set_xlim(t[0], t[-1])
-                lo, hi = (np.nanmin(Y), np.nanmax(Y)) if Y.size else (0.0, 1.0)
-                pad = 0.05 * (hi - lo or 1.0)
-                ax.set_ylim(lo - pad, hi + pad)
-                ax.set_title(name if name == "applied torque" else f"{name} error")
-                ax.set_ylabel(f"[{unit}]")
-                ax.set_xlabel("t [s]")
-                ax.grid(True, alpha=0.3)
+            fig = self._plot_errors(plt, tag)
         else:
-            label = ""
-            finals = [self.final_errors[ok, k] * (180 / math.pi if d == "theta" else 1.0)
-                      for k, d in enumerate(DOFS)] + [self.final_torque_error[ok]]
-            for ax, x, name, unit in zip(axes, finals, DOFS + ("torque",), _UNITS, strict=True):
-                ax.hist(x, bins=40)
-                ax.set_title(f"final {name} error")
-                ax.set_xlabel(f"[{unit}]")
-                ax.set_ylabel("patients")
-                ax.grid(True, alpha=0.3)
-        fig.suptitle(f"Monte Carlo, {int(ok.sum())} of {self.n} patients ok{label} "
-                     f"({self.settings['model']} patients, {self.settings['feedforward']} "
-                     "feedforward)")
+            fig = self._plot_final(plt, tag)
         fig.tight_layout()
+        return fig
+
+    def _plot_errors(self, plt, tag):
+        from matplotlib.collections import LineCollection
+
+        label, E, torque, terr = self._histories()
+        t = self.timepts
+        fig, axes = plt.subplots(4, 2, figsize=(11, 12), sharex=True)
+        axes = axes.ravel()
+
+        def lines(ax, Y, color):
+            segs = np.stack([np.broadcast_to(t, Y.shape), Y], axis=-1)
+            ax.add_collection(LineCollection(segs, linewidths=0.3, colors=color, alpha=0.35))
+            ax.set_xlim(t[0], t[-1])
+            lo, hi = (float(np.nanmin(Y)), float(np.nanmax(Y))) if Y.size else (0.0, 1.0)
+            pad = 0.05 * (hi - lo or 1.0)
+            ax.set_ylim(lo - pad, hi + pad)
+            ax.grid(True, alpha=0.3)
+
+        for k, dof in enumerate(DOFS):
+            num, what = _FIGURES[dof]
+            lines(axes[k], E[:, k] * (180 / math.pi if dof == "theta" else 1.0), "C0")
+            axes[k].set_title(f"{num}: {what}")
+            axes[k].set_ylabel(f"error [{_UNITS[k]}]")
+        lines(axes[5], torque, "C1")
+        limit = float(self.settings.get("torque_limit", thesis.TORQUE_LIMIT))
+        peak = float(np.nanmax(np.abs(torque))) if torque.size else 0.0
+        if peak > 0.5 * limit:
+            axes[5].axhline(limit, color="k", ls="--", lw=1, label=f"limit {limit:g} N·m")
+            axes[5].set_ylim(top=1.05 * limit)
+            axes[5].legend(loc="upper right")
+        axes[5].set_title(f"Fig. 5.30: applied torque (peak {peak:.3g}, limit {limit:g} N·m)")
+        axes[5].set_ylabel("T [N·m]")
+        lines(axes[6], terr, "C3")
+        axes[6].set_title("Torque error (patient's need − applied)")
+        axes[6].set_ylabel("ΔT [N·m]")
+        axes[7].axis("off")
+        s = self.settings
+        axes[7].text(0.0, 0.9, f"{self.n} patients{label}, {tag}\n"
+                     f"dispersion ±{s['dispersion']:g} ({s['distribution']}), seed {self.seed}"
+                     f"\nz0 in {tuple(s['z0_range'])} m\n"
+                     f"status: {self.summary().counts}", va="top", family="monospace",
+                     fontsize=9)
+        for ax in axes[4:7]:
+            ax.set_xlabel("t [s]")
+        fig.suptitle(f"Monte Carlo, {int(np.sum(self.status == 'ok'))} of {self.n} patients "
+                     f"ok{label} ({tag})")
+        return fig
+
+    def _plot_final(self, plt, tag):
+        ok = self.status == "ok"
+        mc = thesis.MONTE_CARLO
+        claims = {"y1": mc.min_y1_error, "theta": mc.max_theta_error_deg,
+                  "torque": mc.min_torque_error}
+        finals = [self.final_errors[ok, k] * (180 / math.pi if d == "theta" else 1.0)
+                  for k, d in enumerate(DOFS)] + [self.final_torque_error[ok]]
+        fig, axes = plt.subplots(3, 2, figsize=(11, 10))
+        names = DOFS + ("torque",)
+        for k, (ax, x, name) in enumerate(zip(axes.ravel(), finals, names, strict=True)):
+            num, what = _FINAL_FIGURES[name]
+            ax.hist(x, bins=40, color="C0", alpha=0.8)
+            if x.size:
+                ax.axvline(x.min(), color="C2", ls=":", lw=1, label=f"min {x.min():.2e}")
+                ax.axvline(x.max(), color="C3", ls=":", lw=1, label=f"max {x.max():.2e}")
+            if name in claims:
+                ax.axvline(claims[name], color="k", ls="--", lw=1,
+                           label=f"thesis {claims[name]:g}")
+            ax.set_title(f"{num}: final {what} error")
+            ax.set_xlabel(f"error at t = {self.settings['t_final']:g} s [{_UNITS[k]}]")
+            ax.set_ylabel("patients")
+            ax.legend(fontsize=8)
+            ax.grid(True, alpha=0.3)
+        fig.suptitle(f"Final errors, {int(ok.sum())} of {self.n} patients ok ({tag}, "
+                     f"±{self.settings['dispersion']:g})")
         return fig
 
     # -- persistence ------------------------------------------------------------

@@ -265,7 +265,16 @@ def tracking() -> str:
             "`armctl.track`.)")
 
 
+def readme_console() -> str:
+    lines = str(_run("nonlinear", None).summary()).splitlines()
+    keep = lines[:6] + [lines[6], "..."] + [x for x in lines if x.startswith(("theta [deg]",
+                                                                               "T error"))]
+    return ("```console\n$ armctl montecarlo                                   "
+            "# 1000 nonlinear patients, seed 0\n" + "\n".join(keep) + "\n...\n```")
+
+
 BLOCKS = {
+    "readme.montecarlo": readme_console,
     "monte-carlo.claims": claims,
     "monte-carlo.final-errors": final_errors,
     "monte-carlo.equilibria": equilibria,
