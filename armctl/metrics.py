@@ -64,9 +64,11 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from ._display import html_table
+from ._validate import UNIFORM_RTOL, check_choice, uniform_step
 
 __all__ = ["DEFINITIONS", "STATUSES", "SETTLING_THRESHOLD", "RISE_LIMITS",
-           "NotSettledWarning", "StepMetrics", "step_metrics", "system_step_metrics"]
+           "NotSettledWarning", "StepMetrics", "step_metrics", "system_step_metrics",
+           "settling_overshoot"]
 
 #: The supported metric definitions (see the module docstring).
 DEFINITIONS: tuple[str, ...] = ("matlab-r2021a", "matlab", "python-control")
@@ -322,8 +324,7 @@ def _check_settling_threshold(value) -> float:
 
 
 def _check_options(definition, settling_threshold, rise_limits, dt, t):
-    if not isinstance(definition, str) or definition not in DEFINITIONS:
-        raise ValueError(f"definition must be one of {DEFINITIONS}, got {_short(definition)}")
+    check_choice("definition", definition, DEFINITIONS)
     st = _check_settling_threshold(settling_threshold)
     try:
         lo, hi = (float(v) for v in rise_limits)
@@ -346,13 +347,11 @@ def _check_dt(dt, t) -> bool:
     if not isinstance(dt, numbers.Real) or not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be None/0 (continuous), True or a positive sampling "
                          f"period [s], got {_short(dt)}")
-    from ._validate import uniform_step
-
-    step = uniform_step(t)
-    # the data of a system sampled every dt: samples at multiples of dt
+    # the data of a system sampled every dt: samples at multiples of dt (to the
+    # tolerance of the package's one uniform-grid test)
     k = np.round((t - t[0]) / dt)
-    if step is None or not np.allclose(k * dt, t - t[0], rtol=0.0,
-                                       atol=1e-9 * max(abs(t[-1]), dt)):
+    if uniform_step(t) is None or not np.allclose(
+            k * dt, t - t[0], rtol=0.0, atol=UNIFORM_RTOL * max(abs(t[-1]), dt)):
         raise ValueError(f"dt={dt!r} s does not match timepts (samples must lie on "
                          "multiples of dt)")
     return True
@@ -469,17 +468,56 @@ def _settling_overshoot(t, Y, yf, y0, st, definition):
     return _settling_overshoot_error(t, Y - yf[:, None], yf - y0, st, definition)
 
 
-def _settling_overshoot_error(t, r, d, st, definition):
-    """:func:`_settling_overshoot` from the error ``r = y − yfinal`` and ``d = yfinal − yinit``.
+def settling_overshoot(timepts, error, step, settling_threshold=SETTLING_THRESHOLD,
+                       definition="matlab-r2021a"):
+    """Settling times and overshoots of many responses at once, from their errors (fast path).
 
-    The optimizer's fast path (continuous data, no checks). Its contract is
-    kept as it was: settling time NaN (not ``inf``) where the error is still
-    outside the band at the last sample.
+    The two metrics of :func:`step_metrics` that the design optimizer needs,
+    for continuous-time data, without input checks (the caller guarantees
+    the shapes and finite values).
+
+    Parameters
+    ----------
+    timepts : numpy.ndarray, shape (n,)
+        Strictly increasing times [s].
+    error : numpy.ndarray, shape (m, n)
+        ``y − yfinal`` of each response (signal units).
+    step : numpy.ndarray, shape (m,)
+        ``yfinal − yinit`` of each response (signal units).
+    settling_threshold : float, default 0.02
+        Width of the settling band (fraction).
+    definition : {"matlab-r2021a", "matlab"}
+        As :func:`step_metrics`.
+
+    Returns
+    -------
+    settling_time : numpy.ndarray, shape (m,)
+        [s]; ``inf`` where the error is still outside the band at the last
+        sample (not settled).
+    overshoot : numpy.ndarray, shape (m,)
+        [%].
+
+    Examples
+    --------
+    >>> t = np.linspace(0.0, 1.0, 1001)
+    >>> ts, os_ = settling_overshoot(t, -np.exp(-t / 0.1)[None, :], np.ones(1))
+    >>> round(float(ts[0]), 4), float(os_[0])   # 0.1·ln 50 = 0.3912
+    (0.3912, 0.0)
     """
-    settling = _settling(t, r, _band(r, d, st, definition))
-    over, _ = _refined_max(t, np.sign(d)[:, None] * r)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        os_pct = np.where(over > 0.0, 100.0 * over / np.abs(d), 0.0)
+    settling = _settling(timepts, error, _band(error, step, settling_threshold, definition))
+    over, _ = _refined_max(timepts, np.sign(step)[:, None] * error)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        os_pct = np.where(over > 0.0, 100.0 * over / np.abs(step), 0.0)
+    return settling, os_pct
+
+
+def _settling_overshoot_error(t, r, d, st, definition):
+    """:func:`settling_overshoot` with NaN (not ``inf``) where not settled.
+
+    Kept with its old contract for :mod:`armctl.optimize` until it uses the
+    public function.
+    """
+    settling, os_pct = settling_overshoot(t, r, d, st, definition)
     return np.where(np.isinf(settling), np.nan, settling), os_pct
 
 
