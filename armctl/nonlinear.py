@@ -32,6 +32,7 @@ __all__ = [
     "check_explicit_stiffness",
     "EXPLICIT_METHODS",
     "MAX_EXPLICIT_STEPS",
+    "MAX_EXPLICIT_RATE",
     "EquilibriumError",
 ]
 
@@ -39,13 +40,18 @@ __all__ = [
 #: about 3/|λ|max for the fastest pole λ of the arm.
 EXPLICIT_METHODS: tuple[str, ...] = ("RK45", "RK23", "DOP853")
 #: Most explicit steps a nonlinear simulation may need before armctl refuses
-#: it (about a minute of solver time in Python; an implicit method is then
-#: faster by orders of magnitude).
+#: it (minutes of solver time in Python; an implicit method is then faster by
+#: orders of magnitude).
 MAX_EXPLICIT_STEPS: float = 1e6
+#: Fastest pole [1/s] an explicit method is accepted for, whatever the
+#: horizon: 15 times the fastest pole of Table 5.2's arm (6597 1/s). Beyond it
+#: an explicit solve needs over 3e4 steps per simulated second (about half a
+#: minute each through python-control); such patients take an implicit method.
+MAX_EXPLICIT_RATE: float = 1e5
 
 
 def check_explicit_stiffness(poles, t_final: float, solve_ivp_method) -> None:
-    """Refuse at once a simulation an explicit method would take minutes on.
+    """Refuse at once a nonlinear simulation that would run for minutes.
 
     Parameters
     ----------
@@ -54,25 +60,46 @@ def check_explicit_stiffness(poles, t_final: float, solve_ivp_method) -> None:
     t_final : float
         Simulated horizon [s].
     solve_ivp_method : str or OdeSolver subclass
-        The method that will be used; implicit methods always pass.
+        The method that will be used.
 
     Raises
     ------
     ValueError
-        If the method is explicit and ``|λ|max·t_final/3`` exceeds
-        :data:`MAX_EXPLICIT_STEPS`; the message gives the fastest pole and
-        suggests an implicit method.
+        For an explicit method (:data:`EXPLICIT_METHODS`), when the fastest
+        pole exceeds :data:`MAX_EXPLICIT_RATE` or ``|λ|max·t_final/3``
+        exceeds :data:`MAX_EXPLICIT_STEPS`; for any method, when the fastest
+        *oscillation* ``max |Im λ|`` exceeds them (every method must resolve
+        it, implicit ones included). The message gives the pole and, where
+        it helps, suggests an implicit method.
+
+    Examples
+    --------
+    >>> check_explicit_stiffness([-6597.0], 1.0, "RK45")      # Table 5.2's arm: fine
+    >>> check_explicit_stiffness([-2e6], 1.0, "Radau")        # stiff but damped: fine
+    >>> check_explicit_stiffness([-1.0 + 1.5e6j], 0.2, "LSODA")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    ValueError: the nonlinear arm oscillates too fast to simulate: ...
     """
+    poles = np.asarray(poles, dtype=complex)
+    fastest = float(np.max(np.abs(poles)))
+    osc = float(np.max(np.abs(poles.imag)))
+    t_final = float(t_final)
+    if osc > MAX_EXPLICIT_RATE or osc * t_final / 3.0 > MAX_EXPLICIT_STEPS:
+        raise ValueError(
+            f"the nonlinear arm oscillates too fast to simulate: a mode at "
+            f"{osc / (2 * math.pi):.3g} Hz (pole {fastest:.3g} 1/s; Table 5.2's arm's fastest "
+            f"is 6597 1/s, real) needs about {osc * t_final / 3.0:.2g} solver steps over "
+            f"{t_final:g} s with any method; check the parameters")
     if solve_ivp_method not in EXPLICIT_METHODS:
         return
-    fastest = float(np.max(np.abs(np.asarray(poles, dtype=complex))))
-    steps = fastest * float(t_final) / 3.0
-    if not steps <= MAX_EXPLICIT_STEPS:
+    steps = fastest * t_final / 3.0
+    if not (steps <= MAX_EXPLICIT_STEPS and fastest <= MAX_EXPLICIT_RATE):
         raise ValueError(
             f"the nonlinear arm is too stiff for solve_ivp_method={solve_ivp_method!r}: "
             f"fastest pole {fastest:.3g} 1/s needs about {steps:.2g} explicit steps over "
-            f"{float(t_final):g} s; use solve_ivp_method='Radau', 'BDF' or 'LSODA' (or check "
-            "the parameters)")
+            f"{t_final:g} s; use solve_ivp_method='Radau', 'BDF' or 'LSODA' (or check the "
+            "parameters)")
 
 
 class EquilibriumError(RuntimeError):
@@ -417,7 +444,9 @@ def nonlinear_equilibrium(p: ArmParameters, z0=0.0, torque=0.0, xtol=1e-13) -> n
     the central-difference :func:`numerical_jacobian` of the static forces
     (five columns, cheap, accurate to about 1e-9 relative).
 
-    The solution is accepted when the largest residual force is at most
+    The solution is accepted (whatever the root finder's own verdict, which
+    can be "not making good progress" at rounding level for very stiff arms)
+    when the largest residual force is at most
     ``max(1e-6, 1e-12·(max(k1..k5) + kt))`` [N, N·m]: 1e-6 N is far below
     any force of the problem (gravity on m3 is ~18 N), the relative term
     keeps the test meaningful for much stiffer patients.
@@ -443,7 +472,9 @@ def nonlinear_equilibrium(p: ArmParameters, z0=0.0, torque=0.0, xtol=1e-13) -> n
                                   options={"xtol": xtol})
         res = np.max(np.abs(residual(sol.x)))
     scale = max(p.k1, p.k2, p.k3, p.k4, p.k5) * 1e-12 + p.kt * 1e-12
-    if not sol.success or not np.all(np.isfinite(sol.x)) or not res <= max(1e-6, scale):
+    # Accept on the residual: hybr may report "not making good progress" once it has
+    # reached rounding level (stiff patients), which is a converged solution.
+    if not np.all(np.isfinite(sol.x)) or not res <= max(1e-6, scale):
         raise EquilibriumError(
             f"nonlinear equilibrium did not converge for z0={z0!r} m, torque={torque!r} N·m: "
             f"{sol.message} (max residual {res:.3g})")

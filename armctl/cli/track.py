@@ -39,6 +39,9 @@ def register(sub) -> None:
                         default=thesis.TORQUE_LIMIT, metavar="NM",
                         help="torque limit [N·m] (default 60, section 5.5); exceeding it is "
                              f"reported with exit status {EXIT_TORQUE_LIMIT}")
+    parser.add_argument("--solve-ivp-method", default="RK45", metavar="METHOD",
+                        help="scipy solve_ivp method of the nonlinear arm (default RK45; "
+                             "Radau, BDF or LSODA for very stiff parameters)")
     parser.add_argument("--json", action="store_true", help="print a JSON summary")
     parser.add_argument("--plot", metavar="FILE", default=None,
                         help="save the reference-versus-simulated figure (PNG, PDF, SVG)")
@@ -75,7 +78,8 @@ def run(args) -> int:
         # The status is printed with the result; no Python warning on stderr.
         warnings.simplefilter("ignore", UnstableSystemWarning)
         res = track(p, z0=args.z0, model=args.model, feedforward=args.feedforward,
-                    t_final=args.t_final, torque_limit=args.torque_limit)
+                    t_final=args.t_final, torque_limit=args.torque_limit,
+                    solve_ivp_method=args.solve_ivp_method)
     if args.json:
         print(json.dumps(track_summary(res), indent=2, allow_nan=False))
     else:

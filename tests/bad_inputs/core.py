@@ -158,6 +158,13 @@ CASES = [
     Bad("compare-rtol", lambda: compare_models(P, rtol=0.0), ValueError, r"rtol must be"),
     Bad("compare-too-stiff-explicit", lambda: compare_models(P.replace(ct=1e6)), ValueError,
         r"too stiff for solve_ivp_method='RK45'"),
+    Bad("track-fast-oscillation-any-method", lambda: track(
+        P.replace(k1=1e12), model="nonlinear", t_final=0.2, solve_ivp_method="LSODA"),
+        ValueError, r"oscillates too fast to simulate: a mode at 2.45e\+05 Hz"),
+    BadCli("cli-track-too-stiff", lambda tmp: ["track", "--model", "nonlinear", "--params", str(
+        _saved(P.replace(ct=1e6))(tmp))], 1, r"too stiff for solve_ivp_method='RK45'"),
+    BadCli("cli-track-bad-method", ["track", "--solve-ivp-method", "bogus"], 1,
+           r"solve_ivp_method must be one of .*'bogus'"),
     Bad("compare-not-params", lambda: compare_models(None), TypeError,
         r"p must be ArmParameters, got NoneType"),
     # -- frequency response ---------------------------------------------------------------
