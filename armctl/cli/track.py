@@ -43,6 +43,10 @@ def register(sub) -> None:
     parser.add_argument("--controller", choices=CONTROLLERS + ("none",), default="none",
                         help="feedback controller added to the feedforward (nonlinear arm, "
                              "default none = the thesis's open loop; LQI is 'lqi')")
+    parser.add_argument("--solve-ivp-method", default=None, metavar="METHOD",
+                        help="scipy solve_ivp method of the nonlinear arm (default RK45, "
+                             "LSODA with --controller; Radau, BDF or LSODA for very stiff "
+                             "parameters)")
     parser.add_argument("--json", action="store_true", help="print a JSON summary")
     parser.add_argument("--plot", metavar="FILE", default=None,
                         help="save the reference-versus-simulated figure (PNG, PDF, SVG)")
@@ -85,7 +89,8 @@ def run(args) -> int:
         res = track(p, z0=args.z0, model=args.model, feedforward=args.feedforward,
                     t_final=args.t_final, torque_limit=args.torque_limit,
                     controller=args.controller,
-                    solve_ivp_method="LSODA" if args.controller != "none" else "RK45")
+                    solve_ivp_method=args.solve_ivp_method or (
+                        "LSODA" if args.controller != "none" else "RK45"))
     if args.json:
         print(json.dumps(track_summary(res), indent=2, allow_nan=False))
     else:
