@@ -197,3 +197,19 @@ def test_track_with_a_controller_is_the_closed_loop(p, patients):
     assert np.max(np.abs(res.simulated - b.positions[0])) < 1e-6
     assert np.max(np.abs(res.reference - b.reference[0])) < 1e-9
     assert np.max(np.abs(res.torque - b.torque[0])) < 1e-2
+
+
+def test_monte_carlo_controller_same_results_whatever_the_chunks_and_workers(p):
+    """monte_carlo(controller=, noise=): the noise is seeded per patient, so chunks of 2
+    in-process and one chunk on two worker processes give the same final errors."""
+    noise = SensorNoise({"theta": 1e-5, "y1": 1e-5}, seed=3)
+    a = monte_carlo(p, n=6, seed=1, quiet=True, workers=1, chunk_size=2, controller="pid",
+                    noise=noise, histories=False)
+    b = monte_carlo(p, n=6, seed=1, quiet=True, workers=2, chunk_size=3, controller="pid",
+                    noise=noise, histories=False)
+    np.testing.assert_allclose(a.final_errors, b.final_errors, rtol=0, atol=1e-12)
+    assert a.settings["controller"] == "PID" and a.settings["noise"]["seed"] == 3
+    # Noise-free, the same patients as the open loop: same initial states and references.
+    c = monte_carlo(p, n=6, seed=1, quiet=True, workers=1, controller="lqi", histories=True)
+    o = monte_carlo(p, n=6, seed=1, quiet=True, workers=1, histories=True)
+    np.testing.assert_allclose(c.reference, o.reference, rtol=0, atol=1e-12)
