@@ -116,8 +116,15 @@ class ControllerRow:
     errors_sample: np.ndarray = field(repr=False, default=None)
 
     def to_dict(self) -> dict:
-        """JSON-ready dictionary (without the history sample)."""
-        return jsonable({k: getattr(self, k) for k in (
+        """JSON-ready dictionary (without the history sample).
+
+        Non-finite numbers become null; ``gain_margin_infinite`` and
+        ``phase_margin_infinite`` tell an infinite margin (no crossover) from
+        a missing one (the open loop has no loop to break).
+        """
+        flags = {"gain_margin_infinite": math.isinf(self.gain_margin),
+                 "phase_margin_infinite": math.isinf(self.phase_margin)}
+        return jsonable(flags | {k: getattr(self, k) for k in (
             "name", "settling_time", "overshoot", "final_errors", "peak_torque", "at_limit",
             "stable", "n", "gain_margin", "phase_margin", "transmissibility_peak",
             "transmissibility_peak_hz", "noise_rms_torque")})

@@ -76,6 +76,8 @@ def test_str_html_json_plot(cmp, tmp_path):
     data = json.loads(cmp.to_json())
     assert data["rows"][1]["name"] == "LQI" and data["settings"]["n"] == 12
     assert data["rows"][0]["gain_margin"] is None          # NaN (no loop) -> null
+    assert data["rows"][0]["gain_margin_infinite"] is False
+    assert data["rows"][1]["gain_margin_infinite"] is True   # LQI: no phase crossover
     path = cmp.save(tmp_path / "cmp.json")
     assert json.loads(path.read_text())["rows"][2]["name"] == "PID"
     fig = cmp.plot()
