@@ -279,7 +279,8 @@ def batch_jacobian(params, x, torque=0.0, z0=0.0, h: float = 1e-7) -> np.ndarray
 #: closed form ``φ1 = (e^z − 1)/z``, ``φ2 = (φ1 − 1)/z``, ``φ3 = (φ2 − ½)/z``.
 #: The closed form loses about ``6 ε / |z|²`` relative in φ3 to cancellation
 #: (≤ 1.4e-15 for |z| ≥ 1); the series, cut after :data:`_PHI_TERMS` terms, has
-#: a truncation error below ``|z|^K / (K + 3)! ≈ 2e-20`` for |z| < 1.
+#: a truncation error below ``|z|^K / (K + 1)! ≈ 2e-20`` for |z| < 1 (the first
+#: omitted term of φ1; those of φ2, φ3 are smaller).
 _PHI_SERIES_RADIUS = 1.0
 _PHI_TERMS = 20
 
