@@ -16,7 +16,8 @@ Reports, in ONE run on this machine (docs/performance.md shows and explains it):
 (d) the max displacement error of each against an rtol = 1e-10 LSODA solve of
     ``--tight`` patients with the exact feedforward torque;
 (e) the n-scaling with ``histories=False`` (``--scaling``), each n in a fresh
-    subprocess, with time and peak RSS (``getrusage``);
+    subprocess, with time and peak RSS (the process's ``VmHWM``; its workers'
+    largest ``ru_maxrss``, which counts pages shared with it at fork);
 (f) ``workers=2`` (two processes over two chunks);
 plus the compile cost of the numba kernels (cold cache, then cached) and the batched
 Taylor ``expm`` against ``scipy.linalg.expm`` on 1000 augmented ETDRK4 matrices.
@@ -143,13 +144,26 @@ def child(argv):
     t0 = time.perf_counter()
     r = monte_carlo(p, n=n, quiet=True, backend=backend, histories=False)
     elapsed = time.perf_counter() - t0
-    me = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    me = _vm_hwm_mb()
     kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
     chunk = r.settings["chunk_size"]
     workers = min(os.cpu_count() or 1, -(-n // chunk))   # monte_carlo's default
     print(json.dumps({"n": n, "backend": backend, "s": elapsed, "rss_parent_mb": me,
                       "rss_worker_max_mb": kids, "workers": workers, "chunk_size": chunk,
                       "counts": {k: int(v) for k, v in r.summary().counts.items()}}))
+
+
+def _vm_hwm_mb():
+    """Peak RSS of this process [MB] (``VmHWM``; ``ru_maxrss`` would include the
+    high-water mark inherited from the benchmark process that forked it)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def scaling_point(n, backend):
@@ -389,9 +403,28 @@ def markdown(o) -> str:
     L.append(f"Batched Taylor expm vs `scipy.linalg.expm` on {x['matrices']} augmented "
              f"{x['size']}×{x['size']} ETDRK4 matrices: {x['armctl_taylor_s']:.3f} s vs "
              f"{x['scipy_expm_s']:.3f} s, max relative difference {x['max_rel_difference']:.1e}.")
+    r = o["speedup_vs_naive_core"]
+    L += ["", "Targets of issue 11 in this run (end to end with histories, the default):", "",
+          "| target | measured | met |", "|---|---|---|"]
+
+    def row(name, value, ok):
+        L.append(f"| {name} | {value} | {'yes' if ok else '**no**'} |")
+
+    if "end_to_end_numba" in r:
+        row("end to end ≥ 150× (a), numba", f"{r['end_to_end_numba']:.0f}× "
+            f"({r['end_to_end_numba_no_histories']:.0f}× with `histories=False`)",
+            r["end_to_end_numba"] >= 150)
+    row("end to end ≥ 50× (a), numpy only", f"{r['end_to_end_numpy']:.0f}× "
+        f"({r['end_to_end_numpy_no_histories']:.0f}× with `histories=False`)",
+        r["end_to_end_numpy"] >= 50)
+    worst = max(v for k, v in acc.items() if k.startswith("armctl_"))
+    row("accuracy ≤ 1e-6 m or rad vs rtol 1e-10", f"{worst:.1e}", worst <= 1e-6)
+    if "integration_over_floor" in o:
+        row("integration within 2× of the stepping floor", f"{o['integration_over_floor']:.2f}×",
+            o["integration_over_floor"] <= 2)
     L += ["", "(e) n-scaling, `histories=False`, each in a fresh process (default workers and "
           "chunking):", "", "| patients | backend | workers | chunk | time [s] | "
-          "peak RSS parent [MB] | peak RSS largest worker [MB] |", "|---|---|---|---|---|---|---|"]
+          "peak RSS process [MB] | peak RSS largest worker [MB] |", "|---|---|---|---|---|---|---|"]
     for s in o["scaling"]:
         L.append(f"| {s['n']:,} | {s['backend']} | {s['workers']} | {s['chunk_size']} | "
                  f"{s['s']:.2f} | {s['rss_parent_mb']:.0f} | {s['rss_worker_max_mb']:.0f} |")
