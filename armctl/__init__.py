@@ -39,6 +39,23 @@ from .optimize import (
     random_start,
 )
 
+# -- requirements as objects, their checks and the Monte Carlo yield -----------
+from .requirements import (
+    THESIS_MC_REQUIREMENTS,
+    THESIS_REQUIREMENTS,
+    FinalError,
+    Overshoot,
+    PassRate,
+    PeakTorque,
+    RequirementCheck,
+    RequirementSet,
+    SettlingTime,
+    check,
+    pass_rate,
+)
+from . import testing
+from .sensitivity import SensitivityResult, sensitivity
+
 # -- frequency response, modes, linear versus nonlinear, the report -------------
 from .frequency import ModalTable, Mode, Transmissibility, modal_table, transmissibility
 from .compare import ModelComparison, compare_models
@@ -68,6 +85,17 @@ from .patients import PatientSample, sample_patients
 from .integrators import BatchResult, simulate_linear_batch, simulate_nonlinear_batch
 from .montecarlo import MonteCarloResult, MonteCarloSummary, monte_carlo
 
+# -- feedback control (thesis section 6.2, future work) ---------------------------
+from .controllers import (
+    Controller,
+    lqg_controller,
+    lqr_controller,
+    make_controller,
+    pid_controller,
+    sliding_mode_controller,
+)
+from .closedloop import SensorNoise, closed_loop, simulate_closed_loop_batch
+
 __all__ = [
     "__version__",
     # thesis data
@@ -83,6 +111,10 @@ __all__ = [
     "NotSettledWarning", "system_step_metrics",
     "OptimizationHistory", "OptimizationResult", "design_bounds", "evaluate_design",
     "optimize_parameters", "random_start",
+    # requirements
+    "SettlingTime", "Overshoot", "PeakTorque", "FinalError", "RequirementSet",
+    "RequirementCheck", "PassRate", "THESIS_REQUIREMENTS", "THESIS_MC_REQUIREMENTS", "check",
+    "pass_rate", "testing", "sensitivity", "SensitivityResult",
     # frequency response
     "transmissibility", "Transmissibility", "modal_table", "ModalTable", "Mode",
     # linear versus nonlinear
@@ -98,4 +130,8 @@ __all__ = [
     # Monte Carlo
     "sample_patients", "PatientSample", "simulate_nonlinear_batch", "simulate_linear_batch",
     "BatchResult", "monte_carlo", "MonteCarloResult", "MonteCarloSummary",
+    # feedback control
+    "Controller", "lqr_controller", "lqg_controller", "pid_controller",
+    "sliding_mode_controller", "make_controller", "closed_loop", "SensorNoise",
+    "simulate_closed_loop_batch",
 ]

@@ -12,6 +12,7 @@ from armctl.metrics import (
     DEFINITIONS,
     NotSettledWarning,
     StepMetrics,
+    settling_overshoot,
     step_metrics,
     system_step_metrics,
 )
@@ -188,6 +189,16 @@ def test_str_and_dicts():
     assert isinstance(m, StepMetrics) and m.to_dict()["definition"] == "matlab-r2021a"
 
 
+def test_two_samples_no_warning():
+    # issue 10: step_metrics([0, 1], [0, 1]) raised RuntimeWarnings from inside armctl
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        m = step_metrics([0, 1], [0, 1])
+    assert m.rise_time == pytest.approx(0.8) and m.settled and m.overshoot == 0.0
+
+
 def test_html_and_plot():
     import matplotlib
 
@@ -323,6 +334,13 @@ def test_discrete_mimo_matches_matlab():
     assert m.overshoot == pytest.approx(100 * (m.peak + m.steady_state_value)
                                         / -m.steady_state_value, rel=1e-12)
     assert round(m.overshoot, 3) == 132.017
+    # (*) MATLAB's RiseTime 0.4 of [1][1] is the rise measured from the initial
+    # value y(0) = -0.37 (its D term): with yinit = y(0) it is reproduced exactly
+    # (MATLAB's SettlingMin -0.1034 of that channel is not, by any definition here)
+    resp = ct.step_response(sys, 4.6)
+    y = resp.outputs[1, 1]
+    from_y0 = step_metrics(resp.time, y, yfinal=ct.dcgain(sys)[1, 1], yinit=y[0], dt=sys.dt)
+    assert from_y0.rise_time == pytest.approx(0.4, abs=1e-9)
 
 
 def test_discrete_from_response_data():
@@ -435,3 +453,17 @@ def test_fuzz_step_metrics(data):
     if m.settled:
         assert t[0] <= m.settling_time <= t[-1]
     json.dumps(m.to_dict(), allow_nan=False)
+
+
+def test_batch_settling_overshoot_matches_step_metrics():
+    # the optimizer's fast path gives what step_metrics gives, row by row
+    t = np.linspace(0, 20, 801)
+    Y = np.vstack([second_order(t, z) for z in (0.2, 0.5, 0.9)] + [np.sin(3 * t) + 1])
+    yf = np.ones(4)
+    for definition in MATLAB_DEFS:
+        ts, os_ = settling_overshoot(t, Y - yf[:, None], yf, 0.02, definition)
+        with pytest.warns(NotSettledWarning):
+            ms = step_metrics(t, Y, yfinal=yf, definition=definition)
+        assert list(ts) == [m.settling_time for m in ms]
+        assert list(os_) == [m.overshoot for m in ms]
+        assert ts[-1] == math.inf
