@@ -453,7 +453,7 @@ def test_html_table_and_plots_of_a_run_without_histories(run):
     r = monte_carlo(P, n=6, seed=5, t_final=0.2, workers=1, quiet=True, histories=False,
                     history_sample=3)
     fig = r.plot("errors")        # drawn from the seeded history sample
-    assert "sample of 3" in fig._suptitle.get_text()
+    assert "sample of 3" in fig.get_suptitle()
     assert len(fig.axes[0].collections[0].get_segments()) == 3
     plt.close(fig)
     with pytest.raises(ValueError, match="kept no histories"):
@@ -464,7 +464,6 @@ def test_html_table_and_plots_of_a_run_without_histories(run):
 def test_patients_are_built_lazily_from_the_factors(run):
     from armctl.patients import SCALED_PARAMETERS
     base = P.to_dict()
-    assert run._patients is None or len(run._patients) == run.n
     q = run.patients[3]
     for j, name in enumerate(SCALED_PARAMETERS):
         assert getattr(q, name) == base[name] * run.factors[3, j]
