@@ -47,7 +47,7 @@ __all__ = ["COMMANDS", "EXIT_CODES", "EXIT_ERROR", "EXIT_INCOMPLETE", "EXIT_NOT_
 
 #: Subcommand modules, in the order ``armctl --help`` shows them.
 COMMANDS: tuple[str, ...] = ("info", "track", "montecarlo", "step", "optimize", "sensitivity",
-                              "report")
+                              "report", "controllers")
 
 EXIT_OK = 0
 EXIT_ERROR = 1

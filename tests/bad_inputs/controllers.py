@@ -64,3 +64,40 @@ CASES = [
                                            noise=SensorNoise({"theta": 1e-5}, sample_time=3e-3)),
         ValueError, r"noise sample_time"),
 ]
+
+from armctl.comparison import compare_controllers  # noqa: E402
+from armctl.montecarlo import monte_carlo  # noqa: E402
+
+from . import BadCli  # noqa: E402
+
+CASES += [
+    Bad("comparison-unknown-controller", lambda: compare_controllers(P, ["mpc"], n=2),
+        ValueError, r"controllers: unknown controller 'mpc'"),
+    Bad("comparison-bad-n", lambda: compare_controllers(P, ["lqr"], n=0), ValueError, r"\bn\b"),
+    Bad("montecarlo-noise-without-controller",
+        lambda: monte_carlo(P, n=2, noise={"theta": 1e-5}), ValueError,
+        r"noise is sensor noise of a closed loop: pass controller="),
+    Bad("montecarlo-controller-linear-model",
+        lambda: monte_carlo(P, n=2, model="linear", controller="lqr"), ValueError,
+        r"controller= needs model='nonlinear'"),
+    Bad("montecarlo-unknown-controller", lambda: monte_carlo(P, n=2, controller="mpc"),
+        ValueError, r"controller must be one of"),
+    BadCli("cli-controllers-unknown", ["controllers", "--controllers", "lqr,mpc"], 1,
+           r"--controllers must be a comma-separated list"),
+    BadCli("cli-controllers-bad-save", ["controllers", "--patients", "2", "--save",
+                                        "/nonexistent-dir/x.json"], 1, r"--save"),
+]
+
+from armctl.tracking import track  # noqa: E402
+
+CASES += [
+    Bad("track-controller-linear-model", lambda: track(P, model="linear", controller="lqr"),
+        ValueError, r"controller= needs model='nonlinear'"),
+    Bad("track-controller-initial", lambda: track(P, model="nonlinear", controller="pid",
+                                                  initial=[0.0] * 5),
+        ValueError, r"initial: with a controller"),
+    BadCli("cli-track-controller-linear", ["track", "--controller", "lqr"], 1,
+           r"--controller lqr needs --model nonlinear"),
+    BadCli("cli-track-controller-unknown", ["track", "--controller", "mpc"], 2,
+           r"--controller"),
+]
