@@ -106,8 +106,9 @@ def _sobol_analyze(Y, d, conf_level, seed, backend, n_resamples=100):
 
         problem = {"num_vars": d, "names": [f"x{i}" for i in range(d)],
                    "bounds": [[0.0, 1.0]] * d}
+        # SALib treats seed=0 as "no seed" (``if seed:``): shift it so 0 is reproducible
         S = salib_sobol.analyze(problem, Y, calc_second_order=False, conf_level=conf_level,
-                                num_resamples=n_resamples, seed=seed)
+                                num_resamples=n_resamples, seed=seed + 1)
         return (np.asarray(S["S1"]), np.asarray(S["S1_conf"]), np.asarray(S["ST"]),
                 np.asarray(S["ST_conf"]))
     from scipy.stats import norm
@@ -142,7 +143,8 @@ def _morris(d, n, seed, levels=4):
 def _morris_analyze(problem, X, Y, conf_level, seed, levels=4):
     from SALib.analyze import morris as salib_morris
 
-    S = salib_morris.analyze(problem, X, Y, conf_level=conf_level, num_levels=levels, seed=seed)
+    S = salib_morris.analyze(problem, X, Y, conf_level=conf_level, num_levels=levels,
+                             seed=seed + 1)   # SALib ignores seed=0
     return (np.asarray(S["mu_star"]), np.asarray(S["mu_star_conf"]), np.asarray(S["sigma"]))
 
 

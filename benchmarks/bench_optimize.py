@@ -50,6 +50,14 @@ def main(argv=None):
     print(f"batch_step_metrics, 10000 patients at z0 = 15 cm: {wall:.2f} s "
           f"({1e6 * wall / 10000:.0f} us/arm, incl. assembling each arm's matrices)")
 
+    for outputs, n in ((("step",), 512), (("equilibrium", "step"), 512)):
+        t0, c0 = time.perf_counter(), time.process_time()
+        r = armctl.sensitivity(outputs=outputs, n=n)
+        print(f"sensitivity {'+'.join(outputs)}, Sobol N = {n} ({r.evaluations} model "
+              f"evaluations, backend {r.settings['backend']}): "
+              f"{time.perf_counter() - t0:.2f} s wall, {time.process_time() - c0:.2f} s CPU; "
+              f"converged {r.converged}")
+
     runs = []
     for label, start in [("Table 5.2", p)] + [
             (f"seed {s}", armctl.random_start(s)) for s in range(args.starts)]:

@@ -282,15 +282,11 @@ def test_cli_step_text_and_json(capsys):
     assert [r["dof"] for r in doc["rows"]] == ["z1", "z2", "z3", "y1", "theta"]
 
 
-def test_cli_progress_silent_without_tty(monkeypatch):
-    from armctl.cli import optimize as cli_optimize
-
-    class NotATty:
-        def isatty(self):
-            return False
-
-    monkeypatch.setattr(cli_optimize.sys, "stderr", NotATty())
-    assert cli_optimize._progress(10) is None
+def test_cli_progress_silent_without_tty(capsys):
+    # the shared progress bar (armctl._progress) stays silent when stderr is not a tty
+    assert main(["optimize", "--maxiter", "3"]) in (0, 3)
+    err = capsys.readouterr().err
+    assert "optimize:" not in err.split("armctl optimize")[0] and "it/s" not in err
 
 
 def test_callback_is_called_per_iteration():
@@ -330,3 +326,39 @@ def test_figure_scripts_run_headless(tmp_path):
                      "fig_5_9_hand.png"]
     assert all(r.metrics.settling_time < 0.1 for r in tables["optimised"].rows)
     plt.close("all")
+
+
+def test_robust_scenarios_are_the_seeded_patients_of_the_design():
+    # scenario k of a robust problem = the design times patient k's factors (all 18)
+    from armctl.patients import SCALED_PARAMETERS, patient_factors
+
+    p = ArmParameters.thesis()
+    prob = DesignProblem(p, THESIS_REQUIREMENTS, robust={"n": 3, "seed": 4})
+    assert prob.n_scenarios == 4
+    x = p.design_vector() * 1.05
+    ts, os_, _ = prob.metrics(x)
+    f, _ = patient_factors(4, np.arange(3), 0.06)
+    design = ArmParameters.from_design_vector(x, base=p).to_dict()
+    arms = [ArmParameters.from_dict({**design, **{n: design[n] * row[j]
+                                                  for j, n in enumerate(SCALED_PARAMETERS)}})
+            for row in f]
+    b = batch_step_metrics(arms, z0=0.15)
+    np.testing.assert_allclose(ts[0, 1:], b.settling_time, rtol=1e-9)
+    np.testing.assert_allclose(os_[0, 1:], b.overshoot, rtol=1e-9)
+
+
+def test_robust_design_raises_the_yield_of_a_tight_requirement():
+    # settling time < 20 ms: the nominal optimum sits on the bound (about half the
+    # patients fail); constraints on 5 seeded patients move it inside
+    from armctl import pass_rate
+    from armctl.patients import sample_patients
+
+    reqs = RequirementSet([SettlingTime(0.02, z0=0.15), Overshoot(15.0, z0=0.15)])
+    nominal = optimize_parameters(requirements=reqs, recheck=False)
+    robust = optimize_parameters(requirements=reqs, recheck=False,
+                                 robust={"n": 5, "seed": 0})
+    assert nominal.feasible and robust.feasible and robust.robust["n"] == 5
+    assert robust.multipliers is None or robust.multipliers["settling_time"].shape[0] == 6
+    y_nom = pass_rate(sample_patients(nominal.params, n=400, seed=9), reqs)
+    y_rob = pass_rate(sample_patients(robust.params, n=400, seed=9), reqs)
+    assert y_rob.rate > y_nom.rate + 0.2, (y_nom.rate, y_rob.rate)

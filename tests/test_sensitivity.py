@@ -124,3 +124,13 @@ def test_cli_sensitivity(capsys, tmp_path):
     text = capsys.readouterr().out
     assert "equilibrium theta" in text and "N = 32" in text
     assert json.loads((tmp_path / "s.json").read_text())["n"] == 32
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_same_seed_same_result_including_intervals(backend):
+    # SALib ignores seed=0 for its bootstrap; armctl must still be reproducible with it
+    a = sensitivity(outputs="equilibrium", n=32, seed=0, backend=backend)
+    b = sensitivity(outputs="equilibrium", n=32, seed=0, backend=backend)
+    for o in a.indices:
+        for k in ("S1", "S1_conf", "ST", "ST_conf"):
+            np.testing.assert_array_equal(a.indices[o][k], b.indices[o][k])

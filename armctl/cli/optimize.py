@@ -12,6 +12,7 @@ import json
 import sys
 
 from .._io import jsonable
+from .._progress import progress
 from ..optimize import optimize_parameters, random_start
 from ..params import ArmParameters
 from . import EXIT_ERROR, EXIT_NOT_MET, EXIT_OK, check_out
@@ -43,17 +44,6 @@ def register(sub) -> None:
     parser.set_defaults(func=run)
 
 
-def _progress(maxiter):
-    """A tqdm bar on an interactive stderr, else None (silent)."""
-    if not sys.stderr.isatty():
-        return None
-    try:
-        from tqdm import tqdm
-    except ImportError:
-        return None
-    return tqdm(total=maxiter, desc="optimize", unit="it", file=sys.stderr, leave=False)
-
-
 def run(args) -> int:
     out = check_out(args)                      # fail before optimising, not after
     if args.maxiter < 0:
@@ -72,20 +62,18 @@ def run(args) -> int:
         requirements = as_requirement_set(args.requirements)
     if args.robust is not None and args.robust < 1:
         raise ValueError(f"--robust must be a number of patients >= 1, got {args.robust}")
-    bar = _progress(args.maxiter)
+    bar = progress(args.maxiter, "optimize", unit="it", leave=False)
 
     def callback(iteration, objective, violation):
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix(f=f"{objective:.4g}", violation=f"{violation:.2g}")
+        bar.update(1)
+        bar.set_postfix(f=f"{objective:.4g}", violation=f"{violation:.2g}")
 
     try:
         res = optimize_parameters(start, z0=args.z0, method=args.method,
                                   maxiter=args.maxiter, callback=callback,
                                   requirements=requirements, robust=args.robust)
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close()
     ok = res.feasible and (res.check is None or res.check.passed)
     if args.json:
         print(json.dumps(jsonable(res.to_dict()), indent=2, allow_nan=False))
