@@ -261,6 +261,8 @@ def run_chunk(spec: dict) -> dict:
                                          torque_limit=spec["torque_limit"]).torque
             needed = feedforward_torque(params, states, model=ff,
                                         torque_limit=spec["torque_limit"]).torque
+        reference = states.position
+        del states                      # the rates and accelerations are no longer needed
 
         def off_grid(times):
             return feedforward_torque(p, refs, times, model=ff, precision="double").torque
@@ -276,7 +278,7 @@ def run_chunk(spec: dict) -> dict:
             have = (rows < idx.size) & (idx[np.minimum(rows, idx.size - 1)] == keep)
             r = rows[have]
             hist = _nan_histories(keep.size, t.size)
-            hist["reference"][have] = states.position[r]
+            hist["reference"][have] = reference[r]
             hist["simulated"][have] = simulated[r]
             hist["torque"][have] = applied[r]
             hist["torque_error"][have] = torque_error[r]
@@ -284,18 +286,18 @@ def run_chunk(spec: dict) -> dict:
         ok = res.status == "ok"
         # Errors (simulated − reference) reduced to settling times and overshoots;
         # the compiled backend does it in one pass without an (n, 5, nt) temporary.
-        metrics = error_statistics(simulated, states.position, torque_error, t,
+        metrics = error_statistics(simulated, reference, torque_error, t,
                                    spec["settling_threshold"], ok, backend=backend)
         out["status"][idx] = res.status
         out["diverged_at"][idx] = res.diverged_at
-        out["final_errors"][idx] = simulated[:, :, -1] - states.position[:, :, -1]
+        out["final_errors"][idx] = simulated[:, :, -1] - reference[:, :, -1]
         out["final_torque_error"][idx] = torque_error[:, -1]
         out["peak_torque"][idx] = np.max(np.abs(applied), axis=1)
         out["settling_time"][idx] = metrics["settling_time"]
         out["overshoot"][idx] = metrics["overshoot"]
         out["method"] = res.method
         if histories:
-            out["reference"][idx] = states.position
+            out["reference"][idx] = reference
             out["simulated"][idx] = simulated
             out["torque"][idx] = applied
             out["torque_error"][idx] = torque_error
