@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import thesis
+from . import _validate, thesis
 from ._display import html_table
 from .model import damping_matrix, load_vector, mass_matrix, stiffness_matrix
 from .params import ArmParameters
@@ -257,8 +257,7 @@ def feedforward_torque(p, refs, timepts=None, model="linear", torque_limit=TORQU
     if not isinstance(refs, (ReferenceTrajectories, ReferenceBatch, ReferenceStates)):
         raise TypeError("refs must be ReferenceTrajectories, ReferenceBatch or ReferenceStates, "
                         f"got {type(refs).__name__}")
-    if model not in ("linear", "nonlinear"):
-        raise ValueError(f"model must be 'linear' or 'nonlinear', got {model!r}")
+    _validate.check_model(model)
     if on_limit not in ("flag", "raise"):
         raise ValueError(f"on_limit must be 'flag' or 'raise', got {on_limit!r}")
     try:

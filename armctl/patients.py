@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import _validate, thesis
 from .params import DESIGN_PARAMETERS, ArmParameters
 
 __all__ = ["SCALED_PARAMETERS", "DISTRIBUTIONS", "PatientSample", "sample_patients",
@@ -32,12 +33,6 @@ DISTRIBUTIONS: tuple[str, ...] = ("uniform", "normal")
 #: A normal factor is redrawn when it falls more than this many standard
 #: deviations from 1 (truncated normal).
 _NORMAL_TRUNCATION = 3.0
-
-
-def _check_int(name, value, minimum):
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
 
 
 def _check_options(dispersion, z0_range, distribution):
@@ -61,7 +56,7 @@ def _check_options(dispersion, z0_range, distribution):
     return d, (lo, hi)
 
 
-def patient_factors(seed: int, indices, dispersion: float = 0.06,
+def patient_factors(seed: int, indices, dispersion: float = thesis.MONTE_CARLO.dispersion,
                     z0_range=(0.05, 0.25), distribution: str = "uniform"):
     """Scale factors and excitations of the patients with the given indices.
 
@@ -92,7 +87,7 @@ def patient_factors(seed: int, indices, dispersion: float = 0.06,
     ``SeedSequence(seed).spawn(n)``; it first draws its 18 factors (in
     :data:`SCALED_PARAMETERS` order), then its z0.
     """
-    seed = _check_int("seed", seed, 0)
+    seed = _validate.check_int("seed", seed, 0)
     d, (lo, hi) = _check_options(dispersion, z0_range, distribution)
     idx = np.asarray(indices).reshape(-1)
     if idx.size and (not np.issubdtype(idx.dtype, np.integer) or idx.min() < 0):
@@ -139,8 +134,7 @@ def patient_parameters(p: ArmParameters, factors) -> dict:
         For factors of the wrong shape, or a parameter that is not finite
         and positive (naming the parameter and the first patient row).
     """
-    if not isinstance(p, ArmParameters):
-        raise TypeError(f"p must be ArmParameters, got {type(p).__name__}")
+    _validate.check_params(p, "p")
     try:
         f = np.asarray(factors, dtype=float)
     except (TypeError, ValueError):
@@ -250,14 +244,14 @@ def stack_parameters(patients) -> dict:
     patients = list(patients)
     if not patients:
         raise ValueError("patients must not be empty")
-    for q in patients:
-        if not isinstance(q, ArmParameters):
-            raise TypeError(f"expected ArmParameters, got {type(q).__name__}")
+    for i, q in enumerate(patients):
+        _validate.check_params(q, f"patients[{i}]")
     names = list(patients[0].to_dict())
     return {k: np.array([getattr(q, k) for q in patients]) for k in names}
 
 
-def sample_patients(p: ArmParameters, n: int = 1000, dispersion: float = 0.06, seed: int = 0,
+def sample_patients(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
+                    dispersion: float = thesis.MONTE_CARLO.dispersion, seed: int = 0,
                     z0_range=(0.05, 0.25), distribution: str = "uniform",
                     start: int = 0) -> PatientSample:
     """Draw random patients around the nominal parameters (section 4.3).
@@ -315,10 +309,9 @@ def sample_patients(p: ArmParameters, n: int = 1000, dispersion: float = 0.06, s
     >>> bool(np.all(np.abs(s.factors - 1) <= 0.06))
     True
     """
-    if not isinstance(p, ArmParameters):
-        raise TypeError(f"expected ArmParameters, got {type(p).__name__}")
-    n = _check_int("n", n, 0)
-    start = _check_int("start", start, 0)
+    _validate.check_params(p, "p")
+    n = _validate.check_int("n", n, 0)
+    start = _validate.check_int("start", start, 0)
     indices = np.arange(start, start + n)
     factors, z0 = patient_factors(seed, indices, dispersion, z0_range, distribution)
     return PatientSample(nominal=p, params=patient_parameters(p, factors), z0=z0,

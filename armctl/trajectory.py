@@ -36,9 +36,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import thesis
+from . import _validate, thesis
 from .model import DOF_UNITS, DOFS, equilibrium
-from .params import ArmParameters
+from .params import ArmParameters  # noqa: F401 (the doctests use it)
 
 __all__ = [
     "ExponentialReference",
@@ -636,13 +636,11 @@ def _as_rates(rates):
 
 
 def _endpoints(p, z0, model, initial, final):
-    if model not in ("linear", "nonlinear"):
-        raise ValueError(f"model must be 'linear' or 'nonlinear', got {model!r}")
+    _validate.check_model(model)
     if not np.isfinite(z0):
         raise ValueError(f"z0 must be finite [m], got {z0!r}")
     if initial is None or final is None:
-        if not isinstance(p, ArmParameters):
-            raise TypeError(f"p must be ArmParameters, got {type(p).__name__}")
+        _validate.check_params(p, "p")
         if model == "linear":
             eq = equilibrium
         else:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from .._io import check_output_path
 from ..montecarlo import MODELS, monte_carlo
+from ..thesis import MONTE_CARLO
 from . import add_params_option, load_params
 
 __all__ = ["register", "run"]
@@ -15,16 +16,17 @@ def register(sub) -> None:
         description=__doc__ + " Patients are the nominal arm with every design parameter, "
         "L, Lg and J scaled by U(1-d, 1+d), each excited by z0 ~ U(0.05, 0.25) m.")
     add_params_option(parser)
-    parser.add_argument("--patients", type=int, default=1000, metavar="N",
-                        help="number of patients (default 1000)")
+    parser.add_argument("--patients", type=int, default=MONTE_CARLO.n_patients, metavar="N",
+                        help=f"number of patients (default {MONTE_CARLO.n_patients})")
     parser.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
     parser.add_argument("--model", choices=MODELS, default="nonlinear",
                         help="patient model (default nonlinear)")
     parser.add_argument("--feedforward", choices=MODELS, default=None,
                         help="model the nominal feedforward is designed with "
                              "(default: same as --model)")
-    parser.add_argument("--dispersion", type=float, default=0.06, metavar="D",
-                        help="relative parameter dispersion (default 0.06 = ±6%%)")
+    parser.add_argument("--dispersion", type=float, default=MONTE_CARLO.dispersion, metavar="D",
+                        help="relative parameter dispersion (default "
+                             f"{MONTE_CARLO.dispersion:g} = ±{100 * MONTE_CARLO.dispersion:g}%%)")
     parser.add_argument("--distribution", choices=("uniform", "normal"), default="uniform",
                         help="distribution of the parameter factors (default uniform)")
     parser.add_argument("--t-final", type=float, default=1.0, metavar="S",

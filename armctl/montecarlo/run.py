@@ -12,7 +12,7 @@ import warnings
 
 import numpy as np
 
-from .. import _validate, kernels
+from .. import _validate, kernels, thesis
 from .._progress import progress
 from ..feedforward import TORQUE_LIMIT
 from ..integrators import DIVERGENCE_LIMITS
@@ -170,8 +170,9 @@ def history_sample_indices(n: int, k: int, seed: int) -> np.ndarray:
     return np.sort(rng.choice(int(n), size=k, replace=False))
 
 
-def monte_carlo(p: ArmParameters, n: int = 1000, model: str = "nonlinear",
-                dispersion: float = 0.06, seed: int = 0, t_final: float = 1.0,
+def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
+                model: str = "nonlinear", dispersion: float = thesis.MONTE_CARLO.dispersion,
+                seed: int = 0, t_final: float = 1.0,
                 dt: float = 1e-3, *, z0_range=(0.05, 0.25), distribution: str = "uniform",
                 feedforward: str | None = None, torque_limit: float = TORQUE_LIMIT,
                 settling_threshold: float = 0.02, chunk_size: int | None = None,
