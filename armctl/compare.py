@@ -41,7 +41,7 @@ from ._validate import (
 from .model import DOF_UNITS, DOFS, equilibrium
 from .nonlinear import nonlinear_equilibrium, nonlinear_system
 from .params import ArmParameters
-from .steps import free_response
+from .response import free_response
 from .tracking import UnstableSystemWarning
 
 __all__ = ["COMPARED_MODELS", "ModelComparison", "compare_models"]

@@ -78,9 +78,9 @@ PRECISIONS: tuple[str, ...] = ("extended", "double")
 #   while close to 1/ε_double ≈ 1e16 the sweeps stop converging at all. Systems
 #   above 1e13 (e.g. knots 1e-7 s apart, or 20 terms at r = 0.5 s⁻¹) are
 #   rejected with :class:`FitError` rather than fitted to a few digits.
-# * The threshold 1e8 of ``armctl.batch`` (eigenvector conditioning of the
-#   ETDRK4 propagators) and 1e10 of ``armctl.steps`` (modal solver) are
-#   documented in those modules.
+# * The threshold 1e8 of ``armctl.integrators`` (eigenvector conditioning of
+#   the ETDRK4 propagators) and 1e10 of ``armctl.linear`` (modal solver,
+#   ``MODAL_CONDITION_LIMIT``) are documented in those modules.
 _COND_MAX = 1e13
 
 

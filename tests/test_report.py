@@ -180,7 +180,7 @@ def test_results_equal_the_api(built, p):
     for d in DOFS:
         assert R["frequency"]["from_z0"][d]["dc_gain"] == pytest.approx(dc[d], rel=1e-12)
     # Table 5.3 beside the thesis
-    from armctl.steps import step_table
+    from armctl.response import step_table
 
     api_rows = step_table(p, z0=(0.05, 0.15, 0.25)).to_dict()["rows"]
     for ours, api in zip(R["step_table"]["linear"]["rows"], api_rows, strict=True):

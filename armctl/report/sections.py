@@ -244,7 +244,7 @@ def _thesis_row(z0, dof):
 
 
 def _compute_step_table(p, ctx):
-    from ..steps import step_table
+    from ..response import step_table
 
     definition = thesis.TABLE_5_3_CONVENTION
     out = {"definition": definition,
