@@ -43,6 +43,15 @@ def _check(p):
     return check_params(p, "p")
 
 
+def _finite(matrix: np.ndarray, what: str, p: ArmParameters) -> np.ndarray:
+    """``matrix``, or a ValueError naming the matrix and the lengths when it overflowed."""
+    if not np.all(np.isfinite(matrix)):
+        raise ValueError(f"the {what} of eq. (3.50) is not finite for these parameters "
+                         f"(overflow: L={p.L!r} m, Lg={p.Lg!r} m, J={p.J!r} kg·m²; "
+                         "check the parameters' magnitudes)")
+    return matrix
+
+
 def mass_matrix(p: ArmParameters) -> np.ndarray:
     """Mass matrix M of the linear model [kg, kg·m, kg·m²].
 
@@ -62,15 +71,18 @@ def mass_matrix(p: ArmParameters) -> np.ndarray:
     evaluated at θ = 0 (upper arm at θ̃).
     """
     p = _check(p)
-    s, c = np.sin(p.theta_nom), np.cos(p.theta_nom)
-    a = p.Lg * p.m3
-    return np.array([
-        [p.m1, 0.0, 0.0, 0.0, 0.0],
-        [0.0, p.m2, 0.0, 0.0, 0.0],
-        [0.0, 0.0, p.m3, 0.0, -a * s],
-        [0.0, 0.0, 0.0, p.m3, a * c],
-        [0.0, 0.0, -a * s, a * c, p.J + p.Lg**2 * p.m3],
-    ])
+    with np.errstate(over="ignore", invalid="ignore"):  # reported by _finite
+        s, c = np.sin(p.theta_nom), np.cos(p.theta_nom)
+        a = p.Lg * p.m3
+        # Products, not ``**``: a Python float power raises OverflowError where a
+        # product gives inf, which _finite reports by name.
+        return _finite(np.array([
+            [p.m1, 0.0, 0.0, 0.0, 0.0],
+            [0.0, p.m2, 0.0, 0.0, 0.0],
+            [0.0, 0.0, p.m3, 0.0, -a * s],
+            [0.0, 0.0, 0.0, p.m3, a * c],
+            [0.0, 0.0, -a * s, a * c, p.J + p.Lg * p.Lg * p.m3],
+        ]), "mass matrix M", p)
 
 
 def damping_matrix(p: ArmParameters) -> np.ndarray:
@@ -81,16 +93,17 @@ def damping_matrix(p: ArmParameters) -> np.ndarray:
     Eq. (3.50).
     """
     p = _check(p)
-    s, c = np.sin(p.theta_nom), np.cos(p.theta_nom)
-    L = p.L
-    return np.array([
-        [p.c1 + p.c2, -p.c2, 0.0, 0.0, 0.0],
-        [-p.c2, p.c2 + p.c3, -p.c3, 0.0, 0.0],
-        [0.0, -p.c3, p.c3 + p.c4, 0.0, -p.c4 * L * s],
-        [0.0, 0.0, 0.0, p.c5, p.c5 * L * c],
-        [0.0, 0.0, -p.c4 * L * s, p.c5 * L * c,
-         p.ct + p.c4 * L**2 * s**2 + p.c5 * L**2 * c**2],
-    ])
+    with np.errstate(over="ignore", invalid="ignore"):  # reported by _finite
+        s, c = np.sin(p.theta_nom), np.cos(p.theta_nom)
+        L = p.L
+        return _finite(np.array([
+            [p.c1 + p.c2, -p.c2, 0.0, 0.0, 0.0],
+            [-p.c2, p.c2 + p.c3, -p.c3, 0.0, 0.0],
+            [0.0, -p.c3, p.c3 + p.c4, 0.0, -p.c4 * L * s],
+            [0.0, 0.0, 0.0, p.c5, p.c5 * L * c],
+            [0.0, 0.0, -p.c4 * L * s, p.c5 * L * c,
+             p.ct + p.c4 * L * L * s * s + p.c5 * L * L * c * c],
+        ]), "damping matrix C", p)
 
 
 def stiffness_matrix(p: ArmParameters) -> np.ndarray:
@@ -102,17 +115,18 @@ def stiffness_matrix(p: ArmParameters) -> np.ndarray:
     ``kt − k4 L² (cos²θ̃ − sin²θ̃) + k5 L² (cos²θ̃ − sin²θ̃) − m3 g Lg sin θ̃``.
     """
     p = _check(p)
-    s, c = np.sin(p.theta_nom), np.cos(p.theta_nom)
-    L = p.L
-    k55 = (p.kt - p.k4 * L**2 * (c**2 - s**2) + p.k5 * L**2 * (c**2 - s**2)
-           - p.m3 * p.g * p.Lg * s)
-    return np.array([
-        [p.k1 + p.k2, -p.k2, 0.0, 0.0, 0.0],
-        [-p.k2, p.k2 + p.k3, -p.k3, 0.0, 0.0],
-        [0.0, -p.k3, p.k3 + p.k4, 0.0, -p.k4 * L * s],
-        [0.0, 0.0, 0.0, p.k5, p.k5 * L * c],
-        [0.0, 0.0, -p.k4 * L * s, p.k5 * L * c, k55],
-    ])
+    with np.errstate(over="ignore", invalid="ignore"):  # reported by _finite
+        s, c = np.sin(p.theta_nom), np.cos(p.theta_nom)
+        L = p.L
+        k55 = (p.kt - p.k4 * L * L * (c * c - s * s) + p.k5 * L * L * (c * c - s * s)
+               - p.m3 * p.g * p.Lg * s)
+        return _finite(np.array([
+            [p.k1 + p.k2, -p.k2, 0.0, 0.0, 0.0],
+            [-p.k2, p.k2 + p.k3, -p.k3, 0.0, 0.0],
+            [0.0, -p.k3, p.k3 + p.k4, 0.0, -p.k4 * L * s],
+            [0.0, 0.0, 0.0, p.k5, p.k5 * L * c],
+            [0.0, 0.0, -p.k4 * L * s, p.k5 * L * c, k55],
+        ]), "stiffness matrix K", p)
 
 
 #: Largest condition number of the diagonally scaled mass matrix
@@ -150,7 +164,7 @@ def check_mass_matrix(p: ArmParameters) -> np.ndarray:
         raise ValueError(
             f"the mass matrix M of eq. (3.50) is numerically singular (scaled condition number "
             f"{cond:.2g} > {MASS_MATRIX_COND_MAX:g}): J={p.J:.4g} kg·m² next to "
-            f"m3·Lg²={p.m3 * p.Lg**2:.4g} kg·m², masses m1={p.m1:.4g}, m2={p.m2:.4g}, "
+            f"m3·Lg²={p.m3 * p.Lg * p.Lg:.4g} kg·m², masses m1={p.m1:.4g}, m2={p.m2:.4g}, "
             f"m3={p.m3:.4g} kg")
     return M
 
@@ -204,7 +218,7 @@ def load_vector(p: ArmParameters, z0=0.0, dz0=0.0, torque=0.0) -> np.ndarray:
         0.0,
         -p.k4 * L * c,
         -p.m3 * p.g - p.k5 * L * s,
-        -p.kt * p.theta_nom + p.k4 * L**2 * s * c - p.k5 * L**2 * s * c
+        -p.kt * p.theta_nom + p.k4 * L * L * s * c - p.k5 * L * L * s * c
         - p.m3 * p.g * p.Lg * c,
     ])
     u = np.array([finite_float("torque", torque, "N·m"), check_z0(z0),
