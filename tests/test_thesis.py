@@ -2,7 +2,7 @@
 
 The values in armctl/thesis.py are checked against the text of the thesis
 (``seed/000_defd05842756b621.txt``, extracted from the PDF) when it is
-available (``ARMCTL_THESIS_TEXT`` or /work/shared/seed/); the consistency
+available (``ARMCTL_THESIS_TEXT``, or ../shared/seed/ beside the repository); the consistency
 checks below run everywhere.
 """
 
@@ -18,7 +18,11 @@ import pytest
 from armctl import thesis
 from armctl.params import DESIGN_PARAMETERS
 
+# The text of the thesis: named by the environment, or in the shared/ folder that
+# sits beside the repository (on the developers' machines and in CI).
 _CANDIDATES = [os.environ.get("ARMCTL_THESIS_TEXT", ""),
+               str(Path(__file__).resolve().parents[2] / "shared" / "seed"
+                   / "000_defd05842756b621.txt"),
                "/work/shared/seed/000_defd05842756b621.txt"]
 
 
