@@ -412,6 +412,23 @@ def test_an_unstable_design_is_flagged_in_the_page_and_the_exit_status(tmp_path,
     assert R["summary"]["stability"]["max_real_pole"] < 0 and R["summary"]["flags"] == {}
 
 
+def test_a_section_that_cannot_be_computed_for_an_unstable_design_fails_alone(tmp_path, capsys):
+    # The global sensitivity refuses an arm whose sampled variants are unstable
+    # (ValueError inside the section): the report is still written, the section
+    # is marked failed with the reason, and the exit status says "unstable".
+    prm = tmp_path / "u.toml"
+    ArmParameters.thesis().replace(**UNSTABLE).save(prm)
+    out = tmp_path / "rep"
+    code = main(["report", "--params", str(prm), "--out", str(out), "--quiet",
+                 "--sections", "parameters", "sensitivity"])
+    assert code == EXIT_UNSTABLE
+    assert "FLAG sensitivity: failed" in capsys.readouterr().err
+    R = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    assert R["summary"]["status"] == "unstable"
+    assert "sensitivity" in R["summary"]["flags"]
+    assert (out / "report.html").is_file()
+
+
 def test_adding_a_section_is_one_record(tmp_path, monkeypatch):
     def compute(p, ctx):
         import matplotlib.pyplot as plt

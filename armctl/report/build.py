@@ -39,8 +39,11 @@ _REPORT_FORMAT = 1
 _UNAVAILABLE = (ImportError, AttributeError, NotImplementedError)
 #: Numerical failures (a simulation that diverged, no equilibrium, a singular
 #: matrix): the section is written as failed with its reason and flagged; the
-#: build goes on.
-_FAILED = (RuntimeError, ArithmeticError, np.linalg.LinAlgError)
+#: build goes on. ValueError is among them because every argument of the
+#: report is validated before any section runs: a ValueError raised inside a
+#: section says these parameters do not admit that analysis (e.g. a global
+#: sensitivity whose sampled arms are unstable), not that the call was wrong.
+_FAILED = (RuntimeError, ArithmeticError, np.linalg.LinAlgError, ValueError)
 
 
 @dataclass
