@@ -521,7 +521,7 @@ def _error_settling(tr, dof, req):
 
 
 def _patient_step_values(req, mc, what):
-    from .optimize import batch_step_metrics
+    from .stepbatch import batch_step_metrics
 
     z0s = req.z0 if req.z0 is not None else TABLE_5_3_Z0
     if req.definition == "python-control":
@@ -1071,7 +1071,7 @@ def pass_rate(result, requirements=None, confidence: float = 0.95) -> PassRate:
         Default :data:`THESIS_MC_REQUIREMENTS` (the thesis's Monte Carlo
         claims, evaluated on the run's arrays). Step requirements (eq. 3.54)
         are evaluated on each patient's own Table 5.3 scenario (linear model,
-        batched exact solution, :func:`armctl.optimize.batch_step_metrics`).
+        batched exact solution, :func:`armctl.stepbatch.batch_step_metrics`).
     confidence : float, default 0.95
         Level of the Clopper–Pearson interval.
 

@@ -9,7 +9,7 @@ section 4.3) and attributes the variance of each output to them:
 ``"step"``
     Settling time [s] and overshoot [%] of every DOF in the Table 5.3
     scenario at ``z0`` (linear model, exact modal solution, batched:
-    :func:`armctl.optimize.batch_step_metrics`).
+    :func:`armctl.stepbatch.batch_step_metrics`).
 ``"montecarlo"``
     The Monte Carlo's final tracking errors of every DOF [m, rad] and the
     peak torque [N·m] (nonlinear model under the nominal feedforward,
@@ -178,7 +178,7 @@ def _equilibrium_outputs(patients, z0):
 
 
 def _step_outputs(patients, z0):
-    from .optimize import batch_step_metrics
+    from .stepbatch import batch_step_metrics
 
     b = batch_step_metrics(patients, z0=z0)
     out = {}

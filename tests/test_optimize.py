@@ -349,16 +349,17 @@ def test_robust_scenarios_are_the_seeded_patients_of_the_design():
 
 def test_robust_design_raises_the_yield_of_a_tight_requirement():
     # settling time < 20 ms: the nominal optimum sits on the bound (about half the
-    # patients fail); constraints on 5 seeded patients move it inside
+    # patients fail); constraints on 2 seeded patients move it inside (regression values
+    # of this seed: 3 % -> 80 % on 400 fresh patients)
     from armctl import pass_rate
     from armctl.patients import sample_patients
 
     reqs = RequirementSet([SettlingTime(0.02, z0=0.15), Overshoot(15.0, z0=0.15)])
     nominal = optimize_parameters(requirements=reqs, recheck=False)
     robust = optimize_parameters(requirements=reqs, recheck=False,
-                                 robust={"n": 5, "seed": 0})
-    assert nominal.feasible and robust.feasible and robust.robust["n"] == 5
-    assert robust.multipliers is None or robust.multipliers["settling_time"].shape[0] == 6
+                                 robust={"n": 2, "seed": 0})
+    assert nominal.feasible and robust.feasible and robust.robust["n"] == 2
+    assert robust.multipliers is None or robust.multipliers["settling_time"].shape[0] == 3
     y_nom = pass_rate(sample_patients(nominal.params, n=400, seed=9), reqs)
     y_rob = pass_rate(sample_patients(robust.params, n=400, seed=9), reqs)
-    assert y_rob.rate > y_nom.rate + 0.2, (y_nom.rate, y_rob.rate)
+    assert y_rob.rate > y_nom.rate + 0.3, (y_nom.rate, y_rob.rate)

@@ -1,0 +1,272 @@
+"""Batched settling time and overshoot of the Table 5.3 scenario (linear model, exact solution).
+
+The optimizer's evaluation, for any batch of arms: eq. (3.50)'s matrices
+assembled per arm (or as affine maps of the design vector for a fixed
+L, Lg, J), the free response from the z0 equilibrium (eq. 3.51) to the
+unforced one (eq. 3.52) solved exactly by the modal decomposition
+(:func:`armctl.linear.modal_free_response`) on a uniform grid, and the
+interpolated MATLAB step metrics of :mod:`armctl.metrics`. Used by
+:mod:`armctl.optimize`, the Monte Carlo yield of :mod:`armctl.requirements`
+and :mod:`armctl.sensitivity`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .linear import modal_free_response
+from .metrics import _settling_overshoot_error
+from .model import damping_matrix, input_matrix, load_vector, mass_matrix, stiffness_matrix
+from .params import ArmParameters
+
+__all__ = ["DEFAULT_TIMEPTS", "UNSTABLE_OVERSHOOT", "UNSTABLE_SETTLING_TIME", "BatchStepMetrics",
+           "batch_step_metrics"]
+
+
+class _AffineArm:
+    """M, C, K, F(0) and the z0 column of F as affine functions of the design vector.
+
+    Every entry of eq. (3.50)'s matrices is affine in the fifteen design
+    parameters (for fixed L, Lg, J, θ̃, g), so probing :mod:`armctl.model` at
+    the base and at one changed parameter at a time recovers the maps exactly
+    (to rounding); the model module stays the single source of the formulas.
+    """
+
+    def __init__(self, base: ArmParameters):
+        self.base = base
+        x0 = base.design_vector()
+        ref = _flat_matrices(base)
+        slope = np.empty((x0.size, ref.size))
+        for j in range(x0.size):
+            x = x0.copy()
+            x[j] *= 2.0
+            slope[j] = (_flat_matrices(ArmParameters.from_design_vector(x, base=base)) - ref) \
+                / x0[j]
+        self.slope = slope
+        self.const = ref - x0 @ slope
+
+    def __call__(self, X):
+        """``(M, −[K C], −[F(0) b_z0])`` of shapes (nb, 5, 5), (nb, 5, 10), (nb, 5, 2)."""
+        return _unflatten(self.const + X @ self.slope)
+
+
+def _flat_matrices(p):
+    # layout: M (5x5), -[K C] (5x10), -[F(0) b_z0] (5x2), all row-major
+    KC = np.hstack([stiffness_matrix(p), damping_matrix(p)])
+    FB = np.column_stack([load_vector(p), input_matrix(p)[:, 1]])
+    return np.concatenate([mass_matrix(p).ravel(), -KC.ravel(), -FB.ravel()])
+
+
+def _unflatten(flat):
+    lead = flat.shape[:-1]
+    return (flat[..., 0:25].reshape(lead + (5, 5)), flat[..., 25:75].reshape(lead + (5, 10)),
+            flat[..., 75:85].reshape(lead + (5, 2)))
+
+
+_TOP = np.hstack([np.zeros((5, 5)), np.eye(5)])
+
+#: Settling time [s] given to a design whose linear response diverges or does
+#: not decay (largest eigenvalue real part ≥ 0): a finite stand-in for "never
+#: settles", 1000 times the 0.1 s requirement, so that the optimizer sees a
+#: large, finite constraint violation. :func:`batch_step_metrics` flags such
+#: designs as unstable.
+UNSTABLE_SETTLING_TIME = 100.0
+#: Overshoot [%] given to a diverging design (and to non-finite overshoots):
+#: the finite stand-in for an unbounded overshoot, about 67 times the 15 %
+#: requirement (the scaled, log₂-transformed overshoot constraint is then
+#: 1 − log₂(1 + 1000/15) ≈ −5.1, a violation the QP can act on without the
+#: overflow an infinite value would cause).
+UNSTABLE_OVERSHOOT = 1e3
+
+#: Default optimizer time grid: uniform 0.5 ms steps on [0, 0.3] s.
+DEFAULT_TIMEPTS = np.linspace(0.0, 0.3, 601)
+
+
+class _LinearSteps:
+    """Settling times and overshoots of the Table 5.3 free response for batches of matrices.
+
+    ``__call__(M, NKC, NFB)`` (the layout of :class:`_AffineArm`) returns
+    ``ts, os, unstable, settled``: (nb, n_z0, 5) [s], (nb, n_z0, 5) [%],
+    (nb,) and (nb, n_z0, 5) booleans.
+    """
+
+    def __init__(self, z0s, timepts, definition, settling_threshold):
+        self.z0s = np.asarray(z0s, dtype=float)
+        self.t = np.asarray(timepts, dtype=float)
+        self.definition = definition
+        self.st = float(settling_threshold)
+        d = np.diff(self.t)
+        self.dt = d[0] if np.allclose(d, d[0], rtol=1e-9, atol=0) else None
+
+    def __call__(self, M, NKC, NFB):
+        nb = M.shape[0]
+        A = np.empty((nb, 10, 10))
+        A[:, :5, :] = _TOP
+        A[:, 5:, :] = np.linalg.solve(M, NKC)                   # [−M⁻¹K, −M⁻¹C]
+        # eq. (3.52) equilibrium and the eq. (3.51) offset per metre of z0
+        Q = np.linalg.solve(NKC[..., :5], NFB)
+        qf, dq = Q[..., 0], Q[..., 1]
+        x0 = np.zeros((nb, 10))
+        x0[:, :5] = dq
+        with np.errstate(all="ignore"):
+            G, w = modal_free_response(A, x0, self.t, return_eigenvalues=True, dt=self.dt)
+        unstable = ~(np.max(w.real, axis=-1) < 0.0)
+        nz = self.z0s.size
+        # error about the exact final value (eq. 3.52): y − yfinal = z0 · G
+        if nz == 1:
+            R = self.z0s[0] * G
+        else:
+            R = self.z0s[None, :, None, None] * G[:, None, :, :]
+        R = R.reshape(nb * nz * 5, self.t.size)
+        yf = np.repeat(qf[:, None, :], nz, axis=1).reshape(-1) if nz > 1 else qf.reshape(-1)
+        bad = ~np.isfinite(R).all(axis=1) | np.repeat(unstable, nz * 5)
+        if bad.any():
+            R[bad] = 0.0
+        ts, os_ = _settling_overshoot_error(self.t, R, yf, self.st, self.definition)
+        late = np.isnan(ts) & ~bad
+        if late.any():
+            # not settled within the window: extrapolate with the slowest mode's
+            # decay rate sigma, ts = t_end + ln(|e(t_end)| / tol) / sigma, which is
+            # continuous with the in-window value and keeps a gradient
+            sigma = np.repeat(-np.max(w.real, axis=-1), nz * 5)[late]
+            r = R[late]
+            if self.definition == "matlab-r2021a":
+                tol = self.st * np.abs(r).max(axis=1)
+            else:
+                tol = self.st * np.abs(yf[late])
+            with np.errstate(all="ignore"):
+                extra = np.log(np.abs(r[:, -1]) / tol) / sigma
+            ts[late] = np.where((sigma > 0) & np.isfinite(extra),
+                                self.t[-1] + np.maximum(extra, 0.0), UNSTABLE_SETTLING_TIME)
+        ts = np.where(bad, UNSTABLE_SETTLING_TIME, ts)
+        os_ = np.where(np.isfinite(os_) & ~bad, os_, UNSTABLE_OVERSHOOT)
+        settled = ~(late | bad)
+        return (ts.reshape(nb, nz, 5), os_.reshape(nb, nz, 5), unstable,
+                settled.reshape(nb, nz, 5))
+
+
+@dataclass(frozen=True)
+class BatchStepMetrics:
+    """Settling time and overshoot of the Table 5.3 scenario for a batch of arms.
+
+    Attributes
+    ----------
+    settling_time : numpy.ndarray, shape (n, n_z0, 5)
+        Settling time of each DOF [s]; ``inf`` for an unstable arm; past the
+        grid's end, the extrapolation described in :func:`batch_step_metrics`.
+    overshoot : numpy.ndarray, shape (n, n_z0, 5)
+        Overshoot of each DOF [%] (``inf`` for an unstable arm).
+    unstable : numpy.ndarray of bool, shape (n,)
+        The linear model has an eigenvalue with real part ≥ 0.
+    settled : numpy.ndarray of bool, shape (n, n_z0, 5)
+        The response settled within the grid.
+    z0 : tuple of float
+        Excitations [m].
+    """
+
+    settling_time: np.ndarray
+    overshoot: np.ndarray
+    unstable: np.ndarray
+    settled: np.ndarray
+    z0: tuple
+
+
+def _check_z0s(z0):
+    try:
+        z0s = tuple(float(z) for z in np.atleast_1d(np.asarray(z0, dtype=float)))
+    except (TypeError, ValueError):
+        raise ValueError(f"z0 must be a number or a sequence of numbers [m], got {z0!r}") \
+            from None
+    if not z0s or not all(np.isfinite(z) and z != 0.0 for z in z0s):
+        raise ValueError(f"z0 must be finite and non-zero [m], got {z0!r}")
+    return z0s
+
+
+def _check_timepts(timepts, after=0.0):
+    t = DEFAULT_TIMEPTS if timepts is None else np.asarray(timepts, dtype=float)
+    if t.ndim != 1 or t.size < 3 or t[0] != 0.0 or not np.all(np.diff(t) > 0):
+        raise ValueError("timepts must be an increasing 1-D grid starting at 0 [s]")
+    if t[-1] <= after:
+        raise ValueError(f"timepts must extend beyond the settling-time requirement "
+                         f"{after} s, got a grid ending at {t[-1]} s")
+    return t
+
+
+def _check_definition(definition):
+    if definition not in ("matlab-r2021a", "matlab"):
+        raise ValueError("definition must be 'matlab-r2021a' or 'matlab' (the "
+                         "python-control definition takes crossings at samples and is "
+                         f"not continuous), got {definition!r}")
+    return definition
+
+
+def batch_step_metrics(params, z0=0.15, timepts=None, definition="matlab-r2021a",
+                       settling_threshold=0.02, chunk_size=256) -> BatchStepMetrics:
+    """Settling time and overshoot of every DOF for many arms at once (linear model).
+
+    The optimizer's evaluation (exact modal solution of eq. 3.50's free
+    response, the Table 5.3 scenario) for any sequence of arms, e.g. Monte
+    Carlo patients or the samples of a sensitivity analysis.
+
+    Parameters
+    ----------
+    params : sequence of ArmParameters
+        The arms (any L, Lg, J).
+    z0 : float or sequence of float, default 0.15
+        Excitation(s) removed at t = 0 [m].
+    timepts : array_like, optional
+        Uniform grid [s] starting at 0 (default :data:`DEFAULT_TIMEPTS`,
+        0.5 ms on [0, 0.3] s); ``yfinal`` is the exact equilibrium (eq. 3.52).
+    definition : {"matlab-r2021a", "matlab"}
+        Step-metric definition (:func:`armctl.step_metrics`).
+    settling_threshold : float, default 0.02
+        Settling band (fraction, MATLAB ``stepinfo``'s default 2 %).
+    chunk_size : int, default 256
+        Arms per vectorised block (256 keeps a block in cache; memory ~
+        chunk_size · n_z0 · 5 · n_t).
+
+    Returns
+    -------
+    BatchStepMetrics
+
+    Notes
+    -----
+    A response still outside the band at the end of the grid gets the
+    extrapolation ``ts = t_end + ln(|e(t_end)| / band) / σ`` (σ the decay
+    rate of the slowest mode) and ``settled = False``; an unstable arm gets
+    ``inf`` for both metrics and ``unstable = True``. Within the grid the
+    numbers agree with :func:`armctl.step_table` (1 s, 0.1 ms, yfinal = last
+    sample) to about 0.2 %.
+
+    Examples
+    --------
+    >>> b = batch_step_metrics([ArmParameters.thesis()], z0=0.15)
+    >>> round(float(b.settling_time[0, 0, 0]), 4), bool(b.unstable[0])
+    (0.0338, False)
+    """
+    params = list(params)
+    for i, p in enumerate(params):
+        if not isinstance(p, ArmParameters):
+            raise TypeError(f"params[{i}] must be ArmParameters, got {type(p).__name__}")
+    z0s = _check_z0s(z0)
+    t = _check_timepts(timepts)
+    _check_definition(definition)
+    if not (np.isfinite(settling_threshold) and 0 < settling_threshold < 1):
+        raise ValueError(f"settling_threshold must be in (0, 1), got {settling_threshold!r}")
+    steps = _LinearSteps(z0s, t, definition, settling_threshold)
+    n = len(params)
+    ts = np.empty((n, len(z0s), 5))
+    os_ = np.empty_like(ts)
+    unstable = np.zeros(n, dtype=bool)
+    settled = np.zeros(ts.shape, dtype=bool)
+    for a in range(0, n, int(chunk_size)):
+        block = params[a:a + int(chunk_size)]
+        flat = np.array([_flat_matrices(p) for p in block])
+        r = steps(*_unflatten(flat))
+        sl = slice(a, a + len(block))
+        ts[sl], os_[sl], unstable[sl], settled[sl] = r
+    ts[unstable] = np.inf
+    os_[unstable] = np.inf
+    return BatchStepMetrics(ts, os_, unstable, settled, z0s)
