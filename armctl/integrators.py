@@ -334,9 +334,9 @@ def _expm_taylor(W, theta=0.25, degree=12):
     picks a degree and scaling per matrix and works matrix by matrix, while
     here the whole (n, m, m) stack goes through ~12 + s batched ``matmul``
     calls. On 1000 batched 25 × 25 augmented ETDRK4 matrices (h = 4 ms) this
-    takes 0.04 s against 1.07 s for ``scipy.linalg.expm`` on the same stack,
-    agreeing to 1.6e-12 relative (measured by the benchmark,
-    docs/performance.md).
+    took 0.041 s against 0.52 s for ``scipy.linalg.expm`` on the same stack
+    (load ~5 on two cores), agreeing to 1.6e-12 relative (measured by
+    ``benchmarks/bench_montecarlo.py``, docs/performance.md).
     """
     norm = float(np.max(np.sum(np.abs(W), axis=-1)))
     s = max(0, math.ceil(math.log2(norm / theta))) if norm > 0 else 0
