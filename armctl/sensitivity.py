@@ -9,7 +9,7 @@ section 4.3) and attributes the variance of each output to them:
 ``"step"``
     Settling time [s] and overshoot [%] of every DOF in the Table 5.3
     scenario at ``z0`` (linear model, exact modal solution, batched:
-    :func:`armctl.optimize.batch_step_metrics`).
+    :func:`armctl.stepbatch.batch_step_metrics`).
 ``"montecarlo"``
     The Monte Carlo's final tracking errors of every DOF [m, rad] and the
     peak torque [N·m] (nonlinear model under the nominal feedforward,
@@ -106,8 +106,9 @@ def _sobol_analyze(Y, d, conf_level, seed, backend, n_resamples=100):
 
         problem = {"num_vars": d, "names": [f"x{i}" for i in range(d)],
                    "bounds": [[0.0, 1.0]] * d}
+        # SALib treats seed=0 as "no seed" (``if seed:``): shift it so 0 is reproducible
         S = salib_sobol.analyze(problem, Y, calc_second_order=False, conf_level=conf_level,
-                                num_resamples=n_resamples, seed=seed)
+                                num_resamples=n_resamples, seed=seed + 1)
         return (np.asarray(S["S1"]), np.asarray(S["S1_conf"]), np.asarray(S["ST"]),
                 np.asarray(S["ST_conf"]))
     from scipy.stats import norm
@@ -142,7 +143,8 @@ def _morris(d, n, seed, levels=4):
 def _morris_analyze(problem, X, Y, conf_level, seed, levels=4):
     from SALib.analyze import morris as salib_morris
 
-    S = salib_morris.analyze(problem, X, Y, conf_level=conf_level, num_levels=levels, seed=seed)
+    S = salib_morris.analyze(problem, X, Y, conf_level=conf_level, num_levels=levels,
+                             seed=seed + 1)   # SALib ignores seed=0
     return (np.asarray(S["mu_star"]), np.asarray(S["mu_star_conf"]), np.asarray(S["sigma"]))
 
 
@@ -176,7 +178,7 @@ def _equilibrium_outputs(patients, z0):
 
 
 def _step_outputs(patients, z0):
-    from .optimize import batch_step_metrics
+    from .stepbatch import batch_step_metrics
 
     b = batch_step_metrics(patients, z0=z0)
     out = {}
