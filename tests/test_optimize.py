@@ -363,3 +363,23 @@ def test_robust_design_raises_the_yield_of_a_tight_requirement():
     y_nom = pass_rate(sample_patients(nominal.params, n=400, seed=9), reqs)
     y_rob = pass_rate(sample_patients(robust.params, n=400, seed=9), reqs)
     assert y_rob.rate > y_nom.rate + 0.3, (y_nom.rate, y_rob.rate)
+
+
+def test_cli_optimize_exit_codes_and_a_failed_save_keeps_the_result(tmp_path, capsys,
+                                                                     monkeypatch):
+    # 3 (EXIT_NOT_MET) when the optimum fails a requirement, distinct from 1 (error)
+    from armctl.cli import EXIT_ERROR, EXIT_NOT_MET
+
+    assert main(["optimize", "--maxiter", "2"]) == EXIT_NOT_MET
+    captured = capsys.readouterr()
+    assert "FAIL" in captured.out and "exit 3" in captured.err
+    # a save that fails after optimising: the result is printed first, then exit 1
+    def refuse(self, path):
+        raise PermissionError(f"cannot write {path}")
+
+    monkeypatch.setattr(ArmParameters, "save", refuse)
+    out = tmp_path / "o.toml"
+    assert main(["optimize", "--maxiter", "2", "--out", str(out)]) == EXIT_ERROR
+    captured = capsys.readouterr()
+    assert "optimize_parameters (SLSQP)" in captured.out and "k1 =" in captured.out
+    assert "not saved" in captured.err and "o.toml" in captured.err

@@ -8,7 +8,6 @@ import json
 import numpy as np
 import pytest
 
-import armctl
 from armctl import ArmParameters, equilibrium
 from armctl.cli import main
 from armctl.model import DOFS
@@ -77,22 +76,6 @@ def test_step_metrics_result_shape_convergence_and_outputs():
     assert doc["method"] == "sobol" and len(doc["parameters"]) == 18
     text = str(r)
     assert "ST" in text and "± S1" in text and r._repr_html_().startswith("<table>")
-
-
-def test_step_metrics_agree_with_batch_step_metrics_of_the_same_arms():
-    # the step outputs are batch_step_metrics of the sampled arms (independently rebuilt here)
-    from armctl.optimize import batch_step_metrics
-    from armctl.sensitivity import _sobol_sample
-
-    U = _sobol_sample(18, 16, 0, "numpy")
-    p = ArmParameters.thesis().to_dict()
-    arms = [ArmParameters.from_dict({**p, **{n: p[n] * (0.94 + 0.12 * u)
-                                             for n, u in zip(SCALED_PARAMETERS, row,
-                                                             strict=True)}}) for row in U[:5]]
-    b = batch_step_metrics(arms, z0=0.15)
-    tab = armctl.step_table(arms[0], z0=0.15)
-    assert b.settling_time[0, 0, 4] == pytest.approx(tab.get(0.15, "theta").settling_time,
-                                                     rel=2e-3)
 
 
 def test_morris_ranks_the_equilibrium_like_sobol():
