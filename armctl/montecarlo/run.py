@@ -38,11 +38,19 @@ def _version() -> str:
 # ---------------------------------------------------------------------------
 # Worker processes that never outlive their parent
 # ---------------------------------------------------------------------------
-def _watch_parent(parent_pid):
+_parent_pid = None    # set in each worker by _worker_init
+
+
+def _exit_if_orphaned():
+    """Exit this worker at once if its parent is gone (re-parented, even after SIGKILL)."""
+    if _parent_pid is not None and os.getppid() != _parent_pid:
+        os._exit(1)
+
+
+def _watch_parent():
     while True:
         time.sleep(_PARENT_POLL)
-        if os.getppid() != parent_pid:      # re-parented: the parent died (even by SIGKILL)
-            os._exit(1)
+        _exit_if_orphaned()
 
 
 def _worker_init(parent_pid):
@@ -54,15 +62,20 @@ def _worker_init(parent_pid):
     exits the worker within :data:`_PARENT_POLL` s once the parent is gone —
     a worker blocked on its task pipe would otherwise wait forever.
     """
+    global _parent_pid
+    _parent_pid = parent_pid
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True,
-                     name="armctl-parent-watch").start()
+    threading.Thread(target=_watch_parent, daemon=True, name="armctl-parent-watch").start()
 
 
 def _indexed(item):
     i, spec = item
-    return i, run_chunk(spec)
+    chunk = run_chunk(spec)
+    # A chunk finished after the parent died has nobody to go to: exit quietly
+    # instead of failing on the broken result pipe (a BrokenPipeError traceback).
+    _exit_if_orphaned()
+    return i, chunk
 
 
 def _import_distributed():
