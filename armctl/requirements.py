@@ -42,6 +42,8 @@ import numpy as np
 
 from ._display import html_table
 from ._io import atomic_open, jsonable
+from ._validate import MODELS
+from .metrics import SETTLING_THRESHOLD
 from .model import DOF_UNITS, DOFS
 from .params import ArmParameters
 from .thesis import MONTE_CARLO, REQUIREMENTS, TABLE_5_3_CONVENTION, TABLE_5_3_Z0, TORQUE_LIMIT
@@ -70,10 +72,10 @@ __all__ = [
 #: the tracking error under the feedforward torque (sections 4.3, 5.5).
 SCENARIOS: tuple[str, ...] = ("step", "tracking")
 _STEP_DEFINITIONS = ("matlab-r2021a", "matlab", "python-control")
-_MODELS = ("linear", "nonlinear")
+_MODELS = MODELS
 #: MATLAB ``stepinfo``'s default settling band (``SettlingTimeThreshold`` = 2 %), which the
-#: thesis's Table 5.3 used.
-DEFAULT_SETTLING_THRESHOLD = 0.02
+#: thesis's Table 5.3 used: :data:`armctl.metrics.SETTLING_THRESHOLD`, under this module's name.
+DEFAULT_SETTLING_THRESHOLD = SETTLING_THRESHOLD
 
 
 def _bound(cls, name, value, unit, positive):

@@ -37,6 +37,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _validate, thesis
+from ._display import html_table
+from ._io import jsonable
 from .model import DOF_UNITS, DOFS, equilibrium
 from .params import ArmParameters  # noqa: F401 (the doctests use it)
 
@@ -785,6 +787,32 @@ class ReferenceTrajectories:
             u = DOF_UNITS[d]
             lines.append(f"  {d:>5}: {a:+.6f} -> {b:+.6f} [{u}], r = {r.rate:g} 1/s")
         return "\n".join(lines)
+
+    def to_dict(self) -> dict:
+        """Plain-data summary: endpoints, rates and coefficients per DOF (JSON-ready).
+
+        >>> from armctl import ArmParameters
+        >>> d = reference_trajectories(ArmParameters.thesis(), z0=0.15).to_dict()
+        >>> sorted(d)
+        ['knots', 'model', 'references', 'z0']
+        >>> sorted(d["references"]["theta"])
+        ['coefficients', 'final', 'initial', 'rate', 'unit']
+        """
+        refs = {d: {"initial": float(a), "final": float(b), "rate": float(r.rate),
+                    "unit": DOF_UNITS[d], "coefficients": [float(c) for c in r.coefficients]}
+                for d, r, a, b in zip(DOFS, self.references, self.initial, self.final,
+                                      strict=True)}
+        return jsonable({"model": self.model, "z0": self.z0, "knots": list(self.knots),
+                         "references": refs})
+
+    def _repr_html_(self) -> str:
+        rows = [[d, a, b, DOF_UNITS[d], r.rate]
+                for d, r, a, b in zip(DOFS, self.references, self.initial, self.final,
+                                      strict=True)]
+        return html_table(["dof", "initial", "final", "unit", "rate r [1/s]"], rows,
+                          caption=f"Reference trajectories ({self.model} equilibria, "
+                                  f"z0 = {self.z0:g} m, knots {list(self.knots)} s)",
+                          digits=6)
 
 
 def reference_trajectories(p, z0=0.15, model="linear", initial=None, final=None, rates=None,

@@ -254,3 +254,25 @@ def test_reference_batch_matches_single():
         assert np.allclose(batch[i].position(t), refs.position(t), atol=1e-12)
     with pytest.raises(ValueError, match="shape"):
         reference_batch(np.zeros((3, 4)), np.zeros(4))
+
+
+def test_reference_trajectories_to_dict_and_html_hold_the_equilibria():
+    # The endpoints are the linear equilibria under z0 and unforced (eqs. 3.51, 3.52),
+    # computed here directly from K and F, not read back from the references.
+    import json
+
+    from armctl import ArmParameters, reference_trajectories
+    from armctl.model import load_vector, stiffness_matrix
+
+    p = ArmParameters.thesis()
+    refs = reference_trajectories(p, z0=0.15, model="linear")
+    d = refs.to_dict()
+    K = stiffness_matrix(p)
+    q0 = np.linalg.solve(K, load_vector(p, z0=0.15))
+    qf = np.linalg.solve(K, load_vector(p))
+    for i, dof in enumerate(("z1", "z2", "z3", "y1", "theta")):
+        assert d["references"][dof]["initial"] == pytest.approx(q0[i], rel=1e-12, abs=1e-15)
+        assert d["references"][dof]["final"] == pytest.approx(qf[i], rel=1e-12, abs=1e-15)
+    json.dumps(d, allow_nan=False)
+    html = refs._repr_html_()
+    assert html.startswith("<table>") and "theta" in html and "rate r [1/s]" in html

@@ -24,8 +24,9 @@ from .statistics import CHANNELS
 
 __all__ = ["MODELS", "monte_carlo"]
 
-#: Models a Monte Carlo can simulate (patients) and design with (feedforward).
-MODELS: tuple[str, ...] = ("nonlinear", "linear")
+#: Models a Monte Carlo can simulate (patients) and design with (feedforward): the
+#: package's one list, :data:`armctl._validate.MODELS`.
+MODELS: tuple[str, ...] = _validate.MODELS
 #: Seconds between two checks, in a worker process, that its parent is alive.
 _PARENT_POLL = 0.5
 

@@ -110,7 +110,7 @@ CASES = [
     Bad("mc-n-zero", lambda: _mc(n=0), ValueError, r"n must be an integer >= 1, got 0"),
     Bad("mc-n-float", lambda: _mc(n=2.5), ValueError, r"n must be an integer >= 1, got 2.5"),
     Bad("mc-model", lambda: _mc(model="hybrid"), ValueError,
-        r"model must be one of \('nonlinear', 'linear'\), got 'hybrid'"),
+        r"model must be one of \('linear', 'nonlinear'\), got 'hybrid'"),
     Bad("mc-feedforward", lambda: _mc(feedforward="pid"), ValueError,
         r"feedforward must be one of .*'pid'"),
     Bad("mc-dispersion-string", lambda: _mc(dispersion="big"), ValueError,
