@@ -35,6 +35,7 @@ import scipy.optimize
 
 from ._display import html_table
 from ._io import jsonable
+from ._validate import check_params
 from .model import (
     DOFS,
 )
@@ -173,8 +174,7 @@ def random_start(seed=None, spread=0.3, base: ArmParameters | None = None) -> Ar
     if not (0.0 <= spread < 1.0):
         raise ValueError(f"spread must be in [0, 1), got {spread!r}")
     base = ArmParameters.thesis() if base is None else base
-    if not isinstance(base, ArmParameters):
-        raise TypeError(f"base must be ArmParameters, got {type(base).__name__}")
+    check_params(base, "base")
     rng = np.random.default_rng(seed)
     factors = rng.uniform(1.0 - spread, 1.0 + spread, size=len(DESIGN_PARAMETERS))
     return ArmParameters.from_design_vector(base.design_vector() * factors, base=base)
@@ -285,8 +285,7 @@ class DesignProblem:
 
     def __init__(self, start, requirements, z0=0.15, targets=None, timepts=None,
                  fd_step=1e-6, upper=None, robust=None):
-        if not isinstance(start, ArmParameters):
-            raise TypeError(f"start must be ArmParameters, got {type(start).__name__}")
+        check_params(start, "start")
         reqs = as_requirement_set(requirements)
         (self.z0s, self.ts_max, self.os_max, self.definition, self.threshold,
          self.unconstrained) = _step_constraints(reqs, z0)
@@ -901,8 +900,7 @@ def optimize_parameters(start: ArmParameters | None = None, z0=0.15, settling_ma
     if callback is not None and not callable(callback):
         raise TypeError(f"callback must be callable (iteration, objective, max_violation), "
                         f"got {callback!r}")
-    if not isinstance(start, ArmParameters):
-        raise TypeError(f"start must be ArmParameters, got {type(start).__name__}")
+    check_params(start, "start")
     reqs = _requirements(requirements, settling_max, overshoot_max, definition)
     full_bounds, lo, hi = _check_bounds(bounds, start)
     x_start = start.design_vector()

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._validate import check_params
 from .linear import modal_free_response
 from .metrics import _settling_overshoot_error
 from .model import damping_matrix, input_matrix, load_vector, mass_matrix, stiffness_matrix
@@ -248,8 +249,7 @@ def batch_step_metrics(params, z0=0.15, timepts=None, definition="matlab-r2021a"
     """
     params = list(params)
     for i, p in enumerate(params):
-        if not isinstance(p, ArmParameters):
-            raise TypeError(f"params[{i}] must be ArmParameters, got {type(p).__name__}")
+        check_params(p, f"params[{i}]")
     z0s = _check_z0s(z0)
     t = _check_timepts(timepts)
     _check_definition(definition)

@@ -26,6 +26,7 @@ import numpy as np
 
 from .. import __version__, thesis
 from .._io import atomic_dir, check_output_path, jsonable
+from .._validate import check_params
 from ..model import DOF_UNITS
 from ..params import PARAMETER_UNITS, ArmParameters
 from . import sections as _sections
@@ -194,8 +195,7 @@ def _validate(p, out, patients, seed, params_file, z0, z0_nominal, knots, sectio
         source = "Table 5.2 (built-in)" if p is None or p == ArmParameters.thesis() \
             else "ArmParameters given to build_report"
     p = ArmParameters.thesis() if p is None else p
-    if not isinstance(p, ArmParameters):
-        raise TypeError(f"p must be ArmParameters, got {type(p).__name__}")
+    check_params(p, "p")
     ctx = ReportContext(z0=z0, z0_nominal=z0_nominal, knots=knots, patients=patients,
                         seed=seed, parameter_source=source)
     return p, out, ctx, wanted, file_hash
