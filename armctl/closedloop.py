@@ -32,19 +32,26 @@ feedback on the measured deviation from the references (saturated).
 
 from __future__ import annotations
 
+import functools
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import control as ct
 import numpy as np
-import scipy.linalg
 
 from ._validate import check_choice, positive_float
 from .controllers import Controller
-from .integrators import DIVERGENCE_LIMITS
+from .integrators import DIVERGENCE_LIMITS, etdrk4_coefficients
 from .linear import STATES
 from .model import DOFS, INPUTS, damping_matrix, load_vector, mass_matrix, stiffness_matrix
-from .nonlinear import accelerations, nonlinear_equilibrium, nonlinear_system, row5_torque
+from .nonlinear import (
+    accelerations,
+    nonlinear_equilibrium,
+    nonlinear_system,
+    numerical_jacobian,
+    row5_torque,
+)
 from .params import ArmParameters
 from .patients import stack_parameters
 from .thesis import TORQUE_LIMIT
@@ -499,57 +506,27 @@ class ClosedLoopBatch:
         return self.positions - self.reference
 
 
-def _phi(z):
-    """``φ0..φ3`` of a complex array (Taylor series for small |z|)."""
-    small = np.abs(z) < 0.1
-    zs = np.where(small, 1.0, z)
-    e = np.exp(z)
-    p1 = np.where(small, 0, (e - 1.0) / zs)
-    p2 = np.where(small, 0, (p1 - 1.0) / zs)
-    p3 = np.where(small, 0, (p2 - 0.5) / zs)
-    out = [e]
-    for kk, big in ((1, p1), (2, p2), (3, p3)):
-        ser = np.zeros_like(z)
-        term = np.full_like(z, 1.0 / math.factorial(kk))
-        for j in range(16):
-            ser = ser + term
-            term = term * z / (j + kk + 1)
-        out.append(np.where(small, ser, big))
-    return out
-
-
-def _phi_matrices(Ab, scales):
-    """``{c: (e^{cA}, φ1(cA), φ2(cA), φ3(cA))}`` for a batch (n, d, d) of c·A matrices.
-
-    Eigendecomposition, with ``scipy.linalg.expm`` of the augmented matrix
-    for patients whose eigenvector matrix is ill-conditioned.
-    """
-    n, d, _ = Ab.shape
-    lam, V = np.linalg.eig(Ab)
-    with np.errstate(all="ignore"):
-        Vi = np.linalg.inv(V)
-        cond = np.linalg.norm(V, axis=(1, 2)) * np.linalg.norm(Vi, axis=(1, 2))
-    bad = ~np.isfinite(cond) | (cond > 1e8)
-    out = {}
-    for c in scales:
-        mats = [((V * f[:, None, :]) @ Vi).real for f in _phi(c * lam)]
-        if bad.any():
-            W = np.zeros((int(bad.sum()), 4 * d, 4 * d))
-            W[:, :d, :d] = c * Ab[bad]
-            for k in range(3):
-                W[:, k * d:(k + 1) * d, (k + 1) * d:(k + 2) * d] = np.eye(d)
-            E = scipy.linalg.expm(W)
-            for k in range(4):
-                mats[k][bad] = E[:, :d, k * d:(k + 1) * d] if k else E[:, :d, :d]
-        out[c] = mats
-    return out
-
-
 def _mv(M, v):
     return np.einsum("ijn,jn->in", M, v)
 
 
-def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, prm, initial,
+def _renamed_prm(func):
+    """Accept the old keyword ``prm=`` for ``params=`` with a DeprecationWarning."""
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        if "prm" in kwargs:
+            if "params" in kwargs or len(args) > 2:
+                raise TypeError(f"{func.__name__}() got both 'params' and the deprecated "
+                                "'prm'")
+            warnings.warn(f"{func.__name__}(prm=...) is deprecated; use params=",
+                          DeprecationWarning, stacklevel=2)
+            kwargs["params"] = kwargs.pop("prm")
+        return func(*args, **kwargs)
+    return wrapper
+
+
+@_renamed_prm
+def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params, initial,
                                timepts, *, feedforward: str = "nonlinear", noise=None,
                                indices=None, torque_limit: float = TORQUE_LIMIT,
                                stride: int = 4, bounds=DIVERGENCE_LIMITS) -> ClosedLoopBatch:
@@ -561,8 +538,9 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, prm, in
         Nominal arm (references, feedforward, design).
     controller : Controller
         The feedback law.
-    prm : mapping or sequence of ArmParameters
-        The patients: ``{name: array (n,)}`` or a list of ArmParameters.
+    params : mapping or sequence of ArmParameters
+        The patients: ``{name: array (n,)}`` or a list of ArmParameters
+        (``prm=`` is a deprecated alias).
     initial : array_like, shape (n, 5)
         Each patient's initial displacements (at rest) [m, rad]; the
         references start there.
@@ -590,7 +568,8 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, prm, in
     ETDRK4 on ``Ẋ = A_i X + N_i(X, t)`` for ``X = [x; ξ]`` (arm and
     controller states), ``A_i`` the closed-loop Jacobian of patient i at its
     initial state (central differences of the closed-loop right-hand side),
-    with the dense output of :mod:`armctl.batch` between steps. The torque
+    with the propagators and dense output of
+    :func:`armctl.integrators.etdrk4_coefficients` between steps. The torque
     of the output samples is the law evaluated on the dense states.
     """
     if not isinstance(p, ArmParameters):
@@ -599,9 +578,9 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, prm, in
     feedforward = _check_feedforward(feedforward)
     noise = _check_noise(noise)
     lim = positive_float("torque_limit", torque_limit, "N·m")
-    if not isinstance(prm, dict):
-        prm = stack_parameters(prm)
-    P = {k: np.asarray(v, dtype=float) for k, v in prm.items()}
+    if not isinstance(params, dict):
+        params = stack_parameters(params)
+    P = {k: np.asarray(v, dtype=float) for k, v in params.items()}
     q0 = np.atleast_2d(np.asarray(initial, dtype=float))
     n = q0.shape[0]
     if q0.shape != (n, 5) or not np.all(np.isfinite(q0)):
@@ -664,34 +643,15 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, prm, in
     X[:5] = q0.T
     # Closed-loop Jacobian at the initial state (central differences).
     A = np.empty((d, d, n))
-    hj = 1e-7
-    for j in range(d):
-        dX = np.zeros((d, 1))
-        dX[j] = hj
-        A[5:, j] = (F_low(X + dX, 0) - F_low(X - dX, 0)) / (2 * hj)
+    A[5:] = numerical_jacobian(lambda XX: F_low(XX, 0), X, h=1e-7)
     A[:5] = 0.0
     A[np.arange(5), np.arange(5, 10)] = 1.0          # exact kinematic rows
-    Ab = np.moveaxis(A, 2, 0)
-    scales = sorted({0.5} | {j / stride for j in range(1, stride + 1)})
-    mats = _phi_matrices(Ab * h, scales)
-
-    def last(M):
-        return np.ascontiguousarray(np.moveaxis(M, 0, 2))
-
-    eX2 = last(mats[0.5][0])
-    # The remainder N is zero in the kinematic rows: only the columns 5: of the
-    # φ-functions act on it (φ_k(X) B with B = [0; I]).
-    p1h = last(0.5 * h * mats[0.5][1][:, :, 5:])
-    G = []
-    for j in range(1, stride + 1):
-        th = j / stride
-        e, f1, f2, f3 = (m if k == 0 else m[:, :, 5:] for k, m in enumerate(mats[th]))
-        w1 = h * (th * f1 - 3 * th**2 * f2 + 4 * th**3 * f3)
-        w2 = h * (2 * th**2 * f2 - 4 * th**3 * f3)
-        w3 = h * (4 * th**3 * f3 - th**2 * f2)
-        G.append(last(np.concatenate([e, w1, w2, w3], axis=2)))
-    Gd = np.ascontiguousarray(np.stack(G))                # (stride, d, 4d − 15, n)
-    Gend = G[-1]
+    # The ETDRK4 propagators of the open-loop integrator (B = [0; I]: the
+    # remainder N is zero in the kinematic rows), patients moved last.
+    eX2, p1h, Gend, Gd = etdrk4_coefficients(np.moveaxis(A, 2, 0), h, stride=stride,
+                                             nout=None, method="auto")
+    eX2, p1h, Gend = (np.ascontiguousarray(np.moveaxis(M, 0, 2)) for M in (eX2, p1h, Gend))
+    Gd = np.ascontiguousarray(np.moveaxis(Gd, 0, 3))      # (stride, d, 4d − 15, n)
     Alow = np.ascontiguousarray(A[5:])
 
     def N(Xs, k):

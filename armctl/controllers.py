@@ -43,7 +43,7 @@ import numpy as np
 
 from ._validate import check_choice, check_params, positive_float
 from .linear import STATES
-from .nonlinear import accelerations, generalized_forces, nonlinear_equilibrium
+from .nonlinear import accelerations, generalized_forces, nonlinear_equilibrium, numerical_jacobian
 from .params import ArmParameters
 from .thesis import TORQUE_LIMIT
 
@@ -290,14 +290,9 @@ class SlidingModeController(Controller):
     def linearized(self) -> tuple:
         # Central differences of the law about the design equilibrium (linear region).
         x0 = self.equilibrium
-        h = 1e-7
-        Dc = np.empty((1, 10))
-        for j in range(10):
-            d = np.zeros(10)
-            d[j] = h
-            up, _ = self.feedback(d, np.zeros(0), x0 + d, x0)
-            um, _ = self.feedback(-d, np.zeros(0), x0 - d, x0)
-            Dc[0, j] = -(up - um) / (2 * h)
+        Dc = -numerical_jacobian(
+            lambda e: np.atleast_1d(self.feedback(e, np.zeros(0), x0 + e, x0)[0]),
+            np.zeros(10), h=1e-7)
         return self.Ac, self.Bc, self.Cc, Dc
 
 
@@ -347,12 +342,8 @@ def arm_linearization(p: ArmParameters, x=None, torque: float = 0.0, h: float = 
     x = np.asarray(x, dtype=float).reshape(10)
     A = np.zeros((10, 10))
     A[:5, 5:] = np.eye(5)
-    for j in range(10):
-        d = np.zeros(10)
-        d[j] = h
-        fp = accelerations((x + d)[:5], (x + d)[5:], P, torque=torque)
-        fm = accelerations((x - d)[:5], (x - d)[5:], P, torque=torque)
-        A[5:, j] = (fp - fm) / (2 * h)
+    A[5:] = numerical_jacobian(lambda xx: accelerations(xx[:5], xx[5:], P, torque=torque),
+                               x, h=h)
     B = np.zeros((10, 1))
     B[5:, 0] = (accelerations(x[:5], x[5:], P, torque=torque + 1.0)
                 - accelerations(x[:5], x[5:], P, torque=torque))

@@ -354,16 +354,20 @@ def _phi_blocks_expm(Ab, X_scale):
     """``[e^Y, φ1(Y)B, φ2(Y)B, φ3(Y)B]`` for ``Y = X_scale·A`` by ``expm``.
 
     First block row of ``expm([[Y, B, 0, 0], [0, 0, I, 0], [0, 0, 0, I], [0]])``
-    with ``B = [0; I5]`` (Saad's augmented-matrix identity).
+    with ``B = [0; I]`` (Saad's augmented-matrix identity); ``A`` is (n, d, d)
+    and ``B`` is (d, d − 5): the arm's 10 states (B = [0; I5]), or the arm plus
+    controller states of :func:`armctl.closedloop.simulate_closed_loop_batch`.
     """
-    n = Ab.shape[0]
-    W = np.zeros((n, 25, 25))
-    W[:, :10, :10] = X_scale * Ab
-    W[:, 5:10, 10:15] = np.eye(5)
-    W[:, 10:15, 15:20] = np.eye(5)
-    W[:, 15:20, 20:25] = np.eye(5)
+    n, d = Ab.shape[:2]
+    m = d - 5
+    W = np.zeros((n, d + 3 * m, d + 3 * m))
+    W[:, :d, :d] = X_scale * Ab
+    W[:, 5:d, d:d + m] = np.eye(m)
+    W[:, d:d + m, d + m:d + 2 * m] = np.eye(m)
+    W[:, d + m:d + 2 * m, d + 2 * m:] = np.eye(m)
     E = _expm_taylor(W)
-    return E[:, :10, :10], E[:, :10, 10:15], E[:, :10, 15:20], E[:, :10, 20:25]
+    return (E[:, :d, :d], E[:, :d, d:d + m], E[:, :d, d + m:d + 2 * m],
+            E[:, :d, d + 2 * m:])
 
 
 def _etd_weights(th, p1, p2, p3, h):
@@ -417,20 +421,25 @@ def etd_phi_functions(A, h, method: str = "eig"):
 def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto"):
     """Propagators of ETDRK4 for the step h, batched, patients first.
 
-    What :func:`simulate_nonlinear_batch` computes once per call before it
-    steps (public so that the stepping alone can be timed, see
+    What :func:`simulate_nonlinear_batch` (and the closed loop,
+    :func:`armctl.closedloop.simulate_closed_loop_batch`) computes once per
+    call before it steps (public so that the stepping alone can be timed, see
     ``benchmarks/bench_montecarlo.py``).
 
     Parameters
     ----------
-    A : numpy.ndarray, shape (n, 10, 10)
-        Linear parts A_i [1/s, 1/s²] (:func:`batch_jacobian`, patients first).
+    A : numpy.ndarray, shape (n, d, d)
+        Linear parts A_i [1/s, 1/s²] (:func:`batch_jacobian`, patients first;
+        d = 10 for the arm, 10 + controller states for the closed loop). The
+        nonlinear remainder acts on the rows 5: only (``B = [0; I]``, m = d − 5
+        columns).
     h : float
         Step [s].
     stride : int
         Dense-output fractions θ = j/stride, j = 1..stride.
-    nout : int
-        Rows of the dense output that are stored (5: displacements only).
+    nout : int or None
+        Rows of the dense output that are stored (5: displacements only;
+        None: all d).
     method : {"auto", "eig", "expm"}
         ``"eig"`` diagonalises each A (fast); ``"expm"`` uses scaling and
         squaring of the augmented matrix; ``"auto"`` uses eig and falls back
@@ -439,13 +448,13 @@ def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto"):
 
     Returns
     -------
-    eX2 : (n, 10, 10)
+    eX2 : (n, d, d)
         ``e^{hA/2}``.
-    p1h : (n, 10, 5)
+    p1h : (n, d, m)
         ``(h/2) φ1(hA/2) B`` (the stages).
-    Gend : (n, 10, 25)
+    Gend : (n, d, d + 3m)
         ``u(t + h) = Gend @ [u; N_u; N_a + N_b; N_c]``.
-    Gd : (n, stride, nout, 25)
+    Gd : (n, stride, nout, d + 3m)
         The same for ``u(t + θh)``, θ = j/stride, stored rows only.
 
     Notes
@@ -456,18 +465,23 @@ def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto"):
     θ = ½ only e and φ1 are needed.
     """
     Ab = np.asarray(A, dtype=float)
-    n = Ab.shape[0]
+    n, d = Ab.shape[:2]
+    m = d - 5
+    ncol = d + 3 * m
+    if nout is None:
+        nout = d
     thetas = [j / stride for j in range(1, stride + 1)]
-    eX2 = np.empty((n, 10, 10))
-    p1h = np.empty((n, 10, 5))
-    Gend = np.empty((n, 10, 25))
-    Gd = np.empty((n, stride, nout, 25))
+    eX2 = np.empty((n, d, d))
+    p1h = np.empty((n, d, m))
+    Gend = np.empty((n, d, ncol))
+    Gd = np.empty((n, stride, nout, ncol))
     if method == "expm":
         bad = np.ones(n, dtype=bool)
     else:
         lam, V = np.linalg.eig(Ab)
         Vi = np.linalg.inv(V)
-        cond = np.linalg.norm(V, axis=(1, 2)) * np.linalg.norm(Vi, axis=(1, 2))
+        with np.errstate(all="ignore"):
+            cond = np.linalg.norm(V, axis=(1, 2)) * np.linalg.norm(Vi, axis=(1, 2))
         bad = (~np.isfinite(cond) | (cond > 1e8)) if method == "auto" else np.zeros(n, bool)
         ViB = Vi[:, :, 5:]
         # φ-values of every scale in one call: the stage (θ = ½) and each θ.
@@ -475,21 +489,21 @@ def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto"):
         zs = (scales * h)[:, None, None] * lam[None]
         ez = np.exp(zs)
         p1s, p2s, p3s = _phi_scalar(zs)
-        R = np.empty((n, 10, 25), dtype=complex)
+        R = np.empty((n, d, ncol), dtype=complex)
 
         def product(rows, e, *diags):
             # V[:rows] @ [diag(e) V⁻¹, diag(d1) V⁻¹B, ...]: one complex product per θ.
-            np.multiply(e[:, :, None], Vi, out=R[:, :, :10])
-            for k, d in enumerate(diags):
-                np.multiply(d[:, :, None], ViB, out=R[:, :, 10 + 5 * k:15 + 5 * k])
-            return (V[:, :rows] @ R[:, :, :10 + 5 * len(diags)]).real
+            np.multiply(e[:, :, None], Vi, out=R[:, :, :d])
+            for k, dg in enumerate(diags):
+                np.multiply(dg[:, :, None], ViB, out=R[:, :, d + m * k:d + m * (k + 1)])
+            return (V[:, :rows] @ R[:, :, :d + m * len(diags)]).real
 
-        M = product(10, ez[0], 0.5 * h * p1s[0])
-        eX2[:], p1h[:] = M[:, :, :10], M[:, :, 10:]
+        M = product(d, ez[0], 0.5 * h * p1s[0])
+        eX2[:], p1h[:] = M[:, :, :d], M[:, :, d:]
         for j, th in enumerate(thetas, start=1):
             weights = _etd_weights(th, p1s[j], p2s[j], p3s[j], h)
             if j == stride:
-                Gend[:] = product(10, ez[j], *weights)
+                Gend[:] = product(d, ez[j], *weights)
                 Gd[:, j - 1] = Gend[:, :nout]
             else:
                 Gd[:, j - 1] = product(nout, ez[j], *weights)

@@ -178,7 +178,7 @@ def compile_cost():
             "from armctl import ArmParameters, sample_patients;"
             "from armctl.integrators import batch_equilibrium, simulate_nonlinear_batch;"
             "from armctl.kernels import error_statistics, row5_torques;"
-            "s = sample_patients(ArmParameters.thesis(), n=4); P = s.prm;"
+            "s = sample_patients(ArmParameters.thesis(), n=4); P = s.params;"
             "q = batch_equilibrium(P); x0 = np.hstack([q, np.zeros((4, 5))]);"
             "t = np.linspace(0, 0.02, 21); t1 = time.perf_counter();"
             "r = simulate_nonlinear_batch(P, x0, t, 1.0, backend='numba', velocities=False);"

@@ -172,7 +172,7 @@ def test_lqi_monte_carlo_meets_the_done_criterion(p):
     n = 200
     ol = monte_carlo(p, n=n, seed=0, quiet=True, workers=1, histories=False)
     s = sample_patients(p, n=n, seed=0)
-    prm = s.prm
+    prm = s.params
     q0 = batch_equilibrium(prm, z0=s.z0)
     c = lqr_controller(p)
     t = np.linspace(0.0, 1.0, 1001)
