@@ -6,6 +6,7 @@ import math
 import multiprocessing
 import os
 import signal
+import sys
 import threading
 import time
 import warnings
@@ -54,6 +55,27 @@ def _watch_parent():
         _exit_if_orphaned()
 
 
+class _QuietOnBrokenPipe:
+    """A worker's stderr that drops what is written while a broken result pipe is handled.
+
+    A worker that finishes a chunk just as its parent dies fails to send the
+    result (BrokenPipeError), and multiprocessing prints that traceback from
+    inside its ``except`` block; nobody is left to read it. Everything else
+    passes through unchanged.
+    """
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def write(self, text):
+        if isinstance(sys.exc_info()[1], (BrokenPipeError, ConnectionResetError, EOFError)):
+            return len(text)
+        return self._stream.write(text)
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
 def _worker_init(parent_pid):
     """Initializer of every worker process.
 
@@ -65,6 +87,7 @@ def _worker_init(parent_pid):
     """
     global _parent_pid
     _parent_pid = parent_pid
+    sys.stderr = _QuietOnBrokenPipe(sys.stderr)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     threading.Thread(target=_watch_parent, daemon=True, name="armctl-parent-watch").start()
