@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 import control as ct
 import numpy as np
 
-from ._validate import check_choice, positive_float
+from ._validate import check_choice, check_params, positive_float, uniform_grid
 from .controllers import Controller
 from .integrators import DIVERGENCE_LIMITS, etdrk4_coefficients
 from .linear import STATES
@@ -342,11 +342,8 @@ def closed_loop(p: ArmParameters, controller: Controller, *, patient=None, z0: f
     >>> sys.input_labels[:2], sys.output_labels
     (['z0', 'dz0'], ['z1', 'z2', 'z3', 'y1', 'theta', 'T'])
     """
-    if not isinstance(p, ArmParameters):
-        raise TypeError(f"p must be ArmParameters, got {type(p).__name__}")
-    patient = p if patient is None else patient
-    if not isinstance(patient, ArmParameters):
-        raise TypeError(f"patient must be ArmParameters, got {type(patient).__name__}")
+    check_params(p, "p")
+    patient = check_params(p if patient is None else patient, "patient")
     c = _check_controller(controller)
     feedforward = _check_feedforward(feedforward)
     _check_noise(noise)
@@ -572,8 +569,7 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     :func:`armctl.integrators.etdrk4_coefficients` between steps. The torque
     of the output samples is the law evaluated on the dense states.
     """
-    if not isinstance(p, ArmParameters):
-        raise TypeError(f"p must be ArmParameters, got {type(p).__name__}")
+    check_params(p, "p")
     c = _check_controller(controller)
     feedforward = _check_feedforward(feedforward)
     noise = _check_noise(noise)
@@ -585,12 +581,7 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     n = q0.shape[0]
     if q0.shape != (n, 5) or not np.all(np.isfinite(q0)):
         raise ValueError(f"initial must be finite with shape (n, 5), got {q0.shape}")
-    t = np.asarray(timepts, dtype=float)
-    if t.ndim != 1 or t.size < 2 or t[0] != 0.0 or not np.all(np.isfinite(t)):
-        raise ValueError("timepts must be a finite 1-D array from 0 with >= 2 times [s]")
-    dt = (t[-1] - t[0]) / (t.size - 1)
-    if np.max(np.abs(np.diff(t) - dt)) > 1e-9 * max(1.0, t[-1]):
-        raise ValueError("timepts must be uniformly spaced")
+    t, dt = uniform_grid(timepts, "timepts", start=0.0)
     if isinstance(stride, bool) or not isinstance(stride, (int, np.integer)) or stride < 1:
         raise ValueError(f"stride must be a positive integer, got {stride!r}")
     h = stride * dt

@@ -53,7 +53,12 @@ import numpy as np
 
 from . import kernels
 from ._validate import check_choice, uniform_grid
-from .nonlinear import accelerations, generalized_forces, numerical_jacobian
+from .nonlinear import (
+    EquilibriumError,
+    accelerations,
+    generalized_forces,
+    numerical_jacobian,
+)
 
 __all__ = [
     "BatchResult",
@@ -240,7 +245,7 @@ def batch_equilibrium(params, z0=0.0, torque=0.0, *, tol: float = 1e-12,
         if np.max(np.abs(step)) < tol:
             break
     else:
-        raise RuntimeError(f"batched equilibrium did not converge in {maxiter} iterations "
+        raise EquilibriumError(f"batched equilibrium did not converge in {maxiter} iterations "
                            f"(last step {np.max(np.abs(step)):.3g})")
     return q.T
 

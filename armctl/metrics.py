@@ -64,6 +64,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from ._display import html_table
+from ._io import jsonable
 from ._validate import UNIFORM_RTOL, check_choice, uniform_step
 
 __all__ = ["DEFINITIONS", "STATUSES", "SETTLING_THRESHOLD", "RISE_LIMITS",
@@ -206,7 +207,7 @@ class StepMetrics:
         say why (``settling_time`` None: not settled; ``rise_time`` None:
         never risen).
         """
-        d = {name: _finite_or_none(getattr(self, name)) for name in _KEYS}
+        d = {name: jsonable(float(getattr(self, name))) for name in _KEYS}
         d.update(definition=self.definition, status=self.status, settled=self.settled,
                  risen=self.risen)
         return d
@@ -251,11 +252,6 @@ class StepMetrics:
                 for label, value, unit in self._rows()]
         return html_table(["metric", "value"], rows,
                           caption=f"step metrics ({self.definition}): {self.status}")
-
-
-def _finite_or_none(v):
-    v = float(v)
-    return v if np.isfinite(v) else None
 
 
 def _signals(timepts, y):

@@ -18,9 +18,9 @@ from armctl import (
     reference_trajectories,
     sample_patients,
 )
-from armctl.batch import batch_equilibrium
 from armctl.closedloop import SensorNoise, closed_loop, simulate_closed_loop_batch
 from armctl.controllers import lqg_controller, lqr_controller, pid_controller
+from armctl.integrators import batch_equilibrium
 from armctl.nonlinear import accelerations
 
 

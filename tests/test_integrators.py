@@ -249,8 +249,19 @@ def test_phi_functions_across_the_series_cut_off():
 
 
 def test_deprecated_names_still_work(sample):
-    import armctl.batch
+    import importlib
+    import sys
+
     import armctl.integrators
+
+    saved = sys.modules.pop("armctl.batch", None)
+    try:
+        with pytest.warns(DeprecationWarning, match=r"armctl\.batch is deprecated"):
+            importlib.import_module("armctl.batch")
+    finally:
+        if saved is not None:
+            sys.modules["armctl.batch"] = saved
+    import armctl.batch
 
     with pytest.warns(DeprecationWarning, match="DIVERGENCE_LIMITS"):
         assert armctl.integrators.DEFAULT_BOUNDS == DIVERGENCE_LIMITS
