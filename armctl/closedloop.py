@@ -42,7 +42,7 @@ import numpy as np
 
 from ._validate import check_choice, check_params, positive_float, uniform_grid
 from .controllers import Controller
-from .integrators import DIVERGENCE_LIMITS, etdrk4_coefficients
+from .integrators import DIVERGENCE_LIMITS, etdrk4_coefficients, etdrk4_step
 from .linear import STATES
 from .model import DOFS, INPUTS, damping_matrix, load_vector, mass_matrix, stiffness_matrix
 from .nonlinear import (
@@ -667,17 +667,7 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     j = 0
     with np.errstate(over="ignore", invalid="ignore"):
         for step in range(nsteps):
-            k = 2 * step
-            Nu = N(X, k)
-            Eu = _mv(eX2, X)
-            a = Eu + _mv(p1h, Nu)
-            Na = N(a, k + 1)
-            bb = Eu + _mv(p1h, Na)
-            Nb = N(bb, k + 1)
-            cc = _mv(eX2, a) + _mv(p1h, 2.0 * Nb - Nu)
-            Nc = N(cc, k + 2)
-            v = np.concatenate([X, Nu, Na + Nb, Nc])
-            X = _mv(Gend, v)
+            X, v = etdrk4_step(X, 2 * step, N, eX2, p1h, Gend)
             mm = min(stride, nint - j)
             dense = np.einsum("sijn,jn->ins", Gd[:mm], v)          # (d, n, mm)
             if mm == stride:

@@ -185,6 +185,44 @@ def _matvec(M, v):
     return np.einsum("ijn,jn->in", M, v)
 
 
+def etdrk4_step(x, k, N, eX2, p1h, Gend):
+    """One ETDRK4 step (Cox & Matthews 2002) of ``ẋ = A_i x + N_i(x, t)`` for a batch.
+
+    The one step of both batched integrators (open loop here, closed loop in
+    :mod:`armctl.closedloop`).
+
+    Parameters
+    ----------
+    x : numpy.ndarray, shape (d, n)
+        States at the start of the step, patients on the last axis.
+    k : int
+        Index of the step's start among the half-step stage times (``2·step``).
+    N : callable
+        ``N(x, k)``: the nonlinear remainder at stage time index ``k``, shape (d, n).
+    eX2, p1h, Gend : numpy.ndarray
+        Half-step propagator, half-step φ1 weight and the end-of-step weights
+        from :func:`etdrk4_coefficients`.
+
+    Returns
+    -------
+    x_next : numpy.ndarray, shape (d, n)
+        States at the end of the step.
+    v : numpy.ndarray, shape (4·d, n)
+        The stacked stage vector ``[x, N_u, N_a + N_b, N_c]`` that the dense
+        output weights multiply.
+    """
+    Nu = N(x, k)
+    Eu = _matvec(eX2, x)
+    a = Eu + _matvec(p1h, Nu)
+    Na = N(a, k + 1)
+    bb = Eu + _matvec(p1h, Na)
+    Nb = N(bb, k + 1)
+    c = _matvec(eX2, a) + _matvec(p1h, 2.0 * Nb - Nu)
+    Nc = N(c, k + 2)
+    v = np.concatenate([x, Nu, Na + Nb, Nc])
+    return _matvec(Gend, v), v
+
+
 # -- statics and linearisation --------------------------------------------------
 @_renamed_prm
 def batch_equilibrium(params, z0=0.0, torque=0.0, *, tol: float = 1e-12,
@@ -720,17 +758,7 @@ def _steps_numpy(P, z0, x, t, T_all, Ab, eX2, p1h, Gend, Gd, b, stride, substeps
     j = 0  # index of the last output written
     with np.errstate(over="ignore", invalid="ignore"):
         for step in range(nsteps):
-            k = 2 * step
-            Nu = N(x, k)
-            Eu = _matvec(eX2, x)
-            a = Eu + _matvec(p1h, Nu)
-            Na = N(a, k + 1)
-            bb = Eu + _matvec(p1h, Na)
-            Nb = N(bb, k + 1)
-            c = _matvec(eX2, a) + _matvec(p1h, 2.0 * Nb - Nu)
-            Nc = N(c, k + 2)
-            v = np.concatenate([x, Nu, Na + Nb, Nc])
-            x = _matvec(Gend, v)
+            x, v = etdrk4_step(x, 2 * step, N, eX2, p1h, Gend)
             if substeps > 1:
                 if (step + 1) % substeps == 0:
                     j += 1
