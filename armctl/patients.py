@@ -20,8 +20,13 @@ import numpy as np
 from . import _validate, thesis
 from .params import DESIGN_PARAMETERS, ArmParameters
 
-__all__ = ["SCALED_PARAMETERS", "DISTRIBUTIONS", "PatientSample", "sample_patients",
-           "patient_factors", "patient_parameters", "stack_parameters", "unstack_parameters"]
+__all__ = ["SCALED_PARAMETERS", "DISTRIBUTIONS", "DEFAULT_Z0_RANGE", "PatientSample",
+           "sample_patients", "patient_factors", "patient_parameters", "stack_parameters",
+           "unstack_parameters"]
+
+#: Range of each patient's base excitation z0 [m]: the span of Table 5.3's
+#: excitations (5 to 25 cm), the thesis's "wide range of initial" conditions.
+DEFAULT_Z0_RANGE: tuple[float, float] = (min(thesis.TABLE_5_3_Z0), max(thesis.TABLE_5_3_Z0))
 
 #: Parameters scaled per patient, in the order their factors are drawn:
 #: the fifteen design parameters of Table 5.2, then L, Lg and J.
@@ -57,7 +62,7 @@ def _check_options(dispersion, z0_range, distribution):
 
 
 def patient_factors(seed: int, indices, dispersion: float = thesis.MONTE_CARLO.dispersion,
-                    z0_range=(0.05, 0.25), distribution: str = "uniform"):
+                    z0_range=DEFAULT_Z0_RANGE, distribution: str = "uniform"):
     """Scale factors and excitations of the patients with the given indices.
 
     Parameters
@@ -252,7 +257,7 @@ def stack_parameters(patients) -> dict:
 
 def sample_patients(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
                     dispersion: float = thesis.MONTE_CARLO.dispersion, seed: int = 0,
-                    z0_range=(0.05, 0.25), distribution: str = "uniform",
+                    z0_range=DEFAULT_Z0_RANGE, distribution: str = "uniform",
                     start: int = 0) -> PatientSample:
     """Draw random patients around the nominal parameters (section 4.3).
 

@@ -18,7 +18,7 @@ from .._progress import progress
 from ..feedforward import TORQUE_LIMIT
 from ..integrators import DIVERGENCE_LIMITS
 from ..params import ArmParameters
-from ..patients import SCALED_PARAMETERS, sample_patients
+from ..patients import DEFAULT_Z0_RANGE, SCALED_PARAMETERS, sample_patients
 from .pipeline import _STATUS_DTYPE, run_chunk
 from .result import HistorySample, MonteCarloResult
 from .statistics import CHANNELS
@@ -210,7 +210,7 @@ def history_sample_indices(n: int, k: int, seed: int) -> np.ndarray:
 def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
                 model: str = "nonlinear", dispersion: float = thesis.MONTE_CARLO.dispersion,
                 seed: int = 0, t_final: float = 1.0,
-                dt: float = 1e-3, *, z0_range=(0.05, 0.25), distribution: str = "uniform",
+                dt: float = 1e-3, *, z0_range=DEFAULT_Z0_RANGE, distribution: str = "uniform",
                 feedforward: str | None = None, torque_limit: float = TORQUE_LIMIT,
                 settling_threshold: float = 0.02, chunk_size: int | None = None,
                 workers: int | None = None, client=None, quiet: bool = False,
