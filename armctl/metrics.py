@@ -508,11 +508,8 @@ def settling_overshoot(timepts, error, step, settling_threshold=SETTLING_THRESHO
 
 
 def _settling_overshoot_error(t, r, d, st, definition):
-    """:func:`settling_overshoot` with NaN (not ``inf``) where not settled.
-
-    Kept with its old contract for :mod:`armctl.optimize` until it uses the
-    public function.
-    """
+    """:func:`settling_overshoot` with NaN (not ``inf``) where not settled (this module's
+    internal contract)."""
     settling, os_pct = settling_overshoot(t, r, d, st, definition)
     return np.where(np.isinf(settling), np.nan, settling), os_pct
 

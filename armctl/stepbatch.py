@@ -18,7 +18,7 @@ import numpy as np
 
 from ._validate import check_params
 from .linear import modal_free_response
-from .metrics import _settling_overshoot_error
+from .metrics import settling_overshoot
 from .model import damping_matrix, input_matrix, load_vector, mass_matrix, stiffness_matrix
 from .params import ArmParameters
 
@@ -125,8 +125,8 @@ class _LinearSteps:
         bad = ~np.isfinite(R).all(axis=1) | np.repeat(unstable, nz * 5)
         if bad.any():
             R[bad] = 0.0
-        ts, os_ = _settling_overshoot_error(self.t, R, yf, self.st, self.definition)
-        late = np.isnan(ts) & ~bad
+        ts, os_ = settling_overshoot(self.t, R, yf, self.st, self.definition)
+        late = np.isinf(ts) & ~bad
         if late.any():
             # not settled within the window: extrapolate with the slowest mode's
             # decay rate sigma, ts = t_end + ln(|e(t_end)| / tol) / sigma, which is
