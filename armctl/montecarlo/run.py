@@ -93,6 +93,24 @@ def _worker_init(parent_pid):
     threading.Thread(target=_watch_parent, daemon=True, name="armctl-parent-watch").start()
 
 
+def _terminate(pool, timeout: float = 5.0) -> None:
+    """Stop ``pool`` after an interrupt; never hang.
+
+    ``Pool.terminate`` first drains the task queue under its read lock, which
+    an idle worker holds while it waits for a task, so it can wait on the
+    pool's own handler threads. Run it with a timeout, and kill (SIGKILL)
+    whatever worker is still alive after it.
+    """
+    workers = multiprocessing.active_children()
+    stopper = threading.Thread(target=pool.terminate, daemon=True, name="armctl-pool-stop")
+    stopper.start()
+    stopper.join(timeout)
+    for w in workers:
+        if w.is_alive():
+            w.kill()
+            w.join(1.0)
+
+
 def _indexed(item):
     i, spec = item
     chunk = run_chunk(spec)
@@ -142,12 +160,10 @@ def _execute(specs, workers, client, quiet, sink):
                     sink(i, chunk)
                     bar.update(1)
             except BaseException:
-                pool.terminate()        # SIGTERM to every worker, now
+                _terminate(pool)        # every worker gone, now, without waiting on the pool
                 raise
-            else:
-                pool.close()
-            finally:
-                pool.join()
+            pool.close()
+            pool.join()
     finally:
         bar.close()
 
