@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validate import check_params
+from ._validate import check_params, uniform_step
 from .linear import modal_free_response
 from .metrics import settling_overshoot
 from .model import damping_matrix, input_matrix, load_vector, mass_matrix, stiffness_matrix
@@ -98,8 +98,7 @@ class _LinearSteps:
         self.t = np.asarray(timepts, dtype=float)
         self.definition = definition
         self.st = float(settling_threshold)
-        d = np.diff(self.t)
-        self.dt = d[0] if np.allclose(d, d[0], rtol=1e-9, atol=0) else None
+        self.dt = uniform_step(self.t)
 
     def __call__(self, M, NKC, NFB):
         nb = M.shape[0]
