@@ -32,15 +32,19 @@ feedback on the measured deviation from the references (saturated).
 
 from __future__ import annotations
 
-import functools
 import math
-import warnings
 from dataclasses import dataclass, field
 
 import control as ct
 import numpy as np
 
-from ._validate import check_choice, check_params, positive_float, uniform_grid
+from ._validate import (
+    check_choice,
+    check_params,
+    positive_float,
+    renamed_keyword,
+    uniform_grid,
+)
 from .controllers import Controller
 from .integrators import DIVERGENCE_LIMITS, etdrk4_coefficients, etdrk4_step
 from .linear import STATES
@@ -507,19 +511,7 @@ def _mv(M, v):
     return np.einsum("ijn,jn->in", M, v)
 
 
-def _renamed_prm(func):
-    """Accept the old keyword ``prm=`` for ``params=`` with a DeprecationWarning."""
-    @functools.wraps(func)
-    def wrapper(*args, **kwargs):
-        if "prm" in kwargs:
-            if "params" in kwargs or len(args) > 2:
-                raise TypeError(f"{func.__name__}() got both 'params' and the deprecated "
-                                "'prm'")
-            warnings.warn(f"{func.__name__}(prm=...) is deprecated; use params=",
-                          DeprecationWarning, stacklevel=2)
-            kwargs["params"] = kwargs.pop("prm")
-        return func(*args, **kwargs)
-    return wrapper
+_renamed_prm = renamed_keyword("prm", "params", 2)
 
 
 @_renamed_prm

@@ -43,7 +43,6 @@ References
 
 from __future__ import annotations
 
-import functools
 import math
 import warnings
 from collections.abc import Callable, Mapping
@@ -52,7 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import kernels
-from ._validate import check_choice, uniform_grid
+from ._validate import check_choice, renamed_keyword, uniform_grid
 from .nonlinear import (
     EquilibriumError,
     accelerations,
@@ -89,19 +88,7 @@ def __getattr__(name):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def _renamed_prm(func):
-    """Accept the old keyword ``prm=`` for ``params=`` with a DeprecationWarning."""
-    @functools.wraps(func)
-    def wrapper(*args, **kwargs):
-        if "prm" in kwargs:
-            if "params" in kwargs or args:
-                raise TypeError(f"{func.__name__}() got both 'params' and the deprecated "
-                                "'prm'")
-            warnings.warn(f"{func.__name__}(prm=...) is deprecated; use params=",
-                          DeprecationWarning, stacklevel=2)
-            kwargs["params"] = kwargs.pop("prm")
-        return func(*args, **kwargs)
-    return wrapper
+_renamed_prm = renamed_keyword("prm", "params", 0)
 
 
 @dataclass
