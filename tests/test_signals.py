@@ -140,8 +140,11 @@ def _kill_and_check_group(proc, sig, grace=5.0, group=False):
         proc.stderr.close()
 
 
-MC_ARGV = ["montecarlo", "--patients", "100", "--workers", "2", "--chunk-size", "25",
-           "--quiet", "--out", "t.npz"]
+# Long enough (about 4 s of work on two idle cores) that a signal 0.3 s after the
+# workers appear always lands mid-run: 100 patients could finish first on an idle
+# machine, and the process then died of SIGTERM during interpreter exit (-15).
+MC_ARGV = ["montecarlo", "--patients", "20000", "--workers", "2", "--chunk-size", "250",
+           "--no-histories", "--quiet", "--out", "t.npz"]
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
