@@ -36,6 +36,7 @@ Threads and processes
 
 from __future__ import annotations
 
+import importlib
 import multiprocessing
 import os
 
@@ -47,6 +48,7 @@ __all__ = [
     "numba_available",
     "resolve_backend",
     "pack_parameters",
+    "compiled_kernel",
     "etdrk4_kernel",
     "row5_torques",
     "row5_torques_numpy",
@@ -122,9 +124,20 @@ def pack_parameters(params, n: int) -> np.ndarray:
     return out
 
 
-def _kernel(name: str):
+def compiled_kernel(name: str, module: str = "_kernels_numba"):
     """The compiled kernel ``name``: parallel over patients in the main process, else serial.
 
+    Parameters
+    ----------
+    name : str
+        Key of the kernel in the module's ``KERNELS`` registry
+        (``{(name, parallel): dispatcher}``).
+    module : str, default "_kernels_numba"
+        The private numba module of :mod:`armctl` that holds it (the open
+        loop's kernels here, the closed loop's in its own module).
+
+    Notes
+    -----
     Worker processes (``monte_carlo(workers=...)``, Dask) already share the
     cores, so they run the serial version of the same per-patient code
     (bit-identical results). A process forked after numba's threads started
@@ -134,13 +147,13 @@ def _kernel(name: str):
     global _PARALLEL_PID
     if not numba_available():
         raise ImportError("the compiled kernels need numba: pip install 'armctl[fast]'")
-    from . import _kernels_numba
+    mod = importlib.import_module(f"armctl.{module}")
     pid = os.getpid()
     parallel = (_PARALLEL_PID in (None, pid)
                 and multiprocessing.parent_process() is None)
     if parallel:
         _PARALLEL_PID = pid
-    return _kernels_numba.KERNELS[(name, parallel)]
+    return mod.KERNELS[(name, parallel)]
 
 
 # ---------------------------------------------------------------------------
@@ -181,7 +194,7 @@ def etdrk4_kernel(P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride, sub
     when : numpy.ndarray, shape (n,)
         Time of the first sample out of bounds [s], NaN if none.
     """
-    fn = _kernel("etdrk4")
+    fn = compiled_kernel("etdrk4")
     n = x0.shape[0]
     out = np.empty((n, nout, t.size))
     when = np.full(n, np.nan)
@@ -220,7 +233,7 @@ def row5_torques(nominal, params, q, qd, qdd, *, backend: str = "auto"):
     P = pack_parameters(params, n)
     applied = np.empty((n, nt))
     needed = np.empty((n, nt))
-    _kernel("row5")(Pn, P, q, qd, qdd, applied, needed)
+    compiled_kernel("row5")(Pn, P, q, qd, qdd, applied, needed)
     return applied, needed
 
 
@@ -276,8 +289,9 @@ def error_statistics(simulated, reference, torque_error, timepts, band, ok=None,
     if resolve_backend(backend) == "numpy":
         return error_statistics_numpy(simulated, reference, torque_error, t, band, ok)
     out = {k: np.full((n, 6), np.nan) for k in ("final", "peak", "settling_time", "overshoot")}
-    _kernel("stats")(simulated, reference, torque_error, t, float(band), ok, out["final"],
-                      out["settling_time"], out["overshoot"], out["peak"])
+    compiled_kernel("stats")(simulated, reference, torque_error, t, float(band), ok,
+                             out["final"], out["settling_time"], out["overshoot"],
+                             out["peak"])
     return out
 
 
