@@ -198,6 +198,26 @@ def _patient_etdrk4(i, P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride
 
 
 @_jit
+def _row5_at(R, z3, y1, th, v3, w1, om, a3, a4, a5):
+    """Row-5 torque of eq. (3.43) [N·m] at one state with the parameters R (packed)."""
+    m3, k4, k5, kt = R[2], R[6], R[7], R[8]
+    c4, c5, ct = R[12], R[13], R[14]
+    L, Lg, J, thn, g = R[15], R[16], R[17], R[18], R[19]
+    phi = th + thn
+    s = math.sin(phi)
+    c = math.cos(phi)
+    z4 = z3 + L * c
+    y2 = y1 + L * s
+    z4d = v3 - L * om * s
+    y2d = w1 + L * om * c
+    am = m3 * Lg
+    inertial = am * (c * a4 - s * a3) + (J + am * Lg) * a5
+    f5 = -(ct * om - L * s * (c4 * z4d + k4 * z4) + L * c * (c5 * y2d + k5 * y2)
+           + kt * (th + thn) + m3 * g * Lg * c)
+    return inertial - f5
+
+
+@_jit
 def _row5_pair(Pn, P, q, qd, qdd, applied, needed):
     """Row-5 torques of eq. (3.43) along (q, q̇, q̈) for the nominal and the patient params."""
     nt = q.shape[1]
@@ -205,29 +225,31 @@ def _row5_pair(Pn, P, q, qd, qdd, applied, needed):
         z3, y1, th = q[2, k], q[3, k], q[4, k]
         v3, w1, om = qd[2, k], qd[3, k], qd[4, k]
         a3, a4, a5 = qdd[2, k], qdd[3, k], qdd[4, k]
-        for which in range(2):
-            R = Pn if which == 0 else P
-            m3, k4, k5, kt = R[2], R[6], R[7], R[8]
-            c4, c5, ct = R[12], R[13], R[14]
-            L, Lg, J, thn, g = R[15], R[16], R[17], R[18], R[19]
-            phi = th + thn
-            s = math.sin(phi)
-            c = math.cos(phi)
-            z4 = z3 + L * c
-            y2 = y1 + L * s
-            z4d = v3 - L * om * s
-            y2d = w1 + L * om * c
-            am = m3 * Lg
-            inertial = am * (c * a4 - s * a3) + (J + am * Lg) * a5
-            f5 = -(ct * om - L * s * (c4 * z4d + k4 * z4) + L * c * (c5 * y2d + k5 * y2)
-                   + kt * (th + thn) + m3 * g * Lg * c)
-            if which == 0:
-                applied[k] = inertial - f5
-            else:
-                needed[k] = inertial - f5
+        applied[k] = _row5_at(Pn, z3, y1, th, v3, w1, om, a3, a4, a5)
+        needed[k] = _row5_at(P, z3, y1, th, v3, w1, om, a3, a4, a5)
 
 
+@_jit
+def _reference_torques_patient(Pn, P, final, delta, C, position, applied, needed):
+    """References ``final · c + delta · s`` (one arm) and its two row-5 torques.
 
+    ``C`` (3, 2, 5, nt): the unit curves of positions, rates and accelerations
+    (:meth:`armctl.ReferenceBatch.unit_curves`); the same products and sum as
+    ``armctl.trajectory._unit_combination``.
+    """
+    nt = C.shape[3]
+    for k in range(nt):
+        for d in range(5):
+            position[d, k] = final[d] * C[0, 0, d, k] + delta[d] * C[0, 1, d, k]
+        v3 = final[2] * C[1, 0, 2, k] + delta[2] * C[1, 1, 2, k]
+        w1 = final[3] * C[1, 0, 3, k] + delta[3] * C[1, 1, 3, k]
+        om = final[4] * C[1, 0, 4, k] + delta[4] * C[1, 1, 4, k]
+        a3 = final[2] * C[2, 0, 2, k] + delta[2] * C[2, 1, 2, k]
+        a4 = final[3] * C[2, 0, 3, k] + delta[3] * C[2, 1, 3, k]
+        a5 = final[4] * C[2, 0, 4, k] + delta[4] * C[2, 1, 4, k]
+        z3, y1, th = position[2, k], position[3, k], position[4, k]
+        applied[k] = _row5_at(Pn, z3, y1, th, v3, w1, om, a3, a4, a5)
+        needed[k] = _row5_at(P, z3, y1, th, v3, w1, om, a3, a4, a5)
 
 
 @_jit
@@ -324,6 +346,22 @@ def _row5_all_parallel(Pn, P, q, qd, qdd, applied, needed):
 
 
 @_jit
+def _reftorque_all_serial(Pn, P, final, delta, C, position, applied, needed):
+    n = P.shape[0]
+    for i in range(n):
+        _reference_torques_patient(Pn, P[i], final[i], delta[i], C, position[i], applied[i],
+                                   needed[i])
+
+
+@_pjit
+def _reftorque_all_parallel(Pn, P, final, delta, C, position, applied, needed):
+    n = P.shape[0]
+    for i in numba.prange(n):
+        _reference_torques_patient(Pn, P[i], final[i], delta[i], C, position[i], applied[i],
+                                   needed[i])
+
+
+@_jit
 def _stats_all_serial(sim, ref, terr, t, band, ok, final, settle, over, peak_err):
     n = sim.shape[0]
     for i in range(n):
@@ -347,6 +385,8 @@ KERNELS = {
     ("etdrk4", True): _etdrk4_all_parallel,
     ("row5", False): _row5_all_serial,
     ("row5", True): _row5_all_parallel,
+    ("reftorque", False): _reftorque_all_serial,
+    ("reftorque", True): _reftorque_all_parallel,
     ("stats", False): _stats_all_serial,
     ("stats", True): _stats_all_parallel,
 }

@@ -16,6 +16,9 @@ What is compiled
     * :func:`row5_torques` — the nominal and the patients' row-5 torques of
       eq. (3.43) along the same reference states in one pass (inverse
       dynamics; the Monte Carlo's applied and needed torques).
+    * :func:`reference_torques` — the references from their unit curves
+      and the same two row-5 torques along them, so the Monte Carlo never
+      stores the reference rates and accelerations.
     * :func:`error_statistics` — errors ``simulated − reference`` and the
       torque error reduced to final values, peaks, settling times and
       overshoots in one pass per patient, without full-size temporaries.
@@ -52,6 +55,7 @@ __all__ = [
     "etdrk4_kernel",
     "row5_torques",
     "row5_torques_numpy",
+    "reference_torques",
     "error_statistics",
     "error_statistics_numpy",
 ]
@@ -235,6 +239,60 @@ def row5_torques(nominal, params, q, qd, qdd, *, backend: str = "auto"):
     needed = np.empty((n, nt))
     compiled_kernel("row5")(Pn, P, q, qd, qdd, applied, needed)
     return applied, needed
+
+
+def reference_torques(nominal, params, refs, timepts, *, backend: str = "auto"):
+    """Reference positions and the nominal and patient row-5 torques along them, in one pass.
+
+    The Monte Carlo's references and torques: ``refs.sample(timepts,
+    precision="double")`` followed by :func:`row5_torques`, without storing the
+    rates and accelerations on the compiled path.
+
+    Parameters
+    ----------
+    nominal : mapping
+        Nominal parameters (scalars) [SI].
+    params : mapping
+        Patient parameters ``{name: array (n,) or scalar}`` [SI].
+    refs : armctl.ReferenceBatch
+        The n patients' references (:func:`armctl.reference_batch`).
+    timepts : numpy.ndarray, shape (nt,)
+        Times [s].
+    backend : {"auto", "numpy", "numba"}, default "auto"
+
+    Returns
+    -------
+    position : numpy.ndarray, shape (n, 5, nt)
+        Held reference displacements [m, rad].
+    applied, needed : numpy.ndarray, shape (n, nt)
+        Row-5 torques [N·m] with the nominal and each patient's parameters.
+
+    Notes
+    -----
+    The compiled path evaluates each reference as ``xf · c(t) + (x0 − xf) ·
+    s(t)`` from the unit curves (:meth:`armctl.ReferenceBatch.unit_curves`)
+    with the same products and sum as the double-precision evaluation of
+    :class:`armctl.ReferenceBatch`, so both paths give the same numbers; it
+    falls back to the numpy path for a batch with an individually refitted
+    arm.
+    """
+    t = np.ascontiguousarray(timepts, dtype=float)
+    if (resolve_backend(backend) == "numpy" or refs.linear is None
+            or not refs.linear.all()):
+        states = refs.sample(t, precision="double")
+        applied, needed = row5_torques_numpy(nominal, params, states.position,
+                                             states.velocity, states.acceleration)
+        return states.position, applied, needed
+    n, nt = len(refs), t.size
+    C = np.ascontiguousarray(np.stack([refs.unit_curves(t, k) for k in range(3)]))
+    position = np.empty((n, 5, nt))
+    applied = np.empty((n, nt))
+    needed = np.empty((n, nt))
+    compiled_kernel("reftorque")(pack_parameters(nominal, 1)[0], pack_parameters(params, n),
+                                 np.ascontiguousarray(refs.final, dtype=float),
+                                 np.ascontiguousarray(refs.initial - refs.final, dtype=float),
+                                 C, position, applied, needed)
+    return position, applied, needed
 
 
 def row5_torques_numpy(nominal, params, q, qd, qdd):

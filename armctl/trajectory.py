@@ -188,6 +188,20 @@ def _held(values, t, order, t_start, t_end, x_start, x_end):
     return np.where(before | after, 0.0, values)
 
 
+def _unit_combination(final, delta, curves):
+    """``final · c + delta · s`` per arm: the references from their unit curves.
+
+    ``final`` and ``delta`` have shape (m, 5), ``curves`` ``(2, 5) + t.shape``
+    (:meth:`ReferenceBatch.unit_curves`); the result ``(m, 5) + t.shape``.
+    Evaluated as two products and one sum per element, the order the
+    compiled twin (:func:`armctl.kernels.reference_torques`) follows.
+    """
+    ext = (Ellipsis,) + (None,) * (curves.ndim - 2)
+    out = np.multiply(np.asarray(final, dtype=float)[ext], curves[0])
+    out += np.asarray(delta, dtype=float)[ext] * curves[1]
+    return out
+
+
 def _check_rate(rate):
     try:
         r = float(rate)
@@ -929,15 +943,30 @@ class ReferenceBatch:
     knots : tuple of float
         Knot times [s].
 
+    unit : numpy.ndarray of longdouble, shape (5, N, 2), or None
+        The two unit solutions per reference (:func:`reference_batch`): the
+        "constant" (x = 1 at every knot) and the "step" (x0 = 1, xf = 0), so
+        that an arm's coefficients are ``xf g_c + (x0 − xf) g_s``.
+    linear : numpy.ndarray of bool, shape (n,), or None
+        Arms whose coefficients are that combination (all but the rare arms
+        that :func:`reference_batch` refits one by one).
+
     Notes
     -----
     Every evaluation method takes ``precision``: ``"extended"`` (default)
     sums in ``numpy.longdouble`` like :class:`ExponentialReference`;
-    ``"double"`` is the fast path for large batches (one BLAS product per arm
-    and rate, ~10× faster), accurate to about ``1e-16 · max|a_n|``
-    (≤ 1e-9 relative to the travel at the thesis's knots; tested against the
-    extended evaluation to 1e-10 m). Each arm's values are the same whatever
-    the batch size.
+    ``"double"`` is the fast path for large batches. The references are
+    linear in the data, so for the arms of :attr:`linear` the double
+    evaluation is ``xf · c(t) + (x0 − xf) · s(t)`` with the two unit curves
+    ``c = Σ g_c,n e^{−rnt}`` and ``s = Σ g_s,n e^{−rnt}`` (and their
+    derivatives) evaluated once per call in extended precision and rounded:
+    one multiply-add per arm and sample, accurate to a few ulps of
+    ``|xf| + |x0 − xf|`` (no cancellation between the large coefficients;
+    tested against the extended evaluation to 1e-12 m). The other arms are
+    summed by one BLAS product per arm and rate (accurate to about
+    ``1e-16 · max|a_n|``). Each arm's values are the same whatever the batch
+    size; :func:`armctl.kernels.reference_torques` (the compiled twin of the
+    Monte Carlo) computes the same expression.
     """
 
     coefficients_extended: np.ndarray
@@ -945,6 +974,8 @@ class ReferenceBatch:
     initial: np.ndarray
     final: np.ndarray
     knots: tuple
+    unit: np.ndarray | None = None
+    linear: np.ndarray | None = None
 
     @property
     def coefficients(self) -> np.ndarray:
@@ -971,10 +1002,50 @@ class ReferenceBatch:
         order = _check_order(order)
         t = _check_times(t)
         _check_precision(precision)
+        fast = precision == "double" and self.linear is not None and self.linear.any()
+        if fast and self.linear.all():
+            return _unit_combination(self.final, self.initial - self.final,
+                                     self.unit_curves(t, order, hold))
         out = _exp_sum(self.coefficients_extended, self.rates, t, order, precision)
         if hold:
             out = _held(out, t, order, self.knots[0], self.knots[-1], self.initial,
                         self.final)
+        if fast:
+            rows = self.linear
+            out[rows] = _unit_combination(self.final[rows],
+                                          self.initial[rows] - self.final[rows],
+                                          self.unit_curves(t, order, hold))
+        return out
+
+    def unit_curves(self, t, order=0, hold=True) -> np.ndarray:
+        """The unit curves ``c(t)`` and ``s(t)`` of the class Notes, shape ``(2, 5) + shape(t)``.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Times [s].
+        order : {0, 1, 2}
+            Derivative order.
+        hold : bool, default True
+            Held like a reference from 1 to 1 (``c``) and from 1 to 0 (``s``):
+            ``xf · c + (x0 − xf) · s`` is then the held reference.
+
+        Returns
+        -------
+        numpy.ndarray of float, shape ``(2, 5) + shape(t)``
+            Summed in extended precision, rounded to double [-, 1/s, 1/s²].
+        """
+        if self.unit is None:
+            raise ValueError("this ReferenceBatch has no unit solutions (it was not built by "
+                             "reference_batch)")
+        order = _check_order(order)
+        t = _check_times(t)
+        unit = np.moveaxis(self.unit, 2, 0)                       # (2, 5, N)
+        out = _exp_sum(unit, self.rates, t, order, "extended")
+        if hold:
+            ones = np.ones((2, 5))
+            out = _held(out, t, order, self.knots[0], self.knots[-1], ones,
+                        np.array([np.ones(5), np.zeros(5)]))
         return out
 
     def position(self, t, hold=True, precision="extended") -> np.ndarray:
@@ -1075,10 +1146,13 @@ def reference_batch(initial, final, rates=None, knots=THESIS_KNOTS,
     if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(qf))):
         raise ValueError("initial and final must be finite")
     coef = np.empty(q0.shape + (n_terms,), dtype=np.longdouble)
+    unit = np.empty((5, n_terms, 2), dtype=np.longdouble)
+    linear = np.ones(q0.shape[0], dtype=bool)
     times, orders = _knot_conditions(knots)
     for d in range(5):
         r = float(rates[d])
         G, _ = _unit_gain(r, knots, n_terms)
+        unit[d] = G[:, :2]
         x0 = q0[:, d, None].astype(np.longdouble)
         xf = qf[:, d, None].astype(np.longdouble)
         coef[:, d] = xf * G[:, 0] + (x0 - xf) * G[:, 1]
@@ -1094,5 +1168,7 @@ def reference_batch(initial, final, rates=None, knots=THESIS_KNOTS,
             # Rare: refit individually (raises FitError if impossible).
             coef[i, d] = ExponentialReference.fit(q0[i, d], qf[i, d], r, knots=knots,
                                                   n_terms=n_terms).coefficients_extended
+            linear[i] = False
+    unit.setflags(write=False)
     return ReferenceBatch(coefficients_extended=coef, rates=rates, initial=q0.copy(),
-                          final=qf.copy(), knots=knots)
+                          final=qf.copy(), knots=knots, unit=unit, linear=linear)

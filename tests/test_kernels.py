@@ -14,11 +14,13 @@ from armctl.integrators import batch_equilibrium, simulate_nonlinear_batch
 from armctl.kernels import (
     error_statistics,
     error_statistics_numpy,
+    reference_torques,
     resolve_backend,
     row5_torques,
     row5_torques_numpy,
 )
-from armctl.nonlinear import row5_torque
+from armctl.nonlinear import nonlinear_equilibrium, row5_torque
+from armctl.trajectory import reference_batch
 
 T_GRID = np.linspace(0.0, 0.6, 601)
 
@@ -123,6 +125,38 @@ def test_row5_torques_backends_agree(sample):
     nominal = ArmParameters.thesis().to_dict()
     a = row5_torques(nominal, sample.params, q, qd, qdd, backend="numpy")
     b = row5_torques(nominal, sample.params, q, qd, qdd, backend="numba")
+    for x, y in zip(a, b, strict=True):
+        assert np.max(np.abs(x - y)) <= 1e-12 * max(1.0, np.max(np.abs(x)))
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_reference_torques_are_the_sampled_references_and_row5(sample, backend):
+    if backend == "numba":
+        pytest.importorskip("numba")
+    p = ArmParameters.thesis()
+    q0 = batch_equilibrium(sample.params, z0=sample.z0)
+    refs = reference_batch(q0, nonlinear_equilibrium(p))
+    t = np.linspace(-0.05, 1.1, 461)                 # includes the held ends
+    position, applied, needed = reference_torques(p.to_dict(), sample.params, refs, t,
+                                                  backend=backend)
+    # Independent: the extended-precision sums and the model's row 5 per patient.
+    q, qd, qdd = refs.states(t, precision="extended")
+    assert np.max(np.abs(position - q)) < 1e-12
+    for i in range(len(sample)):
+        want = row5_torque(q[i], qd[i], qdd[i], sample.patients[i])
+        assert np.max(np.abs(needed[i] - want)) < 1e-9 * np.max(np.abs(want))
+        want = row5_torque(q[i], qd[i], qdd[i], p)
+        assert np.max(np.abs(applied[i] - want)) < 1e-9 * np.max(np.abs(want))
+    assert np.max(np.abs(applied - needed)) > 1e-3
+
+
+def test_reference_torques_backends_agree(sample):
+    pytest.importorskip("numba")
+    p = ArmParameters.thesis()
+    refs = reference_batch(batch_equilibrium(sample.params, z0=sample.z0),
+                           nonlinear_equilibrium(p))
+    a = reference_torques(p.to_dict(), sample.params, refs, T_GRID, backend="numpy")
+    b = reference_torques(p.to_dict(), sample.params, refs, T_GRID, backend="numba")
     for x, y in zip(a, b, strict=True):
         assert np.max(np.abs(x - y)) <= 1e-12 * max(1.0, np.max(np.abs(x)))
 

@@ -1,5 +1,6 @@
 """Tests of armctl.montecarlo against independent per-patient computations."""
 
+import dataclasses
 import io
 import json
 import sys
@@ -114,10 +115,21 @@ def test_double_precision_reference_batch_matches_the_extended_evaluation():
     q0 = np.stack([nonlinear_equilibrium(P, z0=z) for z in (0.05, 0.15, 0.25)])
     lib = reference_batch(q0, nonlinear_equilibrium(P))
     t = np.linspace(-0.1, 1.2, 1301)   # includes the held ends
-    for a, b in zip(lib.states(t), lib.states(t, precision="double"), strict=True):
-        assert np.allclose(a, b, rtol=0, atol=1e-10)
+    # The double evaluation combines two unit curves per reference (no cancellation):
+    # within a few ulps of the extended sums (positions to 0.25 m, rates to 1.5 m/s,
+    # accelerations to 69 m/s²).
+    assert lib.linear.all()
+    for a, b, tol in zip(lib.states(t), lib.states(t, precision="double"),
+                         (1e-15, 1e-14, 1e-12), strict=True):
+        assert np.max(np.abs(a - b)) < tol
     sampled = lib.sample(t)
     assert np.array_equal(sampled.acceleration, lib.acceleration(t, precision="double"))
+    # An arm refitted on its own (linear False) is summed from its coefficients instead.
+    mixed = dataclasses.replace(lib, linear=np.array([True, False, True]))
+    fast = lib.states(t, precision="double")
+    for a, b, c in zip(lib.states(t), mixed.states(t, precision="double"), fast, strict=True):
+        assert np.allclose(a, b, rtol=0, atol=1e-10)
+        assert np.array_equal(b[[0, 2]], c[[0, 2]])
     # Each arm's double-precision values do not depend on the batch it is evaluated in.
     one = reference_batch(q0[1:2], nonlinear_equilibrium(P)).states(t, precision="double")
     for a, b in zip(one, lib.states(t, precision="double"), strict=True):

@@ -23,7 +23,7 @@ from ..integrators import (
     simulate_linear_batch,
     simulate_nonlinear_batch,
 )
-from ..kernels import error_statistics, row5_torques
+from ..kernels import error_statistics, reference_torques
 from ..linear import linear_matrices
 from ..model import equilibrium
 from ..nonlinear import nonlinear_equilibrium
@@ -251,18 +251,19 @@ def run_chunk(spec: dict) -> dict:
     if idx.size:
         params = _take(sample.params, idx)
         refs = reference_batch(q0[idx], nominal_target(p, ff))
-        states = refs.sample(t, precision="double")
         backend = spec.get("backend", "auto")
         if ff == "nonlinear":
-            # Nominal (applied) and patient (needed) row-5 torques in one pass.
-            applied, needed = _nonlinear_torques(p, params, states, backend)
+            # References and the nominal (applied) and patient (needed) row-5 torques
+            # in one pass.
+            reference, applied, needed = _nonlinear_torques(p, params, refs, t, backend)
         else:
+            states = refs.sample(t, precision="double")
             applied = feedforward_torque(p, states, model=ff,
                                          torque_limit=spec["torque_limit"]).torque
             needed = feedforward_torque(params, states, model=ff,
                                         torque_limit=spec["torque_limit"]).torque
-        reference = states.position
-        del states                      # the rates and accelerations are no longer needed
+            reference = states.position
+            del states                  # the rates and accelerations are no longer needed
 
         def off_grid(times):
             return feedforward_torque(p, refs, times, model=ff, precision="double").torque
@@ -316,18 +317,19 @@ def run_chunk(spec: dict) -> dict:
     return out
 
 
-def _nonlinear_torques(p, params, states, backend):
-    """Applied (nominal) and needed (patient) torques of row 5 of eq. (3.43) [N·m], (n, nt).
+def _nonlinear_torques(p, params, refs, t, backend):
+    """Reference positions and applied (nominal) and needed (patient) torques [N·m], (n, nt).
 
-    The same numbers as two :func:`armctl.feedforward_torque` calls with
-    ``model="nonlinear"`` (the numpy backend is exactly those row-5
-    evaluations; the compiled one computes both in one pass).
+    The same numbers as ``refs.sample(t, precision="double")`` and two
+    :func:`armctl.feedforward_torque` calls with ``model="nonlinear"`` (the
+    numpy backend is exactly those evaluations; the compiled one computes all
+    three in one pass, :func:`armctl.kernels.reference_torques`).
     """
-    applied, needed = row5_torques(p.to_dict(), params, states.position, states.velocity,
-                                   states.acceleration, backend=backend)
+    reference, applied, needed = reference_torques(p.to_dict(), params, refs, t,
+                                                   backend=backend)
     if not (np.all(np.isfinite(applied)) and np.all(np.isfinite(needed))):
         raise ValueError("feedforward torque is not finite; check the references")
-    return applied, needed
+    return reference, applied, needed
 
 
 def _nan_histories(k, nt):
