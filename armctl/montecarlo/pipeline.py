@@ -209,15 +209,17 @@ def simulate_patients(params, initial, timepts, torque, *, model="nonlinear", of
     return res
 
 
-def _empty(n, nt, histories):
-    out = {"status": np.full(n, "no-equilibrium", dtype=_STATUS_DTYPE),
-           "diverged_at": np.full(n, np.nan), "final_errors": np.full((n, 5), np.nan),
-           "final_torque_error": np.full(n, np.nan), "peak_torque": np.full(n, np.nan),
-           "settling_time": np.full((n, len(CHANNELS)), np.nan),
-           "overshoot": np.full((n, len(CHANNELS)), np.nan)}
-    if histories:
-        out.update(_nan_histories(n, nt))
-    return out
+def _empty(n):
+    return {"status": np.full(n, "no-equilibrium", dtype=_STATUS_DTYPE),
+            "diverged_at": np.full(n, np.nan), "final_errors": np.full((n, 5), np.nan),
+            "final_torque_error": np.full(n, np.nan), "peak_torque": np.full(n, np.nan),
+            "settling_time": np.full((n, len(CHANNELS)), np.nan),
+            "overshoot": np.full((n, len(CHANNELS)), np.nan)}
+
+
+def _owned(a):
+    """``a`` itself if it owns its (C-contiguous) memory, else a copy: no view leaves a chunk."""
+    return a if a.base is None and a.flags.c_contiguous else np.array(a)
 
 
 def run_chunk(spec: dict) -> dict:
@@ -241,7 +243,7 @@ def run_chunk(spec: dict) -> dict:
     keep = np.asarray([i - start for i in spec.get("sample", ()) if start <= i < stop],
                       dtype=int)
     histories = bool(spec["histories"])
-    out = _empty(n, t.size, histories)
+    out = _empty(n)
     out.update(start=start, stop=stop, z0=sample.z0, factors=sample.factors, method=None,
                causes={})
 
@@ -307,11 +309,18 @@ def run_chunk(spec: dict) -> dict:
         out["settling_time"][idx] = metrics["settling_time"]
         out["overshoot"][idx] = metrics["overshoot"]
         out["method"] = res.method
-        if histories:
+        if histories and idx.size == n:
+            # Every patient simulated: the chunk's own arrays are the histories.
+            out.update(reference=_owned(reference), simulated=_owned(simulated),
+                       torque=_owned(applied), torque_error=_owned(torque_error))
+        elif histories:
+            out.update(_nan_histories(n, t.size))
             out["reference"][idx] = reference
             out["simulated"][idx] = simulated
             out["torque"][idx] = applied
             out["torque_error"][idx] = torque_error
+    if histories and "reference" not in out:
+        out.update(_nan_histories(n, t.size))
     if not histories and keep.size and "sample" not in out:
         out["sample"] = {"indices": keep + start, **_nan_histories(keep.size, t.size)}
     return out

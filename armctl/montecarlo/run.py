@@ -169,18 +169,23 @@ def _execute(specs, workers, client, quiet, sink):
 
 
 class _Collector:
-    """Per-patient arrays of the whole run, filled chunk by chunk (no concatenation)."""
+    """Per-patient arrays of the whole run, filled chunk by chunk (no concatenation).
+
+    A run of one chunk keeps that chunk's arrays as they are (no copy).
+    """
 
     def __init__(self, n, nt, histories, sample):
-        self.arrays = {
-            "z0": np.empty(n), "factors": np.empty((n, len(SCALED_PARAMETERS))),
-            "status": np.empty(n, dtype=_STATUS_DTYPE), "diverged_at": np.empty(n),
-            "final_errors": np.empty((n, 5)), "final_torque_error": np.empty(n),
-            "peak_torque": np.empty(n), "settling_time": np.empty((n, len(CHANNELS))),
-            "overshoot": np.empty((n, len(CHANNELS)))}
+        self.n = n
+        self.shapes = {
+            "z0": ((n,), float), "factors": ((n, len(SCALED_PARAMETERS)), float),
+            "status": ((n,), _STATUS_DTYPE), "diverged_at": ((n,), float),
+            "final_errors": ((n, 5), float), "final_torque_error": ((n,), float),
+            "peak_torque": ((n,), float), "settling_time": ((n, len(CHANNELS)), float),
+            "overshoot": ((n, len(CHANNELS)), float)}
         if histories:
-            self.arrays.update(reference=np.empty((n, 5, nt)), simulated=np.empty((n, 5, nt)),
-                               torque=np.empty((n, nt)), torque_error=np.empty((n, nt)))
+            self.shapes.update(reference=((n, 5, nt), float), simulated=((n, 5, nt), float),
+                               torque=((n, nt), float), torque_error=((n, nt), float))
+        self.arrays = {}
         self.sample = np.asarray(sample, dtype=int)
         self.sample_parts = {}
         self.causes = {}
@@ -189,8 +194,14 @@ class _Collector:
 
     def __call__(self, i, chunk):
         a, b = chunk["start"], chunk["stop"]
-        for k, dest in self.arrays.items():
-            dest[a:b] = chunk[k]
+        for k, (shape, dtype) in self.shapes.items():
+            part = np.asarray(chunk[k])
+            if a == 0 and b == self.n and part.shape == shape and part.dtype == dtype:
+                self.arrays[k] = part
+                continue
+            if k not in self.arrays:
+                self.arrays[k] = np.empty(shape, dtype=dtype)
+            self.arrays[k][a:b] = part
         if "sample" in chunk:
             self.sample_parts[a] = chunk["sample"]
         self.causes.update(chunk["causes"])
