@@ -313,13 +313,17 @@ def batch_jacobian(params, x, torque=0.0, z0=0.0, h: float = 1e-7) -> np.ndarray
 #: omitted term of φ1; those of φ2, φ3 are smaller).
 _PHI_SERIES_RADIUS = 1.0
 _PHI_TERMS = 20
+# 1/(j + 3)!, j = 0 .. _PHI_TERMS − 1: the coefficients of φ3's series.
+_PHI3_COEFFICIENTS = tuple(1.0 / math.factorial(j + 3) for j in range(_PHI_TERMS))
 
 
 def _phi_scalar(z):
     """``φ1, φ2, φ3`` of a complex array, accurate to ~1e-15 relative for every z.
 
     ``φk(z) = Σ_j z^j / (j + k)!``; see :data:`_PHI_SERIES_RADIUS` for the split
-    between the series and the closed form.
+    between the series and the closed form. Inside the radius φ3 is its series
+    in Horner form and ``φ2 = ½ + z φ3``, ``φ1 = 1 + z φ2`` (no cancellation
+    for |z| < 1: ``|φ3| ≤ e − 5/2 ≈ 0.22 < ½`` and ``|φ2| ≤ e − 2 ≈ 0.72 < 1``).
     """
     small = np.abs(z) < _PHI_SERIES_RADIUS
     zs = np.where(small, 1.0, z)
@@ -328,13 +332,14 @@ def _phi_scalar(z):
     p3 = (p2 - 0.5) / zs
     if small.any():
         zz = z[small]
-        for k, big in ((1, p1), (2, p2), (3, p3)):
-            ser = np.zeros_like(zz)
-            term = np.full_like(zz, 1.0 / math.factorial(k))
-            for j in range(_PHI_TERMS):
-                ser = ser + term
-                term = term * zz / (j + k + 1)
-            big[small] = ser
+        ser = np.full_like(zz, _PHI3_COEFFICIENTS[-1])
+        for c in _PHI3_COEFFICIENTS[-2::-1]:
+            ser *= zz
+            ser += c
+        p3[small] = ser
+        ser = ser * zz + 0.5
+        p2[small] = ser
+        p1[small] = ser * zz + 1.0
     return p1, p2, p3
 
 
@@ -517,10 +522,9 @@ def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto"):
         bad = (~np.isfinite(cond) | (cond > 1e8)) if method == "auto" else np.zeros(n, bool)
         ViB = Vi[:, :, 5:]
         # φ-values of every scale in one call: the stage (θ = ½) and each θ.
-        scales = np.array([0.5] + thetas)
+        scales, at = np.unique([0.5] + thetas, return_inverse=True)
         zs = (scales * h)[:, None, None] * lam[None]
-        ez = np.exp(zs)
-        p1s, p2s, p3s = _phi_scalar(zs)
+        ez, (p1s, p2s, p3s) = np.exp(zs)[at], (p[at] for p in _phi_scalar(zs))
         R = np.empty((n, d, ncol), dtype=complex)
 
         def product(rows, e, *diags):
@@ -578,7 +582,10 @@ class _Watch:
         q = qblock[:, :5]
         with np.errstate(invalid="ignore"):
             off = self.offset.T[:, :, None] if np.ndim(self.offset) else 0.0
-            badk = (~np.isfinite(q) | (np.abs(q + off) > self.bounds[None])).any(axis=1)
+            dev = np.abs(q + off) if np.ndim(off) else np.abs(q)
+            if (dev <= self.bounds[None]).all() and np.isfinite(x).all():
+                return np.zeros(self.bad.shape, dtype=bool)   # (NaN fails <=): all inside
+            badk = (~np.isfinite(q) | (dev > self.bounds[None])).any(axis=1)
         badk[:, -1] |= ~np.all(np.isfinite(x), axis=0)
         new = badk.any(axis=1) & ~self.bad
         if new.any():

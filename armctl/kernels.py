@@ -69,6 +69,10 @@ KERNEL_PARAMETERS: tuple[str, ...] = (
     "c1", "c2", "c3", "c4", "c5", "ct", "L", "Lg", "J", "theta_nom", "g",
 )
 
+#: Patients per block of the numpy twins that work on (n, 5, nt) arrays: ~1.3 MB
+#: per temporary at 1001 samples, so a block's temporaries stay in cache.
+NUMPY_BLOCK = 32
+
 _NUMBA = None          # the numba module once imported, False if it is not installed
 _PARALLEL_PID = None   # the process that started numba's threads
 
@@ -277,21 +281,28 @@ def reference_torques(nominal, params, refs, timepts, *, backend: str = "auto"):
     arm.
     """
     t = np.ascontiguousarray(timepts, dtype=float)
-    if (resolve_backend(backend) == "numpy" or refs.linear is None
-            or not refs.linear.all()):
+    if refs.linear is None or not refs.linear.all():
         states = refs.sample(t, precision="double")
-        applied, needed = row5_torques_numpy(nominal, params, states.position,
-                                             states.velocity, states.acceleration)
+        applied, needed = row5_torques(nominal, params, states.position, states.velocity,
+                                       states.acceleration, backend=backend)
         return states.position, applied, needed
     n, nt = len(refs), t.size
     C = np.ascontiguousarray(np.stack([refs.unit_curves(t, k) for k in range(3)]))
     position = np.empty((n, 5, nt))
     applied = np.empty((n, nt))
     needed = np.empty((n, nt))
+    final = np.ascontiguousarray(refs.final, dtype=float)
+    delta = np.ascontiguousarray(refs.initial - refs.final, dtype=float)
+    if resolve_backend(backend) == "numpy":
+        from .trajectory import _unit_combination
+        for b in _blocks(n):
+            q, qd, qdd = (_unit_combination(final[b], delta[b], C[k]) for k in range(3))
+            position[b] = q
+            pb = {k: (v[b] if np.ndim(v) else v) for k, v in params.items()}
+            applied[b], needed[b] = row5_torques_numpy(nominal, pb, q, qd, qdd)
+        return position, applied, needed
     compiled_kernel("reftorque")(pack_parameters(nominal, 1)[0], pack_parameters(params, n),
-                                 np.ascontiguousarray(refs.final, dtype=float),
-                                 np.ascontiguousarray(refs.initial - refs.final, dtype=float),
-                                 C, position, applied, needed)
+                                 final, delta, C, position, applied, needed)
     return position, applied, needed
 
 
@@ -356,20 +367,30 @@ def error_statistics(simulated, reference, torque_error, timepts, band, ok=None,
 def error_statistics_numpy(simulated, reference, torque_error, timepts, band, ok=None):
     """Numpy twin of :func:`error_statistics`: :func:`armctl.montecarlo.error_metrics`.
 
-    Forms the (n, 5, nt) errors, then the Monte Carlo's own settling-time
-    and overshoot functions (full-size temporaries).
+    Forms the errors block by block (:data:`NUMPY_BLOCK` patients at a time,
+    so the temporaries stay in cache) and applies the Monte Carlo's own
+    settling-time and overshoot functions to each block; every reduction
+    runs along one patient's time axis, so blocking changes no number.
     """
     from .montecarlo.statistics import error_metrics
 
     n = simulated.shape[0]
     ok = np.ones(n, dtype=bool) if ok is None else np.asarray(ok, dtype=bool)
-    out = {k: np.full((n, 6), np.nan) for k in ("final", "peak")}
-    errors = np.subtract(simulated, reference)
-    out["settling_time"], out["overshoot"] = error_metrics(errors, torque_error, timepts,
-                                                           band, ok)
-    if ok.any():
-        out["final"][ok, :5] = errors[ok, :, -1]
-        out["final"][ok, 5] = torque_error[ok, -1]
-        out["peak"][ok, :5] = np.max(np.abs(errors[ok]), axis=-1)
-        out["peak"][ok, 5] = np.max(np.abs(torque_error[ok]), axis=-1)
+    out = {k: np.full((n, 6), np.nan) for k in ("final", "peak", "settling_time", "overshoot")}
+    for b in _blocks(n):
+        errors = np.subtract(simulated[b], reference[b])
+        okb = ok[b]
+        out["settling_time"][b], out["overshoot"][b] = error_metrics(
+            errors, torque_error[b], timepts, band, okb)
+        if okb.any():
+            rows = np.arange(n)[b][okb]
+            out["final"][rows, :5] = errors[okb, :, -1]
+            out["final"][rows, 5] = torque_error[rows, -1]
+            out["peak"][rows, :5] = np.max(np.abs(errors[okb]), axis=-1)
+            out["peak"][rows, 5] = np.max(np.abs(torque_error[rows]), axis=-1)
     return out
+
+
+def _blocks(n):
+    """Slices of :data:`NUMPY_BLOCK` patients covering ``range(n)``."""
+    return [slice(a, min(a + NUMPY_BLOCK, n)) for a in range(0, n, NUMPY_BLOCK)]

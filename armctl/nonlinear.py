@@ -198,15 +198,16 @@ def generalized_forces(q, qd, params=None, z0=0.0, dz0=0.0, *, prm=None):
     s, c, z4, y2, z4d, y2d = _elbow_kinematics(z3, y1, th, v3, w1, om, P)
     f12 = P["c2"] * (v2 - v1) + P["k2"] * (z2 - z1)     # hand-forearm link force
     f23 = P["c3"] * (v3 - v2) + P["k3"] * (z3 - z2)     # forearm-elbow link force
-    shape = np.broadcast_shapes(q.shape[1:], qd.shape[1:], np.shape(z0), np.shape(dz0),
-                                *(np.shape(v) for v in P.values()))
-    Q = np.empty((5,) + shape)
-    Q[0] = f12 - P["c1"] * (v1 - dz0) - P["k1"] * (z1 - z0)
-    Q[1] = f23 - f12
     mLom2 = m3 * Lg * om * om
-    Q[2] = mLom2 * c - f23 - P["c4"] * z4d - P["k4"] * z4
-    Q[3] = mLom2 * s - P["c5"] * y2d - P["k5"] * y2 - m3 * P["g"]
-    Q[4] = _row5_force(th, om, s, c, z4, y2, z4d, y2d, P)
+    rows = (f12 - P["c1"] * (v1 - dz0) - P["k1"] * (z1 - z0),
+            f23 - f12,
+            mLom2 * c - f23 - P["c4"] * z4d - P["k4"] * z4,
+            mLom2 * s - P["c5"] * y2d - P["k5"] * y2 - m3 * P["g"],
+            _row5_force(th, om, s, c, z4, y2, z4d, y2d, P))
+    Q = np.empty((5,) + np.broadcast_shapes(q.shape[1:], qd.shape[1:],
+                                            *(np.shape(r) for r in rows)))
+    for k, r in enumerate(rows):
+        Q[k] = r
     return Q
 
 
