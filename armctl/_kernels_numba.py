@@ -198,14 +198,15 @@ def _patient_etdrk4(i, P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride
 
 
 @_jit
-def _row5_at(R, z3, y1, th, v3, w1, om, a3, a4, a5):
-    """Row-5 torque of eq. (3.43) [N·m] at one state with the parameters R (packed)."""
+def _row5_at(R, z3, y1, th, v3, w1, om, a3, a4, a5, s, c):
+    """Row-5 torque of eq. (3.43) [N·m] at one state with the parameters R (packed).
+
+    ``s, c``: sin and cos of ``th + R[18]`` (θ + θ̃), computed by the caller
+    (once for two parameter sets with the same θ̃).
+    """
     m3, k4, k5, kt = R[2], R[6], R[7], R[8]
     c4, c5, ct = R[12], R[13], R[14]
     L, Lg, J, thn, g = R[15], R[16], R[17], R[18], R[19]
-    phi = th + thn
-    s = math.sin(phi)
-    c = math.cos(phi)
     z4 = z3 + L * c
     y2 = y1 + L * s
     z4d = v3 - L * om * s
@@ -218,6 +219,20 @@ def _row5_at(R, z3, y1, th, v3, w1, om, a3, a4, a5):
 
 
 @_jit
+def _row5_two(Pn, P, z3, y1, th, v3, w1, om, a3, a4, a5):
+    """Row-5 torques with the nominal (Pn) and the patient (P) parameters at one state."""
+    phi = th + Pn[18]
+    s = math.sin(phi)
+    c = math.cos(phi)
+    applied = _row5_at(Pn, z3, y1, th, v3, w1, om, a3, a4, a5, s, c)
+    if P[18] != Pn[18]:
+        phi = th + P[18]
+        s = math.sin(phi)
+        c = math.cos(phi)
+    return applied, _row5_at(P, z3, y1, th, v3, w1, om, a3, a4, a5, s, c)
+
+
+@_jit
 def _row5_pair(Pn, P, q, qd, qdd, applied, needed):
     """Row-5 torques of eq. (3.43) along (q, q̇, q̈) for the nominal and the patient params."""
     nt = q.shape[1]
@@ -225,8 +240,7 @@ def _row5_pair(Pn, P, q, qd, qdd, applied, needed):
         z3, y1, th = q[2, k], q[3, k], q[4, k]
         v3, w1, om = qd[2, k], qd[3, k], qd[4, k]
         a3, a4, a5 = qdd[2, k], qdd[3, k], qdd[4, k]
-        applied[k] = _row5_at(Pn, z3, y1, th, v3, w1, om, a3, a4, a5)
-        needed[k] = _row5_at(P, z3, y1, th, v3, w1, om, a3, a4, a5)
+        applied[k], needed[k] = _row5_two(Pn, P, z3, y1, th, v3, w1, om, a3, a4, a5)
 
 
 @_jit
@@ -248,8 +262,7 @@ def _reference_torques_patient(Pn, P, final, delta, C, position, applied, needed
         a4 = final[3] * C[2, 0, 3, k] + delta[3] * C[2, 1, 3, k]
         a5 = final[4] * C[2, 0, 4, k] + delta[4] * C[2, 1, 4, k]
         z3, y1, th = position[2, k], position[3, k], position[4, k]
-        applied[k] = _row5_at(Pn, z3, y1, th, v3, w1, om, a3, a4, a5)
-        needed[k] = _row5_at(P, z3, y1, th, v3, w1, om, a3, a4, a5)
+        applied[k], needed[k] = _row5_two(Pn, P, z3, y1, th, v3, w1, om, a3, a4, a5)
 
 
 @_jit

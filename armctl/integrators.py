@@ -51,6 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import kernels
+from ._threads import map_blocks
 from ._validate import check_choice, renamed_keyword, uniform_grid
 from .nonlinear import (
     EquilibriumError,
@@ -245,8 +246,10 @@ def batch_equilibrium(params, z0=0.0, torque=0.0, *, tol: float = 1e-12,
     Batched Newton iteration from q = 0 with the central-difference Jacobian
     (:func:`armctl.nonlinear.numerical_jacobian`) of
     :func:`armctl.nonlinear.generalized_forces` (the residual is linear in
-    z1..y1, so it converges in a few steps). Agrees with
-    :func:`armctl.nonlinear_equilibrium` (tested).
+    z1..y1, so it converges in a few steps). Each patient stops at its own
+    first step below ``tol``, so its equilibrium is the same number whatever
+    batch it is solved in. Agrees with :func:`armctl.nonlinear_equilibrium`
+    (tested).
     """
     P = _as_params(params)
     z0 = np.asarray(z0, dtype=float)
@@ -262,16 +265,20 @@ def batch_equilibrium(params, z0=0.0, torque=0.0, *, tol: float = 1e-12,
         return Q
 
     q = np.zeros((5, n))
+    active = np.ones(n, dtype=bool)
     for _ in range(maxiter):
         R = residual(q)
         J = np.moveaxis(numerical_jacobian(residual, q), 2, 0)   # (n, 5, 5)
         step = np.linalg.solve(J, -R.T[:, :, None])[:, :, 0].T
+        step[:, ~active] = 0.0
         q = q + step
-        if np.max(np.abs(step)) < tol:
+        size = np.max(np.abs(step), axis=0)
+        active &= ~(size < tol)            # NaN steps stay active (and fail below)
+        if not active.any():
             break
     else:
         raise EquilibriumError(f"batched equilibrium did not converge in {maxiter} iterations "
-                           f"(last step {np.max(np.abs(step)):.3g})")
+                               f"(last step {np.max(size[active]):.3g})")
     return q.T
 
 
@@ -455,6 +462,48 @@ def etd_phi_functions(A, h, method: str = "eig"):
     return (e,) + tuple(((V * p[:, None, :]) @ Vi[:, :, 5:]).real for p in _phi_scalar(z))
 
 
+def _coefficients_eig(Ab, h, thetas, check, eX2, p1h, Gend, Gd):
+    """The eig path of :func:`etdrk4_coefficients` for one block of patients.
+
+    Fills the block's rows of the four outputs; returns the patients whose
+    eigenvector matrix is too ill-conditioned (``check``) for the expm path.
+    """
+    n, d = Ab.shape[:2]
+    m = d - 5
+    ncol = d + 3 * m
+    nout = Gd.shape[2]
+    stride = len(thetas)
+    lam, V = np.linalg.eig(Ab)
+    Vi = np.linalg.inv(V)
+    with np.errstate(all="ignore"):
+        cond = np.linalg.norm(V, axis=(1, 2)) * np.linalg.norm(Vi, axis=(1, 2))
+    bad = (~np.isfinite(cond) | (cond > 1e8)) if check else np.zeros(n, bool)
+    ViB = Vi[:, :, 5:]
+    # φ-values of every scale in one call: the stage (θ = ½) and each θ.
+    scales, at = np.unique([0.5] + thetas, return_inverse=True)
+    zs = (scales * h)[:, None, None] * lam[None]
+    ez, (p1s, p2s, p3s) = np.exp(zs)[at], (p[at] for p in _phi_scalar(zs))
+    R = np.empty((n, d, ncol), dtype=complex)
+
+    def product(rows, e, *diags):
+        # V[:rows] @ [diag(e) V⁻¹, diag(d1) V⁻¹B, ...]: one complex product per θ.
+        np.multiply(e[:, :, None], Vi, out=R[:, :, :d])
+        for k, dg in enumerate(diags):
+            np.multiply(dg[:, :, None], ViB, out=R[:, :, d + m * k:d + m * (k + 1)])
+        return (V[:, :rows] @ R[:, :, :d + m * len(diags)]).real
+
+    M = product(d, ez[0], 0.5 * h * p1s[0])
+    eX2[:], p1h[:] = M[:, :, :d], M[:, :, d:]
+    for j, th in enumerate(thetas, start=1):
+        weights = _etd_weights(th, p1s[j], p2s[j], p3s[j], h)
+        if j == stride:
+            Gend[:] = product(d, ez[j], *weights)
+            Gd[:, j - 1] = Gend[:, :nout]
+        else:
+            Gd[:, j - 1] = product(nout, ez[j], *weights)
+    return bad
+
+
 def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto"):
     """Propagators of ETDRK4 for the step h, batched, patients first.
 
@@ -512,37 +561,12 @@ def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto"):
     p1h = np.empty((n, d, m))
     Gend = np.empty((n, d, ncol))
     Gd = np.empty((n, stride, nout, ncol))
-    if method == "expm":
-        bad = np.ones(n, dtype=bool)
-    else:
-        lam, V = np.linalg.eig(Ab)
-        Vi = np.linalg.inv(V)
-        with np.errstate(all="ignore"):
-            cond = np.linalg.norm(V, axis=(1, 2)) * np.linalg.norm(Vi, axis=(1, 2))
-        bad = (~np.isfinite(cond) | (cond > 1e8)) if method == "auto" else np.zeros(n, bool)
-        ViB = Vi[:, :, 5:]
-        # φ-values of every scale in one call: the stage (θ = ½) and each θ.
-        scales, at = np.unique([0.5] + thetas, return_inverse=True)
-        zs = (scales * h)[:, None, None] * lam[None]
-        ez, (p1s, p2s, p3s) = np.exp(zs)[at], (p[at] for p in _phi_scalar(zs))
-        R = np.empty((n, d, ncol), dtype=complex)
-
-        def product(rows, e, *diags):
-            # V[:rows] @ [diag(e) V⁻¹, diag(d1) V⁻¹B, ...]: one complex product per θ.
-            np.multiply(e[:, :, None], Vi, out=R[:, :, :d])
-            for k, dg in enumerate(diags):
-                np.multiply(dg[:, :, None], ViB, out=R[:, :, d + m * k:d + m * (k + 1)])
-            return (V[:, :rows] @ R[:, :, :d + m * len(diags)]).real
-
-        M = product(d, ez[0], 0.5 * h * p1s[0])
-        eX2[:], p1h[:] = M[:, :, :d], M[:, :, d:]
-        for j, th in enumerate(thetas, start=1):
-            weights = _etd_weights(th, p1s[j], p2s[j], p3s[j], h)
-            if j == stride:
-                Gend[:] = product(d, ez[j], *weights)
-                Gd[:, j - 1] = Gend[:, :nout]
-            else:
-                Gd[:, j - 1] = product(nout, ez[j], *weights)
+    bad = np.ones(n, dtype=bool)
+    if method != "expm":
+        def block(b):
+            bad[b] = _coefficients_eig(Ab[b], h, thetas, method == "auto", eX2[b], p1h[b],
+                                       Gend[b], Gd[b])
+        map_blocks(block, n)
     if bad.any():
         Ah = Ab[bad]
         e, p1 = _phi_blocks_expm(Ah, 0.5 * h)[:2]

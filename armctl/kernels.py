@@ -45,6 +45,8 @@ import os
 
 import numpy as np
 
+from ._threads import map_blocks
+
 __all__ = [
     "KERNEL_PARAMETERS",
     "BACKENDS",
@@ -295,11 +297,13 @@ def reference_torques(nominal, params, refs, timepts, *, backend: str = "auto"):
     delta = np.ascontiguousarray(refs.initial - refs.final, dtype=float)
     if resolve_backend(backend) == "numpy":
         from .trajectory import _unit_combination
-        for b in _blocks(n):
+
+        def block(b):
             q, qd, qdd = (_unit_combination(final[b], delta[b], C[k]) for k in range(3))
             position[b] = q
             pb = {k: (v[b] if np.ndim(v) else v) for k, v in params.items()}
             applied[b], needed[b] = row5_torques_numpy(nominal, pb, q, qd, qdd)
+        map_blocks(block, n, NUMPY_BLOCK)
         return position, applied, needed
     compiled_kernel("reftorque")(pack_parameters(nominal, 1)[0], pack_parameters(params, n),
                                  final, delta, C, position, applied, needed)
@@ -368,7 +372,8 @@ def error_statistics_numpy(simulated, reference, torque_error, timepts, band, ok
     """Numpy twin of :func:`error_statistics`: :func:`armctl.montecarlo.error_metrics`.
 
     Forms the errors block by block (:data:`NUMPY_BLOCK` patients at a time,
-    so the temporaries stay in cache) and applies the Monte Carlo's own
+    so the temporaries stay in cache; the blocks run on threads,
+    :func:`armctl._threads.map_blocks`) and applies the Monte Carlo's own
     settling-time and overshoot functions to each block; every reduction
     runs along one patient's time axis, so blocking changes no number.
     """
@@ -377,7 +382,8 @@ def error_statistics_numpy(simulated, reference, torque_error, timepts, band, ok
     n = simulated.shape[0]
     ok = np.ones(n, dtype=bool) if ok is None else np.asarray(ok, dtype=bool)
     out = {k: np.full((n, 6), np.nan) for k in ("final", "peak", "settling_time", "overshoot")}
-    for b in _blocks(n):
+
+    def block(b):
         errors = np.subtract(simulated[b], reference[b])
         okb = ok[b]
         out["settling_time"][b], out["overshoot"][b] = error_metrics(
@@ -388,9 +394,5 @@ def error_statistics_numpy(simulated, reference, torque_error, timepts, band, ok
             out["final"][rows, 5] = torque_error[rows, -1]
             out["peak"][rows, :5] = np.max(np.abs(errors[okb]), axis=-1)
             out["peak"][rows, 5] = np.max(np.abs(torque_error[rows]), axis=-1)
+    map_blocks(block, n, NUMPY_BLOCK)
     return out
-
-
-def _blocks(n):
-    """Slices of :data:`NUMPY_BLOCK` patients covering ``range(n)``."""
-    return [slice(a, min(a + NUMPY_BLOCK, n)) for a in range(0, n, NUMPY_BLOCK)]

@@ -189,7 +189,11 @@ def generalized_forces(q, qd, params=None, z0=0.0, dz0=0.0, *, prm=None):
     ``m3 Lg θ̇² cos(θ+θ̃)`` (row 3) and ``m3 Lg θ̇² sin(θ+θ̃)`` (row 4) follow
     from the kinetic energy (3.8); row 5 has none (they cancel).
     """
-    P = _prm(params, prm, "generalized_forces")
+    return _forces(q, qd, _prm(params, prm, "generalized_forces"), z0, dz0)[0]
+
+
+def _forces(q, qd, P, z0, dz0):
+    """:func:`generalized_forces` and the sin, cos of θ+θ̃ they used."""
     q = np.asarray(q, dtype=float)
     qd = np.asarray(qd, dtype=float)
     z1, z2, z3, y1, th = q
@@ -208,7 +212,7 @@ def generalized_forces(q, qd, params=None, z0=0.0, dz0=0.0, *, prm=None):
                                             *(np.shape(r) for r in rows)))
     for k, r in enumerate(rows):
         Q[k] = r
-    return Q
+    return Q, s, c
 
 
 def _elbow_kinematics(z3, y1, th, v3, w1, om, P):
@@ -286,9 +290,8 @@ def accelerations(q, qd, params=None, z0=0.0, dz0=0.0, torque=0.0, *, prm=None):
     ``z̈3 = Q3/m3 + Lg sin(θ+θ̃) θ̈`` and ``ÿ1 = Q4/m3 − Lg cos(θ+θ̃) θ̈``.
     """
     P = _prm(params, prm, "accelerations")
-    Q = generalized_forces(q, qd, P, z0=z0, dz0=dz0)
-    phi = np.asarray(q, dtype=float)[4] + P["theta_nom"]
-    Lgs, Lgc = P["Lg"] * np.sin(phi), P["Lg"] * np.cos(phi)
+    Q, s, c = _forces(q, qd, P, z0, dz0)
+    Lgs, Lgc = P["Lg"] * s, P["Lg"] * c
     thdd = (Q[4] + torque + Lgs * Q[2] - Lgc * Q[3]) / P["J"]
     shape = np.broadcast_shapes(Q.shape[1:], np.shape(thdd))
     acc = np.empty((5,) + shape)

@@ -439,23 +439,17 @@ def test_same_chunks_give_bit_identical_results_in_process_and_on_workers(seeded
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
 
 
-def test_chunk_size_changes_results_only_within_the_stated_bound(seeded_runs):
-    # docs/monte-carlo.md, "Determinism": different chunk sizes agree to these bounds (measured
-    # 5e-15 m, 4e-12 m, 4e-12 N·m, 2e-9 %); patients' own sums (references, torques, metrics)
-    # are batch-independent, the remainder comes from the batched Newton equilibria, which
-    # stop on the batch's slowest patient, and the integrator's batched products.
+def test_chunk_size_changes_no_result(seeded_runs):
+    # docs/monte-carlo.md, "Determinism": every patient's numbers come from its own data only
+    # (per-patient Newton stopping, no reduction across patients), so chunk sizes 12, 4 and 1
+    # give bit-identical results.
     ref = seeded_runs["one chunk"]
     for other in ("in-process", "chunks of 1"):
         r = seeded_runs[other]
         assert r.patients == ref.patients and np.array_equal(r.z0, ref.z0)
-        assert np.abs(r.final_errors - ref.final_errors).max() <= 1e-13
-        assert np.abs(r.simulated - ref.simulated).max() <= 1e-10
-        assert np.abs(r.torque - ref.torque).max() <= 1e-10
-        assert np.abs(r.torque_error - ref.torque_error).max() <= 1e-10
-        assert np.abs(r.overshoot - ref.overshoot).max() <= 1e-7
-        assert np.array_equal(r.settling_time, ref.settling_time)
-        scale = np.abs(ref.final_errors).max(axis=0)   # per DOF
-        assert np.all(np.abs(r.final_errors - ref.final_errors).max(axis=0) <= 1e-10 * scale)
+        for name in ("final_errors", "final_torque_error", "peak_torque", "settling_time",
+                     "overshoot", "simulated", "reference", "torque", "torque_error"):
+            assert np.array_equal(getattr(r, name), getattr(ref, name)), (other, name)
 
 
 def test_html_table_and_plots_of_a_run_without_histories(run):

@@ -32,14 +32,23 @@ from ..patients import sample_patients, unstack_parameters
 from ..trajectory import reference_batch
 from .statistics import CHANNELS
 
-__all__ = ["STATUSES", "patient_equilibria", "nominal_target", "simulate_patients",
-           "run_chunk"]
+__all__ = ["STATUSES", "OPEN_LOOP_STRIDE", "CLOSED_LOOP_STRIDE", "patient_equilibria",
+           "nominal_target", "simulate_patients", "run_chunk"]
 
 #: Patient status values: simulated to the end; left the physical bounds (or
 #: became non-finite) during the simulation; no static equilibrium found under
 #: its excitation, so it has no initial state and was not simulated.
 STATUSES: tuple[str, ...] = ("ok", "diverged", "no-equilibrium")
 _STATUS_DTYPE = "U14"
+
+#: Default output intervals per ETDRK4 step of the open loop: h = 8 ms at the
+#: default dt = 1 ms, ~1e-7 m or rad from rtol = 1e-10 solves (docs/performance.md;
+#: the half step, a stage time, is still an output time).
+OPEN_LOOP_STRIDE: int = 8
+#: The same with a controller: h = 4 ms, the sample time of the default sensor
+#: noise (:data:`armctl.controllers.DEFAULT_SENSOR_NOISE`), which must be a
+#: multiple of the step.
+CLOSED_LOOP_STRIDE: int = 4
 
 
 def _take(params, idx):
@@ -148,7 +157,7 @@ def _sampled_torque(samples, timepts, off_grid):
 
 
 def simulate_patients(params, initial, timepts, torque, *, model="nonlinear", off_grid=None,
-                      bounds=DIVERGENCE_LIMITS, stride=4, backend="auto"):
+                      bounds=DIVERGENCE_LIMITS, stride=OPEN_LOOP_STRIDE, backend="auto"):
     """Simulate every patient from rest at ``initial`` under an elbow torque.
 
     The one simulation step of the Monte Carlo (open loop here; a batched
@@ -175,8 +184,9 @@ def simulate_patients(params, initial, timepts, torque, *, model="nonlinear", of
         are not output times (odd ``stride``, or past ``timepts[-1]``).
     bounds : sequence of 5 floats
         Physical bounds of the "diverged" status [m, m, m, m, rad].
-    stride : int, default 4
-        Output intervals per ETDRK4 step (nonlinear model).
+    stride : int, default 8
+        Output intervals per ETDRK4 step (nonlinear model; the default of
+        :func:`armctl.monte_carlo`, :data:`OPEN_LOOP_STRIDE`).
     backend : {"auto", "numpy", "numba"}, default "auto"
         Of the nonlinear integrator (:func:`armctl.simulate_nonlinear_batch`).
 

@@ -19,7 +19,7 @@ from ..feedforward import TORQUE_LIMIT
 from ..integrators import DIVERGENCE_LIMITS
 from ..params import ArmParameters
 from ..patients import DEFAULT_Z0_RANGE, SCALED_PARAMETERS, sample_patients
-from .pipeline import _STATUS_DTYPE, run_chunk
+from .pipeline import _STATUS_DTYPE, CLOSED_LOOP_STRIDE, OPEN_LOOP_STRIDE, run_chunk
 from .result import HistorySample, MonteCarloResult
 from .statistics import CHANNELS
 
@@ -242,7 +242,7 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
                 settling_threshold: float = 0.02, chunk_size: int | None = None,
                 workers: int | None = None, client=None, quiet: bool = False,
                 histories: bool = True, history_sample: int = 50, bounds=DIVERGENCE_LIMITS,
-                stride: int = 4, backend: str = "auto",
+                stride: int | None = None, backend: str = "auto",
                 settle_band: float | None = None, controller=None,
                 noise=None) -> MonteCarloResult:
     """Simulate n random patients under the nominal feedforward torque (section 5.5).
@@ -300,9 +300,13 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
         choice, :func:`history_sample_indices`).
     bounds : sequence of 5 floats
         Physical bounds for the "diverged" status [m, m, m, m, rad].
-    stride : int, default 4
-        Output intervals per ETDRK4 step (nonlinear model): h = stride·dt =
-        4 ms by default, ~1e-8 m from rtol=1e-10 solves (docs/performance.md).
+    stride : int, optional
+        Output intervals per ETDRK4 step (nonlinear model), h = stride·dt.
+        Default :data:`OPEN_LOOP_STRIDE` (8: h = 8 ms at dt = 1 ms, ~1e-7 m
+        from rtol=1e-10 solves; 4 gives ~6e-9 m at 1.3–1.5× the cost of the
+        integration, docs/performance.md), or :data:`CLOSED_LOOP_STRIDE` with
+        a ``controller`` (4: h = 4 ms, the default sensor-noise sample time,
+        on which the steps must fall).
     backend : {"auto", "numpy", "numba"}, default "auto"
         Batched numpy, or the compiled kernels of :mod:`armctl.kernels`
         (optional extra ``armctl[fast]``) for the ETDRK4 steps, the nominal
@@ -373,6 +377,8 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
     workers = _validate.check_int("workers", workers, 1)
     histories = _validate.check_bool("histories", histories)
     history_sample = _validate.check_int("history_sample", history_sample, 0)
+    if stride is None:
+        stride = OPEN_LOOP_STRIDE if controller is None else CLOSED_LOOP_STRIDE
     stride = _validate.check_int("stride", stride, 1)
     backend = kernels.resolve_backend(backend)
     try:

@@ -136,13 +136,16 @@ def _chunk_runs():
 
 def determinism() -> str:
     a, b = _chunk_runs()
-    d = {name: float(np.nanmax(np.abs(getattr(a, name) - getattr(b, name))))
-         for name in ("final_errors", "simulated", "torque", "torque_error", "overshoot",
-                      "settling_time")}
-    return (f"Measured between chunk sizes 12 and 1 (12 patients, seed 9, 0.5 s): final errors "
-            f"{d['final_errors']:.1e} m, histories {d['simulated']:.1e} m, applied torque "
-            f"{d['torque']:.1e} N·m, torque error {d['torque_error']:.1e} N·m, overshoot "
-            f"{d['overshoot']:.1e} %, settling times {d['settling_time']:g} s.")
+    names = ("final_errors", "simulated", "torque", "torque_error", "overshoot", "settling_time")
+    same = [name for name in names if np.array_equal(getattr(a, name), getattr(b, name),
+                                                     equal_nan=True)]
+    diff = {name: float(np.nanmax(np.abs(getattr(a, name) - getattr(b, name))))
+            for name in names if name not in same}
+    text = ("Measured between chunk sizes 12 and 1 (12 patients, seed 9, 0.5 s): "
+            + (f"bit-identical in {', '.join(same)}" if same else "no array bit-identical"))
+    if diff:
+        text += "; largest differences " + ", ".join(f"{k} {v:.1e}" for k, v in diff.items())
+    return text + "."
 
 
 # ---------------------------------------------------------------------------

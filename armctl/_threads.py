@@ -1,0 +1,72 @@
+"""Blocks of patients on threads: how the numpy steps of one process use every core.
+
+The heavy numpy steps of a batch (the eigendecompositions and products of
+the ETDRK4 coefficients, the numpy twins of the error statistics and of the
+reference torques) work patient by patient, so a batch can be cut into
+blocks that run on threads: numpy releases the GIL inside LAPACK, ``matmul``
+and its element-wise loops. Each patient's numbers are computed by the same
+code whatever block it is in, so the results do not depend on the number of
+threads.
+
+Threads are used in the main process only. Worker processes
+(``monte_carlo(workers=...)``, Dask) already share the cores and run their
+blocks one after the other — the rule of
+:func:`armctl.kernels.compiled_kernel` for numba's threads.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
+
+__all__ = ["thread_count", "map_blocks"]
+
+_POOL = None
+_POOL_PID = None
+_LOCK = threading.Lock()
+
+
+def thread_count() -> int:
+    """Threads a batch may use here: all cores in the main process, 1 in a worker."""
+    if multiprocessing.parent_process() is not None:
+        return 1
+    return max(1, os.cpu_count() or 1)
+
+
+def _pool(threads):
+    global _POOL, _POOL_PID
+    with _LOCK:
+        if _POOL is None or _POOL_PID != os.getpid():
+            _POOL = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="armctl-block")
+            _POOL_PID = os.getpid()
+        return _POOL
+
+
+def map_blocks(fn, n: int, block: int | None = None) -> list:
+    """``[fn(slice) for slice in blocks of range(n)]``, the blocks run on threads.
+
+    Parameters
+    ----------
+    fn : callable
+        ``fn(s)`` for a ``slice`` of patients; it writes its own rows of
+        preallocated outputs (or returns a value).
+    n : int
+        Number of patients.
+    block : int, optional
+        Patients per block; default: ``n`` split evenly over the threads.
+
+    Returns
+    -------
+    list
+        The return values, in block order.
+    """
+    threads = thread_count()
+    if block is None:
+        block = max(1, -(-n // threads))
+    slices = [slice(a, min(a + block, n)) for a in range(0, n, block)]
+    if threads == 1 or len(slices) <= 1 or threading.current_thread().name.startswith(
+            "armctl-block"):
+        return [fn(s) for s in slices]
+    return list(_pool(threads).map(fn, slices))
