@@ -267,13 +267,22 @@ def _reference_torques_patient(Pn, P, final, delta, C, position, applied, needed
 
 @_jit
 def _settle_over(e, t, band):
-    """Settling time [s] and overshoot [%] of one signal (see error_statistics)."""
+    """Settling time [s], overshoot [%] and peak ``|e|`` of one signal (see error_statistics).
+
+    Two passes: forward for the largest ``|e|`` and the largest deviation
+    ``|e − e[-1]|`` (its first index k), backward for the last sample outside
+    the band and the largest crossing ``−sign(d_k) d_j`` for j ≥ k.
+    """
     nt = e.shape[0]
     ef = e[nt - 1]
     peak = 0.0
     kpk = 0
     dk = 0.0
+    mx = 0.0
     for k in range(nt):
+        ae = abs(e[k])
+        if ae > mx:
+            mx = ae
         d = e[k] - ef
         ad = abs(d)
         if ad > peak:
@@ -282,26 +291,26 @@ def _settle_over(e, t, band):
             dk = d
     # settling: last index outside band*peak (the final sample never is)
     lim = band * peak
+    sg = 1.0 if dk > 0 else -1.0
     last = -1
-    for k in range(nt - 2, -1, -1):
-        if abs(e[k] - ef) > lim:
+    cross = 0.0
+    for k in range(nt - 1, -1, -1):
+        if last < 0 and k < nt - 1 and abs(e[k] - ef) > lim:
             last = k
+            if k < kpk:
+                break
+        if k >= kpk:
+            y = -sg * (e[k] - ef)
+            if y > cross:
+                cross = y
+        elif last >= 0:
             break
     if last < 0:
         ts = t[0]
     else:
         ts = t[min(last + 1, nt - 1)]
-    if peak > 0:
-        sg = 1.0 if dk > 0 else -1.0
-        cross = 0.0
-        for k in range(kpk, nt):
-            y = -sg * (e[k] - ef)
-            if y > cross:
-                cross = y
-        ov = 100.0 * cross / peak
-    else:
-        ov = 0.0
-    return ts, ov
+    ov = 100.0 * cross / peak if peak > 0 else 0.0
+    return ts, ov, mx
 
 
 @_jit
@@ -309,21 +318,12 @@ def _stats_patient(sim, ref, terr, t, band, final, settle, over, peak_err):
     nt = sim.shape[1]
     e = np.empty(nt)
     for r in range(5):
-        mx = 0.0
         for k in range(nt):
             e[k] = sim[r, k] - ref[r, k]
-            if abs(e[k]) > mx:
-                mx = abs(e[k])
         final[r] = e[nt - 1]
-        peak_err[r] = mx
-        settle[r], over[r] = _settle_over(e, t, band)
-    mx = 0.0
-    for k in range(nt):
-        if abs(terr[k]) > mx:
-            mx = abs(terr[k])
+        settle[r], over[r], peak_err[r] = _settle_over(e, t, band)
     final[5] = terr[nt - 1]
-    peak_err[5] = mx
-    settle[5], over[5] = _settle_over(terr, t, band)
+    settle[5], over[5], peak_err[5] = _settle_over(terr, t, band)
 
 
 @_jit

@@ -245,9 +245,14 @@ def run_benchmark(args) -> dict:
         stats, _ = timed(lambda b=b: monte_carlo(p, n=n, seed=args.seed, workers=1, quiet=True,
                                                  backend=b, histories=False), args.repeat)
         out["end_to_end"][b + "_no_histories"] = stats
+        # The same with the finer step h = 4 ms (stride 4): the accuracy/cost trade-off.
+        stats, runs[b + "_h4"] = timed(lambda b=b: monte_carlo(
+            p, n=n, seed=args.seed, workers=1, quiet=True, backend=b, stride=4), args.repeat)
+        out["end_to_end"][b + "_h4"] = stats
     run = runs[backends[0]]
     t = run.timepts
     out["method"] = run.settings["method"]
+    stride = run.settings["stride"]
     if len(backends) == 2:
         out["backends_max_difference"] = {
             k: float(np.nanmax(np.abs(getattr(runs["numba"], k) - getattr(runs["numpy"], k))))
@@ -261,20 +266,20 @@ def run_benchmark(args) -> dict:
     out["integration"] = {}
     for b in backends:
         stats, _ = timed(lambda b=b: simulate_nonlinear_batch(
-            params, x0, t, torque, stride=4, velocities=False, backend=b), args.repeat)
+            params, x0, t, torque, stride=stride, velocities=False, backend=b), args.repeat)
         out["integration"][b] = stats
     if "numba" in backends:
-        h = 4 * (t[1] - t[0])
-        nsteps = (t.size - 1) // 4
+        h = stride * (t[1] - t[0])
+        nsteps = (t.size - 1) // stride
         T_all = np.ascontiguousarray(torque(t[0] + 0.5 * h * np.arange(2 * nsteps + 1)))
         A = np.ascontiguousarray(np.moveaxis(batch_jacobian(params, x0.T, torque=T_all[:, 0]),
                                              2, 0))
-        coef = etdrk4_coefficients(A, h, stride=4, nout=5)
-        stats, _ = timed(lambda: etdrk4_coefficients(A, h, stride=4, nout=5), args.repeat)
+        coef = etdrk4_coefficients(A, h, stride=stride, nout=5)
+        stats, _ = timed(lambda: etdrk4_coefficients(A, h, stride=stride, nout=5), args.repeat)
         out["integration"]["coefficients"] = stats
         kargs = (kernels.pack_parameters(params, n), np.zeros(n), np.ascontiguousarray(x0),
                  T_all, *coef, np.ascontiguousarray(A[:, 5:]),
-                 np.array([1.0, 1.0, 1.0, 1.0, np.pi / 2]), t, 4, 1, nsteps, 5)
+                 np.array([1.0, 1.0, 1.0, 1.0, np.pi / 2]), t, stride, 1, nsteps, 5)
         stats, _ = timed(lambda: kernels.etdrk4_kernel(*kargs), args.repeat)
         out["integration"]["numba_stepping_floor"] = stats
 
@@ -302,6 +307,8 @@ def run_benchmark(args) -> dict:
     k = args.tight
     y = tight_solve(p, sample.patients[:k], sample.z0[:k], t)
     acc = {f"armctl_{b}": float(np.abs(runs[b].simulated[:k] - y).max()) for b in backends}
+    acc.update({f"armctl_{b}_h4": float(np.abs(runs[b + "_h4"].simulated[:k] - y).max())
+                for b in backends})
     m = min(k, args.core)
     acc["naive_core"] = float(np.abs(np.stack(core[:m]) - y[:m]).max())
     m = min(k, args.naive)
@@ -372,6 +379,11 @@ def markdown(o) -> str:
         e = o["end_to_end"][b + "_no_histories"]
         L.append(f"| (c) the same, `histories=False` | {e['median_s']:.3f} | "
                  f"{base / e['median_s']:.0f} | |")
+        if b + "_h4" in o["end_to_end"]:
+            e = o["end_to_end"][b + "_h4"]
+            L.append(f"| (c) the same with histories and h = 4 ms (`stride=4`) | "
+                     f"{e['median_s']:.3f} | {base / e['median_s']:.0f} | "
+                     f"{acc['armctl_' + b + '_h4']:.1e} |")
     for b in ("numba", "numpy"):
         if b in o["integration"]:
             e = o["integration"][b]
@@ -417,7 +429,7 @@ def markdown(o) -> str:
     row("end to end ≥ 50× (a), numpy only", f"{r['end_to_end_numpy']:.0f}× "
         f"({r['end_to_end_numpy_no_histories']:.0f}× with `histories=False`)",
         r["end_to_end_numpy"] >= 50)
-    worst = max(v for k, v in acc.items() if k.startswith("armctl_"))
+    worst = max(acc["armctl_" + b] for b in ("numba", "numpy") if "armctl_" + b in acc)
     row("accuracy ≤ 1e-6 m or rad vs rtol 1e-10", f"{worst:.1e}", worst <= 1e-6)
     if "integration_over_floor" in o:
         row("integration within 2× of the stepping floor", f"{o['integration_over_floor']:.2f}×",
@@ -441,7 +453,7 @@ def main(argv=None):
     ap.add_argument("--naive", type=int, default=5, help="patients timed end to end (b)")
     ap.add_argument("--tight", type=int, default=4, help="patients checked against rtol=1e-10")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--repeat", type=int, default=3, help="timed runs per measurement (median)")
+    ap.add_argument("--repeat", type=int, default=5, help="timed runs per measurement (median)")
     ap.add_argument("--scaling", type=lambda s: [int(x) for x in s.split(",")],
                     default=[1000, 10000, 100000])
     ap.add_argument("--scaling-numpy-max", type=int, default=10000,
