@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 import control as ct
 import numpy as np
 
+from . import kernels
 from ._validate import (
     check_choice,
     check_params,
@@ -45,7 +46,8 @@ from ._validate import (
     renamed_keyword,
     uniform_grid,
 )
-from .controllers import Controller
+from .controllers import Controller, SlidingModeController
+from .feedforward import feedforward_torque
 from .integrators import DIVERGENCE_LIMITS, etdrk4_coefficients, etdrk4_step
 from .linear import STATES
 from .model import DOFS, INPUTS, damping_matrix, load_vector, mass_matrix, stiffness_matrix
@@ -156,15 +158,35 @@ class SensorNoise:
         indices : sequence of int, default (0,)
             Patient indices.
         """
+        ns, k, w = self.interpolation(timepts)
+        S = self.samples(indices, ns)
+        return S[:, :, k] * (1.0 - w) + S[:, :, k + 1] * w
+
+    def interpolation(self, timepts):
+        """Samples needed and the linear interpolation between them at ``timepts``.
+
+        Parameters
+        ----------
+        timepts : array_like, shape (nt,)
+            Times ≥ 0 [s].
+
+        Returns
+        -------
+        n_samples : int
+            Samples that cover ``timepts`` (for :meth:`samples`).
+        k : numpy.ndarray of int, shape (nt,)
+            Sample before each time.
+        w : numpy.ndarray, shape (nt,)
+            Weight of sample ``k + 1`` (the noise is ``S[k]·(1 − w) + S[k+1]·w``).
+        """
         t = np.asarray(timepts, dtype=float)
         if t.ndim != 1 or not np.all(np.isfinite(t)) or (t.size and t.min() < 0.0):
             raise ValueError("timepts must be a 1-D array of finite times >= 0 [s]")
         ns = int(math.floor(t.max() / self.sample_time + 1e-9)) + 2 if t.size else 2
-        S = self.samples(indices, ns)
         pos = t / self.sample_time
         k = np.minimum(np.floor(pos + 1e-9).astype(int), ns - 2)
         w = np.clip(pos - k, 0.0, 1.0)
-        return S[:, :, k] * (1.0 - w) + S[:, :, k + 1] * w
+        return ns, k, w
 
 
 def check_closed_loop_options(p, controller, noise, model="nonlinear"):
@@ -511,6 +533,94 @@ def _mv(M, v):
     return np.einsum("ijn,jn->in", M, v)
 
 
+def _compiled_law(c: Controller):
+    """The compiled kernel's code of ``c``'s feedback law, or None if it has none."""
+    if isinstance(c, SlidingModeController):
+        if type(c).feedback is SlidingModeController.feedback and c.measured == tuple(STATES):
+            return "smc"
+        return None
+    return "linear" if type(c).feedback is Controller.feedback else None
+
+
+def _resolve_backend(backend, c: Controller) -> str:
+    """``"numpy"`` or ``"numba"``; "auto" falls back to numpy for a law without a compiled twin."""
+    name = kernels.resolve_backend(backend)
+    if name == "numba" and _compiled_law(c) is None:
+        if backend == "numba":
+            raise ValueError(f"backend='numba' compiles the linear controller record and the "
+                             f"sliding-mode law; {type(c).__name__}.feedback has no compiled "
+                             f"twin (use backend='numpy' or 'auto')")
+        return "numpy"
+    return name
+
+
+@dataclass(frozen=True, eq=False)
+class _Inputs:
+    """References, feedforward and noise of a batch at its output and stage times.
+
+    Sampled once and read by both backends: time column ``ko[j]`` holds
+    output time j, column ``ks[k]`` the stage time ``k·h/2`` (the same
+    columns when every stage time is an output time).
+    """
+
+    ref_q: np.ndarray       # (n, 5, ncol) reference displacements [m, rad]
+    ref_v: np.ndarray       # (n, 5, ncol) reference rates [m/s, rad/s]
+    tff: np.ndarray         # (n, ncol) feedforward torque [N·m]
+    ko: np.ndarray          # (nt,) int
+    ks: np.ndarray          # (2·nsteps + 1,) int
+    noise: np.ndarray | None  # (n, m, n_samples) noise samples of the measured signals
+    nk: np.ndarray          # (ncol,) int: noise sample before each column
+    nw: np.ndarray          # (ncol,) weight of the next sample
+
+    def measured(self, idx, cols):
+        """References and noise of the states ``idx`` at columns ``cols``, each (m, n, len)."""
+        yr = np.stack([self.ref_q[:, s, cols] if s < 5 else self.ref_v[:, s - 5, cols]
+                       for s in idx])
+        if self.noise is None:
+            return yr, np.zeros_like(yr)
+        k, w = self.nk[cols], self.nw[cols]
+        nz = self.noise[:, :, k] * (1.0 - w) + self.noise[:, :, k + 1] * w
+        return yr, np.ascontiguousarray(np.transpose(nz, (1, 0, 2)))
+
+
+def _feedforward(p, states, feedforward, backend):
+    """Feedforward torque (n, nt) [N·m] along sampled references (eqs. 4.18/4.19, row 5 of 3.43)."""
+    if feedforward == "none":
+        return np.zeros(states.position.shape[::2])
+    if feedforward == "nonlinear" and backend == "numba":
+        P = p.to_dict()
+        applied, _ = kernels.row5_torques(P, P, states.position, states.velocity,
+                                          states.acceleration, backend="numba")
+        return applied
+    return feedforward_torque(p, states, model=feedforward).torque
+
+
+def _sample_inputs(p, q0, t, h, nsteps, stride, feedforward, noise, indices, idx, backend):
+    nt = t.size
+    nint = nt - 1
+    ko = np.arange(nt)
+    if stride % 2 == 0 and nint % stride == 0:
+        # Every stage time (a multiple of h/2) is an output time: reuse those columns.
+        times, ks = t, np.arange(0, nt, stride // 2)
+    else:
+        stage_t = 0.5 * h * np.arange(2 * nsteps + 1)
+        times, ks = np.concatenate([t, stage_t]), nt + np.arange(stage_t.size)
+    states = closed_loop_references(p, q0, feedforward).sample(times, precision="double")
+    tff = np.ascontiguousarray(_feedforward(p, states, feedforward, backend))
+    if noise is None:
+        S, nk, nw = None, np.zeros(times.size, dtype=np.int64), np.zeros(times.size)
+    else:
+        ratio = noise.sample_time / h
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError(f"noise sample_time ({noise.sample_time:g} s) must be a multiple "
+                             f"of the integrator step {h:g} s (stride·dt)")
+        ns, nk, nw = noise.interpolation(times)
+        S = np.ascontiguousarray(noise.samples(indices, ns)[:, idx])
+    return _Inputs(ref_q=np.ascontiguousarray(states.position),
+                   ref_v=np.ascontiguousarray(states.velocity), tff=tff, ko=ko,
+                   ks=ks.astype(np.int64), noise=S, nk=nk.astype(np.int64), nw=nw)
+
+
 _renamed_prm = renamed_keyword("prm", "params", 2)
 
 
@@ -518,7 +628,8 @@ _renamed_prm = renamed_keyword("prm", "params", 2)
 def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params, initial,
                                timepts, *, feedforward: str = "nonlinear", noise=None,
                                indices=None, torque_limit: float = TORQUE_LIMIT,
-                               stride: int = 4, bounds=DIVERGENCE_LIMITS) -> ClosedLoopBatch:
+                               stride: int = 4, bounds=DIVERGENCE_LIMITS,
+                               backend: str = "auto") -> ClosedLoopBatch:
     """Simulate many patients under the same closed-loop law at once.
 
     Parameters
@@ -547,10 +658,27 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
         Output intervals per ETDRK4 step (h = stride·dt).
     bounds : sequence of 5 floats
         Divergence bounds of ``|q|`` [m, m, m, m, rad].
+    backend : {"auto", "numpy", "numba"}, default "auto"
+        The ETDRK4 steps as batched numpy expressions, or the compiled
+        kernel (optional extra ``armctl[fast]``: one patient at a time with
+        the law, the dense output, the torque and the divergence check
+        inline, patients in parallel threads). "auto" is numba when it is
+        importable and the controller's law has a compiled twin (the linear
+        record and :class:`~armctl.controllers.SlidingModeController`). The
+        two agree to 1e-12 (``tests/test_closedloop.py``).
 
     Returns
     -------
     ClosedLoopBatch
+        ``final_state`` is NaN for a diverged patient.
+
+    Raises
+    ------
+    ValueError
+        For bad shapes, a non-uniform grid, an unknown ``backend``, or
+        ``backend="numba"`` with a law that has no compiled twin.
+    ImportError
+        For ``backend="numba"`` without numba.
 
     Notes
     -----
@@ -559,13 +687,19 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     initial state (central differences of the closed-loop right-hand side),
     with the propagators and dense output of
     :func:`armctl.integrators.etdrk4_coefficients` between steps. The torque
-    of the output samples is the law evaluated on the dense states.
+    of the output samples is the law evaluated on the dense states. The
+    references are sampled once on the output grid
+    (:meth:`armctl.ReferenceBatch.sample`, double precision) and the
+    feedforward torque along them (row 5 of eq. 3.43 by
+    :func:`armctl.kernels.row5_torques`, or :func:`armctl.feedforward_torque`);
+    both backends read the same samples, the Jacobian and the propagators.
     """
     check_params(p, "p")
     c = _check_controller(controller)
     feedforward = _check_feedforward(feedforward)
     noise = _check_noise(noise)
     lim = positive_float("torque_limit", torque_limit, "N·m")
+    backend = _resolve_backend(backend, c)
     if not isinstance(params, dict):
         params = stack_parameters(params)
     P = {k: np.asarray(v, dtype=float) for k, v in params.items()}
@@ -576,36 +710,19 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     t, dt = uniform_grid(timepts, "timepts", start=0.0)
     if isinstance(stride, bool) or not isinstance(stride, (int, np.integer)) or stride < 1:
         raise ValueError(f"stride must be a positive integer, got {stride!r}")
+    b = np.asarray(bounds, dtype=float).reshape(-1)
+    if b.size != 5 or not np.all(b > 0):
+        raise ValueError(f"bounds must be 5 positive numbers [m, m, m, m, rad], got {bounds!r}")
+    stride = int(stride)
     h = stride * dt
     idx = c.measured_index
     nc = c.nstates
     d = 10 + nc
-    nint = t.size - 1
-    nsteps = -(-nint // stride)
-    stage_t = 0.5 * h * np.arange(2 * nsteps + 1)
-    sig = _signals(p, closed_loop_references(p, q0, feedforward), feedforward)
-    xr_o, tff_o = sig.evaluate(t)                  # (n, 10, nt), (n, nt)
-    if stride % 2 == 0 and nint % stride == 0:
-        # Every stage time (a multiple of h/2) is an output time: reuse those values.
-        xr_s, tff_s = xr_o[:, :, ::stride // 2], tff_o[:, ::stride // 2]
-    else:
-        xr_s, tff_s = sig.evaluate(stage_t)        # (n, 10, S), (n, S)
+    nsteps = -(-(t.size - 1) // stride)
     if indices is None:
         indices = np.arange(n)
-    if noise is not None:
-        ratio = noise.sample_time / h
-        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-            raise ValueError(f"noise sample_time ({noise.sample_time:g} s) must be a multiple "
-                             f"of the integrator step {h:g} s (stride·dt)")
-        n_s = noise.signal(stage_t, indices)[:, idx]
-        n_o = noise.signal(t, indices)[:, idx]
-    else:
-        n_s = np.zeros((n, idx.size, stage_t.size))
-        n_o = np.zeros((n, idx.size, t.size))
-    # Patients on the last axis, time first, for cheap slicing in the loop.
-    yr_s = np.ascontiguousarray(np.transpose(xr_s[:, idx], (2, 1, 0)))
-    ns_s = np.ascontiguousarray(np.transpose(n_s, (2, 1, 0)))
-    tf_s = np.ascontiguousarray(tff_s.T)                                               # (S, n)
+    inp = _sample_inputs(p, q0, t, h, nsteps, stride, feedforward, noise, indices, idx,
+                         backend)
 
     def law(X, yr, nz, tff):
         y = X[idx] + nz
@@ -616,38 +733,58 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
             return tt, xid
         return tt, xid + c.Baw.reshape((-1,) + (1,) * np.ndim(tt)) * (tt - tu)
 
-    def F_low(X, k):
+    def F_low(X, yr, nz, tff):
         # Rows 5: of F (the kinematic rows ẋ_q = ẋ_rates are linear, exact in A).
-        tt, xid = law(X, yr_s[k], ns_s[k], tf_s[k])
+        tt, xid = law(X, yr, nz, tff)
         acc = accelerations(X[:5], X[5:10], P, torque=tt)
         return np.concatenate([acc, xid]) if nc else acc
 
     X = np.zeros((d, n))
     X[:5] = q0.T
     # Closed-loop Jacobian at the initial state (central differences).
+    yr0, nz0 = (a[:, :, 0] for a in inp.measured(idx, inp.ks[:1]))
+    tf0 = inp.tff[:, inp.ks[0]]
     A = np.empty((d, d, n))
-    A[5:] = numerical_jacobian(lambda XX: F_low(XX, 0), X, h=1e-7)
+    A[5:] = numerical_jacobian(lambda XX: F_low(XX, yr0, nz0, tf0), X, h=1e-7)
     A[:5] = 0.0
     A[np.arange(5), np.arange(5, 10)] = 1.0          # exact kinematic rows
     # The ETDRK4 propagators of the open-loop integrator (B = [0; I]: the
-    # remainder N is zero in the kinematic rows), patients moved last.
-    eX2, p1h, Gend, Gd = etdrk4_coefficients(np.moveaxis(A, 2, 0), h, stride=stride,
-                                             nout=None, method="auto")
-    eX2, p1h, Gend = (np.ascontiguousarray(np.moveaxis(M, 0, 2)) for M in (eX2, p1h, Gend))
-    Gd = np.ascontiguousarray(np.moveaxis(Gd, 0, 3))      # (stride, d, 4d − 15, n)
+    # remainder N is zero in the kinematic rows), patients first.
+    coefficients = etdrk4_coefficients(np.moveaxis(A, 2, 0), h, stride=stride, nout=None,
+                                       method="auto")
+    args = (q0, X, A, coefficients, inp, t, stride, nsteps, b)
+    if backend == "numba":
+        pos, torque, final, bad, when = _steps_numba(c, lim, P, idx, *args)
+    else:
+        pos, torque, final, bad, when = _steps_numpy(law, F_low, idx, *args)
+    status = np.where(bad, "diverged", "ok")
+    return ClosedLoopBatch(timepts=t, positions=pos,
+                           reference=np.ascontiguousarray(inp.ref_q[:, :, inp.ko]),
+                           torque=torque, feedforward_torque=inp.tff[:, inp.ko],
+                           final_state=final, status=status, diverged_at=when,
+                           method=f"closed-loop ETDRK4, fixed step {h:.3g} s")
+
+
+def _steps_numpy(law, F_low, idx, q0, X, A, coefficients, inp, t, stride, nsteps, b):
+    """The ETDRK4 steps as batched numpy expressions (patients on the last axis)."""
+    n = X.shape[1]
+    nint = t.size - 1
+    eX2, p1h, Gend = (np.ascontiguousarray(np.moveaxis(M, 0, 2)) for M in coefficients[:3])
+    Gd = np.ascontiguousarray(np.moveaxis(coefficients[3], 0, 3))   # (stride, d, 4d − 15, n)
     Alow = np.ascontiguousarray(A[5:])
+    # Stage-time inputs with the time first, for cheap slicing in the loop.
+    yr_s, nz_s = (np.ascontiguousarray(np.transpose(a, (2, 0, 1)))
+                  for a in inp.measured(idx, inp.ks))
+    tf_s = np.ascontiguousarray(inp.tff[:, inp.ks].T)                              # (S, n)
 
     def N(Xs, k):
-        return F_low(Xs, k) - _mv(Alow, Xs)
+        return F_low(Xs, yr_s[k], nz_s[k], tf_s[k]) - _mv(Alow, Xs)
 
-    b = np.asarray(bounds, dtype=float).reshape(-1)
-    if b.size != 5 or not np.all(b > 0):
-        raise ValueError(f"bounds must be 5 positive numbers [m, m, m, m, rad], got {bounds!r}")
     pos = np.empty((n, 5, t.size))
     pos[:, :, 0] = q0
     torque = np.empty((n, t.size))
-    yr_o = np.transpose(xr_o[:, idx], (1, 0, 2))                   # (m, n, nt)
-    nz_o = np.transpose(n_o, (1, 0, 2))
+    yr_o, nz_o = inp.measured(idx, inp.ko)                                        # (m, n, nt)
+    tff_o = inp.tff[:, inp.ko]
 
     def torque_at(Xb, sl):
         return law(Xb, yr_o[:, :, sl], nz_o[:, :, sl], tff_o[:, sl])[0]
@@ -677,13 +814,39 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
                 bad |= new
                 X[:, bad] = 0.0
             j += mm
+    final = np.array(last_state)
     if bad.any():
         late = t[None, :] >= when[:, None]
         pos[np.broadcast_to(late[:, None, :], pos.shape)] = np.nan
         torque[late] = np.nan
-    status = np.where(bad, "diverged", "ok")
-    return ClosedLoopBatch(timepts=t, positions=pos, reference=xr_o[:, :5],
-                           torque=np.asarray(torque), feedforward_torque=tff_o,
-                           final_state=np.array(last_state), status=status,
-                           diverged_at=when, method=f"closed-loop ETDRK4, fixed step {h:.3g} s")
+        final[bad] = np.nan
+    return pos, torque, final, bad, when
 
+
+def _steps_numba(c, lim, P, idx, q0, X, A, coefficients, inp, t, stride, nsteps, b):
+    """The same steps in the compiled kernel of :mod:`armctl._closedloop_numba`."""
+    fn = kernels.compiled_kernel("closed_loop", module="_closedloop_numba")
+    n, d = X.shape[1], X.shape[0]
+    eX2, p1h, Gend, Gd = coefficients
+    if _compiled_law(c) == "smc":
+        Pn = kernels.pack_parameters(c.params.to_dict(), 1)[0]
+        smc = np.array([c.lam, c.eta, c.phi], dtype=float)
+    else:                 # the linear record (smc=None compiles the linear law)
+        Pn, smc = np.zeros(len(kernels.KERNEL_PARAMETERS)), None
+    noise = inp.noise if inp.noise is not None else np.zeros((n, 0, 0))
+    pos = np.empty((n, 5, t.size))
+    torque = np.empty((n, t.size))
+    final = np.empty((n, d))
+    when = np.full(n, np.nan)
+    bad = np.zeros(n, dtype=np.bool_)
+    f64 = np.float64
+
+    def c2(M):
+        return np.ascontiguousarray(M, dtype=f64)
+
+    fn(kernels.pack_parameters(P, n), c2(X.T), eX2, p1h, Gend, Gd,
+       c2(np.moveaxis(A[5:], 2, 0)), inp.ref_q, inp.ref_v, inp.tff, inp.ko.astype(np.int64),
+       inp.ks, inp.noise is not None, noise, inp.nk, inp.nw, idx.astype(np.int64), c2(c.Ac),
+       c2(c.Bc), c2(c.Cc[0]), c2(c.Dc[0]), c2(c.Baw), Pn, smc, float(lim), b, t, stride,
+       nsteps, pos, torque, final, when, bad)
+    return pos, torque, final, bad, when

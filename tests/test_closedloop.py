@@ -19,8 +19,15 @@ from armctl import (
     sample_patients,
 )
 from armctl.closedloop import SensorNoise, closed_loop, simulate_closed_loop_batch
-from armctl.controllers import lqg_controller, lqr_controller, pid_controller
+from armctl.controllers import (
+    Controller,
+    lqg_controller,
+    lqr_controller,
+    pid_controller,
+    sliding_mode_controller,
+)
 from armctl.integrators import batch_equilibrium
+from armctl.kernels import numba_available
 from armctl.nonlinear import accelerations
 
 
@@ -33,6 +40,11 @@ def p():
 def patients(p):
     s = sample_patients(p, n=6, seed=3)
     return s
+
+
+def _backends():
+    """The backends to check: numpy, and numba when it is installed (CI installs it)."""
+    return ["numpy"] + (["numba"] if numba_available() else [])
 
 
 def _iosim(sys, t, U):
@@ -98,14 +110,16 @@ def test_batch_equals_single_closed_loop(p, patients, make):
     pats = [patients.patients[i] for i in sel]
     q0 = batch_equilibrium({k: np.array([getattr(q, k) for q in pats])
                             for k in pats[0].to_dict()}, z0=patients.z0[sel])
-    batch = simulate_closed_loop_batch(p, c, pats, q0, t, noise=noise, indices=sel)
+    batches = [simulate_closed_loop_batch(p, c, pats, q0, t, noise=noise, indices=sel,
+                                          backend=b) for b in _backends()]
     for row, i in enumerate(sel):
         sys = closed_loop(p, c, patient=pats[row], z0=float(patients.z0[i]))
         nz = noise.signal(t, [i])[0][c.measured_index]
         res = _iosim(sys, t, np.vstack([np.zeros((2, t.size)), nz]))
-        assert np.max(np.abs(res.outputs[:5] - batch.positions[row])) < 1e-6
-        # Torque: the state difference (~1e-9) times the feedback gains.
-        assert np.max(np.abs(res.outputs[5] - batch.torque[row])) < 1e-3
+        for batch in batches:
+            assert np.max(np.abs(res.outputs[:5] - batch.positions[row])) < 1e-6
+            # Torque: the state difference (~1e-9) times the feedback gains.
+            assert np.max(np.abs(res.outputs[5] - batch.torque[row])) < 1e-3
 
 
 def test_chunking_does_not_change_noise_or_results(p, patients):
@@ -134,9 +148,10 @@ def test_step_refinement_converges(p, patients):
     pats = patients.patients[:3]
     q0 = batch_equilibrium({k: np.array([getattr(q, k) for q in pats])
                             for k in pats[0].to_dict()}, z0=patients.z0[:3])
-    a = simulate_closed_loop_batch(p, c, pats, q0, t, stride=4)
-    b = simulate_closed_loop_batch(p, c, pats, q0, t, stride=1)
-    assert np.max(np.abs(a.positions - b.positions)) < 1e-8
+    for backend in _backends():
+        a = simulate_closed_loop_batch(p, c, pats, q0, t, stride=4, backend=backend)
+        b = simulate_closed_loop_batch(p, c, pats, q0, t, stride=1, backend=backend)
+        assert np.max(np.abs(a.positions - b.positions)) < 1e-8
 
 
 def test_pid_anti_windup_keeps_the_integrator_bounded(p, patients):
@@ -192,11 +207,13 @@ def test_track_with_a_controller_is_the_closed_loop(p, patients):
     res = track(p, z0=z0, model="nonlinear", patient=pat, timepts=t, controller="lqi",
                 solve_ivp_method="LSODA", rtol=1e-10, atol=1e-12)
     assert res.controller == "LQI" and res.ok and "LQI feedback" in str(res)
-    b = simulate_closed_loop_batch(p, lqr_controller(p), [pat],
-                                   nonlinear_equilibrium(pat, z0=z0)[None], t)
-    assert np.max(np.abs(res.simulated - b.positions[0])) < 1e-6
-    assert np.max(np.abs(res.reference - b.reference[0])) < 1e-9
-    assert np.max(np.abs(res.torque - b.torque[0])) < 1e-2
+    for backend in _backends():
+        b = simulate_closed_loop_batch(p, lqr_controller(p), [pat],
+                                       nonlinear_equilibrium(pat, z0=z0)[None], t,
+                                       backend=backend)
+        assert np.max(np.abs(res.simulated - b.positions[0])) < 1e-6
+        assert np.max(np.abs(res.reference - b.reference[0])) < 1e-9
+        assert np.max(np.abs(res.torque - b.torque[0])) < 1e-2
 
 
 def test_monte_carlo_controller_same_results_whatever_the_chunks_and_workers(p):
@@ -213,3 +230,113 @@ def test_monte_carlo_controller_same_results_whatever_the_chunks_and_workers(p):
     c = monte_carlo(p, n=6, seed=1, quiet=True, workers=1, controller="lqi", histories=True)
     o = monte_carlo(p, n=6, seed=1, quiet=True, workers=1, histories=True)
     np.testing.assert_allclose(c.reference, o.reference, rtol=0, atol=1e-12)
+
+
+# ---------------------------------------------------------------------------
+# The compiled backend (armctl._closedloop_numba) against the numpy steps
+# ---------------------------------------------------------------------------
+_KINDS = {
+    "lqr": dict(make=lambda p: lqr_controller(p, integral=False)),
+    "lqi": dict(make=lqr_controller),
+    # θ and y1 measured with noise (the interpolated noise samples inline)
+    "lqg-noise": dict(make=lqg_controller,
+                      noise=SensorNoise({"theta": 1e-5, "y1": 1e-5}, seed=5)),
+    # a 0.1 N·m limit: saturated much of the time, the anti-windup term active
+    "pid-saturated": dict(make=pid_controller, torque_limit=0.1),
+    # full-state noise through the computed-torque law (tanh, row 5 of eq. 3.43)
+    "smc": dict(make=sliding_mode_controller,
+                noise=SensorNoise({"theta": 1e-5, "theta_dot": 1e-3}, seed=6)),
+}
+
+
+@pytest.fixture(scope="module")
+def small_batch(p):
+    s = sample_patients(p, n=5, seed=11)
+    return s.params, batch_equilibrium(s.params, z0=s.z0)
+
+
+def _agree(a, b):
+    """numba against numpy: states to 1e-12 [m, rad, m/s, rad/s] (bit-identical but for
+    the LQG), the torque to 1e-11 N·m. The numpy law sums ``Cc ξ`` and ``Ac ξ`` by BLAS
+    (another order than the kernel's sequential sums): for the LQG, whose Kalman gains
+    reach 3e7 1/s and whose integral gain is 5e5 N·m/(rad·s), that rounding leaves
+    ~1e-14 in the estimator states and up to ~2.4e-12 N·m in the torque (0.4 N·m)."""
+    assert a.status.tolist() == b.status.tolist()
+    np.testing.assert_array_equal(np.isnan(a.positions), np.isnan(b.positions))
+    np.testing.assert_allclose(b.positions, a.positions, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.final_state, a.final_state, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.torque, a.torque, rtol=0, atol=1e-11)
+    np.testing.assert_array_equal(b.reference, a.reference)
+    np.testing.assert_array_equal(b.feedforward_torque, a.feedforward_torque)
+    np.testing.assert_array_equal(b.diverged_at, a.diverged_at)
+
+
+@pytest.mark.parametrize("kind", list(_KINDS))
+def test_numba_and_numpy_backends_agree(p, small_batch, kind):
+    pytest.importorskip("numba")
+    spec = dict(_KINDS[kind])
+    c = spec.pop("make")(p)
+    params, q0 = small_batch
+    t = np.linspace(0.0, 0.4, 401)
+    a = simulate_closed_loop_batch(p, c, params, q0, t, backend="numpy", **spec)
+    b = simulate_closed_loop_batch(p, c, params, q0, t, backend="numba", **spec)
+    _agree(a, b)
+    assert np.all(a.status == "ok")
+    if kind == "pid-saturated":
+        assert np.mean(np.abs(a.torque) >= 0.1 - 1e-12) > 0.3
+
+
+@pytest.mark.parametrize("kw", [dict(stride=3), dict(stride=4, t_final=0.401)],
+                         ids=["odd-stride", "partial-last-step"])
+def test_backends_agree_off_the_output_grid(p, small_batch, kw):
+    """Stage times that are not output times (their references, feedforward and noise
+    are sampled separately) and a last step that overruns the grid."""
+    pytest.importorskip("numba")
+    kw = dict(kw)
+    t_final = kw.pop("t_final", 0.3)
+    t = np.linspace(0.0, t_final, 1 + round(t_final / 1e-3))
+    c = lqg_controller(p)
+    noise = SensorNoise({"theta": 1e-5, "y1": 1e-5}, seed=2, sample_time=0.012)
+    params, q0 = small_batch
+    a, b = (simulate_closed_loop_batch(p, c, params, q0, t, noise=noise, backend=bk, **kw)
+            for bk in ("numpy", "numba"))
+    _agree(a, b)
+
+
+def test_backends_flag_the_same_divergence(p, small_batch):
+    """Bounds below the patients' swing: both backends flag the same patients at the
+    same time (the first output of the step that left the bounds), NaN from there on."""
+    pytest.importorskip("numba")
+    params, q0 = small_batch
+    t = np.linspace(0.0, 0.3, 301)
+    c = pid_controller(p)
+    free = simulate_closed_loop_batch(p, c, params, q0, t, backend="numpy")
+    swing = np.max(np.abs(free.positions[:, 4]), axis=1)
+    bounds = (1.0, 1.0, 1.0, 1.0, float(np.median(swing)))
+    a, b = (simulate_closed_loop_batch(p, c, params, q0, t, bounds=bounds, backend=bk)
+            for bk in ("numpy", "numba"))
+    assert 0 < np.sum(a.status == "diverged") < len(a.status)
+    _agree(a, b)
+    bad = a.status == "diverged"
+    assert np.all(np.isnan(a.final_state[bad])) and np.all(np.isfinite(a.final_state[~bad]))
+
+
+def test_backend_argument(p, small_batch):
+    params, q0 = small_batch
+    t = np.linspace(0.0, 0.02, 21)
+    with pytest.raises(ValueError, match="backend"):
+        simulate_closed_loop_batch(p, pid_controller(p), params, q0, t, backend="fortran")
+
+    class Custom(Controller):
+        def feedback(self, e, xi, y_meas=None, y_ref=None):
+            return super().feedback(e, xi, y_meas, y_ref)
+
+    c = pid_controller(p)
+    custom = Custom(**{f.name: getattr(c, f.name) for f in dataclasses.fields(c)})
+    # a law with no compiled twin: "auto" runs numpy (the same numbers), "numba" refuses
+    a = simulate_closed_loop_batch(p, custom, params, q0, t, backend="auto")
+    b = simulate_closed_loop_batch(p, c, params, q0, t, backend="numpy")
+    np.testing.assert_array_equal(a.positions, b.positions)
+    if numba_available():
+        with pytest.raises(ValueError, match="backend='numba'"):
+            simulate_closed_loop_batch(p, custom, params, q0, t, backend="numba")

@@ -287,7 +287,7 @@ def run_chunk(spec: dict) -> dict:
                 p, spec["controller"], params, q0[idx], t, feedforward=ff,
                 noise=spec.get("noise"), indices=start + idx,
                 torque_limit=spec["torque_limit"], stride=spec["stride"],
-                bounds=spec["bounds"])
+                bounds=spec["bounds"], backend=spec.get("backend", "auto"))
             applied = res.torque
         else:
             res = simulate_patients(params, q0[idx], t, applied, model=model,
