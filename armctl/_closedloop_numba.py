@@ -18,11 +18,20 @@ them), with
   ``ξ̇ = Ac ξ + Bc e + Baw (T − T_u)``, back-calculation anti-windup) or the
   sliding-mode computed-torque law on row 5 of eq. (3.43)
   (:class:`~armctl.controllers.SlidingModeController`), the torque saturated
-  at ±``torque_limit``;
+  at ±``torque_limit``; the type of ``smc`` (None or an array) selects the
+  law at compile time;
 * the accelerations of eq. (3.43) from :mod:`armctl._kernels_numba`;
 * the sensor noise interpolated inline between its samples;
 * the dense output, the applied torque at the output samples and the
   divergence check fused into the same loop.
+
+Between the steps only what is stored or read is formed: the displacements,
+the measured states and, for a linear law with states, the one combination
+``Cc ξ`` that the torque reads (its row of the dense-output weights formed once
+per patient: one row instead of the LQG's eleven). The states are those of the
+numpy steps to the last bit where the law's sums are sequential in both (every
+controller but the LQG, whose numpy law sums ``Ac ξ`` by BLAS); the torque
+agrees to rounding.
 """
 
 import math
@@ -37,8 +46,9 @@ __all__ = ["KERNELS"]
 _jit = numba.njit(cache=True, error_model="numpy", nogil=True)
 _pjit = numba.njit(cache=True, error_model="numpy", nogil=True, parallel=True)
 # The law and the remainder run ~12 times per step with ~25 array arguments:
-# inlined at the numba level, they cost no call and no reference counting.
+# inlined at the numba level, they cost no call.
 _ijit = numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
+
 
 @_ijit
 def _measure(X, col, rq, rv, has_noise, S, nk, nw, idx, y, yr, e):
@@ -74,56 +84,74 @@ def _smc_phi(x, Pn, Z, acc):
 
 
 @_ijit
-def _law(X, col, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc,
-         lim, y, yr, e, xid, Z, acc):
-    """Applied torque T [N·m] of the state X at time column col; ``xid`` = controller rates.
-
-    The law of :meth:`armctl.controllers.Controller.feedback` (``smc`` is
-    None: the numba type selects the law at compile time, so the linear law
-    pays nothing for the other) or the sliding-mode law
-    (``smc = [λ, η, φ]``, nominal parameters ``Pn``), the feedforward
-    ``ff[col]`` added, saturated at ±lim, and the anti-windup term added to
-    ``xid``.
-    """
-    _measure(X, col, rq, rv, has_noise, S, nk, nw, idx, y, yr, e)
-    mi = idx.size
-    nc = Baw.size
-    if smc is None:
-        s1 = 0.0
-        for j in range(mi):
-            s1 += Dc[j] * e[j]
-        u = -s1
-        s2 = 0.0
-        for q in range(nc):
-            s2 += Cc[q] * X[10 + q]
-        if nc > 0:
-            u = u - s2
-    else:
-        lam, eta, phi, J = smc[0], smc[1], smc[2], Pn[17]
-        sv = e[9] + lam * e[4]
-        u = J * (-lam * e[9] - eta * math.tanh(sv / phi))
-        u = u - (_smc_phi(y, Pn, Z, acc) - _smc_phi(yr, Pn, Z, acc))
-    tu = ff[col] + u
+def _saturate(tu, lim):
+    """``clip(tu, −lim, lim)`` (NaN stays NaN, as in numpy)."""
     tt = tu
     if tt > lim:
         tt = lim
     elif tt < -lim:
         tt = -lim
-    # ξ̇ = (Ac ξ + Bc e) + Baw (T − T_u), in one loop (splitting it costs LLVM ~5x here)
-    for r in range(nc):
-        a1 = 0.0
-        for q in range(nc):
-            a1 += Ac[r, q] * X[10 + q]
-        a2 = 0.0
-        for j in range(mi):
-            a2 += Bc[r, j] * e[j]
-        xid[r] = a1 + a2 + Baw[r] * (tt - tu)
     return tt
 
 
 @_ijit
+def _unsaturated(X, col, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc, Pn, smc, phr, y, yr,
+                 e, Z, acc):
+    """``T_u = T_ff + u_fb`` [N·m] at the state X and time column col (fills y, yr, e).
+
+    The law of :meth:`armctl.controllers.Controller.feedback` (``smc`` None)
+    or of :class:`~armctl.controllers.SlidingModeController` (``smc = [λ, η,
+    φ]``, nominal parameters ``Pn``, ``phr[col] = Φ(x_ref)``).
+    """
+    _measure(X, col, rq, rv, has_noise, S, nk, nw, idx, y, yr, e)
+    if smc is None:
+        s1 = 0.0
+        for j in range(idx.size):
+            s1 += Dc[j] * e[j]
+        u = -s1
+        s2 = 0.0
+        for q in range(Cc.size):
+            s2 += Cc[q] * X[10 + q]
+        if Cc.size > 0:
+            u = u - s2
+    else:
+        lam, eta, phi, J = smc[0], smc[1], smc[2], Pn[17]
+        sv = e[9] + lam * e[4]
+        u = J * (-lam * e[9] - eta * math.tanh(sv / phi))
+        u = u - (_smc_phi(y, Pn, Z, acc) - phr[col])
+    return ff[col] + u
+
+
+@_ijit
+def _remainder(X, col, Pi, Alow, AlowT, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc, Cc,
+               Dc, Baw, Pn, smc, phr, lim, y, yr, e, Z, acc, lin, out):
+    """``out = F(X) − Alow X`` (rows 5: of the closed loop; the kinematic rows are exact in A)."""
+    tu = _unsaturated(X, col, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc, Pn, smc, phr, y,
+                      yr, e, Z, acc)
+    tt = _saturate(tu, lim)
+    if X.size == 10:
+        # No controller states: the open loop's remainder with the applied torque.
+        _acc_minus_linear(X, Pi, 0.0, tt, Alow, out)
+        return
+    _acc_minus_linear(X, Pi, 0.0, tt, Z, out)      # the accelerations (nothing subtracted)
+    # ξ̇ = (Ac ξ + Bc e) + Baw (T − T_u)
+    mi = idx.size
+    for r in range(Baw.size):
+        a1 = 0.0
+        for q in range(Baw.size):
+            a1 += Ac[r, q] * X[10 + q]
+        a2 = 0.0
+        for j in range(mi):
+            a2 += Bc[r, j] * e[j]
+        out[5 + r] = a1 + a2 + Baw[r] * (tt - tu)
+    _matvec(AlowT, X, lin)
+    for r in range(out.size):
+        out[r] = out[r] - lin[r]
+
+
+@_ijit
 def _matvec(MT, x, out):
-    """``out = M x`` from ``MT = Mᵀ``: each row summed over the columns in order.
+    """``out = M x`` (rows ``:out.size``) from ``MT = Mᵀ``, each row summed in column order.
 
     The order of ``numpy.einsum("ijn,jn->in")`` (``0 + M[r,0] x[0] + M[r,1] x[1]
     + …``); the loop over rows is innermost and contiguous, so it runs in SIMD
@@ -139,46 +167,87 @@ def _matvec(MT, x, out):
 
 
 @_ijit
-def _remainder(X, col, Pi, AlowT, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc, Cc, Dc,
-               Baw, Pn, smc, lim, y, yr, e, xid, Z, acc, lin, out):
-    """``out = F(X) − Alow X`` (rows 5: of the closed loop; the kinematic rows are exact in A)."""
-    tt = _law(X, col, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, Pn,
-              smc, lim, y, yr, e, xid, Z, acc)
-    _acc_minus_linear(X, Pi, 0.0, tt, Z, out)      # the accelerations (nothing subtracted)
-    for r in range(5, out.size):
-        out[r] = xid[r - 5]
-    _matvec(AlowT, X, lin)
-    for r in range(out.size):
-        out[r] = out[r] - lin[r]
+def _linear_output(X, cxi, col, rq, rv, ff, has_noise, S, nk, nw, idx, Dc, nc, y, yr, e):
+    """``T_u`` of the linear law given ``cxi = Cc ξ`` (the dense output's combined row).
+
+    As :func:`_unsaturated` for ``smc`` None, with ``Cc ξ`` summed from the
+    dense-output weights instead of from the controller states.
+    """
+    _measure(X, col, rq, rv, has_noise, S, nk, nw, idx, y, yr, e)
+    s1 = 0.0
+    for j in range(idx.size):
+        s1 += Dc[j] * e[j]
+    u = -s1
+    if nc > 0:
+        u = u - cxi
+    return ff[col] + u
 
 
 @_jit
-def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ko, ks, has_noise,
-             noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc, lim, bounds, t, stride, nsteps,
-             pos, torque, final, when):
+def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_noise, noise, nk,
+             nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc, lim, bounds, t, stride, nsteps, pos,
+             torque, final, when):
     """Integrate patient i; write ``pos[i]``, ``torque[i]``, ``final[i]``, ``when[i]``.
 
-    Returns True if the patient diverged. The time columns of the sampled
-    references, feedforward and noise weights are ``ko[j]`` for output j and
-    ``ks[k]`` for stage time ``k·h/2``. The steps are those of
-    :func:`armctl.integrators.etdrk4_step` and the dense output and check of
-    the numpy steps, in the same order.
+    Returns True if the patient diverged. Output j reads the sampled
+    references, feedforward and noise weights at time column j, the stage
+    time ``k·h/2`` at column ``ks[k]``. The steps are those of
+    :func:`armctl.integrators.etdrk4_step`, the dense output and the check
+    those of the numpy steps: a step whose outputs leave the bounds or are not
+    finite (or whose end state is not finite) diverges at its first output.
     """
     d = x0.shape[1]
     m = d - 5
-    nc = Baw.size
     nt = t.size
     nint = nt - 1
     ncol = Gend.shape[2]
     mi = idx.size
+    linear = smc is None
     # This patient's coefficients, transposed for _matvec.
     ET = np.ascontiguousarray(eX2[i].T)
     PhT = np.ascontiguousarray(p1h[i].T)
     GT = np.ascontiguousarray(Gend[i].T)
-    AlowT = np.ascontiguousarray(Alow[i].T)
+    Ai = Alow[i]
+    AlowT = np.ascontiguousarray(Ai.T)
     GdT = np.empty((stride, ncol, d))
     for s in range(stride):
         GdT[s] = Gd[i, s].T
+    rq = ref_q[i]
+    rv = ref_v[i]
+    ff = tff[i]
+    S = noise[i]
+    Pi = P[i]
+    y = np.empty(mi)
+    yr = np.empty(mi)
+    e = np.empty(mi)
+    Z = np.zeros((5, 10))
+    acc = np.empty(5)
+    # Rows of the dense output the law reads: the displacements and the
+    # measured states (rows :r1; all rows for the SMC) and, for a linear law
+    # with states, their one combination Cc ξ (the row Gxi of the dense weights).
+    r1 = 5
+    for j in range(mi):
+        r1 = max(r1, idx[j] + 1)
+    if not linear or r1 > 10:
+        r1 = 10
+    nc = Cc.size
+    Gxi = np.zeros((stride, ncol))
+    if linear:
+        for s in range(stride):
+            for q in range(nc):
+                cq = Cc[q]
+                for k in range(ncol):
+                    Gxi[s, k] += cq * Gd[i, s, 10 + q, k]
+        phr = np.empty(0)
+    else:
+        # Φ of the references, once per time column.
+        phr = np.empty(rq.shape[1])
+        xr = np.empty(10)
+        for col in range(phr.size):
+            for r in range(5):
+                xr[r] = rq[r, col]
+                xr[5 + r] = rv[r, col]
+            phr[col] = _smc_phi(xr, Pn, Z, acc)
     x = np.empty(d)
     for r in range(d):
         x[r] = x0[i, r]
@@ -197,21 +266,11 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ko, ks, has_
     v = np.empty(ncol)
     xn = np.empty(d)
     xs = np.empty(d)
-    y = np.empty(mi)
-    yr = np.empty(mi)
-    e = np.empty(mi)
-    xid = np.empty(max(nc, 1))
-    Z = np.zeros((5, 10))
-    acc = np.empty(5)
-    Pi = P[i]
-    rq = ref_q[i]
-    rv = ref_v[i]
-    ff = tff[i]
-    S = noise[i]
+    xp = np.empty(r1)
     for r in range(5):
         pos[i, r, 0] = x[r]
-    torque[i, 0] = _law(x, ko[0], rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc, Cc, Dc,
-                        Baw, Pn, smc, lim, y, yr, e, xid, Z, acc)
+    torque[i, 0] = _saturate(_unsaturated(x, 0, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc,
+                                          Pn, smc, phr, y, yr, e, Z, acc), lim)
     for r in range(d):
         final[i, r] = x[r]
     first = -1
@@ -219,27 +278,27 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ko, ks, has_
     step = 0
     while first < 0 and step < nsteps:
         k = 2 * step
-        _remainder(x, ks[k], Pi, AlowT, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc, Cc,
-                   Dc, Baw, Pn, smc, lim, y, yr, e, xid, Z, acc, lin, Nu)
+        _remainder(x, ks[k], Pi, Ai, AlowT, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc, Cc,
+                   Dc, Baw, Pn, smc, phr, lim, y, yr, e, Z, acc, lin, Nu)
         _matvec(ET, x, Eu)
         _matvec(PhT, Nu, s2)
         for r in range(d):
             a[r] = Eu[r] + s2[r]
-        _remainder(a, ks[k + 1], Pi, AlowT, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc,
-                   Cc, Dc, Baw, Pn, smc, lim, y, yr, e, xid, Z, acc, lin, Na)
+        _remainder(a, ks[k + 1], Pi, Ai, AlowT, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc,
+                   Cc, Dc, Baw, Pn, smc, phr, lim, y, yr, e, Z, acc, lin, Na)
         _matvec(PhT, Na, s2)
         for r in range(d):
             b[r] = Eu[r] + s2[r]
-        _remainder(b, ks[k + 1], Pi, AlowT, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc,
-                   Cc, Dc, Baw, Pn, smc, lim, y, yr, e, xid, Z, acc, lin, Nb)
+        _remainder(b, ks[k + 1], Pi, Ai, AlowT, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc,
+                   Cc, Dc, Baw, Pn, smc, phr, lim, y, yr, e, Z, acc, lin, Nb)
         for q in range(m):
             w[q] = 2.0 * Nb[q] - Nu[q]
         _matvec(ET, a, s1)
         _matvec(PhT, w, s2)
         for r in range(d):
             cc[r] = s1[r] + s2[r]
-        _remainder(cc, ks[k + 2], Pi, AlowT, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc,
-                   Cc, Dc, Baw, Pn, smc, lim, y, yr, e, xid, Z, acc, lin, Nc)
+        _remainder(cc, ks[k + 2], Pi, Ai, AlowT, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc,
+                   Cc, Dc, Baw, Pn, smc, phr, lim, y, yr, e, Z, acc, lin, Nc)
         for r in range(d):
             v[r] = x[r]
         for r in range(m):
@@ -251,25 +310,38 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ko, ks, has_
         for r in range(d):
             if not math.isfinite(xn[r]):
                 bad = True
-        # Dense output on the grid, the torque there and the divergence check
-        # (the block of the step: the first output of a bad block is the divergence time).
         mm = min(stride, nint - j)
         for sidx in range(mm):
             jj = j + 1 + sidx
+            full = sidx == stride - 1 or jj == nint or not linear
             if sidx == stride - 1:
                 for r in range(d):
                     xs[r] = xn[r]
+            elif full:
+                _matvec(GdT[sidx], v, xs)                 # all rows (and the final state)
             else:
-                _matvec(GdT[sidx], v, xs)
-            for r in range(d):
+                _matvec(GdT[sidx], v, xp)                 # rows :r1
+                for r in range(r1):
+                    xs[r] = xp[r]
+            for r in range(d if full else r1):
                 if not math.isfinite(xs[r]):
                     bad = True
             for r in range(5):
                 if abs(xs[r]) > bounds[r]:
                     bad = True
                 pos[i, r, jj] = xs[r]
-            torque[i, jj] = _law(xs, ko[jj], rq, rv, ff, has_noise, S, nk, nw, idx, Ac,
-                                 Bc, Cc, Dc, Baw, Pn, smc, lim, y, yr, e, xid, Z, acc)
+            if full:
+                tu = _unsaturated(xs, jj, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc, Pn,
+                                  smc, phr, y, yr, e, Z, acc)
+            else:
+                cxi = 0.0
+                for k in range(ncol):
+                    cxi += Gxi[sidx, k] * v[k]
+                if not math.isfinite(cxi):
+                    bad = True
+                tu = _linear_output(xs, cxi, jj, rq, rv, ff, has_noise, S, nk, nw, idx, Dc,
+                                    nc, y, yr, e)
+            torque[i, jj] = _saturate(tu, lim)
         if bad:
             first = j + 1
         else:
@@ -292,23 +364,23 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ko, ks, has_
 
 
 @_jit
-def _closed_loop_all_serial(P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ko, ks,
+def _closed_loop_all_serial(P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks,
                             has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc, lim,
                             bounds, t, stride, nsteps, pos, torque, final, when, bad):
     n = x0.shape[0]
     for i in range(n):
-        bad[i] = _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ko, ks,
+        bad[i] = _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks,
                           has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc, lim,
                           bounds, t, stride, nsteps, pos, torque, final, when)
 
 
 @_pjit
-def _closed_loop_all_parallel(P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ko, ks,
+def _closed_loop_all_parallel(P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks,
                               has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc, lim,
                               bounds, t, stride, nsteps, pos, torque, final, when, bad):
     n = x0.shape[0]
     for i in numba.prange(n):
-        bad[i] = _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ko, ks,
+        bad[i] = _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks,
                           has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc, lim,
                           bounds, t, stride, nsteps, pos, torque, final, when)
 

@@ -33,6 +33,8 @@ feedback on the measured deviation from the references (saturated).
 from __future__ import annotations
 
 import math
+import multiprocessing
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import control as ct
@@ -750,19 +752,44 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     A[np.arange(5), np.arange(5, 10)] = 1.0          # exact kinematic rows
     # The ETDRK4 propagators of the open-loop integrator (B = [0; I]: the
     # remainder N is zero in the kinematic rows), patients first.
-    coefficients = etdrk4_coefficients(np.moveaxis(A, 2, 0), h, stride=stride, nout=None,
-                                       method="auto")
+    coefficients = _propagators(np.moveaxis(A, 2, 0), h, stride)
     args = (q0, X, A, coefficients, inp, t, stride, nsteps, b)
     if backend == "numba":
         pos, torque, final, bad, when = _steps_numba(c, lim, P, idx, *args)
     else:
         pos, torque, final, bad, when = _steps_numpy(law, F_low, idx, *args)
     status = np.where(bad, "diverged", "ok")
-    return ClosedLoopBatch(timepts=t, positions=pos,
-                           reference=np.ascontiguousarray(inp.ref_q[:, :, inp.ko]),
-                           torque=torque, feedforward_torque=inp.tff[:, inp.ko],
+    return ClosedLoopBatch(timepts=t, positions=pos, reference=inp.ref_q[:, :, :t.size],
+                           torque=torque, feedforward_torque=inp.tff[:, :t.size],
                            final_state=final, status=status, diverged_at=when,
                            method=f"closed-loop ETDRK4, fixed step {h:.3g} s")
+
+
+def _propagators(A, h, stride):
+    """:func:`~armctl.integrators.etdrk4_coefficients` of the closed loop, in two halves.
+
+    The halves (patients ``:n//2`` and ``n//2:``, whatever the process) run on
+    two threads in the main process (numpy's eig, inv and products release
+    the GIL; for the LQG's 21 states this halves ~0.2 s per 1000 patients),
+    one after the other in worker processes, which already share the cores.
+    Each patient's propagators do not depend on the split, except for a
+    patient on the scaling-and-squaring fallback, whose scaling is shared
+    within its half.
+    """
+    n = A.shape[0]
+    if n < 2:
+        return etdrk4_coefficients(A, h, stride=stride, nout=None, method="auto")
+    halves = (A[:n // 2], A[n // 2:])
+
+    def run(Ah):
+        return etdrk4_coefficients(Ah, h, stride=stride, nout=None, method="auto")
+
+    if multiprocessing.parent_process() is None:
+        with ThreadPoolExecutor(2) as pool:
+            parts = list(pool.map(run, halves))
+    else:
+        parts = [run(Ah) for Ah in halves]
+    return tuple(np.concatenate([a, b]) for a, b in zip(*parts, strict=True))
 
 
 def _steps_numpy(law, F_low, idx, q0, X, A, coefficients, inp, t, stride, nsteps, b):
@@ -845,8 +872,8 @@ def _steps_numba(c, lim, P, idx, q0, X, A, coefficients, inp, t, stride, nsteps,
         return np.ascontiguousarray(M, dtype=f64)
 
     fn(kernels.pack_parameters(P, n), c2(X.T), eX2, p1h, Gend, Gd,
-       c2(np.moveaxis(A[5:], 2, 0)), inp.ref_q, inp.ref_v, inp.tff, inp.ko.astype(np.int64),
-       inp.ks, inp.noise is not None, noise, inp.nk, inp.nw, idx.astype(np.int64), c2(c.Ac),
+       c2(np.moveaxis(A[5:], 2, 0)), inp.ref_q, inp.ref_v, inp.tff, inp.ks,
+       inp.noise is not None, noise, inp.nk, inp.nw, idx.astype(np.int64), c2(c.Ac),
        c2(c.Bc), c2(c.Cc[0]), c2(c.Dc[0]), c2(c.Baw), Pn, smc, float(lim), b, t, stride,
        nsteps, pos, torque, final, when, bad)
     return pos, torque, final, bad, when

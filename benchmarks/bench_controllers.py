@@ -6,17 +6,20 @@ Reports, in ONE run on this machine:
     ``"numpy"``, 1000 patients, ``histories=False``, in-process (``workers=1``);
 (b) the same run with each controller in the loop (``controller="lqr"``, ``"lqi"``,
     ``"lqg"``, ``"pid"``, ``"smc"``: batched closed-loop ETDRK4,
-    :func:`armctl.simulate_closed_loop_batch`), and its ratio to each open-loop time
-    (issue 12: at most 3x; issue 11: within 2x);
-(c) the max displacement error of the batched closed loop (LQI) on ``--tight``
-    patients against ``control.input_output_response`` of :func:`armctl.closed_loop`
-    with LSODA at rtol = 1e-10 (that system is itself checked against a DOP853 solve of
-    the law written out in ``tests/test_closedloop.py``).
+    :func:`armctl.simulate_closed_loop_batch`), with each backend, and its ratio to the
+    open-loop time of the same backend (issue 12: at most 3x; issue 11: within 2x);
+(c) the max displacement error of the batched closed loop (LQI, both backends) on
+    ``--tight`` patients against ``control.input_output_response`` of
+    :func:`armctl.closed_loop` with LSODA at rtol = 1e-10 (that system is itself checked
+    against a DOP853 solve of the law written out in ``tests/test_closedloop.py``);
+(d) the load average before and after (the machine has other work; the two cores are
+    shared).
 
-Timings are the median of ``--repeat`` runs, open and closed loops interleaved so that
-the machine's load affects them alike. Run: ``python benchmarks/bench_controllers.py``
-(writes ``benchmarks/results/bench_controllers.{json,md}``); ``--smoke`` runs on a few
-patients (no meaningful timings).
+Timings are the median of ``--repeat`` runs after a warm-up (the compiled kernels load
+from numba's cache), open and closed loops interleaved so that the machine's load
+affects them alike. Run: ``python benchmarks/bench_controllers.py`` (writes
+``benchmarks/results/bench_controllers.{json,md}``); ``--smoke`` runs on a few patients
+(no meaningful timings).
 """
 
 from __future__ import annotations
@@ -60,28 +63,33 @@ def main(argv=None) -> int:
         args.patients, args.repeat, args.tight = 8, 1, 1
     p = ArmParameters.thesis()
     n = args.patients
+    load_before = os.getloadavg()
     ctrls = {name: make_controller(p, name) for name in CONTROLLERS}
-    runs = {"open loop (numba)": lambda: monte_carlo(p, n=n, quiet=True, workers=1,
-                                                      histories=False, backend="numba"),
-            "open loop (numpy)": lambda: monte_carlo(p, n=n, quiet=True, workers=1,
-                                                      histories=False, backend="numpy")}
-    for name, c in ctrls.items():
-        runs[name] = (lambda c=c: monte_carlo(p, n=n, quiet=True, workers=1, histories=False,
-                                              controller=c))
-    monte_carlo(p, n=2, quiet=True, workers=1, backend="numba")   # warm-up (numba cache)
+    backends = ("numba", "numpy")
+    runs = {}
+    for b in backends:
+        runs[("open loop", b)] = (lambda b=b: monte_carlo(p, n=n, quiet=True, workers=1,
+                                                          histories=False, backend=b))
+        for name, c in ctrls.items():
+            runs[(name, b)] = (lambda c=c, b=b: monte_carlo(p, n=n, quiet=True, workers=1,
+                                                            histories=False, controller=c,
+                                                            backend=b))
+    for k in runs:                   # warm-up: numba's cache, first-call costs
+        monte_carlo(p, n=2, quiet=True, workers=1, backend=k[1],
+                    controller=None if k[0] == "open loop" else ctrls[k[0]])
     times = {k: [] for k in runs}
     for _ in range(args.repeat):
         for k, fn in runs.items():
             times[k] += _time(fn, 1)
     med = {k: float(np.median(v)) for k, v in times.items()}
 
-    # Accuracy: batched LQI against a tight solve of closed_loop.
+    # Accuracy: batched LQI (both backends) against a tight solve of closed_loop.
     s = sample_patients(p, n=max(args.tight, 1), seed=0)
     t = np.linspace(0.0, 1.0, 1001)
     q0 = batch_equilibrium(s.params, z0=s.z0)
     c = ctrls["lqi"]
-    batch = simulate_closed_loop_batch(p, c, s.params, q0, t)
-    errs = []
+    batch = {b: simulate_closed_loop_batch(p, c, s.params, q0, t, backend=b) for b in backends}
+    errs = {b: [] for b in backends}
     for i in range(args.tight):
         sys = closed_loop(p, c, patient=s.patients[i], z0=float(s.z0[i]))
         with warnings.catch_warnings():
@@ -89,26 +97,45 @@ def main(argv=None) -> int:
             r = ct.input_output_response(sys, t, np.zeros((sys.ninputs, t.size)),
                                          sys.initial_state, solve_ivp_method="LSODA",
                                          solve_ivp_kwargs={"rtol": 1e-10, "atol": 1e-12})
-        errs.append(float(np.max(np.abs(np.asarray(r.outputs)[:5] - batch.positions[i]))))
+        for b in backends:
+            errs[b].append(float(np.max(np.abs(np.asarray(r.outputs)[:5]
+                                               - batch[b].positions[i]))))
+    agree = float(np.max(np.abs(batch["numba"].positions - batch["numpy"].positions)))
+    load_after = os.getloadavg()
 
+    def key(k):
+        return f"{k[0]} ({k[1]})"
+
+    ratio = {b: {k: med[(k, b)] / med[("open loop", b)] for k in ctrls} for b in backends}
     result = {
         "patients": n, "repeat": args.repeat, "machine": platform.machine(),
-        "cpus": os.cpu_count(), "load_average": os.getloadavg(),
-        "python": platform.python_version(), "median_s": med, "all_s": times,
-        "ratio_to_open_loop_numba": {k: med[k] / med["open loop (numba)"] for k in ctrls},
-        "ratio_to_open_loop_numpy": {k: med[k] / med["open loop (numpy)"] for k in ctrls},
-        "lqi_max_error_vs_rtol_1e-10": max(errs) if errs else None, "tight_patients": args.tight,
+        "cpus": os.cpu_count(), "load_average_before": load_before,
+        "load_average_after": load_after, "python": platform.python_version(),
+        "median_s": {key(k): v for k, v in med.items()},
+        "all_s": {key(k): v for k, v in times.items()},
+        "ratio_closed_to_open_numba": ratio["numba"],
+        "ratio_closed_to_open_numpy": ratio["numpy"],
+        "lqi_max_error_vs_rtol_1e-10": {b: max(errs[b]) if errs[b] else None
+                                         for b in backends},
+        "lqi_numba_vs_numpy_max_difference": agree, "tight_patients": args.tight,
     }
-    lines = [f"# Closed-loop Monte Carlo benchmark ({n} patients, median of {args.repeat}, "
-             f"load {result['load_average'][0]:.1f} on {os.cpu_count()} CPUs)", "",
-             "| run | time [s] | / open loop numba | / open loop numpy |", "|---|---|---|---|"]
-    for k, v in med.items():
-        rn = v / med["open loop (numba)"]
-        rp = v / med["open loop (numpy)"]
-        lines.append(f"| {k} | {v:.3f} | {rn:.2f} | {rp:.2f} |")
+    la, lb = load_before, load_after
+    lines = [f"# Closed-loop Monte Carlo benchmark ({n} patients, median of {args.repeat})",
+             "", f"Load average before {la[0]:.2f} / {la[1]:.2f} / {la[2]:.2f}, after "
+             f"{lb[0]:.2f} / {lb[1]:.2f} / {lb[2]:.2f} (1 / 5 / 15 min) on "
+             f"{os.cpu_count()} CPUs; in-process (workers=1), histories=False.", "",
+             "| run | numba [s] | closed / open (numba) | numpy [s] | closed / open (numpy) |",
+             "|---|---|---|---|---|"]
+    for name in ("open loop",) + tuple(ctrls):
+        rn = "1.00" if name == "open loop" else f"{ratio['numba'][name]:.2f}"
+        rp = "1.00" if name == "open loop" else f"{ratio['numpy'][name]:.2f}"
+        lines.append(f"| {name} | {med[(name, 'numba')]:.3f} | {rn} | "
+                     f"{med[(name, 'numpy')]:.3f} | {rp} |")
+    e = result["lqi_max_error_vs_rtol_1e-10"]
     lines += ["", f"Batched LQI closed loop against LSODA rtol 1e-10 on {args.tight} "
-              f"patients: max displacement error {result['lqi_max_error_vs_rtol_1e-10']:.2e} "
-              "m or rad."]
+              f"patients: max displacement error {e['numba']:.2e} (numba), "
+              f"{e['numpy']:.2e} (numpy) m or rad; the two backends differ by at most "
+              f"{agree:.1e}."]
     text = "\n".join(lines)
     print(text)
     if not args.smoke:

@@ -257,15 +257,19 @@ def small_batch(p):
 
 def _agree(a, b):
     """numba against numpy: states to 1e-12 [m, rad, m/s, rad/s] (bit-identical but for
-    the LQG), the torque to 1e-11 N·m. The numpy law sums ``Cc ξ`` and ``Ac ξ`` by BLAS
-    (another order than the kernel's sequential sums): for the LQG, whose Kalman gains
-    reach 3e7 1/s and whose integral gain is 5e5 N·m/(rad·s), that rounding leaves
-    ~1e-14 in the estimator states and up to ~2.4e-12 N·m in the torque (0.4 N·m)."""
+    the LQG: its numpy law sums ``Ac ξ`` by BLAS, in another order than the kernel's
+    sequential sums, and its Kalman gains reach 3e7 1/s: ~1e-14 in the estimator states).
+
+    The torque between the steps is ``−Dc e − Cc ξ`` with ``Cc ξ`` from one combined row
+    of the dense-output weights in the kernel, from the dense ξ in numpy: the same value
+    to rounding, but the gains are large (the PID's derivative path kd/τ ≈ 1.1e5
+    N·m/rad, the LQG's integral gain 5e5), so that rounding reaches ~2e-11 N·m on a
+    torque of ~0.5 N·m; 1e-10 N·m bounds it."""
     assert a.status.tolist() == b.status.tolist()
     np.testing.assert_array_equal(np.isnan(a.positions), np.isnan(b.positions))
     np.testing.assert_allclose(b.positions, a.positions, rtol=0, atol=1e-12)
     np.testing.assert_allclose(b.final_state, a.final_state, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(b.torque, a.torque, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(b.torque, a.torque, rtol=0, atol=1e-10)
     np.testing.assert_array_equal(b.reference, a.reference)
     np.testing.assert_array_equal(b.feedforward_torque, a.feedforward_torque)
     np.testing.assert_array_equal(b.diverged_at, a.diverged_at)
