@@ -39,7 +39,7 @@ import math
 import numba
 import numpy as np
 
-from ._kernels_numba import _acc_minus_linear
+from ._kernels_numba import _acc_minus_linear, _row5_at
 
 __all__ = ["KERNELS"]
 
@@ -184,14 +184,54 @@ def _linear_output(X, cxi, col, rq, rv, ff, has_noise, S, nk, nw, idx, Dc, nc, y
 
 
 @_jit
+def _references(i, curves, final, delta, nonlinear, Pff, nt, ref_out, ff_out):
+    """Patient i's references ``final · c + delta · s`` and feedforward at every time column.
+
+    ``curves`` (3, 2, 5, ncol): the unit curves of positions, rates and
+    accelerations (:meth:`armctl.ReferenceBatch.unit_curves`); the products
+    and sums of ``armctl.trajectory._unit_combination``, and the nominal
+    row-5 torque of eq. (3.43) (``Pff``) as in
+    :func:`armctl.kernels.reference_torques` (or zero). The first ``nt``
+    columns are also written to ``ref_out[i]`` and ``ff_out[i]``.
+    """
+    ncols = curves.shape[3]
+    rq = np.empty((5, ncols))
+    rv = np.empty((5, ncols))
+    ff = np.empty(ncols)
+    fi = final[i]
+    de = delta[i]
+    for k in range(ncols):
+        for r in range(5):
+            rq[r, k] = fi[r] * curves[0, 0, r, k] + de[r] * curves[0, 1, r, k]
+            rv[r, k] = fi[r] * curves[1, 0, r, k] + de[r] * curves[1, 1, r, k]
+        if nonlinear:
+            a3 = fi[2] * curves[2, 0, 2, k] + de[2] * curves[2, 1, 2, k]
+            a4 = fi[3] * curves[2, 0, 3, k] + de[3] * curves[2, 1, 3, k]
+            a5 = fi[4] * curves[2, 0, 4, k] + de[4] * curves[2, 1, 4, k]
+            th = rq[4, k]
+            phi = th + Pff[18]
+            ff[k] = _row5_at(Pff, rq[2, k], rq[3, k], th, rv[2, k], rv[3, k], rv[4, k], a3,
+                             a4, a5, math.sin(phi), math.cos(phi))
+        else:
+            ff[k] = 0.0
+    for k in range(nt):
+        for r in range(5):
+            ref_out[i, r, k] = rq[r, k]
+        ff_out[i, k] = ff[k]
+    return rq, rv, ff
+
+
+@_jit
 def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_noise, noise, nk,
-             nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc, lim, bounds, t, stride, nsteps, pos,
-             torque, final, when):
+             nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc, lim, bounds, t, stride, nsteps, curves,
+             final_ref, delta_ref, nonlinear, Pff, pos, torque, final, when, ref_out, ff_out):
     """Integrate patient i; write ``pos[i]``, ``torque[i]``, ``final[i]``, ``when[i]``.
 
-    Returns True if the patient diverged. Output j reads the sampled
-    references, feedforward and noise weights at time column j, the stage
-    time ``k·h/2`` at column ``ks[k]``. The steps are those of
+    Returns True if the patient diverged. Output j reads the references,
+    feedforward and noise weights at time column j, the stage time ``k·h/2``
+    at column ``ks[k]``: sampled (``ref_q``, ``ref_v``, ``tff``), or formed
+    here from the unit curves when ``curves`` is not empty (:func:`_references`,
+    also written to ``ref_out``, ``ff_out``). The steps are those of
     :func:`armctl.integrators.etdrk4_step`, the dense output and the check
     those of the numpy steps: a step whose outputs leave the bounds or are not
     finite (or whose end state is not finite) diverges at its first output.
@@ -212,9 +252,13 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
     GdT = np.empty((stride, ncol, d))
     for s in range(stride):
         GdT[s] = Gd[i, s].T
-    rq = ref_q[i]
-    rv = ref_v[i]
-    ff = tff[i]
+    if curves.shape[0] > 0:
+        rq, rv, ff = _references(i, curves, final_ref, delta_ref, nonlinear, Pff, nt, ref_out,
+                                 ff_out)
+    else:
+        rq = ref_q[i]
+        rv = ref_v[i]
+        ff = tff[i]
     S = noise[i]
     Pi = P[i]
     y = np.empty(mi)
@@ -366,23 +410,27 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
 @_jit
 def _closed_loop_all_serial(P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks,
                             has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc, lim,
-                            bounds, t, stride, nsteps, pos, torque, final, when, bad):
+                            bounds, t, stride, nsteps, curves, final_ref, delta_ref, nonlinear,
+                            Pff, pos, torque, final, when, bad, ref_out, ff_out):
     n = x0.shape[0]
     for i in range(n):
         bad[i] = _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks,
                           has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc, lim,
-                          bounds, t, stride, nsteps, pos, torque, final, when)
+                          bounds, t, stride, nsteps, curves, final_ref, delta_ref, nonlinear,
+                          Pff, pos, torque, final, when, ref_out, ff_out)
 
 
 @_pjit
 def _closed_loop_all_parallel(P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks,
                               has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc, lim,
-                              bounds, t, stride, nsteps, pos, torque, final, when, bad):
+                              bounds, t, stride, nsteps, curves, final_ref, delta_ref,
+                              nonlinear, Pff, pos, torque, final, when, bad, ref_out, ff_out):
     n = x0.shape[0]
     for i in numba.prange(n):
         bad[i] = _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks,
                           has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc, lim,
-                          bounds, t, stride, nsteps, pos, torque, final, when)
+                          bounds, t, stride, nsteps, curves, final_ref, delta_ref, nonlinear,
+                          Pff, pos, torque, final, when, ref_out, ff_out)
 
 
 #: ``{(name, parallel): dispatcher}``

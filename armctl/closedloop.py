@@ -22,6 +22,10 @@ feedback on the measured deviation from the references (saturated).
     references, the feedforward and the noise) is integrated explicitly with
     the fixed step ``h = stride·dt`` (4 ms by default). Its accuracy is
     tested against tight-tolerance solves (``tests/test_closedloop.py``).
+    Two backends (``backend="auto"|"numpy"|"numba"``): batched numpy steps,
+    or the compiled kernel of :mod:`armctl._closedloop_numba` (optional
+    extra ``armctl[fast]``) with the law, the references, the feedforward,
+    the dense output and the divergence check inline; the same states.
 :class:`SensorNoise`
     Seeded sensor noise: patient ``i``'s noise comes from its own
     ``SeedSequence(seed, spawn_key=(i, 1))`` stream (the patients' own
@@ -33,8 +37,6 @@ feedback on the measured deviation from the references (saturated).
 from __future__ import annotations
 
 import math
-import multiprocessing
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import control as ct
@@ -573,6 +575,13 @@ class _Inputs:
     noise: np.ndarray | None  # (n, m, n_samples) noise samples of the measured signals
     nk: np.ndarray          # (ncol,) int: noise sample before each column
     nw: np.ndarray          # (ncol,) weight of the next sample
+    # For the compiled kernel, which forms the references (final·c + delta·s) and the
+    # nonlinear feedforward itself: the unit curves (3, 2, 5, ncol) of positions, rates
+    # and accelerations (ReferenceBatch.unit_curves), and final, delta (n, 5). With
+    # curves, ref_q, ref_v and tff hold t = 0 only.
+    curves: np.ndarray | None = None
+    final: np.ndarray | None = None
+    delta: np.ndarray | None = None
 
     def measured(self, idx, cols):
         """References and noise of the states ``idx`` at columns ``cols``, each (m, n, len)."""
@@ -585,15 +594,10 @@ class _Inputs:
         return yr, np.ascontiguousarray(np.transpose(nz, (1, 0, 2)))
 
 
-def _feedforward(p, states, feedforward, backend):
+def _feedforward(p, states, feedforward):
     """Feedforward torque (n, nt) [N·m] along sampled references (eqs. 4.18/4.19, row 5 of 3.43)."""
     if feedforward == "none":
         return np.zeros(states.position.shape[::2])
-    if feedforward == "nonlinear" and backend == "numba":
-        P = p.to_dict()
-        applied, _ = kernels.row5_torques(P, P, states.position, states.velocity,
-                                          states.acceleration, backend="numba")
-        return applied
     return feedforward_torque(p, states, model=feedforward).torque
 
 
@@ -607,8 +611,17 @@ def _sample_inputs(p, q0, t, h, nsteps, stride, feedforward, noise, indices, idx
     else:
         stage_t = 0.5 * h * np.arange(2 * nsteps + 1)
         times, ks = np.concatenate([t, stage_t]), nt + np.arange(stage_t.size)
-    states = closed_loop_references(p, q0, feedforward).sample(times, precision="double")
-    tff = np.ascontiguousarray(_feedforward(p, states, feedforward, backend))
+    refs = closed_loop_references(p, q0, feedforward)
+    curves = None
+    if (backend == "numba" and feedforward != "linear" and refs.linear is not None
+            and bool(np.all(refs.linear))):
+        # The kernel forms the references from the unit curves and the
+        # feedforward along them itself; only t = 0 (the Jacobian's column) here.
+        curves = np.ascontiguousarray(np.stack([refs.unit_curves(times, k) for k in range(3)]))
+        states = refs.sample(times[:1], precision="double")
+    else:
+        states = refs.sample(times, precision="double")
+    tff = np.ascontiguousarray(_feedforward(p, states, feedforward))
     if noise is None:
         S, nk, nw = None, np.zeros(times.size, dtype=np.int64), np.zeros(times.size)
     else:
@@ -620,7 +633,9 @@ def _sample_inputs(p, q0, t, h, nsteps, stride, feedforward, noise, indices, idx
         S = np.ascontiguousarray(noise.samples(indices, ns)[:, idx])
     return _Inputs(ref_q=np.ascontiguousarray(states.position),
                    ref_v=np.ascontiguousarray(states.velocity), tff=tff, ko=ko,
-                   ks=ks.astype(np.int64), noise=S, nk=nk.astype(np.int64), nw=nw)
+                   ks=ks.astype(np.int64), noise=S, nk=nk.astype(np.int64), nw=nw,
+                   curves=curves, final=np.ascontiguousarray(refs.final, dtype=float),
+                   delta=np.ascontiguousarray(refs.initial - refs.final, dtype=float))
 
 
 _renamed_prm = renamed_keyword("prm", "params", 2)
@@ -690,11 +705,13 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     with the propagators and dense output of
     :func:`armctl.integrators.etdrk4_coefficients` between steps. The torque
     of the output samples is the law evaluated on the dense states. The
-    references are sampled once on the output grid
-    (:meth:`armctl.ReferenceBatch.sample`, double precision) and the
-    feedforward torque along them (row 5 of eq. 3.43 by
-    :func:`armctl.kernels.row5_torques`, or :func:`armctl.feedforward_torque`);
-    both backends read the same samples, the Jacobian and the propagators.
+    references on the output (and stage) times are
+    :meth:`armctl.ReferenceBatch.sample` (double precision) and the
+    feedforward torque along them :func:`armctl.feedforward_torque`; the
+    compiled kernel forms the same numbers itself from the unit curves
+    (:meth:`armctl.ReferenceBatch.unit_curves`, the products of
+    :func:`armctl.kernels.reference_torques`) for the nonlinear feedforward
+    or none. Both backends use the same Jacobian and propagators.
     """
     check_params(p, "p")
     c = _check_controller(controller)
@@ -743,53 +760,31 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
 
     X = np.zeros((d, n))
     X[:5] = q0.T
-    # Closed-loop Jacobian at the initial state (central differences).
-    yr0, nz0 = (a[:, :, 0] for a in inp.measured(idx, inp.ks[:1]))
-    tf0 = inp.tff[:, inp.ks[0]]
+    # Closed-loop Jacobian at the initial state (central differences), t = 0: column 0.
+    yr0, nz0 = (a[:, :, 0] for a in inp.measured(idx, np.zeros(1, dtype=np.int64)))
+    tf0 = inp.tff[:, 0]
     A = np.empty((d, d, n))
     A[5:] = numerical_jacobian(lambda XX: F_low(XX, yr0, nz0, tf0), X, h=1e-7)
     A[:5] = 0.0
     A[np.arange(5), np.arange(5, 10)] = 1.0          # exact kinematic rows
     # The ETDRK4 propagators of the open-loop integrator (B = [0; I]: the
     # remainder N is zero in the kinematic rows), patients first.
-    coefficients = _propagators(np.moveaxis(A, 2, 0), h, stride)
+    coefficients = etdrk4_coefficients(np.moveaxis(A, 2, 0), h, stride=stride, nout=None,
+                                       method="auto")
     args = (q0, X, A, coefficients, inp, t, stride, nsteps, b)
+    reference, tff = inp.ref_q[:, :, :t.size], inp.tff[:, :t.size]
     if backend == "numba":
-        pos, torque, final, bad, when = _steps_numba(c, lim, P, idx, *args)
+        pos, torque, final, bad, when, sampled = _steps_numba(c, lim, P, idx, feedforward,
+                                                              p, *args)
+        if sampled is not None:
+            reference, tff = sampled
     else:
         pos, torque, final, bad, when = _steps_numpy(law, F_low, idx, *args)
     status = np.where(bad, "diverged", "ok")
-    return ClosedLoopBatch(timepts=t, positions=pos, reference=inp.ref_q[:, :, :t.size],
-                           torque=torque, feedforward_torque=inp.tff[:, :t.size],
+    return ClosedLoopBatch(timepts=t, positions=pos, reference=reference,
+                           torque=torque, feedforward_torque=tff,
                            final_state=final, status=status, diverged_at=when,
                            method=f"closed-loop ETDRK4, fixed step {h:.3g} s")
-
-
-def _propagators(A, h, stride):
-    """:func:`~armctl.integrators.etdrk4_coefficients` of the closed loop, in two halves.
-
-    The halves (patients ``:n//2`` and ``n//2:``, whatever the process) run on
-    two threads in the main process (numpy's eig, inv and products release
-    the GIL; for the LQG's 21 states this halves ~0.2 s per 1000 patients),
-    one after the other in worker processes, which already share the cores.
-    Each patient's propagators do not depend on the split, except for a
-    patient on the scaling-and-squaring fallback, whose scaling is shared
-    within its half.
-    """
-    n = A.shape[0]
-    if n < 2:
-        return etdrk4_coefficients(A, h, stride=stride, nout=None, method="auto")
-    halves = (A[:n // 2], A[n // 2:])
-
-    def run(Ah):
-        return etdrk4_coefficients(Ah, h, stride=stride, nout=None, method="auto")
-
-    if multiprocessing.parent_process() is None:
-        with ThreadPoolExecutor(2) as pool:
-            parts = list(pool.map(run, halves))
-    else:
-        parts = [run(Ah) for Ah in halves]
-    return tuple(np.concatenate([a, b]) for a, b in zip(*parts, strict=True))
 
 
 def _steps_numpy(law, F_low, idx, q0, X, A, coefficients, inp, t, stride, nsteps, b):
@@ -850,8 +845,14 @@ def _steps_numpy(law, F_low, idx, q0, X, A, coefficients, inp, t, stride, nsteps
     return pos, torque, final, bad, when
 
 
-def _steps_numba(c, lim, P, idx, q0, X, A, coefficients, inp, t, stride, nsteps, b):
-    """The same steps in the compiled kernel of :mod:`armctl._closedloop_numba`."""
+def _steps_numba(c, lim, P, idx, feedforward, p, q0, X, A, coefficients, inp, t, stride,
+                 nsteps, b):
+    """The same steps in the compiled kernel of :mod:`armctl._closedloop_numba`.
+
+    Returns the numpy steps' arrays and, when the kernel formed the references
+    and the feedforward itself (``inp.curves``), ``(reference, feedforward)``
+    on the output grid, else None.
+    """
     fn = kernels.compiled_kernel("closed_loop", module="_closedloop_numba")
     n, d = X.shape[1], X.shape[0]
     eX2, p1h, Gend, Gd = coefficients
@@ -871,9 +872,18 @@ def _steps_numba(c, lim, P, idx, q0, X, A, coefficients, inp, t, stride, nsteps,
     def c2(M):
         return np.ascontiguousarray(M, dtype=f64)
 
+    if inp.curves is not None:
+        curves, fin, delta = inp.curves, inp.final, inp.delta
+        ref_out, ff_out = np.empty((n, 5, t.size)), np.empty((n, t.size))
+        sampled = ref_out, ff_out
+    else:
+        curves, fin, delta = np.zeros((0, 2, 5, 0)), np.zeros((0, 5)), np.zeros((0, 5))
+        ref_out, ff_out, sampled = np.zeros((0, 5, 0)), np.zeros((0, 0)), None
+    Pff = kernels.pack_parameters(p.to_dict(), 1)[0]
     fn(kernels.pack_parameters(P, n), c2(X.T), eX2, p1h, Gend, Gd,
        c2(np.moveaxis(A[5:], 2, 0)), inp.ref_q, inp.ref_v, inp.tff, inp.ks,
        inp.noise is not None, noise, inp.nk, inp.nw, idx.astype(np.int64), c2(c.Ac),
        c2(c.Bc), c2(c.Cc[0]), c2(c.Dc[0]), c2(c.Baw), Pn, smc, float(lim), b, t, stride,
-       nsteps, pos, torque, final, when, bad)
-    return pos, torque, final, bad, when
+       nsteps, curves, fin, delta, feedforward == "nonlinear", Pff, pos, torque, final, when,
+       bad, ref_out, ff_out)
+    return pos, torque, final, bad, when, sampled
