@@ -246,6 +246,9 @@ _KINDS = {
     # full-state noise through the computed-torque law (tanh, row 5 of eq. 3.43)
     "smc": dict(make=sliding_mode_controller,
                 noise=SensorNoise({"theta": 1e-5, "theta_dot": 1e-3}, seed=6)),
+    # the other feedforward designs (the linear one: sampled references in the kernel)
+    "lqi-linear-feedforward": dict(make=lqr_controller, feedforward="linear"),
+    "pid-no-feedforward": dict(make=pid_controller, feedforward="none"),
 }
 
 
