@@ -562,9 +562,11 @@ def _resolve_backend(backend, c: Controller) -> str:
 class _Inputs:
     """References, feedforward and noise of a batch at its output and stage times.
 
-    Sampled once and read by both backends: time column ``ko[j]`` holds
-    output time j, column ``ks[k]`` the stage time ``k·h/2`` (the same
-    columns when every stage time is an output time).
+    Time column ``ko[j]`` holds output time j, column ``ks[k]`` the stage
+    time ``k·h/2`` (the same columns when every stage time is an output
+    time). The numpy steps read the sampled arrays; the compiled kernel the
+    same noise and, with ``curves``, forms the same references and
+    feedforward itself.
     """
 
     ref_q: np.ndarray       # (n, 5, ncol) reference displacements [m, rad]
@@ -602,6 +604,7 @@ def _feedforward(p, states, feedforward):
 
 
 def _sample_inputs(p, q0, t, h, nsteps, stride, feedforward, noise, indices, idx, backend):
+    """The :class:`_Inputs` of a batch starting at ``q0`` (n, 5) on the grid t, step h."""
     nt = t.size
     nint = nt - 1
     ko = np.arange(nt)
@@ -682,7 +685,9 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
         inline, patients in parallel threads). "auto" is numba when it is
         importable and the controller's law has a compiled twin (the linear
         record and :class:`~armctl.controllers.SlidingModeController`). The
-        two agree to 1e-12 (``tests/test_closedloop.py``).
+        two give the same states (to the last bit; the LQG to ~1e-14) and
+        the same torque to rounding (~2e-11 N·m with the PID's and LQG's
+        large gains; ``tests/test_closedloop.py``).
 
     Returns
     -------
