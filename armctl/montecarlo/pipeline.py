@@ -32,7 +32,7 @@ from ..patients import sample_patients, unstack_parameters
 from ..trajectory import reference_batch
 from .statistics import CHANNELS
 
-__all__ = ["STATUSES", "OPEN_LOOP_STRIDE", "CLOSED_LOOP_STRIDE", "patient_equilibria",
+__all__ = ["STATUSES", "DEFAULT_STRIDE", "default_stride", "patient_equilibria",
            "nominal_target", "simulate_patients", "run_chunk"]
 
 #: Patient status values: simulated to the end; left the physical bounds (or
@@ -41,14 +41,27 @@ __all__ = ["STATUSES", "OPEN_LOOP_STRIDE", "CLOSED_LOOP_STRIDE", "patient_equili
 STATUSES: tuple[str, ...] = ("ok", "diverged", "no-equilibrium")
 _STATUS_DTYPE = "U14"
 
-#: Default output intervals per ETDRK4 step of the open loop: h = 8 ms at the
-#: default dt = 1 ms, ~1e-7 m or rad from rtol = 1e-10 solves (docs/performance.md;
-#: the half step, a stage time, is still an output time).
-OPEN_LOOP_STRIDE: int = 8
-#: The same with a controller: h = 4 ms, the sample time of the default sensor
-#: noise (:data:`armctl.controllers.DEFAULT_SENSOR_NOISE`), which must be a
-#: multiple of the step.
-CLOSED_LOOP_STRIDE: int = 4
+#: Default output intervals per ETDRK4 step of the Monte Carlo: h = 8 ms at the
+#: default dt = 1 ms, ~1e-7 m or rad from rtol = 1e-10 solves, open and closed loop
+#: (docs/performance.md; the half step, a stage time, is still an output time).
+DEFAULT_STRIDE: int = 8
+
+
+def default_stride(dt: float, noise=None) -> int:
+    """The Monte Carlo's output intervals per step: :data:`DEFAULT_STRIDE`, or fewer for noise.
+
+    Sensor noise (:class:`armctl.SensorNoise`) is linear between its samples,
+    so its sample time must be a whole number of steps: the largest stride
+    ≤ :data:`DEFAULT_STRIDE` whose step ``stride·dt`` divides it (4 for the
+    default noise, sampled every 4 ms, at dt = 1 ms).
+    """
+    if noise is None:
+        return DEFAULT_STRIDE
+    for s in range(DEFAULT_STRIDE, 1, -1):
+        ratio = noise.sample_time / (s * dt)
+        if round(ratio) >= 1 and abs(ratio - round(ratio)) <= 1e-9:
+            return s
+    return 1
 
 
 def _take(params, idx):
@@ -157,7 +170,7 @@ def _sampled_torque(samples, timepts, off_grid):
 
 
 def simulate_patients(params, initial, timepts, torque, *, model="nonlinear", off_grid=None,
-                      bounds=DIVERGENCE_LIMITS, stride=OPEN_LOOP_STRIDE, backend="auto"):
+                      bounds=DIVERGENCE_LIMITS, stride=DEFAULT_STRIDE, backend="auto"):
     """Simulate every patient from rest at ``initial`` under an elbow torque.
 
     The one simulation step of the Monte Carlo (open loop here; a batched
@@ -186,7 +199,7 @@ def simulate_patients(params, initial, timepts, torque, *, model="nonlinear", of
         Physical bounds of the "diverged" status [m, m, m, m, rad].
     stride : int, default 8
         Output intervals per ETDRK4 step (nonlinear model; the default of
-        :func:`armctl.monte_carlo`, :data:`OPEN_LOOP_STRIDE`).
+        :func:`armctl.monte_carlo`, :data:`DEFAULT_STRIDE`).
     backend : {"auto", "numpy", "numba"}, default "auto"
         Of the nonlinear integrator (:func:`armctl.simulate_nonlinear_batch`).
 

@@ -19,7 +19,7 @@ from ..feedforward import TORQUE_LIMIT
 from ..integrators import DIVERGENCE_LIMITS
 from ..params import ArmParameters
 from ..patients import DEFAULT_Z0_RANGE, SCALED_PARAMETERS, sample_patients
-from .pipeline import _STATUS_DTYPE, CLOSED_LOOP_STRIDE, OPEN_LOOP_STRIDE, run_chunk
+from .pipeline import _STATUS_DTYPE, default_stride, run_chunk
 from .result import HistorySample, MonteCarloResult
 from .statistics import CHANNELS
 
@@ -302,11 +302,11 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
         Physical bounds for the "diverged" status [m, m, m, m, rad].
     stride : int, optional
         Output intervals per ETDRK4 step (nonlinear model), h = stride·dt.
-        Default :data:`OPEN_LOOP_STRIDE` (8: h = 8 ms at dt = 1 ms, ~1e-7 m
-        from rtol=1e-10 solves; 4 gives ~6e-9 m at 1.3–1.5× the cost of the
-        integration, docs/performance.md), or :data:`CLOSED_LOOP_STRIDE` with
-        a ``controller`` (4: h = 4 ms, the default sensor-noise sample time,
-        on which the steps must fall).
+        Default :func:`armctl.montecarlo.pipeline.default_stride`: 8 (h = 8 ms
+        at dt = 1 ms, ~1e-7 m from rtol=1e-10 solves; 4 gives ~6e-9 m at
+        1.3–1.5× the cost of the integration, docs/performance.md), fewer
+        when sensor noise needs it (its sample time must be a whole number of
+        steps: 4 for the default noise sampled every 4 ms).
     backend : {"auto", "numpy", "numba"}, default "auto"
         Batched numpy, or the compiled kernels of :mod:`armctl.kernels`
         (optional extra ``armctl[fast]``) for the ETDRK4 steps, the nominal
@@ -377,9 +377,6 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
     workers = _validate.check_int("workers", workers, 1)
     histories = _validate.check_bool("histories", histories)
     history_sample = _validate.check_int("history_sample", history_sample, 0)
-    if stride is None:
-        stride = OPEN_LOOP_STRIDE if controller is None else CLOSED_LOOP_STRIDE
-    stride = _validate.check_int("stride", stride, 1)
     backend = kernels.resolve_backend(backend)
     try:
         bounds = tuple(float(b) for b in bounds)
@@ -393,6 +390,8 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
         controller, noise = check_closed_loop_options(p, controller, noise, model)
     elif noise is not None:
         raise ValueError("noise is sensor noise of a closed loop: pass controller= too")
+    stride = default_stride(dt, noise) if stride is None else _validate.check_int(
+        "stride", stride, 1)
     # Validate the sampling options once, up front (the chunks redo it).
     sample_patients(p, n=0, dispersion=dispersion, seed=seed, z0_range=z0_range,
                     distribution=distribution)
