@@ -67,6 +67,8 @@ from armctl.integrators import (
 from armctl.nonlinear import accelerations, row5_torque
 
 HERE = Path(__file__).resolve().parent
+#: Untimed full-size runs before the end-to-end medians (steady state of a process).
+WARMUP = 3
 
 
 # ---------------------------------------------------------------------------
@@ -121,6 +123,7 @@ def timed(fn, repeat):
     """(median, best, all) wall-clock seconds of ``repeat`` calls, and the last result."""
     times, out = [], None
     for _ in range(repeat):
+        out = None                      # the previous result is freed outside the timing
         t0 = time.perf_counter()
         out = fn()
         times.append(time.perf_counter() - t0)
@@ -239,6 +242,14 @@ def run_benchmark(args) -> dict:
     out["end_to_end"] = {}
     for b in backends:
         monte_carlo(p, n=4, seed=args.seed, quiet=True, workers=1, backend=b)
+        # The first full-size run of the process, timed on its own: it also pays the first
+        # faults of the result arrays (transparent huge pages, ~200 MB) that later runs reuse;
+        # then WARMUP untimed runs, so the medians below are the steady state of a process.
+        stats, _ = timed(lambda b=b: monte_carlo(p, n=n, seed=args.seed, workers=1,
+                                                 quiet=True, backend=b), 1)
+        out["end_to_end"][b + "_first"] = stats
+        timed(lambda b=b: monte_carlo(p, n=n, seed=args.seed, workers=1, quiet=True, backend=b),
+              WARMUP)
         stats, runs[b] = timed(lambda b=b: monte_carlo(p, n=n, seed=args.seed, workers=1,
                                                        quiet=True, backend=b), args.repeat)
         out["end_to_end"][b] = stats
@@ -376,6 +387,11 @@ def markdown(o) -> str:
         L.append(f"| (c) `monte_carlo(backend=\"{b}\")` end to end, 1 process, histories "
                  f"(best {e['best_s']:.3f}) | {e['median_s']:.3f} | "
                  f"**{base / e['median_s']:.0f}** | {acc['armctl_' + b]:.1e} |")
+        if b + "_first" in o["end_to_end"]:
+            e = o["end_to_end"][b + "_first"]
+            L.append(f"| (c) the same, the first {n}-patient run of the process (once; the "
+                     f"medians follow {WARMUP} untimed runs) | "
+                     f"{e['median_s']:.3f} | {base / e['median_s']:.0f} | |")
         e = o["end_to_end"][b + "_no_histories"]
         L.append(f"| (c) the same, `histories=False` | {e['median_s']:.3f} | "
                  f"{base / e['median_s']:.0f} | |")
