@@ -55,7 +55,7 @@ def _time(fn, repeat):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--patients", type=int, default=1000)
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--tight", type=int, default=2)
     ap.add_argument("--smoke", action="store_true")
     args = ap.parse_args(argv)
@@ -77,6 +77,8 @@ def main(argv=None) -> int:
     for k in runs:                   # warm-up: numba's cache, first-call costs
         monte_carlo(p, n=2, quiet=True, workers=1, backend=k[1],
                     controller=None if k[0] == "open loop" else ctrls[k[0]])
+    for fn in runs.values():         # and one full-size run each (first faults of the arrays)
+        fn()
     times = {k: [] for k in runs}
     for _ in range(args.repeat):
         for k, fn in runs.items():
