@@ -8,7 +8,8 @@ and its element-wise loops. Each patient's numbers are computed by the same
 code whatever block it is in, so the results do not depend on the number of
 threads.
 
-Threads are used in the main process only. Worker processes
+Threads are used in the main process only, and only during the call (a pool per
+call: no thread is left running when the process later forks). Worker processes
 (``monte_carlo(workers=...)``, Dask) already share the cores and run their
 blocks one after the other — the rule of
 :func:`armctl.kernels.compiled_kernel` for numba's threads.
@@ -23,25 +24,12 @@ from concurrent.futures import ThreadPoolExecutor
 
 __all__ = ["thread_count", "map_blocks"]
 
-_POOL = None
-_POOL_PID = None
-_LOCK = threading.Lock()
-
 
 def thread_count() -> int:
     """Threads a batch may use here: all cores in the main process, 1 in a worker."""
     if multiprocessing.parent_process() is not None:
         return 1
     return max(1, os.cpu_count() or 1)
-
-
-def _pool(threads):
-    global _POOL, _POOL_PID
-    with _LOCK:
-        if _POOL is None or _POOL_PID != os.getpid():
-            _POOL = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="armctl-block")
-            _POOL_PID = os.getpid()
-        return _POOL
 
 
 def map_blocks(fn, n: int, block: int | None = None) -> list:
@@ -69,4 +57,8 @@ def map_blocks(fn, n: int, block: int | None = None) -> list:
     if threads == 1 or len(slices) <= 1 or threading.current_thread().name.startswith(
             "armctl-block"):
         return [fn(s) for s in slices]
-    return list(_pool(threads).map(fn, slices))
+    # A pool per call (~0.1 ms): no thread outlives the call, so a later fork (the report's
+    # child, worker processes) starts from a process with no extra threads.
+    with ThreadPoolExecutor(max_workers=min(threads, len(slices)),
+                            thread_name_prefix="armctl-block") as pool:
+        return list(pool.map(fn, slices))
