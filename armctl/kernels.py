@@ -299,7 +299,11 @@ def reference_torques(nominal, params, refs, timepts, *, backend: str = "auto"):
         from .trajectory import _unit_combination
 
         def block(b):
-            q, qd, qdd = (_unit_combination(final[b], delta[b], C[k]) for k in range(3))
+            # Row 5 reads the rates and accelerations of z3, y1 and θ only (rows 2–4).
+            q = _unit_combination(final[b], delta[b], C[0])
+            qd, qdd = np.empty((2,) + q.shape)
+            for k, out in ((1, qd), (2, qdd)):
+                out[:, 2:] = _unit_combination(final[b, 2:], delta[b, 2:], C[k][:, 2:])
             position[b] = q
             pb = {k: (v[b] if np.ndim(v) else v) for k, v in params.items()}
             applied[b], needed[b] = row5_torques_numpy(nominal, pb, q, qd, qdd)
@@ -311,12 +315,22 @@ def reference_torques(nominal, params, refs, timepts, *, backend: str = "auto"):
 
 
 def row5_torques_numpy(nominal, params, q, qd, qdd):
-    """Numpy twin of :func:`row5_torques` (two :func:`~armctl.nonlinear.row5_torque` calls)."""
-    from .nonlinear import row5_torque
+    """Numpy twin of :func:`row5_torques` (:func:`~armctl.nonlinear.row5_torque` twice).
+
+    The sin and cos of θ+θ̃ are evaluated once when the patients share the
+    nominal θ̃ (the Monte Carlo keeps it), as the compiled kernel does; only
+    rows 2–4 of ``qd`` and ``qdd`` are read.
+    """
+    from .nonlinear import _row5_torque
     qs, qds, qdds = (np.moveaxis(np.asarray(a, dtype=float), 1, 0) for a in (q, qd, qdd))
     col = {k: (np.asarray(v, dtype=float)[:, None] if np.ndim(v) else v)
            for k, v in params.items()}
-    return row5_torque(qs, qds, qdds, dict(nominal)), row5_torque(qs, qds, qdds, col)
+    nominal = dict(nominal)
+    phi = qs[4] + nominal["theta_nom"]
+    sc = np.sin(phi), np.cos(phi)
+    shared = np.all(np.asarray(col["theta_nom"]) == nominal["theta_nom"])
+    return (_row5_torque(qs, qds, qdds, nominal, sc),
+            _row5_torque(qs, qds, qdds, col, sc if shared else None))
 
 
 def error_statistics(simulated, reference, torque_error, timepts, band, ok=None, *,

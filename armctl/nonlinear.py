@@ -215,10 +215,15 @@ def _forces(q, qd, P, z0, dz0):
     return Q, s, c
 
 
-def _elbow_kinematics(z3, y1, th, v3, w1, om, P):
-    """sin, cos of θ+θ̃; shoulder-spring ends z4, y2 (eqs. 3.14, 3.17) and rates (3.26, 3.29)."""
-    phi = th + P["theta_nom"]
-    s, c = np.sin(phi), np.cos(phi)
+def _elbow_kinematics(z3, y1, th, v3, w1, om, P, sc=None):
+    """sin, cos of θ+θ̃; shoulder-spring ends z4, y2 (eqs. 3.14, 3.17) and rates (3.26, 3.29).
+
+    ``sc``: the sin and cos of θ+θ̃ if the caller already has them.
+    """
+    if sc is None:
+        phi = th + P["theta_nom"]
+        sc = np.sin(phi), np.cos(phi)
+    s, c = sc
     L = P["L"]
     return s, c, z3 + L * c, y1 + L * s, v3 - L * om * s, w1 + L * om * c
 
@@ -324,7 +329,12 @@ def row5_torque(q, qd, qdd, params=None, z0=0.0, dz0=0.0, *, prm=None):
     q = np.asarray(q, dtype=float)
     qd = np.asarray(qd, dtype=float)
     qdd = np.asarray(qdd, dtype=float)
-    s, c, z4, y2, z4d, y2d = _elbow_kinematics(q[2], q[3], q[4], qd[2], qd[3], qd[4], P)
+    return _row5_torque(q, qd, qdd, P)
+
+
+def _row5_torque(q, qd, qdd, P, sc=None):
+    """:func:`row5_torque` on arrays; ``sc``: sin and cos of θ+θ̃ if already known."""
+    s, c, z4, y2, z4d, y2d = _elbow_kinematics(q[2], q[3], q[4], qd[2], qd[3], qd[4], P, sc)
     a = P["m3"] * P["Lg"]
     inertial = a * (c * qdd[3] - s * qdd[2]) + (P["J"] + a * P["Lg"]) * qdd[4]
     return inertial - _row5_force(q[4], qd[4], s, c, z4, y2, z4d, y2d, P)
