@@ -45,7 +45,9 @@ import numpy as np
 from . import kernels
 from ._validate import (
     check_choice,
+    check_int,
     check_params,
+    nonnegative_float,
     positive_float,
     renamed_keyword,
     uniform_grid,
@@ -120,20 +122,9 @@ class SensorNoise:
         for k, v in self.std.items():
             if k not in STATES:
                 raise ValueError(f"noise: unknown signal {k!r}; expected one of {STATES}")
-            try:
-                v = float(v)
-            except (TypeError, ValueError):
-                raise ValueError(f"noise[{k!r}] must be a number, got {v!r}") from None
-            if not (math.isfinite(v) and v >= 0.0):
-                raise ValueError(f"noise[{k!r}] must be a non-negative standard deviation, "
-                                 f"got {v!r}")
-        ts = self.sample_time
-        if isinstance(ts, bool) or not isinstance(ts, (int, float)) or \
-                not (math.isfinite(ts) and ts > 0):
-            raise ValueError(f"noise sample_time must be a positive time [s], got {ts!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) \
-                or self.seed < 0:
-            raise ValueError(f"noise seed must be an integer >= 0, got {self.seed!r}")
+            nonnegative_float(f"noise[{k!r}]", v)
+        positive_float("noise sample_time", self.sample_time, "s")
+        check_int("noise seed", self.seed, 0)
 
     def to_dict(self) -> dict:
         """``{"std": ..., "sample_time": ..., "seed": ...}`` (JSON-ready)."""
@@ -403,13 +394,14 @@ def closed_loop(p: ArmParameters, controller: Controller, *, patient=None, z0: f
             memo.update(t=t, value=(xr[0, :, 0], float(tff[0, 0])))
         return memo["value"]
 
-    if c.kind != "lqg":
-        def law(t, xi, u):
-            key = (t, xi.tobytes(), u.tobytes())
-            if memo.get("key") != key:
-                memo.update(key=key, law=_law(t, xi, u))
-            return memo["law"]
+    def law(t, xi, u):
+        # The update and output functions evaluate the law at the same point in turn.
+        key = (t, xi.tobytes(), u.tobytes())
+        if memo.get("key") != key:
+            memo.update(key=key, law=_law(t, xi, u))
+        return memo["law"]
 
+    if c.kind != "lqg":
         def _law(t, xi, u):
             xr, tff = refs_at(t)
             y = u[:m] + u[m:2 * m]
@@ -440,12 +432,6 @@ def closed_loop(p: ArmParameters, controller: Controller, *, patient=None, z0: f
         est = ct.create_estimator_iosystem(lin, QN, RN, P0=P0, name="est",
                                            measurement_labels=e_names, control_labels=["dT"])
         aw = float(c.Baw[-1])
-
-        def law(t, xi, u):
-            key = (t, xi.tobytes(), u.tobytes())
-            if memo.get("key") != key:
-                memo.update(key=key, law=_law(t, xi, u))
-            return memo["law"]
 
         def _law(t, xi, u):
             xr, tff = refs_at(t)

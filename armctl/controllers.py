@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 import control as ct
 import numpy as np
 
-from ._validate import check_choice, check_params, positive_float
+from ._validate import check_choice, check_params, nonnegative_float, positive_float
 from .linear import STATES
 from .nonlinear import accelerations, generalized_forces, nonlinear_equilibrium, numerical_jacobian
 from .params import ArmParameters
@@ -610,18 +610,7 @@ def _check_measured(measured):
 
 def _noise_std(noise, names):
     std = dict(DEFAULT_SENSOR_NOISE, **(noise or {}))
-    out = []
-    for s in names:
-        v = std.get(s, 0.0)
-        try:
-            v = float(v)
-        except (TypeError, ValueError):
-            raise ValueError(f"noise[{s!r}] must be a standard deviation, got {v!r}") from None
-        if not (math.isfinite(v) and v >= 0.0):
-            raise ValueError(f"noise[{s!r}] must be a non-negative finite standard deviation, "
-                             f"got {v!r}")
-        out.append(v)
-    return np.array(out)
+    return np.array([nonnegative_float(f"noise[{s!r}]", std.get(s, 0.0)) for s in names])
 
 
 def pid_controller(p: ArmParameters, kp=None, ki=None, kd=None, *, crossover_hz: float = 10.0,
