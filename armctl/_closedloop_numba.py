@@ -39,7 +39,7 @@ import math
 import numba
 import numpy as np
 
-from ._kernels_numba import _acc_minus_linear, _row5_at
+from ._kernels_numba import _acc_minus_linear, _row5_one, _unit_value
 
 __all__ = ["KERNELS"]
 
@@ -202,16 +202,13 @@ def _references(i, curves, final, delta, nonlinear, Pff, nt, ref_out, ff_out):
     de = delta[i]
     for k in range(ncols):
         for r in range(5):
-            rq[r, k] = fi[r] * curves[0, 0, r, k] + de[r] * curves[0, 1, r, k]
-            rv[r, k] = fi[r] * curves[1, 0, r, k] + de[r] * curves[1, 1, r, k]
+            rq[r, k] = _unit_value(fi, de, curves, 0, r, k)
+            rv[r, k] = _unit_value(fi, de, curves, 1, r, k)
         if nonlinear:
-            a3 = fi[2] * curves[2, 0, 2, k] + de[2] * curves[2, 1, 2, k]
-            a4 = fi[3] * curves[2, 0, 3, k] + de[3] * curves[2, 1, 3, k]
-            a5 = fi[4] * curves[2, 0, 4, k] + de[4] * curves[2, 1, 4, k]
-            th = rq[4, k]
-            phi = th + Pff[18]
-            ff[k] = _row5_at(Pff, rq[2, k], rq[3, k], th, rv[2, k], rv[3, k], rv[4, k], a3,
-                             a4, a5, math.sin(phi), math.cos(phi))
+            ff[k] = _row5_one(Pff, rq[2, k], rq[3, k], rq[4, k], rv[2, k], rv[3, k], rv[4, k],
+                              _unit_value(fi, de, curves, 2, 2, k),
+                              _unit_value(fi, de, curves, 2, 3, k),
+                              _unit_value(fi, de, curves, 2, 4, k))
         else:
             ff[k] = 0.0
     for k in range(nt):

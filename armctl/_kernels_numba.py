@@ -15,6 +15,8 @@ __all__ = ["KERNELS"]
 
 _jit = numba.njit(cache=True, error_model="numpy", nogil=True)
 _pjit = numba.njit(cache=True, error_model="numpy", nogil=True, parallel=True)
+# Small expressions called per sample: inlined at the numba level (no call).
+_ijit = numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
 
 @_jit
 def _acc_minus_linear(x, P, z0, T, Alow, out):
@@ -243,6 +245,24 @@ def _row5_pair(Pn, P, q, qd, qdd, applied, needed):
         applied[k], needed[k] = _row5_two(Pn, P, z3, y1, th, v3, w1, om, a3, a4, a5)
 
 
+@_ijit
+def _unit_value(final, delta, C, order, r, k):
+    """``final[r] · C[order, 0, r, k] + delta[r] · C[order, 1, r, k]``: one reference value.
+
+    The products and sum of ``armctl.trajectory._unit_combination`` for one
+    element (``C`` as in :func:`_reference_torques_patient`); the one copy of
+    that expression in compiled code (open and closed loop).
+    """
+    return final[r] * C[order, 0, r, k] + delta[r] * C[order, 1, r, k]
+
+
+@_jit
+def _row5_one(R, z3, y1, th, v3, w1, om, a3, a4, a5):
+    """Row-5 torque of eq. (3.43) [N·m] with the parameters R, its own sin and cos."""
+    phi = th + R[18]
+    return _row5_at(R, z3, y1, th, v3, w1, om, a3, a4, a5, math.sin(phi), math.cos(phi))
+
+
 @_jit
 def _reference_torques_patient(Pn, P, final, delta, C, position, applied, needed):
     """References ``final · c + delta · s`` (one arm) and its two row-5 torques.
@@ -254,13 +274,13 @@ def _reference_torques_patient(Pn, P, final, delta, C, position, applied, needed
     nt = C.shape[3]
     for k in range(nt):
         for d in range(5):
-            position[d, k] = final[d] * C[0, 0, d, k] + delta[d] * C[0, 1, d, k]
-        v3 = final[2] * C[1, 0, 2, k] + delta[2] * C[1, 1, 2, k]
-        w1 = final[3] * C[1, 0, 3, k] + delta[3] * C[1, 1, 3, k]
-        om = final[4] * C[1, 0, 4, k] + delta[4] * C[1, 1, 4, k]
-        a3 = final[2] * C[2, 0, 2, k] + delta[2] * C[2, 1, 2, k]
-        a4 = final[3] * C[2, 0, 3, k] + delta[3] * C[2, 1, 3, k]
-        a5 = final[4] * C[2, 0, 4, k] + delta[4] * C[2, 1, 4, k]
+            position[d, k] = _unit_value(final, delta, C, 0, d, k)
+        v3 = _unit_value(final, delta, C, 1, 2, k)
+        w1 = _unit_value(final, delta, C, 1, 3, k)
+        om = _unit_value(final, delta, C, 1, 4, k)
+        a3 = _unit_value(final, delta, C, 2, 2, k)
+        a4 = _unit_value(final, delta, C, 2, 3, k)
+        a5 = _unit_value(final, delta, C, 2, 4, k)
         z3, y1, th = position[2, k], position[3, k], position[4, k]
         applied[k], needed[k] = _row5_two(Pn, P, z3, y1, th, v3, w1, om, a3, a4, a5)
 
