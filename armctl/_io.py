@@ -79,7 +79,7 @@ def sigterm_as_interrupt():
 
 
 @contextlib.contextmanager
-def _signals_deferred():
+def signals_deferred():
     """Block SIGINT/SIGTERM for a short cleanup; a pending one is delivered after."""
     if threading.current_thread() is not threading.main_thread():
         yield
@@ -90,6 +90,21 @@ def _signals_deferred():
         yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def forked_child_signals() -> None:
+    """In a forked child: ignore SIGINT, default SIGTERM, then unblock both.
+
+    The parent forks inside :func:`signals_deferred`, so a Ctrl-C that reaches
+    the process group during the fork stays pending in the parent (and is
+    handled there) instead of raising KeyboardInterrupt in the child before it
+    could ignore it — in ``threading``'s after-fork hook, say, which prints
+    "Exception ignored in: ..." (a signal pending in the child is discarded
+    when its action becomes SIG_IGN).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
 
 
 def current_umask() -> int:
@@ -314,14 +329,14 @@ def atomic_open(path, mode: str = "wb", **kwargs):
                 yield fh
             os.replace(tmp, path)
         except OSError as exc:
-            with _signals_deferred(), contextlib.suppress(FileNotFoundError):
+            with signals_deferred(), contextlib.suppress(FileNotFoundError):
                 os.unlink(tmp)
             new = _rewrite_error(exc, tmp, path)
             if new is exc:
                 raise
             raise new from None
         except BaseException:
-            with _signals_deferred(), contextlib.suppress(FileNotFoundError):
+            with signals_deferred(), contextlib.suppress(FileNotFoundError):
                 os.unlink(tmp)
             raise
 
@@ -407,7 +422,7 @@ def atomic_dir(path, what: str = "out"):
             yield tmp
             _swap_in(tmp, path)
         except BaseException:
-            with _signals_deferred():
+            with signals_deferred():
                 shutil.rmtree(tmp, ignore_errors=True)
             raise
 

@@ -225,3 +225,29 @@ def test_a_closed_pipe_stops_quietly(tmp_path):
     os.close(r)                            # the reader leaves before armctl writes
     _, err = proc.communicate(timeout=60)
     assert err == b"" and proc.returncode == cli.EXIT_ERROR
+
+
+def test_a_ctrl_c_during_a_fork_is_the_parents_and_not_the_childs():
+    # The report and the Monte Carlo pool fork inside signals_deferred(); the child
+    # ignores SIGINT before unblocking it, so a Ctrl-C that reaches it in between
+    # (the old intermittent "Exception ignored in: ..." of the report test) is dropped,
+    # and the parent's own copy raises KeyboardInterrupt once the fork is done.
+    from armctl._io import forked_child_signals, signals_deferred
+
+    status = None
+    with pytest.raises(KeyboardInterrupt):
+        with signals_deferred():
+            pid = os.fork()
+            if pid == 0:  # pragma: no cover - the child
+                try:
+                    os.kill(os.getpid(), signal.SIGINT)
+                    forked_child_signals()
+                    time.sleep(0.05)
+                    os._exit(0)
+                except BaseException:
+                    os._exit(3)
+            os.kill(os.getpid(), signal.SIGINT)
+            status = os.waitpid(pid, 0)[1]
+    assert os.waitstatus_to_exitcode(status) == 0
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.pthread_sigmask(signal.SIG_BLOCK, []) == set()

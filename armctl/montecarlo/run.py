@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import multiprocessing
 import os
-import signal
 import sys
 import threading
 import time
@@ -14,6 +13,7 @@ import warnings
 import numpy as np
 
 from .. import _validate, kernels, thesis
+from .._io import forked_child_signals, signals_deferred
 from .._progress import progress
 from ..feedforward import TORQUE_LIMIT
 from ..integrators import DIVERGENCE_LIMITS
@@ -88,8 +88,7 @@ def _worker_init(parent_pid):
     global _parent_pid
     _parent_pid = parent_pid
     sys.stderr = _QuietOnBrokenPipe(sys.stderr)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    forked_child_signals()
     threading.Thread(target=_watch_parent, daemon=True, name="armctl-parent-watch").start()
 
 
@@ -152,9 +151,10 @@ def _execute(specs, workers, client, quiet, sink):
                 sink(i, run_chunk(spec))
                 bar.update(1)
         else:
-            pool = multiprocessing.get_context().Pool(
-                processes=min(workers, len(specs)), initializer=_worker_init,
-                initargs=(os.getpid(),))
+            with signals_deferred():  # a Ctrl-C during the forks is the parent's
+                pool = multiprocessing.get_context().Pool(
+                    processes=min(workers, len(specs)), initializer=_worker_init,
+                    initargs=(os.getpid(),))
             try:
                 for i, chunk in pool.imap_unordered(_indexed, enumerate(specs)):
                     sink(i, chunk)

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__, thesis
-from .._io import atomic_dir, check_output_path, jsonable
+from .._io import atomic_dir, check_output_path, forked_child_signals, jsonable, signals_deferred
 from .._validate import check_params
 from ..model import DOF_UNITS
 from ..params import PARAMETER_UNITS, ArmParameters
@@ -274,10 +274,9 @@ def _die_with_parent(parent: int) -> None:
 
 def _child_main(conn, names, p, ctx, dpi, parent):
     """Body of the background process: compute ``names``, send each outcome."""
-    _die_with_parent(parent)
     # Ctrl-C reaches the whole process group: the parent handles it and stops us.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    forked_child_signals()
+    _die_with_parent(parent)
     import matplotlib
 
     matplotlib.use("Agg")
@@ -319,7 +318,8 @@ class _Background:
             self.conn, child = ctx_mp.Pipe(duplex=False)
             self.proc = ctx_mp.Process(target=_child_main, name="armctl-report",
                                        args=(child, self.names, p, ctx, dpi, os.getpid()))
-            self.proc.start()
+            with signals_deferred():  # a Ctrl-C now is the parent's, after the fork
+                self.proc.start()
             child.close()
         except (OSError, ValueError) as exc:
             say(f"      no background process ({exc}); running everything here")
