@@ -39,7 +39,7 @@ import math
 import numba
 import numpy as np
 
-from ._kernels_numba import _acc_minus_linear, _row5_one, _unit_value
+from ._kernels_numba import _acc_minus_linear, _row5_one, _row5_two, _unit_value
 
 __all__ = ["KERNELS"]
 
@@ -184,7 +184,7 @@ def _linear_output(X, cxi, col, rq, rv, ff, has_noise, S, nk, nw, idx, Dc, nc, y
 
 
 @_jit
-def _references(i, curves, final, delta, nonlinear, Pff, nt, ref_out, ff_out):
+def _references(i, curves, final, delta, nonlinear, Pff, Pi, nt, ref_out, ff_out, need_out):
     """Patient i's references ``final · c + delta · s`` and feedforward at every time column.
 
     ``curves`` (3, 2, 5, ncol): the unit curves of positions, rates and
@@ -192,7 +192,9 @@ def _references(i, curves, final, delta, nonlinear, Pff, nt, ref_out, ff_out):
     and sums of ``armctl.trajectory._unit_combination``, and the nominal
     row-5 torque of eq. (3.43) (``Pff``) as in
     :func:`armctl.kernels.reference_torques` (or zero). The first ``nt``
-    columns are also written to ``ref_out[i]`` and ``ff_out[i]``.
+    columns are also written to ``ref_out[i]`` and ``ff_out[i]``, and, when
+    ``need_out`` is not empty, the row-5 torque with the patient's own
+    parameters ``Pi`` to ``need_out[i]`` (the same sin and cos).
     """
     ncols = curves.shape[3]
     rq = np.empty((5, ncols))
@@ -200,17 +202,23 @@ def _references(i, curves, final, delta, nonlinear, Pff, nt, ref_out, ff_out):
     ff = np.empty(ncols)
     fi = final[i]
     de = delta[i]
+    need = need_out.shape[0] > 0
     for k in range(ncols):
         for r in range(5):
             rq[r, k] = _unit_value(fi, de, curves, 0, r, k)
             rv[r, k] = _unit_value(fi, de, curves, 1, r, k)
-        if nonlinear:
-            ff[k] = _row5_one(Pff, rq[2, k], rq[3, k], rq[4, k], rv[2, k], rv[3, k], rv[4, k],
-                              _unit_value(fi, de, curves, 2, 2, k),
-                              _unit_value(fi, de, curves, 2, 3, k),
-                              _unit_value(fi, de, curves, 2, 4, k))
-        else:
-            ff[k] = 0.0
+        ap = 0.0
+        if nonlinear or (need and k < nt):
+            a3 = _unit_value(fi, de, curves, 2, 2, k)
+            a4 = _unit_value(fi, de, curves, 2, 3, k)
+            a5 = _unit_value(fi, de, curves, 2, 4, k)
+            if need and k < nt:
+                ap, need_out[i, k] = _row5_two(Pff, Pi, rq[2, k], rq[3, k], rq[4, k],
+                                               rv[2, k], rv[3, k], rv[4, k], a3, a4, a5)
+            else:
+                ap = _row5_one(Pff, rq[2, k], rq[3, k], rq[4, k], rv[2, k], rv[3, k],
+                               rv[4, k], a3, a4, a5)
+        ff[k] = ap if nonlinear else 0.0
     for k in range(nt):
         for r in range(5):
             ref_out[i, r, k] = rq[r, k]
@@ -221,7 +229,8 @@ def _references(i, curves, final, delta, nonlinear, Pff, nt, ref_out, ff_out):
 @_jit
 def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_noise, noise, nk,
              nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc, lim, bounds, t, stride, nsteps, curves,
-             final_ref, delta_ref, nonlinear, Pff, pos, torque, final, when, ref_out, ff_out):
+             final_ref, delta_ref, nonlinear, Pff, pos, torque, final, when, ref_out, ff_out,
+             need_out):
     """Integrate patient i; write ``pos[i]``, ``torque[i]``, ``final[i]``, ``when[i]``.
 
     Returns True if the patient diverged. Output j reads the references,
@@ -250,8 +259,8 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
     for s in range(stride):
         GdT[s] = Gd[i, s].T
     if curves.shape[0] > 0:
-        rq, rv, ff = _references(i, curves, final_ref, delta_ref, nonlinear, Pff, nt, ref_out,
-                                 ff_out)
+        rq, rv, ff = _references(i, curves, final_ref, delta_ref, nonlinear, Pff, P[i], nt,
+                                 ref_out, ff_out, need_out)
     else:
         rq = ref_q[i]
         rv = ref_v[i]
@@ -408,26 +417,27 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
 def _closed_loop_all_serial(P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks,
                             has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc, lim,
                             bounds, t, stride, nsteps, curves, final_ref, delta_ref, nonlinear,
-                            Pff, pos, torque, final, when, bad, ref_out, ff_out):
+                            Pff, pos, torque, final, when, bad, ref_out, ff_out, need_out):
     n = x0.shape[0]
     for i in range(n):
         bad[i] = _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks,
                           has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc, lim,
                           bounds, t, stride, nsteps, curves, final_ref, delta_ref, nonlinear,
-                          Pff, pos, torque, final, when, ref_out, ff_out)
+                          Pff, pos, torque, final, when, ref_out, ff_out, need_out)
 
 
 @_pjit
 def _closed_loop_all_parallel(P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks,
                               has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc, lim,
                               bounds, t, stride, nsteps, curves, final_ref, delta_ref,
-                              nonlinear, Pff, pos, torque, final, when, bad, ref_out, ff_out):
+                              nonlinear, Pff, pos, torque, final, when, bad, ref_out, ff_out,
+                              need_out):
     n = x0.shape[0]
     for i in numba.prange(n):
         bad[i] = _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks,
                           has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc, lim,
                           bounds, t, stride, nsteps, curves, final_ref, delta_ref, nonlinear,
-                          Pff, pos, torque, final, when, ref_out, ff_out)
+                          Pff, pos, torque, final, when, ref_out, ff_out, need_out)
 
 
 #: ``{(name, parallel): dispatcher}``

@@ -496,6 +496,10 @@ class ClosedLoopBatch:
         First time out of bounds [s] (NaN if ok).
     method : str
         Integrator.
+    needed_torque : numpy.ndarray or None, shape (n, nt)
+        Row 5 of eq. (3.43) along each reference with the patient's own
+        parameters [N·m]: the feedforward that would track it exactly
+        (``patient_torque=True``; None otherwise).
     """
 
     timepts: np.ndarray
@@ -507,6 +511,7 @@ class ClosedLoopBatch:
     status: np.ndarray
     diverged_at: np.ndarray
     method: str
+    needed_torque: np.ndarray | None = None
 
     @property
     def states(self) -> np.ndarray:
@@ -570,6 +575,9 @@ class _Inputs:
     curves: np.ndarray | None = None
     final: np.ndarray | None = None
     delta: np.ndarray | None = None
+    # The patients' own row-5 torque (n, nt) at the output times (patient_torque);
+    # None where the compiled kernel forms it.
+    needed: np.ndarray | None = None
 
     def measured(self, idx, cols):
         """References and noise of the states ``idx`` at columns ``cols``, each (m, n, len)."""
@@ -589,8 +597,14 @@ def _feedforward(p, states, feedforward):
     return feedforward_torque(p, states, model=feedforward).torque
 
 
-def _sample_inputs(p, q0, t, h, nsteps, stride, feedforward, noise, indices, idx, backend):
-    """The :class:`_Inputs` of a batch starting at ``q0`` (n, 5) on the grid t, step h."""
+def _sample_inputs(p, q0, t, h, nsteps, stride, feedforward, noise, indices, idx, backend,
+                   P=None):
+    """The :class:`_Inputs` of a batch starting at ``q0`` (n, 5) on the grid t, step h.
+
+    With the patients' parameters ``P``, also their own row-5 torque along the
+    references at the output times (``_Inputs.needed``; formed in the same pass
+    as the feedforward, by the compiled kernel on that backend).
+    """
     nt = t.size
     nint = nt - 1
     ko = np.arange(nt)
@@ -601,16 +615,43 @@ def _sample_inputs(p, q0, t, h, nsteps, stride, feedforward, noise, indices, idx
         stage_t = 0.5 * h * np.arange(2 * nsteps + 1)
         times, ks = np.concatenate([t, stage_t]), nt + np.arange(stage_t.size)
     refs = closed_loop_references(p, q0, feedforward)
-    curves = None
-    if (backend == "numba" and feedforward != "linear" and refs.linear is not None
-            and bool(np.all(refs.linear))):
+    curves = needed = None
+    final = np.ascontiguousarray(refs.final, dtype=float)
+    delta = np.ascontiguousarray(refs.initial - refs.final, dtype=float)
+    if feedforward != "linear" and refs.linear is not None and bool(np.all(refs.linear)):
+        C = np.ascontiguousarray(np.stack([refs.unit_curves(times, k) for k in range(3)]))
+    else:
+        C = None
+    if C is not None and backend == "numba":
         # The kernel forms the references from the unit curves and the
         # feedforward along them itself; only t = 0 (the Jacobian's column) here.
-        curves = np.ascontiguousarray(np.stack([refs.unit_curves(times, k) for k in range(3)]))
+        curves = C
         states = refs.sample(times[:1], precision="double")
+        ref_q, ref_v = states.position, states.velocity
+        tff = _feedforward(p, states, feedforward)
+    elif C is not None:
+        # The same numbers as sampling and feedforward_torque, in cache-sized blocks.
+        n = final.shape[0]
+        ref_q, ref_v = np.empty((2, n, 5, times.size))
+        tff = np.zeros((n, times.size))
+        if P is not None:
+            needed = np.empty((n, times.size))
+        kernels.reference_blocks(final, delta, C, p.to_dict(), P, ref_q, tff, needed,
+                                 velocity=ref_v)
+        if needed is not None:
+            needed = needed[:, :t.size]
+        if feedforward == "none":
+            tff[:] = 0.0
+        elif not np.all(np.isfinite(tff)):
+            raise ValueError("feedforward torque is not finite; check the references")
     else:
         states = refs.sample(times, precision="double")
-    tff = np.ascontiguousarray(_feedforward(p, states, feedforward))
+        ref_q, ref_v = states.position, states.velocity
+        tff = _feedforward(p, states, feedforward)
+        if P is not None:
+            model = "linear" if feedforward == "linear" else "nonlinear"
+            needed = feedforward_torque(P, states, model=model).torque[:, :t.size]
+    tff = np.ascontiguousarray(tff)
     if noise is None:
         S, nk, nw = None, np.zeros(times.size, dtype=np.int64), np.zeros(times.size)
     else:
@@ -620,11 +661,9 @@ def _sample_inputs(p, q0, t, h, nsteps, stride, feedforward, noise, indices, idx
                              f"of the integrator step {h:g} s (stride·dt)")
         ns, nk, nw = noise.interpolation(times)
         S = np.ascontiguousarray(noise.samples(indices, ns)[:, idx])
-    return _Inputs(ref_q=np.ascontiguousarray(states.position),
-                   ref_v=np.ascontiguousarray(states.velocity), tff=tff, ko=ko,
-                   ks=ks.astype(np.int64), noise=S, nk=nk.astype(np.int64), nw=nw,
-                   curves=curves, final=np.ascontiguousarray(refs.final, dtype=float),
-                   delta=np.ascontiguousarray(refs.initial - refs.final, dtype=float))
+    return _Inputs(ref_q=np.ascontiguousarray(ref_q), ref_v=np.ascontiguousarray(ref_v),
+                   tff=tff, ko=ko, ks=ks.astype(np.int64), noise=S, nk=nk.astype(np.int64),
+                   nw=nw, curves=curves, final=final, delta=delta, needed=needed)
 
 
 _renamed_prm = renamed_keyword("prm", "params", 2)
@@ -635,7 +674,8 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
                                timepts, *, feedforward: str = "nonlinear", noise=None,
                                indices=None, torque_limit: float = TORQUE_LIMIT,
                                stride: int = 4, bounds=DIVERGENCE_LIMITS,
-                               backend: str = "auto") -> ClosedLoopBatch:
+                               backend: str = "auto",
+                               patient_torque: bool = False) -> ClosedLoopBatch:
     """Simulate many patients under the same closed-loop law at once.
 
     Parameters
@@ -674,6 +714,10 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
         two give the same states (to the last bit; the LQG to ~1e-14) and
         the same torque to rounding (~2e-11 N·m with the PID's and LQG's
         large gains; ``tests/test_closedloop.py``).
+    patient_torque : bool, default False
+        Also return ``needed_torque``, each patient's own row-5 torque along
+        its reference (the Monte Carlo's torque error), formed in the same
+        pass as the feedforward.
 
     Returns
     -------
@@ -732,7 +776,7 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     if indices is None:
         indices = np.arange(n)
     inp = _sample_inputs(p, q0, t, h, nsteps, stride, feedforward, noise, indices, idx,
-                         backend)
+                         backend, P if patient_torque else None)
 
     def law(X, yr, nz, tff):
         y = X[idx] + nz
@@ -764,18 +808,21 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
                                        method="auto")
     args = (q0, X, A, coefficients, inp, t, stride, nsteps, b)
     reference, tff = inp.ref_q[:, :, :t.size], inp.tff[:, :t.size]
+    needed = inp.needed
     if backend == "numba":
         pos, torque, final, bad, when, sampled = _steps_numba(c, lim, P, idx, feedforward,
-                                                              p, *args)
+                                                              p, patient_torque, *args)
         if sampled is not None:
-            reference, tff = sampled
+            reference, tff, formed = sampled
+            needed = formed if patient_torque else needed
     else:
         pos, torque, final, bad, when = _steps_numpy(law, F_low, idx, *args)
     status = np.where(bad, "diverged", "ok")
     return ClosedLoopBatch(timepts=t, positions=pos, reference=reference,
                            torque=torque, feedforward_torque=tff,
                            final_state=final, status=status, diverged_at=when,
-                           method=f"closed-loop ETDRK4, fixed step {h:.3g} s")
+                           method=f"closed-loop ETDRK4, fixed step {h:.3g} s",
+                           needed_torque=needed)
 
 
 def _steps_numpy(law, F_low, idx, q0, X, A, coefficients, inp, t, stride, nsteps, b):
@@ -796,11 +843,12 @@ def _steps_numpy(law, F_low, idx, q0, X, A, coefficients, inp, t, stride, nsteps
     pos = np.empty((n, 5, t.size))
     pos[:, :, 0] = q0
     torque = np.empty((n, t.size))
-    yr_o, nz_o = inp.measured(idx, inp.ko)                                        # (m, n, nt)
-    tff_o = inp.tff[:, inp.ko]
 
     def torque_at(Xb, sl):
-        return law(Xb, yr_o[:, :, sl], nz_o[:, :, sl], tff_o[:, sl])[0]
+        # The output columns of this step only: (m, n, len) references and noise.
+        cols = inp.ko[sl]
+        yr, nz = inp.measured(idx, cols)
+        return law(Xb, yr, nz, inp.tff[:, cols])[0]
 
     torque[:, 0] = torque_at(X[:, :, None], slice(0, 1))[:, 0]
     bad = np.zeros(n, dtype=bool)
@@ -836,13 +884,14 @@ def _steps_numpy(law, F_low, idx, q0, X, A, coefficients, inp, t, stride, nsteps
     return pos, torque, final, bad, when
 
 
-def _steps_numba(c, lim, P, idx, feedforward, p, q0, X, A, coefficients, inp, t, stride,
-                 nsteps, b):
+def _steps_numba(c, lim, P, idx, feedforward, p, patient_torque, q0, X, A, coefficients, inp,
+                 t, stride, nsteps, b):
     """The same steps in the compiled kernel of :mod:`armctl._closedloop_numba`.
 
     Returns the numpy steps' arrays and, when the kernel formed the references
-    and the feedforward itself (``inp.curves``), ``(reference, feedforward)``
-    on the output grid, else None.
+    and the feedforward itself (``inp.curves``), ``(reference, feedforward,
+    needed)`` on the output grid (needed: the patients' own torque when
+    ``patient_torque``, else None), else None.
     """
     fn = kernels.compiled_kernel("closed_loop", module="_closedloop_numba")
     n, d = X.shape[1], X.shape[0]
@@ -863,10 +912,13 @@ def _steps_numba(c, lim, P, idx, feedforward, p, q0, X, A, coefficients, inp, t,
     def c2(M):
         return np.ascontiguousarray(M, dtype=f64)
 
+    need_out = np.zeros((0, 0))
     if inp.curves is not None:
         curves, fin, delta = inp.curves, inp.final, inp.delta
         ref_out, ff_out = np.empty((n, 5, t.size)), np.empty((n, t.size))
-        sampled = ref_out, ff_out
+        if patient_torque:
+            need_out = np.empty((n, t.size))
+        sampled = ref_out, ff_out, (need_out if patient_torque else None)
     else:
         curves, fin, delta = np.zeros((0, 2, 5, 0)), np.zeros((0, 5)), np.zeros((0, 5))
         ref_out, ff_out, sampled = np.zeros((0, 5, 0)), np.zeros((0, 0)), None
@@ -876,5 +928,5 @@ def _steps_numba(c, lim, P, idx, feedforward, p, q0, X, A, coefficients, inp, t,
        inp.noise is not None, noise, inp.nk, inp.nw, idx.astype(np.int64), c2(c.Ac),
        c2(c.Bc), c2(c.Cc[0]), c2(c.Dc[0]), c2(c.Baw), Pn, smc, float(lim), b, t, stride,
        nsteps, curves, fin, delta, feedforward == "nonlinear", Pff, pos, torque, final, when,
-       bad, ref_out, ff_out)
+       bad, ref_out, ff_out, need_out)
     return pos, torque, final, bad, when, sampled

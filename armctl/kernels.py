@@ -56,6 +56,7 @@ __all__ = [
     "compiled_kernel",
     "etdrk4_kernel",
     "row5_torques",
+    "reference_blocks",
     "row5_torques_numpy",
     "reference_torques",
     "error_statistics",
@@ -296,22 +297,45 @@ def reference_torques(nominal, params, refs, timepts, *, backend: str = "auto"):
     final = np.ascontiguousarray(refs.final, dtype=float)
     delta = np.ascontiguousarray(refs.initial - refs.final, dtype=float)
     if resolve_backend(backend) == "numpy":
-        from .trajectory import _unit_combination
-
-        def block(b):
-            # Row 5 reads the rates and accelerations of z3, y1 and θ only (rows 2–4).
-            q = _unit_combination(final[b], delta[b], C[0])
-            qd, qdd = np.empty((2,) + q.shape)
-            for k, out in ((1, qd), (2, qdd)):
-                out[:, 2:] = _unit_combination(final[b, 2:], delta[b, 2:], C[k][:, 2:])
-            position[b] = q
-            pb = {k: (v[b] if np.ndim(v) else v) for k, v in params.items()}
-            applied[b], needed[b] = row5_torques_numpy(nominal, pb, q, qd, qdd)
-        map_blocks(block, n, NUMPY_BLOCK)
+        reference_blocks(final, delta, C, nominal, params, position, applied, needed)
         return position, applied, needed
     compiled_kernel("reftorque")(pack_parameters(nominal, 1)[0], pack_parameters(params, n),
                                  final, delta, C, position, applied, needed)
     return position, applied, needed
+
+
+def reference_blocks(final, delta, C, nominal, params, position, applied, needed=None,
+                     velocity=None):
+    """Numpy twin of the compiled reference pass: fill the given arrays, in patient blocks.
+
+    The references ``final · c + delta · s`` from the unit curves ``C``
+    (3, 2, 5, nt) (:meth:`armctl.ReferenceBatch.unit_curves` of orders 0–2) and
+    the row-5 torques along them, :data:`NUMPY_BLOCK` patients at a time on
+    threads (cache-sized temporaries): ``position`` (n, 5, nt) [m, rad],
+    ``applied`` (n, nt) with the ``nominal`` parameters and, when ``needed`` is
+    given, with each patient's ``params`` [N·m]; ``velocity`` (n, 5, nt), when
+    given, gets the reference rates [m/s, rad/s] (:func:`reference_torques`
+    and the closed loop of :mod:`armctl.closedloop`).
+    """
+    from .trajectory import _unit_combination
+
+    def block(b):
+        # Row 5 reads the rates and accelerations of z3, y1 and θ only (rows 2–4).
+        q = _unit_combination(final[b], delta[b], C[0])
+        qd, qdd = np.empty((2,) + q.shape)
+        if velocity is None:
+            qd[:, 2:] = _unit_combination(final[b, 2:], delta[b, 2:], C[1][:, 2:])
+        else:
+            qd = velocity[b] = _unit_combination(final[b], delta[b], C[1])
+        qdd[:, 2:] = _unit_combination(final[b, 2:], delta[b, 2:], C[2][:, 2:])
+        position[b] = q
+        pb = None if needed is None else {k: (v[b] if np.ndim(v) else v)
+                                          for k, v in params.items()}
+        torques = row5_torques_numpy(nominal, pb, q, qd, qdd)
+        applied[b] = torques[0]
+        if needed is not None:
+            needed[b] = torques[1]
+    map_blocks(block, position.shape[0], NUMPY_BLOCK)
 
 
 def row5_torques_numpy(nominal, params, q, qd, qdd):
@@ -319,18 +343,21 @@ def row5_torques_numpy(nominal, params, q, qd, qdd):
 
     The sin and cos of θ+θ̃ are evaluated once when the patients share the
     nominal θ̃ (the Monte Carlo keeps it), as the compiled kernel does; only
-    rows 2–4 of ``qd`` and ``qdd`` are read.
+    rows 2–4 of ``qd`` and ``qdd`` are read. With ``params`` None only the
+    nominal torque is formed (the second is None).
     """
     from .nonlinear import _row5_torque
     qs, qds, qdds = (np.moveaxis(np.asarray(a, dtype=float), 1, 0) for a in (q, qd, qdd))
-    col = {k: (np.asarray(v, dtype=float)[:, None] if np.ndim(v) else v)
-           for k, v in params.items()}
     nominal = dict(nominal)
     phi = qs[4] + nominal["theta_nom"]
     sc = np.sin(phi), np.cos(phi)
+    applied = _row5_torque(qs, qds, qdds, nominal, sc)
+    if params is None:
+        return applied, None
+    col = {k: (np.asarray(v, dtype=float)[:, None] if np.ndim(v) else v)
+           for k, v in params.items()}
     shared = np.all(np.asarray(col["theta_nom"]) == nominal["theta_nom"])
-    return (_row5_torque(qs, qds, qdds, nominal, sc),
-            _row5_torque(qs, qds, qdds, col, sc if shared else None))
+    return applied, _row5_torque(qs, qds, qdds, col, sc if shared else None)
 
 
 def error_statistics(simulated, reference, torque_error, timepts, band, ok=None, *,

@@ -347,3 +347,28 @@ def test_backend_argument(p, small_batch):
     if numba_available():
         with pytest.raises(ValueError, match="backend='numba'"):
             simulate_closed_loop_batch(p, custom, params, q0, t, backend="numba")
+
+
+@pytest.mark.parametrize("feedforward", ["nonlinear", "none"])
+def test_needed_torque_is_each_patients_own_row5_torque(p, small_batch, feedforward):
+    """patient_torque=True: row 5 of eq. (3.43) with each patient's parameters along its
+    reference, against nonlinear.row5_torque per patient on the extended-precision
+    references; both backends (the numba one forms it inside the kernel)."""
+    from armctl.closedloop import closed_loop_references
+    from armctl.nonlinear import row5_torque
+
+    params, q0 = small_batch
+    t = np.linspace(0.0, 0.3, 301)
+    c = lqr_controller(p)
+    q, qd, qdd = closed_loop_references(p, q0, feedforward).states(t)  # extended precision
+    expect = np.array([row5_torque(q[i], qd[i], qdd[i], {k: float(v[i])
+                                                         for k, v in params.items()})
+                       for i in range(len(q0))])
+    assert np.ptp(expect) > 0.5                                   # a real torque [N·m]
+    for bk in _backends():
+        res = simulate_closed_loop_batch(p, c, params, q0, t, feedforward=feedforward,
+                                         backend=bk, patient_torque=True)
+        assert res.needed_torque.shape == (len(q0), t.size)
+        np.testing.assert_allclose(res.needed_torque, expect, rtol=0, atol=1e-9)
+        assert simulate_closed_loop_batch(p, c, params, q0, t[:5],
+                                          backend=bk).needed_torque is None

@@ -275,34 +275,26 @@ def run_chunk(spec: dict) -> dict:
     idx = np.flatnonzero(found)
     if idx.size:
         params = _take(sample.params, idx)
-        refs = reference_batch(q0[idx], nominal_target(p, ff))
         backend = spec.get("backend", "auto")
-        if ff == "nonlinear":
-            # References and the nominal (applied) and patient (needed) row-5 torques
-            # in one pass.
-            reference, applied, needed = _nonlinear_torques(p, params, refs, t, backend)
-        else:
-            states = refs.sample(t, precision="double")
-            applied = feedforward_torque(p, states, model=ff,
-                                         torque_limit=spec["torque_limit"]).torque
-            needed = feedforward_torque(params, states, model=ff,
-                                        torque_limit=spec["torque_limit"]).torque
-            reference = states.position
-            del states                  # the rates and accelerations are no longer needed
-
-        def off_grid(times):
-            return feedforward_torque(p, refs, times, model=ff, precision="double").torque
-
         if spec.get("controller") is not None:
-            # Closed loop: the same references and feedforward plus feedback.
+            # Closed loop: the same references and feedforward plus feedback; it forms
+            # the patients' own (needed) row-5 torques in the same pass.
             from ..closedloop import simulate_closed_loop_batch
             res = simulate_closed_loop_batch(
                 p, spec["controller"], params, q0[idx], t, feedforward=ff,
                 noise=spec.get("noise"), indices=start + idx,
                 torque_limit=spec["torque_limit"], stride=spec["stride"],
-                bounds=spec["bounds"], backend=spec.get("backend", "auto"))
-            applied = res.torque
+                bounds=spec["bounds"], backend=backend, patient_torque=True)
+            reference, applied, needed = res.reference, res.torque, res.needed_torque
         else:
+            refs = reference_batch(q0[idx], nominal_target(p, ff))
+            reference, applied, needed = _reference_torques(p, params, refs, t, ff, spec,
+                                                            backend)
+
+            def off_grid(times):
+                return feedforward_torque(p, refs, times, model=ff,
+                                          precision="double").torque
+
             res = simulate_patients(params, q0[idx], t, applied, model=model,
                                     off_grid=off_grid, bounds=spec["bounds"],
                                     stride=spec["stride"], backend=backend)
@@ -349,14 +341,20 @@ def run_chunk(spec: dict) -> dict:
     return out
 
 
-def _nonlinear_torques(p, params, refs, t, backend):
+def _reference_torques(p, params, refs, t, ff, spec, backend):
     """Reference positions and applied (nominal) and needed (patient) torques [N·m], (n, nt).
 
     The same numbers as ``refs.sample(t, precision="double")`` and two
-    :func:`armctl.feedforward_torque` calls with ``model="nonlinear"`` (the
-    numpy backend is exactly those evaluations; the compiled one computes all
-    three in one pass, :func:`armctl.kernels.reference_torques`).
+    :func:`armctl.feedforward_torque` calls with ``model=ff``; for the
+    nonlinear model all three in one pass (:func:`armctl.kernels.reference_torques`).
     """
+    if ff != "nonlinear":
+        states = refs.sample(t, precision="double")
+        applied = feedforward_torque(p, states, model=ff,
+                                     torque_limit=spec["torque_limit"]).torque
+        needed = feedforward_torque(params, states, model=ff,
+                                    torque_limit=spec["torque_limit"]).torque
+        return states.position, applied, needed
     reference, applied, needed = reference_torques(p.to_dict(), params, refs, t,
                                                    backend=backend)
     if not (np.all(np.isfinite(applied)) and np.all(np.isfinite(needed))):
