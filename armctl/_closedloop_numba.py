@@ -252,12 +252,8 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
     # This patient's coefficients, transposed for _matvec.
     ET = np.ascontiguousarray(eX2[i].T)
     PhT = np.ascontiguousarray(p1h[i].T)
-    GT = np.ascontiguousarray(Gend[i].T)
     Ai = Alow[i]
     AlowT = np.ascontiguousarray(Ai.T)
-    GdT = np.empty((stride, ncol, d))
-    for s in range(stride):
-        GdT[s] = Gd[i, s].T
     if curves.shape[0] > 0:
         rq, rv, ff = _references(i, curves, final_ref, delta_ref, nonlinear, Pff, P[i], nt,
                                  ref_out, ff_out, need_out)
@@ -288,6 +284,30 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
                 cq = Cc[q]
                 for k in range(ncol):
                     Gxi[s, k] += cq * Gd[i, s, 10 + q, k]
+    # The end-of-step weights (d rows) and, for each interior fraction, the rows
+    # the law reads (rr, plus Cc ξ for a linear law with states) as the columns
+    # of one matrix GI: a step's end state and interior outputs in one pass
+    # whose inner loop runs over nall independent sums (SIMD lanes), each in the
+    # order of _matvec. The fraction of an output that ends the grid inside a
+    # step needs every row (its state is the final one): summed from Gd there.
+    rr = r1 if linear else d
+    cx = 1 if linear and nc > 0 else 0
+    wi = rr + cx
+    nin = (stride - 1) * wi
+    nall = nin + d
+    GI = np.empty((ncol, nall))
+    for s in range(stride - 1):
+        for r in range(rr):
+            for k in range(ncol):
+                GI[k, s * wi + r] = Gd[i, s, r, k]
+        if cx:
+            for k in range(ncol):
+                GI[k, s * wi + rr] = Gxi[s, k]
+    for r in range(d):
+        for k in range(ncol):
+            GI[k, nin + r] = Gend[i, r, k]
+    dall = np.empty(nall)
+    if linear:
         phr = np.empty(0)
     else:
         # Φ of the references, once per time column.
@@ -316,7 +336,6 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
     v = np.empty(ncol)
     xn = np.empty(d)
     xs = np.empty(d)
-    xp = np.empty(r1)
     for r in range(5):
         pos[i, r, 0] = x[r]
     torque[i, 0] = _saturate(_unsaturated(x, 0, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc,
@@ -355,7 +374,14 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
             v[d + r] = Nu[r]
             v[d + m + r] = Na[r] + Nb[r]
             v[d + 2 * m + r] = Nc[r]
-        _matvec(GT, v, xn)
+        for kk in range(nall):
+            dall[kk] = 0.0
+        for k in range(ncol):
+            vk = v[k]
+            for kk in range(nall):
+                dall[kk] += GI[k, kk] * vk
+        for r in range(d):
+            xn[r] = dall[nin + r]
         bad = False
         for r in range(d):
             if not math.isfinite(xn[r]):
@@ -367,12 +393,15 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
             if sidx == stride - 1:
                 for r in range(d):
                     xs[r] = xn[r]
-            elif full:
-                _matvec(GdT[sidx], v, xs)                 # all rows (and the final state)
+            elif jj == nint:                              # all rows: the final state
+                for r in range(d):
+                    acc_r = 0.0
+                    for k in range(ncol):
+                        acc_r += Gd[i, sidx, r, k] * v[k]
+                    xs[r] = acc_r
             else:
-                _matvec(GdT[sidx], v, xp)                 # rows :r1
-                for r in range(r1):
-                    xs[r] = xp[r]
+                for r in range(rr):
+                    xs[r] = dall[sidx * wi + r]
             for r in range(d if full else r1):
                 if not math.isfinite(xs[r]):
                     bad = True
@@ -384,9 +413,7 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
                 tu = _unsaturated(xs, jj, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc, Pn,
                                   smc, phr, y, yr, e, Z, acc)
             else:
-                cxi = 0.0
-                for k in range(ncol):
-                    cxi += Gxi[sidx, k] * v[k]
+                cxi = dall[sidx * wi + rr] if cx else 0.0
                 if not math.isfinite(cxi):
                     bad = True
                 tu = _linear_output(xs, cxi, jj, rq, rv, ff, has_noise, S, nk, nw, idx, Dc,

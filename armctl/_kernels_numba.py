@@ -87,7 +87,21 @@ def _patient_etdrk4(i, P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride
     Ai = Alow[i]
     E = eX2[i]
     Ph = p1h[i]
-    G = Gend[i]
+    # The end-of-step weights and the interior dense-output weights of every
+    # fraction as the columns of one matrix: a step's end state and outputs in
+    # one pass whose inner loop runs over 10 + nout·(stride − 1) independent
+    # sums (SIMD lanes), each summed in the order of a row-by-row product.
+    nin = (stride - 1) * nout             # 0 with substeps > 1 (stride is then 1)
+    nall = nin + 10
+    GI = np.empty((25, nall))
+    for sidx in range(stride - 1):
+        for r in range(nout):
+            for q in range(25):
+                GI[q, sidx * nout + r] = Gd[i, sidx, r, q]
+    for r in range(10):
+        for q in range(25):
+            GI[q, nin + r] = Gend[i, r, q]
+    dall = np.empty(nall)
     # Initial sample: the same check as every other.
     first = -1
     finite = True
@@ -139,11 +153,14 @@ def _patient_etdrk4(i, P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride
             v[10 + r] = Nu[r]
             v[15 + r] = Na[r] + Nb[r]
             v[20 + r] = Nc[r]
+        for kk in range(nall):
+            dall[kk] = 0.0
+        for q in range(25):
+            vq = v[q]
+            for kk in range(nall):
+                dall[kk] += GI[q, kk] * vq
         for r in range(10):
-            s1 = 0.0
-            for q in range(25):
-                s1 += G[r, q] * v[q]
-            xn[r] = s1
+            xn[r] = dall[nin + r]
         end_finite = True
         for r in range(10):
             if not math.isfinite(xn[r]):
@@ -169,12 +186,8 @@ def _patient_etdrk4(i, P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride
                     for r in range(nout):
                         out[i, r, jj] = xn[r]
                 else:
-                    Gs = Gd[i, sidx]
                     for r in range(nout):
-                        s1 = 0.0
-                        for q in range(25):
-                            s1 += Gs[r, q] * v[q]
-                        out[i, r, jj] = s1
+                        out[i, r, jj] = dall[sidx * nout + r]
                 bad = sidx == m - 1 and not end_finite
                 for r in range(5):
                     y = out[i, r, jj]
