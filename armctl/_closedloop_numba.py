@@ -27,11 +27,11 @@ them), with
 
 Between the steps only what is stored or read is formed: the displacements,
 the measured states and, for a linear law with states, the one combination
-``Cc ξ`` that the torque reads (its row of the dense-output weights formed once
-per patient: one row instead of the LQG's eleven). The states are those of the
-numpy steps to the last bit where the law's sums are sequential in both (every
-controller but the LQG, whose numpy law sums ``Ac ξ`` by BLAS); the torque
-agrees to rounding.
+``Cc ξ`` that the torque reads (a combined row of the dense-output weights:
+one row instead of the LQG's eleven; ``etdrk4_coefficients(combine=)`` forms
+it, or the kernel from the full rows). The states are those of the numpy
+steps to rounding (~1e-15: the numpy law sums ``Dc e`` and ``Cc ξ`` by BLAS,
+the kernel in sequence), the torque to ~3e-11 N·m.
 """
 
 import math
@@ -278,7 +278,13 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
         r1 = 10
     nc = Cc.size
     Gxi = np.zeros((stride, ncol))
-    if linear:
+    if linear and Gd.shape[2] < d:
+        # Stored rows :r1, then the combined row Cc ξ (etdrk4_coefficients combine=).
+        if nc > 0:
+            for s in range(stride):
+                for k in range(ncol):
+                    Gxi[s, k] = Gd[i, s, r1, k]
+    elif linear:
         for s in range(stride):
             for q in range(nc):
                 cq = Cc[q]

@@ -711,9 +711,10 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
         inline, patients in parallel threads). "auto" is numba when it is
         importable and the controller's law has a compiled twin (the linear
         record and :class:`~armctl.controllers.SlidingModeController`). The
-        two give the same states (to the last bit; the LQG to ~1e-14) and
-        the same torque to rounding (~2e-11 N·m with the PID's and LQG's
-        large gains; ``tests/test_closedloop.py``).
+        two give the same states to rounding (~1e-15 m, rad: the numpy law
+        sums ``Dc e`` and ``Cc ξ`` by BLAS, the kernel in sequence) and the
+        same torque to ~3e-11 N·m (the PID's and LQG's large gains;
+        ``tests/test_closedloop.py`` holds them to 1e-12 and 1e-10).
     patient_torque : bool, default False
         Also return ``needed_torque``, each patient's own row-5 torque along
         its reference (the Monte Carlo's torque error), formed in the same
@@ -804,8 +805,12 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     A[np.arange(5), np.arange(5, 10)] = 1.0          # exact kinematic rows
     # The ETDRK4 propagators of the open-loop integrator (B = [0; I]: the
     # remainder N is zero in the kinematic rows), patients first.
-    coefficients = etdrk4_coefficients(np.moveaxis(A, 2, 0), h, stride=stride, nout=None,
-                                       method="auto")
+    rows = _dense_rows(c, idx, t.size - 1, stride)
+    combine = None
+    if rows is not None and nc:
+        combine = np.concatenate([np.zeros(10), c.Cc[0]])[None]
+    coefficients = etdrk4_coefficients(np.moveaxis(A, 2, 0), h, stride=stride, nout=rows,
+                                       method="auto", combine=combine)
     args = (q0, X, A, coefficients, inp, t, stride, nsteps, b)
     reference, tff = inp.ref_q[:, :, :t.size], inp.tff[:, :t.size]
     needed = inp.needed
@@ -816,7 +821,7 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
             reference, tff, formed = sampled
             needed = formed if patient_torque else needed
     else:
-        pos, torque, final, bad, when = _steps_numpy(law, F_low, idx, *args)
+        pos, torque, final, bad, when = _steps_numpy(law, F_low, idx, rows, c, lim, *args)
     status = np.where(bad, "diverged", "ok")
     return ClosedLoopBatch(timepts=t, positions=pos, reference=reference,
                            torque=torque, feedforward_torque=tff,
@@ -825,8 +830,41 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
                            needed_torque=needed)
 
 
-def _steps_numpy(law, F_low, idx, q0, X, A, coefficients, inp, t, stride, nsteps, b):
-    """The ETDRK4 steps as batched numpy expressions (patients on the last axis)."""
+def _dense_rows(c, idx, nint, stride):
+    """Rows of the state the dense output between the steps needs, or None for all.
+
+    The linear controller record's torque reads the displacements and the
+    measured states (rows ``:r``) and the one controller output ``Cc ξ``
+    (stored as a combined row, :func:`etdrk4_coefficients` ``combine``). Every
+    row is needed by another law, or when the grid ends inside a step (that
+    output is the final state); None also when the rows would be all of them.
+    """
+    r = max(5, int(np.max(idx)) + 1) if len(idx) else 5
+    if _compiled_law(c) != "linear" or nint % stride or r + (c.nstates > 0) >= 10 + c.nstates:
+        return None
+    return r
+
+
+def _linear_output(c, Y, cxi, yr, nz, tff, lim):
+    """Applied torque of the linear record from the dense rows ``Y`` and ``cxi = Cc ξ``.
+
+    ``clip(T_ff − (Dc e + Cc ξ))`` with ``e = Y[idx] + noise − y_ref``: the
+    law of :meth:`armctl.controllers.Controller.feedback` between the steps,
+    where only those rows are formed (the numpy twin of the compiled kernel's).
+    """
+    e = Y[c.measured_index] + nz - yr
+    u = -(c.Dc[0] @ e.reshape(e.shape[0], -1)).reshape(e.shape[1:]) - cxi
+    return np.clip(tff + u, -lim, lim)
+
+
+def _steps_numpy(law, F_low, idx, rows, c, lim, q0, X, A, coefficients, inp, t, stride,
+                 nsteps, b):
+    """The ETDRK4 steps as batched numpy expressions (patients on the last axis).
+
+    With ``rows`` (:func:`_dense_rows`), the dense outputs between the steps
+    hold rows ``:rows`` and ``Cc ξ`` only; the step's last output is its end
+    state.
+    """
     n = X.shape[1]
     nint = t.size - 1
     eX2, p1h, Gend = (np.ascontiguousarray(np.moveaxis(M, 0, 2)) for M in coefficients[:3])
@@ -858,6 +896,30 @@ def _steps_numpy(law, F_low, idx, q0, X, A, coefficients, inp, t, stride, nsteps
     with np.errstate(over="ignore", invalid="ignore"):
         for step in range(nsteps):
             X, v = etdrk4_step(X, 2 * step, N, eX2, p1h, Gend)
+            if rows is not None:
+                # Every step ends on the grid (mm == stride): interior rows, then X.
+                dense = np.einsum("sijn,jn->ins", Gd[:stride - 1], v)   # (rows+, n, s−1)
+                inner = slice(j + 1, j + stride)
+                cols = inp.ko[inner]
+                yr, nz = inp.measured(idx, cols)
+                cxi = dense[rows] if c.nstates else 0.0
+                pos[:, :, inner] = np.transpose(dense[:5], (1, 0, 2))
+                pos[:, :, j + stride] = X[:5].T
+                torque[:, inner] = _linear_output(c, dense[:rows], cxi, yr, nz,
+                                                  inp.tff[:, cols], lim)
+                torque[:, j + stride] = torque_at(X[:, :, None],
+                                                  slice(j + stride, j + stride + 1))[:, 0]
+                last_state = X.T
+                out = (~np.isfinite(dense).all(axis=(0, 2)) | ~np.isfinite(X).all(axis=0)
+                       | (np.abs(dense[:5]) > b[:, None, None]).any(axis=(0, 2))
+                       | (np.abs(X[:5]) > b[:, None]).any(axis=0))
+                new = out & ~bad
+                if new.any():
+                    when[new] = t[j + 1]
+                    bad |= new
+                    X[:, bad] = 0.0
+                j += stride
+                continue
             mm = min(stride, nint - j)
             dense = np.einsum("sijn,jn->ins", Gd[:mm], v)          # (d, n, mm)
             if mm == stride:

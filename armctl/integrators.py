@@ -462,7 +462,7 @@ def etd_phi_functions(A, h, method: str = "eig"):
     return (e,) + tuple(((V * p[:, None, :]) @ Vi[:, :, 5:]).real for p in _phi_scalar(z))
 
 
-def _coefficients_eig(Ab, h, thetas, check, eX2, p1h, Gend, Gd):
+def _coefficients_eig(Ab, h, thetas, check, combine, eX2, p1h, Gend, Gd):
     """The eig path of :func:`etdrk4_coefficients` for one block of patients.
 
     Fills the block's rows of the four outputs; returns the patients whose
@@ -471,7 +471,8 @@ def _coefficients_eig(Ab, h, thetas, check, eX2, p1h, Gend, Gd):
     n, d = Ab.shape[:2]
     m = d - 5
     ncol = d + 3 * m
-    nout = Gd.shape[2]
+    nk = 0 if combine is None else combine.shape[0]
+    nout = Gd.shape[2] - nk
     stride = len(thetas)
     lam, V = np.linalg.eig(Ab)
     Vi = np.linalg.inv(V)
@@ -484,27 +485,36 @@ def _coefficients_eig(Ab, h, thetas, check, eX2, p1h, Gend, Gd):
     zs = (scales * h)[:, None, None] * lam[None]
     ez, (p1s, p2s, p3s) = np.exp(zs)[at], (p[at] for p in _phi_scalar(zs))
     R = np.empty((n, d, ncol), dtype=complex)
+    # The stored rows of V, then the combinations of its rows (the dense output's).
+    Vout = V[:, :nout] if not nk else np.concatenate([V[:, :nout], combine @ V], axis=1)
 
-    def product(rows, e, *diags):
-        # V[:rows] @ [diag(e) V⁻¹, diag(d1) V⁻¹B, ...]: one complex product per θ.
+    def product(W, e, *diags):
+        # W @ [diag(e) V⁻¹, diag(d1) V⁻¹B, ...]: one complex product per θ.
         np.multiply(e[:, :, None], Vi, out=R[:, :, :d])
         for k, dg in enumerate(diags):
             np.multiply(dg[:, :, None], ViB, out=R[:, :, d + m * k:d + m * (k + 1)])
-        return (V[:, :rows] @ R[:, :, :d + m * len(diags)]).real
+        return (W @ R[:, :, :d + m * len(diags)]).real
 
-    M = product(d, ez[0], 0.5 * h * p1s[0])
+    M = product(V, ez[0], 0.5 * h * p1s[0])
     eX2[:], p1h[:] = M[:, :, :d], M[:, :, d:]
     for j, th in enumerate(thetas, start=1):
         weights = _etd_weights(th, p1s[j], p2s[j], p3s[j], h)
         if j == stride:
-            Gend[:] = product(d, ez[j], *weights)
-            Gd[:, j - 1] = Gend[:, :nout]
+            Gend[:] = product(V, ez[j], *weights)
+            Gd[:, j - 1] = _stored_rows(Gend, nout, combine)
         else:
-            Gd[:, j - 1] = product(nout, ez[j], *weights)
+            Gd[:, j - 1] = product(Vout, ez[j], *weights)
     return bad
 
 
-def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto"):
+def _stored_rows(G, nout, combine):
+    """Rows ``:nout`` of G (…, d, ncol), then the rows ``combine @ G``."""
+    if combine is None:
+        return G[..., :nout, :]
+    return np.concatenate([G[..., :nout, :], combine @ G], axis=-2)
+
+
+def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto", combine=None):
     """Propagators of ETDRK4 for the step h, batched, patients first.
 
     What :func:`simulate_nonlinear_batch` (and the closed loop,
@@ -531,6 +541,10 @@ def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto"):
         squaring of the augmented matrix; ``"auto"`` uses eig and falls back
         to expm for patients whose eigenvector matrix has a condition number
         above 1e8 (rounding in ``V⁻¹`` would then exceed ~1e-8).
+    combine : array_like, shape (k, d), optional
+        Linear combinations of the state stored after the ``nout`` rows of
+        the dense output (the closed loop's ``Cc ξ``, the one controller
+        output its torque reads between the steps).
 
     Returns
     -------
@@ -540,8 +554,9 @@ def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto"):
         ``(h/2) φ1(hA/2) B`` (the stages).
     Gend : (n, d, d + 3m)
         ``u(t + h) = Gend @ [u; N_u; N_a + N_b; N_c]``.
-    Gd : (n, stride, nout, d + 3m)
-        The same for ``u(t + θh)``, θ = j/stride, stored rows only.
+    Gd : (n, stride, nout + k, d + 3m)
+        The same for ``u(t + θh)``, θ = j/stride, stored rows (and the
+        ``combine`` rows) only.
 
     Notes
     -----
@@ -556,16 +571,19 @@ def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto"):
     ncol = d + 3 * m
     if nout is None:
         nout = d
+    if combine is not None:
+        combine = np.asarray(combine, dtype=float).reshape(-1, d)
+    nk = 0 if combine is None else combine.shape[0]
     thetas = [j / stride for j in range(1, stride + 1)]
     eX2 = np.empty((n, d, d))
     p1h = np.empty((n, d, m))
     Gend = np.empty((n, d, ncol))
-    Gd = np.empty((n, stride, nout, ncol))
+    Gd = np.empty((n, stride, nout + nk, ncol))
     bad = np.ones(n, dtype=bool)
     if method != "expm":
         def block(b):
-            bad[b] = _coefficients_eig(Ab[b], h, thetas, method == "auto", eX2[b], p1h[b],
-                                       Gend[b], Gd[b])
+            bad[b] = _coefficients_eig(Ab[b], h, thetas, method == "auto", combine, eX2[b],
+                                       p1h[b], Gend[b], Gd[b])
         map_blocks(block, n)
     if bad.any():
         Ah = Ab[bad]
@@ -576,7 +594,7 @@ def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto"):
             M = np.concatenate([e, *_etd_weights(th, p1, p2, p3, h)], axis=2)
             if j == stride - 1:
                 Gend[bad] = M
-            Gd[bad, j] = M[:, :nout]
+            Gd[bad, j] = _stored_rows(M, nout, combine)
     return eX2, p1h, Gend, Gd
 
 

@@ -14,6 +14,7 @@ from armctl.integrators import (
     batch_equilibrium,
     batch_jacobian,
     etd_phi_functions,
+    etdrk4_coefficients,
     simulate_linear_batch,
     simulate_nonlinear_batch,
 )
@@ -148,6 +149,23 @@ def test_eig_and_expm_phi_functions_agree_with_definition(sample):
             assert np.allclose(got[0][i], E, rtol=1e-9, atol=1e-12)
             for k, ref in enumerate((p1, p2, p3), start=1):
                 assert np.allclose(got[k][i], ref, rtol=1e-6, atol=1e-12 * np.abs(ref).max())
+
+
+@pytest.mark.parametrize("method", ["eig", "expm"])
+def test_combined_dense_rows_are_the_combination_of_the_full_rows(sample, method):
+    """``combine=``: the stored rows, then ``W @ G(θ)``, against the full-row weights."""
+    A = np.moveaxis(batch_jacobian(sample.params, initial_states(sample).T), 2, 0)
+    W = np.random.default_rng(1).standard_normal((2, 10))
+    full = etdrk4_coefficients(A, 8e-3, stride=8, nout=None, method=method)
+    part = etdrk4_coefficients(A, 8e-3, stride=8, nout=5, method=method, combine=W)
+    for a, b in zip(full[:3], part[:3], strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert part[3].shape == (len(sample), 8, 7, 25)
+    scale = np.abs(full[3]).max(axis=(2, 3), keepdims=True)
+    np.testing.assert_allclose(part[3][:, :, :5], full[3][:, :, :5], rtol=0,
+                               atol=1e-14 * scale.max())
+    combined = np.einsum("kd,nsdc->nskc", W, full[3])
+    assert np.all(np.abs(part[3][:, :, 5:] - combined) <= 1e-12 * scale)
 
 
 def test_expm_path_gives_the_same_trajectories(sample):
