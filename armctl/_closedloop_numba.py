@@ -25,11 +25,12 @@ them), with
 * the dense output, the applied torque at the output samples and the
   divergence check fused into the same loop.
 
-Between the steps only what is stored or read is formed: the displacements,
-the measured states and, for a linear law with states, the one combination
-``Cc ξ`` that the torque reads (a combined row of the dense-output weights:
-one row instead of the LQG's eleven; ``etdrk4_coefficients(combine=)`` forms
-it, or the kernel from the full rows). The states are those of the numpy
+Between the steps only what is stored or read is formed: the displacements
+and, for the linear law, the one combination ``[Dc S, Cc] X`` that its torque
+reads (a combined row of the dense-output weights, formed by
+``etdrk4_coefficients(combine=)``; where the grid ends inside a step, every
+row of the weights is passed and the kernel forms the measured states and
+``Cc ξ`` from them). The states are those of the numpy
 steps to rounding (~1e-15: the numpy law sums ``Dc e`` and ``Cc ξ`` by BLAS,
 the kernel in sequence), the torque to ~3e-11 N·m.
 """
@@ -183,6 +184,26 @@ def _linear_output(X, cxi, col, rq, rv, ff, has_noise, S, nk, nw, idx, Dc, nc, y
     return ff[col] + u
 
 
+@_ijit
+def _combined_output(kx, col, rq, rv, ff, has_noise, S, nk, nw, idx, Dc):
+    """``T_u`` of the linear law from ``kx = [Dc S, Cc] X``, its one combined dense row.
+
+    ``T_ff − (Dc e + Cc ξ)`` with ``e = S X + noise − y_ref``:
+    ``T_ff − (kx + Dc (noise − y_ref))``.
+    """
+    s1 = 0.0
+    for j in range(idx.size):
+        s = idx[j]
+        r = rq[s, col] if s < 5 else rv[s - 5, col]
+        nz = 0.0
+        if has_noise:
+            k = nk[col]
+            w = nw[col]
+            nz = S[j, k] * (1.0 - w) + S[j, k + 1] * w
+        s1 += Dc[j] * (nz - r)
+    return ff[col] - (kx + s1)
+
+
 @_jit
 def _references(i, curves, final, delta, nonlinear, Pff, Pi, nt, ref_out, ff_out, need_out):
     """Patient i's references ``final · c + delta · s`` and feedforward at every time column.
@@ -271,19 +292,22 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
     # Rows of the dense output the law reads: the displacements and the
     # measured states (rows :r1; all rows for the SMC) and, for a linear law
     # with states, their one combination Cc ξ (the row Gxi of the dense weights).
+    # Stored dense rows :5 and the one combined row [Dc S, Cc] X of the linear law
+    # (etdrk4_coefficients combine=, closedloop._dense_rows), or every row.
+    reduced = linear and Gd.shape[2] < d
     r1 = 5
     for j in range(mi):
         r1 = max(r1, idx[j] + 1)
     if not linear or r1 > 10:
         r1 = 10
+    if reduced:
+        r1 = 5
     nc = Cc.size
     Gxi = np.zeros((stride, ncol))
-    if linear and Gd.shape[2] < d:
-        # Stored rows :r1, then the combined row Cc ξ (etdrk4_coefficients combine=).
-        if nc > 0:
-            for s in range(stride):
-                for k in range(ncol):
-                    Gxi[s, k] = Gd[i, s, r1, k]
+    if reduced:
+        for s in range(stride):
+            for k in range(ncol):
+                Gxi[s, k] = Gd[i, s, 5, k]
     elif linear:
         for s in range(stride):
             for q in range(nc):
@@ -297,7 +321,7 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
     # order of _matvec. The fraction of an output that ends the grid inside a
     # step needs every row (its state is the final one): summed from Gd there.
     rr = r1 if linear else d
-    cx = 1 if linear and nc > 0 else 0
+    cx = 1 if reduced or (linear and nc > 0) else 0
     wi = rr + cx
     nin = (stride - 1) * wi
     nall = nin + d
@@ -422,8 +446,11 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
                 cxi = dall[sidx * wi + rr] if cx else 0.0
                 if not math.isfinite(cxi):
                     bad = True
-                tu = _linear_output(xs, cxi, jj, rq, rv, ff, has_noise, S, nk, nw, idx, Dc,
-                                    nc, y, yr, e)
+                if reduced:
+                    tu = _combined_output(cxi, jj, rq, rv, ff, has_noise, S, nk, nw, idx, Dc)
+                else:
+                    tu = _linear_output(xs, cxi, jj, rq, rv, ff, has_noise, S, nk, nw, idx,
+                                        Dc, nc, y, yr, e)
             torque[i, jj] = _saturate(tu, lim)
         if bad:
             first = j + 1

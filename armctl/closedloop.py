@@ -805,10 +805,13 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     A[np.arange(5), np.arange(5, 10)] = 1.0          # exact kinematic rows
     # The ETDRK4 propagators of the open-loop integrator (B = [0; I]: the
     # remainder N is zero in the kinematic rows), patients first.
-    rows = _dense_rows(c, idx, t.size - 1, stride)
+    rows = _dense_rows(c, t.size - 1, stride)
     combine = None
-    if rows is not None and nc:
-        combine = np.concatenate([np.zeros(10), c.Cc[0]])[None]
+    if rows is not None:
+        # The torque's one combination of the state: u_fb = −([Dc S, Cc] X + Dc (noise − y_ref)).
+        combine = np.zeros((1, d))
+        combine[0, idx] = c.Dc[0]
+        combine[0, 10:] = c.Cc[0]
     coefficients = etdrk4_coefficients(np.moveaxis(A, 2, 0), h, stride=stride, nout=rows,
                                        method="auto", combine=combine)
     args = (q0, X, A, coefficients, inp, t, stride, nsteps, b)
@@ -830,30 +833,30 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
                            needed_torque=needed)
 
 
-def _dense_rows(c, idx, nint, stride):
-    """Rows of the state the dense output between the steps needs, or None for all.
+def _dense_rows(c, nint, stride):
+    """Rows of the state the dense output between the steps stores, or None for all.
 
-    The linear controller record's torque reads the displacements and the
-    measured states (rows ``:r``) and the one controller output ``Cc ξ``
-    (stored as a combined row, :func:`etdrk4_coefficients` ``combine``). Every
-    row is needed by another law, or when the grid ends inside a step (that
-    output is the final state); None also when the rows would be all of them.
+    The linear controller record's torque is ``T_ff − ([Dc S, Cc] X + Dc
+    (noise − y_ref))`` (S selects the measured states): between the steps it
+    reads one combination of the state, stored as one combined row
+    (:func:`etdrk4_coefficients` ``combine``) after the 5 displacements.
+    Every row is needed by another law, and when the grid ends inside a step
+    (that output is the final state).
     """
-    r = max(5, int(np.max(idx)) + 1) if len(idx) else 5
-    if _compiled_law(c) != "linear" or nint % stride or r + (c.nstates > 0) >= 10 + c.nstates:
+    if _compiled_law(c) != "linear" or nint % stride:
         return None
-    return r
+    return 5
 
 
-def _linear_output(c, Y, cxi, yr, nz, tff, lim):
-    """Applied torque of the linear record from the dense rows ``Y`` and ``cxi = Cc ξ``.
+def _linear_output(c, kx, yr, nz, tff, lim):
+    """Applied torque of the linear record from ``kx = [Dc S, Cc] X`` (its combined row).
 
-    ``clip(T_ff − (Dc e + Cc ξ))`` with ``e = Y[idx] + noise − y_ref``: the
-    law of :meth:`armctl.controllers.Controller.feedback` between the steps,
-    where only those rows are formed (the numpy twin of the compiled kernel's).
+    ``clip(T_ff − (Dc e + Cc ξ))`` with ``e = S X + noise − y_ref``, the law
+    of :meth:`armctl.controllers.Controller.feedback`, between the steps where
+    only that row is formed (the numpy twin of the compiled kernel's).
     """
-    e = Y[c.measured_index] + nz - yr
-    u = -(c.Dc[0] @ e.reshape(e.shape[0], -1)).reshape(e.shape[1:]) - cxi
+    d = nz - yr
+    u = -(kx + (c.Dc[0] @ d.reshape(d.shape[0], -1)).reshape(d.shape[1:]))
     return np.clip(tff + u, -lim, lim)
 
 
@@ -862,8 +865,8 @@ def _steps_numpy(law, F_low, idx, rows, c, lim, q0, X, A, coefficients, inp, t, 
     """The ETDRK4 steps as batched numpy expressions (patients on the last axis).
 
     With ``rows`` (:func:`_dense_rows`), the dense outputs between the steps
-    hold rows ``:rows`` and ``Cc ξ`` only; the step's last output is its end
-    state.
+    hold the displacements and the linear law's combined row only; the step's
+    last output is its end state.
     """
     n = X.shape[1]
     nint = t.size - 1
@@ -902,11 +905,10 @@ def _steps_numpy(law, F_low, idx, rows, c, lim, q0, X, A, coefficients, inp, t, 
                 inner = slice(j + 1, j + stride)
                 cols = inp.ko[inner]
                 yr, nz = inp.measured(idx, cols)
-                cxi = dense[rows] if c.nstates else 0.0
                 pos[:, :, inner] = np.transpose(dense[:5], (1, 0, 2))
                 pos[:, :, j + stride] = X[:5].T
-                torque[:, inner] = _linear_output(c, dense[:rows], cxi, yr, nz,
-                                                  inp.tff[:, cols], lim)
+                torque[:, inner] = _linear_output(c, dense[rows], yr, nz, inp.tff[:, cols],
+                                                  lim)
                 torque[:, j + stride] = torque_at(X[:, :, None],
                                                   slice(j + stride, j + stride + 1))[:, 0]
                 last_state = X.T

@@ -374,19 +374,21 @@ def test_needed_torque_is_each_patients_own_row5_torque(p, small_batch, feedforw
                                           backend=bk).needed_torque is None
 
 
-@pytest.mark.parametrize("make", [pid_controller, lqg_controller], ids=["pid", "lqg"])
+@pytest.mark.parametrize("make", [pid_controller, lqg_controller, lqr_controller],
+                         ids=["pid", "lqg", "lqi"])
 def test_dense_rows_only_give_the_full_rows_results(p, small_batch, make):
-    """On a grid that the steps end on, the PID's and LQG's dense output forms only the
-    measured rows and Cc ξ (etdrk4_coefficients combine=); a grid one sample longer ends
-    inside a step and takes every row. The common samples agree (both backends)."""
+    """On a grid that the steps end on, the linear law's dense output forms only the
+    displacements and its torque's one combination [Dc S, Cc] X (etdrk4_coefficients
+    combine=); a grid one sample longer ends inside a step and takes every row. The
+    common samples agree (both backends)."""
     from armctl.closedloop import _dense_rows
 
     c = make(p)
     params, q0 = small_batch
     t = np.linspace(0.0, 0.4, 401)
     t_long = np.linspace(0.0, 0.401, 402)
-    assert _dense_rows(c, c.measured_index, 400, 8) == 5
-    assert _dense_rows(c, c.measured_index, 401, 8) is None
+    assert _dense_rows(c, 400, 8) == 5
+    assert _dense_rows(c, 401, 8) is None
     for bk in _backends():
         a = simulate_closed_loop_batch(p, c, params, q0, t, stride=8, backend=bk)
         b = simulate_closed_loop_batch(p, c, params, q0, t_long, stride=8, backend=bk)
