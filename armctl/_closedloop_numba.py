@@ -73,15 +73,32 @@ def _measure(X, col, rq, rv, has_noise, S, nk, nw, idx, y, yr, e):
 
 
 @_ijit
-def _smc_phi(x, Pn, Z, acc):
+def _smc_phi(x, Pn):
     """``Φ(q, q̇) = Q5 + Lg sin(θ+θ̃) Q3 − Lg cos(θ+θ̃) Q4`` of the nominal arm [N·m].
 
-    The θ̈ row of eq. (3.43) without the torque, ``J θ̈ = Φ + T``: from the
-    accelerations at T = 0 (``Z`` is a zero 5×10 matrix, so nothing is
-    subtracted), ``Φ = J θ̈``.
+    The θ̈ row of eq. (3.43) without the torque, ``J θ̈ = Φ + T``, from the
+    generalized forces of :func:`armctl._kernels_numba._acc_minus_linear`
+    (only those three; as ``SlidingModeController._Phi``).
     """
-    _acc_minus_linear(x, Pn, 0.0, 0.0, Z, acc)
-    return acc[4] * Pn[17]
+    m3, k3, k4, k5, kt = Pn[2], Pn[5], Pn[6], Pn[7], Pn[8]
+    c3, c4, c5, ct = Pn[11], Pn[12], Pn[13], Pn[14]
+    L, Lg, thn, g = Pn[15], Pn[16], Pn[18], Pn[19]
+    z2, z3, y1, th = x[1], x[2], x[3], x[4]
+    v2, v3, w1, om = x[6], x[7], x[8], x[9]
+    phi = th + thn
+    s = math.sin(phi)
+    c = math.cos(phi)
+    z4 = z3 + L * c
+    y2 = y1 + L * s
+    z4d = v3 - L * om * s
+    y2d = w1 + L * om * c
+    f23 = c3 * (v3 - v2) + k3 * (z3 - z2)
+    mLom2 = m3 * Lg * om * om
+    Q2 = mLom2 * c - f23 - c4 * z4d - k4 * z4
+    Q3 = mLom2 * s - c5 * y2d - k5 * y2 - m3 * g
+    Q4 = -(ct * om - L * s * (c4 * z4d + k4 * z4) + L * c * (c5 * y2d + k5 * y2)
+           + kt * (th + thn) + m3 * g * Lg * c)
+    return Q4 + Lg * s * Q2 - Lg * c * Q3
 
 
 @_ijit
@@ -119,7 +136,7 @@ def _unsaturated(X, col, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc, Pn, smc,
         lam, eta, phi, J = smc[0], smc[1], smc[2], Pn[17]
         sv = e[9] + lam * e[4]
         u = J * (-lam * e[9] - eta * math.tanh(sv / phi))
-        u = u - (_smc_phi(y, Pn, Z, acc) - phr[col])
+        u = u - (_smc_phi(y, Pn) - phr[col])
     return ff[col] + u
 
 
@@ -347,7 +364,7 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
             for r in range(5):
                 xr[r] = rq[r, col]
                 xr[5 + r] = rv[r, col]
-            phr[col] = _smc_phi(xr, Pn, Z, acc)
+            phr[col] = _smc_phi(xr, Pn)
     x = np.empty(d)
     for r in range(d):
         x[r] = x0[i, r]
