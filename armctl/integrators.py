@@ -489,7 +489,15 @@ def _coefficients_eig(Ab, h, thetas, check, combine, eX2, p1h, Gend, Gd):
     Vout = V[:, :nout] if not nk else np.concatenate([V[:, :nout], combine @ V], axis=1)
 
     def product(W, e, *diags):
-        # W @ [diag(e) V⁻¹, diag(d1) V⁻¹B, ...]: one complex product per θ.
+        # W @ [diag(e) V⁻¹, diag(d1) V⁻¹B, ...]: one complex product per θ; for a
+        # few rows of W (the closed loop's dense output) the diagonals scale W's
+        # columns instead of V⁻¹'s rows (fewer products; the same to rounding).
+        if 2 * W.shape[1] < d:
+            out = np.empty((n, W.shape[1], d + m * len(diags)))
+            out[:, :, :d] = ((W * e[:, None, :]) @ Vi).real
+            for k, dg in enumerate(diags):
+                out[:, :, d + m * k:d + m * (k + 1)] = ((W * dg[:, None, :]) @ ViB).real
+            return out
         np.multiply(e[:, :, None], Vi, out=R[:, :, :d])
         for k, dg in enumerate(diags):
             np.multiply(dg[:, :, None], ViB, out=R[:, :, d + m * k:d + m * (k + 1)])
@@ -804,17 +812,18 @@ def _steps_numpy(P, z0, x, t, T_all, Ab, eX2, p1h, Gend, Gd, b, stride, substeps
                         out[bad, :, j] = np.nan
                 continue
             m = min(stride, nint - j)
-            dense = np.einsum("sijn,jn->nis", Gd[:m], v)  # (n, nout, m)
-            if m == stride:
-                dense[:, :, -1] = x[:nout].T
-            watch.check_block(dense, x, t[j + 1:j + m + 1])
-            out[:, :, j + 1:j + m + 1] = dense
+            sl = slice(j + 1, j + m + 1)
+            if m == stride:     # the last output is the end state: only the others here
+                out[:, :, sl][:, :, :-1] = np.einsum("sijn,jn->nis", Gd[:m - 1], v)
+                out[:, :, j + m] = x[:nout].T
+            else:
+                out[:, :, sl] = np.einsum("sijn,jn->nis", Gd[:m], v)  # (n, nout, m)
+            watch.check_block(out[:, :, sl], x, t[sl])
             if watch.bad.any():
-                out[watch.bad, :, j + 1:j + m + 1] = np.where(
-                    t[j + 1:j + m + 1] >= watch.when[watch.bad, None, None], np.nan,
-                    out[watch.bad, :, j + 1:j + m + 1])
+                out[watch.bad, :, sl] = np.where(t[sl] >= watch.when[watch.bad, None, None],
+                                                 np.nan, out[watch.bad, :, sl])
+                x[:, watch.bad] = 0.0
             j += m
-            x[:, watch.bad] = 0.0
     status = np.where(watch.bad, "diverged", "ok")
     return BatchResult(time=t, states=out, status=status, diverged_at=watch.when,
                        method=method_text, step=h)

@@ -152,20 +152,21 @@ def test_eig_and_expm_phi_functions_agree_with_definition(sample):
 
 
 @pytest.mark.parametrize("method", ["eig", "expm"])
-def test_combined_dense_rows_are_the_combination_of_the_full_rows(sample, method):
-    """``combine=``: the stored rows, then ``W @ G(θ)``, against the full-row weights."""
+@pytest.mark.parametrize("nout, k", [(5, 2), (3, 1)], ids=["7-rows", "4-rows"])
+def test_combined_dense_rows_are_the_combination_of_the_full_rows(sample, method, nout, k):
+    """``combine=``: the stored rows, then ``W @ G(θ)``, against the full-row weights
+    (4 rows of 10: the eig path scales W's columns instead of V⁻¹'s rows)."""
     A = np.moveaxis(batch_jacobian(sample.params, initial_states(sample).T), 2, 0)
-    W = np.random.default_rng(1).standard_normal((2, 10))
+    W = np.random.default_rng(1).standard_normal((k, 10))
     full = etdrk4_coefficients(A, 8e-3, stride=8, nout=None, method=method)
-    part = etdrk4_coefficients(A, 8e-3, stride=8, nout=5, method=method, combine=W)
+    part = etdrk4_coefficients(A, 8e-3, stride=8, nout=nout, method=method, combine=W)
     for a, b in zip(full[:3], part[:3], strict=True):
         np.testing.assert_array_equal(a, b)
-    assert part[3].shape == (len(sample), 8, 7, 25)
+    assert part[3].shape == (len(sample), 8, nout + k, 25)
     scale = np.abs(full[3]).max(axis=(2, 3), keepdims=True)
-    np.testing.assert_allclose(part[3][:, :, :5], full[3][:, :, :5], rtol=0,
-                               atol=1e-14 * scale.max())
+    assert np.all(np.abs(part[3][:, :, :nout] - full[3][:, :, :nout]) <= 1e-14 * scale)
     combined = np.einsum("kd,nsdc->nskc", W, full[3])
-    assert np.all(np.abs(part[3][:, :, 5:] - combined) <= 1e-12 * scale)
+    assert np.all(np.abs(part[3][:, :, nout:] - combined) <= 1e-12 * scale)
 
 
 def test_expm_path_gives_the_same_trajectories(sample):
