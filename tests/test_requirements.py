@@ -243,9 +243,12 @@ def test_monte_carlo_result_pass_rate_and_cli(mc, capsys, tmp_path):
     assert y.n_pass == ref.n_pass and y.failing.tolist() == ref.failing.tolist()
     from armctl.cli import main
 
+    # The thesis's claims hold for none of these patients (settling just over 0.25 s):
+    # the yield is printed, and the status says a requirement is not met.
     assert main(["montecarlo", "--patients", "16", "--model", "linear", "--workers", "1",
-                 "--quiet", "--requirements", "thesis"]) == 0
+                 "--quiet", "--requirements", "thesis"]) == 3
     out = capsys.readouterr().out
+    assert "yield 0.00 % (0 of 16 patients" in out
     assert "Clopper-Pearson interval" in out and "thesis Monte Carlo claims" in out
     tight = RequirementSet([PeakTorque(60.0)], name="torque only")
     path = tight.save(tmp_path / "t.toml")
@@ -254,3 +257,19 @@ def test_monte_carlo_result_pass_rate_and_cli(mc, capsys, tmp_path):
     doc = json.loads(capsys.readouterr().out)
     assert doc["pass_rate"]["n"] == 16 and doc["pass_rate"]["rate"] == 1.0
     assert doc["pass_rate"]["interval"][0] == pytest.approx(clopper_pearson(16, 16)[0])
+
+
+def test_montecarlo_cli_exit_status_follows_the_yield(capsys, tmp_path):
+    from armctl.cli import EXIT_ERROR, EXIT_NOT_MET, main
+
+    strict = RequirementSet([FinalError("theta", 1e-12)], name="θ to 1e-12 rad")
+    path = strict.save(tmp_path / "strict.toml")
+    argv = ["montecarlo", "--patients", "8", "--model", "linear", "--workers", "1", "--quiet",
+            "--requirements", str(path)]
+    assert main(argv) == EXIT_NOT_MET == 3              # no patient holds θ to 1e-12 rad
+    err = capsys.readouterr().err
+    assert "yield 0 % < --min-yield 100 %" in err
+    assert main(argv + ["--min-yield", "0"]) == 0
+    capsys.readouterr()
+    assert main(argv + ["--min-yield", "1.5"]) == EXIT_ERROR
+    assert "--min-yield must be in [0, 1], got 1.5" in capsys.readouterr().err

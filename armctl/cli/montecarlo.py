@@ -1,11 +1,16 @@
-"""``armctl montecarlo``: Monte Carlo over random patients (thesis section 5.5)."""
+"""``armctl montecarlo``: Monte Carlo over random patients (thesis section 5.5).
+
+Exit status: 0; with ``--requirements``, 3 (``EXIT_NOT_MET``) when the yield
+(the fraction of patients meeting every requirement) is below ``--min-yield``
+(default 1: every patient).
+"""
 
 from __future__ import annotations
 
 from .._io import check_output_path
 from ..montecarlo import MODELS, monte_carlo
 from ..thesis import MONTE_CARLO
-from . import add_params_option, load_params
+from . import EXIT_NOT_MET, EXIT_OK, add_params_option, load_params
 
 __all__ = ["register", "run"]
 
@@ -53,12 +58,17 @@ def register(sub) -> None:
                              "requirements ('thesis': the thesis's Monte Carlo claims; "
                              "'thesis-design': eq. (3.54) + 60 N·m on each patient's Table "
                              "5.3 scenario; or a TOML requirement file), with its 95 %% "
-                             "Clopper-Pearson interval")
+                             "Clopper-Pearson interval; exit 3 when it is below --min-yield")
+    parser.add_argument("--min-yield", type=float, default=1.0, metavar="F",
+                        help="with --requirements: the least acceptable yield in [0, 1] "
+                             "(default 1: every patient must pass)")
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
     out = None if args.out is None else check_output_path(args.out, "--out")
+    if not 0.0 <= args.min_yield <= 1.0:
+        raise ValueError(f"--min-yield must be in [0, 1], got {args.min_yield:g}")
     requirements = _requirements(args.requirements)
     p = load_params(args)
     result = monte_carlo(p, n=args.patients, model=args.model, dispersion=args.dispersion,
@@ -84,7 +94,13 @@ def run(args) -> int:
         path = result.save(out)
         if not args.json:
             print(f"\nsaved {result.n} patients to {path} ({result.elapsed:.2f} s run)")
-    return 0
+    if requirements is not None and yield_.rate < args.min_yield:
+        import sys
+
+        print(f"armctl montecarlo: yield {100 * yield_.rate:.4g} % < --min-yield "
+              f"{100 * args.min_yield:.4g} % (exit {EXIT_NOT_MET})", file=sys.stderr)
+        return EXIT_NOT_MET
+    return EXIT_OK
 
 
 def _requirements(value):
