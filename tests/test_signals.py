@@ -234,7 +234,7 @@ def test_a_ctrl_c_during_a_fork_is_the_parents_and_not_the_childs():
     # and the parent's own copy raises KeyboardInterrupt once the fork is done.
     from armctl._io import forked_child_signals, signals_deferred
 
-    status = None
+    pid = None
     with pytest.raises(KeyboardInterrupt):
         with signals_deferred():
             pid = os.fork()
@@ -246,8 +246,10 @@ def test_a_ctrl_c_during_a_fork_is_the_parents_and_not_the_childs():
                     os._exit(0)
                 except BaseException:
                     os._exit(3)
+            # (Another thread of this process, numba's say, may take the process's
+            # SIGINT at once: the interrupt then comes here rather than after the block.)
             os.kill(os.getpid(), signal.SIGINT)
-            status = os.waitpid(pid, 0)[1]
-    assert os.waitstatus_to_exitcode(status) == 0
+            time.sleep(0.2)
+    assert os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]) == 0
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     assert signal.pthread_sigmask(signal.SIG_BLOCK, []) == set()
