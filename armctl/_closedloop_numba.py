@@ -52,24 +52,28 @@ _ijit = numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
 
 
 @_ijit
-def _measure(X, col, rq, rv, has_noise, S, nk, nw, idx, y, yr, e):
-    """Measured signals ``y``, their references ``yr`` and ``e = y − yr`` at time column col.
+def _measure(X, col, rq, rv, has_noise, S, nk, nw, idx, y, yr, e, dz):
+    """Measured signals ``y``, their references ``yr``, ``e = y − yr`` at time column col.
 
     ``y = X[idx] + noise`` with the noise linear between its samples
     (:meth:`armctl.closedloop.SensorNoise.signal`); the references of the
-    states ``idx`` are rows of the sampled positions ``rq`` or rates ``rv``.
+    states ``idx`` are rows of the sampled positions ``rq`` or rates ``rv``;
+    ``dz = noise − yr`` (so that ``e = X[idx] + dz``).
     """
     for j in range(idx.size):
         s = idx[j]
         xj = X[s]
+        nz = 0.0
         if has_noise:
             k = nk[col]
             w = nw[col]
-            xj = xj + (S[j, k] * (1.0 - w) + S[j, k + 1] * w)
+            nz = S[j, k] * (1.0 - w) + S[j, k + 1] * w
+            xj = xj + nz
         r = rq[s, col] if s < 5 else rv[s - 5, col]
         y[j] = xj
         yr[j] = r
         e[j] = xj - r
+        dz[j] = nz - r
 
 
 @_ijit
@@ -114,14 +118,14 @@ def _saturate(tu, lim):
 
 @_ijit
 def _unsaturated(X, col, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc, Pn, smc, phr, y, yr,
-                 e, Z, acc):
-    """``T_u = T_ff + u_fb`` [N·m] at the state X and time column col (fills y, yr, e).
+                 e, dz, Z, acc):
+    """``T_u = T_ff + u_fb`` [N·m] at the state X and time column col (fills y, yr, e, dz).
 
     The law of :meth:`armctl.controllers.Controller.feedback` (``smc`` None)
     or of :class:`~armctl.controllers.SlidingModeController` (``smc = [λ, η,
     φ]``, nominal parameters ``Pn``, ``phr[col] = Φ(x_ref)``).
     """
-    _measure(X, col, rq, rv, has_noise, S, nk, nw, idx, y, yr, e)
+    _measure(X, col, rq, rv, has_noise, S, nk, nw, idx, y, yr, e, dz)
     if smc is None:
         s1 = 0.0
         for j in range(idx.size):
@@ -141,19 +145,38 @@ def _unsaturated(X, col, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc, Pn, smc,
 
 
 @_ijit
-def _remainder(X, col, Pi, Alow, AlowT, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc, Cc,
-               Dc, Baw, Pn, smc, phr, lim, y, yr, e, Z, acc, lin, out):
-    """``out = F(X) − Alow X`` (rows 5: of the closed loop; the kinematic rows are exact in A)."""
+def _remainder(X, col, Pi, Alow, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc, Cc,
+               Dc, Baw, Pn, smc, phr, lim, y, yr, e, Z, acc, dz, exact, out):
+    """``out = F(X) − Alow X`` (rows 5: of the closed loop; the kinematic rows are exact in A).
+
+    ``exact``: the controller rows of A are the law's own ``[Bc S, Ac]``
+    (closedloop._exact_controller_rows), so those rows of the remainder are
+    ``Bc (noise − y_ref) + Baw (T − T_u)`` exactly (``dz = noise − y_ref``,
+    filled by :func:`_measure`). Every product sums in column order, as
+    ``numpy.einsum``.
+    """
     tu = _unsaturated(X, col, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc, Pn, smc, phr, y,
-                      yr, e, Z, acc)
+                      yr, e, dz, Z, acc)
     tt = _saturate(tu, lim)
     if X.size == 10:
         # No controller states: the open loop's remainder with the applied torque.
         _acc_minus_linear(X, Pi, 0.0, tt, Alow, out)
         return
     _acc_minus_linear(X, Pi, 0.0, tt, Z, out)      # the accelerations (nothing subtracted)
-    # ξ̇ = (Ac ξ + Bc e) + Baw (T − T_u)
     mi = idx.size
+    if exact:
+        for r in range(5):
+            a1 = 0.0
+            for q in range(X.size):
+                a1 += Alow[r, q] * X[q]
+            out[r] = out[r] - a1
+        for r in range(Baw.size):
+            a2 = 0.0
+            for j in range(mi):
+                a2 += Bc[r, j] * dz[j]
+            out[5 + r] = a2 + Baw[r] * (tt - tu)
+        return
+    # ξ̇ = (Ac ξ + Bc e) + Baw (T − T_u)
     for r in range(Baw.size):
         a1 = 0.0
         for q in range(Baw.size):
@@ -162,9 +185,11 @@ def _remainder(X, col, Pi, Alow, AlowT, rq, rv, ff, has_noise, S, nk, nw, idx, A
         for j in range(mi):
             a2 += Bc[r, j] * e[j]
         out[5 + r] = a1 + a2 + Baw[r] * (tt - tu)
-    _matvec(AlowT, X, lin)
     for r in range(out.size):
-        out[r] = out[r] - lin[r]
+        a1 = 0.0
+        for q in range(X.size):
+            a1 += Alow[r, q] * X[q]
+        out[r] = out[r] - a1
 
 
 @_ijit
@@ -185,13 +210,13 @@ def _matvec(MT, x, out):
 
 
 @_ijit
-def _linear_output(X, cxi, col, rq, rv, ff, has_noise, S, nk, nw, idx, Dc, nc, y, yr, e):
+def _linear_output(X, cxi, col, rq, rv, ff, has_noise, S, nk, nw, idx, Dc, nc, y, yr, e, dz):
     """``T_u`` of the linear law given ``cxi = Cc ξ`` (the dense output's combined row).
 
     As :func:`_unsaturated` for ``smc`` None, with ``Cc ξ`` summed from the
     dense-output weights instead of from the controller states.
     """
-    _measure(X, col, rq, rv, has_noise, S, nk, nw, idx, y, yr, e)
+    _measure(X, col, rq, rv, has_noise, S, nk, nw, idx, y, yr, e, dz)
     s1 = 0.0
     for j in range(idx.size):
         s1 += Dc[j] * e[j]
@@ -266,9 +291,9 @@ def _references(i, curves, final, delta, nonlinear, Pff, Pi, nt, ref_out, ff_out
 
 @_jit
 def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_noise, noise, nk,
-             nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc, lim, bounds, t, stride, nsteps, curves,
-             final_ref, delta_ref, nonlinear, Pff, pos, torque, final, when, ref_out, ff_out,
-             need_out):
+             nw, idx, Ac, Bc, Cc, Dc, Baw, exact, Pn, smc, lim, bounds, t, stride, nsteps,
+             curves, final_ref, delta_ref, nonlinear, Pff, pos, torque, final, when, ref_out,
+             ff_out, need_out):
     """Integrate patient i; write ``pos[i]``, ``torque[i]``, ``final[i]``, ``when[i]``.
 
     Returns True if the patient diverged. Output j reads the references,
@@ -291,7 +316,6 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
     ET = np.ascontiguousarray(eX2[i].T)
     PhT = np.ascontiguousarray(p1h[i].T)
     Ai = Alow[i]
-    AlowT = np.ascontiguousarray(Ai.T)
     if curves.shape[0] > 0:
         rq, rv, ff = _references(i, curves, final_ref, delta_ref, nonlinear, Pff, P[i], nt,
                                  ref_out, ff_out, need_out)
@@ -373,7 +397,8 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
     Nb = np.empty(m)
     Nc = np.empty(m)
     w = np.empty(m)
-    lin = np.empty(m)
+    dz = np.empty(mi)
+    ex = exact[i]
     Eu = np.empty(d)
     s1 = np.empty(d)
     s2 = np.empty(d)
@@ -386,7 +411,7 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
     for r in range(5):
         pos[i, r, 0] = x[r]
     torque[i, 0] = _saturate(_unsaturated(x, 0, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc,
-                                          Pn, smc, phr, y, yr, e, Z, acc), lim)
+                                          Pn, smc, phr, y, yr, e, dz, Z, acc), lim)
     for r in range(d):
         final[i, r] = x[r]
     first = -1
@@ -394,27 +419,27 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
     step = 0
     while first < 0 and step < nsteps:
         k = 2 * step
-        _remainder(x, ks[k], Pi, Ai, AlowT, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc, Cc,
-                   Dc, Baw, Pn, smc, phr, lim, y, yr, e, Z, acc, lin, Nu)
+        _remainder(x, ks[k], Pi, Ai, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc, Cc,
+                   Dc, Baw, Pn, smc, phr, lim, y, yr, e, Z, acc, dz, ex, Nu)
         _matvec(ET, x, Eu)
         _matvec(PhT, Nu, s2)
         for r in range(d):
             a[r] = Eu[r] + s2[r]
-        _remainder(a, ks[k + 1], Pi, Ai, AlowT, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc,
-                   Cc, Dc, Baw, Pn, smc, phr, lim, y, yr, e, Z, acc, lin, Na)
+        _remainder(a, ks[k + 1], Pi, Ai, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc,
+                   Cc, Dc, Baw, Pn, smc, phr, lim, y, yr, e, Z, acc, dz, ex, Na)
         _matvec(PhT, Na, s2)
         for r in range(d):
             b[r] = Eu[r] + s2[r]
-        _remainder(b, ks[k + 1], Pi, Ai, AlowT, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc,
-                   Cc, Dc, Baw, Pn, smc, phr, lim, y, yr, e, Z, acc, lin, Nb)
+        _remainder(b, ks[k + 1], Pi, Ai, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc,
+                   Cc, Dc, Baw, Pn, smc, phr, lim, y, yr, e, Z, acc, dz, ex, Nb)
         for q in range(m):
             w[q] = 2.0 * Nb[q] - Nu[q]
         _matvec(ET, a, s1)
         _matvec(PhT, w, s2)
         for r in range(d):
             cc[r] = s1[r] + s2[r]
-        _remainder(cc, ks[k + 2], Pi, Ai, AlowT, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc,
-                   Cc, Dc, Baw, Pn, smc, phr, lim, y, yr, e, Z, acc, lin, Nc)
+        _remainder(cc, ks[k + 2], Pi, Ai, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc,
+                   Cc, Dc, Baw, Pn, smc, phr, lim, y, yr, e, Z, acc, dz, ex, Nc)
         for r in range(d):
             v[r] = x[r]
         for r in range(m):
@@ -458,7 +483,7 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
                 pos[i, r, jj] = xs[r]
             if full:
                 tu = _unsaturated(xs, jj, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc, Pn,
-                                  smc, phr, y, yr, e, Z, acc)
+                                  smc, phr, y, yr, e, dz, Z, acc)
             else:
                 cxi = dall[sidx * wi + rr] if cx else 0.0
                 if not math.isfinite(cxi):
@@ -467,7 +492,7 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
                     tu = _combined_output(cxi, jj, rq, rv, ff, has_noise, S, nk, nw, idx, Dc)
                 else:
                     tu = _linear_output(xs, cxi, jj, rq, rv, ff, has_noise, S, nk, nw, idx,
-                                        Dc, nc, y, yr, e)
+                                        Dc, nc, y, yr, e, dz)
             torque[i, jj] = _saturate(tu, lim)
         if bad:
             first = j + 1
@@ -492,29 +517,30 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
 
 @_jit
 def _closed_loop_all_serial(P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks,
-                            has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc, lim,
-                            bounds, t, stride, nsteps, curves, final_ref, delta_ref, nonlinear,
-                            Pff, pos, torque, final, when, bad, ref_out, ff_out, need_out):
+                            has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, exact, Pn, smc,
+                            lim, bounds, t, stride, nsteps, curves, final_ref, delta_ref,
+                            nonlinear, Pff, pos, torque, final, when, bad, ref_out, ff_out,
+                            need_out):
     n = x0.shape[0]
     for i in range(n):
         bad[i] = _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks,
-                          has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc, lim,
-                          bounds, t, stride, nsteps, curves, final_ref, delta_ref, nonlinear,
-                          Pff, pos, torque, final, when, ref_out, ff_out, need_out)
+                          has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, exact, Pn, smc,
+                          lim, bounds, t, stride, nsteps, curves, final_ref, delta_ref,
+                          nonlinear, Pff, pos, torque, final, when, ref_out, ff_out, need_out)
 
 
 @_pjit
 def _closed_loop_all_parallel(P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks,
-                              has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc, lim,
-                              bounds, t, stride, nsteps, curves, final_ref, delta_ref,
+                              has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, exact, Pn, smc,
+                              lim, bounds, t, stride, nsteps, curves, final_ref, delta_ref,
                               nonlinear, Pff, pos, torque, final, when, bad, ref_out, ff_out,
                               need_out):
     n = x0.shape[0]
     for i in numba.prange(n):
         bad[i] = _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks,
-                          has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc, lim,
-                          bounds, t, stride, nsteps, curves, final_ref, delta_ref, nonlinear,
-                          Pff, pos, torque, final, when, ref_out, ff_out, need_out)
+                          has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, exact, Pn, smc,
+                          lim, bounds, t, stride, nsteps, curves, final_ref, delta_ref,
+                          nonlinear, Pff, pos, torque, final, when, ref_out, ff_out, need_out)
 
 
 #: ``{(name, parallel): dispatcher}``

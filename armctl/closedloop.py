@@ -779,20 +779,34 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     inp = _sample_inputs(p, q0, t, h, nsteps, stride, feedforward, noise, indices, idx,
                          backend, P if patient_torque else None)
 
-    def law(X, yr, nz, tff):
+    def law(X, yr, nz, tff, parts=False):
+        # The applied torque and ξ̇ (with parts: also the anti-windup term alone).
         y = X[idx] + nz
         ufb, xid = c.feedback(y - yr, X[10:], y, yr)
         tu = tff + ufb
         tt = np.clip(tu, -lim, lim)
         if not nc:
-            return tt, xid
-        return tt, xid + c.Baw.reshape((-1,) + (1,) * np.ndim(tt)) * (tt - tu)
+            return (tt, xid, None) if parts else (tt, xid)
+        aw = c.Baw.reshape((-1,) + (1,) * np.ndim(tt)) * (tt - tu)
+        return (tt, xid + aw, aw) if parts else (tt, xid + aw)
 
     def F_low(X, yr, nz, tff):
         # Rows 5: of F (the kinematic rows ẋ_q = ẋ_rates are linear, exact in A).
         tt, xid = law(X, yr, nz, tff)
         acc = accelerations(X[:5], X[5:10], P, torque=tt)
         return np.concatenate([acc, xid]) if nc else acc
+
+    def N_low(X, yr, nz, tff, Alow):
+        # F_low − Alow X; for the patients with exact controller rows those rows are
+        # Bc (noise − y_ref) + Baw (T − T_u) (the kernel's arithmetic).
+        if not exact.any():
+            return F_low(X, yr, nz, tff) - _mv(Alow, X)
+        tt, xid, aw = law(X, yr, nz, tff, parts=True)
+        acc = accelerations(X[:5], X[5:10], P, torque=tt) - _mv(Alow[:5], X)
+        rows = c.Bc @ (nz - yr) + aw
+        if not exact.all():
+            rows = np.where(exact, rows, xid - _mv(Alow[5:], X))
+        return np.concatenate([acc, rows])
 
     X = np.zeros((d, n))
     X[:5] = q0.T
@@ -803,6 +817,7 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     A[5:] = numerical_jacobian(lambda XX: F_low(XX, yr0, nz0, tf0), X, h=1e-7)
     A[:5] = 0.0
     A[np.arange(5), np.arange(5, 10)] = 1.0          # exact kinematic rows
+    exact = _exact_controller_rows(c, A, law(X, yr0, nz0, tf0, parts=True), lim, idx)
     # The ETDRK4 propagators of the open-loop integrator (B = [0; I]: the
     # remainder N is zero in the kinematic rows), patients first.
     rows = _dense_rows(c, t.size - 1, stride)
@@ -814,7 +829,7 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
         combine[0, 10:] = c.Cc[0]
     coefficients = etdrk4_coefficients(np.moveaxis(A, 2, 0), h, stride=stride, nout=rows,
                                        method="auto", combine=combine)
-    args = (q0, X, A, coefficients, inp, t, stride, nsteps, b)
+    args = (q0, X, A, exact, coefficients, inp, t, stride, nsteps, b)
     reference, tff = inp.ref_q[:, :, :t.size], inp.tff[:, :t.size]
     needed = inp.needed
     if backend == "numba":
@@ -824,13 +839,38 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
             reference, tff, formed = sampled
             needed = formed if patient_torque else needed
     else:
-        pos, torque, final, bad, when = _steps_numpy(law, F_low, idx, rows, c, lim, *args)
+        pos, torque, final, bad, when = _steps_numpy(law, N_low, idx, rows, c, lim, *args)
     status = np.where(bad, "diverged", "ok")
     return ClosedLoopBatch(timepts=t, positions=pos, reference=reference,
                            torque=torque, feedforward_torque=tff,
                            final_state=final, status=status, diverged_at=when,
                            method=f"closed-loop ETDRK4, fixed step {h:.3g} s",
                            needed_torque=needed)
+
+
+def _exact_controller_rows(c, A, law0, lim, idx):
+    """Give the patients unsaturated at t = 0 the law's own controller rows of A.
+
+    The controller rows of the closed-loop Jacobian are ``[Bc S, Ac]`` (S:
+    the measured states) wherever the torque is not saturated, where the
+    anti-windup term ``Baw (T − T_u)`` is zero with its derivative; central
+    differences give them only to ~1e-9. With the exact rows the remainder's
+    controller rows are ``Bc (noise − y_ref) + Baw (T − T_u)``, a few products
+    instead of a (nc × d) one. ``A`` (d, d, n) is changed in place for those
+    patients; returns their mask (all False for a law without states or
+    without a compiled twin, whose rows stay the differences).
+    """
+    n = A.shape[2]
+    nc = c.nstates
+    if not nc or _compiled_law(c) != "linear":
+        return np.zeros(n, dtype=bool)
+    tt, _, aw = law0
+    exact = np.all(aw == 0.0, axis=0) & (np.abs(tt) < lim)
+    rows = np.zeros((nc, A.shape[1]))
+    rows[:, idx] = c.Bc
+    rows[:, 10:] = c.Ac
+    A[10:, :, exact] = rows[:, :, None]
+    return exact
 
 
 def _dense_rows(c, nint, stride):
@@ -860,7 +900,7 @@ def _linear_output(c, kx, yr, nz, tff, lim):
     return np.clip(tff + u, -lim, lim)
 
 
-def _steps_numpy(law, F_low, idx, rows, c, lim, q0, X, A, coefficients, inp, t, stride,
+def _steps_numpy(law, N_low, idx, rows, c, lim, q0, X, A, exact, coefficients, inp, t, stride,
                  nsteps, b):
     """The ETDRK4 steps as batched numpy expressions (patients on the last axis).
 
@@ -879,7 +919,7 @@ def _steps_numpy(law, F_low, idx, rows, c, lim, q0, X, A, coefficients, inp, t, 
     tf_s = np.ascontiguousarray(inp.tff[:, inp.ks].T)                              # (S, n)
 
     def N(Xs, k):
-        return F_low(Xs, yr_s[k], nz_s[k], tf_s[k]) - _mv(Alow, Xs)
+        return N_low(Xs, yr_s[k], nz_s[k], tf_s[k], Alow)
 
     pos = np.empty((n, 5, t.size))
     pos[:, :, 0] = q0
@@ -948,8 +988,8 @@ def _steps_numpy(law, F_low, idx, rows, c, lim, q0, X, A, coefficients, inp, t, 
     return pos, torque, final, bad, when
 
 
-def _steps_numba(c, lim, P, idx, feedforward, p, patient_torque, q0, X, A, coefficients, inp,
-                 t, stride, nsteps, b):
+def _steps_numba(c, lim, P, idx, feedforward, p, patient_torque, q0, X, A, exact,
+                 coefficients, inp, t, stride, nsteps, b):
     """The same steps in the compiled kernel of :mod:`armctl._closedloop_numba`.
 
     Returns the numpy steps' arrays and, when the kernel formed the references
@@ -990,7 +1030,7 @@ def _steps_numba(c, lim, P, idx, feedforward, p, patient_torque, q0, X, A, coeff
     fn(kernels.pack_parameters(P, n), c2(X.T), eX2, p1h, Gend, Gd,
        c2(np.moveaxis(A[5:], 2, 0)), inp.ref_q, inp.ref_v, inp.tff, inp.ks,
        inp.noise is not None, noise, inp.nk, inp.nw, idx.astype(np.int64), c2(c.Ac),
-       c2(c.Bc), c2(c.Cc[0]), c2(c.Dc[0]), c2(c.Baw), Pn, smc, float(lim), b, t, stride,
+       c2(c.Bc), c2(c.Cc[0]), c2(c.Dc[0]), c2(c.Baw), exact, Pn, smc, float(lim), b, t, stride,
        nsteps, curves, fin, delta, feedforward == "nonlinear", Pff, pos, torque, final, when,
        bad, ref_out, ff_out, need_out)
     return pos, torque, final, bad, when, sampled

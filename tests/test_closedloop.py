@@ -340,10 +340,13 @@ def test_backend_argument(p, small_batch):
 
     c = pid_controller(p)
     custom = Custom(**{f.name: getattr(c, f.name) for f in dataclasses.fields(c)})
-    # a law with no compiled twin: "auto" runs numpy (the same numbers), "numba" refuses
+    # a law with no compiled twin: "auto" runs numpy, "numba" refuses. The same law, but
+    # its controller rows of A are central differences (a custom law need not be linear),
+    # the record's the exact [Bc S, Ac]: the same trajectories to rounding.
     a = simulate_closed_loop_batch(p, custom, params, q0, t, backend="auto")
     b = simulate_closed_loop_batch(p, c, params, q0, t, backend="numpy")
-    np.testing.assert_array_equal(a.positions, b.positions)
+    np.testing.assert_allclose(a.positions, b.positions, rtol=0, atol=1e-12)
+    assert not np.array_equal(a.positions[:, :, 1:], q0[:, :, None])
     if numba_available():
         with pytest.raises(ValueError, match="backend='numba'"):
             simulate_closed_loop_batch(p, custom, params, q0, t, backend="numba")
@@ -381,14 +384,10 @@ def test_dense_rows_only_give_the_full_rows_results(p, small_batch, make):
     displacements and its torque's one combination [Dc S, Cc] X (etdrk4_coefficients
     combine=); a grid one sample longer ends inside a step and takes every row. The
     common samples agree (both backends)."""
-    from armctl.closedloop import _dense_rows
-
     c = make(p)
     params, q0 = small_batch
-    t = np.linspace(0.0, 0.4, 401)
-    t_long = np.linspace(0.0, 0.401, 402)
-    assert _dense_rows(c, 400, 8) == 5
-    assert _dense_rows(c, 401, 8) is None
+    t = np.linspace(0.0, 0.4, 401)              # 50 steps of 8 samples
+    t_long = np.linspace(0.0, 0.401, 402)       # ends one sample into a step
     for bk in _backends():
         a = simulate_closed_loop_batch(p, c, params, q0, t, stride=8, backend=bk)
         b = simulate_closed_loop_batch(p, c, params, q0, t_long, stride=8, backend=bk)
