@@ -479,12 +479,14 @@ def _coefficients_eig(Ab, h, thetas, check, combine, eX2, p1h, Gend, Gd):
     with np.errstate(all="ignore"):
         cond = np.linalg.norm(V, axis=(1, 2)) * np.linalg.norm(Vi, axis=(1, 2))
     bad = (~np.isfinite(cond) | (cond > 1e8)) if check else np.zeros(n, bool)
+    lam, V, Vi, wt = _half_spectrum(lam, V, Vi)
+    K = lam.shape[1]
     ViB = Vi[:, :, 5:]
     # φ-values of every scale in one call: the stage (θ = ½) and each θ.
     scales, at = np.unique([0.5] + thetas, return_inverse=True)
     zs = (scales * h)[:, None, None] * lam[None]
     ez, (p1s, p2s, p3s) = np.exp(zs)[at], (p[at] for p in _phi_scalar(zs))
-    R = np.empty((n, d, ncol), dtype=complex)
+    R = np.empty((n, K, ncol), dtype=complex)
     # The stored rows of V, then the combinations of its rows (the dense output's).
     Vout = V[:, :nout] if not nk else np.concatenate([V[:, :nout], combine @ V], axis=1)
 
@@ -492,6 +494,8 @@ def _coefficients_eig(Ab, h, thetas, check, combine, eX2, p1h, Gend, Gd):
         # W @ [diag(e) V⁻¹, diag(d1) V⁻¹B, ...]: one complex product per θ; for a
         # few rows of W (the closed loop's dense output) the diagonals scale W's
         # columns instead of V⁻¹'s rows (fewer products; the same to rounding).
+        e = e * wt
+        diags = [dg * wt for dg in diags]
         if 2 * W.shape[1] < d:
             out = np.empty((n, W.shape[1], d + m * len(diags)))
             out[:, :, :d] = ((W * e[:, None, :]) @ Vi).real
@@ -513,6 +517,29 @@ def _coefficients_eig(Ab, h, thetas, check, combine, eX2, p1h, Gend, Gd):
         else:
             Gd[:, j - 1] = product(Vout, ez[j], *weights)
     return bad
+
+
+def _half_spectrum(lam, V, Vi):
+    """One eigenvalue of each conjugate pair of real matrices, with weights 2 (pairs) and 1.
+
+    For real A the terms ``v_k d_k v̄_k`` (v̄_k: row k of V⁻¹) of ``V diag(d) V⁻¹``
+    of a conjugate pair are conjugate when ``d`` is a real function of λ (e,
+    φ1..φ3 and the ETDRK4 weights are), so their sum is twice the real part
+    of one: the products need the eigenvalues with Im λ ≥ 0 only (numpy
+    returns real matrices' pairs as exact conjugates). Returns ``lam, V, V⁻¹``
+    restricted to those (n, K) with K the largest count over the batch, the
+    shorter rows padded with weight 0, and the weights (n, K).
+    """
+    keep = lam.imag >= 0.0
+    K = int(keep.sum(axis=1).max())
+    if K == lam.shape[1]:
+        return lam, V, Vi, np.ones(lam.shape)
+    # The kept indices first (stable), then the others as zero-weight padding.
+    order = np.argsort(~keep, axis=1, kind="stable")[:, :K]
+    lam_h = np.take_along_axis(lam, order, axis=1)
+    wt = np.where(lam_h.imag > 0.0, 2.0, 1.0) * np.take_along_axis(keep, order, axis=1)
+    return (lam_h, np.take_along_axis(V, order[:, None, :], axis=2),
+            np.take_along_axis(Vi, order[:, :, None], axis=1), wt)
 
 
 def _stored_rows(G, nout, combine):

@@ -55,7 +55,7 @@ def _time(fn, repeat):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--patients", type=int, default=1000)
-    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--repeat", type=int, default=9)
     ap.add_argument("--tight", type=int, default=2)
     ap.add_argument("--smoke", action="store_true")
     args = ap.parse_args(argv)

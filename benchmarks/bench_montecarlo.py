@@ -465,11 +465,11 @@ def main(argv=None):
         return child(argv[1:])
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--patients", type=int, default=1000)
-    ap.add_argument("--core", type=int, default=20, help="patients timed in the core loop (a)")
+    ap.add_argument("--core", type=int, default=50, help="patients timed in the core loop (a)")
     ap.add_argument("--naive", type=int, default=5, help="patients timed end to end (b)")
     ap.add_argument("--tight", type=int, default=4, help="patients checked against rtol=1e-10")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--repeat", type=int, default=5, help="timed runs per measurement (median)")
+    ap.add_argument("--repeat", type=int, default=9, help="timed runs per measurement (median)")
     ap.add_argument("--scaling", type=lambda s: [int(x) for x in s.split(",")],
                     default=[1000, 10000, 100000])
     ap.add_argument("--scaling-numpy-max", type=int, default=10000,

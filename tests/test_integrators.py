@@ -292,3 +292,23 @@ def test_deprecated_names_still_work(sample):
     assert np.array_equal(q, batch_equilibrium(sample.params, z0=sample.z0))
     with pytest.raises(TypeError, match="both"):
         batch_equilibrium(sample.params, prm=sample.params)
+
+
+def test_eig_path_with_real_and_complex_eigenvalues_in_one_batch(sample):
+    """The eig path forms its products from one eigenvalue of each conjugate pair (weight 2);
+    a patient with real eigenvalues (overdamped: c² > 4k) keeps more of them, padded
+    batch-wise. Against the expm path (scaling and squaring, no eigenvectors)."""
+    A = np.moveaxis(batch_jacobian(sample.params, initial_states(sample).T), 2, 0).copy()
+    over = np.zeros((10, 10))
+    over[:5, 5:] = np.eye(5)
+    over[5:, :5] = -np.diag([100.0, 200.0, 300.0, 400.0, 500.0])
+    over[5:, 5:] = -np.diag([60.0, 70.0, 80.0, 90.0, 100.0])        # real eigenvalues only
+    A[1] = over
+    lam = np.linalg.eigvals(A)
+    # patient 1: ten real eigenvalues; the arm: complex pairs and real ones (fewer kept)
+    assert np.all(lam[1].imag == 0) and np.sum(lam[0].imag > 0) >= 2
+    eig = etdrk4_coefficients(A, 8e-3, stride=4, nout=5, method="eig")
+    exp = etdrk4_coefficients(A, 8e-3, stride=4, nout=5, method="expm")
+    for a, b in zip(eig, exp, strict=True):
+        scale = np.abs(b).max(axis=tuple(range(1, b.ndim)), keepdims=True)
+        assert np.all(np.abs(a - b) <= 1e-10 * scale)
