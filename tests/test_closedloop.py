@@ -318,8 +318,10 @@ def test_backends_flag_the_same_divergence(p, small_batch):
     t = np.linspace(0.0, 0.3, 301)
     c = pid_controller(p)
     free = simulate_closed_loop_batch(p, c, params, q0, t, backend="numpy")
-    swing = np.max(np.abs(free.positions[:, 4]), axis=1)
-    bounds = (1.0, 1.0, 1.0, 1.0, float(np.median(swing)))
+    swing = np.sort(np.max(np.abs(free.positions[:, 4]), axis=1))
+    # halfway between two patients' swings: none sits on the bound (where the backends'
+    # rounding-level differences would decide)
+    bounds = (1.0, 1.0, 1.0, 1.0, float(0.5 * (swing[2] + swing[3])))
     a, b = (simulate_closed_loop_batch(p, c, params, q0, t, bounds=bounds, backend=bk)
             for bk in ("numpy", "numba"))
     assert 0 < np.sum(a.status == "diverged") < len(a.status)
