@@ -481,12 +481,16 @@ def _coefficients_eig(Ab, h, thetas, check, combine, eX2, p1h, Gend, Gd):
     bad = (~np.isfinite(cond) | (cond > 1e8)) if check else np.zeros(n, bool)
     lam, V, Vi, wt = _half_spectrum(lam, V, Vi)
     K = lam.shape[1]
+    Vi = Vi * wt[:, :, None]       # the pair weights (0, 1 or 2: exact) folded in once
     ViB = Vi[:, :, 5:]
-    # φ-values of every scale in one call: the stage (θ = ½) and each θ.
+    # φ-values of every scale in one call: the stage (θ = ½) and each θ; the
+    # ETDRK4 weights of every θ in one call too.
     scales, at = np.unique([0.5] + thetas, return_inverse=True)
     zs = (scales * h)[:, None, None] * lam[None]
     ez, (p1s, p2s, p3s) = np.exp(zs)[at], (p[at] for p in _phi_scalar(zs))
+    weights = _etd_weights(np.asarray(thetas)[:, None, None], p1s[1:], p2s[1:], p3s[1:], h)
     R = np.empty((n, K, ncol), dtype=complex)
+    buffers = {}
     # The stored rows of V, then the combinations of its rows (the dense output's).
     Vout = V[:, :nout] if not nk else np.concatenate([V[:, :nout], combine @ V], axis=1)
 
@@ -494,28 +498,31 @@ def _coefficients_eig(Ab, h, thetas, check, combine, eX2, p1h, Gend, Gd):
         # W @ [diag(e) V⁻¹, diag(d1) V⁻¹B, ...]: one complex product per θ; for a
         # few rows of W (the closed loop's dense output) the diagonals scale W's
         # columns instead of V⁻¹'s rows (fewer products; the same to rounding).
-        e = e * wt
-        diags = [dg * wt for dg in diags]
+        # The result is a view of a buffer that the next call reuses.
         if 2 * W.shape[1] < d:
             out = np.empty((n, W.shape[1], d + m * len(diags)))
             out[:, :, :d] = ((W * e[:, None, :]) @ Vi).real
             for k, dg in enumerate(diags):
                 out[:, :, d + m * k:d + m * (k + 1)] = ((W * dg[:, None, :]) @ ViB).real
             return out
+        cols = d + m * len(diags)
         np.multiply(e[:, :, None], Vi, out=R[:, :, :d])
         for k, dg in enumerate(diags):
             np.multiply(dg[:, :, None], ViB, out=R[:, :, d + m * k:d + m * (k + 1)])
-        return (W @ R[:, :, :d + m * len(diags)]).real
+        key = (W.shape[1], cols)
+        if key not in buffers:
+            buffers[key] = np.empty((n, W.shape[1], cols), dtype=complex)
+        return np.matmul(W, R[:, :, :cols], out=buffers[key]).real
 
     M = product(V, ez[0], 0.5 * h * p1s[0])
     eX2[:], p1h[:] = M[:, :, :d], M[:, :, d:]
-    for j, th in enumerate(thetas, start=1):
-        weights = _etd_weights(th, p1s[j], p2s[j], p3s[j], h)
+    for j in range(1, stride + 1):
+        w = [x[j - 1] for x in weights]
         if j == stride:
-            Gend[:] = product(V, ez[j], *weights)
+            Gend[:] = product(V, ez[j], *w)
             Gd[:, j - 1] = _stored_rows(Gend, nout, combine)
         else:
-            Gd[:, j - 1] = product(Vout, ez[j], *weights)
+            Gd[:, j - 1] = product(Vout, ez[j], *w)
     return bad
 
 
