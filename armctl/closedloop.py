@@ -934,6 +934,17 @@ def _steps_numpy(law, N_low, idx, rows, c, lim, q0, X, A, exact, coefficients, i
     torque[:, 0] = torque_at(X[:, :, None], slice(0, 1))[:, 0]
     bad = np.zeros(n, dtype=bool)
     when = np.full(n, np.nan)
+
+    def flag(out, dense, X, j):
+        # A step whose outputs leave the bounds or are not finite (or whose end state
+        # is not finite) diverges at its first output; its state is frozen at zero.
+        out = (out | ~np.isfinite(dense).all(axis=(0, 2)) | ~np.isfinite(X).all(axis=0)
+               | (np.abs(dense[:5]) > b[:, None, None]).any(axis=(0, 2)))
+        new = out & ~bad
+        if new.any():
+            when[new] = t[j + 1]
+            bad[new] = True
+            X[:, bad] = 0.0
     last_state = X.T.copy()
     j = 0
     with np.errstate(over="ignore", invalid="ignore"):
@@ -952,14 +963,7 @@ def _steps_numpy(law, N_low, idx, rows, c, lim, q0, X, A, exact, coefficients, i
                 torque[:, j + stride] = torque_at(X[:, :, None],
                                                   slice(j + stride, j + stride + 1))[:, 0]
                 last_state = X.T
-                out = (~np.isfinite(dense).all(axis=(0, 2)) | ~np.isfinite(X).all(axis=0)
-                       | (np.abs(dense[:5]) > b[:, None, None]).any(axis=(0, 2))
-                       | (np.abs(X[:5]) > b[:, None]).any(axis=0))
-                new = out & ~bad
-                if new.any():
-                    when[new] = t[j + 1]
-                    bad |= new
-                    X[:, bad] = 0.0
+                flag((np.abs(X[:5]) > b[:, None]).any(axis=0), dense, X, j)
                 j += stride
                 continue
             mm = min(stride, nint - j)
@@ -970,14 +974,7 @@ def _steps_numpy(law, N_low, idx, rows, c, lim, q0, X, A, exact, coefficients, i
             pos[:, :, sl] = np.transpose(dense[:5], (1, 0, 2))
             torque[:, sl] = torque_at(dense, sl)
             last_state = dense[:, :, -1].T
-            out = (~np.isfinite(dense).all(axis=(0, 2))
-                   | (np.abs(dense[:5]) > b[:, None, None]).any(axis=(0, 2))
-                   | ~np.isfinite(X).all(axis=0))
-            new = out & ~bad
-            if new.any():
-                when[new] = t[j + 1]
-                bad |= new
-                X[:, bad] = 0.0
+            flag(False, dense, X, j)
             j += mm
     final = np.array(last_state)
     if bad.any():
