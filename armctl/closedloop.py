@@ -796,9 +796,9 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
         acc = accelerations(X[:5], X[5:10], P, torque=tt)
         return np.concatenate([acc, xid]) if nc else acc
 
-    def N_low(X, yr, nz, tff, Alow):
-        # F_low − Alow X; for the patients with exact controller rows those rows are
-        # Bc (noise − y_ref) + Baw (T − T_u) (the kernel's arithmetic).
+    def N_low(X, yr, nz, tff, Alow, exact):
+        # F_low − Alow X; for the patients with exact controller rows (the mask exact)
+        # those rows are Bc (noise − y_ref) + Baw (T − T_u) (the kernel's arithmetic).
         if not exact.any():
             return F_low(X, yr, nz, tff) - _mv(Alow, X)
         tt, xid, aw = law(X, yr, nz, tff, parts=True)
@@ -836,8 +836,7 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
         pos, torque, final, bad, when, sampled = _steps_numba(c, lim, P, idx, feedforward,
                                                               p, patient_torque, *args)
         if sampled is not None:
-            reference, tff, formed = sampled
-            needed = formed if patient_torque else needed
+            reference, tff, needed = sampled
     else:
         pos, torque, final, bad, when = _steps_numpy(law, N_low, idx, rows, c, lim, *args)
     status = np.where(bad, "diverged", "ok")
@@ -919,7 +918,7 @@ def _steps_numpy(law, N_low, idx, rows, c, lim, q0, X, A, exact, coefficients, i
     tf_s = np.ascontiguousarray(inp.tff[:, inp.ks].T)                              # (S, n)
 
     def N(Xs, k):
-        return N_low(Xs, yr_s[k], nz_s[k], tf_s[k], Alow)
+        return N_low(Xs, yr_s[k], nz_s[k], tf_s[k], Alow, exact)
 
     pos = np.empty((n, 5, t.size))
     pos[:, :, 0] = q0
