@@ -152,8 +152,9 @@ def _remainder(X, col, Pi, Alow, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc, 
     ``exact``: the controller rows of A are the law's own ``[Bc S, Ac]``
     (closedloop._exact_controller_rows), so those rows of the remainder are
     ``Bc (noise − y_ref) + Baw (T − T_u)`` exactly (``dz = noise − y_ref``,
-    filled by :func:`_measure`). Every product sums in column order, as
-    ``numpy.einsum``.
+    filled by :func:`_measure`); with fewer rows in ``out`` than the states
+    (closedloop._remainder_basis) only their coordinates ``[dz; T − T_u]``.
+    Every product sums in column order, as ``numpy.einsum``.
     """
     tu = _unsaturated(X, col, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc, Pn, smc, phr, y,
                       yr, e, dz, Z, acc)
@@ -170,6 +171,11 @@ def _remainder(X, col, Pi, Alow, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc, 
             for q in range(X.size):
                 a1 += Alow[r, q] * X[q]
             out[r] = out[r] - a1
+        if out.size < 5 + Baw.size:
+            for j in range(mi):
+                out[5 + j] = dz[j]
+            out[5 + mi] = tt - tu
+            return
         for r in range(Baw.size):
             a2 = 0.0
             for j in range(mi):
@@ -306,7 +312,7 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
     finite (or whose end state is not finite) diverges at its first output.
     """
     d = x0.shape[1]
-    m = d - 5
+    m = p1h.shape[2]          # d − 5, or the columns of closedloop._remainder_basis
     nt = t.size
     nint = nt - 1
     ncol = Gend.shape[2]

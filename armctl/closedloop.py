@@ -780,7 +780,7 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
                          backend, P if patient_torque else None)
 
     def law(X, yr, nz, tff, parts=False):
-        # The applied torque and ξ̇ (with parts: also the anti-windup term alone).
+        # The applied torque and ξ̇ (with parts: also T − T_u, what the anti-windup reads).
         y = X[idx] + nz
         ufb, xid = c.feedback(y - yr, X[10:], y, yr)
         tu = tff + ufb
@@ -788,7 +788,7 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
         if not nc:
             return (tt, xid, None) if parts else (tt, xid)
         aw = c.Baw.reshape((-1,) + (1,) * np.ndim(tt)) * (tt - tu)
-        return (tt, xid + aw, aw) if parts else (tt, xid + aw)
+        return (tt, xid + aw, tt - tu) if parts else (tt, xid + aw)
 
     def F_low(X, yr, nz, tff):
         # Rows 5: of F (the kinematic rows ẋ_q = ẋ_rates are linear, exact in A).
@@ -796,14 +796,17 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
         acc = accelerations(X[:5], X[5:10], P, torque=tt)
         return np.concatenate([acc, xid]) if nc else acc
 
-    def N_low(X, yr, nz, tff, Alow, exact):
+    def N_low(X, yr, nz, tff, Alow, exact, reduced):
         # F_low − Alow X; for the patients with exact controller rows (the mask exact)
-        # those rows are Bc (noise − y_ref) + Baw (T − T_u) (the kernel's arithmetic).
+        # those rows are Bc (noise − y_ref) + Baw (T − T_u) (the kernel's arithmetic),
+        # or, reduced (_remainder_basis), their coordinates [noise − y_ref; T − T_u].
         if not exact.any():
             return F_low(X, yr, nz, tff) - _mv(Alow, X)
-        tt, xid, aw = law(X, yr, nz, tff, parts=True)
+        tt, xid, dtu = law(X, yr, nz, tff, parts=True)
         acc = accelerations(X[:5], X[5:10], P, torque=tt) - _mv(Alow[:5], X)
-        rows = c.Bc @ (nz - yr) + aw
+        if reduced:
+            return np.concatenate([acc, nz - yr, dtu[None]])
+        rows = c.Bc @ (nz - yr) + c.Baw[:, None] * dtu
         if not exact.all():
             rows = np.where(exact, rows, xid - _mv(Alow[5:], X))
         return np.concatenate([acc, rows])
@@ -828,7 +831,8 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
         combine[0, idx] = c.Dc[0]
         combine[0, 10:] = c.Cc[0]
     coefficients = etdrk4_coefficients(np.moveaxis(A, 2, 0), h, stride=stride, nout=rows,
-                                       method="auto", combine=combine)
+                                       method="auto", combine=combine,
+                                       basis=_remainder_basis(c, exact))
     args = (q0, X, A, exact, coefficients, inp, t, stride, nsteps, b)
     reference, tff = inp.ref_q[:, :, :t.size], inp.tff[:, :t.size]
     needed = inp.needed
@@ -863,13 +867,36 @@ def _exact_controller_rows(c, A, law0, lim, idx):
     nc = c.nstates
     if not nc or _compiled_law(c) != "linear":
         return np.zeros(n, dtype=bool)
-    tt, _, aw = law0
-    exact = np.all(aw == 0.0, axis=0) & (np.abs(tt) < lim)
+    tt, _, dtu = law0
+    exact = (dtu == 0.0) & (np.abs(tt) < lim)
     rows = np.zeros((nc, A.shape[1]))
     rows[:, idx] = c.Bc
     rows[:, 10:] = c.Ac
     A[10:, :, exact] = rows[:, :, None]
     return exact
+
+
+def _remainder_basis(c, exact):
+    """A basis of the remainder's rows 5: for the ETDRK4 weights, or None for all of them.
+
+    With exact controller rows (:func:`_exact_controller_rows`) the
+    controller rows of the remainder are ``Bc (noise − y_ref) + Baw (T −
+    T_u)``: the remainder is ``Q r`` with ``Q = diag(I5, [Bc, Baw])`` and ``r
+    = [acc − A_low X; noise − y_ref; T − T_u]``. For a law with more states
+    than measurements + 1 (the LQG: 11 states, 2 measurements) the weights
+    of r (:func:`etdrk4_coefficients` ``basis``) have fewer columns than
+    those of N (8 instead of 16), and every step's products shrink with them.
+    Only when every patient of the batch has the exact rows (all are, unless
+    saturated at t = 0; a mixed batch keeps the full weights).
+    """
+    nc, mi = c.nstates, c.measured_index.size
+    if not nc or mi + 1 >= nc or not exact.size or not exact.all():
+        return None
+    Q = np.zeros((5 + nc, 5 + mi + 1))
+    Q[:5, :5] = np.eye(5)
+    Q[5:, 5:5 + mi] = c.Bc
+    Q[5:, 5 + mi] = c.Baw
+    return Q
 
 
 def _dense_rows(c, nint, stride):
@@ -917,8 +944,10 @@ def _steps_numpy(law, N_low, idx, rows, c, lim, q0, X, A, exact, coefficients, i
                   for a in inp.measured(idx, inp.ks))
     tf_s = np.ascontiguousarray(inp.tff[:, inp.ks].T)                              # (S, n)
 
+    reduced = coefficients[1].shape[2] < X.shape[0] - 5     # _remainder_basis
+
     def N(Xs, k):
-        return N_low(Xs, yr_s[k], nz_s[k], tf_s[k], Alow, exact)
+        return N_low(Xs, yr_s[k], nz_s[k], tf_s[k], Alow, exact, reduced)
 
     pos = np.empty((n, 5, t.size))
     pos[:, :, 0] = q0

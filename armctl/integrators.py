@@ -462,14 +462,14 @@ def etd_phi_functions(A, h, method: str = "eig"):
     return (e,) + tuple(((V * p[:, None, :]) @ Vi[:, :, 5:]).real for p in _phi_scalar(z))
 
 
-def _coefficients_eig(Ab, h, thetas, check, combine, eX2, p1h, Gend, Gd):
+def _coefficients_eig(Ab, h, thetas, check, combine, basis, eX2, p1h, Gend, Gd):
     """The eig path of :func:`etdrk4_coefficients` for one block of patients.
 
     Fills the block's rows of the four outputs; returns the patients whose
     eigenvector matrix is too ill-conditioned (``check``) for the expm path.
     """
     n, d = Ab.shape[:2]
-    m = d - 5
+    m = p1h.shape[2]
     ncol = d + 3 * m
     nk = 0 if combine is None else combine.shape[0]
     nout = Gd.shape[2] - nk
@@ -482,7 +482,7 @@ def _coefficients_eig(Ab, h, thetas, check, combine, eX2, p1h, Gend, Gd):
     lam, V, Vi, wt = _half_spectrum(lam, V, Vi)
     K = lam.shape[1]
     Vi = Vi * wt[:, :, None]       # the pair weights (0, 1 or 2: exact) folded in once
-    ViB = Vi[:, :, 5:]
+    ViB = Vi[:, :, 5:] if basis is None else Vi[:, :, 5:] @ basis
     # φ-values of every scale in one call: the stage (θ = ½) and each θ; the
     # ETDRK4 weights of every θ in one call too.
     scales, at = np.unique([0.5] + thetas, return_inverse=True)
@@ -556,7 +556,7 @@ def _stored_rows(G, nout, combine):
     return np.concatenate([G[..., :nout, :], combine @ G], axis=-2)
 
 
-def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto", combine=None):
+def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto", combine=None, basis=None):
     """Propagators of ETDRK4 for the step h, batched, patients first.
 
     What :func:`simulate_nonlinear_batch` (and the closed loop,
@@ -587,13 +587,21 @@ def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto", combine=None):
         Linear combinations of the state stored after the ``nout`` rows of
         the dense output (the closed loop's ``Cc ξ``, the one controller
         output its torque reads between the steps).
+    basis : array_like, shape (d − 5, m), optional
+        A basis Q of the subspace the remainder lies in, ``N = Q r`` with r
+        of m components (default: all d − 5 rows, Q = I): the weights are
+        then those of r, ``φk(Y) B Q`` (m columns instead of d − 5). The
+        closed loop of a linear law with many states
+        (:func:`armctl.closedloop.simulate_closed_loop_batch`, the LQG) uses
+        it: its controller rows of N are ``[Bc, Baw] [noise − y_ref; T − T_u]``.
 
     Returns
     -------
     eX2 : (n, d, d)
         ``e^{hA/2}``.
     p1h : (n, d, m)
-        ``(h/2) φ1(hA/2) B`` (the stages).
+        ``(h/2) φ1(hA/2) B`` (the stages; ``B Q`` with a ``basis``, m its
+        columns, else m = d − 5).
     Gend : (n, d, d + 3m)
         ``u(t + h) = Gend @ [u; N_u; N_a + N_b; N_c]``.
     Gd : (n, stride, nout + k, d + 3m)
@@ -610,6 +618,12 @@ def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto", combine=None):
     Ab = np.asarray(A, dtype=float)
     n, d = Ab.shape[:2]
     m = d - 5
+    if basis is not None:
+        basis = np.asarray(basis, dtype=float)
+        if basis.ndim != 2 or basis.shape[0] != m or not np.all(np.isfinite(basis)):
+            raise ValueError(f"basis must be finite with shape ({m}, k) for d = {d} states, "
+                             f"got shape {basis.shape}")
+        m = basis.shape[1]
     ncol = d + 3 * m
     if nout is None:
         nout = d
@@ -624,16 +638,19 @@ def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto", combine=None):
     bad = np.ones(n, dtype=bool)
     if method != "expm":
         def block(b):
-            bad[b] = _coefficients_eig(Ab[b], h, thetas, method == "auto", combine, eX2[b],
-                                       p1h[b], Gend[b], Gd[b])
+            bad[b] = _coefficients_eig(Ab[b], h, thetas, method == "auto", combine, basis,
+                                       eX2[b], p1h[b], Gend[b], Gd[b])
         map_blocks(block, n)
     if bad.any():
         Ah = Ab[bad]
+
+        def on_basis(W):
+            return W if basis is None else W @ basis
         e, p1 = _phi_blocks_expm(Ah, 0.5 * h)[:2]
-        eX2[bad], p1h[bad] = e, 0.5 * h * p1
+        eX2[bad], p1h[bad] = e, 0.5 * h * on_basis(p1)
         for j, th in enumerate(thetas):
             e, p1, p2, p3 = _phi_blocks_expm(Ah, th * h)
-            M = np.concatenate([e, *_etd_weights(th, p1, p2, p3, h)], axis=2)
+            M = np.concatenate([e, *map(on_basis, _etd_weights(th, p1, p2, p3, h))], axis=2)
             if j == stride - 1:
                 Gend[bad] = M
             Gd[bad, j] = _stored_rows(M, nout, combine)

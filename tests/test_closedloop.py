@@ -379,6 +379,34 @@ def test_needed_torque_is_each_patients_own_row5_torque(p, small_batch, feedforw
                                           backend=bk).needed_torque is None
 
 
+def test_lqg_remainder_in_its_basis_gives_the_full_remainder_results(p, small_batch):
+    """The LQG's controller rows of the remainder are ``Bc (noise − y_ref) + Baw (T −
+    T_u)`` where its Jacobian has the exact rows (unsaturated at t = 0): a batch whose
+    every patient has them steps the 3 coordinates of those rows (8 columns of weights
+    instead of 16); a batch with a patient saturated at t = 0 keeps all 16. With a
+    0.15 N·m limit patients 1 and 4 start saturated and the others saturate later (the
+    anti-windup term active): the others alone (reduced) against the whole batch (full),
+    both backends, with noise."""
+    c = lqg_controller(p)
+    params, q0 = small_batch
+    t = np.linspace(0.0, 0.4, 401)
+    noise = SensorNoise({"theta": 1e-5, "y1": 1e-5}, seed=5)
+    sub = np.array([0, 2, 3])
+    for bk in _backends():
+        whole = simulate_closed_loop_batch(p, c, params, q0, t, noise=noise, torque_limit=0.15,
+                                           backend=bk)
+        part = simulate_closed_loop_batch(p, c, {k: v[sub] for k, v in params.items()},
+                                          q0[sub], t, noise=noise, indices=sub,
+                                          torque_limit=0.15, backend=bk)
+        assert np.all(np.abs(whole.torque[[1, 4], 0]) == 0.15)
+        assert np.all(np.abs(whole.torque[sub, 0]) < 0.15)
+        assert np.all(np.abs(part.torque).max(axis=1) == 0.15)      # saturated later
+        np.testing.assert_allclose(part.positions, whole.positions[sub], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(part.final_state, whole.final_state[sub], rtol=0,
+                                   atol=1e-12)
+        np.testing.assert_allclose(part.torque, whole.torque[sub], rtol=0, atol=1e-10)
+
+
 @pytest.mark.parametrize("make", [pid_controller, lqg_controller, lqr_controller],
                          ids=["pid", "lqg", "lqi"])
 def test_dense_rows_only_give_the_full_rows_results(p, small_batch, make):

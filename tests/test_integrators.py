@@ -169,6 +169,31 @@ def test_combined_dense_rows_are_the_combination_of_the_full_rows(sample, method
     assert np.all(np.abs(part[3][:, :, nout:] - combined) <= 1e-12 * scale)
 
 
+@pytest.mark.parametrize("method", ["eig", "expm"])
+def test_basis_weights_are_the_full_weights_times_the_basis(sample, method):
+    """``basis=Q``: a remainder ``N = Q r`` has the weights ``φk(Y) B Q`` of r: the
+    stage and end-of-step and dense-output weights of r are those of N (basis None)
+    times Q, the propagators unchanged (Q: 5 × 3, so r has 3 components)."""
+    A = np.moveaxis(batch_jacobian(sample.params, initial_states(sample).T), 2, 0)
+    Q = np.random.default_rng(2).standard_normal((5, 3))
+    full = etdrk4_coefficients(A, 8e-3, stride=8, nout=5, method=method)
+    part = etdrk4_coefficients(A, 8e-3, stride=8, nout=5, method=method, basis=Q)
+    np.testing.assert_array_equal(part[0], full[0])
+    assert part[1].shape == (len(sample), 10, 3) and part[2].shape == (len(sample), 10, 19)
+    assert part[3].shape == (len(sample), 8, 5, 19)
+
+    def on_basis(G):
+        # [u | N_u | N_a + N_b | N_c] columns: the three remainder blocks times Q.
+        return np.concatenate([G[..., :10]] + [G[..., 10 + 5 * k:15 + 5 * k] @ Q
+                                               for k in range(3)], axis=-1)
+    for got, ref in ((part[1], full[1] @ Q), (part[2], on_basis(full[2])),
+                     (part[3], on_basis(full[3]))):
+        scale = np.abs(ref).max(axis=(-2, -1), keepdims=True)
+        assert np.all(np.abs(got - ref) <= 1e-12 * scale)
+    with pytest.raises(ValueError, match=r"basis must be finite with shape \(5, k\)"):
+        etdrk4_coefficients(A, 8e-3, basis=np.ones((4, 2)))
+
+
 def test_expm_path_gives_the_same_trajectories(sample):
     x0 = initial_states(sample)
     n = len(sample)
