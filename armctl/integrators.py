@@ -467,6 +467,8 @@ def _coefficients_eig(Ab, h, thetas, check, combine, basis, eX2, p1h, Gend, Gd):
 
     Fills the block's rows of the four outputs; returns the patients whose
     eigenvector matrix is too ill-conditioned (``check``) for the expm path.
+    Real arithmetic throughout (:func:`_real_eigenbasis`): each function of A
+    is ``V_r F V_r⁻¹`` with F of 1 × 1 and 2 × 2 blocks.
     """
     n, d = Ab.shape[:2]
     m = p1h.shape[2]
@@ -475,78 +477,85 @@ def _coefficients_eig(Ab, h, thetas, check, combine, basis, eX2, p1h, Gend, Gd):
     nout = Gd.shape[2] - nk
     stride = len(thetas)
     lam, V = np.linalg.eig(Ab)
-    Vi = np.linalg.inv(V)
+    Vr, partner = _real_eigenbasis(lam, V)
+    Vi = np.linalg.inv(Vr)
     with np.errstate(all="ignore"):
-        cond = np.linalg.norm(V, axis=(1, 2)) * np.linalg.norm(Vi, axis=(1, 2))
+        cond = np.linalg.norm(Vr, axis=(1, 2)) * np.linalg.norm(Vi, axis=(1, 2))
     bad = (~np.isfinite(cond) | (cond > 1e8)) if check else np.zeros(n, bool)
-    lam, V, Vi, wt = _half_spectrum(lam, V, Vi)
-    K = lam.shape[1]
-    Vi = Vi * wt[:, :, None]       # the pair weights (0, 1 or 2: exact) folded in once
     ViB = Vi[:, :, 5:] if basis is None else Vi[:, :, 5:] @ basis
+    # F V_r⁻¹X has rows Re f(λ_j) (V_r⁻¹X)_j + Im f(λ_j) (V_r⁻¹X)_p(j) (p: the
+    # partner of j's pair, j itself for a real λ). They are formed in the layout
+    # (columns, patients, d), where each scaling is one long contiguous loop, and
+    # multiplied through a transposed view (BLAS reads it with lda = n·d).
+    Xt = tuple(np.ascontiguousarray(X.transpose(2, 0, 1)) for X in (Vi, ViB))
+    Xpt = tuple(np.take_along_axis(X, partner[None], axis=2) for X in Xt)
     # φ-values of every scale in one call: the stage (θ = ½) and each θ; the
     # ETDRK4 weights of every θ in one call too.
     scales, at = np.unique([0.5] + thetas, return_inverse=True)
     zs = (scales * h)[:, None, None] * lam[None]
     ez, (p1s, p2s, p3s) = np.exp(zs)[at], (p[at] for p in _phi_scalar(zs))
     weights = _etd_weights(np.asarray(thetas)[:, None, None], p1s[1:], p2s[1:], p3s[1:], h)
-    R = np.empty((n, K, ncol), dtype=complex)
+    Rt = np.empty((ncol, n, d))
+    tmp = np.empty((d, n, d))
     buffers = {}
-    # The stored rows of V, then the combinations of its rows (the dense output's).
-    Vout = V[:, :nout] if not nk else np.concatenate([V[:, :nout], combine @ V], axis=1)
+    # The stored rows of V_r, then the combinations of its rows (the dense output's).
+    Vout = Vr[:, :nout] if not nk else np.concatenate([Vr[:, :nout], combine @ Vr], axis=1)
 
     def product(W, e, *diags):
-        # W @ [diag(e) V⁻¹, diag(d1) V⁻¹B, ...]: one complex product per θ; for a
-        # few rows of W (the closed loop's dense output) the diagonals scale W's
-        # columns instead of V⁻¹'s rows (fewer products; the same to rounding).
-        # The result is a view of a buffer that the next call reuses.
+        # W @ F [V_r⁻¹, V_r⁻¹BQ, ...] (F: e on the first block, each diagonal on the
+        # next); for a few rows of W (the closed loop's dense output) F multiplies W
+        # instead: its columns c1_j W_j − c2_j W_p(j). The result is a view of a
+        # buffer that the next call reuses.
+        fs = (e,) + diags
+        blocks = [slice(0, d)] + [slice(d + m * k, d + m * (k + 1)) for k in range(len(diags))]
         if 2 * W.shape[1] < d:
-            out = np.empty((n, W.shape[1], d + m * len(diags)))
-            out[:, :, :d] = ((W * e[:, None, :]) @ Vi).real
-            for k, dg in enumerate(diags):
-                out[:, :, d + m * k:d + m * (k + 1)] = ((W * dg[:, None, :]) @ ViB).real
+            Wp = np.take_along_axis(W, partner[:, None, :], axis=2)
+            out = np.empty((n, W.shape[1], blocks[-1].stop))
+            for k, f in enumerate(fs):
+                np.matmul(W * f.real[:, None, :] - Wp * f.imag[:, None, :],
+                          Vi if k == 0 else ViB, out=out[:, :, blocks[k]])
             return out
-        cols = d + m * len(diags)
-        np.multiply(e[:, :, None], Vi, out=R[:, :, :d])
-        for k, dg in enumerate(diags):
-            np.multiply(dg[:, :, None], ViB, out=R[:, :, d + m * k:d + m * (k + 1)])
+        for k, f in enumerate(fs):
+            X, Xp = Xt[min(k, 1)], Xpt[min(k, 1)]
+            np.multiply(f.real, X, out=Rt[blocks[k]])
+            Rt[blocks[k]] += np.multiply(f.imag, Xp, out=tmp[:X.shape[0]])
+        cols = blocks[-1].stop
         key = (W.shape[1], cols)
         if key not in buffers:
-            buffers[key] = np.empty((n, W.shape[1], cols), dtype=complex)
-        return np.matmul(W, R[:, :, :cols], out=buffers[key]).real
+            buffers[key] = np.empty((n, W.shape[1], cols))
+        return np.matmul(W, Rt[:cols].transpose(1, 2, 0), out=buffers[key])
 
-    M = product(V, ez[0], 0.5 * h * p1s[0])
+    M = product(Vr, ez[0], 0.5 * h * p1s[0])
     eX2[:], p1h[:] = M[:, :, :d], M[:, :, d:]
     for j in range(1, stride + 1):
         w = [x[j - 1] for x in weights]
         if j == stride:
-            Gend[:] = product(V, ez[j], *w)
+            Gend[:] = product(Vr, ez[j], *w)
             Gd[:, j - 1] = _stored_rows(Gend, nout, combine)
         else:
             Gd[:, j - 1] = product(Vout, ez[j], *w)
     return bad
 
 
-def _half_spectrum(lam, V, Vi):
-    """One eigenvalue of each conjugate pair of real matrices, with weights 2 (pairs) and 1.
+def _real_eigenbasis(lam, V):
+    """Real eigenbasis of real matrices and the partner of each column, from ``numpy.linalg.eig``.
 
-    For real A the terms ``v_k d_k v̄_k`` (v̄_k: row k of V⁻¹) of ``V diag(d) V⁻¹``
-    of a conjugate pair are conjugate when ``d`` is a real function of λ (e,
-    φ1..φ3 and the ETDRK4 weights are), so their sum is twice the real part
-    of one: the products need the eigenvalues with Im λ ≥ 0 only (numpy
-    returns real matrices' pairs as exact conjugates). Returns ``lam, V, V⁻¹``
-    restricted to those (n, K) with K the largest count over the batch, the
-    shorter rows padded with weight 0, and the weights (n, K).
+    For a conjugate pair ``λ = α ± iβ`` with eigenvector ``a ± ib`` (numpy
+    returns them adjacent, exact conjugates, Im λ > 0 first, as LAPACK's
+    dgeev), ``A [a b] = [a b] [[α, β], [−β, α]]``, so any function f of A is
+    ``V_r F V_r⁻¹`` with ``V_r`` real (columns a, b) and F block diagonal:
+    ``[[Re f(λ), Im f(λ)], [−Im f(λ), Re f(λ)]]``, or ``f(λ)`` for a real λ.
+    Row j of ``F Y`` is ``Re f(λ_j) Y_j + Im f(λ_j) Y_p(j)`` with p the
+    partner (j ± 1 in a pair, j for a real λ), and ``f(λ̄) = conj f(λ)``
+    gives the signs. Real products of d columns instead of complex ones.
+
+    Returns ``V_r`` (n, d, d) and ``p`` (n, d) int.
     """
-    keep = lam.imag >= 0.0
-    K = int(keep.sum(axis=1).max())
-    if K == lam.shape[1]:
-        return lam, V, Vi, np.ones(lam.shape)
-    # The kept indices first (stable), then the others as zero-weight padding.
-    order = np.argsort(~keep, axis=1, kind="stable")[:, :K]
-    lam_h = np.take_along_axis(lam, order, axis=1)
-    wt = np.where(lam_h.imag > 0.0, 2.0, 1.0) * np.take_along_axis(keep, order, axis=1)
-    return (lam_h, np.take_along_axis(V, order[:, None, :], axis=2),
-            np.take_along_axis(Vi, order[:, :, None], axis=1), wt)
+    neg = lam.imag < 0.0
+    Vr = np.where(neg[:, None, :], -V.imag, V.real)
+    j = np.arange(lam.shape[1])
+    partner = np.where(lam.imag > 0.0, j + 1, np.where(neg, j - 1, j))
+    return Vr, partner
 
 
 def _stored_rows(G, nout, combine):
@@ -613,7 +622,8 @@ def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto", combine=None, ba
     Only what the stepping uses is formed: for θ < 1 the ``nout`` stored rows;
     the weights ``w1, w2, w3`` (:func:`_etd_weights`) are combined on the
     eigenvalues first, so each costs one product ``V diag(w) V⁻¹B``; at
-    θ = ½ only e and φ1 are needed.
+    θ = ½ only e and φ1 are needed. The products are real: ``V_r F V_r⁻¹``
+    in the real eigenbasis, F of 1 × 1 and 2 × 2 blocks (:func:`_real_eigenbasis`).
     """
     Ab = np.asarray(A, dtype=float)
     n, d = Ab.shape[:2]
