@@ -482,6 +482,10 @@ def _coefficients_eig(Ab, h, thetas, check, combine, basis, eX2, p1h, Gend, Gd):
     with np.errstate(all="ignore"):
         cond = np.linalg.norm(Vr, axis=(1, 2)) * np.linalg.norm(Vi, axis=(1, 2))
     bad = (~np.isfinite(cond) | (cond > 1e8)) if check else np.zeros(n, bool)
+    # The pairs as _real_eigenbasis reads them (LAPACK's layout); were one not
+    # so, its patient takes the expm path.
+    paired = np.all(np.take_along_axis(lam, partner, axis=1) == lam.conj(), axis=1)
+    bad |= ~paired
     ViB = Vi[:, :, 5:] if basis is None else Vi[:, :, 5:] @ basis
     # F V_r⁻¹X has rows Re f(λ_j) (V_r⁻¹X)_j + Im f(λ_j) (V_r⁻¹X)_p(j) (p: the
     # partner of j's pair, j itself for a real λ). They are formed in the layout
