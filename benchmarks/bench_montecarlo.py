@@ -12,7 +12,8 @@ Reports, in ONE run on this machine (docs/performance.md shows and explains it):
 (c) ``armctl.monte_carlo`` end to end with ``backend="numba"`` and ``"numpy"``, and
     their integration alone (one ``simulate_nonlinear_batch`` call on the run's patients,
     initial states and torque), plus the compiled ETDRK4 stepping floor (the kernel's
-    steps alone, coefficients precomputed);
+    steps alone, coefficients precomputed), called in turn round after round
+    (``timed_interleaved``) so that neither side alone pays the process's first faults;
 (d) the max displacement error of each against an rtol = 1e-10 LSODA solve of
     ``--tight`` patients with the exact feedforward torque;
 (e) the n-scaling with ``histories=False`` (``--scaling``), each n in a fresh
@@ -128,6 +129,31 @@ def timed(fn, repeat):
         out = fn()
         times.append(time.perf_counter() - t0)
     return {"median_s": float(np.median(times)), "best_s": min(times), "runs_s": times}, out
+
+
+def timed_interleaved(fns, repeat, warmup=0):
+    """``timed`` for several functions called in turn, round after round.
+
+    Every function sees the same state of the process (caches, allocator,
+    first faults of fresh result arrays), so a ratio of two of them has no
+    order bias: timed one block after the other, the first block alone paid
+    the first faults of its ~40 MB results (up to 2.4x slower calls on this VM
+    for the first ~8). ``warmup`` untimed rounds first. Returns ``{key: stats}``
+    and ``{key: last result}``.
+    """
+    for _ in range(warmup):
+        for fn in fns.values():
+            fn()
+    times = {k: [] for k in fns}
+    last = {}
+    for _ in range(repeat):
+        for k, fn in fns.items():
+            last[k] = None
+            t0 = time.perf_counter()
+            last[k] = fn()
+            times[k].append(time.perf_counter() - t0)
+    return {k: {"median_s": float(np.median(v)), "best_s": min(v), "runs_s": v}
+            for k, v in times.items()}, last
 
 
 def grid_torque(samples, t):
@@ -274,11 +300,8 @@ def run_benchmark(args) -> dict:
     params = run.params
     x0 = np.hstack([run.simulated[:, :, 0], np.zeros((n, 5))])
     torque = grid_torque(np.ascontiguousarray(run.torque), t)
-    out["integration"] = {}
-    for b in backends:
-        stats, _ = timed(lambda b=b: simulate_nonlinear_batch(
-            params, x0, t, torque, stride=stride, velocities=False, backend=b), args.repeat)
-        out["integration"][b] = stats
+    fns = {b: (lambda b=b: simulate_nonlinear_batch(
+        params, x0, t, torque, stride=stride, velocities=False, backend=b)) for b in backends}
     if "numba" in backends:
         h = stride * (t[1] - t[0])
         nsteps = (t.size - 1) // stride
@@ -286,13 +309,13 @@ def run_benchmark(args) -> dict:
         A = np.ascontiguousarray(np.moveaxis(batch_jacobian(params, x0.T, torque=T_all[:, 0]),
                                              2, 0))
         coef = etdrk4_coefficients(A, h, stride=stride, nout=5)
-        stats, _ = timed(lambda: etdrk4_coefficients(A, h, stride=stride, nout=5), args.repeat)
-        out["integration"]["coefficients"] = stats
         kargs = (kernels.pack_parameters(params, n), np.zeros(n), np.ascontiguousarray(x0),
                  T_all, *coef, np.ascontiguousarray(A[:, 5:]),
                  np.array([1.0, 1.0, 1.0, 1.0, np.pi / 2]), t, stride, 1, nsteps, 5)
-        stats, _ = timed(lambda: kernels.etdrk4_kernel(*kargs), args.repeat)
-        out["integration"]["numba_stepping_floor"] = stats
+        fns["coefficients"] = lambda: etdrk4_coefficients(A, h, stride=stride, nout=5)
+        fns["numba_stepping_floor"] = lambda: kernels.etdrk4_kernel(*kargs)
+    # Interleaved: the integration and the floor it is compared with, round after round.
+    out["integration"], _ = timed_interleaved(fns, args.repeat, warmup=WARMUP)
 
     # (a) the naive core loop, same torque samples and initial states as the run.
     patients = run.patients
