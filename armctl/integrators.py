@@ -324,23 +324,18 @@ _PHI_TERMS = 20
 _PHI3_COEFFICIENTS = tuple(1.0 / math.factorial(j + 3) for j in range(_PHI_TERMS))
 
 
-def _phi_scalar(z, ez=None):
+def _phi_scalar(z):
     """``φ1, φ2, φ3`` of a complex array, accurate to ~1e-15 relative for every z.
 
     ``φk(z) = Σ_j z^j / (j + k)!``; see :data:`_PHI_SERIES_RADIUS` for the split
     between the series and the closed form. Inside the radius φ3 is its series
     in Horner form and ``φ2 = ½ + z φ3``, ``φ1 = 1 + z φ2`` (no cancellation
     for |z| < 1: ``|φ3| ≤ e − 5/2 ≈ 0.22 < ½`` and ``|φ2| ≤ e − 2 ≈ 0.72 < 1``).
-    ``ez``, optional: ``e^z`` if already formed; outside the radius ``e^z − 1``
-    then stands for ``expm1(z)`` (``|e^z − 1| ≥ 1 − 1/e`` there for Re z ≤ 0, so
-    the subtraction costs at most ~3 ε relative; with any Re z > 0, expm1).
+    ``expm1`` and not ``e^z − 1`` outside it: near ``z = 2πik`` the latter cancels.
     """
     small = np.abs(z) < _PHI_SERIES_RADIUS
     zs = np.where(small, 1.0, z)
-    if ez is None or np.any(z.real > 0.0):
-        p1 = np.expm1(zs) / zs
-    else:
-        p1 = (ez - 1.0) / zs
+    p1 = np.expm1(zs) / zs
     p2 = (p1 - 1.0) / zs
     p3 = (p2 - 0.5) / zs
     if small.any():
@@ -504,7 +499,7 @@ def _coefficients_eig(Ab, h, thetas, check, combine, basis, eX2, p1h, Gend, Gd):
     scales, at = np.unique([0.5] + thetas, return_inverse=True)
     zs = (scales * h)[:, None, None] * lam[None]
     ez = np.exp(zs)
-    p1s, p2s, p3s = _phi_scalar(zs, ez)
+    p1s, p2s, p3s = _phi_scalar(zs)
     # The θ as indices of the scales (all of them for an even stride: no copies).
     th = slice(None) if np.array_equal(at[1:], np.arange(scales.size)) else at[1:]
     weights = _etd_weights(np.asarray(thetas)[:, None, None], p1s[th], p2s[th], p3s[th], h)
