@@ -506,18 +506,19 @@ def _coefficients_eig(Ab, h, thetas, check, combine, basis, eX2, p1h, Gend, Gd):
     Rt = np.empty((ncol, n, d))
     tmp = np.empty((d, n, d))
     buffers = {}
-    # The stored rows of V_r, then the combinations of its rows (the dense output's).
+    # The stored rows of V_r, then the combinations of its rows (the dense output's),
+    # and their partners' columns (the W-side products', once for every θ).
     Vout = Vr[:, :nout] if not nk else np.concatenate([Vr[:, :nout], combine @ Vr], axis=1)
+    Vout_p = np.take_along_axis(Vout, partner[:, None, :], axis=2)
 
-    def product(W, e, *diags):
+    def product(W, Wp, e, *diags):
         # W @ F [V_r⁻¹, V_r⁻¹BQ, ...] (F: e on the first block, each diagonal on the
         # next); for a few rows of W (the closed loop's dense output) F multiplies W
-        # instead: its columns c1_j W_j − c2_j W_p(j). The result is a view of a
-        # buffer that the next call reuses.
+        # instead: its columns c1_j W_j − c2_j Wp_j (Wp: W's partner columns). The
+        # result is a view of a buffer that the next call reuses.
         fs = (e,) + diags
         blocks = [slice(0, d)] + [slice(d + m * k, d + m * (k + 1)) for k in range(len(diags))]
         if 2 * W.shape[1] < d:
-            Wp = np.take_along_axis(W, partner[:, None, :], axis=2)
             out = np.empty((n, W.shape[1], blocks[-1].stop))
             for k, f in enumerate(fs):
                 np.matmul(W * f.real[:, None, :] - Wp * f.imag[:, None, :],
@@ -533,15 +534,15 @@ def _coefficients_eig(Ab, h, thetas, check, combine, basis, eX2, p1h, Gend, Gd):
             buffers[key] = np.empty((n, W.shape[1], cols))
         return np.matmul(W, Rt[:cols].transpose(1, 2, 0), out=buffers[key])
 
-    M = product(Vr, ez[at[0]], 0.5 * h * p1s[at[0]])
+    M = product(Vr, None, ez[at[0]], 0.5 * h * p1s[at[0]])
     eX2[:], p1h[:] = M[:, :, :d], M[:, :, d:]
     for j in range(1, stride + 1):
         w = [x[j - 1] for x in weights]
         if j == stride:
-            Gend[:] = product(Vr, ez[at[j]], *w)
+            Gend[:] = product(Vr, None, ez[at[j]], *w)
             Gd[:, j - 1] = _stored_rows(Gend, nout, combine)
         else:
-            Gd[:, j - 1] = product(Vout, ez[at[j]], *w)
+            Gd[:, j - 1] = product(Vout, Vout_p, ez[at[j]], *w)
     return bad
 
 
