@@ -360,6 +360,45 @@ def _stats_patient(sim, ref, terr, t, band, final, settle, over, peak_err):
 
 
 @_jit
+def _jacobian_patient(i, P, z0, x, T, h, A):
+    """Rows 5: of patient i's central-difference Jacobian ``A[i]`` (10, 10).
+
+    The arithmetic of :func:`armctl.nonlinear.numerical_jacobian` on
+    :func:`armctl.nonlinear.accelerations` (``x ± h e_j``, the other
+    coordinates ``+ 0``, then ``(f₊ − f₋) / 2h``), so the result is the numpy
+    Jacobian's to the last bit.
+    """
+    xp = np.empty(10)
+    xm = np.empty(10)
+    fp = np.empty(5)
+    fm = np.empty(5)
+    Z = np.zeros((5, 10))
+    Pi = P[i]
+    for j in range(10):
+        for r in range(10):
+            xp[r] = x[i, r] + 0.0
+            xm[r] = x[i, r] - 0.0
+        xp[j] = x[i, j] + h
+        xm[j] = x[i, j] - h
+        _acc_minus_linear(xp, Pi, z0[i], T[i], Z, fp)
+        _acc_minus_linear(xm, Pi, z0[i], T[i], Z, fm)
+        for r in range(5):
+            A[i, 5 + r, j] = (fp[r] - fm[r]) / (2.0 * h)
+
+
+@_jit
+def _jacobian_all_serial(P, z0, x, T, h, A):
+    for i in range(x.shape[0]):
+        _jacobian_patient(i, P, z0, x, T, h, A)
+
+
+@_pjit
+def _jacobian_all_parallel(P, z0, x, T, h, A):
+    for i in numba.prange(x.shape[0]):
+        _jacobian_patient(i, P, z0, x, T, h, A)
+
+
+@_jit
 def _etdrk4_all_serial(P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride,
                        substeps, nsteps, out, when, bad):
     n = x0.shape[0]
@@ -427,6 +466,8 @@ def _stats_all_parallel(sim, ref, terr, t, band, ok, final, settle, over, peak_e
 
 #: ``{(name, parallel): dispatcher}``
 KERNELS = {
+    ("jacobian", False): _jacobian_all_serial,
+    ("jacobian", True): _jacobian_all_parallel,
     ("etdrk4", False): _etdrk4_all_serial,
     ("etdrk4", True): _etdrk4_all_parallel,
     ("row5", False): _row5_all_serial,

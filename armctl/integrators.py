@@ -283,7 +283,8 @@ def batch_equilibrium(params, z0=0.0, torque=0.0, *, tol: float = 1e-12,
 
 
 @_renamed_prm
-def batch_jacobian(params, x, torque=0.0, z0=0.0, h: float = 1e-7) -> np.ndarray:
+def batch_jacobian(params, x, torque=0.0, z0=0.0, h: float = 1e-7, *,
+                   backend: str = "auto") -> np.ndarray:
     """Jacobian of the nonlinear state equations for a batch of patients.
 
     Parameters
@@ -296,6 +297,10 @@ def batch_jacobian(params, x, torque=0.0, z0=0.0, h: float = 1e-7) -> np.ndarray
         Elbow torque [N·m] and hand excitation [m] held fixed.
     h : float, default 1e-7
         Central-difference step [m, rad, m/s, rad/s].
+    backend : {"auto", "numpy", "numba"}, default "auto"
+        ``numerical_jacobian`` of ``accelerations`` (20 batched calls), or
+        the compiled kernel (optional extra ``armctl[fast]``) with the same
+        arithmetic per patient: the same Jacobian to the last bit.
 
     Returns
     -------
@@ -304,7 +309,18 @@ def batch_jacobian(params, x, torque=0.0, z0=0.0, h: float = 1e-7) -> np.ndarray
     """
     P = _as_params(params)
     x = np.asarray(x, dtype=float)
+    if x.ndim != 2 or x.shape[0] != 10:
+        raise ValueError(f"x must have shape (10, n) (states, patients), got {x.shape}")
     n = x.shape[1]
+    if kernels.resolve_backend(backend) == "numba":
+        A = np.zeros((n, 10, 10))
+        A[:, np.arange(5), np.arange(5, 10)] = 1.0
+        kernels.compiled_kernel("jacobian")(
+            kernels.pack_parameters(P, n), np.ascontiguousarray(np.broadcast_to(z0, (n,)),
+                                                                dtype=float),
+            np.ascontiguousarray(x.T), np.ascontiguousarray(np.broadcast_to(torque, (n,)),
+                                                            dtype=float), float(h), A)
+        return np.moveaxis(A, 0, 2)
     A = np.zeros((10, 10, n))
     A[np.arange(5), np.arange(5, 10)] = 1.0
     A[5:] = numerical_jacobian(
@@ -831,7 +847,7 @@ def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0
     if not np.all(np.isfinite(T_all)):
         raise ValueError("torque(t) returned non-finite values")
 
-    A = batch_jacobian(P, x, torque=T_all[:, 0], z0=z0)
+    A = batch_jacobian(P, x, torque=T_all[:, 0], z0=z0, backend=backend)
     Ab = np.ascontiguousarray(np.moveaxis(A, 2, 0))
     nout = 10 if velocities else 5
     eX2, p1h, Gend, Gd = etdrk4_coefficients(Ab, h, stride=stride, nout=nout,
