@@ -312,6 +312,9 @@ def batch_jacobian(params, x, torque=0.0, z0=0.0, h: float = 1e-7, *,
     if x.ndim != 2 or x.shape[0] != 10:
         raise ValueError(f"x must have shape (10, n) (states, patients), got {x.shape}")
     n = x.shape[1]
+    m = _batch_size(P, torque, z0)
+    if m not in (1, n):
+        raise ValueError(f"params, torque and z0 are for {m} patients, x for {n}")
     if kernels.resolve_backend(backend) == "numba":
         A = np.zeros((n, 10, 10))
         A[:, np.arange(5), np.arange(5, 10)] = 1.0

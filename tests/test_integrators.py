@@ -182,6 +182,10 @@ def test_batch_jacobian_backends_are_one_jacobian(sample):
                                                           (5, 10, n)))
     with pytest.raises(ValueError, match=r"x must have shape \(10, n\)"):
         batch_jacobian(sample.params, x[:5])
+    with pytest.raises(ValueError, match=f"are for {n} patients, x for {n + 1}"):
+        batch_jacobian(sample.params, np.zeros((10, n + 1)))
+    with pytest.raises(ValueError, match="do not broadcast"):
+        batch_jacobian(sample.params, x, torque=np.ones(n - 1))
 
 
 @pytest.mark.parametrize("method", ["eig", "expm"])
