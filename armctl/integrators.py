@@ -583,7 +583,9 @@ def _real_eigenbasis(lam, V):
     Vr = np.where(neg[:, None, :], -V.imag, V.real)
     j = np.arange(lam.shape[1])
     partner = np.where(lam.imag > 0.0, j + 1, np.where(neg, j - 1, j))
-    return Vr, partner
+    # Clipped: a lone complex λ in the last column (not a real matrix's layout) then
+    # fails the pairing check of _coefficients_eig instead of indexing past the end.
+    return Vr, np.clip(partner, 0, lam.shape[1] - 1)
 
 
 def _stored_rows(G, nout, combine):
