@@ -54,7 +54,7 @@ from ._validate import (
 )
 from .controllers import Controller, SlidingModeController
 from .feedforward import feedforward_torque
-from .integrators import DIVERGENCE_LIMITS, etdrk4_coefficients, etdrk4_step
+from .integrators import DIVERGENCE_LIMITS, batch_jacobian, etdrk4_coefficients, etdrk4_step
 from .linear import STATES
 from .model import DOFS, INPUTS, damping_matrix, load_vector, mass_matrix, stiffness_matrix
 from .nonlinear import (
@@ -737,8 +737,10 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     -----
     ETDRK4 on ``Ẋ = A_i X + N_i(X, t)`` for ``X = [x; ξ]`` (arm and
     controller states), ``A_i`` the closed-loop Jacobian of patient i at its
-    initial state (central differences of the closed-loop right-hand side),
-    with the propagators and dense output of
+    initial state (for the linear controller record unsaturated at t = 0 the
+    arm's Jacobian and the law's exact torque coupling and controller rows,
+    else central differences of the closed-loop right-hand side), with the
+    propagators and dense output of
     :func:`armctl.integrators.etdrk4_coefficients` between steps. The torque
     of the output samples is the law evaluated on the dense states. The
     references on the output (and stage) times are
@@ -813,14 +815,16 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
 
     X = np.zeros((d, n))
     X[:5] = q0.T
-    # Closed-loop Jacobian at the initial state (central differences), t = 0: column 0.
+    # Closed-loop Jacobian at the initial state, t = 0: column 0.
     yr0, nz0 = (a[:, :, 0] for a in inp.measured(idx, np.zeros(1, dtype=np.int64)))
     tf0 = inp.tff[:, 0]
+    law0 = law(X, yr0, nz0, tf0, parts=True)
     A = np.empty((d, d, n))
-    A[5:] = numerical_jacobian(lambda XX: F_low(XX, yr0, nz0, tf0), X, h=1e-7)
+    A[5:] = _arm_rows(c, P, X, law0[0], lim, idx, backend,
+                      lambda XX: F_low(XX, yr0, nz0, tf0))
     A[:5] = 0.0
     A[np.arange(5), np.arange(5, 10)] = 1.0          # exact kinematic rows
-    exact = _exact_controller_rows(c, A, law(X, yr0, nz0, tf0, parts=True), lim, idx)
+    exact = _exact_controller_rows(c, A, law0, lim, idx)
     # The ETDRK4 propagators of the open-loop integrator (B = [0; I]: the
     # remainder N is zero in the kinematic rows), patients first.
     rows = _dense_rows(c, t.size - 1, stride)
@@ -849,6 +853,40 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
                            final_state=final, status=status, diverged_at=when,
                            method=f"closed-loop ETDRK4, fixed step {h:.3g} s",
                            needed_torque=needed)
+
+
+def _arm_rows(c, P, X, tt, lim, idx, backend, F_low0):
+    """Rows 5: of the closed-loop Jacobian at X (d, n), t = 0 (the controller rows rough).
+
+    For the linear record's law and a patient unsaturated at t = 0 the arm rows
+    are the chain rule ``∂acc/∂x + (∂acc/∂T) ∂T/∂X`` with ``∂T/∂X = −[Dc S,
+    Cc]`` exactly and ``∂acc/∂x`` the open-loop :func:`batch_jacobian` at the
+    applied torque (the accelerations are affine in T: ``∂acc/∂T`` is their
+    difference over T ± 1, exact to rounding); their controller rows are
+    :func:`_exact_controller_rows`'. Any other law, or a batch with a patient
+    saturated at t = 0, takes central differences of the whole loop ``F_low0``
+    (the patients the chain rule covers then have their arm rows replaced).
+    """
+    d, n = X.shape
+    chain = (np.abs(tt) < lim) if _compiled_law(c) == "linear" else np.zeros(n, dtype=bool)
+    if chain.all():
+        rows = np.zeros((d - 5, d, n))
+    else:
+        rows = numerical_jacobian(F_low0, X, h=1e-7)
+    if not chain.any():
+        return rows
+    Pc = {k: (v[chain] if np.ndim(v) else v) for k, v in P.items()}
+    x, T = X[:10, chain], tt[chain]
+    Ja = batch_jacobian(Pc, x, torque=T, backend=backend)[5:]                 # (5, 10, k)
+    b = 0.5 * (accelerations(x[:5], x[5:], Pc, torque=T + 1.0)
+               - accelerations(x[:5], x[5:], Pc, torque=T - 1.0))              # (5, k)
+    dT = np.zeros(d)
+    dT[idx] = -c.Dc[0]
+    dT[10:] = -c.Cc[0]
+    arm = b[:, None, :] * dT[None, :, None]
+    arm[:, :10] += Ja
+    rows[:5, :, chain] = arm
+    return rows
 
 
 def _exact_controller_rows(c, A, law0, lim, idx):

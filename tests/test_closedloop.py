@@ -122,6 +122,30 @@ def test_batch_equals_single_closed_loop(p, patients, make):
             assert np.max(np.abs(res.outputs[5] - batch.torque[row])) < 1e-3
 
 
+@pytest.mark.parametrize("make", [lqg_controller, pid_controller], ids=["lqg", "pid"])
+def test_batch_over_a_second_is_within_5e_8_of_a_tight_solve(p, patients, make):
+    """Over the whole second (h = 8 ms, the Monte Carlo's step): the linear part of the
+    batched loop is the chain-rule Jacobian at t = 0 (the arm's plus the feedback's exact
+    torque coupling, −[Dc S, Cc]), so ETDRK4's error is the remainder's alone: 1.1e-8 m
+    (LQG) and 8.3e-9 m (PID) on this patient against LSODA at rtol 1e-10. Without the
+    coupling in the Jacobian (the stiff feedback, gains up to 5e5, left to the explicit
+    stages) it was 6.4e-7 (LQG) and 1.3e-6 (PID)."""
+    c = make(p)
+    t = np.linspace(0.0, 1.0, 1001)
+    pat, z0 = patients.patients[0], float(patients.z0[0])
+    q0 = nonlinear_equilibrium(pat, z0=z0)[None]
+    sys = closed_loop(p, c, patient=pat, z0=z0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        ref = ct.input_output_response(sys, t, np.zeros((sys.ninputs, t.size)),
+                                       sys.initial_state, solve_ivp_method="LSODA",
+                                       solve_ivp_kwargs={"rtol": 1e-10, "atol": 1e-12})
+    for backend in _backends():
+        b = simulate_closed_loop_batch(p, c, [pat], q0, t, stride=8, backend=backend)
+        err = np.max(np.abs(np.asarray(ref.outputs)[:5] - b.positions[0]))
+        assert err < 5e-8, err
+
+
 def test_chunking_does_not_change_noise_or_results(p, patients):
     c = lqr_controller(p)
     noise = SensorNoise({"theta": 1e-5, "theta_dot": 1e-3}, seed=7)
