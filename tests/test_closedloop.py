@@ -134,9 +134,9 @@ def test_batch_over_a_second_is_within_5e_8_of_a_tight_solve(p, patients, make):
     t = np.linspace(0.0, 1.0, 1001)
     pat, z0 = patients.patients[0], float(patients.z0[0])
     q0 = nonlinear_equilibrium(pat, z0=z0)[None]
-    sys = closed_loop(p, c, patient=pat, z0=z0)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
+        warnings.simplefilter("ignore", UserWarning)   # unused rate outputs of the arm
+        sys = closed_loop(p, c, patient=pat, z0=z0)
         ref = ct.input_output_response(sys, t, np.zeros((sys.ninputs, t.size)),
                                        sys.initial_state, solve_ivp_method="LSODA",
                                        solve_ivp_kwargs={"rtol": 1e-10, "atol": 1e-12})
