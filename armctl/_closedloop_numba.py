@@ -40,7 +40,13 @@ import math
 import numba
 import numpy as np
 
-from ._kernels_numba import _acc_minus_linear, _row5_one, _row5_two, _unit_value
+from ._kernels_numba import (
+    _acc_minus_linear,
+    _elbow_forces,
+    _row5_one,
+    _row5_two,
+    _unit_value,
+)
 
 __all__ = ["KERNELS"]
 
@@ -81,27 +87,11 @@ def _smc_phi(x, Pn):
     """``Φ(q, q̇) = Q5 + Lg sin(θ+θ̃) Q3 − Lg cos(θ+θ̃) Q4`` of the nominal arm [N·m].
 
     The θ̈ row of eq. (3.43) without the torque, ``J θ̈ = Φ + T``, from the
-    generalized forces of :func:`armctl._kernels_numba._acc_minus_linear`
-    (only those three; as ``SlidingModeController._Phi``).
+    three generalized forces of :func:`armctl._kernels_numba._elbow_forces`
+    (as ``SlidingModeController._Phi``).
     """
-    m3, k3, k4, k5, kt = Pn[2], Pn[5], Pn[6], Pn[7], Pn[8]
-    c3, c4, c5, ct = Pn[11], Pn[12], Pn[13], Pn[14]
-    L, Lg, thn, g = Pn[15], Pn[16], Pn[18], Pn[19]
-    z2, z3, y1, th = x[1], x[2], x[3], x[4]
-    v2, v3, w1, om = x[6], x[7], x[8], x[9]
-    phi = th + thn
-    s = math.sin(phi)
-    c = math.cos(phi)
-    z4 = z3 + L * c
-    y2 = y1 + L * s
-    z4d = v3 - L * om * s
-    y2d = w1 + L * om * c
-    f23 = c3 * (v3 - v2) + k3 * (z3 - z2)
-    mLom2 = m3 * Lg * om * om
-    Q2 = mLom2 * c - f23 - c4 * z4d - k4 * z4
-    Q3 = mLom2 * s - c5 * y2d - k5 * y2 - m3 * g
-    Q4 = -(ct * om - L * s * (c4 * z4d + k4 * z4) + L * c * (c5 * y2d + k5 * y2)
-           + kt * (th + thn) + m3 * g * Lg * c)
+    s, c, _, Q2, Q3, Q4 = _elbow_forces(x, Pn)
+    Lg = Pn[16]
     return Q4 + Lg * s * Q2 - Lg * c * Q3
 
 

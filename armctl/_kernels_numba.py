@@ -18,6 +18,36 @@ _pjit = numba.njit(cache=True, error_model="numpy", nogil=True, parallel=True)
 # Small expressions called per sample: inlined at the numba level (no call).
 _ijit = numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
 
+@_ijit
+def _elbow_forces(x, P):
+    """``sin(θ+θ̃), cos(θ+θ̃)``, the spring-damper force f23 and the generalized forces
+    Q3, Q4, Q5 (``Q[2:5]`` of :func:`armctl.nonlinear.generalized_forces`) of one patient.
+
+    The terms that the accelerations (:func:`_acc_minus_linear`) and the θ̈ row
+    of the sliding-mode law (``armctl._closedloop_numba._smc_phi``) share, in
+    the operation order of :func:`armctl.nonlinear.generalized_forces`.
+    """
+    m3, k3, k4, k5, kt = P[2], P[5], P[6], P[7], P[8]
+    c3, c4, c5, ct = P[11], P[12], P[13], P[14]
+    L, Lg, thn, g = P[15], P[16], P[18], P[19]
+    z2, z3, y1, th = x[1], x[2], x[3], x[4]
+    v2, v3, w1, om = x[6], x[7], x[8], x[9]
+    phi = th + thn
+    s = math.sin(phi)
+    c = math.cos(phi)
+    z4 = z3 + L * c
+    y2 = y1 + L * s
+    z4d = v3 - L * om * s
+    y2d = w1 + L * om * c
+    f23 = c3 * (v3 - v2) + k3 * (z3 - z2)
+    mLom2 = m3 * Lg * om * om
+    Q2 = mLom2 * c - f23 - c4 * z4d - k4 * z4
+    Q3 = mLom2 * s - c5 * y2d - k5 * y2 - m3 * g
+    Q4 = -(ct * om - L * s * (c4 * z4d + k4 * z4) + L * c * (c5 * y2d + k5 * y2)
+           + kt * (th + thn) + m3 * g * Lg * c)
+    return s, c, f23, Q2, Q3, Q4
+
+
 @_jit
 def _acc_minus_linear(x, P, z0, T, Alow, out):
     """``out = accelerations(x) − Alow @ x`` for one patient (eq. 3.43, ż0 = 0).
@@ -26,27 +56,13 @@ def _acc_minus_linear(x, P, z0, T, Alow, out):
     :func:`armctl.nonlinear.accelerations` term by term.
     """
     m1, m2, m3 = P[0], P[1], P[2]
-    k1, k2, k3, k4, k5, kt = P[3], P[4], P[5], P[6], P[7], P[8]
-    c1, c2, c3, c4, c5, ct = P[9], P[10], P[11], P[12], P[13], P[14]
-    L, Lg, J, thn, g = P[15], P[16], P[17], P[18], P[19]
-    z1, z2, z3, y1, th = x[0], x[1], x[2], x[3], x[4]
-    v1, v2, v3, w1, om = x[5], x[6], x[7], x[8], x[9]
-    phi = th + thn
-    s = math.sin(phi)
-    c = math.cos(phi)
-    z4 = z3 + L * c
-    y2 = y1 + L * s
-    z4d = v3 - L * om * s
-    y2d = w1 + L * om * c
+    k1, k2, c1, c2 = P[3], P[4], P[9], P[10]
+    Lg, J = P[16], P[17]
+    z1, z2, v1, v2 = x[0], x[1], x[5], x[6]
+    s, c, f23, Q2, Q3, Q4 = _elbow_forces(x, P)
     f12 = c2 * (v2 - v1) + k2 * (z2 - z1)
-    f23 = c3 * (v3 - v2) + k3 * (z3 - z2)
     Q0 = f12 - c1 * v1 - k1 * (z1 - z0)
     Q1 = f23 - f12
-    mLom2 = m3 * Lg * om * om
-    Q2 = mLom2 * c - f23 - c4 * z4d - k4 * z4
-    Q3 = mLom2 * s - c5 * y2d - k5 * y2 - m3 * g
-    Q4 = -(ct * om - L * s * (c4 * z4d + k4 * z4) + L * c * (c5 * y2d + k5 * y2)
-           + kt * (th + thn) + m3 * g * Lg * c)
     Lgs = Lg * s
     Lgc = Lg * c
     thdd = (Q4 + T + Lgs * Q2 - Lgc * Q3) / J
