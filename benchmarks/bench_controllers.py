@@ -28,12 +28,12 @@ import argparse
 import json
 import os
 import platform
-import time
 import warnings
 from pathlib import Path
 
 import control as ct
 import numpy as np
+from bench_montecarlo import timed_interleaved
 
 from armctl import ArmParameters, closed_loop, monte_carlo, sample_patients
 from armctl.closedloop import simulate_closed_loop_batch
@@ -41,15 +41,6 @@ from armctl.controllers import CONTROLLERS, make_controller
 from armctl.integrators import batch_equilibrium
 
 HERE = Path(__file__).resolve().parent
-
-
-def _time(fn, repeat):
-    out = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return out
 
 
 def main(argv=None) -> int:
@@ -79,11 +70,9 @@ def main(argv=None) -> int:
                     controller=None if k[0] == "open loop" else ctrls[k[0]])
     for fn in runs.values():         # and one full-size run each (first faults of the arrays)
         fn()
-    times = {k: [] for k in runs}
-    for _ in range(args.repeat):
-        for k, fn in runs.items():
-            times[k] += _time(fn, 1)
-    med = {k: float(np.median(v)) for k, v in times.items()}
+    stats, _ = timed_interleaved(runs, args.repeat)
+    times = {k: v["runs_s"] for k, v in stats.items()}
+    med = {k: v["median_s"] for k, v in stats.items()}
 
     # Accuracy: batched LQI (both backends) against a tight solve of closed_loop.
     s = sample_patients(p, n=max(args.tight, 1), seed=0)

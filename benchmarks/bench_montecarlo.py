@@ -122,17 +122,12 @@ def tight_solve(p, patients, z0s, t):
 # ---------------------------------------------------------------------------
 def timed(fn, repeat):
     """(median, best, all) wall-clock seconds of ``repeat`` calls, and the last result."""
-    times, out = [], None
-    for _ in range(repeat):
-        out = None                      # the previous result is freed outside the timing
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return {"median_s": float(np.median(times)), "best_s": min(times), "runs_s": times}, out
+    stats, last = timed_interleaved({"fn": fn}, repeat)
+    return stats["fn"], last["fn"]
 
 
 def timed_interleaved(fns, repeat, warmup=0):
-    """``timed`` for several functions called in turn, round after round.
+    """Time several functions called in turn, round after round (as :func:`timed` one).
 
     Every function sees the same state of the process (caches, allocator,
     first faults of fresh result arrays), so a ratio of two of them has no
@@ -148,7 +143,7 @@ def timed_interleaved(fns, repeat, warmup=0):
     last = {}
     for _ in range(repeat):
         for k, fn in fns.items():
-            last[k] = None
+            last[k] = None              # the previous result is freed outside the timing
             t0 = time.perf_counter()
             last[k] = fn()
             times[k].append(time.perf_counter() - t0)
