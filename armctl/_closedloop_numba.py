@@ -42,6 +42,7 @@ import numpy as np
 
 from ._kernels_numba import (
     _acc_minus_linear,
+    _accelerations,
     _elbow_forces,
     _row5_one,
     _row5_two,
@@ -108,7 +109,7 @@ def _saturate(tu, lim):
 
 @_ijit
 def _unsaturated(X, col, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc, Pn, smc, phr, y, yr,
-                 e, dz, Z, acc):
+                 e, dz):
     """``T_u = T_ff + u_fb`` [N·m] at the state X and time column col (fills y, yr, e, dz).
 
     The law of :meth:`armctl.controllers.Controller.feedback` (``smc`` None)
@@ -136,7 +137,7 @@ def _unsaturated(X, col, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc, Pn, smc,
 
 @_ijit
 def _remainder(X, col, Pi, Alow, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc, Cc,
-               Dc, Baw, Pn, smc, phr, lim, y, yr, e, Z, acc, dz, exact, out):
+               Dc, Baw, Pn, smc, phr, lim, y, yr, e, dz, exact, out):
     """``out = F(X) − Alow X`` (rows 5: of the closed loop; the kinematic rows are exact in A).
 
     ``exact``: the controller rows of A are the law's own ``[Bc S, Ac]``
@@ -147,13 +148,13 @@ def _remainder(X, col, Pi, Alow, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc, 
     Every product sums in column order, as ``numpy.einsum``.
     """
     tu = _unsaturated(X, col, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc, Pn, smc, phr, y,
-                      yr, e, dz, Z, acc)
+                      yr, e, dz)
     tt = _saturate(tu, lim)
     if X.size == 10:
         # No controller states: the open loop's remainder with the applied torque.
         _acc_minus_linear(X, Pi, 0.0, tt, Alow, out)
         return
-    _acc_minus_linear(X, Pi, 0.0, tt, Z, out)      # the accelerations (nothing subtracted)
+    _accelerations(X, Pi, 0.0, tt, out)
     mi = idx.size
     if exact:
         for r in range(5):
@@ -324,8 +325,6 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
     y = np.empty(mi)
     yr = np.empty(mi)
     e = np.empty(mi)
-    Z = np.zeros((5, 10))
-    acc = np.empty(5)
     # Rows of the dense output the law reads: the displacements and the
     # measured states (rows :r1; all rows for the SMC) and, for a linear law
     # with states, their one combination Cc ξ (the row Gxi of the dense weights).
@@ -407,7 +406,7 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
     for r in range(5):
         pos[i, r, 0] = x[r]
     torque[i, 0] = _saturate(_unsaturated(x, 0, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc,
-                                          Pn, smc, phr, y, yr, e, dz, Z, acc), lim)
+                                          Pn, smc, phr, y, yr, e, dz), lim)
     for r in range(d):
         final[i, r] = x[r]
     first = -1
@@ -416,18 +415,18 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
     while first < 0 and step < nsteps:
         k = 2 * step
         _remainder(x, ks[k], Pi, Ai, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc, Cc,
-                   Dc, Baw, Pn, smc, phr, lim, y, yr, e, Z, acc, dz, ex, Nu)
+                   Dc, Baw, Pn, smc, phr, lim, y, yr, e, dz, ex, Nu)
         _matvec(ET, x, Eu)
         _matvec(PhT, Nu, s2)
         for r in range(d):
             a[r] = Eu[r] + s2[r]
         _remainder(a, ks[k + 1], Pi, Ai, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc,
-                   Cc, Dc, Baw, Pn, smc, phr, lim, y, yr, e, Z, acc, dz, ex, Na)
+                   Cc, Dc, Baw, Pn, smc, phr, lim, y, yr, e, dz, ex, Na)
         _matvec(PhT, Na, s2)
         for r in range(d):
             b[r] = Eu[r] + s2[r]
         _remainder(b, ks[k + 1], Pi, Ai, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc,
-                   Cc, Dc, Baw, Pn, smc, phr, lim, y, yr, e, Z, acc, dz, ex, Nb)
+                   Cc, Dc, Baw, Pn, smc, phr, lim, y, yr, e, dz, ex, Nb)
         for q in range(m):
             w[q] = 2.0 * Nb[q] - Nu[q]
         _matvec(ET, a, s1)
@@ -435,7 +434,7 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
         for r in range(d):
             cc[r] = s1[r] + s2[r]
         _remainder(cc, ks[k + 2], Pi, Ai, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc,
-                   Cc, Dc, Baw, Pn, smc, phr, lim, y, yr, e, Z, acc, dz, ex, Nc)
+                   Cc, Dc, Baw, Pn, smc, phr, lim, y, yr, e, dz, ex, Nc)
         for r in range(d):
             v[r] = x[r]
         for r in range(m):
@@ -446,8 +445,9 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
             dall[kk] = 0.0
         for k in range(ncol):
             vk = v[k]
-            for kk in range(nall):
-                dall[kk] += GI[k, kk] * vk
+            if vk != 0.0:       # (the LQG's T − T_u while unsaturated): adds ±0 only
+                for kk in range(nall):
+                    dall[kk] += GI[k, kk] * vk
         for r in range(d):
             xn[r] = dall[nin + r]
         bad = False
@@ -479,7 +479,7 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
                 pos[i, r, jj] = xs[r]
             if full:
                 tu = _unsaturated(xs, jj, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc, Pn,
-                                  smc, phr, y, yr, e, dz, Z, acc)
+                                  smc, phr, y, yr, e, dz)
             else:
                 cxi = dall[sidx * wi + rr] if cx else 0.0
                 if not math.isfinite(cxi):

@@ -23,7 +23,7 @@ def _elbow_forces(x, P):
     """``sin(θ+θ̃), cos(θ+θ̃)``, the spring-damper force f23 and the generalized forces
     Q3, Q4, Q5 (``Q[2:5]`` of :func:`armctl.nonlinear.generalized_forces`) of one patient.
 
-    The terms that the accelerations (:func:`_acc_minus_linear`) and the θ̈ row
+    The terms that the accelerations (:func:`_accelerations`) and the θ̈ row
     of the sliding-mode law (``armctl._closedloop_numba._smc_phi``) share, in
     the operation order of :func:`armctl.nonlinear.generalized_forces`.
     """
@@ -49,8 +49,8 @@ def _elbow_forces(x, P):
 
 
 @_jit
-def _acc_minus_linear(x, P, z0, T, Alow, out):
-    """``out = accelerations(x) − Alow @ x`` for one patient (eq. 3.43, ż0 = 0).
+def _accelerations(x, P, z0, T, out):
+    """``out = accelerations(x)`` [m/s², rad/s²] for one patient (eq. 3.43, ż0 = 0).
 
     The operations follow :func:`armctl.nonlinear.generalized_forces` and
     :func:`armctl.nonlinear.accelerations` term by term.
@@ -71,6 +71,15 @@ def _acc_minus_linear(x, P, z0, T, Alow, out):
     out[2] = Q2 / m3 + Lgs * thdd
     out[3] = Q3 / m3 - Lgc * thdd
     out[4] = thdd
+
+
+@_jit
+def _acc_minus_linear(x, P, z0, T, Alow, out):
+    """``out = accelerations(x) − Alow @ x`` for one patient (the open loop's remainder).
+
+    Each row of ``Alow @ x`` summed in column order (as ``numpy.einsum``).
+    """
+    _accelerations(x, P, z0, T, out)
     for r in range(5):
         acc = 0.0
         for j in range(10):
@@ -388,7 +397,6 @@ def _jacobian_patient(i, P, z0, x, T, h, A):
     xm = np.empty(10)
     fp = np.empty(5)
     fm = np.empty(5)
-    Z = np.zeros((5, 10))
     Pi = P[i]
     for j in range(10):
         for r in range(10):
@@ -396,8 +404,8 @@ def _jacobian_patient(i, P, z0, x, T, h, A):
             xm[r] = x[i, r] - 0.0
         xp[j] = x[i, j] + h
         xm[j] = x[i, j] - h
-        _acc_minus_linear(xp, Pi, z0[i], T[i], Z, fp)
-        _acc_minus_linear(xm, Pi, z0[i], T[i], Z, fm)
+        _accelerations(xp, Pi, z0[i], T[i], fp)
+        _accelerations(xm, Pi, z0[i], T[i], fm)
         for r in range(5):
             A[i, 5 + r, j] = (fp[r] - fm[r]) / (2.0 * h)
 
