@@ -488,8 +488,45 @@ def _stats_all_parallel(sim, ref, terr, t, band, ok, final, settle, over, peak_e
                            peak_err[i])
 
 
-#: ``{(name, parallel): dispatcher}``
+@_jit
+def _real_rows(f, X, partner, out):
+    """``out[c, p, j] = Re f[p, j] X[c, p, j] + Im f[p, j] X[c, p, partner[p, j]]``.
+
+    The rows of ``F X`` for the real block-diagonal F of
+    :func:`armctl.integrators._real_eigenbasis` (``X`` in the (columns,
+    patients, d) layout of ``armctl.integrators._coefficients_eig``): the
+    products and the sum of its numpy expression, one rounding each, so the
+    same numbers to the last bit, in one pass and without the gathered copy.
+    """
+    C, n, d = X.shape
+    for c in range(C):
+        for p in range(n):
+            for j in range(d):
+                out[c, p, j] = f[p, j].real * X[c, p, j] + f[p, j].imag * X[c, p, partner[p, j]]
+
+
+@_jit
+def _real_cols(f, W, partner, out):
+    """``out[p, r, j] = W[p, r, j] Re f[p, j] − W[p, r, partner[p, j]] Im f[p, j]``.
+
+    The columns of ``W F`` (a few rows W of V_r, F as in :func:`_real_rows`),
+    the numpy expression's products and difference to the last bit.
+    """
+    n, R, d = W.shape
+    for p in range(n):
+        for r in range(R):
+            for j in range(d):
+                out[p, r, j] = W[p, r, j] * f[p, j].real - W[p, r, partner[p, j]] * f[p, j].imag
+
+
+#: ``{(name, parallel): dispatcher}``. The ``real_*`` scalings run inside the
+#: threads of ``armctl._threads.map_blocks`` (one block of patients each), so
+#: both entries are the serial loop.
 KERNELS = {
+    ("real_rows", False): _real_rows,
+    ("real_rows", True): _real_rows,
+    ("real_cols", False): _real_cols,
+    ("real_cols", True): _real_cols,
     ("jacobian", False): _jacobian_all_serial,
     ("jacobian", True): _jacobian_all_parallel,
     ("etdrk4", False): _etdrk4_all_serial,

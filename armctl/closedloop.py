@@ -836,7 +836,7 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
         combine[0, 10:] = c.Cc[0]
     coefficients = etdrk4_coefficients(np.moveaxis(A, 2, 0), h, stride=stride, nout=rows,
                                        method="auto", combine=combine,
-                                       basis=_remainder_basis(c, exact))
+                                       basis=_remainder_basis(c, exact), backend=backend)
     args = (q0, X, A, exact, coefficients, inp, t, stride, nsteps, b)
     reference, tff = inp.ref_q[:, :, :t.size], inp.tff[:, :t.size]
     needed = inp.needed

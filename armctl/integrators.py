@@ -482,13 +482,16 @@ def etd_phi_functions(A, h, method: str = "eig"):
     return (e,) + tuple(((V * p[:, None, :]) @ Vi[:, :, 5:]).real for p in _phi_scalar(z))
 
 
-def _coefficients_eig(Ab, h, thetas, check, combine, basis, eX2, p1h, Gend, Gd):
+def _coefficients_eig(Ab, h, thetas, check, combine, basis, eX2, p1h, Gend, Gd, real=None):
     """The eig path of :func:`etdrk4_coefficients` for one block of patients.
 
     Fills the block's rows of the four outputs; returns the patients whose
     eigenvector matrix is too ill-conditioned (``check``) for the expm path.
     Real arithmetic throughout (:func:`_real_eigenbasis`): each function of A
-    is ``V_r F V_r⁻¹`` with F of 1 × 1 and 2 × 2 blocks.
+    is ``V_r F V_r⁻¹`` with F of 1 × 1 and 2 × 2 blocks. ``real``: the
+    compiled scalings ``(rows, cols)`` of :mod:`armctl._kernels_numba`
+    (``_real_rows``, ``_real_cols``: the same numbers in one pass), or None
+    for numpy's expressions.
     """
     n, d = Ab.shape[:2]
     m = p1h.shape[2]
@@ -512,7 +515,8 @@ def _coefficients_eig(Ab, h, thetas, check, combine, basis, eX2, p1h, Gend, Gd):
     # (columns, patients, d), where each scaling is one long contiguous loop, and
     # multiplied through a transposed view (BLAS reads it with lda = n·d).
     Xt = tuple(np.ascontiguousarray(X.transpose(2, 0, 1)) for X in (Vi, ViB))
-    Xpt = tuple(np.take_along_axis(X, partner[None], axis=2) for X in Xt)
+    if real is None:
+        Xpt = tuple(np.take_along_axis(X, partner[None], axis=2) for X in Xt)
     # φ-values of every scale in one call: the stage (θ = ½) and each θ; the
     # ETDRK4 weights of every θ in one call too.
     scales, at = np.unique([0.5] + thetas, return_inverse=True)
@@ -528,7 +532,11 @@ def _coefficients_eig(Ab, h, thetas, check, combine, basis, eX2, p1h, Gend, Gd):
     # The stored rows of V_r, then the combinations of its rows (the dense output's),
     # and their partners' columns (the W-side products', once for every θ).
     Vout = Vr[:, :nout] if not nk else np.concatenate([Vr[:, :nout], combine @ Vr], axis=1)
-    Vout_p = np.take_along_axis(Vout, partner[:, None, :], axis=2)
+    if real is None:
+        Vout_p = np.take_along_axis(Vout, partner[:, None, :], axis=2)
+    else:
+        Vout, Vout_p = np.ascontiguousarray(Vout), None
+        WF = np.empty(Vout.shape)
 
     def product(W, Wp, e, *diags):
         # W @ F [V_r⁻¹, V_r⁻¹BQ, ...] (F: e on the first block, each diagonal on the
@@ -540,10 +548,17 @@ def _coefficients_eig(Ab, h, thetas, check, combine, basis, eX2, p1h, Gend, Gd):
         if 2 * W.shape[1] < d:
             out = np.empty((n, W.shape[1], blocks[-1].stop))
             for k, f in enumerate(fs):
-                np.matmul(W * f.real[:, None, :] - Wp * f.imag[:, None, :],
-                          Vi if k == 0 else ViB, out=out[:, :, blocks[k]])
+                if real is None:
+                    Wk = W * f.real[:, None, :] - Wp * f.imag[:, None, :]
+                else:
+                    Wk = WF
+                    real[1](np.ascontiguousarray(f), W, partner, WF)
+                np.matmul(Wk, Vi if k == 0 else ViB, out=out[:, :, blocks[k]])
             return out
         for k, f in enumerate(fs):
+            if real is not None:
+                real[0](np.ascontiguousarray(f), Xt[min(k, 1)], partner, Rt[blocks[k]])
+                continue
             X, Xp = Xt[min(k, 1)], Xpt[min(k, 1)]
             np.multiply(f.real, X, out=Rt[blocks[k]])
             Rt[blocks[k]] += np.multiply(f.imag, Xp, out=tmp[:X.shape[0]])
@@ -595,7 +610,8 @@ def _stored_rows(G, nout, combine):
     return np.concatenate([G[..., :nout, :], combine @ G], axis=-2)
 
 
-def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto", combine=None, basis=None):
+def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto", combine=None, basis=None,
+                        backend="auto"):
     """Propagators of ETDRK4 for the step h, batched, patients first.
 
     What :func:`simulate_nonlinear_batch` (and the closed loop,
@@ -633,6 +649,12 @@ def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto", combine=None, ba
         closed loop of a linear law with many states
         (:func:`armctl.closedloop.simulate_closed_loop_batch`, the LQG) uses
         it: its controller rows of N are ``[Bc, Baw] [noise − y_ref; T − T_u]``.
+    backend : {"auto", "numpy", "numba"}, default "auto"
+        numpy's expressions for the eigenvalue scalings of the products, or
+        compiled loops (optional extra ``armctl[fast]``; "auto" is numba when
+        it is importable). The same products and sums in the same order: the
+        two give the same coefficients to the last bit (the matrix products
+        are BLAS's on both).
 
     Returns
     -------
@@ -676,10 +698,13 @@ def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto", combine=None, ba
     Gend = np.empty((n, d, ncol))
     Gd = np.empty((n, stride, nout + nk, ncol))
     bad = np.ones(n, dtype=bool)
+    real = None
+    if kernels.resolve_backend(backend) == "numba":
+        real = (kernels.compiled_kernel("real_rows"), kernels.compiled_kernel("real_cols"))
     if method != "expm":
         def block(b):
             bad[b] = _coefficients_eig(Ab[b], h, thetas, method == "auto", combine, basis,
-                                       eX2[b], p1h[b], Gend[b], Gd[b])
+                                       eX2[b], p1h[b], Gend[b], Gd[b], real)
         map_blocks(block, n)
     if bad.any():
         Ah = Ab[bad]
@@ -856,7 +881,7 @@ def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0
     Ab = np.ascontiguousarray(np.moveaxis(A, 2, 0))
     nout = 10 if velocities else 5
     eX2, p1h, Gend, Gd = etdrk4_coefficients(Ab, h, stride=stride, nout=nout,
-                                           method=method)
+                                           method=method, backend=backend)
     method_text = f"ETDRK4, fixed step {h:.3g} s"
     if backend == "numba":
         out, bad, when = kernels.etdrk4_kernel(

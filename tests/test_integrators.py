@@ -231,6 +231,25 @@ def test_basis_weights_are_the_full_weights_times_the_basis(sample, method):
         etdrk4_coefficients(A, 8e-3, basis=np.ones((4, 2)))
 
 
+@pytest.mark.skipif(not numba_available(), reason="numba not installed (armctl[fast])")
+@pytest.mark.parametrize("nout, k, basis", [(5, 0, False), (None, 0, False), (3, 1, True)],
+                         ids=["5-rows", "all-rows", "4-rows-combined-basis"])
+def test_coefficient_backends_are_bit_identical(sample, nout, k, basis):
+    """The compiled eigenvalue scalings (backend="numba") give numpy's coefficients to
+    the last bit: on V_r⁻¹'s rows (5 and 10 stored rows) and on W's columns (4 rows,
+    one of them a combination, with a remainder basis), so the open loop's two
+    backends stay bit-identical."""
+    A = np.moveaxis(batch_jacobian(sample.params, initial_states(sample).T), 2, 0)
+    rng = np.random.default_rng(3)
+    kw = dict(stride=8, nout=nout, method="auto",
+              combine=rng.standard_normal((k, 10)) if k else None,
+              basis=rng.standard_normal((5, 3)) if basis else None)
+    ref = etdrk4_coefficients(A, 8e-3, backend="numpy", **kw)
+    got = etdrk4_coefficients(A, 8e-3, backend="numba", **kw)
+    for a, b in zip(ref, got, strict=True):
+        np.testing.assert_array_equal(b, a)
+
+
 def test_expm_path_gives_the_same_trajectories(sample):
     x0 = initial_states(sample)
     n = len(sample)
