@@ -48,7 +48,7 @@ def _elbow_forces(x, P):
     return s, c, f23, Q2, Q3, Q4
 
 
-@_jit
+@_ijit
 def _accelerations(x, P, z0, T, out):
     """``out = accelerations(x)`` [m/s², rad/s²] for one patient (eq. 3.43, ż0 = 0).
 

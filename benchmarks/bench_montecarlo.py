@@ -70,6 +70,12 @@ from armctl.nonlinear import accelerations, row5_torque
 HERE = Path(__file__).resolve().parent
 #: Untimed full-size runs before the end-to-end medians (steady state of a process).
 WARMUP = 3
+#: Untimed rounds before the interleaved integration, coefficients and floor. Each of the
+#: integration's and the floor's kernel calls faults in a fresh 40 MB output; on this VM
+#: (transparent huge pages on madvise, as numpy asks) the first four or five such calls of a
+#: process took 0.07-0.13 s against 0.040 s after, for both (timers around each call, 12
+#: rounds), so three rounds left slow ones in the medians.
+INTEGRATION_WARMUP = 6
 
 
 # ---------------------------------------------------------------------------
@@ -310,7 +316,7 @@ def run_benchmark(args) -> dict:
         fns["coefficients"] = lambda: etdrk4_coefficients(A, h, stride=stride, nout=5)
         fns["numba_stepping_floor"] = lambda: kernels.etdrk4_kernel(*kargs)
     # Interleaved: the integration and the floor it is compared with, round after round.
-    out["integration"], _ = timed_interleaved(fns, args.repeat, warmup=WARMUP)
+    out["integration"], _ = timed_interleaved(fns, args.repeat, warmup=INTEGRATION_WARMUP)
 
     # (a) the naive core loop, same torque samples and initial states as the run.
     patients = run.patients
