@@ -5,25 +5,33 @@ same ±dispersion factors as the Monte Carlo (U[1 − d, 1 + d] on every one,
 section 4.3) and attributes the variance of each output to them:
 
 ``"equilibrium"``
-    The unforced static equilibrium of every DOF (eq. 3.52) [m, rad].
+    The unforced static equilibrium of every DOF [m, rad] of the chosen
+    model: ``"nonlinear equilibrium <dof>"`` solves eq. (3.43) with
+    q̇ = q̈ = 0 (batched, :func:`armctl.integrators.batch_equilibrium`),
+    ``"linear equilibrium <dof>"`` is the linear model's K⁻¹F (eq. 3.52),
+    which is not an equilibrium of the nonlinear arm.
 ``"step"``
     Settling time [s] and overshoot [%] of every DOF in the Table 5.3
-    scenario at ``z0`` (linear model, exact modal solution, batched:
-    :func:`armctl.stepbatch.batch_step_metrics`).
+    scenario at ``z0`` (linear model whatever ``model``, exact modal
+    solution, batched: :func:`armctl.stepbatch.batch_step_metrics`).
 ``"montecarlo"``
     The Monte Carlo's final tracking errors of every DOF [m, rad] and the
-    peak torque [N·m] (nonlinear model under the nominal feedforward,
+    peak torque [N·m] (the chosen model under the nominal feedforward,
     batched, through :mod:`armctl.montecarlo.pipeline`).
 
-Methods: ``"sobol"`` (Saltelli sampling, first-order S1 and total ST indices
-with bootstrap confidence intervals) and ``"morris"`` (elementary effects,
-μ* with its interval and σ). The sampling and the estimators come from SALib
-(optional extra ``armctl[sensitivity]``); without it ``"sobol"`` runs on the
-same estimators written in numpy over SciPy's scrambled Sobol sequence
-(``backend="numpy"``), ``"morris"`` needs SALib.
+Methods: ``"sobol"`` (Saltelli sampling, first-order S1 (Saltelli 2010) and
+total ST (Jansen) indices with bootstrap confidence intervals) and
+``"morris"`` (elementary effects, μ* with its interval and σ). The sampling
+and the estimators come from SALib (optional extra ``armctl[sensitivity]``);
+without it ``"sobol"`` runs on the same estimators written in numpy over
+SciPy's scrambled Sobol sequence (``backend="numpy"``: the same sample and,
+to rounding, the same indices), ``"morris"`` needs SALib.
 
-A Sobol analysis is run at N and checked against its first N/2 base samples
-(the convergence check, :attr:`SensitivityResult.converged`).
+A Sobol result is converged (:attr:`SensitivityResult.converged`) when every
+confidence half-width is at most ``tolerance`` and the indices at N agree
+with those of the first N/2 base samples within their intervals. An index
+wider than the tolerance is "not resolved": the printout, the HTML and the
+JSON give its interval instead of a number.
 """
 
 from __future__ import annotations
@@ -36,14 +44,14 @@ import numpy as np
 
 from ._display import html_table
 from ._io import atomic_open, jsonable
-from ._validate import check_choice, check_int, check_params
+from ._validate import check_choice, check_int, check_model, check_params, positive_float
 from .model import DOF_UNITS, DOFS
 from .params import ArmParameters
-from .patients import SCALED_PARAMETERS
+from .patients import SCALED_PARAMETERS, patient_parameters, unstack_parameters
 from .thesis import NOMINAL_Z0
 
-__all__ = ["OUTPUTS", "METHODS", "MIN_N", "SensitivityResult", "sensitivity", "ishigami",
-           "ishigami_indices"]
+__all__ = ["OUTPUTS", "METHODS", "MIN_N", "TOLERANCE", "SensitivityResult", "sensitivity",
+           "ishigami", "ishigami_indices"]
 
 #: Output groups :func:`sensitivity` can compute.
 OUTPUTS: tuple[str, ...] = ("equilibrium", "step", "montecarlo")
@@ -54,6 +62,8 @@ METHODS: tuple[str, ...] = ("sobol", "morris")
 #: Morris needs ≥ 4 trajectories.
 MIN_N: dict[str, int] = {"sobol": 16, "morris": 4}
 _DEFAULT_N = {"sobol": 512, "morris": 50}
+#: Default largest confidence half-width of a resolved Sobol index [-].
+TOLERANCE: float = 0.05
 
 
 def ishigami(X, a: float = 7.0, b: float = 0.1):
@@ -100,7 +110,16 @@ def _sobol_sample(d, n, seed, backend):
 
 
 def _sobol_analyze(Y, d, conf_level, seed, backend, n_resamples=100):
-    """S1, S1_conf, ST, ST_conf from a Saltelli sample's outputs (Saltelli 2010, Jansen)."""
+    """S1, S1_conf, ST, ST_conf from a Saltelli sample's outputs (Saltelli 2010, Jansen).
+
+    The outputs are first standardised (minus their mean, over their standard
+    deviation): the first-order estimator ``mean(B (AB_i − A)) / var`` is not
+    invariant to a shift of the output, and on an output with a large mean
+    and a small spread (an equilibrium angle, a settling time) the shift
+    dominates it at any practical N. The bootstrap resamples the base points
+    (``n_resamples`` draws of N rows, the same draws as SALib's with the same
+    seed) and gives the half-width ``z · std`` at ``conf_level``.
+    """
     if backend == "salib":
         from SALib.analyze import sobol as salib_sobol
 
@@ -114,22 +133,20 @@ def _sobol_analyze(Y, d, conf_level, seed, backend, n_resamples=100):
     from scipy.stats import norm
 
     n = Y.size // (d + 2)
-    G = Y.reshape(n, d + 2)
+    G = (Y - Y.mean()) / Y.std()
+    G = G.reshape(n, d + 2)
     A, AB, B = G[:, 0], G[:, 1:-1], G[:, -1]
-
-    def est(idx):
-        a, ab, b = A[idx], AB[idx], B[idx]
-        var = np.var(np.r_[a, b])
-        s1 = np.mean(b[:, None] * (ab - a[:, None]), axis=0) / var
-        st = 0.5 * np.mean((a[:, None] - ab) ** 2, axis=0) / var
-        return s1, st
-
-    s1, st = est(np.arange(n))
-    rng = np.random.default_rng(seed)
-    boot = [est(rng.integers(n, size=n)) for _ in range(n_resamples)]
+    r = np.random.default_rng(seed + 1).integers(n, size=(n, n_resamples))
+    Ar, Br = A[r], B[r]                                  # (n, n_resamples)
+    var, var_r = np.var(np.r_[A, B]), np.var(np.r_[Ar, Br], axis=0)
     z = norm.ppf(0.5 + conf_level / 2)
-    s1c = z * np.std([b[0] for b in boot], axis=0, ddof=1)
-    stc = z * np.std([b[1] for b in boot], axis=0, ddof=1)
+    s1, s1c, st, stc = (np.empty(d) for _ in range(4))
+    for i in range(d):
+        ab, abr = AB[:, i], AB[r, i]
+        s1[i] = np.mean(B * (ab - A)) / var
+        st[i] = 0.5 * np.mean((A - ab) ** 2) / var
+        s1c[i] = z * np.std(np.mean(Br * (abr - Ar), axis=0) / var_r, ddof=1)
+        stc[i] = z * np.std(0.5 * np.mean((Ar - abr) ** 2, axis=0) / var_r, ddof=1)
     return s1, s1c, st, stc
 
 
@@ -159,28 +176,24 @@ def _have_salib() -> bool:
 # ----------------------------------------------------------------- outputs
 
 
-def _patients(p, factors, names):
-    base = p.to_dict()
-    out = []
-    for row in factors:
-        d = dict(base)
-        for name, f in zip(names, row, strict=True):
-            d[name] = base[name] * f
-        out.append(ArmParameters.from_dict(d))
-    return out
+def _equilibrium_outputs(params, nominal, z0, model):
+    from .montecarlo.pipeline import patient_equilibria
+
+    n = np.asarray(params["L"]).size
+    q, found, causes = patient_equilibria(params, np.zeros(n), model)
+    if not np.all(found):
+        first = min(causes)
+        raise ValueError(f"sensitivity: {int(np.sum(~found))} sampled arms have no static "
+                         f"equilibrium of the {model} model (sample {first}: "
+                         f"{causes[first]}); reduce the dispersion")
+    return {f"{model} equilibrium {dof}": (q[:, i], DOF_UNITS[dof])
+            for i, dof in enumerate(DOFS)}
 
 
-def _equilibrium_outputs(patients, z0):
-    from .model import equilibrium
-
-    q = np.array([equilibrium(a) for a in patients])
-    return {f"equilibrium {dof}": (q[:, i], DOF_UNITS[dof]) for i, dof in enumerate(DOFS)}
-
-
-def _step_outputs(patients, z0):
+def _step_outputs(params, nominal, z0, model):
     from .stepbatch import batch_step_metrics
 
-    b = batch_step_metrics(patients, z0=z0)
+    b = batch_step_metrics(unstack_parameters(params), z0=z0)
     out = {}
     for i, dof in enumerate(DOFS):
         out[f"settling time {dof}"] = (b.settling_time[:, 0, i], "s")
@@ -192,23 +205,21 @@ def _step_outputs(patients, z0):
     return out
 
 
-def _montecarlo_outputs(patients, z0, nominal, t_final=1.0, dt=1e-3):
+def _montecarlo_outputs(params, nominal, z0, model, t_final=1.0, dt=1e-3):
     from .feedforward import feedforward_torque
     from .montecarlo.pipeline import nominal_target, patient_equilibria, simulate_patients
-    from .patients import stack_parameters
     from .trajectory import reference_batch
 
-    params = stack_parameters(patients)
-    n = len(patients)
+    n = np.asarray(params["L"]).size
     t = np.linspace(0.0, t_final, int(round(t_final / dt)) + 1)
-    q0, found, causes = patient_equilibria(params, np.full(n, float(z0)), "nonlinear")
+    q0, found, causes = patient_equilibria(params, np.full(n, float(z0)), model)
     if not np.all(found):
         raise ValueError(f"sensitivity: {int(np.sum(~found))} sampled arms have no static "
                          f"equilibrium; reduce the dispersion")
-    refs = reference_batch(q0, nominal_target(nominal, "nonlinear"))
+    refs = reference_batch(q0, nominal_target(nominal, model))
     states = refs.sample(t, precision="double")
-    applied = feedforward_torque(nominal, states, model="nonlinear").torque
-    res = simulate_patients(params, q0, t, applied, model="nonlinear")
+    applied = feedforward_torque(nominal, states, model=model).torque
+    res = simulate_patients(params, q0, t, applied, model=model)
     if not np.all(res.status == "ok"):
         raise ValueError(f"sensitivity: {int(np.sum(res.status != 'ok'))} sampled arms "
                          f"diverged; reduce the dispersion")
@@ -241,8 +252,9 @@ class SensitivityResult:
         Unit of each output.
     indices : dict
         ``{output: {"S1", "S1_conf", "ST", "ST_conf"}}`` arrays (n_parameters,)
-        for Sobol (confidence half-widths at ``conf_level``), ``{"mu_star",
-        "mu_star_conf", "sigma"}`` [output unit] for Morris.
+        for Sobol: the estimates and their confidence half-widths at
+        ``conf_level``, whether resolved or not (see ``unresolved``);
+        ``{"mu_star", "mu_star_conf", "sigma"}`` [output unit] for Morris.
     constant : tuple of str
         Outputs with no variance over the sample (no indices).
     n : int
@@ -250,10 +262,20 @@ class SensitivityResult:
     evaluations : int
         Model evaluations.
     converged : bool or None
-        Sobol: indices at N and at N/2 agree within the sum of their
-        intervals for every parameter and output (None for Morris).
+        Sobol: every index is resolved (half-width at most ``tolerance``)
+        and the indices at N and at N/2 agree within the sum of their
+        intervals (None for Morris).
     disagreements : tuple of str
         ``"output / parameter / index"`` entries that did not agree.
+    unresolved : tuple of str
+        ``"output / parameter / index"`` entries whose half-width exceeds
+        ``tolerance``: the text, HTML and JSON show their interval, not an
+        index.
+    tolerance : float or None
+        Largest half-width of a resolved Sobol index [-] (None for Morris).
+    model : str or None
+        Arm model of the equilibrium and Monte Carlo outputs (None for a
+        user ``function``).
     settings : dict
         dispersion, seed, z0, conf_level, backend.
     """
@@ -268,6 +290,9 @@ class SensitivityResult:
     evaluations: int
     converged: bool | None
     disagreements: tuple
+    unresolved: tuple = ()
+    tolerance: float | None = None
+    model: str | None = None
     settings: dict = field(default_factory=dict)
 
     @property
@@ -275,7 +300,10 @@ class SensitivityResult:
         return ("ST", "ST_conf") if self.method == "sobol" else ("mu_star", "mu_star_conf")
 
     def ranked(self, output, k=None):
-        """``[(parameter, index, conf)]`` of ``output`` by decreasing ST (Sobol) or μ* (Morris)."""
+        """``[(parameter, index, conf)]`` of ``output`` by decreasing ST (Sobol) or μ* (Morris).
+
+        The estimates, resolved or not (:meth:`resolved` says which).
+        """
         if output not in self.indices:
             raise ValueError(f"output must be one of {tuple(self.indices)}, got {output!r}")
         key, conf = self._key
@@ -288,6 +316,27 @@ class SensitivityResult:
         """``{output: [parameter, ...]}``: the ``k`` most influential parameters of each."""
         return {o: [r[0] for r in self.ranked(o, k)] for o in self.indices}
 
+    def resolved(self, output, index: str = "ST") -> np.ndarray:
+        """Boolean mask (n_parameters,): the ``index`` ("S1", "ST") of ``output`` is resolved.
+
+        An index is resolved when its confidence half-width is at most
+        :attr:`tolerance`.
+        """
+        if self.method != "sobol":
+            raise ValueError("resolved() applies to Sobol indices (method='sobol')")
+        if output not in self.indices:
+            raise ValueError(f"output must be one of {tuple(self.indices)}, got {output!r}")
+        index = check_choice("index", index, ("S1", "ST"))
+        return self.indices[output][f"{index}_conf"] <= self.tolerance
+
+    def _cell(self, output, index, j):
+        """An index as text: ``"0.545 ± 0.043"``, or its interval when not resolved."""
+        v = float(self.indices[output][index][j])
+        c = float(self.indices[output][f"{index}_conf"][j])
+        if c <= self.tolerance:
+            return f"{v:.3f} ± {c:.3f}"
+        return f"not resolved [{v - c:.2g}, {v + c:.2g}]"
+
     def _rows(self, k=5):
         rows = []
         for o in self.indices:
@@ -295,8 +344,7 @@ class SensitivityResult:
             for name, *_ in self.ranked(o, k):
                 j = self.parameters.index(name)
                 if self.method == "sobol":
-                    rows.append([o, name, d["S1"][j], d["S1_conf"][j], d["ST"][j],
-                                 d["ST_conf"][j]])
+                    rows.append([o, name, self._cell(o, "S1", j), self._cell(o, "ST", j)])
                 else:
                     rows.append([o, name, d["mu_star"][j], d["mu_star_conf"][j],
                                  d["sigma"][j]])
@@ -304,40 +352,83 @@ class SensitivityResult:
 
     def _header(self):
         if self.method == "sobol":
-            return ["output", "parameter", "S1", "± S1", "ST", "± ST"]
+            return ["output", "parameter", "S1", "ST"]
         return ["output", "parameter", "μ* [unit]", "± μ*", "σ [unit]"]
 
+    @property
+    def verdict(self) -> str:
+        """The convergence verdict of a Sobol result, one phrase ("" for Morris)."""
+        if self.converged is None:
+            return ""
+        level = f"{100 * self.settings['conf_level']:g} %"
+        if self.converged:
+            return (f"converged: every {level} interval within ±{self.tolerance:g} and the "
+                    f"indices at N and N/2 agree")
+        total = 2 * len(self.parameters) * len(self.indices)
+        why = []
+        if self.unresolved:
+            why.append(f"{len(self.unresolved)} of {total} indices have {level} intervals "
+                       f"wider than ±{self.tolerance:g} (not resolved)")
+        if self.disagreements:
+            why.append(f"{len(self.disagreements)} indices at N and N/2 disagree beyond "
+                       f"their intervals")
+        return "NOT converged: " + "; ".join(why)
+
     def _title(self):
-        conv = ("" if self.converged is None else
-                "; indices at N and N/2 agree within their intervals" if self.converged else
-                f"; NOT converged: {len(self.disagreements)} index pairs at N and N/2 "
-                f"disagree beyond their intervals")
+        verdict = self.verdict
         return (f"{self.method} sensitivity, ±{100 * self.settings['dispersion']:g} % on "
                 f"{len(self.parameters)} parameters, N = {self.n} "
-                f"({self.evaluations} model evaluations){conv}")
+                f"({self.evaluations} model evaluations)" + (f"; {verdict}" if verdict else ""))
 
-    def __str__(self) -> str:
+    def table(self, k: int = 5) -> str:
+        """The printout with the ``k`` most influential parameters per output."""
+        k = check_int("k", k, 1)
         head = self._header()
-        lines = [self._title(), "top 5 parameters per output (ranked by "
+        rows = self._rows(k)
+        width = [max([18] + [len(r[0]) for r in rows]), 9]
+        width += [28, 28] if self.method == "sobol" else [9, 9, 9]
+        lines = [self._title(), f"top {k} parameters per output (ranked by "
                  f"{'ST' if self.method == 'sobol' else 'μ*'}):",
-                 "  ".join(f"{h:>18}" if i == 0 else f"{h:>9}" for i, h in enumerate(head))]
-        for r in self._rows():
-            lines.append(f"{r[0]:>18}  " + "  ".join(
-                f"{c:>9}" if isinstance(c, str) else f"{c:>9.3g}" for c in r[1:]))
+                 "  ".join(f"{h:>{w}}" for h, w in zip(head, width, strict=True))]
+        for r in rows:
+            lines.append("  ".join(f"{c:>{w}}" if isinstance(c, str) else f"{c:>{w}.3g}"
+                                   for c, w in zip(r, width, strict=True)))
         if self.constant:
             lines.append(f"constant outputs (no variance): {', '.join(self.constant)}")
         return "\n".join(lines)
+
+    def __str__(self) -> str:
+        return self.table()
 
     def _repr_html_(self) -> str:
         return html_table(self._header(), self._rows(), caption=self._title())
 
     def to_dict(self) -> dict:
-        """JSON-ready (strict: non-finite values as None)."""
-        return jsonable({"method": self.method, "parameters": list(self.parameters),
+        """JSON-ready (strict: non-finite values as None).
+
+        A Sobol index that is not resolved is None, with its interval in
+        ``"<index>_interval"`` (``[estimate − half-width, estimate + half-width]``
+        for every parameter) and its half-width in ``"<index>_conf"``.
+        """
+        indices = self.indices
+        if self.method == "sobol":
+            indices = {}
+            for o, d in self.indices.items():
+                indices[o] = {}
+                for key in ("S1", "ST"):
+                    v, c = d[key], d[f"{key}_conf"]
+                    indices[o][key] = [float(x) if ok else None for x, ok in
+                                       zip(v, self.resolved(o, key), strict=True)]
+                    indices[o][f"{key}_conf"] = c
+                    indices[o][f"{key}_interval"] = np.stack([v - c, v + c], axis=1)
+        return jsonable({"method": self.method, "model": self.model,
+                         "parameters": list(self.parameters),
                          "outputs": list(self.outputs), "units": self.units,
-                         "indices": self.indices, "constant": list(self.constant),
+                         "indices": indices, "constant": list(self.constant),
                          "n": self.n, "evaluations": self.evaluations,
-                         "converged": self.converged, "disagreements": list(self.disagreements),
+                         "converged": self.converged, "tolerance": self.tolerance,
+                         "unresolved": list(self.unresolved),
+                         "disagreements": list(self.disagreements),
                          "settings": self.settings})
 
     def to_json(self, indent: int | None = 2) -> str:
@@ -353,6 +444,9 @@ class SensitivityResult:
     def plot(self, outputs=None, k: int = 8, axes=None):
         """Ranked bar chart per output: ST (and S1) with their intervals, or μ* for Morris.
 
+        Sobol indices that are not resolved (interval wider than the tolerance)
+        are grey.
+
         Returns the array of axes (one per output).
         """
         import matplotlib.pyplot as plt
@@ -366,12 +460,17 @@ class SensitivityResult:
         for ax, o in zip(axes, outputs, strict=False):
             rows = self.ranked(o, k)
             y = np.arange(len(rows))
-            ax.barh(y, [r[1] for r in rows], xerr=[r[2] for r in rows], color="tab:blue",
+            color = "tab:blue"
+            if self.method == "sobol":   # an index wider than the tolerance: a grey bar
+                color = ["tab:blue" if r[2] <= self.tolerance else "lightgrey" for r in rows]
+            ax.barh(y, [r[1] for r in rows], xerr=[r[2] for r in rows], color=color,
                     label="ST" if self.method == "sobol" else "μ*")
             if self.method == "sobol":
                 d = self.indices[o]
-                s1 = [d["S1"][self.parameters.index(r[0])] for r in rows]
-                ax.barh(y, s1, height=0.4, color="tab:orange", label="S1")
+                j = [self.parameters.index(r[0]) for r in rows]
+                ax.barh(y, d["S1"][j], height=0.4, label="S1",
+                        color=["tab:orange" if c <= self.tolerance else "darkgrey"
+                               for c in d["S1_conf"][j]])
             ax.set_yticks(y, [r[0] for r in rows])
             ax.invert_yaxis()
             ax.set_title(o, fontsize=9)
@@ -400,8 +499,39 @@ def _check_outputs(outputs):
     return tuple(dict.fromkeys(outputs))
 
 
+def _check_sample(method, n, dispersion, seed, conf_level, tolerance):
+    """``(n, seed, tolerance)`` checked, with the other sampling options (errors name them)."""
+    n = check_int("n", n, None)
+    if n < MIN_N[method]:
+        raise ValueError(f"n must be >= {MIN_N[method]} for method {method!r} "
+                         f"(base samples), got {n}")
+    if method == "sobol" and n & (n - 1):
+        raise ValueError(f"n must be a power of 2 for method 'sobol' (Sobol sequence "
+                         f"balance), got {n}")
+    if not (isinstance(dispersion, int | float) and 0.0 < dispersion < 1.0):
+        raise ValueError(f"dispersion must be in (0, 1), got {dispersion!r}")
+    seed = check_int("seed", seed, 0)
+    if not (0.0 < conf_level < 1.0):
+        raise ValueError(f"conf_level must be in (0, 1), got {conf_level!r}")
+    return n, seed, positive_float("tolerance", tolerance)
+
+
+def _arm_outputs(p, outputs, model, dispersion, z0):
+    """``evaluate(U) -> {name: (values, unit)}``: the arm's output groups on a unit-cube sample."""
+    outputs = _check_outputs(outputs)
+
+    def evaluate(U):
+        params = patient_parameters(p, 1.0 - dispersion + 2.0 * dispersion * U)
+        out = {}
+        for group in outputs:
+            out.update(_OUTPUT_FUNCS[group](params, p, z0, model))
+        return out
+    return evaluate
+
+
 def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
-                method: str = "sobol", n: int | None = None, dispersion: float = 0.06,
+                model: str = "nonlinear", method: str = "sobol", n: int | None = None,
+                dispersion: float = 0.06, tolerance: float = TOLERANCE,
                 seed: int = 0, z0: float = NOMINAL_Z0, conf_level: float = 0.95,
                 backend: str = "auto", function=None) -> SensitivityResult:
     """Global sensitivity of the arm's outputs to its eighteen parameters.
@@ -412,6 +542,11 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
         Nominal arm (default Table 5.2).
     outputs : sequence of {"equilibrium", "step", "montecarlo"}
         Output groups (module docstring).
+    model : {"nonlinear", "linear"}, default "nonlinear"
+        Arm model of the equilibrium and Monte Carlo outputs: eq. (3.43)
+        (outputs ``"nonlinear equilibrium <dof>"``) or eq. (3.50)
+        (``"linear equilibrium <dof>"``, the point K⁻¹F of eq. 3.52). The
+        step outputs are always the linear model's (Table 5.3).
     method : {"sobol", "morris"}
         Variance-based indices or elementary effects.
     n : int, optional
@@ -420,6 +555,10 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
         Sobol, 50 trajectories for Morris.
     dispersion : float, default 0.06
         Every parameter times U[1 − d, 1 + d] (the Monte Carlo's ±6 %).
+    tolerance : float, default 0.05
+        Largest confidence half-width [-] of a resolved Sobol index: wider
+        ones are reported as not resolved (with their interval) and the
+        result is not converged.
     seed : int, default 0
         Seed of the sample and the bootstrap.
     z0 : float, default 0.15
@@ -440,9 +579,13 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
 
     Examples
     --------
-    >>> r = sensitivity(outputs="equilibrium", n=64, backend="numpy")
-    >>> r.top(2)["equilibrium theta"]   # the upper-arm length and the elbow spring k4
-    ['L', 'k4']
+    >>> r = sensitivity(outputs="equilibrium", n=256, backend="numpy")
+    >>> r.top(3)["nonlinear equilibrium theta"]   # the upper-arm length, kt and m3
+    ['L', 'kt', 'm3']
+    >>> r.converged, "nonlinear equilibrium theta / L / ST" in r.unresolved   # N too small
+    (False, True)
+    >>> sensitivity(outputs="equilibrium", n=2048, backend="numpy").converged
+    True
     """
     method = check_choice("method", method, METHODS)
     backend = check_choice("backend", backend, ("auto", "salib", "numpy"))
@@ -453,42 +596,22 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
     if method == "morris" and backend != "salib":
         raise ImportError("method='morris' needs SALib: pip install 'armctl[sensitivity]'")
     n = _DEFAULT_N[method] if n is None else n
-    n = check_int("n", n, None)
-    if n < MIN_N[method]:
-        raise ValueError(f"n must be >= {MIN_N[method]} for method {method!r} "
-                         f"(base samples), got {n}")
-    if method == "sobol" and n & (n - 1):
-        raise ValueError(f"n must be a power of 2 for method 'sobol' (Sobol sequence "
-                         f"balance), got {n}")
-    if not (isinstance(dispersion, int | float) and 0.0 < dispersion < 1.0):
-        raise ValueError(f"dispersion must be in (0, 1), got {dispersion!r}")
-    seed = check_int("seed", seed, 0)
-    if not (0.0 < conf_level < 1.0):
-        raise ValueError(f"conf_level must be in (0, 1), got {conf_level!r}")
+    n, seed, tolerance = _check_sample(method, n, dispersion, seed, conf_level, tolerance)
     if function is None:
         p = ArmParameters.thesis() if p is None else check_params(p, "p")
-        outputs = _check_outputs(outputs)
-        names = SCALED_PARAMETERS
-        d = len(names)
-
-        def evaluate(U):
-            factors = 1.0 - dispersion + 2.0 * dispersion * U
-            patients = _patients(p, factors, names)
-            out = {}
-            for group in outputs:
-                fn = _OUTPUT_FUNCS[group]
-                out.update(fn(patients, z0, p) if group == "montecarlo" else fn(patients, z0))
-            return out
+        model = check_model(model)
+        names, evaluate = SCALED_PARAMETERS, _arm_outputs(p, outputs, model, dispersion, z0)
     else:
-        d = int(function.dimension)
-        names = tuple(getattr(function, "names", [f"x{i + 1}" for i in range(d)]))
-        evaluate = function
+        names = tuple(getattr(function, "names",
+                              [f"x{i + 1}" for i in range(int(function.dimension))]))
+        evaluate, model = function, None
+    d = len(names)
     if method == "sobol":
         U = _sobol_sample(d, n, seed, backend)
     else:
         problem, U = _morris(d, n, seed)
     values = evaluate(U)
-    indices, constant, disagreements, units = {}, [], [], {}
+    indices, constant, disagreements, unresolved, units = {}, [], [], [], {}
     for name, (y, unit) in values.items():
         y = np.asarray(y, dtype=float)
         units[name] = unit
@@ -510,10 +633,12 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
         for key, full, fc, half, hc in (("S1", s1, s1c, a1, a1c), ("ST", st, stc, at, atc)):
             bad = np.abs(full - half) > fc + hc
             disagreements += [f"{name} / {names[j]} / {key}" for j in np.flatnonzero(bad)]
+            unresolved += [f"{name} / {names[j]} / {key}" for j in np.flatnonzero(fc > tolerance)]
     return SensitivityResult(
         method=method, parameters=tuple(names), outputs=tuple(values), units=units,
         indices=indices, constant=tuple(constant), n=n, evaluations=int(U.shape[0]),
-        converged=None if method == "morris" else not disagreements,
-        disagreements=tuple(disagreements),
+        converged=None if method == "morris" else not (disagreements or unresolved),
+        disagreements=tuple(disagreements), unresolved=tuple(unresolved),
+        tolerance=None if method == "morris" else tolerance, model=model,
         settings={"dispersion": float(dispersion), "seed": seed, "z0": float(z0),
                   "conf_level": float(conf_level), "backend": backend})

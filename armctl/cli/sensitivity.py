@@ -1,16 +1,18 @@
 """``armctl sensitivity``: global sensitivity of the arm's outputs to its eighteen parameters.
 
-Sobol (first-order and total indices with confidence intervals, convergence
-check N vs N/2) or Morris (elementary effects) over the fifteen design
-parameters and L, Lg, J at ±dispersion; needs the optional extra
-``armctl[sensitivity]`` (SALib) for Morris, Sobol falls back to numpy.
+Sobol (first-order and total indices with 95 % bootstrap intervals; converged
+when every interval is within ±tolerance and the indices at N and N/2 agree)
+or Morris (elementary effects) over the fifteen design parameters and L, Lg, J
+at ±dispersion. Morris needs the optional extra ``armctl[sensitivity]``
+(SALib); Sobol runs on SALib or on the same estimators in numpy.
 """
 
 from __future__ import annotations
 
 import sys
 
-from ..sensitivity import METHODS, OUTPUTS, sensitivity
+from .._validate import MODELS
+from ..sensitivity import METHODS, OUTPUTS, TOLERANCE, sensitivity
 from . import EXIT_ERROR, EXIT_OK, add_params_option, check_out, load_params
 
 __all__ = ["register", "run"]
@@ -23,12 +25,24 @@ def register(sub) -> None:
     parser.add_argument("--outputs", nargs="+", choices=OUTPUTS, default=["step"],
                         help="output groups (default: step = settling time and overshoot "
                              "per DOF)")
-    parser.add_argument("--method", choices=METHODS, default="sobol")
+    parser.add_argument("--model", choices=MODELS, default="nonlinear",
+                        help="arm model of the equilibrium and Monte Carlo outputs (default: "
+                             "nonlinear, eq. 3.43; linear: K⁻¹F of eq. 3.52); the step "
+                             "metrics are always the linear model's")
+    parser.add_argument("--method", choices=METHODS, default="sobol",
+                        help="sobol: first-order and total indices with bootstrap intervals; "
+                             "morris: elementary effects, needs SALib (default: sobol)")
     parser.add_argument("--n", type=int, default=None, metavar="N",
                         help="base sample (Sobol: power of 2, N·20 evaluations; default 512)")
     parser.add_argument("--dispersion", type=float, default=0.06, metavar="D",
                         help="relative dispersion of every parameter (default 0.06 = ±6%%)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--tolerance", type=float, default=TOLERANCE, metavar="T",
+                        help="largest 95%% half-width of a resolved Sobol index; wider ones "
+                             f"print as 'not resolved' with their interval (default "
+                             f"{TOLERANCE:g})")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the Sobol/Morris sample and of the bootstrap intervals "
+                             "(default 0)")
     parser.add_argument("--z0", type=float, default=0.15, metavar="M",
                         help="excitation of the step / Monte Carlo scenario [m] (default 0.15)")
     parser.add_argument("--top", type=int, default=5, metavar="K",
@@ -45,15 +59,16 @@ def run(args) -> int:
         raise ValueError(f"--top must be >= 1, got {args.top}")
     p = load_params(args)
     try:
-        res = sensitivity(p, outputs=args.outputs, method=args.method, n=args.n,
-                          dispersion=args.dispersion, seed=args.seed, z0=args.z0)
+        res = sensitivity(p, outputs=args.outputs, model=args.model, method=args.method,
+                          n=args.n, dispersion=args.dispersion, tolerance=args.tolerance,
+                          seed=args.seed, z0=args.z0)
     except ImportError as exc:
         print(f"armctl sensitivity: error: {exc}", file=sys.stderr)
         return EXIT_ERROR
     if args.json:
         print(res.to_json())
     else:
-        print(res.__str__() if args.top == 5 else _text(res, args.top))
+        print(res.table(args.top))
     if out is not None:
         try:
             res.save(out)
@@ -65,10 +80,3 @@ def run(args) -> int:
             print(f"saved to {out}")
     return EXIT_OK
 
-
-def _text(res, k):
-    lines = [res._title()]
-    for o in res.indices:
-        ranked = ", ".join(f"{name} {v:.3g} ± {c:.2g}" for name, v, c in res.ranked(o, k))
-        lines.append(f"  {o}: {ranked}")
-    return "\n".join(lines)
