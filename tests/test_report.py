@@ -542,3 +542,33 @@ def test_fig_5_14_script_writes_its_figures(tmp_path, capsys):
         assert (tmp_path / name).read_bytes().startswith(PNG_SIGNATURE)
     # regression value: the 15 cm peak torque quoted in docs/feedforward.md
     assert "15.495" in capsys.readouterr().out
+
+
+def test_sensitivity_section_shows_only_resolved_indices_as_numbers(tmp_path):
+    # The nonlinear arm's equilibrium (the report's model) at N = 2048: every index within
+    # the tolerance. The step metrics at N = 256: those wider than the tolerance appear as
+    # "not resolved" with their interval, never as a number.
+    rep = build_report(out=tmp_path / "r", sections=["sensitivity"], parallel=False)
+    page = _Page()
+    page.feed((tmp_path / "r" / "report.html").read_text(encoding="utf-8"))
+    R = rep.results["sensitivity"]
+    eq, st = R["equilibrium"], R["step"]
+    assert eq["model"] == "nonlinear" and eq["converged"] and eq["unresolved"] == []
+    assert eq["top"]["nonlinear equilibrium theta"] == ["L", "kt", "m3"]
+    assert st["converged"] is False and st["unresolved"]
+    assert "NOT converged" in st["verdict"]
+    for group in ("equilibrium", "step"):
+        S, rows = R[group], page.tables[f"table-sensitivity-{group}"]
+        assert len(rows) == 3 * len(S["top"])
+        for row in rows:
+            o, name = row[0]["text"], row[1]["text"]
+            j = S["parameters"].index(name)
+            for col, key in ((2, "S1"), (4, "ST")):
+                value, conf = row[col], row[col + 1]
+                if f"{o} / {name} / {key}" in S["unresolved"]:
+                    assert value["text"] == "not resolved" and "data-key" not in value["attrs"]
+                    lo, hi = S["indices"][o][f"{key}_interval"][j]
+                    assert conf["text"] == f"[{lo:.2g}, {hi:.2g}]"
+                else:
+                    assert value["attrs"]["data-key"].endswith(f".{key}.{j}")
+                    assert float(conf["attrs"]["data-value"]) <= S["tolerance"]

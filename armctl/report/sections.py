@@ -685,31 +685,50 @@ def _view_requirements(R, T):
     return [t1, t2, t3]
 
 
+#: The report's two Sobol analyses: output group -> base sample N. The nonlinear
+#: equilibrium's indices are all within the tolerance at N = 2048 (1.3 s); the step
+#: metrics' (0.44 ms per evaluation) would need N of several thousand (the settling
+#: time of z1, a discontinuous output, far more), so they run at N = 256 and the
+#: table shows the intervals of those that are not resolved.
+SENSITIVITY_N = {"equilibrium": 2048, "step": 256}
+
+
 def _compute_sensitivity(p, ctx):
     from ..sensitivity import sensitivity
 
-    r = sensitivity(p, outputs=("equilibrium", "step"), n=128, z0=ctx.z0_nominal,
-                    seed=ctx.seed)
-    data = r.to_dict()
-    data["top"] = r.top(3)
-    return data, {"sensitivity": r.plot(outputs=[f"settling time {d}" for d in DOFS],
-                                        k=6)[0].figure}
+    data = {}
+    for group, n in SENSITIVITY_N.items():
+        r = sensitivity(p, outputs=group, n=n, z0=ctx.z0_nominal, seed=ctx.seed)
+        data[group] = {**r.to_dict(), "top": r.top(3), "verdict": r.verdict}
+        if group == "step":
+            figure = r.plot(outputs=[f"settling time {d}" for d in DOFS], k=6)[0].figure
+    return data, {"sensitivity": figure}
 
 
 def _view_sensitivity(R, T):
-    S = R["sensitivity"]
-    rows = []
-    for o, names in S["top"].items():
-        for name in names:
-            j = S["parameters"].index(name)
-            k = f"sensitivity.indices.{o}"
-            rows.append([T.text(o), T.text(name), T.num(f"{k}.S1.{j}", 3),
-                         T.num(f"{k}.S1_conf.{j}", 2), T.num(f"{k}.ST.{j}", 3),
-                         T.num(f"{k}.ST_conf.{j}", 2)])
-    conv = "converged" if S["converged"] else "NOT converged (N vs N/2)"
-    return [table("table-sensitivity", f"Top three parameters per output (Sobol, N = "
-                  f"{S['n']}, {S['evaluations']} evaluations, {conv})",
-                  ["output", "parameter", "S1", "± S1", "ST", "± ST"], rows)]
+    tables = []
+    for group, what in (("equilibrium", "unforced static equilibrium of the nonlinear arm"),
+                        ("step", "Table 5.3 step metrics (linear model)")):
+        S = R["sensitivity"][group]
+        rows = []
+        for o, names in S["top"].items():
+            for name in names:
+                j = S["parameters"].index(name)
+                k = f"sensitivity.{group}.indices.{o}"
+                cells = [T.text(o), T.text(name)]
+                for index in ("S1", "ST"):
+                    if S["indices"][o][index][j] is None:     # wider than the tolerance
+                        lo, hi = S["indices"][o][f"{index}_interval"][j]
+                        cells += [T.text("not resolved"), T.text(f"[{lo:.2g}, {hi:.2g}]")]
+                    else:
+                        cells += [T.num(f"{k}.{index}.{j}", 3), T.num(f"{k}.{index}_conf.{j}", 2)]
+                rows.append(cells)
+        tables.append(table(f"table-sensitivity-{group}",
+                            f"Top three parameters per output, {what} (Sobol, N = {S['n']}, "
+                            f"{S['evaluations']} evaluations; {S['verdict']})",
+                            ["output", "parameter", "S1", "± S1 or interval", "ST",
+                             "± ST or interval"], rows))
+    return tables
 
 
 def _yield(key):
@@ -848,10 +867,12 @@ REGISTRY: tuple[Section, ...] = (
                          "yield of the thesis's Monte Carlo claims", "-", _yield("claims"))),
             needs_stable=True, background=True),
     Section("sensitivity", "global sensitivity",
-            "Sobol indices (first-order S1, total ST, 95 % intervals) of the static "
-            "equilibrium and of the Table 5.3 settling times and overshoots at the nominal "
-            "excitation to the fifteen design parameters and L, Lg, J, each varied ±6 % "
-            "(armctl.sensitivity, docs/requirements.md).",
+            "Sobol indices (first-order S1, total ST, 95 % intervals) of the nonlinear "
+            "arm's static equilibrium and of the Table 5.3 settling times and overshoots at "
+            "the nominal excitation to the fifteen design parameters and L, Lg, J, each "
+            "varied ±6 %. An index whose interval is wider than the stated tolerance is "
+            "shown as not resolved, with its interval (armctl.sensitivity, "
+            "docs/requirements.md).",
             _compute_sensitivity, _view_sensitivity, needs_stable=True),
     Section("controllers", "feedback controllers (future work, section 6.2)",
             "The open-loop feedforward (the thesis) against LQR, LQI, LQG, PID and "
