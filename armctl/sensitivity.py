@@ -329,8 +329,15 @@ class SensitivityResult:
         index = check_choice("index", index, ("S1", "ST"))
         return self.indices[output][f"{index}_conf"] <= self.tolerance
 
+    def index_text(self, output, parameter, index: str = "ST") -> str:
+        """A Sobol index as text: ``"0.545 ± 0.043"``, or ``"not resolved [lo, hi]"``.
+
+        An index whose half-width exceeds :attr:`tolerance` shows its interval.
+        """
+        j = self.parameters.index(parameter)
+        return self._cell(output, check_choice("index", index, ("S1", "ST")), j)
+
     def _cell(self, output, index, j):
-        """An index as text: ``"0.545 ± 0.043"``, or its interval when not resolved."""
         v = float(self.indices[output][index][j])
         c = float(self.indices[output][f"{index}_conf"][j])
         if c <= self.tolerance:

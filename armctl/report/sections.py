@@ -686,11 +686,11 @@ def _view_requirements(R, T):
 
 
 #: The report's two Sobol analyses: output group -> base sample N. The nonlinear
-#: equilibrium's indices are all within the tolerance at N = 2048 (1.3 s); the step
-#: metrics' (0.44 ms per evaluation) would need N of several thousand (the settling
-#: time of z1, a discontinuous output, far more), so they run at N = 256 and the
-#: table shows the intervals of those that are not resolved.
-SENSITIVITY_N = {"equilibrium": 2048, "step": 256}
+#: equilibrium's indices are all within the tolerance at N = 2048; the step metrics'
+#: would need N of several thousand (the settling time of z1, a discontinuous output,
+#: far more), so they run at N = 256 and the table shows the intervals of those that
+#: are not resolved. The step metrics first: an unstable sampled arm fails them at once.
+SENSITIVITY_N = {"step": 256, "equilibrium": 2048}
 
 
 def _compute_sensitivity(p, ctx):

@@ -62,17 +62,27 @@ def robust() -> str:
 
 
 def sensitivity() -> str:
-    r = armctl.sensitivity(outputs=("equilibrium", "step"), n=256, seed=0)
-    lines = [f"Table 5.2 at ±6 %, Sobol, N = {r.n} ({r.evaluations:,} evaluations, seed 0; "
-             f"{'converged' if r.converged else 'not converged'} by the N vs N/2 check): the "
-             f"three parameters with the largest total index per output.", "",
-             "| output | 1st (ST) | 2nd (ST) | 3rd (ST) |", "|---|---|---|---|"]
-    for o in r.indices:
-        cells = [f"{name} ({v:.2f} ± {c:.2f})" for name, v, c in r.ranked(o, 3)]
-        lines.append(f"| {o} | " + " | ".join(cells) + " |")
-    if r.constant:
-        lines += ["", f"Constant over the sample (no indices): {', '.join(r.constant)}."]
-    return "\n".join(lines)
+    lines = []
+    for kwargs, what in (
+            ({"outputs": "equilibrium", "n": 2048},
+             "the nonlinear arm's unforced static equilibrium (eq. 3.43, the default model)"),
+            ({"outputs": "equilibrium", "model": "linear", "n": 512},
+             "the linear model's point K⁻¹F (eq. 3.52), not an equilibrium of the nonlinear "
+             "arm"),
+            ({"outputs": "step", "n": 512}, "the Table 5.3 step metrics (linear model)")):
+        r = armctl.sensitivity(seed=0, **kwargs)
+        at = f", z0 = {r.settings['z0']:g} m" if kwargs["outputs"] == "step" else ""
+        lines += [f"**{what[0].upper()}{what[1:]}**: Sobol, N = {r.n} ({r.evaluations:,} "
+                  f"evaluations{at}, seed 0); {r.verdict}. The three "
+                  f"parameters with the largest total index ST (± its 95 % half-width) per "
+                  f"output:", "", "| output | 1st | 2nd | 3rd |", "|---|---|---|---|"]
+        for o in r.indices:
+            cells = [f"{name} {r.index_text(o, name)}" for name, *_ in r.ranked(o, 3)]
+            lines.append(f"| {o} | " + " | ".join(cells) + " |")
+        if r.constant:
+            lines += ["", f"Constant over the sample (no indices): {', '.join(r.constant)}."]
+        lines.append("")
+    return "\n".join(lines[:-1])
 
 
 BLOCKS = {
