@@ -203,6 +203,8 @@ def test_an_index_wider_than_the_tolerance_is_never_shown_as_a_number():
     assert len(loose.unresolved) < len(r.unresolved)
     with pytest.raises(ValueError, match="tolerance"):
         sensitivity(outputs="equilibrium", n=64, tolerance=0.0)
+    with pytest.raises(ValueError, match=r"model must be one of \('linear', 'nonlinear'\)"):
+        sensitivity(outputs="equilibrium", n=64, model="jacobian")
 
 
 @pytest.mark.slow   # ~15 s: 5,120 scipy root solves for the independent run
