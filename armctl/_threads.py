@@ -17,12 +17,16 @@ blocks one after the other — the rule of
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import functools
 import multiprocessing
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
-__all__ = ["thread_count", "map_blocks"]
+__all__ = ["thread_count", "map_blocks", "serial_blas"]
 
 
 def thread_count() -> int:
@@ -62,3 +66,93 @@ def map_blocks(fn, n: int, block: int | None = None) -> list:
     with ThreadPoolExecutor(max_workers=min(threads, len(slices)),
                             thread_name_prefix="armctl-block") as pool:
         return list(pool.map(fn, slices))
+
+
+# (setter, getter) of the thread count of the BLAS libraries numpy and scipy load: OpenBLAS
+# under its own names and those of the scipy-openblas wheels (prefix scipy_, 64-bit-integer
+# suffix 64_), and MKL
+_BLAS_THREAD_API = tuple((f"{pre}openblas_set_num_threads{suf}",
+                          f"{pre}openblas_get_num_threads{suf}")
+                         for pre in ("", "scipy_") for suf in ("", "64_")) + (
+    ("MKL_Set_Num_Threads", "MKL_Get_Max_Threads"),)
+
+
+def _loaded_libraries() -> list[str]:
+    """Paths of the shared libraries that may hold a BLAS: mapped into this process (Linux),
+    else those bundled with numpy's and scipy's wheels."""
+    maps = Path("/proc/self/maps")
+    if maps.exists():
+        return sorted({line.split(None, 5)[5].strip() for line in maps.read_text().splitlines()
+                       if line.count(" ") >= 5 and ".so" in line.rsplit("/", 1)[-1]})
+    import numpy
+    import scipy
+
+    found = []
+    for pkg in (numpy, scipy):
+        root = Path(pkg.__file__).parent
+        for d in (root.parent / f"{pkg.__name__}.libs", root / ".dylibs"):
+            found += [str(f) for f in d.glob("*") if f.suffix in (".so", ".dylib", ".dll")]
+    return sorted(found)
+
+
+@functools.cache
+def _blas_controls() -> tuple:
+    """``(set_threads, get_threads)`` of every BLAS loaded in this process."""
+    import scipy.linalg  # noqa: F401  (loads scipy's own BLAS before the search)
+
+    controls = []
+    for path in _loaded_libraries():
+        name = Path(path).name.lower()
+        if "openblas" not in name and "mkl_rt" not in name:
+            continue
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for setter, getter in _BLAS_THREAD_API:
+            if hasattr(lib, setter) and hasattr(lib, getter):
+                get = getattr(lib, getter)
+                get.restype = ctypes.c_int
+                controls.append((getattr(lib, setter), get))
+                break
+    return tuple(controls)
+
+
+_serial_lock = threading.Lock()
+_serial_depth = 0
+_serial_saved: list = []
+
+
+@contextlib.contextmanager
+def serial_blas():
+    """Run the block with every loaded BLAS on one thread (its previous count restored after).
+
+    OpenBLAS splits some operations over its threads in an order that depends on
+    their number even for tiny operands (its packed triangular product ``dtpmv``
+    from n = 5 on, which SciPy's SLSQP uses for its quasi-Newton matrix; ``dgemm``
+    from about 80 × 80 × 80), so their last bits change with the thread count.
+    Inside this block they do not. Reentrant and safe to enter from several
+    threads: the count is restored when the last block ends.
+
+    Notes
+    -----
+    Covers OpenBLAS (the BLAS of numpy's and scipy's wheels) and MKL; on Linux every
+    such library loaded in the process, elsewhere those bundled with numpy's and
+    scipy's wheels. Set ``OPENBLAS_NUM_THREADS=1`` (or your BLAS's equivalent) for
+    others.
+    """
+    global _serial_depth, _serial_saved
+    with _serial_lock:
+        if _serial_depth == 0:
+            _serial_saved = [(set_, get()) for set_, get in _blas_controls()]
+            for set_, _ in _serial_saved:
+                set_(1)
+        _serial_depth += 1
+    try:
+        yield
+    finally:
+        with _serial_lock:
+            _serial_depth -= 1
+            if _serial_depth == 0:
+                for set_, n in _serial_saved:
+                    set_(n)

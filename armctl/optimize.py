@@ -35,6 +35,7 @@ import scipy.optimize
 
 from ._display import html_table
 from ._io import jsonable
+from ._threads import serial_blas
 from ._validate import check_params
 from .model import (
     DOFS,
@@ -720,7 +721,7 @@ def evaluate_design(p: ArmParameters, z0=0.15, settling_max=0.1, overshoot_max=1
 
 
 class _History:
-    """Per-iteration record of the optimisation (and the user's callback)."""
+    """The iterates of the optimisation (and the user's callback), one row per design reached."""
 
     def __init__(self, problem: DesignProblem, callback):
         self.problem = problem
@@ -728,9 +729,13 @@ class _History:
         self.objective, self.params, self.ts, self.os, self.viol = [], [], [], [], []
 
     def record(self, u):
+        """Append the iterate ``u`` (unless it is the last one again)."""
+        x = self.problem.x_start * np.exp(u)
+        if self.params and np.array_equal(self.params[-1], x):
+            return
         f, g, _, _, ts, os_ = self.problem.evaluate(u)
         self.objective.append(f)
-        self.params.append(self.problem.x_start * np.exp(u))
+        self.params.append(x)
         self.ts.append(ts[0])
         self.os.append(os_[0])
         self.viol.append(float(max(0.0, -np.min(g))))
@@ -738,7 +743,20 @@ class _History:
             self.callback(len(self.objective) - 1, f, self.viol[-1])
 
     def scipy_callback(self, intermediate_result):
+        """L-BFGS-B's and trust-constr's callback: called at each iterate."""
         self.record(intermediate_result.x)
+
+    def accepted_gradient(self, u):
+        """The objective gradient at ``u``, recording ``u`` as an iterate.
+
+        SLSQP asks for the gradient at its start and at every point its line
+        search accepts, i.e. at its iterates; its callback instead sees the
+        first trial point of each line search (also when the step is then
+        shortened) and is skipped when a reset of the quasi-Newton matrix
+        solves an iteration's subproblem again.
+        """
+        self.record(u)
+        return self.problem.objective_gradient(u)
 
     def best_feasible(self):
         """Index of the feasible iterate with the smallest objective (None if none)."""
@@ -759,10 +777,10 @@ def _solve(problem: DesignProblem, u_init, iters, method, tol, ubounds, history)
     """One run of the constrained method from ``u_init``."""
     if method == "SLSQP":
         return scipy.optimize.minimize(
-            problem.objective, u_init, jac=problem.objective_gradient, method="SLSQP",
+            problem.objective, u_init, jac=history.accepted_gradient, method="SLSQP",
             bounds=ubounds, constraints=[{"type": "ineq", "fun": problem.constraints,
                                           "jac": problem.constraints_jacobian}],
-            options={"maxiter": iters, "ftol": tol}, callback=history.scipy_callback)
+            options={"maxiter": iters, "ftol": tol})
     con = scipy.optimize.NonlinearConstraint(problem.constraints, 0.0, np.inf,
                                              jac=problem.constraints_jacobian)
     return scipy.optimize.minimize(
@@ -908,44 +926,46 @@ def optimize_parameters(start: ArmParameters | None = None, z0=0.15, settling_ma
     problem = DesignProblem(start, reqs, z0=z0, targets=targets, timepts=timepts,
                             fd_step=fd_step, upper=uhi, robust=robust)
     ubounds = scipy.optimize.Bounds(ulo, uhi)
-    t0 = time.perf_counter()
-    history = _History(problem, callback)
-    u0 = np.zeros(x_start.size)
-    history.record(u0)
+    # SciPy's methods and the evaluations on one BLAS thread: the same numbers, so the
+    # same path, for any thread count
+    with serial_blas():
+        t0 = time.perf_counter()
+        history = _History(problem, callback)
+        u0 = np.zeros(x_start.size)
+        history.record(u0)
 
-    restored = False
-    if maxiter == 0:
-        res = scipy.optimize.OptimizeResult(x=u0, success=False, message="maxiter = 0", nit=0)
-    else:
-        res = _solve(problem, u0, maxiter, method, tol, ubounds, history)
-        if restoration:
-            res, restored = _restoration(problem, res, maxiter, method, tol, ubounds, history)
-    u = np.clip(np.asarray(res.x, dtype=float), ulo, uhi)
-    f, g, _, _, ts, os_ = problem.evaluate(u)
-    if not np.array_equal(history.params[-1], x_start * np.exp(u)):
-        history.record(u)
-    message = str(res.message) + (" (after a feasibility phase)" if restored else "")
-    # the method's last point may be worse than a feasible iterate it passed:
-    # return the best feasible iterate (the method's multipliers then do not apply)
-    best = history.best_feasible()
-    mult = _multipliers(res, method, problem, g.size)
-    if best is not None and (np.min(g) < 0.0 or history.objective[best] < f):
-        u = np.log(history.params[best] / x_start)
+        restored = False
+        if maxiter == 0:
+            res = scipy.optimize.OptimizeResult(x=u0, success=False, message="maxiter = 0", nit=0)
+        else:
+            res = _solve(problem, u0, maxiter, method, tol, ubounds, history)
+            if restoration:
+                res, restored = _restoration(problem, res, maxiter, method, tol, ubounds, history)
+        u = np.clip(np.asarray(res.x, dtype=float), ulo, uhi)
         f, g, _, _, ts, os_ = problem.evaluate(u)
-        mult = None
-        message += f"; returning the best feasible iterate ({best})"
-    wall = time.perf_counter() - t0
-    params = ArmParameters.from_design_vector(x_start * np.exp(u), base=start)
-    _, _, unstable = problem.metrics(params.design_vector()[None, :])
-    problem.count -= 1
-    check = None
-    if recheck:
-        from .requirements import check as _check
-        check = _check(params, reqs)
+        history.record(u)
+        message = str(res.message) + (" (after a feasibility phase)" if restored else "")
+        # the method's last point may be worse than a feasible iterate it passed:
+        # return the best feasible iterate (the method's multipliers then do not apply)
+        best = history.best_feasible()
+        mult = _multipliers(res, method, problem, g.size)
+        if best is not None and (np.min(g) < 0.0 or history.objective[best] < f):
+            u = np.log(history.params[best] / x_start)
+            f, g, _, _, ts, os_ = problem.evaluate(u)
+            mult = None
+            message += f"; returning the best feasible iterate ({best})"
+        wall = time.perf_counter() - t0
+        params = ArmParameters.from_design_vector(x_start * np.exp(u), base=start)
+        _, _, unstable = problem.metrics(params.design_vector()[None, :])
+        problem.count -= 1
+        check = None
+        if recheck:
+            from .requirements import check as _check
+            check = _check(params, reqs)
     return OptimizationResult(
         params=params, start=start, history=history.result(),
         constraints={"settling_time": ts[0], "overshoot": os_[0], "g": g},
-        multipliers=mult, nfev=problem.count, nit=int(getattr(res, "nit", 0)),
+        multipliers=mult, nfev=problem.count, nit=len(history.objective) - 1,
         wall_time=wall, success=bool(res.success),
         feasible=bool(np.all(g >= 0.0) and not unstable.any()), message=message,
         method=method, z0=problem.z0s, targets=problem.targets,

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._threads import serial_blas
 from ._validate import check_params, uniform_step
 from .linear import modal_free_response
 from .metrics import settling_overshoot
@@ -101,6 +102,12 @@ class _LinearSteps:
         self.dt = uniform_step(self.t)
 
     def __call__(self, M, NKC, NFB):
+        # one BLAS thread: the eigendecompositions and modal products give the same last
+        # bits for any thread count
+        with serial_blas():
+            return self._metrics(M, NKC, NFB)
+
+    def _metrics(self, M, NKC, NFB):
         nb = M.shape[0]
         A = np.empty((nb, 10, 10))
         A[:, :5, :] = _TOP

@@ -129,7 +129,7 @@ def test_default_start_optimises_and_is_recorded():
     assert res.feasible and res.success
     assert res.objective < res.history.objective[0]
     h = res.history
-    assert len(h) == h.params.shape[0] == h.settling_time.shape[0] >= res.nit
+    assert len(h) == h.params.shape[0] == h.settling_time.shape[0] == res.nit + 1
     np.testing.assert_allclose(h.params[0], ArmParameters.thesis().design_vector())
     np.testing.assert_allclose(h.params[-1], res.params.design_vector())
     assert h.max_violation[0] > 0 and h.max_violation[-1] == 0
@@ -150,6 +150,45 @@ def test_default_start_optimises_and_is_recorded():
     assert len(res.check.rows) == 2 * 5 * 3
     html = res._repr_html_()
     assert html.startswith("<table>") and "settling time [s]" in html and "k1" in html
+
+
+
+def test_history_rows_are_the_iterates_slsqp_stops_at():
+    # row k of the history is the design SLSQP returns when it may take k iterations
+    # (not the first trial point of iteration k's line search, which SciPy's SLSQP
+    # passes to its callback)
+    full = optimize_parameters(restoration=False, recheck=False)
+    for k in (1, 2, 3, 4, 5):
+        short = optimize_parameters(maxiter=k, restoration=False, recheck=False)
+        assert "best feasible" not in short.message
+        np.testing.assert_array_equal(short.params.design_vector(), full.history.params[k])
+        assert short.nit == k
+
+
+_ONE_RUN = """
+import armctl
+r = armctl.optimize_parameters(armctl.ArmParameters.thesis())
+print(r.nit, r.nfev, r.objective.hex(), *(v.hex() for v in r.params.design_vector()))
+"""
+
+
+def test_same_design_for_any_thread_count():
+    # OpenBLAS (numpy's and scipy's) and numba with 1 and with 2 threads: the same
+    # iterations, designs and objective to the last bit
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    out = []
+    for n in ("1", "2"):
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": n, "OMP_NUM_THREADS": n,
+               "NUMBA_NUM_THREADS": n}
+        run = subprocess.run([sys.executable, "-c", _ONE_RUN], env=env, capture_output=True,
+                             text=True, timeout=300, cwd=Path(__file__).resolve().parents[1])
+        assert run.returncode == 0, run.stderr
+        out.append(run.stdout.split())
+    assert out[0] == out[1]
 
 
 @pytest.mark.slow

@@ -96,3 +96,14 @@ def test_numpy_twins_do_not_depend_on_the_threads(batch, monkeypatch):
         runs.append((pos, applied, needed, *stats.values()))
     for a, b in zip(*runs, strict=True):
         assert np.array_equal(a, b, equal_nan=True)
+
+
+def test_serial_blas_sets_one_thread_and_restores_the_count():
+    controls = _threads._blas_controls()
+    assert controls, "numpy's and scipy's OpenBLAS were not found"
+    before = [get() for _, get in controls]
+    with _threads.serial_blas():
+        with _threads.serial_blas():      # nested: still one thread
+            assert [get() for _, get in controls] == [1] * len(controls)
+        assert [get() for _, get in controls] == [1] * len(controls)
+    assert [get() for _, get in controls] == before
