@@ -445,7 +445,9 @@ class OptimizationHistory:
     Attributes
     ----------
     objective : numpy.ndarray, shape (n_iter + 1,)
-        Scaled objective (iteration 0 is the start).
+        Scaled objective at each iterate (row 0 is the start; for SLSQP the
+        points where its line search ended, for L-BFGS-B and trust-constr
+        those their callbacks report).
     params : numpy.ndarray, shape (n_iter + 1, 15)
         Design values in ``ArmParameters.DESIGN`` order [SI units].
     settling_time : numpy.ndarray, shape (n_iter + 1, n_z0, 5)
@@ -525,7 +527,11 @@ class OptimizationResult:
         Simulated designs, including those of the finite-difference gradients
         (each with all its robust scenarios).
     nit : int
-        Iterations.
+        Iterations: the designs the method(s) moved to after the start
+        (``len(history) - 1``). SciPy's own SLSQP count, which ``maxiter``
+        limits, also includes subproblems solved again after a reset of the
+        quasi-Newton matrix, so ``nit`` can be smaller than ``maxiter`` at
+        the limit.
     wall_time : float
         Elapsed time [s].
     success : bool

@@ -131,15 +131,18 @@ def test_default_start_optimises_and_is_recorded():
     h = res.history
     assert len(h) == h.params.shape[0] == h.settling_time.shape[0] == res.nit + 1
     np.testing.assert_allclose(h.params[0], ArmParameters.thesis().design_vector())
-    np.testing.assert_allclose(h.params[-1], res.params.design_vector())
-    assert h.max_violation[0] > 0 and h.max_violation[-1] == 0
+    # the result is an iterate: the last one, or the best feasible one it passed
     x = res.params.design_vector()
+    rows = [k for k, row in enumerate(h.params) if np.array_equal(row, x)]
+    assert rows and (rows[-1] == len(h) - 1 or "best feasible" in res.message)
+    assert h.max_violation[0] > 0 and h.max_violation[rows[-1]] == 0
     lo = np.array([DEFAULT_DESIGN_BOUNDS[n][0] for n in DESIGN_PARAMETERS])
     hi = np.array([DEFAULT_DESIGN_BOUNDS[n][1] for n in DESIGN_PARAMETERS])
     assert np.all(x >= lo * (1 - 1e-9)) and np.all(x <= hi * (1 + 1e-9))
     assert res.nfev >= 16 * res.nit and res.wall_time > 0
-    assert res.multipliers["settling_time"].shape == (1, 5)
-    assert np.all(res.multipliers["overshoot"] >= 0)
+    if res.multipliers is not None:   # None when the best feasible earlier iterate is returned
+        assert res.multipliers["settling_time"].shape == (1, 5)
+        assert np.all(res.multipliers["overshoot"] >= 0)
     json.dumps(res.to_dict())
     text = str(res)
     assert "[s]" in text and "[%]" in text and "[kg]" in text
@@ -157,12 +160,13 @@ def test_history_rows_are_the_iterates_slsqp_stops_at():
     # row k of the history is the design SLSQP returns when it may take k iterations
     # (not the first trial point of iteration k's line search, which SciPy's SLSQP
     # passes to its callback)
+    # (SLSQP counts a subproblem solved again after a quasi-Newton reset as an iteration,
+    # so k of its iterations can end at an earlier row)
     full = optimize_parameters(restoration=False, recheck=False)
     for k in (1, 2, 3, 4, 5):
         short = optimize_parameters(maxiter=k, restoration=False, recheck=False)
-        assert "best feasible" not in short.message
-        np.testing.assert_array_equal(short.params.design_vector(), full.history.params[k])
-        assert short.nit == k
+        assert 1 <= short.nit <= k and len(short.history) == short.nit + 1
+        np.testing.assert_array_equal(short.history.params, full.history.params[:short.nit + 1])
 
 
 _ONE_RUN = """

@@ -1,15 +1,17 @@
 """Generated numbers of docs/optimization.md and the README's optimisation paragraph.
 
 Runs today's optimizer from Table 5.2 and from the ten seeded random starts
-(about 6 s); every block below is filled from those runs.
+(about 30 s); every block below is filled from those runs, with only what holds on
+any machine: another BLAS kernel changes the last bits of the evaluations and so
+the path and the local optimum reached (docs/optimization.md).
 """
 
 from __future__ import annotations
 
 import functools
+import math
 
 import armctl
-from armctl.model import DOFS
 from armctl.params import DESIGN_PARAMETERS, PARAMETER_UNITS
 from armctl.thesis import TABLE_5_3_Z0
 
@@ -44,66 +46,69 @@ def table_5_2_check() -> str:
     return "```text\n" + c.failure_text() + "\n```"
 
 
+def _below(x, limits, unit):
+    """``x`` as the first of ``limits`` above it: the digits no last-bit difference changes."""
+    for lim in limits:
+        if x < lim:
+            return f"below {lim:g} {unit}"
+    return f"{x:.3g} {unit}"
+
+
+def _passes(res):
+    return res.feasible and res.check.passed
+
+
 def table_5_2_run() -> str:
+    # what holds on any machine (docs/optimization.md, "Same design on every machine?"):
+    # the start's objective (an evaluation), feasibility, the re-check, rounded bounds of
+    # the worst metrics; not the path (iterations, designs, the optimum reached)
     res = _from_table_5_2()
     ts, os_ = _worst(res)
-    m = res.multipliers
-    active = [(f"{DOFS[i]}'s {name.replace('_', ' ')}", float(v[0, i]))
-              for name, v in (m or {}).items() for i in range(5) if v[0, i] > 0]
-    mult = ("all ten are 0" if m is not None and not active else
-            "not reported (the best feasible iterate was returned)" if m is None else
-            "0 except " + ", ".join(f"{v:.2g} for {k}" for k, v in active))
+    ratio = res.history.objective[0] / res.objective
     lines = [
-        f"From it SLSQP reaches, in {res.nit} iterations and {res.nfev:,} simulated designs "
-        f"(message: \"{res.message}\"), the objective {res.objective:.4f} "
-        f"(from {res.history.objective[0]:.4g}):",
+        f"From it SLSQP reaches a design that {'is' if res.feasible else 'is NOT'} feasible "
+        f"and {'passes' if res.check.passed else 'FAILS'} the re-simulation of the full "
+        f"Table 5.3 scenario at z0 = 5, 15 and 25 cm (`result.check`); the objective falls "
+        f"from {res.history.objective[0]:.4g} (Table 5.2) "
+        f"{'more than a hundredfold' if ratio > 100 else f'by a factor {ratio:.3g}'}. "
+        f"The worst settling time of the optimum is {_below(ts, (0.05, 0.1), 's')}, the "
+        f"largest overshoot {_below(os_, (10.0, 15.0), '%')}.",
         "",
-        "| parameter | Table 5.2 | optimised | bounds |",
-        "|---|---|---|---|",
+        "| parameter | Table 5.2 | bounds |",
+        "|---|---|---|",
     ]
     for name in DESIGN_PARAMETERS:
         lo, hi = res.bounds[name]
         lines.append(f"| {name} [{PARAMETER_UNITS[name]}] | {_g(getattr(res.start, name))} | "
-                     f"{_g(getattr(res.params, name))} | {_g(lo, 4)} – {_g(hi, 4)} |")
-    at_lower = [n for n in ("m1", "m2", "m3")
-                if getattr(res.params, n) <= res.bounds[n][0] * 1.001]
-    lines += [
-        "",
-        f"Re-simulated on the full Table 5.3 scenario (`armctl step --params`, z0 = 5, 15, "
-        f"25 cm), the worst settling time is {ts * 1e3:.1f} ms and the largest overshoot "
-        f"{os_:.2f} %. Masses at (within 0.1 % of) their lower anthropometric bound: "
-        f"{', '.join(at_lower) if at_lower else 'none'}. SLSQP's Lagrange multipliers of the "
-        f"ten constraints: {mult}.",
-    ]
+                     f"{_g(lo, 4)} – {_g(hi, 4)} |")
     return "\n".join(lines)
 
 
 def random_starts() -> str:
     rows = [("Table 5.2", _from_table_5_2())] + [(f"seed {s}", r)
                                                  for s, r in zip(SEEDS, _starts(), strict=True)]
-    lines = ["| start | success | feasible | nit | nfev | objective | worst ts [s] | "
-             "worst OS [%] | feasibility phase | best earlier iterate |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
-    worst_ts, worst_os, n_ok = 0.0, 0.0, 0
+    lines = ["| start | objective at the start | feasible | passes the re-simulation |",
+             "|---|---|---|---|"]
+    worst_ts, worst_os = 0.0, 0.0
     for label, r in rows:
         ts, os_ = _worst(r)
-        ok = r.feasible and ts < 0.1 and os_ < 15.0
-        n_ok += ok and label != "Table 5.2"
         worst_ts, worst_os = max(worst_ts, ts), max(worst_os, os_)
-        lines.append(f"| {label} | {r.success} | {r.feasible} | {r.nit} | {r.nfev} | "
-                     f"{r.objective:.4f} | {ts:.4f} | {os_:.3f} | "
-                     f"{'yes' if 'feasibility phase' in r.message else 'no'} | "
-                     f"{'yes' if 'best feasible' in r.message else 'no'} |")
+        lines.append(f"| {label} | {r.history.objective[0]:.4g} | {r.feasible} | "
+                     f"{r.check.passed} |")
+    n_ok = sum(_passes(r) for r in _starts())
     objs = [r.objective for r in _starts()]
+    decades = round(math.log10(max(objs) / min(objs)))
     lines += ["", f"{n_ok} of {len(SEEDS)} random starts end feasible and pass the "
-                  f"re-simulation; the worst case over all of them and all three z0 is "
-                  f"ts = {worst_ts:.3f} s, OS = {worst_os:.1f} %. The local optima differ "
-                  f"(objective {min(objs):.3f}–{max(objs):.3f})."]
+                  f"re-simulation; over all of them, Table 5.2 and all three z0 the worst "
+                  f"settling time is {_below(worst_ts, (0.05, 0.1), 's')}, the largest "
+                  f"overshoot {_below(worst_os, (10.0, 15.0), '%')}. The local optima differ: "
+                  f"the largest objective of the ten is about "
+                  f"{10 ** decades:g} times the smallest (to the nearest power of ten)."]
     return "\n".join(lines)
 
 
 def readme() -> str:
-    n_ok = sum(r.feasible and r.check.passed for r in _starts())
+    n_ok = sum(_passes(r) for r in _starts())
     return (f"From ten seeded random starts {n_ok} of 10 designs meet every requirement at "
             f"z0 = 5, 15 and 25 cm (`tests/test_optimize.py::test_robust_from_random_starts`).")
 
