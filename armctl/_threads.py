@@ -13,6 +13,10 @@ call: no thread is left running when the process later forks). Worker processes
 (``monte_carlo(workers=...)``, Dask) already share the cores and run their
 blocks one after the other — the rule of
 :func:`armctl.kernels.compiled_kernel` for numba's threads.
+
+:func:`serial_blas` is the other half: code whose BLAS calls would change in the
+last bit with the BLAS's own thread count (the optimizer, the batched step
+metrics) runs them on one BLAS thread.
 """
 
 from __future__ import annotations
@@ -82,8 +86,9 @@ def _loaded_libraries() -> list[str]:
     else those bundled with numpy's and scipy's wheels."""
     maps = Path("/proc/self/maps")
     if maps.exists():
-        return sorted({line.split(None, 5)[5].strip() for line in maps.read_text().splitlines()
-                       if line.count(" ") >= 5 and ".so" in line.rsplit("/", 1)[-1]})
+        # address, permissions, offset, device, inode, path (absent for anonymous memory)
+        fields = (line.split(None, 5) for line in maps.read_text().splitlines())
+        return sorted({f[5].strip() for f in fields if len(f) == 6 and ".so" in f[5]})
     import numpy
     import scipy
 
