@@ -47,12 +47,11 @@ from ._validate import (
     check_choice,
     check_int,
     check_params,
-    nonnegative_float,
     positive_float,
     renamed_keyword,
     uniform_grid,
 )
-from .controllers import Controller, SlidingModeController
+from .controllers import Controller, SlidingModeController, check_noise_std
 from .feedforward import feedforward_torque
 from .integrators import DIVERGENCE_LIMITS, batch_jacobian, etdrk4_coefficients, etdrk4_step
 from .linear import STATES
@@ -66,7 +65,6 @@ from .nonlinear import (
 )
 from .params import ArmParameters
 from .patients import stack_parameters
-from .thesis import TORQUE_LIMIT
 from .trajectory import ReferenceBatch, reference_batch
 
 __all__ = [
@@ -116,13 +114,7 @@ class SensorNoise:
     seed: int = 0
 
     def __post_init__(self):
-        if not isinstance(self.std, dict):
-            raise ValueError(f"noise std must be a dict of standard deviations by signal, got "
-                             f"{self.std!r}")
-        for k, v in self.std.items():
-            if k not in STATES:
-                raise ValueError(f"noise: unknown signal {k!r}; expected one of {STATES}")
-            nonnegative_float(f"noise[{k!r}]", v)
+        check_noise_std(self.std)
         positive_float("noise sample_time", self.sample_time, "s")
         check_int("noise seed", self.seed, 0)
 
@@ -184,17 +176,29 @@ class SensorNoise:
         return ns, k, w
 
 
-def check_closed_loop_options(p, controller, noise, model="nonlinear"):
-    """Validate ``controller=`` and ``noise=`` of a closed-loop run.
+def check_closed_loop_options(p, controller, noise, model="nonlinear", torque_limit=None):
+    """Validate ``controller=``, ``noise=`` and ``torque_limit=`` of a closed-loop run.
 
     Returns the :class:`~armctl.controllers.Controller` (a name is designed
-    for ``p`` by :func:`armctl.make_controller`) and the
-    :class:`SensorNoise` or None. Raises ValueError naming the argument.
+    for ``p`` by :func:`armctl.make_controller`, with ``torque_limit`` when
+    given) and the :class:`SensorNoise` or None. The applied saturation is the
+    controller's own ``torque_limit``: a ``torque_limit`` that differs from
+    the limit of a given Controller is a ValueError (design the controller
+    with the limit instead). Raises ValueError naming the argument.
     """
     from .controllers import make_controller
+    if torque_limit is not None:
+        torque_limit = positive_float("torque_limit", torque_limit, "N·m")
     if isinstance(controller, str):
-        controller = make_controller(p, controller)
+        kwargs = {} if torque_limit is None else {"torque_limit": torque_limit}
+        controller = make_controller(p, controller, **kwargs)
     controller = _check_controller(controller)
+    if torque_limit is not None and torque_limit != controller.torque_limit:
+        raise ValueError(f"torque_limit={torque_limit:g} N·m differs from the controller's "
+                         f"own limit ±{controller.torque_limit:g} N·m, which is the one "
+                         f"applied: design the controller with torque_limit= (e.g. "
+                         f"lqr_controller(p, torque_limit={torque_limit:g})) and leave "
+                         f"torque_limit out")
     if model != "nonlinear":
         raise ValueError(f"controller= needs model='nonlinear' (the closed loop is simulated "
                          f"on eq. 3.43), got model={model!r}")
@@ -306,8 +310,7 @@ def _check_controller(controller):
 
 
 def closed_loop(p: ArmParameters, controller: Controller, *, patient=None, z0: float = 0.15,
-                feedforward: str = "nonlinear", noise=None,
-                torque_limit: float = TORQUE_LIMIT) -> ct.InterconnectedSystem:
+                feedforward: str = "nonlinear", noise=None) -> ct.InterconnectedSystem:
     """The patient's nonlinear arm under a two-degree-of-freedom feedback controller.
 
     Parameters
@@ -316,7 +319,8 @@ def closed_loop(p: ArmParameters, controller: Controller, *, patient=None, z0: f
         Nominal arm (references, feedforward torque, controller design).
     controller : Controller
         From :func:`armctl.lqr_controller`, :func:`armctl.lqg_controller`,
-        :func:`armctl.pid_controller` or :func:`armctl.sliding_mode_controller`.
+        :func:`armctl.pid_controller` or :func:`armctl.sliding_mode_controller`;
+        the applied torque is saturated at its ``torque_limit`` [N·m].
     patient : ArmParameters, optional
         The simulated arm (default ``p``).
     z0 : float, default 0.15
@@ -329,8 +333,6 @@ def closed_loop(p: ArmParameters, controller: Controller, *, patient=None, z0: f
         Only used for its signal names here: the loop has one noise input
         ``n_<signal>`` per measured signal regardless (feed them with
         :meth:`SensorNoise.signal` or zeros).
-    torque_limit : float, default 60
-        Saturation of the applied torque [N·m].
 
     Returns
     -------
@@ -368,7 +370,7 @@ def closed_loop(p: ArmParameters, controller: Controller, *, patient=None, z0: f
     c = _check_controller(controller)
     feedforward = _check_feedforward(feedforward)
     _check_noise(noise)
-    lim = positive_float("torque_limit", torque_limit, "N·m")
+    lim = c.torque_limit
     try:
         z0 = float(z0)
     except (TypeError, ValueError):
@@ -672,8 +674,7 @@ _renamed_prm = renamed_keyword("prm", "params", 2)
 @_renamed_prm
 def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params, initial,
                                timepts, *, feedforward: str = "nonlinear", noise=None,
-                               indices=None, torque_limit: float = TORQUE_LIMIT,
-                               stride: int = 4, bounds=DIVERGENCE_LIMITS,
+                               indices=None, stride: int = 4, bounds=DIVERGENCE_LIMITS,
                                backend: str = "auto",
                                patient_torque: bool = False) -> ClosedLoopBatch:
     """Simulate many patients under the same closed-loop law at once.
@@ -683,7 +684,7 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     p : ArmParameters
         Nominal arm (references, feedforward, design).
     controller : Controller
-        The feedback law.
+        The feedback law; the torque is saturated at its ``torque_limit`` [N·m].
     params : mapping or sequence of ArmParameters
         The patients: ``{name: array (n,)}`` or a list of ArmParameters
         (``prm=`` is a deprecated alias).
@@ -698,8 +699,6 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
         Sensor noise; ``sample_time`` must be a multiple of the step.
     indices : array_like of int, shape (n,), optional
         Global patient indices for the noise streams (default 0..n−1).
-    torque_limit : float, default 60
-        Saturation [N·m].
     stride : int, default 4
         Output intervals per ETDRK4 step (h = stride·dt).
     bounds : sequence of 5 floats
@@ -755,7 +754,7 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     c = _check_controller(controller)
     feedforward = _check_feedforward(feedforward)
     noise = _check_noise(noise)
-    lim = positive_float("torque_limit", torque_limit, "N·m")
+    lim = c.torque_limit
     backend = _resolve_backend(backend, c)
     if not isinstance(params, dict):
         params = stack_parameters(params)

@@ -55,6 +55,7 @@ __all__ = [
     "SlidingModeController",
     "arm_linearization",
     "bryson_weights",
+    "check_noise_std",
     "lqr_controller",
     "lqg_controller",
     "pid_controller",
@@ -570,7 +571,13 @@ def lqg_controller(p: ArmParameters, Q=None, R=None, *, noise=None,
         raise ValueError(f"noise: the Kalman filter needs a positive standard deviation for "
                          f"every measured signal {measured}, got {sigma.tolist()}")
     RN = np.diag(sigma**2 * Ts)
-    L, P, E = ct.lqe(A, B, C, QN, RN)
+    try:
+        L, P, E = ct.lqe(A, B, C, QN, RN)
+    except Exception as exc:  # noqa: BLE001 - slycot/scipy raise various types
+        given = dict(zip(measured, sigma.tolist(), strict=True))
+        raise ValueError(f"noise, disturbance: the Kalman filter design failed for the "
+                         f"standard deviations {given} and disturbance {w:g} N·m "
+                         f"({exc})") from None
     L = np.asarray(L, dtype=float)
     _check_stable("noise, disturbance", A - L @ C, "Kalman estimator")
     K = base.gain
@@ -608,9 +615,31 @@ def _check_measured(measured):
     return measured
 
 
+def check_noise_std(std) -> dict:
+    """Sensor noise standard deviations by signal, checked: ``{name: float}``.
+
+    The one check of a noise dict (:class:`armctl.SensorNoise` and
+    :func:`lqg_controller`): keys must be names of :data:`armctl.linear.STATES`
+    (case matters), values finite and ≥ 0 [m, rad, m/s, rad/s].
+
+    >>> check_noise_std({"Theta": 1e-3})
+    Traceback (most recent call last):
+    ...
+    ValueError: noise: unknown signal 'Theta'; expected one of ('z1', 'z2', 'z3', 'y1', \
+'theta', 'z1_dot', 'z2_dot', 'z3_dot', 'y1_dot', 'theta_dot')
+    """
+    if not isinstance(std, dict):
+        raise ValueError(f"noise must be a dict of standard deviations by signal, got "
+                         f"{std!r}")
+    for k in std:
+        if k not in STATES:
+            raise ValueError(f"noise: unknown signal {k!r}; expected one of {STATES}")
+    return {k: nonnegative_float(f"noise[{k!r}]", v) for k, v in std.items()}
+
+
 def _noise_std(noise, names):
-    std = dict(DEFAULT_SENSOR_NOISE, **(noise or {}))
-    return np.array([nonnegative_float(f"noise[{s!r}]", std.get(s, 0.0)) for s in names])
+    std = dict(DEFAULT_SENSOR_NOISE, **check_noise_std({} if noise is None else noise))
+    return np.array([std.get(s, 0.0) for s in names])
 
 
 def pid_controller(p: ArmParameters, kp=None, ki=None, kd=None, *, crossover_hz: float = 10.0,

@@ -375,7 +375,7 @@ def _deprecated(new, old, value_new, value_old, default):
 
 def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
           feedforward=None, timepts=None, initial=None, rates=None, knots=thesis.THESIS_KNOTS,
-          n_terms=thesis.N_TERMS, torque_limit=thesis.TORQUE_LIMIT, on_limit="flag",
+          n_terms=thesis.N_TERMS, torque_limit=None, on_limit="flag",
           on_unstable="flag", rtol=1e-8, atol=1e-10, solve_ivp_method="RK45",
           design=None, limit=None, method=None, controller=None) -> TrackingResult:
     """Apply the feedforward torque designed for ``p`` to the (patient's) arm.
@@ -409,9 +409,13 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
         equilibrium (its measured initial displacements).
     rates, knots, n_terms :
         Passed to :func:`armctl.reference_trajectories`.
-    torque_limit : float, default 60
+    torque_limit : float, optional
         Torque limit [N·m] (section 5.5); ``on_limit`` "flag" or "raise" as in
-        :func:`armctl.feedforward_torque`. (``limit=`` is its deprecated alias.)
+        :func:`armctl.feedforward_torque`. Default 60 N·m; with ``controller=``
+        the controller's own saturation, which is the one applied (a
+        controller name is designed with ``torque_limit`` when it is given; a
+        Controller whose limit differs is a ValueError). (``limit=`` is its
+        deprecated alias.)
     on_unstable : {"flag", "raise"}, default "flag"
         What to do when the simulated arm is unstable (a pole with a
         positive real part, :func:`arm_poles`): "flag" simulates, sets the
@@ -473,8 +477,7 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
     ((5, 1001), (5, 1001))
     """
     feedforward = _deprecated("feedforward", "design", feedforward, design, None)
-    torque_limit = _deprecated("torque_limit", "limit", torque_limit, limit,
-                               thesis.TORQUE_LIMIT)
+    torque_limit = _deprecated("torque_limit", "limit", torque_limit, limit, None)
     solve_ivp_method = _deprecated("solve_ivp_method", "method", solve_ivp_method, method,
                                    "RK45")
     check_params(p, "p")
@@ -491,12 +494,15 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
         controller = None
     if controller is not None:
         from .closedloop import check_closed_loop_options
-        controller, _ = check_closed_loop_options(p, controller, None, model)
+        controller, _ = check_closed_loop_options(p, controller, None, model, torque_limit)
+        torque_limit = controller.torque_limit
         if initial is not None and not (isinstance(initial, str) and initial == "patient"):
             raise ValueError("initial: with a controller the references start at the "
                              f"patient's own z0 equilibrium; pass None or 'patient', got "
                              f"{initial!r}")
         initial = "patient"
+    if torque_limit is None:
+        torque_limit = thesis.TORQUE_LIMIT
     poles = arm_poles(patient, model)
     if controller is not None:
         from .controllers import arm_linearization
@@ -535,8 +541,7 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
 
     if controller is not None:
         from .closedloop import closed_loop
-        sys = closed_loop(p, controller, patient=patient, z0=z0, feedforward=design,
-                          torque_limit=torque_limit)
+        sys = closed_loop(p, controller, patient=patient, z0=z0, feedforward=design)
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", "Unused output", UserWarning)
             resp = ct.input_output_response(

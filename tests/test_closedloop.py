@@ -182,15 +182,15 @@ def test_pid_anti_windup_keeps_the_integrator_bounded(p, patients):
     """A 0.02 N·m limit saturates the torque (the feedforward alone needs ~0.5 N·m):
     with back-calculation the integrator stays near its equilibrium value; without it
     it winds up by orders of magnitude."""
-    c = pid_controller(p)
+    lim = 0.02
+    c = pid_controller(p, torque_limit=lim)
     off = dataclasses.replace(c, Baw=np.zeros(2))
     t = np.linspace(0.0, 0.6, 601)
     pats = patients.patients[:2]
     q0 = batch_equilibrium({k: np.array([getattr(q, k) for q in pats])
                             for k in pats[0].to_dict()}, z0=patients.z0[:2])
-    lim = 0.02
-    on = simulate_closed_loop_batch(p, c, pats, q0, t, torque_limit=lim)
-    wind = simulate_closed_loop_batch(p, off, pats, q0, t, torque_limit=lim)
+    on = simulate_closed_loop_batch(p, c, pats, q0, t)
+    wind = simulate_closed_loop_batch(p, off, pats, q0, t)
     assert np.max(np.abs(on.torque)) <= lim + 1e-12
     assert np.mean(np.abs(on.torque) > lim - 1e-9) > 0.3      # saturated much of the time
     ki = c.design["ki"]
@@ -266,7 +266,7 @@ _KINDS = {
     "lqg-noise": dict(make=lqg_controller,
                       noise=SensorNoise({"theta": 1e-5, "y1": 1e-5}, seed=5)),
     # a 0.1 N·m limit: saturated much of the time, the anti-windup term active
-    "pid-saturated": dict(make=pid_controller, torque_limit=0.1),
+    "pid-saturated": dict(make=lambda p: pid_controller(p, torque_limit=0.1)),
     # full-state noise through the computed-torque law (tanh, row 5 of eq. 3.43)
     "smc": dict(make=sliding_mode_controller,
                 noise=SensorNoise({"theta": 1e-5, "theta_dot": 1e-3}, seed=6)),
@@ -411,17 +411,16 @@ def test_lqg_remainder_in_its_basis_gives_the_full_remainder_results(p, small_ba
     0.15 N·m limit patients 1 and 4 start saturated and the others saturate later (the
     anti-windup term active): the others alone (reduced) against the whole batch (full),
     both backends, with noise."""
-    c = lqg_controller(p)
+    c = lqg_controller(p, torque_limit=0.15)
     params, q0 = small_batch
     t = np.linspace(0.0, 0.4, 401)
     noise = SensorNoise({"theta": 1e-5, "y1": 1e-5}, seed=5)
     sub = np.array([0, 2, 3])
     for bk in _backends():
-        whole = simulate_closed_loop_batch(p, c, params, q0, t, noise=noise, torque_limit=0.15,
-                                           backend=bk)
+        whole = simulate_closed_loop_batch(p, c, params, q0, t, noise=noise, backend=bk)
         part = simulate_closed_loop_batch(p, c, {k: v[sub] for k, v in params.items()},
                                           q0[sub], t, noise=noise, indices=sub,
-                                          torque_limit=0.15, backend=bk)
+                                          backend=bk)
         assert np.all(np.abs(whole.torque[[1, 4], 0]) == 0.15)
         assert np.all(np.abs(whole.torque[sub, 0]) < 0.15)
         assert np.all(np.abs(part.torque).max(axis=1) == 0.15)      # saturated later

@@ -282,8 +282,7 @@ def run_chunk(spec: dict) -> dict:
             from ..closedloop import simulate_closed_loop_batch
             res = simulate_closed_loop_batch(
                 p, spec["controller"], params, q0[idx], t, feedforward=ff,
-                noise=spec.get("noise"), indices=start + idx,
-                torque_limit=spec["torque_limit"], stride=spec["stride"],
+                noise=spec.get("noise"), indices=start + idx, stride=spec["stride"],
                 bounds=spec["bounds"], backend=backend, patient_torque=True)
             reference, applied, needed = res.reference, res.torque, res.needed_torque
         else:

@@ -238,7 +238,7 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
                 model: str = "nonlinear", dispersion: float = thesis.MONTE_CARLO.dispersion,
                 seed: int = 0, t_final: float = 1.0,
                 dt: float = 1e-3, *, z0_range=DEFAULT_Z0_RANGE, distribution: str = "uniform",
-                feedforward: str | None = None, torque_limit: float = TORQUE_LIMIT,
+                feedforward: str | None = None, torque_limit: float | None = None,
                 settling_threshold: float = 0.02, chunk_size: int | None = None,
                 workers: int | None = None, client=None, quiet: bool = False,
                 histories: bool = True, history_sample: int = 50, bounds=DIVERGENCE_LIMITS,
@@ -273,8 +273,12 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
     feedforward : {"linear", "nonlinear"}, optional
         Model the nominal feedforward and the target equilibrium are designed
         with; default: the same as ``model``. ``"linear"`` is eq. (4.18).
-    torque_limit : float, default 60
-        Permissible torque [N·m] (section 5.5), reported in the summary.
+    torque_limit : float, optional
+        Permissible torque [N·m] (section 5.5), reported in the summary and
+        recorded in ``settings["torque_limit"]``: default 60 N·m in open loop;
+        with ``controller=`` the controller's own saturation (a controller
+        name is designed with ``torque_limit`` when it is given; a Controller
+        whose limit differs from ``torque_limit`` is a ValueError).
     settling_threshold : float, default 0.02
         Settling band as a fraction of each error's peak deviation.
     chunk_size : int, optional
@@ -366,7 +370,6 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
     t_final = _validate.positive_float("t_final", t_final, "s")
     dt = _validate.positive_float("dt", dt, "s")
     nint = _validate.samples_per_interval(t_final, dt)
-    torque_limit = _validate.positive_float("torque_limit", torque_limit, "N·m")
     settling_threshold = _validate.real_float("settling_threshold", settling_threshold)
     if not 0.0 < settling_threshold < 1.0:
         raise ValueError(f"settling_threshold must be in (0, 1), got {settling_threshold!r}")
@@ -387,9 +390,14 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
         raise ValueError(f"bounds must be 5 positive numbers [m, m, m, m, rad], got {bounds!r}")
     if controller is not None:
         from ..closedloop import check_closed_loop_options
-        controller, noise = check_closed_loop_options(p, controller, noise, model)
+        controller, noise = check_closed_loop_options(p, controller, noise, model,
+                                                      torque_limit)
+        torque_limit = controller.torque_limit
     elif noise is not None:
         raise ValueError("noise is sensor noise of a closed loop: pass controller= too")
+    else:
+        torque_limit = _validate.positive_float(
+            "torque_limit", TORQUE_LIMIT if torque_limit is None else torque_limit, "N·m")
     stride = default_stride(dt, noise) if stride is None else _validate.check_int(
         "stride", stride, 1)
     # Validate the sampling options once, up front (the chunks redo it).
