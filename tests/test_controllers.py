@@ -153,3 +153,40 @@ def test_smc_linearization_is_the_boundary_layer_law(p):
     d[9] = h
     dPhi = (Phi(x + d) - Phi(x - d)) / (2 * h)
     assert -Dc[0, 9] == pytest.approx(-J * (c.lam + c.eta / c.phi) - dPhi, rel=1e-6)
+
+
+def test_the_controllers_own_torque_limit_is_applied_and_recorded(p):
+    """One home for the saturation: the Controller's ``torque_limit``. Issue case: a
+    0.5 N·m LQR in a 20-patient Monte Carlo applied 0.785 N·m and recorded 60; a 0.1 N·m
+    LQR in ``track`` applied 0.388 N·m. The feedforward alone needs ~0.4-0.8 N·m, so
+    both limits are reached and the peak must equal the limit."""
+    from armctl import monte_carlo, track
+
+    c = lqr_controller(p, torque_limit=0.5)
+    mc = monte_carlo(p, n=20, controller=c, quiet=True, workers=1)
+    assert mc.settings["torque_limit"] == 0.5
+    assert np.nanmax(mc.peak_torque) == pytest.approx(0.5, abs=1e-12)
+    tr = track(p, model="nonlinear", controller=lqr_controller(p, torque_limit=0.1),
+               t_final=0.3)
+    assert np.max(np.abs(tr.torque)) == pytest.approx(0.1, abs=1e-12)
+    assert tr.feedforward.limit == 0.1
+    # a name is designed with the given limit; a conflicting limit is refused
+    named = monte_carlo(p, n=2, controller="lqr", torque_limit=0.3, quiet=True, workers=1)
+    assert named.settings["torque_limit"] == 0.3
+    with pytest.raises(ValueError, match=r"torque_limit=30 N·m differs from the "
+                                         r"controller's own limit ±0.5 N·m"):
+        monte_carlo(p, n=2, controller=c, torque_limit=30.0, quiet=True, workers=1)
+
+
+def test_lqg_rejects_a_misspelt_noise_signal_as_sensor_noise_does(p):
+    from armctl.closedloop import SensorNoise
+
+    typo = {"Theta": 1e-3, "y_1": 5.0}
+    with pytest.raises(ValueError, match=r"noise: unknown signal 'Theta'") as a:
+        lqg_controller(p, noise=typo)
+    with pytest.raises(ValueError, match=r"noise: unknown signal 'Theta'") as b:
+        SensorNoise(std=typo)
+    assert str(a.value) == str(b.value)
+    # the correct spelling changes the design (the defaults are 1e-5 rad and 1e-5 m)
+    c = lqg_controller(p, noise={"theta": 1e-3, "y1": 5e-3})
+    assert c.design["sensor_noise_std"] == [1e-3, 5e-3]
