@@ -522,24 +522,108 @@ def _error_settling(tr, dof, req):
     return (ts, "") if math.isfinite(ts) else (math.inf, "not settled")
 
 
-def _patient_step_values(req, mc, what):
-    from .stepbatch import batch_step_metrics
+#: Sample interval of the per-patient step scenario in :func:`pass_rate` [s].
+_STEP_DT = 5e-4
+#: The step scenario's window in :func:`pass_rate` [s]: every patient is evaluated on
+#: [0, 0.3] s; only responses not settled by then are evaluated again on the longer
+#: window a settling bound needs (three times the bound).
+_STEP_WINDOW = 0.3
+#: Bytes of response samples per block of the long window (the arrays of
+#: :func:`armctl.stepbatch.batch_step_metrics` are about (block, n_z0, 10, nt) floats).
+_STEP_BLOCK_BYTES = 2**28
 
+
+def _step_grid(t_end):
+    return np.linspace(0.0, t_end, int(round(t_end / _STEP_DT)) + 1)
+
+
+def _patient_step_values(req, mc, what):
     z0s = req.z0 if req.z0 is not None else TABLE_5_3_Z0
-    if req.definition == "python-control":
-        raise ValueError(f"{type(req).__name__}: the batched Monte Carlo evaluation needs "
-                         f"definition 'matlab-r2021a' or 'matlab', got 'python-control'")
-    t_end = max(0.3, 3.0 * req.max) if what == "settling_time" else 0.3
-    timepts = np.linspace(0.0, t_end, int(round(t_end / 5e-4)) + 1)
-    b = batch_step_metrics(mc.patients, z0=z0s, timepts=timepts, definition=req.definition,
-                           settling_threshold=getattr(req, "threshold",
-                                                      DEFAULT_SETTLING_THRESHOLD))
-    arr = b.settling_time if what == "settling_time" else b.overshoot
+    if req.model == "nonlinear":
+        ts, os_ = _nonlinear_step_metrics(req, mc, z0s)
+    else:
+        ts, os_ = _linear_step_metrics(req, mc, z0s, what)
+    arr = ts if what == "settling_time" else os_
     out = []
     for k, z in enumerate(z0s):
         for dof in req.dofs:
             out.append(((req.label, dof, z), req.unit, arr[:, k, DOFS.index(dof)]))
     return out
+
+
+def _linear_step_metrics(req, mc, z0s, what):
+    """(n, n_z0, 5) settling times [s] and overshoots [%] of eq. (3.50), batched.
+
+    The window is [0, 0.3] s; patients not settled by then are evaluated again
+    on ``[0, 3·max]`` in blocks of :data:`_STEP_BLOCK_BYTES`, so the memory
+    does not grow with a loose bound and the values are those of the long window.
+    """
+    from .stepbatch import batch_step_metrics
+
+    if req.definition == "python-control":
+        raise ValueError(f"{type(req).__name__}: the batched Monte Carlo evaluation needs "
+                         f"definition 'matlab-r2021a' or 'matlab', got 'python-control'")
+    kw = dict(z0=z0s, definition=req.definition,
+              settling_threshold=getattr(req, "threshold", DEFAULT_SETTLING_THRESHOLD))
+    patients = list(mc.patients)
+    b = batch_step_metrics(patients, timepts=_step_grid(_STEP_WINDOW), **kw)
+    ts, os_ = b.settling_time.copy(), b.overshoot.copy()
+    t_end = 3.0 * req.max if what == "settling_time" else _STEP_WINDOW
+    late = np.flatnonzero(~b.settled.all(axis=(1, 2)) & ~b.unstable)
+    if t_end > _STEP_WINDOW and late.size:
+        t = _step_grid(t_end)
+        per_patient = 8 * len(z0s) * 10 * t.size
+        if per_patient > 4 * _STEP_BLOCK_BYTES:
+            most = 4 * _STEP_BLOCK_BYTES / (8 * len(z0s) * 10) * _STEP_DT / 3.0
+            raise ValueError(f"{type(req).__name__}: max = {req.max:g} s needs a "
+                             f"{t_end:g} s window of {t.size} samples per response "
+                             f"({per_patient / 2**30:.3g} GiB per patient); give a bound of "
+                             f"at most {most:.4g} s")
+        long = batch_step_metrics([patients[i] for i in late], timepts=t,
+                                  chunk_size=max(1, _STEP_BLOCK_BYTES // per_patient), **kw)
+        ts[late], os_[late] = long.settling_time, long.overshoot
+    return ts, os_
+
+
+def _nonlinear_step_metrics(req, mc, z0s):
+    """(n, n_z0, 5) settling times [s] and overshoots [%] of each patient's eq. (3.43) step.
+
+    The Table 5.3 scenario of :func:`armctl.step_table` with ``model="nonlinear"``
+    (released at rest from the z0 equilibrium, no torque, 1 s), batched: the
+    Monte Carlo's integrator (:func:`armctl.montecarlo.simulate_patients`,
+    ETDRK4) on a 0.5 ms grid, metrics by :func:`armctl.metrics.settling_overshoot`
+    about each patient's unforced equilibrium. A patient that is not "ok", has
+    no equilibrium or diverges is left at inf (it fails).
+    """
+    from .metrics import settling_overshoot
+    from .montecarlo.pipeline import patient_equilibria, simulate_patients
+    from .patients import stack_parameters
+
+    n = len(mc.patients)
+    ts = np.full((n, len(z0s), 5), np.inf)
+    os_ = np.full_like(ts, np.inf)
+    rows = np.flatnonzero(np.asarray(mc.status) == "ok")
+    if not rows.size:
+        return ts, os_
+    params = stack_parameters([mc.patients[i] for i in rows])
+    qf, found_f, _ = patient_equilibria(params, np.zeros(rows.size), "nonlinear")
+    t = _step_grid(1.0)
+    th = getattr(req, "threshold", DEFAULT_SETTLING_THRESHOLD)
+    for k, z in enumerate(z0s):
+        q0, found, _ = patient_equilibria(params, np.full(rows.size, z), "nonlinear")
+        use = np.flatnonzero(found & found_f)
+        if not use.size:
+            continue
+        sub = {name: v[use] for name, v in params.items()}
+        res = simulate_patients(sub, q0[use], t, np.zeros((use.size, t.size)))
+        ok = res.status == "ok"
+        err = (res.states - qf[use][:, :, None])[ok].reshape(-1, t.size)
+        step = qf[use][ok].reshape(-1)   # yfinal − 0: stepinfo's yinit = 0, as step_table
+        s, o = settling_overshoot(t, err, step, th, req.definition)
+        target = rows[use[ok]]
+        ts[target, k] = s.reshape(-1, 5)
+        os_[target, k] = o.reshape(-1, 5)
+    return ts, os_
 
 
 # ----------------------------------------------------------------- sets
@@ -1072,8 +1156,11 @@ def pass_rate(result, requirements=None, confidence: float = 0.95) -> PassRate:
     requirements : RequirementSet, "thesis", "thesis-mc" or a TOML path
         Default :data:`THESIS_MC_REQUIREMENTS` (the thesis's Monte Carlo
         claims, evaluated on the run's arrays). Step requirements (eq. 3.54)
-        are evaluated on each patient's own Table 5.3 scenario (linear model,
-        batched exact solution, :func:`armctl.stepbatch.batch_step_metrics`).
+        are evaluated on each patient's own Table 5.3 scenario with the
+        requirement's ``model``: the linear one batched (exact solution,
+        :func:`armctl.stepbatch.batch_step_metrics`), the nonlinear one batched
+        with the Monte Carlo's integrator (the scenario of
+        :func:`armctl.step_table`, which :func:`check` uses).
     confidence : float, default 0.95
         Level of the Clopper–Pearson interval.
 

@@ -273,3 +273,48 @@ def test_montecarlo_cli_exit_status_follows_the_yield(capsys, tmp_path):
     capsys.readouterr()
     assert main(argv + ["--min-yield", "1.5"]) == EXIT_ERROR
     assert "--min-yield must be in [0, 1], got 1.5" in capsys.readouterr().err
+
+
+def test_pass_rate_honours_the_nonlinear_model_of_step_requirements():
+    """Issue case: ``Overshoot(15, dofs="y1", z0=0.15, model=m)`` gave 228.7 % for both
+    models on a 30-patient run. Each patient's value must be its own step of the model
+    asked for; the reference is a tight LSODA solve of that patient's nonlinear step
+    (``step_table``, rtol 1e-10): the batched ETDRK4 integration agrees to ~6e-5
+    percentage points (overshoot) and ~2.5e-5 s (settling time) on four arms."""
+    p = ArmParameters.thesis()
+    run = monte_carlo(p, n=30, seed=0, workers=1, quiet=True, histories=False)
+    worst = {}
+    for m in ("linear", "nonlinear"):
+        rate = run.pass_rate([Overshoot(15.0, dofs="y1", z0=0.15, model=m)])
+        worst[m] = rate.rows[0][0].value
+    assert worst["linear"] > 100.0 and worst["nonlinear"] < 15.0   # not the same number
+    # patient 0 alone (patients are seeded one by one: the same arm in a 1-patient run)
+    one = monte_carlo(p, n=1, seed=0, workers=1, quiet=True, histories=False)
+    rate = one.pass_rate([Overshoot(15.0, dofs="y1", z0=0.15, model="nonlinear"),
+                          SettlingTime(0.1, dofs="theta", z0=0.15, model="nonlinear")])
+    ref = step_table(one.patients[0], z0=[0.15], model="nonlinear", solve_ivp_method="LSODA",
+                     rtol=1e-10, atol=1e-12)
+    assert rate.rows[0][0].value == pytest.approx(ref.get(0.15, "y1").overshoot, abs=1e-4)
+    assert rate.rows[1][0].value == pytest.approx(ref.get(0.15, "theta").settling_time,
+                                                  abs=5e-5)
+
+
+def test_a_loose_settling_bound_does_not_exhaust_memory_and_agrees_with_check():
+    """Issue case: ``SettlingTime(100.0, dofs="z1", z0=0.15)`` on 200 patients asked for
+    8.95 GiB (a 300 s window for every patient). Every patient settles within 0.3 s, so
+    the long window is never needed; the nominal patient's value equals check's."""
+    import tracemalloc
+
+    p = ArmParameters.thesis()
+    run = monte_carlo(p, n=200, seed=0, workers=1, quiet=True, histories=False)
+    req = SettlingTime(100.0, dofs="z1", z0=0.15)
+    tracemalloc.start()
+    try:
+        rate = run.pass_rate([req])
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 200 * 2**20, f"peak {peak / 2**20:.0f} MiB"
+    assert rate.n_pass == 200
+    one = pass_rate(armctl.sample_patients(p, n=1, dispersion=0.0), [req])
+    assert one.rows[0][0].value == pytest.approx(check(p, [req]).rows[0].value, abs=2e-3)
