@@ -41,7 +41,7 @@ import time
 from pathlib import Path
 
 __all__ = ["Terminated", "atomic_dir", "atomic_open", "check_output_path", "current_umask",
-           "jsonable", "sigterm_as_interrupt"]
+           "jsonable", "read_toml", "sigterm_as_interrupt"]
 
 #: Temporaries in the old naming (no pid) older than this are removed [s].
 _LEGACY_STALE_AFTER = 3600.0
@@ -425,6 +425,42 @@ def atomic_dir(path, what: str = "out"):
             with signals_deferred():
                 shutil.rmtree(tmp, ignore_errors=True)
             raise
+
+
+# ---------------------------------------------------------------------------
+# TOML
+# ---------------------------------------------------------------------------
+
+def read_toml(path, label: str) -> dict:
+    """The TOML document in ``path``; a content error is a ValueError starting with ``label``.
+
+    The one reader of armctl's TOML files (parameters, requirement sets). The
+    file must be UTF-8; a leading byte-order mark (as some Windows editors
+    write) is accepted and ignored. A file that cannot be read raises the
+    ``OSError`` of the system (it names the file); a directory is a ValueError.
+
+    >>> read_toml("no-such.toml", "requirement file 'no-such.toml'")
+    Traceback (most recent call last):
+    ...
+    FileNotFoundError: [Errno 2] No such file or directory: 'no-such.toml'
+    """
+    try:
+        import tomllib
+    except ImportError:  # Python < 3.11
+        import tomli as tomllib
+    path = Path(_raw_path(path, label))
+    if path.is_dir():
+        raise ValueError(f"{label}: is a directory, not a TOML file")
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{label}: not a UTF-8 text file (byte {exc.start}: {exc.reason})"
+                         ) from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{label}: not valid TOML: {exc}") from None
 
 
 # ---------------------------------------------------------------------------

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -17,14 +16,9 @@ from typing import ClassVar
 
 import numpy as np
 
-from ._io import atomic_open
+from ._io import atomic_open, read_toml
 from ._validate import real_float
 from .thesis import SYMBOL_CONSTANTS, TABLE_5_2
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 __all__ = ["ArmParameters", "DESIGN_PARAMETERS", "PARAMETER_UNITS", "PARAMETER_DESCRIPTIONS"]
 
@@ -241,19 +235,7 @@ class ArmParameters:
         if isinstance(path, str) and not path.strip():
             raise ValueError("parameter file path is empty")
         path = Path(path)
-        if path.is_dir():
-            raise ValueError(f"{path}: is a directory, not a TOML parameter file")
-        raw = path.read_bytes()
-        try:
-            text = raw.decode("utf-8")
-        except UnicodeDecodeError as exc:
-            raise ValueError(f"{path}: not a UTF-8 text file (byte {exc.start}: "
-                             f"{exc.reason}); expected TOML written by ArmParameters.save"
-                             ) from None
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"{path}: not valid TOML: {exc}") from None
+        data = read_toml(path, str(path))
         if "parameters" in data:
             if not isinstance(data["parameters"], dict):
                 raise ValueError(f"{path}: 'parameters' must be a table [parameters], "

@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from ._display import html_table
-from ._io import atomic_open, jsonable
+from ._io import atomic_open, jsonable, read_toml
 from ._validate import MODELS
 from .metrics import SETTLING_THRESHOLD
 from .model import DOF_UNITS, DOFS
@@ -629,6 +629,20 @@ def _nonlinear_step_metrics(req, mc, z0s):
 # ----------------------------------------------------------------- sets
 
 
+def _check_name(name) -> str:
+    """A set's name: a non-empty str of printable text (no control character, no lone
+    surrogate), so that every name :meth:`RequirementSet.save` writes, ``load`` reads."""
+    import unicodedata
+
+    if not isinstance(name, str) or not name.strip():
+        raise ValueError(f"name must be a non-empty string, got {name!r}")
+    bad = [c for c in name if unicodedata.category(c) in ("Cc", "Cs")]
+    if bad:
+        raise ValueError(f"name must be printable text, got {name!r} (control character or "
+                         f"lone surrogate {bad[0]!r})")
+    return name
+
+
 class RequirementSet:
     """An ordered group of requirements (all must be met).
 
@@ -637,7 +651,8 @@ class RequirementSet:
     requirements : sequence of Requirement
         At least one.
     name : str, default "requirements"
-        Label printed with checks and yields.
+        Label printed with checks and yields: printable text (a control
+        character or a lone surrogate is a ValueError).
 
     Examples
     --------
@@ -658,7 +673,7 @@ class RequirementSet:
                 raise TypeError(f"requirements[{i}] must be a Requirement (SettlingTime, "
                                 f"Overshoot, PeakTorque, FinalError), got {type(r).__name__}")
         self.requirements = reqs
-        self.name = str(name)
+        self.name = _check_name(name)
 
     def __iter__(self):
         return iter(self.requirements)
@@ -726,7 +741,11 @@ class RequirementSet:
                 raise ValueError(f"{where}: {exc}") from None
             except ValueError as exc:
                 raise ValueError(f"{where}: {exc}") from None
-        return cls(reqs, name=d.get("name", "requirements"))
+        try:
+            name = _check_name(d.get("name", "requirements"))
+        except ValueError as exc:
+            raise ValueError(f"{source}: {exc}") from None
+        return cls(reqs, name=name)
 
     def to_toml(self) -> str:
         """The set as TOML text (readable by :meth:`load`)."""
@@ -746,20 +765,11 @@ class RequirementSet:
     @classmethod
     def load(cls, path) -> RequirementSet:
         """Read a TOML requirement file; errors name the file."""
-        try:
-            import tomllib
-        except ImportError:  # Python < 3.11
-            import tomli as tomllib
         path = Path(path)
         try:
-            text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
+            doc = read_toml(path, f"requirement file {str(path)!r}")
+        except OSError as exc:
             raise ValueError(f"cannot read requirement file {str(path)!r}: {exc}") from None
-        try:
-            doc = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"requirement file {str(path)!r} is not valid TOML: {exc}") \
-                from None
         return cls.from_dict(doc, source=f"requirement file {str(path)!r}")
 
 

@@ -142,6 +142,6 @@ CASES = [
            r"--params .*nope\.toml: No such file"),
     BadCli("cli-report-params-directory", lambda t: ["report", "--out", str(t / "r"),
                                                      "--params", str(t)], 1,
-           r"--params .*: is a directory, not a TOML parameter file"),
+           r"--params .*: is a directory, not a TOML file"),
     BadCli("cli-unknown-command", ["frobnicate"], 2, r"invalid choice: 'frobnicate'"),
 ]
