@@ -318,3 +318,20 @@ def test_a_loose_settling_bound_does_not_exhaust_memory_and_agrees_with_check():
     assert rate.n_pass == 200
     one = pass_rate(armctl.sample_patients(p, n=1, dispersion=0.0), [req])
     assert one.rows[0][0].value == pytest.approx(check(p, [req]).rows[0].value, abs=2e-3)
+
+
+def test_every_name_save_writes_load_reads_and_a_bom_is_accepted(tmp_path):
+    """Issue case: ``name="a\\x7fb"`` was saved and then rejected by load. Names are
+    checked once (RequirementSet refuses control characters and lone surrogates); every
+    accepted name round-trips, quotes, backslashes and non-ASCII included. A UTF-8
+    byte-order mark (Windows editors) is not a TOML error."""
+    for name in ("tight", 'q"uote\\back', "≤ 5 % — Überschwingen", "tab-free ✓"):
+        s = RequirementSet([Overshoot(15.0)], name=name)
+        assert RequirementSet.load(s.save(tmp_path / "r.toml")) == s
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + THESIS_REQUIREMENTS.to_toml().encode("utf-8"))
+    assert RequirementSet.load(path) == THESIS_REQUIREMENTS
+    p = ArmParameters.thesis()
+    p.save(tmp_path / "p.toml")
+    (tmp_path / "pb.toml").write_bytes(b"\xef\xbb\xbf" + (tmp_path / "p.toml").read_bytes())
+    assert ArmParameters.load(tmp_path / "pb.toml") == p

@@ -22,6 +22,17 @@ def _toml(tmp, text):
 
 
 CASES = [
+    # a name is checked once, in RequirementSet(): what save() writes, load() reads
+    Bad("req-name-control-character",
+        lambda: RequirementSet([Overshoot(15.0)], name="a\x7fb"), ValueError,
+        r"name must be printable text, got 'a\\x7fb'"),
+    Bad("req-name-lone-surrogate",
+        lambda: RequirementSet([Overshoot(15.0)], name="a\ud800"), ValueError,
+        r"name must be printable text.*surrogate '\\ud800'"),
+    Bad("req-toml-name-control-character",
+        lambda tmp: _toml(tmp, 'name = "a\\u007fb"\n[[requirements]]\ntype = "Overshoot"\n'
+                               'max = 15.0\n'),
+        ValueError, r"req\.toml.*name must be printable text", needs_tmp=True),
     Bad("req-unknown-dof", lambda: SettlingTime(0.1, dofs=("z1", "elbow")), ValueError,
         r"unknown DOF.*elbow"),
     Bad("req-final-error-unknown-dof", lambda: FinalError("phi", 1e-3), ValueError,
