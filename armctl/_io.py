@@ -160,10 +160,17 @@ def check_output_path(path, what: str = "path", *, directory: bool = False) -> P
         A file is expected and ``path`` is an existing directory.
     NotADirectoryError
         A directory is expected and ``path`` is an existing file.
+    FileExistsError
+        ``path`` (or the end of its symlinks) is a special file: a device node,
+        a FIFO or a socket, which armctl never replaces.
     PermissionError
         The parent directory is not writable.
+    OSError
+        ``ELOOP``: ``path`` is a symlink loop.
 
-    Every message names ``what`` and the path.
+    A symlink is followed: the checks apply to the file it points to (a
+    dangling link's target directory must exist). Every message names
+    ``what`` and the path.
 
     Examples
     --------
@@ -179,18 +186,53 @@ def check_output_path(path, what: str = "path", *, directory: bool = False) -> P
         raise ValueError(f"{what}: {raw!r}{also} names a directory, not a file")
     if directory and p.name in ("", ".", ".."):
         raise ValueError(f"{what}: {raw!r} must name a directory of its own (e.g. 'report')")
-    parent = p.parent
+    target = _symlink_target(p, raw, what)
+    shown = repr(raw) if target == p else f"{raw!r} (a symlink to {str(target)!r})"
+    parent = target.parent
     if not parent.exists():
-        raise FileNotFoundError(f"{what} {raw!r}: directory {str(parent)!r} does not exist")
+        raise FileNotFoundError(f"{what} {shown}: directory {str(parent)!r} does not exist")
     if not parent.is_dir():
-        raise NotADirectoryError(f"{what} {raw!r}: {str(parent)!r} is not a directory")
+        raise NotADirectoryError(f"{what} {shown}: {str(parent)!r} is not a directory")
     if not os.access(parent, os.W_OK | os.X_OK):
-        raise PermissionError(f"{what} {raw!r}: directory {str(parent)!r} is not writable")
-    if not directory and p.is_dir():
-        raise IsADirectoryError(f"{what} {raw!r} is a directory; give a file name")
-    if directory and p.exists() and not p.is_dir():
-        raise NotADirectoryError(f"{what} {raw!r} exists and is not a directory")
+        raise PermissionError(f"{what} {shown}: directory {str(parent)!r} is not writable")
+    try:
+        mode = os.stat(target).st_mode
+    except FileNotFoundError:
+        return p
+    if directory:
+        if not stat.S_ISDIR(mode):
+            raise NotADirectoryError(f"{what} {shown} exists and is not a directory")
+    elif stat.S_ISDIR(mode):
+        raise IsADirectoryError(f"{what} {shown} is a directory; give a file name")
+    elif not stat.S_ISREG(mode):
+        raise FileExistsError(f"{what} {shown} is {_kind(mode)}, not a regular file; armctl "
+                              f"never replaces a special file: give another path")
     return p
+
+
+def _kind(mode: int) -> str:
+    for test, name in ((stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+                       (stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return name
+    return "a special file"
+
+
+def _symlink_target(p: Path, raw: str, what: str) -> Path:
+    """The path a write to ``p`` reaches: ``p`` itself, or the end of its symlinks.
+
+    A symlink loop is an ``OSError`` (``ELOOP``) naming ``what``; a dangling
+    link's target is returned (its directory is checked by the caller).
+    """
+    if not p.is_symlink():
+        return p
+    try:
+        os.stat(p)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise OSError(errno.ELOOP, f"{what} {raw!r}: too many levels of symbolic links "
+                                       f"(a symlink loop)", raw) from None
+    return Path(os.path.realpath(p))
 
 
 def _pid_alive(pid: int) -> bool:
