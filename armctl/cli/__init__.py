@@ -36,6 +36,7 @@ import importlib
 import signal
 import sys
 import threading
+from pathlib import Path
 
 from .. import __version__
 from .._io import Terminated, check_output_path
@@ -43,7 +44,8 @@ from ..params import ArmParameters
 
 __all__ = ["COMMANDS", "EXIT_CODES", "EXIT_ERROR", "EXIT_INCOMPLETE", "EXIT_NOT_MET",
            "EXIT_OK", "EXIT_SIGINT", "EXIT_SIGTERM", "EXIT_UNSTABLE", "EXIT_USAGE",
-           "add_params_option", "build_parser", "check_out", "load_params", "main"]
+           "add_params_option", "build_parser", "check_out", "check_plot", "load_params",
+           "main", "save_figure"]
 
 #: Subcommand modules, in the order ``armctl --help`` shows them.
 COMMANDS: tuple[str, ...] = ("info", "track", "montecarlo", "step", "optimize", "sensitivity",
@@ -109,6 +111,34 @@ def check_out(args: argparse.Namespace, attr: str = "out", *, directory: bool = 
     if value is None:
         return None
     return check_output_path(value, "--" + attr.replace("_", "-"), directory=directory)
+
+
+def check_plot(args: argparse.Namespace, attr: str = "plot"):
+    """Check ``args.<attr>`` (``--plot FILE``) before computing; None when not given.
+
+    As :func:`check_out`, and the extension must be a format matplotlib writes
+    (``.png``, ``.pdf``, ``.svg``, ...), so that a long run does not end in
+    "Format 'xyz' is not supported".
+    """
+    path = check_out(args, attr)
+    if path is None:
+        return None
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    formats = sorted(FigureCanvasBase.get_supported_filetypes())
+    ext = path.suffix[1:].lower()
+    if ext not in formats:
+        raise ValueError(f"--{attr} {str(path)!r}: unknown figure format {ext or '(none)'!r}; "
+                         f"give a file name ending in one of {', '.join('.' + f for f in formats)}")
+    return path
+
+
+def save_figure(fig, path) -> None:
+    """Write a matplotlib figure to ``path`` atomically (:func:`armctl._io.atomic_open`)."""
+    from .._io import atomic_open
+
+    with atomic_open(path, "wb") as fh:
+        fig.savefig(fh, format=Path(path).suffix[1:].lower(), dpi=120)
 
 
 def build_parser() -> argparse.ArgumentParser:

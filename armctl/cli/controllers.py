@@ -10,10 +10,17 @@ from __future__ import annotations
 
 import sys
 
-from .._io import check_output_path
 from ..comparison import compare_controllers
 from ..controllers import CONTROLLERS
-from . import EXIT_OK, EXIT_UNSTABLE, add_params_option, load_params
+from . import (
+    EXIT_OK,
+    EXIT_UNSTABLE,
+    add_params_option,
+    check_out,
+    check_plot,
+    load_params,
+    save_figure,
+)
 
 __all__ = ["register", "run"]
 
@@ -49,8 +56,8 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    save = None if args.save is None else check_output_path(args.save, "--save")
-    plot = None if args.plot is None else check_output_path(args.plot, "--plot")
+    save = check_out(args, "save")
+    plot = check_plot(args)
     names = _names(args.controllers)
     p = load_params(args)
     cmp = compare_controllers(p, names, n=args.patients, seed=args.seed,
@@ -63,7 +70,7 @@ def run(args) -> int:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
         fig = cmp.plot()
-        fig.savefig(plot, dpi=120)
+        save_figure(fig, plot)
         plt.close(fig)
         print(f"figure written to {plot}", file=sys.stderr)
     unstable = [r.name for r in cmp.rows if r.stable < r.n]

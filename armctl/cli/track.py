@@ -11,7 +11,15 @@ from .._validate import MODELS
 from ..controllers import CONTROLLERS
 from ..model import DOF_UNITS, DOFS
 from ..tracking import UnstableSystemWarning, track
-from . import EXIT_NOT_MET, EXIT_UNSTABLE, add_params_option, load_params
+from . import (
+    EXIT_NOT_MET,
+    EXIT_UNSTABLE,
+    add_params_option,
+    check_out,
+    check_plot,
+    load_params,
+    save_figure,
+)
 
 __all__ = ["register", "run", "track_summary"]
 
@@ -80,6 +88,7 @@ def run(args) -> int:
     import warnings
 
     p = load_params(args)
+    save, plot = check_out(args, "save"), check_plot(args)   # before the run, not after
     with warnings.catch_warnings():
         # The status is printed with the result; no Python warning on stderr.
         warnings.simplefilter("ignore", UnstableSystemWarning)
@@ -95,14 +104,14 @@ def run(args) -> int:
         print(json.dumps(track_summary(res), indent=2, allow_nan=False))
     else:
         print(res)
-    if args.save:
-        print(f"signals written to {res.save(args.save)}", file=sys.stderr)
-    if args.plot:
+    if save is not None:
+        print(f"signals written to {res.save(save)}", file=sys.stderr)
+    if plot is not None:
         import matplotlib
         matplotlib.use("Agg")
         fig = res.plot()
-        fig.savefig(args.plot, dpi=120)
-        print(f"figure written to {args.plot}", file=sys.stderr)
+        save_figure(fig, plot)
+        print(f"figure written to {plot}", file=sys.stderr)
         import matplotlib.pyplot as plt
         plt.close(fig)
     if not res.ok:
