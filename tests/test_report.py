@@ -283,10 +283,36 @@ def test_refuses_a_foreign_directory(tmp_path):
     foreign = tmp_path / "mine"
     foreign.mkdir()
     (foreign / "thesis.tex").write_text("keep me")
-    with pytest.raises(ValueError, match="not an armctl report"):
+    with pytest.raises(ValueError, match=r"holds files armctl did not write \(thesis\.tex\)"):
         build_report(out=foreign, sections=["parameters"])
     assert (foreign / "thesis.tex").read_text() == "keep me"
     assert main(["report", "--out", str(foreign), "--sections", "parameters"]) == 1
+
+
+def test_rebuilding_a_report_never_deletes_files_armctl_did_not_write(tmp_path):
+    """Issue case: ``armctl report --out R``, add ``R/notes.txt`` and
+    ``R/mydata/keep.csv``, run it again: both were deleted, exit 0. Now the rebuild is
+    refused naming them, and they are intact; without them the rebuild replaces the
+    report (armctl's own files, ``figures/`` included, listed in results.json)."""
+    out = tmp_path / "R"
+    assert main(["report", "--out", str(out), "--sections", "parameters", "--quiet"]) == 0
+    listed = json.loads((out / "results.json").read_text())["files"]
+    assert sorted(str(f.relative_to(out)) for f in out.rglob("*") if f.is_file()) == \
+        sorted(listed)
+    (out / "notes.txt").write_text("mine")
+    (out / "mydata").mkdir()
+    (out / "mydata" / "keep.csv").write_text("1,2\n")
+    (out / "figures" / "sketch.png").write_bytes(b"not armctl's")
+    with pytest.raises(ValueError, match=r"figures/sketch\.png, mydata/, notes\.txt"):
+        build_report(out=out, sections=["parameters"])
+    assert main(["report", "--out", str(out), "--sections", "parameters", "--quiet"]) == 1
+    assert (out / "notes.txt").read_text() == "mine"
+    assert (out / "mydata" / "keep.csv").read_text() == "1,2\n"
+    assert (out / "figures" / "sketch.png").read_bytes() == b"not armctl's"
+    for extra in ("notes.txt", "mydata/keep.csv", "figures/sketch.png"):
+        (out / extra).unlink()
+    (out / "mydata").rmdir()
+    assert main(["report", "--out", str(out), "--sections", "parameters", "--quiet"]) == 0
 
 
 def test_missing_module_is_reported_not_available(tmp_path, monkeypatch):

@@ -133,19 +133,54 @@ class Report:
 # 1. validation
 # ---------------------------------------------------------------------------
 
-def _is_report_dir(path: Path) -> bool:
+#: What an armctl report directory holds besides its figures (``figures/<name>.png``).
+_REPORT_FILES = ("report.html", "results.json")
+
+
+def _foreign_entries(path: Path) -> list[str]:
+    """Entries of the directory ``path`` that armctl did not write (relative paths).
+
+    armctl's own are ``report.html``, ``results.json`` and ``figures/`` with
+    the figures that ``results.json`` lists under ``"files"`` (any
+    ``figures/*.png`` for a report written before that list existed). A
+    directory without an armctl ``results.json`` is foreign as a whole.
+    """
     if not path.exists():
-        return True
-    if not path.is_dir():
-        return False
-    entries = list(path.iterdir())
+        return []
+    entries = sorted(path.iterdir())
     if not entries:
-        return True
+        return []
     try:
         data = json.loads((path / "results.json").read_text(encoding="utf-8"))
     except (OSError, ValueError):
-        return False
-    return isinstance(data, dict) and "armctl_report" in data
+        data = None
+    if not (isinstance(data, dict) and "armctl_report" in data):
+        return [e.name for e in entries]
+    listed = data.get("files")
+    own = set(listed) if isinstance(listed, list) else None
+    foreign = []
+    for e in entries:
+        if e.name == "figures" and e.is_dir() and not e.is_symlink():
+            for g in sorted(e.iterdir()):
+                rel = f"figures/{g.name}"
+                mine = (rel in own) if own is not None else g.name.endswith(".png")
+                if not mine or g.is_symlink() or not g.is_file():
+                    foreign.append(rel)
+        elif e.name not in _REPORT_FILES or e.is_symlink() or not e.is_file():
+            foreign.append(e.name + ("/" if e.is_dir() else ""))
+    return foreign
+
+
+def _check_own_dir(out: Path) -> None:
+    """ValueError if replacing ``out`` would delete anything armctl did not write."""
+    foreign = _foreign_entries(out)
+    if not foreign:
+        return
+    shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5
+                                      else "")
+    raise ValueError(f"out={str(out)!r} holds files armctl did not write ({shown}); the "
+                     "report directory is replaced as a whole and armctl never deletes what "
+                     "it did not create: move them, or choose another --out")
 
 
 def _check_int(name, value, low):
@@ -182,9 +217,7 @@ def _validate(p, out, patients, seed, params_file, z0, z0_nominal, knots, sectio
     except ImportError as exc:
         raise RuntimeError("armctl report needs Jinja2: pip install 'armctl[report]'") from exc
     out = check_output_path(out, "out", directory=True)
-    if not _is_report_dir(out):
-        raise ValueError(f"out={str(out)!r} exists and is not an armctl report directory; "
-                         "choose another --out")
+    _check_own_dir(out)
     file_hash = None
     if params_file is not None:
         file_hash = hashlib.sha256(Path(params_file).read_bytes()).hexdigest()
@@ -522,7 +555,10 @@ def _provenance(p, ctx, file_hash) -> dict:
 
 def _write(out: Path, results: dict, figures: dict) -> None:
     html = render(report_context(results, figures))
-    doc = json.dumps(results, indent=1, allow_nan=False, ensure_ascii=False)
+    files = list(_REPORT_FILES) + [f"figures/{f}.png" for f in figures]
+    doc = json.dumps(dict(results, files=files), indent=1, allow_nan=False,
+                     ensure_ascii=False)
+    _check_own_dir(out)   # again: a file added during the build is not deleted either
     with atomic_dir(out, "out") as tmp:
         (tmp / "figures").mkdir()
         for fname, (_, png) in figures.items():

@@ -80,7 +80,7 @@ CASES = [
     Bad("report-out-is-a-file", lambda t: _build(out=_write(t, "f.txt", b"x")),
         NotADirectoryError, r"f\.txt' exists and is not a directory", needs_tmp=True),
     Bad("report-out-foreign-directory", lambda t: _build(out=_foreign_dir(t)), ValueError,
-        r"out='.*mine' exists and is not an armctl report directory", needs_tmp=True),
+        r"out='.*mine' holds files armctl did not write", needs_tmp=True),
     Bad("report-out-empty", lambda: _build(out=""), ValueError, r"out: empty path ''"),
     Bad("report-out-none", lambda: _build(out=None), TypeError,
         r"out must be a path .*NoneType"),
