@@ -6,6 +6,11 @@ of an Upper-Limb Exoskeleton" (chapters 3-5).
 
 __version__ = "0.1.0"
 
+# -- in the `armctl` command, Ctrl-C during these imports: one line, exit 130 --
+from ._io import startup_interrupts as _startup_interrupts
+
+_startup_interrupts()
+
 # -- the thesis's published data (Tables 5.2, 5.3, knots, limits, errata) -----
 from . import thesis
 

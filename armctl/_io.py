@@ -41,7 +41,8 @@ import time
 from pathlib import Path
 
 __all__ = ["Terminated", "atomic_dir", "atomic_open", "check_output_path", "current_umask",
-           "jsonable", "read_toml", "sigterm_as_interrupt"]
+           "end_startup_interrupts", "jsonable", "read_toml", "sigterm_as_interrupt",
+           "startup_interrupts"]
 
 #: Temporaries in the old naming (no pid) older than this are removed [s].
 _LEGACY_STALE_AFTER = 3600.0
@@ -105,6 +106,37 @@ def forked_child_signals() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
+
+
+def _startup_interrupt(signum, frame):
+    os.write(2, b"armctl: interrupted\n")
+    os._exit(130)
+
+
+def startup_interrupts() -> None:
+    """In the ``armctl`` command, Ctrl-C before ``main()`` runs exits 130 with one line.
+
+    Called first thing by ``armctl/__init__.py``: while the package and its
+    dependencies are imported (before :func:`armctl.cli.main` can catch a
+    ``KeyboardInterrupt``), SIGINT prints ``armctl: interrupted`` and exits
+    130 at once (nothing has been written yet). Only in the console script
+    (``sys.argv[0]`` named ``armctl``) with Python's default handler in place:
+    importing armctl as a library changes nothing. :func:`end_startup_interrupts`
+    restores the default handler.
+    """
+    if (os.path.basename(sys.argv[0]) if sys.argv else "") != "armctl":
+        return
+    if threading.current_thread() is not threading.main_thread():
+        return
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        signal.signal(signal.SIGINT, _startup_interrupt)
+
+
+def end_startup_interrupts() -> None:
+    """Put back Python's SIGINT handler if :func:`startup_interrupts` replaced it."""
+    if (threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGINT) is _startup_interrupt):
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def current_umask() -> int:

@@ -43,6 +43,8 @@ __all__ = [
     "uniform_grid",
     "samples_per_interval",
     "reject_unknown",
+    "available_memory",
+    "check_memory",
 ]
 
 #: The arm models a simulation can use: the linear model of eq. (3.50) and
@@ -327,6 +329,50 @@ def samples_per_interval(t_final: float, dt: float, names=("t_final", "dt")) -> 
         raise ValueError(f"{names[0]} / {names[1]} must be a positive integer, got "
                          f"{names[0]}={t_final!r} s, {names[1]}={dt!r} s")
     return int(n)
+
+
+def available_memory() -> int | None:
+    """Bytes of memory this process can still allocate, or None where unknown.
+
+    Linux: ``MemAvailable`` of ``/proc/meminfo`` plus free swap, capped by the
+    cgroup's ``memory.max`` less its ``memory.current`` (a container's limit).
+    """
+    import contextlib
+
+    avail = None
+    with contextlib.suppress(OSError, ValueError, IndexError):
+        info = {}
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                key, value = line.split(":", 1)
+                info[key] = int(value.split()[0]) * 1024
+        avail = info["MemAvailable"] + info.get("SwapFree", 0)
+    with contextlib.suppress(OSError, ValueError):
+        with open("/sys/fs/cgroup/memory.max", encoding="ascii") as fh:
+            limit = fh.read().strip()
+        if limit != "max":
+            with open("/sys/fs/cgroup/memory.current", encoding="ascii") as fh:
+                left = int(limit) - int(fh.read().strip())
+            avail = left if avail is None else min(avail, left)
+    return avail
+
+
+def check_memory(what: str, nbytes: float) -> None:
+    """``ValueError`` naming ``what`` if ``nbytes`` exceed :func:`available_memory`.
+
+    Called before a large allocation, so that a too-large request is refused
+    at once instead of ending in a ``MemoryError`` (or the kernel's OOM killer)
+    part-way through.
+
+    >>> check_memory("n=300000000 patients", 1e15)
+    Traceback (most recent call last):
+    ...
+    ValueError: n=300000000 patients: needs 931323 GiB of memory, ... GiB available
+    """
+    avail = available_memory()
+    if avail is not None and nbytes > avail:
+        raise ValueError(f"{what}: needs {nbytes / 2**30:.6g} GiB of memory, "
+                         f"{avail / 2**30:.3g} GiB available")
 
 
 def reject_unknown(function: str, kwargs: dict) -> None:

@@ -36,7 +36,7 @@ import numpy as np
 
 from ._display import html_table
 from ._io import atomic_open, jsonable
-from ._validate import check_choice, check_int, check_params
+from ._validate import check_choice, check_int, check_memory, check_params
 from .model import DOF_UNITS, DOFS
 from .params import ArmParameters
 from .patients import SCALED_PARAMETERS
@@ -484,6 +484,9 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
         names = tuple(getattr(function, "names", [f"x{i + 1}" for i in range(d)]))
         evaluate = function
     if method == "sobol":
+        # the sample and two arrays of its size at least, refused before allocating
+        check_memory(f"n={n} (a Saltelli sample of {n * (d + 2)} rows of {d} factors)",
+                     3 * 8 * n * (d + 2) * d)
         U = _sobol_sample(d, n, seed, backend)
     else:
         problem, U = _morris(d, n, seed)

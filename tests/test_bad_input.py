@@ -58,3 +58,54 @@ def test_cli_rejects(case, tmp_path, capsys):
     assert "Traceback" not in err
     if case.stdout_json and out.strip():
         json.loads(out, parse_constant=lambda c: pytest.fail(f"{case.id}: bare {c} in JSON"))
+
+
+def test_a_memory_error_is_one_line_naming_the_size_options(monkeypatch, capsys):
+    """Whatever runs out of memory, ``main`` prints one line with the size options the
+    command was given and exits 1 (EXIT_ERROR), never a traceback."""
+    from armctl.cli import EXIT_ERROR, sensitivity
+
+    def run(args):
+        raise MemoryError("Unable to allocate 288. GiB for an array with shape "
+                          "(1073741824, 36) and data type float64")
+
+    monkeypatch.setattr(sensitivity, "run", run)
+    assert main(["sensitivity", "--n", "1073741824"]) == EXIT_ERROR
+    err = capsys.readouterr().err
+    assert err.startswith("armctl sensitivity: error: out of memory with --n 1073741824: "
+                          "Unable to allocate 288. GiB")
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_ctrl_c_while_the_command_imports_is_one_line_and_exit_130(tmp_path):
+    """The console script imports armctl (python-control, scipy, ...) before ``main``
+    can catch KeyboardInterrupt. A SIGINT delivered during that import (sent by an
+    import hook when ``control`` is imported: deterministic) prints one line and
+    exits 130 (EXIT_SIGINT); the same import as a library keeps Python's handler."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = str(Path(__file__).resolve().parents[1])
+    script = tmp_path / "armctl"
+    script.write_text(
+        "import os, signal, sys\n"
+        "class Hook:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name == 'control':\n"
+        "            os.kill(os.getpid(), signal.SIGINT)\n"
+        "sys.meta_path.insert(0, Hook())\n"
+        f"sys.path.insert(0, {root!r})\n"
+        "from armctl.cli import main\n"
+        "sys.exit(main(['info']))\n")
+    env = dict(os.environ, PYTHONPATH=root)
+    r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                       env=env, timeout=120)
+    assert r.returncode == 130, r.stderr
+    assert r.stderr == "armctl: interrupted\n"
+    lib = subprocess.run([sys.executable, "-c",
+                          f"import sys; sys.path.insert(0, {root!r}); import signal, armctl; "
+                          "print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)"],
+                         capture_output=True, text=True, env=env, timeout=120)
+    assert lib.stdout.strip() == "True", lib.stderr

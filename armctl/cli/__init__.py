@@ -39,7 +39,7 @@ import threading
 from pathlib import Path
 
 from .. import __version__
-from .._io import Terminated, check_output_path
+from .._io import Terminated, check_output_path, end_startup_interrupts
 from ..params import ArmParameters
 
 __all__ = ["COMMANDS", "EXIT_CODES", "EXIT_ERROR", "EXIT_INCOMPLETE", "EXIT_NOT_MET",
@@ -181,8 +181,22 @@ def _silence_stdout() -> None:
         os.close(devnull)
 
 
+def _sizes(args) -> str:
+    """`` with --n 1024, --patients 100`` for the size options a command was given."""
+    given = [f"--{k.replace('_', '-')} {getattr(args, k)}" for k in ("n", "patients", "t_final")
+             if getattr(args, k, None) is not None]
+    return f" with {', '.join(given)}" if given else ""
+
+
 def main(argv=None) -> int:
-    """Entry point of the ``armctl`` console script; returns the exit status."""
+    """Entry point of the ``armctl`` console script; returns the exit status.
+
+    Errors are one line on stderr and an exit status of :data:`EXIT_CODES`:
+    ValueError, OSError, RuntimeError and MemoryError exit 1, Ctrl-C 130 (also
+    during the imports before ``main`` runs, :func:`armctl._io.startup_interrupts`),
+    SIGTERM 143.
+    """
+    end_startup_interrupts()
     command = "armctl"
     try:
         with _sigterm_raises():
@@ -201,6 +215,10 @@ def main(argv=None) -> int:
                 return EXIT_ERROR
             except (ValueError, OSError, RuntimeError) as exc:
                 print(f"{command}: error: {exc}", file=sys.stderr)
+                return EXIT_ERROR
+            except MemoryError as exc:
+                print(f"{command}: error: out of memory{_sizes(args)}: {exc or 'MemoryError'}; "
+                      "give a smaller problem", file=sys.stderr)
                 return EXIT_ERROR
     except Terminated:
         print(f"{command}: terminated (SIGTERM)", file=sys.stderr)

@@ -192,6 +192,12 @@ class _Collector:
         self.method = None
         self.filled = 0
 
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the run's per-patient arrays."""
+        return sum(int(np.prod(shape)) * np.dtype(dtype).itemsize
+                   for shape, dtype in self.shapes.values())
+
     def __call__(self, i, chunk):
         a, b = chunk["start"], chunk["stop"]
         for k, (shape, dtype) in self.shapes.items():
@@ -421,6 +427,8 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
         e = min(s + chunk_size, n)
         specs.append(dict(base, start=s, stop=e, sample=[i for i in sample if s <= i < e]))
     collect = _Collector(n, timepts.size, histories, sample)
+    _validate.check_memory(f"n={n} patients with histories={histories} and "
+                           f"{timepts.size} samples", collect.nbytes)
     t0 = time.perf_counter()
     _execute(specs, workers, client, quiet, collect)
     elapsed = time.perf_counter() - t0

@@ -116,3 +116,13 @@ CASES = [
            lambda tmp: ["controllers", "--plot", str(tmp / "f")], 1,
            r"--plot '.*f': unknown figure format '\(none\)'"),
 ]
+
+# -- too large to hold: refused before allocating, one line, exit 1 --------------------
+CASES += [
+    BadCli("cli-montecarlo-patients-too-many",
+           ["montecarlo", "--patients", "300000000", "--t-final", "0.1"], 1,
+           r"n=300000000 patients .*needs 10\d\.\d+ GiB of memory, .* GiB available"),
+    BadCli("cli-sensitivity-n-too-large",
+           ["sensitivity", "--n", "1073741824", "--outputs", "equilibrium"], 1,
+           r"n=1073741824 \(a Saltelli sample .*\): needs \d+ GiB of memory"),
+]
