@@ -47,7 +47,7 @@ from .optimize import (
 # -- requirements as objects, their checks and the Monte Carlo yield -----------
 from .requirements import (
     THESIS_MC_REQUIREMENTS,
-    THESIS_REQUIREMENTS,
+    THESIS_DESIGN_REQUIREMENTS,
     FinalError,
     Overshoot,
     PassRate,
@@ -119,7 +119,7 @@ __all__ = [
     "optimize_parameters", "random_start",
     # requirements
     "SettlingTime", "Overshoot", "PeakTorque", "FinalError", "RequirementSet",
-    "RequirementCheck", "PassRate", "THESIS_REQUIREMENTS", "THESIS_MC_REQUIREMENTS", "check",
+    "RequirementCheck", "PassRate", "THESIS_DESIGN_REQUIREMENTS", "THESIS_MC_REQUIREMENTS", "check",
     "pass_rate", "testing", "sensitivity", "SensitivityResult",
     # frequency response
     "transmissibility", "Transmissibility", "modal_table", "ModalTable", "Mode",

@@ -276,8 +276,8 @@ class DesignProblem:
 
     Examples
     --------
-    >>> from armctl.requirements import THESIS_REQUIREMENTS
-    >>> prob = DesignProblem(ArmParameters.thesis(), THESIS_REQUIREMENTS)
+    >>> from armctl.requirements import THESIS_DESIGN_REQUIREMENTS
+    >>> prob = DesignProblem(ArmParameters.thesis(), THESIS_DESIGN_REQUIREMENTS)
     >>> f, g = prob.scores(*prob.metrics(prob.x_start[None, :])[:2])
     >>> bool(g.min() < 0)   # Table 5.2 violates y1's overshoot requirement
     True

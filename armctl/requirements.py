@@ -58,8 +58,9 @@ __all__ = [
     "CheckRow",
     "RequirementCheck",
     "PassRate",
-    "THESIS_REQUIREMENTS",
+    "THESIS_DESIGN_REQUIREMENTS",
     "THESIS_MC_REQUIREMENTS",
+    "REQUIREMENT_SETS",
     "SCENARIOS",
     "as_requirement_set",
     "check",
@@ -786,37 +787,56 @@ def _toml_value(v) -> str:
 
 
 #: Eq. (3.54) / Table 3.1 (settling time < 0.1 s and overshoot < 15 % on every DOF of the
-#: Table 5.3 scenario) plus the 60 N·m torque limit of section 5.5.
-THESIS_REQUIREMENTS = RequirementSet(
+#: Table 5.3 scenario) plus the 60 N·m torque limit of section 5.5: the design requirements
+#: (``"thesis-design"``).
+THESIS_DESIGN_REQUIREMENTS = RequirementSet(
     [SettlingTime(REQUIREMENTS["settling_time"]), Overshoot(REQUIREMENTS["overshoot"]),
      PeakTorque(TORQUE_LIMIT)],
-    name="thesis: eq. (3.54) + 60 N·m")
+    name="thesis-design: eq. (3.54) + 60 N·m")
 
 #: The thesis's Monte Carlo claims (sections 4.3, 5.5): every tracking error settled within
-#: 0.25 s, |final θ error| ≤ 4×10⁻³°, peak torque ≤ 60 N·m.
+#: 0.25 s, |final θ error| ≤ 4×10⁻³°, peak torque ≤ 60 N·m (``"thesis-mc"``).
 THESIS_MC_REQUIREMENTS = RequirementSet(
     [SettlingTime(MONTE_CARLO.settling_time, scenario="tracking", model="nonlinear"),
      FinalError("theta", math.radians(MONTE_CARLO.max_theta_error_deg)),
      PeakTorque(MONTE_CARLO.peak_torque)],
-    name="thesis Monte Carlo claims")
+    name="thesis-mc: the thesis's Monte Carlo claims")
+
+#: The built-in requirement sets by name (the API's ``requirements="..."`` and the CLI's
+#: ``--requirements NAME``); any other string is a TOML file.
+REQUIREMENT_SETS: dict[str, RequirementSet] = {
+    "thesis-design": THESIS_DESIGN_REQUIREMENTS,
+    "thesis-mc": THESIS_MC_REQUIREMENTS,
+}
 
 
 def as_requirement_set(requirements) -> RequirementSet:
-    """A :class:`RequirementSet` from a set, one requirement, a sequence, ``"thesis"``,
-    ``"thesis-mc"`` or a TOML file path."""
+    """A :class:`RequirementSet` from a set, one requirement, a sequence, a name of
+    :data:`REQUIREMENT_SETS` (``"thesis-design"``, ``"thesis-mc"``) or a TOML file path.
+
+    >>> as_requirement_set("thesis")
+    Traceback (most recent call last):
+    ...
+    ValueError: requirements: 'thesis' is neither a built-in set ('thesis-design': eq. (3.54) \
++ 60 N·m; 'thesis-mc': the thesis's Monte Carlo claims) nor an existing TOML file
+    """
     if isinstance(requirements, RequirementSet):
         return requirements
     if isinstance(requirements, Requirement):
         return RequirementSet([requirements])
     if isinstance(requirements, str | Path):
-        if requirements == "thesis":
-            return THESIS_REQUIREMENTS
-        if requirements == "thesis-mc":
-            return THESIS_MC_REQUIREMENTS
+        if isinstance(requirements, str) and requirements in REQUIREMENT_SETS:
+            return REQUIREMENT_SETS[requirements]
+        if isinstance(requirements, str) and not Path(requirements).suffix \
+                and not Path(requirements).exists():
+            known = "; ".join(f"{k!r}: {v.name.split(': ', 1)[1]}"
+                              for k, v in REQUIREMENT_SETS.items())
+            raise ValueError(f"requirements: {requirements!r} is neither a built-in set "
+                             f"({known}) nor an existing TOML file")
         return RequirementSet.load(requirements)
     if requirements is None:
-        raise ValueError("requirements must be given (a RequirementSet, 'thesis' or a "
-                         "TOML file)")
+        raise ValueError("requirements must be given (a RequirementSet, a name of "
+                         f"{sorted(REQUIREMENT_SETS)} or a TOML file)")
     try:
         items = list(requirements)
     except TypeError:
@@ -974,8 +994,9 @@ def check(obj, requirements=None, z0=None) -> RequirementCheck:
     obj : ArmParameters, StepTable, TrackingResult, MonteCarloResult or OptimizationResult
         What to check. A design is simulated as each requirement asks (the
         Table 5.3 step scenario, :func:`armctl.track`, the feedforward torque).
-    requirements : RequirementSet, sequence of requirements, "thesis" or a TOML path
-        Default :data:`THESIS_REQUIREMENTS` (:data:`THESIS_MC_REQUIREMENTS`
+    requirements : RequirementSet, sequence of requirements, a set name or a TOML path
+        A name is one of :data:`REQUIREMENT_SETS` ("thesis-design", "thesis-mc").
+        Default :data:`THESIS_DESIGN_REQUIREMENTS` (:data:`THESIS_MC_REQUIREMENTS`
         for a Monte Carlo result).
     z0 : float or sequence of float, optional
         Excitations [m] for requirements that do not name their own
@@ -999,7 +1020,7 @@ def check(obj, requirements=None, z0=None) -> RequirementCheck:
         reqs = as_requirement_set(THESIS_MC_REQUIREMENTS if requirements is None
                                   else requirements)
         return pass_rate(obj, reqs).check()
-    reqs = as_requirement_set(THESIS_REQUIREMENTS if requirements is None else requirements)
+    reqs = as_requirement_set(THESIS_DESIGN_REQUIREMENTS if requirements is None else requirements)
     source = _source(obj, z0)
     source._pending = reqs
     rows = []
@@ -1163,7 +1184,7 @@ def pass_rate(result, requirements=None, confidence: float = 0.95) -> PassRate:
     ----------
     result : MonteCarloResult
         The run.
-    requirements : RequirementSet, "thesis", "thesis-mc" or a TOML path
+    requirements : RequirementSet, "thesis-design", "thesis-mc" or a TOML path
         Default :data:`THESIS_MC_REQUIREMENTS` (the thesis's Monte Carlo
         claims, evaluated on the run's arrays). Step requirements (eq. 3.54)
         are evaluated on each patient's own Table 5.3 scenario with the

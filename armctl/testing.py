@@ -37,8 +37,8 @@ def assert_meets(design_or_result, requirements=None, z0=None) -> RequirementChe
             OptimizationResult or RequirementCheck
         What to check (:func:`armctl.check`); a ready :class:`RequirementCheck`
         is used as it is.
-    requirements : RequirementSet, sequence of requirements, "thesis" or a TOML path
-        Default :data:`armctl.THESIS_REQUIREMENTS`.
+    requirements : RequirementSet, sequence of requirements, a set name or a TOML path
+        Default :data:`armctl.THESIS_DESIGN_REQUIREMENTS`.
     z0 : float or sequence of float, optional
         Excitations [m] for requirements that do not name their own.
 
@@ -74,7 +74,7 @@ def assert_yield(result, requirements=None, at_least: float = 0.99,
     ----------
     result : MonteCarloResult
         The run.
-    requirements : RequirementSet, "thesis", "thesis-mc" or a TOML path
+    requirements : RequirementSet, "thesis-design", "thesis-mc" or a TOML path
         Default :data:`armctl.THESIS_MC_REQUIREMENTS`.
     at_least : float, default 0.99
         Required yield [-].

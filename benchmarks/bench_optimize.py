@@ -31,7 +31,7 @@ def main(argv=None):
     args = parser.parse_args(argv)
     print(f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
     p = armctl.ArmParameters.thesis()
-    prob = DesignProblem(p, armctl.THESIS_REQUIREMENTS, z0=0.15)
+    prob = DesignProblem(p, armctl.THESIS_DESIGN_REQUIREMENTS, z0=0.15)
     x = p.design_vector()[None, :]
     X16 = np.repeat(x, 16, axis=0)
     for timer, label in ((time.perf_counter, "wall"), (time.process_time, "CPU ")):

@@ -31,7 +31,7 @@ def test_users_test_file_passes_and_a_wrong_one_fails(tmp_path):
     bad.write_text("import armctl\nfrom armctl.testing import assert_meets\n\n"
                    "def test_table_5_2():\n"
                    "    assert_meets(armctl.ArmParameters.thesis(), "
-                   "armctl.THESIS_REQUIREMENTS)\n", encoding="utf-8")
+                   "armctl.THESIS_DESIGN_REQUIREMENTS)\n", encoding="utf-8")
     run = _pytest(tmp_path)
     assert run.returncode == 1, run.stdout + run.stderr
     assert "1 failed, 3 passed" in run.stdout, run.stdout

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from armctl import THESIS_REQUIREMENTS, ArmParameters
+from armctl import THESIS_DESIGN_REQUIREMENTS, ArmParameters
 from armctl.cli import main
 from armctl.model import damping_matrix, load_vector, mass_matrix, stiffness_matrix
 from armctl.optimize import (
@@ -36,7 +36,7 @@ def meets_requirements(p, ts_max=0.1, os_max=15.0):
 
 def test_affine_assembly_matches_model():
     # the optimizer's batched matrices against armctl.model at random designs
-    prob = DesignProblem(ArmParameters.thesis(), THESIS_REQUIREMENTS)
+    prob = DesignProblem(ArmParameters.thesis(), THESIS_DESIGN_REQUIREMENTS)
     rng = np.random.default_rng(1)
     X = ArmParameters.thesis().design_vector() * rng.uniform(0.1, 10, size=(4, 15))
     M, C, K, F0, bz = prob.matrices(X)
@@ -194,7 +194,7 @@ def armctl_peak():
 
 def test_thesis_requirements_optimum_passes_every_requirement():
     # eq. (3.54) + 60 N·m: the peak torque is not imposed but checked on the result
-    res = optimize_parameters(requirements=THESIS_REQUIREMENTS)
+    res = optimize_parameters(requirements=THESIS_DESIGN_REQUIREMENTS)
     assert res.feasible and res.check.passed
     assert {r.requirement for r in res.check.rows} == {"settling time", "overshoot",
                                                        "peak torque"}
@@ -333,7 +333,7 @@ def test_robust_scenarios_are_the_seeded_patients_of_the_design():
     from armctl.patients import SCALED_PARAMETERS, patient_factors
 
     p = ArmParameters.thesis()
-    prob = DesignProblem(p, THESIS_REQUIREMENTS, robust={"n": 3, "seed": 4})
+    prob = DesignProblem(p, THESIS_DESIGN_REQUIREMENTS, robust={"n": 3, "seed": 4})
     assert prob.n_scenarios == 4
     x = p.design_vector() * 1.05
     ts, os_, _ = prob.metrics(x)

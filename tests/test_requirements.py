@@ -11,8 +11,8 @@ import scipy.stats
 
 import armctl
 from armctl import (
+    THESIS_DESIGN_REQUIREMENTS,
     THESIS_MC_REQUIREMENTS,
-    THESIS_REQUIREMENTS,
     ArmParameters,
     FinalError,
     Overshoot,
@@ -41,7 +41,7 @@ def mc():
 
 
 def test_thesis_sets_come_from_the_thesis_module():
-    st, os_, pk = THESIS_REQUIREMENTS
+    st, os_, pk = THESIS_DESIGN_REQUIREMENTS
     assert st.max == REQUIREMENTS["settling_time"] and os_.max == REQUIREMENTS["overshoot"]
     assert st.dofs == os_.dofs == DOFS and pk.max == TORQUE_LIMIT == 60.0
     mst, mfe, mpk = THESIS_MC_REQUIREMENTS
@@ -189,7 +189,8 @@ def test_toml_round_trip_and_unknown_keys(tmp_path):
                         FinalError("y1", 1e-5)], name="tight")
     path = s.save(tmp_path / "req.toml")
     assert RequirementSet.load(path) == s
-    assert THESIS_REQUIREMENTS == RequirementSet.load(THESIS_REQUIREMENTS.save(tmp_path / "t.toml"))
+    saved = THESIS_DESIGN_REQUIREMENTS.save(tmp_path / "t.toml")
+    assert THESIS_DESIGN_REQUIREMENTS == RequirementSet.load(saved)
     bad = tmp_path / "bad.toml"
     bad.write_text('[[requirements]]\ntype = "Overshoot"\nmax = 5.0\nmaximum = 3\n')
     with pytest.raises(ValueError, match=r"bad\.toml.*maximum"):
@@ -200,7 +201,7 @@ def test_toml_round_trip_and_unknown_keys(tmp_path):
 
 
 def test_display_and_json():
-    c = check(ArmParameters.thesis(), THESIS_REQUIREMENTS)
+    c = check(ArmParameters.thesis(), THESIS_DESIGN_REQUIREMENTS)
     text = str(c)
     assert "3 of 33 rows FAIL" in text and "N·m" in text and "margin" in text
     html = c._repr_html_()
@@ -213,7 +214,7 @@ def test_display_and_json():
 
 def test_assert_meets_names_the_failing_dof_and_requirement():
     with pytest.raises(AssertionError) as info:
-        assert_meets(ArmParameters.thesis(), THESIS_REQUIREMENTS)
+        assert_meets(ArmParameters.thesis(), THESIS_DESIGN_REQUIREMENTS)
     msg = str(info.value)
     lines = [ln for ln in msg.splitlines() if "FAIL" in ln]
     assert len(lines) == 3 and all(ln.split()[:2] == ["overshoot", "y1"] for ln in lines)
@@ -221,8 +222,8 @@ def test_assert_meets_names_the_failing_dof_and_requirement():
 
 
 def test_assert_meets_passes_on_an_optimised_design():
-    res = armctl.optimize_parameters(requirements=THESIS_REQUIREMENTS)
-    c = assert_meets(res.params, THESIS_REQUIREMENTS)
+    res = armctl.optimize_parameters(requirements=THESIS_DESIGN_REQUIREMENTS)
+    c = assert_meets(res.params, THESIS_DESIGN_REQUIREMENTS)
     assert c.passed and len(c.rows) == 33
 
 
@@ -238,18 +239,18 @@ def test_assert_yield(mc):
 
 
 def test_monte_carlo_result_pass_rate_and_cli(mc, capsys, tmp_path):
-    y = mc.pass_rate(THESIS_REQUIREMENTS)
-    ref = pass_rate(mc, THESIS_REQUIREMENTS)
+    y = mc.pass_rate(THESIS_DESIGN_REQUIREMENTS)
+    ref = pass_rate(mc, THESIS_DESIGN_REQUIREMENTS)
     assert y.n_pass == ref.n_pass and y.failing.tolist() == ref.failing.tolist()
     from armctl.cli import main
 
     # The thesis's claims hold for none of these patients (settling just over 0.25 s):
     # the yield is printed, and the status says a requirement is not met.
     assert main(["montecarlo", "--patients", "16", "--model", "linear", "--workers", "1",
-                 "--quiet", "--requirements", "thesis"]) == 3
+                 "--quiet", "--requirements", "thesis-mc"]) == 3
     out = capsys.readouterr().out
     assert "yield 0.00 % (0 of 16 patients" in out
-    assert "Clopper-Pearson interval" in out and "thesis Monte Carlo claims" in out
+    assert "Clopper-Pearson interval" in out and "thesis-mc: the thesis's Monte Carlo claims" in out
     tight = RequirementSet([PeakTorque(60.0)], name="torque only")
     path = tight.save(tmp_path / "t.toml")
     assert main(["montecarlo", "--patients", "16", "--model", "linear", "--workers", "1",
@@ -329,8 +330,8 @@ def test_every_name_save_writes_load_reads_and_a_bom_is_accepted(tmp_path):
         s = RequirementSet([Overshoot(15.0)], name=name)
         assert RequirementSet.load(s.save(tmp_path / "r.toml")) == s
     path = tmp_path / "bom.toml"
-    path.write_bytes(b"\xef\xbb\xbf" + THESIS_REQUIREMENTS.to_toml().encode("utf-8"))
-    assert RequirementSet.load(path) == THESIS_REQUIREMENTS
+    path.write_bytes(b"\xef\xbb\xbf" + THESIS_DESIGN_REQUIREMENTS.to_toml().encode("utf-8"))
+    assert RequirementSet.load(path) == THESIS_DESIGN_REQUIREMENTS
     p = ArmParameters.thesis()
     p.save(tmp_path / "p.toml")
     (tmp_path / "pb.toml").write_bytes(b"\xef\xbb\xbf" + (tmp_path / "p.toml").read_bytes())

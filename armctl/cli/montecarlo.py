@@ -53,9 +53,9 @@ def register(sub) -> None:
                              "size, for 1e5-1e6 patients")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    parser.add_argument("--requirements", default=None, metavar="thesis|FILE.toml",
+    parser.add_argument("--requirements", default=None, metavar="NAME|FILE.toml",
                         help="also print the yield: the fraction of patients meeting the "
-                             "requirements ('thesis': the thesis's Monte Carlo claims; "
+                             "requirements ('thesis-mc': the thesis's Monte Carlo claims; "
                              "'thesis-design': eq. (3.54) + 60 N·m on each patient's Table "
                              "5.3 scenario; or a TOML requirement file), with its 95 %% "
                              "Clopper-Pearson interval; exit 3 when it is below --min-yield")
@@ -107,15 +107,12 @@ def _requirements(value):
     """The requirement set named by ``--requirements`` (None when not given); read first."""
     if value is None:
         return None
-    from ..requirements import THESIS_MC_REQUIREMENTS, THESIS_REQUIREMENTS, RequirementSet
+    from ..requirements import as_requirement_set
 
-    if value == "thesis":
-        return THESIS_MC_REQUIREMENTS
-    if value == "thesis-design":
-        return THESIS_REQUIREMENTS
     if not str(value).strip():
-        raise ValueError("--requirements: empty path; give 'thesis' or a TOML file")
+        raise ValueError("--requirements: empty path; give 'thesis-mc', 'thesis-design' or a "
+                         "TOML file")
     try:
-        return RequirementSet.load(value)
+        return as_requirement_set(value)
     except ValueError as exc:
         raise ValueError(f"--requirements: {exc}") from None

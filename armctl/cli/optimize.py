@@ -31,9 +31,9 @@ def register(sub) -> None:
     parser.add_argument("--z0", type=float, nargs="+", default=[0.15], metavar="M",
                         help="excitation(s) at which the requirements are imposed [m] "
                              "(default 0.15)")
-    parser.add_argument("--requirements", default=None, metavar="thesis|FILE.toml",
-                        help="requirement set: 'thesis' (eq. 3.54 + 60 N·m) or a TOML file "
-                             "(default: settling time < 0.1 s, overshoot < 15 %%)")
+    parser.add_argument("--requirements", default=None, metavar="NAME|FILE.toml",
+                        help="requirement set: 'thesis-design' (eq. 3.54 + 60 N·m) or a TOML "
+                             "file (default: settling time < 0.1 s, overshoot < 15 %%)")
     parser.add_argument("--robust", type=int, default=None, metavar="N",
                         help="also impose the requirements on N seeded patients at ±6 %%")
     parser.add_argument("--method", choices=("SLSQP", "trust-constr"), default="SLSQP")
@@ -59,7 +59,10 @@ def run(args) -> int:
     requirements = None
     if args.requirements is not None:
         from ..requirements import as_requirement_set
-        requirements = as_requirement_set(args.requirements)
+        try:
+            requirements = as_requirement_set(args.requirements)
+        except ValueError as exc:
+            raise ValueError(f"--requirements: {exc}") from None
     if args.robust is not None and args.robust < 1:
         raise ValueError(f"--robust must be a number of patients >= 1, got {args.robust}")
     bar = progress(args.maxiter, "optimize", unit="it", leave=False)

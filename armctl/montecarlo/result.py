@@ -295,7 +295,7 @@ class MonteCarloResult:
 
         Parameters
         ----------
-        requirements : RequirementSet, "thesis", "thesis-mc" or a TOML path, optional
+        requirements : RequirementSet, "thesis-design", "thesis-mc" or a TOML path, optional
             Default :data:`armctl.THESIS_MC_REQUIREMENTS` (the thesis's Monte
             Carlo claims); eq. (3.54)'s step requirements evaluate on each
             patient's own Table 5.3 scenario.

@@ -633,11 +633,11 @@ def _mc_max_final_theta(d):
 
 def _compute_requirements(p, ctx):
     from ..montecarlo import monte_carlo
-    from ..requirements import THESIS_MC_REQUIREMENTS, THESIS_REQUIREMENTS, check
+    from ..requirements import THESIS_DESIGN_REQUIREMENTS, THESIS_MC_REQUIREMENTS, check
 
-    c = check(p, THESIS_REQUIREMENTS, z0=ctx.z0)
+    c = check(p, THESIS_DESIGN_REQUIREMENTS, z0=ctx.z0)
     mc = monte_carlo(p, n=ctx.patients, seed=ctx.seed, quiet=True, histories=False)
-    yields = {"design": mc.pass_rate(THESIS_REQUIREMENTS).to_dict(),
+    yields = {"design": mc.pass_rate(THESIS_DESIGN_REQUIREMENTS).to_dict(),
               "claims": mc.pass_rate(THESIS_MC_REQUIREMENTS).to_dict()}
     out = {"check": c.to_dict(), "passed": c.passed, "yield": yields}
     flags = []

@@ -40,7 +40,7 @@ def _g(x, digits=5):
 
 
 def table_5_2_check() -> str:
-    c = armctl.check(armctl.ArmParameters.thesis(), armctl.THESIS_REQUIREMENTS)
+    c = armctl.check(armctl.ArmParameters.thesis(), armctl.THESIS_DESIGN_REQUIREMENTS)
     return "```text\n" + c.failure_text() + "\n```"
 
 

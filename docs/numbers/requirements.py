@@ -13,12 +13,12 @@ FRESH_PATIENTS, FRESH_SEED = 10_000, 1
 
 
 def testing_failure() -> str:
-    c = armctl.check(armctl.ArmParameters.thesis(), armctl.THESIS_REQUIREMENTS)
+    c = armctl.check(armctl.ArmParameters.thesis(), armctl.THESIS_DESIGN_REQUIREMENTS)
     return "```text\nAssertionError: " + c.failure_text() + "\n```"
 
 
 def thesis_check() -> str:
-    c = armctl.check(armctl.ArmParameters.thesis(), armctl.THESIS_REQUIREMENTS)
+    c = armctl.check(armctl.ArmParameters.thesis(), armctl.THESIS_DESIGN_REQUIREMENTS)
     return "```text\n" + str(c) + "\n```"
 
 
