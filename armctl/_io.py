@@ -340,8 +340,10 @@ def _clean_stale_dirs(path: Path) -> None:
 
 
 def _rewrite_error(exc: OSError, tmp: str, target: Path) -> OSError:
-    """The same error naming ``target`` instead of our temporary name."""
-    if exc.filename in (tmp, os.fsencode(tmp)) or exc.filename2 in (tmp, os.fsencode(tmp)):
+    """The same error naming ``target`` instead of our temporary name, or naming it at all
+    (a failed ``write`` or ``close``, ``[Errno 28] No space left on device``, names no file)."""
+    if exc.filename is None or exc.filename in (tmp, os.fsencode(tmp)) or \
+            exc.filename2 in (tmp, os.fsencode(tmp)):
         new = type(exc)(exc.errno, exc.strerror, str(target))
         return new
     return exc

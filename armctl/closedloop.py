@@ -84,6 +84,8 @@ FEEDFORWARDS: tuple[str, ...] = ("nonlinear", "linear", "none")
 
 # spawn_key suffix of the noise streams (the patients' factors use (i,)).
 _NOISE_STREAM = 1
+# Most noise samples per patient and signal (1e7: 80 MB per patient of float64 samples).
+_MAX_NOISE_SAMPLES = 1e7
 
 
 # ---------------------------------------------------------------------------
@@ -169,7 +171,12 @@ class SensorNoise:
         t = np.asarray(timepts, dtype=float)
         if t.ndim != 1 or not np.all(np.isfinite(t)) or (t.size and t.min() < 0.0):
             raise ValueError("timepts must be a 1-D array of finite times >= 0 [s]")
-        ns = int(math.floor(t.max() / self.sample_time + 1e-9)) + 2 if t.size else 2
+        count = t.max() / self.sample_time if t.size else 0.0
+        if not count <= _MAX_NOISE_SAMPLES:
+            raise ValueError(f"noise sample_time={self.sample_time!r} s is too short for "
+                             f"{t.max():g} s of timepts: {count:.3g} samples per patient and "
+                             f"signal (at most {_MAX_NOISE_SAMPLES:.0e})")
+        ns = int(math.floor(count + 1e-9)) + 2 if t.size else 2
         pos = t / self.sample_time
         k = np.minimum(np.floor(pos + 1e-9).astype(int), ns - 2)
         w = np.clip(pos - k, 0.0, 1.0)

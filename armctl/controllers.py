@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 import control as ct
 import numpy as np
 
-from ._validate import check_choice, check_params, nonnegative_float, positive_float
+from ._validate import check_bool, check_choice, check_params, nonnegative_float, positive_float
 from .linear import STATES
 from .nonlinear import accelerations, generalized_forces, nonlinear_equilibrium, numerical_jacobian
 from .params import ArmParameters
@@ -380,6 +380,8 @@ def bryson_weights(allowed=None, integral: bool = False):
 
 
 def _check_weight(name, W, n):
+    if np.iscomplexobj(W):
+        raise ValueError(f"{name} must be a real {n}×{n} matrix, got complex entries")
     try:
         W = np.array(W, dtype=float)
     except (TypeError, ValueError):
@@ -465,6 +467,7 @@ def lqr_controller(p: ArmParameters, Q=None, R=None, *, integral: bool = True,
     ((1, 10), 'lqr')
     """
     p = _check_params(p)
+    integral = check_bool("integral", integral)
     torque_limit = positive_float("torque_limit", torque_limit, "N·m")
     A, B, x_e = arm_linearization(p)
     n = 11 if integral else 10

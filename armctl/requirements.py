@@ -42,7 +42,7 @@ import numpy as np
 
 from ._display import html_table
 from ._io import atomic_open, jsonable, read_toml
-from ._validate import MODELS
+from ._validate import MODELS, real_float
 from .metrics import SETTLING_THRESHOLD
 from .model import DOF_UNITS, DOFS
 from .params import ArmParameters
@@ -81,10 +81,10 @@ DEFAULT_SETTLING_THRESHOLD = SETTLING_THRESHOLD
 
 def _bound(cls, name, value, unit, positive):
     try:
-        v = float(value)
-    except (TypeError, ValueError):
+        v = real_float(name, value, unit)   # a string ("15" in a TOML file) is not a number
+    except ValueError:
         raise ValueError(f"{cls}: {name} must be a number [{unit}], got {value!r}") from None
-    if isinstance(value, bool) or not math.isfinite(v) or v < 0 or (positive and v == 0):
+    if not math.isfinite(v) or v < 0 or (positive and v == 0):
         need = "> 0" if positive else ">= 0"
         raise ValueError(f"{cls}: {name} must be finite and {need} [{unit}], got {value!r}")
     return v
@@ -379,6 +379,7 @@ class SettlingTime(Requirement):
     def _patients(self, mc):
         if self.scenario == "step":
             return _patient_step_values(self, mc, "settling_time")
+        _run_options(self, mc, definition=self.definition != TABLE_5_3_CONVENTION)
         band = float(mc.settings.get("settling_threshold",
                                      mc.settings.get("settle_band", DEFAULT_SETTLING_THRESHOLD)))
         if not math.isclose(band, self.threshold):
@@ -459,6 +460,7 @@ class PeakTorque(Requirement):
                 for z in self._z0s(source)]
 
     def _patients(self, mc):
+        _run_options(self, mc)
         return [((self.label, "T", None), "N·m", np.asarray(mc.peak_torque, dtype=float))]
 
 
@@ -504,11 +506,31 @@ class FinalError(Requirement):
         return out
 
     def _patients(self, mc):
+        _run_options(self, mc)
         return [((self.label, self.dof, None), DOF_UNITS[self.dof],
                  np.abs(np.asarray(mc.final_errors[:, DOFS.index(self.dof)], dtype=float)))]
 
 
 _TYPES = {cls.__name__: cls for cls in (SettlingTime, Overshoot, PeakTorque, FinalError)}
+
+
+def _run_options(req, mc, definition=False):
+    """ValueError for an option a Monte Carlo run cannot honour (it would be ignored).
+
+    The run's arrays come from its own patients, excitations and metrics: a
+    ``z0`` of a tracking or torque requirement, or a step ``definition`` other
+    than the run's (MATLAB R2021a's band about the peak error) of a tracking
+    settling time, has no meaning there.
+    """
+    name = type(req).__name__
+    if req.z0 is not None:
+        raise ValueError(f"{name}(z0={list(req.z0)}): on a Monte Carlo run each patient has "
+                         f"its own excitation (the run's z0_range); leave z0 out, or check a "
+                         f"design or a tracking result at that z0")
+    if definition:
+        raise ValueError(f"{name}(definition={req.definition!r}): a Monte Carlo run's "
+                         f"tracking settling times use {TABLE_5_3_CONVENTION!r}; leave "
+                         f"definition out")
 
 
 def _error_settling(tr, dof, req):

@@ -278,6 +278,8 @@ class SensitivityResult:
         """``[(parameter, index, conf)]`` of ``output`` by decreasing ST (Sobol) or μ* (Morris)."""
         if output not in self.indices:
             raise ValueError(f"output must be one of {tuple(self.indices)}, got {output!r}")
+        if k is not None:
+            k = check_int("k", k, 1)
         key, conf = self._key
         v, c = self.indices[output][key], self.indices[output][conf]
         order = np.argsort(-v)

@@ -187,6 +187,25 @@ class MonteCarloSummary:
                              caption=self._torque_line()))
 
 
+def _check_settings(settings: dict) -> None:
+    """The run's settings as :func:`armctl.monte_carlo` validates them (a loaded file)."""
+    from .. import _validate
+    from ..patients import DISTRIBUTIONS, _check_options
+
+    if "seed" in settings:
+        _validate.check_int("seed", settings["seed"], 0)
+    for k, unit in (("t_final", "s"), ("dt", "s"), ("torque_limit", "N·m")):
+        if k in settings:
+            _validate.positive_float(k, settings[k], unit)
+    if "settling_threshold" in settings:
+        th = _validate.real_float("settling_threshold", settings["settling_threshold"])
+        if not 0.0 < th < 1.0:
+            raise ValueError(f"settling_threshold must be in (0, 1), got {th!r}")
+    if "dispersion" in settings:
+        _check_options(settings["dispersion"], settings.get("z0_range", (0.05, 0.25)),
+                       settings.get("distribution", DISTRIBUTIONS[0]))
+
+
 @dataclass
 class MonteCarloResult:
     """Outcome of :func:`armctl.monte_carlo`.
@@ -613,6 +632,11 @@ class MonteCarloResult:
                           f"{a.dtype} shape {a.shape}")
         if not (np.all(np.isfinite(arr["z0"])) and np.all(np.isfinite(arr["factors"]))):
             raise bad("z0/factors", "must be finite")
+        if np.any(arr["factors"] <= 0.0):
+            raise bad("factors", "must be positive (a parameter factor scales a mass, spring or "
+                      "damper)")
+        if np.any(np.diff(t) <= 0.0) or t[0] != 0.0:
+            raise bad("timepts", "must increase strictly from 0 s")
         hist = {}
         for k in _HISTORY_NAMES:
             if k in data:
@@ -647,6 +671,10 @@ class MonteCarloResult:
             raise bad("header.settings", "is not a JSON object")
         if "settle_band" in settings and "settling_threshold" not in settings:
             settings["settling_threshold"] = settings.pop("settle_band")
+        try:
+            _check_settings(settings)
+        except (TypeError, ValueError) as exc:
+            raise bad("header.settings", f"is not valid: {exc}") from None
         for k in ("z0_range", "bounds"):
             if k in settings and isinstance(settings[k], list):
                 settings[k] = tuple(settings[k])
