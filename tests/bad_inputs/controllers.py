@@ -6,6 +6,7 @@ import numpy as np
 
 from armctl import ArmParameters
 from armctl.closedloop import SensorNoise, closed_loop, simulate_closed_loop_batch
+from armctl.closedloop import check_closed_loop_options as closedloop_options
 from armctl.controllers import (
     lqg_controller,
     lqr_controller,
@@ -24,6 +25,23 @@ def _lqr():
 
 
 CASES = [
+    # errors of scipy/python-control, lenient coercions: named and refused
+    Bad("controllers-lqg-noise-singular", lambda: lqg_controller(P, noise={"theta": 1e6}),
+        ValueError, r"noise, disturbance: the Kalman filter design failed for the standard "
+                    r"deviations \{'theta': 1000000\.0, 'y1': 1e-05\}"),
+    Bad("controllers-lqg-noise-typo", lambda: lqg_controller(P, noise={"Theta": 1e-3,
+                                                                       "y_1": 5.0}),
+        ValueError, r"noise: unknown signal 'Theta'"),
+    Bad("controllers-Q-complex", lambda: lqr_controller(P, Q=np.eye(11) * (1 + 1j)),
+        ValueError, r"Q must be a real 11×11 matrix, got complex entries"),
+    Bad("controllers-integral-string", lambda: lqr_controller(P, integral="no"), ValueError,
+        r"integral must be True or False, got 'no'"),
+    Bad("controllers-limit-conflict", lambda: closedloop_options(
+        P, lqr_controller(P, torque_limit=0.5), None, "nonlinear", 30.0), ValueError,
+        r"torque_limit=30 N·m differs from the controller's own limit ±0.5 N·m"),
+    Bad("controllers-sensornoise-tiny-sample-time", lambda: SensorNoise(
+        {"theta": 1e-5}, sample_time=1e-300).signal(np.linspace(0.0, 1.0, 11)), ValueError,
+        r"noise sample_time=1e-300 s is too short for 1 s of timepts"),
     Bad("controllers-unknown-name", lambda: make_controller(P, "mpc"), ValueError,
         r"controller.*'mpc'"),
     Bad("controllers-Q-not-square", lambda: lqr_controller(P, np.ones((10, 9)), integral=False),

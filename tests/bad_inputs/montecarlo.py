@@ -18,7 +18,9 @@ from armctl import (
     reference_trajectories,
     sample_patients,
 )
+from armctl.closedloop import SensorNoise
 from armctl.montecarlo import simulate_patients
+from armctl.requirements import FinalError, SettlingTime
 
 from . import Bad, BadCli
 
@@ -92,6 +94,24 @@ def _header(**changes):
     h = json.loads(str(_saved_arrays()["header"]))
     h.update(changes)
     return np.array(json.dumps(h))
+
+
+def _settings(**changes):
+    h = json.loads(str(_saved_arrays()["header"]))
+    h["settings"].update(changes)
+    return np.array(json.dumps(h))
+
+
+def _factors(value):
+    f = _saved_arrays()["factors"].copy()
+    f[1, 2] = value
+    return f
+
+
+def _timepts_decreasing():
+    t = _saved_arrays()["timepts"].copy()
+    t[3], t[4] = t[4], t[3]
+    return t
 
 
 def _out_nodir(tmp):
@@ -197,6 +217,31 @@ CASES = [
         ValueError, r"st\.npz: field 'status' holds unknown statuses \['\?'\]", needs_tmp=True),
     Bad("load-history-shape", _load_modified("h.npz", simulated=np.zeros((5, 5, 3))),
         ValueError, r"h\.npz: field 'simulated' must have shape \(5, 5, 11\)", needs_tmp=True),
+    # tampered files: values a run cannot have are refused, naming the file and the field
+    Bad("load-negative-factor", _load_modified("nf.npz", factors=_factors(-0.9)), ValueError,
+        r"nf\.npz: field 'factors' must be positive", needs_tmp=True),
+    Bad("load-decreasing-times", _load_modified("dt.npz", timepts=_timepts_decreasing()),
+        ValueError, r"dt\.npz: field 'timepts' must increase strictly from 0 s", needs_tmp=True),
+    Bad("load-nan-dispersion", _load_modified("nd.npz", header=_settings(dispersion=None)),
+        ValueError, r"nd\.npz: field 'header.settings' is not valid: dispersion must be a "
+                    r"number", needs_tmp=True),
+    Bad("load-nan-dispersion-string", _load_modified(
+        "nd2.npz", header=np.array(str(_settings())).item().replace(
+            '"dispersion": 0.06', '"dispersion": NaN')), ValueError,
+        r"nd2\.npz: field 'header.settings' is not valid: dispersion must be in", needs_tmp=True),
+    Bad("load-negative-seed", _load_modified("ns.npz", header=_settings(seed=-3)), ValueError,
+        r"ns\.npz: field 'header.settings' is not valid: seed must be an integer >= 0, got -3",
+        needs_tmp=True),
+    # -- options a Monte Carlo result cannot honour are refused, not ignored ---------------
+    Bad("mc-final-error-z0", lambda: _mc().pass_rate([FinalError("theta", 1e-3, z0=0.15)]),
+        ValueError, r"FinalError\(z0=\[0\.15\]\): on a Monte Carlo run each patient has its "
+                    r"own excitation"),
+    Bad("mc-tracking-settling-definition", lambda: _mc().pass_rate(
+        [SettlingTime(0.25, scenario="tracking", definition="matlab")]), ValueError,
+        r"SettlingTime\(definition='matlab'\): a Monte Carlo run's tracking settling times"),
+    Bad("mc-noise-sample-time-tiny", lambda: _mc(controller="lqr", noise=SensorNoise(
+        {"theta": 1e-5}, sample_time=1e-300)), ValueError,
+        r"noise sample_time \(1e-300 s\) must be a multiple of the integrator step"),
     # -- armctl montecarlo ----------------------------------------------------------------
     BadCli("cli-mc-out-nodir", _out_nodir, 1, r"--out .*nodir.*does not exist"),
     BadCli("cli-mc-patients-zero", ["montecarlo", "--patients", "0", "--quiet"], 1,

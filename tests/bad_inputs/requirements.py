@@ -33,6 +33,19 @@ CASES = [
         lambda tmp: _toml(tmp, 'name = "a\\u007fb"\n[[requirements]]\ntype = "Overshoot"\n'
                                'max = 15.0\n'),
         ValueError, r"req\.toml.*name must be printable text", needs_tmp=True),
+    Bad("req-toml-bound-string",
+        lambda tmp: _toml(tmp, '[[requirements]]\ntype = "Overshoot"\nmax = "15"\n'),
+        ValueError, r"req\.toml': requirements\[0\]: Overshoot: max must be a number \[%\], "
+                    r"got '15'", needs_tmp=True),
+    Bad("req-thesis-names-neither-set", lambda: check(ArmParameters.thesis(), "thesis"),
+        ValueError, r"'thesis' is neither a built-in set \('thesis-design': eq\. \(3\.54\) "
+                    r"\+ 60 N·m; 'thesis-mc': the thesis's Monte Carlo claims\)"),
+    BadCli("cli-montecarlo-requirements-thesis",
+           ["montecarlo", "--patients", "2", "--requirements", "thesis"], 1,
+           r"--requirements: requirements: 'thesis' is neither a built-in set"),
+    BadCli("cli-optimize-requirements-thesis",
+           ["optimize", "--maxiter", "1", "--requirements", "thesis"], 1,
+           r"--requirements: requirements: 'thesis' is neither a built-in set"),
     Bad("req-unknown-dof", lambda: SettlingTime(0.1, dofs=("z1", "elbow")), ValueError,
         r"unknown DOF.*elbow"),
     Bad("req-final-error-unknown-dof", lambda: FinalError("phi", 1e-3), ValueError,
