@@ -574,8 +574,13 @@ def lqg_controller(p: ArmParameters, Q=None, R=None, *, noise=None,
         raise ValueError(f"noise: the Kalman filter needs a positive standard deviation for "
                          f"every measured signal {measured}, got {sigma.tolist()}")
     RN = np.diag(sigma**2 * Ts)
+    # The process noise enters through B: B·QN·Bᵀ, formed and symmetrised here (the
+    # product python-control forms from G = B is not symmetric to the last bit for
+    # every B, and it refuses it: "QN must be a symmetric matrix").
+    QB = B @ QN @ B.T
+    QB = 0.5 * (QB + QB.T)
     try:
-        L, P, E = ct.lqe(A, B, C, QN, RN)
+        L, P, E = ct.lqe(A, np.eye(10), C, QB, RN)
     except Exception as exc:  # noqa: BLE001 - slycot/scipy raise various types
         given = dict(zip(measured, sigma.tolist(), strict=True))
         raise ValueError(f"noise, disturbance: the Kalman filter design failed for the "

@@ -36,7 +36,7 @@ import numpy as np
 
 from ._display import html_table
 from ._io import atomic_open, jsonable
-from ._validate import check_choice, check_int, check_memory, check_params
+from ._validate import check_choice, check_int, check_memory, check_params, real_float
 from .model import DOF_UNITS, DOFS
 from .params import ArmParameters
 from .patients import SCALED_PARAMETERS
@@ -462,7 +462,8 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
     if method == "sobol" and n & (n - 1):
         raise ValueError(f"n must be a power of 2 for method 'sobol' (Sobol sequence "
                          f"balance), got {n}")
-    if not (isinstance(dispersion, int | float) and 0.0 < dispersion < 1.0):
+    dispersion = real_float("dispersion", dispersion)   # numpy scalars too, not str or bool
+    if not 0.0 < dispersion < 1.0:
         raise ValueError(f"dispersion must be in (0, 1), got {dispersion!r}")
     seed = check_int("seed", seed, 0)
     if not (0.0 < conf_level < 1.0):

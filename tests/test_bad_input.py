@@ -109,3 +109,16 @@ def test_ctrl_c_while_the_command_imports_is_one_line_and_exit_130(tmp_path):
                           "print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)"],
                          capture_output=True, text=True, env=env, timeout=120)
     assert lib.stdout.strip() == "True", lib.stderr
+
+
+def test_numpy_scalars_are_numbers_where_python_floats_are():
+    """A ``np.float32`` dispersion was rejected by ``sensitivity`` as out of range; a
+    numpy scalar is the number it holds (here 0.06 to float32 precision)."""
+    import numpy as np
+
+    from armctl import sensitivity
+
+    a = sensitivity(n=16, outputs=("equilibrium",), dispersion=np.float32(0.06))
+    b = sensitivity(n=16, outputs=("equilibrium",), dispersion=float(np.float32(0.06)))
+    for out in a.indices:
+        np.testing.assert_array_equal(a.indices[out]["ST"], b.indices[out]["ST"])

@@ -190,3 +190,29 @@ def test_lqg_rejects_a_misspelt_noise_signal_as_sensor_noise_does(p):
     # the correct spelling changes the design (the defaults are 1e-5 rad and 1e-5 m)
     c = lqg_controller(p, noise={"theta": 1e-3, "y1": 5e-3})
     assert c.design["sensor_noise_std"] == [1e-3, 5e-3]
+
+
+@pytest.mark.parametrize("changes", [dict(k4=50000.0, kt=2.0), dict(kt=1e-9),
+                                     dict(k4=1e-9, kt=1e-9)], ids=["k4-kt", "kt", "k4-kt-0"])
+def test_lqg_of_an_unstable_or_marginal_design_solves_the_filter_riccati_equation(p, changes):
+    """Designs the report meets (an unstable or nearly marginal arm) made ``control.lqe``
+    refuse ``B·QN·Bᵀ`` as "QN must be a symmetric matrix" (the product is not symmetric
+    to the last bit for every B). The gain must solve the filter's algebraic Riccati
+    equation ``A P + P Aᵀ − P Cᵀ RN⁻¹ C P + B QN Bᵀ = 0``, written out here. The
+    equation is ill-conditioned (RN = σ²·Ts ≈ 4e-13 against QN = 4e-3): its residual is
+    ~6e-8 of its largest term for these designs (and for Table 5.2), hence 1e-6."""
+    c = lqg_controller(p.replace(**changes))
+    d = c.design
+    A, B = c.A, c.B
+    C = np.eye(10)[[4, 3]]                               # theta, y1
+    Ts = d["noise_sample_time_s"]
+    QN = d["disturbance_std_Nm"] ** 2 * Ts
+    RN = np.diag(np.asarray(d["sensor_noise_std"]) ** 2 * Ts)
+    P = np.asarray(d["kalman_covariance"])
+    L = np.asarray(d["kalman_gain"])
+    residual = A @ P + P @ A.T - P @ C.T @ np.linalg.solve(RN, C @ P) + QN * (B @ B.T)
+    scale = np.max(np.abs(P @ C.T @ np.linalg.solve(RN, C @ P)))
+    assert np.max(np.abs(residual)) <= 1e-6 * scale
+    np.testing.assert_allclose(L, P @ C.T @ np.linalg.inv(RN), rtol=1e-9,
+                               atol=1e-12 * np.max(np.abs(L)))
+    assert np.all(np.linalg.eigvals(A - L @ C).real < 0)

@@ -234,3 +234,19 @@ def test_a_symlinked_target_stays_a_link(tmp_path):
     assert (real_dir / "x").read_text() == "new"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["link-rep", "link.toml", "real-rep",
                                                          "real.toml"]
+
+
+def test_a_write_error_without_a_file_name_names_the_target(tmp_path):
+    """``[Errno 28] No space left on device`` from a ``write`` names no file; the error
+    that reaches the user names the target, and the target is left as it was."""
+    target = tmp_path / "out.npz"
+    target.write_bytes(b"old")
+    with pytest.raises(OSError) as info:
+        with atomic_open(target, "wb") as fh:
+            fh.write(b"partial")
+            raise OSError(errno.ENOSPC, "No space left on device")
+    assert info.value.errno == errno.ENOSPC
+    assert info.value.filename == str(target)
+    assert str(target) in str(info.value)
+    assert target.read_bytes() == b"old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.npz"]

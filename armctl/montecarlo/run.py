@@ -406,6 +406,9 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
             "torque_limit", TORQUE_LIMIT if torque_limit is None else torque_limit, "N·m")
     stride = default_stride(dt, noise) if stride is None else _validate.check_int(
         "stride", stride, 1)
+    if stride > nint:
+        raise ValueError(f"stride={stride} output intervals per step is longer than the "
+                         f"horizon ({nint} intervals of dt={dt:g} s in t_final={t_final:g} s)")
     # Validate the sampling options once, up front (the chunks redo it).
     sample_patients(p, n=0, dispersion=dispersion, seed=seed, z0_range=z0_range,
                     distribution=distribution)

@@ -232,6 +232,8 @@ CASES = [
     Bad("load-negative-seed", _load_modified("ns.npz", header=_settings(seed=-3)), ValueError,
         r"ns\.npz: field 'header.settings' is not valid: seed must be an integer >= 0, got -3",
         needs_tmp=True),
+    Bad("mc-stride-longer-than-horizon", lambda: _mc(stride=50), ValueError,
+        r"stride=50 output intervals per step is longer than the horizon \(10 intervals"),
     # -- options a Monte Carlo result cannot honour are refused, not ignored ---------------
     Bad("mc-final-error-z0", lambda: _mc().pass_rate([FinalError("theta", 1e-3, z0=0.15)]),
         ValueError, r"FinalError\(z0=\[0\.15\]\): on a Monte Carlo run each patient has its "

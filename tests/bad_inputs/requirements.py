@@ -15,6 +15,10 @@ from armctl.testing import assert_yield
 from tests.bad_inputs import Bad, BadCli
 
 
+def _sens_small():
+    return sensitivity(n=16, outputs=("equilibrium",))
+
+
 def _toml(tmp, text):
     path = tmp / "req.toml"
     path.write_text(text)
@@ -90,6 +94,10 @@ CASES = [
         r"k=5, n=3"),
     Bad("req-assert-yield-at-least", lambda: assert_yield(None, at_least=1.5), ValueError,
         r"at_least.*1\.5"),
+    Bad("sens-top-negative", lambda: _sens_small().top(-1), ValueError,
+        r"k must be an integer >= 1, got -1"),
+    Bad("sens-dispersion-string", lambda: sensitivity(n=16, dispersion="0.06"), ValueError,
+        r"dispersion must be a real number, got '0.06'"),
     Bad("sens-n-too-small", lambda: sensitivity(n=8), ValueError, r"n must be >= 16.*sobol"),
     Bad("sens-n-not-power-of-two", lambda: sensitivity(n=100), ValueError,
         r"n must be a power of 2.*100"),
