@@ -6,6 +6,11 @@ of an Upper-Limb Exoskeleton" (chapters 3-5).
 
 __version__ = "0.1.0"
 
+# -- in the `armctl` command, Ctrl-C during these imports: one line, exit 130 --
+from ._io import startup_interrupts as _startup_interrupts
+
+_startup_interrupts()
+
 # -- the thesis's published data (Tables 5.2, 5.3, knots, limits, errata) -----
 from . import thesis
 
@@ -42,7 +47,7 @@ from .optimize import (
 # -- requirements as objects, their checks and the Monte Carlo yield -----------
 from .requirements import (
     THESIS_MC_REQUIREMENTS,
-    THESIS_REQUIREMENTS,
+    THESIS_DESIGN_REQUIREMENTS,
     FinalError,
     Overshoot,
     PassRate,
@@ -114,7 +119,7 @@ __all__ = [
     "optimize_parameters", "random_start",
     # requirements
     "SettlingTime", "Overshoot", "PeakTorque", "FinalError", "RequirementSet",
-    "RequirementCheck", "PassRate", "THESIS_REQUIREMENTS", "THESIS_MC_REQUIREMENTS", "check",
+    "RequirementCheck", "PassRate", "THESIS_DESIGN_REQUIREMENTS", "THESIS_MC_REQUIREMENTS", "check",
     "pass_rate", "testing", "sensitivity", "SensitivityResult",
     # frequency response
     "transmissibility", "Transmissibility", "modal_table", "ModalTable", "Mode",

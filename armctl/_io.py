@@ -41,7 +41,8 @@ import time
 from pathlib import Path
 
 __all__ = ["Terminated", "atomic_dir", "atomic_open", "check_output_path", "current_umask",
-           "jsonable", "sigterm_as_interrupt"]
+           "end_startup_interrupts", "jsonable", "read_toml", "sigterm_as_interrupt",
+           "startup_interrupts"]
 
 #: Temporaries in the old naming (no pid) older than this are removed [s].
 _LEGACY_STALE_AFTER = 3600.0
@@ -107,6 +108,37 @@ def forked_child_signals() -> None:
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
 
 
+def _startup_interrupt(signum, frame):
+    os.write(2, b"armctl: interrupted\n")
+    os._exit(130)
+
+
+def startup_interrupts() -> None:
+    """In the ``armctl`` command, Ctrl-C before ``main()`` runs exits 130 with one line.
+
+    Called first thing by ``armctl/__init__.py``: while the package and its
+    dependencies are imported (before :func:`armctl.cli.main` can catch a
+    ``KeyboardInterrupt``), SIGINT prints ``armctl: interrupted`` and exits
+    130 at once (nothing has been written yet). Only in the console script
+    (``sys.argv[0]`` named ``armctl``) with Python's default handler in place:
+    importing armctl as a library changes nothing. :func:`end_startup_interrupts`
+    restores the default handler.
+    """
+    if (os.path.basename(sys.argv[0]) if sys.argv else "") != "armctl":
+        return
+    if threading.current_thread() is not threading.main_thread():
+        return
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        signal.signal(signal.SIGINT, _startup_interrupt)
+
+
+def end_startup_interrupts() -> None:
+    """Put back Python's SIGINT handler if :func:`startup_interrupts` replaced it."""
+    if (threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGINT) is _startup_interrupt):
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def current_umask() -> int:
     """The process's umask, read without changing it where ``/proc`` allows."""
     with contextlib.suppress(OSError, ValueError):
@@ -160,10 +192,17 @@ def check_output_path(path, what: str = "path", *, directory: bool = False) -> P
         A file is expected and ``path`` is an existing directory.
     NotADirectoryError
         A directory is expected and ``path`` is an existing file.
+    FileExistsError
+        ``path`` (or the end of its symlinks) is a special file: a device node,
+        a FIFO or a socket, which armctl never replaces.
     PermissionError
         The parent directory is not writable.
+    OSError
+        ``ELOOP``: ``path`` is a symlink loop.
 
-    Every message names ``what`` and the path.
+    A symlink is followed: the checks apply to the file it points to (a
+    dangling link's target directory must exist). Every message names
+    ``what`` and the path.
 
     Examples
     --------
@@ -179,18 +218,53 @@ def check_output_path(path, what: str = "path", *, directory: bool = False) -> P
         raise ValueError(f"{what}: {raw!r}{also} names a directory, not a file")
     if directory and p.name in ("", ".", ".."):
         raise ValueError(f"{what}: {raw!r} must name a directory of its own (e.g. 'report')")
-    parent = p.parent
+    target = _symlink_target(p, raw, what)
+    shown = repr(raw) if target == p else f"{raw!r} (a symlink to {str(target)!r})"
+    parent = target.parent
     if not parent.exists():
-        raise FileNotFoundError(f"{what} {raw!r}: directory {str(parent)!r} does not exist")
+        raise FileNotFoundError(f"{what} {shown}: directory {str(parent)!r} does not exist")
     if not parent.is_dir():
-        raise NotADirectoryError(f"{what} {raw!r}: {str(parent)!r} is not a directory")
+        raise NotADirectoryError(f"{what} {shown}: {str(parent)!r} is not a directory")
     if not os.access(parent, os.W_OK | os.X_OK):
-        raise PermissionError(f"{what} {raw!r}: directory {str(parent)!r} is not writable")
-    if not directory and p.is_dir():
-        raise IsADirectoryError(f"{what} {raw!r} is a directory; give a file name")
-    if directory and p.exists() and not p.is_dir():
-        raise NotADirectoryError(f"{what} {raw!r} exists and is not a directory")
+        raise PermissionError(f"{what} {shown}: directory {str(parent)!r} is not writable")
+    try:
+        mode = os.stat(target).st_mode
+    except FileNotFoundError:
+        return p
+    if directory:
+        if not stat.S_ISDIR(mode):
+            raise NotADirectoryError(f"{what} {shown} exists and is not a directory")
+    elif stat.S_ISDIR(mode):
+        raise IsADirectoryError(f"{what} {shown} is a directory; give a file name")
+    elif not stat.S_ISREG(mode):
+        raise FileExistsError(f"{what} {shown} is {_kind(mode)}, not a regular file; armctl "
+                              f"never replaces a special file: give another path")
     return p
+
+
+def _kind(mode: int) -> str:
+    for test, name in ((stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+                       (stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return name
+    return "a special file"
+
+
+def _symlink_target(p: Path, raw: str, what: str) -> Path:
+    """The path a write to ``p`` reaches: ``p`` itself, or the end of its symlinks.
+
+    A symlink loop is an ``OSError`` (``ELOOP``) naming ``what``; a dangling
+    link's target is returned (its directory is checked by the caller).
+    """
+    if not p.is_symlink():
+        return p
+    try:
+        os.stat(p)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise OSError(errno.ELOOP, f"{what} {raw!r}: too many levels of symbolic links "
+                                       f"(a symlink loop)", raw) from None
+    return Path(os.path.realpath(p))
 
 
 def _pid_alive(pid: int) -> bool:
@@ -266,8 +340,10 @@ def _clean_stale_dirs(path: Path) -> None:
 
 
 def _rewrite_error(exc: OSError, tmp: str, target: Path) -> OSError:
-    """The same error naming ``target`` instead of our temporary name."""
-    if exc.filename in (tmp, os.fsencode(tmp)) or exc.filename2 in (tmp, os.fsencode(tmp)):
+    """The same error naming ``target`` instead of our temporary name, or naming it at all
+    (a failed ``write`` or ``close``, ``[Errno 28] No space left on device``, names no file)."""
+    if exc.filename is None or exc.filename in (tmp, os.fsencode(tmp)) or \
+            exc.filename2 in (tmp, os.fsencode(tmp)):
         new = type(exc)(exc.errno, exc.strerror, str(target))
         return new
     return exc
@@ -425,6 +501,42 @@ def atomic_dir(path, what: str = "out"):
             with signals_deferred():
                 shutil.rmtree(tmp, ignore_errors=True)
             raise
+
+
+# ---------------------------------------------------------------------------
+# TOML
+# ---------------------------------------------------------------------------
+
+def read_toml(path, label: str) -> dict:
+    """The TOML document in ``path``; a content error is a ValueError starting with ``label``.
+
+    The one reader of armctl's TOML files (parameters, requirement sets). The
+    file must be UTF-8; a leading byte-order mark (as some Windows editors
+    write) is accepted and ignored. A file that cannot be read raises the
+    ``OSError`` of the system (it names the file); a directory is a ValueError.
+
+    >>> read_toml("no-such.toml", "requirement file 'no-such.toml'")
+    Traceback (most recent call last):
+    ...
+    FileNotFoundError: [Errno 2] No such file or directory: 'no-such.toml'
+    """
+    try:
+        import tomllib
+    except ImportError:  # Python < 3.11
+        import tomli as tomllib
+    path = Path(_raw_path(path, label))
+    if path.is_dir():
+        raise ValueError(f"{label}: is a directory, not a TOML file")
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{label}: not a UTF-8 text file (byte {exc.start}: {exc.reason})"
+                         ) from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{label}: not valid TOML: {exc}") from None
 
 
 # ---------------------------------------------------------------------------

@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 import control as ct
 import numpy as np
 
-from ._validate import check_choice, check_params, nonnegative_float, positive_float
+from ._validate import check_bool, check_choice, check_params, nonnegative_float, positive_float
 from .linear import STATES
 from .nonlinear import accelerations, generalized_forces, nonlinear_equilibrium, numerical_jacobian
 from .params import ArmParameters
@@ -55,6 +55,7 @@ __all__ = [
     "SlidingModeController",
     "arm_linearization",
     "bryson_weights",
+    "check_noise_std",
     "lqr_controller",
     "lqg_controller",
     "pid_controller",
@@ -379,6 +380,8 @@ def bryson_weights(allowed=None, integral: bool = False):
 
 
 def _check_weight(name, W, n):
+    if np.iscomplexobj(W):
+        raise ValueError(f"{name} must be a real {n}×{n} matrix, got complex entries")
     try:
         W = np.array(W, dtype=float)
     except (TypeError, ValueError):
@@ -464,6 +467,7 @@ def lqr_controller(p: ArmParameters, Q=None, R=None, *, integral: bool = True,
     ((1, 10), 'lqr')
     """
     p = _check_params(p)
+    integral = check_bool("integral", integral)
     torque_limit = positive_float("torque_limit", torque_limit, "N·m")
     A, B, x_e = arm_linearization(p)
     n = 11 if integral else 10
@@ -570,7 +574,18 @@ def lqg_controller(p: ArmParameters, Q=None, R=None, *, noise=None,
         raise ValueError(f"noise: the Kalman filter needs a positive standard deviation for "
                          f"every measured signal {measured}, got {sigma.tolist()}")
     RN = np.diag(sigma**2 * Ts)
-    L, P, E = ct.lqe(A, B, C, QN, RN)
+    # The process noise enters through B: B·QN·Bᵀ, formed and symmetrised here (the
+    # product python-control forms from G = B is not symmetric to the last bit for
+    # every B, and it refuses it: "QN must be a symmetric matrix").
+    QB = B @ QN @ B.T
+    QB = 0.5 * (QB + QB.T)
+    try:
+        L, P, E = ct.lqe(A, np.eye(10), C, QB, RN)
+    except Exception as exc:  # noqa: BLE001 - slycot/scipy raise various types
+        given = dict(zip(measured, sigma.tolist(), strict=True))
+        raise ValueError(f"noise, disturbance: the Kalman filter design failed for the "
+                         f"standard deviations {given} and disturbance {w:g} N·m "
+                         f"({exc})") from None
     L = np.asarray(L, dtype=float)
     _check_stable("noise, disturbance", A - L @ C, "Kalman estimator")
     K = base.gain
@@ -608,9 +623,31 @@ def _check_measured(measured):
     return measured
 
 
+def check_noise_std(std) -> dict:
+    """Sensor noise standard deviations by signal, checked: ``{name: float}``.
+
+    The one check of a noise dict (:class:`armctl.SensorNoise` and
+    :func:`lqg_controller`): keys must be names of :data:`armctl.linear.STATES`
+    (case matters), values finite and ≥ 0 [m, rad, m/s, rad/s].
+
+    >>> check_noise_std({"Theta": 1e-3})
+    Traceback (most recent call last):
+    ...
+    ValueError: noise: unknown signal 'Theta'; expected one of ('z1', 'z2', 'z3', 'y1', \
+'theta', 'z1_dot', 'z2_dot', 'z3_dot', 'y1_dot', 'theta_dot')
+    """
+    if not isinstance(std, dict):
+        raise ValueError(f"noise must be a dict of standard deviations by signal, got "
+                         f"{std!r}")
+    for k in std:
+        if k not in STATES:
+            raise ValueError(f"noise: unknown signal {k!r}; expected one of {STATES}")
+    return {k: nonnegative_float(f"noise[{k!r}]", v) for k, v in std.items()}
+
+
 def _noise_std(noise, names):
-    std = dict(DEFAULT_SENSOR_NOISE, **(noise or {}))
-    return np.array([nonnegative_float(f"noise[{s!r}]", std.get(s, 0.0)) for s in names])
+    std = dict(DEFAULT_SENSOR_NOISE, **check_noise_std({} if noise is None else noise))
+    return np.array([std.get(s, 0.0) for s in names])
 
 
 def pid_controller(p: ArmParameters, kp=None, ki=None, kd=None, *, crossover_hz: float = 10.0,

@@ -41,8 +41,8 @@ from pathlib import Path
 import numpy as np
 
 from ._display import html_table
-from ._io import atomic_open, jsonable
-from ._validate import MODELS
+from ._io import atomic_open, jsonable, read_toml
+from ._validate import MODELS, real_float
 from .metrics import SETTLING_THRESHOLD
 from .model import DOF_UNITS, DOFS
 from .params import ArmParameters
@@ -58,8 +58,9 @@ __all__ = [
     "CheckRow",
     "RequirementCheck",
     "PassRate",
-    "THESIS_REQUIREMENTS",
+    "THESIS_DESIGN_REQUIREMENTS",
     "THESIS_MC_REQUIREMENTS",
+    "REQUIREMENT_SETS",
     "SCENARIOS",
     "as_requirement_set",
     "check",
@@ -80,10 +81,10 @@ DEFAULT_SETTLING_THRESHOLD = SETTLING_THRESHOLD
 
 def _bound(cls, name, value, unit, positive):
     try:
-        v = float(value)
-    except (TypeError, ValueError):
+        v = real_float(name, value, unit)   # a string ("15" in a TOML file) is not a number
+    except ValueError:
         raise ValueError(f"{cls}: {name} must be a number [{unit}], got {value!r}") from None
-    if isinstance(value, bool) or not math.isfinite(v) or v < 0 or (positive and v == 0):
+    if not math.isfinite(v) or v < 0 or (positive and v == 0):
         need = "> 0" if positive else ">= 0"
         raise ValueError(f"{cls}: {name} must be finite and {need} [{unit}], got {value!r}")
     return v
@@ -378,6 +379,7 @@ class SettlingTime(Requirement):
     def _patients(self, mc):
         if self.scenario == "step":
             return _patient_step_values(self, mc, "settling_time")
+        _run_options(self, mc, definition=self.definition != TABLE_5_3_CONVENTION)
         band = float(mc.settings.get("settling_threshold",
                                      mc.settings.get("settle_band", DEFAULT_SETTLING_THRESHOLD)))
         if not math.isclose(band, self.threshold):
@@ -458,6 +460,7 @@ class PeakTorque(Requirement):
                 for z in self._z0s(source)]
 
     def _patients(self, mc):
+        _run_options(self, mc)
         return [((self.label, "T", None), "N·m", np.asarray(mc.peak_torque, dtype=float))]
 
 
@@ -503,11 +506,31 @@ class FinalError(Requirement):
         return out
 
     def _patients(self, mc):
+        _run_options(self, mc)
         return [((self.label, self.dof, None), DOF_UNITS[self.dof],
                  np.abs(np.asarray(mc.final_errors[:, DOFS.index(self.dof)], dtype=float)))]
 
 
 _TYPES = {cls.__name__: cls for cls in (SettlingTime, Overshoot, PeakTorque, FinalError)}
+
+
+def _run_options(req, mc, definition=False):
+    """ValueError for an option a Monte Carlo run cannot honour (it would be ignored).
+
+    The run's arrays come from its own patients, excitations and metrics: a
+    ``z0`` of a tracking or torque requirement, or a step ``definition`` other
+    than the run's (MATLAB R2021a's band about the peak error) of a tracking
+    settling time, has no meaning there.
+    """
+    name = type(req).__name__
+    if req.z0 is not None:
+        raise ValueError(f"{name}(z0={list(req.z0)}): on a Monte Carlo run each patient has "
+                         f"its own excitation (the run's z0_range); leave z0 out, or check a "
+                         f"design or a tracking result at that z0")
+    if definition:
+        raise ValueError(f"{name}(definition={req.definition!r}): a Monte Carlo run's "
+                         f"tracking settling times use {TABLE_5_3_CONVENTION!r}; leave "
+                         f"definition out")
 
 
 def _error_settling(tr, dof, req):
@@ -522,19 +545,28 @@ def _error_settling(tr, dof, req):
     return (ts, "") if math.isfinite(ts) else (math.inf, "not settled")
 
 
-def _patient_step_values(req, mc, what):
-    from .stepbatch import batch_step_metrics
+#: Sample interval of the per-patient step scenario in :func:`pass_rate` [s].
+_STEP_DT = 5e-4
+#: The step scenario's window in :func:`pass_rate` [s]: every patient is evaluated on
+#: [0, 0.3] s; only responses not settled by then are evaluated again on the longer
+#: window a settling bound needs (three times the bound).
+_STEP_WINDOW = 0.3
+#: Bytes of response samples per block of the long window (the arrays of
+#: :func:`armctl.stepbatch.batch_step_metrics` are about (block, n_z0, 10, nt) floats).
+_STEP_BLOCK_BYTES = 2**28
 
+
+def _step_grid(t_end):
+    return np.linspace(0.0, t_end, int(round(t_end / _STEP_DT)) + 1)
+
+
+def _patient_step_values(req, mc, what):
     z0s = req.z0 if req.z0 is not None else TABLE_5_3_Z0
-    if req.definition == "python-control":
-        raise ValueError(f"{type(req).__name__}: the batched Monte Carlo evaluation needs "
-                         f"definition 'matlab-r2021a' or 'matlab', got 'python-control'")
-    t_end = max(0.3, 3.0 * req.max) if what == "settling_time" else 0.3
-    timepts = np.linspace(0.0, t_end, int(round(t_end / 5e-4)) + 1)
-    b = batch_step_metrics(mc.patients, z0=z0s, timepts=timepts, definition=req.definition,
-                           settling_threshold=getattr(req, "threshold",
-                                                      DEFAULT_SETTLING_THRESHOLD))
-    arr = b.settling_time if what == "settling_time" else b.overshoot
+    if req.model == "nonlinear":
+        ts, os_ = _nonlinear_step_metrics(req, mc, z0s)
+    else:
+        ts, os_ = _linear_step_metrics(req, mc, z0s, what)
+    arr = ts if what == "settling_time" else os_
     out = []
     for k, z in enumerate(z0s):
         for dof in req.dofs:
@@ -542,7 +574,96 @@ def _patient_step_values(req, mc, what):
     return out
 
 
+def _linear_step_metrics(req, mc, z0s, what):
+    """(n, n_z0, 5) settling times [s] and overshoots [%] of eq. (3.50), batched.
+
+    The window is [0, 0.3] s; patients not settled by then are evaluated again
+    on ``[0, 3·max]`` in blocks of :data:`_STEP_BLOCK_BYTES`, so the memory
+    does not grow with a loose bound and the values are those of the long window.
+    """
+    from .stepbatch import batch_step_metrics
+
+    if req.definition == "python-control":
+        raise ValueError(f"{type(req).__name__}: the batched Monte Carlo evaluation needs "
+                         f"definition 'matlab-r2021a' or 'matlab', got 'python-control'")
+    kw = dict(z0=z0s, definition=req.definition,
+              settling_threshold=getattr(req, "threshold", DEFAULT_SETTLING_THRESHOLD))
+    patients = list(mc.patients)
+    b = batch_step_metrics(patients, timepts=_step_grid(_STEP_WINDOW), **kw)
+    ts, os_ = b.settling_time.copy(), b.overshoot.copy()
+    t_end = 3.0 * req.max if what == "settling_time" else _STEP_WINDOW
+    late = np.flatnonzero(~b.settled.all(axis=(1, 2)) & ~b.unstable)
+    if t_end > _STEP_WINDOW and late.size:
+        t = _step_grid(t_end)
+        per_patient = 8 * len(z0s) * 10 * t.size
+        if per_patient > 4 * _STEP_BLOCK_BYTES:
+            most = 4 * _STEP_BLOCK_BYTES / (8 * len(z0s) * 10) * _STEP_DT / 3.0
+            raise ValueError(f"{type(req).__name__}: max = {req.max:g} s needs a "
+                             f"{t_end:g} s window of {t.size} samples per response "
+                             f"({per_patient / 2**30:.3g} GiB per patient); give a bound of "
+                             f"at most {most:.4g} s")
+        long = batch_step_metrics([patients[i] for i in late], timepts=t,
+                                  chunk_size=max(1, _STEP_BLOCK_BYTES // per_patient), **kw)
+        ts[late], os_[late] = long.settling_time, long.overshoot
+    return ts, os_
+
+
+def _nonlinear_step_metrics(req, mc, z0s):
+    """(n, n_z0, 5) settling times [s] and overshoots [%] of each patient's eq. (3.43) step.
+
+    The Table 5.3 scenario of :func:`armctl.step_table` with ``model="nonlinear"``
+    (released at rest from the z0 equilibrium, no torque, 1 s), batched: the
+    Monte Carlo's integrator (:func:`armctl.montecarlo.simulate_patients`,
+    ETDRK4) on a 0.5 ms grid, metrics by :func:`armctl.metrics.settling_overshoot`
+    about each patient's unforced equilibrium. A patient that is not "ok", has
+    no equilibrium or diverges is left at inf (it fails).
+    """
+    from .metrics import settling_overshoot
+    from .montecarlo.pipeline import patient_equilibria, simulate_patients
+    from .patients import stack_parameters
+
+    n = len(mc.patients)
+    ts = np.full((n, len(z0s), 5), np.inf)
+    os_ = np.full_like(ts, np.inf)
+    rows = np.flatnonzero(np.asarray(mc.status) == "ok")
+    if not rows.size:
+        return ts, os_
+    params = stack_parameters([mc.patients[i] for i in rows])
+    qf, found_f, _ = patient_equilibria(params, np.zeros(rows.size), "nonlinear")
+    t = _step_grid(1.0)
+    th = getattr(req, "threshold", DEFAULT_SETTLING_THRESHOLD)
+    for k, z in enumerate(z0s):
+        q0, found, _ = patient_equilibria(params, np.full(rows.size, z), "nonlinear")
+        use = np.flatnonzero(found & found_f)
+        if not use.size:
+            continue
+        sub = {name: v[use] for name, v in params.items()}
+        res = simulate_patients(sub, q0[use], t, np.zeros((use.size, t.size)))
+        ok = res.status == "ok"
+        err = (res.states - qf[use][:, :, None])[ok].reshape(-1, t.size)
+        step = qf[use][ok].reshape(-1)   # yfinal − 0: stepinfo's yinit = 0, as step_table
+        s, o = settling_overshoot(t, err, step, th, req.definition)
+        target = rows[use[ok]]
+        ts[target, k] = s.reshape(-1, 5)
+        os_[target, k] = o.reshape(-1, 5)
+    return ts, os_
+
+
 # ----------------------------------------------------------------- sets
+
+
+def _check_name(name) -> str:
+    """A set's name: a non-empty str of printable text (no control character, no lone
+    surrogate), so that every name :meth:`RequirementSet.save` writes, ``load`` reads."""
+    import unicodedata
+
+    if not isinstance(name, str) or not name.strip():
+        raise ValueError(f"name must be a non-empty string, got {name!r}")
+    bad = [c for c in name if unicodedata.category(c) in ("Cc", "Cs")]
+    if bad:
+        raise ValueError(f"name must be printable text, got {name!r} (control character or "
+                         f"lone surrogate {bad[0]!r})")
+    return name
 
 
 class RequirementSet:
@@ -553,7 +674,8 @@ class RequirementSet:
     requirements : sequence of Requirement
         At least one.
     name : str, default "requirements"
-        Label printed with checks and yields.
+        Label printed with checks and yields: printable text (a control
+        character or a lone surrogate is a ValueError).
 
     Examples
     --------
@@ -574,7 +696,7 @@ class RequirementSet:
                 raise TypeError(f"requirements[{i}] must be a Requirement (SettlingTime, "
                                 f"Overshoot, PeakTorque, FinalError), got {type(r).__name__}")
         self.requirements = reqs
-        self.name = str(name)
+        self.name = _check_name(name)
 
     def __iter__(self):
         return iter(self.requirements)
@@ -642,7 +764,11 @@ class RequirementSet:
                 raise ValueError(f"{where}: {exc}") from None
             except ValueError as exc:
                 raise ValueError(f"{where}: {exc}") from None
-        return cls(reqs, name=d.get("name", "requirements"))
+        try:
+            name = _check_name(d.get("name", "requirements"))
+        except ValueError as exc:
+            raise ValueError(f"{source}: {exc}") from None
+        return cls(reqs, name=name)
 
     def to_toml(self) -> str:
         """The set as TOML text (readable by :meth:`load`)."""
@@ -662,20 +788,11 @@ class RequirementSet:
     @classmethod
     def load(cls, path) -> RequirementSet:
         """Read a TOML requirement file; errors name the file."""
-        try:
-            import tomllib
-        except ImportError:  # Python < 3.11
-            import tomli as tomllib
         path = Path(path)
         try:
-            text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
+            doc = read_toml(path, f"requirement file {str(path)!r}")
+        except OSError as exc:
             raise ValueError(f"cannot read requirement file {str(path)!r}: {exc}") from None
-        try:
-            doc = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"requirement file {str(path)!r} is not valid TOML: {exc}") \
-                from None
         return cls.from_dict(doc, source=f"requirement file {str(path)!r}")
 
 
@@ -692,37 +809,56 @@ def _toml_value(v) -> str:
 
 
 #: Eq. (3.54) / Table 3.1 (settling time < 0.1 s and overshoot < 15 % on every DOF of the
-#: Table 5.3 scenario) plus the 60 N·m torque limit of section 5.5.
-THESIS_REQUIREMENTS = RequirementSet(
+#: Table 5.3 scenario) plus the 60 N·m torque limit of section 5.5: the design requirements
+#: (``"thesis-design"``).
+THESIS_DESIGN_REQUIREMENTS = RequirementSet(
     [SettlingTime(REQUIREMENTS["settling_time"]), Overshoot(REQUIREMENTS["overshoot"]),
      PeakTorque(TORQUE_LIMIT)],
-    name="thesis: eq. (3.54) + 60 N·m")
+    name="thesis-design: eq. (3.54) + 60 N·m")
 
 #: The thesis's Monte Carlo claims (sections 4.3, 5.5): every tracking error settled within
-#: 0.25 s, |final θ error| ≤ 4×10⁻³°, peak torque ≤ 60 N·m.
+#: 0.25 s, |final θ error| ≤ 4×10⁻³°, peak torque ≤ 60 N·m (``"thesis-mc"``).
 THESIS_MC_REQUIREMENTS = RequirementSet(
     [SettlingTime(MONTE_CARLO.settling_time, scenario="tracking", model="nonlinear"),
      FinalError("theta", math.radians(MONTE_CARLO.max_theta_error_deg)),
      PeakTorque(MONTE_CARLO.peak_torque)],
-    name="thesis Monte Carlo claims")
+    name="thesis-mc: the thesis's Monte Carlo claims")
+
+#: The built-in requirement sets by name (the API's ``requirements="..."`` and the CLI's
+#: ``--requirements NAME``); any other string is a TOML file.
+REQUIREMENT_SETS: dict[str, RequirementSet] = {
+    "thesis-design": THESIS_DESIGN_REQUIREMENTS,
+    "thesis-mc": THESIS_MC_REQUIREMENTS,
+}
 
 
 def as_requirement_set(requirements) -> RequirementSet:
-    """A :class:`RequirementSet` from a set, one requirement, a sequence, ``"thesis"``,
-    ``"thesis-mc"`` or a TOML file path."""
+    """A :class:`RequirementSet` from a set, one requirement, a sequence, a name of
+    :data:`REQUIREMENT_SETS` (``"thesis-design"``, ``"thesis-mc"``) or a TOML file path.
+
+    >>> as_requirement_set("thesis")
+    Traceback (most recent call last):
+    ...
+    ValueError: requirements: 'thesis' is neither a built-in set ('thesis-design': eq. (3.54) \
++ 60 N·m; 'thesis-mc': the thesis's Monte Carlo claims) nor an existing TOML file
+    """
     if isinstance(requirements, RequirementSet):
         return requirements
     if isinstance(requirements, Requirement):
         return RequirementSet([requirements])
     if isinstance(requirements, str | Path):
-        if requirements == "thesis":
-            return THESIS_REQUIREMENTS
-        if requirements == "thesis-mc":
-            return THESIS_MC_REQUIREMENTS
+        if isinstance(requirements, str) and requirements in REQUIREMENT_SETS:
+            return REQUIREMENT_SETS[requirements]
+        if isinstance(requirements, str) and not Path(requirements).suffix \
+                and not Path(requirements).exists():
+            known = "; ".join(f"{k!r}: {v.name.split(': ', 1)[1]}"
+                              for k, v in REQUIREMENT_SETS.items())
+            raise ValueError(f"requirements: {requirements!r} is neither a built-in set "
+                             f"({known}) nor an existing TOML file")
         return RequirementSet.load(requirements)
     if requirements is None:
-        raise ValueError("requirements must be given (a RequirementSet, 'thesis' or a "
-                         "TOML file)")
+        raise ValueError("requirements must be given (a RequirementSet, a name of "
+                         f"{sorted(REQUIREMENT_SETS)} or a TOML file)")
     try:
         items = list(requirements)
     except TypeError:
@@ -880,8 +1016,9 @@ def check(obj, requirements=None, z0=None) -> RequirementCheck:
     obj : ArmParameters, StepTable, TrackingResult, MonteCarloResult or OptimizationResult
         What to check. A design is simulated as each requirement asks (the
         Table 5.3 step scenario, :func:`armctl.track`, the feedforward torque).
-    requirements : RequirementSet, sequence of requirements, "thesis" or a TOML path
-        Default :data:`THESIS_REQUIREMENTS` (:data:`THESIS_MC_REQUIREMENTS`
+    requirements : RequirementSet, sequence of requirements, a set name or a TOML path
+        A name is one of :data:`REQUIREMENT_SETS` ("thesis-design", "thesis-mc").
+        Default :data:`THESIS_DESIGN_REQUIREMENTS` (:data:`THESIS_MC_REQUIREMENTS`
         for a Monte Carlo result).
     z0 : float or sequence of float, optional
         Excitations [m] for requirements that do not name their own
@@ -905,7 +1042,7 @@ def check(obj, requirements=None, z0=None) -> RequirementCheck:
         reqs = as_requirement_set(THESIS_MC_REQUIREMENTS if requirements is None
                                   else requirements)
         return pass_rate(obj, reqs).check()
-    reqs = as_requirement_set(THESIS_REQUIREMENTS if requirements is None else requirements)
+    reqs = as_requirement_set(THESIS_DESIGN_REQUIREMENTS if requirements is None else requirements)
     source = _source(obj, z0)
     source._pending = reqs
     rows = []
@@ -1069,11 +1206,14 @@ def pass_rate(result, requirements=None, confidence: float = 0.95) -> PassRate:
     ----------
     result : MonteCarloResult
         The run.
-    requirements : RequirementSet, "thesis", "thesis-mc" or a TOML path
+    requirements : RequirementSet, "thesis-design", "thesis-mc" or a TOML path
         Default :data:`THESIS_MC_REQUIREMENTS` (the thesis's Monte Carlo
         claims, evaluated on the run's arrays). Step requirements (eq. 3.54)
-        are evaluated on each patient's own Table 5.3 scenario (linear model,
-        batched exact solution, :func:`armctl.stepbatch.batch_step_metrics`).
+        are evaluated on each patient's own Table 5.3 scenario with the
+        requirement's ``model``: the linear one batched (exact solution,
+        :func:`armctl.stepbatch.batch_step_metrics`), the nonlinear one batched
+        with the Monte Carlo's integrator (the scenario of
+        :func:`armctl.step_table`, which :func:`check` uses).
     confidence : float, default 0.95
         Level of the Clopper–Pearson interval.
 

@@ -44,7 +44,8 @@ import numpy as np
 
 from ._display import html_table
 from ._io import atomic_open, jsonable
-from ._validate import check_choice, check_int, check_model, check_params, positive_float
+from ._validate import (check_choice, check_int, check_memory, check_model, check_params,
+                        positive_float, real_float)
 from .model import DOF_UNITS, DOFS
 from .params import ArmParameters
 from .patients import SCALED_PARAMETERS, patient_parameters, unstack_parameters
@@ -306,6 +307,8 @@ class SensitivityResult:
         """
         if output not in self.indices:
             raise ValueError(f"output must be one of {tuple(self.indices)}, got {output!r}")
+        if k is not None:
+            k = check_int("k", k, 1)
         key, conf = self._key
         v, c = self.indices[output][key], self.indices[output][conf]
         order = np.argsort(-v)
@@ -515,7 +518,8 @@ def _check_sample(method, n, dispersion, seed, conf_level, tolerance):
     if method == "sobol" and n & (n - 1):
         raise ValueError(f"n must be a power of 2 for method 'sobol' (Sobol sequence "
                          f"balance), got {n}")
-    if not (isinstance(dispersion, int | float) and 0.0 < dispersion < 1.0):
+    dispersion = real_float("dispersion", dispersion)   # numpy scalars too, not str or bool
+    if not 0.0 < dispersion < 1.0:
         raise ValueError(f"dispersion must be in (0, 1), got {dispersion!r}")
     seed = check_int("seed", seed, 0)
     if not (0.0 < conf_level < 1.0):
@@ -614,6 +618,9 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
         evaluate, model = function, None
     d = len(names)
     if method == "sobol":
+        # the sample and two arrays of its size at least, refused before allocating
+        check_memory(f"n={n} (a Saltelli sample of {n * (d + 2)} rows of {d} factors)",
+                     3 * 8 * n * (d + 2) * d)
         U = _sobol_sample(d, n, seed, backend)
     else:
         problem, U = _morris(d, n, seed)

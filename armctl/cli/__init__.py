@@ -36,14 +36,16 @@ import importlib
 import signal
 import sys
 import threading
+from pathlib import Path
 
 from .. import __version__
-from .._io import Terminated, check_output_path
+from .._io import Terminated, check_output_path, end_startup_interrupts
 from ..params import ArmParameters
 
 __all__ = ["COMMANDS", "EXIT_CODES", "EXIT_ERROR", "EXIT_INCOMPLETE", "EXIT_NOT_MET",
            "EXIT_OK", "EXIT_SIGINT", "EXIT_SIGTERM", "EXIT_UNSTABLE", "EXIT_USAGE",
-           "add_params_option", "build_parser", "check_out", "load_params", "main"]
+           "add_params_option", "build_parser", "check_out", "check_plot", "load_params",
+           "main", "save_figure"]
 
 #: Subcommand modules, in the order ``armctl --help`` shows them.
 COMMANDS: tuple[str, ...] = ("info", "track", "montecarlo", "step", "optimize", "sensitivity",
@@ -111,6 +113,34 @@ def check_out(args: argparse.Namespace, attr: str = "out", *, directory: bool = 
     return check_output_path(value, "--" + attr.replace("_", "-"), directory=directory)
 
 
+def check_plot(args: argparse.Namespace, attr: str = "plot"):
+    """Check ``args.<attr>`` (``--plot FILE``) before computing; None when not given.
+
+    As :func:`check_out`, and the extension must be a format matplotlib writes
+    (``.png``, ``.pdf``, ``.svg``, ...), so that a long run does not end in
+    "Format 'xyz' is not supported".
+    """
+    path = check_out(args, attr)
+    if path is None:
+        return None
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    formats = sorted(FigureCanvasBase.get_supported_filetypes())
+    ext = path.suffix[1:].lower()
+    if ext not in formats:
+        raise ValueError(f"--{attr} {str(path)!r}: unknown figure format {ext or '(none)'!r}; "
+                         f"give a file name ending in one of {', '.join('.' + f for f in formats)}")
+    return path
+
+
+def save_figure(fig, path) -> None:
+    """Write a matplotlib figure to ``path`` atomically (:func:`armctl._io.atomic_open`)."""
+    from .._io import atomic_open
+
+    with atomic_open(path, "wb") as fh:
+        fig.savefig(fh, format=Path(path).suffix[1:].lower(), dpi=120)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
     parser = argparse.ArgumentParser(
@@ -151,8 +181,22 @@ def _silence_stdout() -> None:
         os.close(devnull)
 
 
+def _sizes(args) -> str:
+    """`` with --n 1024, --patients 100`` for the size options a command was given."""
+    given = [f"--{k.replace('_', '-')} {getattr(args, k)}" for k in ("n", "patients", "t_final")
+             if getattr(args, k, None) is not None]
+    return f" with {', '.join(given)}" if given else ""
+
+
 def main(argv=None) -> int:
-    """Entry point of the ``armctl`` console script; returns the exit status."""
+    """Entry point of the ``armctl`` console script; returns the exit status.
+
+    Errors are one line on stderr and an exit status of :data:`EXIT_CODES`:
+    ValueError, OSError, RuntimeError and MemoryError exit 1, Ctrl-C 130 (also
+    during the imports before ``main`` runs, :func:`armctl._io.startup_interrupts`),
+    SIGTERM 143.
+    """
+    end_startup_interrupts()
     command = "armctl"
     try:
         with _sigterm_raises():
@@ -171,6 +215,10 @@ def main(argv=None) -> int:
                 return EXIT_ERROR
             except (ValueError, OSError, RuntimeError) as exc:
                 print(f"{command}: error: {exc}", file=sys.stderr)
+                return EXIT_ERROR
+            except MemoryError as exc:
+                print(f"{command}: error: out of memory{_sizes(args)}: {exc or 'MemoryError'}; "
+                      "give a smaller problem", file=sys.stderr)
                 return EXIT_ERROR
     except Terminated:
         print(f"{command}: terminated (SIGTERM)", file=sys.stderr)

@@ -15,6 +15,10 @@ from armctl.testing import assert_yield
 from tests.bad_inputs import Bad, BadCli
 
 
+def _sens_small():
+    return sensitivity(n=16, outputs=("equilibrium",))
+
+
 def _toml(tmp, text):
     path = tmp / "req.toml"
     path.write_text(text)
@@ -22,6 +26,30 @@ def _toml(tmp, text):
 
 
 CASES = [
+    # a name is checked once, in RequirementSet(): what save() writes, load() reads
+    Bad("req-name-control-character",
+        lambda: RequirementSet([Overshoot(15.0)], name="a\x7fb"), ValueError,
+        r"name must be printable text, got 'a\\x7fb'"),
+    Bad("req-name-lone-surrogate",
+        lambda: RequirementSet([Overshoot(15.0)], name="a\ud800"), ValueError,
+        r"name must be printable text.*surrogate '\\ud800'"),
+    Bad("req-toml-name-control-character",
+        lambda tmp: _toml(tmp, 'name = "a\\u007fb"\n[[requirements]]\ntype = "Overshoot"\n'
+                               'max = 15.0\n'),
+        ValueError, r"req\.toml.*name must be printable text", needs_tmp=True),
+    Bad("req-toml-bound-string",
+        lambda tmp: _toml(tmp, '[[requirements]]\ntype = "Overshoot"\nmax = "15"\n'),
+        ValueError, r"req\.toml': requirements\[0\]: Overshoot: max must be a number \[%\], "
+                    r"got '15'", needs_tmp=True),
+    Bad("req-thesis-names-neither-set", lambda: check(ArmParameters.thesis(), "thesis"),
+        ValueError, r"'thesis' is neither a built-in set \('thesis-design': eq\. \(3\.54\) "
+                    r"\+ 60 N·m; 'thesis-mc': the thesis's Monte Carlo claims\)"),
+    BadCli("cli-montecarlo-requirements-thesis",
+           ["montecarlo", "--patients", "2", "--requirements", "thesis"], 1,
+           r"--requirements: requirements: 'thesis' is neither a built-in set"),
+    BadCli("cli-optimize-requirements-thesis",
+           ["optimize", "--maxiter", "1", "--requirements", "thesis"], 1,
+           r"--requirements: requirements: 'thesis' is neither a built-in set"),
     Bad("req-unknown-dof", lambda: SettlingTime(0.1, dofs=("z1", "elbow")), ValueError,
         r"unknown DOF.*elbow"),
     Bad("req-final-error-unknown-dof", lambda: FinalError("phi", 1e-3), ValueError,
@@ -66,6 +94,10 @@ CASES = [
         r"k=5, n=3"),
     Bad("req-assert-yield-at-least", lambda: assert_yield(None, at_least=1.5), ValueError,
         r"at_least.*1\.5"),
+    Bad("sens-top-negative", lambda: _sens_small().top(-1), ValueError,
+        r"k must be an integer >= 1, got -1"),
+    Bad("sens-dispersion-string", lambda: sensitivity(n=16, dispersion="0.06"), ValueError,
+        r"dispersion must be a real number, got '0.06'"),
     Bad("sens-n-too-small", lambda: sensitivity(n=8), ValueError, r"n must be >= 16.*sobol"),
     Bad("sens-n-not-power-of-two", lambda: sensitivity(n=100), ValueError,
         r"n must be a power of 2.*100"),
