@@ -44,8 +44,15 @@ import numpy as np
 
 from ._display import html_table
 from ._io import atomic_open, jsonable
-from ._validate import (check_choice, check_int, check_memory, check_model, check_params,
-                        positive_float, real_float)
+from ._validate import (
+    check_choice,
+    check_int,
+    check_memory,
+    check_model,
+    check_params,
+    positive_float,
+    real_float,
+)
 from .model import DOF_UNITS, DOFS
 from .params import ArmParameters
 from .patients import SCALED_PARAMETERS, patient_parameters, unstack_parameters
