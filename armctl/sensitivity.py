@@ -517,7 +517,8 @@ def _check_outputs(outputs):
 
 
 def _check_sample(method, n, dispersion, seed, conf_level, tolerance):
-    """``(n, seed, tolerance)`` checked, with the other sampling options (errors name them)."""
+    """``(n, dispersion, seed, tolerance)`` checked, with the other sampling options (errors
+    name them); ``dispersion`` as a Python float."""
     n = check_int("n", n, None)
     if n < MIN_N[method]:
         raise ValueError(f"n must be >= {MIN_N[method]} for method {method!r} "
@@ -531,7 +532,7 @@ def _check_sample(method, n, dispersion, seed, conf_level, tolerance):
     seed = check_int("seed", seed, 0)
     if not (0.0 < conf_level < 1.0):
         raise ValueError(f"conf_level must be in (0, 1), got {conf_level!r}")
-    return n, seed, positive_float("tolerance", tolerance)
+    return n, dispersion, seed, positive_float("tolerance", tolerance)
 
 
 def _arm_outputs(p, outputs, model, dispersion, z0):
@@ -614,7 +615,8 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
     if method == "morris" and backend != "salib":
         raise ImportError("method='morris' needs SALib: pip install 'armctl[sensitivity]'")
     n = _DEFAULT_N[method] if n is None else n
-    n, seed, tolerance = _check_sample(method, n, dispersion, seed, conf_level, tolerance)
+    n, dispersion, seed, tolerance = _check_sample(method, n, dispersion, seed, conf_level,
+                                                   tolerance)
     if function is None:
         p = ArmParameters.thesis() if p is None else check_params(p, "p")
         model = check_model(model)
