@@ -26,7 +26,6 @@ __all__ = [
     "SOLVE_IVP_METHODS",
     "UNIFORM_RTOL",
     "check_params",
-    "renamed_keyword",
     "real_float",
     "finite_float",
     "positive_float",
@@ -339,36 +338,3 @@ def reject_unknown(function: str, kwargs: dict) -> None:
     """
     if kwargs:
         raise TypeError(f"{function}() got unexpected keyword argument(s) {sorted(kwargs)}")
-
-
-def renamed_keyword(old: str, new: str, position: int):
-    """Decorator: accept the deprecated keyword ``old`` for ``new`` (one release).
-
-    ``position`` is the index of ``new`` among the positional arguments; passing
-    both (by keyword, or ``new`` positionally) raises a TypeError.
-
-    >>> @renamed_keyword("prm", "params", 0)
-    ... def f(params):
-    ...     return params
-    >>> import warnings
-    >>> with warnings.catch_warnings(record=True) as w:
-    ...     warnings.simplefilter("always")
-    ...     f(prm=3), str(w[0].message)
-    (3, 'f(prm=...) is deprecated; use params=')
-    """
-    import functools
-    import warnings
-
-    def decorate(func):
-        @functools.wraps(func)
-        def wrapper(*args, **kwargs):
-            if old in kwargs:
-                if new in kwargs or len(args) > position:
-                    raise TypeError(f"{func.__name__}() got both {new!r} and the deprecated "
-                                    f"{old!r}")
-                warnings.warn(f"{func.__name__}({old}=...) is deprecated; use {new}=",
-                              DeprecationWarning, stacklevel=2)
-                kwargs[new] = kwargs.pop(old)
-            return func(*args, **kwargs)
-        return wrapper
-    return decorate

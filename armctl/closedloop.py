@@ -49,7 +49,6 @@ from ._validate import (
     check_params,
     nonnegative_float,
     positive_float,
-    renamed_keyword,
     uniform_grid,
 )
 from .controllers import Controller, SlidingModeController
@@ -666,10 +665,6 @@ def _sample_inputs(p, q0, t, h, nsteps, stride, feedforward, noise, indices, idx
                    nw=nw, curves=curves, final=final, delta=delta, needed=needed)
 
 
-_renamed_prm = renamed_keyword("prm", "params", 2)
-
-
-@_renamed_prm
 def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params, initial,
                                timepts, *, feedforward: str = "nonlinear", noise=None,
                                indices=None, torque_limit: float = TORQUE_LIMIT,
@@ -685,8 +680,7 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     controller : Controller
         The feedback law.
     params : mapping or sequence of ArmParameters
-        The patients: ``{name: array (n,)}`` or a list of ArmParameters
-        (``prm=`` is a deprecated alias).
+        The patients: ``{name: array (n,)}`` or a list of ArmParameters.
     initial : array_like, shape (n, 5)
         Each patient's initial displacements (at rest) [m, rad]; the
         references start there.

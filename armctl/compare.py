@@ -46,18 +46,9 @@ from .tracking import UnstableSystemWarning
 
 __all__ = ["COMPARED_MODELS", "ModelComparison", "compare_models"]
 
-#: The three compared models, in the order (a), (b), (c). (Called ``MODELS``
-#: before 0.2; that name still works and warns: ``armctl._validate.MODELS``
-#: is the package's list of simulation models.)
+#: The three compared models, in the order (a), (b), (c) (``armctl._validate.MODELS``
+#: is the package's list of simulation models).
 COMPARED_MODELS: tuple[str, ...] = ("linear", "jacobian", "nonlinear")
-
-
-def __getattr__(name):
-    if name == "MODELS":
-        warnings.warn("armctl.compare.MODELS is deprecated; use COMPARED_MODELS",
-                      DeprecationWarning, stacklevel=2)
-        return COMPARED_MODELS
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 _LABELS = {"linear": "(a) thesis linear model, eq. (3.50)",
            "jacobian": "(b) Jacobian linearization at the true equilibrium",

@@ -15,7 +15,6 @@ no ODE is solved here.
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -192,8 +191,7 @@ def _as_design(p):
 
 
 def feedforward_torque(p, refs, timepts=None, model="linear", torque_limit=TORQUE_LIMIT,
-                       on_limit="flag", *, precision="extended",
-                       limit=None) -> FeedforwardTorque:
+                       on_limit="flag", *, precision="extended") -> FeedforwardTorque:
     """Elbow torque that makes row 5 of the arm's equations hold along ``refs``.
 
     Parameters
@@ -220,8 +218,6 @@ def feedforward_torque(p, refs, timepts=None, model="linear", torque_limit=TORQU
         Flag an excess in ``within_limit`` or raise :class:`TorqueLimitError`.
     precision : {"extended", "double"}, default "extended"
         Summation precision of a :class:`ReferenceBatch` (see there).
-    limit : float, optional
-        Deprecated alias of ``torque_limit``.
 
     Returns
     -------
@@ -249,10 +245,6 @@ def feedforward_torque(p, refs, timepts=None, model="linear", torque_limit=TORQU
     >>> bool(ff.within_limit), round(ff.peak, 1)   # regression value
     (True, 15.5)
     """
-    if limit is not None:
-        warnings.warn("feedforward_torque(limit=) is deprecated; use torque_limit=",
-                      DeprecationWarning, stacklevel=2)
-        torque_limit = limit
     design, n_design = _as_design(p)
     if not isinstance(refs, (ReferenceTrajectories, ReferenceBatch, ReferenceStates)):
         raise TypeError("refs must be ReferenceTrajectories, ReferenceBatch or ReferenceStates, "

@@ -44,7 +44,6 @@ References
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
@@ -52,7 +51,7 @@ import numpy as np
 
 from . import kernels
 from ._threads import map_blocks
-from ._validate import check_choice, renamed_keyword, uniform_grid
+from ._validate import check_choice, uniform_grid
 from .nonlinear import (
     EquilibriumError,
     accelerations,
@@ -76,20 +75,6 @@ __all__ = [
 #: flagged ``"diverged"``. One metre is more than three arm lengths; the
 #: elbow angle must stay within ±π/2 of θ̃.
 DIVERGENCE_LIMITS: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, math.pi / 2)
-
-_DEPRECATED = {"DEFAULT_BOUNDS": "DIVERGENCE_LIMITS"}
-
-
-def __getattr__(name):
-    if name in _DEPRECATED:
-        new = _DEPRECATED[name]
-        warnings.warn(f"armctl.integrators.{name} is deprecated; use {new}",
-                      DeprecationWarning, stacklevel=2)
-        return globals()[new]
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-_renamed_prm = renamed_keyword("prm", "params", 0)
 
 
 @dataclass
@@ -212,7 +197,6 @@ def etdrk4_step(x, k, N, eX2, p1h, Gend):
 
 
 # -- statics and linearisation --------------------------------------------------
-@_renamed_prm
 def batch_equilibrium(params, z0=0.0, torque=0.0, *, tol: float = 1e-12,
                       maxiter: int = 30) -> np.ndarray:
     """Static equilibria of the nonlinear model for a batch of patients.
@@ -282,7 +266,6 @@ def batch_equilibrium(params, z0=0.0, torque=0.0, *, tol: float = 1e-12,
     return q.T
 
 
-@_renamed_prm
 def batch_jacobian(params, x, torque=0.0, z0=0.0, h: float = 1e-7, *,
                    backend: str = "auto") -> np.ndarray:
     """Jacobian of the nonlinear state equations for a batch of patients.
@@ -779,7 +762,6 @@ class _Watch:
         return self.bad
 
 
-@_renamed_prm
 def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0.0,
                              stride: int = 4, substeps: int = 1, bounds=DIVERGENCE_LIMITS,
                              method: str = "auto", velocities: bool = True,

@@ -3,14 +3,12 @@
 Every function here broadcasts: positions ``q`` and rates ``qd`` carry the
 five degrees of freedom on axis 0 (shape ``(5, ...)``) and the parameter
 mapping ``params`` may hold arrays that broadcast against ``q[0]``, so one call
-evaluates a whole batch of patients. (``params`` was called ``prm`` before
-0.2; ``prm=`` still works and warns.)
+evaluates a whole batch of patients.
 """
 
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Mapping
 
 import control as ct
@@ -106,14 +104,8 @@ class EquilibriumError(RuntimeError):
     """The static equations could not be solved."""
 
 
-def _prm(params, prm=None, function="this function"):
-    """The parameter mapping, from ``params`` (or the deprecated ``prm=``)."""
-    if prm is not None:
-        if params is not None:
-            raise TypeError(f"{function}() got both params and its deprecated alias prm")
-        warnings.warn(f"{function}(prm=...) is deprecated; use params=...",
-                      DeprecationWarning, stacklevel=3)
-        params = prm
+def _prm(params):
+    """The parameter mapping of ``params`` (a mapping or ArmParameters)."""
     if isinstance(params, ArmParameters):
         return params.to_dict()
     if not isinstance(params, Mapping):
@@ -160,7 +152,7 @@ def numerical_jacobian(fun, x, h: float = 1e-7) -> np.ndarray:
     return np.stack(cols, axis=1)
 
 
-def generalized_forces(q, qd, params=None, z0=0.0, dz0=0.0, *, prm=None):
+def generalized_forces(q, qd, params, z0=0.0, dz0=0.0):
     """Right-hand side of eq. (3.43) without the inertial terms and without T.
 
     ``M(q) q̈ = Q(q, q̇, z0, ż0) + T e5``.
@@ -189,7 +181,7 @@ def generalized_forces(q, qd, params=None, z0=0.0, dz0=0.0, *, prm=None):
     ``m3 Lg θ̇² cos(θ+θ̃)`` (row 3) and ``m3 Lg θ̇² sin(θ+θ̃)`` (row 4) follow
     from the kinetic energy (3.8); row 5 has none (they cancel).
     """
-    return _forces(q, qd, _prm(params, prm, "generalized_forces"), z0, dz0)[0]
+    return _forces(q, qd, _prm(params), z0, dz0)[0]
 
 
 def _forces(q, qd, P, z0, dz0):
@@ -236,7 +228,7 @@ def _row5_force(th, om, s, c, z4, y2, z4d, y2d, P):
              + P["kt"] * (th + P["theta_nom"]) + P["m3"] * P["g"] * P["Lg"] * c)
 
 
-def mass_matrix_nl(q, params=None, *, prm=None):
+def mass_matrix_nl(q, params):
     """Configuration-dependent mass matrix M(q) of eq. (3.43).
 
     Parameters
@@ -252,7 +244,7 @@ def mass_matrix_nl(q, params=None, *, prm=None):
         ``M[2, 4] = −m3 Lg sin(θ+θ̃)``, ``M[3, 4] = m3 Lg cos(θ+θ̃)``, diagonal
         ``m1, m2, m3, m3, J + m3 Lg²``.
     """
-    P = _prm(params, prm, "mass_matrix_nl")
+    P = _prm(params)
     th = np.asarray(q, dtype=float)[4]
     phi = th + P["theta_nom"]
     shape = np.broadcast(th, P["m1"], P["m3"], P["J"], P["Lg"]).shape
@@ -268,7 +260,7 @@ def mass_matrix_nl(q, params=None, *, prm=None):
     return M
 
 
-def accelerations(q, qd, params=None, z0=0.0, dz0=0.0, torque=0.0, *, prm=None):
+def accelerations(q, qd, params, z0=0.0, dz0=0.0, torque=0.0):
     """Accelerations q̈ of the nonlinear arm, eq. (3.43) solved for q̈.
 
     Parameters
@@ -294,7 +286,7 @@ def accelerations(q, qd, params=None, z0=0.0, dz0=0.0, torque=0.0, *, prm=None):
     ``θ̈ = (Q5 + T + Lg sin(θ+θ̃) Q3 − Lg cos(θ+θ̃) Q4) / J``, then
     ``z̈3 = Q3/m3 + Lg sin(θ+θ̃) θ̈`` and ``ÿ1 = Q4/m3 − Lg cos(θ+θ̃) θ̈``.
     """
-    P = _prm(params, prm, "accelerations")
+    P = _prm(params)
     Q, s, c = _forces(q, qd, P, z0, dz0)
     Lgs, Lgc = P["Lg"] * s, P["Lg"] * c
     thdd = (Q[4] + torque + Lgs * Q[2] - Lgc * Q[3]) / P["J"]
@@ -308,7 +300,7 @@ def accelerations(q, qd, params=None, z0=0.0, dz0=0.0, torque=0.0, *, prm=None):
     return acc
 
 
-def row5_torque(q, qd, qdd, params=None, z0=0.0, dz0=0.0, *, prm=None):
+def row5_torque(q, qd, qdd, params, z0=0.0, dz0=0.0):
     """Elbow torque that makes row 5 of eq. (3.43) hold (inverse dynamics).
 
     Parameters
@@ -325,7 +317,7 @@ def row5_torque(q, qd, qdd, params=None, z0=0.0, dz0=0.0, *, prm=None):
     numpy.ndarray, shape (...)
         T [N·m] = ``(M(q) q̈)[4] − Q[4]``.
     """
-    P = _prm(params, prm, "row5_torque")
+    P = _prm(params)
     q = np.asarray(q, dtype=float)
     qd = np.asarray(qd, dtype=float)
     qdd = np.asarray(qdd, dtype=float)

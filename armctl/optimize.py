@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import math
 import time
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -133,15 +132,6 @@ def design_bounds(reference: ArmParameters | None = None) -> dict[str, tuple[flo
 #: parameters [SI units] (not to be confused with the divergence limits of the batched
 #: integrators).
 DEFAULT_DESIGN_BOUNDS: dict[str, tuple[float, float]] = design_bounds()
-
-
-def __getattr__(name):
-    # deprecated alias, kept for one release (issue 9 item 5: one name per concept)
-    if name == "DEFAULT_BOUNDS":
-        warnings.warn("armctl.optimize.DEFAULT_BOUNDS is deprecated; use DEFAULT_DESIGN_BOUNDS",
-                      DeprecationWarning, stacklevel=2)
-        return DEFAULT_DESIGN_BOUNDS
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def random_start(seed=None, spread=0.3, base: ArmParameters | None = None) -> ArmParameters:

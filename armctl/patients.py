@@ -11,7 +11,6 @@ chunking or the number of workers.
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -223,14 +222,6 @@ class PatientSample:
     def patient(self, i: int) -> ArmParameters:
         """Patient ``i`` of this sample (0-based within the sample)."""
         return ArmParameters(**{k: float(v[i]) for k, v in self.params.items()})
-
-    @property
-    def prm(self) -> dict:
-        """Deprecated alias of :attr:`params`."""
-        warnings.warn("PatientSample.prm is deprecated; use PatientSample.params",
-                      DeprecationWarning, stacklevel=2)
-        return self.params
-
 
 def stack_parameters(patients) -> dict:
     """Stack patients' parameters into ``{name: numpy array (n,)}``.

@@ -378,8 +378,7 @@ class SettlingTime(Requirement):
     def _patients(self, mc):
         if self.scenario == "step":
             return _patient_step_values(self, mc, "settling_time")
-        band = float(mc.settings.get("settling_threshold",
-                                     mc.settings.get("settle_band", DEFAULT_SETTLING_THRESHOLD)))
+        band = float(mc.settings.get("settling_threshold", DEFAULT_SETTLING_THRESHOLD))
         if not math.isclose(band, self.threshold):
             raise ValueError(f"SettlingTime: threshold {self.threshold} differs from the "
                              f"Monte Carlo run's settle band {band}")

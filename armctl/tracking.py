@@ -363,21 +363,11 @@ def _timegrid(timepts, t_final):
     return t, grid, np.arange(t.size) * k
 
 
-def _deprecated(new, old, value_new, value_old, default):
-    if value_old is None:
-        return value_new
-    if value_new is not default:
-        raise TypeError(f"track() got both {new}= and its deprecated alias {old}=")
-    warnings.warn(f"track({old}=...) is deprecated; use {new}=...", DeprecationWarning,
-                  stacklevel=3)
-    return value_old
-
-
 def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
           feedforward=None, timepts=None, initial=None, rates=None, knots=thesis.THESIS_KNOTS,
           n_terms=thesis.N_TERMS, torque_limit=thesis.TORQUE_LIMIT, on_limit="flag",
           on_unstable="flag", rtol=1e-8, atol=1e-10, solve_ivp_method="RK45",
-          design=None, limit=None, method=None, controller=None) -> TrackingResult:
+          controller=None) -> TrackingResult:
     """Apply the feedforward torque designed for ``p`` to the (patient's) arm.
 
     Parameters
@@ -398,7 +388,7 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
     feedforward : {"linear", "nonlinear"}, optional
         Model of the reference endpoints and the torque (default: ``model``);
         ``feedforward="linear", model="nonlinear"`` is the thesis's controller
-        on the nonlinear arm. (``design=`` is its deprecated alias.)
+        on the nonlinear arm.
     timepts : array_like, optional
         Output times [s], equally spaced from 0 (default 1 ms spacing on
         ``[0, t_final]``). The simulation itself runs on a uniform grid no
@@ -411,7 +401,7 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
         Passed to :func:`armctl.reference_trajectories`.
     torque_limit : float, default 60
         Torque limit [N·m] (section 5.5); ``on_limit`` "flag" or "raise" as in
-        :func:`armctl.feedforward_torque`. (``limit=`` is its deprecated alias.)
+        :func:`armctl.feedforward_torque`.
     on_unstable : {"flag", "raise"}, default "flag"
         What to do when the simulated arm is unstable (a pole with a
         positive real part, :func:`arm_poles`): "flag" simulates, sets the
@@ -432,8 +422,7 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
         patient's own z0 equilibrium (``initial`` must be None or "patient")
         and ``torque`` is the applied, saturated torque.
     solve_ivp_method : str, default "RK45"
-        ``scipy.integrate.solve_ivp`` method for the nonlinear arm
-        (``method=`` is its deprecated alias). The arm
+        ``scipy.integrate.solve_ivp`` method for the nonlinear arm. The arm
         is mildly stiff (fastest linear mode about −6600 s⁻¹), but the torque
         is piecewise linear in time, and in practice RK45 is faster than
         LSODA, BDF or Radau here.
@@ -445,8 +434,7 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
     Raises
     ------
     TypeError
-        If ``p`` or ``patient`` is not ArmParameters, or a keyword and its
-        deprecated alias are both given.
+        If ``p`` or ``patient`` is not ArmParameters.
     ValueError
         Naming the argument: a model name, z0, t_final, timepts, rtol, atol,
         solve_ivp_method or on_unstable that is not valid; parameters too
@@ -472,11 +460,6 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
     >>> res.simulated.shape, res.errors.shape
     ((5, 1001), (5, 1001))
     """
-    feedforward = _deprecated("feedforward", "design", feedforward, design, None)
-    torque_limit = _deprecated("torque_limit", "limit", torque_limit, limit,
-                               thesis.TORQUE_LIMIT)
-    solve_ivp_method = _deprecated("solve_ivp_method", "method", solve_ivp_method, method,
-                                   "RK45")
     check_params(p, "p")
     patient = p if patient is None else check_params(patient, "patient")
     model = check_model(model, "model")

@@ -185,9 +185,3 @@ def test_html_table_has_the_rows_of_str(cmp15):
     a = cmp15.deviations["linear"]["theta"]["max_abs"]
     assert f"{a:.4g}" in html and "(b) rms" in html
     assert cmp15.status == "ok" and max(cmp15.max_pole_real.values()) < 0
-
-
-def test_models_name_is_a_deprecated_alias():
-    import armctl.compare as c
-    with pytest.warns(DeprecationWarning, match="COMPARED_MODELS"):
-        assert c.MODELS == c.COMPARED_MODELS

@@ -10,7 +10,6 @@ import scipy.linalg
 
 from armctl import ArmParameters, linear_system, nonlinear_equilibrium, sample_patients
 from armctl.integrators import (
-    DIVERGENCE_LIMITS,
     batch_equilibrium,
     batch_jacobian,
     etd_phi_functions,
@@ -346,33 +345,6 @@ def test_phi_functions_across_the_series_cut_off():
             assert abs(got[0][5, 0] - ref.real) <= 2e-15 * abs(ref), (z, k)
             if z.imag != 0:
                 assert abs(got[0][5, 1] - ref.imag) <= 2e-15 * abs(ref), (z, k)
-
-
-def test_deprecated_names_still_work(sample):
-    import importlib
-    import sys
-
-    import armctl.integrators
-
-    saved = sys.modules.pop("armctl.batch", None)
-    try:
-        with pytest.warns(DeprecationWarning, match=r"armctl\.batch is deprecated"):
-            importlib.import_module("armctl.batch")
-    finally:
-        if saved is not None:
-            sys.modules["armctl.batch"] = saved
-    import armctl.batch
-
-    with pytest.warns(DeprecationWarning, match="DIVERGENCE_LIMITS"):
-        assert armctl.integrators.DEFAULT_BOUNDS == DIVERGENCE_LIMITS
-    with pytest.warns(DeprecationWarning, match="DIVERGENCE_LIMITS"):
-        assert armctl.batch.DEFAULT_BOUNDS == DIVERGENCE_LIMITS
-    assert armctl.batch.simulate_nonlinear_batch is simulate_nonlinear_batch
-    with pytest.warns(DeprecationWarning, match="params="):
-        q = batch_equilibrium(prm=sample.params, z0=sample.z0)
-    assert np.array_equal(q, batch_equilibrium(sample.params, z0=sample.z0))
-    with pytest.raises(TypeError, match="both"):
-        batch_equilibrium(sample.params, prm=sample.params)
 
 
 def test_eig_path_with_real_and_complex_eigenvalues_in_one_batch(sample):

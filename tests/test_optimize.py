@@ -200,13 +200,6 @@ def test_thesis_requirements_optimum_passes_every_requirement():
                                                        "peak torque"}
 
 
-def test_deprecated_default_bounds_alias():
-    import armctl.optimize as opt
-
-    with pytest.warns(DeprecationWarning, match="DEFAULT_DESIGN_BOUNDS"):
-        assert opt.DEFAULT_BOUNDS is DEFAULT_DESIGN_BOUNDS
-
-
 def test_trust_constr_reaches_a_feasible_design():
     res = optimize_parameters(method="trust-constr", maxiter=300)
     assert res.feasible and res.method == "trust-constr"

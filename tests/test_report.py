@@ -475,14 +475,6 @@ def test_report_renders_in_a_notebook_and_prints_its_status(tmp_path):
     assert "status ok" in str(rep) and rep.status == "ok"
 
 
-def test_thesis_table_alias_is_deprecated():
-    import armctl.report
-
-    with pytest.warns(DeprecationWarning, match="armctl.thesis.TABLE_5_3"):
-        table = armctl.report.THESIS_TABLE_5_3
-    assert table is thesis.TABLE_5_3
-
-
 def test_api_reference_is_up_to_date():
     # docs/api.md is generated from armctl.__all__ and the docstrings; after
     # changing either, run `python docs/gen_api.py`.

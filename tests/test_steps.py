@@ -289,36 +289,3 @@ def test_table_5_3_analysis_script(tmp_path, capsys):
     # 0.0342: Table 5.3 (armctl.thesis); 0.0338: REGRESSION VALUE, armctl's own
     # settling time of z1 (independently tested above against the thesis within 4.1 %)
     assert f"| z1 | 15 | {thesis.TABLE_5_3[0.15]['z1'][0]:.4f} | 0.0338 |" in out
-
-
-def test_armctl_steps_is_a_deprecated_alias_of_armctl_response():
-    import importlib
-    import sys
-
-    import armctl.linear
-    import armctl.response
-
-    saved = sys.modules.pop("armctl.steps", None)
-    try:
-        with pytest.warns(DeprecationWarning, match=r"armctl\.steps is deprecated.*"
-                                                    r"armctl\.response") as rec:
-            old = importlib.import_module("armctl.steps")
-    finally:
-        if saved is not None:
-            sys.modules["armctl.steps"] = saved
-    # stacklevel=2: the warning points at the importing code, not at armctl/steps.py
-    assert not rec[0].filename.endswith("steps.py")
-    for name in ("DEFAULT_SAMPLES", "StepRow", "StepTable", "free_response", "step_table"):
-        assert getattr(old, name) is getattr(armctl.response, name)
-    assert old.modal_free_response is armctl.linear.modal_free_response
-
-
-def test_import_armctl_does_not_import_the_deprecated_armctl_steps():
-    import subprocess
-    import sys
-
-    code = ("import sys, armctl, armctl.cli, armctl.report; "
-            "print('armctl.steps' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True).stdout
-    assert out.strip() == "False"

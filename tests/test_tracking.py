@@ -345,16 +345,6 @@ def test_short_horizon_works():
     assert main(["track", "--t-final", "0.0001", "--json"]) == 0
 
 
-def test_deprecated_aliases_still_work():
-    with pytest.warns(DeprecationWarning, match="design="):
-        a = track(P, z0=0.05, design="linear", t_final=0.1)
-    with pytest.warns(DeprecationWarning, match="limit="):
-        b = track(P, z0=0.05, limit=5.0, t_final=0.1)
-    assert a.design == "linear" and b.feedforward.limit == 5.0
-    assert np.array_equal(a.simulated, track(P, z0=0.05, feedforward="linear",
-                                             t_final=0.1).simulated)
-
-
 def test_html_has_the_rows_of_str(linear_run):
     html = linear_run._repr_html_()
     assert html.startswith("<table>") and "0.35 s" in html and "theta [deg]" in html

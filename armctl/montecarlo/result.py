@@ -645,8 +645,6 @@ class MonteCarloResult:
         settings = header["settings"]
         if not isinstance(settings, dict):
             raise bad("header.settings", "is not a JSON object")
-        if "settle_band" in settings and "settling_threshold" not in settings:
-            settings["settling_threshold"] = settings.pop("settle_band")
         for k in ("z0_range", "bounds"):
             if k in settings and isinstance(settings[k], list):
                 settings[k] = tuple(settings[k])

@@ -8,7 +8,6 @@ import os
 import sys
 import threading
 import time
-import warnings
 
 import numpy as np
 
@@ -243,8 +242,7 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
                 workers: int | None = None, client=None, quiet: bool = False,
                 histories: bool = True, history_sample: int = 50, bounds=DIVERGENCE_LIMITS,
                 stride: int | None = None, backend: str = "auto",
-                settle_band: float | None = None, controller=None,
-                noise=None) -> MonteCarloResult:
+                controller=None, noise=None) -> MonteCarloResult:
     """Simulate n random patients under the nominal feedforward torque (section 5.5).
 
     Parameters
@@ -322,8 +320,6 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
     noise : armctl.SensorNoise or dict, optional
         Sensor noise of the closed loop, seeded per patient (the same noise
         whatever the chunking or workers).
-    settle_band : float, optional
-        Deprecated alias of ``settling_threshold``.
 
     Returns
     -------
@@ -354,10 +350,6 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
     >>> r.simulated.shape, r.status.tolist()
     ((4, 5, 1001), ['ok', 'ok', 'ok', 'ok'])
     """
-    if settle_band is not None:
-        warnings.warn("monte_carlo(settle_band=) is deprecated; use settling_threshold=",
-                      DeprecationWarning, stacklevel=2)
-        settling_threshold = settle_band
     _validate.check_params(p, "p")
     n = _validate.check_int("n", n, 1)
     model = _validate.check_model(model, "model", MODELS)

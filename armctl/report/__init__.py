@@ -37,8 +37,6 @@ Package layout
 
 from __future__ import annotations
 
-import warnings
-
 from .build import Report, build_report
 from .html import report_context
 from .sections import (
@@ -54,13 +52,3 @@ from .sections import (
 
 __all__ = ["FLAG_STATUSES", "REGISTRY", "SECTIONS", "Headline", "Report", "ReportContext",
            "Section", "build_report", "flag", "report_context", "section"]
-
-
-def __getattr__(name):
-    if name == "THESIS_TABLE_5_3":
-        warnings.warn("armctl.report.THESIS_TABLE_5_3 is deprecated; use "
-                      "armctl.thesis.TABLE_5_3", DeprecationWarning, stacklevel=2)
-        from ..thesis import TABLE_5_3
-
-        return TABLE_5_3
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

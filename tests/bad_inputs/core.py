@@ -139,8 +139,6 @@ CASES = [
         r"model must be one of \('linear', 'nonlinear'\), got 'hybrid'"),
     Bad("track-feedforward", lambda: track(P, feedforward="jacobian"), ValueError,
         r"feedforward must be one of"),
-    Bad("track-both-aliases", lambda: track(P, feedforward="linear", design="linear"),
-        TypeError, r"both feedforward= and its deprecated alias design="),
     Bad("track-patient-type", lambda: track(P, patient="x"), TypeError,
         r"patient must be ArmParameters, got str"),
     Bad("track-timepts-nonuniform", lambda: track(P, timepts=[0.0, 0.1, 0.3]), ValueError,
