@@ -80,6 +80,9 @@ from .tracking import (
     track,
 )
 
+# -- execution settings of the functions that run many simulations -----------------
+from .engine import Engine, process_pool
+
 # -- Monte Carlo over random patients -------------------------------------------
 from .patients import PatientSample, sample_patients
 from .integrators import BatchResult, simulate_linear_batch, simulate_nonlinear_batch
@@ -128,6 +131,8 @@ __all__ = [
     "reference_trajectories", "reference_batch", "FeedforwardTorque", "TorqueLimitError",
     "feedforward_torque", "TrackingResult", "SimulationError", "UnstableSystemError",
     "UnstableSystemWarning", "track",
+    # execution settings
+    "Engine", "process_pool",
     # Monte Carlo
     "sample_patients", "PatientSample", "simulate_nonlinear_batch", "simulate_linear_batch",
     "BatchResult", "monte_carlo", "MonteCarloResult", "MonteCarloSummary",

@@ -10,26 +10,48 @@ threads.
 
 Threads are used in the main process only, and only during the call (a pool per
 call: no thread is left running when the process later forks). Worker processes
-(``monte_carlo(workers=...)``, Dask) already share the cores and run their
+(an :class:`armctl.Engine`'s executor) already share the cores and run their
 blocks one after the other — the rule of
-:func:`armctl.kernels.compiled_kernel` for numba's threads.
+:func:`armctl.kernels.compiled_kernel` for numba's threads. While an engine
+runs, its ``threads`` (:func:`thread_limit`) decide instead.
 """
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import multiprocessing
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
 
-__all__ = ["thread_count", "map_blocks"]
+__all__ = ["thread_count", "thread_limit", "map_blocks"]
+
+_LIMIT: contextvars.ContextVar = contextvars.ContextVar("armctl_threads", default=None)
 
 
 def thread_count() -> int:
-    """Threads a batch may use here: all cores in the main process, 1 in a worker."""
+    """Threads a batch may use here: the :func:`thread_limit` if one is set, else all
+    cores in the main process and 1 in a worker."""
+    limit = _LIMIT.get()
+    if limit is not None:
+        return limit
     if multiprocessing.parent_process() is not None:
         return 1
     return max(1, os.cpu_count() or 1)
+
+
+@contextlib.contextmanager
+def thread_limit(threads: int | None):
+    """Within the block (this thread), :func:`thread_count` is ``threads`` (None: unchanged)."""
+    if threads is None:
+        yield
+        return
+    token = _LIMIT.set(threads)
+    try:
+        yield
+    finally:
+        _LIMIT.reset(token)
 
 
 def map_blocks(fn, n: int, block: int | None = None) -> list:

@@ -49,6 +49,7 @@ from .controllers import (
     arm_linearization,
     make_controller,
 )
+from .engine import as_engine
 from .integrators import batch_jacobian
 from .metrics import step_metrics
 from .model import DOF_UNITS, DOFS
@@ -339,8 +340,7 @@ def _mc_stats(final_errors, status):
 
 def compare_controllers(p: ArmParameters, controllers=None, n: int = 1000, seed: int = 0, *,
                         z0: float = 0.15, noise=None, torque_limit: float = TORQUE_LIMIT,
-                        workers: int | None = 1, history_sample: int = 20,
-                        quiet: bool = True) -> ControllerComparison:
+                        history_sample: int = 20, engine=None) -> ControllerComparison:
     """Compare the open-loop feedforward (the thesis) with feedback controllers.
 
     Parameters
@@ -364,12 +364,11 @@ def compare_controllers(p: ArmParameters, controllers=None, n: int = 1000, seed:
         measure the patients' model mismatch.)
     torque_limit : float, default 60
         Saturation [N·m] (section 5.5).
-    workers : int, optional, default 1
-        Processes of each Monte Carlo (see :func:`armctl.monte_carlo`).
     history_sample : int, default 20
         Patients whose error histories are kept for :meth:`ControllerComparison.plot`.
-    quiet : bool, default True
-        No progress bar.
+    engine : armctl.Engine, optional
+        Where each controller's Monte Carlo runs (:func:`armctl.monte_carlo`);
+        default ``Engine()``, in this process.
 
     Returns
     -------
@@ -383,6 +382,7 @@ def compare_controllers(p: ArmParameters, controllers=None, n: int = 1000, seed:
     """
     from .montecarlo import monte_carlo
     _validate.check_params(p, "p")
+    engine = as_engine(engine)
     n = _validate.check_int("n", n, 1)
     seed = _validate.check_int("seed", seed, 0)
     z0 = _validate.finite_float("z0", z0, "m")
@@ -414,9 +414,8 @@ def compare_controllers(p: ArmParameters, controllers=None, n: int = 1000, seed:
     entries = [(None, _null_controller(p))] + [(c, c) for c in ctrls]
     for ctrl, sim in entries:
         ts, os_ = _nominal(p, sim, z0, t)
-        mc = monte_carlo(p, n=n, seed=seed, quiet=quiet, workers=workers, histories=False,
-                         history_sample=history_sample, torque_limit=torque_limit,
-                         controller=ctrl)
+        mc = monte_carlo(p, n=n, seed=seed, histories=False, history_sample=history_sample,
+                         torque_limit=torque_limit, controller=ctrl, engine=engine)
         q_final = mc.final_errors + _final_reference(p)[None]
         stable = _stable_patients(sim, mc.params, q_final)
         peak = float(np.nanmax(mc.peak_torque)) if np.any(np.isfinite(mc.peak_torque)) \

@@ -30,8 +30,9 @@ Compilation
 
 Threads and processes
     In the main process the kernels run patients in parallel on numba's
-    threads (``NUMBA_NUM_THREADS``, default: all cores). Worker processes
-    (``monte_carlo(workers=...)``, Dask) run the serial version of the same
+    threads (:func:`armctl._threads.thread_count`: an engine's ``threads``, default
+    all cores, at most ``NUMBA_NUM_THREADS``). Worker processes (an
+    :class:`armctl.Engine`'s executor) run the serial version of the same
     per-patient code, which releases the GIL (``nogil``): the processes
     already use the cores, and OpenMP aborts a child forked after its
     threads started. Results do not depend on the thread count.
@@ -45,7 +46,7 @@ import os
 
 import numpy as np
 
-from ._threads import map_blocks
+from ._threads import map_blocks, thread_count
 
 __all__ = [
     "KERNEL_PARAMETERS",
@@ -149,9 +150,11 @@ def compiled_kernel(name: str, module: str = "_kernels_numba"):
 
     Notes
     -----
-    Worker processes (``monte_carlo(workers=...)``, Dask) already share the
+    Worker processes (an :class:`armctl.Engine`'s executor) already share the
     cores, so they run the serial version of the same per-patient code
-    (bit-identical results). A process forked after numba's threads started
+    (bit-identical results), and so does a single thread
+    (:func:`armctl._threads.thread_count` is 1); otherwise numba runs that many
+    threads. A process forked after numba's threads started
     must not use them at all: OpenMP, numba's threading layer here, aborts
     such a child.
     """
@@ -160,10 +163,12 @@ def compiled_kernel(name: str, module: str = "_kernels_numba"):
         raise ImportError("the compiled kernels need numba: pip install 'armctl[fast]'")
     mod = importlib.import_module(f"armctl.{module}")
     pid = os.getpid()
-    parallel = (_PARALLEL_PID in (None, pid)
+    threads = thread_count()
+    parallel = (_PARALLEL_PID in (None, pid) and threads > 1
                 and multiprocessing.parent_process() is None)
     if parallel:
         _PARALLEL_PID = pid
+        _NUMBA.set_num_threads(min(threads, _NUMBA.config.NUMBA_NUM_THREADS))
     return mod.KERNELS[(name, parallel)]
 
 

@@ -28,6 +28,7 @@ A Sobol analysis is run at N and checked against its first N/2 base samples
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import dataclass, field
@@ -37,6 +38,7 @@ import numpy as np
 from ._display import html_table
 from ._io import atomic_open, jsonable
 from ._validate import check_choice, check_int, check_params
+from .engine import as_engine
 from .model import DOF_UNITS, DOFS
 from .params import ArmParameters
 from .patients import SCALED_PARAMETERS
@@ -192,7 +194,7 @@ def _step_outputs(patients, z0):
     return out
 
 
-def _montecarlo_outputs(patients, z0, nominal, t_final=1.0, dt=1e-3):
+def _montecarlo_outputs(patients, z0, nominal, t_final=1.0, dt=1e-3, backend="auto"):
     from .feedforward import feedforward_torque
     from .montecarlo.pipeline import nominal_target, patient_equilibria, simulate_patients
     from .patients import stack_parameters
@@ -208,7 +210,7 @@ def _montecarlo_outputs(patients, z0, nominal, t_final=1.0, dt=1e-3):
     refs = reference_batch(q0, nominal_target(nominal, "nonlinear"))
     states = refs.sample(t, precision="double")
     applied = feedforward_torque(nominal, states, model="nonlinear").torque
-    res = simulate_patients(params, q0, t, applied, model="nonlinear")
+    res = simulate_patients(params, q0, t, applied, model="nonlinear", backend=backend)
     if not np.all(res.status == "ok"):
         raise ValueError(f"sensitivity: {int(np.sum(res.status != 'ok'))} sampled arms "
                          f"diverged; reduce the dispersion")
@@ -220,6 +222,17 @@ def _montecarlo_outputs(patients, z0, nominal, t_final=1.0, dt=1e-3):
 
 _OUTPUT_FUNCS = {"equilibrium": _equilibrium_outputs, "step": _step_outputs,
                  "montecarlo": _montecarlo_outputs}
+
+
+def _arm_outputs(p, outputs, dispersion, z0, backend, U):
+    """The output groups of the arms of the unit-cube rows ``U``: ``{name: (values, unit)}``."""
+    patients = _patients(p, 1.0 - dispersion + 2.0 * dispersion * U, SCALED_PARAMETERS)
+    out = {}
+    for group in outputs:
+        fn = _OUTPUT_FUNCS[group]
+        out.update(fn(patients, z0, p, backend=backend) if group == "montecarlo"
+                   else fn(patients, z0))
+    return out
 
 
 # ----------------------------------------------------------------- result
@@ -403,7 +416,7 @@ def _check_outputs(outputs):
 def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
                 method: str = "sobol", n: int | None = None, dispersion: float = 0.06,
                 seed: int = 0, z0: float = NOMINAL_Z0, conf_level: float = 0.95,
-                backend: str = "auto", function=None) -> SensitivityResult:
+                backend: str = "auto", function=None, engine=None) -> SensitivityResult:
     """Global sensitivity of the arm's outputs to its eighteen parameters.
 
     Parameters
@@ -433,6 +446,11 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
         unit-cube sample ``X`` (n_eval, d) mapped by the caller (the tests pass
         the Ishigami function through the same estimation path); ``p`` and
         ``outputs`` are then ignored and ``d`` is ``function.dimension``.
+        Picklable (a module-level function) to run on an executor.
+    engine : armctl.Engine, optional
+        Where the model evaluations run: the sample's rows in chunks of
+        ``engine.chunk_size`` (default 1000), in this process or on its
+        executor (:class:`armctl.Engine`); the indices do not depend on it.
 
     Returns
     -------
@@ -445,6 +463,7 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
     ['L', 'k4']
     """
     method = check_choice("method", method, METHODS)
+    engine = as_engine(engine)
     backend = check_choice("backend", backend, ("auto", "salib", "numpy"))
     if backend == "auto":
         backend = "salib" if _have_salib() else "numpy"
@@ -470,15 +489,8 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
         outputs = _check_outputs(outputs)
         names = SCALED_PARAMETERS
         d = len(names)
-
-        def evaluate(U):
-            factors = 1.0 - dispersion + 2.0 * dispersion * U
-            patients = _patients(p, factors, names)
-            out = {}
-            for group in outputs:
-                fn = _OUTPUT_FUNCS[group]
-                out.update(fn(patients, z0, p) if group == "montecarlo" else fn(patients, z0))
-            return out
+        evaluate = functools.partial(_arm_outputs, p, outputs, dispersion, z0,
+                                     engine.resolved_backend())
     else:
         d = int(function.dimension)
         names = tuple(getattr(function, "names", [f"x{i + 1}" for i in range(d)]))
@@ -487,7 +499,9 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
         U = _sobol_sample(d, n, seed, backend)
     else:
         problem, U = _morris(d, n, seed)
-    values = evaluate(U)
+    parts = engine.map(evaluate, [U[c] for c in engine.chunks(len(U))], desc="sensitivity")
+    values = {k: (np.concatenate([np.asarray(part[k][0], dtype=float) for part in parts]), unit)
+              for k, (_, unit) in parts[0].items()}
     indices, constant, disagreements, units = {}, [], [], {}
     for name, (y, unit) in values.items():
         y = np.asarray(y, dtype=float)

@@ -35,7 +35,7 @@ import control as ct
 import numpy as np
 from bench_montecarlo import timed_interleaved
 
-from armctl import ArmParameters, closed_loop, monte_carlo, sample_patients
+from armctl import ArmParameters, Engine, closed_loop, monte_carlo, sample_patients
 from armctl.closedloop import simulate_closed_loop_batch
 from armctl.controllers import CONTROLLERS, make_controller
 from armctl.integrators import batch_equilibrium
@@ -59,14 +59,13 @@ def main(argv=None) -> int:
     backends = ("numba", "numpy")
     runs = {}
     for b in backends:
-        runs[("open loop", b)] = (lambda b=b: monte_carlo(p, n=n, quiet=True, workers=1,
-                                                          histories=False, backend=b))
+        e = Engine(backend=b, quiet=True)
+        runs[("open loop", b)] = (lambda e=e: monte_carlo(p, n=n, histories=False, engine=e))
         for name, c in ctrls.items():
-            runs[(name, b)] = (lambda c=c, b=b: monte_carlo(p, n=n, quiet=True, workers=1,
-                                                            histories=False, controller=c,
-                                                            backend=b))
+            runs[(name, b)] = (lambda c=c, e=e: monte_carlo(p, n=n, histories=False,
+                                                            controller=c, engine=e))
     for k in runs:                   # warm-up: numba's cache, first-call costs
-        monte_carlo(p, n=2, quiet=True, workers=1, backend=k[1],
+        monte_carlo(p, n=2, engine=Engine(backend=k[1], quiet=True),
                     controller=None if k[0] == "open loop" else ctrls[k[0]])
     for fn in runs.values():         # and one full-size run each (first faults of the arrays)
         fn()

@@ -31,6 +31,7 @@ few patients in seconds (no meaningful timings).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib.metadata
 import json
 import os
@@ -50,15 +51,18 @@ import scipy.linalg
 
 from armctl import (
     ArmParameters,
+    Engine,
     feedforward_torque,
     kernels,
     monte_carlo,
     nonlinear_equilibrium,
     nonlinear_system,
+    process_pool,
     reference_batch,
     reference_trajectories,
     sample_patients,
 )
+from armctl.engine import DEFAULT_CHUNK_SIZE
 from armctl.integrators import (
     batch_jacobian,
     etd_phi_functions,
@@ -170,14 +174,18 @@ def child(argv):
     """``--child-scaling N BACKEND``: one histories=False run; print JSON (time, RSS)."""
     n, backend = int(argv[0]), argv[1]
     p = ArmParameters.thesis()
-    monte_carlo(p, n=8, quiet=True, workers=1, backend=backend, histories=False)  # warm-up
+    monte_carlo(p, n=8, engine=Engine(backend=backend, quiet=True), histories=False)  # warm-up
+    # `armctl montecarlo`'s default: one process per CPU when there is more than one chunk
+    workers = min(os.cpu_count() or 1, -(-n // DEFAULT_CHUNK_SIZE))
     t0 = time.perf_counter()
-    r = monte_carlo(p, n=n, quiet=True, backend=backend, histories=False)
+    with contextlib.ExitStack() as stack:
+        pool = stack.enter_context(process_pool(workers)) if workers > 1 else None
+        r = monte_carlo(p, n=n, histories=False,
+                        engine=Engine(backend=backend, executor=pool, quiet=True))
     elapsed = time.perf_counter() - t0
     me = _vm_hwm_mb()
     kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
     chunk = r.settings["chunk_size"]
-    workers = min(os.cpu_count() or 1, -(-n // chunk))   # monte_carlo's default
     print(json.dumps({"n": n, "backend": backend, "s": elapsed, "rss_parent_mb": me,
                       "rss_worker_max_mb": kids, "workers": workers, "chunk_size": chunk,
                       "counts": {k: int(v) for k, v in r.summary().counts.items()}}))
@@ -268,24 +276,23 @@ def run_benchmark(args) -> dict:
     runs = {}
     out["end_to_end"] = {}
     for b in backends:
-        monte_carlo(p, n=4, seed=args.seed, quiet=True, workers=1, backend=b)
+        e = Engine(backend=b, quiet=True)
+        monte_carlo(p, n=4, seed=args.seed, engine=e)
         # The first full-size run of the process, timed on its own: it also pays the first
         # faults of the result arrays (transparent huge pages, ~200 MB) that later runs reuse;
         # then WARMUP untimed runs, so the medians below are the steady state of a process.
-        stats, _ = timed(lambda b=b: monte_carlo(p, n=n, seed=args.seed, workers=1,
-                                                 quiet=True, backend=b), 1)
+        stats, _ = timed(lambda e=e: monte_carlo(p, n=n, seed=args.seed, engine=e), 1)
         out["end_to_end"][b + "_first"] = stats
-        timed(lambda b=b: monte_carlo(p, n=n, seed=args.seed, workers=1, quiet=True, backend=b),
-              WARMUP)
-        stats, runs[b] = timed(lambda b=b: monte_carlo(p, n=n, seed=args.seed, workers=1,
-                                                       quiet=True, backend=b), args.repeat)
+        timed(lambda e=e: monte_carlo(p, n=n, seed=args.seed, engine=e), WARMUP)
+        stats, runs[b] = timed(lambda e=e: monte_carlo(p, n=n, seed=args.seed, engine=e),
+                               args.repeat)
         out["end_to_end"][b] = stats
-        stats, _ = timed(lambda b=b: monte_carlo(p, n=n, seed=args.seed, workers=1, quiet=True,
-                                                 backend=b, histories=False), args.repeat)
+        stats, _ = timed(lambda e=e: monte_carlo(p, n=n, seed=args.seed, engine=e,
+                                                 histories=False), args.repeat)
         out["end_to_end"][b + "_no_histories"] = stats
         # The same with the finer step h = 4 ms (stride 4): the accuracy/cost trade-off.
-        stats, runs[b + "_h4"] = timed(lambda b=b: monte_carlo(
-            p, n=n, seed=args.seed, workers=1, quiet=True, backend=b, stride=4), args.repeat)
+        stats, runs[b + "_h4"] = timed(lambda e=e: monte_carlo(
+            p, n=n, seed=args.seed, engine=e, stride=4), args.repeat)
         out["end_to_end"][b + "_h4"] = stats
     run = runs[backends[0]]
     t = run.timepts
@@ -352,8 +359,9 @@ def run_benchmark(args) -> dict:
     out["tight_patients"] = k
 
     # (f) two processes over two chunks.
-    stats, _ = timed(lambda: monte_carlo(p, n=n, seed=args.seed, workers=2,
-                                         chunk_size=-(-n // 2), quiet=True), 1)
+    with process_pool(2) as pool:
+        stats, _ = timed(lambda: monte_carlo(p, n=n, seed=args.seed, engine=Engine(
+            chunk_size=-(-n // 2), executor=pool, quiet=True)), 1)
     out["workers_2"] = stats
 
     # (e) n-scaling, histories=False, fresh processes.

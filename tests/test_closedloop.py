@@ -12,9 +12,11 @@ from scipy.integrate import solve_ivp
 
 from armctl import (
     ArmParameters,
+    Engine,
     feedforward_torque,
     monte_carlo,
     nonlinear_equilibrium,
+    process_pool,
     reference_trajectories,
     sample_patients,
 )
@@ -209,7 +211,7 @@ def test_lqi_monte_carlo_meets_the_done_criterion(p):
     """200 patients of the default study (same seed as the open loop): all stable,
     p99 |final θ error| at least 10x below open loop, torque within 60 N·m."""
     n = 200
-    ol = monte_carlo(p, n=n, seed=0, quiet=True, workers=1, histories=False)
+    ol = monte_carlo(p, n=n, seed=0, histories=False)
     s = sample_patients(p, n=n, seed=0)
     prm = s.params
     q0 = batch_equilibrium(prm, z0=s.z0)
@@ -244,15 +246,16 @@ def test_monte_carlo_controller_same_results_whatever_the_chunks_and_workers(p):
     """monte_carlo(controller=, noise=): the noise is seeded per patient, so chunks of 2
     in-process and one chunk on two worker processes give the same final errors."""
     noise = SensorNoise({"theta": 1e-5, "y1": 1e-5}, seed=3)
-    a = monte_carlo(p, n=6, seed=1, quiet=True, workers=1, chunk_size=2, controller="pid",
+    a = monte_carlo(p, n=6, seed=1, engine=Engine(chunk_size=2), controller="pid",
                     noise=noise, histories=False)
-    b = monte_carlo(p, n=6, seed=1, quiet=True, workers=2, chunk_size=3, controller="pid",
-                    noise=noise, histories=False)
+    with process_pool(2) as pool:
+        b = monte_carlo(p, n=6, seed=1, engine=Engine(chunk_size=3, executor=pool),
+                        controller="pid", noise=noise, histories=False)
     np.testing.assert_allclose(a.final_errors, b.final_errors, rtol=0, atol=1e-12)
     assert a.settings["controller"] == "PID" and a.settings["noise"]["seed"] == 3
     # Noise-free, the same patients as the open loop: same initial states and references.
-    c = monte_carlo(p, n=6, seed=1, quiet=True, workers=1, controller="lqi", histories=True)
-    o = monte_carlo(p, n=6, seed=1, quiet=True, workers=1, histories=True)
+    c = monte_carlo(p, n=6, seed=1, controller="lqi", histories=True)
+    o = monte_carlo(p, n=6, seed=1, histories=True)
     np.testing.assert_allclose(c.reference, o.reference, rtol=0, atol=1e-12)
 
 

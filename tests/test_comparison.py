@@ -36,7 +36,7 @@ def cmp(p):
 def test_rows_and_monte_carlo_match_the_open_loop_run(p, cmp):
     assert [r.name for r in cmp.rows] == [OPEN_LOOP, "LQI", "PID"]
     # The open-loop row is armctl.monte_carlo's own run (same patients, same seed).
-    mc = monte_carlo(p, n=12, seed=2, quiet=True, workers=1, histories=False)
+    mc = monte_carlo(p, n=12, seed=2, histories=False)
     ol = cmp[OPEN_LOOP]
     e = mc.final_errors[:, 4]
     assert ol.final_errors["theta"]["p99"] == pytest.approx(np.percentile(np.abs(e), 99))

@@ -220,12 +220,12 @@ def test_error_statistics_backends_agree_on_a_simulation(sample):
 
 def test_monte_carlo_backends_agree():
     pytest.importorskip("numba")
-    from armctl import monte_carlo
+    from armctl import Engine, monte_carlo
 
     p = ArmParameters.thesis()
-    kw = dict(n=10, seed=5, workers=1, quiet=True, dispersion=0.2)
-    a = monte_carlo(p, backend="numpy", **kw)
-    b = monte_carlo(p, backend="numba", **kw)
+    kw = dict(n=10, seed=5, dispersion=0.2)
+    a = monte_carlo(p, engine=Engine(backend="numpy"), **kw)
+    b = monte_carlo(p, engine=Engine(backend="numba"), **kw)
     assert a.settings["backend"] == "numpy" and b.settings["backend"] == "numba"
     assert a.status.tolist() == b.status.tolist()
     for key in ("simulated", "reference", "torque", "torque_error", "final_errors",

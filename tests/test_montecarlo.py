@@ -13,12 +13,14 @@ import scipy.integrate
 import armctl
 from armctl import (
     ArmParameters,
+    Engine,
     MonteCarloResult,
     equilibrium,
     feedforward_torque,
     linear_system,
     monte_carlo,
     nonlinear_equilibrium,
+    process_pool,
     reference_batch,
     reference_trajectories,
 )
@@ -30,12 +32,12 @@ P = ArmParameters.thesis()
 
 @pytest.fixture(scope="module")
 def run():
-    return monte_carlo(P, n=8, seed=5, workers=1, quiet=True)
+    return monte_carlo(P, n=8, seed=5)
 
 
 @pytest.fixture(scope="module")
 def run_linear():
-    return monte_carlo(P, n=4, seed=5, model="linear", workers=1, quiet=True)
+    return monte_carlo(P, n=4, seed=5, model="linear")
 
 
 def exact_torque(coef, rates, prm):
@@ -106,7 +108,7 @@ def test_linear_torque_and_torque_error_definitions(run_linear):
 
 
 def test_nominal_patient_needs_no_torque_correction():
-    r = monte_carlo(P, n=2, dispersion=0.0, workers=1, quiet=True)
+    r = monte_carlo(P, n=2, dispersion=0.0)
     assert np.max(np.abs(r.torque_error)) < 1e-9
     assert all(q == P for q in r.patients)
 
@@ -145,7 +147,8 @@ def test_errors_and_torques_of_the_result(run):
 
 
 def test_same_seed_same_results_across_chunks_and_workers(run):
-    a = monte_carlo(P, n=8, seed=5, chunk_size=3, workers=2, quiet=True)
+    with process_pool(2) as pool:
+        a = monte_carlo(P, n=8, seed=5, engine=Engine(chunk_size=3, executor=pool))
     assert a.patients == run.patients
     assert np.array_equal(a.z0, run.z0)
     # Other chunk sizes agree within the accuracy bound, not bit for bit: numpy's SIMD
@@ -155,31 +158,10 @@ def test_same_seed_same_results_across_chunks_and_workers(run):
     assert np.allclose(a.torque_error, run.torque_error, rtol=0, atol=1e-9)
 
 
-def test_dask_local_cluster_gives_identical_results():
-    distributed = pytest.importorskip("distributed")
-    local = monte_carlo(P, n=6, seed=2, chunk_size=2, workers=1, quiet=True)
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster, \
-            distributed.Client(cluster) as client:
-        remote = monte_carlo(P, n=6, seed=2, chunk_size=2, client=client, quiet=True)
-        by_address = monte_carlo(P, n=6, seed=2, chunk_size=2,
-                                 client=cluster.scheduler_address, quiet=True)
-    assert remote.patients == local.patients
-    assert np.array_equal(by_address.simulated, local.simulated)
-    for name in ("simulated", "reference", "torque", "torque_error"):
-        assert np.array_equal(getattr(remote, name), getattr(local, name))
-
-
-def test_missing_dask_gives_a_clear_error(monkeypatch):
-    monkeypatch.setitem(sys.modules, "distributed", None)
-    with pytest.raises(ImportError, match=r"armctl\[dask\]"):
-        monte_carlo(P, n=2, client="tcp://127.0.0.1:1", quiet=True)
-
-
 def test_diverged_patients_are_flagged_kept_and_left_out_of_statistics():
     # The initial hand displacement grows with z0 (about 0.14 m at 25 cm): with
     # a 0.1 m bound on |z1| the strongly excited patients are out of bounds.
-    r = monte_carlo(P, n=12, seed=3, workers=1, quiet=True, bounds=(0.1, 1, 1, 1, np.pi / 2))
+    r = monte_carlo(P, n=12, seed=3, bounds=(0.1, 1, 1, 1, np.pi / 2))
     start = np.array([nonlinear_equilibrium(q, z0=z)[0] for q, z in zip(r.patients, r.z0,
                                                                         strict=True)])
     expected = np.where(np.abs(start) > 0.1, "diverged", "ok")
@@ -236,7 +218,7 @@ def test_overshoot_by_brute_force(run):
 
 
 def test_without_histories_the_statistics_are_the_same(run):
-    r = monte_carlo(P, n=8, seed=5, workers=1, quiet=True, histories=False)
+    r = monte_carlo(P, n=8, seed=5, histories=False)
     assert r.simulated is None and r.errors is None
     a, b = r.summary().to_dict(), run.summary().to_dict()
     assert a.pop("settings").pop("histories") is False
@@ -296,14 +278,14 @@ class _Tty(io.StringIO):
 def test_progress_bar_only_on_a_terminal(monkeypatch, capsys):
     fake = _Tty()
     monkeypatch.setattr(sys, "stderr", fake)
-    monte_carlo(P, n=4, chunk_size=2, workers=1)
+    monte_carlo(P, n=4, engine=Engine(chunk_size=2))
     assert "Monte Carlo" in fake.getvalue() and "2/2" in fake.getvalue()
     fake2 = _Tty()
     monkeypatch.setattr(sys, "stderr", fake2)
-    monte_carlo(P, n=4, chunk_size=2, workers=1, quiet=True)
+    monte_carlo(P, n=4, engine=Engine(chunk_size=2))
     assert fake2.getvalue() == ""
     monkeypatch.undo()
-    monte_carlo(P, n=2, workers=1)  # stderr captured by pytest: not a terminal
+    monte_carlo(P, n=2)  # stderr captured by pytest: not a terminal
     assert capsys.readouterr().err == ""
 
 
@@ -325,14 +307,12 @@ def test_cli_json_and_out(tmp_path, capsys):
     (dict(n=0), "n must be"),
     (dict(t_final=1.0005), "t_final / dt"),
     (dict(dt=-1e-3), "dt"),
-    (dict(workers=0), "workers"),
-    (dict(chunk_size=0), "chunk_size"),
     (dict(settling_threshold=1.5), "settling_threshold"),
     (dict(dispersion=2.0), "dispersion"),
     (dict(dispersion="big"), "dispersion"),
 ])
 def test_bad_input(kw, match):
-    args = dict(n=2, workers=1, quiet=True)
+    args = dict(n=2)
     args.update(kw)
     with pytest.raises(ValueError, match=match):
         monte_carlo(P, **args)
@@ -359,7 +339,7 @@ def armctl_root():
 @pytest.fixture(scope="module")
 def wild():
     # ±95 %: patient 199 (seed 0) has no static equilibrium under its z0, patient 10 diverges.
-    return monte_carlo(P, n=200, dispersion=0.95, seed=0, workers=1, quiet=True,
+    return monte_carlo(P, n=200, dispersion=0.95, seed=0,
                        histories=False, torque_limit=20.0)
 
 
@@ -410,7 +390,7 @@ def test_memory_of_a_run_without_histories_scales_with_the_chunk_not_n():
     def peak(n):
         tracemalloc.start()
         try:
-            monte_carlo(P, n=n, chunk_size=4, t_final=0.2, seed=1, workers=1, quiet=True,
+            monte_carlo(P, n=n, engine=Engine(chunk_size=4), t_final=0.2, seed=1,
                         histories=False, history_sample=0)
             return tracemalloc.get_traced_memory()[1]
         finally:
@@ -425,11 +405,13 @@ def test_memory_of_a_run_without_histories_scales_with_the_chunk_not_n():
 
 @pytest.fixture(scope="module")
 def seeded_runs():
-    kw = dict(n=12, seed=9, t_final=0.5, quiet=True)
-    return {"in-process": monte_carlo(P, chunk_size=4, workers=1, **kw),
-            "two processes": monte_carlo(P, chunk_size=4, workers=2, **kw),
-            "one chunk": monte_carlo(P, chunk_size=12, workers=1, **kw),
-            "chunks of 1": monte_carlo(P, chunk_size=1, workers=1, **kw)}
+    kw = dict(n=12, seed=9, t_final=0.5)
+    with process_pool(2) as pool:
+        two = monte_carlo(P, engine=Engine(chunk_size=4, executor=pool), **kw)
+    return {"in-process": monte_carlo(P, engine=Engine(chunk_size=4), **kw),
+            "two processes": two,
+            "one chunk": monte_carlo(P, engine=Engine(chunk_size=12), **kw),
+            "chunks of 1": monte_carlo(P, engine=Engine(chunk_size=1), **kw)}
 
 
 def test_same_chunks_give_bit_identical_results_in_process_and_on_workers(seeded_runs):
@@ -456,14 +438,14 @@ def test_html_table_and_plots_of_a_run_without_histories(run):
     import matplotlib.pyplot as plt
     html = run._repr_html_()
     assert html.count("<table>") == 2 and "theta [deg]" in html and "settling max [s]" in html
-    r = monte_carlo(P, n=6, seed=5, t_final=0.2, workers=1, quiet=True, histories=False,
+    r = monte_carlo(P, n=6, seed=5, t_final=0.2, histories=False,
                     history_sample=3)
     fig = r.plot("errors")        # drawn from the seeded history sample
     assert "sample of 3" in fig.get_suptitle()
     assert len(fig.axes[0].collections[0].get_segments()) == 3
     plt.close(fig)
     with pytest.raises(ValueError, match="kept no histories"):
-        monte_carlo(P, n=2, t_final=0.2, workers=1, quiet=True, histories=False,
+        monte_carlo(P, n=2, t_final=0.2, histories=False,
                     history_sample=0).plot("errors")
 
 

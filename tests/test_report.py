@@ -220,7 +220,7 @@ def test_results_equal_the_api(built, p):
     # Monte Carlo summary (same seed, same n)
     from armctl.montecarlo import monte_carlo
 
-    mc = monte_carlo(p, n=N_PATIENTS, seed=3, quiet=True).summary().to_dict()
+    mc = monte_carlo(p, n=N_PATIENTS, seed=3).summary().to_dict()
     assert R["montecarlo"]["n"] == N_PATIENTS and R["montecarlo"]["seed"] == 3
     for d in DOFS:
         for k in ("mean", "max", "p99"):

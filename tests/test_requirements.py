@@ -36,8 +36,7 @@ from armctl.thesis import MONTE_CARLO, REQUIREMENTS, TABLE_5_3_Z0, TORQUE_LIMIT
 @pytest.fixture(scope="module")
 def mc():
     # a small linear Monte Carlo: 48 patients at ±6 %, seeded
-    return monte_carlo(ArmParameters.thesis(), n=48, model="linear", seed=3, workers=1,
-                       quiet=True)
+    return monte_carlo(ArmParameters.thesis(), n=48, model="linear", seed=3)
 
 
 def test_thesis_sets_come_from_the_thesis_module():

@@ -14,6 +14,7 @@ from .._io import check_output_path
 from ..comparison import compare_controllers
 from ..controllers import CONTROLLERS
 from . import EXIT_OK, EXIT_UNSTABLE, add_params_option, load_params
+from ._engine import add_engine_options, engine_from_args
 
 __all__ = ["register", "run"]
 
@@ -38,8 +39,7 @@ def register(sub) -> None:
     parser.add_argument("--controllers", default=",".join(CONTROLLERS), metavar="LIST",
                         help=f"comma-separated subset of {','.join(CONTROLLERS)} "
                              "(default: all)")
-    parser.add_argument("--workers", type=int, default=1, metavar="N",
-                        help="processes per Monte Carlo (default 1)")
+    add_engine_options(parser, "1")
     parser.add_argument("--json", action="store_true", help="print the comparison as JSON")
     parser.add_argument("--save", default=None, metavar="FILE",
                         help="write the comparison as JSON (checked before the run)")
@@ -53,8 +53,8 @@ def run(args) -> int:
     plot = None if args.plot is None else check_output_path(args.plot, "--plot")
     names = _names(args.controllers)
     p = load_params(args)
-    cmp = compare_controllers(p, names, n=args.patients, seed=args.seed,
-                              workers=args.workers)
+    with engine_from_args(args) as engine:
+        cmp = compare_controllers(p, names, n=args.patients, seed=args.seed, engine=engine)
     print(cmp.to_json() if args.json else cmp)
     if save is not None:
         print(f"comparison written to {cmp.save(save)}", file=sys.stderr)

@@ -8,9 +8,11 @@ Exit status: 0; with ``--requirements``, 3 (``EXIT_NOT_MET``) when the yield
 from __future__ import annotations
 
 from .._io import check_output_path
+from ..engine import DEFAULT_CHUNK_SIZE
 from ..montecarlo import MODELS, monte_carlo
 from ..thesis import MONTE_CARLO
 from . import EXIT_NOT_MET, EXIT_OK, add_params_option, load_params
+from ._engine import add_engine_options, engine_from_args
 
 __all__ = ["register", "run"]
 
@@ -38,13 +40,7 @@ def register(sub) -> None:
                         help="horizon [s] (default 1)")
     parser.add_argument("--dt", type=float, default=1e-3, metavar="S",
                         help="output interval [s] (default 0.001)")
-    parser.add_argument("--workers", type=int, default=None, metavar="N",
-                        help="local processes (default: CPU count; 1 = in-process)")
-    parser.add_argument("--chunk-size", type=int, default=None, metavar="N",
-                        help="patients per chunk")
-    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                        help="Dask scheduler address, e.g. tcp://host:8786 "
-                             "(needs armctl[dask])")
+    add_engine_options(parser, "CPU count when there is more than one chunk")
     parser.add_argument("--out", default=None, metavar="FILE",
                         help="save the run to FILE (.npz; checked before the run starts)")
     parser.add_argument("--no-histories", action="store_true",
@@ -52,7 +48,6 @@ def register(sub) -> None:
                              "histories of a seeded sample): memory bounded by the chunk "
                              "size, for 1e5-1e6 patients")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--requirements", default=None, metavar="thesis|FILE.toml",
                         help="also print the yield: the fraction of patients meeting the "
                              "requirements ('thesis': the thesis's Monte Carlo claims; "
@@ -71,12 +66,13 @@ def run(args) -> int:
         raise ValueError(f"--min-yield must be in [0, 1], got {args.min_yield:g}")
     requirements = _requirements(args.requirements)
     p = load_params(args)
-    result = monte_carlo(p, n=args.patients, model=args.model, dispersion=args.dispersion,
-                         seed=args.seed, t_final=args.t_final, dt=args.dt,
-                         distribution=args.distribution, feedforward=args.feedforward,
-                         chunk_size=args.chunk_size, workers=args.workers,
-                         client=args.scheduler, quiet=args.quiet,
-                         histories=out is not None and not args.no_histories)
+    chunks = -(-args.patients // (args.chunk_size or DEFAULT_CHUNK_SIZE))
+    with engine_from_args(args, tasks=max(chunks, 1)) as engine:
+        result = monte_carlo(p, n=args.patients, model=args.model, dispersion=args.dispersion,
+                             seed=args.seed, t_final=args.t_final, dt=args.dt,
+                             distribution=args.distribution, feedforward=args.feedforward,
+                             histories=out is not None and not args.no_histories,
+                             engine=engine)
     summary = result.summary()
     if requirements is None:
         print(summary.to_json() if args.json else summary, flush=True)

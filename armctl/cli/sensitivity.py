@@ -12,6 +12,7 @@ import sys
 
 from ..sensitivity import METHODS, OUTPUTS, sensitivity
 from . import EXIT_ERROR, EXIT_OK, add_params_option, check_out, load_params
+from ._engine import add_engine_options, engine_from_args
 
 __all__ = ["register", "run"]
 
@@ -36,6 +37,7 @@ def register(sub) -> None:
     parser.add_argument("--out", default=None, metavar="FILE.json",
                         help="save the full result as JSON")
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
+    add_engine_options(parser, "1")
     parser.set_defaults(func=run)
 
 
@@ -45,8 +47,10 @@ def run(args) -> int:
         raise ValueError(f"--top must be >= 1, got {args.top}")
     p = load_params(args)
     try:
-        res = sensitivity(p, outputs=args.outputs, method=args.method, n=args.n,
-                          dispersion=args.dispersion, seed=args.seed, z0=args.z0)
+        with engine_from_args(args) as engine:
+            res = sensitivity(p, outputs=args.outputs, method=args.method, n=args.n,
+                              dispersion=args.dispersion, seed=args.seed, z0=args.z0,
+                              engine=engine)
     except ImportError as exc:
         print(f"armctl sensitivity: error: {exc}", file=sys.stderr)
         return EXIT_ERROR

@@ -520,10 +520,11 @@ def _view_comparison(R, T):
 def _compute_montecarlo(p, ctx):
     import time
 
+    from ..engine import Engine
     from ..montecarlo import monte_carlo
 
     t0 = time.perf_counter()
-    res = monte_carlo(p, n=ctx.patients, seed=ctx.seed, quiet=True)
+    res = monte_carlo(p, n=ctx.patients, seed=ctx.seed, engine=Engine(quiet=True))
     run_time = time.perf_counter() - t0
     summ = res.summary().to_dict()
     out = {"n": res.n, "seed": ctx.seed, "run_time_s": run_time,
@@ -632,11 +633,13 @@ def _mc_max_final_theta(d):
 # ---------------------------------------------------------------------------
 
 def _compute_requirements(p, ctx):
+    from ..engine import Engine
     from ..montecarlo import monte_carlo
     from ..requirements import THESIS_MC_REQUIREMENTS, THESIS_REQUIREMENTS, check
 
     c = check(p, THESIS_REQUIREMENTS, z0=ctx.z0)
-    mc = monte_carlo(p, n=ctx.patients, seed=ctx.seed, quiet=True, histories=False)
+    mc = monte_carlo(p, n=ctx.patients, seed=ctx.seed, histories=False,
+                     engine=Engine(quiet=True))
     yields = {"design": mc.pass_rate(THESIS_REQUIREMENTS).to_dict(),
               "claims": mc.pass_rate(THESIS_MC_REQUIREMENTS).to_dict()}
     out = {"check": c.to_dict(), "passed": c.passed, "yield": yields}

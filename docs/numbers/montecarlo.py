@@ -27,7 +27,7 @@ PAIRINGS = (("NL/NL", "nonlinear", None), ("NL/L", "nonlinear", "linear"),
 @functools.cache
 def _run(model, feedforward):
     return armctl.monte_carlo(P, n=thesis.MONTE_CARLO.n_patients, model=model,
-                              feedforward=feedforward, seed=0, workers=1, quiet=True,
+                              feedforward=feedforward, seed=0,
                               histories=(model, feedforward) == ("nonlinear", None))
 
 
@@ -129,9 +129,9 @@ def histories() -> str:
 
 @functools.lru_cache(maxsize=1)
 def _chunk_runs():
-    kw = dict(n=12, seed=9, t_final=0.5, quiet=True, workers=1)
-    return (armctl.monte_carlo(P, chunk_size=12, **kw),
-            armctl.monte_carlo(P, chunk_size=1, **kw))
+    kw = dict(n=12, seed=9, t_final=0.5)
+    return (armctl.monte_carlo(P, engine=armctl.Engine(chunk_size=12), **kw),
+            armctl.monte_carlo(P, engine=armctl.Engine(chunk_size=1), **kw))
 
 
 def determinism() -> str:

@@ -9,11 +9,13 @@ import numpy as np
 
 from armctl import (
     ArmParameters,
+    Engine,
     ExponentialReference,
     FitError,
     MonteCarloResult,
     feedforward_torque,
     monte_carlo,
+    process_pool,
     reference_batch,
     reference_trajectories,
     sample_patients,
@@ -27,7 +29,7 @@ _T = np.linspace(0.0, 1.0, 101)
 
 
 def _mc(**kw):
-    args = dict(n=2, workers=1, quiet=True, t_final=0.01)
+    args = dict(n=2, t_final=0.01)
     args.update(kw)
     return monte_carlo(_P, **args)
 
@@ -38,7 +40,7 @@ def _saved_arrays():
     import tempfile
     from pathlib import Path
     path = Path(tempfile.mkdtemp()) / "ok.npz"
-    monte_carlo(_P, n=5, t_final=0.01, workers=1, quiet=True).save(path)
+    monte_carlo(_P, n=5, t_final=0.01).save(path)
     with np.load(path) as data:
         return {k: data[k] for k in data}
 
@@ -132,10 +134,20 @@ CASES = [
         r"dt must be a positive finite number \[s\]"),
     Bad("mc-dt-not-a-divisor", lambda: _mc(t_final=1.0, dt=0.3), ValueError,
         r"t_final / dt must be a positive integer, got t_final=1.0 s, dt=0.3 s"),
-    Bad("mc-workers-zero", lambda: _mc(workers=0), ValueError,
-        r"workers must be an integer >= 1, got 0"),
-    Bad("mc-chunk-size-zero", lambda: _mc(chunk_size=0), ValueError,
+    Bad("mc-engine-type", lambda: _mc(engine="numba"), TypeError,
+        r"engine must be an armctl.Engine or None, got str"),
+    Bad("engine-chunk-size-zero", lambda: Engine(chunk_size=0), ValueError,
         r"chunk_size must be an integer >= 1, got 0"),
+    Bad("engine-threads-float", lambda: Engine(threads=2.0), ValueError,
+        r"threads must be an integer >= 1, got 2.0"),
+    Bad("engine-backend", lambda: Engine(backend="cuda"), ValueError,
+        r"backend must be one of .*'numba'.*got 'cuda'"),
+    Bad("engine-executor", lambda: Engine(executor=5), TypeError,
+        r"executor must be a concurrent.futures.Executor or None, got int"),
+    Bad("engine-quiet", lambda: Engine(quiet="yes"), ValueError,
+        r"quiet must be True or False, got 'yes'"),
+    Bad("process-pool-workers-zero", lambda: process_pool(0), ValueError,
+        r"workers must be an integer >= 1, got 0"),
     Bad("mc-settling-threshold", lambda: _mc(settling_threshold=1.5), ValueError,
         r"settling_threshold must be in \(0, 1\), got 1.5"),
     Bad("mc-torque-limit", lambda: _mc(torque_limit=-60), ValueError,
@@ -201,6 +213,11 @@ CASES = [
     BadCli("cli-mc-out-nodir", _out_nodir, 1, r"--out .*nodir.*does not exist"),
     BadCli("cli-mc-patients-zero", ["montecarlo", "--patients", "0", "--quiet"], 1,
            r"n must be an integer >= 1, got 0"),
+    BadCli("cli-mc-workers-zero", ["montecarlo", "--patients", "2", "--workers", "0"], 1,
+           r"--workers must be >= 1, got 0"),
+    BadCli("cli-mc-workers-and-scheduler", ["montecarlo", "--patients", "2", "--workers", "2",
+                                            "--scheduler", "tcp://127.0.0.1:1"], 1,
+           r"--workers .* or --scheduler .*not both"),
     BadCli("cli-mc-dispersion-word", ["montecarlo", "--dispersion", "big"], 2,
            r"--dispersion: invalid float value: 'big'"),
     BadCli("cli-mc-dt", ["montecarlo", "--patients", "2", "--dt", "0.3", "--quiet"], 1,
