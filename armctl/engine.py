@@ -169,11 +169,11 @@ class Engine:
                 for f in sorted(done, key=pending.get):
                     keep(pending.pop(f), f.result())
                     bar.update(1)
-        except BaseException:
+        except BaseException as exc:
             for f in pending:
                 f.cancel()
-            if self.executor in _OWN_POOLS:
-                _terminate(self.executor)
+            if not isinstance(exc, Exception) and self.executor in _OWN_POOLS:
+                _terminate(self.executor)      # an interrupt: stop the running chunks too
             raise
 
 

@@ -3,7 +3,7 @@
 Reports, in ONE run on this machine:
 
 (a) ``armctl.monte_carlo`` open loop (the thesis's feedforward), ``backend="numba"`` and
-    ``"numpy"``, 1000 patients, ``histories=False``, in-process (``workers=1``);
+    ``"numpy"``, 1000 patients, ``histories=False``, in-process (the default ``Engine()``);
 (b) the same run with each controller in the loop (``controller="lqr"``, ``"lqi"``,
     ``"lqg"``, ``"pid"``, ``"smc"``: batched closed-loop ETDRK4,
     :func:`armctl.simulate_closed_loop_batch`), with each backend, and its ratio to the
@@ -113,7 +113,7 @@ def main(argv=None) -> int:
     lines = [f"# Closed-loop Monte Carlo benchmark ({n} patients, median of {args.repeat})",
              "", f"Load average before {la[0]:.2f} / {la[1]:.2f} / {la[2]:.2f}, after "
              f"{lb[0]:.2f} / {lb[1]:.2f} / {lb[2]:.2f} (1 / 5 / 15 min) on "
-             f"{os.cpu_count()} CPUs; in-process (workers=1), histories=False.", "",
+             f"{os.cpu_count()} CPUs; in-process (Engine()), histories=False.", "",
              "| run | numba [s] | closed / open (numba) | numpy [s] | closed / open (numpy) |",
              "|---|---|---|---|---|"]
     for name in ("open loop",) + tuple(ctrls):

@@ -19,7 +19,7 @@ Reports, in ONE run on this machine (docs/performance.md shows and explains it):
 (e) the n-scaling with ``histories=False`` (``--scaling``), each n in a fresh
     subprocess, with time and peak RSS (the process's ``VmHWM``; its workers'
     largest ``ru_maxrss``, which counts pages shared with it at fork);
-(f) ``workers=2`` (two processes over two chunks);
+(f) ``armctl.process_pool(2)`` (two processes over two chunks);
 plus the compile cost of the numba kernels (cold cache, then cached) and the batched
 Taylor ``expm`` against ``scipy.linalg.expm`` on 1000 augmented ETDRK4 matrices.
 
@@ -446,7 +446,7 @@ def markdown(o) -> str:
         L.append(f"| of which not stepping: coefficients (`etdrk4_coefficients`) | "
                  f"{c['median_s']:.3f} | | |")
     w = o["workers_2"]
-    L.append(f"| (f) `workers=2`, 2 chunks of {-(-n // 2)}, default backend | "
+    L.append(f"| (f) `process_pool(2)`, 2 chunks of {-(-n // 2)}, default backend | "
              f"{w['median_s']:.3f} | {base / w['median_s']:.0f} | |")
     L.append("")
     if "integration_over_floor" in o:

@@ -178,6 +178,20 @@ def test_an_interrupt_cancels_the_rest_and_stops_the_workers_of_a_process_pool()
     assert not [t for t in threading.enumerate() if t.name.startswith("armctl-block")]
 
 
+def _fail_on_one(x):
+    if x == 1:
+        raise ValueError(f"chunk {x} failed")
+    return x
+
+
+def test_an_error_in_a_chunk_is_raised_as_it_is_and_the_pool_stays_usable():
+    with process_pool(2) as ex:
+        for engine in (Engine(), Engine(executor=ex)):
+            with pytest.raises(ValueError, match="chunk 1 failed"):
+                engine.map(_fail_on_one, [0, 1, 2])
+        assert Engine(executor=ex).map(_fail_on_one, [0, 2]) == [0, 2]
+
+
 def test_a_user_executor_is_left_running_after_an_interrupt(pool):
     def interrupt(i, r):
         raise KeyboardInterrupt

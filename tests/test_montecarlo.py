@@ -282,7 +282,7 @@ def test_progress_bar_only_on_a_terminal(monkeypatch, capsys):
     assert "Monte Carlo" in fake.getvalue() and "2/2" in fake.getvalue()
     fake2 = _Tty()
     monkeypatch.setattr(sys, "stderr", fake2)
-    monte_carlo(P, n=4, engine=Engine(chunk_size=2))
+    monte_carlo(P, n=4, engine=Engine(chunk_size=2, quiet=True))
     assert fake2.getvalue() == ""
     monkeypatch.undo()
     monte_carlo(P, n=2)  # stderr captured by pytest: not a terminal

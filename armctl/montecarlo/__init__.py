@@ -40,8 +40,8 @@ Layout
 :mod:`.result`
     :class:`MonteCarloResult`, :class:`MonteCarloSummary`, files.
 :mod:`.run`
-    :func:`monte_carlo`: chunks in this process, on local processes
-    (``workers``) or on a Dask cluster (``client``, extra ``armctl[dask]``).
+    :func:`monte_carlo`: the chunks, run by an :class:`armctl.Engine` (in this
+    process or on any executor: local processes, a Dask cluster).
 """
 
 from __future__ import annotations
