@@ -48,7 +48,6 @@ from ._validate import (
     check_int,
     check_params,
     positive_float,
-    renamed_keyword,
     uniform_grid,
 )
 from .controllers import Controller, SlidingModeController, check_noise_std
@@ -675,10 +674,6 @@ def _sample_inputs(p, q0, t, h, nsteps, stride, feedforward, noise, indices, idx
                    nw=nw, curves=curves, final=final, delta=delta, needed=needed)
 
 
-_renamed_prm = renamed_keyword("prm", "params", 2)
-
-
-@_renamed_prm
 def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params, initial,
                                timepts, *, feedforward: str = "nonlinear", noise=None,
                                indices=None, stride: int = 4, bounds=DIVERGENCE_LIMITS,
@@ -693,8 +688,7 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     controller : Controller
         The feedback law; the torque is saturated at its ``torque_limit`` [N·m].
     params : mapping or sequence of ArmParameters
-        The patients: ``{name: array (n,)}`` or a list of ArmParameters
-        (``prm=`` is a deprecated alias).
+        The patients: ``{name: array (n,)}`` or a list of ArmParameters.
     initial : array_like, shape (n, 5)
         Each patient's initial displacements (at rest) [m, rad]; the
         references start there.

@@ -36,6 +36,7 @@ JSON give its interval instead of a number.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import dataclass, field
@@ -53,6 +54,7 @@ from ._validate import (
     positive_float,
     real_float,
 )
+from .engine import as_engine
 from .model import DOF_UNITS, DOFS
 from .params import ArmParameters
 from .patients import SCALED_PARAMETERS, patient_parameters, unstack_parameters
@@ -213,7 +215,7 @@ def _step_outputs(params, nominal, z0, model):
     return out
 
 
-def _montecarlo_outputs(params, nominal, z0, model, t_final=1.0, dt=1e-3):
+def _montecarlo_outputs(params, nominal, z0, model, t_final=1.0, dt=1e-3, backend="auto"):
     from .feedforward import feedforward_torque
     from .montecarlo.pipeline import nominal_target, patient_equilibria, simulate_patients
     from .trajectory import reference_batch
@@ -227,7 +229,7 @@ def _montecarlo_outputs(params, nominal, z0, model, t_final=1.0, dt=1e-3):
     refs = reference_batch(q0, nominal_target(nominal, model))
     states = refs.sample(t, precision="double")
     applied = feedforward_torque(nominal, states, model=model).torque
-    res = simulate_patients(params, q0, t, applied, model=model)
+    res = simulate_patients(params, q0, t, applied, model=model, backend=backend)
     if not np.all(res.status == "ok"):
         raise ValueError(f"sensitivity: {int(np.sum(res.status != 'ok'))} sampled arms "
                          f"diverged; reduce the dispersion")
@@ -535,24 +537,22 @@ def _check_sample(method, n, dispersion, seed, conf_level, tolerance):
     return n, dispersion, seed, positive_float("tolerance", tolerance)
 
 
-def _arm_outputs(p, outputs, model, dispersion, z0):
-    """``evaluate(U) -> {name: (values, unit)}``: the arm's output groups on a unit-cube sample."""
-    outputs = _check_outputs(outputs)
-
-    def evaluate(U):
-        params = patient_parameters(p, 1.0 - dispersion + 2.0 * dispersion * U)
-        out = {}
-        for group in outputs:
-            out.update(_OUTPUT_FUNCS[group](params, p, z0, model))
-        return out
-    return evaluate
+def _arm_outputs(p, outputs, model, dispersion, z0, backend, U):
+    """The output groups of the arms of the unit-cube rows ``U``: ``{name: (values, unit)}``."""
+    params = patient_parameters(p, 1.0 - dispersion + 2.0 * dispersion * U)
+    out = {}
+    for group in outputs:
+        fn = _OUTPUT_FUNCS[group]
+        out.update(fn(params, p, z0, model, backend=backend) if group == "montecarlo"
+                   else fn(params, p, z0, model))
+    return out
 
 
 def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
                 model: str = "nonlinear", method: str = "sobol", n: int | None = None,
                 dispersion: float = 0.06, tolerance: float = TOLERANCE,
                 seed: int = 0, z0: float = NOMINAL_Z0, conf_level: float = 0.95,
-                backend: str = "auto", function=None) -> SensitivityResult:
+                backend: str = "auto", function=None, engine=None) -> SensitivityResult:
     """Global sensitivity of the arm's outputs to its eighteen parameters.
 
     Parameters
@@ -591,6 +591,11 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
         unit-cube sample ``X`` (n_eval, d) mapped by the caller (the tests pass
         the Ishigami function through the same estimation path); ``p`` and
         ``outputs`` are then ignored and ``d`` is ``function.dimension``.
+        Picklable (a module-level function) to run on an executor.
+    engine : armctl.Engine, optional
+        Where the model evaluations run: the sample's rows in chunks of
+        ``engine.chunk_size`` (default 1000), in this process or on its
+        executor (:class:`armctl.Engine`); the indices do not depend on it.
 
     Returns
     -------
@@ -607,6 +612,7 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
     True
     """
     method = check_choice("method", method, METHODS)
+    engine = as_engine(engine)
     backend = check_choice("backend", backend, ("auto", "salib", "numpy"))
     if backend == "auto":
         backend = "salib" if _have_salib() else "numpy"
@@ -620,7 +626,9 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
     if function is None:
         p = ArmParameters.thesis() if p is None else check_params(p, "p")
         model = check_model(model)
-        names, evaluate = SCALED_PARAMETERS, _arm_outputs(p, outputs, model, dispersion, z0)
+        names = SCALED_PARAMETERS
+        evaluate = functools.partial(_arm_outputs, p, _check_outputs(outputs), model,
+                                     dispersion, z0, engine.resolved_backend())
     else:
         names = tuple(getattr(function, "names",
                               [f"x{i + 1}" for i in range(int(function.dimension))]))
@@ -633,7 +641,9 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
         U = _sobol_sample(d, n, seed, backend)
     else:
         problem, U = _morris(d, n, seed)
-    values = evaluate(U)
+    parts = engine.map(evaluate, [U[c] for c in engine.chunks(len(U))], desc="sensitivity")
+    values = {k: (np.concatenate([np.asarray(part[k][0], dtype=float) for part in parts]), unit)
+              for k, (_, unit) in parts[0].items()}
     indices, constant, disagreements, unresolved, units = {}, [], [], [], {}
     for name, (y, unit) in values.items():
         y = np.asarray(y, dtype=float)

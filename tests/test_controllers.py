@@ -163,7 +163,7 @@ def test_the_controllers_own_torque_limit_is_applied_and_recorded(p):
     from armctl import monte_carlo, track
 
     c = lqr_controller(p, torque_limit=0.5)
-    mc = monte_carlo(p, n=20, controller=c, quiet=True, workers=1)
+    mc = monte_carlo(p, n=20, controller=c)
     assert mc.settings["torque_limit"] == 0.5
     assert np.nanmax(mc.peak_torque) == pytest.approx(0.5, abs=1e-12)
     tr = track(p, model="nonlinear", controller=lqr_controller(p, torque_limit=0.1),
@@ -171,11 +171,11 @@ def test_the_controllers_own_torque_limit_is_applied_and_recorded(p):
     assert np.max(np.abs(tr.torque)) == pytest.approx(0.1, abs=1e-12)
     assert tr.feedforward.limit == 0.1
     # a name is designed with the given limit; a conflicting limit is refused
-    named = monte_carlo(p, n=2, controller="lqr", torque_limit=0.3, quiet=True, workers=1)
+    named = monte_carlo(p, n=2, controller="lqr", torque_limit=0.3)
     assert named.settings["torque_limit"] == 0.3
     with pytest.raises(ValueError, match=r"torque_limit=30 N·m differs from the "
                                          r"controller's own limit ±0.5 N·m"):
-        monte_carlo(p, n=2, controller=c, torque_limit=30.0, quiet=True, workers=1)
+        monte_carlo(p, n=2, controller=c, torque_limit=30.0)
 
 
 def test_lqg_rejects_a_misspelt_noise_signal_as_sensor_noise_does(p):

@@ -220,7 +220,7 @@ def test_results_equal_the_api(built, p):
     # Monte Carlo summary (same seed, same n)
     from armctl.montecarlo import monte_carlo
 
-    mc = monte_carlo(p, n=N_PATIENTS, seed=3, quiet=True).summary().to_dict()
+    mc = monte_carlo(p, n=N_PATIENTS, seed=3).summary().to_dict()
     assert R["montecarlo"]["n"] == N_PATIENTS and R["montecarlo"]["seed"] == 3
     for d in DOFS:
         for k in ("mean", "max", "p99"):
@@ -499,14 +499,6 @@ def test_report_renders_in_a_notebook_and_prints_its_status(tmp_path):
     assert html.startswith("<table>") and "<td>parameters</td><td>ok</td>" in html
     assert "<td>modal</td><td>not computed</td>" in html
     assert "status ok" in str(rep) and rep.status == "ok"
-
-
-def test_thesis_table_alias_is_deprecated():
-    import armctl.report
-
-    with pytest.warns(DeprecationWarning, match="armctl.thesis.TABLE_5_3"):
-        table = armctl.report.THESIS_TABLE_5_3
-    assert table is thesis.TABLE_5_3
 
 
 def test_api_reference_is_up_to_date():

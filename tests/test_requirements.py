@@ -36,8 +36,7 @@ from armctl.thesis import MONTE_CARLO, REQUIREMENTS, TABLE_5_3_Z0, TORQUE_LIMIT
 @pytest.fixture(scope="module")
 def mc():
     # a small linear Monte Carlo: 48 patients at ±6 %, seeded
-    return monte_carlo(ArmParameters.thesis(), n=48, model="linear", seed=3, workers=1,
-                       quiet=True)
+    return monte_carlo(ArmParameters.thesis(), n=48, model="linear", seed=3)
 
 
 def test_thesis_sets_come_from_the_thesis_module():
@@ -283,14 +282,14 @@ def test_pass_rate_honours_the_nonlinear_model_of_step_requirements():
     (``step_table``, rtol 1e-10): the batched ETDRK4 integration agrees to ~6e-5
     percentage points (overshoot) and ~2.5e-5 s (settling time) on four arms."""
     p = ArmParameters.thesis()
-    run = monte_carlo(p, n=30, seed=0, workers=1, quiet=True, histories=False)
+    run = monte_carlo(p, n=30, seed=0, histories=False)
     worst = {}
     for m in ("linear", "nonlinear"):
         rate = run.pass_rate([Overshoot(15.0, dofs="y1", z0=0.15, model=m)])
         worst[m] = rate.rows[0][0].value
     assert worst["linear"] > 100.0 and worst["nonlinear"] < 15.0   # not the same number
     # patient 0 alone (patients are seeded one by one: the same arm in a 1-patient run)
-    one = monte_carlo(p, n=1, seed=0, workers=1, quiet=True, histories=False)
+    one = monte_carlo(p, n=1, seed=0, histories=False)
     rate = one.pass_rate([Overshoot(15.0, dofs="y1", z0=0.15, model="nonlinear"),
                           SettlingTime(0.1, dofs="theta", z0=0.15, model="nonlinear")])
     ref = step_table(one.patients[0], z0=[0.15], model="nonlinear", solve_ivp_method="LSODA",
@@ -307,7 +306,7 @@ def test_a_loose_settling_bound_does_not_exhaust_memory_and_agrees_with_check():
     import tracemalloc
 
     p = ArmParameters.thesis()
-    run = monte_carlo(p, n=200, seed=0, workers=1, quiet=True, histories=False)
+    run = monte_carlo(p, n=200, seed=0, histories=False)
     req = SettlingTime(100.0, dofs="z1", z0=0.15)
     tracemalloc.start()
     try:

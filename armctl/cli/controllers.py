@@ -21,6 +21,7 @@ from . import (
     load_params,
     save_figure,
 )
+from ._engine import add_engine_options, engine_from_args
 
 __all__ = ["register", "run"]
 
@@ -45,8 +46,7 @@ def register(sub) -> None:
     parser.add_argument("--controllers", default=",".join(CONTROLLERS), metavar="LIST",
                         help=f"comma-separated subset of {','.join(CONTROLLERS)} "
                              "(default: all)")
-    parser.add_argument("--workers", type=int, default=1, metavar="N",
-                        help="processes per Monte Carlo (default 1)")
+    add_engine_options(parser, "1")
     parser.add_argument("--json", action="store_true", help="print the comparison as JSON")
     parser.add_argument("--save", default=None, metavar="FILE",
                         help="write the comparison as JSON (checked before the run)")
@@ -60,8 +60,8 @@ def run(args) -> int:
     plot = check_plot(args)
     names = _names(args.controllers)
     p = load_params(args)
-    cmp = compare_controllers(p, names, n=args.patients, seed=args.seed,
-                              workers=args.workers)
+    with engine_from_args(args) as engine:
+        cmp = compare_controllers(p, names, n=args.patients, seed=args.seed, engine=engine)
     print(cmp.to_json() if args.json else cmp)
     if save is not None:
         print(f"comparison written to {cmp.save(save)}", file=sys.stderr)

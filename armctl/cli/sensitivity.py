@@ -14,6 +14,7 @@ import sys
 from .._validate import MODELS
 from ..sensitivity import METHODS, OUTPUTS, TOLERANCE, sensitivity
 from . import EXIT_ERROR, EXIT_OK, add_params_option, check_out, load_params
+from ._engine import add_engine_options, engine_from_args
 
 __all__ = ["register", "run"]
 
@@ -50,6 +51,7 @@ def register(sub) -> None:
     parser.add_argument("--out", default=None, metavar="FILE.json",
                         help="save the full result as JSON")
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
+    add_engine_options(parser, "1")
     parser.set_defaults(func=run)
 
 
@@ -59,9 +61,10 @@ def run(args) -> int:
         raise ValueError(f"--top must be >= 1, got {args.top}")
     p = load_params(args)
     try:
-        res = sensitivity(p, outputs=args.outputs, model=args.model, method=args.method,
-                          n=args.n, dispersion=args.dispersion, tolerance=args.tolerance,
-                          seed=args.seed, z0=args.z0)
+        with engine_from_args(args) as engine:
+            res = sensitivity(p, outputs=args.outputs, model=args.model, method=args.method,
+                              n=args.n, dispersion=args.dispersion, tolerance=args.tolerance,
+                              seed=args.seed, z0=args.z0, engine=engine)
     except ImportError as exc:
         print(f"armctl sensitivity: error: {exc}", file=sys.stderr)
         return EXIT_ERROR

@@ -669,8 +669,6 @@ class MonteCarloResult:
         settings = header["settings"]
         if not isinstance(settings, dict):
             raise bad("header.settings", "is not a JSON object")
-        if "settle_band" in settings and "settling_threshold" not in settings:
-            settings["settling_threshold"] = settings.pop("settle_band")
         try:
             _check_settings(settings)
         except (TypeError, ValueError) as exc:

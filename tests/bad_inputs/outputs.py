@@ -59,7 +59,7 @@ def _save_mc(tmp):
 
     path = _chardev(tmp)
     try:
-        monte_carlo(_params(), n=2, quiet=True, workers=1).save(path)
+        monte_carlo(_params(), n=2).save(path)
     finally:
         _still_special(path, stat.S_ISCHR)
 
