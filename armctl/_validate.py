@@ -22,6 +22,7 @@ import numbers
 import numpy as np
 
 __all__ = [
+    "CONTROLLERS",
     "MODELS",
     "SOLVE_IVP_METHODS",
     "UNIFORM_RTOL",
@@ -48,6 +49,9 @@ __all__ = [
 #: The arm models a simulation can use: the linear model of eq. (3.50) and
 #: the nonlinear model of eq. (3.43).
 MODELS: tuple[str, ...] = ("linear", "nonlinear")
+
+#: Controller names accepted by :func:`armctl.make_controller` and the CLI.
+CONTROLLERS: tuple[str, ...] = ("lqr", "lqi", "lqg", "pid", "smc")
 
 #: ``scipy.integrate.solve_ivp`` methods accepted by name (a subclass of
 #: ``scipy.integrate.OdeSolver`` is accepted too).

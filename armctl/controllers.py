@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 import control as ct
 import numpy as np
 
-from ._validate import check_choice, check_params, nonnegative_float, positive_float
+from ._validate import CONTROLLERS, check_choice, check_params, nonnegative_float, positive_float
 from .linear import STATES
 from .nonlinear import accelerations, generalized_forces, nonlinear_equilibrium, numerical_jacobian
 from .params import ArmParameters
@@ -61,9 +61,6 @@ __all__ = [
     "sliding_mode_controller",
     "make_controller",
 ]
-
-#: Controller names accepted by :func:`make_controller` and the CLI.
-CONTROLLERS: tuple[str, ...] = ("lqr", "lqi", "lqg", "pid", "smc")
 
 #: Allowed deviations for Bryson's rule (``Q = diag(1/x_max²)``, ``R = 1/T_max²``):
 #: the elbow angle is the controlled output (0.01° = 1.75e-4 rad, the size of the

@@ -25,7 +25,7 @@ Taylor ``expm`` against ``scipy.linalg.expm`` on 1000 augmented ETDRK4 matrices.
 
 Run: ``python benchmarks/bench_montecarlo.py`` (~3–6 min on two idle cores; writes
 ``benchmarks/results/bench_montecarlo.{json,md}``). ``--smoke`` runs everything on a
-few patients in seconds (no meaningful timings).
+few patients in seconds (no meaningful timings) and writes to a temporary directory.
 """
 
 from __future__ import annotations
@@ -498,20 +498,26 @@ def main(argv=None):
                     default=[1000, 10000, 100000])
     ap.add_argument("--scaling-numpy-max", type=int, default=10000,
                     help="largest n of the scaling also run with the numpy backend")
-    ap.add_argument("--out", type=Path, default=HERE / "results",
-                    help="directory for bench_montecarlo.json and .md")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="directory for bench_montecarlo.json and .md (default "
+                         "benchmarks/results; with --smoke a new temporary directory, so "
+                         "that the committed results stay)")
     ap.add_argument("--smoke", action="store_true",
                     help="a few patients, one repeat: checks that the script runs")
     args = ap.parse_args(argv)
     if args.smoke:
         args.patients, args.core, args.naive, args.tight, args.repeat = 12, 2, 1, 2, 1
         args.scaling, args.scaling_numpy_max = [16], 16
+    if args.out is None:
+        args.out = (Path(tempfile.mkdtemp(prefix="bench_montecarlo-smoke-")) if args.smoke
+                    else HERE / "results")
     out = run_benchmark(args)
     md = markdown(out)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "bench_montecarlo.json").write_text(json.dumps(out, indent=2) + "\n")
     (args.out / "bench_montecarlo.md").write_text(md)
     print(md)
+    print(f"written to {args.out}", file=sys.stderr)
     return out
 
 

@@ -82,3 +82,57 @@ def test_info_flags_an_unstable_arm(capsys, tmp_path):
     ArmParameters.thesis().replace(k4=50000.0, kt=100.0).save(path)
     assert main(["info", "--params", str(path)]) == 0
     assert "UNSTABLE: pole with real part +48.05 1/s" in capsys.readouterr().out
+
+
+_HELP_PROBE = """
+import contextlib, io, sys
+from armctl.cli import COMMANDS, main
+for argv in [["--help"]] + [[c, "--help"] for c in COMMANDS]:
+    with contextlib.redirect_stdout(io.StringIO()) as out, contextlib.suppress(SystemExit):
+        main(argv)
+    assert "usage: armctl" in out.getvalue(), argv
+print(" ".join(m for m in ("control", "matplotlib", "scipy") if m in sys.modules))
+"""
+
+
+def test_help_parses_before_the_heavy_imports():
+    # `armctl --help` and every `armctl CMD --help` answer without importing
+    # python-control, matplotlib or scipy (their import is what took seconds);
+    # the time itself is measured by benchmarks/bench_cli.py.
+    import subprocess
+    import sys
+
+    res = subprocess.run([sys.executable, "-c", _HELP_PROBE], capture_output=True, text=True,
+                         check=True)
+    assert res.stdout.strip() == ""
+
+
+@pytest.mark.parametrize("command", ["info", "track", "montecarlo", "step", "optimize",
+                                     "sensitivity", "report", "controllers"])
+def test_help_has_no_restructured_text(command, capsys):
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    out = capsys.readouterr().out
+    assert "``" not in out and ":func:" not in out and ":data:" not in out
+
+
+def test_every_option_has_help():
+    import argparse
+
+    from armctl.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    for name, parser in sub.choices.items():
+        for action in parser._actions:
+            assert action.help, (name, action.option_strings)
+
+
+def test_report_help_lists_every_section(capsys):
+    from armctl.report.sections import REGISTRY
+
+    with pytest.raises(SystemExit):
+        main(["report", "--help"])
+    out = capsys.readouterr().out
+    for s in REGISTRY:
+        if s.compute is not None:
+            assert f"  {s.name} " in out and s.title in out

@@ -43,7 +43,8 @@ from ..params import ArmParameters
 
 __all__ = ["COMMANDS", "EXIT_CODES", "EXIT_ERROR", "EXIT_INCOMPLETE", "EXIT_NOT_MET",
            "EXIT_OK", "EXIT_SIGINT", "EXIT_SIGTERM", "EXIT_UNSTABLE", "EXIT_USAGE",
-           "add_params_option", "build_parser", "check_out", "load_params", "main"]
+           "add_params_option", "build_parser", "check_out", "check_plot", "load_params",
+           "main"]
 
 #: Subcommand modules, in the order ``armctl --help`` shows them.
 COMMANDS: tuple[str, ...] = ("info", "track", "montecarlo", "step", "optimize", "sensitivity",
@@ -109,6 +110,26 @@ def check_out(args: argparse.Namespace, attr: str = "out", *, directory: bool = 
     if value is None:
         return None
     return check_output_path(value, "--" + attr.replace("_", "-"), directory=directory)
+
+
+def check_plot(args: argparse.Namespace, attr: str = "plot"):
+    """Check ``args.<attr>`` (``--plot FILE``) before computing; None when not given.
+
+    The folder must exist and be writable (:func:`check_out`) and the suffix
+    be a format matplotlib writes (``.png``, ``.pdf``, ``.svg``, ...).
+    """
+    path = check_out(args, attr)
+    if path is None:
+        return None
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    formats = FigureCanvasAgg.get_supported_filetypes()
+    suffix = path.suffix.lower().lstrip(".")
+    if suffix not in formats:
+        raise ValueError(f"--{attr.replace('_', '-')} {str(path)!r}: "
+                         + (f"unknown figure format '.{suffix}'" if suffix else "no suffix")
+                         + "; use one of " + ", ".join(f".{f}" for f in sorted(formats)))
+    return path
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,19 +1,12 @@
-"""``armctl controllers``: the thesis's open-loop feedforward against feedback controllers.
-
-Designs LQR, LQI, LQG, PID and sliding-mode controllers for the arm (thesis
-section 6.2, future work) and compares them with the open loop on the nominal
-response, the Monte Carlo patients, stability, margins, transmissibility and
-sensor noise (:func:`armctl.compare_controllers`).
-"""
+"""``armctl controllers``: the thesis's open-loop feedforward against feedback controllers."""
 
 from __future__ import annotations
 
 import sys
 
 from .._io import check_output_path
-from ..comparison import compare_controllers
-from ..controllers import CONTROLLERS
-from . import EXIT_OK, EXIT_UNSTABLE, add_params_option, load_params
+from .._validate import CONTROLLERS
+from . import EXIT_OK, EXIT_UNSTABLE, add_params_option, check_plot, load_params
 
 __all__ = ["register", "run"]
 
@@ -30,7 +23,12 @@ def _names(text):
 def register(sub) -> None:
     parser = sub.add_parser(
         "controllers", help="compare feedback controllers with the open-loop feedforward",
-        description=__doc__)
+        description="Design LQR, LQI, LQG, PID and sliding-mode controllers for the arm "
+                    "(thesis section 6.2, future work) and compare them with the open-loop "
+                    "feedforward on the nominal response, the Monte Carlo patients, "
+                    "stability, margins, transmissibility and sensor noise "
+                    f"(armctl.compare_controllers). Exit status {EXIT_UNSTABLE} when some "
+                    "patient is unstable under a controller.")
     add_params_option(parser)
     parser.add_argument("--patients", type=int, default=1000, metavar="N",
                         help="Monte Carlo patients per controller (default 1000)")
@@ -44,14 +42,17 @@ def register(sub) -> None:
     parser.add_argument("--save", default=None, metavar="FILE",
                         help="write the comparison as JSON (checked before the run)")
     parser.add_argument("--plot", default=None, metavar="FILE",
-                        help="save the error histories side by side (PNG, PDF, SVG)")
+                        help="save the error histories side by side (.png, .pdf, .svg; "
+                             "checked before the run)")
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
     save = None if args.save is None else check_output_path(args.save, "--save")
-    plot = None if args.plot is None else check_output_path(args.plot, "--plot")
+    plot = check_plot(args)
     names = _names(args.controllers)
+    from ..comparison import compare_controllers
+
     p = load_params(args)
     cmp = compare_controllers(p, names, n=args.patients, seed=args.seed,
                               workers=args.workers)

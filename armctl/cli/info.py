@@ -4,22 +4,19 @@ from __future__ import annotations
 
 import json
 
-import control as ct
 import numpy as np
 
-from .._io import jsonable
-from .._validate import MODELS
-from ..linear import linear_system
-from ..model import DOF_UNITS, DOFS, equilibrium
-from ..nonlinear import nonlinear_equilibrium
 from . import add_params_option, load_params
 
 __all__ = ["register", "run", "info_dict"]
 
 
 def register(sub) -> None:
-    parser = sub.add_parser("info", help="parameters, poles, modes and equilibria",
-                            description=__doc__)
+    parser = sub.add_parser(
+        "info", help="parameters, poles, modes and equilibria",
+        description="Print the parameters with their units, the poles of the linear model "
+                    "(eq. 3.50) with their natural frequencies and damping ratios, and the "
+                    "static equilibria of the linear and nonlinear models under each z0.")
     add_params_option(parser)
     parser.add_argument("--z0", type=float, nargs="+", default=[0.0, 0.15], metavar="M",
                         help="base excitations for the equilibria [m] (default 0 0.15)")
@@ -46,7 +43,12 @@ def info_dict(p, z0s=(0.0, 0.15)) -> dict:
     undefined) become ``None`` and are listed under ``"nonfinite"``; a pole
     with a positive real part sets ``"stable": false``.
     """
-    from ..linear import is_unstable
+    import control as ct
+
+    from .._io import jsonable
+    from ..linear import is_unstable, linear_system
+    from ..model import DOFS, equilibrium
+    from ..nonlinear import nonlinear_equilibrium
 
     sys = linear_system(p)
     with np.errstate(invalid="ignore", divide="ignore"):  # zeta of a pole at 0: NaN
@@ -72,6 +74,9 @@ def info_dict(p, z0s=(0.0, 0.15)) -> dict:
 
 
 def run(args) -> int:
+    from .._validate import MODELS
+    from ..model import DOF_UNITS, DOFS
+
     p = load_params(args)
     data = info_dict(p, args.z0)
     if args.json:

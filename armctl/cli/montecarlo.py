@@ -1,14 +1,9 @@
-"""``armctl montecarlo``: Monte Carlo over random patients (thesis section 5.5).
-
-Exit status: 0; with ``--requirements``, 3 (``EXIT_NOT_MET``) when the yield
-(the fraction of patients meeting every requirement) is below ``--min-yield``
-(default 1: every patient).
-"""
+"""``armctl montecarlo``: Monte Carlo over random patients (thesis section 5.5)."""
 
 from __future__ import annotations
 
 from .._io import check_output_path
-from ..montecarlo import MODELS, monte_carlo
+from .._validate import MODELS
 from ..thesis import MONTE_CARLO
 from . import EXIT_NOT_MET, EXIT_OK, add_params_option, load_params
 
@@ -18,8 +13,12 @@ __all__ = ["register", "run"]
 def register(sub) -> None:
     parser = sub.add_parser(
         "montecarlo", help="Monte Carlo over random patients under the feedforward torque",
-        description=__doc__ + " Patients are the nominal arm with every design parameter, "
-        "L, Lg and J scaled by U(1-d, 1+d), each excited by z0 ~ U(0.05, 0.25) m.")
+        description="Simulate random patients, the nominal arm with every design parameter, "
+        "L, Lg and J scaled by U(1-d, 1+d), each released from its equilibrium under "
+        "z0 ~ U(0.05, 0.25) m under the nominal feedforward torque, and print the statistics "
+        f"of the final errors, peak torques and settling times. Exit status {EXIT_NOT_MET} "
+        "with --requirements when the yield (the fraction of patients meeting every "
+        "requirement) is below --min-yield (default 1: every patient).")
     add_params_option(parser)
     parser.add_argument("--patients", type=int, default=MONTE_CARLO.n_patients, metavar="N",
                         help=f"number of patients (default {MONTE_CARLO.n_patients})")
@@ -70,6 +69,8 @@ def run(args) -> int:
     if not 0.0 <= args.min_yield <= 1.0:
         raise ValueError(f"--min-yield must be in [0, 1], got {args.min_yield:g}")
     requirements = _requirements(args.requirements)
+    from ..montecarlo import monte_carlo
+
     p = load_params(args)
     result = monte_carlo(p, n=args.patients, model=args.model, dispersion=args.dispersion,
                          seed=args.seed, t_final=args.t_final, dt=args.dt,

@@ -1,19 +1,10 @@
-"""``armctl optimize``: the fifteen-parameter design optimisation (section 3.4).
-
-Exit status: 0 when the optimum meets every requirement, 3 (``EXIT_NOT_MET``)
-when the optimisation ends infeasible or the optimum fails a requirement on the
-full Table 5.3 re-check, 1 for an error (bad option, unreadable file, a save
-that fails; the result is printed before the save is attempted).
-"""
+"""``armctl optimize``: the fifteen-parameter design optimisation (section 3.4)."""
 
 from __future__ import annotations
 
 import json
 import sys
 
-from .._io import jsonable
-from .._progress import progress
-from ..optimize import optimize_parameters, random_start
 from ..params import ArmParameters
 from . import EXIT_ERROR, EXIT_NOT_MET, EXIT_OK, check_out
 
@@ -23,7 +14,14 @@ __all__ = ["register", "run"]
 def register(sub) -> None:
     parser = sub.add_parser(
         "optimize", help="optimise masses, springs and dampers (eqs. 3.53, 3.54)",
-        description=__doc__)
+        description="Optimise the fifteen masses, springs and dampers (eq. 3.53) under the "
+                    "settling-time and overshoot constraints of eq. (3.54), SLSQP on "
+                    "log-scaled variables within anthropometric bounds, and print the "
+                    f"optimum. Exit status {EXIT_OK} when the optimum meets every "
+                    f"requirement, {EXIT_NOT_MET} when the optimisation ends infeasible or "
+                    "the optimum fails a requirement on the full Table 5.3 re-check, "
+                    f"{EXIT_ERROR} on an error (the result is printed before a save that "
+                    "fails).")
     parser.add_argument("--start", default="thesis", metavar="thesis|FILE",
                         help="starting design: 'thesis' (Table 5.2) or a TOML parameter file")
     parser.add_argument("--seed", type=int, default=None, metavar="N",
@@ -36,8 +34,10 @@ def register(sub) -> None:
                              "(default: settling time < 0.1 s, overshoot < 15 %%)")
     parser.add_argument("--robust", type=int, default=None, metavar="N",
                         help="also impose the requirements on N seeded patients at ±6 %%")
-    parser.add_argument("--method", choices=("SLSQP", "trust-constr"), default="SLSQP")
-    parser.add_argument("--maxiter", type=int, default=200, metavar="N")
+    parser.add_argument("--method", choices=("SLSQP", "trust-constr"), default="SLSQP",
+                        help="scipy.optimize.minimize method (default SLSQP)")
+    parser.add_argument("--maxiter", type=int, default=200, metavar="N",
+                        help="iteration limit of the optimiser (default 200)")
     parser.add_argument("--out", metavar="FILE.toml", default=None,
                         help="write the optimal parameters (loadable by --params)")
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
@@ -45,6 +45,10 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from .._io import jsonable
+    from .._progress import progress
+    from ..optimize import optimize_parameters, random_start
+
     out = check_out(args)                      # fail before optimising, not after
     if args.maxiter < 0:
         raise ValueError(f"--maxiter must be >= 0, got {args.maxiter}")

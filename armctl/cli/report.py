@@ -2,32 +2,46 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
+import textwrap
 import time
 from pathlib import Path
 
-from . import EXIT_INCOMPLETE, EXIT_OK, EXIT_UNSTABLE, add_params_option, check_out, load_params
+from . import (
+    EXIT_ERROR,
+    EXIT_INCOMPLETE,
+    EXIT_OK,
+    EXIT_UNSTABLE,
+    add_params_option,
+    check_out,
+    load_params,
+)
 
 __all__ = ["register", "run"]
 
 
 def _computable():
-    from ..report import REGISTRY
+    from ..report.sections import REGISTRY
 
-    return [s.name for s in REGISTRY if s.compute is not None]
+    return [s for s in REGISTRY if s.compute is not None]
 
 
 def register(sub) -> None:
+    sections = _computable()
     parser = sub.add_parser(
         "report", help="the full report: report.html, figures/*.png, results.json",
-        description="Run every analysis (parameters, modes, Table 5.3, Bode plots, feedforward, "
-                    "tracking, linear versus nonlinear, Monte Carlo) and write DIR/report.html "
-                    "(self-contained), DIR/figures/*.png and DIR/results.json. Progress goes "
-                    "to stderr, the path of report.html to stdout. Exit status 0 when every "
-                    "section was computed and nothing is flagged, 4 when a section is flagged "
-                    "(an unstable arm, an unsettled response, diverged patients; the page "
-                    "shows a banner), 5 when some section is not available (the report says "
-                    "why), 1 on an error.")
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=textwrap.fill(
+            "Run every analysis and write DIR/report.html (self-contained), "
+            "DIR/figures/*.png and DIR/results.json. Progress goes to stderr, the path of "
+            f"report.html to stdout. Exit status {EXIT_OK} when every section was computed "
+            f"and nothing is flagged, {EXIT_UNSTABLE} when a section is flagged (an unstable "
+            "arm, an unsettled response, diverged patients; the page shows a banner), "
+            f"{EXIT_INCOMPLETE} when some section is not available (the report says why), "
+            f"{EXIT_ERROR} on an error.", 79)
+        + "\n\nsections (--sections NAME ...):\n"
+        + "\n".join(f"  {s.name:<14}{s.title}" for s in sections))
     add_params_option(parser)
     parser.add_argument("--out", metavar="DIR", default="armctl-report",
                         help="report directory (default armctl-report; an earlier report "
@@ -37,8 +51,8 @@ def register(sub) -> None:
     parser.add_argument("--seed", type=int, default=0, metavar="S",
                         help="Monte Carlo seed (default 0)")
     parser.add_argument("--sections", nargs="+", metavar="NAME", default=None,
-                        help="compute only these sections (default all): "
-                             + " ".join(_computable()))
+                        choices=[s.name for s in sections],
+                        help="compute only these sections (default all; listed above)")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
     parser.set_defaults(func=run)
 

@@ -1,10 +1,4 @@
-"""``armctl sensitivity``: global sensitivity of the arm's outputs to its eighteen parameters.
-
-Sobol (first-order and total indices with confidence intervals, convergence
-check N vs N/2) or Morris (elementary effects) over the fifteen design
-parameters and L, Lg, J at ±dispersion; needs the optional extra
-``armctl[sensitivity]`` (SALib) for Morris, Sobol falls back to numpy.
-"""
+"""``armctl sensitivity``: global sensitivity of the arm's outputs to its eighteen parameters."""
 
 from __future__ import annotations
 
@@ -18,17 +12,23 @@ __all__ = ["register", "run"]
 
 def register(sub) -> None:
     parser = sub.add_parser("sensitivity", help="Sobol / Morris indices of the 18 parameters",
-                            description=__doc__)
+                            description="Sobol indices (first-order and total, with "
+                            "confidence intervals and a convergence check N against N/2) or "
+                            "Morris elementary effects of the fifteen design parameters and "
+                            "L, Lg, J, each varied by ±dispersion. Morris needs the optional "
+                            "extra armctl[sensitivity] (SALib); Sobol runs on numpy alone.")
     add_params_option(parser)
     parser.add_argument("--outputs", nargs="+", choices=OUTPUTS, default=["step"],
                         help="output groups (default: step = settling time and overshoot "
                              "per DOF)")
-    parser.add_argument("--method", choices=METHODS, default="sobol")
+    parser.add_argument("--method", choices=METHODS, default="sobol",
+                        help="Sobol indices or Morris elementary effects (default sobol)")
     parser.add_argument("--n", type=int, default=None, metavar="N",
                         help="base sample (Sobol: power of 2, N·20 evaluations; default 512)")
     parser.add_argument("--dispersion", type=float, default=0.06, metavar="D",
                         help="relative dispersion of every parameter (default 0.06 = ±6%%)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, metavar="S",
+                        help="seed of the parameter sample (default 0)")
     parser.add_argument("--z0", type=float, default=0.15, metavar="M",
                         help="excitation of the step / Monte Carlo scenario [m] (default 0.15)")
     parser.add_argument("--top", type=int, default=5, metavar="K",

@@ -1,4 +1,4 @@
-"""``armctl track``: feedforward elbow torque and open-loop tracking (thesis section 5.4)."""
+"""``armctl track``: feedforward elbow torque and reference tracking (thesis section 5.4)."""
 
 from __future__ import annotations
 
@@ -6,12 +6,8 @@ import json
 import sys
 
 from .. import thesis
-from .._io import jsonable
-from .._validate import MODELS
-from ..controllers import CONTROLLERS
-from ..model import DOF_UNITS, DOFS
-from ..tracking import UnstableSystemWarning, track
-from . import EXIT_NOT_MET, EXIT_UNSTABLE, add_params_option, load_params
+from .._validate import CONTROLLERS, MODELS
+from . import EXIT_NOT_MET, EXIT_UNSTABLE, add_params_option, check_out, check_plot, load_params
 
 __all__ = ["register", "run", "track_summary"]
 
@@ -24,12 +20,18 @@ EXIT_TORQUE_LIMIT = EXIT_NOT_MET
 def register(sub) -> None:
     parser = sub.add_parser(
         "track", help="feedforward torque and reference tracking (Figs. 5.14-5.24)",
-        description=__doc__)
+        description="Design the reference trajectories and the feedforward elbow torque "
+                    "(eqs. 4.3-4.19) for the arm released from its equilibrium under z0, "
+                    "apply the torque to the simulated arm, open loop or with a feedback "
+                    "controller, and print the peak torque and the tracking errors at the "
+                    f"knots. Exit status {EXIT_TORQUE_LIMIT} when the torque exceeds "
+                    f"--torque-limit, {EXIT_UNSTABLE} when the simulated arm is unstable.")
     add_params_option(parser)
     parser.add_argument("--z0", type=float, default=0.15, metavar="M",
                         help="excitation removed at t = 0 [m] (default 0.15)")
-    parser.add_argument("--model", choices=MODELS, default="linear",
-                        help="simulated arm (default linear)")
+    parser.add_argument("--model", choices=MODELS, default=None,
+                        help="simulated arm (default linear; nonlinear with --controller, "
+                             "whose closed loop is simulated on eq. 3.43)")
     parser.add_argument("--feedforward", "--design", dest="feedforward", choices=MODELS,
                         default=None,
                         help="model of the references and torque (default: --model); "
@@ -41,15 +43,16 @@ def register(sub) -> None:
                         help="torque limit [N·m] (default 60, section 5.5); exceeding it is "
                              f"reported with exit status {EXIT_TORQUE_LIMIT}")
     parser.add_argument("--controller", choices=CONTROLLERS + ("none",), default="none",
-                        help="feedback controller added to the feedforward (nonlinear arm, "
-                             "default none = the thesis's open loop; LQI is 'lqi')")
+                        help="feedback controller added to the feedforward torque on the "
+                             "nonlinear arm (default none: the thesis's open loop)")
     parser.add_argument("--solve-ivp-method", default=None, metavar="METHOD",
                         help="scipy solve_ivp method of the nonlinear arm (default RK45, "
                              "LSODA with --controller; Radau, BDF or LSODA for very stiff "
                              "parameters)")
     parser.add_argument("--json", action="store_true", help="print a JSON summary")
     parser.add_argument("--plot", metavar="FILE", default=None,
-                        help="save the reference-versus-simulated figure (PNG, PDF, SVG)")
+                        help="save the reference-versus-simulated figure (.png, .pdf, .svg; "
+                             "checked before the run)")
     parser.add_argument("--save", metavar="FILE", default=None,
                         help="save the signals (.csv or .npz)")
     parser.set_defaults(func=run)
@@ -57,6 +60,9 @@ def register(sub) -> None:
 
 def track_summary(res) -> dict:
     """Settings, peak torque and errors at 0.35 s and t_final, as plain Python data."""
+    from .._io import jsonable
+    from ..model import DOF_UNITS, DOFS
+
     marks = sorted({t for t in (0.35, 1.0, float(res.timepts[-1]))
                     if res.timepts[0] <= t <= res.timepts[-1]})
     return jsonable({
@@ -79,14 +85,19 @@ def track_summary(res) -> dict:
 def run(args) -> int:
     import warnings
 
+    from ..tracking import UnstableSystemWarning, track
+
+    if args.controller != "none" and args.model == "linear":
+        raise ValueError(f"--controller {args.controller} needs the nonlinear arm (the closed "
+                         "loop is simulated on eq. 3.43); leave out --model linear")
+    model = args.model or ("linear" if args.controller == "none" else "nonlinear")
+    plot = check_plot(args)                  # fail before the run, not after
+    check_out(args, "save")
     p = load_params(args)
     with warnings.catch_warnings():
         # The status is printed with the result; no Python warning on stderr.
         warnings.simplefilter("ignore", UnstableSystemWarning)
-        if args.controller != "none" and args.model != "nonlinear":
-            raise ValueError(f"--controller {args.controller} needs --model nonlinear (the "
-                             "closed loop is simulated on eq. 3.43)")
-        res = track(p, z0=args.z0, model=args.model, feedforward=args.feedforward,
+        res = track(p, z0=args.z0, model=model, feedforward=args.feedforward,
                     t_final=args.t_final, torque_limit=args.torque_limit,
                     controller=args.controller,
                     solve_ivp_method=args.solve_ivp_method or (
@@ -97,12 +108,12 @@ def run(args) -> int:
         print(res)
     if args.save:
         print(f"signals written to {res.save(args.save)}", file=sys.stderr)
-    if args.plot:
+    if plot is not None:
         import matplotlib
         matplotlib.use("Agg")
         fig = res.plot()
-        fig.savefig(args.plot, dpi=120)
-        print(f"figure written to {args.plot}", file=sys.stderr)
+        fig.savefig(plot, dpi=120)
+        print(f"figure written to {plot}", file=sys.stderr)
         import matplotlib.pyplot as plt
         plt.close(fig)
     if not res.ok:
