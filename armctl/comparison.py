@@ -54,7 +54,8 @@ from .metrics import step_metrics
 from .model import DOF_UNITS, DOFS
 from .nonlinear import accelerations, nonlinear_equilibrium
 from .params import ArmParameters
-from .thesis import TORQUE_LIMIT
+from .patients import DEFAULT_Z0_RANGE
+from .thesis import MONTE_CARLO, TORQUE_LIMIT
 
 __all__ = ["ControllerComparison", "ControllerRow", "compare_controllers", "OPEN_LOOP"]
 
@@ -340,7 +341,7 @@ def _mc_stats(final_errors, status):
 def compare_controllers(p: ArmParameters, controllers=None, n: int = 1000, seed: int = 0, *,
                         z0: float = 0.15, noise=None, torque_limit: float = TORQUE_LIMIT,
                         workers: int | None = 1, history_sample: int = 20,
-                        quiet: bool = True) -> ControllerComparison:
+                        quiet: bool = True, open_loop=None) -> ControllerComparison:
     """Compare the open-loop feedforward (the thesis) with feedback controllers.
 
     Parameters
@@ -370,6 +371,10 @@ def compare_controllers(p: ArmParameters, controllers=None, n: int = 1000, seed:
         Patients whose error histories are kept for :meth:`ControllerComparison.plot`.
     quiet : bool, default True
         No progress bar.
+    open_loop : MonteCarloResult, optional
+        The open-loop run of the same patients, ``monte_carlo(p, n=n,
+        seed=seed)``, when it has been run already (the report shares its
+        Monte Carlo section's): used instead of simulating them again.
 
     Returns
     -------
@@ -408,15 +413,20 @@ def compare_controllers(p: ArmParameters, controllers=None, n: int = 1000, seed:
     elif not isinstance(noise, SensorNoise):
         raise ValueError(f"noise must be None, a SensorNoise or a dict, got "
                          f"{type(noise).__name__}")
+    if open_loop is not None:
+        _check_open_loop(open_loop, p, n, seed, torque_limit)
     t = np.linspace(0.0, 1.0, 1001)
     bz, bd = _input_columns(p)
     rows = []
     entries = [(None, _null_controller(p))] + [(c, c) for c in ctrls]
     for ctrl, sim in entries:
         ts, os_ = _nominal(p, sim, z0, t)
-        mc = monte_carlo(p, n=n, seed=seed, quiet=quiet, workers=workers, histories=False,
-                         history_sample=history_sample, torque_limit=torque_limit,
-                         controller=ctrl)
+        if ctrl is None and open_loop is not None:
+            mc = open_loop
+        else:
+            mc = monte_carlo(p, n=n, seed=seed, quiet=quiet, workers=workers,
+                             histories=False, history_sample=history_sample,
+                             torque_limit=torque_limit, controller=ctrl)
         q_final = mc.final_errors + _final_reference(p)[None]
         stable = _stable_patients(sim, mc.params, q_final)
         peak = float(np.nanmax(mc.peak_torque)) if np.any(np.isfinite(mc.peak_torque)) \
@@ -429,17 +439,43 @@ def compare_controllers(p: ArmParameters, controllers=None, n: int = 1000, seed:
             gm, pm = mg["gain_margin"], mg["phase_margin_deg"]
         tp, tf = _transmissibility_peak(sim.closed_loop_matrix(), bz, bd)
         rms = 0.0 if ctrl is None else _noise_rms(p, sim, t, noise)
-        hs = mc.history_sample
         rows.append(ControllerRow(
             name=sim.name, settling_time=ts, overshoot=os_,
             final_errors=_mc_stats(mc.final_errors, mc.status), peak_torque=peak,
             at_limit=at_limit, stable=stable, n=n, gain_margin=gm, phase_margin=pm,
             transmissibility_peak=tp, transmissibility_peak_hz=tf, noise_rms_torque=rms,
-            errors_sample=None if hs is None else hs.errors))
+            errors_sample=_errors_sample(mc, history_sample)))
     settings = {"n": n, "seed": seed, "z0": z0, "t_final": 1.0, "torque_limit": torque_limit,
                 "noise": noise.to_dict(), "metric_definition": "matlab-r2021a",
                 "monte_carlo_noise": None}
     return ControllerComparison(rows=tuple(rows), settings=settings, timepts=t)
+
+
+def _errors_sample(mc, k):
+    """Error histories of the k seeded patients of :func:`history_sample_indices` (k, 5, nt)."""
+    if mc.history_sample is not None:
+        return mc.history_sample.errors
+    if mc.simulated is None:
+        return None
+    from .montecarlo import history_sample_indices
+
+    i = history_sample_indices(mc.n, k, mc.seed)
+    return mc.simulated[i] - mc.reference[i]
+
+
+def _check_open_loop(mc, p, n, seed, torque_limit):
+    """``open_loop=`` must be the open-loop run of these patients."""
+    want = {"n": n, "seed": seed, "model": "nonlinear", "feedforward": "nonlinear",
+            "controller": None, "torque_limit": torque_limit, "t_final": 1.0, "dt": 1e-3,
+            "dispersion": MONTE_CARLO.dispersion, "distribution": "uniform",
+            "z0_range": tuple(DEFAULT_Z0_RANGE), "noise": None}
+    got = dict(mc.settings, n=mc.n)
+    bad = [f"{k} {got.get(k)!r} (expected {v!r})" for k, v in want.items() if got.get(k) != v]
+    if mc.nominal != p:
+        bad.append("other nominal parameters")
+    if bad:
+        raise ValueError("open_loop is not the open-loop Monte Carlo of these patients: "
+                         + ", ".join(bad))
 
 
 def _final_reference(p):

@@ -359,6 +359,18 @@ class _Background:
         return False
 
 
+def _background(computable, wanted) -> list[str]:
+    """The wanted sections for the background process: those marked ``background`` and
+    every section sharing a result (:attr:`Section.shares`) with one of them."""
+    names = {s.name for s in computable if s.background and s.name in wanted}
+    while True:
+        shared = {r for s in computable if s.name in names for r in s.shares}
+        more = {s.name for s in computable if s.name in wanted and shared & set(s.shares)}
+        if more <= names:
+            return [s.name for s in computable if s.name in names]
+        names |= more
+
+
 def _schedule(p, ctx, wanted, dpi, parallel, say):
     """Compute the wanted sections; returns (results, figures, timings)."""
     computable = [s for s in _sections.REGISTRY if s.compute is not None]
@@ -382,8 +394,7 @@ def _schedule(p, ctx, wanted, dpi, parallel, say):
         timings[name] = elapsed
         say(f"      {titles[name]}: done in {elapsed:.1f} s")
 
-    background = [s.name for s in computable if s.background and s.name in wanted] \
-        if parallel else []
+    background = _background(computable, wanted) if parallel else []
     with _Background(background, p, ctx, dpi, say) as bg:
         for name in bg.names:
             say(f"[{order.index(name) + 1}/{n_steps}] {titles[name]}: started in a "

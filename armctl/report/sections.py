@@ -40,8 +40,9 @@ the path and exact value, so the page's numbers are checked against
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -91,11 +92,26 @@ class ReportContext:
     patients: int
     seed: int
     parameter_source: str
+    _shared: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
     def t_final(self) -> float:
         """Horizon of the simulations: the last knot [s]."""
         return float(self.knots[-1])
+
+    def shared(self, name: str, p):
+        """The result ``name`` of :data:`SHARED` for ``p``, computed once and then reused.
+
+        Returns ``(result, seconds)``: the wall-clock time of the one
+        computation [s]. Sections that read a shared result declare it in
+        :attr:`Section.shares`; the build runs them in one process.
+        """
+        key = (name, p)
+        if key not in self._shared:
+            t0 = time.perf_counter()
+            value = SHARED[name](p, self)
+            self._shared[key] = (value, time.perf_counter() - t0)
+        return self._shared[key]
 
 
 @dataclass(frozen=True)
@@ -135,6 +151,12 @@ class Section:
         has a pole in the right half-plane, the section is flagged "unstable".
     background : bool
         May run in the second process (the slow nonlinear simulations).
+    shares : tuple of str
+        Results of :data:`SHARED` the section reads (``ctx.shared(name, p)``);
+        sections sharing one run in the same process, so it is computed once.
+    captions : dict of str to str or callable
+        Caption of each figure: what it shows and under which definition (a
+        callable gets the section's data).
     """
 
     name: str
@@ -145,10 +167,17 @@ class Section:
     headlines: tuple = ()
     needs_stable: bool = False
     background: bool = False
+    shares: tuple = ()
+    captions: dict = field(default_factory=dict)
 
     def describe(self, data) -> str:
         """The paragraph under the heading."""
         return self.text(data) if callable(self.text) else self.text
+
+    def caption(self, figure: str, data) -> str:
+        """The caption of ``figure`` (its name when the record gives none)."""
+        c = self.captions.get(figure, figure)
+        return c(data) if callable(c) else c
 
 
 def flag(status: str, message: str) -> dict:
@@ -517,14 +546,14 @@ def _view_comparison(R, T):
 # Monte Carlo
 # ---------------------------------------------------------------------------
 
-def _compute_montecarlo(p, ctx):
-    import time
-
+def _open_loop_monte_carlo(p, ctx):
     from ..montecarlo import monte_carlo
 
-    t0 = time.perf_counter()
-    res = monte_carlo(p, n=ctx.patients, seed=ctx.seed, quiet=True)
-    run_time = time.perf_counter() - t0
+    return monte_carlo(p, n=ctx.patients, seed=ctx.seed, quiet=True)
+
+
+def _compute_montecarlo(p, ctx):
+    res, run_time = ctx.shared("monte_carlo", p)
     summ = res.summary().to_dict()
     out = {"n": res.n, "seed": ctx.seed, "run_time_s": run_time,
            "reported_elapsed_s": float(res.elapsed), "summary": summ}
@@ -586,7 +615,8 @@ def _controller_key(name):
 def _compute_controllers(p, ctx):
     from ..comparison import compare_controllers
 
-    cmp = compare_controllers(p, n=ctx.patients, seed=ctx.seed)
+    cmp = compare_controllers(p, n=ctx.patients, seed=ctx.seed,
+                              open_loop=ctx.shared("monte_carlo", p)[0])
     rows = {_controller_key(r.name): r.to_dict() for r in cmp.rows}
     out = {"n": ctx.patients, "seed": ctx.seed, "order": list(rows), "rows": rows,
            "settings": cmp.to_dict()["settings"]}
@@ -632,11 +662,10 @@ def _mc_max_final_theta(d):
 # ---------------------------------------------------------------------------
 
 def _compute_requirements(p, ctx):
-    from ..montecarlo import monte_carlo
     from ..requirements import THESIS_MC_REQUIREMENTS, THESIS_REQUIREMENTS, check
 
     c = check(p, THESIS_REQUIREMENTS, z0=ctx.z0)
-    mc = monte_carlo(p, n=ctx.patients, seed=ctx.seed, quiet=True, histories=False)
+    mc = ctx.shared("monte_carlo", p)[0]
     yields = {"design": mc.pass_rate(THESIS_REQUIREMENTS).to_dict(),
               "claims": mc.pass_rate(THESIS_MC_REQUIREMENTS).to_dict()}
     out = {"check": c.to_dict(), "passed": c.passed, "yield": yields}
@@ -749,6 +778,13 @@ def _view_provenance(R, T):
 # the registry
 # ---------------------------------------------------------------------------
 
+#: Results more than one section reads, computed once per report
+#: (:meth:`ReportContext.shared`): ``compute(p, ctx) -> result``.
+SHARED: dict[str, Callable] = {
+    # the open-loop Monte Carlo of ctx.patients patients, seed ctx.seed
+    "monte_carlo": _open_loop_monte_carlo,
+}
+
 #: Every section of the report, in page order. Add a section here (one record).
 REGISTRY: tuple[Section, ...] = (
     Section("summary", "summary",
@@ -828,7 +864,7 @@ REGISTRY: tuple[Section, ...] = (
                          lambda d: d["summary"]["peak_torque"]["max"]),
                 Headline("montecarlo_diverged", "diverged patients", "",
                          lambda d: d["summary"]["counts"].get("diverged", 0))),
-            needs_stable=True),
+            needs_stable=True, shares=("monte_carlo",)),
     Section("requirements", "requirements and yield",
             "The design requirements of eq. (3.54) (settling time < 0.1 s and overshoot < 15 % "
             "on every DOF of the Table 5.3 scenario) and the 60 N·m limit checked on the design "
@@ -846,7 +882,7 @@ REGISTRY: tuple[Section, ...] = (
                          _yield("design")),
                 Headline("requirements_yield_claims",
                          "yield of the thesis's Monte Carlo claims", "-", _yield("claims"))),
-            needs_stable=True, background=True),
+            needs_stable=True, background=True, shares=("monte_carlo",)),
     Section("sensitivity", "global sensitivity",
             "Sobol indices (first-order S1, total ST, 95 % intervals) of the static "
             "equilibrium and of the Table 5.3 settling times and overshoots at the nominal "
@@ -866,7 +902,7 @@ REGISTRY: tuple[Section, ...] = (
                          if "lqi" in d["rows"] else None),
                 Headline("controllers_open_loop_p99_theta", "open loop: p99 |final θ error|",
                          "rad", lambda d: d["rows"]["open_loop"]["final_errors"]["theta"]["p99"])),
-            needs_stable=True, background=True),
+            needs_stable=True, background=True, shares=("monte_carlo",)),
     Section("provenance", "provenance", "", None, _view_provenance),
 )
 
