@@ -51,7 +51,6 @@ def register(sub) -> None:
     parser.add_argument("--seed", type=int, default=0, metavar="S",
                         help="Monte Carlo seed (default 0)")
     parser.add_argument("--sections", nargs="+", metavar="NAME", default=None,
-                        choices=[s.name for s in sections],
                         help="compute only these sections (default all; listed above)")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
     parser.set_defaults(func=run)

@@ -96,8 +96,8 @@ CASES += [
     Bad("track-controller-initial", lambda: track(P, model="nonlinear", controller="pid",
                                                   initial=[0.0] * 5),
         ValueError, r"initial: with a controller"),
-    BadCli("cli-track-controller-linear", ["track", "--controller", "lqr"], 1,
-           r"--controller lqr needs --model nonlinear"),
+    BadCli("cli-track-controller-linear", ["track", "--controller", "lqr", "--model", "linear"],
+           1, r"--controller lqr needs the nonlinear arm"),
     BadCli("cli-track-controller-unknown", ["track", "--controller", "mpc"], 2,
            r"--controller"),
 ]
