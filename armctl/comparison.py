@@ -221,33 +221,42 @@ class ControllerComparison:
         return path
 
     def plot(self, fig=None):
-        """Error histories (θ and y1) of the sampled patients, one column per controller.
+        """Error histories (θ [deg] and y1 [mm]) of the sampled patients, one column per
+        controller, the same y scale along each row.
 
         Returns
         -------
         matplotlib.figure.Figure
         """
         import matplotlib.pyplot as plt
+
         rows = [r for r in self.rows if r.errors_sample is not None]
+        ncol = max(len(rows), 1)
         if fig is None:
-            fig = plt.figure(figsize=(2.6 * max(len(rows), 1) + 1, 5.5), layout="constrained")
-        axes = fig.subplots(2, max(len(rows), 1), sharex=True, sharey="row", squeeze=False)
+            fig = plt.figure(figsize=(min(1.75 * ncol + 0.9, 11.0), 4.6))
+        axes = fig.subplots(2, ncol, sharex=True, sharey="row", squeeze=False)
+        fig.subplots_adjust(left=0.09, right=0.99, top=0.84, bottom=0.12, wspace=0.12,
+                            hspace=0.18)
         t = self.timepts
         for j, r in enumerate(rows):
-            for i, (dof, k, unit) in enumerate((("theta", 180 / math.pi, "deg"),
-                                                 ("y1", 1e3, "mm"))):
+            for i, (dof, label, k, unit) in enumerate((("theta", "θ", 180 / math.pi, "deg"),
+                                                        ("y1", "y1", 1e3, "mm"))):
                 ax = axes[i, j]
-                e = r.errors_sample[:, DOFS.index(dof)]
-                ax.plot(t, k * e.T, lw=0.6, alpha=0.6)
+                e = k * r.errors_sample[:, DOFS.index(dof)]
+                gap = np.full((e.shape[0], 1), np.nan)   # one Line2D: histories joined by NaN
+                ax.plot(np.hstack([np.broadcast_to(t, e.shape), gap]).ravel(),
+                        np.hstack([e, gap]).ravel(), lw=0.6, color=f"C{j}", alpha=0.7)
                 ax.grid(True, alpha=0.3)
+                ax.tick_params(labelsize=8)
                 if j == 0:
-                    ax.set_ylabel(f"{dof} error [{unit}]")
+                    ax.set_ylabel(f"{label} error [{unit}]", fontsize=9)
                 if i == 0:
-                    ax.set_title(r.name)
+                    ax.set_title(r.name, fontsize=10)
                 else:
-                    ax.set_xlabel("t [s]")
-        fig.suptitle(f"Tracking errors of {rows[0].errors_sample.shape[0] if rows else 0} "
-                     f"sampled patients (of {self.settings['n']})")
+                    ax.set_xlabel("t [s]", fontsize=9)
+        k = rows[0].errors_sample.shape[0] if rows else 0
+        fig.suptitle(f"Tracking errors (simulated − reference) of {k} seeded patients of "
+                     f"{self.settings['n']}, same patients in every column", fontsize=10)
         return fig
 
 

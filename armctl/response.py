@@ -22,6 +22,7 @@ such rows have ``settling_time = inf``.
 from __future__ import annotations
 
 import json
+import math
 import warnings
 from dataclasses import dataclass, field
 
@@ -356,7 +357,9 @@ class StepTable:
         axes : sequence of matplotlib axes, optional
             One per DOF of ``dofs`` (default: a new figure, one panel each).
         t_max : float, optional
-            Plot only ``t <= t_max`` [s].
+            Plot only ``t <= t_max`` [s]; default three times the longest
+            settling time (the transient), the whole horizon when a response
+            did not settle.
         dofs : sequence of str, default all five
             Which DOFs to draw (``armctl.DOFS`` names).
         title : str, optional
@@ -373,10 +376,17 @@ class StepTable:
         dofs = tuple(dofs)
         for dof in dofs:
             check_choice("dofs", dof, DOFS)
-        if axes is None:
-            _, axes = plt.subplots(len(dofs), 1, figsize=(7, 2.2 * len(dofs) + 0.4),
-                                   sharex=True, squeeze=False)
+        new = axes is None
+        if new:
+            fig, axes = plt.subplots(len(dofs), 1, figsize=(9, 1.7 * len(dofs) + 0.9),
+                                     sharex=True, squeeze=False)
+            fig.subplots_adjust(left=0.1, right=0.66, top=1 - 0.45 / fig.get_figheight(),
+                                bottom=0.5 / fig.get_figheight(), hspace=0.15)
         axes = np.asarray(axes).ravel()
+        if t_max is None:
+            ts = [r.metrics.settling_time for r in self.rows if r.dof in dofs]
+            if all(math.isfinite(v) for v in ts) and ts:
+                t_max = 3.0 * max(ts)
         if axes.size != len(dofs):
             raise ValueError(f"axes must hold one axes per DOF ({len(dofs)}), got {axes.size}")
         for z0, resp in self.responses.items():
@@ -392,7 +402,13 @@ class StepTable:
         for ax, dof in zip(axes, dofs, strict=True):
             ax.set_ylabel(f"{_DOF_LABELS[dof]} [{DOF_UNITS[dof]}]")
             ax.grid(True, alpha=0.3)
-            ax.legend(loc="best", fontsize=7)
+            if new:   # beside the panel, off the data
+                ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=8,
+                          frameon=False)
+            else:
+                ax.legend(loc="best", fontsize=7)
+            if t_max is not None:
+                ax.set_xlim(0.0, t_max)
         axes[0].set_title(title or f"free response, {self.model} model ({self.status})")
         axes[-1].set_xlabel("time [s]")
         return axes

@@ -23,7 +23,12 @@ __all__ = ["HistorySample", "MonteCarloResult", "MonteCarloSummary"]
 
 _FORMAT_VERSION = 1
 _HISTORY_NAMES = ("reference", "simulated", "torque", "torque_error")
-_UNITS = ("m", "m", "m", "m", "deg", "N·m")
+
+
+def _wrap(text, width=52):
+    import textwrap
+
+    return textwrap.wrap(text, width)
 #: Thesis figure of each error history (section 5.5).
 _FIGURES = {"z1": ("Fig. 5.25", "hand displacement error"),
             "z2": ("Fig. 5.26", "forearm displacement error"),
@@ -387,12 +392,14 @@ class MonteCarloResult:
         Parameters
         ----------
         kind : {"errors", "final"}, default "errors"
-            ``"errors"``: every ok patient's error history per DOF [m, deg],
-            the applied torque with the limit [N·m] and the torque error
-            (Figs. 5.25–5.30), from the history sample for a run with
-            ``histories=False``; ``"final"``: histograms of the final errors
-            and torque error with the thesis's quoted extremes (Figs.
-            5.31–5.36, :data:`armctl.thesis.MONTE_CARLO`).
+            ``"errors"``: the error history per DOF [mm, deg], the applied
+            torque with the limit [N·m] and the torque error (Figs.
+            5.25–5.30): the band from the smallest to the largest value over
+            every ok patient at each instant, and the histories of a seeded
+            sample of 50 (:func:`armctl.montecarlo.history_sample_indices`;
+            a run with ``histories=False`` has only its sample); ``"final"``:
+            histograms of the final errors and torque error with the thesis's
+            quoted extremes (Figs. 5.31–5.36, :data:`armctl.thesis.MONTE_CARLO`).
 
         Returns
         -------
@@ -405,84 +412,136 @@ class MonteCarloResult:
         tag = (f"{self.settings['model']} patients, {self.settings['feedforward']} "
                "feedforward")
         if kind == "errors":
-            fig = self._plot_errors(plt, tag)
-        else:
-            fig = self._plot_final(plt, tag)
-        fig.tight_layout()
-        return fig
+            return self._plot_errors(plt, tag)
+        return self._plot_final(plt, tag)
+
+    def _status_sentence(self) -> str:
+        """The status counts as one sentence ("All 1000 patients ok.")."""
+        ok = self._n_ok()
+        if ok == self.n:
+            return f"All {self.n} patients ok."
+        summ = self.summary()
+        parts = []
+        for k, v in summ.counts.items():
+            if k == "ok" or not v:
+                continue
+            idx = summ.problems.get(k, {}).get("patients", [])
+            shown = ", ".join(str(i) for i in idx[:6]) + (", …" if len(idx) > 6 else "")
+            parts.append(f"{v} {k}" + (f" (patient{'s' if len(idx) > 1 else ''} {shown})"
+                                       if idx else ""))
+        return f"{ok} of {self.n} patients ok; " + "; ".join(parts) + "."
+
+    def _n_ok(self) -> int:
+        """Number of patients with status "ok"."""
+        return int(np.sum(self.status == "ok"))
+
+    def _sample(self, k=50):
+        """(errors, torque, torque error) of the sampled ok patients, and their count."""
+        if self.simulated is not None:
+            from .run import history_sample_indices
+
+            i = history_sample_indices(self.n, k, self.seed)
+            i = i[self.status[i] == "ok"]
+            return self.errors[i], self.torque[i], self.torque_error[i]
+        _, E, torque, terr = self._histories()
+        return E, torque, terr
 
     def _plot_errors(self, plt, tag):
-        from matplotlib.collections import LineCollection
-
-        label, E, torque, terr = self._histories()
         t = self.timepts
-        fig, axes = plt.subplots(4, 2, figsize=(11, 12), sharex=True)
+        E_s, T_s, dT_s = self._sample()
+        full = self.simulated is not None
+        if full:
+            ok = self.status == "ok"
+            E_all, T_all, dT_all = self.errors[ok], self.torque[ok], self.torque_error[ok]
+        else:
+            self._histories()  # raises when the run kept no histories at all
+        fig, axes = plt.subplots(4, 2, figsize=(9, 10), sharex=True)
+        fig.subplots_adjust(left=0.09, right=0.98, top=0.92, bottom=0.06, hspace=0.42,
+                            wspace=0.25)
         axes = axes.ravel()
+        scale = [1e3, 1e3, 1e3, 1e3, 180 / math.pi]
 
-        def lines(ax, Y, color):
-            segs = np.stack([np.broadcast_to(t, Y.shape), Y], axis=-1)
-            ax.add_collection(LineCollection(segs, linewidths=0.3, colors=color, alpha=0.35))
+        def draw(ax, sample, everyone, color, k):
+            if everyone is not None and everyone.shape[0]:
+                ax.fill_between(t, k * np.nanmin(everyone, axis=0),
+                                k * np.nanmax(everyone, axis=0), color=color, alpha=0.2,
+                                lw=0)
+            if sample.shape[0]:
+                # one Line2D per axis: the histories joined by NaN breaks
+                gap = np.full((sample.shape[0], 1), np.nan)
+                ax.plot(np.hstack([np.broadcast_to(t, sample.shape), gap]).ravel(),
+                        k * np.hstack([sample, gap]).ravel(), lw=0.5, color=color, alpha=0.6)
             ax.set_xlim(t[0], t[-1])
-            lo, hi = (float(np.nanmin(Y)), float(np.nanmax(Y))) if Y.size else (0.0, 1.0)
-            pad = 0.05 * (hi - lo or 1.0)
-            ax.set_ylim(lo - pad, hi + pad)
             ax.grid(True, alpha=0.3)
 
         for k, dof in enumerate(DOFS):
             num, what = _FIGURES[dof]
-            lines(axes[k], E[:, k] * (180 / math.pi if dof == "theta" else 1.0), "C0")
-            axes[k].set_title(f"{num}: {what}")
-            axes[k].set_ylabel(f"error [{_UNITS[k]}]")
-        lines(axes[5], torque, "C1")
+            draw(axes[k], E_s[:, k], E_all[:, k] if full else None, "C0", scale[k])
+            axes[k].set_title(f"{num}: {what}", fontsize=10)
+            axes[k].set_ylabel(f"error [{'deg' if dof == 'theta' else 'mm'}]")
+        draw(axes[5], T_s, T_all if full else None, "C1", 1.0)
         limit = float(self.settings.get("torque_limit", thesis.TORQUE_LIMIT))
-        peak = float(np.nanmax(np.abs(torque))) if torque.size else 0.0
+        peak = float(np.nanmax(np.abs(self.peak_torque[self.status == "ok"]))) \
+            if self._n_ok() else float("nan")
         if peak > 0.5 * limit:
-            axes[5].axhline(limit, color="k", ls="--", lw=1, label=f"limit {limit:g} N·m")
-            axes[5].set_ylim(top=1.05 * limit)
-            axes[5].legend(loc="upper right")
-        axes[5].set_title(f"Fig. 5.30: applied torque (peak {peak:.3g}, limit {limit:g} N·m)")
+            axes[5].axhline(limit, color="k", ls="--", lw=1)
+        axes[5].set_title(f"Fig. 5.30: applied torque, peak {peak:.3g} N·m "
+                          f"(limit {limit:g})", fontsize=10)
         axes[5].set_ylabel("T [N·m]")
-        lines(axes[6], terr, "C3")
-        axes[6].set_title("Torque error (patient's need − applied)")
+        draw(axes[6], dT_s, dT_all if full else None, "C3", 1.0)
+        axes[6].set_title("torque error (the patient's need − applied)", fontsize=10)
         axes[6].set_ylabel("ΔT [N·m]")
+        for ax in axes[5:7]:
+            ax.xaxis.set_tick_params(labelbottom=True)
+            ax.set_xlabel("t [s]")
         axes[7].axis("off")
         s = self.settings
-        axes[7].text(0.0, 0.9, f"{self.n} patients{label}, {tag}\n"
-                     f"dispersion ±{s['dispersion']:g} ({s['distribution']}), seed {self.seed}"
-                     f"\nz0 in {tuple(s['z0_range'])} m\n"
-                     f"status: {self.summary().counts}", va="top", family="monospace",
-                     fontsize=9)
-        for ax in axes[4:7]:
-            ax.set_xlabel("t [s]")
-        fig.suptitle(f"Monte Carlo, {int(np.sum(self.status == 'ok'))} of {self.n} patients "
-                     f"ok{label} ({tag})")
+        band = (f"Band: smallest to largest value over the {self._n_ok()} ok patients; "
+                f"lines: {E_s.shape[0]} seeded patients." if full else
+                f"Lines: the {E_s.shape[0]} ok patients of the run's history sample.")
+        axes[7].text(0.0, 1.0, "\n".join([
+            self._status_sentence(), f"{tag.capitalize()}.",
+            f"Parameters ±{100 * s['dispersion']:g} % ({s['distribution']}), seed "
+            f"{self.seed};", f"z0 from {100 * s['z0_range'][0]:g} to "
+            f"{100 * s['z0_range'][1]:g} cm.", "Error = simulated − reference.", *_wrap(band)]),
+            va="top", fontsize=9, transform=axes[7].transAxes)
+        fig.suptitle(f"Monte Carlo errors, {self._n_ok()} of {self.n} patients ok")
         return fig
 
     def _plot_final(self, plt, tag):
+        from matplotlib.ticker import MaxNLocator
+
         ok = self.status == "ok"
         mc = thesis.MONTE_CARLO
-        claims = {"y1": mc.min_y1_error, "theta": mc.max_theta_error_deg,
+        claims = {"y1": 1e3 * mc.min_y1_error, "theta": mc.max_theta_error_deg,
                   "torque": mc.min_torque_error}
-        finals = [self.final_errors[ok, k] * (180 / math.pi if d == "theta" else 1.0)
-                  for k, d in enumerate(DOFS)] + [self.final_torque_error[ok]]
-        fig, axes = plt.subplots(3, 2, figsize=(11, 10))
+        scale = (1e3, 1e3, 1e3, 1e3, 180 / math.pi)
+        units = ("mm", "mm", "mm", "mm", "deg", "N·m")
+        finals = [self.final_errors[ok, k] * scale[k] for k in range(len(DOFS))] \
+            + [self.final_torque_error[ok]]
+        fig, axes = plt.subplots(3, 2, figsize=(9, 8.5))
+        fig.subplots_adjust(left=0.08, right=0.98, top=0.91, bottom=0.07, hspace=0.5,
+                            wspace=0.22)
         names = DOFS + ("torque",)
         for k, (ax, x, name) in enumerate(zip(axes.ravel(), finals, names, strict=True)):
             num, what = _FINAL_FIGURES[name]
             ax.hist(x, bins=40, color="C0", alpha=0.8)
             if x.size:
-                ax.axvline(x.min(), color="C2", ls=":", lw=1, label=f"min {x.min():.2e}")
-                ax.axvline(x.max(), color="C3", ls=":", lw=1, label=f"max {x.max():.2e}")
+                ax.axvline(x.min(), color="C2", ls=":", lw=1.2)
+                ax.axvline(x.max(), color="C3", ls=":", lw=1.2)
+            title = f"{num}: final {what} error"
+            if x.size:
+                title += f"\nmin {x.min():.3g}, max {x.max():.3g} {units[k]}"
             if name in claims:
-                ax.axvline(claims[name], color="k", ls="--", lw=1,
-                           label=f"thesis {claims[name]:g}")
-            ax.set_title(f"{num}: final {what} error")
-            ax.set_xlabel(f"error at t = {self.settings['t_final']:g} s [{_UNITS[k]}]")
+                ax.axvline(claims[name], color="k", ls="--", lw=1)
+                title += f"; thesis {claims[name]:g} (dashed)"
+            ax.set_title(title, fontsize=9)
+            ax.xaxis.set_major_locator(MaxNLocator(5))
+            ax.set_xlabel(f"error at t = {self.settings['t_final']:g} s [{units[k]}]")
             ax.set_ylabel("patients")
-            ax.legend(fontsize=8)
             ax.grid(True, alpha=0.3)
-        fig.suptitle(f"Final errors, {int(ok.sum())} of {self.n} patients ok ({tag}, "
-                     f"±{self.settings['dispersion']:g})")
+        fig.suptitle(f"Final errors, {int(ok.sum())} of {self.n} patients ok ({tag});\n"
+                     "dotted lines: smallest and largest", fontsize=11)
         return fig
 
     # -- persistence ------------------------------------------------------------
