@@ -46,6 +46,10 @@ __all__ = [
 DEFAULT_BAND_HZ: tuple[float, float] = (0.1, 1000.0)
 
 
+#: Plot names of the DOFs.
+_SYMBOLS = {"z1": "z1", "z2": "z2", "z3": "z3", "y1": "y1", "theta": "θ"}
+
+
 def _check_params(p):
     return check_params(p, "p")
 
@@ -199,6 +203,12 @@ def _peak(sys: control.StateSpace, band_hz=DEFAULT_BAND_HZ, num: int = 2000):
     return float(mag[i]), float(f[i])
 
 
+def _resonant(peak: dict, dc: float, band_hz) -> bool:
+    """True when the gain peaks inside the band above its DC value (a resonance);
+    otherwise the largest gain is the DC gain at the band's lower edge."""
+    return bool(peak["frequency_hz"] > band_hz[0] and peak["gain"] > abs(dc))
+
+
 @dataclass(frozen=True, eq=False)
 class Transmissibility:
     """Transfer functions of the linear arm, one SISO system per DOF.
@@ -295,8 +305,7 @@ class Transmissibility:
             hf = self.high_frequency_gain(source)
             out[source] = {dof: {"dc_gain": dc[dof], "peak_gain": pk[dof]["gain"],
                                  "peak_frequency_hz": pk[dof]["frequency_hz"],
-                                 "resonant": bool(pk[dof]["frequency_hz"] > band_hz[0]
-                                                  and pk[dof]["gain"] > abs(dc[dof])),
+                                 "resonant": _resonant(pk[dof], dc[dof], band_hz),
                                  "relative_degree": rd[dof],
                                  "high_frequency_coefficient": hf[dof],
                                  "unit": self.units(dof, source)}
@@ -306,28 +315,37 @@ class Transmissibility:
     _HEADER = ("dof", "DC gain", "peak gain", "peak [Hz]", "rel. degree", "unit")
 
     def _rows(self):
+        """One row per DOF; the peak columns are None for a gain without a resonance."""
         pk = self.peaks("z0")
         dc = self.dc_gain("z0")
         rd = self.relative_degree("z0")
-        return [[dof, dc[dof], pk[dof]["gain"], pk[dof]["frequency_hz"], rd[dof],
-                 self.units(dof, "z0")] for dof in DOFS]
+        rows = []
+        for dof in DOFS:
+            res = _resonant(pk[dof], dc[dof], DEFAULT_BAND_HZ)
+            rows.append([dof, dc[dof], pk[dof]["gain"] if res else None,
+                         pk[dof]["frequency_hz"] if res else None, rd[dof],
+                         self.units(dof, "z0")])
+        return rows
 
     def _footer(self) -> str:
         t = self.torque_to_theta
-        return (f"T -> theta: DC gain {float(np.real(control.dcgain(t))):.5g} "
+        return (f"T → theta: DC gain {float(np.real(control.dcgain(t))):.5g} "
                 f"[rad/(N·m)], relative degree {_relative_degree(t)}")
 
     def _repr_html_(self):
         return html_table(self._HEADER, self._rows(),
-                          caption="Transmissibility z0 -> DOF (ż0 = s·z0 folded in); "
+                          caption="Transmissibility z0 → DOF (ż0 = s·z0 folded in; — : no "
+                                  "resonance, the gain only falls from its DC value); "
                                   + self._footer())
 
     def __str__(self):
-        lines = ["Transmissibility z0 -> DOF (ż0 = s·z0 folded in)",
+        lines = ["Transmissibility z0 → DOF (ż0 = s·z0 folded in)",
                  f"{'dof':>6} {'DC gain':>12} {'peak gain':>12} {'peak [Hz]':>10} "
                  f"{'rel.deg':>7}  unit"]
         for dof, dc, gain, f, rd, unit in self._rows():
-            lines.append(f"{dof:>6} {dc:12.5g} {gain:12.5g} {f:10.4g} {rd:7d}  [{unit}]")
+            peak = (f"{gain:12.5g} {f:10.4g}" if gain is not None
+                    else f"{'no resonance':>23}")
+            lines.append(f"{dof:>6} {dc:12.5g} {peak} {rd:7d}  [{unit}]")
         lines.append(self._footer())
         return "\n".join(lines)
 
@@ -373,12 +391,28 @@ class Transmissibility:
                      for dof in dofs]
         kwargs.setdefault("Hz", True)
         kwargs.setdefault("dB", True)
-        if kwargs.get("ax") is None:
+        # the phase of the lowest frequency on the principal branch (−180°, 180°]: a
+        # positive DC gain starts at 0°, not −360°
+        kwargs.setdefault("initial_phase", 0.0)
+        names = ", ".join(_SYMBOLS[d] for d in dofs)
+        kwargs.setdefault("title", f"Transmissibility z0 → {names} (ż0 = s·z0 folded in)"
+                          if source == "z0" else f"Elbow torque T → {names}")
+        units = sorted({self.units(dof, source) for dof in dofs})
+        kwargs.setdefault("magnitude_label", "gain [dB re 1 " + " or 1 ".join(units) + "]")
+        own_figure = kwargs.get("ax") is None
+        if own_figure:
             import matplotlib.pyplot as plt
 
-            plt.figure()  # bode_plot would otherwise draw into a matching current figure
-        labels = [f"{source} → {dof} [{self.units(dof, source)}]" for dof in dofs]
-        return control.bode_plot(responses, label=labels, **kwargs)
+            plt.figure(figsize=(8, 6))  # bode_plot would otherwise reuse a current figure
+            kwargs.setdefault("show_legend", False)
+        labels = [f"{source} → {_SYMBOLS[dof]} [{self.units(dof, source)}]" for dof in dofs]
+        cplt = control.bode_plot(responses, label=labels, **kwargs)
+        if own_figure and len(dofs) > 1:   # one legend below the axes, off the curves
+            fig = cplt.figure
+            fig.subplots_adjust(bottom=0.16)
+            fig.legend(cplt.lines[0, 0], labels, loc="lower center", ncol=3, fontsize=8,
+                       frameon=False)
+        return cplt
 
 
 def transmissibility(p: ArmParameters) -> Transmissibility:

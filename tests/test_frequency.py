@@ -170,9 +170,17 @@ def test_summary_and_plots(p, tr):
     f = pk["peak_frequency_hz"]
     around = np.abs(tr.frequency_response([f * 0.99, f, f * 1.01])["theta"])
     assert around[1] >= around[0] and around[1] >= around[2]
-    assert "T -> theta" in str(tr)
+    text = str(tr)
+    assert "T → theta" in text
+    # the printed summary says so instead of showing the gain at 0.1 Hz as a "peak"
+    assert [ln.split()[0] for ln in text.splitlines() if "no resonance" in ln] == \
+        [d for d in DOFS if not d_res(tr, d)]
     cplt = tr.plot("z0", dofs=["z1", "theta"])
     assert len(cplt.lines) > 0
+    # θ's DC gain is positive: its phase starts on the principal branch at 0°, not −360°
+    phase = cplt.lines[1, 0][1].get_ydata()
+    assert d["from_z0"]["theta"]["dc_gain"] > 0 and abs(phase[0]) < 1.0
+    assert "θ" in cplt.figure.texts[0].get_text() or "θ" in cplt.figure._suptitle.get_text()
     with pytest.raises(ValueError, match="dof"):
         tr.plot("z0", dofs=["q"])
     ax = modal_table(p).plot()
@@ -214,3 +222,7 @@ def test_html_tables_have_the_rows_of_str(p, tr):
 def test_to_dict_is_strict_json(tr, p):
     json.loads(json.dumps(tr.to_dict(), allow_nan=False))
     json.loads(json.dumps(modal_table(p).to_dict(), allow_nan=False))
+
+
+def d_res(tr, dof):
+    return tr.to_dict()["from_z0"][dof]["resonant"]
