@@ -263,10 +263,14 @@ class RequirementCheck:
         """Horizontal bars of the relative margin ``margin / bound`` of every row."""
         import matplotlib.pyplot as plt
 
-        if ax is None:
-            _, ax = plt.subplots(figsize=(7, 0.25 * len(self.rows) + 1.5))
         labels = [f"{r.requirement} {r.dof}" + ("" if r.z0 is None else f" z0={r.z0:g}")
                   for r in self.rows]
+        if ax is None:
+            fig, ax = plt.subplots(figsize=(8, 0.2 * len(self.rows) + 1.2))
+            # room for the longest label (about 0.06 in per character at 7 pt)
+            fig.subplots_adjust(left=(0.06 * max(map(len, labels), default=1) + 0.2) / 8,
+                                right=0.97, top=1 - 0.45 / fig.get_figheight(),
+                                bottom=0.55 / fig.get_figheight())
         rel = [max(-1.0, r.margin / r.bound) if r.bound > 0 else
                (0.0 if r.passed else -1.0) for r in self.rows]
         colors = ["tab:green" if r.passed else "tab:red" for r in self.rows]

@@ -277,7 +277,9 @@ class TrackingResult:
         label = f"simulated ({self.model})" if label is None else label
         if dofs is None and axes is None:
             if fig is None:
-                fig = plt.figure(figsize=(9, 9), layout="constrained")
+                fig = plt.figure(figsize=(9, 8))
+                fig.subplots_adjust(left=0.1, right=0.98, top=0.9, bottom=0.07, hspace=0.25,
+                                    wspace=0.3)
             all_axes = fig.subplots(3, 2, sharex=True).ravel()
             dofs, axes, torque_ax = list(DOFS), all_axes[:5], all_axes[5]
         else:
@@ -305,14 +307,25 @@ class TrackingResult:
             ax.grid(True, alpha=0.3)
         if torque_ax is not None:
             axes[0].legend(fontsize="small")
-            torque_ax.plot(self.timepts, self.torque, color="k")
+            ff = self.feedforward
+            torque_ax.plot(ff.timepts, ff.torque, color="k", ls="--" if self.controller else "-",
+                           label=f"feedforward, peak {ff.peak:.3g} N·m at {ff.peak_time:.3g} s")
+            if self.controller is not None:
+                i = int(np.argmax(np.abs(self.torque)))
+                torque_ax.plot(self.timepts, self.torque, color="C3",
+                               label=f"applied (+ {self.controller}), peak "
+                                     f"{abs(self.torque[i]):.3g} N·m at "
+                                     f"{self.timepts[i]:.3g} s")
+            torque_ax.legend(fontsize="small")
             torque_ax.set_ylabel("T [N·m]")
             torque_ax.grid(True, alpha=0.3)
             for ax in (axes[4], torque_ax):
                 ax.set_xlabel("t [s]")
-            fig.suptitle(f"Feedforward tracking, z0 = {100 * self.z0:g} cm "
-                         f"({self.design} design on the {self.model} arm)"
-                         + ("" if self.ok else " -- UNSTABLE"))
+            loop = ("open loop" if self.controller is None
+                    else f"+ {self.controller} feedback")
+            fig.suptitle(f"Tracking, z0 = {100 * self.z0:g} cm: {self.design} design "
+                         f"{loop} on the {self.model} arm"
+                         + ("" if self.ok else " (UNSTABLE)"))
         else:
             axes[-1].set_xlabel("t [s]")
         return fig
