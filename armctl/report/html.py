@@ -43,16 +43,21 @@ class Cells:
     def __init__(self, results):
         self.results = results
 
-    def num(self, key, digits=4):
+    def num(self, key, digits=4, fail=False):
         value = _lookup(self.results, key)
-        cell = {"text": _fmt(value, digits), "key": key, "numeric": True}
+        cell = {"text": _fmt(value, digits), "key": key, "numeric": True, "fail": bool(fail)}
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             cell["value"] = repr(value)
         return cell
 
     @staticmethod
     def text(s):
-        return {"text": str(s), "numeric": False}
+        return {"text": str(s), "numeric": False, "fail": False}
+
+    @staticmethod
+    def fail(s):
+        """A text cell that marks a failed requirement (its row is highlighted)."""
+        return {"text": str(s), "numeric": False, "fail": True}
 
     @staticmethod
     def fmt(value, digits=4):
@@ -94,6 +99,7 @@ def report_context(results: dict, figures: dict) -> dict:
             for fname, (fsec, png) in figures.items():
                 if fsec == sec.name:
                     view["figures"].append({"name": fname, "file": f"figures/{fname}.png",
+                                            "caption": sec.caption(fname, data),
                                             "data": base64.b64encode(png).decode("ascii")})
         sections.append(view)
     banner = [{"section": name, "title": titles.get(name, name), **f}

@@ -18,6 +18,9 @@ summary. Adding a section means adding one record to :data:`REGISTRY` (before
 
     Section("controllers", "feedback controllers", "What the section shows.",
             _compute_controllers, _view_controllers,
+            captions={"controllers_errors": "Tracking errors of θ [deg] and y1 [mm] of 20 "
+                      "seeded patients under the nominal feedforward alone (open loop) and "
+                      "with each controller; the same patients in every column."},
             headlines=(Headline("controllers_best", "best controller", "",
                                 lambda d: d["best"]),),
             needs_stable=True)
@@ -118,13 +121,16 @@ class ReportContext:
 class Headline:
     """One number of the summary table, derived from a section's data.
 
-    ``value(data)`` returns the number (None where it does not exist).
+    ``value(data)`` returns the number (None where it does not exist);
+    ``failed(value)``, when given, says the number fails a requirement (the
+    summary highlights it).
     """
 
     key: str
     label: str
     unit: str
     value: Callable[[dict], object]
+    failed: Callable[[object], bool] | None = None
 
 
 @dataclass(frozen=True)
@@ -617,7 +623,9 @@ def _compute_controllers(p, ctx):
 
     cmp = compare_controllers(p, n=ctx.patients, seed=ctx.seed,
                               open_loop=ctx.shared("monte_carlo", p)[0])
-    rows = {_controller_key(r.name): r.to_dict() for r in cmp.rows}
+    rows = {_controller_key(r.name): dict(r.to_dict(), gain_margin_kind=(
+        "nan" if math.isnan(r.gain_margin) else "inf" if math.isinf(r.gain_margin)
+        else "finite")) for r in cmp.rows}
     out = {"n": ctx.patients, "seed": ctx.seed, "order": list(rows), "rows": rows,
            "settings": cmp.to_dict()["settings"]}
     out["flags"] = [flag("unstable", f"{r.n - r.stable} of {r.n} patients unstable under "
@@ -633,8 +641,12 @@ def _view_controllers(R, T):
         name = T.text(d["rows"][key]["name"])
         t1_rows.append([name] + [T.num(f"{b}.final_errors.{dof}.p99") for dof in DOFS]
                        + [T.num(f"{b}.final_errors.theta.max")])
-        t2_rows.append([name, T.num(f"{b}.stable"), T.num(f"{b}.peak_torque"),
-                        T.num(f"{b}.at_limit"), T.num(f"{b}.gain_margin"),
+        gm = {"inf": T.text("∞ (no phase crossover)"), "nan": T.text("none (no loop)")}
+        t2_rows.append([name, T.num(f"{b}.stable", fail=d["rows"][key]["stable"]
+                                     < d["rows"][key]["n"]), T.num(f"{b}.peak_torque"),
+                        T.num(f"{b}.at_limit"),
+                        gm.get(d["rows"][key].get("gain_margin_kind"),
+                               None) or T.num(f"{b}.gain_margin"),
                         T.num(f"{b}.phase_margin"), T.num(f"{b}.transmissibility_peak"),
                         T.num(f"{b}.noise_rms_torque"), T.num(f"{b}.settling_time.theta"),
                         T.num(f"{b}.overshoot.theta")])
@@ -644,7 +656,8 @@ def _view_controllers(R, T):
                + ["max theta"], t1_rows)
     t2 = table("table-controllers-robustness",
                "Stable patients, peak torque [N·m], fraction at the limit, margins at the "
-               "torque input (GM [-], PM [deg]), z0 → θ peak [rad/m], RMS torque from sensor "
+               "torque input (GM [-]: ∞ when the phase never crosses −180°, none for the open "
+               "loop; PM [deg]), z0 → θ peak [rad/m], RMS torque from sensor "
                "noise [N·m], nominal θ settling time [s] and overshoot [%]",
                ["controller", "stable", "peak |T|", "at limit", "GM", "PM", "z0→θ peak",
                 "noise RMS T", "ts θ", "OS θ"], t2_rows)
@@ -684,7 +697,7 @@ def _view_requirements(R, T):
         k = f"requirements.check.rows.{i}"
         rows.append([T.text(r["requirement"]), T.text(r["dof"]), T.num(f"{k}.z0"),
                      T.num(f"{k}.value"), T.num(f"{k}.bound"), T.num(f"{k}.margin"),
-                     T.text(r["unit"]), T.text("pass" if r["passed"] else "FAIL"),
+                     T.text(r["unit"]), T.text("pass") if r["passed"] else T.fail("FAIL"),
                      T.text(r["note"])])
     t1 = table("table-requirements", "Requirements on the design (eq. 3.54 on the Table 5.3 "
                "scenario, 60 N·m): margin = bound − value",
@@ -694,7 +707,9 @@ def _view_requirements(R, T):
     for key, label in (("design", "eq. (3.54) + 60 N·m on each patient"),
                        ("claims", "the thesis's Monte Carlo claims")):
         k = f"requirements.yield.{key}"
-        rows2.append([T.text(label), T.num(f"{k}.n_pass"), T.num(f"{k}.n"), T.num(f"{k}.rate"),
+        rate = R["requirements"]["yield"][key]["rate"]
+        rows2.append([T.text(label), T.num(f"{k}.n_pass"), T.num(f"{k}.n"),
+                      T.num(f"{k}.rate", fail=rate is not None and rate < 1),
                       T.num(f"{k}.interval.0"), T.num(f"{k}.interval.1"),
                       T.text(len(R["requirements"]["yield"][key]["diverged"]))])
     t2 = table("table-requirements-yield", "Monte Carlo yield (95 % Clopper–Pearson interval)",
@@ -707,7 +722,7 @@ def _view_requirements(R, T):
                 k = f"requirements.yield.{key}.rows.{j}"
                 z = "" if r["z0"] is None else f" z0={r['z0']:g}"
                 rows3.append([T.text(key), T.text(f"{r['requirement']} {r['dof']}{z}"),
-                              T.num(f"{k}.failing"), T.num(f"{k}.value"), T.num(f"{k}.bound"),
+                              T.num(f"{k}.failing", fail=True), T.num(f"{k}.value"), T.num(f"{k}.bound"),
                               T.text(r["unit"])])
     t3 = table("table-requirements-failing", "Requirement rows with failing patients",
                ["set", "requirement", "failing patients", "worst", "bound", "unit"], rows3)
@@ -745,6 +760,10 @@ def _yield(key):
     return lambda d: d["yield"][key]["rate"]
 
 
+def _below_one(rate) -> bool:
+    return rate is not None and rate < 1.0
+
+
 # ---------------------------------------------------------------------------
 # summary and provenance (written by the build)
 # ---------------------------------------------------------------------------
@@ -761,7 +780,9 @@ def _view_summary(R, T):
     for sec in REGISTRY:  # noqa: F821 - defined below, read at call time
         for h in sec.headlines:
             if h.key in R["summary"]:
-                rows.append([T.text(h.label), T.num(f"summary.{h.key}", 3), T.text(h.unit)])
+                bad = h.failed is not None and h.failed(R["summary"][h.key])
+                rows.append([T.text(h.label + (" — FAILED" if bad else "")),
+                             T.num(f"summary.{h.key}", 3, fail=bad), T.text(h.unit)])
     rows.append([T.text("report computation time"), T.num("elapsed_s", 3), T.text("s")])
     return [table("table-summary", "Headline numbers", ["quantity", "value", "unit"], rows)]
 
@@ -771,6 +792,8 @@ def _view_provenance(R, T):
             if not isinstance(v, dict)]
     rows += [[T.text(f"version of {k}"), T.text(v)]
              for k, v in R["provenance"]["versions"].items()]
+    rows += [[T.text(f"time of section {k} [s]"), T.num(f"timings_s.{k}", 3)]
+             for k in R.get("timings_s", {})]
     return [table("table-provenance", "Provenance", ["item", "value"], rows)]
 
 
@@ -799,10 +822,18 @@ REGISTRY: tuple[Section, ...] = (
             "(eq. 3.50); the dominant DOF carries the largest share of M_ii·|v_i|² of the "
             "mode's eigenvector (armctl.modal_table).",
             _compute_modal, _view_modal,
+            captions={"modal_participation": "Share of each DOF in the kinetic energy "
+                      "M_ii·|v_i|² of each mode of the linear model (eq. 3.50); under each "
+                      "bar the mode's natural frequency and damping ratio."},
             headlines=(Headline("lowest_oscillatory_mode_hz", "lowest oscillatory mode", "Hz",
                                 _lowest_oscillatory),)),
     Section("step_table", "step metrics (Table 5.3)", _step_table_text,
             _compute_step_table, _view_step_table,
+            captions={"step_responses": lambda d: (
+                "Free response of the linear model (eq. 3.50) after z0 is removed at t = 0, "
+                "absolute displacements, over three times the longest settling time; each "
+                "legend gives the settling time (ts) and overshoot (OS) under the "
+                f"definition '{d['definition']}' (band 2 % of the peak error).")},
             headlines=(
                 Headline("table_5_3_max_rel_dev_settling",
                          "Table 5.3 (linear, z1, z2, z3, θ): largest |relative deviation| of "
@@ -819,27 +850,44 @@ REGISTRY: tuple[Section, ...] = (
     Section("frequency", "transmissibility and Bode plots",
             "Transfer functions of the linear model: base excitation z0 (with ż0 = s·z0) and "
             "elbow torque T to each DOF. DC gains are the static sensitivities of eq. (3.51).",
-            _compute_frequency, _view_frequency, needs_stable=True),
+            _compute_frequency, _view_frequency, needs_stable=True,
+            captions={"bode_transmissibility": "Bode plot of the transmissibility z0 → DOF "
+                      "of the linear model with ż0 = s·z0 folded in: gain in dB re 1 m/m "
+                      "(θ: 1 rad/m), phase on the principal branch at 0.1 Hz.",
+                      "bode_torque_theta": "Bode plot of the elbow-angle response to the "
+                      "elbow torque θ/T of the linear model, gain in dB re 1 rad/(N·m)."}),
     Section("feedforward", "references and feedforward torque",
             "Eight-term exponential references from the z0 equilibrium to the unforced one "
             "and the analytic feedforward elbow torque (linear design).",
             _compute_feedforward, _view_feedforward,
+            captions={"references_torque": "Reference trajectories (eqs. 4.3–4.7) from the "
+                      "z0 equilibrium to the unforced one and the feedforward elbow torque "
+                      "(eq. 4.19, linear design), one colour per excitation z0."},
             headlines=(
                 Headline("feedforward_peak_torque",
                          "largest feedforward peak torque over the excitations", "N·m",
                          lambda d: max(r["peak_torque"] for r in d["rows"])),
                 Headline("feedforward_within_limit", "within the 60 N·m limit", "",
-                         lambda d: all(r["within_limit"] for r in d["rows"])))),
+                         lambda d: all(r["within_limit"] for r in d["rows"]),
+                         failed=lambda v: v is False))),
     Section("tracking", "tracking",
             "The feedforward torque applied open loop at the nominal excitation: linear "
             "design on the linear arm (the thesis), the same torque on the nonlinear arm, and "
             "the nonlinear design on the nonlinear arm.",
-            _compute_tracking, _view_tracking, needs_stable=True, background=True),
+            _compute_tracking, _view_tracking, needs_stable=True, background=True,
+            captions={"tracking_linear_design_nonlinear_arm": lambda d: (
+                f"Reference (dashed) and simulated displacements at z0 = {d['z0']:g} m: the "
+                "torque designed on the linear model applied open loop to the nonlinear arm "
+                "(eq. 3.43); bottom right, that torque.")}),
     Section("comparison", "linear versus nonlinear",
             "Section 5.2, Figs. 5.1–5.5: free response at the nominal excitation of (a) the "
             "thesis's linear model, (b) the Jacobian linearization about the nonlinear "
             "equilibrium, (c) the nonlinear model (docs/linear-vs-nonlinear.md).",
             _compute_comparison, _view_comparison,
+            captions={"linear_vs_nonlinear": lambda d: (
+                f"Free response at z0 = {d['z0']:g} m of the thesis's linear model, the "
+                "Jacobian linearization at the true equilibrium and the nonlinear model "
+                "(Figs. 5.1–5.5), over the first 30 % of the horizon.")},
             headlines=(
                 Headline("theta_max_dev_thesis_linear",
                          "elbow angle: max deviation of the thesis's linear model from the "
@@ -854,6 +902,12 @@ REGISTRY: tuple[Section, ...] = (
             "feedforward torque designed for the nominal arm, applied open loop "
             "(armctl.monte_carlo defaults; settings in the table).",
             _compute_montecarlo, _view_montecarlo,
+            captions={"montecarlo_final": "Histograms of the final errors (simulated − "
+                      "reference at the horizon) of the ok patients (Figs. 5.31–5.36); dotted: "
+                      "smallest and largest; dashed: the value the thesis quotes.",
+                      "montecarlo_errors": "Error histories (Figs. 5.25–5.30): the shaded band "
+                      "spans the smallest to the largest value over every ok patient at each "
+                      "instant; the lines are 50 seeded patients."},
             headlines=(
                 Headline("montecarlo_patients", "Monte Carlo patients", "", lambda d: d["n"]),
                 Headline("montecarlo_run_time_s", "Monte Carlo run time", "s",
@@ -863,7 +917,8 @@ REGISTRY: tuple[Section, ...] = (
                 Headline("montecarlo_peak_torque", "largest applied peak torque", "N·m",
                          lambda d: d["summary"]["peak_torque"]["max"]),
                 Headline("montecarlo_diverged", "diverged patients", "",
-                         lambda d: d["summary"]["counts"].get("diverged", 0))),
+                         lambda d: d["summary"]["counts"].get("diverged", 0),
+                         failed=lambda v: bool(v))),
             needs_stable=True, shares=("monte_carlo",)),
     Section("requirements", "requirements and yield",
             "The design requirements of eq. (3.54) (settling time < 0.1 s and overshoot < 15 % "
@@ -876,19 +931,26 @@ REGISTRY: tuple[Section, ...] = (
             _compute_requirements, _view_requirements,
             headlines=(
                 Headline("requirements_met", "design meets eq. (3.54) + 60 N·m", "",
-                         lambda d: d["passed"]),
+                         lambda d: d["passed"], failed=lambda v: v is False),
                 Headline("requirements_yield_design",
                          "yield of eq. (3.54) + 60 N·m over the patients", "-",
-                         _yield("design")),
+                         _yield("design"), failed=_below_one),
                 Headline("requirements_yield_claims",
-                         "yield of the thesis's Monte Carlo claims", "-", _yield("claims"))),
+                         "yield of the thesis's Monte Carlo claims", "-", _yield("claims"),
+                         failed=_below_one)),
+            captions={"requirements": "Relative margin (bound − value) / bound of each row of "
+                      "eq. (3.54) on the Table 5.3 scenario and of the 60 N·m limit, "
+                      "checked on the design; red: failed (clipped at −1)."},
             needs_stable=True, background=True, shares=("monte_carlo",)),
     Section("sensitivity", "global sensitivity",
             "Sobol indices (first-order S1, total ST, 95 % intervals) of the static "
             "equilibrium and of the Table 5.3 settling times and overshoots at the nominal "
             "excitation to the fifteen design parameters and L, Lg, J, each varied ±6 % "
             "(armctl.sensitivity, docs/requirements.md).",
-            _compute_sensitivity, _view_sensitivity, needs_stable=True),
+            _compute_sensitivity, _view_sensitivity, needs_stable=True,
+            captions={"sensitivity": "Sobol indices (first-order S1 and total ST, with 95 % "
+                      "intervals) of the largest parameters for the Table 5.3 settling time "
+                      "of each DOF."}),
     Section("controllers", "feedback controllers (future work, section 6.2)",
             "The open-loop feedforward (the thesis) against LQR, LQI, LQG, PID and "
             "sliding-mode feedback on the same Monte Carlo patients "
