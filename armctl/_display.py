@@ -11,7 +11,16 @@ import html
 import math
 from collections.abc import Iterable, Sequence
 
-__all__ = ["html_table", "format_cell"]
+__all__ = ["html_table", "format_cell", "text_repr"]
+
+
+def text_repr(obj) -> str:
+    """``repr`` of a result object: its class name over its printed summary.
+
+    What pandas and xarray do: a screenful that says what the object holds,
+    not a dump of its arrays (those stay reachable as attributes).
+    """
+    return f"<{type(obj).__name__}>\n{obj}"
 
 
 def format_cell(value, digits: int = 4) -> str:

@@ -28,7 +28,7 @@ import control
 import numpy as np
 
 from . import thesis
-from ._display import html_table
+from ._display import html_table, text_repr
 from ._io import jsonable
 from ._validate import (
     check_params,
@@ -171,6 +171,8 @@ class ModelComparison:
 
     def _repr_html_(self):
         return html_table(self._HEADER, self._rows(), caption=self._title())
+
+    __repr__ = text_repr
 
     def __str__(self):
         lines = [self._title(),

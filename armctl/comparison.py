@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from . import _validate
-from ._display import html_table
+from ._display import html_table, text_repr
 from ._io import atomic_open, jsonable
 from .closedloop import SensorNoise, simulate_closed_loop_batch
 from .controllers import (
@@ -189,6 +189,8 @@ class ControllerComparison:
              f"(limit ±{s['torque_limit']:g} N·m), margins at the torque input, z0 → θ "
              "transmissibility, RMS torque from sensor noise", h3, r3),
         ]
+
+    __repr__ = text_repr
 
     def __str__(self) -> str:
         from ._display import format_cell

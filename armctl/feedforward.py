@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _validate, thesis
-from ._display import html_table
+from ._display import html_table, text_repr
 from .model import damping_matrix, load_vector, mass_matrix, stiffness_matrix
 from .params import ArmParameters
 from .trajectory import ReferenceBatch, ReferenceStates, ReferenceTrajectories
@@ -87,14 +87,17 @@ class FeedforwardTorque:
         peaks = np.atleast_1d(self.peak)
         within = np.atleast_1d(self.within_limit)
         times = np.atleast_1d(self.peak_time)
-        return [[i, float(pk), float(tt), bool(w)]
+        return [[i, float(pk), float(tt), "yes" if w else "NO"]
                 for i, (pk, tt, w) in enumerate(zip(peaks, times, within, strict=True))]
 
     def _repr_html_(self) -> str:
         rows = self._rows()
-        shown = rows if len(rows) <= 20 else rows[:10] + [["…", None, None, None]] + rows[-10:]
-        return html_table(["arm", "peak |T| [N·m]", "at t [s]", "within limit"], shown,
-                          caption=str(self).splitlines()[0])
+        header = ["arm", "peak |T| [N·m]", "at t [s]", f"within ±{self.limit:g} N·m"]
+        if np.ndim(self.peak) == 0:     # one arm: no arm column
+            header, rows = header[1:], [r[1:] for r in rows]
+        elif len(rows) > 20:
+            rows = rows[:10] + [["…", None, None, None]] + rows[-10:]
+        return html_table(header, rows, caption=str(self).splitlines()[0])
 
     def plot(self, ax=None, *, label=None, show_limit=True, **line_kw):
         """Draw the torque T(t) [N·m] (one line per arm of a batch) and the ±limit.
@@ -140,6 +143,8 @@ class FeedforwardTorque:
         ax.set_ylabel("T [N·m]")
         ax.grid(True, alpha=0.3)
         return ax
+
+    __repr__ = text_repr
 
     def __str__(self):
         if np.ndim(self.peak) == 0:

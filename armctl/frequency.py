@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import control
 import numpy as np
 
-from ._display import html_table
+from ._display import html_table, text_repr
 from ._io import jsonable
 from ._validate import check_choice, check_params
 from .linear import linear_system
@@ -338,6 +338,8 @@ class Transmissibility:
                                   "resonance, the gain only falls from its DC value); "
                                   + self._footer())
 
+    __repr__ = text_repr
+
     def __str__(self):
         lines = ["Transmissibility z0 → DOF (ż0 = s·z0 folded in)",
                  f"{'dof':>6} {'DC gain':>12} {'peak gain':>12} {'peak [Hz]':>10} "
@@ -520,6 +522,8 @@ class ModalTable(tuple):
     def _repr_html_(self):
         return html_table(self._HEADER, self._rows(),
                           caption="Modes of the linear arm (eq. 3.50)")
+
+    __repr__ = text_repr
 
     def __str__(self):
         lines = [f"{'mode':>4} {'f_n [Hz]':>10} {'zeta [-]':>9} {'f_d [Hz]':>10} "

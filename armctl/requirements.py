@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._display import html_table
+from ._display import html_table, text_repr
 from ._io import atomic_open, jsonable
 from ._validate import MODELS
 from .metrics import SETTLING_THRESHOLD
@@ -224,6 +224,8 @@ class RequirementCheck:
 
     def __bool__(self) -> bool:
         return self.passed
+
+    __repr__ = text_repr
 
     def __str__(self) -> str:
         n_fail = len(self.failures)
@@ -595,6 +597,15 @@ class RequirementSet:
 
     def __repr__(self) -> str:
         return f"RequirementSet({list(self.requirements)!r}, name={self.name!r})"
+
+    def _repr_html_(self) -> str:
+        rows = []
+        for r in self.requirements:
+            d = r.to_dict()
+            kind = d.pop("type")
+            rows.append([kind, ", ".join(f"{k} = {v}" for k, v in d.items())])
+        return html_table(["requirement", "settings"], rows,
+                          caption=f"requirement set {self.name!r} (all must be met)")
 
     def __str__(self) -> str:
         lines = [f"requirement set {self.name!r}:"]
@@ -995,6 +1006,8 @@ class PassRate:
         return (f"yield {100 * self.rate:.2f} % ({self.n_pass} of {self.n} patients meet "
                 f"{self.requirements.name!r}), {100 * self.confidence:g} % Clopper-Pearson "
                 f"interval [{100 * lo:.2f}, {100 * hi:.2f}] %; {len(self.diverged)} diverged")
+
+    __repr__ = text_repr
 
     def __str__(self) -> str:
         w = max([len("requirement")] + [len(_label(r)) for r, _ in self.rows]) + 2

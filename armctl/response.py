@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import control as ct
 import numpy as np
 
-from ._display import html_table
+from ._display import html_table, text_repr
 from ._io import jsonable
 from ._validate import (
     MODELS,
@@ -319,6 +319,8 @@ class StepTable:
             t_end = max(float(resp.time[-1]) for resp in self.responses.values())
             lines.append(f"NOT SETTLED by t = {t_end:g} s (ts = inf): {which}")
         return lines
+
+    __repr__ = text_repr
 
     def __str__(self) -> str:
         z0s = sorted({r.z0 for r in self.rows})

@@ -20,7 +20,7 @@ import control as ct
 import numpy as np
 
 from . import thesis
-from ._display import html_table
+from ._display import html_table, text_repr
 from ._io import atomic_open, jsonable
 from ._validate import (
     check_choice,
@@ -353,6 +353,8 @@ class TrackingResult:
     def _repr_html_(self):
         header, rows = self._rows()
         return html_table(header, rows, caption=f"{self._title()}; {self.feedforward}")
+
+    __repr__ = text_repr
 
     def __str__(self):
         lines = [self._title(), f"  {self.feedforward}"]

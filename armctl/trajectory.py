@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _validate, thesis
-from ._display import html_table
+from ._display import html_table, text_repr
 from ._io import jsonable
 from .model import DOF_UNITS, DOFS, equilibrium
 from .params import ArmParameters  # noqa: F401 (the doctests use it)
@@ -793,6 +793,8 @@ class ReferenceTrajectories:
 
     def __len__(self):
         return len(self.references)
+
+    __repr__ = text_repr
 
     def __str__(self):
         lines = [f"Reference trajectories ({self.model} equilibria, z0 = {self.z0:g} m, "

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import thesis
-from .._display import html_table
+from .._display import html_table, text_repr
 from .._io import atomic_open, jsonable
 from ..model import DOF_UNITS, DOFS
 from ..params import ArmParameters
@@ -159,6 +159,8 @@ class MonteCarloSummary:
         if pk.get("no_torque"):
             line += f"; {pk['no_torque']} without torque (no equilibrium)"
         return line
+
+    __repr__ = text_repr
 
     def __str__(self) -> str:
         s = self.settings
@@ -361,6 +363,8 @@ class MonteCarloResult:
         return MonteCarloSummary(final_errors=fe, final_torque_error=describe(
             self.final_torque_error[ok]), peak_torque=pk, settling_time=st, overshoot=ov,
             counts=counts, settings=settings, problems=problems)
+
+    __repr__ = text_repr
 
     def __str__(self) -> str:
         return str(self.summary())
