@@ -210,9 +210,13 @@ class ModelComparison:
         for d in dofs:
             if d not in DOFS:
                 raise ValueError(f"unknown dof {d!r}; choose from {list(DOFS)}")
-        if axes is None:
-            fig, axes = plt.subplots(len(dofs), 1, figsize=(7, 2.3 * len(dofs)),
+        new = axes is None
+        if new:
+            fig, axes = plt.subplots(len(dofs), 1, figsize=(8, 1.9 * len(dofs) + 1.2),
                                      sharex=True, squeeze=False)
+            h = fig.get_figheight()
+            fig.subplots_adjust(left=0.11, right=0.98, top=1 - 0.95 / h, bottom=0.5 / h,
+                                hspace=0.12)
             axes = axes[:, 0]
         else:
             axes = np.atleast_1d(axes)
@@ -232,9 +236,13 @@ class ModelComparison:
             if t_max is not None:
                 ax.set_xlim(0, t_max)
         axes[-1].set_xlabel("time [s]")
-        axes[0].set_title(f"Free response after removing z0 = {self.z0:g} m")
-        axes[0].legend(fontsize=7)
-        fig.tight_layout()
+        if new:   # one legend above the panels, off the curves
+            fig.suptitle(f"Free response after removing z0 = {self.z0:g} m", y=1 - 0.1 / h)
+            fig.legend(*axes[0].get_legend_handles_labels(), loc="upper center", ncol=3,
+                       fontsize=8, frameon=False, bbox_to_anchor=(0.5, 1 - 0.4 / h))
+        else:
+            axes[0].set_title(f"Free response after removing z0 = {self.z0:g} m")
+            axes[0].legend(fontsize=7)
         return fig
 
 

@@ -537,7 +537,8 @@ class ModalTable(tuple):
         import matplotlib.pyplot as plt
 
         if ax is None:
-            _, ax = plt.subplots(figsize=(7, 3.5))
+            fig, ax = plt.subplots(figsize=(8, 3.8))
+            fig.subplots_adjust(left=0.09, right=0.98, top=0.9, bottom=0.33)
         x = np.arange(1, len(self) + 1)
         bottom = np.zeros(len(self))
         for dof in DOFS:
@@ -545,11 +546,11 @@ class ModalTable(tuple):
             ax.bar(x, share, bottom=bottom, label=dof)
             bottom += share
         ax.set_xticks(x, [f"{m.natural_frequency:.1f} Hz\nζ={m.damping_ratio:.2f}"
-                          for m in self], fontsize=7)
+                          for m in self], fontsize=8)
         ax.set_ylabel("kinetic-energy share [-]")
         ax.set_title("Modal participation (linear model)")
-        ax.legend(fontsize=7, ncol=5, loc="upper center", bbox_to_anchor=(0.5, -0.25))
-        ax.figure.tight_layout()
+        ax.legend(fontsize=8, ncol=5, loc="upper center", bbox_to_anchor=(0.5, -0.3),
+                  frameon=False)
         return ax
 
 

@@ -736,8 +736,11 @@ def _compute_sensitivity(p, ctx):
                     seed=ctx.seed)
     data = r.to_dict()
     data["top"] = r.top(3)
-    return data, {"sensitivity": r.plot(outputs=[f"settling time {d}" for d in DOFS],
-                                        k=6)[0].figure}
+    fig = r.plot(outputs=[f"settling time {d}" for d in DOFS], k=6)[0].figure
+    fig.subplots_adjust(hspace=0.55)
+    for ax in fig.axes:
+        ax.set_xlabel("Sobol index [-]", fontsize=8)
+    return data, {"sensitivity": fig}
 
 
 def _view_sensitivity(R, T):
