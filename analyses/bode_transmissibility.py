@@ -19,7 +19,8 @@ import armctl  # noqa: E402
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("outdir", nargs="?", default="analyses/output")
+    parser.add_argument("outdir", nargs="?", default="analyses/output",
+                        help="directory for the figures (default analyses/output, ignored by git)")
     args = parser.parse_args(argv)
     out = Path(args.outdir)
     out.mkdir(parents=True, exist_ok=True)

@@ -24,7 +24,8 @@ FIGURES = {"z1": "fig_5_1_hand", "z2": "fig_5_2_forearm", "z3": "fig_5_3_elbow",
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("outdir", nargs="?", default="analyses/output")
+    parser.add_argument("outdir", nargs="?", default="analyses/output",
+                        help="directory for the figures (default analyses/output, ignored by git)")
     parser.add_argument("--z0", type=float, default=0.15, help="excitation [m] (default 0.15)")
     args = parser.parse_args(argv)
     out = Path(args.outdir)

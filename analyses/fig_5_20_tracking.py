@@ -37,7 +37,8 @@ def fmt(dof, v):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("outdir", nargs="?", default="analyses/output")
+    parser.add_argument("outdir", nargs="?", default="analyses/output",
+                        help="directory for the figures (default analyses/output, ignored by git)")
     parser.add_argument("--linear-only", action="store_true",
                         help="skip the (slower) nonlinear simulations")
     args = parser.parse_args(argv)

@@ -22,7 +22,8 @@ import armctl  # noqa: E402
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("outdir", nargs="?", default="analyses/output")
+    parser.add_argument("outdir", nargs="?", default="analyses/output",
+                        help="directory for the figures (default analyses/output, ignored by git)")
     parser.add_argument("--patients", type=int, default=1000)
     parser.add_argument("--model", choices=("nonlinear", "linear"), default="nonlinear")
     parser.add_argument("--feedforward", choices=("nonlinear", "linear"), default=None)

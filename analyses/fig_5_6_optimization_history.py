@@ -21,7 +21,8 @@ import armctl  # noqa: E402
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("outdir", nargs="?", default="analyses/output")
+    parser.add_argument("outdir", nargs="?", default="analyses/output",
+                        help="directory for the figures (default analyses/output, ignored by git)")
     parser.add_argument("--seed", type=int, default=None,
                         help="start from Table 5.2 times U[0.7, 1.3] (default: Table 5.2)")
     args = parser.parse_args(argv)

@@ -29,7 +29,8 @@ FIGURES = {"z1": "fig_5_9_hand", "z2": "fig_5_10_forearm", "z3": "fig_5_11_elbow
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("outdir", nargs="?", default="analyses/output")
+    parser.add_argument("outdir", nargs="?", default="analyses/output",
+                        help="directory for the figures (default analyses/output, ignored by git)")
     parser.add_argument("--t-max", type=float, default=0.15, help="plotted time span [s]")
     parser.add_argument("--params", default=None, help="optimised design (TOML) to plot")
     args = parser.parse_args(argv)

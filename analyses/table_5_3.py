@@ -38,7 +38,8 @@ def markdown(table) -> str:
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("outdir", nargs="?", default="analyses/output")
+    parser.add_argument("outdir", nargs="?", default="analyses/output",
+                        help="directory for the figures (default analyses/output, ignored by git)")
     parser.add_argument("--json", action="store_true", help="also write table_5_3.json")
     args = parser.parse_args(argv)
     p = armctl.ArmParameters.thesis()
