@@ -14,7 +14,7 @@ import importlib
 __version__ = "0.1.0"
 
 # -- the thesis's published data (Tables 5.2, 5.3, knots, limits, errata) -----
-from . import thesis
+from . import thesis  # noqa: F401 - public submodule
 
 # ``armctl.sensitivity`` is the function, not its module of the same name: import
 # it now, before any other import of the module could bind the module instead.

@@ -395,12 +395,8 @@ def _expm_taylor(W, theta=0.25, degree=12):
     method (Higham 2005). Why not ``scipy.linalg.expm``: its Padé method
     picks a degree and scaling per matrix and works matrix by matrix, while
     here the whole (n, m, m) stack goes through ~12 + s batched ``matmul``
-    calls. On 1000 batched 25 × 25 augmented ETDRK4 matrices (h = 4 ms) this
-    took 0.041 s against 0.52 s for ``scipy.linalg.expm`` on the same stack
-    at load ~5 on two cores, but 0.048 s against 0.045 s at load ~2: the
-    speed advantage depends on the machine's state and is not reliable; the
-    two agree to 1.6e-12 relative (``benchmarks/bench_montecarlo.py``,
-    docs/performance.md).
+    calls. Timings against ``scipy.linalg.expm`` and the agreement of the two:
+    docs/performance.md (``benchmarks/bench_montecarlo.py``).
     """
     norm = float(np.max(np.sum(np.abs(W), axis=-1)))
     s = max(0, math.ceil(math.log2(norm / theta))) if norm > 0 else 0

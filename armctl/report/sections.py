@@ -449,15 +449,6 @@ def _view_feedforward(R, T):
 # tracking
 # ---------------------------------------------------------------------------
 
-def _track_design_keyword() -> str:
-    """``feedforward=`` where ``track`` has it (issue 9 item 5), else the old ``design=``."""
-    import inspect
-
-    from ..tracking import track
-
-    return "feedforward" if "feedforward" in inspect.signature(track).parameters else "design"
-
-
 _TRACKING_CONFIGS = (("linear", "linear"), ("linear", "nonlinear"), ("nonlinear", "nonlinear"))
 
 
@@ -468,7 +459,7 @@ def _compute_tracking(p, ctx):
     runs, figs, flags = [], {}, []
     for design, model in _TRACKING_CONFIGS:
         res = track(p, z0=z0, model=model, t_final=ctx.t_final, knots=ctx.knots,
-                    **{_track_design_keyword(): design})
+                    feedforward=design)
         e_knot, e_end = res.error_at(ctx.knots[1]), res.error_at(ctx.t_final)
         emax = res.max_error(ctx.knots[1])
         status = getattr(res, "status", None)
@@ -722,8 +713,8 @@ def _view_requirements(R, T):
                 k = f"requirements.yield.{key}.rows.{j}"
                 z = "" if r["z0"] is None else f" z0={r['z0']:g}"
                 rows3.append([T.text(key), T.text(f"{r['requirement']} {r['dof']}{z}"),
-                              T.num(f"{k}.failing", fail=True), T.num(f"{k}.value"), T.num(f"{k}.bound"),
-                              T.text(r["unit"])])
+                              T.num(f"{k}.failing", fail=True), T.num(f"{k}.value"),
+                              T.num(f"{k}.bound"), T.text(r["unit"])])
     t3 = table("table-requirements-failing", "Requirement rows with failing patients",
                ["set", "requirement", "failing patients", "worst", "bound", "unit"], rows3)
     return [t1, t2, t3]
