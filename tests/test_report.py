@@ -116,7 +116,9 @@ def test_every_image_is_embedded_png_equal_to_its_file(built):
         assert data.startswith(PNG_SIGNATURE)
         pixels = plt.imread(io.BytesIO(data), format="png")  # decodes
         assert pixels.ndim == 3 and pixels.shape[0] > 100 and pixels.shape[1] > 100
-        assert (built["out"] / "figures" / f"{img['alt']}.png").read_bytes() == data
+        assert (built["out"] / "figures" / f"{img['data-figure']}.png").read_bytes() == data
+        # the caption (also the alt text) is a sentence, not the file stem
+        assert img["alt"] != img["data-figure"] and img["alt"].endswith(".")
     # the page references nothing outside itself (opens offline)
     assert "http://" not in built["html"] and "https://" not in built["html"]
     assert "<script" not in built["html"] and "<link" not in built["html"]
@@ -252,6 +254,43 @@ def test_provenance(built):
     assert len(prov["parameters_sha256"]) == 64
     assert prov["date"].endswith("+00:00")
     assert built["results"]["units"]["dofs"]["theta"] == "rad"
+    # the time of every computed section is in the page's provenance table
+    rows = {r[0]["text"]: r[1] for r in built["page"].tables["table-provenance"]}
+    for name, t in built["results"]["timings_s"].items():
+        assert float(rows[f"time of section {name} [s]"]["attrs"]["data-value"]) == t
+
+
+@pytest.mark.slow  # shares one full report build (~15 s on 2 idle cores)
+def test_failed_requirements_are_highlighted(built):
+    # Table 5.2 fails eq. (3.54) on y1's overshoot (docs/requirements.md): those rows,
+    # and the summary's line, carry the "fail" class; passing rows do not.
+    R = built["results"]
+    assert R["requirements"]["passed"] is False
+    rows = built["page"].tables["table-requirements"]
+    for row, data in zip(rows, R["requirements"]["check"]["rows"], strict=True):
+        failed = "fail" in (row[7]["attrs"].get("class") or "")
+        assert failed == (not data["passed"]) and (row[7]["text"] == "FAIL") == failed
+    summary = {r[0]["text"]: r[1] for r in built["page"].tables["table-summary"]}
+    assert "fail" in summary["design meets eq. (3.54) + 60 N·m — FAILED"]["attrs"]["class"]
+    assert 'tr class="fail"' in built["html"]
+
+
+def test_sections_share_one_monte_carlo(tmp_path, monkeypatch):
+    # The Monte Carlo, requirements and controllers sections read one open-loop run.
+    import armctl.montecarlo.run as run
+
+    calls = []
+    real = run.monte_carlo
+
+    def counted(p, *args, **kwargs):
+        calls.append(kwargs.get("controller"))
+        return real(p, *args, **kwargs)
+
+    monkeypatch.setattr(run, "monte_carlo", counted)
+    monkeypatch.setattr("armctl.montecarlo.monte_carlo", counted)
+    build_report(out=tmp_path / "r", patients=4, seed=1, parallel=False,
+                 sections=["montecarlo", "requirements", "controllers"])
+    assert calls.count(None) == 1
 
 
 def test_cli_with_parameter_file_and_overwrite(tmp_path, capsys):
