@@ -7,7 +7,7 @@ Reports, in ONE run on this machine:
 (b) the same run with each controller in the loop (``controller="lqr"``, ``"lqi"``,
     ``"lqg"``, ``"pid"``, ``"smc"``: batched closed-loop ETDRK4,
     :func:`armctl.simulate_closed_loop_batch`), with each backend, and its ratio to the
-    open-loop time of the same backend (issue 12: at most 3x; issue 11: within 2x);
+    open-loop time of the same backend (the goal: within 2x);
 (c) the max displacement error of the batched closed loop (LQI, both backends) on
     ``--tight`` patients against ``control.input_output_response`` of
     :func:`armctl.closed_loop` with LSODA at rtol = 1e-10 (that system is itself checked
