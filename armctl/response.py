@@ -359,9 +359,9 @@ class StepTable:
         axes : sequence of matplotlib axes, optional
             One per DOF of ``dofs`` (default: a new figure, one panel each).
         t_max : float, optional
-            Plot only ``t <= t_max`` [s]; default three times the longest
-            settling time (the transient), the whole horizon when a response
-            did not settle.
+            Plot only ``t <= t_max`` [s]; by default every sample is drawn and
+            the axes show three times the longest settling time (the
+            transient), the whole horizon when a response did not settle.
         dofs : sequence of str, default all five
             Which DOFs to draw (``armctl.DOFS`` names).
         title : str, optional
@@ -385,10 +385,11 @@ class StepTable:
             fig.subplots_adjust(left=0.1, right=0.66, top=1 - 0.45 / fig.get_figheight(),
                                 bottom=0.5 / fig.get_figheight(), hspace=0.15)
         axes = np.asarray(axes).ravel()
+        view = t_max       # the axes' range; without t_max every sample is drawn
         if t_max is None:
             ts = [r.metrics.settling_time for r in self.rows if r.dof in dofs]
             if all(math.isfinite(v) for v in ts) and ts:
-                t_max = 3.0 * max(ts)
+                view = 3.0 * max(ts)
         if axes.size != len(dofs):
             raise ValueError(f"axes must hold one axes per DOF ({len(dofs)}), got {axes.size}")
         for z0, resp in self.responses.items():
@@ -409,8 +410,8 @@ class StepTable:
                           frameon=False)
             else:
                 ax.legend(loc="best", fontsize=7)
-            if t_max is not None:
-                ax.set_xlim(0.0, t_max)
+            if view is not None:
+                ax.set_xlim(0.0, view)
         axes[0].set_title(title or f"free response, {self.model} model ({self.status})")
         axes[-1].set_xlabel("time [s]")
         return axes

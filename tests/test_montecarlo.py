@@ -270,13 +270,19 @@ def test_plot(run):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig = run.plot("errors")
-    assert len(fig.axes) == 8 and len(fig.axes[0].collections[0].get_segments()) == run.n
+    assert len(fig.axes) == 8
+    # the band spans every ok patient's hand error [mm] at each instant
+    ok = run.status == "ok"
+    e = 1e3 * (run.simulated - run.reference)[ok, 0]
+    band = fig.axes[0].collections[0].get_paths()[0].vertices[:, 1]
+    assert band.min() == pytest.approx(e.min()) and band.max() == pytest.approx(e.max())
     assert fig.axes[5].get_title().startswith("Fig. 5.30")
+    assert "N·m" in fig.axes[5].get_title() and fig.axes[5].get_xticklabels()[0].get_visible()
     plt.close(fig)
     fig = run.plot("final")
     assert sum(len(ax.patches) for ax in fig.axes) == 6 * 40
-    # The thesis's quoted extremes are drawn where it gives one (Figs. 5.34-5.36).
-    assert "thesis -1e-05" in [t.get_text() for t in fig.axes[3].get_legend().get_texts()]
+    # The thesis's quoted extremes are drawn where it gives one (Figs. 5.34-5.36), in mm.
+    assert "thesis -0.01" in fig.axes[3].get_title()
     plt.close(fig)
     with pytest.raises(ValueError, match="kind"):
         run.plot("bode")
@@ -460,7 +466,9 @@ def test_html_table_and_plots_of_a_run_without_histories(run):
                     history_sample=3)
     fig = r.plot("errors")        # drawn from the seeded history sample
     assert "sample of 3" in fig.get_suptitle()
-    assert len(fig.axes[0].collections[0].get_segments()) == 3
+    # the three histories, one Line2D joined by NaN breaks (no band without all patients)
+    y = fig.axes[0].lines[0].get_ydata()
+    assert np.sum(np.isnan(y)) == 3 and not fig.axes[0].collections
     plt.close(fig)
     with pytest.raises(ValueError, match="kept no histories"):
         monte_carlo(P, n=2, t_final=0.2, workers=1, quiet=True, histories=False,

@@ -509,7 +509,8 @@ class MonteCarloResult:
             f"{self.seed};", f"z0 from {100 * s['z0_range'][0]:g} to "
             f"{100 * s['z0_range'][1]:g} cm.", "Error = simulated − reference.", *_wrap(band)]),
             va="top", fontsize=9, transform=axes[7].transAxes)
-        fig.suptitle(f"Monte Carlo errors, {self._n_ok()} of {self.n} patients ok")
+        fig.suptitle(f"Monte Carlo errors, {self._n_ok()} of {self.n} patients ok"
+                     + ("" if full else f" (histories: sample of {E_s.shape[0]})"))
         return fig
 
     def _plot_final(self, plt, tag):
