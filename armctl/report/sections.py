@@ -18,9 +18,7 @@ summary. Adding a section means adding one record to :data:`REGISTRY` (before
 
     Section("controllers", "feedback controllers", "What the section shows.",
             _compute_controllers, _view_controllers,
-            captions={"controllers_errors": "Tracking errors of θ [deg] and y1 [mm] of 20 "
-                      "seeded patients under the nominal feedforward alone (open loop) and "
-                      "with each controller; the same patients in every column."},
+            captions={"controllers": "What the figure shows, under which definition."},
             headlines=(Headline("controllers_best", "best controller", "",
                                 lambda d: d["best"]),),
             needs_stable=True)
@@ -952,6 +950,9 @@ REGISTRY: tuple[Section, ...] = (
             "elbow-angle error, not the hand and elbow displacements set by each patient's "
             "springs.",
             _compute_controllers, _view_controllers,
+            captions={"controllers_errors": "Tracking errors of θ [deg] and y1 [mm] of 20 "
+                      "seeded patients under the nominal feedforward alone (open loop) and "
+                      "with each controller; the same patients in every column."},
             headlines=(
                 Headline("controllers_lqi_p99_theta", "LQI: p99 |final θ error|", "rad",
                          lambda d: d["rows"]["lqi"]["final_errors"]["theta"]["p99"]
