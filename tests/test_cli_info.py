@@ -136,3 +136,37 @@ def test_report_help_lists_every_section(capsys):
     for s in REGISTRY:
         if s.compute is not None:
             assert f"  {s.name} " in out and s.title in out
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["track", "--plot", "fig.xyz"], "unknown figure format '.xyz'"),
+    (["track", "--plot", "no-such-dir/fig.png"], "does not exist"),
+    (["controllers", "--plot", "fig"], "no suffix"),
+])
+def test_plot_path_is_checked_before_the_run(argv, match, monkeypatch, tmp_path, capsys):
+    import armctl.comparison
+    import armctl.tracking
+
+    def never(*a, **k):
+        raise AssertionError("the run started before --plot was checked")
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(armctl.tracking, "track", never)
+    monkeypatch.setattr(armctl.comparison, "compare_controllers", never)
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert "--plot" in err and match in err
+
+
+def test_track_controller_runs_on_the_nonlinear_arm(monkeypatch, capsys):
+    import armctl.tracking
+
+    seen = {}
+
+    def fake(p, **kw):
+        seen.update(kw)
+        raise RuntimeError("stop here")
+
+    monkeypatch.setattr(armctl.tracking, "track", fake)
+    assert main(["track", "--controller", "lqi"]) == 1
+    assert seen["model"] == "nonlinear" and seen["controller"] == "lqi"
