@@ -578,7 +578,7 @@ def build_report(p: ArmParameters | None = None, out="armctl-report", *, patient
     dpi : int, default 90
         Resolution of the PNG figures.
     parallel : bool, default True
-        Run the background sections (the nonlinear tracking runs) in a second
+        Run the background sections (the Monte Carlo and what reads it) in a second
         (forked) process, which exits when this one dies; one process where
         fork is unavailable or the caller runs other threads. The results do
         not depend on it.

@@ -866,7 +866,7 @@ REGISTRY: tuple[Section, ...] = (
             "The feedforward torque applied open loop at the nominal excitation: linear "
             "design on the linear arm (the thesis), the same torque on the nonlinear arm, and "
             "the nonlinear design on the nonlinear arm.",
-            _compute_tracking, _view_tracking, needs_stable=True, background=True,
+            _compute_tracking, _view_tracking, needs_stable=True,
             captions={"tracking_linear_design_nonlinear_arm": lambda d: (
                 f"Reference (dashed) and simulated displacements at z0 = {d['z0']:g} m: the "
                 "torque designed on the linear model applied open loop to the nonlinear arm "
