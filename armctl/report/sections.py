@@ -780,8 +780,8 @@ def _view_summary(R, T):
 
 
 def _view_provenance(R, T):
-    rows = [[T.text(k), T.text(v)] for k, v in R["provenance"].items()
-            if not isinstance(v, dict)]
+    rows = [[T.text(k), T.text("– (none)" if v is None else v)]
+            for k, v in R["provenance"].items() if not isinstance(v, dict)]
     rows += [[T.text(f"version of {k}"), T.text(v)]
              for k, v in R["provenance"]["versions"].items()]
     rows += [[T.text(f"time of section {k} [s]"), T.num(f"timings_s.{k}", 3)]
