@@ -5,8 +5,10 @@ Builds the report (or takes ``--report DIR``), renders ``report.html`` with
 of ``--tile`` px height (PNG) to look at. Writes to ``--out`` (default: a new
 temporary directory, outside the checkout) and prints the paths.
 
-Run: ``python docs/screenshots.py [--report DIR] [--out DIR] [--patients N]``;
-needs Chromium (``apt-get install chromium``) and the ``report`` extra.
+Run from the checkout: ``python docs/screenshots.py [--report DIR] [--out DIR]
+[--patients N]`` (the armctl it imports is the installed one: an editable install
+of this checkout, or ``PYTHONPATH=.``); needs Chromium (``apt-get install
+chromium``) and the ``report`` extra.
 """
 
 from __future__ import annotations
