@@ -100,3 +100,16 @@ def test_report_section(p, tmp_path):
     assert list(rows)[:2] == ["open_loop", "lqr"] and rows["lqi"]["stable"] == 3
     assert "table-controllers-final" in (tmp_path / "rep" / "report.html").read_text()
     del rep
+
+
+def test_a_shared_open_loop_run_gives_the_same_comparison():
+    # compare_controllers(open_loop=) reuses a Monte Carlo of the same patients (the report
+    # shares its Monte Carlo section's): the same rows as simulating them again.
+    p = ArmParameters.thesis()
+    mc = monte_carlo(p, n=6, seed=2, quiet=True)
+    a = compare_controllers(p, ["lqi"], n=6, seed=2, history_sample=3)
+    b = compare_controllers(p, ["lqi"], n=6, seed=2, history_sample=3, open_loop=mc)
+    assert a.to_json() == b.to_json()
+    np.testing.assert_array_equal(a.rows[0].errors_sample, b.rows[0].errors_sample)
+    with pytest.raises(ValueError, match="seed 2 \\(expected 3\\)"):
+        compare_controllers(p, ["lqi"], n=6, seed=3, open_loop=mc)
