@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from . import _validate
-from ._display import html_table
+from ._display import html_table, text_repr
 from ._io import atomic_open, jsonable
 from .closedloop import SensorNoise, simulate_closed_loop_batch
 from .controllers import (
@@ -55,7 +55,8 @@ from .metrics import step_metrics
 from .model import DOF_UNITS, DOFS
 from .nonlinear import accelerations, nonlinear_equilibrium
 from .params import ArmParameters
-from .thesis import TORQUE_LIMIT
+from .patients import DEFAULT_Z0_RANGE
+from .thesis import MONTE_CARLO, TORQUE_LIMIT
 
 __all__ = ["ControllerComparison", "ControllerRow", "compare_controllers", "OPEN_LOOP"]
 
@@ -190,6 +191,8 @@ class ControllerComparison:
              "transmissibility, RMS torque from sensor noise", h3, r3),
         ]
 
+    __repr__ = text_repr
+
     def __str__(self) -> str:
         from ._display import format_cell
         out = []
@@ -221,33 +224,42 @@ class ControllerComparison:
         return path
 
     def plot(self, fig=None):
-        """Error histories (θ and y1) of the sampled patients, one column per controller.
+        """Error histories (θ [deg] and y1 [mm]) of the sampled patients, one column per
+        controller, the same y scale along each row.
 
         Returns
         -------
         matplotlib.figure.Figure
         """
         import matplotlib.pyplot as plt
+
         rows = [r for r in self.rows if r.errors_sample is not None]
+        ncol = max(len(rows), 1)
         if fig is None:
-            fig = plt.figure(figsize=(2.6 * max(len(rows), 1) + 1, 5.5), layout="constrained")
-        axes = fig.subplots(2, max(len(rows), 1), sharex=True, sharey="row", squeeze=False)
+            fig = plt.figure(figsize=(min(1.75 * ncol + 0.9, 11.0), 4.6))
+        axes = fig.subplots(2, ncol, sharex=True, sharey="row", squeeze=False)
+        fig.subplots_adjust(left=0.09, right=0.99, top=0.84, bottom=0.12, wspace=0.12,
+                            hspace=0.18)
         t = self.timepts
         for j, r in enumerate(rows):
-            for i, (dof, k, unit) in enumerate((("theta", 180 / math.pi, "deg"),
-                                                 ("y1", 1e3, "mm"))):
+            for i, (dof, label, k, unit) in enumerate((("theta", "θ", 180 / math.pi, "deg"),
+                                                        ("y1", "y1", 1e3, "mm"))):
                 ax = axes[i, j]
-                e = r.errors_sample[:, DOFS.index(dof)]
-                ax.plot(t, k * e.T, lw=0.6, alpha=0.6)
+                e = k * r.errors_sample[:, DOFS.index(dof)]
+                gap = np.full((e.shape[0], 1), np.nan)   # one Line2D: histories joined by NaN
+                ax.plot(np.hstack([np.broadcast_to(t, e.shape), gap]).ravel(),
+                        np.hstack([e, gap]).ravel(), lw=0.6, color=f"C{j}", alpha=0.7)
                 ax.grid(True, alpha=0.3)
+                ax.tick_params(labelsize=8)
                 if j == 0:
-                    ax.set_ylabel(f"{dof} error [{unit}]")
+                    ax.set_ylabel(f"{label} error [{unit}]", fontsize=9)
                 if i == 0:
-                    ax.set_title(r.name)
+                    ax.set_title(r.name, fontsize=10)
                 else:
-                    ax.set_xlabel("t [s]")
-        fig.suptitle(f"Tracking errors of {rows[0].errors_sample.shape[0] if rows else 0} "
-                     f"sampled patients (of {self.settings['n']})")
+                    ax.set_xlabel("t [s]", fontsize=9)
+        k = rows[0].errors_sample.shape[0] if rows else 0
+        fig.suptitle(f"Tracking errors (simulated − reference) of {k} seeded patients of "
+                     f"{self.settings['n']}, same patients in every column", fontsize=10)
         return fig
 
 
@@ -340,7 +352,8 @@ def _mc_stats(final_errors, status):
 
 def compare_controllers(p: ArmParameters, controllers=None, n: int = 1000, seed: int = 0, *,
                         z0: float = 0.15, noise=None, torque_limit: float = TORQUE_LIMIT,
-                        history_sample: int = 20, engine=None) -> ControllerComparison:
+                        history_sample: int = 20, engine=None,
+                        open_loop=None) -> ControllerComparison:
     """Compare the open-loop feedforward (the thesis) with feedback controllers.
 
     Parameters
@@ -369,6 +382,10 @@ def compare_controllers(p: ArmParameters, controllers=None, n: int = 1000, seed:
     engine : armctl.Engine, optional
         Where each controller's Monte Carlo runs (:func:`armctl.monte_carlo`);
         default ``Engine()``, in this process.
+    open_loop : MonteCarloResult, optional
+        The open-loop run of the same patients, ``monte_carlo(p, n=n,
+        seed=seed)``, when it has been run already (the report shares its
+        Monte Carlo section's): used instead of simulating them again.
 
     Returns
     -------
@@ -408,14 +425,19 @@ def compare_controllers(p: ArmParameters, controllers=None, n: int = 1000, seed:
     elif not isinstance(noise, SensorNoise):
         raise ValueError(f"noise must be None, a SensorNoise or a dict, got "
                          f"{type(noise).__name__}")
+    if open_loop is not None:
+        _check_open_loop(open_loop, p, n, seed, torque_limit)
     t = np.linspace(0.0, 1.0, 1001)
     bz, bd = _input_columns(p)
     rows = []
     entries = [(None, _null_controller(p))] + [(c, c) for c in ctrls]
     for ctrl, sim in entries:
         ts, os_ = _nominal(p, sim, z0, t)
-        mc = monte_carlo(p, n=n, seed=seed, histories=False, history_sample=history_sample,
-                         torque_limit=torque_limit, controller=ctrl, engine=engine)
+        if ctrl is None and open_loop is not None:
+            mc = open_loop
+        else:
+            mc = monte_carlo(p, n=n, seed=seed, histories=False, history_sample=history_sample,
+                             torque_limit=torque_limit, controller=ctrl, engine=engine)
         q_final = mc.final_errors + _final_reference(p)[None]
         stable = _stable_patients(sim, mc.params, q_final)
         peak = float(np.nanmax(mc.peak_torque)) if np.any(np.isfinite(mc.peak_torque)) \
@@ -428,17 +450,43 @@ def compare_controllers(p: ArmParameters, controllers=None, n: int = 1000, seed:
             gm, pm = mg["gain_margin"], mg["phase_margin_deg"]
         tp, tf = _transmissibility_peak(sim.closed_loop_matrix(), bz, bd)
         rms = 0.0 if ctrl is None else _noise_rms(p, sim, t, noise)
-        hs = mc.history_sample
         rows.append(ControllerRow(
             name=sim.name, settling_time=ts, overshoot=os_,
             final_errors=_mc_stats(mc.final_errors, mc.status), peak_torque=peak,
             at_limit=at_limit, stable=stable, n=n, gain_margin=gm, phase_margin=pm,
             transmissibility_peak=tp, transmissibility_peak_hz=tf, noise_rms_torque=rms,
-            errors_sample=None if hs is None else hs.errors))
+            errors_sample=_errors_sample(mc, history_sample)))
     settings = {"n": n, "seed": seed, "z0": z0, "t_final": 1.0, "torque_limit": torque_limit,
                 "noise": noise.to_dict(), "metric_definition": "matlab-r2021a",
                 "monte_carlo_noise": None}
     return ControllerComparison(rows=tuple(rows), settings=settings, timepts=t)
+
+
+def _errors_sample(mc, k):
+    """Error histories of the k seeded patients of :func:`history_sample_indices` (k, 5, nt)."""
+    if mc.history_sample is not None:
+        return mc.history_sample.errors
+    if mc.simulated is None:
+        return None
+    from .montecarlo import history_sample_indices
+
+    i = history_sample_indices(mc.n, k, mc.seed)
+    return mc.simulated[i] - mc.reference[i]
+
+
+def _check_open_loop(mc, p, n, seed, torque_limit):
+    """``open_loop=`` must be the open-loop run of these patients."""
+    want = {"n": n, "seed": seed, "model": "nonlinear", "feedforward": "nonlinear",
+            "controller": None, "torque_limit": torque_limit, "t_final": 1.0, "dt": 1e-3,
+            "dispersion": MONTE_CARLO.dispersion, "distribution": "uniform",
+            "z0_range": tuple(DEFAULT_Z0_RANGE), "noise": None}
+    got = dict(mc.settings, n=mc.n)
+    bad = [f"{k} {got.get(k)!r} (expected {v!r})" for k, v in want.items() if got.get(k) != v]
+    if mc.nominal != p:
+        bad.append("other nominal parameters")
+    if bad:
+        raise ValueError("open_loop is not the open-loop Monte Carlo of these patients: "
+                         + ", ".join(bad))
 
 
 def _final_reference(p):

@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._display import html_table
+from ._display import html_table, text_repr
 from ._io import atomic_open, jsonable, read_toml
 from ._validate import MODELS, real_float
 from .metrics import SETTLING_THRESHOLD
@@ -226,6 +226,8 @@ class RequirementCheck:
     def __bool__(self) -> bool:
         return self.passed
 
+    __repr__ = text_repr
+
     def __str__(self) -> str:
         n_fail = len(self.failures)
         verdict = "all met" if not n_fail else f"{n_fail} of {len(self.rows)} rows FAIL"
@@ -264,10 +266,14 @@ class RequirementCheck:
         """Horizontal bars of the relative margin ``margin / bound`` of every row."""
         import matplotlib.pyplot as plt
 
-        if ax is None:
-            _, ax = plt.subplots(figsize=(7, 0.25 * len(self.rows) + 1.5))
         labels = [f"{r.requirement} {r.dof}" + ("" if r.z0 is None else f" z0={r.z0:g}")
                   for r in self.rows]
+        if ax is None:
+            fig, ax = plt.subplots(figsize=(8, 0.2 * len(self.rows) + 1.2))
+            # room for the longest label (about 0.06 in per character at 7 pt)
+            fig.subplots_adjust(left=(0.06 * max(map(len, labels), default=1) + 0.2) / 8,
+                                right=0.97, top=1 - 0.45 / fig.get_figheight(),
+                                bottom=0.55 / fig.get_figheight())
         rel = [max(-1.0, r.margin / r.bound) if r.bound > 0 else
                (0.0 if r.passed else -1.0) for r in self.rows]
         colors = ["tab:green" if r.passed else "tab:red" for r in self.rows]
@@ -713,6 +719,15 @@ class RequirementSet:
     def __repr__(self) -> str:
         return f"RequirementSet({list(self.requirements)!r}, name={self.name!r})"
 
+    def _repr_html_(self) -> str:
+        rows = []
+        for r in self.requirements:
+            d = r.to_dict()
+            kind = d.pop("type")
+            rows.append([kind, ", ".join(f"{k} = {v}" for k, v in d.items())])
+        return html_table(["requirement", "settings"], rows,
+                          caption=f"requirement set {self.name!r} (all must be met)")
+
     def __str__(self) -> str:
         lines = [f"requirement set {self.name!r}:"]
         for r in self.requirements:
@@ -1127,6 +1142,8 @@ class PassRate:
         return (f"yield {100 * self.rate:.2f} % ({self.n_pass} of {self.n} patients meet "
                 f"{self.requirements.name!r}), {100 * self.confidence:g} % Clopper-Pearson "
                 f"interval [{100 * lo:.2f}, {100 * hi:.2f}] %; {len(self.diverged)} diverged")
+
+    __repr__ = text_repr
 
     def __str__(self) -> str:
         w = max([len("requirement")] + [len(_label(r)) for r, _ in self.rows]) + 2

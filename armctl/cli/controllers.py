@@ -1,17 +1,10 @@
-"""``armctl controllers``: the thesis's open-loop feedforward against feedback controllers.
-
-Designs LQR, LQI, LQG, PID and sliding-mode controllers for the arm (thesis
-section 6.2, future work) and compares them with the open loop on the nominal
-response, the Monte Carlo patients, stability, margins, transmissibility and
-sensor noise (:func:`armctl.compare_controllers`).
-"""
+"""``armctl controllers``: the thesis's open-loop feedforward against feedback controllers."""
 
 from __future__ import annotations
 
 import sys
 
-from ..comparison import compare_controllers
-from ..controllers import CONTROLLERS
+from .._validate import CONTROLLERS
 from . import (
     EXIT_OK,
     EXIT_UNSTABLE,
@@ -38,7 +31,12 @@ def _names(text):
 def register(sub) -> None:
     parser = sub.add_parser(
         "controllers", help="compare feedback controllers with the open-loop feedforward",
-        description=__doc__)
+        description="Design LQR, LQI, LQG, PID and sliding-mode controllers for the arm "
+                    "(thesis section 6.2, future work) and compare them with the open-loop "
+                    "feedforward on the nominal response, the Monte Carlo patients, "
+                    "stability, margins, transmissibility and sensor noise "
+                    f"(armctl.compare_controllers). Exit status {EXIT_UNSTABLE} when some "
+                    "patient is unstable under a controller.")
     add_params_option(parser)
     parser.add_argument("--patients", type=int, default=1000, metavar="N",
                         help="Monte Carlo patients per controller (default 1000)")
@@ -51,7 +49,8 @@ def register(sub) -> None:
     parser.add_argument("--save", default=None, metavar="FILE",
                         help="write the comparison as JSON (checked before the run)")
     parser.add_argument("--plot", default=None, metavar="FILE",
-                        help="save the error histories side by side (PNG, PDF, SVG)")
+                        help="save the error histories side by side (.png, .pdf, .svg; "
+                             "checked before the run)")
     parser.set_defaults(func=run)
 
 
@@ -59,6 +58,8 @@ def run(args) -> int:
     save = check_out(args, "save")
     plot = check_plot(args)
     names = _names(args.controllers)
+    from ..comparison import compare_controllers
+
     p = load_params(args)
     with engine_from_args(args) as engine:
         cmp = compare_controllers(p, names, n=args.patients, seed=args.seed, engine=engine)

@@ -1,11 +1,4 @@
-"""``armctl sensitivity``: global sensitivity of the arm's outputs to its eighteen parameters.
-
-Sobol (first-order and total indices with 95 % bootstrap intervals; converged
-when every interval is within ±tolerance and the indices at N and N/2 agree)
-or Morris (elementary effects) over the fifteen design parameters and L, Lg, J
-at ±dispersion. Morris needs the optional extra ``armctl[sensitivity]``
-(SALib); Sobol runs on SALib or on the same estimators in numpy.
-"""
+"""``armctl sensitivity``: global sensitivity of the arm's outputs to its eighteen parameters."""
 
 from __future__ import annotations
 
@@ -21,7 +14,11 @@ __all__ = ["register", "run"]
 
 def register(sub) -> None:
     parser = sub.add_parser("sensitivity", help="Sobol / Morris indices of the 18 parameters",
-                            description=__doc__)
+                            description="Sobol indices (first-order and total, with "
+                            "confidence intervals and a convergence check N against N/2) or "
+                            "Morris elementary effects of the fifteen design parameters and "
+                            "L, Lg, J, each varied by ±dispersion. Morris needs the optional "
+                            "extra armctl[sensitivity] (SALib); Sobol runs on numpy alone.")
     add_params_option(parser)
     parser.add_argument("--outputs", nargs="+", choices=OUTPUTS, default=["step"],
                         help="output groups (default: step = settling time and overshoot "
