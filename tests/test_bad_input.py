@@ -78,10 +78,10 @@ def test_a_memory_error_is_one_line_naming_the_size_options(monkeypatch, capsys)
 
 
 def test_ctrl_c_while_the_command_imports_is_one_line_and_exit_130(tmp_path):
-    """The console script imports armctl (python-control, scipy, ...) before ``main``
-    can catch KeyboardInterrupt. A SIGINT delivered during that import (sent by an
-    import hook when ``control`` is imported: deterministic) prints one line and
-    exits 130 (EXIT_SIGINT); the same import as a library keeps Python's handler."""
+    """A SIGINT delivered while the command imports python-control (sent by an import
+    hook when ``control`` is imported: deterministic) prints one line and exits 130
+    (EXIT_SIGINT), whether the import happens before ``main`` runs or inside the
+    command; the same import as a library keeps Python's handler."""
     import os
     import subprocess
     import sys
@@ -103,7 +103,7 @@ def test_ctrl_c_while_the_command_imports_is_one_line_and_exit_130(tmp_path):
     r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
                        env=env, timeout=120)
     assert r.returncode == 130, r.stderr
-    assert r.stderr == "armctl: interrupted\n"
+    assert r.stderr in ("armctl: interrupted\n", "armctl info: interrupted\n")
     lib = subprocess.run([sys.executable, "-c",
                           f"import sys; sys.path.insert(0, {root!r}); import signal, armctl; "
                           "print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)"],

@@ -106,7 +106,7 @@ def test_a_shared_open_loop_run_gives_the_same_comparison():
     # compare_controllers(open_loop=) reuses a Monte Carlo of the same patients (the report
     # shares its Monte Carlo section's): the same rows as simulating them again.
     p = ArmParameters.thesis()
-    mc = monte_carlo(p, n=6, seed=2, quiet=True)
+    mc = monte_carlo(p, n=6, seed=2)
     a = compare_controllers(p, ["lqi"], n=6, seed=2, history_sample=3)
     b = compare_controllers(p, ["lqi"], n=6, seed=2, history_sample=3, open_loop=mc)
     assert a.to_json() == b.to_json()

@@ -13,7 +13,7 @@ def p():
 
 @pytest.fixture(scope="module")
 def mc(p):
-    return armctl.monte_carlo(p, n=100, seed=0, quiet=True)
+    return armctl.monte_carlo(p, n=100, seed=0)
 
 
 def test_monte_carlo_repr_is_a_summary(mc):
@@ -31,7 +31,7 @@ def test_monte_carlo_repr_is_a_summary(mc):
 def test_result_reprs_are_short_text(p, mc):
     refs = armctl.reference_trajectories(p, z0=0.15)
     results = [armctl.transmissibility(p), armctl.modal_table(p), armctl.step_table(p),
-               armctl.check(p, armctl.THESIS_REQUIREMENTS), mc.summary(),
+               armctl.check(p, armctl.THESIS_DESIGN_REQUIREMENTS), mc.summary(),
                mc.pass_rate(armctl.THESIS_MC_REQUIREMENTS), refs,
                armctl.feedforward_torque(p, refs, np.linspace(0, 1, 101)),
                armctl.track(p, z0=0.15), armctl.compare_models(p, z0=0.15)]
@@ -51,9 +51,9 @@ def test_modal_table_repr_lists_the_modes(p):
 
 
 def test_requirement_set_html(p):
-    html = armctl.THESIS_REQUIREMENTS._repr_html_()
+    html = armctl.THESIS_DESIGN_REQUIREMENTS._repr_html_()
     assert html.startswith("<table") and ">SettlingTime<" in html and "max = 0.1" in html
-    assert html.count("<tr>") == len(armctl.THESIS_REQUIREMENTS.requirements) + 1
+    assert html.count("<tr>") == len(armctl.THESIS_DESIGN_REQUIREMENTS.requirements) + 1
 
 
 def test_feedforward_html_has_no_arm_column_or_python_bool(p):

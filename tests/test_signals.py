@@ -173,7 +173,7 @@ def _old_report(path):
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
 @pytest.mark.parametrize("moment, sections", [
-    ("started in a background process", ["parameters", "tracking"]),  # the forked child runs
+    ("started in a background process", ["parameters", "requirements"]),  # the forked child runs
     ("writing", ["parameters"]),                                       # rendering, the swap
 ], ids=["child-running", "writing"])
 def test_report_killed_leaves_no_process_and_an_intact_directory(tmp_path, sig, moment,
@@ -206,7 +206,8 @@ def test_report_killed_leaves_no_process_and_an_intact_directory(tmp_path, sig, 
 def test_ctrl_c_of_a_report_stops_its_child_and_prints_one_line(tmp_path):
     target = tmp_path / "rep"
     _old_report(target)
-    proc = _start(["report", "--out", "rep", "--sections", "parameters", "tracking"], tmp_path)
+    proc = _start(["report", "--out", "rep", "--sections", "parameters", "requirements"],
+                  tmp_path)
     _wait_for(proc, "started in a background process")
     code, err = _kill_and_check_group(proc, signal.SIGINT, group=True)  # the terminal's way
     assert code == EXIT_SIGINT == 130

@@ -128,8 +128,10 @@ def check_plot(args: argparse.Namespace, attr: str = "plot"):
     formats = sorted(FigureCanvasBase.get_supported_filetypes())
     ext = path.suffix[1:].lower()
     if ext not in formats:
-        raise ValueError(f"--{attr} {str(path)!r}: unknown figure format {ext or '(none)'!r}; "
-                         f"give a file name ending in one of {', '.join('.' + f for f in formats)}")
+        raise ValueError(f"--{attr.replace('_', '-')} {str(path)!r}: "
+                         + (f"unknown figure format '.{ext}'" if ext else "no suffix")
+                         + f"; give a file name ending in one of "
+                         f"{', '.join('.' + f for f in formats)}")
     return path
 
 

@@ -109,12 +109,12 @@ CASES = [
            lambda tmp: ["track", "--save", str(_link(tmp, "nodir/r.npz", name="d.npz"))], 1,
            r"--save '.*d\.npz' \(a symlink to .*\): directory .*nodir' does not exist"),
     BadCli("cli-track-plot-bad-extension", lambda tmp: ["track", "--plot", str(tmp / "f.xyz")],
-           1, r"--plot '.*f\.xyz': unknown figure format 'xyz'"),
+           1, r"--plot '.*f\.xyz': unknown figure format '\.xyz'"),
     BadCli("cli-track-plot-missing-dir", ["track", "--plot", "nodir/f.png"], 1,
            r"--plot 'nodir/f\.png': directory 'nodir' does not exist"),
     BadCli("cli-controllers-plot-bad-extension",
            lambda tmp: ["controllers", "--plot", str(tmp / "f")], 1,
-           r"--plot '.*f': unknown figure format '\(none\)'"),
+           r"--plot '.*f': no suffix"),
 ]
 
 # -- too large to hold: refused before allocating, one line, exit 1 --------------------
