@@ -75,9 +75,9 @@ def check_params(value, name: str = "params"):
     ...
     TypeError: patient must be ArmParameters, got dict
     """
-    from .params import ArmParameters
+    from .params import ModelParameters
 
-    if not isinstance(value, ArmParameters):
+    if not isinstance(value, ModelParameters):
         raise TypeError(f"{name} must be ArmParameters, got {type(value).__name__}")
     return value
 

@@ -1,8 +1,12 @@
-"""Parameters of the five-degree-of-freedom arm model.
+"""Parameter objects of the arm models: frozen dataclasses built from the descriptions.
 
-The fifteen design parameters (masses, springs, dampers) are those optimised in
-the thesis (Table 5.2); the constants L, Lg, J, the nominal upper-arm angle and
-gravity come from its list of symbols.
+:class:`ArmParameters` holds the thesis's arm (the fifteen design parameters
+of Table 5.2 and the list of symbols' constants L, Lg, J, θ̃, g); another
+model's class (``armctl.arms.arm6.Arm6Parameters``) is built the same way by
+:func:`parameter_class` from its :class:`~armctl.description.ArmDescription`:
+fields, units, descriptions, defaults and validation all come from the
+description. Every parameter object has ``.model`` (its
+:class:`~armctl.description.ArmModel`).
 """
 
 from __future__ import annotations
@@ -11,7 +15,7 @@ import dataclasses
 import math
 import sys
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import field, fields
 from pathlib import Path
 from typing import ClassVar
 
@@ -19,50 +23,25 @@ import numpy as np
 
 from ._io import atomic_open
 from ._validate import real_float
-from .thesis import SYMBOL_CONSTANTS, TABLE_5_2
+from .arms import arm_model
+from .arms.thesis import DESCRIPTION as _THESIS
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-__all__ = ["ArmParameters", "DESIGN_PARAMETERS", "PARAMETER_UNITS", "PARAMETER_DESCRIPTIONS"]
+__all__ = ["ArmParameters", "ModelParameters", "parameter_class", "load_parameters",
+           "DESIGN_PARAMETERS", "PARAMETER_UNITS", "PARAMETER_DESCRIPTIONS"]
 
-#: The fifteen design parameters, in the order of Table 5.2.
-DESIGN_PARAMETERS: tuple[str, ...] = (
-    "k1", "k2", "k3", "k4", "k5", "kt",
-    "c1", "c2", "c3", "c4", "c5", "ct",
-    "m1", "m2", "m3",
-)
+#: The thesis's fifteen design parameters, in the order of Table 5.2.
+DESIGN_PARAMETERS: tuple[str, ...] = _THESIS.design_order
 
 #: Unit of every field of :class:`ArmParameters` (SI; angles in radians).
-PARAMETER_UNITS: dict[str, str] = {
-    "m1": "kg", "m2": "kg", "m3": "kg",
-    "k1": "N/m", "k2": "N/m", "k3": "N/m", "k4": "N/m", "k5": "N/m",
-    "kt": "N·m/rad",
-    "c1": "N·s/m", "c2": "N·s/m", "c3": "N·s/m", "c4": "N·s/m", "c5": "N·s/m",
-    "ct": "N·m·s/rad",
-    "L": "m", "Lg": "m", "J": "kg·m²", "theta_nom": "rad", "g": "m/s²",
-}
+PARAMETER_UNITS: dict[str, str] = {p.name: p.unit for p in _THESIS.parameters}
 
 #: One-line description of every field of :class:`ArmParameters`.
-PARAMETER_DESCRIPTIONS: dict[str, str] = {
-    "m1": "hand mass", "m2": "forearm mass", "m3": "upper-arm (elbow) mass",
-    "k1": "hand spring", "k2": "hand-forearm spring", "k3": "forearm-elbow spring",
-    "k4": "horizontal shoulder spring", "k5": "vertical shoulder spring",
-    "kt": "torsional elbow spring",
-    "c1": "hand damper", "c2": "hand-forearm damper", "c3": "forearm-elbow damper",
-    "c4": "horizontal shoulder damper", "c5": "vertical shoulder damper",
-    "ct": "torsional elbow damper",
-    "L": "upper-arm length", "Lg": "elbow to upper-arm centre of gravity",
-    "J": "rotational inertia of the elbow joint system",
-    "theta_nom": "nominal upper-arm angle", "g": "gravitational acceleration",
-}
-
-# Table 5.2 of the thesis: optimal parameter values (armctl.thesis.TABLE_5_2).
-_TABLE_5_2: dict[str, float] = dict(TABLE_5_2)
-
-_L_THESIS = SYMBOL_CONSTANTS["L"]
+PARAMETER_DESCRIPTIONS: dict[str, str] = {p.name: p.description for p in _THESIS.parameters}
 
 
 def _short(value) -> str:
@@ -70,105 +49,37 @@ def _short(value) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-@dataclass(frozen=True)
-class ArmParameters:
-    """Physical parameters of the arm model (SI units, radians).
+class ModelParameters:
+    """Methods shared by the parameter classes of every arm model.
 
-    Parameters
-    ----------
-    m1, m2, m3 : float
-        Hand, forearm and upper-arm masses [kg].
-    k1, k2, k3, k4, k5 : float
-        Translational spring stiffnesses [N/m].
-    kt : float
-        Torsional elbow stiffness [N·m/rad].
-    c1, c2, c3, c4, c5 : float
-        Translational damping coefficients [N·s/m].
-    ct : float
-        Torsional elbow damping [N·m·s/rad].
-    L : float, default 0.29
-        Upper-arm length [m] (list of symbols).
-    Lg : float, default 0.44·0.29
-        Distance from the elbow to the upper-arm centre of gravity [m]
-        (list of symbols: 0.44 L).
-    J : float, default 0.0149
-        Rotational inertia of the elbow joint system [kg·m²] (list of symbols).
-    theta_nom : float, default 10°
-        Nominal upper-arm angle θ̃, the linearization point [rad].
-    g : float, default 9.81
-        Gravitational acceleration [m/s²].
-
-    Raises
-    ------
-    ValueError
-        If a mass, stiffness, damping, length, J or g is not finite and
-        positive, or ``theta_nom`` is outside (−π/2, π/2). The message names
-        the parameter and its value.
-
-    Notes
-    -----
-    The instance is immutable; derive variants with :meth:`replace`.
-    :meth:`to_dict` gives the ``params`` mapping that python-control passes
-    to the update function of :func:`armctl.nonlinear_system`.
-
-    Examples
-    --------
-    >>> p = ArmParameters.thesis()
-    >>> round(p.k1, 2), round(p.Lg, 4)
-    (27516.89, 0.1276)
-    >>> p.replace(m1=-1.0)
-    Traceback (most recent call last):
-    ...
-    ValueError: m1 must be finite and > 0 [kg], got -1.0
+    A subclass is a frozen dataclass made by :func:`parameter_class`; its
+    class attributes ``MODEL`` (the registry name), ``DESIGN`` (design names
+    in design-vector order) and ``UNITS`` come from the description.
     """
 
-    m1: float
-    m2: float
-    m3: float
-    k1: float
-    k2: float
-    k3: float
-    k4: float
-    k5: float
-    kt: float
-    c1: float
-    c2: float
-    c3: float
-    c4: float
-    c5: float
-    ct: float
-    L: float = _L_THESIS
-    Lg: float = SYMBOL_CONSTANTS["Lg"]
-    J: float = SYMBOL_CONSTANTS["J"]
-    theta_nom: float = field(default=SYMBOL_CONSTANTS["theta_nom"])
-    g: float = SYMBOL_CONSTANTS["g"]
-
-    #: Names of the fifteen design parameters in Table 5.2's order.
-    DESIGN: ClassVar[tuple[str, ...]] = DESIGN_PARAMETERS
-    #: Units of every field.
-    UNITS: ClassVar[dict[str, str]] = PARAMETER_UNITS
+    MODEL: ClassVar[str]
+    DESIGN: ClassVar[tuple[str, ...]]
+    UNITS: ClassVar[dict[str, str]]
 
     def __post_init__(self):
+        model = self.model
         for f in fields(self):
-            value = real_float(f.name, getattr(self, f.name), PARAMETER_UNITS[f.name])
-            object.__setattr__(self, f.name, value)
-            if f.name == "theta_nom":
-                if not (math.isfinite(value) and -math.pi / 2 < value < math.pi / 2):
-                    raise ValueError(
-                        f"theta_nom must be finite and in (-pi/2, pi/2) [rad], got {value!r}")
-            elif not (math.isfinite(value) and value > 0.0):
-                raise ValueError(
-                    f"{f.name} must be finite and > 0 [{PARAMETER_UNITS[f.name]}], "
-                    f"got {value!r}")
+            value = real_float(f.name, getattr(self, f.name), self.UNITS[f.name])
+            object.__setattr__(self, f.name, model.parameter(f.name).check(value))
+
+    @property
+    def model(self):
+        """The :class:`~armctl.description.ArmModel` these parameters belong to."""
+        return arm_model(self.MODEL)
 
     # -- constructors -----------------------------------------------------
     @classmethod
-    def thesis(cls) -> ArmParameters:
-        """Table 5.2's optimal parameters with the list-of-symbols constants."""
-        return cls(**_TABLE_5_2)
+    def thesis(cls):
+        """Table 5.2's optimal parameters with the list-of-symbols constants (the defaults)."""
+        return arm_model(cls.MODEL).defaults()
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, float]) -> ArmParameters:
+    def from_dict(cls, d: Mapping[str, float]):
         """Build from a mapping of field names to values.
 
         Missing constants take their defaults.
@@ -188,46 +99,48 @@ class ArmParameters:
         unknown = sorted(str(k) for k in set(d) - known)
         if unknown:
             raise ValueError(f"unknown parameter(s) {unknown}; known: {sorted(known)}")
-        missing = [name for name in DESIGN_PARAMETERS if name not in d]
+        missing = [name for name in cls.DESIGN if name not in d]
         if missing:
             raise ValueError(f"missing design parameter(s) {missing}")
         return cls(**{k: d[k] for k in d})
 
     @classmethod
-    def from_design_vector(cls, x, base: ArmParameters | None = None) -> ArmParameters:
-        """Build from the 15 design values in :attr:`DESIGN` order.
+    def from_design_vector(cls, x, base=None):
+        """Build from the design values in :attr:`DESIGN` order.
 
-        The constants (L, Lg, J, θ̃, g) come from ``base`` (Table 5.2's
-        defaults when ``base`` is None).
+        The constants (L, Lg, J, θ̃, g) come from ``base`` (the model's
+        defaults, Table 5.2's for the thesis, when ``base`` is None).
 
         Raises
         ------
         TypeError
-            If ``base`` is not None or ArmParameters.
+            If ``base`` is not None or of this class.
         ValueError
-            If ``x`` is not 15 real numbers, or a value is not finite and
-            positive (naming the parameter).
+            If ``x`` is not one real number per design parameter, or a value
+            is not finite and positive (naming the parameter).
         """
-        if base is not None and not isinstance(base, ArmParameters):
-            raise TypeError(f"base must be ArmParameters or None, got {type(base).__name__}")
+        if base is not None and not isinstance(base, cls):
+            raise TypeError(f"base must be {cls.__name__} or None, got {type(base).__name__}")
+        n = len(cls.DESIGN)
         try:
             x = np.asarray(x, dtype=float).reshape(-1)
         except (TypeError, ValueError):
-            raise ValueError(f"x must be {len(DESIGN_PARAMETERS)} real numbers in the order "
-                             f"{DESIGN_PARAMETERS}, got {_short(x)}") from None
-        if x.size != len(DESIGN_PARAMETERS):
-            raise ValueError(f"x: expected {len(DESIGN_PARAMETERS)} design values, "
-                             f"got {x.size}")
+            raise ValueError(f"x must be {n} real numbers in the order "
+                             f"{cls.DESIGN}, got {_short(x)}") from None
+        if x.size != n:
+            raise ValueError(f"x: expected {n} design values, got {x.size}")
         base = cls.thesis() if base is None else base
-        return base.replace(**dict(zip(DESIGN_PARAMETERS, x.tolist(), strict=True)))
+        return base.replace(**dict(zip(cls.DESIGN, x.tolist(), strict=True)))
 
     @classmethod
-    def load(cls, path) -> ArmParameters:
+    def load(cls, path):
         """Read parameters from a TOML file written by :meth:`save`.
 
         The file holds ``name = value`` pairs in SI units (radians), either at
-        the top level or under a ``[parameters]`` table (then nothing else may
-        stand at the top level).
+        the top level or under a ``[parameters]`` table (then only
+        ``model = "<name>"`` may stand beside it, choosing the parameter class:
+        the result is that model's class whichever class ``load`` is called
+        on; without it, this class).
 
         Raises
         ------
@@ -258,10 +171,15 @@ class ArmParameters:
             if not isinstance(data["parameters"], dict):
                 raise ValueError(f"{path}: 'parameters' must be a table [parameters], "
                                  f"got {type(data['parameters']).__name__}")
-            extra = sorted(k for k in data if k != "parameters")
+            extra = sorted(k for k in data if k not in ("parameters", "model"))
             if extra:
                 raise ValueError(f"{path}: unknown top-level key(s) {extra} outside "
                                  "[parameters]; put parameters inside the table")
+            if "model" in data:
+                try:
+                    cls = arm_model(data["model"]).parameters_type
+                except ValueError as exc:
+                    raise ValueError(f"{path}: model: {exc}") from None
             data = data["parameters"]
         try:
             return cls.from_dict(data)
@@ -269,7 +187,7 @@ class ArmParameters:
             raise ValueError(f"{path}: {exc}") from None
 
     # -- views ------------------------------------------------------------
-    def replace(self, **changes) -> ArmParameters:
+    def replace(self, **changes):
         """Return a copy with some fields changed (validated again)."""
         known = {f.name for f in fields(self)}
         unknown = sorted(set(changes) - known)
@@ -282,8 +200,8 @@ class ArmParameters:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
     def design_vector(self) -> np.ndarray:
-        """The 15 design values in :attr:`DESIGN` (Table 5.2) order."""
-        return np.array([getattr(self, name) for name in DESIGN_PARAMETERS])
+        """The design values in :attr:`DESIGN` order (the thesis's: Table 5.2's)."""
+        return np.array([getattr(self, name) for name in self.DESIGN])
 
     def save(self, path) -> None:
         """Write the parameters as TOML (exact round trip with :meth:`load`).
@@ -291,11 +209,12 @@ class ArmParameters:
         Floats are written with ``repr``, which round-trips exactly.
         """
         path = Path(path)
-        lines = ["# armctl arm parameters, SI units (angles in rad)", "[parameters]"]
+        lines = ["# armctl arm parameters, SI units (angles in rad)",
+                 f"model = {self.MODEL!r}", "[parameters]"]
         for f in fields(self):
             value = getattr(self, f.name)
-            lines.append(f"{f.name} = {value!r}  # [{PARAMETER_UNITS[f.name]}] "
-                         f"{PARAMETER_DESCRIPTIONS[f.name]}")
+            lines.append(f"{f.name} = {value!r}  # [{self.UNITS[f.name]}] "
+                         f"{self.model.parameter(f.name).description}")
         with atomic_open(path, "w", encoding="utf-8") as fh:
             fh.write("\n".join(lines) + "\n")
 
@@ -306,7 +225,8 @@ class ArmParameters:
             shown = f"{value:.10g}"
             if f.name == "theta_nom":
                 shown += f" ({math.degrees(value):.4g}°)"
-            rows.append([f.name, shown, PARAMETER_UNITS[f.name], PARAMETER_DESCRIPTIONS[f.name]])
+            rows.append([f.name, shown, self.UNITS[f.name],
+                         self.model.parameter(f.name).description])
         return rows
 
     def describe(self) -> str:
@@ -318,7 +238,77 @@ class ArmParameters:
         """The :meth:`describe` table as HTML (Jupyter)."""
         from ._display import html_table
 
-        rows = [[f.name, getattr(self, f.name), PARAMETER_UNITS[f.name],
-                 PARAMETER_DESCRIPTIONS[f.name]] for f in fields(self)]
+        rows = [[f.name, getattr(self, f.name), self.UNITS[f.name],
+                 self.model.parameter(f.name).description] for f in fields(self)]
         return html_table(("parameter", "value", "unit", "description"), rows,
-                          caption="Arm parameters (SI units, angles in rad)", digits=10)
+                          caption=f"Arm parameters, model {self.MODEL!r} (SI units, angles in rad)",
+                          digits=10)
+
+
+def _docstring(description, summary: str, examples: str) -> str:
+    lines = [summary, "", "Parameters", "----------"]
+    for p in description.parameters:
+        default = "" if p.design else f", default {p.default!r}"
+        lines += [f"{p.name} : float{default}", f"    {p.description} [{p.unit}]."]
+    lines += ["", "Raises", "------", "ValueError",
+              "    If a value is not finite and positive (an angle: outside (−π/2, π/2));",
+              "    the message names the parameter, its unit and the value.", "",
+              "Notes", "-----",
+              "Immutable; derive variants with :meth:`replace`. :meth:`to_dict` gives",
+              "the ``params`` mapping of python-control's update functions.",
+              f"Fields, units and defaults come from the description of model "
+              f"``{description.name!r}``."]
+    return "\n".join(lines) + ("\n\n" + examples if examples else "") + "\n"
+
+
+def parameter_class(description, name: str, module: str, summary: str | None = None,
+                    examples: str = "") -> type:
+    """A frozen dataclass of the parameters of ``description``.
+
+    Design parameters are required fields, constants have their defaults;
+    values are validated by the description's :class:`~armctl.description.Parameter`.
+
+    Parameters
+    ----------
+    description : ArmDescription
+        The model.
+    name : str
+        Class name.
+    module : str
+        Module the class is reachable from by ``name`` (pickling).
+    summary, examples : str, optional
+        First line and Examples section of the docstring.
+    """
+    required = [(p.name, float) for p in description.parameters if p.design]
+    optional = [(p.name, float, field(default=p.default))
+                for p in description.parameters if not p.design]
+    cls = dataclasses.make_dataclass(
+        name, required + optional, bases=(ModelParameters,), frozen=True,
+        namespace={"MODEL": description.name,
+                   "DESIGN": description.design_order
+                   or tuple(p.name for p in description.parameters if p.design),
+                   "UNITS": {p.name: p.unit for p in description.parameters}})
+    cls.__module__ = module
+    cls.__qualname__ = name
+    cls.__doc__ = _docstring(description, summary or f"Parameters of the arm model "
+                             f"{description.name!r} (SI units, radians).", examples)
+    return cls
+
+
+#: Parameters of the thesis's arm (Table 5.2 and the list of symbols).
+ArmParameters = parameter_class(_THESIS, "ArmParameters", __name__,
+                                "Physical parameters of the thesis's arm (SI units, radians).",
+                                """Examples
+--------
+>>> p = ArmParameters.thesis()
+>>> round(p.k1, 2), round(p.Lg, 4)
+(27516.89, 0.1276)
+>>> p.replace(m1=-1.0)
+Traceback (most recent call last):
+...
+ValueError: m1 must be finite and > 0 [kg], got -1.0""")
+
+
+def load_parameters(path):
+    """Parameters from a TOML file written by ``save``, of the class its ``model`` names."""
+    return ArmParameters.load(path)
