@@ -9,7 +9,9 @@ __version__ = "0.1.0"
 # -- the thesis's published data (Tables 5.2, 5.3, knots, limits, errata) -----
 from . import thesis
 
-# -- parameters --------------------------------------------------------------
+# -- arm models: descriptions, the registry, parameters -----------------------
+from .arms import ARM_MODELS, arm_model
+from .description import ArmDescription, ArmModel
 from .params import DESIGN_PARAMETERS, PARAMETER_DESCRIPTIONS, PARAMETER_UNITS, ArmParameters
 
 # -- the model: eq. (3.50) matrices, equilibria, linear and nonlinear systems -
@@ -102,6 +104,7 @@ __all__ = [
     # thesis data
     "thesis",
     # parameters
+    "arm_model", "ARM_MODELS", "ArmModel", "ArmDescription",
     "ArmParameters", "DESIGN_PARAMETERS", "PARAMETER_UNITS", "PARAMETER_DESCRIPTIONS",
     # model
     "model", "DOFS", "STATES", "mass_matrix", "damping_matrix", "stiffness_matrix", "load_vector",

@@ -43,7 +43,7 @@ import numpy as np
 
 from ._validate import check_choice, check_params, nonnegative_float, positive_float
 from .linear import STATES
-from .nonlinear import accelerations, generalized_forces, nonlinear_equilibrium, numerical_jacobian
+from .nonlinear import accelerations, nonlinear_equilibrium, numerical_jacobian
 from .params import ArmParameters
 from .thesis import TORQUE_LIMIT
 
@@ -273,11 +273,10 @@ class SlidingModeController(Controller):
     phi: float = 0.1
 
     def _Phi(self, x):
-        P = self.params.to_dict()
-        q, qd = x[:5], x[5:]
-        Q = generalized_forces(q, qd, P)
-        ph = q[4] + P["theta_nom"]
-        return Q[4] + P["Lg"] * np.sin(ph) * Q[2] - P["Lg"] * np.cos(ph) * Q[3]
+        """Φ(q, q̇) of the nominal model [N·m]: its generated ``actuated_bias``."""
+        model = self.params.model
+        return model.equations.actuated_bias(tuple(x[:len(model.states)]), 0.0, 0.0,
+                                             model.pack(self.params))
 
     def feedback(self, e, xi, y_meas=None, y_ref=None):
         e = np.asarray(e, dtype=float)

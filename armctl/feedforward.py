@@ -1,21 +1,22 @@
 """Analytic feedforward elbow torque along the reference trajectories (eqs. 4.18, 4.19).
 
-The torque is the row-5 inverse dynamics of the arm evaluated on the
-references: for the linear model (eq. 3.50 in absolute coordinates)
+The torque is the inverse dynamics of the arm's actuated row (row 5 of the
+thesis's arm, index a) evaluated on the references: for the linear model
+(eq. 3.50 in absolute coordinates)
 
-``T = M[4] · q̈ + C[4] · q̇ + K[4] · q − F[4]``,
+``T = M[a] · q̈ + C[a] · q̇ + K[a] · q − F[a]``,
 
 which is eq. (4.18) with the mass-matrix row multiplying the accelerations
 (erratum 3) and the θ reference's derivatives taken with its own rate
 0.5 s⁻¹ (erratum 2). At an equilibrium it gives that equilibrium's holding
 torque (zero at the unforced one). For the nonlinear model it is row 5 of
-eq. (3.43), :func:`armctl.nonlinear.row5_torque`. Everything is vectorised:
+eq. (3.43), :func:`armctl.nonlinear.row5_torque`; both rows are the model's
+generated equations (:mod:`armctl.derive`). Everything is vectorised:
 no ODE is solved here.
 """
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -23,8 +24,8 @@ import numpy as np
 
 from . import _validate, thesis
 from ._display import html_table
-from .model import damping_matrix, load_vector, mass_matrix, stiffness_matrix
-from .params import ArmParameters
+from .nonlinear import _model_and_P, row5_torque
+from .params import ModelParameters
 from .trajectory import ReferenceBatch, ReferenceStates, ReferenceTrajectories
 
 __all__ = ["FeedforwardTorque", "TorqueLimitError", "feedforward_torque", "TORQUE_LIMIT"]
@@ -151,24 +152,29 @@ class FeedforwardTorque:
                 f"{np.max(self.peak):.4g} N·m, {n_bad} above the {self.limit:g} N·m limit")
 
 
-def _linear_row5(p):
-    """Row 5 of M, C, K (each shape (5,) or (n, 5)) and F[4] (scalar or (n,))."""
-    if isinstance(p, ArmParameters):
-        return (mass_matrix(p)[4], damping_matrix(p)[4], stiffness_matrix(p)[4],
-                float(load_vector(p)[4]))
-    from .patients import unstack_parameters
-    rows = [_linear_row5(q) for q in unstack_parameters(p)]
-    return tuple(np.array(x) for x in zip(*rows, strict=True))
+def _linear_row(design, model):
+    """The actuated rows of M, C, K, F of eq. (3.50) (row 5 of the thesis's arm).
+
+    Each (n,) or (arms, n), F's entry a scalar or (arms,): the generated
+    ``linear_model`` evaluated on the stacked parameters at once.
+    """
+    P = model.pack(design)
+    n = len(model.dofs)
+    M, C, K = (np.empty((n, n) + P.shape[1:]) for _ in range(3))
+    F, B = np.empty((n,) + P.shape[1:]), np.empty((n, len(model.inputs)) + P.shape[1:])
+    model.equations.linear_model(P, M, C, K, F, B)
+    a = model.actuated_index
+    return tuple(np.moveaxis(X[a], 0, -1) for X in (M, C, K)) + (F[a],)
 
 
 def _as_design(p):
-    """ArmParameters, or a mapping of stacked parameter arrays (n,) (validated)."""
-    if isinstance(p, ArmParameters):
+    """(ArmParameters, None), or a validated mapping of stacked parameter arrays and n."""
+    if isinstance(p, ModelParameters):
         return p, None
     if not isinstance(p, Mapping):
         raise TypeError("p must be ArmParameters or a mapping of stacked parameter arrays "
                         f"(armctl.patients.patient_parameters), got {type(p).__name__}")
-    names = set(ArmParameters.thesis().to_dict())
+    names = set(_model_of(p).parameter_names)
     unknown = sorted(set(p) - names)
     missing = sorted(names - set(p))
     if unknown or missing:
@@ -191,9 +197,12 @@ def _as_design(p):
     return arrays, (shape[0] if shape else 1)
 
 
+def _model_of(p):
+    return p.model if isinstance(p, ModelParameters) else _model_and_P(p)[0]
+
+
 def feedforward_torque(p, refs, timepts=None, model="linear", torque_limit=TORQUE_LIMIT,
-                       on_limit="flag", *, precision="extended",
-                       limit=None) -> FeedforwardTorque:
+                       on_limit="flag", *, precision="extended") -> FeedforwardTorque:
     """Elbow torque that makes row 5 of the arm's equations hold along ``refs``.
 
     Parameters
@@ -220,8 +229,6 @@ def feedforward_torque(p, refs, timepts=None, model="linear", torque_limit=TORQU
         Flag an excess in ``within_limit`` or raise :class:`TorqueLimitError`.
     precision : {"extended", "double"}, default "extended"
         Summation precision of a :class:`ReferenceBatch` (see there).
-    limit : float, optional
-        Deprecated alias of ``torque_limit``.
 
     Returns
     -------
@@ -242,6 +249,7 @@ def feedforward_torque(p, refs, timepts=None, model="linear", torque_limit=TORQU
     checked independently in tests/test_feedforward.py against eq. (4.19)
     written out term by term:
 
+    >>> from armctl import ArmParameters
     >>> from armctl.trajectory import reference_trajectories
     >>> p = ArmParameters.thesis()
     >>> refs = reference_trajectories(p, z0=0.15)
@@ -249,11 +257,8 @@ def feedforward_torque(p, refs, timepts=None, model="linear", torque_limit=TORQU
     >>> bool(ff.within_limit), round(ff.peak, 1)   # regression value
     (True, 15.5)
     """
-    if limit is not None:
-        warnings.warn("feedforward_torque(limit=) is deprecated; use torque_limit=",
-                      DeprecationWarning, stacklevel=2)
-        torque_limit = limit
     design, n_design = _as_design(p)
+    arm = _model_of(design)
     if not isinstance(refs, (ReferenceTrajectories, ReferenceBatch, ReferenceStates)):
         raise TypeError("refs must be ReferenceTrajectories, ReferenceBatch or ReferenceStates, "
                         f"got {type(refs).__name__}")
@@ -293,16 +298,15 @@ def feedforward_torque(p, refs, timepts=None, model="linear", torque_limit=TORQU
         q, qd, qdd = refs.states(t)                          # (5, nt) or (n, 5, nt)
     shape = q.shape[:-2] + t.shape
     if model == "linear":
-        m5, c5, k5, f5 = _linear_row5(design)
-        ext = (Ellipsis, None)   # coefficient (…, 5) against signal (…, 5, nt)
+        m5, c5, k5, f5 = _linear_row(design, arm)
+        ext = (Ellipsis, None)   # coefficient (…, n) against signal (…, n, nt)
         m5, c5, k5 = (np.asarray(x)[ext] for x in (m5, c5, k5))
         f5 = np.asarray(f5)[..., None]
         torque = -f5
-        for j in range(5):
+        for j in range(len(arm.dofs)):
             torque = (torque + m5[..., j, :] * qdd[..., j, :] + c5[..., j, :] * qd[..., j, :]
                       + k5[..., j, :] * q[..., j, :])
     else:
-        from .nonlinear import row5_torque
         params = design.to_dict() if n_design is None else design
         if q.ndim == 3:   # DOF on axis 0 for the nonlinear functions, arms against (n, 1)
             q, qd, qdd = (np.moveaxis(x, 1, 0) for x in (q, qd, qdd))

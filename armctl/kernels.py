@@ -46,6 +46,7 @@ import os
 import numpy as np
 
 from ._threads import map_blocks
+from .arms import arm_model
 
 __all__ = [
     "KERNEL_PARAMETERS",
@@ -66,11 +67,9 @@ __all__ = [
 #: Backend names accepted by ``backend=``.
 BACKENDS: tuple[str, ...] = ("auto", "numpy", "numba")
 
-#: Columns of the packed parameter array the kernels read, in this order.
-KERNEL_PARAMETERS: tuple[str, ...] = (
-    "m1", "m2", "m3", "k1", "k2", "k3", "k4", "k5", "kt",
-    "c1", "c2", "c3", "c4", "c5", "ct", "L", "Lg", "J", "theta_nom", "g",
-)
+#: Columns of the packed parameter array the kernels read: the thesis model's
+#: parameter vector (``arm_model("thesis").parameter_names``).
+KERNEL_PARAMETERS: tuple[str, ...] = arm_model("thesis").parameter_names
 
 #: Patients per block of the numpy twins that work on (n, 5, nt) arrays: ~1.3 MB
 #: per temporary at 1001 samples, so a block's temporaries stay in cache.
@@ -341,23 +340,16 @@ def reference_blocks(final, delta, C, nominal, params, position, applied, needed
 def row5_torques_numpy(nominal, params, q, qd, qdd):
     """Numpy twin of :func:`row5_torques` (:func:`~armctl.nonlinear.row5_torque` twice).
 
-    The sin and cos of θ+θ̃ are evaluated once when the patients share the
-    nominal θ̃ (the Monte Carlo keeps it), as the compiled kernel does; only
-    rows 2–4 of ``qd`` and ``qdd`` are read. With ``params`` None only the
-    nominal torque is formed (the second is None).
+    With ``params`` None only the nominal torque is formed (the second is None).
     """
-    from .nonlinear import _row5_torque
+    from .nonlinear import row5_torque
     qs, qds, qdds = (np.moveaxis(np.asarray(a, dtype=float), 1, 0) for a in (q, qd, qdd))
-    nominal = dict(nominal)
-    phi = qs[4] + nominal["theta_nom"]
-    sc = np.sin(phi), np.cos(phi)
-    applied = _row5_torque(qs, qds, qdds, nominal, sc)
+    applied = row5_torque(qs, qds, qdds, dict(nominal))
     if params is None:
         return applied, None
     col = {k: (np.asarray(v, dtype=float)[:, None] if np.ndim(v) else v)
            for k, v in params.items()}
-    shared = np.all(np.asarray(col["theta_nom"]) == nominal["theta_nom"])
-    return applied, _row5_torque(qs, qds, qdds, col, sc if shared else None)
+    return applied, row5_torque(qs, qds, qdds, col)
 
 
 def error_statistics(simulated, reference, torque_error, timepts, band, ok=None, *,

@@ -1,10 +1,13 @@
-"""The thesis's linearized arm: matrices M, C, K and load F of eq. (3.50).
+"""The linearized arm: matrices M, C, K and load F of eq. (3.50), for any arm model.
 
-Coordinates ``q = [z1, z2, z3, y1, theta]``: hand, forearm and elbow
-horizontal displacement [m], elbow vertical displacement [m] and elbow angle
-measured from the nominal angle θ̃ [rad]. The linear model is the Taylor
-expansion of eq. (3.43) about ``q = 0``, ``q̇ = 0`` (not an equilibrium), so it
-is affine: ``M q̈ + C q̇ + K q = F(z0, ż0, T)``.
+Coordinates ``q`` are those of ``p.model`` (for the thesis's arm
+``[z1, z2, z3, y1, theta]``: hand, forearm and elbow horizontal displacement
+[m], elbow vertical displacement [m] and elbow angle measured from the
+nominal angle θ̃ [rad]). The linear model is the Taylor expansion of the
+equations of motion (eq. 3.43 for the thesis's arm) about ``q = 0``,
+``q̇ = 0`` (not an equilibrium), so it is affine:
+``M q̈ + C q̇ + K q = F(z0, ż0, T)``. The matrices come from the model's
+generated ``linear_model`` (:mod:`armctl.derive`).
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._validate import check_params, check_z0, finite_float
+from .arms import arm_model
 from .params import ArmParameters
 
 __all__ = [
@@ -29,14 +33,15 @@ __all__ = [
     "equilibrium",
 ]
 
-#: Names of the five degrees of freedom, in state order.
-DOFS: tuple[str, ...] = ("z1", "z2", "z3", "y1", "theta")
-#: State names of the first-order systems: positions then rates.
-STATES: tuple[str, ...] = DOFS + tuple(f"{d}_dot" for d in DOFS)
-#: Unit of each degree of freedom.
-DOF_UNITS: dict[str, str] = {"z1": "m", "z2": "m", "z3": "m", "y1": "m", "theta": "rad"}
+_THESIS = arm_model("thesis")
+#: Names of the thesis arm's five degrees of freedom, in state order (``p.model.dofs``).
+DOFS: tuple[str, ...] = _THESIS.dofs
+#: State names of the thesis arm's first-order systems: positions then rates.
+STATES: tuple[str, ...] = _THESIS.states
+#: Unit of each degree of freedom of the thesis's arm.
+DOF_UNITS: dict[str, str] = _THESIS.dof_units
 #: Names of the inputs: elbow torque [N·m], base excitation [m] and its rate [m/s].
-INPUTS: tuple[str, ...] = ("T", "z0", "dz0")
+INPUTS: tuple[str, ...] = _THESIS.inputs
 
 
 def _check(p):
@@ -52,37 +57,36 @@ def _finite(matrix: np.ndarray, what: str, p: ArmParameters) -> np.ndarray:
     return matrix
 
 
+def _linear_model(p) -> tuple[np.ndarray, ...]:
+    """M0, C0, K0, F0 and the input matrix of eq. (3.50) from the generated equations."""
+    model = _check(p).model
+    n = len(model.dofs)
+    M, C, K = np.empty((n, n)), np.empty((n, n)), np.empty((n, n))
+    F, B = np.empty(n), np.empty((n, len(model.inputs)))
+    with np.errstate(over="ignore", invalid="ignore"):  # reported by _finite
+        model.equations.linear_model(model.pack(p), M, C, K, F, B)
+    return M, C, K, F, B
+
+
 def mass_matrix(p: ArmParameters) -> np.ndarray:
     """Mass matrix M of the linear model [kg, kg·m, kg·m²].
 
     Parameters
     ----------
     p : ArmParameters
-        Arm parameters.
+        Arm parameters (any model's parameter object).
 
     Returns
     -------
-    numpy.ndarray, shape (5, 5)
-        Symmetric positive definite mass matrix.
+    numpy.ndarray, shape (n, n)
+        Symmetric positive definite mass matrix (n = ``len(p.model.dofs)``).
 
     Notes
     -----
     Eq. (3.50): the configuration-dependent mass matrix of eq. (3.43)
-    evaluated at θ = 0 (upper arm at θ̃).
+    evaluated at q = 0 (upper arm at θ̃).
     """
-    p = _check(p)
-    with np.errstate(over="ignore", invalid="ignore"):  # reported by _finite
-        s, c = np.sin(p.theta_nom), np.cos(p.theta_nom)
-        a = p.Lg * p.m3
-        # Products, not ``**``: a Python float power raises OverflowError where a
-        # product gives inf, which _finite reports by name.
-        return _finite(np.array([
-            [p.m1, 0.0, 0.0, 0.0, 0.0],
-            [0.0, p.m2, 0.0, 0.0, 0.0],
-            [0.0, 0.0, p.m3, 0.0, -a * s],
-            [0.0, 0.0, 0.0, p.m3, a * c],
-            [0.0, 0.0, -a * s, a * c, p.J + p.Lg * p.Lg * p.m3],
-        ]), "mass matrix M", p)
+    return _finite(_linear_model(p)[0], "mass matrix M", p)
 
 
 def damping_matrix(p: ArmParameters) -> np.ndarray:
@@ -90,20 +94,9 @@ def damping_matrix(p: ArmParameters) -> np.ndarray:
 
     Notes
     -----
-    Eq. (3.50).
+    Eq. (3.50): ``C = −∂Q/∂q̇`` at q = 0, q̇ = 0 (Q the generalized forces).
     """
-    p = _check(p)
-    with np.errstate(over="ignore", invalid="ignore"):  # reported by _finite
-        s, c = np.sin(p.theta_nom), np.cos(p.theta_nom)
-        L = p.L
-        return _finite(np.array([
-            [p.c1 + p.c2, -p.c2, 0.0, 0.0, 0.0],
-            [-p.c2, p.c2 + p.c3, -p.c3, 0.0, 0.0],
-            [0.0, -p.c3, p.c3 + p.c4, 0.0, -p.c4 * L * s],
-            [0.0, 0.0, 0.0, p.c5, p.c5 * L * c],
-            [0.0, 0.0, -p.c4 * L * s, p.c5 * L * c,
-             p.ct + p.c4 * L * L * s * s + p.c5 * L * L * c * c],
-        ]), "damping matrix C", p)
+    return _finite(_linear_model(p)[1], "damping matrix C", p)
 
 
 def stiffness_matrix(p: ArmParameters) -> np.ndarray:
@@ -111,22 +104,11 @@ def stiffness_matrix(p: ArmParameters) -> np.ndarray:
 
     Notes
     -----
-    Eq. (3.50). The (5, 5) entry is
+    Eq. (3.50): ``K = −∂Q/∂q`` at q = 0, q̇ = 0. For the thesis's arm the
+    (5, 5) entry is
     ``kt − k4 L² (cos²θ̃ − sin²θ̃) + k5 L² (cos²θ̃ − sin²θ̃) − m3 g Lg sin θ̃``.
     """
-    p = _check(p)
-    with np.errstate(over="ignore", invalid="ignore"):  # reported by _finite
-        s, c = np.sin(p.theta_nom), np.cos(p.theta_nom)
-        L = p.L
-        k55 = (p.kt - p.k4 * L * L * (c * c - s * s) + p.k5 * L * L * (c * c - s * s)
-               - p.m3 * p.g * p.Lg * s)
-        return _finite(np.array([
-            [p.k1 + p.k2, -p.k2, 0.0, 0.0, 0.0],
-            [-p.k2, p.k2 + p.k3, -p.k3, 0.0, 0.0],
-            [0.0, -p.k3, p.k3 + p.k4, 0.0, -p.k4 * L * s],
-            [0.0, 0.0, 0.0, p.k5, p.k5 * L * c],
-            [0.0, 0.0, -p.k4 * L * s, p.k5 * L * c, k55],
-        ]), "stiffness matrix K", p)
+    return _finite(_linear_model(p)[2], "stiffness matrix K", p)
 
 
 #: Largest condition number of the diagonally scaled mass matrix
@@ -176,14 +158,10 @@ def input_matrix(p: ArmParameters) -> np.ndarray:
 
     Notes
     -----
-    Eq. (3.50), first row ``c1 ż0 + k1 z0``; eq. (4.2), ``+ T`` in row 5.
+    Eq. (3.50), first row ``c1 ż0 + k1 z0``; eq. (4.2), ``+ T`` in the
+    actuated row (row 5 of the thesis's arm).
     """
-    p = _check(p)
-    B = np.zeros((5, 3))
-    B[4, 0] = 1.0
-    B[0, 1] = p.k1
-    B[0, 2] = p.c1
-    return B
+    return _linear_model(p)[4]
 
 
 def load_vector(p: ArmParameters, z0=0.0, dz0=0.0, torque=0.0) -> np.ndarray:
@@ -202,28 +180,19 @@ def load_vector(p: ArmParameters, z0=0.0, dz0=0.0, torque=0.0) -> np.ndarray:
 
     Returns
     -------
-    numpy.ndarray, shape (5,)
+    numpy.ndarray, shape (n,)
 
     Notes
     -----
-    Eq. (3.50). The third entry is ``−k4 L cos θ̃`` (the constant term of the
-    expansion of eq. 3.43(3)); eqs. (3.51), (3.52) and (4.2) print
-    ``−k4 L sin θ̃``, an erratum (``docs/model.md``).
+    Eq. (3.50): ``F = Q(0, 0, 0, 0) + B [T, z0, ż0]``. The third entry is
+    ``−k4 L cos θ̃`` (the constant term of the expansion of eq. 3.43(3));
+    eqs. (3.51), (3.52) and (4.2) print ``−k4 L sin θ̃``, an erratum
+    (``docs/model.md``).
     """
-    p = _check(p)
-    s, c = np.sin(p.theta_nom), np.cos(p.theta_nom)
-    L = p.L
-    F = np.array([
-        0.0,
-        0.0,
-        -p.k4 * L * c,
-        -p.m3 * p.g - p.k5 * L * s,
-        -p.kt * p.theta_nom + p.k4 * L * L * s * c - p.k5 * L * L * s * c
-        - p.m3 * p.g * p.Lg * c,
-    ])
     u = np.array([finite_float("torque", torque, "N·m"), check_z0(z0),
                   finite_float("dz0", dz0, "m/s")])
-    return F + input_matrix(p) @ u
+    _, _, _, F, B = _linear_model(p)
+    return F + B @ u
 
 
 def equilibrium(p: ArmParameters, z0=0.0, torque=0.0) -> np.ndarray:
@@ -240,8 +209,9 @@ def equilibrium(p: ArmParameters, z0=0.0, torque=0.0) -> np.ndarray:
 
     Returns
     -------
-    numpy.ndarray, shape (5,)
-        ``[z1, z2, z3, y1, theta]`` in [m] and [rad] (θ measured from θ̃).
+    numpy.ndarray, shape (n,)
+        The coordinates ``p.model.dofs`` (thesis: ``[z1, z2, z3, y1, theta]``)
+        in [m] and [rad] (θ measured from θ̃).
 
     Raises
     ------
@@ -264,7 +234,7 @@ def equilibrium(p: ArmParameters, z0=0.0, torque=0.0) -> np.ndarray:
     try:
         q = np.linalg.solve(K, F)
     except np.linalg.LinAlgError:
-        q = np.full(5, np.nan)
+        q = np.full(F.shape, np.nan)
     if not np.all(np.isfinite(q)):
         raise ValueError(f"the stiffness matrix K of eq. (3.50) is singular for these "
                          f"parameters (kt={p.kt!r} N·m/rad, k4={p.k4!r}, k5={p.k5!r} N/m): "

@@ -1,16 +1,16 @@
-"""The nonlinear arm of eq. (3.43) as a python-control ``NonlinearIOSystem``.
+"""The nonlinear arm (eq. 3.43 for the thesis's) as a python-control ``NonlinearIOSystem``.
 
-Every function here broadcasts: positions ``q`` and rates ``qd`` carry the
-five degrees of freedom on axis 0 (shape ``(5, ...)``) and the parameter
+The equations are the model's generated ones (:mod:`armctl.derive`). Every
+function here broadcasts: positions ``q`` and rates ``qd`` carry the degrees
+of freedom of the model on axis 0 (shape ``(n, ...)``) and the parameter
 mapping ``params`` may hold arrays that broadcast against ``q[0]``, so one call
-evaluates a whole batch of patients. (``params`` was called ``prm`` before
-0.2; ``prm=`` still works and warns.)
+evaluates a whole batch of patients. The model is the parameter object's
+(``p.model``), or, for a mapping, the registered model with exactly its keys.
 """
 
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Mapping
 
 import control as ct
@@ -18,8 +18,9 @@ import numpy as np
 import scipy.optimize
 
 from ._validate import check_params, check_z0, finite_float, positive_float
-from .model import DOFS, INPUTS, STATES, check_mass_matrix, equilibrium
-from .params import ArmParameters
+from .arms import ARM_MODELS, arm_model
+from .model import check_mass_matrix, equilibrium
+from .params import ArmParameters, ModelParameters
 
 __all__ = [
     "generalized_forces",
@@ -106,20 +107,28 @@ class EquilibriumError(RuntimeError):
     """The static equations could not be solved."""
 
 
-def _prm(params, prm=None, function="this function"):
-    """The parameter mapping, from ``params`` (or the deprecated ``prm=``)."""
-    if prm is not None:
-        if params is not None:
-            raise TypeError(f"{function}() got both params and its deprecated alias prm")
-        warnings.warn(f"{function}(prm=...) is deprecated; use params=...",
-                      DeprecationWarning, stacklevel=3)
-        params = prm
-    if isinstance(params, ArmParameters):
-        return params.to_dict()
+def _model_and_P(params):
+    """The arm model of ``params`` and its packed parameter vector (``model.pack``)."""
+    if isinstance(params, ModelParameters):
+        return params.model, params.model.pack(params)
     if not isinstance(params, Mapping):
         raise TypeError(f"params must be a mapping or ArmParameters, "
                         f"got {type(params).__name__}")
-    return params
+    keys = set(params)
+    models = [arm_model(name) for name in ARM_MODELS]
+    fits = [m for m in models if keys >= set(m.parameter_names)]
+    if not fits:
+        raise ValueError(f"params: no arm model's parameters are all in {sorted(keys)} "
+                         f"(models: {ARM_MODELS})")
+    model = max(fits, key=lambda m: len(m.parameter_names))
+    return model, model.pack(params)
+
+
+def _states(q, qd):
+    """The rows of x = [q, q̇] as one sequence, and their broadcast batch shape."""
+    q = np.asarray(q, dtype=float)
+    qd = np.asarray(qd, dtype=float)
+    return tuple(q) + tuple(qd), np.broadcast_shapes(q.shape[1:], qd.shape[1:])
 
 
 def numerical_jacobian(fun, x, h: float = 1e-7) -> np.ndarray:
@@ -160,16 +169,16 @@ def numerical_jacobian(fun, x, h: float = 1e-7) -> np.ndarray:
     return np.stack(cols, axis=1)
 
 
-def generalized_forces(q, qd, params=None, z0=0.0, dz0=0.0, *, prm=None):
-    """Right-hand side of eq. (3.43) without the inertial terms and without T.
+def generalized_forces(q, qd, params, z0=0.0, dz0=0.0):
+    """Right-hand side of the equations of motion without the inertial terms and without T.
 
-    ``M(q) q̈ = Q(q, q̇, z0, ż0) + T e5``.
+    ``M(q) q̈ = Q(q, q̇, z0, ż0) + T e_a`` (e_a: the actuated coordinate).
 
     Parameters
     ----------
-    q : array_like, shape (5, ...)
-        Positions ``[z1, z2, z3, y1, theta]`` [m, rad] (θ from θ̃).
-    qd : array_like, shape (5, ...)
+    q : array_like, shape (n, ...)
+        Positions (thesis: ``[z1, z2, z3, y1, theta]`` [m, rad], θ from θ̃).
+    qd : array_like, shape (n, ...)
         Rates [m/s, rad/s].
     params : mapping or ArmParameters
         Parameter values by field name (arrays broadcast against ``q[0]``).
@@ -178,142 +187,89 @@ def generalized_forces(q, qd, params=None, z0=0.0, dz0=0.0, *, prm=None):
 
     Returns
     -------
-    numpy.ndarray, shape (5, ...)
-        Generalized forces [N, N, N, N, N·m]: spring, damper, gravity and
+    numpy.ndarray, shape (n, ...)
+        Generalized forces [N, N·m]: spring, damper, gravity and
         centripetal terms.
 
     Notes
     -----
-    Eq. (3.43), rows (1)–(5), every term except those multiplying an
-    acceleration moved to the right-hand side. The centripetal terms
-    ``m3 Lg θ̇² cos(θ+θ̃)`` (row 3) and ``m3 Lg θ̇² sin(θ+θ̃)`` (row 4) follow
-    from the kinetic energy (3.8); row 5 has none (they cancel).
+    Eq. (3.43), rows (1)–(5) for the thesis's arm, every term except those
+    multiplying an acceleration moved to the right-hand side: the centripetal
+    terms ``m3 Lg θ̇² cos(θ+θ̃)`` (row 3) and ``m3 Lg θ̇² sin(θ+θ̃)`` (row 4)
+    follow from the kinetic energy (3.8); row 5 has none (they cancel).
     """
-    return _forces(q, qd, _prm(params, prm, "generalized_forces"), z0, dz0)[0]
+    model, P = _model_and_P(params)
+    x, shape = _states(q, qd)
+    out = np.empty((len(model.dofs),) + np.broadcast_shapes(shape, P.shape[1:], np.shape(z0),
+                                                           np.shape(dz0)))
+    model.equations.forces(x, z0, dz0, P, out)
+    return out
 
 
-def _forces(q, qd, P, z0, dz0):
-    """:func:`generalized_forces` and the sin, cos of θ+θ̃ they used."""
-    q = np.asarray(q, dtype=float)
-    qd = np.asarray(qd, dtype=float)
-    z1, z2, z3, y1, th = q
-    v1, v2, v3, w1, om = qd
-    m3, Lg = P["m3"], P["Lg"]
-    s, c, z4, y2, z4d, y2d = _elbow_kinematics(z3, y1, th, v3, w1, om, P)
-    f12 = P["c2"] * (v2 - v1) + P["k2"] * (z2 - z1)     # hand-forearm link force
-    f23 = P["c3"] * (v3 - v2) + P["k3"] * (z3 - z2)     # forearm-elbow link force
-    mLom2 = m3 * Lg * om * om
-    rows = (f12 - P["c1"] * (v1 - dz0) - P["k1"] * (z1 - z0),
-            f23 - f12,
-            mLom2 * c - f23 - P["c4"] * z4d - P["k4"] * z4,
-            mLom2 * s - P["c5"] * y2d - P["k5"] * y2 - m3 * P["g"],
-            _row5_force(th, om, s, c, z4, y2, z4d, y2d, P))
-    Q = np.empty((5,) + np.broadcast_shapes(q.shape[1:], qd.shape[1:],
-                                            *(np.shape(r) for r in rows)))
-    for k, r in enumerate(rows):
-        Q[k] = r
-    return Q, s, c
-
-
-def _elbow_kinematics(z3, y1, th, v3, w1, om, P, sc=None):
-    """sin, cos of θ+θ̃; shoulder-spring ends z4, y2 (eqs. 3.14, 3.17) and rates (3.26, 3.29).
-
-    ``sc``: the sin and cos of θ+θ̃ if the caller already has them.
-    """
-    if sc is None:
-        phi = th + P["theta_nom"]
-        sc = np.sin(phi), np.cos(phi)
-    s, c = sc
-    L = P["L"]
-    return s, c, z3 + L * c, y1 + L * s, v3 - L * om * s, w1 + L * om * c
-
-
-def _row5_force(th, om, s, c, z4, y2, z4d, y2d, P):
-    """Row 5 of the generalized forces (torques about the elbow) [N·m]."""
-    L = P["L"]
-    return -(P["ct"] * om - L * s * (P["c4"] * z4d + P["k4"] * z4)
-             + L * c * (P["c5"] * y2d + P["k5"] * y2)
-             + P["kt"] * (th + P["theta_nom"]) + P["m3"] * P["g"] * P["Lg"] * c)
-
-
-def mass_matrix_nl(q, params=None, *, prm=None):
-    """Configuration-dependent mass matrix M(q) of eq. (3.43).
+def mass_matrix_nl(q, params):
+    """Configuration-dependent mass matrix M(q) of the equations of motion.
 
     Parameters
     ----------
-    q : array_like, shape (5, ...)
+    q : array_like, shape (n, ...)
         Positions [m, rad].
     params : mapping or ArmParameters
         Parameter values.
 
     Returns
     -------
-    numpy.ndarray, shape (5, 5, ...)
-        ``M[2, 4] = −m3 Lg sin(θ+θ̃)``, ``M[3, 4] = m3 Lg cos(θ+θ̃)``, diagonal
-        ``m1, m2, m3, m3, J + m3 Lg²``.
+    numpy.ndarray, shape (n, n, ...)
+        Thesis: ``M[2, 4] = −m3 Lg sin(θ+θ̃)``, ``M[3, 4] = m3 Lg cos(θ+θ̃)``,
+        diagonal ``m1, m2, m3, m3, J + m3 Lg²``.
     """
-    P = _prm(params, prm, "mass_matrix_nl")
-    th = np.asarray(q, dtype=float)[4]
-    phi = th + P["theta_nom"]
-    shape = np.broadcast(th, P["m1"], P["m3"], P["J"], P["Lg"]).shape
-    M = np.zeros((5, 5) + shape)
-    a = P["m3"] * P["Lg"]
-    M[0, 0] = P["m1"]
-    M[1, 1] = P["m2"]
-    M[2, 2] = P["m3"]
-    M[3, 3] = P["m3"]
-    M[4, 4] = P["J"] + P["m3"] * P["Lg"] ** 2
-    M[2, 4] = M[4, 2] = -a * np.sin(phi)
-    M[3, 4] = M[4, 3] = a * np.cos(phi)
-    return M
+    model, P = _model_and_P(params)
+    x, shape = _states(q, np.zeros_like(np.asarray(q, dtype=float)))
+    n = len(model.dofs)
+    out = np.empty((n, n) + np.broadcast_shapes(shape, P.shape[1:]))
+    model.equations.mass_matrix(x, P, out)
+    return out
 
 
-def accelerations(q, qd, params=None, z0=0.0, dz0=0.0, torque=0.0, *, prm=None):
-    """Accelerations q̈ of the nonlinear arm, eq. (3.43) solved for q̈.
+def accelerations(q, qd, params, z0=0.0, dz0=0.0, torque=0.0):
+    """Accelerations q̈ of the nonlinear arm: eq. (3.43) solved for q̈.
 
     Parameters
     ----------
-    q, qd : array_like, shape (5, ...)
+    q, qd : array_like, shape (n, ...)
         Positions [m, rad] and rates [m/s, rad/s].
     params : mapping or ArmParameters
         Parameter values (arrays broadcast against ``q[0]``).
     z0, dz0 : float or array_like
         Base excitation [m] and rate [m/s].
     torque : float or array_like
-        Elbow torque T [N·m] (right-hand side of row 5, chapter 4).
+        Torque T on the actuated coordinate [N·m] (chapter 4).
 
     Returns
     -------
-    numpy.ndarray, shape (5, ...)
+    numpy.ndarray, shape (n, ...)
         [m/s², rad/s²].
 
     Notes
     -----
-    The mass matrix has a closed-form inverse: with ``a = m3 Lg`` the Schur
-    complement of the (z3, y1) block is ``J + m3 Lg² − a²/m3 = J``, so
+    The generated solve of the sparse M(q) (:mod:`armctl.derive`): for the
+    thesis's arm the Schur complement of the (z3, y1) block is ``J``, so
     ``θ̈ = (Q5 + T + Lg sin(θ+θ̃) Q3 − Lg cos(θ+θ̃) Q4) / J``, then
-    ``z̈3 = Q3/m3 + Lg sin(θ+θ̃) θ̈`` and ``ÿ1 = Q4/m3 − Lg cos(θ+θ̃) θ̈``.
+    ``z̈3 = (Q3 + m3 Lg sin(θ+θ̃) θ̈)/m3`` and ``ÿ1 = (Q4 − m3 Lg cos(θ+θ̃) θ̈)/m3``.
     """
-    P = _prm(params, prm, "accelerations")
-    Q, s, c = _forces(q, qd, P, z0, dz0)
-    Lgs, Lgc = P["Lg"] * s, P["Lg"] * c
-    thdd = (Q[4] + torque + Lgs * Q[2] - Lgc * Q[3]) / P["J"]
-    shape = np.broadcast_shapes(Q.shape[1:], np.shape(thdd))
-    acc = np.empty((5,) + shape)
-    acc[0] = Q[0] / P["m1"]
-    acc[1] = Q[1] / P["m2"]
-    acc[2] = Q[2] / P["m3"] + Lgs * thdd
-    acc[3] = Q[3] / P["m3"] - Lgc * thdd
-    acc[4] = thdd
-    return acc
+    model, P = _model_and_P(params)
+    x, shape = _states(q, qd)
+    out = np.empty((len(model.dofs),) + np.broadcast_shapes(
+        shape, P.shape[1:], np.shape(z0), np.shape(dz0), np.shape(torque)))
+    model.equations.accelerations(x, torque, z0, dz0, P, out)
+    return out
 
 
-def row5_torque(q, qd, qdd, params=None, z0=0.0, dz0=0.0, *, prm=None):
-    """Elbow torque that makes row 5 of eq. (3.43) hold (inverse dynamics).
+def row5_torque(q, qd, qdd, params, z0=0.0, dz0=0.0):
+    """Torque that makes the actuated row hold (inverse dynamics; row 5 of eq. 3.43).
 
     Parameters
     ----------
-    q, qd, qdd : array_like, shape (5, ...)
+    q, qd, qdd : array_like, shape (n, ...)
         Positions [m, rad], rates [m/s, rad/s], accelerations [m/s², rad/s²].
     params : mapping or ArmParameters
         Parameter values.
@@ -323,55 +279,38 @@ def row5_torque(q, qd, qdd, params=None, z0=0.0, dz0=0.0, *, prm=None):
     Returns
     -------
     numpy.ndarray, shape (...)
-        T [N·m] = ``(M(q) q̈)[4] − Q[4]``.
+        T [N·m] = ``(M(q) q̈)[a] − Q[a]`` (a: the actuated coordinate).
     """
-    P = _prm(params, prm, "row5_torque")
-    q = np.asarray(q, dtype=float)
-    qd = np.asarray(qd, dtype=float)
-    qdd = np.asarray(qdd, dtype=float)
-    return _row5_torque(q, qd, qdd, P)
+    model, P = _model_and_P(params)
+    x, shape = _states(q, qd)
+    qdd = tuple(np.asarray(qdd, dtype=float))
+    T = model.equations.actuated_torque(x, qdd, z0, dz0, P)
+    return np.broadcast_to(T, np.broadcast_shapes(shape, np.shape(qdd[0]), P.shape[1:],
+                                                  np.shape(T))).copy()
 
 
-def _row5_torque(q, qd, qdd, P, sc=None):
-    """:func:`row5_torque` on arrays; ``sc``: sin and cos of θ+θ̃ if already known."""
-    s, c, z4, y2, z4d, y2d = _elbow_kinematics(q[2], q[3], q[4], qd[2], qd[3], qd[4], P, sc)
-    a = P["m3"] * P["Lg"]
-    inertial = a * (c * qdd[3] - s * qdd[2]) + (P["J"] + a * P["Lg"]) * qdd[4]
-    return inertial - _row5_force(q[4], qd[4], s, c, z4, y2, z4d, y2d, P)
+def _system_functions(model):
+    """``updfcn``, ``outfcn`` of python-control for one arm of ``model`` (plain floats).
 
-
-def _updfcn(t, x, u, params):
-    """State derivative for one arm: :func:`accelerations` unrolled in scalar math.
-
-    The solvers call this thousands of times per simulation; plain floats are
-    about ten times faster than the broadcasting version for a single arm
-    (``tests/test_nonlinear.py`` checks that both agree).
+    The solvers call ``updfcn`` thousands of times per simulation: it reads
+    the parameters by name into a list of floats and calls the generated
+    accelerations once.
     """
-    P = params
-    z1, z2, z3, y1, th, v1, v2, v3, w1, om = (float(v) for v in x)
-    T, z0, dz0 = float(u[0]), float(u[1]), float(u[2])
-    m3, L, Lg = P["m3"], P["L"], P["Lg"]
-    c2, c3, c4, c5, k2, k3, k4, k5 = (P["c2"], P["c3"], P["c4"], P["c5"], P["k2"], P["k3"],
-                                      P["k4"], P["k5"])
-    phi = th + P["theta_nom"]
-    s, c = math.sin(phi), math.cos(phi)
-    z4, y2 = z3 + L * c, y1 + L * s
-    z4d, y2d = v3 - L * om * s, w1 + L * om * c
-    f12 = c2 * (v2 - v1) + k2 * (z2 - z1)
-    f23 = c3 * (v3 - v2) + k3 * (z3 - z2)
-    Q1 = f12 - P["c1"] * (v1 - dz0) - P["k1"] * (z1 - z0)
-    Q2 = f23 - f12
-    Q3 = -f23 - c4 * z4d - k4 * z4 + m3 * Lg * c * om * om
-    Q4 = -(c5 * y2d + k5 * y2 + m3 * P["g"]) + m3 * Lg * s * om * om
-    Q5 = -(P["ct"] * om - c4 * L * s * z4d + c5 * L * c * y2d + P["kt"] * phi
-           - k4 * L * s * z4 + k5 * L * c * y2 + m3 * P["g"] * Lg * c)
-    thdd = (Q5 + T + Lg * s * Q3 - Lg * c * Q4) / P["J"]
-    return np.array([v1, v2, v3, w1, om, Q1 / P["m1"], Q2 / P["m2"],
-                     Q3 / m3 + Lg * s * thdd, Q4 / m3 - Lg * c * thdd, thdd])
+    names = model.parameter_names
+    n = len(model.dofs)
+    acc = model.equations.accelerations
 
+    def updfcn(t, x, u, params):
+        xs = [float(v) for v in x]
+        P = [float(params[k]) for k in names]
+        out = [0.0] * n
+        acc(xs, float(u[0]), float(u[1]), float(u[2]), P, out)
+        return np.array(xs[n:] + out)
 
-def _outfcn(t, x, u, params):
-    return x[:5]
+    def outfcn(t, x, u, params):
+        return x[:n]
+
+    return updfcn, outfcn
 
 
 def nonlinear_system(p: ArmParameters, name: str = "arm_nonlinear") -> ct.NonlinearIOSystem:
@@ -395,15 +334,15 @@ def nonlinear_system(p: ArmParameters, name: str = "arm_nonlinear") -> ct.Nonlin
     Returns
     -------
     control.NonlinearIOSystem
-        States ``z1, ..., theta, z1_dot, ..., theta_dot`` in **absolute**
-        coordinates [m, rad, m/s, rad/s]; inputs ``T`` [N·m], ``z0`` [m],
-        ``dz0`` [m/s]; outputs ``z1, z2, z3, y1, theta``.
+        States ``p.model.states`` (thesis: ``z1, ..., theta, z1_dot, ...,
+        theta_dot``) in **absolute** coordinates [m, rad, m/s, rad/s]; inputs
+        ``T`` [N·m], ``z0`` [m], ``dz0`` [m/s]; outputs ``p.model.dofs``.
 
     Notes
     -----
-    Eq. (3.43) with T on the right of row 5 (eq. 4.1); the configuration-
-    dependent mass matrix is inverted in closed form at every evaluation
-    (:func:`accelerations`). Simulate another patient without rebuilding:
+    Eq. (3.43) with T on the right of the actuated row (row 5, eq. 4.1); the
+    configuration-dependent mass matrix is solved in closed form at every
+    evaluation (:func:`accelerations`). Simulate another patient without rebuilding:
     ``control.input_output_response(sys, T, U, X0, params=q.to_dict())``.
 
     Examples
@@ -413,11 +352,16 @@ def nonlinear_system(p: ArmParameters, name: str = "arm_nonlinear") -> ct.Nonlin
     >>> x0 = np.concatenate([nonlinear_equilibrium(p), np.zeros(5)])
     >>> bool(np.allclose(sys.dynamics(0.0, x0, np.zeros(3)), 0.0, atol=1e-9))
     True
+    >>> from armctl import arm_model
+    >>> sys6 = nonlinear_system(arm_model("arm6").defaults())
+    >>> sys6.nstates, sys6.output_labels[-1]
+    (12, 'yf')
     """
-    check_params(p, "p")
+    model = check_params(p, "p").model
     check_mass_matrix(p)
-    return ct.nlsys(_updfcn, _outfcn, name=name, states=list(STATES), inputs=list(INPUTS),
-                    outputs=list(DOFS), params=p.to_dict())
+    updfcn, outfcn = _system_functions(model)
+    return ct.nlsys(updfcn, outfcn, name=name, states=list(model.states),
+                    inputs=list(model.inputs), outputs=list(model.dofs), params=p.to_dict())
 
 
 def nonlinear_equilibrium(p: ArmParameters, z0=0.0, torque=0.0, xtol=1e-13) -> np.ndarray:
@@ -436,8 +380,8 @@ def nonlinear_equilibrium(p: ArmParameters, z0=0.0, torque=0.0, xtol=1e-13) -> n
 
     Returns
     -------
-    numpy.ndarray, shape (5,)
-        ``[z1, z2, z3, y1, theta]`` [m, rad].
+    numpy.ndarray, shape (n,)
+        The coordinates ``p.model.dofs`` (thesis: ``[z1, z2, z3, y1, theta]``) [m, rad].
 
     Raises
     ------
@@ -456,7 +400,7 @@ def nonlinear_equilibrium(p: ArmParameters, z0=0.0, torque=0.0, xtol=1e-13) -> n
     static forces of eq. (3.43) with q̇ = q̈ = 0, started from the linear
     equilibrium of eq. (3.51)/(3.52). The Jacobian is not analytic: it is
     the central-difference :func:`numerical_jacobian` of the static forces
-    (five columns, cheap, accurate to about 1e-9 relative).
+    (one column per coordinate, cheap, accurate to about 1e-9 relative).
 
     The solution is accepted (whatever the root finder's own verdict, which
     can be "not making good progress" at rounding level for very stiff arms)
@@ -465,16 +409,17 @@ def nonlinear_equilibrium(p: ArmParameters, z0=0.0, torque=0.0, xtol=1e-13) -> n
     any force of the problem (gravity on m3 is ~18 N), the relative term
     keeps the test meaningful for much stiffer patients.
     """
-    check_params(p, "p")
+    model = check_params(p, "p").model
     z0 = check_z0(z0)
     torque = finite_float("torque", torque, "N·m")
     xtol = positive_float("xtol", xtol)
     P = p.to_dict()
-    zeros = np.zeros(5)
+    zeros = np.zeros(len(model.dofs))
+    a = model.actuated_index
 
     def residual(q):
         Q = generalized_forces(q, zeros, P, z0=z0)
-        Q[4] += torque
+        Q[a] += torque
         return Q
 
     def jac(q):
@@ -485,7 +430,9 @@ def nonlinear_equilibrium(p: ArmParameters, z0=0.0, torque=0.0, xtol=1e-13) -> n
         sol = scipy.optimize.root(residual, q0, jac=jac, method="hybr",
                                   options={"xtol": xtol})
         res = np.max(np.abs(residual(sol.x)))
-    scale = max(p.k1, p.k2, p.k3, p.k4, p.k5) * 1e-12 + p.kt * 1e-12
+    springs = [getattr(p, q.name) for q in model.parameters if q.unit == "N/m"]
+    torsion = sum(getattr(p, q.name) for q in model.parameters if q.unit == "N·m/rad")
+    scale = max(springs) * 1e-12 + torsion * 1e-12
     # Accept on the residual: hybr may report "not making good progress" once it has
     # reached rounding level (stiff patients), which is a converged solution.
     if not np.all(np.isfinite(sol.x)) or not res <= max(1e-6, scale):

@@ -159,9 +159,6 @@ def test_limit_flag_and_raise():
     with pytest.raises(TorqueLimitError, match="limit"):
         feedforward_torque(P, refs, T, torque_limit=10.0, on_limit="raise")
     assert feedforward_torque(P, refs, T, on_limit="raise").within_limit
-    with pytest.warns(DeprecationWarning, match="torque_limit"):
-        old = feedforward_torque(P, refs, T, limit=10.0)
-    assert np.array_equal(old.torque, ff.torque) and not old.within_limit
 
 
 def test_stacked_patient_parameters_give_each_patients_own_torque():
@@ -194,8 +191,8 @@ def test_repr_html_lists_the_peaks():
 
 @pytest.mark.parametrize("kw, exc, match", [
     ({"model": "quadratic"}, ValueError, "model"),
-    ({"limit": -1.0}, ValueError, "limit"),
-    ({"limit": "a lot"}, ValueError, "limit"),
+    ({"torque_limit": -1.0}, ValueError, "limit"),
+    ({"torque_limit": "a lot"}, ValueError, "limit"),
     ({"on_limit": "ignore"}, ValueError, "on_limit"),
     ({"timepts": np.array([0.0, np.nan])}, ValueError, "finite"),
     ({"timepts": np.zeros((2, 2))}, ValueError, "1-D"),

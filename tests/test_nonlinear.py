@@ -196,15 +196,6 @@ def test_scalar_update_function_equals_broadcasting_version():
                                    atol=1e-12 * np.abs(expected).max())
 
 
-def test_prm_keyword_is_a_deprecated_alias_of_params(p_thesis):
-    q, qd = np.full(5, 0.01), np.zeros(5)
-    with pytest.warns(DeprecationWarning, match="prm="):
-        old = accelerations(q, qd, prm=p_thesis)
-    assert np.array_equal(old, accelerations(q, qd, params=p_thesis))
-    with pytest.raises(TypeError, match="both params and"):
-        accelerations(q, qd, p_thesis, prm=p_thesis)
-
-
 def test_numerical_jacobian_against_analytic_derivative():
     from armctl.nonlinear import numerical_jacobian
 
