@@ -41,9 +41,9 @@ import numba
 import numpy as np
 
 from ._kernels_numba import (
+    _ARM,
     _acc_minus_linear,
     _accelerations,
-    _elbow_forces,
     _row5_one,
     _row5_two,
     _unit_value,
@@ -83,17 +83,17 @@ def _measure(X, col, rq, rv, has_noise, S, nk, nw, idx, y, yr, e, dz):
         dz[j] = nz - r
 
 
+_generated_bias = _ARM.compiled("actuated_bias")
+_generated_inertia = _ARM.compiled("actuated_inertia")
+
+
 @_ijit
 def _smc_phi(x, Pn):
-    """``Φ(q, q̇) = Q5 + Lg sin(θ+θ̃) Q3 − Lg cos(θ+θ̃) Q4`` of the nominal arm [N·m].
+    """``Φ(q, q̇)`` of the nominal arm [N·m], ``J θ̈ = Φ + T`` (the θ̈ row of eq. 3.43).
 
-    The θ̈ row of eq. (3.43) without the torque, ``J θ̈ = Φ + T``, from the
-    three generalized forces of :func:`armctl._kernels_numba._elbow_forces`
-    (as ``SlidingModeController._Phi``).
+    The generated ``actuated_bias``, as ``SlidingModeController._Phi``.
     """
-    s, c, _, Q2, Q3, Q4 = _elbow_forces(x, Pn)
-    Lg = Pn[16]
-    return Q4 + Lg * s * Q2 - Lg * c * Q3
+    return _generated_bias(x, 0.0, 0.0, Pn)
 
 
 @_ijit
@@ -128,7 +128,7 @@ def _unsaturated(X, col, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc, Pn, smc,
         if Cc.size > 0:
             u = u - s2
     else:
-        lam, eta, phi, J = smc[0], smc[1], smc[2], Pn[17]
+        lam, eta, phi, J = smc[0], smc[1], smc[2], _generated_inertia(y, Pn)
         sv = e[9] + lam * e[4]
         u = J * (-lam * e[9] - eta * math.tanh(sv / phi))
         u = u - (_smc_phi(y, Pn) - phr[col])
@@ -263,21 +263,22 @@ def _references(i, curves, final, delta, nonlinear, Pff, Pi, nt, ref_out, ff_out
     fi = final[i]
     de = delta[i]
     need = need_out.shape[0] > 0
+    xs = np.empty(10)
+    acc = np.empty(5)
     for k in range(ncols):
         for r in range(5):
             rq[r, k] = _unit_value(fi, de, curves, 0, r, k)
             rv[r, k] = _unit_value(fi, de, curves, 1, r, k)
         ap = 0.0
         if nonlinear or (need and k < nt):
-            a3 = _unit_value(fi, de, curves, 2, 2, k)
-            a4 = _unit_value(fi, de, curves, 2, 3, k)
-            a5 = _unit_value(fi, de, curves, 2, 4, k)
+            for r in range(5):
+                xs[r] = rq[r, k]
+                xs[5 + r] = rv[r, k]
+                acc[r] = _unit_value(fi, de, curves, 2, r, k)
             if need and k < nt:
-                ap, need_out[i, k] = _row5_two(Pff, Pi, rq[2, k], rq[3, k], rq[4, k],
-                                               rv[2, k], rv[3, k], rv[4, k], a3, a4, a5)
+                ap, need_out[i, k] = _row5_two(Pff, Pi, xs, acc)
             else:
-                ap = _row5_one(Pff, rq[2, k], rq[3, k], rq[4, k], rv[2, k], rv[3, k],
-                               rv[4, k], a3, a4, a5)
+                ap = _row5_one(Pff, xs, acc)
         ff[k] = ap if nonlinear else 0.0
     for k in range(nt):
         for r in range(5):

@@ -11,6 +11,8 @@ import math
 import numba
 import numpy as np
 
+from .arms import arm_model
+
 __all__ = ["KERNELS"]
 
 _jit = numba.njit(cache=True, error_model="numpy", nogil=True)
@@ -18,59 +20,17 @@ _pjit = numba.njit(cache=True, error_model="numpy", nogil=True, parallel=True)
 # Small expressions called per sample: inlined at the numba level (no call).
 _ijit = numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
 
-@_ijit
-def _elbow_forces(x, P):
-    """``sin(θ+θ̃), cos(θ+θ̃)``, the spring-damper force f23 and the generalized forces
-    Q3, Q4, Q5 (``Q[2:5]`` of :func:`armctl.nonlinear.generalized_forces`) of one patient.
-
-    The terms that the accelerations (:func:`_accelerations`) and the θ̈ row
-    of the sliding-mode law (``armctl._closedloop_numba._smc_phi``) share, in
-    the operation order of :func:`armctl.nonlinear.generalized_forces`.
-    """
-    m3, k3, k4, k5, kt = P[2], P[5], P[6], P[7], P[8]
-    c3, c4, c5, ct = P[11], P[12], P[13], P[14]
-    L, Lg, thn, g = P[15], P[16], P[18], P[19]
-    z2, z3, y1, th = x[1], x[2], x[3], x[4]
-    v2, v3, w1, om = x[6], x[7], x[8], x[9]
-    phi = th + thn
-    s = math.sin(phi)
-    c = math.cos(phi)
-    z4 = z3 + L * c
-    y2 = y1 + L * s
-    z4d = v3 - L * om * s
-    y2d = w1 + L * om * c
-    f23 = c3 * (v3 - v2) + k3 * (z3 - z2)
-    mLom2 = m3 * Lg * om * om
-    Q2 = mLom2 * c - f23 - c4 * z4d - k4 * z4
-    Q3 = mLom2 * s - c5 * y2d - k5 * y2 - m3 * g
-    Q4 = -(ct * om - L * s * (c4 * z4d + k4 * z4) + L * c * (c5 * y2d + k5 * y2)
-           + kt * (th + thn) + m3 * g * Lg * c)
-    return s, c, f23, Q2, Q3, Q4
+# The thesis model's generated equations (armctl/_generated/thesis.py), compiled
+# with inline="always" by ArmModel.compiled: the one source of the equations here.
+_ARM = arm_model("thesis")
+_generated_accelerations = _ARM.compiled("accelerations")
+_generated_torque = _ARM.compiled("actuated_torque")
 
 
 @_ijit
 def _accelerations(x, P, z0, T, out):
-    """``out = accelerations(x)`` [m/s², rad/s²] for one patient (eq. 3.43, ż0 = 0).
-
-    The operations follow :func:`armctl.nonlinear.generalized_forces` and
-    :func:`armctl.nonlinear.accelerations` term by term.
-    """
-    m1, m2, m3 = P[0], P[1], P[2]
-    k1, k2, c1, c2 = P[3], P[4], P[9], P[10]
-    Lg, J = P[16], P[17]
-    z1, z2, v1, v2 = x[0], x[1], x[5], x[6]
-    s, c, f23, Q2, Q3, Q4 = _elbow_forces(x, P)
-    f12 = c2 * (v2 - v1) + k2 * (z2 - z1)
-    Q0 = f12 - c1 * v1 - k1 * (z1 - z0)
-    Q1 = f23 - f12
-    Lgs = Lg * s
-    Lgc = Lg * c
-    thdd = (Q4 + T + Lgs * Q2 - Lgc * Q3) / J
-    out[0] = Q0 / m1
-    out[1] = Q1 / m2
-    out[2] = Q2 / m3 + Lgs * thdd
-    out[3] = Q3 / m3 - Lgc * thdd
-    out[4] = thdd
+    """``out = q̈`` [m/s², rad/s²] of one patient (ż0 = 0): the generated accelerations."""
+    _generated_accelerations(x, T, z0, 0.0, P, out)
 
 
 @_jit
@@ -237,50 +197,26 @@ def _patient_etdrk4(i, P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride
 
 
 
-@_jit
-def _row5_at(R, z3, y1, th, v3, w1, om, a3, a4, a5, s, c):
-    """Row-5 torque of eq. (3.43) [N·m] at one state with the parameters R (packed).
-
-    ``s, c``: sin and cos of ``th + R[18]`` (θ + θ̃), computed by the caller
-    (once for two parameter sets with the same θ̃).
-    """
-    m3, k4, k5, kt = R[2], R[6], R[7], R[8]
-    c4, c5, ct = R[12], R[13], R[14]
-    L, Lg, J, thn, g = R[15], R[16], R[17], R[18], R[19]
-    z4 = z3 + L * c
-    y2 = y1 + L * s
-    z4d = v3 - L * om * s
-    y2d = w1 + L * om * c
-    am = m3 * Lg
-    inertial = am * (c * a4 - s * a3) + (J + am * Lg) * a5
-    f5 = -(ct * om - L * s * (c4 * z4d + k4 * z4) + L * c * (c5 * y2d + k5 * y2)
-           + kt * (th + thn) + m3 * g * Lg * c)
-    return inertial - f5
-
-
-@_jit
-def _row5_two(Pn, P, z3, y1, th, v3, w1, om, a3, a4, a5):
-    """Row-5 torques with the nominal (Pn) and the patient (P) parameters at one state."""
-    phi = th + Pn[18]
-    s = math.sin(phi)
-    c = math.cos(phi)
-    applied = _row5_at(Pn, z3, y1, th, v3, w1, om, a3, a4, a5, s, c)
-    if P[18] != Pn[18]:
-        phi = th + P[18]
-        s = math.sin(phi)
-        c = math.cos(phi)
-    return applied, _row5_at(P, z3, y1, th, v3, w1, om, a3, a4, a5, s, c)
+@_ijit
+def _row5_two(Pn, P, xs, a):
+    """Actuated-row torques (row 5 of eq. 3.43) [N·m] with the nominal (Pn) and the
+    patient (P) parameters at the state ``xs`` (10,) and accelerations ``a`` (5,)."""
+    return _generated_torque(xs, a, 0.0, 0.0, Pn), _generated_torque(xs, a, 0.0, 0.0, P)
 
 
 @_jit
 def _row5_pair(Pn, P, q, qd, qdd, applied, needed):
     """Row-5 torques of eq. (3.43) along (q, q̇, q̈) for the nominal and the patient params."""
     nt = q.shape[1]
+    nq = q.shape[0]
+    xs = np.empty(2 * nq)
+    a = np.empty(nq)
     for k in range(nt):
-        z3, y1, th = q[2, k], q[3, k], q[4, k]
-        v3, w1, om = qd[2, k], qd[3, k], qd[4, k]
-        a3, a4, a5 = qdd[2, k], qdd[3, k], qdd[4, k]
-        applied[k], needed[k] = _row5_two(Pn, P, z3, y1, th, v3, w1, om, a3, a4, a5)
+        for r in range(nq):
+            xs[r] = q[r, k]
+            xs[nq + r] = qd[r, k]
+            a[r] = qdd[r, k]
+        applied[k], needed[k] = _row5_two(Pn, P, xs, a)
 
 
 @_ijit
@@ -294,11 +230,10 @@ def _unit_value(final, delta, C, order, r, k):
     return final[r] * C[order, 0, r, k] + delta[r] * C[order, 1, r, k]
 
 
-@_jit
-def _row5_one(R, z3, y1, th, v3, w1, om, a3, a4, a5):
-    """Row-5 torque of eq. (3.43) [N·m] with the parameters R, its own sin and cos."""
-    phi = th + R[18]
-    return _row5_at(R, z3, y1, th, v3, w1, om, a3, a4, a5, math.sin(phi), math.cos(phi))
+@_ijit
+def _row5_one(R, xs, a):
+    """Actuated-row torque (row 5 of eq. 3.43) [N·m] with the parameters R."""
+    return _generated_torque(xs, a, 0.0, 0.0, R)
 
 
 @_jit
@@ -310,17 +245,16 @@ def _reference_torques_patient(Pn, P, final, delta, C, position, applied, needed
     ``armctl.trajectory._unit_combination``.
     """
     nt = C.shape[3]
+    nq = C.shape[2]
+    xs = np.empty(2 * nq)
+    a = np.empty(nq)
     for k in range(nt):
-        for d in range(5):
+        for d in range(nq):
             position[d, k] = _unit_value(final, delta, C, 0, d, k)
-        v3 = _unit_value(final, delta, C, 1, 2, k)
-        w1 = _unit_value(final, delta, C, 1, 3, k)
-        om = _unit_value(final, delta, C, 1, 4, k)
-        a3 = _unit_value(final, delta, C, 2, 2, k)
-        a4 = _unit_value(final, delta, C, 2, 3, k)
-        a5 = _unit_value(final, delta, C, 2, 4, k)
-        z3, y1, th = position[2, k], position[3, k], position[4, k]
-        applied[k], needed[k] = _row5_two(Pn, P, z3, y1, th, v3, w1, om, a3, a4, a5)
+            xs[d] = position[d, k]
+            xs[nq + d] = _unit_value(final, delta, C, 1, d, k)
+            a[d] = _unit_value(final, delta, C, 2, d, k)
+        applied[k], needed[k] = _row5_two(Pn, P, xs, a)
 
 
 @_jit
