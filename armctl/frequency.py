@@ -551,10 +551,11 @@ def modal_table(p: ArmParameters) -> ModalTable:
     A = np.asarray(sys.A, dtype=float)
     eigval, eigvec = np.linalg.eig(A)
     labels = list(sys.state_labels)
+    dofs = p.model.dofs
     try:
-        pos = [labels.index(dof) for dof in DOFS]
+        pos = [labels.index(dof) for dof in dofs]
     except ValueError:  # unnamed states: positions first, as documented
-        pos = list(range(len(DOFS)))
+        pos = list(range(len(dofs)))
     mdiag = np.diag(mass_matrix(p))
     modes = []
     for w, z, lam in zip(wn, zeta, poles, strict=True):
@@ -573,8 +574,8 @@ def modal_table(p: ArmParameters) -> ModalTable:
         modes.append(Mode(
             pole=complex(lam), natural_frequency=float(w) / (2 * math.pi),
             damping_ratio=float(z), damped_frequency=float(abs(lam.imag)) / (2 * math.pi),
-            oscillatory=bool(lam.imag > 0), dominant_dof=DOFS[j],
-            participation={d: float(s) for d, s in zip(DOFS, share, strict=True)},
-            shape={d: float(s) for d, s in zip(DOFS, scaled, strict=True)}))
+            oscillatory=bool(lam.imag > 0), dominant_dof=dofs[j],
+            participation={d: float(s) for d, s in zip(dofs, share, strict=True)},
+            shape={d: float(s) for d, s in zip(dofs, scaled, strict=True)}))
     modes.sort(key=lambda m: (m.natural_frequency, m.damping_ratio))
     return ModalTable(modes)

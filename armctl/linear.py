@@ -6,8 +6,6 @@ import control as ct
 import numpy as np
 
 from .model import (
-    DOFS,
-    INPUTS,
     STATES,
     check_mass_matrix,
     damping_matrix,
@@ -63,11 +61,12 @@ def linear_matrices(p: ArmParameters) -> tuple[np.ndarray, np.ndarray]:
     Eq. (3.50) written as ten first-order equations (section 3.3).
     """
     M = check_mass_matrix(p)
+    n = M.shape[0]
     Minv_K = np.linalg.solve(M, stiffness_matrix(p))
     Minv_C = np.linalg.solve(M, damping_matrix(p))
     Minv_B = np.linalg.solve(M, input_matrix(p))
-    A = np.block([[np.zeros((5, 5)), np.eye(5)], [-Minv_K, -Minv_C]])
-    B = np.vstack([np.zeros((5, 3)), Minv_B])
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv_K, -Minv_C]])
+    B = np.vstack([np.zeros_like(Minv_B), Minv_B])
     return A, B
 
 
@@ -108,10 +107,12 @@ def linear_system(p: ArmParameters, name: str = "arm_linear") -> ct.StateSpace:
     (10, ['T', 'z0', 'dz0'])
     """
     A, B = linear_matrices(p)
-    C = np.hstack([np.eye(5), np.zeros((5, 5))])
-    D = np.zeros((5, 3))
-    return ct.ss(A, B, C, D, name=name, states=list(STATES), inputs=list(INPUTS),
-                 outputs=list(DOFS))
+    model = p.model
+    n = len(model.dofs)
+    C = np.hstack([np.eye(n), np.zeros((n, n))])
+    D = np.zeros((n, B.shape[1]))
+    return ct.ss(A, B, C, D, name=name, states=list(model.states), inputs=list(model.inputs),
+                 outputs=list(model.dofs))
 
 
 # -- exact free response (steps developer's section; the optimizer's linear solver) -------------
