@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import types
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
@@ -47,6 +48,8 @@ INPUTS: tuple[str, ...] = ("T", "z0", "dz0")
 INPUT_UNITS: dict[str, str] = {"T": "N·m", "z0": "m", "dz0": "m/s"}
 
 _RATE_UNITS = {"m": "m/s", "rad": "rad/s"}
+# The ufuncs the generated code calls, as math functions (ArmModel.scalar).
+_MATH_UFUNCS = types.SimpleNamespace(sin=math.sin, cos=math.cos)
 
 
 @dataclass(frozen=True)
@@ -350,6 +353,20 @@ class ArmModel:
                 self._cache[key] = numba.njit(cache=True, error_model="numpy", nogil=True,
                                               inline="always")(
                     getattr(self.equations, function))
+        return self._cache[key]
+
+    def scalar(self, function: str):
+        """The generated ``function`` for one patient in plain Python floats.
+
+        The same code object as :attr:`equations`' function, run with
+        ``math.sin``/``math.cos`` in place of numpy's ufuncs: on Python floats it
+        never creates numpy scalars (about three times faster for one arm).
+        """
+        key = ("scalar", function)
+        if key not in self._cache:
+            fn = getattr(self.equations, function)
+            scope = {**fn.__globals__, "np": _MATH_UFUNCS}
+            self._cache[key] = types.FunctionType(fn.__code__, scope, fn.__name__)
         return self._cache[key]
 
     def __repr__(self):

@@ -294,11 +294,11 @@ def _system_functions(model):
 
     The solvers call ``updfcn`` thousands of times per simulation: it reads
     the parameters by name into a list of floats and calls the generated
-    accelerations once.
+    accelerations once, on plain floats (:meth:`~armctl.description.ArmModel.scalar`).
     """
     names = model.parameter_names
     n = len(model.dofs)
-    acc = model.equations.accelerations
+    acc = model.scalar("accelerations")
 
     def updfcn(t, x, u, params):
         xs = [float(v) for v in x]

@@ -190,3 +190,45 @@ def test_registry_and_arm6_parameters(tmp_path):
     loaded = ArmParameters.load(path)
     assert type(loaded) is type(p6) and loaded.c6 == 700.0
     assert set(p6.DESIGN) == set(ArmParameters.DESIGN) | {"k6", "c6"}
+
+
+def test_arm6_analyses_against_its_independent_derivation():
+    """The engine on arm6: nonlinear_system's dynamics, the nonlinear equilibrium and the
+    linear model's poles from tests/arm6_sympy.py (not from armctl)."""
+    import armctl
+
+    model = arm_model("arm6")
+    names, Mf, restf, d = _lambdified("arm6")
+    p = model.defaults()
+    n = len(model.dofs)
+    rng = np.random.default_rng(11)
+    _, q, qd, z0, dz0, T = _random(model, rng)
+    sys = armctl.nonlinear_system(p)
+    assert sys.state_labels == list(model.states)
+    M, rest = _reference((names, Mf, restf, d), p, q, qd, z0, dz0, T)
+    got = sys.dynamics(0.0, np.concatenate([q, qd]), np.array([T, z0, dz0]))
+    np.testing.assert_allclose(got[:n], qd)
+    expected = np.linalg.solve(M, -rest)
+    np.testing.assert_allclose(got[n:], expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
+    # Static equilibrium: the independent equations' residual vanishes there.
+    qe = armctl.nonlinear_equilibrium(p, z0=0.15)
+    _, rest_e = _reference((names, Mf, restf, d), p, qe, np.zeros(n), 0.15, 0.0, 0.0)
+    assert np.max(np.abs(rest_e)) < 1e-6                     # [N, N·m]
+    # Poles of linear_system = eigenvalues of the sympy Taylor expansion at q = q̇ = 0.
+    values = {d["P"][k]: v for k, v in p.to_dict().items()}
+    zero = {s: 0 for s in list(d["q"]) + list(d["qd"]) + list(d["qdd"])}
+    zero.update({d["z0"]: 0, d["dz0"]: 0, d["T"]: 0})
+    E = d["E"]
+    M0, C0, K0 = (np.array(E.jacobian(v).subs(zero).subs(values).evalf(30), dtype=float)
+                  for v in (d["qdd"], d["qd"], d["q"]))
+    A = np.block([[np.zeros((n, n)), np.eye(n)],
+                  [-np.linalg.solve(M0, K0), -np.linalg.solve(M0, C0)]])
+    expected_poles = np.sort_complex(np.linalg.eigvals(A))
+    poles = np.sort_complex(np.linalg.eigvals(armctl.linear_system(p).A))
+    np.testing.assert_allclose(poles, expected_poles, rtol=1e-9)
+    modes = armctl.modal_table(p)
+    assert {m.dominant_dof for m in modes} >= {"yf", "theta"}
+    # A mapping of arm6's parameters selects arm6.
+    from armctl.nonlinear import accelerations
+    acc = accelerations(q, qd, p.to_dict(), z0, dz0, T)
+    np.testing.assert_allclose(acc, expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
