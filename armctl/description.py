@@ -288,6 +288,15 @@ class ArmModel:
         raise ValueError(f"model {self.name!r} has no parameter {name!r}; "
                          f"known: {list(self.parameter_names)}")
 
+    def design_bounds(self, reference=None) -> dict[str, tuple[float, float]]:
+        """The optimiser's default ``{name: (lower, upper)}`` of every design parameter.
+
+        Each parameter's bounds rule applied to its value in ``reference``
+        (a parameter object; default :meth:`defaults`), in :attr:`design` order.
+        """
+        ref = self.defaults() if reference is None else reference
+        return {n: self.parameter(n).bounds(getattr(ref, n)) for n in self.design}
+
     # -- parameters ---------------------------------------------------------
     @property
     def parameters_type(self) -> type:

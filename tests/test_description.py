@@ -178,6 +178,13 @@ def test_registry_and_arm6_parameters(tmp_path):
     assert list(arm6.pack(p6)) == [getattr(p6, k) for k in arm6.parameter_names]
     assert arm6.parameter("k6").bounds(p6.k6) == pytest.approx((p6.k6 / 10, p6.k6 * 10))
     assert arm6.parameter("m2").bounds(p6.m2) == thesis.parameter("m2").bounds(p6.m2)
+    # The description's bounds rules give the optimiser's default bounds of Table 5.2.
+    from armctl.optimize import DEFAULT_DESIGN_BOUNDS
+    bounds = thesis.design_bounds()
+    assert set(bounds) == set(DEFAULT_DESIGN_BOUNDS)
+    for name, (lo, hi) in DEFAULT_DESIGN_BOUNDS.items():
+        assert bounds[name] == pytest.approx((lo, hi), rel=1e-15), name
+    assert set(arm6.design_bounds()) == set(arm6.design)
     with pytest.raises(ValueError, match=r"k6 must be finite and > 0 \[N/m\], got -1.0"):
         p6.replace(k6=-1.0)
     with pytest.raises(ValueError, match="arm model must be one of"):
