@@ -42,6 +42,8 @@ import numpy as np
 
 from ._kernels_numba import (
     _ARM,
+    _TORQUE_QDD,
+    _TORQUE_X,
     _acc_minus_linear,
     _accelerations,
     _row5_one,
@@ -263,17 +265,17 @@ def _references(i, curves, final, delta, nonlinear, Pff, Pi, nt, ref_out, ff_out
     fi = final[i]
     de = delta[i]
     need = need_out.shape[0] > 0
-    xs = np.empty(10)
-    acc = np.empty(5)
+    xs = np.zeros(10)
+    acc = np.zeros(5)
     for k in range(ncols):
         for r in range(5):
             rq[r, k] = _unit_value(fi, de, curves, 0, r, k)
             rv[r, k] = _unit_value(fi, de, curves, 1, r, k)
         ap = 0.0
         if nonlinear or (need and k < nt):
-            for r in range(5):
-                xs[r] = rq[r, k]
-                xs[5 + r] = rv[r, k]
+            for r in _TORQUE_X:
+                xs[r] = rq[r, k] if r < 5 else rv[r - 5, k]
+            for r in _TORQUE_QDD:
                 acc[r] = _unit_value(fi, de, curves, 2, r, k)
             if need and k < nt:
                 ap, need_out[i, k] = _row5_two(Pff, Pi, xs, acc)

@@ -25,6 +25,9 @@ _ijit = numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
 _ARM = arm_model("thesis")
 _generated_accelerations = _ARM.compiled("accelerations")
 _generated_torque = _ARM.compiled("actuated_torque")
+# The entries of x (positions, then rates) and of q̈ it reads: only those are formed.
+_TORQUE_X = _ARM.equations.ACTUATED_TORQUE_X
+_TORQUE_QDD = _ARM.equations.ACTUATED_TORQUE_QDD
 
 
 @_ijit
@@ -209,12 +212,12 @@ def _row5_pair(Pn, P, q, qd, qdd, applied, needed):
     """Row-5 torques of eq. (3.43) along (q, q̇, q̈) for the nominal and the patient params."""
     nt = q.shape[1]
     nq = q.shape[0]
-    xs = np.empty(2 * nq)
-    a = np.empty(nq)
+    xs = np.zeros(2 * nq)
+    a = np.zeros(nq)
     for k in range(nt):
-        for r in range(nq):
-            xs[r] = q[r, k]
-            xs[nq + r] = qd[r, k]
+        for r in _TORQUE_X:
+            xs[r] = q[r, k] if r < nq else qd[r - nq, k]
+        for r in _TORQUE_QDD:
             a[r] = qdd[r, k]
         applied[k], needed[k] = _row5_two(Pn, P, xs, a)
 
@@ -246,14 +249,15 @@ def _reference_torques_patient(Pn, P, final, delta, C, position, applied, needed
     """
     nt = C.shape[3]
     nq = C.shape[2]
-    xs = np.empty(2 * nq)
-    a = np.empty(nq)
+    xs = np.zeros(2 * nq)
+    a = np.zeros(nq)
     for k in range(nt):
         for d in range(nq):
             position[d, k] = _unit_value(final, delta, C, 0, d, k)
-            xs[d] = position[d, k]
-            xs[nq + d] = _unit_value(final, delta, C, 1, d, k)
-            a[d] = _unit_value(final, delta, C, 2, d, k)
+        for r in _TORQUE_X:
+            xs[r] = position[r, k] if r < nq else _unit_value(final, delta, C, 1, r - nq, k)
+        for r in _TORQUE_QDD:
+            a[r] = _unit_value(final, delta, C, 2, r, k)
         applied[k], needed[k] = _row5_two(Pn, P, xs, a)
 
 

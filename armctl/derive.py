@@ -367,12 +367,18 @@ def generate(description: ArmDescription) -> str:
                   + [(f"F[{i}]", lin_F[i]) for i in range(n)] + mat("B", lin_B), printer),
     ]
     header = _header(description, tuple(d.p))
+    torque = (Mrow - d.Q[a]).free_symbols
+    reads_x = tuple(k for k, v in enumerate(d.q + d.qd) if v in torque)
+    reads_a = tuple(k for k, v in enumerate(d.qdd) if v in torque)
     names = ["mass_matrix", "forces", "accelerations", "state_jacobian", "input_jacobian",
              "actuated_torque", "actuated_inertia", "actuated_bias", "linear_model"]
     body = (header + "import numpy as np\n\n"
             + f"__all__ = {names!r}\n".replace("'", '"')
             + f"\nDOFS = {tuple(c.name for c in description.coordinates)!r}\n".replace("'", '"')
             + f"PARAMETERS = {tuple(d.p)!r}\n".replace("'", '"')
+            + "#: Entries of x and of qdd that actuated_torque reads (the others may hold "
+            "anything).\n"
+            + f"ACTUATED_TORQUE_X = {reads_x!r}\nACTUATED_TORQUE_QDD = {reads_a!r}\n"
             + "".join("\n\n" + f for f in funcs))
     return _format_all(body)
 

@@ -30,6 +30,9 @@ PARAMETERS = (
     "m1", "m2", "m3", "k1", "k2", "k3", "k4", "k5", "kt", "c1", "c2", "c3", "c4", "c5", "ct", "L",
     "Lg", "J", "theta_nom", "g"
 )
+#: Entries of x and of qdd that actuated_torque reads (the others may hold anything).
+ACTUATED_TORQUE_X = (2, 3, 4, 7, 8, 9)
+ACTUATED_TORQUE_QDD = (2, 3, 4)
 
 
 def mass_matrix(x, P, out):
