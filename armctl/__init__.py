@@ -27,6 +27,9 @@ from .sensitivity import SensitivityResult, sensitivity
 
 #: Public names by the module that defines them, grouped by topic.
 _EXPORTS: dict[str, tuple[str, ...]] = {
+    # -- arm models: descriptions, the registry
+    "arms": ("ARM_MODELS", "arm_model"),
+    "description": ("ArmDescription", "ArmModel"),
     # -- parameters
     "params": ("ArmParameters", "DESIGN_PARAMETERS", "PARAMETER_UNITS",
                "PARAMETER_DESCRIPTIONS"),
