@@ -161,8 +161,17 @@ class Engine:
         return None if sink else results
 
     def _on_executor(self, task, tasks, keep, bar):
+        pending = {}
         with signals_deferred():        # a Ctrl-C during a worker's fork is this process's
-            pending = {self.executor.submit(task, t): i for i, t in enumerate(tasks)}
+            try:
+                for i, t in enumerate(tasks):
+                    pending[self.executor.submit(task, t)] = i
+            except Exception as exc:    # a shut-down pool, a closed Dask client, ...
+                for f in pending:
+                    f.cancel()
+                raise RuntimeError(f"Engine.executor ({type(self.executor).__name__}) did not "
+                                   f"accept the tasks; is it shut down or its client closed? "
+                                   f"({type(exc).__name__}: {exc})") from exc
         try:
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.optimize
 
-from ._display import html_table
+from ._display import html_table, text_repr
 from ._io import jsonable
 from ._threads import serial_blas
 from ._validate import check_params
@@ -607,6 +607,8 @@ class OptimizationResult:
         return (f"success={self.success} feasible={self.feasible} nit={self.nit} "
                 f"nfev={self.nfev} wall_time={self.wall_time:.3f} s "
                 f"objective={self.objective:.6g}")
+
+    __repr__ = text_repr
 
     def __str__(self) -> str:
         lines = [f"optimize_parameters ({self.method}): {self.message}",

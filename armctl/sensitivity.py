@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._display import html_table
+from ._display import html_table, text_repr
 from ._io import atomic_open, jsonable
 from ._validate import (
     check_choice,
@@ -415,6 +415,8 @@ class SensitivityResult:
         if self.constant:
             lines.append(f"constant outputs (no variance): {', '.join(self.constant)}")
         return "\n".join(lines)
+
+    __repr__ = text_repr
 
     def __str__(self) -> str:
         return self.table()

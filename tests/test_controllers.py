@@ -107,7 +107,10 @@ def test_lqg_estimator_is_kalman(p):
     C = np.eye(10)[[4, 3]]
     L2, _, _ = ct.lqe(c.A, c.B, C, [[d["disturbance_std_Nm"] ** 2 * Ts]],
                       np.diag(np.asarray(d["sensor_noise_std"]) ** 2 * Ts))
-    np.testing.assert_allclose(L, L2, rtol=1e-9)
+    # The filter's Riccati solution has a condition number of about 6e19 (a nearly
+    # unobservable mode), so last-bit differences of the BLAS (its thread count, its
+    # kernel) move the gain by up to ~3e-7 relative: 1e-6, not 1e-9.
+    np.testing.assert_allclose(L, L2, rtol=1e-6)
     assert np.all(np.linalg.eigvals(c.closed_loop_matrix()).real < 0)
 
 

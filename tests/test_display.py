@@ -61,3 +61,13 @@ def test_feedforward_html_has_no_arm_column_or_python_bool(p):
     html = armctl.feedforward_torque(p, refs, np.linspace(0, 1, 101))._repr_html_()
     assert ">arm<" not in html and "True" not in html and "False" not in html
     assert ">yes<" in html
+
+
+def test_optimization_and_sensitivity_reprs_are_short_text(p):
+    results = [armctl.optimize_parameters(p, maxiter=1),
+               armctl.sensitivity(p, outputs="equilibrium", n=16)]
+    for res in results:
+        r = repr(res)
+        assert r.startswith(f"<{type(res).__name__}>"), r[:80]
+        assert "array(" not in r and "ArmParameters(" not in r
+        assert len(r.splitlines()) <= 60, (type(res).__name__, len(r.splitlines()))

@@ -192,6 +192,22 @@ def test_an_error_in_a_chunk_is_raised_as_it_is_and_the_pool_stays_usable():
         assert Engine(executor=ex).map(_fail_on_one, [0, 2]) == [0, 2]
 
 
+def test_a_shut_down_executor_or_a_closed_dask_client_is_one_clear_error():
+    ex = ProcessPoolExecutor(1)
+    ex.shutdown()
+    with pytest.raises(RuntimeError, match=r"Engine.executor \(ProcessPoolExecutor\) did not "
+                       r"accept the tasks; is it shut down"):
+        monte_carlo(P, n=2, engine=Engine(backend=NP, executor=ex))
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        client = distributed.Client(cluster)
+        closed = client.get_executor()
+        client.close()
+    with pytest.raises(RuntimeError, match=r"did not accept the tasks.*ClosedClientError"):
+        monte_carlo(P, n=2, engine=Engine(backend=NP, executor=closed))
+
+
 def test_a_user_executor_is_left_running_after_an_interrupt(pool):
     def interrupt(i, r):
         raise KeyboardInterrupt
