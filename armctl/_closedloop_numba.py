@@ -3,9 +3,9 @@
 Not public: :func:`armctl.closedloop.simulate_closed_loop_batch` calls it
 (``backend="numba"``) through :func:`armctl.kernels.compiled_kernel`. The
 pattern is that of :mod:`armctl._kernels_numba`: every function compiled with
-``cache=True``, the outer loop twice (serial, and parallel over patients with
-``prange``) around the same per-patient code, so the two give bit-identical
-results, and the module-level :data:`KERNELS` registry.
+``cache=True`` and ``nogil``, one outer loop over the patients ``lo:hi`` (run
+in blocks on threads by :func:`armctl.kernels.patient_blocks`), and the
+module-level :data:`KERNELS` registry.
 
 One patient at a time, the kernel runs the same ETDRK4 steps (Cox & Matthews)
 on ``Ẋ = A_i X + N_i(X, t)``, ``X = [x; ξ]`` (arm and controller states), as
@@ -18,8 +18,8 @@ them), with
   ``ξ̇ = Ac ξ + Bc e + Baw (T − T_u)``, back-calculation anti-windup) or the
   sliding-mode computed-torque law on row 5 of eq. (3.43)
   (:class:`~armctl.controllers.SlidingModeController`), the torque saturated
-  at ±``torque_limit``; the type of ``smc`` (None or an array) selects the
-  law at compile time;
+  at ±``torque_limit``; ``smc`` (empty, or ``[λ, η, φ]``) selects the law
+  at run time, so one compiled kernel serves every law;
 * the accelerations of eq. (3.43) from :mod:`armctl._kernels_numba`;
 * the sensor noise interpolated inline between its samples;
 * the dense output, the applied torque at the output samples and the
@@ -42,7 +42,6 @@ import numpy as np
 
 from ._kernels_numba import (
     _ARM,
-    _acc_minus_linear,
     _accelerations,
     _row5_one,
     _row5_two,
@@ -52,7 +51,6 @@ from ._kernels_numba import (
 __all__ = ["KERNELS"]
 
 _jit = numba.njit(cache=True, error_model="numpy", nogil=True)
-_pjit = numba.njit(cache=True, error_model="numpy", nogil=True, parallel=True)
 # The law and the remainder run ~12 times per step with ~25 array arguments:
 # inlined at the numba level, they cost no call.
 _ijit = numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
@@ -112,12 +110,12 @@ def _unsaturated(X, col, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc, Pn, smc,
                  e, dz):
     """``T_u = T_ff + u_fb`` [N·m] at the state X and time column col (fills y, yr, e, dz).
 
-    The law of :meth:`armctl.controllers.Controller.feedback` (``smc`` None)
+    The law of :meth:`armctl.controllers.Controller.feedback` (``smc`` empty)
     or of :class:`~armctl.controllers.SlidingModeController` (``smc = [λ, η,
     φ]``, nominal parameters ``Pn``, ``phr[col] = Φ(x_ref)``).
     """
     _measure(X, col, rq, rv, has_noise, S, nk, nw, idx, y, yr, e, dz)
-    if smc is None:
+    if smc.size == 0:
         s1 = 0.0
         for j in range(idx.size):
             s1 += Dc[j] * e[j]
@@ -136,9 +134,11 @@ def _unsaturated(X, col, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc, Pn, smc,
 
 
 @_ijit
-def _remainder(X, col, Pi, Alow, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc, Cc,
+def _remainder(X, col, Pi, zi, Alow, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc, Cc,
                Dc, Baw, Pn, smc, phr, lim, y, yr, e, dz, exact, out):
     """``out = F(X) − Alow X`` (rows 5: of the closed loop; the kinematic rows are exact in A).
+
+    ``zi``: the patient's constant hand excitation [m] (0 in the closed loop).
 
     ``exact``: the controller rows of A are the law's own ``[Bc S, Ac]``
     (closedloop._exact_controller_rows), so those rows of the remainder are
@@ -150,18 +150,16 @@ def _remainder(X, col, Pi, Alow, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc, 
     tu = _unsaturated(X, col, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc, Pn, smc, phr, y,
                       yr, e, dz)
     tt = _saturate(tu, lim)
-    if X.size == 10:
-        # No controller states: the open loop's remainder with the applied torque.
-        _acc_minus_linear(X, Pi, 0.0, tt, Alow, out)
-        return
-    _accelerations(X, Pi, 0.0, tt, out)
+    _accelerations(X, Pi, zi, tt, out)
     mi = idx.size
-    if exact:
+    if X.size == 10 or exact:
         for r in range(5):
             a1 = 0.0
             for q in range(X.size):
                 a1 += Alow[r, q] * X[q]
             out[r] = out[r] - a1
+        if X.size == 10:        # no controller states (the null law: the open loop)
+            return
         if out.size < 5 + Baw.size:
             for j in range(mi):
                 out[5 + j] = dz[j]
@@ -210,7 +208,7 @@ def _matvec(MT, x, out):
 def _linear_output(X, cxi, col, rq, rv, ff, has_noise, S, nk, nw, idx, Dc, nc, y, yr, e, dz):
     """``T_u`` of the linear law given ``cxi = Cc ξ`` (the dense output's combined row).
 
-    As :func:`_unsaturated` for ``smc`` None, with ``Cc ξ`` summed from the
+    As :func:`_unsaturated` for ``smc`` empty, with ``Cc ξ`` summed from the
     dense-output weights instead of from the controller states.
     """
     _measure(X, col, rq, rv, has_noise, S, nk, nw, idx, y, yr, e, dz)
@@ -288,10 +286,10 @@ def _references(i, curves, final, delta, nonlinear, Pff, Pi, nt, ref_out, ff_out
 
 
 @_jit
-def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_noise, noise, nk,
-             nw, idx, Ac, Bc, Cc, Dc, Baw, exact, Pn, smc, lim, bounds, t, stride, nsteps,
-             curves, final_ref, delta_ref, nonlinear, Pff, pos, torque, final, when, ref_out,
-             ff_out, need_out):
+def _patient(i, P, z0, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_noise, noise,
+             nk, nw, idx, Ac, Bc, Cc, Dc, Baw, exact, Pn, smc, lim, combined, bounds, t, stride,
+             substeps, nsteps, per_sample, curves, final_ref, delta_ref, nonlinear, Pff, pos,
+             torque, final, when, ref_out, ff_out, need_out):
     """Integrate patient i; write ``pos[i]``, ``torque[i]``, ``final[i]``, ``when[i]``.
 
     Returns True if the patient diverged. Output j reads the references,
@@ -301,15 +299,29 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
     also written to ``ref_out``, ``ff_out``). The steps are those of
     :func:`armctl.integrators.etdrk4_step`, the dense output and the check
     those of the numpy steps: a step whose outputs leave the bounds or are not
-    finite (or whose end state is not finite) diverges at its first output.
+    finite (or whose end state is not finite) diverges at its first output, or,
+    with ``per_sample`` (the open loop's rule), at the first such output itself
+    (the initial state checked too).
+
+    The open loop is the null law: no controller states, no measured signal
+    (``idx`` empty, so the torque is ``tff`` at the stage times), no limit
+    (``lim = inf``), ``torque`` of shape (0, 0) (not stored); ``z0[i]`` the
+    hand excitation [m] (zero in the closed loop), ``pos`` (n, 5 or 10, nt)
+    the stored rows, ``substeps`` steps per output (with ``stride`` 1).
+    ``combined``: the dense weights ``Gd`` hold rows :5 and the linear law's
+    one combined row ``[Dc S, Cc] X`` (closedloop._dense_rows), else rows
+    ``:pos.shape[1]`` at least (every row where the grid ends inside a step).
     """
     d = x0.shape[1]
+    nout = pos.shape[1]
+    store = torque.shape[0] > 0
+    zi = z0[i]
     m = p1h.shape[2]          # d − 5, or the columns of closedloop._remainder_basis
     nt = t.size
     nint = nt - 1
     ncol = Gend.shape[2]
     mi = idx.size
-    linear = smc is None
+    linear = smc.size == 0
     # This patient's coefficients, transposed for _matvec.
     ET = np.ascontiguousarray(eX2[i].T)
     PhT = np.ascontiguousarray(p1h[i].T)
@@ -331,8 +343,8 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
     # with states, their one combination Cc ξ (the row Gxi of the dense weights).
     # Stored dense rows :5 and the one combined row [Dc S, Cc] X of the linear law
     # (etdrk4_coefficients combine=, closedloop._dense_rows), or every row.
-    reduced = linear and Gd.shape[2] < d
-    r1 = 5
+    reduced = combined
+    r1 = nout
     for j in range(mi):
         r1 = max(r1, idx[j] + 1)
     if not linear or r1 > 10:
@@ -385,57 +397,59 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
                 xr[r] = rq[r, col]
                 xr[5 + r] = rv[r, col]
             phr[col] = _smc_phi(xr, Pn)
-    x = np.empty(d)
+    # The four stage states [x, a, b, c] and their remainders [Nu, Na, Nb, Nc] as
+    # rows: one call site of the (inlined) remainder in the loop over the stages.
+    XS = np.empty((4, d))
+    NS = np.empty((4, m))
+    x, a, b, cc = XS[0], XS[1], XS[2], XS[3]
+    Nu, Na, Nb, Nc = NS[0], NS[1], NS[2], NS[3]
     for r in range(d):
         x[r] = x0[i, r]
-    Nu = np.empty(m)
-    Na = np.empty(m)
-    Nb = np.empty(m)
-    Nc = np.empty(m)
     w = np.empty(m)
     dz = np.empty(mi)
     ex = exact[i]
     Eu = np.empty(d)
     s1 = np.empty(d)
     s2 = np.empty(d)
-    a = np.empty(d)
-    b = np.empty(d)
-    cc = np.empty(d)
     v = np.empty(ncol)
     xn = np.empty(d)
     xs = np.empty(d)
-    for r in range(5):
+    for r in range(nout):
         pos[i, r, 0] = x[r]
-    torque[i, 0] = _saturate(_unsaturated(x, 0, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc,
-                                          Pn, smc, phr, y, yr, e, dz), lim)
+    if store:
+        torque[i, 0] = _saturate(_unsaturated(x, 0, rq, rv, ff, has_noise, S, nk, nw, idx, Cc,
+                                              Dc, Pn, smc, phr, y, yr, e, dz), lim)
     for r in range(d):
         final[i, r] = x[r]
     first = -1
+    if per_sample:
+        for r in range(5):
+            if not math.isfinite(x[r]) or abs(x[r]) > bounds[r]:
+                first = 0
     j = 0
     step = 0
     while first < 0 and step < nsteps:
         k = 2 * step
-        _remainder(x, ks[k], Pi, Ai, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc, Cc,
-                   Dc, Baw, Pn, smc, phr, lim, y, yr, e, dz, ex, Nu)
-        _matvec(ET, x, Eu)
-        _matvec(PhT, Nu, s2)
-        for r in range(d):
-            a[r] = Eu[r] + s2[r]
-        _remainder(a, ks[k + 1], Pi, Ai, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc,
-                   Cc, Dc, Baw, Pn, smc, phr, lim, y, yr, e, dz, ex, Na)
-        _matvec(PhT, Na, s2)
-        for r in range(d):
-            b[r] = Eu[r] + s2[r]
-        _remainder(b, ks[k + 1], Pi, Ai, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc,
-                   Cc, Dc, Baw, Pn, smc, phr, lim, y, yr, e, dz, ex, Nb)
-        for q in range(m):
-            w[q] = 2.0 * Nb[q] - Nu[q]
-        _matvec(ET, a, s1)
-        _matvec(PhT, w, s2)
-        for r in range(d):
-            cc[r] = s1[r] + s2[r]
-        _remainder(cc, ks[k + 2], Pi, Ai, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, Bc,
-                   Cc, Dc, Baw, Pn, smc, phr, lim, y, yr, e, dz, ex, Nc)
+        for st in range(4):         # stage times k, k + 1, k + 1, k + 2 (half steps)
+            _remainder(XS[st], ks[k + (st + 1) // 2], Pi, zi, Ai, rq, rv, ff, has_noise, S, nk,
+                       nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc, phr, lim, y, yr, e, dz, ex,
+                       NS[st])
+            if st == 0:
+                _matvec(ET, x, Eu)
+                _matvec(PhT, Nu, s2)
+                for r in range(d):
+                    a[r] = Eu[r] + s2[r]
+            elif st == 1:
+                _matvec(PhT, Na, s2)
+                for r in range(d):
+                    b[r] = Eu[r] + s2[r]
+            elif st == 2:
+                for q in range(m):
+                    w[q] = 2.0 * Nb[q] - Nu[q]
+                _matvec(ET, a, s1)
+                _matvec(PhT, w, s2)
+                for r in range(d):
+                    cc[r] = s1[r] + s2[r]
         for r in range(d):
             v[r] = x[r]
         for r in range(m):
@@ -451,11 +465,12 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
                     dall[kk] += GI[k, kk] * vk
         for r in range(d):
             xn[r] = dall[nin + r]
-        bad = False
+        endbad = False
         for r in range(d):
             if not math.isfinite(xn[r]):
-                bad = True
-        mm = min(stride, nint - j)
+                endbad = True
+        bad = endbad and not per_sample
+        mm = min(stride, nint - j) if (step + 1) % substeps == 0 else 0
         for sidx in range(mm):
             jj = j + 1 + sidx
             full = sidx == stride - 1 or jj == nint or not linear
@@ -477,7 +492,13 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
             for r in range(5):
                 if abs(xs[r]) > bounds[r]:
                     bad = True
+            for r in range(nout):
                 pos[i, r, jj] = xs[r]
+            if per_sample and (bad or (sidx == mm - 1 and endbad)):
+                first = jj
+                break
+            if not store:
+                continue
             if full:
                 tu = _unsaturated(xs, jj, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc, Pn,
                                   smc, phr, y, yr, e, dz)
@@ -491,9 +512,11 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
                     tu = _linear_output(xs, cxi, jj, rq, rv, ff, has_noise, S, nk, nw, idx,
                                         Dc, nc, y, yr, e, dz)
             torque[i, jj] = _saturate(tu, lim)
+        if first >= 0:
+            break
         if bad:
             first = j + 1
-        else:
+        elif mm > 0:
             for r in range(d):
                 final[i, r] = xs[r]
         j += mm
@@ -503,9 +526,10 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
     if first >= 0:
         when[i] = t[first]
         for jj in range(first, nt):
-            for r in range(5):
+            for r in range(nout):
                 pos[i, r, jj] = np.nan
-            torque[i, jj] = np.nan
+            if store:
+                torque[i, jj] = np.nan
         for r in range(d):
             final[i, r] = np.nan
         return True
@@ -513,35 +537,18 @@ def _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_nois
 
 
 @_jit
-def _closed_loop_all_serial(P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks,
-                            has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, exact, Pn, smc,
-                            lim, bounds, t, stride, nsteps, curves, final_ref, delta_ref,
-                            nonlinear, Pff, pos, torque, final, when, bad, ref_out, ff_out,
-                            need_out):
-    n = x0.shape[0]
-    for i in range(n):
-        bad[i] = _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks,
+def _closed_loop_all(lo, hi, P, z0, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks,
+                     has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, exact, Pn, smc, lim,
+                     combined, bounds, t, stride, substeps, nsteps, per_sample, curves,
+                     final_ref, delta_ref, nonlinear, Pff, pos, torque, final, when, bad,
+                     ref_out, ff_out, need_out):
+    for i in range(lo, hi):
+        bad[i] = _patient(i, P, z0, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks,
                           has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, exact, Pn, smc,
-                          lim, bounds, t, stride, nsteps, curves, final_ref, delta_ref,
-                          nonlinear, Pff, pos, torque, final, when, ref_out, ff_out, need_out)
+                          lim, combined, bounds, t, stride, substeps, nsteps, per_sample,
+                          curves, final_ref, delta_ref, nonlinear, Pff, pos, torque, final, when,
+                          ref_out, ff_out, need_out)
 
 
-@_pjit
-def _closed_loop_all_parallel(P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks,
-                              has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, exact, Pn, smc,
-                              lim, bounds, t, stride, nsteps, curves, final_ref, delta_ref,
-                              nonlinear, Pff, pos, torque, final, when, bad, ref_out, ff_out,
-                              need_out):
-    n = x0.shape[0]
-    for i in numba.prange(n):
-        bad[i] = _patient(i, P, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks,
-                          has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, exact, Pn, smc,
-                          lim, bounds, t, stride, nsteps, curves, final_ref, delta_ref,
-                          nonlinear, Pff, pos, torque, final, when, ref_out, ff_out, need_out)
-
-
-#: ``{(name, parallel): dispatcher}``
-KERNELS = {
-    ("closed_loop", False): _closed_loop_all_serial,
-    ("closed_loop", True): _closed_loop_all_parallel,
-}
+#: ``{name: dispatcher}`` (patients ``lo:hi`` first, as in :mod:`armctl._kernels_numba`)
+KERNELS = {"closed_loop": _closed_loop_all}

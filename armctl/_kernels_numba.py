@@ -1,12 +1,12 @@
 """numba versions of the kernels of :mod:`armctl.kernels` (imported only when numba is).
 
-Not public: call the wrappers in :mod:`armctl.kernels`. Every inner function
-is compiled with ``cache=True``; each outer loop exists twice, serial and
-parallel over patients (``prange``), with the same per-patient code, so the
-two give bit-identical results.
+Not public: call the wrappers in :mod:`armctl.kernels`. Every function is
+compiled with ``cache=True`` and releases the GIL (``nogil``); each outer loop
+runs the patients ``lo:hi``, and :func:`armctl.kernels.patient_blocks` runs
+blocks of patients on threads, so a patient's numbers do not depend on the
+thread count.
 """
 
-import math
 
 import numba
 import numpy as np
@@ -16,7 +16,6 @@ from .arms import arm_model
 __all__ = ["KERNELS"]
 
 _jit = numba.njit(cache=True, error_model="numpy", nogil=True)
-_pjit = numba.njit(cache=True, error_model="numpy", nogil=True, parallel=True)
 # Small expressions called per sample: inlined at the numba level (no call).
 _ijit = numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
 
@@ -31,170 +30,6 @@ _generated_torque = _ARM.compiled("actuated_torque")
 def _accelerations(x, P, z0, T, out):
     """``out = q̈`` [m/s², rad/s²] of one patient (ż0 = 0): the generated accelerations."""
     _generated_accelerations(x, T, z0, 0.0, P, out)
-
-
-@_jit
-def _acc_minus_linear(x, P, z0, T, Alow, out):
-    """``out = accelerations(x) − Alow @ x`` for one patient (the open loop's remainder).
-
-    Each row of ``Alow @ x`` summed in column order (as ``numpy.einsum``).
-    """
-    _accelerations(x, P, z0, T, out)
-    for r in range(5):
-        acc = 0.0
-        for j in range(10):
-            acc += Alow[r, j] * x[j]
-        out[r] -= acc
-
-
-@_jit
-def _patient_etdrk4(i, P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride, substeps,
-                    nsteps, out, when):
-    """Integrate patient i; write ``out[i]`` (nout, nt) and ``when[i]``; True if diverged."""
-    nt = out.shape[2]
-    nout = out.shape[1]
-    nint = nt - 1
-    x = np.empty(10)
-    for r in range(10):
-        x[r] = x0[i, r]
-    Nu = np.empty(5)
-    Na = np.empty(5)
-    Nb = np.empty(5)
-    Nc = np.empty(5)
-    Eu = np.empty(10)
-    a = np.empty(10)
-    b = np.empty(10)
-    cc = np.empty(10)
-    v = np.empty(25)
-    xn = np.empty(10)
-    Pi = P[i]
-    zi = z0[i]
-    Ai = Alow[i]
-    E = eX2[i]
-    Ph = p1h[i]
-    # The end-of-step weights and the interior dense-output weights of every
-    # fraction as the columns of one matrix: a step's end state and outputs in
-    # one pass whose inner loop runs over 10 + nout·(stride − 1) independent
-    # sums (SIMD lanes), each summed in the order of a row-by-row product.
-    nin = (stride - 1) * nout             # 0 with substeps > 1 (stride is then 1)
-    nall = nin + 10
-    GI = np.empty((25, nall))
-    for sidx in range(stride - 1):
-        for r in range(nout):
-            for q in range(25):
-                GI[q, sidx * nout + r] = Gd[i, sidx, r, q]
-    for r in range(10):
-        for q in range(25):
-            GI[q, nin + r] = Gend[i, r, q]
-    dall = np.empty(nall)
-    # Initial sample: the same check as every other.
-    first = -1
-    finite = True
-    for r in range(10):
-        if not math.isfinite(x[r]):
-            finite = False
-    if not finite:
-        first = 0
-    else:
-        for r in range(5):
-            if abs(x[r]) > bounds[r]:
-                first = 0
-    if first < 0:
-        for r in range(nout):
-            out[i, r, 0] = x[r]
-    j = 0
-    step = 0
-    while first < 0 and step < nsteps:
-        k = 2 * step
-        _acc_minus_linear(x, Pi, zi, T[i, k], Ai, Nu)
-        for r in range(10):
-            s1 = 0.0
-            for q in range(10):
-                s1 += E[r, q] * x[q]
-            Eu[r] = s1
-            s2 = 0.0
-            for q in range(5):
-                s2 += Ph[r, q] * Nu[q]
-            a[r] = s1 + s2
-        _acc_minus_linear(a, Pi, zi, T[i, k + 1], Ai, Na)
-        for r in range(10):
-            s2 = 0.0
-            for q in range(5):
-                s2 += Ph[r, q] * Na[q]
-            b[r] = Eu[r] + s2
-        _acc_minus_linear(b, Pi, zi, T[i, k + 1], Ai, Nb)
-        for r in range(10):
-            s1 = 0.0
-            for q in range(10):
-                s1 += E[r, q] * a[q]
-            s2 = 0.0
-            for q in range(5):
-                s2 += Ph[r, q] * (2.0 * Nb[q] - Nu[q])
-            cc[r] = s1 + s2
-        _acc_minus_linear(cc, Pi, zi, T[i, k + 2], Ai, Nc)
-        for r in range(10):
-            v[r] = x[r]
-        for r in range(5):
-            v[10 + r] = Nu[r]
-            v[15 + r] = Na[r] + Nb[r]
-            v[20 + r] = Nc[r]
-        for kk in range(nall):
-            dall[kk] = 0.0
-        for q in range(25):
-            vq = v[q]
-            for kk in range(nall):
-                dall[kk] += GI[q, kk] * vq
-        for r in range(10):
-            xn[r] = dall[nin + r]
-        end_finite = True
-        for r in range(10):
-            if not math.isfinite(xn[r]):
-                end_finite = False
-        if substeps > 1:
-            if (step + 1) % substeps == 0:
-                j += 1
-                bad = not end_finite
-                if not bad:
-                    for r in range(5):
-                        if abs(xn[r]) > bounds[r]:
-                            bad = True
-                if bad:
-                    first = j
-                else:
-                    for r in range(nout):
-                        out[i, r, j] = xn[r]
-        else:
-            m = min(stride, nint - j)
-            for sidx in range(m):
-                jj = j + 1 + sidx
-                if sidx == stride - 1:
-                    for r in range(nout):
-                        out[i, r, jj] = xn[r]
-                else:
-                    for r in range(nout):
-                        out[i, r, jj] = dall[sidx * nout + r]
-                bad = sidx == m - 1 and not end_finite
-                for r in range(5):
-                    y = out[i, r, jj]
-                    if not math.isfinite(y) or abs(y) > bounds[r]:
-                        bad = True
-                if bad:
-                    first = jj
-                    break
-            j += m
-        for r in range(10):
-            x[r] = xn[r]
-        step += 1
-    if first >= 0:
-        when[i] = t[first]
-        for jj in range(first, nt):
-            for r in range(nout):
-                out[i, r, jj] = np.nan
-        return True
-    return False
-
-
-
 
 
 @_ijit
@@ -345,78 +180,27 @@ def _jacobian_patient(i, P, z0, x, T, h, A):
 
 
 @_jit
-def _jacobian_all_serial(P, z0, x, T, h, A):
-    for i in range(x.shape[0]):
-        _jacobian_patient(i, P, z0, x, T, h, A)
-
-
-@_pjit
-def _jacobian_all_parallel(P, z0, x, T, h, A):
-    for i in numba.prange(x.shape[0]):
+def _jacobian_all(lo, hi, P, z0, x, T, h, A):
+    for i in range(lo, hi):
         _jacobian_patient(i, P, z0, x, T, h, A)
 
 
 @_jit
-def _etdrk4_all_serial(P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride,
-                       substeps, nsteps, out, when, bad):
-    n = x0.shape[0]
-    for i in range(n):
-        bad[i] = _patient_etdrk4(i, P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride,
-                                 substeps, nsteps, out, when)
-
-
-@_pjit
-def _etdrk4_all_parallel(P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride,
-                         substeps, nsteps, out, when, bad):
-    n = x0.shape[0]
-    for i in numba.prange(n):
-        bad[i] = _patient_etdrk4(i, P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride,
-                                 substeps, nsteps, out, when)
-
-
-@_jit
-def _row5_all_serial(Pn, P, q, qd, qdd, applied, needed):
-    n = q.shape[0]
-    for i in range(n):
-        _row5_pair(Pn, P[i], q[i], qd[i], qdd[i], applied[i], needed[i])
-
-
-@_pjit
-def _row5_all_parallel(Pn, P, q, qd, qdd, applied, needed):
-    n = q.shape[0]
-    for i in numba.prange(n):
+def _row5_all(lo, hi, Pn, P, q, qd, qdd, applied, needed):
+    for i in range(lo, hi):
         _row5_pair(Pn, P[i], q[i], qd[i], qdd[i], applied[i], needed[i])
 
 
 @_jit
-def _reftorque_all_serial(Pn, P, final, delta, C, position, applied, needed):
-    n = P.shape[0]
-    for i in range(n):
-        _reference_torques_patient(Pn, P[i], final[i], delta[i], C, position[i], applied[i],
-                                   needed[i])
-
-
-@_pjit
-def _reftorque_all_parallel(Pn, P, final, delta, C, position, applied, needed):
-    n = P.shape[0]
-    for i in numba.prange(n):
+def _reftorque_all(lo, hi, Pn, P, final, delta, C, position, applied, needed):
+    for i in range(lo, hi):
         _reference_torques_patient(Pn, P[i], final[i], delta[i], C, position[i], applied[i],
                                    needed[i])
 
 
 @_jit
-def _stats_all_serial(sim, ref, terr, t, band, ok, final, settle, over, peak_err):
-    n = sim.shape[0]
-    for i in range(n):
-        if ok[i]:
-            _stats_patient(sim[i], ref[i], terr[i], t, band, final[i], settle[i], over[i],
-                           peak_err[i])
-
-
-@_pjit
-def _stats_all_parallel(sim, ref, terr, t, band, ok, final, settle, over, peak_err):
-    n = sim.shape[0]
-    for i in numba.prange(n):
+def _stats_all(lo, hi, sim, ref, terr, t, band, ok, final, settle, over, peak_err):
+    for i in range(lo, hi):
         if ok[i]:
             _stats_patient(sim[i], ref[i], terr[i], t, band, final[i], settle[i], over[i],
                            peak_err[i])
@@ -453,22 +237,14 @@ def _real_cols(f, W, partner, out):
                 out[p, r, j] = W[p, r, j] * f[p, j].real - W[p, r, partner[p, j]] * f[p, j].imag
 
 
-#: ``{(name, parallel): dispatcher}``. The ``real_*`` scalings run inside the
-#: threads of ``armctl._threads.map_blocks`` (one block of patients each), so
-#: both entries are the serial loop.
+#: ``{name: dispatcher}``. The patient loops take the patients ``lo:hi`` first
+#: (:func:`armctl.kernels.patient_blocks` runs blocks of them on threads); the
+#: ``real_*`` scalings run inside the blocks of ``armctl._threads.map_blocks``.
 KERNELS = {
-    ("real_rows", False): _real_rows,
-    ("real_rows", True): _real_rows,
-    ("real_cols", False): _real_cols,
-    ("real_cols", True): _real_cols,
-    ("jacobian", False): _jacobian_all_serial,
-    ("jacobian", True): _jacobian_all_parallel,
-    ("etdrk4", False): _etdrk4_all_serial,
-    ("etdrk4", True): _etdrk4_all_parallel,
-    ("row5", False): _row5_all_serial,
-    ("row5", True): _row5_all_parallel,
-    ("reftorque", False): _reftorque_all_serial,
-    ("reftorque", True): _reftorque_all_parallel,
-    ("stats", False): _stats_all_serial,
-    ("stats", True): _stats_all_parallel,
+    "real_rows": _real_rows,
+    "real_cols": _real_cols,
+    "jacobian": _jacobian_all,
+    "row5": _row5_all,
+    "reftorque": _reftorque_all,
+    "stats": _stats_all,
 }

@@ -54,7 +54,7 @@ from ._validate import (
 )
 from .controllers import Controller, SlidingModeController
 from .feedforward import feedforward_torque
-from .integrators import DIVERGENCE_LIMITS, batch_jacobian, etdrk4_coefficients, etdrk4_step
+from .integrators import DIVERGENCE_LIMITS, batch_jacobian, etdrk4_coefficients, etdrk4_steps
 from .linear import STATES
 from .model import DOFS, INPUTS, damping_matrix, load_vector, mass_matrix, stiffness_matrix
 from .nonlinear import (
@@ -1011,38 +1011,33 @@ def _steps_numpy(law, N_low, idx, rows, c, lim, q0, X, A, exact, coefficients, i
             when[new] = t[j + 1]
             bad[new] = True
             X[:, bad] = 0.0
-    last_state = X.T.copy()
-    j = 0
+    last_state = [X.T.copy()]
+
+    def output(j, m, dense, X):
+        if rows is not None:
+            # Every step ends on the grid (m == stride): interior rows, then X.
+            inner = slice(j + 1, j + stride)
+            cols = inp.ko[inner]
+            yr, nz = inp.measured(idx, cols)
+            pos[:, :, inner] = np.transpose(dense[:5], (1, 0, 2))
+            pos[:, :, j + stride] = X[:5].T
+            torque[:, inner] = _linear_output(c, dense[rows], yr, nz, inp.tff[:, cols], lim)
+            torque[:, j + stride] = torque_at(X[:, :, None],
+                                              slice(j + stride, j + stride + 1))[:, 0]
+            last_state[0] = X.T
+            flag((np.abs(X[:5]) > b[:, None]).any(axis=0), dense, X, j)
+            return
+        if dense.shape[2] < m:
+            dense = np.concatenate([dense, X[:, :, None]], axis=2)
+        sl = slice(j + 1, j + m + 1)
+        pos[:, :, sl] = np.transpose(dense[:5], (1, 0, 2))
+        torque[:, sl] = torque_at(dense, sl)
+        last_state[0] = dense[:, :, -1].T
+        flag(False, dense, X, j)
+
     with np.errstate(over="ignore", invalid="ignore"):
-        for step in range(nsteps):
-            X, v = etdrk4_step(X, 2 * step, N, eX2, p1h, Gend)
-            if rows is not None:
-                # Every step ends on the grid (mm == stride): interior rows, then X.
-                dense = np.einsum("sijn,jn->ins", Gd[:stride - 1], v)   # (rows+, n, s−1)
-                inner = slice(j + 1, j + stride)
-                cols = inp.ko[inner]
-                yr, nz = inp.measured(idx, cols)
-                pos[:, :, inner] = np.transpose(dense[:5], (1, 0, 2))
-                pos[:, :, j + stride] = X[:5].T
-                torque[:, inner] = _linear_output(c, dense[rows], yr, nz, inp.tff[:, cols],
-                                                  lim)
-                torque[:, j + stride] = torque_at(X[:, :, None],
-                                                  slice(j + stride, j + stride + 1))[:, 0]
-                last_state = X.T
-                flag((np.abs(X[:5]) > b[:, None]).any(axis=0), dense, X, j)
-                j += stride
-                continue
-            mm = min(stride, nint - j)
-            dense = np.einsum("sijn,jn->ins", Gd[:mm], v)          # (d, n, mm)
-            if mm == stride:
-                dense[:, :, -1] = X
-            sl = slice(j + 1, j + mm + 1)
-            pos[:, :, sl] = np.transpose(dense[:5], (1, 0, 2))
-            torque[:, sl] = torque_at(dense, sl)
-            last_state = dense[:, :, -1].T
-            flag(False, dense, X, j)
-            j += mm
-    final = np.array(last_state)
+        etdrk4_steps(N, X, (eX2, p1h, Gend, Gd), nsteps, nint, stride, 1, output)
+    final = np.array(last_state[0])
     if bad.any():
         late = t[None, :] >= when[:, None]
         pos[np.broadcast_to(late[:, None, :], pos.shape)] = np.nan
@@ -1066,8 +1061,8 @@ def _steps_numba(c, lim, P, idx, feedforward, p, patient_torque, q0, X, A, exact
     if _compiled_law(c) == "smc":
         Pn = kernels.pack_parameters(c.params.to_dict(), 1)[0]
         smc = np.array([c.lam, c.eta, c.phi], dtype=float)
-    else:                 # the linear record (smc=None compiles the linear law)
-        Pn, smc = np.zeros(len(kernels.KERNEL_PARAMETERS)), None
+    else:                 # the linear record (an empty smc selects the linear law)
+        Pn, smc = np.zeros(len(kernels.KERNEL_PARAMETERS)), np.zeros(0)
     noise = inp.noise if inp.noise is not None else np.zeros((n, 0, 0))
     pos = np.empty((n, 5, t.size))
     torque = np.empty((n, t.size))
@@ -1090,10 +1085,12 @@ def _steps_numba(c, lim, P, idx, feedforward, p, patient_torque, q0, X, A, exact
         curves, fin, delta = np.zeros((0, 2, 5, 0)), np.zeros((0, 5)), np.zeros((0, 5))
         ref_out, ff_out, sampled = np.zeros((0, 5, 0)), np.zeros((0, 0)), None
     Pff = kernels.pack_parameters(p.to_dict(), 1)[0]
-    fn(kernels.pack_parameters(P, n), c2(X.T), eX2, p1h, Gend, Gd,
-       c2(np.moveaxis(A[5:], 2, 0)), inp.ref_q, inp.ref_v, inp.tff, inp.ks,
-       inp.noise is not None, noise, inp.nk, inp.nw, idx.astype(np.int64), c2(c.Ac),
-       c2(c.Bc), c2(c.Cc[0]), c2(c.Dc[0]), c2(c.Baw), exact, Pn, smc, float(lim), b, t, stride,
-       nsteps, curves, fin, delta, feedforward == "nonlinear", Pff, pos, torque, final, when,
-       bad, ref_out, ff_out, need_out)
+    combined = smc.size == 0 and Gd.shape[2] < d        # _dense_rows: rows :5 + [Dc S, Cc] X
+    kernels.patient_blocks(
+        fn, n, kernels.pack_parameters(P, n), np.zeros(n), c2(X.T), eX2, p1h, Gend, Gd,
+        c2(np.moveaxis(A[5:], 2, 0)), inp.ref_q, inp.ref_v, inp.tff, inp.ks,
+        inp.noise is not None, noise, inp.nk, inp.nw, idx.astype(np.int64), c2(c.Ac), c2(c.Bc),
+        c2(c.Cc[0]), c2(c.Dc[0]), c2(c.Baw), exact, Pn, smc, float(lim), combined, b, t, stride,
+        1, nsteps, False, curves, fin, delta, feedforward == "nonlinear", Pff, pos, torque,
+        final, when, bad, ref_out, ff_out, need_out)
     return pos, torque, final, bad, when, sampled

@@ -67,6 +67,7 @@ __all__ = [
     "batch_jacobian",
     "etd_phi_functions",
     "etdrk4_coefficients",
+    "etdrk4_steps",
     "simulate_nonlinear_batch",
     "simulate_linear_batch",
 ]
@@ -211,6 +212,40 @@ def etdrk4_step(x, k, N, eX2, p1h, Gend):
     return _matvec(Gend, v), v
 
 
+def etdrk4_steps(N, x, coefficients, nsteps, nint, stride, substeps, output):
+    """The ETDRK4 stepping loop of both batched integrators (numpy backend).
+
+    Parameters
+    ----------
+    N : callable
+        ``N(x, k)``, as in :func:`etdrk4_step`.
+    x : numpy.ndarray, shape (d, n)
+        Initial states, patients on the last axis.
+    coefficients : tuple of numpy.ndarray
+        ``(eX2, p1h, Gend, Gd)`` of :func:`etdrk4_coefficients`, patients on the
+        last axis (Gd: (stride, rows, ncol, n)).
+    nsteps, nint, stride, substeps : int
+        Steps, output intervals, output intervals per step, steps per output.
+    output : callable
+        ``output(j, m, dense, x)`` after every step that reaches the grid: it
+        covers the outputs ``j + 1 .. j + m``; ``dense`` (rows, n, k) holds the
+        dense outputs of the first k of them (k = m − 1 when the step ends on
+        the grid: the last one is the end state ``x``, else k = m). It stores
+        what its integrator keeps and may set diverged patients' columns of
+        ``x`` to zero (in place) to keep the arithmetic finite.
+    """
+    eX2, p1h, Gend, Gd = coefficients
+    j = 0
+    for step in range(nsteps):
+        x, v = etdrk4_step(x, 2 * step, N, eX2, p1h, Gend)
+        if (step + 1) % substeps:
+            continue
+        m = min(stride, nint - j)
+        k = m - 1 if m == stride else m
+        output(j, m, np.einsum("sijn,jn->ins", Gd[:k], v), x)
+        j += m
+
+
 # -- statics and linearisation --------------------------------------------------
 @_renamed_prm
 def batch_equilibrium(params, z0=0.0, torque=0.0, *, tol: float = 1e-12,
@@ -318,11 +353,12 @@ def batch_jacobian(params, x, torque=0.0, z0=0.0, h: float = 1e-7, *,
     if kernels.resolve_backend(backend) == "numba":
         A = np.zeros((n, 10, 10))
         A[:, np.arange(5), np.arange(5, 10)] = 1.0
-        kernels.compiled_kernel("jacobian")(
-            kernels.pack_parameters(P, n), np.ascontiguousarray(np.broadcast_to(z0, (n,)),
-                                                                dtype=float),
-            np.ascontiguousarray(x.T), np.ascontiguousarray(np.broadcast_to(torque, (n,)),
-                                                            dtype=float), float(h), A)
+        # Writable copies (a read-only view would be another type: another compilation).
+        z = np.array(np.broadcast_to(z0, (n,)), dtype=float)
+        T = np.array(np.broadcast_to(torque, (n,)), dtype=float)
+        kernels.patient_blocks(kernels.compiled_kernel("jacobian"), n,
+                               kernels.pack_parameters(P, n), z, np.ascontiguousarray(x.T), T,
+                               float(h), A)
         return np.moveaxis(A, 0, 2)
     A = np.zeros((10, 10, n))
     A[np.arange(5), np.arange(5, 10)] = 1.0
@@ -873,39 +909,40 @@ def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0
     nint = t.size - 1                      # output intervals
     nsteps = -(-nint * substeps // stride)  # ceil: may run past t[-1]
     stage_t = t[0] + 0.5 * h * np.arange(2 * nsteps + 1)
-    T_all = np.ascontiguousarray(Tf(stage_t), dtype=float)
+    T_all = np.array(Tf(stage_t), dtype=float, order="C")   # writable and C: one compile
     if not np.all(np.isfinite(T_all)):
         raise ValueError("torque(t) returned non-finite values")
 
     A = batch_jacobian(P, x, torque=T_all[:, 0], z0=z0, backend=backend)
     Ab = np.ascontiguousarray(np.moveaxis(A, 2, 0))
     nout = 10 if velocities else 5
-    eX2, p1h, Gend, Gd = etdrk4_coefficients(Ab, h, stride=stride, nout=nout,
+    # The compiled loop reads every row of the last output when the grid ends inside a step.
+    rows = nout if backend == "numpy" or nint % stride == 0 else 10
+    eX2, p1h, Gend, Gd = etdrk4_coefficients(Ab, h, stride=stride, nout=rows,
                                            method=method, backend=backend)
     method_text = f"ETDRK4, fixed step {h:.3g} s"
     if backend == "numba":
         out, bad, when = kernels.etdrk4_kernel(
-            kernels.pack_parameters(P, n), np.ascontiguousarray(np.broadcast_to(z0, (n,))),
+            kernels.pack_parameters(P, n), np.array(np.broadcast_to(z0, (n,)), dtype=float),
             np.ascontiguousarray(x.T), T_all, eX2, p1h, Gend, Gd,
             np.ascontiguousarray(Ab[:, 5:]), np.ascontiguousarray(b[:, 0]), t, stride,
             substeps, nsteps, nout)
         status = np.where(bad, "diverged", "ok")
         return BatchResult(time=t, states=out, status=status, diverged_at=when,
                            method=method_text, step=h)
-    return _steps_numpy(P, z0, x, t, T_all, Ab, eX2, p1h, Gend, Gd, b, stride, substeps,
+    return _steps_numpy(P, z0, x, t, T_all, Ab, (eX2, p1h, Gend, Gd), b, stride, substeps,
                         nsteps, nout, method_text, h)
 
 
-def _steps_numpy(P, z0, x, t, T_all, Ab, eX2, p1h, Gend, Gd, b, stride, substeps, nsteps,
-                 nout, method_text, h):
-    """The ETDRK4 steps as batched numpy expressions (patients on the last axis)."""
+def _steps_numpy(P, z0, x, t, T_all, Ab, coefficients, b, stride, substeps, nsteps, nout,
+                 method_text, h):
+    """The open loop's outputs of :func:`etdrk4_steps` (patients on the last axis)."""
     def last(M):
         return np.ascontiguousarray(np.moveaxis(M, 0, -1))
 
     n = x.shape[1]
-    nint = t.size - 1
-    eX2, p1h, Gend, Alow = last(eX2), last(p1h), last(Gend), last(Ab[:, 5:])
-    Gd = np.ascontiguousarray(np.moveaxis(Gd, 0, -1))      # (stride, nout, 25, n)
+    coefficients = tuple(map(last, coefficients))
+    Alow = last(Ab[:, 5:])
     out = np.empty((n, nout, t.size))
     out[:, :, 0] = x[:nout].T
     watch = _Watch(n, b, None)
@@ -915,31 +952,20 @@ def _steps_numpy(P, z0, x, t, T_all, Ab, eX2, p1h, Gend, Gd, b, stride, substeps
         acc = accelerations(xs[:5], xs[5:], P, z0=z0, torque=T_all[:, k])
         return acc - _matvec(Alow, xs)
 
-    j = 0  # index of the last output written
+    def output(j, m, dense, x):
+        sl = slice(j + 1, j + m + 1)
+        k = dense.shape[2]
+        out[:, :, j + 1:j + 1 + k] = np.transpose(dense, (1, 0, 2))
+        if k < m:
+            out[:, :, j + m] = x[:nout].T
+        watch.check_block(out[:, :, sl], x, t[sl])
+        if watch.bad.any():
+            out[watch.bad, :, sl] = np.where(t[sl] >= watch.when[watch.bad, None, None],
+                                             np.nan, out[watch.bad, :, sl])
+            x[:, watch.bad] = 0.0
+
     with np.errstate(over="ignore", invalid="ignore"):
-        for step in range(nsteps):
-            x, v = etdrk4_step(x, 2 * step, N, eX2, p1h, Gend)
-            if substeps > 1:
-                if (step + 1) % substeps == 0:
-                    j += 1
-                    bad = watch.check(x, t[j])
-                    out[:, :, j] = x[:nout].T
-                    if bad.any():
-                        out[bad, :, j] = np.nan
-                continue
-            m = min(stride, nint - j)
-            sl = slice(j + 1, j + m + 1)
-            if m == stride:     # the last output is the end state: only the others here
-                out[:, :, sl][:, :, :-1] = np.einsum("sijn,jn->nis", Gd[:m - 1], v)
-                out[:, :, j + m] = x[:nout].T
-            else:
-                out[:, :, sl] = np.einsum("sijn,jn->nis", Gd[:m], v)  # (n, nout, m)
-            watch.check_block(out[:, :, sl], x, t[sl])
-            if watch.bad.any():
-                out[watch.bad, :, sl] = np.where(t[sl] >= watch.when[watch.bad, None, None],
-                                                 np.nan, out[watch.bad, :, sl])
-                x[:, watch.bad] = 0.0
-            j += m
+        etdrk4_steps(N, x, coefficients, nsteps, t.size - 1, stride, substeps, output)
     status = np.where(watch.bad, "diverged", "ok")
     return BatchResult(time=t, states=out, status=status, diverged_at=watch.when,
                        method=method_text, step=h)

@@ -7,12 +7,14 @@ asserts 1e-12), and is only used when numba is importable and the caller
 asks for it (``backend="numba"``, or ``"auto"``).
 
 What is compiled
-    * :func:`etdrk4_kernel` — the ETDRK4 stepping loop of
-      :func:`armctl.integrators.simulate_nonlinear_batch`, one patient at a
+    * :func:`etdrk4_kernel` — the open loop of
+      :func:`armctl.integrators.simulate_nonlinear_batch` through the one
+      compiled ETDRK4 loop of every batched simulation (the closed loop's,
+      :mod:`armctl._closedloop_numba`, with the null law): one patient at a
       time with the accelerations of eq. (3.43) computed inline (the numpy
       path pays ~40 µs of fixed overhead per batched ``accelerations`` call,
       four per step), the dense output and the divergence check fused into
-      the same loop. Patients run in parallel threads (``prange``).
+      the same loop.
     * :func:`row5_torques` — the nominal and the patients' row-5 torques of
       eq. (3.43) along the same reference states in one pass (inverse
       dynamics; the Monte Carlo's applied and needed torques).
@@ -29,19 +31,20 @@ Compilation
     machine code from ``__pycache__`` (~0.1–0.3 s, once per process).
 
 Threads and processes
-    In the main process the kernels run patients in parallel on numba's
-    threads (``NUMBA_NUM_THREADS``, default: all cores). Worker processes
-    (``monte_carlo(workers=...)``, Dask) run the serial version of the same
-    per-patient code, which releases the GIL (``nogil``): the processes
-    already use the cores, and OpenMP aborts a child forked after its
-    threads started. Results do not depend on the thread count.
+    Every kernel is one loop over a block of patients that releases the GIL
+    (``nogil``); :func:`patient_blocks` runs the blocks on threads of the
+    main process (:func:`armctl._threads.map_blocks`: all cores; one block
+    after the other in worker processes, ``monte_carlo(workers=...)``, Dask).
+    numba's own threading layer is not used, so nothing has to be compiled
+    twice and a forked worker is safe. Results do not depend on the thread
+    count.
 """
 
 from __future__ import annotations
 
 import importlib
-import multiprocessing
 import os
+import sys
 
 import numpy as np
 
@@ -55,6 +58,7 @@ __all__ = [
     "resolve_backend",
     "pack_parameters",
     "compiled_kernel",
+    "patient_blocks",
     "etdrk4_kernel",
     "row5_torques",
     "reference_blocks",
@@ -76,7 +80,6 @@ KERNEL_PARAMETERS: tuple[str, ...] = arm_model("thesis").parameter_names
 NUMPY_BLOCK = 32
 
 _NUMBA = None          # the numba module once imported, False if it is not installed
-_PARALLEL_PID = None   # the process that started numba's threads
 
 
 def numba_available() -> bool:
@@ -135,35 +138,60 @@ def pack_parameters(params, n: int) -> np.ndarray:
 
 
 def compiled_kernel(name: str, module: str = "_kernels_numba"):
-    """The compiled kernel ``name``: parallel over patients in the main process, else serial.
+    """The compiled kernel ``name`` (a numba dispatcher).
 
     Parameters
     ----------
     name : str
-        Key of the kernel in the module's ``KERNELS`` registry
-        (``{(name, parallel): dispatcher}``).
+        Key of the kernel in the module's ``KERNELS`` registry.
     module : str, default "_kernels_numba"
         The private numba module of :mod:`armctl` that holds it (the open
         loop's kernels here, the closed loop's in its own module).
 
     Notes
     -----
-    Worker processes (``monte_carlo(workers=...)``, Dask) already share the
-    cores, so they run the serial version of the same per-patient code
-    (bit-identical results). A process forked after numba's threads started
-    must not use them at all: OpenMP, numba's threading layer here, aborts
-    such a child.
+    The first call in a fresh environment compiles the kernel; while it does,
+    one line on stderr says so (see :func:`patient_blocks`).
     """
-    global _PARALLEL_PID
     if not numba_available():
         raise ImportError("the compiled kernels need numba: pip install 'armctl[fast]'")
-    mod = importlib.import_module(f"armctl.{module}")
-    pid = os.getpid()
-    parallel = (_PARALLEL_PID in (None, pid)
-                and multiprocessing.parent_process() is None)
-    if parallel:
-        _PARALLEL_PID = pid
-    return mod.KERNELS[(name, parallel)]
+    return importlib.import_module(f"armctl.{module}").KERNELS[name]
+
+
+def patient_blocks(kernel, n: int, *args) -> None:
+    """Run ``kernel(lo, hi, *args)`` over the patients ``0:n`` in blocks, on threads.
+
+    The kernels release the GIL, so the blocks of
+    :func:`armctl._threads.map_blocks` run on every core of the main process
+    (one after the other in a worker process); each patient's numbers come
+    from the same per-patient code whatever its block, so the results do not
+    depend on the thread count. Before a kernel's first compilation in this
+    environment (no entry in numba's cache yet) one line on stderr says so,
+    unless :data:`QUIET`.
+    """
+    if not kernel.signatures:
+        _compiling_notice(kernel)
+    map_blocks(lambda s: kernel(s.start, s.stop, *args), n)
+
+
+#: Set True to silence the one line on stderr before the kernels compile.
+QUIET = False
+_NOTICED = False
+
+
+def _compiling_notice(kernel) -> None:
+    """One line on stderr, once per process, when ``kernel`` is not in numba's cache."""
+    global _NOTICED
+    if QUIET or _NOTICED:
+        return
+    try:
+        cached = os.path.exists(kernel._cache._cache_file._index_path)
+    except AttributeError:        # numba without the cache layout this reads
+        cached = False
+    if not cached:
+        _NOTICED = True
+        print("armctl: compiling the numba kernels (first run only; cached afterwards)...",
+              file=sys.stderr, flush=True)
 
 
 # ---------------------------------------------------------------------------
@@ -171,7 +199,11 @@ def compiled_kernel(name: str, module: str = "_kernels_numba"):
 # ---------------------------------------------------------------------------
 def etdrk4_kernel(P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride, substeps,
                   nsteps, nout):
-    """Run the compiled ETDRK4 stepping loop (see ``simulate_nonlinear_batch``).
+    """Run the compiled ETDRK4 stepping loop of the open loop (see ``simulate_nonlinear_batch``).
+
+    The closed loop's kernel (:mod:`armctl._closedloop_numba`) with the null
+    law: no controller states, no measured signal, no torque limit; the torque
+    is ``T`` at the stage times.
 
     Parameters
     ----------
@@ -186,8 +218,8 @@ def etdrk4_kernel(P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride, sub
     eX2, p1h, Gend, Gd, Alow : numpy.ndarray
         ETDRK4 coefficients, patient-first: ``e^{hA/2}`` (n, 10, 10),
         ``(h/2) φ1(hA/2) B`` (n, 10, 5), the step matrix (n, 10, 25), the
-        dense-output matrices (n, stride, nout, 25) and the lower rows of A
-        (n, 5, 10).
+        dense-output matrices (n, stride, nout or 10, 25; all 10 rows when the
+        grid ends inside a step) and the lower rows of A (n, 5, 10).
     bounds : numpy.ndarray, shape (5,)
         Divergence limits [m, m, m, m, rad].
     t : numpy.ndarray, shape (nt,)
@@ -204,13 +236,19 @@ def etdrk4_kernel(P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride, sub
     when : numpy.ndarray, shape (n,)
         Time of the first sample out of bounds [s], NaN if none.
     """
-    fn = compiled_kernel("etdrk4")
     n = x0.shape[0]
     out = np.empty((n, nout, t.size))
     when = np.full(n, np.nan)
     bad = np.zeros(n, dtype=np.bool_)
-    fn(P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, int(stride), int(substeps),
-       int(nsteps), out, when, bad)
+    e2, e3, e4 = np.empty((0, 0)), np.empty(0), np.empty((0, 0, 0))
+    Pz = np.zeros(len(KERNEL_PARAMETERS))
+    patient_blocks(
+        compiled_kernel("closed_loop", module="_closedloop_numba"), n, P, z0, x0, eX2, p1h,
+        Gend, Gd, Alow, e4, e4, T, np.arange(T.shape[1]), False, e4, e3.astype(np.int64), e3,
+        e3.astype(np.int64), e2, e2, e3, e3, e3, np.zeros(n, dtype=np.bool_), Pz, e3, np.inf,
+        False, bounds, t, int(stride), int(substeps), int(nsteps), True,
+        np.zeros((0, 2, 5, 0)), e2, e2, False, Pz, out, e2, np.empty((n, 10)), when, bad, e4,
+        e2, e2)
     return out, bad, when
 
 
@@ -243,7 +281,7 @@ def row5_torques(nominal, params, q, qd, qdd, *, backend: str = "auto"):
     P = pack_parameters(params, n)
     applied = np.empty((n, nt))
     needed = np.empty((n, nt))
-    compiled_kernel("row5")(Pn, P, q, qd, qdd, applied, needed)
+    patient_blocks(compiled_kernel("row5"), n, Pn, P, q, qd, qdd, applied, needed)
     return applied, needed
 
 
@@ -298,8 +336,8 @@ def reference_torques(nominal, params, refs, timepts, *, backend: str = "auto"):
     if resolve_backend(backend) == "numpy":
         reference_blocks(final, delta, C, nominal, params, position, applied, needed)
         return position, applied, needed
-    compiled_kernel("reftorque")(pack_parameters(nominal, 1)[0], pack_parameters(params, n),
-                                 final, delta, C, position, applied, needed)
+    patient_blocks(compiled_kernel("reftorque"), n, pack_parameters(nominal, 1)[0],
+                   pack_parameters(params, n), final, delta, C, position, applied, needed)
     return position, applied, needed
 
 
@@ -395,9 +433,9 @@ def error_statistics(simulated, reference, torque_error, timepts, band, ok=None,
     if resolve_backend(backend) == "numpy":
         return error_statistics_numpy(simulated, reference, torque_error, t, band, ok)
     out = {k: np.full((n, 6), np.nan) for k in ("final", "peak", "settling_time", "overshoot")}
-    compiled_kernel("stats")(simulated, reference, torque_error, t, float(band), ok,
-                             out["final"], out["settling_time"], out["overshoot"],
-                             out["peak"])
+    patient_blocks(compiled_kernel("stats"), n, simulated, reference, torque_error, t,
+                   float(band), ok, out["final"], out["settling_time"], out["overshoot"],
+                   out["peak"])
     return out
 
 

@@ -9,7 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from armctl import ArmParameters, sample_patients
+from armctl import ArmParameters, _threads, kernels, sample_patients
+from armctl.closedloop import simulate_closed_loop_batch
+from armctl.controllers import lqr_controller
 from armctl.integrators import batch_equilibrium, simulate_nonlinear_batch
 from armctl.kernels import (
     error_statistics,
@@ -92,6 +94,54 @@ def test_numba_and_numpy_flag_the_same_divergence(sample, kw):
     assert b.diverged_at[4] == 0.0
     np.testing.assert_array_equal(np.isnan(a.states), np.isnan(b.states))
     assert np.nanmax(np.abs(a.states - b.states)) <= 1e-12
+
+
+def test_compiled_loops_do_not_depend_on_the_thread_count(sample, monkeypatch):
+    """One compiled loop over a block of patients, the blocks on threads: the same
+    numbers to the last bit on 1 thread and on 3 (blocks of 3, 2 and 2 patients)."""
+    pytest.importorskip("numba")
+    x0 = initial_states(sample)
+    p = ArmParameters.thesis()
+    c = lqr_controller(p)
+    runs = []
+    for threads in (1, 3):
+        monkeypatch.setattr(_threads, "thread_count", lambda threads=threads: threads)
+        ol = simulate_nonlinear_batch(sample.params, x0, T_GRID[:201], torque_fn(len(sample)),
+                                      backend="numba")
+        cl = simulate_closed_loop_batch(p, c, sample.params, x0[:, :5], T_GRID[:201],
+                                        backend="numba")
+        runs.append((ol.states, cl.positions, cl.torque, cl.final_state))
+    for a, b in zip(*runs, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_one_line_on_stderr_before_the_first_compilation(monkeypatch, capsys, tmp_path):
+    """A kernel with no signature and no entry in numba's cache: one line, once per
+    process; none when QUIET or when the cache has the kernel."""
+    class Cache:
+        class _cache_file:
+            _index_path = str(tmp_path / "kernel.nbi")
+
+    class Kernel:
+        signatures = []
+        _cache = Cache()
+
+        def __call__(self, lo, hi, out):
+            out[lo:hi] = 1.0
+
+    monkeypatch.setattr(kernels, "_NOTICED", False)
+    out = np.zeros(4)
+    kernels.patient_blocks(Kernel(), 4, out)
+    kernels.patient_blocks(Kernel(), 4, out)
+    err = capsys.readouterr().err
+    assert err.count("compiling the numba kernels") == 1 and out.tolist() == [1.0] * 4
+    monkeypatch.setattr(kernels, "_NOTICED", False)
+    (tmp_path / "kernel.nbi").write_text("")
+    kernels.patient_blocks(Kernel(), 4, out)
+    monkeypatch.setattr(kernels, "QUIET", True)
+    (tmp_path / "kernel.nbi").unlink()
+    kernels.patient_blocks(Kernel(), 4, out)
+    assert capsys.readouterr().err == ""
 
 
 def reference_states(n, nt=301):
