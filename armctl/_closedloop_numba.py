@@ -112,8 +112,11 @@ def _unsaturated(X, col, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc, Pn, smc,
 
     The law of :meth:`armctl.controllers.Controller.feedback` (``smc`` empty)
     or of :class:`~armctl.controllers.SlidingModeController` (``smc = [λ, η,
-    φ]``, nominal parameters ``Pn``, ``phr[col] = Φ(x_ref)``).
+    φ]``, nominal parameters ``Pn``, ``phr[col] = Φ(x_ref)``), or, with
+    ``smc`` None (the null law of the open loop), ``T_ff``.
     """
+    if smc is None:
+        return ff[col]
     _measure(X, col, rq, rv, has_noise, S, nk, nw, idx, y, yr, e, dz)
     if smc.size == 0:
         s1 = 0.0
@@ -138,7 +141,8 @@ def _remainder(X, col, Pi, zi, Alow, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, 
                Dc, Baw, Pn, smc, phr, lim, y, yr, e, dz, exact, out):
     """``out = F(X) − Alow X`` (rows 5: of the closed loop; the kinematic rows are exact in A).
 
-    ``zi``: the patient's constant hand excitation [m] (0 in the closed loop).
+    ``zi``: the patient's constant hand excitation [m] (0 in the closed loop);
+    ``smc`` None: the null law (the open loop: 10 states, the torque ``ff[col]``).
 
     ``exact``: the controller rows of A are the law's own ``[Bc S, Ac]``
     (closedloop._exact_controller_rows), so those rows of the remainder are
@@ -147,18 +151,20 @@ def _remainder(X, col, Pi, zi, Alow, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, 
     (closedloop._remainder_basis) only their coordinates ``[dz; T − T_u]``.
     Every product sums in column order, as ``numpy.einsum``.
     """
+    ol = smc is None
     tu = _unsaturated(X, col, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc, Pn, smc, phr, y,
                       yr, e, dz)
-    tt = _saturate(tu, lim)
+    tt = tu if ol else _saturate(tu, lim)
     _accelerations(X, Pi, zi, tt, out)
     mi = idx.size
-    if X.size == 10 or exact:
+    d = 10 if ol else X.size
+    if d == 10 or exact:
         for r in range(5):
             a1 = 0.0
-            for q in range(X.size):
+            for q in range(d):
                 a1 += Alow[r, q] * X[q]
             out[r] = out[r] - a1
-        if X.size == 10:        # no controller states (the null law: the open loop)
+        if d == 10:        # no controller states (the null law: the open loop)
             return
         if out.size < 5 + Baw.size:
             for j in range(mi):
@@ -288,8 +294,8 @@ def _references(i, curves, final, delta, nonlinear, Pff, Pi, nt, ref_out, ff_out
 @_jit
 def _patient(i, P, z0, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_noise, noise,
              nk, nw, idx, Ac, Bc, Cc, Dc, Baw, exact, Pn, smc, lim, combined, bounds, t, stride,
-             substeps, nsteps, per_sample, curves, final_ref, delta_ref, nonlinear, Pff, pos,
-             torque, final, when, ref_out, ff_out, need_out):
+             substeps, nsteps, curves, final_ref, delta_ref, nonlinear, Pff, pos, torque, final,
+             when, ref_out, ff_out, need_out):
     """Integrate patient i; write ``pos[i]``, ``torque[i]``, ``final[i]``, ``when[i]``.
 
     Returns True if the patient diverged. Output j reads the references,
@@ -300,33 +306,41 @@ def _patient(i, P, z0, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_
     :func:`armctl.integrators.etdrk4_step`, the dense output and the check
     those of the numpy steps: a step whose outputs leave the bounds or are not
     finite (or whose end state is not finite) diverges at its first output, or,
-    with ``per_sample`` (the open loop's rule), at the first such output itself
-    (the initial state checked too).
+    in the open loop, at the first such output itself (the initial state
+    checked too).
 
-    The open loop is the null law: no controller states, no measured signal
-    (``idx`` empty, so the torque is ``tff`` at the stage times), no limit
-    (``lim = inf``), ``torque`` of shape (0, 0) (not stored); ``z0[i]`` the
-    hand excitation [m] (zero in the closed loop), ``pos`` (n, 5 or 10, nt)
-    the stored rows, ``substeps`` steps per output (with ``stride`` 1).
+    ``smc`` None is the open loop, the null law: no controller states (10
+    states, 5 remainder rows, 25 weight columns), no measured signal, no
+    limit, the torque ``tff`` at the stage times, nothing in ``torque`` or
+    ``final``. numba compiles the None a specialisation of its own, in which
+    the law's code is folded away; one other serves every closed-loop law.
+    ``z0[i]``: the hand excitation [m] (zero in the closed loop), ``pos`` (n,
+    5 or 10, nt) the stored rows, ``substeps`` steps per output (with
+    ``stride`` 1).
     ``combined``: the dense weights ``Gd`` hold rows :5 and the linear law's
     one combined row ``[Dc S, Cc] X`` (closedloop._dense_rows), else rows
     ``:pos.shape[1]`` at least (every row where the grid ends inside a step).
     """
-    d = x0.shape[1]
+    ol = smc is None
+    per_sample = ol
+    d = 10 if ol else x0.shape[1]
     nout = pos.shape[1]
-    store = torque.shape[0] > 0
+    store = not ol and torque.shape[0] > 0
     zi = z0[i]
-    m = p1h.shape[2]          # d − 5, or the columns of closedloop._remainder_basis
+    m = 5 if ol else p1h.shape[2]  # d − 5, or the columns of closedloop._remainder_basis
     nt = t.size
     nint = nt - 1
-    ncol = Gend.shape[2]
-    mi = idx.size
-    linear = smc.size == 0
+    ncol = 25 if ol else Gend.shape[2]
+    mi = 0 if ol else idx.size
+    if smc is None:
+        linear = True
+    else:
+        linear = smc.size == 0
     # This patient's coefficients, transposed for _matvec.
     ET = np.ascontiguousarray(eX2[i].T)
     PhT = np.ascontiguousarray(p1h[i].T)
     Ai = Alow[i]
-    if curves.shape[0] > 0:
+    if not ol and curves.shape[0] > 0:
         rq, rv, ff = _references(i, curves, final_ref, delta_ref, nonlinear, Pff, P[i], nt,
                                  ref_out, ff_out, need_out)
     else:
@@ -343,7 +357,7 @@ def _patient(i, P, z0, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_
     # with states, their one combination Cc ξ (the row Gxi of the dense weights).
     # Stored dense rows :5 and the one combined row [Dc S, Cc] X of the linear law
     # (etdrk4_coefficients combine=, closedloop._dense_rows), or every row.
-    reduced = combined
+    reduced = combined and not ol
     r1 = nout
     for j in range(mi):
         r1 = max(r1, idx[j] + 1)
@@ -351,7 +365,7 @@ def _patient(i, P, z0, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_
         r1 = 10
     if reduced:
         r1 = 5
-    nc = Cc.size
+    nc = 0 if ol else Cc.size
     Gxi = np.zeros((stride, ncol))
     if reduced:
         for s in range(stride):
@@ -407,7 +421,7 @@ def _patient(i, P, z0, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_
         x[r] = x0[i, r]
     w = np.empty(m)
     dz = np.empty(mi)
-    ex = exact[i]
+    ex = False if ol else exact[i]
     Eu = np.empty(d)
     s1 = np.empty(d)
     s2 = np.empty(d)
@@ -419,8 +433,10 @@ def _patient(i, P, z0, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_
     if store:
         torque[i, 0] = _saturate(_unsaturated(x, 0, rq, rv, ff, has_noise, S, nk, nw, idx, Cc,
                                               Dc, Pn, smc, phr, y, yr, e, dz), lim)
-    for r in range(d):
-        final[i, r] = x[r]
+    keep = not ol             # final (n, d): the closed loop's end states
+    if keep:
+        for r in range(d):
+            final[i, r] = x[r]
     first = -1
     if per_sample:
         for r in range(5):
@@ -431,9 +447,9 @@ def _patient(i, P, z0, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_
     while first < 0 and step < nsteps:
         k = 2 * step
         for st in range(4):         # stage times k, k + 1, k + 1, k + 2 (half steps)
-            _remainder(XS[st], ks[k + (st + 1) // 2], Pi, zi, Ai, rq, rv, ff, has_noise, S, nk,
-                       nw, idx, Ac, Bc, Cc, Dc, Baw, Pn, smc, phr, lim, y, yr, e, dz, ex,
-                       NS[st])
+            col = k + (st + 1) // 2 if ol else ks[k + (st + 1) // 2]
+            _remainder(XS[st], col, Pi, zi, Ai, rq, rv, ff, has_noise, S, nk, nw, idx, Ac,
+                       Bc, Cc, Dc, Baw, Pn, smc, phr, lim, y, yr, e, dz, ex, NS[st])
             if st == 0:
                 _matvec(ET, x, Eu)
                 _matvec(PhT, Nu, s2)
@@ -516,7 +532,7 @@ def _patient(i, P, z0, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_
             break
         if bad:
             first = j + 1
-        elif mm > 0:
+        elif mm > 0 and keep:
             for r in range(d):
                 final[i, r] = xs[r]
         j += mm
@@ -530,25 +546,42 @@ def _patient(i, P, z0, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_
                 pos[i, r, jj] = np.nan
             if store:
                 torque[i, jj] = np.nan
-        for r in range(d):
-            final[i, r] = np.nan
+        if keep:
+            for r in range(d):
+                final[i, r] = np.nan
         return True
     return False
+
+
+# The open loop: _patient with the null law (smc None, its own specialisation).
+@_jit
+def _open_loop_all(lo, hi, P, z0, x0, eX2, p1h, Gend, Gd, Alow, tff, bounds, t, stride,
+                   substeps, nsteps, pos, when, bad):
+    e1 = np.empty(0)
+    e2 = np.empty((0, 0))
+    e3 = np.empty((0, 0, 0))
+    ei = np.empty(0, dtype=np.int64)
+    eb = np.empty(0, dtype=np.bool_)
+    for i in range(lo, hi):
+        bad[i] = _patient(i, P, z0, x0, eX2, p1h, Gend, Gd, Alow, e3, e3, tff, ei, False, e3,
+                          ei, e1, ei, e2, e2, e1, e1, e1, eb, e1, None, np.inf, False, bounds, t,
+                          stride, substeps, nsteps, np.empty((0, 2, 5, 0)), e2, e2, False, e1,
+                          pos, e2, e2, when, e3, e2, e2)
 
 
 @_jit
 def _closed_loop_all(lo, hi, P, z0, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks,
                      has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, exact, Pn, smc, lim,
-                     combined, bounds, t, stride, substeps, nsteps, per_sample, curves,
-                     final_ref, delta_ref, nonlinear, Pff, pos, torque, final, when, bad,
-                     ref_out, ff_out, need_out):
+                     combined, bounds, t, stride, substeps, nsteps, curves, final_ref,
+                     delta_ref, nonlinear, Pff, pos, torque, final, when, bad, ref_out, ff_out,
+                     need_out):
     for i in range(lo, hi):
         bad[i] = _patient(i, P, z0, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks,
                           has_noise, noise, nk, nw, idx, Ac, Bc, Cc, Dc, Baw, exact, Pn, smc,
-                          lim, combined, bounds, t, stride, substeps, nsteps, per_sample,
-                          curves, final_ref, delta_ref, nonlinear, Pff, pos, torque, final, when,
-                          ref_out, ff_out, need_out)
+                          lim, combined, bounds, t, stride, substeps, nsteps, curves, final_ref,
+                          delta_ref, nonlinear, Pff, pos, torque, final, when, ref_out, ff_out,
+                          need_out)
 
 
 #: ``{name: dispatcher}`` (patients ``lo:hi`` first, as in :mod:`armctl._kernels_numba`)
-KERNELS = {"closed_loop": _closed_loop_all}
+KERNELS = {"open_loop": _open_loop_all, "closed_loop": _closed_loop_all}

@@ -1091,6 +1091,6 @@ def _steps_numba(c, lim, P, idx, feedforward, p, patient_torque, q0, X, A, exact
         c2(np.moveaxis(A[5:], 2, 0)), inp.ref_q, inp.ref_v, inp.tff, inp.ks,
         inp.noise is not None, noise, inp.nk, inp.nw, idx.astype(np.int64), c2(c.Ac), c2(c.Bc),
         c2(c.Cc[0]), c2(c.Dc[0]), c2(c.Baw), exact, Pn, smc, float(lim), combined, b, t, stride,
-        1, nsteps, False, curves, fin, delta, feedforward == "nonlinear", Pff, pos, torque,
+        1, nsteps, curves, fin, delta, feedforward == "nonlinear", Pff, pos, torque,
         final, when, bad, ref_out, ff_out, need_out)
     return pos, torque, final, bad, when, sampled

@@ -201,9 +201,9 @@ def etdrk4_kernel(P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride, sub
                   nsteps, nout):
     """Run the compiled ETDRK4 stepping loop of the open loop (see ``simulate_nonlinear_batch``).
 
-    The closed loop's kernel (:mod:`armctl._closedloop_numba`) with the null
-    law: no controller states, no measured signal, no torque limit; the torque
-    is ``T`` at the stage times.
+    The closed loop's stepping loop (:mod:`armctl._closedloop_numba`) with the
+    null law, compiled as its own specialisation: no controller states, no
+    measured signal, no torque limit; the torque is ``T`` at the stage times.
 
     Parameters
     ----------
@@ -240,15 +240,9 @@ def etdrk4_kernel(P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride, sub
     out = np.empty((n, nout, t.size))
     when = np.full(n, np.nan)
     bad = np.zeros(n, dtype=np.bool_)
-    e2, e3, e4 = np.empty((0, 0)), np.empty(0), np.empty((0, 0, 0))
-    Pz = np.zeros(len(KERNEL_PARAMETERS))
-    patient_blocks(
-        compiled_kernel("closed_loop", module="_closedloop_numba"), n, P, z0, x0, eX2, p1h,
-        Gend, Gd, Alow, e4, e4, T, np.arange(T.shape[1]), False, e4, e3.astype(np.int64), e3,
-        e3.astype(np.int64), e2, e2, e3, e3, e3, np.zeros(n, dtype=np.bool_), Pz, e3, np.inf,
-        False, bounds, t, int(stride), int(substeps), int(nsteps), True,
-        np.zeros((0, 2, 5, 0)), e2, e2, False, Pz, out, e2, np.empty((n, 10)), when, bad, e4,
-        e2, e2)
+    patient_blocks(compiled_kernel("open_loop", module="_closedloop_numba"), n, P, z0, x0,
+                   eX2, p1h, Gend, Gd, Alow, T, bounds, t, int(stride), int(substeps),
+                   int(nsteps), out, when, bad)
     return out, bad, when
 
 
