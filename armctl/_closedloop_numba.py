@@ -18,8 +18,10 @@ them), with
   ``ξ̇ = Ac ξ + Bc e + Baw (T − T_u)``, back-calculation anti-windup) or the
   sliding-mode computed-torque law on row 5 of eq. (3.43)
   (:class:`~armctl.controllers.SlidingModeController`), the torque saturated
-  at ±``torque_limit``; ``smc`` (empty, or ``[λ, η, φ]``) selects the law
-  at run time, so one compiled kernel serves every law;
+  at ±``torque_limit``; ``smc`` (None, or ``[λ, η, φ]``) selects the law
+  by its type, and ``Cc`` None is the open loop's null law (no controller):
+  three compiled specialisations of the one loop, each with the others'
+  code folded away;
 * the accelerations of eq. (3.43) from :mod:`armctl._kernels_numba`;
 * the sensor noise interpolated inline between its samples;
 * the dense output, the applied torque at the output samples and the
@@ -110,15 +112,15 @@ def _unsaturated(X, col, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc, Pn, smc,
                  e, dz):
     """``T_u = T_ff + u_fb`` [N·m] at the state X and time column col (fills y, yr, e, dz).
 
-    The law of :meth:`armctl.controllers.Controller.feedback` (``smc`` empty)
+    The law of :meth:`armctl.controllers.Controller.feedback` (``smc`` None)
     or of :class:`~armctl.controllers.SlidingModeController` (``smc = [λ, η,
     φ]``, nominal parameters ``Pn``, ``phr[col] = Φ(x_ref)``), or, with
-    ``smc`` None (the null law of the open loop), ``T_ff``.
+    ``Cc`` None (no controller: the null law of the open loop), ``T_ff``.
     """
-    if smc is None:
+    if Cc is None:
         return ff[col]
     _measure(X, col, rq, rv, has_noise, S, nk, nw, idx, y, yr, e, dz)
-    if smc.size == 0:
+    if smc is None:
         s1 = 0.0
         for j in range(idx.size):
             s1 += Dc[j] * e[j]
@@ -142,7 +144,7 @@ def _remainder(X, col, Pi, zi, Alow, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, 
     """``out = F(X) − Alow X`` (rows 5: of the closed loop; the kinematic rows are exact in A).
 
     ``zi``: the patient's constant hand excitation [m] (0 in the closed loop);
-    ``smc`` None: the null law (the open loop: 10 states, the torque ``ff[col]``).
+    ``Cc`` None: the null law (the open loop: 10 states, the torque ``ff[col]``).
 
     ``exact``: the controller rows of A are the law's own ``[Bc S, Ac]``
     (closedloop._exact_controller_rows), so those rows of the remainder are
@@ -151,7 +153,7 @@ def _remainder(X, col, Pi, zi, Alow, rq, rv, ff, has_noise, S, nk, nw, idx, Ac, 
     (closedloop._remainder_basis) only their coordinates ``[dz; T − T_u]``.
     Every product sums in column order, as ``numpy.einsum``.
     """
-    ol = smc is None
+    ol = Cc is None
     tu = _unsaturated(X, col, rq, rv, ff, has_noise, S, nk, nw, idx, Cc, Dc, Pn, smc, phr, y,
                       yr, e, dz)
     tt = tu if ol else _saturate(tu, lim)
@@ -214,7 +216,7 @@ def _matvec(MT, x, out):
 def _linear_output(X, cxi, col, rq, rv, ff, has_noise, S, nk, nw, idx, Dc, nc, y, yr, e, dz):
     """``T_u`` of the linear law given ``cxi = Cc ξ`` (the dense output's combined row).
 
-    As :func:`_unsaturated` for ``smc`` empty, with ``Cc ξ`` summed from the
+    As :func:`_unsaturated` for ``smc`` None, with ``Cc ξ`` summed from the
     dense-output weights instead of from the controller states.
     """
     _measure(X, col, rq, rv, has_noise, S, nk, nw, idx, y, yr, e, dz)
@@ -309,33 +311,30 @@ def _patient(i, P, z0, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_
     in the open loop, at the first such output itself (the initial state
     checked too).
 
-    ``smc`` None is the open loop, the null law: no controller states (10
-    states, 5 remainder rows, 25 weight columns), no measured signal, no
-    limit, the torque ``tff`` at the stage times, nothing in ``torque`` or
-    ``final``. numba compiles the None a specialisation of its own, in which
-    the law's code is folded away; one other serves every closed-loop law.
-    ``z0[i]``: the hand excitation [m] (zero in the closed loop), ``pos`` (n,
-    5 or 10, nt) the stored rows, ``substeps`` steps per output (with
-    ``stride`` 1).
+    The law is chosen by the arguments' types, so that numba compiles each
+    case as a specialisation of its own with the other cases' code folded
+    away: ``Cc`` None is the open loop, the null law (10 states, 5 remainder
+    rows, 25 weight columns, no measured signal, no limit, the torque ``tff``
+    at the stage times, nothing in ``torque`` or ``final``; ``z0[i]`` the hand
+    excitation [m], ``substeps`` steps per output with ``stride`` 1); else
+    ``smc`` None is the linear record, an array the sliding-mode law. ``pos``
+    (n, 5 or 10, nt): the stored rows.
     ``combined``: the dense weights ``Gd`` hold rows :5 and the linear law's
     one combined row ``[Dc S, Cc] X`` (closedloop._dense_rows), else rows
     ``:pos.shape[1]`` at least (every row where the grid ends inside a step).
     """
-    ol = smc is None
+    ol = Cc is None
     per_sample = ol
     d = 10 if ol else x0.shape[1]
     nout = pos.shape[1]
     store = not ol and torque.shape[0] > 0
-    zi = z0[i]
+    zi = z0[i] if ol else 0.0   # no hand excitation in the closed loop
     m = 5 if ol else p1h.shape[2]  # d − 5, or the columns of closedloop._remainder_basis
     nt = t.size
     nint = nt - 1
     ncol = 25 if ol else Gend.shape[2]
     mi = 0 if ol else idx.size
-    if smc is None:
-        linear = True
-    else:
-        linear = smc.size == 0
+    linear = smc is None
     # This patient's coefficients, transposed for _matvec.
     ET = np.ascontiguousarray(eX2[i].T)
     PhT = np.ascontiguousarray(p1h[i].T)
@@ -365,18 +364,21 @@ def _patient(i, P, z0, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_
         r1 = 10
     if reduced:
         r1 = 5
-    nc = 0 if ol else Cc.size
+    nc = 0
+    if Cc is not None:
+        nc = Cc.size
     Gxi = np.zeros((stride, ncol))
     if reduced:
         for s in range(stride):
             for k in range(ncol):
                 Gxi[s, k] = Gd[i, s, 5, k]
     elif linear:
-        for s in range(stride):
-            for q in range(nc):
-                cq = Cc[q]
-                for k in range(ncol):
-                    Gxi[s, k] += cq * Gd[i, s, 10 + q, k]
+        if Cc is not None:
+            for s in range(stride):
+                for q in range(nc):
+                    cq = Cc[q]
+                    for k in range(ncol):
+                        Gxi[s, k] += cq * Gd[i, s, 10 + q, k]
     # The end-of-step weights (d rows) and, for each interior fraction, the rows
     # the law reads (rr, plus Cc ξ for a linear law with states) as the columns
     # of one matrix GI: a step's end state and interior outputs in one pass
@@ -553,7 +555,7 @@ def _patient(i, P, z0, x0, eX2, p1h, Gend, Gd, Alow, ref_q, ref_v, tff, ks, has_
     return False
 
 
-# The open loop: _patient with the null law (smc None, its own specialisation).
+# The open loop: _patient with the null law (Cc None: its own specialisation).
 @_jit
 def _open_loop_all(lo, hi, P, z0, x0, eX2, p1h, Gend, Gd, Alow, tff, bounds, t, stride,
                    substeps, nsteps, pos, when, bad):
@@ -564,8 +566,8 @@ def _open_loop_all(lo, hi, P, z0, x0, eX2, p1h, Gend, Gd, Alow, tff, bounds, t, 
     eb = np.empty(0, dtype=np.bool_)
     for i in range(lo, hi):
         bad[i] = _patient(i, P, z0, x0, eX2, p1h, Gend, Gd, Alow, e3, e3, tff, ei, False, e3,
-                          ei, e1, ei, e2, e2, e1, e1, e1, eb, e1, None, np.inf, False, bounds, t,
-                          stride, substeps, nsteps, np.empty((0, 2, 5, 0)), e2, e2, False, e1,
+                          ei, e1, ei, e2, e2, None, e1, e1, eb, e1, None, np.inf, False, bounds,
+                          t, stride, substeps, nsteps, np.empty((0, 2, 5, 0)), e2, e2, False, e1,
                           pos, e2, e2, when, e3, e2, e2)
 
 

@@ -1061,8 +1061,8 @@ def _steps_numba(c, lim, P, idx, feedforward, p, patient_torque, q0, X, A, exact
     if _compiled_law(c) == "smc":
         Pn = kernels.pack_parameters(c.params.to_dict(), 1)[0]
         smc = np.array([c.lam, c.eta, c.phi], dtype=float)
-    else:                 # the linear record (an empty smc selects the linear law)
-        Pn, smc = np.zeros(len(kernels.KERNEL_PARAMETERS)), np.zeros(0)
+    else:                 # the linear record (smc None selects the linear law)
+        Pn, smc = np.zeros(len(kernels.KERNEL_PARAMETERS)), None
     noise = inp.noise if inp.noise is not None else np.zeros((n, 0, 0))
     pos = np.empty((n, 5, t.size))
     torque = np.empty((n, t.size))
@@ -1085,7 +1085,7 @@ def _steps_numba(c, lim, P, idx, feedforward, p, patient_torque, q0, X, A, exact
         curves, fin, delta = np.zeros((0, 2, 5, 0)), np.zeros((0, 5)), np.zeros((0, 5))
         ref_out, ff_out, sampled = np.zeros((0, 5, 0)), np.zeros((0, 0)), None
     Pff = kernels.pack_parameters(p.to_dict(), 1)[0]
-    combined = smc.size == 0 and Gd.shape[2] < d        # _dense_rows: rows :5 + [Dc S, Cc] X
+    combined = smc is None and Gd.shape[2] < d        # _dense_rows: rows :5 + [Dc S, Cc] X
     kernels.patient_blocks(
         fn, n, kernels.pack_parameters(P, n), np.zeros(n), c2(X.T), eX2, p1h, Gend, Gd,
         c2(np.moveaxis(A[5:], 2, 0)), inp.ref_q, inp.ref_v, inp.tff, inp.ks,
