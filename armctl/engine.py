@@ -150,7 +150,7 @@ class Engine:
         bar = progress(len(tasks), desc, unit=unit, quiet=self.quiet)
         try:
             if self.executor is None:
-                with thread_limit(self.threads):
+                with thread_limit(self.threads), kernels.compile_notice(not self.quiet):
                     for i, task in enumerate(tasks):
                         keep(i, fn(task))
                         bar.update(1)

@@ -42,6 +42,7 @@ Threads and processes
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import os
 import sys
@@ -177,6 +178,17 @@ def patient_blocks(kernel, n: int, *args) -> None:
 #: Set True to silence the one line on stderr before the kernels compile.
 QUIET = False
 _NOTICED = False
+
+
+@contextlib.contextmanager
+def compile_notice(enabled: bool):
+    """Within the block, the line before a first compilation only if ``enabled`` (``--quiet``)."""
+    global QUIET
+    old, QUIET = QUIET, QUIET or not enabled
+    try:
+        yield
+    finally:
+        QUIET = old
 
 
 def _compiling_notice(kernel) -> None:

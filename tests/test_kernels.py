@@ -138,8 +138,13 @@ def test_one_line_on_stderr_before_the_first_compilation(monkeypatch, capsys, tm
     monkeypatch.setattr(kernels, "_NOTICED", False)
     (tmp_path / "kernel.nbi").write_text("")
     kernels.patient_blocks(Kernel(), 4, out)
-    monkeypatch.setattr(kernels, "QUIET", True)
     (tmp_path / "kernel.nbi").unlink()
+    # Engine(quiet=True), as the CLI's --quiet: silent inside, the flag restored after
+    from armctl import Engine
+
+    Engine(quiet=True).map(lambda n: kernels.patient_blocks(Kernel(), n, out), [4])
+    assert capsys.readouterr().err == "" and kernels.QUIET is False
+    monkeypatch.setattr(kernels, "QUIET", True)
     kernels.patient_blocks(Kernel(), 4, out)
     assert capsys.readouterr().err == ""
 

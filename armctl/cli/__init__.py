@@ -208,8 +208,11 @@ def main(argv=None) -> int:
                 parser.print_help()
                 return EXIT_USAGE
             command = f"armctl {args.command}"
+            from .. import kernels
+
             try:
-                code = int(args.func(args) or 0)
+                with kernels.compile_notice(not getattr(args, "quiet", False)):
+                    code = int(args.func(args) or 0)
                 sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
                 return code
             except BrokenPipeError:  # `armctl info | head -1`: the reader left; say nothing
