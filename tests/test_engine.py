@@ -200,7 +200,7 @@ def test_a_shut_down_executor_or_a_closed_dask_client_is_one_clear_error():
         monte_carlo(P, n=2, engine=Engine(backend=NP, executor=ex))
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address=":0") as cluster:
         client = distributed.Client(cluster)
         closed = client.get_executor()
         client.close()
