@@ -14,7 +14,8 @@ from .model import (
 )
 from .params import ArmParameters
 
-__all__ = ["STATES", "POLE_RTOL", "linear_matrices", "linear_system", "is_unstable"]
+__all__ = ["STATES", "POLE_RTOL", "MODAL_CONDITION_LIMIT", "linear_matrices", "linear_system",
+           "jacobian_matrix", "is_unstable", "modal_free_response"]
 
 #: A pole counts as unstable when its real part exceeds ``POLE_RTOL`` times
 #: the largest pole magnitude. The eigenvalue solver's rounding is about 1e-16
@@ -33,7 +34,6 @@ def is_unstable(poles) -> bool:
     return bool(np.max(poles.real) > POLE_RTOL * np.max(np.abs(poles)))
 
 
-
 def linear_matrices(p: ArmParameters) -> tuple[np.ndarray, np.ndarray]:
     """State matrices (A, B) of the linear arm in deviation coordinates.
 
@@ -44,9 +44,9 @@ def linear_matrices(p: ArmParameters) -> tuple[np.ndarray, np.ndarray]:
 
     Returns
     -------
-    A : numpy.ndarray, shape (10, 10)
-        ``[[0, I], [−M⁻¹K, −M⁻¹C]]``.
-    B : numpy.ndarray, shape (10, 3)
+    A : numpy.ndarray, shape (2n, 2n)
+        ``[[0, I], [−M⁻¹K, −M⁻¹C]]`` (n = ``len(p.model.dofs)``).
+    B : numpy.ndarray, shape (2n, 3)
         ``[[0], [M⁻¹ B_F]]`` for the inputs ``[T, z0, dz0]`` (see
         :func:`armctl.model.input_matrix`).
 
@@ -58,7 +58,7 @@ def linear_matrices(p: ArmParameters) -> tuple[np.ndarray, np.ndarray]:
 
     Notes
     -----
-    Eq. (3.50) written as ten first-order equations (section 3.3).
+    Eq. (3.50) written as 2n first-order equations (section 3.3).
     """
     M = check_mass_matrix(p)
     n = M.shape[0]
@@ -70,8 +70,41 @@ def linear_matrices(p: ArmParameters) -> tuple[np.ndarray, np.ndarray]:
     return A, B
 
 
+def jacobian_matrix(p: ArmParameters) -> np.ndarray:
+    """State matrix of the nonlinear arm linearized at its unforced equilibrium.
+
+    Parameters
+    ----------
+    p : ArmParameters
+        Arm parameters (any model's parameter object).
+
+    Returns
+    -------
+    numpy.ndarray, shape (2n, 2n)
+        ``[[0, I], [∂q̈/∂q, ∂q̈/∂q̇]]`` at ``q = nonlinear_equilibrium(p)``,
+        ``q̇ = 0``, T = z0 = ż0 = 0 [1/s², 1/s].
+
+    Notes
+    -----
+    The exact Jacobian of eq. (3.43) solved for q̈ (the model's generated
+    ``state_jacobian``), about the true equilibrium, unlike eq. (3.50)'s
+    expansion about ``q = 0`` (erratum 7).
+    """
+    from .nonlinear import nonlinear_equilibrium
+
+    arm = p.model
+    n = len(arm.dofs)
+    x = np.concatenate([nonlinear_equilibrium(p), np.zeros(n)])
+    A = np.zeros((2 * n, 2 * n))
+    A[:n, n:] = np.eye(n)
+    J = np.empty((n, 2 * n))
+    arm.equations.state_jacobian(x, 0.0, 0.0, 0.0, arm.pack(p), J)
+    A[n:] = J
+    return A
+
+
 def linear_system(p: ArmParameters, name: str = "arm_linear") -> ct.StateSpace:
-    """The thesis's linear arm model as a ``control.StateSpace``.
+    """The linear arm model (eq. 3.50) as a ``control.StateSpace``.
 
     Parameters
     ----------
@@ -83,9 +116,10 @@ def linear_system(p: ArmParameters, name: str = "arm_linear") -> ct.StateSpace:
     Returns
     -------
     control.StateSpace
-        Ten states ``z1, z2, z3, y1, theta, z1_dot, ..., theta_dot``;
-        inputs ``T`` [N·m], ``z0`` [m], ``dz0`` [m/s]; outputs ``z1, z2,
-        z3, y1`` [m] and ``theta`` [rad].
+        States ``p.model.states`` (positions, then ``<name>_dot`` rates;
+        for the thesis's arm ``z1, z2, z3, y1, theta, z1_dot, ..., theta_dot``);
+        inputs ``T`` [N·m], ``z0`` [m], ``dz0`` [m/s]; outputs the
+        coordinates ``p.model.dofs`` [m or rad].
 
     Notes
     -----
@@ -115,10 +149,6 @@ def linear_system(p: ArmParameters, name: str = "arm_linear") -> ct.StateSpace:
                  outputs=list(model.dofs))
 
 
-# -- exact free response (steps developer's section; the optimizer's linear solver) -------------
-
-__all__.append("modal_free_response")
-
 #: Largest ``N²·max|V⁻¹|`` (a cheap upper bound of cond₁ of the eigenvector
 #: matrix ``V``, whose columns have unit 2-norm) for which the modal solution
 #: is used. Beyond it ``A`` is close to defective, the modal coefficients
@@ -133,7 +163,7 @@ MODAL_CONDITION_LIMIT: float = 1e10
 _FACTOR_MIN_SAMPLES = 64
 
 
-def modal_free_response(A, x0, timepts, outputs=5, return_eigenvalues=False, dt=None):
+def modal_free_response(A, x0, timepts, outputs=None, return_eigenvalues=False, dt=None):
     """Exact free response ``x(t) = e^{A t} x0`` of one or a batch of systems.
 
     Parameters
@@ -144,8 +174,8 @@ def modal_free_response(A, x0, timepts, outputs=5, return_eigenvalues=False, dt=
         Initial states at ``t = 0``.
     timepts : array_like, shape (n,)
         Times [s] at which to evaluate, ``t ≥ 0``.
-    outputs : int, default 5
-        Return the first ``outputs`` states (the positions).
+    outputs : int, optional
+        Return the first ``outputs`` states (default ``N // 2``: the positions).
     return_eigenvalues : bool, default False
         Also return the eigenvalues of ``A`` [1/s], shape (..., N).
     dt : float, optional
@@ -180,6 +210,7 @@ def modal_free_response(A, x0, timepts, outputs=5, return_eigenvalues=False, dt=
     A = np.asarray(A, dtype=float)
     x0 = np.asarray(x0, dtype=float)
     t = np.asarray(timepts, dtype=float)
+    outputs = A.shape[-1] // 2 if outputs is None else outputs
     w, V = np.linalg.eig(A)
     with np.errstate(all="ignore"):
         try:

@@ -1,7 +1,8 @@
-"""The fifteen-parameter constrained design optimisation of section 3.4.
+"""The constrained design optimisation of section 3.4, over every design parameter of the arm.
 
 Eq. (3.53): minimise ``f(x) = Σ_i (OS_i − OS_des)² + (ts_i − ts_des)²`` over the
-masses, springs and dampers ``x`` (Table 5.2's fifteen parameters), subject to
+masses, springs and dampers ``x`` (the arm model's design parameters: Table
+5.2's fifteen for the thesis's arm, seventeen for ``arm6``), subject to
 the requirements of Table 3.1 on every DOF (settling time < 0.1 s, overshoot
 < 15 %) and to physical bounds, by a Lagrange-multiplier method (eq. 3.54):
 SciPy's SLSQP (default) or trust-constr.
@@ -20,7 +21,7 @@ Scaling (``docs/optimization.md``):
 Each evaluation simulates the linear free response of the Table 5.3
 scenario exactly (modal solution on a fixed uniform grid) and measures it with
 the interpolated step metrics of :mod:`armctl.metrics`; the gradients are
-forward differences computed for the sixteen parameter sets in one batch.
+forward differences computed for the design and its neighbours in one batch.
 """
 
 from __future__ import annotations
@@ -36,10 +37,7 @@ from ._display import html_table, text_repr
 from ._io import jsonable
 from ._threads import serial_blas
 from ._validate import check_params
-from .model import (
-    DOFS,
-)
-from .params import DESIGN_PARAMETERS, PARAMETER_UNITS, ArmParameters
+from .params import ArmParameters
 from .requirements import Overshoot, RequirementSet, SettlingTime, as_requirement_set
 from .stepbatch import (
     DEFAULT_TIMEPTS,
@@ -47,12 +45,12 @@ from .stepbatch import (
     UNSTABLE_SETTLING_TIME,
     BatchStepMetrics,
     _AffineArm,
-    _check_definition,
     _check_timepts,
-    _check_z0s,
     _LinearSteps,
     _unflatten,
     batch_step_metrics,
+    check_definition,
+    check_excitations,
 )
 
 __all__ = [
@@ -78,26 +76,21 @@ __all__ = [
 #: constraints and bounds keep the problem well posed.
 DEFAULT_TARGETS: dict[str, float] = {"settling_time": 0.0, "overshoot": 0.0}
 
-# Anthropometric segment masses: Winter's (2009) mass fractions of body mass
-# (hand 0.006, forearm 0.016, upper arm 0.028) for adults of 40-110 kg.
-_BODY_MASS_RANGE = (40.0, 110.0)
-_MASS_FRACTIONS = {"m1": 0.006, "m2": 0.016, "m3": 0.028}
-#: Factor either side of Table 5.2 allowed for springs and dampers.
-SPRING_DAMPER_RANGE = 10.0
 
 
 def design_bounds(reference: ArmParameters | None = None) -> dict[str, tuple[float, float]]:
-    """Default physical bounds of the fifteen design parameters.
+    """Default physical bounds of the design parameters of ``reference``'s arm model.
 
     Parameters
     ----------
-    reference : ArmParameters, optional
+    reference : parameter object, optional
         Centre of the spring and damper ranges (default Table 5.2).
 
     Returns
     -------
     dict
-        ``{name: (lower, upper)}`` in SI units (``PARAMETER_UNITS``).
+        ``{name: (lower, upper)}`` in SI units, in design order
+        (:meth:`armctl.ArmModel.design_bounds`: each parameter's bounds rule).
 
     Notes
     -----
@@ -106,10 +99,9 @@ def design_bounds(reference: ArmParameters | None = None) -> dict[str, tuple[flo
     ``m1`` 0.24-0.66, ``m2`` 0.64-1.76, ``m3`` 1.12-3.08 kg; they contain
     Table 5.2's 0.42, 1.20, 1.81 kg and the random starts (×0.7-1.3).
     Springs [N/m, N·m/rad] and dampers [N·s/m, N·m·s/rad]: the thesis gives
-    no ranges; one decade either side of Table 5.2 (``SPRING_DAMPER_RANGE``),
-    a modelling choice that keeps every element within an order of magnitude
-    of the thesis's arm. Pass your own ``bounds`` to
-    :func:`optimize_parameters` to change them.
+    no ranges; one decade either side of the reference, a modelling choice
+    that keeps every element within an order of magnitude of the thesis's
+    arm. Pass your own ``bounds`` to :func:`optimize_parameters` to change them.
 
     Examples
     --------
@@ -117,16 +109,8 @@ def design_bounds(reference: ArmParameters | None = None) -> dict[str, tuple[flo
     >>> tuple(round(v, 2) for v in b["m1"])
     (0.24, 0.66)
     """
-    ref = ArmParameters.thesis() if reference is None else reference
-    out = {}
-    for name in DESIGN_PARAMETERS:
-        if name in _MASS_FRACTIONS:
-            f = _MASS_FRACTIONS[name]
-            out[name] = (f * _BODY_MASS_RANGE[0], f * _BODY_MASS_RANGE[1])
-        else:
-            v = getattr(ref, name)
-            out[name] = (v / SPRING_DAMPER_RANGE, v * SPRING_DAMPER_RANGE)
-    return out
+    ref = ArmParameters.thesis() if reference is None else check_params(reference, "reference")
+    return ref.model.design_bounds(ref)
 
 
 #: :func:`design_bounds` of Table 5.2: ``{name: (lower, upper)}`` of the fifteen design
@@ -144,8 +128,8 @@ def random_start(seed=None, spread=0.3, base: ArmParameters | None = None) -> Ar
         Random seed or generator.
     spread : float, default 0.3
         Half-width of the uniform factor (0.3: factors in [0.7, 1.3]).
-    base : ArmParameters, optional
-        Design to perturb (default Table 5.2).
+    base : parameter object, optional
+        Design to perturb (default Table 5.2; any arm model's).
 
     Examples
     --------
@@ -167,8 +151,9 @@ def random_start(seed=None, spread=0.3, base: ArmParameters | None = None) -> Ar
     base = ArmParameters.thesis() if base is None else base
     check_params(base, "base")
     rng = np.random.default_rng(seed)
-    factors = rng.uniform(1.0 - spread, 1.0 + spread, size=len(DESIGN_PARAMETERS))
-    return ArmParameters.from_design_vector(base.design_vector() * factors, base=base)
+    x = base.design_vector()
+    return type(base).from_design_vector(x * rng.uniform(1.0 - spread, 1.0 + spread, x.size),
+                                         base=base)
 
 
 def _robust_spec(robust):
@@ -196,8 +181,8 @@ def _robust_spec(robust):
     return {"n": int(spec["n"]), "dispersion": float(d), "seed": int(spec["seed"])}
 
 
-def _step_constraints(reqs: RequirementSet, z0):
-    """Bounds (n_z0, 5) of settling time [s] and overshoot [%] from the step requirements.
+def _step_constraints(reqs: RequirementSet, z0, dofs):
+    """Bounds (n_z0, n_dofs) of settling time [s] and overshoot [%] from the step requirements.
 
     Returns ``z0s, ts_max, os_max, definition, threshold, others``; an entry
     without a requirement is ``inf``; ``others`` are the requirements the
@@ -213,23 +198,45 @@ def _step_constraints(reqs: RequirementSet, z0):
     if len(definitions) > 1:
         raise ValueError(f"requirements: the step requirements use different definitions "
                          f"{sorted(definitions)}; the optimizer needs one")
-    definition = _check_definition(definitions.pop())
+    definition = check_definition(definitions.pop())
     thresholds = {r.threshold for r in steps if isinstance(r, SettlingTime)}
     if len(thresholds) > 1:
         raise ValueError(f"requirements: settling thresholds differ {sorted(thresholds)}")
     threshold = thresholds.pop() if thresholds else 0.02
-    default_z0 = _check_z0s(z0)
+    default_z0 = check_excitations(z0)
     z0s = sorted({z for r in steps for z in (r.z0 if r.z0 is not None else default_z0)})
-    ts_max = np.full((len(z0s), 5), np.inf)
-    os_max = np.full((len(z0s), 5), np.inf)
+    ts_max = np.full((len(z0s), len(dofs)), np.inf)
+    os_max = np.full((len(z0s), len(dofs)), np.inf)
     for r in steps:
         target = ts_max if isinstance(r, SettlingTime) else os_max
         for z in (r.z0 if r.z0 is not None else default_z0):
             k = z0s.index(z)
-            for dof in r.dofs:
-                i = DOFS.index(dof)
+            for dof in r.coordinates(dofs):
+                i = dofs.index(dof)
                 target[k, i] = min(target[k, i], r.max)
     return tuple(z0s), ts_max, os_max, definition, threshold, others
+
+
+def _robust_arms(start, robust):
+    """The robust scenarios: ``[(_AffineArm(base), design factors)]``, one per seeded patient.
+
+    Patient i's factors (:func:`armctl.patients.patient_factors`) multiply the
+    design parameters (applied to each design the optimizer tries) and the
+    other scaled parameters (L, Lg, J: applied once, to the scenario's base).
+    """
+    from .patients import SCALED_PARAMETERS, patient_factors
+
+    design = start.model.design
+    missing = [n for n in design if n not in SCALED_PARAMETERS]
+    if missing:
+        raise ValueError(f"robust: the patients' factors cover {SCALED_PARAMETERS}, not the "
+                         f"design parameter(s) {missing} of the arm model "
+                         f"{start.model.name!r}")
+    f, _ = patient_factors(robust["seed"], np.arange(robust["n"]), robust["dispersion"])
+    cols = [SCALED_PARAMETERS.index(n) for n in design]
+    rest = [(j, n) for j, n in enumerate(SCALED_PARAMETERS) if n not in design]
+    return [(_AffineArm(start.replace(**{n: getattr(start, n) * row[j] for j, n in rest})),
+             row[cols]) for row in f]
 
 
 class DesignProblem:
@@ -244,8 +251,9 @@ class DesignProblem:
 
     Parameters
     ----------
-    start : ArmParameters
-        Starting design and reference of the variables ``u = ln(x / x_start)``.
+    start : parameter object
+        Starting design (any arm model's) and reference of the variables
+        ``u = ln(x / x_start)``.
     requirements : RequirementSet
         Step-scenario :class:`~armctl.requirements.SettlingTime` and
         :class:`~armctl.requirements.Overshoot` requirements become the
@@ -262,8 +270,10 @@ class DesignProblem:
         Upper bounds of ``u`` (a step that would cross one goes backwards).
     robust : dict, optional
         ``{"n", "dispersion", "seed"}``: also impose the constraints on ``n``
-        seeded patients whose parameters (the fifteen, L, Lg and J) are the
-        design's times U[1 − d, 1 + d] factors (:func:`armctl.patients.patient_factors`).
+        seeded patients whose parameters (those of
+        :data:`armctl.patients.SCALED_PARAMETERS`: the design parameters, L, Lg
+        and J) are the design's times U[1 − d, 1 + d] factors
+        (:func:`armctl.patients.patient_factors`).
 
     Examples
     --------
@@ -278,8 +288,9 @@ class DesignProblem:
                  fd_step=1e-6, upper=None, robust=None):
         check_params(start, "start")
         reqs = as_requirement_set(requirements)
+        self.dofs = start.model.dofs
         (self.z0s, self.ts_max, self.os_max, self.definition, self.threshold,
-         self.unconstrained) = _step_constraints(reqs, z0)
+         self.unconstrained) = _step_constraints(reqs, z0, self.dofs)
         self.requirements = reqs
         tg = dict(DEFAULT_TARGETS)
         if targets is not None:
@@ -305,18 +316,11 @@ class DesignProblem:
                                   finite_os.max() if finite_os.size else 15.0)
         self._ts_on = np.isfinite(self.ts_max)
         self._os_on = np.isfinite(self.os_max)
-        self.n_terms = len(self.z0s) * len(DOFS)
+        self.n_terms = len(self.z0s) * len(self.dofs)
         self.steps = _LinearSteps(self.z0s, self.t, self.definition, self.threshold)
         self.robust = _robust_spec(robust)
-        self._arms = [(_AffineArm(start), np.ones(15))]
-        if self.robust is not None:
-            from .patients import patient_factors
-            f, _ = patient_factors(self.robust["seed"], np.arange(self.robust["n"]),
-                                   self.robust["dispersion"])
-            for row in f:
-                base = start.replace(L=start.L * row[15], Lg=start.Lg * row[16],
-                                     J=start.J * row[17])
-                self._arms.append((_AffineArm(base), row[:15]))
+        self._arms = [(_AffineArm(start), np.ones(self.x_start.size))] + \
+            ([] if self.robust is None else _robust_arms(start, self.robust))
         self.count = 0
         self._cache: dict = {}
 
@@ -326,32 +330,33 @@ class DesignProblem:
         return len(self._arms)
 
     def matrices(self, X):
-        """``(M, C, K, F0, b_z0)`` of eq. (3.50) for design vectors ``X`` (nb, 15), nominal arm.
+        """``(M, C, K, F0, b_z0)`` of eq. (3.50) for design vectors ``X`` (nb, n_x), nominal arm.
 
-        Shapes (nb, 5, 5) ×3, (nb, 5), (nb, 5): mass, damping, stiffness
+        Shapes (nb, n, n) ×3, (nb, n), (nb, n): mass, damping, stiffness
         matrices, the load at z0 = 0 and the z0 column of the input matrix.
         """
         M, NKC, NFB = self._arms[0][0](np.atleast_2d(X))
-        return M, -NKC[..., 5:], -NKC[..., :5], -NFB[..., 0], -NFB[..., 1]
+        n = len(self.dofs)
+        return M, -NKC[..., n:], -NKC[..., :n], -NFB[..., 0], -NFB[..., 1]
 
     def metrics(self, X):
-        """``(ts, OS, unstable)`` for design vectors ``X`` (nb, 15).
+        """``(ts, OS, unstable)`` for design vectors ``X`` (nb, n_x).
 
-        ``ts`` [s] and ``OS`` [%] have shape (nb, n_scenarios, n_z0, 5)
+        ``ts`` [s] and ``OS`` [%] have shape (nb, n_scenarios, n_z0, n_dofs)
         (scenario 0 is the nominal arm), ``unstable`` (nb, n_scenarios).
         """
         X = np.atleast_2d(np.asarray(X, dtype=float))
         nb = X.shape[0]
         self.count += nb
         flat = np.concatenate([arm.const + (X * f) @ arm.slope for arm, f in self._arms])
-        ts, os_, unstable, _ = self.steps(*_unflatten(flat))
+        ts, os_, unstable, _ = self.steps(*_unflatten(flat, len(self.dofs)))
         S = self.n_scenarios
         shape = (S, nb) + ts.shape[1:]
         return (np.swapaxes(ts.reshape(shape), 0, 1), np.swapaxes(os_.reshape(shape), 0, 1),
                 unstable.reshape(S, nb).T)
 
     def scores(self, ts, os_):
-        """Scaled objective and constraints from metric arrays (..., n_scenarios, n_z0, 5).
+        """Scaled objective and constraints from metric arrays (..., n_scenarios, n_z0, n_dofs).
 
         Objective ``f = (1/N) Σ ((OS_i − OS_des)/OS_max)² + ((ts_i − ts_des)/ts_max)²``
         on the nominal arm; constraints ``1 − ts_i/ts_max ≥ 0`` and
@@ -412,7 +417,7 @@ class DesignProblem:
         return float(v @ v), 2.0 * (v @ dg)
 
     def unflatten_constraints(self, values):
-        """``{"settling_time", "overshoot"}`` arrays (n_scenarios, n_z0, 5) from a flat vector.
+        """``{"settling_time", "overshoot"}`` arrays (n_scenarios, n_z0, n_dofs) from a flat vector.
 
         Entries without a constraint are NaN.
         """
@@ -438,14 +443,18 @@ class OptimizationHistory:
         Scaled objective at each iterate (row 0 is the start; for SLSQP the
         points where its line search ended, for L-BFGS-B and trust-constr
         those their callbacks report).
-    params : numpy.ndarray, shape (n_iter + 1, 15)
-        Design values in ``ArmParameters.DESIGN`` order [SI units].
-    settling_time : numpy.ndarray, shape (n_iter + 1, n_z0, 5)
+    params : numpy.ndarray, shape (n_iter + 1, n_x)
+        Design values in :attr:`names` order [SI units].
+    settling_time : numpy.ndarray, shape (n_iter + 1, n_z0, n_dofs)
         Settling time of each DOF of the nominal arm [s].
-    overshoot : numpy.ndarray, shape (n_iter + 1, n_z0, 5)
+    overshoot : numpy.ndarray, shape (n_iter + 1, n_z0, n_dofs)
         Overshoot of each DOF of the nominal arm [%].
     max_violation : numpy.ndarray, shape (n_iter + 1,)
         Largest scaled constraint violation (0 when feasible).
+    names : tuple of str
+        The design parameters (``p.model.design``).
+    units : dict
+        Unit of each design parameter.
     """
 
     objective: np.ndarray
@@ -453,7 +462,8 @@ class OptimizationHistory:
     settling_time: np.ndarray
     overshoot: np.ndarray
     max_violation: np.ndarray
-    names: tuple = DESIGN_PARAMETERS
+    names: tuple = ()
+    units: dict = field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.objective)
@@ -465,16 +475,17 @@ class OptimizationHistory:
                          "max_violation": self.max_violation, "names": list(self.names)})
 
     def plot(self, axes=None):
-        """Objective and each of the fifteen parameters against iteration.
+        """Objective and each design parameter against iteration.
 
         The two-dimensional analog of Figs. 5.6-5.8 (which draw each
         parameter and the objective over the iterations in 3-D). Returns the
-        array of 16 axes.
+        array of axes (four columns; the objective first).
         """
         import matplotlib.pyplot as plt
 
         if axes is None:
-            _, axes = plt.subplots(4, 4, figsize=(13, 10), sharex=True)
+            rows = -(-(len(self.names) + 1) // 4)
+            _, axes = plt.subplots(rows, 4, figsize=(13, 2.5 * rows), sharex=True)
         axes = np.asarray(axes).ravel()
         it = np.arange(len(self))
         axes[0].semilogy(it, np.maximum(self.objective, 1e-300), "k.-")
@@ -482,7 +493,7 @@ class OptimizationHistory:
         for j, name in enumerate(self.names):
             ax = axes[j + 1]
             ax.plot(it, self.params[:, j], ".-")
-            ax.set_title(f"{name} [{PARAMETER_UNITS[name]}]")
+            ax.set_title(f"{name} [{self.units[name]}]")
         for ax in axes[-4:]:
             ax.set_xlabel("iteration")
         for ax in axes:
@@ -503,11 +514,11 @@ class OptimizationResult:
     history : OptimizationHistory
         Per-iteration record.
     constraints : dict
-        Final ``settling_time`` [s] and ``overshoot`` [%] arrays (n_z0, 5) of
+        Final ``settling_time`` [s] and ``overshoot`` [%] arrays (n_z0, n_dofs) of
         the nominal arm and the scaled constraint values ``g`` (≥ 0 when met).
     multipliers : dict or None
         Lagrange multipliers of the (scaled) constraints at the method's final
-        point, ``{"settling_time", "overshoot"}`` arrays (n_z0, 5) (with a
+        point, ``{"settling_time", "overshoot"}`` arrays (n_z0, n_dofs) (with a
         leading scenario axis for a robust design; NaN where a DOF has no
         constraint), as SciPy reports them (SLSQP's ``multipliers``: ≥ 0,
         zero for inactive constraints; trust-constr's ``v``); None if the
@@ -592,16 +603,13 @@ class OptimizationResult:
         })
 
     def _metric_rows(self):
-        rows = []
-        for k, z in enumerate(self.z0):
-            for i, dof in enumerate(DOFS):
-                rows.append([z, dof, self.constraints["settling_time"][k, i],
-                             self.constraints["overshoot"][k, i]])
-        return rows
+        return [[z, dof, self.constraints["settling_time"][k, i],
+                 self.constraints["overshoot"][k, i]]
+                for k, z in enumerate(self.z0) for i, dof in enumerate(self.params.model.dofs)]
 
     def _parameter_rows(self):
-        return [[name, PARAMETER_UNITS[name], getattr(self.params, name),
-                 getattr(self.start, name)] for name in DESIGN_PARAMETERS]
+        return [[name, self.params.UNITS[name], getattr(self.params, name),
+                 getattr(self.start, name)] for name in self.params.model.design]
 
     def _summary_line(self):
         return (f"success={self.success} feasible={self.feasible} nit={self.nit} "
@@ -618,7 +626,7 @@ class OptimizationResult:
                          f"patients at ±{100 * self.robust['dispersion']:g} % "
                          f"(seed {self.robust['seed']})")
         for z, dof, ts, os_ in self._metric_rows():
-            if dof == DOFS[0]:
+            if dof == self.params.model.dofs[0]:
                 lines.append(f"  z0 = {z:g} m:")
             lines.append(f"    {dof:>5}: settling {ts:.4f} [s]  overshoot {os_:.4f} [%]")
         lines.append("  parameters:")
@@ -641,26 +649,28 @@ class OptimizationResult:
 
 
 def _check_bounds(bounds, start):
+    design = start.model.design
     if bounds is None:
-        bounds = design_bounds()
+        bounds = {}
     if not isinstance(bounds, dict):
         raise ValueError(f"bounds must be a dict {{name: (lower, upper)}}, got {bounds!r}")
-    unknown = sorted(set(bounds) - set(DESIGN_PARAMETERS))
+    unknown = sorted(set(bounds) - set(design))
     if unknown:
-        raise ValueError(f"bounds: unknown parameter(s) {unknown}")
-    full = dict(design_bounds())
+        raise ValueError(f"bounds: unknown parameter(s) {unknown}; the design parameters of "
+                         f"{start.model.name!r} are {design}")
+    full = start.model.design_bounds()
     full.update(bounds)
     try:
-        lo = np.array([full[n][0] for n in DESIGN_PARAMETERS], dtype=float)
-        hi = np.array([full[n][1] for n in DESIGN_PARAMETERS], dtype=float)
+        lo = np.array([full[n][0] for n in design], dtype=float)
+        hi = np.array([full[n][1] for n in design], dtype=float)
     except (TypeError, ValueError, IndexError):
         raise ValueError(f"bounds entries must be (lower, upper) pairs of numbers, "
                          f"got {bounds!r}") from None
-    for n, a, b in zip(DESIGN_PARAMETERS, lo, hi, strict=True):
+    for n, a, b in zip(design, lo, hi, strict=True):
         if not (np.isfinite(a) and np.isfinite(b) and 0 < a < b):
             raise ValueError(f"bounds[{n!r}] must satisfy 0 < lower < upper, got ({a!r}, {b!r})")
     x = start.design_vector()
-    outside = [n for n, v, a, b in zip(DESIGN_PARAMETERS, x, lo, hi, strict=True)
+    outside = [n for n, v, a, b in zip(design, x, lo, hi, strict=True)
                if not (a <= v <= b)]
     if outside:
         raise ValueError(f"start is outside the bounds for {outside}")
@@ -675,7 +685,7 @@ def _requirements(requirements, settling_max, overshoot_max, definition):
         raise ValueError(f"settling_max must be finite and > 0 [s], got {settling_max!r}")
     if not (np.isfinite(overshoot_max) and overshoot_max > 0):
         raise ValueError(f"overshoot_max must be finite and > 0 [%], got {overshoot_max!r}")
-    _check_definition(definition)
+    check_definition(definition)
     return RequirementSet([SettlingTime(float(settling_max), definition=definition),
                            Overshoot(float(overshoot_max), definition=definition)],
                           name="eq. (3.54)")
@@ -696,7 +706,7 @@ def evaluate_design(p: ArmParameters, z0=0.15, settling_max=0.1, overshoot_max=1
     Returns
     -------
     dict
-        ``settling_time`` [s] and ``overshoot`` [%] arrays (n_z0, 5),
+        ``settling_time`` [s] and ``overshoot`` [%] arrays (n_z0, n_dofs),
         ``objective`` (scaled eq. 3.53), ``g`` (scaled constraints, ≥ 0 when
         met), ``unstable`` (the linear model has an eigenvalue with real part
         ≥ 0; its metrics are then :data:`UNSTABLE_SETTLING_TIME` and
@@ -765,10 +775,12 @@ class _History:
         return int(feasible[np.argmin(objs[feasible])])
 
     def result(self) -> OptimizationHistory:
+        start = self.problem.start
         return OptimizationHistory(
             objective=np.array(self.objective), params=np.array(self.params),
             settling_time=np.array(self.ts), overshoot=np.array(self.os),
-            max_violation=np.array(self.viol))
+            max_violation=np.array(self.viol), names=start.model.design,
+            units={n: start.UNITS[n] for n in start.model.design})
 
 
 def _solve(problem: DesignProblem, u_init, iters, method, tol, ubounds, history):
@@ -825,13 +837,14 @@ def optimize_parameters(start: ArmParameters | None = None, z0=0.15, settling_ma
                         definition="matlab-r2021a", maxiter=200, tol=1e-8, fd_step=1e-6,
                         timepts=None, callback=None, restoration=True, *, requirements=None,
                         robust=None, recheck=True) -> OptimizationResult:
-    """Optimise the fifteen design parameters (eqs. 3.53, 3.54, Table 3.1).
+    """Optimise every design parameter of the arm (eqs. 3.53, 3.54, Table 3.1).
 
     Parameters
     ----------
-    start : ArmParameters, optional
-        Starting design (default Table 5.2); also the reference of the
-        log-scaled variables.
+    start : parameter object, optional
+        Starting design (default Table 5.2; any arm model's, e.g.
+        ``armctl.arm_model("arm6").defaults()``); also the reference of the
+        log-scaled variables. The design parameters are ``start.model.design``.
     z0 : float or sequence of float, default 0.15
         Excitation(s) [m] of the Table 5.3 scenario at which objective and
         constraints are evaluated (the thesis's nominal 15 cm), for the
@@ -846,7 +859,8 @@ def optimize_parameters(start: ArmParameters | None = None, z0=0.15, settling_ma
         ``{"settling_time": ts_des [s], "overshoot": OS_des [%]}`` of eq.
         (3.53); missing keys take :data:`DEFAULT_TARGETS` (both 0).
     bounds : dict, optional
-        ``{name: (lower, upper)}`` overriding :func:`design_bounds`.
+        ``{name: (lower, upper)}`` overriding the model's
+        (:meth:`armctl.ArmModel.design_bounds`, :func:`design_bounds`).
     method : {"SLSQP", "trust-constr"}
         SciPy method (both Lagrange-multiplier methods).
     definition : {"matlab-r2021a", "matlab"}
@@ -877,7 +891,7 @@ def optimize_parameters(start: ArmParameters | None = None, z0=0.15, settling_ma
     robust : int or dict, optional
         Scenario approach: impose the constraints also on ``n`` seeded
         patients (``{"n": 20, "dispersion": 0.06, "seed": 0}``; an int is
-        ``n``), each the design with its fifteen parameters, L, Lg and J
+        ``n``), each the design with its design parameters, L, Lg and J
         times U[1 − d, 1 + d] factors drawn once (the design changes, the
         factors do not). The objective stays the nominal arm's.
     recheck : bool, default True
@@ -892,7 +906,7 @@ def optimize_parameters(start: ArmParameters | None = None, z0=0.15, settling_ma
     -----
     Variables ``u = ln(x / x_start)`` bounded by the logarithms of the
     bounds. Objective ``f = (1/N) Σ ((OS_i − OS_des)/OS_max)² + ((ts_i −
-    ts_des)/ts_max)²`` over the N = 5·n_z0 responses; constraints ``1 −
+    ts_des)/ts_max)²`` over the N = n_dofs·n_z0 responses; constraints ``1 −
     ts_i/ts_max ≥ 0`` and ``1 − log₂(1 + OS_i/OS_max) ≥ 0``. Both metrics
     are those of the absolute displacements, ``yinit = 0``, like Table 5.3.
     A response not settled within the grid gets an extrapolated settling
@@ -953,7 +967,7 @@ def optimize_parameters(start: ArmParameters | None = None, z0=0.15, settling_ma
             mult = None
             message += f"; returning the best feasible iterate ({best})"
         wall = time.perf_counter() - t0
-        params = ArmParameters.from_design_vector(x_start * np.exp(u), base=start)
+        params = type(start).from_design_vector(x_start * np.exp(u), base=start)
         _, _, unstable = problem.metrics(params.design_vector()[None, :])
         problem.count -= 1
         check = None

@@ -44,8 +44,9 @@ from ._display import html_table, text_repr
 from ._io import atomic_open, jsonable, read_toml
 from ._validate import MODELS, real_float
 from .metrics import SETTLING_THRESHOLD
-from .model import DOF_UNITS, DOFS
-from .params import ArmParameters
+from .params import ModelParameters
+from .passrate import PassRate, clopper_pearson, pass_rate, patient_step_values
+from .stepbatch import check_excitations
 from .thesis import MONTE_CARLO, REQUIREMENTS, TABLE_5_3_CONVENTION, TABLE_5_3_Z0, TORQUE_LIMIT
 
 __all__ = [
@@ -90,18 +91,30 @@ def _bound(cls, name, value, unit, positive):
     return v
 
 
+def coordinate_units() -> dict[str, str]:
+    """Unit of every coordinate of the registered arm models (``armctl.arm_model``)."""
+    from .arms import ARM_MODELS, arm_model
+
+    return {d: u for name in ARM_MODELS for d, u in arm_model(name).dof_units.items()}
+
+
 def _dofs(cls, dofs):
+    """Named coordinates (a typo is caught here: each must be one of a registered arm)."""
+    if dofs is None:
+        return None
+    known = tuple(coordinate_units())
     if isinstance(dofs, str):
         dofs = (dofs,)
     try:
         dofs = tuple(dofs)
     except TypeError:
-        raise ValueError(f"{cls}: dofs must be a sequence of {DOFS}, got {dofs!r}") from None
+        raise ValueError(f"{cls}: dofs must be None or a sequence of {known}, "
+                         f"got {dofs!r}") from None
     if not dofs:
-        raise ValueError(f"{cls}: dofs must name at least one DOF of {DOFS}")
-    unknown = [d for d in dofs if d not in DOFS]
+        raise ValueError(f"{cls}: dofs must name at least one DOF of {known} (None: all)")
+    unknown = [d for d in dofs if d not in known]
     if unknown:
-        raise ValueError(f"{cls}: unknown DOF(s) {unknown}; known: {DOFS}")
+        raise ValueError(f"{cls}: unknown DOF(s) {unknown}; known: {known}")
     return tuple(dict.fromkeys(dofs))
 
 
@@ -109,12 +122,9 @@ def _z0s(cls, z0):
     if z0 is None:
         return None
     try:
-        z = tuple(float(v) for v in np.atleast_1d(np.asarray(z0, dtype=float)))
-    except (TypeError, ValueError):
-        raise ValueError(f"{cls}: z0 must be None or numbers [m], got {z0!r}") from None
-    if not z or not all(math.isfinite(v) and v != 0.0 for v in z):
-        raise ValueError(f"{cls}: z0 must be finite, non-zero excitations [m], got {z0!r}")
-    return z
+        return check_excitations(z0)
+    except ValueError as exc:
+        raise ValueError(f"{cls}: {exc}") from None
 
 
 def _choice(cls, name, value, choices):
@@ -132,7 +142,7 @@ class CheckRow:
     requirement : str
         Requirement label (e.g. ``"settling time"``).
     dof : str
-        DOF (``armctl.DOFS``) or ``"T"`` for the elbow torque.
+        Coordinate of the arm model, or ``"T"`` for the actuated torque.
     z0 : float or None
         Excitation [m] of the scenario (None: all patients of a Monte Carlo).
     value : float
@@ -312,6 +322,21 @@ class Requirement:
     def _z0s(self, source):
         return self.z0 if self.z0 is not None else source.default_z0
 
+    def coordinates(self, dofs) -> tuple[str, ...]:
+        """The coordinates this requirement applies to on an arm with coordinates ``dofs``.
+
+        ``dofs=None`` (the default of the step requirements) is every coordinate;
+        a named coordinate the arm lacks is a ValueError naming it and the arm's.
+        """
+        mine = getattr(self, "dofs", None)
+        if mine is None:
+            return tuple(dofs)
+        missing = [d for d in mine if d not in dofs]
+        if missing:
+            raise ValueError(f"{type(self).__name__}: the arm has no coordinate(s) {missing}; "
+                             f"its coordinates are {tuple(dofs)}")
+        return mine
+
 
 @dataclass(frozen=True)
 class SettlingTime(Requirement):
@@ -321,8 +346,8 @@ class SettlingTime(Requirement):
     ----------
     max : float
         Bound [s] (eq. 3.54 / Table 3.1: 0.1 s).
-    dofs : sequence of str, default all five
-        DOFs it applies to.
+    dofs : sequence of str, optional
+        Coordinates it applies to (default every coordinate of the arm checked).
     definition : {"matlab-r2021a", "matlab", "python-control"}
         Step-metric definition (:func:`armctl.step_metrics`; Table 5.3's by default).
     z0 : float or sequence of float, optional
@@ -339,7 +364,7 @@ class SettlingTime(Requirement):
     """
 
     max: float
-    dofs: tuple = DOFS
+    dofs: tuple | None = None
     definition: str = TABLE_5_3_CONVENTION
     z0: tuple | None = None
     threshold: float = DEFAULT_SETTLING_THRESHOLD
@@ -367,32 +392,28 @@ class SettlingTime(Requirement):
 
     def _rows(self, source):
         if self.scenario == "step":
-            out = []
-            for z in self._z0s(source):
-                for dof in self.dofs:
-                    value, note = source.step_value(self, z, dof, "settling_time")
-                    out.append(_row(self.label, dof, z, value, self.max, "s", note))
-            return out
+            return _step_rows(self, source, "settling_time")
         out = []
         for z in self._z0s(source):
             tr = source.tracking(self, z)
-            for dof in self.dofs:
-                value, note = _error_settling(tr, dof, self)
+            for dof in self.coordinates(source.dofs):
+                value, note = _error_settling(tr, source.dofs.index(dof), self)
                 out.append(_row(self.label + " (tracking error)", dof, z, value, self.max,
                                 "s", note))
         return out
 
-    def _patients(self, mc):
+    def _patients(self, mc, engine=None):
         if self.scenario == "step":
-            return _patient_step_values(self, mc, "settling_time")
+            return patient_step_values(self, mc, "settling_time", engine)
         _run_options(self, mc, definition=self.definition != TABLE_5_3_CONVENTION)
         band = float(mc.settings.get("settling_threshold", DEFAULT_SETTLING_THRESHOLD))
         if not math.isclose(band, self.threshold):
             raise ValueError(f"SettlingTime: threshold {self.threshold} differs from the "
                              f"Monte Carlo run's settle band {band}")
+        dofs = mc.patients[0].model.dofs
         return [((self.label + " (tracking error)", dof, None), "s",
-                 np.asarray(mc.settling_time[:, DOFS.index(dof)], dtype=float))
-                for dof in self.dofs]
+                 np.asarray(mc.settling_time[:, dofs.index(dof)], dtype=float))
+                for dof in self.coordinates(dofs)]
 
 
 @dataclass(frozen=True)
@@ -403,7 +424,7 @@ class Overshoot(Requirement):
     """
 
     max: float
-    dofs: tuple = DOFS
+    dofs: tuple | None = None
     definition: str = TABLE_5_3_CONVENTION
     z0: tuple | None = None
     model: str = "linear"
@@ -421,15 +442,10 @@ class Overshoot(Requirement):
         _choice(cls, "model", self.model, _MODELS)
 
     def _rows(self, source):
-        out = []
-        for z in self._z0s(source):
-            for dof in self.dofs:
-                value, note = source.step_value(self, z, dof, "overshoot")
-                out.append(_row(self.label, dof, z, value, self.max, "%", note))
-        return out
+        return _step_rows(self, source, "overshoot")
 
-    def _patients(self, mc):
-        return _patient_step_values(self, mc, "overshoot")
+    def _patients(self, mc, engine=None):
+        return patient_step_values(self, mc, "overshoot", engine)
 
 
 @dataclass(frozen=True)
@@ -464,7 +480,7 @@ class PeakTorque(Requirement):
         return [_row(self.label, "T", z, source.peak_torque(self, z), self.max, "N·m")
                 for z in self._z0s(source)]
 
-    def _patients(self, mc):
+    def _patients(self, mc, engine=None):
         _run_options(self, mc)
         return [((self.label, "T", None), "N·m", np.asarray(mc.peak_torque, dtype=float))]
 
@@ -476,7 +492,7 @@ class FinalError(Requirement):
     Parameters
     ----------
     dof : str
-        DOF (``armctl.DOFS``).
+        Coordinate of the arm (it must have it).
     max : float
         Bound [m] (z1, z2, z3, y1) or [rad] (θ); the thesis's Monte Carlo
         claim for θ is 4×10⁻³° (``np.deg2rad(4e-3)``).
@@ -495,25 +511,29 @@ class FinalError(Requirement):
 
     def __post_init__(self):
         cls = type(self).__name__
-        _choice(cls, "dof", self.dof, DOFS)
-        unit = DOF_UNITS[self.dof]
+        units = coordinate_units()
+        _choice(cls, "dof", self.dof, tuple(units))
+        unit = units[self.dof]
         object.__setattr__(self, "max", _bound(cls, "max", self.max, unit, positive=False))
         object.__setattr__(self, "z0", _z0s(cls, self.z0))
         _choice(cls, "model", self.model, _MODELS)
 
     def _rows(self, source):
-        out = []
-        i = DOFS.index(self.dof)
-        for z in self._z0s(source):
-            tr = source.tracking(self, z)
-            out.append(_row(self.label, self.dof, z, abs(float(tr.errors[i, -1])), self.max,
-                            DOF_UNITS[self.dof]))
-        return out
+        i = source.dofs.index(self.coordinates(source.dofs)[0])
+        unit = coordinate_units()[self.dof]
+        return [_row(self.label, self.dof, z, abs(float(source.tracking(self, z).errors[i, -1])),
+                     self.max, unit) for z in self._z0s(source)]
 
-    def _patients(self, mc):
+    def _patients(self, mc, engine=None):
         _run_options(self, mc)
-        return [((self.label, self.dof, None), DOF_UNITS[self.dof],
-                 np.abs(np.asarray(mc.final_errors[:, DOFS.index(self.dof)], dtype=float)))]
+        i = mc.patients[0].model.dofs.index(self.coordinates(mc.patients[0].model.dofs)[0])
+        return [((self.label, self.dof, None), coordinate_units()[self.dof],
+                 np.abs(np.asarray(mc.final_errors[:, i], dtype=float)))]
+
+    @property
+    def dofs(self) -> tuple[str, ...]:
+        """``(dof,)``: the one coordinate it applies to."""
+        return (self.dof,)
 
 
 _TYPES = {cls.__name__: cls for cls in (SettlingTime, Overshoot, PeakTorque, FinalError)}
@@ -538,120 +558,26 @@ def _run_options(req, mc, definition=False):
                          f"definition out")
 
 
-def _error_settling(tr, dof, req):
+def _step_rows(req, source, what):
+    """Rows of a step-scenario requirement (``what``: "settling_time" or "overshoot")."""
+    out = []
+    for z in req._z0s(source):
+        for dof in req.coordinates(source.dofs):
+            value, note = source.step_value(req, z, dof, what)
+            out.append(_row(req.label, dof, z, value, req.max, req.unit, note))
+    return out
+
+
+def _error_settling(tr, i, req):
     from .metrics import step_metrics
 
-    e = np.asarray(tr.errors[DOFS.index(dof)], dtype=float)
+    e = np.asarray(tr.errors[i], dtype=float)
     if not np.all(np.isfinite(e)):
         return math.inf, "not finite"
     m = step_metrics(tr.timepts, e, definition=req.definition,
                      settling_threshold=req.threshold)
     ts = float(m.settling_time)
     return (ts, "") if math.isfinite(ts) else (math.inf, "not settled")
-
-
-#: Sample interval of the per-patient step scenario in :func:`pass_rate` [s].
-_STEP_DT = 5e-4
-#: The step scenario's window in :func:`pass_rate` [s]: every patient is evaluated on
-#: [0, 0.3] s; only responses not settled by then are evaluated again on the longer
-#: window a settling bound needs (three times the bound).
-_STEP_WINDOW = 0.3
-#: Bytes of response samples per block of the long window (the arrays of
-#: :func:`armctl.stepbatch.batch_step_metrics` are about (block, n_z0, 10, nt) floats).
-_STEP_BLOCK_BYTES = 2**28
-
-
-def _step_grid(t_end):
-    return np.linspace(0.0, t_end, int(round(t_end / _STEP_DT)) + 1)
-
-
-def _patient_step_values(req, mc, what):
-    z0s = req.z0 if req.z0 is not None else TABLE_5_3_Z0
-    if req.model == "nonlinear":
-        ts, os_ = _nonlinear_step_metrics(req, mc, z0s)
-    else:
-        ts, os_ = _linear_step_metrics(req, mc, z0s, what)
-    arr = ts if what == "settling_time" else os_
-    out = []
-    for k, z in enumerate(z0s):
-        for dof in req.dofs:
-            out.append(((req.label, dof, z), req.unit, arr[:, k, DOFS.index(dof)]))
-    return out
-
-
-def _linear_step_metrics(req, mc, z0s, what):
-    """(n, n_z0, 5) settling times [s] and overshoots [%] of eq. (3.50), batched.
-
-    The window is [0, 0.3] s; patients not settled by then are evaluated again
-    on ``[0, 3·max]`` in blocks of :data:`_STEP_BLOCK_BYTES`, so the memory
-    does not grow with a loose bound and the values are those of the long window.
-    """
-    from .stepbatch import batch_step_metrics
-
-    if req.definition == "python-control":
-        raise ValueError(f"{type(req).__name__}: the batched Monte Carlo evaluation needs "
-                         f"definition 'matlab-r2021a' or 'matlab', got 'python-control'")
-    kw = dict(z0=z0s, definition=req.definition,
-              settling_threshold=getattr(req, "threshold", DEFAULT_SETTLING_THRESHOLD))
-    patients = list(mc.patients)
-    b = batch_step_metrics(patients, timepts=_step_grid(_STEP_WINDOW), **kw)
-    ts, os_ = b.settling_time.copy(), b.overshoot.copy()
-    t_end = 3.0 * req.max if what == "settling_time" else _STEP_WINDOW
-    late = np.flatnonzero(~b.settled.all(axis=(1, 2)) & ~b.unstable)
-    if t_end > _STEP_WINDOW and late.size:
-        t = _step_grid(t_end)
-        per_patient = 8 * len(z0s) * 10 * t.size
-        if per_patient > 4 * _STEP_BLOCK_BYTES:
-            most = 4 * _STEP_BLOCK_BYTES / (8 * len(z0s) * 10) * _STEP_DT / 3.0
-            raise ValueError(f"{type(req).__name__}: max = {req.max:g} s needs a "
-                             f"{t_end:g} s window of {t.size} samples per response "
-                             f"({per_patient / 2**30:.3g} GiB per patient); give a bound of "
-                             f"at most {most:.4g} s")
-        long = batch_step_metrics([patients[i] for i in late], timepts=t,
-                                  chunk_size=max(1, _STEP_BLOCK_BYTES // per_patient), **kw)
-        ts[late], os_[late] = long.settling_time, long.overshoot
-    return ts, os_
-
-
-def _nonlinear_step_metrics(req, mc, z0s):
-    """(n, n_z0, 5) settling times [s] and overshoots [%] of each patient's eq. (3.43) step.
-
-    The Table 5.3 scenario of :func:`armctl.step_table` with ``model="nonlinear"``
-    (released at rest from the z0 equilibrium, no torque, 1 s), batched: the
-    Monte Carlo's integrator (:func:`armctl.montecarlo.simulate_patients`,
-    ETDRK4) on a 0.5 ms grid, metrics by :func:`armctl.metrics.settling_overshoot`
-    about each patient's unforced equilibrium. A patient that is not "ok", has
-    no equilibrium or diverges is left at inf (it fails).
-    """
-    from .metrics import settling_overshoot
-    from .montecarlo.pipeline import patient_equilibria, simulate_patients
-    from .patients import stack_parameters
-
-    n = len(mc.patients)
-    ts = np.full((n, len(z0s), 5), np.inf)
-    os_ = np.full_like(ts, np.inf)
-    rows = np.flatnonzero(np.asarray(mc.status) == "ok")
-    if not rows.size:
-        return ts, os_
-    params = stack_parameters([mc.patients[i] for i in rows])
-    qf, found_f, _ = patient_equilibria(params, np.zeros(rows.size), "nonlinear")
-    t = _step_grid(1.0)
-    th = getattr(req, "threshold", DEFAULT_SETTLING_THRESHOLD)
-    for k, z in enumerate(z0s):
-        q0, found, _ = patient_equilibria(params, np.full(rows.size, z), "nonlinear")
-        use = np.flatnonzero(found & found_f)
-        if not use.size:
-            continue
-        sub = {name: v[use] for name, v in params.items()}
-        res = simulate_patients(sub, q0[use], t, np.zeros((use.size, t.size)))
-        ok = res.status == "ok"
-        err = (res.states - qf[use][:, :, None])[ok].reshape(-1, t.size)
-        step = qf[use][ok].reshape(-1)   # yfinal − 0: stepinfo's yinit = 0, as step_table
-        s, o = settling_overshoot(t, err, step, th, req.definition)
-        target = rows[use[ok]]
-        ts[target, k] = s.reshape(-1, 5)
-        os_[target, k] = o.reshape(-1, 5)
-    return ts, os_
 
 
 # ----------------------------------------------------------------- sets
@@ -889,6 +815,7 @@ class _DesignSource:
 
     def __init__(self, p, z0):
         self.p = p
+        self.dofs = p.model.dofs
         self.default_z0 = TABLE_5_3_Z0 if z0 is None else _z0s("check", z0)
         self._tables = {}
         self._tracks = {}
@@ -950,6 +877,7 @@ def _metric_value(m, what):
 class _StepTableSource:
     def __init__(self, tab, z0):
         self.tab = tab
+        self.dofs = tab.dofs
         self.default_z0 = tuple(sorted({r.z0 for r in tab.rows})) if z0 is None else \
             _z0s("check", z0)
         self.subject = f"step table ({tab.model} model)"
@@ -979,6 +907,7 @@ class _StepTableSource:
 class _TrackingSource:
     def __init__(self, tr):
         self.tr = tr
+        self.dofs = tuple(tr.response.output_labels)[:tr.errors.shape[0]]
         self.default_z0 = (float(tr.z0),)
         self.subject = f"tracking result ({tr.model} arm, z0 = {tr.z0:g} m)"
 
@@ -1004,14 +933,14 @@ def _source(obj, z0):
     from .response import StepTable
     from .tracking import TrackingResult
 
-    if isinstance(obj, ArmParameters):
+    if isinstance(obj, ModelParameters):
         return _DesignSource(obj, z0)
     if isinstance(obj, StepTable):
         return _StepTableSource(obj, z0)
     if isinstance(obj, TrackingResult):
         return _TrackingSource(obj)
     params = getattr(obj, "params", None)
-    if isinstance(params, ArmParameters) and hasattr(obj, "history"):  # OptimizationResult
+    if isinstance(params, ModelParameters) and hasattr(obj, "history"):  # OptimizationResult
         return _DesignSource(params, z0)
     raise TypeError(f"check: cannot evaluate requirements on {type(obj).__name__}; expected "
                     f"ArmParameters, StepTable, TrackingResult, MonteCarloResult or "
@@ -1022,7 +951,7 @@ def _is_monte_carlo(obj) -> bool:
     return all(hasattr(obj, a) for a in ("patients", "status", "final_errors", "peak_torque"))
 
 
-def check(obj, requirements=None, z0=None) -> RequirementCheck:
+def check(obj, requirements=None, z0=None, engine=None) -> RequirementCheck:
     """Evaluate requirements on a design or a result.
 
     Parameters
@@ -1038,6 +967,9 @@ def check(obj, requirements=None, z0=None) -> RequirementCheck:
         Excitations [m] for requirements that do not name their own
         (default: Table 5.3's 5, 15, 25 cm for a design; the table's for a
         step table; the run's for a tracking result).
+    engine : armctl.Engine, optional
+        Where a Monte Carlo result's per-patient step scenarios run
+        (:func:`pass_rate`).
 
     Returns
     -------
@@ -1048,6 +980,7 @@ def check(obj, requirements=None, z0=None) -> RequirementCheck:
 
     Examples
     --------
+    >>> from armctl import ArmParameters
     >>> c = check(ArmParameters.thesis(), [Overshoot(15.0, dofs="y1", z0=0.15)])
     >>> c.passed, round(c.rows[0].value, 1), round(c.rows[0].margin, 1)
     (False, 142.9, -127.9)
@@ -1055,7 +988,7 @@ def check(obj, requirements=None, z0=None) -> RequirementCheck:
     if _is_monte_carlo(obj):
         reqs = as_requirement_set(THESIS_MC_REQUIREMENTS if requirements is None
                                   else requirements)
-        return pass_rate(obj, reqs).check()
+        return pass_rate(obj, reqs, engine=engine).check()
     reqs = as_requirement_set(THESIS_DESIGN_REQUIREMENTS if requirements is None else requirements)
     source = _source(obj, z0)
     source._pending = reqs
@@ -1063,210 +996,3 @@ def check(obj, requirements=None, z0=None) -> RequirementCheck:
     for r in reqs:
         rows.extend(r._rows(source))
     return RequirementCheck(tuple(rows), source.subject, reqs)
-
-
-# ----------------------------------------------------------------- yield
-
-
-def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
-    """Exact (Clopper–Pearson) confidence interval of a binomial proportion ``k / n``.
-
-    Examples
-    --------
-    >>> lo, hi = clopper_pearson(990, 1000)
-    >>> round(lo, 4), round(hi, 4)
-    (0.9817, 0.9952)
-    """
-    from scipy.stats import beta
-
-    if not (0 <= k <= n and n > 0):
-        raise ValueError(f"clopper_pearson needs 0 <= k <= n and n > 0, got k={k}, n={n}")
-    if not (0.0 < confidence < 1.0):
-        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
-    a = 1.0 - confidence
-    lo = 0.0 if k == 0 else float(beta.ppf(a / 2, k, n - k + 1))
-    hi = 1.0 if k == n else float(beta.ppf(1 - a / 2, k + 1, n - k))
-    return lo, hi
-
-
-@dataclass(frozen=True)
-class PassRate:
-    """Yield of a Monte Carlo run: the fraction of patients meeting every requirement.
-
-    Attributes
-    ----------
-    n : int
-        Patients.
-    n_pass : int
-        Patients that meet every requirement (diverged ones never do).
-    rate : float
-        ``n_pass / n`` [-].
-    interval : (float, float)
-        Clopper–Pearson interval of ``rate`` at ``confidence`` [-].
-    confidence : float
-        Confidence level (0.95).
-    rows : tuple of (CheckRow, int)
-        Per requirement, DOF and z0: the row over all patients (worst value
-        among the non-diverged) and its number of failing patients.
-    failing : numpy.ndarray of int
-        Indices of the failing patients (diverged included).
-    diverged : numpy.ndarray of int
-        Indices of the patients whose simulation did not finish ("diverged"
-        or another non-"ok" status), counted as failures.
-    requirements : RequirementSet
-        The requirements.
-    """
-
-    n: int
-    n_pass: int
-    rate: float
-    interval: tuple
-    confidence: float
-    rows: tuple
-    failing: np.ndarray
-    diverged: np.ndarray
-    requirements: RequirementSet = field(repr=False)
-
-    @property
-    def counts(self) -> dict:
-        """``{"requirement dof [z0]": failing patients}``."""
-        return {_label(r): k for r, k in self.rows}
-
-    def check(self) -> RequirementCheck:
-        """The rows as a :class:`RequirementCheck` (a row passes only if every patient does)."""
-        return RequirementCheck(tuple(r for r, _ in self.rows),
-                                f"Monte Carlo ({self.n} patients)", self.requirements)
-
-    def _head(self):
-        lo, hi = self.interval
-        return (f"yield {100 * self.rate:.2f} % ({self.n_pass} of {self.n} patients meet "
-                f"{self.requirements.name!r}), {100 * self.confidence:g} % Clopper-Pearson "
-                f"interval [{100 * lo:.2f}, {100 * hi:.2f}] %; {len(self.diverged)} diverged")
-
-    __repr__ = text_repr
-
-    def __str__(self) -> str:
-        w = max([len("requirement")] + [len(_label(r)) for r, _ in self.rows]) + 2
-        lines = [self._head(), f"{'requirement':<{w}}{'failing':>9}  {'worst':>10}  "
-                               f"{'bound':>10}  unit"]
-        for r, k in self.rows:
-            lines.append(f"{_label(r):<{w}}{k:>9d}  {_fmt(r.value):>10}  {_fmt(r.bound):>10}  "
-                         f"{r.unit}")
-        if len(self.failing):
-            shown = ", ".join(str(i) for i in self.failing[:20])
-            more = " ..." if len(self.failing) > 20 else ""
-            lines.append(f"failing patients: {shown}{more}")
-        return "\n".join(lines)
-
-    def _repr_html_(self) -> str:
-        return html_table(["requirement", "failing patients", "worst", "bound", "unit"],
-                          [[_label(r), k, r.value, r.bound, r.unit] for r, k in self.rows],
-                          caption=self._head())
-
-    def to_dict(self) -> dict:
-        """JSON-ready summary (strict JSON: non-finite values as None)."""
-        return jsonable({
-            "n": self.n, "n_pass": self.n_pass, "rate": self.rate,
-            "interval": list(self.interval), "confidence": self.confidence,
-            "counts": self.counts, "failing": self.failing, "diverged": self.diverged,
-            "rows": [dict(asdict(r), failing=k) for r, k in self.rows],
-            "requirements": self.requirements.to_dict()})
-
-    def to_json(self, indent: int | None = 2) -> str:
-        """:meth:`to_dict` as strict JSON."""
-        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
-
-    def plot(self, ax=None):
-        """Bar chart of the failing patients per requirement row."""
-        import matplotlib.pyplot as plt
-
-        if ax is None:
-            _, ax = plt.subplots(figsize=(7, 0.25 * len(self.rows) + 1.5))
-        ax.barh(range(len(self.rows)), [k for _, k in self.rows], color="tab:red")
-        ax.set_yticks(range(len(self.rows)), [_label(r) for r, _ in self.rows], fontsize=7)
-        ax.set_xlabel("failing patients")
-        ax.set_title(self._head(), fontsize=8)
-        ax.invert_yaxis()
-        return ax
-
-
-class _SampleOnly:
-    """A :class:`~armctl.patients.PatientSample` seen as a run in which nothing diverged.
-
-    Only the step requirements (evaluated on each patient's own Table 5.3
-    scenario) apply; the tracking ones need a Monte Carlo result.
-    """
-
-    def __init__(self, sample):
-        self.patients = sample.patients
-        self.status = np.full(len(sample.patients), "ok")
-        self.settings = {}
-
-    def __getattr__(self, name):
-        if name in ("final_errors", "peak_torque", "settling_time"):
-            raise ValueError("this requirement needs a Monte Carlo result (tracking under the "
-                             "feedforward), not a PatientSample; only the step requirements "
-                             "evaluate on patients alone")
-        raise AttributeError(name)
-
-
-def _label(r):
-    z = "" if r.z0 is None else f" z0={r.z0:g}"
-    return f"{r.requirement} {r.dof}{z}"
-
-
-def pass_rate(result, requirements=None, confidence: float = 0.95) -> PassRate:
-    """Yield of a Monte Carlo run (``MonteCarloResult.pass_rate`` delegates here).
-
-    Parameters
-    ----------
-    result : MonteCarloResult
-        The run.
-    requirements : RequirementSet, "thesis-design", "thesis-mc" or a TOML path
-        Default :data:`THESIS_MC_REQUIREMENTS` (the thesis's Monte Carlo
-        claims, evaluated on the run's arrays). Step requirements (eq. 3.54)
-        are evaluated on each patient's own Table 5.3 scenario with the
-        requirement's ``model``: the linear one batched (exact solution,
-        :func:`armctl.stepbatch.batch_step_metrics`), the nonlinear one batched
-        with the Monte Carlo's integrator (the scenario of
-        :func:`armctl.step_table`, which :func:`check` uses).
-    confidence : float, default 0.95
-        Level of the Clopper–Pearson interval.
-
-    Returns
-    -------
-    PassRate
-    """
-    from .patients import PatientSample
-
-    if isinstance(result, PatientSample):
-        result = _SampleOnly(result)
-    elif not _is_monte_carlo(result):
-        raise TypeError(f"pass_rate needs a MonteCarloResult or a PatientSample, got "
-                        f"{type(result).__name__}")
-    reqs = as_requirement_set(THESIS_MC_REQUIREMENTS if requirements is None else requirements)
-    n = len(result.patients)
-    if n == 0:
-        raise ValueError("pass_rate: the Monte Carlo result has no patients")
-    ok = np.asarray(result.status) == "ok"
-    passed_all = ok.copy()
-    rows = []
-    for r in reqs:
-        for (label, dof, z), unit, values in r._patients(result):
-            values = np.asarray(values, dtype=float)
-            good = ok & np.isfinite(values) & (values <= r.max)
-            passed_all &= good
-            n_fail = int(np.sum(~good))
-            worst = float(np.max(np.where(np.isfinite(values[ok]), values[ok], np.inf))) \
-                if ok.any() else math.inf
-            note = f"{n_fail} of {n} patients fail" if n_fail else ""
-            row = _row(label, dof, z, worst, r.max, unit, note)
-            if n_fail and row.passed:   # only diverged patients fail it
-                row = CheckRow(row.requirement, row.dof, row.z0, row.value, row.bound,
-                               row.unit, row.margin, False, note + " (diverged)")
-            rows.append((row, n_fail))
-    k = int(passed_all.sum())
-    return PassRate(n=n, n_pass=k, rate=k / n, interval=clopper_pearson(k, n, confidence),
-                    confidence=float(confidence), rows=tuple(rows),
-                    failing=np.nonzero(~passed_all)[0], diverged=np.nonzero(~ok)[0],
-                    requirements=reqs)

@@ -12,7 +12,8 @@ of the deviation system of :func:`armctl.linear_matrices`
 
 A design whose response does not settle is flagged, never reported as
 settled: :func:`step_table` marks a row ``"unstable"`` when the simulated
-model has a pole with non-negative real part (:func:`armctl.tracking.arm_poles`;
+model has a pole with non-negative real part (eq. 3.50's, or those of the
+nonlinear model's Jacobian :func:`armctl.linear.jacobian_matrix`;
 :class:`armctl.UnstableSystemWarning`), and ``"not settled"`` when the last
 sample is outside the settling band around the exact final equilibrium
 (eq. 3.52, or the nonlinear model's; :class:`armctl.metrics.NotSettledWarning`);
@@ -32,7 +33,6 @@ import numpy as np
 from ._display import html_table, text_repr
 from ._io import jsonable
 from ._validate import (
-    MODELS,
     check_choice,
     check_model,
     check_params,
@@ -42,7 +42,7 @@ from ._validate import (
     positive_float,
     reject_unknown,
 )
-from .linear import STATES, linear_matrices, modal_free_response
+from .linear import jacobian_matrix, linear_matrices, modal_free_response
 from .metrics import (
     DEFINITIONS,
     SETTLING_THRESHOLD,
@@ -51,8 +51,9 @@ from .metrics import (
     _check_settling_threshold,
     step_metrics,
 )
-from .model import DOF_UNITS, DOFS, equilibrium
+from .model import equilibrium
 from .params import ArmParameters
+from .stepbatch import check_excitations
 
 __all__ = ["DEFAULT_SAMPLES", "StepRow", "StepTable", "free_response", "step_table"]
 
@@ -65,11 +66,13 @@ DEFAULT_SAMPLES = 10001
 #: (0.09 s), so the last sample is the settled value.
 DEFAULT_T_FINAL = 1.0
 
+# Display labels of the thesis arm's coordinates; any other coordinate shows its name.
 _DOF_LABELS = {"z1": "hand z1", "z2": "forearm z2", "z3": "elbow z3",
                "y1": "vertical elbow y1", "theta": "elbow angle θ"}
 
-# (modal_free_response moved to armctl.linear; MODELS comes from armctl._validate)
-_ = MODELS
+
+def _label(dof: str) -> str:
+    return _DOF_LABELS.get(dof, dof)
 
 
 def _timepts(timepts, t_final):
@@ -116,8 +119,9 @@ def free_response(p: ArmParameters, z0=0.15, timepts=None, model="linear",
     Returns
     -------
     control.TimeResponseData
-        Outputs ``z1, z2, z3, y1, theta`` as **absolute** displacements [m,
-        rad], states ``z1 .. theta_dot`` (absolute), inputs all zero.
+        Outputs the coordinates ``p.model.dofs`` as **absolute**
+        displacements [m, rad], states ``p.model.states`` (absolute),
+        inputs all zero.
 
     Raises
     ------
@@ -150,24 +154,26 @@ def free_response(p: ArmParameters, z0=0.15, timepts=None, model="linear",
     check_model(model)
     z0 = check_z0(z0)
     t = _timepts(timepts, t_final)
+    arm = p.model
+    n, rest = len(arm.dofs), np.zeros(len(arm.dofs))
     if model == "linear":
         A, _ = linear_matrices(p)
         qf = equilibrium(p)
-        x0 = np.concatenate([equilibrium(p, z0=z0) - qf, np.zeros(5)])
+        x0 = np.concatenate([equilibrium(p, z0=z0) - qf, rest])
         with np.errstate(over="ignore", invalid="ignore"):
-            dev = modal_free_response(A, x0, t, outputs=10)
-        states = dev + np.concatenate([qf, np.zeros(5)])[:, None]
+            dev = modal_free_response(A, x0, t, outputs=2 * n)
+        states = dev + np.concatenate([qf, rest])[:, None]
         return ct.TimeResponseData(
-            t, states[:5], states, np.zeros((3, t.size)), sysname="arm_linear",
-            output_labels=list(DOFS), state_labels=list(STATES),
-            input_labels=["T", "z0", "dz0"], title=f"free response, linear, z0={z0} m")
+            t, states[:n], states, np.zeros((len(arm.inputs), t.size)), sysname="arm_linear",
+            output_labels=list(arm.dofs), state_labels=list(arm.states),
+            input_labels=list(arm.inputs), title=f"free response, linear, z0={z0} m")
     from .nonlinear import nonlinear_equilibrium, nonlinear_system
     from .tracking import SimulationError
 
     sys = nonlinear_system(p)
-    x0 = np.concatenate([nonlinear_equilibrium(p, z0=z0), np.zeros(5)])
+    x0 = np.concatenate([nonlinear_equilibrium(p, z0=z0), rest])
     resp = ct.input_output_response(
-        sys, t, np.zeros((3, t.size)), x0, solve_ivp_method=method,
+        sys, t, np.zeros((len(arm.inputs), t.size)), x0, solve_ivp_method=method,
         solve_ivp_kwargs={"rtol": rtol, "atol": atol})
     if not np.all(np.isfinite(resp.outputs)):
         raise SimulationError(f"nonlinear free response diverged for z0={z0!r} m "
@@ -184,14 +190,17 @@ class StepRow:
     z0 : float
         Excitation removed at t = 0 [m].
     dof : str
-        Degree of freedom (``armctl.DOFS``).
+        Coordinate of the arm model (``p.model.dofs``).
     metrics : StepMetrics
         Its step metrics (``metrics.status`` says whether it settled).
+    unit : str
+        Unit of the coordinate ("m", "rad").
     """
 
     z0: float
     dof: str
     metrics: StepMetrics
+    unit: str = "m"
 
     @property
     def status(self) -> str:
@@ -205,13 +214,13 @@ class StepRow:
 
     def __str__(self) -> str:
         m = self.metrics
-        return (f"{_DOF_LABELS[self.dof]} at z0 = {100 * self.z0:g} cm: ts {m.settling_time:.4f} "
+        return (f"{_label(self.dof)} at z0 = {100 * self.z0:g} cm: ts {m.settling_time:.4f} "
                 f"[s], OS {m.overshoot:.4f} [%] ({m.status})")
 
     def _repr_html_(self) -> str:
         m = self.metrics
         return html_table(["DOF", "z0 [cm]", "ts [s]", "OS [%]", "status"],
-                          [(_DOF_LABELS[self.dof], 100 * self.z0, m.settling_time, m.overshoot,
+                          [(_label(self.dof), 100 * self.z0, m.settling_time, m.overshoot,
                             m.status)])
 
     def to_dict(self) -> dict:
@@ -219,7 +228,7 @@ class StepRow:
 
         Non-finite metrics (``settling_time`` of an unsettled row) are None.
         """
-        d = {"z0": self.z0, "dof": self.dof, "unit": DOF_UNITS[self.dof]}
+        d = {"z0": self.z0, "dof": self.dof, "unit": self.unit}
         m = self.metrics.to_dict()
         m.pop("definition")
         d.update(m)
@@ -247,8 +256,8 @@ class StepTable:
         (eq. 3.52 for the linear model, the nonlinear model's own).
     max_pole_real_part : float or None
         Largest real part of the poles [1/s] of the simulated model
-        (:func:`armctl.tracking.arm_poles`: the linear model's, or the
-        nonlinear model's Jacobian about its unforced equilibrium); ``>= 0``
+        (the linear model's, or those of the nonlinear model's Jacobian about
+        its unforced equilibrium, :func:`armctl.linear.jacobian_matrix`); ``>= 0``
         makes every row ``"unstable"``.
     """
 
@@ -278,12 +287,18 @@ class StepTable:
         """The rows that did not settle (unstable or not settled by the last sample)."""
         return tuple(r for r in self.rows if not r.settled)
 
+    @property
+    def dofs(self) -> tuple[str, ...]:
+        """The coordinates of the rows, in the arm model's order."""
+        return tuple(dict.fromkeys(r.dof for r in self.rows))
+
     def with_definition(self, definition) -> StepTable:
         """The same responses measured with another step-metric definition."""
         check_choice("definition", definition, DEFINITIONS)
         steady = np.asarray(self.steady_state) if len(self.steady_state) else None
+        units = {r.dof: r.unit for r in self.rows}
         return _tabulate(self.responses, definition, self.model, self.settling_threshold,
-                         steady, self.max_pole_real_part)
+                         steady, self.max_pole_real_part, units)
 
     def get(self, z0, dof) -> StepMetrics:
         """Metrics of ``dof`` at excitation ``z0`` [m]."""
@@ -328,8 +343,8 @@ class StepTable:
             f"| {f'z0 = {100 * z:g} cm':<12}{'ts [s]':>8}  {'OS [%]':>9}  " for z in z0s)
         lines = [f"step metrics, {self.model} model, definition {self.definition!r}: "
                  f"{self.status}", head, "-" * len(head)]
-        for dof in DOFS:
-            line = f"{_DOF_LABELS[dof]:<20}"
+        for dof in self.dofs:
+            line = f"{_label(dof):<20}"
             for z in z0s:
                 m = self.get(z, dof)
                 mark = "" if m.settled else "!"
@@ -338,7 +353,7 @@ class StepTable:
         return "\n".join(lines + self.flags())
 
     def _repr_html_(self) -> str:
-        rows = [(_DOF_LABELS[r.dof], 100 * r.z0, r.metrics.settling_time, r.metrics.overshoot,
+        rows = [(_label(r.dof), 100 * r.z0, r.metrics.settling_time, r.metrics.overshoot,
                  r.status) for r in self.rows]
         caption = (f"step metrics, {self.model} model, definition {self.definition!r}: "
                    f"{self.status}")
@@ -348,7 +363,7 @@ class StepTable:
         return html_table(["DOF", "z0 [cm]", "ts [s]", "OS [%]", "status"], rows,
                           caption=caption)
 
-    def plot(self, axes=None, t_max=None, dofs=DOFS, title=None, marks=False):
+    def plot(self, axes=None, t_max=None, dofs=None, title=None, marks=False):
         """Absolute displacement against time, one panel per DOF, one line per z0.
 
         The analog of Figs. 5.9-5.13; the legend gives each line's settling
@@ -362,8 +377,8 @@ class StepTable:
             Plot only ``t <= t_max`` [s]; by default every sample is drawn and
             the axes show three times the longest settling time (the
             transient), the whole horizon when a response did not settle.
-        dofs : sequence of str, default all five
-            Which DOFs to draw (``armctl.DOFS`` names).
+        dofs : sequence of str, optional
+            Which coordinates to draw (default every one of the table's).
         title : str, optional
             Title of the first panel (default: model and status).
         marks : bool, default False
@@ -375,9 +390,10 @@ class StepTable:
         """
         import matplotlib.pyplot as plt
 
-        dofs = tuple(dofs)
+        dofs = self.dofs if dofs is None else tuple(dofs)
+        units = {r.dof: r.unit for r in self.rows}
         for dof in dofs:
-            check_choice("dofs", dof, DOFS)
+            check_choice("dofs", dof, self.dofs)
         new = axes is None
         if new:
             fig, axes = plt.subplots(len(dofs), 1, figsize=(9, 1.7 * len(dofs) + 0.9),
@@ -398,12 +414,12 @@ class StepTable:
                 m = self.get(z0, dof)
                 note = (f"ts {m.settling_time:.4f} s, OS {m.overshoot:.2f} %" if m.settled
                         else m.status)
-                (line,) = ax.plot(resp.time[keep], resp.outputs[DOFS.index(dof)][keep],
+                (line,) = ax.plot(resp.time[keep], resp.outputs[self.dofs.index(dof)][keep],
                                   label=f"z0 = {100 * z0:g} cm ({note})")
                 if marks:
                     m.plot(ax, color=line.get_color())
         for ax, dof in zip(axes, dofs, strict=True):
-            ax.set_ylabel(f"{_DOF_LABELS[dof]} [{DOF_UNITS[dof]}]")
+            ax.set_ylabel(f"{_label(dof)} [{units[dof]}]")
             ax.grid(True, alpha=0.3)
             if new:   # beside the panel, off the data
                 ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=8,
@@ -417,8 +433,11 @@ class StepTable:
         return axes
 
 
-def _tabulate(responses, definition, model, settling_threshold, steady_state, max_re):
-    """Rows of a :class:`StepTable` from the responses, flags included."""
+def _tabulate(responses, definition, model, settling_threshold, steady_state, max_re, units):
+    """Rows of a :class:`StepTable` from the responses, flags included.
+
+    ``units`` maps each coordinate, in the outputs' order, to its unit.
+    """
     unstable = max_re is not None and max_re >= 0.0
     rows = []
     with warnings.catch_warnings():
@@ -429,7 +448,7 @@ def _tabulate(responses, definition, model, settling_threshold, steady_state, ma
                               steady_state=steady_state)
             if unstable:
                 ms = tuple(m.with_status("unstable") for m in ms)
-            rows.extend(StepRow(z, dof, m) for dof, m in zip(DOFS, ms, strict=True))
+            rows.extend(StepRow(z, dof, m, units[dof]) for dof, m in zip(units, ms, strict=True))
     steady = () if steady_state is None else tuple(float(v) for v in steady_state)
     table = StepTable(tuple(rows), definition, model, responses, settling_threshold, steady,
                       max_re)
@@ -440,22 +459,6 @@ def _tabulate(responses, definition, model, settling_threshold, steady_state, ma
         category = UnstableSystemWarning if unstable else NotSettledWarning
         warnings.warn("step_table: " + "; ".join(flags), category, stacklevel=3)
     return table
-
-
-def _z0_values(z0) -> tuple[float, ...]:
-    if isinstance(z0, (str, bytes)):
-        raise ValueError(f"z0 must be a number or a 1-D sequence of numbers [m], got {z0!r}")
-    try:
-        arr = np.asarray(z0, dtype=object)
-    except (TypeError, ValueError):
-        arr = None
-    if arr is None or arr.ndim > 1 or arr.size == 0:
-        raise ValueError(f"z0 must be a number or a non-empty 1-D sequence of numbers [m], "
-                         f"got {z0!r}")
-    values = tuple(check_z0(v) for v in np.atleast_1d(arr))
-    if len(set(values)) != len(values):
-        raise ValueError(f"z0 must not repeat a value [m], got {z0!r}")
-    return values
 
 
 def step_table(p: ArmParameters, z0=(0.05, 0.15, 0.25), model="linear",
@@ -494,8 +497,8 @@ def step_table(p: ArmParameters, z0=(0.05, 0.15, 0.25), model="linear",
     Warns
     -----
     armctl.UnstableSystemWarning
-        If the model is unstable (a pole of :func:`armctl.tracking.arm_poles`
-        with real part ≥ 0): every row ``"unstable"``, ts and OS inf.
+        If the model is unstable (a pole with real part ≥ 0, see
+        :attr:`StepTable.max_pole_real_part`): every row ``"unstable"``, ts and OS inf.
     armctl.metrics.NotSettledWarning
         If a DOF of a stable model has not settled by the last sample (its
         last sample is outside the settling band around the exact final
@@ -517,18 +520,17 @@ def step_table(p: ArmParameters, z0=(0.05, 0.15, 0.25), model="linear",
     check_model(model)
     check_choice("definition", definition, DEFINITIONS)
     settling_threshold = _check_settling_threshold(settling_threshold)
-    z0s = _z0_values(z0)
+    z0s = check_excitations(z0)
     responses = {}
     for z in z0s:
         responses[z] = free_response(p, z0=z, timepts=timepts, model=model, t_final=t_final,
                                      **kwargs)
-    from .tracking import arm_poles
-
-    max_re = float(np.max(arm_poles(p, model).real))
     if model == "linear":
-        final = equilibrium(p)
+        A, final = linear_matrices(p)[0], equilibrium(p)
     else:
         from .nonlinear import nonlinear_equilibrium
 
-        final = nonlinear_equilibrium(p)
-    return _tabulate(responses, definition, model, settling_threshold, final, max_re)
+        A, final = jacobian_matrix(p), nonlinear_equilibrium(p)
+    max_re = float(np.max(np.linalg.eigvals(A).real))
+    return _tabulate(responses, definition, model, settling_threshold, final, max_re,
+                     p.model.dof_units)

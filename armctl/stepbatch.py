@@ -17,57 +17,57 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._threads import serial_blas
-from ._validate import check_params, uniform_step
+from ._validate import check_params, check_z0, uniform_step
 from .linear import modal_free_response
 from .metrics import settling_overshoot
 from .model import damping_matrix, input_matrix, load_vector, mass_matrix, stiffness_matrix
-from .params import ArmParameters
 
 __all__ = ["DEFAULT_TIMEPTS", "UNSTABLE_OVERSHOOT", "UNSTABLE_SETTLING_TIME", "BatchStepMetrics",
-           "batch_step_metrics"]
+           "batch_step_metrics", "check_excitations", "check_definition"]
 
 
 class _AffineArm:
     """M, C, K, F(0) and the z0 column of F as affine functions of the design vector.
 
-    Every entry of eq. (3.50)'s matrices is affine in the fifteen design
-    parameters (for fixed L, Lg, J, θ̃, g), so probing :mod:`armctl.model` at
-    the base and at one changed parameter at a time recovers the maps exactly
-    (to rounding); the model module stays the single source of the formulas.
+    Every entry of eq. (3.50)'s matrices is affine in each design parameter
+    (for fixed L, Lg, J, θ̃, g: masses, springs and dampers enter linearly),
+    so probing :mod:`armctl.model` at the base and at one changed parameter at
+    a time recovers the maps exactly (to rounding); the model module stays the
+    single source of the formulas.
     """
 
-    def __init__(self, base: ArmParameters):
+    def __init__(self, base):
         self.base = base
+        self.n = len(base.model.dofs)
         x0 = base.design_vector()
         ref = _flat_matrices(base)
         slope = np.empty((x0.size, ref.size))
         for j in range(x0.size):
             x = x0.copy()
             x[j] *= 2.0
-            slope[j] = (_flat_matrices(ArmParameters.from_design_vector(x, base=base)) - ref) \
+            slope[j] = (_flat_matrices(type(base).from_design_vector(x, base=base)) - ref) \
                 / x0[j]
         self.slope = slope
         self.const = ref - x0 @ slope
 
     def __call__(self, X):
-        """``(M, −[K C], −[F(0) b_z0])`` of shapes (nb, 5, 5), (nb, 5, 10), (nb, 5, 2)."""
-        return _unflatten(self.const + X @ self.slope)
+        """``(M, −[K C], −[F(0) b_z0])`` of shapes (nb, n, n), (nb, n, 2n), (nb, n, 2)."""
+        return _unflatten(self.const + X @ self.slope, self.n)
 
 
 def _flat_matrices(p):
-    # layout: M (5x5), -[K C] (5x10), -[F(0) b_z0] (5x2), all row-major
+    # layout: M (n×n), −[K C] (n×2n), −[F(0) b_z0] (n×2), all row-major
     KC = np.hstack([stiffness_matrix(p), damping_matrix(p)])
-    FB = np.column_stack([load_vector(p), input_matrix(p)[:, 1]])
+    FB = np.column_stack([load_vector(p), input_matrix(p)[:, p.model.inputs.index("z0")]])
     return np.concatenate([mass_matrix(p).ravel(), -KC.ravel(), -FB.ravel()])
 
 
-def _unflatten(flat):
+def _unflatten(flat, n):
     lead = flat.shape[:-1]
-    return (flat[..., 0:25].reshape(lead + (5, 5)), flat[..., 25:75].reshape(lead + (5, 10)),
-            flat[..., 75:85].reshape(lead + (5, 2)))
+    a, b = n * n, 3 * n * n
+    return (flat[..., :a].reshape(lead + (n, n)), flat[..., a:b].reshape(lead + (n, 2 * n)),
+            flat[..., b:b + 2 * n].reshape(lead + (n, 2)))
 
-
-_TOP = np.hstack([np.zeros((5, 5)), np.eye(5)])
 
 #: Settling time [s] given to a design whose linear response diverges or does
 #: not decay (largest eigenvalue real part ≥ 0): a finite stand-in for "never
@@ -89,9 +89,9 @@ DEFAULT_TIMEPTS = np.linspace(0.0, 0.3, 601)
 class _LinearSteps:
     """Settling times and overshoots of the Table 5.3 free response for batches of matrices.
 
-    ``__call__(M, NKC, NFB)`` (the layout of :class:`_AffineArm`) returns
-    ``ts, os, unstable, settled``: (nb, n_z0, 5) [s], (nb, n_z0, 5) [%],
-    (nb,) and (nb, n_z0, 5) booleans.
+    ``__call__(M, NKC, NFB)`` (the layout of :class:`_AffineArm`, n DOFs)
+    returns ``ts, os, unstable, settled``: (nb, n_z0, n) [s], (nb, n_z0, n)
+    [%], (nb,) and (nb, n_z0, n) booleans.
     """
 
     def __init__(self, z0s, timepts, definition, settling_threshold):
@@ -108,15 +108,15 @@ class _LinearSteps:
             return self._metrics(M, NKC, NFB)
 
     def _metrics(self, M, NKC, NFB):
-        nb = M.shape[0]
-        A = np.empty((nb, 10, 10))
-        A[:, :5, :] = _TOP
-        A[:, 5:, :] = np.linalg.solve(M, NKC)                   # [−M⁻¹K, −M⁻¹C]
+        nb, n = M.shape[:2]
+        A = np.zeros((nb, 2 * n, 2 * n))
+        A[:, :n, n:] = np.eye(n)
+        A[:, n:, :] = np.linalg.solve(M, NKC)                   # [−M⁻¹K, −M⁻¹C]
         # eq. (3.52) equilibrium and the eq. (3.51) offset per metre of z0
-        Q = np.linalg.solve(NKC[..., :5], NFB)
+        Q = np.linalg.solve(NKC[..., :n], NFB)
         qf, dq = Q[..., 0], Q[..., 1]
-        x0 = np.zeros((nb, 10))
-        x0[:, :5] = dq
+        x0 = np.zeros((nb, 2 * n))
+        x0[:, :n] = dq
         with np.errstate(all="ignore"):
             G, w = modal_free_response(A, x0, self.t, return_eigenvalues=True, dt=self.dt)
         unstable = ~(np.max(w.real, axis=-1) < 0.0)
@@ -126,9 +126,9 @@ class _LinearSteps:
             R = self.z0s[0] * G
         else:
             R = self.z0s[None, :, None, None] * G[:, None, :, :]
-        R = R.reshape(nb * nz * 5, self.t.size)
+        R = R.reshape(nb * nz * n, self.t.size)
         yf = np.repeat(qf[:, None, :], nz, axis=1).reshape(-1) if nz > 1 else qf.reshape(-1)
-        bad = ~np.isfinite(R).all(axis=1) | np.repeat(unstable, nz * 5)
+        bad = ~np.isfinite(R).all(axis=1) | np.repeat(unstable, nz * n)
         if bad.any():
             R[bad] = 0.0
         ts, os_ = settling_overshoot(self.t, R, yf, self.st, self.definition)
@@ -137,7 +137,7 @@ class _LinearSteps:
             # not settled within the window: extrapolate with the slowest mode's
             # decay rate sigma, ts = t_end + ln(|e(t_end)| / tol) / sigma, which is
             # continuous with the in-window value and keeps a gradient
-            sigma = np.repeat(-np.max(w.real, axis=-1), nz * 5)[late]
+            sigma = np.repeat(-np.max(w.real, axis=-1), nz * n)[late]
             r = R[late]
             if self.definition == "matlab-r2021a":
                 tol = self.st * np.abs(r).max(axis=1)
@@ -150,8 +150,8 @@ class _LinearSteps:
         ts = np.where(bad, UNSTABLE_SETTLING_TIME, ts)
         os_ = np.where(np.isfinite(os_) & ~bad, os_, UNSTABLE_OVERSHOOT)
         settled = ~(late | bad)
-        return (ts.reshape(nb, nz, 5), os_.reshape(nb, nz, 5), unstable,
-                settled.reshape(nb, nz, 5))
+        return (ts.reshape(nb, nz, n), os_.reshape(nb, nz, n), unstable,
+                settled.reshape(nb, nz, n))
 
 
 @dataclass(frozen=True)
@@ -160,17 +160,20 @@ class BatchStepMetrics:
 
     Attributes
     ----------
-    settling_time : numpy.ndarray, shape (n, n_z0, 5)
-        Settling time of each DOF [s]; ``inf`` for an unstable arm; past the
-        grid's end, the extrapolation described in :func:`batch_step_metrics`.
-    overshoot : numpy.ndarray, shape (n, n_z0, 5)
+    settling_time : numpy.ndarray, shape (n, n_z0, n_dofs)
+        Settling time of each DOF (``dofs`` order) [s]; ``inf`` for an
+        unstable arm; past the grid's end, the extrapolation described in
+        :func:`batch_step_metrics`.
+    overshoot : numpy.ndarray, shape (n, n_z0, n_dofs)
         Overshoot of each DOF [%] (``inf`` for an unstable arm).
     unstable : numpy.ndarray of bool, shape (n,)
         The linear model has an eigenvalue with real part ≥ 0.
-    settled : numpy.ndarray of bool, shape (n, n_z0, 5)
+    settled : numpy.ndarray of bool, shape (n, n_z0, n_dofs)
         The response settled within the grid.
     z0 : tuple of float
         Excitations [m].
+    dofs : tuple of str
+        The arm model's coordinates (the last axis).
     """
 
     settling_time: np.ndarray
@@ -178,17 +181,32 @@ class BatchStepMetrics:
     unstable: np.ndarray
     settled: np.ndarray
     z0: tuple
+    dofs: tuple = ()
 
 
-def _check_z0s(z0):
+def check_excitations(z0, name: str = "z0") -> tuple[float, ...]:
+    """The excitations of the Table 5.3 scenario: distinct, finite, non-zero numbers [m].
+
+    ``z0`` is one number or a non-empty 1-D sequence; a string, a nested
+    sequence, NaN, 0 (no step) or a repeated value is a ValueError naming ``name``.
+    """
+    if isinstance(z0, (str, bytes)):
+        raise ValueError(f"{name} must be a number or a 1-D sequence of numbers [m], "
+                         f"got {z0!r}")
     try:
-        z0s = tuple(float(z) for z in np.atleast_1d(np.asarray(z0, dtype=float)))
+        arr = np.asarray(z0, dtype=object)
     except (TypeError, ValueError):
-        raise ValueError(f"z0 must be a number or a sequence of numbers [m], got {z0!r}") \
-            from None
-    if not z0s or not all(np.isfinite(z) and z != 0.0 for z in z0s):
-        raise ValueError(f"z0 must be finite and non-zero [m], got {z0!r}")
-    return z0s
+        arr = None
+    if arr is None or arr.ndim > 1 or arr.size == 0:
+        raise ValueError(f"{name} must be a number or a non-empty 1-D sequence of numbers "
+                         f"[m], got {z0!r}")
+    values = tuple(check_z0(v, name) for v in np.atleast_1d(arr))
+    if 0.0 in values:
+        raise ValueError(f"{name} must be non-zero [m] (the excitation removed at t = 0), "
+                         f"got {z0!r}")
+    if len(set(values)) != len(values):
+        raise ValueError(f"{name} must not repeat a value [m], got {z0!r}")
+    return values
 
 
 def _check_timepts(timepts, after=0.0):
@@ -201,7 +219,8 @@ def _check_timepts(timepts, after=0.0):
     return t
 
 
-def _check_definition(definition):
+def check_definition(definition):
+    """``definition`` if the batched metrics support it ("matlab-r2021a", "matlab")."""
     if definition not in ("matlab-r2021a", "matlab"):
         raise ValueError("definition must be 'matlab-r2021a' or 'matlab' (the "
                          "python-control definition takes crossings at samples and is "
@@ -219,8 +238,8 @@ def batch_step_metrics(params, z0=0.15, timepts=None, definition="matlab-r2021a"
 
     Parameters
     ----------
-    params : sequence of ArmParameters
-        The arms (any L, Lg, J).
+    params : sequence of parameter objects
+        The arms (any L, Lg, J), all of one arm model (``p.model``).
     z0 : float or sequence of float, default 0.15
         Excitation(s) removed at t = 0 [m].
     timepts : array_like, optional
@@ -232,7 +251,7 @@ def batch_step_metrics(params, z0=0.15, timepts=None, definition="matlab-r2021a"
         Settling band (fraction, MATLAB ``stepinfo``'s default 2 %).
     chunk_size : int, default 256
         Arms per vectorised block (256 keeps a block in cache; memory ~
-        chunk_size · n_z0 · 5 · n_t).
+        chunk_size · n_z0 · n_dofs · n_t).
 
     Returns
     -------
@@ -249,6 +268,7 @@ def batch_step_metrics(params, z0=0.15, timepts=None, definition="matlab-r2021a"
 
     Examples
     --------
+    >>> from armctl import ArmParameters
     >>> b = batch_step_metrics([ArmParameters.thesis()], z0=0.15)
     >>> round(float(b.settling_time[0, 0, 0]), 4), bool(b.unstable[0])
     (0.0338, False)
@@ -256,23 +276,27 @@ def batch_step_metrics(params, z0=0.15, timepts=None, definition="matlab-r2021a"
     params = list(params)
     for i, p in enumerate(params):
         check_params(p, f"params[{i}]")
-    z0s = _check_z0s(z0)
+    if not params:
+        raise ValueError("params must hold at least one arm")
+    model = params[0].model
+    other = [i for i, p in enumerate(params) if p.model.name != model.name]
+    if other:
+        raise ValueError(f"params must all be of one arm model: params[0] is {model.name!r}, "
+                         f"params[{other[0]}] is {params[other[0]].model.name!r}")
+    z0s = check_excitations(z0)
     t = _check_timepts(timepts)
-    _check_definition(definition)
+    check_definition(definition)
     if not (np.isfinite(settling_threshold) and 0 < settling_threshold < 1):
         raise ValueError(f"settling_threshold must be in (0, 1), got {settling_threshold!r}")
     steps = _LinearSteps(z0s, t, definition, settling_threshold)
-    n = len(params)
-    ts = np.empty((n, len(z0s), 5))
-    os_ = np.empty_like(ts)
-    unstable = np.zeros(n, dtype=bool)
-    settled = np.zeros(ts.shape, dtype=bool)
+    n, shape = len(params), (len(params), len(z0s), len(model.dofs))
+    ts, os_ = np.empty(shape), np.empty(shape)
+    unstable, settled = np.zeros(n, dtype=bool), np.zeros(shape, dtype=bool)
     for a in range(0, n, int(chunk_size)):
         block = params[a:a + int(chunk_size)]
         flat = np.array([_flat_matrices(p) for p in block])
-        r = steps(*_unflatten(flat))
         sl = slice(a, a + len(block))
-        ts[sl], os_[sl], unstable[sl], settled[sl] = r
+        ts[sl], os_[sl], unstable[sl], settled[sl] = steps(*_unflatten(flat, len(model.dofs)))
     ts[unstable] = np.inf
     os_[unstable] = np.inf
-    return BatchStepMetrics(ts, os_, unstable, settled, z0s)
+    return BatchStepMetrics(ts, os_, unstable, settled, z0s, model.dofs)

@@ -42,7 +42,8 @@ def mc():
 def test_thesis_sets_come_from_the_thesis_module():
     st, os_, pk = THESIS_DESIGN_REQUIREMENTS
     assert st.max == REQUIREMENTS["settling_time"] and os_.max == REQUIREMENTS["overshoot"]
-    assert st.dofs == os_.dofs == DOFS and pk.max == TORQUE_LIMIT == 60.0
+    assert st.dofs is os_.dofs is None and pk.max == TORQUE_LIMIT == 60.0   # every DOF
+    assert st.coordinates(DOFS) == os_.coordinates(DOFS) == DOFS
     mst, mfe, mpk = THESIS_MC_REQUIREMENTS
     assert mst.max == MONTE_CARLO.settling_time == 0.25 and mst.scenario == "tracking"
     assert mfe.dof == "theta" and mfe.max == pytest.approx(math.radians(4e-3))
