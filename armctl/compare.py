@@ -38,7 +38,7 @@ from ._validate import (
     positive_float,
     samples_per_interval,
 )
-from .model import DOF_UNITS, DOFS, equilibrium
+from .model import equilibrium
 from .nonlinear import nonlinear_equilibrium, nonlinear_system
 from .params import ArmParameters
 from .response import free_response
@@ -67,10 +67,10 @@ class ModelComparison:
         Base excitation removed at t = 0 [m].
     timepts : numpy.ndarray, shape (nt,)
         Time [s].
-    responses : dict of str to numpy.ndarray, shape (5, nt)
-        Absolute displacements ``[z1, z2, z3, y1, theta]`` [m, rad] of each
-        model in :data:`COMPARED_MODELS` (θ measured from θ̃).
-    initial, final : dict of str to numpy.ndarray, shape (5,)
+    responses : dict of str to numpy.ndarray, shape (n, nt)
+        Absolute displacements of the coordinates ``params.model.dofs``
+        [m, rad] of each model in :data:`COMPARED_MODELS` (θ measured from θ̃).
+    initial, final : dict of str to numpy.ndarray, shape (n,)
         Each model's equilibrium under z0 (the initial state) and without
         excitation (the state it settles to) [m, rad].
     deviations : dict
@@ -109,6 +109,11 @@ class ModelComparison:
     max_pole_real: dict = field(default_factory=dict)
 
     @property
+    def dofs(self) -> tuple[str, ...]:
+        """The coordinates of the arm model, in the order of the responses' rows."""
+        return self.params.model.dofs
+
+    @property
     def ok(self) -> bool:
         """True when :attr:`status` is "ok"."""
         return self.status == "ok"
@@ -122,10 +127,10 @@ class ModelComparison:
             "t_final": float(self.timepts[-1]),
             "n_samples": int(self.timepts.size),
             "models": {m: _LABELS[m] for m in COMPARED_MODELS},
-            "units": dict(DOF_UNITS),
-            "initial": {m: dict(zip(DOFS, self.initial[m].tolist(), strict=True))
+            "units": dict(self.params.model.dof_units),
+            "initial": {m: dict(zip(self.dofs, self.initial[m].tolist(), strict=True))
                         for m in COMPARED_MODELS},
-            "final": {m: dict(zip(DOFS, self.final[m].tolist(), strict=True))
+            "final": {m: dict(zip(self.dofs, self.final[m].tolist(), strict=True))
                       for m in COMPARED_MODELS},
             "deviations": {m: {d: dict(v) for d, v in self.deviations[m].items()}
                            for m in self.deviations},
@@ -139,7 +144,7 @@ class ModelComparison:
     def better_model(self) -> dict[str, str]:
         """Per DOF, which linearization has the smaller RMS deviation."""
         return {d: min(("linear", "jacobian"), key=lambda m: self.deviations[m][d]["rms"])
-                for d in DOFS}
+                for d in self.dofs}
 
     def _title(self) -> str:
         flag = ""
@@ -154,10 +159,10 @@ class ModelComparison:
 
     def _rows(self):
         rows = []
-        for d in DOFS:
+        for d in self.dofs:
             a, b = self.deviations["linear"][d], self.deviations["jacobian"][d]
             rows.append([d, a["amplitude"], a["max_abs"], a["rms"], a["max_rel"],
-                         b["max_abs"], b["rms"], b["max_rel"], DOF_UNITS[d]])
+                         b["max_abs"], b["rms"], b["max_rel"], self.params.model.dof_units[d]])
         return rows
 
     def _repr_html_(self):
@@ -179,13 +184,13 @@ class ModelComparison:
     def plot(self, dofs=None, axes=None, t_max=None):
         """The three responses of each DOF (Figs. 5.1–5.5 of the thesis).
 
-        Displacements are drawn in [mm] and the elbow angle in [deg]
-        (absolute, from θ̃).
+        Displacements are drawn in [mm] and angles in [deg] (absolute, θ
+        from θ̃).
 
         Parameters
         ----------
         dofs : sequence of str, optional
-            DOFs to draw (default all five), one axis each.
+            DOFs to draw (default every coordinate), one axis each.
         axes : sequence of matplotlib Axes, optional
             Axes to draw into (as many as ``dofs``).
         t_max : float, optional
@@ -197,10 +202,11 @@ class ModelComparison:
         """
         import matplotlib.pyplot as plt
 
-        dofs = list(DOFS) if dofs is None else [dofs] if isinstance(dofs, str) else list(dofs)
+        dofs = list(self.dofs) if dofs is None else [dofs] if isinstance(dofs, str) \
+            else list(dofs)
         for d in dofs:
-            if d not in DOFS:
-                raise ValueError(f"unknown dof {d!r}; choose from {list(DOFS)}")
+            if d not in self.dofs:
+                raise ValueError(f"unknown dof {d!r}; choose from {list(self.dofs)}")
         new = axes is None
         if new:
             fig, axes = plt.subplots(len(dofs), 1, figsize=(8, 1.9 * len(dofs) + 1.2),
@@ -217,8 +223,9 @@ class ModelComparison:
         styles = {"linear": dict(ls="--", color="C0"), "jacobian": dict(ls=":", color="C2", lw=2),
                   "nonlinear": dict(ls="-", color="C3", lw=1)}
         for ax, d in zip(axes, dofs, strict=True):
-            i = DOFS.index(d)
-            scale, unit = (180 / math.pi, "deg") if d == "theta" else (1e3, "mm")
+            i = self.dofs.index(d)
+            scale, unit = ((180 / math.pi, "deg") if self.params.model.dof_units[d] == "rad"
+                           else (1e3, "mm"))
             for m in COMPARED_MODELS:
                 ax.plot(self.timepts, scale * self.responses[m][i], label=_LABELS[m],
                         **styles[m])
@@ -316,7 +323,7 @@ def compare_models(p: ArmParameters, z0: float = thesis.NOMINAL_Z0, t_final: flo
     rtol, atol = check_tolerances(rtol, atol, "m, rad")
     solve_ivp_method = check_solve_ivp_method(solve_ivp_method)
     timepts = np.linspace(0.0, t_final, n)
-    zeros5 = np.zeros(5)
+    rest = np.zeros(len(p.model.dofs))
 
     # (a) the thesis's linear model
     qa_f = equilibrium(p)
@@ -327,8 +334,8 @@ def compare_models(p: ArmParameters, z0: float = thesis.NOMINAL_Z0, t_final: flo
     nl = nonlinear_system(p)
     qc_f = nonlinear_equilibrium(p)
     qc_i = nonlinear_equilibrium(p, z0=z0)
-    xe = np.concatenate([qc_f, zeros5])
-    jac = control.linearize(nl, xe, np.zeros(3), copy_names=True)
+    xe = np.concatenate([qc_f, rest])
+    jac = control.linearize(nl, xe, np.zeros(len(p.model.inputs)), copy_names=True)
     from .linear import is_unstable, linear_matrices
     poles = {"linear": np.linalg.eigvals(linear_matrices(p)[0]),
              "jacobian": np.linalg.eigvals(np.asarray(jac.A))}
@@ -338,7 +345,7 @@ def compare_models(p: ArmParameters, z0: float = thesis.NOMINAL_Z0, t_final: flo
         warnings.warn(f"compare_models: unstable model(s), largest pole real parts "
                       f"{max_real} 1/s; the responses grow without bound",
                       UnstableSystemWarning, stacklevel=2)
-    rb = control.initial_response(jac, timepts, np.concatenate([qc_i - qc_f, zeros5]))
+    rb = control.initial_response(jac, timepts, np.concatenate([qc_i - qc_f, rest]))
     yb = qc_f[:, None] + np.asarray(rb.outputs)
 
     # (c) the nonlinear model (raises if the simulation diverges); refuse at once a
@@ -350,7 +357,7 @@ def compare_models(p: ArmParameters, z0: float = thesis.NOMINAL_Z0, t_final: flo
                                   atol=atol).outputs)
 
     responses = {"linear": ya, "jacobian": yb, "nonlinear": yc}
-    deviations = {m: {d: _deviation(responses[m][i], yc[i]) for i, d in enumerate(DOFS)}
+    deviations = {m: {d: _deviation(responses[m][i], yc[i]) for i, d in enumerate(p.model.dofs)}
                   for m in ("linear", "jacobian")}
     return ModelComparison(
         params=p, z0=z0, timepts=timepts, responses=responses,

@@ -4,9 +4,10 @@ The base excitation enters eq. (3.50) as ``k1 z0 + c1 ż0`` in the hand row.
 For a frequency response ż0 is not a second, independent input: it is
 ``s·z0``. :func:`transmissibility` folds the two columns of
 :func:`armctl.linear.linear_system` into one proper SISO system per degree of
-freedom, ``G(s) = G_z0(s) + s·G_dz0(s)``; the elbow torque T enters row 5 of
-eq. (4.2). :func:`modal_table` lists the natural frequencies, damping ratios
-and the degree of freedom that dominates each mode.
+freedom, ``G(s) = G_z0(s) + s·G_dz0(s)``; the elbow torque T enters the
+actuated coordinate's row (θ's, row 5 of eq. 4.2). :func:`modal_table` lists
+the natural frequencies, damping ratios and the degree of freedom that
+dominates each mode.
 
 Computing code never plots; :meth:`Transmissibility.plot` and
 :meth:`ModalTable.plot` draw with python-control's ``bode_plot`` and
@@ -25,7 +26,7 @@ from ._display import html_table, text_repr
 from ._io import jsonable
 from ._validate import check_choice, check_params
 from .linear import linear_system
-from .model import DOF_UNITS, DOFS, mass_matrix
+from .model import DOFS, mass_matrix
 from .params import ArmParameters
 
 __all__ = [
@@ -219,14 +220,15 @@ class Transmissibility:
         The arm the systems were built for.
     base : dict of str to control.StateSpace
         ``base[dof]`` is the transmissibility from the base excitation z0
-        to ``dof`` with ż0 = s·z0 folded in [m/m] (θ: [rad/m]).
+        to ``dof`` (every coordinate of ``params.model``) with ż0 = s·z0
+        folded in [m/m] (θ: [rad/m]).
     torque : dict of str to control.StateSpace
         ``torque[dof]`` is the response of ``dof`` to the elbow torque T
         [m/(N·m)] (θ: [rad/(N·m)]).
 
     Notes
     -----
-    All systems share the ten states of :func:`armctl.linear_system`; the
+    All systems share the states of :func:`armctl.linear_system`; the
     outputs are deviations from the equilibrium (eq. 3.52), so the DC gains
     are the static sensitivities ∂q/∂z0 and ∂q/∂T of eq. (3.51).
     """
@@ -237,16 +239,14 @@ class Transmissibility:
 
     @property
     def torque_to_theta(self) -> control.StateSpace:
-        """Elbow-angle response to the elbow torque, θ/T [rad/(N·m)]."""
-        return self.torque["theta"]
+        """Response of the actuated coordinate (the elbow angle θ) to T [rad/(N·m)]."""
+        return self.torque[self.params.model.actuated]
 
-    @staticmethod
-    def units(dof: str, source: str = "z0") -> str:
+    def units(self, dof: str, source: str = "z0") -> str:
         """Unit of the gain from ``source`` (``"z0"`` or ``"T"``) to ``dof``."""
-        if source not in ("z0", "T"):
-            raise ValueError(f"source must be 'z0' or 'T', got {source!r}")
+        check_choice("source", source, ("z0", "T"))
         denominator = "m" if source == "z0" else "(N·m)"
-        return f"{DOF_UNITS[dof]}/{denominator}"
+        return f"{self.params.model.dof_units[dof]}/{denominator}"
 
     def _systems(self, source):
         check_choice("source", source, ("z0", "T"))
@@ -309,7 +309,7 @@ class Transmissibility:
                                  "relative_degree": rd[dof],
                                  "high_frequency_coefficient": hf[dof],
                                  "unit": self.units(dof, source)}
-                           for dof in DOFS}
+                           for dof in self.base}
         return jsonable({"band_hz": list(band_hz), "from_z0": out["z0"], "from_T": out["T"]})
 
     _HEADER = ("dof", "DC gain", "peak gain", "peak [Hz]", "rel. degree", "unit")
@@ -320,7 +320,7 @@ class Transmissibility:
         dc = self.dc_gain("z0")
         rd = self.relative_degree("z0")
         rows = []
-        for dof in DOFS:
+        for dof in self.base:
             res = _resonant(pk[dof], dc[dof], DEFAULT_BAND_HZ)
             rows.append([dof, dc[dof], pk[dof]["gain"] if res else None,
                          pk[dof]["frequency_hz"] if res else None, rd[dof],
@@ -328,9 +328,9 @@ class Transmissibility:
         return rows
 
     def _footer(self) -> str:
-        t = self.torque_to_theta
-        return (f"T → theta: DC gain {float(np.real(control.dcgain(t))):.5g} "
-                f"[rad/(N·m)], relative degree {_relative_degree(t)}")
+        t, a = self.torque_to_theta, self.params.model.actuated
+        return (f"T → {a}: DC gain {float(np.real(control.dcgain(t))):.5g} "
+                f"[{self.units(a, 'T')}], relative degree {_relative_degree(t)}")
 
     def _repr_html_(self):
         return html_table(self._HEADER, self._rows(),
@@ -433,9 +433,10 @@ def transmissibility(p: ArmParameters) -> Transmissibility:
 
     Notes
     -----
-    Built from :func:`armctl.linear_system` (eq. 3.50, with T in row 5 as
-    in eq. 4.2): the excitation appears as ``k1 z0 + c1 ż0`` in the hand
-    row, so ``G(s) = (M s² + C s + K)⁻¹ e1 (k1 + c1 s)``, folded exactly by
+    Built from :func:`armctl.linear_system` (eq. 3.50, with T in the
+    actuated coordinate's row as in eq. 4.2): the excitation appears as
+    ``k1 z0 + c1 ż0`` in the hand row, so
+    ``G(s) = (M s² + C s + K)⁻¹ e1 (k1 + c1 s)``, folded exactly by
     :func:`fold_rate_input`. The hand's transmissibility has relative
     degree 1 (the damper c1 passes ż0 straight to the hand's acceleration),
     the forearm's 2, and the elbow's three DOFs 3.
@@ -449,9 +450,10 @@ def transmissibility(p: ArmParameters) -> Transmissibility:
     p = _check_params(p)
     sys = linear_system(p)
     folded = fold_rate_input(sys, "z0", "dz0", name="z0_to_q")
-    base = {dof: folded[i, 0] for i, dof in enumerate(DOFS)}
-    torque = {dof: sys[i, list(sys.input_labels).index("T")] for i, dof in enumerate(DOFS)}
-    for dof in DOFS:
+    dofs = p.model.dofs
+    base = {dof: folded[i, 0] for i, dof in enumerate(dofs)}
+    torque = {dof: sys[i, list(sys.input_labels).index("T")] for i, dof in enumerate(dofs)}
+    for dof in dofs:
         base[dof].name = f"z0_to_{dof}"
         torque[dof].name = f"T_to_{dof}"
     return Transmissibility(params=p, base=base, torque=torque)
