@@ -423,3 +423,35 @@ def test_cli_optimize_exit_codes_and_a_failed_save_keeps_the_result(tmp_path, ca
     captured = capsys.readouterr()
     assert "optimize_parameters (SLSQP)" in captured.out and "k1 =" in captured.out
     assert "not saved" in captured.err and "o.toml" in captured.err
+
+
+def test_arm6_optimises_all_seventeen_design_parameters_within_the_description_bounds():
+    from armctl import arm_model
+
+    model = arm_model("arm6")
+    start = model.defaults()
+    assert len(model.design) == 17 and {"k6", "c6"} <= set(model.design)
+    # the optimizer's affine matrices are eq. (3.50)'s for arm6 too (k6, c6, m2 in M, C, K, F)
+    prob = DesignProblem(start, THESIS_DESIGN_REQUIREMENTS)
+    X = start.design_vector() * np.random.default_rng(3).uniform(0.5, 2.0, size=(2, 17))
+    M, C, K, F0, _ = prob.matrices(X)
+    for b in range(2):
+        p = type(start).from_design_vector(X[b], base=start)
+        np.testing.assert_allclose(M[b], mass_matrix(p), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(C[b], damping_matrix(p), rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(K[b], stiffness_matrix(p), rtol=1e-12, atol=1e-7)
+        np.testing.assert_allclose(F0[b], load_vector(p), rtol=1e-12, atol=1e-9)
+    res = optimize_parameters(start, maxiter=2, recheck=False)
+    x0, x = start.design_vector(), res.params.design_vector()
+    assert type(res.params) is type(start) and res.history.params.shape[1] == 17
+    assert np.all(x != x0)                                  # every design parameter moved
+    bounds = model.design_bounds()
+    assert res.bounds == bounds and bounds["k6"] == (start.k6 / 10, start.k6 * 10)
+    for name, v in zip(model.design, x, strict=True):
+        assert bounds[name][0] <= v <= bounds[name][1], name
+    assert res.constraints["settling_time"].shape == (1, 6)
+    assert "yf" in str(res) and "c6" in str(res)
+    e = evaluate_design(res.params)
+    np.testing.assert_allclose(e["settling_time"], res.constraints["settling_time"])
+    with pytest.raises(ValueError, match="k6"):
+        optimize_parameters(start, maxiter=1, robust=2)      # no patient factor for k6, c6

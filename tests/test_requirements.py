@@ -336,3 +336,36 @@ def test_every_name_save_writes_load_reads_and_a_bom_is_accepted(tmp_path):
     p.save(tmp_path / "p.toml")
     (tmp_path / "pb.toml").write_bytes(b"\xef\xbb\xbf" + (tmp_path / "p.toml").read_bytes())
     assert ArmParameters.load(tmp_path / "pb.toml") == p
+
+
+def test_arm6_design_check_covers_its_six_coordinates_and_names_a_missing_one():
+    # the thesis's design set on arm6: the step requirements on every one of its
+    # coordinates (yf included), the values those of arm6's own step table
+    p6 = armctl.arm_model("arm6").defaults()
+    reqs = RequirementSet([SettlingTime(0.1, z0=0.15), Overshoot(15.0, z0=0.15)])
+    c = check(p6, reqs)
+    assert [r.dof for r in c.rows[:6]] == list(p6.model.dofs)
+    tab = step_table(p6, z0=0.15)
+    for r in c.rows:
+        m = tab.get(0.15, r.dof)
+        expected = m.settling_time if r.requirement == "settling time" else m.overshoot
+        assert r.value == pytest.approx(expected, rel=1e-12), (r.requirement, r.dof)
+    assert {r.dof for r in c.failures} == {"y1", "yf"}       # the linear model's overshoots
+    with pytest.raises(ValueError, match=r"no coordinate\(s\) \['yf'\].*'theta'\)"):
+        check(ArmParameters.thesis(), [Overshoot(15.0, dofs="yf", z0=0.15)])
+    with pytest.raises(ValueError, match=r"unknown DOF\(s\) \['yg'\]"):
+        Overshoot(15.0, dofs="yg")
+
+
+def test_step_yield_does_not_depend_on_the_engine_chunks(mc):
+    # the patients' step scenarios cut into chunks of 7 (and run on a thread pool)
+    # give the numbers of one block
+    from concurrent.futures import ThreadPoolExecutor
+
+    reqs = RequirementSet([SettlingTime(0.1, z0=0.15), Overshoot(3.5, dofs="theta", z0=0.15)])
+    one = pass_rate(mc, reqs)
+    with ThreadPoolExecutor(2) as pool:
+        chunked = pass_rate(mc, reqs, engine=armctl.Engine(chunk_size=7, executor=pool,
+                                                           quiet=True))
+    assert [r.value for r, _ in chunked.rows] == [r.value for r, _ in one.rows]
+    np.testing.assert_array_equal(chunked.failing, one.failing)

@@ -289,3 +289,102 @@ def test_table_5_3_analysis_script(tmp_path, capsys):
     # 0.0342: Table 5.3 (armctl.thesis); 0.0338: REGRESSION VALUE, armctl's own
     # settling time of z1 (independently tested above against the thesis within 4.1 %)
     assert f"| z1 | 15 | {thesis.TABLE_5_3[0.15]['z1'][0]:.4f} | 0.0338 |" in out
+
+
+# -- arm6: the six-DOF arm against its independent sympy derivation (tests/arm6_sympy.py) ------
+
+@pytest.fixture(scope="module")
+def arm6_reference():
+    """Numeric functions of tests/arm6_sympy.py at arm6's defaults (no armctl equations).
+
+    Returns ``(p, M(q), rest(q, qd, z0), (M0, C0, K0, E0(z0)))``: the mass matrix and
+    the rest of the Euler-Lagrange residual ``E = M q̈ + rest`` (T = ż0 = 0), and the
+    Taylor expansion of E about q = q̇ = q̈ = 0 (eq. 3.50's linear model).
+    """
+    import sympy as sp
+
+    from armctl import arm_model
+    from tests import arm6_sympy
+
+    d = arm6_sympy.derive()
+    p = arm_model("arm6").defaults()
+    values = {d["P"][k]: v for k, v in p.to_dict().items()}
+    fixed = {d["T"]: 0, d["dz0"]: 0}
+    M = sp.lambdify([d["q"]], d["M"].subs(values), "numpy")
+    rest = sp.lambdify([d["q"], d["qd"], d["z0"]], d["rest"].subs(fixed).subs(values), "numpy")
+    zero = {s: 0 for s in list(d["q"]) + list(d["qd"]) + list(d["qdd"])}
+    E = d["E"].subs(fixed)
+    M0, C0, K0 = (np.array(E.jacobian(v).subs(zero).subs({d["z0"]: 0}).subs(values).evalf(30),
+                           dtype=float) for v in (d["qdd"], d["qd"], d["q"]))
+    E0 = sp.lambdify([d["z0"]], E.subs(zero).subs(values), "numpy")
+    return (p, lambda q: np.array(M(q), dtype=float),
+            lambda q, qd, z: np.array(rest(q, qd, z), dtype=float).ravel(),
+            (M0, C0, K0, lambda z: np.array(E0(z), dtype=float).ravel()))
+
+
+def test_arm6_linear_step_table_against_an_independent_step_response(arm6_reference):
+    # The linear free response of the sympy Taylor expansion by matrix exponentials
+    # (x_{k+1} = e^{AΔt} x_k), measured by step_metrics: the same numbers as step_table's
+    # modal solution to 1e-9 (both exact; rounding of the two solution methods).
+    import scipy.linalg
+
+    p, _, _, (M0, C0, K0, E0) = arm6_reference
+    n = 6
+    A = np.block([[np.zeros((n, n)), np.eye(n)],
+                  [-np.linalg.solve(M0, K0), -np.linalg.solve(M0, C0)]])
+    t = np.linspace(0.0, 1.0, 10001)
+    step = scipy.linalg.expm(A * (t[1] - t[0]))
+    qf = -np.linalg.solve(K0, E0(0.0))                     # eq. (3.52)
+    tab = step_table(p, z0=(0.05, 0.15))
+    assert tab.dofs == ("z1", "z2", "z3", "y1", "theta", "yf")
+    assert tab.settled and tab.max_pole_real_part < 0
+    for z0 in (0.05, 0.15):
+        x = np.concatenate([-np.linalg.solve(K0, E0(z0)) - qf, np.zeros(n)])   # eq. (3.51)
+        X = np.empty((t.size, 2 * n))
+        for k in range(t.size):
+            X[k] = x
+            x = step @ x
+        y = qf[:, None] + X[:, :n].T
+        expected = step_metrics(t, y, steady_state=qf)
+        for dof, m in zip(tab.dofs, expected, strict=True):
+            got = tab.get(z0, dof)
+            assert got.settling_time == pytest.approx(m.settling_time, rel=1e-9), dof
+            assert got.overshoot == pytest.approx(m.overshoot, rel=1e-9), dof
+            assert got.peak == pytest.approx(m.peak, rel=1e-9), dof
+    assert tab.to_dict()["rows"][5]["unit"] == "m" and tab.rows[4].unit == "rad"
+    assert "yf" in str(tab)
+
+
+def test_arm6_nonlinear_step_table_against_a_tight_solve_ivp(arm6_reference):
+    # Eq. (3.43) of arm6 from the sympy derivation, its equilibria by fsolve on the
+    # sympy residual and a Radau solve at rtol 1e-10 over 0.3 s (yf, the slowest, settles
+    # by 0.11 s): step_table(model="nonlinear") with tight tolerances gives the same
+    # metrics to 1e-6 relative (solver error of the two integrations).
+    import scipy.optimize
+
+    p, M, rest, (M0, C0, K0, E0) = arm6_reference
+    n = 6
+    zero = np.zeros(n)
+
+    def equilibrium(z0):
+        guess = -np.linalg.solve(K0, E0(z0))
+        return scipy.optimize.fsolve(lambda q: rest(q, zero, z0), guess, xtol=1e-13)
+
+    qi, qf = equilibrium(0.15), equilibrium(0.0)
+    np.testing.assert_allclose(qf, nonlinear_equilibrium(p), rtol=1e-9, atol=1e-12)
+
+    def rhs(_, x):
+        return np.concatenate([x[n:], np.linalg.solve(M(x[:n]), -rest(x[:n], x[n:], 0.0))])
+
+    t = np.linspace(0.0, 0.3, 3001)
+    sol = scipy.integrate.solve_ivp(rhs, (0.0, 0.3), np.concatenate([qi, zero]), "Radau",
+                                    t_eval=t, rtol=1e-10, atol=1e-12)
+    assert sol.success
+    expected = step_metrics(t, sol.y[:n], steady_state=qf)
+    tab = step_table(p, z0=0.15, model="nonlinear", timepts=t, solve_ivp_method="Radau",
+                     rtol=1e-10, atol=1e-12)
+    assert tab.settled
+    for dof, m in zip(tab.dofs, expected, strict=True):
+        got = tab.get(0.15, dof)
+        assert got.settling_time == pytest.approx(m.settling_time, rel=1e-6), (dof, got, m)
+        assert got.overshoot == pytest.approx(m.overshoot, rel=1e-6, abs=1e-9), (dof, got, m)
