@@ -38,8 +38,9 @@ from ._validate import (
     positive_float,
     samples_per_interval,
 )
+from .linear import is_unstable, linear_matrices
 from .model import equilibrium
-from .nonlinear import nonlinear_equilibrium, nonlinear_system
+from .nonlinear import check_explicit_stiffness, nonlinear_equilibrium, nonlinear_system
 from .params import ArmParameters
 from .response import free_response
 from .tracking import UnstableSystemWarning
@@ -254,6 +255,24 @@ def _deviation(model, ref):
             "max_rel": rel(max_abs), "rms_rel": rel(rms)}
 
 
+def _jacobian_model(p, z0, timepts):
+    """Model (b): its absolute response, its equilibria under z0 and unforced, the poles.
+
+    ``control.linearize`` of :func:`armctl.nonlinear_system` about the unforced
+    nonlinear equilibrium at rest, started from the nonlinear equilibrium
+    under z0; the poles of (a) and (b) as ``{"linear", "jacobian"}``.
+    """
+    rest = np.zeros(len(p.model.dofs))
+    qc_f = nonlinear_equilibrium(p)
+    qc_i = nonlinear_equilibrium(p, z0=z0)
+    jac = control.linearize(nonlinear_system(p), np.concatenate([qc_f, rest]),
+                            np.zeros(len(p.model.inputs)), copy_names=True)
+    poles = {"linear": np.linalg.eigvals(linear_matrices(p)[0]),
+             "jacobian": np.linalg.eigvals(np.asarray(jac.A))}
+    rb = control.initial_response(jac, timepts, np.concatenate([qc_i - qc_f, rest]))
+    return qc_f[:, None] + np.asarray(rb.outputs), qc_i, qc_f, poles
+
+
 def compare_models(p: ArmParameters, z0: float = thesis.NOMINAL_Z0, t_final: float = 1.0,
                    dt: float = 1e-4, rtol: float = 1e-9, atol: float = 1e-12,
                    solve_ivp_method: str = "RK45") -> ModelComparison:
@@ -323,34 +342,20 @@ def compare_models(p: ArmParameters, z0: float = thesis.NOMINAL_Z0, t_final: flo
     rtol, atol = check_tolerances(rtol, atol, "m, rad")
     solve_ivp_method = check_solve_ivp_method(solve_ivp_method)
     timepts = np.linspace(0.0, t_final, n)
-    rest = np.zeros(len(p.model.dofs))
 
     # (a) the thesis's linear model
-    qa_f = equilibrium(p)
-    qa_i = equilibrium(p, z0=z0)
     ya = np.asarray(free_response(p, z0=z0, timepts=timepts, model="linear").outputs)
-
     # (b) Jacobian linearization of eq. (3.43) about its unforced equilibrium
-    nl = nonlinear_system(p)
-    qc_f = nonlinear_equilibrium(p)
-    qc_i = nonlinear_equilibrium(p, z0=z0)
-    xe = np.concatenate([qc_f, rest])
-    jac = control.linearize(nl, xe, np.zeros(len(p.model.inputs)), copy_names=True)
-    from .linear import is_unstable, linear_matrices
-    poles = {"linear": np.linalg.eigvals(linear_matrices(p)[0]),
-             "jacobian": np.linalg.eigvals(np.asarray(jac.A))}
+    yb, qc_i, qc_f, poles = _jacobian_model(p, z0, timepts)
     max_real = {m: float(np.max(v.real)) for m, v in poles.items()}
     status = "unstable" if any(is_unstable(v) for v in poles.values()) else "ok"
     if status == "unstable":
         warnings.warn(f"compare_models: unstable model(s), largest pole real parts "
                       f"{max_real} 1/s; the responses grow without bound",
                       UnstableSystemWarning, stacklevel=2)
-    rb = control.initial_response(jac, timepts, np.concatenate([qc_i - qc_f, rest]))
-    yb = qc_f[:, None] + np.asarray(rb.outputs)
 
     # (c) the nonlinear model (raises if the simulation diverges); refuse at once a
     # simulation an explicit method would take minutes on.
-    from .nonlinear import check_explicit_stiffness
     check_explicit_stiffness(poles["jacobian"], t_final, solve_ivp_method)
     yc = np.asarray(free_response(p, z0=z0, timepts=timepts, model="nonlinear",
                                   solve_ivp_method=solve_ivp_method, rtol=rtol,
@@ -361,8 +366,8 @@ def compare_models(p: ArmParameters, z0: float = thesis.NOMINAL_Z0, t_final: flo
                   for m in ("linear", "jacobian")}
     return ModelComparison(
         params=p, z0=z0, timepts=timepts, responses=responses,
-        initial={"linear": qa_i, "jacobian": qc_i, "nonlinear": qc_i},
-        final={"linear": qa_f, "jacobian": qc_f, "nonlinear": qc_f},
+        initial={"linear": equilibrium(p, z0=z0), "jacobian": qc_i, "nonlinear": qc_i},
+        final={"linear": equilibrium(p), "jacobian": qc_f, "nonlinear": qc_f},
         deviations=deviations,
         solver={"method": str(getattr(solve_ivp_method, "__name__", solve_ivp_method)),
                 "rtol": rtol, "atol": atol, "dt": dt},

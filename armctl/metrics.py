@@ -43,6 +43,26 @@ every crossing, the settling time and the peak are taken at sample
 instants, nothing is interpolated or refined, and the overshoot is that of
 the reported peak sample.
 
+**Formulas.** With ``d = yfinal − yinit`` and ``s = sign(d)``, the MATLAB definitions
+compute
+
+- rise time: between the first times ``s·(y − yinit − a·d) ≥ 0`` for
+  ``a`` = each rise limit (linearly interpolated crossings);
+- overshoot ``= 100·max(0, max s·(y − yfinal)) / |d|`` [%];
+- undershoot ``= 100·max(0, max −s·(y − yinit)) / |d|`` [%];
+  (both maxima refined by the parabola through the extreme sample and its
+  neighbours where the samples are concave);
+- settling time: the last exit from the band ``|y − yfinal| ≤ tol``,
+  interpolated on the signed error; ``tol = threshold·max|y − yfinal|``
+  for ``"matlab-r2021a"`` and ``threshold·|d|`` for ``"matlab"``;
+  ``inf`` if the last sample is outside the band (or outside the band
+  around ``steady_state``).
+
+If ``d = 0`` the percentages are undefined and reported as 0 (``s = 0``
+in the formulas above); the rise time is then 0. NaN appears only where
+the rise limit is never reached (rise time, settling min/max;
+:attr:`StepMetrics.risen` is then False), as in MATLAB and python-control.
+
 **Settling flag.** Every :class:`StepMetrics` carries a ``status``:
 ``"settled"``, ``"not settled"`` (still outside the band at the last sample,
 or, when the true ``steady_state`` is given, the last sample is outside the
@@ -455,17 +475,8 @@ def _band(r, d, st, definition):
     return st * np.abs(d)
 
 
-def _settling_overshoot(t, Y, yf, y0, st, definition):
-    """Settling time [s] and overshoot [%] of every row (the optimizer's pair).
-
-    Same definitions as :func:`step_metrics` (``"matlab-r2021a"`` or
-    ``"matlab"``), without input checks; ``Y`` (m, n), ``yf``/``y0`` (m,).
-    """
-    return _settling_overshoot_error(t, Y - yf[:, None], yf - y0, st, definition)
-
-
 def settling_overshoot(timepts, error, step, settling_threshold=SETTLING_THRESHOLD,
-                       definition="matlab-r2021a"):
+                       definition="matlab-r2021a", discrete=False):
     """Settling times and overshoots of many responses at once, from their errors (fast path).
 
     The two metrics of :func:`step_metrics` that the design optimizer needs,
@@ -484,6 +495,8 @@ def settling_overshoot(timepts, error, step, settling_threshold=SETTLING_THRESHO
         Width of the settling band (fraction).
     definition : {"matlab-r2021a", "matlab"}
         As :func:`step_metrics`.
+    discrete : bool, default False
+        Discrete-time data: crossings and maxima at sample instants.
 
     Returns
     -------
@@ -500,18 +513,13 @@ def settling_overshoot(timepts, error, step, settling_threshold=SETTLING_THRESHO
     >>> round(float(ts[0]), 4), float(os_[0])   # 0.1·ln 50 = 0.3912
     (0.3912, 0.0)
     """
-    settling = _settling(timepts, error, _band(error, step, settling_threshold, definition))
-    over, _ = _refined_max(timepts, np.sign(step)[:, None] * error)
+    band = _band(error, step, settling_threshold, definition)
+    settling = _settling(timepts, error, band, discrete)
+    over, _ = _refined_max(timepts, np.sign(step)[:, None] * error, discrete)
+    # (a step tiny against the excursion overflows to an unbounded inf %)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         os_pct = np.where(over > 0.0, 100.0 * over / np.abs(step), 0.0)
     return settling, os_pct
-
-
-def _settling_overshoot_error(t, r, d, st, definition):
-    """:func:`settling_overshoot` with NaN (not ``inf``) where not settled (this module's
-    internal contract)."""
-    settling, os_pct = settling_overshoot(t, r, d, st, definition)
-    return np.where(np.isinf(settling), np.nan, settling), os_pct
 
 
 def _matlab_arrays(t, Y, yf, y0, st, limits, definition, discrete):
@@ -524,13 +532,9 @@ def _matlab_arrays(t, Y, yf, y0, st, limits, definition, discrete):
     t_hi, k_hi = _first_crossing(t, Y, y0 + hi * d, s, discrete)
     rise = t_hi - t_lo
 
-    r = Y - yf[:, None]
-    settling = _settling(t, r, _band(r, d, st, definition), discrete)
-    over, _ = _refined_max(t, s[:, None] * r, discrete)
+    settling, os_pct = settling_overshoot(t, Y - yf[:, None], d, st, definition, discrete)
     under, _ = _refined_max(t, -s[:, None] * (Y - y0[:, None]), discrete)
-    # (a step tiny against the excursion overflows to an unbounded inf %)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        os_pct = np.where(over > 0.0, 100.0 * over / ad, 0.0)
         us_pct = np.where(under > 0.0, 100.0 * under / ad, 0.0)
 
     # values once the response has risen (samples from the upper crossing on)
@@ -578,17 +582,6 @@ def _python_control_arrays(t, Y, yf, yfinal_given, st, limits):
     out["settling_time"] = np.where(np.isnan(out["settling_time"]), np.inf,
                                     out["settling_time"])
     return out
-
-
-def _metrics_arrays(t, Y, yf, y0, definition, st, limits, yfinal_given=True, discrete=False):
-    """Metrics of every row of ``Y`` as a dict of (n_signals,) arrays.
-
-    The fast path behind :func:`step_metrics` (no input checks): ``t`` (n,),
-    ``Y`` (m, n), ``yf`` and ``y0`` (m,) float arrays.
-    """
-    if definition == "python-control":
-        return _python_control_arrays(t, Y, yf, yfinal_given, st, limits)
-    return _matlab_arrays(t, Y, yf, y0, st, limits, definition, discrete)
 
 
 def step_metrics(timepts, y=None, yfinal=None, yinit=None, definition="matlab-r2021a",
@@ -651,25 +644,8 @@ def step_metrics(timepts, y=None, yfinal=None, yinit=None, definition="matlab-r2
 
     Notes
     -----
-    With ``d = yfinal − yinit`` and ``s = sign(d)``, the MATLAB definitions
-    compute
-
-    - rise time: between the first times ``s·(y − yinit − a·d) ≥ 0`` for
-      ``a`` = each rise limit (linearly interpolated crossings);
-    - overshoot ``= 100·max(0, max s·(y − yfinal)) / |d|`` [%];
-    - undershoot ``= 100·max(0, max −s·(y − yinit)) / |d|`` [%];
-      (both maxima refined by the parabola through the extreme sample and its
-      neighbours where the samples are concave);
-    - settling time: the last exit from the band ``|y − yfinal| ≤ tol``,
-      interpolated on the signed error; ``tol = threshold·max|y − yfinal|``
-      for ``"matlab-r2021a"`` and ``threshold·|d|`` for ``"matlab"``;
-      ``inf`` if the last sample is outside the band (or outside the band
-      around ``steady_state``).
-
-    If ``d = 0`` the percentages are undefined and reported as 0 (``s = 0``
-    in the formulas above); the rise time is then 0. NaN appears only where
-    the rise limit is never reached (rise time, settling min/max;
-    :attr:`StepMetrics.risen` is then False), as in MATLAB and python-control.
+    The formulas of the MATLAB definitions are in the module docstring
+    (:mod:`armctl.metrics`, "Formulas").
 
     Examples
     --------
@@ -695,16 +671,21 @@ def step_metrics(timepts, y=None, yfinal=None, yinit=None, definition="matlab-r2
     yf = _per_signal(yfinal, "yfinal", n, Y[:, -1].copy(), shape)
     y0 = _per_signal(yinit, "yinit", n, np.zeros(n), shape)
     ss = _per_signal(steady_state, "steady_state", n, None, shape)
-    if definition == "python-control" and np.any(y0 != 0.0):
-        raise ValueError("definition 'python-control' assumes yinit = 0 "
-                         f"(control.step_info has no yinit), got yinit={yinit!r}")
-    if definition == "python-control" and discrete:
-        raise ValueError("definition 'python-control' takes crossings at samples already; "
-                         "dt applies to the MATLAB definitions")
+    if definition == "python-control" and (np.any(y0 != 0.0) or discrete):
+        raise ValueError("definition 'python-control' assumes yinit = 0 (control.step_info "
+                         f"has no yinit; got yinit={yinit!r}) and takes crossings at samples "
+                         "already (dt applies to the MATLAB definitions)")
     # data near the float range may overflow to inf in differences (flagged below)
     with np.errstate(over="ignore"):
-        arrays = _metrics_arrays(t, Y, yf, y0, definition, st, limits,
-                                 yfinal_given=yfinal is not None, discrete=discrete)
+        arrays = (_python_control_arrays(t, Y, yf, yfinal is not None, st, limits)
+                  if definition == "python-control" else
+                  _matlab_arrays(t, Y, yf, y0, st, limits, definition, discrete))
+    return _nest(_flagged(t, Y, yf, y0, ss, arrays, st, definition), shape)
+
+
+def _flagged(t, Y, yf, y0, ss, arrays, st, definition):
+    """The :class:`StepMetrics` of every row, "not settled" (ts = inf) where so; warns."""
+    n = Y.shape[0]
     settled = np.isfinite(arrays["settling_time"])
     if ss is not None:
         r = Y - yf[:, None]
@@ -722,8 +703,8 @@ def step_metrics(timepts, y=None, yfinal=None, yinit=None, definition="matlab-r2
         bad = np.flatnonzero(~settled)
         warnings.warn(f"{bad.size} of {n} signal(s) not settled by the last sample "
                       f"(t = {t[-1]:g} s; signal index {bad.tolist()[:10]}): settling time "
-                      "set to inf", NotSettledWarning, stacklevel=2)
-    return _nest(out, shape)
+                      "set to inf", NotSettledWarning, stacklevel=3)
+    return out
 
 
 def _nest(items, shape):

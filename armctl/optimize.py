@@ -15,8 +15,10 @@ Scaling (``docs/optimization.md``):
 - each term of the objective and each constraint is divided by its
   requirement, so seconds and percent become the same dimensionless
   fraction of their limits: ``f = (1/N) Σ ((OS_i − OS_des)/OS_max)² +
-  ((ts_i − ts_des)/ts_max)²`` and ``g = 1 − ts_i/ts_max ≥ 0``,
-  ``1 − OS_i/OS_max ≥ 0``.
+  ((ts_i − ts_des)/ts_max)²`` (N responses: DOFs × excitations) and
+  ``g = 1 − ts_i/ts_max ≥ 0``, ``1 − log₂(1 + OS_i/OS_max) ≥ 0`` (the same
+  feasible set as ``OS_i ≤ OS_max``; the logarithm keeps the huge overshoots
+  of a near-zero final value from swamping the QP).
 
 Each evaluation simulates the linear free response of the Table 5.3
 scenario exactly (modal solution on a fixed uniform grid) and measures it with
@@ -904,16 +906,11 @@ def optimize_parameters(start: ArmParameters | None = None, z0=0.15, settling_ma
 
     Notes
     -----
-    Variables ``u = ln(x / x_start)`` bounded by the logarithms of the
-    bounds. Objective ``f = (1/N) Σ ((OS_i − OS_des)/OS_max)² + ((ts_i −
-    ts_des)/ts_max)²`` over the N = n_dofs·n_z0 responses; constraints ``1 −
-    ts_i/ts_max ≥ 0`` and ``1 − log₂(1 + OS_i/OS_max) ≥ 0``. Both metrics
-    are those of the absolute displacements, ``yinit = 0``, like Table 5.3.
-    A response not settled within the grid gets an extrapolated settling
-    time; an unstable design gets :data:`UNSTABLE_SETTLING_TIME` and
-    :data:`UNSTABLE_OVERSHOOT` (infeasible). The pieces: :class:`DesignProblem`
-    (objective and constraints), the method run, the feasibility phase, the
-    choice of the best feasible iterate and the multipliers.
+    The scaled variables, objective and constraints are those of the module
+    docstring (:meth:`DesignProblem.scores`), on the absolute displacements
+    with ``yinit = 0`` like Table 5.3. A response not settled within the grid
+    gets an extrapolated settling time; an unstable design gets
+    :data:`UNSTABLE_SETTLING_TIME` and :data:`UNSTABLE_OVERSHOOT` (infeasible).
 
     Examples
     --------
@@ -921,59 +918,48 @@ def optimize_parameters(start: ArmParameters | None = None, z0=0.15, settling_ma
     >>> res.nit <= 3 and res.nfev > 0
     True
     """
-    start = ArmParameters.thesis() if start is None else start
-    if method not in ("SLSQP", "trust-constr"):
-        raise ValueError(f"method must be 'SLSQP' or 'trust-constr', got {method!r}")
-    if not (isinstance(maxiter, int | np.integer) and not isinstance(maxiter, bool)
-            and maxiter >= 0):
-        raise ValueError(f"maxiter must be a non-negative integer, got {maxiter!r}")
-    if callback is not None and not callable(callback):
-        raise TypeError(f"callback must be callable (iteration, objective, max_violation), "
-                        f"got {callback!r}")
-    check_params(start, "start")
+    start = ArmParameters.thesis() if start is None else check_params(start, "start")
+    _check_run(method, maxiter, callback)
     reqs = _requirements(requirements, settling_max, overshoot_max, definition)
     full_bounds, lo, hi = _check_bounds(bounds, start)
     x_start = start.design_vector()
-    ulo, uhi = np.log(lo / x_start), np.log(hi / x_start)
+    ubounds = scipy.optimize.Bounds(np.log(lo / x_start), np.log(hi / x_start))
     problem = DesignProblem(start, reqs, z0=z0, targets=targets, timepts=timepts,
-                            fd_step=fd_step, upper=uhi, robust=robust)
-    ubounds = scipy.optimize.Bounds(ulo, uhi)
+                            fd_step=fd_step, upper=ubounds.ub, robust=robust)
     # SciPy's methods and the evaluations on one BLAS thread: the same numbers, so the
     # same path, for any thread count
     with serial_blas():
-        t0 = time.perf_counter()
-        history = _History(problem, callback)
-        u0 = np.zeros(x_start.size)
-        history.record(u0)
+        return _optimize(problem, reqs, method, maxiter, tol, ubounds, restoration, callback,
+                         recheck, full_bounds)
 
-        restored = False
-        if maxiter == 0:
-            res = scipy.optimize.OptimizeResult(x=u0, success=False, message="maxiter = 0", nit=0)
-        else:
-            res = _solve(problem, u0, maxiter, method, tol, ubounds, history)
-            if restoration:
-                res, restored = _restoration(problem, res, maxiter, method, tol, ubounds, history)
-        u = np.clip(np.asarray(res.x, dtype=float), ulo, uhi)
+
+def _optimize(problem, reqs, method, maxiter, tol, ubounds, restoration, callback, recheck,
+              full_bounds) -> OptimizationResult:
+    """Run the method (:func:`_run`), choose the result and check it."""
+    start, x_start = problem.start, problem.x_start
+    t0 = time.perf_counter()
+    res, history, restored = _run(problem, method, maxiter, tol, ubounds, restoration, callback)
+    u = np.clip(np.asarray(res.x, dtype=float), ubounds.lb, ubounds.ub)
+    f, g, _, _, ts, os_ = problem.evaluate(u)
+    history.record(u)
+    message = str(res.message) + (" (after a feasibility phase)" if restored else "")
+    # the method's last point may be worse than a feasible iterate it passed:
+    # return the best feasible iterate (the method's multipliers then do not apply)
+    best = history.best_feasible()
+    mult = _multipliers(res, method, problem, g.size)
+    if best is not None and (np.min(g) < 0.0 or history.objective[best] < f):
+        u = np.log(history.params[best] / x_start)
         f, g, _, _, ts, os_ = problem.evaluate(u)
-        history.record(u)
-        message = str(res.message) + (" (after a feasibility phase)" if restored else "")
-        # the method's last point may be worse than a feasible iterate it passed:
-        # return the best feasible iterate (the method's multipliers then do not apply)
-        best = history.best_feasible()
-        mult = _multipliers(res, method, problem, g.size)
-        if best is not None and (np.min(g) < 0.0 or history.objective[best] < f):
-            u = np.log(history.params[best] / x_start)
-            f, g, _, _, ts, os_ = problem.evaluate(u)
-            mult = None
-            message += f"; returning the best feasible iterate ({best})"
-        wall = time.perf_counter() - t0
-        params = type(start).from_design_vector(x_start * np.exp(u), base=start)
-        _, _, unstable = problem.metrics(params.design_vector()[None, :])
-        problem.count -= 1
-        check = None
-        if recheck:
-            from .requirements import check as _check
-            check = _check(params, reqs)
+        mult = None
+        message += f"; returning the best feasible iterate ({best})"
+    wall = time.perf_counter() - t0
+    params = type(start).from_design_vector(x_start * np.exp(u), base=start)
+    _, _, unstable = problem.metrics(params.design_vector()[None, :])
+    problem.count -= 1
+    check = None
+    if recheck:
+        from .requirements import check as _check
+        check = _check(params, reqs)
     return OptimizationResult(
         params=params, start=start, history=history.result(),
         constraints={"settling_time": ts[0], "overshoot": os_[0], "g": g},
@@ -983,3 +969,29 @@ def optimize_parameters(start: ArmParameters | None = None, z0=0.15, settling_ma
         method=method, z0=problem.z0s, targets=problem.targets,
         bounds=full_bounds, objective=f, requirements=reqs, check=check,
         robust=problem.robust)
+
+
+def _check_run(method, maxiter, callback):
+    if method not in ("SLSQP", "trust-constr"):
+        raise ValueError(f"method must be 'SLSQP' or 'trust-constr', got {method!r}")
+    if not (isinstance(maxiter, int | np.integer) and not isinstance(maxiter, bool)
+            and maxiter >= 0):
+        raise ValueError(f"maxiter must be a non-negative integer, got {maxiter!r}")
+    if callback is not None and not callable(callback):
+        raise TypeError(f"callback must be callable (iteration, objective, max_violation), "
+                        f"got {callback!r}")
+
+
+def _run(problem, method, maxiter, tol, ubounds, restoration, callback):
+    """The method from the start (and the feasibility phase): ``(res, history, restored)``."""
+    history = _History(problem, callback)
+    u0 = np.zeros(problem.x_start.size)
+    history.record(u0)
+    if maxiter == 0:
+        res = scipy.optimize.OptimizeResult(x=u0, success=False, message="maxiter = 0", nit=0)
+        return res, history, False
+    res = _solve(problem, u0, maxiter, method, tol, ubounds, history)
+    if restoration:
+        res, restored = _restoration(problem, res, maxiter, method, tol, ubounds, history)
+        return res, history, restored
+    return res, history, False

@@ -302,12 +302,33 @@ class RequirementCheck:
 class Requirement:
     """Base of the requirement records (frozen dataclasses).
 
-    A subclass sets ``label`` and ``unit`` and implements ``_rows(source)``
-    (rows for one design or result) and ``_patients(result)`` (per-patient
-    values of a Monte Carlo run).
+    A subclass sets ``label``, ``unit`` and ``positive`` (whether ``max``
+    must be > 0) and implements ``_rows(source)`` (rows for one design or
+    result) and ``_patients(result, engine)`` (per-patient values of a Monte
+    Carlo run). The fields it declares are checked here, by name.
     """
 
     label = "requirement"
+    positive = True
+
+    def __post_init__(self):
+        cls, names = type(self).__name__, {f.name for f in fields(self)}
+        if "dof" in names:
+            _choice(cls, "dof", self.dof, tuple(coordinate_units()))
+        checked = {"max": _bound(cls, "max", self.max, self.unit, self.positive),
+                   "z0": _z0s(cls, self.z0)}
+        if "dofs" in names:
+            checked["dofs"] = _dofs(cls, self.dofs)
+        if "threshold" in names:
+            checked["threshold"] = _bound(cls, "threshold", self.threshold, "-", True)
+            if checked["threshold"] >= 1:
+                raise ValueError(f"{cls}: threshold must be in (0, 1), got {self.threshold!r}")
+        for name, value in checked.items():
+            object.__setattr__(self, name, value)
+        for name, choices in (("definition", _STEP_DEFINITIONS), ("scenario", SCENARIOS),
+                              ("model", _MODELS)):
+            if name in names:
+                _choice(cls, name, getattr(self, name), choices)
 
     def to_dict(self) -> dict:
         """``{"type": class name, field: value, ...}`` (TOML/JSON-ready; None fields left out)."""
@@ -374,22 +395,6 @@ class SettlingTime(Requirement):
     label = "settling time"
     unit = "s"
 
-    def __post_init__(self):
-        cls = type(self).__name__
-        object.__setattr__(self, "max", _bound(cls, "max", self.max, "s", positive=True))
-        object.__setattr__(self, "dofs", _dofs(cls, self.dofs))
-        _choice(cls, "definition", self.definition, _STEP_DEFINITIONS)
-        object.__setattr__(self, "z0", _z0s(cls, self.z0))
-        th = _bound(cls, "threshold", self.threshold, "-", positive=True)
-        if th >= 1:
-            raise ValueError(f"{cls}: threshold must be in (0, 1), got {self.threshold!r}")
-        object.__setattr__(self, "threshold", th)
-        _choice(cls, "scenario", self.scenario, SCENARIOS)
-        _choice(cls, "model", self.model, _MODELS)
-
-    def _unit(self, dof):
-        return "s"
-
     def _rows(self, source):
         if self.scenario == "step":
             return _step_rows(self, source, "settling_time")
@@ -431,15 +436,8 @@ class Overshoot(Requirement):
 
     label = "overshoot"
     unit = "%"
+    positive = False
     scenario = "step"
-
-    def __post_init__(self):
-        cls = type(self).__name__
-        object.__setattr__(self, "max", _bound(cls, "max", self.max, "%", positive=False))
-        object.__setattr__(self, "dofs", _dofs(cls, self.dofs))
-        _choice(cls, "definition", self.definition, _STEP_DEFINITIONS)
-        object.__setattr__(self, "z0", _z0s(cls, self.z0))
-        _choice(cls, "model", self.model, _MODELS)
 
     def _rows(self, source):
         return _step_rows(self, source, "overshoot")
@@ -469,12 +467,6 @@ class PeakTorque(Requirement):
 
     label = "peak torque"
     unit = "N·m"
-
-    def __post_init__(self):
-        cls = type(self).__name__
-        object.__setattr__(self, "max", _bound(cls, "max", self.max, "N·m", positive=True))
-        object.__setattr__(self, "z0", _z0s(cls, self.z0))
-        _choice(cls, "model", self.model, _MODELS)
 
     def _rows(self, source):
         return [_row(self.label, "T", z, source.peak_torque(self, z), self.max, "N·m")
@@ -508,32 +500,28 @@ class FinalError(Requirement):
     model: str = "nonlinear"
 
     label = "final error"
+    positive = False
 
-    def __post_init__(self):
-        cls = type(self).__name__
-        units = coordinate_units()
-        _choice(cls, "dof", self.dof, tuple(units))
-        unit = units[self.dof]
-        object.__setattr__(self, "max", _bound(cls, "max", self.max, unit, positive=False))
-        object.__setattr__(self, "z0", _z0s(cls, self.z0))
-        _choice(cls, "model", self.model, _MODELS)
-
-    def _rows(self, source):
-        i = source.dofs.index(self.coordinates(source.dofs)[0])
-        unit = coordinate_units()[self.dof]
-        return [_row(self.label, self.dof, z, abs(float(source.tracking(self, z).errors[i, -1])),
-                     self.max, unit) for z in self._z0s(source)]
-
-    def _patients(self, mc, engine=None):
-        _run_options(self, mc)
-        i = mc.patients[0].model.dofs.index(self.coordinates(mc.patients[0].model.dofs)[0])
-        return [((self.label, self.dof, None), coordinate_units()[self.dof],
-                 np.abs(np.asarray(mc.final_errors[:, i], dtype=float)))]
+    @property
+    def unit(self) -> str:
+        """The coordinate's unit ("m" or "rad")."""
+        return coordinate_units()[self.dof]
 
     @property
     def dofs(self) -> tuple[str, ...]:
         """``(dof,)``: the one coordinate it applies to."""
         return (self.dof,)
+
+    def _rows(self, source):
+        i = source.dofs.index(self.coordinates(source.dofs)[0])
+        return [_row(self.label, self.dof, z, abs(float(source.tracking(self, z).errors[i, -1])),
+                     self.max, self.unit) for z in self._z0s(source)]
+
+    def _patients(self, mc, engine=None):
+        _run_options(self, mc)
+        i = mc.patients[0].model.dofs.index(self.coordinates(mc.patients[0].model.dofs)[0])
+        return [((self.label, self.dof, None), self.unit,
+                 np.abs(np.asarray(mc.final_errors[:, i], dtype=float)))]
 
 
 _TYPES = {cls.__name__: cls for cls in (SettlingTime, Overshoot, PeakTorque, FinalError)}
