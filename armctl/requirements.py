@@ -798,7 +798,25 @@ def as_requirement_set(requirements) -> RequirementSet:
 # ----------------------------------------------------------------- sources
 
 
-class _DesignSource:
+class _Source:
+    """What :func:`check` evaluates requirements on; a subclass answers what it can."""
+
+    kind = "result"
+
+    def step_value(self, req, z, dof, what):
+        raise ValueError(f"{type(req).__name__} of the step scenario needs a design or a step "
+                         f"table, not a {self.kind}")
+
+    def tracking(self, req, z):
+        raise ValueError(f"{type(req).__name__} needs a tracking result or a design, not a "
+                         f"{self.kind}")
+
+    def peak_torque(self, req, z):
+        raise ValueError(f"PeakTorque needs a tracking result, a Monte Carlo result or a "
+                         f"design, not a {self.kind}")
+
+
+class _DesignSource(_Source):
     """A design: simulations computed on demand and cached."""
 
     def __init__(self, p, z0):
@@ -862,7 +880,9 @@ def _metric_value(m, what):
     return (v, "") if math.isfinite(v) else (math.inf, status)
 
 
-class _StepTableSource:
+class _StepTableSource(_Source):
+    kind = "step table"
+
     def __init__(self, tab, z0):
         self.tab = tab
         self.dofs = tab.dofs
@@ -883,16 +903,10 @@ class _StepTableSource:
                              f"(it has {self.default_z0})") from None
         return _metric_value(m, what)
 
-    def tracking(self, req, z):
-        raise ValueError(f"{type(req).__name__} needs a tracking result or a design, not a "
-                         f"step table")
 
-    def peak_torque(self, req, z):
-        raise ValueError("PeakTorque needs a tracking result, a Monte Carlo result or a "
-                         "design, not a step table")
+class _TrackingSource(_Source):
+    kind = "tracking result"
 
-
-class _TrackingSource:
     def __init__(self, tr):
         self.tr = tr
         self.dofs = tuple(tr.response.output_labels)[:tr.errors.shape[0]]
@@ -903,10 +917,6 @@ class _TrackingSource:
         if not math.isclose(z, self.tr.z0):
             raise ValueError(f"the tracking result is at z0 = {self.tr.z0} m, the "
                              f"requirement asks for z0 = {z} m")
-
-    def step_value(self, req, z, dof, what):
-        raise ValueError(f"{type(req).__name__} of the step scenario needs a design or a step "
-                         f"table, not a tracking result")
 
     def tracking(self, req, z):
         self._z(z)

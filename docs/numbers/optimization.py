@@ -107,6 +107,41 @@ def random_starts() -> str:
     return "\n".join(lines)
 
 
+@functools.cache
+def _arm6():
+    return armctl.optimize_parameters(armctl.arm_model("arm6").defaults())
+
+
+def arm6() -> str:
+    # as table_5_2_run: feasibility, the re-check and rounded bounds, not the path
+    res = _arm6()
+    model = res.params.model
+    ts, os_ = _worst(res)
+    ratio = res.history.objective[0] / res.objective
+    added = [n for n in model.design if n not in DESIGN_PARAMETERS]
+    lines = [
+        f"`armctl.optimize_parameters(armctl.arm_model(\"arm6\").defaults())` optimises all "
+        f"{len(model.design)} design parameters of the six-DOF arm (Table 5.2's fifteen and "
+        f"{', '.join(added)}) over the {len(model.dofs)} coordinates "
+        f"({', '.join(model.dofs)}), with the same requirements and the bounds of its "
+        f"description. From its defaults SLSQP reaches a design that "
+        f"{'is' if res.feasible else 'is NOT'} feasible and "
+        f"{'passes' if res.check.passed else 'FAILS'} the re-simulation at z0 = 5, 15 and "
+        f"25 cm; the objective falls "
+        f"{'more than a hundredfold' if ratio > 100 else f'by a factor {ratio:.2g}'}, the "
+        f"worst settling time is {_below(ts, (0.05, 0.1), 's')}, the largest overshoot "
+        f"{_below(os_, (10.0, 15.0), '%')}.",
+        "",
+        "| parameter | default | bounds |",
+        "|---|---|---|",
+    ]
+    for name in added:
+        lo, hi = res.bounds[name]
+        lines.append(f"| {name} [{res.params.UNITS[name]}] | {_g(getattr(res.start, name))} | "
+                     f"{_g(lo, 4)} – {_g(hi, 4)} |")
+    return "\n".join(lines)
+
+
 def readme() -> str:
     n_ok = sum(_passes(r) for r in _starts())
     return (f"From ten seeded random starts {n_ok} of 10 designs meet every requirement at "
@@ -117,6 +152,7 @@ BLOCKS = {
     "optimization.table52_check": table_5_2_check,
     "optimization.table52": table_5_2_run,
     "optimization.starts": random_starts,
+    "optimization.arm6": arm6,
     "readme.optimization": readme,
 }
 
