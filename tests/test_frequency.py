@@ -226,3 +226,34 @@ def test_to_dict_is_strict_json(tr, p):
 
 def d_res(tr, dof):
     return tr.to_dict()["from_z0"][dof]["resonant"]
+
+
+def test_arm6_transmissibility_and_modes_against_the_sympy_expansion():
+    # arm6's Taylor expansion of tests/arm6_sympy.py (no armctl equations): the DC gains
+    # are the static sensitivities −K⁻¹ ∂E0/∂z0 (eq. 3.51), the gain at 10 Hz is
+    # (M s² + C s + K)⁻¹ (−∂E0/∂z0 − s ∂E/∂ż0) with ż0 = s·z0, the modes the poles of A
+    from tests import arm6_numeric
+
+    p6, _, _, (M0, C0, K0, E0) = arm6_numeric.reference()
+    tr6 = transmissibility(p6)
+    dE = E0(1.0) - E0(0.0)                   # E0 is affine in z0 (the hand spring k1)
+    dc = -np.linalg.solve(K0, dE)
+    got = tr6.dc_gain()
+    assert list(got) == list(p6.model.dofs)
+    np.testing.assert_allclose([got[d] for d in p6.model.dofs], dc, rtol=1e-9)
+    s = 2j * np.pi * 10.0
+    f = np.zeros(6, dtype=complex)
+    f[0] = p6.k1 + p6.c1 * s                 # the base excitation acts on the hand row
+    np.testing.assert_allclose(f.real[0], -dE[0], rtol=1e-12)
+    expected = np.linalg.solve(M0 * s**2 + C0 * s + K0, f)
+    resp = tr6.frequency_response([10.0])
+    np.testing.assert_allclose([resp[d][0] for d in p6.model.dofs], expected, rtol=1e-9)
+    assert tr6.units("yf") == "m/m" and tr6.units("theta", "T") == "rad/(N·m)"
+    A = np.block([[np.zeros((6, 6)), np.eye(6)],
+                  [-np.linalg.solve(M0, K0), -np.linalg.solve(M0, C0)]])
+    lam = np.linalg.eigvals(A)
+    lam = lam[lam.imag >= -1e-9]
+    modes = modal_table(p6)
+    np.testing.assert_allclose(sorted(abs(lam) / (2 * np.pi)),
+                               [m.natural_frequency for m in modes], rtol=1e-8)
+    assert set(modes[0].participation) == set(p6.model.dofs)

@@ -14,6 +14,7 @@ from armctl.model import DOFS
 from armctl.nonlinear import nonlinear_equilibrium
 from armctl.response import free_response, step_table
 from armctl.tracking import UnstableSystemWarning
+from tests import arm6_numeric
 
 Z0 = thesis.TABLE_5_3_Z0
 
@@ -295,31 +296,7 @@ def test_table_5_3_analysis_script(tmp_path, capsys):
 
 @pytest.fixture(scope="module")
 def arm6_reference():
-    """Numeric functions of tests/arm6_sympy.py at arm6's defaults (no armctl equations).
-
-    Returns ``(p, M(q), rest(q, qd, z0), (M0, C0, K0, E0(z0)))``: the mass matrix and
-    the rest of the Euler-Lagrange residual ``E = M q̈ + rest`` (T = ż0 = 0), and the
-    Taylor expansion of E about q = q̇ = q̈ = 0 (eq. 3.50's linear model).
-    """
-    import sympy as sp
-
-    from armctl import arm_model
-    from tests import arm6_sympy
-
-    d = arm6_sympy.derive()
-    p = arm_model("arm6").defaults()
-    values = {d["P"][k]: v for k, v in p.to_dict().items()}
-    fixed = {d["T"]: 0, d["dz0"]: 0}
-    M = sp.lambdify([d["q"]], d["M"].subs(values), "numpy")
-    rest = sp.lambdify([d["q"], d["qd"], d["z0"]], d["rest"].subs(fixed).subs(values), "numpy")
-    zero = {s: 0 for s in list(d["q"]) + list(d["qd"]) + list(d["qdd"])}
-    E = d["E"].subs(fixed)
-    M0, C0, K0 = (np.array(E.jacobian(v).subs(zero).subs({d["z0"]: 0}).subs(values).evalf(30),
-                           dtype=float) for v in (d["qdd"], d["qd"], d["q"]))
-    E0 = sp.lambdify([d["z0"]], E.subs(zero).subs(values), "numpy")
-    return (p, lambda q: np.array(M(q), dtype=float),
-            lambda q, qd, z: np.array(rest(q, qd, z), dtype=float).ravel(),
-            (M0, C0, K0, lambda z: np.array(E0(z), dtype=float).ravel()))
+    return arm6_numeric.reference()
 
 
 def test_arm6_linear_step_table_against_an_independent_step_response(arm6_reference):
