@@ -12,7 +12,7 @@ import functools
 import math
 
 import armctl
-from armctl.params import DESIGN_PARAMETERS, PARAMETER_UNITS
+from armctl.params import DESIGN_PARAMETERS
 from armctl.thesis import TABLE_5_3_Z0
 
 SEEDS = range(10)
@@ -73,15 +73,18 @@ def table_5_2_run() -> str:
         f"{'more than a hundredfold' if ratio > 100 else f'by a factor {ratio:.3g}'}. "
         f"The worst settling time of the optimum is {_below(ts, (0.05, 0.1), 's')}, the "
         f"largest overshoot {_below(os_, (10.0, 15.0), '%')}.",
-        "",
-        "| parameter | Table 5.2 | bounds |",
-        "|---|---|---|",
     ]
-    for name in DESIGN_PARAMETERS:
+    return "\n".join(lines + _bounds_table(res, DESIGN_PARAMETERS, "Table 5.2"))
+
+
+def _bounds_table(res, names, start):
+    """Markdown rows: each parameter of ``names``, its start value and its bounds."""
+    lines = ["", f"| parameter | {start} | bounds |", "|---|---|---|"]
+    for name in names:
         lo, hi = res.bounds[name]
-        lines.append(f"| {name} [{PARAMETER_UNITS[name]}] | {_g(getattr(res.start, name))} | "
+        lines.append(f"| {name} [{res.params.UNITS[name]}] | {_g(getattr(res.start, name))} | "
                      f"{_g(lo, 4)} – {_g(hi, 4)} |")
-    return "\n".join(lines)
+    return lines
 
 
 def random_starts() -> str:
@@ -131,15 +134,8 @@ def arm6() -> str:
         f"{'more than a hundredfold' if ratio > 100 else f'by a factor {ratio:.2g}'}, the "
         f"worst settling time is {_below(ts, (0.05, 0.1), 's')}, the largest overshoot "
         f"{_below(os_, (10.0, 15.0), '%')}.",
-        "",
-        "| parameter | default | bounds |",
-        "|---|---|---|",
     ]
-    for name in added:
-        lo, hi = res.bounds[name]
-        lines.append(f"| {name} [{res.params.UNITS[name]}] | {_g(getattr(res.start, name))} | "
-                     f"{_g(lo, 4)} – {_g(hi, 4)} |")
-    return "\n".join(lines)
+    return "\n".join(lines + _bounds_table(res, added, "default"))
 
 
 def readme() -> str:
