@@ -219,6 +219,13 @@ def _step_constraints(reqs: RequirementSet, z0, dofs):
     return tuple(z0s), ts_max, os_max, definition, threshold, others
 
 
+def _steps_block(task):
+    """``(ts, OS, unstable)`` of one block of arms (:meth:`DesignProblem.metrics`)."""
+    steps, flat, n = task
+    with serial_blas():
+        return steps(*_unflatten(flat, n))[:3]
+
+
 def _robust_arms(start, robust):
     """The robust scenarios: ``[(_AffineArm(base), design factors)]``, one per seeded patient.
 
@@ -276,6 +283,11 @@ class DesignProblem:
         :data:`armctl.patients.SCALED_PARAMETERS`: the design parameters, L, Lg
         and J) are the design's times U[1 − d, 1 + d] factors
         (:func:`armctl.patients.patient_factors`).
+    engine : armctl.Engine, optional
+        Where the arms of an evaluation (the design, its neighbours, every
+        scenario) are simulated: in blocks of its ``chunk_size`` arms on its
+        executor. Default: one block in this process. The numbers do not
+        depend on it.
 
     Examples
     --------
@@ -287,8 +299,14 @@ class DesignProblem:
     """
 
     def __init__(self, start, requirements, z0=0.15, targets=None, timepts=None,
-                 fd_step=1e-6, upper=None, robust=None):
+                 fd_step=1e-6, upper=None, robust=None, engine=None):
         check_params(start, "start")
+        if engine is not None:
+            from dataclasses import replace
+
+            from .engine import as_engine
+            engine = replace(as_engine(engine), quiet=True)   # no bar per evaluation
+        self.engine = engine
         reqs = as_requirement_set(requirements)
         self.dofs = start.model.dofs
         (self.z0s, self.ts_max, self.os_max, self.definition, self.threshold,
@@ -351,7 +369,13 @@ class DesignProblem:
         nb = X.shape[0]
         self.count += nb
         flat = np.concatenate([arm.const + (X * f) @ arm.slope for arm, f in self._arms])
-        ts, os_, unstable, _ = self.steps(*_unflatten(flat, len(self.dofs)))
+        if self.engine is None:
+            ts, os_, unstable, _ = self.steps(*_unflatten(flat, len(self.dofs)))
+        else:
+            tasks = [(self.steps, flat[sl], len(self.dofs))
+                     for sl in self.engine.chunks(len(flat))]
+            ts, os_, unstable = (np.concatenate(a) for a in
+                                 zip(*self.engine.map(_steps_block, tasks), strict=True))
         S = self.n_scenarios
         shape = (S, nb) + ts.shape[1:]
         return (np.swapaxes(ts.reshape(shape), 0, 1), np.swapaxes(os_.reshape(shape), 0, 1),
@@ -838,7 +862,7 @@ def optimize_parameters(start: ArmParameters | None = None, z0=0.15, settling_ma
                         overshoot_max=15.0, targets=None, bounds=None, method="SLSQP",
                         definition="matlab-r2021a", maxiter=200, tol=1e-8, fd_step=1e-6,
                         timepts=None, callback=None, restoration=True, *, requirements=None,
-                        robust=None, recheck=True) -> OptimizationResult:
+                        robust=None, recheck=True, engine=None) -> OptimizationResult:
     """Optimise every design parameter of the arm (eqs. 3.53, 3.54, Table 3.1).
 
     Parameters
@@ -899,6 +923,9 @@ def optimize_parameters(start: ArmParameters | None = None, z0=0.15, settling_ma
     recheck : bool, default True
         Check the result against ``requirements`` on the full Table 5.3
         simulation (``result.check``).
+    engine : armctl.Engine, optional
+        Where each evaluation's arms run (:class:`DesignProblem`; the path does not
+        depend on it).
 
     Returns
     -------
@@ -925,7 +952,7 @@ def optimize_parameters(start: ArmParameters | None = None, z0=0.15, settling_ma
     x_start = start.design_vector()
     ubounds = scipy.optimize.Bounds(np.log(lo / x_start), np.log(hi / x_start))
     problem = DesignProblem(start, reqs, z0=z0, targets=targets, timepts=timepts,
-                            fd_step=fd_step, upper=ubounds.ub, robust=robust)
+                            fd_step=fd_step, upper=ubounds.ub, robust=robust, engine=engine)
     # SciPy's methods and the evaluations on one BLAS thread: the same numbers, so the
     # same path, for any thread count
     with serial_blas():

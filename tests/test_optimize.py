@@ -455,3 +455,19 @@ def test_arm6_optimises_all_seventeen_design_parameters_within_the_description_b
     np.testing.assert_allclose(e["settling_time"], res.constraints["settling_time"])
     with pytest.raises(ValueError, match="k6"):
         optimize_parameters(start, maxiter=1, robust=2)      # no patient factor for k6, c6
+
+
+def test_robust_design_does_not_depend_on_the_engine():
+    # the evaluations' arms cut into blocks of 17 on a thread pool: the same numbers,
+    # so the same SLSQP path and optimum, bit for bit
+    from concurrent.futures import ThreadPoolExecutor
+
+    import armctl
+
+    one = optimize_parameters(maxiter=4, robust=3, recheck=False)
+    with ThreadPoolExecutor(2) as pool:
+        split = optimize_parameters(maxiter=4, robust=3, recheck=False,
+                                    engine=armctl.Engine(chunk_size=17, executor=pool))
+    np.testing.assert_array_equal(split.history.params, one.history.params)
+    np.testing.assert_array_equal(split.constraints["g"], one.constraints["g"])
+    assert split.nfev == one.nfev
