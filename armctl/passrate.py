@@ -53,7 +53,7 @@ def patient_step_values(req, mc, what, engine=None):
 
     engine = as_engine(engine)
     z0s = req.z0 if req.z0 is not None else TABLE_5_3_Z0
-    dofs = mc.patients[0].model.dofs
+    dofs = mc.nominal.model.dofs
     if req.model == "linear" and req.definition == "python-control":
         raise ValueError(f"{type(req).__name__}: the batched Monte Carlo evaluation needs "
                          f"definition 'matlab-r2021a' or 'matlab', got 'python-control'")
@@ -282,6 +282,7 @@ class _SampleOnly:
 
     def __init__(self, sample):
         self.patients = sample.patients
+        self.nominal = sample.nominal
         self.status = np.full(len(sample.patients), "ok")
         self.settings = {}
 

@@ -415,7 +415,7 @@ class SettlingTime(Requirement):
         if not math.isclose(band, self.threshold):
             raise ValueError(f"SettlingTime: threshold {self.threshold} differs from the "
                              f"Monte Carlo run's settle band {band}")
-        dofs = mc.patients[0].model.dofs
+        dofs = mc.nominal.model.dofs
         return [((self.label + " (tracking error)", dof, None), "s",
                  np.asarray(mc.settling_time[:, dofs.index(dof)], dtype=float))
                 for dof in self.coordinates(dofs)]
@@ -519,7 +519,8 @@ class FinalError(Requirement):
 
     def _patients(self, mc, engine=None):
         _run_options(self, mc)
-        i = mc.patients[0].model.dofs.index(self.coordinates(mc.patients[0].model.dofs)[0])
+        dofs = mc.nominal.model.dofs
+        i = dofs.index(self.coordinates(dofs)[0])
         return [((self.label, self.dof, None), self.unit,
                  np.abs(np.asarray(mc.final_errors[:, i], dtype=float)))]
 

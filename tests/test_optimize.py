@@ -455,6 +455,9 @@ def test_arm6_optimises_all_seventeen_design_parameters_within_the_description_b
     np.testing.assert_allclose(e["settling_time"], res.constraints["settling_time"])
     with pytest.raises(ValueError, match="k6"):
         optimize_parameters(start, maxiter=1, robust=2)      # no patient factor for k6, c6
+    r = random_start(1, base=start)
+    assert type(r) is type(start)
+    assert np.all(np.abs(r.design_vector() / x0 - 1.0) <= 0.3) and r.L == start.L
 
 
 def test_robust_design_does_not_depend_on_the_engine():
