@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ._display import html_table, text_repr
+from ._display import format_cell, html_table, text_repr
 from ._io import jsonable
 from .metrics import SETTLING_THRESHOLD
 
@@ -227,14 +227,12 @@ class PassRate:
     __repr__ = text_repr
 
     def __str__(self) -> str:
-        from .requirements import _fmt
-
         w = max([len("requirement")] + [len(_label(r)) for r, _ in self.rows]) + 2
         lines = [self._head(), f"{'requirement':<{w}}{'failing':>9}  {'worst':>10}  "
                                f"{'bound':>10}  unit"]
         for r, k in self.rows:
-            lines.append(f"{_label(r):<{w}}{k:>9d}  {_fmt(r.value):>10}  {_fmt(r.bound):>10}  "
-                         f"{r.unit}")
+            lines.append(f"{_label(r):<{w}}{k:>9d}  {format_cell(r.value):>10}  "
+                         f"{format_cell(r.bound):>10}  {r.unit}")
         if len(self.failing):
             shown = ", ".join(str(i) for i in self.failing[:20])
             more = " ..." if len(self.failing) > 20 else ""

@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._display import html_table, text_repr
+from ._display import format_cell, html_table, text_repr
 from ._io import atomic_open, jsonable, read_toml
 from ._validate import MODELS, real_float
 from .metrics import SETTLING_THRESHOLD
@@ -187,7 +187,7 @@ _HEADER = ["requirement", "DOF", "z0 [m]", "value", "bound", "margin", "unit", "
 
 
 def _table_text(rows, title):
-    cells = [[_fmt(c) for c in r.cells()] for r in rows]
+    cells = [[format_cell(c) for c in r.cells()] for r in rows]
     widths = [max(len(h), *(len(c[i]) for c in cells)) if cells else len(h)
               for i, h in enumerate(_HEADER)]
     line = "  ".join(h.ljust(w) for h, w in zip(_HEADER, widths, strict=True)).rstrip()
@@ -195,14 +195,6 @@ def _table_text(rows, title):
     out += ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip()
             for r in cells]
     return "\n".join(out)
-
-
-def _fmt(c):
-    if c is None:
-        return "—"
-    if isinstance(c, float):
-        return f"{c:.4g}"
-    return str(c)
 
 
 @dataclass(frozen=True)
