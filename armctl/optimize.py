@@ -115,9 +115,9 @@ def design_bounds(reference: ArmParameters | None = None) -> dict[str, tuple[flo
     return ref.model.design_bounds(ref)
 
 
-#: :func:`design_bounds` of Table 5.2: ``{name: (lower, upper)}`` of the fifteen design
-#: parameters [SI units] (not to be confused with the divergence limits of the batched
-#: integrators).
+#: :func:`design_bounds` of the thesis's arm at Table 5.2: ``{name: (lower, upper)}`` of its
+#: fifteen design parameters [SI units] (not to be confused with the divergence limits of
+#: the batched integrators).
 DEFAULT_DESIGN_BOUNDS: dict[str, tuple[float, float]] = design_bounds()
 
 

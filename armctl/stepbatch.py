@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._threads import serial_blas
-from ._validate import check_params, check_z0, uniform_step
+from ._validate import check_params, check_z0, uniform_grid, uniform_step
 from .linear import modal_free_response
 from .metrics import settling_overshoot
 from .model import damping_matrix, input_matrix, load_vector, mass_matrix, stiffness_matrix
@@ -210,9 +210,7 @@ def check_excitations(z0, name: str = "z0") -> tuple[float, ...]:
 
 
 def _check_timepts(timepts, after=0.0):
-    t = DEFAULT_TIMEPTS if timepts is None else np.asarray(timepts, dtype=float)
-    if t.ndim != 1 or t.size < 3 or t[0] != 0.0 or not np.all(np.diff(t) > 0):
-        raise ValueError("timepts must be an increasing 1-D grid starting at 0 [s]")
+    t = DEFAULT_TIMEPTS if timepts is None else uniform_grid(timepts, start=0.0)[0]
     if t[-1] <= after:
         raise ValueError(f"timepts must extend beyond the settling-time requirement "
                          f"{after} s, got a grid ending at {t[-1]} s")
