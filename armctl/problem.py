@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._threads import serial_blas
-from ._validate import check_params
+from ._validate import check_int, check_params
 from .requirements import Overshoot, RequirementSet, SettlingTime, as_requirement_set
 from .stepbatch import (
     _AffineArm,
@@ -49,14 +49,11 @@ def _robust_spec(robust):
     else:
         raise ValueError(f"robust must be None, a number of patients or a dict "
                          f"{{'n', 'dispersion', 'seed'}}, got {robust!r}")
-    if not (isinstance(spec["n"], int | np.integer) and spec["n"] >= 1):
-        raise ValueError(f"robust['n'] must be a positive integer, got {spec['n']!r}")
     d = spec["dispersion"]
     if not (isinstance(d, int | float) and 0.0 < d < 1.0):
         raise ValueError(f"robust['dispersion'] must be in (0, 1), got {d!r}")
-    if not (isinstance(spec["seed"], int | np.integer) and spec["seed"] >= 0):
-        raise ValueError(f"robust['seed'] must be a non-negative integer, got {spec['seed']!r}")
-    return {"n": int(spec["n"]), "dispersion": float(d), "seed": int(spec["seed"])}
+    return {"n": check_int("robust['n']", spec["n"], 1), "dispersion": float(d),
+            "seed": check_int("robust['seed']", spec["seed"], 0)}
 
 
 def _step_constraints(reqs: RequirementSet, z0, dofs):
