@@ -1,0 +1,203 @@
+"""Batched sampled-data simulation: the nonlinear arm between samples, the law at them.
+
+Scenario (the Monte Carlo's, thesis section 5.5): each patient rests in its
+equilibrium under its hand excitation z0, which is removed at t = 0; the law
+holds the readings at the setpoint, the nominal arm's unforced equilibrium
+(regulation, no feedforward). At every sample ``t_k = k·Ts`` the sensors
+read the arm (encoder rounding and noise, displacement noise), the law
+computes the command, and the command sent ``delay`` samples later is held
+over the sample and drives the actuator's lag, whose torque drives the arm.
+
+Between samples the arm and the actuator, ``ẋ = f(x, T)``,
+``Ṫ = (u − T)/τ`` (rate-limited if the actuator says so), are integrated by
+the package's one ETDRK4 loop (:func:`armctl.integrators.etdrk4_steps`),
+with each patient's Jacobian at its initial state, the actuator lag and the
+torque column as the exactly integrated linear part; the held command is a
+constant forcing over the sample, which the exponential integrator takes
+exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._validate import check_int, positive_float
+from .controller import SampledController
+from .hardware import measurement_noise
+
+__all__ = ["SampledBatch", "simulate_sampled_batch"]
+
+# :func:`armctl.integrators.etdrk4_coefficients` takes the remainder on the rows 5: of
+# the state (the arm's accelerations; here also the actuator's row).
+_REMAINDER_FROM = 5
+
+
+@dataclass(frozen=True)
+class SampledBatch:
+    """Sampled-data responses of a batch of patients, at the sample instants.
+
+    Attributes
+    ----------
+    time : numpy.ndarray, shape (K,)
+        Sample instants ``k·Ts`` [s].
+    theta_error : numpy.ndarray, shape (n, K)
+        True actuated-coordinate error θ − θ_set [rad] at the samples.
+    torque : numpy.ndarray, shape (n, K)
+        Actuator torque on the arm at the samples [N·m].
+    command : numpy.ndarray, shape (n, K)
+        Saturated command computed at each sample [N·m].
+    final_theta_error : numpy.ndarray, shape (n,)
+        θ − θ_set at the end, ``K·Ts`` [rad].
+    status : numpy.ndarray of str, shape (n,)
+        "ok" or "diverged" (non-finite, or |θ − θ_set| > π/2; NaN from then on).
+    controller : str
+        The design's name.
+    """
+
+    time: np.ndarray
+    theta_error: np.ndarray
+    torque: np.ndarray
+    command: np.ndarray
+    final_theta_error: np.ndarray
+    status: np.ndarray
+    controller: str
+
+    @property
+    def chattering(self) -> np.ndarray:
+        """Mean |ΔT| per sample of each patient's command [N·m]."""
+        return np.mean(np.abs(np.diff(self.command, axis=1)), axis=1)
+
+    def summary(self) -> dict:
+        """p99 and max |final θ error| [rad], peak |T| [N·m], mean chattering [N·m]."""
+        e = np.abs(self.final_theta_error)
+        return {"controller": self.controller, "patients": int(e.size),
+                "diverged": int(np.sum(self.status != "ok")),
+                "p99_final_theta_error_rad": float(np.percentile(e, 99)),
+                "max_final_theta_error_rad": float(np.max(e)),
+                "peak_torque_Nm": float(np.max(np.abs(self.torque))),
+                "chattering_Nm": float(np.mean(self.chattering))}
+
+    def __str__(self) -> str:
+        s = self.summary()
+        return (f"{s['controller']}: {s['patients']} patients ({s['diverged']} diverged), "
+                f"|final θ error| p99 {s['p99_final_theta_error_rad']:.3g} rad, max "
+                f"{s['max_final_theta_error_rad']:.3g} rad; peak |T| "
+                f"{s['peak_torque_Nm']:.3g} N·m; chattering {s['chattering_Nm']:.3g} N·m/sample")
+
+
+def _linear_parts(controller, P, x0):
+    """Each patient's ``[[A, B], [0, −1/τ]]`` at its initial state, patients first."""
+    from ..integrators import batch_jacobian
+    from ..nonlinear import accelerations
+
+    nd = len(controller.plant.model.dofs)
+    n = x0.shape[1]
+    A = batch_jacobian(P, x0, backend="numpy")
+    d = 2 * nd + 1
+    Ab = np.zeros((n, d, d))
+    Ab[:, :2 * nd, :2 * nd] = np.moveaxis(A, 2, 0)
+    Ab[:, nd:2 * nd, 2 * nd] = (accelerations(x0[:nd], x0[nd:], P, torque=1.0)
+                                - accelerations(x0[:nd], x0[nd:], P, torque=0.0)).T
+    Ab[:, 2 * nd, 2 * nd] = -1.0 / controller.plant.actuator.time_constant
+    return Ab
+
+
+def simulate_sampled_batch(controller: SampledController, patients, *, duration: float = 1.0,
+                           seed: int = 0, ideal_sensors: bool = False,
+                           substeps: int = 1) -> SampledBatch:
+    """Simulate the sampled-data loop for a batch of patients at once (module docstring).
+
+    Parameters
+    ----------
+    controller : SampledController
+        The law (its plant gives the sample time, delay, sensors and actuator).
+    patients : PatientSample
+        The patients (:func:`armctl.sample_patients`): parameters, z0, indices.
+    duration : float, default 1
+        Simulated time [s] (rounded to whole samples).
+    seed : int, default 0
+        Root seed of the sensor noise (:func:`armctl.sampled.hardware.measurement_noise`).
+    ideal_sensors : bool, default False
+        Read the exact coordinates (no rounding, no noise).
+    substeps : int, default 1
+        ETDRK4 steps per sample.
+
+    Returns
+    -------
+    SampledBatch
+    """
+    from ..integrators import batch_equilibrium, etdrk4_coefficients, etdrk4_steps
+    from ..nonlinear import accelerations
+
+    if not isinstance(controller, SampledController):
+        raise TypeError(f"controller must be a SampledController, got "
+                        f"{type(controller).__name__}")
+    plant = controller.plant
+    Ts, delay, sensors, actuator = (plant.sample_time, plant.delay, plant.sensors,
+                                    plant.actuator)
+    K = max(1, round(positive_float("duration", duration, "s") / Ts))
+    substeps = check_int("substeps", substeps, 1)
+    P = {k: np.asarray(v, dtype=float) for k, v in patients.params.items()}
+    n = len(patients)
+    nd = len(plant.model.dofs)
+    q0 = batch_equilibrium(P, z0=patients.z0)
+    X = np.concatenate([q0.T, np.zeros((nd + 1, n))])
+    Ab = _linear_parts(controller, P, X[:2 * nd])
+    coefficients = tuple(np.ascontiguousarray(np.moveaxis(M, 0, -1)) for M in
+                         etdrk4_coefficients(Ab, Ts / substeps, nout=nd, backend="numpy"))
+    Alow = np.ascontiguousarray(np.moveaxis(Ab[:, _REMAINDER_FROM:], 0, -1))
+    idx = plant.measured_index
+    ia = plant.model.states.index(plant.model.actuated)
+    setpoint = plant.setpoint[:, None]
+    noise = None if ideal_sensors else measurement_noise(sensors, patients.indices, K, seed)
+    xi = np.zeros((len(controller.states), n))
+    line = [np.zeros(n) for _ in range(delay)]
+    held = np.zeros(n)
+    rec = {k: np.empty((n, K)) for k in ("theta_error", "torque", "command")}
+    bad = np.zeros(n, dtype=bool)
+    final = np.empty(n)
+
+    def sample(k, X):
+        nonlocal xi, held
+        y = X[idx]
+        e = (y if noise is None else sensors.read(y, noise[:, :, k])) - setpoint
+        u, xi = controller.step(xi, e)
+        rec["theta_error"][:, k] = X[ia] - plant.equilibrium[ia]
+        rec["torque"][:, k] = X[2 * nd]
+        rec["command"][:, k] = u
+        line.append(u)
+        held = line.pop(0)
+
+    def N(Xs, k):
+        f = np.concatenate([Xs[nd:2 * nd],
+                            accelerations(Xs[:nd], Xs[nd:2 * nd], P, torque=Xs[2 * nd]),
+                            actuator.rate(held, Xs[2 * nd])[None]])
+        return f[_REMAINDER_FROM:] - np.einsum("ijn,jn->in", Alow, Xs)
+
+    def output(j, m, dense, X):
+        with np.errstate(invalid="ignore"):
+            new = ~np.isfinite(X).all(axis=0) | (np.abs(X[ia] - plant.equilibrium[ia])
+                                                 > math.pi / 2)
+        for key in rec:
+            rec[key][bad, j + 1:] = np.nan
+        new &= ~bad
+        if new.any():
+            bad[new] = True
+            for key in rec:
+                rec[key][new, j + 1:] = np.nan
+        X[:, bad] = 0.0           # keep the arithmetic finite for the others
+        if j + 1 < K:
+            sample(j + 1, X)
+        else:
+            final[:] = X[ia] - plant.equilibrium[ia]
+
+    sample(0, X)
+    with np.errstate(over="ignore", invalid="ignore"):
+        etdrk4_steps(N, X, coefficients, K * substeps, K, 1, substeps, output)
+    final[bad] = np.nan
+    return SampledBatch(time=Ts * np.arange(K), final_theta_error=final,
+                        status=np.where(bad, "diverged", "ok"), controller=controller.name,
+                        **rec)
