@@ -1,0 +1,194 @@
+"""Sampled-data designs: plant, margins, patients' stability, batched simulation.
+
+Independent references: ``control.c2d`` for the discretisation, the closed
+loop's eigenvalues for the gain margin, ``control.dlqe``'s predictor gain for
+the Kalman filter, and a per-patient simulation written here (the law stepped
+by hand, the arm integrated between samples by ``scipy.integrate.solve_ivp``
+at rtol 1e-10 on the right-hand side lambdified from tests/sympy_arm.py).
+"""
+
+from __future__ import annotations
+
+import math
+
+import control as ct
+import numpy as np
+import pytest
+import scipy.integrate
+import scipy.optimize
+import sympy as sp
+
+import armctl
+from armctl.sampled import (
+    Actuator,
+    Sensors,
+    measurement_noise,
+    sampled_lqg,
+    sampled_pid,
+    sampled_plant,
+    sampled_smc,
+    simulate_sampled_batch,
+)
+from tests.sympy_arm import NAMES, derive
+
+
+@pytest.fixture(scope="module")
+def p():
+    return armctl.ArmParameters.thesis()
+
+
+@pytest.fixture(scope="module")
+def designs(p):
+    return {"LQG": sampled_lqg(p), "PID": sampled_pid(p), "SMC": sampled_smc(p)}
+
+
+def test_hardware_defaults_and_errors():
+    s, a = Sensors(), Actuator()
+    assert s.encoder_step == pytest.approx(2 * math.pi / 2**17)
+    assert s.noise_std()[0] == pytest.approx(s.encoder_step * math.sqrt(1 / 12 + 0.25))
+    assert a.torque_limit == armctl.thesis.TORQUE_LIMIT
+    for bad in ({"encoder_bits": 0}, {"encoder_bits": 2.5}, {"encoder_noise": -1.0},
+                {"displacement_noise": 0.0}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            Sensors(**bad)
+    with pytest.raises(ValueError, match="time_constant"):
+        Actuator(time_constant=0.0)
+    with pytest.raises(ValueError, match="displacement"):
+        Sensors(displacement="theta").measured(armctl.arm_model("thesis"))
+    # Reading: rounding to the step after the noise.
+    y = np.array([[3.4 * s.encoder_step], [1e-3]])
+    got = s.read(y, np.array([[0.2 * s.encoder_step], [1e-4]]))
+    np.testing.assert_allclose(got[:, 0], [4 * s.encoder_step, 1.1e-3], rtol=1e-15)
+
+
+def test_plant_is_c2d_of_arm_and_actuator(p):
+    pl = sampled_plant(p, sample_time=2e-3, delay=2)
+    N = pl.A.shape[0]
+    tau = pl.actuator.time_constant
+    Ac = np.block([[pl.A, pl.B[:, None]], [np.zeros((1, N)), np.full((1, 1), -1 / tau)]])
+    Bc = np.concatenate([np.zeros(N), [1 / tau]])[:, None]
+    d = ct.c2d(ct.ss(Ac, Bc, np.eye(N + 1), 0), 2e-3, method="zoh")
+    scale = np.abs(d.A).max()
+    np.testing.assert_allclose(pl.Phi[:N + 1, :N + 1], d.A, atol=1e-13 * scale)
+    # The delay line: the oldest command drives the hold, the newest enters the line.
+    np.testing.assert_allclose(pl.Phi[:N + 1, N + 1], d.B[:, 0], atol=1e-13 * scale)
+    assert pl.Phi[N + 2, N + 1] == 0 and pl.Phi[N + 1, N + 2] == 1
+    np.testing.assert_array_equal(pl.Gamma, np.eye(N + 3)[-1])
+    assert pl.states[-2:] == ("u[k-2]", "u[k-1]")
+
+
+def test_kalman_gain_matches_dlqe_predictor(designs):
+    # The record's filter: ẑ⁺ = Φ(I − MC)ẑ + ΦM e + Γu; dlqe's predictor gain is L = ΦM.
+    c = designs["LQG"]
+    pl = c.plant
+    Rn = np.diag(pl.sensors.noise_std() ** 2)
+    L, _, _ = ct.dlqe(pl.Phi, pl.Gamma_w[:, None], pl.C, [[1.0]], Rn)
+    nz = pl.Phi.shape[0]
+    # With e alone (ξ = 0, unsaturated), the predicted state is ΦM e + Γ u.
+    e = np.eye(pl.C.shape[0])
+    u, xi = c.step(np.zeros((nz + 1, e.shape[1])), e)
+    pred = xi[:nz] - pl.Gamma[:, None] * u
+    np.testing.assert_allclose(pred, L, rtol=1e-8, atol=1e-10 * np.abs(L).max())
+
+
+@pytest.mark.parametrize("name", ["LQG", "PID", "SMC"])
+def test_default_designs_meet_the_margins(designs, name):
+    # Issue requirement at 1 kHz, one-sample delay, 2 ms actuator lag: GM ≥ 6 dB, PM ≥ 45°.
+    m = designs[name].margins()
+    assert m["gain_margin_db"] >= 6.0 and m["phase_margin_deg"] >= 45.0, m
+    assert designs[name].spectral_radius() < 1.0
+
+
+def test_gain_margin_is_where_the_closed_loop_loses_stability(designs):
+    # Independent of the frequency response: scale the command by the gain margin.
+    c = designs["LQG"]
+    gm = 10 ** (c.margins()["gain_margin_db"] / 20)
+    pl = c.plant
+
+    def radius(k):
+        G = k * pl.Gamma[:, None]
+        Ak, Bk, Ck, Dk = c.linearized()
+        A = np.block([[pl.Phi + G @ Dk @ pl.C, G @ Ck], [Bk @ pl.C, Ak]])
+        return np.abs(np.linalg.eigvals(A)).max()
+
+    assert radius(gm * 0.999) < 1.0 < radius(gm * 1.001)
+
+
+def test_design_prints_itself(designs):
+    text = str(designs["PID"])
+    for word in ("Ts = 1 ms", "delay 1 sample", "17-bit encoder", "lag 2 ms", "±60 N·m",
+                 "kp [N·m/rad]", "GM", "PM", "disk margin"):
+        assert word in text, word
+
+
+# -- the batched simulation against a per-patient one written here ---------------------
+@pytest.fixture(scope="module")
+def sympy_rhs():
+    d = derive()
+    args = [d["P"][n] for n in NAMES] + list(d["q"]) + list(d["qd"]) + [d["z0"], d["dz0"],
+                                                                         d["T"]]
+    M = sp.lambdify(args, d["M"], "numpy")
+    rest = sp.lambdify(args, d["rest"], "numpy")
+
+    def acc(P, q, qd, T):
+        a = [P[n] for n in NAMES] + list(q) + list(qd) + [0.0, 0.0, T]
+        return np.linalg.solve(np.array(M(*a), float), -np.array(rest(*a), float).ravel())
+
+    def equilibrium(P, z0):
+        def res(q):
+            a = [P[n] for n in NAMES] + list(q) + [0.0] * 5 + [z0, 0.0, 0.0]
+            return np.array(rest(*a), float).ravel()
+        return scipy.optimize.fsolve(res, np.zeros(5), xtol=1e-14)
+
+    return acc, equilibrium
+
+
+def _by_hand(c, P, z0, noise, K, acc, equilibrium):
+    """One patient: the law stepped by hand, solve_ivp between samples."""
+    pl, s, tau = c.plant, c.plant.sensors, c.plant.actuator.time_constant
+    Ts, Tmax = pl.sample_time, pl.actuator.torque_limit
+    x = np.concatenate([equilibrium(P, z0), np.zeros(6)])
+    xi = np.zeros(len(c.states))
+    sent = 0.0                  # the command in the one-sample delay line
+    theta, torque, margin = [], [], np.inf
+    for k in range(K):
+        raw = (x[4] + noise[0, k]) / s.encoder_step
+        margin = min(margin, abs(raw - math.floor(raw) - 0.5))
+        e = np.array([s.encoder_step * round(raw), x[3] + noise[1, k]]) - pl.setpoint
+        u_lin = c.Ck[0] @ xi + c.Dk[0] @ e
+        u = u_lin
+        if c.Cs is not None:
+            sv = c.Cs[0] @ xi + c.Ds[0] @ e
+            margin = min(margin, abs(sv) / 1e-2)       # |s| / (0.01 N·m): sign(s) is posed
+            u = u_lin - c.switching_torque * np.sign(sv)
+        u = min(max(u, -Tmax), Tmax)
+        xi = c.Ak @ xi + c.Bk @ e + c.Bu * (u - u_lin)
+        theta.append(x[4] - pl.equilibrium[4])
+        torque.append(x[10])
+        held, sent = sent, u
+
+        def rhs(t, X, held=held):
+            return np.concatenate([X[5:10], acc(P, X[:5], X[5:10], X[10]),
+                                   [(held - X[10]) / tau]])
+
+        x = scipy.integrate.solve_ivp(rhs, (k * Ts, (k + 1) * Ts), x, method="DOP853",
+                                      rtol=1e-10, atol=1e-14).y[:, -1]
+    return np.array(theta), np.array(torque), margin
+
+
+@pytest.mark.parametrize("name", ["LQG", "SMC"])
+def test_batch_agrees_with_solve_ivp_per_patient(p, designs, sympy_rhs, name):
+    c = designs[name]
+    K = 100
+    patients = armctl.sample_patients(p, 2, seed=3)
+    r = simulate_sampled_batch(c, patients, duration=K * c.sample_time, seed=5)
+    noise = measurement_noise(c.plant.sensors, patients.indices, K, seed=5)
+    for i in range(2):
+        P = {k: float(v[i]) for k, v in patients.params.items()}
+        th, T, margin = _by_hand(c, P, float(patients.z0[i]), noise[:, i], K, *sympy_rhs)
+        # The comparison is posed only if no reading sits at a rounding boundary (1e-5
+        # counts is 4.8e-10 rad; the two simulations differ by ~3e-11 rad), nor s at 0.
+        assert margin > 1e-5, f"a reading is {margin:.2g} counts from a rounding boundary"
+        np.testing.assert_allclose(r.theta_error[i], th, rtol=0, atol=1e-7)
+        np.testing.assert_allclose(r.torque[i], T, rtol=0, atol=1e-5)
+    assert np.ptp(r.torque) > 0.1          # the loop is doing something
