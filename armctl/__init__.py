@@ -70,6 +70,8 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
                     "sliding_mode_controller", "make_controller"),
     "closedloop": ("closed_loop", "SensorNoise", "simulate_closed_loop_batch"),
     "comparison": ("compare_controllers", "ControllerComparison"),
+    "sampled": ("Sensors", "Actuator", "SampledController", "sampled_lqg", "sampled_pid",
+                "sampled_smc", "patient_stability", "simulate_sampled_batch"),
 }
 
 #: Public submodules.

@@ -9,6 +9,7 @@ at rtol 1e-10 on the right-hand side lambdified from tests/sympy_arm.py).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import control as ct
@@ -192,3 +193,24 @@ def test_batch_agrees_with_solve_ivp_per_patient(p, designs, sympy_rhs, name):
         np.testing.assert_allclose(r.theta_error[i], th, rtol=0, atol=1e-7)
         np.testing.assert_allclose(r.torque[i], T, rtol=0, atol=1e-5)
     assert np.ptp(r.torque) > 0.1          # the loop is doing something
+
+
+@pytest.mark.parametrize("name", ["LQG", "PID", "SMC"])
+def test_every_patient_is_stable_on_its_sampled_loop(p, designs, name):
+    # The 1000 ±6 % patients of the Monte Carlo (seed 0), each on its own linearization.
+    s = armctl.patient_stability(designs[name], armctl.sample_patients(p))
+    assert s.stable.all(), str(s)
+    assert f"{s.stable.size}/{s.stable.size} patients stable" in str(s)
+
+
+def test_patient_stability_detects_an_unstable_patient(p, designs):
+    # The nominal arm as a patient reproduces the design's radius; the same patient
+    # behind a command gain 1.2× the gain margin (the law's output scaled, its
+    # estimator's model of the command not) is unstable.
+    c = designs["LQG"]
+    gm = 10 ** (c.margins()["gain_margin_db"] / 20)
+    sample = armctl.sample_patients(p, 1, dispersion=0.0)
+    s = armctl.patient_stability(c, sample)
+    assert s.spectral_radius[0] == pytest.approx(c.spectral_radius(), abs=1e-6)
+    louder = dataclasses.replace(c, Ck=1.2 * gm * c.Ck, Dk=1.2 * gm * c.Dk)
+    assert not armctl.patient_stability(louder, sample).stable[0]

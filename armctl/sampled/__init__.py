@@ -19,8 +19,9 @@ from .design import SAMPLED_DESIGNS, sampled_design, sampled_lqg, sampled_pid, s
 from .hardware import Actuator, Sensors, measurement_noise
 from .plant import SampledPlant, discretize, patient_linearizations, sampled_plant
 from .simulate import SampledBatch, simulate_sampled_batch
+from .stability import PatientStability, patient_stability
 
 __all__ = ["Sensors", "Actuator", "measurement_noise", "SampledPlant", "sampled_plant",
            "discretize", "patient_linearizations", "SampledController", "sampled_lqg",
            "sampled_pid", "sampled_smc", "SAMPLED_DESIGNS", "sampled_design", "SampledBatch",
-           "simulate_sampled_batch"]
+           "simulate_sampled_batch", "PatientStability", "patient_stability"]

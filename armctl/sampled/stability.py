@@ -1,0 +1,80 @@
+"""Stability of every patient's sampled-data loop.
+
+A design is made on the nominal arm; each patient is another plant. For
+each one the discrete plant of :func:`armctl.sampled.plant.discretize` is
+built on the patient's own linearization (at its unforced equilibrium,
+:func:`armctl.sampled.plant.patient_linearizations`) and closed with the
+nominal law; the patient's loop is stable when every eigenvalue of that
+discrete closed loop lies inside the unit circle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .controller import SampledController
+from .plant import discretize, patient_linearizations
+
+__all__ = ["PatientStability", "patient_stability"]
+
+
+@dataclass(frozen=True)
+class PatientStability:
+    """Spectral radius of each patient's discrete closed loop.
+
+    Attributes
+    ----------
+    controller : str
+    spectral_radius : numpy.ndarray, shape (n,)
+        Largest |eigenvalue| [-]; below 1: stable.
+    indices : numpy.ndarray, shape (n,)
+        Global patient indices.
+    """
+
+    controller: str
+    spectral_radius: np.ndarray
+    indices: np.ndarray
+
+    @property
+    def stable(self) -> np.ndarray:
+        """True where the patient's loop is stable."""
+        return self.spectral_radius < 1.0
+
+    def to_dict(self) -> dict:
+        """Counts and the worst radius (JSON-ready)."""
+        return {"controller": self.controller, "patients": int(self.stable.size),
+                "stable": int(np.sum(self.stable)),
+                "max_spectral_radius": float(np.max(self.spectral_radius)),
+                "worst_patient": int(self.indices[np.argmax(self.spectral_radius)])}
+
+    def __str__(self) -> str:
+        d = self.to_dict()
+        return (f"{d['controller']}: {d['stable']}/{d['patients']} patients stable on the "
+                f"sampled-data loop; largest |eigenvalue| {d['max_spectral_radius']:.6f} "
+                f"(patient {d['worst_patient']})")
+
+
+def patient_stability(controller: SampledController, patients) -> PatientStability:
+    """Eigenvalues of every patient's discrete closed loop with ``controller``.
+
+    Parameters
+    ----------
+    controller : SampledController
+    patients : PatientSample
+        E.g. ``armctl.sample_patients(p)``: the 1000 ±6 % patients.
+
+    Returns
+    -------
+    PatientStability
+    """
+    if not isinstance(controller, SampledController):
+        raise TypeError(f"controller must be a SampledController, got "
+                        f"{type(controller).__name__}")
+    pl = controller.plant
+    A, B, _ = patient_linearizations(patients.params)
+    Phi, _, _ = discretize(A, B, pl.actuator.time_constant, pl.sample_time, pl.delay)
+    radius = np.abs(np.linalg.eigvals(controller.closed_loop_matrix(Phi))).max(axis=1)
+    return PatientStability(controller=controller.name, spectral_radius=radius,
+                            indices=np.asarray(patients.indices))
