@@ -214,3 +214,15 @@ def test_patient_stability_detects_an_unstable_patient(p, designs):
     assert s.spectral_radius[0] == pytest.approx(c.spectral_radius(), abs=1e-6)
     louder = dataclasses.replace(c, Ck=1.2 * gm * c.Ck, Dk=1.2 * gm * c.Dk)
     assert not armctl.patient_stability(louder, sample).stable[0]
+
+
+def test_hardware_sweep_finer_encoder_less_sensor_torque(p):
+    # Regression-free physics: 20 bits against 12 at 1 kHz, same patients and noise seed.
+    from armctl.sampled import hardware_sweep
+
+    s = hardware_sweep(p, armctl.sample_patients(p, 3), rates=(1000,), bits=(12, 20),
+                       duration=0.3)
+    assert s.sensor_torque_rms.shape == (1, 2)
+    assert s.sensor_torque_rms[0, 1] < 0.25 * s.sensor_torque_rms[0, 0]
+    assert s.p99_theta_error[0, 1] < s.p99_theta_error[0, 0]
+    assert "| 1000 | 20 |" in s.table()

@@ -12,6 +12,7 @@ through a zero-order hold and a lagging, saturating actuator.
   closed loop, printing).
 - :mod:`~armctl.sampled.stability`: every patient's discrete closed loop.
 - :mod:`~armctl.sampled.simulate`: the batched sampled-data simulation.
+- :mod:`~armctl.sampled.sweep`: the default design over sample rate and encoder.
 """
 
 from .controller import SampledController
@@ -20,8 +21,10 @@ from .hardware import Actuator, Sensors, measurement_noise
 from .plant import SampledPlant, discretize, patient_linearizations, sampled_plant
 from .simulate import SampledBatch, simulate_sampled_batch
 from .stability import PatientStability, patient_stability
+from .sweep import SWEEP_BITS, SWEEP_RATES, HardwareSweep, hardware_sweep
 
 __all__ = ["Sensors", "Actuator", "measurement_noise", "SampledPlant", "sampled_plant",
            "discretize", "patient_linearizations", "SampledController", "sampled_lqg",
            "sampled_pid", "sampled_smc", "SAMPLED_DESIGNS", "sampled_design", "SampledBatch",
-           "simulate_sampled_batch", "PatientStability", "patient_stability"]
+           "simulate_sampled_batch", "PatientStability", "patient_stability",
+           "HardwareSweep", "hardware_sweep", "SWEEP_RATES", "SWEEP_BITS"]

@@ -1,0 +1,95 @@
+"""Generated blocks of docs/sampled.md: the sampled-data designs, their loops and the sweep.
+
+The designs' margins and the 1000 patients' stability are computed in full; the
+simulations run on ``N_DOC`` patients (``N_SWEEP`` for the 16 cells of the sweep)
+to keep the generator to about half a minute.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import cache
+
+import numpy as np
+
+import armctl
+from armctl.sampled import (
+    SAMPLED_DESIGNS,
+    hardware_sweep,
+    patient_stability,
+    sampled_design,
+    simulate_sampled_batch,
+)
+
+#: Patients of the documented simulations (the first of the Monte Carlo's 1000, seed 0).
+N_DOC = 100
+#: Patients of each cell of the documented sweep.
+N_SWEEP = 20
+
+
+@cache
+def _p():
+    return armctl.ArmParameters.thesis()
+
+
+@cache
+def _designs():
+    return {name: sampled_design(_p(), name) for name in SAMPLED_DESIGNS}
+
+
+@cache
+def _runs():
+    pats = armctl.sample_patients(_p(), N_DOC)
+    return {name: (simulate_sampled_batch(c, pats), simulate_sampled_batch(c, pats,
+                                                                           ideal_sensors=True))
+            for name, c in _designs().items()}
+
+
+def designs() -> str:
+    pats = armctl.sample_patients(_p())
+    rows = ["| design | states | GM [dB] | PM [deg] | crossover [rad/s] | disk margin [-] "
+            "| disk GM [dB] | disk PM [deg] | nominal max abs(eig) | stable patients |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
+    for c in _designs().values():
+        m = c.margins()
+        s = patient_stability(c, pats)
+        rows.append(f"| {c.name} | {len(c.states)} | {m['gain_margin_db']:.3g} | "
+                    f"{m['phase_margin_deg']:.3g} | {m['gain_crossover_rad_s']:.3g} | "
+                    f"{m['disk_margin']:.3g} | {m['disk_gain_margin_db']:.3g} | "
+                    f"{m['disk_phase_margin_deg']:.3g} | {c.spectral_radius():.5f} | "
+                    f"{int(s.stable.sum())}/{s.stable.size} "
+                    f"(worst {s.spectral_radius.max():.5f}) |")
+    c = _designs()["lqg"]
+    return ("\n".join(rows) + f"\n\nAll at Ts = {1e3 * c.sample_time:g} ms, delay "
+            f"{c.delay} sample, {c.plant.sensors}; {c.plant.actuator}. Stable patients: the "
+            f"{len(pats)} ±{100 * armctl.thesis.MONTE_CARLO.dispersion:g} % patients of "
+            f"`armctl.sample_patients` (seed 0), each on its own linearization.\n")
+
+
+def simulation() -> str:
+    step = _designs()["lqg"].plant.sensors.encoder_step
+    rows = ["| design | p99 abs(final θ error) [deg] | max [deg] | p99 [counts] | "
+            "peak abs(T) [N·m] | RMS sensor torque [N·m] | chattering [N·m/sample] | "
+            "chattering, exact readings [N·m/sample] |", "|---|---|---|---|---|---|---|---|"]
+    for noisy, ideal in _runs().values():
+        e = np.abs(noisy.final_theta_error)
+        p99 = np.percentile(e, 99)
+        rms = math.sqrt(np.mean((noisy.torque - ideal.torque) ** 2))
+        rows.append(f"| {noisy.controller} | {math.degrees(p99):.3g} | "
+                    f"{math.degrees(e.max()):.3g} | {p99 / step:.2f} | "
+                    f"{np.max(np.abs(noisy.torque)):.3g} | {rms:.3g} | "
+                    f"{np.mean(noisy.chattering):.3g} | {np.mean(ideal.chattering):.3g} |")
+    noisy, ideal = _runs()["lqg"]
+    return ("\n".join(rows) + f"\n\n{N_DOC} patients (seed 0), released from their z0 at "
+            f"t = 0, 1 s; the final error with exact readings is "
+            f"{math.degrees(np.percentile(np.abs(ideal.final_theta_error), 99)):.2g}° (LQG, "
+            f"p99): the encoder, not the law, sets the error.\n")
+
+
+def sweep() -> str:
+    s = hardware_sweep(_p(), armctl.sample_patients(_p(), N_SWEEP))
+    return s.table() + f"\n\n{N_SWEEP} patients (seed 0) per cell, the LQG re-made for each.\n"
+
+
+BLOCKS = {"sampled.designs": designs, "sampled.simulation": simulation,
+          "sampled.sweep": sweep}
