@@ -226,3 +226,33 @@ def test_hardware_sweep_finer_encoder_less_sensor_torque(p):
     assert s.sensor_torque_rms[0, 1] < 0.25 * s.sensor_torque_rms[0, 0]
     assert s.p99_theta_error[0, 1] < s.p99_theta_error[0, 0]
     assert "| 1000 | 20 |" in s.table()
+
+
+def test_bad_inputs_are_named(p, designs):
+    for kw, word in (({"sample_time": 0.0}, "sample_time"), ({"delay": -1}, "delay"),
+                     ({"sensors": "17"}, "sensors"), ({"allowed": {"zz": 1.0}}, "allowed")):
+        with pytest.raises((ValueError, TypeError), match=word):
+            sampled_lqg(p, **kw)
+    with pytest.raises(ValueError, match="crossover_hz"):
+        sampled_pid(p, crossover_hz=600.0)
+    with pytest.raises(ValueError, match="reaching_rate"):
+        sampled_smc(p, reaching_rate=3000.0)
+    with pytest.raises(TypeError, match="SampledController"):
+        simulate_sampled_batch(armctl.lqr_controller(p), armctl.sample_patients(p, 1))
+    with pytest.raises(ValueError, match="duration"):
+        simulate_sampled_batch(designs["LQG"], armctl.sample_patients(p, 1), duration=-1.0)
+
+
+def test_open_loop_and_rate_limit(p):
+    from armctl.sampled import sampled_open_loop
+
+    pats = armctl.sample_patients(p, 2)
+    r = simulate_sampled_batch(sampled_open_loop(p), pats, duration=0.05)
+    assert np.all(r.torque == 0) and np.all(r.command == 0)
+    # A 200 N·m/s rate limit bounds the torque's change per sample by 0.2 N·m; without
+    # it the LQG's first samples change the torque faster.
+    limited = sampled_lqg(p, actuator=Actuator(rate_limit=200.0))
+    r = simulate_sampled_batch(limited, pats, duration=0.05, ideal_sensors=True)
+    assert np.abs(np.diff(r.torque, axis=1)).max() <= 0.2 + 1e-9
+    free = simulate_sampled_batch(sampled_lqg(p), pats, duration=0.05, ideal_sensors=True)
+    assert np.abs(np.diff(free.torque, axis=1)).max() > 0.2

@@ -12,9 +12,9 @@ discrete state-space law on the readings' deviations ``e_k = y_k − y_set``
 
 The loop that runs is broken at the command: ``L(z) = −K(z) P(z)`` with
 ``P`` the discrete plant of :mod:`armctl.sampled.plant` (hold, actuator lag
-and delay included) and ``K`` the law linearized without saturation (the
-sliding-mode law without its switching term inside ``|s| < φ``… see
-:meth:`SampledController.linearized`).
+and delay included) and ``K`` the law without saturation
+(:meth:`SampledController.linearized`: the sliding-mode law without its
+switching term, or with its slope inside a boundary layer).
 """
 
 from __future__ import annotations

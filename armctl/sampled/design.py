@@ -25,7 +25,8 @@ from .._validate import positive_float
 from .controller import SampledController
 from .plant import sampled_plant
 
-__all__ = ["sampled_lqg", "sampled_pid", "sampled_smc", "SAMPLED_DESIGNS", "sampled_design"]
+__all__ = ["sampled_lqg", "sampled_pid", "sampled_smc", "sampled_open_loop", "SAMPLED_DESIGNS",
+           "sampled_design"]
 
 # Allowed deviation of a coordinate the continuous designs' table does not name (another
 # arm's): 1 cm for a position, 0.1 for a rate [m, m/s].
@@ -149,6 +150,16 @@ def sampled_lqg(p, *, sample_time: float = 1e-3, delay: int = 1, sensors=None, a
     from ``control.dlqe``'s a-priori covariance P, and the prediction
     ``ẑ_k+1|k = Φ ẑ_k|k + Γ u_sat``. ``R_n`` is :meth:`Sensors.noise_std`
     squared (the encoder's rounding and noise, the displacement sensor's noise).
+
+    Examples
+    --------
+    >>> import armctl
+    >>> c = sampled_lqg(armctl.ArmParameters.thesis())
+    >>> c.sample_time, c.delay, c.plant.measured
+    (0.001, 1, ('theta', 'y1'))
+    >>> m = c.margins()
+    >>> m["gain_margin_db"] >= 6 and m["phase_margin_deg"] >= 45
+    True
     """
     plant = _plant(p, sample_time, delay, sensors, actuator)
     Q, R = _bryson(plant, allowed)
@@ -306,6 +317,20 @@ def sampled_smc(p, *, sample_time: float = 1e-3, delay: int = 1, sensors=None, a
     ctrl = SampledController(name="SMC", plant=plant, Cs=Cs, Ds=Ds, switching_torque=eta,
                              boundary=boundary, design=design, **law)
     return _check_stable(ctrl, "sampled_smc")
+
+
+def sampled_open_loop(p, *, sample_time: float = 1e-3, delay: int = 1, sensors=None,
+                      actuator=None) -> SampledController:
+    """The null law (no feedback, zero command) on the same sampled plant: the open loop.
+
+    Parameters as :func:`sampled_lqg`. Its loop gain is zero, so it has no
+    crossover and its margins are infinite.
+    """
+    plant = _plant(p, sample_time, delay, sensors, actuator)
+    m = plant.C.shape[0]
+    return SampledController(name="open loop", plant=plant, Ak=np.zeros((0, 0)),
+                             Bk=np.zeros((0, m)), Ck=np.zeros((1, 0)), Dk=np.zeros((1, m)),
+                             Bu=np.zeros(0), design={"rule": "no feedback"})
 
 
 #: The sampled-data designs by name (the first is the default output-feedback design).

@@ -103,7 +103,7 @@ def patient_linearizations(params):
     q = batch_equilibrium(params)
     n, nd = q.shape
     x = np.concatenate([q, np.zeros_like(q)], axis=1)
-    A = np.moveaxis(batch_jacobian(params, x.T, backend="numpy"), 2, 0)
+    A = np.moveaxis(batch_jacobian(params, x.T), 2, 0)
     B = np.zeros((n, 2 * nd))
     B[:, nd:] = (accelerations(q.T, x[:, nd:].T, params, torque=1.0)
                  - accelerations(q.T, x[:, nd:].T, params, torque=0.0)).T

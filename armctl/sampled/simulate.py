@@ -30,11 +30,6 @@ from .hardware import measurement_noise
 
 __all__ = ["SampledBatch", "simulate_sampled_batch"]
 
-# :func:`armctl.integrators.etdrk4_coefficients` takes the remainder on the rows 5: of
-# the state (the arm's accelerations; here also the actuator's row).
-_REMAINDER_FROM = 5
-
-
 @dataclass(frozen=True)
 class SampledBatch:
     """Sampled-data responses of a batch of patients, at the sample instants.
@@ -55,6 +50,8 @@ class SampledBatch:
         "ok" or "diverged" (non-finite, or |θ − θ_set| > π/2; NaN from then on).
     controller : str
         The design's name.
+    torque_limit : float
+        The actuator's saturation [N·m].
     """
 
     time: np.ndarray
@@ -65,19 +62,36 @@ class SampledBatch:
     status: np.ndarray
     controller: str
 
+    torque_limit: float
+
     @property
     def chattering(self) -> np.ndarray:
         """Mean |ΔT| per sample of each patient's command [N·m]."""
         return np.mean(np.abs(np.diff(self.command, axis=1)), axis=1)
 
+    @property
+    def time_at_limit(self) -> np.ndarray:
+        """Fraction of each patient's samples with the command at the limit [-]."""
+        return np.mean(np.abs(self.command) >= self.torque_limit, axis=1)
+
+    def torque_rms_from(self, other: SampledBatch) -> float:
+        """RMS over patients and samples of ``torque − other.torque`` [N·m].
+
+        With ``other`` the same run with exact readings (``ideal_sensors=True``):
+        the torque the sensors cause.
+        """
+        return float(np.sqrt(np.mean((self.torque - other.torque) ** 2)))
+
     def summary(self) -> dict:
-        """p99 and max |final θ error| [rad], peak |T| [N·m], mean chattering [N·m]."""
+        """p99 and max |final θ error| [rad], peak |T| [N·m], time at the limit [%],
+        mean chattering [N·m]."""
         e = np.abs(self.final_theta_error)
         return {"controller": self.controller, "patients": int(e.size),
                 "diverged": int(np.sum(self.status != "ok")),
                 "p99_final_theta_error_rad": float(np.percentile(e, 99)),
                 "max_final_theta_error_rad": float(np.max(e)),
                 "peak_torque_Nm": float(np.max(np.abs(self.torque))),
+                "time_at_limit_percent": float(100 * np.mean(self.time_at_limit)),
                 "chattering_Nm": float(np.mean(self.chattering))}
 
     def __str__(self) -> str:
@@ -85,7 +99,8 @@ class SampledBatch:
         return (f"{s['controller']}: {s['patients']} patients ({s['diverged']} diverged), "
                 f"|final θ error| p99 {s['p99_final_theta_error_rad']:.3g} rad, max "
                 f"{s['max_final_theta_error_rad']:.3g} rad; peak |T| "
-                f"{s['peak_torque_Nm']:.3g} N·m; chattering {s['chattering_Nm']:.3g} N·m/sample")
+                f"{s['peak_torque_Nm']:.3g} N·m, {s['time_at_limit_percent']:.3g} % at the "
+                f"limit; chattering {s['chattering_Nm']:.3g} N·m/sample")
 
 
 def _linear_parts(controller, P, x0):
@@ -95,7 +110,7 @@ def _linear_parts(controller, P, x0):
 
     nd = len(controller.plant.model.dofs)
     n = x0.shape[1]
-    A = batch_jacobian(P, x0, backend="numpy")
+    A = batch_jacobian(P, x0)
     d = 2 * nd + 1
     Ab = np.zeros((n, d, d))
     Ab[:, :2 * nd, :2 * nd] = np.moveaxis(A, 2, 0)
@@ -146,9 +161,12 @@ def simulate_sampled_batch(controller: SampledController, patients, *, duration:
     q0 = batch_equilibrium(P, z0=patients.z0)
     X = np.concatenate([q0.T, np.zeros((nd + 1, n))])
     Ab = _linear_parts(controller, P, X[:2 * nd])
-    coefficients = tuple(np.ascontiguousarray(np.moveaxis(M, 0, -1)) for M in
-                         etdrk4_coefficients(Ab, Ts / substeps, nout=nd, backend="numpy"))
-    Alow = np.ascontiguousarray(np.moveaxis(Ab[:, _REMAINDER_FROM:], 0, -1))
+    coefficients = etdrk4_coefficients(Ab, Ts / substeps, nout=nd, backend="numpy")
+    # The remainder's rows, as the coefficients take it (p1h: (n, d, m)): the last m of
+    # the state, the kinematic rows before them excluded (the accelerations, the actuator).
+    first = Ab.shape[1] - coefficients[1].shape[2]
+    coefficients = tuple(np.ascontiguousarray(np.moveaxis(M, 0, -1)) for M in coefficients)
+    Alow = np.ascontiguousarray(np.moveaxis(Ab[:, first:], 0, -1))
     idx = plant.measured_index
     ia = plant.model.states.index(plant.model.actuated)
     setpoint = plant.setpoint[:, None]
@@ -175,7 +193,7 @@ def simulate_sampled_batch(controller: SampledController, patients, *, duration:
         f = np.concatenate([Xs[nd:2 * nd],
                             accelerations(Xs[:nd], Xs[nd:2 * nd], P, torque=Xs[2 * nd]),
                             actuator.rate(held, Xs[2 * nd])[None]])
-        return f[_REMAINDER_FROM:] - np.einsum("ijn,jn->in", Alow, Xs)
+        return f[first:] - np.einsum("ijn,jn->in", Alow, Xs)
 
     def output(j, m, dense, X):
         with np.errstate(invalid="ignore"):
@@ -200,4 +218,4 @@ def simulate_sampled_batch(controller: SampledController, patients, *, duration:
     final[bad] = np.nan
     return SampledBatch(time=Ts * np.arange(K), final_theta_error=final,
                         status=np.where(bad, "diverged", "ok"), controller=controller.name,
-                        **rec)
+                        torque_limit=controller.torque_limit, **rec)

@@ -129,6 +129,6 @@ def hardware_sweep(p, patients, *, design: str = "lqg", rates=SWEEP_RATES, bits=
             ideal = simulate_sampled_batch(c, patients, duration=duration, ideal_sensors=True)
             r = simulate_sampled_batch(c, patients, duration=duration, seed=seed)
             err[i, j] = np.percentile(np.abs(r.final_theta_error), 99)
-            rms[i, j] = np.sqrt(np.mean((r.torque - ideal.torque) ** 2))
+            rms[i, j] = r.torque_rms_from(ideal)
     return HardwareSweep(design=c.name, rates=rates, bits=bits, p99_theta_error=err,
                          sensor_torque_rms=rms, margins=margins, patients=len(patients))

@@ -18,6 +18,7 @@ from armctl.sampled import (
     hardware_sweep,
     patient_stability,
     sampled_design,
+    sampled_open_loop,
     simulate_sampled_batch,
 )
 
@@ -40,9 +41,10 @@ def _designs():
 @cache
 def _runs():
     pats = armctl.sample_patients(_p(), N_DOC)
+    laws = {"open loop": sampled_open_loop(_p()), **_designs()}
     return {name: (simulate_sampled_batch(c, pats), simulate_sampled_batch(c, pats,
                                                                            ideal_sensors=True))
-            for name, c in _designs().items()}
+            for name, c in laws.items()}
 
 
 def designs() -> str:
@@ -69,15 +71,17 @@ def designs() -> str:
 def simulation() -> str:
     step = _designs()["lqg"].plant.sensors.encoder_step
     rows = ["| design | p99 abs(final θ error) [deg] | max [deg] | p99 [counts] | "
-            "peak abs(T) [N·m] | RMS sensor torque [N·m] | chattering [N·m/sample] | "
-            "chattering, exact readings [N·m/sample] |", "|---|---|---|---|---|---|---|---|"]
+            "peak abs(T) [N·m] | at limit [%] | RMS sensor torque [N·m] | "
+            "chattering [N·m/sample] | chattering, exact readings [N·m/sample] |",
+            "|---|---|---|---|---|---|---|---|---|"]
     for noisy, ideal in _runs().values():
         e = np.abs(noisy.final_theta_error)
         p99 = np.percentile(e, 99)
-        rms = math.sqrt(np.mean((noisy.torque - ideal.torque) ** 2))
+        rms = noisy.torque_rms_from(ideal)
         rows.append(f"| {noisy.controller} | {math.degrees(p99):.3g} | "
                     f"{math.degrees(e.max()):.3g} | {p99 / step:.2f} | "
-                    f"{np.max(np.abs(noisy.torque)):.3g} | {rms:.3g} | "
+                    f"{np.max(np.abs(noisy.torque)):.3g} | "
+                    f"{noisy.summary()['time_at_limit_percent']:.3g} | {rms:.3g} | "
                     f"{np.mean(noisy.chattering):.3g} | {np.mean(ideal.chattering):.3g} |")
     noisy, ideal = _runs()["lqg"]
     return ("\n".join(rows) + f"\n\n{N_DOC} patients (seed 0), released from their z0 at "
