@@ -92,7 +92,14 @@ def simulation() -> str:
 
 def sweep() -> str:
     s = hardware_sweep(_p(), armctl.sample_patients(_p(), N_SWEEP))
-    return s.table() + f"\n\n{N_SWEEP} patients (seed 0) per cell, the LQG re-made for each.\n"
+    i, j = s.rates.index(1000.0), s.bits.index(17)
+    e, t = np.degrees(s.p99_theta_error), s.sensor_torque_rms
+    return (s.table() + f"\n\n{N_SWEEP} patients (seed 0) per cell, the LQG re-made for each. "
+            f"At 1 kHz, 12 → 20 bits lowers the p99 final error from {e[i, 0]:.2g}° to "
+            f"{e[i, -1]:.2g}° and the sensor torque from {t[i, 0]:.2g} to {t[i, -1]:.2g} N·m "
+            f"RMS; with the 17-bit encoder, 250 → 2000 Hz takes the error from "
+            f"{e[0, j]:.2g}° to {e[-1, j]:.2g}° and the sensor torque from {t[0, j]:.2g} to "
+            f"{t[-1, j]:.2g} N·m: the encoder buys more than the rate.\n")
 
 
 BLOCKS = {"sampled.designs": designs, "sampled.simulation": simulation,
