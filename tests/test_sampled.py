@@ -239,6 +239,8 @@ def test_bad_inputs_are_named(p, designs):
         sampled_smc(p, reaching_rate=3000.0)
     with pytest.raises(TypeError, match="SampledController"):
         simulate_sampled_batch(armctl.lqr_controller(p), armctl.sample_patients(p, 1))
+    with pytest.raises(TypeError, match="patients"):
+        armctl.patient_stability(designs["PID"], [p])
     with pytest.raises(ValueError, match="duration"):
         simulate_sampled_batch(designs["LQG"], armctl.sample_patients(p, 1), duration=-1.0)
 

@@ -27,7 +27,7 @@ import numpy as np
 
 from .plant import SampledPlant
 
-__all__ = ["SampledController"]
+__all__ = ["SampledController", "check_controller"]
 
 # Frequency grid of the margins: 4000 log-spaced points from 1e-2 rad/s to just
 # below the Nyquist frequency π/Ts.
@@ -208,6 +208,19 @@ class SampledController:
                      f"{m['disk_margin']:.3g} (±{m['disk_gain_margin_db']:.3g} dB, "
                      f"±{m['disk_phase_margin_deg']:.3g} deg)")
         return "\n".join(lines)
+
+
+def check_controller(controller, patients) -> None:
+    """``TypeError`` unless ``controller`` is a :class:`SampledController` and
+    ``patients`` an :class:`armctl.PatientSample`, naming the argument."""
+    from ..patients import PatientSample
+
+    if not isinstance(controller, SampledController):
+        raise TypeError(f"controller must be a SampledController, got "
+                        f"{type(controller).__name__}")
+    if not isinstance(patients, PatientSample):
+        raise TypeError(f"patients must be a PatientSample (armctl.sample_patients), got "
+                        f"{type(patients).__name__}")
 
 
 def _fmt(v) -> str:

@@ -80,13 +80,16 @@ def discretize(A, B, time_constant: float, sample_time: float, delay: int):
     return Phi, Gamma, Gamma_w
 
 
-def patient_linearizations(params):
-    """Each patient's linearization at its own unforced equilibrium.
+def patient_linearizations(params, x=None):
+    """Each patient's linearization, by default at its own unforced equilibrium.
 
     Parameters
     ----------
     params : mapping
         Stacked parameters ``{name: array (n,)}`` (:class:`armctl.PatientSample`).
+    x : array_like, shape (N, n), optional
+        The states to linearize at [m, rad, m/s, rad/s] (patients on the last
+        axis); default the unforced equilibria, rates zero.
 
     Returns
     -------
@@ -94,19 +97,21 @@ def patient_linearizations(params):
         ``∂ẋ/∂x`` [1/s, 1/s²].
     B : numpy.ndarray, shape (n, N)
         ``∂ẋ/∂T`` (exact: the accelerations are affine in T).
-    x : numpy.ndarray, shape (n, N)
-        The equilibria [m, rad] (rates zero).
+    x : numpy.ndarray, shape (N, n)
+        The linearization points.
     """
     from ..integrators import batch_equilibrium, batch_jacobian
     from ..nonlinear import accelerations
 
-    q = batch_equilibrium(params)
-    n, nd = q.shape
-    x = np.concatenate([q, np.zeros_like(q)], axis=1)
-    A = np.moveaxis(batch_jacobian(params, x.T), 2, 0)
-    B = np.zeros((n, 2 * nd))
-    B[:, nd:] = (accelerations(q.T, x[:, nd:].T, params, torque=1.0)
-                 - accelerations(q.T, x[:, nd:].T, params, torque=0.0)).T
+    if x is None:
+        q = batch_equilibrium(params).T
+        x = np.concatenate([q, np.zeros_like(q)])
+    x = np.asarray(x, dtype=float)
+    nd = x.shape[0] // 2
+    A = np.moveaxis(batch_jacobian(params, x), 2, 0)
+    B = np.zeros(x.shape[::-1])
+    B[:, nd:] = (accelerations(x[:nd], x[nd:], params, torque=1.0)
+                 - accelerations(x[:nd], x[nd:], params, torque=0.0)).T
     return A, B, x
 
 

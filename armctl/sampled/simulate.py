@@ -25,8 +25,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._validate import check_int, positive_float
-from .controller import SampledController
+from .controller import SampledController, check_controller
 from .hardware import measurement_noise
+from .plant import patient_linearizations
 
 __all__ = ["SampledBatch", "simulate_sampled_batch"]
 
@@ -105,18 +106,12 @@ class SampledBatch:
 
 def _linear_parts(controller, P, x0):
     """Each patient's ``[[A, B], [0, −1/τ]]`` at its initial state, patients first."""
-    from ..integrators import batch_jacobian
-    from ..nonlinear import accelerations
-
-    nd = len(controller.plant.model.dofs)
-    n = x0.shape[1]
-    A = batch_jacobian(P, x0)
-    d = 2 * nd + 1
-    Ab = np.zeros((n, d, d))
-    Ab[:, :2 * nd, :2 * nd] = np.moveaxis(A, 2, 0)
-    Ab[:, nd:2 * nd, 2 * nd] = (accelerations(x0[:nd], x0[nd:], P, torque=1.0)
-                                - accelerations(x0[:nd], x0[nd:], P, torque=0.0)).T
-    Ab[:, 2 * nd, 2 * nd] = -1.0 / controller.plant.actuator.time_constant
+    A, B, _ = patient_linearizations(P, x0)
+    n, N = B.shape
+    Ab = np.zeros((n, N + 1, N + 1))
+    Ab[:, :N, :N] = A
+    Ab[:, :N, N] = B
+    Ab[:, N, N] = -1.0 / controller.plant.actuator.time_constant
     return Ab
 
 
@@ -147,9 +142,7 @@ def simulate_sampled_batch(controller: SampledController, patients, *, duration:
     from ..integrators import batch_equilibrium, etdrk4_coefficients, etdrk4_steps
     from ..nonlinear import accelerations
 
-    if not isinstance(controller, SampledController):
-        raise TypeError(f"controller must be a SampledController, got "
-                        f"{type(controller).__name__}")
+    check_controller(controller, patients)
     plant = controller.plant
     Ts, delay, sensors, actuator = (plant.sample_time, plant.delay, plant.sensors,
                                     plant.actuator)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .controller import SampledController
+from .controller import SampledController, check_controller
 from .plant import discretize, patient_linearizations
 
 __all__ = ["PatientStability", "patient_stability"]
@@ -69,9 +69,7 @@ def patient_stability(controller: SampledController, patients) -> PatientStabili
     -------
     PatientStability
     """
-    if not isinstance(controller, SampledController):
-        raise TypeError(f"controller must be a SampledController, got "
-                        f"{type(controller).__name__}")
+    check_controller(controller, patients)
     pl = controller.plant
     A, B, _ = patient_linearizations(patients.params)
     Phi, _, _ = discretize(A, B, pl.actuator.time_constant, pl.sample_time, pl.delay)
