@@ -20,6 +20,7 @@ import scipy.optimize
 import sympy as sp
 
 import armctl
+from armctl.controllers import arm_linearization
 from armctl.sampled import (
     Actuator,
     Sensors,
@@ -258,3 +259,21 @@ def test_open_loop_and_rate_limit(p):
     assert np.abs(np.diff(r.torque, axis=1)).max() <= 0.2 + 1e-9
     free = simulate_sampled_batch(sampled_lqg(p), pats, duration=0.05, ideal_sensors=True)
     assert np.abs(np.diff(free.torque, axis=1)).max() > 0.2
+
+
+def test_other_arm_model():
+    # Generic over the model: arm6 (six DOFs) with the same defaults, where the engine's
+    # linearization handles it.
+    p6 = armctl.arm_model("arm6").defaults()
+    try:
+        arm_linearization(p6)
+    except ValueError as exc:
+        pytest.skip(f"arm_linearization does not handle arm6 yet: {exc}")
+    c = sampled_lqg(p6)
+    assert len(c.plant.states) == len(p6.model.states) + 2
+    m = c.margins()
+    assert m["gain_margin_db"] >= 6.0 and m["phase_margin_deg"] >= 45.0, m
+    pats = armctl.sample_patients(p6, 5)
+    assert armctl.patient_stability(c, pats).stable.all()
+    r = simulate_sampled_batch(c, pats, duration=0.2)
+    assert (r.status == "ok").all() and np.isfinite(r.torque).all()
