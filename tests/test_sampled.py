@@ -277,3 +277,15 @@ def test_other_arm_model():
     assert armctl.patient_stability(c, pats).stable.all()
     r = simulate_sampled_batch(c, pats, duration=0.2)
     assert (r.status == "ok").all() and np.isfinite(r.torque).all()
+
+
+def test_a_diverging_patient_is_flagged_not_dropped(p, designs):
+    # Three times the gain margin at the command: the loop leaves the ±π/2 bound.
+    c = designs["LQG"]
+    gm = 10 ** (c.margins()["gain_margin_db"] / 20)
+    loud = dataclasses.replace(c, Ck=3 * gm * c.Ck, Dk=3 * gm * c.Dk)
+    r = simulate_sampled_batch(loud, armctl.sample_patients(p, 1), duration=1.0)
+    assert r.status.tolist() == ["diverged"]
+    assert np.isnan(r.final_theta_error[0]) and np.isnan(r.torque[0, -1])
+    assert np.isfinite(r.torque[0, 0])
+    assert "1 diverged" in str(r)

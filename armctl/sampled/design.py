@@ -21,7 +21,7 @@ import math
 import control as ct
 import numpy as np
 
-from .._validate import positive_float
+from .._validate import check_choice, positive_float
 from .controller import SampledController
 from .plant import sampled_plant
 
@@ -339,6 +339,4 @@ SAMPLED_DESIGNS = {"lqg": sampled_lqg, "pid": sampled_pid, "smc": sampled_smc}
 
 def sampled_design(p, name: str = "lqg", **kwargs) -> SampledController:
     """The sampled-data design ``name`` (a key of :data:`SAMPLED_DESIGNS`) for ``p``."""
-    if name not in SAMPLED_DESIGNS:
-        raise ValueError(f"name must be one of {tuple(SAMPLED_DESIGNS)}, got {name!r}")
-    return SAMPLED_DESIGNS[name](p, **kwargs)
+    return SAMPLED_DESIGNS[check_choice("name", name, tuple(SAMPLED_DESIGNS))](p, **kwargs)

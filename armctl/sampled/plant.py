@@ -175,10 +175,6 @@ class SampledPlant:
         """Absolute values of the measured coordinates at the design equilibrium [rad, m]."""
         return self.equilibrium[self.measured_index]
 
-    def measurement_matrix(self) -> np.ndarray:
-        """``C``: the measured coordinates of z."""
-        return self.C
-
 
 def sampled_plant(p, sample_time: float = 1e-3, delay: int = 1, sensors=None,
                   actuator=None) -> SampledPlant:

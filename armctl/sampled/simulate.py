@@ -104,15 +104,26 @@ class SampledBatch:
                 f"limit; chattering {s['chattering_Nm']:.3g} N·m/sample")
 
 
-def _linear_parts(controller, P, x0):
-    """Each patient's ``[[A, B], [0, −1/τ]]`` at its initial state, patients first."""
-    A, B, _ = patient_linearizations(P, x0)
+def _exponential_parts(controller, P, X, h):
+    """ETDRK4's coefficients (patients last), the remainder's first row and its linear rows.
+
+    The linear part of each patient is ``[[A, B], [0, −1/τ]]`` at its initial
+    state X (arm and actuator, patients on the last axis).
+    """
+    from ..integrators import etdrk4_coefficients
+
+    A, B, _ = patient_linearizations(P, X[:-1])
     n, N = B.shape
     Ab = np.zeros((n, N + 1, N + 1))
     Ab[:, :N, :N] = A
     Ab[:, :N, N] = B
     Ab[:, N, N] = -1.0 / controller.plant.actuator.time_constant
-    return Ab
+    coefficients = etdrk4_coefficients(Ab, h, nout=N // 2, backend="numpy")
+    # The remainder's rows as the coefficients take them (p1h: (n, d, m)): the last m of
+    # the state, after the kinematic rows (the accelerations and the actuator's row).
+    first = N + 1 - coefficients[1].shape[2]
+    last = tuple(np.ascontiguousarray(np.moveaxis(M, 0, -1)) for M in coefficients)
+    return last, first, np.ascontiguousarray(np.moveaxis(Ab[:, first:], 0, -1))
 
 
 def simulate_sampled_batch(controller: SampledController, patients, *, duration: float = 1.0,
@@ -139,76 +150,59 @@ def simulate_sampled_batch(controller: SampledController, patients, *, duration:
     -------
     SampledBatch
     """
-    from ..integrators import batch_equilibrium, etdrk4_coefficients, etdrk4_steps
+    from ..integrators import batch_equilibrium, etdrk4_steps
     from ..nonlinear import accelerations
 
     check_controller(controller, patients)
     plant = controller.plant
-    Ts, delay, sensors, actuator = (plant.sample_time, plant.delay, plant.sensors,
-                                    plant.actuator)
+    Ts, sensors, actuator = plant.sample_time, plant.sensors, plant.actuator
     K = max(1, round(positive_float("duration", duration, "s") / Ts))
     substeps = check_int("substeps", substeps, 1)
     P = {k: np.asarray(v, dtype=float) for k, v in patients.params.items()}
-    n = len(patients)
-    nd = len(plant.model.dofs)
-    q0 = batch_equilibrium(P, z0=patients.z0)
-    X = np.concatenate([q0.T, np.zeros((nd + 1, n))])
-    Ab = _linear_parts(controller, P, X[:2 * nd])
-    coefficients = etdrk4_coefficients(Ab, Ts / substeps, nout=nd, backend="numpy")
-    # The remainder's rows, as the coefficients take it (p1h: (n, d, m)): the last m of
-    # the state, the kinematic rows before them excluded (the accelerations, the actuator).
-    first = Ab.shape[1] - coefficients[1].shape[2]
-    coefficients = tuple(np.ascontiguousarray(np.moveaxis(M, 0, -1)) for M in coefficients)
-    Alow = np.ascontiguousarray(np.moveaxis(Ab[:, first:], 0, -1))
-    idx = plant.measured_index
-    ia = plant.model.states.index(plant.model.actuated)
-    setpoint = plant.setpoint[:, None]
+    n, nd = len(patients), len(plant.model.dofs)
+    X = np.concatenate([batch_equilibrium(P, z0=patients.z0).T, np.zeros((nd + 1, n))])
+    coefficients, first, Alow = _exponential_parts(controller, P, X, Ts / substeps)
+    idx, ia = plant.measured_index, plant.model.states.index(plant.model.actuated)
     noise = None if ideal_sensors else measurement_noise(sensors, patients.indices, K, seed)
-    xi = np.zeros((len(controller.states), n))
-    line = [np.zeros(n) for _ in range(delay)]
-    held = np.zeros(n)
-    rec = {k: np.empty((n, K)) for k in ("theta_error", "torque", "command")}
-    bad = np.zeros(n, dtype=bool)
-    final = np.empty(n)
+    state = {"xi": np.zeros((len(controller.states), n)), "held": np.zeros(n)}
+    line = [np.zeros(n) for _ in range(plant.delay)]
+    rec = {k: np.empty((n, K + 1)) for k in ("theta_error", "torque", "command")}
+    when = np.full(n, K + 1)          # first sample out of bounds
 
     def sample(k, X):
-        nonlocal xi, held
         y = X[idx]
-        e = (y if noise is None else sensors.read(y, noise[:, :, k])) - setpoint
-        u, xi = controller.step(xi, e)
+        e = (y if noise is None else sensors.read(y, noise[:, :, k])) - plant.setpoint[:, None]
+        u, state["xi"] = controller.step(state["xi"], e)
         rec["theta_error"][:, k] = X[ia] - plant.equilibrium[ia]
         rec["torque"][:, k] = X[2 * nd]
         rec["command"][:, k] = u
         line.append(u)
-        held = line.pop(0)
+        state["held"] = line.pop(0)
 
     def N(Xs, k):
         f = np.concatenate([Xs[nd:2 * nd],
                             accelerations(Xs[:nd], Xs[nd:2 * nd], P, torque=Xs[2 * nd]),
-                            actuator.rate(held, Xs[2 * nd])[None]])
+                            actuator.rate(state["held"], Xs[2 * nd])[None]])
         return f[first:] - np.einsum("ijn,jn->in", Alow, Xs)
 
     def output(j, m, dense, X):
         with np.errstate(invalid="ignore"):
-            new = ~np.isfinite(X).all(axis=0) | (np.abs(X[ia] - plant.equilibrium[ia])
+            out = ~np.isfinite(X).all(axis=0) | (np.abs(X[ia] - plant.equilibrium[ia])
                                                  > math.pi / 2)
-        for key in rec:
-            rec[key][bad, j + 1:] = np.nan
-        new &= ~bad
-        if new.any():
-            bad[new] = True
-            for key in rec:
-                rec[key][new, j + 1:] = np.nan
-        X[:, bad] = 0.0           # keep the arithmetic finite for the others
+        when[out & (when > K)] = j + 1
+        X[:, when <= K] = 0.0           # keep the arithmetic finite for the others
         if j + 1 < K:
             sample(j + 1, X)
         else:
-            final[:] = X[ia] - plant.equilibrium[ia]
+            rec["theta_error"][:, K] = X[ia] - plant.equilibrium[ia]
 
     sample(0, X)
     with np.errstate(over="ignore", invalid="ignore"):
         etdrk4_steps(N, X, coefficients, K * substeps, K, 1, substeps, output)
-    final[bad] = np.nan
-    return SampledBatch(time=Ts * np.arange(K), final_theta_error=final,
-                        status=np.where(bad, "diverged", "ok"), controller=controller.name,
-                        torque_limit=controller.torque_limit, **rec)
+    late = np.arange(K + 1)[None] >= when[:, None]
+    for v in rec.values():
+        v[late] = np.nan
+    return SampledBatch(time=Ts * np.arange(K), final_theta_error=rec["theta_error"][:, K],
+                        status=np.where(when <= K, "diverged", "ok"),
+                        controller=controller.name, torque_limit=controller.torque_limit,
+                        **{k: v[:, :K] for k, v in rec.items()})
