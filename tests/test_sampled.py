@@ -289,3 +289,20 @@ def test_a_diverging_patient_is_flagged_not_dropped(p, designs):
     assert np.isnan(r.final_theta_error[0]) and np.isnan(r.torque[0, -1])
     assert np.isfinite(r.torque[0, 0])
     assert "1 diverged" in str(r)
+
+
+def test_results_plot_and_serialise(p, designs):
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from armctl.sampled import hardware_sweep
+
+    r = simulate_sampled_batch(designs["PID"], armctl.sample_patients(p, 2), duration=0.02)
+    assert len(r.plot()[1].lines) == 2
+    s = hardware_sweep(p, armctl.sample_patients(p, 1), rates=(500,), bits=(14,),
+                       duration=0.02)
+    assert len(s.plot()[0].lines) == 1
+    json.dumps([r.to_dict(), s.to_dict(), designs["SMC"].to_dict(),
+                armctl.patient_stability(designs["PID"], armctl.sample_patients(p, 2)).to_dict()])

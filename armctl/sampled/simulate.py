@@ -95,6 +95,22 @@ class SampledBatch:
                 "time_at_limit_percent": float(100 * np.mean(self.time_at_limit)),
                 "chattering_Nm": float(np.mean(self.chattering))}
 
+    def to_dict(self) -> dict:
+        """:meth:`summary` (JSON-ready)."""
+        return self.summary()
+
+    def plot(self, axes=None):
+        """θ error [deg] and actuator torque [N·m] of every patient against time."""
+        import matplotlib.pyplot as plt
+
+        if axes is None:
+            _, axes = plt.subplots(2, 1, sharex=True, figsize=(7, 5), layout="constrained")
+        axes[0].plot(self.time, np.degrees(self.theta_error.T), lw=0.5)
+        axes[1].plot(self.time, self.torque.T, lw=0.5)
+        axes[0].set(ylabel="θ − θ_set [deg]", title=f"{self.controller}, sampled-data loop")
+        axes[1].set(xlabel="time [s]", ylabel="T [N·m]")
+        return axes
+
     def __str__(self) -> str:
         s = self.summary()
         return (f"{s['controller']}: {s['patients']} patients ({s['diverged']} diverged), "
