@@ -68,6 +68,16 @@ def designs() -> str:
             f"`armctl.sample_patients` (seed 0), each on its own linearization.\n")
 
 
+def delays() -> str:
+    rows = ["| delay [samples] | GM [dB] | PM [deg] | crossover [rad/s] | disk margin [-] |",
+            "|---|---|---|---|---|"]
+    for d in (0, 1, 2, 4):
+        m = sampled_design(_p(), "lqg", delay=d).margins()
+        rows.append(f"| {d} | {m['gain_margin_db']:.3g} | {m['phase_margin_deg']:.3g} | "
+                    f"{m['gain_crossover_rad_s']:.3g} | {m['disk_margin']:.3g} |")
+    return "\n".join(rows) + "\n\nThe LQG re-made for each delay at 1 kHz.\n"
+
+
 def simulation() -> str:
     step = _designs()["lqg"].plant.sensors.encoder_step
     rows = ["| design | p99 abs(final θ error) [deg] | max [deg] | p99 [counts] | "
@@ -102,5 +112,5 @@ def sweep() -> str:
             f"{t[-1, j]:.2g} N·m: the encoder buys more than the rate.\n")
 
 
-BLOCKS = {"sampled.designs": designs, "sampled.simulation": simulation,
+BLOCKS = {"sampled.designs": designs, "sampled.delays": delays, "sampled.simulation": simulation,
           "sampled.sweep": sweep}
