@@ -163,8 +163,9 @@ def _by_hand(c, P, z0, noise, K, acc, equilibrium):
             sv = c.Cs[0] @ xi + c.Ds[0] @ e
             margin = min(margin, abs(sv) / 1e-2)       # |s| / (0.01 N·m): sign(s) is posed
             u = u_lin - c.switching_torque * np.sign(sv)
-        u = min(max(u, -Tmax), Tmax)
-        xi = c.Ak @ xi + c.Bk @ e + c.Bu * (u - u_lin)
+        u_sat = min(max(u, -Tmax), Tmax)
+        xi = c.Ak @ xi + c.Bk @ e + c.Bu * (u_sat - u_lin) + c.Baw * (u_sat - u)
+        u = u_sat
         theta.append(x[4] - pl.equilibrium[4])
         torque.append(x[10])
         held, sent = sent, u
@@ -306,3 +307,24 @@ def test_results_plot_and_serialise(p, designs):
     assert len(s.plot()[0].lines) == 1
     json.dumps([r.to_dict(), s.to_dict(), designs["SMC"].to_dict(),
                 armctl.patient_stability(designs["PID"], armctl.sample_patients(p, 2)).to_dict()])
+
+
+def test_smc_obeys_gaos_reaching_law_on_its_design_model(designs):
+    # On the nominal discrete model with exact readings and the estimator started at the
+    # true state, s_k+1 = (1 − q Ts) s_k − η sign(s_k) exactly (Gao, Wang, Homaifa 1995).
+    c = designs["SMC"]
+    pl = c.plant
+    rho = 1 - c.design["reaching_rate [1/s]"] * c.sample_time
+    rng = np.random.default_rng(0)
+    z = rng.normal(0, 1e-5, pl.Phi.shape[0])
+    xi = np.concatenate([z, [0.0]])[:, None]
+    s = []
+    for _ in range(30):
+        e = (pl.C @ z)[:, None]
+        s.append(float(c.Cs[0] @ xi[:, 0] + c.Ds[0] @ e[:, 0]))
+        u, xi = c.step(xi, e)
+        z = pl.Phi @ z + pl.Gamma * u[0]
+    s = np.array(s)
+    expected = rho * s[:-1] - c.switching_torque * np.sign(s[:-1])
+    np.testing.assert_allclose(s[1:], expected, rtol=0, atol=1e-9 * c.switching_torque)
+    assert np.sign(s).min() < 0 < np.sign(s).max()       # it reached the band and chatters

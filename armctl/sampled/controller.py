@@ -8,7 +8,8 @@ discrete state-space law on the readings' deviations ``e_k = y_k − y_set``
     u_lin = Ck ξ + Dk e                       linear part [N·m]
     u     = u_lin − η·sw(s),  s = Cs ξ + Ds e sw = sign, or s/φ clipped to ±1
     u_sat = clip(u, −T_max, T_max)            the command sent (after the delay)
-    ξ⁺    = Ak ξ + Bk e + Bu (u_sat − u_lin)  (estimator input, anti-windup)
+    ξ⁺    = Ak ξ + Bk e + Bu (u_sat − u_lin) + Baw (u_sat − u)
+                                              (estimator input; anti-windup)
 
 The loop that runs is broken at the command: ``L(z) = −K(z) P(z)`` with
 ``P`` the discrete plant of :mod:`armctl.sampled.plant` (hold, actuator lag
@@ -44,8 +45,10 @@ class SampledController:
         "LQG", "PID" or "SMC".
     plant : SampledPlant
         The design plant (sample time, delay, sensors, actuator, linearization).
-    Ak, Bk, Ck, Dk, Bu : numpy.ndarray
-        The linear law and the column of ``u_sat − u_lin`` (module docstring).
+    Ak, Bk, Ck, Dk, Bu, Baw : numpy.ndarray
+        The linear law, the column of ``u_sat − u_lin`` (what the estimator
+        is told beyond its linear law: the switching term and the saturation)
+        and the anti-windup column of ``u_sat − u`` (the saturation alone).
     states : tuple of str
         Names of ξ.
     Cs, Ds : numpy.ndarray or None
@@ -65,6 +68,7 @@ class SampledController:
     Ck: np.ndarray = field(repr=False)
     Dk: np.ndarray = field(repr=False)
     Bu: np.ndarray = field(repr=False)
+    Baw: np.ndarray = field(repr=False)
     states: tuple = ()
     Cs: np.ndarray | None = field(default=None, repr=False)
     Ds: np.ndarray | None = field(default=None, repr=False)
@@ -110,7 +114,8 @@ class SampledController:
             sw = np.sign(s) if self.boundary is None else np.clip(s / self.boundary, -1, 1)
             u = u_lin - self.switching_torque * sw
         u_sat = np.clip(u, -self.torque_limit, self.torque_limit)
-        return u_sat, self.Ak @ xi + self.Bk @ e + self.Bu[:, None] * (u_sat - u_lin)
+        return u_sat, (self.Ak @ xi + self.Bk @ e + self.Bu[:, None] * (u_sat - u_lin)
+                       + self.Baw[:, None] * (u_sat - u))
 
     def linearized(self) -> tuple:
         """``(Ak, Bk, Ck, Dk)`` of the unsaturated law, the input ``u_sat`` folded in.

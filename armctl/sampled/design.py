@@ -90,9 +90,11 @@ def _estimator_law(plant, K, M, tracking_time):
     Bk = np.vstack([Phi @ M + G @ Dk, plant.sample_time * np.eye(C.shape[0])[:1]])
     # Back-calculation on the integrator (tracking time Tt): ι relaxes so that −ki ι
     # follows the saturated command.
-    Bu = np.append(plant.Gamma, -plant.sample_time / (ki * tracking_time))
+    Baw = np.zeros(nz + 1)
+    Baw[nz] = -plant.sample_time / (ki * tracking_time)
     states = tuple(f"{s}_hat" for s in plant.states) + (f"{plant.model.actuated}_integral",)
-    return dict(Ak=Ak, Bk=Bk, Ck=Ck, Dk=Dk, Bu=Bu, states=states)
+    return dict(Ak=Ak, Bk=Bk, Ck=Ck, Dk=Dk, Bu=np.append(plant.Gamma, 0.0), Baw=Baw,
+                states=states)
 
 
 def _plant(p, sample_time, delay, sensors, actuator):
@@ -231,7 +233,8 @@ def sampled_pid(p, *, sample_time: float = 1e-3, delay: int = 1, sensors=None, a
         Bk = np.zeros((3, m))
         Bk[:, 0] = [kp / Ti * Ts, b, 1.0]
         return dict(Ak=np.array([[1.0, 0, 0], [0, a, -b], [0, 0, 0]]), Bk=Bk,
-                    Ck=np.array([[-1.0, -a, b]]), Dk=Dk, Bu=np.array([-Ts / Tt, 0.0, 0.0]),
+                    Ck=np.array([[-1.0, -a, b]]), Dk=Dk, Bu=np.zeros(3),
+                    Baw=np.array([-Ts / Tt, 0.0, 0.0]),
                     states=("integral", "derivative", "previous_error"))
 
     unit = SampledController(name="PID", plant=plant, **law(1.0))
@@ -330,7 +333,7 @@ def sampled_open_loop(p, *, sample_time: float = 1e-3, delay: int = 1, sensors=N
     m = plant.C.shape[0]
     return SampledController(name="open loop", plant=plant, Ak=np.zeros((0, 0)),
                              Bk=np.zeros((0, m)), Ck=np.zeros((1, 0)), Dk=np.zeros((1, m)),
-                             Bu=np.zeros(0), design={"rule": "no feedback"})
+                             Bu=np.zeros(0), Baw=np.zeros(0), design={"rule": "no feedback"})
 
 
 #: The sampled-data designs by name (the first is the default output-feedback design).
