@@ -16,6 +16,7 @@ import control as ct
 import numpy as np
 import pytest
 import scipy.integrate
+import scipy.linalg
 import scipy.optimize
 import sympy as sp
 
@@ -328,3 +329,46 @@ def test_smc_obeys_gaos_reaching_law_on_its_design_model(designs):
     expected = rho * s[:-1] - c.switching_torque * np.sign(s[:-1])
     np.testing.assert_allclose(s[1:], expected, rtol=0, atol=1e-9 * c.switching_torque)
     assert np.sign(s).min() < 0 < np.sign(s).max()       # it reached the band and chatters
+
+
+def test_lqg_gain_is_the_dare_solution_on_the_estimate(p, designs):
+    # K from scipy's discrete Riccati equation on [z; ι] built here, Bryson weights of the
+    # continuous designs (actuator and delay states unweighted); with a zero innovation
+    # the law is u = −K [ẑ; ι].
+    from armctl.controllers import DEFAULT_ALLOWED_DEVIATIONS as allowed
+
+    c = designs["LQG"]
+    pl = c.plant
+    nz = pl.Phi.shape[0]
+    A = np.zeros((nz + 1, nz + 1))
+    A[:nz, :nz] = pl.Phi
+    A[nz, pl.states.index("theta")], A[nz, nz] = pl.sample_time, 1.0
+    B = np.append(pl.Gamma, 0.0)[:, None]
+    q = [1 / allowed[s] ** 2 for s in pl.model.states] + [0.0, 0.0]
+    Q = np.diag(q + [1 / allowed["theta_integral"] ** 2])
+    R = np.array([[1 / allowed["T"] ** 2]])
+    S = scipy.linalg.solve_discrete_are(A, B, Q, R)
+    K = np.linalg.solve(R + B.T @ S @ B, B.T @ S @ A)
+    rng = np.random.default_rng(1)
+    z = rng.normal(0, 1e-4, (nz, 3))
+    iota = rng.normal(0, 1e-6, (1, 3))
+    u, _ = c.step(np.vstack([z, iota]), pl.C @ z)
+    np.testing.assert_allclose(u, -(K @ np.vstack([z, iota]))[0], rtol=1e-6)
+
+
+def test_pid_crosses_over_at_10_hz_with_its_difference_equations(p, designs):
+    # |C(z) P(z)| = 1 at 10 Hz, with C(z) from the documented difference equations and
+    # P(z) = z⁻¹ · (ZOH of arm + actuator lag, control.c2d).
+    c = designs["PID"]
+    pl, d = c.plant, c.design
+    Ts, tau_a = pl.sample_time, pl.actuator.time_constant
+    N = pl.A.shape[0]
+    Ac = np.block([[pl.A, pl.B[:, None]], [np.zeros((1, N)), np.full((1, 1), -1 / tau_a)]])
+    Bc = np.concatenate([np.zeros(N), [1 / tau_a]])[:, None]
+    G = ct.c2d(ct.ss(Ac, Bc, np.eye(N + 1)[[4]], 0), Ts)
+    z = np.exp(1j * 2 * np.pi * 10.0 * Ts)
+    a = d["tau [s]"] / (d["tau [s]"] + Ts)
+    b = d["kd [N·m·s/rad]"] / (d["tau [s]"] + Ts)
+    C = d["kp [N·m/rad]"] + d["ki [N·m/(rad·s)]"] * Ts / (z - 1) + b * (z - 1) / (z - a)
+    L = C * complex(np.asarray(G(z)).ravel()[0]) / z
+    assert abs(L) == pytest.approx(1.0, rel=1e-9)
