@@ -260,9 +260,10 @@ def sampled_smc(p, *, sample_time: float = 1e-3, delay: int = 1, sensors=None, a
         As :func:`sampled_lqg` (the surface and the estimator are built on its design).
     reaching_rate : float, default 400
         q [1/s] of the reaching law, ``s⁺ = (1 − q Ts) s − η sign(s)``
-        (``q Ts`` must lie in (0, 2)): a reaching time constant of 2.5 ms,
-        near the LQ design's real mode at −473 1/s (thesis arm, 1 kHz), so
-        the sliding surface changes the LQ law little.
+        (``q Ts`` must lie in (0, 2)): a reaching time constant of 2.5 ms, a
+        little faster than the actuator; on the thesis's arm at 1 kHz the LQ
+        design has a real mode close to it (``design["replaced_eigenvalue"]``),
+        so the sliding surface changes the LQ law little.
     switching_torque : float, default 0.05
         η [N·m]: the size of the switching term, so also of the chattering it
         causes (a twentieth of the ±0.9 N·m spread of the patients' torque: the
