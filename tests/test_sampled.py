@@ -372,3 +372,14 @@ def test_pid_crosses_over_at_10_hz_with_its_difference_equations(p, designs):
     C = d["kp [N·m/rad]"] + d["ki [N·m/(rad·s)]"] * Ts / (z - 1) + b * (z - 1) / (z - a)
     L = C * complex(np.asarray(G(z)).ravel()[0]) / z
     assert abs(L) == pytest.approx(1.0, rel=1e-9)
+
+
+def test_compare_sampled_rows(p):
+    from armctl.sampled import compare_sampled
+
+    cmp = compare_sampled(p, armctl.sample_patients(p, 2), designs=("pid",), duration=0.05)
+    names = [r["controller"] for r in cmp.rows]
+    assert names == ["open loop", "PID"]
+    assert cmp.rows[0]["peak_torque_Nm"] == 0 and cmp.rows[0]["sensor_torque_rms_Nm"] == 0
+    assert cmp.rows[1]["sensor_torque_rms_Nm"] > 0 and cmp.rows[1]["stable"] == "2/2"
+    assert "| PID |" in cmp.table() and "Ts = 1 ms" in str(cmp)

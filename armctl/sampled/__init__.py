@@ -14,8 +14,10 @@ through a zero-order hold and a lagging, saturating actuator.
 - :mod:`~armctl.sampled.stability`: every patient's discrete closed loop.
 - :mod:`~armctl.sampled.simulate`: the batched sampled-data simulation.
 - :mod:`~armctl.sampled.sweep`: the default design over sample rate and encoder.
+- :mod:`~armctl.sampled.comparison`: every design and the open loop on the same patients.
 """
 
+from .comparison import SampledComparison, compare_sampled
 from .controller import SampledController
 from .design import (
     SAMPLED_DESIGNS,
@@ -35,4 +37,5 @@ __all__ = ["Sensors", "Actuator", "measurement_noise", "SampledPlant", "sampled_
            "discretize", "patient_linearizations", "SampledController", "sampled_lqg",
            "sampled_pid", "sampled_smc", "sampled_open_loop", "SAMPLED_DESIGNS",
            "sampled_design", "SampledBatch", "simulate_sampled_batch", "PatientStability",
-           "patient_stability", "HardwareSweep", "hardware_sweep", "SWEEP_RATES", "SWEEP_BITS"]
+           "patient_stability", "HardwareSweep", "hardware_sweep", "SWEEP_RATES", "SWEEP_BITS",
+           "SampledComparison", "compare_sampled"]

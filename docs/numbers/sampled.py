@@ -15,11 +15,10 @@ import numpy as np
 import armctl
 from armctl.sampled import (
     SAMPLED_DESIGNS,
+    compare_sampled,
     hardware_sweep,
     patient_stability,
     sampled_design,
-    sampled_open_loop,
-    simulate_sampled_batch,
 )
 
 #: Patients of the documented simulations (the first of the Monte Carlo's 1000, seed 0).
@@ -36,15 +35,6 @@ def _p():
 @cache
 def _designs():
     return {name: sampled_design(_p(), name) for name in SAMPLED_DESIGNS}
-
-
-@cache
-def _runs():
-    pats = armctl.sample_patients(_p(), N_DOC)
-    laws = {"open loop": sampled_open_loop(_p()), **_designs()}
-    return {name: (simulate_sampled_batch(c, pats), simulate_sampled_batch(c, pats,
-                                                                           ideal_sensors=True))
-            for name, c in laws.items()}
 
 
 def designs() -> str:
@@ -79,25 +69,12 @@ def delays() -> str:
 
 
 def simulation() -> str:
-    step = _designs()["lqg"].plant.sensors.encoder_step
-    rows = ["| design | p99 abs(final θ error) [deg] | max [deg] | p99 [counts] | "
-            "peak abs(T) [N·m] | at limit [%] | RMS sensor torque [N·m] | "
-            "chattering [N·m/sample] | chattering, exact readings [N·m/sample] |",
-            "|---|---|---|---|---|---|---|---|---|"]
-    for noisy, ideal in _runs().values():
-        e = np.abs(noisy.final_theta_error)
-        p99 = np.percentile(e, 99)
-        rms = noisy.torque_rms_from(ideal)
-        rows.append(f"| {noisy.controller} | {math.degrees(p99):.3g} | "
-                    f"{math.degrees(e.max()):.3g} | {p99 / step:.2f} | "
-                    f"{np.max(np.abs(noisy.torque)):.3g} | "
-                    f"{noisy.summary()['time_at_limit_percent']:.3g} | {rms:.3g} | "
-                    f"{np.mean(noisy.chattering):.3g} | {np.mean(ideal.chattering):.3g} |")
-    noisy, ideal = _runs()["lqg"]
-    return ("\n".join(rows) + f"\n\n{N_DOC} patients (seed 0), released from their z0 at "
-            f"t = 0, 1 s; the final error with exact readings is "
-            f"{math.degrees(np.percentile(np.abs(ideal.final_theta_error), 99)):.2g}° (LQG, "
-            f"p99): the encoder, not the law, sets the error.\n")
+    cmp = compare_sampled(_p(), armctl.sample_patients(_p(), N_DOC))
+    lqg = next(r for r in cmp.rows if r["controller"] == "LQG")
+    return (cmp.table() + f"\n\n{N_DOC} patients (seed 0), released from their z0 at "
+            f"t = 0, 1 s; {cmp.hardware}. With exact readings the LQG's p99 final error is "
+            f"{math.degrees(lqg['p99_final_theta_error_exact_rad']):.2g}°: the encoder, not "
+            f"the law, sets the error.\n")
 
 
 def sweep() -> str:

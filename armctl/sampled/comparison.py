@@ -1,0 +1,115 @@
+"""The sampled-data designs and the open loop compared on the same patients."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .design import SAMPLED_DESIGNS, sampled_design, sampled_open_loop
+from .simulate import simulate_sampled_batch
+from .stability import patient_stability
+
+__all__ = ["SampledComparison", "compare_sampled"]
+
+#: Columns of :meth:`SampledComparison.table`: (key of a row, header, scale).
+_COLUMNS = (
+    ("p99_final_theta_error_rad", "p99 abs(final θ error) [deg]", math.degrees(1.0)),
+    ("max_final_theta_error_rad", "max [deg]", math.degrees(1.0)),
+    ("p99_final_theta_error_counts", "p99 [counts]", 1.0),
+    ("peak_torque_Nm", "peak abs(T) [N·m]", 1.0),
+    ("time_at_limit_percent", "at limit [%]", 1.0),
+    ("sensor_torque_rms_Nm", "RMS sensor torque [N·m]", 1.0),
+    ("chattering_Nm", "chattering [N·m/sample]", 1.0),
+    ("chattering_exact_readings_Nm", "chattering, exact readings [N·m/sample]", 1.0),
+    ("gain_margin_db", "GM [dB]", 1.0),
+    ("phase_margin_deg", "PM [deg]", 1.0),
+    ("stable", "stable patients", None),
+)
+
+
+@dataclass(frozen=True)
+class SampledComparison:
+    """One row per law: the Monte Carlo's figures, the margins, the patients' stability.
+
+    Attributes
+    ----------
+    rows : list of dict
+        Per law (the open loop first): :meth:`SampledBatch.summary`, the final
+        error in encoder counts, the RMS torque the sensors cause
+        (:meth:`SampledBatch.torque_rms_from` the run with exact readings), the
+        chattering with exact readings, :meth:`SampledController.margins` and
+        ``stable`` ("k/n" patients, :func:`patient_stability`).
+    patients : int
+    hardware : str
+        Sample time, delay, sensors and actuator, as printed.
+    """
+
+    rows: list
+    patients: int
+    hardware: str
+
+    def table(self) -> str:
+        """A Markdown table of the rows."""
+        out = ["| law | " + " | ".join(h for _, h, _ in _COLUMNS) + " |",
+               "|---" * (len(_COLUMNS) + 1) + "|"]
+        for r in self.rows:
+            cells = [r["controller"]]
+            for key, _, scale in _COLUMNS:
+                v = r[key]
+                cells.append(v if scale is None else f"{scale * v:.3g}")
+            out.append("| " + " | ".join(cells) + " |")
+        return "\n".join(out)
+
+    def to_dict(self) -> dict:
+        """JSON-ready."""
+        return {"patients": self.patients, "hardware": self.hardware, "rows": self.rows}
+
+    def __str__(self) -> str:
+        return f"{self.patients} patients; {self.hardware}\n{self.table()}"
+
+
+def compare_sampled(p, patients, *, designs=tuple(SAMPLED_DESIGNS), duration: float = 1.0,
+                    seed: int = 0, **hardware) -> SampledComparison:
+    """Every sampled-data design and the open loop on the same patients and sensors.
+
+    Parameters
+    ----------
+    p : ArmParameters
+        Nominal arm.
+    patients : PatientSample
+        E.g. ``armctl.sample_patients(p)``.
+    designs : sequence of str, default all of :data:`SAMPLED_DESIGNS`
+    duration : float, default 1
+        [s].
+    seed : int, default 0
+        Root seed of the sensor noise.
+    **hardware
+        ``sample_time``, ``delay``, ``sensors``, ``actuator`` for every law.
+
+    Returns
+    -------
+    SampledComparison
+    """
+    laws = [sampled_open_loop(p, **hardware)] + [sampled_design(p, d, **hardware)
+                                                 for d in designs]
+    rows = []
+    for c in laws:
+        noisy = simulate_sampled_batch(c, patients, duration=duration, seed=seed)
+        exact = simulate_sampled_batch(c, patients, duration=duration, ideal_sensors=True)
+        stable = patient_stability(c, patients).stable
+        row = noisy.summary()
+        row.update(c.margins())
+        row.update(p99_final_theta_error_counts=row["p99_final_theta_error_rad"]
+                   / c.plant.sensors.encoder_step,
+                   sensor_torque_rms_Nm=noisy.torque_rms_from(exact),
+                   chattering_exact_readings_Nm=float(np.mean(exact.chattering)),
+                   p99_final_theta_error_exact_rad=float(np.percentile(
+                       np.abs(exact.final_theta_error), 99)),
+                   stable=f"{int(stable.sum())}/{stable.size}")
+        rows.append(row)
+    pl = laws[0].plant
+    hw = (f"Ts = {1e3 * pl.sample_time:g} ms, delay {pl.delay} sample(s), {pl.sensors}; "
+          f"{pl.actuator}")
+    return SampledComparison(rows=rows, patients=len(patients), hardware=hw)
