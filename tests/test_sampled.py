@@ -41,6 +41,12 @@ def p():
 
 
 @pytest.fixture(scope="module")
+def population(p):
+    # The Monte Carlo's 1000 ±6 % patients (seed 0).
+    return armctl.sample_patients(p)
+
+
+@pytest.fixture(scope="module")
 def designs(p):
     return {"LQG": sampled_lqg(p), "PID": sampled_pid(p), "SMC": sampled_smc(p)}
 
@@ -199,9 +205,9 @@ def test_batch_agrees_with_solve_ivp_per_patient(p, designs, sympy_rhs, name):
 
 
 @pytest.mark.parametrize("name", ["LQG", "PID", "SMC"])
-def test_every_patient_is_stable_on_its_sampled_loop(p, designs, name):
+def test_every_patient_is_stable_on_its_sampled_loop(designs, population, name):
     # The 1000 ±6 % patients of the Monte Carlo (seed 0), each on its own linearization.
-    s = armctl.patient_stability(designs[name], armctl.sample_patients(p))
+    s = armctl.patient_stability(designs[name], population)
     assert s.stable.all(), str(s)
     assert f"{s.stable.size}/{s.stable.size} patients stable" in str(s)
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import control as ct
 import numpy as np
@@ -161,6 +162,8 @@ class SampledController:
     def margins(self) -> dict:
         """Gain [dB], phase [deg] and disk margins of the loop broken at the command.
 
+        Computed once per controller (:attr:`_margins`); a copy is returned.
+
         ``control.stability_margins`` and ``control.disk_margins`` of
         :meth:`loop_transfer` on its frequency response (4000 log-spaced
         points from 0.01 rad/s to the Nyquist frequency π/Ts; the
@@ -173,6 +176,10 @@ class SampledController:
             ``phase_crossover_rad_s``, ``disk_margin`` [-],
             ``disk_gain_margin_db``, ``disk_phase_margin_deg``.
         """
+        return dict(self._margins)
+
+    @cached_property
+    def _margins(self) -> dict:
         Ts = self.sample_time
         omega = np.geomspace(1e-2, math.pi / Ts * (1 - 1e-9), _OMEGA_POINTS)
         L = self.loop_transfer()
