@@ -64,11 +64,15 @@ class Coordinate:
         "m" or "rad".
     description : str
         One line: what it measures.
+    reference_rate : float
+        Decay rate r [1/s] of the coordinate's exponential reference
+        ``Σ a_n exp(−r n t)`` (eqs. 4.3–4.7; :func:`armctl.reference_trajectories`).
     """
 
     name: str
     unit: str
     description: str
+    reference_rate: float
 
     @property
     def rate_unit(self) -> str:
@@ -129,6 +133,10 @@ class Parameter:
     angle : bool
         True for an angle in (−π/2, π/2) [rad]; otherwise the value must be
         finite and positive.
+    patient : bool
+        True for a constant that differs between patients (L, Lg, J): scaled,
+        with the design parameters, in the Monte Carlo and the sensitivity
+        analysis (:attr:`ArmModel.scaled_parameters`).
     """
 
     name: str
@@ -138,6 +146,7 @@ class Parameter:
     design: bool = False
     bounds: Callable[[float], tuple[float, float]] | None = None
     angle: bool = False
+    patient: bool = False
 
     def check(self, value: float) -> float:
         """``value`` if valid for this parameter, else a ValueError naming it and its unit."""
@@ -279,6 +288,17 @@ class ArmModel:
         """Names of the design parameters, in design-vector order."""
         d = self.description
         return d.design_order or tuple(p.name for p in d.parameters if p.design)
+
+    @property
+    def scaled_parameters(self) -> tuple[str, ...]:
+        """Parameters that differ between patients: :attr:`design`, then the ``patient`` constants."""
+        return self.design + tuple(p.name for p in self.description.parameters
+                                   if p.patient and not p.design)
+
+    @property
+    def reference_rates(self) -> tuple[float, ...]:
+        """Decay rate r [1/s] of each coordinate's reference, in :attr:`dofs` order."""
+        return tuple(c.reference_rate for c in self.description.coordinates)
 
     def parameter(self, name: str) -> Parameter:
         """The :class:`Parameter` called ``name`` (ValueError naming the known ones)."""

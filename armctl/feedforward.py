@@ -1,7 +1,7 @@
 """Analytic feedforward elbow torque along the reference trajectories (eqs. 4.18, 4.19).
 
-The torque is the inverse dynamics of the arm's actuated row (row 5 of the
-thesis's arm, index a) evaluated on the references: for the linear model
+The torque is the inverse dynamics of the arm's actuated row (``p.model.actuated``,
+row 5 of the thesis's arm, index a) evaluated on the references: for the linear model
 (eq. 3.50 in absolute coordinates)
 
 ``T = M[a] · q̈ + C[a] · q̇ + K[a] · q − F[a]``,
@@ -9,8 +9,8 @@ thesis's arm, index a) evaluated on the references: for the linear model
 which is eq. (4.18) with the mass-matrix row multiplying the accelerations
 (erratum 3) and the θ reference's derivatives taken with its own rate
 0.5 s⁻¹ (erratum 2). At an equilibrium it gives that equilibrium's holding
-torque (zero at the unforced one). For the nonlinear model it is row 5 of
-eq. (3.43), :func:`armctl.nonlinear.row5_torque`; both rows are the model's
+torque (zero at the unforced one). For the nonlinear model it is the actuated row
+of eq. (3.43), :func:`armctl.nonlinear.row5_torque`; both rows are the model's
 generated equations (:mod:`armctl.derive`). Everything is vectorised:
 no ODE is solved here.
 """
@@ -55,7 +55,7 @@ class FeedforwardTorque:
     within_limit : bool or numpy.ndarray of bool, shape (n,)
         ``peak <= limit``.
     model : str
-        "linear" (eq. 4.18) or "nonlinear" (row 5 of eq. 3.43).
+        "linear" (eq. 4.18) or "nonlinear" (the actuated row of eq. 3.43).
     """
 
     timepts: np.ndarray
@@ -208,12 +208,13 @@ def _model_of(p):
 
 def feedforward_torque(p, refs, timepts=None, model="linear", torque_limit=TORQUE_LIMIT,
                        on_limit="flag", *, precision="extended") -> FeedforwardTorque:
-    """Elbow torque that makes row 5 of the arm's equations hold along ``refs``.
+    """Elbow torque that makes the actuated row of the arm's equations hold along ``refs``.
 
     Parameters
     ----------
-    p : ArmParameters or mapping
-        Arm parameters the torque is designed for (the nominal arm), or
+    p : parameter object or mapping
+        Arm parameters the torque is designed for (the nominal arm; any
+        model: ``p.model``'s actuated row), or
         stacked parameters ``{name: array (n,)}`` of n arms (one per
         reference of a :class:`ReferenceBatch`, e.g. the patients of a Monte
         Carlo, :func:`armctl.patients.patient_parameters`).
@@ -226,8 +227,8 @@ def feedforward_torque(p, refs, timepts=None, model="linear", torque_limit=TORQU
         linear torque there is the holding torque of the final state).
         Optional for :class:`ReferenceStates` (their own times).
     model : {"linear", "nonlinear"}
-        "linear": eq. (4.18), row 5 of ``M q̈ + C q̇ + K q − F`` (eq. 3.50,
-        absolute coordinates); "nonlinear": row 5 of eq. (3.43).
+        "linear": eq. (4.18), the actuated row of ``M q̈ + C q̇ + K q − F``
+        (eq. 3.50, absolute coordinates); "nonlinear": that row of eq. (3.43).
     torque_limit : float, default 60
         Permissible peak torque [N·m] (section 5.5).
     on_limit : {"flag", "raise"}
@@ -298,9 +299,12 @@ def feedforward_torque(p, refs, timepts=None, model="linear", torque_limit=TORQU
                              f"{len(refs)}")
 
     if isinstance(refs, ReferenceBatch):
-        q, qd, qdd = refs.states(t, precision=precision)     # (n, 5, nt)
+        q, qd, qdd = refs.states(t, precision=precision)     # (n, d, nt)
     else:
-        q, qd, qdd = refs.states(t)                          # (5, nt) or (n, 5, nt)
+        q, qd, qdd = refs.states(t)                          # (d, nt) or (n, d, nt)
+    if q.shape[-2] != len(arm.dofs):
+        raise ValueError(f"refs hold {q.shape[-2]} coordinates, but p is an arm of model "
+                         f"{arm.name!r} with {len(arm.dofs)} {arm.dofs}")
     shape = q.shape[:-2] + t.shape
     if model == "linear":
         m5, c5, k5, f5 = _linear_row(design, arm)

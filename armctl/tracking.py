@@ -2,10 +2,11 @@
 
 The arm rests in its equilibrium under the excitation z0; at t = 0 the
 excitation is removed (``z0 = ż0 = 0`` for t ≥ 0) and the feedforward torque
-of :func:`armctl.feedforward_torque` drives the elbow. Only row 5 is actuated,
-so the hand, forearm and elbow displacements follow their references only as
-far as the passive dynamics let them; :func:`track` reports what the arm
-actually does (thesis section 5.4, Figs. 5.20–5.24).
+of :func:`armctl.feedforward_torque` drives the actuated coordinate (the
+elbow). Only that row is actuated, so the other coordinates follow their
+references only as far as the passive dynamics let them; :func:`track`
+reports what the arm actually does (thesis section 5.4, Figs. 5.20–5.24).
+Every size and name comes from the arm's model (``p.model``).
 """
 
 from __future__ import annotations
@@ -33,21 +34,22 @@ from ._validate import (
     uniform_grid,
 )
 from .feedforward import FeedforwardTorque, feedforward_torque
-from .model import DOF_UNITS, DOFS, equilibrium
+from .model import equilibrium
 from .params import ArmParameters
 from .trajectory import ReferenceTrajectories, reference_trajectories
 
 __all__ = ["TrackingResult", "track", "SimulationError", "UnstableSystemError",
            "UnstableSystemWarning", "STATUSES", "MAX_DT", "arm_poles"]
 
-#: Finest spacing [s] of the grid the simulation runs on. The feedforward
-#: torque is sampled on this grid and held piecewise linear between samples
-#: (``control.forced_response`` / ``input_output_response`` interpolate
-#: linearly); at 0.5 ms that interpolation changes the linear design's
-#: response by about 3e-8 rad (measured in tests/test_tracking.py against the
-#: closed-form response), far below the tracking errors (>= 1e-6 rad).
+#: Finest spacing [s] of the grid the simulation runs on. The linear arm and
+#: the closed loop see the feedforward torque sampled on this grid and held
+#: piecewise linear between samples (``control.forced_response`` /
+#: ``input_output_response`` interpolate linearly); at 0.5 ms that changes
+#: the linear design's response by about 3e-8 rad (tests/test_tracking.py,
+#: against the closed-form response), far below the tracking errors
+#: (>= 1e-6 rad). The open-loop nonlinear arm is stepped with this step by
+#: ETDRK4, the torque evaluated at the exact stage times.
 MAX_DT: float = 5e-4
-_MAX_DT = MAX_DT  # the old private name
 
 #: Status of a tracking run: "ok", or "unstable" when the simulated arm
 #: (its linear model, or the Jacobian of eq. 3.43 about its equilibrium for
@@ -79,12 +81,12 @@ def arm_poles(patient: ArmParameters, model: str = "linear") -> np.ndarray:
     model : {"linear", "nonlinear"}
         "linear": the eigenvalues of :func:`armctl.linear_system` (eq. 3.50);
         "nonlinear": those of the Jacobian of eq. (3.43) about its unforced
-        equilibrium (:func:`armctl.nonlinear_equilibrium`), by central
-        differences (:func:`armctl.nonlinear.numerical_jacobian`).
+        equilibrium (:func:`armctl.nonlinear_equilibrium`), the model's
+        generated ``state_jacobian`` (:mod:`armctl.derive`).
 
     Returns
     -------
-    numpy.ndarray of complex, shape (10,)
+    numpy.ndarray of complex, shape (2 n_dofs,)
 
     Examples
     --------
@@ -98,12 +100,13 @@ def arm_poles(patient: ArmParameters, model: str = "linear") -> np.ndarray:
         from .linear import linear_matrices
         A = linear_matrices(patient)[0]
     else:
-        from .nonlinear import accelerations, nonlinear_equilibrium, numerical_jacobian
-        P = patient.to_dict()
-        x_e = np.concatenate([nonlinear_equilibrium(patient), np.zeros(5)])
-        A = np.zeros((10, 10))
-        A[:5, 5:] = np.eye(5)
-        A[5:] = numerical_jacobian(lambda x: accelerations(x[:5], x[5:], P), x_e)
+        from .nonlinear import nonlinear_equilibrium
+        arm = patient.model
+        n = len(arm.dofs)
+        x_e = np.concatenate([nonlinear_equilibrium(patient), np.zeros(n)])
+        A = np.zeros((2 * n, 2 * n))
+        A[:n, n:] = np.eye(n)
+        arm.equations.state_jacobian(x_e, 0.0, 0.0, 0.0, arm.pack(patient), A[n:])
     lam = np.linalg.eigvals(A)
     return lam[np.argsort(lam.real)]
 
@@ -116,10 +119,10 @@ class TrackingResult:
     ----------
     timepts : numpy.ndarray, shape (nt,)
         Times [s].
-    reference : numpy.ndarray, shape (5, nt)
-        Reference displacements ``z1, z2, z3, y1`` [m] and ``θ`` [rad]
-        (absolute, θ from θ̃).
-    simulated : numpy.ndarray, shape (5, nt)
+    reference : numpy.ndarray, shape (n_dofs, nt)
+        Reference displacements of the arm's coordinates (:attr:`dofs`)
+        [m, rad] (absolute, θ from θ̃).
+    simulated : numpy.ndarray, shape (n_dofs, nt)
         Simulated absolute displacements [m, rad].
     torque : numpy.ndarray, shape (nt,)
         Applied elbow torque T [N·m].
@@ -134,9 +137,9 @@ class TrackingResult:
     references : ReferenceTrajectories
         The reference trajectories.
     response : control.TimeResponseData
-        The raw python-control response (outputs in the simulator's
+        The raw response on the simulation grid (outputs in the simulator's
         coordinates: deviations from ``equilibrium(patient)`` for the linear
-        arm, absolute for the nonlinear arm) on the simulation grid.
+        arm, absolute for the nonlinear arm).
     status : str
         "ok", or "unstable" (see :data:`STATUSES`): the errors of an
         unstable arm grow without bound and mean nothing.
@@ -164,26 +167,35 @@ class TrackingResult:
     controller: str | None = None
 
     @property
+    def dofs(self) -> tuple[str, ...]:
+        """Coordinate names of the rows of :attr:`reference` and :attr:`simulated`."""
+        return self.references.dofs
+
+    @property
+    def _units(self):
+        return self.references.arm.dof_units
+
+    @property
     def ok(self) -> bool:
         """True when :attr:`status` is "ok"."""
         return self.status == "ok"
 
     @property
     def errors(self) -> np.ndarray:
-        """``simulated − reference``, shape (5, nt) [m, rad]."""
+        """``simulated − reference``, shape (n_dofs, nt) [m, rad]."""
         return self.simulated - self.reference
 
     def error_at(self, t) -> np.ndarray:
-        """Tracking errors at time(s) ``t`` [s] (linear interpolation), shape (5,) + shape(t)."""
+        """Tracking errors at times ``t`` [s] (linear interpolation), shape (n_dofs,) + shape(t)."""
         t = np.asarray(t, dtype=float)
         if np.any(t < self.timepts[0]) or np.any(t > self.timepts[-1]):
             raise ValueError(f"t must lie in [{self.timepts[0]:g}, {self.timepts[-1]:g}] s, "
                              f"got {t.tolist()}")
         e = self.errors
-        return np.stack([np.interp(t, self.timepts, e[i]) for i in range(5)])
+        return np.stack([np.interp(t, self.timepts, row) for row in e])
 
     def max_error(self, t_from=0.0) -> np.ndarray:
-        """``max |error|`` per DOF over ``t ≥ t_from`` [m, rad], shape (5,)."""
+        """``max |error|`` per DOF over ``t ≥ t_from`` [m, rad], shape (n_dofs,)."""
         sel = self.timepts >= t_from
         if not np.any(sel):
             raise ValueError(f"no time points at or after t_from={t_from!r} s")
@@ -198,16 +210,17 @@ class TrackingResult:
             "peak_torque": self.feedforward.peak, "torque_limit": self.feedforward.limit,
             "within_limit": self.feedforward.within_limit,
             "timepts": self.timepts.tolist(), "torque": self.torque.tolist(),
-            "reference": {d: self.reference[i].tolist() for i, d in enumerate(DOFS)},
-            "simulated": {d: self.simulated[i].tolist() for i, d in enumerate(DOFS)},
+            "reference": dict(zip(self.dofs, self.reference.tolist(), strict=True)),
+            "simulated": dict(zip(self.dofs, self.simulated.tolist(), strict=True)),
         }
         marks = [t for t in (0.35, 1.0) if self.timepts[0] <= t <= self.timepts[-1]]
-        out["errors_at"] = {f"{t:g}": dict(zip(DOFS, self.error_at(t).tolist(), strict=True))
+        out["errors_at"] = {f"{t:g}": dict(zip(self.dofs, self.error_at(t).tolist(), strict=True))
                             for t in marks}
         return jsonable(out)
 
     def _columns(self):
-        names = (["t"] + [f"{d}_ref" for d in DOFS] + [f"{d}_sim" for d in DOFS] + ["T"])
+        names = (["t"] + [f"{d}_ref" for d in self.dofs] + [f"{d}_sim" for d in self.dofs]
+                 + ["T"])
         data = np.column_stack([self.timepts, self.reference.T, self.simulated.T, self.torque])
         return names, data
 
@@ -233,7 +246,7 @@ class TrackingResult:
                 np.savez(fh, timepts=self.timepts, reference=self.reference,
                          simulated=self.simulated, torque=self.torque,
                          model=self.model, design=self.design, z0=self.z0,
-                         dofs=np.array(DOFS))
+                         dofs=np.array(self.dofs))
         return path
 
     def plot(self, fig=None, *, dofs=None, axes=None, reference=True, simulated=True,
@@ -243,7 +256,7 @@ class TrackingResult:
         Parameters
         ----------
         fig : matplotlib.figure.Figure, optional
-            Figure to draw the default 3×2 grid (five DOFs and the torque) into.
+            Figure to draw the default grid (every DOF and the torque, two columns) into.
         dofs : sequence of str, optional
             Draw only these DOFs, one axis each (no torque axis); with ``axes``
             several runs can be overlaid on the same axes (Figs. 5.20-5.24).
@@ -275,18 +288,23 @@ class TrackingResult:
         scale = {"m": (100.0, "cm"), "rad": (np.degrees(1.0), "deg")}
         ref_style = {"ls": "--"} if reference_style is None else dict(reference_style)
         label = f"simulated ({self.model})" if label is None else label
+        n = len(self.dofs)
         if dofs is None and axes is None:
+            rows = n // 2 + 1
             if fig is None:
-                fig = plt.figure(figsize=(9, 8))
+                fig = plt.figure(figsize=(9, 8 * rows / 3))
                 fig.subplots_adjust(left=0.1, right=0.98, top=0.9, bottom=0.07, hspace=0.25,
                                     wspace=0.3)
-            all_axes = fig.subplots(3, 2, sharex=True).ravel()
-            dofs, axes, torque_ax = list(DOFS), all_axes[:5], all_axes[5]
+            all_axes = fig.subplots(rows, 2, sharex=True).ravel()
+            for ax in all_axes[n + 1:]:
+                ax.set_visible(False)
+            dofs, axes, torque_ax = list(self.dofs), all_axes[:n], all_axes[n]
         else:
-            dofs = list(DOFS) if dofs is None else [dofs] if isinstance(dofs, str) else list(dofs)
+            dofs = (list(self.dofs) if dofs is None else [dofs] if isinstance(dofs, str)
+                    else list(dofs))
             for d in dofs:
-                if d not in DOFS:
-                    raise ValueError(f"unknown dof {d!r}; choose from {list(DOFS)}")
+                if d not in self.dofs:
+                    raise ValueError(f"unknown dof {d!r}; choose from {list(self.dofs)}")
             if axes is None:
                 fig, axes = plt.subplots(len(dofs), 1, figsize=(7, 2.6 * len(dofs)),
                                          sharex=True, squeeze=False, layout="constrained")
@@ -296,8 +314,8 @@ class TrackingResult:
                 raise ValueError(f"need {len(dofs)} axes for dofs={dofs}, got {len(axes)}")
             fig, torque_ax = axes[0].figure, None
         for ax, d in zip(axes, dofs, strict=True):
-            i = DOFS.index(d)
-            k, unit = scale[DOF_UNITS[d]]
+            i = self.dofs.index(d)
+            k, unit = scale[self._units[d]]
             if reference:
                 ax.plot(self.timepts, k * self.reference[i], label=reference_label,
                         **ref_style)
@@ -319,7 +337,7 @@ class TrackingResult:
             torque_ax.legend(fontsize="small")
             torque_ax.set_ylabel("T [N·m]")
             torque_ax.grid(True, alpha=0.3)
-            for ax in (axes[4], torque_ax):
+            for ax in (axes[-1], torque_ax):
                 ax.set_xlabel("t [s]")
             loop = ("open loop" if self.controller is None
                     else f"+ {self.controller} feedback")
@@ -340,14 +358,14 @@ class TrackingResult:
                 f"t = [{self.timepts[0]:g}, {self.timepts[-1]:g}] s{flag}")
 
     def _rows(self):
-        header = ["error at"] + [f"{d} [{'mm' if DOF_UNITS[d] == 'm' else 'deg'}]"
-                                 for d in DOFS]
+        header = ["error at"] + [f"{d} [{'mm' if self._units[d] == 'm' else 'deg'}]"
+                                 for d in self.dofs]
         rows = []
         for t in (0.35, 1.0):
             if self.timepts[0] <= t <= self.timepts[-1]:
                 e = self.error_at(t)
-                rows.append([f"{t:g} s"] + [1e3 * v if DOF_UNITS[d] == "m" else np.degrees(v)
-                                            for d, v in zip(DOFS, e, strict=True)])
+                rows.append([f"{t:g} s"] + [1e3 * v if self._units[d] == "m" else np.degrees(v)
+                                            for d, v in zip(self.dofs, e, strict=True)])
         return header, rows
 
     def _repr_html_(self):
@@ -360,8 +378,8 @@ class TrackingResult:
         lines = [self._title(), f"  {self.feedforward}"]
         _, rows = self._rows()
         for row in rows:
-            parts = [f"{d} {v:+.3g} {'mm' if DOF_UNITS[d] == 'm' else 'deg'}"
-                     for d, v in zip(DOFS, row[1:], strict=True)]
+            parts = [f"{d} {v:+.3g} {'mm' if self._units[d] == 'm' else 'deg'}"
+                     for d, v in zip(self.dofs, row[1:], strict=True)]
             lines.append(f"  error at {row[0]}: " + ", ".join(parts))
         return "\n".join(lines)
 
@@ -387,19 +405,21 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
 
     Parameters
     ----------
-    p : ArmParameters
-        Nominal arm the references and the torque are designed for.
+    p : parameter object
+        Nominal arm the references and the torque are designed for (any arm
+        model, ``p.model``).
     z0 : float, default 0.15
         Excitation [m] the arm rests under before t = 0; removed at t = 0.
     model : {"linear", "nonlinear"}
         Simulated arm: eq. (3.50) through ``control.forced_response`` on
-        :func:`armctl.linear.linear_system`, or eq. (3.43) through
-        ``control.input_output_response`` on
-        :func:`armctl.nonlinear.nonlinear_system`.
+        :func:`armctl.linear.linear_system`, or eq. (3.43) stepped by the
+        engine's ETDRK4 (:func:`armctl.integrators.simulate_nonlinear_batch`,
+        one patient, the torque at the exact stage times).
     t_final : float, default 1.0
         Simulated horizon [s] (ignored when ``timepts`` is given).
-    patient : ArmParameters, optional
-        The simulated arm, if it differs from ``p`` (Monte Carlo).
+    patient : parameter object, optional
+        The simulated arm, if it differs from ``p`` (Monte Carlo); the same
+        arm model as ``p``.
     feedforward : {"linear", "nonlinear"}, optional
         Model of the reference endpoints and the torque (default: ``model``);
         ``feedforward="linear", model="nonlinear"`` is the thesis's controller
@@ -408,7 +428,7 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
         Output times [s], equally spaced from 0 (default 1 ms spacing on
         ``[0, t_final]``). The simulation itself runs on a uniform grid no
         coarser than 0.5 ms that contains them.
-    initial : array_like, shape (5,), or "patient", optional
+    initial : array_like, shape (n_dofs,), or "patient", optional
         Start of the references [m, rad]: default the z0 equilibrium of ``p``
         (design model); "patient" uses the simulated arm's own z0
         equilibrium (its measured initial displacements).
@@ -427,10 +447,7 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
         (:class:`UnstableSystemWarning`); "raise" raises
         :class:`UnstableSystemError` before simulating.
     rtol, atol : float, default 1e-8, 1e-10
-        Tolerances of the nonlinear ODE solve (against Radau at the same
-        tolerances the outputs agree to about 1e-10 m / rad; the 0.5 ms
-        linear interpolation of the sampled torque contributes about 3e-8 rad
-        for the linear design).
+        Tolerances of the closed loop's ODE solve (``controller=``).
     controller : armctl.Controller or str, optional
         Close the loop (nonlinear arm only): the feedforward plus this
         feedback law of :mod:`armctl.controllers` (a name of
@@ -440,10 +457,9 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
         patient's own z0 equilibrium (``initial`` must be None or "patient")
         and ``torque`` is the applied, saturated torque.
     solve_ivp_method : str, default "RK45"
-        ``scipy.integrate.solve_ivp`` method for the nonlinear arm. The arm
-        is mildly stiff (fastest linear mode about −6600 s⁻¹), but the torque
-        is piecewise linear in time, and in practice RK45 is faster than
-        LSODA, BDF or Radau here.
+        ``scipy.integrate.solve_ivp`` method of the closed loop
+        (``controller=``); the arm is mildly stiff (fastest linear mode about
+        −6600 s⁻¹).
 
     Returns
     -------
@@ -465,6 +481,10 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
 
     Notes
     -----
+    The open-loop nonlinear arm is stepped by ETDRK4 with the fixed step of
+    the simulation grid (≤ :data:`MAX_DT`); against a DOP853 solve at rtol
+    1e-10 the displacements agree to about 1e-10 m / rad (tests/test_tracking.py).
+
     The simulated arm starts at rest in its equilibrium under z0: eq. (3.51)
     for the linear arm (deviation state ``equilibrium(patient, z0) −
     equilibrium(patient)``, since the linear system is in deviation
@@ -480,6 +500,9 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
     """
     check_params(p, "p")
     patient = p if patient is None else check_params(patient, "patient")
+    if patient.model is not p.model:
+        raise ValueError(f"patient is an arm of model {patient.model.name!r}, p of "
+                         f"{p.model.name!r}")
     model = check_model(model, "model")
     design = check_model(model if feedforward is None else feedforward, "feedforward")
     z0 = check_z0(z0)
@@ -487,7 +510,51 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
     rtol, atol = check_tolerances(rtol, atol, "m, rad")
     check_choice("on_unstable", on_unstable, ("flag", "raise"))
     t, grid, idx = _timegrid(timepts, t_final)
+    controller, torque_limit, initial = _check_controller(p, controller, model, torque_limit,
+                                                          initial)
+    status, max_real, poles = _stability(patient, model, controller, on_unstable)
+    if model == "linear":
+        q_start = equilibrium(patient, z0=z0)
+    else:
+        from .nonlinear import nonlinear_equilibrium
+        q_start = nonlinear_equilibrium(patient, z0=z0)
+    if isinstance(initial, str):
+        if initial != "patient":
+            raise ValueError(f"initial must be an array of shape ({len(p.model.dofs)},) or "
+                             f"'patient', got {initial!r}")
+        initial = q_start
+    refs = reference_trajectories(p, z0=z0, model=design, initial=initial, rates=rates,
+                                  knots=knots, n_terms=n_terms)
+    ff = feedforward_torque(p, refs, grid, design, torque_limit, on_limit)
+    applied = ff.torque
+    if controller is not None:
+        from .nonlinear import check_explicit_stiffness
+        check_explicit_stiffness(poles, t[-1], solve_ivp_method)
+        sim, applied, resp = _closed_loop(p, patient, controller, z0, design, grid,
+                                          solve_ivp_method, rtol, atol)
+    elif model == "linear":
+        from .linear import linear_system
+        q_eq = equilibrium(patient)
+        x0 = np.concatenate([q_start - q_eq, np.zeros_like(q_eq)])
+        resp = ct.forced_response(linear_system(patient), grid, _inputs(ff.torque), x0)
+        sim = np.asarray(resp.outputs) + q_eq[:, None]
+    else:
+        def torque(times):
+            return feedforward_torque(p, refs, times, design, np.inf).torque
+        sim, resp = _nonlinear_open_loop(patient, q_start, grid, torque, ff.torque)
+    if not np.all(np.isfinite(sim)):
+        raise SimulationError(f"simulated displacements are not finite ({status} arm, largest "
+                              f"pole real part {max_real:+.4g} 1/s)")
+    ff_out = dataclasses.replace(ff, timepts=t, torque=ff.torque[idx])
+    return TrackingResult(timepts=t, reference=refs.position(t), simulated=sim[:, idx],
+                          torque=applied[idx], model=model, design=design, z0=z0,
+                          feedforward=ff_out, references=refs, response=resp, status=status,
+                          max_pole_real=max_real,
+                          controller=None if controller is None else controller.name)
 
+
+def _check_controller(p, controller, model, torque_limit, initial):
+    """``(controller or None, torque_limit, initial)`` of :func:`track`, checked."""
     if isinstance(controller, str) and controller.lower() == "none":
         controller = None
     if controller is not None:
@@ -499,15 +566,19 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
                              f"patient's own z0 equilibrium; pass None or 'patient', got "
                              f"{initial!r}")
         initial = "patient"
-    if torque_limit is None:
-        torque_limit = thesis.TORQUE_LIMIT
+    return controller, thesis.TORQUE_LIMIT if torque_limit is None else torque_limit, initial
+
+
+def _stability(patient, model, controller, on_unstable):
+    """``(status, largest pole real part, poles)`` of the simulated arm; warn or raise."""
+    from .linear import is_unstable
+
     poles = arm_poles(patient, model)
     if controller is not None:
         from .controllers import arm_linearization
         A_p, B_p, _ = arm_linearization(patient)
         poles = np.linalg.eigvals(controller.closed_loop_matrix(A_p, B_p))
     max_real = float(np.max(poles.real))
-    from .linear import is_unstable
     status = "unstable" if is_unstable(poles) else "ok"
     if status == "unstable":
         message = (f"the simulated {model} arm is unstable: pole at {max_real:+.4g} 1/s "
@@ -515,71 +586,51 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
                    "bound")
         if on_unstable == "raise":
             raise UnstableSystemError(message)
-        warnings.warn(message, UnstableSystemWarning, stacklevel=2)
-    if model == "nonlinear":
-        from .nonlinear import check_explicit_stiffness
-        check_explicit_stiffness(poles, t[-1], solve_ivp_method)
+        warnings.warn(message, UnstableSystemWarning, stacklevel=3)
+    return status, max_real, poles
 
-    # Initial state of the simulated arm: its own equilibrium under z0.
-    if model == "linear":
-        q_start = equilibrium(patient, z0=z0)
-    else:
-        from .nonlinear import nonlinear_equilibrium
-        q_start = nonlinear_equilibrium(patient, z0=z0)
 
-    if isinstance(initial, str):
-        if initial != "patient":
-            raise ValueError(f"initial must be an array of shape (5,) or 'patient', "
-                             f"got {initial!r}")
-        initial = q_start
-    refs = reference_trajectories(p, z0=z0, model=design, initial=initial, rates=rates,
-                                  knots=knots, n_terms=n_terms)
-    ff = feedforward_torque(p, refs, grid, design, torque_limit, on_limit)
-    U = np.vstack([ff.torque, np.zeros_like(grid), np.zeros_like(grid)])
+def _inputs(torque):
+    """The inputs ``[T, z0, ż0]`` on the grid: the torque, no excitation for t ≥ 0."""
+    return np.vstack([torque, np.zeros_like(torque), np.zeros_like(torque)])
 
-    if controller is not None:
-        from .closedloop import closed_loop
-        sys = closed_loop(p, controller, patient=patient, z0=z0, feedforward=design)
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", "Unused output", UserWarning)
-            resp = ct.input_output_response(
-                sys, grid, np.zeros((sys.ninputs, grid.size)), sys.initial_state,
-                solve_ivp_method=solve_ivp_method,
-                solve_ivp_kwargs={"rtol": rtol, "atol": atol})
-        if not getattr(resp, "success", True):
-            raise SimulationError(f"closed-loop simulation failed: {resp.message}")
-        out = np.asarray(resp.outputs)
-        sim, applied = out[:5], out[5]
-        if not np.all(np.isfinite(out)):
-            raise SimulationError("closed-loop response is not finite")
-        ff_out = dataclasses.replace(ff, timepts=t, torque=ff.torque[idx])
-        return TrackingResult(timepts=t, reference=refs.position(t), simulated=sim[:, idx],
-                              torque=applied[idx], model=model, design=design, z0=z0,
-                              feedforward=ff_out, references=refs, response=resp,
-                              status=status, max_pole_real=max_real,
-                              controller=controller.name)
-    if model == "linear":
-        from .linear import linear_system
-        q_eq = equilibrium(patient)
-        x0 = np.concatenate([q_start - q_eq, np.zeros(5)])
-        resp = ct.forced_response(linear_system(patient), grid, U, x0)
-        sim = np.asarray(resp.outputs) + q_eq[:, None]
-    else:
-        from .nonlinear import nonlinear_system
-        x0 = np.concatenate([q_start, np.zeros(5)])
+
+def _nonlinear_open_loop(patient, q_start, grid, torque, sampled):
+    """Eq. (3.43) under ``torque(t)`` from rest at ``q_start``, on the engine's ETDRK4.
+
+    One patient of :func:`armctl.integrators.simulate_nonlinear_batch`, stepped
+    on ``grid`` with the torque at the exact stage times (``sampled``: on the
+    grid, for the response); no divergence bounds (an unstable arm is flagged
+    by :func:`track`, not cut off).
+    """
+    from .integrators import simulate_nonlinear_batch
+
+    arm = patient.model
+    n = len(arm.dofs)
+    x0 = np.concatenate([q_start, np.zeros(n)])
+    res = simulate_nonlinear_batch(patient.to_dict(), x0, grid, torque, stride=1,
+                                   bounds=(np.inf,) * n)
+    states = res.states[0]
+    resp = ct.TimeResponseData(grid, states[:n], states, _inputs(sampled), issiso=False,
+                               output_labels=list(arm.dofs), input_labels=list(arm.inputs),
+                               state_labels=list(arm.states), title="nonlinear arm (ETDRK4)")
+    return states[:n], resp
+
+
+def _closed_loop(p, patient, controller, z0, design, grid, solve_ivp_method, rtol, atol):
+    """Displacements, applied torque and response of :func:`armctl.closed_loop` on ``grid``."""
+    from .closedloop import closed_loop
+
+    n = len(p.model.dofs)
+    sys = closed_loop(p, controller, patient=patient, z0=z0, feedforward=design)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "Unused output", UserWarning)
         resp = ct.input_output_response(
-            nonlinear_system(patient), grid, U, x0, solve_ivp_method=solve_ivp_method,
-            solve_ivp_kwargs={"rtol": rtol, "atol": atol})
-        if not getattr(resp, "success", True):
-            raise SimulationError(f"nonlinear simulation failed ({status} arm, largest pole "
-                                  f"real part {max_real:+.4g} 1/s): {resp.message}")
-        sim = np.asarray(resp.outputs)
-    if not np.all(np.isfinite(sim)):
-        raise SimulationError(f"simulated displacements are not finite ({status} arm, largest "
-                              f"pole real part {max_real:+.4g} 1/s)")
-
-    ff_out = dataclasses.replace(ff, timepts=t, torque=ff.torque[idx])
-    return TrackingResult(timepts=t, reference=refs.position(t), simulated=sim[:, idx],
-                          torque=ff.torque[idx], model=model, design=design, z0=z0,
-                          feedforward=ff_out, references=refs, response=resp, status=status,
-                          max_pole_real=max_real)
+            sys, grid, np.zeros((sys.ninputs, grid.size)), sys.initial_state,
+            solve_ivp_method=solve_ivp_method, solve_ivp_kwargs={"rtol": rtol, "atol": atol})
+    if not getattr(resp, "success", True):
+        raise SimulationError(f"closed-loop simulation failed: {resp.message}")
+    out = np.asarray(resp.outputs)
+    if not np.all(np.isfinite(out)):
+        raise SimulationError("closed-loop response is not finite")
+    return out[:n], out[n], resp

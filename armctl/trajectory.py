@@ -4,8 +4,9 @@ Each displacement follows ``x(t) = Σ_{n=1..N} a_n exp(−r n t)`` between an
 initial state and a final state, with the N coefficients fitted to N
 displacement and velocity conditions at a few knots (the thesis uses
 N = 8 and the knots 0, 0.35, 0.65 and 1 s). :func:`reference_trajectories`
-builds the five references of the arm, from the equilibrium under the
-excitation z0 (eq. 3.51) to the unforced equilibrium (eq. 3.52).
+builds one reference per coordinate of the arm model (``p.model.dofs``, each
+at its coordinate's rate), from the equilibrium under the excitation z0
+(eq. 3.51) to the unforced equilibrium (eq. 3.52).
 
 Solving for the coefficients
 ----------------------------
@@ -39,8 +40,9 @@ import numpy as np
 from . import _validate, thesis
 from ._display import html_table, text_repr
 from ._io import jsonable
-from .model import DOF_UNITS, DOFS, equilibrium
-from .params import ArmParameters  # noqa: F401 (the doctests use it)
+from .arms import arm_model
+from .model import equilibrium
+from .params import ArmParameters, ModelParameters  # noqa: F401 (the doctests use it)
 
 __all__ = [
     "ExponentialReference",
@@ -58,7 +60,8 @@ __all__ = [
 
 #: Knot times of the thesis's references [s] (section 4.2).
 THESIS_KNOTS: tuple[float, ...] = thesis.THESIS_KNOTS
-#: Decay rates r [1/s] of the references of z1, z2, z3, y1 and θ (eqs. 4.3–4.7).
+#: Decay rates r [1/s] of the thesis arm's references of z1, z2, z3, y1 and θ
+#: (eqs. 4.3–4.7); every arm reads its own from ``model.reference_rates``.
 THESIS_RATES: tuple[float, ...] = thesis.THESIS_RATES
 #: Relative tolerance the fitted conditions must meet after the solve.
 FIT_RTOL: float = 1e-9
@@ -66,23 +69,11 @@ FIT_RTOL: float = 1e-9
 PRECISIONS: tuple[str, ...] = ("extended", "double")
 
 # Largest condition number (after row/column equilibration) accepted as non-singular.
-#
-# Where the conditioning numbers of this module come from:
-#
-# * ~1e7 / ~1e8 (1.1e7 and 2.6e8 unscaled, 7.8e5 and 1.6e8 equilibrated): the
-#   confluent Vandermonde systems of the thesis's knots for r = 1.5 and
-#   r = 0.5 s⁻¹. A plain double-precision solve loses cond·ε ≈ 1e8 · 1.1e-16 ≈
-#   1e-8 relative in the coefficients, more than FIT_RTOL allows: hence the
-#   refinement with extended-precision residuals in :func:`_solve_refined`.
-# * 1e13 (this constant): each refinement sweep with the double-precision LU
-#   factors contracts the error by about cond·ε_double; at 1e13 that is ~1e-3
-#   per sweep, so the four sweeps still reach the extended-precision floor,
-#   while close to 1/ε_double ≈ 1e16 the sweeps stop converging at all. Systems
-#   above 1e13 (e.g. knots 1e-7 s apart, or 20 terms at r = 0.5 s⁻¹) are
-#   rejected with :class:`FitError` rather than fitted to a few digits.
-# * The threshold 1e8 of ``armctl.integrators`` (eigenvector conditioning of
-#   the ETDRK4 propagators) and 1e10 of ``armctl.linear`` (modal solver,
-#   ``MODAL_CONDITION_LIMIT``) are documented in those modules.
+# The thesis's knots give ~1e6 (r = 1.5 s⁻¹) and ~1e8 (r = 0.5 s⁻¹): a plain double solve
+# would lose cond·ε ≈ 1e-8 relative, hence the extended-precision refinement of
+# _solve_refined. Each refinement sweep contracts the error by about cond·ε_double; at
+# 1e13 that is ~1e-3 per sweep, so four sweeps still reach the extended-precision floor;
+# towards 1/ε_double ≈ 1e16 they stop converging, so such systems raise FitError.
 _COND_MAX = 1e13
 
 
@@ -191,8 +182,8 @@ def _held(values, t, order, t_start, t_end, x_start, x_end):
 def _unit_combination(final, delta, curves):
     """``final · c + delta · s`` per arm: the references from their unit curves.
 
-    ``final`` and ``delta`` have shape (m, 5), ``curves`` ``(2, 5) + t.shape``
-    (:meth:`ReferenceBatch.unit_curves`); the result ``(m, 5) + t.shape``.
+    ``final`` and ``delta`` have shape (m, d), ``curves`` ``(2, d) + t.shape``
+    (:meth:`ReferenceBatch.unit_curves`); the result ``(m, d) + t.shape``.
     Evaluated as two products and one sum per element, the order the
     compiled twin (:func:`armctl.kernels.reference_torques`) follows.
     """
@@ -216,44 +207,6 @@ def _check_n_terms(n_terms):
     if isinstance(n_terms, bool) or not isinstance(n_terms, (int, np.integer)) or n_terms < 1:
         raise ValueError(f"n_terms must be a positive integer, got {n_terms!r}")
     return int(n_terms)
-
-
-def _check_conditions(conditions, n_terms, t_final):
-    """Validate ``(time, order, value)`` triples; return arrays."""
-    try:
-        rows = [tuple(c) for c in conditions]
-    except TypeError:
-        raise ValueError("conditions must be a sequence of (time, order, value) triples, "
-                         f"got {conditions!r}") from None
-    if any(len(c) != 3 for c in rows):
-        raise ValueError(f"each condition must be a (time, order, value) triple, got {rows!r}")
-    if len(rows) != n_terms:
-        raise ValueError(f"an {n_terms}-term exponential needs exactly {n_terms} conditions, "
-                         f"got {len(rows)}")
-    times = np.array([c[0] for c in rows], dtype=float)
-    orders = np.array([c[1] for c in rows])
-    values = np.array([c[2] for c in rows], dtype=float)
-    if not np.all(np.isfinite(times)):
-        raise ValueError(f"condition times must be finite [s], got {times.tolist()}")
-    if not np.all(np.isfinite(values)):
-        raise ValueError(f"condition values must be finite, got {values.tolist()}")
-    if not np.all(np.isin(orders, (0, 1, 2))):
-        raise ValueError(f"condition orders must be 0 (position), 1 (rate) or 2 "
-                         f"(acceleration), got {orders.tolist()}")
-    orders = orders.astype(int)
-    tf = float(np.max(times)) if t_final is None else float(t_final)
-    if not np.isfinite(tf) or tf <= 0.0:
-        raise ValueError(f"t_final must be a positive finite time [s], got {t_final!r}")
-    bad = (times < 0.0) | (times > tf)
-    if np.any(bad):
-        raise ValueError(f"condition times must lie in [0, t_final] = [0, {tf:g}] s, "
-                         f"got {times[bad].tolist()}")
-    seen = set()
-    for t, k in zip(times.tolist(), orders.tolist(), strict=True):
-        if (t, k) in seen:
-            raise ValueError(f"duplicate condition: order {k} imposed twice at t = {t:g} s")
-        seen.add((t, k))
-    return times, orders, values, tf
 
 
 def _design_matrix(rate, times, orders, n_terms, dtype=np.longdouble):
@@ -367,8 +320,7 @@ class ExponentialReference:
     """A reference ``x(t) = Σ_{n=1..N} a_n exp(−r n t)``, held outside its knots.
 
     Build it with :meth:`fit` (the thesis's position/rate conditions at
-    knots) or :meth:`from_conditions` (any N conditions); the constructor
-    takes coefficients directly.
+    knots); the constructor takes coefficients directly.
 
     Parameters
     ----------
@@ -477,59 +429,11 @@ class ExponentialReference:
         ref._verify(times, orders, values)
         return ref
 
-    @classmethod
-    def from_conditions(cls, rate, conditions, n_terms=8, t_final=None):
-        """Fit to N arbitrary conditions ``(time [s], order, value)``.
-
-        Parameters
-        ----------
-        rate : float
-            Decay rate r [1/s].
-        conditions : sequence of (float, int, float)
-            ``order`` 0 imposes the position, 1 the rate, 2 the acceleration
-            at ``time``.
-        n_terms : int, default 8
-            Number of terms N; exactly N conditions are required.
-        t_final : float, optional
-            Horizon [s]; condition times must lie in ``[0, t_final]``
-            (default: the latest condition time).
-
-        Returns
-        -------
-        ExponentialReference
-            Held outside ``[min time, max time]``.
-
-        Examples
-        --------
-        >>> ref = ExponentialReference.from_conditions(
-        ...     2.0, [(0.0, 0, 1.0), (0.5, 0, 0.2)], n_terms=2)
-        >>> round(float(ref.position(0.5)), 12)
-        0.2
-        """
-        n_terms = _check_n_terms(n_terms)
-        r = _check_rate(rate)
-        times, orders, values, _ = _check_conditions(conditions, n_terms, t_final)
-        if np.ptp(times) == 0.0:
-            raise ValueError("conditions must span more than one time instant, got all at "
-                             f"t = {times[0]:g} s")
-        A = _design_matrix(r, times, orders, n_terms)
-        a, cond = _solve_refined(A, values,
-                                 f"ExponentialReference.from_conditions(rate={r!r} 1/s)")
-        ref = cls(a, r, t_start=float(times.min()), t_end=float(times.max()))
-        ref.cond = cond
-        ref._verify(times, orders, values)
-        return ref
-
-    def _holds(self, times, orders, values):
+    def _verify(self, times, orders, values):
         got = np.array([self.evaluate(t, k, hold=False) for t, k in
                         zip(times, orders, strict=True)])
         err = np.abs(got - values) / self._rate ** orders
-        return bool(np.max(err) <= _fit_tolerance(values, orders, self._rate))
-
-    def _verify(self, times, orders, values):
-        if not self._holds(times, orders, values):
-            got = np.array([self.evaluate(t, k, hold=False) for t, k in
-                            zip(times, orders, strict=True)])
+        if not np.max(err) <= _fit_tolerance(values, orders, self._rate):
             raise FitError(
                 "exponential reference does not meet its conditions to "
                 f"{FIT_RTOL:g} relative after the solve (rate={self._rate:g} 1/s, "
@@ -629,25 +533,35 @@ class ExponentialReference:
 
 
 # ---------------------------------------------------------------------------
-# The five references of the arm
+# The references of an arm: one per coordinate of its model
 # ---------------------------------------------------------------------------
 
-def _as_state(name, value):
+def _arm_of(arm):
+    """The :class:`~armctl.description.ArmModel` of a parameter object, a model or a name."""
+    return arm.model if isinstance(arm, ModelParameters) else arm_model(arm)
+
+
+def _as_state(name, value, arm):
     v = np.asarray(value, dtype=float)
-    if v.shape != (5,):
-        raise ValueError(f"{name} must have shape (5,) [m, m, m, m, rad], got shape {v.shape}")
+    if v.shape != (len(arm.dofs),):
+        units = ", ".join(arm.dof_units.values())
+        raise ValueError(f"{name} must have shape ({len(arm.dofs)},) [{units}] for the "
+                         f"{arm.name!r} arm {arm.dofs}, got shape {v.shape}")
     if not np.all(np.isfinite(v)):
         raise ValueError(f"{name} must be finite, got {v.tolist()}")
     return v
 
 
-def _as_rates(rates):
+def _as_rates(rates, arm):
+    """Decay rates [1/s], one per coordinate: ``arm.reference_rates`` by default."""
     if rates is None:
-        return THESIS_RATES
+        return arm.reference_rates
+    n = len(arm.dofs)
     try:
-        r = np.broadcast_to(np.asarray(rates, dtype=float), (5,))
+        r = np.broadcast_to(np.asarray(rates, dtype=float), (n,))
     except (TypeError, ValueError):
-        raise ValueError(f"rates must be a number or 5 numbers [1/s], got {rates!r}") from None
+        raise ValueError(f"rates must be a number or {n} numbers [1/s] (one per coordinate "
+                         f"of {arm.dofs}), got {rates!r}") from None
     return tuple(_check_rate(x) for x in r)
 
 
@@ -655,27 +569,46 @@ def _endpoints(p, z0, model, initial, final):
     _validate.check_model(model)
     if not np.isfinite(z0):
         raise ValueError(f"z0 must be finite [m], got {z0!r}")
-    if initial is None or final is None:
-        _validate.check_params(p, "p")
-        if model == "linear":
-            eq = equilibrium
-        else:
-            from .nonlinear import nonlinear_equilibrium as eq
-    q0 = eq(p, z0=z0) if initial is None else _as_state("initial", initial)
-    qf = eq(p) if final is None else _as_state("final", final)
+    _validate.check_params(p, "p")
+    if model == "linear":
+        eq = equilibrium
+    else:
+        from .nonlinear import nonlinear_equilibrium as eq
+    q0 = eq(p, z0=z0) if initial is None else _as_state("initial", initial, p.model)
+    qf = eq(p) if final is None else _as_state("final", final, p.model)
     return q0, qf
 
 
+class _Evaluation:
+    """``position``, ``velocity``, ``acceleration``, ``states`` from ``evaluate(t, order, ...)``."""
+
+    def position(self, t, *args, **kw) -> np.ndarray:
+        """Reference displacements, shape ``lead + shape(t)`` [m, rad] (eqs. 4.3–4.7)."""
+        return self.evaluate(t, 0, *args, **kw)
+
+    def velocity(self, t, *args, **kw) -> np.ndarray:
+        """Reference rates [m/s, rad/s] (eqs. 4.8–4.16, even numbers)."""
+        return self.evaluate(t, 1, *args, **kw)
+
+    def acceleration(self, t, *args, **kw) -> np.ndarray:
+        """Reference accelerations [m/s², rad/s²] (eqs. 4.9–4.17, odd numbers)."""
+        return self.evaluate(t, 2, *args, **kw)
+
+    def states(self, t, *args, **kw):
+        """``(q, q̇, q̈)``, each of shape ``lead + shape(t)``."""
+        return tuple(self.evaluate(t, k, *args, **kw) for k in (0, 1, 2))
+
+
 @dataclass(frozen=True, eq=False)
-class ReferenceTrajectories:
-    """The five references ``z1, z2, z3, y1, θ`` of the arm.
+class ReferenceTrajectories(_Evaluation):
+    """The references of one arm, one per coordinate of its model (``arm.dofs``).
 
     Attributes
     ----------
     references : tuple of ExponentialReference
-        One per degree of freedom, in :data:`armctl.model.DOFS` order.
-    initial, final : numpy.ndarray, shape (5,)
-        Start and target displacements [m, m, m, m, rad] (absolute, θ from θ̃).
+        One per coordinate, in ``arm.dofs`` order.
+    initial, final : numpy.ndarray, shape (n_dofs,)
+        Start and target displacements [m, rad] (absolute, θ from θ̃).
     z0 : float
         Excitation [m] that defined the initial equilibrium (informative
         when ``initial`` was given explicitly).
@@ -683,6 +616,8 @@ class ReferenceTrajectories:
         "linear" (eqs. 3.51/3.52) or "nonlinear" (equilibria of eq. 3.43).
     knots : tuple of float
         Knot times [s].
+    arm : armctl.description.ArmModel
+        The arm model whose coordinates these are.
     """
 
     references: tuple
@@ -691,20 +626,26 @@ class ReferenceTrajectories:
     z0: float
     model: str
     knots: tuple
+    arm: object
+
+    @property
+    def dofs(self) -> tuple[str, ...]:
+        """Coordinate names, in the order of the rows."""
+        return self.arm.dofs
 
     @property
     def rates(self) -> np.ndarray:
-        """Decay rates r [1/s], shape (5,)."""
+        """Decay rates r [1/s], shape (n_dofs,)."""
         return np.array([r.rate for r in self.references])
 
     @property
     def coefficients(self) -> np.ndarray:
-        """Coefficients, shape (5, N) (rows A, B, C, D, E of eqs. 4.3–4.7)."""
+        """Coefficients, shape (n_dofs, N) (rows A, B, C, D, E of eqs. 4.3–4.7)."""
         return np.stack([r.coefficients for r in self.references])
 
     @property
     def coefficients_extended(self) -> np.ndarray:
-        """Coefficients in ``numpy.longdouble``, shape (5, N) (what the evaluation uses)."""
+        """Coefficients in ``numpy.longdouble``, shape (n_dofs, N) (what the evaluation uses)."""
         return np.stack([r.coefficients_extended for r in self.references])
 
     @property
@@ -712,21 +653,9 @@ class ReferenceTrajectories:
         """Last knot [s]; the references are held afterwards."""
         return float(self.knots[-1])
 
-    def position(self, t, hold=True) -> np.ndarray:
-        """Reference displacements q(t), shape ``(5,) + shape(t)`` [m, rad]."""
-        return np.stack([r.position(t, hold) for r in self.references])
-
-    def velocity(self, t, hold=True) -> np.ndarray:
-        """Reference rates q̇(t), shape ``(5,) + shape(t)`` [m/s, rad/s]."""
-        return np.stack([r.velocity(t, hold) for r in self.references])
-
-    def acceleration(self, t, hold=True) -> np.ndarray:
-        """Reference accelerations q̈(t), shape ``(5,) + shape(t)`` [m/s², rad/s²]."""
-        return np.stack([r.acceleration(t, hold) for r in self.references])
-
-    def states(self, t, hold=True):
-        """``(q, q̇, q̈)`` at times ``t``, each shape ``(5,) + shape(t)``."""
-        return self.position(t, hold), self.velocity(t, hold), self.acceleration(t, hold)
+    def evaluate(self, t, order=0, hold=True) -> np.ndarray:
+        """Positions (order 0), rates (1) or accelerations (2), shape ``(n_dofs,) + shape(t)``."""
+        return np.stack([r.evaluate(t, order, hold) for r in self.references])
 
     def plot(self, timepts=None, *, axes=None, dofs=None, label=None, **line_kw):
         """Draw the reference displacements, one axes per DOF ([cm] and [deg]).
@@ -739,7 +668,7 @@ class ReferenceTrajectories:
             One per DOF of ``dofs``, to overlay several references; default a
             new figure with one row per DOF.
         dofs : sequence of str, optional
-            Which of :data:`armctl.model.DOFS` (default all five).
+            Which of :attr:`dofs` (default all).
         label : str, optional
             Legend label (shown on the first axes).
         **line_kw
@@ -758,10 +687,10 @@ class ReferenceTrajectories:
         """
         import matplotlib.pyplot as plt
 
-        dofs = list(DOFS) if dofs is None else list(dofs)
+        dofs = list(self.dofs) if dofs is None else list(dofs)
         for d in dofs:
-            if d not in DOFS:
-                raise ValueError(f"dofs: unknown degree of freedom {d!r}; expected {DOFS}")
+            if d not in self.dofs:
+                raise ValueError(f"dofs: unknown degree of freedom {d!r}; expected {self.dofs}")
         t = np.linspace(0.0, self.t_end, 1001) if timepts is None else np.asarray(timepts,
                                                                                   float)
         if axes is None:
@@ -772,9 +701,9 @@ class ReferenceTrajectories:
             raise ValueError(f"axes: {axes.size} axes for {len(dofs)} dofs {dofs}")
         q = self.position(t)
         for ax, d in zip(axes, dofs, strict=True):
-            k, unit = (np.degrees(1.0), "deg") if DOF_UNITS[d] == "rad" else (100.0, "cm")
+            k, unit = (np.degrees(1.0), "deg") if self.arm.dof_units[d] == "rad" else (100.0, "cm")
             try:
-                ax.plot(t, k * q[DOFS.index(d)], label=label, **line_kw)
+                ax.plot(t, k * q[self.dofs.index(d)], label=label, **line_kw)
             except AttributeError as exc:
                 raise TypeError("ReferenceTrajectories.plot() got an unknown keyword: "
                                 f"{exc}") from None
@@ -786,70 +715,71 @@ class ReferenceTrajectories:
     def __getitem__(self, name) -> ExponentialReference:
         """Reference of one degree of freedom by name ("z1" … "theta") or index."""
         if isinstance(name, str):
-            if name not in DOFS:
-                raise KeyError(f"unknown degree of freedom {name!r}; expected one of {DOFS}")
-            name = DOFS.index(name)
+            if name not in self.dofs:
+                raise KeyError(f"unknown degree of freedom {name!r}; expected one of "
+                               f"{self.dofs}")
+            name = self.dofs.index(name)
         return self.references[name]
 
     def __len__(self):
         return len(self.references)
 
+    def _rows(self):
+        return [[d, a, b, self.arm.dof_units[d], r.rate] for d, r, a, b in
+                zip(self.dofs, self.references, self.initial, self.final, strict=True)]
+
+    def _title(self):
+        return (f"Reference trajectories ({self.model} equilibria, z0 = {self.z0:g} m, "
+                f"knots {list(self.knots)} s)")
+
     __repr__ = text_repr
 
     def __str__(self):
-        lines = [f"Reference trajectories ({self.model} equilibria, z0 = {self.z0:g} m, "
-                 f"knots {list(self.knots)} s)"]
-        for d, r, a, b in zip(DOFS, self.references, self.initial, self.final, strict=True):
-            u = DOF_UNITS[d]
-            lines.append(f"  {d:>5}: {a:+.6f} -> {b:+.6f} [{u}], r = {r.rate:g} 1/s")
-        return "\n".join(lines)
+        rows = [f"  {d:>5}: {a:+.6f} -> {b:+.6f} [{u}], r = {r:g} 1/s"
+                for d, a, b, u, r in self._rows()]
+        return "\n".join([self._title()] + rows)
 
     def to_dict(self) -> dict:
         """Plain-data summary: endpoints, rates and coefficients per DOF (JSON-ready).
 
-        >>> from armctl import ArmParameters
         >>> d = reference_trajectories(ArmParameters.thesis(), z0=0.15).to_dict()
         >>> sorted(d)
         ['knots', 'model', 'references', 'z0']
         >>> sorted(d["references"]["theta"])
         ['coefficients', 'final', 'initial', 'rate', 'unit']
         """
-        refs = {d: {"initial": float(a), "final": float(b), "rate": float(r.rate),
-                    "unit": DOF_UNITS[d], "coefficients": [float(c) for c in r.coefficients]}
-                for d, r, a, b in zip(DOFS, self.references, self.initial, self.final,
-                                      strict=True)}
+        refs = {d: {"initial": float(a), "final": float(b), "rate": float(r), "unit": u,
+                    "coefficients": [float(c) for c in ref.coefficients]}
+                for (d, a, b, u, r), ref in zip(self._rows(), self.references, strict=True)}
         return jsonable({"model": self.model, "z0": self.z0, "knots": list(self.knots),
                          "references": refs})
 
     def _repr_html_(self) -> str:
-        rows = [[d, a, b, DOF_UNITS[d], r.rate]
-                for d, r, a, b in zip(DOFS, self.references, self.initial, self.final,
-                                      strict=True)]
-        return html_table(["dof", "initial", "final", "unit", "rate r [1/s]"], rows,
-                          caption=f"Reference trajectories ({self.model} equilibria, "
-                                  f"z0 = {self.z0:g} m, knots {list(self.knots)} s)",
-                          digits=6)
+        return html_table(["dof", "initial", "final", "unit", "rate r [1/s]"], self._rows(),
+                          caption=self._title(), digits=6)
 
 
 def reference_trajectories(p, z0=0.15, model="linear", initial=None, final=None, rates=None,
                            knots=THESIS_KNOTS, n_terms=8) -> ReferenceTrajectories:
-    """The five exponential references from the z0 equilibrium to the unforced one.
+    """The exponential references of every coordinate, from the z0 equilibrium to the unforced one.
 
     Parameters
     ----------
-    p : ArmParameters
-        Arm parameters defining the equilibria (ignored for an endpoint given
-        explicitly).
+    p : parameter object
+        Arm parameters (:class:`ArmParameters` for the thesis's arm); the
+        coordinates are ``p.model.dofs`` and the endpoints its equilibria
+        (unless given explicitly).
     z0 : float, default 0.15
         Excitation [m] under which the arm rests before t = 0.
     model : {"linear", "nonlinear"}
         Which equilibria: ``K⁻¹F`` of the linear model (eqs. 3.51, 3.52) or
         the static solutions of the nonlinear eq. (3.43).
-    initial, final : array_like, shape (5,), optional
-        Override the start / target displacements [m, m, m, m, rad]
-        (absolute, θ from θ̃), e.g. a patient's measured initial state.
-    rates : float or array_like, shape (5,), optional
-        Decay rates r [1/s]; default (1.5, 1.5, 1.5, 1.5, 0.5) (eqs. 4.3–4.7).
+    initial, final : array_like, shape (n_dofs,), optional
+        Override the start / target displacements [m, rad] (absolute, θ from
+        θ̃), e.g. a patient's measured initial state.
+    rates : float or array_like, shape (n_dofs,), optional
+        Decay rates r [1/s]; default ``p.model.reference_rates`` (the
+        thesis's arm: 1.5 for z1, z2, z3, y1 and 0.5 for θ, eqs. 4.3–4.7).
     knots : sequence of float, default (0, 0.35, 0.65, 1)
         Knot times [s] (section 4.2).
     n_terms : int, default 8
@@ -874,11 +804,12 @@ def reference_trajectories(p, z0=0.15, model="linear", initial=None, final=None,
     True
     """
     q0, qf = _endpoints(p, z0, model, initial, final)
-    rates = _as_rates(rates)
+    rates = _as_rates(rates, p.model)
     refs = tuple(ExponentialReference.fit(a, b, r, knots=knots, n_terms=n_terms)
                  for a, b, r in zip(q0, qf, rates, strict=True))
     return ReferenceTrajectories(references=refs, initial=q0, final=qf, z0=float(z0),
-                                 model=model, knots=tuple(float(k) for k in knots))
+                                 model=model, knots=tuple(float(k) for k in knots),
+                                 arm=p.model)
 
 
 # ---------------------------------------------------------------------------
@@ -897,11 +828,11 @@ class ReferenceStates:
     ----------
     timepts : numpy.ndarray, shape (nt,)
         Times [s].
-    position : numpy.ndarray, shape (n, 5, nt)
+    position : numpy.ndarray, shape (n, n_dofs, nt)
         Reference displacements q [m, rad].
-    velocity : numpy.ndarray, shape (n, 5, nt)
+    velocity : numpy.ndarray, shape (n, n_dofs, nt)
         Rates q̇ [m/s, rad/s].
-    acceleration : numpy.ndarray, shape (n, 5, nt)
+    acceleration : numpy.ndarray, shape (n, n_dofs, nt)
         Accelerations q̈ [m/s², rad/s²].
     """
 
@@ -927,25 +858,26 @@ class ReferenceStates:
 
 
 @dataclass(frozen=True, eq=False)
-class ReferenceBatch:
-    """References of many arms at once: coefficients shape (n, 5, N).
+class ReferenceBatch(_Evaluation):
+    """References of many arms at once: coefficients shape (n, d, N), d = ``len(arm.dofs)``.
 
     Built by :func:`reference_batch`. Evaluation returns arrays of shape
-    ``(n, 5) + shape(t)``; the references are held beyond the last knot and
+    ``(n, d) + shape(t)``; the references are held beyond the last knot and
     before the first, like :class:`ExponentialReference`.
 
     Attributes
     ----------
-    coefficients_extended : numpy.ndarray of longdouble, shape (n, 5, N)
+    coefficients_extended : numpy.ndarray of longdouble, shape (n, d, N)
         Coefficients used by the evaluation.
-    rates : numpy.ndarray, shape (5,)
+    rates : numpy.ndarray, shape (d,)
         Decay rates r [1/s].
-    initial, final : numpy.ndarray, shape (n, 5)
+    initial, final : numpy.ndarray, shape (n, d)
         Start and target displacements [m, rad].
     knots : tuple of float
         Knot times [s].
-
-    unit : numpy.ndarray of longdouble, shape (5, N, 2), or None
+    arm : armctl.description.ArmModel
+        The arm model whose coordinates these are.
+    unit : numpy.ndarray of longdouble, shape (d, N, 2), or None
         The two unit solutions per reference (:func:`reference_batch`): the
         "constant" (x = 1 at every knot) and the "step" (x0 = 1, xf = 0), so
         that an arm's coefficients are ``xf g_c + (x0 − xf) g_s``.
@@ -976,19 +908,20 @@ class ReferenceBatch:
     initial: np.ndarray
     final: np.ndarray
     knots: tuple
+    arm: object
     unit: np.ndarray | None = None
     linear: np.ndarray | None = None
 
     @property
     def coefficients(self) -> np.ndarray:
-        """Coefficients rounded to double precision, shape (n, 5, N)."""
+        """Coefficients rounded to double precision, shape (n, d, N)."""
         return self.coefficients_extended.astype(float)
 
     def __len__(self):
         return self.coefficients_extended.shape[0]
 
     def evaluate(self, t, order=0, hold=True, precision="extended") -> np.ndarray:
-        """Positions (order 0), rates (1) or accelerations (2), shape ``(n, 5) + shape(t)``.
+        """Positions (order 0), rates (1) or accelerations (2), shape ``(n, d) + shape(t)``.
 
         Parameters
         ----------
@@ -1020,7 +953,7 @@ class ReferenceBatch:
         return out
 
     def unit_curves(self, t, order=0, hold=True) -> np.ndarray:
-        """The unit curves ``c(t)`` and ``s(t)`` of the class Notes, shape ``(2, 5) + shape(t)``.
+        """The unit curves ``c(t)`` and ``s(t)`` of the class Notes, shape ``(2, d) + shape(t)``.
 
         Parameters
         ----------
@@ -1034,7 +967,7 @@ class ReferenceBatch:
 
         Returns
         -------
-        numpy.ndarray of float, shape ``(2, 5) + shape(t)``
+        numpy.ndarray of float, shape ``(2, d) + shape(t)``
             Summed in extended precision, rounded to double [-, 1/s, 1/s²].
         """
         if self.unit is None:
@@ -1042,29 +975,13 @@ class ReferenceBatch:
                              "reference_batch)")
         order = _check_order(order)
         t = _check_times(t)
-        unit = np.moveaxis(self.unit, 2, 0)                       # (2, 5, N)
+        unit = np.moveaxis(self.unit, 2, 0)                       # (2, d, N)
         out = _exp_sum(unit, self.rates, t, order, "extended")
         if hold:
-            ones = np.ones((2, 5))
-            out = _held(out, t, order, self.knots[0], self.knots[-1], ones,
-                        np.array([np.ones(5), np.zeros(5)]))
+            d = unit.shape[1]
+            out = _held(out, t, order, self.knots[0], self.knots[-1], np.ones((2, d)),
+                        np.array([np.ones(d), np.zeros(d)]))
         return out
-
-    def position(self, t, hold=True, precision="extended") -> np.ndarray:
-        """Reference displacements, shape ``(n, 5) + shape(t)`` [m, rad]."""
-        return self.evaluate(t, 0, hold, precision)
-
-    def velocity(self, t, hold=True, precision="extended") -> np.ndarray:
-        """Reference rates, shape ``(n, 5) + shape(t)`` [m/s, rad/s]."""
-        return self.evaluate(t, 1, hold, precision)
-
-    def acceleration(self, t, hold=True, precision="extended") -> np.ndarray:
-        """Reference accelerations, shape ``(n, 5) + shape(t)`` [m/s², rad/s²]."""
-        return self.evaluate(t, 2, hold, precision)
-
-    def states(self, t, hold=True, precision="extended"):
-        """``(q, q̇, q̈)``, each shape ``(n, 5) + shape(t)``."""
-        return tuple(self.evaluate(t, k, hold, precision) for k in (0, 1, 2))
 
     def sample(self, timepts, precision="double") -> ReferenceStates:
         """The held references on a 1-D time grid, evaluated once.
@@ -1088,29 +1005,31 @@ class ReferenceBatch:
 
     def __getitem__(self, i) -> ReferenceTrajectories:
         """The references of arm ``i`` as :class:`ReferenceTrajectories`."""
-        refs = tuple(ExponentialReference(self.coefficients_extended[i, d], self.rates[d],
-                                          t_start=self.knots[0], t_end=self.knots[-1])
-                     for d in range(5))
+        refs = tuple(ExponentialReference(a, r, t_start=self.knots[0], t_end=self.knots[-1])
+                     for a, r in zip(self.coefficients_extended[i], self.rates, strict=True))
         return ReferenceTrajectories(references=refs, initial=self.initial[i].copy(),
                                      final=self.final[i].copy(), z0=float("nan"),
-                                     model="batch", knots=self.knots)
+                                     model="batch", knots=self.knots, arm=self.arm)
 
 
-def reference_batch(initial, final, rates=None, knots=THESIS_KNOTS,
-                    n_terms=8) -> ReferenceBatch:
+def reference_batch(initial, final, rates=None, knots=THESIS_KNOTS, n_terms=8, *,
+                    arm="thesis") -> ReferenceBatch:
     """Fit the references of many arms in one vectorised step.
 
     Parameters
     ----------
-    initial, final : array_like, shape (n, 5) or (5,)
-        Start and target displacements [m, m, m, m, rad] of each arm (a
-        single row broadcasts against the other).
-    rates : float or array_like, shape (5,), optional
-        Decay rates r [1/s]; default (1.5, 1.5, 1.5, 1.5, 0.5).
+    initial, final : array_like, shape (n, d) or (d,)
+        Start and target displacements [m, rad] of each arm, one column per
+        coordinate of ``arm`` (a single row broadcasts against the other).
+    rates : float or array_like, shape (d,), optional
+        Decay rates r [1/s]; default ``arm.reference_rates`` (the thesis's
+        arm: (1.5, 1.5, 1.5, 1.5, 0.5)).
     knots : sequence of float, default (0, 0.35, 0.65, 1)
         Knot times [s].
     n_terms : int, default 8
         Terms per exponential.
+    arm : str, ArmModel or parameter object, default "thesis"
+        The arm model (``p.model``) whose coordinates the columns are.
 
     Returns
     -------
@@ -1133,25 +1052,28 @@ def reference_batch(initial, final, rates=None, knots=THESIS_KNOTS,
     >>> batch.position(np.linspace(0, 1, 11)).shape
     (3, 5, 11)
     """
+    arm = _arm_of(arm)
     n_terms = _check_n_terms(n_terms)
     knots = _check_knots(knots, n_terms, None)
-    rates = np.array(_as_rates(rates))
+    rates = np.array(_as_rates(rates, arm))
+    d_arm = len(arm.dofs)
     q0 = np.atleast_2d(np.asarray(initial, dtype=float))
     qf = np.atleast_2d(np.asarray(final, dtype=float))
     try:
         q0, qf = np.broadcast_arrays(q0, qf)
     except ValueError:
-        raise ValueError(f"initial and final must broadcast to (n, 5), got shapes "
+        raise ValueError(f"initial and final must broadcast to (n, {d_arm}), got shapes "
                          f"{q0.shape} and {qf.shape}") from None
-    if q0.ndim != 2 or q0.shape[1] != 5:
-        raise ValueError(f"initial and final must have shape (n, 5), got {q0.shape}")
+    if q0.ndim != 2 or q0.shape[1] != d_arm:
+        raise ValueError(f"initial and final must have shape (n, {d_arm}) (the {arm.name!r} "
+                         f"arm's coordinates {arm.dofs}), got {q0.shape}")
     if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(qf))):
         raise ValueError("initial and final must be finite")
     coef = np.empty(q0.shape + (n_terms,), dtype=np.longdouble)
-    unit = np.empty((5, n_terms, 2), dtype=np.longdouble)
+    unit = np.empty((d_arm, n_terms, 2), dtype=np.longdouble)
     linear = np.ones(q0.shape[0], dtype=bool)
     times, orders = _knot_conditions(knots)
-    for d in range(5):
+    for d in range(d_arm):
         r = float(rates[d])
         G, _ = _unit_gain(r, knots, n_terms)
         unit[d] = G[:, :2]
@@ -1173,4 +1095,4 @@ def reference_batch(initial, final, rates=None, knots=THESIS_KNOTS,
             linear[i] = False
     unit.setflags(write=False)
     return ReferenceBatch(coefficients_extended=coef, rates=rates, initial=q0.copy(),
-                          final=qf.copy(), knots=knots, unit=unit, linear=linear)
+                          final=qf.copy(), knots=knots, arm=arm, unit=unit, linear=linear)

@@ -181,21 +181,6 @@ def test_numerically_singular_raises():
         ExponentialReference.fit(0.1, 0.0, 0.5, knots=knots, n_terms=20)
 
 
-def test_from_conditions_checks():
-    good = [(0.0, 0, 1.0), (0.0, 1, 0.0), (0.5, 0, 0.2), (0.5, 1, 0.0)]
-    ref = ExponentialReference.from_conditions(2.0, good, n_terms=4)
-    assert float(ref.position(0.5)) == pytest.approx(0.2, abs=1e-12)
-    assert float(ref.velocity(0.0, hold=False)) == pytest.approx(0.0, abs=1e-12)
-    with pytest.raises(ValueError, match="exactly 4"):
-        ExponentialReference.from_conditions(2.0, good[:3], n_terms=4)
-    with pytest.raises(ValueError, match="duplicate condition"):
-        ExponentialReference.from_conditions(2.0, good[:3] + [(0.5, 0, 0.3)], n_terms=4)
-    with pytest.raises(ValueError, match=r"\[0, t_final\]"):
-        ExponentialReference.from_conditions(2.0, good, n_terms=4, t_final=0.4)
-    with pytest.raises(ValueError, match="order"):
-        ExponentialReference.from_conditions(2.0, good[:3] + [(0.5, 3, 0.0)], n_terms=4)
-
-
 # --- the five references of the arm -------------------------------------------------------------
 
 @pytest.mark.parametrize("z0", [0.05, 0.15, 0.25])

@@ -32,6 +32,8 @@ _PARAMETERS.insert(_at.index("ct") + 1, Parameter(
     bounds=DecadeBounds()))
 
 
+_Y1 = next(c for c in thesis.COORDINATES if c.name == "y1")
+
 # Table 5.2's order with k6 after the springs, c6 after the dampers.
 _DESIGN_ORDER = list(TABLE_5_2)
 _DESIGN_ORDER.insert(_DESIGN_ORDER.index("kt") + 1, "k6")
@@ -58,8 +60,8 @@ def dissipation(q, qd, p, u):
 DESCRIPTION = ArmDescription(
     name="arm6",
     title="the thesis's arm with the forearm's vertical displacement yf (six DOFs)",
-    coordinates=thesis.COORDINATES + (
-        Coordinate("yf", "m", "forearm vertical displacement"),),
+    coordinates=thesis.COORDINATES + (   # yf's reference decays at y1's rate
+        Coordinate("yf", "m", "forearm vertical displacement", _Y1.reference_rate),),
     parameters=tuple(_PARAMETERS),
     actuated="theta",
     kinetic=kinetic,

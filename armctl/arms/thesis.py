@@ -16,18 +16,18 @@ from ..description import (
     MassFractionBounds,
     Parameter,
 )
-from ..thesis import SYMBOL_CONSTANTS, TABLE_5_2
+from ..thesis import SYMBOL_CONSTANTS, TABLE_5_2, THESIS_RATES
 
 __all__ = ["COORDINATES", "PARAMETERS", "DESCRIPTION", "kinetic", "potential", "dissipation"]
 
-#: q of eq. (3.1).
-COORDINATES: tuple[Coordinate, ...] = (
-    Coordinate("z1", "m", "hand horizontal displacement"),
-    Coordinate("z2", "m", "forearm horizontal displacement"),
-    Coordinate("z3", "m", "elbow horizontal displacement"),
-    Coordinate("y1", "m", "elbow vertical displacement"),
-    Coordinate("theta", "rad", "elbow angle from the nominal angle θ̃"),
-)
+#: q of eq. (3.1), each with the decay rate of its reference (eqs. 4.3–4.7).
+COORDINATES: tuple[Coordinate, ...] = tuple(
+    Coordinate(name, unit, text, rate) for (name, unit, text), rate in zip((
+        ("z1", "m", "hand horizontal displacement"),
+        ("z2", "m", "forearm horizontal displacement"),
+        ("z3", "m", "elbow horizontal displacement"),
+        ("y1", "m", "elbow vertical displacement"),
+        ("theta", "rad", "elbow angle from the nominal angle θ̃")), THESIS_RATES, strict=True))
 
 _DECADE = DecadeBounds()
 
@@ -36,8 +36,9 @@ def _design(name, unit, description, bounds=_DECADE):
     return Parameter(name, unit, TABLE_5_2[name], description, design=True, bounds=bounds)
 
 
-def _constant(name, unit, description, angle=False):
-    return Parameter(name, unit, SYMBOL_CONSTANTS[name], description, angle=angle)
+def _constant(name, unit, description, angle=False, patient=False):
+    return Parameter(name, unit, SYMBOL_CONSTANTS[name], description, angle=angle,
+                     patient=patient)
 
 
 #: The parameters in the order of the parameter vector: masses, springs,
@@ -58,9 +59,9 @@ PARAMETERS: tuple[Parameter, ...] = (
     _design("c4", "N·s/m", "horizontal shoulder damper"),
     _design("c5", "N·s/m", "vertical shoulder damper"),
     _design("ct", "N·m·s/rad", "torsional elbow damper"),
-    _constant("L", "m", "upper-arm length"),
-    _constant("Lg", "m", "elbow to upper-arm centre of gravity"),
-    _constant("J", "kg·m²", "rotational inertia of the elbow joint system"),
+    _constant("L", "m", "upper-arm length", patient=True),
+    _constant("Lg", "m", "elbow to upper-arm centre of gravity", patient=True),
+    _constant("J", "kg·m²", "rotational inertia of the elbow joint system", patient=True),
     _constant("theta_nom", "rad", "nominal upper-arm angle", angle=True),
     _constant("g", "m/s²", "gravitational acceleration"),
 )
