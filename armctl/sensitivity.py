@@ -1,15 +1,19 @@
-"""Global sensitivity analysis: which of the eighteen parameters matter (Sobol, Morris).
+"""Global sensitivity analysis: which of the arm's parameters matter (Sobol, Morris).
 
-:func:`sensitivity` varies the fifteen design parameters and L, Lg, J by the
-same ±dispersion factors as the Monte Carlo (U[1 − d, 1 + d] on every one,
-section 4.3) and attributes the variance of each output to them:
+:func:`sensitivity` varies the parameters that differ between patients
+(``p.model.scaled_parameters``: for the thesis's arm the fifteen design
+parameters and L, Lg, J) by the same ±dispersion factors as the Monte Carlo
+(U[1 − d, 1 + d] on every one, section 4.3) and attributes the variance of
+each output to them; outputs are named by the model's coordinates
+(``p.model.dofs``):
 
 ``"equilibrium"``
     The unforced static equilibrium of every DOF [m, rad] of the chosen
     model: ``"nonlinear equilibrium <dof>"`` solves eq. (3.43) with
     q̇ = q̈ = 0 (batched, :func:`armctl.integrators.batch_equilibrium`),
-    ``"linear equilibrium <dof>"`` is the linear model's K⁻¹F (eq. 3.52),
-    which is not an equilibrium of the nonlinear arm.
+    ``"linear equilibrium <dof>"`` is the linear model's K⁻¹F (eq. 3.52,
+    the generated ``linear_model`` of every sampled arm at once), which is
+    not an equilibrium of the nonlinear arm.
 ``"step"``
     Settling time [s] and overshoot [%] of every DOF in the Table 5.3
     scenario at ``z0`` (linear model whatever ``model``, exact modal
@@ -22,10 +26,11 @@ section 4.3) and attributes the variance of each output to them:
 Methods: ``"sobol"`` (Saltelli sampling, first-order S1 (Saltelli 2010) and
 total ST (Jansen) indices with bootstrap confidence intervals) and
 ``"morris"`` (elementary effects, μ* with its interval and σ). The sampling
-and the estimators come from SALib (optional extra ``armctl[sensitivity]``);
-without it ``"sobol"`` runs on the same estimators written in numpy over
-SciPy's scrambled Sobol sequence (``backend="numpy"``: the same sample and,
-to rounding, the same indices), ``"morris"`` needs SALib.
+and the estimators are SALib's (optional extra ``armctl[sensitivity]``,
+``backend="salib"``) or the same estimators written in numpy, vectorised, over
+SciPy's scrambled Sobol sequence (``backend="numpy"``, the default for Sobol:
+the same sample and, to rounding, the same indices as SALib's); ``"morris"``
+needs SALib.
 
 A Sobol result is converged (:attr:`SensitivityResult.converged`) when every
 confidence half-width is at most ``tolerance`` and the indices at N agree
@@ -55,9 +60,8 @@ from ._validate import (
     real_float,
 )
 from .engine import as_engine
-from .model import DOF_UNITS, DOFS
 from .params import ArmParameters
-from .patients import SCALED_PARAMETERS, patient_parameters, unstack_parameters
+from .patients import patient_parameters, unstack_parameters
 from .thesis import NOMINAL_Z0
 
 __all__ = ["OUTPUTS", "METHODS", "MIN_N", "TOLERANCE", "SensitivityResult", "sensitivity",
@@ -186,29 +190,44 @@ def _have_salib() -> bool:
 # ----------------------------------------------------------------- outputs
 
 
-def _equilibrium_outputs(params, nominal, z0, model):
-    from .montecarlo.pipeline import patient_equilibria
+def _linear_equilibria(params, arm):
+    """``K⁻¹F`` (eq. 3.52) of every stacked arm, shape (n, n_dofs): one generated call."""
+    P = arm.pack(params)
+    d, n = len(arm.dofs), P.shape[1]
+    M, C, K = (np.empty((d, d, n)) for _ in range(3))
+    F, B = np.empty((d, n)), np.empty((d, len(arm.inputs), n))
+    arm.equations.linear_model(P, M, C, K, F, B)
+    return np.linalg.solve(np.moveaxis(K, 2, 0), F.T[:, :, None])[:, :, 0]
 
-    n = np.asarray(params["L"]).size
-    q, found, causes = patient_equilibria(params, np.zeros(n), model)
+
+def _equilibrium_outputs(params, nominal, z0, model):
+    arm = nominal.model
+    if model == "linear":
+        q = _linear_equilibria(params, arm)
+        found = np.all(np.isfinite(q), axis=1)
+        causes = {int(i): "singular or ill-conditioned stiffness matrix"
+                  for i in np.flatnonzero(~found)}
+    else:
+        from .montecarlo.pipeline import patient_equilibria
+
+        q, found, causes = patient_equilibria(params, np.zeros(np.asarray(params["L"]).size),
+                                              model)
     if not np.all(found):
         first = min(causes)
         raise ValueError(f"sensitivity: {int(np.sum(~found))} sampled arms have no static "
                          f"equilibrium of the {model} model (sample {first}: "
                          f"{causes[first]}); reduce the dispersion")
-    return {f"{model} equilibrium {dof}": (q[:, i], DOF_UNITS[dof])
-            for i, dof in enumerate(DOFS)}
+    return {f"{model} equilibrium {dof}": (q[:, i], arm.dof_units[dof])
+            for i, dof in enumerate(arm.dofs)}
 
 
 def _step_outputs(params, nominal, z0, model):
     from .stepbatch import batch_step_metrics
 
     b = batch_step_metrics(unstack_parameters(params), z0=z0)
-    out = {}
-    for i, dof in enumerate(DOFS):
-        out[f"settling time {dof}"] = (b.settling_time[:, 0, i], "s")
-    for i, dof in enumerate(DOFS):
-        out[f"overshoot {dof}"] = (b.overshoot[:, 0, i], "%")
+    dofs = nominal.model.dofs
+    out = {f"settling time {dof}": (b.settling_time[:, 0, i], "s") for i, dof in enumerate(dofs)}
+    out.update({f"overshoot {dof}": (b.overshoot[:, 0, i], "%") for i, dof in enumerate(dofs)})
     if b.unstable.any():
         raise ValueError(f"sensitivity: {int(b.unstable.sum())} sampled arms are unstable; "
                          f"reduce the dispersion")
@@ -226,7 +245,8 @@ def _montecarlo_outputs(params, nominal, z0, model, t_final=1.0, dt=1e-3, backen
     if not np.all(found):
         raise ValueError(f"sensitivity: {int(np.sum(~found))} sampled arms have no static "
                          f"equilibrium; reduce the dispersion")
-    refs = reference_batch(q0, nominal_target(nominal, model))
+    arm = nominal.model
+    refs = reference_batch(q0, nominal_target(nominal, model), arm=arm)
     states = refs.sample(t, precision="double")
     applied = feedforward_torque(nominal, states, model=model).torque
     res = simulate_patients(params, q0, t, applied, model=model, backend=backend)
@@ -234,7 +254,8 @@ def _montecarlo_outputs(params, nominal, z0, model, t_final=1.0, dt=1e-3, backen
         raise ValueError(f"sensitivity: {int(np.sum(res.status != 'ok'))} sampled arms "
                          f"diverged; reduce the dispersion")
     fe = res.states[:, :, -1] - states.position[:, :, -1]
-    out = {f"final error {dof}": (fe[:, i], DOF_UNITS[dof]) for i, dof in enumerate(DOFS)}
+    out = {f"final error {dof}": (fe[:, i], arm.dof_units[dof])
+           for i, dof in enumerate(arm.dofs)}
     out["peak torque"] = (np.max(np.abs(applied), axis=1), "N·m")
     return out
 
@@ -255,7 +276,7 @@ class SensitivityResult:
     method : str
         ``"sobol"`` or ``"morris"``.
     parameters : tuple of str
-        The varied parameters (:data:`armctl.patients.SCALED_PARAMETERS`).
+        The varied parameters (``p.model.scaled_parameters``).
     outputs : tuple of str
         Output names (e.g. ``"settling time z1"``).
     units : dict
@@ -555,12 +576,14 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
                 dispersion: float = 0.06, tolerance: float = TOLERANCE,
                 seed: int = 0, z0: float = NOMINAL_Z0, conf_level: float = 0.95,
                 backend: str = "auto", function=None, engine=None) -> SensitivityResult:
-    """Global sensitivity of the arm's outputs to its eighteen parameters.
+    """Global sensitivity of the arm's outputs to its parameters.
 
     Parameters
     ----------
-    p : ArmParameters, optional
-        Nominal arm (default Table 5.2).
+    p : parameter object, optional
+        Nominal arm (default Table 5.2's :class:`ArmParameters`); any arm
+        model (``p.model``): its ``scaled_parameters`` vary, its ``dofs``
+        name the outputs.
     outputs : sequence of {"equilibrium", "step", "montecarlo"}
         Output groups (module docstring).
     model : {"nonlinear", "linear"}, default "nonlinear"
@@ -571,9 +594,10 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
     method : {"sobol", "morris"}
         Variance-based indices or elementary effects.
     n : int, optional
-        Base sample N (Sobol: N·(18 + 2) model evaluations, N a power of 2
-        ≥ 16; Morris: N·(18 + 1)). Default 512 (10,240 evaluations) for
-        Sobol, 50 trajectories for Morris.
+        Base sample N (Sobol: N·(d + 2) model evaluations for d varied
+        parameters, N a power of 2 ≥ 16; Morris: N·(d + 1)). Default 512
+        (10,240 evaluations for the thesis's 18) for Sobol, 50 trajectories
+        for Morris.
     dispersion : float, default 0.06
         Every parameter times U[1 − d, 1 + d] (the Monte Carlo's ±6 %).
     tolerance : float, default 0.05
@@ -587,7 +611,9 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
     conf_level : float, default 0.95
         Level of the confidence intervals.
     backend : {"auto", "salib", "numpy"}
-        Sampling and estimators: SALib (optional extra) or numpy (Sobol only).
+        Sampling and estimators: SALib (optional extra) or numpy (Sobol only);
+        "auto" is numpy for Sobol (the same numbers, vectorised) and SALib
+        for Morris.
     function : callable, optional
         Instead of the arm: ``function(X) -> {name: (values, unit)}`` on the
         unit-cube sample ``X`` (n_eval, d) mapped by the caller (the tests pass
@@ -617,7 +643,7 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
     engine = as_engine(engine)
     backend = check_choice("backend", backend, ("auto", "salib", "numpy"))
     if backend == "auto":
-        backend = "salib" if _have_salib() else "numpy"
+        backend = "numpy" if method == "sobol" else "salib"
     if backend == "salib" and not _have_salib():
         raise ImportError("backend='salib' needs SALib: pip install 'armctl[sensitivity]'")
     if method == "morris" and backend != "salib":
@@ -628,7 +654,7 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
     if function is None:
         p = ArmParameters.thesis() if p is None else check_params(p, "p")
         model = check_model(model)
-        names = SCALED_PARAMETERS
+        names = p.model.scaled_parameters
         evaluate = functools.partial(_arm_outputs, p, _check_outputs(outputs), model,
                                      dispersion, z0, engine.resolved_backend())
     else:
