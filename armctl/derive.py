@@ -10,7 +10,8 @@ matrix ``M = ∂²T/∂q̇²`` of the kinetic energy, and the generalized forces
 the torque T on the actuated coordinate a. From them: the accelerations (a
 symbolic sparse LDLᵀ solve of M, the actuated coordinate eliminated last, each
 pivot simplified — for the thesis's arm the last pivot, the Schur complement
-of the (z3, y1) block, simplifies to J), the state and input Jacobians, the
+of the (z3, y1) block, simplifies to J), the Jacobians with respect to the
+state, the inputs and the parameters, the
 actuated row's inverse dynamics (the feedforward torque, eq. 4.19; eq. 4.18 is
 the same row of the linear model), ``J_a θ̈ = Φ + T`` for the computed-torque
 law, and the thesis's linear model, eq. (3.50): the Taylor expansion about
@@ -219,6 +220,17 @@ def _printer():
                 return f"1.0/{self.parenthesize(base, PRECEDENCE['Mul'], strict=True)}"
             return super()._print_Pow(e, rational=rational)
 
+        def _print_Mul(self, e):
+            # A lone denominator b**k prints as "/b*b" through _print_Pow: parenthesize it.
+            text = super()._print_Mul(e)
+            den = [f for f in e.args if f.is_Pow and f.exp.is_Integer and -4 <= f.exp < -1]
+            if len(den) == 1:
+                b = self.parenthesize(den[0].base, PRECEDENCE["Mul"], strict=True)
+                prod = "*".join([b] * -int(den[0].exp))
+                if text.endswith("/" + prod):
+                    text = f"{text[:-len(prod)]}({prod})"
+            return text
+
         def _print_Float(self, e):
             return repr(float(e))
 
@@ -322,6 +334,7 @@ def generate(description: ArmDescription) -> str:
     states = d.q + d.qd
     jac_x = [[sp.diff(qdd_full[i], s) for s in states] for i in range(n)]
     jac_u = [[sp.diff(qdd_full[i], u) for u in (d.T, d.z0, d.dz0)] for i in range(n)]
+    jac_p = [[sp.diff(qdd_full[i], s) for s in d.p.values()] for i in range(n)]
     Mrow = sum((d.M[a, j] * d.qdd[j] for j in range(n)), sp.Integer(0))
     lin_F = [d.Q[i].subs(zero) for i in range(n)]
     lin_K = [[-sp.diff(d.Q[i], s).subs(zero) for s in d.q] for i in range(n)]
@@ -351,6 +364,9 @@ def generate(description: ArmDescription) -> str:
                   fx, [], mat("out", jac_x), printer),
         _function("input_jacobian", ["x", "T", "z0", "dz0", "P", "out"],
                   f"∂q̈/∂[T, z0, ż0], out ({n}, 3).", fx, [], mat("out", jac_u), printer),
+        _function("parameter_jacobian", ["x", "T", "z0", "dz0", "P", "out"],
+                  f"∂q̈/∂P, out ({n}, {len(d.p)}), P in PARAMETERS order [q̈ per parameter "
+                  "unit].", fx, [], mat("out", jac_p), printer),
         _function("actuated_torque", ["x", "qdd", "z0", "dz0", "P"],
                   "Inverse dynamics of the actuated row: T = (M q̈)_a − Q_a [N·m] "
                   "(eq. 4.19).", fx + unpack_a, [], [("return", Mrow - d.Q[a])], printer),
@@ -371,7 +387,7 @@ def generate(description: ArmDescription) -> str:
     reads_x = tuple(k for k, v in enumerate(d.q + d.qd) if v in torque)
     reads_a = tuple(k for k, v in enumerate(d.qdd) if v in torque)
     names = ["mass_matrix", "forces", "accelerations", "state_jacobian", "input_jacobian",
-             "actuated_torque", "actuated_inertia", "actuated_bias", "linear_model"]
+             "parameter_jacobian", "actuated_torque", "actuated_inertia", "actuated_bias", "linear_model"]
     body = (header + "import numpy as np\n\n"
             + f"__all__ = {names!r}\n".replace("'", '"')
             + f"\nDOFS = {tuple(c.name for c in description.coordinates)!r}\n".replace("'", '"')

@@ -107,6 +107,31 @@ def test_generated_jacobians_equal_sympy_derivatives(case):
     np.testing.assert_allclose(got_u, ju, rtol=1e-9, atol=1e-12 * np.abs(ju).max())
 
 
+def test_generated_parameter_jacobian_equals_sympy_derivatives(case):
+    """∂q̈/∂P (every parameter, PARAMETERS order) against sympy's solved q̈, rtol 1e-9."""
+    model, lam = case
+    names, _, _, d = lam
+    n = len(model.dofs)
+    qdd = d["M"].LUsolve(-d["rest"])
+    symbols = [d["P"][k] for k in model.parameter_names]
+    jac = qdd.jacobian(symbols)
+    states = list(d["q"]) + list(d["qd"])
+    rng = np.random.default_rng(13)
+    for _ in range(2):
+        p, q, qd, z0, dz0, T = _random(model, rng)
+        values = {d["P"][k]: p.to_dict()[k] for k in names}
+        values.update(dict(zip(states, np.concatenate([q, qd]), strict=True)))
+        values.update({d["z0"]: z0, d["dz0"]: dz0, d["T"]: T})
+        expected = np.array(jac.subs(values).evalf(30), dtype=float)
+        got = np.empty((n, len(symbols)))
+        model.equations.parameter_jacobian(np.concatenate([q, qd]), T, z0, dz0, model.pack(p),
+                                           got)
+        # per column: a parameter's derivatives carry its own unit
+        scale = np.abs(expected).max(axis=0)
+        np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-12 * scale.max())
+        np.testing.assert_allclose(got / scale, expected / scale, rtol=0, atol=1e-9)
+
+
 def test_generated_linear_model_is_the_taylor_expansion_at_zero(case):
     """Eq. (3.50): M(0), −∂Q/∂q̇, −∂Q/∂q, Q(0) and the input matrix from sympy."""
     model, lam = case

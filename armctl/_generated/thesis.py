@@ -19,6 +19,7 @@ __all__ = [
     "accelerations",
     "state_jacobian",
     "input_jacobian",
+    "parameter_jacobian",
     "actuated_torque",
     "actuated_inertia",
     "actuated_bias",
@@ -383,6 +384,242 @@ def input_jacobian(x, T, z0, dz0, P, out):
     out[4, 0] = w2
     out[4, 1] = 0
     out[4, 2] = 0
+
+
+def parameter_jacobian(x, T, z0, dz0, P, out):
+    """∂q̈/∂P, out (5, 20), P in PARAMETERS order [q̈ per parameter unit]."""
+    z1 = x[0]
+    z2 = x[1]
+    z3 = x[2]
+    y1 = x[3]
+    theta = x[4]
+    z1_dot = x[5]
+    z2_dot = x[6]
+    z3_dot = x[7]
+    y1_dot = x[8]
+    theta_dot = x[9]
+    m1 = P[0]
+    m2 = P[1]
+    m3 = P[2]
+    k1 = P[3]
+    k2 = P[4]
+    k3 = P[5]
+    k4 = P[6]
+    k5 = P[7]
+    kt = P[8]
+    c1 = P[9]
+    c2 = P[10]
+    c3 = P[11]
+    c4 = P[12]
+    c5 = P[13]
+    ct = P[14]
+    L = P[15]
+    Lg = P[16]
+    J = P[17]
+    theta_nom = P[18]
+    g = P[19]
+    w0 = k2*z2
+    w1 = c2*z2_dot
+    w2 = k2*z1
+    w3 = c2*z1_dot
+    w4 = 1.0/m1
+    w5 = z1 - z2
+    w6 = z1_dot - z2_dot
+    w7 = k3*z3
+    w8 = c3*z3_dot
+    w9 = k3*z2
+    w10 = c3*z2_dot
+    w11 = -w10 + w7 + w8 - w9
+    w12 = 1.0/m2
+    w13 = z2 - z3
+    w14 = -z3_dot
+    w15 = w14 + z2_dot
+    w16 = 1.0/m3
+    w17 = theta_dot*theta_dot
+    w18 = theta + theta_nom
+    w19 = np.cos(w18)
+    w20 = Lg*w19
+    w21 = w17*w20
+    w22 = np.sin(w18)
+    w23 = Lg*w22
+    w24 = 1.0/J
+    w25 = k5*y1
+    w26 = c5*y1_dot
+    w27 = g*m3
+    w28 = L*w22
+    w29 = L*w19
+    w30 = theta_dot*w29
+    w31 = w17*w23
+    w32 = -m3*w31
+    w33 = c5*w30 + k5*w28 + w25 + w26 + w27 + w32
+    w34 = -w33
+    w35 = w19*w34
+    w36 = k4*z3
+    w37 = c4*z3_dot
+    w38 = k4*w29
+    w39 = L*c4*theta_dot*w22 + Lg*m3*w17*w19 - w11 - w36 - w37 - w38
+    w40 = w22*w22
+    w41 = L*L
+    w42 = theta_dot*w41
+    w43 = w40*w42
+    w44 = w19*w19
+    w45 = w42*w44
+    w46 = k5*w22
+    w47 = (
+        L*c4*w22*z3_dot + L*k4*w22*z3 + Lg*w22*w39 - Lg*w35 + T - c4*w43 - c5*w45 - ct*theta_dot +
+        k4*w19*w22*w41 - kt*theta - kt*theta_nom - w19*w41*w46 - w20*w27 - w25*w29 - w26*w29
+    )
+    w48 = w24*w47
+    w49 = w23*w48
+    w50 = Lg*Lg
+    w51 = w24*(-g*w20 + w17*w19*w22*w50 - w20*(-g + w31))
+    w52 = m3*w23
+    w53 = 1.0/(m3*m3)
+    w54 = theta_dot*w28
+    w55 = m3*w21
+    w56 = m3*w49
+    w57 = w13*w24
+    w58 = m3*w40*w50
+    w59 = w29 + z3
+    w60 = w19*w22*w41
+    w61 = -w23*w59 + w28*z3 + w60
+    w62 = w28 + y1
+    w63 = w24*(w20*w62 - w29*y1 - w60)
+    w64 = -w18*w24
+    w65 = w15*w24
+    w66 = w14 + w54
+    w67 = w24*(w23*w66 + w28*z3_dot - w43)
+    w68 = w30 + y1_dot
+    w69 = w24*(w20*w68 - w29*y1_dot - w45)
+    w70 = theta_dot*w24
+    w71 = c5*theta_dot
+    w72 = w19*w71 + w46
+    w73 = c4*theta_dot
+    w74 = -k4*w19 + w22*w73
+    w75 = 2*L
+    w76 = (
+        w24*(2*L*k4*w19*w22 + Lg*w22*w74 + c4*w22*z3_dot + k4*w22*z3 - w19*w25 - w19*w26 + w20*w72 -
+        2*w29*w46 - w40*w73*w75 - w44*w71*w75)
+    )
+    w77 = m3*w48
+    w78 = w24*(-w19*w27 + w22*w39 - w35)
+    w79 = w47/(J*J)
+    w80 = w20*w77
+    w81 = c4*w30 + k4*w28 + w32
+    w82 = k4*w41
+    w83 = k5*w41
+    w84 = c5*w54 - k5*w29 + w55
+    w85 = 2*w60
+    w86 = (
+        w24*(-kt + w20*w39 - w20*w84 + w23*w27 + w23*w34 + w23*w81 + w25*w28 + w26*w28 + w29*w36 +
+        w29*w37 - w40*w82 + w40*w83 + w44*w82 - w44*w83 + w71*w85 - w73*w85)
+    )
+    w87 = m3*w20
+    w88 = w19*w22*w50
+    w89 = w24*w61
+    w90 = w23*w24
+    out[0, 0] = -(c1*dz0 - c1*z1_dot + k1*z0 - k1*z1 + w0 + w1 - w2 - w3)/(m1*m1)
+    out[0, 1] = 0
+    out[0, 2] = 0
+    out[0, 3] = w4*(z0 - z1)
+    out[0, 4] = -w4*w5
+    out[0, 5] = 0
+    out[0, 6] = 0
+    out[0, 7] = 0
+    out[0, 8] = 0
+    out[0, 9] = w4*(dz0 - z1_dot)
+    out[0, 10] = -w4*w6
+    out[0, 11] = 0
+    out[0, 12] = 0
+    out[0, 13] = 0
+    out[0, 14] = 0
+    out[0, 15] = 0
+    out[0, 16] = 0
+    out[0, 17] = 0
+    out[0, 18] = 0
+    out[0, 19] = 0
+    out[1, 0] = 0
+    out[1, 1] = -(-w0 - w1 + w11 + w2 + w3)/(m2*m2)
+    out[1, 2] = 0
+    out[1, 3] = 0
+    out[1, 4] = w12*w5
+    out[1, 5] = -w12*w13
+    out[1, 6] = 0
+    out[1, 7] = 0
+    out[1, 8] = 0
+    out[1, 9] = 0
+    out[1, 10] = w12*w6
+    out[1, 11] = -w12*w15
+    out[1, 12] = 0
+    out[1, 13] = 0
+    out[1, 14] = 0
+    out[1, 15] = 0
+    out[1, 16] = 0
+    out[1, 17] = 0
+    out[1, 18] = 0
+    out[1, 19] = 0
+    out[2, 0] = 0
+    out[2, 1] = 0
+    out[2, 2] = (
+        w16*(w21 + w49 + w51*w52) - w53*(c4*w54 + w10 - w36 - w37 - w38 + w55 + w56 - w7 - w8 + w9)
+    )
+    out[2, 3] = 0
+    out[2, 4] = 0
+    out[2, 5] = w16*(w13 + w57*w58)
+    out[2, 6] = w16*(Lg*m3*w22*w24*w61 - w59)
+    out[2, 7] = w23*w63
+    out[2, 8] = w23*w64
+    out[2, 9] = 0
+    out[2, 10] = 0
+    out[2, 11] = w16*(w15 + w58*w65)
+    out[2, 12] = w16*(w52*w67 + w66)
+    out[2, 13] = w23*w69
+    out[2, 14] = -w23*w70
+    out[2, 15] = w16*(w52*w76 + w74)
+    out[2, 16] = w16*(m3*w17*w19 + w22*w77 + w52*w78)
+    out[2, 17] = -w23*w79
+    out[2, 18] = w16*(w52*w86 + w80 + w81)
+    out[2, 19] = 0
+    out[3, 0] = 0
+    out[3, 1] = 0
+    out[3, 2] = w16*(Lg*w17*w22 - g - w20*w48 - w51*w87) - w53*(-w33 - w80)
+    out[3, 3] = 0
+    out[3, 4] = 0
+    out[3, 5] = -w57*w88
+    out[3, 6] = -w20*w89
+    out[3, 7] = w16*(-w62 - w63*w87)
+    out[3, 8] = -w20*w64
+    out[3, 9] = 0
+    out[3, 10] = 0
+    out[3, 11] = -w65*w88
+    out[3, 12] = -w20*w67
+    out[3, 13] = w16*(-w68 - w69*w87)
+    out[3, 14] = w20*w70
+    out[3, 15] = w16*(-w72 - w76*w87)
+    out[3, 16] = w16*(m3*w17*w22 - w19*w77 - w78*w87)
+    out[3, 17] = w20*w79
+    out[3, 18] = w16*(w56 + w84 - w86*w87)
+    out[3, 19] = -1
+    out[4, 0] = 0
+    out[4, 1] = 0
+    out[4, 2] = w51
+    out[4, 3] = 0
+    out[4, 4] = 0
+    out[4, 5] = w13*w90
+    out[4, 6] = w89
+    out[4, 7] = w63
+    out[4, 8] = w64
+    out[4, 9] = 0
+    out[4, 10] = 0
+    out[4, 11] = w15*w90
+    out[4, 12] = w67
+    out[4, 13] = w69
+    out[4, 14] = -w70
+    out[4, 15] = w76
+    out[4, 16] = w78
+    out[4, 17] = -w79
+    out[4, 18] = w86
+    out[4, 19] = 0
 
 
 def actuated_torque(x, qdd, z0, dz0, P):
