@@ -8,26 +8,17 @@ builds one reference per coordinate of the arm model (``p.model.dofs``, each
 at its coordinate's rate), from the equilibrium under the excitation z0
 (eq. 3.51) to the unforced equilibrium (eq. 3.52).
 
-Solving for the coefficients
-----------------------------
-With ``u = exp(−r t)`` the sum is a polynomial ``Σ a_n uⁿ`` without constant
-term, and the conditions become a confluent (Hermite) Vandermonde system in
-the nodes ``u_k = exp(−r t_k)``, notoriously ill-conditioned (condition
-numbers 1e7 for r = 1.5 s⁻¹ and 1e8–1e9 for r = 0.5 s⁻¹ at the thesis's
-knots). The system is row- and column-equilibrated, solved by LU in double
-precision and polished by iterative refinement with residuals accumulated in
-extended precision (``numpy.longdouble``); the fitted conditions are then
-re-evaluated with the public evaluation functions and must hold to 1e-9
-relative (:data:`FIT_RTOL`), otherwise :class:`FitError` is raised.
+With ``u = exp(−r t)`` the sum is a polynomial in u without constant term and
+the conditions a confluent (Hermite) Vandermonde system, ill-conditioned
+(1e7 for r = 1.5 s⁻¹, 1e8–1e9 for r = 0.5 s⁻¹ at the thesis's knots): it is
+equilibrated, solved by LU in double precision and refined with residuals in
+extended precision (``numpy.longdouble``); the conditions must then hold to
+:data:`FIT_RTOL` relative, else :class:`FitError`.
 
-Outside the knots
------------------
-A sum of decaying exponentials without constant term drifts back to 0 after
-the last knot. References here are **held**: for ``t`` beyond the last knot
-the position is the final value ``x(t_f)`` and the rate and acceleration are
-0; before the first knot the position is held at ``x(t_0)`` (the arm rests
-in its initial equilibrium). Pass ``hold=False`` to the evaluation functions
-to get the bare exponential sum.
+A sum of decaying exponentials drifts back to 0 after the last knot, so the
+references are **held**: the final position with zero rate and acceleration
+after the last knot, the initial position before the first (the arm rests in
+its initial equilibrium); ``hold=False`` gives the bare exponential sum.
 """
 
 from __future__ import annotations
@@ -93,58 +84,29 @@ def _basis(rate, t, n_terms, order, dtype=float):
     return (-r * n) ** order * np.exp(-r * np.multiply.outer(t, n))
 
 
-def _check_order(order):
+def _check_times(t, order=0, precision="extended"):
+    """The times as a float array, the derivative order and the precision, checked."""
     if isinstance(order, bool) or order not in (0, 1, 2):
         raise ValueError(f"order must be 0, 1 or 2, got {order!r}")
-    return int(order)
-
-
-def _check_times(t):
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
     try:
         t = np.asarray(t, dtype=float)
     except (TypeError, ValueError):
         raise ValueError(f"times t must be numbers [s], got {t!r}") from None
     if not np.all(np.isfinite(t)):
         raise ValueError("times t must be finite [s]")
-    return t
-
-
-def _check_precision(precision):
-    if precision not in PRECISIONS:
-        raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
-    return precision
+    return t, int(order)
 
 
 def _exp_sum(coef, rates, t, order, precision="extended"):
-    """``Σ_n a_n (−r n)^order exp(−r n t)`` for rows of coefficients.
+    """``Σ_n a_n (−r n)^order exp(−r n t)``, shape ``(m, d) + t.shape``: the one evaluation.
 
-    The one evaluation of the exponential references (eqs. 4.3–4.17): used by
-    :class:`ExponentialReference`, :class:`ReferenceTrajectories` and
-    :class:`ReferenceBatch`.
-
-    Parameters
-    ----------
-    coef : numpy.ndarray of longdouble, shape (m, d, N)
-        Coefficients of m arms' d references.
-    rates : array_like, shape (d,)
-        Decay rate of each reference [1/s].
-    t : numpy.ndarray
-        Finite times [s], any shape.
-    order : {0, 1, 2}
-        Derivative order.
-    precision : {"extended", "double"}
-        "extended": the basis and the sums in ``numpy.longdouble``.
-        "double": the coefficients rounded to double and summed by one
-        matrix product per arm and rate (BLAS); the rounding of the
-        coefficients and the cancellation in the sum cost about
-        ``1e-16 · max|a_n|`` (≤ 1e-9 relative to the travel at the thesis's
-        knots, far below the simulation tolerance). Every arm is summed by its
-        own product of the same shape, so its values do not depend on how
-        many arms are evaluated together.
-
-    Returns
-    -------
-    numpy.ndarray of float, shape ``(m, d) + t.shape``
+    ``coef`` (m, d, N) longdouble: m arms' d references; ``rates`` (d,) [1/s];
+    ``t`` finite times [s]. "extended" sums in ``numpy.longdouble``; "double"
+    rounds the coefficients and sums by one BLAS product per arm and rate
+    (~``1e-16 · max|a_n|``, ≤ 1e-9 of the travel at the thesis's knots), each
+    arm by a product of its own, so its values do not depend on the batch.
     """
     m, d, N = coef.shape
     rates = np.asarray(rates, dtype=float)
@@ -316,7 +278,27 @@ def _fit_tolerance(values, orders, rate):
 # One reference
 # ---------------------------------------------------------------------------
 
-class ExponentialReference:
+class _Evaluation:
+    """``position``, ``velocity``, ``acceleration``, ``states`` from ``evaluate(t, order, ...)``."""
+
+    def position(self, t, *args, **kw) -> np.ndarray:
+        """Reference displacements, shape ``lead + shape(t)`` [m, rad] (eqs. 4.3–4.7)."""
+        return self.evaluate(t, 0, *args, **kw)
+
+    def velocity(self, t, *args, **kw) -> np.ndarray:
+        """Reference rates [m/s, rad/s] (eqs. 4.8–4.16, even numbers)."""
+        return self.evaluate(t, 1, *args, **kw)
+
+    def acceleration(self, t, *args, **kw) -> np.ndarray:
+        """Reference accelerations [m/s², rad/s²] (eqs. 4.9–4.17, odd numbers)."""
+        return self.evaluate(t, 2, *args, **kw)
+
+    def states(self, t, *args, **kw):
+        """``(q, q̇, q̈)``, each of shape ``lead + shape(t)``."""
+        return tuple(self.evaluate(t, k, *args, **kw) for k in (0, 1, 2))
+
+
+class ExponentialReference(_Evaluation):
     """A reference ``x(t) = Σ_{n=1..N} a_n exp(−r n t)``, held outside its knots.
 
     Build it with :meth:`fit` (the thesis's position/rate conditions at
@@ -384,14 +366,12 @@ class ExponentialReference:
         v0, vf : float, default 0
             Initial and final rate [unit/s].
         knots : sequence of float, default (0, 0.35, 0.65, 1)
-            Increasing knot times [s]; the first carries the initial state,
-            the others the final one. Two conditions per knot, so
-            ``2 len(knots)`` must equal ``n_terms``.
+            Increasing knot times [s] (section 4.2); the first carries the
+            initial state, the others the final one; ``2 len(knots) == n_terms``.
         n_terms : int, default 8
             Number of exponential terms N.
         t_final : float, optional
-            Horizon [s]; knots must lie in ``[0, t_final]`` (default: the last
-            knot).
+            Horizon [s] the knots must lie in (default: the last knot).
 
         Returns
         -------
@@ -400,17 +380,11 @@ class ExponentialReference:
         Raises
         ------
         ValueError
-            Duplicate, unsorted, negative or non-finite knots, knots beyond
-            ``t_final``, a number of conditions different from ``n_terms``,
-            non-finite data.
+            Bad knots (duplicate, unsorted, negative, non-finite, beyond
+            ``t_final``, not ``n_terms / 2`` of them) or non-finite data.
         FitError
             The system is numerically singular or the conditions do not hold
             to :data:`FIT_RTOL` after the solve.
-
-        Notes
-        -----
-        Section 4.2: for each displacement the pairs ``(0, x0), (0.35, xf),
-        (0.65, xf), (1, xf)`` and the corresponding zero rates.
         """
         n_terms = _check_n_terms(n_terms)
         r = _check_rate(rate)
@@ -442,13 +416,8 @@ class ExponentialReference:
     # -- properties ---------------------------------------------------------
     @property
     def coefficients(self) -> np.ndarray:
-        """Coefficients ``a_1 … a_N`` [unit of x], rounded to double precision.
-
-        The evaluation functions use the extended-precision coefficients
-        (:attr:`coefficients_extended`): with condition numbers up to 1e9 the
-        rounded coefficients alone reproduce the conditions only to about
-        1e-9 relative.
-        """
+        """Coefficients ``a_1 … a_N`` [unit of x] rounded to double (reproduce the conditions
+        only to ~1e-9 relative; the evaluation uses :attr:`coefficients_extended`)."""
         return self._a.astype(float)
 
     @property
@@ -504,27 +473,14 @@ class ExponentialReference:
         float or numpy.ndarray
             Same shape as ``t``.
         """
-        order = _check_order(order)
-        t = _check_times(t)
+        t, order = _check_times(t, order)
         out = self._sum(t, order)
         if hold:
             out = _held(out, t, order, self._t_start, self._t_end, self._x_start, self._x_end)
         out = np.asarray(out)
         return out[()] if out.ndim == 0 else out
 
-    def position(self, t, hold=True):
-        """Position x(t) [unit of x], eqs. (4.3)–(4.7)."""
-        return self.evaluate(t, 0, hold)
-
-    def velocity(self, t, hold=True):
-        """Rate ẋ(t) [unit/s], eqs. (4.8), (4.10), (4.12), (4.14), (4.16)."""
-        return self.evaluate(t, 1, hold)
-
-    def acceleration(self, t, hold=True):
-        """Acceleration ẍ(t) [unit/s²], eqs. (4.9), (4.11), (4.13), (4.15), (4.17)."""
-        return self.evaluate(t, 2, hold)
-
-    __call__ = position
+    __call__ = _Evaluation.position
 
     def __repr__(self):
         return (f"ExponentialReference(rate={self._rate:g} 1/s, n_terms={self.n_terms}, "
@@ -577,26 +533,6 @@ def _endpoints(p, z0, model, initial, final):
     q0 = eq(p, z0=z0) if initial is None else _as_state("initial", initial, p.model)
     qf = eq(p) if final is None else _as_state("final", final, p.model)
     return q0, qf
-
-
-class _Evaluation:
-    """``position``, ``velocity``, ``acceleration``, ``states`` from ``evaluate(t, order, ...)``."""
-
-    def position(self, t, *args, **kw) -> np.ndarray:
-        """Reference displacements, shape ``lead + shape(t)`` [m, rad] (eqs. 4.3–4.7)."""
-        return self.evaluate(t, 0, *args, **kw)
-
-    def velocity(self, t, *args, **kw) -> np.ndarray:
-        """Reference rates [m/s, rad/s] (eqs. 4.8–4.16, even numbers)."""
-        return self.evaluate(t, 1, *args, **kw)
-
-    def acceleration(self, t, *args, **kw) -> np.ndarray:
-        """Reference accelerations [m/s², rad/s²] (eqs. 4.9–4.17, odd numbers)."""
-        return self.evaluate(t, 2, *args, **kw)
-
-    def states(self, t, *args, **kw):
-        """``(q, q̇, q̈)``, each of shape ``lead + shape(t)``."""
-        return tuple(self.evaluate(t, k, *args, **kw) for k in (0, 1, 2))
 
 
 @dataclass(frozen=True, eq=False)
@@ -660,30 +596,10 @@ class ReferenceTrajectories(_Evaluation):
     def plot(self, timepts=None, *, axes=None, dofs=None, label=None, **line_kw):
         """Draw the reference displacements, one axes per DOF ([cm] and [deg]).
 
-        Parameters
-        ----------
-        timepts : array_like, optional
-            Times [s]; default 1001 points on ``[0, t_end]``.
-        axes : sequence of matplotlib.axes.Axes, optional
-            One per DOF of ``dofs``, to overlay several references; default a
-            new figure with one row per DOF.
-        dofs : sequence of str, optional
-            Which of :attr:`dofs` (default all).
-        label : str, optional
-            Legend label (shown on the first axes).
-        **line_kw
-            Passed to ``Axes.plot`` (``color``, ``ls``, ...).
-
-        Returns
-        -------
-        numpy.ndarray of matplotlib.axes.Axes
-
-        Raises
-        ------
-        TypeError
-            For a keyword ``Axes.plot`` does not know.
-        ValueError
-            For an unknown DOF or a number of axes that does not match ``dofs``.
+        ``timepts`` [s] default 1001 points on ``[0, t_end]``; ``axes`` one per
+        DOF of ``dofs`` (default all :attr:`dofs`, a new figure) to overlay
+        several references; ``label`` the legend label; ``**line_kw`` go to
+        ``Axes.plot`` (an unknown one is a TypeError). Returns the axes.
         """
         import matplotlib.pyplot as plt
 
@@ -820,9 +736,9 @@ def reference_trajectories(p, z0=0.15, model="linear", initial=None, final=None,
 class ReferenceStates:
     """References sampled on a time grid: positions, rates and accelerations.
 
-    Returned by :meth:`ReferenceBatch.sample` (and accepted by
-    :func:`armctl.feedforward_torque` in place of the references, so that a
-    Monte Carlo chunk evaluates its references once).
+    Returned by :meth:`ReferenceBatch.sample`; :func:`armctl.feedforward_torque`
+    accepts them in place of the references (a Monte Carlo chunk evaluates its
+    references once).
 
     Attributes
     ----------
@@ -887,20 +803,14 @@ class ReferenceBatch(_Evaluation):
 
     Notes
     -----
-    Every evaluation method takes ``precision``: ``"extended"`` (default)
-    sums in ``numpy.longdouble`` like :class:`ExponentialReference`;
-    ``"double"`` is the fast path for large batches. The references are
-    linear in the data, so for the arms of :attr:`linear` the double
-    evaluation is ``xf · c(t) + (x0 − xf) · s(t)`` with the two unit curves
-    ``c = Σ g_c,n e^{−rnt}`` and ``s = Σ g_s,n e^{−rnt}`` (and their
-    derivatives) evaluated once per call in extended precision and rounded:
-    one multiply-add per arm and sample, accurate to a few ulps of
-    ``|xf| + |x0 − xf|`` (no cancellation between the large coefficients;
-    tested against the extended evaluation to 1e-12 m). The other arms are
-    summed by one BLAS product per arm and rate (accurate to about
-    ``1e-16 · max|a_n|``). Each arm's values are the same whatever the batch
-    size; :func:`armctl.kernels.reference_torques` (the compiled twin of the
-    Monte Carlo) computes the same expression.
+    Evaluation takes ``precision``: ``"extended"`` (default) sums in
+    ``numpy.longdouble``; ``"double"``, the fast path of large batches, is
+    ``xf · c(t) + (x0 − xf) · s(t)`` for the arms of :attr:`linear`, with the
+    unit curves ``c, s`` (:meth:`unit_curves`) summed once per call in
+    extended precision: a few ulps of ``|xf| + |x0 − xf|`` (tested to 1e-12 m
+    against the extended sum); the other arms by one BLAS product per arm and
+    rate (~``1e-16 · max|a_n|``). An arm's values do not depend on the batch
+    size; :func:`armctl.kernels.reference_torques` computes the same expression.
     """
 
     coefficients_extended: np.ndarray
@@ -923,20 +833,10 @@ class ReferenceBatch(_Evaluation):
     def evaluate(self, t, order=0, hold=True, precision="extended") -> np.ndarray:
         """Positions (order 0), rates (1) or accelerations (2), shape ``(n, d) + shape(t)``.
 
-        Parameters
-        ----------
-        t : float or array_like
-            Times [s].
-        order : {0, 1, 2}
-            Derivative order.
-        hold : bool, default True
-            Hold the ends outside the knots (see the module docstring).
-        precision : {"extended", "double"}, default "extended"
-            Summation precision (see the class Notes).
+        ``t`` [s]; ``hold`` the ends outside the knots (module docstring);
+        ``precision`` "extended" or "double" (class Notes).
         """
-        order = _check_order(order)
-        t = _check_times(t)
-        _check_precision(precision)
+        t, order = _check_times(t, order, precision)
         fast = precision == "double" and self.linear is not None and self.linear.any()
         if fast and self.linear.all():
             return _unit_combination(self.final, self.initial - self.final,
@@ -953,28 +853,16 @@ class ReferenceBatch(_Evaluation):
         return out
 
     def unit_curves(self, t, order=0, hold=True) -> np.ndarray:
-        """The unit curves ``c(t)`` and ``s(t)`` of the class Notes, shape ``(2, d) + shape(t)``.
+        """The unit curves ``c(t)``, ``s(t)`` of the class Notes, shape ``(2, d) + shape(t)``.
 
-        Parameters
-        ----------
-        t : float or array_like
-            Times [s].
-        order : {0, 1, 2}
-            Derivative order.
-        hold : bool, default True
-            Held like a reference from 1 to 1 (``c``) and from 1 to 0 (``s``):
-            ``xf · c + (x0 − xf) · s`` is then the held reference.
-
-        Returns
-        -------
-        numpy.ndarray of float, shape ``(2, d) + shape(t)``
-            Summed in extended precision, rounded to double [-, 1/s, 1/s²].
+        Summed in extended precision and rounded [-, 1/s, 1/s²]; with ``hold``
+        held like references from 1 to 1 (``c``) and from 1 to 0 (``s``), so
+        that ``xf · c + (x0 − xf) · s`` is the held reference.
         """
         if self.unit is None:
             raise ValueError("this ReferenceBatch has no unit solutions (it was not built by "
                              "reference_batch)")
-        order = _check_order(order)
-        t = _check_times(t)
+        t, order = _check_times(t, order)
         unit = np.moveaxis(self.unit, 2, 0)                       # (2, d, N)
         out = _exp_sum(unit, self.rates, t, order, "extended")
         if hold:
@@ -984,20 +872,9 @@ class ReferenceBatch(_Evaluation):
         return out
 
     def sample(self, timepts, precision="double") -> ReferenceStates:
-        """The held references on a 1-D time grid, evaluated once.
-
-        Parameters
-        ----------
-        timepts : array_like, shape (nt,)
-            Times [s].
-        precision : {"extended", "double"}, default "double"
-            Summation precision (the Monte Carlo uses "double").
-
-        Returns
-        -------
-        ReferenceStates
-        """
-        t = _check_times(timepts)
+        """The held references on the 1-D grid ``timepts`` [s], evaluated once (the Monte
+        Carlo's ``precision="double"``): :class:`ReferenceStates`."""
+        t, _ = _check_times(timepts)
         if t.ndim != 1 or t.size == 0:
             raise ValueError(f"timepts must be a non-empty 1-D array [s], got shape {t.shape}")
         q, qd, qdd = self.states(t, True, precision)

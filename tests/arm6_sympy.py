@@ -61,3 +61,44 @@ def derive():
     Mq = E.jacobian(qdds)
     rest = sp.simplify(E - Mq * sp.Matrix(qdds))
     return dict(P=P, q=qs, qd=qds, qdd=qdds, z0=z0s, dz0=dz0s, T=T, E=E, M=Mq, rest=rest)
+
+
+@lru_cache(maxsize=1)
+def numeric():
+    """Numeric functions of the independent derivation (sympy.lambdify; armctl not used).
+
+    ``equations(P, q, qd, qdd, z0, dz0, T)`` -> E (6,): the residual of eq. (3.32);
+    ``mass(P, q)`` -> M (6, 6); ``rest(P, q, qd, z0, dz0, T)`` -> E − M q̈;
+    ``linear(P)`` -> (M0, C0, K0, F0, B0) of the Taylor expansion at q = q̇ = 0 (eq. 3.50),
+    B0 (6, 3) the input matrix of [T, z0, ż0].
+    ``P`` is a mapping of the parameters by name.
+    """
+    import numpy as np
+
+    d = derive()
+    syms = [d["P"][n] for n in NAMES]
+    args = syms + list(d["q"]) + list(d["qd"]) + [d["z0"], d["dz0"], d["T"]]
+    E = sp.lambdify(syms + list(d["q"]) + list(d["qd"]) + list(d["qdd"])
+                    + [d["z0"], d["dz0"], d["T"]], list(d["E"]), "numpy")
+    M = sp.lambdify(args, d["M"], "numpy")
+    rest = sp.lambdify(args, list(d["rest"]), "numpy")
+    zero = {s: 0 for s in list(d["q"]) + list(d["qd"]) + list(d["qdd"])}
+    zero.update({d["z0"]: 0, d["dz0"]: 0, d["T"]: 0})
+    lin = sp.lambdify(syms, [d["E"].jacobian(v).subs(zero) for v in (d["qdd"], d["qd"], d["q"])]
+                      + [-d["E"].subs(zero),
+                         -d["E"].jacobian([d["T"], d["z0"], d["dz0"]]).subs(zero)], "numpy")
+
+    def values(P):
+        return [P[n] for n in NAMES]
+
+    return {
+        "equations": lambda P, q, qd, qdd, z0, dz0, T: np.array(
+            E(*values(P), *q, *qd, *qdd, z0, dz0, T), dtype=float),
+        "mass": lambda P, q: np.array(M(*values(P), *q, *([0.0] * 6), 0.0, 0.0, 0.0),
+                                      dtype=float),
+        "rest": lambda P, q, qd, z0, dz0, T: np.array(rest(*values(P), *q, *qd, z0, dz0, T),
+                                                      dtype=float).reshape(-1),
+        "linear": lambda P: tuple(np.array(m, dtype=float).reshape(shape) for m, shape in
+                                  zip(lin(*values(P)), [(6, 6)] * 3 + [(6,), (6, 3)],
+                                      strict=True)),
+    }

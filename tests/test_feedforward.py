@@ -230,3 +230,46 @@ def test_to_dict_is_plain():
     ff = feedforward_torque(P, reference_trajectories(P), np.linspace(0, 1, 5))
     d = json.loads(json.dumps(ff.to_dict()))
     assert d["limit"] == 60.0 and len(d["torque"]) == 5
+
+
+# -- arm6: the references and the torque against tests/arm6_sympy.py ----------------------------
+
+def _coefficient_states(refs, t):
+    """q, q̇, q̈ (6, nt) of the references written out from their coefficients (eqs. 4.3–4.17)."""
+    a = refs.coefficients_extended                     # (6, 8)
+    r = (refs.rates[:, None] * np.arange(1, 9)).astype(np.longdouble)
+    e = a[:, :, None] * np.exp(-r[:, :, None] * np.asarray(t, dtype=np.longdouble))
+    return tuple(((-r[:, :, None]) ** k * e).sum(axis=1).astype(float) for k in (0, 1, 2))
+
+
+@pytest.mark.parametrize("model", ["linear", "nonlinear"])
+def test_arm6_references_and_torque_against_its_independent_derivation(model):
+    from armctl import arm_model
+    from tests import arm6_sympy
+
+    num = arm6_sympy.numeric()
+    p6 = arm_model("arm6").defaults()
+    P6 = p6.to_dict()
+    refs = reference_trajectories(p6, z0=0.15, model=model)
+    assert refs.dofs == arm6_sympy.DOFS
+    # yf's reference decays at y1's rate (the others at the thesis's)
+    np.testing.assert_array_equal(refs.rates, [1.5, 1.5, 1.5, 1.5, 0.5, 1.5])
+    M0, C0, K0, F0, _ = num["linear"](P6)
+    if model == "linear":
+        # endpoints: K0 q = F0 + (∂F/∂z0) z0 of the independent Taylor expansion (eqs. 3.51/3.52)
+        np.testing.assert_allclose(refs.final, np.linalg.solve(K0, F0), rtol=1e-10)
+    else:
+        # endpoints: the independent equations' static residual vanishes there [N, N·m]
+        zeros = np.zeros(6)
+        assert np.max(np.abs(num["rest"](P6, refs.final, zeros, 0.0, 0.0, 0.0))) < 1e-8
+        assert np.max(np.abs(num["rest"](P6, refs.initial, zeros, 0.15, 0.0, 0.0))) < 1e-8
+    t = np.linspace(0.0, 1.0, 201)
+    ff = feedforward_torque(p6, refs, t, model=model)
+    q, qd, qdd = _coefficient_states(refs, t)
+    a = arm6_sympy.DOFS.index("theta")
+    if model == "linear":   # eq. (4.18): the theta row of M0 q̈ + C0 q̇ + K0 q − F0
+        expected = M0[a] @ qdd + C0[a] @ qd + K0[a] @ q - F0[a]
+    else:                   # eq. (4.19): the theta row of eq. (3.32) with T = 0
+        expected = np.array([num["equations"](P6, q[:, k], qd[:, k], qdd[:, k], 0.0, 0.0, 0.0)[a]
+                             for k in range(t.size)])
+    np.testing.assert_allclose(ff.torque, expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())

@@ -249,3 +249,35 @@ def test_nonlinear_equilibrium_theta_against_an_independent_salib_run():
     k4, m3 = SCALED_PARAMETERS.index("k4"), SCALED_PARAMETERS.index("m3")
     assert st_lin[k4] > 0.15 and st_lin[m3] < 0.01            # the other point, told apart
     assert "nonlinear equilibrium theta" not in lin.indices
+
+
+@pytest.mark.xfail(reason="needs armctl.patients.patient_parameters to scale "
+                          "p.model.scaled_parameters (the engine2 branch); here it scales the "
+                          "thesis's eighteen", strict=False)
+def test_arm6_linear_equilibrium_ranks_like_its_independent_derivatives():
+    # arm6 (tests/arm6_sympy.py's Taylor expansion, eq. 3.52: q = K0⁻¹F0): S1 against the
+    # shares of the squared scaled derivatives, by central differences here, as above.
+    from armctl import arm_model
+    from tests import arm6_sympy
+
+    num = arm6_sympy.numeric()
+    model = arm_model("arm6")
+    p6 = model.defaults()
+    names = model.scaled_parameters
+    assert len(names) == 20 and {"k6", "c6"} <= set(names)
+    base = p6.to_dict()
+
+    def q_eq(P):
+        _, _, K0, F0, _ = num["linear"](P)
+        return np.linalg.solve(K0, F0)
+    h = 1e-4
+    grad = np.array([(q_eq({**base, k: base[k] * (1 + h)}) - q_eq({**base, k: base[k] * (1 - h)}))
+                     / (2 * h) for k in names])
+    shares = grad**2 / np.sum(grad**2, axis=0)
+    r = sensitivity(p6, outputs="equilibrium", model="linear", n=512, seed=2)
+    assert r.parameters == names
+    assert set(r.outputs) == {f"linear equilibrium {d}" for d in model.dofs}
+    for i, dof in enumerate(model.dofs):
+        s1 = r.indices[f"linear equilibrium {dof}"]["S1"]
+        np.testing.assert_allclose(s1, shares[:, i], atol=0.05)
+        assert r.ranked(f"linear equilibrium {dof}")[0][0] == names[int(np.argmax(shares[:, i]))]

@@ -350,3 +350,75 @@ def test_html_has_the_rows_of_str(linear_run):
     assert html.startswith("<table>") and "0.35 s" in html and "theta [deg]" in html
     e = linear_run.error_at(0.35)
     assert f"{1e3 * e[0]:.4g}" in html
+
+
+# -- arm6: track against solve_ivp on the independent derivation (tests/arm6_sympy.py) ----------
+
+def _arm6_torque(num, P6, refs, model):
+    """The feedforward torque as an exact function of t from the independent equations."""
+    from tests.test_feedforward import _coefficient_states
+    M0, C0, K0, F0, _ = num["linear"](P6)
+    a = refs.dofs.index("theta")
+
+    def T(t):
+        if t > refs.t_end:      # held references: the holding torque of the final state
+            q, qd, qdd = refs.final, np.zeros(6), np.zeros(6)
+        else:
+            q, qd, qdd = (x[:, 0] for x in _coefficient_states(refs, [t]))
+        if model == "linear":
+            return M0[a] @ qdd + C0[a] @ qd + K0[a] @ q - F0[a]
+        return num["equations"](P6, q, qd, qdd, 0.0, 0.0, 0.0)[a]
+    return T
+
+
+def test_arm6_linear_track_against_an_independent_solve():
+    from armctl import arm_model
+    from tests import arm6_sympy
+
+    num = arm6_sympy.numeric()
+    p6 = arm_model("arm6").defaults()
+    P6 = p6.to_dict()
+    res = track(p6, z0=0.15, t_final=0.2)
+    assert res.dofs == arm6_sympy.DOFS and res.simulated.shape == (6, 201)
+    M0, C0, K0, F0, B0 = num["linear"](P6)
+    q0 = np.linalg.solve(K0, F0 + B0[:, 1] * 0.15)      # at rest under z0 (eq. 3.51)
+    np.testing.assert_allclose(res.simulated[:, 0], q0, rtol=1e-10, atol=1e-14)
+    Tf = _arm6_torque(num, P6, res.references, "linear")
+    Minv = np.linalg.inv(M0)
+
+    def rhs(t, x):
+        return np.concatenate([x[6:], Minv @ (F0 + B0[:, 0] * Tf(t) - K0 @ x[:6] - C0 @ x[6:])])
+
+    sol = scipy.integrate.solve_ivp(rhs, (0.0, 0.2), np.concatenate([q0, np.zeros(6)]),
+                                    method="Radau", t_eval=res.timepts[::10], rtol=1e-10,
+                                    atol=1e-13)
+    assert sol.success
+    # forced_response holds the sampled torque piecewise linear on 0.5 ms: a few 1e-8
+    np.testing.assert_allclose(res.simulated[:, ::10], sol.y[:6], rtol=0, atol=2e-7)
+    assert list(res.to_dict()["simulated"]) == list(arm6_sympy.DOFS)
+
+
+@pytest.mark.xfail(reason="needs the generic simulate_nonlinear_batch of the engine2 branch "
+                          "(the integrators still size their arrays for five DOFs here)",
+                   strict=False)
+def test_arm6_nonlinear_track_against_an_independent_solve():
+    from armctl import arm_model
+    from tests import arm6_sympy
+
+    num = arm6_sympy.numeric()
+    p6 = arm_model("arm6").defaults()
+    P6 = p6.to_dict()
+    res = track(p6, z0=0.15, model="nonlinear", t_final=0.1)
+    Tf = _arm6_torque(num, P6, res.references, "nonlinear")
+
+    def rhs(t, x):
+        q, qd = x[:6], x[6:]
+        return np.concatenate([qd, np.linalg.solve(num["mass"](P6, q),
+                                                   -num["rest"](P6, q, qd, 0.0, 0.0, Tf(t)))])
+
+    x0 = np.concatenate([res.simulated[:, 0], np.zeros(6)])
+    assert np.max(np.abs(num["rest"](P6, x0[:6], np.zeros(6), 0.15, 0.0, 0.0))) < 1e-8
+    sol = scipy.integrate.solve_ivp(rhs, (0.0, 0.1), x0, method="Radau",
+                                    t_eval=res.timepts[::10], rtol=1e-10, atol=1e-13)
+    assert sol.success
+    np.testing.assert_allclose(res.simulated[:, ::10], sol.y[:6], rtol=0, atol=1e-8)
