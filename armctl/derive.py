@@ -387,7 +387,8 @@ def generate(description: ArmDescription) -> str:
     reads_x = tuple(k for k, v in enumerate(d.q + d.qd) if v in torque)
     reads_a = tuple(k for k, v in enumerate(d.qdd) if v in torque)
     names = ["mass_matrix", "forces", "accelerations", "state_jacobian", "input_jacobian",
-             "parameter_jacobian", "actuated_torque", "actuated_inertia", "actuated_bias", "linear_model"]
+             "parameter_jacobian", "actuated_torque", "actuated_inertia", "actuated_bias",
+             "linear_model"]
     body = (header + "import numpy as np\n\n"
             + f"__all__ = {names!r}\n".replace("'", '"')
             + f"\nDOFS = {tuple(c.name for c in description.coordinates)!r}\n".replace("'", '"')

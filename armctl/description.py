@@ -291,7 +291,7 @@ class ArmModel:
 
     @property
     def scaled_parameters(self) -> tuple[str, ...]:
-        """Parameters that differ between patients: :attr:`design`, then the ``patient`` constants."""
+        """Parameters that differ between patients: :attr:`design`, then ``patient`` constants."""
         return self.design + tuple(p.name for p in self.description.parameters
                                    if p.patient and not p.design)
 

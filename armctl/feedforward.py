@@ -206,63 +206,8 @@ def _model_of(p):
     return p.model if isinstance(p, ModelParameters) else _model_and_P(p)[0]
 
 
-def feedforward_torque(p, refs, timepts=None, model="linear", torque_limit=TORQUE_LIMIT,
-                       on_limit="flag", *, precision="extended") -> FeedforwardTorque:
-    """Elbow torque that makes the actuated row of the arm's equations hold along ``refs``.
-
-    Parameters
-    ----------
-    p : parameter object or mapping
-        Arm parameters the torque is designed for (the nominal arm; any
-        model: ``p.model``'s actuated row), or
-        stacked parameters ``{name: array (n,)}`` of n arms (one per
-        reference of a :class:`ReferenceBatch`, e.g. the patients of a Monte
-        Carlo, :func:`armctl.patients.patient_parameters`).
-    refs : ReferenceTrajectories, ReferenceBatch or ReferenceStates
-        References from :func:`armctl.reference_trajectories`, many arms
-        from :func:`armctl.reference_batch`, or a batch already sampled on
-        its times (:meth:`ReferenceBatch.sample`).
-    timepts : array_like, shape (nt,)
-        Times [s] (beyond the last knot the references are held, so the
-        linear torque there is the holding torque of the final state).
-        Optional for :class:`ReferenceStates` (their own times).
-    model : {"linear", "nonlinear"}
-        "linear": eq. (4.18), the actuated row of ``M q̈ + C q̇ + K q − F``
-        (eq. 3.50, absolute coordinates); "nonlinear": that row of eq. (3.43).
-    torque_limit : float, default 60
-        Permissible peak torque [N·m] (section 5.5).
-    on_limit : {"flag", "raise"}
-        Flag an excess in ``within_limit`` or raise :class:`TorqueLimitError`.
-    precision : {"extended", "double"}, default "extended"
-        Summation precision of a :class:`ReferenceBatch` (see there).
-
-    Returns
-    -------
-    FeedforwardTorque
-
-    Notes
-    -----
-    Eqs. (4.18)/(4.19) with errata 2 (θ's derivatives use its own rate) and 3
-    (``z̈3``, ``ÿ1`` multiply the mass-matrix row). The excitation is removed
-    at t = 0, so ``z0 = ż0 = 0`` (it does not enter row 5 anyway). Each arm's
-    torque is computed elementwise (no reduction across arms), so it does not
-    depend on how many arms are evaluated together.
-
-    Examples
-    --------
-    The 15.5 N·m is a regression value of this implementation (z0 = 15 cm,
-    Table 5.2; the thesis's Fig. 5.19 shows the same curve without a number),
-    checked independently in tests/test_feedforward.py against eq. (4.19)
-    written out term by term:
-
-    >>> from armctl import ArmParameters
-    >>> from armctl.trajectory import reference_trajectories
-    >>> p = ArmParameters.thesis()
-    >>> refs = reference_trajectories(p, z0=0.15)
-    >>> ff = feedforward_torque(p, refs, np.linspace(0.0, 1.0, 1001))
-    >>> bool(ff.within_limit), round(ff.peak, 1)   # regression value
-    (True, 15.5)
-    """
+def _check_arguments(p, refs, timepts, model, torque_limit, on_limit):
+    """``(design, n_design, arm, timepts, torque_limit)`` of :func:`feedforward_torque`, checked."""
     design, n_design = _as_design(p)
     arm = _model_of(design)
     if not isinstance(refs, (ReferenceTrajectories, ReferenceBatch, ReferenceStates)):
@@ -297,7 +242,65 @@ def feedforward_torque(p, refs, timepts=None, model="linear", torque_limit=TORQU
         if n_design not in (1, len(refs)):
             raise ValueError(f"stacked parameters p describe {n_design} arms but refs hold "
                              f"{len(refs)}")
+    return design, n_design, arm, t, torque_limit
 
+
+def feedforward_torque(p, refs, timepts=None, model="linear", torque_limit=TORQUE_LIMIT,
+                       on_limit="flag", *, precision="extended") -> FeedforwardTorque:
+    """Elbow torque that makes the actuated row of the arm's equations hold along ``refs``.
+
+    Parameters
+    ----------
+    p : parameter object or mapping
+        The arm the torque is designed for (any model: ``p.model``'s actuated
+        row), or stacked parameters ``{name: array (n,)}`` of n arms, one per
+        reference of a :class:`ReferenceBatch` (e.g. Monte Carlo patients).
+    refs : ReferenceTrajectories, ReferenceBatch or ReferenceStates
+        References from :func:`armctl.reference_trajectories`, many arms
+        from :func:`armctl.reference_batch`, or a batch already sampled on
+        its times (:meth:`ReferenceBatch.sample`).
+    timepts : array_like, shape (nt,)
+        Times [s] (beyond the last knot the references are held, so the
+        linear torque there is the holding torque of the final state).
+        Optional for :class:`ReferenceStates` (their own times).
+    model : {"linear", "nonlinear"}
+        "linear": eq. (4.18), the actuated row of ``M q̈ + C q̇ + K q − F``
+        (eq. 3.50, absolute coordinates); "nonlinear": that row of eq. (3.43).
+    torque_limit : float, default 60
+        Permissible peak torque [N·m] (section 5.5).
+    on_limit : {"flag", "raise"}
+        Flag an excess in ``within_limit`` or raise :class:`TorqueLimitError`.
+    precision : {"extended", "double"}, default "extended"
+        Summation precision of a :class:`ReferenceBatch` (see there).
+
+    Returns
+    -------
+    FeedforwardTorque
+
+    Notes
+    -----
+    Eqs. (4.18)/(4.19) with errata 2 (θ's derivatives use its own rate) and 3
+    (``z̈3``, ``ÿ1`` multiply the mass-matrix row). The excitation is removed
+    at t = 0, so ``z0 = ż0 = 0`` (it does not enter row 5 anyway). Each arm's
+    torque is computed elementwise (no reduction across arms), so it does not
+    depend on how many arms are evaluated together.
+
+    Examples
+    --------
+    15.5 N·m is a regression value (z0 = 15 cm, Table 5.2; Fig. 5.19 shows the
+    curve without a number), checked in tests/test_feedforward.py against
+    eq. (4.19) written out term by term:
+
+    >>> from armctl import ArmParameters
+    >>> from armctl.trajectory import reference_trajectories
+    >>> p = ArmParameters.thesis()
+    >>> refs = reference_trajectories(p, z0=0.15)
+    >>> ff = feedforward_torque(p, refs, np.linspace(0.0, 1.0, 1001))
+    >>> bool(ff.within_limit), round(ff.peak, 1)   # regression value
+    (True, 15.5)
+    """
+    design, n_design, arm, t, torque_limit = _check_arguments(p, refs, timepts, model,
+                                                              torque_limit, on_limit)
     if isinstance(refs, ReferenceBatch):
         q, qd, qdd = refs.states(t, precision=precision)     # (n, d, nt)
     else:

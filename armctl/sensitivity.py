@@ -64,8 +64,7 @@ from .params import ArmParameters
 from .patients import patient_parameters, unstack_parameters
 from .thesis import NOMINAL_Z0
 
-__all__ = ["OUTPUTS", "METHODS", "MIN_N", "TOLERANCE", "SensitivityResult", "sensitivity",
-           "ishigami", "ishigami_indices"]
+__all__ = ["OUTPUTS", "METHODS", "MIN_N", "TOLERANCE", "SensitivityResult", "sensitivity"]
 
 #: Output groups :func:`sensitivity` can compute.
 OUTPUTS: tuple[str, ...] = ("equilibrium", "step", "montecarlo")
@@ -78,25 +77,6 @@ MIN_N: dict[str, int] = {"sobol": 16, "morris": 4}
 _DEFAULT_N = {"sobol": 512, "morris": 50}
 #: Default largest confidence half-width of a resolved Sobol index [-].
 TOLERANCE: float = 0.05
-
-
-def ishigami(X, a: float = 7.0, b: float = 0.1):
-    """The Ishigami test function ``sin x1 + a sin² x2 + b x3⁴ sin x1`` on [−π, π]³.
-
-    Its Sobol indices are known in closed form (:func:`ishigami_indices`); the
-    tests run it through the same estimation path as the arm.
-    """
-    X = np.asarray(X, dtype=float)
-    return np.sin(X[:, 0]) + a * np.sin(X[:, 1]) ** 2 + b * X[:, 2] ** 4 * np.sin(X[:, 0])
-
-
-def ishigami_indices(a: float = 7.0, b: float = 0.1):
-    """Analytic first-order and total Sobol indices of :func:`ishigami` (S1, ST)."""
-    v1 = 0.5 * (1 + b * np.pi**4 / 5) ** 2
-    v2 = a**2 / 8
-    v13 = b**2 * np.pi**8 * (1 / 18 - 1 / 50)
-    v = v1 + v2 + v13
-    return np.array([v1, v2, 0.0]) / v, np.array([v1 + v13, v2, v13]) / v
 
 
 # ----------------------------------------------------------------- estimators
@@ -541,6 +521,19 @@ def _check_outputs(outputs):
     return tuple(dict.fromkeys(outputs))
 
 
+def _check_method(method, backend):
+    """``(method, backend)`` checked, "auto" resolved (numpy for Sobol, SALib for Morris)."""
+    method = check_choice("method", method, METHODS)
+    backend = check_choice("backend", backend, ("auto", "salib", "numpy"))
+    if backend == "auto":
+        backend = "numpy" if method == "sobol" else "salib"
+    if backend == "salib" and not _have_salib():
+        raise ImportError("backend='salib' needs SALib: pip install 'armctl[sensitivity]'")
+    if method == "morris" and backend != "salib":
+        raise ImportError("method='morris' needs SALib: pip install 'armctl[sensitivity]'")
+    return method, backend
+
+
 def _check_sample(method, n, dispersion, seed, conf_level, tolerance):
     """``(n, dispersion, seed, tolerance)`` checked, with the other sampling options (errors
     name them); ``dispersion`` as a Python float."""
@@ -571,6 +564,35 @@ def _arm_outputs(p, outputs, model, dispersion, z0, backend, U):
     return out
 
 
+def _indices(values, method, problem, U, names, n, conf_level, seed, backend, tolerance):
+    """Indices of every output, and the constant, disagreeing and unresolved entries."""
+    d = len(names)
+    indices, constant, disagreements, unresolved, units = {}, [], [], [], {}
+    for name, (y, unit) in values.items():
+        y = np.asarray(y, dtype=float)
+        units[name] = unit
+        if not np.all(np.isfinite(y)):
+            raise ValueError(f"sensitivity: output {name!r} is not finite for "
+                             f"{int(np.sum(~np.isfinite(y)))} samples")
+        if np.ptp(y) <= 1e-12 * max(1.0, float(np.max(np.abs(y)))):
+            constant.append(name)
+            continue
+        if method == "morris":
+            mu, mu_c, sigma = _morris_analyze(problem, U, y, conf_level, seed)
+            indices[name] = {"mu_star": mu, "mu_star_conf": mu_c, "sigma": sigma}
+            continue
+        s1, s1c, st, stc = _sobol_analyze(y, d, conf_level, seed, backend)
+        indices[name] = {"S1": s1, "S1_conf": s1c, "ST": st, "ST_conf": stc}
+        # convergence: the first N/2 base points (a Sobol sample of their own)
+        h = (n // 2) * (d + 2)
+        a1, a1c, at, atc = _sobol_analyze(y[:h], d, conf_level, seed, backend)
+        for key, full, fc, half, hc in (("S1", s1, s1c, a1, a1c), ("ST", st, stc, at, atc)):
+            bad = np.abs(full - half) > fc + hc
+            disagreements += [f"{name} / {names[j]} / {key}" for j in np.flatnonzero(bad)]
+            unresolved += [f"{name} / {names[j]} / {key}" for j in np.flatnonzero(fc > tolerance)]
+    return indices, constant, disagreements, unresolved, units
+
+
 def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
                 model: str = "nonlinear", method: str = "sobol", n: int | None = None,
                 dispersion: float = 0.06, tolerance: float = TOLERANCE,
@@ -599,31 +621,26 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
         (10,240 evaluations for the thesis's 18) for Sobol, 50 trajectories
         for Morris.
     dispersion : float, default 0.06
-        Every parameter times U[1 − d, 1 + d] (the Monte Carlo's ±6 %).
+        Every varied parameter times U[1 − d, 1 + d] (the Monte Carlo's ±6 %).
     tolerance : float, default 0.05
         Largest confidence half-width [-] of a resolved Sobol index: wider
         ones are reported as not resolved (with their interval) and the
         result is not converged.
     seed : int, default 0
         Seed of the sample and the bootstrap.
-    z0 : float, default 0.15
-        Excitation [m] of the step and Monte Carlo scenarios.
-    conf_level : float, default 0.95
-        Level of the confidence intervals.
+    z0, conf_level : float, default 0.15, 0.95
+        Excitation [m] of the step and Monte Carlo scenarios; confidence level.
     backend : {"auto", "salib", "numpy"}
         Sampling and estimators: SALib (optional extra) or numpy (Sobol only);
         "auto" is numpy for Sobol (the same numbers, vectorised) and SALib
         for Morris.
     function : callable, optional
         Instead of the arm: ``function(X) -> {name: (values, unit)}`` on the
-        unit-cube sample ``X`` (n_eval, d) mapped by the caller (the tests pass
-        the Ishigami function through the same estimation path); ``p`` and
-        ``outputs`` are then ignored and ``d`` is ``function.dimension``.
-        Picklable (a module-level function) to run on an executor.
+        unit-cube sample ``X`` (n_eval, d), d = ``function.dimension`` (the
+        tests pass the Ishigami function); picklable to run on an executor.
     engine : armctl.Engine, optional
-        Where the model evaluations run: the sample's rows in chunks of
-        ``engine.chunk_size`` (default 1000), in this process or on its
-        executor (:class:`armctl.Engine`); the indices do not depend on it.
+        Where the evaluations run (the sample's rows in chunks of
+        ``engine.chunk_size``); the indices do not depend on it.
 
     Returns
     -------
@@ -639,15 +656,8 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
     >>> sensitivity(outputs="equilibrium", n=2048, backend="numpy").converged
     True
     """
-    method = check_choice("method", method, METHODS)
+    method, backend = _check_method(method, backend)
     engine = as_engine(engine)
-    backend = check_choice("backend", backend, ("auto", "salib", "numpy"))
-    if backend == "auto":
-        backend = "numpy" if method == "sobol" else "salib"
-    if backend == "salib" and not _have_salib():
-        raise ImportError("backend='salib' needs SALib: pip install 'armctl[sensitivity]'")
-    if method == "morris" and backend != "salib":
-        raise ImportError("method='morris' needs SALib: pip install 'armctl[sensitivity]'")
     n = _DEFAULT_N[method] if n is None else n
     n, dispersion, seed, tolerance = _check_sample(method, n, dispersion, seed, conf_level,
                                                    tolerance)
@@ -666,35 +676,14 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
         # the sample and two arrays of its size at least, refused before allocating
         check_memory(f"n={n} (a Saltelli sample of {n * (d + 2)} rows of {d} factors)",
                      3 * 8 * n * (d + 2) * d)
-        U = _sobol_sample(d, n, seed, backend)
+        problem, U = None, _sobol_sample(d, n, seed, backend)
     else:
         problem, U = _morris(d, n, seed)
     parts = engine.map(evaluate, [U[c] for c in engine.chunks(len(U))], desc="sensitivity")
     values = {k: (np.concatenate([np.asarray(part[k][0], dtype=float) for part in parts]), unit)
               for k, (_, unit) in parts[0].items()}
-    indices, constant, disagreements, unresolved, units = {}, [], [], [], {}
-    for name, (y, unit) in values.items():
-        y = np.asarray(y, dtype=float)
-        units[name] = unit
-        if not np.all(np.isfinite(y)):
-            raise ValueError(f"sensitivity: output {name!r} is not finite for "
-                             f"{int(np.sum(~np.isfinite(y)))} samples")
-        if np.ptp(y) <= 1e-12 * max(1.0, float(np.max(np.abs(y)))):
-            constant.append(name)
-            continue
-        if method == "morris":
-            mu, mu_c, sigma = _morris_analyze(problem, U, y, conf_level, seed)
-            indices[name] = {"mu_star": mu, "mu_star_conf": mu_c, "sigma": sigma}
-            continue
-        s1, s1c, st, stc = _sobol_analyze(y, d, conf_level, seed, backend)
-        indices[name] = {"S1": s1, "S1_conf": s1c, "ST": st, "ST_conf": stc}
-        # convergence: the first N/2 base points (a Sobol sample of their own)
-        h = (n // 2) * (d + 2)
-        a1, a1c, at, atc = _sobol_analyze(y[:h], d, conf_level, seed, backend)
-        for key, full, fc, half, hc in (("S1", s1, s1c, a1, a1c), ("ST", st, stc, at, atc)):
-            bad = np.abs(full - half) > fc + hc
-            disagreements += [f"{name} / {names[j]} / {key}" for j in np.flatnonzero(bad)]
-            unresolved += [f"{name} / {names[j]} / {key}" for j in np.flatnonzero(fc > tolerance)]
+    indices, constant, disagreements, unresolved, units = _indices(
+        values, method, problem, U, names, n, conf_level, seed, backend, tolerance)
     return SensitivityResult(
         method=method, parameters=tuple(names), outputs=tuple(values), units=units,
         indices=indices, constant=tuple(constant), n=n, evaluations=int(U.shape[0]),

@@ -411,86 +411,53 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
     z0 : float, default 0.15
         Excitation [m] the arm rests under before t = 0; removed at t = 0.
     model : {"linear", "nonlinear"}
-        Simulated arm: eq. (3.50) through ``control.forced_response`` on
-        :func:`armctl.linear.linear_system`, or eq. (3.43) stepped by the
-        engine's ETDRK4 (:func:`armctl.integrators.simulate_nonlinear_batch`,
-        one patient, the torque at the exact stage times).
+        Simulated arm: eq. (3.50) by ``control.forced_response``, or eq. (3.43)
+        by the engine's ETDRK4 (:func:`armctl.integrators.simulate_nonlinear_batch`).
     t_final : float, default 1.0
-        Simulated horizon [s] (ignored when ``timepts`` is given).
+        Horizon [s] (ignored when ``timepts`` is given).
     patient : parameter object, optional
-        The simulated arm, if it differs from ``p`` (Monte Carlo); the same
-        arm model as ``p``.
+        The simulated arm if it differs from ``p`` (same arm model).
     feedforward : {"linear", "nonlinear"}, optional
-        Model of the reference endpoints and the torque (default: ``model``);
-        ``feedforward="linear", model="nonlinear"`` is the thesis's controller
-        on the nonlinear arm.
+        Model of the reference endpoints and the torque (default ``model``);
+        ``"linear"`` on the nonlinear arm is the thesis's controller.
     timepts : array_like, optional
-        Output times [s], equally spaced from 0 (default 1 ms spacing on
-        ``[0, t_final]``). The simulation itself runs on a uniform grid no
-        coarser than 0.5 ms that contains them.
+        Output times [s], equally spaced from 0 (default 1 ms on
+        ``[0, t_final]``); the simulation grid refines them to ≤ :data:`MAX_DT`.
     initial : array_like, shape (n_dofs,), or "patient", optional
         Start of the references [m, rad]: default the z0 equilibrium of ``p``
-        (design model); "patient" uses the simulated arm's own z0
-        equilibrium (its measured initial displacements).
+        (design model); "patient": the simulated arm's own.
     rates, knots, n_terms :
-        Passed to :func:`armctl.reference_trajectories`.
+        Of :func:`armctl.reference_trajectories`.
     torque_limit : float, optional
-        Torque limit [N·m] (section 5.5); ``on_limit`` "flag" or "raise" as in
-        :func:`armctl.feedforward_torque`. Default 60 N·m; with ``controller=``
-        the controller's own saturation, which is the one applied (a
-        controller name is designed with ``torque_limit`` when it is given; a
-        Controller whose limit differs is a ValueError).
+        Torque limit [N·m] (section 5.5, default 60), ``on_limit`` "flag" or
+        "raise" as in :func:`armctl.feedforward_torque`; with ``controller=``
+        the controller's own saturation (a name is designed with it; a
+        Controller with another limit is a ValueError).
     on_unstable : {"flag", "raise"}, default "flag"
-        What to do when the simulated arm is unstable (a pole with a
-        positive real part, :func:`arm_poles`): "flag" simulates, sets the
-        result's ``status`` to "unstable" and warns
-        (:class:`UnstableSystemWarning`); "raise" raises
-        :class:`UnstableSystemError` before simulating.
-    rtol, atol : float, default 1e-8, 1e-10
-        Tolerances of the closed loop's ODE solve (``controller=``).
+        For an unstable simulated arm (:func:`arm_poles`): "flag" simulates,
+        sets ``status="unstable"`` and warns (:class:`UnstableSystemWarning`);
+        "raise" raises :class:`UnstableSystemError` before simulating.
+    rtol, atol, solve_ivp_method : float, float, str
+        Tolerances and ``scipy.integrate.solve_ivp`` method of the closed loop.
     controller : armctl.Controller or str, optional
-        Close the loop (nonlinear arm only): the feedforward plus this
-        feedback law of :mod:`armctl.controllers` (a name of
-        :data:`armctl.controllers.CONTROLLERS` is designed for ``p``; "none"
-        is the open loop), simulated as :func:`armctl.closed_loop` through
-        ``control.input_output_response``. The references then start at the
-        patient's own z0 equilibrium (``initial`` must be None or "patient")
-        and ``torque`` is the applied, saturated torque.
-    solve_ivp_method : str, default "RK45"
-        ``scipy.integrate.solve_ivp`` method of the closed loop
-        (``controller=``); the arm is mildly stiff (fastest linear mode about
-        −6600 s⁻¹).
+        Close the loop (nonlinear arm) with a law of :mod:`armctl.controllers`
+        (a name is designed for ``p``), by :func:`armctl.closed_loop`; the
+        references then start at the patient's equilibrium, ``torque`` is the
+        applied one.
 
     Returns
     -------
     TrackingResult
-
-    Raises
-    ------
-    TypeError
-        If ``p`` or ``patient`` is not ArmParameters.
-    ValueError
-        Naming the argument: a model name, z0, t_final, timepts, rtol, atol,
-        solve_ivp_method or on_unstable that is not valid; parameters too
-        stiff for an explicit ``solve_ivp_method`` (more than 1e6 steps
-        needed: use "Radau", "BDF" or "LSODA").
-    UnstableSystemError
-        With ``on_unstable="raise"``, if the simulated arm is unstable.
-    SimulationError
-        If the ODE solver fails or the response is not finite.
+        Raises TypeError (``p``, ``patient`` not parameter objects), ValueError
+        naming a bad argument, :class:`UnstableSystemError` (``on_unstable="raise"``)
+        and :class:`SimulationError` (a failed or non-finite response).
 
     Notes
     -----
-    The open-loop nonlinear arm is stepped by ETDRK4 with the fixed step of
-    the simulation grid (≤ :data:`MAX_DT`); against a DOP853 solve at rtol
-    1e-10 the displacements agree to about 1e-10 m / rad (tests/test_tracking.py).
-
-    The simulated arm starts at rest in its equilibrium under z0: eq. (3.51)
-    for the linear arm (deviation state ``equilibrium(patient, z0) −
-    equilibrium(patient)``, since the linear system is in deviation
-    coordinates and absolute = ``equilibrium(patient) + y``), the static
-    solution of eq. (3.43) for the nonlinear arm. For t ≥ 0 the inputs are
-    ``T = T_ref(t)``, ``z0 = ż0 = 0``.
+    The arm starts at rest in its equilibrium under z0; for t ≥ 0,
+    ``T = T_ref(t)``, ``z0 = ż0 = 0``. ETDRK4 with the grid's fixed step agrees
+    with DOP853 at rtol 1e-11 to 1e-9 m / rad (linear design on the nonlinear
+    arm) and 1e-11 (nonlinear design).
 
     Examples
     --------
@@ -498,6 +465,41 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
     >>> res.simulated.shape, res.errors.shape
     ((5, 1001), (5, 1001))
     """
+    patient, model, design, z0, solve_ivp_method, rtol, atol = _check_arguments(
+        p, patient, model, feedforward, z0, solve_ivp_method, rtol, atol, on_unstable)
+    t, grid, idx = _timegrid(timepts, t_final)
+    controller, torque_limit, initial = _check_controller(p, controller, model, torque_limit,
+                                                          initial)
+    status, max_real, poles = _stability(patient, model, controller, on_unstable)
+    q_start, initial = _start(patient, model, z0, initial)
+    refs = reference_trajectories(p, z0=z0, model=design, initial=initial, rates=rates,
+                                  knots=knots, n_terms=n_terms)
+    ff = feedforward_torque(p, refs, grid, design, torque_limit, on_limit)
+    applied = ff.torque
+    if controller is not None:
+        from .nonlinear import check_explicit_stiffness
+        check_explicit_stiffness(poles, t[-1], solve_ivp_method)
+        sim, applied, resp = _closed_loop(p, patient, controller, z0, design, grid,
+                                          solve_ivp_method, rtol, atol)
+    elif model == "linear":
+        sim, resp = _linear_open_loop(patient, q_start, grid, ff.torque)
+    else:
+        def torque(times):
+            return feedforward_torque(p, refs, times, design, np.inf).torque
+        sim, resp = _nonlinear_open_loop(patient, q_start, grid, torque, ff.torque)
+    if not np.all(np.isfinite(sim)):
+        raise SimulationError(f"simulated displacements are not finite ({status} arm, largest "
+                              f"pole real part {max_real:+.4g} 1/s)")
+    return TrackingResult(
+        timepts=t, reference=refs.position(t), simulated=sim[:, idx], torque=applied[idx],
+        model=model, design=design, z0=z0, references=refs, response=resp, status=status,
+        feedforward=dataclasses.replace(ff, timepts=t, torque=ff.torque[idx]),
+        max_pole_real=max_real, controller=getattr(controller, "name", None))
+
+
+def _check_arguments(p, patient, model, feedforward, z0, solve_ivp_method, rtol, atol,
+                     on_unstable):
+    """The arguments of :func:`track`, checked (errors name them)."""
     check_params(p, "p")
     patient = p if patient is None else check_params(patient, "patient")
     if patient.model is not p.model:
@@ -509,48 +511,7 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
     solve_ivp_method = check_solve_ivp_method(solve_ivp_method)
     rtol, atol = check_tolerances(rtol, atol, "m, rad")
     check_choice("on_unstable", on_unstable, ("flag", "raise"))
-    t, grid, idx = _timegrid(timepts, t_final)
-    controller, torque_limit, initial = _check_controller(p, controller, model, torque_limit,
-                                                          initial)
-    status, max_real, poles = _stability(patient, model, controller, on_unstable)
-    if model == "linear":
-        q_start = equilibrium(patient, z0=z0)
-    else:
-        from .nonlinear import nonlinear_equilibrium
-        q_start = nonlinear_equilibrium(patient, z0=z0)
-    if isinstance(initial, str):
-        if initial != "patient":
-            raise ValueError(f"initial must be an array of shape ({len(p.model.dofs)},) or "
-                             f"'patient', got {initial!r}")
-        initial = q_start
-    refs = reference_trajectories(p, z0=z0, model=design, initial=initial, rates=rates,
-                                  knots=knots, n_terms=n_terms)
-    ff = feedforward_torque(p, refs, grid, design, torque_limit, on_limit)
-    applied = ff.torque
-    if controller is not None:
-        from .nonlinear import check_explicit_stiffness
-        check_explicit_stiffness(poles, t[-1], solve_ivp_method)
-        sim, applied, resp = _closed_loop(p, patient, controller, z0, design, grid,
-                                          solve_ivp_method, rtol, atol)
-    elif model == "linear":
-        from .linear import linear_system
-        q_eq = equilibrium(patient)
-        x0 = np.concatenate([q_start - q_eq, np.zeros_like(q_eq)])
-        resp = ct.forced_response(linear_system(patient), grid, _inputs(ff.torque), x0)
-        sim = np.asarray(resp.outputs) + q_eq[:, None]
-    else:
-        def torque(times):
-            return feedforward_torque(p, refs, times, design, np.inf).torque
-        sim, resp = _nonlinear_open_loop(patient, q_start, grid, torque, ff.torque)
-    if not np.all(np.isfinite(sim)):
-        raise SimulationError(f"simulated displacements are not finite ({status} arm, largest "
-                              f"pole real part {max_real:+.4g} 1/s)")
-    ff_out = dataclasses.replace(ff, timepts=t, torque=ff.torque[idx])
-    return TrackingResult(timepts=t, reference=refs.position(t), simulated=sim[:, idx],
-                          torque=applied[idx], model=model, design=design, z0=z0,
-                          feedforward=ff_out, references=refs, response=resp, status=status,
-                          max_pole_real=max_real,
-                          controller=None if controller is None else controller.name)
+    return patient, model, design, z0, solve_ivp_method, rtol, atol
 
 
 def _check_controller(p, controller, model, torque_limit, initial):
@@ -588,6 +549,32 @@ def _stability(patient, model, controller, on_unstable):
             raise UnstableSystemError(message)
         warnings.warn(message, UnstableSystemWarning, stacklevel=3)
     return status, max_real, poles
+
+
+def _start(patient, model, z0, initial):
+    """The simulated arm's rest state under z0 [m, rad] (eq. 3.51 or eq. 3.43's statics)
+    and the references' start (``initial``, the rest state for "patient")."""
+    if model == "linear":
+        q = equilibrium(patient, z0=z0)
+    else:
+        from .nonlinear import nonlinear_equilibrium
+        q = nonlinear_equilibrium(patient, z0=z0)
+    if isinstance(initial, str):
+        if initial != "patient":
+            raise ValueError(f"initial must be an array of shape ({q.size},) or 'patient', "
+                             f"got {initial!r}")
+        initial = q
+    return q, initial
+
+
+def _linear_open_loop(patient, q_start, grid, torque):
+    """Eq. (3.50) under the sampled ``torque`` (``control.forced_response``), absolute."""
+    from .linear import linear_system
+
+    q_eq = equilibrium(patient)
+    x0 = np.concatenate([q_start - q_eq, np.zeros_like(q_eq)])
+    resp = ct.forced_response(linear_system(patient), grid, _inputs(torque), x0)
+    return np.asarray(resp.outputs) + q_eq[:, None], resp
 
 
 def _inputs(torque):

@@ -12,7 +12,27 @@ from armctl import ArmParameters, equilibrium
 from armctl.cli import main
 from armctl.model import DOFS
 from armctl.patients import SCALED_PARAMETERS
-from armctl.sensitivity import ishigami, ishigami_indices, sensitivity
+from armctl.sensitivity import sensitivity
+
+
+def ishigami(X, a: float = 7.0, b: float = 0.1):
+    """The Ishigami test function ``sin x1 + a sin² x2 + b x3⁴ sin x1`` on [−π, π]³.
+
+    Its Sobol indices are known in closed form (:func:`ishigami_indices`); the
+    tests run it through the same estimation path as the arm.
+    """
+    X = np.asarray(X, dtype=float)
+    return np.sin(X[:, 0]) + a * np.sin(X[:, 1]) ** 2 + b * X[:, 2] ** 4 * np.sin(X[:, 0])
+
+
+def ishigami_indices(a: float = 7.0, b: float = 0.1):
+    """Analytic first-order and total Sobol indices of :func:`ishigami` (S1, ST)."""
+    v1 = 0.5 * (1 + b * np.pi**4 / 5) ** 2
+    v2 = a**2 / 8
+    v13 = b**2 * np.pi**8 * (1 / 18 - 1 / 50)
+    v = v1 + v2 + v13
+    return np.array([v1, v2, 0.0]) / v, np.array([v1 + v13, v2, v13]) / v
+
 
 BACKENDS = ["numpy"] + (["salib"] if importlib.util.find_spec("SALib") else [])
 
