@@ -80,14 +80,6 @@ class Derivation:
     Q: object
     actuated: int
 
-    @property
-    def accelerations(self):
-        """q̈ = M⁻¹ (Q + T e_a) as full expressions (for checks, not for code)."""
-        import sympy as sp
-
-        rhs = self.Q + self.T * sp.eye(len(self.q))[:, self.actuated]
-        return self.M.LUsolve(rhs)
-
 
 def derive(description: ArmDescription) -> Derivation:
     """The mass matrix and generalized forces of ``description`` (eq. 3.32).

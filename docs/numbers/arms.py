@@ -1,12 +1,15 @@
 """Generated numbers of docs/new-arm.md and docs/architecture.md: the registered arm models.
 
 arm6 beside the thesis's arm at their defaults (Table 5.2; k6, c6 = Table 5.2's k5, c5):
-modal tables of eq. (3.50) and the static equilibria; the generated modules' sizes.
+modal tables of eq. (3.50), the static equilibria, the feedforward torque and the
+linear arm's tracking; the generated modules' sizes.
 """
 
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 import armctl
 from armctl import derive, thesis
@@ -14,20 +17,44 @@ from armctl import derive, thesis
 _ARMS = ("thesis", "arm6")
 
 
-def _modes_table(name):
+def _modes(name):
     p = armctl.arm_model(name).defaults()
-    lines = ["| mode | natural frequency [Hz] | damping ratio | dominant DOF (energy share) |",
-             "|---|---|---|---|"]
-    for k, m in enumerate(armctl.modal_table(p), start=1):
-        zeta = f"{m.damping_ratio:.4f}" if m.oscillatory else "1 (real)"
-        lines.append(f"| {k} | {m.natural_frequency:.3f} | {zeta} | {m.dominant_dof} "
-                     f"({m.participation[m.dominant_dof]:.3f}) |")
-    return "\n".join(lines)
+    return [(f"{m.natural_frequency:.3f}",
+             f"{m.damping_ratio:.4f}" if m.oscillatory else "1 (real)",
+             f"{m.dominant_dof} ({m.participation[m.dominant_dof]:.3f})")
+            for m in armctl.modal_table(p)]
 
 
 def new_arm_modes():
-    return (f"**thesis** (5 DOFs)\n\n{_modes_table('thesis')}\n\n"
-            f"**arm6** (6 DOFs)\n\n{_modes_table('arm6')}")
+    """The modes of eq. (3.50) of the two arms side by side, in order of frequency."""
+    a, b = _modes("thesis"), _modes("arm6")
+    lines = ["| mode | thesis f [Hz] | ζ | dominant DOF (energy share) | arm6 f [Hz] | ζ | "
+             "dominant DOF (energy share) |", "|---|---|---|---|---|---|---|"]
+    for k in range(max(len(a), len(b))):
+        cells = [c for modes in (a, b) for c in (modes[k] if k < len(modes) else ("",) * 3)]
+        lines.append(f"| {k + 1} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def new_arm_feedforward():
+    """Peak feedforward torque (eqs. 4.18/4.19) and the linear arm's tracking, z0 = 15 cm."""
+    lines = ["| arm | design | peak \\|T\\| [N·m] | at [s] | max \\|error\\| after 0.35 s, "
+             "linear arm |", "|---|---|---|---|---|"]
+    t = np.linspace(0.0, 1.0, 1001)
+    for name in _ARMS:
+        p = armctl.arm_model(name).defaults()
+        for design in ("linear", "nonlinear"):
+            refs = armctl.reference_trajectories(p, z0=thesis.NOMINAL_Z0, model=design)
+            ff = armctl.feedforward_torque(p, refs, t, model=design)
+            err = ""
+            if design == "linear":
+                res = armctl.track(p, z0=thesis.NOMINAL_Z0)
+                e = res.max_error(0.35)
+                err = ", ".join(f"{d} {1e3 * v:.3g} mm" if p.model.dof_units[d] == "m"
+                                else f"{d} {math.degrees(v):.3g}°"
+                                for d, v in zip(res.dofs, e, strict=True))
+            lines.append(f"| {name} | {design} | {ff.peak:.4g} | {ff.peak_time:.3g} | {err} |")
+    return "\n".join(lines)
 
 
 def new_arm_equilibria():
@@ -60,6 +87,7 @@ def architecture_generated():
 
 BLOCKS = {
     "new-arm.modes": new_arm_modes,
+    "new-arm.feedforward": new_arm_feedforward,
     "new-arm.equilibria": new_arm_equilibria,
     "architecture.generated": architecture_generated,
 }
