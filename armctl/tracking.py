@@ -476,9 +476,10 @@ def track(p, z0=thesis.NOMINAL_Z0, model="linear", t_final=1.0, patient=None, *,
                                   knots=knots, n_terms=n_terms)
     ff = feedforward_torque(p, refs, grid, design, torque_limit, on_limit)
     applied = ff.torque
-    if controller is not None:
+    if model == "nonlinear":   # ETDRK4 takes stiffness, not an unresolved oscillation
         from .nonlinear import check_explicit_stiffness
-        check_explicit_stiffness(poles, t[-1], solve_ivp_method)
+        check_explicit_stiffness(poles, t[-1], solve_ivp_method if controller else None)
+    if controller is not None:
         sim, applied, resp = _closed_loop(p, patient, controller, z0, design, grid,
                                           solve_ivp_method, rtol, atol)
     elif model == "linear":

@@ -942,8 +942,8 @@ def reference_batch(initial, final, rates=None, knots=THESIS_KNOTS, n_terms=8, *
         raise ValueError(f"initial and final must broadcast to (n, {d_arm}), got shapes "
                          f"{q0.shape} and {qf.shape}") from None
     if q0.ndim != 2 or q0.shape[1] != d_arm:
-        raise ValueError(f"initial and final must have shape (n, {d_arm}) (the {arm.name!r} "
-                         f"arm's coordinates {arm.dofs}), got {q0.shape}")
+        raise ValueError(f"initial and final must have shape (n, {d_arm}), got {q0.shape} "
+                         f"(the {arm.name!r} arm's coordinates {arm.dofs})")
     if not (np.all(np.isfinite(q0)) and np.all(np.isfinite(qf))):
         raise ValueError("initial and final must be finite")
     coef = np.empty(q0.shape + (n_terms,), dtype=np.longdouble)

@@ -143,7 +143,8 @@ CASES = [
         r"patient must be ArmParameters, got str"),
     Bad("track-timepts-nonuniform", lambda: track(P, timepts=[0.0, 0.1, 0.3]), ValueError,
         r"timepts must be uniformly spaced"),
-    Bad("track-too-stiff-explicit", lambda: track(P.replace(ct=1e6), model="nonlinear"),
+    Bad("track-too-stiff-explicit", lambda: track(P.replace(ct=1e6), model="nonlinear",
+                                                  controller="lqr"),
         ValueError, r"too stiff for solve_ivp_method='RK45'.*Radau"),
     # -- linear versus nonlinear -----------------------------------------------------------
     Bad("compare-dt-not-divisor", lambda: compare_models(P, dt=0.3), ValueError,
@@ -159,8 +160,10 @@ CASES = [
     Bad("track-fast-oscillation-any-method", lambda: track(
         P.replace(k1=1e12), model="nonlinear", t_final=0.2, solve_ivp_method="LSODA"),
         ValueError, r"oscillates too fast to simulate: a mode at 2.45e\+05 Hz"),
-    BadCli("cli-track-too-stiff", lambda tmp: ["track", "--model", "nonlinear", "--params", str(
-        _saved(P.replace(ct=1e6))(tmp))], 1, r"too stiff for solve_ivp_method='RK45'"),
+    BadCli("cli-track-too-stiff", lambda tmp: [
+        "track", "--model", "nonlinear", "--controller", "lqr", "--solve-ivp-method", "RK45",
+        "--params", str(_saved(P.replace(ct=1e6))(tmp))], 1,
+        r"too stiff for solve_ivp_method='RK45'"),
     BadCli("cli-track-bad-method", ["track", "--solve-ivp-method", "bogus"], 1,
            r"solve_ivp_method must be one of .*'bogus'"),
     Bad("compare-not-params", lambda: compare_models(None), TypeError,
