@@ -66,11 +66,6 @@ class FeedforwardTorque:
     model: str
 
     @property
-    def torque_limit(self) -> float:
-        """Permissible torque [N·m] (the same as :attr:`limit`)."""
-        return self.limit
-
-    @property
     def peak_time(self):
         """Time [s] of the peak ``|T|`` (array for a batch)."""
         i = np.argmax(np.abs(self.torque), axis=-1)

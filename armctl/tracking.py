@@ -251,33 +251,15 @@ class TrackingResult:
 
     def plot(self, fig=None, *, dofs=None, axes=None, reference=True, simulated=True,
              label=None, reference_label="reference", reference_style=None, **line_kwargs):
-        """Reference (dashed) against simulated (solid) displacements, and the torque.
+        """Reference (dashed) against simulated (solid) displacements [cm, deg], and the torque.
 
-        Parameters
-        ----------
-        fig : matplotlib.figure.Figure, optional
-            Figure to draw the default grid (every DOF and the torque, two columns) into.
-        dofs : sequence of str, optional
-            Draw only these DOFs, one axis each (no torque axis); with ``axes``
-            several runs can be overlaid on the same axes (Figs. 5.20-5.24).
-        axes : sequence of matplotlib Axes, optional
-            Axes for ``dofs`` (as many as ``dofs``).
-        reference, simulated : bool, default True
-            Draw the reference, the simulated response.
-        label : str, optional
-            Legend label of the simulated curve (default "simulated (model)").
-        reference_label : str or None, default "reference"
-            Legend label of the reference.
-        reference_style : dict, optional
-            Line properties of the reference (default dashed).
-        **line_kwargs
-            Line properties of the simulated curve (``color``, ``ls``, ...).
-
-        Displacements are drawn in [cm], the elbow angle in [deg].
-
-        Returns
-        -------
-        matplotlib.figure.Figure
+        Default: every DOF and the torque on a two-column grid (into ``fig``).
+        ``dofs`` (with ``axes``, one per DOF) draws only those, no torque, so
+        that runs overlay (Figs. 5.20–5.24). ``reference``/``simulated`` switch
+        the curves; ``label`` (default "simulated (<model>)"),
+        ``reference_label`` and ``reference_style`` (default dashed) label and
+        style them; ``**line_kwargs`` style the simulated curve (an unknown one
+        is a TypeError). Returns the figure.
         """
         import matplotlib.pyplot as plt
         from matplotlib.lines import Line2D

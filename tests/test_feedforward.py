@@ -154,7 +154,7 @@ def test_peak_grows_with_z0_linear():
 def test_limit_flag_and_raise():
     refs = reference_trajectories(P, z0=0.25)
     ff = feedforward_torque(P, refs, T, torque_limit=10.0)
-    assert not ff.within_limit and ff.peak > 10.0 and ff.torque_limit == 10.0
+    assert not ff.within_limit and ff.peak > 10.0 and ff.limit == 10.0
     assert "EXCEEDS" in str(ff)
     with pytest.raises(TorqueLimitError, match="limit"):
         feedforward_torque(P, refs, T, torque_limit=10.0, on_limit="raise")
