@@ -629,3 +629,29 @@ def test_sensitivity_section_shows_only_resolved_indices_as_numbers(tmp_path):
                 else:
                     assert value["attrs"]["data-key"].endswith(f".{key}.{j}")
                     assert float(conf["attrs"]["data-value"]) <= S["tolerance"]
+
+
+def test_sections_sharing_a_result_are_one_group_taken_first():
+    # The second process takes groups from the front, this one from the back: the
+    # Monte Carlo group (one shared run) is computed whole by one process, first.
+    from armctl.report.build import _groups
+
+    computable = [s for s in REGISTRY if s.compute is not None]
+    groups = _groups(computable, [s.name for s in computable])
+    assert groups[0] == ("montecarlo", "requirements", "controllers")
+    assert sorted(n for g in groups for n in g) == sorted(s.name for s in computable)
+    assert all(len(g) == 1 for g in groups[1:])
+
+
+def test_results_do_not_depend_on_the_second_process(tmp_path):
+    kw = {"patients": 4, "seed": 2, "sections": ["modal", "frequency", "montecarlo"]}
+    one = build_report(out=tmp_path / "one", parallel=False, **kw).results
+    two = build_report(out=tmp_path / "two", parallel=True, **kw).results
+    for name in kw["sections"]:
+        a, b = dict(one[name]), dict(two[name])
+        if name == "montecarlo":   # wall-clock times of the run
+            for d in (a, b):
+                d.pop("run_time_s"), d.pop("reported_elapsed_s")
+                d["summary"].pop("elapsed_s", None)
+        assert a == b, name
+    assert sorted(one["timings_s"]) == sorted(two["timings_s"]) == sorted(kw["sections"])

@@ -14,6 +14,7 @@ import json
 import math
 import os
 import platform
+import queue
 import signal
 import sys
 import time
@@ -305,8 +306,35 @@ def _die_with_parent(parent: int) -> None:
         threading.Thread(target=watch, daemon=True).start()
 
 
-def _child_main(conn, names, p, ctx, dpi, parent):
-    """Body of the background process: compute ``names``, send each outcome."""
+class _Queue:
+    """Groups of sections, taken from the front by the second process and from the back
+    by this one until none is left (a shared pair of indices under a lock)."""
+
+    def __init__(self, groups, mp_ctx=None):
+        self.groups = groups
+        self._ends = mp_ctx.Array("i", [0, len(groups)]) if mp_ctx else [0, len(groups)]
+
+    def take(self, front: bool):
+        """The next group from the front or the back, or None when every group is taken."""
+        lock = self._ends.get_lock() if hasattr(self._ends, "get_lock") else \
+            contextlib.nullcontext()
+        with lock:
+            lo, hi = self._ends[0], self._ends[1]
+            if lo >= hi:
+                return None
+            if front:
+                self._ends[0] = lo + 1
+                return self.groups[lo]
+            self._ends[1] = hi - 1
+            return self.groups[hi - 1]
+
+
+def _child_main(conn, queue, p, ctx, dpi, parent):
+    """Body of the second process: take groups from the front of ``queue``, compute them.
+
+    Sends ``(name, None)`` when a section starts and ``(name, outcome)`` when it
+    is done; ``(None, outcome)`` if the process itself fails.
+    """
     # Ctrl-C reaches the whole process group: the parent handles it and stops us.
     forked_child_signals()
     _die_with_parent(parent)
@@ -314,8 +342,10 @@ def _child_main(conn, names, p, ctx, dpi, parent):
 
     matplotlib.use("Agg")
     try:
-        for name in names:
-            conn.send((name, _outcome(name, p, ctx, dpi)))
+        while (group := queue.take(front=True)) is not None:
+            for name in group:
+                conn.send((name, None))
+                conn.send((name, _outcome(name, p, ctx, dpi)))
     except BaseException as exc:  # noqa: BLE001 - report any failure to the parent
         with contextlib.suppress(Exception):
             conn.send((None, ("failed", f"{type(exc).__name__}: {exc}")))
@@ -324,58 +354,65 @@ def _child_main(conn, names, p, ctx, dpi, parent):
         os._exit(0)
 
 
-class _Background:
-    """The background sections in one forked child that dies with its parent.
+class _Second:
+    """A forked second process that computes sections beside this one and dies with it.
 
-    Stopped (SIGKILL) when the parent leaves the ``with`` block by an
-    exception, Ctrl-C or SIGTERM included. Not a multiprocessing "daemon":
-    a section may start worker processes of its own (a large Monte Carlo).
+    Its messages are read by a thread into :attr:`inbox` as they come, so that
+    the child never waits for this process to finish a section of its own.
+    Stopped (SIGKILL) when the parent leaves the ``with`` block by an exception,
+    Ctrl-C or SIGTERM included. Not a multiprocessing "daemon": a section may
+    start worker processes of its own (a large Monte Carlo).
     """
 
-    def __init__(self, names, p, ctx, dpi, say):
-        self.names, self.proc, self.conn = list(names), None, None
-        if not self.names:
-            return
+    def __init__(self, groups, p, ctx, dpi, say, fork=True):
         import multiprocessing as mp
         import threading
 
+        self.proc, self.inbox, self.queue = None, queue.Queue(), _Queue(groups)
         # fork, and only from a single-threaded process: a forked child inherits
         # no lock held by another thread, and unlike spawn it does not re-run
         # the caller's unguarded script. Elsewhere everything runs here.
+        if not fork or len(groups) < 2:
+            return
         if "fork" not in mp.get_all_start_methods() or threading.active_count() > 1:
             say("      (one process: fork unavailable or other threads running)")
-            self.names = []
             return
+        _preload()
         try:
             ctx_mp = mp.get_context("fork")
-            self.conn, child = ctx_mp.Pipe(duplex=False)
+            self.queue = _Queue(groups, ctx_mp)
+            conn, child = ctx_mp.Pipe(duplex=False)
             self.proc = ctx_mp.Process(target=_child_main, name="armctl-report",
-                                       args=(child, self.names, p, ctx, dpi, os.getpid()))
+                                       args=(child, self.queue, p, ctx, dpi, os.getpid()))
             with signals_deferred():  # a Ctrl-C now is the parent's, after the fork
                 self.proc.start()
             child.close()
         except (OSError, ValueError) as exc:
-            say(f"      no background process ({exc}); running everything here")
-            self.names, self.proc = [], None
+            say(f"      no second process ({exc}); running everything here")
+            self.proc, self.queue = None, _Queue(groups)
+            return
+        threading.Thread(target=self._read, args=(conn,), daemon=True).start()
 
-    def results(self):
-        """Yield ``(name, outcome)`` as the child sends them."""
-        pending = list(self.names)
-        while pending:
+    def _read(self, conn):
+        with conn:
+            while True:
+                try:
+                    self.inbox.put(conn.recv())
+                except (EOFError, OSError):
+                    self.inbox.put(None)
+                    return
+
+    def messages(self, wait: bool):
+        """The child's messages received so far; with ``wait``, all until it ends."""
+        while self.proc is not None:
             try:
-                name, outcome = self.conn.recv()
-            except (EOFError, OSError):
-                code = self.proc.exitcode if self.proc is not None else None
-                for name in pending:
-                    yield name, ("failed", f"the background process ended (exit {code}) "
-                                           "before sending this section")
+                msg = self.inbox.get(block=wait)
+            except queue.Empty:
                 return
-            if name is None:
-                for name in pending:
-                    yield name, outcome
+            if msg is None:
+                self.proc.join()
                 return
-            pending.remove(name)
-            yield name, outcome
+            yield msg
 
     def __enter__(self):
         return self
@@ -388,24 +425,45 @@ class _Background:
             if self.proc.is_alive():  # pragma: no cover - a child that hangs
                 self.proc.kill()
                 self.proc.join()
-            self.conn.close()
         return False
 
 
-def _background(computable, wanted) -> list[str]:
-    """The wanted sections for the background process: those marked ``background`` and
-    every section sharing a result (:attr:`Section.shares`) with one of them."""
-    names = {s.name for s in computable if s.background and s.name in wanted}
-    while True:
-        shared = {r for s in computable if s.name in names for r in s.shares}
-        more = {s.name for s in computable if s.name in wanted and shared & set(s.shares)}
-        if more <= names:
-            return [s.name for s in computable if s.name in names]
-        names |= more
+def _preload() -> None:
+    """Import what every section needs before the fork: the second process inherits it."""
+    import control  # noqa: F401
+    import matplotlib.pyplot  # noqa: F401
+
+
+def _groups(computable, wanted) -> list[tuple[str, ...]]:
+    """The wanted sections in groups computed by one process, in the order they are taken.
+
+    Sections that read a common result (:attr:`Section.shares`) form one group,
+    so that it is computed once. The groups holding a ``background`` section
+    (the slowest) come first: the second process starts with them, this one
+    with the last group.
+    """
+    groups: list[tuple[set, list]] = []
+    for s in computable:
+        if s.name not in wanted:
+            continue
+        joined = [g for g in groups if g[0] & set(s.shares)]
+        shares, names = set(s.shares), []
+        for g in joined:
+            groups.remove(g)
+            shares |= g[0]
+            names += g[1]
+        groups.append((shares, names + [s.name]))
+    slow = {s.name for s in computable if s.background}
+    groups.sort(key=lambda g: not slow & set(g[1]))        # stable: page order otherwise
+    return [tuple(names) for _, names in groups]
 
 
 def _schedule(p, ctx, wanted, dpi, parallel, say):
-    """Compute the wanted sections; returns (results, figures, timings)."""
+    """Compute the wanted sections; returns (results, figures, timings).
+
+    With ``parallel``, a second process takes groups of sections from the front
+    of the queue and this one from the back, until every section is computed.
+    """
     computable = [s for s in _sections.REGISTRY if s.compute is not None]
     order = [s.name for s in computable]
     n_steps = len(order) + 1
@@ -427,22 +485,37 @@ def _schedule(p, ctx, wanted, dpi, parallel, say):
         timings[name] = elapsed
         say(f"      {titles[name]}: done in {elapsed:.1f} s")
 
-    background = _background(computable, wanted) if parallel else []
-    with _Background(background, p, ctx, dpi, say) as bg:
-        for name in bg.names:
+    def handle(msg):
+        name, outcome = msg
+        if name is None:
+            nonlocal child_error
+            child_error = outcome
+        elif outcome is None:
             say(f"[{order.index(name) + 1}/{n_steps}] {titles[name]}: started in a "
                 "background process")
-        for i, name in enumerate(order, 1):
-            if name not in wanted:
-                results[name] = {"available": False, "computed": False,
-                                 "reason": "not computed (not among the selected sections)"}
-            elif name not in bg.names:
-                say(f"[{i}/{n_steps}] {titles[name]} ...")
-                record(name, _outcome(name, p, ctx, dpi))
-        if bg.names:
-            say("      waiting for " + ", ".join(titles[n] for n in bg.names) + " ...")
-        for name, outcome in bg.results():
+        else:
             record(name, outcome)
+
+    child_error = None
+    for name in order:
+        if name not in wanted:
+            results[name] = {"available": False, "computed": False,
+                             "reason": "not computed (not among the selected sections)"}
+    groups = _groups(computable, wanted)
+    with _Second(groups, p, ctx, dpi, say, fork=parallel) as second:
+        while (group := second.queue.take(front=second.proc is None)) is not None:
+            for name in group:
+                for msg in second.messages(wait=False):
+                    handle(msg)
+                say(f"[{order.index(name) + 1}/{n_steps}] {titles[name]} ...")
+                record(name, _outcome(name, p, ctx, dpi))
+        for msg in second.messages(wait=True):
+            handle(msg)
+        code = second.proc.exitcode if second.proc is not None else None
+    for name in wanted:
+        if name not in results:   # taken by the second process, never sent
+            record(name, child_error or ("failed", f"the background process ended (exit "
+                                                   f"{code}) before sending this section"))
     return {k: results[k] for k in order}, figures, timings
 
 
