@@ -142,20 +142,34 @@ def test_report_help_lists_every_section(capsys):
     (["track", "--plot", "fig.xyz"], "unknown figure format '.xyz'"),
     (["track", "--plot", "no-such-dir/fig.png"], "does not exist"),
     (["controllers", "--plot", "fig"], "no suffix"),
+    (["track", "--save", "signals.txt"], "unknown suffix '.txt'; give a file name ending "
+                                         "in .csv or .npz"),
+    (["controllers", "--save", "cmp.npz"], "ending in .json"),
+    (["montecarlo", "--out", "run.csv"], "ending in .npz"),
+    (["optimize", "--out", "best.json"], "ending in .toml"),
+    (["sensitivity", "--out", "s.txt"], "ending in .json"),
+    (["montecarlo", "--out", "no-such-dir/run.npz"], "does not exist"),
 ])
-def test_plot_path_is_checked_before_the_run(argv, match, monkeypatch, tmp_path, capsys):
+def test_every_output_path_is_checked_before_the_run(argv, match, monkeypatch, tmp_path,
+                                                     capsys):
+    import armctl.cli.sensitivity
     import armctl.comparison
+    import armctl.montecarlo
+    import armctl.optimize
     import armctl.tracking
 
     def never(*a, **k):
-        raise AssertionError("the run started before --plot was checked")
+        raise AssertionError(f"the run started before {argv[1]} was checked")
 
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(armctl.tracking, "track", never)
-    monkeypatch.setattr(armctl.comparison, "compare_controllers", never)
+    for module, name in ((armctl.tracking, "track"), (armctl.comparison, "compare_controllers"),
+                         (armctl.montecarlo, "monte_carlo"),
+                         (armctl.optimize, "optimize_parameters"),
+                         (armctl.cli.sensitivity, "sensitivity")):
+        monkeypatch.setattr(module, name, never)
     assert main(argv) == 1
     err = capsys.readouterr().err
-    assert "--plot" in err and match in err
+    assert argv[1] in err and match in err
 
 
 def test_track_controller_runs_on_the_nonlinear_arm(monkeypatch, capsys):
@@ -170,3 +184,47 @@ def test_track_controller_runs_on_the_nonlinear_arm(monkeypatch, capsys):
     monkeypatch.setattr(armctl.tracking, "track", fake)
     assert main(["track", "--controller", "lqi"]) == 1
     assert seen["model"] == "nonlinear" and seen["controller"] == "lqi"
+
+
+def test_every_command_takes_arm(capsys):
+    import argparse
+
+    from armctl.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    for name, parser in sub.choices.items():
+        arm = next(a for a in parser._actions if "--arm" in a.option_strings)
+        assert arm.default == "thesis" and tuple(arm.choices) == ("thesis", "arm6"), name
+
+
+def test_info_on_arm6(capsys):
+    # The six-DOF arm: its DOFs and parameters, and the linear model's poles equal the
+    # eigenvalues of [[0, I], [−M⁻¹K, −M⁻¹C]] written out here.
+    import armctl
+    from armctl.model import damping_matrix, mass_matrix, stiffness_matrix
+
+    assert main(["info", "--arm", "arm6", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    p6 = armctl.arm_model("arm6").defaults()
+    assert data["arm"] == "arm6"
+    assert data["parameters"]["k6"] == pytest.approx(23469.70462, rel=1e-9)
+    assert list(data["equilibria"][0]["linear"]) == ["z1", "z2", "z3", "y1", "theta", "yf"]
+    M, C, K = mass_matrix(p6), damping_matrix(p6), stiffness_matrix(p6)
+    A = np.block([[np.zeros((6, 6)), np.eye(6)],
+                  [-np.linalg.solve(M, K), -np.linalg.solve(M, C)]])
+    ours = np.array([complex(*z) for z in data["poles"]])
+    np.testing.assert_allclose(np.sort_complex(ours), np.sort_complex(np.linalg.eigvals(A)),
+                               rtol=1e-9)
+
+
+def test_params_file_must_be_of_the_arm_model(tmp_path, capsys):
+    import armctl
+
+    f6 = tmp_path / "a6.toml"
+    armctl.arm_model("arm6").defaults().replace(k6=20000.0).save(f6)
+    assert main(["info", "--params", str(f6), "--json"]) == 1
+    err = capsys.readouterr().err
+    assert f"--params {f6}: parameters of the 'arm6' arm model, not of --arm thesis; " \
+           "give --arm arm6" in err
+    assert main(["info", "--arm", "arm6", "--params", str(f6), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["parameters"]["k6"] == 20000.0

@@ -273,6 +273,16 @@ def test_failed_requirements_are_highlighted(built):
     summary = {r[0]["text"]: r[1] for r in built["page"].tables["table-summary"]}
     assert "fail" in summary["design meets eq. (3.54) + 60 N·m — FAILED"]["attrs"]["class"]
     assert 'tr class="fail"' in built["html"]
+    # ... and flagged in the summary (and by the CLI), without calling the arm unstable
+    not_met = {n["key"]: n for n in built["rep"].not_met()}
+    assert not_met["requirements_met"]["value"] is False
+    assert R["summary"]["requirements_yield_design"] < 1 and "requirements_yield_design" in \
+        not_met
+    summary_html = built["html"].split('<section id="summary">')[1].split("</section>")[0]
+    assert ('<p class="flag"><strong>not met</strong>: design meets eq. (3.54) + 60 N·m: no'
+            in summary_html)
+    assert "NOT MET requirements: design meets eq. (3.54) + 60 N·m: no" in str(built["rep"])
+    assert built["rep"].status == "ok" and 'class="banner"' not in built["html"]
 
 
 def test_sections_share_one_monte_carlo(tmp_path, monkeypatch):
@@ -655,3 +665,78 @@ def test_results_do_not_depend_on_the_second_process(tmp_path):
                 d["summary"].pop("elapsed_s", None)
         assert a == b, name
     assert sorted(one["timings_s"]) == sorted(two["timings_s"]) == sorted(kw["sections"])
+
+
+# --- another arm model (issue 19 item 4) --------------------------------------------
+
+@pytest.fixture(scope="module")
+def arm6_sections(tmp_path_factory):
+    """The sections that work on arm6 today, computed and laid out as the page does."""
+    import armctl
+    from armctl.report.build import _validate
+    from armctl.report.html import Cells
+
+    p6 = armctl.arm_model("arm6").defaults()
+    _, _, ctx, _, _ = _validate(p6, tmp_path_factory.mktemp("a6") / "r", 4, 0, None,
+                                thesis.TABLE_5_3_Z0, thesis.NOMINAL_Z0, thesis.THESIS_KNOTS,
+                                None)
+    R = {"units": {"dofs": dict(p6.model.dof_units)}}
+    for name in ("parameters", "modal", "frequency"):
+        R[name] = report_sections.section(name).compute(p6, ctx)[0]
+    plt.close("all")
+    T = Cells(R)
+    return p6, R, {name: report_sections.section(name).view(R, T)
+                   for name in ("parameters", "modal", "frequency")}
+
+
+def test_arm6_parameters_beside_table_5_2(arm6_sections):
+    # k6 and c6 are not in Table 5.2: their column is empty, not a thesis value.
+    p6, R, views = arm6_sections
+    values = R["parameters"]["values"]
+    assert R["parameters"]["arm"] == "arm6" and len(values) == len(p6.to_dict())
+    assert values["k6"]["value"] == pytest.approx(23469.70462, rel=1e-9)
+    assert values["k6"]["table_5_2"] is None
+    assert values["c6"]["unit"] == "N·s/m" and values["c6"]["design"]
+    assert values["k5"]["table_5_2"] == ArmParameters.thesis().k5
+    assert R["parameters"]["differs_from_table_5_2"] == ["k6", "c6"]
+    rows = {r[0]["text"]: r for r in views["parameters"][0]["rows"]}
+    assert rows["k6"][3]["text"] == "–"
+
+
+def test_arm6_modal_table(arm6_sections):
+    # Six DOFs, twelve states: the poles are the eigenvalues of [[0, I], [−M⁻¹K, −M⁻¹C]]
+    # written out here (eq. 3.50 with the arm6 matrices).
+    p6, R, views = arm6_sections
+    poles = _poles(p6)
+    assert poles.size == 12
+    wn = np.sort(np.abs(poles[poles.imag > 0])) / (2 * np.pi)
+    ours = np.sort([m["natural_frequency_hz"] for m in R["modal"]["modes"]
+                    if m["oscillatory"]])
+    np.testing.assert_allclose(ours, wn, rtol=1e-9)
+    assert len(views["modal"][0]["rows"]) == len(R["modal"]["modes"])
+
+
+@pytest.mark.skip(reason="enable after merging steps2: transmissibility() lists the thesis's "
+                         "five DOFs for arm6 on this branch")
+def test_arm6_frequency_tables_name_every_dof(arm6_sections):
+    p6, _, views = arm6_sections
+    for table in views["frequency"]:
+        assert [r[0]["text"] for r in table["rows"]] == list(p6.model.dofs)
+
+
+@pytest.mark.skip(reason="enable after merging engine2, steps2 and traj2: the step table, "
+                         "Monte Carlo, tracking, sensitivity and the stability summary "
+                         "are not generic over the model on this branch")
+def test_arm6_report_says_thesis_model_only_for_the_thesis_comparisons(tmp_path):
+    import armctl
+
+    rep = build_report(armctl.arm_model("arm6").defaults(), tmp_path / "r", patients=8)
+    assert rep.unavailable() == [] and rep.results["arm"] == "arm6"
+    R = rep.results
+    assert R["step_table"]["thesis"] == "Table 5.3: thesis model only"
+    assert all(r["thesis_settling_time"] is None for r in R["step_table"]["linear"]["rows"])
+    assert R["requirements"]["yield"]["claims"] == {"rate": None, "note": "thesis model only"}
+    assert R["summary"]["requirements_yield_claims"] is None
+    assert {r["dof"] for r in R["step_table"]["linear"]["rows"]} == set(armctl.arm_model(
+        "arm6").dofs)
+    assert rep.html.read_text(encoding="utf-8").count("thesis model only") >= 2

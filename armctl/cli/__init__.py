@@ -40,7 +40,6 @@ from pathlib import Path
 
 from .. import __version__
 from .._io import Terminated, check_output_path, end_startup_interrupts
-from ..params import ArmParameters
 
 __all__ = ["COMMANDS", "EXIT_CODES", "EXIT_ERROR", "EXIT_INCOMPLETE", "EXIT_NOT_MET",
            "EXIT_OK", "EXIT_SIGINT", "EXIT_SIGTERM", "EXIT_UNSTABLE", "EXIT_USAGE",
@@ -76,63 +75,81 @@ EXIT_CODES: dict[int, str] = {
 def add_params_option(parser: argparse.ArgumentParser) -> None:
     """Add ``--params FILE`` (a TOML file written by ``ArmParameters.save``)."""
     parser.add_argument("--params", metavar="FILE", default=None,
-                        help="TOML parameter file (default: Table 5.2 of the thesis)")
+                        help="TOML parameter file (default: the --arm model's defaults, "
+                             "Table 5.2 for the thesis arm); its model must be --arm's")
 
 
-def load_params(args: argparse.Namespace) -> ArmParameters:
-    """The parameters named by ``--params``, or Table 5.2's.
+def _add_arm_option(parser: argparse.ArgumentParser) -> None:
+    """Add ``--arm NAME``, the arm model of every command (:data:`armctl.ARM_MODELS`)."""
+    from ..arms import ARM_MODELS
+
+    parser.add_argument("--arm", choices=ARM_MODELS, default="thesis",
+                        help="arm model (default thesis: the thesis's five DOFs; arm6 adds "
+                             "the forearm's vertical displacement yf)")
+
+
+def load_params(args: argparse.Namespace, option: str = "params"):
+    """The parameter object of ``--arm`` and ``--params`` (the one place the CLI builds it).
+
+    Without ``--params`` (``args.<option>``), the defaults of the ``--arm``
+    model (``armctl.arm_model(name).defaults()``: Table 5.2 for "thesis");
+    with it, the file, whose model must be ``--arm``'s.
 
     Raises
     ------
     ValueError
-        Naming ``--params`` and the file: an empty path, a file that is not
-        UTF-8 TOML (binary, UTF-16, ...), or bad values.
+        Naming the option and the file: an empty path, a file that is not
+        UTF-8 TOML (binary, UTF-16, ...), bad values, or a file of another model.
     """
-    path = getattr(args, "params", None)
+    from ..arms import arm_model
+
+    model = arm_model(getattr(args, "arm", "thesis"))
+    path = getattr(args, option, None)
+    flag = "--" + option.replace("_", "-")
     if path is None:
-        return ArmParameters.thesis()
+        return model.defaults()
     if not str(path).strip():
-        raise ValueError(f"--params: empty path {path!r}; give a TOML parameter file")
+        raise ValueError(f"{flag}: empty path {path!r}; give a TOML parameter file")
     try:
-        return ArmParameters.load(path)
+        p = model.parameters_type.load(path)
     except ValueError as exc:  # the loader names the file; say which option gave it
-        raise ValueError(f"--params {exc}") from None
+        raise ValueError(f"{flag} {exc}") from None
     except OSError as exc:
-        raise type(exc)(f"--params {path}: {exc.strerror or exc}") from None
+        raise type(exc)(f"{flag} {path}: {exc.strerror or exc}") from None
+    if p.model.name != model.name:
+        raise ValueError(f"{flag} {path}: parameters of the {p.model.name!r} arm model, "
+                         f"not of --arm {model.name}; give --arm {p.model.name}")
+    return p
 
 
-def check_out(args: argparse.Namespace, attr: str = "out", *, directory: bool = False):
-    """Check ``args.<attr>`` (``--out``) before computing; None when not given.
+def check_out(args: argparse.Namespace, attr: str = "out", *, directory: bool = False,
+              suffixes=None, kind: str = "suffix"):
+    """Check ``args.<attr>`` (``--out``, ``--save``, ...) before computing; None when not given.
 
-    A thin wrapper of :func:`armctl._io.check_output_path` naming the option
-    (``--out``, ``--save``, ...) in its messages.
+    :func:`armctl._io.check_output_path` naming the option in its messages, and,
+    with ``suffixes``, the file name must end in one of them (case-insensitive),
+    so that a long run does not end in a refused file name.
     """
     value = getattr(args, attr, None)
     if value is None:
         return None
-    return check_output_path(value, "--" + attr.replace("_", "-"), directory=directory)
+    option = "--" + attr.replace("_", "-")
+    path = check_output_path(value, option, directory=directory)
+    if suffixes is not None and path.suffix.lower() not in suffixes:
+        raise ValueError(f"{option} {str(path)!r}: "
+                         + (f"unknown {kind} '{path.suffix}'" if path.suffix else "no suffix")
+                         + "; give a file name ending in " + (", ".join(suffixes[:-1])
+                                                              + " or " if suffixes[1:]
+                                                              else "") + suffixes[-1])
+    return path
 
 
 def check_plot(args: argparse.Namespace, attr: str = "plot"):
-    """Check ``args.<attr>`` (``--plot FILE``) before computing; None when not given.
-
-    As :func:`check_out`, and the extension must be a format matplotlib writes
-    (``.png``, ``.pdf``, ``.svg``, ...), so that a long run does not end in
-    "Format 'xyz' is not supported".
-    """
-    path = check_out(args, attr)
-    if path is None:
-        return None
+    """:func:`check_out` of ``--plot FILE``: a format matplotlib writes (.png, .pdf, .svg, ...)."""
     from matplotlib.backend_bases import FigureCanvasBase
 
-    formats = sorted(FigureCanvasBase.get_supported_filetypes())
-    ext = path.suffix[1:].lower()
-    if ext not in formats:
-        raise ValueError(f"--{attr.replace('_', '-')} {str(path)!r}: "
-                         + (f"unknown figure format '.{ext}'" if ext else "no suffix")
-                         + f"; give a file name ending in one of "
-                         f"{', '.join('.' + f for f in formats)}")
-    return path
+    formats = tuple("." + f for f in sorted(FigureCanvasBase.get_supported_filetypes()))
+    return check_out(args, attr, suffixes=formats, kind="figure format")
 
 
 def save_figure(fig, path) -> None:
@@ -147,12 +164,15 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
     parser = argparse.ArgumentParser(
         prog="armctl",
-        description="Analysis and control of a 5-DOF human arm / upper-limb exoskeleton model.",
+        description="Analysis and control of a human arm / upper-limb exoskeleton model "
+                    "(the thesis's five DOFs, or another arm model with --arm).",
         epilog="exit status: " + "; ".join(f"{k} {v}" for k, v in EXIT_CODES.items()))
     parser.add_argument("--version", action="version", version=f"armctl {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         importlib.import_module(f"{__name__}.{name}").register(sub)
+    for command in sub.choices.values():
+        _add_arm_option(command)
     return parser
 
 

@@ -47,7 +47,7 @@ def register(sub) -> None:
     add_engine_options(parser, "1")
     parser.add_argument("--json", action="store_true", help="print the comparison as JSON")
     parser.add_argument("--save", default=None, metavar="FILE",
-                        help="write the comparison as JSON (checked before the run)")
+                        help="write the comparison as JSON (.json; checked before the run)")
     parser.add_argument("--plot", default=None, metavar="FILE",
                         help="save the error histories side by side (.png, .pdf, .svg; "
                              "checked before the run)")
@@ -55,7 +55,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    save = check_out(args, "save")
+    save = check_out(args, "save", suffixes=(".json",))
     plot = check_plot(args)
     names = _names(args.controllers)
     from ..comparison import compare_controllers

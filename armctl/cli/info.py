@@ -47,20 +47,22 @@ def info_dict(p, z0s=(0.0, 0.15)) -> dict:
 
     from .._io import jsonable
     from ..linear import is_unstable, linear_system
-    from ..model import DOFS, equilibrium
+    from ..model import equilibrium
     from ..nonlinear import nonlinear_equilibrium
 
+    dofs = p.model.dofs
     sys = linear_system(p)
     with np.errstate(invalid="ignore", divide="ignore"):  # zeta of a pole at 0: NaN
         wn, zeta, poles = ct.damp(sys, doprint=False)
     eq = []
     for z0 in z0s:
         eq.append({"z0": z0,
-                   "linear": dict(zip(DOFS, equilibrium(p, z0=z0).tolist(), strict=True)),
-                   "nonlinear": dict(zip(DOFS, nonlinear_equilibrium(p, z0=z0).tolist(),
+                   "linear": dict(zip(dofs, equilibrium(p, z0=z0).tolist(), strict=True)),
+                   "nonlinear": dict(zip(dofs, nonlinear_equilibrium(p, z0=z0).tolist(),
                                          strict=True))})
     max_real = float(np.max(np.real(poles)))
     data = {
+        "arm": p.model.name,
         "parameters": p.to_dict(),
         "stable": not is_unstable(poles),
         "max_pole_real": max_real,
@@ -75,9 +77,9 @@ def info_dict(p, z0s=(0.0, 0.15)) -> dict:
 
 def run(args) -> int:
     from .._validate import MODELS
-    from ..model import DOF_UNITS, DOFS
 
     p = load_params(args)
+    units = p.model.dof_units
     data = info_dict(p, args.z0)
     if args.json:
         print(json.dumps(data, indent=2, allow_nan=False))
@@ -92,11 +94,11 @@ def run(args) -> int:
     if not data["stable"]:
         print(f"  ** UNSTABLE: pole with real part {data['max_pole_real']:+.4g} 1/s **")
     print("\nStatic equilibria (theta measured from theta_nom)")
-    header = "  ".join(f"{d + ' [' + DOF_UNITS[d] + ']':>14}" for d in DOFS)
+    header = "  ".join(f"{d + ' [' + u + ']':>14}" for d, u in units.items())
     for e in data["equilibria"]:
         print(f"  z0 = {e['z0']:.4g} m")
         print(f"    {'model':>9}  {header}   theta [deg]")
         for model in MODELS:
-            vals = "  ".join(f"{e[model][d]:14.6e}" for d in DOFS)
+            vals = "  ".join(f"{e[model][d]:14.6e}" for d in units)
             print(f"    {model:>9}  {vals}   {np.degrees(e[model]['theta']):10.4f}")
     return 0

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-from .._io import check_output_path
 from .._validate import MODELS
 from ..engine import DEFAULT_CHUNK_SIZE
 from ..thesis import MONTE_CARLO
-from . import EXIT_NOT_MET, EXIT_OK, add_params_option, load_params
+from . import EXIT_NOT_MET, EXIT_OK, add_params_option, check_out, load_params
 from ._engine import add_engine_options, engine_from_args
 
 __all__ = ["register", "run"]
@@ -60,7 +59,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    out = None if args.out is None else check_output_path(args.out, "--out")
+    out = check_out(args, suffixes=(".npz",))
     if not 0.0 <= args.min_yield <= 1.0:
         raise ValueError(f"--min-yield must be in [0, 1], got {args.min_yield:g}")
     requirements = _requirements(args.requirements)

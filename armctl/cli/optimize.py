@@ -1,12 +1,11 @@
-"""``armctl optimize``: the fifteen-parameter design optimisation (section 3.4)."""
+"""``armctl optimize``: the design optimisation of the masses, springs and dampers (section 3.4)."""
 
 from __future__ import annotations
 
 import json
 import sys
 
-from ..params import ArmParameters
-from . import EXIT_ERROR, EXIT_NOT_MET, EXIT_OK, check_out
+from . import EXIT_ERROR, EXIT_NOT_MET, EXIT_OK, check_out, load_params
 
 __all__ = ["register", "run"]
 
@@ -14,7 +13,8 @@ __all__ = ["register", "run"]
 def register(sub) -> None:
     parser = sub.add_parser(
         "optimize", help="optimise masses, springs and dampers (eqs. 3.53, 3.54)",
-        description="Optimise the fifteen masses, springs and dampers (eq. 3.53) under the "
+        description="Optimise the design masses, springs and dampers (eq. 3.53; fifteen for the "
+                    "thesis arm) under the "
                     "settling-time and overshoot constraints of eq. (3.54), SLSQP on "
                     "log-scaled variables within anthropometric bounds, and print the "
                     f"optimum. Exit status {EXIT_OK} when the optimum meets every "
@@ -22,8 +22,9 @@ def register(sub) -> None:
                     "the optimum fails a requirement on the full Table 5.3 re-check, "
                     f"{EXIT_ERROR} on an error (the result is printed before a save that "
                     "fails).")
-    parser.add_argument("--start", default="thesis", metavar="thesis|FILE",
-                        help="starting design: 'thesis' (Table 5.2) or a TOML parameter file")
+    parser.add_argument("--start", default=None, metavar="FILE",
+                        help="starting design, a TOML parameter file of the --arm model "
+                             "(default: its defaults, Table 5.2 for the thesis arm)")
     parser.add_argument("--seed", type=int, default=None, metavar="N",
                         help="perturb the start: every parameter times U[0.7, 1.3] (seed N)")
     parser.add_argument("--z0", type=float, nargs="+", default=[0.15], metavar="M",
@@ -39,7 +40,8 @@ def register(sub) -> None:
     parser.add_argument("--maxiter", type=int, default=200, metavar="N",
                         help="iteration limit of the optimiser (default 200)")
     parser.add_argument("--out", metavar="FILE.toml", default=None,
-                        help="write the optimal parameters (loadable by --params)")
+                        help="write the optimal parameters (.toml, loadable by --params; "
+                             "checked before the run)")
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
     parser.set_defaults(func=run)
 
@@ -49,13 +51,10 @@ def run(args) -> int:
     from .._progress import progress
     from ..optimize import optimize_parameters, random_start
 
-    out = check_out(args)                      # fail before optimising, not after
+    out = check_out(args, suffixes=(".toml",))   # fail before optimising, not after
     if args.maxiter < 0:
         raise ValueError(f"--maxiter must be >= 0, got {args.maxiter}")
-    if args.start == "thesis":
-        start = ArmParameters.thesis()
-    else:
-        start = ArmParameters.load(args.start)
+    start = load_params(args, "start")
     if args.seed is not None:
         if args.seed < 0:
             raise ValueError(f"--seed must be >= 0, got {args.seed}")

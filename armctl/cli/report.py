@@ -58,6 +58,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from ..report import build_report
+    from ..report.html import not_met_text
 
     t0 = time.perf_counter()
 
@@ -67,12 +68,14 @@ def run(args) -> int:
                   flush=True)
 
     out = check_out(args, directory=True)  # fail before computing, not after
-    p = load_params(args) if args.params is not None else None
+    p = load_params(args)
     rep = build_report(p, out, patients=args.patients, seed=args.seed,
                        params_file=args.params, sections=args.sections, progress=progress)
     print(Path(rep.html))
     for name, f in rep.flags():
         print(f"armctl report: FLAG {name}: {f['status']}: {f['message']}", file=sys.stderr)
+    for n in rep.not_met():
+        print(f"armctl report: NOT MET {n['section']}: {not_met_text(n)}", file=sys.stderr)
     missing = rep.unavailable()
     if missing:
         print(f"armctl report: sections not available: {', '.join(missing)}", file=sys.stderr)

@@ -46,14 +46,14 @@ def register(sub) -> None:
     parser.add_argument("--top", type=int, default=5, metavar="K",
                         help="parameters shown per output (default 5)")
     parser.add_argument("--out", default=None, metavar="FILE.json",
-                        help="save the full result as JSON")
+                        help="save the full result as JSON (.json; checked before the run)")
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
     add_engine_options(parser, "1")
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
-    out = check_out(args)
+    out = check_out(args, suffixes=(".json",))
     if args.top < 1:
         raise ValueError(f"--top must be >= 1, got {args.top}")
     p = load_params(args)

@@ -62,15 +62,18 @@ def register(sub) -> None:
                         help="save the reference-versus-simulated figure (.png, .pdf, .svg; "
                              "checked before the run)")
     parser.add_argument("--save", metavar="FILE", default=None,
-                        help="save the signals (.csv or .npz)")
+                        help="save the signals (.csv or .npz; checked before the run)")
     parser.set_defaults(func=run)
 
 
-def track_summary(res) -> dict:
-    """Settings, peak torque and errors at 0.35 s and t_final, as plain Python data."""
-    from .._io import jsonable
-    from ..model import DOF_UNITS, DOFS
+def track_summary(res, arm) -> dict:
+    """Settings, peak torque and errors at 0.35 s and t_final, as plain Python data.
 
+    ``arm`` is the arm model of the run (``p.model``): its DOF names and units.
+    """
+    from .._io import jsonable
+
+    dofs = arm.dofs
     marks = sorted({t for t in (0.35, 1.0, float(res.timepts[-1]))
                     if res.timepts[0] <= t <= res.timepts[-1]})
     return jsonable({
@@ -82,11 +85,12 @@ def track_summary(res) -> dict:
         "peak_time_s": res.feedforward.peak_time,
         "torque_limit_Nm": res.feedforward.limit,
         "within_limit": res.feedforward.within_limit,
-        "errors": {f"{t:g}": dict(zip(DOFS, res.error_at(t).tolist(), strict=True))
+        "arm": arm.name,
+        "errors": {f"{t:g}": dict(zip(dofs, res.error_at(t).tolist(), strict=True))
                    for t in marks},
-        "max_abs_error_after_0.35s": dict(zip(DOFS, res.max_error(0.35).tolist(), strict=True))
+        "max_abs_error_after_0.35s": dict(zip(dofs, res.max_error(0.35).tolist(), strict=True))
         if res.timepts[-1] >= 0.35 else None,
-        "units": dict(DOF_UNITS),
+        "units": dict(arm.dof_units),
     })
 
 
@@ -99,7 +103,8 @@ def run(args) -> int:
         raise ValueError(f"--controller {args.controller} needs the nonlinear arm (the closed "
                          "loop is simulated on eq. 3.43); leave out --model linear")
     model = args.model or ("linear" if args.controller == "none" else "nonlinear")
-    save, plot = check_out(args, "save"), check_plot(args)   # before the run, not after
+    # every output checked before the run, not after
+    save, plot = check_out(args, "save", suffixes=(".csv", ".npz")), check_plot(args)
     p = load_params(args)
     with warnings.catch_warnings():
         # The status is printed with the result; no Python warning on stderr.
@@ -110,7 +115,7 @@ def run(args) -> int:
                     solve_ivp_method=args.solve_ivp_method or (
                         "LSODA" if args.controller != "none" else "RK45"))
     if args.json:
-        print(json.dumps(track_summary(res), indent=2, allow_nan=False))
+        print(json.dumps(track_summary(res, p.model), indent=2, allow_nan=False))
     else:
         print(res)
     if save is not None:

@@ -27,11 +27,10 @@ import numpy as np
 
 from .. import __version__, thesis
 from .._io import atomic_dir, check_output_path, forked_child_signals, jsonable, signals_deferred
-from .._validate import check_params
-from ..model import DOF_UNITS
-from ..params import PARAMETER_UNITS, ArmParameters
+from .._validate import check_int, check_params, check_vector, finite_float
+from ..params import ArmParameters
 from . import sections as _sections
-from .html import render, report_context
+from .html import not_met_text, render, report_context
 from .sections import ReportContext, flag
 
 __all__ = ["Report", "build_report"]
@@ -81,6 +80,12 @@ class Report:
                 and self.results[s.name].get("available") is False
                 and self.results[s.name].get("computed", True)]
 
+    def not_met(self) -> list[dict]:
+        """The summary's numbers that fail a requirement: ``{"section", "key", "label",
+        "value", "unit"}`` each, in page order (the requirements are not met; the arm may
+        still be stable, so these do not change :attr:`status`)."""
+        return list(self.results.get("summary", {}).get("not_met", []))
+
     def flags(self) -> list[tuple[str, dict]]:
         """``(section, {"status", "message"})`` of every flag, in page order."""
         return [(name, f) for name, fl in self.results.get("summary", {}).get("flags", {})
@@ -120,6 +125,7 @@ class Report:
             lines.append("not available: " + ", ".join(missing))
         for name, f in self.flags():
             lines.append(f"FLAG {name}: {f['status']}: {f['message']}")
+        lines += [f"NOT MET {n['section']}: {not_met_text(n)}" for n in self.not_met()]
         return "\n".join(lines)
 
     def _repr_html_(self):
@@ -184,33 +190,21 @@ def _check_own_dir(out: Path) -> None:
                      "it did not create: move them, or choose another --out")
 
 
-def _check_int(name, value, low):
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
-    return int(value)
-
-
 def _validate(p, out, patients, seed, params_file, z0, z0_nominal, knots, sections):
     """Check every argument before computing; returns (p, out, ctx, wanted, file hash)."""
-    patients = _check_int("patients", patients, 1)
-    seed = _check_int("seed", seed, 0)
+    patients = check_int("patients", patients, 1)
+    seed = check_int("seed", seed, 0)
     computable = [s.name for s in _sections.REGISTRY if s.compute is not None]
     wanted = computable if sections is None else list(sections)
     for s in wanted:
         if s not in computable:
             raise ValueError(f"unknown section {s!r}; choose from {computable}")
-    try:
-        z0 = tuple(float(z) for z in z0)
-        z0_nominal = float(z0_nominal)
-        knots = tuple(float(k) for k in knots)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"z0, z0_nominal and knots must be numbers: {exc}") from None
-    if not z0 or not all(math.isfinite(z) for z in z0):
-        raise ValueError(f"z0 must be finite values [m], got {z0!r}")
-    if not math.isfinite(z0_nominal):
-        raise ValueError(f"z0_nominal must be finite [m], got {z0_nominal!r}")
-    if len(knots) < 2 or not all(math.isfinite(k) for k in knots) or \
-            any(b <= a for a, b in zip(knots, knots[1:], strict=False)):
+    z0 = tuple(check_vector("z0", z0, unit="m").tolist())
+    z0_nominal = finite_float("z0_nominal", z0_nominal, "m")
+    knots = tuple(check_vector("knots", knots, unit="s").tolist())
+    if not z0:
+        raise ValueError("z0 must hold at least one excitation [m], got ()")
+    if len(knots) < 2 or any(b <= a for a, b in zip(knots, knots[1:], strict=False)):
         raise ValueError(f"knots must be at least two increasing finite times [s], "
                          f"got {knots!r}")
     try:
@@ -225,11 +219,11 @@ def _validate(p, out, patients, seed, params_file, z0, z0_nominal, knots, sectio
         if p is None:
             p = ArmParameters.load(params_file)
         source = f"{params_file}"
-    else:
-        source = "Table 5.2 (built-in)" if p is None or p == ArmParameters.thesis() \
-            else "ArmParameters given to build_report"
-    p = ArmParameters.thesis() if p is None else p
-    check_params(p, "p")
+    p = ArmParameters.thesis() if p is None else check_params(p, "p")
+    if params_file is None:
+        source = (("Table 5.2 (built-in)" if p.model.name == "thesis" else
+                   f"the {p.model.name} arm's defaults (built-in)")
+                  if p == p.model.defaults() else "parameters given to build_report")
     ctx = ReportContext(z0=z0, z0_nominal=z0_nominal, knots=knots, patients=patients,
                         seed=seed, parameter_source=source)
     return p, out, ctx, wanted, file_hash
@@ -369,6 +363,7 @@ class _Second:
         import threading
 
         self.proc, self.inbox, self.queue = None, queue.Queue(), _Queue(groups)
+        self.ended = False
         # fork, and only from a single-threaded process: a forked child inherits
         # no lock held by another thread, and unlike spawn it does not re-run
         # the caller's unguarded script. Elsewhere everything runs here.
@@ -404,12 +399,13 @@ class _Second:
 
     def messages(self, wait: bool):
         """The child's messages received so far; with ``wait``, all until it ends."""
-        while self.proc is not None:
+        while self.proc is not None and not self.ended:
             try:
                 msg = self.inbox.get(block=wait)
             except queue.Empty:
                 return
             if msg is None:
+                self.ended = True
                 self.proc.join()
                 return
             yield msg
@@ -574,7 +570,7 @@ def _summary(p, results) -> dict:
     out = {}
     stab = _stability(p)
     out["stability"] = stab
-    flags = {}
+    flags, not_met = {}, []
     if _stability_flags(stab):
         flags["summary"] = _stability_flags(stab)
     worst = max((m["max_real_pole"] for m in stab["models"].values()
@@ -594,7 +590,10 @@ def _summary(p, results) -> dict:
         if _ok(data):
             for h in sec.headlines:
                 out[h.key] = h.value(data)
-    out["flags"] = flags
+                if h.failed is not None and h.failed(out[h.key]):
+                    not_met.append({"section": sec.name, "key": h.key, "label": h.label,
+                                    "value": out[h.key], "unit": h.unit})
+    out["flags"], out["not_met"] = flags, not_met
     out["status"] = ("unstable" if any(f["status"] != "failed" for fl in flags.values()
                                        for f in fl) else "ok")
     return jsonable(out)
@@ -728,7 +727,8 @@ def build_report(p: ArmParameters | None = None, out="armctl-report", *, patient
     results.update(sec_results)
     results["summary"] = _summary(p, results)
     results["provenance"] = _provenance(p, ctx, file_hash)
-    results["units"] = {"dofs": dict(DOF_UNITS), "parameters": dict(PARAMETER_UNITS)}
+    results["arm"] = p.model.name
+    results["units"] = {"dofs": dict(p.model.dof_units), "parameters": dict(p.UNITS)}
     results["timings_s"] = timings
     n_steps = len(sec_results) + 1
     say(f"[{n_steps}/{n_steps}] writing {out} ...")

@@ -6,7 +6,7 @@ import base64
 
 from . import sections as _sections
 
-__all__ = ["Cells", "report_context", "render"]
+__all__ = ["Cells", "fmt", "not_met_text", "report_context", "render"]
 
 
 def _lookup(results, key):
@@ -16,7 +16,8 @@ def _lookup(results, key):
     return node
 
 
-def _fmt(value, digits=4):
+def fmt(value, digits=4):
+    """A number as the page shows it: 4 significant digits, "–" for None, yes/no."""
     if value is None:
         return "–"
     if isinstance(value, bool):
@@ -32,6 +33,12 @@ def _fmt(value, digits=4):
     return str(value)
 
 
+def not_met_text(n: dict) -> str:
+    """A summary number that fails a requirement (``summary.not_met``) as one line."""
+    unit = "" if n["unit"] in ("", "-") else f" {n['unit']}"
+    return f"{n['label']}: {fmt(n['value'])}{unit}"
+
+
 class Cells:
     """Builds table cells whose numbers are looked up in the results dict.
 
@@ -45,7 +52,7 @@ class Cells:
 
     def num(self, key, digits=4, fail=False):
         value = _lookup(self.results, key)
-        cell = {"text": _fmt(value, digits), "key": key, "numeric": True, "fail": bool(fail)}
+        cell = {"text": fmt(value, digits), "key": key, "numeric": True, "fail": bool(fail)}
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             cell["value"] = repr(value)
         return cell
@@ -59,9 +66,7 @@ class Cells:
         """A text cell that marks a failed requirement (its row is highlighted)."""
         return {"text": str(s), "numeric": False, "fail": True}
 
-    @staticmethod
-    def fmt(value, digits=4):
-        return _fmt(value, digits)
+    fmt = staticmethod(fmt)
 
 
 def report_context(results: dict, figures: dict) -> dict:
@@ -87,7 +92,9 @@ def report_context(results: dict, figures: dict) -> dict:
         data = results.get(sec.name)
         own = data.get("flags") if isinstance(data, dict) else None
         if sec.name == "summary":  # the summary's "flags" collects every section's
-            own = (own or {}).get("summary", [])
+            own = list((own or {}).get("summary", [])) + [
+                {"status": "not met", "message": not_met_text(n)}
+                for n in data.get("not_met", [])]
         view = {"id": sec.name, "title": sec.title, "text": sec.describe(data),
                 "tables": [], "figures": [], "available": True,
                 "flags": list(own) if isinstance(own, list) else []}

@@ -48,8 +48,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import thesis
-from ..model import DOF_UNITS, DOFS
-from ..params import DESIGN_PARAMETERS, PARAMETER_UNITS, ArmParameters
+from ..params import ArmParameters
 
 __all__ = ["FLAG_STATUSES", "Headline", "REGISTRY", "ReportContext", "SECTIONS", "Section",
            "flag", "section", "table"]
@@ -61,7 +60,16 @@ FLAG_STATUSES: tuple[str, ...] = ("unstable", "not-settled", "diverged", "no-equ
                                   "failed")
 
 _DOF_LABELS = {"z1": "hand z1", "z2": "forearm z2", "z3": "elbow z3",
-               "y1": "vertical elbow y1", "theta": "elbow angle θ"}
+               "y1": "vertical elbow y1", "theta": "elbow angle θ", "yf": "vertical forearm yf"}
+
+#: What a section shows in place of a comparison with the thesis for another arm model.
+THESIS_ONLY = "thesis model only"
+
+
+def _thesis_arm(p) -> bool:
+    """Whether ``p`` is of the thesis's arm model (Tables 5.2, 5.3 and the Monte Carlo
+    claims describe it alone)."""
+    return p.model.name == "thesis"
 
 
 @dataclass(frozen=True)
@@ -209,17 +217,15 @@ def _finite(x) -> bool:
 # ---------------------------------------------------------------------------
 
 def _compute_parameters(p, ctx):
-    from ..params import PARAMETER_DESCRIPTIONS as descriptions
-
     table_5_2 = ArmParameters.thesis().to_dict()
     values = {}
     for name, value in p.to_dict().items():
-        values[name] = {"value": value, "unit": PARAMETER_UNITS[name],
-                        "description": descriptions.get(name, ""),
-                        "design": name in DESIGN_PARAMETERS, "table_5_2": table_5_2[name]}
-    return {"source": ctx.parameter_source, "values": values,
-            "differs_from_table_5_2": [n for n in values
-                                       if values[n]["value"] != table_5_2[n]]}, {}
+        values[name] = {"value": value, "unit": p.UNITS[name],
+                        "description": p.model.parameter(name).description,
+                        "design": name in p.DESIGN, "table_5_2": table_5_2.get(name)}
+    return {"arm": p.model.name, "source": ctx.parameter_source, "values": values,
+            "differs_from_table_5_2": [n for n, v in values.items()
+                                       if v["value"] != v["table_5_2"]]}, {}
 
 
 def _view_parameters(R, T):
@@ -241,7 +247,7 @@ def _compute_modal(p, ctx):
 
     modes = modal_table(p)
     ax = modes.plot()
-    return {"model": "thesis linear model, eq. (3.50)", "modes": modes.to_dict()}, \
+    return {"model": f"{p.model.name} linear model, eq. (3.50)", "modes": modes.to_dict()}, \
         {"modal_participation": ax.figure}
 
 
@@ -288,12 +294,14 @@ def _compute_step_table(p, ctx):
                                "docs/reproduction.md)"),
            "z0": list(ctx.z0)}
     figs, flags = {}, []
+    if not _thesis_arm(p):
+        out["thesis"] = f"Table 5.3: {THESIS_ONLY}"
     for model in ("linear", "nonlinear"):
         tab = step_table(p, z0=ctx.z0, model=model, definition=definition)
         rows, bad = [], {}
         for row in tab.rows:
             d = row.to_dict()
-            th = _thesis_row(row.z0, row.dof)
+            th = _thesis_row(row.z0, row.dof) if _thesis_arm(p) else None
             d["thesis_settling_time"] = th[0] if th else None
             d["thesis_overshoot"] = th[1] if th else None
             for k, t in (("settling_time", "thesis_settling_time"),
@@ -326,6 +334,8 @@ def _step_table_text(data):
             "armctl.thesis.TABLE_5_3.")
     if isinstance(data, dict) and "definition_text" in data:
         text += f" Step-metric definition '{data['definition']}': {data['definition_text']}."
+    if isinstance(data, dict) and "thesis" in data:
+        text += f" The thesis columns: {data['thesis']}."
     return text
 
 
@@ -335,7 +345,7 @@ def _view_step_table(R, T):
         rows = []
         for i, r in enumerate(R["step_table"][model]["rows"]):
             k = f"step_table.{model}.rows.{i}"
-            rows.append([T.num(f"{k}.z0"), T.text(_DOF_LABELS[r["dof"]]),
+            rows.append([T.num(f"{k}.z0"), T.text(_DOF_LABELS.get(r["dof"], r["dof"])),
                          T.num(f"{k}.settling_time"), T.num(f"{k}.thesis_settling_time"),
                          T.num(f"{k}.settling_time_rel_dev", 3),
                          T.num(f"{k}.overshoot"), T.num(f"{k}.thesis_overshoot"),
@@ -381,7 +391,7 @@ def _view_frequency(R, T):
     out = []
     for src, label in (("from_z0", "z0"), ("from_T", "T")):
         rows = []
-        for d in DOFS:
+        for d in R["frequency"][src]:
             k = f"frequency.{src}.{d}"
             res = R["frequency"][src][d]["resonant"]
             rows.append([T.text(d), T.num(f"{k}.dc_gain"),
@@ -408,22 +418,24 @@ def _compute_feedforward(p, ctx):
     from ..trajectory import reference_trajectories
 
     t = np.linspace(ctx.knots[0], ctx.t_final, 1001)
-    rows = []
-    fig, grid = plt.subplots(3, 2, figsize=(8.5, 8), sharex=True)
+    rows, dofs = [], p.model.dofs
+    fig, grid = plt.subplots(-(-(len(dofs) + 1) // 2), 2, figsize=(8.5, 8), sharex=True)
     grid = grid.ravel()
+    for ax in grid[len(dofs) + 1:]:
+        ax.axis("off")
     for j, z0 in enumerate(ctx.z0):
         refs = reference_trajectories(p, z0=z0, knots=ctx.knots)
         ff = feedforward_torque(p, refs, t)
         rows.append({"z0": z0, "peak_torque": ff.peak, "peak_time": ff.peak_time,
                      "initial_torque": float(ff.torque[0]), "final_torque": float(ff.torque[-1]),
                      "limit": ff.limit, "within_limit": bool(ff.within_limit),
-                     "initial": dict(zip(DOFS, refs.initial.tolist(), strict=True)),
-                     "final": dict(zip(DOFS, refs.final.tolist(), strict=True))})
+                     "initial": dict(zip(dofs, refs.initial.tolist(), strict=True)),
+                     "final": dict(zip(dofs, refs.final.tolist(), strict=True))})
         label = f"z0 = {100 * z0:g} cm"
-        refs.plot(t, axes=grid[:5], label=label, color=f"C{j}")
-        ff.plot(ax=grid[5], label=label, color=f"C{j}", show_limit=False)
+        refs.plot(t, axes=grid[:len(dofs)], label=label, color=f"C{j}")
+        ff.plot(ax=grid[len(dofs)], label=label, color=f"C{j}", show_limit=False)
     grid[0].legend(fontsize=7)
-    grid[4].set_xlabel("t [s]")
+    grid[len(dofs) - 1].set_xlabel("t [s]")
     fig.suptitle("Reference trajectories (eqs. 4.3–4.7) and feedforward torque (eq. 4.19), "
                  "linear design")
     fig.tight_layout()
@@ -439,7 +451,7 @@ def _view_feedforward(R, T):
                      T.num(f"{k}.initial_torque"), T.num(f"{k}.final_torque"),
                      T.num(f"{k}.limit"), T.num(f"{k}.within_limit")])
     return [table("table-feedforward", "Feedforward elbow torque, linear design (eq. 4.19)",
-                  ["z0 [m]", "peak |T| [N·m]", "at [s]", "T(0) [N·m]", "T(1 s) [N·m]",
+                  ["z0 [m]", "peak |T| [N·m]", "at [s]", "T(0) [N·m]", "T(t_final) [N·m]",
                    "limit [N·m]", "within limit"], rows)]
 
 
@@ -453,7 +465,7 @@ _TRACKING_CONFIGS = (("linear", "linear"), ("linear", "nonlinear"), ("nonlinear"
 def _compute_tracking(p, ctx):
     from ..tracking import track
 
-    z0 = ctx.z0_nominal
+    z0, dofs = ctx.z0_nominal, p.model.dofs
     runs, figs, flags = [], {}, []
     for design, model in _TRACKING_CONFIGS:
         res = track(p, z0=z0, model=model, t_final=ctx.t_final, knots=ctx.knots,
@@ -466,7 +478,7 @@ def _compute_tracking(p, ctx):
                      "within_limit": bool(res.feedforward.within_limit),
                      "errors": {d: {"at_0_35s": float(e_knot[i]), "at_1s": float(e_end[i]),
                                     "max_after_0_35s": float(emax[i])}
-                                for i, d in enumerate(DOFS)}})
+                                for i, d in enumerate(dofs)}})
         if status not in (None, "ok"):
             flags.append(flag("diverged" if "diverg" in str(status) else "unstable",
                               f"{design} design on the {model} arm: track() status "
@@ -480,13 +492,13 @@ def _compute_tracking(p, ctx):
 
 
 def _view_tracking(R, T):
-    rows = []
+    rows, units = [], R["units"]["dofs"]
     for i, run in enumerate(R["tracking"]["runs"]):
-        for d in DOFS:
+        for d in run["errors"]:
             k = f"tracking.runs.{i}.errors.{d}"
             rows.append([T.text(run["design"]), T.text(run["model"]), T.text(d),
                          T.num(f"{k}.at_0_35s"), T.num(f"{k}.at_1s"),
-                         T.num(f"{k}.max_after_0_35s"), T.text(DOF_UNITS[d])])
+                         T.num(f"{k}.max_after_0_35s"), T.text(units[d])])
     return [table("table-tracking",
                   f"Tracking errors (simulated − reference), z0 = {R['tracking']['z0']} m",
                   ["design", "arm", "DOF", "at 0.35 s", "at 1 s", "max after 0.35 s",
@@ -515,17 +527,17 @@ def _compute_comparison(p, ctx):
 
 
 def _view_comparison(R, T):
-    rows = []
-    for d in DOFS:
+    rows, units = [], R["units"]["dofs"]
+    for d in units:
         a, b = f"comparison.deviations.linear.{d}", f"comparison.deviations.jacobian.{d}"
         rows.append([T.text(d), T.num(f"{a}.amplitude"), T.num(f"{a}.max_abs"),
                      T.num(f"{a}.rms"), T.num(f"{a}.max_rel"), T.num(f"{b}.max_abs"),
-                     T.num(f"{b}.rms"), T.num(f"{b}.max_rel"), T.text(DOF_UNITS[d])])
+                     T.num(f"{b}.rms"), T.num(f"{b}.max_rel"), T.text(units[d])])
     eq_rows = []
     for model in R["comparison"]["models"]:
         for which in ("initial", "final"):
             eq_rows.append([T.text(model), T.text(which)]
-                           + [T.num(f"comparison.{which}.{model}.{d}", 6) for d in DOFS])
+                           + [T.num(f"comparison.{which}.{model}.{d}", 6) for d in units])
     return [table("table-comparison",
                   f"Deviation from the nonlinear model, z0 = {R['comparison']['z0']} m: "
                   "(a) thesis linear model, (b) Jacobian at the true equilibrium",
@@ -534,7 +546,7 @@ def _view_comparison(R, T):
             table("table-comparison-equilibria",
                   "Initial (under z0) and final (unforced) equilibrium of each model "
                   "[m, rad; θ from θ̃]",
-                  ["model", "state"] + list(DOFS), eq_rows)]
+                  ["model", "state"] + list(units), eq_rows)]
 
 
 # ---------------------------------------------------------------------------
@@ -567,12 +579,12 @@ def _compute_montecarlo(p, ctx):
 
 def _view_montecarlo(R, T):
     s = R["montecarlo"]["summary"]
-    rows = []
-    for d in DOFS:
+    rows, units = [], R["units"]["dofs"]
+    for d in units:
         k = f"montecarlo.summary.final_errors.{d}"
         rows.append([T.text(d)] + [T.num(f"{k}.{c}") for c in
                                    ("mean", "std", "min", "max", "p1", "p99")]
-                    + [T.text(DOF_UNITS[d])])
+                    + [T.text(units[d])])
     k = "montecarlo.summary.final_torque_error"
     rows.append([T.text("torque error")] + [T.num(f"{k}.{c}") for c in
                                             ("mean", "std", "min", "max", "p1", "p99")]
@@ -625,12 +637,12 @@ def _compute_controllers(p, ctx):
 
 
 def _view_controllers(R, T):
-    d = R["controllers"]
+    d, dofs = R["controllers"], list(R["units"]["dofs"])
     t1_rows, t2_rows = [], []
     for key in d["order"]:
         b = f"controllers.rows.{key}"
         name = T.text(d["rows"][key]["name"])
-        t1_rows.append([name] + [T.num(f"{b}.final_errors.{dof}.p99") for dof in DOFS]
+        t1_rows.append([name] + [T.num(f"{b}.final_errors.{dof}.p99") for dof in dofs]
                        + [T.num(f"{b}.final_errors.theta.max")])
         gm = {"inf": T.text("∞ (no phase crossover)"), "nan": T.text("none (no loop)")}
         t2_rows.append([name, T.num(f"{b}.stable", fail=d["rows"][key]["stable"]
@@ -643,7 +655,7 @@ def _view_controllers(R, T):
                         T.num(f"{b}.overshoot.theta")])
     t1 = table("table-controllers-final",
                f"Final errors over {d['n']} patients: p99 of |e| per DOF [m, rad] and max "
-               "|θ error| [rad]", ["controller"] + [f"p99 {dof}" for dof in DOFS]
+               "|θ error| [rad]", ["controller"] + [f"p99 {dof}" for dof in dofs]
                + ["max theta"], t1_rows)
     t2 = table("table-controllers-robustness",
                "Stable patients, peak torque [N·m], fraction at the limit, margins at the "
@@ -671,7 +683,8 @@ def _compute_requirements(p, ctx):
     c = check(p, THESIS_DESIGN_REQUIREMENTS, z0=ctx.z0)
     mc = ctx.shared("monte_carlo", p)[0]
     yields = {"design": mc.pass_rate(THESIS_DESIGN_REQUIREMENTS).to_dict(),
-              "claims": mc.pass_rate(THESIS_MC_REQUIREMENTS).to_dict()}
+              "claims": mc.pass_rate(THESIS_MC_REQUIREMENTS).to_dict() if _thesis_arm(p)
+              else {"rate": None, "note": THESIS_ONLY}}
     out = {"check": c.to_dict(), "passed": c.passed, "yield": yields}
     flags = []
     for r in c.rows:
@@ -694,11 +707,14 @@ def _view_requirements(R, T):
                "scenario, 60 N·m): margin = bound − value",
                ["requirement", "DOF", "z0 [m]", "value", "bound", "margin", "unit", "result",
                 "note"], rows)
-    rows2 = []
+    rows2, yields = [], R["requirements"]["yield"]
     for key, label in (("design", "eq. (3.54) + 60 N·m on each patient"),
                        ("claims", "the thesis's Monte Carlo claims")):
         k = f"requirements.yield.{key}"
-        rate = R["requirements"]["yield"][key]["rate"]
+        rate = yields[key]["rate"]
+        if "note" in yields[key]:
+            rows2.append([T.text(label), T.text(yields[key]["note"])] + [T.text("")] * 5)
+            continue
         rows2.append([T.text(label), T.num(f"{k}.n_pass"), T.num(f"{k}.n"),
                       T.num(f"{k}.rate", fail=rate is not None and rate < 1),
                       T.num(f"{k}.interval.0"), T.num(f"{k}.interval.1"),
@@ -708,7 +724,7 @@ def _view_requirements(R, T):
                 "diverged"], rows2)
     rows3 = []
     for key in ("design", "claims"):
-        for j, r in enumerate(R["requirements"]["yield"][key]["rows"]):
+        for j, r in enumerate(yields[key].get("rows", [])):
             if r["failing"]:
                 k = f"requirements.yield.{key}.rows.{j}"
                 z = "" if r["z0"] is None else f" z0={r['z0']:g}"
@@ -736,7 +752,7 @@ def _compute_sensitivity(p, ctx):
         r = sensitivity(p, outputs=group, n=n, z0=ctx.z0_nominal, seed=ctx.seed)
         data[group] = {**r.to_dict(), "top": r.top(3), "verdict": r.verdict}
         if group == "step":
-            figure = r.plot(outputs=[f"settling time {d}" for d in DOFS], k=6)[0].figure
+            figure = r.plot(outputs=[f"settling time {d}" for d in p.model.dofs], k=6)[0].figure
             figure.subplots_adjust(hspace=0.55)
             for ax in figure.axes:
                 ax.set_xlabel("Sobol index [-]", fontsize=8)
