@@ -37,15 +37,11 @@ import stat
 import sys
 import tempfile
 import threading
-import time
 from pathlib import Path
 
 __all__ = ["Terminated", "atomic_dir", "atomic_open", "check_output_path", "current_umask",
            "end_startup_interrupts", "jsonable", "read_toml", "sigterm_as_interrupt",
            "startup_interrupts"]
-
-#: Temporaries in the old naming (no pid) older than this are removed [s].
-_LEGACY_STALE_AFTER = 3600.0
 
 
 class Terminated(KeyboardInterrupt):
@@ -284,30 +280,19 @@ def _stale_entries(parent: Path, name: str, kinds: tuple[str, ...]):
     esc = re.escape(name)
     patterns = {
         "file": re.compile(rf"^\.{esc}\.(?P<pid>\d+)\.[a-z0-9_]+\.tmp$"),
-        "legacy-file": re.compile(rf"^\.{esc}\.[a-z0-9_]{{8}}\.tmp$"),
         "tmp": re.compile(rf"^\.{esc}\.tmp-(?P<pid>\d+)-[A-Za-z0-9_]+$"),
         "old": re.compile(rf"^\.{esc}\.old-(?P<pid>\d+)-[A-Za-z0-9_]+$"),
-        "legacy-tmp": re.compile(rf"^\.{esc}\.tmp-[a-z0-9_]{{8}}$"),
     }
     try:
         entries = list(os.scandir(parent))
     except OSError:
         return
-    now = time.time()
     for entry in entries:
         for kind in kinds:
             m = patterns[kind].match(entry.name)
-            if not m:
-                continue
-            if "pid" in m.groupdict():
-                if _pid_alive(int(m["pid"])):
-                    break
-            else:
-                with contextlib.suppress(OSError):
-                    if now - entry.stat(follow_symlinks=False).st_mtime < _LEGACY_STALE_AFTER:
-                        break
-            yield Path(entry.path), kind
-            break
+            if m and not _pid_alive(int(m["pid"])):
+                yield Path(entry.path), kind
+                break
 
 
 def _remove(path: Path) -> None:
@@ -319,7 +304,7 @@ def _remove(path: Path) -> None:
 
 
 def _clean_stale_files(path: Path) -> None:
-    for stale, _ in _stale_entries(path.parent, path.name, ("file", "legacy-file")):
+    for stale, _ in _stale_entries(path.parent, path.name, ("file",)):
         _remove(stale)
 
 
@@ -330,7 +315,7 @@ def _clean_stale_dirs(path: Path) -> None:
     died between them, ``path`` is missing and the complete old directory is in
     ``.<name>.old-<pid>-*``: it is put back.
     """
-    stale = list(_stale_entries(path.parent, path.name, ("tmp", "old", "legacy-tmp")))
+    stale = list(_stale_entries(path.parent, path.name, ("tmp", "old")))
     for entry, kind in stale:
         if kind == "old" and not os.path.lexists(path):
             with contextlib.suppress(OSError):

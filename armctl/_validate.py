@@ -102,6 +102,17 @@ def real_float(name: str, value, unit: str = "") -> float:
     return float(value)
 
 
+def _bounded(name, value, unit, test, what) -> float:
+    """``value`` as a float passing ``test``, else ``ValueError`` "``name`` must be ``what``"."""
+    try:
+        v = real_float(name, value, unit)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and test(v)):
+        raise ValueError(f"{name} must be {what}{_unit(unit)}, got {_describe(value)}")
+    return v
+
+
 def finite_float(name: str, value, unit: str = "") -> float:
     """``value`` as a finite float, else ``ValueError`` naming ``name``.
 
@@ -110,38 +121,17 @@ def finite_float(name: str, value, unit: str = "") -> float:
     ...
     ValueError: z0 must be a finite number [m], got nan
     """
-    try:
-        v = real_float(name, value, unit)
-    except ValueError:
-        raise ValueError(f"{name} must be a finite number{_unit(unit)}, "
-                         f"got {_describe(value)}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be a finite number{_unit(unit)}, got {_describe(value)}")
-    return v
+    return _bounded(name, value, unit, lambda v: True, "a finite number")
 
 
 def positive_float(name: str, value, unit: str = "") -> float:
     """``value`` as a finite float > 0, else ``ValueError`` naming ``name``."""
-    try:
-        v = real_float(name, value, unit)
-    except ValueError:
-        v = math.nan
-    if not (math.isfinite(v) and v > 0.0):
-        raise ValueError(f"{name} must be a positive finite number{_unit(unit)}, "
-                         f"got {_describe(value)}")
-    return v
+    return _bounded(name, value, unit, lambda v: v > 0.0, "a positive finite number")
 
 
 def nonnegative_float(name: str, value, unit: str = "") -> float:
     """``value`` as a finite float ≥ 0, else ``ValueError`` naming ``name``."""
-    try:
-        v = real_float(name, value, unit)
-    except ValueError:
-        v = math.nan
-    if not (math.isfinite(v) and v >= 0.0):
-        raise ValueError(f"{name} must be a finite number >= 0{_unit(unit)}, "
-                         f"got {_describe(value)}")
-    return v
+    return _bounded(name, value, unit, lambda v: v >= 0.0, "a finite number >= 0")
 
 
 def check_int(name: str, value, minimum: int | None = None) -> int:
@@ -232,14 +222,7 @@ def check_z0(value, name: str = "z0") -> float:
     ...
     ValueError: z0 must be a single finite number [m], got [0.1, 0.2]
     """
-    try:
-        v = real_float(name, value, "m")
-    except ValueError:
-        raise ValueError(f"{name} must be a single finite number [m], "
-                         f"got {_describe(value)}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be a single finite number [m], got {_describe(value)}")
-    return v
+    return _bounded(name, value, "m", lambda v: True, "a single finite number")
 
 
 def check_vector(name: str, value, size: int | None = None, unit: str = "") -> np.ndarray:

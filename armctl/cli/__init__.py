@@ -33,18 +33,16 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
-import signal
 import sys
-import threading
 from pathlib import Path
 
 from .. import __version__
-from .._io import Terminated, check_output_path, end_startup_interrupts
+from .._io import Terminated, check_output_path, end_startup_interrupts, sigterm_as_interrupt
 
 __all__ = ["COMMANDS", "EXIT_CODES", "EXIT_ERROR", "EXIT_INCOMPLETE", "EXIT_NOT_MET",
            "EXIT_OK", "EXIT_SIGINT", "EXIT_SIGTERM", "EXIT_UNSTABLE", "EXIT_USAGE",
            "add_params_option", "build_parser", "check_out", "check_plot", "load_params",
-           "main", "save_figure"]
+           "main", "requirement_set", "save_figure", "save_result"]
 
 #: Subcommand modules, in the order ``armctl --help`` shows them.
 COMMANDS: tuple[str, ...] = ("info", "track", "montecarlo", "step", "optimize", "sensitivity",
@@ -153,11 +151,43 @@ def check_plot(args: argparse.Namespace, attr: str = "plot"):
 
 
 def save_figure(fig, path) -> None:
-    """Write a matplotlib figure to ``path`` atomically (:func:`armctl._io.atomic_open`)."""
+    """Write a matplotlib figure to ``path`` atomically (:func:`armctl._io.atomic_open`),
+    close it and say so on stderr."""
+    import matplotlib.pyplot as plt
+
     from .._io import atomic_open
 
     with atomic_open(path, "wb") as fh:
         fig.savefig(fh, format=Path(path).suffix[1:].lower(), dpi=120)
+    plt.close(fig)
+    print(f"figure written to {path}", file=sys.stderr)
+
+
+def save_result(save, path, command: str) -> int:
+    """``save(path)`` of a result already printed: :data:`EXIT_OK`, or one line on stderr
+    and :data:`EXIT_ERROR` when the file cannot be written."""
+    try:
+        save(path)
+    except OSError as exc:
+        print(f"armctl {command}: error: the result above was not saved: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+    return EXIT_OK
+
+
+def requirement_set(value):
+    """The requirement set named by ``--requirements`` (a set name or a TOML file); None
+    when not given. Read before the run, so that a bad file is reported at once."""
+    if value is None:
+        return None
+    from ..requirements import as_requirement_set
+
+    if not str(value).strip():
+        raise ValueError("--requirements: empty path; give 'thesis-mc', 'thesis-design' or a "
+                         "TOML file")
+    try:
+        return as_requirement_set(value)
+    except ValueError as exc:
+        raise ValueError(f"--requirements: {exc}") from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -174,23 +204,6 @@ def build_parser() -> argparse.ArgumentParser:
     for command in sub.choices.values():
         _add_arm_option(command)
     return parser
-
-
-@contextlib.contextmanager
-def _sigterm_raises():
-    """SIGTERM raises :class:`Terminated` (like Ctrl-C's KeyboardInterrupt) while inside."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def handler(signum, frame):
-        raise Terminated("terminated by SIGTERM")
-
-    previous = signal.signal(signal.SIGTERM, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 def _silence_stdout() -> None:
@@ -221,7 +234,7 @@ def main(argv=None) -> int:
     end_startup_interrupts()
     command = "armctl"
     try:
-        with _sigterm_raises():
+        with sigterm_as_interrupt():
             parser = build_parser()
             args = parser.parse_args(argv)
             if not getattr(args, "func", None):

@@ -69,11 +69,7 @@ def run(args) -> int:
     if plot is not None:
         import matplotlib
         matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-        fig = cmp.plot()
-        save_figure(fig, plot)
-        plt.close(fig)
-        print(f"figure written to {plot}", file=sys.stderr)
+        save_figure(cmp.plot(), plot)
     unstable = [r.name for r in cmp.rows if r.stable < r.n]
     if unstable:
         print(f"armctl controllers: unstable patients under {', '.join(unstable)}",

@@ -5,7 +5,7 @@ from __future__ import annotations
 from .._validate import MODELS
 from ..engine import DEFAULT_CHUNK_SIZE
 from ..thesis import MONTE_CARLO
-from . import EXIT_NOT_MET, EXIT_OK, add_params_option, check_out, load_params
+from . import EXIT_NOT_MET, EXIT_OK, add_params_option, check_out, load_params, requirement_set
 from ._engine import add_engine_options, engine_from_args
 
 __all__ = ["register", "run"]
@@ -62,7 +62,7 @@ def run(args) -> int:
     out = check_out(args, suffixes=(".npz",))
     if not 0.0 <= args.min_yield <= 1.0:
         raise ValueError(f"--min-yield must be in [0, 1], got {args.min_yield:g}")
-    requirements = _requirements(args.requirements)
+    requirements = requirement_set(args.requirements)
     from ..montecarlo import monte_carlo
 
     p = load_params(args)
@@ -98,17 +98,3 @@ def run(args) -> int:
         return EXIT_NOT_MET
     return EXIT_OK
 
-
-def _requirements(value):
-    """The requirement set named by ``--requirements`` (None when not given); read first."""
-    if value is None:
-        return None
-    from ..requirements import as_requirement_set
-
-    if not str(value).strip():
-        raise ValueError("--requirements: empty path; give 'thesis-mc', 'thesis-design' or a "
-                         "TOML file")
-    try:
-        return as_requirement_set(value)
-    except ValueError as exc:
-        raise ValueError(f"--requirements: {exc}") from None

@@ -5,7 +5,15 @@ from __future__ import annotations
 import json
 import sys
 
-from . import EXIT_ERROR, EXIT_NOT_MET, EXIT_OK, check_out, load_params
+from . import (
+    EXIT_ERROR,
+    EXIT_NOT_MET,
+    EXIT_OK,
+    check_out,
+    load_params,
+    requirement_set,
+    save_result,
+)
 
 __all__ = ["register", "run"]
 
@@ -59,13 +67,7 @@ def run(args) -> int:
         if args.seed < 0:
             raise ValueError(f"--seed must be >= 0, got {args.seed}")
         start = random_start(args.seed, base=start)
-    requirements = None
-    if args.requirements is not None:
-        from ..requirements import as_requirement_set
-        try:
-            requirements = as_requirement_set(args.requirements)
-        except ValueError as exc:
-            raise ValueError(f"--requirements: {exc}") from None
+    requirements = requirement_set(args.requirements)
     if args.robust is not None and args.robust < 1:
         raise ValueError(f"--robust must be a number of patients >= 1, got {args.robust}")
     bar = progress(args.maxiter, "optimize", unit="it", leave=False)
@@ -86,11 +88,7 @@ def run(args) -> int:
     else:
         print(res)
     if out is not None:
-        try:
-            res.params.save(out)
-        except OSError as exc:
-            print(f"armctl optimize: error: the result above was not saved: {exc}",
-                  file=sys.stderr)
+        if save_result(res.params.save, out, "optimize") != EXIT_OK:
             return EXIT_ERROR
         if not args.json:
             print(f"optimal parameters written to {out}")

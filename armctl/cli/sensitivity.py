@@ -6,7 +6,7 @@ import sys
 
 from .._validate import MODELS
 from ..sensitivity import METHODS, OUTPUTS, TOLERANCE, sensitivity
-from . import EXIT_ERROR, EXIT_OK, add_params_option, check_out, load_params
+from . import EXIT_ERROR, EXIT_OK, add_params_option, check_out, load_params, save_result
 from ._engine import add_engine_options, engine_from_args
 
 __all__ = ["register", "run"]
@@ -70,11 +70,7 @@ def run(args) -> int:
     else:
         print(res.table(args.top))
     if out is not None:
-        try:
-            res.save(out)
-        except OSError as exc:
-            print(f"armctl sensitivity: error: the result above was not saved: {exc}",
-                  file=sys.stderr)
+        if save_result(res.save, out, "sensitivity") != EXIT_OK:
             return EXIT_ERROR
         if not args.json:
             print(f"saved to {out}")

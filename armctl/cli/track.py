@@ -123,11 +123,7 @@ def run(args) -> int:
     if plot is not None:
         import matplotlib
         matplotlib.use("Agg")
-        fig = res.plot()
-        save_figure(fig, plot)
-        print(f"figure written to {plot}", file=sys.stderr)
-        import matplotlib.pyplot as plt
-        plt.close(fig)
+        save_figure(res.plot(), plot)
     if not res.ok:
         print(f"armctl track: error: the simulated {res.model} arm is unstable (pole at "
               f"{res.max_pole_real:+.4g} 1/s); the errors above grow without bound",

@@ -43,7 +43,8 @@ class Cells:
     """Builds table cells whose numbers are looked up in the results dict.
 
     ``num(key)`` is a numeric cell showing ``results[key]`` (dotted JSON path)
-    and carrying the path (``data-key``) and the exact value (``data-value``);
+    and carrying the path (``data-key``) and the exact value (``data-value``),
+    ``nums(base, keys)`` one per key under ``base``;
     ``text(s)`` is a text cell; ``fmt(value)`` formats a number like a cell.
     """
 
@@ -56,6 +57,10 @@ class Cells:
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             cell["value"] = repr(value)
         return cell
+
+    def nums(self, base, keys, digits=4):
+        """``num(f"{base}.{key}")`` for each of ``keys``."""
+        return [self.num(f"{base}.{k}", digits) for k in keys]
 
     @staticmethod
     def text(s):

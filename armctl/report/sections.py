@@ -255,8 +255,8 @@ def _view_modal(R, T):
     rows = []
     for i, m in enumerate(R["modal"]["modes"]):
         k = f"modal.modes.{i}"
-        rows.append([T.text(i + 1), T.num(f"{k}.natural_frequency_hz"),
-                     T.num(f"{k}.damping_ratio"), T.num(f"{k}.damped_frequency_hz"),
+        rows.append([T.text(i + 1), *T.nums(k, ("natural_frequency_hz", "damping_ratio",
+                                                "damped_frequency_hz")),
                      T.text("pair" if m["oscillatory"] else "real"),
                      T.text(m["dominant_dof"]),
                      T.num(f"{k}.participation.{m['dominant_dof']}", 3)])
@@ -273,14 +273,6 @@ def _lowest_oscillatory(d):
 # ---------------------------------------------------------------------------
 # Table 5.3
 # ---------------------------------------------------------------------------
-
-def _thesis_row(z0, dof):
-    """Table 5.3's (settling time, overshoot) from armctl.thesis, None off the table."""
-    try:
-        return thesis.table_5_3(z0, dof)
-    except ValueError:
-        return None
-
 
 def _compute_step_table(p, ctx):
     from ..response import step_table
@@ -301,12 +293,10 @@ def _compute_step_table(p, ctx):
         rows, bad = [], {}
         for row in tab.rows:
             d = row.to_dict()
-            th = _thesis_row(row.z0, row.dof) if _thesis_arm(p) else None
-            d["thesis_settling_time"] = th[0] if th else None
-            d["thesis_overshoot"] = th[1] if th else None
-            for k, t in (("settling_time", "thesis_settling_time"),
-                         ("overshoot", "thesis_overshoot")):
-                ours, ref = d.get(k), d[t]
+            th = thesis.TABLE_5_3.get(row.z0, {}).get(row.dof) if _thesis_arm(p) else None
+            d["thesis_settling_time"], d["thesis_overshoot"] = th or (None, None)
+            for k in ("settling_time", "overshoot"):
+                ours, ref = d.get(k), d[f"thesis_{k}"]
                 d[f"{k}_rel_dev"] = (ours - ref) / ref if _finite(ours) and ref else None
             status = d.get("status")
             if status in (None, "ok", "settled") and not _finite(d.get("settling_time")):
@@ -346,9 +336,9 @@ def _view_step_table(R, T):
         for i, r in enumerate(R["step_table"][model]["rows"]):
             k = f"step_table.{model}.rows.{i}"
             rows.append([T.num(f"{k}.z0"), T.text(_DOF_LABELS.get(r["dof"], r["dof"])),
-                         T.num(f"{k}.settling_time"), T.num(f"{k}.thesis_settling_time"),
+                         *T.nums(k, ("settling_time", "thesis_settling_time")),
                          T.num(f"{k}.settling_time_rel_dev", 3),
-                         T.num(f"{k}.overshoot"), T.num(f"{k}.thesis_overshoot"),
+                         *T.nums(k, ("overshoot", "thesis_overshoot")),
                          T.num(f"{k}.overshoot_rel_dev", 3)])
         out.append(table(f"table-step-{model}",
                          f"Table 5.3, {model} model, definition "
@@ -391,14 +381,12 @@ def _view_frequency(R, T):
     out = []
     for src, label in (("from_z0", "z0"), ("from_T", "T")):
         rows = []
-        for d in R["frequency"][src]:
-            k = f"frequency.{src}.{d}"
-            res = R["frequency"][src][d]["resonant"]
+        for d, v in R["frequency"][src].items():
+            k, res = f"frequency.{src}.{d}", v["resonant"]
             rows.append([T.text(d), T.num(f"{k}.dc_gain"),
                          T.num(f"{k}.peak_gain") if res else T.text("= DC (no resonance)"),
                          T.num(f"{k}.peak_frequency_hz") if res else T.text("–"),
-                         T.num(f"{k}.relative_degree"),
-                         T.text(R["frequency"][src][d]["unit"])])
+                         T.num(f"{k}.relative_degree"), T.text(v["unit"])])
         cap = ("Transmissibility z0 → DOF (ż0 = s·z0 folded in)" if label == "z0"
                else "Response to the elbow torque T → DOF")
         out.append(table(f"table-frequency-{label}", cap,
@@ -444,12 +432,10 @@ def _compute_feedforward(p, ctx):
 
 
 def _view_feedforward(R, T):
-    rows = []
-    for i, _ in enumerate(R["feedforward"]["rows"]):
-        k = f"feedforward.rows.{i}"
-        rows.append([T.num(f"{k}.z0"), T.num(f"{k}.peak_torque"), T.num(f"{k}.peak_time"),
-                     T.num(f"{k}.initial_torque"), T.num(f"{k}.final_torque"),
-                     T.num(f"{k}.limit"), T.num(f"{k}.within_limit")])
+    rows = [T.nums(f"feedforward.rows.{i}", ("z0", "peak_torque", "peak_time",
+                                             "initial_torque", "final_torque", "limit",
+                                             "within_limit"))
+            for i, _ in enumerate(R["feedforward"]["rows"])]
     return [table("table-feedforward", "Feedforward elbow torque, linear design (eq. 4.19)",
                   ["z0 [m]", "peak |T| [N·m]", "at [s]", "T(0) [N·m]", "T(t_final) [N·m]",
                    "limit [N·m]", "within limit"], rows)]
@@ -497,8 +483,8 @@ def _view_tracking(R, T):
         for d in run["errors"]:
             k = f"tracking.runs.{i}.errors.{d}"
             rows.append([T.text(run["design"]), T.text(run["model"]), T.text(d),
-                         T.num(f"{k}.at_0_35s"), T.num(f"{k}.at_1s"),
-                         T.num(f"{k}.max_after_0_35s"), T.text(units[d])])
+                         *T.nums(k, ("at_0_35s", "at_1s", "max_after_0_35s")),
+                         T.text(units[d])])
     return [table("table-tracking",
                   f"Tracking errors (simulated − reference), z0 = {R['tracking']['z0']} m",
                   ["design", "arm", "DOF", "at 0.35 s", "at 1 s", "max after 0.35 s",
@@ -530,9 +516,8 @@ def _view_comparison(R, T):
     rows, units = [], R["units"]["dofs"]
     for d in units:
         a, b = f"comparison.deviations.linear.{d}", f"comparison.deviations.jacobian.{d}"
-        rows.append([T.text(d), T.num(f"{a}.amplitude"), T.num(f"{a}.max_abs"),
-                     T.num(f"{a}.rms"), T.num(f"{a}.max_rel"), T.num(f"{b}.max_abs"),
-                     T.num(f"{b}.rms"), T.num(f"{b}.max_rel"), T.text(units[d])])
+        rows.append([T.text(d), *T.nums(a, ("amplitude", "max_abs", "rms", "max_rel")),
+                     *T.nums(b, ("max_abs", "rms", "max_rel")), T.text(units[d])])
     eq_rows = []
     for model in R["comparison"]["models"]:
         for which in ("initial", "final"):
@@ -577,18 +562,17 @@ def _compute_montecarlo(p, ctx):
     return out, figs
 
 
+_STATS = ("mean", "std", "min", "max", "p1", "p99")
+
+
 def _view_montecarlo(R, T):
     s = R["montecarlo"]["summary"]
     rows, units = [], R["units"]["dofs"]
     for d in units:
-        k = f"montecarlo.summary.final_errors.{d}"
-        rows.append([T.text(d)] + [T.num(f"{k}.{c}") for c in
-                                   ("mean", "std", "min", "max", "p1", "p99")]
-                    + [T.text(units[d])])
-    k = "montecarlo.summary.final_torque_error"
-    rows.append([T.text("torque error")] + [T.num(f"{k}.{c}") for c in
-                                            ("mean", "std", "min", "max", "p1", "p99")]
-                + [T.text("N·m")])
+        rows.append([T.text(d), *T.nums(f"montecarlo.summary.final_errors.{d}", _STATS),
+                     T.text(units[d])])
+    rows.append([T.text("torque error"),
+                 *T.nums("montecarlo.summary.final_torque_error", _STATS), T.text("N·m")])
     t1 = table("table-montecarlo-final", "Final errors at t_final over the ok patients",
                ["channel", "mean", "std", "min", "max", "p1", "p99", "unit"], rows)
     rows2 = [[T.text("patients"), T.num("montecarlo.n")],
@@ -645,14 +629,12 @@ def _view_controllers(R, T):
         t1_rows.append([name] + [T.num(f"{b}.final_errors.{dof}.p99") for dof in dofs]
                        + [T.num(f"{b}.final_errors.theta.max")])
         gm = {"inf": T.text("∞ (no phase crossover)"), "nan": T.text("none (no loop)")}
-        t2_rows.append([name, T.num(f"{b}.stable", fail=d["rows"][key]["stable"]
-                                     < d["rows"][key]["n"]), T.num(f"{b}.peak_torque"),
-                        T.num(f"{b}.at_limit"),
-                        gm.get(d["rows"][key].get("gain_margin_kind"),
-                               None) or T.num(f"{b}.gain_margin"),
-                        T.num(f"{b}.phase_margin"), T.num(f"{b}.transmissibility_peak"),
-                        T.num(f"{b}.noise_rms_torque"), T.num(f"{b}.settling_time.theta"),
-                        T.num(f"{b}.overshoot.theta")])
+        row = d["rows"][key]
+        t2_rows.append([name, T.num(f"{b}.stable", fail=row["stable"] < row["n"]),
+                        *T.nums(b, ("peak_torque", "at_limit")),
+                        gm.get(row.get("gain_margin_kind")) or T.num(f"{b}.gain_margin"),
+                        *T.nums(b, ("phase_margin", "transmissibility_peak", "noise_rms_torque",
+                                    "settling_time.theta", "overshoot.theta"))])
     t1 = table("table-controllers-final",
                f"Final errors over {d['n']} patients: p99 of |e| per DOF [m, rad] and max "
                "|θ error| [rad]", ["controller"] + [f"p99 {dof}" for dof in dofs]
@@ -699,8 +681,8 @@ def _view_requirements(R, T):
     rows = []
     for i, r in enumerate(R["requirements"]["check"]["rows"]):
         k = f"requirements.check.rows.{i}"
-        rows.append([T.text(r["requirement"]), T.text(r["dof"]), T.num(f"{k}.z0"),
-                     T.num(f"{k}.value"), T.num(f"{k}.bound"), T.num(f"{k}.margin"),
+        rows.append([T.text(r["requirement"]), T.text(r["dof"]),
+                     *T.nums(k, ("z0", "value", "bound", "margin")),
                      T.text(r["unit"]), T.text("pass") if r["passed"] else T.fail("FAIL"),
                      T.text(r["note"])])
     t1 = table("table-requirements", "Requirements on the design (eq. 3.54 on the Table 5.3 "
@@ -710,15 +692,13 @@ def _view_requirements(R, T):
     rows2, yields = [], R["requirements"]["yield"]
     for key, label in (("design", "eq. (3.54) + 60 N·m on each patient"),
                        ("claims", "the thesis's Monte Carlo claims")):
-        k = f"requirements.yield.{key}"
-        rate = yields[key]["rate"]
-        if "note" in yields[key]:
-            rows2.append([T.text(label), T.text(yields[key]["note"])] + [T.text("")] * 5)
+        k, y = f"requirements.yield.{key}", yields[key]
+        if "note" in y:
+            rows2.append([T.text(label), T.text(y["note"])] + [T.text("")] * 5)
             continue
-        rows2.append([T.text(label), T.num(f"{k}.n_pass"), T.num(f"{k}.n"),
-                      T.num(f"{k}.rate", fail=rate is not None and rate < 1),
-                      T.num(f"{k}.interval.0"), T.num(f"{k}.interval.1"),
-                      T.text(len(R["requirements"]["yield"][key]["diverged"]))])
+        rows2.append([T.text(label), *T.nums(k, ("n_pass", "n")),
+                      T.num(f"{k}.rate", fail=_below_one(y["rate"])),
+                      *T.nums(k, ("interval.0", "interval.1")), T.text(len(y["diverged"]))])
     t2 = table("table-requirements-yield", "Monte Carlo yield (95 % Clopper–Pearson interval)",
                ["requirements", "patients passing", "patients", "yield", "lower", "upper",
                 "diverged"], rows2)
@@ -729,8 +709,8 @@ def _view_requirements(R, T):
                 k = f"requirements.yield.{key}.rows.{j}"
                 z = "" if r["z0"] is None else f" z0={r['z0']:g}"
                 rows3.append([T.text(key), T.text(f"{r['requirement']} {r['dof']}{z}"),
-                              T.num(f"{k}.failing", fail=True), T.num(f"{k}.value"),
-                              T.num(f"{k}.bound"), T.text(r["unit"])])
+                              T.num(f"{k}.failing", fail=True),
+                              *T.nums(k, ("value", "bound")), T.text(r["unit"])])
     t3 = table("table-requirements-failing", "Requirement rows with failing patients",
                ["set", "requirement", "failing patients", "worst", "bound", "unit"], rows3)
     return [t1, t2, t3]
