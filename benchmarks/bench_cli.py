@@ -10,12 +10,13 @@ goal is at most 1 s per help on two cores. Run from the checkout:
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import subprocess
 import sys
 import time
+
+from _emit import emit
 
 from armctl.cli import COMMANDS
 
@@ -43,16 +44,9 @@ def main(argv=None) -> int:
         rows[" ".join(["armctl", *argv_])] = {"min_s": min(t), "median_s": statistics.median(t)}
     out = {"repeat": args.repeat, "load_before": load_before, "load_after": os.getloadavg(),
            "cpu_count": os.cpu_count(), "python": sys.version.split()[0], "help": rows}
-    if args.json:
-        print(json.dumps(out, indent=2))
-        return 0
-    print(f"{'command':<34} {'min [s]':>8} {'median [s]':>11}")
-    for name, r in rows.items():
-        print(f"{name:<34} {r['min_s']:8.3f} {r['median_s']:11.3f}")
-    print(f"{args.repeat} runs each; load average {load_before[0]:.2f} before, "
-          f"{out['load_after'][0]:.2f} after, {out['cpu_count']} CPUs")
-    return 0
-
+    lines = [f"{'command':<34} {'min [s]':>8} {'median [s]':>11}"]
+    lines += [f"{name:<34} {r['min_s']:8.3f} {r['median_s']:11.3f}" for name, r in rows.items()]
+    return emit(out, args.json, lines + [f"{args.repeat} runs each"])
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -23,12 +23,14 @@ import tempfile
 import time
 from pathlib import Path
 
+from _emit import emit
+
 
 def run_once(out: Path, extra) -> dict:
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-m", "armctl", "report", "--out", str(out), "--quiet",
-                    *extra], check=False, stdout=subprocess.DEVNULL)
+                    *extra], check=False, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -53,19 +55,12 @@ def main(argv=None) -> int:
     result = {"repeat": args.repeat, "cpu_count": os.cpu_count(), "load_before": load_before,
               "load_after": load_after, "wall_s": [r["wall_s"] for r in runs],
               "cpu_s": [r["cpu_s"] for r in runs], "best": best}
-    if args.json:
-        print(json.dumps(result, indent=2))
-        return 0
-    print(f"armctl report, warm, {args.repeat} runs: wall {min(result['wall_s']):.1f} s "
-          f"(min; all: {', '.join(f'{w:.1f}' for w in result['wall_s'])}), CPU "
-          f"{best['cpu_s']:.1f} s in the fastest run")
-    print("per section in the fastest run [s]:")
-    for name, t in sorted(best["timings_s"].items(), key=lambda kv: -kv[1]):
-        print(f"  {name:<14}{t:6.2f}")
-    print(f"load average {load_before[0]:.2f} before, {load_after[0]:.2f} after, "
-          f"{result['cpu_count']} CPUs")
-    return 0
-
+    lines = [f"armctl report, warm, {args.repeat} runs: wall {min(result['wall_s']):.1f} s "
+             f"(min; all: {', '.join(f'{w:.1f}' for w in result['wall_s'])}), CPU "
+             f"{best['cpu_s']:.1f} s in the fastest run", "per section in the fastest run [s]:"]
+    lines += [f"  {name:<14}{t:6.2f}"
+              for name, t in sorted(best["timings_s"].items(), key=lambda kv: -kv[1])]
+    return emit(result, args.json, lines)
 
 if __name__ == "__main__":
     sys.exit(main())

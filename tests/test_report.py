@@ -633,9 +633,9 @@ def test_sensitivity_section_shows_only_resolved_indices_as_numbers(tmp_path):
             for col, key in ((2, "S1"), (4, "ST")):
                 value, conf = row[col], row[col + 1]
                 if f"{o} / {name} / {key}" in S["unresolved"]:
-                    assert value["text"] == "not resolved" and "data-key" not in value["attrs"]
+                    assert "data-key" not in value["attrs"] and conf["text"] == ""
                     lo, hi = S["indices"][o][f"{key}_interval"][j]
-                    assert conf["text"] == f"[{lo:.2g}, {hi:.2g}]"
+                    assert value["text"] == f"not resolved [{lo:.2g}, {hi:.2g}]"
                 else:
                     assert value["attrs"]["data-key"].endswith(f".{key}.{j}")
                     assert float(conf["attrs"]["data-value"]) <= S["tolerance"]

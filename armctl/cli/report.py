@@ -21,14 +21,10 @@ from . import (
 __all__ = ["register", "run"]
 
 
-def _computable():
+def register(sub) -> None:
     from ..report.sections import REGISTRY
 
-    return [s for s in REGISTRY if s.compute is not None]
-
-
-def register(sub) -> None:
-    sections = _computable()
+    sections = [s for s in REGISTRY if s.compute is not None]
     parser = sub.add_parser(
         "report", help="the full report: report.html, figures/*.png, results.json",
         formatter_class=argparse.RawDescriptionHelpFormatter,

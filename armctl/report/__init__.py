@@ -28,9 +28,9 @@ Package layout
     The :class:`Section` records, one per section, in :data:`REGISTRY`.
     **Adding a section is adding one record there**; its docstring shows how.
 :mod:`armctl.report.build`
-    :func:`build_report`: validation, scheduling (a background process for
-    the slow sections), the summary and flags, provenance, rendering and the
-    directory swap.
+    :func:`build_report`: validation, scheduling (a second process and this
+    one take the sections from the two ends of one queue), the summary and
+    flags, provenance, rendering and the directory swap.
 :mod:`armctl.report.html`
     The page's view model (:func:`report_context`) and the Jinja2 rendering.
 """

@@ -148,9 +148,8 @@ def _foreign_entries(path: Path) -> list[str]:
     """Entries of the directory ``path`` that armctl did not write (relative paths).
 
     armctl's own are ``report.html``, ``results.json`` and ``figures/`` with
-    the figures that ``results.json`` lists under ``"files"`` (any
-    ``figures/*.png`` for a report written before that list existed). A
-    directory without an armctl ``results.json`` is foreign as a whole.
+    the figures that ``results.json`` lists under ``"files"``. A directory
+    without an armctl ``results.json`` is foreign as a whole.
     """
     if not path.exists():
         return []
@@ -163,15 +162,13 @@ def _foreign_entries(path: Path) -> list[str]:
         data = None
     if not (isinstance(data, dict) and "armctl_report" in data):
         return [e.name for e in entries]
-    listed = data.get("files")
-    own = set(listed) if isinstance(listed, list) else None
+    own = set(data.get("files") or ())
     foreign = []
     for e in entries:
         if e.name == "figures" and e.is_dir() and not e.is_symlink():
             for g in sorted(e.iterdir()):
                 rel = f"figures/{g.name}"
-                mine = (rel in own) if own is not None else g.name.endswith(".png")
-                if not mine or g.is_symlink() or not g.is_file():
+                if rel not in own or g.is_symlink() or not g.is_file():
                     foreign.append(rel)
         elif e.name not in _REPORT_FILES or e.is_symlink() or not e.is_file():
             foreign.append(e.name + ("/" if e.is_dir() else ""))
@@ -512,7 +509,8 @@ def _schedule(p, ctx, wanted, dpi, parallel, say):
         if name not in results:   # taken by the second process, never sent
             record(name, child_error or ("failed", f"the background process ended (exit "
                                                    f"{code}) before sending this section"))
-    return {k: results[k] for k in order}, figures, timings
+    return ({k: results[k] for k in order}, figures,
+            {k: timings[k] for k in order if k in timings})
 
 
 # ---------------------------------------------------------------------------
@@ -686,10 +684,11 @@ def build_report(p: ArmParameters | None = None, out="armctl-report", *, patient
     dpi : int, default 90
         Resolution of the PNG figures.
     parallel : bool, default True
-        Run the background sections (the Monte Carlo and what reads it) in a second
-        (forked) process, which exits when this one dies; one process where
-        fork is unavailable or the caller runs other threads. The results do
-        not depend on it.
+        Compute the sections in two processes: a second (forked) one, which
+        exits when this one dies, takes them from the front of the queue (the
+        Monte Carlo and what reads it first), this one from the back; one
+        process where fork is unavailable or the caller runs other threads.
+        The results do not depend on it.
     progress : callable, optional
         Called with one line of text per step (the CLI prints it on stderr).
 

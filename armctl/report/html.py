@@ -117,7 +117,13 @@ def report_context(results: dict, figures: dict) -> dict:
     banner = [{"section": name, "title": titles.get(name, name), **f}
               for name, fl in results.get("summary", {}).get("flags", {}).items() for f in fl]
     prov = results["provenance"]
+    dofs = list(results.get("units", {}).get("dofs", ()))
+    arm = results.get("arm", "thesis")
+    model = ("Five-degree-of-freedom arm model after the thesis" if arm == "thesis" else
+             f"The {arm} arm model ({len(dofs)} DOFs: {', '.join(dofs)}), an extension of "
+             "the model of the thesis")
     return {"title": "armctl report", "generated": prov["date"], "sections": sections,
+            "model": model,
             "flags": banner, "params_label": prov["parameter_source"],
             "version": prov["versions"]["armctl"]}
 

@@ -162,7 +162,7 @@ class Section:
         The section's numbers describe a stable arm: when the linear model
         has a pole in the right half-plane, the section is flagged "unstable".
     background : bool
-        May run in the second process (the slow nonlinear simulations).
+        Slow: its group of sections is computed first, by the second process.
     shares : tuple of str
         Results of :data:`SHARED` the section reads (``ctx.shared(name, p)``);
         sections sharing one run in the same process, so it is computed once.
@@ -730,7 +730,9 @@ def _compute_sensitivity(p, ctx):
     data = {}
     for group, n in SENSITIVITY_N.items():
         r = sensitivity(p, outputs=group, n=n, z0=ctx.z0_nominal, seed=ctx.seed)
-        data[group] = {**r.to_dict(), "top": r.top(3), "verdict": r.verdict}
+        data[group] = {**r.to_dict(), "top": r.top(3), "verdict": r.verdict,
+                       "unresolved_text": {k: r.index_text(*k.split(" / "))
+                                           for k in r.unresolved}}
         if group == "step":
             figure = r.plot(outputs=[f"settling time {d}" for d in p.model.dofs], k=6)[0].figure
             figure.subplots_adjust(hspace=0.55)
@@ -751,17 +753,16 @@ def _view_sensitivity(R, T):
                 k = f"sensitivity.{group}.indices.{o}"
                 cells = [T.text(o), T.text(name)]
                 for index in ("S1", "ST"):
-                    if S["indices"][o][index][j] is None:     # wider than the tolerance
-                        lo, hi = S["indices"][o][f"{index}_interval"][j]
-                        cells += [T.text("not resolved"), T.text(f"[{lo:.2g}, {hi:.2g}]")]
+                    text = S["unresolved_text"].get(f"{o} / {name} / {index}")
+                    if text is not None:     # wider than the tolerance: its interval
+                        cells += [T.text(text), T.text("")]
                     else:
                         cells += [T.num(f"{k}.{index}.{j}", 3), T.num(f"{k}.{index}_conf.{j}", 2)]
                 rows.append(cells)
         tables.append(table(f"table-sensitivity-{group}",
                             f"Top three parameters per output, {what} (Sobol, N = {S['n']}, "
                             f"{S['evaluations']} evaluations; {S['verdict']})",
-                            ["output", "parameter", "S1", "± S1 or interval", "ST",
-                             "± ST or interval"], rows))
+                            ["output", "parameter", "S1", "± S1", "ST", "± ST"], rows))
     return tables
 
 
@@ -823,8 +824,8 @@ REGISTRY: tuple[Section, ...] = (
             "The main results at a glance; each links to its section below.",
             None, _view_summary),
     Section("parameters", "parameters (Table 5.2)",
-            "The fifteen design parameters of Table 5.2 and the constants of the list of "
-            "symbols, SI units (angles in rad).",
+            "The design parameters (Table 5.2's fifteen for the thesis arm) and the "
+            "constants of the list of symbols, SI units (angles in rad).",
             _compute_parameters, _view_parameters),
     Section("modal", "modal table",
             "Natural frequencies and damping ratios of the thesis's linear model "
