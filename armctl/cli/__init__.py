@@ -3,9 +3,24 @@
 Each subcommand lives in its own module of this package, exposing
 ``register(subparsers)``; :data:`COMMANDS` lists them in display order.
 
-Exit status: the same for every subcommand, :data:`EXIT_CODES` (the constants
-``EXIT_OK`` ... ``EXIT_SIGTERM``; docs/reliability.md). An error is one line on
-stderr naming the argument, value or file.
+Exit status (the same for every subcommand; docs/reliability.md):
+
+==========================  ====  ==============================================
+constant                    code  meaning
+==========================  ====  ==============================================
+:data:`EXIT_OK`             0     done, every result as asked
+:data:`EXIT_ERROR`          1     an error (bad value, unreadable file, ...): one
+                                  line on stderr naming the argument/value/file
+:data:`EXIT_USAGE`          2     bad command line (argparse)
+:data:`EXIT_NOT_MET`        3     computed, but a requirement is not met (e.g. an
+                                  infeasible optimisation)
+:data:`EXIT_UNSTABLE`       4     computed, but a response is unstable or did not
+                                  settle within the horizon
+:data:`EXIT_INCOMPLETE`     5     computed in part: some report section is not
+                                  available (the report says why)
+:data:`EXIT_SIGINT`         130   interrupted by Ctrl-C (SIGINT)
+:data:`EXIT_SIGTERM`        143   terminated by SIGTERM
+==========================  ====  ==============================================
 
 On SIGINT and SIGTERM one line goes to stderr (no traceback), files being
 written are left as they were (no temporary remains) and worker processes are
