@@ -33,19 +33,16 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
-import signal
 import sys
-import threading
 from pathlib import Path
 
 from .. import __version__
-from .._io import Terminated, check_output_path, end_startup_interrupts
-from ..params import ArmParameters
+from .._io import Terminated, check_output_path, end_startup_interrupts, sigterm_as_interrupt
 
 __all__ = ["COMMANDS", "EXIT_CODES", "EXIT_ERROR", "EXIT_INCOMPLETE", "EXIT_NOT_MET",
            "EXIT_OK", "EXIT_SIGINT", "EXIT_SIGTERM", "EXIT_UNSTABLE", "EXIT_USAGE",
            "add_params_option", "build_parser", "check_out", "check_plot", "load_params",
-           "main", "save_figure"]
+           "main", "requirement_set", "save_figure", "save_result"]
 
 #: Subcommand modules, in the order ``armctl --help`` shows them.
 COMMANDS: tuple[str, ...] = ("info", "track", "montecarlo", "step", "optimize", "sensitivity",
@@ -76,101 +73,137 @@ EXIT_CODES: dict[int, str] = {
 def add_params_option(parser: argparse.ArgumentParser) -> None:
     """Add ``--params FILE`` (a TOML file written by ``ArmParameters.save``)."""
     parser.add_argument("--params", metavar="FILE", default=None,
-                        help="TOML parameter file (default: Table 5.2 of the thesis)")
+                        help="TOML parameter file (default: the --arm model's defaults, "
+                             "Table 5.2 for the thesis arm); its model must be --arm's")
 
 
-def load_params(args: argparse.Namespace) -> ArmParameters:
-    """The parameters named by ``--params``, or Table 5.2's.
+def _add_arm_option(parser: argparse.ArgumentParser) -> None:
+    """Add ``--arm NAME``, the arm model of every command (:data:`armctl.ARM_MODELS`)."""
+    from ..arms import ARM_MODELS
+
+    parser.add_argument("--arm", choices=ARM_MODELS, default="thesis",
+                        help="arm model (default thesis: the thesis's five DOFs; arm6 adds "
+                             "the forearm's vertical displacement yf)")
+
+
+def load_params(args: argparse.Namespace, option: str = "params"):
+    """The parameter object of ``--arm`` and ``--params`` (the one place the CLI builds it).
+
+    Without ``--params`` (``args.<option>``), the defaults of the ``--arm``
+    model (``armctl.arm_model(name).defaults()``: Table 5.2 for "thesis");
+    with it, the file, whose model must be ``--arm``'s.
 
     Raises
     ------
     ValueError
-        Naming ``--params`` and the file: an empty path, a file that is not
-        UTF-8 TOML (binary, UTF-16, ...), or bad values.
+        Naming the option and the file: an empty path, a file that is not
+        UTF-8 TOML (binary, UTF-16, ...), bad values, or a file of another model.
     """
-    path = getattr(args, "params", None)
+    from ..arms import arm_model
+
+    model = arm_model(getattr(args, "arm", "thesis"))
+    path = getattr(args, option, None)
+    flag = "--" + option.replace("_", "-")
     if path is None:
-        return ArmParameters.thesis()
+        return model.defaults()
     if not str(path).strip():
-        raise ValueError(f"--params: empty path {path!r}; give a TOML parameter file")
+        raise ValueError(f"{flag}: empty path {path!r}; give a TOML parameter file")
     try:
-        return ArmParameters.load(path)
+        p = model.parameters_type.load(path)
     except ValueError as exc:  # the loader names the file; say which option gave it
-        raise ValueError(f"--params {exc}") from None
+        raise ValueError(f"{flag} {exc}") from None
     except OSError as exc:
-        raise type(exc)(f"--params {path}: {exc.strerror or exc}") from None
+        raise type(exc)(f"{flag} {path}: {exc.strerror or exc}") from None
+    if p.model.name != model.name:
+        raise ValueError(f"{flag} {path}: parameters of the {p.model.name!r} arm model, "
+                         f"not of --arm {model.name}; give --arm {p.model.name}")
+    return p
 
 
-def check_out(args: argparse.Namespace, attr: str = "out", *, directory: bool = False):
-    """Check ``args.<attr>`` (``--out``) before computing; None when not given.
+def check_out(args: argparse.Namespace, attr: str = "out", *, directory: bool = False,
+              suffixes=None, kind: str = "suffix"):
+    """Check ``args.<attr>`` (``--out``, ``--save``, ...) before computing; None when not given.
 
-    A thin wrapper of :func:`armctl._io.check_output_path` naming the option
-    (``--out``, ``--save``, ...) in its messages.
+    :func:`armctl._io.check_output_path` naming the option in its messages, and,
+    with ``suffixes``, the file name must end in one of them (case-insensitive),
+    so that a long run does not end in a refused file name.
     """
     value = getattr(args, attr, None)
     if value is None:
         return None
-    return check_output_path(value, "--" + attr.replace("_", "-"), directory=directory)
-
-
-def check_plot(args: argparse.Namespace, attr: str = "plot"):
-    """Check ``args.<attr>`` (``--plot FILE``) before computing; None when not given.
-
-    As :func:`check_out`, and the extension must be a format matplotlib writes
-    (``.png``, ``.pdf``, ``.svg``, ...), so that a long run does not end in
-    "Format 'xyz' is not supported".
-    """
-    path = check_out(args, attr)
-    if path is None:
-        return None
-    from matplotlib.backend_bases import FigureCanvasBase
-
-    formats = sorted(FigureCanvasBase.get_supported_filetypes())
-    ext = path.suffix[1:].lower()
-    if ext not in formats:
-        raise ValueError(f"--{attr.replace('_', '-')} {str(path)!r}: "
-                         + (f"unknown figure format '.{ext}'" if ext else "no suffix")
-                         + f"; give a file name ending in one of "
-                         f"{', '.join('.' + f for f in formats)}")
+    option = "--" + attr.replace("_", "-")
+    path = check_output_path(value, option, directory=directory)
+    if suffixes is not None and path.suffix.lower() not in suffixes:
+        raise ValueError(f"{option} {str(path)!r}: "
+                         + (f"unknown {kind} '{path.suffix}'" if path.suffix else "no suffix")
+                         + "; give a file name ending in " + (", ".join(suffixes[:-1])
+                                                              + " or " if suffixes[1:]
+                                                              else "") + suffixes[-1])
     return path
 
 
+def check_plot(args: argparse.Namespace, attr: str = "plot"):
+    """:func:`check_out` of ``--plot FILE``: a format matplotlib writes (.png, .pdf, .svg, ...)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    formats = tuple("." + f for f in sorted(FigureCanvasBase.get_supported_filetypes()))
+    return check_out(args, attr, suffixes=formats, kind="figure format")
+
+
 def save_figure(fig, path) -> None:
-    """Write a matplotlib figure to ``path`` atomically (:func:`armctl._io.atomic_open`)."""
+    """Write a matplotlib figure to ``path`` atomically (:func:`armctl._io.atomic_open`),
+    close it and say so on stderr."""
+    import matplotlib.pyplot as plt
+
     from .._io import atomic_open
 
     with atomic_open(path, "wb") as fh:
         fig.savefig(fh, format=Path(path).suffix[1:].lower(), dpi=120)
+    plt.close(fig)
+    print(f"figure written to {path}", file=sys.stderr)
+
+
+def save_result(save, path, command: str) -> int:
+    """``save(path)`` of a result already printed: :data:`EXIT_OK`, or one line on stderr
+    and :data:`EXIT_ERROR` when the file cannot be written."""
+    try:
+        save(path)
+    except OSError as exc:
+        print(f"armctl {command}: error: the result above was not saved: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+    return EXIT_OK
+
+
+def requirement_set(value):
+    """The requirement set named by ``--requirements`` (a set name or a TOML file); None
+    when not given. Read before the run, so that a bad file is reported at once."""
+    if value is None:
+        return None
+    from ..requirements import as_requirement_set
+
+    if not str(value).strip():
+        raise ValueError("--requirements: empty path; give 'thesis-mc', 'thesis-design' or a "
+                         "TOML file")
+    try:
+        return as_requirement_set(value)
+    except ValueError as exc:
+        raise ValueError(f"--requirements: {exc}") from None
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
     parser = argparse.ArgumentParser(
         prog="armctl",
-        description="Analysis and control of a 5-DOF human arm / upper-limb exoskeleton model.",
+        description="Analysis and control of a human arm / upper-limb exoskeleton model "
+                    "(the thesis's five DOFs, or another arm model with --arm).",
         epilog="exit status: " + "; ".join(f"{k} {v}" for k, v in EXIT_CODES.items()))
     parser.add_argument("--version", action="version", version=f"armctl {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         importlib.import_module(f"{__name__}.{name}").register(sub)
+    for command in sub.choices.values():
+        _add_arm_option(command)
     return parser
-
-
-@contextlib.contextmanager
-def _sigterm_raises():
-    """SIGTERM raises :class:`Terminated` (like Ctrl-C's KeyboardInterrupt) while inside."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def handler(signum, frame):
-        raise Terminated("terminated by SIGTERM")
-
-    previous = signal.signal(signal.SIGTERM, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 def _silence_stdout() -> None:
@@ -201,7 +234,7 @@ def main(argv=None) -> int:
     end_startup_interrupts()
     command = "armctl"
     try:
-        with _sigterm_raises():
+        with sigterm_as_interrupt():
             parser = build_parser()
             args = parser.parse_args(argv)
             if not getattr(args, "func", None):

@@ -48,8 +48,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import thesis
-from ..model import DOF_UNITS, DOFS
-from ..params import DESIGN_PARAMETERS, PARAMETER_UNITS, ArmParameters
+from ..params import ArmParameters
 
 __all__ = ["FLAG_STATUSES", "Headline", "REGISTRY", "ReportContext", "SECTIONS", "Section",
            "flag", "section", "table"]
@@ -61,7 +60,16 @@ FLAG_STATUSES: tuple[str, ...] = ("unstable", "not-settled", "diverged", "no-equ
                                   "failed")
 
 _DOF_LABELS = {"z1": "hand z1", "z2": "forearm z2", "z3": "elbow z3",
-               "y1": "vertical elbow y1", "theta": "elbow angle θ"}
+               "y1": "vertical elbow y1", "theta": "elbow angle θ", "yf": "vertical forearm yf"}
+
+#: What a section shows in place of a comparison with the thesis for another arm model.
+THESIS_ONLY = "thesis model only"
+
+
+def _thesis_arm(p) -> bool:
+    """Whether ``p`` is of the thesis's arm model (Tables 5.2, 5.3 and the Monte Carlo
+    claims describe it alone)."""
+    return p.model.name == "thesis"
 
 
 @dataclass(frozen=True)
@@ -154,7 +162,7 @@ class Section:
         The section's numbers describe a stable arm: when the linear model
         has a pole in the right half-plane, the section is flagged "unstable".
     background : bool
-        May run in the second process (the slow nonlinear simulations).
+        Slow: its group of sections is computed first, by the second process.
     shares : tuple of str
         Results of :data:`SHARED` the section reads (``ctx.shared(name, p)``);
         sections sharing one run in the same process, so it is computed once.
@@ -209,17 +217,15 @@ def _finite(x) -> bool:
 # ---------------------------------------------------------------------------
 
 def _compute_parameters(p, ctx):
-    from ..params import PARAMETER_DESCRIPTIONS as descriptions
-
     table_5_2 = ArmParameters.thesis().to_dict()
     values = {}
     for name, value in p.to_dict().items():
-        values[name] = {"value": value, "unit": PARAMETER_UNITS[name],
-                        "description": descriptions.get(name, ""),
-                        "design": name in DESIGN_PARAMETERS, "table_5_2": table_5_2[name]}
-    return {"source": ctx.parameter_source, "values": values,
-            "differs_from_table_5_2": [n for n in values
-                                       if values[n]["value"] != table_5_2[n]]}, {}
+        values[name] = {"value": value, "unit": p.UNITS[name],
+                        "description": p.model.parameter(name).description,
+                        "design": name in p.DESIGN, "table_5_2": table_5_2.get(name)}
+    return {"arm": p.model.name, "source": ctx.parameter_source, "values": values,
+            "differs_from_table_5_2": [n for n, v in values.items()
+                                       if v["value"] != v["table_5_2"]]}, {}
 
 
 def _view_parameters(R, T):
@@ -241,7 +247,7 @@ def _compute_modal(p, ctx):
 
     modes = modal_table(p)
     ax = modes.plot()
-    return {"model": "thesis linear model, eq. (3.50)", "modes": modes.to_dict()}, \
+    return {"model": f"{p.model.name} linear model, eq. (3.50)", "modes": modes.to_dict()}, \
         {"modal_participation": ax.figure}
 
 
@@ -249,8 +255,8 @@ def _view_modal(R, T):
     rows = []
     for i, m in enumerate(R["modal"]["modes"]):
         k = f"modal.modes.{i}"
-        rows.append([T.text(i + 1), T.num(f"{k}.natural_frequency_hz"),
-                     T.num(f"{k}.damping_ratio"), T.num(f"{k}.damped_frequency_hz"),
+        rows.append([T.text(i + 1), *T.nums(k, ("natural_frequency_hz", "damping_ratio",
+                                                "damped_frequency_hz")),
                      T.text("pair" if m["oscillatory"] else "real"),
                      T.text(m["dominant_dof"]),
                      T.num(f"{k}.participation.{m['dominant_dof']}", 3)])
@@ -268,14 +274,6 @@ def _lowest_oscillatory(d):
 # Table 5.3
 # ---------------------------------------------------------------------------
 
-def _thesis_row(z0, dof):
-    """Table 5.3's (settling time, overshoot) from armctl.thesis, None off the table."""
-    try:
-        return thesis.table_5_3(z0, dof)
-    except ValueError:
-        return None
-
-
 def _compute_step_table(p, ctx):
     from ..response import step_table
 
@@ -288,17 +286,17 @@ def _compute_step_table(p, ctx):
                                "docs/reproduction.md)"),
            "z0": list(ctx.z0)}
     figs, flags = {}, []
+    if not _thesis_arm(p):
+        out["thesis"] = f"Table 5.3: {THESIS_ONLY}"
     for model in ("linear", "nonlinear"):
         tab = step_table(p, z0=ctx.z0, model=model, definition=definition)
         rows, bad = [], {}
         for row in tab.rows:
             d = row.to_dict()
-            th = _thesis_row(row.z0, row.dof)
-            d["thesis_settling_time"] = th[0] if th else None
-            d["thesis_overshoot"] = th[1] if th else None
-            for k, t in (("settling_time", "thesis_settling_time"),
-                         ("overshoot", "thesis_overshoot")):
-                ours, ref = d.get(k), d[t]
+            th = thesis.TABLE_5_3.get(row.z0, {}).get(row.dof) if _thesis_arm(p) else None
+            d["thesis_settling_time"], d["thesis_overshoot"] = th or (None, None)
+            for k in ("settling_time", "overshoot"):
+                ours, ref = d.get(k), d[f"thesis_{k}"]
                 d[f"{k}_rel_dev"] = (ours - ref) / ref if _finite(ours) and ref else None
             status = d.get("status")
             if status in (None, "ok", "settled") and not _finite(d.get("settling_time")):
@@ -326,6 +324,8 @@ def _step_table_text(data):
             "armctl.thesis.TABLE_5_3.")
     if isinstance(data, dict) and "definition_text" in data:
         text += f" Step-metric definition '{data['definition']}': {data['definition_text']}."
+    if isinstance(data, dict) and "thesis" in data:
+        text += f" The thesis columns: {data['thesis']}."
     return text
 
 
@@ -335,10 +335,10 @@ def _view_step_table(R, T):
         rows = []
         for i, r in enumerate(R["step_table"][model]["rows"]):
             k = f"step_table.{model}.rows.{i}"
-            rows.append([T.num(f"{k}.z0"), T.text(_DOF_LABELS[r["dof"]]),
-                         T.num(f"{k}.settling_time"), T.num(f"{k}.thesis_settling_time"),
+            rows.append([T.num(f"{k}.z0"), T.text(_DOF_LABELS.get(r["dof"], r["dof"])),
+                         *T.nums(k, ("settling_time", "thesis_settling_time")),
                          T.num(f"{k}.settling_time_rel_dev", 3),
-                         T.num(f"{k}.overshoot"), T.num(f"{k}.thesis_overshoot"),
+                         *T.nums(k, ("overshoot", "thesis_overshoot")),
                          T.num(f"{k}.overshoot_rel_dev", 3)])
         out.append(table(f"table-step-{model}",
                          f"Table 5.3, {model} model, definition "
@@ -381,14 +381,12 @@ def _view_frequency(R, T):
     out = []
     for src, label in (("from_z0", "z0"), ("from_T", "T")):
         rows = []
-        for d in DOFS:
-            k = f"frequency.{src}.{d}"
-            res = R["frequency"][src][d]["resonant"]
+        for d, v in R["frequency"][src].items():
+            k, res = f"frequency.{src}.{d}", v["resonant"]
             rows.append([T.text(d), T.num(f"{k}.dc_gain"),
                          T.num(f"{k}.peak_gain") if res else T.text("= DC (no resonance)"),
                          T.num(f"{k}.peak_frequency_hz") if res else T.text("–"),
-                         T.num(f"{k}.relative_degree"),
-                         T.text(R["frequency"][src][d]["unit"])])
+                         T.num(f"{k}.relative_degree"), T.text(v["unit"])])
         cap = ("Transmissibility z0 → DOF (ż0 = s·z0 folded in)" if label == "z0"
                else "Response to the elbow torque T → DOF")
         out.append(table(f"table-frequency-{label}", cap,
@@ -408,22 +406,24 @@ def _compute_feedforward(p, ctx):
     from ..trajectory import reference_trajectories
 
     t = np.linspace(ctx.knots[0], ctx.t_final, 1001)
-    rows = []
-    fig, grid = plt.subplots(3, 2, figsize=(8.5, 8), sharex=True)
+    rows, dofs = [], p.model.dofs
+    fig, grid = plt.subplots(-(-(len(dofs) + 1) // 2), 2, figsize=(8.5, 8), sharex=True)
     grid = grid.ravel()
+    for ax in grid[len(dofs) + 1:]:
+        ax.axis("off")
     for j, z0 in enumerate(ctx.z0):
         refs = reference_trajectories(p, z0=z0, knots=ctx.knots)
         ff = feedforward_torque(p, refs, t)
         rows.append({"z0": z0, "peak_torque": ff.peak, "peak_time": ff.peak_time,
                      "initial_torque": float(ff.torque[0]), "final_torque": float(ff.torque[-1]),
                      "limit": ff.limit, "within_limit": bool(ff.within_limit),
-                     "initial": dict(zip(DOFS, refs.initial.tolist(), strict=True)),
-                     "final": dict(zip(DOFS, refs.final.tolist(), strict=True))})
+                     "initial": dict(zip(dofs, refs.initial.tolist(), strict=True)),
+                     "final": dict(zip(dofs, refs.final.tolist(), strict=True))})
         label = f"z0 = {100 * z0:g} cm"
-        refs.plot(t, axes=grid[:5], label=label, color=f"C{j}")
-        ff.plot(ax=grid[5], label=label, color=f"C{j}", show_limit=False)
+        refs.plot(t, axes=grid[:len(dofs)], label=label, color=f"C{j}")
+        ff.plot(ax=grid[len(dofs)], label=label, color=f"C{j}", show_limit=False)
     grid[0].legend(fontsize=7)
-    grid[4].set_xlabel("t [s]")
+    grid[len(dofs) - 1].set_xlabel("t [s]")
     fig.suptitle("Reference trajectories (eqs. 4.3–4.7) and feedforward torque (eq. 4.19), "
                  "linear design")
     fig.tight_layout()
@@ -432,14 +432,12 @@ def _compute_feedforward(p, ctx):
 
 
 def _view_feedforward(R, T):
-    rows = []
-    for i, _ in enumerate(R["feedforward"]["rows"]):
-        k = f"feedforward.rows.{i}"
-        rows.append([T.num(f"{k}.z0"), T.num(f"{k}.peak_torque"), T.num(f"{k}.peak_time"),
-                     T.num(f"{k}.initial_torque"), T.num(f"{k}.final_torque"),
-                     T.num(f"{k}.limit"), T.num(f"{k}.within_limit")])
+    rows = [T.nums(f"feedforward.rows.{i}", ("z0", "peak_torque", "peak_time",
+                                             "initial_torque", "final_torque", "limit",
+                                             "within_limit"))
+            for i, _ in enumerate(R["feedforward"]["rows"])]
     return [table("table-feedforward", "Feedforward elbow torque, linear design (eq. 4.19)",
-                  ["z0 [m]", "peak |T| [N·m]", "at [s]", "T(0) [N·m]", "T(1 s) [N·m]",
+                  ["z0 [m]", "peak |T| [N·m]", "at [s]", "T(0) [N·m]", "T(t_final) [N·m]",
                    "limit [N·m]", "within limit"], rows)]
 
 
@@ -453,7 +451,7 @@ _TRACKING_CONFIGS = (("linear", "linear"), ("linear", "nonlinear"), ("nonlinear"
 def _compute_tracking(p, ctx):
     from ..tracking import track
 
-    z0 = ctx.z0_nominal
+    z0, dofs = ctx.z0_nominal, p.model.dofs
     runs, figs, flags = [], {}, []
     for design, model in _TRACKING_CONFIGS:
         res = track(p, z0=z0, model=model, t_final=ctx.t_final, knots=ctx.knots,
@@ -466,7 +464,7 @@ def _compute_tracking(p, ctx):
                      "within_limit": bool(res.feedforward.within_limit),
                      "errors": {d: {"at_0_35s": float(e_knot[i]), "at_1s": float(e_end[i]),
                                     "max_after_0_35s": float(emax[i])}
-                                for i, d in enumerate(DOFS)}})
+                                for i, d in enumerate(dofs)}})
         if status not in (None, "ok"):
             flags.append(flag("diverged" if "diverg" in str(status) else "unstable",
                               f"{design} design on the {model} arm: track() status "
@@ -480,13 +478,13 @@ def _compute_tracking(p, ctx):
 
 
 def _view_tracking(R, T):
-    rows = []
+    rows, units = [], R["units"]["dofs"]
     for i, run in enumerate(R["tracking"]["runs"]):
-        for d in DOFS:
+        for d in run["errors"]:
             k = f"tracking.runs.{i}.errors.{d}"
             rows.append([T.text(run["design"]), T.text(run["model"]), T.text(d),
-                         T.num(f"{k}.at_0_35s"), T.num(f"{k}.at_1s"),
-                         T.num(f"{k}.max_after_0_35s"), T.text(DOF_UNITS[d])])
+                         *T.nums(k, ("at_0_35s", "at_1s", "max_after_0_35s")),
+                         T.text(units[d])])
     return [table("table-tracking",
                   f"Tracking errors (simulated − reference), z0 = {R['tracking']['z0']} m",
                   ["design", "arm", "DOF", "at 0.35 s", "at 1 s", "max after 0.35 s",
@@ -515,17 +513,16 @@ def _compute_comparison(p, ctx):
 
 
 def _view_comparison(R, T):
-    rows = []
-    for d in DOFS:
+    rows, units = [], R["units"]["dofs"]
+    for d in units:
         a, b = f"comparison.deviations.linear.{d}", f"comparison.deviations.jacobian.{d}"
-        rows.append([T.text(d), T.num(f"{a}.amplitude"), T.num(f"{a}.max_abs"),
-                     T.num(f"{a}.rms"), T.num(f"{a}.max_rel"), T.num(f"{b}.max_abs"),
-                     T.num(f"{b}.rms"), T.num(f"{b}.max_rel"), T.text(DOF_UNITS[d])])
+        rows.append([T.text(d), *T.nums(a, ("amplitude", "max_abs", "rms", "max_rel")),
+                     *T.nums(b, ("max_abs", "rms", "max_rel")), T.text(units[d])])
     eq_rows = []
     for model in R["comparison"]["models"]:
         for which in ("initial", "final"):
             eq_rows.append([T.text(model), T.text(which)]
-                           + [T.num(f"comparison.{which}.{model}.{d}", 6) for d in DOFS])
+                           + [T.num(f"comparison.{which}.{model}.{d}", 6) for d in units])
     return [table("table-comparison",
                   f"Deviation from the nonlinear model, z0 = {R['comparison']['z0']} m: "
                   "(a) thesis linear model, (b) Jacobian at the true equilibrium",
@@ -534,7 +531,7 @@ def _view_comparison(R, T):
             table("table-comparison-equilibria",
                   "Initial (under z0) and final (unforced) equilibrium of each model "
                   "[m, rad; θ from θ̃]",
-                  ["model", "state"] + list(DOFS), eq_rows)]
+                  ["model", "state"] + list(units), eq_rows)]
 
 
 # ---------------------------------------------------------------------------
@@ -565,18 +562,17 @@ def _compute_montecarlo(p, ctx):
     return out, figs
 
 
+_STATS = ("mean", "std", "min", "max", "p1", "p99")
+
+
 def _view_montecarlo(R, T):
     s = R["montecarlo"]["summary"]
-    rows = []
-    for d in DOFS:
-        k = f"montecarlo.summary.final_errors.{d}"
-        rows.append([T.text(d)] + [T.num(f"{k}.{c}") for c in
-                                   ("mean", "std", "min", "max", "p1", "p99")]
-                    + [T.text(DOF_UNITS[d])])
-    k = "montecarlo.summary.final_torque_error"
-    rows.append([T.text("torque error")] + [T.num(f"{k}.{c}") for c in
-                                            ("mean", "std", "min", "max", "p1", "p99")]
-                + [T.text("N·m")])
+    rows, units = [], R["units"]["dofs"]
+    for d in units:
+        rows.append([T.text(d), *T.nums(f"montecarlo.summary.final_errors.{d}", _STATS),
+                     T.text(units[d])])
+    rows.append([T.text("torque error"),
+                 *T.nums("montecarlo.summary.final_torque_error", _STATS), T.text("N·m")])
     t1 = table("table-montecarlo-final", "Final errors at t_final over the ok patients",
                ["channel", "mean", "std", "min", "max", "p1", "p99", "unit"], rows)
     rows2 = [[T.text("patients"), T.num("montecarlo.n")],
@@ -625,25 +621,23 @@ def _compute_controllers(p, ctx):
 
 
 def _view_controllers(R, T):
-    d = R["controllers"]
+    d, dofs = R["controllers"], list(R["units"]["dofs"])
     t1_rows, t2_rows = [], []
     for key in d["order"]:
         b = f"controllers.rows.{key}"
         name = T.text(d["rows"][key]["name"])
-        t1_rows.append([name] + [T.num(f"{b}.final_errors.{dof}.p99") for dof in DOFS]
+        t1_rows.append([name] + [T.num(f"{b}.final_errors.{dof}.p99") for dof in dofs]
                        + [T.num(f"{b}.final_errors.theta.max")])
         gm = {"inf": T.text("∞ (no phase crossover)"), "nan": T.text("none (no loop)")}
-        t2_rows.append([name, T.num(f"{b}.stable", fail=d["rows"][key]["stable"]
-                                     < d["rows"][key]["n"]), T.num(f"{b}.peak_torque"),
-                        T.num(f"{b}.at_limit"),
-                        gm.get(d["rows"][key].get("gain_margin_kind"),
-                               None) or T.num(f"{b}.gain_margin"),
-                        T.num(f"{b}.phase_margin"), T.num(f"{b}.transmissibility_peak"),
-                        T.num(f"{b}.noise_rms_torque"), T.num(f"{b}.settling_time.theta"),
-                        T.num(f"{b}.overshoot.theta")])
+        row = d["rows"][key]
+        t2_rows.append([name, T.num(f"{b}.stable", fail=row["stable"] < row["n"]),
+                        *T.nums(b, ("peak_torque", "at_limit")),
+                        gm.get(row.get("gain_margin_kind")) or T.num(f"{b}.gain_margin"),
+                        *T.nums(b, ("phase_margin", "transmissibility_peak", "noise_rms_torque",
+                                    "settling_time.theta", "overshoot.theta"))])
     t1 = table("table-controllers-final",
                f"Final errors over {d['n']} patients: p99 of |e| per DOF [m, rad] and max "
-               "|θ error| [rad]", ["controller"] + [f"p99 {dof}" for dof in DOFS]
+               "|θ error| [rad]", ["controller"] + [f"p99 {dof}" for dof in dofs]
                + ["max theta"], t1_rows)
     t2 = table("table-controllers-robustness",
                "Stable patients, peak torque [N·m], fraction at the limit, margins at the "
@@ -671,7 +665,8 @@ def _compute_requirements(p, ctx):
     c = check(p, THESIS_DESIGN_REQUIREMENTS, z0=ctx.z0)
     mc = ctx.shared("monte_carlo", p)[0]
     yields = {"design": mc.pass_rate(THESIS_DESIGN_REQUIREMENTS).to_dict(),
-              "claims": mc.pass_rate(THESIS_MC_REQUIREMENTS).to_dict()}
+              "claims": mc.pass_rate(THESIS_MC_REQUIREMENTS).to_dict() if _thesis_arm(p)
+              else {"rate": None, "note": THESIS_ONLY}}
     out = {"check": c.to_dict(), "passed": c.passed, "yield": yields}
     flags = []
     for r in c.rows:
@@ -686,35 +681,36 @@ def _view_requirements(R, T):
     rows = []
     for i, r in enumerate(R["requirements"]["check"]["rows"]):
         k = f"requirements.check.rows.{i}"
-        rows.append([T.text(r["requirement"]), T.text(r["dof"]), T.num(f"{k}.z0"),
-                     T.num(f"{k}.value"), T.num(f"{k}.bound"), T.num(f"{k}.margin"),
+        rows.append([T.text(r["requirement"]), T.text(r["dof"]),
+                     *T.nums(k, ("z0", "value", "bound", "margin")),
                      T.text(r["unit"]), T.text("pass") if r["passed"] else T.fail("FAIL"),
                      T.text(r["note"])])
     t1 = table("table-requirements", "Requirements on the design (eq. 3.54 on the Table 5.3 "
                "scenario, 60 N·m): margin = bound − value",
                ["requirement", "DOF", "z0 [m]", "value", "bound", "margin", "unit", "result",
                 "note"], rows)
-    rows2 = []
+    rows2, yields = [], R["requirements"]["yield"]
     for key, label in (("design", "eq. (3.54) + 60 N·m on each patient"),
                        ("claims", "the thesis's Monte Carlo claims")):
-        k = f"requirements.yield.{key}"
-        rate = R["requirements"]["yield"][key]["rate"]
-        rows2.append([T.text(label), T.num(f"{k}.n_pass"), T.num(f"{k}.n"),
-                      T.num(f"{k}.rate", fail=rate is not None and rate < 1),
-                      T.num(f"{k}.interval.0"), T.num(f"{k}.interval.1"),
-                      T.text(len(R["requirements"]["yield"][key]["diverged"]))])
+        k, y = f"requirements.yield.{key}", yields[key]
+        if "note" in y:
+            rows2.append([T.text(label), T.text(y["note"])] + [T.text("")] * 5)
+            continue
+        rows2.append([T.text(label), *T.nums(k, ("n_pass", "n")),
+                      T.num(f"{k}.rate", fail=_below_one(y["rate"])),
+                      *T.nums(k, ("interval.0", "interval.1")), T.text(len(y["diverged"]))])
     t2 = table("table-requirements-yield", "Monte Carlo yield (95 % Clopper–Pearson interval)",
                ["requirements", "patients passing", "patients", "yield", "lower", "upper",
                 "diverged"], rows2)
     rows3 = []
     for key in ("design", "claims"):
-        for j, r in enumerate(R["requirements"]["yield"][key]["rows"]):
+        for j, r in enumerate(yields[key].get("rows", [])):
             if r["failing"]:
                 k = f"requirements.yield.{key}.rows.{j}"
                 z = "" if r["z0"] is None else f" z0={r['z0']:g}"
                 rows3.append([T.text(key), T.text(f"{r['requirement']} {r['dof']}{z}"),
-                              T.num(f"{k}.failing", fail=True), T.num(f"{k}.value"),
-                              T.num(f"{k}.bound"), T.text(r["unit"])])
+                              T.num(f"{k}.failing", fail=True),
+                              *T.nums(k, ("value", "bound")), T.text(r["unit"])])
     t3 = table("table-requirements-failing", "Requirement rows with failing patients",
                ["set", "requirement", "failing patients", "worst", "bound", "unit"], rows3)
     return [t1, t2, t3]
@@ -734,9 +730,11 @@ def _compute_sensitivity(p, ctx):
     data = {}
     for group, n in SENSITIVITY_N.items():
         r = sensitivity(p, outputs=group, n=n, z0=ctx.z0_nominal, seed=ctx.seed)
-        data[group] = {**r.to_dict(), "top": r.top(3), "verdict": r.verdict}
+        data[group] = {**r.to_dict(), "top": r.top(3), "verdict": r.verdict,
+                       "unresolved_text": {k: r.index_text(*k.split(" / "))
+                                           for k in r.unresolved}}
         if group == "step":
-            figure = r.plot(outputs=[f"settling time {d}" for d in DOFS], k=6)[0].figure
+            figure = r.plot(outputs=[f"settling time {d}" for d in p.model.dofs], k=6)[0].figure
             figure.subplots_adjust(hspace=0.55)
             for ax in figure.axes:
                 ax.set_xlabel("Sobol index [-]", fontsize=8)
@@ -755,17 +753,16 @@ def _view_sensitivity(R, T):
                 k = f"sensitivity.{group}.indices.{o}"
                 cells = [T.text(o), T.text(name)]
                 for index in ("S1", "ST"):
-                    if S["indices"][o][index][j] is None:     # wider than the tolerance
-                        lo, hi = S["indices"][o][f"{index}_interval"][j]
-                        cells += [T.text("not resolved"), T.text(f"[{lo:.2g}, {hi:.2g}]")]
+                    text = S["unresolved_text"].get(f"{o} / {name} / {index}")
+                    if text is not None:     # wider than the tolerance: its interval
+                        cells += [T.text(text), T.text("")]
                     else:
                         cells += [T.num(f"{k}.{index}.{j}", 3), T.num(f"{k}.{index}_conf.{j}", 2)]
                 rows.append(cells)
         tables.append(table(f"table-sensitivity-{group}",
                             f"Top three parameters per output, {what} (Sobol, N = {S['n']}, "
                             f"{S['evaluations']} evaluations; {S['verdict']})",
-                            ["output", "parameter", "S1", "± S1 or interval", "ST",
-                             "± ST or interval"], rows))
+                            ["output", "parameter", "S1", "± S1", "ST", "± ST"], rows))
     return tables
 
 
@@ -827,8 +824,8 @@ REGISTRY: tuple[Section, ...] = (
             "The main results at a glance; each links to its section below.",
             None, _view_summary),
     Section("parameters", "parameters (Table 5.2)",
-            "The fifteen design parameters of Table 5.2 and the constants of the list of "
-            "symbols, SI units (angles in rad).",
+            "The design parameters (Table 5.2's fifteen for the thesis arm) and the "
+            "constants of the list of symbols, SI units (angles in rad).",
             _compute_parameters, _view_parameters),
     Section("modal", "modal table",
             "Natural frequencies and damping ratios of the thesis's linear model "
