@@ -716,8 +716,6 @@ def test_arm6_modal_table(arm6_sections):
     assert len(views["modal"][0]["rows"]) == len(R["modal"]["modes"])
 
 
-@pytest.mark.skip(reason="enable after merging steps2: transmissibility() lists the thesis's "
-                         "five DOFs for arm6 on this branch")
 def test_arm6_frequency_tables_name_every_dof(arm6_sections):
     p6, _, views = arm6_sections
     for table in views["frequency"]:
