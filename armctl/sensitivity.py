@@ -61,7 +61,7 @@ from ._validate import (
 )
 from .engine import as_engine
 from .params import ArmParameters
-from .patients import patient_parameters, unstack_parameters
+from .patients import patient_parameters
 from .thesis import NOMINAL_Z0
 
 __all__ = ["OUTPUTS", "METHODS", "MIN_N", "TOLERANCE", "SensitivityResult", "sensitivity"]
@@ -204,7 +204,7 @@ def _equilibrium_outputs(params, nominal, z0, model):
 def _step_outputs(params, nominal, z0, model):
     from .stepbatch import batch_step_metrics
 
-    b = batch_step_metrics(unstack_parameters(params), z0=z0)
+    b = batch_step_metrics(params, z0=z0, arm=nominal.model)
     dofs = nominal.model.dofs
     out = {f"settling time {dof}": (b.settling_time[:, 0, i], "s") for i, dof in enumerate(dofs)}
     out.update({f"overshoot {dof}": (b.overshoot[:, 0, i], "%") for i, dof in enumerate(dofs)})

@@ -12,15 +12,16 @@ and :mod:`armctl.sensitivity`.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
 from ._threads import serial_blas
+from .arms import arm_model
 from ._validate import check_params, check_z0, uniform_grid, uniform_step
 from .linear import modal_free_response
 from .metrics import settling_overshoot
-from .model import damping_matrix, input_matrix, load_vector, mass_matrix, stiffness_matrix
 
 __all__ = ["DEFAULT_TIMEPTS", "UNSTABLE_OVERSHOOT", "UNSTABLE_SETTLING_TIME", "BatchStepMetrics",
            "batch_step_metrics", "check_excitations", "check_definition"]
@@ -31,35 +32,93 @@ class _AffineArm:
 
     Every entry of eq. (3.50)'s matrices is affine in each design parameter
     (for fixed L, Lg, J, θ̃, g: masses, springs and dampers enter linearly),
-    so probing :mod:`armctl.model` at the base and at one changed parameter at
-    a time recovers the maps exactly (to rounding); the model module stays the
-    single source of the formulas.
+    so probing the generated ``linear_model`` at the base and at one changed
+    parameter at a time recovers the maps exactly (to rounding); the generated
+    equations stay the single source of the formulas.
     """
 
     def __init__(self, base):
         self.base = base
         self.n = len(base.model.dofs)
         x0 = base.design_vector()
-        ref = _flat_matrices(base)
-        slope = np.empty((x0.size, ref.size))
+        probes = [base]
         for j in range(x0.size):
             x = x0.copy()
             x[j] *= 2.0
-            slope[j] = (_flat_matrices(type(base).from_design_vector(x, base=base)) - ref) \
-                / x0[j]
-        self.slope = slope
-        self.const = ref - x0 @ slope
+            probes.append(type(base).from_design_vector(x, base=base))
+        flat = _flat_matrices(_pack(probes, base.model), base.model)
+        ref = flat[0]
+        self.slope = (flat[1:] - ref) / x0[:, None]
+        self.const = ref - x0 @ self.slope
 
     def __call__(self, X):
         """``(M, −[K C], −[F(0) b_z0])`` of shapes (nb, n, n), (nb, n, 2n), (nb, n, 2)."""
         return _unflatten(self.const + X @ self.slope, self.n)
 
 
-def _flat_matrices(p):
-    # layout: M (n×n), −[K C] (n×2n), −[F(0) b_z0] (n×2), all row-major
-    KC = np.hstack([stiffness_matrix(p), damping_matrix(p)])
-    FB = np.column_stack([load_vector(p), input_matrix(p)[:, p.model.inputs.index("z0")]])
-    return np.concatenate([mass_matrix(p).ravel(), -KC.ravel(), -FB.ravel()])
+def _pack(params, model):
+    """Parameter vectors (n_parameters, nb) of a sequence of parameter objects."""
+    return np.array([[getattr(p, k) for k in model.parameter_names] for p in params]).T
+
+
+def _stacked(params, arm):
+    """The arm model and parameter vectors (n_parameters, nb) of stacked parameters.
+
+    ``params`` maps every parameter of ``arm`` to an array (nb,) or a scalar;
+    each value is checked by its :class:`~armctl.description.Parameter` (the
+    smallest and the largest value of each array decide every one).
+    """
+    model = arm_model(arm)
+    unknown = sorted(str(k) for k in set(params) - set(model.parameter_names))
+    if unknown:
+        raise ValueError(f"params: unknown parameter(s) {unknown} of arm model "
+                         f"{model.name!r}; known: {list(model.parameter_names)}")
+    P = model.pack(params)
+    P = P[:, None] if P.ndim == 1 else P
+    if P.ndim != 2 or P.shape[1] == 0:
+        raise ValueError(f"params must map each parameter to a scalar or an array of shape "
+                         f"(n,) with n >= 1, got batch shape {P.shape[1:]}")
+    for name, row in zip(model.parameter_names, P, strict=True):
+        for value in (float(np.min(row)), float(np.max(row))):
+            model.parameter(name).check(value)
+    return model, P
+
+
+def _sequence(params, arm):
+    """The arm model and parameter vectors of a sequence of parameter objects of one model."""
+    for i, p in enumerate(params):
+        check_params(p, f"params[{i}]")
+    if not params:
+        raise ValueError("params must hold at least one arm")
+    model = params[0].model if arm is None else arm_model(arm)
+    other = [i for i, p in enumerate(params) if p.model.name != model.name]
+    if other:
+        raise ValueError(f"params must all be of one arm model: the arm model is "
+                         f"{model.name!r}, params[{other[0]}] is "
+                         f"{params[other[0]].model.name!r}")
+    return model, _pack(params, model)
+
+
+def _flat_matrices(P, model, first=0):
+    """Eq. (3.50)'s matrices of the arms of ``P`` (n_parameters, nb), one row each.
+
+    ``first`` is the index of the first arm (for the error message). Layout: M (n×n), −[K C] (n×2n), −[F(0) b_z0] (n×2), all row-major; one
+    call of the generated ``linear_model`` for the whole batch.
+    """
+    n, nb = len(model.dofs), P.shape[1]
+    M, C, K = np.empty((n, n, nb)), np.empty((n, n, nb)), np.empty((n, n, nb))
+    F, B = np.empty((n, nb)), np.empty((n, len(model.inputs), nb))
+    with np.errstate(over="ignore", invalid="ignore"):
+        model.equations.linear_model(P, M, C, K, F, B)
+    KC = np.concatenate([K, C], axis=1)
+    FB = np.stack([F, B[:, model.inputs.index("z0")]], axis=1)
+    flat = np.concatenate([M.reshape(n * n, nb), -KC.reshape(2 * n * n, nb),
+                           -FB.reshape(2 * n, nb)]).T
+    if not np.all(np.isfinite(flat)):
+        i = int(np.argmax(~np.all(np.isfinite(flat), axis=1)))
+        raise ValueError(f"params: the linear model (eq. 3.50) of arm {first + i} is not finite "
+                         f"(overflow; check the parameters' magnitudes)")
+    return flat
 
 
 def _unflatten(flat, n):
@@ -227,7 +286,7 @@ def check_definition(definition):
 
 
 def batch_step_metrics(params, z0=0.15, timepts=None, definition="matlab-r2021a",
-                       settling_threshold=0.02, chunk_size=256) -> BatchStepMetrics:
+                       settling_threshold=0.02, chunk_size=256, arm=None) -> BatchStepMetrics:
     """Settling time and overshoot of every DOF for many arms at once (linear model).
 
     The optimizer's evaluation (exact modal solution of eq. 3.50's free
@@ -236,8 +295,11 @@ def batch_step_metrics(params, z0=0.15, timepts=None, definition="matlab-r2021a"
 
     Parameters
     ----------
-    params : sequence of parameter objects
-        The arms (any L, Lg, J), all of one arm model (``p.model``).
+    params : sequence of parameter objects, or mapping
+        The arms (any L, Lg, J): parameter objects all of one arm model
+        (``p.model``), or stacked parameters ``{name: array (n,) or scalar}``
+        of the model ``arm`` (the output of
+        :func:`armctl.patients.patient_parameters`), every parameter given.
     z0 : float or sequence of float, default 0.15
         Excitation(s) removed at t = 0 [m].
     timepts : array_like, optional
@@ -250,6 +312,9 @@ def batch_step_metrics(params, z0=0.15, timepts=None, definition="matlab-r2021a"
     chunk_size : int, default 256
         Arms per vectorised block (256 keeps a block in cache; memory ~
         chunk_size · n_z0 · n_dofs · n_t).
+    arm : str or ArmModel, optional
+        The arm model of stacked ``params`` (default "thesis"); for a
+        sequence, if given, the model its arms must be of.
 
     Returns
     -------
@@ -271,29 +336,22 @@ def batch_step_metrics(params, z0=0.15, timepts=None, definition="matlab-r2021a"
     >>> round(float(b.settling_time[0, 0, 0]), 4), bool(b.unstable[0])
     (0.0338, False)
     """
-    params = list(params)
-    for i, p in enumerate(params):
-        check_params(p, f"params[{i}]")
-    if not params:
-        raise ValueError("params must hold at least one arm")
-    model = params[0].model
-    other = [i for i, p in enumerate(params) if p.model.name != model.name]
-    if other:
-        raise ValueError(f"params must all be of one arm model: params[0] is {model.name!r}, "
-                         f"params[{other[0]}] is {params[other[0]].model.name!r}")
+    if isinstance(params, Mapping):
+        model, P = _stacked(params, "thesis" if arm is None else arm)
+    else:
+        model, P = _sequence(list(params), arm)
     z0s = check_excitations(z0)
     t = _check_timepts(timepts)
     check_definition(definition)
     if not (np.isfinite(settling_threshold) and 0 < settling_threshold < 1):
         raise ValueError(f"settling_threshold must be in (0, 1), got {settling_threshold!r}")
     steps = _LinearSteps(z0s, t, definition, settling_threshold)
-    n, shape = len(params), (len(params), len(z0s), len(model.dofs))
+    n, shape = P.shape[1], (P.shape[1], len(z0s), len(model.dofs))
     ts, os_ = np.empty(shape), np.empty(shape)
     unstable, settled = np.zeros(n, dtype=bool), np.zeros(shape, dtype=bool)
     for a in range(0, n, int(chunk_size)):
-        block = params[a:a + int(chunk_size)]
-        flat = np.array([_flat_matrices(p) for p in block])
-        sl = slice(a, a + len(block))
+        sl = slice(a, a + int(chunk_size))
+        flat = _flat_matrices(P[:, sl], model, a)
         ts[sl], os_[sl], unstable[sl], settled[sl] = steps(*_unflatten(flat, len(model.dofs)))
     ts[unstable] = np.inf
     os_[unstable] = np.inf

@@ -1,5 +1,7 @@
 """Bad inputs of armctl.optimize and ``armctl optimize``."""
 
+import numpy as np
+
 from armctl import ArmParameters
 from armctl.optimize import batch_step_metrics, evaluate_design, optimize_parameters, random_start
 from tests.bad_inputs import Bad, BadCli
@@ -43,4 +45,20 @@ CASES = [
            ["optimize", "--requirements", "nofile.toml"], 1, r"nofile\.toml"),
     BadCli("cli-optimize-negative-seed", ["optimize", "--seed", "-2"], 1, r"--seed.*-2"),
     BadCli("cli-optimize-robust-zero", ["optimize", "--robust", "0"], 1, r"--robust"),
+]
+
+_STACKED = {k: [v, v] for k, v in P.to_dict().items()}
+CASES += [
+    Bad("stepbatch-stacked-unknown", lambda: batch_step_metrics({**_STACKED, "mass": 1.0}),
+        ValueError, r"unknown parameter.*mass"),
+    Bad("stepbatch-stacked-missing", lambda: batch_step_metrics(
+        {k: v for k, v in _STACKED.items() if k != "k4"}), ValueError, r"k4"),
+    Bad("stepbatch-stacked-negative", lambda: batch_step_metrics({**_STACKED, "c2": [1.0, -3.0]}),
+        ValueError, r"c2.*-3\.0"),
+    Bad("stepbatch-stacked-nan", lambda: batch_step_metrics({**_STACKED, "J": [np.nan, 1.0]}),
+        ValueError, r"J.*nan"),
+    Bad("stepbatch-stacked-2d", lambda: batch_step_metrics({**_STACKED, "L": np.ones((2, 2))}),
+        ValueError, r"batch shape"),
+    Bad("stepbatch-arm-mismatch", lambda: batch_step_metrics([P], arm="arm6"), ValueError,
+        r"arm6.*thesis|thesis.*arm6"),
 ]
