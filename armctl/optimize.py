@@ -38,7 +38,7 @@ import scipy.optimize
 from ._display import html_table, text_repr
 from ._io import jsonable
 from ._threads import serial_blas
-from ._validate import check_params
+from ._validate import check_params, positive_float
 from .params import ArmParameters
 from .problem import DEFAULT_TARGETS, DesignProblem
 from .requirements import Overshoot, RequirementSet, SettlingTime, as_requirement_set
@@ -397,12 +397,10 @@ def _requirements(requirements, settling_max, overshoot_max, definition):
     """The requirement set: ``requirements`` or the one the two floats build."""
     if requirements is not None:
         return as_requirement_set(requirements)
-    if not (np.isfinite(settling_max) and settling_max > 0):
-        raise ValueError(f"settling_max must be finite and > 0 [s], got {settling_max!r}")
-    if not (np.isfinite(overshoot_max) and overshoot_max > 0):
-        raise ValueError(f"overshoot_max must be finite and > 0 [%], got {overshoot_max!r}")
+    settling_max = positive_float("settling_max", settling_max, "s")
+    overshoot_max = positive_float("overshoot_max", overshoot_max, "%")
     check_definition(definition)
-    return RequirementSet([SettlingTime(float(settling_max), definition=definition),
+    return RequirementSet([SettlingTime(settling_max, definition=definition),
                            Overshoot(float(overshoot_max), definition=definition)],
                           name="eq. (3.54)")
 

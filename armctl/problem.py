@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._threads import serial_blas
-from ._validate import check_int, check_params
+from ._validate import check_int, check_params, positive_float
 from .requirements import Overshoot, RequirementSet, SettlingTime, as_requirement_set
 from .stepbatch import (
     _AffineArm,
@@ -195,9 +195,7 @@ class DesignProblem:
         self.targets = tg
         finite_ts = self.ts_max[np.isfinite(self.ts_max)]
         self.t = _check_timepts(timepts, after=float(finite_ts.max()) if finite_ts.size else 0.0)
-        if not (np.isfinite(fd_step) and fd_step > 0):
-            raise ValueError(f"fd_step must be finite and > 0, got {fd_step!r}")
-        self.fd_step = float(fd_step)
+        self.fd_step = positive_float("fd_step", fd_step)
         self.start = start
         self.x_start = start.design_vector()
         self.upper = np.full(self.x_start.size, np.inf) if upper is None else np.asarray(upper)

@@ -42,7 +42,7 @@ import numpy as np
 
 from ._display import format_cell, html_table, text_repr
 from ._io import atomic_open, jsonable, read_toml
-from ._validate import MODELS, real_float
+from ._validate import MODELS, check_choice, nonnegative_float, positive_float
 from .metrics import SETTLING_THRESHOLD
 from .params import ModelParameters
 from .passrate import PassRate, clopper_pearson, pass_rate, patient_step_values
@@ -81,14 +81,8 @@ DEFAULT_SETTLING_THRESHOLD = SETTLING_THRESHOLD
 
 
 def _bound(cls, name, value, unit, positive):
-    try:
-        v = real_float(name, value, unit)   # a string ("15" in a TOML file) is not a number
-    except ValueError:
-        raise ValueError(f"{cls}: {name} must be a number [{unit}], got {value!r}") from None
-    if not math.isfinite(v) or v < 0 or (positive and v == 0):
-        need = "> 0" if positive else ">= 0"
-        raise ValueError(f"{cls}: {name} must be finite and {need} [{unit}], got {value!r}")
-    return v
+    # a string ("15" in a TOML file) is not a number
+    return (positive_float if positive else nonnegative_float)(f"{cls}: {name}", value, unit)
 
 
 def coordinate_units() -> dict[str, str]:
@@ -125,12 +119,6 @@ def _z0s(cls, z0):
         return check_excitations(z0)
     except ValueError as exc:
         raise ValueError(f"{cls}: {exc}") from None
-
-
-def _choice(cls, name, value, choices):
-    if value not in choices:
-        raise ValueError(f"{cls}: {name} must be one of {choices}, got {value!r}")
-    return value
 
 
 @dataclass(frozen=True)
@@ -306,7 +294,7 @@ class Requirement:
     def __post_init__(self):
         cls, names = type(self).__name__, {f.name for f in fields(self)}
         if "dof" in names:
-            _choice(cls, "dof", self.dof, tuple(coordinate_units()))
+            check_choice(f"{cls}: dof", self.dof, tuple(coordinate_units()))
         checked = {"max": _bound(cls, "max", self.max, self.unit, self.positive),
                    "z0": _z0s(cls, self.z0)}
         if "dofs" in names:
@@ -320,7 +308,7 @@ class Requirement:
         for name, choices in (("definition", _STEP_DEFINITIONS), ("scenario", SCENARIOS),
                               ("model", _MODELS)):
             if name in names:
-                _choice(cls, name, getattr(self, name), choices)
+                check_choice(f"{cls}: {name}", getattr(self, name), choices)
 
     def to_dict(self) -> dict:
         """``{"type": class name, field: value, ...}`` (TOML/JSON-ready; None fields left out)."""

@@ -315,8 +315,7 @@ class SensitivityResult:
 
         The estimates, resolved or not (:meth:`resolved` says which).
         """
-        if output not in self.indices:
-            raise ValueError(f"output must be one of {tuple(self.indices)}, got {output!r}")
+        check_choice("output", output, tuple(self.indices))
         if k is not None:
             k = check_int("k", k, 1)
         key, conf = self._key
@@ -337,8 +336,7 @@ class SensitivityResult:
         """
         if self.method != "sobol":
             raise ValueError("resolved() applies to Sobol indices (method='sobol')")
-        if output not in self.indices:
-            raise ValueError(f"output must be one of {tuple(self.indices)}, got {output!r}")
+        check_choice("output", output, tuple(self.indices))
         index = check_choice("index", index, ("S1", "ST"))
         return self.indices[output][f"{index}_conf"] <= self.tolerance
 

@@ -18,10 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._threads import serial_blas
-from .arms import arm_model
 from ._validate import check_params, check_z0, uniform_grid, uniform_step
+from .arms import arm_model
 from .linear import modal_free_response
-from .metrics import settling_overshoot
+from .metrics import _check_settling_threshold, settling_overshoot
 
 __all__ = ["DEFAULT_TIMEPTS", "UNSTABLE_OVERSHOOT", "UNSTABLE_SETTLING_TIME", "BatchStepMetrics",
            "batch_step_metrics", "check_excitations", "check_definition"]
@@ -102,8 +102,9 @@ def _sequence(params, arm):
 def _flat_matrices(P, model, first=0):
     """Eq. (3.50)'s matrices of the arms of ``P`` (n_parameters, nb), one row each.
 
-    ``first`` is the index of the first arm (for the error message). Layout: M (n×n), −[K C] (n×2n), −[F(0) b_z0] (n×2), all row-major; one
-    call of the generated ``linear_model`` for the whole batch.
+    ``first`` is the index of the first arm (for the error message). Layout:
+    M (n×n), −[K C] (n×2n), −[F(0) b_z0] (n×2), all row-major; one call of
+    the generated ``linear_model`` for the whole batch.
     """
     n, nb = len(model.dofs), P.shape[1]
     M, C, K = np.empty((n, n, nb)), np.empty((n, n, nb)), np.empty((n, n, nb))
@@ -343,9 +344,7 @@ def batch_step_metrics(params, z0=0.15, timepts=None, definition="matlab-r2021a"
     z0s = check_excitations(z0)
     t = _check_timepts(timepts)
     check_definition(definition)
-    if not (np.isfinite(settling_threshold) and 0 < settling_threshold < 1):
-        raise ValueError(f"settling_threshold must be in (0, 1), got {settling_threshold!r}")
-    steps = _LinearSteps(z0s, t, definition, settling_threshold)
+    steps = _LinearSteps(z0s, t, definition, _check_settling_threshold(settling_threshold))
     n, shape = P.shape[1], (P.shape[1], len(z0s), len(model.dofs))
     ts, os_ = np.empty(shape), np.empty(shape)
     unstable, settled = np.zeros(n, dtype=bool), np.zeros(shape, dtype=bool)

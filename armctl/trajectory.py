@@ -156,19 +156,11 @@ def _unit_combination(final, delta, curves):
 
 
 def _check_rate(rate):
-    try:
-        r = float(rate)
-    except (TypeError, ValueError):
-        raise ValueError(f"rate must be a positive number [1/s], got {rate!r}") from None
-    if not np.isfinite(r) or r <= 0.0:
-        raise ValueError(f"rate must be a positive finite number [1/s], got {rate!r}")
-    return r
+    return _validate.positive_float("rate", rate, "1/s")
 
 
 def _check_n_terms(n_terms):
-    if isinstance(n_terms, bool) or not isinstance(n_terms, (int, np.integer)) or n_terms < 1:
-        raise ValueError(f"n_terms must be a positive integer, got {n_terms!r}")
-    return int(n_terms)
+    return _validate.check_int("n_terms", n_terms, 1)
 
 
 def _design_matrix(rate, times, orders, n_terms, dtype=np.longdouble):
