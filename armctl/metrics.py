@@ -85,7 +85,7 @@ import numpy as np
 
 from ._display import html_table
 from ._io import jsonable
-from ._validate import UNIFORM_RTOL, check_choice, uniform_step
+from ._validate import UNIFORM_RTOL, _describe, check_choice, uniform_step
 
 __all__ = ["DEFINITIONS", "STATUSES", "SETTLING_THRESHOLD", "RISE_LIMITS",
            "NotSettledWarning", "StepMetrics", "step_metrics", "system_step_metrics",
@@ -283,7 +283,7 @@ def _signals(timepts, y):
     try:
         t = np.asarray(timepts, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"timepts must be an array of times [s], got {_short(timepts)}") \
+        raise ValueError(f"timepts must be an array of times [s], got {_describe(timepts)}") \
             from None
     if t.ndim != 1 or t.size < 2:
         raise ValueError(f"timepts must be a 1-D array of at least 2 times [s], "
@@ -295,7 +295,7 @@ def _signals(timepts, y):
     try:
         Y = np.asarray(y, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"y must be an array of real numbers, got {_short(y)}") from None
+        raise ValueError(f"y must be an array of real numbers, got {_describe(y)}") from None
     if Y.ndim == 0 or Y.shape[-1] != t.size:
         raise ValueError(f"y must have shape ({t.size},) or (..., {t.size}) to match "
                          f"timepts, got {Y.shape}")
@@ -305,11 +305,6 @@ def _signals(timepts, y):
     return t, Y.reshape(-1, t.size), shape
 
 
-def _short(value) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
 def _per_signal(value, name, n, default, shape=()):
     if value is None:
         return default
@@ -317,14 +312,14 @@ def _per_signal(value, name, n, default, shape=()):
         v = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be a number or one number per signal, "
-                         f"got {_short(value)}") from None
+                         f"got {_describe(value)}") from None
     if v.ndim > 1 and v.shape == tuple(shape):
         v = v.reshape(-1)
     if v.ndim > 1 or (v.ndim == 1 and v.size != n):
         raise ValueError(f"{name} must be a scalar or have one value per signal ({n}), "
                          f"got shape {v.shape}")
     if not np.all(np.isfinite(v)):
-        raise ValueError(f"{name} must be finite, got {_short(value)}")
+        raise ValueError(f"{name} must be finite, got {_describe(value)}")
     return np.array(np.broadcast_to(v, (n,)), dtype=float)
 
 
@@ -335,7 +330,7 @@ def _check_settling_threshold(value) -> float:
     except (TypeError, ValueError):
         st = np.nan
     if isinstance(value, bool) or not (0.0 < st < 1.0):
-        raise ValueError(f"settling_threshold must be in (0, 1), got {_short(value)}")
+        raise ValueError(f"settling_threshold must be in (0, 1), got {_describe(value)}")
     return st
 
 
@@ -346,7 +341,7 @@ def _check_options(definition, settling_threshold, rise_limits, dt, t):
         lo, hi = (float(v) for v in rise_limits)
     except (TypeError, ValueError):
         raise ValueError(f"rise_limits must be a pair (low, high), got "
-                         f"{_short(rise_limits)}") from None
+                         f"{_describe(rise_limits)}") from None
     if not (0.0 <= lo < hi <= 1.0):
         raise ValueError(f"rise_limits must satisfy 0 <= low < high <= 1, got {rise_limits!r}")
     discrete = _check_dt(dt, t)
@@ -362,7 +357,7 @@ def _check_dt(dt, t) -> bool:
         return True
     if not isinstance(dt, numbers.Real) or not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be None/0 (continuous), True or a positive sampling "
-                         f"period [s], got {_short(dt)}")
+                         f"period [s], got {_describe(dt)}")
     # the data of a system sampled every dt: samples at multiples of dt (to the
     # tolerance of the package's one uniform-grid test)
     k = np.round((t - t[0]) / dt)

@@ -39,34 +39,27 @@ class _AffineArm:
 
     def __init__(self, base):
         self.base = base
-        self.n = len(base.model.dofs)
+        model = base.model
+        self.n = len(model.dofs)
         x0 = base.design_vector()
-        probes = [base]
-        for j in range(x0.size):
-            x = x0.copy()
-            x[j] *= 2.0
-            probes.append(type(base).from_design_vector(x, base=base))
-        flat = _flat_matrices(_pack(probes, base.model), base.model)
-        ref = flat[0]
-        self.slope = (flat[1:] - ref) / x0[:, None]
-        self.const = ref - x0 @ self.slope
+        # column 0 the base, column j + 1 the base with design parameter j doubled
+        P = np.repeat(model.pack(base)[:, None], x0.size + 1, axis=1)
+        for j, name in enumerate(model.design):
+            P[model.parameter_names.index(name), j + 1] *= 2.0
+        flat = _flat_matrices(P, model)
+        self.slope = (flat[1:] - flat[0]) / x0[:, None]
+        self.const = flat[0] - x0 @ self.slope
 
     def __call__(self, X):
         """``(M, −[K C], −[F(0) b_z0])`` of shapes (nb, n, n), (nb, n, 2n), (nb, n, 2)."""
         return _unflatten(self.const + X @ self.slope, self.n)
 
 
-def _pack(params, model):
-    """Parameter vectors (n_parameters, nb) of a sequence of parameter objects."""
-    return np.array([[getattr(p, k) for k in model.parameter_names] for p in params]).T
-
-
 def _stacked(params, arm):
     """The arm model and parameter vectors (n_parameters, nb) of stacked parameters.
 
-    ``params`` maps every parameter of ``arm`` to an array (nb,) or a scalar;
-    each value is checked by its :class:`~armctl.description.Parameter` (the
-    smallest and the largest value of each array decide every one).
+    Each value is checked by its :class:`~armctl.description.Parameter` (the
+    smallest and the largest of each array decide for all).
     """
     model = arm_model(arm)
     unknown = sorted(str(k) for k in set(params) - set(model.parameter_names))
@@ -85,7 +78,7 @@ def _stacked(params, arm):
 
 
 def _sequence(params, arm):
-    """The arm model and parameter vectors of a sequence of parameter objects of one model."""
+    """:func:`_stacked` of a sequence of parameter objects of one arm model."""
     for i, p in enumerate(params):
         check_params(p, f"params[{i}]")
     if not params:
@@ -96,7 +89,7 @@ def _sequence(params, arm):
         raise ValueError(f"params must all be of one arm model: the arm model is "
                          f"{model.name!r}, params[{other[0]}] is "
                          f"{params[other[0]].model.name!r}")
-    return model, _pack(params, model)
+    return _stacked({k: [getattr(p, k) for p in params] for k in model.parameter_names}, model)
 
 
 def _flat_matrices(P, model, first=0):

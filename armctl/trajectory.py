@@ -515,8 +515,7 @@ def _as_rates(rates, arm):
 
 def _endpoints(p, z0, model, initial, final):
     _validate.check_model(model)
-    if not np.isfinite(z0):
-        raise ValueError(f"z0 must be finite [m], got {z0!r}")
+    z0 = _validate.check_z0(z0)
     _validate.check_params(p, "p")
     if model == "linear":
         eq = equilibrium

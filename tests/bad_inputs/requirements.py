@@ -39,8 +39,8 @@ CASES = [
         ValueError, r"req\.toml.*name must be printable text", needs_tmp=True),
     Bad("req-toml-bound-string",
         lambda tmp: _toml(tmp, '[[requirements]]\ntype = "Overshoot"\nmax = "15"\n'),
-        ValueError, r"req\.toml': requirements\[0\]: Overshoot: max must be a positive "
-                    r"finite number \[%\], got '15'", needs_tmp=True),
+        ValueError, r"req\.toml': requirements\[0\]: Overshoot: max must be a finite "
+                    r"number >= 0 \[%\], got '15'", needs_tmp=True),
     Bad("req-thesis-names-neither-set", lambda: check(ArmParameters.thesis(), "thesis"),
         ValueError, r"'thesis' is neither a built-in set \('thesis-design': eq\. \(3\.54\) "
                     r"\+ 60 N·m; 'thesis-mc': the thesis's Monte Carlo claims\)"),
