@@ -211,7 +211,13 @@ def _check_arguments(p, refs, timepts, model, torque_limit, on_limit):
     _validate.check_model(model)
     if on_limit not in ("flag", "raise"):
         raise ValueError(f"on_limit must be 'flag' or 'raise', got {on_limit!r}")
-    torque_limit = _validate.positive_float("torque_limit", torque_limit, "N·m")
+    try:
+        torque_limit = float(torque_limit)
+    except (TypeError, ValueError):
+        raise ValueError(f"torque_limit must be a positive number [N·m], "
+                         f"got {torque_limit!r}") from None
+    if not torque_limit > 0.0:   # inf: no limit
+        raise ValueError(f"torque_limit must be a positive number [N·m], got {torque_limit!r}")
     if timepts is None:
         if not isinstance(refs, ReferenceStates):
             raise ValueError("timepts [s] is required unless refs is ReferenceStates")

@@ -43,12 +43,14 @@ def main(argv=None):
               f"min {1e6 * best / 16:7.1f} us, median {1e6 * med / 16:7.1f} us")
     best, med = per_call(lambda: armctl.step_table(p, z0=(0.05, 0.15, 0.25)), 3, repeat=3)
     print(f"step_table (3 z0, 10001 samples, linear): min {1e3 * best:7.1f} ms")
-    patients = armctl.sample_patients(p, n=10000, seed=1).patients
-    t0 = time.perf_counter()
-    batch_step_metrics(patients, z0=0.15)
-    wall = time.perf_counter() - t0
-    print(f"batch_step_metrics, 10000 patients at z0 = 15 cm: {wall:.2f} s "
-          f"({1e6 * wall / 10000:.0f} us/arm, incl. assembling each arm's matrices)")
+    sample = armctl.sample_patients(p, n=10000, seed=1)
+    for label, params in (("stacked parameters", sample.params),
+                          ("ArmParameters objects", sample.patients)):
+        t0 = time.perf_counter()
+        batch_step_metrics(params, z0=0.15)
+        wall = time.perf_counter() - t0
+        print(f"batch_step_metrics, 10000 patients at z0 = 15 cm, {label}: {wall:.2f} s "
+              f"({1e6 * wall / 10000:.0f} us/arm)")
 
     for outputs, n in ((("step",), 512), (("equilibrium", "step"), 512)):
         t0, c0 = time.perf_counter(), time.process_time()

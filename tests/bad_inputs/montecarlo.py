@@ -189,7 +189,7 @@ CASES = [
         r"precision must be one of \('extended', 'double'\), got 'quad'"),
     Bad("feedforward-torque-limit", lambda: feedforward_torque(
         _P, reference_trajectories(_P), _T, torque_limit="high"), ValueError,
-        r"torque_limit must be a positive finite number \[N·m\], got 'high'"),
+        r"torque_limit must be a positive number \[N·m\], got 'high'"),
     Bad("feedforward-stacked-length", lambda: feedforward_torque(
         {k: np.full(2, v) for k, v in _P.to_dict().items()}, _refs3(), _T), ValueError,
         r"stacked parameters p describe 2 arms but refs hold 3"),
