@@ -171,13 +171,11 @@ def _have_salib() -> bool:
 
 
 def _linear_equilibria(params, arm):
-    """``K⁻¹F`` (eq. 3.52) of every stacked arm, shape (n, n_dofs): one generated call."""
-    P = arm.pack(params)
-    d, n = len(arm.dofs), P.shape[1]
-    M, C, K = (np.empty((d, d, n)) for _ in range(3))
-    F, B = np.empty((d, n)), np.empty((d, len(arm.inputs), n))
-    arm.equations.linear_model(P, M, C, K, F, B)
-    return np.linalg.solve(np.moveaxis(K, 2, 0), F.T[:, :, None])[:, :, 0]
+    """``K⁻¹F`` (eq. 3.52) of every stacked arm, shape (n, n_dofs)."""
+    from .stepbatch import _linear_models
+
+    _, _, K, F, _ = _linear_models(arm.pack(params), arm)
+    return np.linalg.solve(K, F[:, :, None])[:, :, 0]
 
 
 def _equilibrium_outputs(params, nominal, z0, model):

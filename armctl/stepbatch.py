@@ -92,22 +92,30 @@ def _sequence(params, arm):
     return _stacked({k: [getattr(p, k) for p in params] for k in model.parameter_names}, model)
 
 
-def _flat_matrices(P, model, first=0):
-    """Eq. (3.50)'s matrices of the arms of ``P`` (n_parameters, nb), one row each.
+def _linear_models(P, model):
+    """Eq. (3.50)'s M, C, K, F(0), B of a batch of arms: one generated ``linear_model`` call.
 
-    ``first`` is the index of the first arm (for the error message). Layout:
-    M (n×n), −[K C] (n×2n), −[F(0) b_z0] (n×2), all row-major; one call of
-    the generated ``linear_model`` for the whole batch.
+    ``P`` is (n_parameters, nb) (:meth:`ArmModel.pack` of stacked
+    parameters); returns arrays (nb, n, n) ×3, (nb, n), (nb, n, 3).
     """
     n, nb = len(model.dofs), P.shape[1]
     M, C, K = np.empty((n, n, nb)), np.empty((n, n, nb)), np.empty((n, n, nb))
     F, B = np.empty((n, nb)), np.empty((n, len(model.inputs), nb))
     with np.errstate(over="ignore", invalid="ignore"):
         model.equations.linear_model(P, M, C, K, F, B)
-    KC = np.concatenate([K, C], axis=1)
-    FB = np.stack([F, B[:, model.inputs.index("z0")]], axis=1)
-    flat = np.concatenate([M.reshape(n * n, nb), -KC.reshape(2 * n * n, nb),
-                           -FB.reshape(2 * n, nb)]).T
+    return tuple(np.moveaxis(a, -1, 0) for a in (M, C, K, F, B))
+
+
+def _flat_matrices(P, model, first=0):
+    """:func:`_linear_models` flattened: M (n×n), −[K C] (n×2n), −[F(0) b_z0] (n×2) per row.
+
+    ``first`` is the index of the first arm (for the error message).
+    """
+    M, C, K, F, B = _linear_models(P, model)
+    nb = M.shape[0]
+    flat = np.concatenate([M.reshape(nb, -1), -np.concatenate([K, C], axis=2).reshape(nb, -1),
+                           -np.stack([F, B[:, :, model.inputs.index("z0")]], axis=2)
+                           .reshape(nb, -1)], axis=1)
     if not np.all(np.isfinite(flat)):
         i = int(np.argmax(~np.all(np.isfinite(flat), axis=1)))
         raise ValueError(f"params: the linear model (eq. 3.50) of arm {first + i} is not finite "
