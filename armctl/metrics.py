@@ -274,12 +274,8 @@ class StepMetrics:
                           caption=f"step metrics ({self.definition}): {self.status}")
 
 
-def _signals(timepts, y):
-    """``(t, Y, shape)``: the time axis, the signals as rows, their original leading shape."""
-    if y is None and hasattr(timepts, "time") and hasattr(timepts, "outputs"):
-        timepts, y = timepts.time, timepts.outputs      # a control.TimeResponseData
-    elif y is None:
-        raise TypeError("step_metrics() needs y (or a control.TimeResponseData as timepts)")
+def _times(timepts):
+    """``timepts`` as a finite, strictly increasing 1-D float array of at least 2 times [s]."""
     try:
         t = np.asarray(timepts, dtype=float)
     except (TypeError, ValueError):
@@ -292,6 +288,16 @@ def _signals(timepts, y):
         raise ValueError("timepts must be finite [s]")
     if not np.all(np.diff(t) > 0):
         raise ValueError("timepts must be strictly increasing [s]")
+    return t
+
+
+def _signals(timepts, y):
+    """``(t, Y, shape)``: the time axis, the signals as rows, their original leading shape."""
+    if y is None and hasattr(timepts, "time") and hasattr(timepts, "outputs"):
+        timepts, y = timepts.time, timepts.outputs      # a control.TimeResponseData
+    elif y is None:
+        raise TypeError("step_metrics() needs y (or a control.TimeResponseData as timepts)")
+    t = _times(timepts)
     try:
         Y = np.asarray(y, dtype=float)
     except (TypeError, ValueError):

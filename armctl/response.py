@@ -49,6 +49,7 @@ from .metrics import (
     NotSettledWarning,
     StepMetrics,
     _check_settling_threshold,
+    _times,
     step_metrics,
 )
 from .model import equilibrium
@@ -78,14 +79,9 @@ def _label(dof: str) -> str:
 def _timepts(timepts, t_final):
     if timepts is None:
         return np.linspace(0.0, positive_float("t_final", t_final, "s"), DEFAULT_SAMPLES)
-    try:
-        t = np.asarray(timepts, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"timepts must be an array of times [s], got {timepts!r}") from None
-    if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)) or t[0] < 0 \
-            or not np.all(np.diff(t) > 0):
-        raise ValueError("timepts must be a finite, strictly increasing 1-D array of "
-                         "at least 2 times >= 0 [s]")
+    t = _times(timepts)
+    if t[0] < 0:
+        raise ValueError(f"timepts must start at t >= 0 [s], got {float(t[0])!r}")
     return t
 
 

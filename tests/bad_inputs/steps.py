@@ -76,7 +76,7 @@ CASES = [
     Bad("free_response-z0-nan", lambda: free_response(_P, z0=float("nan")), ValueError,
         r"z0 must be a single finite number"),
     Bad("free_response-timepts-unsorted", lambda: free_response(_P, timepts=[0.0, 0.2, 0.1]),
-        ValueError, r"timepts must be a finite, strictly increasing"),
+        ValueError, r"timepts must be strictly increasing"),
     Bad("free_response-timepts-strings", lambda: free_response(_P, timepts=["a", "b"]),
         ValueError, r"timepts must be an array of times"),
     Bad("free_response-solve_ivp_method",
