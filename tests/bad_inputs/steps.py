@@ -77,6 +77,8 @@ CASES = [
         r"z0 must be a single finite number"),
     Bad("free_response-timepts-unsorted", lambda: free_response(_P, timepts=[0.0, 0.2, 0.1]),
         ValueError, r"timepts must be strictly increasing"),
+    Bad("free_response-timepts-negative", lambda: free_response(_P, timepts=[-0.1, 0.0, 0.1]),
+        ValueError, r"timepts must start at t >= 0 \[s\], got -0\.1"),
     Bad("free_response-timepts-strings", lambda: free_response(_P, timepts=["a", "b"]),
         ValueError, r"timepts must be an array of times"),
     Bad("free_response-solve_ivp_method",
