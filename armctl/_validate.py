@@ -144,6 +144,20 @@ def nonnegative_float(name: str, value, unit: str = "") -> float:
     return v
 
 
+def fraction(name: str, value) -> float:
+    """``value`` as a float in the open interval (0, 1), else ``ValueError`` naming ``name``.
+
+    >>> fraction("dispersion", 1.5)
+    Traceback (most recent call last):
+    ...
+    ValueError: dispersion must be in (0, 1), got 1.5
+    """
+    v = real_float(name, value)
+    if not 0.0 < v < 1.0:
+        raise ValueError(f"{name} must be in (0, 1), got {_describe(value)}")
+    return v
+
+
 def check_int(name: str, value, minimum: int | None = None) -> int:
     """``value`` as an int (bools and floats rejected), ``>= minimum`` if given.
 

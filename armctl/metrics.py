@@ -85,7 +85,7 @@ import numpy as np
 
 from ._display import html_table
 from ._io import jsonable
-from ._validate import UNIFORM_RTOL, _describe, check_choice, uniform_step
+from ._validate import UNIFORM_RTOL, _describe, check_choice, fraction, uniform_step
 
 __all__ = ["DEFINITIONS", "STATUSES", "SETTLING_THRESHOLD", "RISE_LIMITS",
            "NotSettledWarning", "StepMetrics", "step_metrics", "system_step_metrics",
@@ -329,20 +329,9 @@ def _per_signal(value, name, n, default, shape=()):
     return np.array(np.broadcast_to(v, (n,)), dtype=float)
 
 
-def _check_settling_threshold(value) -> float:
-    """The settling band as a float in (0, 1); ``ValueError`` naming ``settling_threshold``."""
-    try:
-        st = float(value)
-    except (TypeError, ValueError):
-        st = np.nan
-    if isinstance(value, bool) or not (0.0 < st < 1.0):
-        raise ValueError(f"settling_threshold must be in (0, 1), got {_describe(value)}")
-    return st
-
-
 def _check_options(definition, settling_threshold, rise_limits, dt, t):
     check_choice("definition", definition, DEFINITIONS)
-    st = _check_settling_threshold(settling_threshold)
+    st = fraction("settling_threshold", settling_threshold)
     try:
         lo, hi = (float(v) for v in rise_limits)
     except (TypeError, ValueError):

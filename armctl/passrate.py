@@ -19,6 +19,7 @@ import numpy as np
 
 from ._display import format_cell, html_table, text_repr
 from ._io import jsonable
+from ._validate import fraction
 from .metrics import SETTLING_THRESHOLD
 
 if TYPE_CHECKING:
@@ -160,8 +161,7 @@ def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
 
     if not (0 <= k <= n and n > 0):
         raise ValueError(f"clopper_pearson needs 0 <= k <= n and n > 0, got k={k}, n={n}")
-    if not (0.0 < confidence < 1.0):
-        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    fraction("confidence", confidence)
     a = 1.0 - confidence
     lo = 0.0 if k == 0 else float(beta.ppf(a / 2, k, n - k + 1))
     hi = 1.0 if k == n else float(beta.ppf(1 - a / 2, k + 1, n - k))

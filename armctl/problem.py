@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._threads import serial_blas
-from ._validate import check_int, check_params, positive_float
+from ._validate import check_int, check_params, fraction, positive_float
 from .requirements import Overshoot, RequirementSet, SettlingTime, as_requirement_set
 from .stepbatch import (
     _AffineArm,
@@ -49,10 +49,8 @@ def _robust_spec(robust):
     else:
         raise ValueError(f"robust must be None, a number of patients or a dict "
                          f"{{'n', 'dispersion', 'seed'}}, got {robust!r}")
-    d = spec["dispersion"]
-    if not (isinstance(d, int | float) and 0.0 < d < 1.0):
-        raise ValueError(f"robust['dispersion'] must be in (0, 1), got {d!r}")
-    return {"n": check_int("robust['n']", spec["n"], 1), "dispersion": float(d),
+    return {"n": check_int("robust['n']", spec["n"], 1),
+            "dispersion": fraction("robust['dispersion']", spec["dispersion"]),
             "seed": check_int("robust['seed']", spec["seed"], 0)}
 
 

@@ -42,7 +42,7 @@ import numpy as np
 
 from ._display import format_cell, html_table, text_repr
 from ._io import atomic_open, jsonable, read_toml
-from ._validate import MODELS, check_choice, nonnegative_float, positive_float
+from ._validate import MODELS, check_choice, fraction, nonnegative_float, positive_float
 from .metrics import SETTLING_THRESHOLD
 from .params import ModelParameters
 from .passrate import PassRate, clopper_pearson, pass_rate, patient_step_values
@@ -300,9 +300,7 @@ class Requirement:
         if "dofs" in names:
             checked["dofs"] = _dofs(cls, self.dofs)
         if "threshold" in names:
-            checked["threshold"] = _bound(cls, "threshold", self.threshold, "-", True)
-            if checked["threshold"] >= 1:
-                raise ValueError(f"{cls}: threshold must be in (0, 1), got {self.threshold!r}")
+            checked["threshold"] = fraction(f"{cls}: threshold", self.threshold)
         for name, value in checked.items():
             object.__setattr__(self, name, value)
         for name, choices in (("definition", _STEP_DEFINITIONS), ("scenario", SCENARIOS),

@@ -39,6 +39,7 @@ from ._validate import (
     check_solve_ivp_method,
     check_tolerances,
     check_z0,
+    fraction,
     positive_float,
     reject_unknown,
 )
@@ -48,7 +49,6 @@ from .metrics import (
     SETTLING_THRESHOLD,
     NotSettledWarning,
     StepMetrics,
-    _check_settling_threshold,
     _times,
     step_metrics,
 )
@@ -515,7 +515,7 @@ def step_table(p: ArmParameters, z0=(0.05, 0.15, 0.25), model="linear",
     check_params(p, "p")
     check_model(model)
     check_choice("definition", definition, DEFINITIONS)
-    settling_threshold = _check_settling_threshold(settling_threshold)
+    settling_threshold = fraction("settling_threshold", settling_threshold)
     z0s = check_excitations(z0)
     responses = {}
     for z in z0s:

@@ -56,8 +56,8 @@ from ._validate import (
     check_memory,
     check_model,
     check_params,
+    fraction,
     positive_float,
-    real_float,
 )
 from .engine import as_engine
 from .params import ArmParameters
@@ -540,12 +540,9 @@ def _check_sample(method, n, dispersion, seed, conf_level, tolerance):
     if method == "sobol" and n & (n - 1):
         raise ValueError(f"n must be a power of 2 for method 'sobol' (Sobol sequence "
                          f"balance), got {n}")
-    dispersion = real_float("dispersion", dispersion)   # numpy scalars too, not str or bool
-    if not 0.0 < dispersion < 1.0:
-        raise ValueError(f"dispersion must be in (0, 1), got {dispersion!r}")
+    dispersion = fraction("dispersion", dispersion)   # numpy scalars too, not str or bool
     seed = check_int("seed", seed, 0)
-    if not (0.0 < conf_level < 1.0):
-        raise ValueError(f"conf_level must be in (0, 1), got {conf_level!r}")
+    fraction("conf_level", conf_level)
     return n, dispersion, seed, positive_float("tolerance", tolerance)
 
 

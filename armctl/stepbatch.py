@@ -18,10 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._threads import serial_blas
-from ._validate import check_params, check_z0, uniform_grid, uniform_step
+from ._validate import check_params, check_z0, fraction, uniform_grid, uniform_step
 from .arms import arm_model
 from .linear import modal_free_response
-from .metrics import _check_settling_threshold, settling_overshoot
+from .metrics import settling_overshoot
 
 __all__ = ["DEFAULT_TIMEPTS", "UNSTABLE_OVERSHOOT", "UNSTABLE_SETTLING_TIME", "BatchStepMetrics",
            "batch_step_metrics", "check_excitations", "check_definition"]
@@ -345,7 +345,7 @@ def batch_step_metrics(params, z0=0.15, timepts=None, definition="matlab-r2021a"
     z0s = check_excitations(z0)
     t = _check_timepts(timepts)
     check_definition(definition)
-    steps = _LinearSteps(z0s, t, definition, _check_settling_threshold(settling_threshold))
+    steps = _LinearSteps(z0s, t, definition, fraction("settling_threshold", settling_threshold))
     n, shape = P.shape[1], (P.shape[1], len(z0s), len(model.dofs))
     ts, os_ = np.empty(shape), np.empty(shape)
     unstable, settled = np.zeros(n, dtype=bool), np.zeros(shape, dtype=bool)

@@ -42,7 +42,7 @@ CASES = [
         ValueError, r"definition must be one of .*'octave'"),
     Bad("step_metrics-threshold-string",
         lambda: step_metrics(_T, _T, settling_threshold="2%"), ValueError,
-        r"settling_threshold must be in \(0, 1\), got '2%'"),
+        r"settling_threshold must be a real number, got '2%'"),
     Bad("step_metrics-threshold-one", lambda: step_metrics(_T, _T, settling_threshold=1.0),
         ValueError, r"settling_threshold must be in \(0, 1\)"),
     Bad("step_metrics-rise-limits", lambda: step_metrics(_T, _T, rise_limits=(0.9, 0.1)),
