@@ -158,6 +158,29 @@ def fraction(name: str, value) -> float:
     return v
 
 
+def check_names(name: str, value, known, what: str = "name") -> tuple:
+    """Distinct names out of ``known`` (a str is one name), in the given order.
+
+    >>> check_names("outputs", ["step", "torque"], ("step", "equilibrium"), "output")
+    Traceback (most recent call last):
+    ...
+    ValueError: outputs: unknown output(s) ['torque']; known: ('step', 'equilibrium')
+    """
+    known = tuple(known)
+    names = (value,) if isinstance(value, str) else value
+    try:
+        names = tuple(names)
+    except TypeError:
+        raise ValueError(f"{name} must be a sequence of {known}, got {_describe(value)}") \
+            from None
+    if not names:
+        raise ValueError(f"{name} must name at least one of {known}")
+    unknown = [v for v in names if v not in known]
+    if unknown:
+        raise ValueError(f"{name}: unknown {what}(s) {unknown}; known: {known}")
+    return tuple(dict.fromkeys(names))
+
+
 def check_int(name: str, value, minimum: int | None = None) -> int:
     """``value`` as an int (bools and floats rejected), ``>= minimum`` if given.
 

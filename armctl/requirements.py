@@ -42,7 +42,14 @@ import numpy as np
 
 from ._display import format_cell, html_table, text_repr
 from ._io import atomic_open, jsonable, read_toml
-from ._validate import MODELS, check_choice, fraction, nonnegative_float, positive_float
+from ._validate import (
+    MODELS,
+    check_choice,
+    check_names,
+    fraction,
+    nonnegative_float,
+    positive_float,
+)
 from .metrics import SETTLING_THRESHOLD
 from .params import ModelParameters
 from .passrate import PassRate, clopper_pearson, pass_rate, patient_step_values
@@ -96,20 +103,7 @@ def _dofs(cls, dofs):
     """Named coordinates (a typo is caught here: each must be one of a registered arm)."""
     if dofs is None:
         return None
-    known = tuple(coordinate_units())
-    if isinstance(dofs, str):
-        dofs = (dofs,)
-    try:
-        dofs = tuple(dofs)
-    except TypeError:
-        raise ValueError(f"{cls}: dofs must be None or a sequence of {known}, "
-                         f"got {dofs!r}") from None
-    if not dofs:
-        raise ValueError(f"{cls}: dofs must name at least one DOF of {known} (None: all)")
-    unknown = [d for d in dofs if d not in known]
-    if unknown:
-        raise ValueError(f"{cls}: unknown DOF(s) {unknown}; known: {known}")
-    return tuple(dict.fromkeys(dofs))
+    return check_names(f"{cls}: dofs", dofs, coordinate_units(), "DOF")
 
 
 def _z0s(cls, z0):

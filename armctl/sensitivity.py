@@ -55,6 +55,7 @@ from ._validate import (
     check_int,
     check_memory,
     check_model,
+    check_names,
     check_params,
     fraction,
     positive_float,
@@ -502,21 +503,6 @@ class SensitivityResult:
 # ----------------------------------------------------------------- driver
 
 
-def _check_outputs(outputs):
-    if isinstance(outputs, str):
-        outputs = (outputs,)
-    try:
-        outputs = tuple(outputs)
-    except TypeError:
-        raise ValueError(f"outputs must be a sequence of {OUTPUTS}, got {outputs!r}") from None
-    if not outputs:
-        raise ValueError(f"outputs must name at least one of {OUTPUTS}")
-    bad = [o for o in outputs if o not in OUTPUTS]
-    if bad:
-        raise ValueError(f"outputs: unknown output(s) {bad}; known: {OUTPUTS}")
-    return tuple(dict.fromkeys(outputs))
-
-
 def _check_method(method, backend):
     """``(method, backend)`` checked, "auto" resolved (numpy for Sobol, SALib for Morris)."""
     method = check_choice("method", method, METHODS)
@@ -658,7 +644,8 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
         p = ArmParameters.thesis() if p is None else check_params(p, "p")
         model = check_model(model)
         names = p.model.scaled_parameters
-        evaluate = functools.partial(_arm_outputs, p, _check_outputs(outputs), model,
+        outputs = check_names("outputs", outputs, OUTPUTS, "output")
+        evaluate = functools.partial(_arm_outputs, p, outputs, model,
                                      dispersion, z0, engine.resolved_backend())
     else:
         names = tuple(getattr(function, "names",
