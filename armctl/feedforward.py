@@ -209,8 +209,7 @@ def _check_arguments(p, refs, timepts, model, torque_limit, on_limit):
         raise TypeError("refs must be ReferenceTrajectories, ReferenceBatch or ReferenceStates, "
                         f"got {type(refs).__name__}")
     _validate.check_model(model)
-    if on_limit not in ("flag", "raise"):
-        raise ValueError(f"on_limit must be 'flag' or 'raise', got {on_limit!r}")
+    _validate.check_choice("on_limit", on_limit, ("flag", "raise"))
     try:
         torque_limit = float(torque_limit)
     except (TypeError, ValueError):

@@ -206,8 +206,7 @@ class StepMetrics:
         knows from the poles that the response diverges, whatever the window
         of data shows.
         """
-        if status not in STATUSES:
-            raise ValueError(f"status must be one of {STATUSES}, got {status!r}")
+        check_choice("status", status, STATUSES)
         values = {f.name: getattr(self, f.name) for f in fields(self)}
         values["status"] = status
         if status != "settled":

@@ -38,7 +38,7 @@ import scipy.optimize
 from ._display import html_table, text_repr
 from ._io import jsonable
 from ._threads import serial_blas
-from ._validate import check_params, positive_float
+from ._validate import check_choice, check_int, check_params, positive_float
 from .params import ArmParameters
 from .problem import DEFAULT_TARGETS, DesignProblem
 from .requirements import Overshoot, RequirementSet, SettlingTime, as_requirement_set
@@ -687,11 +687,8 @@ def _optimize(problem, reqs, method, maxiter, tol, ubounds, restoration, callbac
 
 
 def _check_run(method, maxiter, callback):
-    if method not in ("SLSQP", "trust-constr"):
-        raise ValueError(f"method must be 'SLSQP' or 'trust-constr', got {method!r}")
-    if not (isinstance(maxiter, int | np.integer) and not isinstance(maxiter, bool)
-            and maxiter >= 0):
-        raise ValueError(f"maxiter must be a non-negative integer, got {maxiter!r}")
+    check_choice("method", method, ("SLSQP", "trust-constr"))
+    check_int("maxiter", maxiter, 0)
     if callback is not None and not callable(callback):
         raise TypeError(f"callback must be callable (iteration, objective, max_violation), "
                         f"got {callback!r}")

@@ -88,8 +88,7 @@ def _check_times(t, order=0, precision="extended"):
     """The times as a float array, the derivative order and the precision, checked."""
     if isinstance(order, bool) or order not in (0, 1, 2):
         raise ValueError(f"order must be 0, 1 or 2, got {order!r}")
-    if precision not in PRECISIONS:
-        raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+    _validate.check_choice("precision", precision, PRECISIONS)
     try:
         t = np.asarray(t, dtype=float)
     except (TypeError, ValueError):
