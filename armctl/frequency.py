@@ -51,10 +51,6 @@ DEFAULT_BAND_HZ: tuple[float, float] = (0.1, 1000.0)
 _SYMBOLS = {"z1": "z1", "z2": "z2", "z3": "z3", "y1": "y1", "theta": "θ"}
 
 
-def _check_params(p):
-    return check_params(p, "p")
-
-
 def _check_band(band_hz):
     try:
         lo, hi = (float(v) for v in band_hz)
@@ -447,7 +443,7 @@ def transmissibility(p: ArmParameters) -> Transmissibility:
     >>> tr.relative_degree()
     {'z1': 1, 'z2': 2, 'z3': 3, 'y1': 3, 'theta': 3}
     """
-    p = _check_params(p)
+    p = check_params(p, "p")
     sys = linear_system(p)
     folded = fold_rate_input(sys, "z0", "dz0", name="z0_to_q")
     dofs = p.model.dofs
@@ -586,7 +582,7 @@ def modal_table(p: ArmParameters) -> ModalTable:
     >>> [round(m.natural_frequency, 1) for m in modes]  # [Hz], the table of docs/model.md
     [6.3, 9.5, 15.0, 40.4, 66.9, 98.1, 1050.0]
     """
-    p = _check_params(p)
+    p = check_params(p, "p")
     sys = linear_system(p)
     wn, zeta, poles = control.damp(sys, doprint=False)
     A = np.asarray(sys.A, dtype=float)
