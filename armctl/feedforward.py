@@ -209,14 +209,13 @@ def _check_arguments(p, refs, timepts, model, torque_limit, on_limit):
         raise TypeError("refs must be ReferenceTrajectories, ReferenceBatch or ReferenceStates, "
                         f"got {type(refs).__name__}")
     _validate.check_model(model)
-    if on_limit not in ("flag", "raise"):
-        raise ValueError(f"on_limit must be 'flag' or 'raise', got {on_limit!r}")
+    _validate.check_choice("on_limit", on_limit, ("flag", "raise"))
     try:
         torque_limit = float(torque_limit)
     except (TypeError, ValueError):
         raise ValueError(f"torque_limit must be a positive number [N·m], "
                          f"got {torque_limit!r}") from None
-    if not torque_limit > 0.0:
+    if not torque_limit > 0.0:   # inf: no limit
         raise ValueError(f"torque_limit must be a positive number [N·m], got {torque_limit!r}")
     if timepts is None:
         if not isinstance(refs, ReferenceStates):

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._threads import serial_blas
-from ._validate import check_int, check_params
+from ._validate import check_int, check_params, fraction, positive_float
 from .requirements import Overshoot, RequirementSet, SettlingTime, as_requirement_set
 from .stepbatch import (
     _AffineArm,
@@ -49,10 +49,8 @@ def _robust_spec(robust):
     else:
         raise ValueError(f"robust must be None, a number of patients or a dict "
                          f"{{'n', 'dispersion', 'seed'}}, got {robust!r}")
-    d = spec["dispersion"]
-    if not (isinstance(d, int | float) and 0.0 < d < 1.0):
-        raise ValueError(f"robust['dispersion'] must be in (0, 1), got {d!r}")
-    return {"n": check_int("robust['n']", spec["n"], 1), "dispersion": float(d),
+    return {"n": check_int("robust['n']", spec["n"], 1),
+            "dispersion": fraction("robust['dispersion']", spec["dispersion"]),
             "seed": check_int("robust['seed']", spec["seed"], 0)}
 
 
@@ -195,9 +193,7 @@ class DesignProblem:
         self.targets = tg
         finite_ts = self.ts_max[np.isfinite(self.ts_max)]
         self.t = _check_timepts(timepts, after=float(finite_ts.max()) if finite_ts.size else 0.0)
-        if not (np.isfinite(fd_step) and fd_step > 0):
-            raise ValueError(f"fd_step must be finite and > 0, got {fd_step!r}")
-        self.fd_step = float(fd_step)
+        self.fd_step = positive_float("fd_step", fd_step)
         self.start = start
         self.x_start = start.design_vector()
         self.upper = np.full(self.x_start.size, np.inf) if upper is None else np.asarray(upper)

@@ -55,13 +55,14 @@ from ._validate import (
     check_int,
     check_memory,
     check_model,
+    check_names,
     check_params,
+    fraction,
     positive_float,
-    real_float,
 )
 from .engine import as_engine
 from .params import ArmParameters
-from .patients import patient_parameters, unstack_parameters
+from .patients import patient_parameters
 from .thesis import NOMINAL_Z0
 
 __all__ = ["OUTPUTS", "METHODS", "MIN_N", "TOLERANCE", "SensitivityResult", "sensitivity"]
@@ -171,13 +172,11 @@ def _have_salib() -> bool:
 
 
 def _linear_equilibria(params, arm):
-    """``K⁻¹F`` (eq. 3.52) of every stacked arm, shape (n, n_dofs): one generated call."""
-    P = arm.pack(params)
-    d, n = len(arm.dofs), P.shape[1]
-    M, C, K = (np.empty((d, d, n)) for _ in range(3))
-    F, B = np.empty((d, n)), np.empty((d, len(arm.inputs), n))
-    arm.equations.linear_model(P, M, C, K, F, B)
-    return np.linalg.solve(np.moveaxis(K, 2, 0), F.T[:, :, None])[:, :, 0]
+    """``K⁻¹F`` (eq. 3.52) of every stacked arm, shape (n, n_dofs)."""
+    from .stepbatch import _linear_models
+
+    _, _, K, F, _ = _linear_models(arm.pack(params), arm)
+    return np.linalg.solve(K, F[:, :, None])[:, :, 0]
 
 
 def _equilibrium_outputs(params, nominal, z0, model):
@@ -204,7 +203,7 @@ def _equilibrium_outputs(params, nominal, z0, model):
 def _step_outputs(params, nominal, z0, model):
     from .stepbatch import batch_step_metrics
 
-    b = batch_step_metrics(unstack_parameters(params), z0=z0)
+    b = batch_step_metrics(params, z0=z0, arm=nominal.model)
     dofs = nominal.model.dofs
     out = {f"settling time {dof}": (b.settling_time[:, 0, i], "s") for i, dof in enumerate(dofs)}
     out.update({f"overshoot {dof}": (b.overshoot[:, 0, i], "%") for i, dof in enumerate(dofs)})
@@ -315,8 +314,7 @@ class SensitivityResult:
 
         The estimates, resolved or not (:meth:`resolved` says which).
         """
-        if output not in self.indices:
-            raise ValueError(f"output must be one of {tuple(self.indices)}, got {output!r}")
+        check_choice("output", output, tuple(self.indices))
         if k is not None:
             k = check_int("k", k, 1)
         key, conf = self._key
@@ -337,8 +335,7 @@ class SensitivityResult:
         """
         if self.method != "sobol":
             raise ValueError("resolved() applies to Sobol indices (method='sobol')")
-        if output not in self.indices:
-            raise ValueError(f"output must be one of {tuple(self.indices)}, got {output!r}")
+        check_choice("output", output, tuple(self.indices))
         index = check_choice("index", index, ("S1", "ST"))
         return self.indices[output][f"{index}_conf"] <= self.tolerance
 
@@ -506,21 +503,6 @@ class SensitivityResult:
 # ----------------------------------------------------------------- driver
 
 
-def _check_outputs(outputs):
-    if isinstance(outputs, str):
-        outputs = (outputs,)
-    try:
-        outputs = tuple(outputs)
-    except TypeError:
-        raise ValueError(f"outputs must be a sequence of {OUTPUTS}, got {outputs!r}") from None
-    if not outputs:
-        raise ValueError(f"outputs must name at least one of {OUTPUTS}")
-    bad = [o for o in outputs if o not in OUTPUTS]
-    if bad:
-        raise ValueError(f"outputs: unknown output(s) {bad}; known: {OUTPUTS}")
-    return tuple(dict.fromkeys(outputs))
-
-
 def _check_method(method, backend):
     """``(method, backend)`` checked, "auto" resolved (numpy for Sobol, SALib for Morris)."""
     method = check_choice("method", method, METHODS)
@@ -544,12 +526,9 @@ def _check_sample(method, n, dispersion, seed, conf_level, tolerance):
     if method == "sobol" and n & (n - 1):
         raise ValueError(f"n must be a power of 2 for method 'sobol' (Sobol sequence "
                          f"balance), got {n}")
-    dispersion = real_float("dispersion", dispersion)   # numpy scalars too, not str or bool
-    if not 0.0 < dispersion < 1.0:
-        raise ValueError(f"dispersion must be in (0, 1), got {dispersion!r}")
+    dispersion = fraction("dispersion", dispersion)   # numpy scalars too, not str or bool
     seed = check_int("seed", seed, 0)
-    if not (0.0 < conf_level < 1.0):
-        raise ValueError(f"conf_level must be in (0, 1), got {conf_level!r}")
+    fraction("conf_level", conf_level)
     return n, dispersion, seed, positive_float("tolerance", tolerance)
 
 
@@ -665,7 +644,8 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
         p = ArmParameters.thesis() if p is None else check_params(p, "p")
         model = check_model(model)
         names = p.model.scaled_parameters
-        evaluate = functools.partial(_arm_outputs, p, _check_outputs(outputs), model,
+        outputs = check_names("outputs", outputs, OUTPUTS, "output")
+        evaluate = functools.partial(_arm_outputs, p, outputs, model,
                                      dispersion, z0, engine.resolved_backend())
     else:
         names = tuple(getattr(function, "names",

@@ -88,8 +88,7 @@ def _check_times(t, order=0, precision="extended"):
     """The times as a float array, the derivative order and the precision, checked."""
     if isinstance(order, bool) or order not in (0, 1, 2):
         raise ValueError(f"order must be 0, 1 or 2, got {order!r}")
-    if precision not in PRECISIONS:
-        raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+    _validate.check_choice("precision", precision, PRECISIONS)
     try:
         t = np.asarray(t, dtype=float)
     except (TypeError, ValueError):
@@ -156,19 +155,11 @@ def _unit_combination(final, delta, curves):
 
 
 def _check_rate(rate):
-    try:
-        r = float(rate)
-    except (TypeError, ValueError):
-        raise ValueError(f"rate must be a positive number [1/s], got {rate!r}") from None
-    if not np.isfinite(r) or r <= 0.0:
-        raise ValueError(f"rate must be a positive finite number [1/s], got {rate!r}")
-    return r
+    return _validate.positive_float("rate", rate, "1/s")
 
 
 def _check_n_terms(n_terms):
-    if isinstance(n_terms, bool) or not isinstance(n_terms, (int, np.integer)) or n_terms < 1:
-        raise ValueError(f"n_terms must be a positive integer, got {n_terms!r}")
-    return int(n_terms)
+    return _validate.check_int("n_terms", n_terms, 1)
 
 
 def _design_matrix(rate, times, orders, n_terms, dtype=np.longdouble):
@@ -523,8 +514,7 @@ def _as_rates(rates, arm):
 
 def _endpoints(p, z0, model, initial, final):
     _validate.check_model(model)
-    if not np.isfinite(z0):
-        raise ValueError(f"z0 must be finite [m], got {z0!r}")
+    z0 = _validate.check_z0(z0)
     _validate.check_params(p, "p")
     if model == "linear":
         eq = equilibrium
