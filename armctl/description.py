@@ -67,12 +67,24 @@ class Coordinate:
     reference_rate : float
         Decay rate r [1/s] of the coordinate's exponential reference
         ``Σ a_n exp(−r n t)`` (eqs. 4.3–4.7; :func:`armctl.reference_trajectories`).
+    symbol : str, default ``name``
+        How plots and tables write it ("θ").
+    label : str, default ``symbol``
+        Row label of tables ("elbow angle θ").
     """
 
     name: str
     unit: str
     description: str
     reference_rate: float
+    symbol: str = ""
+    label: str = ""
+
+    def __post_init__(self):
+        if not self.symbol:
+            object.__setattr__(self, "symbol", self.name)
+        if not self.label:
+            object.__setattr__(self, "label", self.symbol)
 
     @property
     def rate_unit(self) -> str:

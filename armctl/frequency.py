@@ -25,8 +25,9 @@ import numpy as np
 from ._display import html_table, text_repr
 from ._io import jsonable
 from ._validate import check_choice, check_params
+from .arms import coordinate
 from .linear import linear_system
-from .model import DOFS, mass_matrix
+from .model import mass_matrix
 from .params import ArmParameters
 
 __all__ = [
@@ -48,7 +49,6 @@ DEFAULT_BAND_HZ: tuple[float, float] = (0.1, 1000.0)
 
 
 #: Plot names of the DOFs.
-_SYMBOLS = {"z1": "z1", "z2": "z2", "z3": "z3", "y1": "y1", "theta": "θ"}
 
 
 def _check_band(band_hz):
@@ -378,10 +378,11 @@ class Transmissibility:
         _check_plot_kwargs(kwargs)
         band_hz = _check_band(band_hz)
         systems = self._systems(source)
-        dofs = list(DOFS) if dofs is None else list(dofs)
+        known = list(self.params.model.dofs)
+        dofs = known if dofs is None else list(dofs)
         for dof in dofs:
             if dof not in systems:
-                raise ValueError(f"unknown dof {dof!r}; choose from {list(DOFS)}")
+                raise ValueError(f"unknown dof {dof!r}; choose from {known}")
         omega_limits = (2 * np.pi * band_hz[0], 2 * np.pi * band_hz[1])
         omega_num = kwargs.pop("omega_num", 800)
         responses = [control.frequency_response(systems[dof], omega_limits=omega_limits,
@@ -392,7 +393,7 @@ class Transmissibility:
         # the phase of the lowest frequency on the principal branch (−180°, 180°]: a
         # positive DC gain starts at 0°, not −360°
         kwargs.setdefault("initial_phase", 0.0)
-        names = ", ".join(_SYMBOLS[d] for d in dofs)
+        names = ", ".join(coordinate(d).symbol for d in dofs)
         kwargs.setdefault("title", f"Transmissibility z0 → {names} (ż0 = s·z0 folded in)"
                           if source == "z0" else f"Elbow torque T → {names}")
         units = sorted({self.units(dof, source) for dof in dofs})
@@ -403,7 +404,8 @@ class Transmissibility:
 
             plt.figure(figsize=(8, 6))  # bode_plot would otherwise reuse a current figure
             kwargs.setdefault("show_legend", False)
-        labels = [f"{source} → {_SYMBOLS[dof]} [{self.units(dof, source)}]" for dof in dofs]
+        labels = [f"{source} → {coordinate(dof).symbol} [{self.units(dof, source)}]"
+                  for dof in dofs]
         cplt = control.bode_plot(responses, label=labels, **kwargs)
         if own_figure and len(dofs) > 1:   # one legend below the axes, off the curves
             fig = cplt.figure
@@ -539,7 +541,7 @@ class ModalTable(tuple):
             fig.subplots_adjust(left=0.09, right=0.98, top=0.9, bottom=0.33)
         x = np.arange(1, len(self) + 1)
         bottom = np.zeros(len(self))
-        for dof in DOFS:
+        for dof in self[0].participation:
             share = np.array([m.participation[dof] for m in self])
             ax.bar(x, share, bottom=bottom, label=dof)
             bottom += share
@@ -547,8 +549,8 @@ class ModalTable(tuple):
                           for m in self], fontsize=8)
         ax.set_ylabel("kinetic-energy share [-]")
         ax.set_title("Modal participation (linear model)")
-        ax.legend(fontsize=8, ncol=5, loc="upper center", bbox_to_anchor=(0.5, -0.3),
-                  frameon=False)
+        ax.legend(fontsize=8, ncol=len(self[0].participation), loc="upper center",
+                  bbox_to_anchor=(0.5, -0.3), frameon=False)
         return ax
 
 

@@ -67,13 +67,10 @@ DEFAULT_SAMPLES = 10001
 #: (0.09 s), so the last sample is the settled value.
 DEFAULT_T_FINAL = 1.0
 
-# Display labels of the thesis arm's coordinates; any other coordinate shows its name.
-_DOF_LABELS = {"z1": "hand z1", "z2": "forearm z2", "z3": "elbow z3",
-               "y1": "vertical elbow y1", "theta": "elbow angle θ"}
-
-
 def _label(dof: str) -> str:
-    return _DOF_LABELS.get(dof, dof)
+    from .arms import coordinate
+
+    return coordinate(dof).label
 
 
 def _timepts(timepts, t_final):

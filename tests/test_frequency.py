@@ -257,3 +257,20 @@ def test_arm6_transmissibility_and_modes_against_the_sympy_expansion():
     np.testing.assert_allclose(sorted(abs(lam) / (2 * np.pi)),
                                [m.natural_frequency for m in modes], rtol=1e-8)
     assert set(modes[0].participation) == set(p6.model.dofs)
+
+
+def test_arm6_transmissibility_plot_names_every_coordinate():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    import armctl
+
+    p6 = armctl.arm_model("arm6").defaults()
+    tr = armctl.transmissibility(p6)
+    tr.plot()
+    fig = plt.gcf()
+    labels = [t.get_text() for ax in fig.axes for leg in [ax.get_legend(), *fig.legends]
+              if leg is not None for t in leg.get_texts()]
+    assert any("θ" in t for t in labels) and any("yf" in t for t in labels)
+    plt.close("all")

@@ -13,7 +13,7 @@ import importlib
 
 from ..description import ArmModel
 
-__all__ = ["ARM_MODELS", "arm_model"]
+__all__ = ["ARM_MODELS", "arm_model", "coordinate"]
 
 # name -> (module holding DESCRIPTION, "module:Class" of its parameter class)
 _REGISTRY: dict[str, tuple[str, str]] = {
@@ -62,3 +62,22 @@ def arm_model(name: str = "thesis") -> ArmModel:
         description = importlib.import_module(module).DESCRIPTION
         _MODELS[name] = ArmModel(description, parameters)
     return _MODELS[name]
+
+
+def coordinate(name: str):
+    """The :class:`~armctl.description.Coordinate` called ``name`` in the registered arms.
+
+    Coordinates of the same name are the same quantity in every arm (arm6 adds
+    ``yf`` to the thesis's five); an unknown name gives a plain coordinate whose
+    symbol and label are the name.
+
+    >>> coordinate("theta").label
+    'elbow angle θ'
+    """
+    from ..description import Coordinate
+
+    for arm in ARM_MODELS:
+        for c in arm_model(arm).description.coordinates:
+            if c.name == name:
+                return c
+    return Coordinate(name, "", name, 0.0)

@@ -61,7 +61,8 @@ DESCRIPTION = ArmDescription(
     name="arm6",
     title="the thesis's arm with the forearm's vertical displacement yf (six DOFs)",
     coordinates=thesis.COORDINATES + (   # yf's reference decays at y1's rate
-        Coordinate("yf", "m", "forearm vertical displacement", _Y1.reference_rate),),
+        Coordinate("yf", "m", "forearm vertical displacement", _Y1.reference_rate,
+                   label="vertical forearm yf"),),
     parameters=tuple(_PARAMETERS),
     actuated="theta",
     kinetic=kinetic,

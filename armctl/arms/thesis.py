@@ -22,12 +22,14 @@ __all__ = ["COORDINATES", "PARAMETERS", "DESCRIPTION", "kinetic", "potential", "
 
 #: q of eq. (3.1), each with the decay rate of its reference (eqs. 4.3–4.7).
 COORDINATES: tuple[Coordinate, ...] = tuple(
-    Coordinate(name, unit, text, rate) for (name, unit, text), rate in zip((
-        ("z1", "m", "hand horizontal displacement"),
-        ("z2", "m", "forearm horizontal displacement"),
-        ("z3", "m", "elbow horizontal displacement"),
-        ("y1", "m", "elbow vertical displacement"),
-        ("theta", "rad", "elbow angle from the nominal angle θ̃")), THESIS_RATES, strict=True))
+    Coordinate(name, unit, text, rate, symbol, label)
+    for (name, unit, text, symbol, label), rate in zip((
+        ("z1", "m", "hand horizontal displacement", "z1", "hand z1"),
+        ("z2", "m", "forearm horizontal displacement", "z2", "forearm z2"),
+        ("z3", "m", "elbow horizontal displacement", "z3", "elbow z3"),
+        ("y1", "m", "elbow vertical displacement", "y1", "vertical elbow y1"),
+        ("theta", "rad", "elbow angle from the nominal angle θ̃", "θ", "elbow angle θ")),
+        THESIS_RATES, strict=True))
 
 _DECADE = DecadeBounds()
 

@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import thesis
+from ..arms import coordinate
 from ..params import ArmParameters
 
 __all__ = ["FLAG_STATUSES", "Headline", "REGISTRY", "ReportContext", "SECTIONS", "Section",
@@ -58,9 +59,6 @@ __all__ = ["FLAG_STATUSES", "Headline", "REGISTRY", "ReportContext", "SECTIONS",
 #: computation raised) exits :data:`armctl.cli.EXIT_INCOMPLETE` (5).
 FLAG_STATUSES: tuple[str, ...] = ("unstable", "not-settled", "diverged", "no-equilibrium",
                                   "failed")
-
-_DOF_LABELS = {"z1": "hand z1", "z2": "forearm z2", "z3": "elbow z3",
-               "y1": "vertical elbow y1", "theta": "elbow angle θ", "yf": "vertical forearm yf"}
 
 #: What a section shows in place of a comparison with the thesis for another arm model.
 THESIS_ONLY = "thesis model only"
@@ -335,7 +333,7 @@ def _view_step_table(R, T):
         rows = []
         for i, r in enumerate(R["step_table"][model]["rows"]):
             k = f"step_table.{model}.rows.{i}"
-            rows.append([T.num(f"{k}.z0"), T.text(_DOF_LABELS.get(r["dof"], r["dof"])),
+            rows.append([T.num(f"{k}.z0"), T.text(coordinate(r["dof"]).label),
                          *T.nums(k, ("settling_time", "thesis_settling_time")),
                          T.num(f"{k}.settling_time_rel_dev", 3),
                          *T.nums(k, ("overshoot", "thesis_overshoot")),
