@@ -7,54 +7,65 @@ blocks of patients on threads, so a patient's numbers do not depend on the
 thread count.
 """
 
-
 import numba
 import numpy as np
+from numba import types
 
-from .arms import arm_model
-
-__all__ = ["KERNELS"]
+__all__ = ["KERNELS", "model_functions"]
 
 _jit = numba.njit(cache=True, error_model="numpy", nogil=True)
 # Small expressions called per sample: inlined at the numba level (no call).
 _ijit = numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
 
-# The thesis model's generated equations (armctl/_generated/thesis.py), compiled
-# with inline="always" by ArmModel.compiled: the one source of the equations here.
-_ARM = arm_model("thesis")
-_generated_accelerations = _ARM.compiled("accelerations")
-_generated_torque = _ARM.compiled("actuated_torque")
-# The entries of x (positions, then rates) and of q̈ it reads: only those are formed.
-_TORQUE_X = _ARM.equations.ACTUATED_TORQUE_X
-_TORQUE_QDD = _ARM.equations.ACTUATED_TORQUE_QDD
+_F = types.float64
+_V = types.Array(_F, 1, "C")
+#: Signatures of the generated functions the kernels call (one patient, C arrays).
+_SIGNATURES = {
+    "accelerations": types.void(_V, _F, _F, _F, _V, _V),
+    "actuated_torque": _F(_V, _V, _F, _F, _V),
+    "actuated_inertia": _F(_V, _V),
+    "actuated_bias": _F(_V, _F, _F, _V),
+}
+_FUNCTIONS = {}
+
+
+def model_functions(model):
+    """The generated ``(accelerations, actuated_torque, actuated_inertia, actuated_bias)``
+    of ``model`` as compiled C callbacks (``numba.cfunc``, cached).
+
+    The kernels take them as arguments of a first-class function type: one
+    compiled kernel serves every arm model (the DOF count comes from the
+    arrays' shapes), and each model's equations are compiled once, not
+    inlined into every kernel.
+    """
+    if model.name not in _FUNCTIONS:
+        _FUNCTIONS[model.name] = tuple(
+            numba.cfunc(sig, cache=True, error_model="numpy")(getattr(model.equations, name))
+            for name, sig in _SIGNATURES.items())
+    return _FUNCTIONS[model.name]
 
 
 @_ijit
-def _accelerations(x, P, z0, T, out):
-    """``out = q̈`` [m/s², rad/s²] of one patient (ż0 = 0): the generated accelerations."""
-    _generated_accelerations(x, T, z0, 0.0, P, out)
-
-
-@_ijit
-def _row5_two(Pn, P, xs, a):
-    """Actuated-row torques (row 5 of eq. 3.43) [N·m] with the nominal (Pn) and the
-    patient (P) parameters at the state ``xs`` (10,) and accelerations ``a`` (5,)."""
-    return _generated_torque(xs, a, 0.0, 0.0, Pn), _generated_torque(xs, a, 0.0, 0.0, P)
+def _row5_two(fns, Pn, P, xs, a):
+    """Actuated-row torques (eq. 4.19) [N·m] with the nominal (Pn) and the patient (P)
+    parameters at the state ``xs`` (2·nq,) and accelerations ``a`` (nq,)."""
+    torque = fns[1]
+    return torque(xs, a, 0.0, 0.0, Pn), torque(xs, a, 0.0, 0.0, P)
 
 
 @_jit
-def _row5_pair(Pn, P, q, qd, qdd, applied, needed):
-    """Row-5 torques of eq. (3.43) along (q, q̇, q̈) for the nominal and the patient params."""
+def _row5_pair(fns, Pn, P, q, qd, qdd, applied, needed):
+    """Actuated-row torques (eq. 4.19) along (q, q̇, q̈) for the nominal and the patient params."""
     nt = q.shape[1]
     nq = q.shape[0]
     xs = np.zeros(2 * nq)
     a = np.zeros(nq)
     for k in range(nt):
-        for r in _TORQUE_X:
-            xs[r] = q[r, k] if r < nq else qd[r - nq, k]
-        for r in _TORQUE_QDD:
+        for r in range(nq):
+            xs[r] = q[r, k]
+            xs[nq + r] = qd[r, k]
             a[r] = qdd[r, k]
-        applied[k], needed[k] = _row5_two(Pn, P, xs, a)
+        applied[k], needed[k] = _row5_two(fns, Pn, P, xs, a)
 
 
 @_ijit
@@ -68,14 +79,8 @@ def _unit_value(final, delta, C, order, r, k):
     return final[r] * C[order, 0, r, k] + delta[r] * C[order, 1, r, k]
 
 
-@_ijit
-def _row5_one(R, xs, a):
-    """Actuated-row torque (row 5 of eq. 3.43) [N·m] with the parameters R."""
-    return _generated_torque(xs, a, 0.0, 0.0, R)
-
-
 @_jit
-def _reference_torques_patient(Pn, P, final, delta, C, position, applied, needed):
+def _reference_torques_patient(fns, Pn, P, final, delta, C, position, applied, needed):
     """References ``final · c + delta · s`` (one arm) and its two row-5 torques.
 
     ``C`` (3, 2, 5, nt): the unit curves of positions, rates and accelerations
@@ -89,11 +94,10 @@ def _reference_torques_patient(Pn, P, final, delta, C, position, applied, needed
     for k in range(nt):
         for d in range(nq):
             position[d, k] = _unit_value(final, delta, C, 0, d, k)
-        for r in _TORQUE_X:
-            xs[r] = position[r, k] if r < nq else _unit_value(final, delta, C, 1, r - nq, k)
-        for r in _TORQUE_QDD:
-            a[r] = _unit_value(final, delta, C, 2, r, k)
-        applied[k], needed[k] = _row5_two(Pn, P, xs, a)
+            xs[d] = position[d, k]
+            xs[nq + d] = _unit_value(final, delta, C, 1, d, k)
+            a[d] = _unit_value(final, delta, C, 2, d, k)
+        applied[k], needed[k] = _row5_two(fns, Pn, P, xs, a)
 
 
 @_jit
@@ -146,59 +150,27 @@ def _settle_over(e, t, band):
 
 @_jit
 def _stats_patient(sim, ref, terr, t, band, final, settle, over, peak_err):
-    nt = sim.shape[1]
+    nq, nt = sim.shape
     e = np.empty(nt)
-    for r in range(5):
+    for r in range(nq):
         for k in range(nt):
             e[k] = sim[r, k] - ref[r, k]
         final[r] = e[nt - 1]
         settle[r], over[r], peak_err[r] = _settle_over(e, t, band)
-    final[5] = terr[nt - 1]
-    settle[5], over[5], peak_err[5] = _settle_over(terr, t, band)
+    final[nq] = terr[nt - 1]
+    settle[nq], over[nq], peak_err[nq] = _settle_over(terr, t, band)
 
 
 @_jit
-def _jacobian_patient(i, P, z0, x, T, h, A):
-    """Rows 5: of patient i's central-difference Jacobian ``A[i]`` (10, 10).
-
-    The arithmetic of :func:`armctl.nonlinear.numerical_jacobian` on
-    :func:`armctl.nonlinear.accelerations` (``x ± h e_j``, the other
-    coordinates ``+ 0``, then ``(f₊ − f₋) / 2h``), so the result is the numpy
-    Jacobian's to the last bit.
-    """
-    xp = np.empty(10)
-    xm = np.empty(10)
-    fp = np.empty(5)
-    fm = np.empty(5)
-    Pi = P[i]
-    for j in range(10):
-        for r in range(10):
-            xp[r] = x[i, r] + 0.0
-            xm[r] = x[i, r] - 0.0
-        xp[j] = x[i, j] + h
-        xm[j] = x[i, j] - h
-        _accelerations(xp, Pi, z0[i], T[i], fp)
-        _accelerations(xm, Pi, z0[i], T[i], fm)
-        for r in range(5):
-            A[i, 5 + r, j] = (fp[r] - fm[r]) / (2.0 * h)
-
-
-@_jit
-def _jacobian_all(lo, hi, P, z0, x, T, h, A):
+def _row5_all(lo, hi, fns, Pn, P, q, qd, qdd, applied, needed):
     for i in range(lo, hi):
-        _jacobian_patient(i, P, z0, x, T, h, A)
+        _row5_pair(fns, Pn, P[i], q[i], qd[i], qdd[i], applied[i], needed[i])
 
 
 @_jit
-def _row5_all(lo, hi, Pn, P, q, qd, qdd, applied, needed):
+def _reftorque_all(lo, hi, fns, Pn, P, final, delta, C, position, applied, needed):
     for i in range(lo, hi):
-        _row5_pair(Pn, P[i], q[i], qd[i], qdd[i], applied[i], needed[i])
-
-
-@_jit
-def _reftorque_all(lo, hi, Pn, P, final, delta, C, position, applied, needed):
-    for i in range(lo, hi):
-        _reference_torques_patient(Pn, P[i], final[i], delta[i], C, position[i], applied[i],
+        _reference_torques_patient(fns, Pn, P[i], final[i], delta[i], C, position[i], applied[i],
                                    needed[i])
 
 
@@ -247,7 +219,6 @@ def _real_cols(f, W, partner, out):
 KERNELS = {
     "real_rows": _real_rows,
     "real_cols": _real_cols,
-    "jacobian": _jacobian_all,
     "row5": _row5_all,
     "reftorque": _reftorque_all,
     "stats": _stats_all,

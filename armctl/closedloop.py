@@ -50,11 +50,11 @@ from ._validate import (
     positive_float,
     uniform_grid,
 )
+from .arms import arm_model
 from .controllers import Controller, SlidingModeController, check_noise_std
 from .feedforward import feedforward_torque
-from .integrators import DIVERGENCE_LIMITS, batch_jacobian, etdrk4_coefficients, etdrk4_steps
-from .linear import STATES
-from .model import DOFS, INPUTS, damping_matrix, load_vector, mass_matrix, stiffness_matrix
+from .integrators import batch_jacobian, check_bounds, etdrk4_coefficients, etdrk4_steps
+from .model import damping_matrix, load_vector, mass_matrix, stiffness_matrix
 from .nonlinear import (
     accelerations,
     nonlinear_equilibrium,
@@ -97,47 +97,51 @@ class SensorNoise:
     Attributes
     ----------
     std : dict
-        Standard deviation per measured signal (names of
-        :data:`armctl.linear.STATES`) [m, rad, m/s, rad/s]; signals not named
-        are noise-free.
+        Standard deviation per measured signal (state names of ``model``)
+        [m, rad, m/s, rad/s]; signals not named are noise-free.
     sample_time : float, default 0.004
         Interval of the independent samples [s]; the noise is linear between
         them (a bandwidth of about ``1/(2·sample_time)``). For the batched
         simulation it must be a multiple of the integrator step.
     seed : int, default 0
         Root seed; patient ``i`` draws from ``SeedSequence(seed,
-        spawn_key=(i, 1))``, all ten signals in state order, so a signal's
-        noise is the same whichever controller measures it.
+        spawn_key=(i, 1))``, every state's signal in state order, so a
+        signal's noise is the same whichever controller measures it.
+    model : str, default "thesis"
+        The arm model whose states are measured.
     """
 
     std: dict = field(default_factory=dict)
     sample_time: float = 4e-3
     seed: int = 0
+    model: str = "thesis"
 
     def __post_init__(self):
-        check_noise_std(self.std)
+        check_noise_std(self.std, arm_model(self.model))
         positive_float("noise sample_time", self.sample_time, "s")
         check_int("noise seed", self.seed, 0)
 
     def to_dict(self) -> dict:
         """``{"std": ..., "sample_time": ..., "seed": ...}`` (JSON-ready)."""
-        return {"std": {k: float(v) for k, v in self.std.items()},
-                "sample_time": float(self.sample_time), "seed": int(self.seed)}
+        d = {"std": {k: float(v) for k, v in self.std.items()},
+             "sample_time": float(self.sample_time), "seed": int(self.seed)}
+        return d if self.model == "thesis" else dict(d, model=self.model)
 
     def samples(self, indices, n_samples: int) -> np.ndarray:
-        """Noise samples of the patients ``indices``, shape (n, 10, n_samples)."""
-        sig = np.array([float(self.std.get(s, 0.0)) for s in STATES])
+        """Noise samples of the patients ``indices``, shape (n, 2·nq, n_samples)."""
+        states = arm_model(self.model).states
+        sig = np.array([float(self.std.get(s, 0.0)) for s in states])
         idx = np.asarray(indices).reshape(-1)
-        out = np.empty((idx.size, 10, n_samples))
+        out = np.empty((idx.size, len(states), n_samples))
         for row, i in enumerate(idx.tolist()):
             rng = np.random.default_rng(
                 np.random.SeedSequence(self.seed, spawn_key=(int(i), _NOISE_STREAM)))
             # Time-major draws: sample k is the same whatever n_samples.
-            out[row] = rng.standard_normal((n_samples, 10)).T
+            out[row] = rng.standard_normal((n_samples, len(states))).T
         return out * sig[None, :, None]
 
     def signal(self, timepts, indices=(0,)) -> np.ndarray:
-        """Noise at ``timepts`` (linear between samples), shape (n, 10, nt).
+        """Noise at ``timepts`` (linear between samples), shape (n, 2·nq, nt).
 
         Parameters
         ----------
@@ -208,14 +212,17 @@ def check_closed_loop_options(p, controller, noise, model="nonlinear", torque_li
     if model != "nonlinear":
         raise ValueError(f"controller= needs model='nonlinear' (the closed loop is simulated "
                          f"on eq. 3.43), got model={model!r}")
-    return controller, _check_noise(noise)
+    return controller, _check_noise(noise, p.model)
 
 
-def _check_noise(noise):
+def _check_noise(noise, model):
+    if isinstance(noise, SensorNoise) and noise.model != model.name:
+        raise ValueError(f"noise is for the arm model {noise.model!r}, the arm is "
+                         f"{model.name!r}")
     if noise is None or isinstance(noise, SensorNoise):
         return noise
     if isinstance(noise, dict):
-        return SensorNoise(std=dict(noise))
+        return SensorNoise(std=dict(noise), model=model.name)
     raise ValueError(f"noise must be None, a SensorNoise or a dict of standard deviations, "
                      f"got {type(noise).__name__}")
 
@@ -225,23 +232,23 @@ def _check_noise(noise):
 # ---------------------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
 class _Signals:
-    """References ``x_ref(t)`` (n, 10) and feedforward ``T_ff(t)`` (n,) of a batch."""
+    """References ``x_ref(t)`` (n, 2·nq) and feedforward ``T_ff(t)`` (n,) of a batch."""
 
-    coef: np.ndarray        # (n, 5, N) double
-    rates: np.ndarray       # (5,)
-    initial: np.ndarray     # (n, 5)
-    final: np.ndarray       # (n, 5)
+    coef: np.ndarray        # (n, nq, N) double
+    rates: np.ndarray       # (nq,)
+    initial: np.ndarray     # (n, nq)
+    final: np.ndarray       # (n, nq)
     knots: tuple
     nominal: ArmParameters
     feedforward: str
 
     def states(self, t):
-        """``(q, q̇, q̈)`` at times t (m,), each (n, 5, m); held outside the knots."""
+        """``(q, q̇, q̈)`` at times t (m,), each (n, nq, m); held outside the knots."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         N = self.coef.shape[-1]
         k = np.arange(1, N + 1, dtype=float)
-        lam = self.rates[:, None] * k[None, :]                       # (5, N)
-        E = np.exp(-lam[:, :, None] * t[None, None, :])               # (5, N, m)
+        lam = self.rates[:, None] * k[None, :]                       # (nq, N)
+        E = np.exp(-lam[:, :, None] * t[None, None, :])               # (nq, N, m)
         q = np.einsum("idn,dnm->idm", self.coef, E)
         qd = np.einsum("idn,dnm->idm", self.coef, -lam[:, :, None] * E)
         qdd = np.einsum("idn,dnm->idm", self.coef, (lam**2)[:, :, None] * E)
@@ -254,16 +261,17 @@ class _Signals:
         return q, qd, qdd
 
     def evaluate(self, t):
-        """``x_ref`` (n, 10, m) [m, rad, m/s, rad/s] and ``T_ff`` (n, m) [N·m] at times t."""
+        """``x_ref`` (n, 2·nq, m) [m, rad, m/s, rad/s] and ``T_ff`` (n, m) [N·m] at times t."""
         q, qd, qdd = self.states(t)
         p = self.nominal
         if self.feedforward == "nonlinear":
             T = row5_torque(np.moveaxis(q, 1, 0), np.moveaxis(qd, 1, 0),
                             np.moveaxis(qdd, 1, 0), p.to_dict())
         elif self.feedforward == "linear":
-            m5, c5, k5 = mass_matrix(p)[4], damping_matrix(p)[4], stiffness_matrix(p)[4]
+            a = p.model.actuated_index
+            m5, c5, k5 = mass_matrix(p)[a], damping_matrix(p)[a], stiffness_matrix(p)[a]
             T = (np.einsum("j,njt->nt", m5, qdd) + np.einsum("j,njt->nt", c5, qd)
-                 + np.einsum("j,njt->nt", k5, q) - float(load_vector(p)[4]))
+                 + np.einsum("j,njt->nt", k5, q) - float(load_vector(p)[a]))
         else:
             T = np.zeros(q.shape[::2])
         return np.concatenate([q, qd], axis=1), np.asarray(T, dtype=float)
@@ -280,7 +288,7 @@ def closed_loop_references(p: ArmParameters, initial, feedforward: str = "nonlin
     ----------
     p : ArmParameters
         Nominal arm (design of the feedforward and the target).
-    initial : array_like, shape (n, 5) or (5,)
+    initial : array_like, shape (n, nq) or (nq,)
         Measured initial displacements [m, rad].
     feedforward : {"nonlinear", "linear", "none"}
         Model of the feedforward torque and the target (the nonlinear or the
@@ -294,7 +302,9 @@ def closed_loop_references(p: ArmParameters, initial, feedforward: str = "nonlin
     from .model import equilibrium
     feedforward = _check_feedforward(feedforward)
     qf = equilibrium(p) if feedforward == "linear" else nonlinear_equilibrium(p)
-    return reference_batch(np.atleast_2d(initial), qf)
+    # Another arm's references need the generic reference_batch (its arm= argument).
+    arm = {} if p.model.name == "thesis" else {"arm": p.model.name}
+    return reference_batch(np.atleast_2d(initial), qf, **arm)
 
 
 def _signals(p, refs: ReferenceBatch, feedforward) -> _Signals:
@@ -375,7 +385,7 @@ def closed_loop(p: ArmParameters, controller: Controller, *, patient=None, z0: f
     patient = check_params(p if patient is None else patient, "patient")
     c = _check_controller(controller)
     feedforward = _check_feedforward(feedforward)
-    _check_noise(noise)
+    _check_noise(noise, p.model)
     lim = c.torque_limit
     try:
         z0 = float(z0)
@@ -389,9 +399,11 @@ def closed_loop(p: ArmParameters, controller: Controller, *, patient=None, z0: f
     m = idx.size
     meas = list(c.measured)
     noise_in = [f"n_{s}" for s in meas]
+    model = p.model
+    states, ns = list(model.states), len(model.states)
     plant = nonlinear_system(patient)
-    arm = ct.nlsys(plant.updfcn, None, inputs=list(INPUTS), states=list(STATES),
-                   outputs=list(STATES), name="arm", params=patient.to_dict())
+    arm = ct.nlsys(plant.updfcn, None, inputs=list(model.inputs), states=states,
+                   outputs=states, name="arm", params=patient.to_dict())
 
     memo = {}
 
@@ -424,17 +436,16 @@ def closed_loop(p: ArmParameters, controller: Controller, *, patient=None, z0: f
                         inputs=meas + noise_in, outputs=["T"], states=list(c.states),
                         name="ctrl")
         systems = [arm, ctrl]
-        x0 = np.concatenate([q0, np.zeros(5), np.zeros(c.nstates)])
     else:
         d = c.design
         K = c.gain
-        Kx, ki = K[0, :10], float(K[0, 10])
+        Kx, ki = K[0, :ns], float(K[0, ns])
         e_names = [f"e_{s}" for s in meas]
-        xhat = [f"xhat[{i}]" for i in range(10)]
+        xhat = [f"xhat[{i}]" for i in range(ns)]
         Ts = d["noise_sample_time_s"]
         QN = np.array([[d["disturbance_std_Nm"] ** 2 * Ts]])
         RN = np.diag(np.asarray(d["sensor_noise_std"]) ** 2 * Ts)
-        lin = ct.ss(c.A, c.B, np.eye(10)[idx], np.zeros((m, 1)), inputs=["dT"],
+        lin = ct.ss(c.A, c.B, np.eye(ns)[idx], np.zeros((m, 1)), inputs=["dT"],
                     outputs=e_names)
         P0 = np.asarray(d["kalman_covariance"])
         est = ct.create_estimator_iosystem(lin, QN, RN, P0=P0, name="est",
@@ -445,10 +456,10 @@ def closed_loop(p: ArmParameters, controller: Controller, *, patient=None, z0: f
             xr, tff = refs_at(t)
             y = u[:m] + u[m:2 * m]
             e = y - xr[idx]
-            xh = u[2 * m:2 * m + 10]
+            xh = u[2 * m:2 * m + ns]
             tu = tff - float(Kx @ xh) - ki * float(xi[0])
             tt = min(max(tu, -lim), lim)
-            return tt, tff, e, np.array([e[meas.index("theta")] + aw * (tt - tu)])
+            return tt, tff, e, np.array([e[meas.index(model.actuated)] + aw * (tt - tu)])
 
         def out(t, x, u, params):
             tt, tff, e, _ = law(t, x, u)
@@ -456,24 +467,18 @@ def closed_loop(p: ArmParameters, controller: Controller, *, patient=None, z0: f
 
         ctrl = ct.nlsys(lambda t, x, u, params: law(t, x, u)[3], out,
                         inputs=meas + noise_in + xhat, outputs=["T", "dT"] + e_names,
-                        states=["theta_integral"], name="ctrl")
+                        states=list(c.states[-1:]), name="ctrl")
         systems = [arm, ctrl, est]
-        x0 = np.concatenate([q0, np.zeros(5), [0.0], np.zeros(10), P0.reshape(-1)])
     sys = ct.interconnect(systems, inputs=["z0", "dz0"] + noise_in,
-                          outputs=list(DOFS) + ["T"], name=f"closed_loop_{c.kind}")
-    # Order the initial state as the interconnection orders the states.
-    offsets, pos = {}, 0
-    for s in systems:
-        offsets[s.name] = (pos, s.nstates)
-        pos += s.nstates
-    sizes = {"arm": np.concatenate([q0, np.zeros(5)])}
+                          outputs=list(model.dofs) + ["T"], name=f"closed_loop_{c.kind}")
+    # The initial state in the interconnection's order of the systems.
+    sizes = {"arm": np.concatenate([q0, np.zeros(len(q0))])}
     if c.kind != "lqg":
         sizes["ctrl"] = np.zeros(c.nstates)
     else:
         sizes["ctrl"] = np.zeros(1)
-        sizes["est"] = np.concatenate([np.zeros(10), P0.reshape(-1)])
+        sizes["est"] = np.concatenate([np.zeros(ns), P0.reshape(-1)])
     sys.initial_state = np.concatenate([sizes[s.name] for s in systems])
-    del x0
     return sys
 
 
@@ -488,15 +493,15 @@ class ClosedLoopBatch:
     ----------
     timepts : numpy.ndarray, shape (nt,)
         Output times [s].
-    positions : numpy.ndarray, shape (n, 5, nt)
+    positions : numpy.ndarray, shape (n, nq, nt)
         Absolute displacements [m, rad] (NaN after a patient diverged).
-    reference : numpy.ndarray, shape (n, 5, nt)
+    reference : numpy.ndarray, shape (n, nq, nt)
         Reference displacements [m, rad].
     torque : numpy.ndarray, shape (n, nt)
         Applied (saturated) torque [N·m].
     feedforward_torque : numpy.ndarray, shape (n, nt)
         The feedforward part [N·m].
-    final_state : numpy.ndarray, shape (n, 10 + nc)
+    final_state : numpy.ndarray, shape (n, 2·nq + nc)
         Arm and controller states at ``timepts[-1]``.
     status : numpy.ndarray of str, shape (n,)
         "ok" or "diverged".
@@ -505,8 +510,8 @@ class ClosedLoopBatch:
     method : str
         Integrator.
     needed_torque : numpy.ndarray or None, shape (n, nt)
-        Row 5 of eq. (3.43) along each reference with the patient's own
-        parameters [N·m]: the feedforward that would track it exactly
+        The actuated row of eq. (3.43) along each reference with the patient's
+        own parameters [N·m]: the feedforward that would track it exactly
         (``patient_torque=True``; None otherwise).
     """
 
@@ -523,12 +528,12 @@ class ClosedLoopBatch:
 
     @property
     def states(self) -> np.ndarray:
-        """The displacements (n, 5, nt) [m, rad] (the name of :class:`armctl.BatchResult`)."""
+        """The displacements (n, nq, nt) [m, rad] (the name of :class:`armctl.BatchResult`)."""
         return self.positions
 
     @property
     def errors(self) -> np.ndarray:
-        """``positions − reference`` (n, 5, nt) [m, rad]."""
+        """``positions − reference`` (n, nq, nt) [m, rad]."""
         return self.positions - self.reference
 
 
@@ -539,7 +544,8 @@ def _mv(M, v):
 def _compiled_law(c: Controller):
     """The compiled kernel's code of ``c``'s feedback law, or None if it has none."""
     if isinstance(c, SlidingModeController):
-        if type(c).feedback is SlidingModeController.feedback and c.measured == tuple(STATES):
+        if (type(c).feedback is SlidingModeController.feedback
+                and c.measured == c.params.model.states):
             return "smc"
         return None
     return "linear" if type(c).feedback is Controller.feedback else None
@@ -568,8 +574,8 @@ class _Inputs:
     feedforward itself.
     """
 
-    ref_q: np.ndarray       # (n, 5, ncol) reference displacements [m, rad]
-    ref_v: np.ndarray       # (n, 5, ncol) reference rates [m/s, rad/s]
+    ref_q: np.ndarray       # (n, nq, ncol) reference displacements [m, rad]
+    ref_v: np.ndarray       # (n, nq, ncol) reference rates [m/s, rad/s]
     tff: np.ndarray         # (n, ncol) feedforward torque [N·m]
     ko: np.ndarray          # (nt,) int
     ks: np.ndarray          # (2·nsteps + 1,) int
@@ -577,8 +583,8 @@ class _Inputs:
     nk: np.ndarray          # (ncol,) int: noise sample before each column
     nw: np.ndarray          # (ncol,) weight of the next sample
     # For the compiled kernel, which forms the references (final·c + delta·s) and the
-    # nonlinear feedforward itself: the unit curves (3, 2, 5, ncol) of positions, rates
-    # and accelerations (ReferenceBatch.unit_curves), and final, delta (n, 5). With
+    # nonlinear feedforward itself: the unit curves (3, 2, nq, ncol) of positions, rates
+    # and accelerations (ReferenceBatch.unit_curves), and final, delta (n, nq). With
     # curves, ref_q, ref_v and tff hold t = 0 only.
     curves: np.ndarray | None = None
     final: np.ndarray | None = None
@@ -589,7 +595,8 @@ class _Inputs:
 
     def measured(self, idx, cols):
         """References and noise of the states ``idx`` at columns ``cols``, each (m, n, len)."""
-        yr = np.stack([self.ref_q[:, s, cols] if s < 5 else self.ref_v[:, s - 5, cols]
+        nq = self.ref_q.shape[1]
+        yr = np.stack([self.ref_q[:, s, cols] if s < nq else self.ref_v[:, s - nq, cols]
                        for s in idx])
         if self.noise is None:
             return yr, np.zeros_like(yr)
@@ -607,7 +614,7 @@ def _feedforward(p, states, feedforward):
 
 def _sample_inputs(p, q0, t, h, nsteps, stride, feedforward, noise, indices, idx, backend,
                    P=None):
-    """The :class:`_Inputs` of a batch starting at ``q0`` (n, 5) on the grid t, step h.
+    """The :class:`_Inputs` of a batch starting at ``q0`` (n, nq) on the grid t, step h.
 
     With the patients' parameters ``P``, also their own row-5 torque along the
     references at the output times (``_Inputs.needed``; formed in the same pass
@@ -640,7 +647,7 @@ def _sample_inputs(p, q0, t, h, nsteps, stride, feedforward, noise, indices, idx
     elif C is not None:
         # The same numbers as sampling and feedforward_torque, in cache-sized blocks.
         n = final.shape[0]
-        ref_q, ref_v = np.empty((2, n, 5, times.size))
+        ref_q, ref_v = np.empty((2, n, final.shape[1], times.size))
         tff = np.zeros((n, times.size))
         if P is not None:
             needed = np.empty((n, times.size))
@@ -676,7 +683,7 @@ def _sample_inputs(p, q0, t, h, nsteps, stride, feedforward, noise, indices, idx
 
 def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params, initial,
                                timepts, *, feedforward: str = "nonlinear", noise=None,
-                               indices=None, stride: int = 4, bounds=DIVERGENCE_LIMITS,
+                               indices=None, stride: int = 4, bounds=None,
                                backend: str = "auto",
                                patient_torque: bool = False) -> ClosedLoopBatch:
     """Simulate many patients under the same closed-loop law at once.
@@ -689,7 +696,7 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
         The feedback law; the torque is saturated at its ``torque_limit`` [N·m].
     params : mapping or sequence of ArmParameters
         The patients: ``{name: array (n,)}`` or a list of ArmParameters.
-    initial : array_like, shape (n, 5)
+    initial : array_like, shape (n, nq)
         Each patient's initial displacements (at rest) [m, rad]; the
         references start there.
     timepts : array_like, shape (nt,)
@@ -702,8 +709,9 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
         Global patient indices for the noise streams (default 0..n−1).
     stride : int, default 4
         Output intervals per ETDRK4 step (h = stride·dt).
-    bounds : sequence of 5 floats
-        Divergence bounds of ``|q|`` [m, m, m, m, rad].
+    bounds : sequence of nq floats, optional
+        Divergence bounds of ``|q|`` [m, rad] (default
+        :func:`armctl.integrators.divergence_limits`).
     backend : {"auto", "numpy", "numba"}, default "auto"
         The ETDRK4 steps as batched numpy expressions, or the compiled
         kernel (optional extra ``armctl[fast]``: one patient at a time with
@@ -754,27 +762,28 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     check_params(p, "p")
     c = _check_controller(controller)
     feedforward = _check_feedforward(feedforward)
-    noise = _check_noise(noise)
+    noise = _check_noise(noise, p.model)
     lim = c.torque_limit
     backend = _resolve_backend(backend, c)
     if not isinstance(params, dict):
         params = stack_parameters(params)
     P = {k: np.asarray(v, dtype=float) for k, v in params.items()}
+    model = p.model
+    nq = len(model.dofs)
+    ns = 2 * nq
     q0 = np.atleast_2d(np.asarray(initial, dtype=float))
     n = q0.shape[0]
-    if q0.shape != (n, 5) or not np.all(np.isfinite(q0)):
-        raise ValueError(f"initial must be finite with shape (n, 5), got {q0.shape}")
+    if q0.shape != (n, nq) or not np.all(np.isfinite(q0)):
+        raise ValueError(f"initial must be finite with shape (n, {nq}), got {q0.shape}")
     t, dt = uniform_grid(timepts, "timepts", start=0.0)
     if isinstance(stride, bool) or not isinstance(stride, (int, np.integer)) or stride < 1:
         raise ValueError(f"stride must be a positive integer, got {stride!r}")
-    b = np.asarray(bounds, dtype=float).reshape(-1)
-    if b.size != 5 or not np.all(b > 0):
-        raise ValueError(f"bounds must be 5 positive numbers [m, m, m, m, rad], got {bounds!r}")
+    b = np.ascontiguousarray(check_bounds(bounds, model)[:, 0])
     stride = int(stride)
     h = stride * dt
     idx = c.measured_index
     nc = c.nstates
-    d = 10 + nc
+    d = ns + nc
     nsteps = -(-(t.size - 1) // stride)
     if indices is None:
         indices = np.arange(n)
@@ -784,7 +793,7 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     def law(X, yr, nz, tff, parts=False):
         # The applied torque and ξ̇ (with parts: also T − T_u, what the anti-windup reads).
         y = X[idx] + nz
-        ufb, xid = c.feedback(y - yr, X[10:], y, yr)
+        ufb, xid = c.feedback(y - yr, X[ns:], y, yr)
         tu = tff + ufb
         tt = np.clip(tu, -lim, lim)
         if not nc:
@@ -795,7 +804,7 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     def F_low(X, yr, nz, tff):
         # Rows 5: of F (the kinematic rows ẋ_q = ẋ_rates are linear, exact in A).
         tt, xid = law(X, yr, nz, tff)
-        acc = accelerations(X[:5], X[5:10], P, torque=tt)
+        acc = accelerations(X[:nq], X[nq:ns], P, torque=tt)
         return np.concatenate([acc, xid]) if nc else acc
 
     def N_low(X, yr, nz, tff, Alow, exact, reduced):
@@ -805,25 +814,24 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
         if not exact.any():
             return F_low(X, yr, nz, tff) - _mv(Alow, X)
         tt, xid, dtu = law(X, yr, nz, tff, parts=True)
-        acc = accelerations(X[:5], X[5:10], P, torque=tt) - _mv(Alow[:5], X)
+        acc = accelerations(X[:nq], X[nq:ns], P, torque=tt) - _mv(Alow[:nq], X)
         if reduced:
             return np.concatenate([acc, nz - yr, dtu[None]])
         rows = c.Bc @ (nz - yr) + c.Baw[:, None] * dtu
         if not exact.all():
-            rows = np.where(exact, rows, xid - _mv(Alow[5:], X))
+            rows = np.where(exact, rows, xid - _mv(Alow[nq:], X))
         return np.concatenate([acc, rows])
 
     X = np.zeros((d, n))
-    X[:5] = q0.T
+    X[:nq] = q0.T
     # Closed-loop Jacobian at the initial state, t = 0: column 0.
     yr0, nz0 = (a[:, :, 0] for a in inp.measured(idx, np.zeros(1, dtype=np.int64)))
     tf0 = inp.tff[:, 0]
     law0 = law(X, yr0, nz0, tf0, parts=True)
     A = np.empty((d, d, n))
-    A[5:] = _arm_rows(c, P, X, law0[0], lim, idx, backend,
-                      lambda XX: F_low(XX, yr0, nz0, tf0))
-    A[:5] = 0.0
-    A[np.arange(5), np.arange(5, 10)] = 1.0          # exact kinematic rows
+    A[nq:] = _arm_rows(c, P, X, law0[0], lim, idx, lambda XX: F_low(XX, yr0, nz0, tf0))
+    A[:nq] = 0.0
+    A[np.arange(nq), np.arange(nq, ns)] = 1.0        # exact kinematic rows
     exact = _exact_controller_rows(c, A, law0, lim, idx)
     # The ETDRK4 propagators of the open-loop integrator (B = [0; I]: the
     # remainder N is zero in the kinematic rows), patients first.
@@ -833,10 +841,11 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
         # The torque's one combination of the state: u_fb = −([Dc S, Cc] X + Dc (noise − y_ref)).
         combine = np.zeros((1, d))
         combine[0, idx] = c.Dc[0]
-        combine[0, 10:] = c.Cc[0]
+        combine[0, ns:] = c.Cc[0]
     coefficients = etdrk4_coefficients(np.moveaxis(A, 2, 0), h, stride=stride, nout=rows,
                                        method="auto", combine=combine,
-                                       basis=_remainder_basis(c, exact), backend=backend)
+                                       basis=_remainder_basis(c, exact), backend=backend,
+                                       dofs=nq)
     args = (q0, X, A, exact, coefficients, inp, t, stride, nsteps, b)
     reference, tff = inp.ref_q[:, :, :t.size], inp.tff[:, :t.size]
     needed = inp.needed
@@ -855,8 +864,8 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
                            needed_torque=needed)
 
 
-def _arm_rows(c, P, X, tt, lim, idx, backend, F_low0):
-    """Rows 5: of the closed-loop Jacobian at X (d, n), t = 0 (the controller rows rough).
+def _arm_rows(c, P, X, tt, lim, idx, F_low0):
+    """Rows nq: of the closed-loop Jacobian at X (d, n), t = 0 (the controller rows rough).
 
     For the linear record's law and a patient unsaturated at t = 0 the arm rows
     are the chain rule ``∂acc/∂x + (∂acc/∂T) ∂T/∂X`` with ``∂T/∂X = −[Dc S,
@@ -868,24 +877,26 @@ def _arm_rows(c, P, X, tt, lim, idx, backend, F_low0):
     (the patients the chain rule covers then have their arm rows replaced).
     """
     d, n = X.shape
+    nq = len(c.params.model.dofs)
+    ns = 2 * nq
     chain = (np.abs(tt) < lim) if _compiled_law(c) == "linear" else np.zeros(n, dtype=bool)
     if chain.all():
-        rows = np.zeros((d - 5, d, n))
+        rows = np.zeros((d - nq, d, n))
     else:
         rows = numerical_jacobian(F_low0, X, h=1e-7)
     if not chain.any():
         return rows
     Pc = {k: (v[chain] if np.ndim(v) else v) for k, v in P.items()}
-    x, T = X[:10, chain], tt[chain]
-    Ja = batch_jacobian(Pc, x, torque=T, backend=backend)[5:]                 # (5, 10, k)
-    b = 0.5 * (accelerations(x[:5], x[5:], Pc, torque=T + 1.0)
-               - accelerations(x[:5], x[5:], Pc, torque=T - 1.0))              # (5, k)
+    x, T = X[:ns, chain], tt[chain]
+    Ja = batch_jacobian(Pc, x, torque=T)[nq:]                               # (nq, ns, k)
+    b = 0.5 * (accelerations(x[:nq], x[nq:], Pc, torque=T + 1.0)
+               - accelerations(x[:nq], x[nq:], Pc, torque=T - 1.0))          # (nq, k)
     dT = np.zeros(d)
     dT[idx] = -c.Dc[0]
-    dT[10:] = -c.Cc[0]
+    dT[ns:] = -c.Cc[0]
     arm = b[:, None, :] * dT[None, :, None]
-    arm[:, :10] += Ja
-    rows[:5, :, chain] = arm
+    arm[:, :ns] += Ja
+    rows[:nq, :, chain] = arm
     return rows
 
 
@@ -907,15 +918,16 @@ def _exact_controller_rows(c, A, law0, lim, idx):
         return np.zeros(n, dtype=bool)
     tt, _, dtu = law0
     exact = (dtu == 0.0) & (np.abs(tt) < lim)
+    ns = A.shape[1] - nc
     rows = np.zeros((nc, A.shape[1]))
     rows[:, idx] = c.Bc
-    rows[:, 10:] = c.Ac
-    A[10:, :, exact] = rows[:, :, None]
+    rows[:, ns:] = c.Ac
+    A[ns:, :, exact] = rows[:, :, None]
     return exact
 
 
 def _remainder_basis(c, exact):
-    """A basis of the remainder's rows 5: for the ETDRK4 weights, or None for all of them.
+    """A basis of the remainder's rows nq: for the ETDRK4 weights, or None for all of them.
 
     With exact controller rows (:func:`_exact_controller_rows`) the
     controller rows of the remainder are ``Bc (noise − y_ref) + Baw (T −
@@ -930,10 +942,11 @@ def _remainder_basis(c, exact):
     nc, mi = c.nstates, c.measured_index.size
     if not nc or mi + 1 >= nc or not exact.size or not exact.all():
         return None
-    Q = np.zeros((5 + nc, 5 + mi + 1))
-    Q[:5, :5] = np.eye(5)
-    Q[5:, 5:5 + mi] = c.Bc
-    Q[5:, 5 + mi] = c.Baw
+    nq = len(c.params.model.dofs)
+    Q = np.zeros((nq + nc, nq + mi + 1))
+    Q[:nq, :nq] = np.eye(nq)
+    Q[nq:, nq:nq + mi] = c.Bc
+    Q[nq:, nq + mi] = c.Baw
     return Q
 
 
@@ -943,13 +956,13 @@ def _dense_rows(c, nint, stride):
     The linear controller record's torque is ``T_ff − ([Dc S, Cc] X + Dc
     (noise − y_ref))`` (S selects the measured states): between the steps it
     reads one combination of the state, stored as one combined row
-    (:func:`etdrk4_coefficients` ``combine``) after the 5 displacements.
+    (:func:`etdrk4_coefficients` ``combine``) after the nq displacements.
     Every row is needed by another law, and when the grid ends inside a step
     (that output is the final state).
     """
     if _compiled_law(c) != "linear" or nint % stride:
         return None
-    return 5
+    return len(c.params.model.dofs)
 
 
 def _linear_output(c, kx, yr, nz, tff, lim):
@@ -972,22 +985,22 @@ def _steps_numpy(law, N_low, idx, rows, c, lim, q0, X, A, exact, coefficients, i
     hold the displacements and the linear law's combined row only; the step's
     last output is its end state.
     """
-    n = X.shape[1]
+    n, nq = X.shape[1], q0.shape[1]
     nint = t.size - 1
     eX2, p1h, Gend = (np.ascontiguousarray(np.moveaxis(M, 0, 2)) for M in coefficients[:3])
-    Gd = np.ascontiguousarray(np.moveaxis(coefficients[3], 0, 3))   # (stride, d, 4d − 15, n)
-    Alow = np.ascontiguousarray(A[5:])
+    Gd = np.ascontiguousarray(np.moveaxis(coefficients[3], 0, 3))   # (stride, rows, ncol, n)
+    Alow = np.ascontiguousarray(A[nq:])
     # Stage-time inputs with the time first, for cheap slicing in the loop.
     yr_s, nz_s = (np.ascontiguousarray(np.transpose(a, (2, 0, 1)))
                   for a in inp.measured(idx, inp.ks))
     tf_s = np.ascontiguousarray(inp.tff[:, inp.ks].T)                              # (S, n)
 
-    reduced = coefficients[1].shape[2] < X.shape[0] - 5     # _remainder_basis
+    reduced = coefficients[1].shape[2] < X.shape[0] - nq    # _remainder_basis
 
     def N(Xs, k):
         return N_low(Xs, yr_s[k], nz_s[k], tf_s[k], Alow, exact, reduced)
 
-    pos = np.empty((n, 5, t.size))
+    pos = np.empty((n, nq, t.size))
     pos[:, :, 0] = q0
     torque = np.empty((n, t.size))
 
@@ -1005,7 +1018,7 @@ def _steps_numpy(law, N_low, idx, rows, c, lim, q0, X, A, exact, coefficients, i
         # A step whose outputs leave the bounds or are not finite (or whose end state
         # is not finite) diverges at its first output; its state is frozen at zero.
         out = (out | ~np.isfinite(dense).all(axis=(0, 2)) | ~np.isfinite(X).all(axis=0)
-               | (np.abs(dense[:5]) > b[:, None, None]).any(axis=(0, 2)))
+               | (np.abs(dense[:nq]) > b[:, None, None]).any(axis=(0, 2)))
         new = out & ~bad
         if new.any():
             when[new] = t[j + 1]
@@ -1019,18 +1032,18 @@ def _steps_numpy(law, N_low, idx, rows, c, lim, q0, X, A, exact, coefficients, i
             inner = slice(j + 1, j + stride)
             cols = inp.ko[inner]
             yr, nz = inp.measured(idx, cols)
-            pos[:, :, inner] = np.transpose(dense[:5], (1, 0, 2))
-            pos[:, :, j + stride] = X[:5].T
+            pos[:, :, inner] = np.transpose(dense[:nq], (1, 0, 2))
+            pos[:, :, j + stride] = X[:nq].T
             torque[:, inner] = _linear_output(c, dense[rows], yr, nz, inp.tff[:, cols], lim)
             torque[:, j + stride] = torque_at(X[:, :, None],
                                               slice(j + stride, j + stride + 1))[:, 0]
             last_state[0] = X.T
-            flag((np.abs(X[:5]) > b[:, None]).any(axis=0), dense, X, j)
+            flag((np.abs(X[:nq]) > b[:, None]).any(axis=0), dense, X, j)
             return
         if dense.shape[2] < m:
             dense = np.concatenate([dense, X[:, :, None]], axis=2)
         sl = slice(j + 1, j + m + 1)
-        pos[:, :, sl] = np.transpose(dense[:5], (1, 0, 2))
+        pos[:, :, sl] = np.transpose(dense[:nq], (1, 0, 2))
         torque[:, sl] = torque_at(dense, sl)
         last_state[0] = dense[:, :, -1].T
         flag(False, dense, X, j)
@@ -1056,41 +1069,44 @@ def _steps_numba(c, lim, P, idx, feedforward, p, patient_torque, q0, X, A, exact
     ``patient_torque``, else None), else None.
     """
     fn = kernels.compiled_kernel("closed_loop", module="_closedloop_numba")
-    n, d = X.shape[1], X.shape[0]
+    n, d, nq = X.shape[1], X.shape[0], q0.shape[1]
     eX2, p1h, Gend, Gd = coefficients
+    npar = len(p.model.parameters)
     if _compiled_law(c) == "smc":
-        Pn = kernels.pack_parameters(c.params.to_dict(), 1)[0]
+        Pn = kernels.pack_parameters(c.params, 1)[0]
         smc = np.array([c.lam, c.eta, c.phi], dtype=float)
     else:                 # the linear record (smc None selects the linear law)
-        Pn, smc = np.zeros(len(kernels.KERNEL_PARAMETERS)), None
+        Pn, smc = np.zeros(npar), None
     noise = inp.noise if inp.noise is not None else np.zeros((n, 0, 0))
-    pos = np.empty((n, 5, t.size))
+    pos = np.empty((n, nq, t.size))
     torque = np.empty((n, t.size))
     final = np.empty((n, d))
     when = np.full(n, np.nan)
     bad = np.zeros(n, dtype=np.bool_)
-    f64 = np.float64
 
     def c2(M):
-        return np.ascontiguousarray(M, dtype=f64)
+        return np.ascontiguousarray(M, dtype=np.float64)
 
     need_out = np.zeros((0, 0))
     if inp.curves is not None:
         curves, fin, delta = inp.curves, inp.final, inp.delta
-        ref_out, ff_out = np.empty((n, 5, t.size)), np.empty((n, t.size))
+        ref_out, ff_out = np.empty((n, nq, t.size)), np.empty((n, t.size))
         if patient_torque:
             need_out = np.empty((n, t.size))
         sampled = ref_out, ff_out, (need_out if patient_torque else None)
     else:
-        curves, fin, delta = np.zeros((0, 2, 5, 0)), np.zeros((0, 5)), np.zeros((0, 5))
-        ref_out, ff_out, sampled = np.zeros((0, 5, 0)), np.zeros((0, 0)), None
-    Pff = kernels.pack_parameters(p.to_dict(), 1)[0]
-    combined = smc is None and Gd.shape[2] < d        # _dense_rows: rows :5 + [Dc S, Cc] X
+        curves, fin, delta = np.zeros((0, 2, nq, 0)), np.zeros((0, nq)), np.zeros((0, nq))
+        ref_out, ff_out, sampled = np.zeros((0, nq, 0)), np.zeros((0, 0)), None
+    Pff = kernels.pack_parameters(p, 1)[0]
+    combined = smc is None and Gd.shape[2] < d     # _dense_rows: rows :nq + [Dc S, Cc] X
+    signals = (inp.ref_q, inp.ref_v, inp.tff, inp.ks, inp.noise is not None, noise, inp.nk,
+               inp.nw, idx.astype(np.int64))
+    law = (c2(c.Ac), c2(c.Bc), c2(c.Dc[0]), c2(c.Baw), exact, Pn, float(lim), combined,
+           p.model.actuated_index)
+    coef = (eX2, p1h, Gend, Gd, c2(np.moveaxis(A[nq:], 2, 0)))
     kernels.patient_blocks(
-        fn, n, kernels.pack_parameters(P, n), np.zeros(n), c2(X.T), eX2, p1h, Gend, Gd,
-        c2(np.moveaxis(A[5:], 2, 0)), inp.ref_q, inp.ref_v, inp.tff, inp.ks,
-        inp.noise is not None, noise, inp.nk, inp.nw, idx.astype(np.int64), c2(c.Ac), c2(c.Bc),
-        c2(c.Cc[0]), c2(c.Dc[0]), c2(c.Baw), exact, Pn, smc, float(lim), combined, b, t, stride,
-        1, nsteps, curves, fin, delta, feedforward == "nonlinear", Pff, pos, torque,
-        final, when, bad, ref_out, ff_out, need_out)
+        fn, n, kernels.model_functions(p), kernels.pack_parameters(P, n), np.zeros(n),
+        c2(X.T), coef, signals, c2(c.Cc[0]), law, smc, b, t, (stride, 1, nsteps),
+        (curves, fin, delta, feedforward == "nonlinear", Pff),
+        (pos, torque, final, when, ref_out, ff_out, need_out), bad)
     return pos, torque, final, bad, when, sampled

@@ -41,6 +41,7 @@ import numpy as np
 from . import _validate
 from ._display import html_table, text_repr
 from ._io import atomic_open, jsonable
+from .arms import arm_model
 from .closedloop import SensorNoise, simulate_closed_loop_batch
 from .controllers import (
     CONTROLLERS,
@@ -52,7 +53,6 @@ from .controllers import (
 from .engine import as_engine
 from .integrators import batch_jacobian
 from .metrics import step_metrics
-from .model import DOF_UNITS, DOFS
 from .nonlinear import accelerations, nonlinear_equilibrium
 from .params import ArmParameters
 from .patients import DEFAULT_Z0_RANGE
@@ -98,7 +98,7 @@ class ControllerRow:
         Its frequency [Hz].
     noise_rms_torque : float
         RMS torque caused by the sensor noise alone [N·m].
-    errors_sample : numpy.ndarray, shape (k, 5, nt)
+    errors_sample : numpy.ndarray, shape (k, nq, nt)
         Error histories of a seeded sample of patients (for :meth:`plot`).
     """
 
@@ -132,8 +132,9 @@ class ControllerRow:
             "transmissibility_peak_hz", "noise_rms_torque")})
 
 
-def _scale(dof):
-    return (1e3, "mm") if DOF_UNITS[dof] == "m" else (180.0 / math.pi, "deg")
+def _scale(unit):
+    """Display scale and unit of an error in ``unit`` ("m" or "rad")."""
+    return (1e3, "mm") if unit == "m" else (180.0 / math.pi, "deg")
 
 
 @dataclass(frozen=True, eq=False)
@@ -162,22 +163,29 @@ class ControllerComparison:
                        f"{[r.name for r in self.rows]}")
 
     # -- tables -----------------------------------------------------------------
+    @property
+    def _model(self):
+        return arm_model(self.settings.get("arm", "thesis"))
+
     def tables(self) -> list:
         """``[(caption, header, rows)]``: the nominal, Monte Carlo and robustness tables."""
         s = self.settings
-        h1 = ["controller"] + [f"ts {d} [s]" for d in DOFS] + [f"OS {d} [%]" for d in DOFS]
-        r1 = [[r.name] + [r.settling_time[d] for d in DOFS] + [r.overshoot[d] for d in DOFS]
+        dofs, units = self._model.dofs, self._model.dof_units
+        h1 = ["controller"] + [f"ts {d} [s]" for d in dofs] + [f"OS {d} [%]" for d in dofs]
+        r1 = [[r.name] + [r.settling_time[d] for d in dofs] + [r.overshoot[d] for d in dofs]
               for r in self.rows]
         h2 = ["controller", "DOF", "mean", "std", "p99 |e|", "max |e|", "unit"]
         r2 = []
         for r in self.rows:
-            for d in DOFS:
-                k, unit = _scale(d)
+            for d in dofs:
+                k, unit = _scale(units[d])
                 f = r.final_errors[d]
                 r2.append([r.name, d, k * f["mean"], k * f["std"], k * f["p99"], k * f["max"],
                            unit])
+        a = self._model.actuated
         h3 = ["controller", "stable", "peak |T| [N·m]", "at limit [%]", "GM [-]", "PM [deg]",
-              "|z0→θ| peak [rad/m]", "at [Hz]", "noise RMS T [N·m]"]
+              f"|z0→{'θ' if a == 'theta' else a}| peak [{units[a]}/m]", "at [Hz]",
+              "noise RMS T [N·m]"]
         r3 = [[r.name, f"{r.stable}/{r.n}", r.peak_torque, 100.0 * r.at_limit, r.gain_margin,
                r.phase_margin, r.transmissibility_peak, r.transmissibility_peak_hz,
                r.noise_rms_torque] for r in self.rows]
@@ -187,8 +195,9 @@ class ControllerComparison:
             (f"Final errors at t = {s['t_final']:g} s over {s['n']} patients (seed "
              f"{s['seed']}), simulated − reference", h2, r2),
             (f"Stability (closed-loop poles of each patient's linearization), torque "
-             f"(limit ±{s['torque_limit']:g} N·m), margins at the torque input, z0 → θ "
-             "transmissibility, RMS torque from sensor noise", h3, r3),
+             f"(limit ±{s['torque_limit']:g} N·m), margins at the torque input, z0 → "
+             f"{'θ' if a == 'theta' else a} transmissibility, RMS torque from sensor noise",
+             h3, r3),
         ]
 
     __repr__ = text_repr
@@ -241,11 +250,12 @@ class ControllerComparison:
         fig.subplots_adjust(left=0.09, right=0.99, top=0.84, bottom=0.12, wspace=0.12,
                             hspace=0.18)
         t = self.timepts
+        dofs = self._model.dofs
         for j, r in enumerate(rows):
             for i, (dof, label, k, unit) in enumerate((("theta", "θ", 180 / math.pi, "deg"),
                                                         ("y1", "y1", 1e3, "mm"))):
                 ax = axes[i, j]
-                e = k * r.errors_sample[:, DOFS.index(dof)]
+                e = k * r.errors_sample[:, dofs.index(dof)]
                 gap = np.full((e.shape[0], 1), np.nan)   # one Line2D: histories joined by NaN
                 ax.plot(np.hstack([np.broadcast_to(t, e.shape), gap]).ravel(),
                         np.hstack([e, gap]).ravel(), lw=0.6, color=f"C{j}", alpha=0.7)
@@ -269,7 +279,7 @@ class ControllerComparison:
 def _null_controller(p) -> Controller:
     """The open loop as a controller record (zero feedback), for the shared simulations."""
     A, B, x_e = arm_linearization(p)
-    return Controller(name=OPEN_LOOP, kind="none", params=p, measured=("theta",),
+    return Controller(name=OPEN_LOOP, kind="none", params=p, measured=(p.model.actuated,),
                       Ac=np.zeros((0, 0)), Bc=np.zeros((0, 1)), Cc=np.zeros((1, 0)),
                       Dc=np.zeros((1, 1)), Baw=np.zeros(0), states=(), A=A, B=B,
                       equilibrium=x_e)
@@ -279,8 +289,9 @@ def _nominal(p, c, z0, t):
     q0 = nonlinear_equilibrium(p, z0=z0)[None]
     r = simulate_closed_loop_batch(p, c, [p], q0, t)
     m = step_metrics(t, r.positions[0], definition="matlab-r2021a")
-    return ({d: mm.settling_time for d, mm in zip(DOFS, m, strict=True)},
-            {d: mm.overshoot for d, mm in zip(DOFS, m, strict=True)})
+    dofs = p.model.dofs
+    return ({d: mm.settling_time for d, mm in zip(dofs, m, strict=True)},
+            {d: mm.overshoot for d, mm in zip(dofs, m, strict=True)})
 
 
 def _noise_rms(p, c, t, noise):
@@ -294,21 +305,23 @@ def _input_columns(p):
     """∂ẋ/∂z0 and ∂ẋ/∂ż0 at the equilibrium (exact: the model is affine in them)."""
     q = nonlinear_equilibrium(p)
     P = p.to_dict()
-    a0 = accelerations(q, np.zeros(5), P)
-    bz = np.concatenate([np.zeros(5), accelerations(q, np.zeros(5), P, z0=1.0) - a0])
-    bd = np.concatenate([np.zeros(5), accelerations(q, np.zeros(5), P, dz0=1.0) - a0])
+    z = np.zeros(q.size)
+    a0 = accelerations(q, z, P)
+    bz = np.concatenate([z, accelerations(q, z, P, z0=1.0) - a0])
+    bd = np.concatenate([z, accelerations(q, z, P, dz0=1.0) - a0])
     return bz, bd
 
 
-def _transmissibility_peak(Acl, bz, bd):
+def _transmissibility_peak(Acl, bz, bd, actuated):
+    """Peak |z0 → q_a| gain of the linear closed loop ``Acl`` and its frequency [Hz]."""
     nx = Acl.shape[0]
-    Bz = np.concatenate([bz, np.zeros(nx - 10)])
-    Bd = np.concatenate([bd, np.zeros(nx - 10)])
+    Bz = np.concatenate([bz, np.zeros(nx - bz.size)])
+    Bd = np.concatenate([bd, np.zeros(nx - bd.size)])
     f = np.geomspace(*_BAND_HZ, 4000)
     s = 2j * np.pi * f
     lhs = s[:, None, None] * np.eye(nx) - Acl
     rhs = Bz[None, :, None] + s[:, None, None] * Bd[None, :, None]
-    g = np.abs(np.linalg.solve(lhs, rhs)[:, 4, 0])
+    g = np.abs(np.linalg.solve(lhs, rhs)[:, actuated, 0])
     i = int(np.argmax(g))
     return float(g[i]), float(f[i])
 
@@ -320,26 +333,28 @@ def _stable_patients(c, params, q_final):
     if not n_ok:
         return 0
     P = {k: (np.asarray(v)[ok] if np.ndim(v) else v) for k, v in params.items()}
-    x = np.vstack([q_final[ok].T, np.zeros((5, n_ok))])
-    A = np.moveaxis(batch_jacobian(P, x), 2, 0)                  # (n, 10, 10)
+    nq = q_final.shape[1]
+    ns = 2 * nq
+    x = np.vstack([q_final[ok].T, np.zeros((nq, n_ok))])
+    A = np.moveaxis(batch_jacobian(P, x), 2, 0)                  # (n, ns, ns)
     # B is the torque column of each patient (exact difference: affine in T).
-    qd = np.zeros((5, n_ok))
-    Bl = accelerations(x[:5], qd, P, torque=1.0) - accelerations(x[:5], qd, P)
-    B = np.concatenate([np.zeros((n_ok, 5)), Bl.T], axis=1)[:, :, None]
+    qd = np.zeros((nq, n_ok))
+    Bl = accelerations(x[:nq], qd, P, torque=1.0) - accelerations(x[:nq], qd, P)
+    B = np.concatenate([np.zeros((n_ok, nq)), Bl.T], axis=1)[:, :, None]
     Ac, Bc, Cc, Dc = c.linearized()
-    Cm = np.eye(10)[c.measured_index]
+    Cm = np.eye(ns)[c.measured_index]
     nc = c.nstates
     top = np.concatenate([A - B @ (Dc @ Cm)[None], np.broadcast_to(-B @ Cc[None],
-                                                                   (n_ok, 10, nc))], axis=2)
-    bot = np.broadcast_to(np.hstack([Bc @ Cm, Ac])[None], (n_ok, nc, 10 + nc))
+                                                                   (n_ok, ns, nc))], axis=2)
+    bot = np.broadcast_to(np.hstack([Bc @ Cm, Ac])[None], (n_ok, nc, ns + nc))
     M = np.concatenate([top, bot], axis=1)
     return int(np.sum(np.max(np.linalg.eigvals(M).real, axis=1) < 0.0))
 
 
-def _mc_stats(final_errors, status):
+def _mc_stats(final_errors, status, dofs):
     ok = status == "ok"
     out = {}
-    for i, d in enumerate(DOFS):
+    for i, d in enumerate(dofs):
         e = final_errors[ok, i]
         e = e[np.isfinite(e)]
         if e.size == 0:
@@ -418,10 +433,12 @@ def compare_controllers(p: ArmParameters, controllers=None, n: int = 1000, seed:
             raise ValueError(f"controllers must hold names of {CONTROLLERS} or Controller "
                              f"objects, got {type(c).__name__}")
         ctrls.append(c)
+    arm = p.model.name
     if noise is None:
-        noise = SensorNoise(dict(DEFAULT_SENSOR_NOISE))
+        noise = SensorNoise({k: v for k, v in DEFAULT_SENSOR_NOISE.items()
+                             if k in p.model.states}, model=arm)
     elif isinstance(noise, dict):
-        noise = SensorNoise(dict(noise))
+        noise = SensorNoise(dict(noise), model=arm)
     elif not isinstance(noise, SensorNoise):
         raise ValueError(f"noise must be None, a SensorNoise or a dict, got "
                          f"{type(noise).__name__}")
@@ -448,22 +465,25 @@ def compare_controllers(p: ArmParameters, controllers=None, n: int = 1000, seed:
         else:
             mg = ctrl.margins()
             gm, pm = mg["gain_margin"], mg["phase_margin_deg"]
-        tp, tf = _transmissibility_peak(sim.closed_loop_matrix(), bz, bd)
+        tp, tf = _transmissibility_peak(sim.closed_loop_matrix(), bz, bd,
+                                        p.model.actuated_index)
         rms = 0.0 if ctrl is None else _noise_rms(p, sim, t, noise)
         rows.append(ControllerRow(
             name=sim.name, settling_time=ts, overshoot=os_,
-            final_errors=_mc_stats(mc.final_errors, mc.status), peak_torque=peak,
+            final_errors=_mc_stats(mc.final_errors, mc.status, p.model.dofs), peak_torque=peak,
             at_limit=at_limit, stable=stable, n=n, gain_margin=gm, phase_margin=pm,
             transmissibility_peak=tp, transmissibility_peak_hz=tf, noise_rms_torque=rms,
             errors_sample=_errors_sample(mc, history_sample)))
     settings = {"n": n, "seed": seed, "z0": z0, "t_final": 1.0, "torque_limit": torque_limit,
                 "noise": noise.to_dict(), "metric_definition": "matlab-r2021a",
                 "monte_carlo_noise": None}
+    if arm != "thesis":
+        settings["arm"] = arm
     return ControllerComparison(rows=tuple(rows), settings=settings, timepts=t)
 
 
 def _errors_sample(mc, k):
-    """Error histories of the k seeded patients of :func:`history_sample_indices` (k, 5, nt)."""
+    """Error histories of the k seeded patients of :func:`history_sample_indices` (k, nq, nt)."""
     if mc.history_sample is not None:
         return mc.history_sample.errors
     if mc.simulated is None:

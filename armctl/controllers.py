@@ -49,7 +49,7 @@ from ._validate import (
     nonnegative_float,
     positive_float,
 )
-from .linear import STATES
+from .arms import arm_model
 from .nonlinear import accelerations, nonlinear_equilibrium, numerical_jacobian
 from .params import ArmParameters
 from .thesis import TORQUE_LIMIT
@@ -96,6 +96,22 @@ DEFAULT_SENSOR_NOISE: dict[str, float] = {
 # Sample time the sensor noise densities refer to [s] (SensorNoise's default).
 _NOISE_SAMPLE_TIME = 4e-3
 
+# A state of another arm model that the tables above do not name takes the
+# value of the thesis's states of its unit (the displacements' 1 cm, the rates'
+# 0.1 m/s; the sensors' 10 µm and 1e-3 m/s).
+_ALLOWED_BY_UNIT = {"m": 1e-2, "rad": math.radians(0.01), "m/s": 0.1, "rad/s": 0.1}
+_NOISE_BY_UNIT = {"m": 1e-5, "rad": 1e-5, "m/s": 1e-3, "rad/s": 1e-3}
+
+
+def _integral_name(model) -> str:
+    """Name of the integrator state of the actuated coordinate's error ("theta_integral")."""
+    return f"{model.actuated}_integral"
+
+
+def _by_name(table, by_unit, model) -> dict:
+    """``table`` for every state of ``model``, by unit where it names none."""
+    return {s: table.get(s, by_unit[u]) for s, u in model.units.items()}
+
 
 # ---------------------------------------------------------------------------
 # The controller record
@@ -113,7 +129,7 @@ class Controller:
     params : ArmParameters
         Nominal parameters the controller was designed for.
     measured : tuple of str
-        Measured signals (names of :data:`armctl.linear.STATES`).
+        Measured signals (state names of ``params.model``).
     Ac, Bc, Cc, Dc : numpy.ndarray
         Controller state space on the measured deviation ``e``:
         ``ξ̇ = Ac ξ + Bc e + Baw (T − T_u)``, ``u_fb = −(Cc ξ + Dc e)``
@@ -123,11 +139,11 @@ class Controller:
     states : tuple of str
         Names of the controller states ξ.
     A, B : numpy.ndarray
-        The design linearization (10×10, 10×1) at ``equilibrium``.
-    equilibrium : numpy.ndarray, shape (10,)
+        The design linearization (2nq × 2nq, 2nq × 1) at ``equilibrium``.
+    equilibrium : numpy.ndarray, shape (2·nq,)
         Absolute state of the linearization [m, rad, m/s, rad/s].
     gain : numpy.ndarray or None
-        State-feedback gain (1×10, or 1×11 with the θ-error integrator last)
+        State-feedback gain (1 × 2nq, or 1 × (2nq + 1) with the integrator last)
         for the LQR family; None for PID and SMC.
     torque_limit : float
         Saturation of the applied torque [N·m].
@@ -160,7 +176,8 @@ class Controller:
     @property
     def measured_index(self) -> np.ndarray:
         """Indices of the measured signals in the arm's state vector."""
-        return np.array([STATES.index(s) for s in self.measured])
+        states = self.params.model.states
+        return np.array([states.index(s) for s in self.measured])
 
     def feedback(self, e, xi, y_meas=None, y_ref=None):
         """Feedback torque and controller-state rates, batched.
@@ -208,7 +225,7 @@ class Controller:
         """
         Ac, Bc, Cc, Dc = self.linearized()
         idx = self.measured_index
-        plant = ct.ss(self.A, self.B, np.eye(10)[idx], np.zeros((idx.size, 1)))
+        plant = ct.ss(self.A, self.B, np.eye(self.A.shape[0])[idx], np.zeros((idx.size, 1)))
         if self.nstates:
             ctrl = ct.ss(Ac, Bc, Cc, Dc)
         else:
@@ -224,9 +241,10 @@ class Controller:
             A patient's linearization (default: the design's).
         """
         A = self.A if A is None else np.asarray(A, dtype=float)
-        B = (self.B if B is None else np.asarray(B, dtype=float)).reshape(10, 1)
+        ns = A.shape[0]
+        B = (self.B if B is None else np.asarray(B, dtype=float)).reshape(ns, 1)
         Ac, Bc, Cc, Dc = self.linearized()
-        Cm = np.eye(10)[self.measured_index]
+        Cm = np.eye(ns)[self.measured_index]
         top = np.hstack([A - B @ Dc @ Cm, -B @ Cc])
         bot = np.hstack([Bc @ Cm, Ac])
         return np.vstack([top, bot])
@@ -285,9 +303,12 @@ class SlidingModeController(Controller):
 
     def feedback(self, e, xi, y_meas=None, y_ref=None):
         e = np.asarray(e, dtype=float)
-        s = e[9] + self.lam * e[4]
-        J = self.params.J
-        u = J * (-self.lam * e[9] - self.eta * np.tanh(s / self.phi))
+        model = self.params.model
+        ia, ir = model.actuated_index, len(model.dofs) + model.actuated_index
+        s = e[ir] + self.lam * e[ia]
+        J = model.equations.actuated_inertia(tuple(np.asarray(y_meas, dtype=float)),
+                                             model.pack(self.params))
+        u = J * (-self.lam * e[ir] - self.eta * np.tanh(s / self.phi))
         u = u - (self._Phi(np.asarray(y_meas, dtype=float)) - self._Phi(np.asarray(y_ref)))
         return u, np.zeros((0,) + e.shape[1:])
 
@@ -296,7 +317,7 @@ class SlidingModeController(Controller):
         x0 = self.equilibrium
         Dc = -numerical_jacobian(
             lambda e: np.atleast_1d(self.feedback(e, np.zeros(0), x0 + e, x0)[0]),
-            np.zeros(10), h=1e-7)
+            np.zeros(x0.size), h=1e-7)
         return self.Ac, self.Bc, self.Cc, Dc
 
 
@@ -316,21 +337,21 @@ def arm_linearization(p: ArmParameters, x=None, torque: float = 0.0, h: float = 
     ----------
     p : ArmParameters
         Arm parameters.
-    x : array_like, shape (10,), optional
+    x : array_like, shape (2·nq,), optional
         Absolute state [m, rad, m/s, rad/s]; default the unforced equilibrium
         ``[nonlinear_equilibrium(p), 0]``.
     torque : float, default 0
-        Elbow torque held at the linearization point [N·m].
+        Torque on the actuated coordinate held at the linearization point [N·m].
     h : float, default 1e-7
         Central-difference step [m, rad, m/s, rad/s].
 
     Returns
     -------
-    A : numpy.ndarray, shape (10, 10)
+    A : numpy.ndarray, shape (2·nq, 2·nq)
         ``∂ẋ/∂x`` [1/s, 1/s²].
-    B : numpy.ndarray, shape (10, 1)
+    B : numpy.ndarray, shape (2·nq, 1)
         ``∂ẋ/∂T`` (exact: the accelerations are affine in T) [1/(kg·m²)].
-    x : numpy.ndarray, shape (10,)
+    x : numpy.ndarray, shape (2·nq,)
         The linearization point.
 
     Notes
@@ -341,41 +362,49 @@ def arm_linearization(p: ArmParameters, x=None, torque: float = 0.0, h: float = 
     """
     p = _check_params(p)
     P = p.to_dict()
+    nq = len(p.model.dofs)
     if x is None:
-        x = np.concatenate([nonlinear_equilibrium(p), np.zeros(5)])
-    x = np.asarray(x, dtype=float).reshape(10)
-    A = np.zeros((10, 10))
-    A[:5, 5:] = np.eye(5)
-    A[5:] = numerical_jacobian(lambda xx: accelerations(xx[:5], xx[5:], P, torque=torque),
-                               x, h=h)
-    B = np.zeros((10, 1))
-    B[5:, 0] = (accelerations(x[:5], x[5:], P, torque=torque + 1.0)
-                - accelerations(x[:5], x[5:], P, torque=torque))
+        x = np.concatenate([nonlinear_equilibrium(p), np.zeros(nq)])
+    x = np.asarray(x, dtype=float).reshape(2 * nq)
+    A = np.zeros((2 * nq, 2 * nq))
+    A[:nq, nq:] = np.eye(nq)
+    A[nq:] = numerical_jacobian(lambda xx: accelerations(xx[:nq], xx[nq:], P, torque=torque),
+                                x, h=h)
+    B = np.zeros((2 * nq, 1))
+    B[nq:, 0] = (accelerations(x[:nq], x[nq:], P, torque=torque + 1.0)
+                 - accelerations(x[:nq], x[nq:], P, torque=torque))
     return A, B, x
 
 
-def bryson_weights(allowed=None, integral: bool = False):
+def bryson_weights(allowed=None, integral: bool = False, model=None):
     """State and input weights by Bryson's rule, ``Q = diag(1/x_max²)``, ``R = 1/T_max²``.
 
     Parameters
     ----------
     allowed : dict, optional
         Allowed deviation per state name (and ``"theta_integral"`` [rad·s],
-        ``"T"`` [N·m]); missing names take :data:`DEFAULT_ALLOWED_DEVIATIONS`.
+        the actuated coordinate's error integral, ``"T"`` [N·m]); missing names
+        take :data:`DEFAULT_ALLOWED_DEVIATIONS` (a state it does not name: the
+        value of the thesis's states of its unit).
     integral : bool, default False
-        Append the θ-error integrator's weight (Q becomes 11×11).
+        Append the integrator's weight (Q becomes (2·nq + 1)²).
+    model : ArmModel, optional
+        The arm model whose states are weighted (default the thesis's).
 
     Returns
     -------
-    Q : numpy.ndarray, shape (10, 10) or (11, 11)
+    Q : numpy.ndarray, shape (2·nq, 2·nq) or (2·nq + 1, 2·nq + 1)
     R : numpy.ndarray, shape (1, 1)
     """
-    allowed = dict(DEFAULT_ALLOWED_DEVIATIONS, **(allowed or {}))
-    unknown = sorted(set(allowed) - set(DEFAULT_ALLOWED_DEVIATIONS))
+    model = arm_model("thesis") if model is None else model
+    known = dict(_by_name(DEFAULT_ALLOWED_DEVIATIONS, _ALLOWED_BY_UNIT, model),
+                 T=DEFAULT_ALLOWED_DEVIATIONS["T"])
+    known[_integral_name(model)] = DEFAULT_ALLOWED_DEVIATIONS["theta_integral"]
+    allowed = dict(known, **(allowed or {}))
+    unknown = sorted(set(allowed) - set(known))
     if unknown:
-        raise ValueError(f"allowed: unknown names {unknown}; expected "
-                         f"{sorted(DEFAULT_ALLOWED_DEVIATIONS)}")
-    names = list(STATES) + (["theta_integral"] if integral else [])
+        raise ValueError(f"allowed: unknown names {unknown}; expected {sorted(known)}")
+    names = list(model.states) + ([_integral_name(model)] if integral else [])
     xmax = np.array([positive_float(f"allowed[{k!r}]", allowed[k], "state unit") for k in names])
     Q = np.diag(1.0 / xmax**2)
     R = np.array([[1.0 / positive_float("allowed['T']", allowed["T"], "N·m") ** 2]])
@@ -430,7 +459,7 @@ def lqr_controller(p: ArmParameters, Q=None, R=None, *, integral: bool = True,
     ----------
     p : ArmParameters
         Nominal parameters (Table 5.2).
-    Q : array_like, shape (10, 10) or (11, 11), optional
+    Q : array_like, shape (2nq, 2nq) or (2nq + 1, 2nq + 1), optional
         State weight on ``[δx]`` (or ``[δx; ∫(θ − θ_ref) dt]`` with
         ``integral=True``); default Bryson's rule (:func:`bryson_weights`).
     R : array_like, shape (1, 1), optional
@@ -473,14 +502,16 @@ def lqr_controller(p: ArmParameters, Q=None, R=None, *, integral: bool = True,
     integral = check_bool("integral", integral)
     torque_limit = positive_float("torque_limit", torque_limit, "N·m")
     A, B, x_e = arm_linearization(p)
-    n = 11 if integral else 10
-    Qd, Rd = bryson_weights(allowed, integral=integral)
+    model = p.model
+    ns, ia = len(model.states), model.actuated_index
+    n = ns + 1 if integral else ns
+    Qd, Rd = bryson_weights(allowed, integral=integral, model=model)
     Q = Qd if Q is None else _check_weight("Q", Q, n)
     R = Rd if R is None else _check_weight("R", R, 1)
     if integral:
-        Aa = np.zeros((11, 11))
-        Aa[:10, :10] = A
-        Aa[10, 4] = 1.0
+        Aa = np.zeros((ns + 1, ns + 1))
+        Aa[:ns, :ns] = A
+        Aa[ns, ia] = 1.0
         Ba = np.vstack([B, [[0.0]]])
     else:
         Aa, Ba = A, B
@@ -491,21 +522,21 @@ def lqr_controller(p: ArmParameters, Q=None, R=None, *, integral: bool = True,
     K = np.asarray(K, dtype=float)
     _check_stable("Q, R", Aa - Ba @ K, "LQR design")
     if integral:
-        ki = float(K[0, 10])
+        ki = float(K[0, ns])
         Tt = _tracking_time("tracking_time", tracking_time)
-        Ac, Bc = np.zeros((1, 1)), np.eye(10)[[4]]
-        Cc, Dc = np.array([[ki]]), K[:, :10]
+        Ac, Bc = np.zeros((1, 1)), np.eye(ns)[[ia]]
+        Cc, Dc = np.array([[ki]]), K[:, :ns]
         Baw = np.array([-1.0 / (ki * Tt)])
-        states, name, kind = ("theta_integral",), "LQI", "lqi"
+        states, name, kind = (_integral_name(model),), "LQI", "lqi"
     else:
-        Ac, Bc = np.zeros((0, 0)), np.zeros((0, 10))
+        Ac, Bc = np.zeros((0, 0)), np.zeros((0, ns))
         Cc, Dc, Baw = np.zeros((1, 0)), K, np.zeros(0)
         states, name, kind = (), "LQR", "lqr"
     design = {"rule": "Bryson" if Q is Qd and R is Rd else "user weights",
               "Q_diagonal": np.diag(Q).tolist(), "R": float(R[0, 0]),
               "gain": K[0].tolist(), "closed_loop_poles": _poles(E),
               "tracking_time_s": tracking_time if integral else None}
-    return Controller(name=name, kind=kind, params=p, measured=tuple(STATES), Ac=Ac, Bc=Bc,
+    return Controller(name=name, kind=kind, params=p, measured=model.states, Ac=Ac, Bc=Bc,
                       Cc=Cc, Dc=Dc, Baw=Baw, states=states, A=A, B=B, equilibrium=x_e,
                       gain=K, torque_limit=torque_limit, design=design)
 
@@ -526,7 +557,7 @@ def lqg_controller(p: ArmParameters, Q=None, R=None, *, noise=None,
     p : ArmParameters
         Nominal parameters.
     Q, R : array_like, optional
-        LQI weights (11×11 and 1×1), as in :func:`lqr_controller`.
+        LQI weights ((2nq + 1)² and 1×1), as in :func:`lqr_controller`.
     noise : dict, optional
         Sensor noise standard deviations by signal [m, rad]; default
         :data:`DEFAULT_SENSOR_NOISE`.
@@ -562,16 +593,19 @@ def lqg_controller(p: ArmParameters, Q=None, R=None, *, noise=None,
     """
     base = lqr_controller(p, Q, R, integral=True, tracking_time=tracking_time,
                           torque_limit=torque_limit)
-    measured = _check_measured(measured)
-    if "theta" not in measured:
-        raise ValueError(f"measured must include 'theta' (the integrator needs it), got "
+    model = base.params.model
+    states, act = model.states, model.actuated
+    ns = len(states)
+    measured = _check_measured(measured, model)
+    if act not in measured:
+        raise ValueError(f"measured must include {act!r} (the integrator needs it), got "
                          f"{measured!r}")
-    sigma = _noise_std(noise, measured)
+    sigma = _noise_std(noise, measured, model)
     Ts = positive_float("sample_time", sample_time, "s")
     w = positive_float("disturbance", disturbance, "N·m")
     A, B = base.A, base.B
-    idx = [STATES.index(s) for s in measured]
-    C = np.eye(10)[idx]
+    idx = [states.index(s) for s in measured]
+    C = np.eye(ns)[idx]
     QN = np.array([[w * w * Ts]])
     if np.any(sigma <= 0.0):
         raise ValueError(f"noise: the Kalman filter needs a positive standard deviation for "
@@ -583,7 +617,7 @@ def lqg_controller(p: ArmParameters, Q=None, R=None, *, noise=None,
     QB = B @ QN @ B.T
     QB = 0.5 * (QB + QB.T)
     try:
-        L, P, E = ct.lqe(A, np.eye(10), C, QB, RN)
+        L, P, E = ct.lqe(A, np.eye(ns), C, QB, RN)
     except Exception as exc:  # noqa: BLE001 - slycot/scipy raise various types
         given = dict(zip(measured, sigma.tolist(), strict=True))
         raise ValueError(f"noise, disturbance: the Kalman filter design failed for the "
@@ -592,19 +626,19 @@ def lqg_controller(p: ArmParameters, Q=None, R=None, *, noise=None,
     L = np.asarray(L, dtype=float)
     _check_stable("noise, disturbance", A - L @ C, "Kalman estimator")
     K = base.gain
-    Kx, ki = K[:, :10], float(K[0, 10])
+    Kx, ki = K[:, :ns], float(K[0, ns])
     m = len(idx)
-    Ac = np.zeros((11, 11))
-    Ac[:10, :10] = A - B @ Kx - L @ C
-    Ac[:10, 10] = -B[:, 0] * ki
-    Bc = np.zeros((11, m))
-    Bc[:10] = L
-    Bc[10, measured.index("theta")] = 1.0
+    Ac = np.zeros((ns + 1, ns + 1))
+    Ac[:ns, :ns] = A - B @ Kx - L @ C
+    Ac[:ns, ns] = -B[:, 0] * ki
+    Bc = np.zeros((ns + 1, m))
+    Bc[:ns] = L
+    Bc[ns, measured.index(act)] = 1.0
     Cc = np.hstack([Kx, [[ki]]])
     Dc = np.zeros((1, m))
     Tt = _tracking_time("tracking_time", tracking_time)
     Baw = np.concatenate([B[:, 0], [-1.0 / (ki * Tt)]])
-    states = tuple(f"xhat_{s}" for s in STATES) + ("theta_integral",)
+    states = tuple(f"xhat_{s}" for s in states) + (_integral_name(model),)
     design = dict(base.design, measured=list(measured), sensor_noise_std=sigma.tolist(),
                   disturbance_std_Nm=w, noise_sample_time_s=Ts, kalman_gain=L.tolist(),
                   estimator_poles=_poles(E), kalman_covariance=np.asarray(P).tolist())
@@ -616,22 +650,24 @@ def lqg_controller(p: ArmParameters, Q=None, R=None, *, noise=None,
     return ctrl
 
 
-def _check_measured(measured):
+def _check_measured(measured, model):
     if isinstance(measured, str):
         measured = (measured,)
     measured = tuple(measured)
-    bad = [s for s in measured if s not in STATES]
+    bad = [s for s in measured if s not in model.states]
     if bad or not measured or len(set(measured)) != len(measured):
-        raise ValueError(f"measured must be distinct names of {STATES}, got {measured!r}")
+        raise ValueError(f"measured must be distinct names of {model.states}, "
+                         f"got {measured!r}")
     return measured
 
 
-def check_noise_std(std) -> dict:
+def check_noise_std(std, model=None) -> dict:
     """Sensor noise standard deviations by signal, checked: ``{name: float}``.
 
     The one check of a noise dict (:class:`armctl.SensorNoise` and
-    :func:`lqg_controller`): keys must be names of :data:`armctl.linear.STATES`
-    (case matters), values finite and ≥ 0 [m, rad, m/s, rad/s].
+    :func:`lqg_controller`): keys must be state names of ``model`` (default
+    the thesis's, :data:`armctl.linear.STATES`; case matters), values finite
+    and ≥ 0 [m, rad, m/s, rad/s].
 
     >>> check_noise_std({"Theta": 1e-3})
     Traceback (most recent call last):
@@ -642,14 +678,16 @@ def check_noise_std(std) -> dict:
     if not isinstance(std, dict):
         raise ValueError(f"noise must be a dict of standard deviations by signal, got "
                          f"{std!r}")
+    states = (arm_model("thesis") if model is None else model).states
     for k in std:
-        if k not in STATES:
-            raise ValueError(f"noise: unknown signal {k!r}; expected one of {STATES}")
+        if k not in states:
+            raise ValueError(f"noise: unknown signal {k!r}; expected one of {states}")
     return {k: nonnegative_float(f"noise[{k!r}]", v) for k, v in std.items()}
 
 
-def _noise_std(noise, names):
-    std = dict(DEFAULT_SENSOR_NOISE, **check_noise_std({} if noise is None else noise))
+def _noise_std(noise, names, model):
+    std = dict(_by_name(DEFAULT_SENSOR_NOISE, _NOISE_BY_UNIT, model),
+               **check_noise_std({} if noise is None else noise, model))
     return np.array([std.get(s, 0.0) for s in names])
 
 
@@ -693,7 +731,7 @@ def pid_controller(p: ArmParameters, kp=None, ki=None, kd=None, *, crossover_hz:
     torque_limit = positive_float("torque_limit", torque_limit, "N·m")
     A, B, x_e = arm_linearization(p)
     N = positive_float("filter_ratio", filter_ratio, "-")
-    G = ct.ss(A, B, np.eye(10)[[4]], [[0.0]])
+    G = ct.ss(A, B, np.eye(A.shape[0])[[p.model.actuated_index]], [[0.0]])
     rule = None
     if kp is None or ki is None or kd is None:
         wc = 2 * math.pi * positive_float("crossover_hz", crossover_hz, "Hz")
@@ -721,8 +759,9 @@ def pid_controller(p: ArmParameters, kp=None, ki=None, kd=None, *, crossover_hz:
     Cc = np.array([[ki, -kd / tau]])
     Dc = np.array([[kp + kd / tau]])
     Baw = np.array([-1.0 / (ki * Tt), 0.0])
-    ctrl = Controller(name="PID", kind="pid", params=p, measured=("theta",), Ac=Ac, Bc=Bc,
-                      Cc=Cc, Dc=Dc, Baw=Baw, states=("theta_integral", "derivative_filter"),
+    ctrl = Controller(name="PID", kind="pid", params=p, measured=(p.model.actuated,), Ac=Ac,
+                      Bc=Bc, Cc=Cc, Dc=Dc, Baw=Baw,
+                      states=(_integral_name(p.model), "derivative_filter"),
                       A=A, B=B, equilibrium=x_e, torque_limit=torque_limit,
                       design={"rule": rule or "user gains", "kp": kp, "ki": ki, "kd": kd,
                               "Ti_s": Ti, "Td_s": Td, "filter_tau_s": tau,
@@ -773,9 +812,10 @@ def sliding_mode_controller(p: ArmParameters, *, lam: float = 100.0, eta: float 
     eta = positive_float("eta", eta, "rad/s²")
     phi = positive_float("boundary_layer", boundary_layer, "rad/s")
     A, B, x_e = arm_linearization(p)
+    ns = A.shape[0]
     ctrl = SlidingModeController(
-        name="SMC", kind="smc", params=p, measured=tuple(STATES), Ac=np.zeros((0, 0)),
-        Bc=np.zeros((0, 10)), Cc=np.zeros((1, 0)), Dc=np.zeros((1, 10)), Baw=np.zeros(0),
+        name="SMC", kind="smc", params=p, measured=p.model.states, Ac=np.zeros((0, 0)),
+        Bc=np.zeros((0, ns)), Cc=np.zeros((1, 0)), Dc=np.zeros((1, ns)), Baw=np.zeros(0),
         states=(), A=A, B=B, equilibrium=x_e, torque_limit=torque_limit,
         design={"rule": "computed torque on row 5 with a tanh boundary layer",
                 "lambda_1_s": lam, "eta_rad_s2": eta, "boundary_layer_rad_s": phi},

@@ -52,8 +52,10 @@ import numpy as np
 from . import kernels
 from ._threads import map_blocks
 from ._validate import check_choice, uniform_grid
+from .arms import arm_model
 from .nonlinear import (
     EquilibriumError,
+    _model_and_P,
     accelerations,
     generalized_forces,
     numerical_jacobian,
@@ -62,6 +64,7 @@ from .nonlinear import (
 __all__ = [
     "BatchResult",
     "DIVERGENCE_LIMITS",
+    "divergence_limits",
     "batch_equilibrium",
     "batch_jacobian",
     "etd_phi_functions",
@@ -71,11 +74,20 @@ __all__ = [
     "simulate_linear_batch",
 ]
 
-#: Divergence limits of the absolute displacements ``[z1, z2, z3, y1, theta]``
-#: [m, m, m, m, rad]; a patient whose state leaves them (or becomes NaN) is
-#: flagged ``"diverged"``. One metre is more than three arm lengths; the
-#: elbow angle must stay within ±π/2 of θ̃.
-DIVERGENCE_LIMITS: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, math.pi / 2)
+#: Divergence limit of an absolute displacement by its unit: a patient whose
+#: state leaves them (or becomes NaN) is flagged ``"diverged"``. One metre is
+#: more than three arm lengths; an angle must stay within ±π/2 of its nominal.
+_LIMIT_BY_UNIT = {"m": 1.0, "rad": math.pi / 2}
+
+
+def divergence_limits(model) -> tuple[float, ...]:
+    """Divergence limits of ``model``'s coordinates [m or rad], in :attr:`~ArmModel.dofs` order."""
+    return tuple(_LIMIT_BY_UNIT[model.dof_units[d]] for d in model.dofs)
+
+
+#: :func:`divergence_limits` of the thesis's arm ``[z1, z2, z3, y1, theta]``
+#: [m, m, m, m, rad].
+DIVERGENCE_LIMITS: tuple[float, ...] = divergence_limits(arm_model("thesis"))
 
 
 @dataclass
@@ -86,8 +98,8 @@ class BatchResult:
     ----------
     time : numpy.ndarray, shape (nt,)
         Output times [s].
-    states : numpy.ndarray, shape (n, 10, nt)
-        Absolute ``[z1, z2, z3, y1, theta, z1_dot, ..., theta_dot]``
+    states : numpy.ndarray, shape (n, 2·nq or nq, nt)
+        Absolute states in the model's state order (positions, then rates)
         [m, rad, m/s, rad/s]; NaN after a patient diverged.
     status : numpy.ndarray of str, shape (n,)
         ``"ok"`` or ``"diverged"``.
@@ -97,6 +109,8 @@ class BatchResult:
         Integration method.
     step : float
         Internal step [s].
+    dofs : int
+        Number of coordinates nq.
     """
 
     time: np.ndarray
@@ -105,11 +119,12 @@ class BatchResult:
     diverged_at: np.ndarray
     method: str
     step: float
+    dofs: int
 
     @property
     def positions(self) -> np.ndarray:
-        """Displacements ``(n, 5, nt)`` [m, rad]."""
-        return self.states[:, :5]
+        """Displacements ``(n, nq, nt)`` [m, rad]."""
+        return self.states[:, :self.dofs]
 
 
 # -- helpers -------------------------------------------------------------------
@@ -251,9 +266,8 @@ def batch_equilibrium(params, z0=0.0, torque=0.0, *, tol: float = 1e-12,
 
     Returns
     -------
-    numpy.ndarray, shape (n, 5)
-        ``[z1, z2, z3, y1, theta]`` [m, rad] solving eq. (3.43) with
-        q̇ = q̈ = 0.
+    numpy.ndarray, shape (n, nq)
+        The coordinates [m, rad] solving eq. (3.43) with q̇ = q̈ = 0.
 
     Raises
     ------
@@ -271,23 +285,25 @@ def batch_equilibrium(params, z0=0.0, torque=0.0, *, tol: float = 1e-12,
     (tested).
     """
     P = _as_params(params)
+    model = _model_and_P(P)[0]
+    nq, ia = len(model.dofs), model.actuated_index
     z0 = np.asarray(z0, dtype=float)
     torque = np.asarray(torque, dtype=float)
     if not (np.all(np.isfinite(z0)) and np.all(np.isfinite(torque))):
         raise ValueError("z0 and torque must be finite")
     n = _batch_size(P, z0, torque)
-    zeros = np.zeros((5, n))
+    zeros = np.zeros((nq, n))
 
     def residual(q):
         Q = generalized_forces(q, zeros, P, z0=z0)
-        Q[4] = Q[4] + torque
+        Q[ia] = Q[ia] + torque
         return Q
 
-    q = np.zeros((5, n))
+    q = np.zeros((nq, n))
     active = np.ones(n, dtype=bool)
     for _ in range(maxiter):
         R = residual(q)
-        J = np.moveaxis(numerical_jacobian(residual, q), 2, 0)   # (n, 5, 5)
+        J = np.moveaxis(numerical_jacobian(residual, q), 2, 0)   # (n, nq, nq)
         step = np.linalg.solve(J, -R.T[:, :, None])[:, :, 0].T
         step[:, ~active] = 0.0
         q = q + step
@@ -301,52 +317,39 @@ def batch_equilibrium(params, z0=0.0, torque=0.0, *, tol: float = 1e-12,
     return q.T
 
 
-def batch_jacobian(params, x, torque=0.0, z0=0.0, h: float = 1e-7, *,
-                   backend: str = "auto") -> np.ndarray:
+def batch_jacobian(params, x, torque=0.0, z0=0.0) -> np.ndarray:
     """Jacobian of the nonlinear state equations for a batch of patients.
 
     Parameters
     ----------
     params : mapping
-        Parameters ``{name: array (n,)}``.
-    x : array_like, shape (10, n)
+        Parameters ``{name: array (n,)}`` of one arm model.
+    x : array_like, shape (2·nq, n)
         States [m, rad, m/s, rad/s] (patients on the last axis).
     torque, z0 : float or array_like (n,)
-        Elbow torque [N·m] and hand excitation [m] held fixed.
-    h : float, default 1e-7
-        Central-difference step [m, rad, m/s, rad/s].
-    backend : {"auto", "numpy", "numba"}, default "auto"
-        ``numerical_jacobian`` of ``accelerations`` (20 batched calls), or
-        the compiled kernel (optional extra ``armctl[fast]``) with the same
-        arithmetic per patient: the same Jacobian to the last bit.
+        Torque on the actuated coordinate [N·m] and hand excitation [m]
+        held fixed (ż0 = 0).
 
     Returns
     -------
-    numpy.ndarray, shape (10, 10, n)
-        ``∂ẋ/∂x``; the upper half is exactly ``[0, I]``.
+    numpy.ndarray, shape (2·nq, 2·nq, n)
+        ``∂ẋ/∂x``: the upper half ``[0, I]``, the lower the model's generated
+        analytic ``state_jacobian`` (∂q̈/∂x of eq. 3.43).
     """
     P = _as_params(params)
+    model, Pv = _model_and_P(P)
+    nq = len(model.dofs)
     x = np.asarray(x, dtype=float)
-    if x.ndim != 2 or x.shape[0] != 10:
-        raise ValueError(f"x must have shape (10, n) (states, patients), got {x.shape}")
+    if x.ndim != 2 or x.shape[0] != 2 * nq:
+        raise ValueError(f"x must have shape ({2 * nq}, n) (states, patients), got {x.shape}")
     n = x.shape[1]
     m = _batch_size(P, torque, z0)
     if m not in (1, n):
         raise ValueError(f"params, torque and z0 are for {m} patients, x for {n}")
-    if kernels.resolve_backend(backend) == "numba":
-        A = np.zeros((n, 10, 10))
-        A[:, np.arange(5), np.arange(5, 10)] = 1.0
-        # Writable copies (a read-only view would be another type: another compilation).
-        z = np.array(np.broadcast_to(z0, (n,)), dtype=float)
-        T = np.array(np.broadcast_to(torque, (n,)), dtype=float)
-        kernels.patient_blocks(kernels.compiled_kernel("jacobian"), n,
-                               kernels.pack_parameters(P, n), z, np.ascontiguousarray(x.T), T,
-                               float(h), A)
-        return np.moveaxis(A, 0, 2)
-    A = np.zeros((10, 10, n))
-    A[np.arange(5), np.arange(5, 10)] = 1.0
-    A[5:] = numerical_jacobian(
-        lambda xx: accelerations(xx[:5], xx[5:], P, z0=z0, torque=torque), x, h=h)
+    A = np.zeros((2 * nq, 2 * nq, n))
+    A[np.arange(nq), np.arange(nq, 2 * nq)] = 1.0
+    model.equations.state_jacobian(tuple(x), np.asarray(torque, dtype=float),
+                                   np.asarray(z0, dtype=float), 0.0, Pv, A[nq:])
     return A
 
 
@@ -429,19 +432,19 @@ def _expm_taylor(W, theta=0.25, degree=12):
     return R
 
 
-def _phi_blocks_expm(Ab, X_scale):
+def _phi_blocks_expm(Ab, X_scale, dofs):
     """``[e^Y, φ1(Y)B, φ2(Y)B, φ3(Y)B]`` for ``Y = X_scale·A`` by ``expm``.
 
     First block row of ``expm([[Y, B, 0, 0], [0, 0, I, 0], [0, 0, 0, I], [0]])``
     with ``B = [0; I]`` (Saad's augmented-matrix identity); ``A`` is (n, d, d)
-    and ``B`` is (d, d − 5): the arm's 10 states (B = [0; I5]), or the arm plus
-    controller states of :func:`armctl.closedloop.simulate_closed_loop_batch`.
+    and ``B`` is (d, d − dofs): the arm's 2·nq states (B = [0; I]), or the arm
+    plus controller states of :func:`armctl.closedloop.simulate_closed_loop_batch`.
     """
     n, d = Ab.shape[:2]
-    m = d - 5
+    m = d - dofs
     W = np.zeros((n, d + 3 * m, d + 3 * m))
     W[:, :d, :d] = X_scale * Ab
-    W[:, 5:d, d:d + m] = np.eye(m)
+    W[:, dofs:d, d:d + m] = np.eye(m)
     W[:, d:d + m, d + m:d + 2 * m] = np.eye(m)
     W[:, d + m:d + 2 * m, d + 2 * m:] = np.eye(m)
     E = _expm_taylor(W)
@@ -466,7 +469,7 @@ def etd_phi_functions(A, h, method: str = "eig"):
 
     Parameters
     ----------
-    A : array_like, shape (n, 10, 10)
+    A : array_like, shape (n, 2·nq, 2·nq)
         State matrices of the arm (:func:`batch_jacobian`, patients first)
         [1/s, 1/s²].
     h : float
@@ -478,23 +481,24 @@ def etd_phi_functions(A, h, method: str = "eig"):
     Returns
     -------
     tuple of numpy.ndarray
-        ``e^{hA}`` (n, 10, 10) and ``φk(hA) B`` (n, 10, 5) for k = 1, 2, 3 with
-        ``B = [0; I5]`` (the torque and the nonlinear remainder act on the
+        ``e^{hA}`` (n, 2nq, 2nq) and ``φk(hA) B`` (n, 2nq, nq) for k = 1, 2, 3 with
+        ``B = [0; I]`` (the torque and the nonlinear remainder act on the
         acceleration rows only); ``φ1(X) = X⁻¹(e^X − I)``,
         ``φ2(X) = X⁻¹(φ1(X) − I)``, ``φ3(X) = X⁻¹(φ2(X) − I/2)``.
     """
     Ab = np.asarray(A, dtype=float)
-    if Ab.ndim != 3 or Ab.shape[1:] != (10, 10):
-        raise ValueError(f"A must have shape (n, 10, 10), got {Ab.shape}")
+    if Ab.ndim != 3 or Ab.shape[1] != Ab.shape[2] or Ab.shape[1] % 2:
+        raise ValueError(f"A must have shape (n, 2·nq, 2·nq), got {Ab.shape}")
+    nq = Ab.shape[1] // 2
     if method == "expm":
-        return _phi_blocks_expm(Ab, h)
+        return _phi_blocks_expm(Ab, h, nq)
     if method != "eig":
         raise ValueError(f"method must be 'eig' or 'expm', got {method!r}")
     lam, V = np.linalg.eig(Ab)
     Vi = np.linalg.inv(V)
     z = h * lam
     e = ((V * np.exp(z)[:, None, :]) @ Vi).real
-    return (e,) + tuple(((V * p[:, None, :]) @ Vi[:, :, 5:]).real for p in _phi_scalar(z))
+    return (e,) + tuple(((V * p[:, None, :]) @ Vi[:, :, nq:]).real for p in _phi_scalar(z))
 
 
 def _coefficients_eig(Ab, h, thetas, check, combine, basis, eX2, p1h, Gend, Gd, real=None):
@@ -510,6 +514,7 @@ def _coefficients_eig(Ab, h, thetas, check, combine, basis, eX2, p1h, Gend, Gd, 
     """
     n, d = Ab.shape[:2]
     m = p1h.shape[2]
+    dofs = d - (m if basis is None else basis.shape[0])
     ncol = d + 3 * m
     nk = 0 if combine is None else combine.shape[0]
     nout = Gd.shape[2] - nk
@@ -524,7 +529,7 @@ def _coefficients_eig(Ab, h, thetas, check, combine, basis, eX2, p1h, Gend, Gd, 
     # so, its patient takes the expm path.
     paired = np.all(np.take_along_axis(lam, partner, axis=1) == lam.conj(), axis=1)
     bad |= ~paired
-    ViB = Vi[:, :, 5:] if basis is None else Vi[:, :, 5:] @ basis
+    ViB = Vi[:, :, dofs:] if basis is None else Vi[:, :, dofs:] @ basis
     # F V_r⁻¹X has rows Re f(λ_j) (V_r⁻¹X)_j + Im f(λ_j) (V_r⁻¹X)_p(j) (p: the
     # partner of j's pair, j itself for a real λ). They are formed in the layout
     # (columns, patients, d), where each scaling is one long contiguous loop, and
@@ -625,8 +630,8 @@ def _stored_rows(G, nout, combine):
     return np.concatenate([G[..., :nout, :], combine @ G], axis=-2)
 
 
-def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto", combine=None, basis=None,
-                        backend="auto"):
+def etdrk4_coefficients(A, h, stride=1, nout=None, method="auto", combine=None, basis=None,
+                        backend="auto", dofs=None):
     """Propagators of ETDRK4 for the step h, batched, patients first.
 
     What :func:`simulate_nonlinear_batch` (and the closed loop,
@@ -638,15 +643,15 @@ def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto", combine=None, ba
     ----------
     A : numpy.ndarray, shape (n, d, d)
         Linear parts A_i [1/s, 1/s²] (:func:`batch_jacobian`, patients first;
-        d = 10 for the arm, 10 + controller states for the closed loop). The
-        nonlinear remainder acts on the rows 5: only (``B = [0; I]``, m = d − 5
-        columns).
+        d = 2·nq for the arm, 2·nq + controller states for the closed loop). The
+        nonlinear remainder acts on the rows ``dofs:`` only (``B = [0; I]``,
+        m = d − dofs columns).
     h : float
         Step [s].
     stride : int
         Dense-output fractions θ = j/stride, j = 1..stride.
     nout : int or None
-        Rows of the dense output that are stored (5: displacements only;
+        Rows of the dense output that are stored (nq: displacements only;
         None: all d).
     method : {"auto", "eig", "expm"}
         ``"eig"`` diagonalises each A (fast); ``"expm"`` uses scaling and
@@ -657,10 +662,10 @@ def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto", combine=None, ba
         Linear combinations of the state stored after the ``nout`` rows of
         the dense output (the closed loop's ``Cc ξ``, the one controller
         output its torque reads between the steps).
-    basis : array_like, shape (d − 5, m), optional
+    basis : array_like, shape (d − dofs, m), optional
         A basis Q of the subspace the remainder lies in, ``N = Q r`` with r
-        of m components (default: all d − 5 rows, Q = I): the weights are
-        then those of r, ``φk(Y) B Q`` (m columns instead of d − 5). The
+        of m components (default: all d − dofs rows, Q = I): the weights are
+        then those of r, ``φk(Y) B Q`` (m columns instead of d − dofs). The
         closed loop of a linear law with many states
         (:func:`armctl.closedloop.simulate_closed_loop_batch`, the LQG) uses
         it: its controller rows of N are ``[Bc, Baw] [noise − y_ref; T − T_u]``.
@@ -670,6 +675,9 @@ def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto", combine=None, ba
         it is importable). The same products and sums in the same order: the
         two give the same coefficients to the last bit (the matrix products
         are BLAS's on both).
+    dofs : int, optional
+        The kinematic rows ``:dofs`` that the remainder does not act on (the
+        number of coordinates nq; default d // 2, the open loop's).
 
     Returns
     -------
@@ -677,7 +685,7 @@ def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto", combine=None, ba
         ``e^{hA/2}``.
     p1h : (n, d, m)
         ``(h/2) φ1(hA/2) B`` (the stages; ``B Q`` with a ``basis``, m its
-        columns, else m = d − 5).
+        columns, else m = d − dofs).
     Gend : (n, d, d + 3m)
         ``u(t + h) = Gend @ [u; N_u; N_a + N_b; N_c]``.
     Gd : (n, stride, nout + k, d + 3m)
@@ -694,7 +702,8 @@ def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto", combine=None, ba
     """
     Ab = np.asarray(A, dtype=float)
     n, d = Ab.shape[:2]
-    m = d - 5
+    dofs = d // 2 if dofs is None else int(dofs)
+    m = d - dofs
     if basis is not None:
         basis = np.asarray(basis, dtype=float)
         if basis.ndim != 2 or basis.shape[0] != m or not np.all(np.isfinite(basis)):
@@ -726,10 +735,10 @@ def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto", combine=None, ba
 
         def on_basis(W):
             return W if basis is None else W @ basis
-        e, p1 = _phi_blocks_expm(Ah, 0.5 * h)[:2]
+        e, p1 = _phi_blocks_expm(Ah, 0.5 * h, dofs)[:2]
         eX2[bad], p1h[bad] = e, 0.5 * h * on_basis(p1)
         for j, th in enumerate(thetas):
-            e, p1, p2, p3 = _phi_blocks_expm(Ah, th * h)
+            e, p1, p2, p3 = _phi_blocks_expm(Ah, th * h, dofs)
             M = np.concatenate([e, *map(on_basis, _etd_weights(th, p1, p2, p3, h))], axis=2)
             if j == stride - 1:
                 Gend[bad] = M
@@ -737,21 +746,29 @@ def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto", combine=None, ba
     return eX2, p1h, Gend, Gd
 
 
-def _check_initial(x0, n):
+def _check_initial(x0, n, d):
     x0 = np.asarray(x0, dtype=float)
-    if x0.shape == (10,):
-        x0 = np.broadcast_to(x0, (n, 10))
-    if x0.shape != (n, 10):
-        raise ValueError(f"initial_state must have shape ({n}, 10) or (10,), got {x0.shape}")
+    if x0.shape == (d,):
+        x0 = np.broadcast_to(x0, (n, d))
+    if x0.shape != (n, d):
+        raise ValueError(f"initial_state must have shape ({n}, {d}) or ({d},), got {x0.shape}")
     if not np.all(np.isfinite(x0)):
         raise ValueError("initial_state must be finite")
     return np.array(x0.T)
 
 
-def _check_bounds(bounds):
-    b = np.asarray(bounds, dtype=float).reshape(-1)
-    if b.size != 5 or not np.all(b > 0):
-        raise ValueError(f"bounds must be 5 positive numbers [m, m, m, m, rad], got {bounds!r}")
+def check_bounds(bounds, model):
+    """Divergence bounds as an (nq, 1) array (None: :func:`divergence_limits`); else ValueError."""
+    if bounds is None:
+        bounds = divergence_limits(model)
+    try:
+        b = np.asarray(bounds, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        b = np.zeros(0)
+    nq = len(model.dofs)
+    if b.size != nq or not np.all(np.isfinite(b) & (b > 0)):
+        units = ", ".join(model.dof_units[d] for d in model.dofs)
+        raise ValueError(f"bounds must be {nq} positive numbers [{units}], got {bounds!r}")
     return b[:, None]
 
 
@@ -759,8 +776,8 @@ class _Watch:
     """Tracks which patients left the physical bounds."""
 
     def check_block(self, qblock, x, times):
-        """Check stored samples ``qblock`` (n, >=5, m) at ``times`` and end state x."""
-        q = qblock[:, :5]
+        """Check stored samples ``qblock`` (n, >=nq, m) at ``times`` and end state x."""
+        q = qblock[:, :self.bounds.shape[0]]
         with np.errstate(invalid="ignore"):
             off = self.offset.T[:, :, None] if np.ndim(self.offset) else 0.0
             dev = np.abs(q + off) if np.ndim(off) else np.abs(q)
@@ -782,7 +799,7 @@ class _Watch:
         self.when = np.full(n, np.nan)
 
     def check(self, x, t):
-        q = x[:5]
+        q = x[:self.bounds.shape[0]]
         new = ~np.all(np.isfinite(x), axis=0)
         with np.errstate(invalid="ignore"):
             new |= np.any(np.abs(q + self.offset) > self.bounds, axis=0)
@@ -795,7 +812,7 @@ class _Watch:
 
 
 def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0.0,
-                             stride: int = 4, substeps: int = 1, bounds=DIVERGENCE_LIMITS,
+                             stride: int = 4, substeps: int = 1, bounds=None,
                              method: str = "auto", velocities: bool = True,
                              backend: str = "auto") -> BatchResult:
     """Simulate the nonlinear arm, eq. (3.43), for a batch of patients at once.
@@ -805,12 +822,13 @@ def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0
     params : mapping
         Parameters ``{name: array (n,) or scalar}`` (see
         :func:`armctl.patients.stack_parameters`).
-    initial_state : array_like, shape (n, 10) or (10,)
-        Absolute initial states [m, rad, m/s, rad/s] at ``timepts[0]``.
+    initial_state : array_like, shape (n, 2·nq) or (2·nq,)
+        Absolute initial states [m, rad, m/s, rad/s] at ``timepts[0]`` (the
+        model's state order).
     timepts : array_like, shape (nt,)
         Uniformly spaced output times [s].
     torque : float, array_like (n,) or callable, default 0
-        Elbow torque [N·m]: a constant, or ``torque(t)`` taking an array of
+        Torque on the actuated coordinate [N·m]: a constant, or ``torque(t)`` taking an array of
         times (m,) and returning (n, m) (or (m,) shared by all patients). It
         is evaluated once, at all the exact stage times of the integrator
         (which may run up to one step past ``timepts[-1]``).
@@ -822,16 +840,17 @@ def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0
     substeps : int, default 1
         Integrator steps per output interval (h = dt / substeps); only one of
         ``stride`` and ``substeps`` may exceed 1.
-    bounds : sequence of 5 floats, default :data:`DIVERGENCE_LIMITS`
-        Limits of ``|z1|, |z2|, |z3|, |y1|`` [m] and ``|theta|`` [rad]; a
-        patient outside them, or with a non-finite state, is flagged
-        ``"diverged"``, and its states are NaN from then on.
+    bounds : sequence of nq floats, optional
+        Limits of the absolute coordinates [m, rad] (default
+        :func:`divergence_limits`); a patient outside them, or with a
+        non-finite state, is flagged ``"diverged"``, and its states are NaN
+        from then on.
     method : {"auto", "eig", "expm"}, default "auto"
         How the matrix φ-functions are computed (see
         :func:`etd_phi_functions`; "auto" is eig with expm for patients whose
         eigenvectors are ill-conditioned).
     velocities : bool, default True
-        Store the rates too; with False ``states`` holds the five
+        Store the rates too; with False ``states`` holds the
         displacements only (half the memory and dense-output work).
     backend : {"auto", "numpy", "numba"}, default "auto"
         Batched numpy steps, or the compiled kernel of :mod:`armctl.kernels`
@@ -855,7 +874,7 @@ def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0
     ETDRK4 (Cox & Matthews) on ``ẋ = A_i x + N_i(x, t)``; see the module
     docstring. Cost per step: four evaluations of the accelerations of
     eq. (3.43) (:func:`armctl.nonlinear.accelerations`, batched, or inline
-    in the compiled kernel) and a few 10×10 products per patient.
+    in the compiled kernel) and a few 2nq × 2nq products per patient.
 
     Examples
     --------
@@ -864,12 +883,14 @@ def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0
     >>> from armctl import ArmParameters
     >>> P = ArmParameters.thesis().to_dict()
     >>> q = batch_equilibrium(P)
-    >>> x0 = np.concatenate([q[0], np.zeros(5)])
+    >>> x0 = np.concatenate([q[0], np.zeros(q.shape[1])])
     >>> r = simulate_nonlinear_batch(P, x0, np.linspace(0, 0.1, 101))
     >>> float(np.max(np.abs(r.positions[0] - q[0][:, None]))) < 1e-12
     True
     """
     P = _as_params(params)
+    model = _model_and_P(P)[0]
+    nq = len(model.dofs)
     t, dt = uniform_grid(timepts)
     stride, substeps = int(stride), int(substeps)
     if stride < 1 or substeps < 1 or (stride > 1 and substeps > 1):
@@ -879,9 +900,9 @@ def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0
     backend = kernels.resolve_backend(backend)
     z0 = np.asarray(z0, dtype=float)
     n = _batch_size(P, z0)
-    x = _check_initial(initial_state, n)
+    x = _check_initial(initial_state, n, 2 * nq)
     n = x.shape[1]
-    b = _check_bounds(bounds)
+    b = check_bounds(bounds, model)
     Tf = _torque_function(torque, n)
     h = dt * stride / substeps
     nint = t.size - 1                      # output intervals
@@ -891,23 +912,24 @@ def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0
     if not np.all(np.isfinite(T_all)):
         raise ValueError("torque(t) returned non-finite values")
 
-    A = batch_jacobian(P, x, torque=T_all[:, 0], z0=z0, backend=backend)
+    A = batch_jacobian(P, x, torque=T_all[:, 0], z0=z0)
     Ab = np.ascontiguousarray(np.moveaxis(A, 2, 0))
-    nout = 10 if velocities else 5
+    nout = 2 * nq if velocities else nq
     # The compiled loop reads every row of the last output when the grid ends inside a step.
-    rows = nout if backend == "numpy" or nint % stride == 0 else 10
+    rows = nout if backend == "numpy" or nint % stride == 0 else 2 * nq
     eX2, p1h, Gend, Gd = etdrk4_coefficients(Ab, h, stride=stride, nout=rows,
                                            method=method, backend=backend)
     method_text = f"ETDRK4, fixed step {h:.3g} s"
     if backend == "numba":
         out, bad, when = kernels.etdrk4_kernel(
-            kernels.pack_parameters(P, n), np.array(np.broadcast_to(z0, (n,)), dtype=float),
+            kernels.model_functions(model), kernels.pack_parameters(P, n),
+            np.array(np.broadcast_to(z0, (n,)), dtype=float),
             np.ascontiguousarray(x.T), T_all, eX2, p1h, Gend, Gd,
-            np.ascontiguousarray(Ab[:, 5:]), np.ascontiguousarray(b[:, 0]), t, stride,
+            np.ascontiguousarray(Ab[:, nq:]), np.ascontiguousarray(b[:, 0]), t, stride,
             substeps, nsteps, nout)
         status = np.where(bad, "diverged", "ok")
         return BatchResult(time=t, states=out, status=status, diverged_at=when,
-                           method=method_text, step=h)
+                           method=method_text, step=h, dofs=nq)
     return _steps_numpy(P, z0, x, t, T_all, Ab, (eX2, p1h, Gend, Gd), b, stride, substeps,
                         nsteps, nout, method_text, h)
 
@@ -918,16 +940,16 @@ def _steps_numpy(P, z0, x, t, T_all, Ab, coefficients, b, stride, substeps, nste
     def last(M):
         return np.ascontiguousarray(np.moveaxis(M, 0, -1))
 
-    n = x.shape[1]
+    n, nq = x.shape[1], x.shape[0] // 2
     coefficients = tuple(map(last, coefficients))
-    Alow = last(Ab[:, 5:])
+    Alow = last(Ab[:, nq:])
     out = np.empty((n, nout, t.size))
     out[:, :, 0] = x[:nout].T
     watch = _Watch(n, b, None)
     out[watch.check(x, t[0]), :, 0] = np.nan
 
     def N(xs, k):
-        acc = accelerations(xs[:5], xs[5:], P, z0=z0, torque=T_all[:, k])
+        acc = accelerations(xs[:nq], xs[nq:], P, z0=z0, torque=T_all[:, k])
         return acc - _matvec(Alow, xs)
 
     def output(j, m, dense, x):
@@ -946,7 +968,7 @@ def _steps_numpy(P, z0, x, t, T_all, Ab, coefficients, b, stride, substeps, nste
         etdrk4_steps(N, x, coefficients, nsteps, t.size - 1, stride, substeps, output)
     status = np.where(watch.bad, "diverged", "ok")
     return BatchResult(time=t, states=out, status=status, diverged_at=watch.when,
-                       method=method_text, step=h)
+                       method=method_text, step=h, dofs=nq)
 
 
 def simulate_linear_batch(A, B, initial_state, timepts, torque, *, offset=None,
@@ -955,20 +977,20 @@ def simulate_linear_batch(A, B, initial_state, timepts, torque, *, offset=None,
 
     Parameters
     ----------
-    A : array_like, shape (n, 10, 10)
+    A : array_like, shape (n, 2·nq, 2·nq)
         State matrices [1/s, 1/s²].
-    B : array_like, shape (n, 10)
+    B : array_like, shape (n, 2·nq)
         Torque input columns.
-    initial_state : array_like, shape (n, 10)
+    initial_state : array_like, shape (n, 2·nq)
         Initial states (in the coordinates of A, e.g. deviations).
     timepts : array_like, shape (nt,)
         Uniformly spaced times [s].
     torque : array_like, shape (n, nt) or (nt,)
         Torque samples [N·m], linear between samples.
-    offset : array_like, shape (n, 5), optional
+    offset : array_like, shape (n, nq), optional
         Added to the positions for the bounds check and the output (e.g. the
         equilibrium about which A was formed), so ``states`` are absolute.
-    bounds : sequence of 5 floats, default :data:`DIVERGENCE_LIMITS`
+    bounds : sequence of nq floats, default :data:`DIVERGENCE_LIMITS`
         As in :func:`simulate_nonlinear_batch`.
 
     Returns
@@ -983,13 +1005,14 @@ def simulate_linear_batch(A, B, initial_state, timepts, torque, *, offset=None,
     """
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float)
-    if A.ndim != 3 or A.shape[1:] != (10, 10):
-        raise ValueError(f"A must have shape (n, 10, 10), got {A.shape}")
-    n = A.shape[0]
-    if B.shape != (n, 10):
-        raise ValueError(f"B must have shape ({n}, 10), got {B.shape}")
+    if A.ndim != 3 or A.shape[1] != A.shape[2] or A.shape[1] % 2:
+        raise ValueError(f"A must have shape (n, 2·nq, 2·nq), got {A.shape}")
+    n, d = A.shape[:2]
+    nq = d // 2
+    if B.shape != (n, d):
+        raise ValueError(f"B must have shape ({n}, {d}), got {B.shape}")
     t, h = uniform_grid(timepts)
-    x = _check_initial(initial_state, n)
+    x = _check_initial(initial_state, n, d)
     try:
         U = np.asarray(torque, dtype=float)
     except (TypeError, ValueError):
@@ -1004,19 +1027,22 @@ def simulate_linear_batch(A, B, initial_state, timepts, torque, *, offset=None,
     off = None
     if offset is not None:
         off = np.asarray(offset, dtype=float)
-        if off.shape != (n, 5):
-            raise ValueError(f"offset must have shape ({n}, 5), got {off.shape}")
-    W = np.zeros((n, 12, 12))
-    W[:, :10, :10] = A * h
-    W[:, :10, 10] = B * h
-    W[:, 10, 11] = h
+        if off.shape != (n, nq):
+            raise ValueError(f"offset must have shape ({n}, {nq}), got {off.shape}")
+    W = np.zeros((n, d + 2, d + 2))
+    W[:, :d, :d] = A * h
+    W[:, :d, d] = B * h
+    W[:, d, d + 1] = h
     E = _expm_taylor(W)
-    Phi = np.ascontiguousarray(np.moveaxis(E[:, :10, :10], 0, 2))
-    G1 = E[:, :10, 10].T.copy()
-    G2 = E[:, :10, 11].T.copy()
-    out = np.empty((n, 10, t.size))
+    Phi = np.ascontiguousarray(np.moveaxis(E[:, :d, :d], 0, 2))
+    G1 = E[:, :d, d].T.copy()
+    G2 = E[:, :d, d + 1].T.copy()
+    out = np.empty((n, d, t.size))
     out[:, :, 0] = x.T
-    b = _check_bounds(bounds)
+    b = np.asarray(bounds, dtype=float).reshape(-1)
+    if b.size != nq or not np.all(b > 0):
+        raise ValueError(f"bounds must be {nq} positive numbers [m, rad], got {bounds!r}")
+    b = b[:, None]
     watch = _Watch(n, b, off)
     out[watch.check(x, t[0]), :, 0] = np.nan
     dU = np.diff(U, axis=1) / h
@@ -1029,7 +1055,7 @@ def simulate_linear_batch(A, B, initial_state, timepts, torque, *, offset=None,
                 out[bad, :, k + 1] = np.nan
     states = out
     if off is not None:
-        states[:, :5] += off[:, :, None]
+        states[:, :nq] += off[:, :, None]
     status = np.where(watch.bad, "diverged", "ok")
     return BatchResult(time=t, states=states, status=status, diverged_at=watch.when,
-                       method="exact discretization (first-order hold)", step=h)
+                       method="exact discretization (first-order hold)", step=h, dofs=nq)

@@ -46,18 +46,18 @@ import contextlib
 import importlib
 import os
 import sys
+import warnings
 
 import numpy as np
 
 from ._threads import map_blocks
-from .arms import arm_model
 
 __all__ = [
-    "KERNEL_PARAMETERS",
     "BACKENDS",
     "numba_available",
     "resolve_backend",
     "pack_parameters",
+    "model_functions",
     "compiled_kernel",
     "patient_blocks",
     "etdrk4_kernel",
@@ -71,10 +71,6 @@ __all__ = [
 
 #: Backend names accepted by ``backend=``.
 BACKENDS: tuple[str, ...] = ("auto", "numpy", "numba")
-
-#: Columns of the packed parameter array the kernels read: the thesis model's
-#: parameter vector (``arm_model("thesis").parameter_names``).
-KERNEL_PARAMETERS: tuple[str, ...] = arm_model("thesis").parameter_names
 
 #: Patients per block of the numpy twins that work on (n, 5, nt) arrays: ~1.3 MB
 #: per temporary at 1001 samples, so a block's temporaries stay in cache.
@@ -123,19 +119,31 @@ def resolve_backend(backend: str) -> str:
 
 
 def pack_parameters(params, n: int) -> np.ndarray:
-    """Parameters as a C-contiguous ``(n, 20)`` array in :data:`KERNEL_PARAMETERS` order.
+    """Parameters as a C-contiguous ``(n, n_parameters)`` array, the model's vector order.
 
     Parameters
     ----------
-    params : mapping
-        ``{name: array (n,) or scalar}`` (SI units, radians).
+    params : mapping or parameter object
+        ``{name: array (n,) or scalar}`` (SI units, radians) of one arm model
+        (:meth:`armctl.description.ArmModel.pack`).
     n : int
         Batch size.
     """
-    out = np.empty((n, len(KERNEL_PARAMETERS)))
-    for j, name in enumerate(KERNEL_PARAMETERS):
-        out[:, j] = params[name]
-    return out
+    from .nonlinear import _model_and_P
+    P = _model_and_P(params)[1]
+    P = P.reshape(P.shape[0], -1)
+    return np.array(np.broadcast_to(P, (P.shape[0], n)).T, dtype=float, order="C")
+
+
+def model_functions(params):
+    """The compiled generated functions of the arm model of ``params`` (kernel arguments).
+
+    ``(accelerations, actuated_torque, actuated_inertia, actuated_bias)`` as
+    ``numba.cfunc`` callbacks (:func:`armctl._kernels_numba.model_functions`).
+    """
+    from .nonlinear import _model_and_P
+    model = params if hasattr(params, "equations") else _model_and_P(params)[0]
+    return importlib.import_module("armctl._kernels_numba").model_functions(model)
 
 
 def compiled_kernel(name: str, module: str = "_kernels_numba"):
@@ -172,7 +180,11 @@ def patient_blocks(kernel, n: int, *args) -> None:
     """
     if not kernel.signatures:
         _compiling_notice(kernel)
-    map_blocks(lambda s: kernel(s.start, s.stop, *args), n)
+    with warnings.catch_warnings():
+        # The model's equations are first-class function arguments (model_functions),
+        # which numba calls experimental on every compilation.
+        warnings.filterwarnings("ignore", "First-class function type")
+        map_blocks(lambda s: kernel(s.start, s.stop, *args), n)
 
 
 #: Set True to silence the one line on stderr before the kernels compile.
@@ -209,7 +221,7 @@ def _compiling_notice(kernel) -> None:
 # ---------------------------------------------------------------------------
 # Public entry points
 # ---------------------------------------------------------------------------
-def etdrk4_kernel(P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride, substeps,
+def etdrk4_kernel(fns, P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride, substeps,
                   nsteps, nout):
     """Run the compiled ETDRK4 stepping loop of the open loop (see ``simulate_nonlinear_batch``).
 
@@ -219,26 +231,28 @@ def etdrk4_kernel(P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride, sub
 
     Parameters
     ----------
-    P : numpy.ndarray, shape (n, 20)
+    fns : tuple
+        The model's compiled functions (:func:`model_functions`).
+    P : numpy.ndarray, shape (n, n_parameters)
         Packed parameters (:func:`pack_parameters`).
     z0 : numpy.ndarray, shape (n,)
         Hand excitation [m].
-    x0 : numpy.ndarray, shape (n, 10)
+    x0 : numpy.ndarray, shape (n, d)
         Initial states [m, rad, m/s, rad/s].
     T : numpy.ndarray, shape (n, 2·nsteps + 1)
         Torque at the stage times ``t0 + k·h/2`` [N·m].
     eX2, p1h, Gend, Gd, Alow : numpy.ndarray
-        ETDRK4 coefficients, patient-first: ``e^{hA/2}`` (n, 10, 10),
-        ``(h/2) φ1(hA/2) B`` (n, 10, 5), the step matrix (n, 10, 25), the
-        dense-output matrices (n, stride, nout or 10, 25; all 10 rows when the
-        grid ends inside a step) and the lower rows of A (n, 5, 10).
-    bounds : numpy.ndarray, shape (5,)
+        ETDRK4 coefficients, patient-first: ``e^{hA/2}`` (n, d, d),
+        ``(h/2) φ1(hA/2) B`` (n, d, nq), the step matrix (n, d, 5·nq), the
+        dense-output matrices (n, stride, nout or d, 5·nq; all d = 2·nq rows when
+        the grid ends inside a step) and the lower rows of A (n, nq, d).
+    bounds : numpy.ndarray, shape (nq,)
         Divergence limits [m, m, m, m, rad].
     t : numpy.ndarray, shape (nt,)
         Output times [s].
     stride, substeps, nsteps, nout : int
         Output intervals per step, steps per output interval, number of
-        steps, stored rows (5 or 10).
+        steps, stored rows (nq or d).
 
     Returns
     -------
@@ -252,9 +266,9 @@ def etdrk4_kernel(P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride, sub
     out = np.empty((n, nout, t.size))
     when = np.full(n, np.nan)
     bad = np.zeros(n, dtype=np.bool_)
-    patient_blocks(compiled_kernel("open_loop", module="_closedloop_numba"), n, P, z0, x0,
-                   eX2, p1h, Gend, Gd, Alow, T, bounds, t, int(stride), int(substeps),
-                   int(nsteps), out, when, bad)
+    patient_blocks(compiled_kernel("open_loop", module="_closedloop_numba"), n, fns, P, z0, x0,
+                   (eX2, p1h, Gend, Gd, Alow), T, bounds, t,
+                   (int(stride), int(substeps), int(nsteps)), out, when, bad)
     return out, bad, when
 
 
@@ -287,7 +301,8 @@ def row5_torques(nominal, params, q, qd, qdd, *, backend: str = "auto"):
     P = pack_parameters(params, n)
     applied = np.empty((n, nt))
     needed = np.empty((n, nt))
-    patient_blocks(compiled_kernel("row5"), n, Pn, P, q, qd, qdd, applied, needed)
+    patient_blocks(compiled_kernel("row5"), n, model_functions(nominal), Pn, P, q, qd, qdd,
+                   applied, needed)
     return applied, needed
 
 
@@ -334,7 +349,7 @@ def reference_torques(nominal, params, refs, timepts, *, backend: str = "auto"):
         return states.position, applied, needed
     n, nt = len(refs), t.size
     C = np.ascontiguousarray(np.stack([refs.unit_curves(t, k) for k in range(3)]))
-    position = np.empty((n, 5, nt))
+    position = np.empty((n, refs.final.shape[1], nt))
     applied = np.empty((n, nt))
     needed = np.empty((n, nt))
     final = np.ascontiguousarray(refs.final, dtype=float)
@@ -342,7 +357,8 @@ def reference_torques(nominal, params, refs, timepts, *, backend: str = "auto"):
     if resolve_backend(backend) == "numpy":
         reference_blocks(final, delta, C, nominal, params, position, applied, needed)
         return position, applied, needed
-    patient_blocks(compiled_kernel("reftorque"), n, pack_parameters(nominal, 1)[0],
+    patient_blocks(compiled_kernel("reftorque"), n, model_functions(nominal),
+                   pack_parameters(nominal, 1)[0],
                    pack_parameters(params, n), final, delta, C, position, applied, needed)
     return position, applied, needed
 
@@ -363,14 +379,11 @@ def reference_blocks(final, delta, C, nominal, params, position, applied, needed
     from .trajectory import _unit_combination
 
     def block(b):
-        # Row 5 reads the rates and accelerations of z3, y1 and θ only (rows 2–4).
         q = _unit_combination(final[b], delta[b], C[0])
-        qd, qdd = np.empty((2,) + q.shape)
-        if velocity is None:
-            qd[:, 2:] = _unit_combination(final[b, 2:], delta[b, 2:], C[1][:, 2:])
-        else:
-            qd = velocity[b] = _unit_combination(final[b], delta[b], C[1])
-        qdd[:, 2:] = _unit_combination(final[b, 2:], delta[b, 2:], C[2][:, 2:])
+        qd = _unit_combination(final[b], delta[b], C[1])
+        if velocity is not None:
+            velocity[b] = qd
+        qdd = _unit_combination(final[b], delta[b], C[2])
         position[b] = q
         pb = None if needed is None else {k: (v[b] if np.ndim(v) else v)
                                           for k, v in params.items()}
@@ -438,7 +451,9 @@ def error_statistics(simulated, reference, torque_error, timepts, band, ok=None,
     ok = np.ones(n, dtype=bool) if ok is None else np.asarray(ok, dtype=bool)
     if resolve_backend(backend) == "numpy":
         return error_statistics_numpy(simulated, reference, torque_error, t, band, ok)
-    out = {k: np.full((n, 6), np.nan) for k in ("final", "peak", "settling_time", "overshoot")}
+    nq = simulated.shape[1]
+    out = {k: np.full((n, nq + 1), np.nan)
+           for k in ("final", "peak", "settling_time", "overshoot")}
     patient_blocks(compiled_kernel("stats"), n, simulated, reference, torque_error, t,
                    float(band), ok, out["final"], out["settling_time"], out["overshoot"],
                    out["peak"])
@@ -456,9 +471,10 @@ def error_statistics_numpy(simulated, reference, torque_error, timepts, band, ok
     """
     from .montecarlo.statistics import error_metrics
 
-    n = simulated.shape[0]
+    n, nq = simulated.shape[:2]
     ok = np.ones(n, dtype=bool) if ok is None else np.asarray(ok, dtype=bool)
-    out = {k: np.full((n, 6), np.nan) for k in ("final", "peak", "settling_time", "overshoot")}
+    out = {k: np.full((n, nq + 1), np.nan)
+           for k in ("final", "peak", "settling_time", "overshoot")}
 
     def block(b):
         errors = np.subtract(simulated[b], reference[b])
@@ -467,9 +483,9 @@ def error_statistics_numpy(simulated, reference, torque_error, timepts, band, ok
             errors, torque_error[b], timepts, band, okb)
         if okb.any():
             rows = np.arange(n)[b][okb]
-            out["final"][rows, :5] = errors[okb, :, -1]
-            out["final"][rows, 5] = torque_error[rows, -1]
-            out["peak"][rows, :5] = np.max(np.abs(errors[okb]), axis=-1)
-            out["peak"][rows, 5] = np.max(np.abs(torque_error[rows]), axis=-1)
+            out["final"][rows, :nq] = errors[okb, :, -1]
+            out["final"][rows, nq] = torque_error[rows, -1]
+            out["peak"][rows, :nq] = np.max(np.abs(errors[okb]), axis=-1)
+            out["peak"][rows, nq] = np.max(np.abs(torque_error[rows]), axis=-1)
     map_blocks(block, n, NUMPY_BLOCK)
     return out

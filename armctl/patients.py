@@ -1,8 +1,9 @@
 """Random patients for the Monte Carlo study of section 4.3.
 
-Every patient is the nominal arm with each of the fifteen design parameters
-(Table 5.2) and the constants L, Lg and J scaled by its own random factor,
-plus a random excitation z0 at the hand (the thesis's "wide range of initial
+Every patient is the nominal arm with each of its model's parameters — for
+the thesis's arm the fifteen design parameters of Table 5.2 and the constants
+L, Lg and J; every parameter but the angles and gravity — scaled by its own
+random factor, plus a random excitation z0 at the hand (the thesis's "wide range of initial
 conditions"). Patient ``i`` draws its numbers from its own child of
 ``numpy.random.SeedSequence(seed)``, so it is the same patient whatever the
 chunking or the number of workers.
@@ -17,19 +18,35 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _validate, thesis
-from .params import DESIGN_PARAMETERS, ArmParameters
+from .arms import arm_model
+from .params import ArmParameters
 
 __all__ = ["SCALED_PARAMETERS", "DISTRIBUTIONS", "DEFAULT_Z0_RANGE", "PatientSample",
-           "sample_patients", "patient_factors", "patient_parameters", "stack_parameters",
-           "unstack_parameters"]
+           "sample_patients", "patient_factors", "patient_parameters", "scaled_parameters",
+           "stack_parameters", "unstack_parameters"]
 
 #: Range of each patient's base excitation z0 [m]: the span of Table 5.3's
 #: excitations (5 to 25 cm), the thesis's "wide range of initial" conditions.
 DEFAULT_Z0_RANGE: tuple[float, float] = (min(thesis.TABLE_5_3_Z0), max(thesis.TABLE_5_3_Z0))
 
-#: Parameters scaled per patient, in the order their factors are drawn:
-#: the fifteen design parameters of Table 5.2, then L, Lg and J.
-SCALED_PARAMETERS: tuple[str, ...] = DESIGN_PARAMETERS + ("L", "Lg", "J")
+#: Unit of gravity's acceleration: the parameter a patient does not change.
+_GRAVITY_UNIT = "m/s²"
+
+
+def scaled_parameters(model) -> tuple[str, ...]:
+    """Parameters of ``model`` scaled per patient, in the order their factors are drawn.
+
+    The design parameters in design-vector order, then the other parameters
+    in description order, except angles (θ̃) and gravity (unit m/s²).
+    """
+    rest = tuple(q.name for q in model.parameters
+                 if not q.design and not q.angle and q.unit != _GRAVITY_UNIT)
+    return model.design + rest
+
+
+#: :func:`scaled_parameters` of the thesis's arm: the fifteen design parameters
+#: of Table 5.2, then L, Lg and J.
+SCALED_PARAMETERS: tuple[str, ...] = scaled_parameters(arm_model("thesis"))
 
 #: Names accepted by ``distribution``.
 DISTRIBUTIONS: tuple[str, ...] = ("uniform", "normal")
@@ -61,7 +78,7 @@ def _check_options(dispersion, z0_range, distribution):
 
 
 def patient_factors(seed: int, indices, dispersion: float = thesis.MONTE_CARLO.dispersion,
-                    z0_range=DEFAULT_Z0_RANGE, distribution: str = "uniform"):
+                    z0_range=DEFAULT_Z0_RANGE, distribution: str = "uniform", model=None):
     """Scale factors and excitations of the patients with the given indices.
 
     Parameters
@@ -76,11 +93,14 @@ def patient_factors(seed: int, indices, dispersion: float = thesis.MONTE_CARLO.d
         Range of the hand excitation [m].
     distribution : {"uniform", "normal"}, default "uniform"
         Distribution of the factors (see :func:`sample_patients`).
+    model : ArmModel, optional
+        The arm model whose :func:`scaled_parameters` get factors (default
+        the thesis's).
 
     Returns
     -------
-    factors : numpy.ndarray, shape (n, 18)
-        Factors of :data:`SCALED_PARAMETERS` [-].
+    factors : numpy.ndarray, shape (n, k)
+        Factors of the k :func:`scaled_parameters` [-].
     z0 : numpy.ndarray, shape (n,)
         Excitations [m].
 
@@ -88,15 +108,15 @@ def patient_factors(seed: int, indices, dispersion: float = thesis.MONTE_CARLO.d
     -----
     Patient ``i`` uses ``numpy.random.default_rng(SeedSequence(seed,
     spawn_key=(i,)))``, which is the ``i``-th child of
-    ``SeedSequence(seed).spawn(n)``; it first draws its 18 factors (in
-    :data:`SCALED_PARAMETERS` order), then its z0.
+    ``SeedSequence(seed).spawn(n)``; it first draws its k factors (in
+    :func:`scaled_parameters` order), then its z0.
     """
     seed = _validate.check_int("seed", seed, 0)
     d, (lo, hi) = _check_options(dispersion, z0_range, distribution)
     idx = np.asarray(indices).reshape(-1)
     if idx.size and (not np.issubdtype(idx.dtype, np.integer) or idx.min() < 0):
         raise ValueError(f"indices must be non-negative integers, got {indices!r}")
-    nf = len(SCALED_PARAMETERS)
+    nf = len(scaled_parameters(arm_model("thesis") if model is None else model))
     factors = np.empty((idx.size, nf))
     z0 = np.empty(idx.size)
     for row, i in enumerate(idx.tolist()):
@@ -119,18 +139,19 @@ def patient_parameters(p: ArmParameters, factors) -> dict:
 
     Parameters
     ----------
-    p : ArmParameters
-        Nominal parameters.
-    factors : array_like, shape (n, 18)
-        Factors of :data:`SCALED_PARAMETERS` [-] (from :func:`patient_factors`).
+    p : parameter object
+        Nominal parameters (of any arm model).
+    factors : array_like, shape (n, k)
+        Factors of the model's :func:`scaled_parameters` [-] (from
+        :func:`patient_factors`).
 
     Returns
     -------
     dict
-        Every :class:`ArmParameters` field as a float array of shape (n,):
-        ``nominal × factor`` for the scaled ones, the nominal value for θ̃
-        and g. The same numbers as ``p.replace(name=nominal × factor, ...)``
-        field by field, without building n objects.
+        Every parameter as a float array of shape (n,): ``nominal × factor``
+        for the scaled ones, the nominal value for the others (θ̃, g). The
+        same numbers as ``p.replace(name=nominal × factor, ...)`` field by
+        field, without building n objects.
 
     Raises
     ------
@@ -139,18 +160,18 @@ def patient_parameters(p: ArmParameters, factors) -> dict:
         and positive (naming the parameter and the first patient row).
     """
     _validate.check_params(p, "p")
+    scaled = scaled_parameters(p.model)
     try:
         f = np.asarray(factors, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"factors must be an (n, {len(SCALED_PARAMETERS)}) array of numbers, "
+        raise ValueError(f"factors must be an (n, {len(scaled)}) array of numbers, "
                          f"got {type(factors).__name__}") from None
-    if f.ndim != 2 or f.shape[1] != len(SCALED_PARAMETERS):
-        raise ValueError(f"factors must have shape (n, {len(SCALED_PARAMETERS)}), "
-                         f"got {f.shape}")
+    if f.ndim != 2 or f.shape[1] != len(scaled):
+        raise ValueError(f"factors must have shape (n, {len(scaled)}), got {f.shape}")
     base = p.to_dict()
     n = f.shape[0]
     params = {k: np.full(n, v) for k, v in base.items()}
-    for j, name in enumerate(SCALED_PARAMETERS):
+    for j, name in enumerate(scaled):
         col = base[name] * f[:, j]
         bad = ~(np.isfinite(col) & (col > 0.0))
         if bad.any():
@@ -162,17 +183,18 @@ def patient_parameters(p: ArmParameters, factors) -> dict:
 
 
 def unstack_parameters(params) -> list:
-    """One :class:`ArmParameters` per patient from stacked parameters.
+    """One parameter object per patient from stacked parameters.
 
     Parameters
     ----------
     params : mapping
         ``{name: array (n,) or scalar}`` (the output of
-        :func:`patient_parameters` or :func:`stack_parameters`).
+        :func:`patient_parameters` or :func:`stack_parameters`) of one arm
+        model (the one whose parameters they are).
 
     Returns
     -------
-    list of ArmParameters
+    list of parameter objects (:class:`ArmParameters` for the thesis's arm)
     """
     if not isinstance(params, Mapping):
         raise TypeError(f"params must be a mapping of parameter arrays, got "
@@ -180,7 +202,13 @@ def unstack_parameters(params) -> list:
     arrays = {k: np.asarray(v, dtype=float) for k, v in params.items()}
     n = max((a.size for a in arrays.values() if a.ndim), default=1)
     cols = {k: np.broadcast_to(a, (n,)).tolist() for k, a in arrays.items()}
-    return [ArmParameters(**{k: cols[k][i] for k in cols}) for i in range(n)]
+    cls = _model_of(arrays).parameters_type
+    return [cls(**{k: cols[k][i] for k in cols}) for i in range(n)]
+
+
+def _model_of(params):
+    from .nonlinear import _model_and_P
+    return _model_and_P(params)[0]
 
 
 @dataclass(frozen=True)
@@ -189,15 +217,16 @@ class PatientSample:
 
     Attributes
     ----------
-    nominal : ArmParameters
-        The nominal parameters the factors scale.
+    nominal : parameter object
+        The nominal parameters the factors scale (:class:`ArmParameters` for
+        the thesis's arm).
     params : dict
         Stacked parameters ``{name: numpy array (n,)}`` (python-control's
         ``params`` mapping; what the batched model functions take).
     z0 : numpy.ndarray, shape (n,)
         Hand excitation of each patient before t = 0 [m].
-    factors : numpy.ndarray, shape (n, 18)
-        Scale factors of :data:`SCALED_PARAMETERS` [-].
+    factors : numpy.ndarray, shape (n, k)
+        Scale factors of the model's :func:`scaled_parameters` [-].
     indices : numpy.ndarray, shape (n,)
         Global patient indices (the ``spawn_key`` of each patient's seed).
     seed : int
@@ -216,24 +245,25 @@ class PatientSample:
 
     @property
     def patients(self) -> list:
-        """The patients as :class:`ArmParameters` (built on each access)."""
+        """The patients as parameter objects (built on each access)."""
         return unstack_parameters(self.params)
 
     def patient(self, i: int) -> ArmParameters:
         """Patient ``i`` of this sample (0-based within the sample)."""
-        return ArmParameters(**{k: float(v[i]) for k, v in self.params.items()})
+        cls = self.nominal.model.parameters_type
+        return cls(**{k: float(v[i]) for k, v in self.params.items()})
 
 def stack_parameters(patients) -> dict:
     """Stack patients' parameters into ``{name: numpy array (n,)}``.
 
     Parameters
     ----------
-    patients : sequence of ArmParameters
+    patients : sequence of parameter objects (of one arm model)
 
     Returns
     -------
     dict
-        Every :class:`ArmParameters` field as an array of shape (n,), the
+        Every parameter as an array of shape (n,), the
         ``params`` mapping that :func:`armctl.nonlinear.accelerations`
         broadcasts over a batch (patients on the last axis).
     """
@@ -254,8 +284,8 @@ def sample_patients(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
 
     Parameters
     ----------
-    p : ArmParameters
-        Nominal parameters (Table 5.2 for the thesis's study).
+    p : parameter object
+        Nominal parameters (Table 5.2 for the thesis's study; any arm model).
     n : int, default 1000
         Number of patients (thesis: 1000).
     dispersion : float, default 0.06
@@ -278,7 +308,7 @@ def sample_patients(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
     -------
     PatientSample
         Stacked parameters, excitations, factors and indices (the
-        :class:`ArmParameters` objects are built only on request,
+        parameter objects are built only on request,
         :attr:`PatientSample.patients`).
 
     Raises
@@ -291,8 +321,9 @@ def sample_patients(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
     -----
     Section 4.3: 1000 patients with "variations in hand, forearm, and
     upper-arm masses, segment lengths, arm stiffness, and damping
-    coefficients" of ±6 %. All of k1..k5, kt, c1..c5, ct, m1..m3 and L, Lg
-    and J get independent factors (so Lg/L varies too); θ̃ and g are kept.
+    coefficients" of ±6 %. Every parameter of :func:`scaled_parameters` gets
+    an independent factor — for the thesis's arm k1..k5, kt, c1..c5, ct,
+    m1..m3 and L, Lg and J (so Lg/L varies too); θ̃ and g are kept.
     Reproducibility: see :func:`patient_factors`.
 
     Examples
@@ -309,6 +340,7 @@ def sample_patients(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
     n = _validate.check_int("n", n, 0)
     start = _validate.check_int("start", start, 0)
     indices = np.arange(start, start + n)
-    factors, z0 = patient_factors(seed, indices, dispersion, z0_range, distribution)
+    factors, z0 = patient_factors(seed, indices, dispersion, z0_range, distribution,
+                                  model=p.model)
     return PatientSample(nominal=p, params=patient_parameters(p, factors), z0=z0,
                          factors=factors, indices=indices, seed=int(seed))

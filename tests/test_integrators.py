@@ -150,11 +150,10 @@ def test_eig_and_expm_phi_functions_agree_with_definition(sample):
                 assert np.allclose(got[k][i], ref, rtol=1e-6, atol=1e-12 * np.abs(ref).max())
 
 
-def test_batch_jacobian_backends_are_one_jacobian(sample):
-    """The compiled Jacobian is the numpy one to the last bit, and both are ∂ẋ/∂x: against
-    a Richardson-extrapolated central difference written out here (steps 1e-3 and 5e-4,
-    error O(h⁴) ~1e-13, against ~1e-10 for the 1e-7 step) at states off equilibrium, with
-    a torque and the excitation."""
+def test_batch_jacobian_is_the_derivative(sample):
+    """The analytic Jacobian (the generated ``state_jacobian``) is ∂ẋ/∂x: against a
+    Richardson-extrapolated central difference written out here (steps 1e-3 and 5e-4,
+    error O(h⁴) ~1e-13) at states off equilibrium, with a torque and the excitation."""
     from armctl.nonlinear import accelerations
 
     rng = np.random.default_rng(4)
@@ -162,10 +161,7 @@ def test_batch_jacobian_backends_are_one_jacobian(sample):
     x = initial_states(sample).T + np.vstack([0.01 * rng.standard_normal((5, n)),
                                               0.1 * rng.standard_normal((5, n))])
     T = rng.uniform(-2.0, 2.0, n)
-    a = batch_jacobian(sample.params, x, torque=T, z0=sample.z0, backend="numpy")
-    if numba_available():
-        b = batch_jacobian(sample.params, x, torque=T, z0=sample.z0, backend="numba")
-        np.testing.assert_array_equal(a, b)
+    a = batch_jacobian(sample.params, x, torque=T, z0=sample.z0)
 
     def f(xx):
         return accelerations(xx[:5], xx[5:], sample.params, z0=sample.z0, torque=T)
@@ -175,7 +171,7 @@ def test_batch_jacobian_backends_are_one_jacobian(sample):
                          for e in np.eye(10)], axis=1)
     ref = (4 * central(5e-4) - central(1e-3)) / 3
     scale = np.abs(ref).max(axis=(0, 1))
-    assert np.all(np.abs(a[5:] - ref) <= 1e-9 * scale)        # measured: 8e-11
+    assert np.all(np.abs(a[5:] - ref) <= 1e-10 * scale)
     np.testing.assert_array_equal(a[:5], np.broadcast_to(np.hstack([np.zeros((5, 5)),
                                                                      np.eye(5)])[:, :, None],
                                                           (5, 10, n)))

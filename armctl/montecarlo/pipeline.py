@@ -16,21 +16,21 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..arms import arm_model
+from ..closedloop import closed_loop_references, simulate_closed_loop_batch
 from ..feedforward import feedforward_torque
 from ..integrators import (
-    DIVERGENCE_LIMITS,
     batch_equilibrium,
+    check_bounds,
     simulate_linear_batch,
     simulate_nonlinear_batch,
 )
 from ..kernels import error_statistics, reference_torques
 from ..linear import linear_matrices
 from ..model import equilibrium
-from ..nonlinear import nonlinear_equilibrium
+from ..nonlinear import _model_and_P, nonlinear_equilibrium
 from ..params import ArmParameters
 from ..patients import sample_patients, unstack_parameters
-from ..trajectory import reference_batch
-from .statistics import CHANNELS
 
 __all__ = ["STATUSES", "DEFAULT_STRIDE", "default_stride", "patient_equilibria",
            "nominal_target", "simulate_patients", "run_chunk"]
@@ -102,7 +102,7 @@ def patient_equilibria(params, z0, model="nonlinear"):
 
     Returns
     -------
-    q0 : numpy.ndarray, shape (n, 5)
+    q0 : numpy.ndarray, shape (n, nq)
         Equilibria [m, rad]; NaN rows where none was found.
     found : numpy.ndarray of bool, shape (n,)
     causes : dict
@@ -116,7 +116,7 @@ def patient_equilibria(params, z0, model="nonlinear"):
     """
     z0 = np.asarray(z0, dtype=float).reshape(-1)
     n = z0.size
-    q0 = np.full((n, 5), np.nan)
+    q0 = np.full((n, len(_model_and_P(params)[0].dofs)), np.nan)
     found = np.zeros(n, dtype=bool)
     causes: dict[int, str] = {}
     if n == 0:
@@ -138,7 +138,7 @@ def patient_equilibria(params, z0, model="nonlinear"):
 
 
 def nominal_target(p: ArmParameters, feedforward: str = "nonlinear") -> np.ndarray:
-    """The nominal arm's unforced equilibrium under the design model [m, rad], shape (5,).
+    """The nominal arm's unforced equilibrium under the design model [m, rad], shape (nq,).
 
     The target every patient's references end at (eq. 3.52, or the static
     solution of eq. 3.43 for a nonlinear design).
@@ -170,8 +170,8 @@ def _sampled_torque(samples, timepts, off_grid):
 
 
 def simulate_patients(params, initial, timepts, torque, *, model="nonlinear", off_grid=None,
-                      bounds=DIVERGENCE_LIMITS, stride=DEFAULT_STRIDE, backend="auto"):
-    """Simulate every patient from rest at ``initial`` under an elbow torque.
+                      bounds=None, stride=DEFAULT_STRIDE, backend="auto"):
+    """Simulate every patient from rest at ``initial`` under a torque on the actuated coordinate.
 
     The one simulation step of the Monte Carlo (open loop here; a batched
     closed-loop simulation replaces this call).
@@ -180,12 +180,12 @@ def simulate_patients(params, initial, timepts, torque, *, model="nonlinear", of
     ----------
     params : mapping
         Stacked patient parameters ``{name: array (n,)}``.
-    initial : array_like, shape (n, 5)
+    initial : array_like, shape (n, nq)
         Initial displacements [m, rad] (at rest: zero rates).
     timepts : array_like, shape (nt,)
         Uniform output times [s].
     torque : array_like, shape (n, nt)
-        Elbow torque samples on ``timepts`` [N·m] (e.g.
+        Torque samples on ``timepts`` [N·m] (e.g.
         ``FeedforwardTorque.torque``).
     model : {"nonlinear", "linear"}
         Patient model: eq. (3.43) by batched ETDRK4
@@ -195,8 +195,9 @@ def simulate_patients(params, initial, timepts, torque, *, model="nonlinear", of
     off_grid : callable, optional
         ``off_grid(times (m,)) -> (n, m)``: the torque at stage times that
         are not output times (odd ``stride``, or past ``timepts[-1]``).
-    bounds : sequence of 5 floats
-        Physical bounds of the "diverged" status [m, m, m, m, rad].
+    bounds : sequence of nq floats, optional
+        Physical bounds of the "diverged" status [m, rad] (default
+        :func:`armctl.integrators.divergence_limits`).
     stride : int, default 8
         Output intervals per ETDRK4 step (nonlinear model; the default of
         :func:`armctl.monte_carlo`, :data:`DEFAULT_STRIDE`).
@@ -206,7 +207,7 @@ def simulate_patients(params, initial, timepts, torque, *, model="nonlinear", of
     Returns
     -------
     armctl.BatchResult
-        Absolute displacements ``states`` (n, 5, nt) [m, rad], status,
+        Absolute displacements ``states`` (n, nq, nt) [m, rad], status,
         diverged_at, method.
     """
     t = np.asarray(timepts, dtype=float)
@@ -216,8 +217,9 @@ def simulate_patients(params, initial, timepts, torque, *, model="nonlinear", of
     if T.shape != (n, t.size):
         raise ValueError(f"torque must have shape ({n}, {t.size}) (patients, timepts), "
                          f"got {T.shape}")
+    nq = q0.shape[1]
     if model == "nonlinear":
-        x0 = np.hstack([q0, np.zeros((n, 5))])
+        x0 = np.hstack([q0, np.zeros((n, nq))])
         return simulate_nonlinear_batch(params, x0, t, _sampled_torque(T, t, off_grid),
                                         z0=0.0, stride=stride, velocities=False,
                                         bounds=bounds, backend=backend)
@@ -226,18 +228,19 @@ def simulate_patients(params, initial, timepts, torque, *, model="nonlinear", of
     A = np.stack([a for a, _ in AB])
     B = np.stack([b[:, 0] for _, b in AB])
     off = np.stack([equilibrium(q) for q in pats])
-    y0 = np.hstack([q0 - off, np.zeros((n, 5))])
-    res = simulate_linear_batch(A, B, y0, t, T, offset=off, bounds=bounds)
-    res.states = np.ascontiguousarray(res.states[:, :5])
+    y0 = np.hstack([q0 - off, np.zeros((n, nq))])
+    b = check_bounds(bounds, pats[0].model)[:, 0]
+    res = simulate_linear_batch(A, B, y0, t, T, offset=off, bounds=b)
+    res.states = np.ascontiguousarray(res.states[:, :nq])
     return res
 
 
-def _empty(n):
+def _empty(n, nq):
     return {"status": np.full(n, "no-equilibrium", dtype=_STATUS_DTYPE),
-            "diverged_at": np.full(n, np.nan), "final_errors": np.full((n, 5), np.nan),
+            "diverged_at": np.full(n, np.nan), "final_errors": np.full((n, nq), np.nan),
             "final_torque_error": np.full(n, np.nan), "peak_torque": np.full(n, np.nan),
-            "settling_time": np.full((n, len(CHANNELS)), np.nan),
-            "overshoot": np.full((n, len(CHANNELS)), np.nan)}
+            "settling_time": np.full((n, nq + 1), np.nan),
+            "overshoot": np.full((n, nq + 1), np.nan)}
 
 
 def _owned(a):
@@ -255,7 +258,8 @@ def run_chunk(spec: dict) -> dict:
     ``spec['sample']`` only. Module level, so processes and Dask workers can
     pickle it.
     """
-    p = ArmParameters.from_dict(spec["nominal"])
+    p = arm_model(spec.get("arm", "thesis")).parameters_type.from_dict(spec["nominal"])
+    nq = len(p.model.dofs)
     start, stop = spec["start"], spec["stop"]
     t = np.asarray(spec["timepts"], dtype=float)
     model, ff = spec["model"], spec["feedforward"]
@@ -266,7 +270,7 @@ def run_chunk(spec: dict) -> dict:
     keep = np.asarray([i - start for i in spec.get("sample", ()) if start <= i < stop],
                       dtype=int)
     histories = bool(spec["histories"])
-    out = _empty(n)
+    out = _empty(n, nq)
     out.update(start=start, stop=stop, z0=sample.z0, factors=sample.factors, method=None,
                causes={})
 
@@ -279,14 +283,13 @@ def run_chunk(spec: dict) -> dict:
         if spec.get("controller") is not None:
             # Closed loop: the same references and feedforward plus feedback; it forms
             # the patients' own (needed) row-5 torques in the same pass.
-            from ..closedloop import simulate_closed_loop_batch
             res = simulate_closed_loop_batch(
                 p, spec["controller"], params, q0[idx], t, feedforward=ff,
                 noise=spec.get("noise"), indices=start + idx, stride=spec["stride"],
                 bounds=spec["bounds"], backend=backend, patient_torque=True)
             reference, applied, needed = res.reference, res.torque, res.needed_torque
         else:
-            refs = reference_batch(q0[idx], nominal_target(p, ff))
+            refs = closed_loop_references(p, q0[idx], ff)
             reference, applied, needed = _reference_torques(p, params, refs, t, ff, spec,
                                                             backend)
 
@@ -304,7 +307,7 @@ def run_chunk(spec: dict) -> dict:
             rows = np.searchsorted(idx, keep)
             have = (rows < idx.size) & (idx[np.minimum(rows, idx.size - 1)] == keep)
             r = rows[have]
-            hist = _nan_histories(keep.size, t.size)
+            hist = _nan_histories(keep.size, nq, t.size)
             hist["reference"][have] = reference[r]
             hist["simulated"][have] = simulated[r]
             hist["torque"][have] = applied[r]
@@ -312,7 +315,7 @@ def run_chunk(spec: dict) -> dict:
             out["sample"] = {"indices": keep + start, **hist}
         ok = res.status == "ok"
         # Errors (simulated − reference) reduced to settling times and overshoots;
-        # the compiled backend does it in one pass without an (n, 5, nt) temporary.
+        # the compiled backend does it in one pass without an (n, nq, nt) temporary.
         metrics = error_statistics(simulated, reference, torque_error, t,
                                    spec["settling_threshold"], ok, backend=backend)
         out["status"][idx] = res.status
@@ -328,15 +331,15 @@ def run_chunk(spec: dict) -> dict:
             out.update(reference=_owned(reference), simulated=_owned(simulated),
                        torque=_owned(applied), torque_error=_owned(torque_error))
         elif histories:
-            out.update(_nan_histories(n, t.size))
+            out.update(_nan_histories(n, nq, t.size))
             out["reference"][idx] = reference
             out["simulated"][idx] = simulated
             out["torque"][idx] = applied
             out["torque_error"][idx] = torque_error
     if histories and "reference" not in out:
-        out.update(_nan_histories(n, t.size))
+        out.update(_nan_histories(n, nq, t.size))
     if not histories and keep.size and "sample" not in out:
-        out["sample"] = {"indices": keep + start, **_nan_histories(keep.size, t.size)}
+        out["sample"] = {"indices": keep + start, **_nan_histories(keep.size, nq, t.size)}
     return out
 
 
@@ -361,6 +364,6 @@ def _reference_torques(p, params, refs, t, ff, spec, backend):
     return reference, applied, needed
 
 
-def _nan_histories(k, nt):
-    return {"reference": np.full((k, 5, nt), np.nan), "simulated": np.full((k, 5, nt), np.nan),
+def _nan_histories(k, nq, nt):
+    return {"reference": np.full((k, nq, nt), np.nan), "simulated": np.full((k, nq, nt), np.nan),
             "torque": np.full((k, nt), np.nan), "torque_error": np.full((k, nt), np.nan)}

@@ -13,11 +13,11 @@ import numpy as np
 from .. import thesis
 from .._display import html_table, text_repr
 from .._io import atomic_open, jsonable
-from ..model import DOF_UNITS, DOFS
+from ..arms import arm_model
 from ..params import ArmParameters
-from ..patients import SCALED_PARAMETERS, patient_parameters, unstack_parameters
+from ..patients import patient_parameters, scaled_parameters, unstack_parameters
 from .pipeline import STATUSES
-from .statistics import CHANNELS, STATISTICS, describe
+from .statistics import STATISTICS, channels, describe
 
 __all__ = ["HistorySample", "MonteCarloResult", "MonteCarloSummary"]
 
@@ -35,6 +35,8 @@ _FIGURES = {"z1": ("Fig. 5.25", "hand displacement error"),
             "z3": ("Fig. 5.27", "horizontal elbow displacement error"),
             "y1": ("Fig. 5.28", "vertical elbow displacement error"),
             "theta": ("Fig. 5.29", "elbow angle error")}
+#: Display scale and unit of an error by the coordinate's unit.
+_SCALE = {"m": (1e3, "mm"), "rad": (180 / math.pi, "deg")}
 #: Thesis figure of each final-error histogram (section 5.5).
 _FINAL_FIGURES = {"z1": ("Fig. 5.31", "hand z1"), "z2": ("Fig. 5.32", "forearm z2"),
                   "z3": ("Fig. 5.33", "horizontal elbow z3"),
@@ -50,7 +52,7 @@ class HistorySample:
     ----------
     indices : numpy.ndarray of int, shape (k,)
         Patient indices of the sample (sorted).
-    reference, simulated : numpy.ndarray, shape (k, 5, nt)
+    reference, simulated : numpy.ndarray, shape (k, nq, nt)
         Reference and simulated displacements [m, rad].
     torque, torque_error : numpy.ndarray, shape (k, nt)
         Applied torque and torque error [N·m].
@@ -64,7 +66,7 @@ class HistorySample:
 
     @property
     def errors(self) -> np.ndarray:
-        """``simulated − reference``, shape (k, 5, nt) [m, rad]."""
+        """``simulated − reference``, shape (k, nq, nt) [m, rad]."""
         return self.simulated - self.reference
 
 
@@ -122,17 +124,26 @@ class MonteCarloSummary:
         return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
 
     # -- tables: the same rows for text and HTML ---------------------------------
+    @property
+    def _model(self):
+        return arm_model(self.settings.get("arm", "thesis"))
+
     def _final_rows(self):
-        rows = [[f"{d} [{DOF_UNITS[d]}]"] + [self.final_errors[d][k] for k in STATISTICS]
-                for d in DOFS]
-        rows.append(["theta [deg]"] + [self.final_errors["theta"][k] * 180.0 / math.pi
-                                       for k in STATISTICS])
+        model = self._model
+        units = model.dof_units
+        rows = [[f"{d} [{units[d]}]"] + [self.final_errors[d][k] for k in STATISTICS]
+                for d in model.dofs]
+        a = model.actuated
+        if units[a] == "rad":
+            rows.append([f"{a} [deg]"] + [self.final_errors[a][k] * 180.0 / math.pi
+                                          for k in STATISTICS])
         rows.append(["T error [N·m]"] + [self.final_torque_error[k] for k in STATISTICS])
         return rows
 
     def _settling_rows(self):
         return [[ch, self.settling_time[ch]["max"], self.settling_time[ch]["p99"],
-                 self.overshoot[ch]["max"], self.overshoot[ch]["p99"]] for ch in CHANNELS]
+                 self.overshoot[ch]["max"], self.overshoot[ch]["p99"]]
+                for ch in channels(self._model)]
 
     def _headline(self):
         s = self.settings
@@ -224,11 +235,11 @@ class MonteCarloResult:
     z0 : numpy.ndarray, shape (n,)
         Excitation of each patient before t = 0 [m].
     factors : numpy.ndarray, shape (n, 18)
-        Scale factors of :data:`armctl.patients.SCALED_PARAMETERS` (the
+        Scale factors of :func:`armctl.patients.scaled_parameters` (the
         patients are ``nominal × factor``, see :attr:`params`).
     timepts : numpy.ndarray, shape (nt,)
         Output times [s].
-    reference, simulated : numpy.ndarray, shape (n, 5, nt) or None
+    reference, simulated : numpy.ndarray, shape (n, nq, nt) or None
         Absolute reference and simulated displacements [m, rad] (None when
         run with ``histories=False``; see :attr:`history_sample`).
     torque : numpy.ndarray, shape (n, nt) or None
@@ -240,7 +251,7 @@ class MonteCarloResult:
         ``"ok"``, ``"diverged"`` or ``"no-equilibrium"``.
     diverged_at : numpy.ndarray, shape (n,)
         First time out of bounds [s] (NaN otherwise).
-    final_errors : numpy.ndarray, shape (n, 5)
+    final_errors : numpy.ndarray, shape (n, nq)
         Errors at ``t_final`` [m, rad] (NaN without equilibrium).
     final_torque_error : numpy.ndarray, shape (n,)
         Torque error at ``t_final`` [N·m].
@@ -299,14 +310,14 @@ class MonteCarloResult:
 
     @property
     def patients(self) -> list:
-        """The patients as :class:`ArmParameters`, built on first access."""
+        """The patients as parameter objects, built on first access."""
         if self._patients is None:
             self._patients = unstack_parameters(self.params)
         return self._patients
 
     @property
     def errors(self) -> np.ndarray | None:
-        """``simulated − reference``, shape (n, 5, nt) [m, rad]."""
+        """``simulated − reference``, shape (n, nq, nt) [m, rad]."""
         if self.simulated is None:
             return None
         return self.simulated - self.reference
@@ -346,7 +357,8 @@ class MonteCarloResult:
         """
         ok = self.status == "ok"
         diverged = self.status == "diverged"
-        fe = {d: describe(self.final_errors[ok, i]) for i, d in enumerate(DOFS)}
+        model = self.nominal.model
+        fe = {d: describe(self.final_errors[ok, i]) for i, d in enumerate(model.dofs)}
         pk = describe(self.peak_torque[ok])
         limit = float(self.settings.get("torque_limit", thesis.TORQUE_LIMIT))
         with np.errstate(invalid="ignore"):
@@ -359,7 +371,7 @@ class MonteCarloResult:
         # "band": the settling threshold (key kept from the first release; the report reads it)
         st = {"band": float(self.settings.get("settling_threshold", 0.02))}
         ov = {}
-        for i, ch in enumerate(CHANNELS):
+        for i, ch in enumerate(channels(model)):
             for dest, arr in ((st, self.settling_time), (ov, self.overshoot)):
                 x = arr[ok, i]
                 dest[ch] = {"max": float(np.max(x)) if x.size else float("nan"),
@@ -478,11 +490,15 @@ class MonteCarloResult:
             E_all, T_all, dT_all = self.errors[ok], self.torque[ok], self.torque_error[ok]
         else:
             self._histories()  # raises when the run kept no histories at all
-        fig, axes = plt.subplots(4, 2, figsize=(9, 10), sharex=True)
+        model = self.nominal.model
+        nq = len(model.dofs)
+        rows = -(-(nq + 3) // 2)
+        fig, axes = plt.subplots(rows, 2, figsize=(9, 2.5 * rows), sharex=True)
         fig.subplots_adjust(left=0.09, right=0.98, top=0.92, bottom=0.06, hspace=0.42,
                             wspace=0.25)
         axes = axes.ravel()
-        scale = [1e3, 1e3, 1e3, 1e3, 180 / math.pi]
+        scale = [_SCALE[model.dof_units[d]][0] for d in model.dofs]
+        figures = _FIGURES if model.name == "thesis" else {}
 
         def draw(ax, sample, everyone, color, k):
             if everyone is not None and everyone.shape[0]:
@@ -497,27 +513,30 @@ class MonteCarloResult:
             ax.set_xlim(t[0], t[-1])
             ax.grid(True, alpha=0.3)
 
-        for k, dof in enumerate(DOFS):
-            num, what = _FIGURES[dof]
+        for k, dof in enumerate(model.dofs):
+            num, what = figures.get(dof, (None, f"{dof} error"))
             draw(axes[k], E_s[:, k], E_all[:, k] if full else None, "C0", scale[k])
-            axes[k].set_title(f"{num}: {what}", fontsize=10)
-            axes[k].set_ylabel(f"error [{'deg' if dof == 'theta' else 'mm'}]")
-        draw(axes[5], T_s, T_all if full else None, "C1", 1.0)
+            axes[k].set_title(f"{num}: {what}" if num else what, fontsize=10)
+            axes[k].set_ylabel(f"error [{_SCALE[model.dof_units[dof]][1]}]")
+        draw(axes[nq], T_s, T_all if full else None, "C1", 1.0)
         limit = float(self.settings.get("torque_limit", thesis.TORQUE_LIMIT))
         peak = float(np.nanmax(np.abs(self.peak_torque[self.status == "ok"]))) \
             if self._n_ok() else float("nan")
         if peak > 0.5 * limit:
-            axes[5].axhline(limit, color="k", ls="--", lw=1)
-        axes[5].set_title(f"Fig. 5.30: applied torque, peak {peak:.3g} N·m "
-                          f"(limit {limit:g})", fontsize=10)
-        axes[5].set_ylabel("T [N·m]")
-        draw(axes[6], dT_s, dT_all if full else None, "C3", 1.0)
-        axes[6].set_title("torque error (the patient's need − applied)", fontsize=10)
-        axes[6].set_ylabel("ΔT [N·m]")
-        for ax in axes[5:7]:
+            axes[nq].axhline(limit, color="k", ls="--", lw=1)
+        axes[nq].set_title(("Fig. 5.30: " if figures else "") + f"applied torque, peak "
+                           f"{peak:.3g} N·m (limit {limit:g})", fontsize=10)
+        axes[nq].set_ylabel("T [N·m]")
+        draw(axes[nq + 1], dT_s, dT_all if full else None, "C3", 1.0)
+        axes[nq + 1].set_title("torque error (the patient's need − applied)", fontsize=10)
+        axes[nq + 1].set_ylabel("ΔT [N·m]")
+        for ax in axes[nq:nq + 2]:
             ax.xaxis.set_tick_params(labelbottom=True)
             ax.set_xlabel("t [s]")
-        axes[7].axis("off")
+        for ax in axes[nq + 3:]:
+            ax.axis("off")
+        note = axes[nq + 2]
+        note.axis("off")
         s = self.settings
         band = (f"Band: smallest to largest value over the {self._n_ok()} ok patients; "
                 f"lines: {E_s.shape[0]} seeded patients." if full else
@@ -527,7 +546,7 @@ class MonteCarloResult:
             f"Parameters ±{100 * s['dispersion']:g} % ({s['distribution']}), seed "
             f"{self.seed};", f"z0 from {100 * s['z0_range'][0]:g} to "
             f"{100 * s['z0_range'][1]:g} cm.", "Error = simulated − reference.", *_wrap(band)]),
-            va="top", fontsize=9, transform=axes[7].transAxes)
+            va="top", fontsize=9, transform=note.transAxes)
         fig.suptitle(f"Monte Carlo errors, {self._n_ok()} of {self.n} patients ok"
                      + ("" if full else f" (histories: sample of {E_s.shape[0]})"))
         return fig
@@ -536,24 +555,31 @@ class MonteCarloResult:
         from matplotlib.ticker import MaxNLocator
 
         ok = self.status == "ok"
+        model = self.nominal.model
+        thesis_arm = model.name == "thesis"
         mc = thesis.MONTE_CARLO
         claims = {"y1": 1e3 * mc.min_y1_error, "theta": mc.max_theta_error_deg,
-                  "torque": mc.min_torque_error}
-        scale = (1e3, 1e3, 1e3, 1e3, 180 / math.pi)
-        units = ("mm", "mm", "mm", "mm", "deg", "N·m")
-        finals = [self.final_errors[ok, k] * scale[k] for k in range(len(DOFS))] \
+                  "torque": mc.min_torque_error} if thesis_arm else {}
+        scale = [_SCALE[model.dof_units[d]][0] for d in model.dofs]
+        units = [_SCALE[model.dof_units[d]][1] for d in model.dofs] + ["N·m"]
+        finals = [self.final_errors[ok, k] * scale[k] for k in range(len(model.dofs))] \
             + [self.final_torque_error[ok]]
-        fig, axes = plt.subplots(3, 2, figsize=(9, 8.5))
+        rows = -(-len(finals) // 2)
+        fig, axes = plt.subplots(rows, 2, figsize=(9, 2.85 * rows))
         fig.subplots_adjust(left=0.08, right=0.98, top=0.91, bottom=0.07, hspace=0.5,
                             wspace=0.22)
-        names = DOFS + ("torque",)
-        for k, (ax, x, name) in enumerate(zip(axes.ravel(), finals, names, strict=True)):
-            num, what = _FINAL_FIGURES[name]
+        names = tuple(model.dofs) + ("torque",)
+        figures = _FINAL_FIGURES if thesis_arm else {}
+        for ax in axes.ravel()[len(finals):]:
+            ax.axis("off")
+        for k, (ax, x, name) in enumerate(zip(axes.ravel()[:len(finals)], finals, names,
+                                              strict=True)):
+            num, what = figures.get(name, (None, name))
             ax.hist(x, bins=40, color="C0", alpha=0.8)
             if x.size:
                 ax.axvline(x.min(), color="C2", ls=":", lw=1.2)
                 ax.axvline(x.max(), color="C3", ls=":", lw=1.2)
-            title = f"{num}: final {what} error"
+            title = f"{num}: final {what} error" if num else f"final {what} error"
             if x.size:
                 title += f"\nmin {x.min():.3g}, max {x.max():.3g} {units[k]}"
             if name in claims:
@@ -686,9 +712,14 @@ class MonteCarloResult:
             raise bad("timepts", f"must be a finite 1-D float array of >= 2 times, got shape "
                       f"{t.shape}")
         nt = t.size
-        shapes = {"z0": (n,), "factors": (n, len(SCALED_PARAMETERS)), "diverged_at": (n,),
-                  "final_errors": (n, 5), "final_torque_error": (n,), "peak_torque": (n,),
-                  "settling_time": (n, len(CHANNELS)), "overshoot": (n, len(CHANNELS))}
+        try:
+            model = arm_model((header.get("settings") or {}).get("arm", "thesis"))
+        except (TypeError, ValueError, AttributeError) as exc:
+            raise bad("header.settings.arm", f"is not an arm model ({exc})") from None
+        nq = len(model.dofs)
+        shapes = {"z0": (n,), "factors": (n, len(scaled_parameters(model))), "diverged_at": (n,),
+                  "final_errors": (n, nq), "final_torque_error": (n,), "peak_torque": (n,),
+                  "settling_time": (n, nq + 1), "overshoot": (n, nq + 1)}
         for k, shape in shapes.items():
             a = arr[k]
             if a.shape != shape or a.dtype.kind != "f":
@@ -704,7 +735,7 @@ class MonteCarloResult:
         hist = {}
         for k in _HISTORY_NAMES:
             if k in data:
-                shape = (n, 5, nt) if k in ("reference", "simulated") else (n, nt)
+                shape = (n, nq, nt) if k in ("reference", "simulated") else (n, nt)
                 a = data[k]
                 if a.shape != shape:
                     raise bad(k, f"must have shape {shape}, got {a.shape}")
@@ -721,13 +752,13 @@ class MonteCarloResult:
             parts = {}
             for name in _HISTORY_NAMES:
                 key = f"sample_{name}"
-                shape = (k, 5, nt) if name in ("reference", "simulated") else (k, nt)
+                shape = (k, nq, nt) if name in ("reference", "simulated") else (k, nt)
                 if key not in data or data[key].shape != shape:
                     raise bad(key, f"must be present with shape {shape}")
                 parts[name] = data[key]
             sample = HistorySample(indices=idx, **parts)
         try:
-            nominal = ArmParameters.from_dict(header["nominal"])
+            nominal = model.parameters_type.from_dict(header["nominal"])
         except (TypeError, ValueError, AttributeError) as exc:
             raise bad("header.nominal", f"is not a valid parameter set ({exc})") from None
         settings = header["settings"]

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -10,12 +9,11 @@ import numpy as np
 from .. import _validate, thesis
 from ..engine import Engine, as_engine
 from ..feedforward import TORQUE_LIMIT
-from ..integrators import DIVERGENCE_LIMITS
+from ..integrators import check_bounds
 from ..params import ArmParameters
-from ..patients import DEFAULT_Z0_RANGE, SCALED_PARAMETERS, sample_patients
+from ..patients import DEFAULT_Z0_RANGE, sample_patients, scaled_parameters
 from .pipeline import _STATUS_DTYPE, default_stride, run_chunk
 from .result import HistorySample, MonteCarloResult
-from .statistics import CHANNELS
 
 __all__ = ["MODELS", "monte_carlo"]
 
@@ -35,16 +33,17 @@ class _Collector:
     A run of one chunk keeps that chunk's arrays as they are (no copy).
     """
 
-    def __init__(self, n, nt, histories, sample):
+    def __init__(self, n, nt, histories, sample, model):
         self.n = n
+        nq = self.nq = len(model.dofs)
         self.shapes = {
-            "z0": ((n,), float), "factors": ((n, len(SCALED_PARAMETERS)), float),
+            "z0": ((n,), float), "factors": ((n, len(scaled_parameters(model))), float),
             "status": ((n,), _STATUS_DTYPE), "diverged_at": ((n,), float),
-            "final_errors": ((n, 5), float), "final_torque_error": ((n,), float),
-            "peak_torque": ((n,), float), "settling_time": ((n, len(CHANNELS)), float),
-            "overshoot": ((n, len(CHANNELS)), float)}
+            "final_errors": ((n, nq), float), "final_torque_error": ((n,), float),
+            "peak_torque": ((n,), float), "settling_time": ((n, nq + 1), float),
+            "overshoot": ((n, nq + 1), float)}
         if histories:
-            self.shapes.update(reference=((n, 5, nt), float), simulated=((n, 5, nt), float),
+            self.shapes.update(reference=((n, nq, nt), float), simulated=((n, nq, nt), float),
                                torque=((n, nt), float), torque_error=((n, nt), float))
         self.arrays = {}
         self.sample = np.asarray(sample, dtype=int)
@@ -81,7 +80,8 @@ class _Collector:
         parts = [self.sample_parts[k] for k in sorted(self.sample_parts)]
         if not parts:
             return HistorySample(indices=np.zeros(0, dtype=int),
-                                 reference=np.zeros((0, 5, 0)), simulated=np.zeros((0, 5, 0)),
+                                 reference=np.zeros((0, self.nq, 0)),
+                                 simulated=np.zeros((0, self.nq, 0)),
                                  torque=np.zeros((0, 0)), torque_error=np.zeros((0, 0)))
         cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
         return HistorySample(**cat)
@@ -107,7 +107,7 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
                 dt: float = 1e-3, *, z0_range=DEFAULT_Z0_RANGE, distribution: str = "uniform",
                 feedforward: str | None = None, torque_limit: float | None = None,
                 settling_threshold: float = 0.02, histories: bool = True,
-                history_sample: int = 50, bounds=DIVERGENCE_LIMITS, stride: int | None = None,
+                history_sample: int = 50, bounds=None, stride: int | None = None,
                 controller=None, noise=None, engine: Engine | None = None) -> MonteCarloResult:
     """Simulate n random patients under the nominal feedforward torque (section 5.5).
 
@@ -152,8 +152,9 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
     history_sample : int, default 50
         Patients whose histories a ``histories=False`` run keeps (a seeded
         choice, :func:`history_sample_indices`).
-    bounds : sequence of 5 floats
-        Physical bounds for the "diverged" status [m, m, m, m, rad].
+    bounds : sequence of nq floats, optional
+        Physical bounds for the "diverged" status [m, rad] (default
+        :func:`armctl.integrators.divergence_limits`).
     stride : int, optional
         Output intervals per ETDRK4 step (nonlinear model), h = stride·dt.
         Default :func:`armctl.montecarlo.pipeline.default_stride`: 8 (h = 8 ms
@@ -221,13 +222,7 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
     histories = _validate.check_bool("histories", histories)
     history_sample = _validate.check_int("history_sample", history_sample, 0)
     backend = engine.resolved_backend()
-    try:
-        bounds = tuple(float(b) for b in bounds)
-    except (TypeError, ValueError):
-        raise ValueError(f"bounds must be 5 positive numbers [m, m, m, m, rad], "
-                         f"got {bounds!r}") from None
-    if len(bounds) != 5 or not all(math.isfinite(b) and b > 0 for b in bounds):
-        raise ValueError(f"bounds must be 5 positive numbers [m, m, m, m, rad], got {bounds!r}")
+    bounds = tuple(float(v) for v in check_bounds(bounds, p.model)[:, 0])
     if controller is not None:
         from ..closedloop import check_closed_loop_options
         controller, noise = check_closed_loop_options(p, controller, noise, model,
@@ -253,15 +248,17 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
                 "torque_limit": torque_limit, "settling_threshold": settling_threshold,
                 "chunk_size": engine.chunks(n)[0].stop, "bounds": bounds, "stride": int(stride),
                 "histories": histories, "backend": backend,
-                "scaled_parameters": list(SCALED_PARAMETERS),
+                "scaled_parameters": list(scaled_parameters(p.model)),
                 "controller": None if controller is None else controller.name,
                 "noise": None if noise is None else noise.to_dict()}
     sample = [] if histories else history_sample_indices(n, history_sample, seed).tolist()
-    base = dict(settings, nominal=p.to_dict(), timepts=timepts, controller=controller,
-                noise=noise)
+    if p.model.name != "thesis":
+        settings["arm"] = p.model.name
+    base = dict(settings, arm=p.model.name, nominal=p.to_dict(), timepts=timepts,
+                controller=controller, noise=noise)
     specs = [dict(base, start=c.start, stop=c.stop,
                   sample=[i for i in sample if c.start <= i < c.stop]) for c in engine.chunks(n)]
-    collect = _Collector(n, timepts.size, histories, sample)
+    collect = _Collector(n, timepts.size, histories, sample, p.model)
     _validate.check_memory(f"n={n} patients with histories={histories} and "
                            f"{timepts.size} samples", collect.nbytes)
     t0 = time.perf_counter()

@@ -11,10 +11,17 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["CHANNELS", "settling_times", "overshoots", "error_metrics", "describe",
+__all__ = ["CHANNELS", "channels", "settling_times", "overshoots", "error_metrics", "describe",
            "STATISTICS"]
 
-#: Channels of the per-patient metric tables: the five DOFs and the torque error.
+
+
+def channels(model) -> tuple[str, ...]:
+    """Channels of the per-patient metric tables: ``model``'s DOFs and the torque error."""
+    return tuple(model.dofs) + ("torque_error",)
+
+
+#: :func:`channels` of the thesis's arm: the five DOFs and the torque error.
 CHANNELS: tuple[str, ...] = ("z1", "z2", "z3", "y1", "theta", "torque_error")
 #: Keys of :func:`describe`.
 STATISTICS: tuple[str, ...] = ("mean", "std", "min", "max", "p1", "p99")
@@ -94,11 +101,11 @@ def _metrics(x, t, threshold):
 
 
 def error_metrics(errors, torque_error, timepts, settling_threshold=0.02, ok=None):
-    """Settling times and overshoots of each patient's six error channels.
+    """Settling times and overshoots of each patient's error channels (nq DOFs, torque).
 
     Parameters
     ----------
-    errors : array_like, shape (n, 5, nt)
+    errors : array_like, shape (n, nq, nt)
         ``simulated − reference`` [m, rad].
     torque_error : array_like, shape (n, nt)
         Needed minus applied torque [N·m].
@@ -111,9 +118,9 @@ def error_metrics(errors, torque_error, timepts, settling_threshold=0.02, ok=Non
 
     Returns
     -------
-    settling_time : numpy.ndarray, shape (n, 6)
-        [s], channels :data:`CHANNELS`.
-    overshoot : numpy.ndarray, shape (n, 6)
+    settling_time : numpy.ndarray, shape (n, nq + 1)
+        [s], channels :func:`channels`.
+    overshoot : numpy.ndarray, shape (n, nq + 1)
         [%].
 
     Notes
@@ -124,17 +131,17 @@ def error_metrics(errors, torque_error, timepts, settling_threshold=0.02, ok=Non
     errors = np.asarray(errors)
     torque_error = np.asarray(torque_error)
     t = np.asarray(timepts, dtype=float)
-    n = errors.shape[0]
+    n, nq = errors.shape[:2]
     ok = np.ones(n, dtype=bool) if ok is None else np.asarray(ok, dtype=bool)
-    settle = np.full((n, len(CHANNELS)), np.nan)
-    over = np.full((n, len(CHANNELS)), np.nan)
+    settle = np.full((n, nq + 1), np.nan)
+    over = np.full((n, nq + 1), np.nan)
     if ok.any():
         every = bool(ok.all())
         e = errors if every else errors[ok]
         te = torque_error if every else torque_error[ok]
-        settle[ok, :5], over[ok, :5] = _metrics(e, t, settling_threshold)
+        settle[ok, :nq], over[ok, :nq] = _metrics(e, t, settling_threshold)
         del e
-        settle[ok, 5], over[ok, 5] = _metrics(te, t, settling_threshold)
+        settle[ok, nq], over[ok, nq] = _metrics(te, t, settling_threshold)
     return settle, over
 
 
