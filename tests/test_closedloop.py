@@ -370,11 +370,12 @@ def test_backend_argument(p, small_batch):
     c = pid_controller(p)
     custom = Custom(**{f.name: getattr(c, f.name) for f in dataclasses.fields(c)})
     # a law with no compiled twin: "auto" runs numpy, "numba" refuses. The same law, but
-    # its controller rows of A are central differences (a custom law need not be linear),
-    # the record's the exact [Bc S, Ac]: the same trajectories to rounding.
+    # its linear part A is central differences of the whole loop (a custom law need not be
+    # linear), the record's the analytic arm Jacobian and the exact [Bc S, Ac]: A differs
+    # by the differences' ~1e-9 relative, the trajectories by ~3e-12 over 20 ms.
     a = simulate_closed_loop_batch(p, custom, params, q0, t, backend="auto")
     b = simulate_closed_loop_batch(p, c, params, q0, t, backend="numpy")
-    np.testing.assert_allclose(a.positions, b.positions, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a.positions, b.positions, rtol=0, atol=1e-10)
     assert not np.array_equal(a.positions[:, :, 1:], q0[:, :, None])
     if numba_available():
         with pytest.raises(ValueError, match="backend='numba'"):
