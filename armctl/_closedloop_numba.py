@@ -288,7 +288,7 @@ def _references(i, fns, refgen, Pi, nt, ref_out, ff_out, need_out):
     return rq, rv, ff
 
 
-@_ijit
+@_jit
 def _weights(Gdi, Gendi, Cc, rr, cx, reduced, linear):
     """The step's weights as the columns of one matrix GI (ncol, nall).
 
@@ -356,7 +356,7 @@ def _stages(fns, k, ol, ks, XS, NS, Pi, zi, Ai, ET, PhT, sig, Cc, law, smc, phr,
                 cc[r] = s1[r] + s2[r]
 
 
-@_ijit
+@_jit
 def _combine(XS, NS, GI, v, dall):
     """``v = [x, N_u, N_a + N_b, N_c]`` and ``dall = GIᵀ v`` (every stored row of the step)."""
     d, m = XS.shape[1], NS.shape[1]
@@ -375,7 +375,7 @@ def _combine(XS, NS, GI, v, dall):
                 dall[kk] += GI[k, kk] * vk
 
 
-@_ijit
+@_jit
 def _reference_phi(fns, rq, rv, Pn):
     """``Φ(x_ref)`` of the nominal arm at every time column (the sliding-mode law)."""
     nq = rq.shape[0]
@@ -389,7 +389,7 @@ def _reference_phi(fns, rq, rv, Pn):
     return phr
 
 
-@_ijit
+@_jit
 def _output(fns, jj, xs, dall, sidx, full, wi, rr, cx, reduced, sig, Cc, law, smc, phr, work):
     """The applied torque at output jj from the dense state ``xs`` or its combined row.
 

@@ -54,17 +54,15 @@ from .arms import arm_model
 from .controllers import Controller, SlidingModeController, check_noise_std
 from .feedforward import feedforward_torque
 from .integrators import batch_jacobian, check_bounds, etdrk4_coefficients, etdrk4_steps
-from .model import damping_matrix, load_vector, mass_matrix, stiffness_matrix
 from .nonlinear import (
     accelerations,
     nonlinear_equilibrium,
     nonlinear_system,
     numerical_jacobian,
-    row5_torque,
 )
 from .params import ArmParameters
 from .patients import stack_parameters
-from .trajectory import ReferenceBatch, reference_batch
+from .trajectory import reference_batch
 
 __all__ = [
     "FEEDFORWARDS",
@@ -230,53 +228,6 @@ def _check_noise(noise, model):
 # ---------------------------------------------------------------------------
 # References and feedforward (double precision, any batch)
 # ---------------------------------------------------------------------------
-@dataclass(frozen=True, eq=False)
-class _Signals:
-    """References ``x_ref(t)`` (n, 2·nq) and feedforward ``T_ff(t)`` (n,) of a batch."""
-
-    coef: np.ndarray        # (n, nq, N) double
-    rates: np.ndarray       # (nq,)
-    initial: np.ndarray     # (n, nq)
-    final: np.ndarray       # (n, nq)
-    knots: tuple
-    nominal: ArmParameters
-    feedforward: str
-
-    def states(self, t):
-        """``(q, q̇, q̈)`` at times t (m,), each (n, nq, m); held outside the knots."""
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        N = self.coef.shape[-1]
-        k = np.arange(1, N + 1, dtype=float)
-        lam = self.rates[:, None] * k[None, :]                       # (nq, N)
-        E = np.exp(-lam[:, :, None] * t[None, None, :])               # (nq, N, m)
-        q = np.einsum("idn,dnm->idm", self.coef, E)
-        qd = np.einsum("idn,dnm->idm", self.coef, -lam[:, :, None] * E)
-        qdd = np.einsum("idn,dnm->idm", self.coef, (lam**2)[:, :, None] * E)
-        before, after = t < self.knots[0], t > self.knots[-1]
-        if before.any() or after.any():
-            q[:, :, before] = self.initial[:, :, None]
-            q[:, :, after] = self.final[:, :, None]
-            qd[:, :, before | after] = 0.0
-            qdd[:, :, before | after] = 0.0
-        return q, qd, qdd
-
-    def evaluate(self, t):
-        """``x_ref`` (n, 2·nq, m) [m, rad, m/s, rad/s] and ``T_ff`` (n, m) [N·m] at times t."""
-        q, qd, qdd = self.states(t)
-        p = self.nominal
-        if self.feedforward == "nonlinear":
-            T = row5_torque(np.moveaxis(q, 1, 0), np.moveaxis(qd, 1, 0),
-                            np.moveaxis(qdd, 1, 0), p.to_dict())
-        elif self.feedforward == "linear":
-            a = p.model.actuated_index
-            m5, c5, k5 = mass_matrix(p)[a], damping_matrix(p)[a], stiffness_matrix(p)[a]
-            T = (np.einsum("j,njt->nt", m5, qdd) + np.einsum("j,njt->nt", c5, qd)
-                 + np.einsum("j,njt->nt", k5, q) - float(load_vector(p)[a]))
-        else:
-            T = np.zeros(q.shape[::2])
-        return np.concatenate([q, qd], axis=1), np.asarray(T, dtype=float)
-
-
 def _check_feedforward(feedforward):
     return check_choice("feedforward", feedforward, FEEDFORWARDS)
 
@@ -305,12 +256,6 @@ def closed_loop_references(p: ArmParameters, initial, feedforward: str = "nonlin
     # Another arm's references need the generic reference_batch (its arm= argument).
     arm = {} if p.model.name == "thesis" else {"arm": p.model.name}
     return reference_batch(np.atleast_2d(initial), qf, **arm)
-
-
-def _signals(p, refs: ReferenceBatch, feedforward) -> _Signals:
-    return _Signals(coef=refs.coefficients, rates=np.asarray(refs.rates, dtype=float),
-                    initial=refs.initial, final=refs.final, knots=tuple(refs.knots),
-                    nominal=p, feedforward=feedforward)
 
 
 # ---------------------------------------------------------------------------
@@ -394,7 +339,7 @@ def closed_loop(p: ArmParameters, controller: Controller, *, patient=None, z0: f
     if not math.isfinite(z0):
         raise ValueError(f"z0 must be finite [m], got {z0!r}")
     q0 = nonlinear_equilibrium(patient, z0=z0)
-    sig = _signals(p, closed_loop_references(p, q0, feedforward), feedforward)
+    refs = closed_loop_references(p, q0, feedforward)
     idx = c.measured_index
     m = idx.size
     meas = list(c.measured)
@@ -410,8 +355,9 @@ def closed_loop(p: ArmParameters, controller: Controller, *, patient=None, z0: f
     def refs_at(t):
         # The update and output functions ask for the same time in turn.
         if memo.get("t") != t:
-            xr, tff = sig.evaluate(np.array([t]))
-            memo.update(t=t, value=(xr[0, :, 0], float(tff[0, 0])))
+            states = refs.sample(np.array([t]), precision="double")
+            xr = np.concatenate([states.position[0, :, 0], states.velocity[0, :, 0]])
+            memo.update(t=t, value=(xr, float(_feedforward(p, states, feedforward)[0, 0])))
         return memo["value"]
 
     def law(t, xi, u):
