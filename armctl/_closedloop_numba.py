@@ -141,22 +141,29 @@ def _remainder(fns, X, col, Pi, zi, Alow, sig, Cc, law, smc, phr, y, yr, e, dz, 
     (closedloop._remainder_basis) only their coordinates ``[dz; T − T_u]``.
     Every product sums in column order, as ``numpy.einsum``.
     """
-    ol = Cc is None
+    if Cc is None:         # the null law (the open loop): the torque ff[col], 2·nq states
+        fns[0](X, sig[2][col], zi, 0.0, Pi, out)
+        for r in range(Alow.shape[0]):
+            a1 = 0.0
+            for q in range(X.size):
+                a1 += Alow[r, q] * X[q]
+            out[r] = out[r] - a1
+        return
     Ac, Bc, Baw, lim = law[0], law[1], law[3], law[6]
-    nq = Alow.shape[0] if ol else sig[0].shape[0]
+    nq = sig[0].shape[0]
     tu = _unsaturated(fns, X, col, sig, Cc, law, smc, phr, y, yr, e, dz)
-    tt = tu if ol else _saturate(tu, lim)
+    tt = _saturate(tu, lim)
     fns[0](X, tt, zi, 0.0, Pi, out)
     mi = sig[8].size
     na = 2 * nq
-    d = na if ol else X.size
+    d = X.size
     if d == na or exact:
         for r in range(nq):
             a1 = 0.0
             for q in range(d):
                 a1 += Alow[r, q] * X[q]
             out[r] = out[r] - a1
-        if d == na:        # no controller states (the null law: the open loop)
+        if d == na:        # no controller states
             return
         if out.size < nq + Baw.size:
             for j in range(mi):
@@ -389,7 +396,7 @@ def _reference_phi(fns, rq, rv, Pn):
     return phr
 
 
-@_jit
+@_ijit
 def _output(fns, jj, xs, dall, sidx, full, wi, rr, cx, reduced, sig, Cc, law, smc, phr, work):
     """The applied torque at output jj from the dense state ``xs`` or its combined row.
 
@@ -455,10 +462,10 @@ def _patient(i, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid, re
     linear = smc is None
     ET = np.ascontiguousarray(eX2[i].T)      # this patient's coefficients, for _matvec
     PhT = np.ascontiguousarray(p1h[i].T)
-    if not ol and refgen[0].shape[0] > 0:
-        rq, rv, ff = _references(i, fns, refgen, P[i], nt, outs[4], outs[5], outs[6])
-    else:
-        rq, rv, ff = signals[0][i], signals[1][i], signals[2][i]
+    rq, rv, ff = signals[0][i], signals[1][i], signals[2][i]
+    if Cc is not None:
+        if refgen[0].shape[0] > 0:
+            rq, rv, ff = _references(i, fns, refgen, P[i], nt, outs[4], outs[5], outs[6])
     sig = (rq, rv, ff, signals[3], signals[4], signals[5][i], signals[6], signals[7], idx)
     # Rows of the dense output the law reads: the displacements and the measured
     # states (all rows for the SMC), or rows :nq and the linear law's one combined
@@ -476,7 +483,9 @@ def _patient(i, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid, re
     wi = rr + cx
     nin = (stride - 1) * wi
     GI = _weights(Gd[i], Gend[i], Cc, rr, cx, reduced, linear)
-    phr = np.empty(0) if linear else _reference_phi(fns, rq, rv, law[5])
+    phr = np.empty(0)
+    if smc is not None:
+        phr = _reference_phi(fns, rq, rv, law[5])
     # The four stage states [x, a, b, c] and their remainders [Nu, Na, Nb, Nc] as rows.
     XS = np.empty((4, d))
     NS = np.empty((4, m))
@@ -485,18 +494,20 @@ def _patient(i, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid, re
         x[r] = x0[i, r]
     work = (np.empty(mi), np.empty(mi), np.empty(mi), np.empty(mi), np.empty(m), np.empty(d),
             np.empty(d), np.empty(d))
-    ex = False if ol else law[4][i]
+    ex = False
+    if Cc is not None:
+        ex = law[4][i]
     v = np.empty(ncol)
     dall = np.empty(GI.shape[1])
     xn = np.empty(d)
     xs = np.empty(d)
     for r in range(nout):
         pos[i, r, 0] = x[r]
-    if store:
-        torque[i, 0] = _output(fns, 0, x, dall, 0, True, wi, rr, cx, reduced, sig, Cc, law,
-                               smc, phr, work)[0]
-    if not ol:                 # final (n, d): the closed loop's end states
-        for r in range(d):
+    if Cc is not None:
+        if store:
+            torque[i, 0] = _output(fns, 0, x, dall, 0, True, wi, rr, cx, reduced, sig, Cc,
+                                   law, smc, phr, work)[0]
+        for r in range(d):     # final (n, d): the closed loop's end states
             final[i, r] = x[r]
     first = -1
     if ol:
@@ -542,10 +553,12 @@ def _patient(i, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid, re
             if ol and (bad or (sidx == mm - 1 and endbad)):
                 first = jj
                 break
-            if store:
-                torque[i, jj], nonfinite = _output(fns, jj, xs, dall, sidx, full, wi, rr, cx,
-                                                   reduced, sig, Cc, law, smc, phr, work)
-                bad = bad or nonfinite
+            if Cc is not None:
+                if store:
+                    torque[i, jj], nonfinite = _output(fns, jj, xs, dall, sidx, full, wi, rr,
+                                                       cx, reduced, sig, Cc, law, smc, phr,
+                                                       work)
+                    bad = bad or nonfinite
         if first >= 0:
             break
         if bad:
