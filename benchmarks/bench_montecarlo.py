@@ -64,6 +64,7 @@ from armctl import (
 )
 from armctl.engine import DEFAULT_CHUNK_SIZE
 from armctl.integrators import (
+    DIVERGENCE_LIMITS,
     batch_jacobian,
     etd_phi_functions,
     etdrk4_coefficients,
@@ -317,9 +318,11 @@ def run_benchmark(args) -> dict:
         A = np.ascontiguousarray(np.moveaxis(batch_jacobian(params, x0.T, torque=T_all[:, 0]),
                                              2, 0))
         coef = etdrk4_coefficients(A, h, stride=stride, nout=5)
-        kargs = (kernels.pack_parameters(params, n), np.zeros(n), np.ascontiguousarray(x0),
-                 T_all, *coef, np.ascontiguousarray(A[:, 5:]),
-                 np.array([1.0, 1.0, 1.0, 1.0, np.pi / 2]), t, stride, 1, nsteps, 5)
+        nq = x0.shape[1] // 2
+        kargs = (kernels.model_functions(params), kernels.pack_parameters(params, n),
+                 np.zeros(n), np.ascontiguousarray(x0), T_all, *coef,
+                 np.ascontiguousarray(A[:, nq:]), np.array(DIVERGENCE_LIMITS), t, stride, 1,
+                 nsteps, nq)
         fns["coefficients"] = lambda: etdrk4_coefficients(A, h, stride=stride, nout=5)
         fns["numba_stepping_floor"] = lambda: kernels.etdrk4_kernel(*kargs)
     # Interleaved: the integration and the floor it is compared with, round after round.

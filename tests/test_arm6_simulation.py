@@ -96,7 +96,8 @@ def test_open_loop_batch_matches_solve_ivp(patients, backend):
     assert r.states.shape == (3, 2 * NQ, t.size) and np.all(r.status == "ok")
     for i in range(3):
         P = _patient(s, i)
-        y = _solve(lambda tt, x: np.concatenate([x[NQ:], _accelerations(x, torque(tt), P)]),
+        y = _solve(lambda tt, x, P=P: np.concatenate([x[NQ:],
+                                                       _accelerations(x, torque(tt), P)]),
                    x0[i], t)
         err = np.max(np.abs(r.positions[i] - y[:NQ]))
         assert err < TOL, err
