@@ -503,10 +503,7 @@ def _patient(i, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid, re
     xs = np.empty(d)
     for r in range(nout):
         pos[i, r, 0] = x[r]
-    if Cc is not None:
-        if store:
-            torque[i, 0] = _output(fns, 0, x, dall, 0, True, wi, rr, cx, reduced, sig, Cc,
-                                   law, smc, phr, work)[0]
+    if Cc is not None:         # (torque[i, 0], the law at t = 0, is the caller's)
         for r in range(d):     # final (n, d): the closed loop's end states
             final[i, r] = x[r]
     first = -1

@@ -797,7 +797,8 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     needed = inp.needed
     if backend == "numba":
         pos, torque, final, bad, when, sampled = _steps_numba(c, lim, P, idx, feedforward,
-                                                              p, patient_torque, *args)
+                                                              p, patient_torque, law0[0],
+                                                              *args)
         if sampled is not None:
             reference, tff, needed = sampled
     else:
@@ -1005,9 +1006,12 @@ def _steps_numpy(law, N_low, idx, rows, c, lim, q0, X, A, exact, coefficients, i
     return pos, torque, final, bad, when
 
 
-def _steps_numba(c, lim, P, idx, feedforward, p, patient_torque, q0, X, A, exact,
+def _steps_numba(c, lim, P, idx, feedforward, p, patient_torque, torque0, q0, X, A, exact,
                  coefficients, inp, t, stride, nsteps, b):
     """The same steps in the compiled kernel of :mod:`armctl._closedloop_numba`.
+
+    ``torque0`` (n,): the applied torque at t = 0 (the law at the initial states, as
+    the Jacobian's point; the kernel forms the torque of the later samples).
 
     Returns the numpy steps' arrays and, when the kernel formed the references
     and the feedforward itself (``inp.curves``), ``(reference, feedforward,
@@ -1026,6 +1030,7 @@ def _steps_numba(c, lim, P, idx, feedforward, p, patient_torque, q0, X, A, exact
     noise = inp.noise if inp.noise is not None else np.zeros((n, 0, 0))
     pos = np.empty((n, nq, t.size))
     torque = np.empty((n, t.size))
+    torque[:, 0] = torque0
     final = np.empty((n, d))
     when = np.full(n, np.nan)
     bad = np.zeros(n, dtype=np.bool_)
