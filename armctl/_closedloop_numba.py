@@ -91,7 +91,7 @@ def _saturate(tu, lim):
     return tt
 
 
-@_ijit
+@_jit
 def _unsaturated(fns, X, col, sig, Cc, law, smc, phr, y, yr, e, dz):
     """``T_u = T_ff + u_fb`` [N·m] at the state X and time column col (fills y, yr, e, dz).
 
