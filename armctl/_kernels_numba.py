@@ -53,21 +53,6 @@ def _row5_two(fns, Pn, P, xs, a):
     return torque(xs, a, 0.0, 0.0, Pn), torque(xs, a, 0.0, 0.0, P)
 
 
-@_jit
-def _row5_pair(fns, Pn, P, q, qd, qdd, applied, needed):
-    """Actuated-row torques (eq. 4.19) along (q, q̇, q̈) for the nominal and the patient params."""
-    nt = q.shape[1]
-    nq = q.shape[0]
-    xs = np.zeros(2 * nq)
-    a = np.zeros(nq)
-    for k in range(nt):
-        for r in range(nq):
-            xs[r] = q[r, k]
-            xs[nq + r] = qd[r, k]
-            a[r] = qdd[r, k]
-        applied[k], needed[k] = _row5_two(fns, Pn, P, xs, a)
-
-
 @_ijit
 def _unit_value(final, delta, C, order, r, k):
     """``final[r] · C[order, 0, r, k] + delta[r] · C[order, 1, r, k]``: one reference value.
@@ -162,12 +147,6 @@ def _stats_patient(sim, ref, terr, t, band, final, settle, over, peak_err):
 
 
 @_jit
-def _row5_all(lo, hi, fns, Pn, P, q, qd, qdd, applied, needed):
-    for i in range(lo, hi):
-        _row5_pair(fns, Pn, P[i], q[i], qd[i], qdd[i], applied[i], needed[i])
-
-
-@_jit
 def _reftorque_all(lo, hi, fns, Pn, P, final, delta, C, position, applied, needed):
     for i in range(lo, hi):
         _reference_torques_patient(fns, Pn, P[i], final[i], delta[i], C, position[i], applied[i],
@@ -219,7 +198,6 @@ def _real_cols(f, W, partner, out):
 KERNELS = {
     "real_rows": _real_rows,
     "real_cols": _real_cols,
-    "row5": _row5_all,
     "reftorque": _reftorque_all,
     "stats": _stats_all,
 }

@@ -15,9 +15,6 @@ What is compiled
       path pays ~40 µs of fixed overhead per batched ``accelerations`` call,
       four per step), the dense output and the divergence check fused into
       the same loop.
-    * :func:`row5_torques` — the nominal and the patients' row-5 torques of
-      eq. (3.43) along the same reference states in one pass (inverse
-      dynamics; the Monte Carlo's applied and needed torques).
     * :func:`reference_torques` — the references from their unit curves
       and the same two row-5 torques along them, so the Monte Carlo never
       stores the reference rates and accelerations.
@@ -61,9 +58,8 @@ __all__ = [
     "compiled_kernel",
     "patient_blocks",
     "etdrk4_kernel",
-    "row5_torques",
     "reference_blocks",
-    "row5_torques_numpy",
+    "row5_torques",
     "reference_torques",
     "error_statistics",
     "error_statistics_numpy",
@@ -272,40 +268,6 @@ def etdrk4_kernel(fns, P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride
     return out, bad, when
 
 
-def row5_torques(nominal, params, q, qd, qdd, *, backend: str = "auto"):
-    """Nominal and patient row-5 torques of eq. (3.43) along the same states, in one pass.
-
-    Parameters
-    ----------
-    nominal : mapping
-        Nominal parameters (scalars) [SI].
-    params : mapping
-        Patient parameters ``{name: array (n,) or scalar}`` [SI].
-    q, qd, qdd : numpy.ndarray, shape (n, 5, nt)
-        Positions [m, rad], rates [m/s, rad/s], accelerations [m/s², rad/s²].
-    backend : {"auto", "numpy", "numba"}, default "auto"
-
-    Returns
-    -------
-    applied, needed : numpy.ndarray, shape (n, nt)
-        ``(M(q) q̈)[4] − Q[4]`` [N·m] with the nominal and with each
-        patient's parameters (:func:`armctl.nonlinear.row5_torque`).
-    """
-    q = np.ascontiguousarray(q, dtype=float)
-    qd = np.ascontiguousarray(qd, dtype=float)
-    qdd = np.ascontiguousarray(qdd, dtype=float)
-    if resolve_backend(backend) == "numpy":
-        return row5_torques_numpy(nominal, params, q, qd, qdd)
-    n, _, nt = q.shape
-    Pn = pack_parameters(nominal, 1)[0]
-    P = pack_parameters(params, n)
-    applied = np.empty((n, nt))
-    needed = np.empty((n, nt))
-    patient_blocks(compiled_kernel("row5"), n, model_functions(nominal), Pn, P, q, qd, qdd,
-                   applied, needed)
-    return applied, needed
-
-
 def reference_torques(nominal, params, refs, timepts, *, backend: str = "auto"):
     """Reference positions and the nominal and patient row-5 torques along them, in one pass.
 
@@ -345,7 +307,7 @@ def reference_torques(nominal, params, refs, timepts, *, backend: str = "auto"):
     if refs.linear is None or not refs.linear.all():
         states = refs.sample(t, precision="double")
         applied, needed = row5_torques(nominal, params, states.position, states.velocity,
-                                       states.acceleration, backend=backend)
+                                       states.acceleration)
         return states.position, applied, needed
     n, nt = len(refs), t.size
     C = np.ascontiguousarray(np.stack([refs.unit_curves(t, k) for k in range(3)]))
@@ -387,17 +349,20 @@ def reference_blocks(final, delta, C, nominal, params, position, applied, needed
         position[b] = q
         pb = None if needed is None else {k: (v[b] if np.ndim(v) else v)
                                           for k, v in params.items()}
-        torques = row5_torques_numpy(nominal, pb, q, qd, qdd)
+        torques = row5_torques(nominal, pb, q, qd, qdd)
         applied[b] = torques[0]
         if needed is not None:
             needed[b] = torques[1]
     map_blocks(block, position.shape[0], NUMPY_BLOCK)
 
 
-def row5_torques_numpy(nominal, params, q, qd, qdd):
-    """Numpy twin of :func:`row5_torques` (:func:`~armctl.nonlinear.row5_torque` twice).
+def row5_torques(nominal, params, q, qd, qdd):
+    """Nominal and patient actuated-row torques (eq. 4.19) along the same states [N·m].
 
-    With ``params`` None only the nominal torque is formed (the second is None).
+    ``q, qd, qdd`` (n, nq, nt) [m, rad, /s, /s²]; returns ``applied, needed``
+    (n, nt): :func:`~armctl.nonlinear.row5_torque` with the ``nominal`` and
+    with each patient's ``params`` (with ``params`` None only the nominal torque
+    is formed, the second is None).
     """
     from .nonlinear import row5_torque
     qs, qds, qdds = (np.moveaxis(np.asarray(a, dtype=float), 1, 0) for a in (q, qd, qdd))

@@ -216,13 +216,12 @@ def compile_cost():
     code = ("import time; t0 = time.perf_counter(); import numpy as np;"
             "from armctl import ArmParameters, sample_patients;"
             "from armctl.integrators import batch_equilibrium, simulate_nonlinear_batch;"
-            "from armctl.kernels import error_statistics, row5_torques;"
+            "from armctl.kernels import error_statistics;"
             "s = sample_patients(ArmParameters.thesis(), n=4); P = s.params;"
             "q = batch_equilibrium(P); x0 = np.hstack([q, np.zeros((4, 5))]);"
             "t = np.linspace(0, 0.02, 21); t1 = time.perf_counter();"
             "r = simulate_nonlinear_batch(P, x0, t, 1.0, backend='numba', velocities=False);"
             "z = np.zeros((4, 5, 21));"
-            "row5_torques(ArmParameters.thesis().to_dict(), P, z, z, z, backend='numba');"
             "error_statistics(r.states, z, z[:, 0], t, 0.02, backend='numba');"
             "print(time.perf_counter() - t1)")
     with tempfile.TemporaryDirectory() as cache:

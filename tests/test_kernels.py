@@ -19,7 +19,6 @@ from armctl.kernels import (
     reference_torques,
     resolve_backend,
     row5_torques,
-    row5_torques_numpy,
 )
 from armctl.nonlinear import nonlinear_equilibrium, row5_torque
 from armctl.trajectory import reference_batch
@@ -158,11 +157,11 @@ def reference_states(n, nt=301):
     return t, q, amp * w * np.cos(w * t), -amp * w**2 * np.sin(w * t)
 
 
-def test_row5_torques_numpy_twin_is_row5_torque(sample):
+def test_row5_torques_is_row5_torque(sample):
     n = len(sample)
     _, q, qd, qdd = reference_states(n)
     nominal = ArmParameters.thesis().to_dict()
-    applied, needed = row5_torques_numpy(nominal, sample.params, q, qd, qdd)
+    applied, needed = row5_torques(nominal, sample.params, q, qd, qdd)
     for i in (0, 6):
         pat = sample.patients[i]
         assert np.allclose(needed[i], row5_torque(q[i], qd[i], qdd[i], pat), rtol=0,
@@ -171,17 +170,6 @@ def test_row5_torques_numpy_twin_is_row5_torque(sample):
                            atol=1e-12)
     # Different parameters, different torques: the test would see a mix-up.
     assert np.max(np.abs(applied - needed)) > 1e-3
-
-
-def test_row5_torques_backends_agree(sample):
-    pytest.importorskip("numba")
-    n = len(sample)
-    _, q, qd, qdd = reference_states(n)
-    nominal = ArmParameters.thesis().to_dict()
-    a = row5_torques(nominal, sample.params, q, qd, qdd, backend="numpy")
-    b = row5_torques(nominal, sample.params, q, qd, qdd, backend="numba")
-    for x, y in zip(a, b, strict=True):
-        assert np.max(np.abs(x - y)) <= 1e-12 * max(1.0, np.max(np.abs(x)))
 
 
 @pytest.mark.parametrize("backend", ["numpy", "numba"])
