@@ -766,7 +766,7 @@ def check_bounds(bounds, model):
     except (TypeError, ValueError):
         b = np.zeros(0)
     nq = len(model.dofs)
-    if b.size != nq or not np.all(np.isfinite(b) & (b > 0)):
+    if b.size != nq or not np.all(b > 0):        # (NaN fails; inf: no bound)
         units = ", ".join(model.dof_units[d] for d in model.dofs)
         raise ValueError(f"bounds must be {nq} positive numbers [{units}], got {bounds!r}")
     return b[:, None]

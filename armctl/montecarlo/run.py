@@ -223,6 +223,8 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
     history_sample = _validate.check_int("history_sample", history_sample, 0)
     backend = engine.resolved_backend()
     bounds = tuple(float(v) for v in check_bounds(bounds, p.model)[:, 0])
+    if not all(np.isfinite(bounds)):
+        raise ValueError(f"bounds must be finite [m, rad], got {bounds!r}")
     if controller is not None:
         from ..closedloop import check_closed_loop_options
         controller, noise = check_closed_loop_options(p, controller, noise, model,
