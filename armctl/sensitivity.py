@@ -1,15 +1,19 @@
-"""Global sensitivity analysis: which of the eighteen parameters matter (Sobol, Morris).
+"""Global sensitivity analysis: which of the arm's parameters matter (Sobol, Morris).
 
-:func:`sensitivity` varies the fifteen design parameters and L, Lg, J by the
-same ±dispersion factors as the Monte Carlo (U[1 − d, 1 + d] on every one,
-section 4.3) and attributes the variance of each output to them:
+:func:`sensitivity` varies the parameters that differ between patients
+(``p.model.scaled_parameters``: for the thesis's arm the fifteen design
+parameters and L, Lg, J) by the same ±dispersion factors as the Monte Carlo
+(U[1 − d, 1 + d] on every one, section 4.3) and attributes the variance of
+each output to them; outputs are named by the model's coordinates
+(``p.model.dofs``):
 
 ``"equilibrium"``
     The unforced static equilibrium of every DOF [m, rad] of the chosen
     model: ``"nonlinear equilibrium <dof>"`` solves eq. (3.43) with
     q̇ = q̈ = 0 (batched, :func:`armctl.integrators.batch_equilibrium`),
-    ``"linear equilibrium <dof>"`` is the linear model's K⁻¹F (eq. 3.52),
-    which is not an equilibrium of the nonlinear arm.
+    ``"linear equilibrium <dof>"`` is the linear model's K⁻¹F (eq. 3.52,
+    the generated ``linear_model`` of every sampled arm at once), which is
+    not an equilibrium of the nonlinear arm.
 ``"step"``
     Settling time [s] and overshoot [%] of every DOF in the Table 5.3
     scenario at ``z0`` (linear model whatever ``model``, exact modal
@@ -22,10 +26,11 @@ section 4.3) and attributes the variance of each output to them:
 Methods: ``"sobol"`` (Saltelli sampling, first-order S1 (Saltelli 2010) and
 total ST (Jansen) indices with bootstrap confidence intervals) and
 ``"morris"`` (elementary effects, μ* with its interval and σ). The sampling
-and the estimators come from SALib (optional extra ``armctl[sensitivity]``);
-without it ``"sobol"`` runs on the same estimators written in numpy over
-SciPy's scrambled Sobol sequence (``backend="numpy"``: the same sample and,
-to rounding, the same indices), ``"morris"`` needs SALib.
+and the estimators are SALib's (optional extra ``armctl[sensitivity]``,
+``backend="salib"``) or the same estimators written in numpy, vectorised, over
+SciPy's scrambled Sobol sequence (``backend="numpy"``, the default for Sobol:
+the same sample and, to rounding, the same indices as SALib's); ``"morris"``
+needs SALib.
 
 A Sobol result is converged (:attr:`SensitivityResult.converged`) when every
 confidence half-width is at most ``tolerance`` and the indices at N agree
@@ -55,13 +60,11 @@ from ._validate import (
     real_float,
 )
 from .engine import as_engine
-from .model import DOF_UNITS, DOFS
 from .params import ArmParameters
-from .patients import SCALED_PARAMETERS, patient_parameters, unstack_parameters
+from .patients import patient_parameters, unstack_parameters
 from .thesis import NOMINAL_Z0
 
-__all__ = ["OUTPUTS", "METHODS", "MIN_N", "TOLERANCE", "SensitivityResult", "sensitivity",
-           "ishigami", "ishigami_indices"]
+__all__ = ["OUTPUTS", "METHODS", "MIN_N", "TOLERANCE", "SensitivityResult", "sensitivity"]
 
 #: Output groups :func:`sensitivity` can compute.
 OUTPUTS: tuple[str, ...] = ("equilibrium", "step", "montecarlo")
@@ -74,25 +77,6 @@ MIN_N: dict[str, int] = {"sobol": 16, "morris": 4}
 _DEFAULT_N = {"sobol": 512, "morris": 50}
 #: Default largest confidence half-width of a resolved Sobol index [-].
 TOLERANCE: float = 0.05
-
-
-def ishigami(X, a: float = 7.0, b: float = 0.1):
-    """The Ishigami test function ``sin x1 + a sin² x2 + b x3⁴ sin x1`` on [−π, π]³.
-
-    Its Sobol indices are known in closed form (:func:`ishigami_indices`); the
-    tests run it through the same estimation path as the arm.
-    """
-    X = np.asarray(X, dtype=float)
-    return np.sin(X[:, 0]) + a * np.sin(X[:, 1]) ** 2 + b * X[:, 2] ** 4 * np.sin(X[:, 0])
-
-
-def ishigami_indices(a: float = 7.0, b: float = 0.1):
-    """Analytic first-order and total Sobol indices of :func:`ishigami` (S1, ST)."""
-    v1 = 0.5 * (1 + b * np.pi**4 / 5) ** 2
-    v2 = a**2 / 8
-    v13 = b**2 * np.pi**8 * (1 / 18 - 1 / 50)
-    v = v1 + v2 + v13
-    return np.array([v1, v2, 0.0]) / v, np.array([v1 + v13, v2, v13]) / v
 
 
 # ----------------------------------------------------------------- estimators
@@ -186,29 +170,44 @@ def _have_salib() -> bool:
 # ----------------------------------------------------------------- outputs
 
 
-def _equilibrium_outputs(params, nominal, z0, model):
-    from .montecarlo.pipeline import patient_equilibria
+def _linear_equilibria(params, arm):
+    """``K⁻¹F`` (eq. 3.52) of every stacked arm, shape (n, n_dofs): one generated call."""
+    P = arm.pack(params)
+    d, n = len(arm.dofs), P.shape[1]
+    M, C, K = (np.empty((d, d, n)) for _ in range(3))
+    F, B = np.empty((d, n)), np.empty((d, len(arm.inputs), n))
+    arm.equations.linear_model(P, M, C, K, F, B)
+    return np.linalg.solve(np.moveaxis(K, 2, 0), F.T[:, :, None])[:, :, 0]
 
-    n = np.asarray(params["L"]).size
-    q, found, causes = patient_equilibria(params, np.zeros(n), model)
+
+def _equilibrium_outputs(params, nominal, z0, model):
+    arm = nominal.model
+    if model == "linear":
+        q = _linear_equilibria(params, arm)
+        found = np.all(np.isfinite(q), axis=1)
+        causes = {int(i): "singular or ill-conditioned stiffness matrix"
+                  for i in np.flatnonzero(~found)}
+    else:
+        from .montecarlo.pipeline import patient_equilibria
+
+        q, found, causes = patient_equilibria(params, np.zeros(np.asarray(params["L"]).size),
+                                              model)
     if not np.all(found):
         first = min(causes)
         raise ValueError(f"sensitivity: {int(np.sum(~found))} sampled arms have no static "
                          f"equilibrium of the {model} model (sample {first}: "
                          f"{causes[first]}); reduce the dispersion")
-    return {f"{model} equilibrium {dof}": (q[:, i], DOF_UNITS[dof])
-            for i, dof in enumerate(DOFS)}
+    return {f"{model} equilibrium {dof}": (q[:, i], arm.dof_units[dof])
+            for i, dof in enumerate(arm.dofs)}
 
 
 def _step_outputs(params, nominal, z0, model):
     from .stepbatch import batch_step_metrics
 
     b = batch_step_metrics(unstack_parameters(params), z0=z0)
-    out = {}
-    for i, dof in enumerate(DOFS):
-        out[f"settling time {dof}"] = (b.settling_time[:, 0, i], "s")
-    for i, dof in enumerate(DOFS):
-        out[f"overshoot {dof}"] = (b.overshoot[:, 0, i], "%")
+    dofs = nominal.model.dofs
+    out = {f"settling time {dof}": (b.settling_time[:, 0, i], "s") for i, dof in enumerate(dofs)}
+    out.update({f"overshoot {dof}": (b.overshoot[:, 0, i], "%") for i, dof in enumerate(dofs)})
     if b.unstable.any():
         raise ValueError(f"sensitivity: {int(b.unstable.sum())} sampled arms are unstable; "
                          f"reduce the dispersion")
@@ -226,7 +225,8 @@ def _montecarlo_outputs(params, nominal, z0, model, t_final=1.0, dt=1e-3, backen
     if not np.all(found):
         raise ValueError(f"sensitivity: {int(np.sum(~found))} sampled arms have no static "
                          f"equilibrium; reduce the dispersion")
-    refs = reference_batch(q0, nominal_target(nominal, model))
+    arm = nominal.model
+    refs = reference_batch(q0, nominal_target(nominal, model), arm=arm)
     states = refs.sample(t, precision="double")
     applied = feedforward_torque(nominal, states, model=model).torque
     res = simulate_patients(params, q0, t, applied, model=model, backend=backend)
@@ -234,7 +234,8 @@ def _montecarlo_outputs(params, nominal, z0, model, t_final=1.0, dt=1e-3, backen
         raise ValueError(f"sensitivity: {int(np.sum(res.status != 'ok'))} sampled arms "
                          f"diverged; reduce the dispersion")
     fe = res.states[:, :, -1] - states.position[:, :, -1]
-    out = {f"final error {dof}": (fe[:, i], DOF_UNITS[dof]) for i, dof in enumerate(DOFS)}
+    out = {f"final error {dof}": (fe[:, i], arm.dof_units[dof])
+           for i, dof in enumerate(arm.dofs)}
     out["peak torque"] = (np.max(np.abs(applied), axis=1), "N·m")
     return out
 
@@ -255,7 +256,7 @@ class SensitivityResult:
     method : str
         ``"sobol"`` or ``"morris"``.
     parameters : tuple of str
-        The varied parameters (:data:`armctl.patients.SCALED_PARAMETERS`).
+        The varied parameters (``p.model.scaled_parameters``).
     outputs : tuple of str
         Output names (e.g. ``"settling time z1"``).
     units : dict
@@ -520,6 +521,19 @@ def _check_outputs(outputs):
     return tuple(dict.fromkeys(outputs))
 
 
+def _check_method(method, backend):
+    """``(method, backend)`` checked, "auto" resolved (numpy for Sobol, SALib for Morris)."""
+    method = check_choice("method", method, METHODS)
+    backend = check_choice("backend", backend, ("auto", "salib", "numpy"))
+    if backend == "auto":
+        backend = "numpy" if method == "sobol" else "salib"
+    if backend == "salib" and not _have_salib():
+        raise ImportError("backend='salib' needs SALib: pip install 'armctl[sensitivity]'")
+    if method == "morris" and backend != "salib":
+        raise ImportError("method='morris' needs SALib: pip install 'armctl[sensitivity]'")
+    return method, backend
+
+
 def _check_sample(method, n, dispersion, seed, conf_level, tolerance):
     """``(n, dispersion, seed, tolerance)`` checked, with the other sampling options (errors
     name them); ``dispersion`` as a Python float."""
@@ -550,102 +564,9 @@ def _arm_outputs(p, outputs, model, dispersion, z0, backend, U):
     return out
 
 
-def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
-                model: str = "nonlinear", method: str = "sobol", n: int | None = None,
-                dispersion: float = 0.06, tolerance: float = TOLERANCE,
-                seed: int = 0, z0: float = NOMINAL_Z0, conf_level: float = 0.95,
-                backend: str = "auto", function=None, engine=None) -> SensitivityResult:
-    """Global sensitivity of the arm's outputs to its eighteen parameters.
-
-    Parameters
-    ----------
-    p : ArmParameters, optional
-        Nominal arm (default Table 5.2).
-    outputs : sequence of {"equilibrium", "step", "montecarlo"}
-        Output groups (module docstring).
-    model : {"nonlinear", "linear"}, default "nonlinear"
-        Arm model of the equilibrium and Monte Carlo outputs: eq. (3.43)
-        (outputs ``"nonlinear equilibrium <dof>"``) or eq. (3.50)
-        (``"linear equilibrium <dof>"``, the point K⁻¹F of eq. 3.52). The
-        step outputs are always the linear model's (Table 5.3).
-    method : {"sobol", "morris"}
-        Variance-based indices or elementary effects.
-    n : int, optional
-        Base sample N (Sobol: N·(18 + 2) model evaluations, N a power of 2
-        ≥ 16; Morris: N·(18 + 1)). Default 512 (10,240 evaluations) for
-        Sobol, 50 trajectories for Morris.
-    dispersion : float, default 0.06
-        Every parameter times U[1 − d, 1 + d] (the Monte Carlo's ±6 %).
-    tolerance : float, default 0.05
-        Largest confidence half-width [-] of a resolved Sobol index: wider
-        ones are reported as not resolved (with their interval) and the
-        result is not converged.
-    seed : int, default 0
-        Seed of the sample and the bootstrap.
-    z0 : float, default 0.15
-        Excitation [m] of the step and Monte Carlo scenarios.
-    conf_level : float, default 0.95
-        Level of the confidence intervals.
-    backend : {"auto", "salib", "numpy"}
-        Sampling and estimators: SALib (optional extra) or numpy (Sobol only).
-    function : callable, optional
-        Instead of the arm: ``function(X) -> {name: (values, unit)}`` on the
-        unit-cube sample ``X`` (n_eval, d) mapped by the caller (the tests pass
-        the Ishigami function through the same estimation path); ``p`` and
-        ``outputs`` are then ignored and ``d`` is ``function.dimension``.
-        Picklable (a module-level function) to run on an executor.
-    engine : armctl.Engine, optional
-        Where the model evaluations run: the sample's rows in chunks of
-        ``engine.chunk_size`` (default 1000), in this process or on its
-        executor (:class:`armctl.Engine`); the indices do not depend on it.
-
-    Returns
-    -------
-    SensitivityResult
-
-    Examples
-    --------
-    >>> r = sensitivity(outputs="equilibrium", n=256, backend="numpy")
-    >>> r.top(3)["nonlinear equilibrium theta"]   # the upper-arm length, kt and m3
-    ['L', 'kt', 'm3']
-    >>> r.converged, "nonlinear equilibrium theta / L / ST" in r.unresolved   # N too small
-    (False, True)
-    >>> sensitivity(outputs="equilibrium", n=2048, backend="numpy").converged
-    True
-    """
-    method = check_choice("method", method, METHODS)
-    engine = as_engine(engine)
-    backend = check_choice("backend", backend, ("auto", "salib", "numpy"))
-    if backend == "auto":
-        backend = "salib" if _have_salib() else "numpy"
-    if backend == "salib" and not _have_salib():
-        raise ImportError("backend='salib' needs SALib: pip install 'armctl[sensitivity]'")
-    if method == "morris" and backend != "salib":
-        raise ImportError("method='morris' needs SALib: pip install 'armctl[sensitivity]'")
-    n = _DEFAULT_N[method] if n is None else n
-    n, dispersion, seed, tolerance = _check_sample(method, n, dispersion, seed, conf_level,
-                                                   tolerance)
-    if function is None:
-        p = ArmParameters.thesis() if p is None else check_params(p, "p")
-        model = check_model(model)
-        names = SCALED_PARAMETERS
-        evaluate = functools.partial(_arm_outputs, p, _check_outputs(outputs), model,
-                                     dispersion, z0, engine.resolved_backend())
-    else:
-        names = tuple(getattr(function, "names",
-                              [f"x{i + 1}" for i in range(int(function.dimension))]))
-        evaluate, model = function, None
+def _indices(values, method, problem, U, names, n, conf_level, seed, backend, tolerance):
+    """Indices of every output, and the constant, disagreeing and unresolved entries."""
     d = len(names)
-    if method == "sobol":
-        # the sample and two arrays of its size at least, refused before allocating
-        check_memory(f"n={n} (a Saltelli sample of {n * (d + 2)} rows of {d} factors)",
-                     3 * 8 * n * (d + 2) * d)
-        U = _sobol_sample(d, n, seed, backend)
-    else:
-        problem, U = _morris(d, n, seed)
-    parts = engine.map(evaluate, [U[c] for c in engine.chunks(len(U))], desc="sensitivity")
-    values = {k: (np.concatenate([np.asarray(part[k][0], dtype=float) for part in parts]), unit)
-              for k, (_, unit) in parts[0].items()}
     indices, constant, disagreements, unresolved, units = {}, [], [], [], {}
     for name, (y, unit) in values.items():
         y = np.asarray(y, dtype=float)
@@ -669,6 +590,100 @@ def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
             bad = np.abs(full - half) > fc + hc
             disagreements += [f"{name} / {names[j]} / {key}" for j in np.flatnonzero(bad)]
             unresolved += [f"{name} / {names[j]} / {key}" for j in np.flatnonzero(fc > tolerance)]
+    return indices, constant, disagreements, unresolved, units
+
+
+def sensitivity(p: ArmParameters | None = None, outputs=("equilibrium", "step"),
+                model: str = "nonlinear", method: str = "sobol", n: int | None = None,
+                dispersion: float = 0.06, tolerance: float = TOLERANCE,
+                seed: int = 0, z0: float = NOMINAL_Z0, conf_level: float = 0.95,
+                backend: str = "auto", function=None, engine=None) -> SensitivityResult:
+    """Global sensitivity of the arm's outputs to its parameters.
+
+    Parameters
+    ----------
+    p : parameter object, optional
+        Nominal arm (default Table 5.2's :class:`ArmParameters`); any arm
+        model (``p.model``): its ``scaled_parameters`` vary, its ``dofs``
+        name the outputs.
+    outputs : sequence of {"equilibrium", "step", "montecarlo"}
+        Output groups (module docstring).
+    model : {"nonlinear", "linear"}, default "nonlinear"
+        Arm model of the equilibrium and Monte Carlo outputs: eq. (3.43)
+        (outputs ``"nonlinear equilibrium <dof>"``) or eq. (3.50)
+        (``"linear equilibrium <dof>"``, the point K⁻¹F of eq. 3.52). The
+        step outputs are always the linear model's (Table 5.3).
+    method : {"sobol", "morris"}
+        Variance-based indices or elementary effects.
+    n : int, optional
+        Base sample N (Sobol: N·(d + 2) model evaluations for d varied
+        parameters, N a power of 2 ≥ 16; Morris: N·(d + 1)). Default 512
+        (10,240 evaluations for the thesis's 18) for Sobol, 50 trajectories
+        for Morris.
+    dispersion : float, default 0.06
+        Every varied parameter times U[1 − d, 1 + d] (the Monte Carlo's ±6 %).
+    tolerance : float, default 0.05
+        Largest confidence half-width [-] of a resolved Sobol index: wider
+        ones are reported as not resolved (with their interval) and the
+        result is not converged.
+    seed : int, default 0
+        Seed of the sample and the bootstrap.
+    z0, conf_level : float, default 0.15, 0.95
+        Excitation [m] of the step and Monte Carlo scenarios; confidence level.
+    backend : {"auto", "salib", "numpy"}
+        Sampling and estimators: SALib (optional extra) or numpy (Sobol only);
+        "auto" is numpy for Sobol (the same numbers, vectorised) and SALib
+        for Morris.
+    function : callable, optional
+        Instead of the arm: ``function(X) -> {name: (values, unit)}`` on the
+        unit-cube sample ``X`` (n_eval, d), d = ``function.dimension`` (the
+        tests pass the Ishigami function); picklable to run on an executor.
+    engine : armctl.Engine, optional
+        Where the evaluations run (the sample's rows in chunks of
+        ``engine.chunk_size``); the indices do not depend on it.
+
+    Returns
+    -------
+    SensitivityResult
+
+    Examples
+    --------
+    >>> r = sensitivity(outputs="equilibrium", n=256, backend="numpy")
+    >>> r.top(3)["nonlinear equilibrium theta"]   # the upper-arm length, kt and m3
+    ['L', 'kt', 'm3']
+    >>> r.converged, "nonlinear equilibrium theta / L / ST" in r.unresolved   # N too small
+    (False, True)
+    >>> sensitivity(outputs="equilibrium", n=2048, backend="numpy").converged
+    True
+    """
+    method, backend = _check_method(method, backend)
+    engine = as_engine(engine)
+    n = _DEFAULT_N[method] if n is None else n
+    n, dispersion, seed, tolerance = _check_sample(method, n, dispersion, seed, conf_level,
+                                                   tolerance)
+    if function is None:
+        p = ArmParameters.thesis() if p is None else check_params(p, "p")
+        model = check_model(model)
+        names = p.model.scaled_parameters
+        evaluate = functools.partial(_arm_outputs, p, _check_outputs(outputs), model,
+                                     dispersion, z0, engine.resolved_backend())
+    else:
+        names = tuple(getattr(function, "names",
+                              [f"x{i + 1}" for i in range(int(function.dimension))]))
+        evaluate, model = function, None
+    d = len(names)
+    if method == "sobol":
+        # the sample and two arrays of its size at least, refused before allocating
+        check_memory(f"n={n} (a Saltelli sample of {n * (d + 2)} rows of {d} factors)",
+                     3 * 8 * n * (d + 2) * d)
+        problem, U = None, _sobol_sample(d, n, seed, backend)
+    else:
+        problem, U = _morris(d, n, seed)
+    parts = engine.map(evaluate, [U[c] for c in engine.chunks(len(U))], desc="sensitivity")
+    values = {k: (np.concatenate([np.asarray(part[k][0], dtype=float) for part in parts]), unit)
+              for k, (_, unit) in parts[0].items()}
+    indices, constant, disagreements, unresolved, units = _indices(
+        values, method, problem, U, names, n, conf_level, seed, backend, tolerance)
     return SensitivityResult(
         method=method, parameters=tuple(names), outputs=tuple(values), units=units,
         indices=indices, constant=tuple(constant), n=n, evaluations=int(U.shape[0]),

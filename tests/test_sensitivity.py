@@ -12,7 +12,27 @@ from armctl import ArmParameters, equilibrium
 from armctl.cli import main
 from armctl.model import DOFS
 from armctl.patients import SCALED_PARAMETERS
-from armctl.sensitivity import ishigami, ishigami_indices, sensitivity
+from armctl.sensitivity import sensitivity
+
+
+def ishigami(X, a: float = 7.0, b: float = 0.1):
+    """The Ishigami test function ``sin x1 + a sin² x2 + b x3⁴ sin x1`` on [−π, π]³.
+
+    Its Sobol indices are known in closed form (:func:`ishigami_indices`); the
+    tests run it through the same estimation path as the arm.
+    """
+    X = np.asarray(X, dtype=float)
+    return np.sin(X[:, 0]) + a * np.sin(X[:, 1]) ** 2 + b * X[:, 2] ** 4 * np.sin(X[:, 0])
+
+
+def ishigami_indices(a: float = 7.0, b: float = 0.1):
+    """Analytic first-order and total Sobol indices of :func:`ishigami` (S1, ST)."""
+    v1 = 0.5 * (1 + b * np.pi**4 / 5) ** 2
+    v2 = a**2 / 8
+    v13 = b**2 * np.pi**8 * (1 / 18 - 1 / 50)
+    v = v1 + v2 + v13
+    return np.array([v1, v2, 0.0]) / v, np.array([v1 + v13, v2, v13]) / v
+
 
 BACKENDS = ["numpy"] + (["salib"] if importlib.util.find_spec("SALib") else [])
 
@@ -249,3 +269,35 @@ def test_nonlinear_equilibrium_theta_against_an_independent_salib_run():
     k4, m3 = SCALED_PARAMETERS.index("k4"), SCALED_PARAMETERS.index("m3")
     assert st_lin[k4] > 0.15 and st_lin[m3] < 0.01            # the other point, told apart
     assert "nonlinear equilibrium theta" not in lin.indices
+
+
+@pytest.mark.xfail(reason="needs armctl.patients.patient_parameters to scale "
+                          "p.model.scaled_parameters (the engine2 branch); here it scales the "
+                          "thesis's eighteen", strict=False)
+def test_arm6_linear_equilibrium_ranks_like_its_independent_derivatives():
+    # arm6 (tests/arm6_sympy.py's Taylor expansion, eq. 3.52: q = K0⁻¹F0): S1 against the
+    # shares of the squared scaled derivatives, by central differences here, as above.
+    from armctl import arm_model
+    from tests import arm6_sympy
+
+    num = arm6_sympy.numeric()
+    model = arm_model("arm6")
+    p6 = model.defaults()
+    names = model.scaled_parameters
+    assert len(names) == 20 and {"k6", "c6"} <= set(names)
+    base = p6.to_dict()
+
+    def q_eq(P):
+        _, _, K0, F0, _ = num["linear"](P)
+        return np.linalg.solve(K0, F0)
+    h = 1e-4
+    grad = np.array([(q_eq({**base, k: base[k] * (1 + h)}) - q_eq({**base, k: base[k] * (1 - h)}))
+                     / (2 * h) for k in names])
+    shares = grad**2 / np.sum(grad**2, axis=0)
+    r = sensitivity(p6, outputs="equilibrium", model="linear", n=512, seed=2)
+    assert r.parameters == names
+    assert set(r.outputs) == {f"linear equilibrium {d}" for d in model.dofs}
+    for i, dof in enumerate(model.dofs):
+        s1 = r.indices[f"linear equilibrium {dof}"]["S1"]
+        np.testing.assert_allclose(s1, shares[:, i], atol=0.05)
+        assert r.ranked(f"linear equilibrium {dof}")[0][0] == names[int(np.argmax(shares[:, i]))]

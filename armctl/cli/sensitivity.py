@@ -6,7 +6,7 @@ import sys
 
 from .._validate import MODELS
 from ..sensitivity import METHODS, OUTPUTS, TOLERANCE, sensitivity
-from . import EXIT_ERROR, EXIT_OK, add_params_option, check_out, load_params
+from . import EXIT_ERROR, EXIT_OK, add_params_option, check_out, load_params, save_result
 from ._engine import add_engine_options, engine_from_args
 
 __all__ = ["register", "run"]
@@ -46,14 +46,14 @@ def register(sub) -> None:
     parser.add_argument("--top", type=int, default=5, metavar="K",
                         help="parameters shown per output (default 5)")
     parser.add_argument("--out", default=None, metavar="FILE.json",
-                        help="save the full result as JSON")
+                        help="save the full result as JSON (.json; checked before the run)")
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
     add_engine_options(parser, "1")
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
-    out = check_out(args)
+    out = check_out(args, suffixes=(".json",))
     if args.top < 1:
         raise ValueError(f"--top must be >= 1, got {args.top}")
     p = load_params(args)
@@ -70,11 +70,7 @@ def run(args) -> int:
     else:
         print(res.table(args.top))
     if out is not None:
-        try:
-            res.save(out)
-        except OSError as exc:
-            print(f"armctl sensitivity: error: the result above was not saved: {exc}",
-                  file=sys.stderr)
+        if save_result(res.save, out, "sensitivity") != EXIT_OK:
             return EXIT_ERROR
         if not args.json:
             print(f"saved to {out}")

@@ -14,6 +14,7 @@ import json
 import math
 import os
 import platform
+import queue
 import signal
 import sys
 import time
@@ -26,11 +27,10 @@ import numpy as np
 
 from .. import __version__, thesis
 from .._io import atomic_dir, check_output_path, forked_child_signals, jsonable, signals_deferred
-from .._validate import check_params
-from ..model import DOF_UNITS
-from ..params import PARAMETER_UNITS, ArmParameters
+from .._validate import check_int, check_params, check_vector, finite_float
+from ..params import ArmParameters
 from . import sections as _sections
-from .html import render, report_context
+from .html import not_met_text, render, report_context
 from .sections import ReportContext, flag
 
 __all__ = ["Report", "build_report"]
@@ -80,6 +80,12 @@ class Report:
                 and self.results[s.name].get("available") is False
                 and self.results[s.name].get("computed", True)]
 
+    def not_met(self) -> list[dict]:
+        """The summary's numbers that fail a requirement: ``{"section", "key", "label",
+        "value", "unit"}`` each, in page order (the requirements are not met; the arm may
+        still be stable, so these do not change :attr:`status`)."""
+        return list(self.results.get("summary", {}).get("not_met", []))
+
     def flags(self) -> list[tuple[str, dict]]:
         """``(section, {"status", "message"})`` of every flag, in page order."""
         return [(name, f) for name, fl in self.results.get("summary", {}).get("flags", {})
@@ -119,6 +125,7 @@ class Report:
             lines.append("not available: " + ", ".join(missing))
         for name, f in self.flags():
             lines.append(f"FLAG {name}: {f['status']}: {f['message']}")
+        lines += [f"NOT MET {n['section']}: {not_met_text(n)}" for n in self.not_met()]
         return "\n".join(lines)
 
     def _repr_html_(self):
@@ -141,9 +148,8 @@ def _foreign_entries(path: Path) -> list[str]:
     """Entries of the directory ``path`` that armctl did not write (relative paths).
 
     armctl's own are ``report.html``, ``results.json`` and ``figures/`` with
-    the figures that ``results.json`` lists under ``"files"`` (any
-    ``figures/*.png`` for a report written before that list existed). A
-    directory without an armctl ``results.json`` is foreign as a whole.
+    the figures that ``results.json`` lists under ``"files"``. A directory
+    without an armctl ``results.json`` is foreign as a whole.
     """
     if not path.exists():
         return []
@@ -156,15 +162,13 @@ def _foreign_entries(path: Path) -> list[str]:
         data = None
     if not (isinstance(data, dict) and "armctl_report" in data):
         return [e.name for e in entries]
-    listed = data.get("files")
-    own = set(listed) if isinstance(listed, list) else None
+    own = set(data.get("files") or ())
     foreign = []
     for e in entries:
         if e.name == "figures" and e.is_dir() and not e.is_symlink():
             for g in sorted(e.iterdir()):
                 rel = f"figures/{g.name}"
-                mine = (rel in own) if own is not None else g.name.endswith(".png")
-                if not mine or g.is_symlink() or not g.is_file():
+                if rel not in own or g.is_symlink() or not g.is_file():
                     foreign.append(rel)
         elif e.name not in _REPORT_FILES or e.is_symlink() or not e.is_file():
             foreign.append(e.name + ("/" if e.is_dir() else ""))
@@ -183,33 +187,21 @@ def _check_own_dir(out: Path) -> None:
                      "it did not create: move them, or choose another --out")
 
 
-def _check_int(name, value, low):
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
-    return int(value)
-
-
 def _validate(p, out, patients, seed, params_file, z0, z0_nominal, knots, sections):
     """Check every argument before computing; returns (p, out, ctx, wanted, file hash)."""
-    patients = _check_int("patients", patients, 1)
-    seed = _check_int("seed", seed, 0)
+    patients = check_int("patients", patients, 1)
+    seed = check_int("seed", seed, 0)
     computable = [s.name for s in _sections.REGISTRY if s.compute is not None]
     wanted = computable if sections is None else list(sections)
     for s in wanted:
         if s not in computable:
             raise ValueError(f"unknown section {s!r}; choose from {computable}")
-    try:
-        z0 = tuple(float(z) for z in z0)
-        z0_nominal = float(z0_nominal)
-        knots = tuple(float(k) for k in knots)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"z0, z0_nominal and knots must be numbers: {exc}") from None
-    if not z0 or not all(math.isfinite(z) for z in z0):
-        raise ValueError(f"z0 must be finite values [m], got {z0!r}")
-    if not math.isfinite(z0_nominal):
-        raise ValueError(f"z0_nominal must be finite [m], got {z0_nominal!r}")
-    if len(knots) < 2 or not all(math.isfinite(k) for k in knots) or \
-            any(b <= a for a, b in zip(knots, knots[1:], strict=False)):
+    z0 = tuple(check_vector("z0", z0, unit="m").tolist())
+    z0_nominal = finite_float("z0_nominal", z0_nominal, "m")
+    knots = tuple(check_vector("knots", knots, unit="s").tolist())
+    if not z0:
+        raise ValueError("z0 must hold at least one excitation [m], got ()")
+    if len(knots) < 2 or any(b <= a for a, b in zip(knots, knots[1:], strict=False)):
         raise ValueError(f"knots must be at least two increasing finite times [s], "
                          f"got {knots!r}")
     try:
@@ -224,11 +216,11 @@ def _validate(p, out, patients, seed, params_file, z0, z0_nominal, knots, sectio
         if p is None:
             p = ArmParameters.load(params_file)
         source = f"{params_file}"
-    else:
-        source = "Table 5.2 (built-in)" if p is None or p == ArmParameters.thesis() \
-            else "ArmParameters given to build_report"
-    p = ArmParameters.thesis() if p is None else p
-    check_params(p, "p")
+    p = ArmParameters.thesis() if p is None else check_params(p, "p")
+    if params_file is None:
+        source = (("Table 5.2 (built-in)" if p.model.name == "thesis" else
+                   f"the {p.model.name} arm's defaults (built-in)")
+                  if p == p.model.defaults() else "parameters given to build_report")
     ctx = ReportContext(z0=z0, z0_nominal=z0_nominal, knots=knots, patients=patients,
                         seed=seed, parameter_source=source)
     return p, out, ctx, wanted, file_hash
@@ -305,8 +297,35 @@ def _die_with_parent(parent: int) -> None:
         threading.Thread(target=watch, daemon=True).start()
 
 
-def _child_main(conn, names, p, ctx, dpi, parent):
-    """Body of the background process: compute ``names``, send each outcome."""
+class _Queue:
+    """Groups of sections, taken from the front by the second process and from the back
+    by this one until none is left (a shared pair of indices under a lock)."""
+
+    def __init__(self, groups, mp_ctx=None):
+        self.groups = groups
+        self._ends = mp_ctx.Array("i", [0, len(groups)]) if mp_ctx else [0, len(groups)]
+
+    def take(self, front: bool):
+        """The next group from the front or the back, or None when every group is taken."""
+        lock = self._ends.get_lock() if hasattr(self._ends, "get_lock") else \
+            contextlib.nullcontext()
+        with lock:
+            lo, hi = self._ends[0], self._ends[1]
+            if lo >= hi:
+                return None
+            if front:
+                self._ends[0] = lo + 1
+                return self.groups[lo]
+            self._ends[1] = hi - 1
+            return self.groups[hi - 1]
+
+
+def _child_main(conn, queue, p, ctx, dpi, parent):
+    """Body of the second process: take groups from the front of ``queue``, compute them.
+
+    Sends ``(name, None)`` when a section starts and ``(name, outcome)`` when it
+    is done; ``(None, outcome)`` if the process itself fails.
+    """
     # Ctrl-C reaches the whole process group: the parent handles it and stops us.
     forked_child_signals()
     _die_with_parent(parent)
@@ -314,8 +333,10 @@ def _child_main(conn, names, p, ctx, dpi, parent):
 
     matplotlib.use("Agg")
     try:
-        for name in names:
-            conn.send((name, _outcome(name, p, ctx, dpi)))
+        while (group := queue.take(front=True)) is not None:
+            for name in group:
+                conn.send((name, None))
+                conn.send((name, _outcome(name, p, ctx, dpi)))
     except BaseException as exc:  # noqa: BLE001 - report any failure to the parent
         with contextlib.suppress(Exception):
             conn.send((None, ("failed", f"{type(exc).__name__}: {exc}")))
@@ -324,58 +345,67 @@ def _child_main(conn, names, p, ctx, dpi, parent):
         os._exit(0)
 
 
-class _Background:
-    """The background sections in one forked child that dies with its parent.
+class _Second:
+    """A forked second process that computes sections beside this one and dies with it.
 
-    Stopped (SIGKILL) when the parent leaves the ``with`` block by an
-    exception, Ctrl-C or SIGTERM included. Not a multiprocessing "daemon":
-    a section may start worker processes of its own (a large Monte Carlo).
+    Its messages are read by a thread into :attr:`inbox` as they come, so that
+    the child never waits for this process to finish a section of its own.
+    Stopped (SIGKILL) when the parent leaves the ``with`` block by an exception,
+    Ctrl-C or SIGTERM included. Not a multiprocessing "daemon": a section may
+    start worker processes of its own (a large Monte Carlo).
     """
 
-    def __init__(self, names, p, ctx, dpi, say):
-        self.names, self.proc, self.conn = list(names), None, None
-        if not self.names:
-            return
+    def __init__(self, groups, p, ctx, dpi, say, fork=True):
         import multiprocessing as mp
         import threading
 
+        self.proc, self.inbox, self.queue = None, queue.Queue(), _Queue(groups)
+        self.ended = False
         # fork, and only from a single-threaded process: a forked child inherits
         # no lock held by another thread, and unlike spawn it does not re-run
         # the caller's unguarded script. Elsewhere everything runs here.
+        if not fork or len(groups) < 2:
+            return
         if "fork" not in mp.get_all_start_methods() or threading.active_count() > 1:
             say("      (one process: fork unavailable or other threads running)")
-            self.names = []
             return
+        _preload()
         try:
             ctx_mp = mp.get_context("fork")
-            self.conn, child = ctx_mp.Pipe(duplex=False)
+            self.queue = _Queue(groups, ctx_mp)
+            conn, child = ctx_mp.Pipe(duplex=False)
             self.proc = ctx_mp.Process(target=_child_main, name="armctl-report",
-                                       args=(child, self.names, p, ctx, dpi, os.getpid()))
+                                       args=(child, self.queue, p, ctx, dpi, os.getpid()))
             with signals_deferred():  # a Ctrl-C now is the parent's, after the fork
                 self.proc.start()
             child.close()
         except (OSError, ValueError) as exc:
-            say(f"      no background process ({exc}); running everything here")
-            self.names, self.proc = [], None
+            say(f"      no second process ({exc}); running everything here")
+            self.proc, self.queue = None, _Queue(groups)
+            return
+        threading.Thread(target=self._read, args=(conn,), daemon=True).start()
 
-    def results(self):
-        """Yield ``(name, outcome)`` as the child sends them."""
-        pending = list(self.names)
-        while pending:
+    def _read(self, conn):
+        with conn:
+            while True:
+                try:
+                    self.inbox.put(conn.recv())
+                except (EOFError, OSError):
+                    self.inbox.put(None)
+                    return
+
+    def messages(self, wait: bool):
+        """The child's messages received so far; with ``wait``, all until it ends."""
+        while self.proc is not None and not self.ended:
             try:
-                name, outcome = self.conn.recv()
-            except (EOFError, OSError):
-                code = self.proc.exitcode if self.proc is not None else None
-                for name in pending:
-                    yield name, ("failed", f"the background process ended (exit {code}) "
-                                           "before sending this section")
+                msg = self.inbox.get(block=wait)
+            except queue.Empty:
                 return
-            if name is None:
-                for name in pending:
-                    yield name, outcome
+            if msg is None:
+                self.ended = True
+                self.proc.join()
                 return
-            pending.remove(name)
-            yield name, outcome
+            yield msg
 
     def __enter__(self):
         return self
@@ -388,24 +418,45 @@ class _Background:
             if self.proc.is_alive():  # pragma: no cover - a child that hangs
                 self.proc.kill()
                 self.proc.join()
-            self.conn.close()
         return False
 
 
-def _background(computable, wanted) -> list[str]:
-    """The wanted sections for the background process: those marked ``background`` and
-    every section sharing a result (:attr:`Section.shares`) with one of them."""
-    names = {s.name for s in computable if s.background and s.name in wanted}
-    while True:
-        shared = {r for s in computable if s.name in names for r in s.shares}
-        more = {s.name for s in computable if s.name in wanted and shared & set(s.shares)}
-        if more <= names:
-            return [s.name for s in computable if s.name in names]
-        names |= more
+def _preload() -> None:
+    """Import what every section needs before the fork: the second process inherits it."""
+    import control  # noqa: F401
+    import matplotlib.pyplot  # noqa: F401
+
+
+def _groups(computable, wanted) -> list[tuple[str, ...]]:
+    """The wanted sections in groups computed by one process, in the order they are taken.
+
+    Sections that read a common result (:attr:`Section.shares`) form one group,
+    so that it is computed once. The groups holding a ``background`` section
+    (the slowest) come first: the second process starts with them, this one
+    with the last group.
+    """
+    groups: list[tuple[set, list]] = []
+    for s in computable:
+        if s.name not in wanted:
+            continue
+        joined = [g for g in groups if g[0] & set(s.shares)]
+        shares, names = set(s.shares), []
+        for g in joined:
+            groups.remove(g)
+            shares |= g[0]
+            names += g[1]
+        groups.append((shares, names + [s.name]))
+    slow = {s.name for s in computable if s.background}
+    groups.sort(key=lambda g: not slow & set(g[1]))        # stable: page order otherwise
+    return [tuple(names) for _, names in groups]
 
 
 def _schedule(p, ctx, wanted, dpi, parallel, say):
-    """Compute the wanted sections; returns (results, figures, timings)."""
+    """Compute the wanted sections; returns (results, figures, timings).
+
+    With ``parallel``, a second process takes groups of sections from the front
+    of the queue and this one from the back, until every section is computed.
+    """
     computable = [s for s in _sections.REGISTRY if s.compute is not None]
     order = [s.name for s in computable]
     n_steps = len(order) + 1
@@ -427,23 +478,39 @@ def _schedule(p, ctx, wanted, dpi, parallel, say):
         timings[name] = elapsed
         say(f"      {titles[name]}: done in {elapsed:.1f} s")
 
-    background = _background(computable, wanted) if parallel else []
-    with _Background(background, p, ctx, dpi, say) as bg:
-        for name in bg.names:
+    def handle(msg):
+        name, outcome = msg
+        if name is None:
+            nonlocal child_error
+            child_error = outcome
+        elif outcome is None:
             say(f"[{order.index(name) + 1}/{n_steps}] {titles[name]}: started in a "
                 "background process")
-        for i, name in enumerate(order, 1):
-            if name not in wanted:
-                results[name] = {"available": False, "computed": False,
-                                 "reason": "not computed (not among the selected sections)"}
-            elif name not in bg.names:
-                say(f"[{i}/{n_steps}] {titles[name]} ...")
-                record(name, _outcome(name, p, ctx, dpi))
-        if bg.names:
-            say("      waiting for " + ", ".join(titles[n] for n in bg.names) + " ...")
-        for name, outcome in bg.results():
+        else:
             record(name, outcome)
-    return {k: results[k] for k in order}, figures, timings
+
+    child_error = None
+    for name in order:
+        if name not in wanted:
+            results[name] = {"available": False, "computed": False,
+                             "reason": "not computed (not among the selected sections)"}
+    groups = _groups(computable, wanted)
+    with _Second(groups, p, ctx, dpi, say, fork=parallel) as second:
+        while (group := second.queue.take(front=second.proc is None)) is not None:
+            for name in group:
+                for msg in second.messages(wait=False):
+                    handle(msg)
+                say(f"[{order.index(name) + 1}/{n_steps}] {titles[name]} ...")
+                record(name, _outcome(name, p, ctx, dpi))
+        for msg in second.messages(wait=True):
+            handle(msg)
+        code = second.proc.exitcode if second.proc is not None else None
+    for name in wanted:
+        if name not in results:   # taken by the second process, never sent
+            record(name, child_error or ("failed", f"the background process ended (exit "
+                                                   f"{code}) before sending this section"))
+    return ({k: results[k] for k in order}, figures,
+            {k: timings[k] for k in order if k in timings})
 
 
 # ---------------------------------------------------------------------------
@@ -501,7 +568,7 @@ def _summary(p, results) -> dict:
     out = {}
     stab = _stability(p)
     out["stability"] = stab
-    flags = {}
+    flags, not_met = {}, []
     if _stability_flags(stab):
         flags["summary"] = _stability_flags(stab)
     worst = max((m["max_real_pole"] for m in stab["models"].values()
@@ -521,7 +588,10 @@ def _summary(p, results) -> dict:
         if _ok(data):
             for h in sec.headlines:
                 out[h.key] = h.value(data)
-    out["flags"] = flags
+                if h.failed is not None and h.failed(out[h.key]):
+                    not_met.append({"section": sec.name, "key": h.key, "label": h.label,
+                                    "value": out[h.key], "unit": h.unit})
+    out["flags"], out["not_met"] = flags, not_met
     out["status"] = ("unstable" if any(f["status"] != "failed" for fl in flags.values()
                                        for f in fl) else "ok")
     return jsonable(out)
@@ -614,10 +684,11 @@ def build_report(p: ArmParameters | None = None, out="armctl-report", *, patient
     dpi : int, default 90
         Resolution of the PNG figures.
     parallel : bool, default True
-        Run the background sections (the Monte Carlo and what reads it) in a second
-        (forked) process, which exits when this one dies; one process where
-        fork is unavailable or the caller runs other threads. The results do
-        not depend on it.
+        Compute the sections in two processes: a second (forked) one, which
+        exits when this one dies, takes them from the front of the queue (the
+        Monte Carlo and what reads it first), this one from the back; one
+        process where fork is unavailable or the caller runs other threads.
+        The results do not depend on it.
     progress : callable, optional
         Called with one line of text per step (the CLI prints it on stderr).
 
@@ -655,7 +726,8 @@ def build_report(p: ArmParameters | None = None, out="armctl-report", *, patient
     results.update(sec_results)
     results["summary"] = _summary(p, results)
     results["provenance"] = _provenance(p, ctx, file_hash)
-    results["units"] = {"dofs": dict(DOF_UNITS), "parameters": dict(PARAMETER_UNITS)}
+    results["arm"] = p.model.name
+    results["units"] = {"dofs": dict(p.model.dof_units), "parameters": dict(p.UNITS)}
     results["timings_s"] = timings
     n_steps = len(sec_results) + 1
     say(f"[{n_steps}/{n_steps}] writing {out} ...")

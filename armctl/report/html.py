@@ -6,7 +6,7 @@ import base64
 
 from . import sections as _sections
 
-__all__ = ["Cells", "report_context", "render"]
+__all__ = ["Cells", "fmt", "not_met_text", "report_context", "render"]
 
 
 def _lookup(results, key):
@@ -16,7 +16,8 @@ def _lookup(results, key):
     return node
 
 
-def _fmt(value, digits=4):
+def fmt(value, digits=4):
+    """A number as the page shows it: 4 significant digits, "–" for None, yes/no."""
     if value is None:
         return "–"
     if isinstance(value, bool):
@@ -32,11 +33,18 @@ def _fmt(value, digits=4):
     return str(value)
 
 
+def not_met_text(n: dict) -> str:
+    """A summary number that fails a requirement (``summary.not_met``) as one line."""
+    unit = "" if n["unit"] in ("", "-") else f" {n['unit']}"
+    return f"{n['label']}: {fmt(n['value'])}{unit}"
+
+
 class Cells:
     """Builds table cells whose numbers are looked up in the results dict.
 
     ``num(key)`` is a numeric cell showing ``results[key]`` (dotted JSON path)
-    and carrying the path (``data-key``) and the exact value (``data-value``);
+    and carrying the path (``data-key``) and the exact value (``data-value``),
+    ``nums(base, keys)`` one per key under ``base``;
     ``text(s)`` is a text cell; ``fmt(value)`` formats a number like a cell.
     """
 
@@ -45,10 +53,14 @@ class Cells:
 
     def num(self, key, digits=4, fail=False):
         value = _lookup(self.results, key)
-        cell = {"text": _fmt(value, digits), "key": key, "numeric": True, "fail": bool(fail)}
+        cell = {"text": fmt(value, digits), "key": key, "numeric": True, "fail": bool(fail)}
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             cell["value"] = repr(value)
         return cell
+
+    def nums(self, base, keys, digits=4):
+        """``num(f"{base}.{key}")`` for each of ``keys``."""
+        return [self.num(f"{base}.{k}", digits) for k in keys]
 
     @staticmethod
     def text(s):
@@ -59,9 +71,7 @@ class Cells:
         """A text cell that marks a failed requirement (its row is highlighted)."""
         return {"text": str(s), "numeric": False, "fail": True}
 
-    @staticmethod
-    def fmt(value, digits=4):
-        return _fmt(value, digits)
+    fmt = staticmethod(fmt)
 
 
 def report_context(results: dict, figures: dict) -> dict:
@@ -87,7 +97,9 @@ def report_context(results: dict, figures: dict) -> dict:
         data = results.get(sec.name)
         own = data.get("flags") if isinstance(data, dict) else None
         if sec.name == "summary":  # the summary's "flags" collects every section's
-            own = (own or {}).get("summary", [])
+            own = list((own or {}).get("summary", [])) + [
+                {"status": "not met", "message": not_met_text(n)}
+                for n in data.get("not_met", [])]
         view = {"id": sec.name, "title": sec.title, "text": sec.describe(data),
                 "tables": [], "figures": [], "available": True,
                 "flags": list(own) if isinstance(own, list) else []}
@@ -105,7 +117,13 @@ def report_context(results: dict, figures: dict) -> dict:
     banner = [{"section": name, "title": titles.get(name, name), **f}
               for name, fl in results.get("summary", {}).get("flags", {}).items() for f in fl]
     prov = results["provenance"]
+    dofs = list(results.get("units", {}).get("dofs", ()))
+    arm = results.get("arm", "thesis")
+    model = ("Five-degree-of-freedom arm model after the thesis" if arm == "thesis" else
+             f"The {arm} arm model ({len(dofs)} DOFs: {', '.join(dofs)}), an extension of "
+             "the model of the thesis")
     return {"title": "armctl report", "generated": prov["date"], "sections": sections,
+            "model": model,
             "flags": banner, "params_label": prov["parameter_source"],
             "version": prov["versions"]["armctl"]}
 
