@@ -253,9 +253,7 @@ def closed_loop_references(p: ArmParameters, initial, feedforward: str = "nonlin
     from .model import equilibrium
     feedforward = _check_feedforward(feedforward)
     qf = equilibrium(p) if feedforward == "linear" else nonlinear_equilibrium(p)
-    # Another arm's references need the generic reference_batch (its arm= argument).
-    arm = {} if p.model.name == "thesis" else {"arm": p.model.name}
-    return reference_batch(np.atleast_2d(initial), qf, **arm)
+    return reference_batch(np.atleast_2d(initial), qf, arm=p.model)
 
 
 # ---------------------------------------------------------------------------

@@ -1,8 +1,8 @@
 """Random patients for the Monte Carlo study of section 4.3.
 
-Every patient is the nominal arm with each of its model's parameters — for
-the thesis's arm the fifteen design parameters of Table 5.2 and the constants
-L, Lg and J; every parameter but the angles and gravity — scaled by its own
+Every patient is the nominal arm with each of its model's scaled parameters —
+for the thesis's arm the fifteen design parameters of Table 5.2 and the
+constants L, Lg and J (``model.scaled_parameters``) — scaled by its own
 random factor, plus a random excitation z0 at the hand (the thesis's "wide range of initial
 conditions"). Patient ``i`` draws its numbers from its own child of
 ``numpy.random.SeedSequence(seed)``, so it is the same patient whatever the
@@ -22,31 +22,16 @@ from .arms import arm_model
 from .params import ArmParameters
 
 __all__ = ["SCALED_PARAMETERS", "DISTRIBUTIONS", "DEFAULT_Z0_RANGE", "PatientSample",
-           "sample_patients", "patient_factors", "patient_parameters", "scaled_parameters",
+           "sample_patients", "patient_factors", "patient_parameters",
            "stack_parameters", "unstack_parameters"]
 
 #: Range of each patient's base excitation z0 [m]: the span of Table 5.3's
 #: excitations (5 to 25 cm), the thesis's "wide range of initial" conditions.
 DEFAULT_Z0_RANGE: tuple[float, float] = (min(thesis.TABLE_5_3_Z0), max(thesis.TABLE_5_3_Z0))
 
-#: Unit of gravity's acceleration: the parameter a patient does not change.
-_GRAVITY_UNIT = "m/s²"
-
-
-def scaled_parameters(model) -> tuple[str, ...]:
-    """Parameters of ``model`` scaled per patient, in the order their factors are drawn.
-
-    The design parameters in design-vector order, then the other parameters
-    in description order, except angles (θ̃) and gravity (unit m/s²).
-    """
-    rest = tuple(q.name for q in model.parameters
-                 if not q.design and not q.angle and q.unit != _GRAVITY_UNIT)
-    return model.design + rest
-
-
-#: :func:`scaled_parameters` of the thesis's arm: the fifteen design parameters
+#: ``scaled_parameters`` of the thesis's arm model: the fifteen design parameters
 #: of Table 5.2, then L, Lg and J.
-SCALED_PARAMETERS: tuple[str, ...] = scaled_parameters(arm_model("thesis"))
+SCALED_PARAMETERS: tuple[str, ...] = arm_model("thesis").scaled_parameters
 
 #: Names accepted by ``distribution``.
 DISTRIBUTIONS: tuple[str, ...] = ("uniform", "normal")
@@ -94,13 +79,13 @@ def patient_factors(seed: int, indices, dispersion: float = thesis.MONTE_CARLO.d
     distribution : {"uniform", "normal"}, default "uniform"
         Distribution of the factors (see :func:`sample_patients`).
     model : ArmModel, optional
-        The arm model whose :func:`scaled_parameters` get factors (default
+        The arm model whose ``model.scaled_parameters`` get factors (default
         the thesis's).
 
     Returns
     -------
     factors : numpy.ndarray, shape (n, k)
-        Factors of the k :func:`scaled_parameters` [-].
+        Factors of the k ``model.scaled_parameters`` [-].
     z0 : numpy.ndarray, shape (n,)
         Excitations [m].
 
@@ -109,14 +94,14 @@ def patient_factors(seed: int, indices, dispersion: float = thesis.MONTE_CARLO.d
     Patient ``i`` uses ``numpy.random.default_rng(SeedSequence(seed,
     spawn_key=(i,)))``, which is the ``i``-th child of
     ``SeedSequence(seed).spawn(n)``; it first draws its k factors (in
-    :func:`scaled_parameters` order), then its z0.
+    ``model.scaled_parameters`` order), then its z0.
     """
     seed = _validate.check_int("seed", seed, 0)
     d, (lo, hi) = _check_options(dispersion, z0_range, distribution)
     idx = np.asarray(indices).reshape(-1)
     if idx.size and (not np.issubdtype(idx.dtype, np.integer) or idx.min() < 0):
         raise ValueError(f"indices must be non-negative integers, got {indices!r}")
-    nf = len(scaled_parameters(arm_model("thesis") if model is None else model))
+    nf = len((arm_model("thesis") if model is None else model).scaled_parameters)
     factors = np.empty((idx.size, nf))
     z0 = np.empty(idx.size)
     for row, i in enumerate(idx.tolist()):
@@ -142,7 +127,7 @@ def patient_parameters(p: ArmParameters, factors) -> dict:
     p : parameter object
         Nominal parameters (of any arm model).
     factors : array_like, shape (n, k)
-        Factors of the model's :func:`scaled_parameters` [-] (from
+        Factors of the model's ``model.scaled_parameters`` [-] (from
         :func:`patient_factors`).
 
     Returns
@@ -160,7 +145,7 @@ def patient_parameters(p: ArmParameters, factors) -> dict:
         and positive (naming the parameter and the first patient row).
     """
     _validate.check_params(p, "p")
-    scaled = scaled_parameters(p.model)
+    scaled = p.model.scaled_parameters
     try:
         f = np.asarray(factors, dtype=float)
     except (TypeError, ValueError):
@@ -226,7 +211,7 @@ class PatientSample:
     z0 : numpy.ndarray, shape (n,)
         Hand excitation of each patient before t = 0 [m].
     factors : numpy.ndarray, shape (n, k)
-        Scale factors of the model's :func:`scaled_parameters` [-].
+        Scale factors of the model's ``model.scaled_parameters`` [-].
     indices : numpy.ndarray, shape (n,)
         Global patient indices (the ``spawn_key`` of each patient's seed).
     seed : int
@@ -321,7 +306,7 @@ def sample_patients(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
     -----
     Section 4.3: 1000 patients with "variations in hand, forearm, and
     upper-arm masses, segment lengths, arm stiffness, and damping
-    coefficients" of ±6 %. Every parameter of :func:`scaled_parameters` gets
+    coefficients" of ±6 %. Every parameter of ``model.scaled_parameters`` gets
     an independent factor — for the thesis's arm k1..k5, kt, c1..c5, ct,
     m1..m3 and L, Lg and J (so Lg/L varies too); θ̃ and g are kept.
     Reproducibility: see :func:`patient_factors`.

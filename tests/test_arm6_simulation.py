@@ -10,7 +10,6 @@ references. Both backends (numpy and numba) are held to 1e-6 [m, rad] on the
 Monte Carlo's grid (dt = 1 ms, h = 8 ms), the accuracy the Monte Carlo claims.
 """
 
-import inspect
 from functools import lru_cache
 
 import numpy as np
@@ -24,7 +23,6 @@ from armctl.controllers import make_controller
 from armctl.integrators import batch_equilibrium, simulate_nonlinear_batch
 from armctl.kernels import numba_available
 from armctl.patients import sample_patients
-from armctl.trajectory import reference_batch
 from tests import arm6_sympy
 
 ARM = armctl.arm_model("arm6")
@@ -34,11 +32,6 @@ BACKENDS = ["numpy"] + (["numba"] if numba_available() else [])
 TOL = 1e-6                       # [m, rad]
 # The Monte Carlo's grid: dt = 1 ms, 8 output intervals per ETDRK4 step.
 DT, STRIDE = 1e-3, 8
-
-generic_references = pytest.mark.skipif(
-    "arm" not in inspect.signature(reference_batch).parameters,
-    reason="another arm's references need the generic armctl.reference_batch(arm=)")
-
 
 @lru_cache(maxsize=1)
 def _sympy_functions():
@@ -144,7 +137,6 @@ def _law(c, Pn):
     return law
 
 
-@generic_references
 @pytest.mark.parametrize("name", ["lqr", "lqi", "lqg", "pid", "smc"])
 def test_closed_loop_batch_matches_solve_ivp(patients, name):
     """simulate_closed_loop_batch with each controller, both backends, on the Monte
@@ -180,7 +172,6 @@ def test_closed_loop_batch_matches_solve_ivp(patients, name):
             assert err < TOL, (name, err)
 
 
-@generic_references
 def test_monte_carlo_matches_solve_ivp():
     """monte_carlo on arm6 (open loop, the nominal feedforward): its patients' simulated
     histories against the solve of each patient's own sympy equations under the torque

@@ -15,7 +15,7 @@ from .._display import html_table, text_repr
 from .._io import atomic_open, jsonable
 from ..arms import arm_model
 from ..params import ArmParameters
-from ..patients import patient_parameters, scaled_parameters, unstack_parameters
+from ..patients import patient_parameters, unstack_parameters
 from .pipeline import STATUSES
 from .statistics import STATISTICS, channels, describe
 
@@ -235,7 +235,7 @@ class MonteCarloResult:
     z0 : numpy.ndarray, shape (n,)
         Excitation of each patient before t = 0 [m].
     factors : numpy.ndarray, shape (n, 18)
-        Scale factors of :func:`armctl.patients.scaled_parameters` (the
+        Scale factors of ``model.scaled_parameters`` (the
         patients are ``nominal × factor``, see :attr:`params`).
     timepts : numpy.ndarray, shape (nt,)
         Output times [s].
@@ -717,7 +717,7 @@ class MonteCarloResult:
         except (TypeError, ValueError, AttributeError) as exc:
             raise bad("header.settings.arm", f"is not an arm model ({exc})") from None
         nq = len(model.dofs)
-        shapes = {"z0": (n,), "factors": (n, len(scaled_parameters(model))), "diverged_at": (n,),
+        shapes = {"z0": (n,), "factors": (n, len(model.scaled_parameters)), "diverged_at": (n,),
                   "final_errors": (n, nq), "final_torque_error": (n,), "peak_torque": (n,),
                   "settling_time": (n, nq + 1), "overshoot": (n, nq + 1)}
         for k, shape in shapes.items():

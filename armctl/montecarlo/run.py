@@ -11,7 +11,7 @@ from ..engine import Engine, as_engine
 from ..feedforward import TORQUE_LIMIT
 from ..integrators import check_bounds
 from ..params import ArmParameters
-from ..patients import DEFAULT_Z0_RANGE, sample_patients, scaled_parameters
+from ..patients import DEFAULT_Z0_RANGE, sample_patients
 from .pipeline import _STATUS_DTYPE, default_stride, run_chunk
 from .result import HistorySample, MonteCarloResult
 
@@ -37,7 +37,7 @@ class _Collector:
         self.n = n
         nq = self.nq = len(model.dofs)
         self.shapes = {
-            "z0": ((n,), float), "factors": ((n, len(scaled_parameters(model))), float),
+            "z0": ((n,), float), "factors": ((n, len(model.scaled_parameters)), float),
             "status": ((n,), _STATUS_DTYPE), "diverged_at": ((n,), float),
             "final_errors": ((n, nq), float), "final_torque_error": ((n,), float),
             "peak_torque": ((n,), float), "settling_time": ((n, nq + 1), float),
@@ -250,7 +250,7 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
                 "torque_limit": torque_limit, "settling_threshold": settling_threshold,
                 "chunk_size": engine.chunks(n)[0].stop, "bounds": bounds, "stride": int(stride),
                 "histories": histories, "backend": backend,
-                "scaled_parameters": list(scaled_parameters(p.model)),
+                "scaled_parameters": list(p.model.scaled_parameters),
                 "controller": None if controller is None else controller.name,
                 "noise": None if noise is None else noise.to_dict()}
     sample = [] if histories else history_sample_indices(n, history_sample, seed).tolist()
