@@ -166,8 +166,8 @@ def _real_rows(f, X, partner, out):
     """``out[c, p, j] = Re f[p, j] X[c, p, j] + Im f[p, j] X[c, p, partner[p, j]]``.
 
     The rows of ``F X`` for the real block-diagonal F of
-    :func:`armctl.integrators._real_eigenbasis` (``X`` in the (columns,
-    patients, d) layout of ``armctl.integrators._coefficients_eig``): the
+    :func:`armctl.etd._real_eigenbasis` (``X`` in the (columns,
+    patients, d) layout of ``armctl.etd._coefficients_eig``): the
     products and the sum of its numpy expression, one rounding each, so the
     same numbers to the last bit, in one pass and without the gathered copy.
     """
