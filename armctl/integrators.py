@@ -50,10 +50,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import kernels
-from ._threads import map_blocks
 from ._validate import check_choice, uniform_grid
+from .arms import arm_model
+from .etd import _expm_taylor, etd_phi_functions, etdrk4_coefficients
 from .nonlinear import (
     EquilibriumError,
+    _model_and_P,
     accelerations,
     generalized_forces,
     numerical_jacobian,
@@ -62,6 +64,7 @@ from .nonlinear import (
 __all__ = [
     "BatchResult",
     "DIVERGENCE_LIMITS",
+    "divergence_limits",
     "batch_equilibrium",
     "batch_jacobian",
     "etd_phi_functions",
@@ -71,11 +74,20 @@ __all__ = [
     "simulate_linear_batch",
 ]
 
-#: Divergence limits of the absolute displacements ``[z1, z2, z3, y1, theta]``
-#: [m, m, m, m, rad]; a patient whose state leaves them (or becomes NaN) is
-#: flagged ``"diverged"``. One metre is more than three arm lengths; the
-#: elbow angle must stay within ±π/2 of θ̃.
-DIVERGENCE_LIMITS: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, math.pi / 2)
+#: Divergence limit of an absolute displacement by its unit: a patient whose
+#: state leaves them (or becomes NaN) is flagged ``"diverged"``. One metre is
+#: more than three arm lengths; an angle must stay within ±π/2 of its nominal.
+_LIMIT_BY_UNIT = {"m": 1.0, "rad": math.pi / 2}
+
+
+def divergence_limits(model) -> tuple[float, ...]:
+    """Divergence limits of ``model``'s coordinates [m or rad], in :attr:`~ArmModel.dofs` order."""
+    return tuple(_LIMIT_BY_UNIT[model.dof_units[d]] for d in model.dofs)
+
+
+#: :func:`divergence_limits` of the thesis's arm ``[z1, z2, z3, y1, theta]``
+#: [m, m, m, m, rad].
+DIVERGENCE_LIMITS: tuple[float, ...] = divergence_limits(arm_model("thesis"))
 
 
 @dataclass
@@ -86,8 +98,8 @@ class BatchResult:
     ----------
     time : numpy.ndarray, shape (nt,)
         Output times [s].
-    states : numpy.ndarray, shape (n, 10, nt)
-        Absolute ``[z1, z2, z3, y1, theta, z1_dot, ..., theta_dot]``
+    states : numpy.ndarray, shape (n, 2·nq or nq, nt)
+        Absolute states in the model's state order (positions, then rates)
         [m, rad, m/s, rad/s]; NaN after a patient diverged.
     status : numpy.ndarray of str, shape (n,)
         ``"ok"`` or ``"diverged"``.
@@ -97,6 +109,8 @@ class BatchResult:
         Integration method.
     step : float
         Internal step [s].
+    dofs : int
+        Number of coordinates nq.
     """
 
     time: np.ndarray
@@ -105,11 +119,12 @@ class BatchResult:
     diverged_at: np.ndarray
     method: str
     step: float
+    dofs: int
 
     @property
     def positions(self) -> np.ndarray:
-        """Displacements ``(n, 5, nt)`` [m, rad]."""
-        return self.states[:, :5]
+        """Displacements ``(n, nq, nt)`` [m, rad]."""
+        return self.states[:, :self.dofs]
 
 
 # -- helpers -------------------------------------------------------------------
@@ -251,9 +266,8 @@ def batch_equilibrium(params, z0=0.0, torque=0.0, *, tol: float = 1e-12,
 
     Returns
     -------
-    numpy.ndarray, shape (n, 5)
-        ``[z1, z2, z3, y1, theta]`` [m, rad] solving eq. (3.43) with
-        q̇ = q̈ = 0.
+    numpy.ndarray, shape (n, nq)
+        The coordinates [m, rad] solving eq. (3.43) with q̇ = q̈ = 0.
 
     Raises
     ------
@@ -271,23 +285,25 @@ def batch_equilibrium(params, z0=0.0, torque=0.0, *, tol: float = 1e-12,
     (tested).
     """
     P = _as_params(params)
+    model = _model_and_P(P)[0]
+    nq, ia = len(model.dofs), model.actuated_index
     z0 = np.asarray(z0, dtype=float)
     torque = np.asarray(torque, dtype=float)
     if not (np.all(np.isfinite(z0)) and np.all(np.isfinite(torque))):
         raise ValueError("z0 and torque must be finite")
     n = _batch_size(P, z0, torque)
-    zeros = np.zeros((5, n))
+    zeros = np.zeros((nq, n))
 
     def residual(q):
         Q = generalized_forces(q, zeros, P, z0=z0)
-        Q[4] = Q[4] + torque
+        Q[ia] = Q[ia] + torque
         return Q
 
-    q = np.zeros((5, n))
+    q = np.zeros((nq, n))
     active = np.ones(n, dtype=bool)
     for _ in range(maxiter):
         R = residual(q)
-        J = np.moveaxis(numerical_jacobian(residual, q), 2, 0)   # (n, 5, 5)
+        J = np.moveaxis(numerical_jacobian(residual, q), 2, 0)   # (n, nq, nq)
         step = np.linalg.solve(J, -R.T[:, :, None])[:, :, 0].T
         step[:, ~active] = 0.0
         q = q + step
@@ -301,457 +317,65 @@ def batch_equilibrium(params, z0=0.0, torque=0.0, *, tol: float = 1e-12,
     return q.T
 
 
-def batch_jacobian(params, x, torque=0.0, z0=0.0, h: float = 1e-7, *,
-                   backend: str = "auto") -> np.ndarray:
+def batch_jacobian(params, x, torque=0.0, z0=0.0) -> np.ndarray:
     """Jacobian of the nonlinear state equations for a batch of patients.
 
     Parameters
     ----------
     params : mapping
-        Parameters ``{name: array (n,)}``.
-    x : array_like, shape (10, n)
+        Parameters ``{name: array (n,)}`` of one arm model.
+    x : array_like, shape (2·nq, n)
         States [m, rad, m/s, rad/s] (patients on the last axis).
     torque, z0 : float or array_like (n,)
-        Elbow torque [N·m] and hand excitation [m] held fixed.
-    h : float, default 1e-7
-        Central-difference step [m, rad, m/s, rad/s].
-    backend : {"auto", "numpy", "numba"}, default "auto"
-        ``numerical_jacobian`` of ``accelerations`` (20 batched calls), or
-        the compiled kernel (optional extra ``armctl[fast]``) with the same
-        arithmetic per patient: the same Jacobian to the last bit.
+        Torque on the actuated coordinate [N·m] and hand excitation [m]
+        held fixed (ż0 = 0).
 
     Returns
     -------
-    numpy.ndarray, shape (10, 10, n)
-        ``∂ẋ/∂x``; the upper half is exactly ``[0, I]``.
+    numpy.ndarray, shape (2·nq, 2·nq, n)
+        ``∂ẋ/∂x``: the upper half ``[0, I]``, the lower the model's generated
+        analytic ``state_jacobian`` (∂q̈/∂x of eq. 3.43).
     """
     P = _as_params(params)
+    model, Pv = _model_and_P(P)
+    nq = len(model.dofs)
     x = np.asarray(x, dtype=float)
-    if x.ndim != 2 or x.shape[0] != 10:
-        raise ValueError(f"x must have shape (10, n) (states, patients), got {x.shape}")
+    if x.ndim != 2 or x.shape[0] != 2 * nq:
+        raise ValueError(f"x must have shape ({2 * nq}, n) (states, patients), got {x.shape}")
     n = x.shape[1]
     m = _batch_size(P, torque, z0)
     if m not in (1, n):
         raise ValueError(f"params, torque and z0 are for {m} patients, x for {n}")
-    if kernels.resolve_backend(backend) == "numba":
-        A = np.zeros((n, 10, 10))
-        A[:, np.arange(5), np.arange(5, 10)] = 1.0
-        # Writable copies (a read-only view would be another type: another compilation).
-        z = np.array(np.broadcast_to(z0, (n,)), dtype=float)
-        T = np.array(np.broadcast_to(torque, (n,)), dtype=float)
-        kernels.patient_blocks(kernels.compiled_kernel("jacobian"), n,
-                               kernels.pack_parameters(P, n), z, np.ascontiguousarray(x.T), T,
-                               float(h), A)
-        return np.moveaxis(A, 0, 2)
-    A = np.zeros((10, 10, n))
-    A[np.arange(5), np.arange(5, 10)] = 1.0
-    A[5:] = numerical_jacobian(
-        lambda xx: accelerations(xx[:5], xx[5:], P, z0=z0, torque=torque), x, h=h)
+    A = np.zeros((2 * nq, 2 * nq, n))
+    A[np.arange(nq), np.arange(nq, 2 * nq)] = 1.0
+    model.equations.state_jacobian(tuple(x), np.asarray(torque, dtype=float),
+                                   np.asarray(z0, dtype=float), 0.0, Pv, A[nq:])
     return A
 
 
-#: φ-functions of |z| below this are summed as a Taylor series, above it by the
-#: closed form ``φ1 = (e^z − 1)/z``, ``φ2 = (φ1 − 1)/z``, ``φ3 = (φ2 − ½)/z``.
-#: The closed form loses about ``6 ε / |z|²`` relative in φ3 to cancellation
-#: (≤ 1.4e-15 for |z| ≥ 1); the series, cut after :data:`_PHI_TERMS` terms, has
-#: a truncation error below ``|z|^K / (K + 1)! ≈ 2e-20`` for |z| < 1 (the first
-#: omitted term of φ1; those of φ2, φ3 are smaller).
-_PHI_SERIES_RADIUS = 1.0
-_PHI_TERMS = 20
-# 1/(j + 3)!, j = 0 .. _PHI_TERMS − 1: the coefficients of φ3's series.
-_PHI3_COEFFICIENTS = tuple(1.0 / math.factorial(j + 3) for j in range(_PHI_TERMS))
-
-
-def _phi_scalar(z):
-    """``φ1, φ2, φ3`` of a complex array, accurate to ~1e-15 relative for every z.
-
-    ``φk(z) = Σ_j z^j / (j + k)!``; see :data:`_PHI_SERIES_RADIUS` for the split
-    between the series and the closed form. Inside the radius φ3 is its series
-    in Horner form and ``φ2 = ½ + z φ3``, ``φ1 = 1 + z φ2`` (no cancellation
-    for |z| < 1: ``|φ3| ≤ e − 5/2 ≈ 0.22 < ½`` and ``|φ2| ≤ e − 2 ≈ 0.72 < 1``).
-    ``expm1`` and not ``e^z − 1`` outside it: near ``z = 2πik`` the latter cancels.
-    """
-    small = np.abs(z) < _PHI_SERIES_RADIUS
-    zs = np.where(small, 1.0, z)
-    p1 = np.expm1(zs) / zs
-    p2 = (p1 - 1.0) / zs
-    p3 = (p2 - 0.5) / zs
-    if small.any():
-        zz = z[small]
-        ser = np.full_like(zz, _PHI3_COEFFICIENTS[-1])
-        for c in _PHI3_COEFFICIENTS[-2::-1]:
-            ser *= zz
-            ser += c
-        p3[small] = ser
-        ser = ser * zz + 0.5
-        p2[small] = ser
-        p1[small] = ser * zz + 1.0
-    return p1, p2, p3
-
-
-def _expm_taylor(W, theta=0.25, degree=12):
-    """Batched matrix exponential by scaling and squaring of a Taylor polynomial.
-
-    Parameters
-    ----------
-    W : numpy.ndarray, shape (..., m, m)
-        Stack of matrices.
-    theta : float, default 0.25
-        Scaling target: ``W / 2^s`` has ∞-norm ≤ θ (one ``s`` for the whole
-        stack, from its largest norm).
-    degree : int, default 12
-        Degree of the Taylor polynomial (Horner form).
-
-    Returns
-    -------
-    numpy.ndarray, shape (..., m, m)
-
-    Notes
-    -----
-    With ``‖X‖ ≤ 0.25`` the Taylor remainder after degree 12 is below
-    ``0.25¹³ / 13! ≈ 2.4e-18``, under double-precision rounding; the ``s``
-    squarings then amplify rounding by ~2ˢ as in any scaling-and-squaring
-    method (Higham 2005). Why not ``scipy.linalg.expm``: its Padé method
-    picks a degree and scaling per matrix and works matrix by matrix, while
-    here the whole (n, m, m) stack goes through ~12 + s batched ``matmul``
-    calls. Timings against ``scipy.linalg.expm`` and the agreement of the two:
-    docs/performance.md (``benchmarks/bench_montecarlo.py``).
-    """
-    norm = float(np.max(np.sum(np.abs(W), axis=-1)))
-    s = max(0, math.ceil(math.log2(norm / theta))) if norm > 0 else 0
-    X = W / 2.0**s
-    eye = np.eye(W.shape[-1])
-    R = eye + X / degree
-    for k in range(degree - 1, 0, -1):
-        R = eye + (X @ R) / k
-    for _ in range(s):
-        R = R @ R
-    return R
-
-
-def _phi_blocks_expm(Ab, X_scale):
-    """``[e^Y, φ1(Y)B, φ2(Y)B, φ3(Y)B]`` for ``Y = X_scale·A`` by ``expm``.
-
-    First block row of ``expm([[Y, B, 0, 0], [0, 0, I, 0], [0, 0, 0, I], [0]])``
-    with ``B = [0; I]`` (Saad's augmented-matrix identity); ``A`` is (n, d, d)
-    and ``B`` is (d, d − 5): the arm's 10 states (B = [0; I5]), or the arm plus
-    controller states of :func:`armctl.closedloop.simulate_closed_loop_batch`.
-    """
-    n, d = Ab.shape[:2]
-    m = d - 5
-    W = np.zeros((n, d + 3 * m, d + 3 * m))
-    W[:, :d, :d] = X_scale * Ab
-    W[:, 5:d, d:d + m] = np.eye(m)
-    W[:, d:d + m, d + m:d + 2 * m] = np.eye(m)
-    W[:, d + m:d + 2 * m, d + 2 * m:] = np.eye(m)
-    E = _expm_taylor(W)
-    return (E[:, :d, :d], E[:, :d, d:d + m], E[:, :d, d + m:d + 2 * m],
-            E[:, :d, d + 2 * m:])
-
-
-def _etd_weights(th, p1, p2, p3, h):
-    """ETDRK4 weights at the fraction θ of the step, from φ-values (any shape).
-
-    Exact integral of ``e^{(θh−s)A}`` against the quadratic through N_u (s = 0),
-    (N_a + N_b)/2 (s = h/2) and N_c (s = h): Cox & Matthews at θ = 1.
-    """
-    w1 = h * (th * p1 - 3 * th**2 * p2 + 4 * th**3 * p3)
-    w2 = h * (2 * th**2 * p2 - 4 * th**3 * p3)
-    w3 = h * (4 * th**3 * p3 - th**2 * p2)
-    return w1, w2, w3
-
-
-def etd_phi_functions(A, h, method: str = "eig"):
-    """Matrix exponential and φ-functions of ``hA`` for a batch of matrices.
-
-    Parameters
-    ----------
-    A : array_like, shape (n, 10, 10)
-        State matrices of the arm (:func:`batch_jacobian`, patients first)
-        [1/s, 1/s²].
-    h : float
-        Step [s].
-    method : {"eig", "expm"}, default "eig"
-        Eigendecomposition of each A, or scaling and squaring of the augmented
-        matrix (the two paths of :func:`simulate_nonlinear_batch`).
-
-    Returns
-    -------
-    tuple of numpy.ndarray
-        ``e^{hA}`` (n, 10, 10) and ``φk(hA) B`` (n, 10, 5) for k = 1, 2, 3 with
-        ``B = [0; I5]`` (the torque and the nonlinear remainder act on the
-        acceleration rows only); ``φ1(X) = X⁻¹(e^X − I)``,
-        ``φ2(X) = X⁻¹(φ1(X) − I)``, ``φ3(X) = X⁻¹(φ2(X) − I/2)``.
-    """
-    Ab = np.asarray(A, dtype=float)
-    if Ab.ndim != 3 or Ab.shape[1:] != (10, 10):
-        raise ValueError(f"A must have shape (n, 10, 10), got {Ab.shape}")
-    if method == "expm":
-        return _phi_blocks_expm(Ab, h)
-    if method != "eig":
-        raise ValueError(f"method must be 'eig' or 'expm', got {method!r}")
-    lam, V = np.linalg.eig(Ab)
-    Vi = np.linalg.inv(V)
-    z = h * lam
-    e = ((V * np.exp(z)[:, None, :]) @ Vi).real
-    return (e,) + tuple(((V * p[:, None, :]) @ Vi[:, :, 5:]).real for p in _phi_scalar(z))
-
-
-def _coefficients_eig(Ab, h, thetas, check, combine, basis, eX2, p1h, Gend, Gd, real=None):
-    """The eig path of :func:`etdrk4_coefficients` for one block of patients.
-
-    Fills the block's rows of the four outputs; returns the patients whose
-    eigenvector matrix is too ill-conditioned (``check``) for the expm path.
-    Real arithmetic throughout (:func:`_real_eigenbasis`): each function of A
-    is ``V_r F V_r⁻¹`` with F of 1 × 1 and 2 × 2 blocks. ``real``: the
-    compiled scalings ``(rows, cols)`` of :mod:`armctl._kernels_numba`
-    (``_real_rows``, ``_real_cols``: the same numbers in one pass), or None
-    for numpy's expressions.
-    """
-    n, d = Ab.shape[:2]
-    m = p1h.shape[2]
-    ncol = d + 3 * m
-    nk = 0 if combine is None else combine.shape[0]
-    nout = Gd.shape[2] - nk
-    stride = len(thetas)
-    lam, V = np.linalg.eig(Ab)
-    Vr, partner = _real_eigenbasis(lam, V)
-    Vi = np.linalg.inv(Vr)
-    with np.errstate(all="ignore"):
-        cond = np.linalg.norm(Vr, axis=(1, 2)) * np.linalg.norm(Vi, axis=(1, 2))
-    bad = (~np.isfinite(cond) | (cond > 1e8)) if check else np.zeros(n, bool)
-    # The pairs as _real_eigenbasis reads them (LAPACK's layout); were one not
-    # so, its patient takes the expm path.
-    paired = np.all(np.take_along_axis(lam, partner, axis=1) == lam.conj(), axis=1)
-    bad |= ~paired
-    ViB = Vi[:, :, 5:] if basis is None else Vi[:, :, 5:] @ basis
-    # F V_r⁻¹X has rows Re f(λ_j) (V_r⁻¹X)_j + Im f(λ_j) (V_r⁻¹X)_p(j) (p: the
-    # partner of j's pair, j itself for a real λ). They are formed in the layout
-    # (columns, patients, d), where each scaling is one long contiguous loop, and
-    # multiplied through a transposed view (BLAS reads it with lda = n·d).
-    Xt = tuple(np.ascontiguousarray(X.transpose(2, 0, 1)) for X in (Vi, ViB))
-    if real is None:
-        Xpt = tuple(np.take_along_axis(X, partner[None], axis=2) for X in Xt)
-    # φ-values of every scale in one call: the stage (θ = ½) and each θ; the
-    # ETDRK4 weights of every θ in one call too.
-    scales, at = np.unique([0.5] + thetas, return_inverse=True)
-    zs = (scales * h)[:, None, None] * lam[None]
-    ez = np.exp(zs)
-    p1s, p2s, p3s = _phi_scalar(zs)
-    # The θ as indices of the scales (all of them for an even stride: no copies).
-    th = slice(None) if np.array_equal(at[1:], np.arange(scales.size)) else at[1:]
-    weights = _etd_weights(np.asarray(thetas)[:, None, None], p1s[th], p2s[th], p3s[th], h)
-    Rt = np.empty((ncol, n, d))
-    tmp = np.empty((d, n, d))
-    buffers = {}
-    # The stored rows of V_r, then the combinations of its rows (the dense output's),
-    # and their partners' columns (the W-side products', once for every θ).
-    Vout = Vr[:, :nout] if not nk else np.concatenate([Vr[:, :nout], combine @ Vr], axis=1)
-    if real is None:
-        Vout_p = np.take_along_axis(Vout, partner[:, None, :], axis=2)
-    else:
-        Vout, Vout_p = np.ascontiguousarray(Vout), None
-        WF = np.empty(Vout.shape)
-
-    def product(W, Wp, e, *diags):
-        # W @ F [V_r⁻¹, V_r⁻¹BQ, ...] (F: e on the first block, each diagonal on the
-        # next); for a few rows of W (the closed loop's dense output) F multiplies W
-        # instead: its columns c1_j W_j − c2_j Wp_j (Wp: W's partner columns). The
-        # result is a view of a buffer that the next call reuses.
-        fs = (e,) + diags
-        blocks = [slice(0, d)] + [slice(d + m * k, d + m * (k + 1)) for k in range(len(diags))]
-        if 2 * W.shape[1] < d:
-            out = np.empty((n, W.shape[1], blocks[-1].stop))
-            for k, f in enumerate(fs):
-                if real is None:
-                    Wk = W * f.real[:, None, :] - Wp * f.imag[:, None, :]
-                else:
-                    Wk = WF
-                    real[1](np.ascontiguousarray(f), W, partner, WF)
-                np.matmul(Wk, Vi if k == 0 else ViB, out=out[:, :, blocks[k]])
-            return out
-        for k, f in enumerate(fs):
-            if real is not None:
-                real[0](np.ascontiguousarray(f), Xt[min(k, 1)], partner, Rt[blocks[k]])
-                continue
-            X, Xp = Xt[min(k, 1)], Xpt[min(k, 1)]
-            np.multiply(f.real, X, out=Rt[blocks[k]])
-            Rt[blocks[k]] += np.multiply(f.imag, Xp, out=tmp[:X.shape[0]])
-        cols = blocks[-1].stop
-        key = (W.shape[1], cols)
-        if key not in buffers:
-            buffers[key] = np.empty((n, W.shape[1], cols))
-        return np.matmul(W, Rt[:cols].transpose(1, 2, 0), out=buffers[key])
-
-    M = product(Vr, None, ez[at[0]], 0.5 * h * p1s[at[0]])
-    eX2[:], p1h[:] = M[:, :, :d], M[:, :, d:]
-    for j in range(1, stride + 1):
-        w = [x[j - 1] for x in weights]
-        if j == stride:
-            Gend[:] = product(Vr, None, ez[at[j]], *w)
-            Gd[:, j - 1] = _stored_rows(Gend, nout, combine)
-        else:
-            Gd[:, j - 1] = product(Vout, Vout_p, ez[at[j]], *w)
-    return bad
-
-
-def _real_eigenbasis(lam, V):
-    """Real eigenbasis of real matrices and the partner of each column, from ``numpy.linalg.eig``.
-
-    For a conjugate pair ``λ = α ± iβ`` with eigenvector ``a ± ib`` (numpy
-    returns them adjacent, exact conjugates, Im λ > 0 first, as LAPACK's
-    dgeev), ``A [a b] = [a b] [[α, β], [−β, α]]``, so any function f of A is
-    ``V_r F V_r⁻¹`` with ``V_r`` real (columns a, b) and F block diagonal:
-    ``[[Re f(λ), Im f(λ)], [−Im f(λ), Re f(λ)]]``, or ``f(λ)`` for a real λ.
-    Row j of ``F Y`` is ``Re f(λ_j) Y_j + Im f(λ_j) Y_p(j)`` with p the
-    partner (j ± 1 in a pair, j for a real λ), and ``f(λ̄) = conj f(λ)``
-    gives the signs. Real products of d columns instead of complex ones.
-
-    Returns ``V_r`` (n, d, d) and ``p`` (n, d) int.
-    """
-    neg = lam.imag < 0.0
-    Vr = np.where(neg[:, None, :], -V.imag, V.real)
-    j = np.arange(lam.shape[1])
-    partner = np.where(lam.imag > 0.0, j + 1, np.where(neg, j - 1, j))
-    # Clipped: a lone complex λ in the last column (not a real matrix's layout) then
-    # fails the pairing check of _coefficients_eig instead of indexing past the end.
-    return Vr, np.clip(partner, 0, lam.shape[1] - 1)
-
-
-def _stored_rows(G, nout, combine):
-    """Rows ``:nout`` of G (…, d, ncol), then the rows ``combine @ G``."""
-    if combine is None:
-        return G[..., :nout, :]
-    return np.concatenate([G[..., :nout, :], combine @ G], axis=-2)
-
-
-def etdrk4_coefficients(A, h, stride=1, nout=10, method="auto", combine=None, basis=None,
-                        backend="auto"):
-    """Propagators of ETDRK4 for the step h, batched, patients first.
-
-    What :func:`simulate_nonlinear_batch` (and the closed loop,
-    :func:`armctl.closedloop.simulate_closed_loop_batch`) computes once per
-    call before it steps (public so that the stepping alone can be timed, see
-    ``benchmarks/bench_montecarlo.py``).
-
-    Parameters
-    ----------
-    A : numpy.ndarray, shape (n, d, d)
-        Linear parts A_i [1/s, 1/s²] (:func:`batch_jacobian`, patients first;
-        d = 10 for the arm, 10 + controller states for the closed loop). The
-        nonlinear remainder acts on the rows 5: only (``B = [0; I]``, m = d − 5
-        columns).
-    h : float
-        Step [s].
-    stride : int
-        Dense-output fractions θ = j/stride, j = 1..stride.
-    nout : int or None
-        Rows of the dense output that are stored (5: displacements only;
-        None: all d).
-    method : {"auto", "eig", "expm"}
-        ``"eig"`` diagonalises each A (fast); ``"expm"`` uses scaling and
-        squaring of the augmented matrix; ``"auto"`` uses eig and falls back
-        to expm for patients whose eigenvector matrix has a condition number
-        above 1e8 (rounding in ``V⁻¹`` would then exceed ~1e-8).
-    combine : array_like, shape (k, d), optional
-        Linear combinations of the state stored after the ``nout`` rows of
-        the dense output (the closed loop's ``Cc ξ``, the one controller
-        output its torque reads between the steps).
-    basis : array_like, shape (d − 5, m), optional
-        A basis Q of the subspace the remainder lies in, ``N = Q r`` with r
-        of m components (default: all d − 5 rows, Q = I): the weights are
-        then those of r, ``φk(Y) B Q`` (m columns instead of d − 5). The
-        closed loop of a linear law with many states
-        (:func:`armctl.closedloop.simulate_closed_loop_batch`, the LQG) uses
-        it: its controller rows of N are ``[Bc, Baw] [noise − y_ref; T − T_u]``.
-    backend : {"auto", "numpy", "numba"}, default "auto"
-        numpy's expressions for the eigenvalue scalings of the products, or
-        compiled loops (optional extra ``armctl[fast]``; "auto" is numba when
-        it is importable). The same products and sums in the same order: the
-        two give the same coefficients to the last bit (the matrix products
-        are BLAS's on both).
-
-    Returns
-    -------
-    eX2 : (n, d, d)
-        ``e^{hA/2}``.
-    p1h : (n, d, m)
-        ``(h/2) φ1(hA/2) B`` (the stages; ``B Q`` with a ``basis``, m its
-        columns, else m = d − 5).
-    Gend : (n, d, d + 3m)
-        ``u(t + h) = Gend @ [u; N_u; N_a + N_b; N_c]``.
-    Gd : (n, stride, nout + k, d + 3m)
-        The same for ``u(t + θh)``, θ = j/stride, stored rows (and the
-        ``combine`` rows) only.
-
-    Notes
-    -----
-    Only what the stepping uses is formed: for θ < 1 the ``nout`` stored rows;
-    the weights ``w1, w2, w3`` (:func:`_etd_weights`) are combined on the
-    eigenvalues first, so each costs one product ``V diag(w) V⁻¹B``; at
-    θ = ½ only e and φ1 are needed. The products are real: ``V_r F V_r⁻¹``
-    in the real eigenbasis, F of 1 × 1 and 2 × 2 blocks (:func:`_real_eigenbasis`).
-    """
-    Ab = np.asarray(A, dtype=float)
-    n, d = Ab.shape[:2]
-    m = d - 5
-    if basis is not None:
-        basis = np.asarray(basis, dtype=float)
-        if basis.ndim != 2 or basis.shape[0] != m or not np.all(np.isfinite(basis)):
-            raise ValueError(f"basis must be finite with shape ({m}, k) for d = {d} states, "
-                             f"got shape {basis.shape}")
-        m = basis.shape[1]
-    ncol = d + 3 * m
-    if nout is None:
-        nout = d
-    if combine is not None:
-        combine = np.asarray(combine, dtype=float).reshape(-1, d)
-    nk = 0 if combine is None else combine.shape[0]
-    thetas = [j / stride for j in range(1, stride + 1)]
-    eX2 = np.empty((n, d, d))
-    p1h = np.empty((n, d, m))
-    Gend = np.empty((n, d, ncol))
-    Gd = np.empty((n, stride, nout + nk, ncol))
-    bad = np.ones(n, dtype=bool)
-    real = None
-    if kernels.resolve_backend(backend) == "numba":
-        real = (kernels.compiled_kernel("real_rows"), kernels.compiled_kernel("real_cols"))
-    if method != "expm":
-        def block(b):
-            bad[b] = _coefficients_eig(Ab[b], h, thetas, method == "auto", combine, basis,
-                                       eX2[b], p1h[b], Gend[b], Gd[b], real)
-        map_blocks(block, n)
-    if bad.any():
-        Ah = Ab[bad]
-
-        def on_basis(W):
-            return W if basis is None else W @ basis
-        e, p1 = _phi_blocks_expm(Ah, 0.5 * h)[:2]
-        eX2[bad], p1h[bad] = e, 0.5 * h * on_basis(p1)
-        for j, th in enumerate(thetas):
-            e, p1, p2, p3 = _phi_blocks_expm(Ah, th * h)
-            M = np.concatenate([e, *map(on_basis, _etd_weights(th, p1, p2, p3, h))], axis=2)
-            if j == stride - 1:
-                Gend[bad] = M
-            Gd[bad, j] = _stored_rows(M, nout, combine)
-    return eX2, p1h, Gend, Gd
-
-
-def _check_initial(x0, n):
+def _check_initial(x0, n, d):
     x0 = np.asarray(x0, dtype=float)
-    if x0.shape == (10,):
-        x0 = np.broadcast_to(x0, (n, 10))
-    if x0.shape != (n, 10):
-        raise ValueError(f"initial_state must have shape ({n}, 10) or (10,), got {x0.shape}")
+    if x0.shape == (d,):
+        x0 = np.broadcast_to(x0, (n, d))
+    if x0.shape != (n, d):
+        raise ValueError(f"initial_state must have shape ({n}, {d}) or ({d},), got {x0.shape}")
     if not np.all(np.isfinite(x0)):
         raise ValueError("initial_state must be finite")
     return np.array(x0.T)
 
 
-def _check_bounds(bounds):
-    b = np.asarray(bounds, dtype=float).reshape(-1)
-    if b.size != 5 or not np.all(b > 0):
-        raise ValueError(f"bounds must be 5 positive numbers [m, m, m, m, rad], got {bounds!r}")
+def check_bounds(bounds, model):
+    """Divergence bounds as an (nq, 1) array (None: :func:`divergence_limits`); else ValueError."""
+    if bounds is None:
+        bounds = divergence_limits(model)
+    try:
+        b = np.asarray(bounds, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        b = np.zeros(0)
+    nq = len(model.dofs)
+    if b.size != nq or not np.all(b > 0):        # (NaN fails; inf: no bound)
+        units = ", ".join(model.dof_units[d] for d in model.dofs)
+        raise ValueError(f"bounds must be {nq} positive numbers [{units}], got {bounds!r}")
     return b[:, None]
 
 
@@ -759,8 +383,8 @@ class _Watch:
     """Tracks which patients left the physical bounds."""
 
     def check_block(self, qblock, x, times):
-        """Check stored samples ``qblock`` (n, >=5, m) at ``times`` and end state x."""
-        q = qblock[:, :5]
+        """Check stored samples ``qblock`` (n, >=nq, m) at ``times`` and end state x."""
+        q = qblock[:, :self.bounds.shape[0]]
         with np.errstate(invalid="ignore"):
             off = self.offset.T[:, :, None] if np.ndim(self.offset) else 0.0
             dev = np.abs(q + off) if np.ndim(off) else np.abs(q)
@@ -782,7 +406,7 @@ class _Watch:
         self.when = np.full(n, np.nan)
 
     def check(self, x, t):
-        q = x[:5]
+        q = x[:self.bounds.shape[0]]
         new = ~np.all(np.isfinite(x), axis=0)
         with np.errstate(invalid="ignore"):
             new |= np.any(np.abs(q + self.offset) > self.bounds, axis=0)
@@ -795,7 +419,7 @@ class _Watch:
 
 
 def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0.0,
-                             stride: int = 4, substeps: int = 1, bounds=DIVERGENCE_LIMITS,
+                             stride: int = 4, substeps: int = 1, bounds=None,
                              method: str = "auto", velocities: bool = True,
                              backend: str = "auto") -> BatchResult:
     """Simulate the nonlinear arm, eq. (3.43), for a batch of patients at once.
@@ -805,12 +429,13 @@ def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0
     params : mapping
         Parameters ``{name: array (n,) or scalar}`` (see
         :func:`armctl.patients.stack_parameters`).
-    initial_state : array_like, shape (n, 10) or (10,)
-        Absolute initial states [m, rad, m/s, rad/s] at ``timepts[0]``.
+    initial_state : array_like, shape (n, 2·nq) or (2·nq,)
+        Absolute initial states [m, rad, m/s, rad/s] at ``timepts[0]`` (the
+        model's state order).
     timepts : array_like, shape (nt,)
         Uniformly spaced output times [s].
     torque : float, array_like (n,) or callable, default 0
-        Elbow torque [N·m]: a constant, or ``torque(t)`` taking an array of
+        Torque on the actuated coordinate [N·m]: a constant, or ``torque(t)`` taking an array of
         times (m,) and returning (n, m) (or (m,) shared by all patients). It
         is evaluated once, at all the exact stage times of the integrator
         (which may run up to one step past ``timepts[-1]``).
@@ -822,16 +447,17 @@ def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0
     substeps : int, default 1
         Integrator steps per output interval (h = dt / substeps); only one of
         ``stride`` and ``substeps`` may exceed 1.
-    bounds : sequence of 5 floats, default :data:`DIVERGENCE_LIMITS`
-        Limits of ``|z1|, |z2|, |z3|, |y1|`` [m] and ``|theta|`` [rad]; a
-        patient outside them, or with a non-finite state, is flagged
-        ``"diverged"``, and its states are NaN from then on.
+    bounds : sequence of nq floats, optional
+        Limits of the absolute coordinates [m, rad] (default
+        :func:`divergence_limits`); a patient outside them, or with a
+        non-finite state, is flagged ``"diverged"``, and its states are NaN
+        from then on.
     method : {"auto", "eig", "expm"}, default "auto"
         How the matrix φ-functions are computed (see
         :func:`etd_phi_functions`; "auto" is eig with expm for patients whose
         eigenvectors are ill-conditioned).
     velocities : bool, default True
-        Store the rates too; with False ``states`` holds the five
+        Store the rates too; with False ``states`` holds the
         displacements only (half the memory and dense-output work).
     backend : {"auto", "numpy", "numba"}, default "auto"
         Batched numpy steps, or the compiled kernel of :mod:`armctl.kernels`
@@ -855,7 +481,7 @@ def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0
     ETDRK4 (Cox & Matthews) on ``ẋ = A_i x + N_i(x, t)``; see the module
     docstring. Cost per step: four evaluations of the accelerations of
     eq. (3.43) (:func:`armctl.nonlinear.accelerations`, batched, or inline
-    in the compiled kernel) and a few 10×10 products per patient.
+    in the compiled kernel) and a few 2nq × 2nq products per patient.
 
     Examples
     --------
@@ -864,12 +490,14 @@ def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0
     >>> from armctl import ArmParameters
     >>> P = ArmParameters.thesis().to_dict()
     >>> q = batch_equilibrium(P)
-    >>> x0 = np.concatenate([q[0], np.zeros(5)])
+    >>> x0 = np.concatenate([q[0], np.zeros(q.shape[1])])
     >>> r = simulate_nonlinear_batch(P, x0, np.linspace(0, 0.1, 101))
     >>> float(np.max(np.abs(r.positions[0] - q[0][:, None]))) < 1e-12
     True
     """
     P = _as_params(params)
+    model = _model_and_P(P)[0]
+    nq = len(model.dofs)
     t, dt = uniform_grid(timepts)
     stride, substeps = int(stride), int(substeps)
     if stride < 1 or substeps < 1 or (stride > 1 and substeps > 1):
@@ -879,9 +507,9 @@ def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0
     backend = kernels.resolve_backend(backend)
     z0 = np.asarray(z0, dtype=float)
     n = _batch_size(P, z0)
-    x = _check_initial(initial_state, n)
+    x = _check_initial(initial_state, n, 2 * nq)
     n = x.shape[1]
-    b = _check_bounds(bounds)
+    b = check_bounds(bounds, model)
     Tf = _torque_function(torque, n)
     h = dt * stride / substeps
     nint = t.size - 1                      # output intervals
@@ -891,23 +519,24 @@ def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0
     if not np.all(np.isfinite(T_all)):
         raise ValueError("torque(t) returned non-finite values")
 
-    A = batch_jacobian(P, x, torque=T_all[:, 0], z0=z0, backend=backend)
+    A = batch_jacobian(P, x, torque=T_all[:, 0], z0=z0)
     Ab = np.ascontiguousarray(np.moveaxis(A, 2, 0))
-    nout = 10 if velocities else 5
+    nout = 2 * nq if velocities else nq
     # The compiled loop reads every row of the last output when the grid ends inside a step.
-    rows = nout if backend == "numpy" or nint % stride == 0 else 10
+    rows = nout if backend == "numpy" or nint % stride == 0 else 2 * nq
     eX2, p1h, Gend, Gd = etdrk4_coefficients(Ab, h, stride=stride, nout=rows,
                                            method=method, backend=backend)
     method_text = f"ETDRK4, fixed step {h:.3g} s"
     if backend == "numba":
         out, bad, when = kernels.etdrk4_kernel(
-            kernels.pack_parameters(P, n), np.array(np.broadcast_to(z0, (n,)), dtype=float),
+            kernels.model_functions(model), kernels.pack_parameters(P, n),
+            np.array(np.broadcast_to(z0, (n,)), dtype=float),
             np.ascontiguousarray(x.T), T_all, eX2, p1h, Gend, Gd,
-            np.ascontiguousarray(Ab[:, 5:]), np.ascontiguousarray(b[:, 0]), t, stride,
+            np.ascontiguousarray(Ab[:, nq:]), np.ascontiguousarray(b[:, 0]), t, stride,
             substeps, nsteps, nout)
         status = np.where(bad, "diverged", "ok")
         return BatchResult(time=t, states=out, status=status, diverged_at=when,
-                           method=method_text, step=h)
+                           method=method_text, step=h, dofs=nq)
     return _steps_numpy(P, z0, x, t, T_all, Ab, (eX2, p1h, Gend, Gd), b, stride, substeps,
                         nsteps, nout, method_text, h)
 
@@ -918,16 +547,16 @@ def _steps_numpy(P, z0, x, t, T_all, Ab, coefficients, b, stride, substeps, nste
     def last(M):
         return np.ascontiguousarray(np.moveaxis(M, 0, -1))
 
-    n = x.shape[1]
+    n, nq = x.shape[1], x.shape[0] // 2
     coefficients = tuple(map(last, coefficients))
-    Alow = last(Ab[:, 5:])
+    Alow = last(Ab[:, nq:])
     out = np.empty((n, nout, t.size))
     out[:, :, 0] = x[:nout].T
     watch = _Watch(n, b, None)
     out[watch.check(x, t[0]), :, 0] = np.nan
 
     def N(xs, k):
-        acc = accelerations(xs[:5], xs[5:], P, z0=z0, torque=T_all[:, k])
+        acc = accelerations(xs[:nq], xs[nq:], P, z0=z0, torque=T_all[:, k])
         return acc - _matvec(Alow, xs)
 
     def output(j, m, dense, x):
@@ -946,7 +575,7 @@ def _steps_numpy(P, z0, x, t, T_all, Ab, coefficients, b, stride, substeps, nste
         etdrk4_steps(N, x, coefficients, nsteps, t.size - 1, stride, substeps, output)
     status = np.where(watch.bad, "diverged", "ok")
     return BatchResult(time=t, states=out, status=status, diverged_at=watch.when,
-                       method=method_text, step=h)
+                       method=method_text, step=h, dofs=nq)
 
 
 def simulate_linear_batch(A, B, initial_state, timepts, torque, *, offset=None,
@@ -955,20 +584,20 @@ def simulate_linear_batch(A, B, initial_state, timepts, torque, *, offset=None,
 
     Parameters
     ----------
-    A : array_like, shape (n, 10, 10)
+    A : array_like, shape (n, 2·nq, 2·nq)
         State matrices [1/s, 1/s²].
-    B : array_like, shape (n, 10)
+    B : array_like, shape (n, 2·nq)
         Torque input columns.
-    initial_state : array_like, shape (n, 10)
+    initial_state : array_like, shape (n, 2·nq)
         Initial states (in the coordinates of A, e.g. deviations).
     timepts : array_like, shape (nt,)
         Uniformly spaced times [s].
     torque : array_like, shape (n, nt) or (nt,)
         Torque samples [N·m], linear between samples.
-    offset : array_like, shape (n, 5), optional
+    offset : array_like, shape (n, nq), optional
         Added to the positions for the bounds check and the output (e.g. the
         equilibrium about which A was formed), so ``states`` are absolute.
-    bounds : sequence of 5 floats, default :data:`DIVERGENCE_LIMITS`
+    bounds : sequence of nq floats, default :data:`DIVERGENCE_LIMITS`
         As in :func:`simulate_nonlinear_batch`.
 
     Returns
@@ -983,13 +612,14 @@ def simulate_linear_batch(A, B, initial_state, timepts, torque, *, offset=None,
     """
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float)
-    if A.ndim != 3 or A.shape[1:] != (10, 10):
-        raise ValueError(f"A must have shape (n, 10, 10), got {A.shape}")
-    n = A.shape[0]
-    if B.shape != (n, 10):
-        raise ValueError(f"B must have shape ({n}, 10), got {B.shape}")
+    if A.ndim != 3 or A.shape[1] != A.shape[2] or A.shape[1] % 2:
+        raise ValueError(f"A must have shape (n, 2·nq, 2·nq), got {A.shape}")
+    n, d = A.shape[:2]
+    nq = d // 2
+    if B.shape != (n, d):
+        raise ValueError(f"B must have shape ({n}, {d}), got {B.shape}")
     t, h = uniform_grid(timepts)
-    x = _check_initial(initial_state, n)
+    x = _check_initial(initial_state, n, d)
     try:
         U = np.asarray(torque, dtype=float)
     except (TypeError, ValueError):
@@ -1004,19 +634,22 @@ def simulate_linear_batch(A, B, initial_state, timepts, torque, *, offset=None,
     off = None
     if offset is not None:
         off = np.asarray(offset, dtype=float)
-        if off.shape != (n, 5):
-            raise ValueError(f"offset must have shape ({n}, 5), got {off.shape}")
-    W = np.zeros((n, 12, 12))
-    W[:, :10, :10] = A * h
-    W[:, :10, 10] = B * h
-    W[:, 10, 11] = h
+        if off.shape != (n, nq):
+            raise ValueError(f"offset must have shape ({n}, {nq}), got {off.shape}")
+    W = np.zeros((n, d + 2, d + 2))
+    W[:, :d, :d] = A * h
+    W[:, :d, d] = B * h
+    W[:, d, d + 1] = h
     E = _expm_taylor(W)
-    Phi = np.ascontiguousarray(np.moveaxis(E[:, :10, :10], 0, 2))
-    G1 = E[:, :10, 10].T.copy()
-    G2 = E[:, :10, 11].T.copy()
-    out = np.empty((n, 10, t.size))
+    Phi = np.ascontiguousarray(np.moveaxis(E[:, :d, :d], 0, 2))
+    G1 = E[:, :d, d].T.copy()
+    G2 = E[:, :d, d + 1].T.copy()
+    out = np.empty((n, d, t.size))
     out[:, :, 0] = x.T
-    b = _check_bounds(bounds)
+    b = np.asarray(bounds, dtype=float).reshape(-1)
+    if b.size != nq or not np.all(b > 0):
+        raise ValueError(f"bounds must be {nq} positive numbers [m, rad], got {bounds!r}")
+    b = b[:, None]
     watch = _Watch(n, b, off)
     out[watch.check(x, t[0]), :, 0] = np.nan
     dU = np.diff(U, axis=1) / h
@@ -1029,7 +662,7 @@ def simulate_linear_batch(A, B, initial_state, timepts, torque, *, offset=None,
                 out[bad, :, k + 1] = np.nan
     states = out
     if off is not None:
-        states[:, :5] += off[:, :, None]
+        states[:, :nq] += off[:, :, None]
     status = np.where(watch.bad, "diverged", "ok")
     return BatchResult(time=t, states=states, status=status, diverged_at=watch.when,
-                       method="exact discretization (first-order hold)", step=h)
+                       method="exact discretization (first-order hold)", step=h, dofs=nq)

@@ -64,6 +64,7 @@ from armctl import (
 )
 from armctl.engine import DEFAULT_CHUNK_SIZE
 from armctl.integrators import (
+    DIVERGENCE_LIMITS,
     batch_jacobian,
     etd_phi_functions,
     etdrk4_coefficients,
@@ -215,13 +216,12 @@ def compile_cost():
     code = ("import time; t0 = time.perf_counter(); import numpy as np;"
             "from armctl import ArmParameters, sample_patients;"
             "from armctl.integrators import batch_equilibrium, simulate_nonlinear_batch;"
-            "from armctl.kernels import error_statistics, row5_torques;"
+            "from armctl.kernels import error_statistics;"
             "s = sample_patients(ArmParameters.thesis(), n=4); P = s.params;"
             "q = batch_equilibrium(P); x0 = np.hstack([q, np.zeros((4, 5))]);"
             "t = np.linspace(0, 0.02, 21); t1 = time.perf_counter();"
             "r = simulate_nonlinear_batch(P, x0, t, 1.0, backend='numba', velocities=False);"
             "z = np.zeros((4, 5, 21));"
-            "row5_torques(ArmParameters.thesis().to_dict(), P, z, z, z, backend='numba');"
             "error_statistics(r.states, z, z[:, 0], t, 0.02, backend='numba');"
             "print(time.perf_counter() - t1)")
     with tempfile.TemporaryDirectory() as cache:
@@ -317,9 +317,11 @@ def run_benchmark(args) -> dict:
         A = np.ascontiguousarray(np.moveaxis(batch_jacobian(params, x0.T, torque=T_all[:, 0]),
                                              2, 0))
         coef = etdrk4_coefficients(A, h, stride=stride, nout=5)
-        kargs = (kernels.pack_parameters(params, n), np.zeros(n), np.ascontiguousarray(x0),
-                 T_all, *coef, np.ascontiguousarray(A[:, 5:]),
-                 np.array([1.0, 1.0, 1.0, 1.0, np.pi / 2]), t, stride, 1, nsteps, 5)
+        nq = x0.shape[1] // 2
+        kargs = (kernels.model_functions(params), kernels.pack_parameters(params, n),
+                 np.zeros(n), np.ascontiguousarray(x0), T_all, *coef,
+                 np.ascontiguousarray(A[:, nq:]), np.array(DIVERGENCE_LIMITS), t, stride, 1,
+                 nsteps, nq)
         fns["coefficients"] = lambda: etdrk4_coefficients(A, h, stride=stride, nout=5)
         fns["numba_stepping_floor"] = lambda: kernels.etdrk4_kernel(*kargs)
     # Interleaved: the integration and the floor it is compared with, round after round.
