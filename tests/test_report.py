@@ -722,9 +722,6 @@ def test_arm6_frequency_tables_name_every_dof(arm6_sections):
         assert [r[0]["text"] for r in table["rows"]] == list(p6.model.dofs)
 
 
-@pytest.mark.skip(reason="enable after merging engine2, steps2 and traj2: the step table, "
-                         "Monte Carlo, tracking, sensitivity and the stability summary "
-                         "are not generic over the model on this branch")
 def test_arm6_report_says_thesis_model_only_for_the_thesis_comparisons(tmp_path):
     import armctl
 

@@ -271,9 +271,6 @@ def test_nonlinear_equilibrium_theta_against_an_independent_salib_run():
     assert "nonlinear equilibrium theta" not in lin.indices
 
 
-@pytest.mark.xfail(reason="needs armctl.patients.patient_parameters to scale "
-                          "p.model.scaled_parameters (the engine2 branch); here it scales the "
-                          "thesis's eighteen", strict=False)
 def test_arm6_linear_equilibrium_ranks_like_its_independent_derivatives():
     # arm6 (tests/arm6_sympy.py's Taylor expansion, eq. 3.52: q = K0⁻¹F0): S1 against the
     # shares of the squared scaled derivatives, by central differences here, as above.

@@ -398,9 +398,6 @@ def test_arm6_linear_track_against_an_independent_solve():
     assert list(res.to_dict()["simulated"]) == list(arm6_sympy.DOFS)
 
 
-@pytest.mark.xfail(reason="needs the generic simulate_nonlinear_batch of the engine2 branch "
-                          "(the integrators still size their arrays for five DOFs here)",
-                   strict=False)
 def test_arm6_nonlinear_track_against_an_independent_solve():
     from armctl import arm_model
     from tests import arm6_sympy
