@@ -149,11 +149,16 @@ class ControllerComparison:
         n, seed, z0 of the nominal response, torque limit, noise.
     timepts : numpy.ndarray
         Times of the error histories [s].
+    sampled : armctl.sampled.SampledComparison or None
+        The sampled-data laws that an exoskeleton runs, on the same patients
+        (``compare_controllers(sample_time=...)``); the rows above are the
+        ideal continuous-time designs.
     """
 
     rows: tuple
     settings: dict
     timepts: np.ndarray = field(repr=False, default=None)
+    sampled: object = field(repr=False, default=None)
 
     def __getitem__(self, name) -> ControllerRow:
         for r in self.rows:
@@ -190,12 +195,14 @@ class ControllerComparison:
                r.phase_margin, r.transmissibility_peak, r.transmissibility_peak_hz,
                r.noise_rms_torque] for r in self.rows]
         return [
-            (f"Nominal arm released from z0 = {s['z0']:g} m: settling time and overshoot "
+            (f"Ideal (continuous-time laws, ideal measurements). Nominal arm released from "
+             f"z0 = {s['z0']:g} m: settling time and overshoot "
              "(MATLAB R2021a stepinfo, Table 5.3's definitions)", h1, r1),
-            (f"Final errors at t = {s['t_final']:g} s over {s['n']} patients (seed "
+            (f"Ideal. Final errors at t = {s['t_final']:g} s over {s['n']} patients (seed "
              f"{s['seed']}), simulated − reference", h2, r2),
-            (f"Stability (closed-loop poles of each patient's linearization), torque "
-             f"(limit ±{s['torque_limit']:g} N·m), margins at the torque input, z0 → "
+            (f"Ideal. Stability (closed-loop poles of each patient's linearization), torque "
+             f"(limit ±{s['torque_limit']:g} N·m), margins at the continuous loop's torque "
+             f"input, z0 → "
              f"{'θ' if a == 'theta' else a} transmissibility, RMS torque from sensor noise",
              h3, r3),
         ]
@@ -212,14 +219,19 @@ class ControllerComparison:
             out.append("  ".join(h.rjust(w) for h, w in zip(header, widths, strict=True)))
             out += ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in cells]
             out.append("")
+        if self.sampled is not None:
+            out = [f"Sampled-data laws (the loop that runs): {self.sampled}", ""] + out
         return "\n".join(out).rstrip()
 
     def _repr_html_(self) -> str:
-        return "".join(html_table(h, r, caption=c) for c, h, r in self.tables())
+        head = "" if self.sampled is None else html_table(
+            *self.sampled.header_rows(), caption=f"Sampled-data laws: {self.sampled.hardware}")
+        return head + "".join(html_table(h, r, caption=c) for c, h, r in self.tables())
 
     def to_dict(self) -> dict:
-        """Settings and every row's metrics (JSON-ready)."""
-        return jsonable({"settings": self.settings, "rows": [r.to_dict() for r in self.rows]})
+        """Settings, every row's metrics and the sampled-data rows (JSON-ready)."""
+        return jsonable({"settings": self.settings, "rows": [r.to_dict() for r in self.rows],
+                         "sampled": None if self.sampled is None else self.sampled.to_dict()})
 
     def to_json(self, indent: int | None = 2) -> str:
         """The comparison as strict JSON (non-finite values as null)."""
@@ -367,8 +379,8 @@ def _mc_stats(final_errors, status, dofs):
 
 def compare_controllers(p: ArmParameters, controllers=None, n: int = 1000, seed: int = 0, *,
                         z0: float = 0.15, noise=None, torque_limit: float = TORQUE_LIMIT,
-                        history_sample: int = 20, engine=None,
-                        open_loop=None) -> ControllerComparison:
+                        history_sample: int = 20, engine=None, open_loop=None,
+                        sample_time: float | None = 1e-3) -> ControllerComparison:
     """Compare the open-loop feedforward (the thesis) with feedback controllers.
 
     Parameters
@@ -401,6 +413,13 @@ def compare_controllers(p: ArmParameters, controllers=None, n: int = 1000, seed:
         The open-loop run of the same patients, ``monte_carlo(p, n=n,
         seed=seed)``, when it has been run already (the report shares its
         Monte Carlo section's): used instead of simulating them again.
+    sample_time : float or None, default 1e-3
+        [s]. Also run the sampled-data laws of :mod:`armctl.sampled` (discrete
+        LQG, PID and sliding mode with a one-sample delay, the encoder, the y1
+        sensor and the actuator lag; :func:`armctl.sampled.compare_sampled`) and
+        the open loop on the same patients, into ``.sampled``. None: only the
+        continuous-time designs on ideal measurements (the rows, labelled "ideal"
+        where they are shown).
 
     Returns
     -------
@@ -479,7 +498,19 @@ def compare_controllers(p: ArmParameters, controllers=None, n: int = 1000, seed:
                 "monte_carlo_noise": None}
     if arm != "thesis":
         settings["arm"] = arm
-    return ControllerComparison(rows=tuple(rows), settings=settings, timepts=t)
+    return ControllerComparison(rows=tuple(rows), settings=settings, timepts=t,
+                                sampled=_sampled(p, n, seed, sample_time))
+
+
+def _sampled(p, n, seed, sample_time):
+    """The sampled-data laws on the Monte Carlo's patients (None for ``sample_time=None``)."""
+    if sample_time is None:
+        return None
+    from .patients import sample_patients
+    from .sampled import compare_sampled
+
+    return compare_sampled(p, sample_patients(p, n, seed=seed), seed=seed,
+                           sample_time=_validate.positive_float("sample_time", sample_time, "s"))
 
 
 def _errors_sample(mc, k):

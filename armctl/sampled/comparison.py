@@ -50,17 +50,17 @@ class SampledComparison:
     patients: int
     hardware: str
 
+    def header_rows(self) -> tuple[list, list]:
+        """The header and the rows of cells (strings) of :meth:`table`."""
+        rows = [[r["controller"]] + [r[k] if scale is None else f"{scale * r[k]:.3g}"
+                                     for k, _, scale in _COLUMNS] for r in self.rows]
+        return ["law"] + [h for _, h, _ in _COLUMNS], rows
+
     def table(self) -> str:
         """A Markdown table of the rows."""
-        out = ["| law | " + " | ".join(h for _, h, _ in _COLUMNS) + " |",
-               "|---" * (len(_COLUMNS) + 1) + "|"]
-        for r in self.rows:
-            cells = [r["controller"]]
-            for key, _, scale in _COLUMNS:
-                v = r[key]
-                cells.append(v if scale is None else f"{scale * v:.3g}")
-            out.append("| " + " | ".join(cells) + " |")
-        return "\n".join(out)
+        header, rows = self.header_rows()
+        out = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
+        return "\n".join(out + ["| " + " | ".join(r) + " |" for r in rows])
 
     def to_dict(self) -> dict:
         """JSON-ready."""
