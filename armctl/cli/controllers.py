@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import sys
 
+from .._io import atomic_open, jsonable
 from .._validate import CONTROLLERS
 from . import (
     EXIT_OK,
@@ -28,6 +30,34 @@ def _names(text):
     return names
 
 
+def _sample_time(text):
+    if text.strip().lower() == "none":
+        return None
+    value = float(text)
+    if not value > 0:
+        raise ValueError(f"--sample-time must be a positive number of seconds or 'none', "
+                         f"got {text!r}")
+    return value
+
+
+def _sweep(args, p, save, plot) -> int:
+    from ..patients import sample_patients
+    from ..sampled import hardware_sweep
+
+    sw = hardware_sweep(p, sample_patients(p, args.patients, seed=args.seed), seed=args.seed)
+    text = json.dumps(jsonable(sw.to_dict()), indent=2)
+    print(text if args.json else sw)
+    if save is not None:
+        with atomic_open(save, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        print(f"sweep written to {save}", file=sys.stderr)
+    if plot is not None:
+        import matplotlib
+        matplotlib.use("Agg")
+        save_figure(sw.plot()[0].figure, plot)
+    return EXIT_OK
+
+
 def register(sub) -> None:
     parser = sub.add_parser(
         "controllers", help="compare feedback controllers with the open-loop feedforward",
@@ -35,7 +65,12 @@ def register(sub) -> None:
                     "(thesis section 6.2, future work) and compare them with the open-loop "
                     "feedforward on the nominal response, the Monte Carlo patients, "
                     "stability, margins, transmissibility and sensor noise "
-                    f"(armctl.compare_controllers). Exit status {EXIT_UNSTABLE} when some "
+                    "(armctl.compare_controllers). The sampled-data laws (armctl.sampled: "
+                    "discrete LQG, PID and sliding mode at --sample-time with a one-sample "
+                    "delay, an encoder on θ, a displacement sensor on y1 and an actuator lag) "
+                    "come first; the continuous-time designs on ideal measurements follow, "
+                    "labelled ideal. --sweep runs the default sampled design over sample rate "
+                    f"and encoder resolution instead. Exit status {EXIT_UNSTABLE} when some "
                     "patient is unstable under a controller.")
     add_params_option(parser)
     parser.add_argument("--patients", type=int, default=1000, metavar="N",
@@ -44,6 +79,13 @@ def register(sub) -> None:
     parser.add_argument("--controllers", default=",".join(CONTROLLERS), metavar="LIST",
                         help=f"comma-separated subset of {','.join(CONTROLLERS)} "
                              "(default: all)")
+    parser.add_argument("--sample-time", type=_sample_time, default=1e-3, metavar="S",
+                        help="sample time of the sampled-data laws [s] (default 0.001); "
+                             "'none' compares the ideal continuous-time designs only")
+    parser.add_argument("--sweep", action="store_true",
+                        help="instead of the comparison: the default sampled design (LQG) at "
+                             "250, 500, 1000 and 2000 Hz with 12, 14, 17 and 20-bit encoders "
+                             "(p99 |final θ error| and RMS sensor torque; --plot draws it)")
     add_engine_options(parser, "1")
     parser.add_argument("--json", action="store_true", help="print the comparison as JSON")
     parser.add_argument("--save", default=None, metavar="FILE",
@@ -61,8 +103,11 @@ def run(args) -> int:
     from ..comparison import compare_controllers
 
     p = load_params(args)
+    if args.sweep:
+        return _sweep(args, p, save, plot)
     with engine_from_args(args) as engine:
-        cmp = compare_controllers(p, names, n=args.patients, seed=args.seed, engine=engine)
+        cmp = compare_controllers(p, names, n=args.patients, seed=args.seed, engine=engine,
+                                  sample_time=args.sample_time)
     print(cmp.to_json() if args.json else cmp)
     if save is not None:
         print(f"comparison written to {cmp.save(save)}", file=sys.stderr)

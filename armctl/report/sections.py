@@ -49,6 +49,7 @@ import numpy as np
 
 from .. import thesis
 from ..params import ArmParameters
+from .control import compute_controllers, view_controllers
 
 __all__ = ["FLAG_STATUSES", "Headline", "REGISTRY", "ReportContext", "SECTIONS", "Section",
            "flag", "section", "table"]
@@ -600,55 +601,6 @@ def _view_montecarlo(R, T):
     return [t1, t2, t3]
 
 
-def _controller_key(name):
-    return name.lower().replace(" ", "_")
-
-
-def _compute_controllers(p, ctx):
-    from ..comparison import compare_controllers
-    from ..engine import Engine
-
-    cmp = compare_controllers(p, n=ctx.patients, seed=ctx.seed, engine=Engine(quiet=True),
-                              open_loop=ctx.shared("monte_carlo", p)[0])
-    rows = {_controller_key(r.name): dict(r.to_dict(), gain_margin_kind=(
-        "nan" if math.isnan(r.gain_margin) else "inf" if math.isinf(r.gain_margin)
-        else "finite")) for r in cmp.rows}
-    out = {"n": ctx.patients, "seed": ctx.seed, "order": list(rows), "rows": rows,
-           "settings": cmp.to_dict()["settings"]}
-    out["flags"] = [flag("unstable", f"{r.n - r.stable} of {r.n} patients unstable under "
-                                     f"{r.name}") for r in cmp.rows if r.stable < r.n]
-    return out, {"controllers_errors": cmp.plot()}
-
-
-def _view_controllers(R, T):
-    d, dofs = R["controllers"], list(R["units"]["dofs"])
-    t1_rows, t2_rows = [], []
-    for key in d["order"]:
-        b = f"controllers.rows.{key}"
-        name = T.text(d["rows"][key]["name"])
-        t1_rows.append([name] + [T.num(f"{b}.final_errors.{dof}.p99") for dof in dofs]
-                       + [T.num(f"{b}.final_errors.theta.max")])
-        gm = {"inf": T.text("∞ (no phase crossover)"), "nan": T.text("none (no loop)")}
-        row = d["rows"][key]
-        t2_rows.append([name, T.num(f"{b}.stable", fail=row["stable"] < row["n"]),
-                        *T.nums(b, ("peak_torque", "at_limit")),
-                        gm.get(row.get("gain_margin_kind")) or T.num(f"{b}.gain_margin"),
-                        *T.nums(b, ("phase_margin", "transmissibility_peak", "noise_rms_torque",
-                                    "settling_time.theta", "overshoot.theta"))])
-    t1 = table("table-controllers-final",
-               f"Final errors over {d['n']} patients: p99 of |e| per DOF [m, rad] and max "
-               "|θ error| [rad]", ["controller"] + [f"p99 {dof}" for dof in dofs]
-               + ["max theta"], t1_rows)
-    t2 = table("table-controllers-robustness",
-               "Stable patients, peak torque [N·m], fraction at the limit, margins at the "
-               "torque input (GM [-]: ∞ when the phase never crosses −180°, none for the open "
-               "loop; PM [deg]), z0 → θ peak [rad/m], RMS torque from sensor "
-               "noise [N·m], nominal θ settling time [s] and overshoot [%]",
-               ["controller", "stable", "peak |T|", "at limit", "GM", "PM", "z0→θ peak",
-                "noise RMS T", "ts θ", "OS θ"], t2_rows)
-    return [t1, t2]
-
-
 def _mc_max_final_theta(d):
     fe = d["summary"]["final_errors"]["theta"]
     vals = [abs(v) for v in (fe["min"], fe["max"]) if v is not None]
@@ -964,12 +916,16 @@ REGISTRY: tuple[Section, ...] = (
                       "intervals) of the largest parameters for the Table 5.3 settling time "
                       "of each DOF; grey bars are not resolved within the tolerance."}),
     Section("controllers", "feedback controllers (future work, section 6.2)",
-            "The open-loop feedforward (the thesis) against LQR, LQI, LQG, PID and "
-            "sliding-mode feedback on the same Monte Carlo patients "
-            "(armctl.compare_controllers; docs/control.md): one elbow torque removes the "
+            "The open-loop feedforward (the thesis) against feedback on the same Monte Carlo "
+            "patients (armctl.compare_controllers; docs/control.md, docs/sampled.md). First "
+            "the sampled-data laws an exoskeleton can run (discrete LQG, PID and sliding "
+            "mode at 1 kHz with a one-sample delay, a 17-bit encoder on θ, a displacement "
+            "sensor on y1, a 2 ms actuator lag): one encoder count and the delay bound the "
+            "θ error. Then, labelled ideal, the continuous-time LQR, LQI, LQG, PID and "
+            "sliding-mode designs on ideal measurements: one elbow torque removes the "
             "elbow-angle error, not the hand and elbow displacements set by each patient's "
             "springs.",
-            _compute_controllers, _view_controllers,
+            compute_controllers, view_controllers,
             captions={"controllers_errors": "Tracking errors of θ [deg] and y1 [mm] of 20 "
                       "seeded patients under the nominal feedforward alone (open loop) and "
                       "with each controller; the same patients in every column."},

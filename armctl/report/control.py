@@ -1,0 +1,106 @@
+"""The report's controllers section: the sampled-data laws that run, then the ideal designs.
+
+Its record is in :data:`armctl.report.sections.REGISTRY`; the cells and tables
+are made with :func:`armctl.report.sections.table` and ``T`` (:class:`armctl.report.html.Cells`).
+"""
+
+from __future__ import annotations
+
+import math
+
+__all__ = ["compute_controllers", "view_controllers"]
+
+
+def _controller_key(name):
+    return name.lower().replace(" ", "_")
+
+
+def compute_controllers(p, ctx):
+    """The section's data: the ideal rows, the sampled-data rows, the flags; its figure."""
+    from ..comparison import compare_controllers
+    from ..engine import Engine
+    from .sections import flag
+
+    cmp = compare_controllers(p, n=ctx.patients, seed=ctx.seed, engine=Engine(quiet=True),
+                              open_loop=ctx.shared("monte_carlo", p)[0])
+    rows = {_controller_key(r.name): dict(r.to_dict(), gain_margin_kind=(
+        "nan" if math.isnan(r.gain_margin) else "inf" if math.isinf(r.gain_margin)
+        else "finite")) for r in cmp.rows}
+    out = {"n": ctx.patients, "seed": ctx.seed, "order": list(rows), "rows": rows,
+           "settings": cmp.to_dict()["settings"],
+           "sampled": None if cmp.sampled is None else cmp.sampled.to_dict()}
+    out["flags"] = [flag("unstable", f"{r.n - r.stable} of {r.n} patients unstable under "
+                                     f"{r.name} (ideal)") for r in cmp.rows if r.stable < r.n]
+    for r in (out["sampled"] or {}).get("rows", []):
+        k, n = (int(v) for v in r["stable"].split("/"))
+        if k < n:
+            out["flags"].append(flag("unstable", f"{n - k} of {n} patients unstable on the "
+                                                 f"sampled-data loop of {r['controller']}"))
+    return out, {"controllers_errors": cmp.plot()}
+
+
+def view_controllers(R, T):
+    """The sampled-data table, then the ideal designs' final errors and robustness."""
+    from .sections import table
+
+    d, dofs = R["controllers"], list(R["units"]["dofs"])
+    tables = [] if d.get("sampled") is None else [_sampled_table(d["sampled"], T)]
+    t1_rows, t2_rows = [], []
+    for key in d["order"]:
+        b = f"controllers.rows.{key}"
+        name = T.text(d["rows"][key]["name"] + " (ideal)")
+        t1_rows.append([name] + [T.num(f"{b}.final_errors.{dof}.p99") for dof in dofs]
+                       + [T.num(f"{b}.final_errors.theta.max")])
+        gm = {"inf": T.text("∞ (no phase crossover)"), "nan": T.text("none (no loop)")}
+        row = d["rows"][key]
+        t2_rows.append([name, T.num(f"{b}.stable", fail=row["stable"] < row["n"]),
+                        *T.nums(b, ("peak_torque", "at_limit")),
+                        gm.get(row.get("gain_margin_kind")) or T.num(f"{b}.gain_margin"),
+                        *T.nums(b, ("phase_margin", "transmissibility_peak", "noise_rms_torque",
+                                    "settling_time.theta", "overshoot.theta"))])
+    t1 = table("table-controllers-final",
+               f"Ideal: continuous-time designs on ideal measurements. Final errors over "
+               f"{d['n']} patients: p99 of |e| per DOF [m, rad] and max "
+               "|θ error| [rad]", ["controller"] + [f"p99 {dof}" for dof in dofs]
+               + ["max theta"], t1_rows)
+    t2 = table("table-controllers-robustness",
+               "Ideal: stable patients, peak torque [N·m], fraction at the limit, margins "
+               "at the torque input of the continuous loop (GM [-]: ∞ when the phase never "
+               "crosses −180°, none for the open loop; PM [deg]), z0 → θ peak [rad/m], RMS "
+               "torque from sensor noise [N·m], nominal θ settling time [s] and overshoot [%]",
+               ["controller", "stable", "peak |T|", "at limit", "GM", "PM", "z0→θ peak",
+                "noise RMS T", "ts θ", "OS θ"], t2_rows)
+    return tables + [t1, t2]
+
+
+#: Columns of the sampled-data table: (row key, header, scale to the shown unit).
+_SAMPLED_COLUMNS = (("p99_final_theta_error_rad", "p99 |θ err| [deg]", math.degrees(1.0)),
+                    ("max_final_theta_error_rad", "max |θ err| [deg]", math.degrees(1.0)),
+                    ("p99_final_theta_error_counts", "p99 [counts]", 1.0),
+                    ("peak_torque_Nm", "peak |T| [N·m]", 1.0),
+                    ("time_at_limit_percent", "at limit [%]", 1.0),
+                    ("sensor_torque_rms_Nm", "sensor RMS T [N·m]", 1.0),
+                    ("chattering_Nm", "mean |ΔT| [N·m]", 1.0),
+                    ("gain_margin_db", "GM [dB]", 1.0),
+                    ("phase_margin_deg", "PM [deg]", 1.0))
+
+
+def _sampled_table(sd, T):
+    from .sections import table
+
+    rows = []
+    for r in sd["rows"]:
+        k, n = (int(v) for v in r["stable"].split("/"))
+        cells = [T.text(r["controller"])]
+        for key, _, scale in _SAMPLED_COLUMNS:
+            v = r[key]
+            cells.append(T.text(T.fmt(None if v is None else scale * v)))
+        rows.append(cells + [T.fail(r["stable"]) if k < n else T.text(r["stable"])])
+    return table("table-controllers-sampled",
+                 f"Sampled-data laws, the loop that runs, over {sd['patients']} patients "
+                 f"({sd['hardware']}): final θ error, peak torque, time at the 60 N·m limit, "
+                 "the RMS torque the sensors cause, chattering (mean |ΔT| per sample), gain "
+                 "and phase margins of the discrete loop broken at the torque command (delay "
+                 "and actuator included), patients stable on their own discrete loop "
+                 "(armctl.sampled; docs/sampled.md)",
+                 ["law"] + [h for _, h, _ in _SAMPLED_COLUMNS] + ["stable"], rows)
