@@ -74,6 +74,23 @@ def new_arm_equilibria():
     return "\n".join(lines)
 
 
+def new_arm_steps():
+    """Table 5.3's metrics (linear model, the thesis's definition) of both arms at z0 = 15 cm."""
+    z0 = thesis.NOMINAL_Z0
+    tables = {name: armctl.step_table(armctl.arm_model(name).defaults(), z0=(z0,))
+              for name in _ARMS}
+    lines = ["| DOF | thesis ts [s] | thesis OS [%] | arm6 ts [s] | arm6 OS [%] |",
+             "|---|---|---|---|---|"]
+    for dof in armctl.arm_model("arm6").dofs:
+        cells = []
+        for name in _ARMS:
+            m = tables[name].get(z0, dof) if dof in tables[name].dofs else None
+            cells += ["—", "—"] if m is None else [f"{m.settling_time:.4f}",
+                                                  f"{m.overshoot:.2f}"]
+        lines.append(f"| {dof} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def architecture_generated():
     lines = ["| model | DOFs | parameters | generated module | lines |", "|---|---|---|---|---|"]
     for name in _ARMS:
@@ -89,5 +106,6 @@ BLOCKS = {
     "new-arm.modes": new_arm_modes,
     "new-arm.feedforward": new_arm_feedforward,
     "new-arm.equilibria": new_arm_equilibria,
+    "new-arm.steps": new_arm_steps,
     "architecture.generated": architecture_generated,
 }
