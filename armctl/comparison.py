@@ -438,6 +438,8 @@ def compare_controllers(p: ArmParameters, controllers=None, n: int = 1000, seed:
     seed = _validate.check_int("seed", seed, 0)
     z0 = _validate.finite_float("z0", z0, "m")
     torque_limit = _validate.positive_float("torque_limit", torque_limit, "N·m")
+    if sample_time is not None:
+        sample_time = _validate.positive_float("sample_time", sample_time, "s")
     names = _DEFAULT if controllers is None else controllers
     if isinstance(names, (str, Controller)):
         names = [names]
@@ -510,7 +512,7 @@ def _sampled(p, n, seed, sample_time):
     from .sampled import compare_sampled
 
     return compare_sampled(p, sample_patients(p, n, seed=seed), seed=seed,
-                           sample_time=_validate.positive_float("sample_time", sample_time, "s"))
+                           sample_time=sample_time)
 
 
 def _errors_sample(mc, k):

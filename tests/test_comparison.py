@@ -71,8 +71,9 @@ def test_open_loop_transmissibility_peak(p, cmp):
 def test_str_html_json_plot(cmp, tmp_path):
     text = str(cmp)
     assert "ts theta [s]" in text and "peak |T| [N·m]" in text and "deg" in text
+    assert text.index("Sampled-data laws") < text.index("Ideal")
     html = cmp._repr_html_()
-    assert html.count("<table>") == 3
+    assert html.count("<table>") == 4                     # the sampled laws, three ideal
     data = json.loads(cmp.to_json())
     assert data["rows"][1]["name"] == "LQI" and data["settings"]["n"] == 12
     assert data["rows"][0]["gain_margin"] is None          # NaN (no loop) -> null
@@ -113,3 +114,20 @@ def test_a_shared_open_loop_run_gives_the_same_comparison():
     np.testing.assert_array_equal(a.rows[0].errors_sample, b.rows[0].errors_sample)
     with pytest.raises(ValueError, match="seed 2 \\(expected 3\\)"):
         compare_controllers(p, ["lqi"], n=6, seed=3, open_loop=mc)
+
+
+def test_sampled_rows_run_on_the_monte_carlo_patients(p, cmp):
+    # The sampled-data laws of armctl.sampled on the same patients: the open loop (null law,
+    # no torque) ends each patient at its own static equilibrium, which is what the ideal
+    # open loop's final θ error measures too (its references end at the nominal arm's) —
+    # so the two independent simulations agree on the patients' θ mismatch.
+    s = cmp.sampled
+    assert [r["controller"] for r in s.rows] == ["open loop", "LQG", "PID", "SMC"]
+    assert s.patients == 12
+    ideal = cmp[OPEN_LOOP].final_errors["theta"]["p99"]
+    assert s.rows[0]["p99_final_theta_error_rad"] == pytest.approx(ideal, rel=0.05)
+    assert s.rows[0]["gain_margin_db"] is None            # no loop: no margin
+    assert json.loads(cmp.to_json())["sampled"]["rows"][1]["controller"] == "LQG"
+    assert compare_controllers(p, ["lqi"], n=2, sample_time=None).sampled is None
+    with pytest.raises(ValueError, match="sample_time"):
+        compare_controllers(p, ["lqi"], n=2, sample_time=-1.0)

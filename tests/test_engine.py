@@ -82,7 +82,7 @@ def test_patients_are_seeded_one_by_one_so_chunking_does_not_change_them(mc_in_p
 
 
 def test_compare_controllers_is_identical_on_every_executor(executors):
-    kw = dict(controllers=["lqi"], n=4, seed=1, history_sample=2)
+    kw = dict(controllers=["lqi"], n=4, seed=1, history_sample=2, sample_time=None)
     ref = compare_controllers(P, **kw, engine=Engine(backend=NP, chunk_size=2))
     for name, ex in executors.items():
         r = compare_controllers(P, **kw, engine=Engine(backend=NP, chunk_size=2, executor=ex))

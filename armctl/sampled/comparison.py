@@ -52,8 +52,9 @@ class SampledComparison:
 
     def header_rows(self) -> tuple[list, list]:
         """The header and the rows of cells (strings) of :meth:`table`."""
-        rows = [[r["controller"]] + [r[k] if scale is None else f"{scale * r[k]:.3g}"
-                                     for k, _, scale in _COLUMNS] for r in self.rows]
+        rows = [[r["controller"]] + [r[k] if scale is None else "–" if r[k] is None
+                                     else f"{scale * r[k]:.3g}" for k, _, scale in _COLUMNS]
+                for r in self.rows]
         return ["law"] + [h for _, h, _ in _COLUMNS], rows
 
     def table(self) -> str:
@@ -100,7 +101,8 @@ def compare_sampled(p, patients, *, designs=tuple(SAMPLED_DESIGNS), duration: fl
         exact = simulate_sampled_batch(c, patients, duration=duration, ideal_sensors=True)
         stable = patient_stability(c, patients).stable
         row = noisy.summary()
-        row.update(c.margins())
+        # the null law has no loop to break: no margins (not the inf of "no crossover")
+        row.update({k: None for k in c.margins()} if c is laws[0] else c.margins())
         row.update(p99_final_theta_error_counts=row["p99_final_theta_error_rad"]
                    / c.plant.sensors.encoder_step,
                    sensor_torque_rms_Nm=noisy.torque_rms_from(exact),

@@ -29,7 +29,7 @@ def _p():
 
 @cache
 def _cmp():
-    return compare_controllers(_p(), n=N_DOC, seed=0)
+    return compare_controllers(_p(), n=N_DOC, seed=0, sample_time=None)   # sampled: sampled.py
 
 
 def _md(header, rows, digits=4):
