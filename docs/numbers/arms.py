@@ -91,6 +91,57 @@ def new_arm_steps():
     return "\n".join(lines)
 
 
+#: Patients of the Monte Carlo and controller blocks (the first of the 1000 of seed 0).
+N_DOC = 100
+
+
+def _deg_or_mm(unit, v):
+    return f"{1e3 * v:.3g} mm" if unit == "m" else f"{math.degrees(v):.3g}°"
+
+
+def new_arm_montecarlo():
+    """The ±6 % Monte Carlo of both arms: statuses, p99 |final error| per DOF, peak torque."""
+    lines = ["| arm | ok / n | " + " | ".join(f"p99 \\|{d}\\|" for d in
+                                           armctl.arm_model("arm6").dofs)
+             + " | peak \\|T\\| [N·m] |", "|---" * 9 + "|"]
+    for name in _ARMS:
+        p = armctl.arm_model(name).defaults()
+        mc = armctl.monte_carlo(p, n=N_DOC, seed=0)
+        ok = mc.status == "ok"
+        cells = []
+        for d in armctl.arm_model("arm6").dofs:
+            if d not in p.model.dofs:
+                cells.append("—")
+                continue
+            e = np.abs(mc.final_errors[ok, p.model.dofs.index(d)])
+            cells.append(_deg_or_mm(p.model.dof_units[d], float(np.percentile(e, 99))))
+        lines.append(f"| {name} | {int(ok.sum())} / {mc.n} | " + " | ".join(cells)
+                     + f" | {np.nanmax(mc.peak_torque):.3g} |")
+    return "\n".join(lines)
+
+
+def new_arm_controllers():
+    """p99 |final θ error| per law, ideal and sampled-data, of both arms (same patients)."""
+    lines = ["| arm | law | p99 \\|final θ error\\| | stable | GM | PM [deg] |",
+             "|---|---|---|---|---|---|"]
+    for name in _ARMS:
+        p = armctl.arm_model(name).defaults()
+        cmp = armctl.compare_controllers(p, n=N_DOC, seed=0)
+        for r in cmp.rows:
+            gm = "—" if math.isnan(r.gain_margin) else f"{r.gain_margin:.3g}"
+            pm = "—" if math.isnan(r.phase_margin) else f"{r.phase_margin:.3g}"
+            lines.append(f"| {name} | {r.name} (ideal) | "
+                         f"{math.degrees(r.final_errors['theta']['p99']):.3g}° | "
+                         f"{r.stable}/{r.n} | {gm} | {pm} |")
+        for r in cmp.sampled.rows:
+            gm = "—" if r["gain_margin_db"] is None else f"{r['gain_margin_db']:.3g} dB"
+            pm = "—" if r["phase_margin_deg"] is None else f"{r['phase_margin_deg']:.3g}"
+            lines.append(f"| {name} | {r['controller']} (sampled, 1 kHz) | "
+                         f"{math.degrees(r['p99_final_theta_error_rad']):.3g}° | "
+                         f"{r['stable']} | {gm} | {pm} |")
+    return "\n".join(lines)
+
+
 def architecture_generated():
     lines = ["| model | DOFs | parameters | generated module | lines |", "|---|---|---|---|---|"]
     for name in _ARMS:
@@ -107,5 +158,7 @@ BLOCKS = {
     "new-arm.feedforward": new_arm_feedforward,
     "new-arm.equilibria": new_arm_equilibria,
     "new-arm.steps": new_arm_steps,
+    "new-arm.montecarlo": new_arm_montecarlo,
+    "new-arm.controllers": new_arm_controllers,
     "architecture.generated": architecture_generated,
 }
