@@ -1,4 +1,4 @@
-"""The report's controllers section: the sampled-data laws that run, then the ideal designs.
+"""The report's controller sections: the sampled-data laws that run, and the ideal designs.
 
 Its record is in :data:`armctl.report.sections.REGISTRY`; the cells and tables
 are made with :func:`armctl.report.sections.table` and ``T`` (:class:`armctl.report.html.Cells`).
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["compute_controllers", "view_controllers"]
+__all__ = ["compute_controllers", "compute_sampled", "view_controllers", "view_sampled"]
 
 
 def _controller_key(name):
@@ -16,35 +16,50 @@ def _controller_key(name):
 
 
 def compute_controllers(p, ctx):
-    """The section's data: the ideal rows, the sampled-data rows, the flags; its figure."""
+    """The section's data: the ideal rows and the flags; its figure."""
     from ..comparison import compare_controllers
     from ..engine import Engine
     from .sections import flag
 
     cmp = compare_controllers(p, n=ctx.patients, seed=ctx.seed, engine=Engine(quiet=True),
-                              open_loop=ctx.shared("monte_carlo", p)[0])
+                              open_loop=ctx.shared("monte_carlo", p)[0], sample_time=None)
     rows = {_controller_key(r.name): dict(r.to_dict(), gain_margin_kind=(
         "nan" if math.isnan(r.gain_margin) else "inf" if math.isinf(r.gain_margin)
         else "finite")) for r in cmp.rows}
     out = {"n": ctx.patients, "seed": ctx.seed, "order": list(rows), "rows": rows,
-           "settings": cmp.to_dict()["settings"],
-           "sampled": None if cmp.sampled is None else cmp.sampled.to_dict()}
+           "settings": cmp.to_dict()["settings"]}
     out["flags"] = [flag("unstable", f"{r.n - r.stable} of {r.n} patients unstable under "
                                      f"{r.name} (ideal)") for r in cmp.rows if r.stable < r.n]
-    for r in (out["sampled"] or {}).get("rows", []):
+    return out, {"controllers_errors": cmp.plot()}
+
+
+def compute_sampled(p, ctx):
+    """The sampled-data laws and the open loop on the Monte Carlo's patients; the flags."""
+    from ..patients import sample_patients
+    from ..sampled import compare_sampled
+    from .sections import flag
+
+    out = compare_sampled(p, sample_patients(p, ctx.patients, seed=ctx.seed),
+                          seed=ctx.seed).to_dict()
+    out["flags"] = []
+    for r in out["rows"]:
         k, n = (int(v) for v in r["stable"].split("/"))
         if k < n:
             out["flags"].append(flag("unstable", f"{n - k} of {n} patients unstable on the "
                                                  f"sampled-data loop of {r['controller']}"))
-    return out, {"controllers_errors": cmp.plot()}
+    return out, {}
+
+
+def view_sampled(R, T):
+    """One table: every sampled-data law and the open loop."""
+    return [_sampled_table(R["sampled"], T)]
 
 
 def view_controllers(R, T):
-    """The sampled-data table, then the ideal designs' final errors and robustness."""
+    """The ideal designs' final errors and robustness."""
     from .sections import table
 
     d, dofs = R["controllers"], list(R["units"]["dofs"])
-    tables = [] if d.get("sampled") is None else [_sampled_table(d["sampled"], T)]
     t1_rows, t2_rows = [], []
     for key in d["order"]:
         b = f"controllers.rows.{key}"
@@ -70,7 +85,7 @@ def view_controllers(R, T):
                "torque from sensor noise [N·m], nominal θ settling time [s] and overshoot [%]",
                ["controller", "stable", "peak |T|", "at limit", "GM", "PM", "z0→θ peak",
                 "noise RMS T", "ts θ", "OS θ"], t2_rows)
-    return tables + [t1, t2]
+    return [t1, t2]
 
 
 #: Columns of the sampled-data table: (row key, header, scale to the shown unit).

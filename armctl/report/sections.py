@@ -50,7 +50,7 @@ import numpy as np
 from .. import thesis
 from ..arms import coordinate
 from ..params import ArmParameters
-from .control import compute_controllers, view_controllers
+from .control import compute_controllers, compute_sampled, view_controllers, view_sampled
 
 __all__ = ["FLAG_STATUSES", "Headline", "REGISTRY", "ReportContext", "SECTIONS", "Section",
            "flag", "section", "table"]
@@ -913,14 +913,27 @@ REGISTRY: tuple[Section, ...] = (
             captions={"sensitivity": "Sobol indices (first-order S1 and total ST, with 95 % "
                       "intervals) of the largest parameters for the Table 5.3 settling time "
                       "of each DOF; grey bars are not resolved within the tolerance."}),
-    Section("controllers", "feedback controllers (future work, section 6.2)",
+    Section("sampled", "sampled-data controllers: the loop that runs",
+            "The laws an exoskeleton can run (armctl.sampled; docs/sampled.md): discrete LQG "
+            "(the default output-feedback design), PID and a sliding mode with a reaching "
+            "law at 1 kHz with a one-sample computation delay, reading a 17-bit encoder on θ "
+            "and a 0.1 mm displacement sensor on y1, through a 2 ms actuator lag and the "
+            "60 N·m saturation, and the open loop, on the Monte Carlo's patients, each "
+            "released from its static equilibrium under its z0. One encoder count and the "
+            "delay bound the θ error (the counts column).",
+            compute_sampled, view_sampled,
+            headlines=(Headline("sampled_lqg_p99_theta",
+                                "sampled LQG (1 kHz): p99 |final θ error|", "rad",
+                                lambda d: next(r["p99_final_theta_error_rad"]
+                                               for r in d["rows"]
+                                               if r["controller"] == "LQG")),),
+            needs_stable=True),
+    Section("controllers", "feedback controllers, ideal (future work, section 6.2)",
             "The open-loop feedforward (the thesis) against feedback on the same Monte Carlo "
-            "patients (armctl.compare_controllers; docs/control.md, docs/sampled.md). First "
-            "the sampled-data laws an exoskeleton can run (discrete LQG, PID and sliding "
-            "mode at 1 kHz with a one-sample delay, a 17-bit encoder on θ, a displacement "
-            "sensor on y1, a 2 ms actuator lag): one encoder count and the delay bound the "
-            "θ error. Then, labelled ideal, the continuous-time LQR, LQI, LQG, PID and "
-            "sliding-mode designs on ideal measurements: one elbow torque removes the "
+            "patients (armctl.compare_controllers; docs/control.md), ideal: continuous-time "
+            "LQR, LQI, LQG, PID and sliding-mode designs on ideal measurements, with the "
+            "margins of the continuous loop (the sampled-data section above has the loop "
+            "that runs). One elbow torque removes the "
             "elbow-angle error, not the hand and elbow displacements set by each patient's "
             "springs.",
             compute_controllers, view_controllers,
@@ -928,7 +941,7 @@ REGISTRY: tuple[Section, ...] = (
                       "seeded patients under the nominal feedforward alone (open loop) and "
                       "with each controller; the same patients in every column."},
             headlines=(
-                Headline("controllers_lqi_p99_theta", "LQI: p99 |final θ error|", "rad",
+                Headline("controllers_lqi_p99_theta", "LQI (ideal): p99 |final θ error|", "rad",
                          lambda d: d["rows"]["lqi"]["final_errors"]["theta"]["p99"]
                          if "lqi" in d["rows"] else None),
                 Headline("controllers_open_loop_p99_theta", "open loop: p99 |final θ error|",

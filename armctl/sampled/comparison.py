@@ -98,7 +98,9 @@ def compare_sampled(p, patients, *, designs=tuple(SAMPLED_DESIGNS), duration: fl
     rows = []
     for c in laws:
         noisy = simulate_sampled_batch(c, patients, duration=duration, seed=seed)
-        exact = simulate_sampled_batch(c, patients, duration=duration, ideal_sensors=True)
+        # the null law ignores its readings: its run with exact ones is the same run
+        exact = noisy if c is laws[0] else simulate_sampled_batch(
+            c, patients, duration=duration, ideal_sensors=True)
         stable = patient_stability(c, patients).stable
         row = noisy.summary()
         # the null law has no loop to break: no margins (not the inf of "no crossover")

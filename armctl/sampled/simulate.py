@@ -167,7 +167,7 @@ def simulate_sampled_batch(controller: SampledController, patients, *, duration:
     SampledBatch
     """
     from ..integrators import batch_equilibrium, etdrk4_steps
-    from ..nonlinear import accelerations
+    from ..nonlinear import _model_and_P
 
     check_controller(controller, patients)
     plant = controller.plant
@@ -195,10 +195,14 @@ def simulate_sampled_batch(controller: SampledController, patients, *, duration:
         line.append(u)
         state["held"] = line.pop(0)
 
+    model, Pv = _model_and_P(P)       # packed once: N runs four times a step
+    f = np.empty((2 * nd + 1, n))
+
     def N(Xs, k):
-        f = np.concatenate([Xs[nd:2 * nd],
-                            accelerations(Xs[:nd], Xs[nd:2 * nd], P, torque=Xs[2 * nd]),
-                            actuator.rate(state["held"], Xs[2 * nd])[None]])
+        f[:nd] = Xs[nd:2 * nd]
+        model.equations.accelerations(tuple(Xs[:2 * nd]), Xs[2 * nd], 0.0, 0.0, Pv,
+                                      f[nd:2 * nd])
+        f[2 * nd] = actuator.rate(state["held"], Xs[2 * nd])
         return f[first:] - np.einsum("ijn,jn->in", Alow, Xs)
 
     def output(j, m, dense, X):
