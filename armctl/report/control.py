@@ -88,29 +88,27 @@ def view_controllers(R, T):
     return [t1, t2]
 
 
-#: Columns of the sampled-data table: (row key, header, scale to the shown unit).
-_SAMPLED_COLUMNS = (("p99_final_theta_error_rad", "p99 |θ err| [deg]", math.degrees(1.0)),
-                    ("max_final_theta_error_rad", "max |θ err| [deg]", math.degrees(1.0)),
-                    ("p99_final_theta_error_counts", "p99 [counts]", 1.0),
-                    ("peak_torque_Nm", "peak |T| [N·m]", 1.0),
-                    ("time_at_limit_percent", "at limit [%]", 1.0),
-                    ("sensor_torque_rms_Nm", "sensor RMS T [N·m]", 1.0),
-                    ("chattering_Nm", "mean |ΔT| [N·m]", 1.0),
-                    ("gain_margin_db", "GM [dB]", 1.0),
-                    ("phase_margin_deg", "PM [deg]", 1.0))
+#: Columns of the sampled-data table: (row key in results.json, header).
+_SAMPLED_COLUMNS = (("p99_final_theta_error_rad", "p99 |θ err| [rad]"),
+                    ("max_final_theta_error_rad", "max |θ err| [rad]"),
+                    ("p99_final_theta_error_counts", "p99 [counts]"),
+                    ("peak_torque_Nm", "peak |T| [N·m]"),
+                    ("time_at_limit_percent", "at limit [%]"),
+                    ("sensor_torque_rms_Nm", "sensor RMS T [N·m]"),
+                    ("chattering_Nm", "mean |ΔT| [N·m]"),
+                    ("gain_margin_db", "GM [dB]"),
+                    ("phase_margin_deg", "PM [deg]"))
 
 
 def _sampled_table(sd, T):
     from .sections import table
 
     rows = []
-    for r in sd["rows"]:
+    for i, r in enumerate(sd["rows"]):
         k, n = (int(v) for v in r["stable"].split("/"))
-        cells = [T.text(r["controller"])]
-        for key, _, scale in _SAMPLED_COLUMNS:
-            v = r[key]
-            cells.append(T.text(T.fmt(None if v is None else scale * v)))
-        rows.append(cells + [T.fail(r["stable"]) if k < n else T.text(r["stable"])])
+        rows.append([T.text(r["controller"])]
+                    + T.nums(f"sampled.rows.{i}", [key for key, _ in _SAMPLED_COLUMNS])
+                    + [T.fail(r["stable"]) if k < n else T.text(r["stable"])])
     return table("table-controllers-sampled",
                  f"Sampled-data laws, the loop that runs, over {sd['patients']} patients "
                  f"({sd['hardware']}): final θ error, peak torque, time at the 60 N·m limit, "
@@ -118,4 +116,4 @@ def _sampled_table(sd, T):
                  "and phase margins of the discrete loop broken at the torque command (delay "
                  "and actuator included), patients stable on their own discrete loop "
                  "(armctl.sampled; docs/sampled.md)",
-                 ["law"] + [h for _, h, _ in _SAMPLED_COLUMNS] + ["stable"], rows)
+                 ["law"] + [h for _, h in _SAMPLED_COLUMNS] + ["stable"], rows)
