@@ -440,6 +440,56 @@ def compare_controllers(p: ArmParameters, controllers=None, n: int = 1000, seed:
     torque_limit = _validate.positive_float("torque_limit", torque_limit, "N·m")
     if sample_time is not None:
         sample_time = _validate.positive_float("sample_time", sample_time, "s")
+    ctrls = _controllers(p, controllers, torque_limit)
+    arm = p.model.name
+    noise = _sensor_noise(p, noise)
+    if open_loop is not None:
+        _check_open_loop(open_loop, p, n, seed, torque_limit)
+    t = np.linspace(0.0, 1.0, 1001)
+    rows = []
+    entries = [(None, _null_controller(p))] + [(c, c) for c in ctrls]
+    for ctrl, sim in entries:
+        ts, os_ = _nominal(p, sim, z0, t)
+        if ctrl is None and open_loop is not None:
+            mc = open_loop
+        else:
+            mc = monte_carlo(p, n=n, seed=seed, histories=False, history_sample=history_sample,
+                             torque_limit=torque_limit, controller=ctrl, engine=engine)
+        rows.append(_row(p, ctrl, sim, mc, ts, os_, t, noise, torque_limit, history_sample))
+    settings = {"n": n, "seed": seed, "z0": z0, "t_final": 1.0, "torque_limit": torque_limit,
+                "noise": noise.to_dict(), "metric_definition": "matlab-r2021a",
+                "monte_carlo_noise": None}
+    if arm != "thesis":
+        settings["arm"] = arm
+    return ControllerComparison(rows=tuple(rows), settings=settings, timepts=t,
+                                sampled=_sampled(p, n, seed, sample_time))
+
+
+def _row(p, ctrl, sim, mc, ts, os_, t, noise, torque_limit, history_sample) -> ControllerRow:
+    """One row of the comparison from the law's Monte Carlo ``mc`` and nominal metrics."""
+    q_final = mc.final_errors + _final_reference(p)[None]
+    stable = _stable_patients(sim, mc.params, q_final)
+    peak = float(np.nanmax(mc.peak_torque)) if np.any(np.isfinite(mc.peak_torque)) \
+        else float("nan")
+    at_limit = float(np.mean(mc.peak_torque >= torque_limit * (1 - 1e-9)))
+    if ctrl is None:
+        gm = pm = float("nan")
+    else:
+        mg = ctrl.margins()
+        gm, pm = mg["gain_margin"], mg["phase_margin_deg"]
+    bz, bd = _input_columns(p)
+    tp, tf = _transmissibility_peak(sim.closed_loop_matrix(), bz, bd, p.model.actuated_index)
+    rms = 0.0 if ctrl is None else _noise_rms(p, sim, t, noise)
+    return ControllerRow(
+        name=sim.name, settling_time=ts, overshoot=os_,
+        final_errors=_mc_stats(mc.final_errors, mc.status, p.model.dofs), peak_torque=peak,
+        at_limit=at_limit, stable=stable, n=mc.n, gain_margin=gm, phase_margin=pm,
+        transmissibility_peak=tp, transmissibility_peak_hz=tf, noise_rms_torque=rms,
+        errors_sample=_errors_sample(mc, history_sample))
+
+
+def _controllers(p, controllers, torque_limit) -> list:
+    """``controllers=`` as Controller objects (names made by :func:`make_controller`)."""
     names = _DEFAULT if controllers is None else controllers
     if isinstance(names, (str, Controller)):
         names = [names]
@@ -454,54 +504,21 @@ def compare_controllers(p: ArmParameters, controllers=None, n: int = 1000, seed:
             raise ValueError(f"controllers must hold names of {CONTROLLERS} or Controller "
                              f"objects, got {type(c).__name__}")
         ctrls.append(c)
+    return ctrls
+
+
+def _sensor_noise(p, noise) -> SensorNoise:
+    """``noise=`` as a SensorNoise of ``p``'s arm (default: the stated sensors it has)."""
     arm = p.model.name
     if noise is None:
-        noise = SensorNoise({k: v for k, v in DEFAULT_SENSOR_NOISE.items()
-                             if k in p.model.states}, model=arm)
-    elif isinstance(noise, dict):
-        noise = SensorNoise(dict(noise), model=arm)
-    elif not isinstance(noise, SensorNoise):
+        return SensorNoise({k: v for k, v in DEFAULT_SENSOR_NOISE.items()
+                            if k in p.model.states}, model=arm)
+    if isinstance(noise, dict):
+        return SensorNoise(dict(noise), model=arm)
+    if not isinstance(noise, SensorNoise):
         raise ValueError(f"noise must be None, a SensorNoise or a dict, got "
                          f"{type(noise).__name__}")
-    if open_loop is not None:
-        _check_open_loop(open_loop, p, n, seed, torque_limit)
-    t = np.linspace(0.0, 1.0, 1001)
-    bz, bd = _input_columns(p)
-    rows = []
-    entries = [(None, _null_controller(p))] + [(c, c) for c in ctrls]
-    for ctrl, sim in entries:
-        ts, os_ = _nominal(p, sim, z0, t)
-        if ctrl is None and open_loop is not None:
-            mc = open_loop
-        else:
-            mc = monte_carlo(p, n=n, seed=seed, histories=False, history_sample=history_sample,
-                             torque_limit=torque_limit, controller=ctrl, engine=engine)
-        q_final = mc.final_errors + _final_reference(p)[None]
-        stable = _stable_patients(sim, mc.params, q_final)
-        peak = float(np.nanmax(mc.peak_torque)) if np.any(np.isfinite(mc.peak_torque)) \
-            else float("nan")
-        at_limit = float(np.mean(mc.peak_torque >= torque_limit * (1 - 1e-9)))
-        if ctrl is None:
-            gm = pm = float("nan")
-        else:
-            mg = ctrl.margins()
-            gm, pm = mg["gain_margin"], mg["phase_margin_deg"]
-        tp, tf = _transmissibility_peak(sim.closed_loop_matrix(), bz, bd,
-                                        p.model.actuated_index)
-        rms = 0.0 if ctrl is None else _noise_rms(p, sim, t, noise)
-        rows.append(ControllerRow(
-            name=sim.name, settling_time=ts, overshoot=os_,
-            final_errors=_mc_stats(mc.final_errors, mc.status, p.model.dofs), peak_torque=peak,
-            at_limit=at_limit, stable=stable, n=n, gain_margin=gm, phase_margin=pm,
-            transmissibility_peak=tp, transmissibility_peak_hz=tf, noise_rms_torque=rms,
-            errors_sample=_errors_sample(mc, history_sample)))
-    settings = {"n": n, "seed": seed, "z0": z0, "t_final": 1.0, "torque_limit": torque_limit,
-                "noise": noise.to_dict(), "metric_definition": "matlab-r2021a",
-                "monte_carlo_noise": None}
-    if arm != "thesis":
-        settings["arm"] = arm
-    return ControllerComparison(rows=tuple(rows), settings=settings, timepts=t,
-                                sampled=_sampled(p, n, seed, sample_time))
+    return noise
 
 
 def _sampled(p, n, seed, sample_time):
