@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .controller import MARGIN_KEYS
 from .design import SAMPLED_DESIGNS, sampled_design, sampled_open_loop
 from .simulate import simulate_sampled_batch
 from .stability import patient_stability
@@ -104,7 +105,7 @@ def compare_sampled(p, patients, *, designs=tuple(SAMPLED_DESIGNS), duration: fl
         stable = patient_stability(c, patients).stable
         row = noisy.summary()
         # the null law has no loop to break: no margins (not the inf of "no crossover")
-        row.update({k: None for k in c.margins()} if c is laws[0] else c.margins())
+        row.update(dict.fromkeys(MARGIN_KEYS) if c is laws[0] else c.margins())
         row.update(p99_final_theta_error_counts=row["p99_final_theta_error_rad"]
                    / c.plant.sensors.encoder_step,
                    sensor_torque_rms_Nm=noisy.torque_rms_from(exact),

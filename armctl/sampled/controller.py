@@ -29,11 +29,17 @@ import numpy as np
 
 from .plant import SampledPlant
 
-__all__ = ["SampledController", "check_controller"]
+__all__ = ["MARGIN_KEYS", "SampledController", "check_controller"]
 
 # Frequency grid of the margins: 4000 log-spaced points from 1e-2 rad/s to just
 # below the Nyquist frequency π/Ts.
 _OMEGA_POINTS = 4000
+
+
+#: Keys of :meth:`SampledController.margins`.
+MARGIN_KEYS = ("gain_margin_db", "phase_margin_deg", "gain_crossover_rad_s",
+               "phase_crossover_rad_s", "disk_margin", "disk_gain_margin_db",
+               "disk_phase_margin_deg")
 
 
 @dataclass(frozen=True, eq=False)
@@ -188,10 +194,9 @@ class SampledController:
         dm, dgm, dpm = ct.disk_margins(L, omega)
         with np.errstate(divide="ignore"):
             gm_db = 20 * math.log10(gm) if gm > 0 else -math.inf
-        return {"gain_margin_db": float(gm_db), "phase_margin_deg": float(pm),
-                "gain_crossover_rad_s": float(wgc), "phase_crossover_rad_s": float(wpc),
-                "disk_margin": float(np.min(dm)), "disk_gain_margin_db": float(np.min(dgm)),
-                "disk_phase_margin_deg": float(np.min(dpm))}
+        return dict(zip(MARGIN_KEYS, (float(gm_db), float(pm), float(wgc), float(wpc),
+                                      float(np.min(dm)), float(np.min(dgm)),
+                                      float(np.min(dpm))), strict=True))
 
     def spectral_radius(self) -> float:
         """Largest |eigenvalue| of the nominal discrete closed loop [-] (< 1: stable)."""
