@@ -1,7 +1,9 @@
-"""armctl: analysis and control of a five-degree-of-freedom human arm model.
+"""armctl: analysis and control of human arm / upper-limb exoskeleton models.
 
 The model and method follow the master's thesis "Optimal Design and Control
-of an Upper-Limb Exoskeleton" (chapters 3-5).
+of an Upper-Limb Exoskeleton" (chapters 3-5): its five-degree-of-freedom arm
+is the default (``armctl.arm_model("thesis")``); ``"arm6"`` adds the
+forearm's vertical displacement (docs/new-arm.md).
 
 The public names below are imported from their modules on first use
 (PEP 562), so that ``import armctl`` and ``armctl --help`` do not load
