@@ -320,8 +320,9 @@ class _Queue:
             return self.groups[hi - 1]
 
 
-def _child_main(conn, queue, p, ctx, dpi, parent):
-    """Body of the second process: take groups from the front of ``queue``, compute them.
+def _child_main(conn, queue, first, p, ctx, dpi, parent):
+    """Body of the second process: compute ``first``, then take groups from the front of
+    ``queue`` and compute them.
 
     Sends ``(name, None)`` when a section starts and ``(name, outcome)`` when it
     is done; ``(None, outcome)`` if the process itself fails.
@@ -333,10 +334,12 @@ def _child_main(conn, queue, p, ctx, dpi, parent):
 
     matplotlib.use("Agg")
     try:
-        while (group := queue.take(front=True)) is not None:
+        group = first
+        while group is not None:
             for name in group:
                 conn.send((name, None))
                 conn.send((name, _outcome(name, p, ctx, dpi)))
+            group = queue.take(front=True)
     except BaseException as exc:  # noqa: BLE001 - report any failure to the parent
         with contextlib.suppress(Exception):
             conn.send((None, ("failed", f"{type(exc).__name__}: {exc}")))
@@ -373,9 +376,11 @@ class _Second:
         try:
             ctx_mp = mp.get_context("fork")
             self.queue = _Queue(groups, ctx_mp)
+            first = self.queue.take(front=True)   # the child's, however fast this one is
             conn, child = ctx_mp.Pipe(duplex=False)
             self.proc = ctx_mp.Process(target=_child_main, name="armctl-report",
-                                       args=(child, self.queue, p, ctx, dpi, os.getpid()))
+                                       args=(child, self.queue, first, p, ctx, dpi,
+                                             os.getpid()))
             with signals_deferred():  # a Ctrl-C now is the parent's, after the fork
                 self.proc.start()
             child.close()
