@@ -270,7 +270,7 @@ def test_arm6_transmissibility_plot_names_every_coordinate():
     tr = armctl.transmissibility(p6)
     tr.plot()
     fig = plt.gcf()
-    labels = [t.get_text() for ax in fig.axes for leg in [ax.get_legend(), *fig.legends]
-              if leg is not None for t in leg.get_texts()]
+    legends = fig.legends + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
+    labels = [t.get_text() for leg in legends for t in leg.get_texts()]
     assert any("θ" in t for t in labels) and any("yf" in t for t in labels)
     plt.close("all")

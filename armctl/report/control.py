@@ -41,12 +41,9 @@ def compute_sampled(p, ctx):
 
     out = compare_sampled(p, sample_patients(p, ctx.patients, seed=ctx.seed),
                           seed=ctx.seed).to_dict()
-    out["flags"] = []
-    for r in out["rows"]:
-        k, n = (int(v) for v in r["stable"].split("/"))
-        if k < n:
-            out["flags"].append(flag("unstable", f"{n - k} of {n} patients unstable on the "
-                                                 f"sampled-data loop of {r['controller']}"))
+    out["flags"] = [flag("unstable", f"{n - k} of {n} patients unstable on the sampled-data "
+                                     f"loop of {r['controller']}")
+                    for r in out["rows"] for k, n in [_stable(r)] if k < n]
     return out, {}
 
 
@@ -100,12 +97,18 @@ _SAMPLED_COLUMNS = (("p99_final_theta_error_rad", "p99 |θ err| [rad]"),
                     ("phase_margin_deg", "PM [deg]"))
 
 
+def _stable(row) -> tuple[int, int]:
+    """(stable, patients) of a sampled-data row's "k/n"."""
+    k, n = row["stable"].split("/")
+    return int(k), int(n)
+
+
 def _sampled_table(sd, T):
     from .sections import table
 
     rows = []
     for i, r in enumerate(sd["rows"]):
-        k, n = (int(v) for v in r["stable"].split("/"))
+        k, n = _stable(r)
         rows.append([T.text(r["controller"])]
                     + T.nums(f"sampled.rows.{i}", [key for key, _ in _SAMPLED_COLUMNS])
                     + [T.fail(r["stable"]) if k < n else T.text(r["stable"])])

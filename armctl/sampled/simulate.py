@@ -167,7 +167,6 @@ def simulate_sampled_batch(controller: SampledController, patients, *, duration:
     SampledBatch
     """
     from ..integrators import batch_equilibrium, etdrk4_steps
-    from ..nonlinear import _model_and_P
 
     check_controller(controller, patients)
     plant = controller.plant
@@ -195,7 +194,8 @@ def simulate_sampled_batch(controller: SampledController, patients, *, duration:
         line.append(u)
         state["held"] = line.pop(0)
 
-    model, Pv = _model_and_P(P)       # packed once: N runs four times a step
+    model = plant.model
+    Pv = model.pack(P)                # packed once: N runs four times a step
     f = np.empty((2 * nd + 1, n))
 
     def N(Xs, k):
