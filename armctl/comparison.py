@@ -462,7 +462,7 @@ def compare_controllers(p: ArmParameters, controllers=None, n: int = 1000, seed:
     if arm != "thesis":
         settings["arm"] = arm
     return ControllerComparison(rows=tuple(rows), settings=settings, timepts=t,
-                                sampled=_sampled(p, n, seed, sample_time))
+                                sampled=_sampled(p, n, seed, sample_time, engine))
 
 
 def _row(p, ctrl, sim, mc, ts, os_, t, noise, torque_limit, history_sample) -> ControllerRow:
@@ -521,7 +521,7 @@ def _sensor_noise(p, noise) -> SensorNoise:
     return noise
 
 
-def _sampled(p, n, seed, sample_time):
+def _sampled(p, n, seed, sample_time, engine):
     """The sampled-data laws on the Monte Carlo's patients (None for ``sample_time=None``)."""
     if sample_time is None:
         return None
@@ -529,7 +529,7 @@ def _sampled(p, n, seed, sample_time):
     from .sampled import compare_sampled
 
     return compare_sampled(p, sample_patients(p, n, seed=seed), seed=seed,
-                           sample_time=sample_time)
+                           sample_time=sample_time, engine=engine)
 
 
 def _errors_sample(mc, k):

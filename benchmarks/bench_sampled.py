@@ -2,8 +2,8 @@
 
 Times, called in turn round after round on the same patients (1000 by default, 1 s):
 
-- ``armctl.sampled.simulate_sampled_batch`` with the default LQG (numpy; the only backend
-  the sampled loop has);
+- ``armctl.sampled.simulate_sampled_batch`` with the default LQG, ``backend="numba"``
+  (when numba is importable) and ``backend="numpy"``;
 - ``armctl.monte_carlo(p)``, the open-loop Monte Carlo, with ``backend="numpy"`` and
   ``backend="numba"`` (when numba is importable).
 
@@ -33,12 +33,13 @@ def main(argv=None):
     p = armctl.ArmParameters.thesis()
     pats = armctl.sample_patients(p, args.patients)
     lqg = sampled_lqg(p)
-    fns = {"sampled LQG (numpy)": lambda: simulate_sampled_batch(lqg, pats),
-           "open loop monte_carlo (numpy)": lambda: armctl.monte_carlo(
-               p, n=args.patients, engine=armctl.Engine(backend="numpy", quiet=True))}
-    if importlib.util.find_spec("numba"):
-        fns["open loop monte_carlo (numba)"] = lambda: armctl.monte_carlo(
-            p, n=args.patients, engine=armctl.Engine(backend="numba", quiet=True))
+    backends = ["numba", "numpy"] if importlib.util.find_spec("numba") else ["numpy"]
+    fns = {}
+    for b in backends:
+        engine = armctl.Engine(backend=b, quiet=True)
+        fns[f"sampled LQG ({b})"] = lambda e=engine: simulate_sampled_batch(lqg, pats, engine=e)
+        fns[f"open loop monte_carlo ({b})"] = lambda e=engine: armctl.monte_carlo(
+            p, n=args.patients, engine=e)
     for fn in fns.values():        # warm-up: compilation, first faults
         fn()
     load0 = os.getloadavg()
@@ -49,9 +50,9 @@ def main(argv=None):
             fn()
             times[k].append(time.perf_counter() - t0)
     med = {k: float(np.median(v)) for k, v in times.items()}
-    base = med["sampled LQG (numpy)"]
     out = {"patients": args.patients, "repeat": args.repeat, "median_s": med,
-           "sampled_over": {k: base / v for k, v in med.items()},
+           "sampled_over_open_loop": {b: med[f"sampled LQG ({b})"]
+                                      / med[f"open loop monte_carlo ({b})"] for b in backends},
            "loadavg_before": load0, "loadavg_after": os.getloadavg()}
     print(json.dumps(out, indent=2))
 

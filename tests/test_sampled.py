@@ -22,6 +22,7 @@ import sympy as sp
 
 import armctl
 from armctl.controllers import arm_linearization
+from armctl.kernels import numba_available
 from armctl.sampled import (
     Actuator,
     Sensors,
@@ -33,6 +34,8 @@ from armctl.sampled import (
     simulate_sampled_batch,
 )
 from tests.sympy_arm import NAMES, derive
+
+BACKENDS = ["numpy"] + (["numba"] if numba_available() else [])
 
 
 @pytest.fixture(scope="module")
@@ -186,12 +189,14 @@ def _by_hand(c, P, z0, noise, K, acc, equilibrium):
     return np.array(theta), np.array(torque), margin
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("name", ["LQG", "SMC"])
-def test_batch_agrees_with_solve_ivp_per_patient(p, designs, sympy_rhs, name):
+def test_batch_agrees_with_solve_ivp_per_patient(p, designs, sympy_rhs, name, backend):
     c = designs[name]
     K = 100
     patients = armctl.sample_patients(p, 2, seed=3)
-    r = simulate_sampled_batch(c, patients, duration=K * c.sample_time, seed=5)
+    r = simulate_sampled_batch(c, patients, duration=K * c.sample_time, seed=5,
+                               engine=armctl.Engine(backend=backend))
     noise = measurement_noise(c.plant.sensors, patients.indices, K, seed=5)
     for i in range(2):
         P = {k: float(v[i]) for k, v in patients.params.items()}
@@ -254,19 +259,41 @@ def test_bad_inputs_are_named(p, designs):
         simulate_sampled_batch(designs["LQG"], armctl.sample_patients(p, 1), duration=-1.0)
 
 
-def test_open_loop_and_rate_limit(p):
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_open_loop_and_rate_limit(p, backend):
     from armctl.sampled import sampled_open_loop
 
+    engine = armctl.Engine(backend=backend)
     pats = armctl.sample_patients(p, 2)
-    r = simulate_sampled_batch(sampled_open_loop(p), pats, duration=0.05)
+    r = simulate_sampled_batch(sampled_open_loop(p), pats, duration=0.05, engine=engine)
     assert np.all(r.torque == 0) and np.all(r.command == 0)
     # A 200 N·m/s rate limit bounds the torque's change per sample by 0.2 N·m; without
     # it the LQG's first samples change the torque faster.
     limited = sampled_lqg(p, actuator=Actuator(rate_limit=200.0))
-    r = simulate_sampled_batch(limited, pats, duration=0.05, ideal_sensors=True)
+    r = simulate_sampled_batch(limited, pats, duration=0.05, ideal_sensors=True, engine=engine)
     assert np.abs(np.diff(r.torque, axis=1)).max() <= 0.2 + 1e-9
-    free = simulate_sampled_batch(sampled_lqg(p), pats, duration=0.05, ideal_sensors=True)
+    free = simulate_sampled_batch(sampled_lqg(p), pats, duration=0.05, ideal_sensors=True,
+                                  engine=engine)
     assert np.abs(np.diff(free.torque, axis=1)).max() > 0.2
+
+
+@pytest.mark.parametrize("name", ["LQG", "PID", "SMC"])
+def test_backends_and_executors_agree(p, designs, name):
+    # The compiled loop sums the law in sequence, numpy by BLAS: the same numbers to
+    # rounding. Chunks on a process pool give the in-process run's numbers exactly.
+    pats = armctl.sample_patients(p, 6)
+    runs = {b: simulate_sampled_batch(designs[name], pats, duration=0.2,
+                                      engine=armctl.Engine(backend=b)) for b in BACKENDS}
+    for r in runs.values():
+        np.testing.assert_allclose(r.theta_error, runs["numpy"].theta_error, rtol=0,
+                                   atol=1e-12)
+        np.testing.assert_allclose(r.torque, runs["numpy"].torque, rtol=0, atol=1e-9)
+    with armctl.process_pool(2) as pool:
+        pooled = simulate_sampled_batch(designs[name], pats, duration=0.2,
+                                        engine=armctl.Engine(chunk_size=4, executor=pool))
+    alone = simulate_sampled_batch(designs[name], pats, duration=0.2)
+    for k in ("theta_error", "torque", "command"):
+        np.testing.assert_array_equal(getattr(pooled, k), getattr(alone, k))
 
 
 def test_other_arm_model():
@@ -287,12 +314,14 @@ def test_other_arm_model():
     assert (r.status == "ok").all() and np.isfinite(r.torque).all()
 
 
-def test_a_diverging_patient_is_flagged_not_dropped(p, designs):
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_diverging_patient_is_flagged_not_dropped(p, designs, backend):
     # Three times the gain margin at the command: the loop leaves the ±π/2 bound.
     c = designs["LQG"]
     gm = 10 ** (c.margins()["gain_margin_db"] / 20)
     loud = dataclasses.replace(c, Ck=3 * gm * c.Ck, Dk=3 * gm * c.Dk)
-    r = simulate_sampled_batch(loud, armctl.sample_patients(p, 1), duration=1.0)
+    r = simulate_sampled_batch(loud, armctl.sample_patients(p, 1), duration=1.0,
+                               engine=armctl.Engine(backend=backend))
     assert r.status.tolist() == ["diverged"]
     assert np.isnan(r.final_theta_error[0]) and np.isnan(r.torque[0, -1])
     assert np.isfinite(r.torque[0, 0])

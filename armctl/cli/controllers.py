@@ -40,11 +40,12 @@ def _sample_time(text):
     return value
 
 
-def _sweep(args, p, save, plot) -> int:
+def _sweep(args, p, save, plot, engine) -> int:
     from ..patients import sample_patients
     from ..sampled import hardware_sweep
 
-    sw = hardware_sweep(p, sample_patients(p, args.patients, seed=args.seed), seed=args.seed)
+    sw = hardware_sweep(p, sample_patients(p, args.patients, seed=args.seed), seed=args.seed,
+                        engine=engine)
     text = json.dumps(jsonable(sw.to_dict()), indent=2)
     print(text if args.json else sw)
     if save is not None:
@@ -103,9 +104,9 @@ def run(args) -> int:
     from ..comparison import compare_controllers
 
     p = load_params(args)
-    if args.sweep:
-        return _sweep(args, p, save, plot)
     with engine_from_args(args) as engine:
+        if args.sweep:
+            return _sweep(args, p, save, plot, engine)
         cmp = compare_controllers(p, names, n=args.patients, seed=args.seed, engine=engine,
                                   sample_time=args.sample_time)
     print(cmp.to_json() if args.json else cmp)

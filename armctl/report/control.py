@@ -35,12 +35,13 @@ def compute_controllers(p, ctx):
 
 def compute_sampled(p, ctx):
     """The sampled-data laws and the open loop on the Monte Carlo's patients; the flags."""
+    from ..engine import Engine
     from ..patients import sample_patients
     from ..sampled import compare_sampled
     from .sections import flag
 
-    out = compare_sampled(p, sample_patients(p, ctx.patients, seed=ctx.seed),
-                          seed=ctx.seed).to_dict()
+    out = compare_sampled(p, sample_patients(p, ctx.patients, seed=ctx.seed), seed=ctx.seed,
+                          engine=Engine(quiet=True)).to_dict()
     out["flags"] = [flag("unstable", f"{n - k} of {n} patients unstable on the sampled-data "
                                      f"loop of {r['controller']}")
                     for r in out["rows"] for k, n in [_stable(r)] if k < n]

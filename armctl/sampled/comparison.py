@@ -73,7 +73,7 @@ class SampledComparison:
 
 
 def compare_sampled(p, patients, *, designs=tuple(SAMPLED_DESIGNS), duration: float = 1.0,
-                    seed: int = 0, **hardware) -> SampledComparison:
+                    seed: int = 0, engine=None, **hardware) -> SampledComparison:
     """Every sampled-data design and the open loop on the same patients and sensors.
 
     Parameters
@@ -87,6 +87,9 @@ def compare_sampled(p, patients, *, designs=tuple(SAMPLED_DESIGNS), duration: fl
         [s].
     seed : int, default 0
         Root seed of the sensor noise.
+    engine : armctl.Engine, optional
+        Backend, threads, chunks and executor of the simulations
+        (:func:`simulate_sampled_batch`).
     **hardware
         ``sample_time``, ``delay``, ``sensors``, ``actuator`` for every law.
 
@@ -98,10 +101,11 @@ def compare_sampled(p, patients, *, designs=tuple(SAMPLED_DESIGNS), duration: fl
                                                  for d in designs]
     rows = []
     for c in laws:
-        noisy = simulate_sampled_batch(c, patients, duration=duration, seed=seed)
+        noisy = simulate_sampled_batch(c, patients, duration=duration, seed=seed,
+                                       engine=engine)
         # the null law ignores its readings: its run with exact ones is the same run
         exact = noisy if c is laws[0] else simulate_sampled_batch(
-            c, patients, duration=duration, ideal_sensors=True)
+            c, patients, duration=duration, ideal_sensors=True, engine=engine)
         stable = patient_stability(c, patients).stable
         row = noisy.summary()
         # the null law has no loop to break: no margins (not the inf of "no crossover")

@@ -14,17 +14,20 @@ the package's one ETDRK4 loop (:func:`armctl.integrators.etdrk4_steps`),
 with each patient's Jacobian at its initial state, the actuator lag and the
 torque column as the exactly integrated linear part; the held command is a
 constant forcing over the sample, which the exponential integrator takes
-exactly.
+exactly. With numba (``engine=Engine(backend="numba")``, the default when it
+is installed) the same steps and law run compiled, one patient at a time
+(:mod:`armctl._sampled_numba`).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from .._validate import check_int, positive_float
+from ..engine import as_engine
 from .controller import SampledController, check_controller
 from .hardware import measurement_noise
 from .plant import patient_linearizations
@@ -120,31 +123,9 @@ class SampledBatch:
                 f"limit; chattering {s['chattering_Nm']:.3g} N·m/sample")
 
 
-def _exponential_parts(controller, P, X, h):
-    """ETDRK4's coefficients (patients last), the remainder's first row and its linear rows.
-
-    The linear part of each patient is ``[[A, B], [0, −1/τ]]`` at its initial
-    state X (arm and actuator, patients on the last axis).
-    """
-    from ..integrators import etdrk4_coefficients
-
-    A, B, _ = patient_linearizations(P, X[:-1])
-    n, N = B.shape
-    Ab = np.zeros((n, N + 1, N + 1))
-    Ab[:, :N, :N] = A
-    Ab[:, :N, N] = B
-    Ab[:, N, N] = -1.0 / controller.plant.actuator.time_constant
-    coefficients = etdrk4_coefficients(Ab, h, nout=N // 2, backend="numpy")
-    # The remainder's rows as the coefficients take them (p1h: (n, d, m)): the last m of
-    # the state, after the kinematic rows (the accelerations and the actuator's row).
-    first = N + 1 - coefficients[1].shape[2]
-    last = tuple(np.ascontiguousarray(np.moveaxis(M, 0, -1)) for M in coefficients)
-    return last, first, np.ascontiguousarray(np.moveaxis(Ab[:, first:], 0, -1))
-
-
 def simulate_sampled_batch(controller: SampledController, patients, *, duration: float = 1.0,
-                           seed: int = 0, ideal_sensors: bool = False,
-                           substeps: int = 1) -> SampledBatch:
+                           seed: int = 0, ideal_sensors: bool = False, substeps: int = 1,
+                           engine=None) -> SampledBatch:
     """Simulate the sampled-data loop for a batch of patients at once (module docstring).
 
     Parameters
@@ -161,24 +142,117 @@ def simulate_sampled_batch(controller: SampledController, patients, *, duration:
         Read the exact coordinates (no rounding, no noise).
     substeps : int, default 1
         ETDRK4 steps per sample.
+    engine : armctl.Engine, optional
+        Backend (the compiled loop of :mod:`armctl._sampled_numba` or numpy's
+        batched steps: the same numbers to rounding), threads, chunks and
+        executor. A patient's result does not depend on its chunk.
 
     Returns
     -------
     SampledBatch
     """
-    from ..integrators import batch_equilibrium, etdrk4_steps
-
     check_controller(controller, patients)
-    plant = controller.plant
-    Ts, sensors, actuator = plant.sample_time, plant.sensors, plant.actuator
+    Ts = controller.plant.sample_time
     K = max(1, round(positive_float("duration", duration, "s") / Ts))
     substeps = check_int("substeps", substeps, 1)
+    seed = check_int("seed", seed, 0)
+    engine = as_engine(engine)
+    backend = engine.resolved_backend()
+    tasks = [(controller, _subset(patients, s), K, seed, bool(ideal_sensors), substeps, backend)
+             for s in engine.chunks(len(patients))]
+    parts = engine.map(_simulate_chunk, tasks, desc=f"{controller.name} sampled-data loop")
+    rec = {k: np.concatenate([r[k] for r in parts]) for k in parts[0]}
+    return SampledBatch(time=Ts * np.arange(K), final_theta_error=rec["theta_error"][:, K],
+                        status=np.where(rec["when"] <= K, "diverged", "ok"),
+                        controller=controller.name, torque_limit=controller.torque_limit,
+                        **{k: rec[k][:, :K] for k in ("theta_error", "torque", "command")})
+
+
+def _subset(patients, s: slice):
+    """The patients ``s`` of a :class:`armctl.PatientSample` (their global indices kept)."""
+    return replace(patients, params={k: np.asarray(v)[s] for k, v in patients.params.items()},
+                   z0=patients.z0[s], factors=patients.factors[s], indices=patients.indices[s])
+
+
+def _simulate_chunk(task) -> dict:
+    """``theta_error``, ``torque``, ``command`` (n, K + 1) and ``when`` (n,) of one chunk.
+
+    ``when``: the first sample out of bounds (K + 1 if none); the rows are NaN
+    from it on.
+    """
+    from ..integrators import batch_equilibrium
+
+    controller, patients, K, seed, ideal, substeps, backend = task
+    plant = controller.plant
     P = {k: np.asarray(v, dtype=float) for k, v in patients.params.items()}
     n, nd = len(patients), len(plant.model.dofs)
     X = np.concatenate([batch_equilibrium(P, z0=patients.z0).T, np.zeros((nd + 1, n))])
-    coefficients, first, Alow = _exponential_parts(controller, P, X, Ts / substeps)
-    idx, ia = plant.measured_index, plant.model.states.index(plant.model.actuated)
-    noise = None if ideal_sensors else measurement_noise(sensors, patients.indices, K, seed)
+    coefficients = _exponential_parts(controller, P, X, plant.sample_time / substeps, backend)
+    noise = None if ideal else measurement_noise(plant.sensors, patients.indices, K, seed)
+    run = _run_numba if backend == "numba" else _run_numpy
+    return run(controller, P, X, coefficients, noise, K, substeps)
+
+
+def _exponential_parts(controller, P, X, h, backend):
+    """ETDRK4's ``(eX2, p1h, Gend)`` and the remainder's linear rows ``Alow``, patients first.
+
+    The linear part of each patient is ``[[A, B], [0, −1/τ]]`` at its initial
+    state X (arm and actuator, patients on the last axis); the remainder acts
+    on the rows after the kinematic ones (the accelerations and the actuator's).
+    """
+    from ..etd import etdrk4_coefficients
+
+    A, B, _ = patient_linearizations(P, X[:-1])
+    n, N = B.shape
+    Ab = np.zeros((n, N + 1, N + 1))
+    Ab[:, :N, :N] = A
+    Ab[:, :N, N] = B
+    Ab[:, N, N] = -1.0 / controller.plant.actuator.time_constant
+    eX2, p1h, Gend, _ = etdrk4_coefficients(Ab, h, nout=N // 2, backend=backend)
+    return eX2, p1h, Gend, np.ascontiguousarray(Ab[:, N + 1 - p1h.shape[2]:])
+
+
+def _run_numba(controller, P, X, coefficients, noise, K, substeps) -> dict:
+    """The chunk on the compiled loop (:mod:`armctl._sampled_numba`)."""
+    from .. import kernels
+
+    plant, act = controller.plant, controller.plant.actuator
+    model = plant.model
+    n = X.shape[1]
+    ia = model.states.index(model.actuated)
+    c = controller
+    sw, nc, mi = c.Cs is not None, len(c.states), c.Dk.size
+    law = tuple(np.ascontiguousarray(a, dtype=float) for a in (
+        c.Ak.reshape(nc, nc), c.Bk.reshape(nc, mi), c.Ck.ravel(), c.Dk.ravel(), c.Bu, c.Baw,
+        c.Cs.ravel() if sw else np.zeros(nc), c.Ds.ravel() if sw else np.zeros(mi),
+        [c.switching_torque if sw else 0.0, c.boundary if sw and c.boundary else 0.0,
+         act.torque_limit]))
+    hw = (np.asarray(plant.measured_index, dtype=np.int64), np.asarray(plant.setpoint, float),
+          ia, float(plant.equilibrium[ia]), plant.sensors.encoder_step, int(plant.delay),
+          np.array([act.time_constant, math.inf if act.rate_limit is None
+                    else act.rate_limit]))
+    z = np.empty((0, 0, 0)) if noise is None else np.ascontiguousarray(noise.transpose(1, 2, 0))
+    rec = {k: np.empty((n, K + 1)) for k in ("theta_error", "torque", "command")}
+    rec["when"] = np.full(n, K + 1, dtype=np.int64)
+    kernels.patient_blocks(kernels.compiled_kernel("sampled", module="_sampled_numba"), n,
+                           kernels.model_functions(model), kernels.pack_parameters(P, n),
+                           np.ascontiguousarray(X.T), tuple(np.ascontiguousarray(m)
+                                                            for m in coefficients),
+                           law, hw, z, substeps,
+                           (rec["theta_error"], rec["torque"], rec["command"], rec["when"]))
+    return rec
+
+
+def _run_numpy(controller, P, X, coefficients, noise, K, substeps) -> dict:
+    """The chunk on numpy's batched steps (:func:`armctl.integrators.etdrk4_steps`)."""
+    from ..integrators import etdrk4_steps
+
+    plant, sensors, actuator = controller.plant, controller.plant.sensors, controller.plant.actuator
+    model = plant.model
+    n, nd = X.shape[1], len(model.dofs)
+    eX2, p1h, Gend, Alow = (np.ascontiguousarray(np.moveaxis(M, 0, -1)) for M in coefficients)
+    first = X.shape[0] - p1h.shape[1]
+    idx, ia = plant.measured_index, model.states.index(model.actuated)
     state = {"xi": np.zeros((len(controller.states), n)), "held": np.zeros(n)}
     line = [np.zeros(n) for _ in range(plant.delay)]
     rec = {k: np.empty((n, K + 1)) for k in ("theta_error", "torque", "command")}
@@ -194,7 +268,6 @@ def simulate_sampled_batch(controller: SampledController, patients, *, duration:
         line.append(u)
         state["held"] = line.pop(0)
 
-    model = plant.model
     Pv = model.pack(P)                # packed once: N runs four times a step
     f = np.empty((2 * nd + 1, n))
 
@@ -217,12 +290,11 @@ def simulate_sampled_batch(controller: SampledController, patients, *, duration:
             rec["theta_error"][:, K] = X[ia] - plant.equilibrium[ia]
 
     sample(0, X)
+    coefficients = (eX2, p1h, Gend, np.zeros((1, 0, Gend.shape[1], n)))
     with np.errstate(over="ignore", invalid="ignore"):
         etdrk4_steps(N, X, coefficients, K * substeps, K, 1, substeps, output)
     late = np.arange(K + 1)[None] >= when[:, None]
     for v in rec.values():
         v[late] = np.nan
-    return SampledBatch(time=Ts * np.arange(K), final_theta_error=rec["theta_error"][:, K],
-                        status=np.where(when <= K, "diverged", "ok"),
-                        controller=controller.name, torque_limit=controller.torque_limit,
-                        **{k: v[:, :K] for k, v in rec.items()})
+    rec["when"] = when
+    return rec

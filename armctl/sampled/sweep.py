@@ -93,7 +93,7 @@ class HardwareSweep:
 
 
 def hardware_sweep(p, patients, *, design: str = "lqg", rates=SWEEP_RATES, bits=SWEEP_BITS,
-                   duration: float = 1.0, seed: int = 0) -> HardwareSweep:
+                   duration: float = 1.0, seed: int = 0, engine=None) -> HardwareSweep:
     """The default design re-made for each sample rate and encoder, on the same patients.
 
     Parameters
@@ -111,6 +111,9 @@ def hardware_sweep(p, patients, *, design: str = "lqg", rates=SWEEP_RATES, bits=
         [s].
     seed : int, default 0
         Root seed of the sensor noise.
+    engine : armctl.Engine, optional
+        Backend, threads, chunks and executor of the simulations
+        (:func:`simulate_sampled_batch`).
 
     Returns
     -------
@@ -126,8 +129,9 @@ def hardware_sweep(p, patients, *, design: str = "lqg", rates=SWEEP_RATES, bits=
             c = sampled_design(p, design, sample_time=1.0 / rate,
                                sensors=Sensors(encoder_bits=b))
             margins[i].append(c.margins())
-            ideal = simulate_sampled_batch(c, patients, duration=duration, ideal_sensors=True)
-            r = simulate_sampled_batch(c, patients, duration=duration, seed=seed)
+            ideal = simulate_sampled_batch(c, patients, duration=duration, ideal_sensors=True,
+                                           engine=engine)
+            r = simulate_sampled_batch(c, patients, duration=duration, seed=seed, engine=engine)
             err[i, j] = np.percentile(np.abs(r.final_theta_error), 99)
             rms[i, j] = r.torque_rms_from(ideal)
     return HardwareSweep(design=c.name, rates=rates, bits=bits, p99_theta_error=err,
