@@ -10,7 +10,7 @@ import numpy as np
 from .controller import MARGIN_KEYS
 from .design import SAMPLED_DESIGNS, sampled_design, sampled_open_loop
 from .simulate import simulate_sampled_batch
-from .stability import patient_stability
+from .stability import patient_plants, patient_stability
 
 __all__ = ["SampledComparison", "compare_sampled"]
 
@@ -99,6 +99,7 @@ def compare_sampled(p, patients, *, designs=tuple(SAMPLED_DESIGNS), duration: fl
     """
     laws = [sampled_open_loop(p, **hardware)] + [sampled_design(p, d, **hardware)
                                                  for d in designs]
+    Phi = patient_plants(laws[0].plant, patients)        # the same hardware for every law
     rows = []
     for c in laws:
         noisy = simulate_sampled_batch(c, patients, duration=duration, seed=seed,
@@ -106,7 +107,7 @@ def compare_sampled(p, patients, *, designs=tuple(SAMPLED_DESIGNS), duration: fl
         # the null law ignores its readings: its run with exact ones is the same run
         exact = noisy if c is laws[0] else simulate_sampled_batch(
             c, patients, duration=duration, ideal_sensors=True, engine=engine)
-        stable = patient_stability(c, patients).stable
+        stable = patient_stability(c, patients, Phi=Phi).stable
         row = noisy.summary()
         # the null law has no loop to break: no margins (not the inf of "no crossover")
         row.update(dict.fromkeys(MARGIN_KEYS) if c is laws[0] else c.margins())

@@ -17,7 +17,7 @@ import numpy as np
 from .controller import SampledController, check_controller
 from .plant import discretize, patient_linearizations
 
-__all__ = ["PatientStability", "patient_stability"]
+__all__ = ["PatientStability", "patient_plants", "patient_stability"]
 
 
 @dataclass(frozen=True)
@@ -56,7 +56,25 @@ class PatientStability:
                 f"(patient {d['worst_patient']})")
 
 
-def patient_stability(controller: SampledController, patients) -> PatientStability:
+def patient_plants(plant, patients) -> np.ndarray:
+    """Each patient's discrete plant ``Φ`` (:func:`armctl.sampled.plant.discretize`).
+
+    Parameters
+    ----------
+    plant : SampledPlant
+        The hardware: sample time, delay, actuator lag.
+    patients : PatientSample
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, nz, nz)
+    """
+    A, B, _ = patient_linearizations(patients.params)
+    return discretize(A, B, plant.actuator.time_constant, plant.sample_time, plant.delay)[0]
+
+
+def patient_stability(controller: SampledController, patients, *,
+                      Phi=None) -> PatientStability:
     """Eigenvalues of every patient's discrete closed loop with ``controller``.
 
     Parameters
@@ -64,15 +82,17 @@ def patient_stability(controller: SampledController, patients) -> PatientStabili
     controller : SampledController
     patients : PatientSample
         E.g. ``armctl.sample_patients(p)``: the 1000 ±6 % patients.
+    Phi : numpy.ndarray, shape (n, nz, nz), optional
+        The patients' discrete plants for the controller's hardware
+        (:func:`patient_plants`), when several laws share them.
 
     Returns
     -------
     PatientStability
     """
     check_controller(controller, patients)
-    pl = controller.plant
-    A, B, _ = patient_linearizations(patients.params)
-    Phi, _, _ = discretize(A, B, pl.actuator.time_constant, pl.sample_time, pl.delay)
+    if Phi is None:
+        Phi = patient_plants(controller.plant, patients)
     radius = np.abs(np.linalg.eigvals(controller.closed_loop_matrix(Phi))).max(axis=1)
     return PatientStability(controller=controller.name, spectral_radius=radius,
                             indices=np.asarray(patients.indices))
