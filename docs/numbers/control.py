@@ -19,7 +19,7 @@ from armctl.controllers import CONTROLLERS, DEFAULT_ALLOWED_DEVIATIONS, make_con
 from armctl.thesis import MONTE_CARLO, TORQUE_LIMIT
 
 #: Patients of the documented comparison.
-N_DOC = 100
+N_DOC = 1000
 
 
 @cache
@@ -71,8 +71,8 @@ def designs() -> str:
 
 def comparison() -> str:
     cmp = _cmp()
-    out = [f"{N_DOC} patients, seed 0 (the first {N_DOC} of the 1000 of "
-           "`armctl montecarlo`); nominal response from z0 = 0.15 m; torque limit "
+    out = [f"{N_DOC} patients, seed 0 (those of `armctl montecarlo` and of the sampled-data "
+           "table above); nominal response from z0 = 0.15 m; torque limit "
            f"±{TORQUE_LIMIT:g} N·m.", ""]
     for caption, header, rows in cmp.tables():
         out += [f"*{caption}*", "", _md(header, rows), ""]

@@ -1,8 +1,7 @@
 """Generated blocks of docs/sampled.md: the sampled-data designs, their loops and the sweep.
 
-The designs' margins and the 1000 patients' stability are computed in full; the
-simulations run on ``N_DOC`` patients (``N_SWEEP`` for the 16 cells of the sweep)
-to keep the generator to about half a minute.
+The designs' margins, the patients' stability and the comparison run on the Monte
+Carlo's 1000 patients (``N_DOC``); each of the 16 cells of the sweep on ``N_SWEEP``.
 """
 
 from __future__ import annotations
@@ -21,10 +20,10 @@ from armctl.sampled import (
     sampled_design,
 )
 
-#: Patients of the documented simulations (the first of the Monte Carlo's 1000, seed 0).
-N_DOC = 100
+#: Patients of the documented simulations (the Monte Carlo's, seed 0).
+N_DOC = 1000
 #: Patients of each cell of the documented sweep.
-N_SWEEP = 20
+N_SWEEP = 100
 
 
 @cache
