@@ -18,12 +18,15 @@ import math
 
 import numpy as np
 
-from ._closedloop_numba import _ijit, _jit, _matvec, _saturate
+from ._closedloop_numba import _jit, _matvec, _saturate
+
+# Called, not inlined (inlining multiplies the compile time, not the speed).
+_mv = _jit(_matvec.py_func)
 
 __all__ = ["KERNELS"]
 
 
-@_ijit
+@_jit
 def _remainder(fns, X, Pi, held, act, Alow, out):
     """``out = F(X) − Alow X``: the accelerations and the actuator's rate, less their linear part.
 
@@ -41,26 +44,26 @@ def _remainder(fns, X, Pi, held, act, Alow, out):
         out[r] = out[r] - s
 
 
-@_ijit
+@_jit
 def _step(fns, Pi, held, act, Alow, ET, PhT, GT, XS, NS, v, t1, t2):
     """One ETDRK4 step of ``XS[0]`` (stages in the rows of XS and NS) to ``XS[0]``."""
     x, a, b, c = XS[0], XS[1], XS[2], XS[3]
     Nu, Na, Nb, Nc = NS[0], NS[1], NS[2], NS[3]
     d, m = x.size, Nu.size
     _remainder(fns, x, Pi, held, act, Alow, Nu)
-    _matvec(ET, x, t1)
-    _matvec(PhT, Nu, t2)
+    _mv(ET, x, t1)
+    _mv(PhT, Nu, t2)
     for r in range(d):
         a[r] = t1[r] + t2[r]
     _remainder(fns, a, Pi, held, act, Alow, Na)
-    _matvec(PhT, Na, t2)
+    _mv(PhT, Na, t2)
     for r in range(d):
         b[r] = t1[r] + t2[r]
     _remainder(fns, b, Pi, held, act, Alow, Nb)
-    _matvec(ET, a, t1)
+    _mv(ET, a, t1)
     for q in range(m):
         Nc[q] = 2.0 * Nb[q] - Nu[q]
-    _matvec(PhT, Nc, t2)
+    _mv(PhT, Nc, t2)
     for r in range(d):
         c[r] = t1[r] + t2[r]
     _remainder(fns, c, Pi, held, act, Alow, Nc)
@@ -70,10 +73,10 @@ def _step(fns, Pi, held, act, Alow, ET, PhT, GT, XS, NS, v, t1, t2):
         v[d + q] = Nu[q]
         v[d + m + q] = Na[q] + Nb[q]
         v[d + 2 * m + q] = Nc[q]
-    _matvec(GT, v, x)
+    _mv(GT, v, x)
 
 
-@_ijit
+@_jit
 def _law(law, xi, e, xn):
     """The law's saturated command [N·m]; ``xn`` the next controller state (see module doc)."""
     Ak, Bk, Ck, Dk, Bu, Baw, Cs, Ds, sw = law
@@ -108,8 +111,8 @@ def _law(law, xi, e, xn):
 
 
 @_jit
-def _patient(i, fns, P, X0, coef, law, plant, noise, substeps, outs):
-    """Simulate patient i over the samples; write its rows of ``outs``.
+def _sampled_all(lo, hi, fns, P, X0, coef, law, plant, noise, substeps, outs):
+    """Simulate patients ``lo:hi`` over the samples; write their rows of ``outs``.
 
     ``coef = (eX2, p1h, Gend, Alow)`` patient-first; ``plant = (idx, setpoint,
     ia, theta_eq, step, delay, act)``: measured state indices, their setpoint,
@@ -123,67 +126,61 @@ def _patient(i, fns, P, X0, coef, law, plant, noise, substeps, outs):
     idx, setpoint, ia, theta_eq, qstep, delay, act = plant
     terr, torque, command, when = outs
     K = command.shape[1] - 1
-    d, m = X0.shape[1], p1h.shape[2]
+    d, m, mi = X0.shape[1], p1h.shape[2], idx.size
     nq = (d - 1) // 2
-    ET = np.ascontiguousarray(eX2[i].T)
-    PhT = np.ascontiguousarray(p1h[i].T)
-    GT = np.ascontiguousarray(Gend[i].T)
-    Al = Alow[i]
-    Pi = P[i]
     XS = np.empty((4, d))
     NS = np.empty((4, m))
     v = np.empty(d + 3 * m)
     t1 = np.empty(d)
     t2 = np.empty(d)
-    x = XS[0]
-    for r in range(d):
-        x[r] = X0[i, r]
-    mi = idx.size
     e = np.empty(mi)
-    xi = np.zeros(law[0].shape[0])
+    xi = np.empty(law[0].shape[0])
     xn = np.empty(xi.size)
-    line = np.zeros(max(delay, 1))
-    held = 0.0
-    for k in range(K + 1):
-        terr[i, k] = x[ia] - theta_eq
-        if not (math.isfinite(terr[i, k]) and abs(terr[i, k]) <= math.pi / 2):
-            when[i] = k
-            for kk in range(k, K + 1):
-                terr[i, kk] = np.nan
-                torque[i, kk] = np.nan
-                command[i, kk] = np.nan
-            return
-        torque[i, k] = x[2 * nq]
-        if k == K:
-            command[i, k] = np.nan
-            break
-        for j in range(mi):
-            y = x[idx[j]]
-            if noise.shape[0] > 0:       # the sensors (else exact readings)
-                y = y + noise[i, k, j]
-                if j == 0:
-                    y = qstep * np.rint(y / qstep)
-            e[j] = y - setpoint[j]
-        u = _law(law, xi, e, xn)
-        for q in range(xi.size):
-            xi[q] = xn[q]
-        command[i, k] = u
-        if delay == 0:
-            held = u
-        else:
-            held = line[k % delay]
-            line[k % delay] = u
-        for _ in range(substeps):
-            _step(fns, Pi, held, act, Al, ET, PhT, GT, XS, NS, v, t1, t2)
-        for r in range(d):
-            if not math.isfinite(x[r]):
-                x[ia] = np.nan
-
-
-@_jit
-def _sampled_all(lo, hi, fns, P, X0, coef, law, plant, noise, substeps, outs):
+    line = np.empty(max(delay, 1))
+    x = XS[0]
     for i in range(lo, hi):
-        _patient(i, fns, P, X0, coef, law, plant, noise, substeps, outs)
+        ET = np.ascontiguousarray(eX2[i].T)
+        PhT = np.ascontiguousarray(p1h[i].T)
+        GT = np.ascontiguousarray(Gend[i].T)
+        for r in range(d):
+            x[r] = X0[i, r]
+        for q in range(xi.size):
+            xi[q] = 0.0
+        for q in range(line.size):
+            line[q] = 0.0
+        for k in range(K + 1):
+            terr[i, k] = x[ia] - theta_eq
+            if not (math.isfinite(terr[i, k]) and abs(terr[i, k]) <= math.pi / 2):
+                when[i] = k
+                for kk in range(k, K + 1):
+                    terr[i, kk] = np.nan
+                    torque[i, kk] = np.nan
+                    command[i, kk] = np.nan
+                break
+            torque[i, k] = x[2 * nq]
+            if k == K:
+                command[i, k] = np.nan
+                break
+            for j in range(mi):
+                y = x[idx[j]]
+                if noise.shape[0] > 0:       # the sensors (else exact readings)
+                    y = y + noise[i, k, j]
+                    if j == 0:
+                        y = qstep * np.rint(y / qstep)
+                e[j] = y - setpoint[j]
+            u = _law(law, xi, e, xn)
+            for q in range(xi.size):
+                xi[q] = xn[q]
+            command[i, k] = u
+            held = u
+            if delay > 0:
+                held = line[k % delay]
+                line[k % delay] = u
+            for _ in range(substeps):
+                _step(fns, P[i], held, act, Alow[i], ET, PhT, GT, XS, NS, v, t1, t2)
+            for r in range(d):
+                if not math.isfinite(x[r]):
+                    x[ia] = np.nan
 
 
 #: ``{name: dispatcher}`` (patients ``lo:hi`` first, as in :mod:`armctl._kernels_numba`)
