@@ -189,7 +189,11 @@ class SampledController:
         Ts = self.sample_time
         omega = np.geomspace(1e-2, math.pi / Ts * (1 - 1e-9), _OMEGA_POINTS)
         L = self.loop_transfer()
-        resp = ct.frd(np.asarray(L(np.exp(1j * omega * Ts))).reshape(1, 1, -1), omega, dt=Ts)
+        # L(z) on the unit circle, every frequency in one batched solve of (zI − A) X = B
+        z = np.exp(1j * omega * Ts)[:, None, None]
+        X = np.linalg.solve(z * np.eye(L.nstates) - L.A, np.broadcast_to(L.B, (z.size,)
+                                                                          + L.B.shape))
+        resp = ct.frd((L.C @ X + L.D).reshape(1, 1, -1), omega, dt=Ts)
         gm, pm, _, wpc, wgc, _ = ct.stability_margins(resp)
         dm, dgm, dpm = ct.disk_margins(L, omega)
         with np.errstate(divide="ignore"):
