@@ -21,6 +21,7 @@ is installed) the same steps and law run compiled, one patient at a time
 
 from __future__ import annotations
 
+import importlib
 import math
 from dataclasses import dataclass, replace
 
@@ -234,10 +235,14 @@ def _run_numba(controller, P, X, coefficients, noise, K, substeps) -> dict:
     z = np.empty((0, 0, 0)) if noise is None else np.ascontiguousarray(noise.transpose(1, 2, 0))
     rec = {k: np.empty((n, K + 1)) for k in ("theta_error", "torque", "command")}
     rec["when"] = np.full(n, K + 1, dtype=np.int64)
-    kernels.patient_blocks(kernels.compiled_kernel("sampled", module="_sampled_numba"), n,
+    lanes = importlib.import_module("armctl._sampled_numba").LANES
+    nb = -(-n // lanes)                 # blocks of lanes; each block's matrices contiguous
+    blocked = tuple(np.ascontiguousarray(np.pad(M, [(0, nb * lanes - n), (0, 0), (0, 0)])
+                                         .reshape(nb, lanes, *M.shape[1:])
+                                         .transpose(0, 3, 2, 1)) for M in coefficients)
+    kernels.patient_blocks(kernels.compiled_kernel("sampled", module="_sampled_numba"), nb,
                            kernels.model_functions(model), kernels.pack_parameters(P, n),
-                           np.ascontiguousarray(X.T), tuple(np.ascontiguousarray(m)
-                                                            for m in coefficients),
+                           X, blocked,
                            law, hw, z, substeps,
                            (rec["theta_error"], rec["torque"], rec["command"], rec["when"]))
     return rec
