@@ -375,13 +375,8 @@ def etdrk4_coefficients(A, h, stride=1, nout=None, method="auto", combine=None, 
     Ab = np.asarray(A, dtype=float)
     n, d = Ab.shape[:2]
     dofs = d // 2 if dofs is None else int(dofs)
-    m = d - dofs
-    if basis is not None:
-        basis = np.asarray(basis, dtype=float)
-        if basis.ndim != 2 or basis.shape[0] != m or not np.all(np.isfinite(basis)):
-            raise ValueError(f"basis must be finite with shape ({m}, k) for d = {d} states, "
-                             f"got shape {basis.shape}")
-        m = basis.shape[1]
+    basis = _check_basis(basis, d - dofs, d)
+    m = d - dofs if basis is None else basis.shape[1]
     ncol = d + 3 * m
     if nout is None:
         nout = d
@@ -403,16 +398,35 @@ def etdrk4_coefficients(A, h, stride=1, nout=None, method="auto", combine=None, 
                                        eX2[b], p1h[b], Gend[b], Gd[b], real)
         map_blocks(block, n)
     if bad.any():
-        Ah = Ab[bad]
-
-        def on_basis(W):
-            return W if basis is None else W @ basis
-        e, p1 = _phi_blocks_expm(Ah, 0.5 * h, dofs)[:2]
-        eX2[bad], p1h[bad] = e, 0.5 * h * on_basis(p1)
-        for j, th in enumerate(thetas):
-            e, p1, p2, p3 = _phi_blocks_expm(Ah, th * h, dofs)
-            M = np.concatenate([e, *map(on_basis, _etd_weights(th, p1, p2, p3, h))], axis=2)
-            if j == stride - 1:
-                Gend[bad] = M
-            Gd[bad, j] = _stored_rows(M, nout, combine)
+        eX2[bad], p1h[bad], Gend[bad], Gd[bad] = _coefficients_expm(
+            Ab[bad], h, thetas, dofs, basis, nout, combine)
     return eX2, p1h, Gend, Gd
+
+
+def _check_basis(basis, rows, d):
+    """``basis`` of :func:`etdrk4_coefficients` as a finite (rows, k) float array, or None."""
+    if basis is None:
+        return None
+    basis = np.asarray(basis, dtype=float)
+    if basis.ndim != 2 or basis.shape[0] != rows or not np.all(np.isfinite(basis)):
+        raise ValueError(f"basis must be finite with shape ({rows}, k) for d = {d} states, "
+                         f"got shape {basis.shape}")
+    return basis
+
+
+def _coefficients_expm(Ab, h, thetas, dofs, basis, nout, combine):
+    """``(eX2, p1h, Gend, Gd)`` of :func:`etdrk4_coefficients` by :func:`_phi_blocks_expm`.
+
+    The path of ``method="expm"`` and of the patients the eig path rejects.
+    """
+    def on_basis(W):
+        return W if basis is None else W @ basis
+
+    e, p1 = _phi_blocks_expm(Ab, 0.5 * h, dofs)[:2]
+    eX2, p1h = e, 0.5 * h * on_basis(p1)
+    Gd = []
+    for th in thetas:
+        e, p1, p2, p3 = _phi_blocks_expm(Ab, th * h, dofs)
+        Gend = np.concatenate([e, *map(on_basis, _etd_weights(th, p1, p2, p3, h))], axis=2)
+        Gd.append(_stored_rows(Gend, nout, combine))
+    return eX2, p1h, Gend, np.stack(Gd, axis=1)

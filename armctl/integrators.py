@@ -462,7 +462,7 @@ def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0
     backend : {"auto", "numpy", "numba"}, default "auto"
         Batched numpy steps, or the compiled kernel of :mod:`armctl.kernels`
         (optional extra ``armctl[fast]``); "auto" is numba when it is
-        importable. Both give the same states to 1e-12.
+        importable.
 
     Returns
     -------
@@ -478,10 +478,8 @@ def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0
 
     Notes
     -----
-    ETDRK4 (Cox & Matthews) on ``ẋ = A_i x + N_i(x, t)``; see the module
-    docstring. Cost per step: four evaluations of the accelerations of
-    eq. (3.43) (:func:`armctl.nonlinear.accelerations`, batched, or inline
-    in the compiled kernel) and a few 2nq × 2nq products per patient.
+    ETDRK4 (Cox & Matthews) on ``ẋ = A_i x + N_i(x, t)`` (see the module
+    docstring): four evaluations of eq. (3.43)'s accelerations per step.
 
     Examples
     --------
@@ -499,51 +497,63 @@ def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0
     model = _model_and_P(P)[0]
     nq = len(model.dofs)
     t, dt = uniform_grid(timepts)
+    stride, substeps, h, nsteps = _step_plan(dt, t.size - 1, stride, substeps)
+    check_choice("method", method, ("auto", "eig", "expm"))
+    backend = kernels.resolve_backend(backend)
+    z0 = np.asarray(z0, dtype=float)
+    x = _check_initial(initial_state, _batch_size(P, z0), 2 * nq)
+    n = x.shape[1]
+    b = check_bounds(bounds, model)
+    T_all = _stage_torques(torque, n, t[0] + 0.5 * h * np.arange(2 * nsteps + 1))
+    Ab = np.ascontiguousarray(np.moveaxis(batch_jacobian(P, x, T_all[:, 0], z0), 2, 0))
+    nout = 2 * nq if velocities else nq
+    # The compiled loop reads every row of the last output when the grid ends inside a step.
+    rows = nout if backend == "numpy" or (t.size - 1) % stride == 0 else 2 * nq
+    coefficients = etdrk4_coefficients(Ab, h, stride=stride, nout=rows, method=method,
+                                       backend=backend)
+    steps = _steps_numba if backend == "numba" else _steps_numpy
+    out, bad, when = steps(model, P, z0, x, t, T_all, Ab, coefficients, b, stride, substeps,
+                           nsteps, nout)
+    return BatchResult(time=t, states=out, status=np.where(bad, "diverged", "ok"),
+                       diverged_at=when, method=f"ETDRK4, fixed step {h:.3g} s", step=h,
+                       dofs=nq)
+
+
+def _step_plan(dt, nint, stride, substeps):
+    """``(stride, substeps, h, nsteps)``: the fixed step [s] and the steps over ``nint`` intervals.
+
+    ``stride`` and ``substeps`` must be >= 1 and not both > 1 (ValueError); the
+    last step may run past the grid's end.
+    """
     stride, substeps = int(stride), int(substeps)
     if stride < 1 or substeps < 1 or (stride > 1 and substeps > 1):
         raise ValueError(f"stride and substeps must be >= 1 and not both > 1, got "
                          f"stride={stride!r}, substeps={substeps!r}")
-    check_choice("method", method, ("auto", "eig", "expm"))
-    backend = kernels.resolve_backend(backend)
-    z0 = np.asarray(z0, dtype=float)
-    n = _batch_size(P, z0)
-    x = _check_initial(initial_state, n, 2 * nq)
-    n = x.shape[1]
-    b = check_bounds(bounds, model)
-    Tf = _torque_function(torque, n)
-    h = dt * stride / substeps
-    nint = t.size - 1                      # output intervals
-    nsteps = -(-nint * substeps // stride)  # ceil: may run past t[-1]
-    stage_t = t[0] + 0.5 * h * np.arange(2 * nsteps + 1)
-    T_all = np.array(Tf(stage_t), dtype=float, order="C")   # writable and C: one compile
+    return stride, substeps, dt * stride / substeps, -(-nint * substeps // stride)
+
+
+def _stage_torques(torque, n, stage_t):
+    """The torque [N·m] at every stage time, (n, stages), writable and C-ordered (one compile)."""
+    T_all = np.array(_torque_function(torque, n)(stage_t), dtype=float, order="C")
     if not np.all(np.isfinite(T_all)):
         raise ValueError("torque(t) returned non-finite values")
-
-    A = batch_jacobian(P, x, torque=T_all[:, 0], z0=z0)
-    Ab = np.ascontiguousarray(np.moveaxis(A, 2, 0))
-    nout = 2 * nq if velocities else nq
-    # The compiled loop reads every row of the last output when the grid ends inside a step.
-    rows = nout if backend == "numpy" or nint % stride == 0 else 2 * nq
-    eX2, p1h, Gend, Gd = etdrk4_coefficients(Ab, h, stride=stride, nout=rows,
-                                           method=method, backend=backend)
-    method_text = f"ETDRK4, fixed step {h:.3g} s"
-    if backend == "numba":
-        out, bad, when = kernels.etdrk4_kernel(
-            kernels.model_functions(model), kernels.pack_parameters(P, n),
-            np.array(np.broadcast_to(z0, (n,)), dtype=float),
-            np.ascontiguousarray(x.T), T_all, eX2, p1h, Gend, Gd,
-            np.ascontiguousarray(Ab[:, nq:]), np.ascontiguousarray(b[:, 0]), t, stride,
-            substeps, nsteps, nout)
-        status = np.where(bad, "diverged", "ok")
-        return BatchResult(time=t, states=out, status=status, diverged_at=when,
-                           method=method_text, step=h, dofs=nq)
-    return _steps_numpy(P, z0, x, t, T_all, Ab, (eX2, p1h, Gend, Gd), b, stride, substeps,
-                        nsteps, nout, method_text, h)
+    return T_all
 
 
-def _steps_numpy(P, z0, x, t, T_all, Ab, coefficients, b, stride, substeps, nsteps, nout,
-                 method_text, h):
-    """The open loop's outputs of :func:`etdrk4_steps` (patients on the last axis)."""
+def _steps_numba(model, P, z0, x, t, T_all, Ab, coefficients, b, stride, substeps, nsteps,
+                 nout):
+    """``(states, diverged, diverged_at)`` of the open loop by the compiled kernel."""
+    n, nq = x.shape[1], x.shape[0] // 2
+    return kernels.etdrk4_kernel(
+        kernels.model_functions(model), kernels.pack_parameters(P, n),
+        np.array(np.broadcast_to(z0, (n,)), dtype=float), np.ascontiguousarray(x.T), T_all,
+        *coefficients, np.ascontiguousarray(Ab[:, nq:]), np.ascontiguousarray(b[:, 0]), t,
+        stride, substeps, nsteps, nout)
+
+
+def _steps_numpy(model, P, z0, x, t, T_all, Ab, coefficients, b, stride, substeps, nsteps,
+                 nout):
+    """``(states, diverged, diverged_at)`` of the open loop by :func:`etdrk4_steps`."""
     def last(M):
         return np.ascontiguousarray(np.moveaxis(M, 0, -1))
 
@@ -573,9 +583,7 @@ def _steps_numpy(P, z0, x, t, T_all, Ab, coefficients, b, stride, substeps, nste
 
     with np.errstate(over="ignore", invalid="ignore"):
         etdrk4_steps(N, x, coefficients, nsteps, t.size - 1, stride, substeps, output)
-    status = np.where(watch.bad, "diverged", "ok")
-    return BatchResult(time=t, states=out, status=status, diverged_at=watch.when,
-                       method=method_text, step=h, dofs=nq)
+    return out, watch.bad, watch.when
 
 
 def simulate_linear_batch(A, B, initial_state, timepts, torque, *, offset=None,

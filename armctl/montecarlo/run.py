@@ -103,8 +103,8 @@ def history_sample_indices(n: int, k: int, seed: int) -> np.ndarray:
 
 def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
                 model: str = "nonlinear", dispersion: float = thesis.MONTE_CARLO.dispersion,
-                seed: int = 0, t_final: float = 1.0,
-                dt: float = 1e-3, *, z0_range=DEFAULT_Z0_RANGE, distribution: str = "uniform",
+                seed: int = 0, t_final: float = 1.0, dt: float = 1e-3, *,
+                z0_range=DEFAULT_Z0_RANGE, distribution: str = "uniform",
                 feedforward: str | None = None, torque_limit: float | None = None,
                 settling_threshold: float = 0.02, histories: bool = True,
                 history_sample: int = 50, bounds=None, stride: int | None = None,
@@ -121,8 +121,7 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
         Patient model: eq. (3.43) (batched ETDRK4, :mod:`armctl.integrators`) or
         each patient's eq. (3.50) (exact discretization, batched).
     dispersion : float, default 0.06
-        Relative parameter dispersion (thesis: ±6 %), see
-        :func:`armctl.sample_patients`.
+        Relative dispersion of the scaled parameters (thesis: ±6 %, :func:`armctl.sample_patients`).
     seed : int, default 0
         Root seed; the same seed gives the same patients whatever the
         chunking or executor (each patient has its own stream).
@@ -135,49 +134,34 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
     distribution : {"uniform", "normal"}, default "uniform"
         Distribution of the parameter factors.
     feedforward : {"linear", "nonlinear"}, optional
-        Model the nominal feedforward and the target equilibrium are designed
-        with; default: the same as ``model``. ``"linear"`` is eq. (4.18).
+        Design model of the nominal feedforward (eq. 4.18 or 4.19) and target; default ``model``.
     torque_limit : float, optional
-        Permissible torque [N·m] (section 5.5), reported in the summary and
-        recorded in ``settings["torque_limit"]``: default 60 N·m in open loop;
-        with ``controller=`` the controller's own saturation (a controller
-        name is designed with ``torque_limit`` when it is given; a Controller
-        whose limit differs from ``torque_limit`` is a ValueError).
+        Permissible torque [N·m] (section 5.5) of the summary: default 60 N·m
+        in open loop; with ``controller=`` the controller's saturation (a
+        Controller whose limit differs from ``torque_limit`` is a ValueError).
     settling_threshold : float, default 0.02
         Settling band as a fraction of each error's peak deviation.
     histories : bool, default True
-        Keep the full (n, 5, nt) histories; False keeps per-patient final
-        values and metrics plus the histories of ``history_sample`` patients
-        (for 1e5–1e6 patients).
+        Keep the full (n, nq, nt) histories; False keeps per-patient final
+        values and metrics plus the histories of ``history_sample`` patients.
     history_sample : int, default 50
         Patients whose histories a ``histories=False`` run keeps (a seeded
         choice, :func:`history_sample_indices`).
     bounds : sequence of nq floats, optional
-        Physical bounds for the "diverged" status [m, rad] (default
-        :func:`armctl.integrators.divergence_limits`).
+        Bounds of the "diverged" status [m, rad] (:func:`armctl.integrators.divergence_limits`).
     stride : int, optional
-        Output intervals per ETDRK4 step (nonlinear model), h = stride·dt.
-        Default :func:`armctl.montecarlo.pipeline.default_stride`: 8 (h = 8 ms
-        at dt = 1 ms, ~1e-7 m from rtol=1e-10 solves; 4 gives ~6e-9 m at
-        1.3–1.5× the cost of the integration, docs/performance.md), fewer
-        when sensor noise needs it (its sample time must be a whole number of
-        steps: 4 for the default noise sampled every 4 ms).
+        Output intervals per ETDRK4 step (nonlinear model), h = stride·dt;
+        default :func:`armctl.montecarlo.pipeline.default_stride` (8, fewer
+        when sensor noise needs it).
     controller : armctl.Controller or str, optional
-        Close the loop: the feedforward plus this feedback law
-        (:mod:`armctl.controllers`; a name of :data:`armctl.controllers.CONTROLLERS`
-        is designed for ``p``), simulated batched by
-        :func:`armctl.simulate_closed_loop_batch` (nonlinear patients only).
-        ``torque`` is then the applied, saturated torque.
+        Close the loop with this feedback law beside the feedforward (a name of
+        :data:`armctl.controllers.CONTROLLERS` is designed for ``p``; nonlinear patients
+        only, :func:`armctl.simulate_closed_loop_batch`); ``torque`` is then the applied one.
     noise : armctl.SensorNoise or dict, optional
-        Sensor noise of the closed loop, seeded per patient (the same noise
-        whatever the chunking or executor).
+        Sensor noise of the closed loop, seeded per patient.
     engine : armctl.Engine, optional
-        Execution: backend (numpy or the compiled kernels for the ETDRK4
-        steps, the row-5 torques and the error metrics; recorded in
-        ``settings["backend"]``), threads, patients per chunk (one batched
-        integration each) and the executor the chunks run on; default
-        ``Engine()``: in this process, 1000 patients per chunk. Each chunk
-        returns only its per-patient values (and the sampled histories).
+        Execution: backend, threads, patients per chunk and the executor the
+        chunks run on; default ``Engine()``.
 
     Returns
     -------
@@ -195,11 +179,9 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
     Notes
     -----
     Section 4.3 and 5.5; eqs. (4.3)–(4.19) for the references and torque.
-    Each chunk is :func:`armctl.montecarlo.run_chunk`: sample → equilibria →
-    references → feedforward → simulate → metrics. A patient whose
-    equilibrium does not exist is kept with status "no-equilibrium" (and the
-    cause), a patient that leaves the bounds with "diverged"; statistics are
-    over the "ok" patients and count the others.
+    Each chunk is :func:`armctl.montecarlo.run_chunk`. A patient without an
+    equilibrium is kept with status "no-equilibrium" (and the cause), one
+    that leaves the bounds with "diverged"; statistics are over the "ok" ones.
 
     Examples
     --------
@@ -209,6 +191,22 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
     """
     _validate.check_params(p, "p")
     n = _validate.check_int("n", n, 1)
+    engine = as_engine(engine)
+    settings, timepts, controller, noise = _settings(
+        p, n, engine, model=model, feedforward=feedforward, dispersion=dispersion, seed=seed,
+        t_final=t_final, dt=dt, z0_range=z0_range, distribution=distribution,
+        torque_limit=torque_limit, settling_threshold=settling_threshold, histories=histories,
+        bounds=bounds, stride=stride, controller=controller, noise=noise)
+    history_sample = _validate.check_int("history_sample", history_sample, 0)
+    sample = [] if settings["histories"] else history_sample_indices(
+        n, history_sample, seed).tolist()
+    return _run(p, n, timepts, settings, sample, controller, noise, engine)
+
+
+def _settings(p, n, engine, *, model, feedforward, dispersion, seed, t_final, dt, z0_range,
+              distribution, torque_limit, settling_threshold, histories, bounds, stride,
+              controller, noise):
+    """``(settings, timepts, controller, noise)`` of :func:`monte_carlo`'s options, checked."""
     model = _validate.check_model(model, "model", MODELS)
     ff = model if feedforward is None else _validate.check_model(feedforward, "feedforward",
                                                                   MODELS)
@@ -218,23 +216,11 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
     settling_threshold = _validate.real_float("settling_threshold", settling_threshold)
     if not 0.0 < settling_threshold < 1.0:
         raise ValueError(f"settling_threshold must be in (0, 1), got {settling_threshold!r}")
-    engine = as_engine(engine)
     histories = _validate.check_bool("histories", histories)
-    history_sample = _validate.check_int("history_sample", history_sample, 0)
-    backend = engine.resolved_backend()
     bounds = tuple(float(v) for v in check_bounds(bounds, p.model)[:, 0])
     if not all(np.isfinite(bounds)):
         raise ValueError(f"bounds must be finite [m, rad], got {bounds!r}")
-    if controller is not None:
-        from ..closedloop import check_closed_loop_options
-        controller, noise = check_closed_loop_options(p, controller, noise, model,
-                                                      torque_limit)
-        torque_limit = controller.torque_limit
-    elif noise is not None:
-        raise ValueError("noise is sensor noise of a closed loop: pass controller= too")
-    else:
-        torque_limit = _validate.positive_float(
-            "torque_limit", TORQUE_LIMIT if torque_limit is None else torque_limit, "N·m")
+    controller, noise, torque_limit = _feedback(p, controller, noise, model, torque_limit)
     stride = default_stride(dt, noise) if stride is None else _validate.check_int(
         "stride", stride, 1)
     if stride > nint:
@@ -243,23 +229,40 @@ def monte_carlo(p: ArmParameters, n: int = thesis.MONTE_CARLO.n_patients,
     # Validate the sampling options once, up front (the chunks redo it).
     sample_patients(p, n=0, dispersion=dispersion, seed=seed, z0_range=z0_range,
                     distribution=distribution)
-    timepts = dt * np.arange(nint + 1)
     settings = {"seed": int(seed), "model": model, "feedforward": ff,
                 "dispersion": float(dispersion), "distribution": distribution,
                 "z0_range": tuple(float(v) for v in z0_range), "t_final": t_final, "dt": dt,
                 "torque_limit": torque_limit, "settling_threshold": settling_threshold,
                 "chunk_size": engine.chunks(n)[0].stop, "bounds": bounds, "stride": int(stride),
-                "histories": histories, "backend": backend,
+                "histories": histories, "backend": engine.resolved_backend(),
                 "scaled_parameters": list(p.model.scaled_parameters),
                 "controller": None if controller is None else controller.name,
                 "noise": None if noise is None else noise.to_dict()}
-    sample = [] if histories else history_sample_indices(n, history_sample, seed).tolist()
     if p.model.name != "thesis":
         settings["arm"] = p.model.name
+    return settings, dt * np.arange(nint + 1), controller, noise
+
+
+def _feedback(p, controller, noise, model, torque_limit):
+    """``(controller, noise, torque_limit)`` of a run, checked (see :func:`monte_carlo`)."""
+    if controller is not None:
+        from ..closedloop import check_closed_loop_options
+        controller, noise = check_closed_loop_options(p, controller, noise, model,
+                                                      torque_limit)
+        return controller, noise, controller.torque_limit
+    if noise is not None:
+        raise ValueError("noise is sensor noise of a closed loop: pass controller= too")
+    return None, None, _validate.positive_float(
+        "torque_limit", TORQUE_LIMIT if torque_limit is None else torque_limit, "N·m")
+
+
+def _run(p, n, timepts, settings, sample, controller, noise, engine) -> MonteCarloResult:
+    """Run the checked ``settings``' chunks on ``engine`` and collect them into the result."""
     base = dict(settings, arm=p.model.name, nominal=p.to_dict(), timepts=timepts,
                 controller=controller, noise=noise)
     specs = [dict(base, start=c.start, stop=c.stop,
                   sample=[i for i in sample if c.start <= i < c.stop]) for c in engine.chunks(n)]
+    histories = settings["histories"]
     collect = _Collector(n, timepts.size, histories, sample, p.model)
     _validate.check_memory(f"n={n} patients with histories={histories} and "
                            f"{timepts.size} samples", collect.nbytes)
