@@ -29,6 +29,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import errno
+import json
 import os
 import re
 import shutil
@@ -40,8 +41,8 @@ import threading
 from pathlib import Path
 
 __all__ = ["Terminated", "atomic_dir", "atomic_open", "check_output_path", "current_umask",
-           "end_startup_interrupts", "jsonable", "read_toml", "sigterm_as_interrupt",
-           "startup_interrupts"]
+           "end_startup_interrupts", "JsonResult", "jsonable", "read_toml",
+           "sigterm_as_interrupt", "startup_interrupts"]
 
 
 class Terminated(KeyboardInterrupt):
@@ -557,3 +558,18 @@ def jsonable(x):
         x = float(x)
         return x if math.isfinite(x) else None
     return x
+
+
+class JsonResult:
+    """``to_json`` and ``save`` of a result whose ``to_dict()`` is JSON-ready (:func:`jsonable`)."""
+
+    def to_json(self, indent: int | None = 2) -> str:
+        """:meth:`to_dict` as strict JSON (a non-finite number is written as null)."""
+        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
+
+    def save(self, path) -> Path:
+        """Write :meth:`to_json` to ``path`` atomically; return the path."""
+        path = Path(path)
+        with atomic_open(path, "w", encoding="utf-8") as fh:
+            fh.write(self.to_json())
+        return path

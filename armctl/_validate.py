@@ -39,6 +39,7 @@ __all__ = [
     "check_tolerances",
     "check_z0",
     "check_vector",
+    "check_times",
     "uniform_step",
     "uniform_grid",
     "samples_per_interval",
@@ -295,6 +296,29 @@ def uniform_step(t) -> float | None:
     return float(dt) if np.max(np.abs(np.diff(t) - dt)) <= tol else None
 
 
+def check_times(timepts, name: str = "timepts", min_size: int = 2) -> np.ndarray:
+    """``timepts`` as a finite, strictly increasing 1-D float array of ≥ ``min_size`` times [s].
+
+    >>> check_times([0.0, 0.5, 0.2])
+    Traceback (most recent call last):
+    ...
+    ValueError: timepts must be strictly increasing [s]
+    """
+    try:
+        t = np.asarray(timepts, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an array of times [s], got {_describe(timepts)}") \
+            from None
+    if t.ndim != 1 or t.size < min_size:
+        raise ValueError(f"{name} must be a finite 1-D array of at least {min_size} "
+                         f"time{'s' if min_size > 1 else ''} [s], got shape {t.shape}")
+    if not np.all(np.isfinite(t)):
+        raise ValueError(f"{name} must be finite [s], got {_describe(timepts)}")
+    if np.any(np.diff(t) <= 0.0):
+        raise ValueError(f"{name} must be strictly increasing [s]")
+    return t
+
+
 def uniform_grid(timepts, name: str = "timepts", start: float | None = None
                  ) -> tuple[np.ndarray, float]:
     """``(t, dt)`` of a finite, increasing, uniformly spaced time grid [s].
@@ -311,19 +335,10 @@ def uniform_grid(timepts, name: str = "timepts", start: float | None = None
     Raises
     ------
     ValueError
-        Naming ``name``: not a finite 1-D array of ≥ 2 times, not increasing,
-        not starting at ``start``, or not uniform to :data:`UNIFORM_RTOL`.
+        Naming ``name``: not times (:func:`check_times`), not starting at
+        ``start``, or not uniform to :data:`UNIFORM_RTOL`.
     """
-    try:
-        t = np.asarray(timepts, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be an array of times [s], got {_describe(timepts)}") \
-            from None
-    if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)):
-        raise ValueError(f"{name} must be a finite 1-D array of at least 2 times [s], "
-                         f"got shape {t.shape}")
-    if np.any(np.diff(t) <= 0.0):
-        raise ValueError(f"{name} must be strictly increasing [s]")
+    t = check_times(timepts, name)
     if start is not None and t[0] != start:
         raise ValueError(f"{name} must start at {start:g} s, got {t[0]:g} s")
     dt = uniform_step(t)

@@ -221,14 +221,7 @@ def _check_arguments(p, refs, timepts, model, torque_limit, on_limit):
         if not isinstance(refs, ReferenceStates):
             raise ValueError("timepts [s] is required unless refs is ReferenceStates")
         timepts = refs.timepts
-    try:
-        t = np.asarray(timepts, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"timepts must be numbers [s], got {timepts!r}") from None
-    if t.ndim != 1 or t.size == 0:
-        raise ValueError(f"timepts must be a non-empty 1-D array [s], got shape {t.shape}")
-    if not np.all(np.isfinite(t)):
-        raise ValueError("timepts must be finite [s]")
+    t = _validate.check_times(timepts, min_size=1)
     if n_design is not None:
         if isinstance(refs, ReferenceTrajectories):
             raise TypeError("stacked parameters p go with a ReferenceBatch or ReferenceStates "

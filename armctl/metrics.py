@@ -85,7 +85,7 @@ import numpy as np
 
 from ._display import html_table
 from ._io import jsonable
-from ._validate import UNIFORM_RTOL, _describe, check_choice, fraction, uniform_step
+from ._validate import UNIFORM_RTOL, _describe, check_choice, check_times, fraction, uniform_step
 
 __all__ = ["DEFINITIONS", "STATUSES", "SETTLING_THRESHOLD", "RISE_LIMITS",
            "NotSettledWarning", "StepMetrics", "step_metrics", "system_step_metrics",
@@ -273,30 +273,13 @@ class StepMetrics:
                           caption=f"step metrics ({self.definition}): {self.status}")
 
 
-def _times(timepts):
-    """``timepts`` as a finite, strictly increasing 1-D float array of at least 2 times [s]."""
-    try:
-        t = np.asarray(timepts, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"timepts must be an array of times [s], got {_describe(timepts)}") \
-            from None
-    if t.ndim != 1 or t.size < 2:
-        raise ValueError(f"timepts must be a 1-D array of at least 2 times [s], "
-                         f"got shape {t.shape}")
-    if not np.all(np.isfinite(t)):
-        raise ValueError("timepts must be finite [s]")
-    if not np.all(np.diff(t) > 0):
-        raise ValueError("timepts must be strictly increasing [s]")
-    return t
-
-
 def _signals(timepts, y):
     """``(t, Y, shape)``: the time axis, the signals as rows, their original leading shape."""
     if y is None and hasattr(timepts, "time") and hasattr(timepts, "outputs"):
         timepts, y = timepts.time, timepts.outputs      # a control.TimeResponseData
     elif y is None:
         raise TypeError("step_metrics() needs y (or a control.TimeResponseData as timepts)")
-    t = _times(timepts)
+    t = check_times(timepts)
     try:
         Y = np.asarray(y, dtype=float)
     except (TypeError, ValueError):

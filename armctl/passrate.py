@@ -10,7 +10,6 @@ chunks of an :class:`armctl.Engine` (its executor, if any, runs them).
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING
@@ -18,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ._display import format_cell, html_table, text_repr
-from ._io import jsonable
+from ._io import JsonResult, jsonable
 from ._validate import fraction
 from .metrics import SETTLING_THRESHOLD
 
@@ -169,7 +168,7 @@ def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
 
 
 @dataclass(frozen=True)
-class PassRate:
+class PassRate(JsonResult):
     """Yield of a Monte Carlo run: the fraction of patients meeting every requirement.
 
     Attributes
@@ -252,10 +251,6 @@ class PassRate:
             "counts": self.counts, "failing": self.failing, "diverged": self.diverged,
             "rows": [dict(asdict(r), failing=k) for r, k in self.rows],
             "requirements": self.requirements.to_dict()})
-
-    def to_json(self, indent: int | None = 2) -> str:
-        """:meth:`to_dict` as strict JSON."""
-        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
 
     def plot(self, ax=None):
         """Bar chart of the failing patients per requirement row."""

@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from ._display import format_cell, html_table, text_repr
-from ._io import atomic_open, jsonable, read_toml
+from ._io import JsonResult, atomic_open, jsonable, read_toml
 from ._validate import (
     MODELS,
     check_choice,
@@ -180,7 +180,7 @@ def _table_text(rows, title):
 
 
 @dataclass(frozen=True)
-class RequirementCheck:
+class RequirementCheck(JsonResult):
     """Requirements evaluated on one design or result (:func:`check`).
 
     Attributes
@@ -241,10 +241,6 @@ class RequirementCheck:
             rows.append(d)
         return jsonable({"subject": self.subject, "passed": self.passed,
                          "requirements": self.requirements.to_dict(), "rows": rows})
-
-    def to_json(self, indent: int | None = 2) -> str:
-        """:meth:`to_dict` as strict JSON."""
-        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
 
     def plot(self, ax=None):
         """Horizontal bars of the relative margin ``margin / bound`` of every row."""

@@ -22,7 +22,6 @@ such rows have ``settling_time = inf``.
 
 from __future__ import annotations
 
-import json
 import math
 import warnings
 from dataclasses import dataclass, field
@@ -31,12 +30,13 @@ import control as ct
 import numpy as np
 
 from ._display import html_table, text_repr
-from ._io import jsonable
+from ._io import JsonResult, jsonable
 from ._validate import (
     check_choice,
     check_model,
     check_params,
     check_solve_ivp_method,
+    check_times,
     check_tolerances,
     check_z0,
     fraction,
@@ -49,7 +49,6 @@ from .metrics import (
     SETTLING_THRESHOLD,
     NotSettledWarning,
     StepMetrics,
-    _times,
     step_metrics,
 )
 from .model import equilibrium
@@ -76,7 +75,7 @@ def _label(dof: str) -> str:
 def _timepts(timepts, t_final):
     if timepts is None:
         return np.linspace(0.0, positive_float("t_final", t_final, "s"), DEFAULT_SAMPLES)
-    t = _times(timepts)
+    t = check_times(timepts)
     if t[0] < 0:
         raise ValueError(f"timepts must start at t >= 0 [s], got {float(t[0])!r}")
     return t
@@ -229,7 +228,7 @@ class StepRow:
 
 
 @dataclass(frozen=True)
-class StepTable:
+class StepTable(JsonResult):
     """Result of :func:`step_table`: rows plus the responses they came from.
 
     Attributes
@@ -307,10 +306,6 @@ class StepTable:
                          "settling_threshold": self.settling_threshold,
                          "max_pole_real_part": self.max_pole_real_part,
                          "rows": [r.to_dict() for r in self.rows]})
-
-    def to_json(self, **kw) -> str:
-        """:meth:`to_dict` as a JSON string (strict: no NaN/inf)."""
-        return json.dumps(self.to_dict(), allow_nan=False, **kw)
 
     def flags(self) -> list[str]:
         """One line per problem (unstable model, DOFs not settled); empty if all settled."""

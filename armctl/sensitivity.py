@@ -42,14 +42,13 @@ JSON give its interval instead of a number.
 from __future__ import annotations
 
 import functools
-import json
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ._display import html_table, text_repr
-from ._io import atomic_open, jsonable
+from ._io import JsonResult, jsonable
 from ._validate import (
     check_choice,
     check_int,
@@ -247,7 +246,7 @@ _OUTPUT_FUNCS = {"equilibrium": _equilibrium_outputs, "step": _step_outputs,
 
 
 @dataclass(frozen=True)
-class SensitivityResult:
+class SensitivityResult(JsonResult):
     """Result of :func:`sensitivity`.
 
     Attributes
@@ -449,16 +448,6 @@ class SensitivityResult:
                          "unresolved": list(self.unresolved),
                          "disagreements": list(self.disagreements),
                          "settings": self.settings})
-
-    def to_json(self, indent: int | None = 2) -> str:
-        """:meth:`to_dict` as strict JSON."""
-        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
-
-    def save(self, path):
-        """Write :meth:`to_json` to ``path`` (atomically)."""
-        with atomic_open(path, "w", encoding="utf-8") as fh:
-            fh.write(self.to_json())
-        return path
 
     def plot(self, outputs=None, k: int = 8, axes=None):
         """Ranked bar chart per output: ST (and S1) with their intervals, or μ* for Morris.

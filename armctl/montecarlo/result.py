@@ -12,7 +12,7 @@ import numpy as np
 
 from .. import thesis
 from .._display import html_table, text_repr
-from .._io import atomic_open, jsonable
+from .._io import JsonResult, atomic_open, jsonable
 from ..arms import arm_model
 from ..params import ArmParameters
 from ..patients import patient_parameters, unstack_parameters
@@ -71,7 +71,7 @@ class HistorySample:
 
 
 @dataclass
-class MonteCarloSummary:
+class MonteCarloSummary(JsonResult):
     """Statistics of a Monte Carlo run (see :meth:`MonteCarloResult.summary`).
 
     Attributes
@@ -118,10 +118,6 @@ class MonteCarloSummary:
                          "peak_torque": self.peak_torque, "settling_time": self.settling_time,
                          "overshoot": self.overshoot, "counts": self.counts,
                          "settings": self.settings, "problems": self.problems})
-
-    def to_json(self, indent: int | None = 2) -> str:
-        """The summary as strict JSON (NaN written as null)."""
-        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
 
     # -- tables: the same rows for text and HTML ---------------------------------
     @property
@@ -677,22 +673,9 @@ class MonteCarloResult:
     @classmethod
     def _from_npz(cls, path, data):
         def bad(field_name, why):
-            return ValueError(f"{path}: field {field_name!r} {why}")
+            return _field_error(path, field_name, why)
 
-        if "header" not in data:
-            raise ValueError(f"{path}: not an armctl Monte Carlo file (no header)")
-        try:
-            header = json.loads(str(data["header"]))
-        except (json.JSONDecodeError, ValueError) as exc:
-            raise bad("header", f"is not valid JSON ({exc})") from None
-        if not isinstance(header, dict):
-            raise bad("header", "is not a JSON object")
-        if header.get("format") != _FORMAT_VERSION:
-            raise ValueError(f"{path}: unsupported Monte Carlo file format "
-                             f"{header.get('format')!r}")
-        for key in ("settings", "nominal", "armctl_version"):
-            if key not in header:
-                raise bad("header", f"lacks {key!r}")
+        header = _read_header(path, data)
         required = ("z0", "factors", "timepts", "status", "diverged_at", "final_errors",
                     "final_torque_error", "peak_torque", "settling_time", "overshoot")
         missing = [k for k in required if k not in data]
@@ -711,7 +694,6 @@ class MonteCarloResult:
         if t.ndim != 1 or t.size < 2 or t.dtype.kind != "f" or not np.all(np.isfinite(t)):
             raise bad("timepts", f"must be a finite 1-D float array of >= 2 times, got shape "
                       f"{t.shape}")
-        nt = t.size
         try:
             model = arm_model((header.get("settings") or {}).get("arm", "thesis"))
         except (TypeError, ValueError, AttributeError) as exc:
@@ -732,31 +714,9 @@ class MonteCarloResult:
                       "damper)")
         if np.any(np.diff(t) <= 0.0) or t[0] != 0.0:
             raise bad("timepts", "must increase strictly from 0 s")
-        hist = {}
-        for k in _HISTORY_NAMES:
-            if k in data:
-                shape = (n, nq, nt) if k in ("reference", "simulated") else (n, nt)
-                a = data[k]
-                if a.shape != shape:
-                    raise bad(k, f"must have shape {shape}, got {a.shape}")
-                hist[k] = a
-            else:
-                hist[k] = None
-        sample = None
-        if "sample_indices" in data:
-            idx = data["sample_indices"]
-            if idx.ndim != 1 or idx.dtype.kind not in "iu" or (idx.size and (
-                    idx.min() < 0 or idx.max() >= n)):
-                raise bad("sample_indices", f"must be patient indices in [0, {n})")
-            k = idx.size
-            parts = {}
-            for name in _HISTORY_NAMES:
-                key = f"sample_{name}"
-                shape = (k, nq, nt) if name in ("reference", "simulated") else (k, nt)
-                if key not in data or data[key].shape != shape:
-                    raise bad(key, f"must be present with shape {shape}")
-                parts[name] = data[key]
-            sample = HistorySample(indices=idx, **parts)
+        hist = {k: _history(path, data, k, _history_shape(k, n, nq, t.size))
+                for k in _HISTORY_NAMES}
+        sample = _read_sample(path, data, n, nq, t.size)
         try:
             nominal = model.parameters_type.from_dict(header["nominal"])
         except (TypeError, ValueError, AttributeError) as exc:
@@ -787,3 +747,56 @@ class MonteCarloResult:
                    version=str(header["armctl_version"]),
                    elapsed=float("nan") if elapsed is None else float(elapsed),
                    history_sample=sample, causes=causes, **hist)
+
+
+def _field_error(path, name, why) -> ValueError:
+    return ValueError(f"{path}: field {name!r} {why}")
+
+
+def _read_header(path, data) -> dict:
+    """The JSON header of a Monte Carlo file, checked (format, settings, nominal, version)."""
+    if "header" not in data:
+        raise ValueError(f"{path}: not an armctl Monte Carlo file (no header)")
+    try:
+        header = json.loads(str(data["header"]))
+    except (json.JSONDecodeError, ValueError) as exc:
+        raise _field_error(path, "header", f"is not valid JSON ({exc})") from None
+    if not isinstance(header, dict):
+        raise _field_error(path, "header", "is not a JSON object")
+    if header.get("format") != _FORMAT_VERSION:
+        raise ValueError(f"{path}: unsupported Monte Carlo file format "
+                         f"{header.get('format')!r}")
+    for key in ("settings", "nominal", "armctl_version"):
+        if key not in header:
+            raise _field_error(path, "header", f"lacks {key!r}")
+    return header
+
+
+def _history(path, data, key, shape):
+    """``data[key]`` if present (else None), checked to have ``shape``."""
+    if key not in data:
+        return None
+    if data[key].shape != shape:
+        raise _field_error(path, key, f"must have shape {shape}, got {data[key].shape}")
+    return data[key]
+
+
+def _history_shape(name, k, nq, nt):
+    """Shape of ``k`` patients' history ``name``: (k, nq, nt) displacements, (k, nt) torques."""
+    return (k, nq, nt) if name in ("reference", "simulated") else (k, nt)
+
+
+def _read_sample(path, data, n, nq, nt):
+    """The :class:`HistorySample` of a ``histories=False`` run, checked (None if absent)."""
+    if "sample_indices" not in data:
+        return None
+    idx = data["sample_indices"]
+    if idx.ndim != 1 or idx.dtype.kind not in "iu" or (idx.size and (
+            idx.min() < 0 or idx.max() >= n)):
+        raise _field_error(path, "sample_indices", f"must be patient indices in [0, {n})")
+    parts = {name: _history(path, data, f"sample_{name}", _history_shape(name, idx.size, nq, nt))
+             for name in _HISTORY_NAMES}
+    missing = [f"sample_{name}" for name, part in parts.items() if part is None]
+    if missing:
+        raise _field_error(path, missing[0], "is missing (the file has sample_indices)")
+    return HistorySample(indices=idx, **parts)

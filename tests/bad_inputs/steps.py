@@ -36,7 +36,7 @@ CASES = [
     Bad("step_metrics-timepts-strings", lambda: step_metrics(["x", "y"], [0, 1]), ValueError,
         r"timepts must be an array of times"),
     Bad("step_metrics-timepts-one", lambda: step_metrics([0.0], [1.0]), ValueError,
-        r"timepts must be a 1-D array of at least 2"),
+        r"timepts must be a finite 1-D array of at least 2"),
     Bad("step_metrics-no-y", lambda: step_metrics(_T), TypeError, r"needs y"),
     Bad("step_metrics-definition", lambda: step_metrics(_T, _T, definition="octave"),
         ValueError, r"definition must be one of .*'octave'"),
