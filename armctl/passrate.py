@@ -41,67 +41,96 @@ def _step_grid(t_end):
     return np.linspace(0.0, t_end, int(round(t_end / _STEP_DT)) + 1)
 
 
-def patient_step_values(req, mc, what, engine=None):
-    """``[((label, dof, z0), unit, values (n,))]`` of a step requirement on every patient.
+class StepScenarios:
+    """Each patient's Table 5.3 step metrics in a run, simulated once per scenario.
 
-    ``what`` is "settling_time" or "overshoot"; each patient's own Table 5.3
-    scenario with the requirement's model (linear: :func:`_linear_chunk`,
-    nonlinear: :func:`_nonlinear_chunk`), in the chunks of ``engine``.
+    A scenario is the model, step-metric definition, settling band and
+    excitations of a step requirement (eq. 3.54): the settling time and the
+    overshoot requirements of one scenario read the same simulation. Each
+    patient's own scenario with the requirement's model (linear:
+    :func:`_linear_chunk`, nonlinear: :func:`_nonlinear_chunk`), in the
+    chunks of ``engine``.
     """
-    from .engine import as_engine
-    from .thesis import TABLE_5_3_Z0
 
-    engine = as_engine(engine)
-    z0s = req.z0 if req.z0 is not None else TABLE_5_3_Z0
-    dofs = mc.nominal.model.dofs
-    if req.model == "linear" and req.definition == "python-control":
-        raise ValueError(f"{type(req).__name__}: the batched Monte Carlo evaluation needs "
-                         f"definition 'matlab-r2021a' or 'matlab', got 'python-control'")
-    spec = {"z0": z0s, "definition": req.definition, "what": what, "max": req.max,
-            "name": type(req).__name__,
-            "threshold": getattr(req, "threshold", SETTLING_THRESHOLD)}
-    ok = np.asarray(mc.status) == "ok"
-    patients = list(mc.patients)
-    fn = _linear_chunk if req.model == "linear" else _nonlinear_chunk
-    tasks = [(patients[sl], ok[sl], spec) for sl in engine.chunks(len(patients))]
-    parts = [p for p in engine.map(fn, tasks, desc="step scenarios") if p[0].size]
-    ts, os_ = (np.concatenate(a) for a in zip(*parts, strict=True))
-    arr = ts if what == "settling_time" else os_
-    return [((req.label, dof, z), req.unit, arr[:, k, dofs.index(dof)])
-            for k, z in enumerate(z0s) for dof in req.coordinates(dofs)]
+    def __init__(self, mc, engine=None):
+        from .engine import as_engine
+
+        self.engine = as_engine(engine)
+        self.dofs = mc.nominal.model.dofs
+        self.ok = np.asarray(mc.status) == "ok"
+        self.patients = list(mc.patients)
+        self._runs = {}
+
+    def __call__(self, req, what):
+        """``[((label, dof, z0), unit, values (n,))]`` of ``req`` (``what``: "settling_time"
+        or "overshoot") on every patient."""
+        from .thesis import TABLE_5_3_Z0
+
+        if req.model == "linear" and req.definition == "python-control":
+            raise ValueError(f"{type(req).__name__}: the batched Monte Carlo evaluation needs "
+                             f"definition 'matlab-r2021a' or 'matlab', got 'python-control'")
+        z0s = tuple(req.z0 if req.z0 is not None else TABLE_5_3_Z0)
+        key = (req.model, req.definition, getattr(req, "threshold", SETTLING_THRESHOLD), z0s)
+        ts, os_, late = self._run(key, _STEP_WINDOW)
+        t_end = 3.0 * req.max if what == "settling_time" else _STEP_WINDOW
+        if req.model == "linear" and t_end > _STEP_WINDOW and late.any():
+            ts, os_ = ts.copy(), os_.copy()
+            ts[late], os_[late] = self._run(key, t_end, np.flatnonzero(late),
+                                            type(req).__name__)[:2]
+        arr = ts if what == "settling_time" else os_
+        return [((req.label, dof, z), req.unit, arr[:, k, self.dofs.index(dof)])
+                for k, z in enumerate(z0s) for dof in req.coordinates(self.dofs)]
+
+    def _run(self, key, t_end, rows=None, name=""):
+        """``(settling times, overshoots, late)`` of the patients ``rows`` (default all) on
+        [0, t_end]; ``late``: not settled, not unstable (linear model only)."""
+        if (key, t_end) not in self._runs:
+            model, definition, threshold, z0s = key
+            rows = np.arange(len(self.patients)) if rows is None else rows
+            spec = {"z0": z0s, "definition": definition, "threshold": threshold,
+                    "t_end": t_end, "name": name}
+            if t_end > _STEP_WINDOW:
+                spec["chunk_size"] = _long_window_block(spec, len(self.dofs))
+            fn = _linear_chunk if model == "linear" else _nonlinear_chunk
+            tasks = [([self.patients[i] for i in rows[sl]], self.ok[rows[sl]], spec)
+                     for sl in self.engine.chunks(rows.size)]
+            parts = [p for p in self.engine.map(fn, tasks, desc="step scenarios")
+                     if p[0].size]
+            self._runs[key, t_end] = tuple(np.concatenate(a) for a in zip(*parts, strict=True))
+        return self._runs[key, t_end]
+
+
+def _long_window_block(spec, ndofs):
+    """Patients per block of the long window (:data:`_STEP_BLOCK_BYTES`); ValueError if one
+    patient's responses alone exceed four blocks."""
+    t = _step_grid(spec["t_end"])
+    per_patient = 8 * len(spec["z0"]) * 2 * ndofs * t.size
+    if per_patient > 4 * _STEP_BLOCK_BYTES:
+        most = 4 * _STEP_BLOCK_BYTES / (per_patient / t.size) * _STEP_DT / 3.0
+        raise ValueError(f"{spec['name']}: max = {spec['t_end'] / 3.0:g} s needs a "
+                         f"{spec['t_end']:g} s window of {t.size} samples per response "
+                         f"({per_patient / 2**30:.3g} GiB per patient); give a bound of "
+                         f"at most {most:.4g} s")
+    return max(1, _STEP_BLOCK_BYTES // per_patient)
 
 
 def _linear_chunk(task):
-    """(m, n_z0, n_dofs) settling times [s] and overshoots [%] of eq. (3.50), batched.
+    """(m, n_z0, n_dofs) settling times [s] and overshoots [%] of eq. (3.50), batched, and
+    the (m,) patients not settled on the window (unstable ones excepted).
 
-    The window is [0, 0.3] s; patients not settled by then are evaluated again
-    on ``[0, 3·max]`` in blocks of :data:`_STEP_BLOCK_BYTES`, so the memory
-    does not grow with a loose bound and the values are those of the long window.
+    The window is [0, 0.3] s; :class:`StepScenarios` evaluates the late patients
+    again on ``[0, 3·max]`` of a settling bound, in blocks of
+    :data:`_STEP_BLOCK_BYTES` (the memory does not grow with a loose bound).
     """
     from .stepbatch import batch_step_metrics
 
     patients, _, spec = task
     if not patients:
-        return np.empty((0, 0, 0)), np.empty((0, 0, 0))
-    kw = dict(z0=spec["z0"], definition=spec["definition"],
-              settling_threshold=spec["threshold"])
-    b = batch_step_metrics(patients, timepts=_step_grid(_STEP_WINDOW), **kw)
-    ts, os_ = b.settling_time.copy(), b.overshoot.copy()
-    t_end = 3.0 * spec["max"] if spec["what"] == "settling_time" else _STEP_WINDOW
-    late = np.flatnonzero(~b.settled.all(axis=(1, 2)) & ~b.unstable)
-    if t_end > _STEP_WINDOW and late.size:
-        t = _step_grid(t_end)
-        per_patient = 8 * len(spec["z0"]) * 2 * ts.shape[-1] * t.size
-        if per_patient > 4 * _STEP_BLOCK_BYTES:
-            most = 4 * _STEP_BLOCK_BYTES / (per_patient / t.size) * _STEP_DT / 3.0
-            raise ValueError(f"{spec['name']}: max = {spec['max']:g} s needs a {t_end:g} s "
-                             f"window of {t.size} samples per response "
-                             f"({per_patient / 2**30:.3g} GiB per patient); give a bound of "
-                             f"at most {most:.4g} s")
-        long = batch_step_metrics([patients[i] for i in late], timepts=t,
-                                  chunk_size=max(1, _STEP_BLOCK_BYTES // per_patient), **kw)
-        ts[late], os_[late] = long.settling_time, long.overshoot
-    return ts, os_
+        return np.empty((0, 0, 0)), np.empty((0, 0, 0)), np.empty(0, dtype=bool)
+    b = batch_step_metrics(patients, z0=spec["z0"], timepts=_step_grid(spec["t_end"]),
+                           definition=spec["definition"], settling_threshold=spec["threshold"],
+                           **({"chunk_size": spec["chunk_size"]} if "chunk_size" in spec else {}))
+    return b.settling_time, b.overshoot, ~b.settled.all(axis=(1, 2)) & ~b.unstable
 
 
 def _nonlinear_chunk(task):
@@ -120,13 +149,14 @@ def _nonlinear_chunk(task):
 
     patients, ok, spec = task
     if not patients:
-        return np.empty((0, 0, 0)), np.empty((0, 0, 0))
+        return np.empty((0, 0, 0)), np.empty((0, 0, 0)), np.empty(0, dtype=bool)
     nd = len(patients[0].model.dofs)
     ts = np.full((len(patients), len(spec["z0"]), nd), np.inf)
     os_ = np.full_like(ts, np.inf)
+    late = np.zeros(len(patients), dtype=bool)
     rows = np.flatnonzero(ok)
     if not rows.size:
-        return ts, os_
+        return ts, os_, late
     params = stack_parameters([patients[i] for i in rows])
     qf, found_f, _ = patient_equilibria(params, np.zeros(rows.size), "nonlinear")
     t = _step_grid(1.0)
@@ -144,7 +174,7 @@ def _nonlinear_chunk(task):
         target = rows[use[good]]
         ts[target, k] = s.reshape(-1, nd)
         os_[target, k] = o.reshape(-1, nd)
-    return ts, os_
+    return ts, os_, late
 
 
 def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
@@ -339,8 +369,9 @@ def pass_rate(result, requirements=None, confidence: float = 0.95, engine=None) 
     ok = np.asarray(result.status) == "ok"
     passed_all = ok.copy()
     rows = []
+    steps = StepScenarios(result, engine)
     for r in reqs:
-        for (label, dof, z), unit, values in r._patients(result, engine):
+        for (label, dof, z), unit, values in r._patients(result, steps):
             values = np.asarray(values, dtype=float)
             good = ok & np.isfinite(values) & (values <= r.max)
             passed_all &= good

@@ -52,7 +52,7 @@ from ._validate import (
 )
 from .metrics import SETTLING_THRESHOLD
 from .params import ModelParameters
-from .passrate import PassRate, clopper_pearson, pass_rate, patient_step_values
+from .passrate import PassRate, clopper_pearson, pass_rate
 from .stepbatch import check_excitations
 from .thesis import MONTE_CARLO, REQUIREMENTS, TABLE_5_3_CONVENTION, TABLE_5_3_Z0, TORQUE_LIMIT
 
@@ -274,8 +274,9 @@ class Requirement:
 
     A subclass sets ``label``, ``unit`` and ``positive`` (whether ``max``
     must be > 0) and implements ``_rows(source)`` (rows for one design or
-    result) and ``_patients(result, engine)`` (per-patient values of a Monte
-    Carlo run). The fields it declares are checked here, by name.
+    result) and ``_patients(result, steps)`` (per-patient values of a Monte
+    Carlo run; ``steps``: its :class:`armctl.passrate.StepScenarios`). The
+    fields it declares are checked here, by name.
     """
 
     label = "requirement"
@@ -375,9 +376,9 @@ class SettlingTime(Requirement):
                                 "s", note))
         return out
 
-    def _patients(self, mc, engine=None):
+    def _patients(self, mc, steps):
         if self.scenario == "step":
-            return patient_step_values(self, mc, "settling_time", engine)
+            return steps(self, "settling_time")
         _run_options(self, mc, definition=self.definition != TABLE_5_3_CONVENTION)
         band = float(mc.settings.get("settling_threshold", DEFAULT_SETTLING_THRESHOLD))
         if not math.isclose(band, self.threshold):
@@ -410,8 +411,8 @@ class Overshoot(Requirement):
     def _rows(self, source):
         return _step_rows(self, source, "overshoot")
 
-    def _patients(self, mc, engine=None):
-        return patient_step_values(self, mc, "overshoot", engine)
+    def _patients(self, mc, steps):
+        return steps(self, "overshoot")
 
 
 @dataclass(frozen=True)
@@ -440,7 +441,7 @@ class PeakTorque(Requirement):
         return [_row(self.label, "T", z, source.peak_torque(self, z), self.max, "N·m")
                 for z in self._z0s(source)]
 
-    def _patients(self, mc, engine=None):
+    def _patients(self, mc, steps):
         _run_options(self, mc)
         return [((self.label, "T", None), "N·m", np.asarray(mc.peak_torque, dtype=float))]
 
@@ -485,7 +486,7 @@ class FinalError(Requirement):
         return [_row(self.label, self.dof, z, abs(float(source.tracking(self, z).errors[i, -1])),
                      self.max, self.unit) for z in self._z0s(source)]
 
-    def _patients(self, mc, engine=None):
+    def _patients(self, mc, steps):
         _run_options(self, mc)
         dofs = mc.nominal.model.dofs
         i = dofs.index(self.coordinates(dofs)[0])
