@@ -21,17 +21,13 @@ from . import _validate, thesis
 from .arms import arm_model
 from .params import ArmParameters
 
-__all__ = ["SCALED_PARAMETERS", "DISTRIBUTIONS", "DEFAULT_Z0_RANGE", "PatientSample",
+__all__ = ["DISTRIBUTIONS", "DEFAULT_Z0_RANGE", "PatientSample",
            "sample_patients", "patient_factors", "patient_parameters",
            "stack_parameters", "unstack_parameters"]
 
 #: Range of each patient's base excitation z0 [m]: the span of Table 5.3's
 #: excitations (5 to 25 cm), the thesis's "wide range of initial" conditions.
 DEFAULT_Z0_RANGE: tuple[float, float] = (min(thesis.TABLE_5_3_Z0), max(thesis.TABLE_5_3_Z0))
-
-#: ``scaled_parameters`` of the thesis's arm model: the fifteen design parameters
-#: of Table 5.2, then L, Lg and J.
-SCALED_PARAMETERS: tuple[str, ...] = arm_model("thesis").scaled_parameters
 
 #: Names accepted by ``distribution``.
 DISTRIBUTIONS: tuple[str, ...] = ("uniform", "normal")

@@ -100,21 +100,22 @@ def _steps_block(task):
 def _robust_arms(start, robust):
     """The robust scenarios: ``[(_AffineArm(base), design factors)]``, one per seeded patient.
 
-    Patient i's factors (:func:`armctl.patients.patient_factors`) multiply the
-    design parameters (applied to each design the optimizer tries) and the
-    other scaled parameters (L, Lg, J: applied once, to the scenario's base).
+    Patient i's factors (:func:`armctl.patients.patient_factors`, one per
+    ``model.scaled_parameters``) multiply the design parameters (applied to
+    each design the optimizer tries) and the other scaled parameters (L, Lg,
+    J: applied once, to the scenario's base).
     """
-    from .patients import SCALED_PARAMETERS, patient_factors
+    from .patients import patient_factors
 
-    design = start.model.design
-    missing = [n for n in design if n not in SCALED_PARAMETERS]
+    design, scaled = start.model.design, start.model.scaled_parameters
+    missing = [n for n in design if n not in scaled]
     if missing:
-        raise ValueError(f"robust: the patients' factors cover {SCALED_PARAMETERS}, not the "
-                         f"design parameter(s) {missing} of the arm model "
-                         f"{start.model.name!r}")
-    f, _ = patient_factors(robust["seed"], np.arange(robust["n"]), robust["dispersion"])
-    cols = [SCALED_PARAMETERS.index(n) for n in design]
-    rest = [(j, n) for j, n in enumerate(SCALED_PARAMETERS) if n not in design]
+        raise ValueError(f"robust: the patients' factors cover {scaled}, not the design "
+                         f"parameter(s) {missing} of the arm model {start.model.name!r}")
+    f, _ = patient_factors(robust["seed"], np.arange(robust["n"]), robust["dispersion"],
+                           model=start.model)
+    cols = [scaled.index(n) for n in design]
+    rest = [(j, n) for j, n in enumerate(scaled) if n not in design]
     return [(_AffineArm(start.replace(**{n: getattr(start, n) * row[j] for j, n in rest})),
              row[cols]) for row in f]
 
@@ -150,10 +151,9 @@ class DesignProblem:
         Upper bounds of ``u`` (a step that would cross one goes backwards).
     robust : dict, optional
         ``{"n", "dispersion", "seed"}``: also impose the constraints on ``n``
-        seeded patients whose parameters (those of
-        :data:`armctl.patients.SCALED_PARAMETERS`: the design parameters, L, Lg
-        and J) are the design's times U[1 − d, 1 + d] factors
-        (:func:`armctl.patients.patient_factors`).
+        seeded patients whose parameters (the model's ``scaled_parameters``:
+        the design parameters, L, Lg and J) are the design's times
+        U[1 − d, 1 + d] factors (:func:`armctl.patients.patient_factors`).
     engine : armctl.Engine, optional
         Where the arms of an evaluation (the design, its neighbours, every
         scenario) are simulated: in blocks of its ``chunk_size`` arms on its

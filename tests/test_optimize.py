@@ -366,9 +366,10 @@ def test_figure_scripts_run_headless(tmp_path):
 
 def test_robust_scenarios_are_the_seeded_patients_of_the_design():
     # scenario k of a robust problem = the design times patient k's factors (all 18)
-    from armctl.patients import SCALED_PARAMETERS, patient_factors
+    from armctl.patients import patient_factors
 
     p = ArmParameters.thesis()
+    SCALED_PARAMETERS = p.model.scaled_parameters
     prob = DesignProblem(p, THESIS_DESIGN_REQUIREMENTS, robust={"n": 3, "seed": 4})
     assert prob.n_scenarios == 4
     x = p.design_vector() * 1.05
@@ -388,8 +389,9 @@ def test_a_robust_design_meets_its_requirements_on_every_scenario_patient():
     # patients, re-simulated here apart from the optimiser. (Whether that raises the yield
     # on fresh patients depends on the optimum SLSQP reaches, which last-bit differences
     # move: docs/requirements.md quotes one run, this test does not.)
-    from armctl.patients import SCALED_PARAMETERS, patient_factors
+    from armctl.patients import patient_factors
 
+    SCALED_PARAMETERS = ArmParameters.thesis().model.scaled_parameters
     reqs = RequirementSet([SettlingTime(0.02, z0=0.15), Overshoot(15.0, z0=0.15)])
     robust = optimize_parameters(requirements=reqs, recheck=False,
                                  robust={"n": 2, "seed": 0})
@@ -453,11 +455,45 @@ def test_arm6_optimises_all_seventeen_design_parameters_within_the_description_b
     assert "yf" in str(res) and "c6" in str(res)
     e = evaluate_design(res.params)
     np.testing.assert_allclose(e["settling_time"], res.constraints["settling_time"])
-    with pytest.raises(ValueError, match="k6"):
-        optimize_parameters(start, maxiter=1, robust=2)      # no patient factor for k6, c6
     r = random_start(1, base=start)
     assert type(r) is type(start)
     assert np.all(np.abs(r.design_vector() / x0 - 1.0) <= 0.3) and r.L == start.L
+
+
+def test_robust_design_on_arm6_scales_every_scaled_parameter_of_its_model():
+    # arm6's scenario patients: the design times factors on all 20 of arm6's scaled
+    # parameters (k6, c6 included), each patient's from its own SeedSequence child
+    # stream, U[1 - d, 1 + d]; their step metrics re-simulated apart from the optimiser
+    from armctl import arm_model
+
+    model = arm_model("arm6")
+    start = model.defaults()
+    scaled = model.scaled_parameters
+    assert len(scaled) == 20 and {"k6", "c6", "L", "Lg", "J"} <= set(scaled)
+    d = 0.1
+    prob = DesignProblem(start, THESIS_DESIGN_REQUIREMENTS,
+                         robust={"n": 3, "seed": 5, "dispersion": d})
+    assert prob.n_scenarios == 4
+    x = start.design_vector() * 1.05
+    design = type(start).from_design_vector(x, base=start).to_dict()
+    drawn = np.array([np.random.default_rng(np.random.SeedSequence(5, spawn_key=(i,)))
+                      .uniform(1 - d, 1 + d, len(scaled)) for i in range(3)])
+    for (arm, dfac), row in zip(prob._arms[1:], drawn, strict=True):
+        ratio = {**{n: getattr(arm.base, n) / getattr(start, n) for n in start.to_dict()},
+                 **dict(zip(model.design, dfac, strict=True))}
+        assert all(1 - d <= ratio[n] <= 1 + d and ratio[n] != 1.0 for n in scaled)
+        assert all(ratio[n] == 1.0 for n in ratio if n not in scaled)
+        np.testing.assert_allclose([ratio[n] for n in scaled], row, rtol=1e-15)
+    arms = [type(start).from_dict({**design, **{n: design[n] * f
+                                               for n, f in zip(scaled, row, strict=True)}})
+            for row in drawn]
+    ts, os_, _ = prob.metrics(x)
+    b = batch_step_metrics(arms, z0=0.15)
+    np.testing.assert_allclose(ts[0, 1:], b.settling_time, rtol=1e-9)
+    np.testing.assert_allclose(os_[0, 1:], b.overshoot, rtol=1e-9)
+    res = optimize_parameters(start, maxiter=2, robust={"n": 2, "seed": 5}, recheck=False)
+    assert type(res.params) is type(start) and res.robust["n"] == 2
+    assert res.constraints["settling_time"].shape[1] == 6
 
 
 def test_robust_design_does_not_depend_on_the_engine():

@@ -8,11 +8,13 @@ import json
 import numpy as np
 import pytest
 
-from armctl import ArmParameters, equilibrium
+from armctl import ArmParameters, arm_model, equilibrium
 from armctl.cli import main
 from armctl.model import DOFS
-from armctl.patients import SCALED_PARAMETERS
 from armctl.sensitivity import sensitivity
+
+#: The thesis arm's scaled parameters, the factors of its patients.
+SCALED_PARAMETERS = arm_model("thesis").scaled_parameters
 
 
 def ishigami(X, a: float = 7.0, b: float = 0.1):
