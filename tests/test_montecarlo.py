@@ -264,10 +264,33 @@ def test_plot(run):
     fig = run.plot("final")
     assert sum(len(ax.patches) for ax in fig.axes) == 6 * 40
     # The thesis's quoted extremes are drawn where it gives one (Figs. 5.34-5.36), in mm.
-    assert "thesis -0.01" in fig.axes[3].get_title()
+    assert "thesis's smallest: -0.01 (dashed)" in fig.axes[3].get_title()
+    assert fig.axes[3].lines[-1].get_xdata()[0] == pytest.approx(-0.01)
     plt.close(fig)
     with pytest.raises(ValueError, match="kind"):
         run.plot("bode")
+
+
+def test_plots_of_another_arm_carry_no_thesis_values():
+    # arm6's figures: no thesis figure number, no dashed thesis extreme; its sixth
+    # coordinate yf [mm] has its own panel and the note its own axes
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from armctl import arm_model
+
+    r = monte_carlo(arm_model("arm6").defaults(), n=4, seed=1)
+    fig = r.plot("final")
+    titles = [ax.get_title() for ax in fig.axes]
+    assert "final yf error" in titles[5] and "[mm]" in fig.axes[5].get_xlabel()
+    assert not any("thesis" in t or "Fig." in t for t in titles)
+    assert all(line.get_linestyle() == ":" for ax in fig.axes for line in ax.lines)
+    plt.close(fig)
+    fig = r.plot("errors")
+    assert not any("Fig." in ax.get_title() for ax in fig.axes)
+    assert fig.axes[8].texts and not fig.axes[7].texts      # the note on its own axes
+    plt.close(fig)
 
 
 def test_load_rejects_foreign_files(tmp_path):

@@ -429,8 +429,10 @@ class MonteCarloResult:
             every ok patient at each instant, and the histories of a seeded
             sample of 50 (:func:`armctl.montecarlo.history_sample_indices`;
             a run with ``histories=False`` has only its sample); ``"final"``:
-            histograms of the final errors and torque error with the thesis's
-            quoted extremes (Figs. 5.31–5.36, :data:`armctl.thesis.MONTE_CARLO`).
+            histograms of the final errors and torque error (Figs. 5.31–5.36).
+            The thesis's figure numbers and, dashed, its quoted extremes
+            (:data:`armctl.thesis.MONTE_CARLO`) are drawn for the thesis model
+            only.
 
         Returns
         -------
@@ -537,7 +539,7 @@ class MonteCarloResult:
         band = (f"Band: smallest to largest value over the {self._n_ok()} ok patients; "
                 f"lines: {E_s.shape[0]} seeded patients." if full else
                 f"Lines: the {E_s.shape[0]} ok patients of the run's history sample.")
-        axes[7].text(0.0, 1.0, "\n".join([
+        note.text(0.0, 1.0, "\n".join([
             self._status_sentence(), f"{tag.capitalize()}.",
             f"Parameters ±{100 * s['dispersion']:g} % ({s['distribution']}), seed "
             f"{self.seed};", f"z0 from {100 * s['z0_range'][0]:g} to "
@@ -554,16 +556,17 @@ class MonteCarloResult:
         model = self.nominal.model
         thesis_arm = model.name == "thesis"
         mc = thesis.MONTE_CARLO
-        claims = {"y1": 1e3 * mc.min_y1_error, "theta": mc.max_theta_error_deg,
-                  "torque": mc.min_torque_error} if thesis_arm else {}
+        claims = {"y1": ("smallest", 1e3 * mc.min_y1_error),
+                  "theta": ("largest", mc.max_theta_error_deg),
+                  "torque": ("smallest", mc.min_torque_error)} if thesis_arm else {}
         scale = [_SCALE[model.dof_units[d]][0] for d in model.dofs]
         units = [_SCALE[model.dof_units[d]][1] for d in model.dofs] + ["N·m"]
         finals = [self.final_errors[ok, k] * scale[k] for k in range(len(model.dofs))] \
             + [self.final_torque_error[ok]]
         rows = -(-len(finals) // 2)
         fig, axes = plt.subplots(rows, 2, figsize=(9, 2.85 * rows))
-        fig.subplots_adjust(left=0.08, right=0.98, top=0.91, bottom=0.07, hspace=0.5,
-                            wspace=0.22)
+        fig.subplots_adjust(left=0.08, right=0.98, top=1.0 - 1.0 / (2.85 * rows), bottom=0.07,
+                            hspace=0.65, wspace=0.22)
         names = tuple(model.dofs) + ("torque",)
         figures = _FINAL_FIGURES if thesis_arm else {}
         for ax in axes.ravel()[len(finals):]:
@@ -579,8 +582,9 @@ class MonteCarloResult:
             if x.size:
                 title += f"\nmin {x.min():.3g}, max {x.max():.3g} {units[k]}"
             if name in claims:
-                ax.axvline(claims[name], color="k", ls="--", lw=1)
-                title += f"; thesis {claims[name]:g} (dashed)"
+                which, value = claims[name]
+                ax.axvline(value, color="k", ls="--", lw=1)
+                title += f"\nthesis's {which}: {value:g} (dashed)"
             ax.set_title(title, fontsize=9)
             ax.xaxis.set_major_locator(MaxNLocator(5))
             ax.set_xlabel(f"error at t = {self.settings['t_final']:g} s [{units[k]}]")
