@@ -306,10 +306,7 @@ def etdrk4_coefficients(A, h, stride=1, nout=None, method="auto", combine=None, 
                         backend="auto", dofs=None):
     """Propagators of ETDRK4 for the step h, batched, patients first.
 
-    What :func:`simulate_nonlinear_batch` (and the closed loop,
-    :func:`armctl.closedloop.simulate_closed_loop_batch`) computes once per
-    call before it steps (public so that the stepping alone can be timed, see
-    ``benchmarks/bench_montecarlo.py``).
+    Formed once per batched simulation, before it steps (open and closed loop).
 
     Parameters
     ----------
@@ -415,10 +412,7 @@ def _check_basis(basis, rows, d):
 
 
 def _coefficients_expm(Ab, h, thetas, dofs, basis, nout, combine):
-    """``(eX2, p1h, Gend, Gd)`` of :func:`etdrk4_coefficients` by :func:`_phi_blocks_expm`.
-
-    The path of ``method="expm"`` and of the patients the eig path rejects.
-    """
+    """``(eX2, p1h, Gend, Gd)`` of :func:`etdrk4_coefficients` by :func:`_phi_blocks_expm`."""
     def on_basis(W):
         return W if basis is None else W @ basis
 

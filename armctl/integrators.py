@@ -19,7 +19,7 @@ Nonlinear model — exponential Runge–Kutta (ETDRK4)
     method of Cox & Matthews [1]_. The torque is a callable evaluated at the
     exact stage times, not interpolated. The step is fixed and lands on the
     output grid (``h = dt / substeps``); its accuracy is verified against
-    tight-tolerance solves in ``tests/test_batch.py``.
+    tight-tolerance solves in ``tests/test_integrators.py``.
 
 Backends
     ``backend="numpy"`` runs the steps as batched numpy expressions (patients
@@ -366,15 +366,18 @@ def _check_initial(x0, n, d):
 
 def check_bounds(bounds, model):
     """Divergence bounds as an (nq, 1) array (None: :func:`divergence_limits`); else ValueError."""
-    if bounds is None:
-        bounds = divergence_limits(model)
+    units = ", ".join(model.dof_units[d] for d in model.dofs)
+    return _bounds_column(divergence_limits(model) if bounds is None else bounds,
+                          len(model.dofs), units)
+
+
+def _bounds_column(bounds, nq, units="m, rad"):
+    """``bounds`` as an (nq, 1) array of positive numbers (inf: no bound); else ValueError."""
     try:
         b = np.asarray(bounds, dtype=float).reshape(-1)
     except (TypeError, ValueError):
         b = np.zeros(0)
-    nq = len(model.dofs)
     if b.size != nq or not np.all(b > 0):        # (NaN fails; inf: no bound)
-        units = ", ".join(model.dof_units[d] for d in model.dofs)
         raise ValueError(f"bounds must be {nq} positive numbers [{units}], got {bounds!r}")
     return b[:, None]
 
@@ -654,11 +657,7 @@ def simulate_linear_batch(A, B, initial_state, timepts, torque, *, offset=None,
     G2 = E[:, :d, d + 1].T.copy()
     out = np.empty((n, d, t.size))
     out[:, :, 0] = x.T
-    b = np.asarray(bounds, dtype=float).reshape(-1)
-    if b.size != nq or not np.all(b > 0):
-        raise ValueError(f"bounds must be {nq} positive numbers [m, rad], got {bounds!r}")
-    b = b[:, None]
-    watch = _Watch(n, b, off)
+    watch = _Watch(n, _bounds_column(bounds, nq), off)
     out[watch.check(x, t[0]), :, 0] = np.nan
     dU = np.diff(U, axis=1) / h
     with np.errstate(over="ignore", invalid="ignore"):

@@ -42,14 +42,11 @@ def _step_grid(t_end):
 
 
 class StepScenarios:
-    """Each patient's Table 5.3 step metrics in a run, simulated once per scenario.
+    """Each patient's own Table 5.3 step metrics (eq. 3.54), simulated once per scenario.
 
-    A scenario is the model, step-metric definition, settling band and
-    excitations of a step requirement (eq. 3.54): the settling time and the
-    overshoot requirements of one scenario read the same simulation. Each
-    patient's own scenario with the requirement's model (linear:
-    :func:`_linear_chunk`, nonlinear: :func:`_nonlinear_chunk`), in the
-    chunks of ``engine``.
+    A scenario (model, definition, settling band, excitations) is shared by the
+    settling and overshoot requirements that name it; it runs in the chunks of
+    ``engine`` (:func:`_linear_chunk`, :func:`_nonlinear_chunk`).
     """
 
     def __init__(self, mc, engine=None):
@@ -62,8 +59,7 @@ class StepScenarios:
         self._runs = {}
 
     def __call__(self, req, what):
-        """``[((label, dof, z0), unit, values (n,))]`` of ``req`` (``what``: "settling_time"
-        or "overshoot") on every patient."""
+        """``[((label, dof, z0), unit, values (n,))]``: ``what`` of ``req`` on every patient."""
         from .thesis import TABLE_5_3_Z0
 
         if req.model == "linear" and req.definition == "python-control":
@@ -82,8 +78,7 @@ class StepScenarios:
                 for k, z in enumerate(z0s) for dof in req.coordinates(self.dofs)]
 
     def _run(self, key, t_end, rows=None, name=""):
-        """``(settling times, overshoots, late)`` of the patients ``rows`` (default all) on
-        [0, t_end]; ``late``: not settled, not unstable (linear model only)."""
+        """``(settling times, overshoots, late)`` of the patients ``rows`` (all) on [0, t_end]."""
         if (key, t_end) not in self._runs:
             model, definition, threshold, z0s = key
             rows = np.arange(len(self.patients)) if rows is None else rows
@@ -101,8 +96,7 @@ class StepScenarios:
 
 
 def _long_window_block(spec, ndofs):
-    """Patients per block of the long window (:data:`_STEP_BLOCK_BYTES`); ValueError if one
-    patient's responses alone exceed four blocks."""
+    """Patients per block of :data:`_STEP_BLOCK_BYTES` on a long window (ValueError: > 4 blocks)."""
     t = _step_grid(spec["t_end"])
     per_patient = 8 * len(spec["z0"]) * 2 * ndofs * t.size
     if per_patient > 4 * _STEP_BLOCK_BYTES:
@@ -116,12 +110,8 @@ def _long_window_block(spec, ndofs):
 
 def _linear_chunk(task):
     """(m, n_z0, n_dofs) settling times [s] and overshoots [%] of eq. (3.50), batched, and
-    the (m,) patients not settled on the window (unstable ones excepted).
-
-    The window is [0, 0.3] s; :class:`StepScenarios` evaluates the late patients
-    again on ``[0, 3·max]`` of a settling bound, in blocks of
-    :data:`_STEP_BLOCK_BYTES` (the memory does not grow with a loose bound).
-    """
+    the (m,) stable patients not settled on the window (a loose settling bound evaluates
+    them again on ``[0, 3·max]``, :class:`StepScenarios`)."""
     from .stepbatch import batch_step_metrics
 
     patients, _, spec = task

@@ -81,10 +81,6 @@ __all__ = [
 #: the tracking error under the feedforward torque (sections 4.3, 5.5).
 SCENARIOS: tuple[str, ...] = ("step", "tracking")
 _STEP_DEFINITIONS = ("matlab-r2021a", "matlab", "python-control")
-_MODELS = MODELS
-#: MATLAB ``stepinfo``'s default settling band (``SettlingTimeThreshold`` = 2 %), which the
-#: thesis's Table 5.3 used: :data:`armctl.metrics.SETTLING_THRESHOLD`, under this module's name.
-DEFAULT_SETTLING_THRESHOLD = SETTLING_THRESHOLD
 
 
 def _bound(cls, name, value, unit, positive):
@@ -295,7 +291,7 @@ class Requirement:
         for name, value in checked.items():
             object.__setattr__(self, name, value)
         for name, choices in (("definition", _STEP_DEFINITIONS), ("scenario", SCENARIOS),
-                              ("model", _MODELS)):
+                              ("model", MODELS)):
             if name in names:
                 check_choice(f"{cls}: {name}", getattr(self, name), choices)
 
@@ -357,7 +353,7 @@ class SettlingTime(Requirement):
     dofs: tuple | None = None
     definition: str = TABLE_5_3_CONVENTION
     z0: tuple | None = None
-    threshold: float = DEFAULT_SETTLING_THRESHOLD
+    threshold: float = SETTLING_THRESHOLD
     scenario: str = "step"
     model: str = "linear"
 
@@ -380,7 +376,7 @@ class SettlingTime(Requirement):
         if self.scenario == "step":
             return steps(self, "settling_time")
         _run_options(self, mc, definition=self.definition != TABLE_5_3_CONVENTION)
-        band = float(mc.settings.get("settling_threshold", DEFAULT_SETTLING_THRESHOLD))
+        band = float(mc.settings.get("settling_threshold", SETTLING_THRESHOLD))
         if not math.isclose(band, self.threshold):
             raise ValueError(f"SettlingTime: threshold {self.threshold} differs from the "
                              f"Monte Carlo run's settle band {band}")

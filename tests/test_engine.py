@@ -22,9 +22,9 @@ from armctl import (
 )
 from armctl._threads import thread_count
 from armctl.cli import main
-from armctl.patients import SCALED_PARAMETERS
 
 P = ArmParameters.thesis()
+SCALED_PARAMETERS = P.model.scaled_parameters
 MC = dict(n=6, seed=2, t_final=0.5, histories=True)
 #: The numpy path: the same source on every worker with no kernel to compile or load there
 #: (tests/test_kernels.py holds the compiled kernels to it).

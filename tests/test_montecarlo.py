@@ -481,9 +481,8 @@ def test_html_table_and_plots_of_a_run_without_histories(run):
 
 
 def test_patients_are_built_lazily_from_the_factors(run):
-    from armctl.patients import SCALED_PARAMETERS
     base = P.to_dict()
     q = run.patients[3]
-    for j, name in enumerate(SCALED_PARAMETERS):
+    for j, name in enumerate(P.model.scaled_parameters):
         assert getattr(q, name) == base[name] * run.factors[3, j]
     assert run.params["k1"][3] == q.k1 and run.params["g"][3] == P.g

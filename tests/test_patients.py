@@ -4,7 +4,10 @@ import numpy as np
 import pytest
 
 from armctl import ArmParameters, sample_patients
-from armctl.patients import SCALED_PARAMETERS, patient_factors, stack_parameters
+from armctl.patients import patient_factors, stack_parameters
+
+#: The thesis arm's scaled parameters: the factors of its patients, in order.
+SCALED_PARAMETERS = ArmParameters.thesis().model.scaled_parameters
 
 
 @pytest.fixture(scope="module")

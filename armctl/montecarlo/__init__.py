@@ -49,9 +49,9 @@ from __future__ import annotations
 from .pipeline import STATUSES, nominal_target, patient_equilibria, run_chunk, simulate_patients
 from .result import HistorySample, MonteCarloResult, MonteCarloSummary
 from .run import MODELS, history_sample_indices, monte_carlo
-from .statistics import CHANNELS, describe, error_metrics, overshoots, settling_times
+from .statistics import channels, describe, error_metrics, overshoots, settling_times
 
-__all__ = ["MODELS", "STATUSES", "CHANNELS", "monte_carlo", "MonteCarloResult",
+__all__ = ["MODELS", "STATUSES", "channels", "monte_carlo", "MonteCarloResult",
            "MonteCarloSummary", "HistorySample", "run_chunk", "patient_equilibria",
            "nominal_target", "simulate_patients", "error_metrics", "settling_times",
            "overshoots", "describe", "history_sample_indices"]

@@ -212,9 +212,7 @@ def _check_settings(settings: dict) -> None:
         if k in settings:
             _validate.positive_float(k, settings[k], unit)
     if "settling_threshold" in settings:
-        th = _validate.real_float("settling_threshold", settings["settling_threshold"])
-        if not 0.0 < th < 1.0:
-            raise ValueError(f"settling_threshold must be in (0, 1), got {th!r}")
+        _validate.fraction("settling_threshold", settings["settling_threshold"])
     if "dispersion" in settings:
         _check_options(settings["dispersion"], settings.get("z0_range", (0.05, 0.25)),
                        settings.get("distribution", DISTRIBUTIONS[0]))
@@ -230,8 +228,8 @@ class MonteCarloResult:
         Nominal parameters the feedforward was designed from.
     z0 : numpy.ndarray, shape (n,)
         Excitation of each patient before t = 0 [m].
-    factors : numpy.ndarray, shape (n, 18)
-        Scale factors of ``model.scaled_parameters`` (the
+    factors : numpy.ndarray, shape (n, k)
+        Scale factors of the k ``model.scaled_parameters`` (the
         patients are ``nominal × factor``, see :attr:`params`).
     timepts : numpy.ndarray, shape (nt,)
         Output times [s].
@@ -253,9 +251,9 @@ class MonteCarloResult:
         Torque error at ``t_final`` [N·m].
     peak_torque : numpy.ndarray, shape (n,)
         Peak ``|torque|`` of each patient [N·m].
-    settling_time : numpy.ndarray, shape (n, 6)
-        Settling time of each error (five DOFs, then torque error) [s].
-    overshoot : numpy.ndarray, shape (n, 6)
+    settling_time : numpy.ndarray, shape (n, nq + 1)
+        Settling time of each error (the DOFs, then the torque error) [s].
+    overshoot : numpy.ndarray, shape (n, nq + 1)
         Overshoot of each error past its final value after its largest
         excursion, in % of that excursion [%].
     settings : dict
@@ -364,7 +362,7 @@ class MonteCarloResult:
         pk["above_limit_diverged"] = int(np.sum(above & diverged))
         pk["no_torque"] = int(np.sum(~np.isfinite(self.peak_torque)))
         pk["limit"] = limit
-        # "band": the settling threshold (key kept from the first release; the report reads it)
+        # "band": the settling threshold (the report reads it)
         st = {"band": float(self.settings.get("settling_threshold", 0.02))}
         ov = {}
         for i, ch in enumerate(channels(model)):

@@ -213,9 +213,7 @@ def _settings(p, n, engine, *, model, feedforward, dispersion, seed, t_final, dt
     t_final = _validate.positive_float("t_final", t_final, "s")
     dt = _validate.positive_float("dt", dt, "s")
     nint = _validate.samples_per_interval(t_final, dt)
-    settling_threshold = _validate.real_float("settling_threshold", settling_threshold)
-    if not 0.0 < settling_threshold < 1.0:
-        raise ValueError(f"settling_threshold must be in (0, 1), got {settling_threshold!r}")
+    settling_threshold = _validate.fraction("settling_threshold", settling_threshold)
     histories = _validate.check_bool("histories", histories)
     bounds = tuple(float(v) for v in check_bounds(bounds, p.model)[:, 0])
     if not all(np.isfinite(bounds)):

@@ -11,9 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["CHANNELS", "channels", "settling_times", "overshoots", "error_metrics", "describe",
+__all__ = ["channels", "settling_times", "overshoots", "error_metrics", "describe",
            "STATISTICS"]
-
 
 
 def channels(model) -> tuple[str, ...]:
@@ -21,8 +20,6 @@ def channels(model) -> tuple[str, ...]:
     return tuple(model.dofs) + ("torque_error",)
 
 
-#: :func:`channels` of the thesis's arm: the five DOFs and the torque error.
-CHANNELS: tuple[str, ...] = ("z1", "z2", "z3", "y1", "theta", "torque_error")
 #: Keys of :func:`describe`.
 STATISTICS: tuple[str, ...] = ("mean", "std", "min", "max", "p1", "p99")
 
