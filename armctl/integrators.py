@@ -44,7 +44,7 @@ References
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -146,27 +146,6 @@ def _batch_size(params, *arrays) -> int:
     if len(shape) > 1:
         raise ValueError(f"batch arrays must be 0-d or 1-d (n,), got shape {shape}")
     return shape[0] if shape else 1
-
-
-def _torque_function(torque, n) -> Callable:
-    """Normalise ``torque`` to ``f(times (m,)) -> (n, m)`` [N·m]."""
-    if callable(torque):
-        def f(times):
-            out = np.asarray(torque(times), dtype=float)
-            try:
-                return np.broadcast_to(out, (n, times.size))
-            except ValueError:
-                raise ValueError(f"torque(t) must return shape ({n}, {times.size}) or "
-                                 f"({times.size},), got {out.shape}") from None
-        return f
-    T = np.asarray(torque, dtype=float)
-    if T.ndim > 1 or (T.ndim == 1 and T.size not in (1, n)):
-        raise ValueError(f"a constant torque must be a scalar or shape ({n},) [N·m], got "
-                         f"shape {T.shape}; pass a callable for a time-varying torque")
-    if not np.all(np.isfinite(T)):
-        raise ValueError(f"torque must be finite, got {torque!r}")
-    Tn = np.broadcast_to(T.reshape(-1) if T.ndim else T, (n,))
-    return lambda times: np.broadcast_to(Tn[:, None], (n, times.size))
 
 
 def _matvec(M, v):
@@ -535,12 +514,31 @@ def _step_plan(dt, nint, stride, substeps):
     return stride, substeps, dt * stride / substeps, -(-nint * substeps // stride)
 
 
-def _stage_torques(torque, n, stage_t):
-    """The torque [N·m] at every stage time, (n, stages), writable and C-ordered (one compile)."""
-    T_all = np.array(_torque_function(torque, n)(stage_t), dtype=float, order="C")
-    if not np.all(np.isfinite(T_all)):
+def _stage_torques(torque, n, times):
+    """``torque`` [N·m] at the stage ``times``, (n, m), writable and C-ordered (one compile).
+
+    ``torque`` is a constant (scalar or (n,)) or ``torque(times)`` of shape (n, m) or (m,).
+    """
+    if callable(torque):
+        T = np.asarray(torque(times), dtype=float)
+        try:
+            T = np.broadcast_to(T, (n, times.size))
+        except ValueError:
+            raise ValueError(f"torque(t) must return shape ({n}, {times.size}) or "
+                             f"({times.size},), got {T.shape}") from None
+    else:
+        T = np.asarray(torque, dtype=float)
+        if T.ndim > 1 or (T.ndim == 1 and T.size not in (1, n)):
+            raise ValueError(f"a constant torque must be a scalar or shape ({n},) [N·m], got "
+                             f"shape {T.shape}; pass a callable for a time-varying torque")
+        if not np.all(np.isfinite(T)):
+            raise ValueError(f"torque must be finite, got {torque!r}")
+        T = np.broadcast_to(np.broadcast_to(T.reshape(-1) if T.ndim else T, (n,))[:, None],
+                            (n, times.size))
+    T = np.array(T, dtype=float, order="C")
+    if not np.all(np.isfinite(T)):
         raise ValueError("torque(t) returned non-finite values")
-    return T_all
+    return T
 
 
 def _steps_numba(model, P, z0, x, t, T_all, Ab, coefficients, b, stride, substeps, nsteps,

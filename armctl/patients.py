@@ -183,13 +183,10 @@ def unstack_parameters(params) -> list:
     arrays = {k: np.asarray(v, dtype=float) for k, v in params.items()}
     n = max((a.size for a in arrays.values() if a.ndim), default=1)
     cols = {k: np.broadcast_to(a, (n,)).tolist() for k, a in arrays.items()}
-    cls = _model_of(arrays).parameters_type
-    return [cls(**{k: cols[k][i] for k in cols}) for i in range(n)]
-
-
-def _model_of(params):
     from .nonlinear import _model_and_P
-    return _model_and_P(params)[0]
+
+    cls = _model_and_P(arrays)[0].parameters_type
+    return [cls(**{k: cols[k][i] for k in cols}) for i in range(n)]
 
 
 @dataclass(frozen=True)
@@ -229,10 +226,6 @@ class PatientSample:
         """The patients as parameter objects (built on each access)."""
         return unstack_parameters(self.params)
 
-    def patient(self, i: int) -> ArmParameters:
-        """Patient ``i`` of this sample (0-based within the sample)."""
-        cls = self.nominal.model.parameters_type
-        return cls(**{k: float(v[i]) for k, v in self.params.items()})
 
 def stack_parameters(patients) -> dict:
     """Stack patients' parameters into ``{name: numpy array (n,)}``.

@@ -122,7 +122,6 @@ def test_parameter_arrays_equal_the_objects_bit_for_bit(p):
                for row in s.factors]
     assert s.patients == objects
     assert unstack_parameters(patient_parameters(p, s.factors)) == objects
-    assert s.patient(2) == objects[2]
 
 
 def test_parameter_arrays_are_validated(p):

@@ -303,16 +303,13 @@ def run_chunk(spec: dict) -> dict:
         torque_error = np.subtract(needed, applied, out=needed)
         del needed
         simulated = res.states
+        kept = {"reference": reference, "simulated": simulated, "torque": applied,
+                "torque_error": torque_error}
         if not histories and keep.size:
             rows = np.searchsorted(idx, keep)
             have = (rows < idx.size) & (idx[np.minimum(rows, idx.size - 1)] == keep)
-            r = rows[have]
-            hist = _nan_histories(keep.size, nq, t.size)
-            hist["reference"][have] = reference[r]
-            hist["simulated"][have] = simulated[r]
-            hist["torque"][have] = applied[r]
-            hist["torque_error"][have] = torque_error[r]
-            out["sample"] = {"indices": keep + start, **hist}
+            out["sample"] = {"indices": keep + start, **_nan_histories(
+                keep.size, nq, t.size, have, {k: v[rows[have]] for k, v in kept.items()})}
         ok = res.status == "ok"
         # Errors (simulated − reference) reduced to settling times and overshoots;
         # the compiled backend does it in one pass without an (n, nq, nt) temporary.
@@ -328,14 +325,9 @@ def run_chunk(spec: dict) -> dict:
         out["method"] = res.method
         if histories and idx.size == n:
             # Every patient simulated: the chunk's own arrays are the histories.
-            out.update(reference=_owned(reference), simulated=_owned(simulated),
-                       torque=_owned(applied), torque_error=_owned(torque_error))
+            out.update({k: _owned(v) for k, v in kept.items()})
         elif histories:
-            out.update(_nan_histories(n, nq, t.size))
-            out["reference"][idx] = reference
-            out["simulated"][idx] = simulated
-            out["torque"][idx] = applied
-            out["torque_error"][idx] = torque_error
+            out.update(_nan_histories(n, nq, t.size, idx, kept))
     if histories and "reference" not in out:
         out.update(_nan_histories(n, nq, t.size))
     if not histories and keep.size and "sample" not in out:
@@ -364,6 +356,10 @@ def _reference_torques(p, params, refs, t, ff, spec, backend):
     return reference, applied, needed
 
 
-def _nan_histories(k, nq, nt):
-    return {"reference": np.full((k, nq, nt), np.nan), "simulated": np.full((k, nq, nt), np.nan),
-            "torque": np.full((k, nt), np.nan), "torque_error": np.full((k, nt), np.nan)}
+def _nan_histories(k, nq, nt, rows=None, values=None):
+    """NaN histories of ``k`` patients, with ``values`` (a dict of them) written at ``rows``."""
+    out = {"reference": np.full((k, nq, nt), np.nan), "simulated": np.full((k, nq, nt), np.nan),
+           "torque": np.full((k, nt), np.nan), "torque_error": np.full((k, nt), np.nan)}
+    for name, v in (values or {}).items():
+        out[name][rows] = v
+    return out
