@@ -170,26 +170,11 @@ def _have_salib() -> bool:
 # ----------------------------------------------------------------- outputs
 
 
-def _linear_equilibria(params, arm):
-    """``K⁻¹F`` (eq. 3.52) of every stacked arm, shape (n, n_dofs)."""
-    from .stepbatch import _linear_models
-
-    _, _, K, F, _ = _linear_models(arm.pack(params), arm)
-    return np.linalg.solve(K, F[:, :, None])[:, :, 0]
-
-
 def _equilibrium_outputs(params, nominal, z0, model):
-    arm = nominal.model
-    if model == "linear":
-        q = _linear_equilibria(params, arm)
-        found = np.all(np.isfinite(q), axis=1)
-        causes = {int(i): "singular or ill-conditioned stiffness matrix"
-                  for i in np.flatnonzero(~found)}
-    else:
-        from .montecarlo.pipeline import patient_equilibria
+    from .montecarlo.pipeline import patient_equilibria
 
-        q, found, causes = patient_equilibria(params, np.zeros(np.asarray(params["L"]).size),
-                                              model)
+    arm = nominal.model
+    q, found, causes = patient_equilibria(params, np.zeros(np.asarray(params["L"]).size), model)
     if not np.all(found):
         first = min(causes)
         raise ValueError(f"sensitivity: {int(np.sum(~found))} sampled arms have no static "

@@ -31,6 +31,7 @@ from ..model import equilibrium
 from ..nonlinear import _model_and_P, nonlinear_equilibrium
 from ..params import ArmParameters
 from ..patients import sample_patients, unstack_parameters
+from ..stepbatch import _linear_models
 
 __all__ = ["STATUSES", "DEFAULT_STRIDE", "default_stride", "patient_equilibria",
            "nominal_target", "simulate_patients", "run_chunk"]
@@ -68,10 +69,19 @@ def _take(params, idx):
     return {k: (v[idx] if np.ndim(v) else v) for k, v in params.items()}
 
 
-def _nonlinear_equilibria(params, z0, idx, found, q0, causes):
-    """Batched Newton on ``idx``; bisect a failing batch to find the patients that fail."""
+def _linear_equilibria(params, z0):
+    """``K⁻¹F`` of eq. (3.51) for stacked parameters and excitations (n,), batched."""
+    model = _model_and_P(params)[0]
+    _, _, K, F, B = _linear_models(model.pack(params).reshape(len(model.parameter_names), -1),
+                                   model)
+    F = F + B[:, :, model.inputs.index("z0")] * z0[:, None]
+    return np.linalg.solve(K, F[:, :, None])[:, :, 0]
+
+
+def _equilibria(solve, params, z0, idx, found, q0, causes):
+    """``solve`` on the patients ``idx``; bisect a failing batch to find the patients that fail."""
     try:
-        q = batch_equilibrium(_take(params, idx), z0=z0[idx])
+        q = solve(_take(params, idx), z0[idx])
         if not np.all(np.isfinite(q)):
             raise FloatingPointError("non-finite equilibrium")
     except (RuntimeError, FloatingPointError, np.linalg.LinAlgError) as exc:
@@ -79,8 +89,8 @@ def _nonlinear_equilibria(params, z0, idx, found, q0, causes):
             causes[int(idx[0])] = f"no static equilibrium found ({exc})"
             return
         half = idx.size // 2
-        _nonlinear_equilibria(params, z0, idx[:half], found, q0, causes)
-        _nonlinear_equilibria(params, z0, idx[half:], found, q0, causes)
+        _equilibria(solve, params, z0, idx[:half], found, q0, causes)
+        _equilibria(solve, params, z0, idx[half:], found, q0, causes)
         return
     q0[idx] = q
     found[idx] = True
@@ -98,7 +108,8 @@ def patient_equilibria(params, z0, model="nonlinear"):
         Excitation of each patient [m].
     model : {"nonlinear", "linear"}
         Eq. (3.43) with q̇ = q̈ = 0 (batched Newton,
-        :func:`armctl.integrators.batch_equilibrium`) or ``K⁻¹F`` of eq. (3.51).
+        :func:`armctl.integrators.batch_equilibrium`) or ``K⁻¹F`` of eq. (3.51),
+        batched.
 
     Returns
     -------
@@ -121,19 +132,9 @@ def patient_equilibria(params, z0, model="nonlinear"):
     causes: dict[int, str] = {}
     if n == 0:
         return q0, found, causes
-    if model == "nonlinear":
-        _nonlinear_equilibria(params, z0, np.arange(n), found, q0, causes)
-    else:
-        for i, (q, z) in enumerate(zip(unstack_parameters(params), z0, strict=True)):
-            try:
-                qi = equilibrium(q, z0=float(z))
-            except np.linalg.LinAlgError as exc:
-                causes[i] = f"singular stiffness matrix ({exc})"
-                continue
-            if np.all(np.isfinite(qi)):
-                q0[i], found[i] = qi, True
-            else:
-                causes[i] = "non-finite linear equilibrium"
+    solve = (lambda P, z: batch_equilibrium(P, z0=z)) if model == "nonlinear" \
+        else _linear_equilibria
+    _equilibria(solve, params, z0, np.arange(n), found, q0, causes)
     return q0, found, causes
 
 
