@@ -654,9 +654,7 @@ class RequirementSet:
                                  f"known: {sorted(allowed)}")
             try:
                 reqs.append(cls_(**item))
-            except TypeError as exc:
-                raise ValueError(f"{where}: {exc}") from None
-            except ValueError as exc:
+            except (TypeError, ValueError) as exc:
                 raise ValueError(f"{where}: {exc}") from None
         try:
             name = _check_name(d.get("name", "requirements"))

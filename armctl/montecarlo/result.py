@@ -148,15 +148,9 @@ class MonteCarloSummary(JsonResult):
                 f"({s.get('distribution')}), seed={s.get('seed')}")
 
     def _status_line(self):
-        parts = []
-        for k, v in self.counts.items():
-            text = f"{k} {v}"
-            idx = self.problems.get(k, {}).get("patients", [])
-            if idx:
-                shown = ", ".join(str(i) for i in idx[:10]) + (", …" if len(idx) > 10 else "")
-                text += f" (patient{'s' if len(idx) > 1 else ''} {shown})"
-            parts.append(text)
-        return "status: " + ", ".join(parts)
+        return "status: " + ", ".join(
+            f"{k} {v}" + _patients_text(self.problems.get(k, {}).get("patients", []), 10)
+            for k, v in self.counts.items())
 
     def _torque_line(self):
         pk = self.peak_torque
@@ -199,6 +193,14 @@ class MonteCarloSummary(JsonResult):
                 + html_table(["channel", "settling max [s]", "settling p99 [s]",
                               "overshoot max [%]", "overshoot p99 [%]"], self._settling_rows(),
                              caption=self._torque_line()))
+
+
+def _patients_text(idx, k) -> str:
+    """`` (patients 3, 7, …)``: the first ``k`` of the patient indices ``idx``; "" if none."""
+    if not idx:
+        return ""
+    shown = ", ".join(str(i) for i in idx[:k]) + (", …" if len(idx) > k else "")
+    return f" (patient{'s' if len(idx) > 1 else ''} {shown})"
 
 
 def _check_settings(settings: dict) -> None:
@@ -452,14 +454,8 @@ class MonteCarloResult:
         if ok == self.n:
             return f"All {self.n} patients ok."
         summ = self.summary()
-        parts = []
-        for k, v in summ.counts.items():
-            if k == "ok" or not v:
-                continue
-            idx = summ.problems.get(k, {}).get("patients", [])
-            shown = ", ".join(str(i) for i in idx[:6]) + (", …" if len(idx) > 6 else "")
-            parts.append(f"{v} {k}" + (f" (patient{'s' if len(idx) > 1 else ''} {shown})"
-                                       if idx else ""))
+        parts = [f"{v} {k}" + _patients_text(summ.problems.get(k, {}).get("patients", []), 6)
+                 for k, v in summ.counts.items() if k != "ok" and v]
         return f"{ok} of {self.n} patients ok; " + "; ".join(parts) + "."
 
     def _n_ok(self) -> int:
