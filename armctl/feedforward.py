@@ -155,16 +155,16 @@ class FeedforwardTorque:
 def _linear_row(design, model):
     """The actuated rows of M, C, K, F of eq. (3.50) (row 5 of the thesis's arm).
 
-    Each (n,) or (arms, n), F's entry a scalar or (arms,): the generated
-    ``linear_model`` evaluated on the stacked parameters at once.
+    Each (n,) or (arms, n), F's entry a scalar or (arms,), from the generated
+    ``linear_model`` (:func:`armctl.stepbatch._linear_models`).
     """
+    from .stepbatch import _linear_models
+
     P = model.pack(design)
-    n = len(model.dofs)
-    M, C, K = (np.empty((n, n) + P.shape[1:]) for _ in range(3))
-    F, B = np.empty((n,) + P.shape[1:]), np.empty((n, len(model.inputs)) + P.shape[1:])
-    model.equations.linear_model(P, M, C, K, F, B)
+    M, C, K, F, _ = _linear_models(P.reshape(P.shape[0], -1), model)
     a = model.actuated_index
-    return tuple(np.moveaxis(X[a], 0, -1) for X in (M, C, K)) + (F[a],)
+    rows = (M[:, a], C[:, a], K[:, a], F[:, a])
+    return rows if P.ndim > 1 else tuple(x[0] for x in rows)
 
 
 def _as_design(p):
