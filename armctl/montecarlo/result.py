@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import thesis
+from .. import _validate, thesis
 from .._display import html_table, text_repr
 from .._io import JsonResult, atomic_open, jsonable
 from ..arms import arm_model
@@ -205,7 +205,6 @@ def _patients_text(idx, k) -> str:
 
 def _check_settings(settings: dict) -> None:
     """The run's settings as :func:`armctl.monte_carlo` validates them (a loaded file)."""
-    from .. import _validate
     from ..patients import DISTRIBUTIONS, _check_options
 
     if "seed" in settings:
@@ -688,10 +687,10 @@ class MonteCarloResult:
         unknown = sorted(set(status.tolist()) - set(STATUSES))
         if unknown:
             raise bad("status", f"holds unknown statuses {unknown}; expected {STATUSES}")
-        t = arr["timepts"]
-        if t.ndim != 1 or t.size < 2 or t.dtype.kind != "f" or not np.all(np.isfinite(t)):
-            raise bad("timepts", f"must be a finite 1-D float array of >= 2 times, got shape "
-                      f"{t.shape}")
+        try:
+            t = _validate.uniform_grid(arr["timepts"], start=0.0)[0]
+        except ValueError as exc:
+            raise bad("timepts", f"is not a run's time grid ({exc})") from None
         try:
             model = arm_model((header.get("settings") or {}).get("arm", "thesis"))
         except (TypeError, ValueError, AttributeError) as exc:
@@ -710,8 +709,6 @@ class MonteCarloResult:
         if np.any(arr["factors"] <= 0.0):
             raise bad("factors", "must be positive (a parameter factor scales a mass, spring or "
                       "damper)")
-        if np.any(np.diff(t) <= 0.0) or t[0] != 0.0:
-            raise bad("timepts", "must increase strictly from 0 s")
         hist = {k: _history(path, data, k, _history_shape(k, n, nq, t.size))
                 for k in _HISTORY_NAMES}
         sample = _read_sample(path, data, n, nq, t.size)

@@ -233,7 +233,8 @@ CASES = [
     Bad("load-negative-factor", _load_modified("nf.npz", factors=_factors(-0.9)), ValueError,
         r"nf\.npz: field 'factors' must be positive", needs_tmp=True),
     Bad("load-decreasing-times", _load_modified("dt.npz", timepts=_timepts_decreasing()),
-        ValueError, r"dt\.npz: field 'timepts' must increase strictly from 0 s", needs_tmp=True),
+        ValueError, r"dt\.npz: field 'timepts' is not a run's time grid \(timepts must be "
+        r"strictly increasing", needs_tmp=True),
     Bad("load-nan-dispersion", _load_modified("nd.npz", header=_settings(dispersion=None)),
         ValueError, r"nd\.npz: field 'header.settings' is not valid: dispersion must be a "
                     r"number", needs_tmp=True),
