@@ -155,16 +155,16 @@ class FeedforwardTorque:
 def _linear_row(design, model):
     """The actuated rows of M, C, K, F of eq. (3.50) (row 5 of the thesis's arm).
 
-    Each (n,) or (arms, n), F's entry a scalar or (arms,): the generated
-    ``linear_model`` evaluated on the stacked parameters at once.
+    Each (n,) or (arms, n), F's entry a scalar or (arms,), from the generated
+    ``linear_model`` (:func:`armctl.stepbatch._linear_models`).
     """
+    from .stepbatch import _linear_models
+
     P = model.pack(design)
-    n = len(model.dofs)
-    M, C, K = (np.empty((n, n) + P.shape[1:]) for _ in range(3))
-    F, B = np.empty((n,) + P.shape[1:]), np.empty((n, len(model.inputs)) + P.shape[1:])
-    model.equations.linear_model(P, M, C, K, F, B)
+    M, C, K, F, _ = _linear_models(P.reshape(P.shape[0], -1), model)
     a = model.actuated_index
-    return tuple(np.moveaxis(X[a], 0, -1) for X in (M, C, K)) + (F[a],)
+    rows = (M[:, a], C[:, a], K[:, a], F[:, a])
+    return rows if P.ndim > 1 else tuple(x[0] for x in rows)
 
 
 def _as_design(p):
@@ -221,14 +221,7 @@ def _check_arguments(p, refs, timepts, model, torque_limit, on_limit):
         if not isinstance(refs, ReferenceStates):
             raise ValueError("timepts [s] is required unless refs is ReferenceStates")
         timepts = refs.timepts
-    try:
-        t = np.asarray(timepts, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"timepts must be numbers [s], got {timepts!r}") from None
-    if t.ndim != 1 or t.size == 0:
-        raise ValueError(f"timepts must be a non-empty 1-D array [s], got shape {t.shape}")
-    if not np.all(np.isfinite(t)):
-        raise ValueError("timepts must be finite [s]")
+    t = _validate.check_times(timepts, min_size=1)
     if n_design is not None:
         if isinstance(refs, ReferenceTrajectories):
             raise TypeError("stacked parameters p go with a ReferenceBatch or ReferenceStates "

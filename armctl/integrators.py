@@ -19,7 +19,7 @@ Nonlinear model — exponential Runge–Kutta (ETDRK4)
     method of Cox & Matthews [1]_. The torque is a callable evaluated at the
     exact stage times, not interpolated. The step is fixed and lands on the
     output grid (``h = dt / substeps``); its accuracy is verified against
-    tight-tolerance solves in ``tests/test_batch.py``.
+    tight-tolerance solves in ``tests/test_integrators.py``.
 
 Backends
     ``backend="numpy"`` runs the steps as batched numpy expressions (patients
@@ -44,7 +44,7 @@ References
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -146,27 +146,6 @@ def _batch_size(params, *arrays) -> int:
     if len(shape) > 1:
         raise ValueError(f"batch arrays must be 0-d or 1-d (n,), got shape {shape}")
     return shape[0] if shape else 1
-
-
-def _torque_function(torque, n) -> Callable:
-    """Normalise ``torque`` to ``f(times (m,)) -> (n, m)`` [N·m]."""
-    if callable(torque):
-        def f(times):
-            out = np.asarray(torque(times), dtype=float)
-            try:
-                return np.broadcast_to(out, (n, times.size))
-            except ValueError:
-                raise ValueError(f"torque(t) must return shape ({n}, {times.size}) or "
-                                 f"({times.size},), got {out.shape}") from None
-        return f
-    T = np.asarray(torque, dtype=float)
-    if T.ndim > 1 or (T.ndim == 1 and T.size not in (1, n)):
-        raise ValueError(f"a constant torque must be a scalar or shape ({n},) [N·m], got "
-                         f"shape {T.shape}; pass a callable for a time-varying torque")
-    if not np.all(np.isfinite(T)):
-        raise ValueError(f"torque must be finite, got {torque!r}")
-    Tn = np.broadcast_to(T.reshape(-1) if T.ndim else T, (n,))
-    return lambda times: np.broadcast_to(Tn[:, None], (n, times.size))
 
 
 def _matvec(M, v):
@@ -366,15 +345,18 @@ def _check_initial(x0, n, d):
 
 def check_bounds(bounds, model):
     """Divergence bounds as an (nq, 1) array (None: :func:`divergence_limits`); else ValueError."""
-    if bounds is None:
-        bounds = divergence_limits(model)
+    units = ", ".join(model.dof_units[d] for d in model.dofs)
+    return _bounds_column(divergence_limits(model) if bounds is None else bounds,
+                          len(model.dofs), units)
+
+
+def _bounds_column(bounds, nq, units="m, rad"):
+    """``bounds`` as an (nq, 1) array of positive numbers (inf: no bound); else ValueError."""
     try:
         b = np.asarray(bounds, dtype=float).reshape(-1)
     except (TypeError, ValueError):
         b = np.zeros(0)
-    nq = len(model.dofs)
     if b.size != nq or not np.all(b > 0):        # (NaN fails; inf: no bound)
-        units = ", ".join(model.dof_units[d] for d in model.dofs)
         raise ValueError(f"bounds must be {nq} positive numbers [{units}], got {bounds!r}")
     return b[:, None]
 
@@ -462,7 +444,7 @@ def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0
     backend : {"auto", "numpy", "numba"}, default "auto"
         Batched numpy steps, or the compiled kernel of :mod:`armctl.kernels`
         (optional extra ``armctl[fast]``); "auto" is numba when it is
-        importable. Both give the same states to 1e-12.
+        importable.
 
     Returns
     -------
@@ -478,10 +460,8 @@ def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0
 
     Notes
     -----
-    ETDRK4 (Cox & Matthews) on ``ẋ = A_i x + N_i(x, t)``; see the module
-    docstring. Cost per step: four evaluations of the accelerations of
-    eq. (3.43) (:func:`armctl.nonlinear.accelerations`, batched, or inline
-    in the compiled kernel) and a few 2nq × 2nq products per patient.
+    ETDRK4 (Cox & Matthews) on ``ẋ = A_i x + N_i(x, t)`` (see the module
+    docstring): four evaluations of eq. (3.43)'s accelerations per step.
 
     Examples
     --------
@@ -499,51 +479,82 @@ def simulate_nonlinear_batch(params, initial_state, timepts, torque=0.0, *, z0=0
     model = _model_and_P(P)[0]
     nq = len(model.dofs)
     t, dt = uniform_grid(timepts)
+    stride, substeps, h, nsteps = _step_plan(dt, t.size - 1, stride, substeps)
+    check_choice("method", method, ("auto", "eig", "expm"))
+    backend = kernels.resolve_backend(backend)
+    z0 = np.asarray(z0, dtype=float)
+    x = _check_initial(initial_state, _batch_size(P, z0), 2 * nq)
+    n = x.shape[1]
+    b = check_bounds(bounds, model)
+    T_all = _stage_torques(torque, n, t[0] + 0.5 * h * np.arange(2 * nsteps + 1))
+    Ab = np.ascontiguousarray(np.moveaxis(batch_jacobian(P, x, T_all[:, 0], z0), 2, 0))
+    nout = 2 * nq if velocities else nq
+    # The compiled loop reads every row of the last output when the grid ends inside a step.
+    rows = nout if backend == "numpy" or (t.size - 1) % stride == 0 else 2 * nq
+    coefficients = etdrk4_coefficients(Ab, h, stride=stride, nout=rows, method=method,
+                                       backend=backend)
+    steps = _steps_numba if backend == "numba" else _steps_numpy
+    out, bad, when = steps(model, P, z0, x, t, T_all, Ab, coefficients, b, stride, substeps,
+                           nsteps, nout)
+    return BatchResult(time=t, states=out, status=np.where(bad, "diverged", "ok"),
+                       diverged_at=when, method=f"ETDRK4, fixed step {h:.3g} s", step=h,
+                       dofs=nq)
+
+
+def _step_plan(dt, nint, stride, substeps):
+    """``(stride, substeps, h, nsteps)``: the fixed step [s] and the steps over ``nint`` intervals.
+
+    ``stride`` and ``substeps`` must be >= 1 and not both > 1 (ValueError); the
+    last step may run past the grid's end.
+    """
     stride, substeps = int(stride), int(substeps)
     if stride < 1 or substeps < 1 or (stride > 1 and substeps > 1):
         raise ValueError(f"stride and substeps must be >= 1 and not both > 1, got "
                          f"stride={stride!r}, substeps={substeps!r}")
-    check_choice("method", method, ("auto", "eig", "expm"))
-    backend = kernels.resolve_backend(backend)
-    z0 = np.asarray(z0, dtype=float)
-    n = _batch_size(P, z0)
-    x = _check_initial(initial_state, n, 2 * nq)
-    n = x.shape[1]
-    b = check_bounds(bounds, model)
-    Tf = _torque_function(torque, n)
-    h = dt * stride / substeps
-    nint = t.size - 1                      # output intervals
-    nsteps = -(-nint * substeps // stride)  # ceil: may run past t[-1]
-    stage_t = t[0] + 0.5 * h * np.arange(2 * nsteps + 1)
-    T_all = np.array(Tf(stage_t), dtype=float, order="C")   # writable and C: one compile
-    if not np.all(np.isfinite(T_all)):
+    return stride, substeps, dt * stride / substeps, -(-nint * substeps // stride)
+
+
+def _stage_torques(torque, n, times):
+    """``torque`` [N·m] at the stage ``times``, (n, m), writable and C-ordered (one compile).
+
+    ``torque`` is a constant (scalar or (n,)) or ``torque(times)`` of shape (n, m) or (m,).
+    """
+    if callable(torque):
+        T = np.asarray(torque(times), dtype=float)
+        try:
+            T = np.broadcast_to(T, (n, times.size))
+        except ValueError:
+            raise ValueError(f"torque(t) must return shape ({n}, {times.size}) or "
+                             f"({times.size},), got {T.shape}") from None
+    else:
+        T = np.asarray(torque, dtype=float)
+        if T.ndim > 1 or (T.ndim == 1 and T.size not in (1, n)):
+            raise ValueError(f"a constant torque must be a scalar or shape ({n},) [N·m], got "
+                             f"shape {T.shape}; pass a callable for a time-varying torque")
+        if not np.all(np.isfinite(T)):
+            raise ValueError(f"torque must be finite, got {torque!r}")
+        T = np.broadcast_to(np.broadcast_to(T.reshape(-1) if T.ndim else T, (n,))[:, None],
+                            (n, times.size))
+    T = np.array(T, dtype=float, order="C")
+    if not np.all(np.isfinite(T)):
         raise ValueError("torque(t) returned non-finite values")
-
-    A = batch_jacobian(P, x, torque=T_all[:, 0], z0=z0)
-    Ab = np.ascontiguousarray(np.moveaxis(A, 2, 0))
-    nout = 2 * nq if velocities else nq
-    # The compiled loop reads every row of the last output when the grid ends inside a step.
-    rows = nout if backend == "numpy" or nint % stride == 0 else 2 * nq
-    eX2, p1h, Gend, Gd = etdrk4_coefficients(Ab, h, stride=stride, nout=rows,
-                                           method=method, backend=backend)
-    method_text = f"ETDRK4, fixed step {h:.3g} s"
-    if backend == "numba":
-        out, bad, when = kernels.etdrk4_kernel(
-            kernels.model_functions(model), kernels.pack_parameters(P, n),
-            np.array(np.broadcast_to(z0, (n,)), dtype=float),
-            np.ascontiguousarray(x.T), T_all, eX2, p1h, Gend, Gd,
-            np.ascontiguousarray(Ab[:, nq:]), np.ascontiguousarray(b[:, 0]), t, stride,
-            substeps, nsteps, nout)
-        status = np.where(bad, "diverged", "ok")
-        return BatchResult(time=t, states=out, status=status, diverged_at=when,
-                           method=method_text, step=h, dofs=nq)
-    return _steps_numpy(P, z0, x, t, T_all, Ab, (eX2, p1h, Gend, Gd), b, stride, substeps,
-                        nsteps, nout, method_text, h)
+    return T
 
 
-def _steps_numpy(P, z0, x, t, T_all, Ab, coefficients, b, stride, substeps, nsteps, nout,
-                 method_text, h):
-    """The open loop's outputs of :func:`etdrk4_steps` (patients on the last axis)."""
+def _steps_numba(model, P, z0, x, t, T_all, Ab, coefficients, b, stride, substeps, nsteps,
+                 nout):
+    """``(states, diverged, diverged_at)`` of the open loop by the compiled kernel."""
+    n, nq = x.shape[1], x.shape[0] // 2
+    return kernels.etdrk4_kernel(
+        kernels.model_functions(model), kernels.pack_parameters(P, n),
+        np.array(np.broadcast_to(z0, (n,)), dtype=float), np.ascontiguousarray(x.T), T_all,
+        *coefficients, np.ascontiguousarray(Ab[:, nq:]), np.ascontiguousarray(b[:, 0]), t,
+        stride, substeps, nsteps, nout)
+
+
+def _steps_numpy(model, P, z0, x, t, T_all, Ab, coefficients, b, stride, substeps, nsteps,
+                 nout):
+    """``(states, diverged, diverged_at)`` of the open loop by :func:`etdrk4_steps`."""
     def last(M):
         return np.ascontiguousarray(np.moveaxis(M, 0, -1))
 
@@ -573,9 +584,7 @@ def _steps_numpy(P, z0, x, t, T_all, Ab, coefficients, b, stride, substeps, nste
 
     with np.errstate(over="ignore", invalid="ignore"):
         etdrk4_steps(N, x, coefficients, nsteps, t.size - 1, stride, substeps, output)
-    status = np.where(watch.bad, "diverged", "ok")
-    return BatchResult(time=t, states=out, status=status, diverged_at=watch.when,
-                       method=method_text, step=h, dofs=nq)
+    return out, watch.bad, watch.when
 
 
 def simulate_linear_batch(A, B, initial_state, timepts, torque, *, offset=None,
@@ -646,11 +655,7 @@ def simulate_linear_batch(A, B, initial_state, timepts, torque, *, offset=None,
     G2 = E[:, :d, d + 1].T.copy()
     out = np.empty((n, d, t.size))
     out[:, :, 0] = x.T
-    b = np.asarray(bounds, dtype=float).reshape(-1)
-    if b.size != nq or not np.all(b > 0):
-        raise ValueError(f"bounds must be {nq} positive numbers [m, rad], got {bounds!r}")
-    b = b[:, None]
-    watch = _Watch(n, b, off)
+    watch = _Watch(n, _bounds_column(bounds, nq), off)
     out[watch.check(x, t[0]), :, 0] = np.nan
     dU = np.diff(U, axis=1) / h
     with np.errstate(over="ignore", invalid="ignore"):

@@ -21,17 +21,13 @@ from . import _validate, thesis
 from .arms import arm_model
 from .params import ArmParameters
 
-__all__ = ["SCALED_PARAMETERS", "DISTRIBUTIONS", "DEFAULT_Z0_RANGE", "PatientSample",
+__all__ = ["DISTRIBUTIONS", "DEFAULT_Z0_RANGE", "PatientSample",
            "sample_patients", "patient_factors", "patient_parameters",
            "stack_parameters", "unstack_parameters"]
 
 #: Range of each patient's base excitation z0 [m]: the span of Table 5.3's
 #: excitations (5 to 25 cm), the thesis's "wide range of initial" conditions.
 DEFAULT_Z0_RANGE: tuple[float, float] = (min(thesis.TABLE_5_3_Z0), max(thesis.TABLE_5_3_Z0))
-
-#: ``scaled_parameters`` of the thesis's arm model: the fifteen design parameters
-#: of Table 5.2, then L, Lg and J.
-SCALED_PARAMETERS: tuple[str, ...] = arm_model("thesis").scaled_parameters
 
 #: Names accepted by ``distribution``.
 DISTRIBUTIONS: tuple[str, ...] = ("uniform", "normal")
@@ -187,13 +183,10 @@ def unstack_parameters(params) -> list:
     arrays = {k: np.asarray(v, dtype=float) for k, v in params.items()}
     n = max((a.size for a in arrays.values() if a.ndim), default=1)
     cols = {k: np.broadcast_to(a, (n,)).tolist() for k, a in arrays.items()}
-    cls = _model_of(arrays).parameters_type
-    return [cls(**{k: cols[k][i] for k in cols}) for i in range(n)]
-
-
-def _model_of(params):
     from .nonlinear import _model_and_P
-    return _model_and_P(params)[0]
+
+    cls = _model_and_P(arrays)[0].parameters_type
+    return [cls(**{k: cols[k][i] for k in cols}) for i in range(n)]
 
 
 @dataclass(frozen=True)
@@ -233,10 +226,6 @@ class PatientSample:
         """The patients as parameter objects (built on each access)."""
         return unstack_parameters(self.params)
 
-    def patient(self, i: int) -> ArmParameters:
-        """Patient ``i`` of this sample (0-based within the sample)."""
-        cls = self.nominal.model.parameters_type
-        return cls(**{k: float(v[i]) for k, v in self.params.items()})
 
 def stack_parameters(patients) -> dict:
     """Stack patients' parameters into ``{name: numpy array (n,)}``.

@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from ._display import format_cell, html_table, text_repr
-from ._io import atomic_open, jsonable, read_toml
+from ._io import JsonResult, atomic_open, jsonable, read_toml
 from ._validate import (
     MODELS,
     check_choice,
@@ -52,7 +52,7 @@ from ._validate import (
 )
 from .metrics import SETTLING_THRESHOLD
 from .params import ModelParameters
-from .passrate import PassRate, clopper_pearson, pass_rate, patient_step_values
+from .passrate import PassRate, clopper_pearson, pass_rate
 from .stepbatch import check_excitations
 from .thesis import MONTE_CARLO, REQUIREMENTS, TABLE_5_3_CONVENTION, TABLE_5_3_Z0, TORQUE_LIMIT
 
@@ -81,10 +81,6 @@ __all__ = [
 #: the tracking error under the feedforward torque (sections 4.3, 5.5).
 SCENARIOS: tuple[str, ...] = ("step", "tracking")
 _STEP_DEFINITIONS = ("matlab-r2021a", "matlab", "python-control")
-_MODELS = MODELS
-#: MATLAB ``stepinfo``'s default settling band (``SettlingTimeThreshold`` = 2 %), which the
-#: thesis's Table 5.3 used: :data:`armctl.metrics.SETTLING_THRESHOLD`, under this module's name.
-DEFAULT_SETTLING_THRESHOLD = SETTLING_THRESHOLD
 
 
 def _bound(cls, name, value, unit, positive):
@@ -180,7 +176,7 @@ def _table_text(rows, title):
 
 
 @dataclass(frozen=True)
-class RequirementCheck:
+class RequirementCheck(JsonResult):
     """Requirements evaluated on one design or result (:func:`check`).
 
     Attributes
@@ -242,10 +238,6 @@ class RequirementCheck:
         return jsonable({"subject": self.subject, "passed": self.passed,
                          "requirements": self.requirements.to_dict(), "rows": rows})
 
-    def to_json(self, indent: int | None = 2) -> str:
-        """:meth:`to_dict` as strict JSON."""
-        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
-
     def plot(self, ax=None):
         """Horizontal bars of the relative margin ``margin / bound`` of every row."""
         import matplotlib.pyplot as plt
@@ -278,8 +270,9 @@ class Requirement:
 
     A subclass sets ``label``, ``unit`` and ``positive`` (whether ``max``
     must be > 0) and implements ``_rows(source)`` (rows for one design or
-    result) and ``_patients(result, engine)`` (per-patient values of a Monte
-    Carlo run). The fields it declares are checked here, by name.
+    result) and ``_patients(result, steps)`` (per-patient values of a Monte
+    Carlo run; ``steps``: its :class:`armctl.passrate.StepScenarios`). The
+    fields it declares are checked here, by name.
     """
 
     label = "requirement"
@@ -298,7 +291,7 @@ class Requirement:
         for name, value in checked.items():
             object.__setattr__(self, name, value)
         for name, choices in (("definition", _STEP_DEFINITIONS), ("scenario", SCENARIOS),
-                              ("model", _MODELS)):
+                              ("model", MODELS)):
             if name in names:
                 check_choice(f"{cls}: {name}", getattr(self, name), choices)
 
@@ -360,7 +353,7 @@ class SettlingTime(Requirement):
     dofs: tuple | None = None
     definition: str = TABLE_5_3_CONVENTION
     z0: tuple | None = None
-    threshold: float = DEFAULT_SETTLING_THRESHOLD
+    threshold: float = SETTLING_THRESHOLD
     scenario: str = "step"
     model: str = "linear"
 
@@ -379,11 +372,11 @@ class SettlingTime(Requirement):
                                 "s", note))
         return out
 
-    def _patients(self, mc, engine=None):
+    def _patients(self, mc, steps):
         if self.scenario == "step":
-            return patient_step_values(self, mc, "settling_time", engine)
+            return steps(self, "settling_time")
         _run_options(self, mc, definition=self.definition != TABLE_5_3_CONVENTION)
-        band = float(mc.settings.get("settling_threshold", DEFAULT_SETTLING_THRESHOLD))
+        band = float(mc.settings.get("settling_threshold", SETTLING_THRESHOLD))
         if not math.isclose(band, self.threshold):
             raise ValueError(f"SettlingTime: threshold {self.threshold} differs from the "
                              f"Monte Carlo run's settle band {band}")
@@ -414,8 +407,8 @@ class Overshoot(Requirement):
     def _rows(self, source):
         return _step_rows(self, source, "overshoot")
 
-    def _patients(self, mc, engine=None):
-        return patient_step_values(self, mc, "overshoot", engine)
+    def _patients(self, mc, steps):
+        return steps(self, "overshoot")
 
 
 @dataclass(frozen=True)
@@ -444,7 +437,7 @@ class PeakTorque(Requirement):
         return [_row(self.label, "T", z, source.peak_torque(self, z), self.max, "N·m")
                 for z in self._z0s(source)]
 
-    def _patients(self, mc, engine=None):
+    def _patients(self, mc, steps):
         _run_options(self, mc)
         return [((self.label, "T", None), "N·m", np.asarray(mc.peak_torque, dtype=float))]
 
@@ -489,7 +482,7 @@ class FinalError(Requirement):
         return [_row(self.label, self.dof, z, abs(float(source.tracking(self, z).errors[i, -1])),
                      self.max, self.unit) for z in self._z0s(source)]
 
-    def _patients(self, mc, engine=None):
+    def _patients(self, mc, steps):
         _run_options(self, mc)
         dofs = mc.nominal.model.dofs
         i = dofs.index(self.coordinates(dofs)[0])
@@ -661,9 +654,7 @@ class RequirementSet:
                                  f"known: {sorted(allowed)}")
             try:
                 reqs.append(cls_(**item))
-            except TypeError as exc:
-                raise ValueError(f"{where}: {exc}") from None
-            except ValueError as exc:
+            except (TypeError, ValueError) as exc:
                 raise ValueError(f"{where}: {exc}") from None
         try:
             name = _check_name(d.get("name", "requirements"))

@@ -42,14 +42,13 @@ JSON give its interval instead of a number.
 from __future__ import annotations
 
 import functools
-import json
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ._display import html_table, text_repr
-from ._io import atomic_open, jsonable
+from ._io import JsonResult, jsonable
 from ._validate import (
     check_choice,
     check_int,
@@ -171,26 +170,11 @@ def _have_salib() -> bool:
 # ----------------------------------------------------------------- outputs
 
 
-def _linear_equilibria(params, arm):
-    """``K⁻¹F`` (eq. 3.52) of every stacked arm, shape (n, n_dofs)."""
-    from .stepbatch import _linear_models
-
-    _, _, K, F, _ = _linear_models(arm.pack(params), arm)
-    return np.linalg.solve(K, F[:, :, None])[:, :, 0]
-
-
 def _equilibrium_outputs(params, nominal, z0, model):
-    arm = nominal.model
-    if model == "linear":
-        q = _linear_equilibria(params, arm)
-        found = np.all(np.isfinite(q), axis=1)
-        causes = {int(i): "singular or ill-conditioned stiffness matrix"
-                  for i in np.flatnonzero(~found)}
-    else:
-        from .montecarlo.pipeline import patient_equilibria
+    from .montecarlo.pipeline import patient_equilibria
 
-        q, found, causes = patient_equilibria(params, np.zeros(np.asarray(params["L"]).size),
-                                              model)
+    arm = nominal.model
+    q, found, causes = patient_equilibria(params, np.zeros(np.asarray(params["L"]).size), model)
     if not np.all(found):
         first = min(causes)
         raise ValueError(f"sensitivity: {int(np.sum(~found))} sampled arms have no static "
@@ -247,7 +231,7 @@ _OUTPUT_FUNCS = {"equilibrium": _equilibrium_outputs, "step": _step_outputs,
 
 
 @dataclass(frozen=True)
-class SensitivityResult:
+class SensitivityResult(JsonResult):
     """Result of :func:`sensitivity`.
 
     Attributes
@@ -449,16 +433,6 @@ class SensitivityResult:
                          "unresolved": list(self.unresolved),
                          "disagreements": list(self.disagreements),
                          "settings": self.settings})
-
-    def to_json(self, indent: int | None = 2) -> str:
-        """:meth:`to_dict` as strict JSON."""
-        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
-
-    def save(self, path):
-        """Write :meth:`to_json` to ``path`` (atomically)."""
-        with atomic_open(path, "w", encoding="utf-8") as fh:
-            fh.write(self.to_json())
-        return path
 
     def plot(self, outputs=None, k: int = 8, axes=None):
         """Ranked bar chart per output: ST (and S1) with their intervals, or μ* for Morris.

@@ -4,7 +4,10 @@ import numpy as np
 import pytest
 
 from armctl import ArmParameters, sample_patients
-from armctl.patients import SCALED_PARAMETERS, patient_factors, stack_parameters
+from armctl.patients import patient_factors, stack_parameters
+
+#: The thesis arm's scaled parameters: the factors of its patients, in order.
+SCALED_PARAMETERS = ArmParameters.thesis().model.scaled_parameters
 
 
 @pytest.fixture(scope="module")
@@ -119,7 +122,6 @@ def test_parameter_arrays_equal_the_objects_bit_for_bit(p):
                for row in s.factors]
     assert s.patients == objects
     assert unstack_parameters(patient_parameters(p, s.factors)) == objects
-    assert s.patient(2) == objects[2]
 
 
 def test_parameter_arrays_are_validated(p):

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import thesis
+from .. import _validate, thesis
 from .._display import html_table, text_repr
-from .._io import atomic_open, jsonable
+from .._io import JsonResult, atomic_open, jsonable
 from ..arms import arm_model
 from ..params import ArmParameters
 from ..patients import patient_parameters, unstack_parameters
@@ -71,7 +71,7 @@ class HistorySample:
 
 
 @dataclass
-class MonteCarloSummary:
+class MonteCarloSummary(JsonResult):
     """Statistics of a Monte Carlo run (see :meth:`MonteCarloResult.summary`).
 
     Attributes
@@ -119,10 +119,6 @@ class MonteCarloSummary:
                          "overshoot": self.overshoot, "counts": self.counts,
                          "settings": self.settings, "problems": self.problems})
 
-    def to_json(self, indent: int | None = 2) -> str:
-        """The summary as strict JSON (NaN written as null)."""
-        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
-
     # -- tables: the same rows for text and HTML ---------------------------------
     @property
     def _model(self):
@@ -152,15 +148,9 @@ class MonteCarloSummary:
                 f"({s.get('distribution')}), seed={s.get('seed')}")
 
     def _status_line(self):
-        parts = []
-        for k, v in self.counts.items():
-            text = f"{k} {v}"
-            idx = self.problems.get(k, {}).get("patients", [])
-            if idx:
-                shown = ", ".join(str(i) for i in idx[:10]) + (", …" if len(idx) > 10 else "")
-                text += f" (patient{'s' if len(idx) > 1 else ''} {shown})"
-            parts.append(text)
-        return "status: " + ", ".join(parts)
+        return "status: " + ", ".join(
+            f"{k} {v}" + _patients_text(self.problems.get(k, {}).get("patients", []), 10)
+            for k, v in self.counts.items())
 
     def _torque_line(self):
         pk = self.peak_torque
@@ -205,9 +195,16 @@ class MonteCarloSummary:
                              caption=self._torque_line()))
 
 
+def _patients_text(idx, k) -> str:
+    """`` (patients 3, 7, …)``: the first ``k`` of the patient indices ``idx``; "" if none."""
+    if not idx:
+        return ""
+    shown = ", ".join(str(i) for i in idx[:k]) + (", …" if len(idx) > k else "")
+    return f" (patient{'s' if len(idx) > 1 else ''} {shown})"
+
+
 def _check_settings(settings: dict) -> None:
     """The run's settings as :func:`armctl.monte_carlo` validates them (a loaded file)."""
-    from .. import _validate
     from ..patients import DISTRIBUTIONS, _check_options
 
     if "seed" in settings:
@@ -216,9 +213,7 @@ def _check_settings(settings: dict) -> None:
         if k in settings:
             _validate.positive_float(k, settings[k], unit)
     if "settling_threshold" in settings:
-        th = _validate.real_float("settling_threshold", settings["settling_threshold"])
-        if not 0.0 < th < 1.0:
-            raise ValueError(f"settling_threshold must be in (0, 1), got {th!r}")
+        _validate.fraction("settling_threshold", settings["settling_threshold"])
     if "dispersion" in settings:
         _check_options(settings["dispersion"], settings.get("z0_range", (0.05, 0.25)),
                        settings.get("distribution", DISTRIBUTIONS[0]))
@@ -234,8 +229,8 @@ class MonteCarloResult:
         Nominal parameters the feedforward was designed from.
     z0 : numpy.ndarray, shape (n,)
         Excitation of each patient before t = 0 [m].
-    factors : numpy.ndarray, shape (n, 18)
-        Scale factors of ``model.scaled_parameters`` (the
+    factors : numpy.ndarray, shape (n, k)
+        Scale factors of the k ``model.scaled_parameters`` (the
         patients are ``nominal × factor``, see :attr:`params`).
     timepts : numpy.ndarray, shape (nt,)
         Output times [s].
@@ -257,9 +252,9 @@ class MonteCarloResult:
         Torque error at ``t_final`` [N·m].
     peak_torque : numpy.ndarray, shape (n,)
         Peak ``|torque|`` of each patient [N·m].
-    settling_time : numpy.ndarray, shape (n, 6)
-        Settling time of each error (five DOFs, then torque error) [s].
-    overshoot : numpy.ndarray, shape (n, 6)
+    settling_time : numpy.ndarray, shape (n, nq + 1)
+        Settling time of each error (the DOFs, then the torque error) [s].
+    overshoot : numpy.ndarray, shape (n, nq + 1)
         Overshoot of each error past its final value after its largest
         excursion, in % of that excursion [%].
     settings : dict
@@ -368,7 +363,7 @@ class MonteCarloResult:
         pk["above_limit_diverged"] = int(np.sum(above & diverged))
         pk["no_torque"] = int(np.sum(~np.isfinite(self.peak_torque)))
         pk["limit"] = limit
-        # "band": the settling threshold (key kept from the first release; the report reads it)
+        # "band": the settling threshold (the report reads it)
         st = {"band": float(self.settings.get("settling_threshold", 0.02))}
         ov = {}
         for i, ch in enumerate(channels(model)):
@@ -433,8 +428,10 @@ class MonteCarloResult:
             every ok patient at each instant, and the histories of a seeded
             sample of 50 (:func:`armctl.montecarlo.history_sample_indices`;
             a run with ``histories=False`` has only its sample); ``"final"``:
-            histograms of the final errors and torque error with the thesis's
-            quoted extremes (Figs. 5.31–5.36, :data:`armctl.thesis.MONTE_CARLO`).
+            histograms of the final errors and torque error (Figs. 5.31–5.36).
+            The thesis's figure numbers and, dashed, its quoted extremes
+            (:data:`armctl.thesis.MONTE_CARLO`) are drawn for the thesis model
+            only.
 
         Returns
         -------
@@ -456,14 +453,8 @@ class MonteCarloResult:
         if ok == self.n:
             return f"All {self.n} patients ok."
         summ = self.summary()
-        parts = []
-        for k, v in summ.counts.items():
-            if k == "ok" or not v:
-                continue
-            idx = summ.problems.get(k, {}).get("patients", [])
-            shown = ", ".join(str(i) for i in idx[:6]) + (", …" if len(idx) > 6 else "")
-            parts.append(f"{v} {k}" + (f" (patient{'s' if len(idx) > 1 else ''} {shown})"
-                                       if idx else ""))
+        parts = [f"{v} {k}" + _patients_text(summ.problems.get(k, {}).get("patients", []), 6)
+                 for k, v in summ.counts.items() if k != "ok" and v]
         return f"{ok} of {self.n} patients ok; " + "; ".join(parts) + "."
 
     def _n_ok(self) -> int:
@@ -541,7 +532,7 @@ class MonteCarloResult:
         band = (f"Band: smallest to largest value over the {self._n_ok()} ok patients; "
                 f"lines: {E_s.shape[0]} seeded patients." if full else
                 f"Lines: the {E_s.shape[0]} ok patients of the run's history sample.")
-        axes[7].text(0.0, 1.0, "\n".join([
+        note.text(0.0, 1.0, "\n".join([
             self._status_sentence(), f"{tag.capitalize()}.",
             f"Parameters ±{100 * s['dispersion']:g} % ({s['distribution']}), seed "
             f"{self.seed};", f"z0 from {100 * s['z0_range'][0]:g} to "
@@ -558,16 +549,17 @@ class MonteCarloResult:
         model = self.nominal.model
         thesis_arm = model.name == "thesis"
         mc = thesis.MONTE_CARLO
-        claims = {"y1": 1e3 * mc.min_y1_error, "theta": mc.max_theta_error_deg,
-                  "torque": mc.min_torque_error} if thesis_arm else {}
+        claims = {"y1": ("smallest", 1e3 * mc.min_y1_error),
+                  "theta": ("largest", mc.max_theta_error_deg),
+                  "torque": ("smallest", mc.min_torque_error)} if thesis_arm else {}
         scale = [_SCALE[model.dof_units[d]][0] for d in model.dofs]
         units = [_SCALE[model.dof_units[d]][1] for d in model.dofs] + ["N·m"]
         finals = [self.final_errors[ok, k] * scale[k] for k in range(len(model.dofs))] \
             + [self.final_torque_error[ok]]
         rows = -(-len(finals) // 2)
         fig, axes = plt.subplots(rows, 2, figsize=(9, 2.85 * rows))
-        fig.subplots_adjust(left=0.08, right=0.98, top=0.91, bottom=0.07, hspace=0.5,
-                            wspace=0.22)
+        fig.subplots_adjust(left=0.08, right=0.98, top=1.0 - 1.0 / (2.85 * rows), bottom=0.07,
+                            hspace=0.65, wspace=0.22)
         names = tuple(model.dofs) + ("torque",)
         figures = _FINAL_FIGURES if thesis_arm else {}
         for ax in axes.ravel()[len(finals):]:
@@ -583,8 +575,9 @@ class MonteCarloResult:
             if x.size:
                 title += f"\nmin {x.min():.3g}, max {x.max():.3g} {units[k]}"
             if name in claims:
-                ax.axvline(claims[name], color="k", ls="--", lw=1)
-                title += f"; thesis {claims[name]:g} (dashed)"
+                which, value = claims[name]
+                ax.axvline(value, color="k", ls="--", lw=1)
+                title += f"\nthesis's {which}: {value:g} (dashed)"
             ax.set_title(title, fontsize=9)
             ax.xaxis.set_major_locator(MaxNLocator(5))
             ax.set_xlabel(f"error at t = {self.settings['t_final']:g} s [{units[k]}]")
@@ -677,22 +670,9 @@ class MonteCarloResult:
     @classmethod
     def _from_npz(cls, path, data):
         def bad(field_name, why):
-            return ValueError(f"{path}: field {field_name!r} {why}")
+            return _field_error(path, field_name, why)
 
-        if "header" not in data:
-            raise ValueError(f"{path}: not an armctl Monte Carlo file (no header)")
-        try:
-            header = json.loads(str(data["header"]))
-        except (json.JSONDecodeError, ValueError) as exc:
-            raise bad("header", f"is not valid JSON ({exc})") from None
-        if not isinstance(header, dict):
-            raise bad("header", "is not a JSON object")
-        if header.get("format") != _FORMAT_VERSION:
-            raise ValueError(f"{path}: unsupported Monte Carlo file format "
-                             f"{header.get('format')!r}")
-        for key in ("settings", "nominal", "armctl_version"):
-            if key not in header:
-                raise bad("header", f"lacks {key!r}")
+        header = _read_header(path, data)
         required = ("z0", "factors", "timepts", "status", "diverged_at", "final_errors",
                     "final_torque_error", "peak_torque", "settling_time", "overshoot")
         missing = [k for k in required if k not in data]
@@ -707,11 +687,10 @@ class MonteCarloResult:
         unknown = sorted(set(status.tolist()) - set(STATUSES))
         if unknown:
             raise bad("status", f"holds unknown statuses {unknown}; expected {STATUSES}")
-        t = arr["timepts"]
-        if t.ndim != 1 or t.size < 2 or t.dtype.kind != "f" or not np.all(np.isfinite(t)):
-            raise bad("timepts", f"must be a finite 1-D float array of >= 2 times, got shape "
-                      f"{t.shape}")
-        nt = t.size
+        try:
+            t = _validate.uniform_grid(arr["timepts"], start=0.0)[0]
+        except ValueError as exc:
+            raise bad("timepts", f"is not a run's time grid ({exc})") from None
         try:
             model = arm_model((header.get("settings") or {}).get("arm", "thesis"))
         except (TypeError, ValueError, AttributeError) as exc:
@@ -730,33 +709,9 @@ class MonteCarloResult:
         if np.any(arr["factors"] <= 0.0):
             raise bad("factors", "must be positive (a parameter factor scales a mass, spring or "
                       "damper)")
-        if np.any(np.diff(t) <= 0.0) or t[0] != 0.0:
-            raise bad("timepts", "must increase strictly from 0 s")
-        hist = {}
-        for k in _HISTORY_NAMES:
-            if k in data:
-                shape = (n, nq, nt) if k in ("reference", "simulated") else (n, nt)
-                a = data[k]
-                if a.shape != shape:
-                    raise bad(k, f"must have shape {shape}, got {a.shape}")
-                hist[k] = a
-            else:
-                hist[k] = None
-        sample = None
-        if "sample_indices" in data:
-            idx = data["sample_indices"]
-            if idx.ndim != 1 or idx.dtype.kind not in "iu" or (idx.size and (
-                    idx.min() < 0 or idx.max() >= n)):
-                raise bad("sample_indices", f"must be patient indices in [0, {n})")
-            k = idx.size
-            parts = {}
-            for name in _HISTORY_NAMES:
-                key = f"sample_{name}"
-                shape = (k, nq, nt) if name in ("reference", "simulated") else (k, nt)
-                if key not in data or data[key].shape != shape:
-                    raise bad(key, f"must be present with shape {shape}")
-                parts[name] = data[key]
-            sample = HistorySample(indices=idx, **parts)
+        hist = {k: _history(path, data, k, _history_shape(k, n, nq, t.size))
+                for k in _HISTORY_NAMES}
+        sample = _read_sample(path, data, n, nq, t.size)
         try:
             nominal = model.parameters_type.from_dict(header["nominal"])
         except (TypeError, ValueError, AttributeError) as exc:
@@ -787,3 +742,56 @@ class MonteCarloResult:
                    version=str(header["armctl_version"]),
                    elapsed=float("nan") if elapsed is None else float(elapsed),
                    history_sample=sample, causes=causes, **hist)
+
+
+def _field_error(path, name, why) -> ValueError:
+    return ValueError(f"{path}: field {name!r} {why}")
+
+
+def _read_header(path, data) -> dict:
+    """The JSON header of a Monte Carlo file, checked (format, settings, nominal, version)."""
+    if "header" not in data:
+        raise ValueError(f"{path}: not an armctl Monte Carlo file (no header)")
+    try:
+        header = json.loads(str(data["header"]))
+    except (json.JSONDecodeError, ValueError) as exc:
+        raise _field_error(path, "header", f"is not valid JSON ({exc})") from None
+    if not isinstance(header, dict):
+        raise _field_error(path, "header", "is not a JSON object")
+    if header.get("format") != _FORMAT_VERSION:
+        raise ValueError(f"{path}: unsupported Monte Carlo file format "
+                         f"{header.get('format')!r}")
+    for key in ("settings", "nominal", "armctl_version"):
+        if key not in header:
+            raise _field_error(path, "header", f"lacks {key!r}")
+    return header
+
+
+def _history(path, data, key, shape):
+    """``data[key]`` if present (else None), checked to have ``shape``."""
+    if key not in data:
+        return None
+    if data[key].shape != shape:
+        raise _field_error(path, key, f"must have shape {shape}, got {data[key].shape}")
+    return data[key]
+
+
+def _history_shape(name, k, nq, nt):
+    """Shape of ``k`` patients' history ``name``: (k, nq, nt) displacements, (k, nt) torques."""
+    return (k, nq, nt) if name in ("reference", "simulated") else (k, nt)
+
+
+def _read_sample(path, data, n, nq, nt):
+    """The :class:`HistorySample` of a ``histories=False`` run, checked (None if absent)."""
+    if "sample_indices" not in data:
+        return None
+    idx = data["sample_indices"]
+    if idx.ndim != 1 or idx.dtype.kind not in "iu" or (idx.size and (
+            idx.min() < 0 or idx.max() >= n)):
+        raise _field_error(path, "sample_indices", f"must be patient indices in [0, {n})")
+    parts = {name: _history(path, data, f"sample_{name}", _history_shape(name, idx.size, nq, nt))
+             for name in _HISTORY_NAMES}
+    missing = [f"sample_{name}" for name, part in parts.items() if part is None]
+    if missing:
+        raise _field_error(path, missing[0], "is missing (the file has sample_indices)")
+    return HistorySample(indices=idx, **parts)
