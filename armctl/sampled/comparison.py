@@ -9,7 +9,7 @@ import numpy as np
 
 from .controller import MARGIN_KEYS
 from .design import SAMPLED_DESIGNS, sampled_design, sampled_open_loop
-from .simulate import simulate_sampled_batch
+from .simulate import simulate_runs
 from .stability import patient_plants, patient_stability
 
 __all__ = ["SampledComparison", "compare_sampled"]
@@ -100,13 +100,13 @@ def compare_sampled(p, patients, *, designs=tuple(SAMPLED_DESIGNS), duration: fl
     laws = [sampled_open_loop(p, **hardware)] + [sampled_design(p, d, **hardware)
                                                  for d in designs]
     Phi = patient_plants(laws[0].plant, patients)        # the same hardware for every law
+    # every law with the sensors and with exact readings (the null law ignores its readings:
+    # its run with exact ones is the same run)
+    runs = simulate_runs([(c, False) for c in laws] + [(c, True) for c in laws[1:]], patients,
+                         duration=duration, seed=seed, engine=engine)
     rows = []
-    for c in laws:
-        noisy = simulate_sampled_batch(c, patients, duration=duration, seed=seed,
-                                       engine=engine)
-        # the null law ignores its readings: its run with exact ones is the same run
-        exact = noisy if c is laws[0] else simulate_sampled_batch(
-            c, patients, duration=duration, ideal_sensors=True, engine=engine)
+    for j, c in enumerate(laws):
+        noisy, exact = runs[j], runs[len(laws) + j - 1] if j else runs[0]
         stable = patient_stability(c, patients, Phi=Phi).stable
         row = noisy.summary()
         # the null law has no loop to break: no margins (not the inf of "no crossover")

@@ -33,7 +33,7 @@ from .controller import SampledController, check_controller
 from .hardware import measurement_noise
 from .plant import patient_linearizations
 
-__all__ = ["SampledBatch", "simulate_sampled_batch"]
+__all__ = ["SampledBatch", "simulate_sampled_batch", "simulate_runs"]
 
 @dataclass(frozen=True)
 class SampledBatch:
@@ -152,21 +152,48 @@ def simulate_sampled_batch(controller: SampledController, patients, *, duration:
     -------
     SampledBatch
     """
-    check_controller(controller, patients)
-    Ts = controller.plant.sample_time
-    K = max(1, round(positive_float("duration", duration, "s") / Ts))
+    return simulate_runs([(controller, ideal_sensors)], patients, duration=duration, seed=seed,
+                         substeps=substeps, engine=engine)[0]
+
+
+def simulate_runs(runs, patients, *, duration: float = 1.0, seed: int = 0, substeps: int = 1,
+                  engine=None) -> list[SampledBatch]:
+    """:func:`simulate_sampled_batch` of several ``(controller, ideal_sensors)`` on the same
+    patients, sharing what they share: the equilibria, the ETDRK4 coefficients of each
+    sample time and actuator, the sensor noise of each sensor set.
+
+    Returns
+    -------
+    list of SampledBatch
+        In the order of ``runs``.
+    """
+    runs = [(c, bool(ideal)) for c, ideal in runs]
+    for c, _ in runs:
+        check_controller(c, patients)
+    duration = positive_float("duration", duration, "s")
     substeps = check_int("substeps", substeps, 1)
     seed = check_int("seed", seed, 0)
     engine = as_engine(engine)
     backend = engine.resolved_backend()
-    tasks = [(controller, _subset(patients, s), K, seed, bool(ideal_sensors), substeps, backend)
+    tasks = [(runs, _subset(patients, s), duration, seed, substeps, backend)
              for s in engine.chunks(len(patients))]
-    parts = engine.map(_simulate_chunk, tasks, desc=f"{controller.name} sampled-data loop")
-    rec = {k: np.concatenate([r[k] for r in parts]) for k in parts[0]}
-    return SampledBatch(time=Ts * np.arange(K), final_theta_error=rec["theta_error"][:, K],
-                        status=np.where(rec["when"] <= K, "diverged", "ok"),
-                        controller=controller.name, torque_limit=controller.torque_limit,
-                        **{k: rec[k][:, :K] for k in ("theta_error", "torque", "command")})
+    parts = engine.map(_simulate_chunk, tasks, desc="sampled-data loops")
+    out = []
+    for j, (c, _) in enumerate(runs):
+        rec = {k: np.concatenate([r[j][k] for r in parts]) for k in parts[0][j]}
+        K = rec["theta_error"].shape[1] - 1
+        out.append(SampledBatch(time=c.sample_time * np.arange(K),
+                                final_theta_error=rec["theta_error"][:, K],
+                                status=np.where(rec["when"] <= K, "diverged", "ok"),
+                                controller=c.name, torque_limit=c.torque_limit,
+                                **{k: rec[k][:, :K] for k in ("theta_error", "torque",
+                                                               "command")}))
+    return out
+
+
+def _samples(controller, duration: float) -> int:
+    """Whole samples in ``duration`` [s] (at least one)."""
+    return max(1, round(duration / controller.sample_time))
 
 
 def _subset(patients, s: slice):
@@ -175,23 +202,32 @@ def _subset(patients, s: slice):
                    z0=patients.z0[s], factors=patients.factors[s], indices=patients.indices[s])
 
 
-def _simulate_chunk(task) -> dict:
-    """``theta_error``, ``torque``, ``command`` (n, K + 1) and ``when`` (n,) of one chunk.
-
-    ``when``: the first sample out of bounds (K + 1 if none); the rows are NaN
-    from it on.
-    """
+def _simulate_chunk(task) -> list:
+    """Per run of one chunk: ``theta_error``, ``torque``, ``command`` (n, K + 1) and
+    ``when`` (n,), the first sample out of bounds (K + 1 if none; the rows are NaN from
+    it on)."""
     from ..integrators import batch_equilibrium
 
-    controller, patients, K, seed, ideal, substeps, backend = task
-    plant = controller.plant
+    runs, patients, duration, seed, substeps, backend = task
     P = {k: np.asarray(v, dtype=float) for k, v in patients.params.items()}
-    n, nd = len(patients), len(plant.model.dofs)
-    X = np.concatenate([batch_equilibrium(P, z0=patients.z0).T, np.zeros((nd + 1, n))])
-    coefficients = _exponential_parts(controller, P, X, plant.sample_time / substeps, backend)
-    noise = None if ideal else measurement_noise(plant.sensors, patients.indices, K, seed)
+    n, nd = len(patients), len(runs[0][0].plant.model.dofs)
+    X0 = np.concatenate([batch_equilibrium(P, z0=patients.z0).T, np.zeros((nd + 1, n))])
+    coefficients, noises, out = {}, {}, []
     run = _run_numba if backend == "numba" else _run_numpy
-    return run(controller, P, X, coefficients, noise, K, substeps)
+    for controller, ideal in runs:
+        plant, K = controller.plant, _samples(controller, duration)
+        key = (plant.sample_time, plant.actuator.time_constant)
+        if key not in coefficients:
+            coefficients[key] = _exponential_parts(controller, P, X0,
+                                                   plant.sample_time / substeps, backend)
+        noise = None
+        if not ideal:
+            if (plant.sensors, K) not in noises:
+                noises[plant.sensors, K] = measurement_noise(plant.sensors, patients.indices,
+                                                             K, seed)
+            noise = noises[plant.sensors, K]
+        out.append(run(controller, P, X0.copy(), coefficients[key], noise, K, substeps))
+    return out
 
 
 def _exponential_parts(controller, P, X, h, backend):

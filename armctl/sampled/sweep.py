@@ -8,7 +8,7 @@ import numpy as np
 
 from .design import sampled_design
 from .hardware import Sensors
-from .simulate import simulate_sampled_batch
+from .simulate import simulate_runs
 
 __all__ = ["HardwareSweep", "hardware_sweep", "SWEEP_RATES", "SWEEP_BITS"]
 
@@ -122,17 +122,14 @@ def hardware_sweep(p, patients, *, design: str = "lqg", rates=SWEEP_RATES, bits=
     rates, bits = tuple(float(r) for r in rates), tuple(int(b) for b in bits)
     err = np.empty((len(rates), len(bits)))
     rms = np.empty_like(err)
-    margins = []
-    for i, rate in enumerate(rates):
-        margins.append([])
-        for j, b in enumerate(bits):
-            c = sampled_design(p, design, sample_time=1.0 / rate,
-                               sensors=Sensors(encoder_bits=b))
-            margins[i].append(c.margins())
-            ideal = simulate_sampled_batch(c, patients, duration=duration, ideal_sensors=True,
-                                           engine=engine)
-            r = simulate_sampled_batch(c, patients, duration=duration, seed=seed, engine=engine)
+    designs = [[sampled_design(p, design, sample_time=1.0 / rate, sensors=Sensors(encoder_bits=b))
+                for b in bits] for rate in rates]
+    for i, row in enumerate(designs):
+        for j, c in enumerate(row):           # one cell at a time: memory of two runs
+            ideal, r = simulate_runs([(c, True), (c, False)], patients, duration=duration,
+                                     seed=seed, engine=engine)
             err[i, j] = np.percentile(np.abs(r.final_theta_error), 99)
             rms[i, j] = r.torque_rms_from(ideal)
+    margins = [[c.margins() for c in row] for row in designs]
     return HardwareSweep(design=c.name, rates=rates, bits=bits, p99_theta_error=err,
                          sensor_torque_rms=rms, margins=margins, patients=len(patients))
