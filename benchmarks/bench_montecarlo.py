@@ -1,6 +1,8 @@
 """Benchmark: the nonlinear Monte Carlo against naive loops, both backends, in one run.
 
-Reports, in ONE run on this machine (docs/performance.md shows and explains it):
+Reports, for each arm model of ``--arm`` (default both, ``thesis`` and ``arm6``; sizes and
+names from ``p.model``), in ONE run per arm on this machine (docs/performance.md shows and
+explains it):
 
 (a) the naive **core** loop: ``control.input_output_response(nonlinear_system(patient),
     t, U, X0, solve_ivp_method="LSODA")`` per patient, with the torque samples and the
@@ -23,9 +25,12 @@ Reports, in ONE run on this machine (docs/performance.md shows and explains it):
 plus the compile cost of the numba kernels (cold cache, then cached) and the batched
 Taylor ``expm`` against ``scipy.linalg.expm`` on 1000 augmented ETDRK4 matrices.
 
-Run: ``python benchmarks/bench_montecarlo.py`` (~3–6 min on two idle cores; writes
-``benchmarks/results/bench_montecarlo.{json,md}``). ``--smoke`` runs everything on a
-few patients in seconds (no meaningful timings) and writes to a temporary directory.
+Each arm's speed-ups are checked against its targets (:data:`TARGETS`).
+
+Run: ``python benchmarks/bench_montecarlo.py`` (~3–6 min per arm on two idle cores; writes
+``benchmarks/results/bench_montecarlo.{json,md}``; an arm not in ``--arm`` keeps its entry of
+the existing results, each entry carrying its own date and load). ``--smoke`` runs everything
+on a few patients in seconds (no meaningful timings) and writes to a temporary directory.
 """
 
 from __future__ import annotations
@@ -41,6 +46,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from datetime import datetime, timezone
 from pathlib import Path
 
 import control as ct
@@ -50,8 +56,9 @@ import scipy.integrate
 import scipy.linalg
 
 from armctl import (
-    ArmParameters,
+    ARM_MODELS,
     Engine,
+    arm_model,
     feedforward_torque,
     kernels,
     monte_carlo,
@@ -62,10 +69,11 @@ from armctl import (
     reference_trajectories,
     sample_patients,
 )
+from armctl._io import atomic_open
 from armctl.engine import DEFAULT_CHUNK_SIZE
 from armctl.integrators import (
-    DIVERGENCE_LIMITS,
     batch_jacobian,
+    divergence_limits,
     etd_phi_functions,
     etdrk4_coefficients,
     simulate_nonlinear_batch,
@@ -81,6 +89,12 @@ WARMUP = 3
 #: process took 0.07-0.13 s against 0.040 s after, for both (timers around each call, 12
 #: rounds), so three rounds left slow ones in the medians.
 INTEGRATION_WARMUP = 6
+#: Speed-up targets against (a), end to end with histories, per arm and backend [×].
+TARGETS = {"thesis": {"numba": 150, "numpy": 50}, "arm6": {"numba": 100}}
+#: Largest displacement error against the rtol = 1e-10 solve [m or rad], every arm.
+ACCURACY_TARGET = 1e-6
+#: Largest integration / stepping-floor ratio (numba), the thesis's arm.
+FLOOR_TARGET = {"thesis": 2.0}
 
 
 # ---------------------------------------------------------------------------
@@ -88,8 +102,9 @@ INTEGRATION_WARMUP = 6
 # ---------------------------------------------------------------------------
 def naive_core(patient, torque, x0, t):
     """(a): one LSODA solve of the patient's nonlinear system under given torque samples."""
-    U = np.vstack([torque, np.zeros((2, t.size))])
-    resp = ct.input_output_response(nonlinear_system(patient), t, U, x0,
+    sys = nonlinear_system(patient)
+    U = np.vstack([torque, np.zeros((sys.ninputs - 1, t.size))])
+    resp = ct.input_output_response(sys, t, U, x0,
                                     solve_ivp_method="LSODA")
     return resp.outputs
 
@@ -99,15 +114,16 @@ def naive_end_to_end(p, q, z0, t):
     q0 = nonlinear_equilibrium(q, z0=z0)
     refs = reference_trajectories(p, z0=z0, model="nonlinear", initial=q0)
     T = feedforward_torque(p, refs, t, model="nonlinear").torque
-    return naive_core(q, T, np.concatenate([q0, np.zeros(5)]), t)
+    return naive_core(q, T, np.concatenate([q0, np.zeros(q0.size)]), t)
 
 
 def tight_solve(p, patients, z0s, t):
     """rtol=1e-10 LSODA of several patients stacked, exact nominal feedforward torque."""
-    k = len(patients)
+    k, nq = len(patients), len(p.model.dofs)
     q0 = np.stack([nonlinear_equilibrium(q, z0=z) for q, z in zip(patients, z0s, strict=True)])
-    refs = reference_batch(q0, nonlinear_equilibrium(p))
-    coef, rn = refs.coefficients, np.multiply.outer(refs.rates, np.arange(1, 9))
+    refs = reference_batch(q0, nonlinear_equilibrium(p), arm=p.model)
+    coef = refs.coefficients
+    rn = np.multiply.outer(refs.rates, np.arange(1, coef.shape[-1] + 1))
     c0, c1, c2 = coef, -coef * rn, coef * rn**2
     nominal = p.to_dict()
     prm = {name: np.array([getattr(q, name) for q in patients]) for name in nominal}
@@ -118,14 +134,14 @@ def tight_solve(p, patients, z0s, t):
         return row5_torque(q, qd, qdd, nominal)
 
     def rhs(tt, x):
-        X = x.reshape(10, k)
-        return np.concatenate([X[5:], accelerations(X[:5], X[5:], prm,
-                                                    torque=torque(tt))]).ravel()
-    x0 = np.hstack([q0, np.zeros((k, 5))]).T.ravel()
+        X = x.reshape(2 * nq, k)
+        return np.concatenate([X[nq:], accelerations(X[:nq], X[nq:], prm,
+                                                     torque=torque(tt))]).ravel()
+    x0 = np.hstack([q0, np.zeros((k, nq))]).T.ravel()
     sol = scipy.integrate.solve_ivp(rhs, (t[0], t[-1]), x0, method="LSODA", rtol=1e-10,
                                     atol=1e-12, t_eval=t)
     assert sol.success, sol.message
-    return sol.y.reshape(10, k, -1).transpose(1, 0, 2)[:, :5]
+    return sol.y.reshape(2 * nq, k, -1).transpose(1, 0, 2)[:, :nq]
 
 
 # ---------------------------------------------------------------------------
@@ -172,9 +188,9 @@ def grid_torque(samples, t):
 
 
 def child(argv):
-    """``--child-scaling N BACKEND``: one histories=False run; print JSON (time, RSS)."""
+    """``--child-scaling N BACKEND ARM``: one histories=False run; print JSON (time, RSS)."""
     n, backend = int(argv[0]), argv[1]
-    p = ArmParameters.thesis()
+    p = arm_model(argv[2]).defaults()
     monte_carlo(p, n=8, engine=Engine(backend=backend, quiet=True), histories=False)  # warm-up
     # `armctl montecarlo`'s default: one process per CPU when there is more than one chunk
     workers = min(os.cpu_count() or 1, -(-n // DEFAULT_CHUNK_SIZE))
@@ -205,23 +221,23 @@ def _vm_hwm_mb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def scaling_point(n, backend):
-    out = subprocess.run([sys.executable, __file__, "--child-scaling", str(n), backend],
+def scaling_point(n, backend, arm):
+    out = subprocess.run([sys.executable, __file__, "--child-scaling", str(n), backend, arm],
                          capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def compile_cost():
+def compile_cost(arm):
     """Seconds of the first numba call in a fresh process: cold cache, then cached."""
     code = ("import time; t0 = time.perf_counter(); import numpy as np;"
-            "from armctl import ArmParameters, sample_patients;"
+            "from armctl import arm_model, sample_patients;"
             "from armctl.integrators import batch_equilibrium, simulate_nonlinear_batch;"
             "from armctl.kernels import error_statistics;"
-            "s = sample_patients(ArmParameters.thesis(), n=4); P = s.params;"
-            "q = batch_equilibrium(P); x0 = np.hstack([q, np.zeros((4, 5))]);"
+            f"s = sample_patients(arm_model({arm!r}).defaults(), n=4); P = s.params;"
+            "q = batch_equilibrium(P); x0 = np.hstack([q, np.zeros_like(q)]);"
             "t = np.linspace(0, 0.02, 21); t1 = time.perf_counter();"
             "r = simulate_nonlinear_batch(P, x0, t, 1.0, backend='numba', velocities=False);"
-            "z = np.zeros((4, 5, 21));"
+            "z = np.zeros((4, q.shape[1], 21));"
             "error_statistics(r.states, z, z[:, 0], t, 0.02, backend='numba');"
             "print(time.perf_counter() - t1)")
     with tempfile.TemporaryDirectory() as cache:
@@ -234,32 +250,35 @@ def compile_cost():
 
 
 def expm_comparison(run, n=1000, h=4e-3):
-    """Batched Taylor expm (armctl) vs scipy.linalg.expm on n augmented 25x25 matrices."""
+    """Batched Taylor expm (armctl) vs scipy.linalg.expm on n augmented 5nq x 5nq matrices."""
     m = min(n, run.n)
+    nq = run.simulated.shape[1]
+    d = 2 * nq
     params = {k: (v[:m] if np.ndim(v) else v) for k, v in run.params.items()}
-    x0 = np.hstack([run.simulated[:m, :, 0], np.zeros((m, 5))])
+    x0 = np.hstack([run.simulated[:m, :, 0], np.zeros((m, nq))])
     A = np.moveaxis(batch_jacobian(params, x0.T), 2, 0)
-    # The same augmented matrices etd_phi_functions(method="expm") exponentiates.
-    W = np.zeros((m, 25, 25))
-    W[:, :10, :10] = h * A
-    W[:, 5:10, 10:15] = np.eye(5)
-    W[:, 10:15, 15:20] = np.eye(5)
-    W[:, 15:20, 20:25] = np.eye(5)
+    # The same augmented matrices etd_phi_functions(method="expm") exponentiates:
+    # [[hA, B, 0, 0], [0, 0, I, 0], [0, 0, 0, I], [0, 0, 0, 0]], B = [0; I].
+    W = np.zeros((m, d + 3 * nq, d + 3 * nq))
+    W[:, :d, :d] = h * A
+    for j, i in enumerate((nq, d, d + nq)):
+        W[:, i:i + nq, d + j * nq:d + (j + 1) * nq] = np.eye(nq)
     ours, got = timed(lambda: etd_phi_functions(A, h, method="expm"), 3)
     theirs, E = timed(lambda: scipy.linalg.expm(W), 1)
-    ref = (E[:, :10, :10], E[:, :10, 10:15], E[:, :10, 15:20], E[:, :10, 20:25])
+    ref = (E[:, :d, :d],) + tuple(E[:, :d, d + j * nq:d + (j + 1) * nq] for j in range(3))
     rel = max(float(np.max(np.abs(g - r)) / np.max(np.abs(r))) for g, r in zip(got, ref,
                                                                                 strict=True))
-    return {"matrices": m, "size": 25, "armctl_taylor_s": ours["best_s"],
+    return {"matrices": m, "size": d + 3 * nq, "armctl_taylor_s": ours["best_s"],
             "scipy_expm_s": theirs["best_s"], "max_rel_difference": rel}
 
 
 # ---------------------------------------------------------------------------
 # Main
 # ---------------------------------------------------------------------------
-def run_benchmark(args) -> dict:
-    p = ArmParameters.thesis()
-    n = args.patients
+def run_benchmark(arm, args) -> dict:
+    """Every measurement of the module docstring on the arm model ``arm`` (its name)."""
+    p = arm_model(arm).defaults()
+    n, nq = args.patients, len(p.model.dofs)
     load_before = list(os.getloadavg())
     backends = ["numba", "numpy"] if kernels.numba_available() else ["numpy"]
     out = {"machine": {"cpus": os.cpu_count(), "processor": platform.processor()
@@ -268,9 +287,11 @@ def run_benchmark(args) -> dict:
                        "control": ct.__version__,
                        "numba": (importlib.metadata.version("numba")
                                  if kernels.numba_available() else None)},
-           "patients": n, "seed": args.seed, "repeat": args.repeat}
+           "arm": arm, "dofs": list(p.model.dofs), "patients": n, "seed": args.seed,
+           "repeat": args.repeat,
+           "date_utc": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M")}
     if "numba" in backends and not args.smoke:
-        out["numba_compile"] = compile_cost()
+        out["numba_compile"] = compile_cost(arm)
 
     # (c) end to end, both backends (after a warm-up: imports, kernel cache load).
     runs = {}
@@ -306,7 +327,7 @@ def run_benchmark(args) -> dict:
 
     # (c) integration alone and the stepping floor, on the run's own inputs.
     params = run.params
-    x0 = np.hstack([run.simulated[:, :, 0], np.zeros((n, 5))])
+    x0 = np.hstack([run.simulated[:, :, 0], np.zeros((n, nq))])
     torque = grid_torque(np.ascontiguousarray(run.torque), t)
     fns = {b: (lambda b=b: simulate_nonlinear_batch(
         params, x0, t, torque, stride=stride, velocities=False, backend=b)) for b in backends}
@@ -316,13 +337,12 @@ def run_benchmark(args) -> dict:
         T_all = np.ascontiguousarray(torque(t[0] + 0.5 * h * np.arange(2 * nsteps + 1)))
         A = np.ascontiguousarray(np.moveaxis(batch_jacobian(params, x0.T, torque=T_all[:, 0]),
                                              2, 0))
-        coef = etdrk4_coefficients(A, h, stride=stride, nout=5)
-        nq = x0.shape[1] // 2
+        coef = etdrk4_coefficients(A, h, stride=stride, nout=nq)
         kargs = (kernels.model_functions(params), kernels.pack_parameters(params, n),
                  np.zeros(n), np.ascontiguousarray(x0), T_all, *coef,
-                 np.ascontiguousarray(A[:, nq:]), np.array(DIVERGENCE_LIMITS), t, stride, 1,
-                 nsteps, nq)
-        fns["coefficients"] = lambda: etdrk4_coefficients(A, h, stride=stride, nout=5)
+                 np.ascontiguousarray(A[:, nq:]), np.array(divergence_limits(p.model)), t,
+                 stride, 1, nsteps, nq)
+        fns["coefficients"] = lambda: etdrk4_coefficients(A, h, stride=stride, nout=nq)
         fns["numba_stepping_floor"] = lambda: kernels.etdrk4_kernel(*kargs)
     # Interleaved: the integration and the floor it is compared with, round after round.
     out["integration"], _ = timed_interleaved(fns, args.repeat, warmup=INTEGRATION_WARMUP)
@@ -367,7 +387,7 @@ def run_benchmark(args) -> dict:
     out["workers_2"] = stats
 
     # (e) n-scaling, histories=False, fresh processes.
-    out["scaling"] = [scaling_point(s, b) for s in args.scaling for b in backends
+    out["scaling"] = [scaling_point(s, b, arm) for s in args.scaling for b in backends
                       if b == backends[0] or s <= args.scaling_numpy_max]
 
     out["expm"] = expm_comparison(run, n=min(n, 1000))
@@ -386,11 +406,50 @@ def run_benchmark(args) -> dict:
                                          / out["integration"]["numba_stepping_floor"]["median_s"])
     out["machine"]["load_average_before"] = load_before
     out["machine"]["load_average_after"] = list(os.getloadavg())
+    out["targets"] = targets(out)
     return out
 
 
-def markdown(o) -> str:
-    """The results as the Markdown tables docs/performance.md shows."""
+def targets(o) -> list[dict]:
+    """The arm's targets (:data:`TARGETS`, :data:`ACCURACY_TARGET`, :data:`FLOOR_TARGET`),
+    each with its measured value and whether it is met."""
+    arm, r, acc = o["arm"], o["speedup_vs_naive_core"], o["max_error_vs_tight"]
+    rows = []
+    for b, goal in TARGETS.get(arm, {}).items():
+        if f"end_to_end_{b}" in r:
+            rows.append({"target": f"end to end ≥ {goal}× (a), {b}", "value": r[f"end_to_end_{b}"],
+                         "text": f"{r[f'end_to_end_{b}']:.0f}× "
+                                 f"({r[f'end_to_end_{b}_no_histories']:.0f}× with "
+                                 f"`histories=False`)", "met": r[f"end_to_end_{b}"] >= goal})
+    worst = max(v for k, v in acc.items() if k.startswith("armctl_") and not k.endswith("_h4"))
+    goal = f"{ACCURACY_TARGET:.0e}".replace("e-0", "e-")
+    rows.append({"target": f"accuracy ≤ {goal} m or rad vs rtol 1e-10",
+                 "value": worst, "text": f"{worst:.1e}", "met": worst <= ACCURACY_TARGET})
+    if arm in FLOOR_TARGET and "integration_over_floor" in o:
+        f = o["integration_over_floor"]
+        rows.append({"target": f"integration within {FLOOR_TARGET[arm]:g}× of the stepping "
+                               "floor", "value": f, "text": f"{f:.2f}×",
+                     "met": f <= FLOOR_TARGET[arm]})
+    return rows
+
+
+def markdown(results) -> str:
+    """The results of every arm as the Markdown tables docs/performance.md shows."""
+    arms = results["arms"]
+    L = []
+    for o in arms.values():
+        L += [f"### Arm `{o['arm']}` ({len(o['dofs'])} DOFs: {', '.join(o['dofs'])}), "
+              f"run {o['date_utc']} UTC", "", arm_markdown(o)]
+    L += ["### Targets", "", "End to end with histories (the default); each arm's ratios "
+          "from its own run.", "", "| arm | target | measured | met |", "|---|---|---|---|"]
+    for o in arms.values():
+        L += [f"| {o['arm']} | {t['target']} | {t['text']} | {'yes' if t['met'] else '**no**'} |"
+              for t in o["targets"]]
+    return "\n".join(L) + "\n"
+
+
+def arm_markdown(o) -> str:
+    """One arm's results: machine and load, the run table, the n-scaling."""
     n = o["patients"]
     m = o["machine"]
     base = o["naive_core"]["scaled_s"]
@@ -465,25 +524,6 @@ def markdown(o) -> str:
     L.append(f"Batched Taylor expm vs `scipy.linalg.expm` on {x['matrices']} augmented "
              f"{x['size']}×{x['size']} ETDRK4 matrices: {x['armctl_taylor_s']:.3f} s vs "
              f"{x['scipy_expm_s']:.3f} s, max relative difference {x['max_rel_difference']:.1e}.")
-    r = o["speedup_vs_naive_core"]
-    L += ["", "Targets of issue 11 in this run (end to end with histories, the default):", "",
-          "| target | measured | met |", "|---|---|---|"]
-
-    def row(name, value, ok):
-        L.append(f"| {name} | {value} | {'yes' if ok else '**no**'} |")
-
-    if "end_to_end_numba" in r:
-        row("end to end ≥ 150× (a), numba", f"{r['end_to_end_numba']:.0f}× "
-            f"({r['end_to_end_numba_no_histories']:.0f}× with `histories=False`)",
-            r["end_to_end_numba"] >= 150)
-    row("end to end ≥ 50× (a), numpy only", f"{r['end_to_end_numpy']:.0f}× "
-        f"({r['end_to_end_numpy_no_histories']:.0f}× with `histories=False`)",
-        r["end_to_end_numpy"] >= 50)
-    worst = max(acc["armctl_" + b] for b in ("numba", "numpy") if "armctl_" + b in acc)
-    row("accuracy ≤ 1e-6 m or rad vs rtol 1e-10", f"{worst:.1e}", worst <= 1e-6)
-    if "integration_over_floor" in o:
-        row("integration within 2× of the stepping floor", f"{o['integration_over_floor']:.2f}×",
-            o["integration_over_floor"] <= 2)
     L += ["", "(e) n-scaling, `histories=False`, each in a fresh process (default workers and "
           "chunking):", "", "| patients | backend | workers | chunk | time [s] | "
           "peak RSS process [MB] | peak RSS largest worker [MB] |", "|---|---|---|---|---|---|---|"]
@@ -498,6 +538,9 @@ def main(argv=None):
     if argv[:1] == ["--child-scaling"]:
         return child(argv[1:])
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--arm", type=lambda s: s.split(","), default=["thesis", "arm6"],
+                    help=f"arm models, comma-separated (of {', '.join(ARM_MODELS)}; default "
+                         "thesis,arm6)")
     ap.add_argument("--patients", type=int, default=1000)
     ap.add_argument("--core", type=int, default=50, help="patients timed in the core loop (a)")
     ap.add_argument("--naive", type=int, default=5, help="patients timed end to end (b)")
@@ -515,17 +558,24 @@ def main(argv=None):
     ap.add_argument("--smoke", action="store_true",
                     help="a few patients, one repeat: checks that the script runs")
     args = ap.parse_args(argv)
+    unknown = [a for a in args.arm if a not in ARM_MODELS]
+    if unknown:
+        ap.error(f"--arm: unknown arm model(s) {unknown} (known: {', '.join(ARM_MODELS)})")
     if args.smoke:
         args.patients, args.core, args.naive, args.tight, args.repeat = 12, 2, 1, 2, 1
         args.scaling, args.scaling_numpy_max = [16], 16
     if args.out is None:
         args.out = (Path(tempfile.mkdtemp(prefix="bench_montecarlo-smoke-")) if args.smoke
                     else HERE / "results")
-    out = run_benchmark(args)
+    path = args.out / "bench_montecarlo.json"
+    old = json.loads(path.read_text()).get("arms", {}) if path.exists() else {}
+    new = {a: run_benchmark(a, args) for a in args.arm}
+    out = {"arms": {a: new.get(a, old.get(a)) for a in ARM_MODELS if a in new or a in old}}
     md = markdown(out)
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "bench_montecarlo.json").write_text(json.dumps(out, indent=2) + "\n")
-    (args.out / "bench_montecarlo.md").write_text(md)
+    for name, text in ((path.name, json.dumps(out, indent=2) + "\n"), ("bench_montecarlo.md", md)):
+        with atomic_open(args.out / name, "w", encoding="utf-8") as fh:
+            fh.write(text)
     print(md)
     print(f"written to {args.out}", file=sys.stderr)
     return out
