@@ -275,6 +275,58 @@ def expm_comparison(run, n=1000, h=4e-3):
 # ---------------------------------------------------------------------------
 # Main
 # ---------------------------------------------------------------------------
+def end_to_end(p, backends, args):
+    """(c) ``monte_carlo`` end to end on each backend, after a warm-up (imports, kernel
+    cache load): ``({key: stats}, {key: last run})``."""
+    n = args.patients
+    runs, stats_all = {}, {}
+    for b in backends:
+        e = Engine(backend=b, quiet=True)
+        monte_carlo(p, n=4, seed=args.seed, engine=e)
+        # The first full-size run of the process, timed on its own: it also pays the first
+        # faults of the result arrays (transparent huge pages, ~200 MB) that later runs reuse;
+        # then WARMUP untimed runs, so the medians below are the steady state of a process.
+        stats, _ = timed(lambda e=e: monte_carlo(p, n=n, seed=args.seed, engine=e), 1)
+        stats_all[b + "_first"] = stats
+        timed(lambda e=e: monte_carlo(p, n=n, seed=args.seed, engine=e), WARMUP)
+        stats, runs[b] = timed(lambda e=e: monte_carlo(p, n=n, seed=args.seed, engine=e),
+                               args.repeat)
+        stats_all[b] = stats
+        stats, _ = timed(lambda e=e: monte_carlo(p, n=n, seed=args.seed, engine=e,
+                                                 histories=False), args.repeat)
+        stats_all[b + "_no_histories"] = stats
+        # The same with the finer step h = 4 ms (stride 4): the accuracy/cost trade-off.
+        stats, runs[b + "_h4"] = timed(lambda e=e: monte_carlo(
+            p, n=n, seed=args.seed, engine=e, stride=4), args.repeat)
+        stats_all[b + "_h4"] = stats
+    return stats_all, runs
+
+
+def integration(p, run, x0, backends, args):
+    """(c) the integration alone on each backend and the compiled stepping floor, on the
+    run's own patients, initial states ``x0`` and torque, interleaved round after round."""
+    n, nq, t, stride = run.n, x0.shape[1] // 2, run.timepts, run.settings["stride"]
+    params = run.params
+    torque = grid_torque(np.ascontiguousarray(run.torque), t)
+    fns = {b: (lambda b=b: simulate_nonlinear_batch(
+        params, x0, t, torque, stride=stride, velocities=False, backend=b)) for b in backends}
+    if "numba" in backends:
+        h = stride * (t[1] - t[0])
+        nsteps = (t.size - 1) // stride
+        T_all = np.ascontiguousarray(torque(t[0] + 0.5 * h * np.arange(2 * nsteps + 1)))
+        A = np.ascontiguousarray(np.moveaxis(batch_jacobian(params, x0.T, torque=T_all[:, 0]),
+                                             2, 0))
+        coef = etdrk4_coefficients(A, h, stride=stride, nout=nq)
+        kargs = (kernels.model_functions(params), kernels.pack_parameters(params, n),
+                 np.zeros(n), np.ascontiguousarray(x0), T_all, *coef,
+                 np.ascontiguousarray(A[:, nq:]), np.array(divergence_limits(p.model)), t,
+                 stride, 1, nsteps, nq)
+        fns["coefficients"] = lambda: etdrk4_coefficients(A, h, stride=stride, nout=nq)
+        fns["numba_stepping_floor"] = lambda: kernels.etdrk4_kernel(*kargs)
+    # Interleaved: the integration and the floor it is compared with, round after round.
+    return timed_interleaved(fns, args.repeat, warmup=INTEGRATION_WARMUP)[0]
+
+
 def run_benchmark(arm, args) -> dict:
     """Every measurement of the module docstring on the arm model ``arm`` (its name)."""
     p = arm_model(arm).defaults()
@@ -293,59 +345,18 @@ def run_benchmark(arm, args) -> dict:
     if "numba" in backends and not args.smoke:
         out["numba_compile"] = compile_cost(arm)
 
-    # (c) end to end, both backends (after a warm-up: imports, kernel cache load).
-    runs = {}
-    out["end_to_end"] = {}
-    for b in backends:
-        e = Engine(backend=b, quiet=True)
-        monte_carlo(p, n=4, seed=args.seed, engine=e)
-        # The first full-size run of the process, timed on its own: it also pays the first
-        # faults of the result arrays (transparent huge pages, ~200 MB) that later runs reuse;
-        # then WARMUP untimed runs, so the medians below are the steady state of a process.
-        stats, _ = timed(lambda e=e: monte_carlo(p, n=n, seed=args.seed, engine=e), 1)
-        out["end_to_end"][b + "_first"] = stats
-        timed(lambda e=e: monte_carlo(p, n=n, seed=args.seed, engine=e), WARMUP)
-        stats, runs[b] = timed(lambda e=e: monte_carlo(p, n=n, seed=args.seed, engine=e),
-                               args.repeat)
-        out["end_to_end"][b] = stats
-        stats, _ = timed(lambda e=e: monte_carlo(p, n=n, seed=args.seed, engine=e,
-                                                 histories=False), args.repeat)
-        out["end_to_end"][b + "_no_histories"] = stats
-        # The same with the finer step h = 4 ms (stride 4): the accuracy/cost trade-off.
-        stats, runs[b + "_h4"] = timed(lambda e=e: monte_carlo(
-            p, n=n, seed=args.seed, engine=e, stride=4), args.repeat)
-        out["end_to_end"][b + "_h4"] = stats
+    out["end_to_end"], runs = end_to_end(p, backends, args)
     run = runs[backends[0]]
     t = run.timepts
     out["method"] = run.settings["method"]
-    stride = run.settings["stride"]
     if len(backends) == 2:
         out["backends_max_difference"] = {
             k: float(np.nanmax(np.abs(getattr(runs["numba"], k) - getattr(runs["numpy"], k))))
             for k in ("simulated", "torque", "torque_error", "final_errors", "settling_time",
                       "overshoot")}
 
-    # (c) integration alone and the stepping floor, on the run's own inputs.
-    params = run.params
     x0 = np.hstack([run.simulated[:, :, 0], np.zeros((n, nq))])
-    torque = grid_torque(np.ascontiguousarray(run.torque), t)
-    fns = {b: (lambda b=b: simulate_nonlinear_batch(
-        params, x0, t, torque, stride=stride, velocities=False, backend=b)) for b in backends}
-    if "numba" in backends:
-        h = stride * (t[1] - t[0])
-        nsteps = (t.size - 1) // stride
-        T_all = np.ascontiguousarray(torque(t[0] + 0.5 * h * np.arange(2 * nsteps + 1)))
-        A = np.ascontiguousarray(np.moveaxis(batch_jacobian(params, x0.T, torque=T_all[:, 0]),
-                                             2, 0))
-        coef = etdrk4_coefficients(A, h, stride=stride, nout=nq)
-        kargs = (kernels.model_functions(params), kernels.pack_parameters(params, n),
-                 np.zeros(n), np.ascontiguousarray(x0), T_all, *coef,
-                 np.ascontiguousarray(A[:, nq:]), np.array(divergence_limits(p.model)), t,
-                 stride, 1, nsteps, nq)
-        fns["coefficients"] = lambda: etdrk4_coefficients(A, h, stride=stride, nout=nq)
-        fns["numba_stepping_floor"] = lambda: kernels.etdrk4_kernel(*kargs)
-    # Interleaved: the integration and the floor it is compared with, round after round.
-    out["integration"], _ = timed_interleaved(fns, args.repeat, warmup=INTEGRATION_WARMUP)
+    out["integration"] = integration(p, run, x0, backends, args)
 
     # (a) the naive core loop, same torque samples and initial states as the run.
     patients = run.patients
