@@ -449,10 +449,10 @@ def markdown(results) -> str:
     arms = results["arms"]
     L = []
     for o in arms.values():
-        L += [f"### Arm `{o['arm']}` ({len(o['dofs'])} DOFs: {', '.join(o['dofs'])}), "
-              f"run {o['date_utc']} UTC", "", arm_markdown(o)]
-    L += ["### Targets", "", "End to end with histories (the default); each arm's ratios "
-          "from its own run.", "", "| arm | target | measured | met |", "|---|---|---|---|"]
+        L += [f"**Arm `{o['arm']}`** ({len(o['dofs'])} DOFs: {', '.join(o['dofs'])}), "
+              f"run {o['date_utc']} UTC.", "", arm_markdown(o)]
+    L += ["**Targets**, end to end with histories (the default); each arm's ratios from its own "
+          "run:", "", "| arm | target | measured | met |", "|---|---|---|---|"]
     for o in arms.values():
         L += [f"| {o['arm']} | {t['target']} | {t['text']} | {'yes' if t['met'] else '**no**'} |"
               for t in o["targets"]]
