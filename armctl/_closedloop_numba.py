@@ -18,10 +18,10 @@ them), with
   ``ξ̇ = Ac ξ + Bc e + Baw (T − T_u)``, back-calculation anti-windup) or the
   sliding-mode computed-torque law on row 5 of eq. (3.43)
   (:class:`~armctl.controllers.SlidingModeController`), the torque saturated
-  at ±``torque_limit``; ``smc`` (None, or ``[λ, η, φ]``) selects the law
-  by its type, and ``Cc`` None is the open loop's null law (no controller):
-  three compiled specialisations of the one loop, each with the others'
-  code folded away;
+  at ±``torque_limit``; ``smc`` (empty, or ``[λ, η, φ]``) selects the law
+  at run time, and ``Cc`` None is the open loop's null law (no controller):
+  two compiled specialisations of the one loop, the open loop's with the
+  laws' code folded away;
 * the accelerations of eq. (3.43) from :mod:`armctl._kernels_numba`;
 * the sensor noise interpolated inline between its samples;
 * the dense output, the applied torque at the output samples and the
@@ -95,7 +95,7 @@ def _saturate(tu, lim):
 def _unsaturated(fns, X, col, sig, Cc, law, smc, phr, y, yr, e, dz):
     """``T_u = T_ff + u_fb`` [N·m] at the state X and time column col (fills y, yr, e, dz).
 
-    The law of :meth:`armctl.controllers.Controller.feedback` (``smc`` None)
+    The law of :meth:`armctl.controllers.Controller.feedback` (``smc`` empty)
     or of :class:`~armctl.controllers.SlidingModeController` (``smc = [λ, η,
     φ]``, nominal parameters ``Pn``, ``phr[col] = Φ(x_ref)``, the actuated
     coordinate ``ia``), or, with ``Cc`` None (no controller: the null law of
@@ -109,7 +109,7 @@ def _unsaturated(fns, X, col, sig, Cc, law, smc, phr, y, yr, e, dz):
     idx = sig[8]
     Dc, Pn, ia = law[2], law[5], law[8]
     nq = sig[0].shape[0]
-    if smc is None:
+    if smc.size == 0:
         s1 = 0.0
         for j in range(idx.size):
             s1 += Dc[j] * e[j]
@@ -213,7 +213,7 @@ def _matvec(MT, x, out):
 def _linear_output(X, cxi, col, sig, Dc, nc, y, yr, e, dz):
     """``T_u`` of the linear law given ``cxi = Cc ξ`` (the dense output's combined row).
 
-    As :func:`_unsaturated` for ``smc`` None, with ``Cc ξ`` summed from the
+    As :func:`_unsaturated` for ``smc`` empty, with ``Cc ξ`` summed from the
     dense-output weights instead of from the controller states.
     """
     _measure(X, col, sig, y, yr, e, dz)
@@ -416,76 +416,137 @@ def _output(fns, jj, xs, dall, sidx, full, wi, rr, cx, reduced, sig, Cc, law, sm
 
 
 @_jit
-def _patient(i, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid, refgen, outs):
-    """Integrate patient i; write ``pos[i]``, ``torque[i]``, ``final[i]``, ``when[i]``.
+def _signals(i, fns, P, signals, Cc, refgen, nt, outs):
+    """Patient i's signal record ``(ref_q, ref_v, tff, ks, has_noise, S, nk, nw, idx)``.
 
-    Returns True if the patient diverged. ``coef = (eX2, p1h, Gend, Gd,
-    Alow)``; ``signals = (ref_q, ref_v, tff, ks, has_noise, noise, nk, nw,
-    idx)``; ``law = (Ac, Bc, Dc, Baw, exact, Pn, lim, combined, ia)``;
-    ``grid = (stride, substeps, nsteps)``; ``refgen`` as in
-    :func:`_references`; ``outs = (pos, torque, final, when, ref_out,
-    ff_out, need_out)``. Output j reads the references, feedforward and noise
-    weights at time column j, the stage time ``k·h/2`` at column ``ks[k]``:
-    sampled, or formed here from the unit curves when ``curves`` is not
-    empty. The steps are those of :func:`armctl.integrators.etdrk4_step`, the
-    dense output and the check those of the numpy steps: a step whose outputs
-    leave the bounds or are not finite (or whose end state is not finite)
-    diverges at its first output, or, in the open loop, at the first such
-    output itself (the initial state checked too).
-
-    The law is chosen by the arguments' types, so that numba compiles each
-    case as a specialisation of its own with the other cases' code folded
-    away: ``Cc`` None is the open loop, the null law (no controller states,
-    no measured signal, no limit, the torque ``tff`` at the stage times,
-    nothing in ``torque`` or ``final``; ``z0[i]`` the hand excitation [m],
-    ``substeps`` steps per output with ``stride`` 1); else ``smc`` None is
-    the linear record, an array the sliding-mode law. ``combined``: the dense
-    weights ``Gd`` hold the displacements and the linear law's one combined
-    row ``[Dc S, Cc] X`` (closedloop._dense_rows), else rows ``:pos.shape[1]``
-    at least (every row where the grid ends inside a step).
+    The references and the feedforward are the sampled rows of ``signals``,
+    or, in the closed loop with unit curves in ``refgen``, formed here
+    (:func:`_references`, which also fills ``outs[4:7]``).
     """
-    eX2, p1h, Gend, Gd, Alow = coef
-    pos, torque, final, when = outs[0], outs[1], outs[2], outs[3]
-    stride, substeps, nsteps = grid
-    ol = Cc is None
-    nq = bounds.size
-    d = x0.shape[1]
-    nout = pos.shape[1]
-    store = not ol and torque.shape[0] > 0
-    zi = z0[i] if ol else 0.0   # no hand excitation in the closed loop
-    m = p1h.shape[2]            # nq, or the columns of closedloop._remainder_basis
-    nt = t.size
-    nint = nt - 1
-    ncol = Gend.shape[2]
-    idx = signals[8]
-    mi = 0 if ol else idx.size
-    linear = smc is None
-    ET = np.ascontiguousarray(eX2[i].T)      # this patient's coefficients, for _matvec
-    PhT = np.ascontiguousarray(p1h[i].T)
     rq, rv, ff = signals[0][i], signals[1][i], signals[2][i]
     if Cc is not None:
         if refgen[0].shape[0] > 0:
             rq, rv, ff = _references(i, fns, refgen, P[i], nt, outs[4], outs[5], outs[6])
-    sig = (rq, rv, ff, signals[3], signals[4], signals[5][i], signals[6], signals[7], idx)
-    # Rows of the dense output the law reads: the displacements and the measured
-    # states (all rows for the SMC), or rows :nq and the linear law's one combined
-    # row [Dc S, Cc] X (etdrk4_coefficients combine=, closedloop._dense_rows).
-    reduced = law[7] and not ol
+    return (rq, rv, ff, signals[3], signals[4], signals[5][i], signals[6], signals[7],
+            signals[8])
+
+
+@_jit
+def _dense_layout(nout, idx, nq, d, linear, reduced, Cc):
+    """Rows of the dense output the law reads: ``(r1, rr, cx)``.
+
+    The displacements and the measured states (all rows for the sliding-mode
+    law), or rows ``:nq`` and the linear law's one combined row ``[Dc S, Cc] X``
+    (``reduced``: etdrk4_coefficients combine=, closedloop._dense_rows). ``r1``:
+    rows checked between the steps, ``rr``: rows formed, ``cx``: 1 if the
+    combined row or ``Cc ξ`` is formed after them.
+    """
     r1 = nout
-    for j in range(mi):
-        r1 = max(r1, idx[j] + 1)
+    if Cc is not None:
+        for j in range(idx.size):
+            r1 = max(r1, idx[j] + 1)
     if not linear or r1 > 2 * nq:
         r1 = 2 * nq
     if reduced:
         r1 = nq
     rr = r1 if linear else d
     cx = 1 if reduced or (linear and Cc is not None and Cc.size > 0) else 0
+    return r1, rr, cx
+
+
+@_ijit
+def _dense_state(Gdi, sidx, jj, nint, stride, xn, v, dall, wi, rr, xs):
+    """The state at interior output ``sidx`` of the step into ``xs`` (the rows formed).
+
+    The step's end state at its last output; every row (the final state) where
+    the grid ends inside the step; else the ``rr`` rows of ``dall``.
+    """
+    if sidx == stride - 1:
+        for r in range(xn.size):
+            xs[r] = xn[r]
+    elif jj == nint:
+        for r in range(xn.size):
+            acc_r = 0.0
+            for k in range(v.size):
+                acc_r += Gdi[sidx, r, k] * v[k]
+            xs[r] = acc_r
+    else:
+        for r in range(rr):
+            xs[r] = dall[sidx * wi + r]
+
+
+@_ijit
+def _out_of_bounds(xs, rows, bounds):
+    """Whether a row ``:rows`` of ``xs`` is not finite or a displacement leaves ``bounds``."""
+    bad = False
+    for r in range(rows):
+        if not math.isfinite(xs[r]):
+            bad = True
+    for r in range(bounds.size):
+        if abs(xs[r]) > bounds[r]:
+            bad = True
+    return bad
+
+
+@_jit
+def _mark_diverged(i, first, t, outs, store, ol):
+    """Patient i diverged at output ``first``: NaN from there on, ``when[i]`` its time."""
+    pos, torque, final, when = outs[0], outs[1], outs[2], outs[3]
+    when[i] = t[first]
+    for jj in range(first, t.size):
+        for r in range(pos.shape[1]):
+            pos[i, r, jj] = np.nan
+        if store:
+            torque[i, jj] = np.nan
+    if not ol:
+        for r in range(final.shape[1]):
+            final[i, r] = np.nan
+
+
+@_jit
+def _patient(i, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid, refgen, outs):
+    """Integrate patient i; write ``pos[i]``, ``torque[i]``, ``final[i]``, ``when[i]``.
+
+    Returns True if the patient diverged. ``coef = (eX2, p1h, Gend, Gd,
+    Alow)``; ``signals = (ref_q, ref_v, tff, ks, has_noise, noise, nk, nw,
+    idx)``; ``law = (Ac, Bc, Dc, Baw, exact, Pn, lim, combined, ia)``; ``smc``
+    empty for the linear record, else ``[λ, η, φ]``; ``grid = (stride,
+    substeps, nsteps)``; ``refgen`` as in :func:`_references`; ``outs = (pos,
+    torque, final, when, ref_out, ff_out, need_out)``. Output j reads the
+    signals at time column j, the stage time ``k·h/2`` at column ``ks[k]``.
+    The steps are those of :func:`armctl.integrators.etdrk4_step`, the dense
+    output and the check those of the numpy steps: a step whose outputs leave
+    the bounds or are not finite (or whose end state is not finite) diverges
+    at its first output, or, in the open loop, at the first such output itself
+    (the initial state checked too). ``Cc`` None is the open loop, the null
+    law (its own specialisation: no controller states, no measured signal, the
+    torque ``tff`` at the stage times, nothing in ``torque`` or ``final``;
+    ``z0[i]`` the hand excitation [m], ``substeps`` steps per output with
+    ``stride`` 1).
+    """
+    eX2, p1h, Gend, Gd, Alow = coef
+    pos, torque, final = outs[0], outs[1], outs[2]
+    stride, substeps, nsteps = grid
+    ol = Cc is None
+    nq = bounds.size
+    d = x0.shape[1]
+    store = not ol and torque.shape[0] > 0
+    zi = z0[i] if ol else 0.0   # no hand excitation in the closed loop
+    m = p1h.shape[2]            # nq, or the columns of closedloop._remainder_basis
+    nint = t.size - 1
+    mi = 0 if ol else signals[8].size
+    linear = smc.size == 0
+    ET = np.ascontiguousarray(eX2[i].T)      # this patient's coefficients, for _matvec
+    PhT = np.ascontiguousarray(p1h[i].T)
+    sig = _signals(i, fns, P, signals, Cc, refgen, t.size, outs)
+    reduced = law[7] and not ol
+    r1, rr, cx = _dense_layout(pos.shape[1], signals[8], nq, d, linear, reduced, Cc)
     wi = rr + cx
     nin = (stride - 1) * wi
     GI = _weights(Gd[i], Gend[i], Cc, rr, cx, reduced, linear)
     phr = np.empty(0)
-    if smc is not None:
-        phr = _reference_phi(fns, rq, rv, law[5])
+    if not linear:
+        phr = _reference_phi(fns, sig[0], sig[1], law[5])
     # The four stage states [x, a, b, c] and their remainders [Nu, Na, Nb, Nc] as rows.
     XS = np.empty((4, d))
     NS = np.empty((4, m))
@@ -494,23 +555,17 @@ def _patient(i, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid, re
         x[r] = x0[i, r]
     work = (np.empty(mi), np.empty(mi), np.empty(mi), np.empty(mi), np.empty(m), np.empty(d),
             np.empty(d), np.empty(d))
-    ex = False
-    if Cc is not None:
-        ex = law[4][i]
-    v = np.empty(ncol)
+    ex = False if ol else law[4][i]
+    v = np.empty(Gend.shape[2])
     dall = np.empty(GI.shape[1])
     xn = np.empty(d)
     xs = np.empty(d)
-    for r in range(nout):
+    for r in range(pos.shape[1]):
         pos[i, r, 0] = x[r]
     if Cc is not None:         # (torque[i, 0], the law at t = 0, is the caller's)
         for r in range(d):     # final (n, d): the closed loop's end states
             final[i, r] = x[r]
-    first = -1
-    if ol:
-        for r in range(nq):
-            if not math.isfinite(x[r]) or abs(x[r]) > bounds[r]:
-                first = 0
+    first = 0 if ol and _out_of_bounds(x, nq, bounds) else -1
     j = 0
     step = 0
     while first < 0 and step < nsteps:
@@ -527,35 +582,17 @@ def _patient(i, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid, re
         for sidx in range(mm):
             jj = j + 1 + sidx
             full = sidx == stride - 1 or jj == nint or not linear
-            if sidx == stride - 1:
-                for r in range(d):
-                    xs[r] = xn[r]
-            elif jj == nint:                              # all rows: the final state
-                for r in range(d):
-                    acc_r = 0.0
-                    for k in range(ncol):
-                        acc_r += Gd[i, sidx, r, k] * v[k]
-                    xs[r] = acc_r
-            else:
-                for r in range(rr):
-                    xs[r] = dall[sidx * wi + r]
-            for r in range(d if full else r1):
-                if not math.isfinite(xs[r]):
-                    bad = True
-            for r in range(nq):
-                if abs(xs[r]) > bounds[r]:
-                    bad = True
-            for r in range(nout):
+            _dense_state(Gd[i], sidx, jj, nint, stride, xn, v, dall, wi, rr, xs)
+            bad = _out_of_bounds(xs, d if full else r1, bounds) or bad
+            for r in range(pos.shape[1]):
                 pos[i, r, jj] = xs[r]
             if ol and (bad or (sidx == mm - 1 and endbad)):
                 first = jj
                 break
-            if Cc is not None:
-                if store:
-                    torque[i, jj], nonfinite = _output(fns, jj, xs, dall, sidx, full, wi, rr,
-                                                       cx, reduced, sig, Cc, law, smc, phr,
-                                                       work)
-                    bad = bad or nonfinite
+            if Cc is not None and store:
+                torque[i, jj], nonfinite = _output(fns, jj, xs, dall, sidx, full, wi, rr, cx,
+                                                   reduced, sig, Cc, law, smc, phr, work)
+                bad = bad or nonfinite
         if first >= 0:
             break
         if bad:
@@ -569,15 +606,7 @@ def _patient(i, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid, re
         step += 1
     if first < 0:
         return False
-    when[i] = t[first]
-    for jj in range(first, nt):
-        for r in range(nout):
-            pos[i, r, jj] = np.nan
-        if store:
-            torque[i, jj] = np.nan
-    if not ol:
-        for r in range(d):
-            final[i, r] = np.nan
+    _mark_diverged(i, first, t, outs, store, ol)
     return True
 
 
@@ -593,7 +622,7 @@ def _open_loop_all(lo, hi, fns, P, z0, x0, coef, tff, bounds, t, grid, pos, when
     refgen = (np.empty((0, 2, 0, 0)), e2, e2, False, e1)
     outs = (pos, e2, e2, when, e3, e2, e2)
     for i in range(lo, hi):
-        bad[i] = _patient(i, fns, P, z0, x0, coef, signals, None, law, None, bounds, t, grid,
+        bad[i] = _patient(i, fns, P, z0, x0, coef, signals, None, law, e1, bounds, t, grid,
                           refgen, outs)
 
 

@@ -219,7 +219,6 @@ def closed_loop(p: ArmParameters, controller: Controller, *, patient=None, z0: f
     c = _check_controller(controller)
     feedforward = _check_feedforward(feedforward)
     _check_noise(noise, p.model)
-    lim = c.torque_limit
     try:
         z0 = float(z0)
     except (TypeError, ValueError):
@@ -228,8 +227,6 @@ def closed_loop(p: ArmParameters, controller: Controller, *, patient=None, z0: f
         raise ValueError(f"z0 must be finite [m], got {z0!r}")
     q0 = nonlinear_equilibrium(patient, z0=z0)
     refs = closed_loop_references(p, q0, feedforward)
-    idx = c.measured_index
-    m = idx.size
     meas = list(c.measured)
     noise_in = [f"n_{s}" for s in meas]
     model = p.model
@@ -238,6 +235,27 @@ def closed_loop(p: ArmParameters, controller: Controller, *, patient=None, z0: f
     arm = ct.nlsys(plant.updfcn, None, inputs=list(model.inputs), states=states,
                    outputs=states, name="arm", params=patient.to_dict())
 
+    refs_at = _reference_signals(p, refs, feedforward)
+    if c.kind != "lqg":
+        systems = [arm, _feedback_system(c, refs_at, meas, noise_in)]
+    else:
+        systems = [arm, *_lqg_systems(c, model, refs_at, meas, noise_in)]
+    sys = ct.interconnect(systems, inputs=["z0", "dz0"] + noise_in,
+                          outputs=list(model.dofs) + ["T"], name=f"closed_loop_{c.kind}")
+    # The initial state in the interconnection's order of the systems.
+    sizes = {"arm": np.concatenate([q0, np.zeros(len(q0))])}
+    if c.kind != "lqg":
+        sizes["ctrl"] = np.zeros(c.nstates)
+    else:
+        sizes["ctrl"] = np.zeros(1)
+        sizes["est"] = np.concatenate([np.zeros(ns),
+                                       np.asarray(c.design["kalman_covariance"]).reshape(-1)])
+    sys.initial_state = np.concatenate([sizes[s.name] for s in systems])
+    return sys
+
+
+def _reference_signals(p, refs, feedforward):
+    """``refs_at(t) = (x_ref, T_ff)``: the reference state and feedforward torque at t [s]."""
     memo = {}
 
     def refs_at(t):
@@ -247,73 +265,81 @@ def closed_loop(p: ArmParameters, controller: Controller, *, patient=None, z0: f
             xr = np.concatenate([states.position[0, :, 0], states.velocity[0, :, 0]])
             memo.update(t=t, value=(xr, float(_feedforward(p, states, feedforward)[0, 0])))
         return memo["value"]
+    return refs_at
 
-    def law(t, xi, u):
-        # The update and output functions evaluate the law at the same point in turn.
+
+def _memoized(law):
+    """``law(t, xi, u)`` evaluated once per point (the update and output functions ask in turn)."""
+    memo = {}
+
+    def at(t, xi, u):
         key = (t, xi.tobytes(), u.tobytes())
         if memo.get("key") != key:
-            memo.update(key=key, law=_law(t, xi, u))
+            memo.update(key=key, law=law(t, xi, u))
         return memo["law"]
+    return at
 
-    if c.kind != "lqg":
-        def _law(t, xi, u):
-            xr, tff = refs_at(t)
-            y = u[:m] + u[m:2 * m]
-            yr = xr[idx]
-            ufb, xid = c.feedback(y - yr, xi, y, yr)
-            tu = tff + float(ufb)
-            tt = min(max(tu, -lim), lim)
-            return tt, np.asarray(xid, dtype=float) + c.Baw * (tt - tu)
 
-        ctrl = ct.nlsys(lambda t, x, u, params: law(t, x, u)[1],
-                        lambda t, x, u, params: np.array([law(t, x, u)[0]]),
-                        inputs=meas + noise_in, outputs=["T"], states=list(c.states),
-                        name="ctrl")
-        systems = [arm, ctrl]
-    else:
-        d = c.design
-        K = c.gain
-        Kx, ki = K[0, :ns], float(K[0, ns])
-        e_names = [f"e_{s}" for s in meas]
-        xhat = [f"xhat[{i}]" for i in range(ns)]
-        Ts = d["noise_sample_time_s"]
-        QN = np.array([[d["disturbance_std_Nm"] ** 2 * Ts]])
-        RN = np.diag(np.asarray(d["sensor_noise_std"]) ** 2 * Ts)
-        lin = ct.ss(c.A, c.B, np.eye(ns)[idx], np.zeros((m, 1)), inputs=["dT"],
-                    outputs=e_names)
-        P0 = np.asarray(d["kalman_covariance"])
-        est = ct.create_estimator_iosystem(lin, QN, RN, P0=P0, name="est",
-                                           measurement_labels=e_names, control_labels=["dT"])
-        aw = float(c.Baw[-1])
+def _feedback_system(c, refs_at, meas, noise_in):
+    """The law of :meth:`Controller.feedback` as the system ``ctrl`` (inputs y, noise; output T)."""
+    idx, m, lim = c.measured_index, len(meas), c.torque_limit
 
-        def _law(t, xi, u):
-            xr, tff = refs_at(t)
-            y = u[:m] + u[m:2 * m]
-            e = y - xr[idx]
-            xh = u[2 * m:2 * m + ns]
-            tu = tff - float(Kx @ xh) - ki * float(xi[0])
-            tt = min(max(tu, -lim), lim)
-            return tt, tff, e, np.array([e[meas.index(model.actuated)] + aw * (tt - tu)])
+    def _law(t, xi, u):
+        xr, tff = refs_at(t)
+        y = u[:m] + u[m:2 * m]
+        yr = xr[idx]
+        ufb, xid = c.feedback(y - yr, xi, y, yr)
+        tu = tff + float(ufb)
+        tt = min(max(tu, -lim), lim)
+        return tt, np.asarray(xid, dtype=float) + c.Baw * (tt - tu)
 
-        def out(t, x, u, params):
-            tt, tff, e, _ = law(t, x, u)
-            return np.concatenate([[tt, tt - tff], e])
+    law = _memoized(_law)
+    return ct.nlsys(lambda t, x, u, params: law(t, x, u)[1],
+                    lambda t, x, u, params: np.array([law(t, x, u)[0]]),
+                    inputs=meas + noise_in, outputs=["T"], states=list(c.states), name="ctrl")
 
-        ctrl = ct.nlsys(lambda t, x, u, params: law(t, x, u)[3], out,
-                        inputs=meas + noise_in + xhat, outputs=["T", "dT"] + e_names,
-                        states=list(c.states[-1:]), name="ctrl")
-        systems = [arm, ctrl, est]
-    sys = ct.interconnect(systems, inputs=["z0", "dz0"] + noise_in,
-                          outputs=list(model.dofs) + ["T"], name=f"closed_loop_{c.kind}")
-    # The initial state in the interconnection's order of the systems.
-    sizes = {"arm": np.concatenate([q0, np.zeros(len(q0))])}
-    if c.kind != "lqg":
-        sizes["ctrl"] = np.zeros(c.nstates)
-    else:
-        sizes["ctrl"] = np.zeros(1)
-        sizes["est"] = np.concatenate([np.zeros(ns), P0.reshape(-1)])
-    sys.initial_state = np.concatenate([sizes[s.name] for s in systems])
-    return sys
+
+def _lqg_systems(c, model, refs_at, meas, noise_in):
+    """The LQG's ``ctrl`` (the θ-error integrator and the torque) and its Kalman estimator ``est``.
+
+    ``est`` is ``control.create_estimator_iosystem`` on the design
+    linearization, with the measured deviations ``e_<signal>`` and the
+    applied feedback torque ``dT`` as its inputs.
+    """
+    idx, m, lim = c.measured_index, len(meas), c.torque_limit
+    ns = len(model.states)
+    d = c.design
+    Kx, ki = c.gain[0, :ns], float(c.gain[0, ns])
+    e_names = [f"e_{s}" for s in meas]
+    xhat = [f"xhat[{i}]" for i in range(ns)]
+    Ts = d["noise_sample_time_s"]
+    QN = np.array([[d["disturbance_std_Nm"] ** 2 * Ts]])
+    RN = np.diag(np.asarray(d["sensor_noise_std"]) ** 2 * Ts)
+    lin = ct.ss(c.A, c.B, np.eye(ns)[idx], np.zeros((m, 1)), inputs=["dT"], outputs=e_names)
+    est = ct.create_estimator_iosystem(lin, QN, RN, P0=np.asarray(d["kalman_covariance"]),
+                                       name="est", measurement_labels=e_names,
+                                       control_labels=["dT"])
+    aw = float(c.Baw[-1])
+
+    def _law(t, xi, u):
+        xr, tff = refs_at(t)
+        y = u[:m] + u[m:2 * m]
+        e = y - xr[idx]
+        xh = u[2 * m:2 * m + ns]
+        tu = tff - float(Kx @ xh) - ki * float(xi[0])
+        tt = min(max(tu, -lim), lim)
+        return tt, tff, e, np.array([e[meas.index(model.actuated)] + aw * (tt - tu)])
+
+    law = _memoized(_law)
+
+    def out(t, x, u, params):
+        tt, tff, e, _ = law(t, x, u)
+        return np.concatenate([[tt, tt - tff], e])
+
+    ctrl = ct.nlsys(lambda t, x, u, params: law(t, x, u)[3], out,
+                    inputs=meas + noise_in + xhat, outputs=["T", "dT"] + e_names,
+                    states=list(c.states[-1:]), name="ctrl")
+    return ctrl, est
 
 
 # ---------------------------------------------------------------------------
@@ -547,16 +573,12 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
         Divergence bounds of ``|q|`` [m, rad] (default
         :func:`armctl.integrators.divergence_limits`).
     backend : {"auto", "numpy", "numba"}, default "auto"
-        The ETDRK4 steps as batched numpy expressions, or the compiled
-        kernel (optional extra ``armctl[fast]``: one patient at a time with
-        the law, the dense output, the torque and the divergence check
-        inline, patients in parallel threads). "auto" is numba when it is
-        importable and the controller's law has a compiled twin (the linear
-        record and :class:`~armctl.controllers.SlidingModeController`). The
-        two give the same states to rounding (~1e-15 m, rad: the numpy law
-        sums ``Dc e`` and ``Cc ξ`` by BLAS, the kernel in sequence) and the
-        same torque to ~3e-11 N·m (the PID's and LQG's large gains;
-        ``tests/test_closedloop.py`` holds them to 1e-12 and 1e-10).
+        Batched numpy steps or the compiled kernel (optional extra
+        ``armctl[fast]``); "auto" is numba when it is importable and the law
+        has a compiled twin (the linear record and
+        :class:`~armctl.controllers.SlidingModeController`). The same states
+        to rounding (~1e-15 m, rad) and torque to ~3e-11 N·m (the PID's and
+        LQG's large gains: the numpy law sums ``Dc e`` and ``Cc ξ`` by BLAS).
     patient_torque : bool, default False
         Also return ``needed_torque``, each patient's own row-5 torque along
         its reference (the Monte Carlo's torque error), formed in the same
@@ -579,19 +601,12 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     -----
     ETDRK4 on ``Ẋ = A_i X + N_i(X, t)`` for ``X = [x; ξ]`` (arm and
     controller states), ``A_i`` the closed-loop Jacobian of patient i at its
-    initial state (for the linear controller record unsaturated at t = 0 the
-    arm's Jacobian and the law's exact torque coupling and controller rows,
-    else central differences of the closed-loop right-hand side), with the
-    propagators and dense output of
-    :func:`armctl.integrators.etdrk4_coefficients` between steps. The torque
-    of the output samples is the law evaluated on the dense states. The
-    references on the output (and stage) times are
+    initial state (:func:`_initial_jacobian`), with the propagators and dense
+    output of :func:`armctl.integrators.etdrk4_coefficients`; the torque of
+    the output samples is the law on the dense states. The references are
     :meth:`armctl.ReferenceBatch.sample` (double precision) and the
-    feedforward torque along them :func:`armctl.feedforward_torque`; the
-    compiled kernel forms the same numbers itself from the unit curves
-    (:meth:`armctl.ReferenceBatch.unit_curves`, the products of
-    :func:`armctl.kernels.reference_torques`) for the nonlinear feedforward
-    or none. Both backends use the same Jacobian and propagators.
+    feedforward :func:`armctl.feedforward_torque`; the compiled kernel forms
+    the same numbers from the unit curves (:meth:`armctl.ReferenceBatch.unit_curves`).
     """
     check_params(p, "p")
     c = _check_controller(controller)
@@ -599,94 +614,23 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     noise = _check_noise(noise, p.model)
     lim = c.torque_limit
     backend = _resolve_backend(backend, c)
-    if not isinstance(params, dict):
-        params = stack_parameters(params)
-    P = {k: np.asarray(v, dtype=float) for k, v in params.items()}
-    model = p.model
-    nq = len(model.dofs)
-    ns = 2 * nq
-    q0 = np.atleast_2d(np.asarray(initial, dtype=float))
-    n = q0.shape[0]
-    if q0.shape != (n, nq) or not np.all(np.isfinite(q0)):
-        raise ValueError(f"initial must be finite with shape (n, {nq}), got {q0.shape}")
-    t, dt = uniform_grid(timepts, "timepts", start=0.0)
-    if isinstance(stride, bool) or not isinstance(stride, (int, np.integer)) or stride < 1:
-        raise ValueError(f"stride must be a positive integer, got {stride!r}")
-    b = np.ascontiguousarray(check_bounds(bounds, model)[:, 0])
-    stride = int(stride)
+    P, q0, t, dt, stride, b = _check_batch(p.model, params, initial, timepts, stride, bounds)
+    n, nq = q0.shape
     h = stride * dt
     idx = c.measured_index
-    nc = c.nstates
-    d = ns + nc
     nsteps = -(-(t.size - 1) // stride)
-    if indices is None:
-        indices = np.arange(n)
-    inp = _sample_inputs(p, q0, t, h, nsteps, stride, feedforward, noise, indices, idx,
-                         backend, P if patient_torque else None)
-
-    def law(X, yr, nz, tff, parts=False):
-        # The applied torque and ξ̇ (with parts: also T − T_u, what the anti-windup reads).
-        y = X[idx] + nz
-        ufb, xid = c.feedback(y - yr, X[ns:], y, yr)
-        tu = tff + ufb
-        tt = np.clip(tu, -lim, lim)
-        if not nc:
-            return (tt, xid, None) if parts else (tt, xid)
-        aw = c.Baw.reshape((-1,) + (1,) * np.ndim(tt)) * (tt - tu)
-        return (tt, xid + aw, tt - tu) if parts else (tt, xid + aw)
-
-    def F_low(X, yr, nz, tff):
-        # Rows 5: of F (the kinematic rows ẋ_q = ẋ_rates are linear, exact in A).
-        tt, xid = law(X, yr, nz, tff)
-        acc = accelerations(X[:nq], X[nq:ns], P, torque=tt)
-        return np.concatenate([acc, xid]) if nc else acc
-
-    def N_low(X, yr, nz, tff, Alow, exact, reduced):
-        # F_low − Alow X; for the patients with exact controller rows (the mask exact)
-        # those rows are Bc (noise − y_ref) + Baw (T − T_u) (the kernel's arithmetic),
-        # or, reduced (_remainder_basis), their coordinates [noise − y_ref; T − T_u].
-        if not exact.any():
-            return F_low(X, yr, nz, tff) - _mv(Alow, X)
-        tt, xid, dtu = law(X, yr, nz, tff, parts=True)
-        acc = accelerations(X[:nq], X[nq:ns], P, torque=tt) - _mv(Alow[:nq], X)
-        if reduced:
-            return np.concatenate([acc, nz - yr, dtu[None]])
-        rows = c.Bc @ (nz - yr) + c.Baw[:, None] * dtu
-        if not exact.all():
-            rows = np.where(exact, rows, xid - _mv(Alow[nq:], X))
-        return np.concatenate([acc, rows])
-
-    X = np.zeros((d, n))
-    X[:nq] = q0.T
-    # Closed-loop Jacobian at the initial state, t = 0: column 0.
-    yr0, nz0 = (a[:, :, 0] for a in inp.measured(idx, np.zeros(1, dtype=np.int64)))
-    tf0 = inp.tff[:, 0]
-    law0 = law(X, yr0, nz0, tf0, parts=True)
-    A = np.empty((d, d, n))
-    A[nq:] = _arm_rows(c, P, X, law0[0], lim, idx, lambda XX: F_low(XX, yr0, nz0, tf0))
-    A[:nq] = 0.0
-    A[np.arange(nq), np.arange(nq, ns)] = 1.0        # exact kinematic rows
-    exact = _exact_controller_rows(c, A, law0, lim, idx)
-    # The ETDRK4 propagators of the open-loop integrator (B = [0; I]: the
-    # remainder N is zero in the kinematic rows), patients first.
-    rows = _dense_rows(c, t.size - 1, stride)
-    combine = None
-    if rows is not None:
-        # The torque's one combination of the state: u_fb = −([Dc S, Cc] X + Dc (noise − y_ref)).
-        combine = np.zeros((1, d))
-        combine[0, idx] = c.Dc[0]
-        combine[0, ns:] = c.Cc[0]
-    coefficients = etdrk4_coefficients(np.moveaxis(A, 2, 0), h, stride=stride, nout=rows,
-                                       method="auto", combine=combine,
-                                       basis=_remainder_basis(c, exact), backend=backend,
-                                       dofs=nq)
+    inp = _sample_inputs(p, q0, t, h, nsteps, stride, feedforward, noise,
+                         np.arange(n) if indices is None else indices, idx, backend,
+                         P if patient_torque else None)
+    law, F_low, N_low = _numpy_law(c, P, nq)
+    X, A, exact, law0 = _initial_jacobian(c, P, q0, inp, law, F_low)
+    rows, coefficients = _coefficients(c, A, exact, t, h, stride, backend)
     args = (q0, X, A, exact, coefficients, inp, t, stride, nsteps, b)
     reference, tff = inp.ref_q[:, :, :t.size], inp.tff[:, :t.size]
     needed = inp.needed
     if backend == "numba":
-        pos, torque, final, bad, when, sampled = _steps_numba(c, lim, P, idx, feedforward,
-                                                              p, patient_torque, law0[0],
-                                                              *args)
+        pos, torque, final, bad, when, sampled = _steps_numba(
+            c, lim, P, idx, feedforward, p, patient_torque, law0[0], *args)
         if sampled is not None:
             reference, tff, needed = sampled
     else:
@@ -697,6 +641,113 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
                            final_state=final, status=status, diverged_at=when,
                            method=f"closed-loop ETDRK4, fixed step {h:.3g} s",
                            needed_torque=needed)
+
+
+def _check_batch(model, params, initial, timepts, stride, bounds):
+    """The checked ``P, q0 (n, nq), t, dt, stride, bounds (nq,)`` of a batch (ValueError)."""
+    if not isinstance(params, dict):
+        params = stack_parameters(params)
+    P = {k: np.asarray(v, dtype=float) for k, v in params.items()}
+    nq = len(model.dofs)
+    q0 = np.atleast_2d(np.asarray(initial, dtype=float))
+    n = q0.shape[0]
+    if q0.shape != (n, nq) or not np.all(np.isfinite(q0)):
+        raise ValueError(f"initial must be finite with shape (n, {nq}), got {q0.shape}")
+    t, dt = uniform_grid(timepts, "timepts", start=0.0)
+    if isinstance(stride, bool) or not isinstance(stride, (int, np.integer)) or stride < 1:
+        raise ValueError(f"stride must be a positive integer, got {stride!r}")
+    b = np.ascontiguousarray(check_bounds(bounds, model)[:, 0])
+    return P, q0, t, dt, int(stride), b
+
+
+def _numpy_law(c, P, nq):
+    """``law, F_low, N_low`` of the numpy steps for the patients ``P`` (patients last).
+
+    ``law(X, yr, nz, tff, parts=False)``: the applied torque and ξ̇ (with
+    ``parts`` also ``T − T_u``, what the anti-windup reads); ``F_low``: rows
+    nq: of the closed loop's right-hand side; ``N_low``: ``F_low − Alow X``,
+    for the patients with exact controller rows (:func:`_exact_controller_rows`)
+    those rows ``Bc (noise − y_ref) + Baw (T − T_u)`` (the kernel's
+    arithmetic), or, ``reduced`` (:func:`_remainder_basis`), their
+    coordinates ``[noise − y_ref; T − T_u]``.
+    """
+    idx, nc, lim = c.measured_index, c.nstates, c.torque_limit
+    ns = 2 * nq
+
+    def law(X, yr, nz, tff, parts=False):
+        y = X[idx] + nz
+        ufb, xid = c.feedback(y - yr, X[ns:], y, yr)
+        tu = tff + ufb
+        tt = np.clip(tu, -lim, lim)
+        if not nc:
+            return (tt, xid, None) if parts else (tt, xid)
+        aw = c.Baw.reshape((-1,) + (1,) * np.ndim(tt)) * (tt - tu)
+        return (tt, xid + aw, tt - tu) if parts else (tt, xid + aw)
+
+    def F_low(X, yr, nz, tff):
+        # (The kinematic rows ẋ_q = ẋ_rates are linear, exact in A.)
+        tt, xid = law(X, yr, nz, tff)
+        acc = accelerations(X[:nq], X[nq:ns], P, torque=tt)
+        return np.concatenate([acc, xid]) if nc else acc
+
+    def N_low(X, yr, nz, tff, Alow, exact, reduced):
+        if not exact.any():
+            return F_low(X, yr, nz, tff) - _mv(Alow, X)
+        tt, xid, dtu = law(X, yr, nz, tff, parts=True)
+        acc = accelerations(X[:nq], X[nq:ns], P, torque=tt) - _mv(Alow[:nq], X)
+        if reduced:
+            return np.concatenate([acc, nz - yr, dtu[None]])
+        rows = c.Bc @ (nz - yr) + c.Baw[:, None] * dtu
+        if not exact.all():
+            rows = np.where(exact, rows, xid - _mv(Alow[nq:], X))
+        return np.concatenate([acc, rows])
+    return law, F_low, N_low
+
+
+def _initial_jacobian(c, P, q0, inp, law, F_low):
+    """The initial states X (d, n), the closed-loop Jacobian A (d, d, n) there, at t = 0.
+
+    Returns ``X, A, exact, law0``: the mask of the patients with the law's
+    exact controller rows (:func:`_exact_controller_rows`) and ``law(X,
+    parts=True)`` at t = 0 (time column 0).
+    """
+    n, nq = q0.shape
+    ns, idx, lim = 2 * nq, c.measured_index, c.torque_limit
+    d = ns + c.nstates
+    X = np.zeros((d, n))
+    X[:nq] = q0.T
+    yr0, nz0 = (a[:, :, 0] for a in inp.measured(idx, np.zeros(1, dtype=np.int64)))
+    tf0 = inp.tff[:, 0]
+    law0 = law(X, yr0, nz0, tf0, parts=True)
+    A = np.empty((d, d, n))
+    A[nq:] = _arm_rows(c, P, X, law0[0], lim, idx, lambda XX: F_low(XX, yr0, nz0, tf0))
+    A[:nq] = 0.0
+    A[np.arange(nq), np.arange(nq, ns)] = 1.0        # exact kinematic rows
+    exact = _exact_controller_rows(c, A, law0, lim, idx)
+    return X, A, exact, law0
+
+
+def _coefficients(c, A, exact, t, h, stride, backend):
+    """``rows`` (:func:`_dense_rows`) and the ETDRK4 coefficients of A (d, d, n), patients first.
+
+    The propagators of the open-loop integrator (B = [0; I]: the remainder N
+    is zero in the kinematic rows); with ``rows``, the dense output's one
+    combined row ``[Dc S, Cc] X`` of the torque ``u_fb = −([Dc S, Cc] X + Dc
+    (noise − y_ref))``.
+    """
+    nq = len(c.params.model.dofs)
+    d = A.shape[0]
+    rows = _dense_rows(c, t.size - 1, stride)
+    combine = None
+    if rows is not None:
+        combine = np.zeros((1, d))
+        combine[0, c.measured_index] = c.Dc[0]
+        combine[0, 2 * nq:] = c.Cc[0]
+    coefficients = etdrk4_coefficients(np.moveaxis(A, 2, 0), h, stride=stride, nout=rows,
+                                       method="auto", combine=combine,
+                                       basis=_remainder_basis(c, exact), backend=backend,
+                                       dofs=nq)
+    return rows, coefficients
 
 
 def _arm_rows(c, P, X, tt, lim, idx, F_low0):
@@ -913,8 +964,8 @@ def _steps_numba(c, lim, P, idx, feedforward, p, patient_torque, torque0, q0, X,
     if _compiled_law(c) == "smc":
         Pn = kernels.pack_parameters(c.params, 1)[0]
         smc = np.array([c.lam, c.eta, c.phi], dtype=float)
-    else:                 # the linear record (smc None selects the linear law)
-        Pn, smc = np.zeros(npar), None
+    else:                 # the linear record (an empty smc selects the linear law)
+        Pn, smc = np.zeros(npar), np.zeros(0)
     noise = inp.noise if inp.noise is not None else np.zeros((n, 0, 0))
     pos = np.empty((n, nq, t.size))
     torque = np.empty((n, t.size))
@@ -937,7 +988,7 @@ def _steps_numba(c, lim, P, idx, feedforward, p, patient_torque, torque0, q0, X,
         curves, fin, delta = np.zeros((0, 2, nq, 0)), np.zeros((0, nq)), np.zeros((0, nq))
         ref_out, ff_out, sampled = np.zeros((0, nq, 0)), np.zeros((0, 0)), None
     Pff = kernels.pack_parameters(p, 1)[0]
-    combined = smc is None and Gd.shape[2] < d     # _dense_rows: rows :nq + [Dc S, Cc] X
+    combined = smc.size == 0 and Gd.shape[2] < d     # _dense_rows: rows :nq + [Dc S, Cc] X
     signals = (inp.ref_q, inp.ref_v, inp.tff, inp.ks, inp.noise is not None, noise, inp.nk,
                inp.nw, idx.astype(np.int64))
     law = (c2(c.Ac), c2(c.Bc), c2(c.Dc[0]), c2(c.Baw), exact, Pn, float(lim), combined,
