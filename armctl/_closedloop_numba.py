@@ -50,6 +50,10 @@ _jit = numba.njit(cache=True, error_model="numpy", nogil=True)
 # The law and the remainder run ~12 times per step with many array arguments:
 # inlined at the numba level, they cost no call.
 _ijit = numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
+# The stepping loop of one patient, with the pieces above inlined: it allocates
+# nothing, so it is compiled without reference counting (no NRT) and passing or
+# slicing its arrays costs no atomic increments.
+_loop = numba.njit(cache=True, error_model="numpy", nogil=True, _nrt=False)
 
 
 @_ijit
@@ -91,7 +95,7 @@ def _saturate(tu, lim):
     return tt
 
 
-@_jit
+@_ijit
 def _unsaturated(fns, X, col, sig, Cc, law, smc, phr, y, yr, e, dz):
     """``T_u = T_ff + u_fb`` [N·m] at the state X and time column col (fills y, yr, e, dz).
 
@@ -363,7 +367,7 @@ def _stages(fns, k, ol, ks, XS, NS, Pi, zi, Ai, ET, PhT, sig, Cc, law, smc, phr,
                 cc[r] = s1[r] + s2[r]
 
 
-@_jit
+@_ijit
 def _combine(XS, NS, GI, v, dall):
     """``v = [x, N_u, N_a + N_b, N_c]`` and ``dall = GIᵀ v`` (every stored row of the step)."""
     d, m = XS.shape[1], NS.shape[1]
@@ -503,63 +507,26 @@ def _mark_diverged(i, first, t, outs, store, ol):
             final[i, r] = np.nan
 
 
-@_jit
-def _patient(i, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid, refgen, outs):
-    """Integrate patient i; write ``pos[i]``, ``torque[i]``, ``final[i]``, ``when[i]``.
+@_loop
+def _integrate(i, fns, Pi, zi, xi, ET, PhT, Gdi, Ai, GI, sig, Cc, law, smc, phr, ex, bounds, t,
+               grid, layout, bufs, outs):
+    """The steps of patient i from the state ``xi``; the first diverged output, or −1.
 
-    Returns True if the patient diverged. ``coef = (eX2, p1h, Gend, Gd,
-    Alow)``; ``signals = (ref_q, ref_v, tff, ks, has_noise, noise, nk, nw,
-    idx)``; ``law = (Ac, Bc, Dc, Baw, exact, Pn, lim, combined, ia)``; ``smc``
-    empty for the linear record, else ``[λ, η, φ]``; ``grid = (stride,
-    substeps, nsteps)``; ``refgen`` as in :func:`_references`; ``outs = (pos,
-    torque, final, when, ref_out, ff_out, need_out)``. Output j reads the
-    signals at time column j, the stage time ``k·h/2`` at column ``ks[k]``.
-    The steps are those of :func:`armctl.integrators.etdrk4_step`, the dense
-    output and the check those of the numpy steps: a step whose outputs leave
-    the bounds or are not finite (or whose end state is not finite) diverges
-    at its first output, or, in the open loop, at the first such output itself
-    (the initial state checked too). ``Cc`` None is the open loop, the null
-    law (its own specialisation: no controller states, no measured signal, the
-    torque ``tff`` at the stage times, nothing in ``torque`` or ``final``;
-    ``z0[i]`` the hand excitation [m], ``substeps`` steps per output with
-    ``stride`` 1).
+    ``layout = (linear, reduced, r1, rr, cx, store)`` (:func:`_dense_layout`),
+    ``bufs = (XS, NS, work, v, dall, xn, xs)`` the work arrays of
+    :func:`_patients`; the other arguments are patient i's rows of its.
     """
-    eX2, p1h, Gend, Gd, Alow = coef
     pos, torque, final = outs[0], outs[1], outs[2]
     stride, substeps, nsteps = grid
+    linear, reduced, r1, rr, cx, store = layout
+    XS, NS, work, v, dall, xn, xs = bufs
     ol = Cc is None
-    nq = bounds.size
-    d = x0.shape[1]
-    store = not ol and torque.shape[0] > 0
-    zi = z0[i] if ol else 0.0   # no hand excitation in the closed loop
-    m = p1h.shape[2]            # nq, or the columns of closedloop._remainder_basis
-    nint = t.size - 1
-    mi = 0 if ol else signals[8].size
-    linear = smc.size == 0
-    ET = np.ascontiguousarray(eX2[i].T)      # this patient's coefficients, for _matvec
-    PhT = np.ascontiguousarray(p1h[i].T)
-    sig = _signals(i, fns, P, signals, Cc, refgen, t.size, outs)
-    reduced = law[7] and not ol
-    r1, rr, cx = _dense_layout(pos.shape[1], signals[8], nq, d, linear, reduced, Cc)
+    nq, d, nint = bounds.size, xi.size, t.size - 1
     wi = rr + cx
     nin = (stride - 1) * wi
-    GI = _weights(Gd[i], Gend[i], Cc, rr, cx, reduced, linear)
-    phr = np.empty(0)
-    if not linear:
-        phr = _reference_phi(fns, sig[0], sig[1], law[5])
-    # The four stage states [x, a, b, c] and their remainders [Nu, Na, Nb, Nc] as rows.
-    XS = np.empty((4, d))
-    NS = np.empty((4, m))
     x = XS[0]
     for r in range(d):
-        x[r] = x0[i, r]
-    work = (np.empty(mi), np.empty(mi), np.empty(mi), np.empty(mi), np.empty(m), np.empty(d),
-            np.empty(d), np.empty(d))
-    ex = False if ol else law[4][i]
-    v = np.empty(Gend.shape[2])
-    dall = np.empty(GI.shape[1])
-    xn = np.empty(d)
-    xs = np.empty(d)
+        x[r] = xi[r]
     for r in range(pos.shape[1]):
         pos[i, r, 0] = x[r]
     if Cc is not None:         # (torque[i, 0], the law at t = 0, is the caller's)
@@ -569,8 +536,8 @@ def _patient(i, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid, re
     j = 0
     step = 0
     while first < 0 and step < nsteps:
-        _stages(fns, 2 * step, ol, sig[3], XS, NS, P[i], zi, Alow[i], ET, PhT, sig, Cc, law,
-                smc, phr, work, ex)
+        _stages(fns, 2 * step, ol, sig[3], XS, NS, Pi, zi, Ai, ET, PhT, sig, Cc, law, smc, phr,
+                work, ex)
         _combine(XS, NS, GI, v, dall)
         endbad = False
         for r in range(d):
@@ -582,7 +549,7 @@ def _patient(i, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid, re
         for sidx in range(mm):
             jj = j + 1 + sidx
             full = sidx == stride - 1 or jj == nint or not linear
-            _dense_state(Gd[i], sidx, jj, nint, stride, xn, v, dall, wi, rr, xs)
+            _dense_state(Gdi, sidx, jj, nint, stride, xn, v, dall, wi, rr, xs)
             bad = _out_of_bounds(xs, d if full else r1, bounds) or bad
             for r in range(pos.shape[1]):
                 pos[i, r, jj] = xs[r]
@@ -604,35 +571,65 @@ def _patient(i, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid, re
         for r in range(d):
             x[r] = xn[r]
         step += 1
-    if first < 0:
-        return False
-    _mark_diverged(i, first, t, outs, store, ol)
-    return True
-
-
-# The open loop: _patient with the null law (Cc None: its own specialisation).
-@_jit
-def _open_loop_all(lo, hi, fns, P, z0, x0, coef, tff, bounds, t, grid, pos, when, bad):
-    e1 = np.empty(0)
-    e2 = np.empty((0, 0))
-    e3 = np.empty((0, 0, 0))
-    ei = np.empty(0, dtype=np.int64)
-    signals = (e3, e3, tff, ei, False, e3, ei, e1, ei)
-    law = (e2, e2, e1, e1, np.empty(0, dtype=np.bool_), e1, np.inf, False, 0)
-    refgen = (np.empty((0, 2, 0, 0)), e2, e2, False, e1)
-    outs = (pos, e2, e2, when, e3, e2, e2)
-    for i in range(lo, hi):
-        bad[i] = _patient(i, fns, P, z0, x0, coef, signals, None, law, e1, bounds, t, grid,
-                          refgen, outs)
+    return first
 
 
 @_jit
-def _closed_loop_all(lo, hi, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid,
-                     refgen, outs, bad):
+def _patients(lo, hi, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid, refgen,
+              outs, bad):
+    """Integrate the patients ``lo:hi``: ``pos``, ``torque``, ``final``, ``when``, ``bad``.
+
+    ``coef = (eX2, p1h, Gend, Gd, Alow)``; ``signals = (ref_q, ref_v, tff,
+    ks, has_noise, noise, nk, nw, idx)``; ``law = (Ac, Bc, Dc, Baw, exact,
+    Pn, lim, combined, ia)``; ``smc`` empty for the linear record, else ``[λ,
+    η, φ]``; ``grid = (stride, substeps, nsteps)``; ``refgen`` as in
+    :func:`_references`; ``outs = (pos, torque, final, when, ref_out, ff_out,
+    need_out)``. Output j reads the signals at time column j, the stage time
+    ``k·h/2`` at column ``ks[k]``. The steps are those of
+    :func:`armctl.integrators.etdrk4_step`, the dense output and the check
+    those of the numpy steps: a step whose outputs leave the bounds or are not
+    finite (or whose end state is not finite) diverges at its first output,
+    or, in the open loop, at the first such output itself (the initial state
+    checked too). ``Cc`` None is the open loop, the null law (its own
+    specialisation: no controller states, no measured signal, the torque
+    ``tff`` at the stage times, nothing in ``torque`` or ``final``; ``z0[i]``
+    the hand excitation [m], ``substeps`` steps per output with ``stride`` 1).
+    """
+    eX2, p1h, Gend, Gd, Alow = coef
+    ol = Cc is None
+    nq, d, m = bounds.size, x0.shape[1], p1h.shape[2]
+    mi = 0 if ol else signals[8].size
+    if smc is None:           # the open loop
+        linear = True
+    else:
+        linear = smc.size == 0
+    reduced = law[7] and not ol
+    r1, rr, cx = _dense_layout(outs[0].shape[1], signals[8], nq, d, linear, reduced, Cc)
+    layout = (linear, reduced, r1, rr, cx, not ol and outs[1].shape[0] > 0)
+    # The four stage states [x, a, b, c] and their remainders [Nu, Na, Nb, Nc] as rows
+    # (m: nq, or the columns of closedloop._remainder_basis), the law's signals, the
+    # matrix-vector products, the step's combination, its end state and an output's.
+    bufs = (np.empty((4, d)), np.empty((4, m)),
+            (np.empty(mi), np.empty(mi), np.empty(mi), np.empty(mi), np.empty(m),
+             np.empty(d), np.empty(d), np.empty(d)),
+            np.empty(Gend.shape[2]), np.empty((grid[0] - 1) * (rr + cx) + d), np.empty(d),
+            np.empty(d))
     for i in range(lo, hi):
-        bad[i] = _patient(i, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid,
-                          refgen, outs)
+        zi = z0[i] if ol else 0.0   # no hand excitation in the closed loop
+        ET = np.ascontiguousarray(eX2[i].T)      # this patient's coefficients, for _matvec
+        PhT = np.ascontiguousarray(p1h[i].T)
+        sig = _signals(i, fns, P, signals, Cc, refgen, t.size, outs)
+        GI = _weights(Gd[i], Gend[i], Cc, rr, cx, reduced, linear)
+        phr = np.empty(0) if linear else _reference_phi(fns, sig[0], sig[1], law[5])
+        ex = False if ol else law[4][i]
+        first = _integrate(i, fns, P[i], zi, x0[i], ET, PhT, Gd[i], Alow[i], GI, sig, Cc, law,
+                           smc, phr, ex, bounds, t, grid, layout, bufs, outs)
+        bad[i] = first >= 0
+        if first >= 0:
+            _mark_diverged(i, first, t, outs, layout[5], ol)
 
 
-#: ``{name: dispatcher}`` (patients ``lo:hi`` first, as in :mod:`armctl._kernels_numba`)
-KERNELS = {"open_loop": _open_loop_all, "closed_loop": _closed_loop_all}
+#: ``{name: dispatcher}`` (patients ``lo:hi`` first, as in :mod:`armctl._kernels_numba`): the
+#: open loop is the null law (``Cc`` None, its own specialisation, see
+#: :func:`armctl.kernels.etdrk4_kernel`).
+KERNELS = {"open_loop": _patients, "closed_loop": _patients}

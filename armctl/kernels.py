@@ -262,9 +262,15 @@ def etdrk4_kernel(fns, P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride
     out = np.empty((n, nout, t.size))
     when = np.full(n, np.nan)
     bad = np.zeros(n, dtype=np.bool_)
+    # The null law: empty signals and law records of the closed loop's types, Cc None.
+    e1, e2, e3, ei = np.empty(0), np.empty((0, 0)), np.empty((0, 0, 0)), np.empty(0, np.int64)
+    signals = (e3, e3, T, ei, False, e3, ei, e1, ei)
+    law = (e2, e2, e1, e1, np.empty(0, dtype=np.bool_), e1, np.inf, False, 0)
+    refgen = (np.empty((0, 2, 0, 0)), e2, e2, False, e1)
     patient_blocks(compiled_kernel("open_loop", module="_closedloop_numba"), n, fns, P, z0, x0,
-                   (eX2, p1h, Gend, Gd, Alow), T, bounds, t,
-                   (int(stride), int(substeps), int(nsteps)), out, when, bad)
+                   (eX2, p1h, Gend, Gd, Alow), signals, None, law, None, bounds, t,
+                   (int(stride), int(substeps), int(nsteps)), refgen,
+                   (out, e2, e2, when, e3, e2, e2), bad)
     return out, bad, when
 
 
