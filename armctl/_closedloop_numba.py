@@ -50,9 +50,10 @@ _jit = numba.njit(cache=True, error_model="numpy", nogil=True)
 # The law and the remainder run ~12 times per step with many array arguments:
 # inlined at the numba level, they cost no call.
 _ijit = numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
-# The stepping loop of one patient, with the pieces above inlined: it allocates
-# nothing, so it is compiled without reference counting (no NRT) and passing or
-# slicing its arrays costs no atomic increments.
+# The stepping loop of one patient and its small leaves allocate nothing: compiled
+# without reference counting (no NRT), passing or slicing their arrays costs no
+# atomic increments. The loop's pieces with many arguments are inlined into it
+# (_ijit); the leaves with few are left to LLVM to inline (each compiled once).
 _loop = numba.njit(cache=True, error_model="numpy", nogil=True, _nrt=False)
 
 
@@ -84,7 +85,7 @@ def _measure(X, col, sig, y, yr, e, dz):
         dz[j] = nz - r
 
 
-@_ijit
+@_loop
 def _saturate(tu, lim):
     """``clip(tu, −lim, lim)`` (NaN stays NaN, as in numpy)."""
     tt = tu
@@ -196,7 +197,7 @@ def _remainder(fns, X, col, Pi, zi, Alow, sig, Cc, law, smc, phr, y, yr, e, dz, 
         out[r] = out[r] - a1
 
 
-@_ijit
+@_loop
 def _matvec(MT, x, out):
     """``out = M x`` (rows ``:out.size``) from ``MT = Mᵀ``, each row summed in column order.
 
@@ -367,7 +368,7 @@ def _stages(fns, k, ol, ks, XS, NS, Pi, zi, Ai, ET, PhT, sig, Cc, law, smc, phr,
                 cc[r] = s1[r] + s2[r]
 
 
-@_ijit
+@_loop
 def _combine(XS, NS, GI, v, dall):
     """``v = [x, N_u, N_a + N_b, N_c]`` and ``dall = GIᵀ v`` (every stored row of the step)."""
     d, m = XS.shape[1], NS.shape[1]
@@ -479,7 +480,7 @@ def _dense_state(Gdi, sidx, jj, nint, stride, xn, v, dall, wi, rr, xs):
             xs[r] = dall[sidx * wi + r]
 
 
-@_ijit
+@_loop
 def _out_of_bounds(xs, rows, bounds):
     """Whether a row ``:rows`` of ``xs`` is not finite or a displacement leaves ``bounds``."""
     bad = False
