@@ -156,8 +156,6 @@ def _check_controller(controller):
     return controller
 
 
-
-
 def closed_loop(p: ArmParameters, controller: Controller, *, patient=None, z0: float = 0.15,
                 feedforward: str = "nonlinear", noise=None) -> ct.InterconnectedSystem:
     """The patient's nonlinear arm under a two-degree-of-freedom feedback controller.
@@ -581,8 +579,7 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
         LQG's large gains: the numpy law sums ``Dc e`` and ``Cc ξ`` by BLAS).
     patient_torque : bool, default False
         Also return ``needed_torque``, each patient's own row-5 torque along
-        its reference (the Monte Carlo's torque error), formed in the same
-        pass as the feedforward.
+        its reference (the Monte Carlo's torque error).
 
     Returns
     -------
@@ -593,7 +590,7 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     ------
     ValueError
         For bad shapes, a non-uniform grid, an unknown ``backend``, or
-        ``backend="numba"`` with a law that has no compiled twin.
+        ``backend="numba"`` for a law without a compiled twin.
     ImportError
         For ``backend="numba"`` without numba.
 
@@ -960,19 +957,16 @@ def _steps_numba(c, lim, P, idx, feedforward, p, patient_torque, torque0, q0, X,
     fn = kernels.compiled_kernel("closed_loop", module="_closedloop_numba")
     n, d, nq = X.shape[1], X.shape[0], q0.shape[1]
     eX2, p1h, Gend, Gd = coefficients
-    npar = len(p.model.parameters)
     if _compiled_law(c) == "smc":
-        Pn = kernels.pack_parameters(c.params, 1)[0]
-        smc = np.array([c.lam, c.eta, c.phi], dtype=float)
+        Pn, smc = kernels.pack_parameters(c.params, 1)[0], np.array([c.lam, c.eta, c.phi])
     else:                 # the linear record (an empty smc selects the linear law)
-        Pn, smc = np.zeros(npar), np.zeros(0)
+        Pn, smc = np.zeros(len(p.model.parameters)), np.zeros(0)
     noise = inp.noise if inp.noise is not None else np.zeros((n, 0, 0))
     pos = np.empty((n, nq, t.size))
     torque = np.empty((n, t.size))
     torque[:, 0] = torque0
     final = np.empty((n, d))
-    when = np.full(n, np.nan)
-    bad = np.zeros(n, dtype=np.bool_)
+    when, bad = np.full(n, np.nan), np.zeros(n, dtype=np.bool_)
 
     def c2(M):
         return np.ascontiguousarray(M, dtype=np.float64)

@@ -606,24 +606,7 @@ def lqg_controller(p: ArmParameters, Q=None, R=None, *, noise=None,
     A, B = base.A, base.B
     idx = [states.index(s) for s in measured]
     C = np.eye(ns)[idx]
-    QN = np.array([[w * w * Ts]])
-    if np.any(sigma <= 0.0):
-        raise ValueError(f"noise: the Kalman filter needs a positive standard deviation for "
-                         f"every measured signal {measured}, got {sigma.tolist()}")
-    RN = np.diag(sigma**2 * Ts)
-    # The process noise enters through B: B·QN·Bᵀ, formed and symmetrised here (the
-    # product python-control forms from G = B is not symmetric to the last bit for
-    # every B, and it refuses it: "QN must be a symmetric matrix").
-    QB = B @ QN @ B.T
-    QB = 0.5 * (QB + QB.T)
-    try:
-        L, P, E = ct.lqe(A, np.eye(ns), C, QB, RN)
-    except Exception as exc:  # noqa: BLE001 - slycot/scipy raise various types
-        given = dict(zip(measured, sigma.tolist(), strict=True))
-        raise ValueError(f"noise, disturbance: the Kalman filter design failed for the "
-                         f"standard deviations {given} and disturbance {w:g} N·m "
-                         f"({exc})") from None
-    L = np.asarray(L, dtype=float)
+    L, P, E = _kalman_gain(A, B, C, w, Ts, sigma, measured)
     _check_stable("noise, disturbance", A - L @ C, "Kalman estimator")
     K = base.gain
     Kx, ki = K[:, :ns], float(K[0, ns])
@@ -648,6 +631,32 @@ def lqg_controller(p: ArmParameters, Q=None, R=None, *, noise=None,
                       design=design)
     _check_stable("Q, R, noise", ctrl.closed_loop_matrix(), "LQG closed loop")
     return ctrl
+
+
+def _kalman_gain(A, B, C, w, Ts, sigma, measured):
+    """Steady-state Kalman gain ``L``, covariance and estimator poles (``control.lqe``).
+
+    Process noise ``QN = w²·Ts`` through B, sensor noise ``RN = diag(σ²·Ts)``;
+    ValueError naming ``noise`` (and ``disturbance``) when the design fails.
+    """
+    QN = np.array([[w * w * Ts]])
+    if np.any(sigma <= 0.0):
+        raise ValueError(f"noise: the Kalman filter needs a positive standard deviation for "
+                         f"every measured signal {measured}, got {sigma.tolist()}")
+    RN = np.diag(sigma**2 * Ts)
+    # The process noise enters through B: B·QN·Bᵀ, formed and symmetrised here (the
+    # product python-control forms from G = B is not symmetric to the last bit for
+    # every B, and it refuses it: "QN must be a symmetric matrix").
+    QB = B @ QN @ B.T
+    QB = 0.5 * (QB + QB.T)
+    try:
+        L, P, E = ct.lqe(A, np.eye(A.shape[0]), C, QB, RN)
+    except Exception as exc:  # noqa: BLE001 - slycot/scipy raise various types
+        given = dict(zip(measured, sigma.tolist(), strict=True))
+        raise ValueError(f"noise, disturbance: the Kalman filter design failed for the "
+                         f"standard deviations {given} and disturbance {w:g} N·m "
+                         f"({exc})") from None
+    return np.asarray(L, dtype=float), P, E
 
 
 def _check_measured(measured, model):
