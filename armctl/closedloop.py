@@ -958,7 +958,8 @@ def _steps_numba(c, lim, P, idx, feedforward, p, patient_torque, torque0, q0, X,
     n, d, nq = X.shape[1], X.shape[0], q0.shape[1]
     eX2, p1h, Gend, Gd = coefficients
     if _compiled_law(c) == "smc":
-        Pn, smc = kernels.pack_parameters(c.params, 1)[0], np.array([c.lam, c.eta, c.phi])
+        Pn = kernels.pack_parameters(c.params, 1)[0]
+        smc = np.array([c.lam, c.eta, c.phi], dtype=float)
     else:                 # the linear record (an empty smc selects the linear law)
         Pn, smc = np.zeros(len(p.model.parameters)), np.zeros(0)
     noise = inp.noise if inp.noise is not None else np.zeros((n, 0, 0))
