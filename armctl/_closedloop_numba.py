@@ -5,7 +5,10 @@ Not public: :func:`armctl.closedloop.simulate_closed_loop_batch` calls it
 pattern is that of :mod:`armctl._kernels_numba`: every function compiled with
 ``cache=True`` and ``nogil``, one outer loop over the patients ``lo:hi`` (run
 in blocks on threads by :func:`armctl.kernels.patient_blocks`), and the
-module-level :data:`KERNELS` registry.
+module-level :data:`KERNELS` registry. The loop allocates each block's work
+arrays and each patient's coefficients and references; one patient's steps
+(:func:`_integrate`) allocate nothing and are compiled without numba's
+reference counting.
 
 One patient at a time, the kernel runs the same ETDRK4 steps (Cox & Matthews)
 on ``Ẋ = A_i X + N_i(X, t)``, ``X = [x; ξ]`` (arm and controller states), as
@@ -515,7 +518,7 @@ def _integrate(i, fns, Pi, zi, xi, ET, PhT, Gdi, Ai, GI, sig, Cc, law, smc, phr,
 
     ``layout = (linear, reduced, r1, rr, cx, store)`` (:func:`_dense_layout`),
     ``bufs = (XS, NS, work, v, dall, xn, xs)`` the work arrays of
-    :func:`_patients`; the other arguments are patient i's rows of its.
+    :func:`_patients`, the other arrays patient i's rows of its arguments.
     """
     pos, torque, final = outs[0], outs[1], outs[2]
     stride, substeps, nsteps = grid
