@@ -136,11 +136,19 @@ def _unsaturated(fns, X, col, sig, Cc, law, smc, phr, y, yr, e, dz):
 
 
 @_ijit
-def _remainder(fns, X, col, Pi, zi, Alow, sig, Cc, law, smc, phr, y, yr, e, dz, exact, out):
-    """``out = F(X) − Alow X`` (rows nq: of the closed loop; the kinematic rows are exact in A).
+def _null_remainder(fns, X, T, zi, Pi, Alow, out):
+    """``out = F(X) − Alow X`` of the null law (the open loop: torque T, hand excitation zi)."""
+    fns[0](X, T, zi, 0.0, Pi, out)
+    for r in range(Alow.shape[0]):
+        a1 = 0.0
+        for q in range(X.size):
+            a1 += Alow[r, q] * X[q]
+        out[r] = out[r] - a1
 
-    ``zi``: the patient's constant hand excitation [m] (0 in the closed loop);
-    ``Cc`` None: the null law (the open loop: 2·nq states, the torque ``ff[col]``).
+
+@_ijit
+def _remainder(fns, X, col, Pi, Alow, sig, Cc, law, smc, phr, y, yr, e, dz, exact, out):
+    """``out = F(X) − Alow X`` (rows nq: of the closed loop; the kinematic rows are exact in A).
 
     ``exact``: the controller rows of A are the law's own ``[Bc S, Ac]``
     (closedloop._exact_controller_rows), so those rows of the remainder are
@@ -149,19 +157,11 @@ def _remainder(fns, X, col, Pi, zi, Alow, sig, Cc, law, smc, phr, y, yr, e, dz, 
     (closedloop._remainder_basis) only their coordinates ``[dz; T − T_u]``.
     Every product sums in column order, as ``numpy.einsum``.
     """
-    if Cc is None:         # the null law (the open loop): the torque ff[col], 2·nq states
-        fns[0](X, sig[2][col], zi, 0.0, Pi, out)
-        for r in range(Alow.shape[0]):
-            a1 = 0.0
-            for q in range(X.size):
-                a1 += Alow[r, q] * X[q]
-            out[r] = out[r] - a1
-        return
     Ac, Bc, Baw, lim = law[0], law[1], law[3], law[6]
     nq = sig[0].shape[0]
     tu = _unsaturated(fns, X, col, sig, Cc, law, smc, phr, y, yr, e, dz)
     tt = _saturate(tu, lim)
-    fns[0](X, tt, zi, 0.0, Pi, out)
+    fns[0](X, tt, 0.0, 0.0, Pi, out)    # no hand excitation in the closed loop
     mi = sig[8].size
     na = 2 * nq
     d = X.size
@@ -342,7 +342,7 @@ def _weights(Gdi, Gendi, Cc, rr, cx, reduced, linear):
     return GI
 
 
-@_ijit
+@_loop
 def _stages(fns, k, ol, ks, XS, NS, Pi, zi, Ai, ET, PhT, sig, Cc, law, smc, phr, work, ex):
     """The four ETDRK4 stages of :func:`armctl.integrators.etdrk4_step` (rows of XS, NS)."""
     y, yr, e, dz, w, Eu, s1, s2 = work
@@ -351,8 +351,11 @@ def _stages(fns, k, ol, ks, XS, NS, Pi, zi, Ai, ET, PhT, sig, Cc, law, smc, phr,
     d, m = x.size, w.size
     for st in range(4):         # stage times k, k + 1, k + 1, k + 2 (half steps)
         col = k + (st + 1) // 2 if ol else ks[k + (st + 1) // 2]
-        _remainder(fns, XS[st], col, Pi, zi, Ai, sig, Cc, law, smc, phr, y, yr, e, dz, ex,
-                   NS[st])
+        if Cc is None:
+            _null_remainder(fns, XS[st], sig[2][col], zi, Pi, Ai, NS[st])
+        else:
+            _remainder(fns, XS[st], col, Pi, Ai, sig, Cc, law, smc, phr, y, yr, e, dz, ex,
+                       NS[st])
         if st == 0:
             _matvec(ET, x, Eu)
             _matvec(PhT, Nu, s2)
