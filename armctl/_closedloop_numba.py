@@ -627,7 +627,9 @@ def _patients(lo, hi, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, gr
         PhT = np.ascontiguousarray(p1h[i].T)
         sig = _signals(i, fns, P, signals, Cc, refgen, t.size, outs)
         GI = _weights(Gd[i], Gend[i], Cc, rr, cx, reduced, linear)
-        phr = np.empty(0) if linear else _reference_phi(fns, sig[0], sig[1], law[5])
+        phr = np.empty(0)
+        if smc is not None and not linear:     # (pruned from the open loop)
+            phr = _reference_phi(fns, sig[0], sig[1], law[5])
         ex = False if ol else law[4][i]
         first = _integrate(i, fns, P[i], zi, x0[i], ET, PhT, Gd[i], Alow[i], GI, sig, Cc, law,
                            smc, phr, ex, bounds, t, grid, layout, bufs, outs)
