@@ -589,8 +589,8 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     Raises
     ------
     ValueError
-        For bad shapes, a non-uniform grid, an unknown ``backend``, or
-        ``backend="numba"`` for a law without a compiled twin.
+        For bad shapes, a non-uniform grid, an unknown ``backend``, or "numba" for a law
+        without a compiled twin.
     ImportError
         For ``backend="numba"`` without numba.
 
@@ -598,8 +598,9 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     -----
     ETDRK4 on ``Ẋ = A_i X + N_i(X, t)`` for ``X = [x; ξ]`` (arm and
     controller states), ``A_i`` the closed-loop Jacobian of patient i at its
-    initial state (:func:`_initial_jacobian`), with the propagators and dense
-    output of :func:`armctl.integrators.etdrk4_coefficients`; the torque of
+    initial state (exact for the linear record unsaturated at t = 0, else central
+    differences), with the propagators and dense output of
+    :func:`armctl.integrators.etdrk4_coefficients`; the torque of
     the output samples is the law on the dense states. The references are
     :meth:`armctl.ReferenceBatch.sample` (double precision) and the
     feedforward :func:`armctl.feedforward_torque`; the compiled kernel forms
@@ -612,8 +613,7 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     lim = c.torque_limit
     backend = _resolve_backend(backend, c)
     P, q0, t, dt, stride, b = _check_batch(p.model, params, initial, timepts, stride, bounds)
-    n, nq = q0.shape
-    h = stride * dt
+    (n, nq), h = q0.shape, stride * dt
     idx = c.measured_index
     nsteps = -(-(t.size - 1) // stride)
     inp = _sample_inputs(p, q0, t, h, nsteps, stride, feedforward, noise,
