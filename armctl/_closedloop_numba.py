@@ -342,36 +342,32 @@ def _weights(Gdi, Gendi, Cc, rr, cx, reduced, linear):
     return GI
 
 
-@_loop
-def _stages(fns, k, ol, ks, XS, NS, Pi, zi, Ai, ET, PhT, sig, Cc, law, smc, phr, work, ex):
-    """The four ETDRK4 stages of :func:`armctl.integrators.etdrk4_step` (rows of XS, NS)."""
-    y, yr, e, dz, w, Eu, s1, s2 = work
+@_ijit
+def _stage(st, XS, NS, ET, PhT, work):
+    """Stage st of :func:`armctl.integrators.etdrk4_step` from its remainder ``NS[st]``.
+
+    The next stage state (rows of XS: ``[x, a, b, c]``, remainders NS: ``[Nu, Na, Nb, Nc]``).
+    """
+    w, Eu, s1, s2 = work[4], work[5], work[6], work[7]
     x, a, b, cc = XS[0], XS[1], XS[2], XS[3]
     Nu, Na, Nb = NS[0], NS[1], NS[2]
     d, m = x.size, w.size
-    for st in range(4):         # stage times k, k + 1, k + 1, k + 2 (half steps)
-        col = k + (st + 1) // 2 if ol else ks[k + (st + 1) // 2]
-        if Cc is None:
-            _null_remainder(fns, XS[st], sig[2][col], zi, Pi, Ai, NS[st])
-        else:
-            _remainder(fns, XS[st], col, Pi, Ai, sig, Cc, law, smc, phr, y, yr, e, dz, ex,
-                       NS[st])
-        if st == 0:
-            _matvec(ET, x, Eu)
-            _matvec(PhT, Nu, s2)
-            for r in range(d):
-                a[r] = Eu[r] + s2[r]
-        elif st == 1:
-            _matvec(PhT, Na, s2)
-            for r in range(d):
-                b[r] = Eu[r] + s2[r]
-        elif st == 2:
-            for q in range(m):
-                w[q] = 2.0 * Nb[q] - Nu[q]
-            _matvec(ET, a, s1)
-            _matvec(PhT, w, s2)
-            for r in range(d):
-                cc[r] = s1[r] + s2[r]
+    if st == 0:
+        _matvec(ET, x, Eu)
+        _matvec(PhT, Nu, s2)
+        for r in range(d):
+            a[r] = Eu[r] + s2[r]
+    elif st == 1:
+        _matvec(PhT, Na, s2)
+        for r in range(d):
+            b[r] = Eu[r] + s2[r]
+    elif st == 2:
+        for q in range(m):
+            w[q] = 2.0 * Nb[q] - Nu[q]
+        _matvec(ET, a, s1)
+        _matvec(PhT, w, s2)
+        for r in range(d):
+            cc[r] = s1[r] + s2[r]
 
 
 @_loop
@@ -543,8 +539,15 @@ def _integrate(i, fns, Pi, zi, xi, ET, PhT, Gdi, Ai, GI, sig, Cc, law, smc, phr,
     j = 0
     step = 0
     while first < 0 and step < nsteps:
-        _stages(fns, 2 * step, ol, sig[3], XS, NS, Pi, zi, Ai, ET, PhT, sig, Cc, law, smc, phr,
-                work, ex)
+        y, yr, e, dz = work[0], work[1], work[2], work[3]
+        for st in range(4):         # stage times k, k + 1, k + 1, k + 2 (half steps)
+            col = 2 * step + (st + 1) // 2
+            if Cc is None:          # (the null law's columns are the stage times)
+                _null_remainder(fns, XS[st], sig[2][col], zi, Pi, Ai, NS[st])
+            else:
+                _remainder(fns, XS[st], sig[3][col], Pi, Ai, sig, Cc, law, smc, phr, y, yr, e,
+                           dz, ex, NS[st])
+            _stage(st, XS, NS, ET, PhT, work)
         _combine(XS, NS, GI, v, dall)
         endbad = False
         for r in range(d):
