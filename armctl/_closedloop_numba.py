@@ -422,7 +422,7 @@ def _output(fns, jj, xs, dall, sidx, full, wi, rr, cx, reduced, sig, Cc, law, sm
     return _saturate(tu, law[6]), not math.isfinite(cxi)
 
 
-@_jit
+@_ijit
 def _signals(i, fns, P, signals, Cc, refgen, nt, outs):
     """Patient i's signal record ``(ref_q, ref_v, tff, ks, has_noise, S, nk, nw, idx)``.
 
@@ -438,7 +438,7 @@ def _signals(i, fns, P, signals, Cc, refgen, nt, outs):
             signals[8])
 
 
-@_jit
+@_ijit
 def _dense_layout(nout, idx, nq, d, linear, reduced, Cc):
     """Rows of the dense output the law reads: ``(r1, rr, cx)``.
 
@@ -495,7 +495,7 @@ def _out_of_bounds(xs, rows, bounds):
     return bad
 
 
-@_jit
+@_ijit
 def _mark_diverged(i, first, t, outs, store, ol):
     """Patient i diverged at output ``first``: NaN from there on, ``when[i]`` its time."""
     pos, torque, final, when = outs[0], outs[1], outs[2], outs[3]
