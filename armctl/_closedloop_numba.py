@@ -257,7 +257,7 @@ def _combined_output(kx, col, sig, Dc):
     return ff[col] - (kx + s1)
 
 
-@_jit
+@_ijit
 def _references(i, fns, refgen, Pi, nt, ref_out, ff_out, need_out):
     """Patient i's references ``final · c + delta · s`` and feedforward at every time column.
 
@@ -303,7 +303,7 @@ def _references(i, fns, refgen, Pi, nt, ref_out, ff_out, need_out):
     return rq, rv, ff
 
 
-@_jit
+@_ijit
 def _weights(Gdi, Gendi, Cc, rr, cx, reduced, linear):
     """The step's weights as the columns of one matrix GI (ncol, nall).
 
@@ -389,7 +389,7 @@ def _combine(XS, NS, GI, v, dall):
                 dall[kk] += GI[k, kk] * vk
 
 
-@_jit
+@_ijit
 def _reference_phi(fns, rq, rv, Pn):
     """``Φ(x_ref)`` of the nominal arm at every time column (the sliding-mode law)."""
     nq = rq.shape[0]

@@ -64,7 +64,7 @@ def _unit_value(final, delta, C, order, r, k):
     return final[r] * C[order, 0, r, k] + delta[r] * C[order, 1, r, k]
 
 
-@_jit
+@_ijit
 def _reference_torques_patient(fns, Pn, P, final, delta, C, position, applied, needed):
     """References ``final · c + delta · s`` (one arm) and its two row-5 torques.
 
@@ -133,7 +133,7 @@ def _settle_over(e, t, band):
     return ts, ov, mx
 
 
-@_jit
+@_ijit
 def _stats_patient(sim, ref, terr, t, band, final, settle, over, peak_err):
     nq, nt = sim.shape
     e = np.empty(nt)
