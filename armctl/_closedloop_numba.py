@@ -5,7 +5,10 @@ Not public: :func:`armctl.closedloop.simulate_closed_loop_batch` calls it
 pattern is that of :mod:`armctl._kernels_numba`: every function compiled with
 ``cache=True`` and ``nogil``, one outer loop over the patients ``lo:hi`` (run
 in blocks on threads by :func:`armctl.kernels.patient_blocks`), and the
-module-level :data:`KERNELS` registry.
+module-level :data:`KERNELS` registry. The loop allocates each block's work
+arrays and each patient's coefficients and references; one patient's steps
+(:func:`_integrate`) allocate nothing and are compiled without numba's
+reference counting.
 
 One patient at a time, the kernel runs the same ETDRK4 steps (Cox & Matthews)
 on ``Ẋ = A_i X + N_i(X, t)``, ``X = [x; ξ]`` (arm and controller states), as
@@ -18,10 +21,10 @@ them), with
   ``ξ̇ = Ac ξ + Bc e + Baw (T − T_u)``, back-calculation anti-windup) or the
   sliding-mode computed-torque law on row 5 of eq. (3.43)
   (:class:`~armctl.controllers.SlidingModeController`), the torque saturated
-  at ±``torque_limit``; ``smc`` (None, or ``[λ, η, φ]``) selects the law
-  by its type, and ``Cc`` None is the open loop's null law (no controller):
-  three compiled specialisations of the one loop, each with the others'
-  code folded away;
+  at ±``torque_limit``; ``smc`` (empty, or ``[λ, η, φ]``) selects the law
+  at run time, and ``Cc`` None is the open loop's null law (no controller):
+  two compiled specialisations of the one loop, the open loop's with the
+  laws' code folded away;
 * the accelerations of eq. (3.43) from :mod:`armctl._kernels_numba`;
 * the sensor noise interpolated inline between its samples;
 * the dense output, the applied torque at the output samples and the
@@ -50,6 +53,11 @@ _jit = numba.njit(cache=True, error_model="numpy", nogil=True)
 # The law and the remainder run ~12 times per step with many array arguments:
 # inlined at the numba level, they cost no call.
 _ijit = numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
+# The stepping loop of one patient and its small leaves allocate nothing: compiled
+# without reference counting (no NRT), passing or slicing their arrays costs no
+# atomic increments. The loop's pieces with many arguments are inlined into it
+# (_ijit); the leaves with few are left to LLVM to inline (each compiled once).
+_loop = numba.njit(cache=True, error_model="numpy", nogil=True, _nrt=False)
 
 
 @_ijit
@@ -80,7 +88,7 @@ def _measure(X, col, sig, y, yr, e, dz):
         dz[j] = nz - r
 
 
-@_ijit
+@_loop
 def _saturate(tu, lim):
     """``clip(tu, −lim, lim)`` (NaN stays NaN, as in numpy)."""
     tt = tu
@@ -91,11 +99,11 @@ def _saturate(tu, lim):
     return tt
 
 
-@_jit
+@_ijit
 def _unsaturated(fns, X, col, sig, Cc, law, smc, phr, y, yr, e, dz):
     """``T_u = T_ff + u_fb`` [N·m] at the state X and time column col (fills y, yr, e, dz).
 
-    The law of :meth:`armctl.controllers.Controller.feedback` (``smc`` None)
+    The law of :meth:`armctl.controllers.Controller.feedback` (``smc`` empty)
     or of :class:`~armctl.controllers.SlidingModeController` (``smc = [λ, η,
     φ]``, nominal parameters ``Pn``, ``phr[col] = Φ(x_ref)``, the actuated
     coordinate ``ia``), or, with ``Cc`` None (no controller: the null law of
@@ -109,7 +117,7 @@ def _unsaturated(fns, X, col, sig, Cc, law, smc, phr, y, yr, e, dz):
     idx = sig[8]
     Dc, Pn, ia = law[2], law[5], law[8]
     nq = sig[0].shape[0]
-    if smc is None:
+    if smc.size == 0:
         s1 = 0.0
         for j in range(idx.size):
             s1 += Dc[j] * e[j]
@@ -128,11 +136,19 @@ def _unsaturated(fns, X, col, sig, Cc, law, smc, phr, y, yr, e, dz):
 
 
 @_ijit
-def _remainder(fns, X, col, Pi, zi, Alow, sig, Cc, law, smc, phr, y, yr, e, dz, exact, out):
-    """``out = F(X) − Alow X`` (rows nq: of the closed loop; the kinematic rows are exact in A).
+def _null_remainder(fns, X, T, zi, Pi, Alow, out):
+    """``out = F(X) − Alow X`` of the null law (the open loop: torque T, hand excitation zi)."""
+    fns[0](X, T, zi, 0.0, Pi, out)
+    for r in range(Alow.shape[0]):
+        a1 = 0.0
+        for q in range(X.size):
+            a1 += Alow[r, q] * X[q]
+        out[r] = out[r] - a1
 
-    ``zi``: the patient's constant hand excitation [m] (0 in the closed loop);
-    ``Cc`` None: the null law (the open loop: 2·nq states, the torque ``ff[col]``).
+
+@_ijit
+def _remainder(fns, X, col, Pi, Alow, sig, Cc, law, smc, phr, y, yr, e, dz, exact, out):
+    """``out = F(X) − Alow X`` (rows nq: of the closed loop; the kinematic rows are exact in A).
 
     ``exact``: the controller rows of A are the law's own ``[Bc S, Ac]``
     (closedloop._exact_controller_rows), so those rows of the remainder are
@@ -141,19 +157,11 @@ def _remainder(fns, X, col, Pi, zi, Alow, sig, Cc, law, smc, phr, y, yr, e, dz, 
     (closedloop._remainder_basis) only their coordinates ``[dz; T − T_u]``.
     Every product sums in column order, as ``numpy.einsum``.
     """
-    if Cc is None:         # the null law (the open loop): the torque ff[col], 2·nq states
-        fns[0](X, sig[2][col], zi, 0.0, Pi, out)
-        for r in range(Alow.shape[0]):
-            a1 = 0.0
-            for q in range(X.size):
-                a1 += Alow[r, q] * X[q]
-            out[r] = out[r] - a1
-        return
     Ac, Bc, Baw, lim = law[0], law[1], law[3], law[6]
     nq = sig[0].shape[0]
     tu = _unsaturated(fns, X, col, sig, Cc, law, smc, phr, y, yr, e, dz)
     tt = _saturate(tu, lim)
-    fns[0](X, tt, zi, 0.0, Pi, out)
+    fns[0](X, tt, 0.0, 0.0, Pi, out)    # no hand excitation in the closed loop
     mi = sig[8].size
     na = 2 * nq
     d = X.size
@@ -192,7 +200,7 @@ def _remainder(fns, X, col, Pi, zi, Alow, sig, Cc, law, smc, phr, y, yr, e, dz, 
         out[r] = out[r] - a1
 
 
-@_ijit
+@_loop
 def _matvec(MT, x, out):
     """``out = M x`` (rows ``:out.size``) from ``MT = Mᵀ``, each row summed in column order.
 
@@ -213,7 +221,7 @@ def _matvec(MT, x, out):
 def _linear_output(X, cxi, col, sig, Dc, nc, y, yr, e, dz):
     """``T_u`` of the linear law given ``cxi = Cc ξ`` (the dense output's combined row).
 
-    As :func:`_unsaturated` for ``smc`` None, with ``Cc ξ`` summed from the
+    As :func:`_unsaturated` for ``smc`` empty, with ``Cc ξ`` summed from the
     dense-output weights instead of from the controller states.
     """
     _measure(X, col, sig, y, yr, e, dz)
@@ -249,7 +257,7 @@ def _combined_output(kx, col, sig, Dc):
     return ff[col] - (kx + s1)
 
 
-@_jit
+@_ijit
 def _references(i, fns, refgen, Pi, nt, ref_out, ff_out, need_out):
     """Patient i's references ``final · c + delta · s`` and feedforward at every time column.
 
@@ -295,7 +303,7 @@ def _references(i, fns, refgen, Pi, nt, ref_out, ff_out, need_out):
     return rq, rv, ff
 
 
-@_jit
+@_ijit
 def _weights(Gdi, Gendi, Cc, rr, cx, reduced, linear):
     """The step's weights as the columns of one matrix GI (ncol, nall).
 
@@ -335,35 +343,34 @@ def _weights(Gdi, Gendi, Cc, rr, cx, reduced, linear):
 
 
 @_ijit
-def _stages(fns, k, ol, ks, XS, NS, Pi, zi, Ai, ET, PhT, sig, Cc, law, smc, phr, work, ex):
-    """The four ETDRK4 stages of :func:`armctl.integrators.etdrk4_step` (rows of XS, NS)."""
-    y, yr, e, dz, w, Eu, s1, s2 = work
+def _stage(st, XS, NS, ET, PhT, work):
+    """Stage st of :func:`armctl.integrators.etdrk4_step` from its remainder ``NS[st]``.
+
+    The next stage state (rows of XS: ``[x, a, b, c]``, remainders NS: ``[Nu, Na, Nb, Nc]``).
+    """
+    w, Eu, s1, s2 = work[4], work[5], work[6], work[7]
     x, a, b, cc = XS[0], XS[1], XS[2], XS[3]
     Nu, Na, Nb = NS[0], NS[1], NS[2]
     d, m = x.size, w.size
-    for st in range(4):         # stage times k, k + 1, k + 1, k + 2 (half steps)
-        col = k + (st + 1) // 2 if ol else ks[k + (st + 1) // 2]
-        _remainder(fns, XS[st], col, Pi, zi, Ai, sig, Cc, law, smc, phr, y, yr, e, dz, ex,
-                   NS[st])
-        if st == 0:
-            _matvec(ET, x, Eu)
-            _matvec(PhT, Nu, s2)
-            for r in range(d):
-                a[r] = Eu[r] + s2[r]
-        elif st == 1:
-            _matvec(PhT, Na, s2)
-            for r in range(d):
-                b[r] = Eu[r] + s2[r]
-        elif st == 2:
-            for q in range(m):
-                w[q] = 2.0 * Nb[q] - Nu[q]
-            _matvec(ET, a, s1)
-            _matvec(PhT, w, s2)
-            for r in range(d):
-                cc[r] = s1[r] + s2[r]
+    if st == 0:
+        _matvec(ET, x, Eu)
+        _matvec(PhT, Nu, s2)
+        for r in range(d):
+            a[r] = Eu[r] + s2[r]
+    elif st == 1:
+        _matvec(PhT, Na, s2)
+        for r in range(d):
+            b[r] = Eu[r] + s2[r]
+    elif st == 2:
+        for q in range(m):
+            w[q] = 2.0 * Nb[q] - Nu[q]
+        _matvec(ET, a, s1)
+        _matvec(PhT, w, s2)
+        for r in range(d):
+            cc[r] = s1[r] + s2[r]
 
 
-@_jit
+@_loop
 def _combine(XS, NS, GI, v, dall):
     """``v = [x, N_u, N_a + N_b, N_c]`` and ``dall = GIᵀ v`` (every stored row of the step)."""
     d, m = XS.shape[1], NS.shape[1]
@@ -382,7 +389,7 @@ def _combine(XS, NS, GI, v, dall):
                 dall[kk] += GI[k, kk] * vk
 
 
-@_jit
+@_ijit
 def _reference_phi(fns, rq, rv, Pn):
     """``Φ(x_ref)`` of the nominal arm at every time column (the sliding-mode law)."""
     nq = rq.shape[0]
@@ -415,107 +422,132 @@ def _output(fns, jj, xs, dall, sidx, full, wi, rr, cx, reduced, sig, Cc, law, sm
     return _saturate(tu, law[6]), not math.isfinite(cxi)
 
 
-@_jit
-def _patient(i, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid, refgen, outs):
-    """Integrate patient i; write ``pos[i]``, ``torque[i]``, ``final[i]``, ``when[i]``.
+@_ijit
+def _signals(i, fns, P, signals, Cc, refgen, nt, outs):
+    """Patient i's signal record ``(ref_q, ref_v, tff, ks, has_noise, S, nk, nw, idx)``.
 
-    Returns True if the patient diverged. ``coef = (eX2, p1h, Gend, Gd,
-    Alow)``; ``signals = (ref_q, ref_v, tff, ks, has_noise, noise, nk, nw,
-    idx)``; ``law = (Ac, Bc, Dc, Baw, exact, Pn, lim, combined, ia)``;
-    ``grid = (stride, substeps, nsteps)``; ``refgen`` as in
-    :func:`_references`; ``outs = (pos, torque, final, when, ref_out,
-    ff_out, need_out)``. Output j reads the references, feedforward and noise
-    weights at time column j, the stage time ``k·h/2`` at column ``ks[k]``:
-    sampled, or formed here from the unit curves when ``curves`` is not
-    empty. The steps are those of :func:`armctl.integrators.etdrk4_step`, the
-    dense output and the check those of the numpy steps: a step whose outputs
-    leave the bounds or are not finite (or whose end state is not finite)
-    diverges at its first output, or, in the open loop, at the first such
-    output itself (the initial state checked too).
-
-    The law is chosen by the arguments' types, so that numba compiles each
-    case as a specialisation of its own with the other cases' code folded
-    away: ``Cc`` None is the open loop, the null law (no controller states,
-    no measured signal, no limit, the torque ``tff`` at the stage times,
-    nothing in ``torque`` or ``final``; ``z0[i]`` the hand excitation [m],
-    ``substeps`` steps per output with ``stride`` 1); else ``smc`` None is
-    the linear record, an array the sliding-mode law. ``combined``: the dense
-    weights ``Gd`` hold the displacements and the linear law's one combined
-    row ``[Dc S, Cc] X`` (closedloop._dense_rows), else rows ``:pos.shape[1]``
-    at least (every row where the grid ends inside a step).
+    The references and the feedforward are the sampled rows of ``signals``,
+    or, in the closed loop with unit curves in ``refgen``, formed here
+    (:func:`_references`, which also fills ``outs[4:7]``).
     """
-    eX2, p1h, Gend, Gd, Alow = coef
-    pos, torque, final, when = outs[0], outs[1], outs[2], outs[3]
-    stride, substeps, nsteps = grid
-    ol = Cc is None
-    nq = bounds.size
-    d = x0.shape[1]
-    nout = pos.shape[1]
-    store = not ol and torque.shape[0] > 0
-    zi = z0[i] if ol else 0.0   # no hand excitation in the closed loop
-    m = p1h.shape[2]            # nq, or the columns of closedloop._remainder_basis
-    nt = t.size
-    nint = nt - 1
-    ncol = Gend.shape[2]
-    idx = signals[8]
-    mi = 0 if ol else idx.size
-    linear = smc is None
-    ET = np.ascontiguousarray(eX2[i].T)      # this patient's coefficients, for _matvec
-    PhT = np.ascontiguousarray(p1h[i].T)
     rq, rv, ff = signals[0][i], signals[1][i], signals[2][i]
     if Cc is not None:
         if refgen[0].shape[0] > 0:
             rq, rv, ff = _references(i, fns, refgen, P[i], nt, outs[4], outs[5], outs[6])
-    sig = (rq, rv, ff, signals[3], signals[4], signals[5][i], signals[6], signals[7], idx)
-    # Rows of the dense output the law reads: the displacements and the measured
-    # states (all rows for the SMC), or rows :nq and the linear law's one combined
-    # row [Dc S, Cc] X (etdrk4_coefficients combine=, closedloop._dense_rows).
-    reduced = law[7] and not ol
+    return (rq, rv, ff, signals[3], signals[4], signals[5][i], signals[6], signals[7],
+            signals[8])
+
+
+@_ijit
+def _dense_layout(nout, idx, nq, d, linear, reduced, Cc):
+    """Rows of the dense output the law reads: ``(r1, rr, cx)``.
+
+    The displacements and the measured states (all rows for the sliding-mode
+    law), or rows ``:nq`` and the linear law's one combined row ``[Dc S, Cc] X``
+    (``reduced``: etdrk4_coefficients combine=, closedloop._dense_rows). ``r1``:
+    rows checked between the steps, ``rr``: rows formed, ``cx``: 1 if the
+    combined row or ``Cc ξ`` is formed after them.
+    """
     r1 = nout
-    for j in range(mi):
-        r1 = max(r1, idx[j] + 1)
+    if Cc is not None:
+        for j in range(idx.size):
+            r1 = max(r1, idx[j] + 1)
     if not linear or r1 > 2 * nq:
         r1 = 2 * nq
     if reduced:
         r1 = nq
     rr = r1 if linear else d
     cx = 1 if reduced or (linear and Cc is not None and Cc.size > 0) else 0
+    return r1, rr, cx
+
+
+@_ijit
+def _dense_state(Gdi, sidx, jj, nint, stride, xn, v, dall, wi, rr, xs):
+    """The state at interior output ``sidx`` of the step into ``xs`` (the rows formed).
+
+    The step's end state at its last output; every row (the final state) where
+    the grid ends inside the step; else the ``rr`` rows of ``dall``.
+    """
+    if sidx == stride - 1:
+        for r in range(xn.size):
+            xs[r] = xn[r]
+    elif jj == nint:
+        for r in range(xn.size):
+            acc_r = 0.0
+            for k in range(v.size):
+                acc_r += Gdi[sidx, r, k] * v[k]
+            xs[r] = acc_r
+    else:
+        for r in range(rr):
+            xs[r] = dall[sidx * wi + r]
+
+
+@_loop
+def _out_of_bounds(xs, rows, bounds):
+    """Whether a row ``:rows`` of ``xs`` is not finite or a displacement leaves ``bounds``."""
+    bad = False
+    for r in range(rows):
+        if not math.isfinite(xs[r]):
+            bad = True
+    for r in range(bounds.size):
+        if abs(xs[r]) > bounds[r]:
+            bad = True
+    return bad
+
+
+@_ijit
+def _mark_diverged(i, first, t, outs, store, ol):
+    """Patient i diverged at output ``first``: NaN from there on, ``when[i]`` its time."""
+    pos, torque, final, when = outs[0], outs[1], outs[2], outs[3]
+    when[i] = t[first]
+    for jj in range(first, t.size):
+        for r in range(pos.shape[1]):
+            pos[i, r, jj] = np.nan
+        if store:
+            torque[i, jj] = np.nan
+    if not ol:
+        for r in range(final.shape[1]):
+            final[i, r] = np.nan
+
+
+@_loop
+def _integrate(i, fns, Pi, zi, xi, ET, PhT, Gdi, Ai, GI, sig, Cc, law, smc, phr, ex, bounds, t,
+               grid, layout, bufs, outs):
+    """The steps of patient i from the state ``xi``; the first diverged output, or −1.
+
+    ``layout = (linear, reduced, r1, rr, cx, store)`` (:func:`_dense_layout`),
+    ``bufs = (XS, NS, work, v, dall, xn, xs)`` the work arrays of
+    :func:`_patients`, the other arrays patient i's rows of its arguments.
+    """
+    pos, torque, final = outs[0], outs[1], outs[2]
+    stride, substeps, nsteps = grid
+    linear, reduced, r1, rr, cx, store = layout
+    XS, NS, work, v, dall, xn, xs = bufs
+    ol = Cc is None
+    nq, d, nint = bounds.size, xi.size, t.size - 1
     wi = rr + cx
     nin = (stride - 1) * wi
-    GI = _weights(Gd[i], Gend[i], Cc, rr, cx, reduced, linear)
-    phr = np.empty(0)
-    if smc is not None:
-        phr = _reference_phi(fns, rq, rv, law[5])
-    # The four stage states [x, a, b, c] and their remainders [Nu, Na, Nb, Nc] as rows.
-    XS = np.empty((4, d))
-    NS = np.empty((4, m))
     x = XS[0]
     for r in range(d):
-        x[r] = x0[i, r]
-    work = (np.empty(mi), np.empty(mi), np.empty(mi), np.empty(mi), np.empty(m), np.empty(d),
-            np.empty(d), np.empty(d))
-    ex = False
-    if Cc is not None:
-        ex = law[4][i]
-    v = np.empty(ncol)
-    dall = np.empty(GI.shape[1])
-    xn = np.empty(d)
-    xs = np.empty(d)
-    for r in range(nout):
+        x[r] = xi[r]
+    for r in range(pos.shape[1]):
         pos[i, r, 0] = x[r]
     if Cc is not None:         # (torque[i, 0], the law at t = 0, is the caller's)
         for r in range(d):     # final (n, d): the closed loop's end states
             final[i, r] = x[r]
-    first = -1
-    if ol:
-        for r in range(nq):
-            if not math.isfinite(x[r]) or abs(x[r]) > bounds[r]:
-                first = 0
+    first = 0 if ol and _out_of_bounds(x, nq, bounds) else -1
     j = 0
     step = 0
     while first < 0 and step < nsteps:
-        _stages(fns, 2 * step, ol, sig[3], XS, NS, P[i], zi, Alow[i], ET, PhT, sig, Cc, law,
-                smc, phr, work, ex)
+        y, yr, e, dz = work[0], work[1], work[2], work[3]
+        for st in range(4):         # stage times k, k + 1, k + 1, k + 2 (half steps)
+            col = 2 * step + (st + 1) // 2
+            if Cc is None:          # (the null law's columns are the stage times)
+                _null_remainder(fns, XS[st], sig[2][col], zi, Pi, Ai, NS[st])
+            else:
+                _remainder(fns, XS[st], sig[3][col], Pi, Ai, sig, Cc, law, smc, phr, y, yr, e,
+                           dz, ex, NS[st])
+            _stage(st, XS, NS, ET, PhT, work)
         _combine(XS, NS, GI, v, dall)
         endbad = False
         for r in range(d):
@@ -527,35 +559,17 @@ def _patient(i, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid, re
         for sidx in range(mm):
             jj = j + 1 + sidx
             full = sidx == stride - 1 or jj == nint or not linear
-            if sidx == stride - 1:
-                for r in range(d):
-                    xs[r] = xn[r]
-            elif jj == nint:                              # all rows: the final state
-                for r in range(d):
-                    acc_r = 0.0
-                    for k in range(ncol):
-                        acc_r += Gd[i, sidx, r, k] * v[k]
-                    xs[r] = acc_r
-            else:
-                for r in range(rr):
-                    xs[r] = dall[sidx * wi + r]
-            for r in range(d if full else r1):
-                if not math.isfinite(xs[r]):
-                    bad = True
-            for r in range(nq):
-                if abs(xs[r]) > bounds[r]:
-                    bad = True
-            for r in range(nout):
+            _dense_state(Gdi, sidx, jj, nint, stride, xn, v, dall, wi, rr, xs)
+            bad = _out_of_bounds(xs, d if full else r1, bounds) or bad
+            for r in range(pos.shape[1]):
                 pos[i, r, jj] = xs[r]
             if ol and (bad or (sidx == mm - 1 and endbad)):
                 first = jj
                 break
-            if Cc is not None:
-                if store:
-                    torque[i, jj], nonfinite = _output(fns, jj, xs, dall, sidx, full, wi, rr,
-                                                       cx, reduced, sig, Cc, law, smc, phr,
-                                                       work)
-                    bad = bad or nonfinite
+            if Cc is not None and store:
+                torque[i, jj], nonfinite = _output(fns, jj, xs, dall, sidx, full, wi, rr, cx,
+                                                   reduced, sig, Cc, law, smc, phr, work)
+                bad = bad or nonfinite
         if first >= 0:
             break
         if bad:
@@ -567,43 +581,67 @@ def _patient(i, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid, re
         for r in range(d):
             x[r] = xn[r]
         step += 1
-    if first < 0:
-        return False
-    when[i] = t[first]
-    for jj in range(first, nt):
-        for r in range(nout):
-            pos[i, r, jj] = np.nan
-        if store:
-            torque[i, jj] = np.nan
-    if not ol:
-        for r in range(d):
-            final[i, r] = np.nan
-    return True
-
-
-# The open loop: _patient with the null law (Cc None: its own specialisation).
-@_jit
-def _open_loop_all(lo, hi, fns, P, z0, x0, coef, tff, bounds, t, grid, pos, when, bad):
-    e1 = np.empty(0)
-    e2 = np.empty((0, 0))
-    e3 = np.empty((0, 0, 0))
-    ei = np.empty(0, dtype=np.int64)
-    signals = (e3, e3, tff, ei, False, e3, ei, e1, ei)
-    law = (e2, e2, e1, e1, np.empty(0, dtype=np.bool_), e1, np.inf, False, 0)
-    refgen = (np.empty((0, 2, 0, 0)), e2, e2, False, e1)
-    outs = (pos, e2, e2, when, e3, e2, e2)
-    for i in range(lo, hi):
-        bad[i] = _patient(i, fns, P, z0, x0, coef, signals, None, law, None, bounds, t, grid,
-                          refgen, outs)
+    return first
 
 
 @_jit
-def _closed_loop_all(lo, hi, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid,
-                     refgen, outs, bad):
+def _patients(lo, hi, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid, refgen,
+              outs, bad):
+    """Integrate the patients ``lo:hi``: ``pos``, ``torque``, ``final``, ``when``, ``bad``.
+
+    ``coef = (eX2, p1h, Gend, Gd, Alow)``; ``signals = (ref_q, ref_v, tff,
+    ks, has_noise, noise, nk, nw, idx)``; ``law = (Ac, Bc, Dc, Baw, exact,
+    Pn, lim, combined, ia)``; ``smc`` empty for the linear record, else ``[λ,
+    η, φ]``; ``grid = (stride, substeps, nsteps)``; ``refgen`` as in
+    :func:`_references`; ``outs = (pos, torque, final, when, ref_out, ff_out,
+    need_out)``. Output j reads the signals at time column j, the stage time
+    ``k·h/2`` at column ``ks[k]``. The steps are those of
+    :func:`armctl.integrators.etdrk4_step`, the dense output and the check
+    those of the numpy steps: a step whose outputs leave the bounds or are not
+    finite (or whose end state is not finite) diverges at its first output,
+    or, in the open loop, at the first such output itself (the initial state
+    checked too). ``Cc`` None is the open loop, the null law (its own
+    specialisation: no controller states, no measured signal, the torque
+    ``tff`` at the stage times, nothing in ``torque`` or ``final``; ``z0[i]``
+    the hand excitation [m], ``substeps`` steps per output with ``stride`` 1).
+    """
+    eX2, p1h, Gend, Gd, Alow = coef
+    ol = Cc is None
+    nq, d, m = bounds.size, x0.shape[1], p1h.shape[2]
+    mi = 0 if ol else signals[8].size
+    if smc is None:           # the open loop
+        linear = True
+    else:
+        linear = smc.size == 0
+    reduced = law[7] and not ol
+    r1, rr, cx = _dense_layout(outs[0].shape[1], signals[8], nq, d, linear, reduced, Cc)
+    layout = (linear, reduced, r1, rr, cx, not ol and outs[1].shape[0] > 0)
+    # The four stage states [x, a, b, c] and their remainders [Nu, Na, Nb, Nc] as rows
+    # (m: nq, or the columns of closedloop._remainder_basis), the law's signals, the
+    # matrix-vector products, the step's combination, its end state and an output's.
+    bufs = (np.empty((4, d)), np.empty((4, m)),
+            (np.empty(mi), np.empty(mi), np.empty(mi), np.empty(mi), np.empty(m),
+             np.empty(d), np.empty(d), np.empty(d)),
+            np.empty(Gend.shape[2]), np.empty((grid[0] - 1) * (rr + cx) + d), np.empty(d),
+            np.empty(d))
     for i in range(lo, hi):
-        bad[i] = _patient(i, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid,
-                          refgen, outs)
+        zi = z0[i] if ol else 0.0   # no hand excitation in the closed loop
+        ET = np.ascontiguousarray(eX2[i].T)      # this patient's coefficients, for _matvec
+        PhT = np.ascontiguousarray(p1h[i].T)
+        sig = _signals(i, fns, P, signals, Cc, refgen, t.size, outs)
+        GI = _weights(Gd[i], Gend[i], Cc, rr, cx, reduced, linear)
+        phr = np.empty(0)
+        if smc is not None and not linear:     # (pruned from the open loop)
+            phr = _reference_phi(fns, sig[0], sig[1], law[5])
+        ex = False if ol else law[4][i]
+        first = _integrate(i, fns, P[i], zi, x0[i], ET, PhT, Gd[i], Alow[i], GI, sig, Cc, law,
+                           smc, phr, ex, bounds, t, grid, layout, bufs, outs)
+        bad[i] = first >= 0
+        if first >= 0:
+            _mark_diverged(i, first, t, outs, layout[5], ol)
 
 
-#: ``{name: dispatcher}`` (patients ``lo:hi`` first, as in :mod:`armctl._kernels_numba`)
-KERNELS = {"open_loop": _open_loop_all, "closed_loop": _closed_loop_all}
+#: ``{name: dispatcher}`` (patients ``lo:hi`` first, as in :mod:`armctl._kernels_numba`): the
+#: open loop is the null law (``Cc`` None, its own specialisation, see
+#: :func:`armctl.kernels.etdrk4_kernel`).
+KERNELS = {"open_loop": _patients, "closed_loop": _patients}
