@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from ._closedloop_numba import _jit, _saturate
+from ._closedloop_numba import _jit, _loop, _saturate
 
 #: Patients integrated side by side (a multiple of the SIMD width).
 LANES = 32
@@ -29,7 +29,7 @@ LANES = 32
 __all__ = ["KERNELS"]
 
 
-@_jit
+@_loop
 def _lanes_matvec(MT, b, X, out):
     """``out[:, w] = M_i X[:, w]`` for every lane w of block b (patient ``i = b·LANES + w``),
     from ``MT[b, q, r, w] = M_i[r, q]`` (each block's matrices contiguous)."""
@@ -43,7 +43,7 @@ def _lanes_matvec(MT, b, X, out):
                 out[r, w] += MT[b, q, r, w] * X[q, w]
 
 
-@_jit
+@_loop
 def _remainder(fns, X, P, b, held, act, AlT, xv, fv, out):
     """``out = F(X) − Alow X`` per lane: the accelerations and the actuator's rate, less
     their linear part (``AlT`` as ``MT`` of :func:`_lanes_matvec`; ``act = (τ, rate
@@ -63,7 +63,7 @@ def _remainder(fns, X, P, b, held, act, AlT, xv, fv, out):
                 out[r, w] -= AlT[b, q, r, w] * X[q, w]
 
 
-@_jit
+@_loop
 def _step(fns, P, b, held, act, coef, XS, NS, V, T1, T2, xv, fv):
     """One ETDRK4 step of the lanes ``XS[0]`` (stages in XS and NS; ``V`` the stacked
     stage vector) to ``XS[0]``."""
@@ -104,7 +104,7 @@ def _step(fns, P, b, held, act, coef, XS, NS, V, T1, T2, xv, fv):
     _lanes_matvec(GT, b, V, x)
 
 
-@_jit
+@_loop
 def _law(law, xi, e, xn):
     """The law's saturated command [N·m]; ``xn`` the next controller state (see module doc)."""
     Ak, Bk, Ck, Dk, Bu, Baw, Cs, Ds, sw = law

@@ -272,15 +272,22 @@ def _run_numba(controller, P, X, coefficients, noise, K, substeps) -> dict:
     rec = {k: np.empty((n, K + 1)) for k in ("theta_error", "torque", "command")}
     rec["when"] = np.full(n, K + 1, dtype=np.int64)
     lanes = importlib.import_module("armctl._sampled_numba").LANES
-    nb = -(-n // lanes)                 # blocks of lanes; each block's matrices contiguous
-    blocked = tuple(np.ascontiguousarray(np.pad(M, [(0, nb * lanes - n), (0, 0), (0, 0)])
-                                         .reshape(nb, lanes, *M.shape[1:])
+    nb = -(-n // lanes)                 # blocks of lanes, each block's matrices contiguous;
+
+    def full(M, axis=0):                # the last block padded with the last patient
+        return np.concatenate([M, np.repeat(M.take([-1], axis), nb * lanes - n, axis)], axis)
+    blocked = tuple(np.ascontiguousarray(full(M).reshape(nb, lanes, *M.shape[1:])
                                          .transpose(0, 3, 2, 1)) for M in coefficients)
+    z = (np.empty((0, 0, 0)) if noise is None
+         else np.ascontiguousarray(full(noise.transpose(1, 2, 0))))
+    rec = {k: np.empty((nb * lanes, K + 1)) for k in ("theta_error", "torque", "command")}
+    rec["when"] = np.full(nb * lanes, K + 1, dtype=np.int64)
     kernels.patient_blocks(kernels.compiled_kernel("sampled", module="_sampled_numba"), nb,
-                           kernels.model_functions(model), kernels.pack_parameters(P, n),
-                           X, blocked,
+                           kernels.model_functions(model),
+                           full(kernels.pack_parameters(P, n)), full(X, axis=1), blocked,
                            law, hw, z, substeps,
                            (rec["theta_error"], rec["torque"], rec["command"], rec["when"]))
+    rec = {k: v[:n] for k, v in rec.items()}
     return rec
 
 
