@@ -31,16 +31,14 @@ sensor noise
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from . import _validate
 from ._display import html_table, text_repr
-from ._io import atomic_open, jsonable
+from ._io import JsonResult, jsonable
 from .arms import arm_model
 from .closedloop import SensorNoise, simulate_closed_loop_batch
 from .controllers import (
@@ -138,7 +136,7 @@ def _scale(unit):
 
 
 @dataclass(frozen=True, eq=False)
-class ControllerComparison:
+class ControllerComparison(JsonResult):
     """Result of :func:`compare_controllers`: one :class:`ControllerRow` per entry.
 
     Attributes
@@ -232,17 +230,6 @@ class ControllerComparison:
         """Settings, every row's metrics and the sampled-data rows (JSON-ready)."""
         return jsonable({"settings": self.settings, "rows": [r.to_dict() for r in self.rows],
                          "sampled": None if self.sampled is None else self.sampled.to_dict()})
-
-    def to_json(self, indent: int | None = 2) -> str:
-        """The comparison as strict JSON (non-finite values as null)."""
-        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
-
-    def save(self, path) -> Path:
-        """Write :meth:`to_json` to ``path`` atomically; return the path."""
-        path = Path(path)
-        with atomic_open(path, "w", encoding="utf-8") as fh:
-            fh.write(self.to_json())
-        return path
 
     def plot(self, fig=None):
         """Error histories (θ [deg] and y1 [mm]) of the sampled patients, one column per
