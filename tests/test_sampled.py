@@ -418,3 +418,23 @@ def test_compare_sampled_rows(p):
     assert cmp.rows[0]["peak_torque_Nm"] == 0 and cmp.rows[0]["sensor_torque_rms_Nm"] == 0
     assert cmp.rows[1]["sensor_torque_rms_Nm"] > 0 and cmp.rows[1]["stable"] == "2/2"
     assert "| PID |" in cmp.table() and "Ts = 1 ms" in str(cmp)
+
+
+def test_results_print_and_show_as_html(p, designs):
+    # What a notebook shows: a short text view that says what the object holds (not a dump
+    # of its arrays) and an HTML table with the same numbers.
+    from armctl.sampled import compare_sampled, hardware_sweep
+
+    pats = armctl.sample_patients(p, 2)
+    batch = simulate_sampled_batch(designs["LQG"], pats, duration=0.02)
+    cmp = compare_sampled(p, pats, duration=0.02)
+    sweep = hardware_sweep(p, pats, rates=(1000,), bits=(17,), duration=0.02)
+    stab = armctl.patient_stability(designs["LQG"], pats)
+    for obj in (batch, cmp, sweep, stab):
+        text, page = repr(obj), obj._repr_html_()
+        assert text.startswith(f"<{type(obj).__name__}>") and "array(" not in text
+        assert len(text) < 2000 and page.startswith("<table>")
+    lqg = next(r for r in cmp.rows if r["controller"] == "LQG")
+    assert f"{lqg['gain_margin_db']:.3g}" in cmp._repr_html_()
+    assert f"{np.percentile(np.abs(batch.final_theta_error), 99):.4g}" in batch._repr_html_()
+    assert "2/2 patients stable" in repr(stab) and "| 1000 | 17 |" in repr(sweep)

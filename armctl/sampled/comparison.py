@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._display import html_table, text_repr
 from .controller import MARGIN_KEYS
 from .design import SAMPLED_DESIGNS, sampled_design, sampled_open_loop
 from .simulate import simulate_runs
@@ -70,6 +71,12 @@ class SampledComparison:
 
     def __str__(self) -> str:
         return f"{self.patients} patients; {self.hardware}\n{self.table()}"
+
+    __repr__ = text_repr
+
+    def _repr_html_(self) -> str:
+        return html_table(*self.header_rows(), caption=f"{self.patients} patients; "
+                                                       f"{self.hardware}")
 
 
 def compare_sampled(p, patients, *, designs=tuple(SAMPLED_DESIGNS), duration: float = 1.0,

@@ -27,6 +27,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .._display import html_table, text_repr
 from .._validate import check_int, positive_float
 from ..engine import as_engine
 from .controller import SampledController, check_controller
@@ -122,6 +123,13 @@ class SampledBatch:
                 f"{s['max_final_theta_error_rad']:.3g} rad; peak |T| "
                 f"{s['peak_torque_Nm']:.3g} N·m, {s['time_at_limit_percent']:.3g} % at the "
                 f"limit; chattering {s['chattering_Nm']:.3g} N·m/sample")
+
+    __repr__ = text_repr
+
+    def _repr_html_(self) -> str:
+        s = self.summary()
+        return html_table(["quantity", "value"], [[k, v] for k, v in s.items()],
+                          caption=f"{self.controller}, sampled-data loop")
 
 
 def simulate_sampled_batch(controller: SampledController, patients, *, duration: float = 1.0,

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._display import html_table, text_repr
 from .controller import SampledController, check_controller
 from .plant import discretize, patient_linearizations
 
@@ -54,6 +55,12 @@ class PatientStability:
         return (f"{d['controller']}: {d['stable']}/{d['patients']} patients stable on the "
                 f"sampled-data loop; largest |eigenvalue| {d['max_spectral_radius']:.6f} "
                 f"(patient {d['worst_patient']})")
+
+    __repr__ = text_repr
+
+    def _repr_html_(self) -> str:
+        return html_table(["quantity", "value"], [[k, v] for k, v in self.to_dict().items()],
+                          caption="patients' sampled-data loops")
 
 
 def patient_plants(plant, patients) -> np.ndarray:

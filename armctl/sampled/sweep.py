@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._display import html_table, text_repr
 from .design import sampled_design
 from .hardware import Sensors
 from .simulate import simulate_runs
@@ -49,20 +50,26 @@ class HardwareSweep:
     margins: list
     patients: int
 
-    def table(self) -> str:
-        """A Markdown table: one row per rate and encoder."""
-        rows = ["| rate [Hz] | encoder [bits] | step [deg] | p99 abs(final θ error) [deg] | "
-                "RMS sensor torque [N·m] | GM [dB] | PM [deg] |",
-                "|---|---|---|---|---|---|---|"]
+    def header_rows(self) -> tuple[list, list]:
+        """The header and the rows of cells (strings) of :meth:`table`."""
+        header = ["rate [Hz]", "encoder [bits]", "step [deg]", "p99 abs(final θ error) [deg]",
+                  "RMS sensor torque [N·m]", "GM [dB]", "PM [deg]"]
+        rows = []
         for i, r in enumerate(self.rates):
             for j, b in enumerate(self.bits):
                 m = self.margins[i][j]
                 step = np.degrees(Sensors(encoder_bits=b).encoder_step)
-                rows.append(f"| {r:g} | {b} | {step:.3g}"
-                            f" | {np.degrees(self.p99_theta_error[i, j]):.3g} | "
-                            f"{self.sensor_torque_rms[i, j]:.3g} | "
-                            f"{m['gain_margin_db']:.3g} | {m['phase_margin_deg']:.3g} |")
-        return "\n".join(rows)
+                rows.append([f"{r:g}", str(b), f"{step:.3g}",
+                             f"{np.degrees(self.p99_theta_error[i, j]):.3g}",
+                             f"{self.sensor_torque_rms[i, j]:.3g}",
+                             f"{m['gain_margin_db']:.3g}", f"{m['phase_margin_deg']:.3g}"])
+        return header, rows
+
+    def table(self) -> str:
+        """A Markdown table: one row per rate and encoder."""
+        header, rows = self.header_rows()
+        out = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
+        return "\n".join(out + ["| " + " | ".join(r) + " |" for r in rows])
 
     def to_dict(self) -> dict:
         """JSON-ready."""
@@ -75,6 +82,13 @@ class HardwareSweep:
     def __str__(self) -> str:
         return (f"{self.design} over sample rate and encoder resolution, {self.patients} "
                 f"patients\n{self.table()}")
+
+    __repr__ = text_repr
+
+    def _repr_html_(self) -> str:
+        return html_table(*self.header_rows(), caption=f"{self.design} over sample rate and "
+                                                       f"encoder resolution, {self.patients} "
+                                                       "patients")
 
     def plot(self, axes=None):
         """p99 |final θ error| and RMS sensor torque against the encoder, one line per rate."""
