@@ -141,7 +141,7 @@ def _law(law, xi, e, xn):
 @_jit
 def _sampled_all(lo, hi, fns, P, X0, coef, law, plant, noise, substeps, outs):
     """Simulate the blocks ``lo:hi`` of ``LANES`` patients over the samples; write their
-    patients' rows of ``outs``.
+    patients' rows of ``outs`` (every block full: the caller pads the patients).
 
     ``coef = (ET, PhT, GT, AlT)``: ``e^{hA/2}``, the half-step φ1 weight, the
     end-of-step weights and the remainder's linear rows, each as ``MT`` of
@@ -162,22 +162,25 @@ def _sampled_all(lo, hi, fns, P, X0, coef, law, plant, noise, substeps, outs):
     fv = np.empty(m)
     e = np.empty(mi)
     xn = np.empty(nc)
-    n = terr.shape[0]
+    W = LANES
+    XS = np.empty((4, d, W))
+    NS = np.empty((4, m, W))
+    V = np.empty((d + 3 * m, W))
+    T1 = np.empty((d, W))
+    T2 = np.empty((d, W))
+    xi = np.empty((W, nc))
+    line = np.empty((W, max(delay, 1)))
+    held = np.empty(W)
+    x = XS[0]
     for b in range(lo, hi):
-        i0 = b * LANES
-        W = min(LANES, n - i0)
-        XS = np.empty((4, d, W))
-        NS = np.empty((4, m, W))
-        V = np.empty((d + 3 * m, W))
-        T1 = np.empty((d, W))
-        T2 = np.empty((d, W))
-        xi = np.zeros((W, nc))
-        line = np.zeros((W, max(delay, 1)))
-        held = np.empty(W)
-        x = XS[0]
-        for r in range(d):
-            for w in range(W):
+        i0 = b * W
+        for w in range(W):
+            for r in range(d):
                 x[r, w] = X0[r, i0 + w]
+            for q in range(nc):
+                xi[w, q] = 0.0
+            for q in range(line.shape[1]):
+                line[w, q] = 0.0
         for k in range(K + 1):
             for w in range(W):
                 i = i0 + w

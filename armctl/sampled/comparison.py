@@ -113,7 +113,8 @@ def compare_sampled(p, patients, *, designs=tuple(SAMPLED_DESIGNS), duration: fl
                          duration=duration, seed=seed, engine=engine)
     rows = []
     for j, c in enumerate(laws):
-        noisy, exact = runs[j], runs[len(laws) + j - 1] if j else runs[0]
+        noisy = runs[j]
+        exact = runs[len(laws) + j - 1] if j else noisy
         stable = patient_stability(c, patients, Phi=Phi).stable
         row = noisy.summary()
         # the null law has no loop to break: no margins (not the inf of "no crossover")

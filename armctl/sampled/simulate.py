@@ -276,9 +276,6 @@ def _run_numba(controller, P, X, coefficients, noise, K, substeps) -> dict:
           ia, float(plant.equilibrium[ia]), plant.sensors.encoder_step, int(plant.delay),
           np.array([act.time_constant, math.inf if act.rate_limit is None
                     else act.rate_limit]))
-    z = np.empty((0, 0, 0)) if noise is None else np.ascontiguousarray(noise.transpose(1, 2, 0))
-    rec = {k: np.empty((n, K + 1)) for k in ("theta_error", "torque", "command")}
-    rec["when"] = np.full(n, K + 1, dtype=np.int64)
     lanes = importlib.import_module("armctl._sampled_numba").LANES
     nb = -(-n // lanes)                 # blocks of lanes, each block's matrices contiguous;
 
@@ -295,8 +292,7 @@ def _run_numba(controller, P, X, coefficients, noise, K, substeps) -> dict:
                            full(kernels.pack_parameters(P, n)), full(X, axis=1), blocked,
                            law, hw, z, substeps,
                            (rec["theta_error"], rec["torque"], rec["command"], rec["when"]))
-    rec = {k: v[:n] for k, v in rec.items()}
-    return rec
+    return {k: v[:n] for k, v in rec.items()}
 
 
 def _run_numpy(controller, P, X, coefficients, noise, K, substeps) -> dict:
