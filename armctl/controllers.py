@@ -257,12 +257,11 @@ class Controller:
         polynomial form of a tenth-order loop overflows). An infinite margin
         (no crossover) is reported as ``inf``.
         """
-        omega = np.geomspace(1e-2, 1e6, 1601)
-        L = self.loop_transfer()
-        resp = ct.frd(L(1j * omega)[None, None] if L.ninputs == 1 else L(1j * omega), omega)
-        gm, pm, _, wpc, wgc, _ = ct.stability_margins(resp, returnall=False)
-        return {"gain_margin": float(gm), "phase_margin_deg": float(pm),
-                "phase_crossover_rad_s": float(wpc), "gain_crossover_rad_s": float(wgc)}
+        from .frequency import loop_margins
+
+        gm, pm, wpc, wgc = loop_margins(self.loop_transfer(), np.geomspace(1e-2, 1e6, 1601))
+        return {"gain_margin": gm, "phase_margin_deg": pm, "phase_crossover_rad_s": wpc,
+                "gain_crossover_rad_s": wgc}
 
     def __str__(self) -> str:
         lines = [f"{self.name} controller ({self.kind}): measures {', '.join(self.measured)}; "

@@ -174,13 +174,37 @@ def _markov(sys: control.StateSpace, r: int) -> float:
 
 
 def _evaluate(sys: control.StateSpace, frequency_hz) -> np.ndarray:
-    """Complex gain of a SISO state space at ``frequency_hz`` [Hz] (batched solve)."""
-    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    """Complex gain of a continuous SISO state space at ``frequency_hz`` [Hz]."""
     f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
-    s = 2j * np.pi * f
-    lhs = s[:, None, None] * np.eye(A.shape[0]) - A
-    x = np.linalg.solve(lhs, np.broadcast_to(B.astype(complex), (f.size,) + B.shape))
+    return response(sys, 2j * np.pi * f)
+
+
+def response(sys: control.StateSpace, points) -> np.ndarray:
+    """``C (pI − A)⁻¹ B + D`` of a SISO state space at the complex points ``points``.
+
+    ``p = jω`` for a continuous system, ``p = e^{jωTs}`` for a discrete one;
+    every point in one batched solve (python-control evaluates a state space
+    one frequency at a time).
+    """
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    p = np.atleast_1d(np.asarray(points, dtype=complex))
+    lhs = p[:, None, None] * np.eye(A.shape[0]) - A
+    x = np.linalg.solve(lhs, np.broadcast_to(B.astype(complex), (p.size,) + B.shape))
     return (C @ x)[:, 0, 0] + D[0, 0]
+
+
+def loop_margins(L: control.StateSpace, omega) -> tuple[float, float, float, float]:
+    """Gain margin [-], phase margin [deg], phase and gain crossovers [rad/s] of the loop L.
+
+    ``control.stability_margins`` of L's frequency response on the grid
+    ``omega`` [rad/s] (continuous or discrete L; the polynomial form of a
+    high-order loop overflows). No crossover: an infinite margin.
+    """
+    omega = np.asarray(omega, dtype=float)
+    points = 1j * omega if L.isctime() else np.exp(1j * omega * L.dt)
+    resp = control.frd(response(L, points).reshape(1, 1, -1), omega, dt=L.dt)
+    gm, pm, _, wpc, wgc, _ = control.stability_margins(resp)
+    return float(gm), float(pm), float(wpc), float(wgc)
 
 
 def _peak(sys: control.StateSpace, band_hz=DEFAULT_BAND_HZ, num: int = 2000):

@@ -130,6 +130,17 @@ def test_pid_tuning_rule_and_margins(p):
     assert d["phase_margin_deg"] == pytest.approx(180 + math.degrees(np.angle(Lw)), abs=0.05)
 
 
+def test_lqg_gain_margin_is_where_the_closed_loop_loses_stability(p):
+    # Independent of the frequency response: scale the plant's torque input by the margin.
+    c = make_controller(p, "lqg")
+    gm = c.margins()["gain_margin"]
+
+    def abscissa(k):
+        return np.linalg.eigvals(c.closed_loop_matrix(B=k * c.B)).real.max()
+
+    assert abscissa(gm * 0.999) < 0.0 < abscissa(gm * 1.001)
+
+
 def test_every_named_controller_is_stable(p):
     for name in CONTROLLERS:
         c = make_controller(p, name)

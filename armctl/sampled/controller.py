@@ -27,6 +27,7 @@ from functools import cached_property
 import control as ct
 import numpy as np
 
+from ..frequency import loop_margins
 from .plant import SampledPlant
 
 __all__ = ["MARGIN_KEYS", "SampledController", "check_controller"]
@@ -189,12 +190,7 @@ class SampledController:
         Ts = self.sample_time
         omega = np.geomspace(1e-2, math.pi / Ts * (1 - 1e-9), _OMEGA_POINTS)
         L = self.loop_transfer()
-        # L(z) on the unit circle, every frequency in one batched solve of (zI − A) X = B
-        z = np.exp(1j * omega * Ts)[:, None, None]
-        X = np.linalg.solve(z * np.eye(L.nstates) - L.A, np.broadcast_to(L.B, (z.size,)
-                                                                          + L.B.shape))
-        resp = ct.frd((L.C @ X + L.D).reshape(1, 1, -1), omega, dt=Ts)
-        gm, pm, _, wpc, wgc, _ = ct.stability_margins(resp)
+        gm, pm, wpc, wgc = loop_margins(L, omega)
         dm, dgm, dpm = ct.disk_margins(L, omega)
         with np.errstate(divide="ignore"):
             gm_db = 20 * math.log10(gm) if gm > 0 else -math.inf
