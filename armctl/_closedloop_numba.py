@@ -6,7 +6,7 @@ pattern is that of :mod:`armctl._kernels_numba`: every function compiled with
 ``cache=True`` and ``nogil``, one outer loop over the patients ``lo:hi`` (run
 in blocks on threads by :func:`armctl.kernels.patient_blocks`), and the
 module-level :data:`KERNELS` registry. The loop allocates each block's work
-arrays and each patient's coefficients and references; one patient's steps
+arrays and each patient's coefficients; one patient's steps
 (:func:`_integrate`) allocate nothing and are compiled without numba's
 reference counting.
 
@@ -44,8 +44,6 @@ import math
 
 import numba
 import numpy as np
-
-from ._kernels_numba import _row5_two, _unit_value
 
 __all__ = ["KERNELS"]
 
@@ -258,52 +256,6 @@ def _combined_output(kx, col, sig, Dc):
 
 
 @_ijit
-def _references(i, fns, refgen, Pi, nt, ref_out, ff_out, need_out):
-    """Patient i's references ``final · c + delta · s`` and feedforward at every time column.
-
-    ``refgen = (curves, final, delta, nonlinear, Pff)``: the unit curves
-    (3, 2, nq, ncol) of positions, rates and accelerations
-    (:meth:`armctl.ReferenceBatch.unit_curves`), the products and sums of
-    ``armctl.trajectory._unit_combination``, and the nominal actuated-row
-    torque (eq. 4.19, parameters ``Pff``) as in
-    :func:`armctl.kernels.reference_torques` (or zero). The first ``nt``
-    columns are also written to ``ref_out[i]`` and ``ff_out[i]``, and, when
-    ``need_out`` is not empty, the torque with the patient's own parameters
-    ``Pi`` to ``need_out[i]`` (the same sin and cos).
-    """
-    curves, final, delta, nonlinear, Pff = refgen
-    nq, ncols = curves.shape[2], curves.shape[3]
-    rq = np.empty((nq, ncols))
-    rv = np.empty((nq, ncols))
-    ff = np.empty(ncols)
-    fi = final[i]
-    de = delta[i]
-    need = need_out.shape[0] > 0
-    xs = np.zeros(2 * nq)
-    acc = np.zeros(nq)
-    for k in range(ncols):
-        for r in range(nq):
-            rq[r, k] = _unit_value(fi, de, curves, 0, r, k)
-            rv[r, k] = _unit_value(fi, de, curves, 1, r, k)
-        ap = 0.0
-        if nonlinear or (need and k < nt):
-            for r in range(nq):
-                xs[r] = rq[r, k]
-                xs[nq + r] = rv[r, k]
-                acc[r] = _unit_value(fi, de, curves, 2, r, k)
-            if need and k < nt:
-                ap, need_out[i, k] = _row5_two(fns, Pff, Pi, xs, acc)
-            else:
-                ap = fns[1](xs, acc, 0.0, 0.0, Pff)
-        ff[k] = ap if nonlinear else 0.0
-    for k in range(nt):
-        for r in range(nq):
-            ref_out[i, r, k] = rq[r, k]
-        ff_out[i, k] = ff[k]
-    return rq, rv, ff
-
-
-@_ijit
 def _weights(Gdi, Gendi, Cc, rr, cx, reduced, linear):
     """The step's weights as the columns of one matrix GI (ncol, nall).
 
@@ -423,19 +375,10 @@ def _output(fns, jj, xs, dall, sidx, full, wi, rr, cx, reduced, sig, Cc, law, sm
 
 
 @_ijit
-def _signals(i, fns, P, signals, Cc, refgen, nt, outs):
-    """Patient i's signal record ``(ref_q, ref_v, tff, ks, has_noise, S, nk, nw, idx)``.
-
-    The references and the feedforward are the sampled rows of ``signals``,
-    or, in the closed loop with unit curves in ``refgen``, formed here
-    (:func:`_references`, which also fills ``outs[4:7]``).
-    """
-    rq, rv, ff = signals[0][i], signals[1][i], signals[2][i]
-    if Cc is not None:
-        if refgen[0].shape[0] > 0:
-            rq, rv, ff = _references(i, fns, refgen, P[i], nt, outs[4], outs[5], outs[6])
-    return (rq, rv, ff, signals[3], signals[4], signals[5][i], signals[6], signals[7],
-            signals[8])
+def _signals(i, signals):
+    """Patient i's signal record ``(ref_q, ref_v, tff, ks, has_noise, S, nk, nw, idx)``."""
+    return (signals[0][i], signals[1][i], signals[2][i], signals[3], signals[4], signals[5][i],
+            signals[6], signals[7], signals[8])
 
 
 @_ijit
@@ -585,16 +528,15 @@ def _integrate(i, fns, Pi, zi, xi, ET, PhT, Gdi, Ai, GI, sig, Cc, law, smc, phr,
 
 
 @_jit
-def _patients(lo, hi, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid, refgen,
-              outs, bad):
+def _patients(lo, hi, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, grid, outs,
+              bad):
     """Integrate the patients ``lo:hi``: ``pos``, ``torque``, ``final``, ``when``, ``bad``.
 
     ``coef = (eX2, p1h, Gend, Gd, Alow)``; ``signals = (ref_q, ref_v, tff,
     ks, has_noise, noise, nk, nw, idx)``; ``law = (Ac, Bc, Dc, Baw, exact,
     Pn, lim, combined, ia)``; ``smc`` empty for the linear record, else ``[λ,
-    η, φ]``; ``grid = (stride, substeps, nsteps)``; ``refgen`` as in
-    :func:`_references`; ``outs = (pos, torque, final, when, ref_out, ff_out,
-    need_out)``. Output j reads the signals at time column j, the stage time
+    η, φ]``; ``grid = (stride, substeps, nsteps)``; ``outs = (pos, torque,
+    final, when)``. Output j reads the signals at time column j, the stage time
     ``k·h/2`` at column ``ks[k]``. The steps are those of
     :func:`armctl.integrators.etdrk4_step`, the dense output and the check
     those of the numpy steps: a step whose outputs leave the bounds or are not
@@ -628,7 +570,7 @@ def _patients(lo, hi, fns, P, z0, x0, coef, signals, Cc, law, smc, bounds, t, gr
         zi = z0[i] if ol else 0.0   # no hand excitation in the closed loop
         ET = np.ascontiguousarray(eX2[i].T)      # this patient's coefficients, for _matvec
         PhT = np.ascontiguousarray(p1h[i].T)
-        sig = _signals(i, fns, P, signals, Cc, refgen, t.size, outs)
+        sig = _signals(i, signals)
         GI = _weights(Gd[i], Gend[i], Cc, rr, cx, reduced, linear)
         phr = np.empty(0)
         if smc is not None and not linear:     # (pruned from the open loop)

@@ -46,34 +46,33 @@ def model_functions(model):
 
 
 @_ijit
-def _row5_two(fns, Pn, P, xs, a):
-    """Actuated-row torques (eq. 4.19) [N·m] with the nominal (Pn) and the patient (P)
-    parameters at the state ``xs`` (2·nq,) and accelerations ``a`` (nq,)."""
-    torque = fns[1]
-    return torque(xs, a, 0.0, 0.0, Pn), torque(xs, a, 0.0, 0.0, P)
-
-
-@_ijit
 def _unit_value(final, delta, C, order, r, k):
     """``final[r] · C[order, 0, r, k] + delta[r] · C[order, 1, r, k]``: one reference value.
 
     The products and sum of ``armctl.trajectory._unit_combination`` for one
     element (``C`` as in :func:`_reference_torques_patient`); the one copy of
-    that expression in compiled code (open and closed loop).
+    that expression in compiled code.
     """
     return final[r] * C[order, 0, r, k] + delta[r] * C[order, 1, r, k]
 
 
 @_ijit
-def _reference_torques_patient(fns, Pn, P, final, delta, C, position, applied, needed):
-    """References ``final · c + delta · s`` (one arm) and its two row-5 torques.
+def _reference_torques_patient(fns, Pn, P, final, delta, C, position, velocity, applied,
+                               needed):
+    """References ``final · c + delta · s`` (one arm) and the actuated-row torques along them.
 
-    ``C`` (3, 2, 5, nt): the unit curves of positions, rates and accelerations
+    ``C`` (3, 2, nq, nt): the unit curves of positions, rates and accelerations
     (:meth:`armctl.ReferenceBatch.unit_curves`); the same products and sum as
-    ``armctl.trajectory._unit_combination``.
+    ``armctl.trajectory._unit_combination``. Fills ``position`` (nq, nt),
+    ``velocity`` (nq, nt; skipped when empty), ``applied`` (nt,) with the nominal
+    parameters ``Pn`` and ``needed`` (nt,; skipped when empty) with the
+    patient's ``P`` (eq. 4.19).
     """
     nt = C.shape[3]
     nq = C.shape[2]
+    rates = velocity.shape[0] > 0
+    own = needed.shape[0] > 0
+    torque = fns[1]
     xs = np.zeros(2 * nq)
     a = np.zeros(nq)
     for k in range(nt):
@@ -81,8 +80,12 @@ def _reference_torques_patient(fns, Pn, P, final, delta, C, position, applied, n
             position[d, k] = _unit_value(final, delta, C, 0, d, k)
             xs[d] = position[d, k]
             xs[nq + d] = _unit_value(final, delta, C, 1, d, k)
+            if rates:
+                velocity[d, k] = xs[nq + d]
             a[d] = _unit_value(final, delta, C, 2, d, k)
-        applied[k], needed[k] = _row5_two(fns, Pn, P, xs, a)
+        applied[k] = torque(xs, a, 0.0, 0.0, Pn)
+        if own:
+            needed[k] = torque(xs, a, 0.0, 0.0, P)
 
 
 @_jit
@@ -147,10 +150,15 @@ def _stats_patient(sim, ref, terr, t, band, final, settle, over, peak_err):
 
 
 @_jit
-def _reftorque_all(lo, hi, fns, Pn, P, final, delta, C, position, applied, needed):
+def _reftorque_all(lo, hi, fns, Pn, P, final, delta, C, position, velocity, applied, needed):
+    """:func:`_reference_torques_patient` of the patients ``lo:hi`` (``velocity``,
+    ``needed`` empty: not formed)."""
+    none2, none1 = np.empty((0, 0)), np.empty(0)
     for i in range(lo, hi):
-        _reference_torques_patient(fns, Pn, P[i], final[i], delta[i], C, position[i], applied[i],
-                                   needed[i])
+        vi = velocity[i] if velocity.shape[0] > 0 else none2
+        ni = needed[i] if needed.shape[0] > 0 else none1
+        _reference_torques_patient(fns, Pn, P[i], final[i], delta[i], C, position[i], vi,
+                                   applied[i], ni)
 
 
 @_jit

@@ -427,9 +427,7 @@ class _Inputs:
 
     Time column ``ko[j]`` holds output time j, column ``ks[k]`` the stage
     time ``k·h/2`` (the same columns when every stage time is an output
-    time). The numpy steps read the sampled arrays; the compiled kernel the
-    same noise and, with ``curves``, forms the same references and
-    feedforward itself.
+    time). The numpy steps and the compiled kernel read the same arrays.
     """
 
     ref_q: np.ndarray       # (n, nq, ncol) reference displacements [m, rad]
@@ -440,15 +438,7 @@ class _Inputs:
     noise: np.ndarray | None  # (n, m, n_samples) noise samples of the measured signals
     nk: np.ndarray          # (ncol,) int: noise sample before each column
     nw: np.ndarray          # (ncol,) weight of the next sample
-    # For the compiled kernel, which forms the references (final·c + delta·s) and the
-    # nonlinear feedforward itself: the unit curves (3, 2, nq, ncol) of positions, rates
-    # and accelerations (ReferenceBatch.unit_curves), and final, delta (n, nq). With
-    # curves, ref_q, ref_v and tff hold t = 0 only.
-    curves: np.ndarray | None = None
-    final: np.ndarray | None = None
-    delta: np.ndarray | None = None
-    # The patients' own row-5 torque (n, nt) at the output times (patient_torque);
-    # None where the compiled kernel forms it.
+    # The patients' own row-5 torque (n, nt) at the output times (patient_torque).
     needed: np.ndarray | None = None
 
     def measured(self, idx, cols):
@@ -476,7 +466,7 @@ def _sample_inputs(p, q0, t, h, nsteps, stride, feedforward, noise, indices, idx
 
     With the patients' parameters ``P``, also their own row-5 torque along the
     references at the output times (``_Inputs.needed``; formed in the same pass
-    as the feedforward, by the compiled kernel on that backend).
+    as the feedforward, by the compiled reference kernel on that backend).
     """
     nt = t.size
     nint = nt - 1
@@ -488,29 +478,19 @@ def _sample_inputs(p, q0, t, h, nsteps, stride, feedforward, noise, indices, idx
         stage_t = 0.5 * h * np.arange(2 * nsteps + 1)
         times, ks = np.concatenate([t, stage_t]), nt + np.arange(stage_t.size)
     refs = closed_loop_references(p, q0, feedforward)
-    curves = needed = None
-    final = np.ascontiguousarray(refs.final, dtype=float)
-    delta = np.ascontiguousarray(refs.initial - refs.final, dtype=float)
+    needed = None
     if feedforward != "linear" and refs.linear is not None and bool(np.all(refs.linear)):
+        # The same numbers as sampling and feedforward_torque, in blocks of patients.
         C = np.ascontiguousarray(np.stack([refs.unit_curves(times, k) for k in range(3)]))
-    else:
-        C = None
-    if C is not None and backend == "numba":
-        # The kernel forms the references from the unit curves and the
-        # feedforward along them itself; only t = 0 (the Jacobian's column) here.
-        curves = C
-        states = refs.sample(times[:1], precision="double")
-        ref_q, ref_v = states.position, states.velocity
-        tff = _feedforward(p, states, feedforward)
-    elif C is not None:
-        # The same numbers as sampling and feedforward_torque, in cache-sized blocks.
+        final = np.ascontiguousarray(refs.final, dtype=float)
+        delta = np.ascontiguousarray(refs.initial - refs.final, dtype=float)
         n = final.shape[0]
         ref_q, ref_v = np.empty((2, n, final.shape[1], times.size))
         tff = np.zeros((n, times.size))
         if P is not None:
             needed = np.empty((n, times.size))
         kernels.reference_blocks(final, delta, C, p.to_dict(), P, ref_q, tff, needed,
-                                 velocity=ref_v)
+                                 velocity=ref_v, backend=backend)
         if needed is not None:
             needed = needed[:, :t.size]
         if feedforward == "none":
@@ -536,7 +516,7 @@ def _sample_inputs(p, q0, t, h, nsteps, stride, feedforward, noise, indices, idx
         S = np.ascontiguousarray(noise.samples(indices, ns)[:, idx])
     return _Inputs(ref_q=np.ascontiguousarray(ref_q), ref_v=np.ascontiguousarray(ref_v),
                    tff=tff, ko=ko, ks=ks.astype(np.int64), noise=S, nk=nk.astype(np.int64),
-                   nw=nw, curves=curves, final=final, delta=delta, needed=needed)
+                   nw=nw, needed=needed)
 
 
 def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params, initial,
@@ -603,8 +583,9 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     :func:`armctl.integrators.etdrk4_coefficients`; the torque of
     the output samples is the law on the dense states. The references are
     :meth:`armctl.ReferenceBatch.sample` (double precision) and the
-    feedforward :func:`armctl.feedforward_torque`; the compiled kernel forms
-    the same numbers from the unit curves (:meth:`armctl.ReferenceBatch.unit_curves`).
+    feedforward :func:`armctl.feedforward_torque`, formed in blocks of patients from
+    the unit curves (:meth:`armctl.ReferenceBatch.unit_curves`,
+    :func:`armctl.kernels.reference_blocks`).
     """
     check_params(p, "p")
     c = _check_controller(controller)
@@ -623,21 +604,16 @@ def simulate_closed_loop_batch(p: ArmParameters, controller: Controller, params,
     X, A, exact, law0 = _initial_jacobian(c, P, q0, inp, law, F_low)
     rows, coefficients = _coefficients(c, A, exact, t, h, stride, backend)
     args = (q0, X, A, exact, coefficients, inp, t, stride, nsteps, b)
-    reference, tff = inp.ref_q[:, :, :t.size], inp.tff[:, :t.size]
-    needed = inp.needed
     if backend == "numba":
-        pos, torque, final, bad, when, sampled = _steps_numba(
-            c, lim, P, idx, feedforward, p, patient_torque, law0[0], *args)
-        if sampled is not None:
-            reference, tff, needed = sampled
+        pos, torque, final, bad, when = _steps_numba(c, lim, P, idx, p, law0[0], *args)
     else:
         pos, torque, final, bad, when = _steps_numpy(law, N_low, idx, rows, c, lim, *args)
     status = np.where(bad, "diverged", "ok")
-    return ClosedLoopBatch(timepts=t, positions=pos, reference=reference,
-                           torque=torque, feedforward_torque=tff,
+    return ClosedLoopBatch(timepts=t, positions=pos, reference=inp.ref_q[:, :, :t.size],
+                           torque=torque, feedforward_torque=inp.tff[:, :t.size],
                            final_state=final, status=status, diverged_at=when,
                            method=f"closed-loop ETDRK4, fixed step {h:.3g} s",
-                           needed_torque=needed)
+                           needed_torque=inp.needed)
 
 
 def _check_batch(model, params, initial, timepts, stride, bounds):
@@ -942,17 +918,13 @@ def _steps_numpy(law, N_low, idx, rows, c, lim, q0, X, A, exact, coefficients, i
     return pos, torque, final, bad, when
 
 
-def _steps_numba(c, lim, P, idx, feedforward, p, patient_torque, torque0, q0, X, A, exact,
-                 coefficients, inp, t, stride, nsteps, b):
+def _steps_numba(c, lim, P, idx, p, torque0, q0, X, A, exact, coefficients, inp, t, stride,
+                 nsteps, b):
     """The same steps in the compiled kernel of :mod:`armctl._closedloop_numba`.
 
     ``torque0`` (n,): the applied torque at t = 0 (the law at the initial states, as
     the Jacobian's point; the kernel forms the torque of the later samples).
-
-    Returns the numpy steps' arrays and, when the kernel formed the references
-    and the feedforward itself (``inp.curves``), ``(reference, feedforward,
-    needed)`` on the output grid (needed: the patients' own torque when
-    ``patient_torque``, else None), else None.
+    Returns the numpy steps' arrays.
     """
     fn = kernels.compiled_kernel("closed_loop", module="_closedloop_numba")
     n, d, nq = X.shape[1], X.shape[0], q0.shape[1]
@@ -972,17 +944,6 @@ def _steps_numba(c, lim, P, idx, feedforward, p, patient_torque, torque0, q0, X,
     def c2(M):
         return np.ascontiguousarray(M, dtype=np.float64)
 
-    need_out = np.zeros((0, 0))
-    if inp.curves is not None:
-        curves, fin, delta = inp.curves, inp.final, inp.delta
-        ref_out, ff_out = np.empty((n, nq, t.size)), np.empty((n, t.size))
-        if patient_torque:
-            need_out = np.empty((n, t.size))
-        sampled = ref_out, ff_out, (need_out if patient_torque else None)
-    else:
-        curves, fin, delta = np.zeros((0, 2, nq, 0)), np.zeros((0, nq)), np.zeros((0, nq))
-        ref_out, ff_out, sampled = np.zeros((0, nq, 0)), np.zeros((0, 0)), None
-    Pff = kernels.pack_parameters(p, 1)[0]
     combined = smc.size == 0 and Gd.shape[2] < d     # _dense_rows: rows :nq + [Dc S, Cc] X
     signals = (inp.ref_q, inp.ref_v, inp.tff, inp.ks, inp.noise is not None, noise, inp.nk,
                inp.nw, idx.astype(np.int64))
@@ -992,6 +953,5 @@ def _steps_numba(c, lim, P, idx, feedforward, p, patient_torque, torque0, q0, X,
     kernels.patient_blocks(
         fn, n, kernels.model_functions(p), kernels.pack_parameters(P, n), np.zeros(n),
         c2(X.T), coef, signals, c2(c.Cc[0]), law, smc, b, t, (stride, 1, nsteps),
-        (curves, fin, delta, feedforward == "nonlinear", Pff),
-        (pos, torque, final, when, ref_out, ff_out, need_out), bad)
-    return pos, torque, final, bad, when, sampled
+        (pos, torque, final, when), bad)
+    return pos, torque, final, bad, when

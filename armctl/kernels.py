@@ -266,11 +266,9 @@ def etdrk4_kernel(fns, P, z0, x0, T, eX2, p1h, Gend, Gd, Alow, bounds, t, stride
     e1, e2, e3, ei = np.empty(0), np.empty((0, 0)), np.empty((0, 0, 0)), np.empty(0, np.int64)
     signals = (e3, e3, T, ei, False, e3, ei, e1, ei)
     law = (e2, e2, e1, e1, np.empty(0, dtype=np.bool_), e1, np.inf, False, 0)
-    refgen = (np.empty((0, 2, 0, 0)), e2, e2, False, e1)
     patient_blocks(compiled_kernel("open_loop", module="_closedloop_numba"), n, fns, P, z0, x0,
                    (eX2, p1h, Gend, Gd, Alow), signals, None, law, None, bounds, t,
-                   (int(stride), int(substeps), int(nsteps)), refgen,
-                   (out, e2, e2, when, e3, e2, e2), bad)
+                   (int(stride), int(substeps), int(nsteps)), (out, e2, e2, when), bad)
     return out, bad, when
 
 
@@ -322,29 +320,36 @@ def reference_torques(nominal, params, refs, timepts, *, backend: str = "auto"):
     needed = np.empty((n, nt))
     final = np.ascontiguousarray(refs.final, dtype=float)
     delta = np.ascontiguousarray(refs.initial - refs.final, dtype=float)
-    if resolve_backend(backend) == "numpy":
-        reference_blocks(final, delta, C, nominal, params, position, applied, needed)
-        return position, applied, needed
-    patient_blocks(compiled_kernel("reftorque"), n, model_functions(nominal),
-                   pack_parameters(nominal, 1)[0],
-                   pack_parameters(params, n), final, delta, C, position, applied, needed)
+    reference_blocks(final, delta, C, nominal, params, position, applied, needed,
+                     backend=backend)
     return position, applied, needed
 
 
 def reference_blocks(final, delta, C, nominal, params, position, applied, needed=None,
-                     velocity=None):
-    """Numpy twin of the compiled reference pass: fill the given arrays, in patient blocks.
+                     velocity=None, *, backend: str = "auto"):
+    """The references and the actuated-row torques along them, into the given arrays.
 
     The references ``final · c + delta · s`` from the unit curves ``C``
-    (3, 2, 5, nt) (:meth:`armctl.ReferenceBatch.unit_curves` of orders 0–2) and
-    the row-5 torques along them, :data:`NUMPY_BLOCK` patients at a time on
-    threads (cache-sized temporaries): ``position`` (n, 5, nt) [m, rad],
+    (3, 2, nq, nt) (:meth:`armctl.ReferenceBatch.unit_curves` of orders 0–2) and
+    the row-5 torques along them (eq. 4.19): ``position`` (n, nq, nt) [m, rad],
     ``applied`` (n, nt) with the ``nominal`` parameters and, when ``needed`` is
-    given, with each patient's ``params`` [N·m]; ``velocity`` (n, 5, nt), when
+    given, with each patient's ``params`` [N·m]; ``velocity`` (n, nq, nt), when
     given, gets the reference rates [m/s, rad/s] (:func:`reference_torques`
-    and the closed loop of :mod:`armctl.closedloop`).
+    and the closed loop of :mod:`armctl.closedloop`). The compiled kernel runs
+    one patient at a time, numpy :data:`NUMPY_BLOCK` patients at a time
+    (cache-sized temporaries); both in blocks on threads.
     """
     from .trajectory import _unit_combination
+
+    if resolve_backend(backend) == "numba":
+        n = position.shape[0]
+        patient_blocks(compiled_kernel("reftorque"), n, model_functions(nominal),
+                       pack_parameters(nominal, 1)[0],
+                       np.zeros((n, 0)) if needed is None else pack_parameters(params, n),
+                       final, delta, C, position,
+                       np.empty((0, 0, 0)) if velocity is None else velocity, applied,
+                       np.empty((0, 0)) if needed is None else needed)
+        return
 
     def block(b):
         q = _unit_combination(final[b], delta[b], C[0])
