@@ -162,7 +162,9 @@ def test_numbers_in_html_equal_results_json(built):
             assert c["text"] == ("yes" if value else "no")
             continue
         assert float(c["attrs"]["data-value"]) == value, c["attrs"]["data-key"]
-        # the text is the value correctly rounded to its last shown digit
+        # the text is the value (in the unit of the column: data-scale, e.g. rad to deg)
+        # correctly rounded to its last shown digit
+        value *= float(c["attrs"].get("data-scale", 1.0))
         shown = Decimal(c["text"])
         half_ulp = 0.5 * 10.0 ** shown.as_tuple().exponent
         assert abs(float(shown) - value) <= half_ulp * (1 + 1e-9) + 1e-300, (

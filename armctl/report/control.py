@@ -86,18 +86,6 @@ def view_controllers(R, T):
     return [t1, t2]
 
 
-#: Columns of the sampled-data table: (row key in results.json, header).
-_SAMPLED_COLUMNS = (("p99_final_theta_error_rad", "p99 |θ err| [rad]"),
-                    ("max_final_theta_error_rad", "max |θ err| [rad]"),
-                    ("p99_final_theta_error_counts", "p99 [counts]"),
-                    ("peak_torque_Nm", "peak |T| [N·m]"),
-                    ("time_at_limit_percent", "at limit [%]"),
-                    ("sensor_torque_rms_Nm", "sensor RMS T [N·m]"),
-                    ("chattering_Nm", "mean |ΔT| [N·m]"),
-                    ("gain_margin_db", "GM [dB]"),
-                    ("phase_margin_deg", "PM [deg]"))
-
-
 def _stable(row) -> tuple[int, int]:
     """(stable, patients) of a sampled-data row's "k/n"."""
     k, n = row["stable"].split("/")
@@ -105,19 +93,21 @@ def _stable(row) -> tuple[int, int]:
 
 
 def _sampled_table(sd, T):
+    from ..sampled.comparison import COLUMNS
     from .sections import table
 
     rows = []
     for i, r in enumerate(sd["rows"]):
         k, n = _stable(r)
-        rows.append([T.text(r["controller"])]
-                    + T.nums(f"sampled.rows.{i}", [key for key, _ in _SAMPLED_COLUMNS])
-                    + [T.fail(r["stable"]) if k < n else T.text(r["stable"])])
+        rows.append([T.text(r["controller"])] + [
+            T.num(f"sampled.rows.{i}.{key}", scale=scale) if scale is not None
+            else T.fail(r[key]) if k < n else T.text(r[key]) for key, _, scale in COLUMNS])
     return table("table-controllers-sampled",
                  f"Sampled-data laws, the loop that runs, over {sd['patients']} patients "
-                 f"({sd['hardware']}): final θ error, peak torque, time at the 60 N·m limit, "
-                 "the RMS torque the sensors cause, chattering (mean |ΔT| per sample), gain "
-                 "and phase margins of the discrete loop broken at the torque command (delay "
+                 f"({sd['hardware']}): final θ error (also in encoder counts), peak torque, "
+                 "time at the 60 N·m limit, the RMS torque the sensors cause, chattering "
+                 "(mean |ΔT| per sample) with the sensors and with exact readings, gain and "
+                 "phase margins of the discrete loop broken at the torque command (delay "
                  "and actuator included), patients stable on their own discrete loop "
                  "(armctl.sampled; docs/sampled.md)",
-                 ["law"] + [h for _, h in _SAMPLED_COLUMNS] + ["stable"], rows)
+                 ["law"] + [h for _, h, _ in COLUMNS], rows)

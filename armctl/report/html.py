@@ -43,7 +43,9 @@ class Cells:
     """Builds table cells whose numbers are looked up in the results dict.
 
     ``num(key)`` is a numeric cell showing ``results[key]`` (dotted JSON path)
-    and carrying the path (``data-key``) and the exact value (``data-value``),
+    and carrying the path (``data-key``) and the exact value (``data-value``);
+    ``num(key, scale=s)`` shows ``s·results[key]`` (a unit conversion, e.g.
+    [rad] to [deg]) and carries ``s`` (``data-scale``);
     ``nums(base, keys)`` one per key under ``base``;
     ``text(s)`` is a text cell; ``fmt(value)`` formats a number like a cell.
     """
@@ -51,11 +53,15 @@ class Cells:
     def __init__(self, results):
         self.results = results
 
-    def num(self, key, digits=4, fail=False):
+    def num(self, key, digits=4, fail=False, scale=1.0):
         value = _lookup(self.results, key)
-        cell = {"text": fmt(value, digits), "key": key, "numeric": True, "fail": bool(fail)}
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
+        number = isinstance(value, (int, float)) and not isinstance(value, bool)
+        shown = scale * value if number and scale != 1.0 else value
+        cell = {"text": fmt(shown, digits), "key": key, "numeric": True, "fail": bool(fail)}
+        if number:
             cell["value"] = repr(value)
+            if scale != 1.0:
+                cell["scale"] = repr(scale)
         return cell
 
     def nums(self, base, keys, digits=4):

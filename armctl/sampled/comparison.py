@@ -13,10 +13,12 @@ from .design import SAMPLED_DESIGNS, sampled_design, sampled_open_loop
 from .simulate import simulate_runs
 from .stability import patient_plants, patient_stability
 
-__all__ = ["SampledComparison", "compare_sampled"]
+__all__ = ["COLUMNS", "SampledComparison", "compare_sampled"]
 
-#: Columns of :meth:`SampledComparison.table`: (key of a row, header, scale).
-_COLUMNS = (
+#: Columns of the sampled-data table (:meth:`SampledComparison.header_rows` and the
+#: report's): the key of a row, the header, and the factor from the row's value
+#: (SI, as the key's suffix says) to the header's unit; None for a text column.
+COLUMNS = (
     ("p99_final_theta_error_rad", "p99 abs(final θ error) [deg]", math.degrees(1.0)),
     ("max_final_theta_error_rad", "max [deg]", math.degrees(1.0)),
     ("p99_final_theta_error_counts", "p99 [counts]", 1.0),
@@ -55,9 +57,9 @@ class SampledComparison:
     def header_rows(self) -> tuple[list, list]:
         """The header and the rows of cells (strings) of :meth:`table`."""
         rows = [[r["controller"]] + [r[k] if scale is None else "–" if r[k] is None
-                                     else f"{scale * r[k]:.3g}" for k, _, scale in _COLUMNS]
+                                     else f"{scale * r[k]:.3g}" for k, _, scale in COLUMNS]
                 for r in self.rows]
-        return ["law"] + [h for _, h, _ in _COLUMNS], rows
+        return ["law"] + [h for _, h, _ in COLUMNS], rows
 
     def table(self) -> str:
         """A Markdown table of the rows."""
