@@ -156,9 +156,9 @@ def _linear_row(design, model):
     """The actuated rows of M, C, K, F of eq. (3.50) (row 5 of the thesis's arm).
 
     Each (n,) or (arms, n), F's entry a scalar or (arms,), from the generated
-    ``linear_model`` (:func:`armctl.stepbatch._linear_models`).
+    ``linear_model`` (:func:`armctl.model._linear_models`).
     """
-    from .stepbatch import _linear_models
+    from .model import _linear_models
 
     P = model.pack(design)
     M, C, K, F, _ = _linear_models(P.reshape(P.shape[0], -1), model)

@@ -57,15 +57,24 @@ def _finite(matrix: np.ndarray, what: str, p: ArmParameters) -> np.ndarray:
     return matrix
 
 
+def _linear_models(P, model):
+    """Eq. (3.50)'s M, C, K, F(0), B of a batch of arms: one generated ``linear_model`` call.
+
+    ``P`` is (n_parameters, nb) (:meth:`ArmModel.pack` of stacked
+    parameters); returns arrays (nb, n, n) ×3, (nb, n), (nb, n, 3).
+    """
+    n, nb = len(model.dofs), P.shape[1]
+    M, C, K = np.empty((n, n, nb)), np.empty((n, n, nb)), np.empty((n, n, nb))
+    F, B = np.empty((n, nb)), np.empty((n, len(model.inputs), nb))
+    with np.errstate(over="ignore", invalid="ignore"):
+        model.equations.linear_model(P, M, C, K, F, B)
+    return tuple(np.moveaxis(a, -1, 0) for a in (M, C, K, F, B))
+
+
 def _linear_model(p) -> tuple[np.ndarray, ...]:
-    """M0, C0, K0, F0 and the input matrix of eq. (3.50) from the generated equations."""
+    """M0, C0, K0, F0 and the input matrix of eq. (3.50) of one arm: :func:`_linear_models`."""
     model = _check(p).model
-    n = len(model.dofs)
-    M, C, K = np.empty((n, n)), np.empty((n, n)), np.empty((n, n))
-    F, B = np.empty(n), np.empty((n, len(model.inputs)))
-    with np.errstate(over="ignore", invalid="ignore"):  # reported by _finite
-        model.equations.linear_model(model.pack(p), M, C, K, F, B)
-    return M, C, K, F, B
+    return tuple(a[0] for a in _linear_models(model.pack(p)[:, None], model))
 
 
 def mass_matrix(p: ArmParameters) -> np.ndarray:

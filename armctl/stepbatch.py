@@ -22,6 +22,7 @@ from ._validate import check_params, check_z0, fraction, uniform_grid, uniform_s
 from .arms import arm_model
 from .linear import modal_free_response
 from .metrics import settling_overshoot
+from .model import _linear_models
 
 __all__ = ["DEFAULT_TIMEPTS", "UNSTABLE_OVERSHOOT", "UNSTABLE_SETTLING_TIME", "BatchStepMetrics",
            "batch_step_metrics", "check_excitations", "check_definition"]
@@ -90,20 +91,6 @@ def _sequence(params, arm):
                          f"{model.name!r}, params[{other[0]}] is "
                          f"{params[other[0]].model.name!r}")
     return _stacked({k: [getattr(p, k) for p in params] for k in model.parameter_names}, model)
-
-
-def _linear_models(P, model):
-    """Eq. (3.50)'s M, C, K, F(0), B of a batch of arms: one generated ``linear_model`` call.
-
-    ``P`` is (n_parameters, nb) (:meth:`ArmModel.pack` of stacked
-    parameters); returns arrays (nb, n, n) ×3, (nb, n), (nb, n, 3).
-    """
-    n, nb = len(model.dofs), P.shape[1]
-    M, C, K = np.empty((n, n, nb)), np.empty((n, n, nb)), np.empty((n, n, nb))
-    F, B = np.empty((n, nb)), np.empty((n, len(model.inputs), nb))
-    with np.errstate(over="ignore", invalid="ignore"):
-        model.equations.linear_model(P, M, C, K, F, B)
-    return tuple(np.moveaxis(a, -1, 0) for a in (M, C, K, F, B))
 
 
 def _flat_matrices(P, model, first=0):

@@ -27,11 +27,10 @@ from ..integrators import (
 )
 from ..kernels import error_statistics, reference_torques
 from ..linear import linear_matrices
-from ..model import equilibrium
+from ..model import _linear_models, equilibrium
 from ..nonlinear import _model_and_P, nonlinear_equilibrium
 from ..params import ArmParameters
 from ..patients import sample_patients, unstack_parameters
-from ..stepbatch import _linear_models
 
 __all__ = ["STATUSES", "DEFAULT_STRIDE", "default_stride", "patient_equilibria",
            "nominal_target", "simulate_patients", "run_chunk"]
