@@ -296,8 +296,13 @@ def uniform_step(t) -> float | None:
     return float(dt) if np.max(np.abs(np.diff(t) - dt)) <= tol else None
 
 
-def check_times(timepts, name: str = "timepts", min_size: int = 2) -> np.ndarray:
-    """``timepts`` as a finite, strictly increasing 1-D float array of ≥ ``min_size`` times [s].
+def check_times(timepts, name: str = "timepts", min_size: int = 2, grid: bool = True
+                ) -> np.ndarray:
+    """``timepts`` as a float array of finite times [s].
+
+    With ``grid`` (default) a strictly increasing 1-D array of ≥ ``min_size``
+    times (a time grid); without it, times of any shape and order (the points a
+    function of time is evaluated at; ``min_size`` is not used).
 
     >>> check_times([0.0, 0.5, 0.2])
     Traceback (most recent call last):
@@ -309,12 +314,12 @@ def check_times(timepts, name: str = "timepts", min_size: int = 2) -> np.ndarray
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be an array of times [s], got {_describe(timepts)}") \
             from None
-    if t.ndim != 1 or t.size < min_size:
+    if grid and (t.ndim != 1 or t.size < min_size):
         raise ValueError(f"{name} must be a finite 1-D array of at least {min_size} "
                          f"time{'s' if min_size > 1 else ''} [s], got shape {t.shape}")
     if not np.all(np.isfinite(t)):
         raise ValueError(f"{name} must be finite [s], got {_describe(timepts)}")
-    if np.any(np.diff(t) <= 0.0):
+    if grid and np.any(np.diff(t) <= 0.0):
         raise ValueError(f"{name} must be strictly increasing [s]")
     return t
 

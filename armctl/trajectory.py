@@ -89,13 +89,7 @@ def _check_times(t, order=0, precision="extended"):
     if isinstance(order, bool) or order not in (0, 1, 2):
         raise ValueError(f"order must be 0, 1 or 2, got {order!r}")
     _validate.check_choice("precision", precision, PRECISIONS)
-    try:
-        t = np.asarray(t, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"times t must be numbers [s], got {t!r}") from None
-    if not np.all(np.isfinite(t)):
-        raise ValueError("times t must be finite [s]")
-    return t, int(order)
+    return _validate.check_times(t, "t", grid=False), int(order)
 
 
 def _exp_sum(coef, rates, t, order, precision="extended"):
@@ -862,11 +856,9 @@ class ReferenceBatch(_Evaluation):
         return out
 
     def sample(self, timepts, precision="double") -> ReferenceStates:
-        """The held references on the 1-D grid ``timepts`` [s], evaluated once (the Monte
-        Carlo's ``precision="double"``): :class:`ReferenceStates`."""
-        t, _ = _check_times(timepts)
-        if t.ndim != 1 or t.size == 0:
-            raise ValueError(f"timepts must be a non-empty 1-D array [s], got shape {t.shape}")
+        """The held references on the time grid ``timepts`` (1-D, increasing) [s], evaluated
+        once (the Monte Carlo's ``precision="double"``): :class:`ReferenceStates`."""
+        t = _validate.check_times(timepts, min_size=1)
         q, qd, qdd = self.states(t, True, precision)
         return ReferenceStates(timepts=t, position=q, velocity=qd, acceleration=qdd)
 

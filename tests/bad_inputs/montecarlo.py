@@ -187,6 +187,10 @@ CASES = [
         ValueError, r"initial and final must have shape \(n, 5\), got \(3, 4\)"),
     Bad("batch-precision", lambda: _refs3().states(_T, precision="quad"), ValueError,
         r"precision must be one of \('extended', 'double'\), got 'quad'"),
+    Bad("reference-times-nan", lambda: _refs3().evaluate([0.0, float("nan")]), ValueError,
+        r"t must be finite \[s\], got \[0.0, nan\]"),
+    Bad("reference-sample-decreasing", lambda: _refs3().sample([0.2, 0.1]), ValueError,
+        r"timepts must be strictly increasing \[s\]"),
     Bad("feedforward-torque-limit", lambda: feedforward_torque(
         _P, reference_trajectories(_P), _T, torque_limit="high"), ValueError,
         r"torque_limit must be a positive number \[N·m\], got 'high'"),
