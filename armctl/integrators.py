@@ -51,7 +51,6 @@ import numpy as np
 
 from . import kernels
 from ._validate import check_choice, uniform_grid
-from .arms import arm_model
 from .etd import _expm_taylor, etd_phi_functions, etdrk4_coefficients
 from .nonlinear import (
     EquilibriumError,
@@ -63,7 +62,6 @@ from .nonlinear import (
 
 __all__ = [
     "BatchResult",
-    "DIVERGENCE_LIMITS",
     "divergence_limits",
     "batch_equilibrium",
     "batch_jacobian",
@@ -84,10 +82,6 @@ def divergence_limits(model) -> tuple[float, ...]:
     """Divergence limits of ``model``'s coordinates [m or rad], in :attr:`~ArmModel.dofs` order."""
     return tuple(_LIMIT_BY_UNIT[model.dof_units[d]] for d in model.dofs)
 
-
-#: :func:`divergence_limits` of the thesis's arm ``[z1, z2, z3, y1, theta]``
-#: [m, m, m, m, rad].
-DIVERGENCE_LIMITS: tuple[float, ...] = divergence_limits(arm_model("thesis"))
 
 
 @dataclass
@@ -351,7 +345,9 @@ def check_bounds(bounds, model):
 
 
 def _bounds_column(bounds, nq, units="m, rad"):
-    """``bounds`` as an (nq, 1) array of positive numbers (inf: no bound); else ValueError."""
+    """``bounds`` as an (nq, 1) array of positive numbers (None, inf: no bound); else ValueError."""
+    if bounds is None:
+        return np.full((nq, 1), np.inf)
     try:
         b = np.asarray(bounds, dtype=float).reshape(-1)
     except (TypeError, ValueError):
@@ -588,7 +584,7 @@ def _steps_numpy(model, P, z0, x, t, T_all, Ab, coefficients, b, stride, substep
 
 
 def simulate_linear_batch(A, B, initial_state, timepts, torque, *, offset=None,
-                          bounds=DIVERGENCE_LIMITS) -> BatchResult:
+                          bounds=None) -> BatchResult:
     """Simulate linear patients ``ẋ = A_i x + B_i T`` exactly (first-order hold).
 
     Parameters
@@ -606,8 +602,11 @@ def simulate_linear_batch(A, B, initial_state, timepts, torque, *, offset=None,
     offset : array_like, shape (n, nq), optional
         Added to the positions for the bounds check and the output (e.g. the
         equilibrium about which A was formed), so ``states`` are absolute.
-    bounds : sequence of nq floats, default :data:`DIVERGENCE_LIMITS`
-        As in :func:`simulate_nonlinear_batch`.
+    bounds : sequence of nq floats, optional
+        Limits of the absolute coordinates (``offset`` added) [m, rad], e.g.
+        :func:`divergence_limits` of the arm model; a patient outside them,
+        or with a non-finite state, is flagged ``"diverged"``. Default: no
+        limits, only non-finite states are flagged (A and B carry no model).
 
     Returns
     -------

@@ -286,6 +286,27 @@ def test_linear_batch_matches_forced_response(sample):
         assert np.allclose(r.positions[i], resp.outputs + off[i][:, None], rtol=0, atol=1e-10)
 
 
+def test_linear_batch_bounds_are_the_callers():
+    """Six double integrators (no arm model): the default flags only non-finite states,
+    explicit bounds flag the first sample out of them. Analytic: q = T t²/2 under a
+    constant torque T on the first rate."""
+    nq, torque = 6, 10.0
+    A = np.zeros((1, 2 * nq, 2 * nq))
+    A[0, :nq, nq:] = np.eye(nq)
+    B = np.zeros((1, 2 * nq))
+    B[0, nq] = 1.0
+    U = np.full(T_GRID.size, torque)
+    free = simulate_linear_batch(A, B, np.zeros(2 * nq), T_GRID, U)
+    assert free.status[0] == "ok" and np.isnan(free.diverged_at[0])
+    np.testing.assert_allclose(free.states[0, 0], torque * T_GRID ** 2 / 2, rtol=0, atol=1e-12)
+    bounded = simulate_linear_batch(A, B, np.zeros(2 * nq), T_GRID, U, bounds=(1.0,) * nq)
+    # 10 t²/2 = 1 m at t = 0.4472 s: the first sample beyond is 0.448 s
+    assert bounded.status[0] == "diverged" and bounded.diverged_at[0] == T_GRID[448]
+    with pytest.raises(ValueError, match=re.escape("bounds must be 6 positive numbers [m, rad], "
+                                                   "got (1.0, 1.0)")):
+        simulate_linear_batch(A, B, np.zeros(2 * nq), T_GRID, U, bounds=(1.0, 1.0))
+
+
 @pytest.mark.parametrize("kw, match", [
     (dict(timepts=[0.0, 0.1, 0.3]), "uniformly"),
     (dict(stride=2, substeps=2), "stride"),

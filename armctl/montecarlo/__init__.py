@@ -21,7 +21,7 @@ torque_error
     parameters) minus the applied torque [N·m]. Zero for the nominal arm.
 status
     ``"ok"``; ``"diverged"`` when a state became NaN or left the physical
-    bounds (:data:`armctl.integrators.DIVERGENCE_LIMITS`), its histories NaN from
+    bounds (:func:`armctl.integrators.divergence_limits`), its histories NaN from
     then on; ``"no-equilibrium"`` when the patient has no static
     equilibrium under its z0 (no initial state: not simulated, NaN values,
     the cause recorded). Every patient is kept and counted; statistics are
