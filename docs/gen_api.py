@@ -43,19 +43,26 @@ def _kind(obj) -> str:
 
 
 def _members(cls):
-    """Public methods and properties defined on the class itself."""
-    out = []
-    for name, member in cls.__dict__.items():
-        if name.startswith("_"):
+    """Public methods and properties of the class: its own, then those it inherits from
+    armctl's classes (in method resolution order; not object's or the dataclass machinery's)."""
+    out, seen = [], set()
+    for klass in cls.__mro__:
+        if klass is not cls and not klass.__module__.startswith("armctl"):
             continue
-        if isinstance(member, property):
-            out.append((name, "property", "", inspect.getdoc(member) or ""))
-        elif isinstance(member, (classmethod, staticmethod)):
-            fn = member.__func__
-            out.append((name, "classmethod" if isinstance(member, classmethod)
-                        else "staticmethod", _signature(fn), inspect.getdoc(fn) or ""))
-        elif inspect.isfunction(member):
-            out.append((name, "method", _signature(member), inspect.getdoc(member) or ""))
+        for name, member in klass.__dict__.items():
+            if name in seen:
+                continue
+            seen.add(name)
+            if name.startswith("_"):
+                continue
+            if isinstance(member, property):
+                out.append((name, "property", "", inspect.getdoc(member) or ""))
+            elif isinstance(member, (classmethod, staticmethod)):
+                fn = member.__func__
+                out.append((name, "classmethod" if isinstance(member, classmethod)
+                            else "staticmethod", _signature(fn), inspect.getdoc(fn) or ""))
+            elif inspect.isfunction(member):
+                out.append((name, "method", _signature(member), inspect.getdoc(member) or ""))
     return out
 
 
