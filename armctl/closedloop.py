@@ -196,11 +196,12 @@ def closed_loop(p: ArmParameters, controller: Controller, *, patient=None, z0: f
     -----
     Built with ``control.interconnect`` by signal name from: ``arm`` (the
     patient's eq. 3.43, :func:`armctl.nonlinear_system`'s update function,
-    full-state outputs), ``ctrl`` (the law of :mod:`armctl.controllers` with
-    the references and the feedforward as functions of time) and, for the
-    LQG, ``est``: ``control.create_estimator_iosystem`` on the design
-    linearization (inputs the measured deviations ``e_<signal>`` and the
-    applied feedback torque ``dT``). It is stiff (closed-loop poles to about
+    its coordinates and the measured states as outputs), ``ctrl`` (the law of
+    :mod:`armctl.controllers` with the references and the feedforward as
+    functions of time) and, for the LQG, ``est``:
+    ``control.create_estimator_iosystem`` on the design linearization (inputs
+    the measured deviations ``e_<signal>`` and the applied feedback torque
+    ``dT``). It is stiff (closed-loop poles to about
     −7400 1/s): simulate with ``solve_ivp_method="LSODA"`` or "Radau", or
     "DOP853" at tight tolerances.
 
@@ -230,8 +231,11 @@ def closed_loop(p: ArmParameters, controller: Controller, *, patient=None, z0: f
     model = p.model
     states, ns = list(model.states), len(model.states)
     plant = nonlinear_system(patient)
-    arm = ct.nlsys(plant.updfcn, None, inputs=list(model.inputs), states=states,
-                   outputs=states, name="arm", params=patient.to_dict())
+    # the arm's outputs: the loop's (the coordinates) and the controller's (the measured states)
+    used = [i for i, s in enumerate(states) if s in model.dofs or s in meas]
+    arm = ct.nlsys(plant.updfcn, lambda t, x, u, params: x[used], inputs=list(model.inputs),
+                   states=states, outputs=[states[i] for i in used], name="arm",
+                   params=patient.to_dict())
 
     refs_at = _reference_signals(p, refs, feedforward)
     if c.kind != "lqg":

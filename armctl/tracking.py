@@ -593,11 +593,9 @@ def _closed_loop(p, patient, controller, z0, design, grid, solve_ivp_method, rto
 
     n = len(p.model.dofs)
     sys = closed_loop(p, controller, patient=patient, z0=z0, feedforward=design)
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", "Unused output", UserWarning)
-        resp = ct.input_output_response(
-            sys, grid, np.zeros((sys.ninputs, grid.size)), sys.initial_state,
-            solve_ivp_method=solve_ivp_method, solve_ivp_kwargs={"rtol": rtol, "atol": atol})
+    resp = ct.input_output_response(
+        sys, grid, np.zeros((sys.ninputs, grid.size)), sys.initial_state,
+        solve_ivp_method=solve_ivp_method, solve_ivp_kwargs={"rtol": rtol, "atol": atol})
     if not getattr(resp, "success", True):
         raise SimulationError(f"closed-loop simulation failed: {resp.message}")
     out = np.asarray(resp.outputs)

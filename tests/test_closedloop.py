@@ -50,11 +50,21 @@ def _backends():
 
 
 def _iosim(sys, t, U):
+    return ct.input_output_response(sys, t, U, sys.initial_state, solve_ivp_method="DOP853",
+                                    solve_ivp_kwargs={"rtol": 1e-10, "atol": 1e-12})
+
+
+@pytest.mark.parametrize("make", [lqr_controller, lqg_controller, pid_controller,
+                                  sliding_mode_controller])
+def test_interconnection_connects_every_signal(p, make):
+    """No unused output or input: the arm outputs its coordinates and what the law measures."""
+    c = make(p)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)   # unused rate outputs of the arm
-        return ct.input_output_response(sys, t, U, sys.initial_state,
-                                        solve_ivp_method="DOP853",
-                                        solve_ivp_kwargs={"rtol": 1e-10, "atol": 1e-12})
+        warnings.simplefilter("error")
+        sys = closed_loop(p, c)
+    arm = sys.syslist[0]
+    assert arm.output_labels == [s for s in p.model.states
+                                 if s in p.model.dofs or s in c.measured]
 
 
 def test_interconnection_signals(p):
@@ -136,12 +146,10 @@ def test_batch_over_a_second_is_within_5e_8_of_a_tight_solve(p, patients, make):
     t = np.linspace(0.0, 1.0, 1001)
     pat, z0 = patients.patients[0], float(patients.z0[0])
     q0 = nonlinear_equilibrium(pat, z0=z0)[None]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)   # unused rate outputs of the arm
-        sys = closed_loop(p, c, patient=pat, z0=z0)
-        ref = ct.input_output_response(sys, t, np.zeros((sys.ninputs, t.size)),
-                                       sys.initial_state, solve_ivp_method="LSODA",
-                                       solve_ivp_kwargs={"rtol": 1e-10, "atol": 1e-12})
+    sys = closed_loop(p, c, patient=pat, z0=z0)
+    ref = ct.input_output_response(sys, t, np.zeros((sys.ninputs, t.size)), sys.initial_state,
+                                   solve_ivp_method="LSODA",
+                                   solve_ivp_kwargs={"rtol": 1e-10, "atol": 1e-12})
     for backend in _backends():
         b = simulate_closed_loop_batch(p, c, [pat], q0, t, stride=8, backend=backend)
         err = np.max(np.abs(np.asarray(ref.outputs)[:5] - b.positions[0]))
