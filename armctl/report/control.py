@@ -8,7 +8,12 @@ from __future__ import annotations
 
 import math
 
+from ..thesis import TORQUE_LIMIT
+
 __all__ = ["compute_controllers", "compute_sampled", "view_controllers", "view_sampled"]
+
+#: The torque limit as the report's text writes it.
+_LIMIT = f"{TORQUE_LIMIT:g} N·m"
 
 
 def _controller_key(name):
@@ -105,7 +110,7 @@ def _sampled_table(sd, T):
     return table("table-controllers-sampled",
                  f"Sampled-data laws, the loop that runs, over {sd['patients']} patients "
                  f"({sd['hardware']}): final θ error (also in encoder counts), peak torque, "
-                 "time at the 60 N·m limit, the RMS torque the sensors cause, chattering "
+                 f"time at the {_LIMIT} limit, the RMS torque the sensors cause, chattering "
                  "(mean |ΔT| per sample) with the sensors and with exact readings, gain and "
                  "phase margins of the discrete loop broken at the torque command (delay "
                  "and actuator included), patients stable on their own discrete loop "

@@ -50,7 +50,7 @@ import numpy as np
 from .. import thesis
 from ..arms import coordinate
 from ..params import ArmParameters
-from .control import compute_controllers, compute_sampled, view_controllers, view_sampled
+from .control import _LIMIT, compute_controllers, compute_sampled, view_controllers, view_sampled
 
 __all__ = ["FLAG_STATUSES", "Headline", "REGISTRY", "ReportContext", "SECTIONS", "Section",
            "flag", "section", "table"]
@@ -636,11 +636,11 @@ def _view_requirements(R, T):
                      T.text(r["unit"]), T.text("pass") if r["passed"] else T.fail("FAIL"),
                      T.text(r["note"])])
     t1 = table("table-requirements", "Requirements on the design (eq. 3.54 on the Table 5.3 "
-               "scenario, 60 N·m): margin = bound − value",
+               f"scenario, {_LIMIT}): margin = bound − value",
                ["requirement", "DOF", "z0 [m]", "value", "bound", "margin", "unit", "result",
                 "note"], rows)
     rows2, yields = [], R["requirements"]["yield"]
-    for key, label in (("design", "eq. (3.54) + 60 N·m on each patient"),
+    for key, label in (("design", f"eq. (3.54) + {_LIMIT} on each patient"),
                        ("claims", "the thesis's Monte Carlo claims")):
         k, y = f"requirements.yield.{key}", yields[key]
         if "note" in y:
@@ -827,7 +827,7 @@ REGISTRY: tuple[Section, ...] = (
                 Headline("feedforward_peak_torque",
                          "largest feedforward peak torque over the excitations", "N·m",
                          lambda d: max(r["peak_torque"] for r in d["rows"])),
-                Headline("feedforward_within_limit", "within the 60 N·m limit", "",
+                Headline("feedforward_within_limit", f"within the {_LIMIT} limit", "",
                          lambda d: all(r["within_limit"] for r in d["rows"]),
                          failed=lambda v: v is False))),
     Section("tracking", "tracking",
@@ -882,24 +882,24 @@ REGISTRY: tuple[Section, ...] = (
             needs_stable=True, shares=("monte_carlo",)),
     Section("requirements", "requirements and yield",
             "The design requirements of eq. (3.54) (settling time < 0.1 s and overshoot < 15 % "
-            "on every DOF of the Table 5.3 scenario) and the 60 N·m limit checked on the design "
+            f"on every DOF of the Table 5.3 scenario) and the {_LIMIT} limit checked on the design "
             "(armctl.check), and the yield of a Monte Carlo run: the fraction of patients "
-            "meeting eq. (3.54) + 60 N·m on their own Table 5.3 scenario, and the thesis's "
+            f"meeting eq. (3.54) + {_LIMIT} on their own Table 5.3 scenario, and the thesis's "
             "Monte Carlo claims (errors settled within 0.25 s, |final θ error| ≤ 4×10⁻³°, "
-            "peak torque ≤ 60 N·m), with 95 % Clopper–Pearson intervals "
+            f"peak torque ≤ {_LIMIT}), with 95 % Clopper–Pearson intervals "
             "(docs/requirements.md).",
             _compute_requirements, _view_requirements,
             headlines=(
-                Headline("requirements_met", "design meets eq. (3.54) + 60 N·m", "",
+                Headline("requirements_met", f"design meets eq. (3.54) + {_LIMIT}", "",
                          lambda d: d["passed"], failed=lambda v: v is False),
                 Headline("requirements_yield_design",
-                         "yield of eq. (3.54) + 60 N·m over the patients", "-",
+                         f"yield of eq. (3.54) + {_LIMIT} over the patients", "-",
                          _yield("design"), failed=_below_one),
                 Headline("requirements_yield_claims",
                          "yield of the thesis's Monte Carlo claims", "-", _yield("claims"),
                          failed=_below_one)),
             captions={"requirements": "Relative margin (bound − value) / bound of each row of "
-                      "eq. (3.54) on the Table 5.3 scenario and of the 60 N·m limit, "
+                      f"eq. (3.54) on the Table 5.3 scenario and of the {_LIMIT} limit, "
                       "checked on the design; red: failed (clipped at −1)."},
             needs_stable=True, background=True, shares=("monte_carlo",)),
     Section("sensitivity", "global sensitivity",
@@ -918,7 +918,7 @@ REGISTRY: tuple[Section, ...] = (
             "(the default output-feedback design), PID and a sliding mode with a reaching "
             "law at 1 kHz with a one-sample computation delay, reading a 17-bit encoder on θ "
             "and a 0.1 mm displacement sensor on y1, through a 2 ms actuator lag and the "
-            "60 N·m saturation, and the open loop, on the Monte Carlo's patients, each "
+            f"{_LIMIT} saturation, and the open loop, on the Monte Carlo's patients, each "
             "released from its static equilibrium under its z0. One encoder count and the "
             "delay bound the θ error (the counts column).",
             compute_sampled, view_sampled,
