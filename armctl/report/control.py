@@ -62,13 +62,17 @@ def view_controllers(R, T):
     """The ideal designs' final errors and robustness."""
     from .sections import table
 
-    d, dofs = R["controllers"], list(R["units"]["dofs"])
+    d, units = R["controllers"], R["units"]["dofs"]
+    # Angles in degrees, as in the sampled-data table.
+    shown = {dof: ("deg", math.degrees(1.0)) if u == "rad" else (u, 1.0)
+             for dof, u in units.items()}
     t1_rows, t2_rows = [], []
     for key in d["order"]:
         b = f"controllers.rows.{key}"
         name = T.text(d["rows"][key]["name"] + " (ideal)")
-        t1_rows.append([name] + [T.num(f"{b}.final_errors.{dof}.p99") for dof in dofs]
-                       + [T.num(f"{b}.final_errors.theta.max")])
+        t1_rows.append([name] + [T.num(f"{b}.final_errors.{dof}.p99", scale=shown[dof][1])
+                                 for dof in units]
+                       + [T.num(f"{b}.final_errors.theta.max", scale=shown["theta"][1])])
         gm = {"inf": T.text("∞ (no phase crossover)"), "nan": T.text("none (no loop)")}
         row = d["rows"][key]
         t2_rows.append([name, T.num(f"{b}.stable", fail=row["stable"] < row["n"]),
@@ -78,9 +82,9 @@ def view_controllers(R, T):
                                     "settling_time.theta", "overshoot.theta"))])
     t1 = table("table-controllers-final",
                f"Ideal: continuous-time designs on ideal measurements. Final errors over "
-               f"{d['n']} patients: p99 of |e| per DOF [m, rad] and max "
-               "|θ error| [rad]", ["controller"] + [f"p99 {dof}" for dof in dofs]
-               + ["max theta"], t1_rows)
+               f"{d['n']} patients: p99 of |e| per DOF and max |θ error|",
+               ["controller"] + [f"p99 {dof} [{shown[dof][0]}]" for dof in units]
+               + [f"max theta [{shown['theta'][0]}]"], t1_rows)
     t2 = table("table-controllers-robustness",
                "Ideal: stable patients, peak torque [N·m], fraction at the limit, margins "
                "at the torque input of the continuous loop (GM [-]: ∞ when the phase never "
