@@ -502,12 +502,16 @@ def _sample_inputs(p, q0, t, h, nsteps, stride, feedforward, noise, indices, idx
         elif not np.all(np.isfinite(tff)):
             raise ValueError("feedforward torque is not finite; check the references")
     else:
-        states = refs.sample(times, precision="double")
-        ref_q, ref_v = states.position, states.velocity
-        tff = _feedforward(p, states, feedforward)
+        # Each time grid sampled on its own (the columns: the output times, then the stage
+        # times when they are not all output times).
+        parts = [refs.sample(g, precision="double")
+                 for g in ([t] if times is t else [t, times[nt:]])]
+        ref_q, ref_v = (np.concatenate([getattr(s, k) for s in parts], axis=2)
+                        for k in ("position", "velocity"))
+        tff = np.concatenate([_feedforward(p, s, feedforward) for s in parts], axis=1)
         if P is not None:
             model = "linear" if feedforward == "linear" else "nonlinear"
-            needed = feedforward_torque(P, states, model=model).torque[:, :t.size]
+            needed = feedforward_torque(P, parts[0], model=model).torque
     tff = np.ascontiguousarray(tff)
     if noise is None:
         S, nk, nw = None, np.zeros(times.size, dtype=np.int64), np.zeros(times.size)

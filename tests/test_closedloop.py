@@ -390,11 +390,31 @@ def test_backend_argument(p, small_batch):
             simulate_closed_loop_batch(p, custom, params, q0, t, backend="numba")
 
 
+def test_linear_feedforward_with_stage_times_off_the_output_grid(p, small_batch):
+    """feedforward="linear" and an odd stride: the references and eq. (4.18)'s torque are
+    sampled at the output and the stage times side by side; on the output grid they are
+    those of the references sampled there alone."""
+    from armctl import feedforward_torque
+    from armctl.closedloop import closed_loop_references
+
+    params, q0 = small_batch
+    t = np.linspace(0.0, 0.3, 301)
+    states = closed_loop_references(p, q0, "linear").sample(t)
+    expect = feedforward_torque(p, states, model="linear").torque
+    assert np.ptp(expect) > 0.5                                   # a real torque [N·m]
+    for bk in _backends():
+        res = simulate_closed_loop_batch(p, lqr_controller(p), params, q0, t,
+                                         feedforward="linear", stride=3, backend=bk)
+        assert np.all(res.status == "ok")
+        np.testing.assert_array_equal(res.reference, states.position)
+        np.testing.assert_allclose(res.feedforward_torque, expect, rtol=0, atol=1e-12)
+
+
 @pytest.mark.parametrize("feedforward", ["nonlinear", "none"])
 def test_needed_torque_is_each_patients_own_row5_torque(p, small_batch, feedforward):
     """patient_torque=True: row 5 of eq. (3.43) with each patient's parameters along its
     reference, against nonlinear.row5_torque per patient on the extended-precision
-    references; both backends (the numba one forms it inside the kernel)."""
+    references; both backends (on numba, the compiled reference kernel forms it)."""
     from armctl.closedloop import closed_loop_references
     from armctl.nonlinear import row5_torque
 
