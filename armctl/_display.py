@@ -1,4 +1,4 @@
-"""Notebook display shared by every result object: one HTML table renderer.
+"""Display shared by the result objects: one HTML and one Markdown table renderer.
 
 Every result class that prints a table with ``__str__`` renders the same rows
 as HTML with ``_repr_html_`` by calling :func:`html_table`, so a result shows
@@ -11,7 +11,7 @@ import html
 import math
 from collections.abc import Iterable, Sequence
 
-__all__ = ["html_table", "format_cell", "text_repr"]
+__all__ = ["html_table", "markdown_table", "format_cell", "text_repr"]
 
 
 def text_repr(obj) -> str:
@@ -75,3 +75,15 @@ def html_table(header: Sequence[str], rows: Iterable[Sequence], caption: str | N
                                       for c in row) + "</tr>")
     parts.append("</tbody></table>")
     return "".join(parts)
+
+
+def markdown_table(header: Sequence[str], rows: Iterable[Sequence[str]]) -> str:
+    """A Markdown table of string cells, one line per row.
+
+    >>> print(markdown_table(["dof", "ts [s]"], [["z1", "0.0512"]]))
+    | dof | ts [s] |
+    |---|---|
+    | z1 | 0.0512 |
+    """
+    lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._display import html_table, text_repr
+from .._display import html_table, markdown_table, text_repr
 from .controller import MARGIN_KEYS
 from .design import SAMPLED_DESIGNS, sampled_design, sampled_open_loop
 from .simulate import simulate_runs
@@ -63,9 +63,7 @@ class SampledComparison:
 
     def table(self) -> str:
         """A Markdown table of the rows."""
-        header, rows = self.header_rows()
-        out = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
-        return "\n".join(out + ["| " + " | ".join(r) + " |" for r in rows])
+        return markdown_table(*self.header_rows())
 
     def to_dict(self) -> dict:
         """JSON-ready."""

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._display import html_table, text_repr
+from .._display import html_table, markdown_table, text_repr
 from .design import sampled_design
 from .hardware import Sensors
 from .simulate import simulate_runs
@@ -67,9 +67,7 @@ class HardwareSweep:
 
     def table(self) -> str:
         """A Markdown table: one row per rate and encoder."""
-        header, rows = self.header_rows()
-        out = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
-        return "\n".join(out + ["| " + " | ".join(r) + " |" for r in rows])
+        return markdown_table(*self.header_rows())
 
     def to_dict(self) -> dict:
         """JSON-ready."""
