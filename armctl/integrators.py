@@ -83,7 +83,6 @@ def divergence_limits(model) -> tuple[float, ...]:
     return tuple(_LIMIT_BY_UNIT[model.dof_units[d]] for d in model.dofs)
 
 
-
 @dataclass
 class BatchResult:
     """States of a batch of patients on the output grid.

@@ -15,8 +15,8 @@ with each patient's Jacobian at its initial state, the actuator lag and the
 torque column as the exactly integrated linear part; the held command is a
 constant forcing over the sample, which the exponential integrator takes
 exactly. With numba (``engine=Engine(backend="numba")``, the default when it
-is installed) the same steps and law run compiled, one patient at a time
-(:mod:`armctl._sampled_numba`).
+is installed) the same steps and law run compiled, on lanes of
+patients side by side (:mod:`armctl._sampled_numba`).
 """
 
 from __future__ import annotations
